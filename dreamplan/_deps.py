@@ -1,0 +1,36 @@
+"""Lazy access to heavy optional libraries, with errors that name what to install."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from types import ModuleType
+
+from .errors import MissingDependencyError
+
+__all__ = ["require", "mujoco"]
+
+_EXTRA = {"torch": "train", "onnx": "train", "onnxscript": "train"}
+
+
+def require(name: str) -> ModuleType:
+    """Import ``name`` or raise :class:`MissingDependencyError` saying how to get it."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        extra = _EXTRA.get(name)
+        how = (
+            f"pip install 'dreamplan[{extra}]'" if extra else "pip install -e ."
+        )
+        if name == "torch":
+            how = "pip install torch==2.13.0 (the CPU build), then " + how
+        raise MissingDependencyError(f"{name} is not installed ({exc}); install it with: {how}") from exc
+
+
+def mujoco() -> ModuleType:
+    """Import MuJoCo, selecting headless EGL rendering when no display exists."""
+    if "mujoco" not in sys.modules and "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["MUJOCO_GL"] = "egl"
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    return require("mujoco")

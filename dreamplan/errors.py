@@ -1,0 +1,64 @@
+"""The one exception hierarchy dreamplan raises at its users.
+
+Every error a user can cause derives from :class:`DreamplanError`; the CLI catches
+that type once, prints its message as one line on stderr and exits with
+:attr:`DreamplanError.exit_code` (2: bad input). Messages name what was wrong and
+what would be valid.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+__all__ = [
+    "DreamplanError",
+    "UnknownNameError",
+    "SceneError",
+    "OutputError",
+    "PluginError",
+    "MissingDependencyError",
+    "suggest",
+]
+
+
+class DreamplanError(Exception):
+    """Root of every error dreamplan reports to a user (exit code 2: bad input)."""
+
+    exit_code: int = 2
+
+
+def suggest(name: str, valid: Iterable[str]) -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest valid name, or ``""``."""
+    close = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+class UnknownNameError(DreamplanError, KeyError):
+    """A name (colour, controller, verb) that is not one of the valid choices."""
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str]) -> None:
+        valid = sorted(valid)
+        self.kind, self.name, self.valid = kind, name, valid
+        super().__init__(
+            f"unknown {kind} {name!r}{suggest(name, valid)}; valid: {', '.join(valid)}"
+        )
+
+    def __str__(self) -> str:  # KeyError would repr() the message
+        return str(self.args[0])
+
+
+class SceneError(DreamplanError):
+    """A scene file that cannot be read or lacks what dreamplan needs."""
+
+
+class OutputError(DreamplanError):
+    """An output location that cannot be written, or would overwrite earlier work."""
+
+
+class PluginError(DreamplanError):
+    """A controller plugin that fails to load or does not satisfy the interface."""
+
+
+class MissingDependencyError(DreamplanError):
+    """An optional dependency that is not installed; the message names the extra."""

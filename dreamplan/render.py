@@ -1,0 +1,113 @@
+"""Rendering the workspace camera, and pictures for people (PNGs, contact sheets).
+
+Observation resolution: ``OBS_SIZE`` = 96 px square. The camera frames the block
+workspace (about 0.45 m across at the table), so one pixel is about 5 mm on the
+table and a 3.5 cm cube covers about 7 x 7 pixels: enough for a sub-pixel readout
+to reach the ~3 mm actor precision the published method reports, while keeping
+stored demonstrations and CPU training affordable (see docs/scene.md).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ._deps import mujoco as _mujoco
+from .io import atomic_write_bytes
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .sim import Observation, Sim
+
+__all__ = ["OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb", "save_png", "contact_sheet", "depth_to_rgb"]
+
+OBS_SIZE = 96  #: default observation side [px]
+DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
+
+_RENDERERS: dict[tuple[int, int], object] = {}
+
+
+def _renderer(sim: "Sim", size: int):
+    """One renderer per (model, size) per process: creating one costs ~0.2-0.4 s."""
+    mj = _mujoco()
+    key = (id(sim.model), size)
+    r = _RENDERERS.get(key)
+    if r is None:
+        for k in [k for k in _RENDERERS if k[0] != id(sim.model)]:
+            _RENDERERS.pop(k).close()  # type: ignore[attr-defined]
+        sim.model.vis.quality.offsamples = 0
+        sim.model.vis.global_.offwidth = max(sim.model.vis.global_.offwidth, size)
+        sim.model.vis.global_.offheight = max(sim.model.vis.global_.offheight, size)
+        r = mj.Renderer(sim.model, height=size, width=size)
+        r.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = False
+        r.scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = False
+        _RENDERERS[key] = r
+    return r
+
+
+def render_rgb(sim: "Sim", size: int) -> np.ndarray:
+    """(size, size, 3) uint8 image from the workspace camera."""
+    r = _renderer(sim, size)
+    r.disable_depth_rendering()
+    r.update_scene(sim.data, camera=sim.camera)
+    return r.render().copy()
+
+
+def observe(sim: "Sim", size: int | None = None) -> "Observation":
+    """RGB-D observation plus joint state (see :class:`dreamplan.sim.Observation`)."""
+    from .sim import Observation
+
+    size = size or OBS_SIZE
+    rgb = render_rgb(sim, size)
+    r = _renderer(sim, size)
+    r.enable_depth_rendering()
+    r.update_scene(sim.data, camera=sim.camera)
+    depth = np.clip(r.render() / DEPTH_MAX_M, 0.0, 1.0).astype(np.float32)
+    r.disable_depth_rendering()
+    joints = np.concatenate([sim.arm_q, [sim.gripper_opening]]).astype(np.float32)
+    return Observation(rgb, depth, joints)
+
+
+def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
+    """Grey-scale (H, W, 3) uint8 picture of a [0, 1] depth map, near = bright."""
+    d = np.asarray(depth, dtype=float)
+    lo, hi = float(d.min()), float(d.max())
+    v = 1.0 - (d - lo) / max(hi - lo, 1e-6)
+    return np.repeat((v * 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def save_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 image as PNG, atomically."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    return atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def contact_sheet(images: list[np.ndarray], captions: list[str], *, scale: int = 3,
+                  columns: int | None = None) -> np.ndarray:
+    """Tile images (each (H, W, 3) uint8) left to right with a caption under each."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    if not images:
+        raise ValueError("contact_sheet needs at least one image")
+    h, w = images[0].shape[:2]
+    H, W = h * scale, w * scale
+    cols = columns or len(images)
+    rows = (len(images) + cols - 1) // cols
+    cap_h = 34
+    sheet = Image.new("RGB", (cols * (W + 6) + 6, rows * (H + cap_h + 6) + 6), (245, 245, 245))
+    draw = ImageDraw.Draw(sheet)
+    font = ImageFont.load_default()
+    for i, (img, cap) in enumerate(zip(images, captions)):
+        r, c = divmod(i, cols)
+        x, y = 6 + c * (W + 6), 6 + r * (H + cap_h + 6)
+        tile = Image.fromarray(np.asarray(img, dtype=np.uint8)).resize((W, H), Image.NEAREST)
+        sheet.paste(tile, (x, y))
+        for k, line in enumerate(cap.split("\n")[:2]):
+            draw.text((x + 2, y + H + 3 + 15 * k), line, fill=(20, 20, 20), font=font)
+    return np.asarray(sheet)
