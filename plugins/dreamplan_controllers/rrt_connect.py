@@ -1,0 +1,202 @@
+"""``rrt-connect``: OMPL RRTConnect in joint space with MuJoCo collision checking.
+
+The planner knows the scene only as collision geometry: the table and the blocks as
+MuJoCo geoms, with the held block attached to the gripper while carrying. It never
+reads which block is which or where the goal block is.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+
+import numpy as np
+
+from dreamplan._deps import mujoco as _mujoco
+from dreamplan._deps import require
+from dreamplan.controller import ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.geometry import quat_conj, quat_mul
+from dreamplan.sim import CONTROL_DT, Sim
+from dreamplan.tasks import PoseGoal
+
+__all__ = ["RRTConnectController", "CollisionChecker"]
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return quat_mul(quat_mul(q, np.concatenate([[0.0], v])), quat_conj(q))[1:]
+
+
+class CollisionChecker:
+    """Is an arm configuration (7,) [rad] free of collisions, with safety margins?
+
+    Uses a copy of the model whose arm geoms carry ``arm_margin`` [m] and fingers
+    ``finger_margin`` [m]; only contacts that involve the robot or the held block
+    count. Geom pairs already touching in the start state (a block resting on the
+    table as it is lifted) count only once they get ``2 mm`` deeper than at the start.
+    """
+
+    def __init__(self, sim: Sim, *, arm_margin: float = 0.01, finger_margin: float = 0.003) -> None:
+        mj = _mujoco()
+        self._mj = mj
+        self.sim = sim
+        m = copy.copy(sim.model)
+        body_of = m.geom_bodyid
+        names = [mj.mj_id2name(m, mj.mjtObj.mjOBJ_BODY, b) or "" for b in range(m.nbody)]
+        self.robot_geoms = set()
+        for g in range(m.ngeom):
+            bname = names[body_of[g]]
+            if g in sim.finger_geoms:
+                m.geom_margin[g] = finger_margin
+                self.robot_geoms.add(g)
+            elif bname.startswith("link") or bname == "base":
+                if bname not in ("base", "link1", "link2"):  # these never approach the table
+                    m.geom_margin[g] = arm_margin
+                self.robot_geoms.add(g)
+        self.model = m
+        self.data = mj.MjData(m)
+        self.data.qpos[:] = sim.data.qpos
+        self.held = sim.held_block()
+        self.held_geom = sim.block_geom[self.held] if self.held else -1
+        self._held_adr = sim.block_qpos_adr[self.held] if self.held else -1
+        if self.held:
+            # held block pose in the grip-site frame, from the current state
+            pos, quat = sim.grip_pose()
+            bp = sim.block_poses()[self.held]
+            self._rel_p = _rotate(quat_conj(quat), bp.position - pos)
+            self._rel_q = quat_mul(quat_conj(quat), bp.quaternion)
+        self.allowed: dict[tuple[int, int], float] = {}
+        self.allowed = {k: d - 0.002 for k, d in self.contacts(sim.arm_q).items()}
+        self.checks = 0
+
+    def contacts(self, q: np.ndarray) -> dict[tuple[int, int], float]:
+        """Relevant geom pairs within margin at ``q`` and their signed distance [m]."""
+        mj, m, d = self._mj, self.model, self.data
+        d.qpos[self.sim.arm_qpos_adr] = q
+        mj.mj_kinematics(m, d)
+        if self.held:
+            sp = d.site_xpos[self.sim.site]
+            sq = np.zeros(4)
+            mj.mju_mat2Quat(sq, d.site_xmat[self.sim.site])
+            a = self._held_adr
+            d.qpos[a : a + 3] = sp + _rotate(sq, self._rel_p)
+            d.qpos[a + 3 : a + 7] = quat_mul(sq, self._rel_q)
+            mj.mj_kinematics(m, d)
+        mj.mj_collision(m, d)
+        out: dict[tuple[int, int], float] = {}
+        robot, held = self.robot_geoms, self.held_geom
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            involved = g1 in robot or g2 in robot or g1 == held or g2 == held
+            if not involved:
+                continue
+            if held >= 0 and ((g1 == held and g2 in self.sim.finger_geoms)
+                              or (g2 == held and g1 in self.sim.finger_geoms)):
+                continue
+            key = (min(g1, g2), max(g1, g2))
+            out[key] = min(out.get(key, math.inf), float(c.dist))
+        return out
+
+    def __call__(self, q) -> bool:
+        self.checks += 1
+        for key, dist in self.contacts(np.asarray(q)).items():
+            limit = self.allowed.get(key)
+            if limit is None or dist < limit:
+                return False
+        return True
+
+
+class RRTConnectController(Controller):
+    """Joint-space RRT-connect (OMPL), executed through the joint position actuators.
+
+    time_limit_s: planning time limit [s]; simplify_s: path simplification budget [s];
+    resolution: validity-checking resolution (fraction of the space's extent);
+    max_joint_speed: peak joint speed of the executed path [rad/s].
+    """
+
+    name = "rrt-connect"
+    description = "OMPL RRT-connect in joint space, MuJoCo collision checks, IK joint goal"
+
+    def __init__(self, time_limit_s: float = 2.0, simplify_s: float = 0.2, resolution: float = 0.002,
+                 max_joint_speed: float = 1.5, settle_s: float = 0.6, ik_attempts: int = 6,
+                 seed: int = 0) -> None:
+        self.time_limit_s = time_limit_s
+        self.simplify_s = simplify_s
+        self.resolution = resolution
+        self.max_joint_speed = max_joint_speed
+        self.settle_s = settle_s
+        self.ik_attempts = ik_attempts
+        self.seed = seed
+
+    def _joint_goal(self, sim: Sim, goal: PoseGoal, valid: CollisionChecker) -> tuple[np.ndarray | None, str]:
+        kin = sim.kinematics
+        rng = np.random.default_rng(self.seed)
+        q_init = sim.arm_q
+        why = ""
+        for attempt in range(self.ik_attempts):
+            ik = kin.solve(goal.position, goal.quaternion, q_init, restarts=2 if attempt else 0, rng=rng)
+            if not ik.ok:
+                why = f"goal out of reach: inverse kinematics stops {ik.position_error * 100:.1f} cm away"
+            elif not valid(ik.q):
+                why = "every inverse-kinematics solution for the goal is in collision"
+            else:
+                return ik.q, ""
+            q_init = np.clip(sim.arm_q + rng.normal(0, 0.4, 7), kin.lower, kin.upper)
+        return None, why
+
+    def _plan(self, sim: Sim, q_goal: np.ndarray, valid: CollisionChecker) -> tuple[list[np.ndarray] | None, str]:
+        ob = require("ompl.base")
+        og = require("ompl.geometric")
+        ou = require("ompl.util")
+        ou.setLogLevel(ou.LOG_NONE)
+        ou.RNG.setSeed(self.seed + 1)
+        kin = sim.kinematics
+        n = len(q_goal)
+        space = ob.RealVectorStateSpace(n)
+        bounds = ob.RealVectorBounds(n)
+        for i in range(n):
+            bounds.setLow(i, float(kin.lower[i]))
+            bounds.setHigh(i, float(kin.upper[i]))
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(lambda s: valid([s[i] for i in range(n)]))
+        ss.getSpaceInformation().setStateValidityCheckingResolution(self.resolution)
+        start, goal = space.allocState(), space.allocState()
+        q0 = np.clip(sim.arm_q, kin.lower, kin.upper)
+        for i in range(n):
+            start[i] = float(q0[i])
+            goal[i] = float(q_goal[i])
+        ss.setStartAndGoalStates(start, goal)
+        ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+        status = ss.solve(self.time_limit_s)
+        if not (status and ss.haveExactSolutionPath()):
+            return None, f"planner found no collision-free path within {self.time_limit_s:g} s ({status.asString()})"
+        ss.simplifySolution(self.simplify_s)
+        path = ss.getSolutionPath()
+        waypoints = [np.array([s[i] for i in range(n)]) for s in path.getStates()]
+        del path, ss, start, goal, space, bounds  # free nanobind objects before exit
+        return waypoints, ""
+
+    def execute(self, sim: Sim, goal: PoseGoal) -> ControlResult:
+        t0 = time.perf_counter()
+        rec = Recorder(sim)
+        valid = CollisionChecker(sim)
+        q_goal, why = self._joint_goal(sim, goal, valid)
+        waypoints = None
+        if q_goal is not None:
+            waypoints, why = self._plan(sim, q_goal, valid)
+        planning = time.perf_counter() - t0
+        if waypoints is None:
+            return rec.result(goal, planning, message=why)
+        for a, b in zip(waypoints[:-1], waypoints[1:]):
+            span = float(np.max(np.abs(b - a)))
+            n = max(2, int(math.ceil(1.875 * span / self.max_joint_speed / CONTROL_DT)))
+            for k in range(1, n + 1):
+                u = k / n
+                s = u * u * u * (10 - 15 * u + 6 * u * u)  # minimum jerk, stops at waypoints
+                sim.command_arm(a + s * (b - a))
+                rec.step(1)
+        rec.settle(self.settle_s)
+        apply_gripper(rec, goal.gripper)
+        return rec.result(goal, planning)
