@@ -30,7 +30,10 @@ class DreamplanError(Exception):
 
 def suggest(name: str, valid: Iterable[str]) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest valid name, or ``""``."""
-    close = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.5)
+    valid = list(valid)
+    close = difflib.get_close_matches(name, valid, n=1, cutoff=0.5)
+    if not close and name:
+        close = [v for v in valid if v.startswith(name) or name in v][:1]
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 

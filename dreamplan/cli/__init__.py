@@ -1,0 +1,22 @@
+"""The ``dreamplan`` command line. Heavy libraries load inside commands only."""
+
+from __future__ import annotations
+
+import typer
+
+from ._common import app
+from . import controllers as _controllers  # noqa: F401  (registers commands)
+from . import run as _run  # noqa: F401
+from . import scene as _scene  # noqa: F401
+
+__all__ = ["app", "main"]
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
+_ = typer

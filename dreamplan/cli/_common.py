@@ -1,0 +1,56 @@
+"""Shared CLI plumbing: the app, error handling, output helpers."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+
+from ..errors import DreamplanError
+
+__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err"]
+
+app = typer.Typer(
+    name="dreamplan",
+    help="Interpretable plans from language for a tabletop robot.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def err(message: str) -> None:
+    """One line on stderr."""
+    typer.echo(f"error: {message}", err=True)
+
+
+def handle_errors(fn: F) -> F:
+    """Turn a :class:`DreamplanError` into one stderr line and its exit code."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except DreamplanError as exc:
+            err(str(exc))
+            raise typer.Exit(code=exc.exit_code) from None
+        except KeyboardInterrupt:
+            err("interrupted")
+            raise typer.Exit(code=130) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2) + "\n")
+    sys.stdout.flush()
+
+
+def stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()

@@ -1,0 +1,58 @@
+"""``dreamplan scene save|show``: write or render a scene."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..errors import OutputError
+from ._common import app, handle_errors
+
+scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
+app.add_typer(scene_app, name="scene")
+
+
+def _target(path: Path, force: bool) -> Path:
+    if path.exists() and not force:
+        raise OutputError(f"{path} already exists; choose another -o or pass --force to overwrite it")
+    if not path.parent.exists():
+        raise OutputError(f"directory {path.parent} does not exist")
+    return path
+
+
+@scene_app.command("save")
+@handle_errors
+def save(
+    seed: int = typer.Option(..., "--seed", help="Scene seed (>= 0)."),
+    output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+) -> None:
+    """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
+    from ..io import atomic_write_text
+    from ..loader import random_scene_xml
+
+    atomic_write_text(_target(output, force), random_scene_xml(seed))
+    typer.echo(f"wrote {output}")
+
+
+@scene_app.command("show")
+@handle_errors
+def show(
+    output: Path = typer.Option(..., "-o", "--output", help="PNG file to write."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Scene seed (default 0)."),
+    scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
+    size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+) -> None:
+    """Render a scene from the workspace camera to a PNG."""
+    from ..loader import load_scene
+    from ..render import render_rgb, save_png
+
+    if seed is not None and scene is not None:
+        raise OutputError("give either --seed or --scene, not both")
+    target = _target(output, force)
+    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene)
+    save_png(target, render_rgb(sim, size))
+    typer.echo(f"wrote {output}")
