@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import importlib
-import os
-import sys
 from types import ModuleType
 
 from .errors import MissingDependencyError
@@ -29,8 +27,5 @@ def require(name: str) -> ModuleType:
 
 
 def mujoco() -> ModuleType:
-    """Import MuJoCo, selecting headless EGL rendering when no display exists."""
-    if "mujoco" not in sys.modules and "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-        os.environ["MUJOCO_GL"] = "egl"
-        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    """Import MuJoCo (``import dreamplan`` has already chosen EGL when headless)."""
     return require("mujoco")

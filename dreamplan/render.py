@@ -9,21 +9,27 @@ stored demonstrations and CPU training affordable (see docs/scene.md).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._deps import mujoco as _mujoco
+from .errors import DreamplanError
 from .io import atomic_write_bytes
 
 if TYPE_CHECKING:  # pragma: no cover
     from .sim import Observation, Sim
 
-__all__ = ["OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb", "save_png", "contact_sheet", "depth_to_rgb"]
+__all__ = ["RenderError", "OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb", "visible_pixels", "save_png", "contact_sheet", "depth_to_rgb"]
 
 OBS_SIZE = 96  #: default observation side [px]
 DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
+
+class RenderError(DreamplanError):
+    """Rendering is impossible in this process (no OpenGL context)."""
+
 
 _RENDERERS: dict[tuple[int, int], object] = {}
 
@@ -39,7 +45,14 @@ def _renderer(sim: "Sim", size: int):
         sim.model.vis.quality.offsamples = 0
         sim.model.vis.global_.offwidth = max(sim.model.vis.global_.offwidth, size)
         sim.model.vis.global_.offheight = max(sim.model.vis.global_.offheight, size)
-        r = mj.Renderer(sim.model, height=size, width=size)
+        try:
+            r = mj.Renderer(sim.model, height=size, width=size)
+        except Exception as exc:  # mujoco.FatalError when no GL context can be made
+            raise RenderError(
+                f"cannot create an OpenGL context to render ({exc}); on a machine without a "
+                f"display set MUJOCO_GL=egl before MuJoCo is imported (now: MUJOCO_GL="
+                f"{os.environ.get('MUJOCO_GL', 'unset')})"
+            ) from exc
         r.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = False
         r.scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = False
         _RENDERERS[key] = r
@@ -67,6 +80,18 @@ def observe(sim: "Sim", size: int | None = None) -> "Observation":
     r.disable_depth_rendering()
     joints = np.concatenate([sim.arm_q, [sim.gripper_opening]]).astype(np.float32)
     return Observation(rgb, depth, joints)
+
+
+def visible_pixels(sim: "Sim", size: int | None = None) -> dict[str, int]:
+    """How many pixels of each block the workspace camera sees (segmentation render)."""
+    mj = _mujoco()
+    r = _renderer(sim, size or OBS_SIZE)
+    r.enable_segmentation_rendering()
+    r.update_scene(sim.data, camera=sim.camera)
+    seg = r.render()
+    r.disable_segmentation_rendering()
+    is_geom = seg[..., 1] == int(mj.mjtObj.mjOBJ_GEOM)
+    return {c: int((is_geom & (seg[..., 0] == g)).sum()) for c, g in sim.block_geom.items()}
 
 
 def depth_to_rgb(depth: np.ndarray) -> np.ndarray:

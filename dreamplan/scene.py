@@ -187,7 +187,9 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None) -> str:
         f'ctrlrange="{rng_[0]} {rng_[1]}"/>'
         for name, _, _, rng_, kp in _ARM
     )
-    key = f'<keyframe><key name="start" qpos="{_f(start_qpos)}" ctrl="{_f(_ctrl_for(start_qpos))}"/></keyframe>' if start_qpos is not None else ""
+    key = ("<!-- keyframe 'start': the arm's start pose. dreamplan reads only its arm and finger\n"
+           "       entries; move a block by editing its <body pos> / quat above. -->\n  ") if start_qpos is not None else ""
+    key += f'<keyframe><key name="start" qpos="{_f(start_qpos)}" ctrl="{_f(_ctrl_for(start_qpos))}"/></keyframe>' if start_qpos is not None else ""
     tx, ty = layout.table_xy
     return f"""<mujoco model="dreamplan_tabletop_seed{layout.seed}">
   <compiler angle="radian" autolimits="true"/>

@@ -77,13 +77,16 @@ class Sim:
 
     # -- state -----------------------------------------------------------------
     def reset(self) -> None:
-        """Return to the keyframe ``start`` (or the model's default state)."""
+        """Return to the initial state: blocks where their ``<body pos>`` puts them, the
+        arm and gripper as in the keyframe ``start`` (or joint zero, gripper open)."""
         mj = self._mj
+        mj.mj_resetData(self.model, self.data)
         key = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_KEY, "start")
+        robot = np.concatenate([self.arm_qpos_adr, self.finger_qpos_adr])
         if key >= 0:
-            mj.mj_resetDataKeyframe(self.model, self.data, key)
+            self.data.qpos[robot] = self.model.key_qpos[key][robot]
+            self.data.ctrl[:] = self.model.key_ctrl[key]
         else:
-            mj.mj_resetData(self.model, self.data)
             self.data.ctrl[self.arm_act] = self.arm_q
             self.data.ctrl[self.gripper_act] = GRIPPER_MAX_OPENING
         mj.mj_forward(self.model, self.data)

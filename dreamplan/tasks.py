@@ -28,6 +28,7 @@ __all__ = [
     "PoseGoal",
     "BlockPose",
     "parse_goal",
+    "random_goal",
     "true_plan",
     "true_pose_goals",
     "grasp_yaw",
@@ -76,6 +77,12 @@ def parse_goal(text: str) -> Goal:
             f"colours: {', '.join(COLOURS)}"
         )
     return Goal(parts[0], parts[1])
+
+
+def random_goal(rng: np.random.Generator) -> Goal:
+    """A uniformly drawn (pick, place) pair of different colours."""
+    pick, place = rng.choice(len(COLOURS), size=2, replace=False)
+    return Goal(COLOURS[int(pick)], COLOURS[int(place)])
 
 
 @dataclass(frozen=True)

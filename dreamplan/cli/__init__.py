@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import typer
-
 from ._common import app
 from . import controllers as _controllers  # noqa: F401  (registers commands)
 from . import run as _run  # noqa: F401
@@ -19,4 +17,3 @@ def main() -> None:
 
 if __name__ == "__main__":  # pragma: no cover
     main()
-_ = typer

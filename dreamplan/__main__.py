@@ -1,0 +1,5 @@
+"""``python -m dreamplan`` is the ``dreamplan`` command."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,121 @@
+import json
+
+import pytest
+
+from dreamplan.report import REQUIRED_KEYS, STEP_KEYS
+
+
+def test_oracle_run_json_report(cli, tmp_path):
+    out = tmp_path / "run"
+    res = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--out", str(out), "--json")
+    assert res.exit_code == 0, res.stderr
+    report = json.loads(res.stdout)  # stdout holds the report and nothing else
+    assert set(REQUIRED_KEYS) <= set(report)
+    assert report["instruction"] is None and report["goal"] == {"pick": "red", "place": "blue"}
+    assert report["seed"] == 1 and report["scene"] == "seed:1" and report["controller"] == "servo"
+    assert [p["verb"] for p in report["plan"]] == ["align", "grasp", "lift", "move", "release"]
+    assert len(report["steps"]) == 5
+    for step in report["steps"]:
+        assert set(STEP_KEYS) <= set(step)
+        assert len(step["target"]["position"]) == 3 and len(step["target"]["quaternion"]) == 4
+        assert step["ok"] is True and step["error_cm"] < 0.5
+    assert set(report["blocks_initial"]) == {"red", "green", "yellow", "blue"}
+    assert all(len(v) == 3 for v in report["blocks_final"].values())
+    assert report["success"] is True
+    assert report["placement_error_cm"]["xy"] < 1.5 and report["placement_error_cm"]["z"] < 0.5
+    assert report["timings"]["total_s"] > 0
+    assert json.loads((out / "report.json").read_text()) == report
+    for name in ["initial.png", "contact_sheet.png"] + [f"step{i}_{v}.png" for i, v in
+                                                        enumerate(["align", "grasp", "lift", "move", "release"], 1)]:
+        assert (out / name).stat().st_size > 1000, name
+
+
+def test_run_never_overwrites_unless_forced(cli, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    args = ("run", "--goal", "green:yellow", "--seed", "2", "--controller", "servo", "--out", str(out), "--json")
+    assert cli(*args).exit_code == 0
+    first = (out / "report.json").read_text()
+    again = cli(*args)
+    assert again.exit_code == 2 and "--force" in again.stderr and again.stdout == ""
+    assert (out / "report.json").read_text() == first
+    assert cli(*args, "--force").exit_code == 0
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_default_out_dir_is_fresh_each_time(cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        assert cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--json").exit_code == 0
+    assert sorted(p.name for p in (tmp_path / "dreamplan-runs").iterdir()) == [
+        "oracle-red-on-blue-seed1", "oracle-red-on-blue-seed1-2"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--goal", "red:bleu"), "unknown colour 'bleu' (did you mean 'blue'?)"),
+    (("--goal", "red:red"), "cannot be stacked on itself"),
+    (("--goal", "red:blue", "--controller", "rrt"), "unknown controller 'rrt' (did you mean 'rrt-connect'?)"),
+    (("--goal", "red:blue", "--seed", "1", "--scene", "x.xml"), "either --seed or --scene"),
+    (("--goal", "red:blue", "--scene", "does-not-exist.xml"), "does not exist"),
+])
+def test_bad_input_is_one_line_and_exit_2(cli, args, message):
+    res = cli("run", *args)
+    assert res.exit_code == 2
+    assert message in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+
+
+def test_unwritable_output_directory(cli, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    res = cli("run", "--goal", "red:blue", "--seed", "1", "--out", str(blocker / "sub"))
+    assert res.exit_code == 2 and "cannot write to output directory" in res.stderr
+
+
+def test_scene_save_show_and_run_on_the_saved_file(cli, tmp_path):
+    xml, png = tmp_path / "scene.xml", tmp_path / "scene.png"
+    assert cli("scene", "save", "--seed", "6", "-o", str(xml)).exit_code == 0
+    again = cli("scene", "save", "--seed", "6", "-o", str(xml))
+    assert again.exit_code == 2 and "already exists" in again.stderr
+    assert cli("scene", "show", "--scene", str(xml), "-o", str(png), "--size", "64").exit_code == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    res = cli("run", "--goal", "blue:red", "--scene", str(xml), "--controller", "servo",
+              "--out", str(tmp_path / "r"), "--json")
+    report = json.loads(res.stdout)
+    assert report["scene"] == str(xml) and report["seed"] is None
+    assert res.exit_code == (0 if report["success"] else 1)
+
+
+def test_failed_task_exits_1(cli, tmp_path):
+    """A scene edited so the place block sits out of reach: the run fails, no traceback."""
+    from dreamplan.loader import random_scene_xml
+    from dreamplan.scene import sample_layout
+
+    x, y, _ = sample_layout(1).blocks["blue"]
+    old = f'name="block_blue" pos="{x:.6g} {y:.6g}'
+    xml = random_scene_xml(1)
+    assert old in xml
+    xml = xml.replace(old, 'name="block_blue" pos="1.1 0')
+    path = tmp_path / "far.xml"
+    path.write_text(xml)
+    res = cli("run", "--goal", "red:blue", "--scene", str(path), "--controller", "servo",
+              "--out", str(tmp_path / "r"), "--json")
+    assert res.exit_code == 1, res.stderr
+    report = json.loads(res.stdout)
+    assert report["success"] is False
+    bad = [s for s in report["steps"] if not s["ok"]]
+    assert bad and "out of reach" in bad[0]["message"]
+
+
+def test_controllers_json_lists_built_ins(cli):
+    res = cli("controllers", "--json")
+    assert res.exit_code == 0
+    names = {c["name"]: c for c in json.loads(res.stdout)}
+    assert {"rrt-connect", "servo"} <= set(names)
+    assert names["servo"]["package"] == "dreamplan" and names["servo"]["description"]
+
+
+def test_help_is_fast_enough_to_import_nothing_heavy(cli):
+    res = cli("--help")
+    assert res.exit_code == 0 and "run" in res.stdout

@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from dreamplan import registry
+from dreamplan.conformance import ConformanceError, check_controller
+from dreamplan.controller import ControlResult, Controller
+from dreamplan.episode import run_episode
+from dreamplan.expert import expert_plan
+from dreamplan.loader import load_scene
+from dreamplan.tasks import Goal, PoseGoal
+
+BUILT_INS = ("rrt-connect", "servo")
+
+
+def test_built_ins_are_registered_through_entry_points():
+    found = registry.entries()
+    for name in BUILT_INS:
+        assert name in found and found[name].package == "dreamplan"
+        assert found[name].value.startswith("dreamplan_controllers.")
+
+
+@pytest.mark.parametrize("name", sorted(registry.entries()))
+def test_every_registered_controller_conforms(name):
+    report = check_controller(registry.load(name))
+    assert report.reach_error_m < 0.005
+    assert report.unreachable_message
+
+
+@pytest.mark.parametrize("name", BUILT_INS)
+@pytest.mark.parametrize("seed, goal", [(1, Goal("red", "blue")), (2, Goal("yellow", "green"))])
+def test_oracle_episode_succeeds(name, seed, goal):
+    sim = load_scene(seed=seed)
+    steps = expert_plan(goal, sim.block_poses())
+    ep = run_episode(sim, goal, [(s.subgoal, s.goal) for s in steps], registry.create(name))
+    assert all(s.result.reached for s in ep.steps), [s.result.message for s in ep.steps]
+    assert ep.success, (ep.placement_xy_m, ep.placement_z_m)
+    assert ep.placement_xy_m < 0.005
+    # the other blocks stay where they were
+    for c in ("green", "yellow", "red", "blue"):
+        if c != goal.pick:
+            assert np.allclose(ep.blocks_initial[c], ep.blocks_final[c], atol=0.005)
+
+
+def test_rrt_connect_reports_collision_goal_and_timeout_as_failures():
+    from dreamplan_controllers.rrt_connect import RRTConnectController
+
+    sim = load_scene(seed=1)
+    red = sim.block_poses()["red"].position
+    inside = PoseGoal(tuple(red - [0, 0, 0.03]), (0.0, 0.0, 1.0, 0.0), 1.0)  # fingers through the table
+    res = RRTConnectController().execute(sim, inside)
+    assert not res.reached and "collision" in res.message
+    # a goal behind a wall of blocks with an impossible time budget
+    goal = expert_plan(Goal("red", "blue"), sim.block_poses())[0].goal
+    res = RRTConnectController(time_limit_s=1e-6, simplify_s=0.0).execute(sim, goal)
+    assert isinstance(res, ControlResult)
+    if not res.reached:  # a direct connection may still be found in the first iteration
+        assert "planner found no collision-free path" in res.message
+
+
+def test_rrt_connect_carries_the_held_block_without_hitting_others():
+    from dreamplan_controllers.rrt_connect import CollisionChecker
+
+    sim = load_scene(seed=1)
+    goal = Goal("red", "blue")
+    steps = expert_plan(goal, sim.block_poses())
+    ctrl = registry.create("rrt-connect")
+    for s in steps[:2]:
+        ctrl.execute(sim, s.goal)
+    checker = CollisionChecker(sim)
+    assert checker.held == "red"
+    # lowering the held block into the blue block is a collision; the current state is not
+    q = sim.kinematics.solve(sim.block_poses()["blue"].position + [0, 0, 0.02],
+                             np.array(steps[4].goal.quaternion), sim.arm_q).q
+    assert checker(sim.arm_q) and not checker(q)
+
+
+class _NotReaching(Controller):
+    name = "lazy"
+    description = "never moves"
+
+    def execute(self, sim, goal):
+        return ControlResult(True, 0.0, 0.0, 0.0, 0.0, np.zeros((1, 7)))
+
+
+def test_conformance_catches_a_controller_that_lies():
+    with pytest.raises(ConformanceError, match="reported error .* measured"):
+        check_controller(_NotReaching)

@@ -1,0 +1,56 @@
+"""The example third-party plugin, built and installed offline into a temp dir."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def plugin_env(tmp_path_factory):
+    target = tmp_path_factory.mktemp("site")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+         "--no-index", "--target", str(target), str(ROOT / "examples" / "controller_plugin")],
+        check=True, capture_output=True, text=True,
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(target) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _dreamplan(env, *args, cwd):
+    return subprocess.run([sys.executable, "-m", "dreamplan", *args], env=env, cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_example_plugin_is_listed(plugin_env, tmp_path):
+    res = _dreamplan(plugin_env, "controllers", "--json", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    rows = {r["name"]: r for r in json.loads(res.stdout)}
+    assert rows["joint-interp"]["package"] == "dreamplan-example-controller"
+    assert {"rrt-connect", "servo"} <= set(rows)
+
+
+def test_example_plugin_runs_an_episode_end_to_end(plugin_env, tmp_path):
+    res = _dreamplan(plugin_env, "run", "--goal", "red:blue", "--seed", "3", "--controller", "joint-interp",
+                     "--out", str(tmp_path / "r"), "--json", cwd=tmp_path)
+    report = json.loads(res.stdout)
+    assert res.returncode == 0, res.stderr
+    assert report["controller"] == "joint-interp" and report["success"] is True
+    assert res.stderr == ""  # no warnings or leak noise
+
+
+def test_example_plugin_passes_the_public_conformance_check(plugin_env, tmp_path):
+    code = ("from dreamplan.conformance import check_controller; "
+            "from dreamplan_example_controller import JointInterpController as C; "
+            "print(check_controller(C).name)")
+    res = subprocess.run([sys.executable, "-c", code], env=plugin_env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "joint-interp"
