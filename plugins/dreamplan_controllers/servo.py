@@ -43,8 +43,8 @@ class ServoController(Controller):
         self.settle_s = settle_s
 
     def execute(self, sim: Sim, goal: PoseGoal) -> ControlResult:
-        t0 = time.perf_counter()
         rec = Recorder(sim)
+        ik_time = 0.0  # wall time spent in inverse kinematics: the servo's "planning"
         kin = sim.kinematics
         p0, r0 = sim.grip_pose()
         p1, r1 = np.asarray(goal.position, float), np.asarray(goal.quaternion, float)
@@ -57,19 +57,22 @@ class ServoController(Controller):
             s = u * u * u * (10 - 15 * u + 6 * u * u)  # minimum-jerk profile
             target_p = p0 + s * (p1 - p0)
             target_r = slerp(r0, r1, s)
+            t = time.perf_counter()
             for _ in range(2):
                 q = kin.step_towards(q, target_p, target_r)
+            ik_time += time.perf_counter() - t
             sim.command_arm(q)
             rec.step(1)
         # converge the command onto the goal itself, then let the arm catch up
+        t = time.perf_counter()
         ik = kin.solve(p1, r1, q, restarts=0)
-        planning = time.perf_counter() - t0
+        ik_time += time.perf_counter() - t
         if not ik.ok:
             sim.command_arm(ik.q)
             rec.settle(self.settle_s)
-            return rec.result(goal, planning, message=(
+            return rec.result(goal, ik_time, message=(
                 f"goal out of reach: inverse kinematics stops {ik.position_error * 100:.1f} cm away"))
         sim.command_arm(ik.q)
         rec.settle(self.settle_s)
         apply_gripper(rec, goal.gripper)
-        return rec.result(goal, 0.0)
+        return rec.result(goal, ik_time)
