@@ -6,6 +6,7 @@ physics steps of 2 ms).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -72,7 +73,7 @@ class Sim:
         self.finger_geoms = {g for g in range(model.ngeom) if model.geom_bodyid[g] in finger_bodies}
         self.kinematics = ArmKinematics(model, self.arm_qpos_adr, self.arm_dof_adr, self.site)
         self.n_substeps = max(1, int(round(CONTROL_DT / model.opt.timestep)))
-        self._renderer = None
+        self.observers: list[Callable[[Sim], None]] = []
         self.reset()
 
     # -- state -----------------------------------------------------------------
@@ -120,10 +121,14 @@ class Sim:
         self.data.ctrl[self.gripper_act] = float(np.clip(g, 0.0, 1.0)) * GRIPPER_MAX_OPENING
 
     def step(self, periods: int = 1) -> None:
-        """Advance ``periods`` control periods of ``CONTROL_DT``."""
+        """Advance ``periods`` control periods of ``CONTROL_DT``; after each, call every
+        function in :attr:`observers` with this simulation (data recording)."""
         mj = self._mj
-        for _ in range(periods * self.n_substeps):
-            mj.mj_step(self.model, self.data)
+        for _ in range(periods):
+            for _ in range(self.n_substeps):
+                mj.mj_step(self.model, self.data)
+            for fn in self.observers:
+                fn(self)
 
     def grip_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Grip site position (3,) [m] and quaternion (4,) (w, x, y, z)."""

@@ -1,0 +1,145 @@
+"""``dreamplan collect`` and ``dreamplan data stats|show``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..errors import OutputError
+from ._common import app, handle_errors, print_json, stderr_is_terminal
+
+data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
+app.add_typer(data_app, name="data")
+
+
+@app.command("collect")
+@handle_errors
+def collect_cmd(
+    episodes: int = typer.Option(..., "--episodes", help="Number of episodes (expert trials)."),
+    out: Path = typer.Option(..., "--out", help="Dataset directory (new, empty, or one to continue)."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
+    controller: str = typer.Option("servo", "--controller", help="Controller the expert uses."),
+    seed: int = typer.Option(0, "--seed", help="Scene seed of episode 0; episode i uses seed + i (< 10000)."),
+    noise: float = typer.Option(1.25, "--noise", help="Expert noise (0: exact true goals)."),
+    shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
+) -> None:
+    """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
+    from ..collect import CollectConfig, collect
+
+    cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size)
+    if not as_json and stderr_is_terminal():
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("collect"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
+                      TimeRemainingColumn(), transient=True) as progress:
+            task = progress.add_task("", total=episodes)
+            ok = [0]
+
+            def on_episode(done: int, total: int, meta: dict) -> None:
+                ok[0] += meta["success"]
+                progress.update(task, completed=done, description=f"{ok[0]} successes this run")
+
+            man = collect(cfg, out, workers=workers, on_episode=on_episode)
+    else:
+        man = collect(cfg, out, workers=workers)
+    c = man["counts"]
+    summary = {"out": str(out), "complete": man["complete"], **c,
+               "success_rate": round(c["successes"] / max(c["episodes"], 1), 4),
+               "shards": len(man["shards"]), "resumed_with_episodes": man["resumed_with_episodes"],
+               "wall_s": man["collect_wall_s_last_run"], "command": man["command"]}
+    if as_json:
+        print_json(summary)
+    else:
+        typer.echo(f"{out}: {c['episodes']} episodes ({c['successes']} successful, "
+                   f"{100 * summary['success_rate']:.1f} %), {c['frames']} recorded steps, "
+                   f"{len(man['shards'])} shards, {summary['wall_s']:.0f} s")
+
+
+@data_app.command("stats")
+@handle_errors
+def stats_cmd(
+    directory: Path = typer.Argument(..., help="Dataset directory."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+) -> None:
+    """Episodes, successes, steps, vocabulary, sentence lengths, families and rules, per split."""
+    from ..dataset import Dataset
+    from ..stats import SPLITS, dataset_stats
+
+    st = dataset_stats(Dataset(directory))
+    if as_json:
+        print_json(st)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    t = Table(title=f"{directory}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
+    t.add_column("")
+    for s in ("total", *SPLITS):
+        t.add_column(s, justify="right")
+    cols = [st["total"]] + [st["splits"][s] for s in SPLITS]
+    for label, fn in [
+        ("episodes", lambda d: d["episodes"]), ("successes", lambda d: d["successes"]),
+        ("success rate", lambda d: f"{100 * d['success_rate']:.1f} %" if d["success_rate"] is not None else "-"),
+        ("steps", lambda d: d["steps"]), ("commands", lambda d: d["commands"]),
+        ("held-out commands", lambda d: d["held_out_commands"]), ("vocabulary", lambda d: d["vocabulary_size"]),
+        ("length median / max", lambda d: f"{d['sentence_length']['median']:g} / {d['sentence_length']['max']}"),
+    ]:
+        t.add_row(label, *(str(fn(d)) for d in cols))
+    keys = sorted({k for d in cols for k in (*d["families"], *d["rules"])})
+    for k in keys:
+        t.add_row(k, *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))
+    con.print(t)
+    con.print("sentence lengths (words): " + ", ".join(
+        f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items()))
+    con.print(f"test words never seen in train/val: {', '.join(st['test_words_unseen_in_train_val']) or 'none'}")
+
+
+@data_app.command("show")
+@handle_errors
+def show_cmd(
+    directory: Path = typer.Argument(..., help="Dataset directory."),
+    episode: int = typer.Option(..., "--episode", help="Episode index."),
+    output: Path = typer.Option(..., "-o", "--output", help="PNG to write."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+) -> None:
+    """The episode's key frames as a strip, captioned with its subgoals and commands."""
+    from ..dataset import OBJECTS, Dataset
+    from ..render import contact_sheet, save_png
+    from ..tasks import VERBS
+
+    if output.exists() and not force:
+        raise OutputError(f"{output} already exists; choose another -o or pass --force to overwrite it")
+    meta, arr = Dataset(directory, verify=False).episode(episode)
+    keys = [i for i in range(len(arr["key"])) if arr["key"][i]]
+    captions = []
+    for i in keys:
+        st = int(arr["step"][i])
+        if st >= 5:
+            captions.append("done\n" + ("success" if meta["success"] else "FAILED"))
+            continue
+        v, to, w = (int(x) for x in arr["next_subgoals"][i][0])
+        held = f" with {OBJECTS[w]}" if OBJECTS[w] != "none" else ""
+        captions.append(f"next: {VERBS[v]} {OBJECTS[to]}{held}\nt={arr['time'][i]:.2f}s")
+    sheet = contact_sheet([arr["rgb"][i] for i in keys], captions, scale=2)
+    lines = [f"episode {episode}, seed {meta['seed']} ({meta['split']}): put {meta['goal']['pick']} on "
+             f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"]
+    lines += [f"[{c['family']}{', held-out' if c['held_out'] else ''}] {c['text']}" for c in meta["commands"]]
+    save_png(output, _with_footer(sheet, lines))
+    typer.echo(f"wrote {output}")
+
+
+def _with_footer(image, lines: list[str]):
+    import numpy as np
+    from PIL import Image, ImageDraw, ImageFont
+
+    h, w = image.shape[:2]
+    out = Image.new("RGB", (max(w, 700), h + 16 * len(lines) + 8), (245, 245, 245))
+    out.paste(Image.fromarray(image), (0, 0))
+    d = ImageDraw.Draw(out)
+    font = ImageFont.load_default()
+    for k, line in enumerate(lines):
+        d.text((6, h + 4 + 16 * k), line, fill=(20, 20, 20), font=font)
+    return np.asarray(out)
