@@ -45,6 +45,7 @@ __all__ = [
     "templated",
     "natural",
     "tokenize",
+    "held_out_tokens",
 ]
 
 WARM = frozenset({"red", "yellow"})  #: the warm colours; green and blue are cool
@@ -79,6 +80,7 @@ HELD_OUT_WORDS: dict[str, tuple[str, ...]] = {
     "prep": ("upon",),
     "polite_pre": ("kindly", "be so kind as to"),
 }
+_QUESTION = "see {A}? {verb} it {prep} {B}"  #: the held-out order_question structure
 _HELD_OUT_STEPWISE = ("seize {A}, hoist it, bring it across to {B} and let it go",)
 HELD_OUT_RULES: frozenset[str] = frozenset({
     "held_out_vocab",  # a synonym from HELD_OUT_WORDS
@@ -261,7 +263,7 @@ def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = Non
     if held_structure:
         if rng.uniform() < 0.5:
             ctx.rules.append("order_question")
-            text = f"see {a}? {ctx.choice(_VERBS, 'verb')} it {ctx.choice(_PREPS, 'prep')} {b}"
+            text = _QUESTION.format(A=a, verb=ctx.choice(_VERBS, 'verb'), prep=ctx.choice(_PREPS, 'prep'), B=b)
         else:
             ctx.rules.append("stepwise_held_out")
             text = _HELD_OUT_STEPWISE[0].format(A=a, B=b)
@@ -298,6 +300,19 @@ def generate_commands(goal: Goal, rng: np.random.Generator, facts: SceneFacts | 
     out = [templated(goal, rng) for _ in range(n_templated)]
     out += [natural(goal, rng, facts, allow_held_out=allow_held_out) for _ in range(n_natural)]
     return out
+
+
+def _seen_tokens() -> set[str]:
+    phrases = [*TEMPLATES, *_VERBS, *_NOUNS, *_PREPS, *_POLITE_PRE, *_POLITE_POST, *_STEPWISE, *COLOURS,
+               "the that this it and pick up left right leftmost rightmost far nearest closest closer farthest",
+               "warm cool other on to you robot from"]
+    return {t for p in phrases for t in tokenize(p)}
+
+
+def held_out_tokens() -> frozenset[str]:
+    """Words that only held-out phrasing uses (never produced for train or val)."""
+    held = [*(w for ws in HELD_OUT_WORDS.values() for w in ws), *_HELD_OUT_STEPWISE, _QUESTION]
+    return frozenset({t for p in held for t in tokenize(p)} - _seen_tokens())
 
 
 def tokenize(text: str) -> list[str]:
