@@ -17,7 +17,7 @@ from .controller import ControlResult, Controller
 from .sim import CONTROL_DT, Sim
 from .tasks import Goal, PoseGoal, Subgoal, is_success, placement_error
 
-__all__ = ["StepOutcome", "EpisodeResult", "run_episode", "FINAL_SETTLE_S"]
+__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "run_episode", "FINAL_SETTLE_S"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
 
@@ -78,20 +78,33 @@ class EpisodeResult:
     extra: dict = field(default_factory=dict)
 
 
-def run_episode(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]], controller: Controller, *,
-                true_goals: list[PoseGoal] | None = None, pauses: list[float] | None = None,
-                on_step: Callable[[int, StepOutcome], None] | None = None) -> EpisodeResult:
-    """Execute ``plan`` (subgoal, end-effector goal) pairs in order with ``controller``.
+GoalSource = Callable[[int, Subgoal], PoseGoal]
 
-    ``pauses`` [s]: simulated time held still after each step (the expert's timing
-    noise). ``on_step(i, outcome)`` is called after each step (progress, pictures).
+
+def run_episode(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal], controller: Controller,
+                *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
+                pauses: list[float] | None = None,
+                on_step: Callable[[int, StepOutcome], None] | None = None) -> EpisodeResult:
+    """Execute a plan in order with ``controller``.
+
+    ``plan`` is a list of (subgoal, end-effector goal) pairs, or of subgoals whose goals
+    ``goal_source(i, subgoal)`` computes just before step i runs (closed loop: a
+    learned actor looking at the current observation). ``pauses`` [s]: simulated time
+    held still after each step (the expert's timing noise). ``on_step(i, outcome)`` is
+    called after each step (progress, pictures).
     """
     t_wall = time.perf_counter()
     t_sim = sim.time
     initial = sim.block_positions()
     steps: list[StepOutcome] = []
-    for i, (sg, pg) in enumerate(plan):
+    for i, item in enumerate(plan):
         t0 = time.perf_counter()
+        if isinstance(item, Subgoal):
+            if goal_source is None:
+                raise ValueError("a plan of bare subgoals needs a goal_source")
+            sg, pg = item, goal_source(i, item)
+        else:
+            sg, pg = item
         res = controller.execute(sim, pg)
         if pauses is not None and pauses[i] > 0:
             sim.step(int(round(pauses[i] / CONTROL_DT)))

@@ -41,6 +41,7 @@ __all__ = [
     "HELD_OUT_WORDS",
     "HELD_OUT_RULES",
     "WARM",
+    "OTHER_COLOURS",
     "generate_commands",
     "templated",
     "natural",
@@ -48,6 +49,9 @@ __all__ = [
     "held_out_tokens",
 ]
 
+#: colour words of blocks that are not in the scene (an instruction naming one is refused)
+OTHER_COLOURS = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray", "cyan",
+                           "magenta", "violet", "indigo", "turquoise", "teal", "gold", "silver", "beige"})
 WARM = frozenset({"red", "yellow"})  #: the warm colours; green and blue are cool
 
 TEMPLATES: tuple[str, ...] = (
@@ -296,9 +300,15 @@ def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = Non
 
 def generate_commands(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = None, *,
                       n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False) -> list[Sentence]:
-    """The commands of one episode: ``n_templated`` templated then ``n_natural`` natural."""
+    """The commands of one episode: ``n_templated`` templated then ``n_natural`` natural.
+
+    ``allow_held_out`` (test split only) lets natural commands 0, 2, ... use held-out
+    phrasing; commands 1, 3, ... never do.
+    """
     out = [templated(goal, rng) for _ in range(n_templated)]
-    out += [natural(goal, rng, facts, allow_held_out=allow_held_out) for _ in range(n_natural)]
+    # with held-out phrasing allowed, every second natural command still uses seen
+    # phrasing only, so that the test split measures both
+    out += [natural(goal, rng, facts, allow_held_out=allow_held_out and i % 2 == 0) for i in range(n_natural)]
     return out
 
 
@@ -311,7 +321,8 @@ def _seen_tokens() -> set[str]:
 
 def held_out_tokens() -> frozenset[str]:
     """Words that only held-out phrasing uses (never produced for train or val)."""
-    held = [*(w for ws in HELD_OUT_WORDS.values() for w in ws), *_HELD_OUT_STEPWISE, _QUESTION]
+    held = [*(w for ws in HELD_OUT_WORDS.values() for w in ws), *_HELD_OUT_STEPWISE,
+            _QUESTION.format(A="", B="", verb="", prep="")]
     return frozenset({t for p in held for t in tokenize(p)} - _seen_tokens())
 
 

@@ -1,7 +1,8 @@
-"""``dreamplan run``: execute a task in the simulator and report what happened."""
+"""``dreamplan run`` and ``dreamplan imagine``."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Optional
 
@@ -10,56 +11,124 @@ import typer
 from ..errors import DreamplanError
 from ._common import app, handle_errors, print_json, stderr_is_terminal
 
+_SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
+_SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
+_MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
+_OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
+_FORCE = typer.Option(False, "--force", help="Overwrite an earlier run's files in --out.")
+
 
 @app.command("run")
 @handle_errors
 def run_cmd(
-    goal: str = typer.Option(..., "--goal", help="PICK:PLACE, e.g. red:blue: execute the true plan (oracle)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Scene seed (default 0)."),
-    scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
+    instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
+    goal: Optional[str] = typer.Option(None, "--goal", help="PICK:PLACE, e.g. red:blue: execute the true plan "
+                                                            "without a model (oracle)."),
+    seed: Optional[int] = _SEED,
+    scene: Optional[Path] = _SCENE,
+    model: Optional[Path] = _MODEL,
     controller: str = typer.Option("rrt-connect", "--controller", help="Registered controller (see: dreamplan controllers)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an earlier run's files in --out."),
+    out: Optional[Path] = _OUT,
+    force: bool = _FORCE,
+    yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
 ) -> None:
-    """Execute the true plan for --goal (the published Oracle condition).
+    """Plan from an INSTRUCTION with the trained DreamCell and execute it, or execute the
+    true plan for --goal (the published Oracle condition).
 
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input.
     """
-    from ..run import run_oracle
+    from ..run import run_instruction, run_oracle
     from ..tasks import parse_goal
 
-    if seed is not None and scene is not None:
-        raise DreamplanError("give either --seed or --scene, not both")
-    g = parse_goal(goal)
-    progress = None
-    on_step = None
+    if (instruction is None) == (goal is None):
+        raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
+    progress = on_step = None
     if not as_json and stderr_is_terminal():
         from rich.progress import Progress
 
         progress = Progress(transient=True)
-        task = progress.add_task(f"oracle {g.pick} on {g.place}", total=5)
+        task = progress.add_task("executing", total=5)
 
         def on_step(i, outcome):  # noqa: ANN001
             progress.update(task, advance=1, description=f"{i + 1}/5 {outcome.subgoal}")
 
-    if progress is not None:
+    confirm = None
+    if instruction is not None and not yes and not as_json and sys.stdin.isatty() and sys.stdout.isatty():
+        def confirm(doc, out_dir):  # noqa: ANN001
+            _plan_table(doc, out_dir)
+            return typer.confirm("Execute this plan?", default=True)
+
+    def go():
+        if goal is not None:
+            return run_oracle(parse_goal(goal), seed=seed, scene=scene, controller=controller, out=out,
+                              force=force, on_step=on_step)
+        return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
+                               force=force, confirm=confirm, on_step=on_step)
+
+    if progress is not None and confirm is None:
         with progress:
-            report, out_dir = run_oracle(g, seed=seed, scene=scene, controller=controller, out=out,
-                                         force=force, on_step=on_step)
+            report, out_dir = go()
     else:
-        report, out_dir = run_oracle(g, seed=seed, scene=scene, controller=controller, out=out, force=force)
+        report, out_dir = go()
     if as_json:
         print_json(report)
     else:
+        if instruction is not None and confirm is None:
+            _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
+                         "images": report["imagined_images"]}, out_dir)
         _summary(report, out_dir)
     raise typer.Exit(code=0 if report["success"] else 1)
+
+
+@app.command("imagine")
+@handle_errors
+def imagine_cmd(
+    instruction: str = typer.Argument(..., help='What to do, e.g. "put red on blue".'),
+    seed: Optional[int] = _SEED,
+    scene: Optional[Path] = _SCENE,
+    model: Optional[Path] = _MODEL,
+    out: Optional[Path] = _OUT,
+    force: bool = _FORCE,
+    as_json: bool = typer.Option(False, "--json", help="Print plan.json on stdout, nothing else."),
+) -> None:
+    """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves."""
+    from ..run import imagine_plan
+
+    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force)
+    if as_json:
+        print_json(doc)
+    else:
+        _plan_table(doc, out_dir)
+
+
+def _plan_table(doc: dict, out_dir: Path) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"imagined plan: {doc['instruction']!r}")
+    for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
+        t.add_column(col)
+    for i, s in enumerate(doc["plan"], 1):
+        held = f" with {s['with_obj']}" if s["with_obj"] else ""
+        pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
+        t.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['probability']:.2f}", pos,
+                  "open" if s["goal"]["gripper"] > 0.5 else "closed")
+    con = Console()
+    con.print(t)
+    if doc.get("unknown_words"):
+        con.print(f"words the model does not know (read as unknown): {', '.join(doc['unknown_words'])}")
+    con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
 
 
 def _summary(report: dict, out_dir: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    con = Console()
+    if not report.get("steps"):
+        con.print(f"[red]FAILED[/red]: {report.get('message', 'nothing was executed')}")
+        return
     table = Table(title=f"{report['mode']}: {report['goal']['pick']} on {report['goal']['place']} "
                         f"({report['scene']}, {report['controller']})")
     for col in ("step", "subgoal", "error cm", "time s", "ok"):
@@ -68,7 +137,6 @@ def _summary(report: dict, out_dir: Path) -> None:
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
         table.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
                       f"{s['time_s']:.2f}", "yes" if s["ok"] else f"no: {s['message']}")
-    con = Console()
     con.print(table)
     pe = report["placement_error_cm"]
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"

@@ -1,0 +1,84 @@
+"""``dreamplan train`` and ``dreamplan export`` (need the train extra: torch)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ._common import app, handle_errors, print_json, stderr_is_terminal
+
+
+@app.command("train")
+@handle_errors
+def train_cmd(
+    data: Path = typer.Option(..., "--data", help="Dataset directory made by dreamplan collect."),
+    out: Path = typer.Option(..., "--out", help="Run directory (new, or one to resume)."),
+    stage1_epochs: Optional[int] = typer.Option(None, "--stage1-epochs", help="Override the default."),
+    stage2_epochs: Optional[int] = typer.Option(None, "--stage2-epochs", help="Override the default."),
+    epoch_samples: Optional[int] = typer.Option(None, "--epoch-samples", help="Frames per epoch."),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    as_json: bool = typer.Option(False, "--json", help="Quiet; print the final metrics as JSON."),
+) -> None:
+    """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
+    from .._deps import require
+
+    require("torch")
+    from ..model.train import TrainConfig, train
+
+    tc = TrainConfig(seed=seed)
+    for name, v in (("stage1_epochs", stage1_epochs), ("stage2_epochs", stage2_epochs),
+                    ("epoch_samples", epoch_samples)):
+        if v is not None:
+            setattr(tc, name, v)
+    if not as_json and stderr_is_terminal():
+        from rich.console import Console
+        from rich.progress import Progress
+
+        con = Console(stderr=True)
+        with Progress(console=con, transient=True) as progress:
+            task = progress.add_task("train", total=None)
+
+            def on_progress(ev: dict) -> None:
+                if "epoch_done" in ev:
+                    con.print(ev["epoch_done"])
+                else:
+                    progress.update(task, total=ev["steps"], completed=ev["step"],
+                                    description=f"epoch {ev['epoch']}/{ev['epochs']} stage {ev['stage']} "
+                                                f"loss {ev['loss']:.3f}")
+
+            metrics = train(data, out, tc, on_progress=on_progress)
+    else:
+        metrics = train(data, out, tc)
+    if as_json:
+        print_json({k: v for k, v in metrics.items() if k != "log"})
+    else:
+        sg = metrics["subgoal_accuracy"]
+        typer.echo(f"done: {out}; test subgoal accuracy h=1: " + ", ".join(
+            f"{k} {100 * v['by_horizon'][0]['tuple']:.1f} %" for k, v in sg.items()))
+        typer.echo("actor error with true subgoals (cm): " + ", ".join(
+            f"{k} {v['mean_cm']:.2f}" for k, v in metrics["actor_error_true_subgoals"].items()))
+
+
+@app.command("export")
+@handle_errors
+def export_cmd(
+    run_dir: Path = typer.Argument(..., help="Run directory made by dreamplan train."),
+    out: Path = typer.Option(..., "--out", help="Model directory to write, e.g. models/dreamcell."),
+    force: bool = typer.Option(False, "--force", help="Replace the model files in a non-empty --out."),
+    as_json: bool = typer.Option(False, "--json", help="Print the manifest as JSON."),
+) -> None:
+    """Export a trained run to ONNX + manifest.json, checking parity with torch."""
+    from .._deps import require
+
+    require("torch")
+    require("onnx")
+    from ..model.export import export_run
+
+    man = export_run(run_dir, out, force=force)
+    if as_json:
+        print_json(man)
+    else:
+        typer.echo(f"wrote {out}: {', '.join(man['files'])}; parity max abs diff "
+                   f"{max(man['parity']['max_abs_diff'].values()):.2e}, greedy plans identical")

@@ -1,0 +1,3 @@
+"""The DreamCell in torch (training only; the runtime uses the ONNX export)."""
+
+__all__: list[str] = []

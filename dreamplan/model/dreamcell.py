@@ -1,0 +1,289 @@
+"""The DreamCell: world encoder, language encoder, subgoal decoder, world predictor,
+image decoder, subgoal-recovery classifier, actor and the auxiliary block-pose head.
+
+Shapes (B: batch): observations (B, 4, S, S) normalised RGB + depth; joints (B, 8)
+normalised; tokens (B, T) int64 (0 = padding); latent z (B, C, S/4, S/4); a subgoal
+G is the concatenation of three one-hots (B, 3 * K) with K = 5 (verb; to_obj and
+with_obj over the four colours and "none").
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "coords"]
+
+K = 5  #: classes per subgoal head
+G_DIM = 3 * K
+
+
+@dataclass
+class DreamCellConfig:
+    vocab_size: int
+    image_size: int = 96
+    embed: int = 64
+    lang_hidden: int = 128
+    z_ch: int = 32
+    enc_ch: int = 64
+    dec_hidden: int = 256
+    pred_ch: int = 32
+    bottleneck: int = 16
+    actor_ch: int = 32
+    actor_hidden: int = 128
+    dropout: float = 0.1
+    horizon: int = 5
+    spatial_actor: bool = True  #: sub-pixel soft-argmax readout (departure; see docs/model.md)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def coords(n: int, device=None) -> torch.Tensor:
+    """(1, 2, n, n) pixel-centre coordinates in [-1, 1] (x then y)."""
+    r = (torch.arange(n, dtype=torch.float32, device=device) + 0.5) / n * 2 - 1
+    yy, xx = torch.meshgrid(r, r, indexing="ij")
+    return torch.stack([xx, yy])[None]
+
+
+class LSTMCellSliced(nn.Module):
+    """An LSTM cell whose gates are split by slicing (exports to ONNX cleanly)."""
+
+    def __init__(self, n_in: int, n_hidden: int) -> None:
+        super().__init__()
+        self.n = n_hidden
+        self.ih = nn.Linear(n_in, 4 * n_hidden)
+        self.hh = nn.Linear(n_hidden, 4 * n_hidden, bias=False)
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        g = self.ih(x) + self.hh(h)
+        n = self.n
+        i, f, o, u = (torch.sigmoid(g[:, :n]), torch.sigmoid(g[:, n:2 * n]),
+                      torch.sigmoid(g[:, 2 * n:3 * n]), torch.tanh(g[:, 3 * n:]))
+        c = f * c + i * u
+        return o * torch.tanh(c), c
+
+
+class Encoder(nn.Module):
+    """(W0, Wt, joints) -> z (B, z_ch, S/4, S/4)."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        e = cfg.enc_ch
+        self.c1 = nn.Conv2d(8, 32, 5, stride=2, padding=2)
+        self.c2 = nn.Conv2d(32 + 2, e, 3, stride=2, padding=1)
+        self.joints = nn.Linear(8, e)
+        self.c3 = nn.Conv2d(e + 2, e, 3, padding=1)
+        self.c4 = nn.Conv2d(e, cfg.z_ch, 1)
+        self.register_buffer("xy_half", coords(cfg.image_size // 2), persistent=False)
+        self.register_buffer("xy_quarter", coords(cfg.image_size // 4), persistent=False)
+
+    def forward(self, obs0: torch.Tensor, obst: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
+        b = obs0.shape[0]
+        x = F.relu(self.c1(torch.cat([obs0, obst], 1)))
+        x = torch.cat([x, self.xy_half.expand(b, -1, -1, -1)], 1)
+        x = F.relu(self.c2(x) + self.joints(joints)[:, :, None, None])
+        x = torch.cat([x, self.xy_quarter.expand(b, -1, -1, -1)], 1)
+        x = F.relu(self.c3(x))
+        return self.c4(x)
+
+
+class Decoder(nn.Module):
+    """z -> predicted normalised RGB + depth (B, 4, S/2, S/2): 5x5 convs, bilinear upsampling."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        self.c1 = nn.Conv2d(cfg.z_ch, 16, 5, padding=2)
+        self.c2 = nn.Conv2d(16, 8, 5, padding=2)
+        self.c3 = nn.Conv2d(8, 4, 5, padding=2)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        x = F.relu(self.c1(z))
+        x = F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
+        x = F.relu(self.c2(x))
+        return self.c3(x)
+
+
+class Predictor(nn.Module):
+    """z_{t+1} = z_t + dz(z_t, G_t), G tiled onto the map, with a bottleneck inside."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        p = cfg.pred_ch
+        self.c1 = nn.Conv2d(cfg.z_ch + G_DIM, p, 3, padding=1)
+        self.c2 = nn.Conv2d(p, cfg.bottleneck, 3, padding=1)
+        self.c3 = nn.Conv2d(cfg.bottleneck, p, 3, padding=1)
+        self.c4 = nn.Conv2d(p, cfg.z_ch, 1)
+
+    def forward(self, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        gt = g[:, :, None, None].expand(-1, -1, z.shape[2], z.shape[3])
+        x = F.relu(self.c1(torch.cat([z, gt], 1)))
+        x = F.relu(self.c2(x))
+        x = F.relu(self.c3(x))
+        return z + self.c4(x)
+
+
+class Language(nn.Module):
+    """Word embeddings (64-d) -> LSTM; the hidden state after the last word is L."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        self.embed = nn.Embedding(cfg.vocab_size, cfg.embed, padding_idx=0)
+        self.cell = LSTMCellSliced(cfg.embed, cfg.lang_hidden)
+        self.n = cfg.lang_hidden
+
+    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        b, t = tokens.shape
+        e = self.embed(tokens)
+        mask = (tokens > 0).float()
+        h = e.new_zeros(b, self.n)
+        c = e.new_zeros(b, self.n)
+        for k in range(t):
+            h2, c2 = self.cell(e[:, k], h, c)
+            m = mask[:, k:k + 1]
+            h = m * h2 + (1 - m) * h
+            c = m * c2 + (1 - m) * c
+        return h
+
+
+class SubgoalDecoder(nn.Module):
+    """[L ; flattened z] -> initial state; an LSTM emits (verb, to_obj, with_obj) per step.
+
+    Each step's prediction is fed back re-embedded by the transposed head matrices
+    (tied weights), averaged over the three heads.
+    """
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        q = cfg.image_size // 8
+        self.squeeze = nn.Conv2d(cfg.z_ch, 8, 3, stride=2, padding=1)
+        self.init = nn.Linear(8 * q * q + cfg.lang_hidden, 2 * cfg.dec_hidden)
+        self.cell = LSTMCellSliced(cfg.dec_hidden, cfg.dec_hidden)
+        self.heads = nn.ModuleList([nn.Linear(cfg.dec_hidden, K) for _ in range(3)])
+        self.start = nn.Parameter(torch.zeros(cfg.dec_hidden))
+        self.n = cfg.dec_hidden
+
+    def initial(self, z: torch.Tensor, lang: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        s = F.relu(self.squeeze(z)).flatten(1)
+        hc = torch.tanh(self.init(torch.cat([s, lang], 1)))
+        return hc[:, : self.n], hc[:, self.n:], self.start.expand(z.shape[0], -1)
+
+    def embed(self, g: torch.Tensor) -> torch.Tensor:
+        """Tied re-embedding of a (B, 15) subgoal (one-hots or probabilities)."""
+        parts = [g[:, k * K:(k + 1) * K] @ self.heads[k].weight for k in range(3)]
+        return (parts[0] + parts[1] + parts[2]) / 3.0
+
+    def step(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
+        """One decoder step: input (B, H) -> logits (B, 3, K), new h, c."""
+        h, c = self.cell(x, h, c)
+        logits = torch.stack([head(h) for head in self.heads], 1)
+        return logits, h, c
+
+
+class Recovery(nn.Module):
+    """C_G: which subgoal is z the result of? (verb + "start", to_obj, with_obj)."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        self.c = nn.Conv2d(cfg.z_ch, 32, 3, stride=2, padding=1)
+        self.out = nn.Linear(32, 3 * (K + 1))
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        x = F.relu(self.c(z)).mean((2, 3))
+        return self.out(x).view(-1, 3, K + 1)
+
+
+class PoseHead(nn.Module):
+    """Auxiliary (training only): normalised positions of the four blocks (B, 4, 3)."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        self.c = nn.Conv2d(cfg.z_ch + 2, 32, 3, stride=2, padding=1)
+        self.out = nn.Linear(32 * (cfg.image_size // 8) ** 2, 12)
+        self.register_buffer("xy", coords(cfg.image_size // 4), persistent=False)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([z, self.xy.expand(z.shape[0], -1, -1, -1)], 1)
+        return self.out(F.relu(self.c(x)).flatten(1)).view(-1, 4, 3)
+
+
+class Actor(nn.Module):
+    """(z, G) -> end-effector goal (B, 8): position in normalised units via tanh,
+    unit quaternion, gripper in (0, 1). Per-verb outputs selected by the verb.
+
+    With ``spatial_actor`` the trunk produces one heat map per verb; its soft-argmax
+    (sub-pixel image coordinates) and the features it attends to feed the head.
+    """
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        a = cfg.actor_ch
+        self.spatial = cfg.spatial_actor
+        self.c1 = nn.Conv2d(cfg.z_ch + G_DIM + 2, a, 3, padding=1)
+        self.c2 = nn.Conv2d(a, a, 3, padding=1)
+        n = cfg.image_size // 4
+        if self.spatial:
+            self.heat = nn.Conv2d(a, K, 1)
+            n_in = 2 + a + G_DIM
+        else:
+            self.c3 = nn.Conv2d(a, a, 3, stride=2, padding=1)
+            n_in = a * (n // 2) ** 2 + G_DIM
+        self.fc = nn.Linear(n_in, cfg.actor_hidden)
+        self.drop = nn.Dropout(cfg.dropout)
+        self.out = nn.Linear(cfg.actor_hidden, K * 8)
+        self.register_buffer("xy", coords(n), persistent=False)
+
+    def forward(self, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        b, _, h, w = z.shape
+        verb = g[:, :K]
+        gt = g[:, :, None, None].expand(-1, -1, h, w)
+        x = F.relu(self.c1(torch.cat([z, gt, self.xy.expand(b, -1, -1, -1)], 1)))
+        x = F.relu(self.c2(x))
+        if self.spatial:
+            heat = (self.heat(x) * verb[:, :, None, None]).sum(1).flatten(1)  # (B, h*w)
+            p = torch.softmax(heat, 1)
+            uv = p @ self.xy.flatten(2)[0].T  # (B, 2)
+            feat = torch.einsum("bn,bcn->bc", p, x.flatten(2))
+            v = torch.cat([uv, feat, g], 1)
+        else:
+            v = torch.cat([F.relu(self.c3(x)).flatten(1), g], 1)
+        y = self.out(self.drop(F.relu(self.fc(v)))).view(b, K, 8)
+        y = (y * verb[:, :, None]).sum(1)
+        pos = torch.tanh(y[:, :3])
+        quat = y[:, 3:7] / (y[:, 3:7].norm(dim=1, keepdim=True) + 1e-8)
+        grip = torch.sigmoid(y[:, 7:8])
+        return torch.cat([pos, quat, grip], 1)
+
+
+class DreamCell(nn.Module):
+    """All parts together. The runtime calls the parts one by one (see export)."""
+
+    def __init__(self, cfg: DreamCellConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = Encoder(cfg)
+        self.decoder = Decoder(cfg)
+        self.predictor = Predictor(cfg)
+        self.language = Language(cfg)
+        self.subgoals = SubgoalDecoder(cfg)
+        self.recovery = Recovery(cfg)
+        self.pose = PoseHead(cfg)
+        self.actor = Actor(cfg)
+
+    def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None):
+        """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back."""
+        lang = self.language(tokens)
+        h, c, x = self.subgoals.initial(z, lang)
+        out = []
+        for k in range(self.cfg.horizon):
+            logits, h, c = self.subgoals.step(x, h, c)
+            out.append(logits)
+            if teacher is not None:
+                g = teacher[:, k]
+            else:
+                g = torch.cat([F.one_hot(logits[:, j].argmax(-1), K).float() for j in range(3)], 1)
+            x = self.subgoals.embed(g)
+        return torch.stack(out, 1)

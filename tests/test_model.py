@@ -1,0 +1,122 @@
+"""Training, resume and export of a tiny DreamCell (torch needed: the train extra)."""
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from conftest import TINY_TRAIN  # noqa: E402
+
+from dreamplan.errors import DreamplanError  # noqa: E402
+from dreamplan.model.dreamcell import DreamCell, DreamCellConfig  # noqa: E402
+from dreamplan.model.train import TrainConfig, load_run, train  # noqa: E402
+
+
+def test_shapes_and_greedy_plan():
+    m = DreamCell(DreamCellConfig(vocab_size=30)).eval()
+    obs = torch.randn(3, 4, 96, 96)
+    z = m.encoder(obs, obs, torch.randn(3, 8))
+    assert z.shape == (3, 32, 24, 24)
+    g = torch.zeros(3, 15)
+    g[:, 0] = g[:, 5] = g[:, 14] = 1
+    assert m.predictor(z, g).shape == z.shape
+    assert m.decoder(z).shape == (3, 4, 48, 48)
+    a = m.actor(z, g)
+    assert a.shape == (3, 8)
+    assert torch.allclose(a[:, 3:7].norm(dim=1), torch.ones(3), atol=1e-5)
+    assert ((a[:, 7] > 0) & (a[:, 7] < 1)).all()
+    assert m.decode_plan(z, torch.randint(1, 30, (3, 48))).shape == (3, 5, 3, 5)
+
+
+def test_training_writes_run_and_test_metrics(tiny_run):
+    info = json.loads((tiny_run / "run.json").read_text())
+    assert info["dataset"]["seeds"] == {"start": 100, "stop": 112}
+    assert "red" in info["vocabulary"] and info["train_episodes"] == 8
+    metrics = json.loads((tiny_run / "metrics.json").read_text())
+    assert metrics["split"] == "test" and metrics["test_episodes"] == 2
+    assert set(metrics["subgoal_accuracy"]) >= {"templated", "natural"}
+    assert [e["stage"] for e in metrics["log"]] == [1, 1, 2]
+    assert set(metrics["actor_error_true_subgoals"]) == {"align", "grasp", "lift", "move", "release"}
+
+
+def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run, tmp_path):
+    class Stop(Exception):
+        pass
+
+    def stop_after_first_epoch(ev):
+        if "epoch_done" in ev:
+            raise Stop
+
+    out = tmp_path / "resumed"
+    with pytest.raises(Stop):
+        train(tiny_dataset, out, TrainConfig(**TINY_TRAIN), on_progress=stop_after_first_epoch)
+    assert len((out / "log.jsonl").read_text().splitlines()) == 1
+    train(tiny_dataset, out, TrainConfig(**TINY_TRAIN))
+    a, _, _, _ = load_run(out)
+    b, _, _, _ = load_run(tiny_run)
+    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.equal(p, q), name
+
+
+def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run, tmp_path):
+    with pytest.raises(DreamplanError, match="other settings"):
+        train(tiny_dataset, tiny_run, TrainConfig(**{**TINY_TRAIN, "lr": 0.5}))
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(DreamplanError, match="holds no dreamplan training run"):
+        train(tiny_dataset, tmp_path, TrainConfig(**TINY_TRAIN))
+
+
+def test_export_manifest_and_parity(tiny_model):
+    man = json.loads((tiny_model / "manifest.json").read_text())
+    assert man["format"] == "dreamplan.model/1"
+    assert set(man["graphs"]) == {"encoder", "language", "subgoal_init", "subgoal_step", "predictor",
+                                  "decoder", "actor"}
+    assert max(man["parity"]["max_abs_diff"].values()) < 1e-4
+    for key in ("vocabulary", "verbs", "objects", "image", "joints", "training", "metrics", "files"):
+        assert key in man
+    assert man["training"]["data"]["seeds"] == {"start": 100, "stop": 112}
+    assert man["metrics"]["test_split"]["subgoal_accuracy"]
+
+
+def test_export_fails_loudly_without_parity(tiny_run, tmp_path, monkeypatch):
+    from dreamplan.model import export
+
+    real = export._export_graph
+
+    def broken(module, inputs, outputs, path):
+        if path.name == "actor.onnx":
+            with torch.no_grad():
+                module.m.actor.out.bias.add_(1.0)
+            real(module, inputs, outputs, path)
+            with torch.no_grad():
+                module.m.actor.out.bias.sub_(1.0)
+        else:
+            real(module, inputs, outputs, path)
+
+    monkeypatch.setattr(export, "_export_graph", broken)
+    with pytest.raises(export.ParityError, match="actor"):
+        export.export_run(tiny_run, tmp_path / "m")
+    assert not (tmp_path / "m" / "manifest.json").exists()
+
+
+def test_parity_on_real_observations(tiny_run, tmp_path):
+    from dreamplan.loader import load_scene
+    from dreamplan.model.export import export_run
+    from dreamplan.runtime import Planner
+
+    model, vocab, norm, _ = load_run(tiny_run)
+    sim = load_scene(seed=4)
+    o = sim.observe()
+    x = norm.image(o.rgb[None], o.depth[None])
+    ids = np.stack([vocab.encode(t)[0] for t in ("put red on blue", "stack green on yellow")])
+    real = {"obs0": np.repeat(x, 2, 0), "obst": np.repeat(x, 2, 0),
+            "joints": np.repeat(norm.joints_(o.joints[None]), 2, 0), "tokens": ids}
+    export_run(tiny_run, tmp_path / "m", real=real)
+    plan = Planner.load(tmp_path / "m").imagine(o, "put red on blue")
+    with torch.no_grad():
+        z = model.encoder(*(torch.from_numpy(real[k][:1]) for k in ("obs0", "obst", "joints")))
+        want = model.decode_plan(z, torch.from_numpy(ids[:1])).argmax(-1)[0]
+    verbs = ["align", "grasp", "lift", "move", "release"]
+    assert [s.subgoal.verb for s in plan.steps] == [verbs[int(v)] for v in want[:, 0]]
