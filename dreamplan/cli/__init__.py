@@ -5,6 +5,7 @@ from __future__ import annotations
 from ._common import app
 from . import controllers as _controllers  # noqa: F401  (registers commands)
 from . import data as _data  # noqa: F401
+from . import eval as _eval  # noqa: F401
 from . import model as _model  # noqa: F401
 from . import run as _run  # noqa: F401
 from . import scene as _scene  # noqa: F401

@@ -38,9 +38,9 @@ class TrainConfig:
     seed: int = 0
     batch: int = 32
     lr: float = 1e-3
-    epoch_samples: int = 4096
-    stage1_epochs: int = 20
-    stage2_epochs: int = 6
+    epoch_samples: int = 8192
+    stage1_epochs: int = 24  #: ~36 min on 2 CPU cores (measured 114 samples/s at batch 32)
+    stage2_epochs: int = 30  #: ~10 min (525 samples/s)
     word_dropout: float = 0.1
     w_image: float = 1.0
     w_recovery: float = 0.2

@@ -1,0 +1,62 @@
+"""``dreamplan eval``: the published tables, reproduced side by side."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from ._common import app, handle_errors, print_json, stderr_is_terminal
+
+
+@app.command("eval")
+@handle_errors
+def eval_cmd(
+    model: Optional[List[Path]] = typer.Option(None, "--model", help="Model directory; repeat to compare models "
+                                                                     "(default: the shipped model)."),
+    condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all, or a "
+                                                             "comma-separated list."),
+    episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
+    seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
+    controller: str = typer.Option("rrt-connect", "--controller", help="Controller that executes the goals."),
+    out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),
+    as_json: bool = typer.Option(False, "--json", help="Print the aggregates as JSON on stdout."),
+) -> None:
+    """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
+    import time
+
+    from ..evaluate import CONDITIONS, EvalConfig, run_eval
+    from ..runtime import default_model_dir
+
+    conds = CONDITIONS if condition == "all" else tuple(c.strip() for c in condition.split(",") if c.strip())
+    models = tuple(str(m) for m in (model or [default_model_dir()]))
+    cfg = EvalConfig(models=models, conditions=conds, episodes=episodes, seed_start=seed_start,
+                     controller=controller)
+    t0 = time.perf_counter()
+    if not as_json and stderr_is_terminal():
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("eval"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      transient=True) as progress:
+            task = progress.add_task("", total=len(cfg.jobs()))
+            res = run_eval(cfg, out, workers=workers,
+                           on_episode=lambda d, t, r: progress.update(task, completed=d))
+    else:
+        res = run_eval(cfg, out, workers=workers)
+    if as_json:
+        print_json(res)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"dreamplan eval ({time.perf_counter() - t0:.0f} s)")
+    for col in ("condition", "success %", "95 % CI", "goal error cm per step"):
+        t.add_column(col)
+    for key, e in res.items():
+        t.add_row(key, f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
+                  f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}",
+                  ", ".join(f"{v:.2f}" for v in e["step_error_cm"]))
+    Console().print(t)
+    typer.echo(f"tables: {out / 'results.md'}; plots: {out / 'success.png'}, {out / 'accuracy_by_horizon.png'}")

@@ -1,0 +1,59 @@
+"""Evaluation metrics with known answers: success intervals, failure classes, accuracy."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+__all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy"]
+
+FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "grasp missed", "block dropped",
+                   "placement off", "other")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate (as fractions)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def classify_failure(ep: dict[str, Any]) -> str:
+    """Why a failed episode failed, from its record.
+
+    Checked in order: a plan that differs from the true plan; a step the controller
+    could not plan or reach; the picked block not in the hand after grasp or lift;
+    the block leaving the hand before release; otherwise the release put it beside
+    its target (placement off); anything else is "other".
+    """
+    if ep.get("success"):
+        raise ValueError("classify_failure needs a failed episode")
+    if ep.get("plan") is not None and ep.get("true_plan") is not None and ep["plan"] != ep["true_plan"]:
+        return "wrong subgoal or object"
+    msgs = " ".join(s.get("message", "") for s in ep.get("steps", []))
+    if any(k in msgs for k in ("planner", "out of reach", "collision")):
+        return "planner failure or time-out"
+    held = ep.get("held_after_step") or []
+    pick = ep["goal"]["pick"]
+    if len(held) >= 3 and (held[1] != pick or held[2] != pick):
+        return "grasp missed"
+    if len(held) >= 4 and held[3] != pick:
+        return "block dropped"
+    err = ep.get("placement_error_cm") or {}
+    if err and (err.get("xy", 0) > 1.5 or err.get("z", 0) > 0.5):
+        return "placement off"
+    return "other"
+
+
+def horizon_accuracy(pred: list[dict], true: list[dict]) -> list[dict[str, bool]]:
+    """Per horizon k = 1..5: is the k-th predicted subgoal's verb, to_obj, with_obj, tuple right?"""
+    out = []
+    for p, t in zip(pred, true):
+        r = {k: p[k] == t[k] for k in ("verb", "to_obj", "with_obj")}
+        r["tuple"] = all(r.values())
+        out.append(r)
+    return out

@@ -1,0 +1,56 @@
+"""Metrics on tiny synthetic cases whose answers are known."""
+
+import pytest
+
+from dreamplan.metrics import classify_failure, horizon_accuracy, wilson_interval
+from dreamplan.tasks import BLOCK_SIZE, Goal, is_success, placement_error
+
+PLAN = [{"verb": v, "to_obj": o, "with_obj": w} for v, o, w in [
+    ("align", "red", None), ("grasp", "red", None), ("lift", "red", "red"), ("move", "blue", "red"),
+    ("release", "blue", "red")]]
+
+
+@pytest.mark.parametrize("offset_cm, ok", [(1.4, True), (1.6, False)])
+def test_placement_offset_decides_success(offset_cm, ok):
+    final = {"blue": [0.45, 0.05, BLOCK_SIZE / 2], "red": [0.45, 0.05 + offset_cm / 100, 1.5 * BLOCK_SIZE]}
+    assert is_success(*placement_error(Goal("red", "blue"), final)) is ok
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(90, 100)
+    assert lo == pytest.approx(0.8256, abs=1e-3) and hi == pytest.approx(0.9448, abs=1e-3)
+    assert wilson_interval(100, 100)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0
+
+
+def test_horizon_accuracy():
+    wrong = [dict(p) for p in PLAN]
+    wrong[3] = {"verb": "move", "to_obj": "green", "with_obj": "red"}
+    acc = horizon_accuracy(wrong, PLAN)
+    assert [a["tuple"] for a in acc] == [True, True, True, False, True]
+    assert acc[3] == {"verb": True, "to_obj": False, "with_obj": True, "tuple": False}
+
+
+def _ep(**kw):
+    base = {"success": False, "goal": {"pick": "red", "place": "blue"}, "plan": PLAN, "true_plan": PLAN,
+            "steps": [{"message": ""}] * 5, "held_after_step": [None, "red", "red", "red", None],
+            "placement_error_cm": {"xy": 0.2, "z": 0.1}}
+    base.update(kw)
+    return base
+
+
+@pytest.mark.parametrize("kw, cls", [
+    (dict(plan=PLAN[:4] + [{"verb": "release", "to_obj": "green", "with_obj": "red"}]), "wrong subgoal or object"),
+    (dict(steps=[{"message": ""}, {"message": "planner found no collision-free path within 2 s"}] + [{}] * 3),
+     "planner failure or time-out"),
+    (dict(held_after_step=[None, None, None, None, None]), "grasp missed"),
+    (dict(held_after_step=[None, "red", "red", None, None]), "block dropped"),
+    (dict(placement_error_cm={"xy": 1.6, "z": 0.1}), "placement off"),
+    ({}, "other"),
+])
+def test_failure_classes(kw, cls):
+    assert classify_failure(_ep(**kw)) == cls
+
+
+def test_classify_refuses_a_success():
+    with pytest.raises(ValueError):
+        classify_failure(_ep(success=True))
