@@ -247,9 +247,9 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     wanted = {(j[0] if j[1] != "oracle" else None, j[1], j[2]) for j in cfg.jobs()}
     records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
     results = aggregate(records, cfg)
-    results["wall_s_this_run"] = round(time.perf_counter() - t0, 1)
     write_json(out / "results.json", {"config": {**cfg.__dict__, "models": list(cfg.models),
                                                  "conditions": list(cfg.conditions)},
+                                      "wall_s_this_run": round(time.perf_counter() - t0, 1),
                                       "aggregates": results, "episodes": records})
     atomic_write_text(out / "results.md", results_markdown(results, cfg))
     _plots(results, out)

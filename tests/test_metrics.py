@@ -19,7 +19,8 @@ def test_placement_offset_decides_success(offset_cm, ok):
 def test_wilson_interval_known_values():
     lo, hi = wilson_interval(90, 100)
     assert lo == pytest.approx(0.8256, abs=1e-3) and hi == pytest.approx(0.9448, abs=1e-3)
-    assert wilson_interval(100, 100)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0
+    assert wilson_interval(100, 100)[1] == pytest.approx(1.0) and wilson_interval(0, 10)[0] == pytest.approx(0.0)
+    assert wilson_interval(100, 100)[0] == pytest.approx(0.963, abs=1e-3)
 
 
 def test_horizon_accuracy():

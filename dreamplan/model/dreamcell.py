@@ -36,7 +36,7 @@ class DreamCellConfig:
     actor_hidden: int = 128
     dropout: float = 0.1
     horizon: int = 5
-    spatial_actor: bool = True  #: sub-pixel soft-argmax readout (departure; see docs/model.md)
+    spatial_actor: bool = True  #: per-colour keypoint (soft-argmax) readout (departure; see docs/model.md)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -196,66 +196,80 @@ class Recovery(nn.Module):
         return self.out(x).view(-1, 3, K + 1)
 
 
-class PoseHead(nn.Module):
-    """Auxiliary (training only): normalised positions of the four blocks (B, 4, 3)."""
+class Keypoints(nn.Module):
+    """Where is each block? Per-colour spatial soft-argmax on z (a sub-pixel readout).
 
-    def __init__(self, cfg: DreamCellConfig) -> None:
-        super().__init__()
-        self.c = nn.Conv2d(cfg.z_ch + 2, 32, 3, stride=2, padding=1)
-        self.out = nn.Linear(32 * (cfg.image_size // 8) ** 2, 12)
-        self.register_buffer("xy", coords(cfg.image_size // 4), persistent=False)
-
-    def forward(self, z: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([z, self.xy.expand(z.shape[0], -1, -1, -1)], 1)
-        return self.out(F.relu(self.c(x)).flatten(1)).view(-1, 4, 3)
-
-
-class Actor(nn.Module):
-    """(z, G) -> end-effector goal (B, 8): position in normalised units via tanh,
-    unit quaternion, gripper in (0, 1). Per-verb outputs selected by the verb.
-
-    With ``spatial_actor`` the trunk produces one heat map per verb; its soft-argmax
-    (sub-pixel image coordinates) and the features it attends to feed the head.
+    Returns image coordinates uv (B, 4, 2) in [-1, 1], the features attended at each
+    keypoint (B, 4, F) and each block's position (B, 4, 3) in normalised units
+    ((p - POS_CENTER) / POS_SCALE), colours in COLOURS order. Trained by the
+    auxiliary block-pose loss; the actor reads it.
     """
 
     def __init__(self, cfg: DreamCellConfig) -> None:
         super().__init__()
         a = cfg.actor_ch
-        self.spatial = cfg.spatial_actor
-        self.c1 = nn.Conv2d(cfg.z_ch + G_DIM + 2, a, 3, padding=1)
+        self.c1 = nn.Conv2d(cfg.z_ch + 2, a, 3, padding=1)
         self.c2 = nn.Conv2d(a, a, 3, padding=1)
+        self.heat = nn.Conv2d(a, 4, 1)
+        self.xyz = nn.Sequential(nn.Linear(2 + a, 64), nn.ReLU(), nn.Linear(64, 3))
+        self.register_buffer("xy", coords(cfg.image_size // 4), persistent=False)
+
+    def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        b = z.shape[0]
+        x = F.relu(self.c1(torch.cat([z, self.xy.expand(b, -1, -1, -1)], 1)))
+        x = F.relu(self.c2(x))
+        p = torch.softmax(self.heat(x).flatten(2), -1)  # (B, 4, N)
+        uv = p @ self.xy.flatten(2)[0].T  # (B, 4, 2)
+        feat = torch.einsum("bkn,bcn->bkc", p, x.flatten(2))
+        return uv, feat, self.xyz(torch.cat([uv, feat], -1))
+
+
+class Actor(nn.Module):
+    """(z, G) -> end-effector goal (B, 8): position in normalised units, unit
+    quaternion, gripper in (0, 1). Per-verb outputs selected by the verb.
+
+    With ``spatial_actor`` (default) it reads the keypoint of the block G names
+    (to_obj): its position, image coordinates and features, and adds a per-verb
+    correction. Without, it is the published design: convs, a dense layer, tanh.
+    """
+
+    def __init__(self, cfg: DreamCellConfig, keypoints: Keypoints) -> None:
+        super().__init__()
+        a = cfg.actor_ch
+        self.spatial = cfg.spatial_actor
+        self.kp = [keypoints]  # shared with the pose loss; a list keeps it out of this module's parameters
         n = cfg.image_size // 4
         if self.spatial:
-            self.heat = nn.Conv2d(a, K, 1)
-            n_in = 2 + a + G_DIM
+            n_in = 3 + 2 + a + G_DIM
         else:
+            self.c1 = nn.Conv2d(cfg.z_ch + G_DIM + 2, a, 3, padding=1)
+            self.c2 = nn.Conv2d(a, a, 3, stride=2, padding=1)
             self.c3 = nn.Conv2d(a, a, 3, stride=2, padding=1)
-            n_in = a * (n // 2) ** 2 + G_DIM
+            n_in = a * (n // 4) ** 2 + G_DIM
+            self.register_buffer("xy", coords(n), persistent=False)
         self.fc = nn.Linear(n_in, cfg.actor_hidden)
         self.drop = nn.Dropout(cfg.dropout)
         self.out = nn.Linear(cfg.actor_hidden, K * 8)
-        self.register_buffer("xy", coords(n), persistent=False)
 
     def forward(self, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         b, _, h, w = z.shape
         verb = g[:, :K]
-        gt = g[:, :, None, None].expand(-1, -1, h, w)
-        x = F.relu(self.c1(torch.cat([z, gt, self.xy.expand(b, -1, -1, -1)], 1)))
-        x = F.relu(self.c2(x))
         if self.spatial:
-            heat = (self.heat(x) * verb[:, :, None, None]).sum(1).flatten(1)  # (B, h*w)
-            p = torch.softmax(heat, 1)
-            uv = p @ self.xy.flatten(2)[0].T  # (B, 2)
-            feat = torch.einsum("bn,bcn->bc", p, x.flatten(2))
-            v = torch.cat([uv, feat, g], 1)
+            uv, feat, pos = self.kp[0](z)
+            to = g[:, K:K + 4, None]  # one-hot over the four colours
+            sel_pos = (pos * to).sum(1)
+            v = torch.cat([sel_pos, (uv * to).sum(1), (feat * to).sum(1), g], 1)
         else:
-            v = torch.cat([F.relu(self.c3(x)).flatten(1), g], 1)
+            gt = g[:, :, None, None].expand(-1, -1, h, w)
+            x = F.relu(self.c1(torch.cat([z, gt, self.xy.expand(b, -1, -1, -1)], 1)))
+            x = F.relu(self.c3(F.relu(self.c2(x))))
+            v = torch.cat([x.flatten(1), g], 1)
         y = self.out(self.drop(F.relu(self.fc(v)))).view(b, K, 8)
         y = (y * verb[:, :, None]).sum(1)
-        pos = torch.tanh(y[:, :3])
+        pos_out = sel_pos + y[:, :3] if self.spatial else torch.tanh(y[:, :3])
         quat = y[:, 3:7] / (y[:, 3:7].norm(dim=1, keepdim=True) + 1e-8)
         grip = torch.sigmoid(y[:, 7:8])
-        return torch.cat([pos, quat, grip], 1)
+        return torch.cat([pos_out, quat, grip], 1)
 
 
 class DreamCell(nn.Module):
@@ -270,8 +284,8 @@ class DreamCell(nn.Module):
         self.language = Language(cfg)
         self.subgoals = SubgoalDecoder(cfg)
         self.recovery = Recovery(cfg)
-        self.pose = PoseHead(cfg)
-        self.actor = Actor(cfg)
+        self.keypoints = Keypoints(cfg)
+        self.actor = Actor(cfg, self.keypoints)
 
     def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None):
         """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back."""

@@ -190,13 +190,16 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
                 "joints": rng.normal(size=(4, 8)).astype(np.float32),
                 "tokens": rng.integers(1, len(vocab), (4, MAX_TOKENS)).astype(np.int64)}
     diffs = _parity(model, out, specs, real)
+    torch.save(model.state_dict(), out / "dreamcell.pt")
     tc = info["train_config"]
     manifest = {
         "format": MODEL_FORMAT,
         "name": name or out.name,
         "dreamplan_version": __version__,
         "graphs": {g: f"{g}.onnx" for g in GRAPHS},
-        "files": {f"{g}.onnx": sha256_file(out / f"{g}.onnx") for g in GRAPHS},
+        "files": {**{f"{g}.onnx": sha256_file(out / f"{g}.onnx") for g in GRAPHS},
+                  "dreamcell.pt": sha256_file(out / "dreamcell.pt")},
+        "torch_weights": "dreamcell.pt (state dict; not used by the runtime)",
         "vocabulary": vocab.words,
         "max_tokens": MAX_TOKENS,
         "verbs": list(VERBS),

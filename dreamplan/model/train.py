@@ -45,7 +45,7 @@ class TrainConfig:
     w_image: float = 1.0
     w_recovery: float = 0.2
     w_actor: float = 1.0
-    w_pose: float = 0.5
+    w_pose: float = 1.0
     val_frames: int = 384
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
     threads: int = 2
@@ -88,7 +88,8 @@ def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     ak = model.actor(z_before, b["g"][ar, k])
     l_act = actor_loss(a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]) + \
         actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
-    l_pose = F.mse_loss(model.pose(z), b["blocks"])
+    scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT  # block-pose error in LOSS_POS_UNIT
+    l_pose = ((model.keypoints(z)[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
     loss = tc.w_image * l_img + tc.w_recovery * l_rec + tc.w_actor * l_act + tc.w_pose * l_pose
     return loss, {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
 

@@ -1,0 +1,45 @@
+"""dreamplan eval end to end on two held-out seeds with a tiny model; resume."""
+
+import json
+
+import pytest
+
+pytest.importorskip("torch")
+
+from dreamplan.evaluate import EvalConfig, run_eval  # noqa: E402
+
+
+def test_eval_all_conditions_resume_and_outputs(tiny_model, tmp_path):
+    cfg = EvalConfig(models=(str(tiny_model),), conditions=("oracle", "gt-action", "template", "natural"),
+                     episodes=2, controller="servo")
+    res = run_eval(cfg, tmp_path, workers=1)
+    assert set(res) == {"oracle", "tiny:gt-action", "tiny:template", "tiny:natural"}
+    oracle = res["oracle"]
+    assert oracle["episodes"] == 2 and oracle["successes"] == 2  # true goals always work
+    assert max(oracle["step_error_cm"]) < 0.5
+    for key in ("tiny:template", "tiny:natural"):
+        assert len(res[key]["subgoal_accuracy"]) == 5
+    lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 8
+    seeds = {json.loads(x)["seed"] for x in lines}
+    assert seeds == {10000, 10001}
+    md = (tmp_path / "results.md").read_text()
+    assert "98.4" in md and "87.8" in md and "82.9" in md  # the published figures, side by side
+    for png in ("success.png", "accuracy_by_horizon.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    failed = [json.loads(x) for x in lines if not json.loads(x)["success"]]
+    for f in failed:
+        assert f["failure"]
+    # a second run resumes: nothing is run again
+    again = run_eval(cfg, tmp_path, workers=1)
+    assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 8
+    assert again["oracle"] == res["oracle"]
+
+
+def test_eval_refuses_training_seeds_and_unknown_conditions(tiny_model, tmp_path):
+    from dreamplan.errors import DreamplanError
+
+    with pytest.raises(DreamplanError, match="evaluation seeds start at 10000"):
+        run_eval(EvalConfig(models=(str(tiny_model),), conditions=("oracle",), seed_start=5), tmp_path)
+    with pytest.raises(DreamplanError, match=r"unknown condition 'templat' \(did you mean 'template'\?\)"):
+        run_eval(EvalConfig(models=(str(tiny_model),), conditions=("templat",)), tmp_path)
