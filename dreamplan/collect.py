@@ -11,7 +11,6 @@ command verifies the listed shards, skips them and computes only the rest.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
@@ -25,7 +24,7 @@ from .dataset import (
     FORMAT, HORIZON, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
 )
 from .errors import DreamplanError, OutputError
-from .io import write_json
+from .io import read_manifest, write_json
 from .tasks import COLOURS, VERBS
 
 __all__ = ["CollectConfig", "EVAL_SEED_START", "record_episode", "collect"]
@@ -187,13 +186,7 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
         if not man_path.is_file():
             raise DatasetError(f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
                                "nothing was changed; choose an empty or new --out")
-        try:
-            man = json.loads(man_path.read_text())
-        except ValueError as exc:
-            raise DatasetError(f"{man_path} is unreadable ({exc}); nothing was changed") from exc
-        if man.get("format") != FORMAT:
-            raise DatasetError(f"{out} holds something else (manifest format {man.get('format')!r}); "
-                               "choose another --out")
+        man = read_manifest(man_path, FORMAT, DatasetError, "; nothing was changed; choose another --out")
         old = man.get("config", {})
         diff = [f"{k} {old.get(k)!r} -> {v!r}" for k, v in asdict(cfg).items() if old.get(k) != v]
         if diff:

@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DreamplanError
-from .io import atomic_write_bytes
+from .io import atomic_write_bytes, read_manifest
 from .tasks import COLOURS, VERBS
 
 __all__ = [
@@ -163,12 +163,7 @@ class Dataset:
         if not man.is_file():
             raise DatasetError(f"{self.root} is not a dreamplan dataset (no manifest.json); "
                                "make one with: dreamplan collect --episodes N --out DIR")
-        try:
-            self.manifest = json.loads(man.read_text())
-        except (OSError, ValueError) as exc:
-            raise DatasetError(f"{man} is unreadable ({exc}); rerun the collect command to rewrite it") from exc
-        if self.manifest.get("format") != FORMAT:
-            raise DatasetError(f"{man} has format {self.manifest.get('format')!r}, expected {FORMAT!r}")
+        self.manifest = read_manifest(man, FORMAT, DatasetError, "; rerun the collect command to rewrite it")
         redo = self.manifest.get("command", "the dreamplan collect command that made it")
         for s in self.manifest["shards"]:
             p = self.root / s["file"]

@@ -8,9 +8,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from .errors import OutputError
+from .errors import DreamplanError, OutputError
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "prepare_out_dir"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "read_manifest", "prepare_out_dir"]
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
@@ -39,6 +39,18 @@ def atomic_write_text(path: Path, text: str) -> Path:
 def write_json(path: Path, obj: Any) -> Path:
     """Pretty JSON, atomically."""
     return atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
+
+
+def read_manifest(path: Path, fmt: str, error: type[DreamplanError], hint: str = "") -> dict[str, Any]:
+    """A JSON manifest whose ``format`` is ``fmt``; raises ``error`` naming the file otherwise."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise error(f"{path} is unreadable ({exc}){hint}") from exc
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        got = data.get("format") if isinstance(data, dict) else None
+        raise error(f"{path} has format {got!r}, expected {fmt!r}{hint}")
+    return data
 
 
 def prepare_out_dir(out: Path | None, *, default_stem: str, owned: list[str],

@@ -12,7 +12,6 @@ The planner sees only what the robot sees: RGB-D images, joint state, instructio
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -124,13 +123,10 @@ class Planner:
         if not man_path.is_file():
             raise ModelError(f"no model at {root}: {man_path.name} is missing (give --model DIR with a model "
                              "made by dreamplan export)")
-        try:
-            manifest = json.loads(man_path.read_text())
-        except ValueError as exc:
-            raise ModelError(f"model manifest {man_path} is not valid JSON ({exc})") from exc
-        if manifest.get("format") != MODEL_FORMAT:
-            raise ModelError(f"{man_path} has format {manifest.get('format')!r}, expected {MODEL_FORMAT!r}")
         from .dataset import sha256_file
+        from .io import read_manifest
+
+        manifest = read_manifest(man_path, MODEL_FORMAT, ModelError, "; re-export the model")
 
         for name, digest in manifest["files"].items():
             p = root / name

@@ -163,14 +163,6 @@ class Sim:
                 return colour
         return None
 
-    def settle(self, max_time: float = 1.0, tol: float = 0.02) -> None:
-        """Step until joint speeds fall under ``tol`` [rad/s or m/s] or ``max_time`` [s]."""
-        t_end = self.time + max_time
-        while self.time < t_end:
-            self.step(1)
-            if float(np.max(np.abs(self.data.qvel))) < tol:
-                break
-
     # -- sensing ---------------------------------------------------------------
     def observe(self, size: int | None = None) -> Observation:
         """Render the workspace camera. ``size``: image side [px], default the

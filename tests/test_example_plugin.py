@@ -13,10 +13,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def plugin_env(tmp_path_factory):
+    import shutil
+
     target = tmp_path_factory.mktemp("site")
+    source = tmp_path_factory.mktemp("src") / "controller_plugin"  # build outside the checkout
+    shutil.copytree(ROOT / "examples" / "controller_plugin", source,
+                    ignore=shutil.ignore_patterns("build", "*.egg-info"))
     subprocess.run(
         [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-         "--no-index", "--target", str(target), str(ROOT / "examples" / "controller_plugin")],
+         "--no-index", "--target", str(target), str(source)],
         check=True, capture_output=True, text=True,
     )
     env = dict(os.environ)
