@@ -43,3 +43,18 @@ def test_eval_refuses_training_seeds_and_unknown_conditions(tiny_model, tmp_path
         run_eval(EvalConfig(models=(str(tiny_model),), conditions=("oracle",), seed_start=5), tmp_path)
     with pytest.raises(DreamplanError, match=r"unknown condition 'templat' \(did you mean 'template'\?\)"):
         run_eval(EvalConfig(models=(str(tiny_model),), conditions=("templat",)), tmp_path)
+
+
+def test_eval_compares_several_models_in_one_table(tiny_model, tmp_path):
+    import shutil
+
+    other = tmp_path / "models" / "tiny-copy"
+    shutil.copytree(tiny_model, other)
+    cfg = EvalConfig(models=(str(tiny_model), str(other)), conditions=("oracle", "template"), episodes=1,
+                     controller="servo")
+    res = run_eval(cfg, tmp_path / "out", workers=1)
+    assert set(res) == {"oracle", "tiny:template", "tiny-copy:template"}  # the oracle once, a row per model
+    md = (tmp_path / "out" / "results.md").read_text()
+    assert "ours (tiny:template)" in md and "ours (tiny-copy:template)" in md
+    # same weights, same seed, same instruction: the same outcome
+    assert res["tiny:template"]["successes"] == res["tiny-copy:template"]["successes"]

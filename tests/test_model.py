@@ -38,7 +38,10 @@ def test_training_writes_run_and_test_metrics(tiny_run):
     assert metrics["split"] == "test" and metrics["test_episodes"] == 2
     assert set(metrics["subgoal_accuracy"]) >= {"templated", "natural"}
     assert [e["stage"] for e in metrics["log"]] == [1, 1, 2]
-    assert set(metrics["actor_error_true_subgoals"]) == {"align", "grasp", "lift", "move", "release"}
+    for key in ("actor_error_true_subgoals", "actor_error_true_subgoals_step_start"):
+        assert set(metrics[key]) == {"align", "grasp", "lift", "move", "release"}
+    # step-start frames: one per step and test episode
+    assert all(v["n"] == 2 for v in metrics["actor_error_true_subgoals_step_start"].values())
 
 
 def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run, tmp_path):

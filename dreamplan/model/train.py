@@ -294,11 +294,13 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     test_frames = Frames(ds, ("test",), max_episodes=tc.max_episodes)
     test_frames.commands(vocab)
     all_idx = np.arange(len(test_frames))
+    step_start = np.sort(test_frames.keys[:, :5].ravel())  # where the actor is queried at run time
     metrics = {
         "split": "test",
         "test_episodes": len(test_frames.episodes),
         "test_frames": len(test_frames),
         "actor_error_true_subgoals": evaluate_actor(model, test_frames, norm, all_idx),
+        "actor_error_true_subgoals_step_start": evaluate_actor(model, test_frames, norm, step_start),
         "subgoal_accuracy": evaluate_subgoals(model, test_frames, norm, all_idx),
         "train_wall_s_this_run": round(time.perf_counter() - t_start, 1),
         "log": log,
