@@ -276,20 +276,31 @@ def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
                                      "step_error_cm": [round(e, 4) for e in err],
                                      "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
                                      "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
-            acc = [r["horizon_accuracy"] for r in rs if r.get("horizon_accuracy")]
-            if acc and c in ("template", "natural"):
-                entry["subgoal_accuracy"] = [{k: round(float(np.mean([a[h][k] for a in acc])), 4)
-                                              for k in ("verb", "to_obj", "with_obj", "tuple")} for h in range(5)]
+            if c in ("template", "natural"):
+                entry["subgoal_accuracy"] = _accuracy(rs)
             if c == "natural":
                 ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
-                entry["held_out"] = {"episodes": len(ho), "successes": sum(r["success"] for r in ho)}
                 seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
-                entry["seen_phrasing"] = {"episodes": len(seen), "successes": sum(r["success"] for r in seen)}
+                for name, group in (("held_out", ho), ("seen_phrasing", seen)):
+                    k = sum(r["success"] for r in group)
+                    entry[name] = {"episodes": len(group), "successes": k, "ci95": list(wilson_interval(k, len(group))),
+                                   "subgoal_accuracy": _accuracy(group)}
             lat = [r["plan_latency_ms"] for r in rs if "plan_latency_ms" in r]
             if lat:
                 entry["plan_latency_ms_median"] = float(np.median(lat))
             out[key] = entry
     return out
+
+
+def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
+    """Mean correctness per horizon of verb, to_obj, with_obj and the whole tuple; a
+    refused instruction counts as wrong everywhere."""
+    acc = [r.get("horizon_accuracy") or [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)] * 5
+           for r in rs]
+    if not acc:
+        return None
+    return [{k: round(float(np.mean([a[h][k] for a in acc])), 4) for k in ("verb", "to_obj", "with_obj", "tuple")}
+            for h in range(5)]
 
 
 def _pct(v: float | None) -> str:
@@ -330,10 +341,16 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig) -> str:
     nat = [e for e in res.values() if e["condition"] == "natural" and "held_out" in e]
     if nat:
         lines += ["", "## Natural language: held-out vs seen phrasing", ""]
+        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |", "|---|---|---|---|---|"]
         for e in nat:
-            h, s = e["held_out"], e["seen_phrasing"]
-            lines.append(f"- {Path(str(e['model'])).name}: held-out phrasing {h['successes']}/{h['episodes']} "
-                         f"succeeded; seen phrasing {s['successes']}/{s['episodes']}")
+            for name in ("held_out", "seen_phrasing"):
+                g = e[name]
+                if not g["episodes"]:
+                    continue
+                h1 = g["subgoal_accuracy"][0]["tuple"] if g["subgoal_accuracy"] else None
+                lines.append(f"| {Path(str(e['model'])).name} | {name.replace('_', ' ')} | {g['episodes']} | "
+                             f"{_pct(g['successes'] / g['episodes'])} ({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) | "
+                             f"{_pct(h1)} |")
     lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
     return "\n".join(lines)
 

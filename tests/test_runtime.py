@@ -102,3 +102,21 @@ def test_cli_run_instruction_report(cli, tiny_model, tmp_path):
 def test_cli_run_bad_input(cli, args, message):
     res = cli(*args)
     assert res.exit_code == 2 and message in res.stderr
+
+
+def test_cli_run_never_blocks_without_a_terminal(cli, tiny_model, tmp_path):
+    res = cli("run", "put green on yellow", "--seed", "2", "--model", str(tiny_model), "--controller", "servo",
+              "--out", str(tmp_path / "r"))
+    assert res.exit_code in (0, 1), res.stderr
+    assert "Execute this plan?" not in res.stdout
+    assert "imagined plan" in res.stdout and (tmp_path / "r" / "report.json").is_file()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("put the purple block on blue", "no purple block in the scene"),
+    ("flibber gnarf", "means anything to the model"),
+])
+def test_cli_bad_instruction_exit_2(cli, tiny_model, tmp_path, text, message):
+    res = cli("imagine", text, "--model", str(tiny_model), "--out", str(tmp_path / "x"))
+    assert res.exit_code == 2 and message in res.stderr
+    assert not (tmp_path / "x").exists()  # nothing written for a refused instruction
