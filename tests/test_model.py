@@ -36,7 +36,9 @@ def test_training_writes_run_and_test_metrics(tiny_run):
     assert "red" in info["vocabulary"] and info["train_episodes"] == 8
     metrics = json.loads((tiny_run / "metrics.json").read_text())
     assert metrics["split"] == "test" and metrics["test_episodes"] == 2
-    assert set(metrics["subgoal_accuracy"]) >= {"templated", "natural"}
+    for key in ("subgoal_accuracy", "subgoal_accuracy_episode_start"):
+        assert set(metrics[key]) >= {"templated", "natural"}
+    assert metrics["subgoal_accuracy_episode_start"]["templated"]["n"][0] == 2 * 2  # 2 episodes x 2 commands
     assert [e["stage"] for e in metrics["log"]] == [1, 1, 2]
     for key in ("actor_error_true_subgoals", "actor_error_true_subgoals_step_start"):
         assert set(metrics[key]) == {"align", "grasp", "lift", "move", "release"}

@@ -302,6 +302,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
         "actor_error_true_subgoals": evaluate_actor(model, test_frames, norm, all_idx),
         "actor_error_true_subgoals_step_start": evaluate_actor(model, test_frames, norm, step_start),
         "subgoal_accuracy": evaluate_subgoals(model, test_frames, norm, all_idx),
+        "subgoal_accuracy_episode_start": evaluate_subgoals(model, test_frames, norm, test_frames.keys[:, 0]),
         "train_wall_s_this_run": round(time.perf_counter() - t_start, 1),
         "log": log,
     }

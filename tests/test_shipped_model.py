@@ -1,0 +1,63 @@
+"""The model shipped in models/dreamcell: intact, documented, and it plans correctly."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from dreamplan.runtime import Planner, default_model_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+TRUE = {("red", "blue"): [("align", "red", None), ("grasp", "red", None), ("lift", "red", "red"),
+                          ("move", "blue", "red"), ("release", "blue", "red")],
+        ("yellow", "green"): [("align", "yellow", None), ("grasp", "yellow", None), ("lift", "yellow", "yellow"),
+                              ("move", "green", "yellow"), ("release", "green", "yellow")]}
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner.load()
+
+
+def test_manifest_describes_the_model(planner):
+    man = planner.manifest
+    assert default_model_dir() == ROOT / "models" / "dreamcell"
+    assert man["training"]["data"]["command"].startswith("dreamplan collect --episodes 5015")
+    assert man["training"]["data"]["seeds"]["stop"] <= 10000  # no evaluation seed in the training data
+    assert man["metrics"]["test_split"]["subgoal_accuracy"]["templated"]
+    assert set(man["files"]) >= {f"{g}.onnx" for g in man["graphs"]}
+
+
+@pytest.mark.parametrize("seed", [0, 20, 30])  # test-split scenes: never trained on
+@pytest.mark.parametrize("text, goal", [("put red on blue", ("red", "blue")),
+                                        ("stack the yellow block on the green one", ("yellow", "green"))])
+def test_plans_are_right_on_unseen_scenes(planner, seed, text, goal):
+    from dreamplan.loader import load_scene
+
+    sim = load_scene(seed=seed)
+    plan = planner.imagine(sim.observe(), text, images=False)
+    assert [(s.subgoal.verb, s.subgoal.to_obj, s.subgoal.with_obj) for s in plan.steps] == TRUE[goal]
+    grasp = plan.steps[1].goal.position
+    block = sim.block_poses()[goal[0]].position
+    assert sum((a - b) ** 2 for a, b in zip(grasp, block)) ** 0.5 < 0.01  # within 1 cm of the block
+
+
+def test_readme_main_command_succeeds(tmp_path):
+    import subprocess
+
+    res = subprocess.run([sys.executable, "-m", "dreamplan", "run", "put red on blue", "--out", str(tmp_path / "r"),
+                          "--json"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    report = json.loads(res.stdout)
+    assert res.returncode == 0 and report["success"], report.get("message")
+    assert report["goal"] == {"pick": "red", "place": "blue"}
+
+
+def test_python_api_example_runs():
+    import subprocess
+
+    res = subprocess.run([sys.executable, str(ROOT / "examples" / "plan_and_execute.py"), "--seed", "0",
+                          "--controller", "servo"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.strip().splitlines()
+    assert lines[0].startswith("1. align red") and lines[-1].startswith("success: True")
