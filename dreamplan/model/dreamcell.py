@@ -37,6 +37,7 @@ class DreamCellConfig:
     dropout: float = 0.1
     horizon: int = 5
     spatial_actor: bool = True  #: per-colour keypoint (soft-argmax) readout (departure; see docs/model.md)
+    plan_keypoints: bool = True  #: the subgoal decoder also reads the block keypoints (departure)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -166,9 +167,12 @@ class SubgoalDecoder(nn.Module):
         self.start = nn.Parameter(torch.zeros(cfg.dec_hidden))
         self.n = cfg.dec_hidden
 
-    def initial(self, z: torch.Tensor, lang: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def initial(self, z: torch.Tensor, lang: torch.Tensor,
+                extra: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(h, c, x) to start decoding; ``extra`` (B, 2H) is added before the tanh."""
         s = F.relu(self.squeeze(z)).flatten(1)
-        hc = torch.tanh(self.init(torch.cat([s, lang], 1)))
+        pre = self.init(torch.cat([s, lang], 1))
+        hc = torch.tanh(pre if extra is None else pre + extra)
         return hc[:, : self.n], hc[:, self.n:], self.start.expand(z.shape[0], -1)
 
     def embed(self, g: torch.Tensor) -> torch.Tensor:
@@ -286,11 +290,36 @@ class DreamCell(nn.Module):
         self.recovery = Recovery(cfg)
         self.keypoints = Keypoints(cfg)
         self.actor = Actor(cfg, self.keypoints)
+        from .data import POS_CENTER, POS_SCALE
+
+        self.register_buffer("pos_center", torch.as_tensor(POS_CENTER), persistent=False)
+        self.register_buffer("pos_scale", torch.as_tensor(POS_SCALE), persistent=False)
+        if cfg.plan_keypoints:
+            # built from its own random stream so that every other part starts, and stage 1
+            # trains, exactly as without it
+            with torch.random.fork_rng():
+                torch.manual_seed(7919)
+                self.plan_context = nn.Sequential(nn.Linear(24 + cfg.lang_hidden, 256), nn.ReLU(),
+                                                  nn.Linear(256, 2 * cfg.dec_hidden))
+
+    def plan_initial(self, z: torch.Tensor, lang: torch.Tensor):
+        """The subgoal decoder's initial (h, c, x) from z and the instruction vector L.
+
+        With ``plan_keypoints`` the blocks' keypoints (image coordinates (4, 2), normalised
+        positions (4, 3) and distances from the robot (4,)) and L pass through an MLP whose
+        output is added to the initial state, so that "leftmost" or "farthest" can be read.
+        """
+        if not self.cfg.plan_keypoints:
+            return self.subgoals.initial(z, lang)
+        uv, _, pos = self.keypoints(z)
+        dist = (self.pos_center[:2] + self.pos_scale[:2] * pos[..., :2]).norm(dim=-1)  # [m] from the base
+        ctx = self.plan_context(torch.cat([uv.flatten(1), pos.flatten(1), dist, lang], 1))
+        return self.subgoals.initial(z, lang, ctx)
 
     def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None):
         """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back."""
         lang = self.language(tokens)
-        h, c, x = self.subgoals.initial(z, lang)
+        h, c, x = self.plan_initial(z, lang)
         out = []
         for k in range(self.cfg.horizon):
             logits, h, c = self.subgoals.step(x, h, c)

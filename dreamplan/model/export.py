@@ -69,7 +69,7 @@ class _Language(_Encoder):
 
 class _Init(_Encoder):
     def forward(self, z, lang):
-        return self.m.subgoals.initial(z, lang)
+        return self.m.plan_initial(z, lang)
 
 
 class _Step(_Encoder):

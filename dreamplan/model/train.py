@@ -178,7 +178,7 @@ def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]
         raise DreamplanError(f"{run_dir} has no checkpoint.pt; train first with dreamplan train --out {run_dir}")
     state = torch.load(ck, map_location="cpu", weights_only=False)
     info = json.loads((run_dir / "run.json").read_text())
-    model = DreamCell(DreamCellConfig(**info["model"]))
+    model = DreamCell(DreamCellConfig(**{"plan_keypoints": False, **info["model"]}))  # runs from before the option
     model.load_state_dict(state["model"])
     model.eval()
     return model, Vocabulary(info["vocabulary"]), Normalisation(**info["normalisation"]), info
@@ -228,9 +228,10 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     train_frames.commands(vocab)
     val_frames.commands(vocab)
     torch.manual_seed(tc.seed)
-    model = DreamCell(DreamCellConfig(**info["model"]))
-    stage1_params = [p for n, p in model.named_parameters() if not n.startswith(("language.", "subgoals."))]
-    stage2_params = list(model.language.parameters()) + list(model.subgoals.parameters())
+    model = DreamCell(DreamCellConfig(**{"plan_keypoints": False, **info["model"]}))
+    stage2_names = ("language.", "subgoals.", "plan_context.")
+    stage1_params = [p for n, p in model.named_parameters() if not n.startswith(stage2_names)]
+    stage2_params = [p for n, p in model.named_parameters() if n.startswith(stage2_names)]
     opt1 = torch.optim.Adam(stage1_params, lr=tc.lr)
     opt2 = torch.optim.Adam(stage2_params, lr=tc.lr)
     epoch, log = 0, []
