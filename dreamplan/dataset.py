@@ -50,7 +50,7 @@ import numpy as np
 
 from .errors import DreamplanError
 from .io import atomic_write_bytes, read_manifest
-from .tasks import COLOURS, VERBS
+from .tasks import COLOURS
 
 __all__ = [
     "FORMAT",
