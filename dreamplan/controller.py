@@ -121,9 +121,10 @@ class Recorder:
 
 def apply_gripper(rec: Recorder, command: float, wait_s: float = 0.35) -> None:
     """Command the gripper and let the fingers move for ``wait_s`` simulated seconds."""
+    from .scene import GRIPPER_MAX_OPENING
     from .sim import CONTROL_DT
 
-    if abs(rec.sim.data.ctrl[rec.sim.gripper_act] / 0.04 - command) < 1e-6:
+    if abs(rec.sim.data.ctrl[rec.sim.gripper_act] / GRIPPER_MAX_OPENING - command) < 1e-6:
         return
     rec.sim.command_gripper(command)
     rec.step(int(round(wait_s / CONTROL_DT)))

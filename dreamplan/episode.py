@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -75,7 +75,6 @@ class EpisodeResult:
     success: bool
     sim_time_s: float
     wall_time_s: float
-    extra: dict = field(default_factory=dict)
 
 
 GoalSource = Callable[[int, Subgoal], PoseGoal]

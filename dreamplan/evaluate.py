@@ -105,6 +105,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     goal = random_goal(np.random.default_rng([seed, 1]))
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
+    true_goals = [s.goal for s in truth]
     ctrl = create(controller)
     rec: dict[str, Any] = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,
                            "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan]}
@@ -118,7 +119,8 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
             views.append(sim.observe().rgb)
 
     if condition == "oracle":
-        ep = run_episode(sim, goal, [(s.subgoal, s.goal) for s in truth], ctrl, on_step=on_step)
+        ep = run_episode(sim, goal, [(s.subgoal, s.goal) for s in truth], ctrl, true_goals=true_goals,
+                         on_step=on_step)
         rec["plan"] = rec["true_plan"]
     else:
         planner = _planner(model)
@@ -144,13 +146,9 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         ep = run_episode(sim, goal, list(plan), ctrl,
                          goal_source=lambda i, sg: planner.goal_for(obs0, sim.observe(planner.size), sg),
-                         on_step=on_step)
-    steps = []
-    for i, st in enumerate(ep.steps):
-        d = st.as_dict()
-        tg = np.asarray(truth[i].goal.position)
-        d["goal_error_cm"] = round(float(np.linalg.norm(np.asarray(st.goal.position) - tg) * 100), 4)
-        steps.append({k: d[k] for k in ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "message")})
+                         true_goals=true_goals, on_step=on_step)
+    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "message")
+    steps = [{k: d[k] for k in keep} for d in (st.as_dict() for st in ep.steps)]
     rec.update(steps=steps, held_after_step=held, success=bool(ep.success),
                placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
                wall_s=round(time.perf_counter() - t0, 3))

@@ -16,7 +16,7 @@ Randomisation (after the published setup):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -92,7 +92,6 @@ class SceneLayout:
     blocks: dict[str, tuple[float, float, float]]  # colour -> (x, y, yaw)
     start_grip: tuple[float, float, float]
     start_yaw: float
-    extra: dict = field(default_factory=dict)
 
 
 def sample_layout(seed: int) -> SceneLayout:

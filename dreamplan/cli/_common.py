@@ -6,13 +6,14 @@ import functools
 import json
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
 
 from ..errors import DreamplanError
 
-__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err"]
+__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file"]
 
 app = typer.Typer(
     name="dreamplan",
@@ -54,3 +55,15 @@ def print_json(obj: Any) -> None:
 
 def stderr_is_terminal() -> bool:
     return sys.stderr.isatty()
+
+
+def output_file(path: Path, force: bool) -> Path:
+    """``path`` if this command may write it: it must not exist (unless ``force``) and its
+    directory must."""
+    from ..errors import OutputError
+
+    if path.exists() and not force:
+        raise OutputError(f"{path} already exists; choose another -o or pass --force to overwrite it")
+    if not path.parent.exists():
+        raise OutputError(f"directory {path.parent} does not exist")
+    return path

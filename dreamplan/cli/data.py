@@ -6,8 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ..errors import OutputError
-from ._common import app, handle_errors, print_json, stderr_is_terminal
+from ._common import app, handle_errors, output_file, print_json, stderr_is_terminal
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -110,8 +109,7 @@ def show_cmd(
     from ..render import contact_sheet, save_png
     from ..tasks import VERBS
 
-    if output.exists() and not force:
-        raise OutputError(f"{output} already exists; choose another -o or pass --force to overwrite it")
+    output_file(output, force)
     meta, arr = Dataset(directory, verify=False).episode(episode)
     keys = [i for i in range(len(arr["key"])) if arr["key"][i]]
     captions = []

@@ -8,18 +8,10 @@ from typing import Optional
 import typer
 
 from ..errors import OutputError
-from ._common import app, handle_errors
+from ._common import app, handle_errors, output_file
 
 scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
-
-
-def _target(path: Path, force: bool) -> Path:
-    if path.exists() and not force:
-        raise OutputError(f"{path} already exists; choose another -o or pass --force to overwrite it")
-    if not path.parent.exists():
-        raise OutputError(f"directory {path.parent} does not exist")
-    return path
 
 
 @scene_app.command("save")
@@ -33,7 +25,7 @@ def save(
     from ..io import atomic_write_text
     from ..loader import random_scene_xml
 
-    atomic_write_text(_target(output, force), random_scene_xml(seed))
+    atomic_write_text(output_file(output, force), random_scene_xml(seed))
     typer.echo(f"wrote {output}")
 
 
@@ -52,7 +44,7 @@ def show(
 
     if seed is not None and scene is not None:
         raise OutputError("give either --seed or --scene, not both")
-    target = _target(output, force)
+    target = output_file(output, force)
     sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene)
     save_png(target, render_rgb(sim, size))
     typer.echo(f"wrote {output}")
