@@ -67,7 +67,7 @@ def main() -> None:
     @torch.no_grad()
     def torch_plan(images: bool) -> None:
         z = model.encoder(x, x, j)
-        h, c, inp = model.subgoals.initial(z, model.language(tok))
+        h, c, inp, _ = model.plan_initial(z, model.encode_language(tok))
         for _ in range(model.cfg.horizon):
             logits, h, c = model.subgoals.step(inp, h, c)
             g = torch.cat([F.one_hot(logits[:, k].argmax(-1), K).float() for k in range(3)], 1)

@@ -31,7 +31,7 @@ from .errors import DreamplanError
 from .io import atomic_write_text, write_json
 from .metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 
-__all__ = ["CONDITIONS", "EvalConfig", "evaluate_episode", "run_eval", "PUBLISHED"]
+__all__ = ["CONDITIONS", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
 PUBLISHED = {  # ../shared/docs/method.md
@@ -253,6 +253,26 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     _plots(results, out)
     _galleries(records, out)
     return results
+
+
+def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -> Path:
+    """Write ``results`` (of a one-model evaluation) into that model's manifest.json as
+    ``metrics.execution_held_out``, with the command, seeds and controller; returns the
+    manifest's path. Only the manifest changes (it is not among the checksummed files)."""
+    from .io import read_manifest
+    from .runtime import MODEL_FORMAT, ModelError
+
+    if len(cfg.models) != 1:
+        raise DreamplanError(f"--record needs exactly one --model, got {len(cfg.models)}")
+    path = Path(cfg.models[0]) / "manifest.json"
+    manifest = read_manifest(path, MODEL_FORMAT, ModelError, "; re-export the model")
+    manifest.setdefault("metrics", {})["execution_held_out"] = {
+        "command": command, "seeds": [cfg.seed_start, cfg.seed_start + cfg.episodes - 1],
+        "controller": cfg.controller,
+        "conditions": {k: {f: v for f, v in e.items() if f not in ("model", "failures", "median_wall_s")}
+                       for k, e in results.items()},
+    }
+    return write_json(path, manifest)
 
 
 def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:

@@ -29,7 +29,7 @@ from .tasks import COLOURS, PoseGoal, Subgoal
 __all__ = ["ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan", "default_model_dir",
            "FUNCTION_WORDS"]
 
-MODEL_FORMAT = "dreamplan.model/1"
+MODEL_FORMAT = "dreamplan.model/2"  #: 2: subgoal_init also reads z0
 K = 5
 
 #: words that carry no task content: an instruction made only of these is refused
@@ -218,8 +218,9 @@ class Planner:
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
         z = self.encode(obs0 or obs, obs)
+        z0 = z if obs0 is None else self.encode(obs0, obs0)  # references are resolved in the first scene
         lang = self._run("language", tokens=ids)[0]
-        h, c, x = self._run("subgoal_init", z=z, lang=lang)
+        h, c, x = self._run("subgoal_init", z=z, lang=lang, z0=z0)
         steps = []
         for _ in range(int(self.manifest["horizon"])):
             logits, h, c, x = self._run("subgoal_step", x=x, h=h, c=c)

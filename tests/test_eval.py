@@ -58,3 +58,26 @@ def test_eval_compares_several_models_in_one_table(tiny_model, tmp_path):
     assert "ours (tiny:template)" in md and "ours (tiny-copy:template)" in md
     # same weights, same seed, same instruction: the same outcome
     assert res["tiny:template"]["successes"] == res["tiny-copy:template"]["successes"]
+
+
+def test_eval_record_writes_the_results_into_the_models_manifest(tiny_model, tmp_path, cli):
+    import shutil
+
+    from dreamplan.runtime import Planner
+
+    model = tmp_path / "tiny"
+    shutil.copytree(tiny_model, model)
+    before = {p.name: p.read_bytes() for p in model.iterdir() if p.name != "manifest.json"}
+    r = cli("eval", "--model", str(model), "--condition", "template", "--episodes", "1", "--controller", "servo",
+            "--workers", "1", "--out", str(tmp_path / "ev"), "--record", "--json")
+    assert r.exit_code == 0, r.output
+    rec = json.loads((model / "manifest.json").read_text())["metrics"]["execution_held_out"]
+    assert rec["seeds"] == [10000, 10000] and rec["controller"] == "servo"
+    assert rec["conditions"]["tiny:template"]["episodes"] == 1
+    assert "--record" in rec["command"] and "--episodes 1" in rec["command"]
+    assert {p.name: p.read_bytes() for p in model.iterdir() if p.name != "manifest.json"} == before
+    Planner.load(model)  # checksums still hold
+    # two models: refused before any episode runs
+    r = cli("eval", "--model", str(model), "--model", str(tiny_model), "--record", "--out", str(tmp_path / "ev2"))
+    assert r.exit_code == 2 and "--record writes into one model's manifest" in r.output
+    assert not (tmp_path / "ev2").exists()

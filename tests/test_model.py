@@ -75,7 +75,7 @@ def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run
 
 def test_export_manifest_and_parity(tiny_model):
     man = json.loads((tiny_model / "manifest.json").read_text())
-    assert man["format"] == "dreamplan.model/1"
+    assert man["format"] == "dreamplan.model/2"
     assert set(man["graphs"]) == {"encoder", "language", "subgoal_init", "subgoal_step", "predictor",
                                   "decoder", "actor"}
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4

@@ -23,15 +23,20 @@ def eval_cmd(
     controller: str = typer.Option("rrt-connect", "--controller", help="Controller that executes the goals."),
     out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),
     as_json: bool = typer.Option(False, "--json", help="Print the aggregates as JSON on stdout."),
+    record: bool = typer.Option(False, "--record", help="Also write the results into the (single) model's "
+                                                        "manifest.json as metrics.execution_held_out."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
 
-    from ..evaluate import CONDITIONS, EvalConfig, run_eval
+    from ..errors import DreamplanError
+    from ..evaluate import CONDITIONS, EvalConfig, record_in_manifest, run_eval
     from ..runtime import default_model_dir
 
     conds = CONDITIONS if condition == "all" else tuple(c.strip() for c in condition.split(",") if c.strip())
     models = tuple(str(m) for m in (model or [default_model_dir()]))
+    if record and len(models) != 1:
+        raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
     cfg = EvalConfig(models=models, conditions=conds, episodes=episodes, seed_start=seed_start,
                      controller=controller)
     t0 = time.perf_counter()
@@ -45,6 +50,11 @@ def eval_cmd(
                            on_episode=lambda d, t, r: progress.update(task, completed=d))
     else:
         res = run_eval(cfg, out, workers=workers)
+    if record:
+        where = f" --model {model[0]}" if model else ""
+        cmd = (f"dreamplan eval{where} --condition {condition} --episodes {episodes} --seed-start {seed_start} "
+               f"--controller {controller} --out {out} --record")
+        record_in_manifest(res, cfg, cmd)
     if as_json:
         print_json(res)
         return

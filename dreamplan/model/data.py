@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from ..dataset import Dataset
+from ..tasks import COLOURS
 from ..vocab import MAX_TOKENS, UNK_ID, Vocabulary
 
 __all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT"]
@@ -89,6 +90,8 @@ class Frames:
         for name, v in parts.items():
             setattr(self, name, np.concatenate(v))
         self.keys = np.stack(keys)  # (E, 6) frame index of each step boundary
+        self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]
+                               for m in self.episodes], dtype=np.int64)  # (E, 2)
         self.first = np.array(first)
         self.episode = np.array(episode)
         self.n = n
@@ -117,6 +120,8 @@ class Frames:
             out["obs0"] = torch.from_numpy(norm.image(self.rgb[self.first[idx]], self.depth[self.first[idx]]))
             out["obst"] = torch.from_numpy(norm.image(self.rgb[idx], self.depth[idx]))
         out["joints"] = torch.from_numpy(norm.joints_(self.joints[idx]))
+        out["joints0"] = torch.from_numpy(norm.joints_(self.joints[self.first[idx]]))
+        out["roles"] = torch.from_numpy(self.roles[ep])  # (B, 2): pick, place colour index
         sub = self.next_subgoals[idx]  # (B, 5, 3)
         out["subgoals"] = torch.from_numpy(sub.astype(np.int64))
         out["g"] = torch.from_numpy(one_hot_subgoals(sub))  # (B, 5, 15)

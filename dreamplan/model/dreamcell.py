@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "coords"]
+__all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "Referents", "coords", "relations"]
 
 K = 5  #: classes per subgoal head
 G_DIM = 3 * K
@@ -38,6 +38,7 @@ class DreamCellConfig:
     horizon: int = 5
     spatial_actor: bool = True  #: per-colour keypoint (soft-argmax) readout (departure; see docs/model.md)
     plan_keypoints: bool = True  #: the subgoal decoder also reads the block keypoints (departure)
+    referents: bool = True  #: relational referent resolver for pick and place (departure; needs plan_keypoints)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -136,18 +137,22 @@ class Language(nn.Module):
         self.cell = LSTMCellSliced(cfg.embed, cfg.lang_hidden)
         self.n = cfg.lang_hidden
 
-    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+    def forward(self, tokens: torch.Tensor, states: bool = False):
+        """L (B, 128); with ``states`` also every word's hidden state (B, T, 128) and the
+        word mask (B, T) (1 for a word, 0 for padding)."""
         b, t = tokens.shape
         e = self.embed(tokens)
         mask = (tokens > 0).float()
         h = e.new_zeros(b, self.n)
         c = e.new_zeros(b, self.n)
+        hs = []
         for k in range(t):
             h2, c2 = self.cell(e[:, k], h, c)
             m = mask[:, k:k + 1]
             h = m * h2 + (1 - m) * h
             c = m * c2 + (1 - m) * c
-        return h
+            hs.append(h)
+        return (h, torch.stack(hs, 1), mask) if states else h
 
 
 class SubgoalDecoder(nn.Module):
@@ -228,6 +233,86 @@ class Keypoints(nn.Module):
         return uv, feat, self.xyz(torch.cat([uv, feat], -1))
 
 
+REL_TAU_X = 0.04  #: [image half-widths] = 2 % of the image width
+REL_TAU_D = 0.01  #: [m]
+
+
+def relations(uv: torch.Tensor, dist: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Soft pairwise order of the blocks: ``right[b, c, o]`` ~ 1 where block c appears
+    right of block o in the image, ``far[b, c, o]`` ~ 1 where c is farther from the robot.
+
+    uv (B, 4, 2) image coordinates in [-1, 1]; dist (B, 4) [m]. Both (B, 4, 4); the
+    diagonal is 0.5. The temperatures (2 % of the image width, 1 cm) are below the
+    margins a person needs to call a block "leftmost" or "farther" (6 %, 4 cm).
+    """
+    x = uv[..., 0]
+    right = torch.sigmoid((x[:, :, None] - x[:, None, :]) / REL_TAU_X)
+    far = torch.sigmoid((dist[:, :, None] - dist[:, None, :]) / REL_TAU_D)
+    return right, far
+
+
+class Referents(nn.Module):
+    """Which block does the instruction mean to pick up, and which to place it on?
+
+    A relational pointer over the four blocks (departure; see docs/model.md).
+
+    * Language side: for each role (pick, place) an attention over the words' LSTM
+      states pools a role vector q_r (:meth:`attend`), so the phrase that names a role's
+      block ("the rightmost cube") reaches it directly, wherever it stands in the sentence.
+    * Scene side: each block is described by its colour, its soft order against every
+      other block (left/right in the image, nearer/farther from the robot,
+      :func:`relations`) and how many blocks lie on each side of it; an MLP turns that
+      into a feature vector.
+    * Score: the role's query (an MLP of [q_r ; L]) weighs the block's features (bilinear).
+      The place features also see the pick distribution, so "the rightmost of the other
+      blocks" and "the other warm block" can be expressed.
+
+    :meth:`forward` returns logits (B, 2, 4): [pick, place] over the colours in COLOURS
+    order. Trained by the decoder's loss and a direct cross-entropy on the demonstrated
+    (pick, place).
+    """
+
+    N_PICK = 4 + 8 + 4  #: colour one-hot, pairwise order (right, far), side counts
+    N_PLACE = N_PICK + 4 + 1 + 5  #: + the pick distribution, own pick probability, counts among non-picks
+
+    def __init__(self, cfg: DreamCellConfig, width: int = 128) -> None:
+        super().__init__()
+        n = cfg.lang_hidden
+        self.attention = nn.Sequential(nn.Linear(n, 64), nn.Tanh(), nn.Linear(64, 2))
+        self.pick_feat = nn.Sequential(nn.Linear(self.N_PICK, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+        self.place_feat = nn.Sequential(nn.Linear(self.N_PLACE, width), nn.ReLU(), nn.Linear(width, width),
+                                        nn.ReLU())
+        self.pick_query = nn.Sequential(nn.Linear(2 * n, width), nn.ReLU(), nn.Linear(width, width))
+        self.place_query = nn.Sequential(nn.Linear(2 * n, width), nn.ReLU(), nn.Linear(width, width))
+        self.register_buffer("colour", torch.eye(4)[None], persistent=False)
+        self.register_buffer("off_diag", (1 - torch.eye(4))[None], persistent=False)
+        self.width = width
+
+    def attend(self, states: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Role vectors (B, 2, 128) from word states (B, T, 128) and word mask (B, T)."""
+        a = self.attention(states) + (mask[..., None] - 1) * 1e9  # (B, T, 2); padding excluded
+        return torch.einsum("btr,btn->brn", torch.softmax(a, 1), states)
+
+    def forward(self, uv: torch.Tensor, dist: torch.Tensor, roles: torch.Tensor, lang: torch.Tensor) -> torch.Tensor:
+        """uv (B, 4, 2), dist (B, 4) [m] of the blocks; role vectors (B, 2, 128); L (B, 128)."""
+        b = uv.shape[0]
+        right, far = relations(uv, dist)
+        od = self.off_diag
+        counts = torch.stack([(right * od).sum(-1), ((1 - right) * od).sum(-1),
+                              (far * od).sum(-1), ((1 - far) * od).sum(-1)], -1)  # (B, 4, 4): blocks left of c, ...
+        base = torch.cat([self.colour.expand(b, -1, -1), right, far, counts], -1)  # (B, 4, N_PICK)
+        q_pick = self.pick_query(torch.cat([roles[:, 0], lang], 1))
+        q_place = self.place_query(torch.cat([roles[:, 1], lang], 1))
+        pick = (self.pick_feat(base) * q_pick[:, None]).sum(-1) / self.width ** 0.5  # (B, 4)
+        p = torch.softmax(pick, -1)
+        keep = (1 - p)[:, None, :] * od  # (B, 4, 4): weight of block o as a non-pick competitor of c
+        excl = torch.stack([(right * keep).sum(-1), ((1 - right) * keep).sum(-1),
+                            (far * keep).sum(-1), ((1 - far) * keep).sum(-1), keep.sum(-1)], -1)  # (B, 4, 5)
+        place_in = torch.cat([base, p[:, None, :].expand(-1, 4, -1), p[..., None], excl], -1)
+        place = (self.place_feat(place_in) * q_place[:, None]).sum(-1) / self.width ** 0.5
+        return torch.stack([pick, place], 1)
+
+
 class Actor(nn.Module):
     """(z, G) -> end-effector goal (B, 8): position in normalised units, unit
     quaternion, gripper in (0, 1). Per-verb outputs selected by the verb.
@@ -299,27 +384,56 @@ class DreamCell(nn.Module):
             # trains, exactly as without it
             with torch.random.fork_rng():
                 torch.manual_seed(7919)
-                self.plan_context = nn.Sequential(nn.Linear(24 + cfg.lang_hidden, 256), nn.ReLU(),
+                n_ctx = 24 + cfg.lang_hidden + (8 if cfg.referents else 0)
+                self.plan_context = nn.Sequential(nn.Linear(n_ctx, 256), nn.ReLU(),
                                                   nn.Linear(256, 2 * cfg.dec_hidden))
+                if cfg.referents:
+                    self.referents = Referents(cfg)
 
-    def plan_initial(self, z: torch.Tensor, lang: torch.Tensor):
-        """The subgoal decoder's initial (h, c, x) from z and the instruction vector L.
+    @property
+    def lang_dim(self) -> int:
+        """Width of the instruction vector of :meth:`encode_language`."""
+        return self.cfg.lang_hidden * (3 if self.cfg.referents else 1)
 
-        With ``plan_keypoints`` the blocks' keypoints (image coordinates (4, 2), normalised
-        positions (4, 3) and distances from the robot (4,)) and L pass through an MLP whose
-        output is added to the initial state, so that "leftmost" or "farthest" can be read.
+    def encode_language(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Tokens (B, T) -> instruction vector (B, lang_dim): L, then with ``referents``
+        the pick and place role vectors."""
+        if not self.cfg.referents:
+            return self.language(tokens)
+        lang, states, mask = self.language(tokens, states=True)
+        return torch.cat([lang, self.referents.attend(states, mask).flatten(1)], 1)
+
+    def plan_initial(self, z: torch.Tensor, lang: torch.Tensor, z0: torch.Tensor | None = None):
+        """The subgoal decoder's initial (h, c, x) and the referent logits (B, 2, 4) or None.
+
+        ``lang`` comes from :meth:`encode_language`. ``z`` is the latent the plan starts
+        from; ``z0`` (default ``z``) that of the scene the instruction describes (the first
+        observation, both images equal). With ``plan_keypoints`` the blocks' keypoints in
+        ``z0`` (image coordinates (4, 2), normalised positions (4, 3) and distances from
+        the robot (4,)), L and, with ``referents``, the pick and place distributions pass
+        through an MLP whose output is added to the initial state.
         """
+        n = self.cfg.lang_hidden
+        L = lang[:, :n]
         if not self.cfg.plan_keypoints:
-            return self.subgoals.initial(z, lang)
-        uv, _, pos = self.keypoints(z)
+            return (*self.subgoals.initial(z, L), None)
+        uv, _, pos = self.keypoints(z if z0 is None else z0)
         dist = (self.pos_center[:2] + self.pos_scale[:2] * pos[..., :2]).norm(dim=-1)  # [m] from the base
-        ctx = self.plan_context(torch.cat([uv.flatten(1), pos.flatten(1), dist, lang], 1))
-        return self.subgoals.initial(z, lang, ctx)
+        parts = [uv.flatten(1), pos.flatten(1), dist, L]
+        roles = None
+        if self.cfg.referents:
+            roles = self.referents(uv, dist, lang[:, n:].reshape(-1, 2, n), L)
+            parts.append(torch.softmax(roles, -1).flatten(1))
+        ctx = self.plan_context(torch.cat(parts, 1))
+        return (*self.subgoals.initial(z, L, ctx), roles)
 
-    def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None):
-        """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back."""
-        lang = self.language(tokens)
-        h, c, x = self.plan_initial(z, lang)
+    def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None,
+                    z0: torch.Tensor | None = None, with_roles: bool = False):
+        """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back.
+
+        ``z0``: see :meth:`plan_initial`. With ``with_roles`` also the referent logits.
+        """
+        h, c, x, roles = self.plan_initial(z, self.encode_language(tokens), z0)
         out = []
         for k in range(self.cfg.horizon):
             logits, h, c = self.subgoals.step(x, h, c)
@@ -329,4 +443,5 @@ class DreamCell(nn.Module):
             else:
                 g = torch.cat([F.one_hot(logits[:, j].argmax(-1), K).float() for j in range(3)], 1)
             x = self.subgoals.embed(g)
-        return torch.stack(out, 1)
+        logits = torch.stack(out, 1)
+        return (logits, roles) if with_roles else logits

@@ -6,8 +6,8 @@ Graphs (batch axis dynamic):
 graph              inputs                                            outputs
 =================  ================================================  ==========================
 encoder            obs0, obst (B, 4, S, S), joints (B, 8)            z (B, C, S/4, S/4)
-language           tokens (B, 48) int64                              lang (B, 128)
-subgoal_init       z, lang                                           h, c, x (B, 256)
+language           tokens (B, 48) int64                              lang (B, 384): L, role vectors
+subgoal_init       z, lang, z0 (the latent of the described scene)   h, c, x (B, 256)
 subgoal_step       x, h, c                                           logits (B, 3, 5), h, c,
                                                                      x_next (greedy re-embedding)
 predictor          z, g (B, 15)                                      z_next
@@ -36,6 +36,7 @@ from .. import __version__
 from ..dataset import OBJECTS, sha256_file
 from ..errors import DreamplanError
 from ..io import write_json
+from ..runtime import MODEL_FORMAT
 from ..tasks import VERBS
 from ..vocab import MAX_TOKENS
 from .data import POS_CENTER, POS_SCALE
@@ -44,7 +45,6 @@ from .train import load_run
 
 __all__ = ["MODEL_FORMAT", "GRAPHS", "export_run", "ParityError"]
 
-MODEL_FORMAT = "dreamplan.model/1"
 GRAPHS = ("encoder", "language", "subgoal_init", "subgoal_step", "predictor", "decoder", "actor")
 PARITY_TOL = 1e-4
 
@@ -64,12 +64,12 @@ class _Encoder(nn.Module):
 
 class _Language(_Encoder):
     def forward(self, tokens):
-        return self.m.language(tokens)
+        return self.m.encode_language(tokens)
 
 
 class _Init(_Encoder):
-    def forward(self, z, lang):
-        return self.m.plan_initial(z, lang)
+    def forward(self, z, lang, z0):
+        return self.m.plan_initial(z, lang, z0)[:3]
 
 
 class _Step(_Encoder):
@@ -111,7 +111,8 @@ def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], 
         "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
                                   "joints": torch.randn(2, 8)}, ["z"]),
         "language": (_Language(m), {"tokens": torch.randint(1, cfg.vocab_size, (2, MAX_TOKENS))}, ["lang"]),
-        "subgoal_init": (_Init(m), {"z": z, "lang": torch.randn(2, cfg.lang_hidden)}, ["h", "c", "x"]),
+        "subgoal_init": (_Init(m), {"z": z, "lang": torch.randn(2, m.lang_dim), "z0": z.flip(0)},
+                         ["h", "c", "x"]),
         "subgoal_step": (_Step(m), {"x": torch.randn(2, cfg.dec_hidden), "h": h, "c": h},
                          ["logits", "h_next", "c_next", "x_next"]),
         "predictor": (_Predictor(m), {"z": z, "g": g}, ["z_next"]),
@@ -143,6 +144,8 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
                 feeds = {k: real[k] for k in ("obs0", "obst", "joints")}
             elif "z" in feeds:
                 feeds["z"] = z_real[: len(feeds["z"])]
+                if "z0" in feeds:
+                    feeds["z0"] = z_real[::-1][: len(feeds["z0"])].copy()
             if name == "language":
                 feeds["tokens"] = real["tokens"][: len(feeds["tokens"])]
             ref = mod(*[torch.from_numpy(v) for v in feeds.values()])
@@ -153,7 +156,7 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
         tok = torch.from_numpy(real["tokens"])
         want = m.decode_plan(torch.from_numpy(z_real), tok).argmax(-1).numpy()
     lang = sess["language"].run(None, {"tokens": real["tokens"]})[0]
-    h, c, x = sess["subgoal_init"].run(None, {"z": z_real, "lang": lang})
+    h, c, x = sess["subgoal_init"].run(None, {"z": z_real, "lang": lang, "z0": z_real})
     got = []
     for _ in range(m.cfg.horizon):
         logits, h, c, x = sess["subgoal_step"].run(None, {"x": x, "h": h, "c": c})

@@ -46,6 +46,7 @@ class TrainConfig:
     w_recovery: float = 0.2
     w_actor: float = 1.0
     w_pose: float = 1.0
+    w_referents: float = 1.0  #: stage 2: cross-entropy of the referent resolver on (pick, place)
     val_frames: int = 384
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
     threads: int = 2
@@ -94,13 +95,25 @@ def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     return loss, {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
 
 
-def _stage2_loss(model: DreamCell, b: dict) -> tuple[torch.Tensor, dict[str, float]]:
+def _latents(model: DreamCell, b: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """z of the frame and, where the decoder reads keypoints, z0 of the episode's first frame."""
+    z = model.encoder(b["obs0"], b["obst"], b["joints"])
+    z0 = model.encoder(b["obs0"], b["obs0"], b["joints0"]) if model.cfg.plan_keypoints else None
+    return z, z0
+
+
+def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
     with torch.no_grad():
-        z = model.encoder(b["obs0"], b["obst"], b["joints"])
-    logits = model.decode_plan(z, b["tokens"], teacher=b["g"])  # (B, H, 3, K)
+        z, z0 = _latents(model, b)
+    logits, roles = model.decode_plan(z, b["tokens"], teacher=b["g"], z0=z0, with_roles=True)  # (B, H, 3, K)
     target = b["subgoals"]
     loss = F.cross_entropy(logits.reshape(-1, 5), target.reshape(-1), ignore_index=-1)
-    return loss, {"subgoal": loss.item()}
+    parts = {"subgoal": loss.item()}
+    if roles is not None:
+        l_ref = F.cross_entropy(roles.reshape(-1, 4), b["roles"].reshape(-1))
+        loss = loss + tc.w_referents * l_ref
+        parts["referents"] = l_ref.item()
+    return loss, parts
 
 
 @torch.no_grad()
@@ -136,12 +149,12 @@ def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx
     for s in range(0, len(idx), batch):
         chunk = idx[s:s + batch]
         b = frames.batch(chunk, norm, rng)
-        z = model.encoder(b["obs0"], b["obst"], b["joints"])
+        z, z0 = _latents(model, b)
         target = b["subgoals"].numpy()
         valid = target[..., 0] >= 0
         for c in range(n_cmd):
             tok = torch.from_numpy(frames.cmd_ids[frames.episode[chunk], c])
-            pred = model.decode_plan(z, tok).argmax(-1).numpy()  # (B, H, 3)
+            pred = model.decode_plan(z, tok, z0=z0).argmax(-1).numpy()  # (B, H, 3)
             ok = pred == target
             rows = np.concatenate([ok, ok.all(-1, keepdims=True)], -1)  # (B, H, 4)
             fam = "natural" if frames.cmd_natural[0, c] else "templated"
@@ -171,6 +184,10 @@ def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
     return np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
 
 
+#: model options that runs made before they existed did not have
+_BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False}
+
+
 def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]:
     """The trained model of a run directory (latest checkpoint)."""
     ck = run_dir / "checkpoint.pt"
@@ -178,7 +195,7 @@ def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]
         raise DreamplanError(f"{run_dir} has no checkpoint.pt; train first with dreamplan train --out {run_dir}")
     state = torch.load(ck, map_location="cpu", weights_only=False)
     info = json.loads((run_dir / "run.json").read_text())
-    model = DreamCell(DreamCellConfig(**{"plan_keypoints": False, **info["model"]}))  # runs from before the option
+    model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
     model.load_state_dict(state["model"])
     model.eval()
     return model, Vocabulary(info["vocabulary"]), Normalisation(**info["normalisation"]), info
@@ -228,8 +245,8 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     train_frames.commands(vocab)
     val_frames.commands(vocab)
     torch.manual_seed(tc.seed)
-    model = DreamCell(DreamCellConfig(**{"plan_keypoints": False, **info["model"]}))
-    stage2_names = ("language.", "subgoals.", "plan_context.")
+    model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
+    stage2_names = ("language.", "subgoals.", "plan_context.", "referents.")
     stage1_params = [p for n, p in model.named_parameters() if not n.startswith(stage2_names)]
     stage2_params = [p for n, p in model.named_parameters() if n.startswith(stage2_names)]
     opt1 = torch.optim.Adam(stage1_params, lr=tc.lr)
@@ -263,7 +280,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
                 grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
             idx = rng.integers(0, len(train_frames), tc.batch)
             b = train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout)
-            loss, parts = _stage1_loss(model, b, tc) if stage == 1 else _stage2_loss(model, b)
+            loss, parts = _stage1_loss(model, b, tc) if stage == 1 else _stage2_loss(model, b, tc)
             opt.zero_grad()
             loss.backward()
             opt.step()
