@@ -160,24 +160,34 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
 
 def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
-    """Imagined steps (top) next to what really happened (bottom), one PNG."""
+    """One PNG: the instruction and what went wrong above; the first observation, then
+    the imagined steps (top row); the goal, then what really happened after each step."""
     from .render import contact_sheet, save_png
 
     root.mkdir(parents=True, exist_ok=True)
     side = views[0].shape[0] if views else 96
-    tiles, caps = [], []
     plan = rec.get("plan") or rec["true_plan"]
-    imagined = imagined or [np.full((side, side, 3), 230, np.uint8)] * len(plan)
+    blank = np.full((side, side, 3), 230, np.uint8)
+    imagined = imagined or [blank] * len(plan)
+    top, top_caps = [views[0] if views else blank], ["real: start"]
     for k, s in enumerate(plan):
         im = imagined[k]
-        tiles.append(np.kron(im, np.ones((side // im.shape[0], side // im.shape[1], 1), np.uint8)))
-        caps.append(f"imagined {k + 1}\n{s['verb']} {s['to_obj']}")
-    for k, v in enumerate(views):
-        tiles.append(v)
-        caps.append("real: start" if k == 0 else f"real after {k}")
-    cols = max(len(plan), len(views))
+        top.append(np.kron(im, np.ones((side // im.shape[0], side // im.shape[1], 1), np.uint8)))
+        top_caps.append(f"imagined {k + 1}\n{s['verb']} {s['to_obj']}")
+    goal = rec["goal"]
+    bottom, bottom_caps = [blank], [f"true goal:\n{goal['pick']} on {goal['place']}"]
+    for k, v in enumerate(views[1:]):
+        bottom.append(v)
+        bottom_caps.append(f"real after {k + 1}")
+    cols = len(top)
+    pad = (cols - len(bottom) % cols) % cols
+    message = next((st["message"] for st in rec.get("steps", []) if st.get("message")), rec.get("refused", ""))
+    said = f' "{rec["instruction"]["text"]}"' if rec.get("instruction") else ""
+    title = f"{rec['condition']}, seed {rec['seed']}:{said} -- {rec.get('failure', 'failed')}" + \
+        (f": {message}" if message else "")
     name = f"{rec['condition']}_{rec['seed']}_{Path(str(rec['model'])).name}.png"
-    save_png(root / name, contact_sheet(tiles, caps, scale=2, columns=cols))
+    save_png(root / name, contact_sheet(top + bottom + [blank] * pad, top_caps + bottom_caps + [""] * pad,
+                                        scale=2, columns=cols, title=title))
     return str(root / name)
 
 

@@ -114,8 +114,11 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
 
 
 def contact_sheet(images: list[np.ndarray], captions: list[str], *, scale: int = 3,
-                  columns: int | None = None) -> np.ndarray:
-    """Tile images (each (H, W, 3) uint8) left to right with a caption under each."""
+                  columns: int | None = None, title: str | None = None) -> np.ndarray:
+    """Tile images (each (H, W, 3) uint8) left to right with a caption (at most two
+    lines) under each, ``columns`` per row; an optional ``title`` above, wrapped."""
+    import textwrap
+
     from PIL import Image, ImageDraw, ImageFont
 
     if not images:
@@ -125,12 +128,17 @@ def contact_sheet(images: list[np.ndarray], captions: list[str], *, scale: int =
     cols = columns or len(images)
     rows = (len(images) + cols - 1) // cols
     cap_h = 34
-    sheet = Image.new("RGB", (cols * (W + 6) + 6, rows * (H + cap_h + 6) + 6), (245, 245, 245))
+    width = cols * (W + 6) + 6
+    title_lines = textwrap.wrap(title, max(20, (width - 12) // 6)) if title else []
+    top = 15 * len(title_lines) + (6 if title_lines else 0)
+    sheet = Image.new("RGB", (width, top + rows * (H + cap_h + 6) + 6), (245, 245, 245))
     draw = ImageDraw.Draw(sheet)
     font = ImageFont.load_default()
+    for k, line in enumerate(title_lines):
+        draw.text((8, 6 + 15 * k), line, fill=(20, 20, 20), font=font)
     for i, (img, cap) in enumerate(zip(images, captions)):
         r, c = divmod(i, cols)
-        x, y = 6 + c * (W + 6), 6 + r * (H + cap_h + 6)
+        x, y = 6 + c * (W + 6), top + 6 + r * (H + cap_h + 6)
         tile = Image.fromarray(np.asarray(img, dtype=np.uint8)).resize((W, H), Image.NEAREST)
         sheet.paste(tile, (x, y))
         for k, line in enumerate(cap.split("\n")[:2]):

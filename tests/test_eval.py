@@ -1,6 +1,7 @@
 """dreamplan eval end to end on two held-out seeds with a tiny model; resume."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -30,6 +31,9 @@ def test_eval_all_conditions_resume_and_outputs(tiny_model, tmp_path):
     failed = [json.loads(x) for x in lines if not json.loads(x)["success"]]
     for f in failed:
         assert f["failure"]
+        assert Path(f["gallery"]).read_bytes()[:4] == b"\x89PNG"  # imagined vs real, captioned
+    if failed:
+        assert list(tmp_path.glob("gallery_*.png"))
     # a second run resumes: nothing is run again
     again = run_eval(cfg, tmp_path, workers=1)
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 8
