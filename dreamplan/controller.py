@@ -44,6 +44,8 @@ class ControlResult:
     planning_time_s: wall time spent planning [s]; execution_time_s: simulated time
     spent moving [s]. trajectory: (T, 7) measured arm joint angles [rad], one row
     per control period. message: why a goal was not reached ("" when reached).
+    note: what the controller did other than asked, e.g. a goal raised out of
+    collision ("" when nothing).
     """
 
     reached: bool
@@ -53,6 +55,7 @@ class ControlResult:
     execution_time_s: float
     trajectory: np.ndarray = field(repr=False)
     message: str = ""
+    note: str = ""
 
 
 class Controller(abc.ABC):
@@ -103,7 +106,7 @@ class Recorder:
             if float(np.max(np.abs(self.sim.data.qvel[self.sim.arm_dof_adr]))) < tol:
                 break
 
-    def result(self, goal: "PoseGoal", planning_time_s: float, message: str = "") -> ControlResult:
+    def result(self, goal: "PoseGoal", planning_time_s: float, message: str = "", note: str = "") -> ControlResult:
         ep, er = pose_error(self.sim, goal)
         reached = ep <= REACH_TOLERANCE_M and er <= REACH_TOLERANCE_RAD and not message
         if not reached and not message:
@@ -116,6 +119,7 @@ class Recorder:
             execution_time_s=self.sim.time - self.t0,
             trajectory=np.asarray(self.rows, dtype=np.float32),
             message=message,
+            note=note,
         )
 
 

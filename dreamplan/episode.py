@@ -54,6 +54,7 @@ class StepOutcome:
             "sim_time_s": round(self.result.execution_time_s, 3),
             "ok": bool(self.result.reached),
             "message": self.result.message,
+            "note": self.result.note,
         }
         if self.true_goal is not None:
             out["true_target"] = self.true_goal.as_dict()

@@ -147,7 +147,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         ep = run_episode(sim, goal, list(plan), ctrl,
                          goal_source=lambda i, sg: planner.goal_for(obs0, sim.observe(planner.size), sg),
                          true_goals=true_goals, on_step=on_step)
-    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "message")
+    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "message", "note")
     steps = [{k: d[k] for k in keep} for d in (st.as_dict() for st in ep.steps)]
     rec.update(steps=steps, held_after_step=held, success=bool(ep.success),
                placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},

@@ -57,6 +57,29 @@ def test_rrt_connect_reports_collision_goal_and_timeout_as_failures():
         assert "planner found no collision-free path" in res.message
 
 
+def test_rrt_connect_raises_a_goal_a_few_millimetres_in_collision():
+    from dreamplan_controllers.rrt_connect import RRTConnectController
+
+    sim = load_scene(seed=1)
+    grasp = expert_plan(Goal("blue", "green"), sim.block_poses())[1].goal
+    x, y, z = grasp.position
+    low = PoseGoal((x, y, z - 0.006), grasp.quaternion, grasp.gripper)  # fingertips 6 mm too low
+    strict = RRTConnectController(goal_lift_m=0.0).execute(load_scene(seed=1), low)
+    assert not strict.reached and "every inverse-kinematics solution for the goal is in collision" in strict.message
+    res = RRTConnectController().execute(sim, low)
+    assert res.reached and res.message == ""
+    assert res.note.startswith("goal raised ") and res.note.endswith(" mm out of collision")
+    raised_mm = int(res.note.split()[2])
+    assert 1 <= raised_mm <= 4
+    assert res.position_error_m < 0.005  # still within the reach tolerance of the goal it was given
+    # far below the table is still refused, not silently lifted centimetres
+    deep = PoseGoal((x, y, z - 0.03), grasp.quaternion, grasp.gripper)
+    res = RRTConnectController().execute(load_scene(seed=1), deep)
+    assert not res.reached and "collision" in res.message and res.note == ""
+    with pytest.raises(ValueError, match="goal_lift_m"):
+        RRTConnectController(goal_lift_m=0.01)
+
+
 def test_rrt_connect_carries_the_held_block_without_hitting_others():
     from dreamplan_controllers.rrt_connect import CollisionChecker
 

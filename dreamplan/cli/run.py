@@ -136,7 +136,8 @@ def _summary(report: dict, out_dir: Path) -> None:
     for i, s in enumerate(report["steps"], 1):
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
         table.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
-                      f"{s['time_s']:.2f}", "yes" if s["ok"] else f"no: {s['message']}")
+                      f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
+                      + (f" ({s['note']})" if s.get("note") else ""))
     con.print(table)
     pe = report["placement_error_cm"]
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"

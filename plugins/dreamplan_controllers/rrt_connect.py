@@ -15,7 +15,7 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan._deps import require
-from dreamplan.controller import ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.controller import REACH_TOLERANCE_M, ControlResult, Controller, Recorder, apply_gripper
 from dreamplan.geometry import quat_conj, quat_mul
 from dreamplan.sim import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
@@ -112,7 +112,12 @@ class RRTConnectController(Controller):
 
     time_limit_s: planning time limit [s]; simplify_s: path simplification budget [s];
     resolution: validity-checking resolution (fraction of the space's extent);
-    max_joint_speed: peak joint speed of the executed path [rad/s].
+    max_joint_speed: peak joint speed of the executed path [rad/s]; goal_lift_m: when
+    every inverse-kinematics solution of a goal is in collision (a predicted goal a
+    little too low, a fingertip on the table or the held block in the one below), try
+    the goal raised in 1 mm steps up to this height [m], kept below the reach
+    tolerance so that a raised goal still counts as reached; 0 turns it off. A raised
+    goal is reported in :attr:`ControlResult.note`.
     """
 
     name = "rrt-connect"
@@ -120,13 +125,16 @@ class RRTConnectController(Controller):
 
     def __init__(self, time_limit_s: float = 2.0, simplify_s: float = 0.2, resolution: float = 0.002,
                  max_joint_speed: float = 1.5, settle_s: float = 0.6, ik_attempts: int = 6,
-                 seed: int = 0) -> None:
+                 goal_lift_m: float = 0.004, seed: int = 0) -> None:
         self.time_limit_s = time_limit_s
         self.simplify_s = simplify_s
         self.resolution = resolution
         self.max_joint_speed = max_joint_speed
         self.settle_s = settle_s
         self.ik_attempts = ik_attempts
+        if not 0 <= goal_lift_m < REACH_TOLERANCE_M:
+            raise ValueError(f"goal_lift_m must be in [0, {REACH_TOLERANCE_M}) m, got {goal_lift_m}")
+        self.goal_lift_m = goal_lift_m
         self.seed = seed
 
     def _joint_goal(self, sim: Sim, goal: PoseGoal, valid: CollisionChecker) -> tuple[np.ndarray | None, str]:
@@ -178,11 +186,24 @@ class RRTConnectController(Controller):
         del path, ss, start, goal, space, bounds  # free nanobind objects before exit
         return waypoints, ""
 
+    def _free_goal(self, sim: Sim, goal: PoseGoal, valid: CollisionChecker) -> tuple[np.ndarray | None, str, str]:
+        """Joint goal, why there is none, and a note when the goal had to be raised."""
+        q_goal, why = self._joint_goal(sim, goal, valid)
+        if q_goal is not None or "in collision" not in why:
+            return q_goal, why, ""
+        x, y, z = goal.position
+        for mm in range(1, int(round(self.goal_lift_m * 1000)) + 1):
+            raised = PoseGoal((x, y, z + mm / 1000), goal.quaternion, goal.gripper)
+            q_goal, _ = self._joint_goal(sim, raised, valid)
+            if q_goal is not None:
+                return q_goal, "", f"goal raised {mm} mm out of collision"
+        return None, why, ""
+
     def execute(self, sim: Sim, goal: PoseGoal) -> ControlResult:
         t0 = time.perf_counter()
         rec = Recorder(sim)
         valid = CollisionChecker(sim)
-        q_goal, why = self._joint_goal(sim, goal, valid)
+        q_goal, why, note = self._free_goal(sim, goal, valid)
         waypoints = None
         if q_goal is not None:
             waypoints, why = self._plan(sim, q_goal, valid)
@@ -199,4 +220,4 @@ class RRTConnectController(Controller):
                 rec.step(1)
         rec.settle(self.settle_s)
         apply_gripper(rec, goal.gripper)
-        return rec.result(goal, planning)
+        return rec.result(goal, planning, note=note)
