@@ -214,7 +214,9 @@ class Planner:
                 images: bool = True) -> ImaginedPlan:
         """The plan for ``instruction`` from observation ``obs`` (and initial ``obs0``,
         default ``obs``): five subgoals, their probabilities, the imagined future of each
-        (decoded when ``images``) and the actor's goal for each from its imagined state."""
+        (decoded when ``images``) and the actor's goal for each from its imagined state.
+        A block named by a property ("the leftmost cube") is looked up in ``obs0``, the
+        scene the instruction was given in."""
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
         z = self.encode(obs0 or obs, obs)

@@ -1,5 +1,6 @@
 """The DreamCell: world encoder, language encoder, subgoal decoder, world predictor,
-image decoder, subgoal-recovery classifier, actor and the auxiliary block-pose head.
+image decoder, subgoal-recovery classifier, actor, the auxiliary block-pose head
+(keypoints) and the referent resolver (which block the instruction means).
 
 Shapes (B: batch): observations (B, 4, S, S) normalised RGB + depth; joints (B, 8)
 normalised; tokens (B, T) int64 (0 = padding); latent z (B, C, S/4, S/4); a subgoal
