@@ -25,6 +25,7 @@ from .errors import DreamplanError
 from .language import OTHER_COLOURS, tokenize
 from .sim import Observation
 from .tasks import COLOURS, PoseGoal, Subgoal
+from .vocab import Vocabulary
 
 __all__ = ["ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan", "default_model_dir",
            "FUNCTION_WORDS"]
@@ -103,8 +104,7 @@ class Planner:
         self.root = root
         self.manifest = manifest
         self.sessions = sessions
-        self.words = manifest["vocabulary"]
-        self.index = {w: i for i, w in enumerate(self.words)}
+        self.vocab = Vocabulary(manifest["vocabulary"])
         img = manifest["image"]
         self.size = int(img["size"])
         self._mean = np.array(img["mean"], np.float32)
@@ -157,7 +157,7 @@ class Planner:
         if others:
             raise InstructionError(f"there is no {others[0]} block in the scene; the blocks are "
                                    f"{', '.join(COLOURS)}")
-        known = [t for t in toks if t in self.index and t not in FUNCTION_WORDS]
+        known = [t for t in toks if t in self.vocab.index and t not in FUNCTION_WORDS]
         if not known:
             raise InstructionError(
                 f"no word of {text!r} means anything to the model; name the blocks, for example "
@@ -165,9 +165,7 @@ class Planner:
         T = int(self.manifest["max_tokens"])
         if len(toks) > T:
             raise InstructionError(f"the instruction has {len(toks)} words; the model reads at most {T}")
-        ids = np.zeros((1, T), np.int64)
-        ids[0, : len(toks)] = [self.index.get(t, 1) for t in toks]
-        return ids, toks, [t for t in toks if t not in self.index]
+        return self.vocab.ids(toks, T)[None], toks, [t for t in toks if t not in self.vocab.index]
 
     def _image(self, obs: Observation) -> np.ndarray:
         x = np.concatenate([obs.rgb.astype(np.float32) / 255.0, obs.depth.astype(np.float32)[..., None]], -1)

@@ -35,11 +35,12 @@ class Vocabulary:
     def encode(self, text: str, max_tokens: int = MAX_TOKENS) -> tuple[np.ndarray, list[str]]:
         """(ids (max_tokens,) int64 padded with 0, the tokens). Raises on an over-long text."""
         toks = tokenize(text)
-        if len(toks) > max_tokens:
-            raise DreamplanError(f"instruction has {len(toks)} words; at most {max_tokens} are understood")
-        ids = np.zeros(max_tokens, dtype=np.int64)
-        ids[: len(toks)] = [self.index.get(t, UNK_ID) for t in toks]
-        return ids, toks
+        return self.ids(toks, max_tokens), toks
 
-    def known(self, tokens: list[str]) -> list[str]:
-        return [t for t in tokens if t in self.index]
+    def ids(self, tokens: list[str], max_tokens: int = MAX_TOKENS) -> np.ndarray:
+        """Token ids (max_tokens,) int64, padded with 0, unknown words as 1."""
+        if len(tokens) > max_tokens:
+            raise DreamplanError(f"instruction has {len(tokens)} words; at most {max_tokens} are understood")
+        ids = np.zeros(max_tokens, dtype=np.int64)
+        ids[: len(tokens)] = [self.index.get(t, UNK_ID) for t in tokens]
+        return ids
