@@ -94,7 +94,6 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     from .language import SceneFacts, generate_commands
     from .loader import load_scene
     from .registry import create
-    from .scene import CAMERA_FOVY
     from .sim import CONTROL_DT
     from .tasks import random_goal
 
@@ -104,10 +103,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     goal = random_goal(np.random.default_rng([seed, 2]))
     steps = expert_plan(goal, sim.block_poses(), noise=cfg.noise, rng=np.random.default_rng([seed, 3]))
     sub, true_goals = _plan_rows([s.subgoal for s in steps], [s.true_goal for s in steps])
-    positions = {c: p.position for c, p in sim.block_poses().items()}
-    cam = sim.camera
-    facts = SceneFacts.from_positions(positions, sim.data.cam_xpos[cam].copy(),
-                                      sim.data.cam_xmat[cam].reshape(3, 3).copy(), CAMERA_FOVY)
+    facts = SceneFacts.from_sim(sim)
     commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                  n_natural=cfg.n_natural, allow_held_out=(split == "test"))
 

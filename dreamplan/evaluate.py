@@ -78,16 +78,11 @@ def _planner(model: str):
 
 def _instruction(condition: str, goal, sim, seed: int):
     from .language import SceneFacts, natural, templated
-    from .scene import CAMERA_FOVY
 
     rng = np.random.default_rng([seed, 5])
     if condition == "template":
         return templated(goal, rng)
-    cam = sim.camera
-    facts = SceneFacts.from_positions({c: p.position for c, p in sim.block_poses().items()},
-                                      sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
-                                      CAMERA_FOVY)
-    return natural(goal, rng, facts, allow_held_out=True)
+    return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)
 
 
 def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",

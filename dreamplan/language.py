@@ -29,10 +29,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .tasks import COLOURS, Goal
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .sim import Sim
 
 __all__ = [
     "Sentence",
@@ -125,6 +129,16 @@ class SceneFacts:
             image_x[c] = float(0.5 + f * rel[0] / max(-rel[2], 1e-6))
             distance[c] = float(np.hypot(p[0], p[1]))
         return cls(image_x, distance)
+
+    @classmethod
+    def from_sim(cls, sim: "Sim") -> "SceneFacts":
+        """What the workspace camera of ``sim`` shows of its blocks now."""
+        from .scene import CAMERA_FOVY
+
+        cam = sim.camera
+        return cls.from_positions({c: p.position for c, p in sim.block_poses().items()},
+                                  sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
+                                  CAMERA_FOVY)
 
 
 @dataclass
