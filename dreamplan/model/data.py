@@ -62,8 +62,7 @@ def one_hot_subgoals(s: np.ndarray) -> np.ndarray:
 class Frames:
     """All frames of the successful episodes of some splits, in memory."""
 
-    def __init__(self, ds: Dataset, splits: tuple[str, ...], *, successes_only: bool = True,
-                 max_episodes: int | None = None) -> None:
+    def __init__(self, ds: Dataset, splits: tuple[str, ...], *, max_episodes: int | None = None) -> None:
         parts: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals",
                                                    "blocks")}
         self.episodes: list[dict] = []
@@ -72,7 +71,7 @@ class Frames:
         for k in range(len(ds.shard_paths)):
             metas, arr = ds.load_shard(k)
             for e, meta in enumerate(metas):
-                if meta["split"] not in splits or (successes_only and not meta["success"]):
+                if meta["split"] not in splits or not meta["success"]:
                     continue
                 if max_episodes is not None and len(self.episodes) >= max_episodes:
                     break
@@ -99,18 +98,18 @@ class Frames:
     def __len__(self) -> int:
         return self.n
 
-    def commands(self, vocab: Vocabulary, families: tuple[str, ...] = ("templated", "natural")) -> None:
-        """Encode every episode's commands of ``families`` (E, C, T) with their family ids."""
+    def commands(self, vocab: Vocabulary) -> None:
+        """Encode every episode's commands (E, C, T) and whether each is natural (E, C)."""
         ids, fam = [], []
         for meta in self.episodes:
-            cs = [c for c in meta["commands"] if c["family"] in families]
+            cs = meta["commands"]
             ids.append(np.stack([vocab.encode(c["text"], MAX_TOKENS)[0] for c in cs]))
             fam.append([c["family"] == "natural" for c in cs])
         self.cmd_ids = np.stack(ids)
         self.cmd_natural = np.array(fam)
 
     def batch(self, idx: np.ndarray, norm: Normalisation, rng: np.random.Generator, *,
-              images: bool = True, word_dropout: float = 0.0, command: int | None = None) -> dict[str, torch.Tensor]:
+              images: bool = True, word_dropout: float = 0.0) -> dict[str, torch.Tensor]:
         """Tensors for frames ``idx``: observations, labels, a future step and a command each."""
         idx = np.asarray(idx)
         ep = self.episode[idx]
@@ -150,7 +149,7 @@ class Frames:
         bl = self.blocks[idx][..., :3]
         out["blocks"] = torch.from_numpy(((bl - POS_CENTER) / POS_SCALE).astype(np.float32))
         if hasattr(self, "cmd_ids"):
-            c = rng.integers(0, self.cmd_ids.shape[1], len(idx)) if command is None else np.full(len(idx), command)
+            c = rng.integers(0, self.cmd_ids.shape[1], len(idx))
             tok = self.cmd_ids[ep, c].copy()
             if word_dropout > 0:
                 drop = (rng.uniform(size=tok.shape) < word_dropout) & (tok > 0)
