@@ -24,7 +24,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=5100, help="first scene seed (default: beyond the shipped dataset)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    from dreamplan.collect import CollectConfig, collect
+    from dreamplan.data.collect import CollectConfig, collect
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "d"

@@ -19,10 +19,10 @@ import numpy as np
 
 
 def episode(args: tuple[str, int]) -> dict:
-    from dreamplan.episode import run_episode
-    from dreamplan.expert import expert_plan
-    from dreamplan.loader import load_scene
-    from dreamplan.registry import create
+    from dreamplan.execution.episode import execute_plan
+    from dreamplan.control.expert import expert_plan
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.control.registry import create
     from dreamplan.tasks import random_goal
 
     name, seed = args
@@ -31,7 +31,7 @@ def episode(args: tuple[str, int]) -> dict:
     t_scene = time.perf_counter() - t0
     goal = random_goal(np.random.default_rng([seed, 1]))
     steps = expert_plan(goal, sim.block_poses())
-    ep = run_episode(sim, goal, [(s.subgoal, s.goal) for s in steps], create(name))
+    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], create(name))
     return {
         "controller": name, "seed": seed, "goal": goal.as_dict(), "success": ep.success,
         "placement_xy_cm": ep.placement_xy_m * 100, "placement_z_cm": ep.placement_z_m * 100,

@@ -28,8 +28,8 @@ def main() -> None:
 
     import numpy as np
 
-    from dreamplan.loader import load_scene
-    from dreamplan.runtime import Planner
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.planner.planner import Planner
 
     planner = Planner.load(a.model)
     obs = load_scene(seed=a.seed).observe(planner.size)
@@ -52,7 +52,7 @@ def main() -> None:
     import torch
     import torch.nn.functional as F
 
-    from dreamplan.model.dreamcell import K, DreamCell, DreamCellConfig
+    from dreamplan.training.dreamcell import K, DreamCell, DreamCellConfig
 
     torch.set_num_threads(1)
     man = planner.manifest

@@ -24,9 +24,9 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from dreamplan.dataset import Dataset
-    from dreamplan.model.data import Frames
-    from dreamplan.model.train import load_run
+    from dreamplan.data.shards import Dataset
+    from dreamplan.training.frames import Frames
+    from dreamplan.training.train import load_run
 
     torch.set_num_threads(2)
     model, vocab, norm, _ = load_run(Path(a.run))

@@ -1,5 +1,5 @@
 """``python -m dreamplan`` is the ``dreamplan`` command."""
 
-from .cli import main
+from dreamplan.cli import main
 
 main()

@@ -8,7 +8,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from .errors import DreamplanError, OutputError
+from dreamplan.errors import DreamplanError, OutputError
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "read_manifest", "prepare_out_dir"]
 

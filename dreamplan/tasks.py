@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import DreamplanError, UnknownNameError
-from .geometry import fold_yaw, quat_from_yaw_top_down, quat_to_mat
+from dreamplan.errors import DreamplanError, UnknownNameError
+from dreamplan.geometry import fold_yaw, quat_from_yaw_top_down, quat_to_mat
 
 __all__ = [
     "COLOURS",

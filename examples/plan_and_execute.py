@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import argparse
 
-from dreamplan.episode import run_episode
-from dreamplan.loader import load_scene
-from dreamplan.registry import create
-from dreamplan.runtime import Planner
+from dreamplan.execution.episode import execute_plan
+from dreamplan.sim.loader import load_scene
+from dreamplan.control.registry import create
+from dreamplan.planner.planner import Planner
 from dreamplan.tasks import Goal
 
 
@@ -30,7 +30,7 @@ def main() -> None:
         print(f"{k}. {step.subgoal}  p={step.probability:.2f}  goal {[round(v, 3) for v in step.goal.position]}")
 
     pick, place = plan.implied_goal()
-    result = run_episode(
+    result = execute_plan(
         sim, Goal(pick, place), [s.subgoal for s in plan.steps], create(a.controller),
         # closed loop: before each step the actor looks at the current observation
         goal_source=lambda i, subgoal: planner.goal_for(obs0, sim.observe(), subgoal),

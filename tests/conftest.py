@@ -23,7 +23,7 @@ def cli():
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory):
     """12 noise-free episodes (seeds 100-111: test 100, 110; val 101, 111)."""
-    from dreamplan.collect import CollectConfig, collect
+    from dreamplan.data.collect import CollectConfig, collect
 
     out = tmp_path_factory.mktemp("tiny") / "data"
     collect(CollectConfig(episodes=12, seed=100, noise=0.0, shard_size=4), out, workers=1)
@@ -37,7 +37,7 @@ TINY_TRAIN = dict(batch=4, epoch_samples=16, stage1_epochs=2, stage2_epochs=1, v
 @pytest.fixture(scope="session")
 def tiny_run(tiny_dataset, tmp_path_factory):
     pytest.importorskip("torch")
-    from dreamplan.model.train import TrainConfig, train
+    from dreamplan.training.train import TrainConfig, train
 
     out = tmp_path_factory.mktemp("run") / "run"
     train(tiny_dataset, out, TrainConfig(**TINY_TRAIN))
@@ -46,7 +46,7 @@ def tiny_run(tiny_dataset, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def tiny_model(tiny_run, tmp_path_factory):
-    from dreamplan.model.export import export_run
+    from dreamplan.training.export import export_run
 
     out = tmp_path_factory.mktemp("model") / "tiny"
     export_run(tiny_run, out)

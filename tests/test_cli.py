@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from dreamplan.report import REQUIRED_KEYS, STEP_KEYS
+from dreamplan.execution.report import REQUIRED_KEYS, STEP_KEYS
 
 
 def test_oracle_run_json_report(cli, tmp_path):
@@ -89,8 +89,8 @@ def test_scene_save_show_and_run_on_the_saved_file(cli, tmp_path):
 
 def test_failed_task_exits_1(cli, tmp_path):
     """A scene edited so the place block sits out of reach: the run fails, no traceback."""
-    from dreamplan.loader import random_scene_xml
-    from dreamplan.scene import sample_layout
+    from dreamplan.sim.loader import random_scene_xml
+    from dreamplan.sim.scene import sample_layout
 
     x, y, _ = sample_layout(1).blocks["blue"]
     old = f'name="block_blue" pos="{x:.6g} {y:.6g}'

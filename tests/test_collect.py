@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dreamplan.collect import CollectConfig, collect, record_episode
-from dreamplan.dataset import OBJECTS, PAD, Dataset, DatasetError
+from dreamplan.data.collect import CollectConfig, collect, record_episode
+from dreamplan.data.shards import OBJECTS, PAD, Dataset, DatasetError
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.tasks import VERBS
 

@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
 
-from dreamplan import registry
-from dreamplan.conformance import ConformanceError, check_controller
-from dreamplan.controller import ControlResult, Controller
-from dreamplan.episode import run_episode
-from dreamplan.expert import expert_plan
-from dreamplan.loader import load_scene
+from dreamplan.control import registry
+from dreamplan.control.conformance import ConformanceError, check_controller
+from dreamplan.control.base import ControlResult, Controller
+from dreamplan.execution.episode import execute_plan
+from dreamplan.control.expert import expert_plan
+from dreamplan.sim.loader import load_scene
 from dreamplan.tasks import Goal, PoseGoal
 
 BUILT_INS = ("rrt-connect", "servo")
@@ -31,7 +31,7 @@ def test_every_registered_controller_conforms(name):
 def test_oracle_episode_succeeds(name, seed, goal):
     sim = load_scene(seed=seed)
     steps = expert_plan(goal, sim.block_poses())
-    ep = run_episode(sim, goal, [(s.subgoal, s.goal) for s in steps], registry.create(name))
+    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], registry.create(name))
     assert all(s.result.reached for s in ep.steps), [s.result.message for s in ep.steps]
     assert ep.success, (ep.placement_xy_m, ep.placement_z_m)
     assert ep.placement_xy_m < 0.005

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("torch")
 
-from dreamplan.evaluate import EvalConfig, run_eval  # noqa: E402
+from dreamplan.evaluation.runner import EvalConfig, run_eval  # noqa: E402
 
 
 def test_eval_all_conditions_resume_and_outputs(tiny_model, tmp_path):
@@ -67,7 +67,7 @@ def test_eval_compares_several_models_in_one_table(tiny_model, tmp_path):
 def test_eval_record_writes_the_results_into_the_models_manifest(tiny_model, tmp_path, cli):
     import shutil
 
-    from dreamplan.runtime import Planner
+    from dreamplan.planner.planner import Planner
 
     model = tmp_path / "tiny"
     shutil.copytree(tiny_model, model)

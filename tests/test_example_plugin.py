@@ -52,7 +52,7 @@ def test_example_plugin_runs_an_episode_end_to_end(plugin_env, tmp_path):
 
 
 def test_example_plugin_passes_the_public_conformance_check(plugin_env, tmp_path):
-    code = ("from dreamplan.conformance import check_controller; "
+    code = ("from dreamplan.control.conformance import check_controller; "
             "from dreamplan_example_controller import JointInterpController as C; "
             "print(check_controller(C).name)")
     res = subprocess.run([sys.executable, "-c", code], env=plugin_env, cwd=tmp_path,

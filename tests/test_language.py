@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dreamplan.language import (
+from dreamplan.language.generator import (
     HELD_OUT_RULES, TEMPLATES, WARM, SceneFacts, generate_commands, held_out_tokens, natural, templated, tokenize,
 )
 from dreamplan.tasks import COLOURS, Goal

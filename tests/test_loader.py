@@ -1,7 +1,7 @@
 import pytest
 
 from dreamplan.errors import SceneError
-from dreamplan.loader import load_scene, random_scene_xml
+from dreamplan.sim.loader import load_scene, random_scene_xml
 
 MINIMAL_BROKEN = """<mujoco><worldbody>
   <body name="block_red"><freejoint/><geom name="block_red" type="box" size="0.0175 0.0175 0.0175"/></body>

@@ -2,7 +2,7 @@
 
 import pytest
 
-from dreamplan.metrics import classify_failure, horizon_accuracy, wilson_interval
+from dreamplan.evaluation.metrics import classify_failure, horizon_accuracy, wilson_interval
 from dreamplan.tasks import BLOCK_SIZE, Goal, is_success, placement_error
 
 PLAN = [{"verb": v, "to_obj": o, "with_obj": w} for v, o, w in [

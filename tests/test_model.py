@@ -10,8 +10,8 @@ torch = pytest.importorskip("torch")
 from conftest import TINY_TRAIN  # noqa: E402
 
 from dreamplan.errors import DreamplanError  # noqa: E402
-from dreamplan.model.dreamcell import DreamCell, DreamCellConfig  # noqa: E402
-from dreamplan.model.train import TrainConfig, load_run, train  # noqa: E402
+from dreamplan.training.dreamcell import DreamCell, DreamCellConfig  # noqa: E402
+from dreamplan.training.train import TrainConfig, load_run, train  # noqa: E402
 
 
 def test_shapes_and_greedy_plan():
@@ -86,7 +86,7 @@ def test_export_manifest_and_parity(tiny_model):
 
 
 def test_export_fails_loudly_without_parity(tiny_run, tmp_path, monkeypatch):
-    from dreamplan.model import export
+    from dreamplan.training import export
 
     real = export._export_graph
 
@@ -107,9 +107,9 @@ def test_export_fails_loudly_without_parity(tiny_run, tmp_path, monkeypatch):
 
 
 def test_parity_on_real_observations(tiny_run, tmp_path):
-    from dreamplan.loader import load_scene
-    from dreamplan.model.export import export_run
-    from dreamplan.runtime import Planner
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.training.export import export_run
+    from dreamplan.planner.planner import Planner
 
     model, vocab, norm, _ = load_run(tiny_run)
     sim = load_scene(seed=4)

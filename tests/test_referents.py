@@ -6,7 +6,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from dreamplan.model.dreamcell import DreamCell, DreamCellConfig, Referents, relations  # noqa: E402
+from dreamplan.training.dreamcell import DreamCell, DreamCellConfig, Referents, relations  # noqa: E402
 
 
 def test_relations_order_blocks_left_to_right_and_near_to_far():

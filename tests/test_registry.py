@@ -6,8 +6,8 @@ from importlib import metadata
 
 import pytest
 
-from dreamplan import registry
-from dreamplan.controller import Controller
+from dreamplan.control import registry
+from dreamplan.control.base import Controller
 from dreamplan.errors import PluginError, UnknownNameError
 
 
@@ -104,7 +104,7 @@ def test_cli_lists_good_plugins_and_names_broken_ones(fake_plugins, cli):
 def test_importing_dreamplan_loads_no_plugins_and_no_heavy_libraries():
     import subprocess
 
-    code = ("import sys, dreamplan, dreamplan.cli, dreamplan.registry; "
+    code = ("import sys, dreamplan, dreamplan.cli, dreamplan.control.registry; "
             "print(sorted(m for m in ('mujoco','ompl','onnxruntime','torch','dreamplan_controllers') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -9,11 +9,11 @@ import pytest
 
 pytest.importorskip("torch")  # the tiny model is trained here; the runtime itself never imports torch
 
-from dreamplan.runtime import InstructionError, ModelError, Planner  # noqa: E402
+from dreamplan.planner.planner import InstructionError, ModelError, Planner  # noqa: E402
 
 
 def test_runtime_never_imports_torch(tiny_model):
-    code = (f"import sys; from dreamplan.runtime import Planner; from dreamplan.loader import load_scene; "
+    code = (f"import sys; from dreamplan.planner.planner import Planner; from dreamplan.sim.loader import load_scene; "
             f"p = Planner.load({str(tiny_model)!r}); plan = p.imagine(load_scene(seed=1).observe(), 'put red on blue'); "
             f"print(len(plan.steps), 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -55,7 +55,7 @@ def test_missing_or_corrupt_model_is_named(tiny_model, tmp_path):
 
 
 def test_imagined_plan_contents(tiny_model):
-    from dreamplan.loader import load_scene
+    from dreamplan.sim.loader import load_scene
 
     p = Planner.load(tiny_model)
     plan = p.imagine(load_scene(seed=2).observe(), "put red on blue")
@@ -82,7 +82,7 @@ def test_cli_imagine_json(cli, tiny_model, tmp_path):
 
 
 def test_cli_run_instruction_report(cli, tiny_model, tmp_path):
-    from dreamplan.report import REQUIRED_KEYS
+    from dreamplan.execution.report import REQUIRED_KEYS
 
     res = cli("run", "put red on blue", "--seed", "1", "--model", str(tiny_model), "--controller", "servo",
               "--out", str(tmp_path / "r"), "--json")

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from dreamplan.loader import load_scene, random_scene_xml
-from dreamplan.render import OBS_SIZE, visible_pixels
-from dreamplan.scene import (
+from dreamplan.sim.loader import load_scene, random_scene_xml
+from dreamplan.sim.camera import OBS_SIZE, visible_pixels
+from dreamplan.sim.scene import (
     BLOCK_RGBA, MIN_BLOCK_SPACING, TABLE_BOX_CENTRE, TABLE_BOX_SIZE, WORKSPACE_X, WORKSPACE_Y,
     sample_layout,
 )

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from dreamplan.runtime import Planner, default_model_dir
+from dreamplan.planner.planner import Planner, default_model_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 TRUE = {("red", "blue"): [("align", "red", None), ("grasp", "red", None), ("lift", "red", "red"),
@@ -33,7 +33,7 @@ def test_manifest_describes_the_model(planner):
 @pytest.mark.parametrize("text, goal", [("put red on blue", ("red", "blue")),
                                         ("stack the yellow block on the green one", ("yellow", "green"))])
 def test_plans_are_right_on_unseen_scenes(planner, seed, text, goal):
-    from dreamplan.loader import load_scene
+    from dreamplan.sim.loader import load_scene
 
     sim = load_scene(seed=seed)
     plan = planner.imagine(sim.observe(), text, images=False)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ._common import app
-from . import controllers as _controllers  # noqa: F401  (registers commands)
-from . import data as _data  # noqa: F401
-from . import eval as _eval  # noqa: F401
-from . import model as _model  # noqa: F401
-from . import run as _run  # noqa: F401
-from . import scene as _scene  # noqa: F401
+from dreamplan.cli._common import app
+from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers commands)
+from dreamplan.cli import data as _data  # noqa: F401
+from dreamplan.cli import eval as _eval  # noqa: F401
+from dreamplan.cli import model as _model  # noqa: F401
+from dreamplan.cli import run as _run  # noqa: F401
+from dreamplan.cli import scene as _scene  # noqa: F401
 
 __all__ = ["app", "main"]
 

@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 
 import typer
 
-from ..errors import DreamplanError
+from dreamplan.errors import DreamplanError
 
 __all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file"]
 
@@ -60,7 +60,7 @@ def stderr_is_terminal() -> bool:
 def output_file(path: Path, force: bool) -> Path:
     """``path`` if this command may write it: it must not exist (unless ``force``) and its
     directory must."""
-    from ..errors import OutputError
+    from dreamplan.errors import OutputError
 
     if path.exists() and not force:
         raise OutputError(f"{path} already exists; choose another -o or pass --force to overwrite it")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from ._common import app, err, handle_errors, print_json
+from dreamplan.cli._common import app, err, handle_errors, print_json
 
 
 @app.command("controllers")
@@ -13,7 +13,7 @@ def controllers_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list on stdout."),
 ) -> None:
     """List the registered controllers (name, package, description)."""
-    from ..registry import entries, load_all
+    from dreamplan.control.registry import entries, load_all
 
     known = entries()
     loaded, errors = load_all()

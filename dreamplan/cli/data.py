@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import app, handle_errors, output_file, print_json, stderr_is_terminal
+from dreamplan.cli._common import app, handle_errors, output_file, print_json, stderr_is_terminal
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -25,7 +25,7 @@ def collect_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
-    from ..collect import CollectConfig, collect
+    from dreamplan.data.collect import CollectConfig, collect
 
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size)
     if not as_json and stderr_is_terminal():
@@ -63,8 +63,8 @@ def stats_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
 ) -> None:
     """Episodes, successes, steps, vocabulary, sentence lengths, families and rules, per split."""
-    from ..dataset import Dataset
-    from ..stats import SPLITS, dataset_stats
+    from dreamplan.data.shards import Dataset
+    from dreamplan.data.stats import SPLITS, dataset_stats
 
     st = dataset_stats(Dataset(directory))
     if as_json:
@@ -105,9 +105,9 @@ def show_cmd(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
-    from ..dataset import OBJECTS, Dataset
-    from ..render import contact_sheet, save_png
-    from ..tasks import VERBS
+    from dreamplan.data.shards import OBJECTS, Dataset
+    from dreamplan.pictures.images import contact_sheet, save_png
+    from dreamplan.tasks import VERBS
 
     output_file(output, force)
     meta, arr = Dataset(directory, verify=False).episode(episode)

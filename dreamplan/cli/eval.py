@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from ._common import app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_terminal
 
 
 @app.command("eval")
@@ -29,9 +29,9 @@ def eval_cmd(
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
 
-    from ..errors import DreamplanError
-    from ..evaluate import CONDITIONS, EvalConfig, record_in_manifest, run_eval
-    from ..runtime import default_model_dir
+    from dreamplan.errors import DreamplanError
+    from dreamplan.evaluation.runner import CONDITIONS, EvalConfig, record_in_manifest, run_eval
+    from dreamplan.planner.planner import default_model_dir
 
     conds = CONDITIONS if condition == "all" else tuple(c.strip() for c in condition.split(",") if c.strip())
     models = tuple(str(m) for m in (model or [default_model_dir()]))

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from ._common import app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_terminal
 
 
 @app.command("train")
@@ -22,10 +22,10 @@ def train_cmd(
     as_json: bool = typer.Option(False, "--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
-    from .._deps import require
+    from dreamplan._deps import require
 
     require("torch")
-    from ..model.train import TrainConfig, train
+    from dreamplan.training.train import TrainConfig, train
 
     tc = TrainConfig(seed=seed)
     for name, v in (("stage1_epochs", stage1_epochs), ("stage2_epochs", stage2_epochs),
@@ -70,11 +70,11 @@ def export_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the manifest as JSON."),
 ) -> None:
     """Export a trained run to ONNX + manifest.json, checking parity with torch."""
-    from .._deps import require
+    from dreamplan._deps import require
 
     require("torch")
     require("onnx")
-    from ..model.export import export_run
+    from dreamplan.training.export import export_run
 
     man = export_run(run_dir, out, force=force)
     if as_json:

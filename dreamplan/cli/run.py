@@ -8,8 +8,8 @@ from typing import Optional
 
 import typer
 
-from ..errors import DreamplanError
-from ._common import app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.errors import DreamplanError
+from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_terminal
 
 _SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
 _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
@@ -38,8 +38,8 @@ def run_cmd(
 
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input.
     """
-    from ..run import run_instruction, run_oracle
-    from ..tasks import parse_goal
+    from dreamplan.execution.pipeline import run_instruction, run_oracle
+    from dreamplan.tasks import parse_goal
 
     if (instruction is None) == (goal is None):
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
@@ -93,7 +93,7 @@ def imagine_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print plan.json on stdout, nothing else."),
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves."""
-    from ..run import imagine_plan
+    from dreamplan.execution.pipeline import imagine_plan
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force)
     if as_json:

@@ -7,8 +7,8 @@ from typing import Optional
 
 import typer
 
-from ..errors import OutputError
-from ._common import app, handle_errors, output_file
+from dreamplan.errors import OutputError
+from dreamplan.cli._common import app, handle_errors, output_file
 
 scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
@@ -22,8 +22,8 @@ def save(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
-    from ..io import atomic_write_text
-    from ..loader import random_scene_xml
+    from dreamplan.io import atomic_write_text
+    from dreamplan.sim.loader import random_scene_xml
 
     atomic_write_text(output_file(output, force), random_scene_xml(seed))
     typer.echo(f"wrote {output}")
@@ -39,8 +39,9 @@ def show(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
     """Render a scene from the workspace camera to a PNG."""
-    from ..loader import load_scene
-    from ..render import render_rgb, save_png
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.sim.camera import render_rgb
+    from dreamplan.pictures.images import save_png
 
     if seed is not None and scene is not None:
         raise OutputError("give either --seed or --scene, not both")

@@ -15,9 +15,9 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan._deps import require
-from dreamplan.controller import REACH_TOLERANCE_M, ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.control.base import REACH_TOLERANCE_M, ControlResult, Controller, Recorder, apply_gripper
 from dreamplan.geometry import quat_conj, quat_mul
-from dreamplan.sim import CONTROL_DT, Sim
+from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
 
 __all__ = ["RRTConnectController", "CollisionChecker"]

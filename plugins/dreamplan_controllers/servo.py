@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from dreamplan.controller import ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.control.base import ControlResult, Controller, Recorder, apply_gripper
 from dreamplan.geometry import quat_angle
-from dreamplan.sim import CONTROL_DT, Sim
+from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
 
 __all__ = ["ServoController", "slerp"]

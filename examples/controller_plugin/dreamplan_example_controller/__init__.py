@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 import time
 
-from dreamplan.controller import ControlResult, Controller, Recorder, apply_gripper
-from dreamplan.sim import CONTROL_DT, Sim
+from dreamplan.control.base import ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
 
 __all__ = ["JointInterpController"]

@@ -1,0 +1,109 @@
+"""A public conformance check for controllers.
+
+Plugin authors run it on their own controller::
+
+    from dreamplan.control.conformance import check_controller
+    check_controller(MyController)          # raises ConformanceError listing failures
+
+dreamplan's own tests run it over every registered controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dreamplan.control.base import REACH_TOLERANCE_M, ControlResult, Controller, pose_error
+from dreamplan.errors import PluginError
+from dreamplan.control.registry import validate
+
+__all__ = ["ConformanceError", "ConformanceReport", "check_controller"]
+
+
+class ConformanceError(PluginError):
+    """A controller that does not behave as the interface promises."""
+
+
+@dataclass(frozen=True)
+class ConformanceReport:
+    """What the check measured: reach error [m] and simulated time [s] per probe."""
+
+    name: str
+    reach_error_m: float
+    reach_time_s: float
+    unreachable_message: str
+
+
+def _result_problems(res: object, label: str) -> list[str]:
+    if not isinstance(res, ControlResult):
+        return [f"{label}: execute() returned {type(res).__name__}, not ControlResult"]
+    p = []
+    traj = np.asarray(res.trajectory)
+    if traj.ndim != 2 or traj.shape[1] != 7 or len(traj) < 1 or not np.isfinite(traj).all():
+        p.append(f"{label}: trajectory must be a finite (T, 7) array, got shape {traj.shape}")
+    for f in ("position_error_m", "rotation_error_rad", "planning_time_s", "execution_time_s"):
+        v = getattr(res, f)
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            p.append(f"{label}: {f} must be a non-negative number, got {v!r}")
+    if not res.reached and not res.message:
+        p.append(f"{label}: a goal not reached must come with a message saying why")
+    return p
+
+
+def check_controller(controller: type[Controller] | Controller, *, seed: int = 0) -> ConformanceReport:
+    """Run the controller on probe goals in a seeded scene; raise on any violation.
+
+    Checks: the class declares ``name`` and a one-line ``description``; it is
+    constructible without arguments; on a reachable goal (above a block, gripper
+    half open) it returns a :class:`ControlResult` whose reported error matches the
+    measured one, reaches within tolerance, advances simulated time and applies the
+    gripper command; on an unreachable goal it reports ``reached=False`` with a
+    message instead of raising.
+    """
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.tasks import HOVER_HEIGHT, Goal, true_pose_goals
+
+    cls = controller if isinstance(controller, type) else type(controller)
+    problems = validate(cls, getattr(cls, "name", ""))
+    if problems:
+        raise ConformanceError(f"controller {cls.__name__}: " + "; ".join(problems))
+    try:
+        ctrl = controller() if isinstance(controller, type) else controller
+    except Exception as exc:
+        raise ConformanceError(f"controller {cls.name!r} is not constructible without arguments: {exc}") from exc
+
+    sim = load_scene(seed=seed)
+    align = true_pose_goals(Goal("red", "blue"), sim.block_poses())[0]
+    from dreamplan.tasks import PoseGoal
+
+    goal = PoseGoal(align.position, align.quaternion, 0.5)
+    t0 = sim.time
+    try:
+        res = ctrl.execute(sim, goal)
+    except Exception as exc:
+        raise ConformanceError(f"controller {cls.name!r} raised on a reachable goal: {exc!r}") from exc
+    problems = _result_problems(res, "reachable goal")
+    if not problems:
+        ep, _ = pose_error(sim, goal)
+        if abs(ep - res.position_error_m) > 1e-3:
+            problems.append(f"reachable goal: reported error {res.position_error_m:.4f} m, measured {ep:.4f} m")
+        if not res.reached or ep > REACH_TOLERANCE_M:
+            problems.append(f"reachable goal {HOVER_HEIGHT} m above a block not reached: {res.message}")
+        if sim.time <= t0:
+            problems.append("simulated time did not advance (did the controller reset the simulation?)")
+        if abs(sim.gripper_opening - 0.5) > 0.1:
+            problems.append(f"gripper command 0.5 not applied (opening {sim.gripper_opening:.2f})")
+    far = PoseGoal((3.0, 0.0, 0.5), align.quaternion, 1.0)
+    try:
+        bad = ctrl.execute(sim, far)
+    except Exception as exc:
+        raise ConformanceError(
+            f"controller {cls.name!r} raised on an unreachable goal instead of reporting it: {exc!r}"
+        ) from exc
+    problems += _result_problems(bad, "unreachable goal")
+    if isinstance(bad, ControlResult) and bad.reached:
+        problems.append("unreachable goal 3 m away reported as reached")
+    if problems:
+        raise ConformanceError(f"controller {cls.name!r} fails conformance: " + "; ".join(problems))
+    return ConformanceReport(cls.name, res.position_error_m, res.execution_time_s, bad.message)

@@ -1,0 +1,2 @@
+"""Demonstration data: sharded storage (shards), resumable collection (collect) and
+dataset statistics (stats)."""

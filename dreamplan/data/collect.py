@@ -1,0 +1,290 @@
+"""``dreamplan collect``: record demonstrations of the noisy expert, resumably.
+
+Episode ``i`` of a collection with base seed ``S`` uses scene seed ``S + i``; its
+goal, expert noise and commands come from generators seeded by that scene seed, so
+every episode is fully determined by the config and its index, whichever worker
+computes it and however often the command was interrupted. Episodes are grouped in
+shards of ``shard_size``; a shard is written (atomically) once all of its episodes
+exist, then the manifest is rewritten (atomically) to list it. A rerun of the same
+command verifies the listed shards, skips them and computes only the rest.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dreamplan import __version__
+from dreamplan.data.shards import (
+    FORMAT, HORIZON, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
+)
+from dreamplan.errors import DreamplanError, OutputError
+from dreamplan.io import read_manifest, write_json
+from dreamplan.tasks import COLOURS, VERBS
+
+__all__ = ["CollectConfig", "EVAL_SEED_START", "record_episode", "collect"]
+
+EVAL_SEED_START = 10000  #: scene seeds from here on are reserved for evaluation
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """Everything that determines a dataset's content.
+
+    noise: expert noise (see :mod:`dreamplan.control.expert`); record_every_s: simulated time
+    between recorded frames [s] (plus one frame at every step boundary); obs_size:
+    image side [px].
+    """
+
+    episodes: int
+    seed: int = 0
+    controller: str = "servo"
+    noise: float = 1.25  # ~73 % expert success on seeds 2000-2099 (published expert: 47 %)
+    shard_size: int = 20
+    obs_size: int = 96
+    record_every_s: float = 0.25
+    n_templated: int = 2
+    n_natural: int = 3
+
+    def validate(self) -> None:
+        if self.episodes <= 0:
+            raise DreamplanError(f"--episodes must be a positive number, got {self.episodes}")
+        if self.seed < 0:
+            raise DreamplanError(f"--seed must be >= 0, got {self.seed}")
+        last = self.seed + self.episodes - 1
+        if last >= EVAL_SEED_START:
+            raise DreamplanError(
+                f"this collection would use scene seeds {self.seed}..{last}, but seeds {EVAL_SEED_START} and up "
+                f"are reserved for evaluation; use at most {EVAL_SEED_START - self.seed} episodes from seed {self.seed}")
+        if self.shard_size <= 0:
+            raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
+        if self.noise < 0:
+            raise DreamplanError(f"--noise must be >= 0, got {self.noise}")
+
+    def command(self, out: Path) -> str:
+        return (f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
+                f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}")
+
+
+def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
+    sub = np.array([[VERBS.index(s.verb), OBJECTS.index(s.to_obj), OBJECTS.index(s.with_obj or "none")]
+                    for s in plan], dtype=np.int8)
+    goals = np.array([[*g.position, *g.quaternion, g.gripper] for g in true_goals], dtype=np.float32)
+    return sub, goals
+
+
+def _window(sub: np.ndarray, goals: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Subgoals and goals from ``step`` on, padded to the horizon."""
+    s = np.full((HORIZON, 3), PAD, dtype=np.int8)
+    g = np.zeros((HORIZON, 8), dtype=np.float32)
+    k = max(0, min(HORIZON, len(sub) - step))
+    s[:k], g[:k] = sub[step:step + k], goals[step:step + k]
+    return s, g
+
+
+def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
+    """Run and record episode ``index`` of ``cfg`` (pure function of its arguments)."""
+    from dreamplan.execution.episode import execute_plan
+    from dreamplan.control.expert import expert_plan
+    from dreamplan.language.generator import SceneFacts, generate_commands
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.control.registry import create
+    from dreamplan.sim.simulator import CONTROL_DT
+    from dreamplan.tasks import random_goal
+
+    seed = cfg.seed + index
+    split = split_of(seed)
+    sim = load_scene(seed=seed)
+    goal = random_goal(np.random.default_rng([seed, 2]))
+    steps = expert_plan(goal, sim.block_poses(), noise=cfg.noise, rng=np.random.default_rng([seed, 3]))
+    sub, true_goals = _plan_rows([s.subgoal for s in steps], [s.true_goal for s in steps])
+    facts = SceneFacts.from_sim(sim)
+    commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
+                                 n_natural=cfg.n_natural, allow_held_out=(split == "test"))
+
+    frames: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "key", "time",
+                                               "next_subgoals", "next_goals", "blocks")}
+    state = {"step": 0, "periods": 0}
+    every = max(1, int(round(cfg.record_every_s / CONTROL_DT)))
+
+    def snap(key: bool) -> None:
+        obs = sim.observe(cfg.obs_size)
+        s, g = _window(sub, true_goals, state["step"])
+        bp = sim.block_poses()
+        frames["rgb"].append(obs.rgb)
+        frames["depth"].append(np.round(obs.depth * 65535).astype(np.uint16))
+        frames["joints"].append(obs.joints)
+        frames["step"].append(state["step"])
+        frames["key"].append(key)
+        frames["time"].append(sim.time)
+        frames["next_subgoals"].append(s)
+        frames["next_goals"].append(g)
+        frames["blocks"].append(np.array([[*bp[c].position, *bp[c].quaternion] for c in COLOURS]))
+
+    def periodic(_sim) -> None:
+        state["periods"] += 1
+        if state["periods"] % every == 0:
+            snap(False)
+
+    def boundary(i, _outcome) -> None:
+        state["step"] = i + 1
+        state["periods"] = 0
+        snap(True)
+
+    snap(True)
+    sim.observers.append(periodic)
+    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], create(cfg.controller),
+                     true_goals=[s.true_goal for s in steps], pauses=[s.pause_s for s in steps], on_step=boundary)
+    sim.observers.clear()
+    arrays = {
+        "rgb": np.stack(frames["rgb"]).astype(np.uint8),
+        "depth": np.stack(frames["depth"]).astype(np.uint16),
+        "joints": np.stack(frames["joints"]).astype(np.float32),
+        "step": np.array(frames["step"], dtype=np.int8),
+        "key": np.array(frames["key"], dtype=bool),
+        "time": np.array(frames["time"], dtype=np.float32),
+        "next_subgoals": np.stack(frames["next_subgoals"]).astype(np.int8),
+        "next_goals": np.stack(frames["next_goals"]).astype(np.float32),
+        "blocks": np.stack(frames["blocks"]).astype(np.float32),
+    }
+    meta = {
+        "index": index,
+        "seed": seed,
+        "split": split,
+        "goal": goal.as_dict(),
+        "success": bool(ep.success),
+        "placement_error_cm": [round(ep.placement_xy_m * 100, 4), round(ep.placement_z_m * 100, 4)],
+        "steps_ok": [bool(s.result.reached) for s in ep.steps],
+        "executed_goals": [[round(float(v), 6) for v in (*s.goal.position, *s.goal.quaternion, s.goal.gripper)]
+                           for s in steps],
+        "commands": [c.as_dict() for c in commands],
+        "frames": int(len(arrays["rgb"])),
+    }
+    return EpisodeRecord(meta, arrays)
+
+
+def _job(args: tuple[CollectConfig, int]) -> EpisodeRecord:
+    return record_episode(*args)
+
+
+def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
+    """The manifest of ``out``: a new one, or the existing one after verifying it."""
+    cmd = cfg.command(out)
+    man_path = out / "manifest.json"
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out} exists and is not a directory; choose another --out")
+    if out.is_dir() and any(out.iterdir()):
+        if not man_path.is_file():
+            raise DatasetError(f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
+                               "nothing was changed; choose an empty or new --out")
+        man = read_manifest(man_path, FORMAT, DatasetError, "; nothing was changed; choose another --out")
+        old = man.get("config", {})
+        diff = [f"{k} {old.get(k)!r} -> {v!r}" for k, v in asdict(cfg).items() if old.get(k) != v]
+        if diff:
+            raise DatasetError(f"{out} holds a dataset collected with other settings ({'; '.join(diff)}); "
+                               f"rerun `{man.get('command')}` to continue it, or choose another --out")
+        kept = []
+        for s in man["shards"]:
+            p = out / s["file"]
+            if not p.is_file():
+                continue  # deleted (for example after a corruption report): it is collected again
+            if sha256_file(p) != s["sha256"]:
+                raise DatasetError(f"shard {p} is corrupt or truncated (checksum mismatch); nothing was changed; "
+                                   f"delete that file and rerun `{cmd}`: missing shards are collected again")
+            kept.append(s)
+        man["shards"] = kept
+        return man
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from exc
+    return {"format": FORMAT, "dreamplan_version": __version__, "command": cmd, "config": asdict(cfg),
+            "seeds": {"start": cfg.seed, "stop": cfg.seed + cfg.episodes},
+            "splits": "by scene seed: test if seed % 10 == 0, val if seed % 10 == 1, else train",
+            "held_out": "natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only in test",
+            "shards": [], "counts": {}, "complete": False}
+
+
+def _counts(shards: list[dict]) -> dict[str, Any]:
+    c: dict[str, Any] = {"episodes": 0, "successes": 0, "frames": 0}
+    for s in shards:
+        for k in c:
+            c[k] += s[k]
+    return c
+
+
+def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
+            on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
+    """Collect (or continue collecting) ``cfg`` into ``out``; return the manifest.
+
+    ``on_episode(done, total, meta)`` is called as each episode is recorded.
+    """
+    from dreamplan.control.registry import load
+
+    cfg.validate()
+    load(cfg.controller)  # unknown or broken controller: fail before any work
+    out = Path(out)
+    man = _open_or_create(out, cfg)
+    for tmp in out.glob(".shard-*.tmp"):  # left by a killed run; never listed anywhere
+        tmp.unlink()
+    n_shards = (cfg.episodes + cfg.shard_size - 1) // cfg.shard_size
+    done = {s["index"] for s in man["shards"]}
+    todo = [k for k in range(n_shards) if k not in done]
+    jobs = [(cfg, i) for k in todo for i in range(k * cfg.shard_size, min(cfg.episodes, (k + 1) * cfg.shard_size))]
+    already = sum(s["episodes"] for s in man["shards"])
+    write_json(out / "manifest.json", man)
+    t0 = time.perf_counter()
+
+    def results() -> Iterator[EpisodeRecord]:
+        if workers <= 1 or len(jobs) <= 1:
+            for j in jobs:
+                yield _job(j)
+            return
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(workers) as pool:
+            yield from pool.imap(_job, jobs, chunksize=1)
+
+    pending: list[EpisodeRecord] = []
+    count = already
+    try:
+        for rec in results():
+            pending.append(rec)
+            count += 1
+            if on_episode is not None:
+                on_episode(count, cfg.episodes, rec.meta)
+            k = rec.meta["index"] // cfg.shard_size
+            last = min(cfg.episodes, (k + 1) * cfg.shard_size) - 1
+            if rec.meta["index"] == last:
+                name = shard_name(k)
+                try:
+                    digest = write_shard(out / name, pending)
+                except OutputError as exc:
+                    raise OutputError(f"{exc}; the {count - len(pending)} episodes already written are safe; "
+                                      f"free space and rerun `{cfg.command(out)}` to continue") from exc
+                man["shards"].append({
+                    "index": k, "file": name, "sha256": digest, "episodes": len(pending),
+                    "first_episode": pending[0].meta["index"],
+                    "successes": sum(r.meta["success"] for r in pending),
+                    "frames": sum(r.meta["frames"] for r in pending),
+                })
+                man["shards"].sort(key=lambda s: s["index"])
+                man["counts"] = _counts(man["shards"])
+                man["complete"] = len(man["shards"]) == n_shards
+                write_json(out / "manifest.json", man)
+                pending = []
+    except KeyboardInterrupt:
+        raise DreamplanError(
+            f"interrupted; {man['counts'].get('episodes', 0)} episodes are safe in {out}; "
+            f"rerun `{cfg.command(out)}` to continue") from None
+    man["counts"] = _counts(man["shards"])
+    man["complete"] = len(man["shards"]) == n_shards
+    man["collect_wall_s_last_run"] = round(time.perf_counter() - t0, 2)
+    man["resumed_with_episodes"] = already
+    write_json(out / "manifest.json", man)
+    return man

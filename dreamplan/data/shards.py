@@ -1,0 +1,205 @@
+"""The demonstration dataset on disk: shards of episodes and a manifest.
+
+Layout of a dataset directory::
+
+    manifest.json          format, config, seeds, version, counts, per-shard sha256
+    shard-00000.npz        episodes [0, shard_size), a zip of .npy arrays + meta.json
+    shard-00001.npz        ...
+
+A shard holds the frames of its episodes concatenated along the first axis;
+``offsets`` (E + 1,) delimits episode e as ``offsets[e]:offsets[e + 1]``. Per frame:
+
+=================  ===================  =============================================
+array              shape, dtype         meaning
+=================  ===================  =============================================
+rgb                (T, S, S, 3) uint8    camera image
+depth              (T, S, S) uint16      depth / 2 m, scaled to 0..65535
+joints             (T, 8) float32        7 arm angles [rad], gripper opening [0, 1]
+first              (T,) int32            frame index (in this shard) of the episode's
+                                         initial observation
+step               (T,) int8             subgoal being executed (0..4); 5 = done
+key                (T,) bool             frame taken at a step boundary (or initial)
+time               (T,) float32          simulated time [s]
+next_subgoals      (T, 5, 3) int8        current and next subgoals (verb, to_obj,
+                                         with_obj) from ``step`` on; -1 past the plan
+next_goals         (T, 5, 8) float32     their true end-effector goals: position [m],
+                                         quaternion (w, x, y, z), gripper; 0 past plan
+blocks             (T, 4, 7) float32     block poses (position, quaternion) in
+                                         COLOURS order; for training losses only
+=================  ===================  =============================================
+
+Indices: verbs index ``VERBS``; objects index ``OBJECTS`` (the colours, then
+``"none"`` for an empty hand). ``meta.json`` lists each episode's seed, split, goal,
+success, placement error, executed (noisy) goals and commands.
+
+Shards are written atomically and byte-deterministically (fixed zip timestamps), so
+the same collection command always yields the same checksums.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dreamplan.errors import DreamplanError
+from dreamplan.io import atomic_write_bytes, read_manifest
+from dreamplan.tasks import COLOURS
+
+__all__ = [
+    "FORMAT",
+    "OBJECTS",
+    "PAD",
+    "HORIZON",
+    "DatasetError",
+    "EpisodeRecord",
+    "split_of",
+    "shard_name",
+    "encode_shard",
+    "decode_shard",
+    "sha256_file",
+    "Dataset",
+]
+
+FORMAT = "dreamplan.dataset/1"
+OBJECTS: tuple[str, ...] = (*COLOURS, "none")
+PAD = -1
+HORIZON = 5
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+class DatasetError(DreamplanError):
+    """A dataset directory that is missing, foreign, inconsistent or corrupt."""
+
+
+def split_of(seed: int) -> str:
+    """Split of a scene seed: ``test`` if seed % 10 == 0, ``val`` if 1, else ``train``."""
+    r = int(seed) % 10
+    return "test" if r == 0 else ("val" if r == 1 else "train")
+
+
+def shard_name(index: int) -> str:
+    return f"shard-{index:05d}.npz"
+
+
+@dataclass
+class EpisodeRecord:
+    """One recorded episode: JSON-ready ``meta`` and per-frame ``arrays`` (see module doc)."""
+
+    meta: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+
+def encode_shard(episodes: list[EpisodeRecord]) -> bytes:
+    """Deterministic zip bytes of the episodes (frames concatenated)."""
+    names = list(episodes[0].arrays)
+    lengths = [len(e.arrays["rgb"]) for e in episodes]
+    offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    arrays = {n: np.concatenate([e.arrays[n] for e in episodes]) for n in names}
+    arrays["first"] = np.concatenate(
+        [np.full(n, offsets[i], dtype=np.int32) for i, n in enumerate(lengths)])
+    arrays["offsets"] = offsets
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            b = io.BytesIO()
+            np.lib.format.write_array(b, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            zf.writestr(info, b.getvalue(), compresslevel=6)
+        info = zipfile.ZipInfo("meta.json", date_time=_ZIP_TIME)
+        info.compress_type = zipfile.ZIP_DEFLATED
+        zf.writestr(info, json.dumps([e.meta for e in episodes], sort_keys=True), compresslevel=6)
+    return buf.getvalue()
+
+
+def decode_shard(path: Path, *, arrays: bool = True) -> tuple[list[dict], dict[str, np.ndarray]]:
+    """(episode metas, arrays) of a shard; raises :class:`DatasetError` if unreadable."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            meta = json.loads(zf.read("meta.json"))
+            out = {}
+            if arrays:
+                for name in zf.namelist():
+                    if name.endswith(".npy"):
+                        out[name[:-4]] = np.lib.format.read_array(io.BytesIO(zf.read(name)), allow_pickle=False)
+            return meta, out
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as exc:
+        raise DatasetError(f"shard {path} is corrupt or truncated ({exc})") from exc
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def write_shard(path: Path, episodes: list[EpisodeRecord]) -> str:
+    """Write a shard atomically; return its sha256."""
+    data = encode_shard(episodes)
+    atomic_write_bytes(path, data)
+    return hashlib.sha256(data).hexdigest()
+
+
+class Dataset:
+    """A collected dataset, opened for reading. Checks format and shard checksums.
+
+    ``verify=True`` hashes every shard (seconds per GB); a mismatch names the shard.
+    """
+
+    def __init__(self, root: str | Path, *, verify: bool = True) -> None:
+        self.root = Path(root)
+        man = self.root / "manifest.json"
+        if not self.root.is_dir():
+            raise DatasetError(f"{self.root} is not a directory; give a dataset made by dreamplan collect")
+        if not man.is_file():
+            raise DatasetError(f"{self.root} is not a dreamplan dataset (no manifest.json); "
+                               "make one with: dreamplan collect --episodes N --out DIR")
+        self.manifest = read_manifest(man, FORMAT, DatasetError, "; rerun the collect command to rewrite it")
+        redo = self.manifest.get("command", "the dreamplan collect command that made it")
+        for s in self.manifest["shards"]:
+            p = self.root / s["file"]
+            if not p.is_file():
+                raise DatasetError(f"shard {p} listed in the manifest is missing; rerun `{redo}` to collect it again")
+            if verify and sha256_file(p) != s["sha256"]:
+                raise DatasetError(f"shard {p} is corrupt or truncated (checksum mismatch); delete that file and "
+                                   f"rerun `{redo}` to collect it again")
+        self._meta: list[dict] | None = None
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.manifest.get("complete"))
+
+    @property
+    def shard_paths(self) -> list[Path]:
+        return [self.root / s["file"] for s in self.manifest["shards"]]
+
+    def episodes(self) -> list[dict]:
+        """Metadata of every episode, in episode order."""
+        if self._meta is None:
+            self._meta = [m for p in self.shard_paths for m in decode_shard(p, arrays=False)[0]]
+        return self._meta
+
+    def load_shard(self, k: int) -> tuple[list[dict], dict[str, np.ndarray]]:
+        return decode_shard(self.shard_paths[k])
+
+    def episode(self, index: int) -> tuple[dict, dict[str, np.ndarray]]:
+        """(meta, per-frame arrays) of episode ``index``."""
+        size = int(self.manifest["config"]["shard_size"])
+        n = len(self.episodes())
+        if not 0 <= index < n:
+            raise DatasetError(f"episode {index} does not exist; this dataset has episodes 0..{n - 1}")
+        meta, arrays = self.load_shard(index // size)
+        e = index % size
+        lo, hi = arrays["offsets"][e], arrays["offsets"][e + 1]
+        per = {k: v[lo:hi] for k, v in arrays.items() if k != "offsets"}
+        per["first"] = per["first"] - lo
+        return meta[e], per

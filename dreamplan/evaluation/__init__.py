@@ -1,0 +1,2 @@
+"""Evaluation: the published conditions on held-out seeds (runner) and metrics with known
+answers (metrics)."""

@@ -1,0 +1,423 @@
+"""``dreamplan eval``: the published conditions on held-out seeds, resumable, in parallel.
+
+Conditions (after the paper):
+
+- ``oracle``: the true end-effector goals are executed;
+- ``gt-action``: the true subgoals, the actor predicts each goal;
+- ``template`` / ``natural``: the plan comes from an instruction (a templated
+  command, or a natural one that may use held-out phrasing), the actor predicts
+  the goals.
+
+Episode (condition c, seed s): the scene of seed s, the goal
+``random_goal(default_rng([s, 1]))``, the instruction from ``default_rng([s, 5])``.
+The actor runs closed loop: before each step it sees the current observation. The
+per-step error is the L2 distance [cm] between the executed goal and the true goal
+(for ``oracle``: between the reached pose and the goal). Success is judged against
+the goal the instruction meant.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dreamplan.errors import DreamplanError
+from dreamplan.io import atomic_write_text, write_json
+from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
+
+__all__ = ["CONDITIONS", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
+
+CONDITIONS = ("oracle", "gt-action", "template", "natural")
+PUBLISHED = {  # ../shared/docs/method.md
+    "execution": {
+        "oracle": ([0.04, 0.03, 0.04, 0.04, 0.04], 98.4),
+        "gt-action": ([0.32, 0.31, 0.48, 0.63, 0.63], 90.4),
+        "template": ([0.32, 0.39, 0.47, 0.65, 0.65], 87.8),
+        "natural": ([0.51, 1.23, 1.50, 2.39, 2.40], 77.1),
+    },
+    "subgoal_tuple_by_horizon": {"template": [82.9, 86.8, 92.5, 97.3, 100.0],
+                                 "natural": [79.6, 83.8, 89.1, 93.7, 98.2]},
+}
+EVAL_SEED_START = 10000
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    models: tuple[str, ...]
+    conditions: tuple[str, ...]
+    episodes: int = 100
+    seed_start: int = EVAL_SEED_START
+    controller: str = "rrt-connect"
+
+    def jobs(self) -> list[tuple[str, str, int]]:
+        out = []
+        for m in self.models:
+            for c in self.conditions:
+                if c == "oracle" and m != self.models[0]:
+                    continue  # the oracle does not depend on the model
+                out += [(m, c, s) for s in range(self.seed_start, self.seed_start + self.episodes)]
+        return out
+
+
+_PLANNERS: dict[str, Any] = {}
+
+
+def _planner(model: str):
+    from dreamplan.planner.planner import Planner
+
+    if model not in _PLANNERS:
+        _PLANNERS[model] = Planner.load(model)
+    return _PLANNERS[model]
+
+
+def _instruction(condition: str, goal, sim, seed: int):
+    from dreamplan.language.generator import SceneFacts, natural, templated
+
+    rng = np.random.default_rng([seed, 5])
+    if condition == "template":
+        return templated(goal, rng)
+    return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)
+
+
+def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
+                     gallery_dir: str | None = None) -> dict[str, Any]:
+    """Run one evaluation episode; returns its JSON-ready record."""
+    from dreamplan.execution.episode import execute_plan
+    from dreamplan.control.expert import expert_plan
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.control.registry import create
+    from dreamplan.tasks import random_goal
+
+    model, condition, seed = job
+    t0 = time.perf_counter()
+    sim = load_scene(seed=seed)
+    goal = random_goal(np.random.default_rng([seed, 1]))
+    truth = expert_plan(goal, sim.block_poses())
+    true_plan = [s.subgoal for s in truth]
+    true_goals = [s.goal for s in truth]
+    ctrl = create(controller)
+    rec: dict[str, Any] = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,
+                           "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan]}
+    held: list[str | None] = []
+    views: list[np.ndarray] = []
+    imagined: list[np.ndarray] = []
+
+    def on_step(i, outcome) -> None:
+        held.append(sim.held_block())
+        if gallery_dir is not None:
+            views.append(sim.observe().rgb)
+
+    if condition == "oracle":
+        ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in truth], ctrl, true_goals=true_goals,
+                         on_step=on_step)
+        rec["plan"] = rec["true_plan"]
+    else:
+        planner = _planner(model)
+        obs0 = sim.observe(planner.size)
+        if gallery_dir is not None:
+            views.append(obs0.rgb)
+        if condition == "gt-action":
+            plan = true_plan
+        else:
+            sentence = _instruction(condition, goal, sim, seed)
+            rec["instruction"] = sentence.as_dict()
+            try:
+                imag = planner.imagine(obs0, sentence.text, images=gallery_dir is not None)
+            except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
+                rec.update(success=False, refused=str(exc), steps=[], plan=None, failure="wrong subgoal or object",
+                           wall_s=round(time.perf_counter() - t0, 3))
+                return rec
+            plan = [s.subgoal for s in imag.steps]
+            rec["plan_latency_ms"] = round(imag.latency_s * 1000, 3)
+            if gallery_dir is not None:
+                imagined = [s.rgb for s in imag.steps]
+        rec["plan"] = [s.as_dict() for s in plan]
+        rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
+        ep = execute_plan(sim, goal, list(plan), ctrl,
+                         goal_source=lambda i, sg: planner.goal_for(obs0, sim.observe(planner.size), sg),
+                         true_goals=true_goals, on_step=on_step)
+    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "message", "note")
+    steps = [{k: d[k] for k in keep} for d in (st.as_dict() for st in ep.steps)]
+    rec.update(steps=steps, held_after_step=held, success=bool(ep.success),
+               placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
+               wall_s=round(time.perf_counter() - t0, 3))
+    if not ep.success:
+        rec["failure"] = classify_failure(rec)
+        if gallery_dir is not None:
+            rec["gallery"] = _failure_strip(rec, views, imagined, Path(gallery_dir))
+    return rec
+
+
+def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
+    """One PNG: the instruction and what went wrong above; the first observation, then
+    the imagined steps (top row); the goal, then what really happened after each step."""
+    from dreamplan.pictures.images import contact_sheet, save_png
+
+    root.mkdir(parents=True, exist_ok=True)
+    side = views[0].shape[0] if views else 96
+    plan = rec.get("plan") or rec["true_plan"]
+    blank = np.full((side, side, 3), 230, np.uint8)
+    imagined = imagined or [blank] * len(plan)
+    top, top_caps = [views[0] if views else blank], ["real: start"]
+    for k, s in enumerate(plan):
+        im = imagined[k]
+        top.append(np.kron(im, np.ones((side // im.shape[0], side // im.shape[1], 1), np.uint8)))
+        top_caps.append(f"imagined {k + 1}\n{s['verb']} {s['to_obj']}")
+    goal = rec["goal"]
+    bottom, bottom_caps = [blank], [f"true goal:\n{goal['pick']} on {goal['place']}"]
+    for k, v in enumerate(views[1:]):
+        bottom.append(v)
+        bottom_caps.append(f"real after {k + 1}")
+    cols = len(top)
+    pad = (cols - len(bottom) % cols) % cols
+    message = next((st["message"] for st in rec.get("steps", []) if st.get("message")), rec.get("refused", ""))
+    said = f' "{rec["instruction"]["text"]}"' if rec.get("instruction") else ""
+    title = f"{rec['condition']}, seed {rec['seed']}:{said} -- {rec.get('failure', 'failed')}" + \
+        (f": {message}" if message else "")
+    name = f"{rec['condition']}_{rec['seed']}_{Path(str(rec['model'])).name}.png"
+    save_png(root / name, contact_sheet(top + bottom + [blank] * pad, top_caps + bottom_caps + [""] * pad,
+                                        scale=2, columns=cols, title=title))
+    return str(root / name)
+
+
+def _job(args: tuple) -> dict[str, Any]:
+    job, controller, gallery = args
+    return evaluate_episode(job, controller, gallery)
+
+
+def _key(rec: dict) -> tuple:
+    return (rec["model"] if rec["condition"] != "oracle" else None, rec["condition"], rec["seed"])
+
+
+def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
+             on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
+    """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots."""
+    from dreamplan.control.registry import load
+
+    for c in cfg.conditions:
+        if c not in CONDITIONS:
+            from dreamplan.errors import UnknownNameError
+
+            raise UnknownNameError("condition", c, (*CONDITIONS, "all"))
+    if cfg.episodes <= 0:
+        raise DreamplanError(f"--episodes must be positive, got {cfg.episodes}")
+    if cfg.seed_start < EVAL_SEED_START:
+        raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
+                             f"got --seed-start {cfg.seed_start}")
+    load(cfg.controller)
+    if any(c != "oracle" for c in cfg.conditions):
+        for m in cfg.models:
+            _planner(m)  # refuse a missing or corrupt model before any work
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "episodes.jsonl"
+    done: dict[tuple, dict] = {}
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue  # a line cut by an interruption: that episode runs again
+            done[_key(rec)] = rec
+    jobs = [j for j in cfg.jobs() if (j[0] if j[1] != "oracle" else None, j[1], j[2]) not in done]
+    gallery = str(out / "failures")
+    t0 = time.perf_counter()
+    args = [(j, cfg.controller, gallery) for j in jobs]
+    total = len(cfg.jobs())
+    with open(log, "a") as fh:
+        def take(rec: dict) -> None:
+            fh.write(json.dumps(rec) + "\n")
+            fh.flush()
+            done[_key(rec)] = rec
+            if on_episode is not None:
+                on_episode(len(done), total, rec)
+
+        if workers <= 1 or len(args) <= 1:
+            for a in args:
+                take(_job(a))
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(workers) as pool:
+                for rec in pool.imap_unordered(_job, args):
+                    take(rec)
+    wanted = {(j[0] if j[1] != "oracle" else None, j[1], j[2]) for j in cfg.jobs()}
+    records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
+    results = aggregate(records, cfg)
+    write_json(out / "results.json", {"config": {**cfg.__dict__, "models": list(cfg.models),
+                                                 "conditions": list(cfg.conditions)},
+                                      "wall_s_this_run": round(time.perf_counter() - t0, 1),
+                                      "aggregates": results, "episodes": records})
+    atomic_write_text(out / "results.md", results_markdown(results, cfg))
+    _plots(results, out)
+    _galleries(records, out)
+    return results
+
+
+def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -> Path:
+    """Write ``results`` (of a one-model evaluation) into that model's manifest.json as
+    ``metrics.execution_held_out``, with the command, seeds and controller; returns the
+    manifest's path. Only the manifest changes (it is not among the checksummed files)."""
+    from dreamplan.io import read_manifest
+    from dreamplan.planner.planner import MODEL_FORMAT, ModelError
+
+    if len(cfg.models) != 1:
+        raise DreamplanError(f"--record needs exactly one --model, got {len(cfg.models)}")
+    path = Path(cfg.models[0]) / "manifest.json"
+    manifest = read_manifest(path, MODEL_FORMAT, ModelError, "; re-export the model")
+    manifest.setdefault("metrics", {})["execution_held_out"] = {
+        "command": command, "seeds": [cfg.seed_start, cfg.seed_start + cfg.episodes - 1],
+        "controller": cfg.controller,
+        "conditions": {k: {f: v for f, v in e.items() if f not in ("model", "failures", "median_wall_s")}
+                       for k, e in results.items()},
+    }
+    return write_json(path, manifest)
+
+
+def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
+    """Success with 95 % intervals, per-step goal error, accuracy by horizon, failures."""
+    out: dict[str, Any] = {}
+    for m in cfg.models:
+        for c in cfg.conditions:
+            rs = [r for r in records if r["condition"] == c and (c == "oracle" or r["model"] == m)]
+            if not rs:
+                continue
+            key = "oracle" if c == "oracle" else f"{Path(m).name}:{c}"
+            n, ok = len(rs), sum(r["success"] for r in rs)
+            lo, hi = wilson_interval(ok, n)
+            field = "error_cm" if c == "oracle" else "goal_error_cm"
+            err = [float(np.mean([r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i] or [np.nan]))
+                   for i in range(5)]
+            entry: dict[str, Any] = {"condition": c, "model": None if c == "oracle" else m, "episodes": n,
+                                     "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
+                                     "step_error_cm": [round(e, 4) for e in err],
+                                     "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
+                                     "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
+            if c in ("template", "natural"):
+                entry["subgoal_accuracy"] = _accuracy(rs)
+            if c == "natural":
+                ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
+                seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
+                for name, group in (("held_out", ho), ("seen_phrasing", seen)):
+                    k = sum(r["success"] for r in group)
+                    entry[name] = {"episodes": len(group), "successes": k, "ci95": list(wilson_interval(k, len(group))),
+                                   "subgoal_accuracy": _accuracy(group)}
+            lat = [r["plan_latency_ms"] for r in rs if "plan_latency_ms" in r]
+            if lat:
+                entry["plan_latency_ms_median"] = float(np.median(lat))
+            out[key] = entry
+    return out
+
+
+def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
+    """Mean correctness per horizon of verb, to_obj, with_obj and the whole tuple; a
+    refused instruction counts as wrong everywhere."""
+    acc = [r.get("horizon_accuracy") or [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)] * 5
+           for r in rs]
+    if not acc:
+        return None
+    return [{k: round(float(np.mean([a[h][k] for a in acc])), 4) for k in ("verb", "to_obj", "with_obj", "tuple")}
+            for h in range(5)]
+
+
+def _pct(v: float | None) -> str:
+    return "—" if v is None else f"{100 * v:.1f}"
+
+
+def results_markdown(res: dict[str, Any], cfg: EvalConfig) -> str:
+    cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
+           f"{'all' if set(cfg.conditions) == set(CONDITIONS) else ','.join(cfg.conditions)} --episodes "
+           f"{cfg.episodes} --seed-start {cfg.seed_start} --controller {cfg.controller}")
+    lines = ["# Evaluation results", "", f"Command: `{cmd}`", "",
+             f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`.",
+             "", "## Execution: end-effector goal error (cm) per step and success", "",
+             "| condition | source | align | grasp | lift | move | release | success % (95 % CI) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for key, e in res.items():
+        c = e["condition"]
+        pub_err, pub_succ = PUBLISHED["execution"][c]
+        lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
+        lo, hi = e["ci95"]
+        lines.append(f"| {c} | ours ({key}) | " + " | ".join(f"{v:.2f}" for v in e["step_error_cm"]) +
+                     f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
+    lines += ["", "## Subgoal accuracy by horizon (plan from the first observation), %", "",
+              "| source | family | part | h=1 | h=2 | h=3 | h=4 | h=5 |", "|---|---|---|---|---|---|---|---|"]
+    for fam in ("template", "natural"):
+        pub = PUBLISHED["subgoal_tuple_by_horizon"][fam]
+        lines.append(f"| published | {fam} | tuple | " + " | ".join(f"{v:.1f}" for v in pub) + " |")
+        for key, e in res.items():
+            if e["condition"] != fam or "subgoal_accuracy" not in e:
+                continue
+            for part in ("verb", "to_obj", "with_obj", "tuple"):
+                lines.append(f"| ours ({key}) | {fam} | {part} | " +
+                             " | ".join(_pct(a[part]) for a in e["subgoal_accuracy"]) + " |")
+    lines += ["", "## Failures by class", "", "| condition | " + " | ".join(FAILURE_CLASSES) + " |",
+              "|---|" + "---|" * len(FAILURE_CLASSES)]
+    for key, e in res.items():
+        lines.append(f"| {key} | " + " | ".join(str(e["failures"][f]) for f in FAILURE_CLASSES) + " |")
+    nat = [e for e in res.values() if e["condition"] == "natural" and "held_out" in e]
+    if nat:
+        lines += ["", "## Natural language: held-out vs seen phrasing", ""]
+        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |", "|---|---|---|---|---|"]
+        for e in nat:
+            for name in ("held_out", "seen_phrasing"):
+                g = e[name]
+                if not g["episodes"]:
+                    continue
+                h1 = g["subgoal_accuracy"][0]["tuple"] if g["subgoal_accuracy"] else None
+                lines.append(f"| {Path(str(e['model'])).name} | {name.replace('_', ' ')} | {g['episodes']} | "
+                             f"{_pct(g['successes'] / g['episodes'])} ({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) | "
+                             f"{_pct(h1)} |")
+    lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
+    return "\n".join(lines)
+
+
+def _plots(res: dict[str, Any], out: Path) -> None:
+    from dreamplan.pictures.plots import bar_chart, line_chart
+    from dreamplan.pictures.images import save_png
+
+    conds = [c for c in CONDITIONS if any(e["condition"] == c for e in res.values())]
+    models = sorted({e["model"] for e in res.values() if e["model"]})
+    series = {"published": [PUBLISHED["execution"][c][1] for c in conds]}
+    errors: dict[str, list] = {"published": [None] * len(conds)}
+    for m in models or [None]:
+        name = Path(m).name if m else "ours"
+        vals, errs = [], []
+        for c in conds:
+            e = next((e for e in res.values() if e["condition"] == c and (c == "oracle" or e["model"] == m)), None)
+            vals.append(None if e is None else 100 * e["success_rate"])
+            errs.append(None if e is None else (100 * e["ci95"][0], 100 * e["ci95"][1]))
+        series[name], errors[name] = vals, errs
+    save_png(out / "success.png", bar_chart(conds, series, errors, "success rate by condition (95 % CI)"))
+    lines = {f"published {f}": PUBLISHED["subgoal_tuple_by_horizon"][f] for f in ("template", "natural")}
+    for key, e in res.items():
+        if "subgoal_accuracy" in e:
+            lines[key] = [100 * a["tuple"] for a in e["subgoal_accuracy"]]
+    save_png(out / "accuracy_by_horizon.png", line_chart([1, 2, 3, 4, 5], lines, "subgoal accuracy (tuple)",
+                                                         "horizon", ymin=50.0))
+
+
+def _galleries(records: list[dict], out: Path) -> None:
+    from PIL import Image
+
+    from dreamplan.pictures.images import save_png
+
+    for cls in FAILURE_CLASSES:
+        strips = [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")][:4]
+        if not strips:
+            continue
+        ims = [Image.open(p).convert("RGB") for p in strips]
+        w = max(i.width for i in ims)
+        sheet = Image.new("RGB", (w, sum(i.height for i in ims) + 8 * len(ims)), (255, 255, 255))
+        y = 0
+        for i in ims:
+            sheet.paste(i, (0, y))
+            y += i.height + 8
+            i.close()
+        save_png(out / f"gallery_{cls.replace(' ', '_')}.png", np.asarray(sheet))

@@ -1,0 +1,238 @@
+"""Running a task end to end and writing its artifacts (report, plan, pictures).
+
+- :func:`run_oracle` executes the true plan of a goal without any model (the
+  published Oracle condition).
+- :func:`imagine_plan` asks the learned planner for a plan and writes it (no motion).
+- :func:`run_instruction` imagines, optionally asks for confirmation, then executes
+  the plan: before each step the actor turns the current observation and the
+  step's subgoal into an end-effector goal, which the controller executes.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
+from dreamplan.errors import DreamplanError
+from dreamplan.control.expert import expert_plan
+from dreamplan.io import prepare_out_dir, write_json
+from dreamplan.sim.loader import load_scene
+from dreamplan.control.registry import create
+from dreamplan.execution.report import build_report
+from dreamplan.tasks import COLOURS, Goal
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.planner.planner import ImaginedPlan, Planner
+    from dreamplan.sim.simulator import Sim
+
+__all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "run_oracle", "imagine_plan", "run_instruction",
+           "write_imagined"]
+
+OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png"]
+PLAN_FILES = ["plan.json", "imagined_*.png", "imagined_contact_sheet.png"]
+VIEW_SIZE = 256  #: side of the pictures written for people [px]
+PLAN_SCHEMA = "dreamplan.plan/1"
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "plan"
+
+
+def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
+                   force: bool) -> tuple["Sim", Path]:
+    if seed is not None and scene is not None:
+        raise DreamplanError("give either --seed or --scene, not both")
+    if seed is None and scene is None:
+        seed = 0
+    sim = load_scene(seed=seed if scene is None else None, path=scene)
+    tag = f"seed{seed}" if scene is None else Path(scene).stem
+    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force)
+
+
+class _Pictures:
+    """The executed episode as pictures: initial view, one per step, a contact sheet."""
+
+    def __init__(self, sim: "Sim", out_dir: Path) -> None:
+        from dreamplan.sim.camera import render_rgb
+        from dreamplan.pictures.images import save_png
+
+        self.sim, self.out_dir = sim, out_dir
+        self.images = [render_rgb(sim, VIEW_SIZE)]
+        self.captions = ["initial"]
+        self.files: list[str] = []
+        self.seconds = 0.0
+        save_png(out_dir / "initial.png", self.images[0])
+
+    def after(self, i: int, outcome: StepOutcome) -> None:
+        from dreamplan.sim.camera import render_rgb
+        from dreamplan.pictures.images import save_png
+
+        t = time.perf_counter()
+        img = render_rgb(self.sim, VIEW_SIZE)
+        name = f"step{i + 1}_{outcome.subgoal.verb}.png"
+        save_png(self.out_dir / name, img)
+        self.files.append(str(self.out_dir / name))
+        self.images.append(img)
+        mark = "ok" if outcome.result.reached else "FAILED"
+        self.captions.append(f"{i + 1}. {outcome.subgoal}\n{mark} {outcome.result.position_error_m * 100:.2f} cm")
+        self.seconds += time.perf_counter() - t
+
+    def finish(self) -> dict[str, Any]:
+        from dreamplan.pictures.images import contact_sheet, save_png
+
+        sheet = self.out_dir / "contact_sheet.png"
+        save_png(sheet, contact_sheet(self.images, self.captions, scale=1))
+        return {"initial": str(self.out_dir / "initial.png"), "steps": self.files, "contact_sheet": str(sheet)}
+
+
+def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float, **extra: float) -> dict[str, float]:
+    wall = episode.wall_time_s - render_s
+    return {"scene_s": t_scene, "episode_wall_s": wall, "render_s": render_s, "sim_time_s": episode.sim_time_s,
+            "real_time_factor": episode.sim_time_s / max(wall, 1e-9), **extra,
+            "total_s": time.perf_counter() - t0}
+
+
+def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
+               controller: str = "rrt-connect", out: Path | None = None, force: bool = False,
+               on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
+    """Execute ``goal``'s true plan; write report.json and PNGs to ``out``.
+
+    Returns the report and the output directory. Bad input raises
+    :class:`~dreamplan.errors.DreamplanError` before anything moves.
+    """
+    t0 = time.perf_counter()
+    ctrl = create(controller)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"oracle-{goal.pick}-on-{goal.place}", OUTPUT_FILES, force)
+    t_scene = time.perf_counter() - t0
+    steps = expert_plan(goal, sim.block_poses())
+    pics = _Pictures(sim, out_dir)
+
+    def after(i: int, outcome: StepOutcome) -> None:
+        pics.after(i, outcome)
+        if on_step is not None:
+            on_step(i, outcome)
+
+    episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
+                          true_goals=[s.true_goal for s in steps], on_step=after)
+    images = pics.finish()
+    report = build_report(
+        episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
+        seed=sim.seed, scene=sim.source, controller=ctrl.name, images=images,
+        timings=_timings(t0, t_scene, episode, pics.seconds), extra={"out_dir": str(out_dir)})
+    write_json(out_dir / "report.json", report)
+    return report, out_dir
+
+
+def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path) -> dict[str, Any]:
+    """PNG per imagined step (predicted RGB | depth) and a contact sheet that starts
+    with the current observation; returns their paths."""
+    from dreamplan.pictures.images import contact_sheet, depth_to_rgb, save_png
+
+    side = current_view.shape[0]
+    files, tiles, captions = [], [current_view], ["current observation"]
+    for k, st in enumerate(plan.steps, 1):
+        rgb = np.kron(st.rgb, np.ones((side // st.rgb.shape[0], side // st.rgb.shape[1], 1), np.uint8))
+        depth = np.kron(depth_to_rgb(st.depth), np.ones((side // st.rgb.shape[0], side // st.rgb.shape[1], 1),
+                                                        np.uint8))
+        name = f"imagined_{k}_{st.subgoal.verb}.png"
+        save_png(out_dir / name, np.concatenate([rgb, depth], 1))
+        files.append(str(out_dir / name))
+        tiles.append(rgb)
+        captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
+    sheet = out_dir / "imagined_contact_sheet.png"
+    save_png(sheet, contact_sheet(tiles, captions, scale=1))
+    return {"steps": files, "contact_sheet": str(sheet)}
+
+
+def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict[str, Any]) -> dict[str, Any]:
+    pick, place = plan.implied_goal()
+    return {"schema": PLAN_SCHEMA, **plan.as_dict(), "implied_goal": {"pick": pick, "place": place},
+            "model": str(planner.root), "model_name": planner.manifest.get("name"), "seed": sim.seed,
+            "scene": sim.source, "images": images}
+
+
+def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
+                 model: Path | None = None, out: Path | None = None,
+                 force: bool = False) -> tuple[dict[str, Any], Path]:
+    """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures."""
+    from dreamplan.sim.camera import render_rgb
+    from dreamplan.planner.planner import Planner
+
+    planner = Planner.load(model)
+    planner.encode_instruction(instruction)  # refuse a bad instruction before any work
+    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force)
+    plan = planner.imagine(sim.observe(planner.size), instruction)
+    images = write_imagined(plan, render_rgb(sim, 192), out_dir)
+    doc = _plan_doc(plan, planner, sim, images)
+    doc["out_dir"] = str(out_dir)
+    write_json(out_dir / "plan.json", doc)
+    return doc, out_dir
+
+
+def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
+                    model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
+                    force: bool = False, confirm: Callable[[dict[str, Any], Path], bool] | None = None,
+                    on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
+    """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report."""
+    from dreamplan.sim.camera import render_rgb
+    from dreamplan.planner.planner import Planner
+
+    t0 = time.perf_counter()
+    ctrl = create(controller)
+    planner = Planner.load(model)
+    planner.encode_instruction(instruction)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, force)
+    t_scene = time.perf_counter() - t0
+    obs0 = sim.observe(planner.size)
+    plan = planner.imagine(obs0, instruction)
+    imagined = write_imagined(plan, render_rgb(sim, 192), out_dir)
+    doc = _plan_doc(plan, planner, sim, imagined)
+    write_json(out_dir / "plan.json", doc)
+    pick, place = plan.implied_goal()
+    problem = None
+    if pick is None or place is None or pick == place or pick not in COLOURS or place not in COLOURS:
+        problem = f"the imagined plan does not stack one block on another (pick {pick}, place {place})"
+    if confirm is not None and not confirm(doc, out_dir):
+        problem = "not executed: the plan was declined"
+    subgoals = [s.subgoal for s in plan.steps]
+    extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"], "imagined_images": imagined,
+             "model": str(planner.root), "plan_latency_ms": doc["latency_ms"]}
+    if problem is not None:
+        report = {"schema": "dreamplan.report/1", "mode": "instruction", "instruction": instruction,
+                  "goal": {"pick": pick, "place": place}, "seed": sim.seed, "scene": sim.source,
+                  "controller": ctrl.name, "plan": [s.as_dict() for s in subgoals], "steps": [],
+                  "blocks_initial": sim.block_positions(), "blocks_final": sim.block_positions(),
+                  "success": False, "placement_error_cm": None, "executed": False, "message": problem,
+                  "images": {}, "timings": {"total_s": round(time.perf_counter() - t0, 4)}, **extra}
+        write_json(out_dir / "report.json", report)
+        return report, out_dir
+    goal = Goal(pick, place)  # type: ignore[arg-type]
+    pics = _Pictures(sim, out_dir)
+    actor_s = 0.0
+
+    def goal_source(i: int, sg) -> Any:
+        nonlocal actor_s
+        t = time.perf_counter()
+        g = planner.goal_for(obs0, sim.observe(planner.size), sg)
+        actor_s += time.perf_counter() - t
+        return g
+
+    def after(i: int, outcome: StepOutcome) -> None:
+        pics.after(i, outcome)
+        if on_step is not None:
+            on_step(i, outcome)
+
+    episode = execute_plan(sim, goal, subgoals, ctrl, goal_source=goal_source, on_step=after)
+    images = pics.finish()
+    report = build_report(
+        episode=episode, plan=subgoals, mode="instruction", instruction=instruction, seed=sim.seed,
+        scene=sim.source, controller=ctrl.name, images=images,
+        timings=_timings(t0, t_scene, episode, pics.seconds, actor_s=actor_s), extra={**extra, "executed": True})
+    write_json(out_dir / "report.json", report)
+    return report, out_dir

@@ -1,0 +1,50 @@
+"""The run report (``report.json``): schema and construction.
+
+Schema ``dreamplan.report/1``; positions in metres, world frame; errors in cm.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dreamplan import __version__
+from dreamplan.execution.episode import EpisodeResult
+from dreamplan.tasks import Subgoal
+
+__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "build_report"]
+
+SCHEMA = "dreamplan.report/1"
+REQUIRED_KEYS = (
+    "schema", "instruction", "goal", "seed", "scene", "controller", "mode", "plan", "steps",
+    "blocks_initial", "blocks_final", "success", "placement_error_cm", "images", "timings",
+)
+STEP_KEYS = ("verb", "to_obj", "with_obj", "target", "reached", "error_cm", "time_s", "ok", "message")
+
+
+def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, instruction: str | None,
+                 seed: int | None, scene: str, controller: str, images: dict[str, Any],
+                 timings: dict[str, float], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The report of one episode as a JSON-ready dict."""
+    report: dict[str, Any] = {
+        "schema": SCHEMA,
+        "dreamplan_version": __version__,
+        "mode": mode,
+        "instruction": instruction,
+        "goal": episode.goal.as_dict(),
+        "seed": seed,
+        "scene": scene,
+        "controller": controller,
+        "plan": [s.as_dict() for s in plan],
+        "steps": [s.as_dict() for s in episode.steps],
+        "blocks_initial": episode.blocks_initial,
+        "blocks_final": episode.blocks_final,
+        "success": bool(episode.success),
+        "placement_error_cm": {
+            "xy": round(episode.placement_xy_m * 100, 4),
+            "z": round(episode.placement_z_m * 100, 4),
+        },
+        "images": images,
+        "timings": {k: round(float(v), 4) for k, v in timings.items()},
+    }
+    report.update(extra or {})
+    return report

@@ -1,0 +1,1 @@
+"""Pictures for people: PNGs and contact sheets (images) and plots (plots)."""

@@ -1,0 +1,101 @@
+"""The workspace camera: observations (RGB-D + joints) and renders of the scene.
+
+Observation resolution: ``OBS_SIZE`` = 96 px square. The camera frames the block
+workspace (about 0.45 m across at the table), so one pixel is about 5 mm on the
+table and a 3.5 cm cube covers about 7 x 7 pixels: enough for a sub-pixel readout
+to reach the ~3 mm actor precision the published method reports, while keeping
+stored demonstrations and CPU training affordable (see docs/scene.md).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from dreamplan._deps import mujoco as _mujoco
+from dreamplan.errors import DreamplanError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.sim.simulator import Sim
+
+__all__ = ["RenderError", "Observation", "OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb", "visible_pixels"]
+
+OBS_SIZE = 96  #: default observation side [px]
+DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
+
+@dataclass(frozen=True)
+class Observation:
+    """What the robot sees: rgb (H, W, 3) uint8, depth (H, W) float32 in [0, 1]
+    (metres / 2, capped at 2 m), joints (8,) = 7 arm angles [rad] + gripper opening in [0, 1]."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    joints: np.ndarray
+
+
+class RenderError(DreamplanError):
+    """Rendering is impossible in this process (no OpenGL context)."""
+
+
+_RENDERERS: dict[tuple[int, int], object] = {}
+
+
+def _renderer(sim: "Sim", size: int):
+    """One renderer per (model, size) per process: creating one costs ~0.2-0.4 s."""
+    mj = _mujoco()
+    key = (id(sim.model), size)
+    r = _RENDERERS.get(key)
+    if r is None:
+        for k in [k for k in _RENDERERS if k[0] != id(sim.model)]:
+            _RENDERERS.pop(k).close()  # type: ignore[attr-defined]
+        sim.model.vis.quality.offsamples = 0
+        sim.model.vis.global_.offwidth = max(sim.model.vis.global_.offwidth, size)
+        sim.model.vis.global_.offheight = max(sim.model.vis.global_.offheight, size)
+        try:
+            r = mj.Renderer(sim.model, height=size, width=size)
+        except Exception as exc:  # mujoco.FatalError when no GL context can be made
+            raise RenderError(
+                f"cannot create an OpenGL context to render ({exc}); on a machine without a "
+                f"display set MUJOCO_GL=egl before MuJoCo is imported (now: MUJOCO_GL="
+                f"{os.environ.get('MUJOCO_GL', 'unset')})"
+            ) from exc
+        r.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = False
+        r.scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = False
+        _RENDERERS[key] = r
+    return r
+
+
+def render_rgb(sim: "Sim", size: int) -> np.ndarray:
+    """(size, size, 3) uint8 image from the workspace camera."""
+    r = _renderer(sim, size)
+    r.disable_depth_rendering()
+    r.update_scene(sim.data, camera=sim.camera)
+    return r.render().copy()
+
+
+def observe(sim: "Sim", size: int | None = None) -> Observation:
+    """RGB-D observation plus joint state (see :class:`Observation`)."""
+    size = size or OBS_SIZE
+    rgb = render_rgb(sim, size)
+    r = _renderer(sim, size)
+    r.enable_depth_rendering()
+    r.update_scene(sim.data, camera=sim.camera)
+    depth = np.clip(r.render() / DEPTH_MAX_M, 0.0, 1.0).astype(np.float32)
+    r.disable_depth_rendering()
+    joints = np.concatenate([sim.arm_q, [sim.gripper_opening]]).astype(np.float32)
+    return Observation(rgb, depth, joints)
+
+
+def visible_pixels(sim: "Sim", size: int | None = None) -> dict[str, int]:
+    """How many pixels of each block the workspace camera sees (segmentation render)."""
+    mj = _mujoco()
+    r = _renderer(sim, size or OBS_SIZE)
+    r.enable_segmentation_rendering()
+    r.update_scene(sim.data, camera=sim.camera)
+    seg = r.render()
+    r.disable_segmentation_rendering()
+    is_geom = seg[..., 1] == int(mj.mjtObj.mjOBJ_GEOM)
+    return {c: int((is_geom & (seg[..., 0] == g)).sum()) for c, g in sim.block_geom.items()}

@@ -1,0 +1,159 @@
+"""Training data in memory: frames of successful demonstrations, batched as tensors."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from dreamplan.data.shards import Dataset
+from dreamplan.tasks import COLOURS
+from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
+
+__all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT"]
+
+POS_CENTER = np.array([0.44, 0.0, 0.12], dtype=np.float32)  #: actor position centre [m]
+POS_SCALE = np.array([0.35, 0.45, 0.30], dtype=np.float32)  #: tanh range around it [m]
+LOSS_POS_UNIT = 0.05  #: position error unit in the actor loss [m]
+START = 5  #: recovery class for "no subgoal done yet"
+
+
+@dataclass
+class Normalisation:
+    """Per-channel mean/std of RGB (in [0, 1]) and depth (in [0, 1]); joints mean/std."""
+
+    image_mean: list[float]
+    image_std: list[float]
+    joints_mean: list[float]
+    joints_std: list[float]
+
+    @classmethod
+    def fit(cls, rgb: np.ndarray, depth: np.ndarray, joints: np.ndarray) -> "Normalisation":
+        x = np.concatenate([rgb.reshape(-1, 3) / 255.0, depth.reshape(-1, 1) / 65535.0], 1)
+        return cls(x.mean(0).tolist(), (x.std(0) + 1e-3).tolist(), joints.mean(0).tolist(),
+                   (joints.std(0) + 1e-3).tolist())
+
+    def image(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """(N, S, S, 3) uint8 + (N, S, S) depth in [0, 1] or uint16 -> (N, 4, S, S) float32."""
+        d = depth.astype(np.float32)
+        if depth.dtype == np.uint16:
+            d = d / 65535.0
+        x = np.concatenate([rgb.astype(np.float32) / 255.0, d[..., None]], -1)
+        x = (x - np.array(self.image_mean, np.float32)) / np.array(self.image_std, np.float32)
+        return np.ascontiguousarray(x.transpose(0, 3, 1, 2))
+
+    def joints_(self, j: np.ndarray) -> np.ndarray:
+        return ((j - np.array(self.joints_mean, np.float32)) / np.array(self.joints_std, np.float32)).astype(np.float32)
+
+
+def one_hot_subgoals(s: np.ndarray) -> np.ndarray:
+    """(..., 3) indices (-1 = pad) -> (..., 15) concatenated one-hots (zeros for pad)."""
+    out = np.zeros((*s.shape[:-1], 15), dtype=np.float32)
+    for j in range(3):
+        idx = s[..., j].astype(int)
+        valid = idx >= 0
+        sub = out[..., j * 5:(j + 1) * 5]
+        np.put_along_axis(sub, np.where(valid, idx, 0)[..., None], valid[..., None].astype(np.float32), -1)
+        out[..., j * 5:(j + 1) * 5] = sub
+    return out
+
+
+class Frames:
+    """All frames of the successful episodes of some splits, in memory."""
+
+    def __init__(self, ds: Dataset, splits: tuple[str, ...], *, max_episodes: int | None = None) -> None:
+        parts: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals",
+                                                   "blocks")}
+        self.episodes: list[dict] = []
+        keys, first, episode = [], [], []
+        n = 0
+        for k in range(len(ds.shard_paths)):
+            metas, arr = ds.load_shard(k)
+            for e, meta in enumerate(metas):
+                if meta["split"] not in splits or not meta["success"]:
+                    continue
+                if max_episodes is not None and len(self.episodes) >= max_episodes:
+                    break
+                lo, hi = int(arr["offsets"][e]), int(arr["offsets"][e + 1])
+                for name in parts:
+                    parts[name].append(arr[name][lo:hi])
+                kf = np.where(arr["key"][lo:hi])[0]
+                keys.append(n + kf[:6])
+                first += [n] * (hi - lo)
+                episode += [len(self.episodes)] * (hi - lo)
+                self.episodes.append(meta)
+                n += hi - lo
+        if not self.episodes:
+            raise ValueError(f"no successful episodes in splits {splits}")
+        for name, v in parts.items():
+            setattr(self, name, np.concatenate(v))
+        self.keys = np.stack(keys)  # (E, 6) frame index of each step boundary
+        self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]
+                               for m in self.episodes], dtype=np.int64)  # (E, 2)
+        self.first = np.array(first)
+        self.episode = np.array(episode)
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
+
+    def commands(self, vocab: Vocabulary) -> None:
+        """Encode every episode's commands (E, C, T) and whether each is natural (E, C)."""
+        ids, fam = [], []
+        for meta in self.episodes:
+            cs = meta["commands"]
+            ids.append(np.stack([vocab.encode(c["text"], MAX_TOKENS)[0] for c in cs]))
+            fam.append([c["family"] == "natural" for c in cs])
+        self.cmd_ids = np.stack(ids)
+        self.cmd_natural = np.array(fam)
+
+    def batch(self, idx: np.ndarray, norm: Normalisation, rng: np.random.Generator, *,
+              images: bool = True, word_dropout: float = 0.0) -> dict[str, torch.Tensor]:
+        """Tensors for frames ``idx``: observations, labels, a future step and a command each."""
+        idx = np.asarray(idx)
+        ep = self.episode[idx]
+        step = self.step[idx].astype(int)
+        out: dict[str, torch.Tensor] = {}
+        if images:
+            out["obs0"] = torch.from_numpy(norm.image(self.rgb[self.first[idx]], self.depth[self.first[idx]]))
+            out["obst"] = torch.from_numpy(norm.image(self.rgb[idx], self.depth[idx]))
+        out["joints"] = torch.from_numpy(norm.joints_(self.joints[idx]))
+        out["joints0"] = torch.from_numpy(norm.joints_(self.joints[self.first[idx]]))
+        out["roles"] = torch.from_numpy(self.roles[ep])  # (B, 2): pick, place colour index
+        sub = self.next_subgoals[idx]  # (B, 5, 3)
+        out["subgoals"] = torch.from_numpy(sub.astype(np.int64))
+        out["g"] = torch.from_numpy(one_hot_subgoals(sub))  # (B, 5, 15)
+        goals = self.next_goals[idx]
+        out["goal_pos"] = torch.from_numpy(goals[..., :3])
+        out["goal_quat"] = torch.from_numpy(goals[..., 3:7])
+        out["goal_grip"] = torch.from_numpy(goals[..., 7])
+        out["valid"] = torch.from_numpy(sub[..., 0] >= 0)
+        # recovery label of z_t: the subgoal completed last (START before the first)
+        prev = np.full((len(idx), 3), START, dtype=np.int64)
+        has = step > 0
+        if has.any():
+            ep_plan = self.next_subgoals[self.keys[ep[has], 0]]  # (b, 5, 3): the plan at t = 0
+            prev[has] = ep_plan[np.arange(has.sum()), step[has] - 1]
+        out["prev"] = torch.from_numpy(prev)
+        # one future: after applying subgoal k (0-based in the window), the key frame step + k + 1
+        n_valid = np.maximum((sub[..., 0] >= 0).sum(1), 1)
+        k = rng.integers(0, n_valid)
+        out["k"] = torch.from_numpy(k)
+        if images:
+            fut = self.keys[ep, np.minimum(step + k + 1, 5)]
+            target = norm.image(self.rgb[fut], self.depth[fut])
+            cur = norm.image(self.rgb[idx], self.depth[idx])
+            out["img_t"] = torch.nn.functional.avg_pool2d(torch.from_numpy(cur), 2)
+            out["img_k"] = torch.nn.functional.avg_pool2d(torch.from_numpy(target), 2)
+        bl = self.blocks[idx][..., :3]
+        out["blocks"] = torch.from_numpy(((bl - POS_CENTER) / POS_SCALE).astype(np.float32))
+        if hasattr(self, "cmd_ids"):
+            c = rng.integers(0, self.cmd_ids.shape[1], len(idx))
+            tok = self.cmd_ids[ep, c].copy()
+            if word_dropout > 0:
+                drop = (rng.uniform(size=tok.shape) < word_dropout) & (tok > 0)
+                tok[drop] = UNK_ID
+            out["tokens"] = torch.from_numpy(tok)
+            out["natural"] = torch.from_numpy(self.cmd_natural[ep, c])
+        return out

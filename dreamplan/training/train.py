@@ -1,0 +1,328 @@
+"""``dreamplan train``: two-stage DreamCell training on the CPU, checkpointed and resumable.
+
+Stage 1 trains encoder, image decoder, world predictor, subgoal recovery, block-pose
+head and actor jointly (Adam). Stage 2 freezes the encoder and trains the language
+encoder and subgoal decoder on its latent space. An "epoch" is ``epoch_samples``
+randomly drawn training frames; a checkpoint is written after every epoch, and a
+rerun of the same command resumes from the last one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from dreamplan.data.shards import Dataset
+from dreamplan.errors import DreamplanError
+from dreamplan.io import write_json
+from dreamplan.tasks import VERBS
+from dreamplan.language.vocab import Vocabulary
+from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation
+from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
+
+__all__ = ["TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run"]
+
+
+@dataclass
+class TrainConfig:
+    seed: int = 0
+    batch: int = 32
+    lr: float = 1e-3
+    epoch_samples: int = 8192
+    stage1_epochs: int = 24  #: ~36 min on 2 CPU cores (measured 114 samples/s at batch 32)
+    stage2_epochs: int = 30  #: ~10 min (525 samples/s)
+    word_dropout: float = 0.1
+    w_image: float = 1.0
+    w_recovery: float = 0.2
+    w_actor: float = 1.0
+    w_pose: float = 1.0
+    w_referents: float = 1.0  #: stage 2: cross-entropy of the referent resolver on (pick, place)
+    val_frames: int = 384
+    max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
+    threads: int = 2
+    model: dict[str, Any] = field(default_factory=dict)  #: DreamCellConfig overrides
+
+
+def _pos_m(pred: torch.Tensor) -> torch.Tensor:
+    return torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pred[..., :3]
+
+
+def actor_loss(pred: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor, grip: torch.Tensor,
+               mask: torch.Tensor) -> torch.Tensor:
+    """lambda (||p - p*||^2 + (1 - <q, q*>) + (g - g*)^2), positions in LOSS_POS_UNIT."""
+    e = ((_pos_m(pred) - pos) / LOSS_POS_UNIT).pow(2).sum(-1) + (1 - (pred[..., 3:7] * quat).sum(-1)) \
+        + (pred[..., 7] - grip).pow(2)
+    m = mask.float()
+    return (e * m).sum() / m.sum().clamp(min=1)
+
+
+def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
+    z = model.encoder(b["obs0"], b["obst"], b["joints"])
+    n = z.shape[0]
+    ar = torch.arange(n)
+    zs = [z]
+    zz = z
+    for j in range(model.cfg.horizon):
+        zz = model.predictor(zz, b["g"][:, j])
+        zs.append(zz)
+    zstack = torch.stack(zs, 1)  # (B, H + 1, C, h, w)
+    k = b["k"]
+    z_after = zstack[ar, k + 1]
+    z_before = zstack[ar, k]
+    l_img = F.mse_loss(model.decoder(z), b["img_t"]) + F.mse_loss(model.decoder(z_after), b["img_k"])
+    rec_t = model.recovery(z)
+    rec_k = model.recovery(z_after)
+    sub_k = b["subgoals"][ar, k]
+    l_rec = F.cross_entropy(rec_t.reshape(-1, 6), b["prev"].reshape(-1)) + \
+        F.cross_entropy(rec_k.reshape(-1, 6), sub_k.clamp(min=0).reshape(-1))
+    a0 = model.actor(z, b["g"][:, 0])
+    ak = model.actor(z_before, b["g"][ar, k])
+    l_act = actor_loss(a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]) + \
+        actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
+    scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT  # block-pose error in LOSS_POS_UNIT
+    l_pose = ((model.keypoints(z)[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
+    loss = tc.w_image * l_img + tc.w_recovery * l_rec + tc.w_actor * l_act + tc.w_pose * l_pose
+    return loss, {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
+
+
+def _latents(model: DreamCell, b: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """z of the frame and, where the decoder reads keypoints, z0 of the episode's first frame."""
+    z = model.encoder(b["obs0"], b["obst"], b["joints"])
+    z0 = model.encoder(b["obs0"], b["obs0"], b["joints0"]) if model.cfg.plan_keypoints else None
+    return z, z0
+
+
+def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
+    with torch.no_grad():
+        z, z0 = _latents(model, b)
+    logits, roles = model.decode_plan(z, b["tokens"], teacher=b["g"], z0=z0, with_roles=True)  # (B, H, 3, K)
+    target = b["subgoals"]
+    loss = F.cross_entropy(logits.reshape(-1, 5), target.reshape(-1), ignore_index=-1)
+    parts = {"subgoal": loss.item()}
+    if roles is not None:
+        l_ref = F.cross_entropy(roles.reshape(-1, 4), b["roles"].reshape(-1))
+        loss = loss + tc.w_referents * l_ref
+        parts["referents"] = l_ref.item()
+    return loss, parts
+
+
+@torch.no_grad()
+def evaluate_actor(model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray,
+                   batch: int = 128) -> dict[str, Any]:
+    """End-effector error [cm] per verb of actor(z_t, true current subgoal)."""
+    model.eval()
+    errs: dict[str, list[float]] = {v: [] for v in VERBS}
+    rng = np.random.default_rng(0)
+    for s in range(0, len(idx), batch):
+        b = frames.batch(idx[s:s + batch], norm, rng)
+        z = model.encoder(b["obs0"], b["obst"], b["joints"])
+        pred = model.actor(z, b["g"][:, 0])
+        e = (_pos_m(pred) - b["goal_pos"][:, 0]).norm(dim=-1) * 100
+        for i in range(len(e)):
+            if b["valid"][i, 0]:
+                errs[VERBS[int(b["subgoals"][i, 0, 0])]].append(float(e[i]))
+    return {v: {"mean_cm": round(float(np.mean(x)), 4), "median_cm": round(float(np.median(x)), 4), "n": len(x)}
+            for v, x in errs.items() if x}
+
+
+@torch.no_grad()
+def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray,
+                      batch: int = 128) -> dict[str, Any]:
+    """Greedy subgoal accuracy by horizon 1..5 (verb, to_obj, with_obj, whole tuple), per
+    command family, over every command of every frame in ``idx``; held-out natural apart."""
+    model.eval()
+    n_cmd = frames.cmd_ids.shape[1]
+    tallies: dict[str, np.ndarray] = {}
+    counts: dict[str, np.ndarray] = {}
+    held = np.array([[c["held_out"] for c in m["commands"]] for m in frames.episodes])
+    rng = np.random.default_rng(0)
+    for s in range(0, len(idx), batch):
+        chunk = idx[s:s + batch]
+        b = frames.batch(chunk, norm, rng)
+        z, z0 = _latents(model, b)
+        target = b["subgoals"].numpy()
+        valid = target[..., 0] >= 0
+        for c in range(n_cmd):
+            tok = torch.from_numpy(frames.cmd_ids[frames.episode[chunk], c])
+            pred = model.decode_plan(z, tok, z0=z0).argmax(-1).numpy()  # (B, H, 3)
+            ok = pred == target
+            rows = np.concatenate([ok, ok.all(-1, keepdims=True)], -1)  # (B, H, 4)
+            fam = "natural" if frames.cmd_natural[0, c] else "templated"
+            groups = [fam]
+            ho = held[frames.episode[chunk], c]
+            for name, sel in ((groups[0], np.ones(len(chunk), bool)), ("natural_held_out", ho & (fam == "natural"))):
+                if name == "natural_held_out" and not sel.any():
+                    continue
+                m = valid & sel[:, None]
+                tallies.setdefault(name, np.zeros((5, 4)))
+                counts.setdefault(name, np.zeros(5))
+                tallies[name] += (rows * m[..., None]).sum(0)
+                counts[name] += m.sum(0)
+    out = {}
+    for name in tallies:
+        acc = tallies[name] / np.maximum(counts[name], 1)[:, None]
+        out[name] = {
+            "by_horizon": [{"verb": round(float(a[0]), 4), "to_obj": round(float(a[1]), 4),
+                            "with_obj": round(float(a[2]), 4), "tuple": round(float(a[3]), 4)} for a in acc],
+            "n": [int(v) for v in counts[name]],
+        }
+    return out
+
+
+def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
+
+
+#: model options that runs made before they existed did not have
+_BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False}
+
+
+def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]:
+    """The trained model of a run directory (latest checkpoint)."""
+    ck = run_dir / "checkpoint.pt"
+    if not ck.is_file():
+        raise DreamplanError(f"{run_dir} has no checkpoint.pt; train first with dreamplan train --out {run_dir}")
+    state = torch.load(ck, map_location="cpu", weights_only=False)
+    info = json.loads((run_dir / "run.json").read_text())
+    model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
+    model.load_state_dict(state["model"])
+    model.eval()
+    return model, Vocabulary(info["vocabulary"]), Normalisation(**info["normalisation"]), info
+
+
+def _save(path: Path, obj: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
+          on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
+    """Train (or resume training) into ``run_dir``; returns the final metrics."""
+    torch.set_num_threads(tc.threads)
+    ds = Dataset(data_dir)
+    if not ds.complete:
+        raise DreamplanError(f"dataset {data_dir} is incomplete; finish it with `{ds.manifest.get('command')}`")
+    run_dir = Path(run_dir)
+    info_path = run_dir / "run.json"
+    ck_path = run_dir / "checkpoint.pt"
+    if run_dir.exists() and any(run_dir.iterdir()) and not info_path.is_file():
+        raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another --out")
+    t_start = time.perf_counter()
+    train_frames = Frames(ds, ("train",), max_episodes=tc.max_episodes)
+    val_frames = Frames(ds, ("val",), max_episodes=tc.max_episodes)
+    if info_path.is_file():
+        info = json.loads(info_path.read_text())
+        if info["train_config"] != asdict(tc) or info["dataset"]["command"] != ds.manifest["command"]:
+            raise DreamplanError(f"{run_dir} holds a run with other settings or data; choose another --out")
+        vocab = Vocabulary(info["vocabulary"])
+        norm = Normalisation(**info["normalisation"])
+    else:
+        vocab = Vocabulary.build(c["text"] for m in train_frames.episodes for c in m["commands"])
+        sub = _sample_idx(train_frames, 2000, tc.seed)
+        norm = Normalisation.fit(train_frames.rgb[sub], train_frames.depth[sub], train_frames.joints[sub])
+        mcfg = DreamCellConfig(vocab_size=len(vocab), image_size=int(train_frames.rgb.shape[1]), **tc.model)
+        info = {"format": "dreamplan.run/1", "train_config": asdict(tc), "model": mcfg.as_dict(),
+                "vocabulary": vocab.words[2:], "normalisation": asdict(norm),
+                "dataset": {"path": str(data_dir), "command": ds.manifest["command"],
+                            "seeds": ds.manifest["seeds"], "config": ds.manifest["config"],
+                            "shards_sha256": [s["sha256"] for s in ds.manifest["shards"]]},
+                "train_episodes": len(train_frames.episodes), "train_frames": len(train_frames),
+                "val_episodes": len(val_frames.episodes)}
+        run_dir.mkdir(parents=True, exist_ok=True)
+        write_json(info_path, info)
+    train_frames.commands(vocab)
+    val_frames.commands(vocab)
+    torch.manual_seed(tc.seed)
+    model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
+    stage2_names = ("language.", "subgoals.", "plan_context.", "referents.")
+    stage1_params = [p for n, p in model.named_parameters() if not n.startswith(stage2_names)]
+    stage2_params = [p for n, p in model.named_parameters() if n.startswith(stage2_names)]
+    opt1 = torch.optim.Adam(stage1_params, lr=tc.lr)
+    opt2 = torch.optim.Adam(stage2_params, lr=tc.lr)
+    epoch, log = 0, []
+    rng = np.random.default_rng(tc.seed)
+    if ck_path.is_file():
+        state = torch.load(ck_path, map_location="cpu", weights_only=False)
+        model.load_state_dict(state["model"])
+        opt1.load_state_dict(state["opt1"])
+        opt2.load_state_dict(state["opt2"])
+        epoch, log = state["epoch"], state["log"]
+        rng.bit_generator.state = state["numpy_rng"]
+        torch.set_rng_state(state["torch_rng"])
+    val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
+    total = tc.stage1_epochs + tc.stage2_epochs
+    steps = max(1, tc.epoch_samples // tc.batch)
+    while epoch < total:
+        stage = 1 if epoch < tc.stage1_epochs else 2
+        e_in_stage = epoch if stage == 1 else epoch - tc.stage1_epochs
+        n_stage = tc.stage1_epochs if stage == 1 else tc.stage2_epochs
+        opt = opt1 if stage == 1 else opt2
+        model.train()
+        if stage == 2:
+            model.encoder.eval()
+        t0 = time.perf_counter()
+        sums: dict[str, float] = {}
+        for s in range(steps):
+            frac = (e_in_stage + s / steps) / n_stage
+            for grp in opt.param_groups:
+                grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
+            idx = rng.integers(0, len(train_frames), tc.batch)
+            b = train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout)
+            loss, parts = _stage1_loss(model, b, tc) if stage == 1 else _stage2_loss(model, b, tc)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            for kk, v in parts.items():
+                sums[kk] = sums.get(kk, 0.0) + v
+            if on_progress is not None:
+                on_progress({"epoch": epoch + 1, "epochs": total, "stage": stage, "step": s + 1, "steps": steps,
+                             "loss": loss.item()})
+        entry: dict[str, Any] = {"epoch": epoch + 1, "stage": stage, "train_s": round(time.perf_counter() - t0, 1),
+                                 "losses": {k: round(v / steps, 5) for k, v in sums.items()}}
+        if stage == 1:
+            entry["val_actor_cm"] = {v: m["mean_cm"] for v, m in
+                                     evaluate_actor(model, val_frames, norm, val_idx).items()}
+        else:
+            sg = evaluate_subgoals(model, val_frames, norm, val_idx[: tc.val_frames // 2])
+            entry["val_subgoal_h1"] = {k: v["by_horizon"][0]["tuple"] for k, v in sg.items()}
+        log.append(entry)
+        epoch += 1
+        _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
+                        "epoch": epoch, "log": log, "numpy_rng": rng.bit_generator.state,
+                        "torch_rng": torch.get_rng_state()})
+        with open(run_dir / "log.jsonl", "a") as fh:
+            fh.write(json.dumps(entry) + "\n")
+        if on_progress is not None:
+            on_progress({"epoch_done": entry})
+    metrics_path = run_dir / "metrics.json"
+    if metrics_path.is_file():
+        return json.loads(metrics_path.read_text())
+    test_frames = Frames(ds, ("test",), max_episodes=tc.max_episodes)
+    test_frames.commands(vocab)
+    all_idx = np.arange(len(test_frames))
+    step_start = np.sort(test_frames.keys[:, :5].ravel())  # where the actor is queried at run time
+    metrics = {
+        "split": "test",
+        "test_episodes": len(test_frames.episodes),
+        "test_frames": len(test_frames),
+        "actor_error_true_subgoals": evaluate_actor(model, test_frames, norm, all_idx),
+        "actor_error_true_subgoals_step_start": evaluate_actor(model, test_frames, norm, step_start),
+        "subgoal_accuracy": evaluate_subgoals(model, test_frames, norm, all_idx),
+        "subgoal_accuracy_episode_start": evaluate_subgoals(model, test_frames, norm, test_frames.keys[:, 0]),
+        "train_wall_s_this_run": round(time.perf_counter() - t_start, 1),
+        "log": log,
+    }
+    write_json(metrics_path, metrics)
+    return metrics

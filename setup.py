@@ -1,0 +1,16 @@
+"""Package discovery (the rest of the metadata is in pyproject.toml).
+
+Every package under ``dreamplan/`` and ``plugins/`` is found automatically; the shipped
+models in the top-level ``models/`` directory install as the data package
+``dreamplan_models``, so a wheel carries them.
+"""
+
+from setuptools import find_packages, setup
+
+plugins = find_packages("plugins")
+setup(
+    packages=find_packages(include=["dreamplan", "dreamplan.*"]) + plugins + ["dreamplan_models"],
+    package_dir={"dreamplan_models": "models", **{p: "plugins/" + p.replace(".", "/") for p in plugins}},
+    package_data={"dreamplan": ["py.typed"], "dreamplan_models": ["*/*.onnx", "*/*.pt", "*/*.json"]},
+    include_package_data=False,
+)
