@@ -23,6 +23,9 @@ __all__ = [
     "LIFT_HEIGHT",
     "SUCCESS_XY_M",
     "SUCCESS_Z_M",
+    "HORIZON",
+    "EVAL_SEED_START",
+    "SUBGOAL_CLASSES",
     "Goal",
     "Subgoal",
     "PoseGoal",
@@ -45,6 +48,9 @@ LIFT_HEIGHT = 0.12  #: height the held block's centre is raised above its rest [
 RELEASE_CLEARANCE = 0.003  #: gap left under the placed block before opening [m]
 SUCCESS_XY_M = 0.015  #: published success threshold in x and y [m]
 SUCCESS_Z_M = 0.005  #: published success threshold in z [m]
+HORIZON = len(VERBS)  #: subgoals in one placement's plan
+EVAL_SEED_START = 10000  #: scene seeds from here on are reserved for evaluation
+SUBGOAL_CLASSES = len(VERBS)  #: classes per subgoal head: the verbs; the blocks and "none"
 
 
 @dataclass(frozen=True)

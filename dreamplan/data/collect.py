@@ -21,15 +21,14 @@ import numpy as np
 
 from dreamplan import __version__
 from dreamplan.data.shards import (
-    FORMAT, HORIZON, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
+    FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.io import read_manifest, write_json
-from dreamplan.tasks import COLOURS, VERBS
+from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, VERBS
 
-__all__ = ["CollectConfig", "EVAL_SEED_START", "record_episode", "collect"]
+__all__ = ["CollectConfig", "record_episode", "collect"]
 
-EVAL_SEED_START = 10000  #: scene seeds from here on are reserved for evaluation
 
 
 @dataclass(frozen=True)

@@ -50,13 +50,12 @@ import numpy as np
 
 from dreamplan.errors import DreamplanError
 from dreamplan.io import atomic_write_bytes, read_manifest
-from dreamplan.tasks import COLOURS
+from dreamplan.tasks import COLOURS, HORIZON
 
 __all__ = [
     "FORMAT",
     "OBJECTS",
     "PAD",
-    "HORIZON",
     "DatasetError",
     "EpisodeRecord",
     "split_of",
@@ -70,7 +69,6 @@ __all__ = [
 FORMAT = "dreamplan.dataset/1"
 OBJECTS: tuple[str, ...] = (*COLOURS, "none")
 PAD = -1
-HORIZON = 5
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from dreamplan.tasks import HORIZON, SUCCESS_XY_M, SUCCESS_Z_M
+
 __all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy"]
 
 FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "grasp missed", "block dropped",
@@ -44,13 +46,13 @@ def classify_failure(ep: dict[str, Any]) -> str:
     if len(held) >= 4 and held[3] != pick:
         return "block dropped"
     err = ep.get("placement_error_cm") or {}
-    if err and (err.get("xy", 0) > 1.5 or err.get("z", 0) > 0.5):
+    if err and (err.get("xy", 0) > SUCCESS_XY_M * 100 or err.get("z", 0) > SUCCESS_Z_M * 100):
         return "placement off"
     return "other"
 
 
 def horizon_accuracy(pred: list[dict], true: list[dict]) -> list[dict[str, bool]]:
-    """Per horizon k = 1..5: is the k-th predicted subgoal's verb, to_obj, with_obj, tuple right?"""
+    """Per horizon k = 1..HORIZON: is the k-th predicted subgoal's verb, to_obj, with_obj, tuple right?"""
     out = []
     for p, t in zip(pred, true):
         r = {k: p[k] == t[k] for k in ("verb", "to_obj", "with_obj")}

@@ -28,13 +28,14 @@ from typing import Any
 import numpy as np
 
 from dreamplan.errors import DreamplanError
+from dreamplan.tasks import EVAL_SEED_START, HORIZON
 from dreamplan.io import atomic_write_text, write_json
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 
 __all__ = ["CONDITIONS", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
-PUBLISHED = {  # ../shared/docs/method.md
+PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
         "oracle": ([0.04, 0.03, 0.04, 0.04, 0.04], 98.4),
         "gt-action": ([0.32, 0.31, 0.48, 0.63, 0.63], 90.4),
@@ -44,7 +45,6 @@ PUBLISHED = {  # ../shared/docs/method.md
     "subgoal_tuple_by_horizon": {"template": [82.9, 86.8, 92.5, 97.3, 100.0],
                                  "natural": [79.6, 83.8, 89.1, 93.7, 98.2]},
 }
-EVAL_SEED_START = 10000
 
 
 @dataclass(frozen=True)
@@ -206,10 +206,10 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
 
             raise UnknownNameError("condition", c, (*CONDITIONS, "all"))
     if cfg.episodes <= 0:
-        raise DreamplanError(f"--episodes must be positive, got {cfg.episodes}")
+        raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
         raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
-                             f"got --seed-start {cfg.seed_start}")
+                             f"got a first seed of {cfg.seed_start}")
     load(cfg.controller)
     if any(c != "oracle" for c in cfg.conditions):
         for m in cfg.models:
@@ -268,7 +268,7 @@ def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -
     from dreamplan.planner.planner import MODEL_FORMAT, ModelError
 
     if len(cfg.models) != 1:
-        raise DreamplanError(f"--record needs exactly one --model, got {len(cfg.models)}")
+        raise DreamplanError(f"recording results needs exactly one evaluated model, got {len(cfg.models)}")
     path = Path(cfg.models[0]) / "manifest.json"
     manifest = read_manifest(path, MODEL_FORMAT, ModelError, "; re-export the model")
     manifest.setdefault("metrics", {})["execution_held_out"] = {
@@ -293,7 +293,7 @@ def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
             lo, hi = wilson_interval(ok, n)
             field = "error_cm" if c == "oracle" else "goal_error_cm"
             err = [float(np.mean([r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i] or [np.nan]))
-                   for i in range(5)]
+                   for i in range(HORIZON)]
             entry: dict[str, Any] = {"condition": c, "model": None if c == "oracle" else m, "episodes": n,
                                      "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
                                      "step_error_cm": [round(e, 4) for e in err],
@@ -323,7 +323,7 @@ def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
     if not acc:
         return None
     return [{k: round(float(np.mean([a[h][k] for a in acc])), 4) for k in ("verb", "to_obj", "with_obj", "tuple")}
-            for h in range(5)]
+            for h in range(HORIZON)]
 
 
 def _pct(v: float | None) -> str:
@@ -399,7 +399,7 @@ def _plots(res: dict[str, Any], out: Path) -> None:
     for key, e in res.items():
         if "subgoal_accuracy" in e:
             lines[key] = [100 * a["tuple"] for a in e["subgoal_accuracy"]]
-    save_png(out / "accuracy_by_horizon.png", line_chart([1, 2, 3, 4, 5], lines, "subgoal accuracy (tuple)",
+    save_png(out / "accuracy_by_horizon.png", line_chart(list(range(1, HORIZON + 1)), lines, "subgoal accuracy (tuple)",
                                                          "horizon", ymin=50.0))
 
 

@@ -4,9 +4,24 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bar_chart", "line_chart"]
+__all__ = ["bar_chart", "line_chart", "axis_range"]
 
 _COLOURS = [(40, 90, 200), (220, 120, 30), (40, 160, 70), (190, 50, 50), (120, 80, 170), (90, 90, 90)]
+
+
+def axis_range(values: list[float | None], lo: float, hi: float, step: float = 10.0) -> tuple[float, float]:
+    """The y-axis range: ``[lo, hi]`` widened, in whole ``step``s, to hold every value.
+
+    A value outside the preferred range widens the axis instead of being drawn at its
+    edge (a 40 % accuracy on an axis from 50 % is drawn at 40 %, not at 50 %).
+    """
+    vals = [float(v) for v in values if v is not None]
+    if vals:
+        lo = min(lo, step * np.floor(min(vals) / step))
+        hi = max(hi, step * np.ceil(max(vals) / step))
+    if hi <= lo:
+        hi = lo + step
+    return lo, hi
 
 
 def _canvas(w: int, h: int, title: str):
@@ -36,7 +51,7 @@ def bar_chart(groups: list[str], series: dict[str, list[float | None]], errors: 
     w, h = 120 + 110 * len(groups) * max(1, len(series)) // 2 + 160, 360
     img, d, font = _canvas(w, h, title)
     x0, y0, x1, y1 = 60, 40, w - 150, h - 50
-    ymin = min([0.0] + [v for vals in series.values() for v in vals if v is not None])
+    ymin, ymax = axis_range([v for vals in series.values() for v in vals], 0.0, ymax)
     _axes(d, font, x0, y0, x1, y1, ymin, ymax, ylabel)
     gw = (x1 - x0) / len(groups)
     bw = gw * 0.8 / max(1, len(series))
@@ -68,7 +83,9 @@ def bar_chart(groups: list[str], series: dict[str, list[float | None]], errors: 
 
 def line_chart(xs: list[int], series: dict[str, list[float | None]], title: str, xlabel: str,
                ylabel: str = "%", ymin: float = 0.0, ymax: float = 100.0) -> np.ndarray:
-    """Lines with markers; None values are skipped."""
+    """Lines with markers; None values are skipped. The y axis spans [ymin, ymax],
+    widened to hold every value (see :func:`axis_range`)."""
+    ymin, ymax = axis_range([v for vals in series.values() for v in vals], ymin, ymax)
     w, h = 560, 360
     img, d, font = _canvas(w, h, title)
     x0, y0, x1, y1 = 60, 40, w - 170, h - 50
@@ -78,7 +95,7 @@ def line_chart(xs: list[int], series: dict[str, list[float | None]], title: str,
         return x0 + (x1 - x0) * (x - xs[0] + 0.5) / (xs[-1] - xs[0] + 1)
 
     def Y(v: float) -> float:
-        return y1 - (y1 - y0) * (min(max(v, ymin), ymax) - ymin) / (ymax - ymin)
+        return y1 - (y1 - y0) * (v - ymin) / (ymax - ymin)
 
     for x in xs:
         d.text((X(x) - 3, y1 + 6), str(x), fill=(0, 0, 0), font=font)

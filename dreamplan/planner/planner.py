@@ -24,14 +24,13 @@ from dreamplan._deps import require
 from dreamplan.errors import DreamplanError
 from dreamplan.language.generator import OTHER_COLOURS, tokenize
 from dreamplan.sim.simulator import Observation
-from dreamplan.tasks import COLOURS, PoseGoal, Subgoal
+from dreamplan.tasks import COLOURS, SUBGOAL_CLASSES as K, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
 
 __all__ = ["ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan", "default_model_dir",
            "FUNCTION_WORDS"]
 
 MODEL_FORMAT = "dreamplan.model/2"  #: 2: subgoal_init also reads z0
-K = 5
 
 #: words that carry no task content: an instruction made only of these is refused
 FUNCTION_WORDS = frozenset(

@@ -14,11 +14,12 @@ from dataclasses import asdict, dataclass
 
 import torch
 import torch.nn.functional as F
+
+from dreamplan.tasks import SUBGOAL_CLASSES as K  # classes per subgoal head
 from torch import nn
 
 __all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "Referents", "coords", "relations"]
 
-K = 5  #: classes per subgoal head
 G_DIM = 3 * K
 
 
