@@ -21,7 +21,8 @@ from dreamplan.errors import DreamplanError
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
 
-__all__ = ["RenderError", "Observation", "OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb", "visible_pixels"]
+__all__ = ["RenderError", "Observation", "CameraModel", "OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb",
+           "visible_pixels"]
 
 OBS_SIZE = 96  #: default observation side [px]
 DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
@@ -34,6 +35,47 @@ class Observation:
     rgb: np.ndarray
     depth: np.ndarray
     joints: np.ndarray
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """The workspace camera's calibration: what a robot knows about its own camera.
+
+    position (3,) [m] and rotation (3, 3) (columns: the camera's x right, y up and
+    z backwards axes in the world frame; it looks along -z), vertical field of view
+    ``fovy_deg`` [deg]. Pixels are square; (u, v) = (column, row) from the top left.
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    fovy_deg: float
+
+    @classmethod
+    def from_sim(cls, sim: "Sim") -> "CameraModel":
+        """The calibration of ``sim``'s workspace camera (no object poses involved)."""
+        c = sim.camera
+        return cls(sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
+                   float(sim.model.cam_fovy[c]))
+
+    def focal_px(self, size: int) -> float:
+        """Focal length [px] for a ``size`` x ``size`` image."""
+        return (size / 2) / float(np.tan(np.radians(self.fovy_deg) / 2))
+
+    def backproject(self, depth: np.ndarray) -> np.ndarray:
+        """World points (H, W, 3) [m] of an observation's depth map (H, W) in [0, 1]."""
+        h, w = depth.shape
+        f = self.focal_px(h)
+        u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        d = np.asarray(depth, np.float64) * DEPTH_MAX_M
+        pc = np.stack([(u - w / 2) / f * d, -(v - h / 2) / f * d, -d], -1)
+        return pc @ self.rotation.T + self.position
+
+    def project(self, points: np.ndarray, size: int) -> np.ndarray:
+        """Pixel coordinates (N, 2) (u, v) of world points (N, 3) [m] in a ``size`` px image."""
+        pc = (np.atleast_2d(points) - self.position) @ self.rotation
+        f = self.focal_px(size)
+        z = np.maximum(-pc[:, 2], 1e-9)
+        return np.stack([size / 2 + f * pc[:, 0] / z, size / 2 - f * pc[:, 1] / z], -1)
 
 
 class RenderError(DreamplanError):

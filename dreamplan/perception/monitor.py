@@ -1,0 +1,133 @@
+"""Did a step do what its subgoal says? Decided from the observation after the step.
+
+Only what the robot sees is used: the gripper opening in the joint state, and the
+blocks located in the RGB-D image with the camera's calibration
+(:func:`dreamplan.perception.blocks.locate_blocks`). Never the simulator's poses.
+
+- after ``grasp``, ``lift`` and ``move`` a block must be in the hand: a closed
+  gripper stops on a 3.5 cm cube with its opening at 0.3-0.5 of the full stroke; fully
+  closed (on nothing) or open means the block is not held;
+- after ``lift`` the held block, when seen, must be off the table;
+- after ``release`` the placed block must be seen standing on the block it was
+  placed on: part of it seen above one block's height (between ``STANDS_UP_M`` above
+  it and ``ON_Z_M`` above two blocks' height), and its centre within ``ON_XY_M``
+  horizontally of where the lower block was last seen whole (after ``align`` or ``lift``, when the hand is away from it: once a block
+  stands on it, the camera sees only part of the lower block, and its centre read from
+  that part is off by up to 2 cm).
+
+A block the camera cannot see (the arm in front of it) is not held against the step:
+the check passes on what it can see and says what it could not. Thresholds were set
+on validation-split seeds (``python benchmarks/monitor.py``), never on evaluation
+seeds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dreamplan.perception.blocks import BlockSighting, locate_blocks
+from dreamplan.sim.camera import CameraModel, Observation
+from dreamplan.tasks import BLOCK_SIZE, Subgoal
+
+__all__ = ["StepCheck", "StepMonitor", "check_step", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
+           "STANDS_UP_M", "LIFTED_Z_M"]
+
+HELD_OPENING = (0.15, 0.80)  #: gripper opening (fraction of the stroke) that means "closed on a block"
+OPEN_OPENING = 0.80  #: at least this opening means "open"
+ON_XY_M = 0.03  #: a block stands on another when their centres are this close horizontally [m]
+ON_Z_M = 0.01  #: a placed block's top is at most this far above two blocks' height [m]
+STANDS_UP_M = 0.005  #: ... and at least this far above one block's height [m]
+LIFTED_Z_M = 0.04  #: a lifted block's centre is at least this high above the table [m]
+
+
+@dataclass(frozen=True)
+class StepCheck:
+    """The monitor's verdict on one step: ``ok``, a reason a person can read, and what
+    it measured (gripper opening, block positions [m] it relied on)."""
+
+    ok: bool
+    reason: str
+    measured: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"ok": self.ok, "reason": self.reason, **self.measured}
+
+
+def _held_block(subgoal: Subgoal) -> str:
+    return subgoal.to_obj if subgoal.verb == "grasp" else (subgoal.with_obj or subgoal.to_obj)
+
+
+def _pos(s: BlockSighting | None) -> list[float] | None:
+    return None if s is None else [round(float(v), 4) for v in s.position]
+
+
+class StepMonitor:
+    """Checks every step of one episode; remembers where each block was last seen whole.
+
+    Create one per episode with the camera's calibration; call :meth:`check` after
+    every step with the observation taken then.
+    """
+
+    def __init__(self, camera: CameraModel) -> None:
+        self.camera = camera
+        self.last_seen: dict[str, BlockSighting] = {}
+
+    def check(self, subgoal: Subgoal, obs: Observation) -> StepCheck:
+        """Whether the step that just executed ``subgoal`` achieved it, from ``obs``."""
+        opening = float(obs.joints[-1])
+        measured: dict[str, Any] = {"gripper_opening": round(opening, 3)}
+        verb = subgoal.verb
+        if verb in ("align", "lift"):
+            for c, s in locate_blocks(obs, self.camera).items():
+                if s is not None:
+                    self.last_seen[c] = s
+        if verb == "align":
+            return StepCheck(True, "nothing to check after align", measured)
+        if verb in ("grasp", "lift", "move"):
+            block = _held_block(subgoal)
+            if opening < HELD_OPENING[0]:
+                return StepCheck(False, f"the gripper closed on nothing: {block} is not in the hand", measured)
+            if opening > HELD_OPENING[1]:
+                return StepCheck(False, f"the gripper is open: {block} is not in the hand", measured)
+            if verb == "lift":
+                seen = self.last_seen.get(block)
+                measured[block] = _pos(seen)
+                if seen is not None and seen.position[2] < LIFTED_Z_M:
+                    return StepCheck(False, f"{block} is still on the table after lift "
+                                            f"(its centre at {seen.position[2] * 100:.1f} cm)", measured)
+            return StepCheck(True, f"{block} is in the hand", measured)
+        if verb == "release":
+            placed, base = subgoal.with_obj, subgoal.to_obj
+            if placed is None:
+                ok = opening >= OPEN_OPENING
+                return StepCheck(ok, "released" if ok else "the gripper did not open to release", measured)
+            now = locate_blocks(obs, self.camera)
+            a, b = now[placed], self.last_seen.get(base, now[base])
+            measured[placed], measured[base] = _pos(a), _pos(b)
+            if a is None:
+                return StepCheck(False, f"{placed} is not seen after release (it should stand on {base})", measured)
+            # standing on a block: some of it is seen above that block's top face (its own top face
+            # may be hidden by the fingers right after release, so its centre is not used for height)
+            raised = a.top_z - BLOCK_SIZE
+            measured["placed_top_above_one_block_m"] = round(raised, 4)
+            if not (STANDS_UP_M <= raised <= BLOCK_SIZE + ON_Z_M):
+                return StepCheck(False, f"{placed} is not standing on a block: its top is "
+                                        f"{a.top_z * 100:.1f} cm above the table", measured)
+            if b is not None:
+                dxy = float(np.linalg.norm(a.position[:2] - b.position[:2]))
+                measured["offset_xy_m"] = round(dxy, 4)
+                if dxy > ON_XY_M:
+                    return StepCheck(False, f"{placed} is not on {base}: {dxy * 100:.1f} cm beside it", measured)
+            if opening < OPEN_OPENING:
+                return StepCheck(True, f"{placed} stands on {base}; the gripper did not open", measured)
+            where = f"on {base}" if b is not None else f"on a block ({base} not visible)"
+            return StepCheck(True, f"{placed} stands {where}", measured)
+        return StepCheck(True, f"no check for {verb}", measured)
+
+
+def check_step(subgoal: Subgoal, obs: Observation, camera: CameraModel) -> StepCheck:
+    """One step checked on its own (no memory of earlier views): see :class:`StepMonitor`."""
+    return StepMonitor(camera).check(subgoal, obs)

@@ -1,0 +1,154 @@
+"""Faults injected into the simulation, blocks located from the camera, the step
+monitor that notices a failed step, and what is run after one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dreamplan.control.expert import expert_plan
+from dreamplan.control.registry import create
+from dreamplan.errors import UnknownNameError
+from dreamplan.execution.episode import execute_plan
+from dreamplan.execution.recovery import next_plan, trim_repeats
+from dreamplan.perception.blocks import locate_blocks
+from dreamplan.perception.monitor import StepMonitor
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.faults import FAULTS, FaultInjector, parse_faults
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import Goal, Subgoal, true_plan
+
+SEEDS = (3, 21, 47)  # development seeds (< 10000)
+
+
+def _oracle(seed: int, goal: Goal, faults: list[str]):
+    """The true plan through the servo controller with ``faults``; per step the
+    monitor's verdict, and the simulator's truth for comparison."""
+    sim = load_scene(seed=seed)
+    mon = StepMonitor(CameraModel.from_sim(sim))
+    inj = FaultInjector(faults, goal, seed)
+    steps = expert_plan(goal, sim.block_poses())
+    checks, truth = [], []
+
+    def before(i, sg):
+        inj.before_step(sim, i, sg, steps[i].goal)
+        return steps[i].goal
+
+    def after(i, out):
+        inj.after_step(sim, i, out.subgoal)
+        checks.append(mon.check(out.subgoal, sim.observe()))
+        truth.append((sim.held_block(), {c: np.array(p) for c, p in sim.block_positions().items()}))
+
+    ep = execute_plan(sim, goal, [s.subgoal for s in steps], create("servo"), goal_source=before, on_step=after)
+    return ep, inj, checks, truth
+
+
+def test_fault_names_are_checked():
+    assert parse_faults(["drop", "slip,drop", ""]) == ("drop", "slip")
+    with pytest.raises(UnknownNameError, match="unknown fault 'dorp'.*did you mean 'drop'"):
+        parse_faults(["dorp"])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_blocks_are_located_from_the_camera_within_half_a_centimetre(seed):
+    sim = load_scene(seed=seed)
+    seen = locate_blocks(sim.observe(), CameraModel.from_sim(sim))
+    for colour, true in sim.block_positions().items():
+        assert seen[colour] is not None
+        assert np.linalg.norm(seen[colour].position - np.array(true)) < 0.006
+
+
+def test_a_block_out_of_view_is_not_seen():
+    sim = load_scene(seed=3)
+    adr = sim.block_qpos_adr["red"]
+    sim.data.qpos[adr:adr + 3] = [3.0, 3.0, 0.0175]  # far off the table, outside the image
+    import mujoco
+
+    mujoco.mj_forward(sim.model, sim.data)
+    seen = locate_blocks(sim.observe(), CameraModel.from_sim(sim))
+    assert seen["red"] is None and seen["blue"] is not None
+
+
+def test_camera_model_projects_what_it_backprojects():
+    sim = load_scene(seed=3)
+    cam = CameraModel.from_sim(sim)
+    obs = sim.observe()
+    pts = cam.backproject(obs.depth)
+    uv = cam.project(pts[[10, 50, 80], [20, 48, 70]], obs.depth.shape[0])
+    assert np.allclose(uv, [[20.5, 10.5], [48.5, 50.5], [70.5, 80.5]], atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_without_faults_nothing_is_injected_and_the_monitor_raises_no_alarm(seed):
+    goal = Goal("red", "blue")
+    ep, inj, checks, _ = _oracle(seed, goal, [])
+    assert ep.success and inj.events == []
+    assert all(c.ok for c in checks), [c.reason for c in checks]
+
+
+def test_drop_lets_go_during_move_and_the_monitor_sees_the_empty_hand():
+    ep, inj, checks, truth = _oracle(3, Goal("red", "blue"), ["drop"])
+    assert [e.name for e in inj.events] == ["drop"] and inj.events[0].verb == "move"
+    assert truth[3][0] is None  # nothing held after move
+    assert [c.ok for c in checks[:4]] == [True, True, True, False]
+    assert "not in the hand" in checks[3].reason
+
+
+def test_slip_opens_the_gripper_after_grasp():
+    ep, inj, checks, truth = _oracle(3, Goal("red", "blue"), ["slip"])
+    assert not ep.success and inj.events[0].verb == "grasp"
+    assert truth[1][0] is None
+    assert not checks[1].ok and "open" in checks[1].reason
+
+
+@pytest.mark.parametrize("fault, block, lo, hi, step", [("miss", "red", 0.03, 0.05, 1),
+                                                         ("moved-target", "blue", 0.04, 0.08, 2)])
+def test_pushes_move_the_named_block_by_the_stated_distance(fault, block, lo, hi, step):
+    sim = load_scene(seed=21)
+    before = np.array(sim.block_positions()[block])
+    ep, inj, checks, truth = _oracle(21, Goal("red", "blue"), [fault])
+    ev = inj.events[0]
+    assert ev.name == fault and ev.detail["block"] == block and ev.step == step + 1
+    assert lo - 1e-6 <= np.linalg.norm(ev.detail["push_m"]) <= hi + 1e-6
+    after = truth[step][1][block]
+    assert np.linalg.norm(after[:2] - before[:2]) > lo - 0.005  # it really moved (and stayed moved)
+    assert not ep.success  # the oracle's goals were computed before the push
+    assert not all(c.ok for c in checks)
+
+
+def test_the_monitor_notices_a_block_placed_beside_its_target():
+    sim = load_scene(seed=3)
+    goal = Goal("red", "blue")
+    steps = expert_plan(goal, sim.block_poses())
+    mon = StepMonitor(CameraModel.from_sim(sim))
+    off = steps[3].goal.__class__((steps[3].goal.position[0], steps[3].goal.position[1] + 0.06,
+                                   steps[3].goal.position[2]), steps[3].goal.quaternion, steps[3].goal.gripper)
+    off_rel = steps[4].goal.__class__((steps[4].goal.position[0], steps[4].goal.position[1] + 0.06, 0.03),
+                                      steps[4].goal.quaternion, steps[4].goal.gripper)
+    plan = [(s.subgoal, s.goal) for s in steps[:3]] + [(steps[3].subgoal, off), (steps[4].subgoal, off_rel)]
+    checks = []
+    execute_plan(sim, goal, plan, create("servo"),
+                 on_step=lambda i, out: checks.append(mon.check(out.subgoal, sim.observe())))
+    assert [c.ok for c in checks] == [True, True, True, True, False]
+    assert "red is not standing on a block" in checks[4].reason
+
+
+def test_next_plan_accepts_a_continuation_and_retries_otherwise():
+    plan = true_plan(Goal("red", "blue"))
+    grasp_on = [plan[1], plan[2], plan[3], plan[4], plan[4]]  # after a slip: the planner goes on from grasp
+    nxt = next_plan(plan, grasp_on, hand_empty=True)
+    assert nxt.source == "re-planned" and list(nxt.subgoals) == plan[1:]
+    move_on = [plan[3], plan[4], plan[4], plan[4], plan[4]]  # after a drop it would carry an empty hand
+    nxt = next_plan(plan, move_on, hand_empty=True)
+    assert nxt.source == "retry" and list(nxt.subgoals) == plan and "no block is in the hand" in nxt.reason
+    other = true_plan(Goal("green", "blue"))  # never a different block than the person confirmed
+    assert next_plan(plan, other, hand_empty=True).source == "retry"
+    assert next_plan(plan, [plan[3], plan[4]], hand_empty=False).source == "re-planned"
+    assert trim_repeats([plan[4], plan[4]]) == [plan[4]]
+
+
+def test_every_fault_name_is_documented():
+    import dreamplan.sim.faults as faults
+
+    assert all(f"``{name}``" in faults.__doc__ for name in FAULTS)
+    assert isinstance(Subgoal("align", "red", None), Subgoal)
