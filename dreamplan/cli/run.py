@@ -16,6 +16,7 @@ _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."
 _MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
 _OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
 _FORCE = typer.Option(False, "--force", help="Overwrite an earlier run's files in --out.")
+_VIDEO = typer.Option(False, "--video", help="Also write the episode as an animated GIF (episode.gif).")
 
 
 @app.command("run")
@@ -32,6 +33,7 @@ def run_cmd(
     force: bool = _FORCE,
     yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
+    video: bool = _VIDEO,
 ) -> None:
     """Plan from an INSTRUCTION with the trained DreamCell and execute it, or execute the
     true plan for --goal (the published Oracle condition).
@@ -62,9 +64,9 @@ def run_cmd(
     def go():
         if goal is not None:
             return run_oracle(parse_goal(goal), seed=seed, scene=scene, controller=controller, out=out,
-                              force=force, on_step=on_step)
+                              force=force, on_step=on_step, video=video)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
-                               force=force, confirm=confirm, on_step=on_step)
+                               force=force, confirm=confirm, on_step=on_step, video=video)
 
     if progress is not None and confirm is None:
         with progress:
@@ -91,11 +93,14 @@ def imagine_cmd(
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
     as_json: bool = typer.Option(False, "--json", help="Print plan.json on stdout, nothing else."),
+    video: bool = typer.Option(False, "--video", help="Also write the imagined plan as an animated GIF "
+                                                      "(imagined.gif)."),
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves."""
     from dreamplan.execution.pipeline import imagine_plan
 
-    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force)
+    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
+                                video=video)
     if as_json:
         print_json(doc)
     else:
@@ -119,6 +124,8 @@ def _plan_table(doc: dict, out_dir: Path) -> None:
     if doc.get("unknown_words"):
         con.print(f"words the model does not know (read as unknown): {', '.join(doc['unknown_words'])}")
     con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
+    if doc["images"].get("video"):
+        con.print(f"imagined plan as a video: {doc['images']['video']}")
 
 
 def _summary(report: dict, out_dir: Path) -> None:
@@ -144,3 +151,5 @@ def _summary(report: dict, out_dir: Path) -> None:
     con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z "
               f"(limits 1.5 / 0.5 cm); {report['timings']['total_s']:.2f} s")
     con.print(f"report and pictures: {out_dir} (contact sheet: {report['images']['contact_sheet']})")
+    if report["images"].get("video"):
+        con.print(f"video of the episode: {report['images']['video']}")

@@ -31,11 +31,13 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.planner.planner import ImaginedPlan, Planner
     from dreamplan.sim.simulator import Sim
 
-__all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "run_oracle", "imagine_plan", "run_instruction",
-           "write_imagined"]
+__all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VIDEO", "run_oracle", "imagine_plan",
+           "run_instruction", "write_imagined"]
 
-OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png"]
-PLAN_FILES = ["plan.json", "imagined_*.png", "imagined_contact_sheet.png"]
+EPISODE_VIDEO = "episode.gif"  #: the executed episode as a video (``--video``)
+PLAN_VIDEO = "imagined.gif"  #: the imagined plan as a video (``--video``)
+OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png", EPISODE_VIDEO]
+PLAN_FILES = ["plan.json", "imagined_*.png", "imagined_contact_sheet.png", PLAN_VIDEO]
 VIEW_SIZE = 256  #: side of the pictures written for people [px]
 PLAN_SCHEMA = "dreamplan.plan/1"
 
@@ -98,10 +100,28 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
             "total_s": time.perf_counter() - t0}
 
 
+def _film(sim: "Sim", subgoals: list) -> Any:
+    from dreamplan.execution.filming import EpisodeFilm
+
+    return EpisodeFilm(sim, subgoals)
+
+
+def _finish_film(film: Any, episode: EpisodeResult, out_dir: Path, images: dict[str, Any]) -> float:
+    """Write the film (if any) as ``EPISODE_VIDEO``, list it in ``images``; returns the
+    wall time [s] spent rendering its frames during the episode."""
+    if film is None:
+        return 0.0
+    during = film.seconds
+    images["video"] = str(film.finish(out_dir / EPISODE_VIDEO, episode))
+    return during
+
+
 def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
                controller: str = "rrt-connect", out: Path | None = None, force: bool = False,
-               on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
-    """Execute ``goal``'s true plan; write report.json and PNGs to ``out``.
+               on_step: Callable[[int, StepOutcome], None] | None = None,
+               video: bool = False) -> tuple[dict[str, Any], Path]:
+    """Execute ``goal``'s true plan; write report.json and PNGs to ``out`` (and, with
+    ``video``, the executed episode as ``episode.gif``).
 
     Returns the report and the output directory. Bad input raises
     :class:`~dreamplan.errors.DreamplanError` before anything moves.
@@ -112,19 +132,23 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
     t_scene = time.perf_counter() - t0
     steps = expert_plan(goal, sim.block_poses())
     pics = _Pictures(sim, out_dir)
+    film = _film(sim, [s.subgoal for s in steps]) if video else None
 
     def after(i: int, outcome: StepOutcome) -> None:
         pics.after(i, outcome)
+        if film is not None:
+            film.step_done(i, outcome)
         if on_step is not None:
             on_step(i, outcome)
 
     episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
                           true_goals=[s.true_goal for s in steps], on_step=after)
     images = pics.finish()
+    render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         seed=sim.seed, scene=sim.source, controller=ctrl.name, images=images,
-        timings=_timings(t0, t_scene, episode, pics.seconds), extra={"out_dir": str(out_dir)})
+        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
@@ -159,8 +183,9 @@ def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict
 
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
-                 force: bool = False) -> tuple[dict[str, Any], Path]:
-    """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures."""
+                 force: bool = False, video: bool = False) -> tuple[dict[str, Any], Path]:
+    """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures
+    (and, with ``video``, the imagined plan as ``imagined.gif``)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
@@ -168,7 +193,12 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     planner.encode_instruction(instruction)  # refuse a bad instruction before any work
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force)
     plan = planner.imagine(sim.observe(planner.size), instruction)
-    images = write_imagined(plan, render_rgb(sim, 192), out_dir)
+    view = render_rgb(sim, 192)
+    images = write_imagined(plan, view, out_dir)
+    if video:
+        from dreamplan.execution.filming import save_imagined_video
+
+        images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _plan_doc(plan, planner, sim, images)
     doc["out_dir"] = str(out_dir)
     write_json(out_dir / "plan.json", doc)
@@ -178,8 +208,10 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                     model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
                     force: bool = False, confirm: Callable[[dict[str, Any], Path], bool] | None = None,
-                    on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
-    """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report."""
+                    on_step: Callable[[int, StepOutcome], None] | None = None,
+                    video: bool = False) -> tuple[dict[str, Any], Path]:
+    """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report
+    (with ``video``, the executed episode also as ``episode.gif``)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
@@ -214,6 +246,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         return report, out_dir
     goal = Goal(pick, place)  # type: ignore[arg-type]
     pics = _Pictures(sim, out_dir)
+    film = _film(sim, subgoals) if video else None
     actor_s = 0.0
 
     def goal_source(i: int, sg) -> Any:
@@ -225,14 +258,17 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
 
     def after(i: int, outcome: StepOutcome) -> None:
         pics.after(i, outcome)
+        if film is not None:
+            film.step_done(i, outcome)
         if on_step is not None:
             on_step(i, outcome)
 
     episode = execute_plan(sim, goal, subgoals, ctrl, goal_source=goal_source, on_step=after)
     images = pics.finish()
+    render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
         episode=episode, plan=subgoals, mode="instruction", instruction=instruction, seed=sim.seed,
         scene=sim.source, controller=ctrl.name, images=images,
-        timings=_timings(t0, t_scene, episode, pics.seconds, actor_s=actor_s), extra={**extra, "executed": True})
+        timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s), extra={**extra, "executed": True})
     write_json(out_dir / "report.json", report)
     return report, out_dir
