@@ -25,6 +25,8 @@ def eval_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the aggregates as JSON on stdout."),
     record: bool = typer.Option(False, "--record", help="Also write the results into the (single) model's "
                                                         "manifest.json as metrics.execution_held_out."),
+    videos: bool = typer.Option(False, "--videos", help="Also write a video (GIF) of each failed episode under "
+                                                        "failures/, linked from results.md."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
@@ -47,9 +49,9 @@ def eval_cmd(
                       transient=True) as progress:
             task = progress.add_task("", total=len(cfg.jobs()))
             res = run_eval(cfg, out, workers=workers,
-                           on_episode=lambda d, t, r: progress.update(task, completed=d))
+                           on_episode=lambda d, t, r: progress.update(task, completed=d), videos=videos)
     else:
-        res = run_eval(cfg, out, workers=workers)
+        res = run_eval(cfg, out, workers=workers, videos=videos)
     if record:
         where = f" --model {model[0]}" if model else ""
         cmd = (f"dreamplan eval{where} --condition {condition} --episodes {episodes} --seed-start {seed_start} "

@@ -86,8 +86,10 @@ def _instruction(condition: str, goal, sim, seed: int):
 
 
 def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
-                     gallery_dir: str | None = None) -> dict[str, Any]:
-    """Run one evaluation episode; returns its JSON-ready record."""
+                     gallery_dir: str | None = None, videos: bool = False) -> dict[str, Any]:
+    """Run one evaluation episode; returns its JSON-ready record. With ``gallery_dir``
+    a failed episode leaves a strip there; with ``videos`` too, also a video of it
+    (every episode is filmed, only failures are written)."""
     from dreamplan.execution.episode import execute_plan
     from dreamplan.control.expert import expert_plan
     from dreamplan.sim.loader import load_scene
@@ -108,12 +110,24 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     views: list[np.ndarray] = []
     imagined: list[np.ndarray] = []
 
+    film = None
+
+    def filmed(subgoals: list) -> None:
+        nonlocal film
+        if videos and gallery_dir is not None:
+            from dreamplan.execution.filming import EpisodeFilm
+
+            film = EpisodeFilm(sim, subgoals)
+
     def on_step(i, outcome) -> None:
         held.append(sim.held_block())
         if gallery_dir is not None:
             views.append(sim.observe().rgb)
+        if film is not None:
+            film.step_done(i, outcome)
 
     if condition == "oracle":
+        filmed(true_plan)
         ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in truth], ctrl, true_goals=true_goals,
                          on_step=on_step)
         rec["plan"] = rec["true_plan"]
@@ -139,6 +153,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
                 imagined = [s.rgb for s in imag.steps]
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
+        filmed(list(plan))
         ep = execute_plan(sim, goal, list(plan), ctrl,
                          goal_source=lambda i, sg: planner.goal_for(obs0, sim.observe(planner.size), sg),
                          true_goals=true_goals, on_step=on_step)
@@ -151,7 +166,16 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["failure"] = classify_failure(rec)
         if gallery_dir is not None:
             rec["gallery"] = _failure_strip(rec, views, imagined, Path(gallery_dir))
+            if film is not None:
+                rec["video"] = str(film.finish(Path(gallery_dir) / f"{_failure_stem(rec)}.gif", ep))
+    if film is not None:
+        film.detach()
     return rec
+
+
+def _failure_stem(rec: dict) -> str:
+    """File name (without suffix) of a failed episode's strip and video."""
+    return f"{rec['condition']}_{rec['seed']}_{Path(str(rec['model'])).name}"
 
 
 def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
@@ -180,15 +204,15 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
     said = f' "{rec["instruction"]["text"]}"' if rec.get("instruction") else ""
     title = f"{rec['condition']}, seed {rec['seed']}:{said} -- {rec.get('failure', 'failed')}" + \
         (f": {message}" if message else "")
-    name = f"{rec['condition']}_{rec['seed']}_{Path(str(rec['model'])).name}.png"
+    name = f"{_failure_stem(rec)}.png"
     save_png(root / name, contact_sheet(top + bottom + [blank] * pad, top_caps + bottom_caps + [""] * pad,
                                         scale=2, columns=cols, title=title))
     return str(root / name)
 
 
 def _job(args: tuple) -> dict[str, Any]:
-    job, controller, gallery = args
-    return evaluate_episode(job, controller, gallery)
+    job, controller, gallery, videos = args
+    return evaluate_episode(job, controller, gallery, videos)
 
 
 def _key(rec: dict) -> tuple:
@@ -196,8 +220,10 @@ def _key(rec: dict) -> tuple:
 
 
 def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
-             on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
-    """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots."""
+             on_episode: Callable[[int, int, dict], None] | None = None, videos: bool = False) -> dict[str, Any]:
+    """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots.
+    ``videos``: also write a video of each failed episode under ``failures/``, linked
+    from results.md (episodes resumed from an earlier run keep what they had)."""
     from dreamplan.control.registry import load
 
     for c in cfg.conditions:
@@ -228,7 +254,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     jobs = [j for j in cfg.jobs() if (j[0] if j[1] != "oracle" else None, j[1], j[2]) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
-    args = [(j, cfg.controller, gallery) for j in jobs]
+    args = [(j, cfg.controller, gallery, videos) for j in jobs]
     total = len(cfg.jobs())
     with open(log, "a") as fh:
         def take(rec: dict) -> None:
@@ -254,7 +280,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                                                  "conditions": list(cfg.conditions)},
                                       "wall_s_this_run": round(time.perf_counter() - t0, 1),
                                       "aggregates": results, "episodes": records})
-    atomic_write_text(out / "results.md", results_markdown(results, cfg))
+    atomic_write_text(out / "results.md", results_markdown(results, cfg, records))
     _plots(results, out)
     _galleries(records, out)
     return results
@@ -330,7 +356,7 @@ def _pct(v: float | None) -> str:
     return "—" if v is None else f"{100 * v:.1f}"
 
 
-def results_markdown(res: dict[str, Any], cfg: EvalConfig) -> str:
+def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
            f"{'all' if set(cfg.conditions) == set(CONDITIONS) else ','.join(cfg.conditions)} --episodes "
            f"{cfg.episodes} --seed-start {cfg.seed_start} --controller {cfg.controller}")
@@ -375,6 +401,15 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig) -> str:
                              f"{_pct(g['successes'] / g['episodes'])} ({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) | "
                              f"{_pct(h1)} |")
     lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
+    filmed = [r for r in records or [] if r.get("video")]
+    if filmed:
+        lines += ["## Failure videos", ""]
+        for r in filmed:
+            said = f' "{r["instruction"]["text"]}"' if r.get("instruction") else ""
+            name = Path(r["video"]).name
+            lines.append(f"- [{r['condition']}, seed {r['seed']}:{said} ({r.get('failure', 'failed')})]"
+                         f"(failures/{name})")
+        lines.append("")
     return "\n".join(lines)
 
 
