@@ -107,3 +107,32 @@ def test_eval_videos_film_each_failed_episode_and_link_it_from_results(tiny_mode
     assert "video" not in rec and Path(rec["gallery"]).is_file()
     assert not list((tmp_path / "plain" / "failures").glob("*.gif"))
     assert "Failure videos" not in (tmp_path / "plain" / "results.md").read_text()
+
+
+def test_film_captions_follow_the_executed_steps_and_mark_failures(tmp_path):
+    from dreamplan.control.expert import expert_plan
+    from dreamplan.control.registry import create
+    from dreamplan.execution.episode import execute_plan
+    from dreamplan.execution.filming import EpisodeFilm
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.tasks import Goal, PoseGoal
+
+    sim = load_scene(seed=4)
+    goal = Goal("red", "blue")
+    steps = expert_plan(goal, sim.block_poses())
+    out_of_reach = PoseGoal((1.5, 0.0, 0.3), steps[1].goal.quaternion, 0.0)
+    film = EpisodeFilm(sim, [s.subgoal for s in steps])
+    assert sim.observers == [film._observe]
+    # a plan that stops after its second step, which fails
+    ep = execute_plan(sim, goal, [(steps[0].subgoal, steps[0].goal), (steps[1].subgoal, out_of_reach)],
+                      create("servo"), on_step=film.step_done)
+    caps = film.captions(ep)
+    assert len(caps) == len(film.frames) and caps[0].startswith("start")
+    whats = [c.split("\n")[0] for c in caps]
+    assert "step 1/5: align red" in whats and "step 2/5: grasp red (failed)" in whats
+    assert whats[-1] == "stopped after step 2/5: settling"
+    assert not any(w.startswith("step 3/5") for w in whats)
+    path = film.finish(tmp_path / "partial.gif", ep)
+    assert sim.observers == []  # filming stopped
+    _, frames, _ = _decode(path)
+    assert len(frames) == len(caps) + 1  # and a closing frame with the verdict

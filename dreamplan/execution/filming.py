@@ -2,7 +2,9 @@
 
 :class:`EpisodeFilm` hooks one observer into :attr:`dreamplan.sim.simulator.Sim.observers`
 that renders the workspace camera every ``every`` control periods (default 4, i.e.
-every 40 ms of simulated time) and captions each frame with the step being executed.
+every 40 ms of simulated time) and remembers which step was executing; captions
+(the step, whether it failed, the time) are drawn when the film is finished, once
+the episode's outcome is known, so a plan that stops early is captioned truthfully.
 Nothing is rendered unless a film is attached: runs that do not ask for a video pay
 nothing. :func:`imagined_frames` turns an imagined plan into frames (the current
 view, then the predicted RGB | depth of each step with its subgoal and probability).
@@ -47,34 +49,48 @@ class EpisodeFilm:
         if every < 1:
             raise ValueError("every must be at least one control period")
         self.sim, self.subgoals, self.size, self.every = sim, list(subgoals), int(size), int(every)
-        self.frames: list[np.ndarray] = []
+        self.frames: list[np.ndarray] = []  # (size, size, 3) uint8, uncaptioned
+        self.frame_steps: list[int] = []  # per frame: index of the step executing (-1: before the first)
+        self.frame_times: list[float] = []  # per frame: simulated time since the film started [s]
         self.current = 0  # index of the step now executing
         self.seconds = 0.0
         self._periods = 0
         self._t0 = sim.time
-        self._shoot("start")
+        self._shoot(-1)
         sim.observers.append(self._observe)
 
-    def _caption(self) -> str:
-        n = len(self.subgoals)
-        if self.current < n:
-            what = f"step {self.current + 1}/{n}: {self.subgoals[self.current]}"
-        else:
-            what = "plan done: settling"
-        return f"{what}\nt = {self.sim.time - self._t0:.2f} s"
-
-    def _shoot(self, caption: str) -> None:
-        from dreamplan.pictures.video import caption_frame
+    def _shoot(self, step: int) -> None:
         from dreamplan.sim.camera import render_rgb
 
         t = time.perf_counter()
-        self.frames.append(caption_frame(render_rgb(self.sim, self.size), caption))
+        self.frames.append(render_rgb(self.sim, self.size))
+        self.frame_steps.append(step)
+        self.frame_times.append(self.sim.time - self._t0)
         self.seconds += time.perf_counter() - t
 
     def _observe(self, sim: "Sim") -> None:
         self._periods += 1
         if self._periods % self.every == 0:
-            self._shoot(self._caption())
+            self._shoot(self.current)
+
+    def captions(self, episode: "EpisodeResult | None" = None) -> list[str]:
+        """One caption per frame: the step executing (marked when it failed) and the
+        time; frames after the last executed step say how the plan ended."""
+        n = len(self.subgoals)
+        executed = len(episode.steps) if episode is not None else min(self.current, n)
+        out = []
+        for step, t in zip(self.frame_steps, self.frame_times):
+            if step < 0:
+                what = "start"
+            elif step < executed or (episode is None and step < n):
+                failed = episode is not None and not episode.steps[step].result.reached
+                what = f"step {step + 1}/{n}: {self.subgoals[step]}" + (" (failed)" if failed else "")
+            elif executed >= n:
+                what = "plan done: settling"
+            else:
+                what = f"stopped after step {executed}/{n}: settling"
+            out.append(f"{what}\nt = {t:.2f} s")
+        return out
 
     def step_done(self, i: int, outcome: "StepOutcome") -> None:
         """Record that step ``i`` finished (the captions move on to step ``i + 1``)."""
@@ -88,18 +104,21 @@ class EpisodeFilm:
     def finish(self, path: str | Path, episode: "EpisodeResult | None" = None) -> Path:
         """Stop filming, add a closing frame with the verdict, write the video to
         ``path`` (``.gif`` or ``.webp``); returns the path."""
-        from dreamplan.pictures.video import save_video
+        from dreamplan.pictures.video import caption_frame, save_video
 
         self.detach()
+        self._shoot(self.current)
+        captions = self.captions(episode)
         if episode is not None:
             verdict = "SUCCESS" if episode.success else "FAILED"
-            self._shoot(f"{verdict}: placement error\n{episode.placement_xy_m * 100:.2f} cm xy, "
-                        f"{episode.placement_z_m * 100:.2f} cm z")
+            captions[-1] = (f"{verdict}: placement error\n{episode.placement_xy_m * 100:.2f} cm xy, "
+                            f"{episode.placement_z_m * 100:.2f} cm z")
         else:
-            self._shoot("end")
+            captions[-1] = "end"
         frame_ms = max(1, int(round(self.every * CONTROL_DT * 1000)))
         t = time.perf_counter()
-        out = save_video(path, self.frames, [frame_ms] * (len(self.frames) - 1) + [FINAL_HOLD_MS])
+        frames = [caption_frame(f, c) for f, c in zip(self.frames, captions)]
+        out = save_video(path, frames, [frame_ms] * (len(frames) - 1) + [FINAL_HOLD_MS])
         self.seconds += time.perf_counter() - t
         return out
 

@@ -28,6 +28,7 @@ from dreamplan.execution.report import build_report
 from dreamplan.tasks import COLOURS, Goal
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.execution.filming import EpisodeFilm
     from dreamplan.planner.planner import ImaginedPlan, Planner
     from dreamplan.sim.simulator import Sim
 
@@ -100,13 +101,13 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
             "total_s": time.perf_counter() - t0}
 
 
-def _film(sim: "Sim", subgoals: list) -> Any:
+def _film(sim: "Sim", subgoals: list) -> "EpisodeFilm":
     from dreamplan.execution.filming import EpisodeFilm
 
     return EpisodeFilm(sim, subgoals)
 
 
-def _finish_film(film: Any, episode: EpisodeResult, out_dir: Path, images: dict[str, Any]) -> float:
+def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Path, images: dict[str, Any]) -> float:
     """Write the film (if any) as ``EPISODE_VIDEO``, list it in ``images``; returns the
     wall time [s] spent rendering its frames during the episode."""
     if film is None:
