@@ -263,21 +263,21 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
 def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -> Path:
     """Write ``results`` (of a one-model evaluation) into that model's manifest.json as
     ``metrics.execution_held_out``, with the command, seeds and controller; returns the
-    manifest's path. Only the manifest changes (it is not among the checksummed files)."""
-    from dreamplan.io import read_manifest
-    from dreamplan.planner.planner import MODEL_FORMAT, ModelError
+    manifest's path. Only the manifest changes: it is verified first (a manifest edited
+    since export is refused, never re-sealed) and written back with a fresh digest."""
+    from dreamplan.planner.model_dir import read_manifest_verified, write_manifest
 
     if len(cfg.models) != 1:
         raise DreamplanError(f"--record needs exactly one --model, got {len(cfg.models)}")
-    path = Path(cfg.models[0]) / "manifest.json"
-    manifest = read_manifest(path, MODEL_FORMAT, ModelError, "; re-export the model")
+    root = Path(cfg.models[0])
+    manifest = read_manifest_verified(root)
     manifest.setdefault("metrics", {})["execution_held_out"] = {
         "command": command, "seeds": [cfg.seed_start, cfg.seed_start + cfg.episodes - 1],
         "controller": cfg.controller,
         "conditions": {k: {f: v for f, v in e.items() if f not in ("model", "failures", "median_wall_s")}
                        for k, e in results.items()},
     }
-    return write_json(path, manifest)
+    return write_manifest(root, manifest)
 
 
 def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:

@@ -26,21 +26,19 @@ from dreamplan.language.generator import OTHER_COLOURS, tokenize
 from dreamplan.sim.simulator import Observation
 from dreamplan.tasks import COLOURS, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
+from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError, load_model_dir
 
-__all__ = ["ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan", "default_model_dir",
-           "FUNCTION_WORDS"]
+__all__ = ["MODEL_FORMAT", "ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan",
+           "default_model_dir", "FUNCTION_WORDS", "REQUIRED_GRAPHS"]
 
-MODEL_FORMAT = "dreamplan.model/2"  #: 2: subgoal_init also reads z0
 K = 5
+#: the graphs this planner runs; the manifest may list more, each is verified
+REQUIRED_GRAPHS = ("encoder", "language", "subgoal_init", "subgoal_step", "predictor", "decoder", "actor")
 
 #: words that carry no task content: an instruction made only of these is refused
 FUNCTION_WORDS = frozenset(
     "the a an it on onto to of top and then please now ok one block cube box piece you your me for can could "
     "would i i'd want like go ahead with in that this is up".split())
-
-
-class ModelError(DreamplanError):
-    """A model directory that is missing, incomplete or corrupt."""
 
 
 class InstructionError(DreamplanError):
@@ -125,36 +123,16 @@ class Planner:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "Planner":
-        """Load and verify a model directory (default: the shipped model)."""
+        """Load a model directory (default: the shipped model), verified completely by
+        :func:`dreamplan.planner.model_dir.load_model_dir` or refused."""
         ort = require("onnxruntime")
         root = Path(path) if path is not None else default_model_dir()
-        man_path = root / "manifest.json"
-        if not man_path.is_file():
-            raise ModelError(f"no model at {root}: {man_path.name} is missing (give --model DIR with a model "
-                             "made by dreamplan export)")
-        from dreamplan.data.shards import sha256_file
-        from dreamplan.io import read_manifest
-
-        manifest = read_manifest(man_path, MODEL_FORMAT, ModelError, "; re-export the model")
-
-        for name, digest in manifest["files"].items():
-            p = root / name
-            if not p.is_file():
-                raise ModelError(f"model file {p} is missing")
-            if sha256_file(p) != digest:
-                raise ModelError(f"model file {p} does not match its checksum in {man_path.name} "
-                                 "(corrupt or replaced); re-export or restore the model")
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
         opts.log_severity_level = 3
-        sessions = {}
-        for g, fname in manifest["graphs"].items():
-            try:
-                sessions[g] = ort.InferenceSession(str(root / fname), opts, providers=["CPUExecutionProvider"])
-            except Exception as exc:
-                raise ModelError(f"model file {root / fname} cannot be loaded by onnxruntime: {exc}") from exc
-        return cls(root, manifest, sessions)
+        model = load_model_dir(root, required_graphs=REQUIRED_GRAPHS, session_options=opts)
+        return cls(model.root, model.manifest, model.sessions)
 
     # -- inputs ---------------------------------------------------------------------
     def encode_instruction(self, text: str) -> tuple[np.ndarray, list[str], list[str]]:
