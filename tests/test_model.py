@@ -83,6 +83,9 @@ def test_export_manifest_and_parity(tiny_model):
         assert key in man
     assert man["training"]["data"]["seeds"] == {"start": 100, "stop": 112}
     assert man["metrics"]["test_split"]["subgoal_accuracy"]
+    from dreamplan.planner.model_dir import DIGEST_FIELD, manifest_digest
+
+    assert man[DIGEST_FIELD] == manifest_digest(man)  # export seals the manifest
 
 
 def test_export_fails_loudly_without_parity(tiny_run, tmp_path, monkeypatch):

@@ -16,6 +16,8 @@ _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."
 _MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
 _OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
 _FORCE = typer.Option(False, "--force", help="Overwrite an earlier run's files in --out.")
+_SETTLE = typer.Option(False, "--settle", help="Let physics settle the scene (1 s, arm still) before checking "
+                                               "and using it.")
 
 
 @app.command("run")
@@ -30,6 +32,7 @@ def run_cmd(
     controller: str = typer.Option("rrt-connect", "--controller", help="Registered controller (see: dreamplan controllers)."),
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
+    settle: bool = _SETTLE,
     yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
 ) -> None:
@@ -62,9 +65,9 @@ def run_cmd(
     def go():
         if goal is not None:
             return run_oracle(parse_goal(goal), seed=seed, scene=scene, controller=controller, out=out,
-                              force=force, on_step=on_step)
+                              force=force, settle=settle, on_step=on_step)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
-                               force=force, confirm=confirm, on_step=on_step)
+                               force=force, settle=settle, confirm=confirm, on_step=on_step)
 
     if progress is not None and confirm is None:
         with progress:
@@ -90,12 +93,14 @@ def imagine_cmd(
     model: Optional[Path] = _MODEL,
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
+    settle: bool = _SETTLE,
     as_json: bool = typer.Option(False, "--json", help="Print plan.json on stdout, nothing else."),
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves."""
     from dreamplan.execution.pipeline import imagine_plan
 
-    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force)
+    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
+                                settle=settle)
     if as_json:
         print_json(doc)
     else:

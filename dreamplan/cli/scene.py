@@ -37,6 +37,8 @@ def show(
     scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+    settle: bool = typer.Option(False, "--settle", help="Let physics settle the scene (1 s, arm still) before "
+                                                        "checking and rendering it."),
 ) -> None:
     """Render a scene from the workspace camera to a PNG."""
     from dreamplan.sim.loader import load_scene
@@ -46,6 +48,6 @@ def show(
     if seed is not None and scene is not None:
         raise OutputError("give either --seed or --scene, not both")
     target = output_file(output, force)
-    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene)
+    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle)
     save_png(target, render_rgb(sim, size))
     typer.echo(f"wrote {output}")

@@ -45,12 +45,12 @@ def _slug(text: str) -> str:
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   force: bool) -> tuple["Sim", Path]:
+                   force: bool, settle: bool = False) -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
-    sim = load_scene(seed=seed if scene is None else None, path=scene)
+    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=settle)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
     return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force)
 
@@ -99,7 +99,7 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
 
 
 def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
-               controller: str = "rrt-connect", out: Path | None = None, force: bool = False,
+               controller: str = "rrt-connect", out: Path | None = None, force: bool = False, settle: bool = False,
                on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
     """Execute ``goal``'s true plan; write report.json and PNGs to ``out``.
 
@@ -108,7 +108,8 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
     """
     t0 = time.perf_counter()
     ctrl = create(controller)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"oracle-{goal.pick}-on-{goal.place}", OUTPUT_FILES, force)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"oracle-{goal.pick}-on-{goal.place}", OUTPUT_FILES, force,
+                                  settle)
     t_scene = time.perf_counter() - t0
     steps = expert_plan(goal, sim.block_poses())
     pics = _Pictures(sim, out_dir)
@@ -159,14 +160,15 @@ def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict
 
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
-                 force: bool = False) -> tuple[dict[str, Any], Path]:
-    """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures."""
+                 force: bool = False, settle: bool = False) -> tuple[dict[str, Any], Path]:
+    """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures
+    (``settle``: let physics settle the scene first, see :func:`~dreamplan.sim.loader.load_scene`)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
     planner = Planner.load(model)
     planner.encode_instruction(instruction)  # refuse a bad instruction before any work
-    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle)
     plan = planner.imagine(sim.observe(planner.size), instruction)
     images = write_imagined(plan, render_rgb(sim, 192), out_dir)
     doc = _plan_doc(plan, planner, sim, images)
@@ -177,7 +179,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 
 def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                     model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
-                    force: bool = False, confirm: Callable[[dict[str, Any], Path], bool] | None = None,
+                    force: bool = False, settle: bool = False, confirm: Callable[[dict[str, Any], Path], bool] | None = None,
                     on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
     """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report."""
     from dreamplan.sim.camera import render_rgb
@@ -187,7 +189,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     ctrl = create(controller)
     planner = Planner.load(model)
     planner.encode_instruction(instruction)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, force)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, force,
+                                  settle)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     plan = planner.imagine(obs0, instruction)

@@ -1,4 +1,7 @@
-"""Loading scenes: a seeded random scene, or a user's MJCF file, checked for what we need."""
+"""Loading scenes: a seeded random scene, or a user's MJCF file, checked for what we
+need (:func:`check_model`) and for being physically possible
+(:func:`dreamplan.sim.scene_checks.check_sim`), optionally after letting physics settle
+it (:func:`settle_scene`)."""
 
 from __future__ import annotations
 
@@ -19,10 +22,14 @@ from dreamplan.sim.scene import (
     sample_layout,
     scene_xml,
 )
-from dreamplan.sim.simulator import Sim
+from dreamplan.sim.scene_checks import TABLE_GEOM, check_sim
+from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["random_scene_xml", "load_scene", "check_model"]
+__all__ = ["SETTLE_S", "random_scene_xml", "load_scene", "check_model", "settle_scene"]
+
+SETTLE_S = 1.0  #: simulated time a scene settles for with --settle [s]
+_NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
 
 
 def random_scene_xml(seed: int) -> str:
@@ -74,12 +81,18 @@ def check_model(model, source: str) -> None:
         problems.append(f"site {GRIP_SITE!r} (the gripper's grip point)")
     if not has(O.mjOBJ_CAMERA, CAMERA):
         problems.append(f"camera {CAMERA!r}")
+    tid = mj.mj_name2id(model, O.mjOBJ_GEOM, TABLE_GEOM)
+    if tid < 0 or model.geom_type[tid] != mj.mjtGeom.mjGEOM_BOX:
+        problems.append(f"geom {TABLE_GEOM!r} (a box whose top face is the table top)")
     missing_blocks = []
     for c in COLOURS:
         b = mj.mj_name2id(model, O.mjOBJ_BODY, block_body(c))
         g = mj.mj_name2id(model, O.mjOBJ_GEOM, block_body(c))
-        if b < 0 or g < 0:
+        if b < 0:
             missing_blocks.append(block_body(c))
+            continue
+        if g < 0:
+            problems.append(f"body {block_body(c)} has no box geom named {block_body(c)}")
             continue
         if model.body_jntnum[b] != 1 or model.jnt_type[model.body_jntadr[b]] != mj.mjtJoint.mjJNT_FREE:
             problems.append(f"block {block_body(c)} must have one free joint")
@@ -88,14 +101,45 @@ def check_model(model, source: str) -> None:
         ):
             problems.append(f"block {block_body(c)} must be a {BLOCK_SIZE * 100:.1f} cm cube (box geom)")
     if missing_blocks:
-        problems.append("blocks (body and box geom) " + ", ".join(missing_blocks))
+        problems.append(f"no body {', '.join(missing_blocks)} ({_NEEDS_BLOCKS})")
     if problems:
         raise SceneError(f"scene {source} lacks what dreamplan needs: " + "; ".join(problems)
                          + " (write a complete example with: dreamplan scene save --seed 0 -o scene.xml)")
 
 
-def load_scene(*, seed: int | None = None, path: str | Path | None = None) -> Sim:
-    """A ready :class:`Sim` from a seed or from a user's MJCF file (exactly one)."""
+def _missing_block_bodies(path: Path) -> list[str]:
+    """Block bodies the MJCF text of ``path`` does not define (its own file only)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return []
+    names = {b.get("name") for b in root.iter("body")}
+    return [block_body(c) for c in COLOURS if block_body(c) not in names]
+
+
+def settle_scene(sim: Sim, seconds: float = SETTLE_S) -> None:
+    """Let physics settle ``sim`` for ``seconds`` of simulated time with the arm
+    holding its start pose, then make the settled block poses the scene's initial
+    state (what :meth:`Sim.reset` returns to)."""
+    sim.reset()
+    sim.step(max(1, int(round(seconds / CONTROL_DT))))
+    for adr in sim.block_qpos_adr.values():
+        sim.model.qpos0[adr: adr + 7] = sim.data.qpos[adr: adr + 7]
+        for k in range(sim.model.nkey):
+            sim.model.key_qpos[k][adr: adr + 7] = sim.data.qpos[adr: adr + 7]
+    sim.reset()
+
+
+def load_scene(*, seed: int | None = None, path: str | Path | None = None, settle: bool = False) -> Sim:
+    """A ready :class:`Sim` from a seed or from a user's MJCF file (exactly one).
+
+    A file is refused (:class:`SceneError`) if it lacks what dreamplan needs or if a
+    block is not where it could physically be (floating, under the table, tilted,
+    overlapping another, out of the arm's reach); ``settle`` lets physics settle
+    the scene first (:func:`settle_scene`), then checks it.
+    """
     if (seed is None) == (path is None):
         raise SceneError("give exactly one of a seed or a scene file")
     mj = _mujoco()
@@ -106,10 +150,21 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None) -> Si
         try:
             model = mj.MjModel.from_xml_path(str(p))
         except Exception as exc:  # MuJoCo raises ValueError with the parser's message
-            msg = str(exc).strip().splitlines()
-            raise SceneError(f"cannot read scene file {p}: {' '.join(msg)[:300]}") from exc
+            msg = " ".join(str(exc).strip().splitlines())[:300]
+            missing = _missing_block_bodies(p)
+            if missing:
+                raise SceneError(f"scene {p} has no body {', '.join(missing)}; {_NEEDS_BLOCKS} "
+                                 f"(MuJoCo: {msg})") from exc
+            raise SceneError(f"cannot read scene file {p}: {msg}") from exc
         check_model(model, str(p))
-        return Sim(model, source=str(p), seed=None)
+        sim = Sim(model, source=str(p), seed=None)
+        if settle:
+            settle_scene(sim)
+        check_sim(sim)
+        return sim
     assert seed is not None
     model = mj.MjModel.from_xml_string(random_scene_xml(int(seed)))
-    return Sim(model, source=f"seed:{seed}", seed=int(seed))
+    sim = Sim(model, source=f"seed:{seed}", seed=int(seed))
+    if settle:
+        settle_scene(sim)
+    return sim

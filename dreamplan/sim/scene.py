@@ -33,6 +33,7 @@ __all__ = [
     "WORKSPACE_Y",
     "TABLE_BOX_CENTRE",
     "TABLE_BOX_SIZE",
+    "TABLE_HALF",
     "MIN_BLOCK_SPACING",
     "GRIPPER_MAX_OPENING",
     "SceneLayout",
