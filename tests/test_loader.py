@@ -25,9 +25,9 @@ def test_incomplete_scene_names_everything_missing(tmp_path):
         load_scene(path=path)
     msg = str(info.value)
     for needed in ("joint1", "joint7", "finger_left", "act_joint1", "gripper", "'grip'", "'workspace'",
-                   "block_green", "block_yellow", "block_blue must have one free joint", "cube"):
+                   "block_green", "block_yellow", "block_blue must have one free joint", "cube", "geom 'table'"):
         assert needed in msg, needed
-    assert "block_red" not in msg.split("blocks (body and box geom)")[-1]
+    assert "no body block_green, block_yellow (a scene needs blocks red, green, yellow, blue)" in msg
     assert "dreamplan scene save" in msg
 
 
