@@ -88,24 +88,21 @@ def test_scene_save_show_and_run_on_the_saved_file(cli, tmp_path):
 
 
 def test_failed_task_exits_1(cli, tmp_path):
-    """A scene edited so the place block sits out of reach: the run fails, no traceback."""
+    """A possible scene in which the task cannot succeed (the red block weighs 20 kg,
+    beyond the gripper's 15 N): the run fails with exit 1, no traceback."""
     from dreamplan.sim.loader import random_scene_xml
-    from dreamplan.sim.scene import sample_layout
 
-    x, y, _ = sample_layout(1).blocks["blue"]
-    old = f'name="block_blue" pos="{x:.6g} {y:.6g}'
+    old = '<geom class="block" name="block_red"'
     xml = random_scene_xml(1)
     assert old in xml
-    xml = xml.replace(old, 'name="block_blue" pos="1.1 0')
-    path = tmp_path / "far.xml"
-    path.write_text(xml)
+    path = tmp_path / "heavy.xml"
+    path.write_text(xml.replace(old, old + ' mass="20"'))
     res = cli("run", "--goal", "red:blue", "--scene", str(path), "--controller", "servo",
               "--out", str(tmp_path / "r"), "--json")
     assert res.exit_code == 1, res.stderr
     report = json.loads(res.stdout)
-    assert report["success"] is False
-    bad = [s for s in report["steps"] if not s["ok"]]
-    assert bad and "out of reach" in bad[0]["message"]
+    assert report["success"] is False and "Traceback" not in res.stderr
+    assert report["placement_error_cm"]["xy"] > 1.5 or report["placement_error_cm"]["z"] > 0.5
 
 
 def test_controllers_json_lists_built_ins(cli):

@@ -130,7 +130,7 @@ def _schema_problems(m: dict[str, Any], required_graphs: Collection[str]) -> lis
     check("horizon", m.get("horizon", _MISSING), _is_int(m.get("horizon")), "a positive integer")
     for name, valid in (("verbs", VERBS), ("objects", OBJECTS)):
         x = m.get(name, _MISSING)
-        check(name, x, isinstance(x, list) and len(x) == len(valid) and sorted(map(str, x)) == sorted(valid),
+        check(name, x, isinstance(x, list) and all(isinstance(w, str) for w in x) and sorted(x) == sorted(valid),
               f"a list of {', '.join(valid)}, each once")
     img = m.get("image", _MISSING)
     if check("image", img, isinstance(img, dict), "an object with size, channels, mean, std"):
