@@ -197,8 +197,9 @@ def layout_state(layout: SceneLayout) -> tuple[dict[str, BlockState], TableTop]:
 def sim_state(sim: "Sim") -> tuple[dict[str, BlockState], TableTop]:
     """The blocks and table top of a simulation's current state (positions after
     ``mj_forward``). The table is the box geom ``table``."""
-    import mujoco
+    from dreamplan._deps import mujoco as _mujoco
 
+    mujoco = _mujoco()
     m, d = sim.model, sim.data
     blocks = {c: BlockState(d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()) for c, b in sim.block_body.items()}
     g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, TABLE_GEOM)

@@ -35,7 +35,7 @@ from torch import nn
 from dreamplan import __version__
 from dreamplan.data.shards import OBJECTS, sha256_file
 from dreamplan.errors import DreamplanError
-from dreamplan.planner.model_dir import write_manifest
+from dreamplan.planner.model_dir import load_model_dir, write_manifest
 from dreamplan.planner.planner import MODEL_FORMAT
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import MAX_TOKENS
@@ -222,4 +222,4 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         "parity": {"max_abs_diff": diffs, "tolerance": PARITY_TOL, "greedy_plans": "identical"},
     }
     write_manifest(out, manifest)  # sealed with manifest_sha256, the digest of its content
-    return json.loads((out / "manifest.json").read_text())
+    return load_model_dir(out).manifest  # what the runtime will accept, verified as it will verify it
