@@ -17,6 +17,8 @@ _MODEL = typer.Option(None, "--model", help="Model directory (default: the shipp
 _OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
 _FORCE = typer.Option(False, "--force", help="Overwrite an earlier run's files in --out.")
 _VIDEO = typer.Option(False, "--video", help="Also write the episode as an animated GIF (episode.gif).")
+_SETTLE = typer.Option(False, "--settle", help="Let physics settle the scene (1 s, arm still) before checking "
+                                               "and using it.")
 
 
 @app.command("run")
@@ -31,6 +33,7 @@ def run_cmd(
     controller: str = typer.Option("rrt-connect", "--controller", help="Registered controller (see: dreamplan controllers)."),
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
+    settle: bool = _SETTLE,
     yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
     video: bool = _VIDEO,
@@ -64,9 +67,9 @@ def run_cmd(
     def go():
         if goal is not None:
             return run_oracle(parse_goal(goal), seed=seed, scene=scene, controller=controller, out=out,
-                              force=force, on_step=on_step, video=video)
+                              force=force, settle=settle, on_step=on_step, video=video)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
-                               force=force, confirm=confirm, on_step=on_step, video=video)
+                               force=force, settle=settle, confirm=confirm, on_step=on_step, video=video)
 
     if progress is not None and confirm is None:
         with progress:
@@ -92,6 +95,7 @@ def imagine_cmd(
     model: Optional[Path] = _MODEL,
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
+    settle: bool = _SETTLE,
     as_json: bool = typer.Option(False, "--json", help="Print plan.json on stdout, nothing else."),
     video: bool = typer.Option(False, "--video", help="Also write the imagined plan as an animated GIF "
                                                       "(imagined.gif)."),
@@ -100,7 +104,7 @@ def imagine_cmd(
     from dreamplan.execution.pipeline import imagine_plan
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
-                                video=video)
+                                video=video, settle=settle)
     if as_json:
         print_json(doc)
     else:

@@ -50,7 +50,7 @@ import numpy as np
 
 from dreamplan.errors import DreamplanError
 from dreamplan.io import atomic_write_bytes, read_manifest
-from dreamplan.tasks import COLOURS, HORIZON
+from dreamplan.tasks import COLOURS
 
 __all__ = [
     "FORMAT",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from dreamplan.tasks import HORIZON, SUCCESS_XY_M, SUCCESS_Z_M
+from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
 __all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy"]
 
