@@ -4,6 +4,11 @@ Every error a user can cause derives from :class:`DreamplanError`; the CLI catch
 that type once, prints its message as one line on stderr and exits with
 :attr:`DreamplanError.exit_code` (2: bad input). Messages name what was wrong and
 what would be valid.
+
+Exit codes of the commands that execute plans: 0 the task succeeded,
+:data:`EXIT_TASK_FAILED` (1) it failed, :data:`EXIT_BAD_INPUT` (2) bad input, nothing
+ran, :data:`EXIT_CONTROLLER_ERROR` (4) the controller plugin raised, returned an
+invalid result or exceeded the per-step time limit (the report is still written).
 """
 
 from __future__ import annotations
@@ -12,14 +17,23 @@ import difflib
 from collections.abc import Iterable
 
 __all__ = [
+    "EXIT_TASK_FAILED",
+    "EXIT_BAD_INPUT",
+    "EXIT_CONTROLLER_ERROR",
     "DreamplanError",
     "UnknownNameError",
     "SceneError",
     "OutputError",
     "PluginError",
+    "ControllerOptionError",
     "MissingDependencyError",
     "suggest",
 ]
+
+
+EXIT_TASK_FAILED = 1  #: the run finished but the block did not end on its target
+EXIT_BAD_INPUT = 2  #: a DreamplanError: bad input, nothing was executed
+EXIT_CONTROLLER_ERROR = 4  #: the controller raised, returned garbage or hung; report.json is written
 
 
 class DreamplanError(Exception):
@@ -61,6 +75,10 @@ class OutputError(DreamplanError):
 
 class PluginError(DreamplanError):
     """A controller plugin that fails to load or does not satisfy the interface."""
+
+
+class ControllerOptionError(DreamplanError):
+    """A ``--controller-option`` that is malformed or not a setting of the chosen controller."""
 
 
 class MissingDependencyError(DreamplanError):

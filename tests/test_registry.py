@@ -1,5 +1,6 @@
 """Plugin discovery with faked installed distributions (nothing is installed)."""
 
+import json
 import sys
 import types
 from importlib import metadata
@@ -8,7 +9,7 @@ import pytest
 
 from dreamplan.control import registry
 from dreamplan.control.base import Controller
-from dreamplan.errors import PluginError, UnknownNameError
+from dreamplan.errors import ControllerOptionError, PluginError, UnknownNameError
 
 
 class Good(Controller):
@@ -81,10 +82,74 @@ def test_interface_violations(fake_plugins, name, value, problem):
         registry.load(name)
 
 
-def test_duplicate_names_are_refused(fake_plugins):
-    fake_plugins(("good", "fake_dreamplan_plugins:Good"), ("good", "fake_dreamplan_plugins:Misnamed"))
-    with pytest.raises(PluginError, match="registered twice"):
-        registry.entries()
+def test_a_duplicate_name_fails_only_when_used(fake_plugins, cli):
+    fake_plugins(("good", "fake_dreamplan_plugins:Good"), ("good", "fake_dreamplan_plugins:Misnamed"),
+                 ("servo", "dreamplan_controllers.servo:ServoController"))
+    found = registry.entries()  # listing does not raise
+    assert found["good"].clashes == ("fake_dreamplan_plugins (fake_dreamplan_plugins:Misnamed)",)
+    with pytest.raises(PluginError, match="'good' is registered more than once") as info:
+        registry.create("good")
+    assert "fake_dreamplan_plugins:Good" in str(info.value) and "fake_dreamplan_plugins:Misnamed" in str(info.value)
+    assert registry.create("servo").name == "servo"  # the other names stay usable
+    listing = cli("controllers", "--json")
+    assert listing.exit_code == 2 and "'good' is registered more than once" in listing.stderr
+    assert [r["name"] for r in json.loads(listing.stdout)] == ["servo"]
+
+
+def test_run_with_another_controller_works_while_a_name_clashes(fake_plugins, cli, tmp_path):
+    fake_plugins(("rrt-connect", "dreamplan_controllers.rrt_connect:RRTConnectController"),
+                 ("rrt-connect", "fake_dreamplan_plugins:Good"),
+                 ("servo", "dreamplan_controllers.servo:ServoController"))
+    res = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--out", str(tmp_path / "r"),
+              "--json")
+    assert res.exit_code == 0, res.stderr
+    bad = cli("run", "--goal", "red:blue", "--seed", "1", "--out", str(tmp_path / "r2"))
+    assert bad.exit_code == 2 and "'rrt-connect' is registered more than once" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+
+
+class Tunable(Controller):
+    name = "tunable"
+    description = "takes settings"
+
+    def __init__(self, limit_s: float = 2.0, tries: int = 3, strict: bool = False, label: str = "x") -> None:
+        if limit_s <= 0:
+            raise ValueError(f"limit_s must be > 0, got {limit_s}")
+        self.limit_s, self.tries, self.strict, self.label = limit_s, tries, strict, label
+
+    def execute(self, sim, goal):  # pragma: no cover
+        raise NotImplementedError
+
+
+def test_create_passes_settings_to_the_constructor(fake_plugins):
+    sys.modules["fake_dreamplan_plugins"].Tunable = Tunable
+    fake_plugins(("tunable", "fake_dreamplan_plugins:Tunable"))
+    c = registry.create("tunable", **registry.parse_options(["limit_s=5", "tries=4", "strict=true", "label=abc"]))
+    assert (c.limit_s, c.tries, c.strict, c.label) == (5.0, 4, True, "abc") and isinstance(c.limit_s, float)
+    assert registry.options(Tunable) == {"limit_s": 2.0, "tries": 3, "strict": False, "label": "x"}
+
+
+@pytest.mark.parametrize("settings, error, message", [
+    ({"limit": 1.0}, ControllerOptionError, r"no option 'limit' \(did you mean 'limit_s'\?\); valid options "
+                                            r"\(defaults\): limit_s=2.0, tries=3, strict=False, label='x'"),
+    ({"tries": 2.5}, ControllerOptionError, "option 'tries' must be of type int"),
+    ({"strict": 1}, ControllerOptionError, "option 'strict' must be of type bool"),
+    ({"limit_s": -1}, PluginError, "could not be constructed with limit_s=-1.0: limit_s must be > 0"),
+])
+def test_bad_settings_name_the_valid_ones(fake_plugins, settings, error, message):
+    sys.modules["fake_dreamplan_plugins"].Tunable = Tunable
+    fake_plugins(("tunable", "fake_dreamplan_plugins:Tunable"))
+    with pytest.raises(error, match=message):
+        registry.create("tunable", **settings)
+
+
+def test_parse_options_types_and_errors():
+    assert registry.parse_options(["a=1", "b=1.5", "c=false", "d=hello", "e=1e-3", "f="]) == {
+        "a": 1, "b": 1.5, "c": False, "d": "hello", "e": 0.001, "f": ""}
+    assert registry.parse_options(None) == {}
+    for bad in (["novalue"], ["=3"], ["two words=1"], ["a=1", "a=2"]):
+        with pytest.raises(ControllerOptionError):
+            registry.parse_options(bad)
 
 
 def test_unknown_name_suggests(fake_plugins):

@@ -13,7 +13,8 @@ import typer
 
 from dreamplan.errors import DreamplanError
 
-__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file"]
+__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file",
+           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code"]
 
 app = typer.Typer(
     name="dreamplan",
@@ -24,6 +25,23 @@ app = typer.Typer(
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+CONTROLLER_OPTION = typer.Option(
+    None, "--controller-option", metavar="KEY=VALUE",
+    help="A setting of the controller's constructor, e.g. time_limit_s=5; repeatable. Values are read as "
+         "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.")
+STEP_TIMEOUT = typer.Option(
+    60.0, "--step-timeout", metavar="SECONDS",
+    help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).")
+
+
+def run_exit_code(report: dict[str, Any]) -> int:
+    """0 success, 1 task failed, 4 the controller raised, returned garbage or hung."""
+    from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_TASK_FAILED
+
+    if report.get("controller_error"):
+        return EXIT_CONTROLLER_ERROR
+    return 0 if report.get("success") else EXIT_TASK_FAILED
 
 
 def err(message: str) -> None:

@@ -12,13 +12,19 @@ from dreamplan.cli._common import app, err, handle_errors, print_json
 def controllers_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list on stdout."),
 ) -> None:
-    """List the registered controllers (name, package, description)."""
-    from dreamplan.control.registry import entries, load_all
+    """List the registered controllers (name, package, description, options).
+
+    A plugin that fails to load, or a name registered by more than one package, is
+    named on stderr (exit 2); the other controllers are listed and stay usable.
+    """
+    from dreamplan.control.registry import entries, load_all, options
 
     known = entries()
     loaded, errors = load_all()
     rows = [
-        {"name": n, "package": known[n].package, "entry_point": known[n].value, "description": c.description}
+        {"name": n, "package": known[n].package, "entry_point": known[n].value, "description": c.description,
+         "options": {k: v if isinstance(v, (bool, int, float, str, type(None))) else repr(v)
+                     for k, v in options(c).items()}}
         for n, c in loaded.items()
     ]
     if as_json:
@@ -28,10 +34,15 @@ def controllers_cmd(
         from rich.table import Table
 
         table = Table(title="dreamplan controllers")
-        for col in ("name", "package", "description"):
+        for col in ("name", "package", "description", "options"):
             table.add_column(col)
         for r in rows:
-            table.add_row(r["name"], r["package"], r["description"])
+            table.add_row(r["name"], r["package"], r["description"],
+                          ", ".join(f"{k}={v}" for k, v in r["options"].items()))
+        for e in known.values():
+            if e.clashes:
+                table.add_row(e.name, " + ".join([e.package, *(c.split(" (")[0] for c in e.clashes)]),
+                              "unusable: registered by more than one package", "")
         Console().print(table)
     for e in errors:
         err(str(e))

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import List, Optional
 
 import typer
 
-from dreamplan.cli._common import app, handle_errors, output_file, print_json, stderr_is_terminal
+from dreamplan.cli._common import (
+    CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_errors, output_file, print_json, stderr_is_terminal,
+)
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -19,15 +22,19 @@ def collect_cmd(
     out: Path = typer.Option(..., "--out", help="Dataset directory (new, empty, or one to continue)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
     controller: str = typer.Option("servo", "--controller", help="Controller the expert uses."),
+    controller_option: Optional[List[str]] = CONTROLLER_OPTION,
+    step_timeout: float = STEP_TIMEOUT,
     seed: int = typer.Option(0, "--seed", help="Scene seed of episode 0; episode i uses seed + i (< 10000)."),
     noise: float = typer.Option(1.25, "--noise", help="Expert noise (0: exact true goals)."),
     shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
+    from dreamplan.control.registry import parse_options
     from dreamplan.data.collect import CollectConfig, collect
 
-    cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size)
+    cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
+                        controller_options=parse_options(controller_option), step_timeout_s=step_timeout)
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

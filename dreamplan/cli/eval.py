@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_errors, print_json, stderr_is_terminal
 
 
 @app.command("eval")
@@ -21,6 +21,8 @@ def eval_cmd(
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
     controller: str = typer.Option("rrt-connect", "--controller", help="Controller that executes the goals."),
+    controller_option: Optional[List[str]] = CONTROLLER_OPTION,
+    step_timeout: float = STEP_TIMEOUT,
     out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),
     as_json: bool = typer.Option(False, "--json", help="Print the aggregates as JSON on stdout."),
     record: bool = typer.Option(False, "--record", help="Also write the results into the (single) model's "
@@ -29,6 +31,7 @@ def eval_cmd(
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
 
+    from dreamplan.control.registry import parse_options
     from dreamplan.errors import DreamplanError
     from dreamplan.evaluation.runner import CONDITIONS, EvalConfig, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
@@ -38,7 +41,8 @@ def eval_cmd(
     if record and len(models) != 1:
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
     cfg = EvalConfig(models=models, conditions=conds, episodes=episodes, seed_start=seed_start,
-                     controller=controller)
+                     controller=controller, controller_options=parse_options(controller_option),
+                     step_timeout_s=step_timeout)
     t0 = time.perf_counter()
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -53,7 +57,7 @@ def eval_cmd(
     if record:
         where = f" --model {model[0]}" if model else ""
         cmd = (f"dreamplan eval{where} --condition {condition} --episodes {episodes} --seed-start {seed_start} "
-               f"--controller {controller} --out {out} --record")
+               f"{cfg.controller_args()} --out {out} --record")
         record_in_manifest(res, cfg, cmd)
     if as_json:
         print_json(res)

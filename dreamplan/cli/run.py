@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
 from dreamplan.errors import DreamplanError
-from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import (
+    CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_errors, print_json, run_exit_code, stderr_is_terminal,
+)
 
 _SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
 _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
@@ -28,6 +30,8 @@ def run_cmd(
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
     controller: str = typer.Option("rrt-connect", "--controller", help="Registered controller (see: dreamplan controllers)."),
+    controller_option: Optional[List[str]] = CONTROLLER_OPTION,
+    step_timeout: float = STEP_TIMEOUT,
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
     yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
@@ -36,10 +40,15 @@ def run_cmd(
     """Plan from an INSTRUCTION with the trained DreamCell and execute it, or execute the
     true plan for --goal (the published Oracle condition).
 
-    Exit code 0: the block ended on its target; 1: the run failed; 2: bad input.
+    Exit code 0: the block ended on its target; 1: the run failed; 2: bad input;
+    4: the controller raised, returned an invalid result or exceeded --step-timeout
+    (report.json is written).
     """
+    from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
     from dreamplan.tasks import parse_goal
+
+    options = parse_options(controller_option)
 
     if (instruction is None) == (goal is None):
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
@@ -62,9 +71,11 @@ def run_cmd(
     def go():
         if goal is not None:
             return run_oracle(parse_goal(goal), seed=seed, scene=scene, controller=controller, out=out,
-                              force=force, on_step=on_step)
+                              force=force, on_step=on_step, controller_options=options,
+                              step_timeout_s=step_timeout)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
-                               force=force, confirm=confirm, on_step=on_step)
+                               force=force, confirm=confirm, on_step=on_step, controller_options=options,
+                               step_timeout_s=step_timeout)
 
     if progress is not None and confirm is None:
         with progress:
@@ -78,7 +89,7 @@ def run_cmd(
             _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
                          "images": report["imagined_images"]}, out_dir)
         _summary(report, out_dir)
-    raise typer.Exit(code=0 if report["success"] else 1)
+    raise typer.Exit(code=run_exit_code(report))
 
 
 @app.command("imagine")
@@ -138,7 +149,13 @@ def _summary(report: dict, out_dir: Path) -> None:
         table.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
                       f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
                       + (f" ({s['note']})" if s.get("note") else ""))
+    for s in report.get("skipped", []):
+        held = f" with {s['with_obj']}" if s["with_obj"] else ""
+        table.add_row(str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-",
+                      "skipped: an earlier step failed")
     con.print(table)
+    if report.get("controller_error"):
+        con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
     pe = report["placement_error_cm"]
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"
     con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z "

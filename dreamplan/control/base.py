@@ -9,6 +9,7 @@ controller must pass.
 from __future__ import annotations
 
 import abc
+import enum
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
@@ -24,6 +25,8 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "Controller",
     "ControlResult",
+    "FailureKind",
+    "result_problems",
     "REACH_TOLERANCE_M",
     "REACH_TOLERANCE_RAD",
     "pose_error",
@@ -33,6 +36,35 @@ __all__ = [
 
 REACH_TOLERANCE_M = 0.005  #: a goal counts as reached within this position error [m]
 REACH_TOLERANCE_RAD = 0.08  #: ... and this orientation error [rad] (~4.6 deg)
+
+
+class FailureKind(str, enum.Enum):
+    """Why a step did not reach its goal; what evaluation classifies failures by.
+
+    A controller sets one of the first six on its :class:`ControlResult`; the last two
+    are set by dreamplan itself when it runs the controller as untrusted code
+    (:func:`dreamplan.execution.episode.execute_plan`). The values are the strings
+    stored in ``report.json`` and in evaluation records.
+    """
+
+    NONE = "none"  #: the goal was reached (``reached=True``)
+    UNREACHABLE = "unreachable"  #: no arm configuration puts the grip site on the goal
+    GOAL_IN_COLLISION = "goal_in_collision"  #: every configuration reaching the goal collides
+    PLANNING_TIMEOUT = "planning_timeout"  #: the motion planner found no path within its time limit
+    STOPPED_SHORT = "stopped_short"  #: the arm moved but ended outside the reach tolerances
+    OTHER = "other"  #: any other reason the controller gives in its message
+    CONTROLLER_ERROR = "controller_error"  #: execute() raised, or returned something invalid
+    STEP_TIMEOUT = "step_timeout"  #: execute() did not return within dreamplan's per-step time limit
+
+    @property
+    def is_planning(self) -> bool:
+        """A failure of the controller's planning: unreachable, in collision, out of time."""
+        return self in (FailureKind.UNREACHABLE, FailureKind.GOAL_IN_COLLISION, FailureKind.PLANNING_TIMEOUT)
+
+    @property
+    def is_controller_error(self) -> bool:
+        """The controller misbehaved as code (raised, invalid result, hung)."""
+        return self in (FailureKind.CONTROLLER_ERROR, FailureKind.STEP_TIMEOUT)
 
 
 @dataclass(frozen=True)
@@ -45,7 +77,8 @@ class ControlResult:
     spent moving [s]. trajectory: (T, 7) measured arm joint angles [rad], one row
     per control period. message: why a goal was not reached ("" when reached).
     note: what the controller did other than asked, e.g. a goal raised out of
-    collision ("" when nothing).
+    collision ("" when nothing). failure: why the goal was not reached,
+    :attr:`FailureKind.NONE` exactly when ``reached`` is true.
     """
 
     reached: bool
@@ -56,13 +89,51 @@ class ControlResult:
     trajectory: np.ndarray = field(repr=False)
     message: str = ""
     note: str = ""
+    failure: FailureKind = FailureKind.NONE
+
+
+def result_problems(res: object) -> list[str]:
+    """What is wrong with ``res`` as a controller's result (empty: nothing).
+
+    A valid result is a :class:`ControlResult` with a finite (T, 7) trajectory,
+    finite non-negative errors and times, string message and note, a
+    :class:`FailureKind`, ``failure`` NONE exactly when ``reached``, and a message
+    whenever the goal was not reached.
+    """
+    if not isinstance(res, ControlResult):
+        return [f"execute() returned {type(res).__name__}, not ControlResult"]
+    p = []
+    try:
+        traj = np.asarray(res.trajectory, dtype=float)
+        if traj.ndim != 2 or traj.shape[1] != 7 or len(traj) < 1 or not np.isfinite(traj).all():
+            p.append(f"trajectory must be a finite (T, 7) array, got shape {traj.shape}")
+    except (TypeError, ValueError):
+        p.append(f"trajectory must be a finite (T, 7) array, got {type(res.trajectory).__name__}")
+    for f in ("position_error_m", "rotation_error_rad", "planning_time_s", "execution_time_s"):
+        v = getattr(res, f)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            p.append(f"{f} must be a non-negative number, got {v!r}")
+    if not isinstance(res.reached, (bool, np.bool_)):
+        p.append(f"reached must be a bool, got {res.reached!r}")
+    for f in ("message", "note"):
+        if not isinstance(getattr(res, f), str):
+            p.append(f"{f} must be a str, got {type(getattr(res, f)).__name__}")
+    if not isinstance(res.failure, FailureKind):
+        p.append(f"failure must be a dreamplan.control.base.FailureKind, got {res.failure!r}")
+    elif bool(res.reached) != (res.failure is FailureKind.NONE):
+        p.append(f"reached={bool(res.reached)} contradicts failure={res.failure.value!r} "
+                 "(failure must be NONE exactly when the goal was reached)")
+    if not res.reached and not res.message:
+        p.append("a goal not reached must come with a message saying why")
+    return p
 
 
 class Controller(abc.ABC):
     """Drives the simulated arm to a :class:`~dreamplan.tasks.PoseGoal`.
 
     Subclasses set ``name`` (the registry name) and ``description`` (one line), are
-    constructible without arguments and implement :meth:`execute`. A controller must
+    constructible without arguments (settings are keyword arguments with defaults,
+    which ``--controller-option key=value`` reaches) and implement :meth:`execute`. A controller must
     not read object poses from the simulation beyond collision geometry; it must
     leave the simulation stepped forward in time, never reset it.
     """
@@ -106,9 +177,23 @@ class Recorder:
             if float(np.max(np.abs(self.sim.data.qvel[self.sim.arm_dof_adr]))) < tol:
                 break
 
-    def result(self, goal: "PoseGoal", planning_time_s: float, message: str = "", note: str = "") -> ControlResult:
+    def result(self, goal: "PoseGoal", planning_time_s: float, message: str = "", note: str = "",
+               failure: FailureKind | None = None) -> ControlResult:
+        """The result against ``goal``, measured now.
+
+        Pass ``failure`` (with a ``message``) when the controller gave up; without
+        it, a ``message`` counts as :attr:`FailureKind.OTHER`. When neither is given
+        the measured error decides: within the tolerances the goal is reached,
+        otherwise the failure is :attr:`FailureKind.STOPPED_SHORT`.
+        """
         ep, er = pose_error(self.sim, goal)
-        reached = ep <= REACH_TOLERANCE_M and er <= REACH_TOLERANCE_RAD and not message
+        if failure is FailureKind.NONE:
+            failure = None
+        if failure is None and message:
+            failure = FailureKind.OTHER
+        reached = failure is None and ep <= REACH_TOLERANCE_M and er <= REACH_TOLERANCE_RAD
+        if not reached and failure is None:
+            failure = FailureKind.STOPPED_SHORT
         if not reached and not message:
             message = f"stopped {ep * 100:.2f} cm / {np.degrees(er):.1f} deg from the goal"
         return ControlResult(
@@ -120,6 +205,7 @@ class Recorder:
             trajectory=np.asarray(self.rows, dtype=np.float32),
             message=message,
             note=note,
+            failure=FailureKind.NONE if reached else failure,
         )
 
 

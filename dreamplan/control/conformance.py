@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from dreamplan.control.base import REACH_TOLERANCE_M, ControlResult, Controller, pose_error
+from dreamplan.control.base import (
+    REACH_TOLERANCE_M, ControlResult, Controller, FailureKind, pose_error, result_problems,
+)
 from dreamplan.errors import PluginError
 from dreamplan.control.registry import validate
 
@@ -33,22 +33,11 @@ class ConformanceReport:
     reach_error_m: float
     reach_time_s: float
     unreachable_message: str
+    unreachable_failure: FailureKind
 
 
 def _result_problems(res: object, label: str) -> list[str]:
-    if not isinstance(res, ControlResult):
-        return [f"{label}: execute() returned {type(res).__name__}, not ControlResult"]
-    p = []
-    traj = np.asarray(res.trajectory)
-    if traj.ndim != 2 or traj.shape[1] != 7 or len(traj) < 1 or not np.isfinite(traj).all():
-        p.append(f"{label}: trajectory must be a finite (T, 7) array, got shape {traj.shape}")
-    for f in ("position_error_m", "rotation_error_rad", "planning_time_s", "execution_time_s"):
-        v = getattr(res, f)
-        if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-            p.append(f"{label}: {f} must be a non-negative number, got {v!r}")
-    if not res.reached and not res.message:
-        p.append(f"{label}: a goal not reached must come with a message saying why")
-    return p
+    return [f"{label}: {p}" for p in result_problems(res)]
 
 
 def check_controller(controller: type[Controller] | Controller, *, seed: int = 0) -> ConformanceReport:
@@ -57,9 +46,11 @@ def check_controller(controller: type[Controller] | Controller, *, seed: int = 0
     Checks: the class declares ``name`` and a one-line ``description``; it is
     constructible without arguments; on a reachable goal (above a block, gripper
     half open) it returns a :class:`ControlResult` whose reported error matches the
-    measured one, reaches within tolerance, advances simulated time and applies the
-    gripper command; on an unreachable goal it reports ``reached=False`` with a
-    message instead of raising.
+    measured one, reaches within tolerance with ``failure`` NONE, advances simulated
+    time and applies the gripper command; on an unreachable goal it reports
+    ``reached=False`` with a message and a :class:`~dreamplan.control.base.FailureKind`
+    other than NONE instead of raising. Every result must be consistent: ``reached``
+    exactly when ``failure`` is NONE.
     """
     from dreamplan.sim.loader import load_scene
     from dreamplan.tasks import HOVER_HEIGHT, Goal, true_pose_goals
@@ -106,4 +97,4 @@ def check_controller(controller: type[Controller] | Controller, *, seed: int = 0
         problems.append("unreachable goal 3 m away reported as reached")
     if problems:
         raise ConformanceError(f"controller {cls.name!r} fails conformance: " + "; ".join(problems))
-    return ConformanceReport(cls.name, res.position_error_m, res.execution_time_s, bad.message)
+    return ConformanceReport(cls.name, res.position_error_m, res.execution_time_s, bad.message, bad.failure)

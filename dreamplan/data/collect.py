@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,9 @@ class CollectConfig:
 
     noise: expert noise (see :mod:`dreamplan.control.expert`); record_every_s: simulated time
     between recorded frames [s] (plus one frame at every step boundary); obs_size:
-    image side [px].
+    image side [px]; controller_options: settings passed to the controller's
+    constructor (``--controller-option``); step_timeout_s: wall-time limit of one
+    controller step [s].
     """
 
     episodes: int
@@ -50,6 +52,8 @@ class CollectConfig:
     record_every_s: float = 0.25
     n_templated: int = 2
     n_natural: int = 3
+    controller_options: dict[str, Any] = field(default_factory=dict)
+    step_timeout_s: float = 60.0
 
     def validate(self) -> None:
         if self.episodes <= 0:
@@ -65,10 +69,15 @@ class CollectConfig:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
             raise DreamplanError(f"--noise must be >= 0, got {self.noise}")
+        from dreamplan.execution.untrusted import check_step_timeout
+
+        check_step_timeout(self.step_timeout_s)
 
     def command(self, out: Path) -> str:
         return (f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
-                f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}")
+                f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
+                + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
+                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else ""))
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
@@ -138,8 +147,9 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
 
     snap(True)
     sim.observers.append(periodic)
-    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], create(cfg.controller),
-                     true_goals=[s.true_goal for s in steps], pauses=[s.pause_s for s in steps], on_step=boundary)
+    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], create(cfg.controller, **cfg.controller_options),
+                      true_goals=[s.true_goal for s in steps], pauses=[s.pause_s for s in steps], on_step=boundary,
+                      step_timeout_s=cfg.step_timeout_s)
     sim.observers.clear()
     arrays = {
         "rgb": np.stack(frames["rgb"]).astype(np.uint8),
@@ -159,7 +169,8 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         "goal": goal.as_dict(),
         "success": bool(ep.success),
         "placement_error_cm": [round(ep.placement_xy_m * 100, 4), round(ep.placement_z_m * 100, 4)],
-        "steps_ok": [bool(s.result.reached) for s in ep.steps],
+        "steps_ok": [bool(s.ok) for s in ep.steps],
+        "steps_skipped": [i for i, _ in ep.skipped],
         "executed_goals": [[round(float(v), 6) for v in (*s.goal.position, *s.goal.quaternion, s.goal.gripper)]
                            for s in steps],
         "commands": [c.as_dict() for c in commands],
@@ -184,7 +195,10 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
                                "nothing was changed; choose an empty or new --out")
         man = read_manifest(man_path, FORMAT, DatasetError, "; nothing was changed; choose another --out")
         old = man.get("config", {})
-        diff = [f"{k} {old.get(k)!r} -> {v!r}" for k, v in asdict(cfg).items() if old.get(k) != v]
+        defaults = {f.name: f.default_factory() if callable(f.default_factory) else f.default
+                    for f in fields(CollectConfig)}  # settings added since: an old dataset has the default
+        diff = [f"{k} {old.get(k, defaults[k])!r} -> {v!r}" for k, v in asdict(cfg).items()
+                if old.get(k, defaults[k]) != v]
         if diff:
             raise DatasetError(f"{out} holds a dataset collected with other settings ({'; '.join(diff)}); "
                                f"rerun `{man.get('command')}` to continue it, or choose another --out")
@@ -224,10 +238,10 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
 
     ``on_episode(done, total, meta)`` is called as each episode is recorded.
     """
-    from dreamplan.control.registry import load
+    from dreamplan.control.registry import create
 
     cfg.validate()
-    load(cfg.controller)  # unknown or broken controller: fail before any work
+    create(cfg.controller, **cfg.controller_options)  # unknown or broken controller, bad option: fail before any work
     out = Path(out)
     man = _open_or_create(out, cfg)
     for tmp in out.glob(".shard-*.tmp"):  # left by a killed run; never listed anywhere

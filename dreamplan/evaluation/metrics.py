@@ -7,8 +7,11 @@ from typing import Any
 
 __all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy"]
 
-FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "grasp missed", "block dropped",
-                   "placement off", "other")
+FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "controller error", "grasp missed",
+                   "block dropped", "placement off", "other")
+
+_PLANNING = {"unreachable", "goal_in_collision", "planning_timeout"}  # FailureKind values
+_CONTROLLER_ERROR = {"controller_error", "step_timeout"}
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -25,21 +28,27 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 def classify_failure(ep: dict[str, Any]) -> str:
     """Why a failed episode failed, from its record.
 
-    Checked in order: a plan that differs from the true plan; a step the controller
-    could not plan or reach; the picked block not in the hand after grasp or lift;
-    the block leaving the hand before release; otherwise the release put it beside
-    its target (placement off); anything else is "other".
+    Checked in order: a plan that differs from the true plan; a step whose failure
+    kind (:class:`~dreamplan.control.base.FailureKind` value, the step's ``failure``)
+    is a planning one (unreachable, goal in collision, planning time-out); a step
+    where the controller raised, returned an invalid result or exceeded the step
+    time limit; the picked block not in the hand after grasp or lift; the block
+    leaving the hand before release; otherwise the release put it beside its
+    target (placement off); anything else is "other". Controller messages are
+    never read: only the failure kinds count.
     """
     if ep.get("success"):
         raise ValueError("classify_failure needs a failed episode")
     if ep.get("plan") is not None and ep.get("true_plan") is not None and ep["plan"] != ep["true_plan"]:
         return "wrong subgoal or object"
-    msgs = " ".join(s.get("message", "") for s in ep.get("steps", []))
-    if any(k in msgs for k in ("planner", "out of reach", "collision")):
+    kinds = {s.get("failure", "none") for s in ep.get("steps", [])}
+    if kinds & _PLANNING:
         return "planner failure or time-out"
+    if kinds & _CONTROLLER_ERROR:
+        return "controller error"
     held = ep.get("held_after_step") or []
     pick = ep["goal"]["pick"]
-    if len(held) >= 3 and (held[1] != pick or held[2] != pick):
+    if (len(held) >= 2 and held[1] != pick) or (len(held) >= 3 and held[2] != pick):
         return "grasp missed"
     if len(held) >= 4 and held[3] != pick:
         return "block dropped"

@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,11 +49,23 @@ EVAL_SEED_START = 10000
 
 @dataclass(frozen=True)
 class EvalConfig:
+    """What an evaluation runs. controller_options: settings passed to the controller's
+    constructor (``--controller-option``); step_timeout_s: wall-time limit of one
+    controller step [s]."""
+
     models: tuple[str, ...]
     conditions: tuple[str, ...]
     episodes: int = 100
     seed_start: int = EVAL_SEED_START
     controller: str = "rrt-connect"
+    controller_options: dict[str, Any] = field(default_factory=dict)
+    step_timeout_s: float = 60.0
+
+    def controller_args(self) -> str:
+        """The controller's command-line flags, as a user would type them."""
+        opts = "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
+        timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else ""
+        return f"--controller {self.controller}{opts}{timeout}"
 
     def jobs(self) -> list[tuple[str, str, int]]:
         out = []
@@ -86,7 +98,8 @@ def _instruction(condition: str, goal, sim, seed: int):
 
 
 def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
-                     gallery_dir: str | None = None) -> dict[str, Any]:
+                     gallery_dir: str | None = None, controller_options: dict[str, Any] | None = None,
+                     step_timeout_s: float | None = 60.0) -> dict[str, Any]:
     """Run one evaluation episode; returns its JSON-ready record."""
     from dreamplan.execution.episode import execute_plan
     from dreamplan.control.expert import expert_plan
@@ -101,7 +114,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
     true_goals = [s.goal for s in truth]
-    ctrl = create(controller)
+    ctrl = create(controller, **(controller_options or {}))
     rec: dict[str, Any] = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,
                            "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan]}
     held: list[str | None] = []
@@ -115,7 +128,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
     if condition == "oracle":
         ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in truth], ctrl, true_goals=true_goals,
-                         on_step=on_step)
+                          on_step=on_step, step_timeout_s=step_timeout_s)
         rec["plan"] = rec["true_plan"]
     else:
         planner = _planner(model)
@@ -141,10 +154,11 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         ep = execute_plan(sim, goal, list(plan), ctrl,
                          goal_source=lambda i, sg: planner.goal_for(obs0, sim.observe(planner.size), sg),
-                         true_goals=true_goals, on_step=on_step)
-    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "message", "note")
+                          true_goals=true_goals, on_step=on_step, step_timeout_s=step_timeout_s)
+    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep} for d in (st.as_dict() for st in ep.steps)]
-    rec.update(steps=steps, held_after_step=held, success=bool(ep.success),
+    rec.update(steps=steps, skipped=ep.skipped_dicts(), controller_error=ep.controller_error,
+               held_after_step=held, success=bool(ep.success),
                placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
                wall_s=round(time.perf_counter() - t0, 3))
     if not ep.success:
@@ -187,8 +201,8 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
 
 
 def _job(args: tuple) -> dict[str, Any]:
-    job, controller, gallery = args
-    return evaluate_episode(job, controller, gallery)
+    job, controller, gallery, options, timeout = args
+    return evaluate_episode(job, controller, gallery, options, timeout)
 
 
 def _key(rec: dict) -> tuple:
@@ -198,7 +212,8 @@ def _key(rec: dict) -> tuple:
 def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
              on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
     """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots."""
-    from dreamplan.control.registry import load
+    from dreamplan.control.registry import create
+    from dreamplan.execution.untrusted import check_step_timeout
 
     for c in cfg.conditions:
         if c not in CONDITIONS:
@@ -210,7 +225,8 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     if cfg.seed_start < EVAL_SEED_START:
         raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
                              f"got --seed-start {cfg.seed_start}")
-    load(cfg.controller)
+    check_step_timeout(cfg.step_timeout_s)
+    create(cfg.controller, **cfg.controller_options)  # unknown controller or bad option: fail before any work
     if any(c != "oracle" for c in cfg.conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
@@ -228,7 +244,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     jobs = [j for j in cfg.jobs() if (j[0] if j[1] != "oracle" else None, j[1], j[2]) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
-    args = [(j, cfg.controller, gallery) for j in jobs]
+    args = [(j, cfg.controller, gallery, dict(cfg.controller_options), cfg.step_timeout_s) for j in jobs]
     total = len(cfg.jobs())
     with open(log, "a") as fh:
         def take(rec: dict) -> None:
@@ -273,7 +289,7 @@ def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -
     manifest = read_manifest(path, MODEL_FORMAT, ModelError, "; re-export the model")
     manifest.setdefault("metrics", {})["execution_held_out"] = {
         "command": command, "seeds": [cfg.seed_start, cfg.seed_start + cfg.episodes - 1],
-        "controller": cfg.controller,
+        "controller": cfg.controller, "controller_options": dict(cfg.controller_options),
         "conditions": {k: {f: v for f, v in e.items() if f not in ("model", "failures", "median_wall_s")}
                        for k, e in results.items()},
     }
@@ -333,9 +349,10 @@ def _pct(v: float | None) -> str:
 def results_markdown(res: dict[str, Any], cfg: EvalConfig) -> str:
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
            f"{'all' if set(cfg.conditions) == set(CONDITIONS) else ','.join(cfg.conditions)} --episodes "
-           f"{cfg.episodes} --seed-start {cfg.seed_start} --controller {cfg.controller}")
+           f"{cfg.episodes} --seed-start {cfg.seed_start} {cfg.controller_args()}")
     lines = ["# Evaluation results", "", f"Command: `{cmd}`", "",
-             f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`.",
+             f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`"
+             + (f" with {cfg.controller_options}" if cfg.controller_options else "") + ".",
              "", "## Execution: end-effector goal error (cm) per step and success", "",
              "| condition | source | align | grasp | lift | move | release | success % (95 % CI) |",
              "|---|---|---|---|---|---|---|---|"]

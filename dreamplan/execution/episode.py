@@ -1,23 +1,31 @@
 """Running an episode: execute a plan's end-effector goals with a controller, measure.
 
-The same runner serves the oracle (true goals), the noisy expert and, later, plans
-from the learned model. Every step is executed even after a failed one; the task's
-success is decided by the published placement criterion at the end.
+The same runner serves the oracle (true goals), the noisy expert and plans from the
+learned model. The controller is untrusted code: an exception, an invalid result or
+a step exceeding its wall-time limit (:mod:`dreamplan.execution.untrusted`) becomes a
+failed step naming the controller. Whether a step is ok is dreamplan's own
+measurement (the grip-site pose against the goal within the reach tolerances), never
+the controller's word alone. A failed step stops the plan: the remaining steps are
+skipped. The task's success is decided by the published placement criterion at the
+end.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dreamplan.control.base import ControlResult, Controller
+from dreamplan.control.base import (
+    REACH_TOLERANCE_M, REACH_TOLERANCE_RAD, ControlResult, Controller, FailureKind, pose_error, result_problems,
+)
+from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, call_with_time_limit
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, is_success, placement_error
 
-__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "execute_plan", "FINAL_SETTLE_S"]
+__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "execute_plan", "FINAL_SETTLE_S", "controller_label"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
 
@@ -28,6 +36,12 @@ class StepOutcome:
 
     reached_position / reached_quaternion: grip-site pose after the step [m], (w, x, y, z).
     wall_time_s: wall time of the whole step [s]. true_goal: the true goal when known.
+    ok: dreamplan measured the pose within the reach tolerances of ``goal`` and the
+    controller reported no failure. failure: why the step failed (NONE when ok).
+    message: why (the controller's message, or dreamplan's when they disagree or the
+    controller misbehaved). result: the controller's result; when the controller
+    raised, hung or returned something invalid, one dreamplan made up from its own
+    measurement.
     """
 
     subgoal: Subgoal
@@ -37,6 +51,9 @@ class StepOutcome:
     reached_quaternion: np.ndarray
     wall_time_s: float
     true_goal: PoseGoal | None = None
+    ok: bool = True
+    failure: FailureKind = FailureKind.NONE
+    message: str = ""
 
     def as_dict(self) -> dict:
         err_cm = float(np.linalg.norm(self.reached_position - np.asarray(self.goal.position)) * 100)
@@ -52,8 +69,9 @@ class StepOutcome:
             "time_s": round(self.wall_time_s, 4),
             "planning_time_s": round(self.result.planning_time_s, 4),
             "sim_time_s": round(self.result.execution_time_s, 3),
-            "ok": bool(self.result.reached),
-            "message": self.result.message,
+            "ok": bool(self.ok),
+            "failure": self.failure.value,
+            "message": self.message,
             "note": self.result.note,
         }
         if self.true_goal is not None:
@@ -65,7 +83,8 @@ class StepOutcome:
 
 @dataclass
 class EpisodeResult:
-    """A finished episode: steps, block positions [m] before and after, the metric."""
+    """A finished episode: executed steps, the steps skipped after a failed one (with
+    their 0-based index in the plan), block positions [m] before and after, the metric."""
 
     goal: Goal
     steps: list[StepOutcome]
@@ -76,28 +95,91 @@ class EpisodeResult:
     success: bool
     sim_time_s: float
     wall_time_s: float
+    skipped: list[tuple[int, Subgoal]] = field(default_factory=list)
+
+    @property
+    def controller_error(self) -> str | None:
+        """The message of the step where the controller raised, misbehaved or hung, if any."""
+        return next((s.message for s in self.steps if s.failure.is_controller_error), None)
+
+    def skipped_dicts(self) -> list[dict]:
+        """The skipped steps as JSON-ready dicts: ``step`` (1-based) and the subgoal."""
+        return [{"step": i + 1, **sg.as_dict()} for i, sg in self.skipped]
 
 
 GoalSource = Callable[[int, Subgoal], PoseGoal]
 
 
+def controller_label(controller: Controller) -> str:
+    """``'name' (module.Class)``: how messages name a controller plugin."""
+    cls = type(controller)
+    return f"{getattr(controller, 'name', '')!r} ({cls.__module__}.{cls.__qualname__})"
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _run_step(sim: Sim, controller: Controller, pg: PoseGoal,
+              step_timeout_s: float | None) -> tuple[ControlResult, bool, FailureKind, str]:
+    """Execute one goal as untrusted code; (result, ok, failure, message)."""
+    t_sim, q0 = sim.time, sim.arm_q
+    call = call_with_time_limit(lambda: controller.execute(sim, pg), step_timeout_s)
+    ep, er = pose_error(sim, pg)
+    within = ep <= REACH_TOLERANCE_M and er <= REACH_TOLERANCE_RAD
+    measured = f"{ep * 100:.2f} cm / {np.degrees(er):.1f} deg from the goal"
+    who = f"controller {controller_label(controller)}"
+    if call.timed_out:
+        kind, why = FailureKind.STEP_TIMEOUT, (f"{who} did not return within the step time limit of "
+                                               f"{step_timeout_s:g} s (--step-timeout); the plan was stopped")
+    elif call.error is not None:
+        kind, why = FailureKind.CONTROLLER_ERROR, _one_line(
+            f"{who} raised {type(call.error).__name__}: {call.error}")
+    else:
+        problems = result_problems(call.value)
+        kind, why = (FailureKind.CONTROLLER_ERROR, _one_line(f"{who} returned an invalid result: "
+                                                             + "; ".join(problems))) if problems else (None, "")
+    if kind is not None:
+        traj = np.asarray([q0, sim.arm_q], dtype=np.float32)
+        made_up = ControlResult(False, ep, er, 0.0, max(0.0, sim.time - t_sim), traj, why, "", kind)
+        return made_up, False, kind, why
+    res: ControlResult = call.value
+    if res.reached and not within:
+        return res, False, FailureKind.STOPPED_SHORT, f"controller reported reached but dreamplan measured {measured}"
+    if not res.reached:
+        msg = res.message
+        if within:
+            msg += f" (dreamplan measured {measured}, within tolerance)"
+        return res, False, res.failure, msg
+    return res, True, FailureKind.NONE, res.message
+
+
 def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal], controller: Controller,
-                *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
-                pauses: list[float] | None = None,
-                on_step: Callable[[int, StepOutcome], None] | None = None) -> EpisodeResult:
-    """Execute a plan in order with ``controller``.
+                 *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
+                 pauses: list[float] | None = None,
+                 on_step: Callable[[int, StepOutcome], None] | None = None,
+                 step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> EpisodeResult:
+    """Execute a plan in order with ``controller``, stopping at the first failed step.
 
     ``plan`` is a list of (subgoal, end-effector goal) pairs, or of subgoals whose goals
     ``goal_source(i, subgoal)`` computes just before step i runs (closed loop: a
     learned actor looking at the current observation). ``pauses`` [s]: simulated time
     held still after each step (the expert's timing noise). ``on_step(i, outcome)`` is
-    called after each step (progress, pictures).
+    called after each executed step (progress, pictures). ``step_timeout_s``: wall
+    time one call of ``controller.execute`` may take [s] (None: no limit). The
+    controller's exceptions and invalid results never propagate; they become a failed
+    step (:attr:`FailureKind.CONTROLLER_ERROR` / :attr:`FailureKind.STEP_TIMEOUT`).
     """
     t_wall = time.perf_counter()
     t_sim = sim.time
     initial = sim.block_positions()
     steps: list[StepOutcome] = []
+    skipped: list[tuple[int, Subgoal]] = []
     for i, item in enumerate(plan):
+        if steps and not steps[-1].ok:
+            skipped.append((i, item if isinstance(item, Subgoal) else item[0]))
+            continue
         t0 = time.perf_counter()
         if isinstance(item, Subgoal):
             if goal_source is None:
@@ -105,12 +187,12 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
             sg, pg = item, goal_source(i, item)
         else:
             sg, pg = item
-        res = controller.execute(sim, pg)
+        res, ok, failure, message = _run_step(sim, controller, pg, step_timeout_s)
         if pauses is not None and pauses[i] > 0:
             sim.step(int(round(pauses[i] / CONTROL_DT)))
         pos, quat = sim.grip_pose()
         out = StepOutcome(sg, pg, res, pos, quat, time.perf_counter() - t0,
-                          true_goals[i] if true_goals is not None else None)
+                          true_goals[i] if true_goals is not None else None, ok, failure, message)
         steps.append(out)
         if on_step is not None:
             on_step(i, out)
@@ -118,4 +200,4 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     final = sim.block_positions()
     xy, z = placement_error(goal, final)
     return EpisodeResult(goal, steps, initial, final, xy, z, is_success(xy, z),
-                         sim.time - t_sim, time.perf_counter() - t_wall)
+                         sim.time - t_sim, time.perf_counter() - t_wall, skipped)

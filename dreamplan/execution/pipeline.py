@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
+from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, check_step_timeout
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
 from dreamplan.io import prepare_out_dir, write_json
@@ -79,8 +80,9 @@ class _Pictures:
         save_png(self.out_dir / name, img)
         self.files.append(str(self.out_dir / name))
         self.images.append(img)
-        mark = "ok" if outcome.result.reached else "FAILED"
-        self.captions.append(f"{i + 1}. {outcome.subgoal}\n{mark} {outcome.result.position_error_m * 100:.2f} cm")
+        mark = "ok" if outcome.ok else "FAILED"
+        err_cm = float(np.linalg.norm(outcome.reached_position - np.asarray(outcome.goal.position))) * 100
+        self.captions.append(f"{i + 1}. {outcome.subgoal}\n{mark} {err_cm:.2f} cm")
         self.seconds += time.perf_counter() - t
 
     def finish(self) -> dict[str, Any]:
@@ -100,14 +102,19 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
 
 def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
                controller: str = "rrt-connect", out: Path | None = None, force: bool = False,
-               on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
+               on_step: Callable[[int, StepOutcome], None] | None = None,
+               controller_options: dict[str, Any] | None = None,
+               step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> tuple[dict[str, Any], Path]:
     """Execute ``goal``'s true plan; write report.json and PNGs to ``out``.
 
     Returns the report and the output directory. Bad input raises
     :class:`~dreamplan.errors.DreamplanError` before anything moves.
+    ``controller_options`` go to the controller's constructor; ``step_timeout_s``
+    [s] bounds each controller step (see :func:`~dreamplan.execution.episode.execute_plan`).
     """
     t0 = time.perf_counter()
-    ctrl = create(controller)
+    check_step_timeout(step_timeout_s)
+    ctrl = create(controller, **(controller_options or {}))
     sim, out_dir = _scene_and_out(seed, scene, out, f"oracle-{goal.pick}-on-{goal.place}", OUTPUT_FILES, force)
     t_scene = time.perf_counter() - t0
     steps = expert_plan(goal, sim.block_poses())
@@ -119,11 +126,11 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
             on_step(i, outcome)
 
     episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
-                          true_goals=[s.true_goal for s in steps], on_step=after)
+                           true_goals=[s.true_goal for s in steps], on_step=after, step_timeout_s=step_timeout_s)
     images = pics.finish()
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
-        seed=sim.seed, scene=sim.source, controller=ctrl.name, images=images,
+        seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
         timings=_timings(t0, t_scene, episode, pics.seconds), extra={"out_dir": str(out_dir)})
     write_json(out_dir / "report.json", report)
     return report, out_dir
@@ -178,13 +185,16 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                     model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
                     force: bool = False, confirm: Callable[[dict[str, Any], Path], bool] | None = None,
-                    on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
+                    on_step: Callable[[int, StepOutcome], None] | None = None,
+                    controller_options: dict[str, Any] | None = None,
+                    step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> tuple[dict[str, Any], Path]:
     """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
     t0 = time.perf_counter()
-    ctrl = create(controller)
+    check_step_timeout(step_timeout_s)
+    ctrl = create(controller, **(controller_options or {}))
     planner = Planner.load(model)
     planner.encode_instruction(instruction)
     sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, force)
@@ -206,7 +216,10 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     if problem is not None:
         report = {"schema": "dreamplan.report/1", "mode": "instruction", "instruction": instruction,
                   "goal": {"pick": pick, "place": place}, "seed": sim.seed, "scene": sim.source,
-                  "controller": ctrl.name, "plan": [s.as_dict() for s in subgoals], "steps": [],
+                  "controller": ctrl.name, "controller_options": dict(controller_options or {}),
+                  "plan": [s.as_dict() for s in subgoals], "steps": [],
+                  "skipped": [{"step": k, **s.as_dict()} for k, s in enumerate(subgoals, 1)],
+                  "controller_error": None,
                   "blocks_initial": sim.block_positions(), "blocks_final": sim.block_positions(),
                   "success": False, "placement_error_cm": None, "executed": False, "message": problem,
                   "images": {}, "timings": {"total_s": round(time.perf_counter() - t0, 4)}, **extra}
@@ -228,11 +241,12 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         if on_step is not None:
             on_step(i, outcome)
 
-    episode = execute_plan(sim, goal, subgoals, ctrl, goal_source=goal_source, on_step=after)
+    episode = execute_plan(sim, goal, subgoals, ctrl, goal_source=goal_source, on_step=after,
+                           step_timeout_s=step_timeout_s)
     images = pics.finish()
     report = build_report(
         episode=episode, plan=subgoals, mode="instruction", instruction=instruction, seed=sim.seed,
-        scene=sim.source, controller=ctrl.name, images=images,
+        scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
         timings=_timings(t0, t_scene, episode, pics.seconds, actor_s=actor_s), extra={**extra, "executed": True})
     write_json(out_dir / "report.json", report)
     return report, out_dir

@@ -1,6 +1,12 @@
 """The run report (``report.json``): schema and construction.
 
 Schema ``dreamplan.report/1``; positions in metres, world frame; errors in cm.
+``steps`` holds the executed steps (``ok``: dreamplan measured the goal reached;
+``failure``: a :class:`~dreamplan.control.base.FailureKind` value); ``skipped`` the
+steps not executed because an earlier one failed (``step`` is 1-based);
+``controller_error`` the message when the controller raised, returned an invalid
+result or exceeded the step time limit (else null); ``controller_options`` the
+settings the controller was built with.
 """
 
 from __future__ import annotations
@@ -16,14 +22,16 @@ __all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "build_report"]
 SCHEMA = "dreamplan.report/1"
 REQUIRED_KEYS = (
     "schema", "instruction", "goal", "seed", "scene", "controller", "mode", "plan", "steps",
-    "blocks_initial", "blocks_final", "success", "placement_error_cm", "images", "timings",
+    "blocks_initial", "blocks_final", "success", "placement_error_cm", "images", "timings", "skipped",
+    "controller_error", "controller_options",
 )
-STEP_KEYS = ("verb", "to_obj", "with_obj", "target", "reached", "error_cm", "time_s", "ok", "message")
+STEP_KEYS = ("verb", "to_obj", "with_obj", "target", "reached", "error_cm", "time_s", "ok", "failure", "message")
 
 
 def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, instruction: str | None,
                  seed: int | None, scene: str, controller: str, images: dict[str, Any],
-                 timings: dict[str, float], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                 timings: dict[str, float], controller_options: dict[str, Any] | None = None,
+                 extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """The report of one episode as a JSON-ready dict."""
     report: dict[str, Any] = {
         "schema": SCHEMA,
@@ -34,8 +42,11 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         "seed": seed,
         "scene": scene,
         "controller": controller,
+        "controller_options": dict(controller_options or {}),
         "plan": [s.as_dict() for s in plan],
         "steps": [s.as_dict() for s in episode.steps],
+        "skipped": episode.skipped_dicts(),
+        "controller_error": episode.controller_error,
         "blocks_initial": episode.blocks_initial,
         "blocks_final": episode.blocks_final,
         "success": bool(episode.success),

@@ -15,7 +15,9 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan._deps import require
-from dreamplan.control.base import REACH_TOLERANCE_M, ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.control.base import (
+    REACH_TOLERANCE_M, ControlResult, Controller, FailureKind, Recorder, apply_gripper,
+)
 from dreamplan.geometry import quat_conj, quat_mul
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
@@ -126,6 +128,15 @@ class RRTConnectController(Controller):
     def __init__(self, time_limit_s: float = 2.0, simplify_s: float = 0.2, resolution: float = 0.002,
                  max_joint_speed: float = 1.5, settle_s: float = 0.6, ik_attempts: int = 6,
                  goal_lift_m: float = 0.004, seed: int = 0) -> None:
+        for what, value, low in (("time_limit_s", time_limit_s, 0.0), ("resolution", resolution, 0.0),
+                                 ("max_joint_speed", max_joint_speed, 0.0)):
+            if not value > low:
+                raise ValueError(f"{what} must be > {low:g}, got {value}")
+        for what, value in (("simplify_s", simplify_s), ("settle_s", settle_s)):
+            if not value >= 0:
+                raise ValueError(f"{what} must be >= 0, got {value}")
+        if ik_attempts < 1:
+            raise ValueError(f"ik_attempts must be >= 1, got {ik_attempts}")
         self.time_limit_s = time_limit_s
         self.simplify_s = simplify_s
         self.resolution = resolution
@@ -137,21 +148,24 @@ class RRTConnectController(Controller):
         self.goal_lift_m = goal_lift_m
         self.seed = seed
 
-    def _joint_goal(self, sim: Sim, goal: PoseGoal, valid: CollisionChecker) -> tuple[np.ndarray | None, str]:
+    def _joint_goal(self, sim: Sim, goal: PoseGoal,
+                    valid: CollisionChecker) -> tuple[np.ndarray | None, str, FailureKind]:
         kin = sim.kinematics
         rng = np.random.default_rng(self.seed)
         q_init = sim.arm_q
-        why = ""
+        why, kind = "", FailureKind.NONE
         for attempt in range(self.ik_attempts):
             ik = kin.solve(goal.position, goal.quaternion, q_init, restarts=2 if attempt else 0, rng=rng)
             if not ik.ok:
                 why = f"goal out of reach: inverse kinematics stops {ik.position_error * 100:.1f} cm away"
+                kind = FailureKind.UNREACHABLE
             elif not valid(ik.q):
                 why = "every inverse-kinematics solution for the goal is in collision"
+                kind = FailureKind.GOAL_IN_COLLISION
             else:
-                return ik.q, ""
+                return ik.q, "", FailureKind.NONE
             q_init = np.clip(sim.arm_q + rng.normal(0, 0.4, 7), kin.lower, kin.upper)
-        return None, why
+        return None, why, kind
 
     def _plan(self, sim: Sim, q_goal: np.ndarray, valid: CollisionChecker) -> tuple[list[np.ndarray] | None, str]:
         ob = require("ompl.base")
@@ -186,30 +200,32 @@ class RRTConnectController(Controller):
         del path, ss, start, goal, space, bounds  # free nanobind objects before exit
         return waypoints, ""
 
-    def _free_goal(self, sim: Sim, goal: PoseGoal, valid: CollisionChecker) -> tuple[np.ndarray | None, str, str]:
-        """Joint goal, why there is none, and a note when the goal had to be raised."""
-        q_goal, why = self._joint_goal(sim, goal, valid)
-        if q_goal is not None or "in collision" not in why:
-            return q_goal, why, ""
+    def _free_goal(self, sim: Sim, goal: PoseGoal,
+                   valid: CollisionChecker) -> tuple[np.ndarray | None, str, FailureKind, str]:
+        """Joint goal, why there is none (and its kind), and a note when the goal had to be raised."""
+        q_goal, why, kind = self._joint_goal(sim, goal, valid)
+        if q_goal is not None or kind is not FailureKind.GOAL_IN_COLLISION:
+            return q_goal, why, kind, ""
         x, y, z = goal.position
         for mm in range(1, int(round(self.goal_lift_m * 1000)) + 1):
             raised = PoseGoal((x, y, z + mm / 1000), goal.quaternion, goal.gripper)
-            q_goal, _ = self._joint_goal(sim, raised, valid)
+            q_goal, _, _ = self._joint_goal(sim, raised, valid)
             if q_goal is not None:
-                return q_goal, "", f"goal raised {mm} mm out of collision"
-        return None, why, ""
+                return q_goal, "", FailureKind.NONE, f"goal raised {mm} mm out of collision"
+        return None, why, kind, ""
 
     def execute(self, sim: Sim, goal: PoseGoal) -> ControlResult:
         t0 = time.perf_counter()
         rec = Recorder(sim)
         valid = CollisionChecker(sim)
-        q_goal, why, note = self._free_goal(sim, goal, valid)
+        q_goal, why, kind, note = self._free_goal(sim, goal, valid)
         waypoints = None
         if q_goal is not None:
             waypoints, why = self._plan(sim, q_goal, valid)
+            kind = FailureKind.PLANNING_TIMEOUT
         planning = time.perf_counter() - t0
         if waypoints is None:
-            return rec.result(goal, planning, message=why)
+            return rec.result(goal, planning, message=why, failure=kind)
         for a, b in zip(waypoints[:-1], waypoints[1:]):
             span = float(np.max(np.abs(b - a)))
             n = max(2, int(math.ceil(1.875 * span / self.max_joint_speed / CONTROL_DT)))

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from dreamplan.control.base import ControlResult, Controller, Recorder, apply_gripper
+from dreamplan.control.base import ControlResult, Controller, FailureKind, Recorder, apply_gripper
 from dreamplan.geometry import quat_angle
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
@@ -38,6 +38,11 @@ class ServoController(Controller):
     description = "scripted Cartesian servo: straight line in task space, differential IK"
 
     def __init__(self, speed: float = 0.3, angular_speed: float = 2.0, settle_s: float = 0.6) -> None:
+        for what, value in (("speed", speed), ("angular_speed", angular_speed)):
+            if not value > 0:
+                raise ValueError(f"{what} must be > 0, got {value}")
+        if not settle_s >= 0:
+            raise ValueError(f"settle_s must be >= 0, got {settle_s}")
         self.speed = speed
         self.angular_speed = angular_speed
         self.settle_s = settle_s
@@ -70,7 +75,7 @@ class ServoController(Controller):
         if not ik.ok:
             sim.command_arm(ik.q)
             rec.settle(self.settle_s)
-            return rec.result(goal, ik_time, message=(
+            return rec.result(goal, ik_time, failure=FailureKind.UNREACHABLE, message=(
                 f"goal out of reach: inverse kinematics stops {ik.position_error * 100:.1f} cm away"))
         sim.command_arm(ik.q)
         rec.settle(self.settle_s)
