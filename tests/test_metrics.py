@@ -41,8 +41,16 @@ def _ep(**kw):
 
 @pytest.mark.parametrize("kw, cls", [
     (dict(plan=PLAN[:4] + [{"verb": "release", "to_obj": "green", "with_obj": "red"}]), "wrong subgoal or object"),
-    (dict(steps=[{"message": ""}, {"message": "planner found no collision-free path within 2 s"}] + [{}] * 3),
+    (dict(steps=[{"failure": "none"}, {"failure": "planning_timeout", "message": "no path"}]),
      "planner failure or time-out"),
+    (dict(steps=[{"failure": "unreachable", "message": "IK failed"}]), "planner failure or time-out"),
+    (dict(steps=[{"failure": "goal_in_collision", "message": "IK failed"}]), "planner failure or time-out"),
+    (dict(steps=[{"failure": "controller_error", "message": "raised ZeroDivisionError"}]), "controller error"),
+    (dict(steps=[{"failure": "step_timeout", "message": "hung"}]), "controller error"),
+    # the words today's controllers use decide nothing: only the failure kind does
+    (dict(steps=[{"failure": "other", "message": "planner out of reach collision"}]), "other"),
+    (dict(steps=[{"failure": "none"}, {"failure": "stopped_short", "message": "stopped 2 cm away"}],
+          held_after_step=[None, None]), "grasp missed"),
     (dict(held_after_step=[None, None, None, None, None]), "grasp missed"),
     (dict(held_after_step=[None, "red", "red", None, None]), "block dropped"),
     (dict(placement_error_cm={"xy": 1.6, "z": 0.1}), "placement off"),

@@ -152,7 +152,7 @@ def _summary(report: dict, out_dir: Path) -> None:
     for s in report.get("skipped", []):
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
         table.add_row(str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-",
-                      "skipped: an earlier step failed")
+                      "skipped")
     con.print(table)
     if report.get("controller_error"):
         con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
