@@ -3,7 +3,7 @@ import pytest
 
 from dreamplan.control import registry
 from dreamplan.control.conformance import ConformanceError, check_controller
-from dreamplan.control.base import ControlResult, Controller
+from dreamplan.control.base import ControlResult, Controller, FailureKind, Recorder
 from dreamplan.execution.episode import execute_plan
 from dreamplan.control.expert import expert_plan
 from dreamplan.sim.loader import load_scene
@@ -24,6 +24,7 @@ def test_every_registered_controller_conforms(name):
     report = check_controller(registry.load(name))
     assert report.reach_error_m < 0.005
     assert report.unreachable_message
+    assert report.unreachable_failure is FailureKind.UNREACHABLE  # a goal 3 m away
 
 
 @pytest.mark.parametrize("name", BUILT_INS)
@@ -48,13 +49,16 @@ def test_rrt_connect_reports_collision_goal_and_timeout_as_failures():
     red = sim.block_poses()["red"].position
     inside = PoseGoal(tuple(red - [0, 0, 0.03]), (0.0, 0.0, 1.0, 0.0), 1.0)  # fingers through the table
     res = RRTConnectController().execute(sim, inside)
-    assert not res.reached and "collision" in res.message
+    assert not res.reached and "collision" in res.message and res.failure is FailureKind.GOAL_IN_COLLISION
     # a goal behind a wall of blocks with an impossible time budget
     goal = expert_plan(Goal("red", "blue"), sim.block_poses())[0].goal
     res = RRTConnectController(time_limit_s=1e-6, simplify_s=0.0).execute(sim, goal)
     assert isinstance(res, ControlResult)
     if not res.reached:  # a direct connection may still be found in the first iteration
         assert "planner found no collision-free path" in res.message
+        assert res.failure is FailureKind.PLANNING_TIMEOUT
+    else:
+        assert res.failure is FailureKind.NONE
 
 
 def test_rrt_connect_raises_a_goal_a_few_millimetres_in_collision():
@@ -67,7 +71,7 @@ def test_rrt_connect_raises_a_goal_a_few_millimetres_in_collision():
     strict = RRTConnectController(goal_lift_m=0.0).execute(load_scene(seed=1), low)
     assert not strict.reached and "every inverse-kinematics solution for the goal is in collision" in strict.message
     res = RRTConnectController().execute(sim, low)
-    assert res.reached and res.message == ""
+    assert res.reached and res.message == "" and res.failure is FailureKind.NONE
     assert res.note.startswith("goal raised ") and res.note.endswith(" mm out of collision")
     raised_mm = int(res.note.split()[2])
     assert 1 <= raised_mm <= 4
@@ -108,3 +112,56 @@ class _NotReaching(Controller):
 def test_conformance_catches_a_controller_that_lies():
     with pytest.raises(ConformanceError, match="reported error .* measured"):
         check_controller(_NotReaching)
+
+
+def test_servo_reports_an_unreachable_goal_by_kind():
+    sim = load_scene(seed=1)
+    goal = expert_plan(Goal("red", "blue"), sim.block_poses())[0].goal
+    far = PoseGoal((1.5, 0.0, 0.3), goal.quaternion, 1.0)
+    res = registry.create("servo").execute(sim, far)
+    assert not res.reached and res.failure is FailureKind.UNREACHABLE and "out of reach" in res.message
+
+
+def test_recorder_result_kinds():
+    sim = load_scene(seed=1)
+    goal = expert_plan(Goal("red", "blue"), sim.block_poses())[0].goal
+    rec = Recorder(sim)
+    short = rec.result(goal, 0.0)  # the arm has not moved: measured far from the goal
+    assert not short.reached and short.failure is FailureKind.STOPPED_SHORT and short.message.startswith("stopped ")
+    said = rec.result(goal, 0.0, message="gave up")
+    assert said.failure is FailureKind.OTHER and said.message == "gave up"
+    kind = rec.result(goal, 0.0, message="IK failed", failure=FailureKind.UNREACHABLE)
+    assert kind.failure is FailureKind.UNREACHABLE and not kind.reached
+
+
+class _Inconsistent(Controller):
+    """Reaches properly (servo), but reports reached=False with no failure kind."""
+
+    name = "inconsistent"
+    description = "failure kind does not match reached"
+
+    def execute(self, sim, goal):
+        from dataclasses import replace
+
+        res = registry.create("servo").execute(sim, goal)
+        return replace(res, reached=not res.reached, message=res.message or "said so")
+
+
+class _NoKindForFarGoal(Controller):
+    name = "no-kind"
+    description = "an unreachable goal reported without a failure kind"
+
+    def execute(self, sim, goal):
+        from dataclasses import replace
+
+        res = registry.create("servo").execute(sim, goal)
+        return replace(res, failure=FailureKind.NONE) if not res.reached else res
+
+
+@pytest.mark.parametrize("cls, problem", [
+    (_Inconsistent, "reached=False contradicts failure='none'"),
+    (_NoKindForFarGoal, "unreachable goal: reached=False contradicts failure='none'"),
+])
+def test_conformance_requires_consistent_failure_kinds(cls, problem):
+    with pytest.raises(ConformanceError, match=problem):
+        check_controller(cls)
