@@ -37,9 +37,10 @@ def episode(args: tuple[str, int]) -> dict:
         "placement_xy_cm": ep.placement_xy_m * 100, "placement_z_cm": ep.placement_z_m * 100,
         "scene_s": t_scene, "episode_s": ep.wall_time_s, "total_s": time.perf_counter() - t0,
         "sim_s": ep.sim_time_s, "planning_s": [s.result.planning_time_s for s in ep.steps],
-        "steps_ok": [s.result.reached for s in ep.steps],
-        "step_error_cm": [s.result.position_error_m * 100 for s in ep.steps],
-        "messages": [s.result.message for s in ep.steps if s.result.message],
+        "steps_ok": [s.ok for s in ep.steps], "steps_skipped": [i for i, _ in ep.skipped],
+        # a step skipped after a failed one has no error: NaN keeps the rows aligned
+        "step_error_cm": [s.result.position_error_m * 100 for s in ep.steps] + [float("nan")] * len(ep.skipped),
+        "messages": [s.message for s in ep.steps if s.message],
     }
 
 
@@ -59,7 +60,7 @@ def summarise(rows: list[dict]) -> dict:
         "planning_s_per_segment": {"median": float(np.median(plan)), "p90": float(np.percentile(plan, 90)),
                                    "max": float(plan.max())},
         "real_time_factor": float(sum(r["sim_s"] for r in rows) / epi.sum()),
-        "step_error_cm_mean": [round(float(v), 4) for v in err.mean(axis=0)],
+        "step_error_cm_mean": [round(float(v), 4) for v in np.nanmean(err, axis=0)],
     }
 
 

@@ -253,3 +253,23 @@ def test_a_bad_step_timeout_is_refused(cli, tmp_path, value):
     res = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--step-timeout", value,
               "--out", str(tmp_path / "r"))
     assert res.exit_code == 2 and "--step-timeout must be a positive number of seconds" in res.stderr
+
+
+def test_collect_records_controller_settings_and_resumes_older_datasets(cli, tmp_path):
+    out = tmp_path / "data"
+    args = ("collect", "--episodes", "1", "--out", str(out), "--workers", "1", "--seed", "3", "--noise", "0",
+            "--controller", "servo", "--controller-option", "speed=0.4", "--json")
+    res = cli(*args)
+    assert res.exit_code == 0, res.stderr
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["config"]["controller_options"] == {"speed": 0.4} and man["config"]["step_timeout_s"] == 60.0
+    assert "--controller-option speed=0.4" in man["command"]
+    other = cli(*args[:-3], "--controller-option", "speed=0.5", "--json")
+    assert other.exit_code == 2 and "controller_options {'speed': 0.4} -> {'speed': 0.5}" in other.stderr
+    # a dataset written before these settings existed continues with their defaults
+    for key in ("controller_options", "step_timeout_s"):
+        del man["config"][key]
+    (out / "manifest.json").write_text(json.dumps(man))
+    again = cli("collect", "--episodes", "1", "--out", str(out), "--workers", "1", "--seed", "3", "--noise", "0",
+                "--controller", "servo", "--json")
+    assert again.exit_code == 0, again.stderr
