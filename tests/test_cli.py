@@ -105,7 +105,10 @@ def test_failed_task_exits_1(cli, tmp_path):
     report = json.loads(res.stdout)
     assert report["success"] is False
     bad = [s for s in report["steps"] if not s["ok"]]
-    assert bad and "out of reach" in bad[0]["message"]
+    assert bad and "out of reach" in bad[0]["message"] and bad[0]["failure"] == "unreachable"
+    assert bad == report["steps"][-1:]  # the failed step was the last one executed
+    assert len(report["steps"]) + len(report["skipped"]) == 5 and report["skipped"]
+    assert report["controller_error"] is None
 
 
 def test_controllers_json_lists_built_ins(cli):

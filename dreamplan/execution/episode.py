@@ -121,6 +121,15 @@ def _one_line(text: str, limit: int = 300) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _describe(exc: BaseException) -> str:
+    """``Type: message`` of an exception whose ``__str__`` may itself be broken."""
+    try:
+        text = str(exc)
+    except Exception:  # noqa: BLE001 - untrusted exception type
+        text = "<unprintable exception>"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def _run_step(sim: Sim, controller: Controller, pg: PoseGoal,
               step_timeout_s: float | None) -> tuple[ControlResult, bool, FailureKind, str]:
     """Execute one goal as untrusted code; (result, ok, failure, message)."""
@@ -135,7 +144,7 @@ def _run_step(sim: Sim, controller: Controller, pg: PoseGoal,
                                                f"{step_timeout_s:g} s (--step-timeout); the plan was stopped")
     elif call.error is not None:
         kind, why = FailureKind.CONTROLLER_ERROR, _one_line(
-            f"{who} raised {type(call.error).__name__}: {call.error}")
+            f"{who} raised {_describe(call.error)}")
     else:
         problems = result_problems(call.value)
         kind, why = (FailureKind.CONTROLLER_ERROR, _one_line(f"{who} returned an invalid result: "
