@@ -21,7 +21,7 @@ from dreamplan.control.expert import expert_plan
 from dreamplan.evaluation import runner
 from dreamplan.execution.episode import execute_plan
 from dreamplan.sim.loader import load_scene
-from dreamplan.tasks import Goal
+from dreamplan.tasks import Goal, PoseGoal
 
 GRASP = 1  # 0-based index of the grasp step in the five-step plan
 
@@ -95,6 +95,15 @@ class IkFails(_OnGrasp):
         return Recorder(sim).result(goal, 0.0, message="IK failed", failure=FailureKind.UNREACHABLE)
 
 
+class Butterfingers(_OnGrasp):
+    """Reaches the grasp pose honestly but leaves the gripper open."""
+
+    name = "butterfingers"
+
+    def misbehave(self, sim, goal):
+        return ServoController.execute(self, sim, PoseGoal(goal.position, goal.quaternion, 1.0))
+
+
 class Tagged(ServoController):
     """servo with a setting of its own, reported in every step's note."""
 
@@ -109,7 +118,7 @@ class Tagged(ServoController):
         return replace(super().execute(sim, goal), note=f"tag={self.tag} speed={self.speed}")
 
 
-PLUGINS = (Boom, Garbage, Spin, Sleeper, Liar, IkFails, Tagged)
+PLUGINS = (Boom, Garbage, Spin, Sleeper, Liar, IkFails, Butterfingers, Tagged)
 
 
 @pytest.fixture
@@ -199,6 +208,17 @@ def test_a_failed_grasp_stops_the_plan_and_the_table_shows_skipped_steps(plugins
     rows = [line for line in table.stdout.splitlines() if "skipped" in line]
     assert len(rows) == 3 and "lift" in rows[0] and "move" in rows[1] and "release" in rows[2]
     assert "no: IK failed" in table.stdout
+
+
+def test_a_grasp_that_holds_nothing_is_not_ok_although_the_pose_was_reached(plugins, cli, tmp_path):
+    res, report = _run(cli, tmp_path, "butterfingers")
+    assert res.exit_code == 1
+    _stopped_at_grasp(report, "not_holding")
+    step = report["steps"][GRASP]
+    assert step["error_cm"] < 0.5  # the controller did reach the pose
+    assert step["message"] == "after grasp the gripper holds nothing, not red"
+    rec = runner.evaluate_episode(("unused", "oracle", 1), controller="butterfingers")
+    assert rec["failure"] == "grasp missed"
 
 
 def test_eval_classifies_a_plugin_failure_by_its_kind_not_its_words(plugins):

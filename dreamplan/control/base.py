@@ -41,9 +41,9 @@ REACH_TOLERANCE_RAD = 0.08  #: ... and this orientation error [rad] (~4.6 deg)
 class FailureKind(str, enum.Enum):
     """Why a step did not reach its goal; what evaluation classifies failures by.
 
-    A controller sets one of the first six on its :class:`ControlResult`; the last two
-    are set by dreamplan itself when it runs the controller as untrusted code
-    (:func:`dreamplan.execution.episode.execute_plan`). The values are the strings
+    A controller sets one of the first six on its :class:`ControlResult`; the last
+    three are set by dreamplan itself, which runs the controller as untrusted code and
+    checks the step's outcome (:func:`dreamplan.execution.episode.execute_plan`). The values are the strings
     stored in ``report.json`` and in evaluation records.
     """
 
@@ -55,6 +55,7 @@ class FailureKind(str, enum.Enum):
     OTHER = "other"  #: any other reason the controller gives in its message
     CONTROLLER_ERROR = "controller_error"  #: execute() raised, or returned something invalid
     STEP_TIMEOUT = "step_timeout"  #: execute() did not return within dreamplan's per-step time limit
+    NOT_HOLDING = "not_holding"  #: after a grasp, lift or move the gripper does not hold the step's block
 
     @property
     def is_planning(self) -> bool:

@@ -32,7 +32,8 @@ def classify_failure(ep: dict[str, Any]) -> str:
     kind (:class:`~dreamplan.control.base.FailureKind` value, the step's ``failure``)
     is a planning one (unreachable, goal in collision, planning time-out); a step
     where the controller raised, returned an invalid result or exceeded the step
-    time limit; the picked block not in the hand after grasp or lift; the block
+    time limit; the picked block not in the hand after grasp or lift (a
+    ``not_holding`` step lands here or in the next class); the block
     leaving the hand before release; otherwise the release put it beside its
     target (placement off); anything else is "other". Controller messages are
     never read: only the failure kinds count.

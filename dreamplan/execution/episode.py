@@ -4,8 +4,9 @@ The same runner serves the oracle (true goals), the noisy expert and plans from 
 learned model. The controller is untrusted code: an exception, an invalid result or
 a step exceeding its wall-time limit (:mod:`dreamplan.execution.untrusted`) becomes a
 failed step naming the controller. Whether a step is ok is dreamplan's own
-measurement (the grip-site pose against the goal within the reach tolerances), never
-the controller's word alone. A failed step stops the plan: the remaining steps are
+measurement (the grip-site pose against the goal within the reach tolerances, and
+after a grasp, lift or move the block the step needs in the gripper), never the
+controller's word alone. A failed step stops the plan: the remaining steps are
 skipped. The task's success is decided by the published placement criterion at the
 end.
 """
@@ -36,8 +37,9 @@ class StepOutcome:
 
     reached_position / reached_quaternion: grip-site pose after the step [m], (w, x, y, z).
     wall_time_s: wall time of the whole step [s]. true_goal: the true goal when known.
-    ok: dreamplan measured the pose within the reach tolerances of ``goal`` and the
-    controller reported no failure. failure: why the step failed (NONE when ok).
+    ok: dreamplan measured the pose within the reach tolerances of ``goal``, the
+    controller reported no failure and, after a grasp, lift or move, the gripper
+    holds the step's block. failure: why the step failed (NONE when ok).
     message: why (the controller's message, or dreamplan's when they disagree or the
     controller misbehaved). result: the controller's result; when the controller
     raised, hung or returned something invalid, one dreamplan made up from its own
@@ -164,6 +166,16 @@ def _run_step(sim: Sim, controller: Controller, pg: PoseGoal,
     return res, True, FailureKind.NONE, res.message
 
 
+def _must_hold(sg: Subgoal) -> str | None:
+    """The block the gripper must hold after ``sg``: the grasped one after a grasp, the
+    carried one after a lift or a move; None when nothing is required."""
+    if sg.verb == "grasp":
+        return sg.to_obj
+    if sg.verb in ("lift", "move"):
+        return sg.with_obj
+    return None
+
+
 def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal], controller: Controller,
                  *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
                  pauses: list[float] | None = None,
@@ -199,6 +211,10 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
         res, ok, failure, message = _run_step(sim, controller, pg, step_timeout_s)
         if pauses is not None and pauses[i] > 0:
             sim.step(int(round(pauses[i] / CONTROL_DT)))
+        need = _must_hold(sg)
+        if ok and need is not None and sim.held_block() != need:
+            ok, failure = False, FailureKind.NOT_HOLDING
+            message = f"after {sg.verb} the gripper holds {sim.held_block() or 'nothing'}, not {need}"
         pos, quat = sim.grip_pose()
         out = StepOutcome(sg, pg, res, pos, quat, time.perf_counter() - t0,
                           true_goals[i] if true_goals is not None else None, ok, failure, message)
