@@ -115,6 +115,7 @@ class Tagged(ServoController):
         self.tag = tag
 
     def execute(self, sim, goal):
+        print("tagged plugin talking on stdout")
         return replace(super().execute(sim, goal), note=f"tag={self.tag} speed={self.speed}")
 
 
@@ -237,6 +238,7 @@ def test_controller_options_reach_the_constructor_in_run_and_eval_workers(plugin
     assert res.exit_code == 0, res.stderr
     assert report["controller_options"] == {"tag": "hello", "speed": 0.4}
     assert {s["note"] for s in report["steps"]} == {"tag=hello speed=0.4"}
+    assert "tagged plugin talking on stdout" in res.stderr  # moved off stdout, which holds the JSON
     # what an eval worker process receives and runs
     rec = runner._job((("unused", "oracle", 2), "tagged", None, {"tag": "w"}, 60.0))
     assert {s["note"] for s in rec["steps"]} == {"tag=w speed=0.3"}

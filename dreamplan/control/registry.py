@@ -14,7 +14,9 @@ controller's constructor, checked against its signature first.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import metadata
@@ -179,7 +181,8 @@ def create(name: str, **settings: Any) -> Controller:
                 f"controller {name!r} has no option {key!r}{suggest(key, params)}; valid options (defaults): {valid}")
         given[key] = _coerce(name, key, value, params[key].default if key in params else None)
     try:
-        return cls(**given)
+        with contextlib.redirect_stdout(sys.stderr):  # stdout may carry --json output
+            return cls(**given)
     except Exception as exc:
         what = " with " + ", ".join(f"{k}={v!r}" for k, v in given.items()) if given else ""
         raise PluginError(f"controller plugin {name!r} could not be constructed{what}: {exc}") from exc

@@ -13,6 +13,8 @@ end.
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -136,7 +138,8 @@ def _run_step(sim: Sim, controller: Controller, pg: PoseGoal,
               step_timeout_s: float | None) -> tuple[ControlResult, bool, FailureKind, str]:
     """Execute one goal as untrusted code; (result, ok, failure, message)."""
     t_sim, q0 = sim.time, sim.arm_q
-    call = call_with_time_limit(lambda: controller.execute(sim, pg), step_timeout_s)
+    with contextlib.redirect_stdout(sys.stderr):  # a plugin's prints must not spoil --json on stdout
+        call = call_with_time_limit(lambda: controller.execute(sim, pg), step_timeout_s)
     ep, er = pose_error(sim, pg)
     within = ep <= REACH_TOLERANCE_M and er <= REACH_TOLERANCE_RAD
     measured = f"{ep * 100:.2f} cm / {np.degrees(er):.1f} deg from the goal"
