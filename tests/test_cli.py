@@ -102,7 +102,10 @@ def test_failed_task_exits_1(cli, tmp_path):
     assert res.exit_code == 1, res.stderr
     report = json.loads(res.stdout)
     assert report["success"] is False and "Traceback" not in res.stderr
-    assert report["placement_error_cm"]["xy"] > 1.5 or report["placement_error_cm"]["z"] > 0.5
+    bad = [s for s in report["steps"] if not s["ok"]]
+    assert bad and bad == report["steps"][-1:]  # the failed step was the last one executed
+    assert len(report["steps"]) + len(report["skipped"]) == 5
+    assert report["controller_error"] is None
 
 
 def test_controllers_json_lists_built_ins(cli):
