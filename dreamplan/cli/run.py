@@ -41,9 +41,16 @@ def run_cmd(
     yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
     video: bool = _VIDEO,
+    fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into the simulation: drop, "
+                                                                    "miss, moved-target or slip (repeatable)."),
+    no_replan: bool = typer.Option(False, "--no-replan", help="Do not re-plan after a failed step (the "
+                                                              "published, open-loop behaviour)."),
+    max_attempts: int = typer.Option(3, "--max-attempts", help="Attempts at the plan, re-plans included."),
 ) -> None:
     """Plan from an INSTRUCTION with the trained DreamCell and execute it, or execute the
-    true plan for --goal (the published Oracle condition).
+    true plan for --goal (the published Oracle condition). After every step the
+    planner checks, from the camera and the joint state, that the step did what it
+    should; when it did not, it plans again from what it now sees (--no-replan: stop).
 
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input;
     4: the controller raised, returned an invalid result or exceeded --step-timeout
@@ -57,7 +64,10 @@ def run_cmd(
 
     if (instruction is None) == (goal is None):
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
-    progress = on_step = None
+    if goal is not None and (fault or no_replan):
+        raise DreamplanError("--fault and --no-replan apply to instruction runs; the oracle (--goal) has no "
+                             "planner to recover with")
+    progress = on_step = on_attempt = None
     if not as_json and stderr_is_terminal():
         from rich.progress import Progress
 
@@ -65,7 +75,13 @@ def run_cmd(
         task = progress.add_task("executing", total=5)
 
         def on_step(i, outcome):  # noqa: ANN001
-            progress.update(task, advance=1, description=f"{i + 1}/5 {outcome.subgoal}")
+            progress.update(task, advance=1, description=f"step {i + 1} {outcome.subgoal}")
+
+    if not as_json:
+        def on_attempt(attempt, nxt):  # noqa: ANN001
+            _attempt_note(attempt, nxt, progress)
+            if progress is not None and nxt is not None:
+                progress.update(task, total=progress.tasks[0].completed + len(nxt.subgoals))
 
     confirm = None
     if instruction is not None and not yes and not as_json and sys.stdin.isatty() and sys.stdout.isatty():
@@ -80,7 +96,8 @@ def run_cmd(
                               controller_options=options, step_timeout_s=step_timeout)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
                                force=force, settle=settle, confirm=confirm, on_step=on_step, video=video,
-                               controller_options=options, step_timeout_s=step_timeout)
+                               controller_options=options, step_timeout_s=step_timeout, faults=tuple(fault or ()),
+                               replan=not no_replan, max_attempts=max_attempts, on_attempt=on_attempt)
 
     if progress is not None and confirm is None:
         with progress:
@@ -122,6 +139,20 @@ def imagine_cmd(
         _plan_table(doc, out_dir)
 
 
+def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
+    """Say on stderr, as it happens, that a step failed and what runs next."""
+    from rich.console import Console
+
+    bad = attempt.failed_step
+    if bad is None:
+        return
+    con = progress.console if progress is not None else Console(stderr=True)
+    con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {bad.message}")
+    if nxt is not None:
+        con.print(f"[cyan]{'re-planned' if nxt.source == 're-planned' else 'trying again'}[/cyan] "
+                  f"({nxt.reason}): " + ", ".join(str(s) for s in nxt.subgoals))
+
+
 def _plan_table(doc: dict, out_dir: Path) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -153,18 +184,33 @@ def _summary(report: dict, out_dir: Path) -> None:
         return
     table = Table(title=f"{report['mode']}: {report['goal']['pick']} on {report['goal']['place']} "
                         f"({report['scene']}, {report['controller']})")
-    for col in ("step", "subgoal", "error cm", "time s", "ok"):
+    attempts = report.get("attempts") or []
+    attempt_of = {k: a["attempt"] for a in attempts for k in a["steps"]}
+    cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if len(attempts) > 1 else (
+        "step", "subgoal", "error cm", "time s", "ok")
+    for col in cols:
         table.add_column(col)
     for i, s in enumerate(report["steps"], 1):
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        table.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
-                      f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
-                      + (f" ({s['note']})" if s.get("note") else ""))
+        row = [str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
+               f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
+               + (f" ({s['note']})" if s.get("note") else "")]
+        if len(attempts) > 1:
+            row.insert(1, str(attempt_of.get(i, "")))
+        table.add_row(*row)
     for s in report.get("skipped", []):
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        table.add_row(str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-",
-                      "skipped")
+        row = [str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-", "skipped"]
+        if len(attempts) > 1:
+            row.insert(1, str(len(attempts)))
+        table.add_row(*row)
     con.print(table)
+    for f in report.get("faults") or []:
+        con.print(f"fault injected: {f['fault']} at step {f['step']} ({f['verb']})")
+    if len(attempts) > 1:
+        con.print(f"{len(attempts)} attempts: " + "; ".join(f"{a['attempt']}. {a['source']}" for a in attempts))
+    if report.get("stopped"):
+        con.print(f"stopped: {report['stopped']}")
     if report.get("controller_error"):
         con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
     pe = report["placement_error_cm"]

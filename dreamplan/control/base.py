@@ -31,6 +31,7 @@ __all__ = [
     "REACH_TOLERANCE_RAD",
     "pose_error",
     "apply_gripper",
+    "open_gripper",
     "Recorder",
 ]
 
@@ -209,6 +210,15 @@ class Recorder:
             note=note,
             failure=FailureKind.NONE if reached else failure,
         )
+
+
+def open_gripper(sim: "Sim", wait_s: float = 0.35) -> None:
+    """Open the gripper with the arm held still, and wait ``wait_s`` simulated seconds
+    (what recovery does before going back to a block the hand lost)."""
+    from dreamplan.sim.simulator import CONTROL_DT
+
+    sim.command_gripper(1.0)
+    sim.step(int(round(wait_s / CONTROL_DT)))
 
 
 def apply_gripper(rec: Recorder, command: float, wait_s: float = 0.35) -> None:

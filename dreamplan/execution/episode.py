@@ -29,7 +29,7 @@ from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, call_with_time
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, is_success, placement_error
 
-__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "execute_plan", "FINAL_SETTLE_S",
+__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "execute_plan", "execute_goal", "FINAL_SETTLE_S",
            "controller_label"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
@@ -138,9 +138,10 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _run_step(sim: Sim, controller: Controller, pg: PoseGoal,
-              step_timeout_s: float | None) -> tuple[ControlResult, bool, FailureKind, str]:
-    """Execute one goal as untrusted code; (result, ok, failure, message)."""
+def execute_goal(sim: Sim, controller: Controller, pg: PoseGoal,
+                 step_timeout_s: float | None) -> tuple[ControlResult, bool, FailureKind, str]:
+    """Execute one goal as untrusted code; (result, ok, failure, message): ``ok`` when
+    dreamplan measures the goal reached and the controller reported no failure."""
     t_sim, q0 = sim.time, sim.arm_q
     with contextlib.redirect_stdout(sys.stderr):  # a plugin's prints must not spoil --json on stdout
         call = call_with_time_limit(lambda: controller.execute(sim, pg), step_timeout_s)
@@ -201,7 +202,7 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     controller's exceptions and invalid results never propagate; they become a failed
     step (:attr:`FailureKind.CONTROLLER_ERROR` / :attr:`FailureKind.STEP_TIMEOUT`).
 
-    ``check(i, outcome)`` runs after each step that went well, before ``on_step``:
+    ``check(i, outcome)`` runs after every executed step, before ``on_step``:
     the step monitor of closed-loop recovery (or a fault injector's hook). When it
     returns ``(False, reason)`` the step fails with :attr:`FailureKind.NOT_ACHIEVED`
     and the plan stops. ``hold_check``: also fail a grasp, lift or move after which the
@@ -225,7 +226,7 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
             sg, pg = item, goal_source(i, item)
         else:
             sg, pg = item
-        res, ok, failure, message = _run_step(sim, controller, pg, step_timeout_s)
+        res, ok, failure, message = execute_goal(sim, controller, pg, step_timeout_s)
         if pauses is not None and pauses[i] > 0:
             sim.step(int(round(pauses[i] / CONTROL_DT)))
         need = _must_hold(sg)

@@ -19,10 +19,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
+from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, execute_with_recovery
 from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, check_step_timeout
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
 from dreamplan.io import prepare_out_dir, write_json
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report
@@ -30,6 +33,7 @@ from dreamplan.tasks import COLOURS, Goal
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.execution.filming import EpisodeFilm
+    from dreamplan.execution.recovery import Attempt, NextPlan
     from dreamplan.planner.planner import ImaginedPlan, Planner
     from dreamplan.sim.simulator import Sim
 
@@ -220,14 +224,27 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
                     confirm: Callable[[dict[str, Any], Path], bool] | None = None,
                     on_step: Callable[[int, StepOutcome], None] | None = None,
                     video: bool = False, controller_options: dict[str, Any] | None = None,
-                    step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> tuple[dict[str, Any], Path]:
+                    step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S, faults: tuple[str, ...] = (),
+                    replan: bool = True, max_attempts: int = DEFAULT_ATTEMPTS,
+                    on_attempt: Callable[["Attempt", "NextPlan | None"], None] | None = None,
+                    ) -> tuple[dict[str, Any], Path]:
     """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report
-    (with ``video``, the executed episode also as ``episode.gif``)."""
+    (with ``video``, the executed episode also as ``episode.gif``).
+
+    Every step is checked from the observation after it (the step monitor); with
+    ``replan`` (the default) a failed step makes the planner plan again from the
+    current observation, up to ``max_attempts`` attempts in all
+    (:func:`~dreamplan.execution.recovery.execute_with_recovery`; ``on_attempt`` is
+    told after each). ``faults``: names from :data:`dreamplan.sim.faults.FAULTS` to
+    inject (simulation only; none unless asked for)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
     t0 = time.perf_counter()
     check_step_timeout(step_timeout_s)
+    faults = parse_faults(faults)
+    if max_attempts < 1:
+        raise DreamplanError(f"the number of attempts must be at least 1, got {max_attempts}")
     ctrl = create(controller, **(controller_options or {}))
     planner = Planner.load(model)
     planner.encode_instruction(instruction)
@@ -264,11 +281,14 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     pics = _Pictures(sim, out_dir)
     film = _film(sim, subgoals) if video else None
     actor_s = 0.0
+    camera = CameraModel.from_sim(sim)
 
-    def goal_source(i: int, sg) -> Any:
+    start = {"obs": obs0}  # the first observation of the current attempt
+
+    def goal_for(sg) -> Any:
         nonlocal actor_s
         t = time.perf_counter()
-        g = planner.goal_for(obs0, sim.observe(planner.size), sg)
+        g = planner.goal_for(start["obs"], sim.observe(planner.size), sg)
         actor_s += time.perf_counter() - t
         return g
 
@@ -279,8 +299,31 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         if on_step is not None:
             on_step(i, outcome)
 
-    episode = execute_plan(sim, goal, subgoals, ctrl, goal_source=goal_source, on_step=after,
-                           step_timeout_s=step_timeout_s)
+    executed: list = []
+
+    def attempt_done(attempt, nxt) -> None:
+        executed.extend(s.subgoal for s in attempt.episode.steps)
+        if film is not None and nxt is not None:
+            film.subgoals = [*executed, *nxt.subgoals]
+        if on_attempt is not None:
+            on_attempt(attempt, nxt)
+
+    def new_plan() -> list:
+        # a new attempt starts from what the camera sees now, as an episode starts from its
+        # first observation; the blocks the person named are still looked up in obs0
+        start["obs"] = sim.observe(planner.size)
+        return [st.subgoal for st in planner.imagine(start["obs"], instruction, obs0=obs0, restart=True,
+                                                      images=False).steps]
+
+    injector = FaultInjector(faults, goal, sim.seed if sim.seed is not None else 0) if faults else None
+    run = execute_with_recovery(sim, goal, subgoals, ctrl, goal_for=goal_for,
+                                observe=lambda: sim.observe(planner.size), camera=camera,
+                                replan=new_plan if replan else None, max_attempts=max_attempts,
+                                faults=injector, on_step=after, on_attempt=attempt_done,
+                                step_timeout_s=step_timeout_s)
+    episode = run.episode
+    extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
+                  "stopped": run.stopped})
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(

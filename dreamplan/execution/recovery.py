@@ -1,4 +1,4 @@
-"""Re-planning after a failed step: which subgoals to run next.
+"""Closed-loop recovery: check every step, re-plan after a failed one.
 
 When the step monitor (:mod:`dreamplan.perception.monitor`) finds that a step did not
 do what its subgoal says, the planner imagines a new plan from the current
@@ -21,11 +21,22 @@ computed by the actor from the current observation just before its step.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from dreamplan.tasks import Subgoal
 
-__all__ = ["DEFAULT_ATTEMPTS", "NextPlan", "next_plan", "trim_repeats"]
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.control.base import Controller
+    from dreamplan.execution.episode import EpisodeResult, StepOutcome
+    from dreamplan.sim.camera import CameraModel, Observation
+    from dreamplan.sim.faults import FaultInjector
+    from dreamplan.sim.simulator import Sim
+    from dreamplan.tasks import Goal, PoseGoal
+
+__all__ = ["DEFAULT_ATTEMPTS", "NextPlan", "Attempt", "RecoveredEpisode", "next_plan", "trim_repeats",
+           "execute_with_recovery"]
 
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
 
@@ -49,21 +60,175 @@ def trim_repeats(subgoals: list[Subgoal]) -> list[Subgoal]:
     return out
 
 
-def next_plan(confirmed: list[Subgoal], replanned: list[Subgoal], *, hand_empty: bool) -> NextPlan:
+def next_plan(confirmed: list[Subgoal], replanned: list[Subgoal], *, hand_empty: bool,
+              gripper_open: bool = True) -> NextPlan:
     """What to run after a failed step.
 
     confirmed: the plan the run started with (what the person accepted).
     replanned: the planner's plan from the current observation.
-    hand_empty: the monitor saw no block in the hand.
+    hand_empty: the monitor saw no block in the hand. gripper_open: the fingers are
+    open (a grasp straight away needs them open; otherwise the plan must start with
+    ``align``, which approaches from above).
     """
     new = trim_repeats(replanned)
     k = len(new)
     is_suffix = 0 < k <= len(confirmed) and list(confirmed[-k:]) == new
-    starts_at_block = new[0].verb in ("align", "grasp") if new else False
-    if is_suffix and (starts_at_block or not hand_empty):
+    first = new[0].verb if new else ""
+    fits_hand = (not hand_empty) or first == "align" or (first == "grasp" and gripper_open)
+    if is_suffix and fits_hand:
         return NextPlan(tuple(new), "re-planned", "the planner's new plan continues the confirmed plan from "
                                                   f"'{new[0]}'")
     why = ("it does not continue the confirmed plan" if not is_suffix else
-           f"it starts with '{new[0]}' although no block is in the hand")
+           f"it starts with '{new[0]}' although no block is in the hand" + (
+               "" if first != "grasp" else " and the gripper is closed"))
     return NextPlan(tuple(confirmed), "retry", f"the planner's new plan was not used ({why}); "
                                                "trying the whole placement again")
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One attempt at the plan: its number (1-based), the subgoals it ran, how they
+    were chosen (``"plan"`` for the first, then ``"re-planned"`` or ``"retry"``) and
+    why, the episode it produced and the monitor's verdict after each executed step."""
+
+    number: int
+    subgoals: tuple[Subgoal, ...]
+    source: str
+    reason: str
+    episode: "EpisodeResult"
+    checks: tuple[dict, ...]
+
+    @property
+    def failed_step(self) -> "StepOutcome | None":
+        return next((s for s in self.episode.steps if not s.ok), None)
+
+    def as_dict(self, first_step: int) -> dict:
+        """JSON-ready; ``first_step``: the run-wide number (1-based) of its first step."""
+        bad = self.failed_step
+        return {"attempt": self.number, "source": self.source, "reason": self.reason,
+                "plan": [s.as_dict() for s in self.subgoals],
+                "steps": list(range(first_step, first_step + len(self.episode.steps))),
+                "checks": list(self.checks),
+                "failed": None if bad is None else {"subgoal": str(bad.subgoal), "failure": bad.failure.value,
+                                                    "message": bad.message}}
+
+
+@dataclass(frozen=True)
+class RecoveredEpisode:
+    """Every attempt of one run, the faults that were injected, and the run as one
+    :class:`~dreamplan.execution.episode.EpisodeResult` (all executed steps in order;
+    blocks before the first attempt and after the last; the placement metric at the
+    end). ``stopped``: why the run gave up (None when its last attempt went through)."""
+
+    attempts: tuple[Attempt, ...]
+    faults: tuple[dict, ...]
+    episode: "EpisodeResult"
+    stopped: str | None
+
+    def attempts_dicts(self) -> list[dict]:
+        out, k = [], 1
+        for a in self.attempts:
+            out.append(a.as_dict(k))
+            k += len(a.episode.steps)
+        return out
+
+
+def _retryable(step: "StepOutcome") -> bool:
+    """A failed step worth another attempt: not a controller that misbehaved as code."""
+    return not step.failure.is_controller_error
+
+
+def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], controller: "Controller", *,
+                          goal_for: Callable[[Subgoal], "PoseGoal"], observe: Callable[[], "Observation"],
+                          camera: "CameraModel", replan: Callable[[], list[Subgoal]] | None,
+                          max_attempts: int = DEFAULT_ATTEMPTS, faults: "FaultInjector | None" = None,
+                          on_step: Callable[[int, "StepOutcome"], None] | None = None,
+                          on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
+                          step_timeout_s: float | None = None) -> RecoveredEpisode:
+    """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
+
+    goal_for(subgoal): the actor's goal from the current observation (called just
+    before each step). observe(): the current observation. replan(): the planner's
+    new plan from the current observation, or None to run without recovery: then
+    the monitor's verdicts are recorded but decide nothing, and a step fails on the
+    simulation's own measurement, as without a monitor. At most ``max_attempts``
+    attempts in all. on_step(k, outcome): after each executed step, k counting
+    across attempts. on_attempt(attempt, next): after each attempt, with what runs
+    next (None when the run ends).
+    """
+    from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan
+    from dreamplan.tasks import PoseGoal
+    from dreamplan.control.base import open_gripper
+    from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepMonitor
+
+    if max_attempts < 1:
+        raise ValueError(f"max_attempts must be at least 1, got {max_attempts}")
+    monitor = StepMonitor(camera)
+    recover = replan is not None
+    attempts: list[Attempt] = []
+    current, source, reason = list(subgoals), "plan", "the confirmed plan"
+    done = 0  # steps executed in earlier attempts
+    pos, quat = sim.grip_pose()
+    home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)  # where the run started
+    stopped: str | None = None
+    t_sim0 = sim.time
+    for number in range(1, max_attempts + 1):
+        checks: list[dict] = []
+
+        def goal_source(i: int, sg: Subgoal) -> "PoseGoal":
+            g = goal_for(sg)
+            if faults is not None:
+                faults.before_step(sim, i, sg, g)
+            return g
+
+        def check(i: int, out: "StepOutcome") -> tuple[bool, str] | None:
+            if faults is not None:
+                faults.after_step(sim, i, out.subgoal)
+            verdict = monitor.check(out.subgoal, observe())
+            checks.append({"step": done + i + 1, **verdict.as_dict()})
+            return (verdict.ok, f"monitor: {verdict.reason}") if recover else None
+
+        def after(i: int, out: "StepOutcome", base: int = done) -> None:
+            if on_step is not None:
+                on_step(base + i, out)
+
+        ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after,
+                          step_timeout_s=step_timeout_s, check=check, hold_check=not recover)
+        attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
+        attempts.append(attempt)
+        done += len(ep.steps)
+        bad = attempt.failed_step
+        nxt: NextPlan | None = None
+        if bad is not None and recover and _retryable(bad) and number < max_attempts:
+            opening = float(observe().joints[-1])
+            empty = not (HELD_OPENING[0] <= opening <= HELD_OPENING[1])
+            if empty:
+                # nothing in the hand: open it and go back to where the run started, so the
+                # new attempt begins, like an episode, with the arm out of the camera's way
+                if opening <= OPEN_OPENING:
+                    open_gripper(sim)
+                _, ok, _, msg = execute_goal(sim, controller, home, step_timeout_s)
+                if not ok:
+                    stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not move back to start: {msg}"
+            if stopped is None:
+                opening = float(observe().joints[-1])
+                nxt = next_plan(list(subgoals), replan(), hand_empty=empty, gripper_open=opening > OPEN_OPENING)
+        elif bad is not None:
+            stopped = (f"step '{bad.subgoal}' failed ({bad.message})"
+                       + ("" if not recover else
+                          f"; gave up after {number} attempt{'s' if number > 1 else ''}" if _retryable(bad) else
+                          "; the controller misbehaved, so it was not retried"))
+        if on_attempt is not None:
+            on_attempt(attempt, nxt)
+        if nxt is None:
+            break
+        current, source, reason = list(nxt.subgoals), nxt.source, nxt.reason
+    steps = [s for a in attempts for s in a.episode.steps]
+    last, first = attempts[-1].episode, attempts[0].episode
+    before_last = len(steps) - len(last.steps)
+    whole = EpisodeResult(goal, steps, first.blocks_initial, last.blocks_final, last.placement_xy_m,
+                          last.placement_z_m, last.success, sim.time - t_sim0,
+                          sum(a.episode.wall_time_s for a in attempts),
+                          [(before_last + i, sg) for i, sg in last.skipped])
+    events = tuple(e.as_dict() for e in (faults.events if faults is not None else []))
+    return RecoveredEpisode(tuple(attempts), events, whole, stopped)

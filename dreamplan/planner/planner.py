@@ -195,15 +195,17 @@ class Planner:
 
     # -- planning --------------------------------------------------------------------
     def imagine(self, obs: Observation, instruction: str, *, obs0: Observation | None = None,
-                images: bool = True) -> ImaginedPlan:
+                images: bool = True, restart: bool = False) -> ImaginedPlan:
         """The plan for ``instruction`` from observation ``obs`` (and initial ``obs0``,
         default ``obs``): five subgoals, their probabilities, the imagined future of each
         (decoded when ``images``) and the actor's goal for each from its imagined state.
         A block named by a property ("the leftmost cube") is looked up in ``obs0``, the
-        scene the instruction was given in."""
+        scene the instruction was given in. ``restart``: plan as if the episode began
+        in ``obs`` (both images of the world state are ``obs``; ``obs0`` still resolves
+        the references), which is how a plan is made again after a failed step."""
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
-        z = self.encode(obs0 or obs, obs)
+        z = self.encode(obs if restart else (obs0 or obs), obs)
         z0 = z if obs0 is None else self.encode(obs0, obs0)  # references are resolved in the first scene
         lang = self._run("language", tokens=ids)[0]
         h, c, x = self._run("subgoal_init", z=z, lang=lang, z0=z0)
