@@ -75,9 +75,10 @@ def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run
 
 def test_export_manifest_and_parity(tiny_model):
     man = json.loads((tiny_model / "manifest.json").read_text())
-    assert man["format"] == "dreamplan.model/2"
-    assert set(man["graphs"]) == {"encoder", "language", "subgoal_init", "subgoal_step", "predictor",
-                                  "decoder", "actor"}
+    assert man["format"] == "dreamplan.model/3"
+    assert set(man["graphs"]) == {"encoder", "plan", "actor", "decoder"}
+    assert set(man["parity"]["max_abs_diff"]) == {"encoder", "actor", "decoder", "plan.logits", "plan.goals",
+                                                  "plan.latents"}
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4
     for key in ("vocabulary", "verbs", "objects", "image", "joints", "training", "metrics", "files"):
         assert key in man
@@ -90,20 +91,27 @@ def test_export_fails_loudly_without_parity(tiny_run, tmp_path, monkeypatch):
 
     real = export._export_graph
 
-    def broken(module, inputs, outputs, path):
-        if path.name == "actor.onnx":
-            with torch.no_grad():
-                module.m.actor.out.bias.add_(1.0)
-            real(module, inputs, outputs, path)
-            with torch.no_grad():
-                module.m.actor.out.bias.sub_(1.0)
-        else:
-            real(module, inputs, outputs, path)
+    def broken_in(graph):
+        def broken(module, inputs, outputs, path, axes=None):
+            if path.name == f"{graph}.onnx":
+                with torch.no_grad():
+                    module.m.actor.out.bias.add_(1.0)
+                real(module, inputs, outputs, path, axes)
+                with torch.no_grad():
+                    module.m.actor.out.bias.sub_(1.0)
+            else:
+                real(module, inputs, outputs, path, axes)
+        return broken
 
-    monkeypatch.setattr(export, "_export_graph", broken)
+    monkeypatch.setattr(export, "_export_graph", broken_in("actor"))
     with pytest.raises(export.ParityError, match="actor"):
         export.export_run(tiny_run, tmp_path / "m")
     assert not (tmp_path / "m" / "manifest.json").exists()
+    # the actor inside the fused plan graph is checked too
+    monkeypatch.setattr(export, "_export_graph", broken_in("plan"))
+    with pytest.raises(export.ParityError, match="plan.goals"):
+        export.export_run(tiny_run, tmp_path / "m2")
+    assert not (tmp_path / "m2" / "manifest.json").exists()
 
 
 def test_parity_on_real_observations(tiny_run, tmp_path):

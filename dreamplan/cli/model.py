@@ -64,19 +64,27 @@ def train_cmd(
 @app.command("export")
 @handle_errors
 def export_cmd(
-    run_dir: Path = typer.Argument(..., help="Run directory made by dreamplan train."),
+    run_dir: Path = typer.Argument(..., help="Run directory made by dreamplan train, or a model directory "
+                                   "(any format) to export again from its own dreamcell.pt."),
     out: Path = typer.Option(..., "--out", help="Model directory to write, e.g. models/dreamcell."),
     force: bool = typer.Option(False, "--force", help="Replace the model files in a non-empty --out."),
     as_json: bool = typer.Option(False, "--json", help="Print the manifest as JSON."),
 ) -> None:
-    """Export a trained run to ONNX + manifest.json, checking parity with torch."""
+    """Export a trained run to ONNX + manifest.json, checking parity with torch.
+
+    Given a model directory instead (manifest.json + dreamcell.pt, no checkpoint.pt), it
+    re-exports that model's weights in the current format, keeping its training record
+    and metrics."""
     from dreamplan._deps import require
 
     require("torch")
     require("onnx")
-    from dreamplan.training.export import export_run
+    from dreamplan.training.export import export_run, reexport_model
 
-    man = export_run(run_dir, out, force=force)
+    if (run_dir / "manifest.json").is_file() and not (run_dir / "checkpoint.pt").is_file():
+        man = reexport_model(run_dir, out, force=force)
+    else:
+        man = export_run(run_dir, out, force=force)
     if as_json:
         print_json(man)
     else:

@@ -28,9 +28,9 @@ from dreamplan.tasks import COLOURS, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
 
 __all__ = ["ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan", "default_model_dir",
-           "FUNCTION_WORDS"]
+           "FUNCTION_WORDS", "MODEL_FORMAT", "session_options"]
 
-MODEL_FORMAT = "dreamplan.model/2"  #: 2: subgoal_init also reads z0
+MODEL_FORMAT = "dreamplan.model/3"  #: 3: one fused plan graph (2: subgoal_init also reads z0)
 K = 5
 
 #: words that carry no task content: an instruction made only of these is refused
@@ -106,6 +106,23 @@ def _softmax(x: np.ndarray) -> np.ndarray:
     return e / e.sum(-1, keepdims=True)
 
 
+def session_options(threads: int = 1) -> Any:
+    """onnxruntime options for batch-1 planning: all graph optimisations (including the
+    NCHWc convolution layout), sequential execution, memory pattern reuse, ``threads``
+    intra-op threads (1 measured faster than 2 on the shared 2-core machine; see
+    docs/benchmarks.md) and no spinning between calls."""
+    ort = require("onnxruntime")
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.enable_mem_pattern = True
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    opts.log_severity_level = 3
+    return opts
+
+
 class Planner:
     """A loaded model directory. Use :meth:`load`."""
 
@@ -144,10 +161,7 @@ class Planner:
             if sha256_file(p) != digest:
                 raise ModelError(f"model file {p} does not match its checksum in {man_path.name} "
                                  "(corrupt or replaced); re-export or restore the model")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
+        opts = session_options()
         sessions = {}
         for g, fname in manifest["graphs"].items():
             try:
@@ -158,7 +172,9 @@ class Planner:
 
     # -- inputs ---------------------------------------------------------------------
     def encode_instruction(self, text: str) -> tuple[np.ndarray, list[str], list[str]]:
-        """(token ids (1, T), tokens, unknown words); refuses unusable instructions."""
+        """(token ids (1, n) int64 for the n words, tokens, unknown words); refuses
+        unusable instructions. The plan graph reads any number of words up to
+        ``max_tokens``."""
         toks = tokenize(text or "")
         if not toks:
             raise InstructionError("the instruction is empty; say what to stack, for example 'put red on blue'")
@@ -174,21 +190,39 @@ class Planner:
         T = int(self.manifest["max_tokens"])
         if len(toks) > T:
             raise InstructionError(f"the instruction has {len(toks)} words; the model reads at most {T}")
-        return self.vocab.ids(toks, T)[None], toks, [t for t in toks if t not in self.vocab.index]
+        return self.vocab.ids(toks, len(toks))[None], toks, [t for t in toks if t not in self.vocab.index]
 
     def _image(self, obs: Observation) -> np.ndarray:
-        x = np.concatenate([obs.rgb.astype(np.float32) / 255.0, obs.depth.astype(np.float32)[..., None]], -1)
-        return ((x - self._mean) / self._std).transpose(2, 0, 1)[None].astype(np.float32)
+        """Normalised RGB-D (1, 4, s, s) float32 of ``obs``; refuses another image size."""
+        if obs.rgb.shape[0] != self.size:
+            raise ModelError(f"the model expects {self.size} px observations, got {obs.rgb.shape[0]} px")
+        x = np.concatenate([obs.rgb.astype(np.float32) * np.float32(1 / 255.0),
+                            obs.depth.astype(np.float32)[..., None]], -1)
+        return np.ascontiguousarray(((x - self._mean) / self._std).transpose(2, 0, 1)[None], np.float32)
+
+    def _joints(self, obs: Observation) -> np.ndarray:
+        """Normalised joint state (1, 8) float32."""
+        return ((obs.joints - self._jmean) / self._jstd).astype(np.float32)[None]
 
     def _run(self, graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
         return self.sessions[graph].run(None, feeds)
 
     def encode(self, obs0: Observation, obst: Observation) -> np.ndarray:
-        """Latent state z (1, C, s, s) of the initial and the current observation."""
-        if obs0.rgb.shape[0] != self.size:
-            raise ModelError(f"the model expects {self.size} px observations, got {obs0.rgb.shape[0]} px")
-        j = ((obst.joints - self._jmean) / self._jstd).astype(np.float32)[None]
-        return self._run("encoder", obs0=self._image(obs0), obst=self._image(obst), joints=j)[0]
+        """Latent state z (1, C, s/4, s/4) of the initial and the current observation."""
+        x0 = self._image(obs0)
+        xt = x0 if obst is obs0 else self._image(obst)
+        return self._run("encoder", obs0=x0, obst=xt, joints=self._joints(obst))[0]
+
+    def _plan_latents(self, obs: Observation, obs0: Observation | None) -> np.ndarray:
+        """The plan graph's z input: (1, C, q, q) when the instruction describes ``obs``
+        itself, else (2, C, q, q): the latent of (obs0, obs), then of (obs0, obs0)
+        (references are resolved in the first scene), in one encoder call."""
+        xt = self._image(obs)
+        if obs0 is None or obs0 is obs:
+            return self._run("encoder", obs0=xt, obst=xt, joints=self._joints(obs))[0]
+        x0 = self._image(obs0)
+        return self._run("encoder", obs0=np.concatenate([x0, x0]), obst=np.concatenate([xt, x0]),
+                         joints=np.concatenate([self._joints(obs), self._joints(obs0)]))[0]
 
     def _g(self, sg: Subgoal) -> np.ndarray:
         g = np.zeros((1, 3 * K), np.float32)
@@ -197,24 +231,32 @@ class Planner:
         g[0, 2 * K + self.objects.index(sg.with_obj or "none")] = 1
         return g
 
-    def _goal(self, y: np.ndarray) -> PoseGoal:
+    @staticmethod
+    def _goal(y: np.ndarray) -> PoseGoal:
+        """(8,) actor output -> PoseGoal: position [m], unit quaternion, gripper in [0, 1]."""
         q = y[3:7] / max(float(np.linalg.norm(y[3:7])), 1e-8)
         return PoseGoal(tuple(float(v) for v in y[:3]), tuple(float(v) for v in q),
                         float(np.clip(y[7], 0.0, 1.0)))
 
     def act(self, z: np.ndarray, subgoal: Subgoal) -> PoseGoal:
-        """The actor's end-effector goal for ``subgoal`` from latent ``z``."""
+        """The actor's end-effector goal for ``subgoal`` from latent ``z`` (1, C, s/4, s/4)."""
         return self._goal(self._run("actor", z=z, g=self._g(subgoal))[0][0])
 
     def goal_for(self, obs0: Observation, obst: Observation, subgoal: Subgoal) -> PoseGoal:
         """Closed loop: encode the current observation, then the actor's goal."""
         return self.act(self.encode(obs0, obst), subgoal)
 
-    def decode_image(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted rgb (s, s, 3) uint8 and depth (s, s) in [0, 1] from latent z."""
-        x = self._run("decoder", z=z)[0][0].transpose(1, 2, 0) * self._std + self._mean
+    def _images(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Decoded rgb (N, s/2, s/2, 3) uint8 and depth (N, s/2, s/2) float32 in [0, 1]
+        from latents z (N, C, s/4, s/4), all in one decoder call."""
+        x = self._run("decoder", z=z)[0].transpose(0, 2, 3, 1) * self._std + self._mean
         rgb = (np.clip(x[..., :3], 0, 1) * 255).astype(np.uint8)
         return rgb, np.clip(x[..., 3], 0, 1).astype(np.float32)
+
+    def decode_image(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted rgb (s/2, s/2, 3) uint8 and depth (s/2, s/2) in [0, 1] from latent z (1, C, s/4, s/4)."""
+        rgb, depth = self._images(z)
+        return rgb[0], depth[0]
 
     # -- planning --------------------------------------------------------------------
     def imagine(self, obs: Observation, instruction: str, *, obs0: Observation | None = None,
@@ -223,26 +265,23 @@ class Planner:
         default ``obs``): five subgoals, their probabilities, the imagined future of each
         (decoded when ``images``) and the actor's goal for each from its imagined state.
         A block named by a property ("the leftmost cube") is looked up in ``obs0``, the
-        scene the instruction was given in."""
+        scene the instruction was given in.
+
+        Two onnxruntime calls (encoder, plan), three with images (the decoder draws the
+        five imagined latents in one call)."""
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
-        z = self.encode(obs0 or obs, obs)
-        z0 = z if obs0 is None else self.encode(obs0, obs0)  # references are resolved in the first scene
-        lang = self._run("language", tokens=ids)[0]
-        h, c, x = self._run("subgoal_init", z=z, lang=lang, z0=z0)
+        logits, subgoals, goals, latents = self._run("plan", tokens=ids, z=self._plan_latents(obs, obs0))
+        p = _softmax(logits[0])  # (H, 3, K)
+        a = subgoals[0]  # (H, 3): verb, to_obj (always a block), with_obj
+        rgbs = depths = None
+        if images:
+            rgbs, depths = self._images(latents[0])
         steps = []
-        for _ in range(int(self.manifest["horizon"])):
-            logits, h, c, x = self._run("subgoal_step", x=x, h=h, c=c)
-            p = _softmax(logits[0])  # (3, K)
-            a = p.argmax(-1)
-            a[1] = int(p[1, : len(COLOURS)].argmax())  # to_obj is always a block, never "none"
-            sg = Subgoal(self.verbs[a[0]], self.objects[a[1]],
-                         None if self.objects[a[2]] == "none" else self.objects[a[2]])
-            heads = tuple(float(p[j, a[j]]) for j in range(3))
-            goal = self.act(z, sg)
-            z = self._run("predictor", z=z, g=self._g(sg))[0]
-            rgb = depth = None
-            if images:
-                rgb, depth = self.decode_image(z)
-            steps.append(ImaginedStep(sg, math.prod(heads), heads, goal, rgb, depth))  # type: ignore[arg-type]
+        for k in range(len(a)):
+            sg = Subgoal(self.verbs[a[k, 0]], self.objects[a[k, 1]],
+                         None if self.objects[a[k, 2]] == "none" else self.objects[a[k, 2]])
+            heads = (float(p[k, 0, a[k, 0]]), float(p[k, 1, a[k, 1]]), float(p[k, 2, a[k, 2]]))
+            steps.append(ImaginedStep(sg, math.prod(heads), heads, self._goal(goals[0, k]),
+                                      None if rgbs is None else rgbs[k], None if depths is None else depths[k]))
         return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0)

@@ -341,11 +341,15 @@ class Actor(nn.Module):
         self.drop = nn.Dropout(cfg.dropout)
         self.out = nn.Linear(cfg.actor_hidden, K * 8)
 
-    def forward(self, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+    def forward(self, z: torch.Tensor, g: torch.Tensor,
+                kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """Goal (B, 8) for latent z (B, C, S/4, S/4) and subgoal g (B, 15). ``kp``: the
+        keypoints of z (:class:`Keypoints` output) when already computed; the spatial
+        actor computes them otherwise (the dense actor ignores it)."""
         b, _, h, w = z.shape
         verb = g[:, :K]
         if self.spatial:
-            uv, feat, pos = self.kp[0](z)
+            uv, feat, pos = self.kp[0](z) if kp is None else kp
             to = g[:, K:K + 4, None]  # one-hot over the four colours
             sel_pos = (pos * to).sum(1)
             v = torch.cat([sel_pos, (uv * to).sum(1), (feat * to).sum(1), g], 1)
@@ -404,7 +408,8 @@ class DreamCell(nn.Module):
         lang, states, mask = self.language(tokens, states=True)
         return torch.cat([lang, self.referents.attend(states, mask).flatten(1)], 1)
 
-    def plan_initial(self, z: torch.Tensor, lang: torch.Tensor, z0: torch.Tensor | None = None):
+    def plan_initial(self, z: torch.Tensor, lang: torch.Tensor, z0: torch.Tensor | None = None,
+                     kp0: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None):
         """The subgoal decoder's initial (h, c, x) and the referent logits (B, 2, 4) or None.
 
         ``lang`` comes from :meth:`encode_language`. ``z`` is the latent the plan starts
@@ -412,13 +417,14 @@ class DreamCell(nn.Module):
         observation, both images equal). With ``plan_keypoints`` the blocks' keypoints in
         ``z0`` (image coordinates (4, 2), normalised positions (4, 3) and distances from
         the robot (4,)), L and, with ``referents``, the pick and place distributions pass
-        through an MLP whose output is added to the initial state.
+        through an MLP whose output is added to the initial state. ``kp0``: the keypoints
+        of ``z0`` when already computed (the fused export shares them with the actor).
         """
         n = self.cfg.lang_hidden
         L = lang[:, :n]
         if not self.cfg.plan_keypoints:
             return (*self.subgoals.initial(z, L), None)
-        uv, _, pos = self.keypoints(z if z0 is None else z0)
+        uv, _, pos = self.keypoints(z if z0 is None else z0) if kp0 is None else kp0
         dist = (self.pos_center[:2] + self.pos_scale[:2] * pos[..., :2]).norm(dim=-1)  # [m] from the base
         parts = [uv.flatten(1), pos.flatten(1), dist, L]
         roles = None

@@ -1,23 +1,35 @@
 """``dreamplan export``: a trained run -> ONNX graphs + ``manifest.json``.
 
-Graphs (batch axis dynamic):
+Graphs (batch axis B dynamic; S image size, C x S/4 x S/4 the latent, H = 5 steps,
+K = 5 classes per head, T words):
 
-=================  ================================================  ==========================
-graph              inputs                                            outputs
-=================  ================================================  ==========================
-encoder            obs0, obst (B, 4, S, S), joints (B, 8)            z (B, C, S/4, S/4)
-language           tokens (B, 48) int64                              lang (B, 384): L, role vectors
-subgoal_init       z, lang, z0 (the latent of the described scene)   h, c, x (B, 256)
-subgoal_step       x, h, c                                           logits (B, 3, 5), h, c,
-                                                                     x_next (greedy re-embedding)
-predictor          z, g (B, 15)                                      z_next
-decoder            z                                                 image (B, 4, S/2, S/2)
-actor              z, g                                              goal (B, 8): position [m],
-                                                                     quaternion, gripper
-=================  ================================================  ==========================
+=========  ======================================  =======================================
+graph      inputs                                  outputs
+=========  ======================================  =======================================
+encoder    obs0, obst (B, 4, S, S), joints (B, 8)  z (B, C, S/4, S/4)
+plan       tokens (B, T) int64, T dynamic, 0 =     logits (B, H, 3, K); subgoals (B, H, 3)
+           padding after the words;                int64 (greedy; to_obj always a block);
+           z (N, C, S/4, S/4): the current         goals (B, H, 8): position [m],
+           latents, then (N = 2B) the latents of   quaternion, gripper; latents
+           the described scene, or (N = B) none    (B, H, C, S/4, S/4): the imagined state
+           when that scene is the current one      after each step
+actor      z, g (B, 15)                            goal (B, 8)
+decoder    z                                       image (B, 4, S/2, S/2)
+=========  ======================================  =======================================
 
-Export checks parity with torch on real frames (max absolute difference per graph
-and identical greedy plans) and fails loudly if it does not hold.
+``plan`` is the whole greedy plan in one graph: language encoder (an ONNX LSTM over
+the instruction's own length), the subgoal decoder's initial state, then H times
+subgoal step + argmax + actor + predictor. The actor and the predictor get the
+subgoal with to_obj restricted to the four blocks; the decoder's feedback is the
+re-embedding of the unrestricted argmax (as in training). ``actor`` serves the closed
+loop (a goal from the current observation); ``decoder`` draws imagined latents, all
+steps in one call.
+
+Export checks parity with torch on real frames: the fused plan against the torch
+model run part by part, step by step (:func:`reference_plan`, the computation the
+format-2 runtime made with seven graphs): identical greedy subgoals, and max absolute
+difference of logits, goals and latents (and of the other graphs' outputs) within
+``PARITY_TOL``; it fails loudly otherwise.
 """
 
 from __future__ import annotations
@@ -40,131 +52,315 @@ from dreamplan.planner.planner import MODEL_FORMAT
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import MAX_TOKENS
 from dreamplan.training.frames import POS_CENTER, POS_SCALE
-from dreamplan.training.dreamcell import K, DreamCell
+from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced
 from dreamplan.training.train import load_run
 
-__all__ = ["MODEL_FORMAT", "GRAPHS", "export_run", "ParityError"]
+__all__ = ["MODEL_FORMAT", "GRAPHS", "PARITY_TOL", "export_run", "reexport_model", "run_dir_from_model", "ParityError",
+           "PlanGraph", "reference_plan"]
 
-GRAPHS = ("encoder", "language", "subgoal_init", "subgoal_step", "predictor", "decoder", "actor")
+GRAPHS = ("encoder", "plan", "actor", "decoder")
 PARITY_TOL = 1e-4
+N_COLOURS = 4  #: to_obj is always one of the first four objects (a block), never "none"
 
 
 class ParityError(DreamplanError):
     """The ONNX graphs do not reproduce the torch model."""
 
 
+def _split_constant_input(conv: nn.Conv2d, n_var: int, const: torch.Tensor) -> tuple[nn.Conv2d, torch.Tensor]:
+    """A convolution of ``cat([x, const])`` (``x``: the first ``n_var`` channels, ``const``
+    (1, c, H, W) a fixed map) as a convolution of ``x`` alone (no bias) plus a constant
+    (1, out, H', W'): the response to ``const`` plus the bias. Same function; the
+    convolution's input channels become a multiple of onnxruntime's NCHWc block (16
+    with AVX-512), which makes it use its fast blocked kernels."""
+    var = nn.Conv2d(n_var, conv.out_channels, conv.kernel_size, conv.stride, conv.padding, bias=False)
+    with torch.no_grad():
+        var.weight.copy_(conv.weight[:, :n_var])
+        resp = F.conv2d(const, conv.weight[:, n_var:], conv.bias, conv.stride, conv.padding)
+    return var, resp
+
+
+class _FastEncoder(nn.Module):
+    """:class:`Encoder` with the coordinate maps folded into constants (see
+    :func:`_split_constant_input`)."""
+
+    def __init__(self, enc: nn.Module) -> None:
+        super().__init__()
+        self.c1, self.joints, self.c4 = enc.c1, enc.joints, enc.c4
+        self.c2, r2 = _split_constant_input(enc.c2, enc.c1.out_channels, enc.xy_half)
+        self.c3, r3 = _split_constant_input(enc.c3, enc.c2.out_channels, enc.xy_quarter)
+        self.register_buffer("r2", r2)
+        self.register_buffer("r3", r3)
+
+    def forward(self, obs0, obst, joints):
+        x = F.relu(self.c1(torch.cat([obs0, obst], 1)))
+        x = F.relu(self.c2(x) + self.r2 + self.joints(joints)[:, :, None, None])
+        x = F.relu(self.c3(x) + self.r3)
+        return self.c4(x)
+
+
+class _FastKeypoints(nn.Module):
+    """:class:`Keypoints` with the coordinate map folded into a constant."""
+
+    def __init__(self, kp: nn.Module) -> None:
+        super().__init__()
+        self.c2, self.heat, self.xyz = kp.c2, kp.heat, kp.xyz
+        self.c1, r1 = _split_constant_input(kp.c1, kp.c1.in_channels - 2, kp.xy)
+        self.register_buffer("r1", r1)
+        self.register_buffer("xy_t", kp.xy.flatten(2)[0].T.contiguous())  # (N, 2)
+
+    def forward(self, z):
+        x = F.relu(self.c1(z) + self.r1)
+        x = F.relu(self.c2(x))
+        p = torch.softmax(self.heat(x).flatten(2), -1)  # (B, 4, N)
+        uv = p @ self.xy_t
+        feat = torch.einsum("bkn,bcn->bkc", p, x.flatten(2))
+        return uv, feat, self.xyz(torch.cat([uv, feat], -1))
+
+
+class _FastPredictor(nn.Module):
+    """:class:`Predictor` with the subgoal padded by zeros to a multiple of 16 input
+    channels of the first convolution (zero weights for the padding: same function)."""
+
+    def __init__(self, pred: nn.Module) -> None:
+        super().__init__()
+        self.c2, self.c3, self.c4 = pred.c2, pred.c3, pred.c4
+        n_in = pred.c1.in_channels
+        self.pad = -n_in % 16
+        c1 = pred.c1
+        self.c1 = nn.Conv2d(n_in + self.pad, c1.out_channels, c1.kernel_size, c1.stride, c1.padding)
+        with torch.no_grad():
+            self.c1.weight.zero_()
+            self.c1.weight[:, :n_in] = c1.weight
+            self.c1.bias.copy_(c1.bias)
+
+    def forward(self, z, g):
+        g = F.pad(g, (0, self.pad)) if self.pad else g
+        gt = g[:, :, None, None].expand(-1, -1, z.shape[2], z.shape[3])
+        x = F.relu(self.c1(torch.cat([z, gt], 1)))
+        x = F.relu(self.c2(x))
+        x = F.relu(self.c3(x))
+        return z + self.c4(x)
+
+
 class _Encoder(nn.Module):
     def __init__(self, m: DreamCell) -> None:
         super().__init__()
         self.m = m
+        self.enc = _FastEncoder(m.encoder)
 
     def forward(self, obs0, obst, joints):
-        return self.m.encoder(obs0, obst, joints)
+        return self.enc(obs0, obst, joints)
 
 
-class _Language(_Encoder):
-    def forward(self, tokens):
-        return self.m.encode_language(tokens)
+class _Decoder(nn.Module):
+    def __init__(self, m: DreamCell) -> None:
+        super().__init__()
+        self.m = m
 
-
-class _Init(_Encoder):
-    def forward(self, z, lang, z0):
-        return self.m.plan_initial(z, lang, z0)[:3]
-
-
-class _Step(_Encoder):
-    def forward(self, x, h, c):
-        logits, h, c = self.m.subgoals.step(x, h, c)
-        g = torch.cat([F.one_hot(logits[:, j].argmax(-1), K).float() for j in range(3)], 1)
-        return logits, h, c, self.m.subgoals.embed(g)
-
-
-class _Predictor(_Encoder):
-    def forward(self, z, g):
-        return self.m.predictor(z, g)
-
-
-class _Decoder(_Encoder):
     def forward(self, z):
         return self.m.decoder(z)
 
 
-class _Actor(_Encoder):
-    def __init__(self, m: DreamCell) -> None:
-        super().__init__(m)
+class _Actor(nn.Module):
+    """The actor's goal in metres: (z, g) -> (B, 8); ``kp``: the keypoints of z if known."""
+
+    def __init__(self, m: DreamCell, fast: bool = True) -> None:
+        super().__init__()
+        self.m = m
+        self.kp = _FastKeypoints(m.keypoints) if fast and m.cfg.spatial_actor else None
         self.register_buffer("center", torch.as_tensor(POS_CENTER))
         self.register_buffer("scale", torch.as_tensor(POS_SCALE))
 
-    def forward(self, z, g):
-        y = self.m.actor(z, g)
+    def forward(self, z, g, kp=None):
+        if kp is None and self.kp is not None:
+            kp = self.kp(z)
+        y = self.m.actor(z, g, kp)
         return torch.cat([self.center + self.scale * y[:, :3], y[:, 3:]], 1)
 
 
-def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], list[str]]]:
+def _one_hots(idx: torch.Tensor) -> torch.Tensor:
+    """(B, 3) class indices -> (B, 3K) concatenated one-hots."""
+    return torch.cat([F.one_hot(idx[:, j], K).float() for j in range(3)], 1)
+
+
+def _greedy(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, 3, K) logits -> (unrestricted argmax (B, 3), subgoal (B, 3) with to_obj a block)."""
+    a = logits.argmax(-1)
+    to = logits[:, 1, :N_COLOURS].argmax(-1)
+    return a, torch.stack([a[:, 0], to, a[:, 2]], 1)
+
+
+def _lstm_from_cell(cell: LSTMCellSliced) -> nn.LSTM:
+    """An ``nn.LSTM`` (exported as one ONNX LSTM node, any sequence length) with the
+    weights of ``cell``: gates reordered from (i, f, o, u) to torch's (i, f, u, o)."""
+    n = cell.n
+    order = torch.cat([torch.arange(0, 2 * n), torch.arange(3 * n, 4 * n), torch.arange(2 * n, 3 * n)])
+    lstm = nn.LSTM(cell.ih.in_features, n, batch_first=True)
+    with torch.no_grad():
+        lstm.weight_ih_l0.copy_(cell.ih.weight[order])
+        lstm.bias_ih_l0.copy_(cell.ih.bias[order])
+        lstm.weight_hh_l0.copy_(cell.hh.weight[order])
+        lstm.bias_hh_l0.zero_()
+    return lstm
+
+
+class PlanGraph(nn.Module):
+    """The exported ``plan`` graph (see the module docstring for inputs and outputs).
+
+    Same weights as the model; it differs from running the parts one by one only in
+    how it is computed: the language LSTM is an ``nn.LSTM`` over the given words (the
+    sliced cell skips padding, which the fused graph never needs to read: L is taken
+    after the last word and the role attention gives padding weight 0), and the block
+    keypoints of a latent are computed once, shared by the decoder's initial state and
+    the first actor call.
+    """
+
+    def __init__(self, m: DreamCell) -> None:
+        super().__init__()
+        self.m = m
+        self.lstm = _lstm_from_cell(m.language.cell)
+        self.actor = _Actor(m)
+        self.keypoints = _FastKeypoints(m.keypoints)
+        self.predictor = _FastPredictor(m.predictor)
+
+    def encode_language(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Tokens (B, T), padding (0) only after the words -> (B, lang_dim), as
+        :meth:`DreamCell.encode_language`."""
+        mask = (tokens > 0).float()
+        states, _ = self.lstm(self.m.language.embed(tokens))  # (B, T, n)
+        last = (mask.sum(1).long() - 1).clamp(min=0)
+        L = torch.gather(states, 1, last[:, None, None].expand(-1, 1, states.shape[2]))[:, 0]
+        if not self.m.cfg.referents:
+            return L
+        return torch.cat([L, self.m.referents.attend(states, mask).flatten(1)], 1)
+
+    def forward(self, tokens: torch.Tensor, z: torch.Tensor):
+        m = self.m
+        b = tokens.shape[0]
+        spatial = m.cfg.spatial_actor
+        share = spatial or m.cfg.plan_keypoints
+        kp_all = self.keypoints(z) if share else None
+        zt, z0 = z[:b], z[z.shape[0] - b:]
+        kp = tuple(t[:b] for t in kp_all) if share else None
+        kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if share else None
+        h, c, x, _ = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0)
+        logits, subgoals, goals, latents = [], [], [], []
+        horizon = m.cfg.horizon
+        for k in range(horizon):
+            lg, h, c = m.subgoals.step(x, h, c)
+            a, sub = _greedy(lg)
+            x = m.subgoals.embed(_one_hots(a))
+            g = _one_hots(sub)
+            goals.append(self.actor(zt, g, kp if spatial else None))
+            zt = self.predictor(zt, g)
+            if spatial and k + 1 < horizon:
+                kp = self.keypoints(zt)
+            logits.append(lg)
+            subgoals.append(sub)
+            latents.append(zt)
+        return (torch.stack(logits, 1), torch.stack(subgoals, 1), torch.stack(goals, 1),
+                torch.stack(latents, 1))
+
+
+@torch.no_grad()
+def reference_plan(m: DreamCell, tokens: torch.Tensor, z: torch.Tensor,
+                   z0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+    """The plan computed part by part, one step at a time (what the format-2 runtime
+    ran as seven graphs): tokens (B, T), latents z and z0 (B, C, S/4, S/4) ->
+    (logits, subgoals, goals, latents) as the ``plan`` graph returns them."""
+    actor = _Actor(m, fast=False)
+    h, c, x, _ = m.plan_initial(z, m.encode_language(tokens), z if z0 is None else z0)
+    out: list[list[torch.Tensor]] = [[], [], [], []]
+    for _ in range(m.cfg.horizon):
+        lg, h, c = m.subgoals.step(x, h, c)
+        a, sub = _greedy(lg)
+        x = m.subgoals.embed(_one_hots(a))
+        g = _one_hots(sub)
+        out[2].append(actor(z, g))
+        z = m.predictor(z, g)
+        out[0].append(lg)
+        out[1].append(sub)
+        out[3].append(z)
+    return tuple(torch.stack(o, 1) for o in out)
+
+
+def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], list[str], dict]]:
+    """Per graph: module, example inputs, output names and dynamic axes."""
     cfg = m.cfg
     s, q = cfg.image_size, cfg.image_size // 4
     z = torch.randn(2, cfg.z_ch, q, q)
     g = torch.zeros(2, 3 * K)
     g[:, 0] = g[:, K] = g[:, 2 * K + 4] = 1
-    h = torch.zeros(2, cfg.dec_hidden)
+    tokens = torch.randint(1, cfg.vocab_size, (2, 7))
+    tokens[1, 4:] = 0
+    batch = {0: "batch"}
     return {
         "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
-                                  "joints": torch.randn(2, 8)}, ["z"]),
-        "language": (_Language(m), {"tokens": torch.randint(1, cfg.vocab_size, (2, MAX_TOKENS))}, ["lang"]),
-        "subgoal_init": (_Init(m), {"z": z, "lang": torch.randn(2, m.lang_dim), "z0": z.flip(0)},
-                         ["h", "c", "x"]),
-        "subgoal_step": (_Step(m), {"x": torch.randn(2, cfg.dec_hidden), "h": h, "c": h},
-                         ["logits", "h_next", "c_next", "x_next"]),
-        "predictor": (_Predictor(m), {"z": z, "g": g}, ["z_next"]),
-        "decoder": (_Decoder(m), {"z": z}, ["image"]),
-        "actor": (_Actor(m), {"z": z, "g": g}, ["goal"]),
+                                  "joints": torch.randn(2, 8)}, ["z"], {}),
+        "plan": (PlanGraph(m), {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q)},
+                 ["logits", "subgoals", "goals", "latents"],
+                 {"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"}}),
+        "actor": (_Actor(m), {"z": z, "g": g}, ["goal"], {}),
+        "decoder": (_Decoder(m), {"z": z}, ["image"], {}),
     }
 
 
-def _export_graph(module: nn.Module, inputs: dict[str, torch.Tensor], outputs: list[str], path: Path) -> None:
+def _export_graph(module: nn.Module, inputs: dict[str, torch.Tensor], outputs: list[str], path: Path,
+                  axes: dict[str, dict[int, str]] | None = None) -> None:
     dyn = {n: {0: "batch"} for n in [*inputs, *outputs]}
+    dyn.update(axes or {})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(module.eval(), tuple(inputs.values()), str(path), input_names=list(inputs),
                           output_names=outputs, dynamic_axes=dyn, opset_version=17, dynamo=False)
 
 
+def _trim(tokens: np.ndarray) -> np.ndarray:
+    """Token rows (B, T) cut after the longest row's last word (at least one column)."""
+    n = int((tokens > 0).sum(1).max()) if tokens.size else 0
+    return np.ascontiguousarray(tokens[:, : max(n, 1)])
+
+
 def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict[str, float]:
-    """Max abs difference per graph on real and random inputs; greedy plans compared."""
+    """Max abs difference per graph output, against the model's own parts (not the
+    rewritten export modules), on real and random inputs; greedy plans compared."""
     import onnxruntime as ort
 
     sess = {n: ort.InferenceSession(str(out / f"{n}.onnx"), providers=["CPUExecutionProvider"]) for n in GRAPHS}
     diffs: dict[str, float] = {}
+    refs = {"encoder": m.encoder, "actor": _Actor(m, fast=False), "decoder": m.decoder}
     with torch.no_grad():
         z_real = m.encoder(torch.from_numpy(real["obs0"]), torch.from_numpy(real["obst"]),
                            torch.from_numpy(real["joints"])).numpy()
-        for name, (mod, inputs, _) in specs.items():
+        for name in ("encoder", "actor", "decoder"):
+            _, inputs, _, _ = specs[name]
             feeds = {k: v.numpy() for k, v in inputs.items()}
             if name == "encoder":
                 feeds = {k: real[k] for k in ("obs0", "obst", "joints")}
-            elif "z" in feeds:
+            else:
                 feeds["z"] = z_real[: len(feeds["z"])]
-                if "z0" in feeds:
-                    feeds["z0"] = z_real[::-1][: len(feeds["z0"])].copy()
-            if name == "language":
-                feeds["tokens"] = real["tokens"][: len(feeds["tokens"])]
-            ref = mod(*[torch.from_numpy(v) for v in feeds.values()])
-            ref = ref if isinstance(ref, tuple) else (ref,)
-            got = sess[name].run(None, feeds)
-            diffs[name] = max(float(np.abs(r.numpy() - g_).max()) for r, g_ in zip(ref, got))
-        # whole greedy plans, torch against onnxruntime
-        tok = torch.from_numpy(real["tokens"])
-        want = m.decode_plan(torch.from_numpy(z_real), tok).argmax(-1).numpy()
-    lang = sess["language"].run(None, {"tokens": real["tokens"]})[0]
-    h, c, x = sess["subgoal_init"].run(None, {"z": z_real, "lang": lang, "z0": z_real})
-    got = []
-    for _ in range(m.cfg.horizon):
-        logits, h, c, x = sess["subgoal_step"].run(None, {"x": x, "h": h, "c": c})
-        got.append(logits.argmax(-1))
-    got = np.stack(got, 1)
-    if not np.array_equal(want, got):
-        raise ParityError(f"ONNX greedy plans differ from torch on {(want != got).any((1, 2)).sum()} of "
-                          f"{len(want)} inputs; the export is not used")
+            ref = refs[name](*[torch.from_numpy(v) for v in feeds.values()])
+            diffs[name] = float(np.abs(ref.numpy() - sess[name].run(None, feeds)[0]).max())
+        # the fused plan against the parts run one by one: the instruction padded to the
+        # full window and cut to its words, the described scene the current one and another
+        z0_real = np.ascontiguousarray(z_real[::-1])
+        tok = real["tokens"]
+        cases = [(tok, _trim(tok), z_real, None), (tok, tok, z_real, z0_real),
+                 *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None) for i in range(len(tok))]]
+        worst = {"logits": 0.0, "goals": 0.0, "latents": 0.0}
+        for padded, tokens, z, z0 in cases:
+            want = reference_plan(m, torch.from_numpy(padded), torch.from_numpy(z),
+                                  None if z0 is None else torch.from_numpy(z0))
+            zin = z if z0 is None else np.concatenate([z, z0])
+            got = sess["plan"].run(None, {"tokens": tokens, "z": zin})
+            if not np.array_equal(want[1].numpy(), got[1]):
+                bad = int((want[1].numpy() != got[1]).any((1, 2)).sum())
+                raise ParityError(f"the ONNX plan graph's greedy subgoals differ from torch on {bad} of "
+                                  f"{len(tokens)} inputs; the export is not used")
+            for key, r, g_ in zip(("logits", "goals", "latents"), (want[0], want[2], want[3]), (got[0], got[2], got[3])):
+                worst[key] = max(worst[key], float(np.abs(r.numpy() - g_).max()))
+        diffs.update({f"plan.{k}": v for k, v in worst.items()})
     bad = {k: v for k, v in diffs.items() if v > PARITY_TOL}
     if bad:
         raise ParityError(f"ONNX outputs differ from torch by more than {PARITY_TOL}: {bad}; the export is not used")
@@ -183,8 +379,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
     out.mkdir(parents=True, exist_ok=True)
     specs = _specs(model)
     for g in GRAPHS:
-        mod, inputs, outputs = specs[g]
-        _export_graph(mod, inputs, outputs, out / f"{g}.onnx")
+        mod, inputs, outputs, axes = specs[g]
+        _export_graph(mod, inputs, outputs, out / f"{g}.onnx", axes)
     if real is None:
         rng = np.random.default_rng(0)
         s = model.cfg.image_size
@@ -192,6 +388,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
                 "obst": rng.normal(size=(4, 4, s, s)).astype(np.float32),
                 "joints": rng.normal(size=(4, 8)).astype(np.float32),
                 "tokens": rng.integers(1, len(vocab), (4, MAX_TOKENS)).astype(np.int64)}
+        for row, n in enumerate((MAX_TOKENS, 9, 5, 1)):  # instructions of several lengths
+            real["tokens"][row, n:] = 0
     diffs = _parity(model, out, specs, real)
     torch.save(model.state_dict(), out / "dreamcell.pt")
     tc = info["train_config"]
@@ -223,3 +421,51 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
     }
     write_json(out / "manifest.json", manifest)
     return manifest
+
+
+def run_dir_from_model(model_dir: Path, run_dir: Path) -> dict[str, Any]:
+    """Rebuild a minimal run directory (``checkpoint.pt``, ``run.json``, ``metrics.json``)
+    from an exported model directory of any format: its ``dreamcell.pt`` weights and
+    the manifest's model config, vocabulary, normalisation, training record and test
+    metrics. Returns the old manifest. Used to re-export a model from its own weights."""
+    model_dir, run_dir = Path(model_dir), Path(run_dir)
+    try:
+        old = json.loads((model_dir / "manifest.json").read_text())
+        state = torch.load(model_dir / "dreamcell.pt", map_location="cpu", weights_only=True)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise DreamplanError(f"{model_dir} is not a model directory with manifest.json and dreamcell.pt: {exc}") from exc
+    want = old.get("files", {}).get("dreamcell.pt")
+    if want != sha256_file(model_dir / "dreamcell.pt"):
+        raise DreamplanError(f"{model_dir / 'dreamcell.pt'} does not match its checksum in the manifest")
+    tr = old["training"]
+    info = {"format": "dreamplan.run/1", "train_config": tr["train_config"], "model": old["model_config"],
+            "vocabulary": old["vocabulary"][2:],
+            "normalisation": {"image_mean": old["image"]["mean"], "image_std": old["image"]["std"],
+                              "joints_mean": old["joints"]["mean"], "joints_std": old["joints"]["std"]},
+            "dataset": tr["data"], "train_episodes": tr["train_episodes"], "train_frames": tr["train_frames"]}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.save({"model": state}, run_dir / "checkpoint.pt")
+    write_json(run_dir / "run.json", info)
+    metrics = old.get("metrics", {})
+    write_json(run_dir / "metrics.json", {**metrics.get("test_split", {}), "log": metrics.get("training_log", [])})
+    return old
+
+
+def reexport_model(model_dir: Path, out: Path, *, force: bool = False) -> dict[str, Any]:
+    """Export the model in ``model_dir`` again from its own ``dreamcell.pt`` (for a new
+    model format). The weights are unchanged, so the manifest keeps the old training
+    record and every metric (including ``metrics.execution_held_out`` of eval
+    --record); ``out`` must differ from ``model_dir``. Returns the new manifest."""
+    import tempfile
+
+    if Path(out).resolve() == Path(model_dir).resolve():
+        raise DreamplanError("re-export into a new directory (--out), then replace the old one")
+    with tempfile.TemporaryDirectory(prefix="dreamplan-reexport-") as tmp:
+        old = run_dir_from_model(model_dir, Path(tmp) / "run")
+        man = export_run(Path(tmp) / "run", out, name=old.get("name"), force=force)
+    if man["files"]["dreamcell.pt"] != old["files"]["dreamcell.pt"]:
+        raise DreamplanError("the re-exported weights differ from the old ones; the export is not used")
+    man["training"] = old["training"]
+    man["metrics"] = old["metrics"]
+    write_json(Path(out) / "manifest.json", man)
+    return man
