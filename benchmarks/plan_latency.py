@@ -2,20 +2,49 @@
 
     python benchmarks/plan_latency.py                 # the shipped model (needs the train extra for torch)
     python benchmarks/plan_latency.py --model models/dreamcell --repeats 200
+    python benchmarks/plan_latency.py --profile       # + time per onnxruntime graph call
+    python benchmarks/plan_latency.py --threads 2     # onnxruntime with 2 intra-op threads
+    python benchmarks/plan_latency.py --variant /tmp/old/models/dreamcell   # + a format-2 model, same run
 
-"Plan" = encode the observation and the instruction, decode five subgoals, roll the
-predictor forward and compute the actor's goal for each step; "with images" also
-decodes the predicted RGB-D of every step. Both paths run the same weights
-(``dreamcell.pt`` in the model directory) on one thread each, in one process.
+"Plan" = ``Planner.imagine(obs, text, images=False)``: encode the observation and
+the instruction, decode five subgoals, roll the predictor forward and compute the
+actor's goal for each step; "with images" also decodes the predicted RGB-D of every
+step. The torch path runs the same weights (``dreamcell.pt`` in the model directory)
+part by part (``reference_plan``, decoder in one call for the five latents). All
+paths run on one thread unless ``--threads`` and are timed interleaved (A, B, C, A,
+B, C, ...) so that load from other processes hits them alike; figures are medians
+and 90th percentiles over ``--repeats`` runs after 5 warm-up runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import statistics
 import sys
 import time
+from pathlib import Path
+from typing import Callable
+
+
+def _summary(ts: list[float]) -> dict[str, float]:
+    ts = sorted(ts)
+    return {"median_ms": round(1000 * statistics.median(ts), 3), "p90_ms": round(1000 * ts[int(0.9 * len(ts))], 3)}
+
+
+def interleaved(fns: dict[str, Callable[[], object]], repeats: int, warmup: int = 5) -> dict[str, dict[str, float]]:
+    """Median / p90 [ms] of each function, run in turn ``repeats`` times."""
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    ts: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            ts[k].append(time.perf_counter() - t)
+    return {k: _summary(v) for k, v in ts.items()}
 
 
 def main() -> None:
@@ -23,72 +52,101 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="model directory (default: the shipped model)")
     ap.add_argument("--repeats", type=int, default=100)
     ap.add_argument("--seed", type=int, default=3, help="scene seed of the observation (a training seed)")
+    ap.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
+    ap.add_argument("--profile", action="store_true", help="also time every onnxruntime graph call")
+    ap.add_argument("--variant", action="append", default=[],
+                    help="another model directory to time in the same run (format 3, or format 2: the "
+                         "seven-graph runtime of benchmarks/format2.py)")
+    ap.add_argument("--no-torch", action="store_true", help="skip torch eager")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
 
     import numpy as np
+    import onnxruntime as ort
 
+    from dreamplan.planner.planner import Planner, session_options
     from dreamplan.sim.loader import load_scene
-    from dreamplan.planner.planner import Planner
 
     planner = Planner.load(a.model)
+    if a.threads != 1:
+        opts = session_options(a.threads)
+        planner.sessions = {g: ort.InferenceSession(s._model_path, opts, providers=["CPUExecutionProvider"])
+                            for g, s in planner.sessions.items()}
     obs = load_scene(seed=a.seed).observe(planner.size)
     text = "put the red block on the blue one"
 
-    def timed(fn) -> dict:
-        for _ in range(5):
-            fn()
-        ts = []
-        for _ in range(a.repeats):
-            t = time.perf_counter()
-            fn()
-            ts.append(time.perf_counter() - t)
-        ts.sort()
-        return {"median_ms": round(1000 * statistics.median(ts), 3), "p90_ms": round(1000 * ts[int(0.9 * len(ts))], 3)}
+    fns: dict[str, Callable[[], object]] = {
+        "onnxruntime plan": lambda: planner.imagine(obs, text, images=False),
+        "onnxruntime plan_with_images": lambda: planner.imagine(obs, text, images=True),
+    }
+    for v in a.variant:
+        if json.loads((Path(v) / "manifest.json").read_text())["format"] == "dreamplan.model/2":
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from format2 import Format2Planner
 
-    res = {"onnxruntime": {"plan": timed(lambda: planner.imagine(obs, text, images=False)),
-                           "plan_with_images": timed(lambda: planner.imagine(obs, text, images=True))}}
+            p2 = Format2Planner(v, planner, a.threads)
+            fns[f"{v} plan"] = lambda p2=p2: p2.imagine(obs, text, images=False)
+            fns[f"{v} plan_with_images"] = lambda p2=p2: p2.imagine(obs, text, images=True)
+        else:
+            p3 = Planner.load(v)
+            fns[f"{v} plan"] = lambda p3=p3: p3.imagine(obs, text, images=False)
+            fns[f"{v} plan_with_images"] = lambda p3=p3: p3.imagine(obs, text, images=True)
 
-    import torch
-    import torch.nn.functional as F
+    if not a.no_torch:
+        import torch
 
-    from dreamplan.training.dreamcell import K, DreamCell, DreamCellConfig
+        from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
+        from dreamplan.training.export import reference_plan
 
-    torch.set_num_threads(1)
-    man = planner.manifest
-    model = DreamCell(DreamCellConfig(**man["model_config"]))
-    model.load_state_dict(torch.load(planner.root / "dreamcell.pt", map_location="cpu", weights_only=True))
-    model.eval()
-    ids, _, _ = planner.encode_instruction(text)
-    x = torch.from_numpy(planner._image(obs))
-    j = torch.from_numpy(((obs.joints - planner._jmean) / planner._jstd).astype(np.float32)[None])
-    tok = torch.from_numpy(ids)
+        torch.set_num_threads(a.threads)
+        model = DreamCell(DreamCellConfig(**planner.manifest["model_config"]))
+        model.load_state_dict(torch.load(planner.root / "dreamcell.pt", map_location="cpu", weights_only=True))
+        model.eval()
+        ids, toks, _ = planner.encode_instruction(text)
+        x = torch.from_numpy(planner._image(obs))
+        j = torch.from_numpy(planner._joints(obs))
+        tok = torch.from_numpy(ids)
 
-    @torch.no_grad()
-    def torch_plan(images: bool) -> None:
-        z = model.encoder(x, x, j)
-        h, c, inp, _ = model.plan_initial(z, model.encode_language(tok))
-        for _ in range(model.cfg.horizon):
-            logits, h, c = model.subgoals.step(inp, h, c)
-            g = torch.cat([F.one_hot(logits[:, k].argmax(-1), K).float() for k in range(3)], 1)
-            inp = model.subgoals.embed(g)
-            model.actor(z, g)
-            z = model.predictor(z, g)
+        @torch.no_grad()
+        def torch_plan(images: bool) -> None:
+            latents = reference_plan(model, tok, model.encoder(x, x, j))[3]
             if images:
-                model.decoder(z)
+                model.decoder(latents[0])
 
-    res["torch_eager"] = {"plan": timed(lambda: torch_plan(False)), "plan_with_images": timed(lambda: torch_plan(True))}
-    res["speedup_plan"] = round(res["torch_eager"]["plan"]["median_ms"] / res["onnxruntime"]["plan"]["median_ms"], 2)
+        fns["torch_eager plan"] = lambda: torch_plan(False)
+        fns["torch_eager plan_with_images"] = lambda: torch_plan(True)
+
+    calls: dict[str, list[float]] = collections.defaultdict(list)
+    if a.profile:
+        run = planner._run
+
+        def timed_run(graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
+            t = time.perf_counter()
+            out = run(graph, **feeds)
+            calls[graph].append(time.perf_counter() - t)
+            return out
+
+        planner._run = timed_run  # type: ignore[method-assign]
+    res = interleaved(fns, a.repeats)
+    out = {"repeats": a.repeats, "threads": a.threads, "model": str(planner.root), "results": res}
+    if "torch_eager plan" in res:
+        out["speedup_plan"] = round(res["torch_eager plan"]["median_ms"] / res["onnxruntime plan"]["median_ms"], 2)
+    if a.profile:
+        out["graph_calls"] = {g: _summary(ts) for g, ts in calls.items()}
     if a.json:
-        json.dump(res, sys.stdout, indent=2)
+        json.dump(out, sys.stdout, indent=2)
         print()
         return
-    print(f"batch-1 plan latency over {a.repeats} runs (median / p90, ms), model {planner.root}:")
-    for rt in ("onnxruntime", "torch_eager"):
-        r = res[rt]
-        print(f"  {rt:12s} plan {r['plan']['median_ms']:.2f} / {r['plan']['p90_ms']:.2f}   "
-              f"with images {r['plan_with_images']['median_ms']:.2f} / {r['plan_with_images']['p90_ms']:.2f}")
-    print(f"  onnxruntime is {res['speedup_plan']}x faster than torch eager (plan, no images)")
+    print(f"batch-1 plan latency over {a.repeats} interleaved runs (median / p90, ms), model {planner.root}, "
+          f"{a.threads} thread(s):")
+    for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
+        r, ri = res[f"{n} plan"], res[f"{n} plan_with_images"]
+        print(f"  {n:14s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f}   "
+              f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f}")
+    if "speedup_plan" in out:
+        print(f"  onnxruntime is {out['speedup_plan']}x faster than torch eager (plan, no images)")
+    for g, s in out.get("graph_calls", {}).items():
+        print(f"  graph {g:8s} {s['median_ms']:.3f} / {s['p90_ms']:.3f} ms per call ({len(calls[g])} calls)")
 
 
 if __name__ == "__main__":

@@ -76,9 +76,9 @@ def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run
 def test_export_manifest_and_parity(tiny_model):
     man = json.loads((tiny_model / "manifest.json").read_text())
     assert man["format"] == "dreamplan.model/3"
-    assert set(man["graphs"]) == {"encoder", "plan", "actor", "decoder"}
+    assert set(man["graphs"]) == {"encoder", "plan", "images", "actor", "decoder"}
     assert set(man["parity"]["max_abs_diff"]) == {"encoder", "actor", "decoder", "plan.logits", "plan.goals",
-                                                  "plan.latents"}
+                                                  "plan.states", "images"}
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4
     for key in ("vocabulary", "verbs", "objects", "image", "joints", "training", "metrics", "files"):
         assert key in man

@@ -46,7 +46,8 @@ def test_torch_plan_graph_equals_the_parts(tiny_run, tiny_model):
             words = torch.from_numpy(planner.encode_instruction(text)[0])
             assert words.shape[1] < padded.shape[1] == 48
             for zin, ref_z0 in ((z, None), (torch.cat([z, z0]), z0)):
-                want = reference_plan(model, padded, z, ref_z0)
+                logits, subgoals, goals, latents = reference_plan(model, padded, z, ref_z0)
+                want = (logits, subgoals, goals, torch.cat([z[:, None], latents[:, :-1]], 1))
                 got = graph(words, zin)
                 assert torch.equal(want[1], got[1])
                 for w, g in zip(want, got):

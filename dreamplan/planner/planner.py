@@ -246,16 +246,16 @@ class Planner:
         """Closed loop: encode the current observation, then the actor's goal."""
         return self.act(self.encode(obs0, obst), subgoal)
 
-    def _images(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Decoded rgb (N, s/2, s/2, 3) uint8 and depth (N, s/2, s/2) float32 in [0, 1]
-        from latents z (N, C, s/4, s/4), all in one decoder call."""
-        x = self._run("decoder", z=z)[0].transpose(0, 2, 3, 1) * self._std + self._mean
+    def _decoded(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised decoder output (N, 4, s/2, s/2) -> rgb (N, s/2, s/2, 3) uint8 and
+        depth (N, s/2, s/2) float32 in [0, 1]."""
+        x = x.transpose(0, 2, 3, 1) * self._std + self._mean
         rgb = (np.clip(x[..., :3], 0, 1) * 255).astype(np.uint8)
         return rgb, np.clip(x[..., 3], 0, 1).astype(np.float32)
 
     def decode_image(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted rgb (s/2, s/2, 3) uint8 and depth (s/2, s/2) in [0, 1] from latent z (1, C, s/4, s/4)."""
-        rgb, depth = self._images(z)
+        rgb, depth = self._decoded(self._run("decoder", z=z)[0])
         return rgb[0], depth[0]
 
     # -- planning --------------------------------------------------------------------
@@ -267,20 +267,20 @@ class Planner:
         A block named by a property ("the leftmost cube") is looked up in ``obs0``, the
         scene the instruction was given in.
 
-        Two onnxruntime calls (encoder, plan), three with images (the decoder draws the
-        five imagined latents in one call)."""
+        Two onnxruntime calls (encoder, plan), three with images (the last predictor
+        step and the decoder for all five imagined latents in one call)."""
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
-        logits, subgoals, goals, latents = self._run("plan", tokens=ids, z=self._plan_latents(obs, obs0))
+        logits, subgoals, goals, states = self._run("plan", tokens=ids, z=self._plan_latents(obs, obs0))
         p = _softmax(logits[0])  # (H, 3, K)
         a = subgoals[0]  # (H, 3): verb, to_obj (always a block), with_obj
+        sgs = [Subgoal(self.verbs[v], self.objects[t], None if self.objects[w] == "none" else self.objects[w])
+               for v, t, w in a]
         rgbs = depths = None
         if images:
-            rgbs, depths = self._images(latents[0])
+            rgbs, depths = self._decoded(self._run("images", states=states, g=self._g(sgs[-1]))[0][0])
         steps = []
-        for k in range(len(a)):
-            sg = Subgoal(self.verbs[a[k, 0]], self.objects[a[k, 1]],
-                         None if self.objects[a[k, 2]] == "none" else self.objects[a[k, 2]])
+        for k, sg in enumerate(sgs):
             heads = (float(p[k, 0, a[k, 0]]), float(p[k, 1, a[k, 1]]), float(p[k, 2, a[k, 2]]))
             steps.append(ImaginedStep(sg, math.prod(heads), heads, self._goal(goals[0, k]),
                                       None if rgbs is None else rgbs[k], None if depths is None else depths[k]))

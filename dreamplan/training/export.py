@@ -10,25 +10,28 @@ encoder    obs0, obst (B, 4, S, S), joints (B, 8)  z (B, C, S/4, S/4)
 plan       tokens (B, T) int64, T dynamic, 0 =     logits (B, H, 3, K); subgoals (B, H, 3)
            padding after the words;                int64 (greedy; to_obj always a block);
            z (N, C, S/4, S/4): the current         goals (B, H, 8): position [m],
-           latents, then (N = 2B) the latents of   quaternion, gripper; latents
-           the described scene, or (N = B) none    (B, H, C, S/4, S/4): the imagined state
-           when that scene is the current one      after each step
+           latents, then (N = 2B) the latents of   quaternion, gripper; states
+           the described scene, or (N = B) none    (B, H, C, S/4, S/4): the (imagined)
+           when that scene is the current one      state each step starts from
+images     states (B, H, C, S/4, S/4), g (B, 15)   image (B, H, 4, S/2, S/2): the decoded
+           the last step's subgoal (one-hots)      future after each step
 actor      z, g (B, 15)                            goal (B, 8)
 decoder    z                                       image (B, 4, S/2, S/2)
 =========  ======================================  =======================================
 
 ``plan`` is the whole greedy plan in one graph: language encoder (an ONNX LSTM over
 the instruction's own length), the subgoal decoder's initial state, then H times
-subgoal step + argmax + actor + predictor. The actor and the predictor get the
-subgoal with to_obj restricted to the four blocks; the decoder's feedback is the
-re-embedding of the unrestricted argmax (as in training). ``actor`` serves the closed
-loop (a goal from the current observation); ``decoder`` draws imagined latents, all
-steps in one call.
+subgoal step + argmax + actor (+ predictor, but for the last step). The actor and
+the predictor get the subgoal with to_obj restricted to the four blocks; the
+decoder's feedback is the re-embedding of the unrestricted argmax (as in training
+and in the format-2 runtime). ``images`` runs the last predictor and decodes all H
+imagined latents in one call. ``actor`` serves the closed loop (a goal from the
+current observation), ``decoder`` :meth:`Planner.decode_image`.
 
 Export checks parity with torch on real frames: the fused plan against the torch
 model run part by part, step by step (:func:`reference_plan`, the computation the
 format-2 runtime made with seven graphs): identical greedy subgoals, and max absolute
-difference of logits, goals and latents (and of the other graphs' outputs) within
+difference of logits, goals, states and images (and of the other graphs' outputs) within
 ``PARITY_TOL``; it fails loudly otherwise.
 """
 
@@ -56,9 +59,9 @@ from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced
 from dreamplan.training.train import load_run
 
 __all__ = ["MODEL_FORMAT", "GRAPHS", "PARITY_TOL", "export_run", "reexport_model", "run_dir_from_model", "ParityError",
-           "PlanGraph", "reference_plan"]
+           "PlanGraph", "ImagesGraph", "reference_plan"]
 
-GRAPHS = ("encoder", "plan", "actor", "decoder")
+GRAPHS = ("encoder", "plan", "images", "actor", "decoder")
 PARITY_TOL = 1e-4
 N_COLOURS = 4  #: to_obj is always one of the first four objects (a block), never "none"
 
@@ -112,9 +115,10 @@ class _FastKeypoints(nn.Module):
     def forward(self, z):
         x = F.relu(self.c1(z) + self.r1)
         x = F.relu(self.c2(x))
-        p = torch.softmax(self.heat(x).flatten(2), -1)  # (B, 4, N)
+        n = self.xy_t.shape[0]
+        p = torch.softmax(self.heat(x).reshape(-1, self.heat.out_channels, n), -1)  # (B, 4, N)
         uv = p @ self.xy_t
-        feat = torch.einsum("bkn,bcn->bkc", p, x.flatten(2))
+        feat = p @ x.reshape(-1, self.c2.out_channels, n).transpose(1, 2)  # (B, 4, F)
         return uv, feat, self.xyz(torch.cat([uv, feat], -1))
 
 
@@ -173,10 +177,21 @@ class _Actor(nn.Module):
         self.register_buffer("scale", torch.as_tensor(POS_SCALE))
 
     def forward(self, z, g, kp=None):
-        if kp is None and self.kp is not None:
-            kp = self.kp(z)
-        y = self.m.actor(z, g, kp)
-        return torch.cat([self.center + self.scale * y[:, :3], y[:, 3:]], 1)
+        if self.kp is None:  # the model's own actor (the reference, or the dense actor)
+            y = self.m.actor(z, g, kp)
+            return torch.cat([self.center + self.scale * y[:, :3], y[:, 3:]], 1)
+        return self.readout(self.kp(z) if kp is None else kp, g)
+
+    def readout(self, kp, g):
+        """:meth:`Actor.forward` of the spatial actor with fewer graph nodes (the same
+        function): the named block's keypoint and the verb's outputs picked by MatMuls."""
+        actor = self.m.actor
+        uv, feat, pos = kp
+        sel = (g[:, None, K:K + 4] @ torch.cat([pos, uv, feat], -1))[:, 0]  # (B, 3 + 2 + F)
+        y = actor.out(F.relu(actor.fc(torch.cat([sel, g], 1)))).view(-1, K, 8)
+        y = (g[:, None, :K] @ y)[:, 0]  # (B, 8): the verb's outputs
+        quat = y[:, 3:7] / (y[:, 3:7].norm(dim=1, keepdim=True) + 1e-8)
+        return torch.cat([self.center + self.scale * (sel[:, :3] + y[:, :3]), quat, torch.sigmoid(y[:, 7:8])], 1)
 
 
 def _one_hots(idx: torch.Tensor) -> torch.Tensor:
@@ -205,15 +220,56 @@ def _lstm_from_cell(cell: LSTMCellSliced) -> nn.LSTM:
     return lstm
 
 
+class _FastSubgoals(nn.Module):
+    """:class:`SubgoalDecoder`'s step, greedy choice and re-embedding with fewer graph
+    nodes (the same function): one Gemm for both LSTM matrices, one for the three heads,
+    one MatMul for the tied re-embedding, one-hots by comparison, the to_obj
+    restriction as a mask."""
+
+    def __init__(self, sub: nn.Module) -> None:
+        super().__init__()
+        cell = sub.cell
+        self.n = cell.n
+        self.gates = nn.Linear(cell.ih.in_features + cell.n, 4 * cell.n)
+        self.heads = nn.Linear(cell.n, 3 * K)
+        with torch.no_grad():
+            self.gates.weight.copy_(torch.cat([cell.ih.weight, cell.hh.weight], 1))
+            self.gates.bias.copy_(cell.ih.bias)
+            self.heads.weight.copy_(torch.cat([hd.weight for hd in sub.heads]))
+            self.heads.bias.copy_(torch.cat([hd.bias for hd in sub.heads]))
+        self.register_buffer("embed_w", self.heads.weight.detach().clone() / 3.0)  # (3K, n)
+        self.register_buffer("classes", torch.arange(K))
+        mask = torch.zeros(3, K)
+        mask[1, N_COLOURS:] = float("-inf")
+        self.register_buffer("block_only", mask)
+
+    def forward(self, x, h, c):
+        """-> logits (B, 3, K), subgoal (B, 3), its one-hots g (B, 3K), next x, h, c."""
+        n = self.n
+        gates = self.gates(torch.cat([x, h], 1))
+        ifo = torch.sigmoid(gates[:, : 3 * n])
+        i, f, o = ifo[:, :n], ifo[:, n:2 * n], ifo[:, 2 * n:]
+        c = f * c + i * torch.tanh(gates[:, 3 * n:])
+        h = o * torch.tanh(c)
+        logits = self.heads(h).view(-1, 3, K)
+        free = (logits.argmax(-1)[:, :, None] == self.classes).float().flatten(1)
+        sub = (logits + self.block_only).argmax(-1)
+        g = (sub[:, :, None] == self.classes).float().flatten(1)
+        return logits, sub, g, free @ self.embed_w, h, c
+
+
 class PlanGraph(nn.Module):
     """The exported ``plan`` graph (see the module docstring for inputs and outputs).
 
     Same weights as the model; it differs from running the parts one by one only in
     how it is computed: the language LSTM is an ``nn.LSTM`` over the given words (the
     sliced cell skips padding, which the fused graph never needs to read: L is taken
-    after the last word and the role attention gives padding weight 0), and the block
+    after the last word and the role attention gives padding weight 0); the block
     keypoints of a latent are computed once, shared by the decoder's initial state and
-    the first actor call.
+    the first actor call; the convolutions and the subgoal step are rewritten for
+    onnxruntime (:class:`_FastKeypoints`, :class:`_FastPredictor`,
+    :class:`_FastSubgoals`). The last step's predictor only matters for images, so it
+    runs in the ``images`` graph.
     """
 
     def __init__(self, m: DreamCell) -> None:
@@ -223,6 +279,7 @@ class PlanGraph(nn.Module):
         self.actor = _Actor(m)
         self.keypoints = _FastKeypoints(m.keypoints)
         self.predictor = _FastPredictor(m.predictor)
+        self.subgoals = _FastSubgoals(m.subgoals)
 
     def encode_language(self, tokens: torch.Tensor) -> torch.Tensor:
         """Tokens (B, T), padding (0) only after the words -> (B, lang_dim), as
@@ -245,22 +302,39 @@ class PlanGraph(nn.Module):
         kp = tuple(t[:b] for t in kp_all) if share else None
         kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if share else None
         h, c, x, _ = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0)
-        logits, subgoals, goals, latents = [], [], [], []
+        logits, subgoals, goals, states = [], [], [], []
         horizon = m.cfg.horizon
         for k in range(horizon):
-            lg, h, c = m.subgoals.step(x, h, c)
-            a, sub = _greedy(lg)
-            x = m.subgoals.embed(_one_hots(a))
-            g = _one_hots(sub)
+            lg, sub, g, x, h, c = self.subgoals(x, h, c)
             goals.append(self.actor(zt, g, kp if spatial else None))
-            zt = self.predictor(zt, g)
-            if spatial and k + 1 < horizon:
-                kp = self.keypoints(zt)
             logits.append(lg)
             subgoals.append(sub)
-            latents.append(zt)
+            states.append(zt)
+            if k + 1 < horizon:
+                zt = self.predictor(zt, g)
+                if spatial:
+                    kp = self.keypoints(zt)
         return (torch.stack(logits, 1), torch.stack(subgoals, 1), torch.stack(goals, 1),
-                torch.stack(latents, 1))
+                torch.stack(states, 1))
+
+
+class ImagesGraph(nn.Module):
+    """The exported ``images`` graph: the states each step started from (B, H, C, q, q)
+    and the last step's subgoal g (B, 15) -> the decoded imagined future of every step
+    (B, H, 4, S/2, S/2), normalised RGB-D: the last predictor, then one decoder call
+    for all B x H latents."""
+
+    def __init__(self, m: DreamCell) -> None:
+        super().__init__()
+        self.m = m
+        self.predictor = _FastPredictor(m.predictor)
+
+    def forward(self, states: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        b, hz = states.shape[0], states.shape[1]
+        last = self.predictor(states[:, -1], g)
+        z = torch.cat([states[:, 1:], last[:, None]], 1).flatten(0, 1)
+        x = self.m.decoder(z)
+        return x.view(b, hz, *x.shape[1:])
 
 
 @torch.no_grad()
@@ -268,7 +342,8 @@ def reference_plan(m: DreamCell, tokens: torch.Tensor, z: torch.Tensor,
                    z0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
     """The plan computed part by part, one step at a time (what the format-2 runtime
     ran as seven graphs): tokens (B, T), latents z and z0 (B, C, S/4, S/4) ->
-    (logits, subgoals, goals, latents) as the ``plan`` graph returns them."""
+    logits (B, H, 3, K), subgoals (B, H, 3), goals (B, H, 8) [m] and the imagined
+    latents after each step (B, H, C, S/4, S/4)."""
     actor = _Actor(m, fast=False)
     h, c, x, _ = m.plan_initial(z, m.encode_language(tokens), z if z0 is None else z0)
     out: list[list[torch.Tensor]] = [[], [], [], []]
@@ -294,13 +369,13 @@ def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], 
     g[:, 0] = g[:, K] = g[:, 2 * K + 4] = 1
     tokens = torch.randint(1, cfg.vocab_size, (2, 7))
     tokens[1, 4:] = 0
-    batch = {0: "batch"}
     return {
         "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
                                   "joints": torch.randn(2, 8)}, ["z"], {}),
         "plan": (PlanGraph(m), {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q)},
-                 ["logits", "subgoals", "goals", "latents"],
+                 ["logits", "subgoals", "goals", "states"],
                  {"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"}}),
+        "images": (ImagesGraph(m), {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g}, ["image"], {}),
         "actor": (_Actor(m), {"z": z, "g": g}, ["goal"], {}),
         "decoder": (_Decoder(m), {"z": z}, ["image"], {}),
     }
@@ -348,19 +423,23 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
         tok = real["tokens"]
         cases = [(tok, _trim(tok), z_real, None), (tok, tok, z_real, z0_real),
                  *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None) for i in range(len(tok))]]
-        worst = {"logits": 0.0, "goals": 0.0, "latents": 0.0}
+        worst = {"plan.logits": 0.0, "plan.goals": 0.0, "plan.states": 0.0, "images": 0.0}
         for padded, tokens, z, z0 in cases:
             want = reference_plan(m, torch.from_numpy(padded), torch.from_numpy(z),
                                   None if z0 is None else torch.from_numpy(z0))
             zin = z if z0 is None else np.concatenate([z, z0])
-            got = sess["plan"].run(None, {"tokens": tokens, "z": zin})
-            if not np.array_equal(want[1].numpy(), got[1]):
-                bad = int((want[1].numpy() != got[1]).any((1, 2)).sum())
+            logits, subgoals, goals, states = sess["plan"].run(None, {"tokens": tokens, "z": zin})
+            if not np.array_equal(want[1].numpy(), subgoals):
+                bad = int((want[1].numpy() != subgoals).any((1, 2)).sum())
                 raise ParityError(f"the ONNX plan graph's greedy subgoals differ from torch on {bad} of "
                                   f"{len(tokens)} inputs; the export is not used")
-            for key, r, g_ in zip(("logits", "goals", "latents"), (want[0], want[2], want[3]), (got[0], got[2], got[3])):
+            want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, :-1]], 1)
+            image = sess["images"].run(None, {"states": states, "g": _one_hots(want[1][:, -1]).numpy()})[0]
+            want_image = m.decoder(want[3].flatten(0, 1)).view(image.shape)
+            for key, r, g_ in (("plan.logits", want[0], logits), ("plan.goals", want[2], goals),
+                               ("plan.states", want_states, states), ("images", want_image, image)):
                 worst[key] = max(worst[key], float(np.abs(r.numpy() - g_).max()))
-        diffs.update({f"plan.{k}": v for k, v in worst.items()})
+        diffs.update(worst)
     bad = {k: v for k, v in diffs.items() if v > PARITY_TOL}
     if bad:
         raise ParityError(f"ONNX outputs differ from torch by more than {PARITY_TOL}: {bad}; the export is not used")

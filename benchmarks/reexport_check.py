@@ -1,0 +1,75 @@
+"""A re-exported model plans exactly as the old one: same subgoals, same goals.
+
+    git archive a9d6a99 models/dreamcell | tar -x -C /tmp/old      # the format-2 export
+    python benchmarks/reexport_check.py --old /tmp/old/models/dreamcell --scenes 50
+
+For each of ``--scenes`` seeded scenes (seeds below 10000: training-range layouts;
+the held-out evaluation seeds start at 10000) and each instruction, the old model
+(format 2, seven graphs, run by ``format2.Format2Planner`` exactly as the old
+runtime did) and the new one (``--new``, default the shipped model) imagine the plan
+from the first observation, and once more from a later observation (the arm moved)
+with references resolved in the first. Prints how many plans are identical and the
+largest differences of goal (position [m], quaternion, gripper), head probabilities
+and decoded pixels; exits 1 unless every plan is identical and the goals agree
+within ``--tol``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+TEXTS = ("put red on blue", "stack the yellow block on the green one", "put the green cube onto the red one",
+         "place the leftmost block on the rightmost one", "blue on yellow please")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--old", required=True, help="format-2 model directory")
+    ap.add_argument("--new", default=None, help="format-3 model directory (default: the shipped model)")
+    ap.add_argument("--scenes", type=int, default=50)
+    ap.add_argument("--seed-start", type=int, default=0)
+    ap.add_argument("--tol", type=float, default=1e-5)
+    a = ap.parse_args()
+    if a.seed_start + a.scenes > 10000:
+        raise SystemExit("use seeds below 10000 (the evaluation seeds start at 10000)")
+
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from format2 import Format2Planner
+
+    from dreamplan.planner.planner import Planner
+    from dreamplan.sim.loader import load_scene
+
+    new = Planner.load(a.new)
+    old = Format2Planner(a.old, new)
+    n = same = 0
+    worst = {"goal": 0.0, "probability": 0.0, "pixel": 0}
+    for seed in range(a.seed_start, a.seed_start + a.scenes):
+        sim = load_scene(seed=seed)
+        first = sim.observe(new.size)
+        sim.command_arm(sim.arm_q + 0.15)
+        sim.step(50)
+        later = sim.observe(new.size)
+        for text in TEXTS:
+            for obs, obs0 in ((first, None), (later, first)):
+                plan = new.imagine(obs, text, obs0=obs0, images=True)
+                subgoals, probs, goals, rgbs = old.imagine(obs, text, obs0=obs0, images=True)
+                n += 1
+                same += [s.subgoal for s in plan.steps] == subgoals
+                for s, g, p, r in zip(plan.steps, goals, probs, rgbs):
+                    d = np.abs(np.r_[s.goal.position, s.goal.quaternion, s.goal.gripper]
+                               - np.r_[g.position, g.quaternion, g.gripper]).max()
+                    worst["goal"] = max(worst["goal"], float(d))
+                    worst["probability"] = max(worst["probability"], float(np.abs(np.array(s.head_probabilities) - p).max()))
+                    worst["pixel"] = max(worst["pixel"], int(np.abs(s.rgb.astype(int) - r).max()))
+    print(f"{same} of {n} plans identical ({a.scenes} scenes x {len(TEXTS)} instructions x 2 observations); "
+          f"max |goal difference| {worst['goal']:.2e}, max |head probability difference| "
+          f"{worst['probability']:.2e}, max rgb difference {worst['pixel']} / 255")
+    sys.exit(0 if same == n and worst["goal"] <= a.tol else 1)
+
+
+if __name__ == "__main__":
+    main()
