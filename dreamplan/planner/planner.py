@@ -28,9 +28,11 @@ from dreamplan.tasks import COLOURS, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
 
 __all__ = ["ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan", "default_model_dir",
-           "FUNCTION_WORDS", "MODEL_FORMAT", "session_options"]
+           "FUNCTION_WORDS", "MODEL_FORMAT", "GRAPHS", "session_options"]
 
 MODEL_FORMAT = "dreamplan.model/3"  #: 3: one fused plan graph (2: subgoal_init also reads z0)
+#: the graphs of a format-3 model directory (inputs and outputs: dreamplan/training/export.py)
+GRAPHS = ("encoder", "plan", "images", "actor", "decoder")
 K = 5
 
 #: words that carry no task content: an instruction made only of these is refused

@@ -51,7 +51,7 @@ from dreamplan import __version__
 from dreamplan.data.shards import OBJECTS, sha256_file
 from dreamplan.errors import DreamplanError
 from dreamplan.io import write_json
-from dreamplan.planner.planner import MODEL_FORMAT
+from dreamplan.planner.planner import GRAPHS, MODEL_FORMAT
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import MAX_TOKENS
 from dreamplan.training.frames import POS_CENTER, POS_SCALE
@@ -61,7 +61,6 @@ from dreamplan.training.train import load_run
 __all__ = ["MODEL_FORMAT", "GRAPHS", "PARITY_TOL", "export_run", "reexport_model", "run_dir_from_model", "ParityError",
            "PlanGraph", "ImagesGraph", "reference_plan"]
 
-GRAPHS = ("encoder", "plan", "images", "actor", "decoder")
 PARITY_TOL = 1e-4
 N_COLOURS = 4  #: to_obj is always one of the first four objects (a block), never "none"
 
