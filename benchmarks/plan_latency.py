@@ -90,7 +90,8 @@ def main() -> None:
         else:
             p3 = Planner.load(v)
             fns[f"{v} plan"] = lambda p3=p3: p3.imagine(obs, text, images=False)
-            fns[f"{v} plan_with_images"] = lambda p3=p3: p3.imagine(obs, text, images=True)
+            if "images" in p3.sessions:  # development exports before the images graph lack it
+                fns[f"{v} plan_with_images"] = lambda p3=p3: p3.imagine(obs, text, images=True)
 
     if not a.no_torch:
         import torch
@@ -140,9 +141,9 @@ def main() -> None:
     print(f"batch-1 plan latency over {a.repeats} interleaved runs (median / p90, ms), model {planner.root}, "
           f"{a.threads} thread(s):")
     for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
-        r, ri = res[f"{n} plan"], res[f"{n} plan_with_images"]
+        r, ri = res[f"{n} plan"], res.get(f"{n} plan_with_images")
         print(f"  {n:14s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f}   "
-              f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f}")
+              + (f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f}" if ri else ""))
     if "speedup_plan" in out:
         print(f"  onnxruntime is {out['speedup_plan']}x faster than torch eager (plan, no images)")
     for g, s in out.get("graph_calls", {}).items():
