@@ -3,6 +3,7 @@
     python benchmarks/plan_latency.py                 # the shipped model (needs the train extra for torch)
     python benchmarks/plan_latency.py --model models/dreamcell --repeats 200
     python benchmarks/plan_latency.py --profile       # + time per onnxruntime graph call
+    python benchmarks/plan_latency.py --ort-profile plan   # + onnxruntime's per-node profile of a graph
     python benchmarks/plan_latency.py --threads 2     # onnxruntime with 2 intra-op threads
     python benchmarks/plan_latency.py --variant /tmp/old/models/dreamcell   # + a format-2 model, same run
 
@@ -13,7 +14,8 @@ step. The torch path runs the same weights (``dreamcell.pt`` in the model direct
 part by part (``reference_plan``, decoder in one call for the five latents). All
 paths run on one thread unless ``--threads`` and are timed interleaved (A, B, C, A,
 B, C, ...) so that load from other processes hits them alike; figures are medians
-and 90th percentiles over ``--repeats`` runs after 5 warm-up runs.
+and 90th percentiles over ``--repeats`` runs after 5 warm-up runs, and the fastest
+run (on a loaded machine the closest to what a quiet one gives).
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from typing import Callable
 
 def _summary(ts: list[float]) -> dict[str, float]:
     ts = sorted(ts)
-    return {"median_ms": round(1000 * statistics.median(ts), 3), "p90_ms": round(1000 * ts[int(0.9 * len(ts))], 3)}
+    return {"median_ms": round(1000 * statistics.median(ts), 3), "p90_ms": round(1000 * ts[int(0.9 * len(ts))], 3),
+            "min_ms": round(1000 * ts[0], 3)}
 
 
 def interleaved(fns: dict[str, Callable[[], object]], repeats: int, warmup: int = 5) -> dict[str, dict[str, float]]:
@@ -47,6 +50,45 @@ def interleaved(fns: dict[str, Callable[[], object]], repeats: int, warmup: int 
     return {k: _summary(v) for k, v in ts.items()}
 
 
+def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int = 12) -> None:
+    """Print the slowest nodes of ``graph`` (median kernel time [us] per run) from
+    onnxruntime's profiler, the feeds recorded from ``runs`` plans."""
+    import os
+
+    import onnxruntime as ort
+
+    from dreamplan.planner.planner import session_options
+
+    feeds: list[dict] = []
+    run = planner._run
+
+    def record(name: str, **f):
+        if name == graph:
+            feeds.append(f)
+        return run(name, **f)
+
+    planner._run = record
+    planner.imagine(obs, text, images=True)
+    planner._run = run
+    opts = session_options()
+    opts.enable_profiling = True
+    sess = ort.InferenceSession(str(planner.root / f"{graph}.onnx"), opts, providers=["CPUExecutionProvider"])
+    for _ in range(runs):
+        sess.run(None, feeds[0])
+    path = sess.end_profiling()
+    events = json.loads(Path(path).read_text())
+    os.remove(path)
+    per: dict[tuple[str, str], list[float]] = collections.defaultdict(list)
+    for e in events:
+        if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
+            per[(e["args"]["op_name"], e["name"][: -len("_kernel_time")])].append(e["dur"])
+    total = sum(statistics.median(v) * len(v) / runs for v in per.values())
+    print(f"  onnxruntime profile of {graph}: {sum(len(v) for v in per.values()) / runs:.0f} nodes per run, "
+          f"{total:.0f} us of kernels per run; slowest nodes (median us):")
+    for (op, name), v in sorted(per.items(), key=lambda kv: -statistics.median(kv[1]))[:top]:
+        print(f"    {op:12s} {statistics.median(v):8.1f}  {name}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default=None, help="model directory (default: the shipped model)")
@@ -58,6 +100,8 @@ def main() -> None:
                     help="another model directory to time in the same run (format 3, or format 2: the "
                          "seven-graph runtime of benchmarks/format2.py)")
     ap.add_argument("--no-torch", action="store_true", help="skip torch eager")
+    ap.add_argument("--ort-profile", metavar="GRAPH", default=None,
+                    help="also print onnxruntime's own per-node profile of GRAPH (e.g. plan) over 50 plans")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
 
@@ -79,16 +123,17 @@ def main() -> None:
         "onnxruntime plan": lambda: planner.imagine(obs, text, images=False),
         "onnxruntime plan_with_images": lambda: planner.imagine(obs, text, images=True),
     }
+    variants: dict[str, object] = {}
     for v in a.variant:
         if json.loads((Path(v) / "manifest.json").read_text())["format"] == "dreamplan.model/2":
             sys.path.insert(0, str(Path(__file__).resolve().parent))
             from format2 import Format2Planner
 
-            p2 = Format2Planner(v, planner, a.threads)
+            p2 = variants[v] = Format2Planner(v, planner, a.threads)
             fns[f"{v} plan"] = lambda p2=p2: p2.imagine(obs, text, images=False)
             fns[f"{v} plan_with_images"] = lambda p2=p2: p2.imagine(obs, text, images=True)
         else:
-            p3 = Planner.load(v)
+            p3 = variants[v] = Planner.load(v)
             fns[f"{v} plan"] = lambda p3=p3: p3.imagine(obs, text, images=False)
             if "images" in p3.sessions:  # development exports before the images graph lack it
                 fns[f"{v} plan_with_images"] = lambda p3=p3: p3.imagine(obs, text, images=True)
@@ -119,16 +164,23 @@ def main() -> None:
 
     calls: dict[str, list[float]] = collections.defaultdict(list)
     if a.profile:
-        run = planner._run
+        def timed(obj, label: str) -> None:
+            run = obj._run
 
-        def timed_run(graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
-            t = time.perf_counter()
-            out = run(graph, **feeds)
-            calls[graph].append(time.perf_counter() - t)
-            return out
+            def timed_run(graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
+                t = time.perf_counter()
+                out = run(graph, **feeds)
+                calls[f"{label}{graph}"].append(time.perf_counter() - t)
+                return out
 
-        planner._run = timed_run  # type: ignore[method-assign]
+            obj._run = timed_run
+
+        timed(planner, "")
+        for v, obj in variants.items():
+            timed(obj, f"{v}: ")
     res = interleaved(fns, a.repeats)
+    if a.ort_profile:
+        node_profile(planner, a.ort_profile, obs, text)
     out = {"repeats": a.repeats, "threads": a.threads, "model": str(planner.root), "results": res}
     if "torch_eager plan" in res:
         out["speedup_plan"] = round(res["torch_eager plan"]["median_ms"] / res["onnxruntime plan"]["median_ms"], 2)
@@ -138,16 +190,17 @@ def main() -> None:
         json.dump(out, sys.stdout, indent=2)
         print()
         return
-    print(f"batch-1 plan latency over {a.repeats} interleaved runs (median / p90, ms), model {planner.root}, "
+    print(f"batch-1 plan latency over {a.repeats} interleaved runs (median / p90 / min, ms), model {planner.root}, "
           f"{a.threads} thread(s):")
     for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
         r, ri = res[f"{n} plan"], res.get(f"{n} plan_with_images")
-        print(f"  {n:14s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f}   "
-              + (f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f}" if ri else ""))
+        print(f"  {n:14s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   "
+              + (f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}" if ri else ""))
     if "speedup_plan" in out:
         print(f"  onnxruntime is {out['speedup_plan']}x faster than torch eager (plan, no images)")
     for g, s in out.get("graph_calls", {}).items():
-        print(f"  graph {g:8s} {s['median_ms']:.3f} / {s['p90_ms']:.3f} ms per call ({len(calls[g])} calls)")
+        print(f"  graph {g:8s} {s['median_ms']:.3f} / {s['p90_ms']:.3f} / {s['min_ms']:.3f} ms per call "
+              f"({len(calls[g])} calls)")
 
 
 if __name__ == "__main__":
