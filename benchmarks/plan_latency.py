@@ -12,10 +12,12 @@ the instruction, decode five subgoals, roll the predictor forward and compute th
 actor's goal for each step; "with images" also decodes the predicted RGB-D of every
 step. The torch path runs the same weights (``dreamcell.pt`` in the model directory)
 part by part (``reference_plan``, decoder in one call for the five latents). All
-paths run on one thread unless ``--threads`` and are timed interleaved (A, B, C, A,
-B, C, ...) so that load from other processes hits them alike; figures are medians
-and 90th percentiles over ``--repeats`` runs after 5 warm-up runs, and the fastest
-run (on a loaded machine the closest to what a quiet one gives).
+paths run on one thread unless ``--threads`` and are timed in rotating blocks of 10
+consecutive calls (A x 10, B x 10, C x 10, A x 10, ...; see :func:`interleaved`) so
+that load from other processes hits them alike while each runs with warm caches;
+figures are medians and 90th percentiles over ``--repeats`` calls after 5 warm-up
+rounds, and the fastest call (on a loaded machine the closest to what a quiet one
+gives).
 """
 
 from __future__ import annotations
@@ -36,18 +38,25 @@ def _summary(ts: list[float]) -> dict[str, float]:
             "min_ms": round(1000 * ts[0], 3)}
 
 
-def interleaved(fns: dict[str, Callable[[], object]], repeats: int, warmup: int = 5) -> dict[str, dict[str, float]]:
-    """Median / p90 [ms] of each function, run in turn ``repeats`` times."""
+def interleaved(fns: dict[str, Callable[[], object]], repeats: int, block: int = 10,
+                warmup: int = 5) -> dict[str, dict[str, float]]:
+    """Median / p90 / fastest [ms] of each function over ``repeats`` timed calls, made
+    in rotating blocks: ``block`` consecutive calls of one function, then the next
+    function, and so on, each block led by one untimed call. A plan is called again
+    and again with its weights warm in the caches, as in a control loop, while slow
+    drifts of the machine's load hit every function alike."""
     for _ in range(warmup):
         for fn in fns.values():
             fn()
     ts: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(repeats):
+    for _ in range(-(-repeats // block)):
         for k, fn in fns.items():
-            t = time.perf_counter()
             fn()
-            ts[k].append(time.perf_counter() - t)
-    return {k: _summary(v) for k, v in ts.items()}
+            for _ in range(block):
+                t = time.perf_counter()
+                fn()
+                ts[k].append(time.perf_counter() - t)
+    return {k: _summary(v[:repeats]) for k, v in ts.items()}
 
 
 def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int = 12) -> None:
@@ -190,7 +199,7 @@ def main() -> None:
         json.dump(out, sys.stdout, indent=2)
         print()
         return
-    print(f"batch-1 plan latency over {a.repeats} interleaved runs (median / p90 / min, ms), model {planner.root}, "
+    print(f"batch-1 plan latency over {a.repeats} calls in rotating blocks (median / p90 / min, ms), model {planner.root}, "
           f"{a.threads} thread(s):")
     for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
         r, ri = res[f"{n} plan"], res.get(f"{n} plan_with_images")

@@ -63,7 +63,8 @@ def main() -> None:
                     d = np.abs(np.r_[s.goal.position, s.goal.quaternion, s.goal.gripper]
                                - np.r_[g.position, g.quaternion, g.gripper]).max()
                     worst["goal"] = max(worst["goal"], float(d))
-                    worst["probability"] = max(worst["probability"], float(np.abs(np.array(s.head_probabilities) - p).max()))
+                    dp = float(np.abs(np.array(s.head_probabilities) - p).max())
+                    worst["probability"] = max(worst["probability"], dp)
                     worst["pixel"] = max(worst["pixel"], int(np.abs(s.rgb.astype(int) - r).max()))
     print(f"{same} of {n} plans identical ({a.scenes} scenes x {len(TEXTS)} instructions x 2 observations); "
           f"max |goal difference| {worst['goal']:.2e}, max |head probability difference| "
