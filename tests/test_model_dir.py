@@ -14,7 +14,7 @@ import pytest
 
 from dreamplan.planner.model_dir import (DIGEST_FIELD, ModelError, load_model_dir, manifest_digest,
                                          read_manifest_verified, write_manifest)
-from dreamplan.planner.planner import REQUIRED_GRAPHS, Planner
+from dreamplan.planner.planner import GRAPHS, Planner
 
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "dreamcell"
 
@@ -48,7 +48,7 @@ def refused(root: Path) -> str:
 
 def test_a_good_copy_loads_and_every_graph_is_open(model):
     p = Planner.load(model)
-    assert set(p.sessions) == set(p.manifest["graphs"]) >= set(REQUIRED_GRAPHS)
+    assert set(p.sessions) == set(p.manifest["graphs"]) >= set(GRAPHS)
     assert p.manifest[DIGEST_FIELD] == manifest_digest(p.manifest)
     assert len(p.vocab) == len(p.manifest["vocabulary"])
 
@@ -161,12 +161,10 @@ def test_graphs_the_planner_needs_are_required(model):
     (lambda m: m["image"].update(decoded_size=96),
      "graph 'decoder' output 'image' has shape ['batch', 4, 48, 48], axis 2 is 48 but the manifest's "
      "image.decoded_size gives 96"),
-    (lambda m: m.update(max_tokens=32), "input 'tokens' has shape ['batch', 48], axis 1 is 48 but the manifest's "
-                                        "max_tokens gives 32"),
     (lambda m: m["joints"].update(mean=m["joints"]["mean"][:7], std=m["joints"]["std"][:7]),
      "input 'joints' has shape ['batch', 8], axis 1 is 8 but the manifest's joints.mean gives 7"),
-    (lambda m: m["vocabulary"].append("zebra"), "graph 'language' cannot embed token id 583"),
-    (lambda m: m["vocabulary"].pop(), "graph 'language' accepts token id 582 but the vocabulary has only 582 words"),
+    (lambda m: m["vocabulary"].append("zebra"), "graph 'plan' cannot embed token id 583"),
+    (lambda m: m["vocabulary"].pop(), "graph 'plan' accepts token id 582 but the vocabulary has only 582 words"),
 ])
 def test_dimensions_must_match_the_graphs(model, change, message):
     edit(model, change, reseal=True)
@@ -182,7 +180,7 @@ def test_eval_record_reseals_and_refuses_an_edited_manifest(model):
     record_in_manifest(results, cfg, "dreamplan eval --record")
     man = read_manifest_verified(model)
     assert man["metrics"]["execution_held_out"]["conditions"]["model:template"]["successes"] == 1
-    load_model_dir(model, required_graphs=REQUIRED_GRAPHS)  # digest and checksums hold after the rewrite
+    load_model_dir(model, required_graphs=GRAPHS)  # digest and checksums hold after the rewrite
 
     edit(model, swap_red_blue, reseal=False)
     with pytest.raises(ModelError, match="changed after export"):

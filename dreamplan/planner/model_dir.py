@@ -39,7 +39,7 @@ from dreamplan.errors import DreamplanError
 __all__ = ["MODEL_FORMAT", "MANIFEST", "DIGEST_FIELD", "ModelError", "ModelDir", "manifest_digest",
            "write_manifest", "read_manifest_verified", "load_model_dir"]
 
-MODEL_FORMAT = "dreamplan.model/2"  #: 2: subgoal_init also reads z0
+MODEL_FORMAT = "dreamplan.model/3"  #: 3: one fused plan graph (2: seven graphs; subgoal_init also reads z0)
 MANIFEST = "manifest.json"  #: the manifest's file name inside a model directory
 DIGEST_FIELD = "manifest_sha256"  #: manifest field holding the digest of the rest of the manifest
 _HINT = "; re-export the model with dreamplan export"
@@ -261,7 +261,8 @@ def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (),
 
 # -- dimensions ------------------------------------------------------------------------
 def _expected_dims(m: dict[str, Any]) -> dict[tuple[str, str], list[tuple[int, int, str]]]:
-    """(kind, tensor name) -> [(axis, size, manifest field it comes from)]."""
+    """(kind, tensor name) -> [(axis, size, manifest field it comes from)]; a negative axis counts
+    from the end."""
     img = m["image"]
     ch, s = len(img["channels"]), img["size"]
     image_in = [(1, ch, "image.channels"), (2, s, "image.size"), (3, s, "image.size")]
@@ -269,11 +270,12 @@ def _expected_dims(m: dict[str, Any]) -> dict[tuple[str, str], list[tuple[int, i
            ("input", "tokens"): [(1, m["max_tokens"], "max_tokens")],
            ("input", "joints"): [(1, len(m["joints"]["mean"]), "joints.mean")],
            ("input", "g"): [(1, 3 * len(m["verbs"]), "verbs (3 one-hot blocks of that many)")],
-           ("output", "logits"): [(1, 3, "the three subgoal heads"), (2, len(m["verbs"]), "verbs")]}
+           # axes from the end: logits (..., 3 heads, classes), decoded images (..., channels, d, d)
+           ("output", "logits"): [(-2, 3, "the three subgoal heads"), (-1, len(m["verbs"]), "verbs")]}
     if "decoded_size" in img:
         d = img["decoded_size"]
-        out[("output", "image")] = [(1, ch, "image.channels"), (2, d, "image.decoded_size"),
-                                    (3, d, "image.decoded_size")]
+        out[("output", "image")] = [(-3, ch, "image.channels"), (-2, d, "image.decoded_size"),
+                                    (-1, d, "image.decoded_size")]
     return out
 
 
@@ -286,13 +288,14 @@ def _dimension_problems(m: dict[str, Any], sessions: Mapping[str, Any]) -> list[
             for arg in args:
                 for axis, size, field in want.get((kind, arg.name), []):
                     shape = list(arg.shape)
-                    got = shape[axis] if axis < len(shape) else None
+                    got = shape[axis] if -len(shape) <= axis < len(shape) else None
                     if isinstance(got, int) and got != size:
-                        problems.append(f"graph {g!r} {kind} {arg.name!r} has shape {shape}, axis {axis} is {got} "
+                        shown = axis if axis >= 0 else len(shape) + axis
+                        problems.append(f"graph {g!r} {kind} {arg.name!r} has shape {shape}, axis {shown} is {got} "
                                         f"but the manifest's {field} gives {size}")
                     elif got is None:
                         problems.append(f"graph {g!r} {kind} {arg.name!r} has shape {shape}, expected at least "
-                                        f"{axis + 1} axes")
+                                        f"{axis + 1 if axis >= 0 else -axis} axes")
     return problems
 
 
