@@ -9,7 +9,7 @@ from dreamplan.errors import MissingDependencyError
 
 __all__ = ["require", "mujoco"]
 
-_EXTRA = {"torch": "train", "onnx": "train", "onnxscript": "train"}
+_EXTRA = {"torch": "train", "onnx": "train", "onnxscript": "train", "ray": "ray"}
 
 
 def require(name: str) -> ModuleType:

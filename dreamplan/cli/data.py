@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import typer
 
@@ -23,6 +24,10 @@ def collect_cmd(
     noise: float = typer.Option(1.25, "--noise", help="Expert noise (0: exact true goals)."),
     shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
+    backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
+                                                           "machine) or ray (pip install 'dreamplan[ray]')."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
+                                                                  "or auto); default: a local Ray with --workers CPUs."),
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.data.collect import CollectConfig, collect
@@ -40,9 +45,9 @@ def collect_cmd(
                 ok[0] += meta["success"]
                 progress.update(task, completed=done, description=f"{ok[0]} successes this run")
 
-            man = collect(cfg, out, workers=workers, on_episode=on_episode)
+            man = collect(cfg, out, workers=workers, on_episode=on_episode, backend=backend, address=address)
     else:
-        man = collect(cfg, out, workers=workers)
+        man = collect(cfg, out, workers=workers, backend=backend, address=address)
     c = man["counts"]
     summary = {"out": str(out), "complete": man["complete"], **c,
                "success_rate": round(c["successes"] / max(c["episodes"], 1), 4),

@@ -25,6 +25,10 @@ def eval_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the aggregates as JSON on stdout."),
     record: bool = typer.Option(False, "--record", help="Also write the results into the (single) model's "
                                                         "manifest.json as metrics.execution_held_out."),
+    backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
+                                                           "machine) or ray (pip install 'dreamplan[ray]')."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
+                                                                  "or auto); default: a local Ray with --workers CPUs."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
@@ -46,10 +50,10 @@ def eval_cmd(
         with Progress(TextColumn("eval"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                       transient=True) as progress:
             task = progress.add_task("", total=len(cfg.jobs()))
-            res = run_eval(cfg, out, workers=workers,
+            res = run_eval(cfg, out, workers=workers, backend=backend, address=address,
                            on_episode=lambda d, t, r: progress.update(task, completed=d))
     else:
-        res = run_eval(cfg, out, workers=workers)
+        res = run_eval(cfg, out, workers=workers, backend=backend, address=address)
     if record:
         where = f" --model {model[0]}" if model else ""
         cmd = (f"dreamplan eval{where} --condition {condition} --episodes {episodes} --seed-start {seed_start} "

@@ -12,7 +12,7 @@ command verifies the listed shards, skips them and computes only the rest.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from dreamplan import __version__
+from dreamplan.backends import Backend, open_backend
 from dreamplan.data.shards import (
     FORMAT, HORIZON, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
 )
@@ -219,15 +220,19 @@ def _counts(shards: list[dict]) -> dict[str, Any]:
 
 
 def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
-            on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
+            on_episode: Callable[[int, int, dict], None] | None = None,
+            backend: str | Backend = "local", address: str | None = None) -> dict[str, Any]:
     """Collect (or continue collecting) ``cfg`` into ``out``; return the manifest.
 
     ``on_episode(done, total, meta)`` is called as each episode is recorded.
+    ``backend`` runs the episodes (see :mod:`dreamplan.backends`: ``local`` processes,
+    or ``ray`` with an optional cluster ``address``); the files do not depend on it.
     """
     from dreamplan.control.registry import load
 
     cfg.validate()
     load(cfg.controller)  # unknown or broken controller: fail before any work
+    runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
     out = Path(out)
     man = _open_or_create(out, cfg)
     for tmp in out.glob(".shard-*.tmp"):  # left by a killed run; never listed anywhere
@@ -240,20 +245,10 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
     write_json(out / "manifest.json", man)
     t0 = time.perf_counter()
 
-    def results() -> Iterator[EpisodeRecord]:
-        if workers <= 1 or len(jobs) <= 1:
-            for j in jobs:
-                yield _job(j)
-            return
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(workers) as pool:
-            yield from pool.imap(_job, jobs, chunksize=1)
-
     pending: list[EpisodeRecord] = []
     count = already
     try:
-        for rec in results():
+        for rec in runner.map(_job, jobs, ordered=True):  # in episode order: shards are written in order
             pending.append(rec)
             count += 1
             if on_episode is not None:
@@ -282,6 +277,9 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(
             f"interrupted; {man['counts'].get('episodes', 0)} episodes are safe in {out}; "
             f"rerun `{cfg.command(out)}` to continue") from None
+    finally:
+        if runner is not backend:  # started here: stopped here (a caller's backend stays the caller's)
+            runner.close()
     man["counts"] = _counts(man["shards"])
     man["complete"] = len(man["shards"]) == n_shards
     man["collect_wall_s_last_run"] = round(time.perf_counter() - t0, 2)

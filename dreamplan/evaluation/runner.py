@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from dreamplan.backends import Backend, open_backend
 from dreamplan.errors import DreamplanError
 from dreamplan.io import atomic_write_text, write_json
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
@@ -191,13 +192,46 @@ def _job(args: tuple) -> dict[str, Any]:
     return evaluate_episode(job, controller, gallery)
 
 
+def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """:func:`_job` for a worker that may not share the driver's disk: the episode's
+    gallery files are written to a private directory and returned as bytes (by path
+    relative to the gallery), with the record's paths pointing where the driver puts them."""
+    import tempfile
+
+    job, controller, gallery = args
+    with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
+        rec = evaluate_episode(job, controller, tmp)
+        files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
+    for k, v in rec.items():
+        if isinstance(v, str) and v.startswith(tmp):
+            rec[k] = str(Path(gallery) / Path(v).relative_to(tmp))
+    return rec, files
+
+
+def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> dict[str, Any]:
+    """Write a shipped episode's files under ``gallery`` (on the driver); its record."""
+    from dreamplan.io import atomic_write_bytes
+
+    rec, files = result
+    for rel, data in files.items():
+        path = Path(gallery) / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, data)
+    return rec
+
+
 def _key(rec: dict) -> tuple:
     return (rec["model"] if rec["condition"] != "oracle" else None, rec["condition"], rec["seed"])
 
 
 def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
-             on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
-    """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots."""
+             on_episode: Callable[[int, int, dict], None] | None = None,
+             backend: str | Backend = "local", address: str | None = None) -> dict[str, Any]:
+    """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots.
+
+    ``backend`` runs the episodes (see :mod:`dreamplan.backends`); every file is
+    written here, by the driver, whichever backend ran them.
+    """
     from dreamplan.control.registry import load
 
     for c in cfg.conditions:
@@ -211,6 +245,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
                              f"got --seed-start {cfg.seed_start}")
     load(cfg.controller)
+    runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
     if any(c != "oracle" for c in cfg.conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
@@ -238,15 +273,16 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
             if on_episode is not None:
                 on_episode(len(done), total, rec)
 
-        if workers <= 1 or len(args) <= 1:
-            for a in args:
-                take(_job(a))
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(workers) as pool:
-                for rec in pool.imap_unordered(_job, args):
+        try:
+            if runner.remote:
+                for shipped in runner.map(_job_shipped, args, ordered=False):
+                    take(_unship(shipped, gallery))
+            else:
+                for rec in runner.map(_job, args, ordered=False):
                     take(rec)
+        finally:
+            if runner is not backend:  # started here: stopped here (a caller's backend stays the caller's)
+                runner.close()
     wanted = {(j[0] if j[1] != "oracle" else None, j[1], j[2]) for j in cfg.jobs()}
     records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
     results = aggregate(records, cfg)
