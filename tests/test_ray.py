@@ -128,6 +128,7 @@ def test_ray_eval_records_equal_local(ray_cluster, tiny_model, tmp_path):
             remote[key].pop(k, None)
     assert local == remote
     # failure strips drawn on a worker are written by the driver, where the record says
+    assert any("gallery" in r for r in b.values())  # the tiny model fails some
     for r in b.values():
         if "gallery" in r:
             assert (tmp_path / "ray" / r["gallery"]).read_bytes() == (tmp_path / "local" / r["gallery"]).read_bytes()
