@@ -25,7 +25,7 @@ def collect_cmd(
     shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
-                                                           "machine) or ray (pip install 'dreamplan[ray]')."),
+                                                           "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
                                                                   "or auto); default: a local Ray with --workers CPUs."),
 ) -> None:

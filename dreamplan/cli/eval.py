@@ -26,7 +26,7 @@ def eval_cmd(
     record: bool = typer.Option(False, "--record", help="Also write the results into the (single) model's "
                                                         "manifest.json as metrics.execution_held_out."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
-                                                           "machine) or ray (pip install 'dreamplan[ray]')."),
+                                                           "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
                                                                   "or auto); default: a local Ray with --workers CPUs."),
 ) -> None:
