@@ -9,7 +9,7 @@ from dreamplan.errors import MissingDependencyError
 
 __all__ = ["require", "mujoco"]
 
-_EXTRA = {"torch": "train", "onnx": "train", "onnxscript": "train", "gymnasium": "gym"}
+_EXTRA = {"torch": "train", "onnx": "train", "onnxscript": "train", "gymnasium": "gym", "ray": "ray"}
 
 
 def require(name: str) -> ModuleType:

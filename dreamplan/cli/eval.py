@@ -29,6 +29,10 @@ def eval_cmd(
                                                         "manifest.json as metrics.execution_held_out."),
     videos: bool = typer.Option(False, "--videos", help="Also write a video (GIF) of each failed episode under "
                                                         "failures/, linked from results.md."),
+    backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
+                                                           "machine) or ray (needs the ray extra, docs/cluster.md)."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
+                                                                  "or auto); default: a local Ray with --workers CPUs."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
@@ -52,10 +56,10 @@ def eval_cmd(
         with Progress(TextColumn("eval"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                       transient=True) as progress:
             task = progress.add_task("", total=len(cfg.jobs()))
-            res = run_eval(cfg, out, workers=workers,
+            res = run_eval(cfg, out, workers=workers, backend=backend, address=address,
                            on_episode=lambda d, t, r: progress.update(task, completed=d), videos=videos)
     else:
-        res = run_eval(cfg, out, workers=workers, videos=videos)
+        res = run_eval(cfg, out, workers=workers, backend=backend, address=address, videos=videos)
     if record:
         where = f" --model {model[0]}" if model else ""
         cmd = (f"dreamplan eval{where} --condition {condition} --episodes {episodes} --seed-start {seed_start} "
@@ -73,6 +77,6 @@ def eval_cmd(
     for key, e in res.items():
         t.add_row(key, f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
                   f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}",
-                  ", ".join(f"{v:.2f}" for v in e["step_error_cm"]))
+                  ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]))
     Console().print(t)
     typer.echo(f"tables: {out / 'results.md'}; plots: {out / 'success.png'}, {out / 'accuracy_by_horizon.png'}")

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from dreamplan.backends import Backend, open_backend
 from dreamplan.errors import DreamplanError
 from dreamplan.tasks import EVAL_SEED_START, HORIZON
 from dreamplan.io import atomic_write_text, write_json
@@ -230,15 +231,48 @@ def _job(args: tuple) -> dict[str, Any]:
     return evaluate_episode(job, controller, gallery, videos, options, timeout)
 
 
+def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """:func:`_job` for a worker that may not share the driver's disk: the episode's
+    gallery files are written to a private directory and returned as bytes (by path
+    relative to the gallery), with the record's paths pointing where the driver puts them."""
+    import tempfile
+
+    job, controller, gallery, videos, options, timeout = args
+    with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
+        rec = evaluate_episode(job, controller, tmp, videos, options, timeout)
+        files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
+    for k, v in rec.items():
+        if isinstance(v, str) and v.startswith(tmp):
+            rec[k] = str(Path(gallery) / Path(v).relative_to(tmp))
+    return rec, files
+
+
+def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> dict[str, Any]:
+    """Write a shipped episode's files under ``gallery`` (on the driver); its record."""
+    from dreamplan.io import atomic_write_bytes
+
+    rec, files = result
+    for rel, data in files.items():
+        path = Path(gallery) / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, data)
+    return rec
+
+
 def _key(rec: dict) -> tuple:
     return (rec["model"] if rec["condition"] != "oracle" else None, rec["condition"], rec["seed"])
 
 
 def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
-             on_episode: Callable[[int, int, dict], None] | None = None, videos: bool = False) -> dict[str, Any]:
+             on_episode: Callable[[int, int, dict], None] | None = None, videos: bool = False,
+             backend: "str | Backend" = "local", address: str | None = None) -> dict[str, Any]:
     """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots.
+
     ``videos``: also write a video of each failed episode under ``failures/``, linked
-    from results.md (episodes resumed from an earlier run keep what they had)."""
+    from results.md (episodes resumed from an earlier run keep what they had).
+    ``backend`` runs the episodes (see :mod:`dreamplan.backends`); every file is
+    written here, by the driver, whichever backend ran them.
+    """
     from dreamplan.control.registry import create
     from dreamplan.execution.untrusted import check_step_timeout
 
@@ -254,6 +288,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                              f"got a first seed of {cfg.seed_start}")
     check_step_timeout(cfg.step_timeout_s)
     create(cfg.controller, **cfg.controller_options)  # unknown controller or bad option: fail before any work
+    runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
     if any(c != "oracle" for c in cfg.conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
@@ -281,15 +316,16 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
             if on_episode is not None:
                 on_episode(len(done), total, rec)
 
-        if workers <= 1 or len(args) <= 1:
-            for a in args:
-                take(_job(a))
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(workers) as pool:
-                for rec in pool.imap_unordered(_job, args):
+        try:
+            if runner.remote:
+                for shipped in runner.map(_job_shipped, args, ordered=False):
+                    take(_unship(shipped, gallery))
+            else:
+                for rec in runner.map(_job, args, ordered=False):
                     take(rec)
+        finally:
+            if runner is not backend:  # started here: stopped here (a caller's backend stays the caller's)
+                runner.close()
     wanted = {(j[0] if j[1] != "oracle" else None, j[1], j[2]) for j in cfg.jobs()}
     records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
     results = aggregate(records, cfg)
@@ -335,11 +371,12 @@ def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
             n, ok = len(rs), sum(r["success"] for r in rs)
             lo, hi = wilson_interval(ok, n)
             field = "error_cm" if c == "oracle" else "goal_error_cm"
-            err = [float(np.mean([r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i] or [np.nan]))
-                   for i in range(HORIZON)]
+            # per step, over the episodes that executed it (None: no episode got that far)
+            done = [[r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i] for i in range(HORIZON)]
+            err = [float(np.mean(d)) if d else None for d in done]
             entry: dict[str, Any] = {"condition": c, "model": None if c == "oracle" else m, "episodes": n,
                                      "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
-                                     "step_error_cm": [round(e, 4) for e in err],
+                                     "step_error_cm": [None if e is None else round(e, 4) for e in err],
                                      "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
                                      "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
             if c in ("template", "natural"):
@@ -388,7 +425,7 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         pub_err, pub_succ = PUBLISHED["execution"][c]
         lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
         lo, hi = e["ci95"]
-        lines.append(f"| {c} | ours ({key}) | " + " | ".join(f"{v:.2f}" for v in e["step_error_cm"]) +
+        lines.append(f"| {c} | ours ({key}) | " + " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]) +
                      f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
     lines += ["", "## Subgoal accuracy by horizon (plan from the first observation), %", "",
               "| source | family | part | h=1 | h=2 | h=3 | h=4 | h=5 |", "|---|---|---|---|---|---|---|---|"]
