@@ -1,44 +1,197 @@
-"""Files: atomic writes and output directories that never clobber earlier work."""
+"""Files dreamplan writes: only regular files, created or replaced atomically.
+
+Every writer here refuses a target that exists and is not a regular file (a symbolic
+link, fifo, socket, character or block device, directory) with an
+:class:`~dreamplan.errors.OutputError` naming the path and what it is; nothing is
+written then. New files get the mode ``0666`` minus the process umask (0644 under
+umask 022), as any other program's files. Bytes go to stdout only through
+:func:`write_stdout_bytes`, which a command calls when the user asked for ``-``.
+
+A directory claimed by :mod:`dreamplan.outdir` registers a hook with
+:func:`watch_directory`; every writer tells that hook the name it is about to
+create *before* creating it, so an interrupted command's files are always known.
+"""
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
+import stat
+import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from dreamplan.errors import DreamplanError, OutputError
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "read_manifest", "prepare_out_dir"]
+__all__ = [
+    "STDOUT",
+    "is_stdout",
+    "kind_of",
+    "check_target",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_json",
+    "open_append",
+    "write_stdout_bytes",
+    "read_manifest",
+    "watch_directory",
+    "unwatch_directory",
+    "note_written",
+]
+
+STDOUT = "-"  #: the path a user gives for "write to stdout"
+
+_KINDS = {
+    stat.S_IFREG: "a regular file",
+    stat.S_IFDIR: "a directory",
+    stat.S_IFLNK: "a symbolic link",
+    stat.S_IFIFO: "a fifo (named pipe)",
+    stat.S_IFSOCK: "a socket",
+    stat.S_IFCHR: "a character device",
+    stat.S_IFBLK: "a block device",
+}
+
+_watched: dict[Path, Callable[[str], None]] = {}
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
-    path = Path(path)
+def is_stdout(path: str | Path | None) -> bool:
+    """True if the user asked for stdout (``-o -``)."""
+    return path is not None and str(path) == STDOUT
+
+
+def kind_of(path: str | Path) -> str | None:
+    """What ``path`` is (``"a fifo (named pipe)"``, ...), without following a final
+    symbolic link; None if nothing is there."""
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        mode = os.lstat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return None
     except OSError as exc:
-        try:
-            os.unlink(tmp)  # type: ignore[possibly-undefined]
-        except (OSError, UnboundLocalError):
-            pass
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+        raise OutputError(f"cannot inspect {path}: {exc.strerror or exc}") from exc
+    return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+
+
+def check_target(path: str | Path) -> Path:
+    """``path`` if a file may be created or replaced there: nothing exists there yet, or a
+    regular file does. Anything else is refused, naming what it is."""
+    path = Path(path)
+    kind = kind_of(path)
+    if kind is not None and kind != "a regular file":
+        raise OutputError(f"refusing to write {path}: it is {kind}; dreamplan only creates or replaces "
+                          "regular files (give another path)")
     return path
 
 
-def atomic_write_text(path: Path, text: str) -> Path:
+def _absolute(path: Path) -> Path:
+    return Path(os.path.abspath(path))
+
+
+def watch_directory(directory: Path, hook: Callable[[str], None]) -> None:
+    """Call ``hook(relative_name)`` before any writer here creates a file under
+    ``directory`` (used by :mod:`dreamplan.outdir` to record what a command owns)."""
+    _watched[_absolute(directory)] = hook
+
+
+def unwatch_directory(directory: Path) -> None:
+    """Stop calling the hook of ``directory``."""
+    _watched.pop(_absolute(directory), None)
+
+
+def note_written(path: str | Path) -> None:
+    """Tell the hook of a watched directory about ``path`` (also for files written by
+    another process, e.g. a worker, that this process learns about)."""
+    if not _watched:
+        return
+    p = _absolute(Path(path))
+    for d in (p.parent, *p.parent.parents):
+        hook = _watched.get(d)
+        if hook is not None:
+            hook(p.relative_to(d).as_posix())
+            return
+
+
+def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
+    """Create or replace the regular file ``path`` with what ``write(fh)`` writes.
+
+    The bytes go to a temporary file ``.NAME.XXXX.tmp`` beside it (mode 0666 minus the
+    umask), are flushed to disk, and the temporary file is renamed over ``path``: a
+    reader sees the old or the new file, never a partial one.
+    """
+    path = check_target(path)
+    note_written(path)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
+                     0o666)
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        check_target(path)  # appeared meanwhile (a fifo made while we wrote): still refused
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+        raise
+    return path
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Create or replace the regular file ``path`` with ``data`` (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda fh: fh.write(data))
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """UTF-8 ``text`` into ``path`` (see :func:`atomic_write`)."""
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def write_json(path: Path, obj: Any) -> Path:
+def write_json(path: str | Path, obj: Any) -> Path:
     """Pretty JSON, atomically."""
     return atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
+
+
+def open_append(path: str | Path) -> IO[str]:
+    """A text file opened for appending (created 0666 minus the umask); refuses anything
+    that is not a regular file, and never follows a symbolic link."""
+    path = check_target(path)
+    note_written(path)
+    try:
+        # O_NONBLOCK: a fifo swapped in after the check fails instead of waiting for a reader
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+                     | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except OSError as exc:
+        check_target(path)
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        check_target(path)
+        raise OutputError(f"refusing to write {path}: it is not a regular file")
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "a", encoding="utf-8")
+
+
+def write_stdout_bytes(data: bytes, what: str) -> None:
+    """``data`` (``what``: e.g. ``"PNG"``) to stdout, which the user asked for with ``-``;
+    refused when stdout is a terminal, where binary bytes would only garble it."""
+    out = sys.stdout
+    if what != "text" and out.isatty():
+        raise OutputError(f"refusing to write {what} bytes to a terminal; redirect stdout "
+                          "(-o - > file) or give a file with -o")
+    buf = getattr(out, "buffer", None)
+    if buf is not None:
+        buf.write(data)
+        buf.flush()
+    else:  # a text-only stream (captured output)
+        out.write(data.decode("latin-1"))
+        out.flush()
 
 
 def read_manifest(path: Path, fmt: str, error: type[DreamplanError], hint: str = "") -> dict[str, Any]:
@@ -51,39 +204,3 @@ def read_manifest(path: Path, fmt: str, error: type[DreamplanError], hint: str =
         got = data.get("format") if isinstance(data, dict) else None
         raise error(f"{path} has format {got!r}, expected {fmt!r}{hint}")
     return data
-
-
-def prepare_out_dir(out: Path | None, *, default_stem: str, owned: list[str],
-                    force: bool = False, root: Path = Path("dreamplan-runs")) -> Path:
-    """Create and return the output directory for a command.
-
-    ``out=None`` picks a fresh directory ``root/default_stem[-N]``. An explicit
-    directory that already holds any of the files this command writes (``owned``,
-    names or glob patterns) is refused unless ``force``; other files in it are never
-    touched.
-    """
-    if out is None:
-        base = root / default_stem
-        out, n = base, 1
-        while out.exists():
-            n += 1
-            out = root / f"{default_stem}-{n}"
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"output path {out} exists and is not a directory; choose another --out")
-    if out.exists() and not force:
-        clash = sorted({p.name for pat in owned for p in out.glob(pat)})
-        if clash:
-            shown = ", ".join(clash[:4]) + (" ..." if len(clash) > 4 else "")
-            raise OutputError(
-                f"{out} already holds results of an earlier run ({shown}); "
-                "choose another --out or pass --force to overwrite them"
-            )
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".dreamplan-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise OutputError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
-    return out

@@ -13,7 +13,7 @@ import typer
 
 from dreamplan.errors import DreamplanError
 
-__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file"]
+__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote"]
 
 app = typer.Typer(
     name="dreamplan",
@@ -58,12 +58,31 @@ def stderr_is_terminal() -> bool:
 
 
 def output_file(path: Path, force: bool) -> Path:
-    """``path`` if this command may write it: it must not exist (unless ``force``) and its
-    directory must."""
-    from dreamplan.errors import OutputError
+    """``path`` if this command may write it there: nothing is there yet, or a regular file
+    and ``force``; its directory must exist. ``-`` (stdout) is returned as is.
 
-    if path.exists() and not force:
+    A symbolic link, fifo, socket, device or directory is refused, naming what it is,
+    with or without ``force``.
+    """
+    from dreamplan.errors import OutputError
+    from dreamplan.io import is_stdout, kind_of
+
+    if is_stdout(path):
+        return path
+    kind = kind_of(path)
+    if kind is not None and kind != "a regular file":
+        raise OutputError(f"refusing to write {path}: it is {kind}; give the path of a regular file, "
+                          "or -o - to write to stdout")
+    if kind is not None and not force:
         raise OutputError(f"{path} already exists; choose another -o or pass --force to overwrite it")
-    if not path.parent.exists():
+    if not path.parent.is_dir():
         raise OutputError(f"directory {path.parent} does not exist")
     return path
+
+
+def wrote(path: Path) -> None:
+    """Say where the output went: on stdout, unless the output itself went there."""
+    from dreamplan.io import is_stdout
+
+    if not is_stdout(path):
+        typer.echo(f"wrote {path}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from dreamplan.cli._common import app, handle_errors, output_file, print_json, stderr_is_terminal
+from dreamplan.cli._common import app, handle_errors, output_file, print_json, stderr_is_terminal, wrote
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -101,7 +101,7 @@ def stats_cmd(
 def show_cmd(
     directory: Path = typer.Argument(..., help="Dataset directory."),
     episode: int = typer.Option(..., "--episode", help="Episode index."),
-    output: Path = typer.Option(..., "-o", "--output", help="PNG to write."),
+    output: Path = typer.Option(..., "-o", "--output", help="PNG to write (- for stdout)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
@@ -126,7 +126,7 @@ def show_cmd(
              f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"]
     lines += [f"[{c['family']}{', held-out' if c['held_out'] else ''}] {c['text']}" for c in meta["commands"]]
     save_png(output, _with_footer(sheet, lines))
-    typer.echo(f"wrote {output}")
+    wrote(output)
 
 
 def _with_footer(image, lines: list[str]):

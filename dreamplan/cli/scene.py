@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from dreamplan.errors import OutputError
-from dreamplan.cli._common import app, handle_errors, output_file
+from dreamplan.cli._common import app, handle_errors, output_file, wrote
 
 scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
@@ -18,21 +18,26 @@ app.add_typer(scene_app, name="scene")
 @handle_errors
 def save(
     seed: int = typer.Option(..., "--seed", help="Scene seed (>= 0)."),
-    output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write."),
+    output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write (- for stdout)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
-    from dreamplan.io import atomic_write_text
+    from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
     from dreamplan.sim.loader import random_scene_xml
 
-    atomic_write_text(output_file(output, force), random_scene_xml(seed))
-    typer.echo(f"wrote {output}")
+    target = output_file(output, force)
+    xml = random_scene_xml(seed)
+    if is_stdout(target):
+        write_stdout_bytes(xml.encode("utf-8"), "text")
+    else:
+        atomic_write_text(target, xml)
+    wrote(output)
 
 
 @scene_app.command("show")
 @handle_errors
 def show(
-    output: Path = typer.Option(..., "-o", "--output", help="PNG file to write."),
+    output: Path = typer.Option(..., "-o", "--output", help="PNG file to write (- for stdout)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Scene seed (default 0)."),
     scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
@@ -48,4 +53,4 @@ def show(
     target = output_file(output, force)
     sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene)
     save_png(target, render_rgb(sim, size))
-    typer.echo(f"wrote {output}")
+    wrote(output)

@@ -25,6 +25,7 @@ from dreamplan.data.shards import (
 )
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.io import read_manifest, write_json
+from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import COLOURS, VERBS
 
 __all__ = ["CollectConfig", "EVAL_SEED_START", "record_episode", "collect"]
@@ -178,7 +179,7 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
     man_path = out / "manifest.json"
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a directory; choose another --out")
-    if out.is_dir() and any(out.iterdir()):
+    if out.is_dir() and user_entries(out):
         if not man_path.is_file():
             raise DatasetError(f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
                                "nothing was changed; choose an empty or new --out")
@@ -218,6 +219,7 @@ def _counts(shards: list[dict]) -> dict[str, Any]:
     return c
 
 
+@output_session()
 def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
             on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
     """Collect (or continue collecting) ``cfg`` into ``out``; return the manifest.
@@ -230,6 +232,8 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
     load(cfg.controller)  # unknown or broken controller: fail before any work
     out = Path(out)
     man = _open_or_create(out, cfg)
+    claim_out_dir(out, command="collect", owned=["manifest.json", "shard-*"], resumable=True,
+                  adopt=(out / "manifest.json").is_file())
     for tmp in out.glob(".shard-*.tmp"):  # left by a killed run; never listed anywhere
         tmp.unlink()
     n_shards = (cfg.episodes + cfg.shard_size - 1) // cfg.shard_size

@@ -28,10 +28,11 @@ from typing import Any
 import numpy as np
 
 from dreamplan.errors import DreamplanError
-from dreamplan.io import atomic_write_text, write_json
+from dreamplan.io import atomic_write_text, open_append, write_json
+from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 
-__all__ = ["CONDITIONS", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
+__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
 PUBLISHED = {  # ../shared/docs/method.md
@@ -45,6 +46,9 @@ PUBLISHED = {  # ../shared/docs/method.md
                                  "natural": [79.6, 83.8, 89.1, 93.7, 98.2]},
 }
 EVAL_SEED_START = 10000
+#: what ``run_eval`` writes into its directory (names or patterns of top-level entries)
+EVAL_FILES = ["episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
+              "gallery_*.png", "failures"]
 
 
 @dataclass(frozen=True)
@@ -195,6 +199,7 @@ def _key(rec: dict) -> tuple:
     return (rec["model"] if rec["condition"] != "oracle" else None, rec["condition"], rec["seed"])
 
 
+@output_session()
 def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
              on_episode: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
     """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots."""
@@ -214,8 +219,9 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     if any(c != "oracle" for c in cfg.conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
+    out = claim.path
+    claim.own("failures")  # written by the workers, which record nothing themselves
     log = out / "episodes.jsonl"
     done: dict[tuple, dict] = {}
     if log.is_file():
@@ -230,7 +236,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     t0 = time.perf_counter()
     args = [(j, cfg.controller, gallery) for j in jobs]
     total = len(cfg.jobs())
-    with open(log, "a") as fh:
+    with open_append(log) as fh:
         def take(rec: dict) -> None:
             fh.write(json.dumps(rec) + "\n")
             fh.flush()

@@ -21,7 +21,8 @@ import numpy as np
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
-from dreamplan.io import prepare_out_dir, write_json
+from dreamplan.io import write_json
+from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report
@@ -45,14 +46,14 @@ def _slug(text: str) -> str:
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   force: bool) -> tuple["Sim", Path]:
+                   force: bool, command: str = "run") -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
     sim = load_scene(seed=seed if scene is None else None, path=scene)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
-    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force)
+    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force, command=command)
 
 
 class _Pictures:
@@ -98,6 +99,7 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
             "total_s": time.perf_counter() - t0}
 
 
+@output_session()
 def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
                controller: str = "rrt-connect", out: Path | None = None, force: bool = False,
                on_step: Callable[[int, StepOutcome], None] | None = None) -> tuple[dict[str, Any], Path]:
@@ -157,6 +159,7 @@ def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict
             "scene": sim.source, "images": images}
 
 
+@output_session()
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
                  force: bool = False) -> tuple[dict[str, Any], Path]:
@@ -166,7 +169,8 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 
     planner = Planner.load(model)
     planner.encode_instruction(instruction)  # refuse a bad instruction before any work
-    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force,
+                                 command="imagine")
     plan = planner.imagine(sim.observe(planner.size), instruction)
     images = write_imagined(plan, render_rgb(sim, 192), out_dir)
     doc = _plan_doc(plan, planner, sim, images)
@@ -175,6 +179,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     return doc, out_dir
 
 
+@output_session()
 def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                     model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
                     force: bool = False, confirm: Callable[[dict[str, Any], Path], bool] | None = None,

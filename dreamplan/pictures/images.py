@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dreamplan.io import atomic_write_bytes
+from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
 
 __all__ = ["save_png", "contact_sheet", "depth_to_rgb"]
 
@@ -20,13 +20,17 @@ def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
 
 
 def save_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 image as PNG, atomically."""
+    """Write an (H, W, 3) uint8 image as PNG, atomically (``-``: to stdout, which must not
+    be a terminal)."""
     import io
 
     from PIL import Image
 
     buf = io.BytesIO()
     Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    if is_stdout(path):
+        write_stdout_bytes(buf.getvalue(), "PNG")
+        return Path(path)
     return atomic_write_bytes(Path(path), buf.getvalue())
 
 

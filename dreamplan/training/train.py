@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -24,13 +23,14 @@ import torch.nn.functional as F
 
 from dreamplan.data.shards import Dataset
 from dreamplan.errors import DreamplanError
-from dreamplan.io import write_json
+from dreamplan.io import atomic_write, open_append, write_json
+from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import Vocabulary
 from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 
-__all__ = ["TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run"]
+__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run"]
 
 
 @dataclass
@@ -184,6 +184,9 @@ def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
     return np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
 
 
+#: what ``train`` writes into its run directory
+TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
+
 #: model options that runs made before they existed did not have
 _BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False}
 
@@ -202,11 +205,10 @@ def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]
 
 
 def _save(path: Path, obj: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda fh: torch.save(obj, fh))
 
 
+@output_session()
 def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Train (or resume training) into ``run_dir``; returns the final metrics."""
@@ -217,8 +219,9 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     run_dir = Path(run_dir)
     info_path = run_dir / "run.json"
     ck_path = run_dir / "checkpoint.pt"
-    if run_dir.exists() and any(run_dir.iterdir()) and not info_path.is_file():
+    if run_dir.is_dir() and user_entries(run_dir) and not info_path.is_file():
         raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another --out")
+    claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
     t_start = time.perf_counter()
     train_frames = Frames(ds, ("train",), max_episodes=tc.max_episodes)
     val_frames = Frames(ds, ("val",), max_episodes=tc.max_episodes)
@@ -302,7 +305,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
         _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
                         "epoch": epoch, "log": log, "numpy_rng": rng.bit_generator.state,
                         "torch_rng": torch.get_rng_state()})
-        with open(run_dir / "log.jsonl", "a") as fh:
+        with open_append(run_dir / "log.jsonl") as fh:
             fh.write(json.dumps(entry) + "\n")
         if on_progress is not None:
             on_progress({"epoch_done": entry})
