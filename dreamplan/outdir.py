@@ -268,7 +268,7 @@ def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force
         foreign = [n for n in clash if n not in ours]
         if foreign:
             raise OutputError(f"{out} holds {_shown(foreign)}, which dreamplan {command} did not write and would "
-                              "overwrite; move them away or choose another --out")
+                              f"overwrite; move {'it' if len(foreign) == 1 else 'them'} away or choose another --out")
         kept: list[str] = []
         if resumable:
             kept = sorted(ours & {p.name for p in out.iterdir()}) if rec is None else list(rec["entries"])

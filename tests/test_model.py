@@ -65,6 +65,59 @@ def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run
         assert torch.equal(p, q), name
 
 
+_KILL_AT = """
+import json, os, signal, sys
+from pathlib import Path
+from dreamplan.training.train import TrainConfig, train
+data, out, kill_at = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+seen = [0]
+def progress(ev):
+    seen[0] += 1
+    if seen[0] == kill_at:
+        os.kill(os.getpid(), signal.SIGKILL)
+train(data, out, TrainConfig(**json.loads(sys.argv[4])), on_progress=progress)
+raise SystemExit("not killed")
+"""
+
+
+def _epochs(run) -> list[dict]:
+    """log.jsonl without the wall times."""
+    return [{k: v for k, v in json.loads(line).items() if k != "train_s"}
+            for line in (run / "log.jsonl").read_text().splitlines()]
+
+
+def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_dataset, tiny_run, tmp_path):
+    """SIGKILL (no clean-up at all) a tiny training four times, each time resuming the run
+    the previous process left; the end is the uninterrupted run, bit for bit."""
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "killed"
+    steps = TINY_TRAIN["epoch_samples"] // TINY_TRAIN["batch"]  # progress events: steps, then "epoch_done"
+    # mid-epoch 1 (no checkpoint yet); at epoch 1's end (checkpoint written); mid-stage 2
+    # (resumed from epoch 2); after the last epoch, before the test metrics
+    kill_points = [3, steps + 1, steps + 3, steps + 1]
+    epochs_done = []
+    for k in kill_points:
+        proc = subprocess.run([sys.executable, "-c", _KILL_AT, str(tiny_dataset), str(out), str(k),
+                               json.dumps(TINY_TRAIN)], capture_output=True, text=True)
+        assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
+        epochs_done.append(len((out / "log.jsonl").read_text().splitlines()) if (out / "log.jsonl").exists()
+                           else 0)
+    assert epochs_done == [0, 1, 2, 3]
+    assert not (out / "metrics.json").exists()
+    assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is False
+    metrics = train(tiny_dataset, out, TrainConfig(**TINY_TRAIN))
+    a, _, _, _ = load_run(out)
+    b, _, _, _ = load_run(tiny_run)
+    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.equal(p, q), f"{name}: max difference {float((p - q).abs().max()):.3g}"
+    assert _epochs(out) == _epochs(tiny_run)  # one line per epoch, none lost or repeated
+    assert metrics["subgoal_accuracy"] == json.loads((tiny_run / "metrics.json").read_text())["subgoal_accuracy"]
+    assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is True
+
+
 def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run, tmp_path):
     with pytest.raises(DreamplanError, match="other settings"):
         train(tiny_dataset, tiny_run, TrainConfig(**{**TINY_TRAIN, "lr": 0.5}))

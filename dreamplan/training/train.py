@@ -12,7 +12,8 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ import torch.nn.functional as F
 
 from dreamplan.data.shards import Dataset
 from dreamplan.errors import DreamplanError
-from dreamplan.io import atomic_write, open_append, write_json
+from dreamplan.io import atomic_write, atomic_write_text, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import Vocabulary
@@ -204,10 +205,34 @@ def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]
     return model, Vocabulary(info["vocabulary"]), Normalisation(**info["normalisation"]), info
 
 
+def _write_log(run_dir: Path, log: list[dict]) -> None:
+    """log.jsonl: one line per finished epoch, always the checkpoint's own log (a kill
+    between the two writes is repaired on resume)."""
+    atomic_write_text(run_dir / "log.jsonl", "".join(json.dumps(e) + "\n" for e in log))
+
+
 def _save(path: Path, obj: dict) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh))
 
 
+@contextmanager
+def _deterministic_kernels() -> Iterator[None]:
+    """Ask torch for the deterministic variant of every kernel (warn where none exists).
+
+    Some multi-threaded CPU kernels otherwise combine partial results in an order that
+    depends on thread timing, so two runs of the same steps (a resumed run and an
+    uninterrupted one, or two uninterrupted runs on a loaded machine) can differ in
+    the last bits. The caller's setting is restored afterwards.
+    """
+    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(before[0], warn_only=before[1])
+
+
+@_deterministic_kernels()
 @output_session()
 def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
@@ -264,6 +289,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
         epoch, log = state["epoch"], state["log"]
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
+        _write_log(run_dir, log)
     val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
     total = tc.stage1_epochs + tc.stage2_epochs
     steps = max(1, tc.epoch_samples // tc.batch)
@@ -305,8 +331,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
         _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
                         "epoch": epoch, "log": log, "numpy_rng": rng.bit_generator.state,
                         "torch_rng": torch.get_rng_state()})
-        with open_append(run_dir / "log.jsonl") as fh:
-            fh.write(json.dumps(entry) + "\n")
+        _write_log(run_dir, log)
         if on_progress is not None:
             on_progress({"epoch_done": entry})
     metrics_path = run_dir / "metrics.json"
