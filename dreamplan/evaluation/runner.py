@@ -32,7 +32,8 @@ from dreamplan.io import atomic_write_text, open_append, write_json
 from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 
-__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
+__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
+           "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
 PUBLISHED = {  # ../shared/docs/method.md
