@@ -46,7 +46,17 @@ def test_training_writes_run_and_test_metrics(tiny_run):
     assert all(v["n"] == 2 for v in metrics["actor_error_true_subgoals_step_start"].values())
 
 
-def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run, tmp_path):
+ONE_THREAD = {**TINY_TRAIN, "threads": 1}  #: bitwise reproducible (see docs/model.md, resuming)
+
+
+@pytest.fixture(scope="module")
+def tiny_run_one_thread(tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run1") / "run"
+    train(tiny_dataset, out, TrainConfig(**ONE_THREAD))
+    return out
+
+
+def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run_one_thread, tmp_path):
     class Stop(Exception):
         pass
 
@@ -56,11 +66,11 @@ def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run
 
     out = tmp_path / "resumed"
     with pytest.raises(Stop):
-        train(tiny_dataset, out, TrainConfig(**TINY_TRAIN), on_progress=stop_after_first_epoch)
+        train(tiny_dataset, out, TrainConfig(**ONE_THREAD), on_progress=stop_after_first_epoch)
     assert len((out / "log.jsonl").read_text().splitlines()) == 1
-    train(tiny_dataset, out, TrainConfig(**TINY_TRAIN))
+    train(tiny_dataset, out, TrainConfig(**ONE_THREAD))
     a, _, _, _ = load_run(out)
-    b, _, _, _ = load_run(tiny_run)
+    b, _, _, _ = load_run(tiny_run_one_thread)
     for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
         assert torch.equal(p, q), name
 
@@ -86,7 +96,8 @@ def _epochs(run) -> list[dict]:
             for line in (run / "log.jsonl").read_text().splitlines()]
 
 
-def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_dataset, tiny_run, tmp_path):
+def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_dataset, tiny_run_one_thread,
+                                                                        tmp_path):
     """SIGKILL (no clean-up at all) a tiny training four times, each time resuming the run
     the previous process left; the end is the uninterrupted run, bit for bit."""
     import signal
@@ -101,20 +112,20 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
     epochs_done = []
     for k in kill_points:
         proc = subprocess.run([sys.executable, "-c", _KILL_AT, str(tiny_dataset), str(out), str(k),
-                               json.dumps(TINY_TRAIN)], capture_output=True, text=True)
+                               json.dumps(ONE_THREAD)], capture_output=True, text=True)
         assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
         epochs_done.append(len((out / "log.jsonl").read_text().splitlines()) if (out / "log.jsonl").exists()
                            else 0)
     assert epochs_done == [0, 1, 2, 3]
     assert not (out / "metrics.json").exists()
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is False
-    metrics = train(tiny_dataset, out, TrainConfig(**TINY_TRAIN))
+    metrics = train(tiny_dataset, out, TrainConfig(**ONE_THREAD))
     a, _, _, _ = load_run(out)
-    b, _, _, _ = load_run(tiny_run)
+    b, _, _, _ = load_run(tiny_run_one_thread)
     for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
         assert torch.equal(p, q), f"{name}: max difference {float((p - q).abs().max()):.3g}"
-    assert _epochs(out) == _epochs(tiny_run)  # one line per epoch, none lost or repeated
-    assert metrics["subgoal_accuracy"] == json.loads((tiny_run / "metrics.json").read_text())["subgoal_accuracy"]
+    assert _epochs(out) == _epochs(tiny_run_one_thread)  # one line per epoch, none lost or repeated
+    assert metrics["subgoal_accuracy"] == json.loads((tiny_run_one_thread / "metrics.json").read_text())["subgoal_accuracy"]
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is True
 
 

@@ -12,8 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -215,24 +214,6 @@ def _save(path: Path, obj: dict) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh))
 
 
-@contextmanager
-def _deterministic_kernels() -> Iterator[None]:
-    """Ask torch for the deterministic variant of every kernel (warn where none exists).
-
-    Some multi-threaded CPU kernels otherwise combine partial results in an order that
-    depends on thread timing, so two runs of the same steps (a resumed run and an
-    uninterrupted one, or two uninterrupted runs on a loaded machine) can differ in
-    the last bits. The caller's setting is restored afterwards.
-    """
-    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    try:
-        yield
-    finally:
-        torch.use_deterministic_algorithms(before[0], warn_only=before[1])
-
-
-@_deterministic_kernels()
 @output_session()
 def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
