@@ -100,6 +100,9 @@ def test_each_constant_has_one_home():
         for node in ast.parse(path.read_text()).body:
             targets = node.targets if isinstance(node, ast.Assign) else (
                 [node.target] if isinstance(node, ast.AnnAssign) else [])
+            value = getattr(node, "value", None)
+            if isinstance(value, ast.Call) and getattr(value.func, "id", getattr(value.func, "attr", "")) == "TypeVar":
+                continue  # type variables are per module, not constants
             for t in targets:
                 if isinstance(t, ast.Name) and t.id.isupper() and not t.id.startswith("_"):
                     homes[t.id].append(_module_name(path))

@@ -30,10 +30,12 @@ import numpy as np
 from dreamplan.backends import Backend, open_backend
 from dreamplan.errors import DreamplanError
 from dreamplan.tasks import EVAL_SEED_START, HORIZON
-from dreamplan.io import atomic_write_text, write_json
+from dreamplan.io import atomic_write_text, open_append, write_json
+from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 
-__all__ = ["CONDITIONS", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest", "PUBLISHED"]
+__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
+           "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
 PUBLISHED = {  # the paper's figures, docs/method.md
@@ -46,6 +48,9 @@ PUBLISHED = {  # the paper's figures, docs/method.md
     "subgoal_tuple_by_horizon": {"template": [82.9, 86.8, 92.5, 97.3, 100.0],
                                  "natural": [79.6, 83.8, 89.1, 93.7, 98.2]},
 }
+#: what ``run_eval`` writes into its directory (names or patterns of top-level entries)
+EVAL_FILES = ["episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
+              "gallery_*.png", "failures"]
 
 
 @dataclass(frozen=True)
@@ -263,6 +268,7 @@ def _key(rec: dict) -> tuple:
     return (rec["model"] if rec["condition"] != "oracle" else None, rec["condition"], rec["seed"])
 
 
+@output_session()
 def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
              on_episode: Callable[[int, int, dict], None] | None = None, videos: bool = False,
              backend: "str | Backend" = "local", address: str | None = None) -> dict[str, Any]:
@@ -292,8 +298,9 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     if any(c != "oracle" for c in cfg.conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
+    out = claim.path
+    claim.own("failures")  # written by the workers, which record nothing themselves
     log = out / "episodes.jsonl"
     done: dict[tuple, dict] = {}
     if log.is_file():
@@ -308,7 +315,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     t0 = time.perf_counter()
     args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s) for j in jobs]
     total = len(cfg.jobs())
-    with open(log, "a") as fh:
+    with open_append(log) as fh:
         def take(rec: dict) -> None:
             fh.write(json.dumps(rec) + "\n")
             fh.flush()

@@ -23,7 +23,8 @@ from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, execute_with_recovery
 from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, check_step_timeout
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
-from dreamplan.io import prepare_out_dir, write_json
+from dreamplan.io import write_json
+from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
@@ -53,14 +54,14 @@ def _slug(text: str) -> str:
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   force: bool, settle: bool = False) -> tuple["Sim", Path]:
+                   force: bool, settle: bool = False, command: str = "run") -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
     sim = load_scene(seed=seed if scene is None else None, path=scene, settle=settle)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
-    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force)
+    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force, command=command)
 
 
 class _Pictures:
@@ -123,6 +124,7 @@ def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Pa
     return during
 
 
+@output_session()
 def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
                controller: str = "rrt-connect", out: Path | None = None, force: bool = False, settle: bool = False,
                on_step: Callable[[int, StepOutcome], None] | None = None,
@@ -193,6 +195,7 @@ def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict
             "scene": sim.source, "images": images}
 
 
+@output_session()
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
                  force: bool = False, settle: bool = False, video: bool = False) -> tuple[dict[str, Any], Path]:
@@ -204,7 +207,8 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 
     planner = Planner.load(model)
     planner.encode_instruction(instruction)  # refuse a bad instruction before any work
-    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle,
+                                  command="imagine")
     plan = planner.imagine(sim.observe(planner.size), instruction)
     view = render_rgb(sim, 192)
     images = write_imagined(plan, view, out_dir)
@@ -218,6 +222,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     return doc, out_dir
 
 
+@output_session()
 def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                     model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
                     force: bool = False, settle: bool = False,
