@@ -24,7 +24,10 @@ def truth(sim, sg, goal) -> bool:
     if sg.verb in ("grasp", "lift", "move"):
         # in the hand: touching both fingers and centred between them (not pinched by a fingertip)
         centre = np.asarray(sim.block_positions()[goal.pick])
-        return sim.held_block() == goal.pick and float(np.linalg.norm(centre - sim.grip_pose()[0])) < 0.025
+        held = sim.held_block() == goal.pick and float(np.linalg.norm(centre - sim.grip_pose()[0])) < 0.025
+        if sg.verb == "move" and held:  # ... and carried above its target
+            return float(np.linalg.norm(centre[:2] - np.asarray(sim.block_positions()[goal.place])[:2])) <= 0.03
+        return held
     if sg.verb == "release":
         return is_success(*placement_error(goal, sim.block_positions())) and sim.held_block() is None
     return True

@@ -116,7 +116,7 @@ def test_pushes_move_the_named_block_by_the_stated_distance(fault, block, lo, hi
     assert not all(c.ok for c in checks)
 
 
-def test_the_monitor_notices_a_block_placed_beside_its_target():
+def test_the_monitor_notices_a_block_carried_and_placed_beside_its_target():
     sim = load_scene(seed=3)
     goal = Goal("red", "blue")
     steps = expert_plan(goal, sim.block_poses())
@@ -129,7 +129,8 @@ def test_the_monitor_notices_a_block_placed_beside_its_target():
     checks = []
     execute_plan(sim, goal, plan, create("servo"),
                  on_step=lambda i, out: checks.append(mon.check(out.subgoal, sim.observe())))
-    assert [c.ok for c in checks] == [True, True, True, True, False]
+    assert [c.ok for c in checks] == [True, True, True, False, False]
+    assert "red is carried" in checks[3].reason and "away from above blue" in checks[3].reason
     assert "red is not standing on a block" in checks[4].reason
 
 

@@ -240,7 +240,7 @@ def test_controller_options_reach_the_constructor_in_run_and_eval_workers(plugin
     assert {s["note"] for s in report["steps"]} == {"tag=hello speed=0.4"}
     assert "tagged plugin talking on stdout" in res.stderr  # moved off stdout, which holds the JSON
     # what an eval worker process receives and runs
-    rec = runner._job((("unused", "oracle", 2), "tagged", None, False, {"tag": "w"}, 60.0))
+    rec = runner._job((("unused", "oracle", 2), "tagged", None, False, {"tag": "w"}, 60.0, (), False))
     assert {s["note"] for s in rec["steps"]} == {"tag=w speed=0.3"}
 
 

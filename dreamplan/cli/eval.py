@@ -33,6 +33,10 @@ def eval_cmd(
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
                                                                   "or auto); default: a local Ray with --workers CPUs."),
+    fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into every episode: drop, miss, "
+                                                                    "moved-target or slip (repeatable)."),
+    recovery: bool = typer.Option(False, "--recovery", help="Re-plan after a failed step (default: open loop, "
+                                                            "as the published conditions)."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
@@ -41,6 +45,7 @@ def eval_cmd(
     from dreamplan.errors import DreamplanError
     from dreamplan.evaluation.runner import CONDITIONS, EvalConfig, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
+    from dreamplan.sim.faults import parse_faults
 
     conds = CONDITIONS if condition == "all" else tuple(c.strip() for c in condition.split(",") if c.strip())
     models = tuple(str(m) for m in (model or [default_model_dir()]))
@@ -48,7 +53,7 @@ def eval_cmd(
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
     cfg = EvalConfig(models=models, conditions=conds, episodes=episodes, seed_start=seed_start,
                      controller=controller, controller_options=parse_options(controller_option),
-                     step_timeout_s=step_timeout)
+                     step_timeout_s=step_timeout, faults=parse_faults(fault or ()), recovery=recovery)
     t0 = time.perf_counter()
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn

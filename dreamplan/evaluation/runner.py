@@ -66,12 +66,15 @@ class EvalConfig:
     controller: str = "rrt-connect"
     controller_options: dict[str, Any] = field(default_factory=dict)
     step_timeout_s: float = 60.0
+    faults: tuple[str, ...] = ()  #: faults injected into every episode (dreamplan.sim.faults)
+    recovery: bool = False  #: re-plan after a failed step (the published conditions run open loop)
 
     def controller_args(self) -> str:
         """The controller's command-line flags, as a user would type them."""
         opts = "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
         timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else ""
-        return f"--controller {self.controller}{opts}{timeout}"
+        faults = "".join(f" --fault {f}" for f in self.faults) + (" --recovery" if self.recovery else "")
+        return f"--controller {self.controller}{opts}{timeout}{faults}"
 
     def jobs(self) -> list[tuple[str, str, int]]:
         out = []
@@ -106,12 +109,18 @@ def _instruction(condition: str, goal, sim, seed: int):
 def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
                      gallery_dir: str | None = None, videos: bool = False,
                      controller_options: dict[str, Any] | None = None,
-                     step_timeout_s: float | None = 60.0) -> dict[str, Any]:
+                     step_timeout_s: float | None = 60.0, faults: tuple[str, ...] = (),
+                     recovery: bool = False) -> dict[str, Any]:
     """Run one evaluation episode; returns its JSON-ready record. With ``gallery_dir``
     a failed episode leaves a strip there; with ``videos`` too, also a video of it
-    (every episode is filmed, only failures are written)."""
-    from dreamplan.execution.episode import execute_plan
+    (every episode is filmed, only failures are written). ``faults`` are injected
+    (seeded by the scene seed); with ``recovery`` a failed step is re-planned (not for
+    the oracle, whose goals are the true ones of the first scene). After every step
+    the step monitor's verdict and the simulation's truth are recorded (``monitor``)."""
     from dreamplan.control.expert import expert_plan
+    from dreamplan.execution.recovery import execute_with_recovery
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.loader import load_scene
     from dreamplan.control.registry import create
     from dreamplan.tasks import random_goal
@@ -139,17 +148,30 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
             film = EpisodeFilm(sim, subgoals)
 
+    monitor_rows: list[dict] = []
+
     def on_step(i, outcome) -> None:
         held.append(sim.held_block())
+        monitor_rows.append({"verb": outcome.subgoal.verb, "truth": _step_truth(sim, outcome.subgoal)})
+        if film is not None:
+            film.subgoals[i:i + 1] = [outcome.subgoal]  # after a re-plan the film's steps follow what ran
         if gallery_dir is not None:
             views.append(sim.observe().rgb)
         if film is not None:
             film.step_done(i, outcome)
 
+    injector = FaultInjector(faults, goal, seed) if faults else None
+    camera = CameraModel.from_sim(sim)
+
+    def run(plan: list, goal_for, replan) -> Any:
+        return execute_with_recovery(sim, goal, plan, ctrl, goal_for=goal_for, observe=lambda: sim.observe(),
+                                     camera=camera, replan=replan, faults=injector, on_step=on_step,
+                                     step_timeout_s=step_timeout_s, true_goals=true_goals)
+
     if condition == "oracle":
         filmed(true_plan)
-        ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in truth], ctrl, true_goals=true_goals,
-                          on_step=on_step, step_timeout_s=step_timeout_s)
+        by_subgoal = {s.subgoal: s.goal for s in truth}
+        recovered = run(true_plan, lambda sg: by_subgoal[sg], None)
         rec["plan"] = rec["true_plan"]
     else:
         planner = _planner(model)
@@ -174,11 +196,25 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         filmed(list(plan))
-        ep = execute_plan(sim, goal, list(plan), ctrl,
-                         goal_source=lambda i, sg: planner.goal_for(obs0, sim.observe(planner.size), sg),
-                          true_goals=true_goals, on_step=on_step, step_timeout_s=step_timeout_s)
+        start = {"obs": obs0}  # the first observation of the current attempt
+
+        def replan() -> list:
+            start["obs"] = sim.observe(planner.size)
+            if condition == "gt-action":
+                return list(true_plan)
+            return [st.subgoal for st in planner.imagine(start["obs"], sentence.text, obs0=obs0, restart=True,
+                                                          images=False).steps]
+
+        recovered = run(list(plan), lambda sg: planner.goal_for(start["obs"], sim.observe(planner.size), sg),
+                        replan if recovery else None)
+    ep = recovered.episode
+    for row, chk in zip(monitor_rows, (c for a in recovered.attempts for c in a.checks)):
+        row["monitor"] = chk["ok"]
+    rec.update(fault_names=list(faults), faults=list(recovered.faults), recovery=bool(recovery),
+               attempts=len(recovered.attempts), monitor=monitor_rows, stopped=recovered.stopped)
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
-    steps = [{k: d[k] for k in keep} for d in (st.as_dict() for st in ep.steps)]
+    steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
+    # have no true goal: the scene changed since the true plan was computed
     rec.update(steps=steps, skipped=ep.skipped_dicts(), controller_error=ep.controller_error,
                held_after_step=held, success=bool(ep.success),
                placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
@@ -192,6 +228,28 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     if film is not None:
         film.detach()
     return rec
+
+
+def _step_truth(sim: Any, sg: Any) -> bool:
+    """What really happened at a step, from the simulation (to score the monitor): the
+    step's block centred between the fingers after grasp, lift and move (after move
+    also within 3 cm of above its target); the held block standing on its target after
+    release."""
+    from dreamplan.tasks import BLOCK_SIZE
+
+    pos = {c: np.asarray(p) for c, p in sim.block_positions().items()}
+    if sg.verb in ("grasp", "lift", "move"):
+        block = sg.to_obj if sg.verb == "grasp" else sg.with_obj
+        held = bool(block is not None and sim.held_block() == block
+                    and float(np.linalg.norm(pos[block] - sim.grip_pose()[0])) < 0.025)
+        if sg.verb == "move" and held and sg.to_obj != block:  # ... and carried above its target
+            return float(np.linalg.norm(pos[block][:2] - pos[sg.to_obj][:2])) <= 0.03
+        return held
+    if sg.verb == "release" and sg.with_obj is not None:
+        a, b = pos[sg.with_obj], pos[sg.to_obj]
+        return bool(sim.held_block() is None and float(np.linalg.norm(a[:2] - b[:2])) <= 0.015
+                    and abs(float(a[2] - b[2]) - BLOCK_SIZE) <= 0.005)
+    return True
 
 
 def _failure_stem(rec: dict) -> str:
@@ -232,8 +290,8 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
 
 
 def _job(args: tuple) -> dict[str, Any]:
-    job, controller, gallery, videos, options, timeout = args
-    return evaluate_episode(job, controller, gallery, videos, options, timeout)
+    job, controller, gallery, videos, options, timeout, faults, recovery = args
+    return evaluate_episode(job, controller, gallery, videos, options, timeout, faults, recovery)
 
 
 def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -242,9 +300,9 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
     relative to the gallery), with the record's paths pointing where the driver puts them."""
     import tempfile
 
-    job, controller, gallery, videos, options, timeout = args
+    job, controller, gallery, videos, options, timeout, faults, recovery = args
     with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
-        rec = evaluate_episode(job, controller, tmp, videos, options, timeout)
+        rec = evaluate_episode(job, controller, tmp, videos, options, timeout, faults, recovery)
         files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
     for k, v in rec.items():
         if isinstance(v, str) and v.startswith(tmp):
@@ -293,6 +351,10 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
                              f"got a first seed of {cfg.seed_start}")
     check_step_timeout(cfg.step_timeout_s)
+    from dreamplan.sim.faults import parse_faults
+
+    if parse_faults(cfg.faults) != tuple(cfg.faults):
+        raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
     create(cfg.controller, **cfg.controller_options)  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
     if any(c != "oracle" for c in cfg.conditions):
@@ -309,11 +371,17 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                 rec = json.loads(line)
             except ValueError:
                 continue  # a line cut by an interruption: that episode runs again
+            if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (cfg.faults, cfg.recovery):
+                raise DreamplanError(
+                    f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
+                    f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
+                    "another output directory")
             done[_key(rec)] = rec
     jobs = [j for j in cfg.jobs() if (j[0] if j[1] != "oracle" else None, j[1], j[2]) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
-    args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s) for j in jobs]
+    args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s, tuple(cfg.faults),
+             cfg.recovery) for j in jobs]
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
@@ -379,7 +447,8 @@ def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
             lo, hi = wilson_interval(ok, n)
             field = "error_cm" if c == "oracle" else "goal_error_cm"
             # per step, over the episodes that executed it (None: no episode got that far)
-            done = [[r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i] for i in range(HORIZON)]
+            done = [[r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i and field in r["steps"][i]]
+                    for i in range(HORIZON)]
             err = [float(np.mean(d)) if d else None for d in done]
             entry: dict[str, Any] = {"condition": c, "model": None if c == "oracle" else m, "episodes": n,
                                      "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
@@ -395,11 +464,27 @@ def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
                     k = sum(r["success"] for r in group)
                     entry[name] = {"episodes": len(group), "successes": k, "ci95": list(wilson_interval(k, len(group))),
                                    "subgoal_accuracy": _accuracy(group)}
+            entry["attempts_mean"] = round(float(np.mean([r.get("attempts", 1) for r in rs])), 3)
+            entry["faults_applied"] = sum(bool(r.get("faults")) for r in rs)
+            entry["monitor"] = _monitor_scores(rs)
             lat = [r["plan_latency_ms"] for r in rs if "plan_latency_ms" in r]
             if lat:
                 entry["plan_latency_ms_median"] = float(np.median(lat))
             out[key] = entry
     return out
+
+
+def _monitor_scores(rs: list[dict]) -> dict[str, Any]:
+    """The step monitor against the simulation's truth, over every executed step:
+    accuracy, false alarms (a step that went well called failed) per good step,
+    detections per failed step."""
+    rows = [m for r in rs for m in r.get("monitor", []) if "monitor" in m]
+    good = [m for m in rows if m["truth"]]
+    bad = [m for m in rows if not m["truth"]]
+    return {"steps": len(rows), "failed_steps": len(bad),
+            "accuracy": round(sum(m["monitor"] == m["truth"] for m in rows) / len(rows), 4) if rows else None,
+            "false_alarm_rate": round(sum(not m["monitor"] for m in good) / len(good), 4) if good else None,
+            "detection_rate": round(sum(not m["monitor"] for m in bad) / len(bad), 4) if bad else None}
 
 
 def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
@@ -462,6 +547,15 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
                 lines.append(f"| {Path(str(e['model'])).name} | {name.replace('_', ' ')} | {g['episodes']} | "
                              f"{_pct(g['successes'] / g['episodes'])} ({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) | "
                              f"{_pct(h1)} |")
+    lines += ["", f"## Faults, recovery and the step monitor (faults: {', '.join(cfg.faults) or 'none'}; "
+              f"recovery {'on' if cfg.recovery else 'off'})", "",
+              "| condition | success % | attempts (mean) | episodes with a fault | monitor accuracy % | "
+              "false alarms % of good steps | detected % of failed steps |", "|---|---|---|---|---|---|---|"]
+    for key, e in res.items():
+        mon = e.get("monitor") or {}
+        lines.append(f"| {key} | {_pct(e['success_rate'])} | {e.get('attempts_mean', 1):.2f} | "
+                     f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
+                     f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
     lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
     filmed = [r for r in records or [] if r.get("video")]
     if filmed:

@@ -144,7 +144,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                           max_attempts: int = DEFAULT_ATTEMPTS, faults: "FaultInjector | None" = None,
                           on_step: Callable[[int, "StepOutcome"], None] | None = None,
                           on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
-                          step_timeout_s: float | None = None) -> RecoveredEpisode:
+                          step_timeout_s: float | None = None,
+                          true_goals: list["PoseGoal"] | None = None) -> RecoveredEpisode:
     """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
 
     goal_for(subgoal): the actor's goal from the current observation (called just
@@ -154,7 +155,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     simulation's own measurement, as without a monitor. At most ``max_attempts``
     attempts in all. on_step(k, outcome): after each executed step, k counting
     across attempts. on_attempt(attempt, next): after each attempt, with what runs
-    next (None when the run ends).
+    next (None when the run ends). true_goals: the confirmed plan's true goals, when
+    known (evaluation), recorded beside the first attempt's steps.
     """
     from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan
     from dreamplan.tasks import PoseGoal
@@ -193,7 +195,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 on_step(base + i, out)
 
         ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after,
-                          step_timeout_s=step_timeout_s, check=check, hold_check=not recover)
+                          step_timeout_s=step_timeout_s, check=check, hold_check=not recover,
+                          true_goals=true_goals if number == 1 else None)
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)

@@ -8,6 +8,8 @@ blocks located in the RGB-D image with the camera's calibration
   gripper stops on a 3.5 cm cube with its opening at 0.3-0.5 of the full stroke; fully
   closed (on nothing) or open means the block is not held;
 - after ``lift`` the held block, when seen, must be off the table;
+- after ``move`` the held block, when seen, must be above its target (within
+  ``ON_XY_M`` of where the target was last seen whole);
 - after ``release`` the placed block must be seen standing on the block it was
   placed on: part of it seen above one block's height (between ``STANDS_UP_M`` above
   it and ``ON_Z_M`` above two blocks' height), and its centre within ``ON_XY_M``
@@ -92,6 +94,18 @@ class StepMonitor:
                 return StepCheck(False, f"the gripper closed on nothing: {block} is not in the hand", measured)
             if opening > HELD_OPENING[1]:
                 return StepCheck(False, f"the gripper is open: {block} is not in the hand", measured)
+            if verb == "move" and subgoal.to_obj != block:
+                # carried above its target: the held block, seen now, over where the target was
+                # last seen whole (after lift: a target pushed meanwhile is seen where it is now)
+                held_now = locate_blocks(obs, self.camera)[block]
+                target = self.last_seen.get(subgoal.to_obj)
+                measured[block], measured[subgoal.to_obj] = _pos(held_now), _pos(target)
+                if held_now is not None and target is not None:
+                    dxy = float(np.linalg.norm(held_now.position[:2] - target.position[:2]))
+                    measured["offset_xy_m"] = round(dxy, 4)
+                    if dxy > ON_XY_M:
+                        return StepCheck(False, f"{block} is carried {dxy * 100:.1f} cm away from above "
+                                                f"{subgoal.to_obj}", measured)
             if verb == "lift":
                 seen = self.last_seen.get(block)
                 measured[block] = _pos(seen)

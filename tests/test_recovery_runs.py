@@ -1,0 +1,72 @@
+"""Recovery end to end: dreamplan run --fault re-plans and says so; --no-replan stops;
+eval --fault/--recovery records attempts and scores the step monitor."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+
+def test_a_slipped_grasp_is_noticed_and_replanned(cli, tmp_path):
+    res = cli("run", "put the red block on the blue block", "--seed", "21", "--fault", "slip", "--yes",
+              "--out", str(tmp_path / "r"))
+    assert res.exit_code == 0, res.stderr
+    assert "attempt 1: step 'grasp red' failed" in res.stderr and "the gripper is open" in res.stderr
+    assert ("re-planned" in res.stderr) or ("trying again" in res.stderr)
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert report["success"] is True and report["replan"] is True
+    assert [f["fault"] for f in report["faults"]] == ["slip"]
+    assert len(report["attempts"]) == 2 and report["attempts"][0]["failed"]["failure"] == "not_achieved"
+    # every executed step is in the report once, numbered across attempts
+    assert sum(len(a["steps"]) for a in report["attempts"]) == len(report["steps"])
+    assert (tmp_path / "r" / "contact_sheet.png").is_file()
+
+
+def test_without_replanning_the_run_stops_at_the_failed_step(cli, tmp_path):
+    res = cli("run", "put the red block on the blue block", "--seed", "21", "--fault", "slip", "--yes",
+              "--no-replan", "--json", "--out", str(tmp_path / "r"))
+    assert res.exit_code == 1
+    report = json.loads(res.stdout)  # --json: valid JSON, nothing else on stdout
+    assert report["success"] is False and report["replan"] is False and len(report["attempts"]) == 1
+    assert "failed" in report["stopped"] and report["skipped"]  # the slip shows at the next check
+
+
+def test_no_fault_is_applied_unless_asked_for(cli, tmp_path):
+    res = cli("run", "put the red block on the blue block", "--seed", "21", "--yes", "--json",
+              "--out", str(tmp_path / "r"))
+    report = json.loads(res.stdout)
+    assert res.exit_code == 0 and report["faults"] == [] and len(report["attempts"]) == 1
+    assert all(c["ok"] for c in report["attempts"][0]["checks"])  # no false alarm on a clean run
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--fault", "dorp"], "unknown fault 'dorp'"),
+    (["--max-attempts", "0"], "attempts must be at least 1"),
+])
+def test_bad_recovery_options_are_one_line(cli, tmp_path, args, message):
+    res = cli("run", "put red on blue", "--yes", "--out", str(tmp_path / "r"), *args)
+    assert res.exit_code == 2 and message in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_faults_need_an_instruction(cli, tmp_path):
+    res = cli("run", "--goal", "red:blue", "--fault", "drop", "--out", str(tmp_path / "r"))
+    assert res.exit_code == 2 and "apply to instruction runs" in res.stderr
+
+
+def test_eval_with_a_fault_and_recovery_scores_the_monitor(cli, tmp_path):
+    out = tmp_path / "ev"
+    res = cli("eval", "--condition", "template", "--episodes", "2", "--workers", "1", "--controller", "servo",
+              "--fault", "slip", "--recovery", "--out", str(out), "--json")
+    assert res.exit_code == 0, res.stderr
+    agg = json.loads(res.stdout)
+    entry = next(iter(agg.values()))
+    assert entry["faults_applied"] == 2 and entry["attempts_mean"] >= 2
+    assert entry["monitor"]["failed_steps"] >= 2 and entry["monitor"]["detection_rate"] == 1.0
+    recs = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert all(r["fault_names"] == ["slip"] and r["recovery"] for r in recs)
+    assert "## Faults, recovery and the step monitor (faults: slip; recovery on)" in (out / "results.md").read_text()
+    again = cli("eval", "--condition", "template", "--episodes", "2", "--workers", "1", "--controller", "servo",
+                "--out", str(out))
+    assert again.exit_code == 2 and "resume it with the same settings" in again.stderr
