@@ -119,3 +119,12 @@ def test_controllers_json_lists_built_ins(cli):
 def test_help_is_fast_enough_to_import_nothing_heavy(cli):
     res = cli("--help")
     assert res.exit_code == 0 and "run" in res.stdout
+
+
+def test_a_declined_plan_writes_a_report_with_the_same_keys(tmp_path):
+    from dreamplan.execution.pipeline import run_instruction
+
+    report, out = run_instruction("put red on blue", seed=2, out=tmp_path / "r", confirm=lambda doc, d: False)
+    assert set(REQUIRED_KEYS) <= set(report) and report["executed"] is False and report["steps"] == []
+    assert [s["step"] for s in report["skipped"]] == [1, 2, 3, 4, 5] and "declined" in report["message"]
+    assert json.loads((out / "report.json").read_text()) == report

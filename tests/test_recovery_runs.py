@@ -66,6 +66,13 @@ def test_eval_with_a_fault_and_recovery_scores_the_monitor(cli, tmp_path):
     assert entry["monitor"]["failed_steps"] >= 2 and entry["monitor"]["detection_rate"] == 1.0
     recs = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     assert all(r["fault_names"] == ["slip"] and r["recovery"] for r in recs)
+    from typing import get_type_hints
+
+    from dreamplan.evaluation.records import EvalRecord, StepRecord
+
+    documented, step_keys = set(get_type_hints(EvalRecord)), set(get_type_hints(StepRecord))
+    assert all(set(r) <= documented and all(set(st) <= step_keys for st in r["steps"]) for r in recs), \
+        "an eval record field is missing from dreamplan.evaluation.records"
     assert "## Faults, recovery and the step monitor (faults: slip; recovery on)" in (out / "results.md").read_text()
     again = cli("eval", "--condition", "template", "--episodes", "2", "--workers", "1", "--controller", "servo",
                 "--out", str(out))

@@ -33,6 +33,7 @@ from dreamplan.tasks import EVAL_SEED_START, HORIZON
 from dreamplan.io import atomic_write_text, open_append, write_json
 from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
+from dreamplan.evaluation.records import EvalRecord
 
 __all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
            "PUBLISHED"]
@@ -110,7 +111,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
                      gallery_dir: str | None = None, videos: bool = False,
                      controller_options: dict[str, Any] | None = None,
                      step_timeout_s: float | None = 60.0, faults: tuple[str, ...] = (),
-                     recovery: bool = False) -> dict[str, Any]:
+                     recovery: bool = False) -> EvalRecord:
     """Run one evaluation episode; returns its JSON-ready record. With ``gallery_dir``
     a failed episode leaves a strip there; with ``videos`` too, also a video of it
     (every episode is filmed, only failures are written). ``faults`` are injected
@@ -133,8 +134,8 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     true_plan = [s.subgoal for s in truth]
     true_goals = [s.goal for s in truth]
     ctrl = create(controller, **(controller_options or {}))
-    rec: dict[str, Any] = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,
-                           "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan]}
+    rec: EvalRecord = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,  # type: ignore[typeddict-item]
+                       "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan]}
     held: list[str | None] = []
     views: list[np.ndarray] = []
     imagined: list[np.ndarray] = []
@@ -434,7 +435,7 @@ def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -
     return write_manifest(root, manifest)
 
 
-def aggregate(records: list[dict], cfg: EvalConfig) -> dict[str, Any]:
+def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
     """Success with 95 % intervals, per-step goal error, accuracy by horizon, failures."""
     out: dict[str, Any] = {}
     for m in cfg.models:

@@ -29,7 +29,7 @@ from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
-from dreamplan.execution.report import build_report
+from dreamplan.execution.report import build_report, not_executed_report
 from dreamplan.tasks import COLOURS, Goal
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -271,15 +271,10 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"], "imagined_images": imagined,
              "model": str(planner.root), "plan_latency_ms": doc["latency_ms"]}
     if problem is not None:
-        report = {"schema": "dreamplan.report/1", "mode": "instruction", "instruction": instruction,
-                  "goal": {"pick": pick, "place": place}, "seed": sim.seed, "scene": sim.source,
-                  "controller": ctrl.name, "controller_options": dict(controller_options or {}),
-                  "plan": [s.as_dict() for s in subgoals], "steps": [],
-                  "skipped": [{"step": k, **s.as_dict()} for k, s in enumerate(subgoals, 1)],
-                  "controller_error": None,
-                  "blocks_initial": sim.block_positions(), "blocks_final": sim.block_positions(),
-                  "success": False, "placement_error_cm": None, "executed": False, "message": problem,
-                  "images": {}, "timings": {"total_s": round(time.perf_counter() - t0, 4)}, **extra}
+        report = not_executed_report(
+            plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction, seed=sim.seed,
+            scene=sim.source, controller=ctrl.name, blocks=sim.block_positions(), message=problem,
+            timings={"total_s": time.perf_counter() - t0}, controller_options=controller_options, extra=extra)
         write_json(out_dir / "report.json", report)
         return report, out_dir
     goal = Goal(pick, place)  # type: ignore[arg-type]

@@ -17,7 +17,7 @@ from dreamplan import __version__
 from dreamplan.execution.episode import EpisodeResult
 from dreamplan.tasks import Subgoal
 
-__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "build_report"]
+__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "build_report", "not_executed_report"]
 
 SCHEMA = "dreamplan.report/1"
 REQUIRED_KEYS = (
@@ -56,6 +56,40 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         },
         "images": images,
         "timings": {k: round(float(v), 4) for k, v in timings.items()},
+    }
+    report.update(extra or {})
+    return report
+
+
+def not_executed_report(*, plan: list[Subgoal], goal: dict[str, str | None], instruction: str, seed: int | None,
+                        scene: str, controller: str, blocks: dict[str, list[float]], message: str,
+                        timings: dict[str, float], controller_options: dict[str, Any] | None = None,
+                        extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The report of a run whose plan was not executed (declined, or not a stack of one
+    block on another): the same keys as :func:`build_report`, every step ``skipped``,
+    ``executed`` false and ``message`` saying why."""
+    report: dict[str, Any] = {
+        "schema": SCHEMA,
+        "dreamplan_version": __version__,
+        "mode": "instruction",
+        "instruction": instruction,
+        "goal": dict(goal),
+        "seed": seed,
+        "scene": scene,
+        "controller": controller,
+        "controller_options": dict(controller_options or {}),
+        "plan": [s.as_dict() for s in plan],
+        "steps": [],
+        "skipped": [{"step": k, **s.as_dict()} for k, s in enumerate(plan, 1)],
+        "controller_error": None,
+        "blocks_initial": blocks,
+        "blocks_final": blocks,
+        "success": False,
+        "placement_error_cm": None,
+        "images": {},
+        "timings": {k: round(float(v), 4) for k, v in timings.items()},
+        "executed": False,
+        "message": message,
     }
     report.update(extra or {})
     return report

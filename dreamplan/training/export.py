@@ -454,7 +454,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not force:
-        raise DreamplanError(f"{out} is not empty; choose another --out or pass --force to replace its model files")
+        raise DreamplanError(f"{out} is not empty; choose another output directory or allow replacing its model "
+                             "files (force)")
     out.mkdir(parents=True, exist_ok=True)
     specs = _specs(model)
     for g in GRAPHS:
@@ -538,7 +539,7 @@ def reexport_model(model_dir: Path, out: Path, *, force: bool = False) -> dict[s
     import tempfile
 
     if Path(out).resolve() == Path(model_dir).resolve():
-        raise DreamplanError("re-export into a new directory (--out), then replace the old one")
+        raise DreamplanError("re-export into a new output directory, then replace the old one")
     with tempfile.TemporaryDirectory(prefix="dreamplan-reexport-") as tmp:
         old = run_dir_from_model(model_dir, Path(tmp) / "run")
         man = export_run(Path(tmp) / "run", out, name=old.get("name"), force=force)

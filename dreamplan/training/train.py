@@ -195,7 +195,7 @@ def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]
     """The trained model of a run directory (latest checkpoint)."""
     ck = run_dir / "checkpoint.pt"
     if not ck.is_file():
-        raise DreamplanError(f"{run_dir} has no checkpoint.pt; train first with dreamplan train --out {run_dir}")
+        raise DreamplanError(f"{run_dir} has no checkpoint.pt; train a model into it first")
     state = torch.load(ck, map_location="cpu", weights_only=False)
     info = json.loads((run_dir / "run.json").read_text())
     model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
@@ -226,7 +226,8 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     info_path = run_dir / "run.json"
     ck_path = run_dir / "checkpoint.pt"
     if run_dir.is_dir() and user_entries(run_dir) and not info_path.is_file():
-        raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another --out")
+        raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another output "
+                             "directory")
     claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
     t_start = time.perf_counter()
     train_frames = Frames(ds, ("train",), max_episodes=tc.max_episodes)
@@ -234,7 +235,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     if info_path.is_file():
         info = json.loads(info_path.read_text())
         if info["train_config"] != asdict(tc) or info["dataset"]["command"] != ds.manifest["command"]:
-            raise DreamplanError(f"{run_dir} holds a run with other settings or data; choose another --out")
+            raise DreamplanError(f"{run_dir} holds a run with other settings or data; choose another output directory")
         vocab = Vocabulary(info["vocabulary"])
         norm = Normalisation(**info["normalisation"])
     else:

@@ -1,0 +1,70 @@
+"""The typed record of one evaluation episode: one line of ``episodes.jsonl``.
+
+A ``TypedDict`` because the record is stored as JSON and read back (resume, results
+tables); the types say what each field holds. Positions in metres, errors in cm, times
+in seconds.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypedDict
+
+__all__ = ["StepRecord", "MonitorRecord", "EvalRecord"]
+
+
+class StepRecord(TypedDict, total=False):
+    """One executed step: the subgoal, the reached-pose error [cm], the goal's error
+    against the true goal [cm] (first attempt only), dreamplan's verdict and why."""
+
+    verb: str
+    to_obj: str
+    with_obj: str | None
+    error_cm: float
+    goal_error_cm: float
+    ok: bool
+    failure: str  #: a dreamplan.control.base.FailureKind value
+    message: str
+    note: str
+
+
+class MonitorRecord(TypedDict, total=False):
+    """After one executed step: the step monitor's verdict and the simulation's truth."""
+
+    verb: str
+    monitor: bool
+    truth: bool
+
+
+class _Required(TypedDict):
+    model: str | None  #: None for the oracle, which does not depend on a model
+    condition: str  #: one of dreamplan.evaluation.runner.CONDITIONS
+    seed: int  #: scene seed (>= dreamplan.tasks.EVAL_SEED_START)
+    goal: dict[str, str]  #: {"pick": colour, "place": colour}
+    true_plan: list[dict[str, str | None]]
+    success: bool
+    wall_s: float
+
+
+class EvalRecord(_Required, total=False):
+    """One evaluation episode, as :func:`dreamplan.evaluation.runner.evaluate_episode`
+    returns it and ``episodes.jsonl`` stores it."""
+
+    plan: list[dict[str, str | None]] | None  #: the subgoals executed first (None: instruction refused)
+    instruction: dict[str, Any]  #: the generated sentence (text, family, held_out)
+    refused: str  #: why the runtime refused the instruction
+    plan_latency_ms: float
+    horizon_accuracy: list[dict[str, bool]]
+    steps: list[StepRecord]
+    skipped: list[dict[str, Any]]
+    controller_error: str | None
+    held_after_step: list[str | None]  #: the block between the fingers after each step (contacts)
+    placement_error_cm: dict[str, float]  #: {"xy": ..., "z": ...}
+    failure: str  #: one of dreamplan.evaluation.metrics.FAILURE_CLASSES (failed episodes)
+    fault_names: list[str]  #: the faults asked for
+    faults: list[dict[str, Any]]  #: the faults applied (dreamplan.sim.faults.FaultEvent.as_dict)
+    recovery: bool
+    attempts: int
+    monitor: list[MonitorRecord]
+    stopped: str | None
+    gallery: str  #: failure strip (PNG), path
+    video: str  #: failure video (GIF), path
