@@ -118,5 +118,5 @@ def test_reexport_from_a_model_directory_keeps_weights_metrics_and_plans(cli, ti
     b = Planner.load(tmp_path / "again").imagine(load_scene(seed=5).observe(), "put red on blue", images=False)
     assert [s.subgoal for s in a.steps] == [s.subgoal for s in b.steps]
     assert [s.goal for s in a.steps] == [s.goal for s in b.steps]
-    with pytest.raises(Exception, match="new directory"):
+    with pytest.raises(Exception, match="new output directory"):
         reexport_model(src, src)
