@@ -144,7 +144,6 @@ def test_next_plan_accepts_a_continuation_and_retries_otherwise():
     assert nxt.source == "retry" and list(nxt.subgoals) == plan and "no block is in the hand" in nxt.reason
     other = true_plan(Goal("green", "blue"))  # never a different block than the person confirmed
     assert next_plan(plan, other, hand_empty=True).source == "retry"
-    assert next_plan(plan, [plan[3], plan[4]], hand_empty=False).source == "re-planned"
     assert trim_repeats([plan[4], plan[4]]) == [plan[4]]
 
 
@@ -153,3 +152,12 @@ def test_every_fault_name_is_documented():
 
     assert all(f"``{name}``" in faults.__doc__ for name in FAULTS)
     assert isinstance(Subgoal("align", "red", None), Subgoal)
+
+
+def test_with_a_block_in_the_hand_recovery_carries_it_on():
+    plan = true_plan(Goal("red", "blue"))
+    # the planner would start over at align (opening the hand): not used; carry on from move
+    nxt = next_plan(plan, plan, hand_empty=False)
+    assert nxt.source == "retry" and list(nxt.subgoals) == plan[3:] and "a block is in the hand" in nxt.reason
+    nxt = next_plan(plan, [plan[3], plan[4], plan[4]], hand_empty=False)
+    assert nxt.source == "re-planned" and list(nxt.subgoals) == plan[3:]

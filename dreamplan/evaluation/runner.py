@@ -135,7 +135,8 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     true_goals = [s.goal for s in truth]
     ctrl = create(controller, **(controller_options or {}))
     rec: EvalRecord = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,  # type: ignore[typeddict-item]
-                       "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan]}
+                       "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan],
+                       "fault_names": list(faults), "recovery": bool(recovery)}
     held: list[str | None] = []
     views: list[np.ndarray] = []
     imagined: list[np.ndarray] = []
@@ -211,7 +212,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     ep = recovered.episode
     for row, chk in zip(monitor_rows, (c for a in recovered.attempts for c in a.checks)):
         row["monitor"] = chk["ok"]
-    rec.update(fault_names=list(faults), faults=list(recovered.faults), recovery=bool(recovery),
+    rec.update(faults=list(recovered.faults),
                attempts=len(recovered.attempts), monitor=monitor_rows, stopped=recovered.stopped)
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
@@ -221,7 +222,9 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
                placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
                wall_s=round(time.perf_counter() - t0, 3))
     if not ep.success:
-        rec["failure"] = classify_failure(rec)
+        last = len(recovered.attempts[-1].episode.steps)  # why the run failed: its last attempt
+        rec["failure"] = classify_failure({**rec, "steps": steps[-last:], "held_after_step": held[-last:]}
+                                          if len(recovered.attempts) > 1 else rec)
         if gallery_dir is not None:
             rec["gallery"] = _failure_strip(rec, views, imagined, Path(gallery_dir))
             if film is not None:
@@ -372,7 +375,8 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                 rec = json.loads(line)
             except ValueError:
                 continue  # a line cut by an interruption: that episode runs again
-            if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (cfg.faults, cfg.recovery):
+            if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (tuple(cfg.faults),
+                                                                                        bool(cfg.recovery)):
                 raise DreamplanError(
                     f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "

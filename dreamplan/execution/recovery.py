@@ -70,17 +70,29 @@ def next_plan(confirmed: list[Subgoal], replanned: list[Subgoal], *, hand_empty:
     open (a grasp straight away needs them open; otherwise the plan must start with
     ``align``, which approaches from above).
     """
-    new = trim_repeats(replanned)
+    new, confirmed = trim_repeats(replanned), trim_repeats(list(confirmed))
     k = len(new)
     is_suffix = 0 < k <= len(confirmed) and list(confirmed[-k:]) == new
     first = new[0].verb if new else ""
-    fits_hand = (not hand_empty) or first == "align" or (first == "grasp" and gripper_open)
+    if hand_empty:
+        fits_hand = first == "align" or (first == "grasp" and gripper_open)
+    else:  # a block is held: go on carrying it, never open the hand to start over
+        fits_hand = first in ("lift", "move", "release")
     if is_suffix and fits_hand:
         return NextPlan(tuple(new), "re-planned", "the planner's new plan continues the confirmed plan from "
                                                   f"'{new[0]}'")
-    why = ("it does not continue the confirmed plan" if not is_suffix else
-           f"it starts with '{new[0]}' although no block is in the hand" + (
-               "" if first != "grasp" else " and the gripper is closed"))
+    if not is_suffix:
+        why = "it does not continue the confirmed plan"
+    elif hand_empty:
+        why = f"it starts with '{new[0]}' although no block is in the hand" + (
+            "" if first != "grasp" else " and the gripper is closed")
+    else:
+        why = f"it starts with '{new[0]}' although a block is in the hand"
+    if not hand_empty:
+        carry = [i for i, sg in enumerate(confirmed) if sg.verb in ("move", "release")]
+        rest = tuple(confirmed[carry[0]:]) if carry else tuple(confirmed)
+        return NextPlan(rest, "retry", f"the planner's new plan was not used ({why}); carrying the block on "
+                                       f"from '{rest[0]}'")
     return NextPlan(tuple(confirmed), "retry", f"the planner's new plan was not used ({why}); "
                                                "trying the whole placement again")
 
@@ -180,12 +192,12 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         def goal_source(i: int, sg: Subgoal) -> "PoseGoal":
             g = goal_for(sg)
             if faults is not None:
-                faults.before_step(sim, i, sg, g)
+                faults.before_step(sim, done + i, sg, g)  # run-wide step numbers, as in the report
             return g
 
         def check(i: int, out: "StepOutcome") -> tuple[bool, str] | None:
             if faults is not None:
-                faults.after_step(sim, i, out.subgoal)
+                faults.after_step(sim, done + i, out.subgoal)
             verdict = monitor.check(out.subgoal, observe())
             checks.append({"step": done + i + 1, **verdict.as_dict()})
             return (verdict.ok, f"monitor: {verdict.reason}") if recover else None
@@ -202,6 +214,16 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         done += len(ep.steps)
         bad = attempt.failed_step
         nxt: NextPlan | None = None
+        done_already = None
+        if bad is not None and recover and _retryable(bad):
+            # the failed step may still have left the task done (a dropped block landing on its target)
+            final = next((sg for sg in reversed(subgoals) if sg.verb == "release"), None)
+            if final is not None:
+                seen = monitor.check(final, observe())
+                if seen.ok:
+                    done_already = seen.reason
+        if done_already is not None:
+            bad = None  # nothing left to do
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
             empty = not (HELD_OPENING[0] <= opening <= HELD_OPENING[1])

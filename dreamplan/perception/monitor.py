@@ -107,7 +107,7 @@ class StepMonitor:
                         return StepCheck(False, f"{block} is carried {dxy * 100:.1f} cm away from above "
                                                 f"{subgoal.to_obj}", measured)
             if verb == "lift":
-                seen = self.last_seen.get(block)
+                seen = locate_blocks(obs, self.camera)[block]  # not seen now (hidden): not held against it
                 measured[block] = _pos(seen)
                 if seen is not None and seen.position[2] < LIFTED_Z_M:
                     return StepCheck(False, f"{block} is still on the table after lift "
