@@ -6,16 +6,18 @@ observation, with the instruction and the first observation (what was asked is s
 what the person asked). The subgoal decoder was trained on demonstrations, which hold
 no failures: from a scene after a fault its plan is often a sensible continuation
 ("grasp red, lift, move, release" when a grasp slipped at the block) but sometimes
-not (after a drop it says "move" with an empty hand, because the fingers are closed).
-So the new plan is accepted only when
+not (asked right after a drop it said "move" with an empty hand, the fingers being
+closed). So the new plan is accepted only when
 
 - it continues the plan the person confirmed: after dropping repeats of its last
   step (the decoder pads a plan that ends early with more ``release``), it is a
   suffix of that plan, so it stacks the same block on the same block; and
 - it agrees with what the monitor saw: with the block not in the hand it must
-  start by going to the block (``align`` or ``grasp``).
+  start by going to the block (``align``, or ``grasp`` with the gripper open); with
+  the block in the hand it must go on carrying it (``lift``, ``move``, ``release``).
 
-Otherwise the whole placement is tried again from ``align``. Either way every goal is
+Otherwise the placement is tried again: from ``align`` with an empty hand (after
+opening it and returning to the start pose), from ``move`` with the block in it. Either way every goal is
 computed by the actor from the current observation just before its step.
 """
 
