@@ -108,6 +108,20 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
             "total_s": time.perf_counter() - t0}
 
 
+def _after_step(pics: "_Pictures", film: "EpisodeFilm | None",
+                on_step: Callable[[int, StepOutcome], None] | None) -> Callable[[int, StepOutcome], None]:
+    """After each executed step: its picture, the film's caption, the caller's hook."""
+
+    def after(i: int, outcome: StepOutcome) -> None:
+        pics.after(i, outcome)
+        if film is not None:
+            film.step_done(i, outcome)
+        if on_step is not None:
+            on_step(i, outcome)
+
+    return after
+
+
 def _film(sim: "Sim", subgoals: list) -> "EpisodeFilm":
     from dreamplan.execution.filming import EpisodeFilm
 
@@ -148,12 +162,7 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
     pics = _Pictures(sim, out_dir)
     film = _film(sim, [s.subgoal for s in steps]) if video else None
 
-    def after(i: int, outcome: StepOutcome) -> None:
-        pics.after(i, outcome)
-        if film is not None:
-            film.step_done(i, outcome)
-        if on_step is not None:
-            on_step(i, outcome)
+    after = _after_step(pics, film, on_step)
 
     episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
                            true_goals=[s.true_goal for s in steps], on_step=after, step_timeout_s=step_timeout_s)
@@ -292,12 +301,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         actor_s += time.perf_counter() - t
         return g
 
-    def after(i: int, outcome: StepOutcome) -> None:
-        pics.after(i, outcome)
-        if film is not None:
-            film.step_done(i, outcome)
-        if on_step is not None:
-            on_step(i, outcome)
+    after = _after_step(pics, film, on_step)
 
     executed: list = []
 
