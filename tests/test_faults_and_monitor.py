@@ -161,3 +161,20 @@ def test_with_a_block_in_the_hand_recovery_carries_it_on():
     assert nxt.source == "retry" and list(nxt.subgoals) == plan[3:] and "a block is in the hand" in nxt.reason
     nxt = next_plan(plan, [plan[3], plan[4], plan[4]], hand_empty=False)
     assert nxt.source == "re-planned" and list(nxt.subgoals) == plan[3:]
+
+
+def test_a_new_attempt_goes_where_the_camera_sees_the_block():
+    from dreamplan.execution.recovery import _regrasp
+    from dreamplan.geometry import quat_angle
+    from dreamplan.tasks import PoseGoal
+
+    sim = load_scene(seed=3)
+    cam = CameraModel.from_sim(sim)
+    true = np.array(sim.block_positions()["red"])
+    actor = PoseGoal((true[0] + 0.02, true[1] - 0.015, 0.017), (0.0, 0.0, 1.0, 0.0), 0.0)  # 2.5 cm off
+    sg = Subgoal("grasp", "red", None)
+    g = _regrasp(actor, sg, sim.observe(), cam, turn=False)
+    assert np.linalg.norm(np.array(g.position[:2]) - true[:2]) < 0.006 and g.position[2] == actor.position[2]
+    assert g.quaternion == actor.quaternion and g.gripper == actor.gripper
+    turned = _regrasp(actor, sg, sim.observe(), cam, turn=True)
+    assert abs(quat_angle(np.array(turned.quaternion), np.array(actor.quaternion)) - np.pi / 2) < 1e-6

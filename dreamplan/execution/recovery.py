@@ -27,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from dreamplan.tasks import Subgoal
+from dreamplan.tasks import SUCCESS_XY_M, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.control.base import Controller
@@ -147,6 +147,33 @@ class RecoveredEpisode:
         return out
 
 
+def _regrasp(goal: "PoseGoal", sg: Subgoal, obs: "Observation", camera: "CameraModel", turn: bool) -> "PoseGoal":
+    """An attempt after a failure approaches the block where the camera sees it now.
+
+    The actor was trained on scenes whose blocks lie at least 8.5 cm apart and never
+    move before they are grasped; a block that was dropped or pushed may lie closer to
+    another one, where its goal is off by 1-2 cm. So in a new attempt the ``align``
+    and ``grasp`` goals keep the actor's height and orientation but take x-y from the
+    block's position located in the current observation (when it is seen), and after
+    a grasp whose goal collided, the cube is grasped across its other pair of faces
+    (the goal turned 90 degrees about the vertical)."""
+    import math
+
+    import numpy as np
+
+    from dreamplan.geometry import quat_mul
+    from dreamplan.perception.blocks import locate_blocks
+    from dreamplan.tasks import PoseGoal
+
+    pos, quat = list(goal.position), np.asarray(goal.quaternion, float)
+    seen = locate_blocks(obs, camera).get(sg.to_obj)
+    if seen is not None:
+        pos[0], pos[1] = float(seen.position[0]), float(seen.position[1])
+    if turn:
+        quat = quat_mul(np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]), quat)
+    return PoseGoal(tuple(pos), tuple(float(v) for v in quat), goal.gripper)
+
+
 def _retryable(step: "StepOutcome") -> bool:
     """A failed step worth another attempt: not a controller that misbehaved as code."""
     return not step.failure.is_controller_error
@@ -174,7 +201,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     """
     from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan
     from dreamplan.tasks import PoseGoal
-    from dreamplan.control.base import open_gripper
+    from dreamplan.control.base import FailureKind, open_gripper
     from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepMonitor
 
     if max_attempts < 1:
@@ -186,13 +213,16 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     done = 0  # steps executed in earlier attempts
     pos, quat = sim.grip_pose()
     home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)  # where the run started
+    turn_grasp = False  # grasp the cube across its other pair of faces (after a grasp in collision)
     stopped: str | None = None
     t_sim0 = sim.time
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
-        def goal_source(i: int, sg: Subgoal) -> "PoseGoal":
+        def goal_source(i: int, sg: Subgoal, retrying: bool = number > 1, turn: bool = turn_grasp) -> "PoseGoal":
             g = goal_for(sg)
+            if retrying and sg.verb in ("align", "grasp"):
+                g = _regrasp(g, sg, observe(), camera, turn)
             if faults is not None:
                 faults.before_step(sim, done + i, sg, g)  # run-wide step numbers, as in the report
             return g
@@ -222,7 +252,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             final = next((sg for sg in reversed(subgoals) if sg.verb == "release"), None)
             if final is not None:
                 seen = monitor.check(final, observe())
-                if seen.ok:
+                # with the hand away from it the camera measures the placement well: hold it to the
+                # task's own limit, not to the monitor's looser one (made for right after a release)
+                if seen.ok and seen.measured.get("offset_xy_m", 1.0) <= SUCCESS_XY_M:
                     done_already = seen.reason
         if done_already is not None:
             bad = None  # nothing left to do
@@ -245,6 +277,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                        + ("" if not recover else
                           f"; gave up after {number} attempt{'s' if number > 1 else ''}" if _retryable(bad) else
                           "; the controller misbehaved, so it was not retried"))
+        if bad is not None and bad.failure is FailureKind.GOAL_IN_COLLISION and bad.subgoal.verb in ("align", "grasp"):
+            turn_grasp = not turn_grasp
         if on_attempt is not None:
             on_attempt(attempt, nxt)
         if nxt is None:
