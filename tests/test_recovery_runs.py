@@ -77,3 +77,38 @@ def test_eval_with_a_fault_and_recovery_scores_the_monitor(cli, tmp_path):
     again = cli("eval", "--condition", "template", "--episodes", "2", "--workers", "1", "--controller", "servo",
                 "--out", str(out))
     assert again.exit_code == 2 and "resume it with the same settings" in again.stderr
+
+
+@pytest.mark.parametrize("args", [["--no-replan", "--max-attempts", "2"], ["--goal", "red:blue", "--max-attempts", "2"]])
+def test_recovery_options_that_would_be_ignored_are_refused(cli, tmp_path, args):
+    lead = [] if "--goal" in args else ["put red on blue"]
+    res = cli("run", *lead, "--yes", "--out", str(tmp_path / "r"), *args)
+    assert res.exit_code == 2 and "--max-attempts" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
+    from dreamplan.control.expert import expert_plan
+    from dreamplan.control.registry import create
+    from dreamplan.execution.recovery import execute_with_recovery
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.faults import FaultInjector
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.tasks import Goal
+
+    servo = create("servo")
+
+    class BreaksOnTheWayBack(type(servo)):
+        def execute(self, sim, goal):
+            if goal.position[2] > 0.18:  # only the return to the start pose goes this high
+                raise RuntimeError("joint limit driver crashed")
+            return super().execute(sim, goal)
+
+    sim = load_scene(seed=3)
+    goal = Goal("red", "blue")
+    steps = {s.subgoal: s.goal for s in expert_plan(goal, sim.block_poses())}
+    plan = list(steps)
+    run = execute_with_recovery(sim, goal, plan, BreaksOnTheWayBack(), goal_for=lambda sg: steps[sg],
+                                observe=sim.observe, camera=CameraModel.from_sim(sim), replan=lambda: plan,
+                                faults=FaultInjector(["slip"], goal, 3), step_timeout_s=None)
+    assert len(run.attempts) == 1 and "could not move back to start" in run.stopped
+    assert run.controller_error is not None and "joint limit driver crashed" in run.controller_error

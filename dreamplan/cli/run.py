@@ -45,12 +45,14 @@ def run_cmd(
                                                                     "miss, moved-target or slip (repeatable)."),
     no_replan: bool = typer.Option(False, "--no-replan", help="Do not re-plan after a failed step (the "
                                                               "published, open-loop behaviour)."),
-    max_attempts: int = typer.Option(3, "--max-attempts", help="Attempts at the plan, re-plans included."),
+    max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
+                                                                             "included (default 3)."),
 ) -> None:
-    """Plan from an INSTRUCTION with the trained DreamCell and execute it, or execute the
-    true plan for --goal (the published Oracle condition). After every step the
-    planner checks, from the camera and the joint state, that the step did what it
-    should; when it did not, it plans again from what it now sees (--no-replan: stop).
+    """Plan from an INSTRUCTION with the DreamCell and execute it, or the true plan for --goal.
+
+    After every step the planner checks, from the camera and the joint state, that the
+    step did what it should; when it did not, it plans again from what it now sees
+    (--no-replan: stop). --goal runs the published Oracle condition.
 
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input;
     4: the controller raised, returned an invalid result or exceeded --step-timeout
@@ -58,15 +60,19 @@ def run_cmd(
     """
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
+    from dreamplan.execution.recovery import DEFAULT_ATTEMPTS
     from dreamplan.tasks import parse_goal
 
     options = parse_options(controller_option)
 
     if (instruction is None) == (goal is None):
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
-    if goal is not None and (fault or no_replan):
-        raise DreamplanError("--fault and --no-replan apply to instruction runs; the oracle (--goal) has no "
-                             "planner to recover with")
+    if goal is not None and (fault or no_replan or max_attempts is not None):
+        raise DreamplanError("--fault, --no-replan and --max-attempts apply to instruction runs; the oracle "
+                             "(--goal) has no planner to recover with")
+    if no_replan and max_attempts is not None:
+        raise DreamplanError("--max-attempts has no effect with --no-replan (a run without re-planning makes one "
+                             "attempt); drop one of them")
     progress = on_step = on_attempt = None
     if not as_json and stderr_is_terminal():
         from rich.progress import Progress
@@ -97,7 +103,9 @@ def run_cmd(
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
                                force=force, settle=settle, confirm=confirm, on_step=on_step, video=video,
                                controller_options=options, step_timeout_s=step_timeout, faults=tuple(fault or ()),
-                               replan=not no_replan, max_attempts=max_attempts, on_attempt=on_attempt)
+                               replan=not no_replan,
+                               max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts,
+                               on_attempt=on_attempt)
 
     if progress is not None and confirm is None:
         with progress:

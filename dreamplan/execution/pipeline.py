@@ -327,7 +327,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
                                 step_timeout_s=step_timeout_s)
     episode = run.episode
     extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
-                  "stopped": run.stopped})
+                  "stopped": run.stopped, "controller_error": run.controller_error})
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(

@@ -138,6 +138,7 @@ class RecoveredEpisode:
     faults: tuple[dict, ...]
     episode: "EpisodeResult"
     stopped: str | None
+    controller_error: str | None = None  #: the controller raised, misbehaved or hung (in a step or between attempts)
 
     def attempts_dicts(self) -> list[dict]:
         out, k = [], 1
@@ -214,6 +215,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     pos, quat = sim.grip_pose()
     home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)  # where the run started
     turn_grasp = False  # grasp the cube across its other pair of faces (after a grasp in collision)
+    controller_error: str | None = None  # the controller misbehaved between attempts (not in any step)
     stopped: str | None = None
     t_sim0 = sim.time
     for number in range(1, max_attempts + 1):
@@ -266,9 +268,11 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 # new attempt begins, like an episode, with the arm out of the camera's way
                 if opening <= OPEN_OPENING:
                     open_gripper(sim)
-                _, ok, _, msg = execute_goal(sim, controller, home, step_timeout_s)
+                _, ok, kind, msg = execute_goal(sim, controller, home, step_timeout_s)
                 if not ok:
                     stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not move back to start: {msg}"
+                    if kind.is_controller_error:
+                        controller_error = msg
             if stopped is None:
                 opening = float(observe().joints[-1])
                 nxt = next_plan(list(subgoals), replan(), hand_empty=empty, gripper_open=opening > OPEN_OPENING)
@@ -292,4 +296,4 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                           sum(a.episode.wall_time_s for a in attempts),
                           [(before_last + i, sg) for i, sg in last.skipped])
     events = tuple(e.as_dict() for e in (faults.events if faults is not None else []))
-    return RecoveredEpisode(tuple(attempts), events, whole, stopped)
+    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error or whole.controller_error)
