@@ -56,7 +56,7 @@ from dreamplan.planner.planner import GRAPHS
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import MAX_TOKENS
 from dreamplan.training.frames import POS_CENTER, POS_SCALE
-from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced
+from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced, Predictor
 from dreamplan.training.train import load_run
 
 __all__ = ["MODEL_FORMAT", "GRAPHS", "PARITY_TOL", "export_run", "reexport_model", "run_dir_from_model", "ParityError",
@@ -122,12 +122,12 @@ class _FastKeypoints(nn.Module):
         return uv, feat, self.xyz(torch.cat([uv, feat], -1))
 
 
-class _FastPredictor(nn.Module):
+class _FastPredictor(Predictor):
     """:class:`Predictor` with the subgoal padded by zeros to a multiple of 16 input
     channels of the first convolution (zero weights for the padding: same function)."""
 
-    def __init__(self, pred: nn.Module) -> None:
-        super().__init__()
+    def __init__(self, pred: Predictor) -> None:
+        nn.Module.__init__(self)  # the layers come from ``pred``, not from a config
         self.c2, self.c3, self.c4 = pred.c2, pred.c3, pred.c4
         n_in = pred.c1.in_channels
         self.pad = -n_in % 16
@@ -139,12 +139,7 @@ class _FastPredictor(nn.Module):
             self.c1.bias.copy_(c1.bias)
 
     def forward(self, z, g):
-        g = F.pad(g, (0, self.pad)) if self.pad else g
-        gt = g[:, :, None, None].expand(-1, -1, z.shape[2], z.shape[3])
-        x = F.relu(self.c1(torch.cat([z, gt], 1)))
-        x = F.relu(self.c2(x))
-        x = F.relu(self.c3(x))
-        return z + self.c4(x)
+        return super().forward(z, F.pad(g, (0, self.pad)) if self.pad else g)
 
 
 class _Encoder(nn.Module):
