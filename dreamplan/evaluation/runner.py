@@ -119,7 +119,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     the oracle, whose goals are the true ones of the first scene). After every step
     the step monitor's verdict and the simulation's truth are recorded (``monitor``)."""
     from dreamplan.control.expert import expert_plan
-    from dreamplan.execution.recovery import execute_with_recovery
+    from dreamplan.execution.recovery import PlannerLoop, execute_with_recovery
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.loader import load_scene
@@ -198,17 +198,9 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         filmed(list(plan))
-        start = {"obs": obs0}  # the first observation of the current attempt
-
-        def replan() -> list:
-            start["obs"] = sim.observe(planner.size)
-            if condition == "gt-action":
-                return list(true_plan)
-            return [st.subgoal for st in planner.imagine(start["obs"], sentence.text, obs0=obs0, restart=True,
-                                                          images=False).steps]
-
-        recovered = run(list(plan), lambda sg: planner.goal_for(start["obs"], sim.observe(planner.size), sg),
-                        replan if recovery else None)
+        loop = PlannerLoop(planner, sim, None if condition == "gt-action" else sentence.text, obs0,
+                           list(true_plan) if condition == "gt-action" else None)
+        recovered = run(list(plan), loop.goal_for, loop.replan if recovery else None)
     ep = recovered.episode
     for row, chk in zip(monitor_rows, (c for a in recovered.attempts for c in a.checks)):
         row["monitor"] = chk["ok"]

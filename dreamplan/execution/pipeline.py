@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
-from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, execute_with_recovery
+from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, PlannerLoop, execute_with_recovery
 from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, check_step_timeout
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
@@ -292,12 +292,12 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     actor_s = 0.0
     camera = CameraModel.from_sim(sim)
 
-    start = {"obs": obs0}  # the first observation of the current attempt
+    loop = PlannerLoop(planner, sim, instruction, obs0)
 
     def goal_for(sg) -> Any:
         nonlocal actor_s
         t = time.perf_counter()
-        g = planner.goal_for(start["obs"], sim.observe(planner.size), sg)
+        g = loop.goal_for(sg)
         actor_s += time.perf_counter() - t
         return g
 
@@ -312,17 +312,10 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         if on_attempt is not None:
             on_attempt(attempt, nxt)
 
-    def new_plan() -> list:
-        # a new attempt starts from what the camera sees now, as an episode starts from its
-        # first observation; the blocks the person named are still looked up in obs0
-        start["obs"] = sim.observe(planner.size)
-        return [st.subgoal for st in planner.imagine(start["obs"], instruction, obs0=obs0, restart=True,
-                                                      images=False).steps]
-
     injector = FaultInjector(faults, goal, sim.seed if sim.seed is not None else 0) if faults else None
     run = execute_with_recovery(sim, goal, subgoals, ctrl, goal_for=goal_for,
-                                observe=lambda: sim.observe(planner.size), camera=camera,
-                                replan=new_plan if replan else None, max_attempts=max_attempts,
+                                observe=loop.observe, camera=camera,
+                                replan=loop.replan if replan else None, max_attempts=max_attempts,
                                 faults=injector, on_step=after, on_attempt=attempt_done,
                                 step_timeout_s=step_timeout_s)
     episode = run.episode

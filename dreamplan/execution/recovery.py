@@ -32,13 +32,14 @@ from dreamplan.tasks import SUCCESS_XY_M, Subgoal
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.control.base import Controller
     from dreamplan.execution.episode import EpisodeResult, StepOutcome
+    from dreamplan.planner.planner import Planner
     from dreamplan.sim.camera import CameraModel, Observation
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal, PoseGoal
 
-__all__ = ["DEFAULT_ATTEMPTS", "NextPlan", "Attempt", "RecoveredEpisode", "next_plan", "trim_repeats",
-           "execute_with_recovery"]
+__all__ = ["DEFAULT_ATTEMPTS", "NextPlan", "Attempt", "RecoveredEpisode", "PlannerLoop", "next_plan",
+           "trim_repeats", "execute_with_recovery"]
 
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
 
@@ -146,6 +147,40 @@ class RecoveredEpisode:
             out.append(a.as_dict(k))
             k += len(a.episode.steps)
         return out
+
+
+class PlannerLoop:
+    """The learned planner closed around one run: the ``goal_for`` and ``replan`` that
+    :func:`execute_with_recovery` takes.
+
+    Each attempt has its own first observation, as an episode has: the one the run
+    began with, then the one taken when the planner plans again (the actor's goals are
+    computed from it and the current observation). The blocks the person named are
+    always looked up in ``obs0``, the scene the instruction was given in. ``subgoals``:
+    the plan to run again instead of asking the planner (the true plan of the
+    evaluation's gt-action condition).
+    """
+
+    def __init__(self, planner: "Planner", sim: "Sim", instruction: str | None, obs0: "Observation",
+                 subgoals: list[Subgoal] | None = None) -> None:
+        self.planner, self.sim, self.instruction, self.obs0 = planner, sim, instruction, obs0
+        self.subgoals = subgoals
+        self.start = obs0  #: the first observation of the current attempt
+
+    def observe(self) -> "Observation":
+        return self.sim.observe(self.planner.size)
+
+    def goal_for(self, sg: Subgoal) -> "PoseGoal":
+        """The actor's goal for ``sg`` from this attempt's first and the current observation."""
+        return self.planner.goal_for(self.start, self.observe(), sg)
+
+    def replan(self) -> list[Subgoal]:
+        """A new attempt starts from what the camera sees now; its plan."""
+        self.start = self.observe()
+        if self.subgoals is not None:
+            return list(self.subgoals)
+        return [st.subgoal for st in self.planner.imagine(self.start, self.instruction, obs0=self.obs0,
+                                                           restart=True, images=False).steps]
 
 
 def _regrasp(goal: "PoseGoal", sg: Subgoal, obs: "Observation", camera: "CameraModel", turn: bool) -> "PoseGoal":
