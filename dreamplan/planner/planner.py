@@ -71,6 +71,8 @@ class ImaginedStep:
     goal: PoseGoal
     rgb: np.ndarray | None = field(default=None, repr=False)
     depth: np.ndarray | None = field(default=None, repr=False)
+    #: the to_obj head's distribution over the four blocks {colour: p} (sums to 1)
+    to_obj_probabilities: dict[str, float] = field(default_factory=dict, repr=False)
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,14 @@ class ImaginedPlan:
         pick = next((s.subgoal.to_obj for s in self.steps if s.subgoal.verb in ("align", "grasp")), None)
         place = next((s.subgoal.to_obj for s in reversed(self.steps) if s.subgoal.verb in ("release", "move")), None)
         return pick, place
+
+    def role_probabilities(self) -> tuple[dict[str, float], dict[str, float]]:
+        """The model's distributions over the blocks for the pick role (the to_obj head
+        at the grasp step) and the place role (at the release step), {colour: p}; empty
+        when the plan has no such step."""
+        def at(verb: str) -> dict[str, float]:
+            return next((dict(s.to_obj_probabilities) for s in self.steps if s.subgoal.verb == verb), {})
+        return at("grasp"), at("release")
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -262,6 +272,8 @@ class Planner:
         steps = []
         for k, sg in enumerate(sgs):
             heads = (float(p[k, 0, a[k, 0]]), float(p[k, 1, a[k, 1]]), float(p[k, 2, a[k, 2]]))
+            blocks = p[k, 1, :len(COLOURS)] / max(float(p[k, 1, :len(COLOURS)].sum()), 1e-12)
             steps.append(ImaginedStep(sg, math.prod(heads), heads, self._goal(goals[0, k]),
-                                      None if rgbs is None else rgbs[k], None if depths is None else depths[k]))
+                                      None if rgbs is None else rgbs[k], None if depths is None else depths[k],
+                                      {c: float(v) for c, v in zip(COLOURS, blocks)}))
         return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0)
