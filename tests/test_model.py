@@ -23,11 +23,36 @@ def test_shapes_and_greedy_plan():
     g[:, 0] = g[:, 5] = g[:, 14] = 1
     assert m.predictor(z, g).shape == z.shape
     assert m.decoder(z).shape == (3, 4, 48, 48)
-    a = m.actor(z, g)
+    cam = torch.randn(3, 13)
+    a = m.actor(z, g, cam=cam)
     assert a.shape == (3, 8)
     assert torch.allclose(a[:, 3:7].norm(dim=1), torch.ones(3), atol=1e-5)
     assert ((a[:, 7] > 0) & (a[:, 7] < 1)).all()
-    assert m.decode_plan(z, torch.randint(1, 30, (3, 48))).shape == (3, 5, 3, 5)
+    assert m.decode_plan(z, torch.randint(1, 30, (3, 48)), cam=cam).shape == (3, 5, 3, 5)
+    with pytest.raises(ValueError, match="camera"):
+        m.actor(z, g)  # a model that places blocks through the camera cannot guess it
+
+
+def test_unproject_inverts_the_scene_cameras_projection():
+    """Keypoint pixels + depth through the calibrated camera land on the world points
+    the MuJoCo camera projected there, also for a moved camera with another fovy."""
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.training.dreamcell import unproject
+    from dreamplan.training.frames import project_uv
+
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(0.3, 0.6, 5), rng.uniform(-0.2, 0.2, 5), rng.uniform(0.0, 0.2, 5)])
+    a = np.radians(12)
+    rot = np.array([[0.0, -np.sin(0.9), np.cos(0.9)], [1.0, 0.0, 0.0], [0.0, np.cos(0.9), np.sin(0.9)]])
+    rot = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]) @ rot
+    cam = CameraModel(np.array([0.83, 0.04, 0.55]), rot, 44.0)
+    px = cam.project(pts, 96)  # pixels (u, v) as the sim's camera model computes them
+    uv = project_uv(pts[None], cam.vector()[None])[0]
+    assert np.allclose((uv + 1) * 48, px, atol=1e-3)
+    depth = -((pts - cam.position) @ cam.rotation)[:, 2]
+    back = unproject(torch.from_numpy(uv)[None], torch.from_numpy(depth[:, None]).float()[None],
+                     torch.from_numpy(cam.vector())[None])[0].numpy()
+    assert np.abs(back - pts).max() < 1e-5
 
 
 def test_training_writes_run_and_test_metrics(tiny_run):
@@ -139,10 +164,10 @@ def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run
 
 def test_export_manifest_and_parity(tiny_model):
     man = json.loads((tiny_model / "manifest.json").read_text())
-    assert man["format"] == "dreamplan.model/3"
+    assert man["format"] == "dreamplan.model/4"
     assert set(man["graphs"]) == {"encoder", "plan", "images", "actor", "decoder"}
     assert set(man["parity"]["max_abs_diff"]) == {"encoder", "actor", "decoder", "plan.logits", "plan.goals",
-                                                  "plan.states", "images"}
+                                                  "plan.states", "plan.roles", "images", "images.blocks", "images.pixels"}
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4
     for key in ("vocabulary", "verbs", "objects", "image", "joints", "training", "metrics", "files"):
         assert key in man
@@ -191,12 +216,13 @@ def test_parity_on_real_observations(tiny_run, tmp_path):
     o = sim.observe()
     x = norm.image(o.rgb[None], o.depth[None])
     ids = np.stack([vocab.encode(t)[0] for t in ("put red on blue", "stack green on yellow")])
+    cam = np.repeat(o.camera.vector()[None], 2, 0)
     real = {"obs0": np.repeat(x, 2, 0), "obst": np.repeat(x, 2, 0),
-            "joints": np.repeat(norm.joints_(o.joints[None]), 2, 0), "tokens": ids}
+            "joints": np.repeat(norm.joints_(o.joints[None]), 2, 0), "tokens": ids, "camera": cam}
     export_run(tiny_run, tmp_path / "m", real=real)
     plan = Planner.load(tmp_path / "m").imagine(o, "put red on blue")
     with torch.no_grad():
         z = model.encoder(*(torch.from_numpy(real[k][:1]) for k in ("obs0", "obst", "joints")))
-        want = model.decode_plan(z, torch.from_numpy(ids[:1])).argmax(-1)[0]
+        want = model.decode_plan(z, torch.from_numpy(ids[:1]), cam=torch.from_numpy(cam[:1])).argmax(-1)[0]
     verbs = ["align", "grasp", "lift", "move", "release"]
     assert [s.subgoal.verb for s in plan.steps] == [verbs[int(v)] for v in want[:, 0]]

@@ -48,9 +48,10 @@ def test_torch_plan_graph_equals_the_parts(tiny_run, tiny_model):
             words = torch.from_numpy(planner.encode_instruction(text)[0])
             assert words.shape[1] < padded.shape[1] == 48
             for zin, ref_z0 in ((z, None), (torch.cat([z, z0]), z0)):
-                logits, subgoals, goals, latents = reference_plan(model, padded, z, ref_z0)
+                cam = torch.from_numpy(obs0.camera.vector()[None])
+                logits, subgoals, goals, latents, _ = reference_plan(model, padded, z, ref_z0, cam)
                 want = (logits, subgoals, goals, torch.cat([z[:, None], latents[:, :-1]], 1))
-                got = graph(words, zin)
+                got = graph(words, zin, cam)
                 assert torch.equal(want[1], got[1])
                 for w, g in zip(want, got):
                     assert w.shape == g.shape
@@ -71,7 +72,8 @@ def test_onnx_runtime_plans_equal_the_unfused_path(tiny_run, tiny_model):
             for given in (None, obs0):
                 z = _latent(model, planner, obs0 if given is not None else obst, obst)
                 z0 = None if given is None else _latent(model, planner, obs0, obs0)
-                logits, subgoals, goals, latents = reference_plan(model, tokens, z, z0)
+                cam = torch.from_numpy(obst.camera.vector()[None])
+                logits, subgoals, goals, latents, _ = reference_plan(model, tokens, z, z0, cam)
                 plan = planner.imagine(obst, text, obs0=given, images=True)
                 got = [(planner.verbs.index(s.subgoal.verb), planner.objects.index(s.subgoal.to_obj),
                         planner.objects.index(s.subgoal.with_obj or "none")) for s in plan.steps]
@@ -97,7 +99,7 @@ def test_old_format_is_refused(tiny_model, tmp_path):
     man = json.loads((old / "manifest.json").read_text())
     man["format"] = "dreamplan.model/2"
     (old / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/3'; re-export"):
+    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4'; re-export"):
         Planner.load(old)
 
 

@@ -39,7 +39,8 @@ from dreamplan.errors import DreamplanError
 __all__ = ["MODEL_FORMAT", "MANIFEST", "DIGEST_FIELD", "ModelError", "ModelDir", "manifest_digest",
            "write_manifest", "read_manifest_verified", "load_model_dir"]
 
-MODEL_FORMAT = "dreamplan.model/3"  #: 3: one fused plan graph (2: seven graphs; subgoal_init also reads z0)
+MODEL_FORMAT = "dreamplan.model/4"  #: 4: plan gives the referents' distributions, images the imagined blocks,
+#: and a model that places blocks through the camera reads it; 3: one fused plan graph; 2: seven graphs
 MANIFEST = "manifest.json"  #: the manifest's file name inside a model directory
 DIGEST_FIELD = "manifest_sha256"  #: manifest field holding the digest of the rest of the manifest
 _HINT = "; re-export the model with dreamplan export"

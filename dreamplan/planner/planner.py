@@ -73,6 +73,10 @@ class ImaginedStep:
     depth: np.ndarray | None = field(default=None, repr=False)
     #: the to_obj head's distribution over the four blocks {colour: p} (sums to 1)
     to_obj_probabilities: dict[str, float] = field(default_factory=dict, repr=False)
+    #: where the imagined state after this step puts each block: {colour: (x, y, z)} [m], world
+    #: frame, and {colour: (u, v)} [px] in the observation (decoded with the images)
+    blocks: dict[str, tuple[float, float, float]] | None = field(default=None, repr=False)
+    pixels: dict[str, tuple[float, float]] | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,8 @@ class ImaginedPlan:
     unknown_words: list[str]
     steps: list[ImaginedStep]
     latency_s: float
+    #: the referent resolver's distributions over the blocks, (pick, place) {colour: p}
+    roles: tuple[dict[str, float], dict[str, float]] | None = None
 
     def implied_goal(self) -> tuple[str | None, str | None]:
         """(pick, place) the plan implies: what it grasps and where it releases."""
@@ -90,15 +96,25 @@ class ImaginedPlan:
         return pick, place
 
     def role_probabilities(self) -> tuple[dict[str, float], dict[str, float]]:
-        """The model's distributions over the blocks for the pick role (the to_obj head
-        at the grasp step) and the place role (at the release step), {colour: p}; empty
-        when the plan has no such step."""
+        """The model's distributions over the blocks for the pick and the place role,
+        {colour: p}: the referent resolver's when the model has one, else the to_obj
+        head's at the grasp and at the release step (empty when there is no such step)."""
+        if self.roles is not None:
+            return dict(self.roles[0]), dict(self.roles[1])
+
         def at(verb: str) -> dict[str, float]:
             return next((dict(s.to_obj_probabilities) for s in self.steps if s.subgoal.verb == verb), {})
         return at("grasp"), at("release")
 
+    def imagined_blocks(self) -> list[dict[str, list[float]]] | None:
+        """Per imagined step, where the world model puts every block after it:
+        ``{colour: [x, y, z]}`` [m] (None when the images were not decoded)."""
+        if any(s.blocks is None for s in self.steps):
+            return None
+        return [{c: [round(float(v), 5) for v in p] for c, p in s.blocks.items()} for s in self.steps]
+
     def as_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "instruction": self.instruction,
             "tokens": self.tokens,
             "unknown_words": self.unknown_words,
@@ -107,6 +123,15 @@ class ImaginedPlan:
                       "goal": s.goal.as_dict()} for s in self.steps],
             "latency_ms": round(self.latency_s * 1000, 3),
         }
+        blocks = self.imagined_blocks()
+        if blocks is not None:
+            out["imagined_blocks"] = blocks
+            out["imagined_pixels"] = [{c: [round(float(v), 2) for v in p] for c, p in s.pixels.items()}
+                                      for s in self.steps if s.pixels is not None]
+        if self.roles is not None:
+            out["roles"] = {"pick": {c: round(p, 4) for c, p in self.roles[0].items()},
+                            "place": {c: round(p, 4) for c, p in self.roles[1].items()}}
+        return out
 
 
 def _softmax(x: np.ndarray) -> np.ndarray:
@@ -147,6 +172,9 @@ class Planner:
         self._jstd = np.array(manifest["joints"]["std"], np.float32)
         self.verbs = manifest["verbs"]
         self.objects = manifest["objects"]
+        #: graphs that read the camera (a model that places blocks through it)
+        self._camera_graphs = {g for g, sess in sessions.items() if "camera" in [a.name for a in sess.get_inputs()]}
+        self._default_camera: np.ndarray | None = None
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "Planner":
@@ -194,6 +222,25 @@ class Planner:
     def _run(self, graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
         return self.sessions[graph].run(None, feeds)
 
+    @property
+    def reads_camera(self) -> bool:
+        """True when the model places blocks through the camera's calibration."""
+        return bool(self._camera_graphs)
+
+    def _camera(self, obs: Observation | None) -> dict[str, np.ndarray]:
+        """The ``camera`` feed (1, 13) for graphs that read it: the observation's own
+        calibration, else the default scene's camera."""
+        if not self._camera_graphs:
+            return {}
+        if obs is not None and obs.camera is not None:
+            return {"camera": obs.camera.vector()[None]}
+        if self._default_camera is None:
+            from dreamplan.sim.camera import CameraModel
+            from dreamplan.sim.loader import load_scene
+
+            self._default_camera = CameraModel.from_sim(load_scene(seed=0)).vector()[None]
+        return {"camera": self._default_camera}
+
     def encode(self, obs0: Observation, obst: Observation) -> np.ndarray:
         """Latent state z (1, C, s/4, s/4) of the initial and the current observation."""
         x0 = self._image(obs0)
@@ -226,13 +273,15 @@ class Planner:
         return PoseGoal(tuple(float(v) for v in y[:3]), tuple(float(v) for v in q),
                         float(np.clip(y[7], 0.0, 1.0)))
 
-    def act(self, z: np.ndarray, subgoal: Subgoal) -> PoseGoal:
-        """The actor's end-effector goal for ``subgoal`` from latent ``z`` (1, C, s/4, s/4)."""
-        return self._goal(self._run("actor", z=z, g=self._g(subgoal))[0][0])
+    def act(self, z: np.ndarray, subgoal: Subgoal, obs: Observation | None = None) -> PoseGoal:
+        """The actor's end-effector goal for ``subgoal`` from latent ``z`` (1, C, s/4, s/4)
+        of observation ``obs`` (whose camera calibration it reads, if the model does)."""
+        cam = self._camera(obs)
+        return self._goal(self._run("actor", z=z, g=self._g(subgoal), **cam)[0][0])
 
     def goal_for(self, obs0: Observation, obst: Observation, subgoal: Subgoal) -> PoseGoal:
         """Closed loop: encode the current observation, then the actor's goal."""
-        return self.act(self.encode(obs0, obst), subgoal)
+        return self.act(self.encode(obs0, obst), subgoal, obst)
 
     def _decoded(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalised decoder output (N, 4, s/2, s/2) -> rgb (N, s/2, s/2, 3) uint8 and
@@ -261,19 +310,30 @@ class Planner:
         step and the decoder for all five imagined latents in one call)."""
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
-        logits, subgoals, goals, states = self._run("plan", tokens=ids, z=self._plan_latents(obs, obs0, restart))
+        cam = self._camera(obs)
+        out = self._run("plan", tokens=ids, z=self._plan_latents(obs, obs0, restart), **cam)
+        logits, subgoals, goals, states = out[:4]
+        roles = None
+        if len(out) > 4:
+            roles = tuple({c: float(v) for c, v in zip(COLOURS, out[4][0, r])} for r in range(2))
         p = _softmax(logits[0])  # (H, 3, K)
         a = subgoals[0]  # (H, 3): verb, to_obj (always a block), with_obj
         sgs = [Subgoal(self.verbs[v], self.objects[t], None if self.objects[w] == "none" else self.objects[w])
                for v, t, w in a]
-        rgbs = depths = None
+        rgbs = depths = blocks = pixels = None
         if images:
-            rgbs, depths = self._decoded(self._run("images", states=states, g=self._g(sgs[-1]))[0][0])
+            im = self._run("images", states=states, g=self._g(sgs[-1]), **cam)
+            rgbs, depths = self._decoded(im[0][0])
+            if len(im) > 2:
+                blocks, pixels = im[1][0], im[2][0]  # (H, 4, 3) [m], (H, 4, 2) [px]
         steps = []
         for k, sg in enumerate(sgs):
             heads = (float(p[k, 0, a[k, 0]]), float(p[k, 1, a[k, 1]]), float(p[k, 2, a[k, 2]]))
-            blocks = p[k, 1, :len(COLOURS)] / max(float(p[k, 1, :len(COLOURS)].sum()), 1e-12)
-            steps.append(ImaginedStep(sg, math.prod(heads), heads, self._goal(goals[0, k]),
-                                      None if rgbs is None else rgbs[k], None if depths is None else depths[k],
-                                      {c: float(v) for c, v in zip(COLOURS, blocks)}))
-        return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0)
+            to_obj = p[k, 1, :len(COLOURS)] / max(float(p[k, 1, :len(COLOURS)].sum()), 1e-12)
+            steps.append(ImaginedStep(
+                sg, math.prod(heads), heads, self._goal(goals[0, k]),
+                None if rgbs is None else rgbs[k], None if depths is None else depths[k],
+                {c: float(v) for c, v in zip(COLOURS, to_obj)},
+                None if blocks is None else {c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)},
+                None if pixels is None else {c: tuple(float(v) for v in pixels[k, i]) for i, c in enumerate(COLOURS)}))
+        return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0, roles)

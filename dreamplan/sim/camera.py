@@ -21,20 +21,23 @@ from dreamplan.errors import DreamplanError
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
 
-__all__ = ["RenderError", "Observation", "CameraModel", "OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb",
-           "visible_pixels"]
+__all__ = ["RenderError", "Observation", "CameraModel", "OBS_SIZE", "DEPTH_MAX_M", "CAMERA_VECTOR_DIM", "observe",
+           "render_rgb", "visible_pixels"]
 
 OBS_SIZE = 96  #: default observation side [px]
 DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
+CAMERA_VECTOR_DIM = 13  #: :meth:`CameraModel.vector`: position (3), rotation (9, row-major), tan(fovy / 2)
 
 @dataclass(frozen=True)
 class Observation:
     """What the robot sees: rgb (H, W, 3) uint8, depth (H, W) float32 in [0, 1]
-    (metres / 2, capped at 2 m), joints (8,) = 7 arm angles [rad] + gripper opening in [0, 1]."""
+    (metres / 2, capped at 2 m), joints (8,) = 7 arm angles [rad] + gripper opening in [0, 1],
+    and the calibration of the camera that took it (None: unknown, the default scene's)."""
 
     rgb: np.ndarray
     depth: np.ndarray
     joints: np.ndarray
+    camera: "CameraModel | None" = None
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,13 @@ class CameraModel:
         c = sim.camera
         return cls(sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
                    float(sim.model.cam_fovy[c]))
+
+    def vector(self) -> np.ndarray:
+        """(CAMERA_VECTOR_DIM,) float32: position [m], rotation row-major, tan(fovy / 2);
+        the camera input of the planner's graphs."""
+        return np.concatenate([np.asarray(self.position, np.float64).ravel(),
+                               np.asarray(self.rotation, np.float64).ravel(),
+                               [np.tan(np.radians(self.fovy_deg) / 2)]]).astype(np.float32)
 
     def focal_px(self, size: int) -> float:
         """Focal length [px] for a ``size`` x ``size`` image."""
@@ -128,7 +138,7 @@ def observe(sim: "Sim", size: int | None = None) -> Observation:
     depth = np.clip(r.render() / DEPTH_MAX_M, 0.0, 1.0).astype(np.float32)
     r.disable_depth_rendering()
     joints = np.concatenate([sim.arm_q, [sim.gripper_opening]]).astype(np.float32)
-    return Observation(rgb, depth, joints)
+    return Observation(rgb, depth, joints, CameraModel.from_sim(sim))
 
 
 def visible_pixels(sim: "Sim", size: int | None = None) -> dict[str, int]:

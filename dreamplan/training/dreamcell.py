@@ -15,12 +15,15 @@ from dataclasses import asdict, dataclass
 import torch
 import torch.nn.functional as F
 
+from dreamplan.sim.camera import CAMERA_VECTOR_DIM as CAMERA_DIM
 from dreamplan.tasks import SUBGOAL_CLASSES as K  # classes per subgoal head
 from torch import nn
 
-__all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "Referents", "coords", "relations"]
+__all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "Referents", "coords", "relations", "unproject"]
 
 G_DIM = 3 * K
+DEPTH_CENTER_M = 0.75  #: centre of the keypoint depth range along the optical axis [m]
+DEPTH_RANGE_M = 0.45  #: half-width of that range [m] (0.30 - 1.20 m)
 
 
 @dataclass
@@ -41,6 +44,7 @@ class DreamCellConfig:
     spatial_actor: bool = True  #: per-colour keypoint (soft-argmax) readout (departure; see docs/model.md)
     plan_keypoints: bool = True  #: the subgoal decoder also reads the block keypoints (departure)
     referents: bool = True  #: relational referent resolver for pick and place (departure; needs plan_keypoints)
+    camera_geometry: bool = True  #: block positions from keypoint pixels + depth through the known camera (departure)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -222,17 +226,51 @@ class Keypoints(nn.Module):
         self.c1 = nn.Conv2d(cfg.z_ch + 2, a, 3, padding=1)
         self.c2 = nn.Conv2d(a, a, 3, padding=1)
         self.heat = nn.Conv2d(a, 4, 1)
-        self.xyz = nn.Sequential(nn.Linear(2 + a, 64), nn.ReLU(), nn.Linear(64, 3))
+        self.geometry = cfg.camera_geometry
+        if self.geometry:
+            from dreamplan.training.frames import POS_CENTER, POS_SCALE
+
+            self.depth = nn.Sequential(nn.Linear(2 + a + CAMERA_DIM, 64), nn.ReLU(), nn.Linear(64, 1))
+            self.register_buffer("pos_center", torch.as_tensor(POS_CENTER), persistent=False)
+            self.register_buffer("pos_scale", torch.as_tensor(POS_SCALE), persistent=False)
+        else:
+            self.xyz = nn.Sequential(nn.Linear(2 + a, 64), nn.ReLU(), nn.Linear(64, 3))
         self.register_buffer("xy", coords(cfg.image_size // 4), persistent=False)
 
-    def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(self, z: torch.Tensor, cam: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``cam`` (B, CAMERA_DIM): the camera (see :func:`unproject`), needed with
+        ``camera_geometry``."""
         b = z.shape[0]
         x = F.relu(self.c1(torch.cat([z, self.xy.expand(b, -1, -1, -1)], 1)))
         x = F.relu(self.c2(x))
         p = torch.softmax(self.heat(x).flatten(2), -1)  # (B, 4, N)
         uv = p @ self.xy.flatten(2)[0].T  # (B, 4, 2)
         feat = torch.einsum("bkn,bcn->bkc", p, x.flatten(2))
-        return uv, feat, self.xyz(torch.cat([uv, feat], -1))
+        return uv, feat, self.position(uv, feat, cam)
+
+    def position(self, uv: torch.Tensor, feat: torch.Tensor, cam: torch.Tensor | None) -> torch.Tensor:
+        """Block positions (B, 4, 3), normalised units, from keypoints uv (B, 4, 2) and their
+        features (B, 4, F): an MLP, or with ``camera_geometry`` a depth along the optical
+        axis [m] (an MLP of uv, features and the camera) unprojected through the camera."""
+        if not self.geometry:
+            return self.xyz(torch.cat([uv, feat], -1))
+        if cam is None:
+            raise ValueError("this model places blocks through the camera: give the camera vector")
+        c = cam[:, None, :].expand(-1, uv.shape[1], -1)
+        d = DEPTH_CENTER_M + DEPTH_RANGE_M * torch.tanh(self.depth(torch.cat([uv, feat, c], -1)))  # (B, 4, 1)
+        return (unproject(uv, d, cam) - self.pos_center) / self.pos_scale
+
+
+def unproject(uv: torch.Tensor, depth: torch.Tensor, cam: torch.Tensor) -> torch.Tensor:
+    """World points (B, N, 3) [m] of image points uv (B, N, 2) in [-1, 1] (x right, y
+    down; a square image) at ``depth`` (B, N, 1) [m] along the optical axis, seen by the
+    camera ``cam`` (B, 13): position (3), rotation (3 x 3 row-major; columns: the
+    camera's x right, y up and z backwards axes in the world) and tan(fovy / 2)."""
+    t = cam[:, 12:13, None]  # (B, 1, 1)
+    ray = torch.cat([uv[..., :1] * t, -uv[..., 1:2] * t, -torch.ones_like(uv[..., :1])], -1)  # camera frame, z = -1
+    rot = cam[:, 3:12].reshape(-1, 3, 3)
+    return cam[:, None, :3] + (ray * depth) @ rot.transpose(1, 2)
 
 
 REL_TAU_X = 0.04  #: [image half-widths] = 2 % of the image width
@@ -330,8 +368,9 @@ class Actor(nn.Module):
         self.spatial = cfg.spatial_actor
         self.kp = [keypoints]  # shared with the pose loss; a list keeps it out of this module's parameters
         n = cfg.image_size // 4
+        self.geometry = cfg.camera_geometry
         if self.spatial:
-            n_in = 3 + 2 + a + G_DIM
+            n_in = 3 + 2 + a + G_DIM + (CAMERA_DIM if self.geometry else 0)
         else:
             self.c1 = nn.Conv2d(cfg.z_ch + G_DIM + 2, a, 3, padding=1)
             self.c2 = nn.Conv2d(a, a, 3, stride=2, padding=1)
@@ -343,17 +382,19 @@ class Actor(nn.Module):
         self.out = nn.Linear(cfg.actor_hidden, K * 8)
 
     def forward(self, z: torch.Tensor, g: torch.Tensor,
-                kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+                cam: torch.Tensor | None = None) -> torch.Tensor:
         """Goal (B, 8) for latent z (B, C, S/4, S/4) and subgoal g (B, 15). ``kp``: the
         keypoints of z (:class:`Keypoints` output) when already computed; the spatial
-        actor computes them otherwise (the dense actor ignores it)."""
+        actor computes them otherwise (the dense actor ignores it). ``cam`` (B, 13): the
+        camera, with ``camera_geometry``."""
         b, _, h, w = z.shape
         verb = g[:, :K]
         if self.spatial:
-            uv, feat, pos = self.kp[0](z) if kp is None else kp
+            uv, feat, pos = self.kp[0](z, cam) if kp is None else kp
             to = g[:, K:K + 4, None]  # one-hot over the four colours
             sel_pos = (pos * to).sum(1)
-            v = torch.cat([sel_pos, (uv * to).sum(1), (feat * to).sum(1), g], 1)
+            v = torch.cat([sel_pos, (uv * to).sum(1), (feat * to).sum(1), g] + ([cam] if self.geometry else []), 1)
         else:
             gt = g[:, :, None, None].expand(-1, -1, h, w)
             x = F.relu(self.c1(torch.cat([z, gt, self.xy.expand(b, -1, -1, -1)], 1)))
@@ -410,7 +451,8 @@ class DreamCell(nn.Module):
         return torch.cat([lang, self.referents.attend(states, mask).flatten(1)], 1)
 
     def plan_initial(self, z: torch.Tensor, lang: torch.Tensor, z0: torch.Tensor | None = None,
-                     kp0: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None):
+                     kp0: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+                     cam: torch.Tensor | None = None):
         """The subgoal decoder's initial (h, c, x) and the referent logits (B, 2, 4) or None.
 
         ``lang`` comes from :meth:`encode_language`. ``z`` is the latent the plan starts
@@ -420,12 +462,13 @@ class DreamCell(nn.Module):
         the robot (4,)), L and, with ``referents``, the pick and place distributions pass
         through an MLP whose output is added to the initial state. ``kp0``: the keypoints
         of ``z0`` when already computed (the fused export shares them with the actor).
+        ``cam`` (B, 13): the camera, with ``camera_geometry``.
         """
         n = self.cfg.lang_hidden
         L = lang[:, :n]
         if not self.cfg.plan_keypoints:
             return (*self.subgoals.initial(z, L), None)
-        uv, _, pos = self.keypoints(z if z0 is None else z0) if kp0 is None else kp0
+        uv, _, pos = self.keypoints(z if z0 is None else z0, cam) if kp0 is None else kp0
         dist = (self.pos_center[:2] + self.pos_scale[:2] * pos[..., :2]).norm(dim=-1)  # [m] from the base
         parts = [uv.flatten(1), pos.flatten(1), dist, L]
         roles = None
@@ -436,12 +479,12 @@ class DreamCell(nn.Module):
         return (*self.subgoals.initial(z, L, ctx), roles)
 
     def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None,
-                    z0: torch.Tensor | None = None, with_roles: bool = False):
+                    z0: torch.Tensor | None = None, with_roles: bool = False, cam: torch.Tensor | None = None):
         """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back.
 
-        ``z0``: see :meth:`plan_initial`. With ``with_roles`` also the referent logits.
+        ``z0``, ``cam``: see :meth:`plan_initial`. With ``with_roles`` also the referent logits.
         """
-        h, c, x, roles = self.plan_initial(z, self.encode_language(tokens), z0)
+        h, c, x, roles = self.plan_initial(z, self.encode_language(tokens), z0, cam=cam)
         out = []
         for k in range(self.cfg.horizon):
             logits, h, c = self.subgoals.step(x, h, c)

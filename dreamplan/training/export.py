@@ -107,19 +107,20 @@ class _FastKeypoints(nn.Module):
 
     def __init__(self, kp: nn.Module) -> None:
         super().__init__()
-        self.c2, self.heat, self.xyz = kp.c2, kp.heat, kp.xyz
+        self.c2, self.heat = kp.c2, kp.heat
+        self.kp = [kp]  # its position readout (:meth:`Keypoints.position`); a list: not a submodule twice
         self.c1, r1 = _split_constant_input(kp.c1, kp.c1.in_channels - 2, kp.xy)
         self.register_buffer("r1", r1)
         self.register_buffer("xy_t", kp.xy.flatten(2)[0].T.contiguous())  # (N, 2)
 
-    def forward(self, z):
+    def forward(self, z, cam=None):
         x = F.relu(self.c1(z) + self.r1)
         x = F.relu(self.c2(x))
         n = self.xy_t.shape[0]
         p = torch.softmax(self.heat(x).reshape(-1, self.heat.out_channels, n), -1)  # (B, 4, N)
         uv = p @ self.xy_t
         feat = p @ x.reshape(-1, self.c2.out_channels, n).transpose(1, 2)  # (B, 4, F)
-        return uv, feat, self.xyz(torch.cat([uv, feat], -1))
+        return uv, feat, self.kp[0].position(uv, feat, cam)
 
 
 class _FastPredictor(Predictor):
@@ -171,19 +172,20 @@ class _Actor(nn.Module):
         self.register_buffer("center", torch.as_tensor(POS_CENTER))
         self.register_buffer("scale", torch.as_tensor(POS_SCALE))
 
-    def forward(self, z, g, kp=None):
+    def forward(self, z, g, cam=None, kp=None):
         if self.kp is None:  # the model's own actor (the reference, or the dense actor)
-            y = self.m.actor(z, g, kp)
+            y = self.m.actor(z, g, kp, cam)
             return torch.cat([self.center + self.scale * y[:, :3], y[:, 3:]], 1)
-        return self.readout(self.kp(z) if kp is None else kp, g)
+        return self.readout(self.kp(z, cam) if kp is None else kp, g, cam)
 
-    def readout(self, kp, g):
+    def readout(self, kp, g, cam=None):
         """:meth:`Actor.forward` of the spatial actor with fewer graph nodes (the same
         function): the named block's keypoint and the verb's outputs picked by MatMuls."""
         actor = self.m.actor
         uv, feat, pos = kp
         sel = (g[:, None, K:K + 4] @ torch.cat([pos, uv, feat], -1))[:, 0]  # (B, 3 + 2 + F)
-        y = actor.out(F.relu(actor.fc(torch.cat([sel, g], 1)))).view(-1, K, 8)
+        extra = [cam] if actor.geometry else []
+        y = actor.out(F.relu(actor.fc(torch.cat([sel, g, *extra], 1)))).view(-1, K, 8)
         y = (g[:, None, :K] @ y)[:, 0]  # (B, 8): the verb's outputs
         quat = y[:, 3:7] / (y[:, 3:7].norm(dim=1, keepdim=True) + 1e-8)
         return torch.cat([self.center + self.scale * (sel[:, :3] + y[:, :3]), quat, torch.sigmoid(y[:, 7:8])], 1)
@@ -287,72 +289,85 @@ class PlanGraph(nn.Module):
             return L
         return torch.cat([L, self.m.referents.attend(states, mask).flatten(1)], 1)
 
-    def forward(self, tokens: torch.Tensor, z: torch.Tensor):
+    def forward(self, tokens: torch.Tensor, z: torch.Tensor, cam: torch.Tensor | None = None):
         m = self.m
         b = tokens.shape[0]
         spatial = m.cfg.spatial_actor
         share = spatial or m.cfg.plan_keypoints
-        kp_all = self.keypoints(z) if share else None
+        cam_all = None if cam is None else torch.cat([cam, cam])[: z.shape[0]]  # one camera per latent
+        kp_all = self.keypoints(z, cam_all) if share else None
         zt, z0 = z[:b], z[z.shape[0] - b:]
         kp = tuple(t[:b] for t in kp_all) if share else None
         kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if share else None
-        h, c, x, _ = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0)
+        h, c, x, roles = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0, cam=cam)
         logits, subgoals, goals, states = [], [], [], []
         horizon = m.cfg.horizon
         for k in range(horizon):
             lg, sub, g, x, h, c = self.subgoals(x, h, c)
-            goals.append(self.actor(zt, g, kp if spatial else None))
+            goals.append(self.actor(zt, g, cam, kp if spatial else None))
             logits.append(lg)
             subgoals.append(sub)
             states.append(zt)
             if k + 1 < horizon:
                 zt = self.predictor(zt, g)
                 if spatial:
-                    kp = self.keypoints(zt)
+                    kp = self.keypoints(zt, cam)
+        roles = torch.softmax(roles, -1) if roles is not None else torch.full((b, 2, N_COLOURS), 1 / N_COLOURS)
         return (torch.stack(logits, 1), torch.stack(subgoals, 1), torch.stack(goals, 1),
-                torch.stack(states, 1))
+                torch.stack(states, 1), roles)
 
 
 class ImagesGraph(nn.Module):
-    """The exported ``images`` graph: the states each step started from (B, H, C, q, q)
-    and the last step's subgoal g (B, 15) -> the decoded imagined future of every step
-    (B, H, 4, S/2, S/2), normalised RGB-D: the last predictor, then one decoder call
-    for all B x H latents."""
+    """The exported ``images`` graph: the states each step started from (B, H, C, q, q),
+    the last step's subgoal g (B, 15) (and the camera (B, 13) for a model that places
+    blocks through it) -> the decoded imagined future of every step (B, H, 4, S/2, S/2),
+    normalised RGB-D, and where the imagined latent after every step puts each block:
+    ``blocks`` (B, H, 4, 3) [m], world frame, and ``pixels`` (B, H, 4, 2) (u, v) in the
+    S-px observation; colours in COLOURS order. The last predictor, then one decoder
+    call and one keypoint readout for all B x H latents."""
 
     def __init__(self, m: DreamCell) -> None:
         super().__init__()
         self.m = m
         self.predictor = _FastPredictor(m.predictor)
+        self.keypoints = _FastKeypoints(m.keypoints)
+        self.register_buffer("center", torch.as_tensor(POS_CENTER))
+        self.register_buffer("scale", torch.as_tensor(POS_SCALE))
+        self.size = float(m.cfg.image_size)
 
-    def forward(self, states: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+    def forward(self, states: torch.Tensor, g: torch.Tensor, cam: torch.Tensor | None = None):
         b, hz = states.shape[0], states.shape[1]
         last = self.predictor(states[:, -1], g)
         z = torch.cat([states[:, 1:], last[:, None]], 1).flatten(0, 1)
         x = self.m.decoder(z)
-        return x.view(b, hz, *x.shape[1:])
+        cams = None if cam is None else cam[:, None].expand(-1, hz, -1).reshape(-1, cam.shape[1])
+        uv, _, pos = self.keypoints(z, cams)
+        blocks = self.center + self.scale * pos
+        pixels = (uv + 1) * (self.size / 2)
+        return x.view(b, hz, *x.shape[1:]), blocks.view(b, hz, N_COLOURS, 3), pixels.view(b, hz, N_COLOURS, 2)
 
 
 @torch.no_grad()
 def reference_plan(m: DreamCell, tokens: torch.Tensor, z: torch.Tensor,
-                   z0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+                   z0: torch.Tensor | None = None, cam: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
     """The plan computed part by part, one step at a time (what the format-2 runtime
     ran as seven graphs): tokens (B, T), latents z and z0 (B, C, S/4, S/4) ->
     logits (B, H, 3, K), subgoals (B, H, 3), goals (B, H, 8) [m] and the imagined
     latents after each step (B, H, C, S/4, S/4)."""
     actor = _Actor(m, fast=False)
-    h, c, x, _ = m.plan_initial(z, m.encode_language(tokens), z if z0 is None else z0)
+    h, c, x, roles = m.plan_initial(z, m.encode_language(tokens), z if z0 is None else z0, cam=cam)
     out: list[list[torch.Tensor]] = [[], [], [], []]
     for _ in range(m.cfg.horizon):
         lg, h, c = m.subgoals.step(x, h, c)
         a, sub = _greedy(lg)
         x = m.subgoals.embed(_one_hots(a))
         g = _one_hots(sub)
-        out[2].append(actor(z, g))
+        out[2].append(actor(z, g, cam))
         z = m.predictor(z, g)
         out[0].append(lg)
         out[1].append(sub)
         out[3].append(z)
-    return tuple(torch.stack(o, 1) for o in out)
+    return (*(torch.stack(o, 1) for o in out), None if roles is None else torch.softmax(roles, -1))
 
 
 def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], list[str], dict]]:
@@ -364,16 +379,24 @@ def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], 
     g[:, 0] = g[:, K] = g[:, 2 * K + 4] = 1
     tokens = torch.randint(1, cfg.vocab_size, (2, 7))
     tokens[1, 4:] = 0
+    cam = {"camera": torch.as_tensor(np.stack([_EXAMPLE_CAMERA] * 2))} if cfg.camera_geometry else {}
     return {
         "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
                                   "joints": torch.randn(2, 8)}, ["z"], {}),
-        "plan": (PlanGraph(m), {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q)},
-                 ["logits", "subgoals", "goals", "states"],
+        "plan": (PlanGraph(m), {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q), **cam},
+                 ["logits", "subgoals", "goals", "states", "roles"],
                  {"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"}}),
-        "images": (ImagesGraph(m), {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g}, ["image"], {}),
-        "actor": (_Actor(m), {"z": z, "g": g}, ["goal"], {}),
+        "images": (ImagesGraph(m), {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g, **cam},
+                   ["image", "blocks", "pixels"], {}),
+        "actor": (_Actor(m), {"z": z, "g": g, **cam}, ["goal"], {}),
         "decoder": (_Decoder(m), {"z": z}, ["image"], {}),
     }
+
+
+#: a camera vector near the default scene's (position, rotation row-major, tan(fovy / 2)):
+#: example input for tracing and the parity check
+_EXAMPLE_CAMERA = np.array([0.80, 0.0, 0.56, 0.0, -0.6, 0.8, 1.0, 0.0, 0.0, 0.0, 0.8, 0.6, 0.4452],
+                           dtype=np.float32)
 
 
 def _export_graph(module: nn.Module, inputs: dict[str, torch.Tensor], outputs: list[str], path: Path,
@@ -400,6 +423,7 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
     sess = {n: ort.InferenceSession(str(out / f"{n}.onnx"), providers=["CPUExecutionProvider"]) for n in GRAPHS}
     diffs: dict[str, float] = {}
     refs = {"encoder": m.encoder, "actor": _Actor(m, fast=False), "decoder": m.decoder}
+    geometry = m.cfg.camera_geometry
     with torch.no_grad():
         z_real = m.encoder(torch.from_numpy(real["obs0"]), torch.from_numpy(real["obst"]),
                            torch.from_numpy(real["joints"])).numpy()
@@ -416,23 +440,36 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
         # full window and cut to its words, the described scene the current one and another
         z0_real = np.ascontiguousarray(z_real[::-1])
         tok = real["tokens"]
-        cases = [(tok, _trim(tok), z_real, None), (tok, tok, z_real, z0_real),
-                 *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None) for i in range(len(tok))]]
-        worst = {"plan.logits": 0.0, "plan.goals": 0.0, "plan.states": 0.0, "images": 0.0}
-        for padded, tokens, z, z0 in cases:
+        cams = real.get("camera", np.stack([_EXAMPLE_CAMERA] * len(tok)))
+        cases = [(tok, _trim(tok), z_real, None, cams), (tok, tok, z_real, z0_real, cams),
+                 *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None, cams[i:i + 1]) for i in range(len(tok))]]
+        worst = {"plan.logits": 0.0, "plan.goals": 0.0, "plan.states": 0.0, "plan.roles": 0.0, "images": 0.0,
+                 "images.blocks": 0.0, "images.pixels": 0.0}
+        for padded, tokens, z, z0, cam in cases:
+            cam_t = torch.from_numpy(cam) if geometry else None
+            feed_cam = {"camera": cam} if geometry else {}
             want = reference_plan(m, torch.from_numpy(padded), torch.from_numpy(z),
-                                  None if z0 is None else torch.from_numpy(z0))
+                                  None if z0 is None else torch.from_numpy(z0), cam_t)
             zin = z if z0 is None else np.concatenate([z, z0])
-            logits, subgoals, goals, states = sess["plan"].run(None, {"tokens": tokens, "z": zin})
+            logits, subgoals, goals, states, roles = sess["plan"].run(None, {"tokens": tokens, "z": zin, **feed_cam})
             if not np.array_equal(want[1].numpy(), subgoals):
                 bad = int((want[1].numpy() != subgoals).any((1, 2)).sum())
                 raise ParityError(f"the ONNX plan graph's greedy subgoals differ from torch on {bad} of "
                                   f"{len(tokens)} inputs; the export is not used")
             want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, :-1]], 1)
-            image = sess["images"].run(None, {"states": states, "g": _one_hots(want[1][:, -1]).numpy()})[0]
-            want_image = m.decoder(want[3].flatten(0, 1)).view(image.shape)
+            image, blocks, pixels = sess["images"].run(None, {"states": states, "g": _one_hots(want[1][:, -1]).numpy(),
+                                                              **feed_cam})
+            flat = want[3].flatten(0, 1)
+            want_image = m.decoder(flat).view(image.shape)
+            cams_rep = None if cam_t is None else cam_t[:, None].expand(-1, flat.shape[0] // len(cam_t), -1).flatten(0, 1)
+            uv, _, pos = m.keypoints(flat, cams_rep)
+            want_blocks = (torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pos).view(blocks.shape)
+            want_pixels = ((uv + 1) * (m.cfg.image_size / 2)).view(pixels.shape)
+            want_roles = want[4] if want[4] is not None else torch.full(roles.shape, 1 / N_COLOURS)
             for key, r, g_ in (("plan.logits", want[0], logits), ("plan.goals", want[2], goals),
-                               ("plan.states", want_states, states), ("images", want_image, image)):
+                               ("plan.states", want_states, states), ("plan.roles", want_roles, roles),
+                               ("images", want_image, image), ("images.blocks", want_blocks, blocks),
+                               ("images.pixels", want_pixels / m.cfg.image_size, pixels / m.cfg.image_size)):
                 worst[key] = max(worst[key], float(np.abs(r.numpy() - g_).max()))
         diffs.update(worst)
     bad = {k: v for k, v in diffs.items() if v > PARITY_TOL}
@@ -462,7 +499,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         real = {"obs0": rng.normal(size=(4, 4, s, s)).astype(np.float32),
                 "obst": rng.normal(size=(4, 4, s, s)).astype(np.float32),
                 "joints": rng.normal(size=(4, 8)).astype(np.float32),
-                "tokens": rng.integers(1, len(vocab), (4, MAX_TOKENS)).astype(np.int64)}
+                "tokens": rng.integers(1, len(vocab), (4, MAX_TOKENS)).astype(np.int64),
+                "camera": np.stack([_EXAMPLE_CAMERA] * 4)}
         for row, n in enumerate((MAX_TOKENS, 9, 5, 1)):  # instructions of several lengths
             real["tokens"][row, n:] = 0
     diffs = _parity(model, out, specs, real)

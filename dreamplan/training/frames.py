@@ -11,7 +11,7 @@ from dreamplan.data.shards import Dataset
 from dreamplan.tasks import COLOURS
 from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
 
-__all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT"]
+__all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT", "episode_camera", "project_uv"]
 
 POS_CENTER = np.array([0.44, 0.0, 0.12], dtype=np.float32)  #: actor position centre [m]
 POS_SCALE = np.array([0.35, 0.45, 0.30], dtype=np.float32)  #: tanh range around it [m]
@@ -45,6 +45,34 @@ class Normalisation:
 
     def joints_(self, j: np.ndarray) -> np.ndarray:
         return ((j - np.array(self.joints_mean, np.float32)) / np.array(self.joints_std, np.float32)).astype(np.float32)
+
+
+_DEFAULT_CAMERA: list[np.ndarray] = []
+
+
+def episode_camera(meta: dict) -> np.ndarray:
+    """The camera vector (13,) of an episode (``meta["camera"]``, recorded by
+    collection); datasets from before it was recorded used the default scene's camera."""
+    from dreamplan.sim.camera import CameraModel
+
+    cam = meta.get("camera")
+    if cam is not None:
+        return CameraModel(np.asarray(cam["position"], float), np.asarray(cam["rotation"], float).reshape(3, 3),
+                           float(cam["fovy_deg"])).vector()
+    if not _DEFAULT_CAMERA:
+        from dreamplan.sim.loader import load_scene
+
+        _DEFAULT_CAMERA.append(CameraModel.from_sim(load_scene(seed=0)).vector())
+    return _DEFAULT_CAMERA[0]
+
+
+def project_uv(points: np.ndarray, cam: np.ndarray) -> np.ndarray:
+    """Image coordinates (..., N, 2) in [-1, 1] (x right, y down) of world points
+    (..., N, 3) [m] seen by cameras (..., 13) (see ``dreamcell.unproject``)."""
+    rot = cam[..., 3:12].reshape(*cam.shape[:-1], 3, 3)
+    pc = np.einsum("...nj,...jk->...nk", points - cam[..., None, :3], rot)
+    z = np.maximum(-pc[..., 2], 1e-6) * cam[..., None, 12]
+    return np.stack([pc[..., 0] / z, -pc[..., 1] / z], -1).astype(np.float32)
 
 
 def one_hot_subgoals(s: np.ndarray) -> np.ndarray:
@@ -89,6 +117,7 @@ class Frames:
         for name, v in parts.items():
             setattr(self, name, np.concatenate(v))
         self.keys = np.stack(keys)  # (E, 6) frame index of each step boundary
+        self.camera = np.stack([episode_camera(m) for m in self.episodes]).astype(np.float32)  # (E, 13)
         self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]
                                for m in self.episodes], dtype=np.int64)  # (E, 2)
         self.first = np.array(first)
@@ -143,11 +172,17 @@ class Frames:
         if images:
             fut = self.keys[ep, np.minimum(step + k + 1, 5)]
             target = norm.image(self.rgb[fut], self.depth[fut])
-            cur = norm.image(self.rgb[idx], self.depth[idx])
-            out["img_t"] = torch.nn.functional.avg_pool2d(torch.from_numpy(cur), 2)
+            out["img_t"] = torch.nn.functional.avg_pool2d(out["obst"], 2)
             out["img_k"] = torch.nn.functional.avg_pool2d(torch.from_numpy(target), 2)
         bl = self.blocks[idx][..., :3]
+        cam = self.camera[ep]
+        out["cam"] = torch.from_numpy(cam)
         out["blocks"] = torch.from_numpy(((bl - POS_CENTER) / POS_SCALE).astype(np.float32))
+        out["uv"] = torch.from_numpy(project_uv(bl, cam))
+        # where the blocks are after subgoal k: the targets of the imagined latent's keypoints
+        bk = self.blocks[self.keys[ep, np.minimum(step + k + 1, 5)]][..., :3]
+        out["blocks_k"] = torch.from_numpy(((bk - POS_CENTER) / POS_SCALE).astype(np.float32))
+        out["uv_k"] = torch.from_numpy(project_uv(bk, cam))
         if hasattr(self, "cmd_ids"):
             c = rng.integers(0, self.cmd_ids.shape[1], len(idx))
             tok = self.cmd_ids[ep, c].copy()

@@ -30,6 +30,8 @@ from dreamplan.language.vocab import Vocabulary
 from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 
+UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
+
 __all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run"]
 
 
@@ -47,6 +49,8 @@ class TrainConfig:
     w_actor: float = 1.0
     w_pose: float = 1.0
     w_referents: float = 1.0  #: stage 2: cross-entropy of the referent resolver on (pick, place)
+    w_imagined_pose: float = 1.0  #: block-pose loss on the imagined latent after subgoal k (prospection)
+    w_uv: float = 0.5  #: keypoint image-coordinate loss (current and imagined), in UV_LOSS_UNIT
     val_frames: int = 384
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
     threads: int = 2
@@ -66,33 +70,74 @@ def actor_loss(pred: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor, grip: 
     return (e * m).sum() / m.sum().clamp(min=1)
 
 
+def _unroll(model: DreamCell, z: torch.Tensor, g: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(z before, z after) subgoal k of each sample (B, C, h, w): the predictor applied
+    k + 1 times along the plan g (B, H, 15), each sample only as far as its own k
+    (samples sorted by k, the batch shrinking step by step)."""
+    order = torch.argsort(k, descending=True)
+    ks = k[order]
+    cur, gs = z[order], g[order]
+    before, after = [], []
+    for j in range(int(ks[0]) + 1):
+        m = int((ks >= j).sum())
+        cur = cur[:m]
+        nxt = model.predictor(cur, gs[:m, j])
+        lo = int((ks > j).sum())
+        before.append(cur[lo:m])
+        after.append(nxt[lo:m])
+        cur = nxt
+    inv = torch.argsort(order)
+    return torch.cat(before[::-1])[inv], torch.cat(after[::-1])[inv]
+
+
 def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
     z = model.encoder(b["obs0"], b["obst"], b["joints"])
+    cam = _cam(model, b)
     n = z.shape[0]
     ar = torch.arange(n)
-    zs = [z]
-    zz = z
-    for j in range(model.cfg.horizon):
-        zz = model.predictor(zz, b["g"][:, j])
-        zs.append(zz)
-    zstack = torch.stack(zs, 1)  # (B, H + 1, C, h, w)
     k = b["k"]
-    z_after = zstack[ar, k + 1]
-    z_before = zstack[ar, k]
+    z_before, z_after = _unroll(model, z, b["g"], k)
     l_img = F.mse_loss(model.decoder(z), b["img_t"]) + F.mse_loss(model.decoder(z_after), b["img_k"])
     rec_t = model.recovery(z)
     rec_k = model.recovery(z_after)
     sub_k = b["subgoals"][ar, k]
     l_rec = F.cross_entropy(rec_t.reshape(-1, 6), b["prev"].reshape(-1)) + \
         F.cross_entropy(rec_k.reshape(-1, 6), sub_k.clamp(min=0).reshape(-1))
-    a0 = model.actor(z, b["g"][:, 0])
-    ak = model.actor(z_before, b["g"][ar, k])
+    kp_t = model.keypoints(z, cam)
+    kp_b = model.keypoints(z_before, cam)
+    a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
+    ak = model.actor(z_before, b["g"][ar, k], kp_b, cam)
     l_act = actor_loss(a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]) + \
         actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
     scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT  # block-pose error in LOSS_POS_UNIT
-    l_pose = ((model.keypoints(z)[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
+    l_pose = ((kp_t[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
+    parts = {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
     loss = tc.w_image * l_img + tc.w_recovery * l_rec + tc.w_actor * l_act + tc.w_pose * l_pose
-    return loss, {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
+    if tc.w_imagined_pose > 0:  # where the imagined latent puts every block after subgoal k
+        kp_k = model.keypoints(z_after, cam)
+        l_pose_k = ((kp_k[2] - b["blocks_k"]) * scale).pow(2).sum(-1).mean()
+        loss = loss + tc.w_imagined_pose * l_pose_k
+        parts["imagined_pose"] = l_pose_k.item()
+        if tc.w_uv > 0:
+            l_uv = ((kp_t[0] - b["uv"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean() + \
+                ((kp_k[0] - b["uv_k"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean()
+            loss = loss + tc.w_uv * l_uv
+            parts["uv"] = l_uv.item()
+    return loss, parts
+
+
+def _channels_last(b: dict) -> dict:
+    """The batch's image tensors in channels-last memory order (the layout oneDNN's CPU
+    convolutions run fastest in; values unchanged)."""
+    for key in ("obs0", "obst", "img_t", "img_k"):
+        if key in b:
+            b[key] = b[key].contiguous(memory_format=torch.channels_last)
+    return b
+
+
+def _cam(model: DreamCell, b: dict) -> torch.Tensor | None:
+    """The batch's camera vectors (B, 13) where the model places blocks through the camera."""
+    return b["cam"] if model.cfg.camera_geometry else None
 
 
 def _latents(model: DreamCell, b: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -103,9 +148,13 @@ def _latents(model: DreamCell, b: dict) -> tuple[torch.Tensor, torch.Tensor | No
 
 
 def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
-    with torch.no_grad():
-        z, z0 = _latents(model, b)
-    logits, roles = model.decode_plan(z, b["tokens"], teacher=b["g"], z0=z0, with_roles=True)  # (B, H, 3, K)
+    if "z" in b:  # latents from the stage-2 cache
+        z, z0 = b["z"], b.get("z0")
+    else:
+        with torch.no_grad():
+            z, z0 = _latents(model, b)
+    logits, roles = model.decode_plan(z, b["tokens"], teacher=b["g"], z0=z0, with_roles=True,
+                                      cam=_cam(model, b))  # (B, H, 3, K)
     target = b["subgoals"]
     loss = F.cross_entropy(logits.reshape(-1, 5), target.reshape(-1), ignore_index=-1)
     parts = {"subgoal": loss.item()}
@@ -114,6 +163,39 @@ def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
         loss = loss + tc.w_referents * l_ref
         parts["referents"] = l_ref.item()
     return loss, parts
+
+
+class LatentCache:
+    """Stage 2 trains on a frozen encoder: every training frame's latent z (N, C, h, w)
+    and each episode's first-observation latent z0 (E, C, h, w), computed once and held
+    as float16 (about 37 KB per frame), instead of two encoder passes per sample."""
+
+    def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256) -> None:
+        model.eval()
+        z_parts, z0_parts = [], []
+        with torch.no_grad():
+            for lo in range(0, len(frames), batch):
+                idx = np.arange(lo, min(lo + batch, len(frames)))
+                x0 = torch.from_numpy(norm.image(frames.rgb[frames.first[idx]], frames.depth[frames.first[idx]]))
+                xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
+                z_parts.append(model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx]))).half())
+            if model.cfg.plan_keypoints:
+                firsts = frames.keys[:, 0]
+                for lo in range(0, len(firsts), batch):
+                    f = firsts[lo:lo + batch]
+                    x0 = torch.from_numpy(norm.image(frames.rgb[f], frames.depth[f]))
+                    z0_parts.append(model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f]))).half())
+        self.z = torch.cat(z_parts)
+        self.z0 = torch.cat(z0_parts) if z0_parts else None
+        self.episode = torch.from_numpy(frames.episode)
+
+    def add_to(self, b: dict, idx: np.ndarray) -> dict:
+        """``b`` (a batch without images) with the cached latents of frames ``idx``."""
+        t = torch.from_numpy(np.asarray(idx))
+        b["z"] = self.z[t].float()
+        if self.z0 is not None:
+            b["z0"] = self.z0[self.episode[t]].float()
+        return b
 
 
 @torch.no_grad()
@@ -126,7 +208,7 @@ def evaluate_actor(model: DreamCell, frames: Frames, norm: Normalisation, idx: n
     for s in range(0, len(idx), batch):
         b = frames.batch(idx[s:s + batch], norm, rng)
         z = model.encoder(b["obs0"], b["obst"], b["joints"])
-        pred = model.actor(z, b["g"][:, 0])
+        pred = model.actor(z, b["g"][:, 0], cam=_cam(model, b))
         e = (_pos_m(pred) - b["goal_pos"][:, 0]).norm(dim=-1) * 100
         for i in range(len(e)):
             if b["valid"][i, 0]:
@@ -154,7 +236,7 @@ def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx
         valid = target[..., 0] >= 0
         for c in range(n_cmd):
             tok = torch.from_numpy(frames.cmd_ids[frames.episode[chunk], c])
-            pred = model.decode_plan(z, tok, z0=z0).argmax(-1).numpy()  # (B, H, 3)
+            pred = model.decode_plan(z, tok, z0=z0, cam=_cam(model, b)).argmax(-1).numpy()  # (B, H, 3)
             ok = pred == target
             rows = np.concatenate([ok, ok.all(-1, keepdims=True)], -1)  # (B, H, 4)
             fam = "natural" if frames.cmd_natural[0, c] else "templated"
@@ -188,7 +270,7 @@ def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
 TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
 
 #: model options that runs made before they existed did not have
-_BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False}
+_BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False, "camera_geometry": False}
 
 
 def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]:
@@ -275,6 +357,8 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
     total = tc.stage1_epochs + tc.stage2_epochs
     steps = max(1, tc.epoch_samples // tc.batch)
+    cache: LatentCache | None = None
+    model.to(memory_format=torch.channels_last)  # 1.6x faster convolutions on this CPU (docs/benchmarks.md)
     while epoch < total:
         stage = 1 if epoch < tc.stage1_epochs else 2
         e_in_stage = epoch if stage == 1 else epoch - tc.stage1_epochs
@@ -290,8 +374,18 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
             for grp in opt.param_groups:
                 grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
             idx = rng.integers(0, len(train_frames), tc.batch)
-            b = train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout)
-            loss, parts = _stage1_loss(model, b, tc) if stage == 1 else _stage2_loss(model, b, tc)
+            if stage == 1:
+                b = _channels_last(train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout))
+                loss, parts = _stage1_loss(model, b, tc)
+            else:
+                if cache is None:
+                    cache = LatentCache(model, train_frames, norm)
+                    for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
+                        p_.requires_grad_(False)
+                    model.train()
+                    model.encoder.eval()
+                b = cache.add_to(train_frames.batch(idx, norm, rng, images=False, word_dropout=tc.word_dropout), idx)
+                loss, parts = _stage2_loss(model, b, tc)
             opt.zero_grad()
             loss.backward()
             opt.step()
