@@ -163,3 +163,49 @@ def test_cli_collect_errors_and_stats(cli, reference, tmp_path):
     assert res.exit_code == 0 and png.read_bytes()[:4] == b"\x89PNG"
     res = cli("data", "show", str(reference), "--episode", "99", "-o", str(tmp_path / "e.png"))
     assert res.exit_code == 2 and "episodes 0..5" in res.stderr
+
+
+def test_mixed_collection_records_each_episodes_look_and_camera(reference):
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.look import Look
+    from dreamplan.sim.scene import camera_pose, look_for_seed
+
+    ds = Dataset(reference)
+    assert ds.manifest["looks"]["mode"] == "mixed" and "--looks mixed" in ds.manifest["command"]
+    kinds = []
+    for i in range(6):
+        meta, arr = ds.episode(i)
+        look = Look.from_dict(meta["look"])
+        assert look == look_for_seed(meta["seed"], "mixed")
+        kinds.append(look.kind)
+        cam = CameraModel.from_dict(meta["camera"])
+        pos, rot = camera_pose(look)
+        np.testing.assert_allclose(cam.position, pos, atol=1e-6)
+        np.testing.assert_allclose(cam.rotation, rot, atol=1e-5)
+        assert cam.fovy_deg == pytest.approx(look.fovy_deg)
+    assert set(kinds) == {"default", "random"}  # seeds 100-105
+    # a default-look episode of a mixed collection is the episode of a default-look collection
+    k = kinds.index("default")
+    meta, arr = ds.episode(k)
+    rec = record_episode(CollectConfig(**{**SMALL, "looks": "default"}), k)
+    for name, a in rec.arrays.items():
+        np.testing.assert_array_equal(a, arr[name])
+    assert rec.meta["camera"] == meta["camera"] and rec.meta["look"] == meta["look"]
+
+
+def test_a_dataset_from_before_looks_continues_with_default_looks(reference, tmp_path):
+    import shutil
+
+    out = tmp_path / "old"
+    shutil.copytree(reference, out)
+    man = json.loads((out / "manifest.json").read_text())
+    del man["config"]["looks"]
+    (out / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(DatasetError, match=r"other settings \(looks 'default' -> 'mixed'\)"):
+        collect(CollectConfig(**SMALL), out, workers=1)
+
+
+def test_unknown_looks_are_refused(cli, tmp_path):
+    res = cli("collect", "--episodes", "2", "--out", str(tmp_path / "x"), "--looks", "pretty")
+    assert res.exit_code == 2 and "--looks must be one of default, random, mixed" in res.stderr
+    assert not (tmp_path / "x").exists()

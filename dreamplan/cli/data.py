@@ -27,6 +27,9 @@ def collect_cmd(
     seed: int = typer.Option(0, "--seed", help="Scene seed of episode 0; episode i uses seed + i (< 10000)."),
     noise: float = typer.Option(1.25, "--noise", help="Expert noise (0: exact true goals)."),
     shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
+    looks: str = typer.Option("mixed", "--looks", help="Scene appearance: default (as always), random (drawn from "
+                                                     "the training envelope, docs/scene.md), or mixed (a quarter "
+                                                     "default, the rest random)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
@@ -38,7 +41,8 @@ def collect_cmd(
     from dreamplan.data.collect import CollectConfig, collect
 
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
-                        controller_options=parse_options(controller_option), step_timeout_s=step_timeout)
+                        controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
+                        looks=looks)
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

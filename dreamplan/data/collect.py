@@ -31,6 +31,9 @@ from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, VERBS
 
 __all__ = ["CollectConfig", "record_episode", "collect"]
 
+# settings whose default changed when they were introduced: what a dataset without them was collected with
+_BEFORE_SETTING = {"looks": "default"}
+
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,7 @@ class CollectConfig:
     n_natural: int = 3
     controller_options: dict[str, Any] = field(default_factory=dict)
     step_timeout_s: float = 60.0
+    looks: str = "mixed"
 
     def validate(self) -> None:
         if self.episodes <= 0:
@@ -70,6 +74,10 @@ class CollectConfig:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
             raise DreamplanError(f"--noise must be >= 0, got {self.noise}")
+        from dreamplan.sim.look import LOOK_MODES
+
+        if self.looks not in LOOK_MODES:
+            raise DreamplanError(f"--looks must be one of {', '.join(LOOK_MODES)}, got {self.looks!r}")
         from dreamplan.execution.untrusted import check_step_timeout
 
         check_step_timeout(self.step_timeout_s)
@@ -78,7 +86,8 @@ class CollectConfig:
         return (f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
-                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else ""))
+                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else "")
+                + f" --looks {self.looks}")
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
@@ -107,9 +116,11 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     from dreamplan.sim.simulator import CONTROL_DT
     from dreamplan.tasks import random_goal
 
+    from dreamplan.sim.camera import CameraModel
+
     seed = cfg.seed + index
     split = split_of(seed)
-    sim = load_scene(seed=seed)
+    sim = load_scene(seed=seed, look=cfg.looks)
     goal = random_goal(np.random.default_rng([seed, 2]))
     steps = expert_plan(goal, sim.block_poses(), noise=cfg.noise, rng=np.random.default_rng([seed, 3]))
     sub, true_goals = _plan_rows([s.subgoal for s in steps], [s.true_goal for s in steps])
@@ -176,6 +187,8 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
                            for s in steps],
         "commands": [c.as_dict() for c in commands],
         "frames": int(len(arrays["rgb"])),
+        "look": sim.look.as_dict() if sim.look is not None else None,
+        "camera": CameraModel.from_sim(sim).as_dict(),
     }
     return EpisodeRecord(meta, arrays)
 
@@ -198,6 +211,7 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
         old = man.get("config", {})
         defaults = {f.name: f.default_factory() if callable(f.default_factory) else f.default
                     for f in fields(CollectConfig)}  # settings added since: an old dataset has the default
+        defaults.update(_BEFORE_SETTING)
         diff = [f"{k} {old.get(k, defaults[k])!r} -> {v!r}" for k, v in asdict(cfg).items()
                 if old.get(k, defaults[k]) != v]
         if diff:
@@ -222,7 +236,17 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
             "seeds": {"start": cfg.seed, "stop": cfg.seed + cfg.episodes},
             "splits": "by scene seed: test if seed % 10 == 0, val if seed % 10 == 1, else train",
             "held_out": "natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only in test",
+            "looks": {"mode": cfg.looks, "description": _LOOKS_DESCRIPTION[cfg.looks],
+                      "per_episode": "meta look (dreamplan.sim.look.Look.as_dict) and camera (CameraModel.as_dict)"},
             "shards": [], "counts": {}, "complete": False}
+
+
+_LOOKS_DESCRIPTION = {
+    "default": "every scene has the default look",
+    "random": "every scene has a look drawn from the training envelope (dreamplan.sim.look.ENVELOPE)",
+    "mixed": "a quarter of the scenes (decided by each seed's look generator) have the default look, "
+             "the others a look drawn from the training envelope (dreamplan.sim.look.ENVELOPE)",
+}
 
 
 def _counts(shards: list[dict]) -> dict[str, Any]:

@@ -132,13 +132,11 @@ class SceneFacts:
 
     @classmethod
     def from_sim(cls, sim: "Sim") -> "SceneFacts":
-        """What the workspace camera of ``sim`` shows of its blocks now."""
-        from dreamplan.sim.scene import CAMERA_FOVY
-
+        """What the workspace camera of ``sim`` (its own pose and field of view) shows of its blocks now."""
         cam = sim.camera
         return cls.from_positions({c: p.position for c, p in sim.block_poses().items()},
                                   sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
-                                  CAMERA_FOVY)
+                                  float(sim.model.cam_fovy[cam]))
 
 
 @dataclass

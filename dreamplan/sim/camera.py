@@ -22,10 +22,11 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
 
 __all__ = ["RenderError", "Observation", "CameraModel", "OBS_SIZE", "DEPTH_MAX_M", "observe", "render_rgb",
-           "visible_pixels"]
+           "add_render_noise", "visible_pixels"]
 
 OBS_SIZE = 96  #: default observation side [px]
 DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
+_NOISE_STREAM = 0x4015E  # seeds render noise (with the scene seed and the frame)
 
 @dataclass(frozen=True)
 class Observation:
@@ -56,6 +57,25 @@ class CameraModel:
         c = sim.camera
         return cls(sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
                    float(sim.model.cam_fovy[c]))
+
+    def as_dict(self) -> dict:
+        """JSON-ready record: position [3 floats, m], rotation [9 floats, row-major 3 x 3,
+        columns = camera x right, y up, z backwards in the world], fovy_deg."""
+        return {"position": [round(float(v), 7) for v in self.position],
+                "rotation": [round(float(v), 7) for v in np.asarray(self.rotation).reshape(9)],
+                "fovy_deg": round(float(self.fovy_deg), 6)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CameraModel":
+        """The calibration of an :meth:`as_dict` record."""
+        try:
+            pos = np.asarray(d["position"], float).reshape(3)
+            rot = np.asarray(d["rotation"], float).reshape(3, 3)
+            fovy = float(d["fovy_deg"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DreamplanError(f"malformed camera record ({type(exc).__name__}: {exc}); it needs position "
+                                 "(3 numbers), rotation (9 numbers) and fovy_deg") from None
+        return cls(pos, rot, fovy)
 
     def focal_px(self, size: int) -> float:
         """Focal length [px] for a ``size`` x ``size`` image."""
@@ -118,10 +138,25 @@ def render_rgb(sim: "Sim", size: int) -> np.ndarray:
     return r.render().copy()
 
 
+def add_render_noise(rgb: np.ndarray, std: float, seed: int, frame: int) -> np.ndarray:
+    """``rgb`` (H, W, 3) uint8 plus gaussian noise of ``std`` grey levels per pixel and
+    channel, rounded and clipped; the noise is a pure function of (``seed``, ``frame``)."""
+    if std <= 0:
+        return rgb
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), _NOISE_STREAM, int(frame)]))
+    noisy = rgb.astype(np.float32) + rng.normal(0.0, std, rgb.shape).astype(np.float32)
+    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+
+
 def observe(sim: "Sim", size: int | None = None) -> Observation:
-    """RGB-D observation plus joint state (see :class:`Observation`)."""
+    """RGB-D observation plus joint state (see :class:`Observation`). The RGB carries
+    the scene's render noise (``sim.render_noise``), seeded by the scene seed (0 for a
+    scene file) and the number of observations since reset."""
     size = size or OBS_SIZE
     rgb = render_rgb(sim, size)
+    frame = sim.frames_observed
+    sim.frames_observed += 1
+    rgb = add_render_noise(rgb, sim.render_noise, sim.seed or 0, frame)
     r = _renderer(sim, size)
     r.enable_depth_rendering()
     r.update_scene(sim.data, camera=sim.camera)

@@ -19,23 +19,28 @@ from dreamplan.sim.scene import (
     GRIP_SITE,
     GRIPPER_ACTUATOR,
     block_body,
+    look_for_seed,
     sample_layout,
     scene_xml,
 )
+from dreamplan.sim.look import Look
 from dreamplan.sim.scene_checks import TABLE_GEOM, check_sim
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["SETTLE_S", "random_scene_xml", "load_scene", "check_model", "settle_scene"]
+__all__ = ["SETTLE_S", "random_scene_xml", "resolve_look", "load_scene", "check_model", "settle_scene"]
 
 SETTLE_S = 1.0  #: simulated time a scene settles for with --settle [s]
 _NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
 
 
-def random_scene_xml(seed: int) -> str:
-    """Self-contained MJCF of the seeded scene, its ``start`` keyframe included."""
+def random_scene_xml(seed: int, look: "Look | str | None" = None) -> str:
+    """Self-contained MJCF of the seeded scene, its ``start`` keyframe included, as it
+    looks in ``look``: a :class:`Look`, or a mode of :func:`look_for_seed` (``default``,
+    ``random``, ``mixed``); None is the default look."""
     if seed < 0:
         raise SceneError(f"seed must be a non-negative integer, got {seed}")
+    look = resolve_look(seed, look)
     mj = _mujoco()
     layout = sample_layout(seed)
     model = mj.MjModel.from_xml_string(scene_xml(layout))
@@ -50,7 +55,17 @@ def random_scene_xml(seed: int) -> str:
     qpos[sim.finger_qpos_adr] = model.jnt_range[
         [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in FINGER_JOINTS], 1
     ]
-    return scene_xml(layout, qpos)
+    return scene_xml(layout, qpos, look)
+
+
+def resolve_look(seed: int, look: "Look | str | None") -> Look:
+    """``look`` as a :class:`Look`: itself, the look mode's look for ``seed``
+    (:func:`look_for_seed`), or the default look for None."""
+    if look is None:
+        return Look.default()
+    if isinstance(look, str):
+        return look_for_seed(seed, look)
+    return look
 
 
 def check_model(model, source: str) -> None:
@@ -132,8 +147,12 @@ def settle_scene(sim: Sim, seconds: float = SETTLE_S) -> None:
     sim.reset()
 
 
-def load_scene(*, seed: int | None = None, path: str | Path | None = None, settle: bool = False) -> Sim:
+def load_scene(*, seed: int | None = None, path: str | Path | None = None, settle: bool = False,
+               look: "Look | str | None" = None) -> Sim:
     """A ready :class:`Sim` from a seed or from a user's MJCF file (exactly one).
+
+    ``look`` (seeded scenes only; a file carries its own look): see
+    :func:`random_scene_xml`; None is the default look.
 
     A file is refused (:class:`SceneError`) if it lacks what dreamplan needs or if a
     block is not where it could physically be (floating, under the table, tilted,
@@ -142,6 +161,8 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
     """
     if (seed is None) == (path is None):
         raise SceneError("give exactly one of a seed or a scene file")
+    if path is not None and look is not None:
+        raise SceneError("a scene file carries its own look; give a look only with a seed")
     mj = _mujoco()
     if path is not None:
         p = Path(path)
@@ -163,8 +184,9 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
         check_sim(sim)
         return sim
     assert seed is not None
-    model = mj.MjModel.from_xml_string(random_scene_xml(int(seed)))
-    sim = Sim(model, source=f"seed:{seed}", seed=int(seed))
+    look = resolve_look(int(seed), look)
+    model = mj.MjModel.from_xml_string(random_scene_xml(int(seed), look))
+    sim = Sim(model, source=f"seed:{seed}", seed=int(seed), look=look)
     if settle:
         settle_scene(sim)
     return sim

@@ -16,15 +16,23 @@ Randomisation (after the published setup):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from dreamplan.sim.look import (  # noqa: F401 (BLOCK_RGBA, CAMERA_FOVY re-exported)
+    BLOCK_RGBA, CAMERA_FOVY, FAMILIES, LOOK_MODES, MIXED_DEFAULT_SHARE, Look, LookError, camera_rotation_offset, look_rng,
+)
+from dreamplan.tasks import EVAL_SEED_START
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
 __all__ = [
     "ARM_JOINTS",
     "CAMERA",
+    "CAMERA_POS",
+    "RENDER_NOISE_NUMERIC",
+    "CAMERA_TARGET",
+    "CAMERA_FOVY",
     "GRIP_SITE",
     "GRIPPER_ACTUATOR",
     "FINGER_JOINTS",
@@ -39,6 +47,12 @@ __all__ = [
     "SceneLayout",
     "sample_layout",
     "scene_xml",
+    "look_xml",
+    "camera_pose",
+    "frames_blocks",
+    "look_for_seed",
+    "VIEW_MARGIN",
+    "LOOK_DRAWS",
     "block_body",
 ]
 
@@ -47,6 +61,7 @@ FINGER_JOINTS: tuple[str, str] = ("finger_left", "finger_right")
 GRIPPER_ACTUATOR = "gripper"
 GRIP_SITE = "grip"
 CAMERA = "workspace"
+RENDER_NOISE_NUMERIC = "dreamplan_render_noise"  #: MJCF custom numeric holding the render noise std
 
 GRIPPER_MAX_OPENING = 0.04  #: slide of each finger when fully open [m]
 WORKSPACE_X = (0.30, 0.58)  #: block centres, x range [m]
@@ -56,13 +71,6 @@ TABLE_BOX_SIZE = 0.50  #: side of that box [m]
 TABLE_HALF = (0.65, 0.65, 0.02)  #: table top half sizes [m]
 MIN_BLOCK_SPACING = 0.085  #: minimum centre distance between blocks [m]
 START_BOX = ((0.16, 0.30), (0.26, 0.38), (0.20, 0.30))  #: gripper start x, y, z [m]
-
-BLOCK_RGBA: dict[str, tuple[float, float, float, float]] = {
-    "red": (0.85, 0.12, 0.10, 1.0),
-    "green": (0.12, 0.70, 0.20, 1.0),
-    "yellow": (0.95, 0.85, 0.10, 1.0),
-    "blue": (0.12, 0.25, 0.90, 1.0),
-}
 
 # (name, body offset along the parent's z [m], joint axis, range [rad], kp)
 _ARM = [
@@ -123,18 +131,117 @@ def _f(v) -> str:
     return " ".join(f"{float(x):.6g}" for x in np.atleast_1d(v))
 
 
-def _camera_xyaxes(pos: np.ndarray, target: np.ndarray) -> str:
+def _camera_axes(pos: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     fwd = target - pos
     fwd /= np.linalg.norm(fwd)
     right = np.cross(fwd, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
     up = np.cross(right, fwd)
-    return _f(np.concatenate([right, up]))
+    return right, up
 
 
-CAMERA_POS = np.array([0.80, 0.0, 0.56])  #: fixed camera position [m]
-CAMERA_TARGET = np.array([0.44, 0.0, 0.0])  #: the point it looks at [m]
-CAMERA_FOVY = 48.0  #: vertical field of view [deg]
+CAMERA_POS = np.array([0.80, 0.0, 0.56])  #: camera position of the default look [m]
+CAMERA_TARGET = np.array([0.44, 0.0, 0.0])  #: the point the default camera looks at [m]
+VIEW_MARGIN = 0.06  #: a drawn look's camera keeps every block centre this far inside the image [of its side]
+LOOK_DRAWS = 50  #: draws of a look before giving up on framing the blocks (then: the default camera)
+
+
+def camera_pose(look: Look) -> tuple[np.ndarray, np.ndarray]:
+    """The workspace camera of ``look``: position (3,) [m] (the default one moved by the
+    look's offset) and rotation (3, 3) (columns: its x right, y up, z backwards axes;
+    the default orientation turned by the look's angles about the camera's own axes)."""
+    pos = CAMERA_POS + np.asarray(look.camera_offset, float) if any(look.camera_offset) else CAMERA_POS.copy()
+    right, up = _camera_axes(CAMERA_POS, CAMERA_TARGET)
+    r = np.stack([right, up, np.cross(right, up)], 1)
+    if any(look.camera_angles):
+        r = r @ camera_rotation_offset(look.camera_angles)
+    return pos, r
+
+
+def _camera_element(look: Look) -> str:
+    pos, r = camera_pose(look)
+    return f'<camera name="{CAMERA}" pos="{_f(pos)}" xyaxes="{_f(np.concatenate([r[:, 0], r[:, 1]]))}" fovy="{float(look.fovy_deg)}"/>'
+
+
+def frames_blocks(layout: SceneLayout, look: Look) -> bool:
+    """Whether the camera of ``look`` sees every block of ``layout`` at the start: each
+    block's centre projects at least ``VIEW_MARGIN`` of the image side inside the image."""
+    pos, r = camera_pose(look)
+    f = 0.5 / math.tan(math.radians(look.fovy_deg) / 2)
+    for x, y, _ in layout.blocks.values():
+        pc = (np.array([x, y, BLOCK_SIZE / 2]) - pos) @ r
+        if pc[2] >= 0:
+            return False
+        u, v = 0.5 + f * pc[0] / -pc[2], 0.5 - f * pc[1] / -pc[2]
+        if not (VIEW_MARGIN <= u <= 1 - VIEW_MARGIN and VIEW_MARGIN <= v <= 1 - VIEW_MARGIN):
+            return False
+    return True
+
+
+def look_for_seed(seed: int, mode: str) -> Look:
+    """The look of scene ``seed`` under ``mode`` (one of :data:`LOOK_MODES`), drawn from
+    the seed's look generator (:func:`look_rng`, independent of the layout's).
+
+    ``random`` draws from the training envelope, redrawing (up to ``LOOK_DRAWS`` times)
+    until the camera frames every block of the seed's layout (:func:`frames_blocks`);
+    an evaluation seed (>= ``EVAL_SEED_START``) gets a held-out look instead (inside
+    the envelope, its family drawn from the seed), so no evaluation scene shows a
+    training look. ``mixed`` is the default look for a share ``MIXED_DEFAULT_SHARE``
+    of seeds, ``random`` otherwise. ``default`` is :meth:`Look.default`.
+    """
+    if mode not in LOOK_MODES:
+        raise LookError(f"unknown look {mode!r}; choose one of {', '.join(LOOK_MODES)}")
+    if mode == "default":
+        return Look.default()
+    rng = look_rng(seed)
+    if mode == "mixed" and rng.uniform() < MIXED_DEFAULT_SHARE:
+        return Look.default()
+    layout = sample_layout(seed)
+    look = Look.default()
+    for _ in range(LOOK_DRAWS):
+        if seed >= EVAL_SEED_START:
+            look = Look.held_out(rng, FAMILIES[int(rng.integers(len(FAMILIES)))])
+        else:
+            look = Look.random(rng)
+        if frames_blocks(layout, look):
+            return look
+    return replace(look, camera_offset=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
+                   fovy_deg=CAMERA_FOVY)
+
+
+def look_xml(look: Look) -> dict[str, str]:
+    """MJCF fragments of ``look``: ``asset`` (table texture), ``headlight``, ``lights``,
+    ``floor``, ``table`` (the table geom's colour attribute), ``camera`` and ``custom``
+    (the render noise, read back by :class:`~dreamplan.sim.simulator.Sim`)."""
+    look.validate()
+    asset = ""
+    # two decimals where they suffice: the default look's file stays byte-identical to earlier versions
+    table_colour = 'rgba="' + " ".join(f"{x:.2f}" if round(x, 2) == x else f"{x:.6g}" for x in look.table_rgb) + ' 1"'
+    if look.table_texture != "none":
+        builtin = {"checker": "checker", "gradient": "gradient", "speckle": "flat"}[look.table_texture]
+        marks = ' mark="random" random="0.05" markrgb="' + _f(look.table_rgb2) + '"' if look.table_texture == "speckle" else ""
+        asset = (f'<asset><texture name="table_texture" type="2d" builtin="{builtin}" rgb1="{_f(look.table_rgb)}" '
+                 f'rgb2="{_f(look.table_rgb2)}" width="128" height="128"{marks}/>'
+                 f'<material name="table_material" texture="table_texture" texuniform="true" '
+                 f'texrepeat="{_f([look.table_texture_repeat] * 2)}" rgba="1 1 1 1"/></asset>\n  ')
+        table_colour = 'material="table_material"'
+    lights = []
+    for i, (direction, diffuse) in enumerate(look.lights):
+        name = "sun" if i == 0 else f"sun{i + 1}"
+        lights.append(f'<light name="{name}" directional="true" pos="0.4 0 2" dir="{_f(direction)}" '
+                      f'diffuse="{_f([diffuse] * 3)}" castshadow="false"/>')
+    custom = (f'<custom><numeric name="{RENDER_NOISE_NUMERIC}" data="{look.render_noise:g}"/></custom>\n  '
+              if look.render_noise > 0 else "")
+    return {
+        "asset": asset,
+        "headlight": (f'<headlight ambient="{_f([look.headlight_ambient] * 3)}" '
+                      f'diffuse="{_f([look.headlight_diffuse] * 3)}" specular="0 0 0"/>'),
+        "lights": "\n    ".join(lights),
+        "floor": f'rgba="{_f(look.floor_rgb)} 1"',
+        "table": table_colour,
+        "camera": _camera_element(look),
+        "custom": custom,
+    }
 
 
 def _arm_xml() -> str:
@@ -166,11 +273,12 @@ def _arm_xml() -> str:
     return "\n".join(open_) + hand + "</body>" * len(_ARM)
 
 
-def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None) -> str:
-    """Self-contained MJCF for ``layout``.
+def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: Look | None = None) -> str:
+    """Self-contained MJCF for ``layout`` as it looks in ``look`` (default: :meth:`Look.default`).
 
     ``start_qpos`` (nq,) becomes the keyframe ``start`` (the episode's initial state).
     """
+    look = look or Look.default()
     blocks = []
     h = BLOCK_SIZE / 2
     for colour in COLOURS:
@@ -179,7 +287,7 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None) -> str:
         blocks.append(
             f'<body name="{block_body(colour)}" pos="{x:.6g} {y:.6g} {h:.6g}" quat="{_f(quat)}">'
             f'<freejoint name="{block_body(colour)}"/>'
-            f'<geom class="block" name="{block_body(colour)}" rgba="{_f(BLOCK_RGBA[colour])}"/>'
+            f'<geom class="block" name="{block_body(colour)}" rgba="{_f(look.block_rgb(colour))} 1"/>'
             "</body>"
         )
     actuators = "\n".join(
@@ -191,12 +299,13 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None) -> str:
            "       entries; move a block by editing its <body pos> / quat above. -->\n  ") if start_qpos is not None else ""
     key += f'<keyframe><key name="start" qpos="{_f(start_qpos)}" ctrl="{_f(_ctrl_for(start_qpos))}"/></keyframe>' if start_qpos is not None else ""
     tx, ty = layout.table_xy
+    lx = look_xml(look)
     return f"""<mujoco model="dreamplan_tabletop_seed{layout.seed}">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
-  <visual>
+  {lx["custom"]}{lx["asset"]}<visual>
     <quality offsamples="0" shadowsize="0"/>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    {lx["headlight"]}
     <map znear="0.02" zfar="4"/>
   </visual>
   <default>
@@ -218,12 +327,12 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None) -> str:
     </default>
   </default>
   <worldbody>
-    <light name="sun" directional="true" pos="0.4 0 2" dir="-0.2 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
-    <geom name="floor" class="scenery" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.35 0.36 0.38 1"/>
+    {lx["lights"]}
+    <geom name="floor" class="scenery" type="plane" pos="0 0 -0.75" size="3 3 0.1" {lx["floor"]}/>
     <geom name="table" type="box" pos="{tx:.6g} {ty:.6g} {-TABLE_HALF[2]}" size="{_f(TABLE_HALF)}"
-          contype="1" conaffinity="0" rgba="0.62 0.52 0.40 1" friction="1 0.01 0.001"/>
+          contype="1" conaffinity="0" {lx["table"]} friction="1 0.01 0.001"/>
     <geom name="pedestal" class="scenery" type="cylinder" pos="0 0 -0.375" size="0.09 0.375" rgba="0.3 0.3 0.32 1"/>
-    <camera name="{CAMERA}" pos="{_f(CAMERA_POS)}" xyaxes="{_camera_xyaxes(CAMERA_POS, CAMERA_TARGET)}" fovy="{CAMERA_FOVY}"/>
+    {lx["camera"]}
     <body name="base">
       <geom class="arm" type="cylinder" pos="0 0 0.03" size="0.07 0.03"/>
       {_arm_xml()}

@@ -20,6 +20,7 @@ from dreamplan.sim.scene import (
     GRIP_SITE,
     GRIPPER_ACTUATOR,
     GRIPPER_MAX_OPENING,
+    RENDER_NOISE_NUMERIC,
     block_body,
 )
 from dreamplan.sim.camera import Observation, observe
@@ -28,21 +29,35 @@ from dreamplan.tasks import COLOURS, BlockPose
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
+    from dreamplan.sim.look import Look
+
 __all__ = ["Sim", "Observation", "CONTROL_DT"]
 
 CONTROL_DT = 0.01  #: control period [s]
 
 
 class Sim:
-    """A tabletop simulation. Build it with :func:`dreamplan.sim.loader.load_scene`."""
+    """A tabletop simulation. Build it with :func:`dreamplan.sim.loader.load_scene`.
 
-    def __init__(self, model: "mujoco.MjModel", *, source: str, seed: int | None) -> None:
+    ``look``: the :class:`~dreamplan.sim.look.Look` a seeded scene was built with (None
+    for a scene file). ``render_noise``: std of the gaussian noise added to every
+    observation's RGB [grey levels of 255], read from the model's custom numeric
+    ``dreamplan_render_noise`` (0 when absent); ``frames_observed``: observations made
+    since the last reset (the noise of frame k is seeded by (seed, k)).
+    """
+
+    def __init__(self, model: "mujoco.MjModel", *, source: str, seed: int | None,
+                 look: "Look | None" = None) -> None:
         mj = _mujoco()
         self._mj = mj
         self.model = model
         self.data = mj.MjData(model)
         self.source = source
         self.seed = seed
+        self.look = look
+        nid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_NUMERIC, RENDER_NOISE_NUMERIC)
+        self.render_noise = float(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else 0.0
+        self.frames_observed = 0
         jid = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in ARM_JOINTS]
         self.arm_qpos_adr = model.jnt_qposadr[jid].copy()
         self.arm_dof_adr = model.jnt_dofadr[jid].copy()
@@ -71,6 +86,7 @@ class Sim:
         """Return to the initial state: blocks where their ``<body pos>`` puts them, the
         arm and gripper as in the keyframe ``start`` (or joint zero, gripper open)."""
         mj = self._mj
+        self.frames_observed = 0
         mj.mj_resetData(self.model, self.data)
         key = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_KEY, "start")
         robot = np.concatenate([self.arm_qpos_adr, self.finger_qpos_adr])
