@@ -1,0 +1,858 @@
+"""What an instruction asks for, before any model reads it: readings and a verdict kind.
+
+:func:`understand` parses an instruction with a broad English lexicon (not the
+generator's templates) into a :class:`Parse`: either a stacking request with one
+:class:`Reference` per role (the block to pick, the block to place it on), or the
+reason it is not one. It sees no image; colour words beyond the four block colours
+("crimson", "sky blue") are kept as said, and :mod:`dreamplan.planner.verdict`
+grounds them in what the camera sees.
+
+Parse kinds
+-----------
+``stack``        a request to put one block on another (its references may still
+                 leave several readings: the verdict decides);
+``ambiguous``    two blocks named without saying which goes on which ("red blue");
+``impossible``   the request exists but cannot be done (the same block twice, a
+                 property no block has: "the biggest block" when all are equal);
+``unsupported``  anything but stacking one block on another: a location, a relation
+                 other than "on", pick-only, push, throw, a question, chit-chat,
+                 a request not to act;
+``unknown``      words that carry meaning and are not understood (named).
+
+Typos of known words are corrected (edit distance 1, or 2 for words of 7 letters
+and more; transpositions count 1); accents are ignored ("blüe" reads as "blue").
+"""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from dreamplan.tasks import COLOURS
+
+__all__ = ["Reference", "Parse", "PARSE_KINDS", "understand", "colour_name_rgb", "edit_distance",
+           "canonical_instruction", "LEXICON"]
+
+PARSE_KINDS = ("stack", "ambiguous", "impossible", "unsupported", "unknown")
+
+# -- the lexicon ------------------------------------------------------------------------
+_FILLER = set("""
+the a an this that these those please pls plz kindly now ok okay alright go ahead and then first next finally
+just simply carefully gently slowly quickly softly safely could can would will you i i'd id we want wanted like
+need needs to for me be so kind as if thanks thank thx cheers robot robo buddy friend hey mate let's lets let
+also again now gonna wanna try attempt yourself your with hand gripper claw fingers up down is are it's its
+there here time over there well um uh hmm oh right yeah sir okey mind would've should must shall may might
+after before once when you're you've i'm i'll that's which who whose where what whats how why did does do
+done make sure good nice very really bit little of top by way all set finished thanks!
+""".split())
+_NOUNS = {"block", "cube", "box", "one", "piece", "brick", "cuboid", "thing", "object", "item", "square",
+          "toy", "chunk", "cubie", "blok"}
+_PLURAL_NOUNS = {"blocks", "cubes", "boxes", "ones", "pieces", "bricks", "cuboids", "things", "objects", "items",
+                 "squares", "toys", "them", "they", "both", "all", "everything", "every", "each", "others"}
+_PRONOUNS = {"it", "that", "this"}  # "that" / "this" only when standing alone
+_UNSPECIFIED = {"a", "an", "any", "some", "another", "something", "anything", "whichever", "either", "whatever",
+                "somebody", "someone"}
+_REFLEXIVE = {"itself", "himself", "herself", "self"}
+_PROPERTY = {"leftmost", "rightmost", "nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther",
+             "further", "warm", "cool", "cold", "warmer", "cooler", "hot", "other", "far", "left", "right",
+             "remaining", "last", "first", "second", "third", "middle", "center", "centre", "same", "different"}
+_SIZE_SHAPE = {"biggest", "bigger", "big", "large", "larger", "largest", "huge", "giant", "small", "smaller",
+               "smallest", "little", "tiny", "tall", "taller", "tallest", "short", "shorter", "shortest",
+               "heavy", "heavier", "heaviest", "lightest", "lighter", "round", "ball", "balls", "sphere",
+               "cylinder", "pyramid", "triangle", "triangular", "star", "wooden", "metal", "plastic", "shiny",
+               "striped", "spotted", "dotted", "soft", "hard", "new", "old", "broken", "wet", "empty", "full",
+               "circular", "oval", "rectangular", "long", "longest", "wide", "widest", "narrow", "thin", "thick",
+               "fat", "skinny", "cone", "cup", "bowl", "apple", "banana", "bottle", "can's", "pen", "plate",
+               "prettiest", "ugliest", "best", "worst", "favourite", "favorite", "lucky", "dirty", "clean"}
+_REL_ON = {"on", "onto", "atop", "upon", "over", "above", "ontop", "overtop"}
+_REL_TO = {"to", "across", "toward", "towards", "at"}  # weak: a destination only when no "on" word says one
+_REL_BAD = {"beside", "besides", "near", "nearby", "by", "alongside", "under", "underneath", "below", "beneath",
+            "behind", "between", "inside", "into", "in", "around", "against", "off", "away", "from", "next",
+            "within", "among", "amongst", "along", "past", "through", "without", "outside", "around", "round",
+            "close", "adjacent", "opposite", "apart", "aside", "together", "beyond", "underside", "bottom",
+            "front", "back", "side", "sides"}
+_LOCATION = {"left", "right", "corner", "edge", "middle", "center", "centre", "side", "table", "floor", "ground",
+             "forward", "forwards", "backward", "backwards", "backwards", "north", "south", "east", "west",
+             "somewhere", "anywhere", "elsewhere", "home", "origin", "start", "bin", "trash", "basket", "tray",
+             "shelf", "air", "sky", "up", "upward", "upwards", "downward", "downwards", "sideways", "aside", "back",
+             "front", "closer", "further", "farther", "far", "position", "place", "spot", "line", "row", "circle",
+             "tower", "pile", "pyramid", "square", "top"}
+_VERB_STACK = {"put", "place", "set", "stack", "move", "lay", "position", "get", "deposit", "transfer", "plonk",
+               "drop", "carry", "pile", "rest", "stand", "sit", "pop", "stick", "plop", "lower", "perch", "balance",
+               "mount", "land", "release", "reach", "go", "bring", "relocate", "shift", "settle", "leave",
+               "load", "arrange"}
+_VERB_PICK = {"pick", "lift", "grab", "hold", "take", "raise", "grasp", "seize", "hoist", "fetch", "collect",
+              "retrieve", "catch", "snatch", "clutch", "grip", "bring", "give", "hand", "pass", "close", "open",
+              "let", "carry", "elevate"}
+_VERB_BAD = {"push", "pull", "slide", "shove", "nudge", "throw", "toss", "fling", "hurl", "chuck", "rotate",
+             "turn", "spin", "flip", "roll", "twist", "knock", "topple", "tip", "hit", "tap", "poke", "squeeze",
+             "crush", "shake", "wave", "point", "touch", "paint", "colour", "color", "wipe", "sort",
+             "swap", "switch", "exchange", "unstack", "remove", "separate", "hide", "kick", "juggle", "eat",
+             "break", "smash", "count", "find", "show", "tell", "describe", "name", "look", "identify", "say",
+             "sing", "dance", "build", "tidy", "organise", "organize", "scatter", "spread", "mix", "shuffle",
+             "replace", "order", "align", "line", "drag", "tilt", "bump", "shuffle", "wiggle", "jiggle",
+             "squash", "punch", "bounce", "launch", "drink", "explain", "guess", "choose", "select", "pick's",
+             "keep", "stay", "wait", "stop", "cancel", "undo", "reset", "clear", "rearrange", "reorder",
+             "dismantle", "destroy", "tickle", "sweep", "clap", "stir", "cook", "fly", "jump", "run", "walk"}
+_QUESTION = {"what", "which", "where", "why", "who", "whose", "when", "how", "is", "are", "does", "do", "did",
+             "was", "were", "has", "have", "whats", "what's", "where's", "how's", "isn't", "aren't", "am"}
+_POLITE_ASK = {"can", "could", "would", "will", "won't", "wouldn't", "couldn't", "please"}
+_CHAT = {"hello", "hi", "hey", "thanks", "thank", "thx", "bye", "goodbye", "morning", "evening", "afternoon",
+         "night", "good", "great", "nice", "awesome", "lol", "yes", "no", "yeah", "nope", "sorry", "sure", "wow",
+         "welcome", "cheers", "howdy", "greetings", "ok", "okay", "cool", "fine", "love", "hate", "beautiful",
+         "weather", "today", "name", "doing", "going", "up", "joke", "story", "help", "day", "job", "work"}
+_NEG = {"not", "never", "no", "nothing", "nor", "neither", "none", "nobody", "avoid", "without", "instead",
+        "rather", "except", "but"}
+_CORRECTION = {"no", "not", "actually", "sorry", "mean", "instead", "rather", "wait", "correction", "oops",
+               "scratch", "change", "oh", "wrong", "mistake", "meant"}
+_CONJ_OR = {"or"}
+_CONJ_AND = {"and", "plus", "&"}
+_COLOUR_SUFFIX = re.compile(r"^(red|green|yellow|blue)(dish|ish|ie|y)$")
+_CONTRACTIONS = {"don't": "do not", "dont": "do not", "doesn't": "does not", "doesnt": "does not",
+                 "didn't": "did not", "isn't": "is not", "isnt": "is not", "aren't": "are not",
+                 "won't": "will not", "wont": "will not", "can't": "can not", "cant": "can not", "cannot": "can not",
+                 "shouldn't": "should not", "mustn't": "must not", "wouldn't": "would not",
+                 "couldn't": "could not", "that's": "that is", "it's": "it is", "what's": "what is",
+                 "where's": "where is", "let's": "let us", "there's": "there is", "how's": "how is",
+                 "who's": "who is", "here's": "here is"}
+
+#: every word the parser knows (colour names from the CSS table are recognised besides these)
+LEXICON = frozenset(set(COLOURS) | _FILLER | _NOUNS | _PLURAL_NOUNS | _PRONOUNS | _UNSPECIFIED | _REFLEXIVE
+                    | _PROPERTY | _SIZE_SHAPE | _REL_ON | _REL_TO | _REL_BAD | _LOCATION | _VERB_STACK
+                    | _VERB_PICK | _VERB_BAD | _QUESTION | _POLITE_ASK | _CHAT | _NEG | _CORRECTION | _CONJ_OR
+                    | _CONJ_AND | {"us", "see", "put", "you", "robot", "seen", "notice", "spot", "watch", "hand",
+                                   "your", "gripper", "it", "itself", "from", "then", "top", "of", "down",
+                                   "ish", "coloured", "colored", "color", "colour", "one", "is", "onto", "let",
+                                   "go", "sure", "i", "mean", "meant", "tone", "shade", "hue", "light", "dark",
+                                   "pale", "bright", "deep", "dull", "vivid", "pure", "only", "must", "should",
+                                   "right"})
+_COLOUR_MODIFIERS = {"light", "dark", "pale", "bright", "deep", "dull", "vivid", "pure", "medium", "brilliant",
+                     "strong", "soft", "neon", "hot"}
+
+
+@lru_cache(maxsize=1)
+def _css_names() -> dict[str, tuple[int, int, int]]:
+    """CSS3 colour names (webcolors) -> RGB (0-255)."""
+    import webcolors
+
+    return {n: tuple(webcolors.name_to_rgb(n, spec=webcolors.CSS3)) for n in webcolors.names(webcolors.CSS3)}
+
+
+def colour_name_rgb(word: str) -> tuple[int, int, int] | None:
+    """The RGB (0-255) of a colour name in the CSS3 table ("crimson", "skyblue"), or None."""
+    return _css_names().get(word.replace(" ", "").replace("-", "").lower())
+
+
+def edit_distance(a: str, b: str) -> int:
+    """Damerau-Levenshtein distance (optimal string alignment): a transposition costs 1."""
+    d = [[0] * (len(b) + 1) for _ in range(len(a) + 1)]
+    for i in range(len(a) + 1):
+        d[i][0] = i
+    for j in range(len(b) + 1):
+        d[0][j] = j
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            cost = 0 if a[i - 1] == b[j - 1] else 1
+            d[i][j] = min(d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + cost)
+            if i > 1 and j > 1 and a[i - 1] == b[j - 2] and a[i - 2] == b[j - 1]:
+                d[i][j] = min(d[i][j], d[i - 2][j - 2] + 1)
+    return d[-1][-1]
+
+
+@lru_cache(maxsize=1)
+def _tiers() -> dict[str, int]:
+    """Which known word a typo is most likely of: 0 the colours, 1 the words of
+    everyday stacking commands (the generator's seen and held-out words), 2 the rest."""
+    from dreamplan.language.generator import _PROTECTED, _seen_tokens, held_out_tokens
+
+    core = (_seen_tokens() | held_out_tokens() | {"block", "cube", "onto", "upon", "atop", "then", "that", "lift",
+                                                   "drop", "hand", "pick", "move", "place", "put", "stack"})
+    # words that name a property are rarely the intended word of a tie ("lft": lift, not left)
+    return {w: 0 if w in COLOURS else (1 if w in core and w not in _PROTECTED else 2) for w in LEXICON}
+
+
+@lru_cache(maxsize=4096)
+def _correct(word: str) -> str | None:
+    """The known word ``word`` is a typo of, or None: the nearest by edit distance (1,
+    or 2 for words of 7 letters and more), ties going to colour words, then to the
+    words of everyday stacking commands. A word of three letters is corrected only
+    by a transposition or a missing letter ("mve" -> "move", never "bed" -> "red")."""
+    n = len(word)
+    if n <= 2 or not word.isalpha():
+        return None
+    limit = 1 if n <= 6 else 2
+    tiers = _tiers()
+    best, best_key = None, (limit + 1, 9, True, "")
+    for cand, tier in tiers.items():
+        if abs(len(cand) - n) > limit or cand == word:
+            continue
+        if n <= 3 and not ((len(cand) == n and sorted(cand) == sorted(word)) or len(cand) == n + 1):
+            continue
+        dist = edit_distance(word, cand)
+        key = (dist, tier, len(cand) != n, cand)
+        if dist <= limit and key < best_key:
+            best, best_key = cand, key
+    return best
+
+
+@dataclass(frozen=True)
+class Reference:
+    """How the instruction names the block of one role.
+
+    ``colour_words``: colour words as said (after typo correction; "crimson", "red"),
+    several when joined by "or"; ``properties``: words that pick a block by where it
+    is or its warmth ("leftmost", "warm", "other"); ``unspecified``: no colour or
+    property ("the block", "it" without antecedent, "a cube"); ``same_as_pick``: the
+    place role is the pick ("itself"); ``exclude``: colour words the instruction
+    rules out for this role ("not on the green one")."""
+
+    colour_words: tuple[str, ...] = ()
+    properties: tuple[str, ...] = ()
+    unspecified: bool = False
+    same_as_pick: bool = False
+    exclude: tuple[str, ...] = ()
+    text: str = ""
+
+    @property
+    def explicit(self) -> bool:
+        """Named by exactly one colour word and nothing else that could change the block."""
+        return len(self.colour_words) == 1 and not self.properties and not self.unspecified
+
+    def as_dict(self) -> dict:
+        return {"text": self.text, "colour_words": list(self.colour_words), "properties": list(self.properties),
+                "unspecified": self.unspecified, "same_as_pick": self.same_as_pick, "exclude": list(self.exclude)}
+
+
+@dataclass(frozen=True)
+class Parse:
+    """The instruction understood: a kind from ``PARSE_KINDS``, a human-readable
+    reason (empty for a plain stacking request), the two references (``stack``,
+    ``ambiguous``), unknown words (named, in order), typo corrections {said: read},
+    and whether the model could read the instruction as it is (``model_readable``:
+    no colour word outside the four, nothing corrected away by a correction)."""
+
+    kind: str
+    reason: str = ""
+    pick: Reference | None = None
+    place: Reference | None = None
+    unknown_words: tuple[str, ...] = ()
+    corrections: dict[str, str] = field(default_factory=dict)
+    both_orders: bool = False
+    model_readable: bool = True
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "reason": self.reason,
+                "pick": None if self.pick is None else self.pick.as_dict(),
+                "place": None if self.place is None else self.place.as_dict(),
+                "unknown_words": list(self.unknown_words), "corrections": dict(self.corrections),
+                "both_orders": self.both_orders}
+
+
+def canonical_instruction(pick: str, place: str) -> str:
+    """The templated sentence for a reading, which the model reads reliably."""
+    return f"put the {pick} block on the {place} block"
+
+
+# -- tokens -------------------------------------------------------------------------------
+@dataclass
+class _Tok:
+    word: str  # normalised
+    said: str
+    clause: int
+    cls: str = ""
+    colour: str | None = None  # the colour word (basic or CSS)
+
+
+def _strip_accents(text: str) -> str:
+    return "".join(ch for ch in unicodedata.normalize("NFKD", text) if not unicodedata.combining(ch))
+
+
+def _symbols(text: str) -> list[str]:
+    """Characters that are neither letters, digits, spaces nor ordinary punctuation (emoji, pictographs)."""
+    out = []
+    for ch in text:
+        cat = unicodedata.category(ch)
+        if cat.startswith(("S", "C")) and ch not in "\n\t\r" and ch not in "+&$%#@*=/\\<>|^~`":
+            out.append(ch)
+        elif cat.startswith(("L", "N")) and not ch.isascii() and not _strip_accents(ch).isascii():
+            out.append(ch)  # a letter of another script: not a word the lexicon can read
+    return list(dict.fromkeys(out))
+
+
+def _tokens(text: str) -> tuple[list[_Tok], dict[str, str], list[str], bool]:
+    """(tokens, typo corrections, unknown words, question mark present)."""
+    plain = _strip_accents(text).lower().replace("’", "'")
+    question = "?" in plain
+    clauses = re.split(r"[,;:.!?()\[\]\"]+|\s-\s|\s--\s", plain)
+    toks: list[_Tok] = []
+    corrections: dict[str, str] = {}
+    unknown: list[str] = []
+    for ci, clause in enumerate(clauses):
+        words = re.findall(r"[a-z0-9']+|&", clause.replace("-", " "))
+        expanded: list[tuple[str, str]] = []
+        for w in words:
+            w2 = w.strip("'")
+            if not w2:
+                continue
+            if w2 in _CONTRACTIONS:
+                expanded += [(x, w) for x in _CONTRACTIONS[w2].split()]
+            elif w2.endswith("'s") and w2[:-2] in LEXICON:
+                expanded += [(w2[:-2], w), ("is", w)]
+            elif w2.endswith("n't"):
+                expanded += [(w2[:-3], w), ("not", w)]
+            else:
+                expanded.append((w2, w))
+        i = 0
+        while i < len(expanded):
+            w, said = expanded[i]
+            # two-word colour names: "sky blue", "dark red" (CSS: skyblue, darkred)
+            if i + 1 < len(expanded):
+                joined = w + expanded[i + 1][0]
+                if colour_name_rgb(joined) is not None and (w not in COLOURS):
+                    toks.append(_Tok(joined, said + " " + expanded[i + 1][1], ci, "colour", joined))
+                    i += 2
+                    continue
+            m = _COLOUR_SUFFIX.match(w)
+            if w in COLOURS or m:
+                toks.append(_Tok(m.group(1) if m else w, said, ci, "colour", m.group(1) if m else w))
+            elif w in LEXICON:
+                toks.append(_Tok(w, said, ci))
+            elif colour_name_rgb(w) is not None:
+                toks.append(_Tok(w, said, ci, "colour", w))
+            elif w.isdigit():
+                toks.append(_Tok(w, said, ci, "unknown"))
+                unknown.append(said)
+            else:
+                fix = _correct(w)
+                if fix is not None:
+                    corrections[said] = fix
+                    toks.append(_Tok(fix, said, ci, "colour" if fix in COLOURS else "", fix if fix in COLOURS else None))
+                else:
+                    toks.append(_Tok(w, said, ci, "unknown"))
+                    unknown.append(said)
+            i += 1
+    return toks, corrections, list(dict.fromkeys(unknown)), question
+
+
+# -- mentions -----------------------------------------------------------------------------
+@dataclass
+class _Mention:
+    start: int
+    end: int  # exclusive
+    colours: list[str] = field(default_factory=list)
+    props: list[str] = field(default_factory=list)
+    sizes: list[str] = field(default_factory=list)
+    unspecified: bool = False
+    pronoun: bool = False
+    reflexive: bool = False
+    plural: bool = False
+    joined_and: bool = False
+    negated: bool = False
+    rel: str | None = None  # "on", "to", "bad" or None: the relation word before it
+    rel_word: str = ""
+    text: str = ""
+    unknown_mods: list[str] = field(default_factory=list)
+
+
+_SIDE_PROPS = {"left", "right"}
+
+
+def _label(toks: list[_Tok]) -> None:
+    """Give each token a class, using its neighbours for multi-word phrases."""
+    n = len(toks)
+    w = [t.word for t in toks]
+    for i, t in enumerate(toks):
+        if t.cls:
+            continue
+        prev = w[i - 1] if i > 0 and toks[i - 1].clause == t.clause else ""
+        nxt = w[i + 1] if i + 1 < n and toks[i + 1].clause == t.clause else ""
+        nxt2 = w[i + 2] if i + 2 < n and toks[i + 2].clause == t.clause else ""
+        word = t.word
+        if word in ("on", "to") and nxt == "top" and nxt2 == "of":
+            t.cls = "rel_on"
+        elif word == "top" and (nxt == "of" or prev == "on"):
+            t.cls = "rel_on" if prev not in ("on", "to") else "skip"
+        elif word == "of" and prev == "top":
+            t.cls = "skip"
+        elif word in _REL_ON:
+            t.cls = "rel_on"
+        elif word in ("next", "close") and nxt == "to":
+            t.cls = "rel_bad"
+        elif word in ("in", "at") and nxt in ("front", "back") :
+            t.cls = "rel_bad"
+        elif word in ("pick", "picks") and nxt == "up":
+            t.cls = "verb_pick"
+        elif word == "up" and prev in ("pick", "lift", "raise", "hold", "take", "grab", "hoist"):
+            t.cls = "skip"
+        elif word == "let" and nxt == "go":
+            t.cls = "verb_pick"
+        elif word == "go" and prev == "let":
+            t.cls = "skip"
+        elif word in ("bring", "give", "hand", "pass", "fetch", "show") and nxt in ("me", "us", "him", "her"):
+            t.cls = "to_person"
+        elif word in _REL_TO:
+            t.cls = "rel_to"
+        elif word in _REL_BAD:
+            t.cls = "rel_bad"
+        elif word in _VERB_BAD:
+            t.cls = "verb_bad"
+        elif word in _VERB_STACK:
+            t.cls = "verb_stack"
+        elif word in _VERB_PICK:
+            t.cls = "verb_pick"
+        elif word in _NEG:
+            t.cls = "neg"
+        else:
+            t.cls = "word"
+
+
+def _mentions(toks: list[_Tok]) -> list[_Mention]:
+    """Block mentions in order: determiners, modifiers, colour words, a noun; a lone
+    pronoun; "X or Y"; property phrases such as "the cube on the far left"."""
+    out: list[_Mention] = []
+    i, n = 0, len(toks)
+    w = [t.word for t in toks]
+
+    def same(j: int, k: int) -> bool:
+        return 0 <= j < n and 0 <= k < n and toks[j].clause == toks[k].clause
+
+    while i < n:
+        t = toks[i]
+        starts = (t.cls == "colour" or t.word in _NOUNS | _PLURAL_NOUNS | _UNSPECIFIED | _REFLEXIVE
+                  | {"the", "that", "this", "it", "leftmost", "rightmost", "farthest", "furthest", "nearest",
+                     "closest", "warm", "cool", "cold", "other", "warmer", "cooler"} | _SIZE_SHAPE
+                  or (t.word in _COLOUR_MODIFIERS and i + 1 < n and toks[i + 1].cls == "colour"))
+        if not starts or t.cls in ("rel_on", "rel_to", "rel_bad", "verb_bad", "verb_stack", "verb_pick", "neg",
+                                   "to_person", "skip"):
+            i += 1
+            continue
+        m = _Mention(i, i)
+        j = i
+        got_head = False
+        while j < n and same(j, i):
+            u = toks[j]
+            x = u.word
+            if u.cls == "colour":
+                if m.colours and toks[j - 1].word not in _CONJ_OR | _CONJ_AND:
+                    break  # "red blue": two mentions
+                m.colours.append(u.colour or x)
+                got_head = True
+            elif x in ("the", "that", "this", "these", "those", "of", "is", "are", "which", "whose", "coloured",
+                       "colored", "color", "colour", "shade", "tone", "hue", "ish", "one's"):
+                if x in ("that", "this") and not got_head and not (j + 1 < n and same(j, j + 1) and (
+                        toks[j + 1].cls == "colour" or toks[j + 1].word in _NOUNS | _PROPERTY | _SIZE_SHAPE)):
+                    m.pronoun = True
+                    got_head = True
+                    j += 1
+                    break
+                if x in ("is", "are", "which") and not got_head:
+                    break
+            elif x in _UNSPECIFIED:
+                m.unspecified = True
+                if x in ("something", "anything", "whatever", "someone", "somebody") or not (
+                        j + 1 < n and same(j, j + 1) and (toks[j + 1].cls == "colour" or toks[j + 1].word in
+                                                          _NOUNS | _PROPERTY | _SIZE_SHAPE | _COLOUR_MODIFIERS
+                                                          | {"of"})):
+                    got_head = True  # "another", "something": a block, not said which
+                    j += 1
+                    break
+            elif x in _COLOUR_MODIFIERS and j + 1 < n and toks[j + 1].cls == "colour":
+                pass
+            elif x in ("leftmost", "rightmost", "nearest", "closest", "farthest", "furthest", "warm", "cool",
+                       "cold", "other", "warmer", "cooler", "closer", "nearer", "farther", "further", "remaining"):
+                m.props.append(x)
+            elif x in _SIZE_SHAPE:
+                m.sizes.append(x)
+                got_head = got_head or x in ("ball", "balls", "sphere", "cylinder", "pyramid", "cone", "cup")
+            elif x == "one" and j + 1 < n and same(j, j + 1) and toks[j + 1].word in _NOUNS | {"of"}:
+                m.unspecified = True  # "one block", "one of ..."
+            elif x in _NOUNS:
+                got_head = True
+                j += 1
+                break
+            elif x in _PLURAL_NOUNS:
+                if x in ("others",) and m.colours:
+                    pass
+                m.plural = True
+                got_head = True
+                j += 1
+                break
+            elif x == "it":
+                m.pronoun = True
+                got_head = True
+                j += 1
+                break
+            elif x in _REFLEXIVE:
+                m.reflexive = True
+                got_head = True
+                j += 1
+                break
+            elif u.cls == "neg" and x == "not" and m.colours == [] and j + 1 < n and toks[j + 1].cls == "colour":
+                # "the block that is not red": the colour is excluded, not named
+                m.negated = True
+            elif x in _CONJ_OR and m.colours and j + 1 < n and (toks[j + 1].cls == "colour" or toks[j + 1].word
+                                                                  in ("the", "a")):
+                pass
+            elif x in _CONJ_AND and m.colours and j + 1 < n and toks[j + 1].cls == "colour":
+                m.joined_and = True
+            elif u.cls == "unknown" and j + 1 < n and same(j, j + 1) and (toks[j + 1].cls == "colour"
+                                                                          or toks[j + 1].word in _NOUNS):
+                m.unknown_mods.append(u.said)
+            else:
+                break
+            j += 1
+        # trailing property phrases: "on the (far) left/right", "nearest to you", "farthest from the robot"
+        k = j
+        while k < n and same(k, i):
+            seq = w[k:k + 4]
+            if seq[:1] == ["on"] and (seq[1:3] in (["the", "left"], ["the", "right"]) or
+                                      seq[1:4] in (["the", "far", "left"], ["the", "far", "right"])):
+                after = k + (3 if seq[2] in _SIDE_PROPS else 4)
+                if after < n and same(after, i) and w[after] in ("of", "side", "hand"):
+                    break  # "on the left of blue": a location
+                m.props.append("side_" + seq[2 if seq[2] in _SIDE_PROPS else 3])
+                k = after
+            elif seq[:1] == ["to"] and seq[1:2] in (["you"], ["the"]) and w[k - 1] in (
+                    "nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther", "near", "close"):
+                k += 2 if seq[1] == "you" else (3 if k + 2 < n and w[k + 2] in ("robot", "arm", "base") else 2)
+            elif seq[:1] == ["from"] and w[k - 1] in ("farthest", "furthest", "farther", "away"):
+                k += 2 if seq[1:2] == ["you"] else (3 if seq[1:2] == ["the"] else 1)
+            elif seq[0] in ("nearest", "closest", "farthest", "furthest", "closer", "nearer", "farther"):
+                m.props.append(seq[0])
+                k += 1
+            else:
+                break
+        j = k
+        if got_head or m.colours or m.props or m.sizes:
+            if not (m.colours or m.props or m.sizes or m.pronoun or m.reflexive) and not got_head:
+                i += 1
+                continue
+            if w[i] in ("that", "this") and not m.colours and not m.props and not m.pronoun and got_head:
+                pass
+            if not m.colours and not m.props and not m.pronoun and not m.reflexive and not m.plural:
+                m.unspecified = True
+            m.start, m.end = i, max(j, i + 1)
+            m.text = " ".join(tt.said for tt in toks[m.start:m.end])
+            out.append(m)
+            i = m.end
+        else:
+            i += 1
+    return out
+
+
+def _neg_before(toks: list[_Tok], m: _Mention, prev_end: int) -> bool:
+    """A negation word in the same clause between the previous mention and ``m``."""
+    return any(toks[k].cls == "neg" and toks[k].word != "but" and toks[k].clause == toks[m.start].clause
+               for k in range(max(prev_end, 0), m.start))
+
+
+def _relation(toks: list[_Tok], m: _Mention, prev_end: int) -> tuple[str | None, str]:
+    """The relation word directly before ``m`` (only determiners, negation and
+    corrections may stand between), as "on", "to" or "bad"."""
+    k = m.start - 1
+    while k >= max(prev_end, 0) and toks[k].clause == toks[m.start].clause:
+        c, x = toks[k].cls, toks[k].word
+        if c == "rel_on":
+            return "on", x
+        if c == "rel_to":
+            return "to", x
+        if c == "rel_bad":
+            return "bad", x
+        if c == "neg" or x in _CORRECTION or x in ("the", "that", "a", "an", "skip", "of", "top", "just", "right",
+                                                   "directly", "instead"):
+            k -= 1
+            continue
+        if c == "skip":
+            k -= 1
+            continue
+        break
+    return None, ""
+
+
+def _any(toks: list[_Tok], cls: str) -> list[_Tok]:
+    return [t for t in toks if t.cls == cls]
+
+
+def understand(text: str) -> Parse:
+    """Parse an instruction (any text) into a :class:`Parse`; never raises."""
+    if not text or not text.strip():
+        return Parse("unsupported", "the instruction is empty; say which block goes on which, for example "
+                                    "'put red on blue'")
+    symbols = _symbols(text)
+    toks, corrections, unknown, question = _tokens(text)
+    unknown = list(dict.fromkeys(symbols + unknown))
+    if not toks:
+        if symbols:
+            return Parse("unknown", f"{_quote(symbols)} cannot be read as words; name the blocks by colour, for "
+                                    "example 'put red on blue'", unknown_words=tuple(symbols))
+        return Parse("unsupported", "the instruction has no words; say which block goes on which, for example "
+                                    "'put red on blue'")
+    _label(toks)
+    words = [t.word for t in toks]
+    ments = _mentions(toks)
+    # relations and negation of every mention
+    prev_end = 0
+    for m in ments:
+        m.rel, m.rel_word = _relation(toks, m, prev_end)
+        m.negated = m.negated or _neg_before(toks, m, prev_end)
+        prev_end = m.end
+    covered = {k for m in ments for k in range(m.start, m.end)}
+    verbs_bad = [t for k, t in enumerate(toks) if t.cls == "verb_bad" and k not in covered]
+    to_person = _any(toks, "to_person")
+    has_stack_verb = bool(_any(toks, "verb_stack"))
+    has_pick_verb = bool(_any(toks, "verb_pick"))
+    neg_words = [t for t in toks if t.cls == "neg" and t.word != "but"]
+    blocks = [m for m in ments if not m.pronoun or True]
+
+    # a verb under negation ("don't move anything", "never put red on blue")
+    negated_verbs = []
+    for k, t in enumerate(toks):
+        if t.cls in ("verb_stack", "verb_pick", "verb_bad"):
+            back = [toks[j] for j in range(max(0, k - 3), k) if toks[j].clause == t.clause]
+            if any(b.word in ("not", "never", "no") for b in back):
+                negated_verbs.append(t)
+    positive_verbs = [t for t in toks if t.cls in ("verb_stack", "verb_pick") and t not in negated_verbs]
+
+    content = ments or verbs_bad or to_person or has_stack_verb or has_pick_verb
+    # -- what is not a stacking request ----------------------------------------------
+    first = words[0]
+    place_ments = [m for m in ments if m.rel == "on" and not m.pronoun and not m.negated]
+    if not content:
+        if unknown:
+            return Parse("unknown", f"{_quote(unknown)} means nothing to the planner; say which block goes on "
+                                    "which, for example 'put red on blue'", unknown_words=tuple(unknown),
+                         corrections=corrections)
+        if negated_verbs or neg_words:
+            return Parse("unsupported", "the instruction asks for nothing to be stacked; nothing will move",
+                         corrections=corrections)
+        if question or first in _QUESTION:
+            return Parse("unsupported", "that is a question; the planner only stacks one block on another "
+                                        "(for example 'put red on blue')", corrections=corrections)
+        return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on "
+                                    "which, for example 'put red on blue'", corrections=corrections)
+    asks = first in _QUESTION and not (first in ("will", "can", "could", "would"))
+    if asks and first in ("is", "are", "does", "do", "did", "was", "were", "has", "have", "am") and (
+            len(words) > 1 and words[1] in ("not",) and words[0] == "do"):
+        asks = False  # "do not ...": a negated imperative, handled below
+    if asks and first == "do" and len(words) > 1 and words[1] in ("you", "it") and not question:
+        asks = True
+    if asks or (question and not positive_verbs and not place_ments):
+        return Parse("unsupported", "that is a question; the planner only stacks one block on another "
+                                    "(for example 'put red on blue'), it does not answer questions",
+                     corrections=corrections, unknown_words=tuple(unknown))
+    if verbs_bad and verbs_bad[0] not in negated_verbs:
+        v = verbs_bad[0].said
+        return Parse("unsupported", f"'{v}' is not something the planner can do; it can only pick one block up "
+                                    "and put it on another", corrections=corrections, unknown_words=tuple(unknown))
+    if to_person:
+        return Parse("unsupported", f"'{to_person[0].said} me' asks to hand a block over; the planner can only put "
+                                    "one block on another", corrections=corrections, unknown_words=tuple(unknown))
+    # a verb negated and no positive request left
+    if negated_verbs and not [t for t in positive_verbs] and not (place_ments and not place_ments[-1].negated
+                                                                   and _clause_positive(toks, place_ments[-1])):
+        return Parse("unsupported", f"the instruction says what not to do ('{_phrase(toks, negated_verbs[0])}'); "
+                                    "nothing will move", corrections=corrections, unknown_words=tuple(unknown))
+    # locations and relations other than "on"
+    for k, t in enumerate(toks):
+        if t.cls == "rel_bad" and k not in covered:
+            nxt = words[k + 1] if k + 1 < len(words) else ""
+            if t.word in ("from", "off", "away") and (k == 0 or words[k - 1] in ("farthest", "furthest", "farther",
+                                                                                 "away", "far")):
+                continue
+            if t.word == "in" and nxt in ("your", "the", "hand", "my") and words[k + 1:k + 3] in (
+                    ["your", "hand"], ["the", "gripper"], ["your", "gripper"], ["hand"]):
+                continue  # "take red in your hand"
+            if t.word == "by" and nxt in ("itself",):
+                continue
+            if t.word == "back" and k > 0 and words[k - 1] in ("put", "set", "come", "go"):
+                pass
+            if t.word == "close" and nxt != "to":
+                continue  # "close your hand on it"
+            if t.word in ("front", "back", "side", "sides") and not (k > 0 and words[k - 1] in (
+                    "in", "the", "at", "to", "on", "its", "of")):
+                continue
+            if t.word == "from" and any(m.start == k + 1 or m.start == k + 2 for m in ments) and place_ments:
+                # "move red from green to blue": where it starts does not change the request
+                continue
+            if t.word == "next" and nxt != "to":
+                continue
+            return Parse("unsupported", f"'{_phrase(toks, t)}' asks for a place other than on top of another "
+                                        "block; the planner can only stack one block on another",
+                         corrections=corrections, unknown_words=tuple(unknown))
+    for k in range(len(toks)):
+        seq = words[k:k + 4]
+        if seq[:3] in (["to", "the", "left"], ["to", "the", "right"], ["to", "your", "left"],
+                       ["to", "your", "right"], ["to", "my", "left"], ["to", "my", "right"]) or \
+                seq[:2] in (["left", "of"], ["right", "of"]) or (seq[:1] in (["on"], ["to"]) and len(seq) > 2 and
+                                                                  seq[2] in ("side", "edge", "corner", "table",
+                                                                             "floor", "middle", "center", "centre")
+                                                                  and seq[1] in ("the", "its", "your", "one")) or \
+                (seq[:1] in (["to"], ["on"], ["at"], ["toward"], ["towards"]) and len(seq) > 2 and seq[1] == "the"
+                 and seq[2] in _LOCATION - {"top", "left", "right", "far", "closer", "further", "farther",
+                                            "position", "place", "spot"}) or \
+                (seq[:1] in (["left"], ["right"], ["forward"], ["forwards"], ["backward"], ["backwards"],
+                             ["aside"], ["sideways"], ["away"], ["upward"], ["upwards"], ["around"], ["back"])
+                 and k > 0 and toks[k - 1].cls in ("verb_stack", "verb_pick", "verb_bad", "word", "colour")
+                 and not (k > 0 and words[k - 1] in ("the", "far", "on", "warm", "cool")) and k not in covered):
+            return Parse("unsupported", f"'{' '.join(t.said for t in toks[k:k + 3])}' asks to move a block to a "
+                                        "place; the planner can only stack one block on another",
+                         corrections=corrections, unknown_words=tuple(unknown))
+    # more than one block to move, all the blocks
+    for m in ments:
+        if (m.plural and not m.negated) or m.joined_and:
+            return Parse("unsupported", f"'{m.text}' is more than one block; the planner moves one block at a time, "
+                                        "onto one other block", corrections=corrections, unknown_words=tuple(unknown))
+    # -- the roles ---------------------------------------------------------------------
+    sizes = [s for m in ments for s in m.sizes]
+    on_places = [m for m in ments if m.rel == "on" and not m.pronoun]
+    to_places = [m for m in ments if m.rel == "to" and not m.pronoun and (m.colours or m.props or m.reflexive)]
+    places_all = on_places or to_places
+    pos_places = [m for m in places_all if not m.negated]
+    neg_places = [m for m in places_all if m.negated]
+    if len(pos_places) > 1:
+        # a correction between them ("on green, no, on blue") keeps the last one
+        corrected = []
+        for a, b in zip(pos_places, pos_places[1:]):
+            between = words[a.end:b.start]
+            if any(x in _CORRECTION for x in between) or toks[b.start].clause != toks[a.start].clause:
+                corrected.append(a)
+        keep = [m for m in pos_places if m not in corrected]
+        if len(keep) > 1:
+            picks_between = [m for m in ments if m not in places_all and pos_places[0].end <= m.start
+                             and not m.pronoun]
+            if picks_between:
+                return Parse("unsupported", "the instruction asks for more than one stacking; the planner "
+                                            "moves one block at a time", corrections=corrections,
+                             unknown_words=tuple(unknown))
+            return Parse("ambiguous", "it names more than one block to put the block on: "
+                                      + ", ".join(f"'{m.text}'" for m in keep), corrections=corrections,
+                         unknown_words=tuple(unknown),
+                         pick=_pick_ref(ments, places_all), place=Reference(
+                             colour_words=tuple(c for m in keep for c in m.colours),
+                             text=" / ".join(m.text for m in keep)))
+        neg_places = neg_places + corrected
+        pos_places = keep
+    pick_cands = [m for m in ments if m not in places_all and not m.pronoun and not m.reflexive]
+    pos_picks = [m for m in pick_cands if not m.negated]
+    neg_picks = [m for m in pick_cands if m.negated]
+    if not pos_places:
+        # no place said
+        if neg_places and (pos_picks or any(m.pronoun for m in ments)):
+            return Parse("unsupported" if not has_stack_verb else "ambiguous",
+                         "the instruction only says where the block should not go; say which block it should be "
+                         "put on", corrections=corrections, unknown_words=tuple(unknown),
+                         pick=_pick_ref(ments, places_all), place=Reference(
+                             unspecified=True, exclude=tuple(c for m in neg_places for c in m.colours),
+                             text="(not said)"))
+        named = [m for m in pos_picks if m.colours]
+        colours_named = list(dict.fromkeys(c for m in named for c in m.colours))
+        if not has_stack_verb and not has_pick_verb and len(named) == 2 and len(colours_named) == 2 and \
+                all(len(m.colours) == 1 for m in named):
+            return Parse("ambiguous", "two blocks are named without saying which goes on which",
+                         pick=Reference(colour_words=(colours_named[0],), text=named[0].text),
+                         place=Reference(colour_words=(colours_named[1],), text=named[1].text),
+                         both_orders=True, corrections=corrections, unknown_words=tuple(unknown),
+                         model_readable=all(c in COLOURS for c in colours_named))
+        if not has_stack_verb and not has_pick_verb and len(named) >= 2 and len(colours_named) == 1:
+            return Parse("impossible", f"'{colours_named[0]}' is named {len(named)} times: a block cannot be "
+                                       "stacked on itself", corrections=corrections, unknown_words=tuple(unknown))
+        if unknown:
+            return Parse("unknown", f"the instruction does not say where the block should go, and "
+                                    f"{_quote(unknown)} means nothing to the planner", unknown_words=tuple(unknown),
+                         corrections=corrections)
+        if has_pick_verb or has_stack_verb:
+            return Parse("unsupported", "the instruction does not say which block to put it on (picking a block "
+                                        "up alone is not something the planner does); say, for example, "
+                                        "'put red on blue'", corrections=corrections)
+        return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on which, "
+                                    "for example 'put red on blue'", corrections=corrections)
+    place_m = pos_places[-1]
+    place_excl = [c for m in neg_places for c in m.colours]
+    if place_m.reflexive:
+        pick_ref = _pick_ref(ments, places_all)
+        return Parse("impossible", f"'{place_m.text}' is the block being moved: a block cannot be stacked on "
+                                   "itself", pick=pick_ref, corrections=corrections, unknown_words=tuple(unknown))
+    # the pick: the first positive non-place mention; a pronoun refers back to it
+    pick_excl = [c for m in neg_picks for c in m.colours]
+    if len(pos_picks) > 1:
+        cols = [tuple(m.colours) for m in pos_picks if m.colours]
+        distinct = list(dict.fromkeys(cols))
+        if len(distinct) > 1:
+            before = [m for m in pos_picks if m.start < place_m.start]
+            # "pick up red, ... put it on blue" mentions red once; two different named picks are two readings
+            return Parse("ambiguous", "more than one block could be the one to move: "
+                                      + ", ".join(f"'{m.text}'" for m in pos_picks),
+                         pick=Reference(colour_words=tuple(dict.fromkeys(c for m in pos_picks for c in m.colours)),
+                                        text=" / ".join(m.text for m in pos_picks)),
+                         place=_ref(place_m, place_excl), corrections=corrections, unknown_words=tuple(unknown)) \
+                if before or True else None
+    if pos_picks:
+        pick_m = pos_picks[0]
+        pick = _ref(pick_m, pick_excl)
+        if pick_m.negated and not pick_m.colours:
+            pick = Reference(unspecified=True, exclude=tuple(pick_excl), text=pick_m.text)
+    else:
+        pron = [m for m in ments if m.pronoun]
+        antecedent = [m for m in neg_picks if m.colours]
+        if antecedent and pron:  # "don't put red on green, put it on blue"
+            pick = Reference(colour_words=tuple(antecedent[0].colours), text=antecedent[0].text)
+            pick_excl = []
+        else:
+            pick = Reference(unspecified=True, exclude=tuple(pick_excl),
+                             text=pron[0].text if pron else "(not said)")
+    # negated colours inside the pick mention ("the block that is not red")
+    if pos_picks and pos_picks[0].negated and pos_picks[0].colours and not pos_picks[0].props:
+        pick = Reference(unspecified=True, exclude=tuple(pos_picks[0].colours), text=pos_picks[0].text)
+    place = _ref(place_m, place_excl)
+    if sizes:
+        return Parse("impossible", f"'{sizes[0]}' does not tell the blocks apart: they are four equal cubes "
+                                   "that differ only in colour", pick=pick, place=place, corrections=corrections,
+                     unknown_words=tuple(unknown))
+    # unknown words that could change the meaning: inside a mention, or where the verb is
+    mods = [u for m in ments for u in m.unknown_mods]
+    verb_slot = not positive_verbs and not [m for m in ments if m.rel == "on" and m.start == 1]
+    core = set(range(min(m.start for m in ments), place_m.end))
+    unk_core = [toks[k].said for k in core if toks[k].cls == "unknown"]
+    explicit = pick.explicit and place.explicit and not pick.exclude and not place.exclude
+    risky = mods or unk_core or (unknown and (verb_slot or not explicit))
+    if unknown and risky:
+        return Parse("unknown", f"{_quote(unknown)} means nothing to the planner and could change which block "
+                                "is meant; say it with the block colours, for example 'put red on blue'",
+                     pick=pick, place=place, unknown_words=tuple(unknown), corrections=corrections)
+    readable = all(c in COLOURS for c in pick.colour_words + place.colour_words) and not place_excl \
+        and not pick_excl and not neg_places and not unknown and not symbols
+    return Parse("stack", "", pick=pick, place=place, unknown_words=tuple(unknown), corrections=corrections,
+                 model_readable=readable)
+
+
+def _clause_positive(toks: list[_Tok], m: _Mention) -> bool:
+    """No negated verb in the clause of mention ``m``."""
+    c = toks[m.start].clause
+    return not any(t.clause == c and t.word in ("not", "never") for t in toks)
+
+
+def _ref(m: _Mention, exclude: list[str]) -> Reference:
+    props = []
+    for p in m.props:
+        props.append(p)
+    return Reference(colour_words=() if m.negated and not m.props else tuple(dict.fromkeys(m.colours)),
+                     properties=tuple(props), unspecified=m.unspecified and not m.colours and not m.props,
+                     exclude=tuple(dict.fromkeys(exclude + (m.colours if m.negated else []))), text=m.text)
+
+
+def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:
+    cands = [m for m in ments if m not in places and not m.pronoun and not m.reflexive and not m.negated]
+    if cands:
+        return _ref(cands[0], [])
+    return Reference(unspecified=True, text="(not said)")
+
+
+def _phrase(toks: list[_Tok], t: _Tok) -> str:
+    k = toks.index(t)
+    return " ".join(x.said for x in toks[max(0, k - 1):k + 3] if x.clause == t.clause)
+
+
+def _quote(words: list[str]) -> str:
+    return ", ".join(f"'{w}'" for w in words)

@@ -1,0 +1,411 @@
+"""The verdict on a plan: may the robot act on this instruction in this scene?
+
+Made from the instruction and the first observation only (no ground truth):
+:func:`decide` combines the parse of the instruction
+(:func:`dreamplan.language.understanding.understand`), what the camera sees in the
+first observation (:mod:`dreamplan.perception.blocks`: which blocks are there, their
+colours and image positions) and the model's pick / place distributions
+(:meth:`ImaginedPlan.role_probabilities`) into a :class:`Verdict`:
+
+``ok``           one reading, or one far more probable than any other: execute it;
+``ambiguous``    more than one reading is plausible: ask which;
+``impossible``   the reading exists but cannot be done (the same block twice, a block
+                 or property that is not in the scene);
+``unsupported``  something other than stacking one block on another;
+``unknown``      words that cannot be interpreted (named);
+``unfamiliar``   the first observation looks unlike training (scene problems passed
+                 in by the caller; the detector lives elsewhere).
+
+Colour words beyond the four are grounded in the image: the word's RGB from the CSS
+colour table (webcolors), against the hue of each block the camera sees; the nearest
+block within ``GROUND_MAX_HUE_DEG`` wins, two blocks within ``GROUND_MARGIN_DEG`` of
+each other make the word ambiguous, none makes it impossible. Basic colour terms of
+other categories ("purple", "orange", "brown", ...) never name one of these blocks.
+
+Each alternative carries its own plan: the model reads the instruction as said (with
+grounded colour words put in) when it can; when that plan does not carry out the
+alternative's reading, or for every further alternative, the plan is made from the
+templated sentence of the reading (:func:`canonical_instruction`), which the model
+reads reliably.
+
+Probabilities. A role named by colour leaves one candidate; a role named by a
+property ("the leftmost cube", "the other warm one") is weighted by the model's
+distribution for that role raised to ``1 / temperature``; a role left open ("the
+block", "it") is uniform over the blocks it may be. The product over both roles,
+normalised over the readings, is the probability of each reading. The temperature
+and the ``ok`` threshold are fitted on validation-split commands
+(``verdict_calibration.json`` beside this module, with the command that fitted it).
+"""
+
+from __future__ import annotations
+
+import colorsys
+import json
+import re
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dreamplan.language.generator import WARM
+from dreamplan.language.understanding import Parse, Reference, canonical_instruction, colour_name_rgb, understand
+from dreamplan.tasks import COLOURS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.planner.planner import ImaginedPlan, Planner
+    from dreamplan.sim.camera import CameraModel, Observation
+
+__all__ = ["VERDICT_KINDS", "Alternative", "Verdict", "Calibration", "decide", "ground_colour", "seen_colours",
+           "readings", "CALIBRATION_FILE", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MAX_ALTERNATIVES"]
+
+VERDICT_KINDS = ("ok", "ambiguous", "impossible", "unsupported", "unknown", "unfamiliar")
+GROUND_MAX_HUE_DEG = 35.0  #: a colour word farther than this in hue from every block names none of them [deg]
+GROUND_MARGIN_DEG = 20.0  #: two blocks this close in hue distance to a colour word: the word is ambiguous [deg]
+MIN_NAMED_SATURATION = 0.35  #: paler colour words (white, grey, beige, azure) name none of the blocks
+MIN_NAMED_VALUE = 0.25  #: darker colour words (black) name none of the blocks
+MAX_ALTERNATIVES = 4  #: at most this many readings are offered
+MIN_ALTERNATIVE_P = 0.01  #: readings less probable than this are not offered
+CALIBRATION_FILE = Path(__file__).with_name("verdict_calibration.json")
+#: basic colour terms (Berlin and Kay) other than the blocks' four: they never name one of the blocks
+_OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
+_SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
+_NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Fitted constants: ``temperature`` divides the log of the model's role
+    probabilities; a verdict with several readings is ``ok`` when the top one has
+    probability >= ``ok_threshold``. ``command``: how they were fitted."""
+
+    temperature: float = 1.0
+    ok_threshold: float = 0.9
+    command: str = ""
+
+    @classmethod
+    def load(cls, path: Path | None = None) -> "Calibration":
+        p = Path(path) if path is not None else CALIBRATION_FILE
+        if not p.is_file():
+            return cls()
+        doc = json.loads(p.read_text())
+        return cls(float(doc["temperature"]), float(doc["ok_threshold"]), str(doc.get("command", "")))
+
+
+@lru_cache(maxsize=1)
+def _default_calibration() -> Calibration:
+    return Calibration.load()
+
+
+@dataclass(frozen=True)
+class Alternative:
+    """One reading: put ``pick`` on ``place``, its probability, the instruction the
+    model planned it from and that plan (None when no model was asked)."""
+
+    pick: str
+    place: str
+    probability: float
+    instruction: str = ""
+    plan: "ImaginedPlan | None" = field(default=None, repr=False)
+
+    @property
+    def carried_out(self) -> bool:
+        """The plan grasps ``pick`` and releases it on ``place``."""
+        return self.plan is not None and self.plan.implied_goal() == (self.pick, self.place)
+
+    def as_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"pick": self.pick, "place": self.place, "probability": round(self.probability, 4),
+                             "instruction": self.instruction}
+        if self.plan is not None:
+            d["plan"] = self.plan.as_dict()["plan"]
+            d["carried_out"] = self.carried_out
+        return d
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the planner makes of an instruction in a scene: ``kind`` (one of
+    ``VERDICT_KINDS``), a human-readable ``reason``, the ``alternatives`` (most
+    probable first; for ``ok`` the first is what is executed), the ``parse``, how
+    colour words were grounded {word: colour}, typo corrections {said: read}, unknown
+    words and the scene problems it was given."""
+
+    kind: str
+    reason: str
+    alternatives: tuple[Alternative, ...] = ()
+    parse: Parse | None = None
+    grounding: dict[str, str] = field(default_factory=dict)
+    corrections: dict[str, str] = field(default_factory=dict)
+    unknown_words: tuple[str, ...] = ()
+    scene_problems: tuple[str, ...] = ()
+    latency_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.kind == "ok"
+
+    @property
+    def best(self) -> Alternative | None:
+        return self.alternatives[0] if self.alternatives else None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "reason": self.reason,
+                "alternatives": [a.as_dict() for a in self.alternatives],
+                "grounding": dict(self.grounding), "corrections": dict(self.corrections),
+                "unknown_words": list(self.unknown_words), "scene_problems": list(self.scene_problems),
+                "parse": None if self.parse is None else self.parse.as_dict(),
+                "latency_ms": round(self.latency_s * 1000, 3)}
+
+
+# -- what the camera sees ----------------------------------------------------------------
+@dataclass(frozen=True)
+class _Seen:
+    """A block the camera sees: mean colour (RGB 0-255), hue [deg], image x (0 left .. 1
+    right), distance from the robot's base [m] (None without a camera model)."""
+
+    rgb: tuple[float, float, float]
+    hue_deg: float
+    image_x: float
+    distance: float | None
+
+
+def seen_colours(obs: "Observation", camera: "CameraModel | None" = None) -> dict[str, _Seen]:
+    """The blocks the camera sees in ``obs``, by colour (those it does not see are absent)."""
+    from dreamplan.perception.blocks import MIN_PIXELS, colour_masks
+
+    masks = colour_masks(obs.rgb)
+    sightings = None
+    if camera is not None:
+        from dreamplan.perception.blocks import locate_blocks
+
+        sightings = locate_blocks(obs, camera)
+    out: dict[str, _Seen] = {}
+    w = obs.rgb.shape[1]
+    for c in COLOURS:
+        mask = masks[c]
+        if int(mask.sum()) < MIN_PIXELS:
+            continue
+        rgb = obs.rgb[mask].astype(np.float64).mean(0)
+        h, _, _ = colorsys.rgb_to_hsv(*(rgb / 255.0))
+        cols = np.nonzero(mask)[1]
+        dist = None
+        if sightings is not None and sightings.get(c) is not None:
+            p = sightings[c].position
+            dist = float(np.hypot(p[0], p[1]))
+        out[c] = _Seen(tuple(float(v) for v in rgb), 360.0 * h, float((cols.mean() + 0.5) / w), dist)
+    return out
+
+
+def _hue_gap(a: float, b: float) -> float:
+    d = abs(a - b) % 360.0
+    return min(d, 360.0 - d)
+
+
+def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
+    """The blocks a colour word can name in this scene, and why (empty list: none).
+    One of the four block colours names itself when the camera sees it."""
+    w = word.lower().replace(" ", "")
+    if w in COLOURS:
+        return ([w], "") if w in seen else ([], f"the camera sees no {w} block")
+    if w in _OTHER_BASIC:
+        return [], f"there is no {w} block; the blocks are {_listing(seen)}"
+    rgb = colour_name_rgb(w)
+    if rgb is None:
+        return [], f"'{word}' is not a colour the planner knows"
+    h, s, v = colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))
+    if s < MIN_NAMED_SATURATION or v < MIN_NAMED_VALUE:
+        return [], f"{word} (RGB {tuple(rgb)}) is not the colour of any block; the blocks are {_listing(seen)}"
+    gaps = sorted((_hue_gap(360.0 * h, b.hue_deg), c) for c, b in seen.items())
+    if not gaps or gaps[0][0] > GROUND_MAX_HUE_DEG:
+        return [], f"no block looks {word}; the blocks are {_listing(seen)}"
+    close = [c for g, c in gaps if g <= GROUND_MAX_HUE_DEG and g - gaps[0][0] < GROUND_MARGIN_DEG]
+    if len(close) > 1:
+        return close, f"{word} is between the {' and the '.join(close)} blocks"
+    return [gaps[0][1]], f"{word} is nearest the {gaps[0][1]} block the camera sees"
+
+
+def _listing(seen: dict[str, Any]) -> str:
+    cs = [c for c in COLOURS if c in seen]
+    return ", ".join(cs) if cs else "none (the camera sees no block)"
+
+
+# -- readings ------------------------------------------------------------------------------
+def _positional(prop: str, cands: list[str], seen: dict[str, _Seen]) -> list[str]:
+    """The candidates a position word leaves, as the camera sees them (with a margin:
+    blocks nearly as far left as the leftmost all remain)."""
+    xs = {c: seen[c].image_x for c in cands if c in seen}
+    ds = {c: seen[c].distance for c in cands if c in seen and seen[c].distance is not None}
+    if prop in ("leftmost", "side_left") and xs:
+        lo = min(xs.values())
+        return [c for c in cands if c in xs and xs[c] <= lo + _SIDE]
+    if prop in ("rightmost", "side_right") and xs:
+        hi = max(xs.values())
+        return [c for c in cands if c in xs and xs[c] >= hi - _SIDE]
+    if prop in ("nearest", "closest", "closer", "nearer") and len(ds) == len(cands) and ds:
+        lo = min(ds.values())
+        return [c for c in cands if ds[c] <= lo + _NEAR]
+    if prop in ("farthest", "furthest", "farther") and len(ds) == len(cands) and ds:
+        hi = max(ds.values())
+        return [c for c in cands if ds[c] >= hi - _NEAR]
+    return cands
+
+
+def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str],
+                other: list[str] | None) -> tuple[list[str], str]:
+    """Blocks a reference may mean, and a reason when it can mean none."""
+    visible = [c for c in COLOURS if c in seen]
+    why = ""
+    if ref.colour_words:
+        cands: list[str] = []
+        for word in ref.colour_words:
+            got, note = ground_colour(word, seen)
+            if word not in COLOURS and len(got) == 1:
+                grounding[word] = got[0]
+            if not got:
+                why = note
+            cands += [c for c in got if c not in cands]
+        if not cands:
+            return [], why
+    else:
+        cands = list(visible)
+    props = set(ref.properties)
+    if props & {"warm", "warmer", "hot"}:
+        cands = [c for c in cands if c in WARM]
+    if props & {"cool", "cold", "cooler"}:
+        cands = [c for c in cands if c not in WARM]
+    if props & {"other", "remaining"} and other and len(other) == 1:
+        cands = [c for c in cands if c != other[0]]
+    for p in sorted(props):
+        cands = _positional(p, cands, seen)
+    excl = set()
+    for word in ref.exclude:
+        got, _ = ground_colour(word, seen)
+        excl |= set(got)
+    cands = [c for c in cands if c not in excl]
+    if not cands and not why:
+        why = f"no block in the scene is '{ref.text}'"
+    return cands, why
+
+
+def readings(parse: Parse, seen: dict[str, _Seen]) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
+    """Every (pick, place) the parse allows in this scene, a reason when there is
+    none, and the colour words grounded {word: colour}."""
+    grounding: dict[str, str] = {}
+    assert parse.pick is not None and parse.place is not None
+    picks, why = _candidates(parse.pick, seen, grounding, None)
+    if not picks:
+        return [], why, grounding
+    places, why = _candidates(parse.place, seen, grounding, picks)
+    if not places:
+        return [], why, grounding
+    out = [(p, q) for p in picks for q in places if p != q]
+    if parse.both_orders:
+        out += [(q, p) for p, q in out if (q, p) not in out]
+    if not out:
+        same = picks[0] if len(picks) == 1 else None
+        return [], (f"both blocks are the {same} block: a block cannot be stacked on itself" if same else
+                    "no two different blocks fit the instruction"), grounding
+    return out, "", grounding
+
+
+# -- the verdict ---------------------------------------------------------------------------
+def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict[str, float]:
+    """Per block, the weight a role's reference gives it: the model's probability
+    tempered for a property reference, uniform otherwise."""
+    if set(ref.properties) - {"other", "remaining", "same", "different"} and dist:  # "the other block" alone
+        # says nothing the model could know: uniform
+        return {c: max(float(dist.get(c, 0.0)), 1e-12) ** (1.0 / temperature) for c in COLOURS}
+    return dict.fromkeys(COLOURS, 1.0)
+
+
+def _substituted(text: str, grounding: dict[str, str], parse: Parse) -> str:
+    """The instruction with each grounded colour word replaced by its block's colour."""
+    out = text
+    for word, colour in grounding.items():
+        pattern = r"[\s-]?".join(re.escape(ch) for ch in word)  # "skyblue" matches "sky blue", "sky-blue"
+        out = re.sub(rf"(?i)\b{pattern}\b", colour, out)
+    return out
+
+
+def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, obs0: "Observation | None" = None,
+           camera: "CameraModel | None" = None, scene_problems: tuple[str, ...] | list[str] = (),
+           images: bool = True, calibration: Calibration | None = None, restart: bool = False,
+           plan_all: bool = True) -> Verdict:
+    """The verdict on ``instruction`` given the first observation ``obs0`` (default
+    ``obs``). ``planner``: the model whose plans the alternatives carry (None: no plans,
+    the verdict from language and perception alone); ``camera``: the calibration used
+    for "nearest"/"farthest" (optional); ``scene_problems``: reasons the scene looks
+    unfamiliar (non-empty: kind ``unfamiliar`` unless a stronger verdict applies);
+    ``images``: decode imagined images in the plans; ``plan_all``: plan every
+    alternative (False: only the first)."""
+    t0 = time.perf_counter()
+    cal = calibration or _default_calibration()
+    first = obs0 if obs0 is not None else obs
+    parse = understand(instruction)
+    base = dict(parse=parse, corrections=dict(parse.corrections), unknown_words=tuple(parse.unknown_words),
+                scene_problems=tuple(scene_problems))
+    if parse.kind in ("unsupported", "unknown", "impossible"):
+        return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
+    seen = seen_colours(first, camera)
+    options, why, grounding = readings(parse, seen)
+    if not options:
+        return Verdict("impossible", why, grounding=grounding, latency_s=time.perf_counter() - t0, **base)
+    # the model reads the instruction as said (grounded colour words put in) where it can
+    raw_plan = None
+    said = _substituted(instruction, grounding, parse) if grounding else instruction
+    if planner is not None and (parse.model_readable or grounding) and not parse.both_orders:
+        from dreamplan.planner.planner import InstructionError
+
+        try:
+            raw_plan = planner.imagine(obs, said, obs0=obs0, images=images, restart=restart)
+        except InstructionError:
+            raw_plan = None
+    pick_d, place_d = raw_plan.role_probabilities() if raw_plan is not None else ({}, {})
+    assert parse.pick is not None and parse.place is not None
+    wp = _weights(parse.pick, pick_d, cal.temperature)
+    wq = _weights(parse.place, place_d, cal.temperature)
+    scores = np.array([wp[p] * wq[q] for p, q in options])
+    probs = scores / scores.sum()
+    order = sorted(range(len(options)), key=lambda i: (-probs[i], i))
+    ranked = [(options[i], float(probs[i])) for i in order]
+    offered = [r for r in ranked if r[1] >= MIN_ALTERNATIVE_P][:MAX_ALTERNATIVES] or ranked[:1]
+    alts = []
+    for k, ((p, q), pr) in enumerate(offered):
+        plan, text = None, canonical_instruction(p, q)
+        if planner is not None and (plan_all or k == 0):
+            if raw_plan is not None and raw_plan.implied_goal() == (p, q):
+                plan, text = raw_plan, said
+            else:
+                plan = planner.imagine(obs, text, obs0=obs0, images=images, restart=restart)
+        alts.append(Alternative(p, q, pr, text, plan))
+    top = alts[0].probability
+    notes = [f"read {w!r} as {c}" for w, c in grounding.items()]
+    notes += [f"read {a!r} as {b!r}" for a, b in parse.corrections.items()]
+    if parse.unknown_words:
+        notes.append("ignored " + ", ".join(f"'{w}'" for w in parse.unknown_words))
+    if len(options) == 1 or top >= cal.ok_threshold:
+        kind = "ok"
+        reason = f"put {alts[0].pick} on {alts[0].place}" + (f" (p = {top:.2f})" if len(options) > 1 else "")
+    else:
+        kind = "ambiguous"
+        reason = (parse.reason or _ambiguity(parse)) + "; readings: " + ", ".join(
+            f"{a.pick} on {a.place} (p = {a.probability:.2f})" for a in alts)
+    if notes:
+        reason += "; " + "; ".join(notes)
+    if kind == "ok" and scene_problems:
+        kind = "unfamiliar"
+        reason = "the scene looks unlike the scenes the planner was trained on: " + "; ".join(scene_problems) + \
+            f" (the plan would {reason})"
+    return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
+
+
+def _ambiguity(parse: Parse) -> str:
+    assert parse.pick is not None and parse.place is not None
+    if parse.both_orders:
+        return "two blocks are named without saying which goes on which"
+    open_roles = [name for name, r in (("the block to move", parse.pick), ("the block to put it on", parse.place))
+                  if not r.explicit]
+    return "the instruction does not say which block is " + " or ".join(open_roles) if open_roles else \
+        "more than one reading fits"
