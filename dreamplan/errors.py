@@ -7,7 +7,10 @@ what would be valid.
 
 Exit codes of the commands that execute plans: 0 the task succeeded,
 :data:`EXIT_TASK_FAILED` (1) it failed, :data:`EXIT_BAD_INPUT` (2) bad input, nothing
-ran, :data:`EXIT_CONTROLLER_ERROR` (4) the controller plugin raised, returned an
+ran, :data:`EXIT_NEEDS_CLARIFICATION` (3) the verdict on the instruction was not
+``ok`` (ambiguous, impossible, unsupported, unknown words, unfamiliar scene) and no
+alternative was chosen: nothing moved, plan.json and report.json say why,
+:data:`EXIT_CONTROLLER_ERROR` (4) the controller plugin raised, returned an
 invalid result or exceeded the per-step time limit (the report is still written).
 """
 
@@ -20,6 +23,7 @@ __all__ = [
     "EXIT_TASK_FAILED",
     "EXIT_BAD_INPUT",
     "EXIT_CONTROLLER_ERROR",
+    "EXIT_NEEDS_CLARIFICATION",
     "DreamplanError",
     "UnknownNameError",
     "SceneError",
@@ -33,6 +37,7 @@ __all__ = [
 
 EXIT_TASK_FAILED = 1  #: the run finished but the block did not end on its target
 EXIT_BAD_INPUT = 2  #: a DreamplanError: bad input, nothing was executed
+EXIT_NEEDS_CLARIFICATION = 3  #: the verdict was not ok and no alternative was chosen; nothing moved
 EXIT_CONTROLLER_ERROR = 4  #: the controller raised, returned garbage or hung; report.json is written
 
 

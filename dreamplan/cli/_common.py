@@ -36,9 +36,12 @@ STEP_TIMEOUT = typer.Option(
 
 
 def run_exit_code(report: dict[str, Any]) -> int:
-    """0 success, 1 task failed, 4 the controller raised, returned garbage or hung."""
-    from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_TASK_FAILED
+    """0 success, 1 task failed, 3 stopped by its verdict (needs clarification), 4 the
+    controller raised, returned garbage or hung."""
+    from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
 
+    if report.get("needs_clarification"):
+        return EXIT_NEEDS_CLARIFICATION
     if report.get("controller_error"):
         return EXIT_CONTROLLER_ERROR
     return 0 if report.get("success") else EXIT_TASK_FAILED

@@ -38,7 +38,11 @@ def run_cmd(
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
     settle: bool = _SETTLE,
-    yes: bool = typer.Option(False, "--yes", "-y", help="Execute without asking for confirmation."),
+    yes: bool = typer.Option(False, "--yes", "-y", help="Execute an ok plan without asking for confirmation "
+                                                        "(never a plan whose verdict is not ok)."),
+    choose: Optional[int] = typer.Option(None, "--choose", metavar="K", help="Execute alternative K (1-based) of "
+                                                                             "the verdict, e.g. of an ambiguous "
+                                                                             "instruction."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
     video: bool = _VIDEO,
     fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into the simulation: drop, "
@@ -54,9 +58,14 @@ def run_cmd(
     step did what it should; when it did not, it plans again from what it now sees
     (--no-replan: stop). --goal runs the published Oracle condition.
 
+    Before anything moves the instruction gets a verdict (ok, ambiguous, impossible,
+    unsupported, unknown, unfamiliar). Only an ok plan runs; on a terminal an
+    ambiguous one asks which reading, and --choose K picks one.
+
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input;
-    4: the controller raised, returned an invalid result or exceeded --step-timeout
-    (report.json is written).
+    3: needs clarification (the verdict was not ok; nothing moved; plan.json says
+    why); 4: the controller raised, returned an invalid result or exceeded
+    --step-timeout (report.json is written).
     """
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
@@ -67,6 +76,8 @@ def run_cmd(
 
     if (instruction is None) == (goal is None):
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
+    if goal is not None and choose is not None:
+        raise DreamplanError("--choose picks an alternative reading of an instruction; --goal has none")
     if goal is not None and (fault or no_replan or max_attempts is not None):
         raise DreamplanError("--fault, --no-replan and --max-attempts apply to instruction runs; the oracle "
                              "(--goal) has no planner to recover with")
@@ -89,11 +100,16 @@ def run_cmd(
             if progress is not None and nxt is not None:
                 progress.update(task, total=progress.tasks[0].completed + len(nxt.subgoals))
 
-    confirm = None
-    if instruction is not None and not yes and not as_json and sys.stdin.isatty() and sys.stdout.isatty():
+    confirm = clarify = None
+    terminal = not as_json and sys.stdin.isatty() and sys.stdout.isatty()
+    if instruction is not None and not yes and terminal and choose is None:
         def confirm(doc, out_dir):  # noqa: ANN001
             _plan_table(doc, out_dir)
             return typer.confirm("Execute this plan?", default=True)
+
+    if instruction is not None and terminal and choose is None and not yes:
+        def clarify(doc, out_dir):  # noqa: ANN001
+            return _ask(doc, out_dir)
 
     def go():
         if goal is not None:
@@ -105,19 +121,24 @@ def run_cmd(
                                controller_options=options, step_timeout_s=step_timeout, faults=tuple(fault or ()),
                                replan=not no_replan,
                                max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts,
-                               on_attempt=on_attempt)
+                               on_attempt=on_attempt, choose=choose, clarify=clarify)
 
-    if progress is not None and confirm is None:
+    if progress is not None and confirm is None and clarify is None:
         with progress:
             report, out_dir = go()
     else:
         report, out_dir = go()
     if as_json:
         print_json(report)
+    elif report.get("needs_clarification"):
+        if clarify is None:  # not asked on a terminal: say what the verdict was
+            _verdict_view(report["verdict"], out_dir)
+        _stopped(report, out_dir)
     else:
-        if instruction is not None and confirm is None:
+        if instruction is not None and confirm is None and report.get("imagined_plan"):
             _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
-                         "images": report["imagined_images"]}, out_dir)
+                         "images": report["imagined_images"], "verdict": report.get("verdict"),
+                         "chosen": report.get("chosen_alternative")}, out_dir)
         _summary(report, out_dir)
     raise typer.Exit(code=run_exit_code(report))
 
@@ -136,15 +157,25 @@ def imagine_cmd(
     video: bool = typer.Option(False, "--video", help="Also write the imagined plan as an animated GIF "
                                                       "(imagined.gif)."),
 ) -> None:
-    """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves."""
+    """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
+
+    plan.json carries the verdict on the instruction and every alternative reading,
+    each with its own plan and contact sheet. Exit code 0: the verdict is ok; 2: bad
+    input; 3: needs clarification (the verdict is not ok).
+    """
+    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION
     from dreamplan.execution.pipeline import imagine_plan
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
                                 video=video, settle=settle)
     if as_json:
         print_json(doc)
-    else:
+    elif doc["verdict"]["kind"] == "ok":
         _plan_table(doc, out_dir)
+    else:
+        _verdict_view(doc["verdict"], out_dir)
+    if doc["verdict"]["kind"] != "ok":
+        raise typer.Exit(code=EXIT_NEEDS_CLARIFICATION)
 
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
@@ -175,11 +206,72 @@ def _plan_table(doc: dict, out_dir: Path) -> None:
                   "open" if s["goal"]["gripper"] > 0.5 else "closed")
     con = Console()
     con.print(t)
+    v = doc.get("verdict")
+    if v:
+        from rich.markup import escape
+
+        con.print(f"verdict: [green]{v['kind']}[/green]: {escape(v['reason'])}" if v["kind"] == "ok" else
+                  f"verdict: [yellow]{v['kind']}[/yellow]: {escape(v['reason'])}"
+                  + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else ""))
     if doc.get("unknown_words"):
         con.print(f"words the model does not know (read as unknown): {', '.join(doc['unknown_words'])}")
     con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
     if doc["images"].get("video"):
         con.print(f"imagined plan as a video: {doc['images']['video']}")
+
+
+_KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
+
+
+def _verdict_view(verdict: dict, out_dir: Path) -> None:
+    """The verdict and its numbered alternatives (reading, probability, contact sheet)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    con = Console()
+    colour = _KIND_COLOUR.get(verdict["kind"], "red")
+    con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {escape(verdict['reason'])}")
+    alts = verdict.get("alternatives") or []
+    if alts:
+        t = Table(title="alternatives")
+        for col in ("#", "reading", "probability", "imagined plan"):
+            t.add_column(col)
+        for k, a in enumerate(alts, 1):
+            t.add_row(str(k), f"put {a['pick']} on {a['place']}", f"{a['probability']:.2f}",
+                      a.get("contact_sheet") or "-")
+        con.print(t)
+    con.print(f"plan and verdict: {out_dir / 'plan.json'}")
+
+
+def _ask(doc: dict, out_dir: Path) -> int | None:
+    """On a terminal: show the verdict and its alternatives and ask which to execute
+    (0 or an empty answer: none)."""
+    verdict = doc["verdict"]
+    _verdict_view(verdict, out_dir)
+    n = len(verdict["alternatives"])
+    question = ("Which one should be executed? (1-{n}, 0 for none)" if verdict["kind"] == "ambiguous" else
+                "Execute alternative 1 anyway? (1 to execute, 0 for none)").format(n=n)
+    while True:
+        try:
+            answer = typer.prompt(question, default="0", show_default=False).strip()
+        except (EOFError, typer.Abort):
+            return None
+        if answer.isdigit() and 0 <= int(answer) <= n:
+            return int(answer) or None
+        typer.echo(f"answer a number from 0 to {n}")
+
+
+def _stopped(report: dict, out_dir: Path) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+
+    con = Console()
+    v = report["verdict"]
+    hint = (f"; run again with --choose K (1-{len(v['alternatives'])}) to execute one of the alternatives"
+            if v["alternatives"] and v["kind"] in ("ambiguous", "unfamiliar") else "; rephrase the instruction")
+    con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{escape(hint)} "
+              f"(exit code 3; {out_dir / 'report.json'})")
 
 
 def _summary(report: dict, out_dir: Path) -> None:

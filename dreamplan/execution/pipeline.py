@@ -30,12 +30,13 @@ from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report, not_executed_report
-from dreamplan.tasks import COLOURS, Goal
+from dreamplan.tasks import Goal
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.execution.filming import EpisodeFilm
     from dreamplan.execution.recovery import Attempt, NextPlan
     from dreamplan.planner.planner import ImaginedPlan, Planner
+    from dreamplan.planner.verdict import Verdict
     from dreamplan.sim.simulator import Sim
 
 __all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VIDEO", "run_oracle", "imagine_plan",
@@ -44,7 +45,8 @@ __all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VID
 EPISODE_VIDEO = "episode.gif"  #: the executed episode as a video (``--video``)
 PLAN_VIDEO = "imagined.gif"  #: the imagined plan as a video (``--video``)
 OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png", EPISODE_VIDEO]
-PLAN_FILES = ["plan.json", "imagined_*.png", "imagined_contact_sheet.png", PLAN_VIDEO]
+PLAN_FILES = ["plan.json", "imagined_*.png", "imagined_contact_sheet.png", "alternative_*_contact_sheet.png",
+              PLAN_VIDEO]
 VIEW_SIZE = 256  #: side of the pictures written for people [px]
 PLAN_SCHEMA = "dreamplan.plan/1"
 
@@ -176,6 +178,33 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
     return report, out_dir
 
 
+def _tiles(plan: "ImaginedPlan", current_view: np.ndarray) -> tuple[list[np.ndarray], list[str]]:
+    side = current_view.shape[0]
+    tiles, captions = [current_view], ["current observation"]
+    for k, st in enumerate(plan.steps, 1):
+        tiles.append(np.kron(st.rgb, np.ones((side // st.rgb.shape[0], side // st.rgb.shape[1], 1), np.uint8)))
+        captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
+    return tiles, captions
+
+
+def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Path) -> list[str]:
+    """One contact sheet per alternative of ``verdict`` (``alternative_K_contact_sheet.png``,
+    K from 1: the current observation, then that reading's imagined steps), titled with
+    the reading and its probability; returns their paths."""
+    from dreamplan.pictures.images import contact_sheet, save_png
+
+    files = []
+    for k, alt in enumerate(verdict.alternatives, 1):
+        if alt.plan is None or alt.plan.steps[0].rgb is None:
+            continue
+        tiles, captions = _tiles(alt.plan, current_view)
+        name = out_dir / f"alternative_{k}_contact_sheet.png"
+        save_png(name, contact_sheet(tiles, captions, scale=1,
+                                     title=f"{k}. {alt.pick} on {alt.place} (p = {alt.probability:.2f})"))
+        files.append(str(name))
+    return files
+
+
 def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path) -> dict[str, Any]:
     """PNG per imagined step (predicted RGB | depth) and a contact sheet that starts
     with the current observation; returns their paths."""
@@ -197,35 +226,78 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
     return {"steps": files, "contact_sheet": str(sheet)}
 
 
-def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict[str, Any]) -> dict[str, Any]:
-    pick, place = plan.implied_goal()
-    return {"schema": PLAN_SCHEMA, **plan.as_dict(), "implied_goal": {"pick": pick, "place": place},
-            "model": str(planner.root), "model_name": planner.manifest.get("name"), "seed": sim.seed,
-            "scene": sim.source, "images": images}
+def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", images: dict[str, Any],
+              verdict: "Verdict | None" = None, instruction: str | None = None) -> dict[str, Any]:
+    """plan.json: the plan executed or offered first (none when the verdict offers no
+    reading), the verdict with its alternatives, the model and the scene."""
+    if plan is not None:
+        pick, place = plan.implied_goal()
+        body = {**plan.as_dict(), "implied_goal": {"pick": pick, "place": place}}
+        if instruction is not None and instruction != plan.instruction:
+            body["planned_from"] = plan.instruction
+            body["instruction"] = instruction
+    else:
+        body = {"instruction": instruction, "tokens": [], "unknown_words": [], "plan": [],
+                "implied_goal": {"pick": None, "place": None}, "latency_ms": 0.0}
+    doc = {"schema": PLAN_SCHEMA, **body, "model": str(planner.root), "model_name": planner.manifest.get("name"),
+           "seed": sim.seed, "scene": sim.source, "images": images}
+    if verdict is not None:
+        doc["verdict"] = verdict.as_dict()
+        if verdict.unknown_words:
+            doc["unknown_words"] = sorted(set(doc["unknown_words"]) | set(verdict.unknown_words))
+    return doc
+
+
+def _verdict_images(verdict: "Verdict", view: np.ndarray, out_dir: Path) -> dict[str, Any]:
+    """The first alternative's imagined pictures (the usual files) and one contact sheet
+    per alternative; the paths also go into the verdict's alternatives in plan.json."""
+    best = verdict.best
+    images: dict[str, Any] = {}
+    if best is not None and best.plan is not None and best.plan.steps[0].rgb is not None:
+        images = write_imagined(best.plan, view, out_dir)
+    sheets = write_alternatives(verdict, view, out_dir)
+    if sheets:
+        images["alternatives"] = sheets
+    return images
+
+
+def _with_sheets(doc: dict[str, Any]) -> dict[str, Any]:
+    for k, alt in enumerate(doc.get("verdict", {}).get("alternatives", []), 1):
+        sheet = next((p for p in doc["images"].get("alternatives", []) if Path(p).name ==
+                      f"alternative_{k}_contact_sheet.png"), None)
+        if sheet:
+            alt["contact_sheet"] = sheet
+    return doc
 
 
 @output_session()
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
-                 force: bool = False, settle: bool = False, video: bool = False) -> tuple[dict[str, Any], Path]:
+                 force: bool = False, settle: bool = False, video: bool = False,
+                 scene_problems: tuple[str, ...] = ()) -> tuple[dict[str, Any], Path]:
     """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures
     (``settle``: let physics settle the scene first, see :func:`~dreamplan.sim.loader.load_scene`;
-    ``video``: also the imagined plan as ``imagined.gif``)."""
+    ``video``: also the imagined plan as ``imagined.gif``). plan.json carries the
+    verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
+    contact sheet; ``scene_problems``: why the scene looks unfamiliar, if it does."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
+    from dreamplan.planner.verdict import decide
+
     planner = Planner.load(model)
-    planner.encode_instruction(instruction)  # refuse a bad instruction before any work
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle,
                                   command="imagine")
-    plan = planner.imagine(sim.observe(planner.size), instruction)
+    verdict = decide(planner, sim.observe(planner.size), instruction, camera=CameraModel.from_sim(sim),
+                     scene_problems=tuple(scene_problems))
     view = render_rgb(sim, 192)
-    images = write_imagined(plan, view, out_dir)
-    if video:
+    images = _verdict_images(verdict, view, out_dir)
+    plan = verdict.best.plan if verdict.best is not None else None
+    if video and plan is not None:
         from dreamplan.execution.filming import save_imagined_video
 
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
-    doc = _plan_doc(plan, planner, sim, images)
+    doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
     doc["out_dir"] = str(out_dir)
     write_json(out_dir / "plan.json", doc)
     return doc, out_dir
@@ -241,9 +313,20 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
                     step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S, faults: tuple[str, ...] = (),
                     replan: bool = True, max_attempts: int = DEFAULT_ATTEMPTS,
                     on_attempt: Callable[["Attempt", "NextPlan | None"], None] | None = None,
+                    choose: int | None = None,
+                    clarify: Callable[[dict[str, Any], Path], int | None] | None = None,
+                    scene_problems: tuple[str, ...] = (),
                     ) -> tuple[dict[str, Any], Path]:
-    """Imagine, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute, report
-    (with ``video``, the executed episode also as ``episode.gif``).
+    """Imagine, judge, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute,
+    report (with ``video``, the executed episode also as ``episode.gif``).
+
+    The verdict (:func:`dreamplan.planner.verdict.decide`, from the instruction and the
+    first observation) decides what may run: an ``ok`` verdict executes its reading
+    (after ``confirm``); any other verdict executes nothing, unless ``choose`` (K,
+    1-based) names one of its alternatives, or, for ``ambiguous`` and ``unfamiliar``,
+    ``clarify(plan_doc, out_dir)`` returns one (None: none). A run stopped by its verdict
+    returns a report with ``needs_clarification`` true (exit code 3 on the command
+    line). ``scene_problems``: why the scene looks unfamiliar, if it does.
 
     Every step is checked from the observation after it (the step monitor); with
     ``replan`` (the default) a failed step makes the planner plan again from the
@@ -260,39 +343,69 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     if max_attempts < 1:
         raise DreamplanError(f"the number of attempts must be at least 1, got {max_attempts}")
     ctrl = create(controller, **(controller_options or {}))
+    from dreamplan.planner.verdict import decide
+
+    if choose is not None and choose < 1:
+        raise DreamplanError(f"--choose takes the number of an alternative, from 1; got {choose}")
     planner = Planner.load(model)
-    planner.encode_instruction(instruction)
     sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, force,
                                   settle)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
-    plan = planner.imagine(obs0, instruction)
-    imagined = write_imagined(plan, render_rgb(sim, 192), out_dir)
-    doc = _plan_doc(plan, planner, sim, imagined)
+    camera = CameraModel.from_sim(sim)
+    verdict = decide(planner, obs0, instruction, camera=camera, scene_problems=tuple(scene_problems))
+    imagined = _verdict_images(verdict, render_rgb(sim, 192), out_dir)
+    best = verdict.best
+    doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict,
+                                 instruction))
     write_json(out_dir / "plan.json", doc)
-    pick, place = plan.implied_goal()
-    problem = None
-    if pick is None or place is None or pick == place or pick not in COLOURS or place not in COLOURS:
-        problem = f"the imagined plan does not stack one block on another (pick {pick}, place {place})"
-    if confirm is not None and not confirm(doc, out_dir):
-        problem = "not executed: the plan was declined"
-    subgoals = [s.subgoal for s in plan.steps]
-    extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"], "imagined_images": imagined,
-             "model": str(planner.root), "plan_latency_ms": doc["latency_ms"]}
-    if problem is not None:
+    alt, problem, stop = None, None, None
+    n_alts = len(verdict.alternatives)
+    if choose is not None and n_alts and verdict.kind in ("ok", "ambiguous", "unfamiliar"):
+        if choose > n_alts:
+            raise DreamplanError(f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
+                                 f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} (see {out_dir / 'plan.json'})")
+        alt = verdict.alternatives[choose - 1]
+    elif verdict.ok:
+        alt = best
+        if confirm is not None and not confirm(doc, out_dir):
+            problem = "not executed: the plan was declined"
+    elif verdict.kind in ("ambiguous", "unfamiliar") and clarify is not None and n_alts:
+        k = clarify(doc, out_dir)
+        if k is not None and 1 <= k <= n_alts:
+            alt = verdict.alternatives[k - 1]
+        else:
+            stop = f"not executed: {verdict.kind}: {verdict.reason} (no alternative was chosen)"
+    else:
+        stop = f"not executed: {verdict.kind}: {verdict.reason}"
+    if alt is not None and problem is None and not alt.carried_out:
+        pk, pl = alt.plan.implied_goal() if alt.plan is not None else (None, None)
+        problem = (f"the imagined plan does not carry out '{alt.pick} on {alt.place}' (it would grasp {pk} and "
+                   f"release on {pl}); nothing was executed")
+    plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
+    pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
+    subgoals = [s.subgoal for s in plan.steps] if plan is not None else []
+    extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"] if plan is None or best is None or plan is
+             best.plan else plan.as_dict()["plan"], "imagined_images": imagined,
+             "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
+             "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
+             1 + list(verdict.alternatives).index(alt)}
+    if stop is not None or problem is not None:
+        if stop is not None:
+            extra["needs_clarification"] = True
         report = not_executed_report(
             plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction, seed=sim.seed,
-            scene=sim.source, controller=ctrl.name, blocks=sim.block_positions(), message=problem,
+            scene=sim.source, controller=ctrl.name, blocks=sim.block_positions(), message=stop or problem,
             timings={"total_s": time.perf_counter() - t0}, controller_options=controller_options, extra=extra)
         write_json(out_dir / "report.json", report)
         return report, out_dir
+    assert alt is not None and plan is not None
     goal = Goal(pick, place)  # type: ignore[arg-type]
     pics = _Pictures(sim, out_dir)
     film = _film(sim, subgoals) if video else None
     actor_s = 0.0
-    camera = CameraModel.from_sim(sim)
 
-    loop = PlannerLoop(planner, sim, instruction, obs0)
+    loop = PlannerLoop(planner, sim, alt.instruction, obs0)
 
     def goal_for(sg) -> Any:
         nonlocal actor_s

@@ -32,10 +32,17 @@ from functools import lru_cache
 
 from dreamplan.tasks import COLOURS
 
-__all__ = ["Reference", "Parse", "PARSE_KINDS", "understand", "colour_name_rgb", "edit_distance",
+__all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MIN_NAMED_SATURATION",
+           "MIN_NAMED_VALUE", "understand", "colour_name_rgb", "edit_distance",
            "canonical_instruction", "LEXICON"]
 
 PARSE_KINDS = ("stack", "ambiguous", "impossible", "unsupported", "unknown")
+# grounding a colour word in the blocks the camera sees (dreamplan.planner.verdict.ground_colour)
+GROUND_MAX_HUE_DEG = 35.0  #: a colour word farther than this in hue from every block names none of them [deg]
+GROUND_MARGIN_DEG = 20.0  #: two blocks this close in hue distance to a colour word: the word is ambiguous [deg]
+MIN_NAMED_SATURATION = 0.35  #: paler colour words (white, grey, beige, azure) name none of the blocks
+MIN_NAMED_VALUE = 0.25  #: darker colour words (black) name none of the blocks
+
 
 # -- the lexicon ------------------------------------------------------------------------
 _FILLER = set("""
@@ -604,7 +611,6 @@ def understand(text: str) -> Parse:
     has_stack_verb = bool(_any(toks, "verb_stack"))
     has_pick_verb = bool(_any(toks, "verb_pick"))
     neg_words = [t for t in toks if t.cls == "neg" and t.word != "but"]
-    blocks = [m for m in ments if not m.pronoun or True]
 
     # a verb under negation ("don't move anything", "never put red on blue")
     negated_verbs = []

@@ -51,7 +51,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.language.generator import WARM
-from dreamplan.language.understanding import Parse, Reference, canonical_instruction, colour_name_rgb, understand
+from dreamplan.language.understanding import (
+    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, Parse, Reference,
+    canonical_instruction, colour_name_rgb, understand,
+)
 from dreamplan.tasks import COLOURS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -59,18 +62,14 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.camera import CameraModel, Observation
 
 __all__ = ["VERDICT_KINDS", "Alternative", "Verdict", "Calibration", "decide", "ground_colour", "seen_colours",
-           "readings", "CALIBRATION_FILE", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MAX_ALTERNATIVES"]
+           "readings", "CALIBRATION_FILE", "MAX_ALTERNATIVES", "OTHER_BASIC"]
 
 VERDICT_KINDS = ("ok", "ambiguous", "impossible", "unsupported", "unknown", "unfamiliar")
-GROUND_MAX_HUE_DEG = 35.0  #: a colour word farther than this in hue from every block names none of them [deg]
-GROUND_MARGIN_DEG = 20.0  #: two blocks this close in hue distance to a colour word: the word is ambiguous [deg]
-MIN_NAMED_SATURATION = 0.35  #: paler colour words (white, grey, beige, azure) name none of the blocks
-MIN_NAMED_VALUE = 0.25  #: darker colour words (black) name none of the blocks
 MAX_ALTERNATIVES = 4  #: at most this many readings are offered
 MIN_ALTERNATIVE_P = 0.01  #: readings less probable than this are not offered
 CALIBRATION_FILE = Path(__file__).with_name("verdict_calibration.json")
 #: basic colour terms (Berlin and Kay) other than the blocks' four: they never name one of the blocks
-_OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
+OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
 _SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
 _NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
 
@@ -209,8 +208,8 @@ def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
     w = word.lower().replace(" ", "")
     if w in COLOURS:
         return ([w], "") if w in seen else ([], f"the camera sees no {w} block")
-    if w in _OTHER_BASIC:
-        return [], f"there is no {w} block; the blocks are {_listing(seen)}"
+    if w in OTHER_BASIC or any(w.endswith(b) for b in OTHER_BASIC):  # "hotpink", "darkorange"
+        return [], f"there is no {word} block; the blocks are {_listing(seen)}"
     rgb = colour_name_rgb(w)
     if rgb is None:
         return [], f"'{word}' is not a colour the planner knows"
