@@ -112,11 +112,13 @@ def test_cli_run_never_blocks_without_a_terminal(cli, tiny_model, tmp_path):
     assert "imagined plan" in res.stdout and (tmp_path / "r" / "report.json").is_file()
 
 
-@pytest.mark.parametrize("text, message", [
-    ("put the purple block on blue", "no purple block in the scene"),
-    ("flibber gnarf", "means anything to the model"),
+@pytest.mark.parametrize("text, kind, message", [
+    ("put the purple block on blue", "impossible", "no purple block"),
+    ("flibber gnarf", "unknown", "'flibber', 'gnarf'"),
 ])
-def test_cli_bad_instruction_exit_2(cli, tiny_model, tmp_path, text, message):
+def test_cli_instruction_it_cannot_act_on_needs_clarification(cli, tiny_model, tmp_path, text, kind, message):
     res = cli("imagine", text, "--model", str(tiny_model), "--out", str(tmp_path / "x"))
-    assert res.exit_code == 2 and message in res.stderr
-    assert not (tmp_path / "x").exists()  # nothing written for a refused instruction
+    assert res.exit_code == 3, res.stderr
+    doc = json.loads((tmp_path / "x" / "plan.json").read_text())
+    assert doc["verdict"]["kind"] == kind and message in doc["verdict"]["reason"]
+    assert doc["plan"] == [] and message in res.stdout

@@ -15,8 +15,10 @@ from dreamplan.cli._common import CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_e
 def eval_cmd(
     model: Optional[List[Path]] = typer.Option(None, "--model", help="Model directory; repeat to compare models "
                                                                      "(default: the shipped model)."),
-    condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all, or a "
-                                                             "comma-separated list."),
+    condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all (these "
+                                                             "four), verdicts (the verdict on instructions that "
+                                                             "should and should not run), or a comma-separated "
+                                                             "list."),
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
@@ -80,6 +82,14 @@ def eval_cmd(
     for col in ("condition", "success %", "95 % CI", "goal error cm per step"):
         t.add_column(col)
     for key, e in res.items():
+        if e["condition"] == "verdicts":
+            v = e["verdicts"]["overall"]
+            cal = e["verdicts"]["calibration"]
+            typer.echo(f"{key}: verdict accuracy {100 * v['verdict_accuracy']['rate']:.1f} %, wrong executions "
+                       f"{100 * v['wrong_executions']['rate']:.2f} %, false refusals "
+                       f"{100 * (v['false_refusals']['rate'] or 0):.2f} %, ECE "
+                       + ("-" if cal["ece"] is None else f"{cal['ece']:.4f}"))
+            continue
         t.add_row(key, f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
                   f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}",
                   ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]))

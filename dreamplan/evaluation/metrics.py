@@ -7,7 +7,8 @@ from typing import Any
 
 from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
-__all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy"]
+__all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy", "reliability_bins",
+           "expected_calibration_error"]
 
 FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "controller error", "grasp missed",
                    "block dropped", "placement off", "other")
@@ -69,3 +70,26 @@ def horizon_accuracy(pred: list[dict], true: list[dict]) -> list[dict[str, bool]
         r["tuple"] = all(r.values())
         out.append(r)
     return out
+
+
+def reliability_bins(confidence: list[float], correct: list[bool], bins: int = 10) -> list[dict[str, Any]]:
+    """Equal-width confidence bins over [0, 1] (the last one closed): per bin its range,
+    the number of predictions, their mean confidence and their accuracy (None when empty)."""
+    out = []
+    for b in range(bins):
+        lo, hi = b / bins, (b + 1) / bins
+        idx = [i for i, c in enumerate(confidence) if lo <= c < hi or (b == bins - 1 and c == 1.0)]
+        out.append({"lo": lo, "hi": hi, "n": len(idx),
+                    "confidence": sum(confidence[i] for i in idx) / len(idx) if idx else None,
+                    "accuracy": sum(bool(correct[i]) for i in idx) / len(idx) if idx else None})
+    return out
+
+
+def expected_calibration_error(confidence: list[float], correct: list[bool], bins: int = 10) -> float:
+    """ECE: the mean over predictions of |accuracy - confidence| of their bin
+    (``reliability_bins``); 0 for perfectly calibrated probabilities."""
+    if len(confidence) != len(correct) or not confidence:
+        raise ValueError("expected_calibration_error needs as many outcomes as confidences, at least one")
+    n = len(confidence)
+    return sum(b["n"] / n * abs(b["accuracy"] - b["confidence"]) for b in reliability_bins(confidence, correct, bins)
+               if b["n"])

@@ -6,7 +6,12 @@ Conditions (after the paper):
 - ``gt-action``: the true subgoals, the actor predicts each goal;
 - ``template`` / ``natural``: the plan comes from an instruction (a templated
   command, or a natural one that may use held-out phrasing), the actor predicts
-  the goals.
+  the goals. The instruction first gets its verdict
+  (:func:`dreamplan.planner.verdict.decide`): one that is not ``ok`` is not executed
+  and counts as a failure and a false refusal (these commands are all valid);
+- ``verdicts`` (not part of ``all``): one command of every verdict family per seed,
+  its verdict and, where it is ``ok``, its execution
+  (:mod:`dreamplan.evaluation.verdicts`).
 
 Episode (condition c, seed s): the scene of seed s, the goal
 ``random_goal(default_rng([s, 1]))``, the instruction from ``default_rng([s, 5])``.
@@ -35,10 +40,11 @@ from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 from dreamplan.evaluation.records import EvalRecord
 
-__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
+__all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
            "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
+EXTRA_CONDITIONS = ("verdicts",)  #: conditions that ``all`` does not include
 PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
         "oracle": ([0.04, 0.03, 0.04, 0.04, 0.04], 98.4),
@@ -51,7 +57,7 @@ PUBLISHED = {  # the paper's figures, docs/method.md
 }
 #: what ``run_eval`` writes into its directory (names or patterns of top-level entries)
 EVAL_FILES = ["episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
-              "gallery_*.png", "failures"]
+              "reliability.png", "gallery_*.png", "failures"]
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,10 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     from dreamplan.tasks import random_goal
 
     model, condition, seed = job
+    if condition == "verdicts":
+        from dreamplan.evaluation.verdicts import evaluate_verdict_episode
+
+        return evaluate_verdict_episode(model, seed, controller, controller_options, step_timeout_s)  # type: ignore[return-value]
     t0 = time.perf_counter()
     sim = load_scene(seed=seed)
     goal = random_goal(np.random.default_rng([seed, 1]))
@@ -164,6 +174,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
     injector = FaultInjector(faults, goal, seed) if faults else None
     camera = CameraModel.from_sim(sim)
+    planned_from = None
 
     def run(plan: list, goal_for, replan) -> Any:
         return execute_with_recovery(sim, goal, plan, ctrl, goal_for=goal_for, observe=lambda: sim.observe(),
@@ -183,14 +194,25 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         if condition == "gt-action":
             plan = true_plan
         else:
+            from dreamplan.evaluation.verdicts import verdict_fields
+            from dreamplan.planner.verdict import decide
+
             sentence = _instruction(condition, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
-                imag = planner.imagine(obs0, sentence.text, images=gallery_dir is not None)
+                verdict = decide(planner, obs0, sentence.text, camera=camera, images=gallery_dir is not None,
+                                 plan_all=False)
             except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
                 rec.update(success=False, refused=str(exc), steps=[], plan=None, failure="wrong subgoal or object",
                            wall_s=round(time.perf_counter() - t0, 3))
                 return rec
+            rec["verdict"] = verdict_fields(verdict, (goal.pick, goal.place))
+            if not verdict.ok or verdict.best is None or verdict.best.plan is None:
+                rec.update(success=False, refused=f"verdict {verdict.kind}: {verdict.reason}", steps=[], plan=None,
+                           failure="wrong subgoal or object", wall_s=round(time.perf_counter() - t0, 3))
+                return rec
+            imag = verdict.best.plan
+            planned_from = verdict.best.instruction
             plan = [s.subgoal for s in imag.steps]
             rec["plan_latency_ms"] = round(imag.latency_s * 1000, 3)
             if gallery_dir is not None:
@@ -198,7 +220,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         filmed(list(plan))
-        loop = PlannerLoop(planner, sim, None if condition == "gt-action" else sentence.text, obs0,
+        loop = PlannerLoop(planner, sim, None if condition == "gt-action" else planned_from, obs0,
                            list(true_plan) if condition == "gt-action" else None)
         recovered = run(list(plan), loop.goal_for, loop.replan if recovery else None)
     ep = recovered.episode
@@ -337,10 +359,10 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     from dreamplan.execution.untrusted import check_step_timeout
 
     for c in cfg.conditions:
-        if c not in CONDITIONS:
+        if c not in CONDITIONS + EXTRA_CONDITIONS:
             from dreamplan.errors import UnknownNameError
 
-            raise UnknownNameError("condition", c, (*CONDITIONS, "all"))
+            raise UnknownNameError("condition", c, (*CONDITIONS, *EXTRA_CONDITIONS, "all"))
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
@@ -439,6 +461,13 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             rs = [r for r in records if r["condition"] == c and (c == "oracle" or r["model"] == m)]
             if not rs:
                 continue
+            if c == "verdicts":
+                from dreamplan.evaluation.verdicts import aggregate_verdicts
+
+                others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
+                out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
+                                              "verdicts": aggregate_verdicts(rs, others)}
+                continue
             key = "oracle" if c == "oracle" else f"{Path(m).name}:{c}"
             n, ok = len(rs), sum(r["success"] for r in rs)
             lo, hi = wilson_interval(ok, n)
@@ -464,6 +493,12 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             entry["attempts_mean"] = round(float(np.mean([r.get("attempts", 1) for r in rs])), 3)
             entry["faults_applied"] = sum(bool(r.get("faults")) for r in rs)
             entry["monitor"] = _monitor_scores(rs)
+            if c in ("template", "natural"):
+                judged = [r for r in rs if r.get("verdict")]
+                okd = sum(r["verdict"]["kind"] == "ok" for r in judged)
+                entry["verdict_ok"] = {"count": okd, "of": len(judged), "rate": okd / len(judged) if judged else None,
+                                       "ci95": list(wilson_interval(okd, len(judged)))}
+                entry["false_refusals"] = len(judged) - okd
             lat = [r["plan_latency_ms"] for r in rs if "plan_latency_ms" in r]
             if lat:
                 entry["plan_latency_ms_median"] = float(np.median(lat))
@@ -500,6 +535,8 @@ def _pct(v: float | None) -> str:
 
 
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
+    verdict_res = {k: e for k, e in res.items() if e["condition"] == "verdicts"}
+    res = {k: e for k, e in res.items() if e["condition"] != "verdicts"}
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
            f"{'all' if set(cfg.conditions) == set(CONDITIONS) else ','.join(cfg.conditions)} --episodes "
            f"{cfg.episodes} --seed-start {cfg.seed_start} {cfg.controller_args()}")
@@ -553,7 +590,15 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         lines.append(f"| {key} | {_pct(e['success_rate'])} | {e.get('attempts_mean', 1):.2f} | "
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
-    lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
+    if verdict_res:
+        from dreamplan.evaluation.verdicts import verdict_markdown
+
+        for key, e in verdict_res.items():
+            refusals = {f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] ==
+                        e["model"]}
+            lines += verdict_markdown(e["verdicts"], refusals, cmd)
+    lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`"
+              + (", `reliability.png`" if verdict_res else "") + "; failure galleries: `gallery_*.png`.", ""]
     filmed = [r for r in records or [] if r.get("video")]
     if filmed:
         lines += ["## Failure videos", ""]
@@ -567,8 +612,18 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
 
 
 def _plots(res: dict[str, Any], out: Path) -> None:
-    from dreamplan.pictures.plots import bar_chart, line_chart
+    from dreamplan.pictures.plots import bar_chart, line_chart, reliability_chart
     from dreamplan.pictures.images import save_png
+
+    for key, e in res.items():
+        if e["condition"] == "verdicts":
+            cal = e["verdicts"]["calibration"]
+            title = f"reliability of the verdict's probabilities ({key}" + (
+                f", ECE {cal['ece']:.3f})" if cal["ece"] is not None else ")")
+            save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
+    res = {k: e for k, e in res.items() if e["condition"] != "verdicts"}
+    if not res:
+        return
 
     conds = [c for c in CONDITIONS if any(e["condition"] == c for e in res.values())]
     models = sorted({e["model"] for e in res.values() if e["model"]})

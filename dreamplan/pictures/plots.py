@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bar_chart", "line_chart", "axis_range"]
+__all__ = ["bar_chart", "line_chart", "axis_range", "reliability_chart"]
 
 _COLOURS = [(40, 90, 200), (220, 120, 30), (40, 160, 70), (190, 50, 50), (120, 80, 170), (90, 90, 90)]
 
@@ -109,4 +109,30 @@ def line_chart(xs: list[int], series: dict[str, list[float | None]], title: str,
             d.ellipse([p[0] - 3, p[1] - 3, p[0] + 3, p[1] + 3], fill=col)
         d.rectangle([w - 160, 50 + 18 * si, w - 148, 62 + 18 * si], fill=col)
         d.text((w - 142, 50 + 18 * si), name, fill=(0, 0, 0), font=font)
+    return np.asarray(img)
+
+
+def reliability_chart(bins: list[dict], title: str) -> np.ndarray:
+    """A reliability diagram: per confidence bin (dicts with ``lo``, ``hi``, ``n``,
+    ``accuracy``) a bar of its accuracy, the diagonal of perfect calibration, and the
+    number of predictions above each bar; both axes in %."""
+    w, h = 560, 360
+    img, d, font = _canvas(w, h, title)
+    x0, y0, x1, y1 = 60, 40, w - 40, h - 50
+    _axes(d, font, x0, y0, x1, y1, 0.0, 100.0, "accuracy %")
+
+    def X(v: float) -> float:
+        return x0 + (x1 - x0) * v
+
+    def Y(v: float) -> float:
+        return y1 - (y1 - y0) * v
+
+    for b in bins:
+        if b["n"] and b["accuracy"] is not None:
+            d.rectangle([X(b["lo"]) + 2, Y(b["accuracy"]), X(b["hi"]) - 2, y1], fill=_COLOURS[0])
+            d.text((X(b["lo"]) + 4, Y(b["accuracy"]) - 14), str(b["n"]), fill=(0, 0, 0), font=font)
+    d.line([(X(0), Y(0)), (X(1), Y(1))], fill=(120, 120, 120), width=1)
+    for t in range(0, 11, 2):
+        d.text((X(t / 10) - 8, y1 + 6), f"{t * 10}", fill=(0, 0, 0), font=font)
+    d.text(((x0 + x1) / 2 - 50, y1 + 22), "confidence %", fill=(0, 0, 0), font=font)
     return np.asarray(img)

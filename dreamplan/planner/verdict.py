@@ -62,7 +62,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.camera import CameraModel, Observation
 
 __all__ = ["VERDICT_KINDS", "Alternative", "Verdict", "Calibration", "decide", "ground_colour", "seen_colours",
-           "readings", "CALIBRATION_FILE", "MAX_ALTERNATIVES", "OTHER_BASIC"]
+           "readings", "reading_probabilities", "CALIBRATION_FILE", "MAX_ALTERNATIVES", "OTHER_BASIC"]
 
 VERDICT_KINDS = ("ok", "ambiguous", "impossible", "unsupported", "unknown", "unfamiliar")
 MAX_ALTERNATIVES = 4  #: at most this many readings are offered
@@ -319,6 +319,18 @@ def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict
     return dict.fromkeys(COLOURS, 1.0)
 
 
+def reading_probabilities(parse: Parse, options: list[tuple[str, str]], pick_d: dict[str, float],
+                          place_d: dict[str, float], temperature: float) -> np.ndarray:
+    """Probability (len(options),) of each reading: per role the model's tempered
+    distribution where the role is named by a property, uniform otherwise; the
+    product, normalised over ``options``."""
+    assert parse.pick is not None and parse.place is not None
+    wp = _weights(parse.pick, pick_d, temperature)
+    wq = _weights(parse.place, place_d, temperature)
+    scores = np.array([wp[p] * wq[q] for p, q in options], dtype=np.float64)
+    return scores / scores.sum()
+
+
 def _substituted(text: str, grounding: dict[str, str], parse: Parse) -> str:
     """The instruction with each grounded colour word replaced by its block's colour."""
     out = text
@@ -362,11 +374,7 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         except InstructionError:
             raw_plan = None
     pick_d, place_d = raw_plan.role_probabilities() if raw_plan is not None else ({}, {})
-    assert parse.pick is not None and parse.place is not None
-    wp = _weights(parse.pick, pick_d, cal.temperature)
-    wq = _weights(parse.place, place_d, cal.temperature)
-    scores = np.array([wp[p] * wq[q] for p, q in options])
-    probs = scores / scores.sum()
+    probs = reading_probabilities(parse, options, pick_d, place_d, cal.temperature)
     order = sorted(range(len(options)), key=lambda i: (-probs[i], i))
     ranked = [(options[i], float(probs[i])) for i in order]
     offered = [r for r in ranked if r[1] >= MIN_ALTERNATIVE_P][:MAX_ALTERNATIVES] or ranked[:1]
