@@ -252,7 +252,7 @@ def _positional(prop: str, cands: list[str], seen: dict[str, _Seen]) -> list[str
 
 
 def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str],
-                other: list[str] | None) -> tuple[list[str], str]:
+                other: list[str] | None, positional: bool = True) -> tuple[list[str], str]:
     """Blocks a reference may mean, and a reason when it can mean none."""
     visible = [c for c in COLOURS if c in seen]
     why = ""
@@ -276,7 +276,7 @@ def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str
         cands = [c for c in cands if c not in WARM]
     if props & {"other", "remaining"} and other and len(other) == 1:
         cands = [c for c in cands if c != other[0]]
-    for p in sorted(props):
+    for p in sorted(props) if positional else ():
         cands = _positional(p, cands, seen)
     excl = set()
     for word in ref.exclude:
@@ -288,15 +288,18 @@ def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str
     return cands, why
 
 
-def readings(parse: Parse, seen: dict[str, _Seen]) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
+def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
+             ) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
     """Every (pick, place) the parse allows in this scene, a reason when there is
-    none, and the colour words grounded {word: colour}."""
+    none, and the colour words grounded {word: colour}. ``positional``: let the
+    camera's view narrow "leftmost", "nearest", ... (False: only colour, warmth and
+    "other" do; the model's distribution decides the rest)."""
     grounding: dict[str, str] = {}
     assert parse.pick is not None and parse.place is not None
-    picks, why = _candidates(parse.pick, seen, grounding, None)
+    picks, why = _candidates(parse.pick, seen, grounding, None, positional)
     if not picks:
         return [], why, grounding
-    places, why = _candidates(parse.place, seen, grounding, picks)
+    places, why = _candidates(parse.place, seen, grounding, picks, positional)
     if not places:
         return [], why, grounding
     out = [(p, q) for p in picks for q in places if p != q]
