@@ -52,7 +52,7 @@ need needs to for me be so kind as if thanks thank thx cheers robot robo buddy f
 also again now gonna wanna try attempt yourself your with hand gripper claw fingers up down is are it's its
 there here time over there well um uh hmm oh right yeah sir okey mind would've should must shall may might
 after before once when you're you've i'm i'll that's which who whose where what whats how why did does do
-done make sure good nice very really bit little of top by way all set finished thanks!
+done make sure good nice very really bit little of top by way all set finished lot much bunch
 """.split())
 _NOUNS = {"block", "cube", "box", "one", "piece", "brick", "cuboid", "thing", "object", "item", "square",
           "toy", "chunk", "cubie", "blok"}
@@ -625,7 +625,12 @@ def understand(text: str) -> Parse:
     # -- what is not a stacking request ----------------------------------------------
     first = words[0]
     place_ments = [m for m in ments if m.rel == "on" and not m.pronoun and not m.negated]
+    chat = [t for t in toks if t.word in _CHAT and t.word not in ("cool", "up", "ok", "okay", "sure", "good")]
     if not content:
+        if chat:
+            return Parse("unsupported", "that is conversation, not an instruction to stack a block; say which block "
+                                        "goes on which, for example 'put red on blue'", corrections=corrections,
+                         unknown_words=tuple(unknown))
         if unknown:
             return Parse("unknown", f"{_quote(unknown)} means nothing to the planner; say which block goes on "
                                     "which, for example 'put red on blue'", unknown_words=tuple(unknown),

@@ -1,0 +1,226 @@
+"""The verdict on a plan with the shipped model: kinds, grounding, alternatives, the CLI
+(exit 3, --yes, --choose, --json) and a terminal that is asked which reading."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dreamplan.planner.planner import Planner
+from dreamplan.planner.verdict import decide, ground_colour, seen_colours
+
+SEED = 5
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner.load()
+
+
+@pytest.fixture(scope="module")
+def scene(planner):
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.loader import load_scene
+
+    sim = load_scene(seed=SEED)
+    return sim, sim.observe(planner.size), CameraModel.from_sim(sim)
+
+
+def _decide(planner, scene, text, **kw):
+    sim, obs, cam = scene
+    return decide(planner, obs, text, camera=cam, images=False, **kw)
+
+
+@pytest.mark.parametrize("text, kind, reading", [
+    ("put red on blue", "ok", ("red", "blue")),
+    ("Could you set the green cube atop the yellow one? thanks", "ok", ("green", "yellow")),
+    ("put the yellow block on the blue block, not on the green one", "ok", ("yellow", "blue")),
+    ("plaec teh rde blok on bleu", "ok", ("red", "blue")),
+    ("put the block on the blue one", "ambiguous", None),
+    ("red green", "ambiguous", None),
+    ("put red on red", "impossible", None),
+    ("put the purple block on blue", "impossible", None),
+    ("put the biggest block on blue", "impossible", None),
+    ("move the red block to the left", "unsupported", None),
+    ("what colour is the leftmost block?", "unsupported", None),
+    ("don't move anything", "unsupported", None),
+    ("put the scarlet block on the navy block", "unknown", None),
+])
+def test_each_verdict_kind(planner, scene, text, kind, reading):
+    v = _decide(planner, scene, text)
+    assert v.kind == kind, v.reason
+    assert v.reason
+    if reading is not None:
+        assert (v.best.pick, v.best.place) == reading and v.best.carried_out
+        assert v.best.probability == pytest.approx(1.0)
+    if kind == "ambiguous":
+        assert len(v.alternatives) >= 2 and sum(a.probability for a in v.alternatives) == pytest.approx(1.0)
+        assert all(a.carried_out for a in v.alternatives)  # each reading has its own plan
+        assert len({(a.pick, a.place) for a in v.alternatives}) == len(v.alternatives)
+    if kind in ("impossible", "unsupported", "unknown"):
+        assert not v.alternatives
+    json.dumps(v.as_dict())
+
+
+def test_unknown_words_are_named(planner, scene):
+    v = _decide(planner, scene, "florp the red block onto the blue one")
+    assert v.kind == "unknown" and v.unknown_words == ("florp",) and "'florp'" in v.reason
+
+
+def test_colour_words_are_grounded_in_the_image_not_a_list(planner, scene):
+    # none of these names appears in dreamplan's code: the CSS table gives RGB, the image the block
+    source = "".join(p.read_text() for p in Path("dreamplan").rglob("*.py"))
+    for word in ("tomato", "dodgerblue", "seagreen", "goldenrod"):
+        assert word not in source
+    v = _decide(planner, scene, "put the tomato cube on the dodger blue one")
+    assert v.kind == "ok" and (v.best.pick, v.best.place) == ("red", "blue"), v.reason
+    assert v.grounding == {"tomato": "red", "dodgerblue": "blue"} and v.best.carried_out
+    v = _decide(planner, scene, "stack the goldenrod block on the sea green block")
+    assert (v.kind, v.best.pick, v.best.place) == ("ok", "yellow", "green"), v.reason
+
+
+def test_grounding_follows_what_the_camera_sees(scene):
+    sim, obs, cam = scene
+    seen = seen_colours(obs, cam)
+    assert set(seen) == {"red", "green", "yellow", "blue"}
+    assert ground_colour("crimson", seen)[0] == ["red"]
+    assert ground_colour("navy", seen)[0] == ["blue"]
+    assert ground_colour("white", seen)[0] == [] and ground_colour("hotpink", seen)[0] == []
+    # the same word grounds to another block when the camera sees other colours
+    rgb = obs.rgb.copy()
+    from dreamplan.perception.blocks import colour_masks
+
+    rgb[colour_masks(obs.rgb)["red"]] = (150, 150, 150)  # the red block out of view
+    hidden = seen_colours(type(obs)(rgb, obs.depth, obs.joints), cam)
+    assert "red" not in hidden and ground_colour("crimson", hidden)[0] == []
+
+
+def test_a_block_the_camera_does_not_see_is_impossible(planner, scene):
+    from dreamplan.perception.blocks import colour_masks
+
+    sim, obs, cam = scene
+    rgb = obs.rgb.copy()
+    rgb[colour_masks(obs.rgb)["blue"]] = (150, 150, 150)
+    v = decide(planner, type(obs)(rgb, obs.depth, obs.joints), "put red on blue", camera=cam, images=False)
+    assert v.kind == "impossible" and "no blue block" in v.reason
+
+
+def test_scene_problems_make_an_ok_verdict_unfamiliar(planner, scene):
+    v = _decide(planner, scene, "put red on blue", scene_problems=["the table is a different colour"])
+    assert v.kind == "unfamiliar" and "the table is a different colour" in v.reason and v.best.pick == "red"
+    # a stronger verdict stays
+    assert _decide(planner, scene, "put red on red", scene_problems=["x"]).kind == "impossible"
+
+
+def test_alternatives_have_their_own_imagined_images(planner, scene):
+    sim, obs, cam = scene
+    v = decide(planner, obs, "put it on the blue one", camera=cam)
+    assert v.kind == "ambiguous" and len(v.alternatives) == 3
+    firsts = [a.plan.steps[0] for a in v.alternatives]
+    assert all(s.rgb is not None for s in firsts)
+    assert len({s.subgoal.to_obj for s in firsts}) == 3  # each aligns with its own block
+
+
+# -- the command line ----------------------------------------------------------------------
+def _report(out: Path) -> dict:
+    return json.loads((out / "report.json").read_text())
+
+
+def test_yes_never_overrides_a_verdict_and_exit_3_writes_why(cli, tmp_path):
+    out = tmp_path / "r"
+    res = cli("run", "put the block on the blue one", "--seed", str(SEED), "--yes", "--controller", "servo",
+              "--out", str(out))
+    assert res.exit_code == 3, res.stdout + res.stderr
+    rep = _report(out)
+    assert rep["needs_clarification"] and rep["executed"] is False and rep["verdict"]["kind"] == "ambiguous"
+    assert not rep["steps"]  # nothing moved
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["verdict"]["kind"] == "ambiguous" and len(plan["verdict"]["alternatives"]) == 3
+    for k in (1, 2, 3):
+        assert (out / f"alternative_{k}_contact_sheet.png").is_file()
+    assert "NEEDS CLARIFICATION" in res.stdout and "--choose" in res.stdout
+
+
+def test_choose_executes_that_alternative(cli, tmp_path):
+    out = tmp_path / "r"
+    res = cli("run", "put the block on the blue one", "--seed", str(SEED), "--choose", "2", "--controller",
+              "servo", "--out", str(out))
+    assert res.exit_code == 0, res.stdout + res.stderr
+    rep = _report(out)
+    alt = rep["verdict"]["alternatives"][1]
+    assert rep["chosen_alternative"] == 2 and rep["success"]
+    assert rep["goal"] == {"pick": alt["pick"], "place": alt["place"]} and alt["place"] == "blue"
+    res = cli("run", "put the block on the blue one", "--seed", str(SEED), "--choose", "7", "--controller", "servo",
+              "--out", str(tmp_path / "x"))
+    assert res.exit_code == 2 and "offers 3 alternatives" in res.stderr
+
+
+@pytest.mark.parametrize("text, kind", [
+    ("put red on green", "ok"), ("red blue", "ambiguous"), ("put red on red", "impossible"),
+    ("pick up the red block", "unsupported"), ("put the glorbix on blue", "unknown"), ("", "unsupported"),
+])
+def test_json_is_valid_for_every_verdict(cli, tmp_path, text, kind):
+    res = cli("imagine", text, "--seed", str(SEED), "--json", "--out", str(tmp_path / "i"))
+    doc = json.loads(res.stdout)
+    assert doc["verdict"]["kind"] == kind and res.exit_code == (0 if kind == "ok" else 3)
+    if kind != "ok":
+        res = cli("run", text, "--seed", str(SEED), "--json", "--controller", "servo", "--out", str(tmp_path / "r"))
+        rep = json.loads(res.stdout)
+        assert res.exit_code == 3 and rep["verdict"]["kind"] == kind and rep["needs_clarification"]
+        assert "Traceback" not in res.stdout + res.stderr
+
+
+def test_unfamiliar_scene_stops_the_run_through_the_api(tmp_path):
+    from dreamplan.cli._common import run_exit_code
+    from dreamplan.execution.pipeline import run_instruction
+
+    rep, _ = run_instruction("put red on blue", seed=SEED, controller="servo", out=tmp_path / "u",
+                             scene_problems=("the light is much dimmer than in training",))
+    assert rep["verdict"]["kind"] == "unfamiliar" and not rep["executed"] and run_exit_code(rep) == 3
+    json.dumps(rep)
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="needs a pty")
+def test_a_terminal_is_asked_which_reading_and_the_chosen_one_runs(tmp_path):
+    import pty
+    import select
+    import time
+
+    out = tmp_path / "t"
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: dreamplan on a terminal
+        os.environ["COLUMNS"] = "200"
+        os.execv(sys.executable, [sys.executable, "-m", "dreamplan", "run", "put the block on the blue one",
+                                  "--seed", str(SEED), "--controller", "servo", "--out", str(out)])
+    seen, answered = b"", False
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        r, _, _ = select.select([fd], [], [], 1.0)
+        if not r:
+            continue
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        seen += chunk
+        if not answered and b"Which one should be executed?" in seen:
+            os.write(fd, b"3\n")
+            answered = True
+    _, status = os.waitpid(pid, 0)
+    text = seen.decode(errors="replace")
+    assert answered, text
+    assert "ambiguous" in text and "alternatives" in text and "Traceback" not in text
+    assert os.waitstatus_to_exitcode(status) == 0, text
+    rep = _report(out)
+    alt = rep["verdict"]["alternatives"][2]
+    assert rep["chosen_alternative"] == 3 and rep["goal"] == {"pick": alt["pick"], "place": "blue"}
+    moved = {c for c in rep["blocks_initial"] if np.linalg.norm(np.asarray(rep["blocks_final"][c])
+                                                                 - np.asarray(rep["blocks_initial"][c])) > 0.01}
+    assert rep["success"] and moved == {alt["pick"]}  # the chosen block, and only it, moved

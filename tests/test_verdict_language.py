@@ -1,0 +1,131 @@
+"""The language front end of the verdict: everyday instructions, not the generator's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dreamplan.language.understanding import edit_distance, understand
+
+
+@pytest.mark.parametrize("text, kind", [
+    # not stacking: locations, other relations, pick-only, push/throw, questions, chit-chat, negation
+    ("move the red block to the left", "unsupported"),
+    ("put red next to blue", "unsupported"),
+    ("set the green cube beneath the yellow one", "unsupported"),
+    ("put the red block in front of the blue block", "unsupported"),
+    ("place red on the left of blue", "unsupported"),
+    ("pick up the green cube", "unsupported"),
+    ("grab yellow and hold it", "unsupported"),
+    ("push the yellow block forward", "unsupported"),
+    ("toss the blue cube", "unsupported"),
+    ("bring me the yellow block", "unsupported"),
+    ("don't move anything", "unsupported"),
+    ("Do not touch the blocks!", "unsupported"),
+    ("never put red on blue", "unsupported"),
+    ("what colour is the leftmost block?", "unsupported"),
+    ("Which block is nearest to you?", "unsupported"),
+    ("is the red one on top of the blue one?", "unsupported"),
+    ("hi there", "unsupported"),
+    ("thanks a lot", "unsupported"),
+    ("red blue green yellow", "unsupported"),
+    ("put red on blue and green on yellow", "unsupported"),
+    ("stack all of the cubes", "unsupported"),
+    ("", "unsupported"),
+    # cannot be done
+    ("put the biggest block on blue", "impossible"),
+    ("put the blue block on top of itself", "impossible"),
+    ("red red red", "impossible"),
+    # words it cannot interpret
+    ("florp the red block onto the blue one", "unknown"),
+    ("put the red zindle on the blue block", "unknown"),
+    ("put \U0001F7E5 on green", "unknown"),
+    ("qwxz vvbn", "unknown"),
+    # stacking requests (readings decided with the scene)
+    ("could you stack the green cube on the yellow one?", "stack"),
+    ("gently set red atop blue, thanks", "stack"),
+    ("red on blue", "stack"),
+    ("put the yellow block on the blue block, not on the green one", "stack"),
+    ("don't put red on blue, put it on green", "stack"),
+    ("put it on blue", "stack"),
+    ("red blue", "ambiguous"),
+])
+def test_everyday_instructions_get_their_kind(text, kind):
+    assert understand(text).kind == kind, understand(text)
+
+
+def test_a_correction_keeps_the_corrected_place():
+    for text in ("put the yellow block on the blue block, not on the green one",
+                 "not on the green one, on the blue one: put the yellow one there",
+                 "put yellow on green... no, on blue"):
+        p = understand(text)
+        assert p.kind == "stack" and p.pick.colour_words == ("yellow",), text
+        assert p.place.colour_words == ("blue",), text
+        assert "green" in p.place.exclude or p.place.colour_words == ("blue",)
+    p = understand("don't put red on blue, put it on green")
+    assert (p.pick.colour_words, p.place.colour_words) == (("red",), ("green",))
+
+
+def test_typos_of_known_words_keep_working_and_are_reported():
+    p = understand("plaec teh red blok ontop of teh bleu one")
+    assert p.kind == "stack" and p.pick.colour_words == ("red",) and p.place.colour_words == ("blue",)
+    assert p.corrections["bleu"] == "blue" and p.corrections["plaec"] == "place"
+    assert understand("put the blüe cube on grene").place.colour_words == ("green",)
+    # a three-letter word is not "corrected" into a colour by a substitution
+    assert understand("put the bed on blue").kind != "stack" or understand("put the bed on blue").pick.colour_words \
+        != ("red",)
+
+
+def test_unspecified_blocks_leave_the_role_open():
+    for text in ("put the block on the blue one", "stack it on blue", "put a cube on top of blue"):
+        p = understand(text)
+        assert p.kind == "stack" and p.pick.unspecified and p.place.colour_words == ("blue",), text
+
+
+def test_colour_names_beyond_the_four_are_kept_for_grounding():
+    p = understand("set the crimson cube atop the sky blue one")
+    assert p.kind == "stack" and p.pick.colour_words == ("crimson",) and p.place.colour_words == ("skyblue",)
+    assert not p.model_readable  # the model never saw these words
+
+
+def test_edit_distance_known_answers():
+    assert edit_distance("blue", "blue") == 0
+    assert edit_distance("bleu", "blue") == 1  # a transposition
+    assert edit_distance("gren", "green") == 1
+    assert edit_distance("kitten", "sitting") == 3
+
+
+def test_the_verdict_families_get_their_verdicts_from_language_and_perception():
+    from dreamplan.language.understanding import understand
+    from dreamplan.language.verdict_families import VERDICT_FAMILIES, verdict_command
+    from dreamplan.perception.blocks import HUES
+    from dreamplan.planner.verdict import _Seen, readings
+    from dreamplan.tasks import random_goal
+
+    seen = {c: _Seen((0.0, 0.0, 0.0), 360 * h, 0.2 + 0.2 * i, None) for i, (c, h) in enumerate(HUES.items())}
+    held = 0
+    for seed in range(10000, 10060):
+        goal = random_goal(np.random.default_rng([seed, 1]))
+        for k, fam in enumerate(VERDICT_FAMILIES):
+            case = verdict_command(fam, goal, np.random.default_rng([seed, 11, k]), allow_held_out=True)
+            held += case.sentence.held_out
+            p = understand(case.sentence.text)
+            kind = p.kind
+            if kind in ("stack", "ambiguous"):
+                rs, _, _ = readings(p, seen)
+                kind = "impossible" if not rs else ("ok" if len(rs) == 1 else "ambiguous")
+                if case.readings:
+                    assert set(rs) == set(case.readings), case
+            assert kind == case.expected, case
+    assert held > 50  # held-out phrasing is exercised
+
+
+def test_held_out_verdict_phrasing_never_reaches_train_or_validation():
+    from dreamplan.language.verdict_families import VERDICT_FAMILIES, verdict_command
+    from dreamplan.tasks import random_goal
+
+    for seed in range(1, 400, 10):
+        goal = random_goal(np.random.default_rng([seed, 1]))
+        for k, fam in enumerate(VERDICT_FAMILIES):
+            case = verdict_command(fam, goal, np.random.default_rng([seed, 11, k]))
+            assert not case.sentence.held_out and all("held_out" not in r for r in case.sentence.rules)
