@@ -7,6 +7,10 @@
     python benchmarks/plan_latency.py --threads 2     # onnxruntime with 2 intra-op threads
     python benchmarks/plan_latency.py --variant /tmp/old/models/dreamcell   # + a format-2 model, same run
 
+"verdict + plan" = ``dreamplan.planner.verdict.decide`` (what ``dreamplan run`` and
+``imagine`` call): the instruction's parse, the blocks seen in the observation and
+the plan of the reading, for the same instruction.
+
 "Plan" = ``Planner.imagine(obs, text, images=False)``: encode the observation and
 the instruction, decode five subgoals, roll the predictor forward and compute the
 actor's goal for each step; "with images" also decodes the predicted RGB-D of every
@@ -125,12 +129,21 @@ def main() -> None:
         opts = session_options(a.threads)
         planner.sessions = {g: ort.InferenceSession(s._model_path, opts, providers=["CPUExecutionProvider"])
                             for g, s in planner.sessions.items()}
-    obs = load_scene(seed=a.seed).observe(planner.size)
+    from dreamplan.planner.verdict import decide
+    from dreamplan.sim.camera import CameraModel
+
+    sim = load_scene(seed=a.seed)
+    obs = sim.observe(planner.size)
+    camera = CameraModel.from_sim(sim)
     text = "put the red block on the blue one"
 
     fns: dict[str, Callable[[], object]] = {
         "onnxruntime plan": lambda: planner.imagine(obs, text, images=False),
         "onnxruntime plan_with_images": lambda: planner.imagine(obs, text, images=True),
+        # what `dreamplan run` does now: the verdict (parse, perception of the first
+        # observation, the model's plan of the reading) before the plan is shown
+        "verdict + plan": lambda: decide(planner, obs, text, camera=camera, images=False),
+        "verdict + plan_with_images": lambda: decide(planner, obs, text, camera=camera, images=True),
     }
     variants: dict[str, object] = {}
     for v in a.variant:

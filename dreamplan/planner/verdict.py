@@ -70,6 +70,7 @@ MIN_ALTERNATIVE_P = 0.01  #: readings less probable than this are not offered
 CALIBRATION_FILE = Path(__file__).with_name("verdict_calibration.json")
 #: basic colour terms (Berlin and Kay) other than the blocks' four: they never name one of the blocks
 OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
+_DISTANCE_WORDS = frozenset({"nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther"})
 _SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
 _NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
 
@@ -175,11 +176,7 @@ def seen_colours(obs: "Observation", camera: "CameraModel | None" = None) -> dic
     from dreamplan.perception.blocks import MIN_PIXELS, colour_masks
 
     masks = colour_masks(obs.rgb)
-    sightings = None
-    if camera is not None:
-        from dreamplan.perception.blocks import locate_blocks
-
-        sightings = locate_blocks(obs, camera)
+    points = camera.backproject(obs.depth) if camera is not None else None
     out: dict[str, _Seen] = {}
     w = obs.rgb.shape[1]
     for c in COLOURS:
@@ -190,9 +187,9 @@ def seen_colours(obs: "Observation", camera: "CameraModel | None" = None) -> dic
         h, _, _ = colorsys.rgb_to_hsv(*(rgb / 255.0))
         cols = np.nonzero(mask)[1]
         dist = None
-        if sightings is not None and sightings.get(c) is not None:
-            p = sightings[c].position
-            dist = float(np.hypot(p[0], p[1]))
+        if points is not None:  # the centre of the block's visible points, as perception.blocks does
+            pts = points[mask]
+            dist = float(np.hypot(pts[:, 0].mean(), pts[:, 1].mean()))
         out[c] = _Seen(tuple(float(v) for v in rgb), 360.0 * h, float((cols.mean() + 0.5) / w), dist)
     return out
 
@@ -362,7 +359,9 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
                 scene_problems=tuple(scene_problems))
     if parse.kind in ("unsupported", "unknown", "impossible"):
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
-    seen = seen_colours(first, camera)
+    props = set(parse.pick.properties if parse.pick else ()) | set(parse.place.properties if parse.place else ())
+    # distances from the robot cost a back-projection of the depth map: only when a word needs them
+    seen = seen_colours(first, camera if props & _DISTANCE_WORDS else None)
     options, why, grounding = readings(parse, seen)
     if not options:
         return Verdict("impossible", why, grounding=grounding, latency_s=time.perf_counter() - t0, **base)
