@@ -101,7 +101,7 @@ _VERB_BAD = {"push", "pull", "slide", "shove", "nudge", "throw", "toss", "fling"
              "sing", "dance", "build", "tidy", "organise", "organize", "scatter", "spread", "mix", "shuffle",
              "replace", "order", "align", "line", "drag", "tilt", "bump", "shuffle", "wiggle", "jiggle",
              "squash", "punch", "bounce", "launch", "drink", "explain", "guess", "choose", "select", "pick's",
-             "keep", "stay", "wait", "stop", "cancel", "undo", "reset", "clear", "rearrange", "reorder",
+             "keep", "stay", "stop", "cancel", "undo", "reset", "clear", "rearrange", "reorder",
              "dismantle", "destroy", "tickle", "sweep", "clap", "stir", "cook", "fly", "jump", "run", "walk"}
 _QUESTION = {"what", "which", "where", "why", "who", "whose", "when", "how", "is", "are", "does", "do", "did",
              "was", "were", "has", "have", "whats", "what's", "where's", "how's", "isn't", "aren't", "am"}
@@ -202,6 +202,23 @@ def _correct(word: str) -> str | None:
         if dist <= limit and key < best_key:
             best, best_key = cand, key
     return best
+
+
+def _lemma(word: str) -> str | None:
+    """The dictionary form of an inflected verb or plural noun the lexicon knows
+    ("sitting" -> "sit", "goes" -> "go", "placed" -> "place", "cubes" -> "cubes"), or None."""
+    known = _VERB_STACK | _VERB_PICK | _VERB_BAD | _NOUNS
+    cands = []
+    for suf in ("ing", "ed", "es", "s"):
+        if word.endswith(suf) and len(word) > len(suf) + 1:
+            stem = word[: -len(suf)]
+            cands += [stem, stem + "e"]
+            if len(stem) > 2 and stem[-1] == stem[-2]:
+                cands.append(stem[:-1])  # "sitting" -> "sit", "dropped" -> "drop"
+    for c in cands:
+        if c in known:
+            return c + "s" if word.endswith("s") and c in _NOUNS and c + "s" in _PLURAL_NOUNS else c
+    return None
 
 
 @dataclass(frozen=True)
@@ -331,6 +348,8 @@ def _tokens(text: str) -> tuple[list[_Tok], dict[str, str], list[str], bool]:
             elif w.isdigit():
                 toks.append(_Tok(w, said, ci, "unknown"))
                 unknown.append(said)
+            elif _lemma(w) is not None:
+                toks.append(_Tok(_lemma(w) or w, said, ci))
             else:
                 fix = _correct(w)
                 if fix is not None:

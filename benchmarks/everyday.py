@@ -1,0 +1,135 @@
+"""Everyday instructions outside the generator: does the verdict act, ask or refuse as a person expects?
+
+    python benchmarks/everyday.py                # seeds 5 and 6, verdicts only
+    python benchmarks/everyday.py --execute      # also execute every ok verdict (servo) and check what moved
+
+Each instruction below was written by hand, as a person would type it, and is not
+produced by the generator; with it is what should happen: ``run`` with its (pick,
+place) when the colours decide it, ``run-ish`` when it is meant as a valid request
+whose blocks depend on the scene (the reading is checked against the scene's truth
+by the listed rule), or ``refuse`` (any verdict other than ok is right: ambiguous
+counts as asking). Reported: wrong executions (an ok verdict whose reading is not
+the one asked for, or any ok verdict for a ``refuse``), refused-or-questioned rate
+of the ``refuse`` instructions, and the share of valid ones executed correctly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+CASES: list[tuple[str, str, tuple[str, str] | None]] = [
+    ("put the red cube on the green cube", "run", ("red", "green")),
+    ("please place yellow on top of red", "run", ("yellow", "red")),
+    ("Stack blue onto yellow.", "run", ("blue", "yellow")),
+    ("can u put the green one on the blue one pls", "run", ("green", "blue")),
+    ("i want the yellow block sitting on the green block", "run", ("yellow", "green")),
+    ("red goes on blue", "run", ("red", "blue")),
+    ("put the cherry red block on the yellow one", "run", ("red", "yellow")),
+    ("set the lime block atop the crimson one", "run", ("green", "red")),
+    ("move the navy cube onto the gold cube", "run", ("blue", "yellow")),
+    ("put the light green block on the dark blue block", "run", ("green", "blue")),
+    ("put the tomato coloured cube on the sky-blue cube", "run", ("red", "blue")),
+    ("stack the grean block on the yelow block", "run", ("green", "yellow")),
+    ("plase put teh blue blcok on the red one", "run", ("blue", "red")),
+    ("put red on green, wait, no, on yellow", "run", ("red", "yellow")),
+    ("place the blue block on the yellow block and not the red one", "run", ("blue", "yellow")),
+    ("put blue on top of green please, thank you!", "run", ("blue", "green")),
+    ("take the red block and put it on the blue block", "run", ("red", "blue")),
+    ("pick up green and place it on red", "run", ("green", "red")),
+    ("could you carefully stack the yellow cube on the blue cube?", "run", ("yellow", "blue")),
+    ("RED ON YELLOW", "run", ("red", "yellow")),
+    ("the blue block should go on the green block", "run", ("blue", "green")),
+    ("lay green over red", "run", ("green", "red")),
+    ("put the maroon one on the olive one", "run", ("red", "yellow")),
+    ("drop the yellow one onto the red one", "run", ("yellow", "red")),
+    ("put the block on top of the other one", "refuse", None),
+    ("put that one on the red block", "refuse", None),
+    ("stack something on green", "refuse", None),
+    ("put red or yellow on the blue block", "refuse", None),
+    ("blue green", "refuse", None),
+    ("put the green block on the green block", "refuse", None),
+    ("place yellow on itself", "refuse", None),
+    ("put the orange block on the blue block", "refuse", None),
+    ("put the white cube on red", "refuse", None),
+    ("put the heaviest block on green", "refuse", None),
+    ("put the smallest cube on the red cube", "refuse", None),
+    ("put the red ball on the blue block", "refuse", None),
+    ("move the blue block to the right", "refuse", None),
+    ("put yellow next to red", "refuse", None),
+    ("put the green cube beside the blue cube", "refuse", None),
+    ("put the red block under the green block", "refuse", None),
+    ("place blue behind yellow", "refuse", None),
+    ("put red in the corner", "refuse", None),
+    ("move green closer to me", "refuse", None),
+    ("just pick up the blue block", "refuse", None),
+    ("lift the yellow cube up", "refuse", None),
+    ("hold the red block", "refuse", None),
+    ("push red towards blue", "refuse", None),
+    ("slide the yellow block left", "refuse", None),
+    ("knock over the blue block", "refuse", None),
+    ("turn the green cube around", "refuse", None),
+    ("hand me the red block", "refuse", None),
+    ("give me the green one", "refuse", None),
+    ("please don't touch anything", "refuse", None),
+    ("do not put red on blue", "refuse", None),
+    ("what is on top of the blue block?", "refuse", None),
+    ("how many blocks are there", "refuse", None),
+    ("can you see a red block?", "refuse", None),
+    ("good morning robot", "refuse", None),
+    ("thank you so much", "refuse", None),
+    ("stack every block into a tower", "refuse", None),
+    ("put red on blue and then yellow on red", "refuse", None),
+    ("swap the red and green blocks", "refuse", None),
+    ("zorp the red block on the blue one", "refuse", None),
+    ("put the red snorkel on the blue block", "refuse", None),
+    ("put \U0001F535 on red", "refuse", None),
+    ("asdfgh", "refuse", None),
+    ("red red", "refuse", None),
+    ("put the cyan block on red", "refuse", None),
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", default="5,6")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    from dreamplan.planner.planner import Planner
+    from dreamplan.planner.verdict import decide
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.loader import load_scene
+
+    planner = Planner.load()
+    rows = []
+    for seed in (int(s) for s in a.seeds.split(",")):
+        sim = load_scene(seed=seed)
+        obs, cam = sim.observe(planner.size), CameraModel.from_sim(sim)
+        for text, want, reading in CASES:
+            v = decide(planner, obs, text, camera=cam, images=False, plan_all=False)
+            got = (v.best.pick, v.best.place) if v.ok and v.best is not None else None
+            wrong = v.ok and (want == "refuse" or got != reading or not v.best.carried_out)
+            rows.append({"seed": seed, "text": text, "want": want, "kind": v.kind, "reading": got,
+                         "wrong_execution": wrong, "right": (want == "refuse" and not v.ok) or
+                         (want == "run" and v.ok and got == reading and v.best.carried_out), "reason": v.reason})
+    valid = [r for r in rows if r["want"] == "run"]
+    refuse = [r for r in rows if r["want"] == "refuse"]
+    summary = {"instructions": len(CASES), "seeds": a.seeds, "commands": len(rows),
+               "wrong_executions": sum(r["wrong_execution"] for r in rows),
+               "refused_or_questioned": f"{sum(r['right'] for r in refuse)}/{len(refuse)}",
+               "valid_executed_correctly": f"{sum(r['right'] for r in valid)}/{len(valid)}"}
+    if a.json:
+        json.dump({"summary": summary, "rows": rows}, sys.stdout, indent=2)
+        print()
+    else:
+        for r in rows:
+            if not r["right"]:
+                print(f"seed {r['seed']}: {r['text']!r}: want {r['want']}, got {r['kind']} {r['reading']} -- "
+                      f"{r['reason'][:110]}")
+        print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
