@@ -267,12 +267,14 @@ def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str
     else:
         cands = list(visible)
     props = set(ref.properties)
+    if other and len(other) == 1 and not ref.colour_words and props:
+        # a block named by a property for the place role is one of the blocks other than
+        # the one being moved ("the cube on the far right" of the others)
+        cands = [c for c in cands if c != other[0]]
     if props & {"warm", "warmer", "hot"}:
         cands = [c for c in cands if c in WARM]
     if props & {"cool", "cold", "cooler"}:
         cands = [c for c in cands if c not in WARM]
-    if props & {"other", "remaining"} and other and len(other) == 1:
-        cands = [c for c in cands if c != other[0]]
     for p in sorted(props) if positional else ():
         cands = _positional(p, cands, seen)
     excl = set()
@@ -296,10 +298,13 @@ def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
     picks, why = _candidates(parse.pick, seen, grounding, None, positional)
     if not picks:
         return [], why, grounding
-    places, why = _candidates(parse.place, seen, grounding, picks, positional)
-    if not places:
+    out: list[tuple[str, str]] = []
+    for p in picks:  # the place's candidates depend on which block is moved
+        places, why_p = _candidates(parse.place, seen, grounding, [p], positional)
+        why = why or why_p
+        out += [(p, q) for q in places if p != q]
+    if not out and why and not (len(picks) == 1 and parse.place.colour_words == (picks[0],)):
         return [], why, grounding
-    out = [(p, q) for p in picks for q in places if p != q]
     if parse.both_orders:
         out += [(q, p) for p, q in out if (q, p) not in out]
     if not out:
