@@ -69,7 +69,7 @@ def evaluate_verdict_episode(model: str, seed: int, controller: str = "rrt-conne
     for k, family in enumerate(VERDICT_FAMILIES):
         case = verdict_command(family, goal, np.random.default_rng([seed, 11, k]), allow_held_out=True)
         verdict = decide(planner, obs0, case.sentence.text, camera=camera, images=False, plan_all=False)
-        row: dict[str, Any] = {"family": family, **case.as_dict(), "verdict": verdict_fields(verdict, case.truth),
+        row: dict[str, Any] = {**case.as_dict(), "family": family, "verdict": verdict_fields(verdict, case.truth),
                                "executed": False, "moved": [], "wrong_execution": False}
         if verdict.ok and verdict.best is not None and verdict.best.carried_out:
             alt = verdict.best
@@ -115,7 +115,7 @@ def aggregate_verdicts(records: list[dict[str, Any]], others: list[dict[str, Any
     """Per family and overall: verdict accuracy, wrong executions, false refusals;
     calibration (ECE, reliability bins) over ``records`` and ``others`` (template /
     natural episodes that carry a verdict)."""
-    rows = [c for r in records for c in r["commands"]]
+    rows = [{**c, "family": c["family"].removeprefix("verdict-")} for r in records for c in r["commands"]]
     fams: dict[str, Any] = {}
     for fam in dict.fromkeys(c["family"] for c in rows):
         rs = [c for c in rows if c["family"] == fam]
