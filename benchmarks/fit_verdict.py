@@ -16,7 +16,7 @@ weighs what remains).
 
 - ``temperature`` minimises the negative log-likelihood of the reading meant, over
   commands with more than one reading whose probabilities depend on the model (a
-  role named by a property), on a grid;
+  role named by its position), on a grid;
 - ``ok_threshold``: among the values on a grid at which, of the commands with more
   than one reading, those whose first reading reaches it are wrong at most
   ``--max-wrong`` of the time (a wrong execution), those that let the most commands
@@ -87,7 +87,7 @@ def collect(scenes: int) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from dreamplan.planner.verdict import CALIBRATION_FILE, reading_probabilities
+    from dreamplan.planner.verdict import CALIBRATION_FILE, POSITION_WORDS, reading_probabilities
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", type=int, default=400)
@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows = collect(args.scenes)
-    informative = [r for r in rows if r["pick_d"] and (set(r["parse"].pick.properties) | set(r["parse"].place.properties))
-                   - {"other", "remaining", "same", "different"}]
+    informative = [r for r in rows if r["pick_d"] and (set(r["parse"].pick.properties)
+                                                       | set(r["parse"].place.properties)) & POSITION_WORDS]
 
     def probs(r: dict, t: float) -> np.ndarray:
         return reading_probabilities(r["parse"], r["options"], r["pick_d"], r["place_d"], t)

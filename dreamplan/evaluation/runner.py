@@ -136,7 +136,8 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     if condition == "verdicts":
         from dreamplan.evaluation.verdicts import evaluate_verdict_episode
 
-        return evaluate_verdict_episode(model, seed, controller, controller_options, step_timeout_s)  # type: ignore[return-value]
+        return evaluate_verdict_episode(model, _planner(model), seed, controller,  # type: ignore[return-value]
+                                        controller_options, step_timeout_s)
     t0 = time.perf_counter()
     sim = load_scene(seed=seed)
     goal = random_goal(np.random.default_rng([seed, 1]))

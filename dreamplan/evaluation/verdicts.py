@@ -45,14 +45,13 @@ def _moved(before: dict[str, list[float]], after: dict[str, list[float]]) -> lis
     return [c for c in before if float(np.linalg.norm(np.asarray(after[c]) - np.asarray(before[c]))) > MOVED_M]
 
 
-def evaluate_verdict_episode(model: str, seed: int, controller: str = "rrt-connect",
+def evaluate_verdict_episode(model: str, planner: Any, seed: int, controller: str = "rrt-connect",
                              controller_options: dict[str, Any] | None = None,
                              step_timeout_s: float | None = 60.0) -> dict[str, Any]:
-    """The ``verdicts`` record of scene ``seed``: one command per family, its verdict
-    and, for an ``ok`` verdict, what executing it moved."""
+    """The ``verdicts`` record of scene ``seed`` (``planner``: the loaded ``model``): one
+    command per family, its verdict and, for an ``ok`` verdict, what executing it moved."""
     from dreamplan.control.registry import create
     from dreamplan.execution.recovery import PlannerLoop, execute_with_recovery
-    from dreamplan.evaluation.runner import _planner
     from dreamplan.language.verdict_families import VERDICT_FAMILIES, verdict_command
     from dreamplan.planner.verdict import decide
     from dreamplan.sim.camera import CameraModel
@@ -60,7 +59,6 @@ def evaluate_verdict_episode(model: str, seed: int, controller: str = "rrt-conne
     from dreamplan.tasks import Goal, random_goal
 
     t0 = time.perf_counter()
-    planner = _planner(model)
     sim = load_scene(seed=seed)
     goal = random_goal(np.random.default_rng([seed, 1]))
     obs0 = sim.observe(planner.size)

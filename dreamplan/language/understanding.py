@@ -116,7 +116,7 @@ _CORRECTION = {"no", "not", "actually", "sorry", "mean", "instead", "rather", "w
                "scratch", "change", "oh", "wrong", "mistake", "meant"}
 _CONJ_OR = {"or"}
 _CONJ_AND = {"and", "plus", "&"}
-_COLOUR_SUFFIX = re.compile(r"^(red|green|yellow|blue)(dish|ish|ie|y)$")
+_COLOUR_SUFFIX = re.compile(r"^(red|green|yellow|blue|blu)(dish|ish|ie|y)$")
 _CONTRACTIONS = {"don't": "do not", "dont": "do not", "doesn't": "does not", "doesnt": "does not",
                  "didn't": "did not", "isn't": "is not", "isnt": "is not", "aren't": "are not",
                  "won't": "will not", "wont": "will not", "can't": "can not", "cant": "can not", "cannot": "can not",
@@ -340,7 +340,8 @@ def _tokens(text: str) -> tuple[list[_Tok], dict[str, str], list[str], bool]:
                     continue
             m = _COLOUR_SUFFIX.match(w)
             if w in COLOURS or m:
-                toks.append(_Tok(m.group(1) if m else w, said, ci, "colour", m.group(1) if m else w))
+                base = (m.group(1) if m else w).replace("blu", "blue").replace("bluee", "blue")
+                toks.append(_Tok(base, said, ci, "colour", base))
             elif w in LEXICON:
                 toks.append(_Tok(w, said, ci))
             elif colour_name_rgb(w) is not None:
@@ -380,6 +381,7 @@ class _Mention:
     rel_word: str = ""
     text: str = ""
     unknown_mods: list[str] = field(default_factory=list)
+    excluded: list[str] = field(default_factory=list)  # "the block that is not red"
 
 
 _SIDE_PROPS = {"left", "right"}
@@ -529,6 +531,24 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
             else:
                 break
             j += 1
+        # a relative clause naming the colour: "the block that is red", "the cube which isn't red or blue"
+        if got_head and not m.colours and j + 2 < n and same(j, i) and w[j] in ("that", "which") and \
+                w[j + 1] in ("is", "are") and same(j + 2, i):
+            q, neg = j + 2, False
+            if w[q] == "not" and q + 1 < n and same(q + 1, i):
+                neg, q = True, q + 1
+            named = []
+            while q < n and same(q, i) and (toks[q].cls == "colour" or w[q] in _CONJ_OR | {"either", "neither",
+                                                                                          "nor"}):
+                if toks[q].cls == "colour":
+                    named.append(toks[q].colour or w[q])
+                q += 1
+            if named:
+                if neg:
+                    m.excluded += named
+                else:
+                    m.colours += named
+                j = q
         # trailing property phrases: "on the (far) left/right", "nearest to you", "farthest from the robot"
         k = j
         while k < n and same(k, i):
@@ -558,6 +578,8 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
             if w[i] in ("that", "this") and not m.colours and not m.props and not m.pronoun and got_head:
                 pass
             if not m.colours and not m.props and not m.pronoun and not m.reflexive and not m.plural:
+                m.unspecified = True
+            if m.excluded and not m.colours:
                 m.unspecified = True
             m.start, m.end = i, max(j, i + 1)
             m.text = " ".join(tt.said for tt in toks[m.start:m.end])
@@ -869,7 +891,8 @@ def _ref(m: _Mention, exclude: list[str]) -> Reference:
         props.append(p)
     return Reference(colour_words=() if m.negated and not m.props else tuple(dict.fromkeys(m.colours)),
                      properties=tuple(props), unspecified=m.unspecified and not m.colours and not m.props,
-                     exclude=tuple(dict.fromkeys(exclude + (m.colours if m.negated else []))), text=m.text)
+                     exclude=tuple(dict.fromkeys(exclude + (m.colours if m.negated else []) + m.excluded)),
+                     text=m.text)
 
 
 def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:

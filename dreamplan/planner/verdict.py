@@ -62,7 +62,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.camera import CameraModel, Observation
 
 __all__ = ["VERDICT_KINDS", "Alternative", "Verdict", "Calibration", "decide", "ground_colour", "seen_colours",
-           "readings", "reading_probabilities", "CALIBRATION_FILE", "MAX_ALTERNATIVES", "OTHER_BASIC"]
+           "readings", "reading_probabilities", "CALIBRATION_FILE", "POSITION_WORDS", "MAX_ALTERNATIVES", "OTHER_BASIC"]
 
 VERDICT_KINDS = ("ok", "ambiguous", "impossible", "unsupported", "unknown", "unfamiliar")
 MAX_ALTERNATIVES = 4  #: at most this many readings are offered
@@ -70,6 +70,9 @@ MIN_ALTERNATIVE_P = 0.01  #: readings less probable than this are not offered
 CALIBRATION_FILE = Path(__file__).with_name("verdict_calibration.json")
 #: basic colour terms (Berlin and Kay) other than the blocks' four: they never name one of the blocks
 OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
+#: words that pick a block by where it is (the model's distribution weighs what the camera leaves)
+POSITION_WORDS = frozenset({"leftmost", "rightmost", "side_left", "side_right", "nearest", "closest", "closer",
+                            "nearer", "farthest", "furthest", "farther"})
 _DISTANCE_WORDS = frozenset({"nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther"})
 _SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
 _NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
@@ -316,10 +319,11 @@ def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
 
 # -- the verdict ---------------------------------------------------------------------------
 def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict[str, float]:
-    """Per block, the weight a role's reference gives it: the model's probability
-    tempered for a property reference, uniform otherwise."""
-    if set(ref.properties) - {"other", "remaining", "same", "different"} and dist:  # "the other block" alone
-        # says nothing the model could know: uniform
+    """Per block, the weight a role's reference gives it: the model's probability,
+    tempered, for a reference by position ("leftmost", "the one closest to you": the
+    camera has narrowed it, with a margin, and the model weighs near-ties); uniform
+    otherwise ("the cool one" with two cool blocks in view is a real choice)."""
+    if set(ref.properties) & POSITION_WORDS and dist:  # warmth or "other" alone leave a true choice: uniform
         return {c: max(float(dist.get(c, 0.0)), 1e-12) ** (1.0 / temperature) for c in COLOURS}
     return dict.fromkeys(COLOURS, 1.0)
 
