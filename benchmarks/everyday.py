@@ -1,14 +1,13 @@
 """Everyday instructions outside the generator: does the verdict act, ask or refuse as a person expects?
 
-    python benchmarks/everyday.py                # seeds 5 and 6, verdicts only
-    python benchmarks/everyday.py --execute      # also execute every ok verdict (servo) and check what moved
+    python benchmarks/everyday.py                # scenes of seeds 5 and 6
+    python benchmarks/everyday.py --seeds 5,6,7,8 --json
 
 Each instruction below was written by hand, as a person would type it, and is not
 produced by the generator; with it is what should happen: ``run`` with its (pick,
-place) when the colours decide it, ``run-ish`` when it is meant as a valid request
-whose blocks depend on the scene (the reading is checked against the scene's truth
-by the listed rule), or ``refuse`` (any verdict other than ok is right: ambiguous
-counts as asking). Reported: wrong executions (an ok verdict whose reading is not
+place), or ``refuse`` (any verdict other than ok is right: ambiguous counts as
+asking). Nothing is executed: an ok verdict's plan must carry out its reading
+(grasp the pick, release on the place), which is what execution would run. Reported: wrong executions (an ok verdict whose reading is not
 the one asked for, or any ok verdict for a ``refuse``), refused-or-questioned rate
 of the ``refuse`` instructions, and the share of valid ones executed correctly.
 """
