@@ -501,8 +501,6 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
                 j += 1
                 break
             elif x in _PLURAL_NOUNS:
-                if x in ("others",) and m.colours:
-                    pass
                 m.plural = True
                 got_head = True
                 j += 1
@@ -575,8 +573,6 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
             if not (m.colours or m.props or m.sizes or m.pronoun or m.reflexive) and not got_head:
                 i += 1
                 continue
-            if w[i] in ("that", "this") and not m.colours and not m.props and not m.pronoun and got_head:
-                pass
             if not m.colours and not m.props and not m.pronoun and not m.reflexive and not m.plural:
                 m.unspecified = True
             if m.excluded and not m.colours:
@@ -718,8 +714,6 @@ def understand(text: str) -> Parse:
                 continue  # "take red in your hand"
             if t.word == "by" and nxt in ("itself",):
                 continue
-            if t.word == "back" and k > 0 and words[k - 1] in ("put", "set", "come", "go"):
-                pass
             if t.word == "close" and nxt != "to":
                 continue  # "close your hand on it"
             if t.word in ("front", "back", "side", "sides") and not (k > 0 and words[k - 1] in (
@@ -832,14 +826,12 @@ def understand(text: str) -> Parse:
         cols = [tuple(m.colours) for m in pos_picks if m.colours]
         distinct = list(dict.fromkeys(cols))
         if len(distinct) > 1:
-            before = [m for m in pos_picks if m.start < place_m.start]
-            # "pick up red, ... put it on blue" mentions red once; two different named picks are two readings
+            # "pick up red, ... put it on blue" names red once; two different named picks are two readings
             return Parse("ambiguous", "more than one block could be the one to move: "
                                       + ", ".join(f"'{m.text}'" for m in pos_picks),
                          pick=Reference(colour_words=tuple(dict.fromkeys(c for m in pos_picks for c in m.colours)),
                                         text=" / ".join(m.text for m in pos_picks)),
-                         place=_ref(place_m, place_excl), corrections=corrections, unknown_words=tuple(unknown)) \
-                if before or True else None
+                         place=_ref(place_m, place_excl), corrections=corrections, unknown_words=tuple(unknown))
     if pos_picks:
         pick_m = pos_picks[0]
         pick = _ref(pick_m, pick_excl)
