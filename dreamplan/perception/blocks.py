@@ -54,10 +54,26 @@ def hue_saturation_value(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def colour_masks(rgb: np.ndarray) -> dict[str, np.ndarray]:
-    """Per block colour, a boolean (H, W) mask of the pixels that show it."""
-    h, s, v = hue_saturation_value(rgb)
+    """Per block colour, a boolean (H, W) mask of the pixels that show it.
+
+    Hue is computed only for the pixels that can be vivid (a loose integer test picks
+    a superset; the exact test runs on those), so the result equals classifying every
+    pixel while most of the image (table, arm) costs one comparison."""
+    rgb = np.asarray(rgb)
+    mx = rgb.max(-1).astype(np.int32)
+    mn = rgb.min(-1).astype(np.int32)
+    loose = (mx >= int(MIN_VALUE * 255) - 1) & (100 * (mx - mn) >= int(100 * MIN_SATURATION) * mx - 100)
+    idx = np.nonzero(loose)
+    out = {c: np.zeros(rgb.shape[:2], bool) for c in HUES}
+    if not idx[0].size:
+        return out
+    h, s, v = hue_saturation_value(rgb[idx][:, None, :])
+    h, s, v = h[:, 0], s[:, 0], v[:, 0]
     vivid = (s > MIN_SATURATION) & (v > MIN_VALUE)
-    return {c: vivid & (np.abs(((h - hue + 0.5) % 1.0) - 0.5) < HUE_TOLERANCE) for c, hue in HUES.items()}
+    for c, hue in HUES.items():
+        hit = vivid & (np.abs(((h - hue + 0.5) % 1.0) - 0.5) < HUE_TOLERANCE)
+        out[c][idx[0][hit], idx[1][hit]] = True
+    return out
 
 
 def locate_blocks(obs: Observation, camera: CameraModel) -> dict[str, BlockSighting | None]:
