@@ -85,7 +85,7 @@ class Calibration:
     probability >= ``ok_threshold``. ``command``: how they were fitted."""
 
     temperature: float = 1.0
-    ok_threshold: float = 0.9
+    ok_threshold: float = 0.99  # as fitted (verdict_calibration.json), should the file be missing
     command: str = ""
 
     @classmethod
