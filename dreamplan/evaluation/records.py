@@ -51,7 +51,9 @@ class EvalRecord(_Required, total=False):
 
     plan: list[dict[str, str | None]] | None  #: the subgoals executed first (None: instruction refused)
     instruction: dict[str, Any]  #: the generated sentence (text, family, held_out)
-    refused: str  #: why the runtime refused the instruction
+    refused: str  #: why the runtime, or the verdict, refused the instruction
+    verdict: dict[str, Any]  #: the verdict (dreamplan.evaluation.verdicts.verdict_fields): kind, reason, alternatives
+    commands: list[dict[str, Any]]  #: condition "verdicts": one row per verdict family (command, verdict, execution)
     plan_latency_ms: float
     horizon_accuracy: list[dict[str, bool]]
     steps: list[StepRecord]

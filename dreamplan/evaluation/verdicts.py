@@ -32,10 +32,10 @@ MOVED_M = 0.01  #: a block whose centre ends farther than this from where it was
 
 def verdict_fields(verdict: Any, truth: tuple[str, str] | None) -> dict[str, Any]:
     """What an evaluation record keeps of a verdict: kind, reason, the alternatives'
-    readings and probabilities, and whether the first is the reading meant."""
+    readings and probabilities, and whether the first is the reading meant (no
+    timing: a record is the same wherever it ran)."""
     alts = [{"pick": a.pick, "place": a.place, "probability": round(a.probability, 6)} for a in verdict.alternatives]
-    out: dict[str, Any] = {"kind": verdict.kind, "reason": verdict.reason, "alternatives": alts,
-                           "latency_ms": round(verdict.latency_s * 1000, 3)}
+    out: dict[str, Any] = {"kind": verdict.kind, "reason": verdict.reason, "alternatives": alts}
     if truth is not None and alts:
         out["top_correct"] = (alts[0]["pick"], alts[0]["place"]) == tuple(truth)
     return out
