@@ -16,6 +16,7 @@ from dreamplan.perception.monitor import StepMonitor
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FAULTS, FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
+from dreamplan.geometry import quat_from_yaw_top_down
 from dreamplan.tasks import Goal, Subgoal, true_plan
 
 SEEDS = (3, 21, 47)  # development seeds (< 10000)
@@ -163,18 +164,84 @@ def test_with_a_block_in_the_hand_recovery_carries_it_on():
     assert nxt.source == "re-planned" and list(nxt.subgoals) == plan[3:]
 
 
-def test_a_new_attempt_goes_where_the_camera_sees_the_block():
-    from dreamplan.execution.recovery import _regrasp
-    from dreamplan.geometry import quat_angle
-    from dreamplan.tasks import PoseGoal
+def _put(sim, colour, x, y):
+    """Move ``colour``'s block (on the table, unrotated) to (x, y) [m]: a test's scene edit."""
+    import mujoco
+
+    adr = sim.block_qpos_adr[colour]
+    sim.data.qpos[adr:adr + 7] = [x, y, 0.0175, 1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_forward(sim.model, sim.data)
+
+
+def test_the_yaw_of_a_square_is_read_from_its_outline():
+    from dreamplan.perception.grasp import face_yaw
+
+    g = np.stack(np.meshgrid(np.linspace(-0.0175, 0.0175, 8), np.linspace(-0.0175, 0.0175, 8)), -1).reshape(-1, 2)
+    for deg in (0.0, 17.0, 63.0):
+        a = np.radians(deg)
+        pts = g @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]]) + [0.4, 0.1]
+        assert abs(np.degrees(face_yaw(pts)) - deg) <= 1.0
+    assert face_yaw(np.zeros((2, 2))) is None  # too few points to tell
+
+
+def test_open_fingers_clear_a_neighbour_only_across_the_other_faces():
+    from dreamplan.perception.grasp import NARROW_OPENING, finger_clearance
+
+    neighbour = np.array([[0.0, 0.05]])  # a point of a neighbour 5 cm along +y from the grasp point
+    across = finger_clearance(np.zeros(2), 0.0, neighbour)  # yaw 0: the fingers close along y, into it
+    beside = finger_clearance(np.zeros(2), np.pi / 2, neighbour)  # turned: the fingers close along x
+    assert across == 0.0 and beside > 0.03
+    assert abs(finger_clearance(np.zeros(2), 0.0, neighbour, NARROW_OPENING) - (0.05 - 0.032 - 0.006)) < 1e-9
+    assert finger_clearance(np.zeros(2), 0.0, np.zeros((0, 2))) == np.inf
+
+
+def test_a_new_attempt_grasps_where_the_camera_sees_the_block_with_room_for_the_fingers():
+    from dreamplan.execution.recovery import RetryGoals
+    from dreamplan.geometry import yaw_of_quat
+    from dreamplan.perception.grasp import finger_clearance
+    from dreamplan.tasks import HOVER_HEIGHT, PoseGoal, grasp_yaw
 
     sim = load_scene(seed=3)
     cam = CameraModel.from_sim(sim)
-    true = np.array(sim.block_positions()["red"])
-    actor = PoseGoal((true[0] + 0.02, true[1] - 0.015, 0.017), (0.0, 0.0, 1.0, 0.0), 0.0)  # 2.5 cm off
-    sg = Subgoal("grasp", "red", None)
-    g = _regrasp(actor, sg, sim.observe(), cam, turn=False)
-    assert np.linalg.norm(np.array(g.position[:2]) - true[:2]) < 0.006 and g.position[2] == actor.position[2]
-    assert g.quaternion == actor.quaternion and g.gripper == actor.gripper
-    turned = _regrasp(actor, sg, sim.observe(), cam, turn=True)
-    assert abs(quat_angle(np.array(turned.quaternion), np.array(actor.quaternion)) - np.pi / 2) < 1e-6
+    red = np.array(sim.block_positions()["red"])
+    near = grasp_yaw(red, sim.block_poses()["red"].yaw)  # the grasp nearest the arm's reach
+    actor = PoseGoal((red[0] + 0.02, red[1] - 0.015, 0.117), tuple(quat_from_yaw_top_down(near)), 1.0)  # 2.5 cm off
+    # a neighbour 5.5 cm away along the direction the fingers would close in at that grasp
+    close_dir = np.array([-np.sin(near), np.cos(near)])
+    others = [c for c in sim.block_positions() if c != "red"]
+    _put(sim, others[0], *(red[:2] + 0.055 * close_dir))
+    obs = sim.observe()
+    retry = RetryGoals(cam, {})
+    align = retry.goal(Subgoal("align", "red", None), actor, obs)
+    grasp = retry.goal(Subgoal("grasp", "red", None), PoseGoal((0.0, 0.0, 0.0), actor.quaternion, 0.0), obs)
+    assert np.linalg.norm(np.array(grasp.position[:2]) - red[:2]) < 0.006  # the camera's x-y, not the actor's
+    assert abs(grasp.position[2] - red[2]) < 0.002 and abs(align.position[2] - red[2] - HOVER_HEIGHT) < 0.002
+    assert grasp.position[:2] == align.position[:2] and grasp.quaternion == align.quaternion
+    yaw = yaw_of_quat(np.array(grasp.quaternion))
+    # the fingers close across the faces turned away from the neighbour, fully open
+    assert abs(np.cos(yaw - near)) < np.sin(np.radians(12)) and align.gripper == 1.0 and grasp.gripper == 0.0
+    assert finger_clearance(red[:2], yaw, np.array([red[:2] + 0.055 * close_dir])) > 0.02
+    # after that grasp failed, the next attempt does not try it again
+    again = RetryGoals(cam, {}, ((retry.grasp.yaw, retry.grasp.opening),))
+    other = again.goal(Subgoal("align", "red", None), actor, obs)
+    assert (again.grasp.yaw, again.grasp.opening) != (retry.grasp.yaw, retry.grasp.opening)
+    assert other.gripper <= 1.0
+
+
+def test_a_new_attempt_places_where_the_camera_saw_the_target():
+    from dreamplan.execution.recovery import RetryGoals
+    from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, PoseGoal
+
+    sim = load_scene(seed=3)
+    cam = CameraModel.from_sim(sim)
+    blue = np.array(sim.block_positions()["blue"])
+    seen = locate_blocks(sim.observe(), cam)
+    actor = PoseGoal((blue[0] + 0.03, blue[1], 0.2), (0.0, 0.0, 1.0, 0.0), 0.0)
+    retry = RetryGoals(cam, {"blue": seen["blue"]})
+    move = retry.goal(Subgoal("move", "blue", "red"), actor, sim.observe())
+    release = retry.goal(Subgoal("release", "blue", "red"), PoseGoal(actor.position, (1.0, 0.0, 0.0, 0.0), 1.0),
+                         sim.observe())
+    assert np.linalg.norm(np.array(move.position[:2]) - blue[:2]) < 0.006
+    assert abs(move.position[2] - (blue[2] + BLOCK_SIZE + 0.003 + HOVER_HEIGHT)) < 0.002
+    assert release.position[:2] == move.position[:2] and abs(release.position[2] - move.position[2] + HOVER_HEIGHT) < 1e-9
+    assert release.quaternion == move.quaternion == actor.quaternion and release.gripper == 1.0

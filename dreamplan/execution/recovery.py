@@ -27,6 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from dreamplan.tasks import SUCCESS_XY_M, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -35,13 +37,16 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.planner.planner import Planner
     from dreamplan.sim.camera import CameraModel, Observation
     from dreamplan.sim.faults import FaultInjector
+    from dreamplan.perception.blocks import BlockSighting
+    from dreamplan.perception.grasp import GraspChoice
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal, PoseGoal
 
-__all__ = ["DEFAULT_ATTEMPTS", "NextPlan", "Attempt", "RecoveredEpisode", "PlannerLoop", "next_plan",
+__all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "NextPlan", "Attempt", "RecoveredEpisode", "PlannerLoop", "RetryGoals", "next_plan",
            "trim_repeats", "execute_with_recovery"]
 
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
+TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
 
 
 @dataclass(frozen=True)
@@ -183,31 +188,83 @@ class PlannerLoop:
                                                            restart=True, images=False).steps]
 
 
-def _regrasp(goal: "PoseGoal", sg: Subgoal, obs: "Observation", camera: "CameraModel", turn: bool) -> "PoseGoal":
-    """An attempt after a failure approaches the block where the camera sees it now.
+class RetryGoals:
+    """The goals of a new attempt (after a failed one), from what the camera sees.
 
     The actor was trained on scenes whose blocks lie at least 8.5 cm apart and never
-    move before they are grasped; a block that was dropped or pushed may lie closer to
-    another one, where its goal is off by 1-2 cm. So in a new attempt the ``align``
-    and ``grasp`` goals keep the actor's height and orientation but take x-y from the
-    block's position located in the current observation (when it is seen), and after
-    a grasp whose goal collided, the cube is grasped across its other pair of faces
-    (the goal turned 90 degrees about the vertical)."""
-    import math
+    move before they are grasped; a block that was dropped or pushed may lie a few
+    centimetres from another one, where its goals are off by 1-2 cm and a grasp across
+    the faces the actor chose can put a finger into the neighbour. So in a new
+    attempt the goals keep only the actor's gripper command (and its orientation while
+    carrying), and take the rest from the camera, as the true goals are defined
+    (:func:`dreamplan.tasks.true_pose_goals`):
 
-    import numpy as np
+    - ``align`` (``grasp`` when the attempt starts there): the block's centre and
+      yaw located in the current observation, the arm away from it; of the two yaws
+      that grasp a cube, the one whose open fingers keep clear of the other blocks
+      (:func:`dreamplan.perception.grasp.choose_grasp`), the other one after a grasp
+      that collided or was out of reach, one not tried yet (``failed``: the (yaw [rad],
+      opening) of those grasps). ``align`` hovers ``HOVER_HEIGHT``
+      above the centre; ``grasp`` goes to it; ``lift`` raises it by ``LIFT_HEIGHT``;
+    - ``move`` and ``release``: above the target where the monitor last saw it whole
+      (after ``align`` or ``lift``, see :class:`~dreamplan.perception.monitor.StepMonitor`),
+      or where the attempt's first view saw it when that view shows clearly more of it
+      (``TARGET_VIEW_RATIO``), ``HOVER_HEIGHT`` above its top and then just on it.
 
-    from dreamplan.geometry import quat_mul
-    from dreamplan.perception.blocks import locate_blocks
-    from dreamplan.tasks import PoseGoal
+    Every goal falls back on the actor's when the block is not seen.
+    """
 
-    pos, quat = list(goal.position), np.asarray(goal.quaternion, float)
-    seen = locate_blocks(obs, camera).get(sg.to_obj)
-    if seen is not None:
-        pos[0], pos[1] = float(seen.position[0]), float(seen.position[1])
-    if turn:
-        quat = quat_mul(np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]), quat)
-    return PoseGoal(tuple(pos), tuple(float(v) for v in quat), goal.gripper)
+    def __init__(self, camera: "CameraModel", last_seen: "dict[str, BlockSighting]",
+                 failed: tuple[tuple[float, float], ...] = ()) -> None:
+        self.camera, self.last_seen, self.failed = camera, last_seen, failed
+        self.first_seen: "dict[str, BlockSighting | None] | None" = None  #: blocks in the attempt's first view
+        self.grasp: "GraspChoice | None" = None  #: chosen at the attempt's first approach to the block
+        self.carry_quat: tuple[float, ...] | None = None  #: the orientation of the move, kept for release
+
+    def goal(self, sg: Subgoal, actor: "PoseGoal", obs: "Observation") -> "PoseGoal":
+        """The goal for ``sg`` in a new attempt; ``actor``: the actor's goal, ``obs``: the
+        current observation."""
+        from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
+        from dreamplan.perception.grasp import choose_grasp
+        from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, PoseGoal
+
+        from dreamplan.perception.blocks import locate_blocks
+
+        verb = sg.verb
+        if self.first_seen is None:
+            self.first_seen = locate_blocks(obs, self.camera)
+        if verb in ("align", "grasp") and (self.grasp is None or verb == "align") and sg.to_obj:
+            hint = yaw_of_quat(np.asarray(actor.quaternion, float))
+            self.grasp = choose_grasp(obs, self.camera, sg.to_obj, yaw_hint=hint, exclude=self.failed)
+        if verb in ("align", "grasp", "lift"):
+            if self.grasp is None:
+                return actor
+            x, y, z = (float(v) for v in self.grasp.position)
+            z += {"align": HOVER_HEIGHT, "grasp": 0.0, "lift": LIFT_HEIGHT}[verb]
+            quat = tuple(float(v) for v in quat_from_yaw_top_down(self.grasp.yaw))
+            # approach with the fingers opened as far as the neighbours leave room for
+            gripper = min(actor.gripper, self.grasp.opening) if verb == "align" else actor.gripper
+            return PoseGoal((x, y, z), quat, gripper)
+        if verb in ("move", "release") and sg.to_obj:
+            target = self._target(sg.to_obj)
+            if target is None:
+                return actor
+            if verb == "move" or self.carry_quat is None:
+                self.carry_quat = tuple(float(v) for v in actor.quaternion)
+            x, y, z = (float(v) for v in target.position)
+            z += BLOCK_SIZE + RELEASE_CLEARANCE + (HOVER_HEIGHT if verb == "move" else 0.0)
+            return PoseGoal((x, y, z), self.carry_quat, actor.gripper)
+        return actor
+
+    def _target(self, colour: str) -> "BlockSighting | None":
+        """Where to place on ``colour``: where the monitor last saw it whole, unless the
+        attempt's first view shows more of it (a view after ``lift`` may have the arm
+        or the held block hide part of a target close by, which shifts its centre)."""
+        later = self.last_seen.get(colour)
+        first = (self.first_seen or {}).get(colour)
+        if later is None or (first is not None and first.pixels > later.pixels / TARGET_VIEW_RATIO):
+            return first if first is not None else later
+        return later
 
 
 def _retryable(step: "StepOutcome") -> bool:
@@ -237,7 +294,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     """
     from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan
     from dreamplan.tasks import PoseGoal
-    from dreamplan.control.base import FailureKind, open_gripper
+    from dreamplan.control.base import open_gripper
+    from dreamplan.perception.blocks import locate_blocks
     from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepMonitor
 
     if max_attempts < 1:
@@ -249,17 +307,19 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     done = 0  # steps executed in earlier attempts
     pos, quat = sim.grip_pose()
     home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)  # where the run started
-    turn_grasp = False  # grasp the cube across its other pair of faces (after a grasp in collision)
+    failed_grasps: list[tuple[float, float]] = []  # (yaw, opening) of new attempts' grasps that could not be planned
     controller_error: str | None = None  # the controller misbehaved between attempts (not in any step)
     stopped: str | None = None
     t_sim0 = sim.time
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
-        def goal_source(i: int, sg: Subgoal, retrying: bool = number > 1, turn: bool = turn_grasp) -> "PoseGoal":
+        retry = RetryGoals(camera, monitor.last_seen, tuple(failed_grasps)) if number > 1 else None
+
+        def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry) -> "PoseGoal":
             g = goal_for(sg)
-            if retrying and sg.verb in ("align", "grasp"):
-                g = _regrasp(g, sg, observe(), camera, turn)
+            if retry is not None:
+                g = retry.goal(sg, g, observe())
             if faults is not None:
                 faults.before_step(sim, done + i, sg, g)  # run-wide step numbers, as in the report
             return g
@@ -297,7 +357,10 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             bad = None  # nothing left to do
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
-            empty = not (HELD_OPENING[0] <= opening <= HELD_OPENING[1])
+            # a goal the controller could not plan for at the block left the hand as it was: empty
+            # (maybe opened only part way for a narrow approach, which reads like a held block)
+            empty = not (HELD_OPENING[0] <= opening <= HELD_OPENING[1]) or (
+                bad.failure.is_planning and bad.subgoal.verb in ("align", "grasp"))
             if empty:
                 # nothing in the hand: open it and go back to where the run started, so the
                 # new attempt begins, like an episode, with the arm out of the camera's way
@@ -308,6 +371,11 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not move back to start: {msg}"
                     if kind.is_controller_error:
                         controller_error = msg
+            pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
+            if stopped is None and empty and pick is not None and locate_blocks(observe(), camera).get(pick) is None:
+                # a block the camera cannot see is not grasped for: the hand would close on whatever is there
+                stopped = (f"step '{bad.subgoal}' failed ({bad.message}); {pick} is not seen by the camera "
+                           "(off the table or out of view), so it is not grasped again")
             if stopped is None:
                 opening = float(observe().joints[-1])
                 nxt = next_plan(list(subgoals), replan(), hand_empty=empty, gripper_open=opening > OPEN_OPENING)
@@ -316,8 +384,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                        + ("" if not recover else
                           f"; gave up after {number} attempt{'s' if number > 1 else ''}" if _retryable(bad) else
                           "; the controller misbehaved, so it was not retried"))
-        if bad is not None and bad.failure is FailureKind.GOAL_IN_COLLISION and bad.subgoal.verb in ("align", "grasp"):
-            turn_grasp = not turn_grasp
+        if bad is not None and bad.failure.is_planning and bad.subgoal.verb in ("align", "grasp") \
+                and retry is not None and retry.grasp is not None:
+            failed_grasps.append((retry.grasp.yaw, retry.grasp.opening))
         if on_attempt is not None:
             on_attempt(attempt, nxt)
         if nxt is None:
