@@ -65,6 +65,7 @@ def main() -> None:
             obs0 = sim.observe(planner.size)
             plan = planner.imagine(obs0, instr)
             mon = StepMonitor(cam)
+            mon.look(obs0)  # as the recovery runner does: all blocks seen with the arm away
             inj = FaultInjector([] if fault == "none" else [fault], goal, seed)
 
             def gs(i, sg):

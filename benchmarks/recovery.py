@@ -46,7 +46,8 @@ def _after_fault(sim: Any, colour: str) -> dict[str, Any]:
     tilt = min(tilt % 90.0, 90.0 - tilt % 90.0)
     dist = min(float(np.linalg.norm(np.asarray(p.position[:2]) - np.asarray(q.position[:2])))
                for c, q in poses.items() if c != colour)
-    return {"block": colour, "tilt_deg": round(tilt, 1), "nearest_m": round(dist, 4),
+    return {"block": colour, "position_m": [round(float(v), 3) for v in p.position],
+            "tilt_deg": round(tilt, 1), "nearest_m": round(dist, 4),
             "z_m": round(float(p.position[2]), 4), "on_table": bool(abs(float(p.position[2]) - BLOCK_SIZE / 2) < 0.004)}
 
 
@@ -75,8 +76,11 @@ def classify(rec: dict[str, Any], lie: dict[str, Any] | None) -> str:
         how = f"{bad['verb']}: goal in collision" if bad else how
     elif "monitor" in msg:
         how = f"{bad['verb']}: monitor: " + msg.split("monitor: ")[-1].split(":")[0][:50]
-    if not any(not m.get("truth", True) and m.get("monitor") for m in rec.get("monitor", [])) and bad is None:
-        how = "ran through, placement off"
+    stopped = rec.get("stopped") or ""
+    if not stopped:
+        how = f"ran through, placed {rec.get('placement_error_cm', {}).get('xy', float('nan')):.1f} cm off"
+    elif "not seen by the camera" in stopped:
+        how = "block not seen by the camera after the fault"
     where = ""
     if lie is not None:
         if lie["tilt_deg"] > _TILT_DEG or not lie["on_table"]:

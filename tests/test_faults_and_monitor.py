@@ -245,3 +245,46 @@ def test_a_new_attempt_places_where_the_camera_saw_the_target():
     assert abs(move.position[2] - (blue[2] + BLOCK_SIZE + 0.003 + HOVER_HEIGHT)) < 0.002
     assert release.position[:2] == move.position[:2] and abs(release.position[2] - move.position[2] + HOVER_HEIGHT) < 1e-9
     assert release.quaternion == move.quaternion == actor.quaternion and release.gripper == 1.0
+
+
+def test_a_half_hidden_view_does_not_move_where_the_monitor_saw_a_block():
+    from dreamplan.perception.blocks import colour_masks
+    from dreamplan.sim.camera import Observation
+
+    sim = load_scene(seed=3)
+    cam = CameraModel.from_sim(sim)
+    mon = StepMonitor(cam)
+    obs = sim.observe()
+    mon.look(obs)
+    whole = mon.last_seen["blue"]
+    # the arm hides most of blue (its pixels painted grey): that view is not kept
+    rgb = obs.rgb.copy()
+    mask = colour_masks(rgb)["blue"]
+    rows = np.nonzero(mask.any(1))[0]
+    hidden = mask & (np.arange(rgb.shape[0])[:, None] < rows[0] + 0.7 * (rows[-1] - rows[0] + 1))
+    rgb[hidden] = 128
+    mon.check(Subgoal("align", "red", None), Observation(rgb, obs.depth, obs.joints))
+    assert mon.last_seen["blue"] is whole
+    # a block pushed away and seen whole is seen where it is now
+    _put(sim, "blue", *(np.array(sim.block_positions()["blue"][:2]) + [0.0, 0.05]))
+    mon.check(Subgoal("align", "red", None), sim.observe())
+    assert abs(mon.last_seen["blue"].position[1] - whole.position[1] - 0.05) < 0.006
+
+
+def test_a_block_the_camera_no_longer_sees_is_not_grasped_for():
+    from dreamplan.execution.recovery import execute_with_recovery
+
+    sim = load_scene(seed=3)
+    goal = Goal("red", "blue")
+    steps = {s.subgoal: s.goal for s in expert_plan(goal, sim.block_poses())}
+    plan = list(steps)
+
+    def goal_for(sg):
+        if sg.verb == "grasp":  # red falls off the table just before the grasp
+            _put(sim, "red", 3.0, 3.0)
+        return steps[sg]
+
+    run = execute_with_recovery(sim, goal, plan, create("servo"), goal_for=goal_for, observe=sim.observe,
+                                camera=CameraModel.from_sim(sim), replan=lambda: plan, step_timeout_s=None)
+    assert len(run.attempts) == 1 and not run.episode.success
+    assert "red is not seen by the camera" in run.stopped and "not grasped again" in run.stopped

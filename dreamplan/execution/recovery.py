@@ -311,9 +311,12 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     controller_error: str | None = None  # the controller misbehaved between attempts (not in any step)
     stopped: str | None = None
     t_sim0 = sim.time
+    empty = True  # the hand is empty (before the first attempt, and after one that left it so)
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
+        if number == 1 or empty:  # the arm is at the start pose, out of the camera's way
+            monitor.look(observe())
         retry = RetryGoals(camera, monitor.last_seen, tuple(failed_grasps)) if number > 1 else None
 
         def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry) -> "PoseGoal":

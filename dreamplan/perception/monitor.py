@@ -35,7 +35,7 @@ from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, Subgoal
 
 __all__ = ["StepCheck", "StepMonitor", "check_step", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
-           "STANDS_UP_M", "LIFTED_Z_M"]
+           "STANDS_UP_M", "LIFTED_Z_M", "WHOLE_VIEW_RATIO"]
 
 HELD_OPENING = (0.15, 0.80)  #: gripper opening (fraction of the stroke) that means "closed on a block"
 OPEN_OPENING = 0.80  #: at least this opening means "open"
@@ -43,6 +43,7 @@ ON_XY_M = 0.03  #: a block stands on another when their centres are this close h
 ON_Z_M = 0.01  #: a placed block's top is at most this far above two blocks' height [m]
 STANDS_UP_M = 0.005  #: ... and at least this far above one block's height [m]
 LIFTED_Z_M = 0.04  #: a lifted block's centre is at least this high above the table [m]
+WHOLE_VIEW_RATIO = 0.6  #: a later view replaces where a block was seen when it shows this fraction of its pixels
 
 
 @dataclass(frozen=True)
@@ -69,13 +70,23 @@ def _pos(s: BlockSighting | None) -> list[float] | None:
 class StepMonitor:
     """Checks every step of one episode; remembers where each block was last seen whole.
 
-    Create one per episode with the camera's calibration; call :meth:`check` after
-    every step with the observation taken then.
+    Create one per episode with the camera's calibration; call :meth:`look` with an
+    observation taken with the arm out of the way (the start pose) and :meth:`check`
+    after every step with the observation taken then. After ``align`` and ``lift`` a
+    block's sighting replaces the one kept only when it shows at least
+    ``WHOLE_VIEW_RATIO`` of that one's pixels: with the arm above one block, a block
+    close by may be half hidden, its centre read from the visible part off by 1-2 cm.
     """
 
     def __init__(self, camera: CameraModel) -> None:
         self.camera = camera
         self.last_seen: dict[str, BlockSighting] = {}
+
+    def look(self, obs: Observation) -> None:
+        """Where every block is, from ``obs`` taken with the arm out of the camera's way."""
+        for c, s in locate_blocks(obs, self.camera).items():
+            if s is not None:
+                self.last_seen[c] = s
 
     def check(self, subgoal: Subgoal, obs: Observation) -> StepCheck:
         """Whether the step that just executed ``subgoal`` achieved it, from ``obs``."""
@@ -84,7 +95,8 @@ class StepMonitor:
         verb = subgoal.verb
         if verb in ("align", "lift"):
             for c, s in locate_blocks(obs, self.camera).items():
-                if s is not None:
+                kept = self.last_seen.get(c)
+                if s is not None and (kept is None or s.pixels >= WHOLE_VIEW_RATIO * kept.pixels):
                     self.last_seen[c] = s
         if verb == "align":
             return StepCheck(True, "nothing to check after align", measured)
