@@ -17,8 +17,11 @@ closed). So the new plan is accepted only when
   the block in the hand it must go on carrying it (``lift``, ``move``, ``release``).
 
 Otherwise the placement is tried again: from ``align`` with an empty hand (after
-opening it and returning to the start pose), from ``move`` with the block in it. Either way every goal is
-computed by the actor from the current observation just before its step.
+opening it and returning to the start pose), from ``move`` with the block in it.
+Either way every goal is computed just before its step: by the actor from the
+current observation in the first attempt, from where the camera sees the blocks in
+a new one (:class:`RetryGoals`). A block to pick that the camera no longer sees is
+not grasped for again: the run stops and says so.
 """
 
 from __future__ import annotations
@@ -42,8 +45,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal, PoseGoal
 
-__all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "NextPlan", "Attempt", "RecoveredEpisode", "PlannerLoop", "RetryGoals", "next_plan",
-           "trim_repeats", "execute_with_recovery"]
+__all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "NextPlan", "Attempt", "RecoveredEpisode", "PlannerLoop",
+           "RetryGoals", "next_plan", "trim_repeats", "execute_with_recovery"]
 
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
@@ -204,8 +207,8 @@ class RetryGoals:
       that grasp a cube, the one whose open fingers keep clear of the other blocks
       (:func:`dreamplan.perception.grasp.choose_grasp`), the other one after a grasp
       that collided or was out of reach, one not tried yet (``failed``: the (yaw [rad],
-      opening) of those grasps). ``align`` hovers ``HOVER_HEIGHT``
-      above the centre; ``grasp`` goes to it; ``lift`` raises it by ``LIFT_HEIGHT``;
+      opening) of those grasps). ``align`` hovers ``HOVER_HEIGHT`` above the centre;
+      ``grasp`` goes to it; ``lift`` raises it by ``LIFT_HEIGHT``;
     - ``move`` and ``release``: above the target where the monitor last saw it whole
       (after ``align`` or ``lift``, see :class:`~dreamplan.perception.monitor.StepMonitor`),
       or where the attempt's first view saw it when that view shows clearly more of it
@@ -225,10 +228,9 @@ class RetryGoals:
         """The goal for ``sg`` in a new attempt; ``actor``: the actor's goal, ``obs``: the
         current observation."""
         from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
+        from dreamplan.perception.blocks import locate_blocks
         from dreamplan.perception.grasp import choose_grasp
         from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, PoseGoal
-
-        from dreamplan.perception.blocks import locate_blocks
 
         verb = sg.verb
         if self.first_seen is None:
