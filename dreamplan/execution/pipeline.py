@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.execution.filming import EpisodeFilm
     from dreamplan.execution.recovery import Attempt, NextPlan
     from dreamplan.planner.planner import ImaginedPlan, Planner
-    from dreamplan.sim.simulator import Sim
+    from dreamplan.sim.simulator import Observation, Sim
 
 __all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VIDEO", "run_oracle", "imagine_plan",
            "run_instruction", "write_imagined"]
@@ -44,7 +44,7 @@ __all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VID
 EPISODE_VIDEO = "episode.gif"  #: the executed episode as a video (``--video``)
 PLAN_VIDEO = "imagined.gif"  #: the imagined plan as a video (``--video``)
 OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png", EPISODE_VIDEO]
-PLAN_FILES = ["plan.json", "imagined_*.png", "imagined_contact_sheet.png", PLAN_VIDEO]
+PLAN_FILES = ["plan.json", "imagined_*.png", "composed_*.png", "imagined_contact_sheet.png", PLAN_VIDEO]
 VIEW_SIZE = 256  #: side of the pictures written for people [px]
 PLAN_SCHEMA = "dreamplan.plan/1"
 
@@ -176,9 +176,14 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
     return report, out_dir
 
 
-def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path) -> dict[str, Any]:
+def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path,
+                   observation: "Observation | None" = None) -> dict[str, Any]:
     """PNG per imagined step (predicted RGB | depth) and a contact sheet that starts
-    with the current observation; returns their paths."""
+    with the current observation; returns their paths. With the first ``observation``
+    and a plan that carries imagined block positions, also the composed frame of each
+    step (``composed_K_VERB.png``: the observation's own pixels with every block at its
+    imagined place, :mod:`dreamplan.pictures.prospection`) and a contact sheet of learned
+    | composed frames with arrows for the moved blocks."""
     from dreamplan.pictures.images import contact_sheet, depth_to_rgb, save_png
 
     side = current_view.shape[0]
@@ -193,8 +198,25 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
         tiles.append(rgb)
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     sheet = out_dir / "imagined_contact_sheet.png"
-    save_png(sheet, contact_sheet(tiles, captions, scale=1))
-    return {"steps": files, "contact_sheet": str(sheet)}
+    if observation is None or plan.imagined_blocks() is None:
+        save_png(sheet, contact_sheet(tiles, captions, scale=1))
+        return {"steps": files, "contact_sheet": str(sheet)}
+    from dreamplan.pictures.overlay import prospection_sheet
+    from dreamplan.pictures.prospection import compose_frame, cut_scene
+
+    cut = cut_scene(observation)
+    frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
+    composed = []
+    for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
+        name = f"composed_{k}_{st.subgoal.verb}.png"
+        save_png(out_dir / name, np.kron(fr.rgb, np.ones((side // fr.rgb.shape[0],) * 2 + (1,), np.uint8)))
+        composed.append(str(out_dir / name))
+    save_png(sheet, prospection_sheet(plan, cut, frames, current_view, side))
+    seen = {c: None if p is None else [round(float(v), 5) for v in p.position] for c, p in cut.patches.items()}
+    seen_px = {c: None if p is None else [round(float(v), 2) for v in p.pixel] for c, p in cut.patches.items()}
+    return {"steps": files, "composed": composed, "contact_sheet": str(sheet),
+            "composer": {"observed_blocks": seen, "observed_pixels": seen_px,
+                         "moved": [list(fr.moved) for fr in frames]}}
 
 
 def _plan_doc(plan: "ImaginedPlan", planner: "Planner", sim: "Sim", images: dict[str, Any]) -> dict[str, Any]:
@@ -218,9 +240,10 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     planner.encode_instruction(instruction)  # refuse a bad instruction before any work
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle,
                                   command="imagine")
-    plan = planner.imagine(sim.observe(planner.size), instruction)
+    obs0 = sim.observe(planner.size)
+    plan = planner.imagine(obs0, instruction)
     view = render_rgb(sim, 192)
-    images = write_imagined(plan, view, out_dir)
+    images = write_imagined(plan, view, out_dir, obs0)
     if video:
         from dreamplan.execution.filming import save_imagined_video
 
@@ -267,7 +290,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     plan = planner.imagine(obs0, instruction)
-    imagined = write_imagined(plan, render_rgb(sim, 192), out_dir)
+    imagined = write_imagined(plan, render_rgb(sim, 192), out_dir, obs0)
     doc = _plan_doc(plan, planner, sim, imagined)
     write_json(out_dir / "plan.json", doc)
     pick, place = plan.implied_goal()

@@ -6,7 +6,10 @@ RGB-D), cuts every block's patch out of it (the blocks are located in the camera
 with :func:`dreamplan.perception.blocks.locate_blocks`, never read from a simulator),
 fills each hole with the table around it (onion-peel inpainting), and pastes each block
 at the pixel the world model predicts for it after that step
-(:attr:`dreamplan.planner.planner.ImaginedStep.pixels`), scaled by the ratio of its
+(the projection of :attr:`dreamplan.planner.planner.ImaginedStep.blocks` through the
+observation's camera, so the picture agrees with ``imagined_blocks`` in plan.json;
+``ImaginedStep.pixels`` is the model's own keypoint pixel, which may sit a few pixels
+off that projection), scaled by the ratio of its
 camera-frame depths (where it is seen / where it is predicted), far blocks first, so a
 block stacked on another is drawn over it. Optionally the arm is taken from the
 learned image (pixels where the learned frame differs strongly from the first
@@ -227,12 +230,17 @@ def _arm_layer(canvas: np.ndarray, base: np.ndarray, learned: np.ndarray) -> Non
 
 
 def compose_frame(cut: SceneCutout, blocks: dict[str, tuple[float, float, float]],
-                  pixels: dict[str, tuple[float, float]], learned: np.ndarray | None = None) -> ComposedFrame:
+                  pixels: dict[str, tuple[float, float]] | None = None,
+                  learned: np.ndarray | None = None) -> ComposedFrame:
     """One composed frame from the cut-apart first observation and the world model's
-    prediction for a step: ``blocks`` {colour: (x, y, z)} [m, world] and ``pixels``
-    {colour: (u, v)} [px in the observation]. ``learned`` (h, w, 3) uint8: also take the
-    arm from the learned image. Blocks are drawn far first."""
+    prediction for a step: ``blocks`` {colour: (x, y, z)} [m, world], drawn at their
+    projection through the observation's camera, or at ``pixels`` {colour: (u, v)} [px in
+    the observation] when given. ``learned`` (h, w, 3) uint8: also take the arm from the
+    learned image. Blocks are drawn far first."""
     size = cut.background.shape[0]
+    if pixels is None:
+        pixels = {c: tuple(float(v) for v in cut.camera.project(np.asarray(p, float)[None], size)[0])
+                  for c, p in blocks.items()}
     canvas = cut.background.astype(np.float32)
     if learned is not None:
         _arm_layer(canvas, cut.background, learned)
@@ -264,9 +272,8 @@ def compose_plan(plan, obs: Observation, camera: CameraModel | None = None, *,
     observation); ``arm``: take the arm from each step's learned image. Raises
     ValueError when the plan carries no predicted block positions (imagined without
     images, or a model that does not predict them)."""
-    if any(s.blocks is None or s.pixels is None for s in plan.steps):
+    if any(s.blocks is None for s in plan.steps):
         raise ValueError("the plan has no imagined block positions (imagine it with images=True, with a model "
                          "that predicts them)")
     cut = cut_scene(obs, camera)
-    return [compose_frame(cut, s.blocks, s.pixels, s.rgb if arm and s.rgb is not None else None)
-            for s in plan.steps]
+    return [compose_frame(cut, s.blocks, None, s.rgb if arm and s.rgb is not None else None) for s in plan.steps]
