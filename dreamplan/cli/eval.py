@@ -16,7 +16,9 @@ def eval_cmd(
     model: Optional[List[Path]] = typer.Option(None, "--model", help="Model directory; repeat to compare models "
                                                                      "(default: the shipped model)."),
     condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all, or a "
-                                                             "comma-separated list."),
+                                                             "comma-separated list; prospection (templated "
+                                                             "commands, imagined vs real, docs/results.md) is "
+                                                             "not part of all."),
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),

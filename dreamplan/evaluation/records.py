@@ -68,3 +68,5 @@ class EvalRecord(_Required, total=False):
     stopped: str | None
     gallery: str  #: failure strip (PNG), path
     video: str  #: failure video (GIF), path
+    prospection: dict[str, Any]  #: condition prospection: {"steps": [ProspectionStep], "final_within_tolerance"}
+    prospection_gallery: str  #: condition prospection: imagined-vs-real strip (PNG), path

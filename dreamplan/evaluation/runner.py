@@ -35,10 +35,13 @@ from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 from dreamplan.evaluation.records import EvalRecord
 
-__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
+__all__ = ["CONDITIONS", "MEASUREMENTS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
            "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
+#: conditions that measure more than the published ones (not part of ``all``): ``prospection`` runs
+#: templated commands and compares the imagined future with what happens (dreamplan.evaluation.prospection)
+MEASUREMENTS = ("prospection",)
 PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
         "oracle": ([0.04, 0.03, 0.04, 0.04, 0.04], 98.4),
@@ -102,7 +105,7 @@ def _instruction(condition: str, goal, sim, seed: int):
     from dreamplan.language.generator import SceneFacts, natural, templated
 
     rng = np.random.default_rng([seed, 5])
-    if condition == "template":
+    if condition in ("template", "prospection"):
         return templated(goal, rng)
     return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)
 
@@ -151,14 +154,17 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
             film = EpisodeFilm(sim, subgoals)
 
     monitor_rows: list[dict] = []
+    probe = None  # the prospection measurement (condition prospection)
 
     def on_step(i, outcome) -> None:
         held.append(sim.held_block())
         monitor_rows.append({"verb": outcome.subgoal.verb, "truth": _step_truth(sim, outcome.subgoal)})
         if film is not None:
             film.subgoals[i:i + 1] = [outcome.subgoal]  # after a re-plan the film's steps follow what ran
-        if gallery_dir is not None:
+        if gallery_dir is not None or probe is not None:
             views.append(sim.observe().rgb)
+            if probe is not None:
+                probe.after_step(sim, views[-1])
         if film is not None:
             film.step_done(i, outcome)
 
@@ -186,7 +192,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
             sentence = _instruction(condition, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
-                imag = planner.imagine(obs0, sentence.text, images=gallery_dir is not None)
+                imag = planner.imagine(obs0, sentence.text, images=gallery_dir is not None or condition == "prospection")
             except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
                 rec.update(success=False, refused=str(exc), steps=[], plan=None, failure="wrong subgoal or object",
                            wall_s=round(time.perf_counter() - t0, 3))
@@ -195,6 +201,10 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
             rec["plan_latency_ms"] = round(imag.latency_s * 1000, 3)
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
+            if condition == "prospection":
+                from dreamplan.evaluation.prospection import ProspectionProbe
+
+                probe = ProspectionProbe(imag, obs0, goal.pick)
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         filmed(list(plan))
@@ -221,6 +231,14 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
             rec["gallery"] = _failure_strip(rec, views, imagined, Path(gallery_dir))
             if film is not None:
                 rec["video"] = str(film.finish(Path(gallery_dir) / f"{_failure_stem(rec)}.gif", ep))
+    if probe is not None:
+        rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
+        if gallery_dir is not None:
+            from dreamplan.evaluation.prospection import prospection_strip
+
+            rec["prospection_gallery"] = prospection_strip(
+                probe, f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
+                Path(gallery_dir) / "prospection" / f"{seed}_{Path(str(model)).name}.png")
     if film is not None:
         film.detach()
     return rec
@@ -337,10 +355,10 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     from dreamplan.execution.untrusted import check_step_timeout
 
     for c in cfg.conditions:
-        if c not in CONDITIONS:
+        if c not in CONDITIONS + MEASUREMENTS:
             from dreamplan.errors import UnknownNameError
 
-            raise UnknownNameError("condition", c, (*CONDITIONS, "all"))
+            raise UnknownNameError("condition", c, (*CONDITIONS, *MEASUREMENTS, "all"))
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
@@ -452,8 +470,12 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                                      "step_error_cm": [None if e is None else round(e, 4) for e in err],
                                      "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
                                      "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
-            if c in ("template", "natural"):
+            if c in ("template", "natural", "prospection"):
                 entry["subgoal_accuracy"] = _accuracy(rs)
+            if c == "prospection":
+                from dreamplan.evaluation.prospection import aggregate_prospection
+
+                entry["prospection"] = aggregate_prospection(rs)
             if c == "natural":
                 ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
                 seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
@@ -511,8 +533,9 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
              "|---|---|---|---|---|---|---|---|"]
     for key, e in res.items():
         c = e["condition"]
-        pub_err, pub_succ = PUBLISHED["execution"][c]
-        lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
+        if c in PUBLISHED["execution"]:
+            pub_err, pub_succ = PUBLISHED["execution"][c]
+            lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
         lo, hi = e["ci95"]
         lines.append(f"| {c} | ours ({key}) | " + " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]) +
                      f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
@@ -553,6 +576,11 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         lines.append(f"| {key} | {_pct(e['success_rate'])} | {e.get('attempts_mean', 1):.2f} | "
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
+    for key, e in res.items():
+        if e.get("prospection"):
+            from dreamplan.evaluation.prospection import prospection_markdown
+
+            lines += prospection_markdown(key, e["prospection"])
     lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
     filmed = [r for r in records or [] if r.get("video")]
     if filmed:
@@ -582,7 +610,8 @@ def _plots(res: dict[str, Any], out: Path) -> None:
             vals.append(None if e is None else 100 * e["success_rate"])
             errs.append(None if e is None else (100 * e["ci95"][0], 100 * e["ci95"][1]))
         series[name], errors[name] = vals, errs
-    save_png(out / "success.png", bar_chart(conds, series, errors, "success rate by condition (95 % CI)"))
+    if conds:  # (a run of measurements only has no published success to compare with)
+        save_png(out / "success.png", bar_chart(conds, series, errors, "success rate by condition (95 % CI)"))
     lines = {f"published {f}": PUBLISHED["subgoal_tuple_by_horizon"][f] for f in ("template", "natural")}
     for key, e in res.items():
         if "subgoal_accuracy" in e:
@@ -596,8 +625,11 @@ def _galleries(records: list[dict], out: Path) -> None:
 
     from dreamplan.pictures.images import save_png
 
-    for cls in FAILURE_CLASSES:
-        strips = [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")][:4]
+    groups = [(cls.replace(" ", "_"), [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")])
+              for cls in FAILURE_CLASSES]
+    groups.append(("prospection", [r["prospection_gallery"] for r in records if r.get("prospection_gallery")]))
+    for name, strips in groups:
+        strips = [p for p in strips if Path(p).is_file()][:4]
         if not strips:
             continue
         ims = [Image.open(p).convert("RGB") for p in strips]
@@ -608,4 +640,4 @@ def _galleries(records: list[dict], out: Path) -> None:
             sheet.paste(i, (0, y))
             y += i.height + 8
             i.close()
-        save_png(out / f"gallery_{cls.replace(' ', '_')}.png", np.asarray(sheet))
+        save_png(out / f"gallery_{name}.png", np.asarray(sheet))

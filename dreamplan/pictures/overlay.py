@@ -13,7 +13,7 @@ import numpy as np
 
 from dreamplan.pictures.prospection import ComposedFrame, SceneCutout
 
-__all__ = ["ARROW_RGB", "draw_arrows", "prospection_sheet"]
+__all__ = ["ARROW_RGB", "draw_arrows", "movement_arrows", "prospection_sheet"]
 
 ARROW_RGB = (255, 0, 255)  #: colour of the movement arrows (magenta: no block has it)
 
@@ -51,7 +51,9 @@ def draw_arrows(image: np.ndarray, arrows: list[tuple[tuple[float, float], tuple
     return np.asarray(im)
 
 
-def _arrows(cut: SceneCutout, frame: ComposedFrame) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+def movement_arrows(cut: SceneCutout, frame: ComposedFrame) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """(start, end) pixel pairs (u, v) [px in the observation] of the blocks ``frame`` moved:
+    from where the first observation shows each to where the frame draws it."""
     out = []
     for c in frame.moved:
         p = cut.patches.get(c)
@@ -76,7 +78,7 @@ def prospection_sheet(plan, cut: SceneCutout, frames: list[ComposedFrame], curre
     captions = ["current view | blocks located in the\nfirst observation (circles)"]
     for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
         learned = _upscale(st.rgb, side) if st.rgb is not None else np.full((side, side, 3), 230, np.uint8)
-        composed = draw_arrows(_upscale(fr.rgb, side), _arrows(cut, fr), size)
+        composed = draw_arrows(_upscale(fr.rgb, side), movement_arrows(cut, fr), size)
         moved = ", ".join(fr.moved) or "none"
         tiles.append(np.concatenate([learned, composed], 1))
         captions.append(f"{k}. {st.subgoal}  p = {st.probability:.2f}\nlearned | composed (moved: {moved})")
