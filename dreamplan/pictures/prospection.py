@@ -94,12 +94,24 @@ def inpaint(rgb: np.ndarray, hole: np.ndarray) -> np.ndarray:
     """``rgb`` (H, W, 3) uint8 with the pixels of ``hole`` (H, W) bool filled from their
     surroundings: ring by ring from the hole's edge inwards, each pixel the mean of its
     already known 8-neighbours."""
-    img = np.asarray(rgb, np.float32).copy()
-    known = ~np.asarray(hole, bool)
-    if known.all():
-        return np.asarray(rgb, np.uint8).copy()
-    if not known.any():
+    out = np.asarray(rgb, np.uint8).copy()
+    hole = np.asarray(hole, bool)
+    if not hole.any():
+        return out
+    if hole.all():
         raise ValueError("inpaint needs at least one known pixel")
+    rows, cols = np.nonzero(hole)  # work on the hole's box and its one-pixel rim
+    v0, v1 = max(rows.min() - 1, 0), min(rows.max() + 2, hole.shape[0])
+    u0, u1 = max(cols.min() - 1, 0), min(cols.max() + 2, hole.shape[1])
+    if hole[v0:v1, u0:u1].all():
+        v0, v1, u0, u1 = 0, hole.shape[0], 0, hole.shape[1]
+    out[v0:v1, u0:u1] = _fill(out[v0:v1, u0:u1], hole[v0:v1, u0:u1])
+    return out
+
+
+def _fill(rgb: np.ndarray, hole: np.ndarray) -> np.ndarray:
+    img = rgb.astype(np.float32)
+    known = ~hole
     h, w = known.shape
     while not known.all():
         pad_i = np.pad(img * known[..., None], ((1, 1), (1, 1), (0, 0)))
@@ -134,7 +146,7 @@ def cut_scene(obs: Observation, camera: CameraModel | None = None,
     masks = colour_masks(obs.rgb)
     size = obs.rgb.shape[0]
     vv, uu = np.mgrid[0:size, 0:size]
-    hole = np.zeros(obs.rgb.shape[:2], bool)
+    holes: list[np.ndarray] = []
     patches: dict[str, BlockPatch | None] = {}
     for c in COLOURS:
         s = seen.get(c)
@@ -147,14 +159,23 @@ def cut_scene(obs: Observation, camera: CameraModel | None = None,
             patches[c] = None
             continue
         ring = _dilate(core, 1)
-        hole |= _dilate(core, 2)
+        holes.append(_dilate(core, 2))
         rows, cols = np.nonzero(ring)
         v0, v1, u0, u1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
         alpha = np.where(core, 1.0, np.where(ring, 0.6, 0.0)).astype(np.float32)[v0:v1, u0:u1]
         pix = cam.project(np.asarray(s.position)[None], size)[0]
         patches[c] = BlockPatch(c, obs.rgb[v0:v1, u0:u1].copy(), alpha, (int(u0), int(v0)), pix,
                                 np.asarray(s.position, float), _cam_depth(cam, s.position))
-    return SceneCutout(inpaint(obs.rgb, hole), patches, cam)
+    background = obs.rgb.copy()
+    remaining = np.any(holes, axis=0) if holes else np.zeros(obs.rgb.shape[:2], bool)
+    for hole in holes:  # box by box; every block's pixels count as unknown, so none leaks into a fill
+        rows, cols = np.nonzero(hole)
+        box = (slice(max(rows.min() - 1, 0), rows.max() + 2), slice(max(cols.min() - 1, 0), cols.max() + 2))
+        sub = np.zeros_like(remaining)
+        sub[box] = remaining[box]
+        background = inpaint(background, sub)
+        remaining[box] = False
+    return SceneCutout(np.array(background, np.uint8), patches, cam)
 
 
 def _paste(canvas: np.ndarray, patch: BlockPatch, at: np.ndarray, scale: float) -> None:
@@ -218,14 +239,17 @@ def _arm_layer(canvas: np.ndarray, base: np.ndarray, learned: np.ndarray) -> Non
     k = size // learned.shape[0]
     if k < 1 or learned.shape[0] * k != size:
         raise ValueError(f"the learned image ({learned.shape[0]} px) must divide the frame ({size} px)")
-    up = np.kron(learned, np.ones((k, k, 1), np.uint8)).astype(np.float32)
+    small = learned.astype(np.float32)
     blur = base.astype(np.float32).reshape(size // k, k, size // k, k, 3).mean((1, 3))
-    blur = np.kron(blur, np.ones((k, k, 1), np.float32))
-    diff = np.abs(up - blur).mean(-1)
+    diff = np.abs(small - blur).mean(-1)
     vivid = np.zeros(diff.shape, bool)
-    for m in colour_masks(np.kron(learned, np.ones((k, k, 1), np.uint8))).values():
+    for m in colour_masks(learned).values():
         vivid |= m
-    a = (np.clip((diff - _ARM_DIFF) / _ARM_DIFF, 0, 1) * ~_dilate(vivid, 2))[..., None]
+    a_small = np.clip((diff - _ARM_DIFF) / _ARM_DIFF, 0, 1) * ~_dilate(vivid, 1)
+    if not a_small.any():
+        return
+    a = np.kron(a_small, np.ones((k, k), np.float32))[..., None]
+    up = np.kron(small, np.ones((k, k, 1), np.float32))
     canvas[:] = canvas * (1 - a) + up * a
 
 
