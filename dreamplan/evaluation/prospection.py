@@ -56,8 +56,12 @@ class ProspectionProbe:
     the plan picks; call :meth:`after_step` after each executed step."""
 
     def __init__(self, plan: Any, obs0: Any, pick: str) -> None:
+        from dreamplan.errors import DreamplanError
         from dreamplan.pictures.prospection import compose_plan
 
+        if plan.imagined_blocks() is None or any(s.rgb is None for s in plan.steps):
+            raise DreamplanError("condition prospection needs a model that imagines block positions and images "
+                                 "(model format 4 or later) and a plan imagined with images")
         self.plan, self.pick = plan, pick
         self.frames = compose_plan(plan, obs0)
         self.obs0 = obs0
