@@ -17,7 +17,8 @@ def eval_cmd(
                                                                      "(default: the shipped model)."),
     condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all (these "
                                                              "four), verdicts (the verdict on instructions that "
-                                                             "should and should not run), or a comma-separated "
+                                                             "should and should not run), prospection (templated "
+                                                             "commands, imagined vs real), or a comma-separated "
                                                              "list."),
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
