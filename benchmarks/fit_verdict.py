@@ -19,8 +19,9 @@ weighs what remains).
   role named by its position), on a grid;
 - ``ok_threshold``: among the values on a grid at which, of the commands with more
   than one reading, those whose first reading reaches it are wrong at most
-  ``--max-wrong`` of the time (a wrong execution), those that let the most commands
-  run; of these the highest (the most cautious).
+  ``--max-wrong`` of the time (a wrong execution), the highest (the most cautious) that
+  still lets run all but ``--max-refused`` (1 %) of the commands the most permissive of
+  them lets run.
 
 Writes ``dreamplan/planner/verdict_calibration.json`` with the command, the seeds and
 what was measured.
@@ -92,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", type=int, default=400)
     ap.add_argument("--max-wrong", type=float, default=0.002, help="largest error rate of ok multi-reading verdicts")
+    ap.add_argument("--max-refused", type=float, default=0.01,
+                    help="share of the most permissive threshold's ok commands a more cautious one may refuse")
     ap.add_argument("--dry-run", action="store_true", help="print, do not write the JSON")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
@@ -122,8 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     n = len(rows)
     good = [tau for tau in THRESHOLDS if table[tau]["wrong"] <= args.max_wrong * n]
     most = max((table[tau]["ok"] for tau in good), default=0)
-    # the most cautious threshold that still lets as many validation commands run as any allowed one
-    threshold = max((tau for tau in good if table[tau]["ok"] == most), default=max(THRESHOLDS))
+    # the most cautious threshold that still lets run all but at most --max-refused of the commands the
+    # most permissive allowed one lets run (a single validation command must not decide between 0.7 and 0.99)
+    threshold = max((tau for tau in good if table[tau]["ok"] >= (1 - args.max_refused) * most),
+                    default=max(THRESHOLDS))
     doc = {"temperature": temperature, "ok_threshold": threshold,
            "command": "python benchmarks/fit_verdict.py" + (f" --scenes {args.scenes}" if args.scenes != 400 else "")
            + (f" --max-wrong {args.max_wrong}" if args.max_wrong != 0.002 else ""),

@@ -163,10 +163,12 @@ def test_graphs_the_planner_needs_are_required(model):
      "image.decoded_size gives 96"),
     (lambda m: m["joints"].update(mean=m["joints"]["mean"][:7], std=m["joints"]["std"][:7]),
      "input 'joints' has shape ['batch', 8], axis 1 is 8 but the manifest's joints.mean gives 7"),
-    (lambda m: m["vocabulary"].append("zebra"), "graph 'plan' cannot embed token id 583"),
-    (lambda m: m["vocabulary"].pop(), "graph 'plan' accepts token id 582 but the vocabulary has only 582 words"),
+    (lambda m: m["vocabulary"].append("zebra"), "graph 'plan' cannot embed token id {n} (the last of"),
+    (lambda m: m["vocabulary"].pop(), "graph 'plan' accepts token id {n_minus} but the vocabulary has only {n_minus} words"),
 ])
 def test_dimensions_must_match_the_graphs(model, change, message):
+    n = len(json.loads((model / "manifest.json").read_text())["vocabulary"])  # words before the change
+    message = message.format(n=n, n_minus=n - 1)
     edit(model, change, reseal=True)
     msg = refused(model)
     assert msg.startswith(f"model {model} does not match its graphs: ") and message in msg, msg

@@ -174,7 +174,7 @@ def test_eval_prospection_records(tiny_model, tmp_path):
     res = run_eval(EvalConfig(models=(str(tiny_model),), conditions=("prospection",), episodes=1,
                               controller="servo"), tmp_path, workers=1)
     rec = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
-    assert rec["condition"] == "prospection" and rec["instruction"]["family"] == "template"
+    assert rec["condition"] == "prospection" and rec["instruction"]["family"] == "templated"
     steps = rec["prospection"]["steps"]
     assert len(steps) == len(rec["steps"]) >= 1
     for s in steps:

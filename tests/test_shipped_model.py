@@ -23,7 +23,9 @@ def planner():
 def test_manifest_describes_the_model(planner):
     man = planner.manifest
     assert default_model_dir() == ROOT / "models" / "dreamcell"
-    assert man["training"]["data"]["command"].startswith("dreamplan collect --episodes 5015")
+    assert man["training"]["data"]["command"].startswith("dreamplan collect --episodes 6000")
+    assert "--looks mixed" in man["training"]["data"]["command"]  # trained on randomised appearance
+    assert planner.reads_camera  # block positions through the scene's camera calibration
     assert man["training"]["data"]["seeds"]["stop"] <= 10000  # no evaluation seed in the training data
     assert man["metrics"]["test_split"]["subgoal_accuracy"]["templated"]
     assert set(man["files"]) >= {f"{g}.onnx" for g in man["graphs"]}
@@ -41,6 +43,22 @@ def test_plans_are_right_on_unseen_scenes(planner, seed, text, goal):
     grasp = plan.steps[1].goal.position
     block = sim.block_poses()[goal[0]].position
     assert sum((a - b) ** 2 for a, b in zip(grasp, block)) ** 0.5 < 0.01  # within 1 cm of the block
+
+
+@pytest.mark.parametrize("seed", [0, 20])
+def test_imagined_final_blocks_show_the_stack(planner, seed):
+    """plan.json's imagined_blocks after release: the picked block on top of the place
+    block (where that block stands now), every other block where it is."""
+    import numpy as np
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.tasks import BLOCK_SIZE
+
+    sim = load_scene(seed=seed)
+    before = {c: np.asarray(p) for c, p in sim.block_positions().items()}
+    final = planner.imagine(sim.observe(), "put red on blue").imagined_blocks()[-1]
+    want = dict(before, red=before["blue"] + np.array([0.0, 0.0, BLOCK_SIZE]))
+    for colour, p in final.items():
+        assert np.linalg.norm(np.asarray(p) - want[colour]) < 0.015, (colour, p, want[colour])
 
 
 def test_readme_main_command_succeeds(tmp_path):
