@@ -160,3 +160,55 @@ def test_a_saved_random_look_scene_loads_with_the_same_look(tmp_path):
     np.testing.assert_allclose(loaded.model.light_dir, seeded.model.light_dir)
     assert CameraModel.from_sim(loaded).as_dict() == CameraModel.from_sim(seeded).as_dict()
     np.testing.assert_array_equal(render_rgb(loaded, 64), render_rgb(seeded, 64))
+
+
+@pytest.mark.parametrize("spec, seeds", [("random", [1, 21]), ("random", [41, 61]), ("held-out:light", [11]),
+                                         ("held-out:block", [31]), ("outside:table", [51, 71])])
+def test_perception_finds_every_block_under_random_and_held_out_looks(spec, seeds):
+    from dreamplan.perception.blocks import locate_blocks
+
+    for seed in seeds:
+        sim = load_scene(seed=seed, look=spec)
+        seen = locate_blocks(sim.observe(), CameraModel.from_sim(sim))
+        for c, p in sim.block_positions().items():
+            assert seen[c] is not None, (seed, c)
+            assert np.linalg.norm(seen[c].position[:2] - np.array(p[:2])) < 0.01, (seed, c, sim.look.kind)
+
+
+def test_a_washed_out_top_face_is_still_its_colour():
+    """Seed 1's random look lights the yellow block so brightly that its top face drops
+    to saturation ~0.5: colour alone (the stricter threshold) misses it, depth keeps it."""
+    from dreamplan.perception.blocks import colour_masks, locate_blocks
+
+    sim = load_scene(seed=1, look="random")
+    obs = sim.observe()
+    seen = locate_blocks(obs, CameraModel.from_sim(sim))
+    assert colour_masks(obs.rgb)["yellow"].sum() < 0.6 * seen["yellow"].pixels
+    truth = np.array(sim.block_positions()["yellow"][:2])
+    assert np.linalg.norm(seen["yellow"].position[:2] - truth) < 0.006
+
+
+def test_scene_save_look_option(cli, tmp_path):
+    out = tmp_path / "s.xml"
+    res = cli("scene", "save", "--seed", "12", "--look", "random", "-o", str(out))
+    assert res.exit_code == 0, res.stderr
+    assert out.read_text() == random_scene_xml(12, "random") != random_scene_xml(12)
+    res = cli("scene", "save", "--seed", "12", "--look", "sunny", "-o", str(tmp_path / "t.xml"))
+    assert res.exit_code == 2 and "unknown look 'sunny'" in res.stderr and not (tmp_path / "t.xml").exists()
+    res = cli("scene", "save", "--seed", "12", "--look", "held-out:sky", "-o", str(tmp_path / "t.xml"))
+    assert res.exit_code == 2 and "unknown look family 'sky'" in res.stderr
+    res = cli("scene", "show", "--scene", str(out), "--look", "random", "-o", str(tmp_path / "x.png"))
+    assert res.exit_code == 2 and "carries its own look" in res.stderr
+    res = cli("scene", "save", "--seed", "10003", "--look", "random", "-o", str(tmp_path / "e.xml"))
+    assert res.exit_code == 0 and 'dreamplan_tabletop_seed10003' in (tmp_path / "e.xml").read_text()
+    assert look_for_seed(10003, "random").kind.startswith("held-out:")
+
+
+def test_the_default_look_lies_in_training_cells():
+    for name, value in Look.default().parameters().items():
+        base = _base(name)
+        if base in ("light_count", "table_texture_contrast"):
+            continue
+        lo, hi = ENVELOPE[base]
+        v = _wrapped(base, value)
+        assert lo <= v <= hi and not is_held_out_value(base, v), (name, value)

@@ -20,13 +20,20 @@ def save(
     seed: int = typer.Option(..., "--seed", help="Scene seed (>= 0)."),
     output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write (- for stdout)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+    look: str = typer.Option("default", "--look", help="Appearance: default (as always), random (drawn from the "
+                                                       "training envelope; for seeds >= 10000 a held-out look), "
+                                                       "held-out:FAMILY or outside:FAMILY (FAMILY: table, light, "
+                                                       "camera, block); docs/scene.md."),
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
     from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
     from dreamplan.sim.loader import random_scene_xml
 
+    from dreamplan.sim.scene import look_from_spec
+
+    look_from_spec(max(seed, 0), look)  # an unknown look: refused before anything is written
     target = output_file(output, force)
-    xml = random_scene_xml(seed)
+    xml = random_scene_xml(seed, look)
     if is_stdout(target):
         write_stdout_bytes(xml.encode("utf-8"), "text")
     else:
@@ -39,6 +46,7 @@ def save(
 def show(
     output: Path = typer.Option(..., "-o", "--output", help="PNG file to write (- for stdout)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Scene seed (default 0)."),
+    look: Optional[str] = typer.Option(None, "--look", help="Appearance of a seeded scene (as in scene save)."),
     scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
@@ -52,7 +60,9 @@ def show(
 
     if seed is not None and scene is not None:
         raise OutputError("give either --seed or --scene, not both")
+    if look is not None and scene is not None:
+        raise OutputError("a scene file carries its own look; give --look only with --seed")
     target = output_file(output, force)
-    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle)
+    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle, look=look)
     save_png(target, render_rgb(sim, size))
     wrote(output)

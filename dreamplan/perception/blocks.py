@@ -1,12 +1,18 @@
 """Where the blocks are, from one RGB-D observation and the camera's calibration.
 
-Each pixel is given a colour class by its hue (saturated pixels only: the table, the
-arm and shadows are grey or pale); the pixels of one class are back-projected with
-the depth map through :class:`~dreamplan.sim.camera.CameraModel`, and the block's
-centre is the mean of the points within 6 mm of the highest one (its top face) in x
-and y, half a block below that face in z. On seeded scenes (seeds 0-39) the error is
-0.20 cm median, 0.45 cm at most in x-y and under 0.1 mm in z
-(``python benchmarks/perception.py``).
+The depth map is back-projected through :class:`~dreamplan.sim.camera.CameraModel`;
+only pixels standing out of the table plane (more than ``ABOVE_TABLE_M`` above z = 0)
+can be block pixels, whatever the table's colour or texture. Each of those that is
+coloured enough (saturation and value thresholds low enough for blocks whose top face
+is washed out by bright light) gets the block colour whose hue is nearest, if within
+``HUE_TOLERANCE``; the grey arm and fingers have almost no saturation. The block's
+centre is the mean of its points within 6 mm of the highest one (its top face) in x
+and y, half a block below that face in z.
+
+Validation seeds 1, 11, ..., 391 (``python benchmarks/perception.py --scenes 40 --looks
+LOOKS``): default look 0.20 cm median x-y error, 0.49 cm at most; random looks of the
+training envelope (docs/scene.md) and held-out looks of every family: no block missed
+or off by more than 2 cm among the blocks in view.
 """
 
 from __future__ import annotations
@@ -18,13 +24,16 @@ import numpy as np
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "colour_masks", "locate_blocks", "hue_saturation_value"]
+__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "ABOVE_TABLE_M", "colour_masks", "locate_blocks",
+           "hue_saturation_value"]
 
 #: hue of each block colour, as a fraction of the colour circle (0 red, 1/3 green, 2/3 blue)
 HUES: dict[str, float] = {"red": 0.0, "yellow": 54 / 360, "green": 128 / 360, "blue": 226 / 360}
 HUE_TOLERANCE = 0.06  #: largest hue distance of a block's pixel from its colour [fraction of the circle]
-MIN_SATURATION = 0.55  #: pixels paler than this are not block pixels
-MIN_VALUE = 0.2  #: pixels darker than this are not block pixels
+MIN_SATURATION = 0.55  #: pixels paler than this are not block pixels (colour alone, no depth)
+MIN_SATURATION_ABOVE = 0.30  #: ... among pixels above the table plane (washed-out top faces stay in)
+MIN_VALUE = 0.15  #: pixels darker than this are not block pixels
+ABOVE_TABLE_M = 0.004  #: pixels whose point is this far above the table top can be block pixels [m]
 MIN_PIXELS = 4  #: fewer pixels than this: the block is not seen
 TOP_BAND_M = 0.006  #: points this close to a block's highest point form its top face [m]
 
@@ -53,17 +62,28 @@ def hue_saturation_value(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return h % 1.0, (mx - mn) / np.maximum(mx, 1e-6), mx
 
 
-def colour_masks(rgb: np.ndarray) -> dict[str, np.ndarray]:
-    """Per block colour, a boolean (H, W) mask of the pixels that show it."""
+def colour_masks(rgb: np.ndarray, above: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per block colour, a boolean (H, W) mask of the pixels that show it: each
+    coloured pixel goes to the block colour of the nearest hue (within
+    ``HUE_TOLERANCE``). ``above`` (H, W) bool: the pixels known to stand out of the table
+    plane; only they are considered, with the lower saturation threshold. Without it,
+    colour alone decides (stricter saturation)."""
     h, s, v = hue_saturation_value(rgb)
-    vivid = (s > MIN_SATURATION) & (v > MIN_VALUE)
-    return {c: vivid & (np.abs(((h - hue + 0.5) % 1.0) - 0.5) < HUE_TOLERANCE) for c, hue in HUES.items()}
+    if above is None:
+        vivid = (s > MIN_SATURATION) & (v > MIN_VALUE)
+    else:
+        vivid = np.asarray(above, bool) & (s > MIN_SATURATION_ABOVE) & (v > MIN_VALUE)
+    names = list(HUES)
+    dist = np.stack([np.abs(((h - HUES[c] + 0.5) % 1.0) - 0.5) for c in names])
+    nearest = dist.argmin(0)
+    ok = vivid & (dist.min(0) < HUE_TOLERANCE)
+    return {c: ok & (nearest == k) for k, c in enumerate(names)}
 
 
 def locate_blocks(obs: Observation, camera: CameraModel) -> dict[str, BlockSighting | None]:
     """Every block colour's sighting in ``obs``, or None when the camera does not see it."""
     points = camera.backproject(obs.depth)
-    masks = colour_masks(obs.rgb)
+    masks = colour_masks(obs.rgb, above=points[..., 2] > ABOVE_TABLE_M)
     out: dict[str, BlockSighting | None] = {}
     for colour in COLOURS:
         mask = masks[colour]

@@ -19,7 +19,7 @@ from dreamplan.sim.scene import (
     GRIP_SITE,
     GRIPPER_ACTUATOR,
     block_body,
-    look_for_seed,
+    look_from_spec,
     sample_layout,
     scene_xml,
 )
@@ -36,8 +36,9 @@ _NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
 
 def random_scene_xml(seed: int, look: "Look | str | None" = None) -> str:
     """Self-contained MJCF of the seeded scene, its ``start`` keyframe included, as it
-    looks in ``look``: a :class:`Look`, or a mode of :func:`look_for_seed` (``default``,
-    ``random``, ``mixed``); None is the default look."""
+    looks in ``look``: a :class:`Look`, or a look name of
+    :func:`~dreamplan.sim.scene.look_from_spec` (``default``, ``random``, ``mixed``,
+    ``held-out:FAMILY``, ``outside:FAMILY``); None is the default look."""
     if seed < 0:
         raise SceneError(f"seed must be a non-negative integer, got {seed}")
     look = resolve_look(seed, look)
@@ -59,12 +60,12 @@ def random_scene_xml(seed: int, look: "Look | str | None" = None) -> str:
 
 
 def resolve_look(seed: int, look: "Look | str | None") -> Look:
-    """``look`` as a :class:`Look`: itself, the look mode's look for ``seed``
-    (:func:`look_for_seed`), or the default look for None."""
+    """``look`` as a :class:`Look`: itself, the named look of ``seed``
+    (:func:`~dreamplan.sim.scene.look_from_spec`), or the default look for None."""
     if look is None:
         return Look.default()
     if isinstance(look, str):
-        return look_for_seed(seed, look)
+        return look_from_spec(seed, look)
     return look
 
 

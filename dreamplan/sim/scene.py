@@ -51,6 +51,8 @@ __all__ = [
     "camera_pose",
     "frames_blocks",
     "look_for_seed",
+    "held_out_look",
+    "look_from_spec",
     "VIEW_MARGIN",
     "LOOK_DRAWS",
     "block_body",
@@ -190,7 +192,8 @@ def look_for_seed(seed: int, mode: str) -> Look:
     of seeds, ``random`` otherwise. ``default`` is :meth:`Look.default`.
     """
     if mode not in LOOK_MODES:
-        raise LookError(f"unknown look {mode!r}; choose one of {', '.join(LOOK_MODES)}")
+        raise LookError(f"unknown look {mode!r}; choose one of {', '.join(LOOK_MODES)}, held-out:FAMILY or "
+                        f"outside:FAMILY (FAMILY: {', '.join(FAMILIES)})")
     if mode == "default":
         return Look.default()
     rng = look_rng(seed)
@@ -205,6 +208,39 @@ def look_for_seed(seed: int, mode: str) -> Look:
             look = Look.random(rng)
         if frames_blocks(layout, look):
             return look
+    return replace(look, camera_offset=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
+                   fovy_deg=CAMERA_FOVY)
+
+
+def look_from_spec(seed: int, spec: str) -> Look:
+    """The look of scene ``seed`` named by ``spec``: a mode (``default``, ``random``,
+    ``mixed``: :func:`look_for_seed`) or ``held-out:FAMILY`` / ``outside:FAMILY``
+    (:func:`held_out_look`; FAMILY one of table, light, camera, block)."""
+    kind, sep, family = spec.partition(":")
+    if not sep:
+        return look_for_seed(seed, spec)
+    if kind not in ("held-out", "outside"):
+        raise LookError(f"unknown look {spec!r}; choose one of {', '.join(LOOK_MODES)}, held-out:FAMILY or "
+                        f"outside:FAMILY (FAMILY: {', '.join(FAMILIES)})")
+    if family not in FAMILIES:
+        raise LookError(f"unknown look family {family!r} in {spec!r}; choose one of {', '.join(FAMILIES)}")
+    return held_out_look(seed, family, outside=(kind == "outside"))
+
+
+def held_out_look(seed: int, family: str, outside: bool = False) -> Look:
+    """The evaluation look of scene ``seed`` for ``family`` (:meth:`Look.held_out`, from
+    the seed's look generator). Inside the envelope it is redrawn, like a training look,
+    until the camera frames every block of the seed's layout; just outside it is taken
+    as drawn (a block out of view is one of the things an unfamiliar scene may show)."""
+    rng = look_rng(seed)
+    look = Look.held_out(rng, family, outside)
+    if outside:
+        return look
+    layout = sample_layout(seed)
+    for _ in range(LOOK_DRAWS):
+        if frames_blocks(layout, look):
+            return look
+        look = Look.held_out(rng, family, outside)
     return replace(look, camera_offset=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
                    fovy_deg=CAMERA_FOVY)
 
