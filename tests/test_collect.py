@@ -158,6 +158,14 @@ def test_cli_collect_errors_and_stats(cli, reference, tmp_path):
     assert set(st["total"]["families"]) == {"templated", "natural"}
     for split in ("train", "val"):
         assert st["splits"][split]["held_out_commands"] == 0
+    looks = st["looks"]
+    assert looks["mode"] == "mixed" and looks["kinds"] == {"default": 2, "random": 4}  # seeds 100-105
+    fovy = looks["parameters"]["camera_fovy_deg"]
+    assert 40 <= fovy["min"] < fovy["max"] <= 56 and fovy["envelope"] == [40.0, 56.0]
+    assert looks["parameters"]["light_count"]["min"] == 1
+    res = cli("data", "stats", str(reference))
+    assert res.exit_code == 0 and "looks (mixed): default 2, random 4" in res.stdout
+    assert "camera_fovy_deg" in res.stdout
     png = tmp_path / "ep.png"
     res = cli("data", "show", str(reference), "--episode", "2", "-o", str(png))
     assert res.exit_code == 0 and png.read_bytes()[:4] == b"\x89PNG"

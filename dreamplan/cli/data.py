@@ -77,7 +77,7 @@ def stats_cmd(
     directory: Path = typer.Argument(..., help="Dataset directory."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
 ) -> None:
-    """Episodes, successes, steps, vocabulary, sentence lengths, families and rules, per split."""
+    """Episodes, successes, steps, vocabulary, sentence lengths, families and rules, per split; the looks' envelope."""
     from dreamplan.data.shards import Dataset
     from dreamplan.data.stats import SPLITS, dataset_stats
 
@@ -109,6 +109,14 @@ def stats_cmd(
     con.print("sentence lengths (words): " + ", ".join(
         f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items()))
     con.print(f"test words never seen in train/val: {', '.join(st['test_words_unseen_in_train_val']) or 'none'}")
+    lk = st["looks"]
+    lt = Table(title=f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
+               + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items()))
+    for col in ("parameter", "min", "max", "training envelope"):
+        lt.add_column(col, justify="left" if col == "parameter" else "right")
+    for name, d in lk["parameters"].items():
+        lt.add_row(name, f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
+    con.print(lt)
 
 
 @data_app.command("show")

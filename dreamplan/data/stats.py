@@ -10,7 +10,7 @@ import numpy as np
 from dreamplan.data.shards import Dataset
 from dreamplan.language.generator import tokenize
 
-__all__ = ["dataset_stats"]
+__all__ = ["dataset_stats", "look_envelope"]
 
 SPLITS = ("train", "val", "test")
 
@@ -52,6 +52,33 @@ def _split_stats(eps: list[dict]) -> dict[str, Any]:
     }
 
 
+def look_envelope(eps: list[dict]) -> dict[str, Any]:
+    """The looks of episodes ``eps``: how many of each kind, the table textures, and
+    per look parameter (names and units of :data:`dreamplan.sim.look.ENVELOPE`; the
+    per-light and per-block values pooled) the [min, max] drawn next to the training
+    envelope. Episodes recorded before looks existed count as ``default``."""
+    from dreamplan.sim.look import ENVELOPE, Look
+
+    kinds: Counter[str] = Counter()
+    textures: Counter[str] = Counter()
+    lo: dict[str, float] = {}
+    hi: dict[str, float] = {}
+    for e in eps:
+        look = Look.from_dict(e["look"]) if e.get("look") else Look.default()
+        kinds[look.kind.partition(":")[0] if look.kind.startswith(("held-out", "outside")) else look.kind] += 1
+        textures[look.table_texture] += 1
+        for name, v in look.parameters().items():
+            base = next(k for k in ENVELOPE if name == k or name.startswith(k + "_"))
+            lo[base] = min(lo.get(base, v), v)
+            hi[base] = max(hi.get(base, v), v)
+    return {
+        "kinds": dict(sorted(kinds.items())),
+        "table_textures": dict(sorted(textures.items())),
+        "parameters": {k: {"min": round(lo[k], 4), "max": round(hi[k], 4), "envelope": list(ENVELOPE[k])}
+                       for k in ENVELOPE if k in lo},
+    }
+
+
 def dataset_stats(ds: Dataset) -> dict[str, Any]:
     """Counts over the whole dataset and per split (JSON-ready)."""
     eps = ds.episodes()
@@ -68,4 +95,5 @@ def dataset_stats(ds: Dataset) -> dict[str, Any]:
         "total": total,
         "splits": per,
         "test_words_unseen_in_train_val": unseen,
+        "looks": {"mode": (ds.manifest.get("looks") or {}).get("mode", "default"), **look_envelope(eps)},
     }
