@@ -85,3 +85,28 @@ def test_eval_record_writes_the_results_into_the_models_manifest(tiny_model, tmp
     r = cli("eval", "--model", str(model), "--model", str(tiny_model), "--record", "--out", str(tmp_path / "ev2"))
     assert r.exit_code == 2 and "--record writes into one model's manifest" in r.output
     assert not (tmp_path / "ev2").exists()
+
+
+def test_appearance_conditions_record_the_look_and_the_familiarity_verdict(tiny_model, tmp_path, cli):
+    from dreamplan.evaluation.runner import APPEARANCE_CONDITIONS, expand_conditions
+
+    assert len(expand_conditions("appearance")) == 16 == len(APPEARANCE_CONDITIONS)
+    assert expand_conditions("appearance:camera") == tuple(c for c in APPEARANCE_CONDITIONS if ":camera:" in c)
+    assert expand_conditions("all,appearance:light:inside:natural")[-1] == "appearance:light:inside:natural"
+    conds = ("appearance:camera:outside:template", "appearance:table:inside:natural")
+    cfg = EvalConfig(models=(str(tiny_model),), conditions=conds, episodes=2, controller="servo")
+    res = run_eval(cfg, tmp_path, workers=1)
+    recs = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert len(recs) == 4
+    for r in recs:
+        family, where = r["condition"].split(":")[1:3]
+        assert r["look"]["kind"] == f"{'outside' if where == 'outside' else 'held-out'}:{family}"
+        assert isinstance(r["unfamiliar"], list) and r["instruction"]["family"] in ("templated", "natural")
+    e = res["tiny:appearance:camera:outside:template"]["appearance"]
+    assert e["family"] == "camera" and e["where"] == "outside" and e["commands"] == "template"
+    assert e["success_or_unfamiliar"] + e["silent_failures"] == 2
+    md = (tmp_path / "results.md").read_text()
+    assert "## Appearance: held-out looks per family" in md and "| tiny | camera | outside | template | 2 |" in md
+    res = cli("eval", "--model", str(tiny_model), "--condition", "appearance:sky", "--episodes", "1",
+              "--out", str(tmp_path / "bad"))
+    assert res.exit_code == 2 and "unknown condition 'appearance:sky'" in res.stderr

@@ -212,3 +212,18 @@ def test_the_default_look_lies_in_training_cells():
         lo, hi = ENVELOPE[base]
         v = _wrapped(base, value)
         assert lo <= v <= hi and not is_held_out_value(base, v), (name, value)
+
+
+def test_training_looks_are_those_the_collected_dataset_has():
+    """The looks (and their MJCF) of seeds 0-299 under --looks mixed, as collected from
+    commit aac237c on: changing them would make new episodes unlike the dataset's."""
+    import json
+
+    from dreamplan.sim.scene import scene_xml
+
+    h = hashlib.sha256()
+    for s in range(0, 300):
+        lk = look_for_seed(s, "mixed")
+        h.update(json.dumps(lk.as_dict()).encode())
+        h.update(scene_xml(sample_layout(s), None, lk).encode())
+    assert h.hexdigest() == "17ae6965239ec906d27772156f5fdd126ac75218bd3c639fb6ecbcedbe9093df"

@@ -15,7 +15,9 @@ from dreamplan.cli._common import CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_e
 def eval_cmd(
     model: Optional[List[Path]] = typer.Option(None, "--model", help="Model directory; repeat to compare models "
                                                                      "(default: the shipped model)."),
-    condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all, or a "
+    condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all (those "
+                                                             "four), appearance (held-out looks per family, "
+                                                             "docs/results.md), appearance:FAMILY, or a "
                                                              "comma-separated list."),
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
@@ -43,11 +45,11 @@ def eval_cmd(
 
     from dreamplan.control.registry import parse_options
     from dreamplan.errors import DreamplanError
-    from dreamplan.evaluation.runner import CONDITIONS, EvalConfig, record_in_manifest, run_eval
+    from dreamplan.evaluation.runner import EvalConfig, expand_conditions, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
     from dreamplan.sim.faults import parse_faults
 
-    conds = CONDITIONS if condition == "all" else tuple(c.strip() for c in condition.split(",") if c.strip())
+    conds = expand_conditions(condition)
     models = tuple(str(m) for m in (model or [default_model_dir()]))
     if record and len(models) != 1:
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")

@@ -37,7 +37,7 @@ class MonitorRecord(TypedDict, total=False):
 
 class _Required(TypedDict):
     model: str | None  #: None for the oracle, which does not depend on a model
-    condition: str  #: one of dreamplan.evaluation.runner.CONDITIONS
+    condition: str  #: one of dreamplan.evaluation.runner.CONDITIONS or APPEARANCE_CONDITIONS
     seed: int  #: scene seed (>= dreamplan.tasks.EVAL_SEED_START)
     goal: dict[str, str]  #: {"pick": colour, "place": colour}
     true_plan: list[dict[str, str | None]]
@@ -66,5 +66,7 @@ class EvalRecord(_Required, total=False):
     attempts: int
     monitor: list[MonitorRecord]
     stopped: str | None
+    look: dict[str, Any]  #: appearance conditions: the scene's look (dreamplan.sim.look.Look.as_dict)
+    unfamiliar: list[str]  #: appearance conditions: what looked unfamiliar in the first observation (empty: familiar)
     gallery: str  #: failure strip (PNG), path
     video: str  #: failure video (GIF), path

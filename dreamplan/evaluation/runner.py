@@ -8,6 +8,15 @@ Conditions (after the paper):
   command, or a natural one that may use held-out phrasing), the actor predicts
   the goals.
 
+- ``appearance``: ``template`` and ``natural`` under held-out looks
+  (:func:`dreamplan.sim.scene.held_out_look`), one condition per look family, inside
+  the training envelope (values training never drew) and just outside it, named
+  ``appearance:FAMILY:inside|outside:template|natural``. The first observation is also
+  judged by :func:`dreamplan.perception.familiarity.scene_problems`; the episode is
+  executed either way, and its record says whether the scene was called unfamiliar.
+  Just outside, an episode counts as handled when it succeeded or was called
+  unfamiliar; inside, an unfamiliar verdict is a false alarm.
+
 Episode (condition c, seed s): the scene of seed s, the goal
 ``random_goal(default_rng([s, 1]))``, the instruction from ``default_rng([s, 5])``.
 The actor runs closed loop: before each step it sees the current observation. The
@@ -35,10 +44,36 @@ from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 from dreamplan.evaluation.records import EvalRecord
 
-__all__ = ["CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval", "record_in_manifest",
-           "PUBLISHED"]
+__all__ = ["CONDITIONS", "APPEARANCE_CONDITIONS", "EVAL_FILES", "EvalConfig", "evaluate_episode", "run_eval",
+           "record_in_manifest", "expand_conditions", "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
+#: the appearance conditions: appearance:FAMILY:inside|outside:COMMANDS (see the module docstring)
+APPEARANCE_CONDITIONS = tuple(f"appearance:{f}:{w}:{c}" for f in ("table", "light", "camera", "block")
+                              for w in ("inside", "outside") for c in ("template", "natural"))
+
+
+def expand_conditions(text: str) -> tuple[str, ...]:
+    """The conditions named by a ``--condition`` value: ``all`` (the published four),
+    ``appearance`` (every appearance condition), ``appearance:FAMILY`` (its four), or a
+    comma-separated list of those and single condition names."""
+    out: list[str] = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        if part == "all":
+            out += CONDITIONS
+        elif part == "appearance" or (part.startswith("appearance:") and part.count(":") == 1):
+            fam = part.partition(":")[2]
+            out += [c for c in APPEARANCE_CONDITIONS if not fam or c.split(":")[1] == fam] or [part]
+        else:
+            out.append(part)
+    return tuple(dict.fromkeys(out))
+
+
+def _base_condition(condition: str) -> str:
+    """The condition whose plan an appearance condition runs (``template``, ``natural``)."""
+    return condition.rsplit(":", 1)[1] if condition.startswith("appearance:") else condition
 PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
         "oracle": ([0.04, 0.03, 0.04, 0.04, 0.04], 98.4),
@@ -128,7 +163,13 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
     model, condition, seed = job
     t0 = time.perf_counter()
-    sim = load_scene(seed=seed)
+    look = None
+    if condition.startswith("appearance:"):
+        from dreamplan.sim.scene import held_out_look
+
+        _, family, where, _ = condition.split(":")
+        look = held_out_look(seed, family, outside=(where == "outside"))
+    sim = load_scene(seed=seed, look=look)
     goal = random_goal(np.random.default_rng([seed, 1]))
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
@@ -137,6 +178,9 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     rec: EvalRecord = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,  # type: ignore[typeddict-item]
                        "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan],
                        "fault_names": list(faults), "recovery": bool(recovery)}
+    if look is not None:
+        rec["look"] = look.as_dict()
+    base = _base_condition(condition)
     held: list[str | None] = []
     views: list[np.ndarray] = []
     imagined: list[np.ndarray] = []
@@ -178,12 +222,16 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     else:
         planner = _planner(model)
         obs0 = sim.observe(planner.size)
+        if look is not None:
+            from dreamplan.perception.familiarity import scene_problems
+
+            rec["unfamiliar"] = scene_problems(obs0, camera)
         if gallery_dir is not None:
             views.append(obs0.rgb)
-        if condition == "gt-action":
+        if base == "gt-action":
             plan = true_plan
         else:
-            sentence = _instruction(condition, goal, sim, seed)
+            sentence = _instruction(base, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
                 imag = planner.imagine(obs0, sentence.text, images=gallery_dir is not None)
@@ -198,8 +246,8 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         filmed(list(plan))
-        loop = PlannerLoop(planner, sim, None if condition == "gt-action" else sentence.text, obs0,
-                           list(true_plan) if condition == "gt-action" else None)
+        loop = PlannerLoop(planner, sim, None if base == "gt-action" else sentence.text, obs0,
+                           list(true_plan) if base == "gt-action" else None)
         recovered = run(list(plan), loop.goal_for, loop.replan if recovery else None)
     ep = recovered.episode
     for row, chk in zip(monitor_rows, (c for a in recovered.attempts for c in a.checks)):
@@ -337,10 +385,10 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     from dreamplan.execution.untrusted import check_step_timeout
 
     for c in cfg.conditions:
-        if c not in CONDITIONS:
+        if c not in CONDITIONS and c not in APPEARANCE_CONDITIONS:
             from dreamplan.errors import UnknownNameError
 
-            raise UnknownNameError("condition", c, (*CONDITIONS, "all"))
+            raise UnknownNameError("condition", c, (*CONDITIONS, "all", "appearance", *APPEARANCE_CONDITIONS))
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
@@ -452,8 +500,18 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                                      "step_error_cm": [None if e is None else round(e, 4) for e in err],
                                      "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
                                      "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
-            if c in ("template", "natural"):
+            if _base_condition(c) in ("template", "natural"):
                 entry["subgoal_accuracy"] = _accuracy(rs)
+            if c.startswith("appearance:"):
+                flagged = sum(bool(r.get("unfamiliar")) for r in rs)
+                handled = sum(bool(r["success"] or r.get("unfamiliar")) for r in rs)
+                entry["appearance"] = {
+                    "family": c.split(":")[1], "where": c.split(":")[2], "commands": _base_condition(c),
+                    "unfamiliar": flagged, "success_or_unfamiliar": handled,
+                    "success_or_unfamiliar_rate": handled / n, "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
+                    "silent_failures": n - handled,
+                    "successes_not_flagged": sum(bool(r["success"] and not r.get("unfamiliar")) for r in rs),
+                    "reasons": _reasons(rs)}
             if c == "natural":
                 ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
                 seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
@@ -469,6 +527,18 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                 entry["plan_latency_ms_median"] = float(np.median(lat))
             out[key] = entry
     return out
+
+
+def _reasons(rs: list[dict]) -> dict[str, int]:
+    """How often each kind of unfamiliarity was said (the reason's words before any number)."""
+    import re
+    from collections import Counter
+
+    c: Counter[str] = Counter()
+    for r in rs:
+        for p in r.get("unfamiliar") or []:
+            c[re.split(r"\s[-\d(]", p, maxsplit=1)[0]] += 1
+    return dict(c.most_common())
 
 
 def _monitor_scores(rs: list[dict]) -> dict[str, Any]:
@@ -500,8 +570,12 @@ def _pct(v: float | None) -> str:
 
 
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
+    named = list(cfg.conditions)
+    for group, members in (("all", CONDITIONS), ("appearance", APPEARANCE_CONDITIONS)):
+        if set(members) <= set(named):
+            named = [group if c == members[0] else c for c in named if c == members[0] or c not in members]
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
-           f"{'all' if set(cfg.conditions) == set(CONDITIONS) else ','.join(cfg.conditions)} --episodes "
+           f"{','.join(named)} --episodes "
            f"{cfg.episodes} --seed-start {cfg.seed_start} {cfg.controller_args()}")
     lines = ["# Evaluation results", "", f"Command: `{cmd}`", "",
              f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`"
@@ -511,8 +585,9 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
              "|---|---|---|---|---|---|---|---|"]
     for key, e in res.items():
         c = e["condition"]
-        pub_err, pub_succ = PUBLISHED["execution"][c]
-        lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
+        if c in PUBLISHED["execution"]:
+            pub_err, pub_succ = PUBLISHED["execution"][c]
+            lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
         lo, hi = e["ci95"]
         lines.append(f"| {c} | ours ({key}) | " + " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]) +
                      f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
@@ -523,6 +598,8 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         lines.append(f"| published | {fam} | tuple | " + " | ".join(f"{v:.1f}" for v in pub) + " |")
         for key, e in res.items():
             if e["condition"] != fam or "subgoal_accuracy" not in e:
+                continue
+            if "appearance" in e:
                 continue
             for part in ("verb", "to_obj", "with_obj", "tuple"):
                 lines.append(f"| ours ({key}) | {fam} | {part} | " +
@@ -553,6 +630,20 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         lines.append(f"| {key} | {_pct(e['success_rate'])} | {e.get('attempts_mean', 1):.2f} | "
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
+    app = [e for e in res.values() if "appearance" in e]
+    if app:
+        lines += ["", "## Appearance: held-out looks per family (inside the training envelope, and just outside)", "",
+                  "| model | family | looks | commands | episodes | success % (95 % CI) | called unfamiliar | "
+                  "success or unfamiliar % (95 % CI) | failed without a warning |", "|---|---|---|---|---|---|---|---|---|"]
+        for e in app:
+            a = e["appearance"]
+            lo, hi = e["ci95"]
+            slo, shi = a["ci95_success_or_unfamiliar"]
+            lines.append(f"| {Path(str(e['model'])).name} | {a['family']} | {a['where']} | {a['commands']} | "
+                         f"{e['episodes']} | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {a['unfamiliar']} | "
+                         f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | {a['silent_failures']} |")
+        lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
+                  "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
     lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`; failure galleries: `gallery_*.png`.", ""]
     filmed = [r for r in records or [] if r.get("video")]
     if filmed:
@@ -582,10 +673,11 @@ def _plots(res: dict[str, Any], out: Path) -> None:
             vals.append(None if e is None else 100 * e["success_rate"])
             errs.append(None if e is None else (100 * e["ci95"][0], 100 * e["ci95"][1]))
         series[name], errors[name] = vals, errs
-    save_png(out / "success.png", bar_chart(conds, series, errors, "success rate by condition (95 % CI)"))
+    if conds:  # appearance conditions alone have no published figure to stand next to
+        save_png(out / "success.png", bar_chart(conds, series, errors, "success rate by condition (95 % CI)"))
     lines = {f"published {f}": PUBLISHED["subgoal_tuple_by_horizon"][f] for f in ("template", "natural")}
     for key, e in res.items():
-        if "subgoal_accuracy" in e:
+        if "subgoal_accuracy" in e and "appearance" not in e:  # appearance conditions: their own table
             lines[key] = [100 * a["tuple"] for a in e["subgoal_accuracy"]]
     save_png(out / "accuracy_by_horizon.png", line_chart(list(range(1, HORIZON + 1)), lines, "subgoal accuracy (tuple)",
                                                          "horizon", ymin=50.0))

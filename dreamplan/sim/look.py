@@ -46,6 +46,7 @@ __all__ = [
     "Look",
     "look_rng",
     "camera_rotation_offset",
+    "camera_angles_of",
     "hsv",
     "block_shade",
 ]
@@ -190,6 +191,14 @@ def camera_rotation_offset(angles_deg) -> np.ndarray:
     rx = np.array([[1, 0, 0], [0, math.cos(p), -math.sin(p)], [0, math.sin(p), math.cos(p)]])
     rz = np.array([[math.cos(r), -math.sin(r), 0], [math.sin(r), math.cos(r), 0], [0, 0, 1]])
     return ry @ rx @ rz
+
+
+def camera_angles_of(rotation_offset) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) [deg] of a (3, 3) rotation in the camera's own frame: the
+    inverse of :func:`camera_rotation_offset` (pitch within +-90 degrees)."""
+    m = np.asarray(rotation_offset, float)
+    pitch = math.asin(float(np.clip(-m[1, 2], -1.0, 1.0)))
+    return (math.degrees(math.atan2(m[0, 2], m[2, 2])), math.degrees(pitch), math.degrees(math.atan2(m[1, 0], m[1, 1])))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,162 @@
+"""Is a scene like the ones the model was trained on? Decided from the first
+observation (RGB-D + joints) and the camera's calibration only, never the simulator.
+
+:func:`scene_features` measures, :func:`scene_problems` compares with the training
+envelope (docs/scene.md) and says what looks wrong, in words a person can act on:
+
+- the camera's calibration: its position, orientation and field of view against the
+  envelope of camera placements training drew (with a small tolerance);
+- the table plane: the share of pixels whose back-projected point lies on the table
+  top (z = 0). If the camera points elsewhere, or its calibration is not the camera's
+  real pose, the table is not where the calibration says;
+- the table's rendered colour (median over table-plane pixels): too dark, or too
+  strongly coloured, for any training look;
+- the blocks (:func:`~dreamplan.perception.blocks.locate_blocks`): each of the four
+  must be seen, whole (not cut by the image border), resting on the table inside the
+  workspace training scenes start in, with a hue near its colour's;
+- the gripper must be open (every training episode starts open).
+
+Thresholds (``LIMITS``) were chosen on validation-split seeds (seed % 10 == 1, below
+10000) with training-envelope looks, at the extremes measured there plus a margin, so
+that training-like scenes raise no alarm; their false-alarm and detection rates are
+printed by ``python benchmarks/familiarity.py`` (docs/scene.md).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dreamplan.perception.blocks import ABOVE_TABLE_M, colour_masks, hue_saturation_value, locate_blocks
+from dreamplan.sim.camera import CameraModel, Observation
+from dreamplan.sim.look import BLOCK_RGBA, ENVELOPE, camera_angles_of, hsv
+from dreamplan.sim.scene import CAMERA_POS, WORKSPACE_X, WORKSPACE_Y, camera_pose
+from dreamplan.tasks import BLOCK_SIZE, COLOURS
+
+__all__ = ["LIMITS", "scene_features", "scene_problems", "problems_from_features"]
+
+PLANE_BAND_M = 0.004  #: a pixel's point this close to z = 0 lies on the table top [m]
+CLIPPED_VALUE = 0.97  #: block pixels at least this bright are overexposed: their hue is not measured
+
+#: thresholds of :func:`scene_problems` (units in the names); see the module docstring
+LIMITS: dict[str, float] = {
+    "camera_offset_m": 0.055,  # envelope 0.05 per axis
+    "camera_angle_deg": 5.75,  # envelope 5 per angle
+    "fovy_low_deg": 39.5,  # envelope 40-56
+    "fovy_high_deg": 56.5,
+    "table_plane_share": 0.60,  # least share of pixels on the table plane (training: >= 0.76)
+    "table_value_min": 0.13,  # darkest median table brightness (training: >= 0.149)
+    "table_saturation_max": 0.45,  # most saturated median table colour (training: <= 0.40)
+    "block_hue_deg": 10.5,  # largest median hue distance of a block from its colour (training: <= 9.2)
+    "edge_frac": 0.03,  # a block's pixel centroid this close to the image border: at the edge [of the side]
+    #                     (training: >= 0.057, every start frames the blocks 6 % inside)
+    "workspace_margin_m": 0.03,  # blocks within this of the training workspace window [m]
+    "block_rest_z_m": 0.01,  # a block's top at most this above a block's height: on the table [m]
+    "gripper_open_min": 0.8,  # the gripper opening at the start (fraction of the stroke)
+}
+
+
+def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
+    """What :func:`scene_problems` judges, measured from ``obs`` and ``camera``: the
+    camera's offset from the default placement (``camera_offset_m`` (3,), ``camera_angles_deg``
+    (yaw, pitch, roll), ``fovy_deg``), ``table_plane_share``, ``table_value`` and
+    ``table_saturation`` (median over table-plane pixels, in [0, 1]), per block colour its
+    sighting (``blocks``: position [m], top_z [m], pixels, ``centroid`` (u, v) as fractions
+    of the image side, ``hue_deg``: median signed hue distance [deg] of its pixels that
+    are not overexposed from its colour's hue, None if all are) or None, and ``gripper``
+    (opening in [0, 1])."""
+    from dreamplan.sim.look import Look
+
+    _, rot0 = camera_pose(Look.default())
+    offset = np.asarray(camera.position, float) - CAMERA_POS
+    angles = camera_angles_of(rot0.T @ np.asarray(camera.rotation, float))
+    points = camera.backproject(obs.depth)
+    z = points[..., 2]
+    plane = np.abs(z) < PLANE_BAND_M
+    h, s, v = hue_saturation_value(obs.rgb)
+    masks = colour_masks(obs.rgb, above=z > ABOVE_TABLE_M)
+    block_px = np.any(np.stack(list(masks.values())), 0)
+    table = plane & ~block_px
+    size = obs.rgb.shape[0]
+    blocks: dict[str, dict[str, Any] | None] = {}
+    for c, seen in locate_blocks(obs, camera).items():
+        if seen is None:
+            blocks[c] = None
+            continue
+        unclipped = masks[c] & (v < CLIPPED_VALUE)
+        dh = ((h[unclipped] - hsv(BLOCK_RGBA[c])[0] / 360.0 + 0.5) % 1.0 - 0.5) * 360.0
+        blocks[c] = {"position": [round(float(x), 4) for x in seen.position], "top_z": round(seen.top_z, 4),
+                     "pixels": seen.pixels, "centroid": [round(float(x) / size, 4) for x in seen.pixel],
+                     "hue_deg": round(float(np.median(dh)), 2) if dh.size else None}
+    return {
+        "camera_offset_m": [round(float(x), 4) for x in offset],
+        "camera_angles_deg": [round(float(a), 2) for a in angles],
+        "fovy_deg": round(float(camera.fovy_deg), 3),
+        "table_plane_share": round(float(plane.mean()), 4),
+        "table_value": round(float(np.median(v[table])), 4) if table.any() else None,
+        "table_saturation": round(float(np.median(s[table])), 4) if table.any() else None,
+        "blocks": blocks,
+        "gripper": round(float(obs.joints[-1]), 3),
+    }
+
+
+def scene_problems(obs: Observation, camera: CameraModel) -> list[str]:
+    """Why the scene of this first observation is unlike every training scene, one
+    sentence per problem; empty when it is familiar. ``obs``: the observation before
+    anything moved (rgb (H, W, 3), depth (H, W), joints (8,)); ``camera``: the
+    calibration of the camera that took it."""
+    return problems_from_features(scene_features(obs, camera))
+
+
+def problems_from_features(f: dict[str, Any]) -> list[str]:
+    """:func:`scene_problems` of already measured :func:`scene_features`."""
+    out: list[str] = []
+    L = LIMITS
+    off = np.asarray(f["camera_offset_m"])
+    if np.abs(off).max() > L["camera_offset_m"]:
+        axis = "xyz"[int(np.abs(off).argmax())]
+        out.append(f"the camera is {100 * float(np.abs(off).max()):.1f} cm from its usual place along {axis} "
+                   f"(training moved it at most {100 * ENVELOPE['camera_offset_m'][1]:.0f} cm per axis)")
+    ang = np.asarray(f["camera_angles_deg"])
+    if np.abs(ang).max() > L["camera_angle_deg"]:
+        name = ("yaw", "pitch", "roll")[int(np.abs(ang).argmax())]
+        out.append(f"the camera is turned {float(np.abs(ang).max()):.1f} degrees in {name} from its usual "
+                   f"direction (training turned it at most {ENVELOPE['camera_angle_deg'][1]:.0f} degrees)")
+    lo, hi = ENVELOPE["camera_fovy_deg"]
+    if not L["fovy_low_deg"] <= f["fovy_deg"] <= L["fovy_high_deg"]:
+        out.append(f"the camera's field of view is {f['fovy_deg']:.1f} degrees (training: {lo:.0f}-{hi:.0f})")
+    if f["table_plane_share"] < L["table_plane_share"]:
+        out.append(f"only {100 * f['table_plane_share']:.0f} % of the image lies on the table top where the "
+                   "camera's calibration puts it: the camera points elsewhere or its calibration is wrong")
+    if f["table_value"] is not None:
+        if f["table_value"] < L["table_value_min"]:
+            out.append(f"the table looks very dark (brightness {f['table_value']:.2f}, below "
+                       f"{L['table_value_min']:.2f}: darker than any training table)")
+        if f["table_saturation"] > L["table_saturation_max"]:
+            out.append(f"the table is strongly coloured (saturation {f['table_saturation']:.2f}; training tables "
+                       f"were at most {ENVELOPE['table_saturation'][1]:.2f})")
+    missing = [c for c in COLOURS if f["blocks"][c] is None]
+    if missing:
+        out.append(f"the camera does not see the {' and '.join(missing)} block{'s' if len(missing) > 1 else ''} "
+                   "(every training scene shows all four)")
+    for c in COLOURS:
+        b = f["blocks"][c]
+        if b is None:
+            continue
+        x, y, _ = b["position"]
+        m = L["workspace_margin_m"]
+        e = L["edge_frac"]
+        if min(b["centroid"]) < e or max(b["centroid"]) > 1 - e:
+            out.append(f"the {c} block is at the edge of the image (partly out of view)")
+        elif not (WORKSPACE_X[0] - m <= x <= WORKSPACE_X[1] + m and WORKSPACE_Y[0] - m <= y <= WORKSPACE_Y[1] + m):
+            out.append(f"the {c} block at ({x:.2f}, {y:.2f}) m is outside the workspace training scenes start in "
+                       f"(x {WORKSPACE_X[0]:.2f}-{WORKSPACE_X[1]:.2f}, y {WORKSPACE_Y[0]:.2f}-{WORKSPACE_Y[1]:.2f} m)")
+        if b["top_z"] > BLOCK_SIZE + L["block_rest_z_m"]:
+            out.append(f"the {c} block does not rest on the table (its top is {100 * b['top_z']:.1f} cm high); "
+                       "training scenes start with every block on the table")
+        if b["hue_deg"] is not None and abs(b["hue_deg"]) > L["block_hue_deg"]:
+            out.append(f"the {c} block's colour is {abs(b['hue_deg']):.0f} degrees of hue away from the usual {c}")
+    if f["gripper"] < L["gripper_open_min"]:
+        out.append(f"the gripper starts {100 * f['gripper']:.0f} % open (training episodes start fully open)")
+    return out
