@@ -86,4 +86,5 @@ def eval_cmd(
                   f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}",
                   ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]))
     Console().print(t)
-    typer.echo(f"tables: {out / 'results.md'}; plots: {out / 'success.png'}, {out / 'accuracy_by_horizon.png'}")
+    plots = [str(out / p) for p in ("success.png", "accuracy_by_horizon.png") if (out / p).is_file()]
+    typer.echo(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}")
