@@ -18,8 +18,9 @@ def eval_cmd(
     condition: str = typer.Option("all", "--condition", help="oracle, gt-action, template, natural, all (these "
                                                              "four), verdicts (the verdict on instructions that "
                                                              "should and should not run), prospection (templated "
-                                                             "commands, imagined vs real), or a comma-separated "
-                                                             "list."),
+                                                             "commands, imagined vs real), appearance (held-out "
+                                                             "looks per family), appearance:FAMILY, or a "
+                                                             "comma-separated list."),
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
@@ -46,11 +47,11 @@ def eval_cmd(
 
     from dreamplan.control.registry import parse_options
     from dreamplan.errors import DreamplanError
-    from dreamplan.evaluation.runner import CONDITIONS, EvalConfig, record_in_manifest, run_eval
+    from dreamplan.evaluation.runner import EvalConfig, expand_conditions, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
     from dreamplan.sim.faults import parse_faults
 
-    conds = CONDITIONS if condition == "all" else tuple(c.strip() for c in condition.split(",") if c.strip())
+    conds = expand_conditions(condition)
     models = tuple(str(m) for m in (model or [default_model_dir()]))
     if record and len(models) != 1:
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
@@ -95,4 +96,5 @@ def eval_cmd(
                   f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}",
                   ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]))
     Console().print(t)
-    typer.echo(f"tables: {out / 'results.md'}; plots: {out / 'success.png'}, {out / 'accuracy_by_horizon.png'}")
+    plots = [str(out / p) for p in ("success.png", "accuracy_by_horizon.png") if (out / p).is_file()]
+    typer.echo(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}")
