@@ -294,6 +294,14 @@ def _with_sheets(doc: dict[str, Any]) -> dict[str, Any]:
     return doc
 
 
+def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str, ...]) -> tuple[str, ...]:
+    """Why the scene looks unfamiliar: what the caller says, then what the first
+    observation shows (:func:`dreamplan.perception.familiarity.scene_problems`)."""
+    from dreamplan.perception.familiarity import scene_problems
+
+    return tuple(dict.fromkeys([*given, *scene_problems(obs0, camera)]))
+
+
 @output_session()
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
@@ -303,7 +311,8 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     (``settle``: let physics settle the scene first, see :func:`~dreamplan.sim.loader.load_scene`;
     ``video``: also the imagined plan as ``imagined.gif``). plan.json carries the
     verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
-    contact sheet; ``scene_problems``: why the scene looks unfamiliar, if it does."""
+    contact sheet; ``scene_problems``: further reasons the scene looks unfamiliar (the
+    first observation is checked in any case, :func:`_scene_problems`)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
@@ -313,8 +322,9 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle,
                                   command="imagine")
     obs0 = sim.observe(planner.size)
-    verdict = decide(planner, obs0, instruction, camera=CameraModel.from_sim(sim),
-                     scene_problems=tuple(scene_problems))
+    camera = CameraModel.from_sim(sim)
+    verdict = decide(planner, obs0, instruction, camera=camera,
+                     scene_problems=_scene_problems(obs0, camera, scene_problems))
     view = render_rgb(sim, 192)
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
@@ -351,7 +361,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     1-based) names one of its alternatives, or, for ``ambiguous`` and ``unfamiliar``,
     ``clarify(plan_doc, out_dir)`` returns one (None: none). A run stopped by its verdict
     returns a report with ``needs_clarification`` true (exit code 3 on the command
-    line). ``scene_problems``: why the scene looks unfamiliar, if it does.
+    line). ``scene_problems``: further reasons the scene looks unfamiliar (the first
+    observation is checked in any case).
 
     Every step is checked from the observation after it (the step monitor); with
     ``replan`` (the default) a failed step makes the planner plan again from the
@@ -378,7 +389,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
-    verdict = decide(planner, obs0, instruction, camera=camera, scene_problems=tuple(scene_problems))
+    verdict = decide(planner, obs0, instruction, camera=camera,
+                     scene_problems=_scene_problems(obs0, camera, scene_problems))
     imagined = _verdict_images(verdict, render_rgb(sim, 192), out_dir, obs0)
     best = verdict.best
     doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict,
