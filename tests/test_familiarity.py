@@ -67,7 +67,7 @@ def test_a_strongly_coloured_or_black_table_is_named():
 
     from dreamplan.sim.look import Look
 
-    _, obs, cam = _first(101, replace(Look.default(), table_rgb=(0.2, 0.55, 0.9), table_rgb2=(0.2, 0.55, 0.9)))
+    _, obs, cam = _first(101, replace(Look.default(), table_rgb=(0.05, 0.45, 0.95), table_rgb2=(0.05, 0.45, 0.95)))
     assert any("strongly coloured" in p for p in scene_problems(obs, cam))
-    _, obs, cam = _first(101, replace(Look.default(), table_rgb=(0.07, 0.07, 0.07), table_rgb2=(0.07, 0.07, 0.07)))
+    _, obs, cam = _first(101, replace(Look.default(), table_rgb=(0.01, 0.01, 0.01), table_rgb2=(0.01, 0.01, 0.01)))
     assert any("very dark" in p for p in scene_problems(obs, cam))

@@ -49,7 +49,9 @@ def _decide(planner, scene, text, **kw):
     ("move the red block to the left", "unsupported", None),
     ("what colour is the leftmost block?", "unsupported", None),
     ("don't move anything", "unsupported", None),
-    ("put the scarlet block on the navy block", "unknown", None),
+    ("put the scarlet block on the navy block", "ok", ("red", "blue")),  # xkcd survey names
+    ("set the crimson cube atop the azure one", "ok", ("red", "blue")),  # CSS azure is pale: the survey's
+    ("put the zorblax block on the navy block", "unknown", None),
 ])
 def test_each_verdict_kind(planner, scene, text, kind, reading):
     v = _decide(planner, scene, text)

@@ -25,6 +25,9 @@ and more; transpositions count 1); accents are ignored ("blüe" reads as "blue")
 
 from __future__ import annotations
 
+import colorsys
+import json
+
 import re
 import unicodedata
 from dataclasses import dataclass, field
@@ -147,9 +150,29 @@ def _css_names() -> dict[str, tuple[int, int, int]]:
     return {n: tuple(webcolors.name_to_rgb(n, spec=webcolors.CSS3)) for n in webcolors.names(webcolors.CSS3)}
 
 
+@lru_cache(maxsize=1)
+def _xkcd_names() -> dict[str, tuple[int, int, int]]:
+    """The xkcd colour survey's 949 names (what people called colours; CC0, file
+    ``xkcd_colours.json``) -> RGB (0-255), names without spaces or hyphens."""
+    from importlib import resources
+
+    doc = json.loads(resources.files("dreamplan.language").joinpath("xkcd_colours.json").read_text())
+    return {n.replace(" ", "").replace("-", "").replace("'", ""): tuple(int(h[i:i + 2], 16) for i in (1, 3, 5))
+            for n, h in doc["colours"].items()}
+
+
 def colour_name_rgb(word: str) -> tuple[int, int, int] | None:
-    """The RGB (0-255) of a colour name in the CSS3 table ("crimson", "skyblue"), or None."""
-    return _css_names().get(word.replace(" ", "").replace("-", "").lower())
+    """The RGB (0-255) of a colour name ("crimson", "sky blue", "scarlet"), or None: the
+    CSS3 table's colour where it names a vivid one, else the xkcd survey's (where the
+    CSS colour is pale or dark, "azure", or the name is not in CSS, "scarlet", "cobalt"),
+    else the CSS colour."""
+    key = word.replace(" ", "").replace("-", "").replace("'", "").lower()
+    css = _css_names().get(key)
+    if css is not None:
+        h, s, v = colorsys.rgb_to_hsv(*(c / 255.0 for c in css))
+        if s >= MIN_NAMED_SATURATION and v >= MIN_NAMED_VALUE:
+            return css
+    return _xkcd_names().get(key, css)
 
 
 def edit_distance(a: str, b: str) -> int:

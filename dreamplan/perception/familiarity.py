@@ -18,7 +18,9 @@ envelope (docs/scene.md) and says what looks wrong, in words a person can act on
 
 Thresholds (``LIMITS``) were chosen on validation-split seeds (seed % 10 == 1, below
 10000) with training-envelope looks, at the extremes measured there plus a margin, so
-that training-like scenes raise no alarm; their false-alarm and detection rates are
+that training-like scenes raise no alarm; those for table colour and block shade
+beyond the just-outside looks the shipped model was measured to handle on validation
+seeds (``benchmarks/outside_looks.py``); their false-alarm and detection rates are
 printed by ``python benchmarks/familiarity.py`` (docs/scene.md).
 """
 
@@ -46,9 +48,13 @@ LIMITS: dict[str, float] = {
     "fovy_low_deg": 39.5,  # envelope 40-56
     "fovy_high_deg": 56.5,
     "table_plane_share": 0.60,  # least share of pixels on the table plane (training: >= 0.76)
-    "table_value_min": 0.13,  # darkest median table brightness (training: >= 0.149)
-    "table_saturation_max": 0.45,  # most saturated median table colour (training: <= 0.40)
-    "block_hue_deg": 10.5,  # largest median hue distance of a block from its colour (training: <= 9.2)
+    # table colour and block shade: beyond the looks just outside the envelope, which the shipped model
+    # handles (validation seeds, benchmarks/outside_looks.py: 30/30 each; training: value >= 0.149,
+    # saturation <= 0.40, block hue <= 9.2 degrees); the first limits, at the training extremes, called
+    # 21 of 30 of those scenes unfamiliar although every one succeeded
+    "table_value_min": 0.05,  # darkest median table brightness (just outside: 0.06-0.17, handled)
+    "table_saturation_max": 0.70,  # most saturated median table colour (just outside: 0.50-0.65, handled)
+    "block_hue_deg": 16.0,  # largest median hue distance of a block from its colour (just outside: 11-15)
     "edge_frac": 0.03,  # a block's pixel centroid this close to the image border: at the edge [of the side]
     #                     (training: >= 0.057, every start frames the blocks 6 % inside)
     "workspace_margin_m": 0.03,  # blocks within this of the training workspace window [m]
