@@ -174,12 +174,14 @@ def main() -> None:
         x = torch.from_numpy(planner._image(obs))
         j = torch.from_numpy(planner._joints(obs))
         tok = torch.from_numpy(ids)
+        cam = torch.from_numpy(obs.camera.vector()[None]) if model.cfg.camera_geometry else None
 
         @torch.no_grad()
         def torch_plan(images: bool) -> None:
-            latents = reference_plan(model, tok, model.encoder(x, x, j))[3]
-            if images:
+            latents = reference_plan(model, tok, model.encoder(x, x, j), None, cam)[3]
+            if images:  # the images graph's work: decoded images and imagined block positions
                 model.decoder(latents[0])
+                model.keypoints(latents[0], None if cam is None else cam.expand(len(latents[0]), -1))
 
         fns["torch_eager plan"] = lambda: torch_plan(False)
         fns["torch_eager plan_with_images"] = lambda: torch_plan(True)
