@@ -41,8 +41,8 @@ class TrainConfig:
     batch: int = 32
     lr: float = 1e-3
     epoch_samples: int = 8192
-    stage1_epochs: int = 24  #: ~36 min on 2 CPU cores (measured 114 samples/s at batch 32)
-    stage2_epochs: int = 30  #: ~10 min (525 samples/s)
+    stage1_epochs: int = 24  #: 27.5 min of steps on 2 loaded CPU cores (about 250 ms per batch of 32)
+    stage2_epochs: int = 30  #: 10.3 min on cached latents (about 66 ms per batch)
     word_dropout: float = 0.1
     w_image: float = 1.0
     w_recovery: float = 0.2
@@ -278,7 +278,7 @@ def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]
     ck = run_dir / "checkpoint.pt"
     if not ck.is_file():
         raise DreamplanError(f"{run_dir} has no checkpoint.pt; train a model into it first")
-    state = torch.load(ck, map_location="cpu", weights_only=False)
+    state = torch.load(ck, map_location="cpu", weights_only=True)  # checkpoints are untrusted input
     info = json.loads((run_dir / "run.json").read_text())
     model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
     model.load_state_dict(state["model"])
@@ -346,7 +346,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     epoch, log = 0, []
     rng = np.random.default_rng(tc.seed)
     if ck_path.is_file():
-        state = torch.load(ck_path, map_location="cpu", weights_only=False)
+        state = torch.load(ck_path, map_location="cpu", weights_only=True)  # no pickle: tensors and plain values
         model.load_state_dict(state["model"])
         opt1.load_state_dict(state["opt1"])
         opt2.load_state_dict(state["opt2"])
