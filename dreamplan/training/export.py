@@ -12,12 +12,19 @@ plan       tokens (B, T) int64, T dynamic, 0 =     logits (B, H, 3, K); subgoals
            z (N, C, S/4, S/4): the current         goals (B, H, 8): position [m],
            latents, then (N = 2B) the latents of   quaternion, gripper; states
            the described scene, or (N = B) none    (B, H, C, S/4, S/4): the (imagined)
-           when that scene is the current one      state each step starts from
+           when that scene is the current one;     state each step starts from; roles
+           camera (B, 13) *                        (B, 2, 4): pick / place distributions
 images     states (B, H, C, S/4, S/4), g (B, 15)   image (B, H, 4, S/2, S/2): the decoded
-           the last step's subgoal (one-hots)      future after each step
-actor      z, g (B, 15)                            goal (B, 8)
+           the last step's subgoal (one-hots);     future after each step; blocks
+           camera (B, 13) *                        (B, H, 4, 3) [m] and pixels (B, H, 4, 2)
+                                                   [px]: each block after each step
+actor      z, g (B, 15), camera (B, 13) *          goal (B, 8)
 decoder    z                                       image (B, 4, S/2, S/2)
 =========  ======================================  =======================================
+
+Inputs marked * exist only for a model that places blocks through the camera
+(``camera_geometry``): its position (3) [m], rotation (9, row-major) and
+tan(fovy / 2), ``CameraModel.vector()``.
 
 ``plan`` is the whole greedy plan in one graph: language encoder (an ONNX LSTM over
 the instruction's own length), the subgoal decoder's initial state, then H times
