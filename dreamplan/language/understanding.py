@@ -408,6 +408,9 @@ class _Mention:
 
 
 _SIDE_PROPS = {"left", "right"}
+#: single words and their class, in the order :func:`_label` tries them (after phrases)
+_WORD_CLASSES = ((_REL_TO, "rel_to"), (_REL_BAD, "rel_bad"), (_VERB_BAD, "verb_bad"), (_VERB_STACK, "verb_stack"),
+                 (_VERB_PICK, "verb_pick"), (_NEG, "neg"))
 
 
 def _label(toks: list[_Tok]) -> None:
@@ -443,20 +446,8 @@ def _label(toks: list[_Tok]) -> None:
             t.cls = "skip"
         elif word in ("bring", "give", "hand", "pass", "fetch", "show") and nxt in ("me", "us", "him", "her"):
             t.cls = "to_person"
-        elif word in _REL_TO:
-            t.cls = "rel_to"
-        elif word in _REL_BAD:
-            t.cls = "rel_bad"
-        elif word in _VERB_BAD:
-            t.cls = "verb_bad"
-        elif word in _VERB_STACK:
-            t.cls = "verb_stack"
-        elif word in _VERB_PICK:
-            t.cls = "verb_pick"
-        elif word in _NEG:
-            t.cls = "neg"
-        else:
-            t.cls = "word"
+        else:  # a word that is its class on its own, first listed set first
+            t.cls = next((cls for words, cls in _WORD_CLASSES if word in words), "word")
 
 
 def _mentions(toks: list[_Tok]) -> list[_Mention]:

@@ -174,7 +174,6 @@ class Planner:
         self.objects = manifest["objects"]
         #: graphs that read the camera (a model that places blocks through it)
         self._camera_graphs = {g for g, sess in sessions.items() if "camera" in [a.name for a in sess.get_inputs()]}
-        self._default_camera: np.ndarray | None = None
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "Planner":
@@ -234,12 +233,9 @@ class Planner:
             return {}
         if obs is not None and obs.camera is not None:
             return {"camera": obs.camera.vector()[None]}
-        if self._default_camera is None:
-            from dreamplan.sim.camera import CameraModel
-            from dreamplan.sim.loader import load_scene
+        from dreamplan.sim.loader import default_camera_vector
 
-            self._default_camera = CameraModel.from_sim(load_scene(seed=0)).vector()[None]
-        return {"camera": self._default_camera}
+        return {"camera": default_camera_vector()[None]}
 
     def encode(self, obs0: Observation, obst: Observation) -> np.ndarray:
         """Latent state z (1, C, s/4, s/4) of the initial and the current observation."""

@@ -5,6 +5,7 @@ it (:func:`settle_scene`)."""
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,8 @@ from dreamplan.sim.scene_checks import TABLE_GEOM, check_sim
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["SETTLE_S", "random_scene_xml", "resolve_look", "load_scene", "check_model", "settle_scene"]
+__all__ = ["SETTLE_S", "random_scene_xml", "resolve_look", "load_scene", "check_model", "settle_scene",
+           "default_camera_vector"]
 
 SETTLE_S = 1.0  #: simulated time a scene settles for with --settle [s]
 _NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
@@ -191,3 +193,15 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
     if settle:
         settle_scene(sim)
     return sim
+
+
+@lru_cache(maxsize=1)
+def default_camera_vector() -> np.ndarray:
+    """The default look's camera as the planner's camera vector (13,) float32
+    (:meth:`~dreamplan.sim.camera.CameraModel.vector`), read from a seeded scene once:
+    for observations and datasets that carry no calibration of their own."""
+    from dreamplan.sim.camera import CameraModel
+
+    v = CameraModel.from_sim(load_scene(seed=0)).vector()
+    v.setflags(write=False)  # shared by every caller
+    return v

@@ -47,9 +47,6 @@ class Normalisation:
         return ((j - np.array(self.joints_mean, np.float32)) / np.array(self.joints_std, np.float32)).astype(np.float32)
 
 
-_DEFAULT_CAMERA: list[np.ndarray] = []
-
-
 def episode_camera(meta: dict) -> np.ndarray:
     """The camera vector (13,) of an episode (``meta["camera"]``, recorded by
     collection); datasets from before it was recorded used the default scene's camera."""
@@ -57,13 +54,10 @@ def episode_camera(meta: dict) -> np.ndarray:
 
     cam = meta.get("camera")
     if cam is not None:
-        return CameraModel(np.asarray(cam["position"], float), np.asarray(cam["rotation"], float).reshape(3, 3),
-                           float(cam["fovy_deg"])).vector()
-    if not _DEFAULT_CAMERA:
-        from dreamplan.sim.loader import load_scene
+        return CameraModel.from_dict(cam).vector()
+    from dreamplan.sim.loader import default_camera_vector
 
-        _DEFAULT_CAMERA.append(CameraModel.from_sim(load_scene(seed=0)).vector())
-    return _DEFAULT_CAMERA[0]
+    return default_camera_vector()
 
 
 def project_uv(points: np.ndarray, cam: np.ndarray) -> np.ndarray:
@@ -169,8 +163,8 @@ class Frames:
         n_valid = np.maximum((sub[..., 0] >= 0).sum(1), 1)
         k = rng.integers(0, n_valid)
         out["k"] = torch.from_numpy(k)
+        fut = self.keys[ep, np.minimum(step + k + 1, 5)]  # the key frame after subgoal k
         if images:
-            fut = self.keys[ep, np.minimum(step + k + 1, 5)]
             target = norm.image(self.rgb[fut], self.depth[fut])
             out["img_t"] = torch.nn.functional.avg_pool2d(out["obst"], 2)
             out["img_k"] = torch.nn.functional.avg_pool2d(torch.from_numpy(target), 2)
@@ -180,7 +174,7 @@ class Frames:
         out["blocks"] = torch.from_numpy(((bl - POS_CENTER) / POS_SCALE).astype(np.float32))
         out["uv"] = torch.from_numpy(project_uv(bl, cam))
         # where the blocks are after subgoal k: the targets of the imagined latent's keypoints
-        bk = self.blocks[self.keys[ep, np.minimum(step + k + 1, 5)]][..., :3]
+        bk = self.blocks[fut][..., :3]
         out["blocks_k"] = torch.from_numpy(((bk - POS_CENTER) / POS_SCALE).astype(np.float32))
         out["uv_k"] = torch.from_numpy(project_uv(bk, cam))
         if hasattr(self, "cmd_ids"):
