@@ -1,8 +1,11 @@
 """The task vocabulary: colours, verbs, subgoals, end-effector goals and the metric.
 
-A task is a goal ``(pick, place)``: put block ``pick`` on block ``place``. Its true
-plan is always the five subgoals ``align, grasp, lift, move, release`` and each
-subgoal has one true end-effector goal computed from the block poses.
+A placement is a goal ``(pick, place)``: put block ``pick`` on block ``place``. Its
+true plan is always the five subgoals ``align, grasp, lift, move, release`` and each
+subgoal has one true end-effector goal computed from the block poses. A task
+(:class:`Task`) is a sequence of 1 to ``MAX_PLACEMENTS`` placements done in order (a
+four-block tower at most); its plan is the placements' plans one after the other, at
+most ``MAX_HORIZON`` subgoals.
 """
 
 from __future__ import annotations
@@ -26,7 +29,16 @@ __all__ = [
     "HORIZON",
     "EVAL_SEED_START",
     "SUBGOAL_CLASSES",
+    "MAX_PLACEMENTS",
+    "MAX_HORIZON",
     "Goal",
+    "Task",
+    "as_task",
+    "sequence_problems",
+    "random_task",
+    "task_plan",
+    "task_errors",
+    "supports",
     "Subgoal",
     "PoseGoal",
     "BlockPose",
@@ -49,6 +61,8 @@ RELEASE_CLEARANCE = 0.003  #: gap left under the placed block before opening [m]
 SUCCESS_XY_M = 0.015  #: published success threshold in x and y [m]
 SUCCESS_Z_M = 0.005  #: published success threshold in z [m]
 HORIZON = len(VERBS)  #: subgoals in one placement's plan
+MAX_PLACEMENTS = 3  #: placements in one task at most (a four-block tower)
+MAX_HORIZON = MAX_PLACEMENTS * HORIZON  #: subgoals in a task's plan at most
 EVAL_SEED_START = 10000  #: scene seeds from here on are reserved for evaluation
 SUBGOAL_CLASSES = len(VERBS)  #: classes per subgoal head: the verbs; the blocks and "none"
 
@@ -72,6 +86,113 @@ class Goal:
 
     def as_dict(self) -> dict[str, str]:
         return {"pick": self.pick, "place": self.place}
+
+
+@dataclass(frozen=True)
+class Task:
+    """Placements done in order: ``placements[0]`` first. One placement is the
+    published task; two or three build towers or several stacks."""
+
+    placements: tuple[Goal, ...]
+
+    def __post_init__(self) -> None:
+        if not 1 <= len(self.placements) <= MAX_PLACEMENTS:
+            raise DreamplanError(f"a task has 1 to {MAX_PLACEMENTS} placements, got {len(self.placements)}")
+        if not all(isinstance(g, Goal) for g in self.placements):
+            raise TypeError("a task's placements are Goals")
+
+    @classmethod
+    def of(cls, *pairs: tuple[str, str]) -> "Task":
+        """``Task.of(("red", "blue"), ("green", "red"))``: red on blue, then green on red."""
+        return cls(tuple(Goal(p, q) for p, q in pairs))
+
+    def __len__(self) -> int:
+        return len(self.placements)
+
+    @property
+    def first(self) -> Goal:
+        return self.placements[0]
+
+    def final_relations(self) -> dict[str, str]:
+        """{block: the block it should stand on at the end}: each moved block's last placement."""
+        out: dict[str, str] = {}
+        for g in self.placements:
+            out[g.pick] = g.place
+        return out
+
+    def as_dict(self) -> dict[str, list[dict[str, str]]]:
+        return {"placements": [g.as_dict() for g in self.placements]}
+
+    def __str__(self) -> str:
+        return ", then ".join(f"{g.pick} on {g.place}" for g in self.placements)
+
+
+def as_task(goal: "Goal | Task") -> Task:
+    """A :class:`Task` of ``goal`` (a single placement becomes a one-placement task)."""
+    return goal if isinstance(goal, Task) else Task((goal,))
+
+
+def sequence_problems(task: Task, below: dict[str, str | None] | None = None) -> list[str]:
+    """Why the placements of ``task`` cannot be done in order from the arrangement
+    ``below`` ({block: the block it stands on, or None on the table}; default: every
+    block on the table); empty when they can. A block can be picked up only when
+    nothing stands on it and placed only on a block with nothing on it."""
+    on = {c: None for c in COLOURS} if below is None else dict(below)
+    problems: list[str] = []
+    for n, g in enumerate(task.placements, 1):
+        step = f"placement {n} ({g.pick} on {g.place})"
+        if on.get(g.pick) == g.place:
+            problems.append(f"{step}: the {g.pick} block already stands on the {g.place} block")
+            break
+        top_of = {v: k for k, v in on.items() if v is not None}
+        if g.pick in top_of:
+            problems.append(f"{step}: the {top_of[g.pick]} block stands on the {g.pick} block, so it cannot be "
+                            "picked up")
+            break
+        if g.place in top_of:
+            problems.append(f"{step}: the {top_of[g.place]} block already stands on the {g.place} block")
+            break
+        on[g.pick] = g.place
+    return problems
+
+
+def supports(positions: dict[str, np.ndarray]) -> dict[str, str | None]:
+    """{block: the block it stands on, or None}, from block centres (3,) [m]: a block
+    stands on another whose centre is within one block size below it (z) and within
+    half a block size beside it (xy)."""
+    out: dict[str, str | None] = {}
+    for c, p in positions.items():
+        p = np.asarray(p, float)
+        out[c] = None
+        for o, q in positions.items():
+            q = np.asarray(q, float)
+            if o != c and abs(p[2] - q[2] - BLOCK_SIZE) < 0.4 * BLOCK_SIZE and np.hypot(*(p[:2] - q[:2])) < 0.5 * BLOCK_SIZE:
+                out[c] = o
+    return out
+
+
+def random_task(rng: np.random.Generator, k: int, below: dict[str, str | None] | None = None) -> Task:
+    """A uniformly drawn task of ``k`` placements that can be done in order from the
+    arrangement ``below`` (see :func:`sequence_problems`); no block is moved twice."""
+    on = {c: None for c in COLOURS} if below is None else dict(below)
+    for _ in range(1000):
+        state = dict(on)
+        moved: set[str] = set()
+        pairs: list[tuple[str, str]] = []
+        for _ in range(k):
+            covered = {v for v in state.values() if v is not None}
+            clear = [c for c in COLOURS if c not in covered]
+            picks = [c for c in clear if c not in moved]
+            options = [(p, q) for p in picks for q in clear if q != p and state[p] != q]
+            if not options:
+                break
+            p, q = options[int(rng.integers(len(options)))]
+            pairs.append((p, q))
+            moved.add(p)
+            state[p] = q
+        if len(pairs) == k:
+            return Task.of(*pairs)
+    raise DreamplanError(f"no task of {k} placements can be done from this arrangement")
 
 
 def parse_goal(text: str) -> Goal:
@@ -164,6 +285,11 @@ def true_plan(goal: Goal) -> list[Subgoal]:
     ]
 
 
+def task_plan(task: "Task | Goal") -> list[Subgoal]:
+    """The true subgoals of every placement of ``task``, in order (5 per placement)."""
+    return [sg for g in as_task(task).placements for sg in true_plan(g)]
+
+
 def grasp_yaw(position: np.ndarray, block_yaw: float) -> float:
     """Top-down gripper yaw [rad] that closes on a cube's faces, nearest the arm's reach.
 
@@ -206,6 +332,12 @@ def placement_error(goal: Goal, final: dict[str, np.ndarray]) -> tuple[float, fl
     xy = float(np.hypot(*(moved[:2] - base[:2])))
     z = float(abs(moved[2] - (base[2] + BLOCK_SIZE)))
     return xy, z
+
+
+def task_errors(task: "Task | Goal", final: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+    """{moved block: (xy, z) distance [m] from the top of the block it should stand on
+    at the end} (:meth:`Task.final_relations`), for block positions ``final``."""
+    return {p: placement_error(Goal(p, q), final) for p, q in as_task(task).final_relations().items()}
 
 
 def is_success(xy_error_m: float, z_error_m: float) -> bool:

@@ -30,6 +30,9 @@ def collect_cmd(
     looks: str = typer.Option("mixed", "--looks", help="Scene appearance: default (as always), random (drawn from "
                                                      "the training envelope, docs/scene.md), or mixed (a quarter "
                                                      "default, the rest random)."),
+    tasks: str = typer.Option("single", "--tasks", help="What episodes ask for: single (one placement, every "
+                                                      "block on the table) or sequences (1 to 3 placements, a "
+                                                      "third of the scenes starting with a tower; docs/data.md)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
@@ -42,7 +45,7 @@ def collect_cmd(
 
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
                         controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
-                        looks=looks)
+                        looks=looks, tasks=tasks)
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

@@ -27,12 +27,16 @@ from dreamplan.data.shards import (
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.io import read_manifest, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
-from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, VERBS
+from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, is_success
 
-__all__ = ["CollectConfig", "record_episode", "collect"]
+__all__ = ["CollectConfig", "TASK_MODES", "episode_task", "record_episode", "collect"]
 
 # settings whose default changed when they were introduced: what a dataset without them was collected with
 _BEFORE_SETTING = {"looks": "default"}
+
+TASK_MODES = ("single", "sequences")  #: what a collection's episodes ask for (``--tasks``)
+STACKED_SHARE = 0.35  #: sequences: share of scenes that start with a tower (decided by each seed)
+SEQUENCE_K = ((1, 0.0, 0.40), (2, 0.55, 0.35), (3, 0.45, 0.25))  #: sequences: (k, P(k) flat start, P(k) stacked start)
 
 
 
@@ -59,6 +63,7 @@ class CollectConfig:
     controller_options: dict[str, Any] = field(default_factory=dict)
     step_timeout_s: float = 60.0
     looks: str = "mixed"
+    tasks: str = "single"
 
     def validate(self) -> None:
         if self.episodes <= 0:
@@ -78,6 +83,8 @@ class CollectConfig:
 
         if self.looks not in LOOK_MODES:
             raise DreamplanError(f"--looks must be one of {', '.join(LOOK_MODES)}, got {self.looks!r}")
+        if self.tasks not in TASK_MODES:
+            raise DreamplanError(f"--tasks must be one of {', '.join(TASK_MODES)}, got {self.tasks!r}")
         from dreamplan.execution.untrusted import check_step_timeout
 
         check_step_timeout(self.step_timeout_s)
@@ -87,7 +94,7 @@ class CollectConfig:
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
                 + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else "")
-                + f" --looks {self.looks}")
+                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else ""))
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
@@ -97,13 +104,41 @@ def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
     return sub, goals
 
 
-def _window(sub: np.ndarray, goals: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
-    """Subgoals and goals from ``step`` on, padded to the horizon."""
-    s = np.full((HORIZON, 3), PAD, dtype=np.int8)
-    g = np.zeros((HORIZON, 8), dtype=np.float32)
-    k = max(0, min(HORIZON, len(sub) - step))
+def _window(sub: np.ndarray, goals: np.ndarray, step: int, width: int = HORIZON) -> tuple[np.ndarray, np.ndarray]:
+    """Subgoals and goals from ``step`` on, padded to ``width``."""
+    s = np.full((width, 3), PAD, dtype=np.int8)
+    g = np.zeros((width, 8), dtype=np.float32)
+    k = max(0, min(width, len(sub) - step))
     s[:k], g[:k] = sub[step:step + k], goals[step:step + k]
     return s, g
+
+
+def episode_task(cfg: CollectConfig, seed: int) -> tuple["Task", str]:
+    """(task, arrangement) of scene ``seed`` in a collection of ``cfg``: one random
+    placement on a flat scene (``single``), or 1 to 3 placements that can be done in
+    order, a share of the scenes starting with a tower (``sequences``)."""
+    from dreamplan.sim.scene import sample_layout
+    from dreamplan.tasks import Task, random_goal, random_task
+
+    if cfg.tasks == "single":
+        return Task((random_goal(np.random.default_rng([seed, 2])),)), "flat"
+    rng = np.random.default_rng([seed, 5])
+    arrangement = "stacked" if rng.uniform() < STACKED_SHARE else "flat"
+    below = {c: None for c in COLOURS}
+    below.update(sample_layout(seed, arrangement).stacked_on)
+    p = np.array([row[2 if arrangement == "stacked" else 1] for row in SEQUENCE_K])
+    k = int(rng.choice([row[0] for row in SEQUENCE_K], p=p / p.sum()))
+    if arrangement == "stacked" and k == 1 and rng.uniform() < 0.5:  # on top of the tower: the stacked-start case
+        top = next(c for c in COLOURS if below[c] is not None and c not in below.values())
+        picks = [c for c in COLOURS if below[c] is None and c not in below.values()]
+        if picks:
+            return Task.of((picks[int(rng.integers(len(picks)))], top)), arrangement
+    for kk in range(k, 0, -1):
+        try:
+            return random_task(rng, kk, below), arrangement
+        except DreamplanError:
+            continue
+    raise DreamplanError(f"scene {seed}: no task can be done")  # pragma: no cover - one placement always can
 
 
 def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
@@ -112,30 +147,33 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     from dreamplan.control.expert import expert_plan
     from dreamplan.language.generator import SceneFacts, generate_commands
     from dreamplan.sim.loader import load_scene
+    from dreamplan.sim.scene import sample_layout
     from dreamplan.control.registry import create
     from dreamplan.sim.simulator import CONTROL_DT
-    from dreamplan.tasks import random_goal
+    from dreamplan.tasks import MAX_HORIZON, task_errors
 
     from dreamplan.sim.camera import CameraModel
 
     seed = cfg.seed + index
     split = split_of(seed)
-    sim = load_scene(seed=seed, look=cfg.looks)
-    goal = random_goal(np.random.default_rng([seed, 2]))
-    steps = expert_plan(goal, sim.block_poses(), noise=cfg.noise, rng=np.random.default_rng([seed, 3]))
-    sub, true_goals = _plan_rows([s.subgoal for s in steps], [s.true_goal for s in steps])
+    task, arrangement = episode_task(cfg, seed)
+    width = HORIZON if cfg.tasks == "single" else MAX_HORIZON
+    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement)
+    goal = task.first
     facts = SceneFacts.from_sim(sim)
-    commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
-                                 n_natural=cfg.n_natural, allow_held_out=(split == "test"))
+    commands = generate_commands(task if len(task) > 1 else goal, np.random.default_rng([seed, 4]), facts,
+                                 n_templated=cfg.n_templated, n_natural=cfg.n_natural,
+                                 allow_held_out=(split == "test"),
+                                 stacked_on=sample_layout(seed, arrangement).stacked_on)
+    expert_rng = np.random.default_rng([seed, 3])
 
     frames: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "key", "time",
                                                "next_subgoals", "next_goals", "blocks")}
-    state = {"step": 0, "periods": 0}
+    state = {"step": 0, "periods": 0, "base": 0}
     every = max(1, int(round(cfg.record_every_s / CONTROL_DT)))
 
     def snap(key: bool) -> None:
         obs = sim.observe(cfg.obs_size)
-        s, g = _window(sub, true_goals, state["step"])
         bp = sim.block_poses()
         frames["rgb"].append(obs.rgb)
         frames["depth"].append(np.round(obs.depth * 65535).astype(np.uint16))
@@ -143,8 +181,6 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         frames["step"].append(state["step"])
         frames["key"].append(key)
         frames["time"].append(sim.time)
-        frames["next_subgoals"].append(s)
-        frames["next_goals"].append(g)
         frames["blocks"].append(np.array([[*bp[c].position, *bp[c].quaternion] for c in COLOURS]))
 
     def periodic(_sim) -> None:
@@ -153,16 +189,36 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
             snap(False)
 
     def boundary(i, _outcome) -> None:
-        state["step"] = i + 1
+        state["step"] = state["base"] + i + 1
         state["periods"] = 0
         snap(True)
 
     snap(True)
     sim.observers.append(periodic)
-    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], create(cfg.controller, **cfg.controller_options),
-                      true_goals=[s.true_goal for s in steps], pauses=[s.pause_s for s in steps], on_step=boundary,
-                      step_timeout_s=cfg.step_timeout_s)
+    controller = create(cfg.controller, **cfg.controller_options)
+    # placement by placement: the expert's goals come from the blocks where they are when it starts
+    steps, episodes, placements_ok = [], [], []
+    for n, g in enumerate(task.placements):
+        state["base"] = len(steps)
+        part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
+        ep = execute_plan(sim, g, [(s.subgoal, s.goal) for s in part], controller,
+                          true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part], on_step=boundary,
+                          step_timeout_s=cfg.step_timeout_s, retreat_first=n > 0)
+        steps += part
+        episodes.append(ep)
+        placements_ok.append(bool(ep.success))  # the placement criterion right after it
+        if not placements_ok[-1]:
+            break
     sim.observers.clear()
+    final = sim.block_positions()
+    errors = task_errors(task, final)
+    success = len(placements_ok) == len(task) and all(placements_ok) and all(
+        is_success(*e) for e in errors.values())
+    worst = max(errors.values(), key=lambda e: (e[0] > SUCCESS_XY_M or e[1] > SUCCESS_Z_M, e[0] + e[1]))
+    sub, true_goals = _plan_rows([s.subgoal for s in steps], [s.true_goal for s in steps])
+    windows = [_window(sub, true_goals, int(t), width) for t in frames["step"]]
+    frames["next_subgoals"] = [w[0] for w in windows]
+    frames["next_goals"] = [w[1] for w in windows]
     arrays = {
         "rgb": np.stack(frames["rgb"]).astype(np.uint8),
         "depth": np.stack(frames["depth"]).astype(np.uint16),
@@ -179,10 +235,10 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         "seed": seed,
         "split": split,
         "goal": goal.as_dict(),
-        "success": bool(ep.success),
-        "placement_error_cm": [round(ep.placement_xy_m * 100, 4), round(ep.placement_z_m * 100, 4)],
-        "steps_ok": [bool(s.ok) for s in ep.steps],
-        "steps_skipped": [i for i, _ in ep.skipped],
+        "success": bool(success),
+        "placement_error_cm": [round(worst[0] * 100, 4), round(worst[1] * 100, 4)],
+        "steps_ok": [bool(s.ok) for e in episodes for s in e.steps],
+        "steps_skipped": [i + 5 * n for n, e in enumerate(episodes) for i, _ in e.skipped],
         "executed_goals": [[round(float(v), 6) for v in (*s.goal.position, *s.goal.quaternion, s.goal.gripper)]
                            for s in steps],
         "commands": [c.as_dict() for c in commands],
@@ -190,6 +246,10 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         "look": sim.look.as_dict() if sim.look is not None else None,
         "camera": CameraModel.from_sim(sim).as_dict(),
     }
+    if cfg.tasks != "single":
+        meta["task"] = task.as_dict()["placements"]
+        meta["arrangement"] = arrangement
+        meta["placements_ok"] = placements_ok
     return EpisodeRecord(meta, arrays)
 
 

@@ -30,9 +30,10 @@ from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, is_success, placement_error
 
 __all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "execute_plan", "execute_goal", "FINAL_SETTLE_S",
-           "controller_label"]
+           "controller_label", "RETREAT_M", "retreat"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
+RETREAT_M = 0.06  #: after a release that another step follows, the open gripper first rises this far [m]
 
 
 @dataclass(frozen=True)
@@ -184,13 +185,23 @@ def _must_hold(sg: Subgoal) -> str | None:
     return None
 
 
+def retreat(sim: Sim, controller: Controller, step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> bool:
+    """Raise the open gripper ``RETREAT_M`` straight up from where it is (after a
+    release, before the next placement: moving sideways at once would drag the block
+    just placed off its tower). Part of the step that follows it; True when reached."""
+    pos, quat = sim.grip_pose()
+    q = np.asarray(quat, float) / float(np.linalg.norm(quat))
+    up = PoseGoal((float(pos[0]), float(pos[1]), float(pos[2] + RETREAT_M)), tuple(float(v) for v in q), 1.0)
+    return execute_goal(sim, controller, up, step_timeout_s)[1]
+
+
 def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal], controller: Controller,
                  *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
                  pauses: list[float] | None = None,
                  on_step: Callable[[int, StepOutcome], None] | None = None,
                  step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S,
                  check: StepCheck | None = None, hold_check: bool = True,
-                 final_settle: bool = True) -> EpisodeResult:
+                 final_settle: bool = True, retreat_first: bool = False) -> EpisodeResult:
     """Execute a plan in order with ``controller``, stopping at the first failed step.
 
     ``plan`` is a list of (subgoal, end-effector goal) pairs, or of subgoals whose goals
@@ -209,6 +220,9 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     simulation's contacts show the step's block not between the fingers (recovery
     turns this off: its decisions come from the monitor, which sees only what the
     robot sees). ``final_settle``: let the scene settle 0.5 s after the last step.
+    A step that follows a release (the next placement of a sequence) starts with
+    :func:`retreat`; ``retreat_first``: so does step 0 (the plan continues after one
+    that ended with a release).
     """
     t_wall = time.perf_counter()
     t_sim = sim.time
@@ -220,6 +234,10 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
             skipped.append((i, item if isinstance(item, Subgoal) else item[0]))
             continue
         t0 = time.perf_counter()
+        prev = plan[i - 1] if i > 0 else None
+        if (i == 0 and retreat_first) or (prev is not None and
+                                          (prev if isinstance(prev, Subgoal) else prev[0]).verb == "release"):
+            retreat(sim, controller, step_timeout_s)
         if isinstance(item, Subgoal):
             if goal_source is None:
                 raise ValueError("a plan of bare subgoals needs a goal_source")

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from dreamplan.tasks import COLOURS, Goal
+from dreamplan.tasks import COLOURS, Goal, Task
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
@@ -310,13 +310,27 @@ def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = Non
     return Sentence(text, "natural", rules, held_out=bool(HELD_OUT_RULES & set(rules)))
 
 
-def generate_commands(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = None, *,
-                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False) -> list[Sentence]:
+def generate_commands(goal: "Goal | Task", rng: np.random.Generator, facts: SceneFacts | None = None, *,
+                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False,
+                      stacked_on: dict[str, str] | None = None) -> list[Sentence]:
     """The commands of one episode: ``n_templated`` templated then ``n_natural`` natural.
 
+    ``goal``: one placement, or a :class:`~dreamplan.tasks.Task` (one of several
+    placements is said by :mod:`dreamplan.language.sequences`; ``stacked_on``, {block:
+    block under it} at the start, keeps "at the bottom" for blocks on the table).
     ``allow_held_out`` (test split only) lets natural commands 0, 2, ... use held-out
     phrasing; commands 1, 3, ... never do.
     """
+    if isinstance(goal, Task):
+        if len(goal) == 1:
+            goal = goal.first
+        else:
+            from dreamplan.language.sequences import natural_sequence, templated_sequence
+
+            out = [templated_sequence(goal, rng, stacked_on) for _ in range(n_templated)]
+            out += [natural_sequence(goal, rng, facts, allow_held_out=allow_held_out and i % 2 == 0,
+                                     stacked_on=stacked_on) for i in range(n_natural)]
+            return out
     out = [templated(goal, rng) for _ in range(n_templated)]
     # with held-out phrasing allowed, every second natural command still uses seen
     # phrasing only, so that the test split measures both
@@ -327,14 +341,20 @@ def generate_commands(goal: Goal, rng: np.random.Generator, facts: SceneFacts | 
 def _seen_tokens() -> set[str]:
     phrases = [*TEMPLATES, *_VERBS, *_NOUNS, *_PREPS, *_POLITE_PRE, *_POLITE_POST, *_STEPWISE, *COLOURS,
                "the that this it and pick up left right leftmost rightmost far nearest closest closer farthest",
-               "warm cool other on to you robot from"]
+               "warm cool other on to you robot from",
+               # sequences (dreamplan.language.sequences)
+               "then and after that next first finally lastly also build make a tower with at bottom top stack all "
+               "four blocks put the in one tall of every cubes boxes ones pieces under i want it just placed "
+               "one you is that them s"]
     return {t for p in phrases for t in tokenize(p)}
 
 
 def held_out_tokens() -> frozenset[str]:
     """Words that only held-out phrasing uses (never produced for train or val)."""
+    from dreamplan.language.sequences import HELD_OUT_CONNECTORS
+
     held = [*(w for ws in HELD_OUT_WORDS.values() for w in ws), *_HELD_OUT_STEPWISE,
-            _QUESTION.format(A="", B="", verb="", prep="")]
+            _QUESTION.format(A="", B="", verb="", prep=""), *HELD_OUT_CONNECTORS, "pile", "from the ground up"]
     return frozenset({t for p in held for t in tokenize(p)} - _seen_tokens())
 
 

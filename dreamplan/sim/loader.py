@@ -21,6 +21,7 @@ from dreamplan.sim.scene import (
     GRIPPER_ACTUATOR,
     block_body,
     look_from_spec,
+    ARRANGEMENTS,
     sample_layout,
     scene_xml,
 )
@@ -36,16 +37,20 @@ SETTLE_S = 1.0  #: simulated time a scene settles for with --settle [s]
 _NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
 
 
-def random_scene_xml(seed: int, look: "Look | str | None" = None) -> str:
+def random_scene_xml(seed: int, look: "Look | str | None" = None, arrangement: str = "flat") -> str:
     """Self-contained MJCF of the seeded scene, its ``start`` keyframe included, as it
     looks in ``look``: a :class:`Look`, or a look name of
     :func:`~dreamplan.sim.scene.look_from_spec` (``default``, ``random``, ``mixed``,
-    ``held-out:FAMILY``, ``outside:FAMILY``); None is the default look."""
+    ``held-out:FAMILY``, ``outside:FAMILY``); None is the default look.
+    ``arrangement``: ``flat`` (every block on the table) or ``stacked`` (one tower of
+    two or three blocks), see :data:`~dreamplan.sim.scene.ARRANGEMENTS`."""
     if seed < 0:
         raise SceneError(f"seed must be a non-negative integer, got {seed}")
+    if arrangement not in ARRANGEMENTS:
+        raise SceneError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(ARRANGEMENTS)}")
     look = resolve_look(seed, look)
     mj = _mujoco()
-    layout = sample_layout(seed)
+    layout = sample_layout(seed, arrangement)
     model = mj.MjModel.from_xml_string(scene_xml(layout))
     sim = Sim(model, source="<build>", seed=seed)
     target = np.array(layout.start_grip)
@@ -151,11 +156,12 @@ def settle_scene(sim: Sim, seconds: float = SETTLE_S) -> None:
 
 
 def load_scene(*, seed: int | None = None, path: str | Path | None = None, settle: bool = False,
-               look: "Look | str | None" = None) -> Sim:
+               look: "Look | str | None" = None, arrangement: str = "flat") -> Sim:
     """A ready :class:`Sim` from a seed or from a user's MJCF file (exactly one).
 
     ``look`` (seeded scenes only; a file carries its own look): see
-    :func:`random_scene_xml`; None is the default look.
+    :func:`random_scene_xml`; None is the default look. ``arrangement`` (seeded
+    scenes only): ``flat`` or ``stacked`` (:func:`random_scene_xml`).
 
     A file is refused (:class:`SceneError`) if it lacks what dreamplan needs or if a
     block is not where it could physically be (floating, under the table, tilted,
@@ -188,8 +194,9 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
         return sim
     assert seed is not None
     look = resolve_look(int(seed), look)
-    model = mj.MjModel.from_xml_string(random_scene_xml(int(seed), look))
-    sim = Sim(model, source=f"seed:{seed}", seed=int(seed), look=look)
+    model = mj.MjModel.from_xml_string(random_scene_xml(int(seed), look, arrangement))
+    source = f"seed:{seed}" + ("" if arrangement == "flat" else f":{arrangement}")
+    sim = Sim(model, source=source, seed=int(seed), look=look)
     if settle:
         settle_scene(sim)
     return sim

@@ -10,13 +10,17 @@ Randomisation (after the published setup):
   ``MIN_BLOCK_SPACING`` apart (centre to centre) so that an open gripper fits
   between them, each with a uniform random yaw;
 - the arm's start pose puts the gripper, pointing down, in a box off to the
-  robot's left of the workspace, with a random yaw.
+  robot's left of the workspace, with a random yaw;
+- with the ``stacked`` arrangement (:data:`ARRANGEMENTS`) the scene starts with one
+  tower of two (two thirds of the seeds) or three blocks: the blocks on top stand on
+  the one below, shifted at most 3 mm and turned at most 0.15 rad, drawn from a
+  stream of their own, so the flat layout of a seed does not change.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -45,6 +49,7 @@ __all__ = [
     "MIN_BLOCK_SPACING",
     "GRIPPER_MAX_OPENING",
     "SceneLayout",
+    "ARRANGEMENTS",
     "sample_layout",
     "scene_xml",
     "look_xml",
@@ -103,10 +108,25 @@ class SceneLayout:
     blocks: dict[str, tuple[float, float, float]]  # colour -> (x, y, yaw)
     start_grip: tuple[float, float, float]
     start_yaw: float
+    #: {block: the block it starts on}; blocks not listed start on the table
+    stacked_on: dict[str, str] = field(default_factory=dict)
+
+    def level(self, colour: str) -> int:
+        """0 on the table, 1 on one block, 2 on two."""
+        n, c = 0, colour
+        while c in self.stacked_on:
+            n, c = n + 1, self.stacked_on[c]
+        return n
 
 
-def sample_layout(seed: int) -> SceneLayout:
-    """Draw a layout from ``seed`` (any non-negative int); deterministic."""
+ARRANGEMENTS = ("flat", "stacked")  #: how a seeded scene's blocks start (see the module docstring)
+
+
+def sample_layout(seed: int, arrangement: str = "flat") -> SceneLayout:
+    """Draw a layout from ``seed`` (any non-negative int) and ``arrangement`` (one of
+    :data:`ARRANGEMENTS`); deterministic."""
+    if arrangement not in ARRANGEMENTS:
+        raise ValueError(f"arrangement must be one of {', '.join(ARRANGEMENTS)}, got {arrangement!r}")
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5CE7E]))
     half = TABLE_BOX_SIZE / 2
     table = (
@@ -126,7 +146,23 @@ def sample_layout(seed: int) -> SceneLayout:
     start = tuple(float(rng.uniform(*r)) for r in START_BOX)
     azimuth = math.atan2(start[1], start[0])
     start_yaw = float(azimuth + rng.uniform(-0.5, 0.5))
-    return SceneLayout(int(seed), table, blocks, start, start_yaw)  # type: ignore[arg-type]
+    layout = SceneLayout(int(seed), table, blocks, start, start_yaw)  # type: ignore[arg-type]
+    return _stack(layout) if arrangement == "stacked" else layout
+
+
+def _stack(layout: SceneLayout) -> SceneLayout:
+    """``layout`` with one tower of two or three blocks (its own random stream)."""
+    rng = np.random.default_rng(np.random.SeedSequence([layout.seed, 0x57AC]))
+    height = 2 if rng.uniform() < 2 / 3 else 3
+    order = [COLOURS[int(i)] for i in rng.permutation(len(COLOURS))[:height]]  # bottom first
+    blocks = dict(layout.blocks)
+    on: dict[str, str] = {}
+    for below, top in zip(order, order[1:]):
+        x, y, yaw = blocks[below]
+        dx, dy = rng.uniform(-0.003, 0.003, 2)
+        blocks[top] = (float(x + dx), float(y + dy), float(yaw + rng.uniform(-0.15, 0.15)))
+        on[top] = below
+    return replace(layout, blocks=blocks, stacked_on=on)
 
 
 def _f(v) -> str:
@@ -319,9 +355,10 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: L
     h = BLOCK_SIZE / 2
     for colour in COLOURS:
         x, y, yaw = layout.blocks[colour]
+        z = h + layout.level(colour) * (BLOCK_SIZE + 1e-4)  # a tenth of a millimetre apart: no initial contact force
         quat = [math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
         blocks.append(
-            f'<body name="{block_body(colour)}" pos="{x:.6g} {y:.6g} {h:.6g}" quat="{_f(quat)}">'
+            f'<body name="{block_body(colour)}" pos="{x:.6g} {y:.6g} {z:.6g}" quat="{_f(quat)}">'
             f'<freejoint name="{block_body(colour)}"/>'
             f'<geom class="block" name="{block_body(colour)}" rgba="{_f(look.block_rgb(colour))} 1"/>'
             "</body>"
