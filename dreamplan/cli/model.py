@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -13,7 +13,9 @@ from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_term
 @app.command("train")
 @handle_errors
 def train_cmd(
-    data: Path = typer.Option(..., "--data", help="Dataset directory made by dreamplan collect."),
+    data: List[Path] = typer.Option(..., "--data", help="Dataset directory made by dreamplan collect; give it "
+                                                        "more than once to train on several (their seeds must not "
+                                                        "overlap)."),
     out: Path = typer.Option(..., "--out", help="Run directory (new, or one to resume)."),
     stage1_epochs: Optional[int] = typer.Option(None, "--stage1-epochs", help="Override the default."),
     stage2_epochs: Optional[int] = typer.Option(None, "--stage2-epochs", help="Override the default."),
@@ -50,9 +52,9 @@ def train_cmd(
                                     description=f"epoch {ev['epoch']}/{ev['epochs']} stage {ev['stage']} "
                                                 f"loss {ev['loss']:.3f}")
 
-            metrics = train(data, out, tc, on_progress=on_progress)
+            metrics = train(list(data), out, tc, on_progress=on_progress)
     else:
-        metrics = train(data, out, tc)
+        metrics = train(list(data), out, tc)
     if as_json:
         print_json({k: v for k, v in metrics.items() if k != "log"})
     else:

@@ -40,7 +40,8 @@ class DreamCellConfig:
     actor_ch: int = 32
     actor_hidden: int = 128
     dropout: float = 0.1
-    horizon: int = 5
+    horizon: int = 15  #: subgoals the plan decoder emits: three placements of five
+    end_of_plan: bool = True  #: the decoder predicts where the plan ends (to_obj "none"; departure, docs/model.md)
     spatial_actor: bool = True  #: per-colour keypoint (soft-argmax) readout (departure; see docs/model.md)
     plan_keypoints: bool = True  #: the subgoal decoder also reads the block keypoints (departure)
     referents: bool = True  #: relational referent resolver for pick and place (departure; needs plan_keypoints)

@@ -64,7 +64,7 @@ from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import MAX_TOKENS
 from dreamplan.training.frames import POS_CENTER, POS_SCALE
 from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced, Predictor
-from dreamplan.training.train import load_run
+from dreamplan.training.train import load_run, run_datasets
 
 __all__ = ["MODEL_FORMAT", "GRAPHS", "PARITY_TOL", "export_run", "reexport_model", "run_dir_from_model", "ParityError",
            "PlanGraph", "ImagesGraph", "reference_plan"]
@@ -532,9 +532,10 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         "joints": {"layout": "7 arm angles [rad], gripper opening [0, 1]", "mean": norm.joints_mean,
                    "std": norm.joints_std},
         "model_config": info["model"],
-        "training": {"train_config": tc, "data": info["dataset"], "train_episodes": info["train_episodes"],
-                     "train_frames": info["train_frames"],
-                     "command": f"dreamplan train --data {info['dataset']['path']} --out {run_dir}"},
+        "training": {"train_config": tc, "data": info.get("dataset") or info["datasets"],
+                     "train_episodes": info["train_episodes"], "train_frames": info["train_frames"],
+                     "command": "dreamplan train " + "".join(f"--data {d['path']} " for d in run_datasets(info))
+                                + f"--out {run_dir}"},
         "metrics": {"test_split": {k: v for k, v in (metrics or {}).items() if k != "log"},
                     "training_log": (metrics or {}).get("log", [])},
         "parity": {"max_abs_diff": diffs, "tolerance": PARITY_TOL, "greedy_plans": "identical"},
@@ -562,7 +563,8 @@ def run_dir_from_model(model_dir: Path, run_dir: Path) -> dict[str, Any]:
             "vocabulary": old["vocabulary"][2:],
             "normalisation": {"image_mean": old["image"]["mean"], "image_std": old["image"]["std"],
                               "joints_mean": old["joints"]["mean"], "joints_std": old["joints"]["std"]},
-            "dataset": tr["data"], "train_episodes": tr["train_episodes"], "train_frames": tr["train_frames"]}
+            **({"datasets": tr["data"]} if isinstance(tr["data"], list) else {"dataset": tr["data"]}),
+            "train_episodes": tr["train_episodes"], "train_frames": tr["train_frames"]}
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.save({"model": state}, run_dir / "checkpoint.pt")
     write_json(run_dir / "run.json", info)

@@ -17,6 +17,7 @@ POS_CENTER = np.array([0.44, 0.0, 0.12], dtype=np.float32)  #: actor position ce
 POS_SCALE = np.array([0.35, 0.45, 0.30], dtype=np.float32)  #: tanh range around it [m]
 LOSS_POS_UNIT = 0.05  #: position error unit in the actor loss [m]
 START = 5  #: recovery class for "no subgoal done yet"
+NONE = 4  #: the object index of "none" (OBJECTS)
 
 
 @dataclass
@@ -81,36 +82,76 @@ def one_hot_subgoals(s: np.ndarray) -> np.ndarray:
     return out
 
 
-class Frames:
-    """All frames of the successful episodes of some splits, in memory."""
+def _windows(sub: np.ndarray, goals: np.ndarray, horizon: int, end_of_plan: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Plan windows (F, W, 3) / (F, W, 8) of a dataset cut or padded to ``horizon``;
+    with ``end_of_plan`` the row after a window's last subgoal is the end of the plan:
+    verb PAD (no verb), to_obj and with_obj "none"."""
+    f, w = sub.shape[:2]
+    s = np.full((f, horizon, 3), -1, dtype=np.int8)
+    g = np.zeros((f, horizon, 8), dtype=np.float32)
+    m = min(w, horizon)
+    s[:, :m], g[:, :m] = sub[:, :m], goals[:, :m]
+    if end_of_plan:
+        n = (s[..., 0] >= 0).sum(1)
+        rows = np.nonzero(n < horizon)[0]
+        s[rows, n[rows], 1:] = NONE
+    return s, g
 
-    def __init__(self, ds: Dataset, splits: tuple[str, ...], *, max_episodes: int | None = None) -> None:
+
+class Frames:
+    """All frames of the successful episodes of some splits of one or more datasets, in memory.
+
+    ``horizon``: width of the plan windows (the model's horizon; 5-wide windows of
+    single-placement datasets are padded); ``end_of_plan``: mark the end of each plan
+    (:func:`_windows`). ``sequence_stride``: of the frames between step boundaries of
+    a multi-placement episode, keep every n-th (they are many and alike; the step
+    boundaries are always kept).
+    """
+
+    def __init__(self, ds: "Dataset | list[Dataset]", splits: tuple[str, ...], *, max_episodes: int | None = None,
+                 horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1) -> None:
         parts: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals",
                                                    "blocks")}
         self.episodes: list[dict] = []
+        self.horizon = horizon
         keys, first, episode = [], [], []
         n = 0
-        for k in range(len(ds.shard_paths)):
-            metas, arr = ds.load_shard(k)
-            for e, meta in enumerate(metas):
-                if meta["split"] not in splits or not meta["success"]:
-                    continue
-                if max_episodes is not None and len(self.episodes) >= max_episodes:
-                    break
-                lo, hi = int(arr["offsets"][e]), int(arr["offsets"][e + 1])
-                for name in parts:
-                    parts[name].append(arr[name][lo:hi])
-                kf = np.where(arr["key"][lo:hi])[0]
-                keys.append(n + kf[:6])
-                first += [n] * (hi - lo)
-                episode += [len(self.episodes)] * (hi - lo)
-                self.episodes.append(meta)
-                n += hi - lo
+        for d in (ds if isinstance(ds, list) else [ds]):
+            taken = 0
+            for k in range(len(d.shard_paths)):
+                metas, arr = d.load_shard(k)
+                for e, meta in enumerate(metas):
+                    if meta["split"] not in splits or not meta["success"]:
+                        continue
+                    if max_episodes is not None and taken >= max_episodes:
+                        break
+                    lo, hi = int(arr["offsets"][e]), int(arr["offsets"][e + 1])
+                    sel = np.arange(lo, hi)
+                    key = arr["key"][lo:hi]
+                    if sequence_stride > 1 and len(meta.get("task", ())) > 1:
+                        sel = sel[key | (np.arange(hi - lo) % sequence_stride == 0)]
+                        key = arr["key"][sel]
+                    for name in parts:
+                        v = arr[name][sel]
+                        if name == "next_subgoals":
+                            v, g = _windows(v, arr["next_goals"][sel], horizon, end_of_plan)
+                            parts["next_goals"].append(g)
+                        elif name == "next_goals":
+                            continue
+                        parts[name].append(v)
+                    kf = np.where(key)[0][: horizon + 1]
+                    kf = np.concatenate([kf, np.full(horizon + 1 - len(kf), kf[-1])])  # padded with the last boundary
+                    keys.append(n + kf)
+                    first += [n] * len(sel)
+                    episode += [len(self.episodes)] * len(sel)
+                    self.episodes.append(meta)
+                    taken += 1
+                    n += len(sel)
         if not self.episodes:
             raise ValueError(f"no successful episodes in splits {splits}")
         for name, v in parts.items():
             setattr(self, name, np.concatenate(v))
-        self.keys = np.stack(keys)  # (E, 6) frame index of each step boundary
+        self.keys = np.stack(keys)  # (E, horizon + 1) frame index of each step boundary (the last one repeated)
         self.camera = np.stack([episode_camera(m) for m in self.episodes]).astype(np.float32)  # (E, 13)
         self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]
                                for m in self.episodes], dtype=np.int64)  # (E, 2)
@@ -144,9 +185,9 @@ class Frames:
         out["joints"] = torch.from_numpy(norm.joints_(self.joints[idx]))
         out["joints0"] = torch.from_numpy(norm.joints_(self.joints[self.first[idx]]))
         out["roles"] = torch.from_numpy(self.roles[ep])  # (B, 2): pick, place colour index
-        sub = self.next_subgoals[idx]  # (B, 5, 3)
+        sub = self.next_subgoals[idx]  # (B, H, 3)
         out["subgoals"] = torch.from_numpy(sub.astype(np.int64))
-        out["g"] = torch.from_numpy(one_hot_subgoals(sub))  # (B, 5, 15)
+        out["g"] = torch.from_numpy(one_hot_subgoals(sub))  # (B, H, 15)
         goals = self.next_goals[idx]
         out["goal_pos"] = torch.from_numpy(goals[..., :3])
         out["goal_quat"] = torch.from_numpy(goals[..., 3:7])
@@ -156,14 +197,14 @@ class Frames:
         prev = np.full((len(idx), 3), START, dtype=np.int64)
         has = step > 0
         if has.any():
-            ep_plan = self.next_subgoals[self.keys[ep[has], 0]]  # (b, 5, 3): the plan at t = 0
+            ep_plan = self.next_subgoals[self.keys[ep[has], 0]]  # (b, H, 3): the plan at t = 0
             prev[has] = ep_plan[np.arange(has.sum()), step[has] - 1]
         out["prev"] = torch.from_numpy(prev)
         # one future: after applying subgoal k (0-based in the window), the key frame step + k + 1
         n_valid = np.maximum((sub[..., 0] >= 0).sum(1), 1)
         k = rng.integers(0, n_valid)
         out["k"] = torch.from_numpy(k)
-        fut = self.keys[ep, np.minimum(step + k + 1, 5)]  # the key frame after subgoal k
+        fut = self.keys[ep, np.minimum(step + k + 1, self.horizon)]  # the key frame after subgoal k
         if images:
             target = norm.image(self.rgb[fut], self.depth[fut])
             out["img_t"] = torch.nn.functional.avg_pool2d(out["obst"], 2)

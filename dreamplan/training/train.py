@@ -32,7 +32,7 @@ from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 
-__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run"]
+__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run", "run_datasets"]
 
 
 @dataclass
@@ -54,6 +54,7 @@ class TrainConfig:
     val_frames: int = 384
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
     threads: int = 2
+    sequence_stride: int = 2  #: keep every n-th frame between the step boundaries of multi-placement episodes
     model: dict[str, Any] = field(default_factory=dict)  #: DreamCellConfig overrides
 
 
@@ -220,34 +221,40 @@ def evaluate_actor(model: DreamCell, frames: Frames, norm: Normalisation, idx: n
 @torch.no_grad()
 def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray,
                       batch: int = 128) -> dict[str, Any]:
-    """Greedy subgoal accuracy by horizon 1..5 (verb, to_obj, with_obj, whole tuple), per
-    command family, over every command of every frame in ``idx``; held-out natural apart."""
+    """Greedy subgoal accuracy by horizon 1..H (verb, to_obj, with_obj, whole tuple), per
+    command family, over every command of every frame in ``idx``; held-out natural apart;
+    tasks of k > 1 placements also apart (``templated_k2``, ...). With the end of the
+    plan marked, its row counts too (to_obj and with_obj "none")."""
     model.eval()
     n_cmd = frames.cmd_ids.shape[1]
     tallies: dict[str, np.ndarray] = {}
     counts: dict[str, np.ndarray] = {}
     held = np.array([[c["held_out"] for c in m["commands"]] for m in frames.episodes])
+    n_place = np.array([len(m.get("task", [m.get("goal")])) for m in frames.episodes])
     rng = np.random.default_rng(0)
     for s in range(0, len(idx), batch):
         chunk = idx[s:s + batch]
         b = frames.batch(chunk, norm, rng)
         z, z0 = _latents(model, b)
         target = b["subgoals"].numpy()
-        valid = target[..., 0] >= 0
+        valid = target[..., 1] >= 0  # a subgoal, or the end of the plan
         for c in range(n_cmd):
             tok = torch.from_numpy(frames.cmd_ids[frames.episode[chunk], c])
             pred = model.decode_plan(z, tok, z0=z0, cam=_cam(model, b)).argmax(-1).numpy()  # (B, H, 3)
-            ok = pred == target
+            ok = (pred == target) | (target < 0)  # the end row has no verb
             rows = np.concatenate([ok, ok.all(-1, keepdims=True)], -1)  # (B, H, 4)
             fam = "natural" if frames.cmd_natural[0, c] else "templated"
             groups = [fam]
             ho = held[frames.episode[chunk], c]
-            for name, sel in ((groups[0], np.ones(len(chunk), bool)), ("natural_held_out", ho & (fam == "natural"))):
-                if name == "natural_held_out" and not sel.any():
+            kk = n_place[frames.episode[chunk]]
+            sels = [(groups[0], np.ones(len(chunk), bool)), ("natural_held_out", ho & (fam == "natural"))]
+            sels += [(f"{fam}_k{k}", kk == k) for k in (2, 3)]
+            for name, sel in sels:
+                if name != fam and not sel.any():
                     continue
                 m = valid & sel[:, None]
-                tallies.setdefault(name, np.zeros((5, 4)))
-                counts.setdefault(name, np.zeros(5))
+                tallies.setdefault(name, np.zeros((frames.horizon, 4)))
+                counts.setdefault(name, np.zeros(frames.horizon))
                 tallies[name] += (rows * m[..., None]).sum(0)
                 counts[name] += m.sum(0)
     out = {}
@@ -270,7 +277,28 @@ def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
 TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
 
 #: model options that runs made before they existed did not have
-_BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False, "camera_geometry": False}
+_BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False, "camera_geometry": False, "end_of_plan": False}
+
+
+def run_datasets(info: dict) -> list[dict]:
+    """The dataset records of a run (``run.json``): one (``dataset``) or several (``datasets``)."""
+    return info["datasets"] if "datasets" in info else [info["dataset"]]
+
+
+def _check_seeds(records: list[dict]) -> None:
+    """Refuse datasets whose scene seeds overlap (the same scene would sit in two splits'
+    worth of data twice) or reach the evaluation seeds."""
+    from dreamplan.tasks import EVAL_SEED_START
+
+    spans = sorted((r["seeds"]["start"], r["seeds"]["stop"], r["path"]) for r in records)
+    for (a0, a1, pa), (b0, b1, pb) in zip(spans, spans[1:]):
+        if b0 < a1:
+            raise DreamplanError(f"datasets {pa} (seeds {a0}..{a1 - 1}) and {pb} (seeds {b0}..{b1 - 1}) share scene "
+                                 "seeds; collect one of them from other seeds (--seed)")
+    for a0, a1, pa in spans:
+        if a1 > EVAL_SEED_START:
+            raise DreamplanError(f"dataset {pa} uses evaluation seeds ({a0}..{a1 - 1}); seeds {EVAL_SEED_START} and up "
+                                 "are reserved for evaluation")
 
 
 def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]:
@@ -297,13 +325,22 @@ def _save(path: Path, obj: dict) -> None:
 
 
 @output_session()
-def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
+def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
-    """Train (or resume training) into ``run_dir``; returns the final metrics."""
+    """Train (or resume training) into ``run_dir`` on one dataset or several (their
+    successful episodes together); returns the final metrics."""
     torch.set_num_threads(tc.threads)
-    ds = Dataset(data_dir)
-    if not ds.complete:
-        raise DreamplanError(f"dataset {data_dir} is incomplete; finish it with `{ds.manifest.get('command')}`")
+    dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
+    if len(set(d.resolve() for d in dirs)) != len(dirs):
+        raise DreamplanError("the same dataset is given twice with --data")
+    datasets = [Dataset(d) for d in dirs]
+    for d, ds in zip(dirs, datasets):
+        if not ds.complete:
+            raise DreamplanError(f"dataset {d} is incomplete; finish it with `{ds.manifest.get('command')}`")
+    records = [{"path": str(d), "command": ds.manifest["command"], "seeds": ds.manifest["seeds"],
+                "config": ds.manifest["config"], "shards_sha256": [s["sha256"] for s in ds.manifest["shards"]]}
+               for d, ds in zip(dirs, datasets)]
+    _check_seeds(records)
     run_dir = Path(run_dir)
     info_path = run_dir / "run.json"
     ck_path = run_dir / "checkpoint.pt"
@@ -312,12 +349,18 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
                              "directory")
     claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
     t_start = time.perf_counter()
-    train_frames = Frames(ds, ("train",), max_episodes=tc.max_episodes)
-    val_frames = Frames(ds, ("val",), max_episodes=tc.max_episodes)
+    mcfg_probe = DreamCellConfig(vocab_size=2, **tc.model)
     if info_path.is_file():
         info = json.loads(info_path.read_text())
-        if info["train_config"] != asdict(tc) or info["dataset"]["command"] != ds.manifest["command"]:
+        if info["train_config"] != asdict(tc) or [r["command"] for r in run_datasets(info)] != \
+                [r["command"] for r in records]:
             raise DreamplanError(f"{run_dir} holds a run with other settings or data; choose another output directory")
+        mcfg_probe = DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]})
+    frame_opts = {"max_episodes": tc.max_episodes, "horizon": mcfg_probe.horizon,
+                  "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
+    train_frames = Frames(datasets, ("train",), **frame_opts)
+    val_frames = Frames(datasets, ("val",), **frame_opts)
+    if info_path.is_file():
         vocab = Vocabulary(info["vocabulary"])
         norm = Normalisation(**info["normalisation"])
     else:
@@ -327,9 +370,7 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
         mcfg = DreamCellConfig(vocab_size=len(vocab), image_size=int(train_frames.rgb.shape[1]), **tc.model)
         info = {"format": "dreamplan.run/1", "train_config": asdict(tc), "model": mcfg.as_dict(),
                 "vocabulary": vocab.words[2:], "normalisation": asdict(norm),
-                "dataset": {"path": str(data_dir), "command": ds.manifest["command"],
-                            "seeds": ds.manifest["seeds"], "config": ds.manifest["config"],
-                            "shards_sha256": [s["sha256"] for s in ds.manifest["shards"]]},
+                **({"dataset": records[0]} if len(records) == 1 else {"datasets": records}),
                 "train_episodes": len(train_frames.episodes), "train_frames": len(train_frames),
                 "val_episodes": len(val_frames.episodes)}
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -413,10 +454,10 @@ def train(data_dir: Path, run_dir: Path, tc: TrainConfig,
     metrics_path = run_dir / "metrics.json"
     if metrics_path.is_file():
         return json.loads(metrics_path.read_text())
-    test_frames = Frames(ds, ("test",), max_episodes=tc.max_episodes)
+    test_frames = Frames(datasets, ("test",), **frame_opts)
     test_frames.commands(vocab)
     all_idx = np.arange(len(test_frames))
-    step_start = np.sort(test_frames.keys[:, :5].ravel())  # where the actor is queried at run time
+    step_start = np.unique(test_frames.keys[:, :-1].ravel())  # where the actor is queried at run time
     metrics = {
         "split": "test",
         "test_episodes": len(test_frames.episodes),
