@@ -36,11 +36,13 @@ from typing import Any
 
 from dreamplan.errors import DreamplanError
 
-__all__ = ["MODEL_FORMAT", "MANIFEST", "DIGEST_FIELD", "ModelError", "ModelDir", "manifest_digest",
+__all__ = ["MODEL_FORMAT", "READABLE_FORMATS", "MANIFEST", "DIGEST_FIELD", "ModelError", "ModelDir", "manifest_digest",
            "write_manifest", "read_manifest_verified", "load_model_dir"]
 
-MODEL_FORMAT = "dreamplan.model/4"  #: 4: plan gives the referents' distributions, images the imagined blocks,
+MODEL_FORMAT = "dreamplan.model/5"  #: 5: plans of up to three placements with their end predicted (a short
+#: ``plan`` graph and ``plan_long``); 4: plan gives the referents' distributions, images the imagined blocks,
 #: and a model that places blocks through the camera reads it; 3: one fused plan graph; 2: seven graphs
+READABLE_FORMATS = ("dreamplan.model/4", MODEL_FORMAT)  #: formats the runtime loads
 MANIFEST = "manifest.json"  #: the manifest's file name inside a model directory
 DIGEST_FIELD = "manifest_sha256"  #: manifest field holding the digest of the rest of the manifest
 _HINT = "; re-export the model with dreamplan export"
@@ -205,8 +207,9 @@ def read_manifest_verified(root: str | Path, *, required_graphs: Collection[str]
         raise ModelError(f"{man_path} is unreadable ({exc}){_HINT}") from exc
     if not isinstance(manifest, dict):
         raise ModelError(f"{man_path} is not a JSON object{_HINT}")
-    if manifest.get("format") != MODEL_FORMAT:
-        raise ModelError(f"{man_path} has format {manifest.get('format')!r}, expected {MODEL_FORMAT!r}{_HINT}")
+    if manifest.get("format") not in READABLE_FORMATS:
+        raise ModelError(f"{man_path} has format {manifest.get('format')!r}, expected "
+                         f"{' or '.join(repr(f) for f in READABLE_FORMATS)}{_HINT}")
     problems = _schema_problems(manifest, required_graphs)
     if problems:
         raise ModelError(f"{man_path} is not a valid model manifest: {'; '.join(problems)}{_HINT}")

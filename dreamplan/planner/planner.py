@@ -88,6 +88,15 @@ class ImaginedPlan:
     latency_s: float
     #: the referent resolver's distributions over the blocks, (pick, place) {colour: p}
     roles: tuple[dict[str, float], dict[str, float]] | None = None
+    #: the model's probability that the plan ends after its last step (None: a model of
+    #: one placement, whose plans always have five steps)
+    end_probability: float | None = None
+
+    def placements(self) -> list[tuple[str, str]]:
+        """(pick, place) of every placement the plan makes, in order: what each release
+        puts where."""
+        return [(s.subgoal.with_obj, s.subgoal.to_obj) for s in self.steps
+                if s.subgoal.verb == "release" and s.subgoal.with_obj is not None]
 
     def implied_goal(self) -> tuple[str | None, str | None]:
         """(pick, place) the plan implies: what it grasps and where it releases."""
@@ -123,6 +132,9 @@ class ImaginedPlan:
                       "goal": s.goal.as_dict()} for s in self.steps],
             "latency_ms": round(self.latency_s * 1000, 3),
         }
+        if self.end_probability is not None:
+            out["end_of_plan"] = {"after_step": len(self.steps), "probability": round(self.end_probability, 4)}
+            out["placements"] = [{"pick": p, "place": q} for p, q in self.placements()]
         blocks = self.imagined_blocks()
         if blocks is not None:
             out["imagined_blocks"] = blocks
@@ -302,12 +314,27 @@ class Planner:
         in ``obs`` (both images of the world state are ``obs``; ``obs0`` still resolves
         the references), which is how a plan is made again after a failed step.
 
+        A model that plans several placements (format 5) predicts where its plan ends
+        (to_obj "none"); the plan is cut there. Its ``plan`` graph holds one placement
+        and the step after it; only a plan that goes on runs ``plan_long`` (all steps).
+
         Two onnxruntime calls (encoder, plan), three with images (the last predictor
         step and the decoder for all five imagined latents in one call)."""
         ids, toks, unknown = self.encode_instruction(instruction)
         t0 = time.perf_counter()
         cam = self._camera(obs)
-        out = self._run("plan", tokens=ids, z=self._plan_latents(obs, obs0, restart), **cam)
+        z = self._plan_latents(obs, obs0, restart)
+        out = self._run("plan", tokens=ids, z=z, **cam)
+        end_p = None
+        if self.ends_plans:
+            n = self._plan_end(out[0][0])
+            if n is None and "plan_long" in self.sessions:
+                out = self._run("plan_long", tokens=ids, z=z, **cam)
+                n = self._plan_end(out[0][0])
+            n = len(out[0][0]) if n is None else n
+            p_none = _softmax(out[0][0, :, 1])[:, self.objects.index("none")]
+            end_p = float(p_none[n]) if n < len(p_none) else 1.0
+            out = [o[:, :n] for o in out[:4]] + list(out[4:])
         logits, subgoals, goals, states = out[:4]
         roles = None
         if len(out) > 4:
@@ -317,7 +344,7 @@ class Planner:
         sgs = [Subgoal(self.verbs[v], self.objects[t], None if self.objects[w] == "none" else self.objects[w])
                for v, t, w in a]
         rgbs = depths = blocks = pixels = None
-        if images:
+        if images and sgs:
             im = self._run("images", states=states, g=self._g(sgs[-1]), **cam)
             rgbs, depths = self._decoded(im[0][0])
             if len(im) > 2:
@@ -332,4 +359,19 @@ class Planner:
                 {c: float(v) for c, v in zip(COLOURS, to_obj)},
                 None if blocks is None else {c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)},
                 None if pixels is None else {c: tuple(float(v) for v in pixels[k, i]) for i, c in enumerate(COLOURS)}))
-        return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0, roles)
+        return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0, roles, end_p)
+
+    @property
+    def ends_plans(self) -> bool:
+        """True when the model predicts where its plan ends (plans of 1 to 3 placements)."""
+        return bool(self.manifest.get("end_of_plan", False))
+
+    @property
+    def max_steps(self) -> int:
+        """The most subgoals a plan of this model can have."""
+        return int(self.manifest["horizon"])
+
+    def _plan_end(self, logits: np.ndarray) -> int | None:
+        """Index of the first step whose to_obj head says "none" (the end), or None."""
+        ends = np.nonzero(logits[:, 1].argmax(-1) == self.objects.index("none"))[0]
+        return int(ends[0]) if len(ends) else None

@@ -60,7 +60,7 @@ from dreamplan.errors import DreamplanError
 from dreamplan.io import write_json
 from dreamplan.planner.model_dir import MODEL_FORMAT, load_model_dir, write_manifest
 from dreamplan.planner.planner import GRAPHS
-from dreamplan.tasks import VERBS
+from dreamplan.tasks import HORIZON, VERBS
 from dreamplan.language.vocab import MAX_TOKENS
 from dreamplan.training.frames import POS_CENTER, POS_SCALE
 from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced, Predictor
@@ -276,9 +276,10 @@ class PlanGraph(nn.Module):
     runs in the ``images`` graph.
     """
 
-    def __init__(self, m: DreamCell) -> None:
+    def __init__(self, m: DreamCell, steps: int | None = None) -> None:
         super().__init__()
         self.m = m
+        self.steps = steps or m.cfg.horizon
         self.lstm = _lstm_from_cell(m.language.cell)
         self.actor = _Actor(m)
         self.keypoints = _FastKeypoints(m.keypoints)
@@ -308,7 +309,7 @@ class PlanGraph(nn.Module):
         kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if share else None
         h, c, x, roles = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0, cam=cam)
         logits, subgoals, goals, states = [], [], [], []
-        horizon = m.cfg.horizon
+        horizon = self.steps
         for k in range(horizon):
             lg, sub, g, x, h, c = self.subgoals(x, h, c)
             goals.append(self.actor(zt, g, cam, kp if spatial else None))
@@ -356,7 +357,8 @@ class ImagesGraph(nn.Module):
 
 @torch.no_grad()
 def reference_plan(m: DreamCell, tokens: torch.Tensor, z: torch.Tensor,
-                   z0: torch.Tensor | None = None, cam: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+                   z0: torch.Tensor | None = None, cam: torch.Tensor | None = None,
+                   steps: int | None = None) -> tuple[torch.Tensor, ...]:
     """The plan computed part by part, one step at a time (what the format-2 runtime
     ran as seven graphs): tokens (B, T), latents z and z0 (B, C, S/4, S/4) ->
     logits (B, H, 3, K), subgoals (B, H, 3), goals (B, H, 8) [m] and the imagined
@@ -364,7 +366,7 @@ def reference_plan(m: DreamCell, tokens: torch.Tensor, z: torch.Tensor,
     actor = _Actor(m, fast=False)
     h, c, x, roles = m.plan_initial(z, m.encode_language(tokens), z if z0 is None else z0, cam=cam)
     out: list[list[torch.Tensor]] = [[], [], [], []]
-    for _ in range(m.cfg.horizon):
+    for _ in range(steps or m.cfg.horizon):
         lg, h, c = m.subgoals.step(x, h, c)
         a, sub = _greedy(lg)
         x = m.subgoals.embed(_one_hots(a))
@@ -387,17 +389,34 @@ def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], 
     tokens = torch.randint(1, cfg.vocab_size, (2, 7))
     tokens[1, 4:] = 0
     cam = {"camera": torch.as_tensor(np.stack([_EXAMPLE_CAMERA] * 2))} if cfg.camera_geometry else {}
-    return {
+    plan_axes = {"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"}}
+    plan_in = {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q), **cam}
+    plan_out = ["logits", "subgoals", "goals", "states", "roles"]
+    steps_axes = {n: {0: "batch", 1: "steps"} for n in ("states", "image", "blocks", "pixels")}
+    specs = {
         "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
                                   "joints": torch.randn(2, 8)}, ["z"], {}),
-        "plan": (PlanGraph(m), {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q), **cam},
-                 ["logits", "subgoals", "goals", "states", "roles"],
-                 {"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"}}),
+        "plan": (PlanGraph(m, plan_steps(cfg)), plan_in, plan_out, plan_axes),
         "images": (ImagesGraph(m), {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g, **cam},
-                   ["image", "blocks", "pixels"], {}),
+                   ["image", "blocks", "pixels"], steps_axes),
         "actor": (_Actor(m), {"z": z, "g": g, **cam}, ["goal"], {}),
         "decoder": (_Decoder(m), {"z": z}, ["image"], {}),
     }
+    if plan_steps(cfg) < cfg.horizon:
+        specs["plan_long"] = (PlanGraph(m), plan_in, plan_out, plan_axes)
+    return specs
+
+
+def plan_steps(cfg) -> int:
+    """Steps of the ``plan`` graph: with the end of the plan predicted, one placement and
+    the step that says whether the plan ends there (``plan_long`` has all
+    ``cfg.horizon``); else the horizon."""
+    return min(cfg.horizon, HORIZON + 1) if getattr(cfg, "end_of_plan", False) else cfg.horizon
+
+
+def model_graphs(cfg) -> tuple[str, ...]:
+    """The graphs a model of ``cfg`` exports."""
+    return GRAPHS + (("plan_long",) if plan_steps(cfg) < cfg.horizon else ())
 
 
 #: a camera vector near the default scene's (position, rotation row-major, tan(fovy / 2)):
@@ -427,7 +446,8 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
     rewritten export modules), on real and random inputs; greedy plans compared."""
     import onnxruntime as ort
 
-    sess = {n: ort.InferenceSession(str(out / f"{n}.onnx"), providers=["CPUExecutionProvider"]) for n in GRAPHS}
+    sess = {n: ort.InferenceSession(str(out / f"{n}.onnx"), providers=["CPUExecutionProvider"])
+            for n in model_graphs(m.cfg)}
     diffs: dict[str, float] = {}
     refs = {"encoder": m.encoder, "actor": _Actor(m, fast=False), "decoder": m.decoder}
     geometry = m.cfg.camera_geometry
@@ -452,16 +472,17 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
                  *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None, cams[i:i + 1]) for i in range(len(tok))]]
         worst = {"plan.logits": 0.0, "plan.goals": 0.0, "plan.states": 0.0, "plan.roles": 0.0, "images": 0.0,
                  "images.blocks": 0.0, "images.pixels": 0.0}
-        for padded, tokens, z, z0, cam in cases:
+        plans = [("plan", plan_steps(m.cfg))] + ([("plan_long", m.cfg.horizon)] if "plan_long" in sess else [])
+        for (padded, tokens, z, z0, cam), (pname, steps) in ((c, p) for c in cases for p in plans):
             cam_t = torch.from_numpy(cam) if geometry else None
             feed_cam = {"camera": cam} if geometry else {}
             want = reference_plan(m, torch.from_numpy(padded), torch.from_numpy(z),
-                                  None if z0 is None else torch.from_numpy(z0), cam_t)
+                                  None if z0 is None else torch.from_numpy(z0), cam_t, steps)
             zin = z if z0 is None else np.concatenate([z, z0])
-            logits, subgoals, goals, states, roles = sess["plan"].run(None, {"tokens": tokens, "z": zin, **feed_cam})
+            logits, subgoals, goals, states, roles = sess[pname].run(None, {"tokens": tokens, "z": zin, **feed_cam})
             if not np.array_equal(want[1].numpy(), subgoals):
                 bad = int((want[1].numpy() != subgoals).any((1, 2)).sum())
-                raise ParityError(f"the ONNX plan graph's greedy subgoals differ from torch on {bad} of "
+                raise ParityError(f"the ONNX {pname} graph's greedy subgoals differ from torch on {bad} of "
                                   f"{len(tokens)} inputs; the export is not used")
             want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, :-1]], 1)
             image, blocks, pixels = sess["images"].run(None, {"states": states, "g": _one_hots(want[1][:, -1]).numpy(),
@@ -497,7 +518,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
                              "files (force)")
     out.mkdir(parents=True, exist_ok=True)
     specs = _specs(model)
-    for g in GRAPHS:
+    graphs = model_graphs(model.cfg)
+    for g in graphs:
         mod, inputs, outputs, axes = specs[g]
         _export_graph(mod, inputs, outputs, out / f"{g}.onnx", axes)
     if real is None:
@@ -517,8 +539,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         "format": MODEL_FORMAT,
         "name": name or out.name,
         "dreamplan_version": __version__,
-        "graphs": {g: f"{g}.onnx" for g in GRAPHS},
-        "files": {**{f"{g}.onnx": sha256_file(out / f"{g}.onnx") for g in GRAPHS},
+        "graphs": {g: f"{g}.onnx" for g in graphs},
+        "files": {**{f"{g}.onnx": sha256_file(out / f"{g}.onnx") for g in graphs},
                   "dreamcell.pt": sha256_file(out / "dreamcell.pt")},
         "torch_weights": "dreamcell.pt (state dict; not used by the runtime)",
         "vocabulary": vocab.words,
@@ -526,6 +548,8 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         "verbs": list(VERBS),
         "objects": list(OBJECTS),
         "horizon": model.cfg.horizon,
+        "plan_steps": plan_steps(model.cfg),
+        "end_of_plan": bool(model.cfg.end_of_plan),
         "image": {"size": model.cfg.image_size, "channels": ["r", "g", "b", "depth"],
                   "rgb_scale": "value / 255", "depth": "metres / 2, capped at 2 m",
                   "mean": norm.image_mean, "std": norm.image_std, "decoded_size": model.cfg.image_size // 2},
