@@ -28,7 +28,7 @@ def test_shapes_and_greedy_plan():
     assert a.shape == (3, 8)
     assert torch.allclose(a[:, 3:7].norm(dim=1), torch.ones(3), atol=1e-5)
     assert ((a[:, 7] > 0) & (a[:, 7] < 1)).all()
-    assert m.decode_plan(z, torch.randint(1, 30, (3, 48)), cam=cam).shape == (3, 5, 3, 5)
+    assert m.decode_plan(z, torch.randint(1, 30, (3, 48)), cam=cam).shape == (3, 15, 3, 5)  # three placements
     with pytest.raises(ValueError, match="camera"):
         m.actor(z, g)  # a model that places blocks through the camera cannot guess it
 
@@ -164,8 +164,9 @@ def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run
 
 def test_export_manifest_and_parity(tiny_model):
     man = json.loads((tiny_model / "manifest.json").read_text())
-    assert man["format"] == "dreamplan.model/4"
-    assert set(man["graphs"]) == {"encoder", "plan", "images", "actor", "decoder"}
+    assert man["format"] == "dreamplan.model/5"
+    assert set(man["graphs"]) == {"encoder", "plan", "images", "actor", "decoder", "plan_long"}
+    assert man["horizon"] == 15 and man["plan_steps"] == 6 and man["end_of_plan"] is True
     assert set(man["parity"]["max_abs_diff"]) == {"encoder", "actor", "decoder", "plan.logits", "plan.goals",
                                                   "plan.states", "plan.roles", "images", "images.blocks", "images.pixels"}
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4

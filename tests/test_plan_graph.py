@@ -99,7 +99,7 @@ def test_old_format_is_refused(tiny_model, tmp_path):
     man = json.loads((old / "manifest.json").read_text())
     man["format"] = "dreamplan.model/2"
     (old / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4'; re-export"):
+    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4' or 'dreamplan.model/5'; re-export"):
         Planner.load(old)
 
 

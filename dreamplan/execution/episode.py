@@ -27,10 +27,10 @@ from dreamplan.control.base import (
 )
 from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, call_with_time_limit
 from dreamplan.sim.simulator import CONTROL_DT, Sim
-from dreamplan.tasks import Goal, PoseGoal, Subgoal, is_success, placement_error
+from dreamplan.tasks import Goal, PoseGoal, Subgoal, Task, is_success, placement_error, task_errors
 
 __all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "execute_plan", "execute_goal", "FINAL_SETTLE_S",
-           "controller_label", "RETREAT_M", "retreat"]
+           "controller_label", "RETREAT_M", "retreat", "task_metric"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
 RETREAT_M = 0.06  #: after a release that another step follows, the open gripper first rises this far [m]
@@ -103,6 +103,12 @@ class EpisodeResult:
     sim_time_s: float
     wall_time_s: float
     skipped: list[tuple[int, Subgoal]] = field(default_factory=list)
+    #: a task of several placements: the task, and per placement in order
+    #: {pick, place, done_in_order (the placement criterion right after its release, the
+    #: earlier ones still holding), xy_cm / z_cm (at the end)}; the metric above is then the
+    #: worst placement's at the end and ``success`` needs every one
+    task: "Task | None" = None
+    placements: list[dict] = field(default_factory=list)
 
     @property
     def controller_error(self) -> str | None:
@@ -266,3 +272,19 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     xy, z = placement_error(goal, final)
     return EpisodeResult(goal, steps, initial, final, xy, z, is_success(xy, z),
                          sim.time - t_sim, time.perf_counter() - t_wall, skipped)
+
+
+def task_metric(task: Task, final: dict[str, list[float]], in_order: list[bool]) -> tuple[float, float, bool, list[dict]]:
+    """(xy, z) [m] of the worst placement of ``task`` at the end (block positions
+    ``final``), whether every placement holds, and the per-placement records (see
+    :attr:`EpisodeResult.placements`; ``in_order``: each placement's check right after it,
+    as far as the run got)."""
+    errors = task_errors(task, {c: np.asarray(p) for c, p in final.items()})
+    worst = max(errors.values(), key=lambda e: (not is_success(*e), e[0] + e[1]))
+    records = []
+    for n, g in enumerate(task.placements):
+        e = errors.get(g.pick) if task.final_relations().get(g.pick) == g.place else placement_error(g, final)
+        records.append({"pick": g.pick, "place": g.place,
+                        "done_in_order": bool(n < len(in_order) and all(in_order[:n + 1])),
+                        "xy_cm": round(e[0] * 100, 4), "z_cm": round(e[1] * 100, 4)})
+    return worst[0], worst[1], all(is_success(*e) for e in errors.values()), records

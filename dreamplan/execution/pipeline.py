@@ -30,7 +30,8 @@ from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report, not_executed_report
-from dreamplan.tasks import Goal
+from dreamplan.execution.sequence import execute_task
+from dreamplan.tasks import Goal, Task
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.execution.filming import EpisodeFilm
@@ -49,6 +50,11 @@ PLAN_FILES = ["plan.json", "imagined_*.png", "composed_*.png", "imagined_contact
               "alternative_*_contact_sheet.png", PLAN_VIDEO]
 VIEW_SIZE = 256  #: side of the pictures written for people [px]
 PLAN_SCHEMA = "dreamplan.plan/1"
+
+
+def _placements(alt) -> tuple[tuple[str, str], ...]:
+    """The placements a verdict's alternative asks for, in order."""
+    return tuple(getattr(alt, "placements", ((alt.pick, alt.place),)))
 
 
 def _slug(text: str) -> str:
@@ -372,6 +378,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     inject (simulation only; none unless asked for)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
+    from dreamplan.language.understanding import canonical_instruction
 
     t0 = time.perf_counter()
     check_step_timeout(step_timeout_s)
@@ -416,9 +423,10 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     else:
         stop = f"not executed: {verdict.kind}: {verdict.reason}"
     if alt is not None and problem is None and not alt.carried_out:
-        pk, pl = alt.plan.implied_goal() if alt.plan is not None else (None, None)
-        problem = (f"the imagined plan does not carry out '{alt.pick} on {alt.place}' (it would grasp {pk} and "
-                   f"release on {pl}); nothing was executed")
+        made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
+        want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
+        problem = (f"the imagined plan does not carry out '{want}' (it would put {made or 'nothing anywhere'}); "
+                   "nothing was executed")
     plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
     pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
     subgoals = [s.subgoal for s in plan.steps] if plan is not None else []
@@ -438,6 +446,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         return report, out_dir
     assert alt is not None and plan is not None
     goal = Goal(pick, place)  # type: ignore[arg-type]
+    task = Task.of(*_placements(alt))
     pics = _Pictures(sim, out_dir)
     film = _film(sim, subgoals) if video else None
     actor_s = 0.0
@@ -463,11 +472,27 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
             on_attempt(attempt, nxt)
 
     injector = FaultInjector(faults, goal, sim.seed if sim.seed is not None else 0) if faults else None
-    run = execute_with_recovery(sim, goal, subgoals, ctrl, goal_for=goal_for,
-                                observe=loop.observe, camera=camera,
-                                replan=loop.replan if replan else None, max_attempts=max_attempts,
-                                faults=injector, on_step=after, on_attempt=attempt_done,
-                                step_timeout_s=step_timeout_s)
+    if len(task) == 1:
+        run = execute_with_recovery(sim, goal, subgoals, ctrl, goal_for=goal_for,
+                                    observe=loop.observe, camera=camera,
+                                    replan=loop.replan if replan else None, max_attempts=max_attempts,
+                                    faults=injector, on_step=after, on_attempt=attempt_done,
+                                    step_timeout_s=step_timeout_s)
+    else:
+        def loop_for(g: Goal, j: int):
+            part = PlannerLoop(planner, sim, canonical_instruction(g.pick, g.place), obs0)
+
+            def timed(sg) -> Any:
+                nonlocal actor_s
+                t = time.perf_counter()
+                out = part.goal_for(sg)
+                actor_s += time.perf_counter() - t
+                return out
+            return timed, (part.replan if replan else None)
+
+        run = execute_task(sim, task, subgoals, ctrl, loop_for=loop_for, observe=loop.observe, camera=camera,
+                           max_attempts=max_attempts, faults=injector, on_step=after, on_attempt=attempt_done,
+                           step_timeout_s=step_timeout_s)
     episode = run.episode
     extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
                   "stopped": run.stopped, "controller_error": run.controller_error})

@@ -281,7 +281,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                           on_step: Callable[[int, "StepOutcome"], None] | None = None,
                           on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
                           step_timeout_s: float | None = None,
-                          true_goals: list["PoseGoal"] | None = None) -> RecoveredEpisode:
+                          true_goals: list["PoseGoal"] | None = None,
+                          retreat_first: bool = False) -> RecoveredEpisode:
     """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
 
     goal_for(subgoal): the actor's goal from the current observation (called just
@@ -292,7 +293,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     attempts in all. on_step(k, outcome): after each executed step, k counting
     across attempts. on_attempt(attempt, next): after each attempt, with what runs
     next (None when the run ends). true_goals: the confirmed plan's true goals, when
-    known (evaluation), recorded beside the first attempt's steps.
+    known (evaluation), recorded beside the first attempt's steps. retreat_first: the
+    arm has just released a block (the previous placement of a task): the first
+    attempt rises from it first (:func:`~dreamplan.execution.episode.retreat`).
     """
     from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan
     from dreamplan.tasks import PoseGoal
@@ -342,7 +345,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
 
         ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after,
                           step_timeout_s=step_timeout_s, check=check, hold_check=not recover,
-                          true_goals=true_goals if number == 1 else None)
+                          true_goals=true_goals if number == 1 else None, retreat_first=retreat_first and number == 1)
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)

@@ -57,8 +57,19 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         "images": images,
         "timings": {k: round(float(v), 4) for k, v in timings.items()},
     }
+    if episode.task is not None and len(episode.task) > 1:
+        report["placements"] = list(episode.placements)
+        report["placements_in_a_row"] = sum(1 for _ in _leading(p["done_in_order"] for p in episode.placements))
     report.update(extra or {})
     return report
+
+
+def _leading(flags):
+    """The leading True values of ``flags``."""
+    for f in flags:
+        if not f:
+            return
+        yield f
 
 
 def not_executed_report(*, plan: list[Subgoal], goal: dict[str, str | None], instruction: str, seed: int | None,

@@ -42,14 +42,14 @@ class TrainConfig:
     lr: float = 1e-3
     epoch_samples: int = 8192
     stage1_epochs: int = 24  #: 27.5 min of steps on 2 loaded CPU cores (about 250 ms per batch of 32)
-    stage2_epochs: int = 30  #: 10.3 min on cached latents (about 66 ms per batch)
+    stage2_epochs: int = 40  #: on cached latents; plans of up to 15 steps
     word_dropout: float = 0.1
     w_image: float = 1.0
     w_recovery: float = 0.2
     w_actor: float = 1.0
     w_pose: float = 1.0
     w_referents: float = 1.0  #: stage 2: cross-entropy of the referent resolver on (pick, place)
-    w_imagined_pose: float = 1.0  #: block-pose loss on the imagined latent after subgoal k (prospection)
+    w_imagined_pose: float = 2.0  #: block-pose loss on the imagined latent after subgoal k (prospection)
     w_uv: float = 0.5  #: keypoint image-coordinate loss (current and imagined), in UV_LOSS_UNIT
     val_frames: int = 384
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)

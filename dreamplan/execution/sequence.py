@@ -1,0 +1,113 @@
+"""Executing a task of several placements: one placement after the other, each with
+the closed-loop recovery of a single placement.
+
+A plan of a task is cut after every ``release``: one segment per placement. Each
+segment runs through :func:`~dreamplan.execution.recovery.execute_with_recovery` as a
+single placement does, with its own re-planning: after a failed step the planner plans
+that placement again from the current observation, asked with the placement's own
+canonical sentence ("put the green block on the red block"; a scene with a tower is one
+the model was trained to start from), so the placements already done are not planned
+again. The actor's goals keep reading the run's first observation and the current one,
+as in the demonstrations. A segment that stops (its attempts used up, a block out of
+view, a controller error) stops the task: the later placements are skipped.
+
+Whether each placement holds right after its release is measured on the simulation
+(the placement criterion, earlier placements still holding) for the report and the
+evaluation only; what the run does next is decided by the step monitor, as for a
+single placement.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, Attempt, NextPlan, RecoveredEpisode, execute_with_recovery
+from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.control.base import Controller
+    from dreamplan.execution.episode import StepOutcome
+    from dreamplan.sim.camera import CameraModel, Observation
+    from dreamplan.sim.faults import FaultInjector
+    from dreamplan.sim.simulator import Sim
+    from dreamplan.tasks import PoseGoal
+
+__all__ = ["segments", "execute_task"]
+
+
+def segments(subgoals: list[Subgoal]) -> list[list[Subgoal]]:
+    """``subgoals`` cut after every ``release`` (a trailing part without one is kept)."""
+    out: list[list[Subgoal]] = [[]]
+    for sg in subgoals:
+        out[-1].append(sg)
+        if sg.verb == "release":
+            out.append([])
+    return [s for s in out if s]
+
+
+def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "Controller", *,
+                 loop_for: Callable[[Goal, int], tuple[Callable[[Subgoal], "PoseGoal"],
+                                                      Callable[[], list[Subgoal]] | None]],
+                 observe: Callable[[], "Observation"], camera: "CameraModel",
+                 max_attempts: int = DEFAULT_ATTEMPTS, faults: "FaultInjector | None" = None,
+                 on_step: Callable[[int, "StepOutcome"], None] | None = None,
+                 on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
+                 step_timeout_s: float | None = None,
+                 true_goals: list["PoseGoal"] | None = None) -> RecoveredEpisode:
+    """Execute the plan ``subgoals`` of ``task`` placement by placement (see the module
+    docstring); returns every attempt of every placement and the run as one episode
+    whose metric is the task's (:func:`~dreamplan.execution.episode.task_metric`).
+
+    ``loop_for(goal, j)``: placement ``j``'s (0-based) ``goal_for(subgoal)`` (the actor's
+    goal from the current observation) and ``replan()`` (its re-planning; None to run
+    without recovery), as :class:`~dreamplan.execution.recovery.PlannerLoop` gives. ``faults`` are injected into the first placement only
+    (the fault conditions measure single placements). ``on_step(k, outcome)`` counts
+    steps across placements and attempts; ``true_goals`` (evaluation) are given to the
+    first placement only (the later true goals depend on where the blocks end up).
+    Raises ValueError when the plan's placements are not the task's.
+    """
+    from dreamplan.execution.episode import EpisodeResult, task_metric
+
+    parts = segments(subgoals)
+    made = [(p[-1].with_obj, p[-1].to_obj) for p in parts if p[-1].verb == "release"]
+    if made != [(g.pick, g.place) for g in task.placements] or len(parts) != len(task):
+        raise ValueError(f"the plan's placements {made} are not the task's ({task})")
+    attempts: list[Attempt] = []
+    runs: list[RecoveredEpisode] = []
+    in_order: list[bool] = []
+    done = 0
+    for j, (g, part) in enumerate(zip(task.placements, parts)):
+        def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
+            if on_step is not None:
+                on_step(base + i, out)
+
+        goal_for, replan = loop_for(g, j)
+        run = execute_with_recovery(sim, g, list(part), controller, goal_for=goal_for, observe=observe,
+                                    camera=camera, replan=replan, max_attempts=max_attempts,
+                                    faults=faults if j == 0 else None, on_step=step_done, on_attempt=on_attempt,
+                                    step_timeout_s=step_timeout_s,
+                                    true_goals=true_goals[:len(part)] if true_goals is not None and j == 0 else None,
+                                    retreat_first=j > 0)
+        runs.append(run)
+        attempts += run.attempts
+        done += len(run.episode.steps)
+        now = sim.block_positions()
+        later = {k.pick for k in task.placements[j + 1:]}  # blocks still to move: their old places may change
+        in_order.append(all(is_success(*placement_error(h, now)) for h in task.placements[:j + 1]
+                            if h.pick not in later))
+        if run.stopped is not None:
+            break
+    first, last = runs[0].episode, runs[-1].episode
+    steps = [s for r in runs for s in r.episode.steps]
+    rest = [sg for p in parts[len(runs):] for sg in p]
+    skipped = [(len(steps) - len(last.steps) + i, sg) for i, sg in last.skipped] + \
+        [(len(steps) + len(last.skipped) + i, sg) for i, sg in enumerate(rest)]
+    xy, z, ok, records = task_metric(task, last.blocks_final, in_order)
+    whole = EpisodeResult(task.first, steps, first.blocks_initial, last.blocks_final, xy, z, ok,
+                          sum(r.episode.sim_time_s for r in runs), sum(r.episode.wall_time_s for r in runs),
+                          skipped, task=task, placements=records)
+    stopped = next((r.stopped for r in runs if r.stopped is not None), None)
+    events = tuple(e for r in runs for e in r.faults)
+    controller_error = next((r.controller_error for r in runs if r.controller_error), None)
+    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error)
