@@ -24,6 +24,8 @@ def save(
                                                        "training envelope; for seeds >= 10000 a held-out look), "
                                                        "held-out:FAMILY or outside:FAMILY (FAMILY: table, light, "
                                                        "camera, block); docs/scene.md."),
+    arrangement: str = typer.Option("flat", "--arrangement", help="How the blocks start: flat (all on the table) "
+                                                                  "or stacked (a tower of two or three blocks)."),
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
     from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
@@ -31,9 +33,13 @@ def save(
 
     from dreamplan.sim.scene import look_from_spec
 
-    look_from_spec(max(seed, 0), look)  # an unknown look: refused before anything is written
+    look_from_spec(max(seed, 0), look)  # an unknown look or arrangement: refused before anything is written
+    from dreamplan.sim.scene import ARRANGEMENTS
+
+    if arrangement not in ARRANGEMENTS:
+        raise OutputError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(ARRANGEMENTS)}")
     target = output_file(output, force)
-    xml = random_scene_xml(seed, look)
+    xml = random_scene_xml(seed, look, arrangement)
     if is_stdout(target):
         write_stdout_bytes(xml.encode("utf-8"), "text")
     else:
@@ -47,6 +53,8 @@ def show(
     output: Path = typer.Option(..., "-o", "--output", help="PNG file to write (- for stdout)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Scene seed (default 0)."),
     look: Optional[str] = typer.Option(None, "--look", help="Appearance of a seeded scene (as in scene save)."),
+    arrangement: str = typer.Option("flat", "--arrangement", help="How the blocks start: flat (all on the table) "
+                                                                  "or stacked (a tower of two or three blocks)."),
     scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
@@ -62,7 +70,10 @@ def show(
         raise OutputError("give either --seed or --scene, not both")
     if look is not None and scene is not None:
         raise OutputError("a scene file carries its own look; give --look only with --seed")
+    if arrangement != "flat" and scene is not None:
+        raise OutputError("a scene file holds its own arrangement; give --arrangement only with --seed")
     target = output_file(output, force)
-    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle, look=look)
+    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle, look=look,
+                     **({"arrangement": arrangement} if scene is None else {}))
     save_png(target, render_rgb(sim, size))
     wrote(output)

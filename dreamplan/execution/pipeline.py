@@ -300,12 +300,16 @@ def _with_sheets(doc: dict[str, Any]) -> dict[str, Any]:
     return doc
 
 
-def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str, ...]) -> tuple[str, ...]:
+def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str, ...],
+                    planner: "Planner | None" = None) -> tuple[str, ...]:
     """Why the scene looks unfamiliar: what the caller says, then what the first
-    observation shows (:func:`dreamplan.perception.familiarity.scene_problems`)."""
+    observation shows (:func:`dreamplan.perception.familiarity.scene_problems`; towers of
+    up to three blocks are familiar to a model trained on stacked starts, one that ends
+    its own plans)."""
     from dreamplan.perception.familiarity import scene_problems
 
-    return tuple(dict.fromkeys([*given, *scene_problems(obs0, camera)]))
+    level = 2 if planner is not None and planner.ends_plans else 0
+    return tuple(dict.fromkeys([*given, *scene_problems(obs0, camera, max_level=level)]))
 
 
 @output_session()
@@ -330,7 +334,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
-                     scene_problems=_scene_problems(obs0, camera, scene_problems))
+                     scene_problems=_scene_problems(obs0, camera, scene_problems, planner))
     view = render_rgb(sim, 192)
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
@@ -397,7 +401,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
-                     scene_problems=_scene_problems(obs0, camera, scene_problems))
+                     scene_problems=_scene_problems(obs0, camera, scene_problems, planner))
     imagined = _verdict_images(verdict, render_rgb(sim, 192), out_dir, obs0)
     best = verdict.best
     doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict,

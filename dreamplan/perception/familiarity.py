@@ -107,15 +107,17 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
     }
 
 
-def scene_problems(obs: Observation, camera: CameraModel) -> list[str]:
+def scene_problems(obs: Observation, camera: CameraModel, *, max_level: int = 0) -> list[str]:
     """Why the scene of this first observation is unlike every training scene, one
     sentence per problem; empty when it is familiar. ``obs``: the observation before
     anything moved (rgb (H, W, 3), depth (H, W), joints (8,)); ``camera``: the
-    calibration of the camera that took it."""
-    return problems_from_features(scene_features(obs, camera))
+    calibration of the camera that took it; ``max_level``: how many blocks high a
+    block may stand at the start (0: on the table, a model trained on flat starts; 2:
+    the top of a three-block tower, a model trained on stacked starts)."""
+    return problems_from_features(scene_features(obs, camera), max_level=max_level)
 
 
-def problems_from_features(f: dict[str, Any]) -> list[str]:
+def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str]:
     """:func:`scene_problems` of already measured :func:`scene_features`."""
     out: list[str] = []
     L = LIMITS
@@ -158,9 +160,12 @@ def problems_from_features(f: dict[str, Any]) -> list[str]:
         elif not (WORKSPACE_X[0] - m <= x <= WORKSPACE_X[1] + m and WORKSPACE_Y[0] - m <= y <= WORKSPACE_Y[1] + m):
             out.append(f"the {c} block at ({x:.2f}, {y:.2f}) m is outside the workspace training scenes start in "
                        f"(x {WORKSPACE_X[0]:.2f}-{WORKSPACE_X[1]:.2f}, y {WORKSPACE_Y[0]:.2f}-{WORKSPACE_Y[1]:.2f} m)")
-        if b["top_z"] > BLOCK_SIZE + L["block_rest_z_m"]:
+        if b["top_z"] > (1 + max_level) * BLOCK_SIZE + L["block_rest_z_m"]:
             out.append(f"the {c} block does not rest on the table (its top is {100 * b['top_z']:.1f} cm high); "
-                       "training scenes start with every block on the table")
+                       "training scenes start with every block on the table" if max_level == 0 else
+                       f"the {c} block stands higher than the top of a tower of {max_level + 1} (its top is "
+                       f"{100 * b['top_z']:.1f} cm high); training scenes start with towers of at most "
+                       f"{max_level + 1} blocks")
         if b["hue_deg"] is not None and abs(b["hue_deg"]) > L["block_hue_deg"]:
             out.append(f"the {c} block's colour is {abs(b['hue_deg']):.0f} degrees of hue away from the usual {c}")
     if f["gripper"] < L["gripper_open_min"]:
