@@ -43,6 +43,7 @@ __all__ = [
     "PoseGoal",
     "BlockPose",
     "parse_goal",
+    "parse_task",
     "random_goal",
     "true_plan",
     "true_pose_goals",
@@ -204,6 +205,14 @@ def parse_goal(text: str) -> Goal:
             f"colours: {', '.join(COLOURS)}"
         )
     return Goal(parts[0], parts[1])
+
+
+def parse_task(text: str) -> "Task":
+    """Parse ``"red:blue"`` or ``"red:blue,green:red"`` (placements in order)."""
+    parts = [p for p in (q.strip() for q in text.split(",")) if p]
+    if not parts:
+        raise DreamplanError(f"goal {text!r} is empty; give PICK:PLACE[,PICK:PLACE...], for example 'red:blue'")
+    return Task(tuple(parse_goal(p) for p in parts))
 
 
 def random_goal(rng: np.random.Generator) -> Goal:

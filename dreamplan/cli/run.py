@@ -27,8 +27,9 @@ _SETTLE = typer.Option(False, "--settle", help="Let physics settle the scene (1 
 @handle_errors
 def run_cmd(
     instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
-    goal: Optional[str] = typer.Option(None, "--goal", help="PICK:PLACE, e.g. red:blue: execute the true plan "
-                                                            "without a model (oracle)."),
+    goal: Optional[str] = typer.Option(None, "--goal", help="PICK:PLACE, e.g. red:blue, or several in order "
+                                                            "(red:blue,green:red): execute the true plan without "
+                                                            "a model (oracle)."),
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
@@ -70,7 +71,7 @@ def run_cmd(
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
     from dreamplan.execution.recovery import DEFAULT_ATTEMPTS
-    from dreamplan.tasks import parse_goal
+    from dreamplan.tasks import parse_task
 
     options = parse_options(controller_option)
 
@@ -113,7 +114,7 @@ def run_cmd(
 
     def go():
         if goal is not None:
-            return run_oracle(parse_goal(goal), seed=seed, scene=scene, controller=controller, out=out,
+            return run_oracle(parse_task(goal), seed=seed, scene=scene, controller=controller, out=out,
                               force=force, settle=settle, on_step=on_step, video=video,
                               controller_options=options, step_timeout_s=step_timeout)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,

@@ -31,7 +31,7 @@ from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report, not_executed_report
 from dreamplan.execution.sequence import execute_task
-from dreamplan.tasks import Goal, Task
+from dreamplan.tasks import Goal, Task, as_task, sequence_problems, supports, task_plan
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.execution.filming import EpisodeFilm
@@ -147,13 +147,14 @@ def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Pa
 
 
 @output_session()
-def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None,
+def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | None = None,
                controller: str = "rrt-connect", out: Path | None = None, force: bool = False, settle: bool = False,
                on_step: Callable[[int, StepOutcome], None] | None = None,
                video: bool = False, controller_options: dict[str, Any] | None = None,
                step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> tuple[dict[str, Any], Path]:
-    """Execute ``goal``'s true plan; write report.json and PNGs to ``out`` (and, with
-    ``video``, the executed episode as ``episode.gif``).
+    """Execute ``goal``'s true plan (a placement, or a :class:`~dreamplan.tasks.Task` of
+    several done in order); write report.json and PNGs to ``out`` (and, with ``video``,
+    the executed episode as ``episode.gif``).
 
     Returns the report and the output directory. Bad input raises
     :class:`~dreamplan.errors.DreamplanError` before anything moves.
@@ -163,9 +164,17 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
     t0 = time.perf_counter()
     check_step_timeout(step_timeout_s)
     ctrl = create(controller, **(controller_options or {}))
-    sim, out_dir = _scene_and_out(seed, scene, out, f"oracle-{goal.pick}-on-{goal.place}", OUTPUT_FILES, force,
-                                  settle)
+    task = as_task(goal)
+    stem = "oracle-" + "-then-".join(f"{g.pick}-on-{g.place}" for g in task.placements)
+    sim, out_dir = _scene_and_out(seed, scene, out, stem, OUTPUT_FILES, force, settle)
     t_scene = time.perf_counter() - t0
+    if len(task) > 1:
+        return _run_oracle_task(task, sim, ctrl, out_dir, t0, t_scene, on_step=on_step, video=video,
+                                controller_options=controller_options, step_timeout_s=step_timeout_s)
+    goal = task.first
+    problems = sequence_problems(task, supports({c: np.asarray(p) for c, p in sim.block_positions().items()}))
+    if problems:
+        raise DreamplanError(f"the goal cannot be done in this scene: {problems[0]}")
     steps = expert_plan(goal, sim.block_poses())
     pics = _Pictures(sim, out_dir)
     film = _film(sim, [s.subgoal for s in steps]) if video else None
@@ -180,6 +189,37 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
         timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
+    write_json(out_dir / "report.json", report)
+    return report, out_dir
+
+
+def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, t0: float, t_scene: float, *,
+                     on_step, video: bool, controller_options, step_timeout_s) -> tuple[dict[str, Any], Path]:
+    """:func:`run_oracle` for several placements: each placement's true goals computed
+    from the block poses when it starts (:func:`~dreamplan.execution.sequence.execute_task`)."""
+    problems = sequence_problems(task, supports({c: np.asarray(p) for c, p in sim.block_positions().items()}))
+    if problems:
+        raise DreamplanError(f"the placements cannot be done in order in this scene: {problems[0]}")
+    plan = task_plan(task)
+    pics = _Pictures(sim, out_dir)
+    film = _film(sim, plan) if video else None
+    goals: dict = {}
+
+    def loop_for(g: Goal, j: int):
+        goals.clear()
+        goals.update({s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())})
+        return (lambda sg: goals[sg]), None
+
+    run = execute_task(sim, task, plan, ctrl, loop_for=loop_for, observe=sim.observe,
+                       camera=CameraModel.from_sim(sim), on_step=_after_step(pics, film, on_step),
+                       step_timeout_s=step_timeout_s)
+    episode = run.episode
+    images = pics.finish()
+    render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
+    report = build_report(
+        episode=episode, plan=plan, mode="oracle", instruction=None, seed=sim.seed, scene=sim.source,
+        controller=ctrl.name, controller_options=controller_options, images=images,
+        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
