@@ -12,7 +12,9 @@
 the plan of the reading, for the same instruction.
 
 "Plan" = ``Planner.imagine(obs, text, images=False)``: encode the observation and
-the instruction, decode five subgoals, roll the predictor forward and compute the
+the instruction, decode five subgoals (six with a model that ends its own plans: the
+sixth says the plan ends; "3 placements" times a four-block tower, which also runs the
+15-step ``plan_long``), roll the predictor forward and compute the
 actor's goal for each step; "with images" also decodes the predicted RGB-D of every
 step. The torch path runs the same weights (``dreamcell.pt`` in the model directory)
 part by part (``reference_plan``, decoder in one call for the five latents). All
@@ -145,6 +147,10 @@ def main() -> None:
         "verdict + plan": lambda: decide(planner, obs, text, camera=camera, images=False),
         "verdict + plan_with_images": lambda: decide(planner, obs, text, camera=camera, images=True),
     }
+    tower = "build a tower with blue at the bottom, then red, then green, then yellow"
+    if planner.ends_plans:  # a model of several placements: a whole tower too (plan, then plan_long)
+        fns["onnxruntime plan (3 placements)"] = lambda: planner.imagine(obs, tower, images=False)
+        fns["onnxruntime plan_with_images (3 placements)"] = lambda: planner.imagine(obs, tower, images=True)
     variants: dict[str, object] = {}
     for v in a.variant:
         if json.loads((Path(v) / "manifest.json").read_text())["format"] == "dreamplan.model/2":
@@ -164,7 +170,7 @@ def main() -> None:
         import torch
 
         from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
-        from dreamplan.training.export import reference_plan
+        from dreamplan.training.export import plan_steps, reference_plan
 
         torch.set_num_threads(a.threads)
         model = DreamCell(DreamCellConfig(**planner.manifest["model_config"]))
@@ -178,7 +184,8 @@ def main() -> None:
 
         @torch.no_grad()
         def torch_plan(images: bool) -> None:
-            latents = reference_plan(model, tok, model.encoder(x, x, j), None, cam)[3]
+            # as many steps as the runtime's plan graph runs for one placement
+            latents = reference_plan(model, tok, model.encoder(x, x, j), None, cam, plan_steps(model.cfg))[3]
             if images:  # the images graph's work: decoded images and imagined block positions
                 model.decoder(latents[0])
                 model.keypoints(latents[0], None if cam is None else cam.expand(len(latents[0]), -1))
