@@ -163,3 +163,41 @@ def test_oracle_sequence_runs_placement_by_placement():
     with pytest.raises(ValueError, match="not the task's"):
         execute_task(sim, Task.of(("red", "green")), plan, create("servo"), loop_for=loop_for,
                      observe=sim.observe, camera=CameraModel.from_sim(sim))
+
+
+def test_planner_cuts_the_plan_where_the_model_ends_it(tiny_model):
+    """A format-5 model: ``plan`` (6 steps) first, ``plan_long`` only when the plan goes
+    on past five steps; the plan is cut at the first step whose to_obj head says none."""
+    from dreamplan.planner.planner import Planner
+    from dreamplan.sim.loader import load_scene
+
+    planner = Planner.load(tiny_model)
+    assert planner.ends_plans and planner.max_steps == 15 and "plan_long" in planner.sessions
+    none = planner.objects.index("none")
+    obs = load_scene(seed=3).observe(planner.size)
+    calls: list[str] = []
+    run = planner._run
+
+    def forced(end_at: int | None):
+        def fake(graph: str, **feeds):
+            calls.append(graph)
+            out = run(graph, **feeds)
+            if graph in ("plan", "plan_long"):
+                lg = out[0].copy()
+                lg[:, :, 1, none] = -1e3  # no step ends the plan ...
+                if end_at is not None and end_at < lg.shape[1]:
+                    lg[:, end_at, 1, none] = 1e3  # ... but this one
+                out = [lg, *out[1:]]
+            return out
+        return fake
+
+    for end_at, graphs, n in ((5, ["encoder", "plan", "images"], 5),
+                              (10, ["encoder", "plan", "plan_long", "images"], 10),
+                              (None, ["encoder", "plan", "plan_long", "images"], 15)):
+        calls.clear()
+        planner._run = forced(end_at)
+        plan = planner.imagine(obs, "put red on blue")
+        assert calls == graphs and len(plan.steps) == n
+        assert plan.end_probability == pytest.approx(1.0)
+        assert len(plan.imagined_blocks()) == n
+    planner._run = run

@@ -323,7 +323,7 @@ def _verdict_images(verdict: "Verdict", view: np.ndarray, out_dir: Path,
     go into the verdict's alternatives in plan.json."""
     best = verdict.best
     images: dict[str, Any] = {}
-    if best is not None and best.plan is not None and best.plan.steps[0].rgb is not None:
+    if best is not None and best.plan is not None and best.plan.steps and best.plan.steps[0].rgb is not None:
         images = write_imagined(best.plan, view, out_dir, observation)
     sheets = write_alternatives(verdict, view, out_dir)
     if sheets:
