@@ -105,6 +105,8 @@ def stats_cmd(
         ("length median / max", lambda d: f"{d['sentence_length']['median']:g} / {d['sentence_length']['max']}"),
     ]:
         t.add_row(label, *(str(fn(d)) for d in cols))
+    for k in sorted({k for d in cols for k in d.get("tasks", {})}):
+        t.add_row(f"tasks: {k}", *(str(d.get("tasks", {}).get(k, 0)) for d in cols))
     keys = sorted({k for d in cols for k in (*d["families"], *d["rules"])})
     for k in keys:
         t.add_row(k, *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))

@@ -31,6 +31,13 @@ def _split_stats(eps: list[dict]) -> dict[str, Any]:
             held_out += bool(c["held_out"])
     n = len(eps)
     ok = sum(e["success"] for e in eps)
+    tasks: Counter[str] = Counter()
+    for e in eps:
+        k = len(e.get("task", [e.get("goal")]))
+        where = e.get("arrangement", "flat")
+        tasks[f"k={k} {where}"] += 1  # k placements, the blocks starting flat or stacked
+        if e["success"]:
+            tasks[f"k={k} {where} ok"] += 1
     ln = np.array(lengths) if lengths else np.zeros(1)
     hist = Counter(min(int(v) // 5 * 5, 30) for v in lengths)
     return {
@@ -46,6 +53,7 @@ def _split_stats(eps: list[dict]) -> dict[str, Any]:
             "max": int(ln.max()),
             "histogram": {(f"{k}-{k + 4}" if k < 30 else "30+"): hist[k] for k in sorted(hist)},
         },
+        "tasks": dict(sorted(tasks.items())),
         "families": dict(sorted(families.items())),
         "rules": dict(sorted(rules.items())),
         "_vocab": vocab,
