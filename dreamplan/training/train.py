@@ -173,21 +173,23 @@ class LatentCache:
 
     def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256) -> None:
         model.eval()
-        z_parts, z0_parts = [], []
+        q = model.cfg.image_size // 4
+        # filled in place: one allocation of the final size (a list of parts and a cat would need twice that)
+        self.z = torch.empty((len(frames), model.cfg.z_ch, q, q), dtype=torch.float16)
+        self.z0 = None
         with torch.no_grad():
             for lo in range(0, len(frames), batch):
                 idx = np.arange(lo, min(lo + batch, len(frames)))
                 x0 = torch.from_numpy(norm.image(frames.rgb[frames.first[idx]], frames.depth[frames.first[idx]]))
                 xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
-                z_parts.append(model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx]))).half())
+                self.z[lo:lo + len(idx)] = model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx])))
             if model.cfg.plan_keypoints:
                 firsts = frames.keys[:, 0]
+                self.z0 = torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16)
                 for lo in range(0, len(firsts), batch):
                     f = firsts[lo:lo + batch]
                     x0 = torch.from_numpy(norm.image(frames.rgb[f], frames.depth[f]))
-                    z0_parts.append(model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f]))).half())
-        self.z = torch.cat(z_parts)
-        self.z0 = torch.cat(z0_parts) if z0_parts else None
+                    self.z0[lo:lo + len(f)] = model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f])))
         self.episode = torch.from_numpy(frames.episode)
 
     def add_to(self, b: dict, idx: np.ndarray) -> dict:
@@ -320,6 +322,26 @@ def _write_log(run_dir: Path, log: list[dict]) -> None:
     atomic_write_text(run_dir / "log.jsonl", "".join(json.dumps(e) + "\n" for e in log))
 
 
+def _large_allocations_to_os(trim: bool = False) -> None:
+    """Have glibc's allocator map every allocation above 128 KB on its own and give it
+    back to the system when freed (``mallopt(M_MMAP_THRESHOLD)``, which also stops the
+    threshold from growing); with ``trim`` also return free heap memory now
+    (``malloc_trim``). Loading frames makes and frees many episode-sized arrays; with
+    the default, growing threshold they stay in the heap, and a run holding 170k frames
+    used 17 GB instead of 9. No effect off glibc."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        if trim:
+            libc.malloc_trim(0)
+        else:
+            libc.mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):  # not glibc
+        pass
+
+
 def _save(path: Path, obj: dict) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh))
 
@@ -330,6 +352,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
     successful episodes together); returns the final metrics."""
     torch.set_num_threads(tc.threads)
+    _large_allocations_to_os()
     dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
     if len(set(d.resolve() for d in dirs)) != len(dirs):
         raise DreamplanError("the same dataset is given twice with --data")
@@ -360,6 +383,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                   "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
     train_frames = Frames(datasets, ("train",), **frame_opts)
     val_frames = Frames(datasets, ("val",), **frame_opts)
+    _large_allocations_to_os(trim=True)
     if info_path.is_file():
         vocab = Vocabulary(info["vocabulary"])
         norm = Normalisation(**info["normalisation"])
