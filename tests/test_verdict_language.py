@@ -29,7 +29,7 @@ from dreamplan.language.understanding import edit_distance, understand
     ("hi there", "unsupported"),
     ("thanks a lot", "unsupported"),
     ("red blue green yellow", "unsupported"),
-    ("put red on blue and green on yellow", "unsupported"),
+    ("put red on blue and green on yellow", "stack"),  # two stacks: a task of two placements (issue 12)
     ("stack all of the cubes", "unsupported"),
     ("", "unsupported"),
     # cannot be done

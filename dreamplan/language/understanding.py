@@ -33,11 +33,11 @@ import unicodedata
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-from dreamplan.tasks import COLOURS
+from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
 __all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MIN_NAMED_SATURATION",
-           "MIN_NAMED_VALUE", "understand", "colour_name_rgb", "edit_distance",
-           "canonical_instruction", "LEXICON"]
+           "MIN_NAMED_VALUE", "understand", "understand_one", "colour_name_rgb", "edit_distance",
+           "canonical_instruction", "canonical_sequence", "LEXICON"]
 
 PARSE_KINDS = ("stack", "ambiguous", "impossible", "unsupported", "unknown")
 # grounding a colour word in the blocks the camera sees (dreamplan.planner.verdict.ground_colour)
@@ -253,7 +253,10 @@ class Reference:
     is or its warmth ("leftmost", "warm", "other"); ``unspecified``: no colour or
     property ("the block", "it" without antecedent, "a cube"); ``same_as_pick``: the
     place role is the pick ("itself"); ``exclude``: colour words the instruction
-    rules out for this role ("not on the green one")."""
+    rules out for this role ("not on the green one"); ``previous``: in a placement
+    after the first, the block the placement just before moved ("put green on it",
+    "that one", "the one you just placed", the next storey of a tower; its colour
+    words are copied when that block was named by one colour)."""
 
     colour_words: tuple[str, ...] = ()
     properties: tuple[str, ...] = ()
@@ -261,6 +264,7 @@ class Reference:
     same_as_pick: bool = False
     exclude: tuple[str, ...] = ()
     text: str = ""
+    previous: bool = False
 
     @property
     def explicit(self) -> bool:
@@ -269,7 +273,8 @@ class Reference:
 
     def as_dict(self) -> dict:
         return {"text": self.text, "colour_words": list(self.colour_words), "properties": list(self.properties),
-                "unspecified": self.unspecified, "same_as_pick": self.same_as_pick, "exclude": list(self.exclude)}
+                "unspecified": self.unspecified, "same_as_pick": self.same_as_pick, "exclude": list(self.exclude),
+                "previous": self.previous}
 
 
 @dataclass(frozen=True)
@@ -278,7 +283,13 @@ class Parse:
     reason (empty for a plain stacking request), the two references (``stack``,
     ``ambiguous``), unknown words (named, in order), typo corrections {said: read},
     and whether the model could read the instruction as it is (``model_readable``:
-    no colour word outside the four, nothing corrected away by a correction)."""
+    no colour word outside the four, nothing corrected away by a correction).
+
+    An instruction of several placements (a task: "put red on blue, then green on
+    red", a tower, two stacks) keeps its first placement in ``pick`` / ``place`` and
+    the later ones, in order, in ``then`` ((pick, place) references each);
+    ``notes`` says how it was read where that is not said word for word (the
+    conventional order of "stack all four blocks with red at the bottom")."""
 
     kind: str
     reason: str = ""
@@ -288,18 +299,47 @@ class Parse:
     corrections: dict[str, str] = field(default_factory=dict)
     both_orders: bool = False
     model_readable: bool = True
+    then: tuple[tuple[Reference, Reference], ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @property
+    def placements(self) -> tuple[tuple[Reference, Reference], ...]:
+        """Every placement's (pick, place) references, in order (empty without roles)."""
+        if self.pick is None or self.place is None:
+            return ()
+        return ((self.pick, self.place), *self.then)
+
+    @property
+    def is_sequence(self) -> bool:
+        """More than one placement."""
+        return bool(self.then)
 
     def as_dict(self) -> dict:
-        return {"kind": self.kind, "reason": self.reason,
-                "pick": None if self.pick is None else self.pick.as_dict(),
-                "place": None if self.place is None else self.place.as_dict(),
-                "unknown_words": list(self.unknown_words), "corrections": dict(self.corrections),
-                "both_orders": self.both_orders}
+        out = {"kind": self.kind, "reason": self.reason,
+               "pick": None if self.pick is None else self.pick.as_dict(),
+               "place": None if self.place is None else self.place.as_dict(),
+               "unknown_words": list(self.unknown_words), "corrections": dict(self.corrections),
+               "both_orders": self.both_orders}
+        if self.then:
+            out["then"] = [{"pick": a.as_dict(), "place": b.as_dict()} for a, b in self.then]
+        if self.notes:
+            out["notes"] = list(self.notes)
+        return out
 
 
 def canonical_instruction(pick: str, place: str) -> str:
     """The templated sentence for a reading, which the model reads reliably."""
     return f"put the {pick} block on the {place} block"
+
+
+def canonical_sequence(placements: "tuple[tuple[str, str], ...] | list[tuple[str, str]]") -> str:
+    """The templated sentence for a reading of one or more placements ((pick, place)
+    pairs, in order): the placements' :func:`canonical_instruction` joined by ", then"
+    ("put the red block on the blue block, then put the green block on the red
+    block"); for one placement exactly :func:`canonical_instruction`."""
+    if not placements:
+        raise ValueError("a reading has at least one placement")
+    return ", then ".join(canonical_instruction(p, q) for p, q in placements)
 
 
 # -- tokens -------------------------------------------------------------------------------
@@ -634,7 +674,19 @@ def _any(toks: list[_Tok], cls: str) -> list[_Tok]:
 
 
 def understand(text: str) -> Parse:
-    """Parse an instruction (any text) into a :class:`Parse`; never raises."""
+    """Parse an instruction (any text) into a :class:`Parse`; never raises. An
+    instruction of several placements (see :mod:`dreamplan.language.sequence_parse`)
+    gets every placement in order (``Parse.then``; see "Sequences" in the module
+    docstring); anything else is read as one placement (:func:`understand_one`)."""
+    if text and text.strip():
+        seq = _understand_sequence(text)
+        if seq is not None:
+            return seq
+    return understand_one(text)
+
+
+def understand_one(text: str) -> Parse:
+    """Parse an instruction as a request of (at most) one placement; never raises."""
     if not text or not text.strip():
         return Parse("unsupported", "the instruction is empty; say which block goes on which, for example "
                                     "'put red on blue'")
@@ -915,3 +967,331 @@ def _phrase(toks: list[_Tok], t: _Tok) -> str:
 
 def _quote(words: list[str]) -> str:
     return ", ".join(f"'{w}'" for w in words)
+
+
+# -- sequences ------------------------------------------------------------------------------
+# An instruction of several placements is found before the one-placement parse: a
+# tower description ("build a tower with blue at the bottom, then yellow, then red"),
+# or clauses joined by connectors ("then", "after that", "next", "finally", "followed
+# by", "once that's done", ...) or by "and" between two whole placements, of which at
+# least two say a placement (a block named and where it goes). Each clause is read by
+# understand_one; "it" / "that one" / "the one you just placed" after "on" is the block
+# the clause before moved. Anything else (a stepwise description, a correction) is
+# left to understand_one, exactly as before.
+
+#: words of sequence instructions the one-placement lexicon lacks or reads otherwise
+_SEQ_WORDS = frozenset({"then", "after", "afterwards", "afterward", "next", "finally", "lastly", "followed", "once",
+                        "done", "tower", "stack", "bottom", "top", "ground", "up", "down", "all", "four", "every",
+                        "under", "below", "beneath", "underneath", "build", "make", "pile", "tall", "placed"})
+#: connectors between placements (normalised words), longest first
+_SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(sorted((
+    ("and", "then", "finally"), ("and", "after", "that"), ("and", "after", "this"), ("once", "that", "is", "done"),
+    ("once", "that's", "done"), ("when", "that's", "done"), ("when", "that", "is", "done"), ("after", "that"),
+    ("after", "this"), ("after", "which"), ("and", "then"), ("then", "finally"), ("and", "finally"),
+    ("and", "lastly"), ("and", "afterwards"), ("followed", "by"), ("once", "done"), ("afterwards",),
+    ("afterward",), ("then",), ("finally",), ("lastly",), ("next",)), key=len, reverse=True))
+_SENTENCE_END = {".", ";", "!", "?", "..."}
+_CORRECTION_START = {"no", "not", "actually", "sorry", "wait", "instead", "rather", "oops", "correction", "mean",
+                     "meant", "scratch"}
+#: a pronoun for the block placed just before, after an "on" word (said text, lower case)
+_PRONOUN_PLACE = re.compile(
+    r"\b(?:on|onto|upon|atop|over|above)\s+(?:the\s+)?(?:top\s+of\s+)?"
+    r"(?P<pron>the\s+(?:one|block|cube|box|piece)\s+(?:that\s+)?you\s+(?:just\s+)?(?:placed|put\s+down|put|moved|"
+    r"stacked|set\s+down|set)|the\s+(?:last|previous)\s+(?:one|block|cube)|that\s+one|this\s+one|it|that|this)\b")
+_PRONOUN_WORDS = {"it", "that", "this", "them", "(not said)", ""}
+_ORDER_UP = (("from", "the", "bottom", "up"), ("from", "the", "ground", "up"), ("bottom", "to", "top"),
+             ("bottom", "up"), ("ground", "up"))
+_ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"))
+_ALL_WORDS = {"all", "every", "four"}
+
+
+@dataclass
+class _SeqTok:
+    said: str  # as written (lower case, accents stripped)
+    norm: str  # typo-corrected for finding the structure
+    punct: bool
+
+
+@lru_cache(maxsize=4096)
+def _seq_norm(word: str) -> str:
+    """``word`` as the structure of a sequence reads it: a word of ``_SEQ_WORDS`` it is a
+    typo of (the same limits as :func:`_correct`), else the lexicon's correction."""
+    if word in COLOURS or word in _SEQ_WORDS or word in LEXICON or not word.isalpha() or len(word) <= 2:
+        return word
+    limit = 1 if len(word) <= 6 else 2
+    best: tuple[int, str] | None = None
+    for cand in sorted(_SEQ_WORDS):
+        if abs(len(cand) - len(word)) > limit:
+            continue
+        if len(word) <= 3 and not (len(cand) == len(word) + 1 or sorted(cand) == sorted(word)):
+            continue
+        d = edit_distance(word, cand)
+        if d <= limit and (best is None or d < best[0]):
+            best = (d, cand)
+    if best is not None:
+        return best[1]
+    return _correct(word) or word
+
+
+def _seq_tokens(text: str) -> list[_SeqTok]:
+    plain = _strip_accents(text).lower().replace("’", "'")
+    plain = re.sub(r"\s--?\s|--", " , ", plain).replace("-", " ")
+    out = []
+    for m in re.finditer(r"[a-z0-9']+|\.\.\.|[,;:.!?]", plain):
+        w = m.group(0)
+        if w[0].isalnum() or w[0] == "'":
+            w2 = w.strip("'")
+            if w2:
+                out.append(_SeqTok(w2, _seq_norm(w2), False))
+        else:
+            out.append(_SeqTok(w, w, True))
+    return out
+
+
+def _said(toks: list[_SeqTok]) -> str:
+    return " ".join(t.said for t in toks).strip(" ,")
+
+
+def _has(words: list[str], phrase: tuple[str, ...]) -> bool:
+    n = len(phrase)
+    return any(tuple(words[i:i + n]) == phrase for i in range(len(words) - n + 1))
+
+
+def _split_connectors(toks: list[_SeqTok]) -> list[list[_SeqTok]]:
+    """The parts between connectors and sentence ends."""
+    parts: list[list[_SeqTok]] = [[]]
+    i = 0
+    while i < len(toks):
+        t = toks[i]
+        if t.punct and t.said in _SENTENCE_END:
+            parts.append([])
+            i += 1
+            continue
+        if not t.punct:
+            words = [x.norm for x in toks[i:i + 4]]
+            hit = next((c for c in _SEQ_CONNECTORS if tuple(words[:len(c)]) == c), None)
+            if hit == ("next",):
+                before = toks[i - 1] if i > 0 else None
+                after = toks[i + 1].norm if i + 1 < len(toks) else ""
+                if not (before is None or before.punct or before.norm == "and") or after == "to":
+                    hit = None
+            if hit is not None:
+                parts.append([])
+                i += len(hit)
+                continue
+        parts[-1].append(t)
+        i += 1
+    return [[t for t in p] for p in parts if any(not t.punct for t in p)]
+
+
+def _empty_part(toks: list[_SeqTok]) -> bool:
+    """Only politeness and filler ("thanks", "please", "for me")."""
+    return all(t.punct or t.norm in _FILLER | _CHAT | _POLITE_ASK for t in toks)
+
+
+@dataclass
+class _Placement:
+    parse: Parse
+    pick: Reference
+    place: Reference
+    text: str
+
+
+def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement | Parse:
+    """One part read as a placement (a block named and where it goes), or its parse when
+    it is not one. ``prev``: the pick of the placement before (None for the first)."""
+    text = _said(toks)
+    if toks and toks[0].norm in _CORRECTION_START:
+        return understand_one(text)
+    place_override = None
+    if prev is not None:
+        m = _PRONOUN_PLACE.search(text)
+        if m is not None:
+            pron = m.group("pron")
+            text = text[:m.start("pron")] + "the block" + text[m.end("pron"):]
+            place_override = Reference(colour_words=prev.colour_words if prev.explicit else (), text=pron,
+                                       previous=True)
+    p = understand_one(text)
+    if p.kind not in ("stack", "ambiguous") or p.pick is None or p.place is None or p.both_orders:
+        return p
+    if p.pick.unspecified and p.pick.text in _PRONOUN_WORDS:
+        return p  # "then put it down on blue": a step of one placement, not a new one
+    place = place_override or p.place
+    if place.unspecified and not place.previous:
+        return p
+    return _Placement(p, p.pick, place, text)
+
+
+def _split_and(toks: list[_SeqTok], prev: Reference | None) -> list[list[_SeqTok]]:
+    """``toks`` split at an "and" between two whole placements ("put red on blue and
+    yellow on green"), else as it is."""
+    for k, t in enumerate(toks):
+        if t.norm != "and" or k == 0 or k == len(toks) - 1:
+            continue
+        left, right = toks[:k], toks[k + 1:]
+        if right[0].norm in _CORRECTION_START:
+            continue
+        a = _placement_part(left, prev)
+        if not isinstance(a, _Placement):
+            continue
+        b = _placement_part(right, a.pick)
+        if isinstance(b, _Placement):
+            return [left] + _split_and(right, a.pick)
+    return [toks]
+
+
+def _merge(parses: list[Parse]) -> tuple[dict[str, str], tuple[str, ...]]:
+    corrections: dict[str, str] = {}
+    unknown: list[str] = []
+    for p in parses:
+        corrections.update(p.corrections)
+        unknown += list(p.unknown_words)
+    return corrections, tuple(dict.fromkeys(unknown))
+
+
+def _too_many(n: int, what: str) -> str:
+    return (f"{what} asks for {n} placements; the planner does at most {MAX_PLACEMENTS} in one instruction "
+            f"(a tower of all four blocks); say the first {MAX_PLACEMENTS} and the rest afterwards")
+
+
+def _understand_sequence(text: str) -> Parse | None:
+    """The parse of an instruction of several placements, or None when it is not one."""
+    toks = _seq_tokens(text)
+    words = [t.norm for t in toks if not t.punct]
+    tower = _tower(text, toks, words)
+    if tower is not None:
+        return tower
+    parts = _split_connectors(toks)
+    if len(parts) < 2 and not any(t.norm == "and" for t in toks):
+        return None
+    pieces: list[list[_SeqTok]] = []
+    results: list[_Placement | Parse] = []
+    prev: Reference | None = None
+    for part in parts:
+        if _empty_part(part):
+            continue
+        for piece in _split_and(part, prev):
+            got = _placement_part(piece, prev)
+            pieces.append(piece)
+            results.append(got)
+            prev = got.pick if isinstance(got, _Placement) else None
+    placements = [r for r in results if isinstance(r, _Placement)]
+    if len(placements) < 2:
+        return None
+    parses = [r.parse if isinstance(r, _Placement) else r for r in results]
+    corrections, unknown = _merge(parses)
+    for k, r in enumerate(results, 1):
+        if not isinstance(r, _Placement):
+            kind = r.kind if r.kind in ("unsupported", "unknown", "impossible") else "unsupported"
+            why = r.reason or "it does not say which block goes on which"
+            return Parse(kind, f"part {k} of the instruction ('{_said(pieces[k - 1])}') is not a placement the "
+                               f"planner can do: {why}", corrections=corrections, unknown_words=unknown)
+    if len(placements) > MAX_PLACEMENTS:
+        return Parse("unsupported", _too_many(len(placements), "the instruction"), corrections=corrections,
+                     unknown_words=unknown)
+    for k, r in enumerate(placements, 1):
+        if r.parse.kind == "ambiguous":  # e.g. two blocks named for one role: the clause's own reason
+            return Parse("ambiguous", f"placement {k} ('{r.text}'): {r.parse.reason}", pick=placements[0].pick,
+                         place=placements[0].place, then=tuple((x.pick, x.place) for x in placements[1:]),
+                         corrections=corrections, unknown_words=unknown, model_readable=False)
+    readable = all(r.parse.model_readable for r in placements)
+    return Parse("stack", "", pick=placements[0].pick, place=placements[0].place,
+                 then=tuple((r.pick, r.place) for r in placements[1:]), corrections=corrections,
+                 unknown_words=unknown, model_readable=readable)
+
+
+def _tower_tag(words: list[str]) -> str:
+    """Where the words after a block in a tower description put it: "bottom", "top",
+    "on" (on the one before), "under" (under the one before) or "" (not said)."""
+    if "bottom" in words and not _has(words, ("bottom", "up")):
+        return "bottom"
+    if _has(words, ("top", "of", "it")) or _has(words, ("top", "of", "that")) or _has(words, ("on", "it")) or \
+            _has(words, ("above", "it")) or _has(words, ("on", "that")) or _has(words, ("over", "it")):
+        return "on"
+    if "top" in words:
+        return "top"
+    if {"under", "below", "beneath", "underneath"} & set(words):
+        return "under"
+    return ""
+
+
+def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
+    """A tower description as its placements (bottom first), or None when ``text`` does
+    not describe a tower."""
+    up = any(_has(words, ph) for ph in _ORDER_UP)
+    down = any(_has(words, ph) for ph in _ORDER_DOWN)
+    all_of = bool(_ALL_WORDS & set(words))
+    stack_verb = bool({"stack", "pile"} & set(words))
+    if not ("tower" in words or up or down or (stack_verb and all_of and _has(words, ("at", "the", "bottom")))):
+        return None
+    toks, corrections, unknown, _ = _tokens(text)
+    # the structure words are the sequence lexicon's ("four" is not a typo of "for")
+    corrections = {s: f for s, f in corrections.items() if s not in _SEQ_WORDS and _seq_norm(s) == f}
+    unknown = [u for u in unknown if _seq_norm(u) == u and u not in _SEQ_WORDS]
+    _label(toks)
+    ments = _mentions(toks)
+    prev_end = 0
+    for m in ments:
+        m.rel, m.rel_word = _relation(toks, m, prev_end)
+        prev_end = m.end
+    blocks = [m for m in ments if (m.colours or m.props) and not m.plural and not m.pronoun]
+    if any(m.rel == "on" for m in blocks):
+        return None  # "... on the red block": placements said one by one
+    said = " ".join(t.said for t in toks)
+    if unknown:
+        return Parse("unknown", f"{_quote(unknown)} means nothing to the planner; describe the tower with the "
+                                "block colours, for example 'build a tower with red at the bottom, then green, then "
+                                "blue'", corrections=corrections, unknown_words=tuple(unknown))
+    items: list[tuple[Reference, str]] = []  # (block, tag)
+    for k, m in enumerate(blocks):
+        nxt = blocks[k + 1].start if k + 1 < len(blocks) else len(toks)
+        tag = _tower_tag([t.word for t in toks[m.end:nxt]])
+        if m.joined_and:  # "yellow and red": one item per colour, the tag on the last
+            for j, c in enumerate(m.colours):
+                items.append((Reference(colour_words=(c,), text=c), tag if j == len(m.colours) - 1 else ""))
+        else:
+            items.append((_ref(m, []), tag))
+    notes: tuple[str, ...] = ()
+    order_help = ("say which block goes at the bottom and the order of the rest, for example 'build a tower with "
+                  "red at the bottom, then green, then blue'")
+    if len(items) == 1 and items[0][1] == "bottom" and all_of:
+        ref = items[0][0]
+        if not (ref.explicit and ref.colour_words[0] in COLOURS):
+            return Parse("unsupported", f"'{said}' does not say the order of the tower; name the bottom block by its "
+                                        f"colour or {order_help}", corrections=corrections)
+        from dreamplan.language.sequences import conventional_tower
+
+        task = conventional_tower(ref.colour_words[0])
+        order = [task.placements[0].place] + [g.pick for g in task.placements]
+        items = [(Reference(colour_words=(c,), text=c if j else ref.text), "") for j, c in enumerate(order)]
+        notes = (f"'all four with {order[0]} at the bottom' does not say the order of the rest: read in the "
+                 f"conventional order (the other blocks in the colour order {', '.join(COLOURS)}), "
+                 f"{', '.join(order)} from the bottom up",)
+    elif len(items) < 2:
+        what = "the order of the blocks" if all_of or not items else "which blocks go on it"
+        return Parse("unsupported", f"'{said}' does not say {what}; {order_help}", corrections=corrections)
+    else:
+        tags = [t for _, t in items]
+        if down or tags[0] == "top":
+            if "on" in tags or "bottom" in tags[:-1] or "top" in tags[1:]:
+                return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
+                             corrections=corrections)
+            items = items[::-1]
+        elif "under" in tags or "top" in tags[:-1] or "bottom" in tags[1:]:
+            return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
+                         corrections=corrections)
+    if len(items) > MAX_PLACEMENTS + 1:
+        return Parse("unsupported", f"'{said}' is a tower of {len(items)} blocks; there are four blocks and the planner "
+                                    f"does at most {MAX_PLACEMENTS} placements in one instruction (a tower of all "
+                                    "four)", corrections=corrections)
+    named = [r.colour_words[0] for r, _ in items if r.explicit]
+    twice = next((c for c in named if named.count(c) > 1), None)
+    if twice is not None:
+        return Parse("impossible", f"the {twice} block is named twice in the tower; a block can be in one place "
+                                   "only", corrections=corrections)
+    refs = [r for r, _ in items]
+    then = tuple((refs[j + 1], Reference(colour_words=refs[j].colour_words if refs[j].explicit else (),
+                                         text=refs[j].text, previous=True)) for j in range(1, len(refs) - 1))
+    readable = all(c in COLOURS for r in refs for c in r.colour_words) and not unknown
+    return Parse("stack", "", pick=refs[1], place=refs[0], then=then, corrections=corrections,
+                 model_readable=readable, notes=notes)

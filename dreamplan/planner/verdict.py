@@ -22,11 +22,21 @@ block within ``GROUND_MAX_HUE_DEG`` wins, two blocks within ``GROUND_MARGIN_DEG`
 each other make the word ambiguous, none makes it impossible. Basic colour terms of
 other categories ("purple", "orange", "brown", ...) never name one of these blocks.
 
+Tasks of several placements ("put red on blue, then green on red", towers, two
+stacks; :attr:`Parse.then`): every reading is a sequence of placements, each checked
+against the arrangement the camera sees in the first observation
+(:func:`seen_arrangement`) with :func:`dreamplan.tasks.sequence_problems`; a reading
+that cannot be done in order is dropped, and with none left the verdict is
+``impossible`` with the problem as its reason. A single placement gets the same check,
+so "put blue on green" while red stands on blue is refused; in a flat scene no block
+is ever seen standing on another (a margin of half a block), so nothing changes there.
+
 Each alternative carries its own plan: the model reads the instruction as said (with
 grounded colour words put in) when it can; when that plan does not carry out the
-alternative's reading, or for every further alternative, the plan is made from the
-templated sentence of the reading (:func:`canonical_instruction`), which the model
-reads reliably.
+alternative's reading (:func:`carries_out`: its releases make the reading's placements,
+in order), or for every further alternative, the plan is made from the templated
+sentence of the reading (:func:`canonical_sequence`; for one placement
+:func:`canonical_instruction`), which the model reads reliably.
 
 Probabilities. A role named by colour leaves one candidate; a role named by a
 property ("the leftmost cube", "the other warm one") is weighted by the model's
@@ -53,16 +63,18 @@ import numpy as np
 from dreamplan.language.generator import WARM
 from dreamplan.language.understanding import (
     GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, Parse, Reference,
-    canonical_instruction, colour_name_rgb, understand,
+    canonical_sequence, colour_name_rgb, understand,
 )
-from dreamplan.tasks import COLOURS
+from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.planner.planner import ImaginedPlan, Planner
     from dreamplan.sim.camera import CameraModel, Observation
 
 __all__ = ["VERDICT_KINDS", "Alternative", "Verdict", "Calibration", "decide", "ground_colour", "seen_colours",
-           "readings", "reading_probabilities", "CALIBRATION_FILE", "POSITION_WORDS", "MAX_ALTERNATIVES", "OTHER_BASIC"]
+           "seen_arrangement", "readings", "sequence_readings", "reading_probabilities", "carries_out",
+           "CALIBRATION_FILE", "POSITION_WORDS", "MAX_ALTERNATIVES", "OTHER_BASIC", "STACKED_MIN_RISE_M",
+           "STACKED_MAX_OFFSET_M"]
 
 VERDICT_KINDS = ("ok", "ambiguous", "impossible", "unsupported", "unknown", "unfamiliar")
 MAX_ALTERNATIVES = 4  #: at most this many readings are offered
@@ -76,6 +88,13 @@ POSITION_WORDS = frozenset({"leftmost", "rightmost", "side_left", "side_right", 
 _DISTANCE_WORDS = frozenset({"nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther"})
 _SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
 _NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
+#: a block counts as standing on another only when its top face is seen at least this much higher than the
+#: top of a block on the table [m] (half a block: a flat scene's blocks never come near)
+STACKED_MIN_RISE_M = 0.5 * BLOCK_SIZE
+#: a raised block stands on the block one storey lower whose seen centre is within this of its own [m]
+#: (a partly hidden block's centre is seen up to about half a block off; blocks on the table stand
+#: at least 8.5 cm apart)
+STACKED_MAX_OFFSET_M = 1.5 * BLOCK_SIZE
 
 
 @dataclass(frozen=True)
@@ -102,9 +121,22 @@ def _default_calibration() -> Calibration:
     return Calibration.load()
 
 
+def carries_out(plan: "ImaginedPlan | None", placements: "tuple[tuple[str, str], ...] | list[tuple[str, str]]"
+                ) -> bool:
+    """``plan`` makes exactly ``placements`` ((pick, place) pairs), in order: its
+    releases put those blocks there (:meth:`ImaginedPlan.placements`), it grasps the
+    first pick first and releases last on the last place."""
+    if plan is None or not placements:
+        return False
+    want = [tuple(x) for x in placements]
+    return [tuple(x) for x in plan.placements()] == want and \
+        tuple(plan.implied_goal()) == (want[0][0], want[-1][1])
+
+
 @dataclass(frozen=True)
 class Alternative:
-    """One reading: put ``pick`` on ``place``, its probability, the instruction the
+    """One reading: put ``pick`` on ``place`` (then, for a task of several placements,
+    each (pick, place) of ``then`` in order), its probability, the instruction the
     model planned it from and that plan (None when no model was asked)."""
 
     pick: str
@@ -112,15 +144,26 @@ class Alternative:
     probability: float
     instruction: str = ""
     plan: "ImaginedPlan | None" = field(default=None, repr=False)
+    then: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def placements(self) -> tuple[tuple[str, str], ...]:
+        """Every placement of the reading, in order: ``((pick, place), *then)``."""
+        return ((self.pick, self.place), *self.then)
 
     @property
     def carried_out(self) -> bool:
-        """The plan grasps ``pick`` and releases it on ``place``."""
-        return self.plan is not None and self.plan.implied_goal() == (self.pick, self.place)
+        """The plan makes the reading's placements, in order (:func:`carries_out`)."""
+        return carries_out(self.plan, self.placements)
+
+    def describe(self) -> str:
+        """"red on blue, then green on red"."""
+        return ", then ".join(f"{p} on {q}" for p, q in self.placements)
 
     def as_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"pick": self.pick, "place": self.place, "probability": round(self.probability, 4),
-                             "instruction": self.instruction}
+        d: dict[str, Any] = {"pick": self.pick, "place": self.place,
+                             "placements": [{"pick": p, "place": q} for p, q in self.placements],
+                             "probability": round(self.probability, 4), "instruction": self.instruction}
         if self.plan is not None:
             d["plan"] = self.plan.as_dict()["plan"]
             d["carried_out"] = self.carried_out
@@ -195,6 +238,41 @@ def seen_colours(obs: "Observation", camera: "CameraModel | None" = None) -> dic
             dist = float(np.hypot(pts[:, 0].mean(), pts[:, 1].mean()))
         out[c] = _Seen(tuple(float(v) for v in rgb), 360.0 * h, float((cols.mean() + 0.5) / w), dist)
     return out
+
+
+def seen_arrangement(obs: "Observation", camera: "CameraModel | None" = None) -> dict[str, str | None]:
+    """{block: the block it is seen standing on, or None} for the blocks the camera sees
+    in ``obs`` (:func:`dreamplan.perception.blocks.locate_blocks`, then
+    :func:`dreamplan.tasks.supports`), with a margin: a block counts as standing on
+    another only when its top face is also seen at least ``STACKED_MIN_RISE_M`` above
+    the top of a block on the table. ``camera``: the calibration (default: the
+    observation's own, ``obs.camera``); without one, every block counts as on the table
+    (empty result)."""
+    from dreamplan.perception.blocks import locate_blocks
+
+    cam = camera if camera is not None else getattr(obs, "camera", None)
+    if cam is None:
+        return {}
+    sightings = {c: s for c, s in locate_blocks(obs, cam).items() if s is not None}
+    below = supports({c: s.position for c, s in sightings.items()})
+    out: dict[str, str | None] = {}
+    for c, b in below.items():
+        raised = sightings[c].top_z >= BLOCK_SIZE + STACKED_MIN_RISE_M
+        if raised and b is None:
+            # a block under another is seen only in part (its top face hidden), so its centre can be off by
+            # more than supports() allows; a raised block stands on the block one storey lower beside it
+            lower = [(float(np.hypot(*(sightings[o].position[:2] - sightings[c].position[:2]))), o)
+                     for o in sightings if o != c
+                     and abs(sightings[c].top_z - sightings[o].top_z - BLOCK_SIZE) < 0.4 * BLOCK_SIZE]
+            near = sorted(x for x in lower if x[0] < STACKED_MAX_OFFSET_M)
+            b = near[0][1] if near else None
+        out[c] = b if raised else None
+    return out
+
+
+def _arrangement_text(below: dict[str, str | None]) -> str:
+    pairs = [f"{c} on {b}" for c, b in below.items() if b is not None]
+    return ", ".join(pairs)
 
 
 def _hue_gap(a: float, b: float) -> float:
@@ -317,6 +395,66 @@ def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
     return out, "", grounding
 
 
+def sequence_readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
+                      ) -> tuple[list[tuple[tuple[str, str], ...]], str, dict[str, str]]:
+    """Every reading of the parse's placements in this scene (a tuple of (pick, place)
+    per reading, in order; one pair for a single placement, the readings of
+    :func:`readings`), a reason when there is none, and the colour words grounded. A
+    reference to the block placed just before (``Reference.previous``: "put green on
+    it", a tower's next storey) is that reading's previous pick."""
+    firsts, why, grounding = readings(parse, seen, positional)
+    out: list[tuple[tuple[str, str], ...]] = [((p, q),) for p, q in firsts]
+    if not parse.then or not out:
+        return out, (f"placement 1: {why}" if why and parse.then else why), grounding
+    for k, (pick_ref, place_ref) in enumerate(parse.then, 2):
+        nxt: list[tuple[tuple[str, str], ...]] = []
+        why = ""
+        for r in out:
+            prev = r[-1][0]
+            if pick_ref.previous:
+                picks = [prev]
+            else:
+                picks, why_p = _candidates(pick_ref, seen, grounding, None, positional)
+                why = why or why_p
+            for p in picks:
+                if place_ref.previous:
+                    places = [prev]
+                else:
+                    places, why_q = _candidates(place_ref, seen, grounding, [p], positional)
+                    why = why or why_q
+                same = [q for q in places if q == p]
+                if same and not why:
+                    why = f"both blocks are the {p} block: a block cannot be stacked on itself"
+                nxt += [r + ((p, q),) for q in places if q != p]
+        if not nxt:
+            return [], f"placement {k}: {why or 'no two different blocks fit it'}", grounding
+        out = nxt
+    return out, "", grounding
+
+
+def _describe(reading: tuple[tuple[str, str], ...]) -> str:
+    return ", then ".join(f"{p} on {q}" for p, q in reading)
+
+
+def _infeasible(options: list[tuple[tuple[str, str], ...]], problems: list[list[str]],
+                below: dict[str, str | None]) -> str:
+    """Why no reading can be done from the arrangement the camera sees."""
+    seen_txt = _arrangement_text(below)
+    tail = f" (the camera sees {seen_txt})" if seen_txt else ""
+
+    def one(reading: tuple[tuple[str, str], ...], probs: list[str]) -> str:
+        text = probs[0]
+        if len(reading) == 1 and ": " in text:  # "placement 1 (blue on green): ..." said as "blue on green: ..."
+            return f"{_describe(reading)}: {text.split(': ', 1)[1]}"
+        return text if len(reading) == 1 else f"{_describe(reading)}: {text}"
+
+    if len(options) == 1:
+        return (problems[0][0] if len(options[0]) > 1 else one(options[0], problems[0])) + tail
+    listed = "; ".join(one(r, pr) for r, pr in list(zip(options, problems))[:MAX_ALTERNATIVES])
+    more = f"; and {len(options) - MAX_ALTERNATIVES} more" if len(options) > MAX_ALTERNATIVES else ""
+    return f"none of the {len(options)} readings can be done in this scene: {listed}{more}" + tail
+
+
 # -- the verdict ---------------------------------------------------------------------------
 def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict[str, float]:
     """Per block, the weight a role's reference gives it: the model's probability,
@@ -359,7 +497,9 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     for "nearest"/"farthest" (optional); ``scene_problems``: reasons the scene looks
     unfamiliar (non-empty: kind ``unfamiliar`` unless a stronger verdict applies);
     ``images``: decode imagined images in the plans; ``plan_all``: plan every
-    alternative (False: only the first)."""
+    alternative (False: only the first). The arrangement the blocks start in is read
+    from ``obs0`` with ``camera`` (default: the observation's own calibration,
+    ``obs.camera``; none: every block on the table)."""
     t0 = time.perf_counter()
     cal = calibration or _default_calibration()
     first = obs0 if obs0 is not None else obs
@@ -368,12 +508,25 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
                 scene_problems=tuple(scene_problems))
     if parse.kind in ("unsupported", "unknown", "impossible"):
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
-    props = set(parse.pick.properties if parse.pick else ()) | set(parse.place.properties if parse.place else ())
+    props = {w for a, b in parse.placements for w in (*a.properties, *b.properties)}
     # distances from the robot cost a back-projection of the depth map: only when a word needs them
     seen = seen_colours(first, camera if props & _DISTANCE_WORDS else None)
-    options, why, grounding = readings(parse, seen)
-    if not options:
+    all_options, why, grounding = sequence_readings(parse, seen)
+    if not all_options:
         return Verdict("impossible", why, grounding=grounding, latency_s=time.perf_counter() - t0, **base)
+    # a reading must be possible from the arrangement the camera sees (a block under another cannot be
+    # picked up, a block with another on it cannot take one more; later placements in order)
+    below = seen_arrangement(first, camera)
+    options, problems = [], []
+    for r in all_options:
+        pr = sequence_problems(Task.of(*r), below)
+        if pr:
+            problems.append(pr)
+        else:
+            options.append(r)
+    if not options:
+        return Verdict("impossible", _infeasible(all_options, problems, below), grounding=grounding,
+                       latency_s=time.perf_counter() - t0, **base)
     # the model reads the instruction as said (grounded colour words put in) where it can
     raw_plan = None
     said = _substituted(instruction, grounding, parse) if grounding else instruction
@@ -385,31 +538,33 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         except InstructionError:
             raw_plan = None
     pick_d, place_d = raw_plan.role_probabilities() if raw_plan is not None else ({}, {})
-    probs = reading_probabilities(parse, options, pick_d, place_d, cal.temperature)
+    probs = reading_probabilities(parse, [r[0] for r in options], pick_d, place_d, cal.temperature)
     order = sorted(range(len(options)), key=lambda i: (-probs[i], i))
     ranked = [(options[i], float(probs[i])) for i in order]
     offered = [r for r in ranked if r[1] >= MIN_ALTERNATIVE_P][:MAX_ALTERNATIVES] or ranked[:1]
     alts = []
-    for k, ((p, q), pr) in enumerate(offered):
-        plan, text = None, canonical_instruction(p, q)
+    for k, (reading, pr) in enumerate(offered):
+        plan, text = None, canonical_sequence(reading)
         if planner is not None and (plan_all or k == 0):
-            if raw_plan is not None and raw_plan.implied_goal() == (p, q):
+            if raw_plan is not None and carries_out(raw_plan, reading):
                 plan, text = raw_plan, said
             else:
                 plan = planner.imagine(obs, text, obs0=obs0, images=images, restart=restart)
-        alts.append(Alternative(p, q, pr, text, plan))
+        (p, q), rest = reading[0], tuple(reading[1:])
+        alts.append(Alternative(p, q, pr, text, plan, then=rest))
     top = alts[0].probability
     notes = [f"read {w!r} as {c}" for w, c in grounding.items()]
     notes += [f"read {a!r} as {b!r}" for a, b in parse.corrections.items()]
     if parse.unknown_words:
         notes.append("ignored " + ", ".join(f"'{w}'" for w in parse.unknown_words))
+    notes += list(parse.notes)
     if len(options) == 1 or top >= cal.ok_threshold:
         kind = "ok"
-        reason = f"put {alts[0].pick} on {alts[0].place}" + (f" (p = {top:.2f})" if len(options) > 1 else "")
+        reason = f"put {alts[0].describe()}" + (f" (p = {top:.2f})" if len(options) > 1 else "")
     else:
         kind = "ambiguous"
         reason = (parse.reason or _ambiguity(parse)) + "; readings: " + ", ".join(
-            f"{a.pick} on {a.place} (p = {a.probability:.2f})" for a in alts)
+            f"{a.describe()} (p = {a.probability:.2f})" for a in alts)
     if notes:
         reason += "; " + "; ".join(notes)
     if kind == "ok" and scene_problems:
@@ -423,7 +578,11 @@ def _ambiguity(parse: Parse) -> str:
     assert parse.pick is not None and parse.place is not None
     if parse.both_orders:
         return "two blocks are named without saying which goes on which"
-    open_roles = [name for name, r in (("the block to move", parse.pick), ("the block to put it on", parse.place))
-                  if not r.explicit]
+    several = len(parse.placements) > 1
+    open_roles = []
+    for k, (a, b) in enumerate(parse.placements, 1):
+        where = f" in placement {k}" if several else ""
+        open_roles += [name + where for name, r in (("the block to move", a), ("the block to put it on", b))
+                       if not r.explicit and not r.previous]
     return "the instruction does not say which block is " + " or ".join(open_roles) if open_roles else \
         "more than one reading fits"
