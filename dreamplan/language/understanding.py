@@ -30,7 +30,7 @@ import json
 
 import re
 import unicodedata
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
@@ -1016,7 +1016,8 @@ class _SeqTok:
 def _seq_norm(word: str) -> str:
     """``word`` as the structure of a sequence reads it: a word of ``_SEQ_WORDS`` it is a
     typo of (the same limits as :func:`_correct`), else the lexicon's correction."""
-    if word in COLOURS or word in _SEQ_WORDS or word in LEXICON or not word.isalpha() or len(word) <= 2:
+    if word in COLOURS or word in _SEQ_WORDS or word in LEXICON or not word.isalpha() or len(word) <= 2 or \
+            _COLOUR_SUFFIX.match(word) or colour_name_rgb(word) is not None:
         return word
     limit = 1 if len(word) <= 6 else 2
     best: tuple[int, str] | None = None
@@ -1097,6 +1098,21 @@ class _Placement:
     text: str
 
 
+def _is_pronoun(m: "re.Match[str]", text: str) -> bool:
+    """A match of ``_PRONOUN_PLACE`` stands for a block ("on it", "on that one"), not a
+    determiner ("on that green cube", "on this block")."""
+    if m.group("pron") not in ("that", "this", "that one", "this one"):
+        return True
+    after = text[m.end("pron"):].split()
+    nxt = after[0] if after else ""
+    if m.group("pron") in ("that one", "this one"):  # "that one's top" is rare; "that one block" is not a pronoun
+        return nxt not in _NOUNS
+    return not (nxt in COLOURS or nxt in _NOUNS or nxt in _PLURAL_NOUNS or nxt in _PROPERTY or nxt in _SIZE_SHAPE
+                or nxt in _COLOUR_MODIFIERS or _COLOUR_SUFFIX.match(nxt) or (nxt.isalpha() and len(nxt) > 2 and
+                                                                             colour_name_rgb(nxt) is not None)
+                or nxt == "one")
+
+
 def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement | Parse:
     """One part read as a placement (a block named and where it goes), or its parse when
     it is not one. ``prev``: the pick of the placement before (None for the first)."""
@@ -1104,14 +1120,21 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
     if toks and toks[0].norm in _CORRECTION_START:
         return understand_one(text)
     place_override = None
+    extra: dict[str, str] = {}
     if prev is not None:
-        m = _PRONOUN_PLACE.search(text)
+        # the pronoun found in the typo-corrected words ("on taht one", "the one you juts placed")
+        fixed = _said([_SeqTok(t.norm if t.said not in LEXICON else t.said, t.norm, t.punct) for t in toks])
+        m = next((x for x in _PRONOUN_PLACE.finditer(fixed) if _is_pronoun(x, fixed)), None)
         if m is not None:
             pron = m.group("pron")
-            text = text[:m.start("pron")] + "the block" + text[m.end("pron"):]
+            text = fixed[:m.start("pron")] + "the block" + fixed[m.end("pron"):]
+            extra = {t.said: t.norm for t in toks if not t.punct and t.said not in LEXICON and t.norm != t.said
+                     and re.search(rf"\b{re.escape(t.norm)}\b", pron)}
             place_override = Reference(colour_words=prev.colour_words if prev.explicit else (), text=pron,
                                        previous=True)
     p = understand_one(text)
+    if extra:
+        p = replace(p, corrections={**p.corrections, **extra})
     if p.kind not in ("stack", "ambiguous") or p.pick is None or p.place is None or p.both_orders:
         return p
     if p.pick.unspecified and p.pick.text in _PRONOUN_WORDS:

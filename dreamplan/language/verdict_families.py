@@ -15,6 +15,23 @@ unsupported    unsupported      "move red to the left"; "pick up red"; "what col
 unknown        unknown          "put red on the dax block" (made-up words where meaning is)
 =============  ===============  ==========================================================
 
+Sequence families (``SEQUENCE_FAMILIES``, tasks of 2 or 3 placements; commands from
+:func:`sequence_command`, for a scene whose blocks may start stacked):
+
+===================  ============  ===================================================
+family               verdict       example
+===================  ============  ===================================================
+sequence             ok (the task) "put red on blue, then put green on it"; "build a
+                                   tower with blue at the bottom, then yellow"; "stack
+                                   all four blocks with red at the bottom"; two stacks
+sequence_impossible  impossible    "put red on blue, then put blue on red"; "stack red
+                                   on green and blue on green"; a block picked up from
+                                   under another; "a tower with red, blue, then red"
+===================  ============  ===================================================
+
+A sequence case's ``readings`` are readings of several placements each (a tuple of
+(pick, place) pairs per reading) and its ``truth`` is the task's placements.
+
 As in :mod:`dreamplan.language.generator`, every family has phrasings used only in
 the test split (``allow_held_out=True``): held-out templates, and for ``synonym``
 held-out colour names (every second CSS name that grounds to a block colour, by
@@ -29,12 +46,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from dreamplan.language.generator import Sentence
+from dreamplan.language.generator import SceneFacts, Sentence
 from dreamplan.tasks import COLOURS, Goal
 
-__all__ = ["VERDICT_FAMILIES", "VerdictCase", "verdict_command", "synonym_names"]
+__all__ = ["VERDICT_FAMILIES", "SEQUENCE_FAMILIES", "ALL_VERDICT_FAMILIES", "VerdictCase", "verdict_command",
+           "sequence_command", "synonym_names"]
 
 VERDICT_FAMILIES = ("correction", "synonym", "ambiguous", "impossible", "unsupported", "unknown")
+SEQUENCE_FAMILIES = ("sequence", "sequence_impossible")  #: tasks of several placements
+ALL_VERDICT_FAMILIES = VERDICT_FAMILIES + SEQUENCE_FAMILIES
 
 
 @dataclass(frozen=True)
@@ -42,16 +62,28 @@ class VerdictCase:
     """A command with the verdict kind it should get and the readings that are right
     (for ``ok`` the one reading; for ``ambiguous`` every plausible one; else none).
     ``truth``: the reading the person meant (for calibration: it is always one of
-    ``readings`` when there are readings)."""
+    ``readings`` when there are readings). ``sequence``: a task of several placements;
+    then each reading is a tuple of (pick, place) pairs and ``truth`` is one."""
 
     sentence: Sentence
     expected: str
-    readings: tuple[tuple[str, str], ...]
-    truth: tuple[str, str] | None
+    readings: tuple
+    truth: tuple | None
+    sequence: bool = False
+
+    @property
+    def truth_placements(self) -> tuple[tuple[str, str], ...] | None:
+        """The reading meant as (pick, place) pairs, for single and sequence cases alike."""
+        if self.truth is None:
+            return None
+        return tuple(tuple(x) for x in self.truth) if self.sequence else (tuple(self.truth),)
 
     def as_dict(self) -> dict:
-        return {**self.sentence.as_dict(), "expected": self.expected, "readings": [list(r) for r in self.readings],
-                "truth": None if self.truth is None else list(self.truth)}
+        def pairs(r):
+            return [list(x) for x in r] if self.sequence else list(r)
+
+        return {**self.sentence.as_dict(), "expected": self.expected, "readings": [pairs(r) for r in self.readings],
+                "truth": None if self.truth is None else pairs(self.truth), "sequence": self.sequence}
 
 
 _CORRECTION = ("put {A} on {C}, no, on {B}", "put {A} on {B}, not on {C}", "don't put {A} on {C}, put it on {B}",
@@ -70,7 +102,8 @@ _IMPOSSIBLE_HELD = ("place the smallest cube on {B}", "put the round one on the 
                     "stack the {A} cube on the {A} cube")
 _UNSUPPORTED = ("move {A} to the left", "put {A} next to {B}", "pick up {A}", "push {A} forward",
                 "what colour is the leftmost block?", "hello robot", "don't move anything", "put {A} under {B}",
-                "throw the {A} block", "stack all the blocks", "put {A} on {B} and {C} on {D}", "rotate {A}",
+                "throw the {A} block", "stack all the blocks",
+                "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}", "rotate {A}",
                 "bring me the {A} block", "is {A} on {B}?", "thank you")
 _UNSUPPORTED_HELD = ("slide {A} towards {B}", "could you tell me where {A} is?", "put {A} behind {B}",
                      "grab {A} and hold it", "move {A} a bit closer to me", "good morning!",
@@ -188,3 +221,71 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
     if rng.uniform() < 0.3:
         text = text[0].upper() + text[1:]
     return VerdictCase(Sentence(text, f"verdict-{family}", tuple(rules), held_out=held), expected, readings, truth)
+
+
+# -- sequences ------------------------------------------------------------------------------
+_SEQ_IMPOSSIBLE = ("put {A} on {B}, then put {B} on {A}", "stack {A} on {C} and {B} on {C}",
+                   "build a tower with {A} at the bottom, then {B}, then {A}", "put {A} on {B}, then {C} on {B}",
+                   "put {A} on {B}, and then put {B} on top of it")
+_SEQ_IMPOSSIBLE_HELD = ("place {A} onto {B}, followed by {B} onto {A}",
+                        "put {A} on {C}. once that's done, put {B} on {C}",
+                        "pile {A} on {B}, afterwards pile {C} on {B}",
+                        "build a tower from the ground up: {A}, {B} and {A}")
+#: a placement the start arrangement forbids: {X} has a block on it ({Y} free, {Z} another block)
+_SEQ_IMPOSSIBLE_SCENE = ("put {X} on {Y}, then put {Z} on {X}", "stack the {X} block on the {Y} block and then {Z} on it")
+_SEQ_IMPOSSIBLE_SCENE_HELD = ("pile {X} on {Y}, followed by {Z} on {X}",)
+
+
+def sequence_command(family: str, rng: np.random.Generator, *, below: dict[str, str | None] | None = None,
+                     facts: "SceneFacts | None" = None, allow_held_out: bool = False) -> VerdictCase:
+    """One command of sequence ``family`` (``SEQUENCE_FAMILIES``) for a scene whose
+    blocks start in the arrangement ``below`` ({block: block it stands on, or None};
+    default every block on the table); ``facts``: what a person sees (references by
+    property in a first clause). ``sequence`` draws a task of 2 or 3 placements that can
+    be done from ``below`` (:func:`dreamplan.tasks.random_task`) and says it with the
+    generator of :mod:`dreamplan.language.sequences` (templated or natural);
+    ``sequence_impossible`` says one that cannot be done. With ``allow_held_out``
+    (test split only) about half of them may use held-out phrasing."""
+    from dreamplan.language.sequences import natural_sequence, templated_sequence
+    from dreamplan.tasks import random_task
+
+    if family not in SEQUENCE_FAMILIES:
+        from dreamplan.errors import UnknownNameError
+
+        raise UnknownNameError("sequence verdict family", family, SEQUENCE_FAMILIES)
+    on = {c: None for c in COLOURS} if below is None else {c: below.get(c) for c in COLOURS}
+    stacked_on = {c: b for c, b in on.items() if b is not None}
+    held = allow_held_out and rng.uniform() < 0.5
+    if family == "sequence":
+        task = random_task(rng, int(rng.integers(2, 4)), on)
+        if rng.uniform() < 0.4:
+            sentence = templated_sequence(task, rng, stacked_on)
+        else:
+            sentence = natural_sequence(task, rng, facts, allow_held_out=held, stacked_on=stacked_on)
+        sentence = Sentence(sentence.text, "verdict-sequence", sentence.rules, held_out=sentence.held_out)
+        truth = tuple((g.pick, g.place) for g in task.placements)
+        return VerdictCase(sentence, "ok", (truth,), truth, sequence=True)
+    rules: list[str] = []
+
+    def choose(seen: tuple[str, ...], held_out: tuple[str, ...], name: str) -> str:
+        pool = held_out if held else seen
+        k = int(rng.integers(len(pool)))
+        rules.append(f"{name}_{'held_out' if held else 'seen'}_{k}")
+        return pool[k]
+
+    covered = [c for c in COLOURS if c in set(stacked_on.values())]
+    if covered and rng.uniform() < 0.5:
+        x = covered[int(rng.integers(len(covered)))]
+        top = {v: k for k, v in stacked_on.items()}
+        free = [c for c in COLOURS if c != x and c not in top and c != top[x]]
+        y = free[int(rng.integers(len(free)))] if free else top[x]
+        z = [c for c in COLOURS if c not in (x, y)][int(rng.integers(2))]
+        text = choose(_SEQ_IMPOSSIBLE_SCENE, _SEQ_IMPOSSIBLE_SCENE_HELD, "sequence_impossible_scene").format(
+            X=x, Y=y, Z=z)
+    else:
+        a, b, c = (COLOURS[int(i)] for i in rng.permutation(len(COLOURS))[:3])
+        text = choose(_SEQ_IMPOSSIBLE, _SEQ_IMPOSSIBLE_HELD, "sequence_impossible").format(A=a, B=b, C=c)
+    if rng.uniform() < 0.3:
+        text = text[0].upper() + text[1:]
+    return VerdictCase(Sentence(text, "verdict-sequence_impossible", tuple(rules), held_out=held), "impossible",
+                       (), None, sequence=True)
