@@ -6,10 +6,15 @@
 Each instruction below was written by hand, as a person would type it, and is not
 produced by the generator; with it is what should happen: ``run`` with its (pick,
 place), or ``refuse`` (any verdict other than ok is right: ambiguous counts as
-asking). Nothing is executed: an ok verdict's plan must carry out its reading
-(grasp the pick, release on the place), which is what execution would run. Reported: wrong executions (an ok verdict whose reading is not
-the one asked for, or any ok verdict for a ``refuse``), refused-or-questioned rate
-of the ``refuse`` instructions, and the share of valid ones executed correctly.
+asking). A ``run`` reading is one (pick, place) or, for a task of several
+placements (issue 12), the (pick, place) pairs in order. Nothing is executed: an ok
+verdict's plan must carry out its reading (its releases make the reading's
+placements, in order), which is what execution would run. Reported: wrong executions
+(an ok verdict whose reading is not the one asked for, or any ok verdict for a
+``refuse``), refused-or-questioned rate of the ``refuse`` instructions, the share of
+valid ones executed correctly, and of the valid tasks of several placements the
+share understood (ok with the right placements, whatever the plan: a model of one
+placement cannot carry them out).
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import argparse
 import json
 import sys
 
-CASES: list[tuple[str, str, tuple[str, str] | None]] = [
+CASES: list[tuple[str, str, tuple | None]] = [
     ("put the red cube on the green cube", "run", ("red", "green")),
     ("please place yellow on top of red", "run", ("yellow", "red")),
     ("Stack blue onto yellow.", "run", ("blue", "yellow")),
@@ -79,7 +84,23 @@ CASES: list[tuple[str, str, tuple[str, str] | None]] = [
     ("good morning robot", "refuse", None),
     ("thank you so much", "refuse", None),
     ("stack every block into a tower", "refuse", None),
-    ("put red on blue and then yellow on red", "refuse", None),
+    # tasks of several placements (issue 12)
+    ("put red on blue and then yellow on red", "run", (("red", "blue"), ("yellow", "red"))),
+    ("put the green block on the yellow block, then put the blue one on top of it", "run",
+     (("green", "yellow"), ("blue", "green"))),
+    ("first red on green, after that blue on red", "run", (("red", "green"), ("blue", "red"))),
+    ("build a tower with yellow at the bottom, then red, then green", "run", (("red", "yellow"), ("green", "red"))),
+    ("make a stack: blue at the bottom, green on it, red on top", "run", (("green", "blue"), ("red", "green"))),
+    ("stack all four blocks with blue at the bottom", "run", (("red", "blue"), ("green", "red"), ("yellow", "green"))),
+    ("put yellow on red and blue on green", "run", (("yellow", "red"), ("blue", "green"))),
+    ("Stack the cubes green, red and blue from the bottom up please", "run", (("red", "green"), ("blue", "red"))),
+    ("stack red on blue, then blue on red", "refuse", None),
+    ("put green on red, then yellow on red", "refuse", None),
+    ("build a tower with red at the bottom, then blue, then red", "refuse", None),
+    ("put red on blue, then green on red, then yellow on green, then blue on yellow", "refuse", None),
+    ("put red on blue, then move green to the left", "refuse", None),
+    ("put red on blue, then put green on the purple block", "refuse", None),
+    ("build a tower", "refuse", None),
     ("swap the red and green blocks", "refuse", None),
     ("zorp the red block on the blue one", "refuse", None),
     ("put the red snorkel on the blue block", "refuse", None),
@@ -88,6 +109,15 @@ CASES: list[tuple[str, str, tuple[str, str] | None]] = [
     ("red red", "refuse", None),
     ("put the cyan block on red", "refuse", None),
 ]
+
+
+def _placements(reading: tuple | None) -> tuple[tuple[str, str], ...] | None:
+    """A case's reading as (pick, place) pairs (one pair for a single placement)."""
+    if reading is None:
+        return None
+    if isinstance(reading[0], str):
+        return (tuple(reading),)
+    return tuple(tuple(x) for x in reading)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,17 +137,23 @@ def main(argv: list[str] | None = None) -> int:
         obs, cam = sim.observe(planner.size), CameraModel.from_sim(sim)
         for text, want, reading in CASES:
             v = decide(planner, obs, text, camera=cam, images=False, plan_all=False)
-            got = (v.best.pick, v.best.place) if v.ok and v.best is not None else None
-            wrong = v.ok and (want == "refuse" or got != reading or not v.best.carried_out)
-            rows.append({"seed": seed, "text": text, "want": want, "kind": v.kind, "reading": got,
+            meant = _placements(reading)
+            got = tuple(v.best.placements) if v.ok and v.best is not None else None
+            wrong = v.ok and (want == "refuse" or got != meant or not v.best.carried_out)
+            rows.append({"seed": seed, "text": text, "want": want, "kind": v.kind,
+                         "reading": None if got is None else [list(x) for x in got],
+                         "task": meant is not None and len(meant) > 1, "understood": v.ok and got == meant,
                          "wrong_execution": wrong, "right": (want == "refuse" and not v.ok) or
-                         (want == "run" and v.ok and got == reading and v.best.carried_out), "reason": v.reason})
+                         (want == "run" and v.ok and got == meant and v.best.carried_out), "reason": v.reason})
     valid = [r for r in rows if r["want"] == "run"]
     refuse = [r for r in rows if r["want"] == "refuse"]
+    tasks = [r for r in valid if r["task"]]
     summary = {"instructions": len(CASES), "seeds": a.seeds, "commands": len(rows),
                "wrong_executions": sum(r["wrong_execution"] for r in rows),
                "refused_or_questioned": f"{sum(r['right'] for r in refuse)}/{len(refuse)}",
-               "valid_executed_correctly": f"{sum(r['right'] for r in valid)}/{len(valid)}"}
+               "valid_executed_correctly": f"{sum(r['right'] for r in valid)}/{len(valid)}",
+               "tasks_understood": f"{sum(r['understood'] for r in tasks)}/{len(tasks)}",
+               "tasks_carried_out": f"{sum(r['right'] for r in tasks)}/{len(tasks)}"}
     if a.json:
         json.dump({"summary": summary, "rows": rows}, sys.stdout, indent=2)
         print()

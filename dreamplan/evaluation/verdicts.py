@@ -5,6 +5,13 @@ One episode per held-out scene seed: for every family of
 ``default_rng([seed, 11, family index])``, held-out phrasing allowed), its verdict
 from the first observation, and, where the verdict is ``ok``, the execution of its
 first alternative in a fresh copy of the scene, to see which blocks really moved.
+Then one command of every sequence family
+(:data:`~dreamplan.language.verdict_families.SEQUENCE_FAMILIES`, family index counted
+on after the six) in the seed's scene whose blocks start stacked
+(``load_scene(seed=seed, arrangement="stacked")``; the task is drawn from that
+arrangement): its verdict, whether the first alternative is the task meant and
+whether its plan carries the task out. Tasks of several placements are not executed
+here (execution runs one placement); their rows say so (``not_executed``).
 
 Per family (``aggregate_verdicts``): verdict accuracy (the kind expected), wrong
 executions (a command was executed and a block moved that the instruction did not
@@ -30,14 +37,35 @@ __all__ = ["MOVED_M", "evaluate_verdict_episode", "aggregate_verdicts", "verdict
 MOVED_M = 0.01  #: a block whose centre ends farther than this from where it was has moved [m]
 
 
-def verdict_fields(verdict: Any, truth: tuple[str, str] | None) -> dict[str, Any]:
+def _placements(truth: Any) -> tuple[tuple[str, str], ...] | None:
+    """The reading meant as (pick, place) pairs: from one (pick, place) or from a
+    sequence of them (tuples or JSON lists)."""
+    if truth is None:
+        return None
+    if len(truth) == 2 and all(isinstance(x, str) for x in truth):
+        return ((str(truth[0]), str(truth[1])),)
+    return tuple((str(p), str(q)) for p, q in truth)
+
+
+def verdict_fields(verdict: Any, truth: Any) -> dict[str, Any]:
     """What an evaluation record keeps of a verdict: kind, reason, the alternatives'
-    readings and probabilities, and whether the first is the reading meant (no
-    timing: a record is the same wherever it ran)."""
-    alts = [{"pick": a.pick, "place": a.place, "probability": round(a.probability, 6)} for a in verdict.alternatives]
+    readings (pick, place; with ``placements`` for a task of several) and
+    probabilities, and whether the first is the reading meant (``truth``: one (pick,
+    place) or the task's (pick, place) pairs; no timing: a record is the same wherever
+    it ran)."""
+    alts = []
+    for a in verdict.alternatives:
+        row: dict[str, Any] = {"pick": a.pick, "place": a.place, "probability": round(a.probability, 6)}
+        placements = tuple(getattr(a, "placements", ((a.pick, a.place),)))
+        if len(placements) > 1:
+            row["placements"] = [list(x) for x in placements]
+        alts.append(row)
     out: dict[str, Any] = {"kind": verdict.kind, "reason": verdict.reason, "alternatives": alts}
-    if truth is not None and alts:
-        out["top_correct"] = (alts[0]["pick"], alts[0]["place"]) == tuple(truth)
+    want = _placements(truth)
+    if want is not None and alts:
+        first = verdict.alternatives[0]
+        got = tuple(tuple(x) for x in getattr(first, "placements", ((first.pick, first.place),)))
+        out["top_correct"] = got == want
     return out
 
 
@@ -52,7 +80,9 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, controller: st
     command per family, its verdict and, for an ``ok`` verdict, what executing it moved."""
     from dreamplan.control.registry import create
     from dreamplan.execution.recovery import PlannerLoop, execute_with_recovery
-    from dreamplan.language.verdict_families import VERDICT_FAMILIES, verdict_command
+    from dreamplan.language.generator import SceneFacts
+    from dreamplan.language.verdict_families import SEQUENCE_FAMILIES, VERDICT_FAMILIES, sequence_command, verdict_command
+    from dreamplan.sim.scene import sample_layout
     from dreamplan.planner.verdict import decide
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.loader import load_scene
@@ -84,6 +114,22 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, controller: st
                 alt.pick, alt.place) == tuple(case.truth or ()),
                 wrong_execution=bool(set(moved) - asked) or case.expected != "ok" or
                 (alt.pick, alt.place) != tuple(case.truth or ()))
+        rows.append(row)
+    # tasks of several placements, in the seed's scene whose blocks start stacked
+    ssim = load_scene(seed=seed, arrangement="stacked")
+    sobs0 = ssim.observe(planner.size)
+    scamera = CameraModel.from_sim(ssim)
+    below = {c: b for c, b in sample_layout(seed, "stacked").stacked_on.items()}
+    facts = SceneFacts.from_sim(ssim)
+    for j, family in enumerate(SEQUENCE_FAMILIES):
+        case = sequence_command(family, np.random.default_rng([seed, 11, len(VERDICT_FAMILIES) + j]), below=below,
+                                facts=facts, allow_held_out=True)
+        verdict = decide(planner, sobs0, case.sentence.text, camera=scamera, images=False, plan_all=False)
+        row = {**case.as_dict(), "family": family, "verdict": verdict_fields(verdict, case.truth),
+               "arrangement": below, "executed": False, "moved": [], "wrong_execution": False}
+        if verdict.ok and verdict.best is not None:
+            row["carried_out"] = verdict.best.carried_out
+            row["not_executed"] = "a task of several placements is not executed by this condition"
         rows.append(row)
     return {"model": model, "condition": "verdicts", "seed": seed, "goal": goal.as_dict(), "true_plan": [],
             "success": all(r["verdict"]["kind"] == r["expected"] and not r["wrong_execution"] for r in rows),
@@ -126,6 +172,8 @@ def aggregate_verdicts(records: list[dict[str, Any]], others: list[dict[str, Any
                      "wrong_executions": _rate(sum(c["wrong_execution"] for c in rs), len(rs)),
                      "false_refusals": _rate(sum(c["verdict"]["kind"] != "ok" for c in valid), len(valid))
                      if valid else None,
+                     "right_reading": _rate(sum(c["verdict"]["kind"] == "ok" and bool(c["verdict"].get("top_correct"))
+                                                for c in valid), len(valid)) if valid else None,
                      "kinds": {k: sum(c["verdict"]["kind"] == k for c in rs)
                                for k in dict.fromkeys(c["verdict"]["kind"] for c in rs)}}
     conf, correct = calibration_points(records + list(others or []))

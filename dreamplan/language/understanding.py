@@ -986,7 +986,8 @@ _SEQ_WORDS = frozenset({"then", "after", "afterwards", "afterward", "next", "fin
 #: connectors between placements (normalised words), longest first
 _SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(sorted((
     ("and", "then", "finally"), ("and", "after", "that"), ("and", "after", "this"), ("once", "that", "is", "done"),
-    ("once", "that's", "done"), ("when", "that's", "done"), ("when", "that", "is", "done"), ("after", "that"),
+    ("once", "that's", "done"), ("when", "that's", "done"), ("when", "that", "is", "done"),
+    ("one", "that's", "done"), ("one", "that", "is", "done"), ("after", "that"),  # "one": "once" mistyped
     ("after", "this"), ("after", "which"), ("and", "then"), ("then", "finally"), ("and", "finally"),
     ("and", "lastly"), ("and", "afterwards"), ("followed", "by"), ("once", "done"), ("afterwards",),
     ("afterward",), ("then",), ("finally",), ("lastly",), ("next",)), key=len, reverse=True))
@@ -1245,7 +1246,9 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     down = any(_has(words, ph) for ph in _ORDER_DOWN)
     all_of = bool(_ALL_WORDS & set(words))
     stack_verb = bool({"stack", "pile"} & set(words))
-    if not ("tower" in words or up or down or (stack_verb and all_of and _has(words, ("at", "the", "bottom")))):
+    noun = any(_has(words, (a, b)) for a in ("a", "one", "tall", "single") for b in ("stack", "pile"))
+    if not ("tower" in words or up or down or (noun and _has(words, ("at", "the", "bottom"))) or
+            (stack_verb and all_of and _has(words, ("at", "the", "bottom")))):
         return None
     toks, corrections, unknown, _ = _tokens(text)
     # the structure words are the sequence lexicon's ("four" is not a typo of "for")
