@@ -40,18 +40,23 @@ def test_reliability_chart_draws_a_bar_per_filled_bin():
 
 def test_the_verdicts_condition_end_to_end(tmp_path):
     from dreamplan.evaluation.runner import EvalConfig, run_eval
-    from dreamplan.language.verdict_families import VERDICT_FAMILIES
+    from dreamplan.language.verdict_families import ALL_VERDICT_FAMILIES
     from dreamplan.planner.planner import default_model_dir
 
     cfg = EvalConfig(models=(str(default_model_dir()),), conditions=("template", "verdicts"), episodes=2,
                      controller="servo")
     res = run_eval(cfg, tmp_path, workers=1)
     v = res["dreamcell:verdicts"]["verdicts"]
-    assert set(v["families"]) == set(VERDICT_FAMILIES) and v["overall"]["commands"] == 2 * len(VERDICT_FAMILIES)
+    assert set(v["families"]) == set(ALL_VERDICT_FAMILIES)
+    assert v["overall"]["commands"] == 2 * len(ALL_VERDICT_FAMILIES)
     recs = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     rows = [c for r in recs if r["condition"] == "verdicts" for c in r["commands"]]
-    # what should run ran, and moved only the block it was asked to move
+    # what should run ran, and moved only the block it was asked to move; tasks of several placements are
+    # judged, not executed
     for c in rows:
+        if c["sequence"]:
+            assert not c["executed"] and (c["verdict"]["kind"] != "ok" or "not_executed" in c)
+            continue
         assert c["executed"] == (c["verdict"]["kind"] == "ok")
         if c["executed"]:
             assert set(c["moved"]) <= {c["truth"][0]}

@@ -363,3 +363,47 @@ def test_every_reading_of_an_open_role_gets_its_own_plan(flat_scenes):
     for a in v.alternatives:
         assert a.carried_out and a.plan.made == a.placements
         assert a.probability == pytest.approx(0.5)
+
+
+def test_the_verdicts_condition_judges_the_sequence_families_in_a_stacked_scene():
+    from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_episode
+    from dreamplan.language.verdict_families import ALL_VERDICT_FAMILIES, SEQUENCE_FAMILIES
+
+    class NoPlans:
+        """A planner whose plans make no placement: nothing is carried out, nothing executed."""
+
+        size = 96
+
+        def imagine(self, obs, text, **kw):
+            return _FakePlan(())
+
+    rec = evaluate_verdict_episode("fake", NoPlans(), 3, controller="servo")
+    assert not any(r["executed"] for r in rec["commands"])
+    rows = rec["commands"]
+    assert [r["family"] for r in rows] == list(ALL_VERDICT_FAMILIES)
+    seq = [r for r in rows if r["family"] in SEQUENCE_FAMILIES]
+    assert all(r["sequence"] and not r["executed"] for r in seq)
+    ok = next(r for r in seq if r["family"] == "sequence")
+    assert ok["verdict"]["kind"] == "ok" and ok["verdict"]["top_correct"], ok
+    assert ok["verdict"]["alternatives"][0]["placements"] == ok["truth"] and ok["carried_out"] is False
+    assert ok["arrangement"]  # the scene starts stacked
+    bad = next(r for r in seq if r["family"] == "sequence_impossible")
+    assert bad["verdict"]["kind"] == "impossible" and not bad["verdict"]["alternatives"], bad
+    agg = aggregate_verdicts([json.loads(json.dumps(rec))])
+    assert set(agg["families"]) == set(ALL_VERDICT_FAMILIES)
+    assert agg["families"]["sequence"]["right_reading"]["count"] == 1
+
+
+def test_held_out_sequence_phrasing_never_reaches_train_or_validation():
+    from dreamplan.language.verdict_families import SEQUENCE_FAMILIES, sequence_command
+
+    held = 0
+    for seed in range(0, 300, 3):
+        below = {R: B} if seed % 2 else None
+        for k, fam in enumerate(SEQUENCE_FAMILIES):
+            case = sequence_command(fam, np.random.default_rng([seed, 11, 6 + k]), below=below)
+            assert not case.sentence.held_out and not any("held_out" in r or r in SEQUENCE_HELD_OUT_RULES
+                                                          for r in case.sentence.rules), case
+            case = sequence_command(fam, np.random.default_rng([seed, 11, 6 + k]), below=below, allow_held_out=True)
+            held += case.sentence.held_out
+    assert held > 20
