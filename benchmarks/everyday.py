@@ -11,10 +11,11 @@ placements (issue 12), the (pick, place) pairs in order. Nothing is executed: an
 verdict's plan must carry out its reading (its releases make the reading's
 placements, in order), which is what execution would run. Reported: wrong executions
 (an ok verdict whose reading is not the one asked for, or any ok verdict for a
-``refuse``), refused-or-questioned rate of the ``refuse`` instructions, the share of
-valid ones executed correctly, and of the valid tasks of several placements the
-share understood (ok with the right placements, whatever the plan: a model of one
-placement cannot carry them out).
+``refuse``; for one placement also a plan that does not carry out its reading),
+refused-or-questioned rate of the ``refuse`` instructions, the share of valid ones
+executed correctly, and of the valid tasks of several placements the share
+understood (ok with the right placements) and the share whose plan carries them out
+(a model of one placement cannot; such a plan is never executed).
 """
 
 from __future__ import annotations
@@ -139,10 +140,13 @@ def main(argv: list[str] | None = None) -> int:
             v = decide(planner, obs, text, camera=cam, images=False, plan_all=False)
             meant = _placements(reading)
             got = tuple(v.best.placements) if v.ok and v.best is not None else None
-            wrong = v.ok and (want == "refuse" or got != meant or not v.best.carried_out)
+            task = meant is not None and len(meant) > 1
+            # a task's plan that does not carry it out is never executed (the pipeline refuses it, exit 1): it is
+            # counted under tasks_carried_out, not as a wrong execution
+            wrong = v.ok and (want == "refuse" or got != meant or (not v.best.carried_out and not task))
             rows.append({"seed": seed, "text": text, "want": want, "kind": v.kind,
                          "reading": None if got is None else [list(x) for x in got],
-                         "task": meant is not None and len(meant) > 1, "understood": v.ok and got == meant,
+                         "task": task, "understood": v.ok and got == meant,
                          "wrong_execution": wrong, "right": (want == "refuse" and not v.ok) or
                          (want == "run" and v.ok and got == meant and v.best.carried_out), "reason": v.reason})
     valid = [r for r in rows if r["want"] == "run"]
