@@ -479,6 +479,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
              "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
              "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
              1 + list(verdict.alternatives).index(alt)}
+    if alt is not None:
+        extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
     if stop is not None or problem is not None:
         if stop is not None:
             extra["needs_clarification"] = True
