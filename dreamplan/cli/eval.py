@@ -19,8 +19,10 @@ def eval_cmd(
                                                              "four), verdicts (the verdict on instructions that "
                                                              "should and should not run), prospection (templated "
                                                              "commands, imagined vs real), appearance (held-out "
-                                                             "looks per family), appearance:FAMILY, or a "
-                                                             "comma-separated list."),
+                                                             "looks per family), appearance:FAMILY, sequences "
+                                                             "(tasks of 1-3 placements: sequence:K:FAMILY for K "
+                                                             "1-3 and FAMILY oracle, gt-action, template, natural, "
+                                                             "and stacked), sequence:K, or a comma-separated list."),
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
@@ -81,7 +83,7 @@ def eval_cmd(
     from rich.table import Table
 
     t = Table(title=f"dreamplan eval ({time.perf_counter() - t0:.0f} s)")
-    for col in ("condition", "success %", "95 % CI", "goal error cm per step"):
+    for col in ("condition", "success %", "95 % CI", "goal error cm per step (sequences: placements in order)"):
         t.add_column(col)
     for key, e in res.items():
         if e["condition"] == "verdicts":
@@ -92,9 +94,13 @@ def eval_cmd(
                        f"{100 * (v['false_refusals']['rate'] or 0):.2f} %, ECE "
                        + ("-" if cal["ece"] is None else f"{cal['ece']:.4f}"))
             continue
+        if "sequence" in e:  # a task of several placements: how far it got, in order
+            detail = "placements in order % " + ", ".join(f"{100 * p['rate']:.1f}" for p in e["sequence"]["in_order"]) \
+                + f"; in a row {e['sequence']['in_a_row_mean']:.2f}"
+        else:
+            detail = ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"])
         t.add_row(key, f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
-                  f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}",
-                  ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]))
+                  f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}", detail)
     Console().print(t)
-    plots = [str(out / p) for p in ("success.png", "accuracy_by_horizon.png") if (out / p).is_file()]
+    plots = [str(out / p) for p in ("success.png", "accuracy_by_horizon.png", "sequences.png") if (out / p).is_file()]
     typer.echo(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}")

@@ -8,10 +8,13 @@ from typing import Any
 from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
 __all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy", "reliability_bins",
-           "expected_calibration_error"]
+           "expected_calibration_error", "placements_in_a_row", "in_order_rates"]
 
+#: "stack disturbed" (tasks of several placements, dreamplan.evaluation.sequences): the block just
+#: placed is where it should be, but an earlier placement (or the tower the scene started with) no
+#: longer holds
 FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "controller error", "grasp missed",
-                   "block dropped", "placement off", "other")
+                   "block dropped", "placement off", "stack disturbed", "other")
 
 _PLANNING = {"unreachable", "goal_in_collision", "planning_timeout"}  # FailureKind values
 _CONTROLLER_ERROR = {"controller_error", "step_timeout"}
@@ -93,3 +96,29 @@ def expected_calibration_error(confidence: list[float], correct: list[bool], bin
     n = len(confidence)
     return sum(b["n"] / n * abs(b["accuracy"] - b["confidence"]) for b in reliability_bins(confidence, correct, bins)
                if b["n"])
+
+
+def placements_in_a_row(placements: list[dict[str, Any]]) -> int:
+    """How many placements of a task were completed in a row from the first (as CALVIN
+    counts instructions in a row): the leading placements whose ``done_in_order`` is
+    true (each placement's criterion right after its release, the earlier ones still
+    holding). 0 when the first failed or nothing ran."""
+    n = 0
+    for p in placements:
+        if not p.get("done_in_order"):
+            break
+        n += 1
+    return n
+
+
+def in_order_rates(episodes: list[list[dict[str, Any]]], k: int) -> list[dict[str, Any]]:
+    """Per placement n = 1..k, over all ``episodes`` (each the list of its per-placement
+    records; an episode that stopped early or never ran lacks the later ones, which count
+    as not done): how many completed placements 1..n in order (``successes``), the rate
+    and its 95 % Wilson interval (fractions)."""
+    out = []
+    for n in range(k):
+        done = sum(placements_in_a_row(ps) > n for ps in episodes)
+        out.append({"placement": n + 1, "successes": done, "rate": done / len(episodes) if episodes else None,
+                    "ci95": list(wilson_interval(done, len(episodes)))})
+    return out

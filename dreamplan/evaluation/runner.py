@@ -21,6 +21,10 @@ Conditions (after the paper):
   executed either way, and its record says whether the scene was called unfamiliar.
   Just outside, an episode counts as handled when it succeeded or was called
   unfamiliar; inside, an unfamiliar verdict is a false alarm.
+- ``sequence:K:FAMILY`` (K = 1..3; FAMILY ``oracle``, ``gt-action``, ``template``,
+  ``natural``) and ``stacked``: tasks of several placements, and one placement on a
+  tower the scene starts with (:mod:`dreamplan.evaluation.sequences`); ``sequences``
+  names them all, ``sequence:K`` those of K placements (not part of ``all``).
 
 Episode (condition c, seed s): the scene of seed s, the goal
 ``random_goal(default_rng([s, 1]))``, the instruction from ``default_rng([s, 5])``.
@@ -48,8 +52,9 @@ from dreamplan.io import atomic_write_text, open_append, write_json
 from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
 from dreamplan.evaluation.records import EvalRecord
+from dreamplan.evaluation.sequences import SEQUENCE_CONDITIONS, condition_seeds, is_sequence, model_free
 
-__all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "EVAL_FILES", "EvalConfig",
+__all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "SEQUENCE_CONDITIONS", "EVAL_FILES", "EvalConfig",
            "evaluate_episode", "run_eval", "record_in_manifest", "expand_conditions", "PUBLISHED"]
 
 CONDITIONS = ("oracle", "gt-action", "template", "natural")
@@ -64,8 +69,9 @@ APPEARANCE_CONDITIONS = tuple(f"appearance:{f}:{w}:{c}" for f in ("table", "ligh
 
 def expand_conditions(text: str) -> tuple[str, ...]:
     """The conditions named by a ``--condition`` value: ``all`` (the published four),
-    ``appearance`` (every appearance condition), ``appearance:FAMILY`` (its four), or a
-    comma-separated list of those and single condition names."""
+    ``appearance`` (every appearance condition), ``appearance:FAMILY`` (its four),
+    ``sequences`` (every sequence condition), ``sequence:K`` (those of K placements), or
+    a comma-separated list of those and single condition names."""
     out: list[str] = []
     for part in (p.strip() for p in text.split(",")):
         if not part:
@@ -75,6 +81,10 @@ def expand_conditions(text: str) -> tuple[str, ...]:
         elif part == "appearance" or (part.startswith("appearance:") and part.count(":") == 1):
             fam = part.partition(":")[2]
             out += [c for c in APPEARANCE_CONDITIONS if not fam or c.split(":")[1] == fam] or [part]
+        elif part == "sequences":
+            out += SEQUENCE_CONDITIONS
+        elif part.startswith("sequence:") and part.count(":") == 1:
+            out += [c for c in SEQUENCE_CONDITIONS if c.startswith(part + ":")] or [part]
         else:
             out.append(part)
     return tuple(dict.fromkeys(out))
@@ -97,7 +107,7 @@ PUBLISHED = {  # the paper's figures, docs/method.md
 }
 #: what ``run_eval`` writes into its directory (names or patterns of top-level entries)
 EVAL_FILES = ["episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
-              "reliability.png", "gallery_*.png", "failures"]
+              "reliability.png", "sequences.png", "gallery_*.png", "failures"]
 
 
 @dataclass(frozen=True)
@@ -127,9 +137,9 @@ class EvalConfig:
         out = []
         for m in self.models:
             for c in self.conditions:
-                if c == "oracle" and m != self.models[0]:
+                if model_free(c) and m != self.models[0]:
                     continue  # the oracle does not depend on the model
-                out += [(m, c, s) for s in range(self.seed_start, self.seed_start + self.episodes)]
+                out += [(m, c, s) for s in condition_seeds(c, self.seed_start, self.episodes)]
         return out
 
 
@@ -178,6 +188,13 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
         return evaluate_verdict_episode(model, _planner(model), seed, controller,  # type: ignore[return-value]
                                         controller_options, step_timeout_s)
+    if is_sequence(condition):
+        from dreamplan.evaluation.sequences import evaluate_sequence_episode
+
+        return evaluate_sequence_episode(  # type: ignore[return-value]
+            model, condition, seed, None if model_free(condition) else _planner(model), controller=controller,
+            gallery_dir=gallery_dir, videos=videos, controller_options=controller_options,
+            step_timeout_s=step_timeout_s, faults=faults, recovery=recovery)
     t0 = time.perf_counter()
     look = None
     if condition.startswith("appearance:"):
@@ -410,7 +427,7 @@ def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> di
 
 
 def _key(rec: dict) -> tuple:
-    return (rec["model"] if rec["condition"] != "oracle" else None, rec["condition"], rec["seed"])
+    return (None if model_free(rec["condition"]) else rec["model"], rec["condition"], rec["seed"])
 
 
 @output_session()
@@ -428,11 +445,11 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     from dreamplan.execution.untrusted import check_step_timeout
 
     for c in cfg.conditions:
-        if c not in CONDITIONS + EXTRA_CONDITIONS and c not in APPEARANCE_CONDITIONS:
+        if c not in CONDITIONS + EXTRA_CONDITIONS and c not in APPEARANCE_CONDITIONS + SEQUENCE_CONDITIONS:
             from dreamplan.errors import UnknownNameError
 
             raise UnknownNameError("condition", c, (*CONDITIONS, *EXTRA_CONDITIONS, "all", "appearance",
-                                                    *APPEARANCE_CONDITIONS))
+                                                    *APPEARANCE_CONDITIONS, "sequences", *SEQUENCE_CONDITIONS))
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
@@ -445,7 +462,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
     create(cfg.controller, **cfg.controller_options)  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
-    if any(c != "oracle" for c in cfg.conditions):
+    if any(not model_free(c) for c in cfg.conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
     claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
@@ -466,7 +483,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
                     "another output directory")
             done[_key(rec)] = rec
-    jobs = [j for j in cfg.jobs() if (j[0] if j[1] != "oracle" else None, j[1], j[2]) not in done]
+    jobs = [j for j in cfg.jobs() if (None if model_free(j[1]) else j[0], j[1], j[2]) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
     args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s, tuple(cfg.faults),
@@ -490,7 +507,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         finally:
             if runner is not backend:  # started here: stopped here (a caller's backend stays the caller's)
                 runner.close()
-    wanted = {(j[0] if j[1] != "oracle" else None, j[1], j[2]) for j in cfg.jobs()}
+    wanted = {(None if model_free(j[1]) else j[0], j[1], j[2]) for j in cfg.jobs()}
     records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
     results = aggregate(records, cfg)
     write_json(out / "results.json", {"config": {**cfg.__dict__, "models": list(cfg.models),
@@ -528,8 +545,16 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for m in cfg.models:
         for c in cfg.conditions:
-            rs = [r for r in records if r["condition"] == c and (c == "oracle" or r["model"] == m)]
+            rs = [r for r in records if r["condition"] == c and (model_free(c) or r["model"] == m)]
             if not rs:
+                continue
+            if is_sequence(c):
+                from dreamplan.evaluation.sequences import aggregate_sequence
+
+                entry = aggregate_sequence(rs)
+                entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
+                             faults_applied=sum(bool(r.get("faults")) for r in rs), monitor=_monitor_scores(rs))
+                out[c if model_free(c) else f"{Path(m).name}:{c}"] = entry
                 continue
             if c == "verdicts":
                 from dreamplan.evaluation.verdicts import aggregate_verdicts
@@ -632,9 +657,11 @@ def _pct(v: float | None) -> str:
 
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
     verdict_res = {k: e for k, e in res.items() if e["condition"] == "verdicts"}
-    res = {k: e for k, e in res.items() if e["condition"] != "verdicts"}
+    seq_res = {k: e for k, e in res.items() if is_sequence(e["condition"])}
+    res = {k: e for k, e in res.items() if e["condition"] != "verdicts" and not is_sequence(e["condition"])}
     named = list(cfg.conditions)
-    for group, members in (("all", CONDITIONS), ("appearance", APPEARANCE_CONDITIONS)):
+    for group, members in (("all", CONDITIONS), ("appearance", APPEARANCE_CONDITIONS),
+                           ("sequences", SEQUENCE_CONDITIONS)):
         if set(members) <= set(named):
             named = [group if c == members[0] else c for c in named if c == members[0] or c not in members]
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
@@ -642,8 +669,9 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
            f"{cfg.episodes} --seed-start {cfg.seed_start} {cfg.controller_args()}")
     lines = ["# Evaluation results", "", f"Command: `{cmd}`", "",
              f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`"
-             + (f" with {cfg.controller_options}" if cfg.controller_options else "") + ".",
-             "", "## Execution: end-effector goal error (cm) per step and success", "",
+             + (f" with {cfg.controller_options}" if cfg.controller_options else "") + "."]
+    head = len(lines)  # a run of sequence conditions only keeps the header, then its own section
+    lines += ["", "## Execution: end-effector goal error (cm) per step and success", "",
              "| condition | source | align | grasp | lift | move | release | success % (95 % CI) |",
              "|---|---|---|---|---|---|---|---|"]
     for key, e in res.items():
@@ -719,8 +747,16 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
                          f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | {a['silent_failures']} |")
         lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
                   "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
-    lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`"
-              + (", `reliability.png`" if verdict_res else "") + "; failure galleries: `gallery_*.png`.", ""]
+    if seq_res:
+        from dreamplan.evaluation.sequences import sequence_markdown
+
+        if not res and not verdict_res:
+            lines = lines[:head]
+        lines += sequence_markdown(seq_res)
+    if res or verdict_res:
+        lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`"
+                  + (", `reliability.png`" if verdict_res else "") + "; failure galleries: `gallery_*.png`."]
+    lines.append("")
     filmed = [r for r in records or [] if r.get("video")]
     if filmed:
         lines += ["## Failure videos", ""]
@@ -743,7 +779,12 @@ def _plots(res: dict[str, Any], out: Path) -> None:
             title = f"reliability of the verdict's probabilities ({key}" + (
                 f", ECE {cal['ece']:.3f})" if cal["ece"] is not None else ")")
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
-    res = {k: e for k, e in res.items() if e["condition"] != "verdicts"}
+    seq_res = {k: e for k, e in res.items() if is_sequence(e["condition"])}
+    if seq_res:
+        from dreamplan.evaluation.sequences import sequence_plot
+
+        sequence_plot(seq_res, out)
+    res = {k: e for k, e in res.items() if e["condition"] != "verdicts" and not is_sequence(e["condition"])}
     if not res:
         return
 

@@ -185,6 +185,7 @@ def run_oracle(goal: Goal, *, seed: int | None = None, scene: Path | None = None
 
 
 def _tiles(plan: "ImaginedPlan", current_view: np.ndarray) -> tuple[list[np.ndarray], list[str]]:
+    """The current view, then each imagined step's picture upscaled to its size, with captions."""
     side = current_view.shape[0]
     tiles, captions = [current_view], ["current observation"]
     for k, st in enumerate(plan.steps, 1):
@@ -193,11 +194,21 @@ def _tiles(plan: "ImaginedPlan", current_view: np.ndarray) -> tuple[list[np.ndar
     return tiles, captions
 
 
+def _plan_sheet(plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[str], title: str | None = None
+                ) -> np.ndarray:
+    """The contact sheet of ``_tiles``: the current view first, then the steps in rows of
+    five, one placement per row (:func:`dreamplan.pictures.images.plan_sheet`)."""
+    from dreamplan.pictures.images import plan_sheet
+
+    return plan_sheet(tiles[0], captions[0], tiles[1:], captions[1:], [st.subgoal for st in plan.steps],
+                      scale=1, title=title)
+
+
 def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Path) -> list[str]:
     """One contact sheet per alternative of ``verdict`` (``alternative_K_contact_sheet.png``,
-    K from 1: the current observation, then that reading's imagined steps), titled with
-    the reading and its probability; returns their paths."""
-    from dreamplan.pictures.images import contact_sheet, save_png
+    K from 1: the current observation, then that reading's imagined steps in rows of five,
+    one placement per row), titled with the reading and its probability; returns their paths."""
+    from dreamplan.pictures.images import save_png
 
     files = []
     for k, alt in enumerate(verdict.alternatives, 1):
@@ -205,8 +216,8 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
             continue
         tiles, captions = _tiles(alt.plan, current_view)
         name = out_dir / f"alternative_{k}_contact_sheet.png"
-        save_png(name, contact_sheet(tiles, captions, scale=1,
-                                     title=f"{k}. {alt.pick} on {alt.place} (p = {alt.probability:.2f})"))
+        reading = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
+        save_png(name, _plan_sheet(alt.plan, tiles, captions, title=f"{k}. {reading} (p = {alt.probability:.2f})"))
         files.append(str(name))
     return files
 
@@ -214,12 +225,13 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
 def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path,
                    observation: "Observation | None" = None) -> dict[str, Any]:
     """PNG per imagined step (predicted RGB | depth) and a contact sheet that starts
-    with the current observation; returns their paths. With the first ``observation``
+    with the current observation, the steps in rows of five (one placement per row, so
+    a plan of 15 steps is three rows); returns their paths. With the first ``observation``
     and a plan that carries imagined block positions, also the composed frame of each
     step (``composed_K_VERB.png``: the observation's own pixels with every block at its
     imagined place, :mod:`dreamplan.pictures.prospection`) and a contact sheet of learned
     | composed frames with arrows for the moved blocks."""
-    from dreamplan.pictures.images import contact_sheet, depth_to_rgb, save_png
+    from dreamplan.pictures.images import depth_to_rgb, save_png
 
     side = current_view.shape[0]
     files, tiles, captions = [], [current_view], ["current observation"]
@@ -234,7 +246,7 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     sheet = out_dir / "imagined_contact_sheet.png"
     if observation is None or plan.imagined_blocks() is None:
-        save_png(sheet, contact_sheet(tiles, captions, scale=1))
+        save_png(sheet, _plan_sheet(plan, tiles, captions))
         return {"steps": files, "contact_sheet": str(sheet)}
     from dreamplan.pictures.overlay import prospection_sheet
     from dreamplan.pictures.prospection import compose_frame, cut_scene

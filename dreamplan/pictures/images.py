@@ -8,7 +8,11 @@ import numpy as np
 
 from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
 
-__all__ = ["save_png", "contact_sheet", "depth_to_rgb"]
+__all__ = ["save_png", "contact_sheet", "depth_to_rgb", "STEPS_PER_ROW", "BLANK_GREY", "plan_rows", "grid_sheet",
+           "plan_sheet"]
+
+STEPS_PER_ROW = 5  #: steps per row of a plan's contact sheet: one placement (align .. release)
+BLANK_GREY = 238  #: grey level of the empty tiles that pad a row of a contact sheet
 
 
 def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
@@ -65,3 +69,61 @@ def contact_sheet(images: list[np.ndarray], captions: list[str], *, scale: int =
         for k, line in enumerate(cap.split("\n")[:2]):
             draw.text((x + 2, y + H + 3 + 15 * k), line, fill=(20, 20, 20), font=font)
     return np.asarray(sheet)
+
+
+def plan_rows(subgoals: list, per_row: int = STEPS_PER_ROW) -> list[list[int]]:
+    """The 0-based step indices of a plan laid out in rows: a row ends after each
+    ``release`` (one placement per row) and after ``per_row`` steps, whichever comes
+    first; a plan of no steps is one empty row. ``subgoals``: anything with a ``verb``
+    (:class:`~dreamplan.tasks.Subgoal`)."""
+    if per_row < 1:
+        raise ValueError(f"per_row must be at least 1, got {per_row}")
+    rows: list[list[int]] = [[]]
+    for i, sg in enumerate(subgoals):
+        if len(rows[-1]) == per_row:
+            rows.append([])
+        rows[-1].append(i)
+        if sg.verb == "release" and i < len(subgoals) - 1:
+            rows.append([])
+    return rows
+
+
+def grid_sheet(rows: list[list[tuple[np.ndarray, str]]], *, scale: int = 1, title: str | None = None) -> np.ndarray:
+    """A contact sheet of rows of (image, caption) pairs (see :func:`contact_sheet`), each
+    row padded to the longest with blank tiles (:data:`BLANK_GREY`) of the first image's
+    size."""
+    rows = [r for r in rows if r]
+    if not rows:
+        raise ValueError("grid_sheet needs at least one image")
+    cols = max(len(r) for r in rows)
+    blank = np.full_like(np.asarray(rows[0][0][0], np.uint8), BLANK_GREY)
+    images: list[np.ndarray] = []
+    captions: list[str] = []
+    for r in rows:
+        images += [im for im, _ in r] + [blank] * (cols - len(r))
+        captions += [cap for _, cap in r] + [""] * (cols - len(r))
+    return contact_sheet(images, captions, scale=scale, columns=cols, title=title)
+
+
+def plan_sheet(lead: np.ndarray, lead_caption: str, tiles: list[np.ndarray], captions: list[str], subgoals: list, *,
+               scale: int = 1, title: str | None = None, per_row: int = STEPS_PER_ROW) -> np.ndarray:
+    """The contact sheet of a plan: the picture ``lead`` (the current observation) first,
+    then one tile per step in rows of :func:`plan_rows` (one placement per row, at most
+    ``per_row`` steps), so a plan of 15 steps is three rows of 1 + 5 tiles. A row after
+    the first starts with a blank tile captioned with its placement (``placement 2:
+    green on red``). ``tiles``/``captions``/``subgoals``: one per step, in order."""
+    if not len(tiles) == len(captions) == len(subgoals):
+        raise ValueError(f"plan_sheet needs one tile, caption and subgoal per step; got {len(tiles)}, "
+                         f"{len(captions)} and {len(subgoals)}")
+    blank = np.full_like(np.asarray(lead, np.uint8), BLANK_GREY)
+    rows: list[list[tuple[np.ndarray, str]]] = []
+    placement, new_placement = 1, True
+    for r, idx in enumerate(plan_rows(subgoals, per_row)):
+        release = next((subgoals[i] for i in idx if subgoals[i].verb == "release"), None)
+        what = f":\n{release.with_obj} on {release.to_obj}" if release is not None and release.with_obj else ""
+        label = f"placement {placement}" + (what if new_placement else " (continued)")
+        head = (lead, lead_caption) if r == 0 else (blank, label)
+        rows.append([head] + [(tiles[i], captions[i]) for i in idx])
+        new_placement = release is not None
+        placement += int(new_placement)
+    return grid_sheet(rows, scale=scale, title=title)

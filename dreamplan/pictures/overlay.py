@@ -67,24 +67,27 @@ def prospection_sheet(plan, cut: SceneCutout, frames: list[ComposedFrame], curre
     """The contact sheet (H, W, 3) uint8 of an imagined plan: first the current view
     beside the first observation with each seen block ringed; then per step the learned
     image (upscaled) beside the composed frame with arrows for the moved blocks,
-    captioned with the step's subgoal and probability; ``side`` [px] per picture."""
-    from dreamplan.pictures.images import contact_sheet
+    captioned with the step's subgoal and probability; ``side`` [px] per picture. The
+    steps are laid out in rows of five, one placement per row
+    (:func:`dreamplan.pictures.images.plan_sheet`), so a plan of 15 steps is three rows."""
+    from dreamplan.pictures.images import plan_sheet
 
     size = cut.background.shape[0]
     seen = [((float(p.pixel[0]), float(p.pixel[1])), (float(p.pixel[0]), float(p.pixel[1])))
             for p in cut.patches.values() if p is not None]
     view = current_view if current_view.shape[0] == side else _upscale(current_view, side)[:side, :side]
-    tiles = [np.concatenate([view, draw_arrows(_upscale(_unlearned(cut), side), seen, size)], 1)]
-    captions = ["current view | blocks located in the\nfirst observation (circles)"]
+    lead = np.concatenate([view, draw_arrows(_upscale(_unlearned(cut), side), seen, size)], 1)
+    tiles, captions = [], []
     for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
         learned = _upscale(st.rgb, side) if st.rgb is not None else np.full((side, side, 3), 230, np.uint8)
         composed = draw_arrows(_upscale(fr.rgb, side), movement_arrows(cut, fr), size)
         moved = ", ".join(fr.moved) or "none"
         tiles.append(np.concatenate([learned, composed], 1))
         captions.append(f"{k}. {st.subgoal}  p = {st.probability:.2f}\nlearned | composed (moved: {moved})")
-    return contact_sheet(tiles, captions, scale=1, columns=3,
-                         title=f'"{plan.instruction}": imagined by the world model; left the learned image, right '
-                               "the first observation recomposed at the predicted block positions")
+    return plan_sheet(lead, "current view | blocks located in the\nfirst observation (circles)", tiles, captions,
+                      [st.subgoal for st in plan.steps][:len(tiles)], scale=1,
+                      title=f'"{plan.instruction}": imagined by the world model; left the learned image, right '
+                            "the first observation recomposed at the predicted block positions")
 
 
 def _unlearned(cut: SceneCutout) -> np.ndarray:
