@@ -13,7 +13,7 @@ from dreamplan.evaluation.sequences import (
     SEQUENCE_CONDITIONS, aggregate_sequence, classify_sequence_failure, condition_seeds, model_free,
     parse_sequence_condition, sequence_instruction, sequence_task, stacked_task,
 )
-from dreamplan.tasks import COLOURS, Goal, Subgoal, Task, true_plan
+from dreamplan.tasks import Goal, Subgoal, Task, true_plan
 
 
 # -- names -------------------------------------------------------------------------------
@@ -295,3 +295,32 @@ def test_the_alternatives_sheet_and_the_failure_strip_of_a_long_plan(tmp_path):
     path = sequence_strip(rec, [view] * 9, [], tmp_path / "failures")  # nothing imagined (oracle, gt-action)
     with Image.open(path) as strip:
         assert 3 * (side + 34 + 6) < strip.size[1] < 4 * (side + 34 + 6)  # the real rows only
+
+
+# -- the model conditions run (whatever the shipped model makes of them) -------------------------------
+@pytest.mark.parametrize("condition", ["sequence:1:template", "sequence:2:natural", "stacked"])
+def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
+    from dreamplan.evaluation.runner import evaluate_episode
+    from dreamplan.evaluation.sequences import OUTCOMES
+    from dreamplan.planner.planner import default_model_dir
+
+    model = str(default_model_dir())
+    seed = condition_seeds(condition, 10000, 1)[0]
+    rec = evaluate_episode((model, condition, seed), controller="servo", gallery_dir=str(tmp_path))
+    task, _, _ = sequence_task(condition, seed)
+    assert rec["model"] == model and rec["outcome"] in OUTCOMES and rec["instruction"]["text"]
+    assert [(p["pick"], p["place"]) for p in rec["placements"]] == [(g.pick, g.place) for g in task.placements]
+    assert rec["placements_in_a_row"] == placements_in_a_row(rec["placements"])
+    assert "reading" in rec.get("verdict", {"reading": []})
+    if rec["outcome"] != "executed":  # refused, or read or planned as another task: nothing moved
+        assert not rec["success"] and rec["steps"] == [] and rec["placements_in_a_row"] == 0
+        assert rec["failure"] == "wrong subgoal or object" and rec["refused"]
+    else:
+        assert rec["verdict"]["kind"] == "ok" and rec["verdict"]["top_correct"]
+        assert rec["plan_latency_ms"] > 0 and len(rec["steps"]) >= 1
+        assert rec["success"] == (rec["placements_in_a_row"] == len(task)
+                                  and rec.get("start_tower_kept", True)) or not rec["success"]
+    if condition == "stacked" and rec["outcome"] == "executed":
+        assert "start_tower_kept" in rec
+    if not rec["success"]:
+        assert rec["failure"] in FAILURE_CLASSES and (tmp_path / rec["gallery"].rsplit("/", 1)[1]).is_file()

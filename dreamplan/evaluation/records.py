@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, TypedDict
 
-__all__ = ["StepRecord", "MonitorRecord", "EvalRecord"]
+__all__ = ["StepRecord", "MonitorRecord", "PlacementRecord", "EvalRecord"]
 
 
 class StepRecord(TypedDict, total=False):
@@ -35,11 +35,23 @@ class MonitorRecord(TypedDict, total=False):
     truth: bool
 
 
+class PlacementRecord(TypedDict):
+    """One placement of a task (sequence conditions): the blocks, whether it held right
+    after its release with the earlier placements still holding, and its (xy, z) error
+    [cm] at the end (None when the instruction was not executed)."""
+
+    pick: str
+    place: str
+    done_in_order: bool
+    xy_cm: float | None
+    z_cm: float | None
+
+
 class _Required(TypedDict):
     model: str | None  #: None for the oracle, which does not depend on a model
-    condition: str  #: one of dreamplan.evaluation.runner.CONDITIONS or APPEARANCE_CONDITIONS
+    condition: str  #: one of dreamplan.evaluation.runner.CONDITIONS, APPEARANCE_CONDITIONS or SEQUENCE_CONDITIONS
     seed: int  #: scene seed (>= dreamplan.tasks.EVAL_SEED_START)
-    goal: dict[str, str]  #: {"pick": colour, "place": colour}
+    goal: dict[str, str]  #: {"pick": colour, "place": colour} (sequence conditions: the first placement)
     true_plan: list[dict[str, str | None]]
     success: bool
     wall_s: float
@@ -74,3 +86,16 @@ class EvalRecord(_Required, total=False):
     video: str  #: failure video (GIF), path
     prospection: dict[str, Any]  #: condition prospection: {"steps": [ProspectionStep], "final_within_tolerance"}
     prospection_gallery: str  #: condition prospection: imagined-vs-real strip (PNG), path
+    # the sequence conditions (dreamplan.evaluation.sequences)
+    task: list[dict[str, str]]  #: the placements in order, [{"pick", "place"}]
+    k: int  #: the number of placements
+    family: str  #: oracle, gt-action, template or natural
+    arrangement: str  #: how the scene starts: flat or stacked
+    stacked_on: dict[str, str]  #: the tower at the start {block: block under it} (empty when flat)
+    outcome: str  #: executed, refused, wrong reading or wrong plan (dreamplan.evaluation.sequences.OUTCOMES)
+    placements: list[PlacementRecord]
+    placements_in_a_row: int  #: placements done in order from the first (CALVIN-style)
+    placement_attempts: list[list[int]]  #: per placement that ran, the steps of each of its attempts
+    final_errors_cm: dict[str, dict[str, float]]  #: per moved block {"xy", "z"} [cm] at the end
+    start_tower_kept: bool  #: stacked scenes: the starting tower still stands at the end
+    verdict_latency_ms: float
