@@ -324,3 +324,14 @@ def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
         assert "start_tower_kept" in rec
     if not rec["success"]:
         assert rec["failure"] in FAILURE_CLASSES and (tmp_path / rec["gallery"].rsplit("/", 1)[1]).is_file()
+
+
+def test_the_reading_of_an_alternative_with_and_without_placements():
+    from types import SimpleNamespace
+
+    from dreamplan.evaluation.sequences import _reading
+
+    assert _reading(SimpleNamespace(pick="red", place="blue")) == (("red", "blue"),)
+    two = (("red", "blue"), ("green", "red"))
+    assert _reading(SimpleNamespace(pick="red", place="blue", placements=two)) == two
+    assert _reading(SimpleNamespace(pick="red", place="blue", placements=[Goal(*p) for p in two])) == two

@@ -160,6 +160,13 @@ def _pairs(task: Task) -> tuple[tuple[str, str], ...]:
     return tuple((g.pick, g.place) for g in task.placements)
 
 
+def _reading(alt: Any) -> tuple[tuple[str, str], ...]:
+    """The placements (pick, place) a verdict's alternative reads, in order: its
+    ``placements`` (pairs or goals) where the verdict gives them, else its one pick and place."""
+    got = getattr(alt, "placements", None) or ((alt.pick, alt.place),)
+    return tuple((p.pick, p.place) if hasattr(p, "pick") else (str(p[0]), str(p[1])) for p in got)
+
+
 def _said(pairs: Any) -> str:
     return ", then ".join(f"{p} on {q}" for p, q in pairs) or "nothing"
 
@@ -178,7 +185,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
     from dreamplan.evaluation.runner import _step_truth
-    from dreamplan.execution.sequence import execute_task
+    from dreamplan.execution.sequence import execute_task, segments
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.loader import load_scene
@@ -239,8 +246,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
             except DreamplanError as exc:  # an instruction the runtime refuses: a refusal
                 return not_executed("refused", str(exc))
             best = verdict.best
-            reading = tuple(tuple(p) for p in getattr(best, "placements", ((best.pick, best.place),))) \
-                if best is not None else ()
+            reading = _reading(best) if best is not None else ()
             rec["verdict"] = {**verdict_fields(verdict, None), "reading": [list(p) for p in reading],
                               "top_correct": reading == _pairs(task)}
             rec["verdict_latency_ms"] = round(verdict.latency_s * 1000, 3)
@@ -255,7 +261,8 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
             if reading != _pairs(task):
                 return not_executed("wrong reading", f"the verdict reads '{_said(reading)}', the task is "
                                                      f"'{_said(_pairs(task))}'")
-            if tuple(best.plan.placements()) != _pairs(task):
+            if tuple(best.plan.placements()) != _pairs(task) or \
+                    len(segments([st.subgoal for st in best.plan.steps])) != len(task):  # (steps after the last release)
                 return not_executed("wrong plan", f"the imagined plan puts {_said(best.plan.placements())}, the "
                                                   f"task is '{_said(_pairs(task))}'")
             plan = [s.subgoal for s in best.plan.steps]
