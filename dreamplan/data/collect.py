@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.io import read_manifest, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, is_success
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.tasks import Task
 
 __all__ = ["CollectConfig", "TASK_MODES", "episode_task", "record_episode", "collect"]
 
