@@ -82,6 +82,7 @@ class _Pictures:
         self.sim, self.out_dir = sim, out_dir
         self.images = [render_rgb(sim, VIEW_SIZE)]
         self.captions = ["initial"]
+        self.subgoals: list = []
         self.files: list[str] = []
         self.seconds = 0.0
         save_png(out_dir / "initial.png", self.images[0])
@@ -96,16 +97,20 @@ class _Pictures:
         save_png(self.out_dir / name, img)
         self.files.append(str(self.out_dir / name))
         self.images.append(img)
+        self.subgoals.append(outcome.subgoal)
         mark = "ok" if outcome.ok else "FAILED"
         err_cm = float(np.linalg.norm(outcome.reached_position - np.asarray(outcome.goal.position))) * 100
         self.captions.append(f"{i + 1}. {outcome.subgoal}\n{mark} {err_cm:.2f} cm")
         self.seconds += time.perf_counter() - t
 
     def finish(self) -> dict[str, Any]:
-        from dreamplan.pictures.images import contact_sheet, save_png
+        """The contact sheet: the initial view, then the executed steps in rows of five
+        (one placement per row)."""
+        from dreamplan.pictures.images import plan_sheet, save_png
 
         sheet = self.out_dir / "contact_sheet.png"
-        save_png(sheet, contact_sheet(self.images, self.captions, scale=1))
+        save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
+                                   self.subgoals, scale=1))
         return {"initial": str(self.out_dir / "initial.png"), "steps": self.files, "contact_sheet": str(sheet)}
 
 
@@ -252,7 +257,7 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
 
     files = []
     for k, alt in enumerate(verdict.alternatives, 1):
-        if alt.plan is None or alt.plan.steps[0].rgb is None:
+        if alt.plan is None or not alt.plan.steps or alt.plan.steps[0].rgb is None:
             continue
         tiles, captions = _tiles(alt.plan, current_view)
         name = out_dir / f"alternative_{k}_contact_sheet.png"
