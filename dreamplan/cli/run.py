@@ -283,11 +283,14 @@ def _summary(report: dict, out_dir: Path) -> None:
     if not report.get("steps"):
         con.print(f"[red]FAILED[/red]: {report.get('message', 'nothing was executed')}")
         return
-    table = Table(title=f"{report['mode']}: {report['goal']['pick']} on {report['goal']['place']} "
-                        f"({report['scene']}, {report['controller']})")
+    placements = report.get("placements") or []
+    what = ", then ".join(f"{p['pick']} on {p['place']}" for p in placements) or \
+        f"{report['goal']['pick']} on {report['goal']['place']}"
+    table = Table(title=f"{report['mode']}: {what} ({report['scene']}, {report['controller']})")
     attempts = report.get("attempts") or []
     attempt_of = {k: a["attempt"] for a in attempts for k in a["steps"]}
-    cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if len(attempts) > 1 else (
+    retried = any(a.get("source") != "plan" for a in attempts)  # a task's placements each start with "plan"
+    cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if retried else (
         "step", "subgoal", "error cm", "time s", "ok")
     for col in cols:
         table.add_column(col)
@@ -296,27 +299,32 @@ def _summary(report: dict, out_dir: Path) -> None:
         row = [str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
                f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
                + (f" ({s['note']})" if s.get("note") else "")]
-        if len(attempts) > 1:
+        if retried:
             row.insert(1, str(attempt_of.get(i, "")))
         table.add_row(*row)
     for s in report.get("skipped", []):
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
         row = [str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-", "skipped"]
-        if len(attempts) > 1:
-            row.insert(1, str(len(attempts)))
+        if retried:
+            row.insert(1, "-")
         table.add_row(*row)
     con.print(table)
     for f in report.get("faults") or []:
         con.print(f"fault injected: {f['fault']} at step {f['step']} ({f['verb']})")
-    if len(attempts) > 1:
+    if retried:
         con.print(f"{len(attempts)} attempts: " + "; ".join(f"{a['attempt']}. {a['source']}" for a in attempts))
+    for n, p in enumerate(placements, 1):
+        done = "done" if p["done_in_order"] else "not done"
+        con.print(f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
+                  f"in xy, {p['z_cm']:.2f} cm in z")
     if report.get("stopped"):
         con.print(f"stopped: {report['stopped']}")
     if report.get("controller_error"):
         con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
     pe = report["placement_error_cm"]
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"
-    con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z "
+    worst = " (the worst placement)" if len(placements) > 1 else ""
+    con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z{worst} "
               f"(limits 1.5 / 0.5 cm); {report['timings']['total_s']:.2f} s")
     con.print(f"report and pictures: {out_dir} (contact sheet: {report['images']['contact_sheet']})")
     if report["images"].get("video"):
