@@ -678,11 +678,20 @@ def understand(text: str) -> Parse:
     instruction of several placements (see :mod:`dreamplan.language.sequence_parse`)
     gets every placement in order (``Parse.then``; see "Sequences" in the module
     docstring); anything else is read as one placement (:func:`understand_one`)."""
-    if text and text.strip():
-        seq = _understand_sequence(text)
-        if seq is not None:
-            return seq
-    return understand_one(text)
+    if not (text and text.strip()):
+        return understand_one(text)
+    p = _understand_sequence(text)
+    if p is None:
+        p = understand_one(text)
+    if p.kind in ("stack", "ambiguous"):
+        clauses = _said_clauses(text)
+        if len(clauses) > len(p.placements):
+            # never a shortened task: every placement said is done, in order, or the person is asked
+            return Parse("unsupported", f"the instruction says {len(clauses)} placements ("
+                         + "; ".join(f"'{c}'" for c in clauses) + f") but only {len(p.placements)} could be read "
+                         f"as one task in order; {_ORDER_HELP}", corrections=p.corrections,
+                         unknown_words=p.unknown_words)
+    return p
 
 
 def understand_one(text: str) -> Parse:
@@ -972,17 +981,32 @@ def _quote(words: list[str]) -> str:
 # -- sequences ------------------------------------------------------------------------------
 # An instruction of several placements is found before the one-placement parse: a
 # tower description ("build a tower with blue at the bottom, then yellow, then red"),
-# or clauses joined by connectors ("then", "after that", "next", "finally", "followed
-# by", "once that's done", ...) or by "and" between two whole placements, of which at
-# least two say a placement (a block named and where it goes). Each clause is read by
-# understand_one; "it" / "that one" / "the one you just placed" after "on" is the block
-# the clause before moved. Anything else (a stepwise description, a correction) is
-# left to understand_one, exactly as before.
+# or clauses of which at least two say a placement (a block named and where it goes),
+# joined by connectors ("then", "after that", "next", "finally", "followed by", "once
+# that's done", ...), sentence ends, commas, colons, "and", or ordinals ("first ...,
+# second ..."). Order words reorder: "Y after X-ing", "Y, but first X", "before X-ing, Y"
+# (X is done first). Each clause is read by understand_one; "it" / "that one" / "the
+# one you just placed" / "on top" after the first is the block the clause before
+# moved. Anything else (a stepwise description, a correction) is left to
+# understand_one, exactly as before; and no reading may leave out a placement clause
+# the sentence contains (see _said_clauses).
 
+#: words that say where a block goes in a tower: at the bottom, at the top
+_TOWER_BOTTOM = frozenset({"bottom", "base", "foot", "lowest", "bottommost", "first"})
+_TOWER_TOP = frozenset({"top", "summit", "highest", "topmost", "uppermost", "peak", "last"})
+#: ordinals that start a new placement ("first red on blue, second green on red")
+_ORDINAL_JOINS = frozenset({"second", "secondly", "third", "thirdly", "fourth", "fourthly", "2nd", "3rd", "4th"})
+#: words that describe the task as a whole and name no block ("two stacks please:")
+_STRUCTURE_WORDS = frozenset({"two", "three", "four", "stack", "tower", "pile", "towers", "stacks", "piles",
+                              "separate", "different", "single", "following", "steps", "step", "order", "task",
+                              "plan", "instructions", "build", "make", "do", "this", "these", "here", "is", "are",
+                              "what", "want", "like", "need", "blocks", "cubes", "tall", "small"})
 #: words of sequence instructions the one-placement lexicon lacks or reads otherwise
 _SEQ_WORDS = frozenset({"then", "after", "afterwards", "afterward", "next", "finally", "lastly", "followed", "once",
                         "done", "tower", "stack", "bottom", "top", "ground", "up", "down", "all", "four", "every",
-                        "under", "below", "beneath", "underneath", "build", "make", "pile", "tall", "placed"})
+                        "under", "below", "beneath", "underneath", "build", "make", "pile", "tall", "placed",
+                        "before", "two", "three", "secondly", "thirdly", "firstly", "towers", "stacks", "piles",
+                        "putting", "placing", "stacking"} | _TOWER_BOTTOM | _TOWER_TOP | _ORDINAL_JOINS)
 #: connectors between placements (normalised words), longest first
 _SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(sorted((
     ("and", "then", "finally"), ("and", "after", "that"), ("and", "after", "this"), ("once", "that", "is", "done"),
@@ -991,19 +1015,38 @@ _SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(sorted((
     ("after", "this"), ("after", "which"), ("and", "then"), ("then", "finally"), ("and", "finally"),
     ("and", "lastly"), ("and", "afterwards"), ("followed", "by"), ("once", "done"), ("afterwards",),
     ("afterward",), ("then",), ("finally",), ("lastly",), ("next",)), key=len, reverse=True))
+#: connectors after which the part is done before the part said just before it ("A, but first B")
+_SEQ_CONNECTORS_EARLIER: tuple[tuple[str, ...], ...] = (("but", "before", "that"), ("but", "first"),
+                                                        ("before", "that"), ("before", "this"))
+#: order words before a clause of their own ("after putting red on blue", "before you put ...", "once you've put")
+_ORDER_MARKS = {"after": "after", "once": "after", "when": "after", "before": "before"}
+#: words between an order word and the verb of its clause ("after you have put", "once you're done placing")
+_ORDER_SUBJECT = frozenset({"you", "you've", "youve", "you're", "we", "we've", "i", "i've", "have", "having", "are",
+                            "done", "finished", "with", "ve"})
 _SENTENCE_END = {".", ";", "!", "?", "..."}
 _CORRECTION_START = {"no", "not", "actually", "sorry", "wait", "instead", "rather", "oops", "correction", "mean",
                      "meant", "scratch"}
+#: words that take back what was said before them ("put red on green, no, red on blue")
+_RETRACT = frozenset({"no", "actually", "sorry", "wait", "oops", "correction", "mean", "meant", "scratch", "nope",
+                      "instead"})
 #: a pronoun for the block placed just before, after an "on" word (said text, lower case)
 _PRONOUN_PLACE = re.compile(
     r"\b(?:on|onto|upon|atop|over|above)\s+(?:the\s+)?(?:top\s+of\s+)?"
     r"(?P<pron>the\s+(?:one|block|cube|box|piece)\s+(?:that\s+)?you\s+(?:just\s+)?(?:placed|put\s+down|put|moved|"
     r"stacked|set\s+down|set)|the\s+(?:last|previous)\s+(?:one|block|cube)|that\s+one|this\s+one|it|that|this)\b")
+#: the top of what was just built, after the first placement ("then green on top", "on top of the stack")
+_TOP_PLACE = re.compile(
+    r"\b(?:on|onto|at|to|atop)\s+(?:the\s+)?(?:very\s+)?"
+    r"(?P<pron>top(?:\s+of\s+(?:the\s+)?(?:stack|tower|pile|them|those|everything))?)\b(?!\s+of\b)")
 _PRONOUN_WORDS = {"it", "that", "this", "them", "(not said)", ""}
 _ORDER_UP = (("from", "the", "bottom", "up"), ("from", "the", "ground", "up"), ("bottom", "to", "top"),
-             ("bottom", "up"), ("ground", "up"))
-_ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"))
+             ("bottom", "up"), ("ground", "up"), ("from", "the", "bottom"), ("from", "bottom"),
+             ("lowest", "to", "highest"), ("bottom", "first"), ("base", "up"), ("from", "the", "base"))
+_ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"), ("from", "the", "top"),
+               ("from", "top"), ("highest", "to", "lowest"), ("top", "first"))
 _ALL_WORDS = {"all", "every", "four"}
+#: a reference to the block placed just before, for reading a clause on its own
+_PREVIOUS = Reference(text="(the block placed before)", previous=True)
 
 
 @dataclass
@@ -1059,14 +1102,38 @@ def _has(words: list[str], phrase: tuple[str, ...]) -> bool:
     return any(tuple(words[i:i + n]) == phrase for i in range(len(words) - n + 1))
 
 
-def _split_connectors(toks: list[_SeqTok]) -> list[list[_SeqTok]]:
-    """The parts between connectors and sentence ends."""
-    parts: list[list[_SeqTok]] = [[]]
+@dataclass
+class _Part:
+    """The words between two connectors, and how the part is joined to the one before:
+    ``then`` (a connector, a sentence end, or the first part), ``earlier`` (done before
+    the part said just before it: "A after B-ing", "A, but first B"), ``lead_after``
+    ("after B-ing, A": in the order said), ``lead_before`` ("before B-ing, A": A first),
+    ``before`` ("A before B-ing": in the order said)."""
+
+    toks: list[_SeqTok]
+    join: str = "then"
+
+
+def _verb_next(toks: list[_SeqTok], i: int) -> int | None:
+    """The index of the stacking verb an order word at ``i`` leads to ("after (you have)
+    put(ting)"), or None when the order word does not start a clause of its own."""
+    j = i + 1
+    while j < len(toks) and not toks[j].punct and toks[j].norm in _ORDER_SUBJECT:
+        j += 1
+    if j >= len(toks) or toks[j].punct:
+        return None
+    w = toks[j].norm
+    return j if w in _VERB_STACK or _lemma(w) in _VERB_STACK else None
+
+
+def _split_connectors(toks: list[_SeqTok]) -> list[_Part]:
+    """The parts between connectors, order words and sentence ends."""
+    parts: list[_Part] = [_Part([])]
     i = 0
     while i < len(toks):
         t = toks[i]
         if t.punct and t.said in _SENTENCE_END:
-            parts.append([])
+            parts.append(_Part([]))
             i += 1
             continue
         if not t.punct:
@@ -1077,18 +1144,41 @@ def _split_connectors(toks: list[_SeqTok]) -> list[list[_SeqTok]]:
                 after = toks[i + 1].norm if i + 1 < len(toks) else ""
                 if not (before is None or before.punct or before.norm == "and") or after == "to":
                     hit = None
+            earlier = next((c for c in _SEQ_CONNECTORS_EARLIER if tuple(words[:len(c)]) == c), None)
+            if earlier is not None and (hit is None or len(earlier) > len(hit)):
+                parts.append(_Part([], "earlier"))
+                i += len(earlier)
+                continue
             if hit is not None:
-                parts.append([])
+                parts.append(_Part([]))
                 i += len(hit)
                 continue
-        parts[-1].append(t)
+            verb = _verb_next(toks, i) if t.norm in _ORDER_MARKS else None
+            if verb is not None:
+                lead = _empty_part(parts[-1].toks)
+                kind = _ORDER_MARKS[t.norm]
+                if lead:
+                    parts[-1] = _Part([], "lead_" + kind)
+                else:
+                    parts.append(_Part([], "earlier" if kind == "after" else "before"))
+                i = verb
+                continue
+        parts[-1].toks.append(t)
         i += 1
-    return [[t for t in p] for p in parts if any(not t.punct for t in p)]
+    return [p for p in parts if any(not t.punct for t in p.toks)]
 
 
-def _empty_part(toks: list[_SeqTok]) -> bool:
-    """Only politeness and filler ("thanks", "please", "for me")."""
-    return all(t.punct or t.norm in _FILLER | _CHAT | _POLITE_ASK for t in toks)
+def _empty_part(toks: list[_SeqTok], header: bool = False) -> bool:
+    """Only politeness and filler ("thanks", "please", "for me", "step 1"); in a
+    ``header`` (what comes before the first placement) also words about the task as a
+    whole that name no block ("two stacks please:", "here is what I want:")."""
+    allowed = _FILLER | _CHAT | _POLITE_ASK | (_STRUCTURE_WORDS if header else set())
+    return all(t.punct or t.norm in allowed or t.norm.isdigit() for t in toks) and not _retracts(toks)
+
+
+def _retracts(toks: list[_SeqTok]) -> bool:
+    """A word that takes back what was said before ("no", "actually", "sorry", "I mean")."""
+    return any(not t.punct and t.norm in _RETRACT for t in toks)
 
 
 @dataclass
@@ -1126,11 +1216,16 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
         # the pronoun found in the typo-corrected words ("on taht one", "the one you juts placed")
         fixed = _said([_SeqTok(t.norm if t.said not in LEXICON else t.said, t.norm, t.punct) for t in toks])
         m = next((x for x in _PRONOUN_PLACE.finditer(fixed) if _is_pronoun(x, fixed)), None)
-        if m is not None:
-            pron = m.group("pron")
-            text = fixed[:m.start("pron")] + "the block" + fixed[m.end("pron"):]
+        top = _TOP_PLACE.search(fixed) if m is None else None
+        if m is not None or top is not None:
+            if m is not None:
+                pron = m.group("pron")
+                text = fixed[:m.start("pron")] + "the block" + fixed[m.end("pron"):]
+            else:
+                pron = top.group("pron")
+                text = fixed[:top.start()] + "on the block" + fixed[top.end():]
             extra = {t.said: t.norm for t in toks if not t.punct and t.said not in LEXICON and t.norm != t.said
-                     and re.search(rf"\b{re.escape(t.norm)}\b", pron)}
+                     and re.search(rf"\b{re.escape(t.norm)}\b", fixed)}
             place_override = Reference(colour_words=prev.colour_words if prev.explicit else (), text=pron,
                                        previous=True)
     p = understand_one(text)
@@ -1146,22 +1241,80 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
     return _Placement(p, p.pick, place, text)
 
 
-def _split_and(toks: list[_SeqTok], prev: Reference | None) -> list[list[_SeqTok]]:
-    """``toks`` split at an "and" between two whole placements ("put red on blue and
-    yellow on green"), else as it is."""
+def _cuts(toks: list[_SeqTok]) -> list[int]:
+    """Where a part may be cut between two placements: a comma or colon, "and" /
+    "plus", an ordinal starting a clause ("..., second green on red"), a number ("1)")."""
+    out = []
     for k, t in enumerate(toks):
-        if t.norm != "and" or k == 0 or k == len(toks) - 1:
-            continue
-        left, right = toks[:k], toks[k + 1:]
-        if right[0].norm in _CORRECTION_START:
-            continue
-        a = _placement_part(left, prev)
-        if not isinstance(a, _Placement):
-            continue
-        b = _placement_part(right, a.pick)
-        if isinstance(b, _Placement):
-            return [left] + _split_and(right, a.pick)
-    return [toks]
+        before = toks[k - 1] if k > 0 else None
+        if t.punct and t.said in (",", ":"):
+            out.append(k)
+        elif not t.punct and t.norm in ("and", "plus") and 0 < k < len(toks) - 1:
+            out.append(k)
+        elif not t.punct and (t.norm in _ORDINAL_JOINS or t.norm.isdigit()) and (
+                before is None or before.punct or before.norm in ("and", "then")):
+            out.append(k)
+    return out
+
+
+def _segments(toks: list[_SeqTok]) -> list[list[_SeqTok]]:
+    """``toks`` cut at every cut point (the cut words left out), empty pieces dropped."""
+    bounds = [-1, *_cuts(toks), len(toks)]
+    segs = [toks[a + 1:b] for a, b in zip(bounds, bounds[1:])]
+    return [s for s in segs if any(not t.punct for t in s)]
+
+
+def _split_joins(toks: list[_SeqTok], header: bool = False) -> list[list[_SeqTok]]:
+    """``toks`` cut into the most whole placements it holds ("red on blue, green on red",
+    "put red on blue and yellow on green", "first red on blue, second green on red"):
+    every piece a placement or only filler, fewest cuts among the best; ``[toks]``
+    when no such cutting has two placements. A piece that takes back what came before
+    ("no", "actually") stops the cutting: the correction is read as one placement.
+    ``header``: ``toks`` start the instruction (a first piece may describe the task)."""
+    cuts = _cuts(toks)
+    if not cuts:
+        return [toks]
+    starts = [0] + [c + 1 for c in cuts]
+    ends = cuts + [len(toks)]
+    memo: dict[int, tuple[int, int, list[list[_SeqTok]]] | None] = {}
+
+    def value(seg: list[_SeqTok], first: bool) -> int | None:
+        if not any(not t.punct for t in seg):
+            return 0
+        if _retracts(seg):
+            return None
+        if _empty_part(seg, header and first):
+            return 0
+        return 1 if isinstance(_placement_part(seg, _PREVIOUS), _Placement) else None
+
+    def best(s: int) -> tuple[int, int, list[list[_SeqTok]]] | None:
+        """(placements, -cuts, pieces) of the best cutting of toks[s:]."""
+        if s in memo:
+            return memo[s]
+        out = None
+        for e in ends:
+            if e < s:
+                continue
+            seg = toks[s:e]
+            v = value(seg, s == 0)
+            if v is None:
+                continue
+            if e == len(toks):
+                cand = (v, 0, [seg] if v else [])
+            else:
+                rest = best(e + 1)
+                if rest is None:
+                    continue
+                cand = (v + rest[0], rest[1] - 1, ([seg] if v else []) + rest[2])
+            if out is None or cand[:2] > out[:2]:
+                out = cand
+        memo[s] = out
+        return out
+
+    got = best(starts[0])
+    if got is None or got[0] < 2:
+        return [toks]
+    return got[2]
 
 
 def _merge(parses: list[Parse]) -> tuple[dict[str, str], tuple[str, ...]]:
@@ -1178,6 +1331,40 @@ def _too_many(n: int, what: str) -> str:
             f"(a tower of all four blocks); say the first {MAX_PLACEMENTS} and the rest afterwards")
 
 
+_ORDER_HELP = "say the placements in the order to do them, for example 'put red on blue, then green on red'"
+
+
+def _in_order(parts: list[_Part]) -> list[list[_SeqTok]] | str:
+    """The pieces of ``parts`` in the order to do them, or why that order is not clear.
+    "A after B" / "A, but first B": B then A; "before B, A": A then B; "after B, A" and
+    "A before B": as said. An order word may only move a single placement past a
+    single placement ("A and C after B" could mean B before A or only before C)."""
+    out: list[list[_SeqTok]] = []
+    sizes: list[int] = []  # pieces of each part in out, in order
+    moved = False
+    for k, part in enumerate(parts):
+        if _empty_part(part.toks, k == 0):
+            continue
+        pieces = [q for j, q in enumerate(_split_joins(part.toks, k == 0)) if not _empty_part(q, k == j == 0)]
+        pieces = pieces or [part.toks]
+        if part.join == "earlier":
+            if not out or moved or len(pieces) != 1 or sizes[-1] != 1:
+                return (f"the order of '{_said(part.toks)}' against the rest of the instruction is not clear; "
+                        + _ORDER_HELP)
+            out.insert(len(out) - 1, pieces[0])
+            sizes[-1] += 1
+            moved = True
+            continue
+        if part.join == "lead_before":
+            if len(pieces) != 2 or moved:
+                return (f"the order of 'before {_said(part.toks)}' is not clear; " + _ORDER_HELP)
+            pieces = pieces[::-1]
+            moved = True
+        out += pieces
+        sizes.append(len(pieces))
+    return out
+
+
 def _understand_sequence(text: str) -> Parse | None:
     """The parse of an instruction of several placements, or None when it is not one."""
     toks = _seq_tokens(text)
@@ -1186,19 +1373,22 @@ def _understand_sequence(text: str) -> Parse | None:
     if tower is not None:
         return tower
     parts = _split_connectors(toks)
-    if len(parts) < 2 and not any(t.norm == "and" for t in toks):
+    if len(parts) < 2 and not _cuts(toks):
         return None
+    ordered = _in_order(parts)
+    if isinstance(ordered, str):
+        clauses = _said_clauses(text)
+        if len(clauses) < 2:
+            return None
+        return Parse("unsupported", ordered)
     pieces: list[list[_SeqTok]] = []
     results: list[_Placement | Parse] = []
     prev: Reference | None = None
-    for part in parts:
-        if _empty_part(part):
-            continue
-        for piece in _split_and(part, prev):
-            got = _placement_part(piece, prev)
-            pieces.append(piece)
-            results.append(got)
-            prev = got.pick if isinstance(got, _Placement) else None
+    for piece in ordered:
+        got = _placement_part(piece, prev)
+        pieces.append(piece)
+        results.append(got)
+        prev = got.pick if isinstance(got, _Placement) else None
     placements = [r for r in results if isinstance(r, _Placement)]
     if len(placements) < 2:
         return None
@@ -1224,15 +1414,55 @@ def _understand_sequence(text: str) -> Parse | None:
                  unknown_words=unknown, model_readable=readable)
 
 
+def _said_clauses(text: str) -> list[str]:
+    """Every placement clause ``text`` says and does not take back: the text cut at
+    every connector, order word, sentence end, comma, colon, "and" and ordinal, each
+    piece read on its own (a pronoun or "on top" as the block placed before); a piece
+    with a word that takes back ("no", "actually", "sorry", "I mean") drops the clause
+    before it."""
+    out: list[str] = []
+    for part in _split_connectors(_seq_tokens(text)):
+        for seg in _segments(part.toks):
+            if _retracts(seg) and out:
+                out.pop()
+            if isinstance(_placement_part(seg, _PREVIOUS), _Placement):
+                out.append(_said(seg))
+    return out
+
+
+def _order_said(words: list[str], phrases: tuple[tuple[str, ...], ...]) -> bool:
+    """One of ``phrases`` (an order of the whole tower: "from the bottom", "top to
+    bottom") is in ``words``, not as a place ("from the top of the blue one")."""
+    for ph in phrases:
+        n = len(ph)
+        for i in range(len(words) - n + 1):
+            if tuple(words[i:i + n]) == ph and (i + n >= len(words) or words[i + n] != "of"):
+                return True
+    return False
+
+
+def _blanked(words: list[str], phrases: tuple[tuple[str, ...], ...]) -> list[str]:
+    """``words`` with every occurrence of ``phrases`` replaced by empty strings."""
+    out = list(words)
+    for ph in sorted(phrases, key=len, reverse=True):
+        n = len(ph)
+        for i in range(len(out) - n + 1):
+            if tuple(out[i:i + n]) == ph:
+                out[i:i + n] = [""] * n
+    return out
+
+
 def _tower_tag(words: list[str]) -> str:
     """Where the words after a block in a tower description put it: "bottom", "top",
-    "on" (on the one before), "under" (under the one before) or "" (not said)."""
-    if "bottom" in words and not _has(words, ("bottom", "up")):
+    "on" (on the one before), "under" (under the one before) or "" (not said). The
+    bottom is also the base, the foot, the lowest, first; the top also the highest,
+    the summit, last."""
+    if _TOWER_BOTTOM & set(words) and not _has(words, ("bottom", "up")):
         return "bottom"
     if _has(words, ("top", "of", "it")) or _has(words, ("top", "of", "that")) or _has(words, ("on", "it")) or \
             _has(words, ("above", "it")) or _has(words, ("on", "that")) or _has(words, ("over", "it")):
         return "on"
-    if "top" in words:
+    if _TOWER_TOP & set(words):
         return "top"
     if {"under", "below", "beneath", "underneath"} & set(words):
         return "under"
@@ -1242,8 +1472,8 @@ def _tower_tag(words: list[str]) -> str:
 def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     """A tower description as its placements (bottom first), or None when ``text`` does
     not describe a tower."""
-    up = any(_has(words, ph) for ph in _ORDER_UP)
-    down = any(_has(words, ph) for ph in _ORDER_DOWN)
+    up = _order_said(words, _ORDER_UP)
+    down = _order_said(words, _ORDER_DOWN)
     all_of = bool(_ALL_WORDS & set(words))
     stack_verb = bool({"stack", "pile"} & set(words))
     noun = any(_has(words, (a, b)) for a in ("a", "one", "tall", "single") for b in ("stack", "pile"))
@@ -1254,6 +1484,9 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     # the structure words are the sequence lexicon's ("four" is not a typo of "for")
     corrections = {s: f for s, f in corrections.items() if s not in _SEQ_WORDS and _seq_norm(s) == f}
     unknown = [u for u in unknown if _seq_norm(u) == u and u not in _SEQ_WORDS]
+    for t in toks:  # "highest" is the top of a tower, not a typo of "lightest"
+        if t.said in _TOWER_BOTTOM | _TOWER_TOP and t.word != t.said:
+            t.word, t.cls, t.colour = t.said, "", None
     _label(toks)
     ments = _mentions(toks)
     prev_end = 0
@@ -1261,6 +1494,7 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         m.rel, m.rel_word = _relation(toks, m, prev_end)
         prev_end = m.end
     blocks = [m for m in ments if (m.colours or m.props) and not m.plural and not m.pronoun]
+    tag_words = _blanked([t.word for t in toks], _ORDER_UP + _ORDER_DOWN)  # "(bottom to top)" tags no block
     if any(m.rel == "on" for m in blocks):
         return None  # "... on the red block": placements said one by one
     said = " ".join(t.said for t in toks)
@@ -1271,7 +1505,7 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     items: list[tuple[Reference, str]] = []  # (block, tag)
     for k, m in enumerate(blocks):
         nxt = blocks[k + 1].start if k + 1 < len(blocks) else len(toks)
-        tag = _tower_tag([t.word for t in toks[m.end:nxt]])
+        tag = _tower_tag(tag_words[m.end:nxt])
         if m.joined_and:  # "yellow and red": one item per colour, the tag on the last
             for j, c in enumerate(m.colours):
                 items.append((Reference(colour_words=(c,), text=c), tag if j == len(m.colours) - 1 else ""))
