@@ -685,8 +685,15 @@ def understand(text: str) -> Parse:
         p = understand_one(text)
     if p.kind in ("stack", "ambiguous"):
         clauses = _said_clauses(text)
+        pairs = _on_pairs(text)
+        if len(pairs) > len(clauses):
+            clauses = pairs
         if len(clauses) > len(p.placements):
             # never a shortened task: every placement said is done, in order, or the person is asked
+            if any(c.split()[0] in ("or", "either", "alternatively", "otherwise") for c in clauses[1:]):
+                return Parse("unsupported", "the instruction offers a choice between placements ("
+                             + "; ".join(f"'{c}'" for c in clauses) + "); say which one to do",
+                             corrections=p.corrections, unknown_words=p.unknown_words)
             return Parse("unsupported", f"the instruction says {len(clauses)} placements ("
                          + "; ".join(f"'{c}'" for c in clauses) + f") but only {len(p.placements)} could be read "
                          f"as one task in order; {_ORDER_HELP}", corrections=p.corrections,
@@ -1006,7 +1013,7 @@ _SEQ_WORDS = frozenset({"then", "after", "afterwards", "afterward", "next", "fin
                         "done", "tower", "stack", "bottom", "top", "ground", "up", "down", "all", "four", "every",
                         "under", "below", "beneath", "underneath", "build", "make", "pile", "tall", "placed",
                         "before", "two", "three", "secondly", "thirdly", "firstly", "towers", "stacks", "piles",
-                        "putting", "placing", "stacking"} | _TOWER_BOTTOM | _TOWER_TOP | _ORDINAL_JOINS)
+                        "putting", "placing", "stacking", "step", "steps"} | _TOWER_BOTTOM | _TOWER_TOP | _ORDINAL_JOINS)
 #: connectors between placements (normalised words), longest first
 _SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(sorted((
     ("and", "then", "finally"), ("and", "after", "that"), ("and", "after", "this"), ("once", "that", "is", "done"),
@@ -1082,9 +1089,11 @@ def _seq_tokens(text: str) -> list[_SeqTok]:
     plain = _strip_accents(text).lower().replace("’", "'")
     plain = re.sub(r"\s--?\s|--", " , ", plain).replace("-", " ")
     out = []
-    for m in re.finditer(r"[a-z0-9']+|\.\.\.|[,;:.!?]", plain):
+    for m in re.finditer(r"[a-z0-9']+|\.\.\.|[,;:.!?()&]", plain):
         w = m.group(0)
-        if w[0].isalnum() or w[0] == "'":
+        if w == "&":
+            out.append(_SeqTok(w, "and", False))
+        elif w[0].isalnum() or w[0] == "'":
             w2 = w.strip("'")
             if w2:
                 out.append(_SeqTok(w2, _seq_norm(w2), False))
@@ -1123,7 +1132,8 @@ def _verb_next(toks: list[_SeqTok], i: int) -> int | None:
     if j >= len(toks) or toks[j].punct:
         return None
     w = toks[j].norm
-    return j if w in _VERB_STACK or _lemma(w) in _VERB_STACK else None
+    named = w in COLOURS and j == i + 1  # "green on red after red on blue"
+    return j if w in _VERB_STACK or _lemma(w) in _VERB_STACK or named else None
 
 
 def _split_connectors(toks: list[_SeqTok]) -> list[_Part]:
@@ -1172,8 +1182,15 @@ def _empty_part(toks: list[_SeqTok], header: bool = False) -> bool:
     """Only politeness and filler ("thanks", "please", "for me", "step 1"); in a
     ``header`` (what comes before the first placement) also words about the task as a
     whole that name no block ("two stacks please:", "here is what I want:")."""
-    allowed = _FILLER | _CHAT | _POLITE_ASK | (_STRUCTURE_WORDS if header else set())
+    allowed = _FILLER | _CHAT | _POLITE_ASK | {"step"} | (_STRUCTURE_WORDS if header else set())
     return all(t.punct or t.norm in allowed or t.norm.isdigit() for t in toks) and not _retracts(toks)
+
+
+def _offers_choice(toks: list[_SeqTok]) -> bool:
+    """The piece starts with "or" ("put red on blue, or green on red"): a choice, not a
+    placement more."""
+    first = next((t for t in toks if not t.punct), None)
+    return first is not None and first.norm in ("or", "either", "alternatively", "otherwise")
 
 
 def _retracts(toks: list[_SeqTok]) -> bool:
@@ -1247,11 +1264,13 @@ def _cuts(toks: list[_SeqTok]) -> list[int]:
     out = []
     for k, t in enumerate(toks):
         before = toks[k - 1] if k > 0 else None
-        if t.punct and t.said in (",", ":"):
+        if t.punct and t.said in (",", ":", "(", ")"):
             out.append(k)
         elif not t.punct and t.norm in ("and", "plus") and 0 < k < len(toks) - 1:
             out.append(k)
-        elif not t.punct and (t.norm in _ORDINAL_JOINS or t.norm.isdigit()) and (
+        elif not t.punct and t.norm.isdigit():
+            out.append(k)  # "1) red on blue 2) green on red"
+        elif not t.punct and t.norm in _ORDINAL_JOINS and (
                 before is None or before.punct or before.norm in ("and", "then")):
             out.append(k)
     return out
@@ -1281,7 +1300,7 @@ def _split_joins(toks: list[_SeqTok], header: bool = False) -> list[list[_SeqTok
     def value(seg: list[_SeqTok], first: bool) -> int | None:
         if not any(not t.punct for t in seg):
             return 0
-        if _retracts(seg):
+        if _retracts(seg) or _offers_choice(seg):
             return None
         if _empty_part(seg, header and first):
             return 0
@@ -1414,6 +1433,35 @@ def _understand_sequence(text: str) -> Parse | None:
                  unknown_words=unknown, model_readable=readable)
 
 
+def _on_pairs(text: str) -> list[str]:
+    """Every "<block> on <block>" the words say, whatever joins them ("red on blue 2
+    green on red": two): a block named (by colour or property) followed by an "on"
+    relation to a block (named, or "it"), not negated; a pair after a word that takes
+    back ("no", "sorry") replaces the pair before it."""
+    toks, _, _, _ = _tokens(text)
+    _label(toks)
+    ments = _mentions(toks)
+    prev_end = 0
+    for m in ments:
+        m.rel, m.rel_word = _relation(toks, m, prev_end)
+        m.negated = m.negated or _neg_before(toks, m, prev_end)
+        prev_end = m.end
+    out: list[str] = []
+    pick: _Mention | None = None
+    last_end = 0
+    for m in ments:
+        named = bool(m.colours or m.props) and not m.plural and not m.joined_and
+        if m.rel == "on" and not m.negated and (named or m.pronoun) and pick is not None:
+            taken_back = out and any(t.word in _RETRACT for t in toks[last_end:pick.start])
+            if taken_back:
+                out.pop()
+            out.append(f"{pick.text} on {m.text}")
+            pick, last_end = None, m.end
+        elif m.rel is None and named and not m.negated:
+            pick = m
+    return out
+
+
 def _said_clauses(text: str) -> list[str]:
     """Every placement clause ``text`` says and does not take back: the text cut at
     every connector, order word, sentence end, comma, colon, "and" and ordinal, each
@@ -1425,7 +1473,8 @@ def _said_clauses(text: str) -> list[str]:
         for seg in _segments(part.toks):
             if _retracts(seg) and out:
                 out.pop()
-            if isinstance(_placement_part(seg, _PREVIOUS), _Placement):
+            if isinstance(_placement_part(seg, _PREVIOUS), _Placement) or (
+                    _offers_choice(seg) and isinstance(_placement_part(seg[1:], _PREVIOUS), _Placement)):
                 out.append(_said(seg))
     return out
 
@@ -1510,7 +1559,14 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
             for j, c in enumerate(m.colours):
                 items.append((Reference(colour_words=(c,), text=c), tag if j == len(m.colours) - 1 else ""))
         else:
-            items.append((_ref(m, []), tag))
+            ref = _ref(m, [])
+            same = next((j for j, (r, t) in enumerate(items) if ref.explicit and r.explicit and not t
+                         and r.colour_words == ref.colour_words), None)
+            if same is not None and tag in ("bottom", "top"):
+                # "a tower of green, red and blue, green at the base": the place of a block listed before
+                items[same] = (items[same][0], tag)
+            else:
+                items.append((ref, tag))
     notes: tuple[str, ...] = ()
     order_help = ("say which block goes at the bottom and the order of the rest, for example 'build a tower with "
                   "red at the bottom, then green, then blue'")
