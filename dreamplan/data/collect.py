@@ -164,10 +164,15 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement)
     goal = task.first
     facts = SceneFacts.from_sim(sim)
-    commands = generate_commands(task if len(task) > 1 else goal, np.random.default_rng([seed, 4]), facts,
-                                 n_templated=cfg.n_templated, n_natural=cfg.n_natural,
-                                 allow_held_out=(split == "test"),
-                                 stacked_on=sample_layout(seed, arrangement).stacked_on)
+    if len(task) == 1:
+        commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
+                                     n_natural=cfg.n_natural, allow_held_out=(split == "test"))
+    else:
+        from dreamplan.language.sequences import sequence_commands
+
+        commands = sequence_commands(task, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
+                                     n_natural=cfg.n_natural, allow_held_out=(split == "test"),
+                                     stacked_on=sample_layout(seed, arrangement).stacked_on)
     expert_rng = np.random.default_rng([seed, 3])
 
     frames: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "key", "time",

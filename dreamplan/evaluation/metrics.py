@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
-__all__ = ["wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy", "reliability_bins",
+__all__ = ["step_truth", "wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy", "reliability_bins",
            "expected_calibration_error", "placements_in_a_row", "in_order_rates"]
 
 #: "stack disturbed" (tasks of several placements, dreamplan.evaluation.sequences): the block just
@@ -122,3 +124,25 @@ def in_order_rates(episodes: list[list[dict[str, Any]]], k: int) -> list[dict[st
         out.append({"placement": n + 1, "successes": done, "rate": done / len(episodes) if episodes else None,
                     "ci95": list(wilson_interval(done, len(episodes)))})
     return out
+
+
+def step_truth(sim: Any, sg: Any) -> bool:
+    """What really happened at a step, from the simulation (to score the monitor): the
+    step's block centred between the fingers after grasp, lift and move (after move
+    also within 3 cm of above its target); the held block standing on its target after
+    release."""
+    from dreamplan.tasks import BLOCK_SIZE
+
+    pos = {c: np.asarray(p) for c, p in sim.block_positions().items()}
+    if sg.verb in ("grasp", "lift", "move"):
+        block = sg.to_obj if sg.verb == "grasp" else sg.with_obj
+        held = bool(block is not None and sim.held_block() == block
+                    and float(np.linalg.norm(pos[block] - sim.grip_pose()[0])) < 0.025)
+        if sg.verb == "move" and held and sg.to_obj != block:  # ... and carried above its target
+            return float(np.linalg.norm(pos[block][:2] - pos[sg.to_obj][:2])) <= 0.03
+        return held
+    if sg.verb == "release" and sg.with_obj is not None:
+        a, b = pos[sg.with_obj], pos[sg.to_obj]
+        return bool(sim.held_block() is None and float(np.linalg.norm(a[:2] - b[:2])) <= 0.015
+                    and abs(float(a[2] - b[2]) - BLOCK_SIZE) <= 0.005)
+    return True

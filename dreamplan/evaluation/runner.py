@@ -50,7 +50,7 @@ from dreamplan.errors import DreamplanError
 from dreamplan.tasks import EVAL_SEED_START, HORIZON
 from dreamplan.io import atomic_write_text, open_append, write_json
 from dreamplan.outdir import claim_out_dir, output_session
-from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, wilson_interval
+from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval
 from dreamplan.evaluation.records import EvalRecord
 from dreamplan.evaluation.sequences import SEQUENCE_CONDITIONS, condition_seeds, is_sequence, model_free
 
@@ -232,7 +232,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
 
     def on_step(i, outcome) -> None:
         held.append(sim.held_block())
-        monitor_rows.append({"verb": outcome.subgoal.verb, "truth": _step_truth(sim, outcome.subgoal)})
+        monitor_rows.append({"verb": outcome.subgoal.verb, "truth": step_truth(sim, outcome.subgoal)})
         if film is not None:
             film.subgoals[i:i + 1] = [outcome.subgoal]  # after a re-plan the film's steps follow what ran
         if gallery_dir is not None or probe is not None:
@@ -332,28 +332,6 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     if film is not None:
         film.detach()
     return rec
-
-
-def _step_truth(sim: Any, sg: Any) -> bool:
-    """What really happened at a step, from the simulation (to score the monitor): the
-    step's block centred between the fingers after grasp, lift and move (after move
-    also within 3 cm of above its target); the held block standing on its target after
-    release."""
-    from dreamplan.tasks import BLOCK_SIZE
-
-    pos = {c: np.asarray(p) for c, p in sim.block_positions().items()}
-    if sg.verb in ("grasp", "lift", "move"):
-        block = sg.to_obj if sg.verb == "grasp" else sg.with_obj
-        held = bool(block is not None and sim.held_block() == block
-                    and float(np.linalg.norm(pos[block] - sim.grip_pose()[0])) < 0.025)
-        if sg.verb == "move" and held and sg.to_obj != block:  # ... and carried above its target
-            return float(np.linalg.norm(pos[block][:2] - pos[sg.to_obj][:2])) <= 0.03
-        return held
-    if sg.verb == "release" and sg.with_obj is not None:
-        a, b = pos[sg.with_obj], pos[sg.to_obj]
-        return bool(sim.held_block() is None and float(np.linalg.norm(a[:2] - b[:2])) <= 0.015
-                    and abs(float(a[2] - b[2]) - BLOCK_SIZE) <= 0.005)
-    return True
 
 
 def _failure_stem(rec: dict) -> str:

@@ -2,7 +2,7 @@
 
 Conditions (``--condition sequences`` runs them all; none is part of ``all``):
 
-``sequence:K:FAMILY`` (K = 1, 2, 3; FAMILY one of :data:`SEQUENCE_FAMILIES`)
+``sequence:K:FAMILY`` (K = 1, 2, 3; FAMILY one of :data:`PLAN_SOURCES`)
     Scene seed s starts flat (``arrangement="flat"``); the task is
     ``random_task(default_rng([s, 7]), K)`` (from a flat scene K = 3 is always a
     four-block tower). ``oracle``: the expert's true goals, each placement's computed
@@ -44,20 +44,20 @@ import numpy as np
 
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.metrics import (
-    FAILURE_CLASSES, classify_failure, in_order_rates, placements_in_a_row, wilson_interval,
+    FAILURE_CLASSES, classify_failure, in_order_rates, placements_in_a_row, step_truth, wilson_interval,
 )
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS, SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task
 
-__all__ = ["SEQUENCE_FAMILIES", "STACKED", "SEQUENCE_CONDITIONS", "TASK_STREAM", "INSTRUCTION_STREAM", "OUTCOMES",
+__all__ = ["PLAN_SOURCES", "STACKED", "SEQUENCE_CONDITIONS", "TASK_STREAM", "INSTRUCTION_STREAM", "OUTCOMES",
            "is_sequence", "parse_sequence_condition", "model_free", "stacked_task", "condition_seeds",
            "sequence_task", "sequence_instruction", "evaluate_sequence_episode", "classify_sequence_failure",
            "aggregate_sequence", "sequence_markdown", "sequence_plot", "sequence_strip"]
 
-SEQUENCE_FAMILIES = ("oracle", "gt-action", "template", "natural")
+PLAN_SOURCES = ("oracle", "gt-action", "template", "natural")
 STACKED = "stacked"
 #: every sequence condition, in the order ``--condition sequences`` runs them
 SEQUENCE_CONDITIONS = tuple(f"sequence:{k}:{f}" for k in range(1, MAX_PLACEMENTS + 1)
-                            for f in SEQUENCE_FAMILIES) + (STACKED,)
+                            for f in PLAN_SOURCES) + (STACKED,)
 TASK_STREAM = 7  #: the task of scene seed s comes from default_rng([s, TASK_STREAM])
 INSTRUCTION_STREAM = 5  #: its instruction from default_rng([s, INSTRUCTION_STREAM])
 #: what became of an episode's instruction: executed, or why nothing moved
@@ -76,11 +76,11 @@ def parse_sequence_condition(condition: str) -> tuple[int, str, str]:
     if condition == STACKED:
         return 1, "template", "stacked"
     parts = condition.split(":")
-    if len(parts) == 3 and parts[0] == "sequence" and parts[1].isdigit() and parts[2] in SEQUENCE_FAMILIES \
+    if len(parts) == 3 and parts[0] == "sequence" and parts[1].isdigit() and parts[2] in PLAN_SOURCES \
             and 1 <= int(parts[1]) <= MAX_PLACEMENTS:
         return int(parts[1]), parts[2], "flat"
     raise DreamplanError(f"{condition!r} is not a sequence condition: use sequence:K:FAMILY with K from 1 to "
-                         f"{MAX_PLACEMENTS} and FAMILY one of {', '.join(SEQUENCE_FAMILIES)}, or {STACKED}")
+                         f"{MAX_PLACEMENTS} and FAMILY one of {', '.join(PLAN_SOURCES)}, or {STACKED}")
 
 
 def model_free(condition: str) -> bool:
@@ -184,7 +184,6 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     errors in cm, latencies in ms."""
     from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
-    from dreamplan.evaluation.runner import _step_truth
     from dreamplan.execution.sequence import execute_task, segments
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
@@ -285,7 +284,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
 
     def on_step(i: int, outcome: Any) -> None:
         held.append(sim.held_block())
-        monitor_rows.append({"verb": outcome.subgoal.verb, "truth": _step_truth(sim, outcome.subgoal)})
+        monitor_rows.append({"verb": outcome.subgoal.verb, "truth": step_truth(sim, outcome.subgoal)})
         if gallery:
             views.append(sim.observe().rgb)
         if film is not None:

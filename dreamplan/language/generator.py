@@ -44,6 +44,7 @@ __all__ = [
     "TEMPLATES",
     "HELD_OUT_WORDS",
     "HELD_OUT_RULES",
+    "HELD_OUT_CONNECTORS",
     "WARM",
     "OTHER_COLOURS",
     "generate_commands",
@@ -90,6 +91,8 @@ HELD_OUT_WORDS: dict[str, tuple[str, ...]] = {
 }
 _QUESTION = "see {A}? {verb} it {prep} {B}"  #: the held-out order_question structure
 _HELD_OUT_STEPWISE = ("seize {A}, hoist it, bring it across to {B} and let it go",)
+#: held-out phrasing of sequences (dreamplan.language.sequences), test split only
+HELD_OUT_CONNECTORS = (", followed by", ". once that's done,", ", afterwards")
 HELD_OUT_RULES: frozenset[str] = frozenset({
     "held_out_vocab",  # a synonym from HELD_OUT_WORDS
     "order_question",  # "see the red block? put it on the blue one"
@@ -311,26 +314,18 @@ def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = Non
 
 
 def generate_commands(goal: "Goal | Task", rng: np.random.Generator, facts: SceneFacts | None = None, *,
-                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False,
-                      stacked_on: dict[str, str] | None = None) -> list[Sentence]:
+                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False) -> list[Sentence]:
     """The commands of one episode: ``n_templated`` templated then ``n_natural`` natural.
 
-    ``goal``: one placement, or a :class:`~dreamplan.tasks.Task` (one of several
-    placements is said by :mod:`dreamplan.language.sequences`; ``stacked_on``, {block:
-    block under it} at the start, keeps "at the bottom" for blocks on the table).
+    ``goal``: one placement (or a :class:`~dreamplan.tasks.Task` of one; several are
+    said by :func:`dreamplan.language.sequences.sequence_commands`).
     ``allow_held_out`` (test split only) lets natural commands 0, 2, ... use held-out
     phrasing; commands 1, 3, ... never do.
     """
     if isinstance(goal, Task):
-        if len(goal) == 1:
-            goal = goal.first
-        else:
-            from dreamplan.language.sequences import natural_sequence, templated_sequence
-
-            out = [templated_sequence(goal, rng, stacked_on) for _ in range(n_templated)]
-            out += [natural_sequence(goal, rng, facts, allow_held_out=allow_held_out and i % 2 == 0,
-                                     stacked_on=stacked_on) for i in range(n_natural)]
-            return out
+        if len(goal) > 1:
+            raise ValueError("a task of several placements is said by dreamplan.language.sequences.sequence_commands")
+        goal = goal.first
     out = [templated(goal, rng) for _ in range(n_templated)]
     # with held-out phrasing allowed, every second natural command still uses seen
     # phrasing only, so that the test split measures both
@@ -351,8 +346,6 @@ def _seen_tokens() -> set[str]:
 
 def held_out_tokens() -> frozenset[str]:
     """Words that only held-out phrasing uses (never produced for train or val)."""
-    from dreamplan.language.sequences import HELD_OUT_CONNECTORS
-
     held = [*(w for ws in HELD_OUT_WORDS.values() for w in ws), *_HELD_OUT_STEPWISE,
             _QUESTION.format(A="", B="", verb="", prep=""), *HELD_OUT_CONNECTORS, "pile", "from the ground up"]
     return frozenset({t for p in held for t in tokenize(p)} - _seen_tokens())

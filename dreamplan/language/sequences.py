@@ -27,15 +27,15 @@ from __future__ import annotations
 import numpy as np
 
 from dreamplan.language.generator import (
-    TEMPLATES, SceneFacts, Sentence, _Ctx, _finish, _ref, _NOUNS, _POLITE_POST, _POLITE_PRE, _PREPS, _VERBS,
+    HELD_OUT_CONNECTORS, HELD_OUT_RULES, TEMPLATES, SceneFacts, Sentence, _Ctx, _finish, _ref, _NOUNS, _POLITE_POST,
+    _POLITE_PRE, _PREPS, _VERBS,
 )
 from dreamplan.tasks import COLOURS, Task
 
 __all__ = ["HELD_OUT_CONNECTORS", "SEQUENCE_HELD_OUT_RULES", "tower_of", "conventional_tower", "two_stacks",
-           "templated_sequence", "natural_sequence"]
+           "templated_sequence", "natural_sequence", "sequence_commands"]
 
 _CONNECTORS = (", then", " and then", ". then", ", after that", ", next", "; then", " and after that", ", and then")
-HELD_OUT_CONNECTORS = (", followed by", ". once that's done,", ", afterwards")
 SEQUENCE_HELD_OUT_RULES = frozenset({"held_out_connector", "tower_ground_up", "held_out_pile"})
 _ORDINAL_LAST = ("finally", "lastly", "and finally", "then finally")
 
@@ -174,6 +174,18 @@ def natural_sequence(task: Task, rng: np.random.Generator, facts: SceneFacts | N
         text = f"{text} {_POLITE_POST[int(rng.integers(len(_POLITE_POST)))]}"
     text = _finish(ctx, text)
     rules = tuple(dict.fromkeys(ctx.rules))
-    from dreamplan.language.generator import HELD_OUT_RULES
-
     return Sentence(text, "natural", rules, held_out=bool((HELD_OUT_RULES | SEQUENCE_HELD_OUT_RULES) & set(rules)))
+
+
+def sequence_commands(task: Task, rng: np.random.Generator, facts: SceneFacts | None = None, *,
+                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False,
+                      stacked_on: dict[str, str] | None = None) -> list[Sentence]:
+    """The commands of one episode of several placements, as
+    :func:`~dreamplan.language.generator.generate_commands` for one: ``n_templated``
+    templated, then ``n_natural`` natural (held-out phrasing, with ``allow_held_out``,
+    for commands 0, 2, ... only). ``stacked_on``: {block: block under it} at the start
+    (a tower's "bottom" must stand on the table)."""
+    out = [templated_sequence(task, rng, stacked_on) for _ in range(n_templated)]
+    out += [natural_sequence(task, rng, facts, allow_held_out=allow_held_out and i % 2 == 0, stacked_on=stacked_on)
+            for i in range(n_natural)]
+    return out
