@@ -137,11 +137,16 @@ class StepMonitor:
                 return StepCheck(False, f"{placed} is not seen after release (it should stand on {base})", measured)
             # standing on a block: some of it is seen above that block's top face (its own top face
             # may be hidden by the fingers right after release, so its centre is not used for height)
-            raised = a.top_z - BLOCK_SIZE
+            # on a tower the base's own top is higher: measured from where the base was seen
+            # (a base on the table counts as one block high, as for a single placement)
+            base_top = BLOCK_SIZE if b is None or b.top_z < 1.5 * BLOCK_SIZE else float(b.top_z)
+            raised = a.top_z - base_top
             measured["placed_top_above_one_block_m"] = round(raised, 4)
             if not (STANDS_UP_M <= raised <= BLOCK_SIZE + ON_Z_M):
                 return StepCheck(False, f"{placed} is not standing on a block: its top is "
-                                        f"{a.top_z * 100:.1f} cm above the table", measured)
+                                        f"{a.top_z * 100:.1f} cm above the table"
+                                        + (f" ({base}'s top at {base_top * 100:.1f} cm)" if base_top > BLOCK_SIZE
+                                           else ""), measured)
             if b is not None:
                 dxy = float(np.linalg.norm(a.position[:2] - b.position[:2]))
                 measured["offset_xy_m"] = round(dxy, 4)
