@@ -201,3 +201,30 @@ def test_planner_cuts_the_plan_where_the_model_ends_it(tiny_model):
         assert plan.end_probability == pytest.approx(1.0)
         assert len(plan.imagined_blocks()) == n
     planner._run = run
+
+
+def test_the_step_monitor_sees_a_block_placed_on_a_tower():
+    """Building a four-block tower with the true goals: the monitor's check after every
+    step says it worked (a block released on a tower is measured from the tower's top,
+    not from one block above the table)."""
+    from dreamplan.control.expert import expert_plan
+    from dreamplan.control.registry import create
+    from dreamplan.execution.sequence import execute_task
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.loader import load_scene
+
+    sim = load_scene(seed=4)
+    task = Task.of(("red", "blue"), ("green", "red"), ("yellow", "green"))
+    goals: dict = {}
+
+    def loop_for(g: Goal, j: int):
+        goals.update({s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())})
+        return (lambda sg: goals[sg]), None
+
+    run = execute_task(sim, task, task_plan(task), create("rrt-connect"), loop_for=loop_for, observe=sim.observe,
+                       camera=CameraModel.from_sim(sim))
+    assert run.episode.success
+    checks = [c for a in run.attempts for c in a.checks]
+    assert len(checks) == 15
+    bad = [c for c in checks if not c["ok"]]
+    assert not bad, bad
