@@ -110,7 +110,7 @@ def test_plan_reads_referents_from_the_first_scene():
     cam = torch.randn(1, 13).expand(2, -1)
     with torch.no_grad():
         logits, roles = m.decode_plan(z, tok, z0=z0, with_roles=True, cam=cam)
-        assert logits.shape == (2, 5, 3, 5) and roles.shape == (2, 2, 4)
+        assert logits.shape == (2, 15, 3, 5) and roles.shape == (2, 2, 4)  # three placements
         # the roles depend on the scene the instruction describes, not on the current one
         _, roles_same = m.decode_plan(z.flip(0), tok, z0=z0, with_roles=True, cam=cam)
         _, roles_other = m.decode_plan(z, tok, z0=z0.flip(0), with_roles=True, cam=cam)
