@@ -23,10 +23,13 @@ def planner():
 def test_manifest_describes_the_model(planner):
     man = planner.manifest
     assert default_model_dir() == ROOT / "models" / "dreamcell"
-    assert man["training"]["data"]["command"].startswith("dreamplan collect --episodes 6000")
-    assert "--looks mixed" in man["training"]["data"]["command"]  # trained on randomised appearance
-    assert planner.reads_camera  # block positions through the scene's camera calibration
-    assert man["training"]["data"]["seeds"]["stop"] <= 10000  # no evaluation seed in the training data
+    data = man["training"]["data"]  # two datasets: single placements and sequences
+    assert [d["command"].split(" --out")[0] for d in data] == ["dreamplan collect --episodes 6000",
+                                                               "dreamplan collect --episodes 4000"]
+    assert all("--looks mixed" in d["command"] for d in data)  # trained on randomised appearance
+    assert "--tasks sequences" in data[1]["command"]
+    assert planner.reads_camera and planner.ends_plans  # camera geometry; plans of 1 to 3 placements
+    assert all(d["seeds"]["stop"] <= 10000 for d in data)  # no evaluation seed in the training data
     assert man["metrics"]["test_split"]["subgoal_accuracy"]["templated"]
     assert set(man["files"]) >= {f"{g}.onnx" for g in man["graphs"]}
 
