@@ -516,12 +516,17 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
 
     loop = PlannerLoop(planner, sim, alt.instruction, obs0)
 
-    def goal_for(sg) -> Any:
-        nonlocal actor_s
-        t = time.perf_counter()
-        g = loop.goal_for(sg)
-        actor_s += time.perf_counter() - t
-        return g
+    def timed(fn):
+        """``fn`` (a goal_for) with its wall time added to ``actor_s``."""
+        def call(sg) -> Any:
+            nonlocal actor_s
+            t = time.perf_counter()
+            out = fn(sg)
+            actor_s += time.perf_counter() - t
+            return out
+        return call
+
+    goal_for = timed(loop.goal_for)
 
     after = _after_step(pics, film, on_step)
 
@@ -544,14 +549,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     else:
         def loop_for(g: Goal, j: int):
             part = PlannerLoop(planner, sim, canonical_instruction(g.pick, g.place), obs0)
-
-            def timed(sg) -> Any:
-                nonlocal actor_s
-                t = time.perf_counter()
-                out = part.goal_for(sg)
-                actor_s += time.perf_counter() - t
-                return out
-            return timed, (part.replan if replan else None)
+            return timed(part.goal_for), (part.replan if replan else None)
 
         run = execute_task(sim, task, subgoals, ctrl, loop_for=loop_for, observe=loop.observe, camera=camera,
                            max_attempts=max_attempts, faults=injector, on_step=after, on_attempt=attempt_done,

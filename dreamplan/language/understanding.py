@@ -640,6 +640,18 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
     return out
 
 
+def _related_mentions(toks: list[_Tok]) -> list[_Mention]:
+    """The block mentions of labelled ``toks``, each with its relation word and
+    whether it is negated (read up to the previous mention's end)."""
+    ments = _mentions(toks)
+    prev_end = 0
+    for m in ments:
+        m.rel, m.rel_word = _relation(toks, m, prev_end)
+        m.negated = m.negated or _neg_before(toks, m, prev_end)
+        prev_end = m.end
+    return ments
+
+
 def _neg_before(toks: list[_Tok], m: _Mention, prev_end: int) -> bool:
     """A negation word in the same clause between the previous mention and ``m``."""
     return any(toks[k].cls == "neg" and toks[k].word != "but" and toks[k].clause == toks[m.start].clause
@@ -717,13 +729,7 @@ def understand_one(text: str) -> Parse:
                                     "'put red on blue'")
     _label(toks)
     words = [t.word for t in toks]
-    ments = _mentions(toks)
-    # relations and negation of every mention
-    prev_end = 0
-    for m in ments:
-        m.rel, m.rel_word = _relation(toks, m, prev_end)
-        m.negated = m.negated or _neg_before(toks, m, prev_end)
-        prev_end = m.end
+    ments = _related_mentions(toks)
     covered = {k for m in ments for k in range(m.start, m.end)}
     verbs_bad = [t for k, t in enumerate(toks) if t.cls == "verb_bad" and k not in covered]
     to_person = _any(toks, "to_person")
@@ -1440,12 +1446,7 @@ def _on_pairs(text: str) -> list[str]:
     back ("no", "sorry") replaces the pair before it."""
     toks, _, _, _ = _tokens(text)
     _label(toks)
-    ments = _mentions(toks)
-    prev_end = 0
-    for m in ments:
-        m.rel, m.rel_word = _relation(toks, m, prev_end)
-        m.negated = m.negated or _neg_before(toks, m, prev_end)
-        prev_end = m.end
+    ments = _related_mentions(toks)
     out: list[str] = []
     pick: _Mention | None = None
     last_end = 0
