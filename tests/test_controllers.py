@@ -165,3 +165,50 @@ class _NoKindForFarGoal(Controller):
 def test_conformance_requires_consistent_failure_kinds(cls, problem):
     with pytest.raises(ConformanceError, match=problem):
         check_controller(cls)
+
+
+def _lowered(steps, index, dz):
+    x, y, z = steps[index].goal.position
+    return [(s.subgoal, PoseGoal((x, y, z - dz), s.goal.quaternion, s.goal.gripper) if i == index else s.goal)
+            for i, s in enumerate(steps)]
+
+
+def test_a_release_goal_in_collision_is_retried_higher_and_the_block_lands():
+    from dreamplan.execution.episode import RELEASE_RAISE_M
+    from dreamplan_controllers.rrt_connect import RRTConnectController
+
+    goal = Goal("red", "blue")
+    sim = load_scene(seed=1)
+    steps = expert_plan(goal, sim.block_poses())
+    # the held block pushed 9 mm lower: the controller alone (no lift) refuses it ...
+    low = _lowered(steps, 4, 0.009)
+    alone = load_scene(seed=1)
+    for sg, pg in low[:4]:
+        RRTConnectController().execute(alone, pg)
+    assert RRTConnectController(goal_lift_m=0.0).execute(alone, low[4][1]).failure is FailureKind.GOAL_IN_COLLISION
+    # ... the run retries it higher
+    ep = execute_plan(sim, goal, low, RRTConnectController(goal_lift_m=0.0))
+    release = ep.steps[4]
+    assert release.ok and release.result.note.startswith("release goal raised ")
+    raised_mm = int(release.result.note.split()[3])
+    assert 1 <= raised_mm <= round(max(RELEASE_RAISE_M) * 1000)
+    assert release.goal.position[2] == pytest.approx(steps[4].goal.position[2] - 0.009 + raised_mm / 1000)
+    assert ep.success, (ep.placement_xy_m, ep.placement_z_m)
+    for c in ("green", "yellow"):
+        assert np.allclose(ep.blocks_initial[c], ep.blocks_final[c], atol=0.005)
+
+
+def test_only_a_release_a_little_too_low_is_raised():
+    from dreamplan_controllers.rrt_connect import RRTConnectController
+
+    goal = Goal("red", "blue")
+    # 4 cm into the blue block is no small error: refused, nothing dropped from above
+    sim = load_scene(seed=1)
+    steps = expert_plan(goal, sim.block_poses())
+    ep = execute_plan(sim, goal, _lowered(steps, 4, 0.04), RRTConnectController(goal_lift_m=0.0))
+    assert not ep.success and ep.steps[4].failure is FailureKind.GOAL_IN_COLLISION
+    assert ep.steps[4].result.note == "" and ep.steps[4].goal.position[2] < steps[4].goal.position[2]
+    # a grasp in collision is not retried higher: the block would be gripped off-centre
+    sim = load_scene(seed=1)
+    ep = execute_plan(sim, goal, _lowered(steps, 1, 0.009), RRTConnectController(goal_lift_m=0.0))
+    assert len(ep.steps) == 2 and ep.steps[1].failure is FailureKind.GOAL_IN_COLLISION

@@ -30,10 +30,14 @@ from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, Task, is_success, placement_error, task_errors
 
 __all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "execute_plan", "execute_goal", "FINAL_SETTLE_S",
-           "controller_label", "RETREAT_M", "retreat", "task_metric"]
+           "controller_label", "RETREAT_M", "retreat", "task_metric", "RELEASE_RAISE_M", "release_higher"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
 RETREAT_M = 0.06  #: after a release that another step follows, the open gripper first rises this far [m]
+#: heights [m] a release goal the controller finds in collision is raised to, in turn: the
+#: held block hangs lower in the fingers than the plan assumed and would meet the block
+#: below; opening a few mm higher drops it onto that block instead (a third of a block at most)
+RELEASE_RAISE_M = (0.003, 0.006, 0.009, 0.012)
 
 
 @dataclass(frozen=True)
@@ -181,6 +185,28 @@ def execute_goal(sim: Sim, controller: Controller, pg: PoseGoal,
     return res, True, FailureKind.NONE, res.message
 
 
+def release_higher(sim: Sim, controller: Controller, pg: PoseGoal, step_timeout_s: float | None
+                   ) -> tuple[PoseGoal, ControlResult, bool, FailureKind, str] | None:
+    """Retry a release whose goal the controller found in collision a little higher.
+
+    Tries ``pg`` raised by each of :data:`RELEASE_RAISE_M` in turn; returns (raised goal,
+    result, ok, failure, message) of the first raise the controller does not find in
+    collision (its note says how far it was raised), or None when every raise still
+    collides. Only a collision of the goal itself is retried: an unreachable goal, a
+    time-out or a controller error is not made better by a few mm.
+    """
+    x, y, z = pg.position
+    for dz in RELEASE_RAISE_M:
+        raised = PoseGoal((x, y, z + dz), pg.quaternion, pg.gripper)
+        res, ok, failure, message = execute_goal(sim, controller, raised, step_timeout_s)
+        if failure is FailureKind.GOAL_IN_COLLISION:
+            continue
+        note = f"release goal raised {dz * 1000:.0f} mm: at the planned height the held block met what is below it"
+        res = dataclasses.replace(res, note=f"{note}; the controller: {res.note}" if res.note else note)
+        return raised, res, ok, failure, message
+    return None
+
+
 def _must_hold(sg: Subgoal) -> str | None:
     """The block the gripper must hold after ``sg``: the grasped one after a grasp, the
     carried one after a lift or a move; None when nothing is required."""
@@ -226,7 +252,9 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     simulation's contacts show the step's block not between the fingers (recovery
     turns this off: its decisions come from the monitor, which sees only what the
     robot sees). ``final_settle``: let the scene settle 0.5 s after the last step.
-    A step that follows a release (the next placement of a sequence) starts with
+    A release whose goal the controller finds in collision is retried a few mm higher
+    (:func:`release_higher`; the step's goal and note say so). A step that follows a
+    release (the next placement of a sequence) starts with
     :func:`retreat`; ``retreat_first``: so does step 0 (the plan continues after one
     that ended with a release).
     """
@@ -251,6 +279,10 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
         else:
             sg, pg = item
         res, ok, failure, message = execute_goal(sim, controller, pg, step_timeout_s)
+        if sg.verb == "release" and failure is FailureKind.GOAL_IN_COLLISION:
+            higher = release_higher(sim, controller, pg, step_timeout_s)
+            if higher is not None:
+                pg, res, ok, failure, message = higher
         if pauses is not None and pauses[i] > 0:
             sim.step(int(round(pauses[i] / CONTROL_DT)))
         need = _must_hold(sg)
