@@ -149,8 +149,8 @@ def main() -> None:
     }
     tower = "build a tower with blue at the bottom, then red, then green, then yellow"
     if planner.ends_plans:  # a model of several placements: a whole tower too (plan, then plan_long)
-        fns["onnxruntime plan (3 placements)"] = lambda: planner.imagine(obs, tower, images=False)
-        fns["onnxruntime plan_with_images (3 placements)"] = lambda: planner.imagine(obs, tower, images=True)
+        fns["onnxruntime tower-of-4 plan"] = lambda: planner.imagine(obs, tower, images=False)
+        fns["onnxruntime tower-of-4 plan_with_images"] = lambda: planner.imagine(obs, tower, images=True)
     variants: dict[str, object] = {}
     for v in a.variant:
         if json.loads((Path(v) / "manifest.json").read_text())["format"] == "dreamplan.model/2":
@@ -225,7 +225,7 @@ def main() -> None:
           f"{a.threads} thread(s):")
     for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
         r, ri = res[f"{n} plan"], res.get(f"{n} plan_with_images")
-        print(f"  {n:14s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   "
+        print(f"  {n:26s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   "
               + (f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}" if ri else ""))
     if "speedup_plan" in out:
         print(f"  onnxruntime is {out['speedup_plan']}x faster than torch eager (plan, no images)")

@@ -8,7 +8,7 @@ import pytest
 
 from dreamplan.errors import DreamplanError
 from dreamplan.tasks import (
-    BLOCK_SIZE, COLOURS, MAX_HORIZON, Goal, Task, random_task, sequence_problems, supports, task_errors, task_plan,
+    BLOCK_SIZE, COLOURS, MAX_HORIZON, Task, random_task, sequence_problems, supports, task_errors, task_plan,
 )
 
 
@@ -138,9 +138,8 @@ def test_frames_pad_windows_and_mark_the_end():
 def test_oracle_sequence_runs_placement_by_placement():
     """execute_task with the true goals of each placement (computed when it starts)
     builds the tower; per-placement records and the task metric."""
-    from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
-    from dreamplan.execution.sequence import execute_task, segments
+    from dreamplan.execution.sequence import execute_task, expert_loop, segments
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.loader import load_scene
 
@@ -148,12 +147,7 @@ def test_oracle_sequence_runs_placement_by_placement():
     task = Task.of(("red", "blue"), ("green", "red"))
     plan = task_plan(task)
     assert [len(p) for p in segments(plan)] == [5, 5]
-    goals: dict = {}
-
-    def loop_for(g: Goal, j: int):
-        goals.update({s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())})
-        return (lambda sg: goals[sg]), None
-
+    loop_for = expert_loop(sim)
     run = execute_task(sim, task, plan, create("servo"), loop_for=loop_for, observe=sim.observe,
                        camera=CameraModel.from_sim(sim))
     ep = run.episode
@@ -207,20 +201,14 @@ def test_the_step_monitor_sees_a_block_placed_on_a_tower():
     """Building a four-block tower with the true goals: the monitor's check after every
     step says it worked (a block released on a tower is measured from the tower's top,
     not from one block above the table)."""
-    from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
-    from dreamplan.execution.sequence import execute_task
+    from dreamplan.execution.sequence import execute_task, expert_loop
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.loader import load_scene
 
     sim = load_scene(seed=4)
     task = Task.of(("red", "blue"), ("green", "red"), ("yellow", "green"))
-    goals: dict = {}
-
-    def loop_for(g: Goal, j: int):
-        goals.update({s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())})
-        return (lambda sg: goals[sg]), None
-
+    loop_for = expert_loop(sim)
     run = execute_task(sim, task, task_plan(task), create("rrt-connect"), loop_for=loop_for, observe=sim.observe,
                        camera=CameraModel.from_sim(sim))
     assert run.episode.success

@@ -184,7 +184,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     errors in cm, latencies in ms."""
     from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
-    from dreamplan.execution.sequence import execute_task, segments
+    from dreamplan.execution.sequence import execute_task, expert_loop, segments
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.loader import load_scene
@@ -221,10 +221,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
 
     if family == "oracle":
         plan = list(truth)
-
-        def loop_for(g: Goal, j: int):  # the expert's goals from the blocks where this placement finds them
-            goals = {s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())}
-            return (lambda sg: goals[sg]), None
+        loop_for = expert_loop(sim)  # the expert's goals from the blocks where each placement finds them
     else:
         from dreamplan.execution.recovery import PlannerLoop
         from dreamplan.language.understanding import canonical_instruction

@@ -30,7 +30,7 @@ from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
 from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report, not_executed_report
-from dreamplan.execution.sequence import execute_task
+from dreamplan.execution.sequence import execute_task, expert_loop
 from dreamplan.tasks import Goal, Task, as_task, sequence_problems, supports, task_plan
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -208,14 +208,7 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, t0: float, t_s
     plan = task_plan(task)
     pics = _Pictures(sim, out_dir)
     film = _film(sim, plan) if video else None
-    goals: dict = {}
-
-    def loop_for(g: Goal, j: int):
-        goals.clear()
-        goals.update({s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())})
-        return (lambda sg: goals[sg]), None
-
-    run = execute_task(sim, task, plan, ctrl, loop_for=loop_for, observe=sim.observe,
+    run = execute_task(sim, task, plan, ctrl, loop_for=expert_loop(sim), observe=sim.observe,
                        camera=CameraModel.from_sim(sim), on_step=_after_step(pics, film, on_step),
                        step_timeout_s=step_timeout_s)
     episode = run.episode

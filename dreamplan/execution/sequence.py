@@ -33,7 +33,24 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import PoseGoal
 
-__all__ = ["segments", "execute_task"]
+__all__ = ["segments", "execute_task", "expert_loop", "LoopFor"]
+
+
+#: ``loop_for(goal, j)``: placement j's ``goal_for(subgoal)`` and ``replan()`` (None: no re-planning)
+LoopFor = Callable[[Goal, int], tuple[Callable[[Subgoal], "PoseGoal"], Callable[[], list[Subgoal]] | None]]
+
+
+def expert_loop(sim: "Sim") -> LoopFor:
+    """The oracle's ``loop_for``: each placement's goals are the expert's, computed from
+    where the blocks are when that placement starts (the simulation's truth: for the
+    oracle and tests, never for the learned planner); no re-planning."""
+    from dreamplan.control.expert import expert_plan
+
+    def loop_for(g: Goal, j: int):
+        goals = {s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())}
+        return goals.__getitem__, None
+
+    return loop_for
 
 
 def segments(subgoals: list[Subgoal]) -> list[list[Subgoal]]:
@@ -47,8 +64,7 @@ def segments(subgoals: list[Subgoal]) -> list[list[Subgoal]]:
 
 
 def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "Controller", *,
-                 loop_for: Callable[[Goal, int], tuple[Callable[[Subgoal], "PoseGoal"],
-                                                      Callable[[], list[Subgoal]] | None]],
+                 loop_for: LoopFor,
                  observe: Callable[[], "Observation"], camera: "CameraModel",
                  max_attempts: int = DEFAULT_ATTEMPTS, faults: "FaultInjector | None" = None,
                  on_step: Callable[[int, "StepOutcome"], None] | None = None,
