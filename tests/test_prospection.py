@@ -165,6 +165,15 @@ def test_imagine_writes_imagined_blocks_and_composed_frames(cli, tmp_path):
     seen = doc["images"]["composer"]["observed_blocks"]
     assert set(seen) == set(COLOURS) and all(v is not None for v in seen.values())
     assert len(doc["images"]["composer"]["moved"]) == 5
+    # the positions are the world model's decode anchored to the blocks seen: the blocks the
+    # plan does not carry stand exactly where the camera sees them, red rests on blue
+    learned = doc["imagined_blocks_learned"]
+    assert len(learned) == 5 and all(set(step) == set(COLOURS) for step in learned)
+    final = doc["imagined_blocks"][-1]
+    for c in ("green", "yellow", "blue"):
+        assert final[c] == pytest.approx(seen[c], abs=1e-4)
+    assert final["red"] == pytest.approx([seen["blue"][0], seen["blue"][1], seen["blue"][2] + 0.035], abs=1e-4)
+    assert final != learned[-1]
 
 
 def test_eval_prospection_records(tiny_model, tmp_path):

@@ -4,9 +4,10 @@ For an evaluation episode whose plan was imagined with images, after each execut
 step (first attempt, in plan order) a :class:`ProspectionProbe` compares
 
 - the imagined block positions of that step (``ImaginedStep.blocks``, the world
-  model's, [m]) with the real ones after the step (the simulation's truth, allowed in
-  evaluation only) -> error [cm] per block, the picked block being "moved" and the
-  other three "untouched";
+  model's decode anchored to the observation, [m]; and the decode alone,
+  ``ImaginedStep.learned_blocks``) with the real ones after the step (the simulation's
+  truth, allowed in evaluation only) -> error [cm] per block, the picked block being
+  "moved" and the other three "untouched";
 - the colour-blob visibility (:mod:`dreamplan.evaluation.image_metrics`) of every
   block, at its real place after the step, in the learned imagined frame, in the
   composed frame (:mod:`dreamplan.pictures.prospection`) and in the real frame;
@@ -40,9 +41,11 @@ class ProspectionStep(TypedDict):
 
     verb: str
     moved: str  #: the picked block (the one the plan moves)
-    imagined: dict[str, list[float]]
+    imagined: dict[str, list[float]]  #: ``ImaginedStep.blocks`` (anchored to the observation)
     real: dict[str, list[float]]
     error_cm: dict[str, float]
+    imagined_learned: dict[str, list[float]]  #: ``ImaginedStep.learned_blocks`` (the world model's decode)
+    error_cm_learned: dict[str, float]
     visible: dict[str, dict[str, bool]]
     psnr_learned: float
     psnr_composed: float
@@ -81,6 +84,7 @@ class ProspectionProbe:
         real = {c: [float(v) for v in p] for c, p in sim.block_positions().items()}
         where = CameraModel.from_sim(sim).project(np.array([real[c] for c in COLOURS]), size)
         learned = to_size(st.rgb, size)
+        learned_at = st.learned_blocks if st.learned_blocks is not None else st.blocks
         vis = {src: {c: visible(img, c, where[i], size) for i, c in enumerate(COLOURS)}
                for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))}
         self.real_frames.append(np.asarray(real_rgb, np.uint8))
@@ -89,6 +93,9 @@ class ProspectionProbe:
             imagined={c: [round(float(v), 5) for v in st.blocks[c]] for c in COLOURS},
             real={c: [round(v, 5) for v in real[c]] for c in COLOURS},
             error_cm={c: round(100 * float(np.linalg.norm(np.asarray(st.blocks[c]) - real[c])), 3) for c in COLOURS},
+            imagined_learned={c: [round(float(v), 5) for v in learned_at[c]] for c in COLOURS},
+            error_cm_learned={c: round(100 * float(np.linalg.norm(np.asarray(learned_at[c]) - real[c])), 3)
+                              for c in COLOURS},
             visible=vis, psnr_learned=round(psnr(learned, real_rgb), 3), psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
             ssim_learned=round(ssim(learned, real_rgb), 4), ssim_composed=round(ssim(fr.rgb, real_rgb), 4)))
 
@@ -96,10 +103,12 @@ class ProspectionProbe:
         """The episode's ``prospection`` field: the steps, and whether every block of the
         plan's final step was imagined within :data:`FINAL_TOLERANCE_M` of where it ended
         (None when the episode did not execute every step)."""
-        final = None
+        final = final_learned = None
         if len(self.steps) == len(self.plan.steps):
             final = all(e <= FINAL_TOLERANCE_M * 100 for e in self.steps[-1]["error_cm"].values())
-        return {"steps": list(self.steps), "final_within_tolerance": final}
+            final_learned = all(e <= FINAL_TOLERANCE_M * 100 for e in self.steps[-1]["error_cm_learned"].values())
+        return {"steps": list(self.steps), "final_within_tolerance": final,
+                "final_within_tolerance_learned": final_learned}
 
 
 def _rate(xs: list[bool]) -> float | None:
@@ -147,7 +156,10 @@ def aggregate_prospection(records: list[dict[str, Any]]) -> dict[str, Any] | Non
     finals = [r["prospection"]["steps"][-1] for r in ok]
     final: dict[str, Any] = {"successful_episodes": len(ok),
                              "all_blocks_within_1_5_cm": _rate([r["prospection"]["final_within_tolerance"]
-                                                                for r in ok])}
+                                                                for r in ok]),
+                             "all_blocks_within_1_5_cm_learned": _rate([r["prospection"].get(
+                                 "final_within_tolerance_learned") for r in ok
+                                 if r["prospection"].get("final_within_tolerance_learned") is not None])}
     for src in _SOURCES:
         final[f"visible_moved_{src}"] = _rate([s["visible"][src][s["moved"]] for s in finals])
         final[f"visible_untouched_{src}"] = _rate([v for s in finals for c, v in s["visible"][src].items()
@@ -181,7 +193,9 @@ def prospection_markdown(key: str, agg: dict[str, Any]) -> list[str]:
                      f"{_f(e['psnr_learned'], nd=1)} / {_f(e['psnr_composed'], nd=1)} | "
                      f"{_f(e['ssim_learned'], nd=3)} / {_f(e['ssim_composed'], nd=3)} |")
     lines += ["", f"Final step, over the {fin['successful_episodes']} successful episodes: every block imagined "
-              f"within 1.5 cm of where it ended in {_f(fin['all_blocks_within_1_5_cm'], True)} %; the moved block "
+              f"within 1.5 cm of where it ended in {_f(fin['all_blocks_within_1_5_cm'], True)} % "
+              f"(the world model's decode alone: {_f(fin.get('all_blocks_within_1_5_cm_learned'), True)} %); "
+              "the moved block "
               f"visible in the imagined final frame {_f(fin['visible_moved_composed'], True)} % composed, "
               f"{_f(fin['visible_moved_learned'], True)} % learned ({_f(fin['visible_moved_real'], True)} % in the "
               f"real frame); untouched blocks {_f(fin['visible_untouched_composed'], True)} % composed, "

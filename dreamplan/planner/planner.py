@@ -73,10 +73,15 @@ class ImaginedStep:
     depth: np.ndarray | None = field(default=None, repr=False)
     #: the to_obj head's distribution over the four blocks {colour: p} (sums to 1)
     to_obj_probabilities: dict[str, float] = field(default_factory=dict, repr=False)
-    #: where the imagined state after this step puts each block: {colour: (x, y, z)} [m], world
-    #: frame, and {colour: (u, v)} [px] in the observation (decoded with the images)
+    #: where each block will be after this step: {colour: (x, y, z)} [m], world frame, and
+    #: {colour: (u, v)} [px] in the observation (with the images): the world model's decode
+    #: anchored to the blocks the camera sees (:mod:`dreamplan.planner.anchoring`; the
+    #: decode itself when the observation carries no camera calibration)
     blocks: dict[str, tuple[float, float, float]] | None = field(default=None, repr=False)
     pixels: dict[str, tuple[float, float]] | None = field(default=None, repr=False)
+    #: the world model's own decode of the imagined state after this step, [m] and [px]
+    learned_blocks: dict[str, tuple[float, float, float]] | None = field(default=None, repr=False)
+    learned_pixels: dict[str, tuple[float, float]] | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -115,12 +120,14 @@ class ImaginedPlan:
             return next((dict(s.to_obj_probabilities) for s in self.steps if s.subgoal.verb == verb), {})
         return at("grasp"), at("release")
 
-    def imagined_blocks(self) -> list[dict[str, list[float]]] | None:
-        """Per imagined step, where the world model puts every block after it:
-        ``{colour: [x, y, z]}`` [m] (None when the images were not decoded)."""
-        if any(s.blocks is None for s in self.steps):
+    def imagined_blocks(self, learned: bool = False) -> list[dict[str, list[float]]] | None:
+        """Per imagined step, where every block will be after it: ``{colour: [x, y, z]}``
+        [m] (None when the images were not decoded); anchored to the observation
+        (:mod:`dreamplan.planner.anchoring`), or with ``learned`` the world model's own decode."""
+        blocks = [s.learned_blocks if learned else s.blocks for s in self.steps]
+        if any(b is None for b in blocks):
             return None
-        return [{c: [round(float(v), 5) for v in p] for c, p in s.blocks.items()} for s in self.steps]
+        return [{c: [round(float(v), 5) for v in p] for c, p in b.items()} for b in blocks]  # type: ignore[union-attr]
 
     def as_dict(self) -> dict[str, Any]:
         out = {
@@ -140,6 +147,7 @@ class ImaginedPlan:
             out["imagined_blocks"] = blocks
             out["imagined_pixels"] = [{c: [round(float(v), 2) for v in p] for c, p in s.pixels.items()}
                                       for s in self.steps if s.pixels is not None]
+            out["imagined_blocks_learned"] = self.imagined_blocks(learned=True)
         if self.roles is not None:
             out["roles"] = {"pick": {c: round(p, 4) for c, p in self.roles[0].items()},
                             "place": {c: round(p, 4) for c, p in self.roles[1].items()}}
@@ -349,6 +357,11 @@ class Planner:
             rgbs, depths = self._decoded(im[0][0])
             if len(im) > 2:
                 blocks, pixels = im[1][0], im[2][0]  # (H, 4, 3) [m], (H, 4, 2) [px]
+        learned = None if blocks is None else [{c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)}
+                                               for k in range(len(sgs))]
+        learned_px = None if pixels is None else [{c: tuple(float(v) for v in pixels[k, i])
+                                                   for i, c in enumerate(COLOURS)} for k in range(len(sgs))]
+        anchored, anchored_px = self._anchored(obs, sgs, learned, learned_px)
         steps = []
         for k, sg in enumerate(sgs):
             heads = (float(p[k, 0, a[k, 0]]), float(p[k, 1, a[k, 1]]), float(p[k, 2, a[k, 2]]))
@@ -357,9 +370,28 @@ class Planner:
                 sg, math.prod(heads), heads, self._goal(goals[0, k]),
                 None if rgbs is None else rgbs[k], None if depths is None else depths[k],
                 {c: float(v) for c, v in zip(COLOURS, to_obj)},
-                None if blocks is None else {c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)},
-                None if pixels is None else {c: tuple(float(v) for v in pixels[k, i]) for i, c in enumerate(COLOURS)}))
+                None if anchored is None else anchored[k], None if anchored_px is None else anchored_px[k],
+                None if learned is None else learned[k], None if learned_px is None else learned_px[k]))
         return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0, roles, end_p)
+
+    def _anchored(self, obs: Observation, sgs: list[Subgoal], learned: list[dict] | None,
+                  learned_px: list[dict] | None) -> tuple[list[dict] | None, list[dict] | None]:
+        """Per step, the decoded block positions [m] and pixels [px] anchored to the blocks
+        seen in ``obs`` (:mod:`dreamplan.planner.anchoring`); the decodes unchanged when
+        there are none or ``obs`` carries no camera calibration."""
+        camera = getattr(obs, "camera", None)
+        if learned is None or camera is None:
+            return learned, learned_px
+        from dreamplan.perception.blocks import locate_blocks
+        from dreamplan.planner.anchoring import anchor_blocks
+
+        seen = {c: None if s is None else s.position for c, s in locate_blocks(obs, camera).items()}
+        anchored = anchor_blocks(sgs, learned, seen)
+        pixels = []
+        for step in anchored:
+            uv = camera.project(np.array([step[c] for c in COLOURS]), self.size)
+            pixels.append({c: (float(uv[i, 0]), float(uv[i, 1])) for i, c in enumerate(COLOURS)})
+        return anchored, pixels
 
     @property
     def ends_plans(self) -> bool:

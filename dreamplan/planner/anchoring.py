@@ -1,0 +1,74 @@
+"""Imagined block positions anchored to what the camera sees.
+
+The world model decodes, for every imagined step, where each block will be
+(``ImaginedStep.learned_blocks``, [m], world frame). Those decodes are a few mm off
+even for a block that never moves (the keypoint head reads a latent, not the
+image), and the moved block's resting height after a release is read from an
+imagined latent too. A person checking the plan, and a program reading
+``plan.json``, wants the plan's consequences in the scene as it is. So the positions
+the runtime reports (``ImaginedStep.blocks``, ``imagined_blocks`` in ``plan.json``)
+combine the world model's decode with the blocks located in the observation the plan
+starts from (:func:`dreamplan.perception.blocks.locate_blocks`: the RGB-D image and
+the camera's calibration, what the robot sees; never a simulator pose), step by step:
+
+1. A block the step does not carry, whose decode stays within ``STILL_M`` of where it
+   stood at the step before (where it is seen, before the first step), stays exactly
+   there: the world model says it does not move, the camera says where it is.
+2. The block a ``release`` puts down, when its decode lies within ``REST_XY_M`` (xy)
+   of the block it is released on, rests on that block: its xy, its top plus one block.
+3. Otherwise the decode is kept: a carried block, a block the camera does not see
+   (until a release rests it on a block), or a block the world model imagines
+   elsewhere (the person should see that). A block whose decode was kept is compared
+   with nothing at the next step: it keeps its decodes until a release rests it.
+
+The decodes themselves stay in the plan (``learned_blocks``, ``imagined_blocks_learned``
+in ``plan.json``). The thresholds were chosen on validation-split seeds
+(docs/outputs.md, ``benchmarks/validation_seeds.py --conditions prospection``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from dreamplan.tasks import BLOCK_SIZE, COLOURS, Subgoal
+
+__all__ = ["STILL_M", "REST_XY_M", "anchor_blocks"]
+
+STILL_M = 0.03  #: a decode this close [m] to where an uncarried block was means it stays there
+REST_XY_M = 0.035  #: a released block decoded within a block's width [m, xy] of its support rests on it
+
+Position = tuple[float, float, float]
+
+
+def anchor_blocks(subgoals: Sequence[Subgoal], learned: Sequence[Mapping[str, Sequence[float]]],
+                  seen: Mapping[str, Sequence[float] | None]) -> list[dict[str, Position]]:
+    """Per step, every block's anchored position ``{colour: (x, y, z)}`` [m].
+
+    ``subgoals``: the plan's steps; ``learned``: per step the world model's decoded
+    positions (one mapping per step, every colour); ``seen``: the block centres located
+    in the observation the plan starts from (None: not seen). See the module docstring
+    for the rules."""
+    if len(subgoals) != len(learned):
+        raise ValueError(f"{len(subgoals)} subgoals but {len(learned)} steps of decoded positions")
+    before: dict[str, np.ndarray | None] = {c: None if seen.get(c) is None else np.asarray(seen[c], float)
+                                            for c in COLOURS}
+    out: list[dict[str, Position]] = []
+    for sg, decoded in zip(subgoals, learned):
+        d = {c: np.asarray(decoded[c], float) for c in COLOURS}
+        now: dict[str, np.ndarray] = {}
+        anchored: dict[str, np.ndarray | None] = {}  # where each block is known to stand after the step
+        for c in COLOURS:
+            was = before[c]
+            stays = c != sg.with_obj and was is not None and float(np.linalg.norm(d[c] - was)) <= STILL_M
+            now[c] = was if stays else d[c]  # type: ignore[assignment]
+            anchored[c] = was if stays else None
+        if sg.verb == "release" and sg.with_obj in now and sg.to_obj in now:
+            support = now[sg.to_obj]
+            rest = np.array([support[0], support[1], support[2] + BLOCK_SIZE])
+            if float(np.linalg.norm(d[sg.with_obj][:2] - rest[:2])) <= REST_XY_M:
+                now[sg.with_obj] = anchored[sg.with_obj] = rest
+        out.append({c: (float(p[0]), float(p[1]), float(p[2])) for c, p in now.items()})
+        before = anchored
+    return out
