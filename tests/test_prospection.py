@@ -174,6 +174,20 @@ def test_imagine_writes_imagined_blocks_and_composed_frames(cli, tmp_path):
         assert final[c] == pytest.approx(seen[c], abs=1e-4)
     assert final["red"] == pytest.approx([seen["blue"][0], seen["blue"][1], seen["blue"][2] + 0.035], abs=1e-4)
     assert final != learned[-1]
+    # the imagined frame of each step is the composed one (beside the learned depth); the
+    # decoder's own RGB | depth is written beside it
+    from PIL import Image
+
+    for k, s in enumerate(doc["plan"], 1):
+        imagined = np.asarray(Image.open(out / f"imagined_{k}_{s['verb']}.png"))
+        composed = np.asarray(Image.open(out / f"composed_{k}_{s['verb']}.png"))
+        learned_png = np.asarray(Image.open(out / f"learned_{k}_{s['verb']}.png"))
+        side = composed.shape[0]
+        assert imagined.shape == learned_png.shape == (side, 2 * side, 3)
+        assert np.array_equal(imagined[:, :side], composed)
+        assert np.array_equal(imagined[:, side:], learned_png[:, side:])  # the same depth
+    assert [p.split("/")[-1] for p in doc["images"]["learned"]] == [
+        f"learned_{k}_{s['verb']}.png" for k, s in enumerate(doc["plan"], 1)]
 
 
 def test_eval_prospection_records(tiny_model, tmp_path):

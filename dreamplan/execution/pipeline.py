@@ -46,7 +46,7 @@ __all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VID
 EPISODE_VIDEO = "episode.gif"  #: the executed episode as a video (``--video``)
 PLAN_VIDEO = "imagined.gif"  #: the imagined plan as a video (``--video``)
 OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png", EPISODE_VIDEO]
-PLAN_FILES = ["plan.json", "imagined_*.png", "composed_*.png", "imagined_contact_sheet.png",
+PLAN_FILES = ["plan.json", "imagined_*.png", "learned_*.png", "composed_*.png", "imagined_contact_sheet.png",
               "alternative_*_contact_sheet.png", PLAN_VIDEO]
 VIEW_SIZE = 256  #: side of the pictures written for people [px]
 PLAN_SCHEMA = "dreamplan.plan/1"
@@ -262,44 +262,55 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
 
 def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path,
                    observation: "Observation | None" = None) -> dict[str, Any]:
-    """PNG per imagined step (predicted RGB | depth) and a contact sheet that starts
-    with the current observation, the steps in rows of five (one placement per row, so
-    a plan of 15 steps is three rows); returns their paths. With the first ``observation``
-    and a plan that carries imagined block positions, also the composed frame of each
-    step (``composed_K_VERB.png``: the observation's own pixels with every block at its
-    imagined place, :mod:`dreamplan.pictures.prospection`) and a contact sheet of learned
-    | composed frames with arrows for the moved blocks."""
+    """PNG per imagined step (``imagined_K_VERB.png``: imagined RGB | depth) and a contact
+    sheet that starts with the current observation, the steps in rows of five (one
+    placement per row, so a plan of 15 steps is three rows); returns their paths.
+
+    With the first ``observation`` and a plan that carries imagined block positions, the
+    imagined RGB of each step is its composed frame (the observation's own pixels with
+    every block where the plan puts it, :mod:`dreamplan.pictures.prospection`; also
+    alone as ``composed_K_VERB.png``), the learned decoder's RGB | depth go to
+    ``learned_K_VERB.png``, and the contact sheet shows learned | composed frames with
+    arrows for the moved blocks. Without them the imagined RGB is the decoder's."""
     from dreamplan.pictures.images import depth_to_rgb, save_png
 
     side = current_view.shape[0]
-    files, tiles, captions = [], [current_view], ["current observation"]
+
+    def up(img: np.ndarray) -> np.ndarray:  # pixel repetition to the observation's size
+        return np.kron(img, np.ones((side // img.shape[0], side // img.shape[1], 1), np.uint8))
+
+    frames = cut = None
+    if observation is not None and plan.imagined_blocks() is not None:
+        from dreamplan.pictures.prospection import compose_frame, cut_scene
+
+        cut = cut_scene(observation)
+        frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
+    files, learned, tiles, captions = [], [], [current_view], ["current observation"]
     for k, st in enumerate(plan.steps, 1):
-        rgb = np.kron(st.rgb, np.ones((side // st.rgb.shape[0], side // st.rgb.shape[1], 1), np.uint8))
-        depth = np.kron(depth_to_rgb(st.depth), np.ones((side // st.rgb.shape[0], side // st.rgb.shape[1], 1),
-                                                        np.uint8))
+        rgb, depth = up(st.rgb), up(depth_to_rgb(st.depth))
         name = f"imagined_{k}_{st.subgoal.verb}.png"
-        save_png(out_dir / name, np.concatenate([rgb, depth], 1))
+        save_png(out_dir / name, np.concatenate([up(frames[k - 1].rgb) if frames else rgb, depth], 1))
         files.append(str(out_dir / name))
+        if frames:
+            save_png(out_dir / f"learned_{k}_{st.subgoal.verb}.png", np.concatenate([rgb, depth], 1))
+            learned.append(str(out_dir / f"learned_{k}_{st.subgoal.verb}.png"))
         tiles.append(rgb)
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     sheet = out_dir / "imagined_contact_sheet.png"
-    if observation is None or plan.imagined_blocks() is None:
+    if frames is None or cut is None:
         save_png(sheet, _plan_sheet(plan, tiles, captions))
         return {"steps": files, "contact_sheet": str(sheet)}
     from dreamplan.pictures.overlay import prospection_sheet
-    from dreamplan.pictures.prospection import compose_frame, cut_scene
 
-    cut = cut_scene(observation)
-    frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
     composed = []
     for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
         name = f"composed_{k}_{st.subgoal.verb}.png"
-        save_png(out_dir / name, np.kron(fr.rgb, np.ones((side // fr.rgb.shape[0],) * 2 + (1,), np.uint8)))
+        save_png(out_dir / name, up(fr.rgb))
         composed.append(str(out_dir / name))
     save_png(sheet, prospection_sheet(plan, cut, frames, current_view, side))
     seen = {c: None if p is None else [round(float(v), 5) for v in p.position] for c, p in cut.patches.items()}
     seen_px = {c: None if p is None else [round(float(v), 2) for v in p.pixel] for c, p in cut.patches.items()}
-    return {"steps": files, "composed": composed, "contact_sheet": str(sheet),
+    return {"steps": files, "learned": learned, "composed": composed, "contact_sheet": str(sheet),
             "composer": {"observed_blocks": seen, "observed_pixels": seen_px,
                          "moved": [list(fr.moved) for fr in frames]}}
 
