@@ -30,7 +30,7 @@ from dreamplan.language.understanding import edit_distance, understand
     ("thanks a lot", "unsupported"),
     ("red blue green yellow", "unsupported"),
     ("put red on blue and green on yellow", "stack"),  # two stacks: a task of two placements (issue 12)
-    ("stack all of the cubes", "unsupported"),
+    ("stack all of the cubes", "stack"),  # all four, in the conventional order (said in the verdict's reason)
     ("", "unsupported"),
     # cannot be done
     ("put the biggest block on blue", "impossible"),

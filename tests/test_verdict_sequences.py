@@ -100,13 +100,37 @@ def test_it_is_the_block_placed_just_before_even_when_named_by_a_property():
     ("put red on blue, then green on red, then yellow on green, then blue on yellow", "4 placements"),
     ("build a tower with red at the bottom, then green, then blue, then yellow, then red", "tower of 5 blocks"),
     ("build a tower", "does not say"),
-    ("stack every block into a tower", "does not say the order"),
     ("stack all four blocks with the leftmost one at the bottom", "order"),
     ("put red on blue, then move green to the left", "place"),
 ])
 def test_what_the_planner_cannot_do_is_unsupported_with_a_reason(text, words):
     p = understand(text)
     assert p.kind == "unsupported" and words in p.reason, p
+
+
+@pytest.mark.parametrize("text, order", [
+    ("stack all four blocks", (R, G, Y, B)),
+    ("stack every block into a tower", (R, G, Y, B)),
+    ("stack all of the cubes", (R, G, Y, B)),
+    ("stack the blocks", (R, G, Y, B)),
+    ("stack the blocks with yellow at the bottom and red at the top", (Y, G, B, R)),
+    ("stack all four with blue at the top", (R, G, Y, B)),
+    ("stack all four blocks: green first", (G, R, Y, B)),
+])
+def test_all_four_without_the_whole_order_is_the_conventional_order_and_says_so(text, order):
+    """A tower of all four whose order is said in part (or not at all): the bottom block said
+    (else the first in the colour order), the rest in the colour order, the top block said last."""
+    p = understand(text)
+    assert p.kind == "stack", p
+    want = tuple((order[j + 1], order[j]) for j in range(3))
+    assert _read(text) == [want]
+    assert p.notes and "conventional order" in p.notes[0] and ", ".join(order) in p.notes[0]
+
+
+def test_a_tower_listed_down_to_its_bottom_is_read_from_the_top():
+    text = "make a tower of red, green and blue with blue on the bottom"
+    assert _read(text) == [((G, B), (R, G))]
+    assert _read("stack the cubes from the bottom: red, yellow, blue") == [((Y, R), (B, Y))]  # three, as listed
 
 
 def test_a_tower_naming_a_block_twice_is_impossible():

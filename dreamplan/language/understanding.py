@@ -837,7 +837,9 @@ def understand_one(text: str) -> Parse:
     for m in ments:
         if (m.plural and not m.negated) or m.joined_and:
             return Parse("unsupported", f"'{m.text}' is more than one block; the planner moves one block at a time, "
-                                        "onto one other block", corrections=corrections, unknown_words=tuple(unknown))
+                                        "onto one other block: name each placement ('put red on blue, then green "
+                                        "on red') or the tower's order ('build a tower with blue at the bottom, then "
+                                        "red, then green')", corrections=corrections, unknown_words=tuple(unknown))
     # -- the roles ---------------------------------------------------------------------
     sizes = [s for m in ments for s in m.sizes]
     on_places = [m for m in ments if m.rel == "on" and not m.pronoun]
@@ -1058,6 +1060,7 @@ _ORDER_UP = (("from", "the", "bottom", "up"), ("from", "the", "ground", "up"), (
 _ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"), ("from", "the", "top"),
                ("from", "top"), ("highest", "to", "lowest"), ("top", "first"))
 _ALL_WORDS = {"all", "every", "four"}
+_BLOCK_NOUNS = ("blocks", "cubes", "boxes")  #: "stack the blocks": all of them
 #: a reference to the block placed just before, for reading a clause on its own
 _PREVIOUS = Reference(text="(the block placed before)", previous=True)
 
@@ -1519,16 +1522,47 @@ def _tower_tag(words: list[str]) -> str:
     return ""
 
 
+def _partial_tower(items: list[tuple[Reference, str]]) -> tuple[list[str], str] | None:
+    """The four-block tower "all four" with fewer than four blocks placed (the
+    conventional order, :func:`dreamplan.language.sequences.conventional_tower`,
+    generalised): the block said to be at the bottom first (the first block in the
+    colour order when none is), then the blocks named without a place in the order
+    said, then the unnamed ones in the colour order, the block said to be at the top
+    last. Returns (order bottom first, what was said, e.g. " with red at the bottom"),
+    ([], "") when a block is not named by one of the four colours, or None when the
+    places said do not fit this reading (another block "on" the one before, two
+    bottoms)."""
+    tags = [t for _, t in items]
+    if any(t not in ("", "bottom", "top") for t in tags) or tags.count("bottom") > 1 or tags.count("top") > 1:
+        return None
+    if not all(r.explicit and len(r.colour_words) == 1 and r.colour_words[0] in COLOURS for r, _ in items):
+        return [], ""
+    colour = {t: r.colour_words[0] for r, t in items if t}
+    listed = [r.colour_words[0] for r, t in items if not t]
+    rest = [c for c in COLOURS if c not in listed and c not in colour.values()]
+    bottom = colour.get("bottom")
+    if bottom is None:
+        bottom = listed.pop(0) if listed else rest.pop(0)
+    order = [bottom, *listed, *rest] + ([colour["top"]] if "top" in colour else [])
+    said_of = "".join(f" with {colour[t]} at the {t}" if i == 0 else f" and {colour[t]} at the {t}"
+                      for i, t in enumerate(t for t in ("bottom", "top") if t in colour))
+    return order, said_of
+
+
 def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     """A tower description as its placements (bottom first), or None when ``text`` does
     not describe a tower."""
     up = _order_said(words, _ORDER_UP)
     down = _order_said(words, _ORDER_DOWN)
-    all_of = bool(_ALL_WORDS & set(words))
     stack_verb = bool({"stack", "pile"} & set(words))
+    all_of = bool(_ALL_WORDS & set(words))
+    # "stack the blocks" / "... with yellow at the bottom and red at the top": all of them (not
+    # when the blocks are listed: "stack the cubes from the bottom: red, yellow, blue" is three)
+    the_blocks = stack_verb and not (up or down) and any(_has(words, ("the", b)) for b in _BLOCK_NOUNS)
     noun = any(_has(words, (a, b)) for a in ("a", "one", "tall", "single") for b in ("stack", "pile"))
+    bare_all = stack_verb and (all_of or the_blocks) and not any(w in COLOURS for w in words)  # "stack all four"
     if not ("tower" in words or up or down or (noun and _has(words, ("at", "the", "bottom"))) or
-            (stack_verb and all_of and _has(words, ("at", "the", "bottom")))):
+            (stack_verb and (all_of or the_blocks) and (_TOWER_BOTTOM | _TOWER_TOP) & set(words)) or bare_all):
         return None
     toks, corrections, unknown, _ = _tokens(text)
     # the structure words are the sequence lexicon's ("four" is not a typo of "for")
@@ -1571,19 +1605,19 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     notes: tuple[str, ...] = ()
     order_help = ("say which block goes at the bottom and the order of the rest, for example 'build a tower with "
                   "red at the bottom, then green, then blue'")
-    if len(items) == 1 and items[0][1] == "bottom" and all_of:
-        ref = items[0][0]
-        if not (ref.explicit and ref.colour_words[0] in COLOURS):
+    if the_blocks and not all_of:
+        all_of = len(items) <= 1 or sorted(t for _, t in items) == ["bottom", "top"]
+    four = all_of and not ({"two", "three"} & set(words))  # "all three" is a tower of three
+    partial = _partial_tower(items) if four and len(items) < len(COLOURS) else None
+    if partial is not None:
+        order, said_of = partial
+        if not order:
             return Parse("unsupported", f"'{said}' does not say the order of the tower; name the bottom block by its "
                                         f"colour or {order_help}", corrections=corrections)
-        from dreamplan.language.sequences import conventional_tower
-
-        task = conventional_tower(ref.colour_words[0])
-        order = [task.placements[0].place] + [g.pick for g in task.placements]
-        items = [(Reference(colour_words=(c,), text=c if j else ref.text), "") for j, c in enumerate(order)]
-        notes = (f"'all four with {order[0]} at the bottom' does not say the order of the rest: read in the "
-                 f"conventional order (the other blocks in the colour order {', '.join(COLOURS)}), "
-                 f"{', '.join(order)} from the bottom up",)
+        named = {r.colour_words[0]: r for r, _ in items}
+        items = [(named.get(c, Reference(colour_words=(c,), text=c)), "") for c in order]
+        notes = (f"'all four{said_of}' does not say the order of the rest: read in the conventional order (the "
+                 f"other blocks in the colour order {', '.join(COLOURS)}), {', '.join(order)} from the bottom up",)
     elif len(items) < 2:
         what = "the order of the blocks" if all_of or not items else "which blocks go on it"
         return Parse("unsupported", f"'{said}' does not say {what}; {order_help}", corrections=corrections)
@@ -1593,6 +1627,9 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
             if "on" in tags or "bottom" in tags[:-1] or "top" in tags[1:]:
                 return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
                              corrections=corrections)
+            items = items[::-1]
+        elif tags[-1] == "bottom" and not any(tags[:-1]):
+            # "a tower of red, green and blue with blue at the bottom": listed from the top down
             items = items[::-1]
         elif "under" in tags or "top" in tags[:-1] or "bottom" in tags[1:]:
             return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
