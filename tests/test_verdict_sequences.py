@@ -127,6 +127,21 @@ def test_all_four_without_the_whole_order_is_the_conventional_order_and_says_so(
     assert p.notes and "conventional order" in p.notes[0] and ", ".join(order) in p.notes[0]
 
 
+@pytest.mark.parametrize("text, placements", [
+    ("build a 3 block tower: blue, red, green", ((R, B), (G, R))),
+    ("build a 3-block tower: blue, red, green", ((R, B), (G, R))),
+    ("make 2 stacks: red on blue and green on yellow", ((R, B), (G, Y))),
+    ("stack all 4 blocks", ((G, R), (Y, G), (B, Y))),
+])
+def test_a_count_typed_as_a_digit_is_read_as_the_word(text, placements):
+    assert _read(text) == [placements]
+
+
+def test_other_digits_stay_as_typed():
+    p = understand("put block 2 on block 3")
+    assert p.kind == "unknown" and p.unknown_words == ("2", "3"), p
+
+
 def test_a_tower_listed_down_to_its_bottom_is_read_from_the_top():
     text = "make a tower of red, green and blue with blue on the bottom"
     assert _read(text) == [((G, B), (R, G))]

@@ -685,13 +685,26 @@ def _any(toks: list[_Tok], cls: str) -> list[_Tok]:
     return [t for t in toks if t.cls == cls]
 
 
+_NUMBER_WORDS = {"1": "one", "2": "two", "3": "three", "4": "four"}
+
+
+def _numbers_as_words(text: str) -> str:
+    """``text`` with a count of 1 to 4 blocks, stacks or towers written as a word ("a 3
+    block tower", "2 stacks", "all 4"); any other digit stays as typed."""
+    count = r"(?<![\w.])([1-4])(?=\s*(?:-\s*)?(?:blocks?|cubes?|stacks?|towers?|piles?|high|tall)\b)"
+    text = re.sub(count, lambda m: _NUMBER_WORDS[m.group(1)], text, flags=re.I)
+    return re.sub(r"(?<=\ball )([1-4])(?![\w.])", lambda m: _NUMBER_WORDS[m.group(1)], text, flags=re.I)
+
+
 def understand(text: str) -> Parse:
     """Parse an instruction (any text) into a :class:`Parse`; never raises. An
     instruction of several placements (see :mod:`dreamplan.language.sequence_parse`)
     gets every placement in order (``Parse.then``; see "Sequences" in the module
-    docstring); anything else is read as one placement (:func:`understand_one`)."""
+    docstring); anything else is read as one placement (:func:`understand_one`).
+    A count of 1 to 4 blocks counts as its word ("a 3 block tower", "all 4")."""
     if not (text and text.strip()):
         return understand_one(text)
+    text = _numbers_as_words(text)
     p = _understand_sequence(text)
     if p is None:
         p = understand_one(text)
