@@ -142,9 +142,38 @@ def test_other_digits_stay_as_typed():
     assert p.kind == "unknown" and p.unknown_words == ("2", "3"), p
 
 
-def test_a_tower_listed_down_to_its_bottom_is_read_from_the_top():
-    text = "make a tower of red, green and blue with blue on the bottom"
-    assert _read(text) == [((G, B), (R, G))]
+@pytest.mark.parametrize("text", [
+    "make a tower of red, green and blue with blue on the bottom",
+    "build a tower of red and green with blue at the bottom",
+    "stack all four: red, green with blue at the bottom",
+    "stack all four blocks: red, green, yellow with blue at the bottom",
+])
+def test_a_list_whose_direction_is_not_said_is_refused(text):
+    p = understand(text)
+    assert p.kind == "unsupported" and "not clear" in p.reason, p
+
+
+@pytest.mark.parametrize("text, words", [
+    ("don't stack the blocks", "not to do"),
+    ("do not stack all four blocks", "not to do"),
+    ("never stack the blocks", "not to do"),
+    ("don't build a tower with red at the bottom, then green, then blue", "not to do"),
+    ("stack the blocks on the left", "'left'"),
+    ("stack all the small blocks", "'small'"),
+    ("stack the blocks in a row", "'row'"),
+    ("stack all four blocks with the big one at the bottom", "'big'"),
+    ("stack all the blocks except the big one", ""),
+    ("stack all blocks with blue at the bottom except red", ""),
+])
+def test_all_four_negated_or_restricted_is_never_the_conventional_tower(text, words):
+    """Words that negate or restrict the request would be dropped by the conventional
+    order: the instruction is refused, naming them."""
+    p = understand(text)
+    assert p.kind == "unsupported" and words in p.reason, p
+
+
+def test_stacking_on_each_other_names_no_block():
+    assert _read("could you stack all four blocks on top of each other please") == [((G, R), (Y, G), (B, Y))]
     assert _read("stack the cubes from the bottom: red, yellow, blue") == [((Y, R), (B, Y))]  # three, as listed
 
 

@@ -1073,6 +1073,22 @@ _ORDER_UP = (("from", "the", "bottom", "up"), ("from", "the", "ground", "up"), (
 _ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"), ("from", "the", "top"),
                ("from", "top"), ("highest", "to", "lowest"), ("top", "first"))
 _ALL_WORDS = {"all", "every", "four"}
+#: filler words that may say where or which, not allowed around a tower of all four
+_PLACE_FILLER = frozenset({"right", "there", "here", "where", "down", "over", "hand", "gripper", "claw", "fingers",
+                           "before", "after", "which", "who", "whose", "what", "whats", "how", "why", "when"})
+#: what negates or restricts a request, as typed ("don't stack the blocks", "all except red")
+_NEG_SAID = frozenset(_NEG | {c for c, full in _CONTRACTIONS.items() if "not" in full.split()})
+#: the only words a tower of all four said without its whole order may hold besides the colours
+#: and the words of a place in the tower: anything else ("on the left", "the small ones",
+#: "in a row") restricts or changes the request, which the conventional order would drop
+_ALL_FOUR_WORDS = frozenset({
+    "stack", "pile", "up", "the", "all", "four", "every", "block", "blocks", "cube", "cubes", "box", "boxes",
+    "into", "in", "a", "one", "single", "tower", "please", "can", "could", "would", "will", "you", "of", "them",
+    "together", "on", "top", "each", "other", "now", "just", "i", "want", "like", "to", "make", "build", "with",
+    "at", "and", "then", "it", "goes", "go", "should", "be", "let", "lets", "us", "kindly", "thanks", "thank",
+    "for", "me", "that", "is", "as", "put", "place", "set", "tall", "high", "piece", "pieces", "cubes", "bricks",
+    "brick", "ones", "boxs", "ahead", "ok", "okay", "robot", "hey", "alright", "id", "blue", "red", "green",
+    "yellow"})
 _BLOCK_NOUNS = ("blocks", "cubes", "boxes")  #: "stack the blocks": all of them
 #: a reference to the block placed just before, for reading a clause on its own
 _PREVIOUS = Reference(text="(the block placed before)", previous=True)
@@ -1539,15 +1555,14 @@ def _partial_tower(items: list[tuple[Reference, str]]) -> tuple[list[str], str] 
     """The four-block tower "all four" with fewer than four blocks placed (the
     conventional order, :func:`dreamplan.language.sequences.conventional_tower`,
     generalised): the block said to be at the bottom first (the first block in the
-    colour order when none is), then the blocks named without a place in the order
-    said, then the unnamed ones in the colour order, the block said to be at the top
-    last. Returns (order bottom first, what was said, e.g. " with red at the bottom"),
-    ([], "") when a block is not named by one of the four colours, or None when the
-    places said do not fit this reading (another block "on" the one before, two
-    bottoms)."""
+    colour order when none is), then the unnamed ones in the colour order, the block
+    said to be at the top last. Returns (order bottom first, what was said, e.g. " with
+    red at the bottom"), ([], "") when a block is not named by one of the four colours,
+    or None when the places said do not fit this reading (a block listed without its
+    place, another block "on" the one before, two bottoms)."""
     tags = [t for _, t in items]
-    if any(t not in ("", "bottom", "top") for t in tags) or tags.count("bottom") > 1 or tags.count("top") > 1:
-        return None
+    if any(t not in ("bottom", "top") for t in tags) or tags.count("bottom") > 1 or tags.count("top") > 1:
+        return None  # blocks listed without their place: which way the list runs is not said
     if not all(r.explicit and len(r.colour_words) == 1 and r.colour_words[0] in COLOURS for r, _ in items):
         return [], ""
     colour = {t: r.colour_words[0] for r, t in items if t}
@@ -1567,6 +1582,13 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     not describe a tower."""
     up = _order_said(words, _ORDER_UP)
     down = _order_said(words, _ORDER_DOWN)
+    bare = re.sub(r"\b(?:on top of|on to|onto|on|upon|atop)\s+(?:each other|one another)\b", " ", text, flags=re.I)
+    if bare != text:  # "stack the blocks on top of each other": a tower, no block named "other"
+        text, stoks = bare, _seq_tokens(bare)
+        words = [t.norm for t in stoks if not t.punct]
+    typed = {t.said for t in stoks if not t.punct}
+    if typed & _NEG_SAID:
+        return None  # "don't stack the blocks", "a tower without red": read by understand_one (refused)
     stack_verb = bool({"stack", "pile"} & set(words))
     all_of = bool(_ALL_WORDS & set(words))
     # "stack the blocks" / "... with yellow at the bottom and red at the top": all of them (not
@@ -1623,6 +1645,12 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     four = all_of and not ({"two", "three"} & set(words))  # "all three" is a tower of three
     partial = _partial_tower(items) if four and len(items) < len(COLOURS) else None
     if partial is not None:
+        extra = [w for w in words if w not in _ALL_FOUR_WORDS | _TOWER_BOTTOM | _TOWER_TOP | _NOUNS | _PLURAL_NOUNS
+                 | (_FILLER - _PLACE_FILLER)]
+        if extra:
+            return Parse("unsupported", f"'{said}' asks for a tower of all four blocks and says more than the order "
+                                        f"({_quote(list(dict.fromkeys(extra)))}), which the planner cannot do; "
+                                        f"{order_help}", corrections=corrections)
         order, said_of = partial
         if not order:
             return Parse("unsupported", f"'{said}' does not say the order of the tower; name the bottom block by its "
@@ -1640,9 +1668,6 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
             if "on" in tags or "bottom" in tags[:-1] or "top" in tags[1:]:
                 return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
                              corrections=corrections)
-            items = items[::-1]
-        elif tags[-1] == "bottom" and not any(tags[:-1]):
-            # "a tower of red, green and blue with blue at the bottom": listed from the top down
             items = items[::-1]
         elif "under" in tags or "top" in tags[:-1] or "bottom" in tags[1:]:
             return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
