@@ -7,7 +7,7 @@ Reads the prospection records of validation-split episodes (never evaluation see
 locates the blocks in each episode's first observation as the runtime does, anchors
 the world model's decoded positions (``imagined_learned``) with
 :func:`dreamplan.planner.anchoring.anchor_blocks` for several (STILL_M, REST_XY_M)
-pairs and prints, over the successful episodes, the share whose final imagined
+pairs (``REST_Z_M`` as shipped) and prints, over the successful episodes, the share whose final imagined
 positions put every block within 1.5 cm of where it ended (the decodes alone
 first), with the 50/90/95th percentiles of the worst block's error [cm].
 """
@@ -49,7 +49,7 @@ def main() -> None:
         return step.get("imagined_learned", step["imagined"])
 
     learned = [worst(key(r["prospection"]["steps"][-1]), r["prospection"]["steps"][-1]["real"]) for r in rows]
-    print(f"{len(rows)} successful episodes; decodes alone: {sum(e <= 1.5 for e in learned)}/{len(rows)} "
+    print(f"REST_Z_M {anchoring.REST_Z_M:.3f} m; {len(rows)} successful episodes; decodes alone: {sum(e <= 1.5 for e in learned)}/{len(rows)} "
           f"within 1.5 cm, worst-block p50/90/95 {np.percentile(learned, [50, 90, 95]).round(2)} cm")
     for still, rest in PAIRS:
         anchoring.STILL_M, anchoring.REST_XY_M = still, rest

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dreamplan.planner.anchoring import REST_XY_M, STILL_M, anchor_blocks
+from dreamplan.planner.anchoring import REST_XY_M, STILL_M, anchor_blocks, uncovered
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Subgoal, task_plan, Task
 
 SEEN = {"red": (0.40, -0.10, 0.0175), "green": (0.50, 0.00, 0.0175),
@@ -61,8 +61,7 @@ def test_what_the_world_model_imagines_elsewhere_is_kept():
     decodes = _decodes(plan, 0.0, np.random.default_rng(2))
     far = np.array(SEEN["green"]) + [STILL_M + 0.02, 0, 0]
     decodes[-1]["green"] = tuple(far)  # an untouched block imagined 5 cm away: the person should see it
-    aside = np.array(SEEN["yellow"]) + [0, 0, 0]
-    decodes[-1]["red"] = tuple(aside + [0, 0, BLOCK_SIZE])  # red imagined on yellow, not on blue
+    decodes[-1]["red"] = tuple(np.array(SEEN["yellow"]) + [0, 0, BLOCK_SIZE])  # red imagined on yellow, not on blue
     anchored = anchor_blocks(plan, decodes, SEEN)
     assert anchored[-1]["green"] == pytest.approx(tuple(far))
     assert np.linalg.norm(np.subtract(anchored[-1]["red"][:2], SEEN["blue"][:2])) > REST_XY_M
@@ -75,6 +74,30 @@ def test_a_block_the_camera_does_not_see_keeps_its_decode():
     anchored = anchor_blocks(plan, decodes, dict(SEEN, yellow=None))
     for step, d in zip(anchored, decodes):
         assert step["yellow"] == pytest.approx(d["yellow"])
-    assert set(anchored[0]) == set(COLOURS)
+        assert step["green"] == pytest.approx(SEEN["green"])  # the others are still anchored
     with pytest.raises(ValueError, match="5 subgoals but 4 steps"):
         anchor_blocks(plan, decodes[:4], SEEN)
+
+
+def test_a_released_block_imagined_beside_its_support_on_the_table_keeps_its_decode():
+    plan = _plan(("red", "blue"))
+    decodes = _decodes(plan, 0.0, np.random.default_rng(4))
+    beside = np.array(SEEN["blue"]) + [0.025, 0, 0]  # 2.5 cm off in xy, on the table: a block lower
+    decodes[-1]["red"] = tuple(beside)
+    assert anchor_blocks(plan, decodes, SEEN)[-1]["red"] == pytest.approx(tuple(beside))
+    decodes[-1]["red"] = tuple(beside + [0, 0, BLOCK_SIZE])  # the same xy one block up: it rests on blue
+    assert anchor_blocks(plan, decodes, SEEN)[-1]["red"] == pytest.approx(
+        (SEEN["blue"][0], SEEN["blue"][1], SEEN["blue"][2] + BLOCK_SIZE))
+
+
+def test_a_block_seen_under_another_is_not_anchored():
+    stacked = dict(SEEN, red=(0.45, 0.15, 0.0175 + BLOCK_SIZE))  # red seen on blue
+    assert uncovered(stacked)["blue"] is None and uncovered(stacked)["red"] is not None
+    plan = _plan(("green", "red"))
+    where = {c: np.array(p) for c, p in stacked.items()}
+    decodes = [{c: tuple(p + [0.004, 0, 0]) for c, p in where.items()} for _ in plan]
+    decodes[-1]["green"] = tuple(where["red"] + [0, 0, BLOCK_SIZE])
+    final = anchor_blocks(plan, decodes, stacked)[-1]
+    assert final["blue"] == pytest.approx(decodes[-1]["blue"])  # its sighting is not used
+    assert final["red"] == pytest.approx(stacked["red"])
+    assert final["green"] == pytest.approx((0.45, 0.15, 0.0175 + 2 * BLOCK_SIZE))

@@ -211,7 +211,8 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
         ep = execute_plan(sim, g, [(s.subgoal, s.goal) for s in part], controller,
                           true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part], on_step=boundary,
-                          step_timeout_s=cfg.step_timeout_s, retreat_first=n > 0)
+                          step_timeout_s=cfg.step_timeout_s, retreat_first=n > 0,
+                          release_retry=False)  # a demonstration keeps the goals it records
         steps += part
         episodes.append(ep)
         placements_ok.append(bool(ep.success))  # the placement criterion right after it

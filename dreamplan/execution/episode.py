@@ -233,7 +233,8 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
                  on_step: Callable[[int, StepOutcome], None] | None = None,
                  step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S,
                  check: StepCheck | None = None, hold_check: bool = True,
-                 final_settle: bool = True, retreat_first: bool = False) -> EpisodeResult:
+                 final_settle: bool = True, retreat_first: bool = False,
+                 release_retry: bool = True) -> EpisodeResult:
     """Execute a plan in order with ``controller``, stopping at the first failed step.
 
     ``plan`` is a list of (subgoal, end-effector goal) pairs, or of subgoals whose goals
@@ -253,7 +254,8 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     turns this off: its decisions come from the monitor, which sees only what the
     robot sees). ``final_settle``: let the scene settle 0.5 s after the last step.
     A release whose goal the controller finds in collision is retried a few mm higher
-    (:func:`release_higher`; the step's goal and note say so). A step that follows a
+    (:func:`release_higher`; the step's goal and note say so) unless ``release_retry``
+    is off (data collection: a demonstration records the goals it was given). A step that follows a
     release (the next placement of a sequence) starts with
     :func:`retreat`; ``retreat_first``: so does step 0 (the plan continues after one
     that ended with a release).
@@ -279,7 +281,7 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
         else:
             sg, pg = item
         res, ok, failure, message = execute_goal(sim, controller, pg, step_timeout_s)
-        if sg.verb == "release" and failure is FailureKind.GOAL_IN_COLLISION:
+        if release_retry and sg.verb == "release" and failure is FailureKind.GOAL_IN_COLLISION:
             higher = release_higher(sim, controller, pg, step_timeout_s)
             if higher is not None:
                 pg, res, ok, failure, message = higher

@@ -297,7 +297,7 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
         tiles.append(rgb)
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     sheet = out_dir / "imagined_contact_sheet.png"
-    if frames is None or cut is None:
+    if frames is None or cut is None:  # (cut is set exactly when frames are: for the type checker)
         save_png(sheet, _plan_sheet(plan, tiles, captions))
         return {"steps": files, "contact_sheet": str(sheet)}
     from dreamplan.pictures.overlay import prospection_sheet

@@ -5,11 +5,11 @@ keeps the scene instead: for each imagined step it takes the FIRST observation (
 RGB-D), cuts every block's patch out of it (the blocks are located in the camera image
 with :func:`dreamplan.perception.blocks.locate_blocks`, never read from a simulator),
 fills each hole with the table around it (onion-peel inpainting), and pastes each block
-at the pixel the world model predicts for it after that step
-(the projection of :attr:`dreamplan.planner.planner.ImaginedStep.blocks` through the
-observation's camera, so the picture agrees with ``imagined_blocks`` in plan.json;
-``ImaginedStep.pixels`` is the model's own keypoint pixel, which may sit a few pixels
-off that projection), scaled by the ratio of its
+at the pixel the plan puts it after that step
+(the projection of :attr:`dreamplan.planner.planner.ImaginedStep.blocks`, the world
+model's decode anchored to the blocks seen (:mod:`dreamplan.planner.anchoring`), through
+the observation's camera, so the picture agrees with ``imagined_blocks`` in plan.json),
+scaled by the ratio of its
 camera-frame depths (where it is seen / where it is predicted), far blocks first, so a
 block stacked on another is drawn over it. Optionally the arm is taken from the
 learned image (pixels where the learned frame differs strongly from the first

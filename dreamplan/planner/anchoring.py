@@ -13,9 +13,12 @@ the camera's calibration, what the robot sees; never a simulator pose), step by 
 
 1. A block the step does not carry, whose decode stays within ``STILL_M`` of where it
    stood at the step before (where it is seen, before the first step), stays exactly
-   there: the world model says it does not move, the camera says where it is.
+   there: the world model says it does not move, the camera says where it is. A block
+   seen with another on top of it counts as not seen (its top face is hidden, and its
+   centre, estimated from its sides, is 1.5 cm off at the median).
 2. The block a ``release`` puts down, when its decode lies within ``REST_XY_M`` (xy)
-   of the block it is released on, rests on that block: its xy, its top plus one block.
+   and ``REST_Z_M`` (z) of resting on the block it is released on, rests on that block:
+   that block's x, y, and its centre plus one block (``BLOCK_SIZE``) up.
 3. Otherwise the decode is kept: a carried block, a block the camera does not see
    (until a release rests it on a block), or a block the world model imagines
    elsewhere (the person should see that). A block whose decode was kept is compared
@@ -34,10 +37,11 @@ import numpy as np
 
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Subgoal
 
-__all__ = ["STILL_M", "REST_XY_M", "anchor_blocks"]
+__all__ = ["STILL_M", "REST_XY_M", "REST_Z_M", "anchor_blocks", "uncovered"]
 
 STILL_M = 0.03  #: a decode this close [m] to where an uncarried block was means it stays there
 REST_XY_M = 0.035  #: a released block decoded within a block's width [m, xy] of its support rests on it
+REST_Z_M = 0.025  #: ... and within this [m, z] of one block above the support's centre (a block beside it on the table is 3.5 cm lower)
 
 Position = tuple[float, float, float]
 
@@ -52,8 +56,7 @@ def anchor_blocks(subgoals: Sequence[Subgoal], learned: Sequence[Mapping[str, Se
     for the rules."""
     if len(subgoals) != len(learned):
         raise ValueError(f"{len(subgoals)} subgoals but {len(learned)} steps of decoded positions")
-    before: dict[str, np.ndarray | None] = {c: None if seen.get(c) is None else np.asarray(seen[c], float)
-                                            for c in COLOURS}
+    before: dict[str, np.ndarray | None] = dict(uncovered(seen))
     out: list[dict[str, Position]] = []
     for sg, decoded in zip(subgoals, learned):
         d = {c: np.asarray(decoded[c], float) for c in COLOURS}
@@ -67,8 +70,22 @@ def anchor_blocks(subgoals: Sequence[Subgoal], learned: Sequence[Mapping[str, Se
         if sg.verb == "release" and sg.with_obj in now and sg.to_obj in now:
             support = now[sg.to_obj]
             rest = np.array([support[0], support[1], support[2] + BLOCK_SIZE])
-            if float(np.linalg.norm(d[sg.with_obj][:2] - rest[:2])) <= REST_XY_M:
+            off = d[sg.with_obj] - rest
+            if float(np.linalg.norm(off[:2])) <= REST_XY_M and abs(float(off[2])) <= REST_Z_M:
                 now[sg.with_obj] = anchored[sg.with_obj] = rest
         out.append({c: (float(p[0]), float(p[1]), float(p[2])) for c, p in now.items()})
         before = anchored
+    return out
+
+
+def uncovered(seen: Mapping[str, Sequence[float] | None]) -> dict[str, np.ndarray | None]:
+    """The sightings anchoring may use, {colour: centre (3,) [m] or None}: a block seen
+    with another seen block on top of it (within a block's width in xy, its centre more
+    than half a block higher) is dropped, since its top face is hidden."""
+    pos = {c: np.asarray(seen[c], float) for c in COLOURS if seen.get(c) is not None}
+    out: dict[str, np.ndarray | None] = {c: None for c in COLOURS}
+    for c, p in pos.items():
+        covered = any(o != c and float(np.hypot(*(q[:2] - p[:2]))) < BLOCK_SIZE and q[2] - p[2] > BLOCK_SIZE / 2
+                      for o, q in pos.items())
+        out[c] = None if covered else p
     return out

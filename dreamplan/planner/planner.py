@@ -148,6 +148,8 @@ class ImaginedPlan:
             out["imagined_pixels"] = [{c: [round(float(v), 2) for v in p] for c, p in s.pixels.items()}
                                       for s in self.steps if s.pixels is not None]
             out["imagined_blocks_learned"] = self.imagined_blocks(learned=True)
+            out["imagined_pixels_learned"] = [{c: [round(float(v), 2) for v in p] for c, p in s.learned_pixels.items()}
+                                              for s in self.steps if s.learned_pixels is not None]
         if self.roles is not None:
             out["roles"] = {"pick": {c: round(p, 4) for c, p in self.roles[0].items()},
                             "place": {c: round(p, 4) for c, p in self.roles[1].items()}}
