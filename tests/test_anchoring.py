@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dreamplan.planner.anchoring import REST_XY_M, STILL_M, anchor_blocks, uncovered
-from dreamplan.tasks import BLOCK_SIZE, COLOURS, Subgoal, task_plan, Task
+from dreamplan.tasks import BLOCK_SIZE, Subgoal, task_plan, Task
 
 SEEN = {"red": (0.40, -0.10, 0.0175), "green": (0.50, 0.00, 0.0175),
         "yellow": (0.35, 0.12, 0.0175), "blue": (0.45, 0.15, 0.0175)}
