@@ -101,3 +101,17 @@ def test_a_block_seen_under_another_is_not_anchored():
     assert final["blue"] == pytest.approx(decodes[-1]["blue"])  # its sighting is not used
     assert final["red"] == pytest.approx(stacked["red"])
     assert final["green"] == pytest.approx((0.45, 0.15, 0.0175 + 2 * BLOCK_SIZE))
+
+
+def test_an_uncarried_block_imagined_away_for_a_step_is_shown_there_then_back_where_it_stood():
+    """In a tower the world model may lift the block under the carried one for a step; it is
+    shown where imagined at that step, and where it stands afterwards."""
+    plan = _plan(("red", "blue"), ("green", "red"))
+    decodes = _decodes(plan, 0.0, np.random.default_rng(5))
+    lift2 = 7  # the second placement's lift (green carried)
+    decodes[lift2]["red"] = tuple(np.array(decodes[lift2]["red"]) + [0, 0, 0.035])
+    anchored = anchor_blocks(plan, decodes, SEEN)
+    on_blue = (SEEN["blue"][0], SEEN["blue"][1], SEEN["blue"][2] + BLOCK_SIZE)
+    assert anchored[lift2]["red"] == pytest.approx(decodes[lift2]["red"])
+    assert anchored[lift2 + 1]["red"] == pytest.approx(on_blue) and anchored[-1]["red"] == pytest.approx(on_blue)
+    assert anchored[-1]["green"] == pytest.approx((on_blue[0], on_blue[1], on_blue[2] + BLOCK_SIZE))

@@ -19,10 +19,10 @@ the camera's calibration, what the robot sees; never a simulator pose), step by 
 2. The block a ``release`` puts down, when its decode lies within ``REST_XY_M`` (xy)
    and ``REST_Z_M`` (z) of resting on the block it is released on, rests on that block:
    that block's x, y, and its centre plus one block (``BLOCK_SIZE``) up.
-3. Otherwise the decode is kept: a carried block, a block the camera does not see
-   (until a release rests it on a block), or a block the world model imagines
-   elsewhere (the person should see that). A block whose decode was kept is compared
-   with nothing at the next step: it keeps its decodes until a release rests it.
+3. Otherwise the decode is kept: a carried block (from the step that carries it until
+   a release rests it on a block), a block the camera does not see, or a block the
+   world model imagines elsewhere without carrying it: shown there at that step (the
+   person should see it), while the next step is compared with where it stood.
 
 The decodes themselves stay in the plan (``learned_blocks``, ``imagined_blocks_learned``
 in ``plan.json``). The thresholds were chosen on validation-split seeds
@@ -66,7 +66,8 @@ def anchor_blocks(subgoals: Sequence[Subgoal], learned: Sequence[Mapping[str, Se
             was = before[c]
             stays = c != sg.with_obj and was is not None and float(np.linalg.norm(d[c] - was)) <= STILL_M
             now[c] = was if stays else d[c]  # type: ignore[assignment]
-            anchored[c] = was if stays else None
+            # an uncarried block imagined elsewhere is shown there, and still stands where it stood
+            anchored[c] = None if c == sg.with_obj else was
         if sg.verb == "release" and sg.with_obj in now and sg.to_obj in now:
             support = now[sg.to_obj]
             rest = np.array([support[0], support[1], support[2] + BLOCK_SIZE])
