@@ -226,3 +226,27 @@ def test_a_terminal_is_asked_which_reading_and_the_chosen_one_runs(tmp_path):
     moved = {c for c in rep["blocks_initial"] if np.linalg.norm(np.asarray(rep["blocks_final"][c])
                                                                  - np.asarray(rep["blocks_initial"][c])) > 0.01}
     assert rep["success"] and moved == {alt["pick"]}  # the chosen block, and only it, moved
+
+
+def test_a_table_of_a_block_colour_does_not_hide_where_that_block_is():
+    """The verdict's view of the blocks counts only pixels standing out of the table:
+    a blue table does not make the blue block as wide as the table."""
+    import dataclasses
+
+    import numpy as np
+
+    from dreamplan.planner.verdict import seen_colours
+    from dreamplan.sim.camera import CameraModel
+    from dreamplan.sim.loader import load_scene
+
+    sim = load_scene(seed=4)
+    obs, cam = sim.observe(), CameraModel.from_sim(sim)
+    points = cam.backproject(obs.depth)
+    table = points[..., 2] < 0.002
+    rgb = obs.rgb.copy()
+    rgb[table] = (40, 70, 220)  # the table painted blue
+    painted = dataclasses.replace(obs, rgb=rgb)
+    true_x = float(cam.project(np.asarray(sim.block_positions()["blue"])[None], obs.rgb.shape[0])[0, 0]) / obs.rgb.shape[0]
+    seen = seen_colours(painted, cam, distances=False)
+    assert abs(seen["blue"].image_x - true_x) < 0.03
+    assert abs(seen_colours(painted, None)["blue"].image_x - true_x) > abs(seen["blue"].image_x - true_x)

@@ -217,12 +217,18 @@ class _Seen:
     distance: float | None
 
 
-def seen_colours(obs: "Observation", camera: "CameraModel | None" = None) -> dict[str, _Seen]:
-    """The blocks the camera sees in ``obs``, by colour (those it does not see are absent)."""
-    from dreamplan.perception.blocks import MIN_PIXELS, colour_masks
+def seen_colours(obs: "Observation", camera: "CameraModel | None" = None,
+                 distances: bool = True) -> dict[str, _Seen]:
+    """The blocks the camera sees in ``obs``, by colour (those it does not see are absent).
 
-    masks = colour_masks(obs.rgb)
+    With the camera's calibration, only pixels standing out of the table plane count
+    (as :func:`dreamplan.perception.blocks.locate_blocks` does): a table of a block's
+    colour would otherwise make that block as wide as the table. ``distances``: also
+    each block's distance from the robot (with a calibration)."""
+    from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks
+
     points = camera.backproject(obs.depth) if camera is not None else None
+    masks = colour_masks(obs.rgb, above=None if points is None else points[..., 2] > ABOVE_TABLE_M)
     out: dict[str, _Seen] = {}
     w = obs.rgb.shape[1]
     for c in COLOURS:
@@ -233,7 +239,7 @@ def seen_colours(obs: "Observation", camera: "CameraModel | None" = None) -> dic
         h, _, _ = colorsys.rgb_to_hsv(*(rgb / 255.0))
         cols = np.nonzero(mask)[1]
         dist = None
-        if points is not None:  # the centre of the block's visible points, as perception.blocks does
+        if points is not None and distances:  # the centre of the block's visible points, as perception.blocks does
             pts = points[mask]
             dist = float(np.hypot(pts[:, 0].mean(), pts[:, 1].mean()))
         out[c] = _Seen(tuple(float(v) for v in rgb), 360.0 * h, float((cols.mean() + 0.5) / w), dist)
@@ -509,8 +515,9 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     if parse.kind in ("unsupported", "unknown", "impossible"):
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
     props = {w for a, b in parse.placements for w in (*a.properties, *b.properties)}
-    # distances from the robot cost a back-projection of the depth map: only when a word needs them
-    seen = seen_colours(first, camera if props & _DISTANCE_WORDS else None)
+    # the blocks as seen standing out of the table (with the calibration), distances only when a word needs them
+    seen = seen_colours(first, camera if camera is not None else getattr(first, "camera", None),
+                        distances=bool(props & _DISTANCE_WORDS))
     all_options, why, grounding = sequence_readings(parse, seen)
     if not all_options:
         return Verdict("impossible", why, grounding=grounding, latency_s=time.perf_counter() - t0, **base)
