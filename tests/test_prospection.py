@@ -212,3 +212,21 @@ def test_eval_prospection_records(tiny_model, tmp_path):
     assert agg["episodes"] == 1 and agg["per_step"][0]["episodes"] == 1
     assert (tmp_path / "gallery_prospection.png").read_bytes()[:4] == b"\x89PNG"
     assert "## Prospection" in (tmp_path / "results.md").read_text()
+
+
+def test_a_block_put_on_another_leaves_the_one_below_visible(scene):
+    """In the composed frame the block below a stack keeps its visible front face (the
+    block on top is pasted without the soft rim that blends a patch into the table)."""
+    from dreamplan.tasks import BLOCK_SIZE
+
+    _, obs, seen = scene
+    cut = cut_scene(obs)
+    blocks = {c: tuple(s.position) for c, s in seen.items()}
+    blocks["red"] = tuple(np.asarray(seen["blue"].position) + [0.0, 0.0, BLOCK_SIZE])
+    frame = compose_frame(cut, blocks)
+    size = obs.rgb.shape[0]
+    where = {c: obs.camera.project(np.asarray(p)[None], size)[0] for c, p in blocks.items()}
+    assert visible(frame.rgb, "red", where["red"], size)
+    assert visible(frame.rgb, "blue", where["blue"], size)
+    for c in ("green", "yellow"):
+        assert visible(frame.rgb, c, where[c], size)

@@ -24,6 +24,7 @@ where it is (the world model's jitter of a few millimetres is not shown).
 from __future__ import annotations
 
 import colorsys
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,8 @@ __all__ = ["MOVE_THRESHOLD_M", "BlockPatch", "SceneCutout", "ComposedFrame", "cu
            "compose_plan", "inpaint", "moved_blocks"]
 
 MOVE_THRESHOLD_M = 0.01  #: a block predicted farther than this from where it is seen has moved [m]
+#: a block put on another is pasted with its core pixels only, at its own size (see compose_frame)
+STACKED_CORE_ONLY = True
 _PATCH_RADIUS_PX = 9  #: a block's pixels lie within this distance of its centroid (96 px) [px]
 _ARM_DIFF = 45.0  #: learned-vs-observation difference above which a pixel is taken as arm [grey levels]
 
@@ -219,6 +222,13 @@ def _flat_patch(colour: str, pixel: np.ndarray, depth_m: float, camera: CameraMo
                       np.ones((side, side), np.float32), origin, np.asarray(pixel, float), np.zeros(3), depth_m)
 
 
+def _standing_on_blocks(blocks: dict[str, tuple[float, float, float]]) -> set[str]:
+    """The blocks of ``blocks`` {colour: (x, y, z)} [m] standing on another of them."""
+    from dreamplan.tasks import supports
+
+    return {c for c, b in supports({c: np.asarray(p, float) for c, p in blocks.items()}).items() if b is not None}
+
+
 def moved_blocks(cut: SceneCutout, blocks: dict[str, tuple[float, float, float]]) -> tuple[str, ...]:
     """The blocks whose predicted position ``blocks`` {colour: (x, y, z)} [m] is farther
     than :data:`MOVE_THRESHOLD_M` from where the first observation shows them (a block
@@ -283,7 +293,13 @@ def compose_frame(cut: SceneCutout, blocks: dict[str, tuple[float, float, float]
             p = _flat_patch(c, at, depth, cut.camera, size)
         order.append((depth, c, p, at, p.depth_m / max(depth, 1e-3) if p.depth_m > 0 else 1.0))
     drawn = {}
+    on_block = _standing_on_blocks(blocks)
     for _, c, p, at, scale in sorted(order, key=lambda t: -t[0]):
+        if STACKED_CORE_ONLY and c in on_block and c in moved:
+            # a block put on another covers it as far as the block reaches, without the soft rim
+            # that blends a patch into the table: the block below keeps its visible front face
+            p = dataclasses.replace(p, alpha=np.where(p.alpha >= 1.0, 1.0, 0.0).astype(p.alpha.dtype))
+            scale = 1.0
         _paste(canvas, p, at, float(np.clip(scale, 0.25, 4.0)))
         drawn[c] = (float(at[0]), float(at[1]))
     return ComposedFrame(np.clip(np.rint(canvas), 0, 255).astype(np.uint8), drawn, moved)
