@@ -1,0 +1,48 @@
+"""Is the block below a stack still visible in the composed final frame?
+
+    python benchmarks/stacked_composition.py --scenes 60
+
+Validation-split seeds only (1, 11, 21, ...; never evaluation seeds). Runs the
+``prospection`` evaluation episode (templated command, shipped model, rrt-connect) with
+the block put on another pasted with its soft rim and scaled by depth (before) and with
+its core pixels at its own size (``dreamplan.pictures.prospection.STACKED_CORE_ONLY``,
+shipped), and counts, over the successful episodes, in how many final frames the
+colour-blob test sees the block below (composed and real) and the moved block.
+"""
+
+from __future__ import annotations
+
+import argparse
+from multiprocessing import Pool
+
+
+def _episode(args: tuple[int, bool]) -> tuple[bool, bool, bool] | None:
+    seed, core_only = args
+    import dreamplan.pictures.prospection as prospection
+    from dreamplan.evaluation.runner import evaluate_episode
+    from dreamplan.planner.planner import default_model_dir
+
+    prospection.STACKED_CORE_ONLY = core_only
+    rec = evaluate_episode((str(default_model_dir()), "prospection", seed))
+    if not rec["success"]:
+        return None
+    final = rec["prospection"]["steps"][-1]
+    below = rec["goal"]["place"]
+    return final["visible"]["composed"][below], final["visible"]["real"][below], final["visible"]["composed"][final["moved"]]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=60)
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    for core_only in (False, True):
+        with Pool(a.workers) as pool:
+            rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only) for i in range(a.scenes)]) if r]
+        print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
+              f"{sum(r[0] for r in rs)}/{len(rs)} composed final frames ({sum(r[1] for r in rs)} real), "
+              f"moved block in {sum(r[2] for r in rs)}")
+
+
+if __name__ == "__main__":
+    main()
