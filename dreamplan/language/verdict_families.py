@@ -102,7 +102,7 @@ _IMPOSSIBLE_HELD = ("place the smallest cube on {B}", "put the round one on the 
                     "stack the {A} cube on the {A} cube")
 _UNSUPPORTED = ("move {A} to the left", "put {A} next to {B}", "pick up {A}", "push {A} forward",
                 "what colour is the leftmost block?", "hello robot", "don't move anything", "put {A} under {B}",
-                "throw the {A} block", "stack all the blocks",
+                "throw the {A} block", "stack all the blocks in a row",
                 "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}", "rotate {A}",
                 "bring me the {A} block", "is {A} on {B}?", "thank you")
 _UNSUPPORTED_HELD = ("slide {A} towards {B}", "could you tell me where {A} is?", "put {A} behind {B}",
