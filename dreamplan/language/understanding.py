@@ -1565,13 +1565,10 @@ def _partial_tower(items: list[tuple[Reference, str]]) -> tuple[list[str], str] 
         return None  # blocks listed without their place: which way the list runs is not said
     if not all(r.explicit and len(r.colour_words) == 1 and r.colour_words[0] in COLOURS for r, _ in items):
         return [], ""
-    colour = {t: r.colour_words[0] for r, t in items if t}
-    listed = [r.colour_words[0] for r, t in items if not t]
-    rest = [c for c in COLOURS if c not in listed and c not in colour.values()]
-    bottom = colour.get("bottom")
-    if bottom is None:
-        bottom = listed.pop(0) if listed else rest.pop(0)
-    order = [bottom, *listed, *rest] + ([colour["top"]] if "top" in colour else [])
+    colour = {t: r.colour_words[0] for r, t in items}
+    rest = [c for c in COLOURS if c not in colour.values()]
+    bottom = colour["bottom"] if "bottom" in colour else rest.pop(0)
+    order = [bottom, *rest] + ([colour["top"]] if "top" in colour else [])
     said_of = "".join(f" with {colour[t]} at the {t}" if i == 0 else f" and {colour[t]} at the {t}"
                       for i, t in enumerate(t for t in ("bottom", "top") if t in colour))
     return order, said_of
