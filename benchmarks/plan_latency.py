@@ -4,7 +4,7 @@
     python benchmarks/plan_latency.py --model models/dreamcell --repeats 200
     python benchmarks/plan_latency.py --profile       # + time per onnxruntime graph call
     python benchmarks/plan_latency.py --ort-profile plan   # + onnxruntime's per-node profile of a graph
-    python benchmarks/plan_latency.py --threads 2     # onnxruntime with 2 intra-op threads
+    python benchmarks/plan_latency.py --threads 1     # onnxruntime (and torch) on one intra-op thread
     python benchmarks/plan_latency.py --variant /tmp/old/models/dreamcell   # + a format-2 model, same run
 
 "verdict + plan" = ``dreamplan.planner.verdict.decide`` (what ``dreamplan run`` and
@@ -17,8 +17,10 @@ sixth says the plan ends; "3 placements" times a four-block tower, which also ru
 15-step ``plan_long``), roll the predictor forward and compute the
 actor's goal for each step; "with images" also decodes the predicted RGB-D of every
 step. The torch path runs the same weights (``dreamcell.pt`` in the model directory)
-part by part (``reference_plan``, decoder in one call for the five latents). All
-paths run on one thread unless ``--threads`` and are timed in rotating blocks of 10
+part by part (``reference_plan`` over the steps that have a goal, decoder in one call
+for the five latents). All paths run on the runtime's default number of intra-op
+threads (``dreamplan.planner.planner.default_threads``: two on a machine with two
+cores or more) unless ``--threads``, and are timed in rotating blocks of 10
 consecutive calls (A x 10, B x 10, C x 10, A x 10, ...; see :func:`interleaved`) so
 that load from other processes hits them alike while each runs with warm caches;
 figures are medians and 90th percentiles over ``--repeats`` calls after 5 warm-up
@@ -109,7 +111,8 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="model directory (default: the shipped model)")
     ap.add_argument("--repeats", type=int, default=100)
     ap.add_argument("--seed", type=int, default=3, help="scene seed of the observation (a training seed)")
-    ap.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="intra-op threads of onnxruntime and torch (default: the runtime's default)")
     ap.add_argument("--profile", action="store_true", help="also time every onnxruntime graph call")
     ap.add_argument("--variant", action="append", default=[],
                     help="another model directory to time in the same run (format 3, or format 2: the "
@@ -123,14 +126,12 @@ def main() -> None:
     import numpy as np
     import onnxruntime as ort
 
-    from dreamplan.planner.planner import Planner, session_options
+    from dreamplan.planner.planner import Planner, default_threads
     from dreamplan.sim.loader import load_scene
 
-    planner = Planner.load(a.model)
-    if a.threads != 1:
-        opts = session_options(a.threads)
-        planner.sessions = {g: ort.InferenceSession(s._model_path, opts, providers=["CPUExecutionProvider"])
-                            for g, s in planner.sessions.items()}
+    if a.threads is None:
+        a.threads = default_threads()
+    planner = Planner.load(a.model, threads=a.threads)
     from dreamplan.planner.verdict import decide
     from dreamplan.sim.camera import CameraModel
 
@@ -161,7 +162,7 @@ def main() -> None:
             fns[f"{v} plan"] = lambda p2=p2: p2.imagine(obs, text, images=False)
             fns[f"{v} plan_with_images"] = lambda p2=p2: p2.imagine(obs, text, images=True)
         else:
-            p3 = variants[v] = Planner.load(v)
+            p3 = variants[v] = Planner.load(v, threads=a.threads)
             fns[f"{v} plan"] = lambda p3=p3: p3.imagine(obs, text, images=False)
             if "images" in p3.sessions:  # development exports before the images graph lack it
                 fns[f"{v} plan_with_images"] = lambda p3=p3: p3.imagine(obs, text, images=True)
@@ -182,10 +183,13 @@ def main() -> None:
         tok = torch.from_numpy(ids)
         cam = torch.from_numpy(obs.camera.vector()[None]) if model.cfg.camera_geometry else None
 
+        # the steps of one placement with a goal (a plan graph that probes the end runs one
+        # more subgoal head: an LSTM step, not timed here)
+        steps = plan_steps(model.cfg) - (plan_steps(model.cfg) < model.cfg.horizon)
+
         @torch.no_grad()
         def torch_plan(images: bool) -> None:
-            # as many steps as the runtime's plan graph runs for one placement
-            latents = reference_plan(model, tok, model.encoder(x, x, j), None, cam, plan_steps(model.cfg))[3]
+            latents = reference_plan(model, tok, model.encoder(x, x, j), None, cam, steps)[3]
             if images:  # the images graph's work: decoded images and imagined block positions
                 model.decoder(latents[0])
                 model.keypoints(latents[0], None if cam is None else cam.expand(len(latents[0]), -1))

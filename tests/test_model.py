@@ -164,11 +164,12 @@ def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run
 
 def test_export_manifest_and_parity(tiny_model):
     man = json.loads((tiny_model / "manifest.json").read_text())
-    assert man["format"] == "dreamplan.model/5"
+    assert man["format"] == "dreamplan.model/6"
     assert set(man["graphs"]) == {"encoder", "plan", "images", "actor", "decoder", "plan_long"}
     assert man["horizon"] == 15 and man["plan_steps"] == 6 and man["end_of_plan"] is True
     assert set(man["parity"]["max_abs_diff"]) == {"encoder", "actor", "decoder", "plan.logits", "plan.goals",
-                                                  "plan.states", "plan.roles", "images", "images.blocks", "images.pixels"}
+                                                  "plan.states", "plan.roles", "plan.blocks", "plan.pixels", "images",
+                                                  "images.last_blocks", "images.last_pixels"}
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4
     for key in ("vocabulary", "verbs", "objects", "image", "joints", "training", "metrics", "files"):
         assert key in man

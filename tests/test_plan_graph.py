@@ -1,5 +1,7 @@
-"""The fused ``plan`` graph (format 3) plans exactly as the model run part by part, step
-by step (what the format-2 runtime did with seven graphs); old formats are refused."""
+"""The fused ``plan`` graph (format 3 and later) plans exactly as the model run part by
+part, step by step (what the format-2 runtime did with seven graphs); the end probe of
+format 6 and its block readouts; a format-5 model still plans the same; old formats are
+refused."""
 
 import json
 import shutil
@@ -13,6 +15,7 @@ torch = pytest.importorskip("torch")
 
 from dreamplan.planner.planner import ModelError, Planner  # noqa: E402
 from dreamplan.training.export import PlanGraph, reexport_model, reference_plan  # noqa: E402
+from dreamplan.training.frames import POS_CENTER, POS_SCALE  # noqa: E402
 from dreamplan.training.train import load_run  # noqa: E402
 
 TEXTS = ("put red on blue", "stack the yellow block on the green one", "green onto red please")
@@ -59,6 +62,85 @@ def test_torch_plan_graph_equals_the_parts(tiny_run, tiny_model):
 
 
 @torch.no_grad()
+def test_end_probe_skips_the_last_goal_and_reads_out_blocks(tiny_run, tiny_model):
+    """The ``plan`` graph of a model that ends its plans: six subgoal heads, five goals
+    and states (the sixth step only says whether the plan ends), and the block
+    positions [m] / pixels [px] of every state it computes, as the model's keypoints."""
+    model, vocab, _, _ = load_run(tiny_run)
+    planner = Planner.load(tiny_model)
+    graph = PlanGraph(model, 6, probe_end=True).eval()
+    obs0, obst = _scene(4, planner)
+    z = _latent(model, planner, obs0, obst)
+    cam = torch.from_numpy(obst.camera.vector()[None])
+    for text in TEXTS:
+        words = torch.from_numpy(planner.encode_instruction(text)[0])
+        logits, subgoals, goals, latents, _ = reference_plan(model, words, z, None, cam, 6)
+        got_logits, got_sub, got_goals, states, _, blocks, pixels = graph(words, z, cam)
+        assert got_logits.shape[1] == got_sub.shape[1] == 6
+        assert goals.shape[1] == 6 and got_goals.shape[1] == states.shape[1] == blocks.shape[1] == 5
+        assert torch.equal(got_sub, subgoals)
+        assert float((got_goals - goals[:, :5]).abs().max()) < 1e-5
+        want_states = torch.cat([z[:, None], latents[:, :4]], 1)
+        assert float((states - want_states).abs().max()) < 1e-5
+        uv, _, pos = model.keypoints(want_states[0], cam.expand(5, -1))
+        assert float((blocks[0] - (torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pos)).abs().max()) < 1e-5
+        assert float((pixels[0] - (uv + 1) * (model.cfg.image_size / 2)).abs().max()) < 1e-3
+
+
+class _Format5Images(torch.nn.Module):
+    """The ``images`` graph as format 5 exported it: block positions after every step."""
+
+    def __init__(self, m) -> None:
+        super().__init__()
+        self.m = m
+
+    def forward(self, states, g, cam):
+        b, hz = states.shape[:2]
+        z = torch.cat([states[:, 1:], self.m.predictor(states[:, -1], g)[:, None]], 1).flatten(0, 1)
+        x = self.m.decoder(z)
+        uv, _, pos = self.m.keypoints(z, cam[:, None].expand(-1, hz, -1).reshape(-1, cam.shape[1]))
+        blocks = torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pos
+        return x.view(b, hz, *x.shape[1:]), blocks.view(b, hz, 4, 3), ((uv + 1) * (self.m.cfg.image_size / 2)).view(
+            b, hz, 4, 2)
+
+
+def test_a_format5_model_still_plans_and_places_blocks_the_same(tiny_run, tiny_model, tmp_path):
+    """A model exported before format 6 (``images`` gives the blocks after every step,
+    ``plan`` none) is read as before: the same plan, imagined blocks and pixels."""
+    import warnings
+
+    from dreamplan.data.shards import sha256_file
+    from dreamplan.sim.loader import load_scene
+
+    model, _, _, _ = load_run(tiny_run)
+    old = tmp_path / "f5"
+    shutil.copytree(tiny_model, old)
+    q = model.cfg.image_size // 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(_Format5Images(model).eval(),
+                          (torch.randn(1, 5, model.cfg.z_ch, q, q), torch.zeros(1, 15), torch.zeros(1, 13)),
+                          str(old / "images.onnx"), input_names=["states", "g", "camera"],
+                          output_names=["image", "blocks", "pixels"], opset_version=17, dynamo=False,
+                          dynamic_axes={"states": {0: "batch", 1: "steps"}, "image": {0: "batch", 1: "steps"}})
+    man = json.loads((old / "manifest.json").read_text())
+    man["format"] = "dreamplan.model/5"
+    man["files"]["images.onnx"] = sha256_file(old / "images.onnx")
+    write_manifest(old, man)
+    obs = load_scene(seed=6).observe()
+    a = Planner.load(tiny_model).imagine(obs, "put red on blue")
+    b = Planner.load(old).imagine(obs, "put red on blue")
+    assert [s.subgoal for s in a.steps] == [s.subgoal for s in b.steps]
+    assert len(a.imagined_blocks(learned=True)) == len(a.steps)
+    for x, y in zip(a.imagined_blocks(learned=True), b.imagined_blocks(learned=True)):
+        assert max(abs(u - v) for c in x for u, v in zip(x[c], y[c])) < 1e-5
+    for sa, sb in zip(a.steps, b.steps):
+        assert max(abs(u - v) for c in sa.learned_pixels for u, v in zip(sa.learned_pixels[c],
+                                                                          sb.learned_pixels[c])) < 1e-3
+        assert np.abs(sa.rgb.astype(int) - sb.rgb.astype(int)).max() <= 1
+
+
+@torch.no_grad()
 def test_onnx_runtime_plans_equal_the_unfused_path(tiny_run, tiny_model):
     """Planner.imagine (encoder + fused plan + one batched decoder call) against torch
     run part by part: identical subgoals, goals within 1e-5, the same images."""
@@ -99,7 +181,8 @@ def test_old_format_is_refused(tiny_model, tmp_path):
     man = json.loads((old / "manifest.json").read_text())
     man["format"] = "dreamplan.model/2"
     (old / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4' or 'dreamplan.model/5'; re-export"):
+    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4' or "
+                                         r"'dreamplan.model/5' or 'dreamplan.model/6'; re-export"):
         Planner.load(old)
 
 

@@ -149,8 +149,8 @@ _PLANNERS: dict[str, Any] = {}
 def _planner(model: str):
     from dreamplan.planner.planner import Planner
 
-    if model not in _PLANNERS:
-        _PLANNERS[model] = Planner.load(model)
+    if model not in _PLANNERS:  # one thread: workers plan side by side
+        _PLANNERS[model] = Planner.load(model, threads=1)
     return _PLANNERS[model]
 
 

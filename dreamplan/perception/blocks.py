@@ -66,18 +66,29 @@ def colour_masks(rgb: np.ndarray, above: np.ndarray | None = None) -> dict[str, 
     """Per block colour, a boolean (H, W) mask of the pixels that show it: each
     coloured pixel goes to the block colour of the nearest hue (within
     ``HUE_TOLERANCE``). ``above`` (H, W) bool: the pixels known to stand out of the table
-    plane; only they are considered, with the lower saturation threshold. Without it,
-    colour alone decides (stricter saturation)."""
-    h, s, v = hue_saturation_value(rgb)
+    plane; only they are considered (and only their colour is computed: a few percent
+    of the image), with the lower saturation threshold. Without it, colour alone
+    decides (stricter saturation)."""
+    rgb = np.asarray(rgb)
     if above is None:
+        h, s, v = hue_saturation_value(rgb)
         vivid = (s > MIN_SATURATION) & (v > MIN_VALUE)
     else:
-        vivid = np.asarray(above, bool) & (s > MIN_SATURATION_ABOVE) & (v > MIN_VALUE)
+        where = np.nonzero(np.asarray(above, bool))
+        h, s, v = hue_saturation_value(rgb[where][None])
+        h, vivid = h[0], (s[0] > MIN_SATURATION_ABOVE) & (v[0] > MIN_VALUE)
     names = list(HUES)
     dist = np.stack([np.abs(((h - HUES[c] + 0.5) % 1.0) - 0.5) for c in names])
     nearest = dist.argmin(0)
     ok = vivid & (dist.min(0) < HUE_TOLERANCE)
-    return {c: ok & (nearest == k) for k, c in enumerate(names)}
+    if above is None:
+        return {c: ok & (nearest == k) for k, c in enumerate(names)}
+    out = {}
+    for k, c in enumerate(names):
+        mask = np.zeros(rgb.shape[:2], bool)
+        mask[where] = ok & (nearest == k)
+        out[c] = mask
+    return out
 
 
 def locate_blocks(obs: Observation, camera: CameraModel) -> dict[str, BlockSighting | None]:

@@ -29,7 +29,7 @@ from dreamplan.language.vocab import Vocabulary
 from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError, load_model_dir
 
 __all__ = ["MODEL_FORMAT", "ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan",
-           "default_model_dir", "FUNCTION_WORDS", "GRAPHS", "session_options"]
+           "default_model_dir", "default_threads", "FUNCTION_WORDS", "GRAPHS", "session_options"]
 
 #: the graphs of a format-3 model directory (inputs and outputs: dreamplan/training/export.py);
 #: the manifest must list them all, and any further graph it lists is verified too
@@ -161,17 +161,27 @@ def _softmax(x: np.ndarray) -> np.ndarray:
     return e / e.sum(-1, keepdims=True)
 
 
-def session_options(threads: int = 1) -> Any:
+def default_threads() -> int:
+    """Intra-op threads of an interactive planner: two where the machine has them.
+    On the 2-core benchmark machine, idle, two threads took the plan from 8.4 to 7.3 ms
+    and the images graph (five decoder passes) from 7.5 to 4.7 ms (docs/benchmarks.md);
+    planning and simulation never run at the same time in ``dreamplan run``. Processes
+    that plan side by side (evaluation workers) use one thread each."""
+    import os
+
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def session_options(threads: int | None = None) -> Any:
     """onnxruntime options for batch-1 planning: all graph optimisations (including the
     NCHWc convolution layout), sequential execution, memory pattern reuse, ``threads``
-    intra-op threads (1 measured faster than 2 on the shared 2-core machine; see
-    docs/benchmarks.md) and no spinning between calls."""
+    intra-op threads (default :func:`default_threads`) and no spinning between calls."""
     ort = require("onnxruntime")
     opts = ort.SessionOptions()
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.enable_mem_pattern = True
-    opts.intra_op_num_threads = threads
+    opts.intra_op_num_threads = default_threads() if threads is None else threads
     opts.inter_op_num_threads = 1
     opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     opts.log_severity_level = 3
@@ -196,14 +206,17 @@ class Planner:
         self.objects = manifest["objects"]
         #: graphs that read the camera (a model that places blocks through it)
         self._camera_graphs = {g for g, sess in sessions.items() if "camera" in [a.name for a in sess.get_inputs()]}
+        self._output_names: dict[str, list[str]] = {}
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "Planner":
+    def load(cls, path: str | Path | None = None, *, threads: int | None = None) -> "Planner":
         """Load a model directory (default: the shipped model), verified completely by
-        :func:`dreamplan.planner.model_dir.load_model_dir` or refused."""
+        :func:`dreamplan.planner.model_dir.load_model_dir` or refused. ``threads``:
+        onnxruntime intra-op threads per graph call (default :func:`default_threads`;
+        give 1 where several planners run side by side)."""
         require("onnxruntime")  # a missing runtime is named before anything else
         root = Path(path) if path is not None else default_model_dir()
-        model = load_model_dir(root, required_graphs=GRAPHS, session_options=session_options())
+        model = load_model_dir(root, required_graphs=GRAPHS, session_options=session_options(threads))
         return cls(model.root, model.manifest, model.sessions)
 
     # -- inputs ---------------------------------------------------------------------
@@ -242,6 +255,13 @@ class Planner:
 
     def _run(self, graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
         return self.sessions[graph].run(None, feeds)
+
+    def _outputs(self, graph: str, **feeds: np.ndarray) -> dict[str, np.ndarray]:
+        """The outputs of ``graph`` by name."""
+        names = self._output_names.get(graph)
+        if names is None:
+            names = self._output_names[graph] = [o.name for o in self.sessions[graph].get_outputs()]
+        return dict(zip(names, self._run(graph, **feeds)))
 
     @property
     def reads_camera(self) -> bool:
@@ -334,31 +354,35 @@ class Planner:
         t0 = time.perf_counter()
         cam = self._camera(obs)
         z = self._plan_latents(obs, obs0, restart)
-        out = self._run("plan", tokens=ids, z=z, **cam)
+        out = self._outputs("plan", tokens=ids, z=z, **cam)
         end_p = None
+        n = None
         if self.ends_plans:
-            n = self._plan_end(out[0][0])
+            n = self._plan_end(out["logits"][0])
             if n is None and "plan_long" in self.sessions:
-                out = self._run("plan_long", tokens=ids, z=z, **cam)
-                n = self._plan_end(out[0][0])
-            n = len(out[0][0]) if n is None else n
-            p_none = _softmax(out[0][0, :, 1])[:, self.objects.index("none")]
+                out = self._outputs("plan_long", tokens=ids, z=z, **cam)
+                n = self._plan_end(out["logits"][0])
+            n = len(out["logits"][0]) if n is None else n
+            p_none = _softmax(out["logits"][0, :, 1])[:, self.objects.index("none")]
             end_p = float(p_none[n]) if n < len(p_none) else 1.0
-            out = [o[:, :n] for o in out[:4]] + list(out[4:])
-        logits, subgoals, goals, states = out[:4]
+        n = min(len(out["states"][0]) if n is None else n, len(out["states"][0]))  # an end probe has no state
+        logits, subgoals, goals, states = (out[k][:, :n] for k in ("logits", "subgoals", "goals", "states"))
         roles = None
-        if len(out) > 4:
-            roles = tuple({c: float(v) for c, v in zip(COLOURS, out[4][0, r])} for r in range(2))
+        if "roles" in out:
+            roles = tuple({c: float(v) for c, v in zip(COLOURS, out["roles"][0, r])} for r in range(2))
         p = _softmax(logits[0])  # (H, 3, K)
         a = subgoals[0]  # (H, 3): verb, to_obj (always a block), with_obj
         sgs = [Subgoal(self.verbs[v], self.objects[t], None if self.objects[w] == "none" else self.objects[w])
                for v, t, w in a]
         rgbs = depths = blocks = pixels = None
         if images and sgs:
-            im = self._run("images", states=states, g=self._g(sgs[-1]), **cam)
-            rgbs, depths = self._decoded(im[0][0])
-            if len(im) > 2:
-                blocks, pixels = im[1][0], im[2][0]  # (H, 4, 3) [m], (H, 4, 2) [px]
+            im = self._outputs("images", states=states, g=self._g(sgs[-1]), **cam)
+            rgbs, depths = self._decoded(im["image"][0])
+            if "last_blocks" in im:  # format 6: after step k the blocks of the state step k + 1 starts from
+                blocks = np.concatenate([out["blocks"][0, 1:n], im["last_blocks"]])  # (H, 4, 3) [m]
+                pixels = np.concatenate([out["pixels"][0, 1:n], im["last_pixels"]])  # (H, 4, 2) [px]
+            elif "blocks" in im:
+                blocks, pixels = im["blocks"][0], im["pixels"][0]
         learned = None if blocks is None else [{c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)}
                                                for k in range(len(sgs))]
         learned_px = None if pixels is None else [{c: tuple(float(v) for v in pixels[k, i])

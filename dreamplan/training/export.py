@@ -9,15 +9,18 @@ graph      inputs                                  outputs
 encoder    obs0, obst (B, 4, S, S), joints (B, 8)  z (B, C, S/4, S/4)
 plan       tokens (B, T) int64, T dynamic, 0 =     logits (B, H, 3, K); subgoals (B, H, 3)
            padding after the words;                int64 (greedy; to_obj always a block);
-           z (N, C, S/4, S/4): the current         goals (B, H, 8): position [m],
+           z (N, C, S/4, S/4): the current         goals (B, H', 8): position [m],
            latents, then (N = 2B) the latents of   quaternion, gripper; states
-           the described scene, or (N = B) none    (B, H, C, S/4, S/4): the (imagined)
+           the described scene, or (N = B) none    (B, H', C, S/4, S/4): the (imagined)
            when that scene is the current one;     state each step starts from; roles
-           camera (B, 13) *                        (B, 2, 4): pick / place distributions
+           camera (B, 13) *                        (B, 2, 4): pick / place distributions;
+                                                   blocks (B, H', 4, 3) [m] and pixels
+                                                   (B, H', 4, 2) [px]: each block in
+                                                   each of those states
 images     states (B, H, C, S/4, S/4), g (B, 15)   image (B, H, 4, S/2, S/2): the decoded
-           the last step's subgoal (one-hots);     future after each step; blocks
-           camera (B, 13) *                        (B, H, 4, 3) [m] and pixels (B, H, 4, 2)
-                                                   [px]: each block after each step
+           the last step's subgoal (one-hots);     future after each step; last_blocks
+           camera (B, 13) *                        (B, 4, 3) [m] and last_pixels (B, 4, 2)
+                                                   [px]: each block after the last step
 actor      z, g (B, 15), camera (B, 13) *          goal (B, 8)
 decoder    z                                       image (B, 4, S/2, S/2)
 =========  ======================================  =======================================
@@ -28,7 +31,9 @@ tan(fovy / 2), ``CameraModel.vector()``.
 
 ``plan`` is the whole greedy plan in one graph: language encoder (an ONNX LSTM over
 the instruction's own length), the subgoal decoder's initial state, then H times
-subgoal step + argmax + actor (+ predictor, but for the last step). The actor and
+subgoal step + argmax + actor (+ predictor, but for the last step); H' = H, or
+H - 1 for the ``plan`` graph of a model that ends its plans, whose last step only
+says whether the plan ends (:class:`PlanGraph` ``probe_end``). The actor and
 the predictor get the subgoal with to_obj restricted to the four blocks; the
 decoder's feedback is the re-embedding of the unrestricted argmax (as in training
 and in the format-2 runtime). ``images`` runs the last predictor and decodes all H
@@ -273,13 +278,24 @@ class PlanGraph(nn.Module):
     the first actor call; the convolutions and the subgoal step are rewritten for
     onnxruntime (:class:`_FastKeypoints`, :class:`_FastPredictor`,
     :class:`_FastSubgoals`). The last step's predictor only matters for images, so it
-    runs in the ``images`` graph.
+    runs in the ``images`` graph. The keypoints each step's actor reads are also the
+    imagined block positions of the state that step starts from (outputs ``blocks``
+    and ``pixels``), so ``images`` reads out only the state after the last step.
+
+    ``probe_end``: the last of ``steps`` only says whether the plan ends there (the
+    ``plan`` graph of a model that ends its plans, ``plan_long`` following when it does
+    not): its subgoal head runs, its actor and the predictor before it do not, and
+    ``goals``, ``states``, ``blocks`` and ``pixels`` have ``steps - 1`` rows.
     """
 
-    def __init__(self, m: DreamCell, steps: int | None = None) -> None:
+    def __init__(self, m: DreamCell, steps: int | None = None, probe_end: bool = False) -> None:
         super().__init__()
         self.m = m
         self.steps = steps or m.cfg.horizon
+        self.probe_end = probe_end
+        self.register_buffer("center", torch.as_tensor(POS_CENTER))
+        self.register_buffer("scale", torch.as_tensor(POS_SCALE))
+        self.half_size = m.cfg.image_size / 2
         self.lstm = _lstm_from_cell(m.language.cell)
         self.actor = _Actor(m)
         self.keypoints = _FastKeypoints(m.keypoints)
@@ -301,38 +317,41 @@ class PlanGraph(nn.Module):
         m = self.m
         b = tokens.shape[0]
         spatial = m.cfg.spatial_actor
-        share = spatial or m.cfg.plan_keypoints
         cam_all = None if cam is None else torch.cat([cam, cam])[: z.shape[0]]  # one camera per latent
-        kp_all = self.keypoints(z, cam_all) if share else None
+        kp_all = self.keypoints(z, cam_all)
         zt, z0 = z[:b], z[z.shape[0] - b:]
-        kp = tuple(t[:b] for t in kp_all) if share else None
-        kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if share else None
+        kp = tuple(t[:b] for t in kp_all)
+        kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if m.cfg.plan_keypoints else None
         h, c, x, roles = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0, cam=cam)
-        logits, subgoals, goals, states = [], [], [], []
-        horizon = self.steps
-        for k in range(horizon):
+        logits, subgoals, goals, states, blocks, pixels = [], [], [], [], [], []
+        full = self.steps - 1 if self.probe_end else self.steps  # steps with a goal and a state
+        for k in range(self.steps):
             lg, sub, g, x, h, c = self.subgoals(x, h, c)
-            goals.append(self.actor(zt, g, cam, kp if spatial else None))
             logits.append(lg)
             subgoals.append(sub)
+            if k >= full:  # the end probe: only its subgoal head is read
+                continue
+            goals.append(self.actor(zt, g, cam, kp if spatial else None))
             states.append(zt)
-            if k + 1 < horizon:
+            blocks.append(self.center + self.scale * kp[2])
+            pixels.append((kp[0] + 1) * self.half_size)
+            if k + 1 < full:
                 zt = self.predictor(zt, g)
-                if spatial:
-                    kp = self.keypoints(zt, cam)
+                kp = self.keypoints(zt, cam)
         roles = torch.softmax(roles, -1) if roles is not None else torch.full((b, 2, N_COLOURS), 1 / N_COLOURS)
         return (torch.stack(logits, 1), torch.stack(subgoals, 1), torch.stack(goals, 1),
-                torch.stack(states, 1), roles)
+                torch.stack(states, 1), roles, torch.stack(blocks, 1), torch.stack(pixels, 1))
 
 
 class ImagesGraph(nn.Module):
     """The exported ``images`` graph: the states each step started from (B, H, C, q, q),
     the last step's subgoal g (B, 15) (and the camera (B, 13) for a model that places
     blocks through it) -> the decoded imagined future of every step (B, H, 4, S/2, S/2),
-    normalised RGB-D, and where the imagined latent after every step puts each block:
-    ``blocks`` (B, H, 4, 3) [m], world frame, and ``pixels`` (B, H, 4, 2) (u, v) in the
-    S-px observation; colours in COLOURS order. The last predictor, then one decoder
-    call and one keypoint readout for all B x H latents."""
+    normalised RGB-D, and where the imagined latent after the last step puts each
+    block: ``last_blocks`` (B, 4, 3) [m], world frame, and ``last_pixels`` (B, 4, 2)
+    (u, v) in the S-px observation; colours in COLOURS order (the positions after the
+    earlier steps are ``plan``'s ``blocks`` and ``pixels`` of the next state). The last
+    predictor, then one decoder call for all B x H latents and one keypoint readout."""
 
     def __init__(self, m: DreamCell) -> None:
         super().__init__()
@@ -341,18 +360,14 @@ class ImagesGraph(nn.Module):
         self.keypoints = _FastKeypoints(m.keypoints)
         self.register_buffer("center", torch.as_tensor(POS_CENTER))
         self.register_buffer("scale", torch.as_tensor(POS_SCALE))
-        self.size = float(m.cfg.image_size)
+        self.half_size = m.cfg.image_size / 2
 
     def forward(self, states: torch.Tensor, g: torch.Tensor, cam: torch.Tensor | None = None):
         b, hz = states.shape[0], states.shape[1]
         last = self.predictor(states[:, -1], g)
-        z = torch.cat([states[:, 1:], last[:, None]], 1).flatten(0, 1)
-        x = self.m.decoder(z)
-        cams = None if cam is None else cam[:, None].expand(-1, hz, -1).reshape(-1, cam.shape[1])
-        uv, _, pos = self.keypoints(z, cams)
-        blocks = self.center + self.scale * pos
-        pixels = (uv + 1) * (self.size / 2)
-        return x.view(b, hz, *x.shape[1:]), blocks.view(b, hz, N_COLOURS, 3), pixels.view(b, hz, N_COLOURS, 2)
+        x = self.m.decoder(torch.cat([states[:, 1:], last[:, None]], 1).flatten(0, 1))
+        uv, _, pos = self.keypoints(last, cam)
+        return x.view(b, hz, *x.shape[1:]), self.center + self.scale * pos, (uv + 1) * self.half_size
 
 
 @torch.no_grad()
@@ -391,14 +406,15 @@ def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], 
     cam = {"camera": torch.as_tensor(np.stack([_EXAMPLE_CAMERA] * 2))} if cfg.camera_geometry else {}
     plan_axes = {"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"}}
     plan_in = {"tokens": tokens, "z": torch.randn(4, cfg.z_ch, q, q), **cam}
-    plan_out = ["logits", "subgoals", "goals", "states", "roles"]
-    steps_axes = {n: {0: "batch", 1: "steps"} for n in ("states", "image", "blocks", "pixels")}
+    plan_out = ["logits", "subgoals", "goals", "states", "roles", "blocks", "pixels"]
+    steps_axes = {n: {0: "batch", 1: "steps"} for n in ("states", "image")}
     specs = {
         "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
                                   "joints": torch.randn(2, 8)}, ["z"], {}),
-        "plan": (PlanGraph(m, plan_steps(cfg)), plan_in, plan_out, plan_axes),
+        "plan": (PlanGraph(m, plan_steps(cfg), probe_end=plan_steps(cfg) < cfg.horizon), plan_in, plan_out,
+                 plan_axes),
         "images": (ImagesGraph(m), {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g, **cam},
-                   ["image", "blocks", "pixels"], steps_axes),
+                   ["image", "last_blocks", "last_pixels"], steps_axes),
         "actor": (_Actor(m), {"z": z, "g": g, **cam}, ["goal"], {}),
         "decoder": (_Decoder(m), {"z": z}, ["image"], {}),
     }
@@ -441,6 +457,16 @@ def _trim(tokens: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(tokens[:, : max(n, 1)])
 
 
+def _block_readout(m: DreamCell, states: torch.Tensor, cam: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The model's own block positions [m] (B, H, 4, 3) and pixels [px] (B, H, 4, 2) of
+    latents (B, H, C, q, q) seen by cameras (B, 13) (or none)."""
+    b, hz = states.shape[:2]
+    cams = None if cam is None else cam[:, None].expand(-1, hz, -1).flatten(0, 1)
+    uv, _, pos = m.keypoints(states.flatten(0, 1), cams)
+    blocks = torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pos
+    return blocks.view(b, hz, N_COLOURS, 3), ((uv + 1) * (m.cfg.image_size / 2)).view(b, hz, N_COLOURS, 2)
+
+
 def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict[str, float]:
     """Max abs difference per graph output, against the model's own parts (not the
     rewritten export modules), on real and random inputs; greedy plans compared."""
@@ -470,8 +496,8 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
         cams = real.get("camera", np.stack([_EXAMPLE_CAMERA] * len(tok)))
         cases = [(tok, _trim(tok), z_real, None, cams), (tok, tok, z_real, z0_real, cams),
                  *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None, cams[i:i + 1]) for i in range(len(tok))]]
-        worst = {"plan.logits": 0.0, "plan.goals": 0.0, "plan.states": 0.0, "plan.roles": 0.0, "images": 0.0,
-                 "images.blocks": 0.0, "images.pixels": 0.0}
+        worst = {k: 0.0 for k in ("plan.logits", "plan.goals", "plan.states", "plan.roles", "plan.blocks",
+                                  "plan.pixels", "images", "images.last_blocks", "images.last_pixels")}
         plans = [("plan", plan_steps(m.cfg))] + ([("plan_long", m.cfg.horizon)] if "plan_long" in sess else [])
         for (padded, tokens, z, z0, cam), (pname, steps) in ((c, p) for c in cases for p in plans):
             cam_t = torch.from_numpy(cam) if geometry else None
@@ -479,25 +505,27 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
             want = reference_plan(m, torch.from_numpy(padded), torch.from_numpy(z),
                                   None if z0 is None else torch.from_numpy(z0), cam_t, steps)
             zin = z if z0 is None else np.concatenate([z, z0])
-            logits, subgoals, goals, states, roles = sess[pname].run(None, {"tokens": tokens, "z": zin, **feed_cam})
+            logits, subgoals, goals, states, roles, blocks, pixels = sess[pname].run(
+                None, {"tokens": tokens, "z": zin, **feed_cam})
             if not np.array_equal(want[1].numpy(), subgoals):
                 bad = int((want[1].numpy() != subgoals).any((1, 2)).sum())
                 raise ParityError(f"the ONNX {pname} graph's greedy subgoals differ from torch on {bad} of "
                                   f"{len(tokens)} inputs; the export is not used")
-            want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, :-1]], 1)
-            image, blocks, pixels = sess["images"].run(None, {"states": states, "g": _one_hots(want[1][:, -1]).numpy(),
-                                                              **feed_cam})
-            flat = want[3].flatten(0, 1)
-            want_image = m.decoder(flat).view(image.shape)
-            cams_rep = None if cam_t is None else cam_t[:, None].expand(-1, flat.shape[0] // len(cam_t), -1).flatten(0, 1)
-            uv, _, pos = m.keypoints(flat, cams_rep)
-            want_blocks = (torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pos).view(blocks.shape)
-            want_pixels = ((uv + 1) * (m.cfg.image_size / 2)).view(pixels.shape)
+            n = states.shape[1]  # steps with a state (one fewer than the subgoals when the last probes the end)
+            want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, :n - 1]], 1)
+            image, last_blocks, last_pixels = sess["images"].run(
+                None, {"states": states, "g": _one_hots(want[1][:, n - 1]).numpy(), **feed_cam})
+            want_image = m.decoder(want[3][:, :n].flatten(0, 1)).view(image.shape)
+            # block positions: in each state a step starts from (plan), after the last step (images)
+            want_blocks, want_pixels = _block_readout(m, torch.cat([want_states, want[3][:, n - 1:n]], 1), cam_t)
             want_roles = want[4] if want[4] is not None else torch.full(roles.shape, 1 / N_COLOURS)
-            for key, r, g_ in (("plan.logits", want[0], logits), ("plan.goals", want[2], goals),
+            for key, r, g_ in (("plan.logits", want[0], logits), ("plan.goals", want[2][:, :n], goals),
                                ("plan.states", want_states, states), ("plan.roles", want_roles, roles),
-                               ("images", want_image, image), ("images.blocks", want_blocks, blocks),
-                               ("images.pixels", want_pixels / m.cfg.image_size, pixels / m.cfg.image_size)):
+                               ("plan.blocks", want_blocks[:, :n], blocks),
+                               ("plan.pixels", want_pixels[:, :n] / m.cfg.image_size, pixels / m.cfg.image_size),
+                               ("images", want_image, image), ("images.last_blocks", want_blocks[:, n], last_blocks),
+                               ("images.last_pixels", want_pixels[:, n] / m.cfg.image_size,
+                                last_pixels / m.cfg.image_size)):
                 worst[key] = max(worst[key], float(np.abs(r.numpy() - g_).max()))
         diffs.update(worst)
     bad = {k: v for k, v in diffs.items() if v > PARITY_TOL}
