@@ -124,7 +124,6 @@ def main() -> None:
     a = ap.parse_args()
 
     import numpy as np
-    import onnxruntime as ort
 
     from dreamplan.planner.planner import Planner, default_threads
     from dreamplan.sim.loader import load_scene
