@@ -59,6 +59,25 @@ def test_blocks_are_located_from_the_camera_within_half_a_centimetre(seed):
         assert np.linalg.norm(seen[colour].position - np.array(true)) < 0.006
 
 
+def test_located_centres_are_not_pulled_towards_the_camera():
+    """The top face is read alone and area-weighted: the faces turned to the camera
+    (and the denser sampling of the face's near part) do not shift the centre. The
+    mean error along the camera's horizontal viewing direction stays under 1 mm (the
+    plain mean of a 6 mm band was 2 mm off), the median x-y error under 1.5 mm."""
+    along, xy = [], []
+    for seed in range(1, 200, 10):  # validation seeds
+        sim = load_scene(seed=seed)
+        cam = CameraModel.from_sim(sim)
+        seen = locate_blocks(sim.observe(), cam)
+        for colour, true in sim.block_positions().items():
+            d = seen[colour].position - np.array(true)
+            toward = cam.position[:2] - np.array(true)[:2]
+            along.append(float(d[:2] @ toward / np.linalg.norm(toward)))
+            xy.append(float(np.hypot(*d[:2])))
+    assert abs(np.mean(along)) < 0.001
+    assert np.median(xy) < 0.0015
+
+
 def test_a_block_out_of_view_is_not_seen():
     sim = load_scene(seed=3)
     adr = sim.block_qpos_adr["red"]

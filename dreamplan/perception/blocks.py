@@ -35,7 +35,7 @@ MIN_SATURATION_ABOVE = 0.30  #: ... among pixels above the table plane (washed-o
 MIN_VALUE = 0.15  #: pixels darker than this are not block pixels
 ABOVE_TABLE_M = 0.004  #: pixels whose point is this far above the table top can be block pixels [m]
 MIN_PIXELS = 4  #: fewer pixels than this: the block is not seen
-TOP_BAND_M = 0.006  #: points this close to a block's highest point form its top face [m]
+TOP_BAND_M = 0.0015  #: points this close to a block's highest point form its top face [m]
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,17 @@ def colour_masks(rgb: np.ndarray, above: np.ndarray | None = None) -> dict[str, 
     return out
 
 
+def face_centre(face: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """The centre (x, y) [m] of a horizontal face from its back-projected points (N, 3)
+    [m] seen from ``eye`` (3,) [m]: each point weighted by the area its pixel covers on
+    the face (range^3 / height difference: range^2 for the pixel's solid angle, over the
+    cosine between the ray and the vertical), so the face's near part, which the camera
+    samples more densely, does not pull the centre towards the camera."""
+    r = face - np.asarray(eye, float)
+    w = np.linalg.norm(r, axis=1) ** 3 / np.maximum(np.abs(r[:, 2]), 1e-6)
+    return (face[:, :2] * w[:, None]).sum(0) / w.sum()
+
+
 def locate_blocks(obs: Observation, camera: CameraModel) -> dict[str, BlockSighting | None]:
     """Every block colour's sighting in ``obs``, or None when the camera does not see it."""
     points = camera.backproject(obs.depth)
@@ -106,6 +117,6 @@ def locate_blocks(obs: Observation, camera: CameraModel) -> dict[str, BlockSight
         top = float(pts[:, 2].max())
         face = pts[pts[:, 2] > top - TOP_BAND_M]
         rows, cols = np.nonzero(mask)
-        out[colour] = BlockSighting(np.array([face[:, 0].mean(), face[:, 1].mean(), top - BLOCK_SIZE / 2]),
+        out[colour] = BlockSighting(np.array([*face_centre(face, camera.position), top - BLOCK_SIZE / 2]),
                                     np.array([cols.mean() + 0.5, rows.mean() + 0.5]), n, top)
     return out

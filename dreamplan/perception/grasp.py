@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dreamplan.geometry import fold_yaw
-from dreamplan.perception.blocks import MIN_PIXELS, TOP_BAND_M, colour_masks
+from dreamplan.perception.blocks import MIN_PIXELS, colour_masks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.scene import GRIPPER_MAX_OPENING
 from dreamplan.tasks import COLOURS
@@ -36,6 +36,9 @@ CLOSED_FINGER_OFFSET_M = 0.01  #: distance of each finger pad's centre from the 
 FINGER_HALF_M = (0.012, 0.006)  #: half extents of a finger pad along site x and site y [m]
 NARROW_OPENING = 0.55  #: gripper command that opens the fingers only part way (inner faces 2.6 cm from the centre)
 _YAW_STEP_DEG = 1.0  #: resolution of the top-face yaw search [deg]
+#: points this close to a block's highest point form the face read for its yaw and grip point [m]
+#: (wider than ``blocks.TOP_BAND_M``: the outline needs the face's edges, which the yaw search was validated with)
+FACE_BAND_M = 0.006
 
 
 @dataclass(frozen=True)
@@ -60,7 +63,7 @@ def top_faces(obs: Observation, camera: CameraModel) -> dict[str, np.ndarray]:
         if int(mask.sum()) < MIN_PIXELS:
             continue
         pts = points[mask]
-        out[colour] = pts[pts[:, 2] > float(pts[:, 2].max()) - TOP_BAND_M]
+        out[colour] = pts[pts[:, 2] > float(pts[:, 2].max()) - FACE_BAND_M]
     return out
 
 
