@@ -40,6 +40,28 @@ def test_eval_all_conditions_resume_and_outputs(tiny_model, tmp_path):
     assert again["oracle"] == res["oracle"]
 
 
+def test_eval_does_not_resume_records_of_other_code(tiny_model, tmp_path):
+    """Records made by other dreamplan code (or without a record of what made them) are
+    not mixed into a resumed run's results."""
+    from dreamplan.errors import DreamplanError
+
+    cfg = EvalConfig(models=(str(tiny_model),), conditions=("oracle", "template"), episodes=1, controller="servo")
+    run_eval(cfg, tmp_path, workers=1)
+    log = tmp_path / "episodes.jsonl"
+    recs = [json.loads(x) for x in log.read_text().splitlines()]
+    assert all(r["provenance"]["code"] for r in recs)
+    assert [r["provenance"]["model"] is None for r in recs] == [r["condition"] == "oracle" for r in recs]
+    run_eval(cfg, tmp_path, workers=1)  # the same code and model: resumes
+    recs[-1]["provenance"]["code"] = "0" * 16
+    log.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    with pytest.raises(DreamplanError, match="episodes made by other dreamplan code or another model"):
+        run_eval(cfg, tmp_path, workers=1)
+    del recs[-1]["provenance"]
+    log.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    with pytest.raises(DreamplanError, match="no record"):
+        run_eval(cfg, tmp_path, workers=1)
+
+
 def test_eval_refuses_training_seeds_and_unknown_conditions(tiny_model, tmp_path):
     from dreamplan.errors import DreamplanError
 

@@ -404,6 +404,44 @@ def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> di
     return rec
 
 
+def code_digest() -> str:
+    """sha256 (first 16 hex digits) of the installed dreamplan package's Python source
+    (every ``*.py`` under it, by relative path and content): changes with any code
+    change, in a clone and in a wheel alike."""
+    import hashlib
+
+    import dreamplan
+
+    root = Path(dreamplan.__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def _model_digest(model: str) -> str | None:
+    """sha256 (first 16 hex digits) of the checksums of the model directory's graphs
+    and weights (its manifest's ``files``): the model itself, not the metrics recorded
+    in its manifest. None when unreadable."""
+    import hashlib
+
+    from dreamplan.planner.model_dir import MANIFEST
+
+    try:
+        files = json.loads((Path(model) / MANIFEST).read_text())["files"]
+        return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _provenance(rec: dict, code: str) -> dict[str, Any]:
+    """What made an episode record: the dreamplan code and, for a model condition, the
+    model (:func:`_model_digest`)."""
+    model = rec.get("model")
+    return {"code": code, "model": None if model_free(rec.get("condition", "")) or not model
+            else _model_digest(model)}
+
+
 def _key(rec: dict) -> tuple:
     return (None if model_free(rec["condition"]) else rec["model"], rec["condition"], rec["seed"])
 
@@ -448,6 +486,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     claim.own("failures")  # written by the workers, which record nothing themselves
     log = out / "episodes.jsonl"
     done: dict[tuple, dict] = {}
+    code = code_digest()
     if log.is_file():
         for line in log.read_text().splitlines():
             try:
@@ -460,6 +499,12 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
                     "another output directory")
+            if rec.get("provenance") != _provenance(rec, code):
+                raise DreamplanError(
+                    f"{out} holds episodes made by other dreamplan code or another model than this run's "
+                    f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
+                    f"now {_provenance(rec, code)}); resuming would mix the results of two versions: choose "
+                    "another output directory")
             done[_key(rec)] = rec
     jobs = [j for j in cfg.jobs() if (None if model_free(j[1]) else j[0], j[1], j[2]) not in done]
     gallery = str(out / "failures")
@@ -469,6 +514,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
+            rec["provenance"] = _provenance(rec, code)
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             done[_key(rec)] = rec
