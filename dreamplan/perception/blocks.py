@@ -6,13 +6,16 @@ can be block pixels, whatever the table's colour or texture. Each of those that 
 coloured enough (saturation and value thresholds low enough for blocks whose top face
 is washed out by bright light) gets the block colour whose hue is nearest, if within
 ``HUE_TOLERANCE``; the grey arm and fingers have almost no saturation. The block's
-centre is the mean of its points within 6 mm of the highest one (its top face) in x
-and y, half a block below that face in z.
+centre is the centre of its points within 1.5 mm of the highest one (its top face) in
+x and y, each weighted by the area its pixel covers on the face (:func:`face_centre`),
+half a block below that face in z.
 
-Validation seeds 1, 11, ..., 391 (``python benchmarks/perception.py --scenes 40 --looks
-LOOKS``): default look 0.20 cm median x-y error, 0.49 cm at most; random looks of the
-training envelope (docs/scene.md) and held-out looks of every family: no block missed
-or off by more than 2 cm among the blocks in view.
+Validation seeds 1, 11, ..., 991 (``python benchmarks/perception.py --scenes 100 --looks
+LOOKS``): default look 0.074 cm median x-y error, 0.32 cm at most; random looks of the
+training envelope (docs/scene.md) and held-out cameras about the same (docs/recovery.md);
+no block missed. The earlier estimate (the plain mean of the points within 6 mm of the
+top, which also took the top of the faces turned to the camera) was 2 mm too near the
+camera on average (0.20 cm median).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import numpy as np
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "ABOVE_TABLE_M", "colour_masks", "locate_blocks",
+__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "ABOVE_TABLE_M", "TOP_BAND_M", "colour_masks", "face_centre", "locate_blocks",
            "hue_saturation_value"]
 
 #: hue of each block colour, as a fraction of the colour circle (0 red, 1/3 green, 2/3 blue)
