@@ -1,6 +1,14 @@
 """Training step time of the DreamCell on this CPU, with and without each speed-up.
 
     python benchmarks/train_step.py --data data/dev300 --steps 20
+    python benchmarks/train_step.py --data data/dev-demos --data data/dev-seq --profile
+
+``--data`` may be given several times (single placements and sequences together, as
+``dreamplan train`` takes them; frames as training windows them: the model's horizon,
+the end of the plan marked, sequence frames strided). ``--profile``: instead of the
+variants, where a stage-1 step of the default variant spends its time (torch's
+profiler over ``--steps`` steps: forward / backward / optimiser split, the operators
+with the most self time, and each convolution's share with its input shape).
 
 Variants are run interleaved (round-robin, ``--rounds`` times ``--steps`` steps each)
 so that a busy machine slows all of them alike; the figure is the median over rounds
@@ -43,16 +51,67 @@ def _full_unroll(model, z, g, k):
     return st[ar, k], st[ar, k + 1]
 
 
+def _profile(model, frames, norm, opt, rng, tc, steps: int) -> None:
+    """Where a stage-1 step (channels-last, unrolled to each sample's k) spends its time."""
+    from collections import defaultdict
+
+    from torch.profiler import ProfilerActivity, profile
+
+    model.to(memory_format=torch.channels_last)
+    model.train()
+    split = defaultdict(float)
+
+    def step() -> None:
+        t = [time.perf_counter()]
+        b = T._channels_last(frames.batch(rng.integers(0, len(frames), tc.batch), norm, rng, word_dropout=0.1))
+        t.append(time.perf_counter())
+        loss, _ = T._stage1_loss(model, b, tc)
+        t.append(time.perf_counter())
+        opt.zero_grad()
+        loss.backward()
+        t.append(time.perf_counter())
+        opt.step()
+        t.append(time.perf_counter())
+        for name, a, z in zip(("batch", "forward", "backward", "optimiser"), t, t[1:]):
+            split[name] += (z - a) * 1000
+
+    for _ in range(3):
+        step()
+    split.clear()
+    with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+        for _ in range(steps):
+            step()
+    total = sum(split.values())
+    print(f"{len(frames)} frames; stage-1 step {total / steps:.1f} ms (under the profiler): "
+          + ", ".join(f"{k} {v / total * 100:.0f} %" for k, v in split.items()))
+    ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    cpu = sum(e.self_cpu_time_total for e in ops)
+    print("operators by self time: " + ", ".join(f"{e.key} {e.self_cpu_time_total / cpu * 100:.1f} %" for e in ops[:10]))
+    conv = sorted((e for e in prof.key_averages(group_by_input_shape=True)
+                   if e.key in ("aten::convolution_backward", "aten::mkldnn_convolution", "aten::_slow_conv2d_forward",
+                                "aten::_slow_conv2d_backward")), key=lambda e: -e.self_cpu_time_total)
+    share = sum(e.self_cpu_time_total for e in conv) / cpu * 100
+    print(f"convolutions, forward and backward: {share:.0f} % of the self time; the largest (input shape, weight shape):")
+    for e in conv[:8]:
+        shapes = e.input_shapes[:2] if e.key.endswith("backward") is False else e.input_shapes[1:3]
+        print(f"  {e.key:30s} {e.self_cpu_time_total / cpu * 100:5.1f} %  {shapes}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=Path("data/demos"))
+    ap.add_argument("--data", type=Path, action="append", default=None,
+                    help="dataset directory (repeatable; default data/demos)")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--max-episodes", type=int, default=300)
+    ap.add_argument("--max-episodes", type=int, default=300, help="per dataset")
+    ap.add_argument("--profile", action="store_true", help="profile the default stage-1 step instead")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    frames = Frames(Dataset(args.data), ("train",), max_episodes=args.max_episodes)
+    probe = DreamCellConfig(vocab_size=2)
+    frames = Frames([Dataset(d) for d in (args.data or [Path("data/demos")])], ("train",),
+                    max_episodes=args.max_episodes, horizon=probe.horizon, end_of_plan=probe.end_of_plan,
+                    sequence_stride=T.TrainConfig().sequence_stride)
     vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
     frames.commands(vocab)
     sub = np.arange(0, len(frames), max(1, len(frames) // 2000))
@@ -62,6 +121,9 @@ def main() -> None:
     model = DreamCell(DreamCellConfig(vocab_size=len(vocab), image_size=int(frames.rgb.shape[1])))
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
     rng = np.random.default_rng(0)
+    if args.profile:
+        _profile(model, frames, norm, opt, rng, T.TrainConfig(), args.steps)
+        return
     t0 = time.perf_counter()
     cache = T.LatentCache(model, frames, norm)
     cache_s = time.perf_counter() - t0

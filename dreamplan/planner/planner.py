@@ -162,11 +162,11 @@ def _softmax(x: np.ndarray) -> np.ndarray:
 
 
 def default_threads() -> int:
-    """Intra-op threads of an interactive planner: two where the machine has them.
-    On the 2-core benchmark machine, idle, two threads took the plan from 8.4 to 7.3 ms
-    and the images graph (five decoder passes) from 7.5 to 4.7 ms (docs/benchmarks.md);
-    planning and simulation never run at the same time in ``dreamplan run``. Processes
-    that plan side by side (evaluation workers) use one thread each."""
+    """Intra-op threads of an interactive planner: two where the machine has them. On
+    the idle 2-core benchmark machine two threads plan faster than one, the images
+    graph (five decoder passes) most (docs/benchmarks.md, "Plan latency"); planning
+    and simulation never run at the same time in ``dreamplan run``. Processes that plan
+    side by side (evaluation workers) use one thread each."""
     import os
 
     return max(1, min(2, os.cpu_count() or 1))
