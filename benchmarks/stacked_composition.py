@@ -1,6 +1,7 @@
 """Is the block below a stack still visible in the composed final frame?
 
     python benchmarks/stacked_composition.py --scenes 60
+    python benchmarks/stacked_composition.py --scenes 400 --shipped-only
 
 Validation-split seeds only (1, 11, 21, ...; never evaluation seeds). Runs the
 ``prospection`` evaluation episode (templated command, shipped model, rrt-connect) with
@@ -8,6 +9,7 @@ the block put on another pasted with its soft rim and scaled by depth (before) a
 its core pixels at its own size (``dreamplan.pictures.prospection.STACKED_CORE_ONLY``,
 shipped), and counts, over the successful episodes, in how many final frames the
 colour-blob test sees the block below (composed and real) and the moved block.
+``--shipped-only``: the shipped composition alone (half the time).
 """
 
 from __future__ import annotations
@@ -35,8 +37,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=60)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--shipped-only", action="store_true", help="only the shipped composition (core pixels)")
     a = ap.parse_args()
-    for core_only in (False, True):
+    for core_only in ((True,) if a.shipped_only else (False, True)):
         with Pool(a.workers) as pool:
             rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only) for i in range(a.scenes)]) if r]
         print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
