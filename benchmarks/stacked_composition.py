@@ -9,7 +9,10 @@ the block put on another pasted with its soft rim and scaled by depth (before) a
 its core pixels at its own size (``dreamplan.pictures.prospection.STACKED_CORE_ONLY``,
 shipped), and counts, over the successful episodes, in how many final frames the
 colour-blob test sees the block below (composed and real) and the moved block.
-``--shipped-only``: the shipped composition alone (half the time).
+``--shipped-only``: the shipped composition alone (half the time). ``--plain-centres``:
+block centres as perception read them before 2026-12-20 (the plain mean of the points
+within 6 mm of a block's top, which includes the top of the faces turned to the camera)
+instead of the area-weighted top face (``dreamplan.perception.blocks.face_centre``).
 """
 
 from __future__ import annotations
@@ -18,13 +21,17 @@ import argparse
 from multiprocessing import Pool
 
 
-def _episode(args: tuple[int, bool]) -> tuple[bool, bool, bool] | None:
-    seed, core_only = args
+def _episode(args: tuple[int, bool, bool]) -> tuple[bool, bool, bool] | None:
+    seed, core_only, plain = args
+    import dreamplan.perception.blocks as blocks
     import dreamplan.pictures.prospection as prospection
     from dreamplan.evaluation.runner import evaluate_episode
     from dreamplan.planner.planner import default_model_dir
 
     prospection.STACKED_CORE_ONLY = core_only
+    if plain:
+        blocks.TOP_BAND_M = 0.006
+        blocks.face_centre = lambda face, eye: face[:, :2].mean(0)
     rec = evaluate_episode((str(default_model_dir()), "prospection", seed))
     if not rec["success"]:
         return None
@@ -38,10 +45,11 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=60)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--shipped-only", action="store_true", help="only the shipped composition (core pixels)")
+    ap.add_argument("--plain-centres", action="store_true", help="the block centres perception read before")
     a = ap.parse_args()
     for core_only in ((True,) if a.shipped_only else (False, True)):
         with Pool(a.workers) as pool:
-            rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only) for i in range(a.scenes)]) if r]
+            rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only, a.plain_centres) for i in range(a.scenes)]) if r]
         print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
               f"{sum(r[0] for r in rs)}/{len(rs)} composed final frames ({sum(r[1] for r in rs)} real), "
               f"moved block in {sum(r[2] for r in rs)}")
