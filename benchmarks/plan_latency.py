@@ -5,6 +5,7 @@
     python benchmarks/plan_latency.py --profile       # + time per onnxruntime graph call
     python benchmarks/plan_latency.py --ort-profile plan   # + onnxruntime's per-node profile of a graph
     python benchmarks/plan_latency.py --threads 1     # onnxruntime (and torch) on one intra-op thread
+    python benchmarks/plan_latency.py --compare-threads   # the shipped model on one and on two threads, interleaved
     python benchmarks/plan_latency.py --variant /tmp/old/models/dreamcell   # + a format-2 model, same run
 
 "verdict + plan" = ``dreamplan.planner.verdict.decide`` (what ``dreamplan run`` and
@@ -120,6 +121,8 @@ def main() -> None:
     ap.add_argument("--no-torch", action="store_true", help="skip torch eager")
     ap.add_argument("--ort-profile", metavar="GRAPH", default=None,
                     help="also print onnxruntime's own per-node profile of GRAPH (e.g. plan) over 50 plans")
+    ap.add_argument("--compare-threads", action="store_true",
+                    help="only the onnxruntime plans, on one and on two intra-op threads, interleaved")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
 
@@ -138,6 +141,23 @@ def main() -> None:
     obs = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     text = "put the red block on the blue one"
+
+    if a.compare_threads:  # the same model loaded twice, timed in turns
+        one, two = Planner.load(a.model, threads=1), Planner.load(a.model, threads=2)
+        res = interleaved({f"{n} plan{suffix}": (lambda p=p, im=im: p.imagine(obs, text, images=im))
+                           for n, p in (("1 thread", one), ("2 threads", two))
+                           for suffix, im in (("", False), ("_with_images", True))}, a.repeats)
+        if a.json:
+            json.dump({"repeats": a.repeats, "model": str(planner.root), "results": res}, sys.stdout, indent=2)
+            print()
+            return
+        print(f"onnxruntime on one and two intra-op threads, {a.repeats} calls each in rotating blocks "
+              f"(median / p90 / min, ms), model {planner.root}:")
+        for n in ("1 thread", "2 threads"):
+            r, ri = res[f"{n} plan"], res[f"{n} plan_with_images"]
+            print(f"  {n:10s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   with images "
+                  f"{ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}")
+        return
 
     fns: dict[str, Callable[[], object]] = {
         "onnxruntime plan": lambda: planner.imagine(obs, text, images=False),
