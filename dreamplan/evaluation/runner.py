@@ -434,12 +434,15 @@ def _model_digest(model: str) -> str | None:
         return None
 
 
-def _provenance(rec: dict, code: str) -> dict[str, Any]:
+def _provenance(rec: dict, code: str, models: dict[str, str | None]) -> dict[str, Any]:
     """What made an episode record: the dreamplan code and, for a model condition, the
-    model (:func:`_model_digest`)."""
+    model (:func:`_model_digest`, cached in ``models`` for the run)."""
     model = rec.get("model")
-    return {"code": code, "model": None if model_free(rec.get("condition", "")) or not model
-            else _model_digest(model)}
+    if model_free(rec.get("condition", "")) or not model:
+        return {"code": code, "model": None}
+    if model not in models:
+        models[model] = _model_digest(model)
+    return {"code": code, "model": models[model]}
 
 
 def _key(rec: dict) -> tuple:
@@ -486,7 +489,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     claim.own("failures")  # written by the workers, which record nothing themselves
     log = out / "episodes.jsonl"
     done: dict[tuple, dict] = {}
-    code = code_digest()
+    code, digests = code_digest(), {}
     if log.is_file():
         for line in log.read_text().splitlines():
             try:
@@ -499,11 +502,11 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
                     "another output directory")
-            if rec.get("provenance") != _provenance(rec, code):
+            if rec.get("provenance") != _provenance(rec, code, digests):
                 raise DreamplanError(
                     f"{out} holds episodes made by other dreamplan code or another model than this run's "
                     f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
-                    f"now {_provenance(rec, code)}); resuming would mix the results of two versions: choose "
+                    f"now {_provenance(rec, code, digests)}); resuming would mix the results of two versions: choose "
                     "another output directory")
             done[_key(rec)] = rec
     jobs = [j for j in cfg.jobs() if (None if model_free(j[1]) else j[0], j[1], j[2]) not in done]
@@ -514,7 +517,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
-            rec["provenance"] = _provenance(rec, code)
+            rec["provenance"] = _provenance(rec, code, digests)
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             done[_key(rec)] = rec

@@ -27,8 +27,8 @@ import numpy as np
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "ABOVE_TABLE_M", "TOP_BAND_M", "colour_masks", "face_centre", "locate_blocks",
-           "hue_saturation_value"]
+__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "ABOVE_TABLE_M", "TOP_BAND_M", "colour_masks", "face_centre",
+           "locate_blocks", "hue_saturation_value"]
 
 #: hue of each block colour, as a fraction of the colour circle (0 red, 1/3 green, 2/3 blue)
 HUES: dict[str, float] = {"red": 0.0, "yellow": 54 / 360, "green": 128 / 360, "blue": 226 / 360}

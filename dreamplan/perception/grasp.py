@@ -29,8 +29,8 @@ from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.scene import GRIPPER_MAX_OPENING
 from dreamplan.tasks import COLOURS
 
-__all__ = ["CLOSED_FINGER_OFFSET_M", "FINGER_HALF_M", "NARROW_OPENING", "GraspChoice", "top_faces", "face_yaw",
-           "finger_offset", "finger_clearance", "choose_grasp"]
+__all__ = ["CLOSED_FINGER_OFFSET_M", "FACE_BAND_M", "FINGER_HALF_M", "NARROW_OPENING", "GraspChoice", "top_faces",
+           "face_yaw", "finger_offset", "finger_clearance", "choose_grasp"]
 
 CLOSED_FINGER_OFFSET_M = 0.01  #: distance of each finger pad's centre from the grasp point, closed, along site y [m]
 FINGER_HALF_M = (0.012, 0.006)  #: half extents of a finger pad along site x and site y [m]
