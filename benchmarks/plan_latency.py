@@ -68,7 +68,8 @@ def interleaved(fns: dict[str, Callable[[], object]], repeats: int, block: int =
     return {k: _summary(v[:repeats]) for k, v in ts.items()}
 
 
-def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int = 12) -> None:
+def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int = 12,
+                 threads: int | None = None) -> None:
     """Print the slowest nodes of ``graph`` (median kernel time [us] per run) from
     onnxruntime's profiler, the feeds recorded from ``runs`` plans."""
     import os
@@ -88,7 +89,7 @@ def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int =
     planner._run = record
     planner.imagine(obs, text, images=True)
     planner._run = run
-    opts = session_options()
+    opts = session_options(threads)
     opts.enable_profiling = True
     sess = ort.InferenceSession(str(planner.root / f"{graph}.onnx"), opts, providers=["CPUExecutionProvider"])
     for _ in range(runs):
@@ -209,7 +210,7 @@ def main() -> None:
         @torch.no_grad()
         def torch_plan(images: bool) -> None:
             latents = reference_plan(model, tok, model.encoder(x, x, j), None, cam, steps)[3]
-            if images:  # the images graph's work: decoded images and imagined block positions
+            if images:  # decoded images and the imagined block positions of every step
                 model.decoder(latents[0])
                 model.keypoints(latents[0], None if cam is None else cam.expand(len(latents[0]), -1))
 
@@ -234,7 +235,7 @@ def main() -> None:
             timed(obj, f"{v}: ")
     res = interleaved(fns, a.repeats)
     if a.ort_profile:
-        node_profile(planner, a.ort_profile, obs, text)
+        node_profile(planner, a.ort_profile, obs, text, threads=a.threads)
     out = {"repeats": a.repeats, "threads": a.threads, "model": str(planner.root), "results": res}
     if "torch_eager plan" in res:
         out["speedup_plan"] = round(res["torch_eager plan"]["median_ms"] / res["onnxruntime plan"]["median_ms"], 2)

@@ -8,7 +8,7 @@
 For each of ``--scenes`` seeded scenes (seeds below 10000: training-range layouts;
 the held-out evaluation seeds start at 10000) and each instruction, the old model
 (format 2, seven graphs, run by ``format2.Format2Planner`` exactly as the old
-runtime did; any later format by this runtime) and the new one (``--new``, default
+runtime did; format 4 and later by this runtime) and the new one (``--new``, default
 the shipped model) imagine the plan from the first observation, and once more from
 a later observation (the arm moved) with references resolved in the first. Prints
 how many plans are identical and the largest differences of goal (position [m],
@@ -32,7 +32,7 @@ SEQUENCES = ("build a tower with blue at the bottom, then red, then green, then 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--old", required=True, help="the old model directory (any format)")
+    ap.add_argument("--old", required=True, help="the old model directory (format 2, or 4 and later)")
     ap.add_argument("--new", default=None, help="the re-exported model directory (default: the shipped model)")
     ap.add_argument("--scenes", type=int, default=50)
     ap.add_argument("--seed-start", type=int, default=0)

@@ -371,9 +371,14 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
     return str(root / name)
 
 
+_MODEL_DIGESTS: dict[str, str | None] = {}  #: this process's model digests, by model path
+
+
 def _job(args: tuple) -> dict[str, Any]:
     job, controller, gallery, videos, options, timeout, faults, recovery = args
-    return evaluate_episode(job, controller, gallery, videos, options, timeout, faults, recovery)
+    rec = evaluate_episode(job, controller, gallery, videos, options, timeout, faults, recovery)
+    rec["provenance"] = _provenance(rec, code_digest(), _MODEL_DIGESTS)  # what the worker ran
+    return rec
 
 
 def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -385,6 +390,7 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
     job, controller, gallery, videos, options, timeout, faults, recovery = args
     with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
         rec = evaluate_episode(job, controller, tmp, videos, options, timeout, faults, recovery)
+        rec["provenance"] = _provenance(rec, code_digest(), _MODEL_DIGESTS)  # what the worker ran
         files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
     for k, v in rec.items():
         if isinstance(v, str) and v.startswith(tmp):
@@ -404,19 +410,26 @@ def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> di
     return rec
 
 
+_CODE_DIGEST: list[str] = []  #: this process's code_digest(), computed once
+
+
 def code_digest() -> str:
-    """sha256 (first 16 hex digits) of the installed dreamplan package's Python source
-    (every ``*.py`` under it, by relative path and content): changes with any code
-    change, in a clone and in a wheel alike."""
-    import hashlib
+    """sha256 (first 16 hex digits) of the installed dreamplan package: every file
+    under it (source and data such as the verdict calibration; not ``__pycache__``), by
+    relative path and content. Changes with any change of the package, in a clone and
+    in a wheel alike; computed once per process."""
+    if not _CODE_DIGEST:
+        import hashlib
 
-    import dreamplan
+        import dreamplan
 
-    root = Path(dreamplan.__file__).resolve().parent
-    h = hashlib.sha256()
-    for f in sorted(root.rglob("*.py")):
-        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
+        root = Path(dreamplan.__file__).resolve().parent
+        h = hashlib.sha256()
+        for f in sorted(root.rglob("*")):
+            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+        _CODE_DIGEST.append(h.hexdigest()[:16])
+    return _CODE_DIGEST[0]
 
 
 def _model_digest(model: str) -> str | None:
@@ -490,6 +503,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     log = out / "episodes.jsonl"
     done: dict[tuple, dict] = {}
     code, digests = code_digest(), {}
+    wanted = {(None if model_free(j[1]) else j[0], j[1], j[2]) for j in cfg.jobs()}
     if log.is_file():
         for line in log.read_text().splitlines():
             try:
@@ -502,7 +516,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
                     "another output directory")
-            if rec.get("provenance") != _provenance(rec, code, digests):
+            if _key(rec) in wanted and rec.get("provenance") != _provenance(rec, code, digests):
                 raise DreamplanError(
                     f"{out} holds episodes made by other dreamplan code or another model than this run's "
                     f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
@@ -517,7 +531,6 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
-            rec["provenance"] = _provenance(rec, code, digests)
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             done[_key(rec)] = rec
@@ -534,7 +547,6 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         finally:
             if runner is not backend:  # started here: stopped here (a caller's backend stays the caller's)
                 runner.close()
-    wanted = {(None if model_free(j[1]) else j[0], j[1], j[2]) for j in cfg.jobs()}
     records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
     results = aggregate(records, cfg)
     write_json(out / "results.json", {"config": {**cfg.__dict__, "models": list(cfg.models),

@@ -77,7 +77,10 @@ def colour_masks(rgb: np.ndarray, above: np.ndarray | None = None) -> dict[str, 
         h, s, v = hue_saturation_value(rgb)
         vivid = (s > MIN_SATURATION) & (v > MIN_VALUE)
     else:
-        where = np.nonzero(np.asarray(above, bool))
+        above = np.asarray(above, bool)
+        if above.shape != rgb.shape[:2]:
+            raise ValueError(f"the mask of pixels above the table is {above.shape}, the image {rgb.shape[:2]}")
+        where = np.nonzero(above)
         h, s, v = hue_saturation_value(rgb[where][None])
         h, vivid = h[0], (s[0] > MIN_SATURATION_ABOVE) & (v[0] > MIN_VALUE)
     names = list(HUES)

@@ -169,7 +169,11 @@ def default_threads() -> int:
     side by side (evaluation workers) use one thread each."""
     import os
 
-    return max(1, min(2, os.cpu_count() or 1))
+    try:
+        cores = len(os.sched_getaffinity(0))  # the cores this process may run on (taskset, cgroups)
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(2, cores))
 
 
 def session_options(threads: int | None = None) -> Any:
@@ -344,7 +348,7 @@ class Planner:
         in ``obs`` (both images of the world state are ``obs``; ``obs0`` still resolves
         the references), which is how a plan is made again after a failed step.
 
-        A model that plans several placements (format 5) predicts where its plan ends
+        A model that plans several placements (format 5 and later) predicts where its plan ends
         (to_obj "none"); the plan is cut there. Its ``plan`` graph holds one placement
         and the step after it; only a plan that goes on runs ``plan_long`` (all steps).
 
