@@ -104,9 +104,22 @@ class _Format5Images(torch.nn.Module):
             b, hz, 4, 2)
 
 
+class _Format5Plan(torch.nn.Module):
+    """The ``plan`` graphs as format 5 exported them: a goal and a state for every step
+    (the end probe too), no block readout."""
+
+    def __init__(self, m, steps: int) -> None:
+        super().__init__()
+        self.graph = PlanGraph(m, steps, probe_end=False)
+
+    def forward(self, tokens, z, cam):
+        return self.graph(tokens, z, cam)[:5]
+
+
 def test_a_format5_model_still_plans_and_places_blocks_the_same(tiny_run, tiny_model, tmp_path):
-    """A model exported before format 6 (``images`` gives the blocks after every step,
-    ``plan`` none) is read as before: the same plan, imagined blocks and pixels."""
+    """A model exported before format 6 (``plan`` and ``plan_long`` give a goal and a
+    state for every step and no blocks, ``images`` the blocks after every step) is read
+    as before: the same plan, goals, imagined blocks, pixels and images."""
     import warnings
 
     from dreamplan.data.shards import sha256_file
@@ -123,15 +136,33 @@ def test_a_format5_model_still_plans_and_places_blocks_the_same(tiny_run, tiny_m
                           str(old / "images.onnx"), input_names=["states", "g", "camera"],
                           output_names=["image", "blocks", "pixels"], opset_version=17, dynamo=False,
                           dynamic_axes={"states": {0: "batch", 1: "steps"}, "image": {0: "batch", 1: "steps"}})
+        tokens = torch.randint(1, 5, (1, 7))
+        for name, steps in (("plan", 6), ("plan_long", model.cfg.horizon)):
+            outs = ["logits", "subgoals", "goals", "states", "roles"]
+            torch.onnx.export(_Format5Plan(model, steps).eval(), (tokens, torch.randn(2, model.cfg.z_ch, q, q),
+                                                                   torch.zeros(1, 13)),
+                              str(old / f"{name}.onnx"), input_names=["tokens", "z", "camera"], output_names=outs,
+                              opset_version=17, dynamo=False,
+                              dynamic_axes={"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"},
+                                            "camera": {0: "batch"}, **{o: {0: "batch"} for o in outs}})
     man = json.loads((old / "manifest.json").read_text())
     man["format"] = "dreamplan.model/5"
-    man["files"]["images.onnx"] = sha256_file(old / "images.onnx")
+    for f in ("images.onnx", "plan.onnx", "plan_long.onnx"):
+        man["files"][f] = sha256_file(old / f)
     write_manifest(old, man)
     obs = load_scene(seed=6).observe()
-    a = Planner.load(tiny_model).imagine(obs, "put red on blue")
-    b = Planner.load(old).imagine(obs, "put red on blue")
+    new, was = Planner.load(tiny_model), Planner.load(old)
+    assert [o.name for o in was.sessions["plan"].get_outputs()] == ["logits", "subgoals", "goals", "states", "roles"]
+    for text in ("put red on blue", "put red on blue and then green on yellow"):
+        _same_plans(new.imagine(obs, text), was.imagine(obs, text))
+
+
+def _same_plans(a, b) -> None:
+    """Two imagined plans alike: subgoals, goals [m], decoded blocks [m], pixels, images."""
     assert [s.subgoal for s in a.steps] == [s.subgoal for s in b.steps]
-    assert len(a.imagined_blocks(learned=True)) == len(a.steps)
+    for sa, sb in zip(a.steps, b.steps):
+        assert np.abs(np.subtract(sa.goal.position, sb.goal.position)).max() < 1e-5
+    assert len(a.imagined_blocks(learned=True)) == len(b.imagined_blocks(learned=True)) == len(a.steps)
     for x, y in zip(a.imagined_blocks(learned=True), b.imagined_blocks(learned=True)):
         assert max(abs(u - v) for c in x for u, v in zip(x[c], y[c])) < 1e-5
     for sa, sb in zip(a.steps, b.steps):
