@@ -62,8 +62,9 @@ class EvalRecord(_Required, total=False):
     returns it and ``episodes.jsonl`` stores it."""
 
     plan: list[dict[str, str | None]] | None  #: the subgoals executed first (None: instruction refused)
-    provenance: dict[str, str | None]  #: what made the record (stamped by the driver): {"code": digest of the
-    #: dreamplan source, "model": digest of the model's graph and weight checksums or None}; a resumed run refuses other provenance
+    provenance: dict[str, str | None]  #: what made the record (stamped by the worker that ran it): {"code":
+    #: digest of the dreamplan package, "model": digest of the model's graph and weight checksums or None};
+    #: a resumed run refuses other provenance
     instruction: dict[str, Any]  #: the generated sentence (text, family, held_out)
     refused: str  #: why the runtime, or the verdict, refused the instruction
     verdict: dict[str, Any]  #: the verdict (dreamplan.evaluation.verdicts.verdict_fields): kind, reason, alternatives

@@ -36,6 +36,7 @@ the goal the instruction meant.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from collections.abc import Callable
@@ -371,13 +372,10 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
     return str(root / name)
 
 
-_MODEL_DIGESTS: dict[str, str | None] = {}  #: this process's model digests, by model path
-
-
 def _job(args: tuple) -> dict[str, Any]:
     job, controller, gallery, videos, options, timeout, faults, recovery = args
     rec = evaluate_episode(job, controller, gallery, videos, options, timeout, faults, recovery)
-    rec["provenance"] = _provenance(rec, code_digest(), _MODEL_DIGESTS)  # what the worker ran
+    rec["provenance"] = _provenance(rec)  # what the worker ran
     return rec
 
 
@@ -390,7 +388,7 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
     job, controller, gallery, videos, options, timeout, faults, recovery = args
     with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
         rec = evaluate_episode(job, controller, tmp, videos, options, timeout, faults, recovery)
-        rec["provenance"] = _provenance(rec, code_digest(), _MODEL_DIGESTS)  # what the worker ran
+        rec["provenance"] = _provenance(rec)  # what the worker ran
         files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
     for k, v in rec.items():
         if isinstance(v, str) and v.startswith(tmp):
@@ -410,52 +408,41 @@ def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> di
     return rec
 
 
-_CODE_DIGEST: list[str] = []  #: this process's code_digest(), computed once
-
-
+@functools.cache
 def code_digest() -> str:
     """sha256 (first 16 hex digits) of the installed dreamplan package: every file
     under it (source and data such as the verdict calibration; not ``__pycache__``), by
     relative path and content. Changes with any change of the package, in a clone and
     in a wheel alike; computed once per process."""
-    if not _CODE_DIGEST:
-        import hashlib
-
-        import dreamplan
-
-        root = Path(dreamplan.__file__).resolve().parent
-        h = hashlib.sha256()
-        for f in sorted(root.rglob("*")):
-            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
-                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
-        _CODE_DIGEST.append(h.hexdigest()[:16])
-    return _CODE_DIGEST[0]
-
-
-def _model_digest(model: str) -> str | None:
-    """sha256 (first 16 hex digits) of the checksums of the model directory's graphs
-    and weights (its manifest's ``files``): the model itself, not the metrics recorded
-    in its manifest. None when unreadable."""
     import hashlib
 
-    from dreamplan.planner.model_dir import MANIFEST
+    import dreamplan
 
-    try:
-        files = json.loads((Path(model) / MANIFEST).read_text())["files"]
-        return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+    root = Path(dreamplan.__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*")):
+        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
 
 
-def _provenance(rec: dict, code: str, models: dict[str, str | None]) -> dict[str, Any]:
+def _provenance(rec: dict) -> dict[str, Any]:
     """What made an episode record: the dreamplan code and, for a model condition, the
-    model (:func:`_model_digest`, cached in ``models`` for the run)."""
+    model this process loaded for it (:func:`_planner`): sha256 (first 16 hex digits)
+    of its manifest's ``files``, the checksums of its graphs and weights (not the
+    metrics recorded in the manifest)."""
+    import hashlib
+
     model = rec.get("model")
     if model_free(rec.get("condition", "")) or not model:
-        return {"code": code, "model": None}
-    if model not in models:
-        models[model] = _model_digest(model)
-    return {"code": code, "model": models[model]}
+        return {"code": code_digest(), "model": None}
+    files = json.dumps(_planner(model).manifest["files"], sort_keys=True).encode()
+    return {"code": code_digest(), "model": hashlib.sha256(files).hexdigest()[:16]}
+
+
+def _job_key(job: tuple[str, str, int]) -> tuple:
+    """:func:`_key` of a job (model, condition, seed)."""
+    return (None if model_free(job[1]) else job[0], job[1], job[2])
 
 
 def _key(rec: dict) -> tuple:
@@ -502,8 +489,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     claim.own("failures")  # written by the workers, which record nothing themselves
     log = out / "episodes.jsonl"
     done: dict[tuple, dict] = {}
-    code, digests = code_digest(), {}
-    wanted = {(None if model_free(j[1]) else j[0], j[1], j[2]) for j in cfg.jobs()}
+    wanted = {_job_key(j) for j in cfg.jobs()}
     if log.is_file():
         for line in log.read_text().splitlines():
             try:
@@ -516,14 +502,14 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
                     "another output directory")
-            if _key(rec) in wanted and rec.get("provenance") != _provenance(rec, code, digests):
+            if _key(rec) in wanted and rec.get("provenance") != _provenance(rec):
                 raise DreamplanError(
                     f"{out} holds episodes made by other dreamplan code or another model than this run's "
                     f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
-                    f"now {_provenance(rec, code, digests)}); resuming would mix the results of two versions: choose "
+                    f"now {_provenance(rec)}); resuming would mix the results of two versions: choose "
                     "another output directory")
             done[_key(rec)] = rec
-    jobs = [j for j in cfg.jobs() if (None if model_free(j[1]) else j[0], j[1], j[2]) not in done]
+    jobs = [j for j in cfg.jobs() if _job_key(j) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
     args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s, tuple(cfg.faults),
