@@ -210,7 +210,8 @@ class Planner:
         self.objects = manifest["objects"]
         #: graphs that read the camera (a model that places blocks through it)
         self._camera_graphs = {g for g, sess in sessions.items() if "camera" in [a.name for a in sess.get_inputs()]}
-        self._output_names: dict[str, list[str]] = {}
+        #: each graph's output names, in order (the runtime reads outputs by name: formats differ)
+        self._output_names = {g: [o.name for o in sess.get_outputs()] for g, sess in sessions.items()}
 
     @classmethod
     def load(cls, path: str | Path | None = None, *, threads: int | None = None) -> "Planner":
@@ -262,10 +263,7 @@ class Planner:
 
     def _outputs(self, graph: str, **feeds: np.ndarray) -> dict[str, np.ndarray]:
         """The outputs of ``graph`` by name."""
-        names = self._output_names.get(graph)
-        if names is None:
-            names = self._output_names[graph] = [o.name for o in self.sessions[graph].get_outputs()]
-        return dict(zip(names, self._run(graph, **feeds)))
+        return dict(zip(self._output_names[graph], self._run(graph, **feeds)))
 
     @property
     def reads_camera(self) -> bool:
