@@ -267,6 +267,21 @@ class _FastSubgoals(nn.Module):
         return logits, sub, g, free @ self.embed_w, h, c
 
 
+class _BlockReadout(nn.Module):
+    """Keypoints (uv in [-1, 1], features, normalised positions) -> block positions
+    (B, 4, 3) [m, world] and pixels (B, 4, 2) [px in the S-px observation]."""
+
+    def __init__(self, m: DreamCell) -> None:
+        super().__init__()
+        self.register_buffer("center", torch.as_tensor(POS_CENTER))
+        self.register_buffer("scale", torch.as_tensor(POS_SCALE))
+        self.half_size = m.cfg.image_size / 2
+
+    def forward(self, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        uv, _, pos = kp
+        return self.center + self.scale * pos, (uv + 1) * self.half_size
+
+
 class PlanGraph(nn.Module):
     """The exported ``plan`` graph (see the module docstring for inputs and outputs).
 
@@ -293,9 +308,7 @@ class PlanGraph(nn.Module):
         self.m = m
         self.steps = steps or m.cfg.horizon
         self.probe_end = probe_end
-        self.register_buffer("center", torch.as_tensor(POS_CENTER))
-        self.register_buffer("scale", torch.as_tensor(POS_SCALE))
-        self.half_size = m.cfg.image_size / 2
+        self.readout = _BlockReadout(m)
         self.lstm = _lstm_from_cell(m.language.cell)
         self.actor = _Actor(m)
         self.keypoints = _FastKeypoints(m.keypoints)
@@ -333,8 +346,9 @@ class PlanGraph(nn.Module):
                 continue
             goals.append(self.actor(zt, g, cam, kp if spatial else None))
             states.append(zt)
-            blocks.append(self.center + self.scale * kp[2])
-            pixels.append((kp[0] + 1) * self.half_size)
+            at, px = self.readout(kp)
+            blocks.append(at)
+            pixels.append(px)
             if k + 1 < full:
                 zt = self.predictor(zt, g)
                 kp = self.keypoints(zt, cam)
@@ -358,16 +372,13 @@ class ImagesGraph(nn.Module):
         self.m = m
         self.predictor = _FastPredictor(m.predictor)
         self.keypoints = _FastKeypoints(m.keypoints)
-        self.register_buffer("center", torch.as_tensor(POS_CENTER))
-        self.register_buffer("scale", torch.as_tensor(POS_SCALE))
-        self.half_size = m.cfg.image_size / 2
+        self.readout = _BlockReadout(m)
 
     def forward(self, states: torch.Tensor, g: torch.Tensor, cam: torch.Tensor | None = None):
         b, hz = states.shape[0], states.shape[1]
         last = self.predictor(states[:, -1], g)
         x = self.m.decoder(torch.cat([states[:, 1:], last[:, None]], 1).flatten(0, 1))
-        uv, _, pos = self.keypoints(last, cam)
-        return x.view(b, hz, *x.shape[1:]), self.center + self.scale * pos, (uv + 1) * self.half_size
+        return (x.view(b, hz, *x.shape[1:]), *self.readout(self.keypoints(last, cam)))
 
 
 @torch.no_grad()
