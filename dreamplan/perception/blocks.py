@@ -56,7 +56,8 @@ class BlockSighting:
 
 
 def hue_saturation_value(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Hue in [0, 1), saturation and value in [0, 1] of an (H, W, 3) uint8 image."""
+    """Hue in [0, 1), saturation and value in [0, 1] of uint8 RGB pixels (..., 3), e.g. an
+    (H, W, 3) image or (N, 3) pixels: arrays of the leading shape."""
     x = np.asarray(rgb, np.float32) / 255.0
     mx, mn = x.max(-1), x.min(-1)
     d = np.maximum(mx - mn, 1e-6)
@@ -74,21 +75,16 @@ def colour_masks(rgb: np.ndarray, above: np.ndarray | None = None) -> dict[str, 
     decides (stricter saturation)."""
     rgb = np.asarray(rgb)
     if above is None:
-        h, s, v = hue_saturation_value(rgb)
-        vivid = (s > MIN_SATURATION) & (v > MIN_VALUE)
+        where, floor = ..., MIN_SATURATION  # every pixel
     else:
-        above = np.asarray(above, bool)
-        if above.shape != rgb.shape[:2]:
-            raise ValueError(f"the mask of pixels above the table is {above.shape}, the image {rgb.shape[:2]}")
-        where = np.nonzero(above)
-        h, s, v = hue_saturation_value(rgb[where][None])
-        h, vivid = h[0], (s[0] > MIN_SATURATION_ABOVE) & (v[0] > MIN_VALUE)
+        where, floor = np.asarray(above, bool), MIN_SATURATION_ABOVE
+        if where.shape != rgb.shape[:2]:
+            raise ValueError(f"the mask of pixels above the table is {where.shape}, the image {rgb.shape[:2]}")
+    h, s, v = hue_saturation_value(rgb[where])  # the candidate pixels only: (H, W) or (N,)
     names = list(HUES)
     dist = np.stack([np.abs(((h - HUES[c] + 0.5) % 1.0) - 0.5) for c in names])
     nearest = dist.argmin(0)
-    ok = vivid & (dist.min(0) < HUE_TOLERANCE)
-    if above is None:
-        return {c: ok & (nearest == k) for k, c in enumerate(names)}
+    ok = (s > floor) & (v > MIN_VALUE) & (dist.min(0) < HUE_TOLERANCE)
     out = {}
     for k, c in enumerate(names):
         mask = np.zeros(rgb.shape[:2], bool)
