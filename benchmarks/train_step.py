@@ -93,7 +93,7 @@ def _profile(model, frames, norm, opt, rng, tc, steps: int) -> None:
     share = sum(e.self_cpu_time_total for e in conv) / cpu * 100
     print(f"convolutions, forward and backward: {share:.0f} % of the self time; the largest (input shape, weight shape):")
     for e in conv[:8]:
-        shapes = e.input_shapes[:2] if e.key.endswith("backward") is False else e.input_shapes[1:3]
+        shapes = e.input_shapes[1:3] if e.key.endswith("backward") else e.input_shapes[:2]  # (input, weight)
         print(f"  {e.key:30s} {e.self_cpu_time_total / cpu * 100:5.1f} %  {shapes}")
 
 

@@ -41,8 +41,9 @@ __all__ = ["MODEL_FORMAT", "READABLE_FORMATS", "MANIFEST", "DIGEST_FIELD", "Mode
 
 MODEL_FORMAT = "dreamplan.model/6"  #: 6: ``plan`` gives the imagined block positions of the states it
 #: computes and its last step only probes the end, ``images`` reads out the state after the last step;
-#: 5: plans of up to three placements with their end predicted (a short ``plan`` graph and ``plan_long``); 4: plan gives the referents' distributions, images the imagined blocks,
-#: and a model that places blocks through the camera reads it; 3: one fused plan graph; 2: seven graphs
+#: 5: plans of up to three placements with their end predicted (a short ``plan`` graph and ``plan_long``);
+#: 4: plan gives the referents' distributions, images the imagined blocks, and a model that places blocks
+#: through the camera reads it; 3: one fused plan graph; 2: seven graphs
 READABLE_FORMATS = ("dreamplan.model/4", "dreamplan.model/5", MODEL_FORMAT)  #: formats the runtime loads
 MANIFEST = "manifest.json"  #: the manifest's file name inside a model directory
 DIGEST_FIELD = "manifest_sha256"  #: manifest field holding the digest of the rest of the manifest
