@@ -21,6 +21,12 @@ of the mean step time [ms] at batch 32 (data batching included):
 * stage 2 ``encoder``: two encoder passes (z, z0) per sample, images batched;
 * stage 2 ``cached``: latents from :class:`dreamplan.training.train.LatentCache`
   (its one-off build time is printed separately).
+
+``--compare-workers``: instead, a stage-1 and a stage-2 step (the defaults above) in
+one process with ``--threads`` threads against a team of ``--workers`` processes of
+one thread each (:class:`dreamplan.training.parallel.Team`, each on its share of the
+batch, gradients averaged), in turns; the figure is the wall time per step of the
+whole batch.
 """
 
 from __future__ import annotations
@@ -97,6 +103,58 @@ def _profile(model, frames, norm, opt, rng, tc, steps: int) -> None:
         print(f"  {e.key:30s} {e.self_cpu_time_total / cpu * 100:5.1f} %  {shapes}")
 
 
+def _compare_workers(model, frames, norm, rng, tc, args) -> None:
+    """Stage-1 and stage-2 steps: one process of ``args.threads`` threads against a team
+    of ``args.workers`` one-thread processes, in turns (``args.rounds`` x ``args.steps``)."""
+    from dreamplan.training.frames import part_rows
+    from dreamplan.training.parallel import Team
+
+    model.to(memory_format=torch.channels_last)
+    cache = T.LatentCache(model, frames, norm)
+    model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+    params = list(model.parameters())
+
+    def steps(team: Team, stage: int) -> None:
+        part = None if team.world == 1 else (team.rank, team.world)
+        for _ in range(args.steps):
+            idx = rng.integers(0, len(frames), tc.batch)
+            if stage == 1:
+                b = T._channels_last(frames.batch(idx, norm, rng, word_dropout=0.1, part=part))
+                loss, parts = T._stage1_loss(model, b, tc)
+            else:
+                mine = idx if part is None else idx[part_rows(len(idx), *part)]
+                b = cache.add_to(frames.batch(idx, norm, rng, images=False, word_dropout=0.1, part=part), mine)
+                loss, parts = T._stage2_loss(model, b, tc)
+            opt.zero_grad()
+            loss.backward()
+            team.average(parts)
+            opt.step()
+
+    def run(world: int, stage: int) -> float:
+        for name, p in model.named_parameters():  # stage 2 trains on a frozen stage 1, as in train
+            p.requires_grad_(stage == 1 or name.startswith(("language.", "subgoals.", "plan_context.", "referents.")))
+        t = time.perf_counter()
+        torch.set_num_threads(args.threads if world == 1 else 1)
+        with Team(world, params) as team:
+            team.start(lambda rank: steps(team, stage))
+            steps(team, stage)
+            team.join()
+        return (time.perf_counter() - t) / args.steps * 1000
+
+    names = {(1, s): f"stage {s}, 1 process x {args.threads} threads" for s in (1, 2)}
+    names.update({(args.workers, s): f"stage {s}, {args.workers} processes x 1 thread" for s in (1, 2)})
+    times: dict[tuple[int, int], list[float]] = {k: [] for k in names}
+    for key in names:  # warm-up
+        run(*key)
+    for _ in range(args.rounds):
+        for key in names:
+            times[key].append(run(*key))
+    print(f"{len(frames)} frames; batch {tc.batch}; {args.rounds} rounds of {args.steps} steps, in turns")
+    for key, ts in times.items():
+        print(f"{names[key]:36s} {statistics.median(ts):7.1f} ms per step (rounds: {', '.join(f'{t:.0f}' for t in ts)})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, action="append", default=None,
@@ -106,6 +164,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-episodes", type=int, default=300, help="per dataset")
     ap.add_argument("--profile", action="store_true", help="profile the default stage-1 step instead")
+    ap.add_argument("--compare-workers", action="store_true",
+                    help="one process of --threads threads against a team of --workers one-thread processes")
+    ap.add_argument("--workers", type=int, default=2, help="team size for --compare-workers")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     probe = DreamCellConfig(vocab_size=2)
@@ -123,6 +184,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     if args.profile:
         _profile(model, frames, norm, opt, rng, T.TrainConfig(), args.steps)
+        return
+    if args.compare_workers:
+        _compare_workers(model, frames, norm, rng, tc, args)
         return
     t0 = time.perf_counter()
     cache = T.LatentCache(model, frames, norm)

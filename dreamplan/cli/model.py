@@ -21,8 +21,11 @@ def train_cmd(
     stage2_epochs: Optional[int] = typer.Option(None, "--stage2-epochs", help="Override the default."),
     epoch_samples: Optional[int] = typer.Option(None, "--epoch-samples", help="Frames per epoch."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
-    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="CPU threads (default 2; 1: a resumed "
-                                                                        "run is bitwise identical, see docs/model.md)."),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Training processes, each on its share of "
+                                                                        "every batch (default 2; docs/model.md)."),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="CPU threads per training process "
+                                                                        "(default 1: a resumed run is bitwise "
+                                                                        "identical, see docs/model.md)."),
     as_json: bool = typer.Option(False, "--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
@@ -33,7 +36,7 @@ def train_cmd(
 
     tc = TrainConfig(seed=seed)
     for name, v in (("stage1_epochs", stage1_epochs), ("stage2_epochs", stage2_epochs),
-                    ("epoch_samples", epoch_samples), ("threads", threads)):
+                    ("epoch_samples", epoch_samples), ("threads", threads), ("workers", workers)):
         if v is not None:
             setattr(tc, name, v)
     if not as_json and stderr_is_terminal():

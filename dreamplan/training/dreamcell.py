@@ -153,13 +153,24 @@ class Language(nn.Module):
         h = e.new_zeros(b, self.n)
         c = e.new_zeros(b, self.n)
         hs = []
-        for k in range(t):
+        # the cell holds its state over padding, so the steps after the batch's last word
+        # change nothing: they are skipped and their states are the last one (bitwise the
+        # same results, fewer steps; a traced graph keeps every step)
+        n = t if torch.jit.is_tracing() else _words_to_run(mask)
+        for k in range(n):
             h2, c2 = self.cell(e[:, k], h, c)
             m = mask[:, k:k + 1]
             h = m * h2 + (1 - m) * h
             c = m * c2 + (1 - m) * c
             hs.append(h)
+        hs += [h] * (t - n)
         return (h, torch.stack(hs, 1), mask) if states else h
+
+
+def _words_to_run(mask: torch.Tensor) -> int:
+    """1 + the last column of a (B, T) word mask holding a word in any row (0 for none)."""
+    cols = torch.nonzero(mask.any(0))
+    return int(cols[-1]) + 1 if len(cols) else 0
 
 
 class SubgoalDecoder(nn.Module):

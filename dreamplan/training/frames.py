@@ -11,7 +11,8 @@ from dreamplan.data.shards import Dataset
 from dreamplan.tasks import COLOURS
 from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
 
-__all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT", "episode_camera", "project_uv"]
+__all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT", "episode_camera", "part_rows",
+           "project_uv"]
 
 POS_CENTER = np.array([0.44, 0.0, 0.12], dtype=np.float32)  #: actor position centre [m]
 POS_SCALE = np.array([0.35, 0.45, 0.30], dtype=np.float32)  #: tanh range around it [m]
@@ -173,15 +174,19 @@ class Frames:
         self.cmd_natural = np.array(fam)
 
     def batch(self, idx: np.ndarray, norm: Normalisation, rng: np.random.Generator, *,
-              images: bool = True, word_dropout: float = 0.0) -> dict[str, torch.Tensor]:
-        """Tensors for frames ``idx``: observations, labels, a future step and a command each."""
+              images: bool = True, word_dropout: float = 0.0,
+              part: tuple[int, int] | None = None) -> dict[str, torch.Tensor]:
+        """Tensors for frames ``idx``: observations, labels, a future step and a command each.
+
+        ``part`` (rank, world): only rank's share of the batch (the rows of
+        :func:`part_rows`), drawn with the random numbers of the whole batch, so that the
+        shares of one batch, made in different processes from equal ``rng`` states, are
+        the whole batch's rows and leave ``rng`` in the same state."""
         idx = np.asarray(idx)
         ep = self.episode[idx]
         step = self.step[idx].astype(int)
+        rows = slice(None) if part is None else part_rows(len(idx), *part)
         out: dict[str, torch.Tensor] = {}
-        if images:
-            out["obs0"] = torch.from_numpy(norm.image(self.rgb[self.first[idx]], self.depth[self.first[idx]]))
-            out["obst"] = torch.from_numpy(norm.image(self.rgb[idx], self.depth[idx]))
         out["joints"] = torch.from_numpy(norm.joints_(self.joints[idx]))
         out["joints0"] = torch.from_numpy(norm.joints_(self.joints[self.first[idx]]))
         out["roles"] = torch.from_numpy(self.roles[ep])  # (B, 2): pick, place colour index
@@ -205,10 +210,6 @@ class Frames:
         k = rng.integers(0, n_valid)
         out["k"] = torch.from_numpy(k)
         fut = self.keys[ep, np.minimum(step + k + 1, self.horizon)]  # the key frame after subgoal k
-        if images:
-            target = norm.image(self.rgb[fut], self.depth[fut])
-            out["img_t"] = torch.nn.functional.avg_pool2d(out["obst"], 2)
-            out["img_k"] = torch.nn.functional.avg_pool2d(torch.from_numpy(target), 2)
         bl = self.blocks[idx][..., :3]
         cam = self.camera[ep]
         out["cam"] = torch.from_numpy(cam)
@@ -226,4 +227,20 @@ class Frames:
                 tok[drop] = UNK_ID
             out["tokens"] = torch.from_numpy(tok)
             out["natural"] = torch.from_numpy(self.cmd_natural[ep, c])
+        if part is not None:
+            out = {key: v[rows] for key, v in out.items()}
+        if images:  # the costly part: only for this share's rows
+            i, f = idx[rows], fut[rows]
+            out["obs0"] = torch.from_numpy(norm.image(self.rgb[self.first[i]], self.depth[self.first[i]]))
+            out["obst"] = torch.from_numpy(norm.image(self.rgb[i], self.depth[i]))
+            out["img_t"] = torch.nn.functional.avg_pool2d(out["obst"], 2)
+            out["img_k"] = torch.nn.functional.avg_pool2d(torch.from_numpy(norm.image(self.rgb[f], self.depth[f])), 2)
         return out
+
+
+def part_rows(n: int, rank: int, world: int) -> slice:
+    """The rows of a batch of ``n`` that process ``rank`` of ``world`` trains on: a
+    contiguous share, the shares differing in size by at most one."""
+    if not 0 <= rank < world:
+        raise ValueError(f"rank {rank} is not one of 0..{world - 1}")
+    return slice(n * rank // world, n * (rank + 1) // world)

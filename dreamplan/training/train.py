@@ -27,8 +27,9 @@ from dreamplan.io import atomic_write, atomic_write_text, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import Vocabulary
-from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation
+from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation, part_rows
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
+from dreamplan.training.parallel import Team
 
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 
@@ -53,7 +54,8 @@ class TrainConfig:
     w_uv: float = 0.5  #: keypoint image-coordinate loss (current and imagined), in UV_LOSS_UNIT
     val_frames: int = 384
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
-    threads: int = 2
+    threads: int = 1  #: intra-op threads of each training process
+    workers: int = 2  #: data-parallel training processes (parallel.Team); each trains on its share of a batch
     sequence_stride: int = 2  #: keep every n-th frame between the step boundaries of multi-placement episodes
     model: dict[str, Any] = field(default_factory=dict)  #: DreamCellConfig overrides
 
@@ -351,7 +353,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
     successful episodes together); returns the final metrics."""
-    torch.set_num_threads(tc.threads)
+    solo_threads = tc.threads * tc.workers  # this process alone: loading, latent cache, evaluation
+    torch.set_num_threads(solo_threads)
     _large_allocations_to_os()
     dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
     if len(set(d.resolve() for d in dirs)) != len(dirs):
@@ -424,11 +427,17 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     steps = max(1, tc.epoch_samples // tc.batch)
     cache: LatentCache | None = None
     model.to(memory_format=torch.channels_last)  # 1.6x faster convolutions on this CPU (docs/benchmarks.md)
-    while epoch < total:
+
+    def run_epoch(team: Team, epoch: int) -> dict[str, Any]:
+        """One epoch of training steps, this process's share of each batch (every team
+        member runs it); the epoch's log entry without the validation figures."""
         stage = 1 if epoch < tc.stage1_epochs else 2
         e_in_stage = epoch if stage == 1 else epoch - tc.stage1_epochs
         n_stage = tc.stage1_epochs if stage == 1 else tc.stage2_epochs
         opt = opt1 if stage == 1 else opt2
+        part = None if team.world == 1 else (team.rank, team.world)
+        if part is not None:  # each process its own dropout draws, the same after a resume
+            torch.manual_seed(tc.seed * 1_000_003 + epoch * 1009 + team.rank)
         model.train()
         if stage == 2:
             model.encoder.eval()
@@ -440,41 +449,55 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                 grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
             idx = rng.integers(0, len(train_frames), tc.batch)
             if stage == 1:
-                b = _channels_last(train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout))
+                b = _channels_last(train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout, part=part))
                 loss, parts = _stage1_loss(model, b, tc)
             else:
-                if cache is None:
-                    cache = LatentCache(model, train_frames, norm)
-                    for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
-                        p_.requires_grad_(False)
-                    model.train()
-                    model.encoder.eval()
-                b = cache.add_to(train_frames.batch(idx, norm, rng, images=False, word_dropout=tc.word_dropout), idx)
+                mine = idx if part is None else idx[part_rows(len(idx), *part)]
+                b = cache.add_to(train_frames.batch(idx, norm, rng, images=False, word_dropout=tc.word_dropout,
+                                                    part=part), mine)
                 loss, parts = _stage2_loss(model, b, tc)
             opt.zero_grad()
             loss.backward()
+            parts = team.average({**parts, "loss": loss.item()})
             opt.step()
             for kk, v in parts.items():
-                sums[kk] = sums.get(kk, 0.0) + v
-            if on_progress is not None:
+                if kk != "loss":
+                    sums[kk] = sums.get(kk, 0.0) + v
+            if on_progress is not None and team.rank == 0:
                 on_progress({"epoch": epoch + 1, "epochs": total, "stage": stage, "step": s + 1, "steps": steps,
-                             "loss": loss.item()})
-        entry: dict[str, Any] = {"epoch": epoch + 1, "stage": stage, "train_s": round(time.perf_counter() - t0, 1),
-                                 "losses": {k: round(v / steps, 5) for k, v in sums.items()}}
-        if stage == 1:
-            entry["val_actor_cm"] = {v: m["mean_cm"] for v, m in
-                                     evaluate_actor(model, val_frames, norm, val_idx).items()}
-        else:
-            sg = evaluate_subgoals(model, val_frames, norm, val_idx[: tc.val_frames // 2])
-            entry["val_subgoal_h1"] = {k: v["by_horizon"][0]["tuple"] for k, v in sg.items()}
-        log.append(entry)
-        epoch += 1
-        _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
-                        "epoch": epoch, "log": log, "numpy_rng": rng.bit_generator.state,
-                        "torch_rng": torch.get_rng_state()})
-        _write_log(run_dir, log)
-        if on_progress is not None:
-            on_progress({"epoch_done": entry})
+                             "loss": parts["loss"]})
+        return {"epoch": epoch + 1, "stage": stage, "train_s": round(time.perf_counter() - t0, 1),
+                "losses": {k: round(v / steps, 5) for k, v in sums.items()}}
+
+    while epoch < total:
+        stage = 1 if epoch < tc.stage1_epochs else 2
+        stage_end = tc.stage1_epochs if stage == 1 else total
+        if stage == 2 and cache is None:
+            cache = LatentCache(model, train_frames, norm)
+            for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
+                p_.requires_grad_(False)
+        first = epoch
+        with Team(tc.workers, stage1_params if stage == 1 else stage2_params) as team:
+            team.start(lambda rank: [run_epoch(team, e) for e in range(first, stage_end)])
+            for epoch in range(first, stage_end):
+                torch.set_num_threads(tc.threads)
+                entry = run_epoch(team, epoch)
+                torch.set_num_threads(solo_threads)
+                if stage == 1:
+                    entry["val_actor_cm"] = {v: m["mean_cm"] for v, m in
+                                             evaluate_actor(model, val_frames, norm, val_idx).items()}
+                else:
+                    sg = evaluate_subgoals(model, val_frames, norm, val_idx[: tc.val_frames // 2])
+                    entry["val_subgoal_h1"] = {k: v["by_horizon"][0]["tuple"] for k, v in sg.items()}
+                log.append(entry)
+                _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
+                                "epoch": epoch + 1, "log": log, "numpy_rng": rng.bit_generator.state,
+                                "torch_rng": torch.get_rng_state()})
+                _write_log(run_dir, log)
+                if on_progress is not None:
+                    on_progress({"epoch_done": entry})
+            team.join()
+        epoch = stage_end
     metrics_path = run_dir / "metrics.json"
     if metrics_path.is_file():
         return json.loads(metrics_path.read_text())

@@ -1,0 +1,95 @@
+"""Data-parallel training: batch shares, the gradient average, a failing team member."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from dreamplan.errors import DreamplanError  # noqa: E402
+from dreamplan.training.frames import part_rows  # noqa: E402
+from dreamplan.training.parallel import Team  # noqa: E402
+
+
+@pytest.mark.parametrize("n,world", [(32, 2), (32, 3), (5, 2), (4, 4), (3, 5)])
+def test_batch_shares_cover_every_row_once(n, world):
+    rows = [r for rank in range(world) for r in range(n)[part_rows(n, rank, world)]]
+    assert rows == list(range(n))
+
+
+def test_a_rank_outside_the_team_is_refused():
+    with pytest.raises(ValueError, match="rank 2 is not one of 0..1"):
+        part_rows(8, 2, 2)
+
+
+def test_shares_of_a_batch_are_the_whole_batch_and_use_the_same_random_numbers(tiny_dataset):
+    """What makes the team's steps the one-process steps: every process builds its rows of
+    the same batch (the same futures, commands and word drop-outs) and its sampler ends in
+    the same state."""
+    from dreamplan.data.shards import Dataset
+    from dreamplan.language.vocab import Vocabulary
+    from dreamplan.training.frames import Frames, Normalisation
+
+    frames = Frames(Dataset(tiny_dataset), ("train",), horizon=15, end_of_plan=True)
+    frames.commands(Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"]))
+    norm = Normalisation.fit(frames.rgb, frames.depth, frames.joints)
+    idx = np.random.default_rng(1).integers(0, len(frames), 7)
+    whole_rng = np.random.default_rng(5)
+    whole = frames.batch(idx, norm, whole_rng, word_dropout=0.5)
+    shares, states = [], []
+    for rank in range(3):
+        rng = np.random.default_rng(5)
+        shares.append(frames.batch(idx, norm, rng, word_dropout=0.5, part=(rank, 3)))
+        states.append(rng.bit_generator.state)
+    assert set(shares[0]) == set(whole)
+    for key, v in whole.items():
+        assert torch.equal(torch.cat([s[key] for s in shares]), v), key
+    assert all(s == whole_rng.bit_generator.state for s in states)
+
+
+def _half_batch_step(team: Team, model, x, y) -> torch.Tensor:
+    rows = part_rows(len(x), team.rank, team.world)
+    model.zero_grad()
+    loss = torch.nn.functional.mse_loss(model(x[rows]), y[rows])
+    loss.backward()
+    team.average({"loss": loss.item()})
+    return model.weight.grad.clone()
+
+
+def test_team_gradient_is_the_whole_batch_gradient():
+    torch.manual_seed(0)
+    model = torch.nn.Linear(6, 3)
+    x, y = torch.randn(16, 6), torch.randn(16, 3)
+    whole = torch.autograd.grad(torch.nn.functional.mse_loss(model(x), y), model.weight)[0]
+    with Team(2, list(model.parameters())) as team:
+        team.start(lambda rank: _half_batch_step(team, model, x, y))
+        averaged = _half_batch_step(team, model, x, y)
+        team.join()
+    assert torch.allclose(averaged, whole, atol=1e-6)
+    assert not torch.allclose(averaged, torch.autograd.grad(
+        torch.nn.functional.mse_loss(model(x[:8]), y[:8]), model.weight)[0])  # not just its own half
+
+
+def test_a_team_member_that_fails_stops_training_with_its_error():
+    model = torch.nn.Linear(2, 1)
+
+    def work(rank: int) -> None:
+        raise RuntimeError("out of shared memory")
+
+    with Team(2, list(model.parameters())) as team:
+        team.start(work)
+        model(torch.ones(1, 2)).sum().backward()
+        with pytest.raises(DreamplanError, match="training process 1 of 2 failed:.*out of shared memory"):
+            team.average({})
+
+
+def test_a_team_member_that_dies_is_named():
+    model = torch.nn.Linear(2, 1)
+    with Team(2, list(model.parameters())) as team:
+        team.start(lambda rank: os._exit(3))
+        model(torch.ones(1, 2)).sum().backward()
+        with pytest.raises(DreamplanError, match=r"training process 1 of 2 died \(exit code 3\).*resume"):
+            team.average({})
