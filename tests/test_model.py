@@ -154,6 +154,17 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is True
 
 
+def test_training_in_one_process(tiny_dataset, tiny_run_one_thread, tmp_path):
+    """--workers 1: every batch whole in the run's own process (how the format-5 model
+    was trained); the same frames and schedule as the default team of two."""
+    out = tmp_path / "run"
+    metrics = train(tiny_dataset, out, TrainConfig(**{**ONE_THREAD, "workers": 1}))
+    assert json.loads((out / "run.json").read_text())["train_config"]["workers"] == 1
+    team = json.loads((tiny_run_one_thread / "metrics.json").read_text())
+    assert [e["stage"] for e in metrics["log"]] == [e["stage"] for e in team["log"]] == [1, 1, 2]
+    assert metrics["test_frames"] == team["test_frames"]
+
+
 def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run, tmp_path):
     with pytest.raises(DreamplanError, match="other settings"):
         train(tiny_dataset, tiny_run, TrainConfig(**{**TINY_TRAIN, "lr": 0.5}))
