@@ -324,24 +324,43 @@ def _write_log(run_dir: Path, log: list[dict]) -> None:
     atomic_write_text(run_dir / "log.jsonl", "".join(json.dumps(e) + "\n" for e in log))
 
 
-def _large_allocations_to_os(trim: bool = False) -> None:
-    """Have glibc's allocator map every allocation above 128 KB on its own and give it
-    back to the system when freed (``mallopt(M_MMAP_THRESHOLD)``, which also stops the
-    threshold from growing); with ``trim`` also return free heap memory now
-    (``malloc_trim``). Loading frames makes and frees many episode-sized arrays; with
-    the default, growing threshold they stay in the heap, and a run holding 170k frames
-    used 17 GB instead of 9. No effect off glibc."""
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  #: glibc mallopt parameters
+_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024  #: glibc's largest mmap threshold on 64-bit systems [bytes]
+
+
+def _mallopt(*settings: tuple[int, int], trim: bool = False) -> None:
+    """glibc's ``mallopt`` for each (parameter, value), then with ``trim``
+    ``malloc_trim(0)``; no effect off glibc."""
     import ctypes
     import ctypes.util
 
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        for param, value in settings:
+            libc.mallopt(param, value)
         if trim:
             libc.malloc_trim(0)
-        else:
-            libc.mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD
     except (OSError, AttributeError):  # not glibc
         pass
+
+
+def _allocator_for_loading() -> None:
+    """Have glibc map every allocation above 128 KB on its own and give it back to the
+    system when freed (``M_MMAP_THRESHOLD``, which also stops the threshold from
+    growing). Loading frames makes and frees many episode-sized arrays; with the
+    default, growing threshold they stay in the heap, and a run holding 170k frames
+    used 17 GB instead of 9."""
+    _mallopt((_M_MMAP_THRESHOLD, 128 * 1024))
+
+
+def _allocator_for_steps() -> None:
+    """After loading: return the free heap to the system, then keep what training frees
+    for reuse (allocations up to 32 MB from the heap, which is not trimmed below 1 GB of
+    free space). Mapped on their own, every step's activations came as fresh pages from
+    the kernel: about 200,000 page faults a second per training process, more than half
+    of its time in the kernel (2026-12-21)."""
+    _mallopt(trim=True)
+    _mallopt((_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX), (_M_TRIM_THRESHOLD, 1 << 30))
 
 
 def _save(path: Path, obj: dict) -> None:
@@ -355,7 +374,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     successful episodes together); returns the final metrics."""
     solo_threads = tc.threads * tc.workers  # this process alone: loading, latent cache, evaluation
     torch.set_num_threads(solo_threads)
-    _large_allocations_to_os()
+    _allocator_for_loading()
     dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
     if len(set(d.resolve() for d in dirs)) != len(dirs):
         raise DreamplanError("the same dataset is given twice with --data")
@@ -386,7 +405,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                   "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
     train_frames = Frames(datasets, ("train",), **frame_opts)
     val_frames = Frames(datasets, ("val",), **frame_opts)
-    _large_allocations_to_os(trim=True)
+    _allocator_for_steps()
     if info_path.is_file():
         vocab = Vocabulary(info["vocabulary"])
         norm = Normalisation(**info["normalisation"])
@@ -501,6 +520,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     metrics_path = run_dir / "metrics.json"
     if metrics_path.is_file():
         return json.loads(metrics_path.read_text())
+    _allocator_for_loading()
     test_frames = Frames(datasets, ("test",), **frame_opts)
     test_frames.commands(vocab)
     all_idx = np.arange(len(test_frames))
