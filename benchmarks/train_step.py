@@ -22,6 +22,9 @@ of the mean step time [ms] at batch 32 (data batching included):
 * stage 2 ``cached``: latents from :class:`dreamplan.training.train.LatentCache`
   (its one-off build time is printed separately).
 
+The allocator is set as ``dreamplan train`` sets it (``--mapped-allocations``: as it
+was before 2026-12-21, every allocation above 128 KB mapped anew from the kernel).
+
 ``--compare-workers``: instead, a stage-1 and a stage-2 step (the defaults above) in
 one process with ``--threads`` threads against a team of ``--workers`` processes of
 one thread each (:class:`dreamplan.training.parallel.Team`, each on its share of the
@@ -167,12 +170,18 @@ def main() -> None:
     ap.add_argument("--compare-workers", action="store_true",
                     help="one process of --threads threads against a team of --workers one-thread processes")
     ap.add_argument("--workers", type=int, default=2, help="team size for --compare-workers")
+    ap.add_argument("--mapped-allocations", action="store_true",
+                    help="keep the loading allocator for the steps (every allocation above 128 KB mapped anew, "
+                         "as dreamplan train did before 2026-12-21)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     probe = DreamCellConfig(vocab_size=2)
+    T._allocator_for_loading()  # the allocator as dreamplan train sets it
     frames = Frames([Dataset(d) for d in (args.data or [Path("data/demos")])], ("train",),
                     max_episodes=args.max_episodes, horizon=probe.horizon, end_of_plan=probe.end_of_plan,
                     sequence_stride=T.TrainConfig().sequence_stride)
+    if not args.mapped_allocations:
+        T._allocator_for_steps()
     vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
     frames.commands(vocab)
     sub = np.arange(0, len(frames), max(1, len(frames) // 2000))

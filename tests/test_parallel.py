@@ -10,7 +10,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from dreamplan.errors import DreamplanError  # noqa: E402
-from dreamplan.training.frames import part_rows  # noqa: E402
+from dreamplan.training.frames import Frames, part_rows  # noqa: E402
 from dreamplan.training.parallel import Team  # noqa: E402
 
 
@@ -31,7 +31,7 @@ def test_shares_of_a_batch_are_the_whole_batch_and_use_the_same_random_numbers(t
     the same state."""
     from dreamplan.data.shards import Dataset
     from dreamplan.language.vocab import Vocabulary
-    from dreamplan.training.frames import Frames, Normalisation
+    from dreamplan.training.frames import Normalisation
 
     frames = Frames(Dataset(tiny_dataset), ("train",), horizon=15, end_of_plan=True)
     frames.commands(Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"]))
@@ -93,3 +93,26 @@ def test_a_team_member_that_dies_is_named():
         model(torch.ones(1, 2)).sum().backward()
         with pytest.raises(DreamplanError, match=r"training process 1 of 2 died \(exit code 3\).*resume"):
             team.average({})
+
+
+def test_one_reading_of_the_shards_gives_each_split_as_reading_it_alone(tiny_dataset):
+    """dreamplan train reads the train, validation and test frames in one pass."""
+    from dreamplan.data.shards import Dataset
+
+    ds = Dataset(tiny_dataset)
+    opts = dict(horizon=15, end_of_plan=True, max_episodes=3)
+    together = Frames.read(ds, [("train",), ("val",), ("test",)], **opts)
+    for split, f in zip(("train", "val", "test"), together):
+        alone = Frames(ds, (split,), **opts)
+        assert [m["seed"] for m in f.episodes] == [m["seed"] for m in alone.episodes]
+        for name in ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals", "blocks", "keys", "first",
+                     "episode", "camera", "roles"):
+            assert np.array_equal(getattr(f, name), getattr(alone, name)), (split, name)
+    assert len(together[0].episodes) == 3  # the cap applies to each split
+
+
+def test_a_split_without_episodes_is_named(tiny_dataset):
+    from dreamplan.data.shards import Dataset
+
+    with pytest.raises(DreamplanError, match="no successful episode of the nosuch split"):
+        Frames(Dataset(tiny_dataset), ("nosuch",))

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
 from dreamplan.data.shards import Dataset
+from dreamplan.errors import DreamplanError
 from dreamplan.tasks import COLOURS
 from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
 
@@ -99,6 +101,74 @@ def _windows(sub: np.ndarray, goals: np.ndarray, horizon: int, end_of_plan: bool
     return s, g
 
 
+@dataclass
+class _Gathered:
+    """The frames of one :class:`Frames` as they are read: per-array parts, step
+    boundaries, each frame's first frame and episode, the episodes."""
+
+    splits: tuple[str, ...]
+    horizon: int
+    parts: dict[str, list] = field(default_factory=lambda: {k: [] for k in _ARRAYS})
+    keys: list = field(default_factory=list)
+    first: list = field(default_factory=list)
+    episode: list = field(default_factory=list)
+    episodes: list = field(default_factory=list)
+    n: int = 0
+
+
+_ARRAYS = ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals", "blocks")
+
+
+def _gather(ds: "Dataset | list[Dataset]", groups: list[tuple[str, ...]], *, max_episodes: int | None,
+            horizon: int, end_of_plan: bool, sequence_stride: int) -> list[_Gathered]:
+    """Read every shard once (the next one decoded in a thread meanwhile) and sort the
+    frames of its successful episodes into the groups of splits they belong to."""
+    out = [_Gathered(g, horizon) for g in groups]
+    with ThreadPoolExecutor(1) as pool:  # decoding (zlib) runs beside the sorting
+        for d in (ds if isinstance(ds, list) else [ds]):
+            taken = [0] * len(groups)
+            n_shards = len(d.shard_paths)
+            ahead = pool.submit(d.load_shard, 0) if n_shards else None
+            for k in range(n_shards):
+                metas, arr = ahead.result()
+                ahead = pool.submit(d.load_shard, k + 1) if k + 1 < n_shards else None
+                for e, meta in enumerate(metas):
+                    if not meta["success"]:
+                        continue
+                    for gi, g in enumerate(out):
+                        if meta["split"] not in g.splits:
+                            continue
+                        if max_episodes is not None and taken[gi] >= max_episodes:
+                            continue
+                        _add_episode(g, meta, arr, e, end_of_plan, sequence_stride)
+                        taken[gi] += 1
+    return out
+
+
+def _add_episode(g: _Gathered, meta: dict, arr: dict, e: int, end_of_plan: bool, sequence_stride: int) -> None:
+    lo, hi = int(arr["offsets"][e]), int(arr["offsets"][e + 1])
+    sel = np.arange(lo, hi)
+    key = arr["key"][lo:hi]
+    if sequence_stride > 1 and len(meta.get("task", ())) > 1:
+        sel = sel[key | (np.arange(hi - lo) % sequence_stride == 0)]
+        key = arr["key"][sel]
+    for name in _ARRAYS:
+        v = arr[name][sel]
+        if name == "next_subgoals":
+            v, goals = _windows(v, arr["next_goals"][sel], g.horizon, end_of_plan)
+            g.parts["next_goals"].append(goals)
+        elif name == "next_goals":
+            continue
+        g.parts[name].append(v)
+    kf = np.where(key)[0][: g.horizon + 1]
+    kf = np.concatenate([kf, np.full(g.horizon + 1 - len(kf), kf[-1])])  # padded with the last boundary
+    g.keys.append(g.n + kf)
+    g.first += [g.n] * len(sel)
+    g.episode += [len(g.episodes)] * len(sel)
+    g.episodes.append(meta)
+    g.n += len(sel)
+
+
 class Frames:
     """All frames of the successful episodes of some splits of one or more datasets, in memory.
 
@@ -111,54 +181,39 @@ class Frames:
 
     def __init__(self, ds: "Dataset | list[Dataset]", splits: tuple[str, ...], *, max_episodes: int | None = None,
                  horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1) -> None:
-        parts: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals",
-                                                   "blocks")}
-        self.episodes: list[dict] = []
-        self.horizon = horizon
-        keys, first, episode = [], [], []
-        n = 0
-        for d in (ds if isinstance(ds, list) else [ds]):
-            taken = 0
-            for k in range(len(d.shard_paths)):
-                metas, arr = d.load_shard(k)
-                for e, meta in enumerate(metas):
-                    if meta["split"] not in splits or not meta["success"]:
-                        continue
-                    if max_episodes is not None and taken >= max_episodes:
-                        break
-                    lo, hi = int(arr["offsets"][e]), int(arr["offsets"][e + 1])
-                    sel = np.arange(lo, hi)
-                    key = arr["key"][lo:hi]
-                    if sequence_stride > 1 and len(meta.get("task", ())) > 1:
-                        sel = sel[key | (np.arange(hi - lo) % sequence_stride == 0)]
-                        key = arr["key"][sel]
-                    for name in parts:
-                        v = arr[name][sel]
-                        if name == "next_subgoals":
-                            v, g = _windows(v, arr["next_goals"][sel], horizon, end_of_plan)
-                            parts["next_goals"].append(g)
-                        elif name == "next_goals":
-                            continue
-                        parts[name].append(v)
-                    kf = np.where(key)[0][: horizon + 1]
-                    kf = np.concatenate([kf, np.full(horizon + 1 - len(kf), kf[-1])])  # padded with the last boundary
-                    keys.append(n + kf)
-                    first += [n] * len(sel)
-                    episode += [len(self.episodes)] * len(sel)
-                    self.episodes.append(meta)
-                    taken += 1
-                    n += len(sel)
-        if not self.episodes:
-            raise ValueError(f"no successful episodes in splits {splits}")
-        for name, v in parts.items():
+        (gathered,) = _gather(ds, [tuple(splits)], max_episodes=max_episodes, horizon=horizon,
+                              end_of_plan=end_of_plan, sequence_stride=sequence_stride)
+        self._finish(gathered)
+
+    @classmethod
+    def read(cls, ds: "Dataset | list[Dataset]", groups: list[tuple[str, ...]], *, max_episodes: int | None = None,
+             horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1) -> list["Frames"]:
+        """One :class:`Frames` per group of splits (e.g. ``[("train",), ("val",)]``), from
+        a single reading of the shards: the same frames as one ``Frames(ds, group)``
+        each, for a third of the decoding when three are needed."""
+        out = []
+        for gathered in _gather(ds, [tuple(g) for g in groups], max_episodes=max_episodes, horizon=horizon,
+                                end_of_plan=end_of_plan, sequence_stride=sequence_stride):
+            f = cls.__new__(cls)
+            f._finish(gathered)
+            out.append(f)
+        return out
+
+    def _finish(self, g: "_Gathered") -> None:
+        if not g.episodes:
+            raise DreamplanError(f"the datasets hold no successful episode of the {'/'.join(g.splits)} split; "
+                                 "collect more episodes (scene seeds with seed % 10 == 0 are test, 1 validation)")
+        self.horizon = g.horizon
+        self.episodes = g.episodes
+        for name, v in g.parts.items():
             setattr(self, name, np.concatenate(v))
-        self.keys = np.stack(keys)  # (E, horizon + 1) frame index of each step boundary (the last one repeated)
+        self.keys = np.stack(g.keys)  # (E, horizon + 1) frame index of each step boundary (the last one repeated)
         self.camera = np.stack([episode_camera(m) for m in self.episodes]).astype(np.float32)  # (E, 13)
         self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]
                                for m in self.episodes], dtype=np.int64)  # (E, 2)
-        self.first = np.array(first)
-        self.episode = np.array(episode)
-        self.n = n
+        self.first = np.array(g.first)
+        self.episode = np.array(g.episode)
+        self.n = g.n
 
     def __len__(self) -> int:
         return self.n

@@ -403,8 +403,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         mcfg_probe = DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]})
     frame_opts = {"max_episodes": tc.max_episodes, "horizon": mcfg_probe.horizon,
                   "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
-    train_frames = Frames(datasets, ("train",), **frame_opts)
-    val_frames = Frames(datasets, ("val",), **frame_opts)
+    # all three splits from one reading of the shards (the test frames wait for the end)
+    train_frames, val_frames, test_frames = Frames.read(datasets, [("train",), ("val",), ("test",)], **frame_opts)
     _allocator_for_steps()
     if info_path.is_file():
         vocab = Vocabulary(info["vocabulary"])
@@ -520,8 +520,6 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     metrics_path = run_dir / "metrics.json"
     if metrics_path.is_file():
         return json.loads(metrics_path.read_text())
-    _allocator_for_loading()
-    test_frames = Frames(datasets, ("test",), **frame_opts)
     test_frames.commands(vocab)
     all_idx = np.arange(len(test_frames))
     step_start = np.unique(test_frames.keys[:, :-1].ravel())  # where the actor is queried at run time
