@@ -165,8 +165,24 @@ def test_training_in_one_process(tiny_dataset, tiny_run_one_thread, tmp_path):
     assert metrics["test_frames"] == team["test_frames"]
 
 
+def test_a_run_from_before_training_teams_resumes_in_one_process(tiny_dataset, tiny_run_one_thread, tmp_path):
+    """A run directory written before --workers existed trained in one process: resumed
+    with --workers 1; the default team is refused, naming the setting."""
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(tiny_run_one_thread, old)
+    info = json.loads((old / "run.json").read_text())
+    del info["train_config"]["workers"]
+    (old / "run.json").write_text(json.dumps(info))
+    with pytest.raises(DreamplanError, match=r"workers=1 \(now 2\).*--workers"):
+        train(tiny_dataset, old, TrainConfig(**ONE_THREAD))
+    metrics = train(tiny_dataset, old, TrainConfig(**{**ONE_THREAD, "workers": 1}))
+    assert metrics == json.loads((tiny_run_one_thread / "metrics.json").read_text())
+
+
 def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run, tmp_path):
-    with pytest.raises(DreamplanError, match="other settings"):
+    with pytest.raises(DreamplanError, match=r"other settings or data \(lr=0.001 \(now 0.5\)\)"):
         train(tiny_dataset, tiny_run, TrainConfig(**{**TINY_TRAIN, "lr": 0.5}))
     (tmp_path / "notes.txt").write_text("x")
     with pytest.raises(DreamplanError, match="holds no dreamplan training run"):

@@ -280,6 +280,9 @@ def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
 #: what ``train`` writes into its run directory
 TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
 
+#: training settings that runs made before they existed did not have (one process)
+_BEFORE_SETTINGS = {"workers": 1}
+
 #: model options that runs made before they existed did not have
 _BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False, "camera_geometry": False, "end_of_plan": False}
 
@@ -397,9 +400,13 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     mcfg_probe = DreamCellConfig(vocab_size=2, **tc.model)
     if info_path.is_file():
         info = json.loads(info_path.read_text())
-        if info["train_config"] != asdict(tc) or [r["command"] for r in run_datasets(info)] != \
-                [r["command"] for r in records]:
-            raise DreamplanError(f"{run_dir} holds a run with other settings or data; choose another output directory")
+        recorded = {**_BEFORE_SETTINGS, **info["train_config"]}
+        if recorded != asdict(tc) or [r["command"] for r in run_datasets(info)] != [r["command"] for r in records]:
+            differ = ", ".join(f"{k}={recorded.get(k)!r} (now {v!r})" for k, v in asdict(tc).items()
+                               if recorded.get(k) != v)
+            raise DreamplanError(f"{run_dir} holds a run with other settings or data"
+                                 + (f" ({differ})" if differ else "") + "; resume it with its own settings "
+                                 "(e.g. --workers, --threads) or choose another output directory")
         mcfg_probe = DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]})
     frame_opts = {"max_episodes": tc.max_episodes, "horizon": mcfg_probe.horizon,
                   "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
