@@ -1,8 +1,9 @@
 """Data-parallel training steps on one machine: a team of processes, one thread each.
 
-Two convolution threads in one process lose much of their time waiting for each other
-on this kind of model (small maps, batch 32; docs/benchmarks.md), and any other load
-on the machine makes them wait longer. A :class:`Team` instead runs ``world``
+Two intra-op threads in one process are about as fast on an idle machine, but beside
+any other load they spend almost all their time waiting for each other (small
+convolutions and matrices, batch 32; docs/benchmarks.md), and their results vary in
+the last bits from run to run. A :class:`Team` instead runs ``world``
 processes (this one, rank 0, and ``world - 1`` forked from it, which share its memory:
 the frames, the latent cache, the model) that each compute the loss and gradients of
 their share of every batch (:func:`dreamplan.training.frames.part_rows`). After each
