@@ -195,6 +195,8 @@ def main() -> None:
         _profile(model, frames, norm, opt, rng, T.TrainConfig(), args.steps)
         return
     if args.compare_workers:
+        if args.workers < 2:
+            ap.error("--compare-workers needs --workers 2 or more")
         _compare_workers(model, frames, norm, rng, tc, args)
         return
     t0 = time.perf_counter()

@@ -154,31 +154,52 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is True
 
 
-def test_training_in_one_process(tiny_dataset, tiny_run_one_thread, tmp_path):
-    """--workers 1: every batch whole in the run's own process (how the format-5 model
-    was trained); the same frames and schedule as the default team of two."""
-    out = tmp_path / "run"
-    metrics = train(tiny_dataset, out, TrainConfig(**{**ONE_THREAD, "workers": 1}))
-    assert json.loads((out / "run.json").read_text())["train_config"]["workers"] == 1
-    team = json.loads((tiny_run_one_thread / "metrics.json").read_text())
-    assert [e["stage"] for e in metrics["log"]] == [e["stage"] for e in team["log"]] == [1, 1, 2]
-    assert metrics["test_frames"] == team["test_frames"]
+ONE_PROCESS = {**ONE_THREAD, "workers": 1}  #: every batch whole in the run's own process
 
 
-def test_a_run_from_before_training_teams_resumes_in_one_process(tiny_dataset, tiny_run_one_thread, tmp_path):
-    """A run directory written before --workers existed trained in one process: resumed
-    with --workers 1; the default team is refused, naming the setting."""
-    import shutil
+@pytest.fixture(scope="module")
+def tiny_run_one_process(tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run1p") / "run"
+    train(tiny_dataset, out, TrainConfig(**ONE_PROCESS))
+    return out
+
+
+def test_a_run_from_before_training_teams_resumes_in_one_process(tiny_dataset, tiny_run_one_process, tmp_path):
+    """A run directory written before --workers existed trained in one process: the
+    default team is refused, naming the setting; --workers 1 resumes it (from its
+    checkpoint, torch's random state included) to the uninterrupted run, bit for bit."""
+    class Stop(Exception):
+        pass
+
+    def stop_after_first_epoch(ev):
+        if "epoch_done" in ev:
+            raise Stop
 
     old = tmp_path / "old"
-    shutil.copytree(tiny_run_one_thread, old)
+    with pytest.raises(Stop):
+        train(tiny_dataset, old, TrainConfig(**ONE_PROCESS), on_progress=stop_after_first_epoch)
     info = json.loads((old / "run.json").read_text())
-    del info["train_config"]["workers"]
+    del info["train_config"]["workers"]  # as written before the setting existed
     (old / "run.json").write_text(json.dumps(info))
     with pytest.raises(DreamplanError, match=r"workers=1 \(now 2\).*--workers"):
         train(tiny_dataset, old, TrainConfig(**ONE_THREAD))
-    metrics = train(tiny_dataset, old, TrainConfig(**{**ONE_THREAD, "workers": 1}))
-    assert metrics == json.loads((tiny_run_one_thread / "metrics.json").read_text())
+    metrics = train(tiny_dataset, old, TrainConfig(**ONE_PROCESS))
+    a, _, _, _ = load_run(old)
+    b, _, _, _ = load_run(tiny_run_one_process)
+    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.equal(p, q), name
+    assert metrics["subgoal_accuracy"] == json.loads((tiny_run_one_process / "metrics.json").read_text())[
+        "subgoal_accuracy"]
+
+
+@pytest.mark.parametrize("settings,message", [
+    ({"workers": 2, "threads": 2}, r"--threads 2 needs --workers 1"),
+    ({"workers": 3}, r"--workers 3 must divide the batch of 4 frames.*valid: 1, 2, 4"),
+])
+def test_training_refuses_a_team_it_cannot_make(tiny_dataset, tmp_path, settings, message):
+    with pytest.raises(DreamplanError, match=message):
+        train(tiny_dataset, tmp_path / "run", TrainConfig(**{**TINY_TRAIN, **settings}))
+    assert not (tmp_path / "run").exists()
 
 
 def test_training_refuses_other_settings_and_foreign_dirs(tiny_dataset, tiny_run, tmp_path):

@@ -22,10 +22,11 @@ def train_cmd(
     epoch_samples: Optional[int] = typer.Option(None, "--epoch-samples", help="Frames per epoch."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Training processes, each on its share of "
-                                                                        "every batch (default 2; docs/model.md)."),
+                                                                        "every batch (default 2; must divide the "
+                                                                        "batch; docs/model.md)."),
     threads: Optional[int] = typer.Option(None, "--threads", min=1, help="CPU threads per training process "
                                                                         "(default 1: a resumed run is bitwise "
-                                                                        "identical, see docs/model.md)."),
+                                                                        "identical; above 1 needs --workers 1)."),
     as_json: bool = typer.Option(False, "--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""

@@ -191,11 +191,12 @@ class Frames:
         """One :class:`Frames` per group of splits (e.g. ``[("train",), ("val",)]``), from
         a single reading of the shards: the same frames as one ``Frames(ds, group)``
         each, for a third of the decoding when three are needed."""
+        pending = _gather(ds, [tuple(g) for g in groups], max_episodes=max_episodes, horizon=horizon,
+                          end_of_plan=end_of_plan, sequence_stride=sequence_stride)
         out = []
-        for gathered in _gather(ds, [tuple(g) for g in groups], max_episodes=max_episodes, horizon=horizon,
-                                end_of_plan=end_of_plan, sequence_stride=sequence_stride):
+        while pending:
             f = cls.__new__(cls)
-            f._finish(gathered)
+            f._finish(pending.pop(0))  # and dropped: its parts go before the next group's are joined
             out.append(f)
         return out
 
@@ -205,8 +206,8 @@ class Frames:
                                  "collect more episodes (scene seeds with seed % 10 == 0 are test, 1 validation)")
         self.horizon = g.horizon
         self.episodes = g.episodes
-        for name, v in g.parts.items():
-            setattr(self, name, np.concatenate(v))
+        for name in list(g.parts):  # each array's parts freed as soon as it is joined
+            setattr(self, name, np.concatenate(g.parts.pop(name)))
         self.keys = np.stack(g.keys)  # (E, horizon + 1) frame index of each step boundary (the last one repeated)
         self.camera = np.stack([episode_camera(m) for m in self.episodes]).astype(np.float32)  # (E, 13)
         self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]

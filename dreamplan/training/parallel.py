@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from collections.abc import Callable, Sequence
 
 import torch
@@ -76,6 +77,7 @@ class Team:
             c.close()
         self.rank, self._conn = rank, conn
         self._conns, self._procs = [], []
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C reaches the whole group: rank 0 handles it, stops us
         torch.set_num_threads(1)
         code = 0
         try:
@@ -158,6 +160,8 @@ class Team:
             self._receive(rank)  # their "done"
         for p in self._procs:
             p.join()
+        for c in self._conns:
+            c.close()
         self._procs, self._conns = [], []
 
     def __enter__(self) -> "Team":

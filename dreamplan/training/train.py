@@ -375,6 +375,14 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
     successful episodes together); returns the final metrics."""
+    if tc.workers < 1 or tc.threads < 1:
+        raise DreamplanError(f"--workers and --threads must be at least 1 (got {tc.workers} and {tc.threads})")
+    if tc.workers > 1 and tc.threads > 1:
+        raise DreamplanError(f"--threads {tc.threads} needs --workers 1: the processes of a training team run "
+                             "one thread each (or train in one process: --workers 1 --threads N)")
+    if tc.batch % tc.workers:
+        raise DreamplanError(f"--workers {tc.workers} must divide the batch of {tc.batch} frames (equal shares); "
+                             f"valid: {', '.join(str(w) for w in range(1, tc.batch + 1) if tc.batch % w == 0)}")
     solo_threads = tc.threads * tc.workers  # this process alone: loading, latent cache, evaluation
     torch.set_num_threads(solo_threads)
     _allocator_for_loading()
