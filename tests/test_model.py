@@ -81,23 +81,35 @@ def tiny_run_one_thread(tiny_dataset, tmp_path_factory):
     return out
 
 
+def _assert_same_weights(run_a, run_b) -> None:
+    """The two runs' checkpoints hold bitwise the same weights."""
+    a, _, _, _ = load_run(run_a)
+    b, _, _, _ = load_run(run_b)
+    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.equal(p, q), f"{name}: max difference {float((p - q).abs().max()):.3g}"
+
+
+class _Stop(Exception):
+    pass
+
+
+def _stop_after_first_epoch(ev: dict) -> None:
+    if "epoch_done" in ev:
+        raise _Stop
+
+
+def _train_first_epoch_only(data, out, tc: TrainConfig) -> None:
+    """A training interrupted right after its first epoch's checkpoint."""
+    with pytest.raises(_Stop):
+        train(data, out, tc, on_progress=_stop_after_first_epoch)
+
+
 def test_interrupted_training_resumes_to_the_same_weights(tiny_dataset, tiny_run_one_thread, tmp_path):
-    class Stop(Exception):
-        pass
-
-    def stop_after_first_epoch(ev):
-        if "epoch_done" in ev:
-            raise Stop
-
     out = tmp_path / "resumed"
-    with pytest.raises(Stop):
-        train(tiny_dataset, out, TrainConfig(**ONE_THREAD), on_progress=stop_after_first_epoch)
+    _train_first_epoch_only(tiny_dataset, out, TrainConfig(**ONE_THREAD))
     assert len((out / "log.jsonl").read_text().splitlines()) == 1
     train(tiny_dataset, out, TrainConfig(**ONE_THREAD))
-    a, _, _, _ = load_run(out)
-    b, _, _, _ = load_run(tiny_run_one_thread)
-    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
-        assert torch.equal(p, q), name
+    _assert_same_weights(out, tiny_run_one_thread)
 
 
 _KILL_AT = """
@@ -145,10 +157,7 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
     assert not (out / "metrics.json").exists()
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is False
     metrics = train(tiny_dataset, out, TrainConfig(**ONE_THREAD))
-    a, _, _, _ = load_run(out)
-    b, _, _, _ = load_run(tiny_run_one_thread)
-    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
-        assert torch.equal(p, q), f"{name}: max difference {float((p - q).abs().max()):.3g}"
+    _assert_same_weights(out, tiny_run_one_thread)
     assert _epochs(out) == _epochs(tiny_run_one_thread)  # one line per epoch, none lost or repeated
     assert metrics["subgoal_accuracy"] == json.loads((tiny_run_one_thread / "metrics.json").read_text())["subgoal_accuracy"]
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is True
@@ -168,26 +177,15 @@ def test_a_run_from_before_training_teams_resumes_in_one_process(tiny_dataset, t
     """A run directory written before --workers existed trained in one process: the
     default team is refused, naming the setting; --workers 1 resumes it (from its
     checkpoint, torch's random state included) to the uninterrupted run, bit for bit."""
-    class Stop(Exception):
-        pass
-
-    def stop_after_first_epoch(ev):
-        if "epoch_done" in ev:
-            raise Stop
-
     old = tmp_path / "old"
-    with pytest.raises(Stop):
-        train(tiny_dataset, old, TrainConfig(**ONE_PROCESS), on_progress=stop_after_first_epoch)
+    _train_first_epoch_only(tiny_dataset, old, TrainConfig(**ONE_PROCESS))
     info = json.loads((old / "run.json").read_text())
     del info["train_config"]["workers"]  # as written before the setting existed
     (old / "run.json").write_text(json.dumps(info))
     with pytest.raises(DreamplanError, match=r"workers=1 \(now 2\).*--workers"):
         train(tiny_dataset, old, TrainConfig(**ONE_THREAD))
     metrics = train(tiny_dataset, old, TrainConfig(**ONE_PROCESS))
-    a, _, _, _ = load_run(old)
-    b, _, _, _ = load_run(tiny_run_one_process)
-    for (name, p), q in zip(a.state_dict().items(), b.state_dict().values()):
-        assert torch.equal(p, q), name
+    _assert_same_weights(old, tiny_run_one_process)
     assert metrics["subgoal_accuracy"] == json.loads((tiny_run_one_process / "metrics.json").read_text())[
         "subgoal_accuracy"]
 
