@@ -109,7 +109,6 @@ def _profile(model, frames, norm, opt, rng, tc, steps: int) -> None:
 def _compare_workers(model, frames, norm, rng, tc, args) -> None:
     """Stage-1 and stage-2 steps: one process of ``args.threads`` threads against a team
     of ``args.workers`` one-thread processes, in turns (``args.rounds`` x ``args.steps``)."""
-    from dreamplan.training.frames import part_rows
     from dreamplan.training.parallel import Team
 
     model.to(memory_format=torch.channels_last)
@@ -121,14 +120,8 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
     def steps(team: Team, stage: int) -> None:
         part = None if team.world == 1 else (team.rank, team.world)
         for _ in range(args.steps):
-            idx = rng.integers(0, len(frames), tc.batch)
-            if stage == 1:
-                b = T._channels_last(frames.batch(idx, norm, rng, word_dropout=0.1, part=part))
-                loss, parts = T._stage1_loss(model, b, tc)
-            else:
-                mine = idx if part is None else idx[part_rows(len(idx), *part)]
-                b = cache.add_to(frames.batch(idx, norm, rng, images=False, word_dropout=0.1, part=part), mine)
-                loss, parts = T._stage2_loss(model, b, tc)
+            b = T.step_batch(frames, norm, rng, rng.integers(0, len(frames), tc.batch), tc, stage, cache, part)
+            loss, parts = (T._stage1_loss if stage == 1 else T._stage2_loss)(model, b, tc)
             opt.zero_grad()
             loss.backward()
             team.average(parts)

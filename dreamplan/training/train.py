@@ -33,7 +33,8 @@ from dreamplan.training.parallel import Team
 
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 
-__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run", "run_datasets"]
+__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run", "run_datasets",
+           "step_batch"]
 
 
 @dataclass
@@ -136,6 +137,17 @@ def _channels_last(b: dict) -> dict:
         if key in b:
             b[key] = b[key].contiguous(memory_format=torch.channels_last)
     return b
+
+
+def step_batch(frames: Frames, norm: Normalisation, rng: np.random.Generator, idx: np.ndarray, tc: TrainConfig,
+               stage: int, cache: "LatentCache | None" = None, part: tuple[int, int] | None = None) -> dict:
+    """The batch of one training step on frames ``idx`` (with ``part``, this process's
+    share: :meth:`Frames.batch`): stage 1 with its images in channels-last order, stage 2
+    without images, with the latents of ``cache``."""
+    if stage == 1:
+        return _channels_last(frames.batch(idx, norm, rng, word_dropout=tc.word_dropout, part=part))
+    mine = idx if part is None else idx[part_rows(len(idx), *part)]
+    return cache.add_to(frames.batch(idx, norm, rng, images=False, word_dropout=tc.word_dropout, part=part), mine)
 
 
 def _cam(model: DreamCell, b: dict) -> torch.Tensor | None:
@@ -482,14 +494,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
             for grp in opt.param_groups:
                 grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
             idx = rng.integers(0, len(train_frames), tc.batch)
-            if stage == 1:
-                b = _channels_last(train_frames.batch(idx, norm, rng, word_dropout=tc.word_dropout, part=part))
-                loss, parts = _stage1_loss(model, b, tc)
-            else:
-                mine = idx if part is None else idx[part_rows(len(idx), *part)]
-                b = cache.add_to(train_frames.batch(idx, norm, rng, images=False, word_dropout=tc.word_dropout,
-                                                    part=part), mine)
-                loss, parts = _stage2_loss(model, b, tc)
+            b = step_batch(train_frames, norm, rng, idx, tc, stage, cache, part)
+            loss, parts = (_stage1_loss if stage == 1 else _stage2_loss)(model, b, tc)
             opt.zero_grad()
             loss.backward()
             parts = team.average({**parts, "loss": loss.item()})
