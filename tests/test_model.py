@@ -69,6 +69,11 @@ def test_training_writes_run_and_test_metrics(tiny_run):
         assert set(metrics[key]) == {"align", "grasp", "lift", "move", "release"}
     # step-start frames: one per step and test episode
     assert all(v["n"] == 2 for v in metrics["actor_error_true_subgoals_step_start"].values())
+    # where the run's time went: every phase timed, together the run's wall time
+    phases = metrics["phases_s_this_run"]
+    assert set(phases) == {"check_data", "read_frames", "stage1_steps", "validation", "latent_cache", "stage2_steps",
+                           "test_metrics", "other"}
+    assert sum(phases.values()) == pytest.approx(metrics["train_wall_s_this_run"], abs=0.1 * len(phases))
 
 
 ONE_THREAD = {**TINY_TRAIN, "threads": 1}  #: bitwise reproducible (see docs/model.md, resuming)

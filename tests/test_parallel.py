@@ -82,7 +82,23 @@ def test_a_team_member_that_fails_stops_training_with_its_error():
     with Team(2, list(model.parameters())) as team:
         team.start(work)
         model(torch.ones(1, 2)).sum().backward()
-        with pytest.raises(DreamplanError, match="training process 1 of 2 failed:.*out of shared memory"):
+        with pytest.raises(DreamplanError, match=r"training process 1 of 2 failed:.*out of shared memory "
+                                                 r"\(at test_parallel.py:\d+ in work\)"):
+            team.average({})
+
+
+def test_an_end_of_file_of_the_work_itself_is_reported_not_taken_for_rank_0_gone():
+    """Only rank 0's pipe closing means "rank 0 is gone"; an EOFError the work raises
+    (a truncated file, say) is an error like any other."""
+    model = torch.nn.Linear(2, 1)
+
+    def work(rank: int) -> None:
+        raise EOFError("shard ended early")
+
+    with Team(2, list(model.parameters())) as team:
+        team.start(work)
+        model(torch.ones(1, 2)).sum().backward()
+        with pytest.raises(DreamplanError, match="training process 1 of 2 failed: EOFError: shard ended early"):
             team.average({})
 
 

@@ -20,7 +20,9 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import traceback
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import torch
 
@@ -30,6 +32,13 @@ __all__ = ["Team"]
 
 _POLL_S = 1.0  #: how often rank 0, waiting for a gradient, checks that the others still live [s]
 STEP_TIMEOUT_S = 900.0  #: rank 0 gives up on a process whose share of one step takes longer [s]
+
+
+def _describe(exc: BaseException) -> str:
+    """``exc``'s type and message, and where it was raised (file:line in function)."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno} in {frames[-1].name})" if frames else ""
+    return f"{type(exc).__name__}: {exc}{where}"
 
 
 class Team:
@@ -61,6 +70,7 @@ class Team:
         if self.world == 1:
             return
         ctx = mp.get_context("fork")  # the forked processes share the parent's memory pages
+        self._parent = os.getpid()
         for rank in range(1, self.world):
             parent_end, child_end = ctx.Pipe()
             p = ctx.Process(target=self._child, args=(rank, child_end, parent_end, work), daemon=True,
@@ -83,14 +93,13 @@ class Team:
         try:
             work(rank)
             conn.send(("done", None))
-        except (EOFError, BrokenPipeError):  # rank 0 is gone: nothing left to do
-            code = 1
         except BaseException as e:  # noqa: BLE001 - reported to rank 0, which raises it
-            try:
-                conn.send(("error", f"{type(e).__name__}: {e}"))
-            except (EOFError, BrokenPipeError, OSError):
-                pass
             code = 1
+            if not (isinstance(e, (EOFError, BrokenPipeError)) and os.getppid() != self._parent):
+                try:  # (an end of file because rank 0 is gone leaves nothing to report)
+                    conn.send(("error", _describe(e)))
+                except (EOFError, BrokenPipeError, OSError):
+                    pass
         finally:
             os._exit(code)  # no exit handlers of the parent's copy (its progress display, its files)
 

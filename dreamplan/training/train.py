@@ -33,8 +33,8 @@ from dreamplan.training.parallel import Team
 
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 
-__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "load_run", "run_datasets",
-           "step_batch"]
+__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "test_metrics", "load_run",
+           "run_datasets", "step_batch"]
 
 
 @dataclass
@@ -289,6 +289,24 @@ def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
     return np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
 
 
+def test_metrics(model: DreamCell, frames: Frames, norm: Normalisation) -> dict[str, Any]:
+    """The figures ``train`` reports for its test split (``frames``, commands encoded by
+    the model's vocabulary): actor error [cm] per verb over every frame and at the step
+    starts (where the actor is queried at run time), subgoal accuracy by horizon over
+    every frame and from each episode's first frame."""
+    all_idx = np.arange(len(frames))
+    step_start = np.unique(frames.keys[:, :-1].ravel())
+    return {
+        "split": "test",
+        "test_episodes": len(frames.episodes),
+        "test_frames": len(frames),
+        "actor_error_true_subgoals": evaluate_actor(model, frames, norm, all_idx),
+        "actor_error_true_subgoals_step_start": evaluate_actor(model, frames, norm, step_start),
+        "subgoal_accuracy": evaluate_subgoals(model, frames, norm, all_idx),
+        "subgoal_accuracy_episode_start": evaluate_subgoals(model, frames, norm, frames.keys[:, 0]),
+    }
+
+
 #: what ``train`` writes into its run directory
 TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
 
@@ -378,6 +396,26 @@ def _allocator_for_steps() -> None:
     _mallopt((_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX), (_M_TRIM_THRESHOLD, 1 << 30))
 
 
+class _Phases:
+    """Wall time [s] of a training run's phases: each :meth:`done` adds the time since
+    the previous one to the named phase (``check_data``, ``read_frames``,
+    ``stage1_steps``, ``validation``, ``latent_cache``, ``test_metrics``, ``other``:
+    checkpoints, the model's set-up, the team's start)."""
+
+    def __init__(self) -> None:
+        self._s: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def done(self, name: str) -> None:
+        t = time.perf_counter()
+        self._s[name] = self._s.get(name, 0.0) + t - self._t
+        self._t = t
+
+    @property
+    def s(self) -> dict[str, float]:
+        return {k: round(v, 1) for k, v in self._s.items()}
+
+
 def _save(path: Path, obj: dict) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh))
 
@@ -397,6 +435,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                              f"valid: {', '.join(str(w) for w in range(1, tc.batch + 1) if tc.batch % w == 0)}")
     solo_threads = tc.threads * tc.workers  # this process alone: loading, latent cache, evaluation
     torch.set_num_threads(solo_threads)
+    t_start = time.perf_counter()
+    phases = _Phases()
     _allocator_for_loading()
     dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
     if len(set(d.resolve() for d in dirs)) != len(dirs):
@@ -416,7 +456,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another output "
                              "directory")
     claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
-    t_start = time.perf_counter()
+    phases.done("check_data")
     mcfg_probe = DreamCellConfig(vocab_size=2, **tc.model)
     if info_path.is_file():
         info = json.loads(info_path.read_text())
@@ -433,6 +473,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     # all three splits from one reading of the shards (the test frames wait for the end)
     train_frames, val_frames, test_frames = Frames.read(datasets, [("train",), ("val",), ("test",)], **frame_opts)
     _allocator_for_steps()
+    phases.done("read_frames")
     if info_path.is_file():
         vocab = Vocabulary(info["vocabulary"])
         norm = Normalisation(**info["normalisation"])
@@ -513,7 +554,9 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         stage = 1 if epoch < tc.stage1_epochs else 2
         stage_end = tc.stage1_epochs if stage == 1 else total
         if stage == 2 and cache is None:
+            phases.done("other")
             cache = LatentCache(model, train_frames, norm)
+            phases.done("latent_cache")
             for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
                 p_.requires_grad_(False)
         first = epoch
@@ -521,7 +564,9 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
             team.start(lambda rank: [run_epoch(team, e) for e in range(first, stage_end)])
             for epoch in range(first, stage_end):
                 torch.set_num_threads(tc.threads)
+                phases.done("other")
                 entry = run_epoch(team, epoch)
+                phases.done(f"stage{stage}_steps")
                 torch.set_num_threads(solo_threads)
                 if stage == 1:
                     entry["val_actor_cm"] = {v: m["mean_cm"] for v, m in
@@ -529,6 +574,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                 else:
                     sg = evaluate_subgoals(model, val_frames, norm, val_idx[: tc.val_frames // 2])
                     entry["val_subgoal_h1"] = {k: v["by_horizon"][0]["tuple"] for k, v in sg.items()}
+                phases.done("validation")
                 log.append(entry)
                 _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
                                 "epoch": epoch + 1, "log": log, "numpy_rng": rng.bit_generator.state,
@@ -542,18 +588,10 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     if metrics_path.is_file():
         return json.loads(metrics_path.read_text())
     test_frames.commands(vocab)
-    all_idx = np.arange(len(test_frames))
-    step_start = np.unique(test_frames.keys[:, :-1].ravel())  # where the actor is queried at run time
-    metrics = {
-        "split": "test",
-        "test_episodes": len(test_frames.episodes),
-        "test_frames": len(test_frames),
-        "actor_error_true_subgoals": evaluate_actor(model, test_frames, norm, all_idx),
-        "actor_error_true_subgoals_step_start": evaluate_actor(model, test_frames, norm, step_start),
-        "subgoal_accuracy": evaluate_subgoals(model, test_frames, norm, all_idx),
-        "subgoal_accuracy_episode_start": evaluate_subgoals(model, test_frames, norm, test_frames.keys[:, 0]),
-        "train_wall_s_this_run": round(time.perf_counter() - t_start, 1),
-        "log": log,
-    }
+    phases.done("other")
+    metrics = test_metrics(model, test_frames, norm)
+    phases.done("test_metrics")
+    metrics.update({"train_wall_s_this_run": round(time.perf_counter() - t_start, 1), "phases_s_this_run": phases.s,
+                    "log": log})
     write_json(metrics_path, metrics)
     return metrics
