@@ -73,6 +73,34 @@ def test_team_gradient_is_the_whole_batch_gradient():
         torch.nn.functional.mse_loss(model(x[:8]), y[:8]), model.weight)[0])  # not just its own half
 
 
+def test_a_parameter_only_one_share_reaches_gets_the_mean_gradient_in_every_process():
+    """As one process on the whole batch would: a parameter that only some shares use
+    (a head for samples only one share holds) gets the mean gradient everywhere, so no
+    process skips its update and the models stay equal; one that no share uses stays
+    without a gradient (the optimiser skips it)."""
+    torch.manual_seed(0)
+    used, rare, unused = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
+    params = [*used.parameters(), *rare.parameters(), *unused.parameters()]
+    x = torch.ones(1, 2)
+
+    def step(team: Team) -> None:
+        for p in params:
+            p.grad = None
+        loss = used(x).sum() + (rare(x).sum() if team.rank == 1 else 0)
+        loss.backward()
+        team.average({})
+        if team.rank == 1 and not torch.equal(rare.weight.grad, torch.full((1, 2), 0.5)):
+            raise AssertionError(f"rank 1 got {rare.weight.grad}")
+
+    with Team(2, params) as team:
+        team.start(lambda rank: step(team))
+        step(team)
+        team.join()
+    assert torch.equal(rare.weight.grad, torch.full((1, 2), 0.5))  # rank 0 never used it: half of rank 1's
+    assert torch.equal(used.weight.grad, torch.ones(1, 2))
+    assert unused.weight.grad is None
+
+
 def test_a_team_member_that_fails_stops_training_with_its_error():
     model = torch.nn.Linear(2, 1)
 

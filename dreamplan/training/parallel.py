@@ -63,6 +63,8 @@ class Team:
             n = sum(p.numel() for p in self.params)
             self._grads = torch.zeros(world, n).share_memory_()  # one row per process
             self._mean = torch.zeros(n).share_memory_()
+            self._has = torch.zeros(world, len(self.params), dtype=torch.bool).share_memory_()  # who got a gradient
+            self._any = torch.zeros(len(self.params), dtype=torch.bool).share_memory_()  # ... in any process
 
     def start(self, work: Callable[[int], None]) -> None:
         """Fork ranks 1..world-1, each running ``work(rank)`` with one thread and exiting
@@ -109,36 +111,44 @@ class Team:
         process must call it once per step."""
         if self.world == 1:
             return parts
-        self._pack(self._grads[self.rank])
+        self._pack(self._grads[self.rank], self._has[self.rank])
         if self.rank == 0:
             shares = [parts] + [self._receive(r) for r in range(1, self.world)]
             torch.sum(self._grads, 0, out=self._mean)
             self._mean /= self.world
+            self._any.copy_(self._has.any(0))  # like the mean, rewritten only once every process has read it
             mean = {k: sum(s[k] for s in shares) / self.world for k in parts}
             for c in self._conns:
                 c.send(("mean", mean))
         else:
             self._conn.send(("grad", parts))
             kind, mean = self._conn.recv()  # EOFError when rank 0 is gone
-        self._unpack(self._mean)
+        self._unpack(self._mean, self._any)
         return mean
 
-    def _pack(self, row: torch.Tensor) -> None:
+    def _pack(self, row: torch.Tensor, has: torch.Tensor) -> None:
         o = 0
-        for p in self.params:
+        for i, p in enumerate(self.params):
             n = p.numel()
+            has[i] = p.grad is not None
             if p.grad is None:
                 row[o:o + n].zero_()
             else:
                 row[o:o + n].copy_(p.grad.reshape(-1))
             o += n
 
-    def _unpack(self, flat: torch.Tensor) -> None:
+    def _unpack(self, flat: torch.Tensor, has: torch.Tensor) -> None:
+        """Every parameter that got a gradient in any process gets the mean in every
+        process (as one process on the whole batch would give it one); a parameter
+        without a gradient anywhere stays without (the optimiser skips it)."""
         o = 0
-        for p in self.params:
+        for i, p in enumerate(self.params):
             n = p.numel()
-            if p.grad is not None:  # a parameter without a gradient stays without (the optimiser skips it)
-                p.grad.copy_(flat[o:o + n].view(p.shape))
+            if has[i]:
+                if p.grad is None:
+                    p.grad = flat[o:o + n].view(p.shape).clone()
+                else:
+                    p.grad.copy_(flat[o:o + n].view(p.shape))
             o += n
 
     def _receive(self, rank: int):
