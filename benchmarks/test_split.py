@@ -10,8 +10,9 @@ little (docs/model.md), and so do their test splits.
 
 ``--model``: a run directory (``checkpoint.pt``, ``run.json``) or an exported model
 directory (``manifest.json``, ``dreamcell.pt``). The first model is the reference:
-each other's figures are printed beside it with their difference. Test seeds only
-(the split is by scene seed); evaluation seeds are refused by the datasets' checks.
+each other's figures are printed beside it with their difference. The test split is
+by scene seed among the training seeds; datasets that reach the evaluation seeds (or
+share seeds) are refused, as ``dreamplan train`` refuses them.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ def main() -> None:
         ap.error(f"{args.out} exists; give a new --out")
     torch.set_num_threads(args.threads)
     datasets = [Dataset(d) for d in args.data]
+    T._check_seeds([{"path": str(d), "seeds": ds.manifest["seeds"]} for d, ds in zip(args.data, datasets)])
     results: dict[str, dict] = {}
     frames_by_opts: dict[str, Frames] = {}
     with tempfile.TemporaryDirectory(prefix="dreamplan-test-split-") as tmp:

@@ -399,8 +399,8 @@ def _allocator_for_steps() -> None:
 class _Phases:
     """Wall time [s] of a training run's phases: each :meth:`done` adds the time since
     the previous one to the named phase (``check_data``, ``read_frames``,
-    ``stage1_steps``, ``validation``, ``latent_cache``, ``test_metrics``, ``other``:
-    checkpoints, the model's set-up, the team's start)."""
+    ``stage1_steps``, ``stage2_steps``, ``validation``, ``latent_cache``,
+    ``test_metrics``, ``other``: checkpoints, the model's set-up, the team's start)."""
 
     def __init__(self) -> None:
         self._s: dict[str, float] = {}
