@@ -14,7 +14,8 @@ stage 2, so the source's final checkpoint still holds them as stage 1 left them)
 stage-2 parameters initialised as a fresh run of the source's seed initialises them,
 a fresh stage-2 optimiser, and the batch sampler and dropout seeded by
 ``--sample-seed`` and ``--dropout-seed`` (a finished run's own sampler state at that
-point is not kept). The second command, ``dreamplan train`` with the same settings and
+point is not kept; with ``--workers`` above 1 ``dreamplan train`` reseeds dropout at
+every epoch from the run's seed, so ``--dropout-seed`` has no effect there). The second command, ``dreamplan train`` with the same settings and
 the source's data, resumes it: stage 2 (latent cache, 40 epochs) and the test-split
 metrics in ``metrics.json``, comparable with the source's (and
 ``benchmarks/test_split.py``).
@@ -52,6 +53,10 @@ def main() -> None:
     tc = {**T._BEFORE_SETTINGS, **info["train_config"], "workers": args.workers, "threads": args.threads}
     if args.stage2_epochs is not None:
         tc["stage2_epochs"] = args.stage2_epochs
+    if tc["workers"] < 1 or tc["threads"] < 1 or (tc["workers"] > 1 and tc["threads"] > 1) \
+            or tc["batch"] % tc["workers"]:
+        ap.error(f"dreamplan train would refuse --workers {tc['workers']} --threads {tc['threads']} for a batch of "
+                 f"{tc['batch']}: threads above 1 need --workers 1, and the team size must divide the batch")
     if state["epoch"] < tc["stage1_epochs"]:
         ap.error(f"{args.source} has not finished stage 1 (epoch {state['epoch']} of {tc['stage1_epochs']})")
     torch.manual_seed(tc["seed"])  # as train() seeds before building the model: the same initial weights

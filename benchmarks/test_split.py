@@ -3,7 +3,9 @@
 by horizon), here for every model given, on the test split of the datasets given. A
 model trained on another collection of the same seeds (the shipped one, say) is thus
 compared with a new run on equal terms: two collections of the same seeds differ a
-little (docs/model.md), and so do their test splits.
+little (docs/model.md), and so do their test splits. Each model's frames are read
+with its own options (horizon, end of plan, stride of sequence frames); a model whose
+options differ from the first's is measured on other frames, and this is printed.
 
     python benchmarks/test_split.py --data data/demos --data data/sequences \\
         --model models/dreamcell --model runs/dreamcell-v7 [--out test-split.json]
@@ -76,6 +78,9 @@ def main() -> None:
         ap.error(f"{args.out} exists; give a new --out")
     torch.set_num_threads(args.threads)
     datasets = [Dataset(d) for d in args.data]
+    for d, ds in zip(args.data, datasets):
+        if not ds.complete:
+            ap.error(f"dataset {d} is incomplete; finish it with `{ds.manifest.get('command')}`")
     T._check_seeds([{"path": str(d), "seeds": ds.manifest["seeds"]} for d, ds in zip(args.data, datasets)])
     results: dict[str, dict] = {}
     frames_by_opts: dict[str, Frames] = {}
@@ -84,6 +89,11 @@ def main() -> None:
             model, vocab, norm, info = _load(path, Path(tmp))
             opts = _frame_options(info)
             key = json.dumps(opts, sort_keys=True)
+            if frames_by_opts and key not in frames_by_opts:
+                print(f"note: {path} reads its frames with other options ({opts}) than {args.model[0]}: "
+                      "its figures are of other frames", flush=True)
+            if (path / "checkpoint.pt").is_file() and not (path / "metrics.json").is_file():
+                print(f"note: {path} has not finished training; measuring its latest checkpoint", flush=True)
             if key not in frames_by_opts:
                 frames_by_opts[key] = Frames.read(datasets, [("test",)], **opts)[0]
             frames = frames_by_opts[key]

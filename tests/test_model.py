@@ -74,6 +74,9 @@ def test_training_writes_run_and_test_metrics(tiny_run):
     assert set(phases) == {"check_data", "read_frames", "stage1_steps", "validation", "latent_cache", "stage2_steps",
                            "test_metrics", "other"}
     assert sum(phases.values()) == pytest.approx(metrics["train_wall_s_this_run"], abs=0.1 * len(phases))
+    for stage in (1, 2):  # each epoch's steps booked to its stage's steps, not to validation or elsewhere
+        steps = sum(e["train_s"] for e in metrics["log"] if e["stage"] == stage)
+        assert steps - 0.2 <= phases[f"stage{stage}_steps"] <= steps + 0.5
 
 
 ONE_THREAD = {**TINY_TRAIN, "threads": 1}  #: bitwise reproducible (see docs/model.md, resuming)

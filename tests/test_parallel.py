@@ -74,10 +74,10 @@ def test_team_gradient_is_the_whole_batch_gradient():
 
 
 def test_a_parameter_only_one_share_reaches_gets_the_mean_gradient_in_every_process():
-    """As one process on the whole batch would: a parameter that only some shares use
-    (a head for samples only one share holds) gets the mean gradient everywhere, so no
-    process skips its update and the models stay equal; one that no share uses stays
-    without a gradient (the optimiser skips it)."""
+    """A parameter that only some shares use (a head for samples only one share holds),
+    which one process on the whole batch would give a gradient, gets the mean gradient
+    everywhere, so no process skips its update and the models stay equal; one that no
+    share uses stays without a gradient (the optimiser skips it)."""
     torch.manual_seed(0)
     used, rare, unused = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
     params = [*used.parameters(), *rare.parameters(), *unused.parameters()]

@@ -139,8 +139,11 @@ class Team:
 
     def _unpack(self, flat: torch.Tensor, has: torch.Tensor) -> None:
         """Every parameter that got a gradient in any process gets the mean in every
-        process (as one process on the whole batch would give it one); a parameter
-        without a gradient anywhere stays without (the optimiser skips it)."""
+        process (one process on the whole batch would have given it a gradient); a
+        parameter without a gradient anywhere stays without (the optimiser skips it).
+        The mean of the shares' gradients is the whole batch's for losses that are
+        plain means over the batch; a loss averaged over a share's valid entries
+        weights each share alike however many it has."""
         o = 0
         for i, p in enumerate(self.params):
             n = p.numel()
