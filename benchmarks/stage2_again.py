@@ -15,10 +15,10 @@ stage-2 parameters initialised as a fresh run of the source's seed initialises t
 a fresh stage-2 optimiser, and the batch sampler and dropout seeded by
 ``--sample-seed`` and ``--dropout-seed`` (a finished run's own sampler state at that
 point is not kept; with ``--workers`` above 1 ``dreamplan train`` reseeds dropout at
-every epoch from the run's seed, so ``--dropout-seed`` has no effect there). The second command, ``dreamplan train`` with the same settings and
-the source's data, resumes it: stage 2 (latent cache, 40 epochs) and the test-split
-metrics in ``metrics.json``, comparable with the source's (and
-``benchmarks/test_split.py``).
+every epoch from the run's seed, so ``--dropout-seed`` has no effect there). The
+second command, ``dreamplan train`` with the same settings and the source's data,
+resumes it: stage 2 (latent cache, 40 epochs) and the test-split metrics in
+``metrics.json``, comparable with the source's (and ``benchmarks/test_split.py``).
 """
 
 from __future__ import annotations

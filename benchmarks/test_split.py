@@ -37,10 +37,11 @@ HORIZONS = (1, 5, 10, 15)
 
 
 def _load(path: Path, tmp: Path):
-    """(model, vocabulary, normalisation, run info) of a run or model directory."""
+    """(model, vocabulary, normalisation, run info) of a run or model directory (a
+    model directory through a run directory rebuilt under ``tmp``, a new one)."""
     if (path / "checkpoint.pt").is_file():
         return T.load_run(path)
-    run = tmp / path.name
+    run = Path(tempfile.mkdtemp(dir=tmp)) / "run"
     run_dir_from_model(path, run)
     return T.load_run(run)
 
