@@ -101,42 +101,37 @@ def test_a_parameter_only_one_share_reaches_gets_the_mean_gradient_in_every_proc
     assert unused.weight.grad is None
 
 
-def test_a_team_member_that_fails_stops_training_with_its_error():
+def _average_beside(work) -> None:
+    """Rank 0's first gradient average in a team of two whose rank 1 runs ``work``."""
     model = torch.nn.Linear(2, 1)
-
-    def work(rank: int) -> None:
-        raise RuntimeError("out of shared memory")
-
     with Team(2, list(model.parameters())) as team:
         team.start(work)
         model(torch.ones(1, 2)).sum().backward()
-        with pytest.raises(DreamplanError, match=r"training process 1 of 2 failed:.*out of shared memory "
-                                                 r"\(at test_parallel.py:\d+ in work\)"):
-            team.average({})
+        team.average({})
+
+
+def test_a_team_member_that_fails_stops_training_with_its_error():
+    def work(rank: int) -> None:
+        raise RuntimeError("out of shared memory")
+
+    with pytest.raises(DreamplanError, match=r"training process 1 of 2 failed:.*out of shared memory "
+                                             r"\(at test_parallel.py:\d+ in work\)"):
+        _average_beside(work)
 
 
 def test_an_end_of_file_of_the_work_itself_is_reported_not_taken_for_rank_0_gone():
     """Only rank 0's pipe closing means "rank 0 is gone"; an EOFError the work raises
     (a truncated file, say) is an error like any other."""
-    model = torch.nn.Linear(2, 1)
-
     def work(rank: int) -> None:
         raise EOFError("shard ended early")
 
-    with Team(2, list(model.parameters())) as team:
-        team.start(work)
-        model(torch.ones(1, 2)).sum().backward()
-        with pytest.raises(DreamplanError, match="training process 1 of 2 failed: EOFError: shard ended early"):
-            team.average({})
+    with pytest.raises(DreamplanError, match="training process 1 of 2 failed: EOFError: shard ended early"):
+        _average_beside(work)
 
 
 def test_a_team_member_that_dies_is_named():
-    model = torch.nn.Linear(2, 1)
-    with Team(2, list(model.parameters())) as team:
-        team.start(lambda rank: os._exit(3))
-        model(torch.ones(1, 2)).sum().backward()
-        with pytest.raises(DreamplanError, match=r"training process 1 of 2 died \(exit code 3\).*resume"):
-            team.average({})
+    with pytest.raises(DreamplanError, match=r"training process 1 of 2 died \(exit code 3\).*resume"):
+        _average_beside(lambda rank: os._exit(3))
 
 
 def test_one_reading_of_the_shards_gives_each_split_as_reading_it_alone(tiny_dataset):
