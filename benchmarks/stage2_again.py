@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dreamplan.errors import DreamplanError
 from dreamplan.training import train as T
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 
@@ -53,10 +54,10 @@ def main() -> None:
     tc = {**T._BEFORE_SETTINGS, **info["train_config"], "workers": args.workers, "threads": args.threads}
     if args.stage2_epochs is not None:
         tc["stage2_epochs"] = args.stage2_epochs
-    if tc["workers"] < 1 or tc["threads"] < 1 or (tc["workers"] > 1 and tc["threads"] > 1) \
-            or tc["batch"] % tc["workers"]:
-        ap.error(f"dreamplan train would refuse --workers {tc['workers']} --threads {tc['threads']} for a batch of "
-                 f"{tc['batch']}: threads above 1 need --workers 1, and the team size must divide the batch")
+    try:
+        T.check_team(tc["workers"], tc["threads"], tc["batch"])  # as dreamplan train will check them
+    except DreamplanError as exc:
+        ap.error(str(exc))
     if state["epoch"] < tc["stage1_epochs"]:
         ap.error(f"{args.source} has not finished stage 1 (epoch {state['epoch']} of {tc['stage1_epochs']})")
     torch.manual_seed(tc["seed"])  # as train() seeds before building the model: the same initial weights

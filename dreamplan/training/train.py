@@ -34,7 +34,7 @@ from dreamplan.training.parallel import Team
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 
 __all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "test_metrics", "load_run",
-           "run_datasets", "step_batch"]
+           "run_datasets", "step_batch", "check_team"]
 
 
 @dataclass
@@ -404,7 +404,12 @@ class _Phases:
 
     def __init__(self) -> None:
         self._s: dict[str, float] = {}
-        self._t = time.perf_counter()
+        self._t = self._t0 = time.perf_counter()
+
+    @property
+    def total(self) -> float:
+        """Seconds since the first phase began."""
+        return time.perf_counter() - self._t0
 
     def done(self, name: str) -> None:
         t = time.perf_counter()
@@ -416,6 +421,20 @@ class _Phases:
         return {k: round(v, 1) for k, v in self._s.items()}
 
 
+def check_team(workers: int, threads: int, batch: int) -> None:
+    """Refuse training settings a run cannot use (raises :class:`DreamplanError` naming
+    what is valid): at least one process and thread, more than one thread only in one
+    process, and a team size that divides the batch."""
+    if workers < 1 or threads < 1:
+        raise DreamplanError(f"--workers and --threads must be at least 1 (got {workers} and {threads})")
+    if workers > 1 and threads > 1:
+        raise DreamplanError(f"--threads {threads} needs --workers 1: the processes of a training team run "
+                             "one thread each (or train in one process: --workers 1 --threads N)")
+    if batch % workers:
+        raise DreamplanError(f"--workers {workers} must divide the batch of {batch} frames (equal shares); "
+                             f"valid: {', '.join(str(w) for w in range(1, batch + 1) if batch % w == 0)}")
+
+
 def _save(path: Path, obj: dict) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh))
 
@@ -425,17 +444,9 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
           on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
     successful episodes together); returns the final metrics."""
-    if tc.workers < 1 or tc.threads < 1:
-        raise DreamplanError(f"--workers and --threads must be at least 1 (got {tc.workers} and {tc.threads})")
-    if tc.workers > 1 and tc.threads > 1:
-        raise DreamplanError(f"--threads {tc.threads} needs --workers 1: the processes of a training team run "
-                             "one thread each (or train in one process: --workers 1 --threads N)")
-    if tc.batch % tc.workers:
-        raise DreamplanError(f"--workers {tc.workers} must divide the batch of {tc.batch} frames (equal shares); "
-                             f"valid: {', '.join(str(w) for w in range(1, tc.batch + 1) if tc.batch % w == 0)}")
+    check_team(tc.workers, tc.threads, tc.batch)
     solo_threads = tc.threads * tc.workers  # this process alone: loading, latent cache, evaluation
     torch.set_num_threads(solo_threads)
-    t_start = time.perf_counter()
     phases = _Phases()
     _allocator_for_loading()
     dirs = [Path(d) for d in (data_dir if isinstance(data_dir, (list, tuple)) else [data_dir])]
@@ -591,7 +602,6 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     phases.done("other")
     metrics = test_metrics(model, test_frames, norm)
     phases.done("test_metrics")
-    metrics.update({"train_wall_s_this_run": round(time.perf_counter() - t_start, 1), "phases_s_this_run": phases.s,
-                    "log": log})
+    metrics.update({"train_wall_s_this_run": round(phases.total, 1), "phases_s_this_run": phases.s, "log": log})
     write_json(metrics_path, metrics)
     return metrics
