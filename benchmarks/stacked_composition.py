@@ -8,7 +8,9 @@ Validation-split seeds only (1, 11, 21, ...; never evaluation seeds). Runs the
 the block put on another pasted with its soft rim and scaled by depth (before) and with
 its core pixels at its own size (``dreamplan.pictures.prospection.STACKED_CORE_ONLY``,
 shipped), and counts, over the successful episodes, in how many final frames the
-colour-blob test sees the block below (composed and real) and the moved block.
+colour-blob test sees the block below (composed and real) and the moved block, and
+how many pixels of the block below's colour the test finds (48 px frame; it needs
+``VISIBLE_MIN_PIXELS``): how close to the threshold a stack's lower block is seen.
 ``--shipped-only``: the shipped composition alone (half the time). ``--plain-centres``:
 block centres as perception read them before 2026-12-20 (the plain mean of the points
 within 6 mm of a block's top, which includes the top of the faces turned to the camera)
@@ -18,10 +20,13 @@ instead of the area-weighted top face (``dreamplan.perception.blocks.face_centre
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 from multiprocessing import Pool
 
+from dreamplan.evaluation.image_metrics import VISIBLE_MIN_PIXELS
 
-def _episode(args: tuple[int, bool, bool]) -> tuple[bool, bool, bool] | None:
+
+def _episode(args: tuple[int, bool, bool]) -> tuple[int, int, bool] | None:
     seed, core_only, plain = args
     import dreamplan.perception.blocks as blocks
     import dreamplan.pictures.prospection as prospection
@@ -37,7 +42,8 @@ def _episode(args: tuple[int, bool, bool]) -> tuple[bool, bool, bool] | None:
         return None
     final = rec["prospection"]["steps"][-1]
     below = rec["goal"]["place"]
-    return final["visible"]["composed"][below], final["visible"]["real"][below], final["visible"]["composed"][final["moved"]]
+    px = final["blob_pixels"]
+    return px["composed"][below], px["real"][below], final["visible"]["composed"][final["moved"]]
 
 
 def main() -> None:
@@ -50,9 +56,13 @@ def main() -> None:
     for core_only in ((True,) if a.shipped_only else (False, True)):
         with Pool(a.workers) as pool:
             rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only, a.plain_centres) for i in range(a.scenes)]) if r]
+        seen = [(r[0] >= VISIBLE_MIN_PIXELS, r[1] >= VISIBLE_MIN_PIXELS) for r in rs]
         print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
-              f"{sum(r[0] for r in rs)}/{len(rs)} composed final frames ({sum(r[1] for r in rs)} real), "
-              f"moved block in {sum(r[2] for r in rs)}")
+              f"{sum(c for c, _ in seen)}/{len(rs)} composed final frames ({sum(r for _, r in seen)} real; "
+              f"missed in both {sum(not c and not r for c, r in seen)}), moved block in {sum(r[2] for r in rs)}")
+        for name, i in (("composed", 0), ("real", 1)):  # how far from the threshold the block below is seen
+            hist = Counter(min(r[i], 8) for r in rs)
+            print(f"  block below, {name}: " + ", ".join(f"{n if n < 8 else '8+'} px {hist[n]}" for n in range(9)))
 
 
 if __name__ == "__main__":

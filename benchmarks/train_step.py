@@ -29,7 +29,8 @@ was before 2026-12-21, every allocation above 128 KB mapped anew from the kernel
 one process with ``--threads`` threads against a team of ``--workers`` processes of
 one thread each (:class:`dreamplan.training.parallel.Team`, each on its share of the
 batch, gradients averaged), in turns; the figure is the wall time per step of the
-whole batch.
+whole batch. Before them, the latent cache's build both ways (ms per frame), and
+whether the team's cache equals one one-thread process's bit for bit.
 """
 
 from __future__ import annotations
@@ -112,7 +113,19 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
     from dreamplan.training.parallel import Team
 
     model.to(memory_format=torch.channels_last)
-    cache = T.LatentCache(model, frames, norm)
+    builds: dict[int, list[float]] = {1: [], args.workers: []}
+    for _ in range(args.rounds):  # the latent cache's build, in turns
+        for world in builds:
+            torch.set_num_threads(args.threads if world == 1 else 1)
+            t = time.perf_counter()
+            cache = T.LatentCache(model, frames, norm, workers=world)
+            builds[world].append((time.perf_counter() - t) / len(frames) * 1000)
+    torch.set_num_threads(1)
+    same = torch.equal(cache.z, T.LatentCache(model, frames, norm).z)  # a team's cache = one one-thread process's
+    print(f"latent cache build: 1 process x {args.threads} threads {statistics.median(builds[1]):.3f} ms per frame, "
+          f"{args.workers} processes x 1 thread {statistics.median(builds[args.workers]):.3f} ms per frame "
+          f"(median of {args.rounds}); the team's cache {'equals' if same else 'DIFFERS from'} one one-thread "
+          "process's")
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
     params = list(model.parameters())

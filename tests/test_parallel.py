@@ -155,3 +155,30 @@ def test_a_split_without_episodes_is_named(tiny_dataset):
 
     with pytest.raises(DreamplanError, match="no successful episode of the nosuch split"):
         Frames(Dataset(tiny_dataset), ("nosuch",))
+
+
+def test_a_team_builds_the_latent_cache_one_process_builds(tiny_dataset):
+    """Stage 2's latent cache shared out among two processes: every frame's latent (and
+    every episode's first one) as one one-thread process computes it, none left unset."""
+    from dreamplan.data.shards import Dataset
+    from dreamplan.language.vocab import Vocabulary
+    from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
+    from dreamplan.training.frames import Normalisation
+    from dreamplan.training.train import LatentCache
+
+    frames = Frames(Dataset(tiny_dataset), ("train",), horizon=15, end_of_plan=True)
+    vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
+    norm = Normalisation.fit(frames.rgb, frames.depth, frames.joints)
+    torch.manual_seed(0)
+    model = DreamCell(DreamCellConfig(vocab_size=len(vocab), image_size=int(frames.rgb.shape[1]), enc_ch=16))
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        alone = LatentCache(model, frames, norm, batch=16)
+        team = LatentCache(model, frames, norm, batch=16, workers=2)  # batches 0, 2, .. here; 1, 3, .. forked
+        assert torch.get_num_threads() == 1  # the caller's setting is given back
+    finally:
+        torch.set_num_threads(threads)
+    assert len(frames) > 2 * 16 and team.z.is_shared()
+    assert torch.equal(team.z, alone.z) and torch.equal(team.z0, alone.z0)
+    assert team.z.abs().amax(dim=(1, 2, 3)).min() > 0  # no frame left as allocated

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from dreamplan.evaluation.image_metrics import blob_pixels, psnr, ssim, visible
+from dreamplan.evaluation.image_metrics import VISIBLE_MIN_PIXELS, blob_pixels, psnr, ssim, visible
 from dreamplan.perception.blocks import colour_masks, locate_blocks
 from dreamplan.pictures.overlay import ARROW_RGB, draw_arrows, movement_arrows, prospection_sheet
 from dreamplan.pictures.prospection import compose_frame, cut_scene, inpaint
@@ -203,7 +203,10 @@ def test_eval_prospection_records(tiny_model, tmp_path):
     for s in steps:
         assert s["moved"] == rec["goal"]["pick"]
         assert set(s["error_cm"]) == set(COLOURS) and all(e >= 0 for e in s["error_cm"].values())
-        assert set(s["visible"]) == {"learned", "composed", "real"}
+        assert set(s["visible"]) == set(s["blob_pixels"]) == {"learned", "composed", "real"}
+        for src, counts in s["blob_pixels"].items():  # the counts behind each verdict
+            assert set(counts) == set(COLOURS)
+            assert all(s["visible"][src][c] == (n >= VISIBLE_MIN_PIXELS) for c, n in counts.items())
         assert -1 <= s["ssim_learned"] <= 1 and -1 <= s["ssim_composed"] <= 1 and s["psnr_composed"] > 0
         for c in COLOURS:  # the error is the distance of the imagined to the real position
             assert s["error_cm"][c] == pytest.approx(100 * np.linalg.norm(np.subtract(s["imagined"][c], s["real"][c])),

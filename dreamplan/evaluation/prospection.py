@@ -25,7 +25,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from dreamplan.evaluation.image_metrics import psnr, ssim, to_size, visible
+from dreamplan.evaluation.image_metrics import VISIBLE_MIN_PIXELS, blob_pixels, psnr, ssim, to_size
 from dreamplan.tasks import COLOURS, HORIZON
 
 __all__ = ["FINAL_TOLERANCE_M", "ProspectionStep", "ProspectionProbe", "aggregate_prospection",
@@ -37,7 +37,9 @@ _SOURCES = ("learned", "composed", "real")
 
 class ProspectionStep(TypedDict):
     """One executed step's prospection record. Positions in metres (world frame),
-    errors in cm; ``visible`` {source: {colour: bool}} for learned, composed, real."""
+    errors in cm; ``visible`` {source: {colour: bool}} for learned, composed, real, and
+    ``blob_pixels`` the counts behind it (the colour-blob test's pixels of each block's
+    colour near its real place, 48 px frame; visible from VISIBLE_MIN_PIXELS)."""
 
     verb: str
     moved: str  #: the picked block (the one the plan moves)
@@ -47,6 +49,7 @@ class ProspectionStep(TypedDict):
     imagined_learned: dict[str, list[float]]  #: ``ImaginedStep.learned_blocks`` (the world model's decode)
     error_cm_learned: dict[str, float]
     visible: dict[str, dict[str, bool]]
+    blob_pixels: dict[str, dict[str, int]]
     psnr_learned: float
     psnr_composed: float
     ssim_learned: float
@@ -85,8 +88,9 @@ class ProspectionProbe:
         where = CameraModel.from_sim(sim).project(np.array([real[c] for c in COLOURS]), size)
         learned = to_size(st.rgb, size)
         learned_at = st.learned_blocks if st.learned_blocks is not None else st.blocks
-        vis = {src: {c: visible(img, c, where[i], size) for i, c in enumerate(COLOURS)}
-               for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))}
+        px = {src: {c: blob_pixels(img, c, where[i], size) for i, c in enumerate(COLOURS)}
+              for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))}
+        vis = {src: {c: n >= VISIBLE_MIN_PIXELS for c, n in counts.items()} for src, counts in px.items()}
         self.real_frames.append(np.asarray(real_rgb, np.uint8))
         self.steps.append(ProspectionStep(
             verb=st.subgoal.verb, moved=self.pick,
@@ -96,7 +100,7 @@ class ProspectionProbe:
             imagined_learned={c: [round(float(v), 5) for v in learned_at[c]] for c in COLOURS},
             error_cm_learned={c: round(100 * float(np.linalg.norm(np.asarray(learned_at[c]) - real[c])), 3)
                               for c in COLOURS},
-            visible=vis, psnr_learned=round(psnr(learned, real_rgb), 3), psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
+            visible=vis, blob_pixels=px, psnr_learned=round(psnr(learned, real_rgb), 3), psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
             ssim_learned=round(ssim(learned, real_rgb), 4), ssim_composed=round(ssim(fr.rgb, real_rgb), 4)))
 
     def record(self) -> dict[str, Any]:

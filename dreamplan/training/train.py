@@ -183,27 +183,57 @@ def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
 class LatentCache:
     """Stage 2 trains on a frozen encoder: every training frame's latent z (N, C, h, w)
     and each episode's first-observation latent z0 (E, C, h, w), computed once and held
-    as float16 (about 37 KB per frame), instead of two encoder passes per sample."""
+    as float16 (about 37 KB per frame), instead of two encoder passes per sample.
 
-    def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256) -> None:
+    ``workers`` > 1: the encoder passes are shared out, batch by batch, among a
+    :class:`~dreamplan.training.parallel.Team` of that many one-thread processes
+    writing into the cache in shared memory (two one-thread processes are faster than
+    one process of two threads on these forward passes; docs/benchmarks.md). Each
+    batch is computed as one one-thread process would compute it, so with one thread
+    per process the cache does not depend on how many processes built it."""
+
+    def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256,
+                 workers: int = 1) -> None:
         model.eval()
         q = model.cfg.image_size // 4
         # filled in place: one allocation of the final size (a list of parts and a cat would need twice that)
         self.z = torch.empty((len(frames), model.cfg.z_ch, q, q), dtype=torch.float16)
-        self.z0 = None
-        with torch.no_grad():
-            for lo in range(0, len(frames), batch):
-                idx = np.arange(lo, min(lo + batch, len(frames)))
-                x0 = torch.from_numpy(norm.image(frames.rgb[frames.first[idx]], frames.depth[frames.first[idx]]))
-                xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
-                self.z[lo:lo + len(idx)] = model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx])))
-            if model.cfg.plan_keypoints:
-                firsts = frames.keys[:, 0]
-                self.z0 = torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16)
-                for lo in range(0, len(firsts), batch):
+        firsts = frames.keys[:, 0]
+        self.z0 = torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16) \
+            if model.cfg.plan_keypoints else None
+        # (batch of z or z0, its first row): every process takes every workers-th
+        jobs = [(False, lo) for lo in range(0, len(frames), batch)]
+        jobs += [(True, lo) for lo in range(0, len(firsts), batch)] if self.z0 is not None else []
+
+        @torch.no_grad()
+        def fill(rank: int) -> None:
+            for first, lo in jobs[rank::workers]:
+                if first:
                     f = firsts[lo:lo + batch]
                     x0 = torch.from_numpy(norm.image(frames.rgb[f], frames.depth[f]))
                     self.z0[lo:lo + len(f)] = model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f])))
+                else:
+                    idx = np.arange(lo, min(lo + batch, len(frames)))
+                    x0 = torch.from_numpy(norm.image(frames.rgb[frames.first[idx]], frames.depth[frames.first[idx]]))
+                    xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
+                    self.z[lo:lo + len(idx)] = model.encoder(x0, xt,
+                                                             torch.from_numpy(norm.joints_(frames.joints[idx])))
+
+        if workers == 1:
+            fill(0)
+        else:
+            for t in (self.z, self.z0):
+                if t is not None:
+                    t.share_memory_()  # the forked processes write their rows here
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            try:
+                with Team(workers, []) as team:
+                    team.start(fill)
+                    fill(0)
+                    team.join()
+            finally:
+                torch.set_num_threads(threads)
         self.episode = torch.from_numpy(frames.episode)
 
     def add_to(self, b: dict, idx: np.ndarray) -> dict:
@@ -566,7 +596,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         stage_end = tc.stage1_epochs if stage == 1 else total
         if stage == 2 and cache is None:
             phases.done("other")
-            cache = LatentCache(model, train_frames, norm)
+            cache = LatentCache(model, train_frames, norm, workers=tc.workers)
             phases.done("latent_cache")
             for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
                 p_.requires_grad_(False)
