@@ -126,6 +126,12 @@ def main() -> None:
                     help="only the onnxruntime plans, on one and on two intra-op threads, interleaved")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    if not a.no_torch and not a.compare_threads:
+        import importlib.util
+
+        if importlib.util.find_spec("torch") is None:
+            ap.error("torch eager needs torch (pip install torch==2.13.0 && pip install -e '.[train]'); "
+                     "or time onnxruntime alone with --no-torch")
 
     import numpy as np
 

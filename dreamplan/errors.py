@@ -9,7 +9,8 @@ Exit codes of the commands that execute plans: 0 the task succeeded,
 :data:`EXIT_TASK_FAILED` (1) it failed, :data:`EXIT_BAD_INPUT` (2) bad input, nothing
 ran, :data:`EXIT_NEEDS_CLARIFICATION` (3) the verdict on the instruction was not
 ``ok`` (ambiguous, impossible, unsupported, unknown words, unfamiliar scene) and no
-alternative was chosen: nothing moved, plan.json and report.json say why,
+alternative was chosen, or the person declined the plan at the prompt
+(``"declined": true``): nothing moved, plan.json and report.json say why,
 :data:`EXIT_CONTROLLER_ERROR` (4) the controller plugin raised, returned an
 invalid result or exceeded the per-step time limit (the report is still written).
 """
@@ -37,7 +38,7 @@ __all__ = [
 
 EXIT_TASK_FAILED = 1  #: the run finished but the block did not end on its target
 EXIT_BAD_INPUT = 2  #: a DreamplanError: bad input, nothing was executed
-EXIT_NEEDS_CLARIFICATION = 3  #: the verdict was not ok and no alternative was chosen; nothing moved
+EXIT_NEEDS_CLARIFICATION = 3  #: the verdict was not ok and no alternative was chosen, or the plan was declined; nothing moved
 EXIT_CONTROLLER_ERROR = 4  #: the controller raised, returned garbage or hung; report.json is written
 
 

@@ -5,7 +5,10 @@
 
 The planner sees what a policy may see: the observation's images, joint state and
 instruction. ``info`` (the true plan and goal) is only printed for comparison.
-Exit code 0 when the episode ends with reward 1.
+Exit code 0 when the episode ends with reward 1. The environment's instructions are
+generated for scenes that allow them, so the plan is executed as imagined; a
+person's words get the verdict first (``dreamplan.planner.verdict.decide``, as in
+``examples/plan_and_execute.py``).
 """
 
 from __future__ import annotations

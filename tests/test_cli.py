@@ -128,3 +128,24 @@ def test_a_declined_plan_writes_a_report_with_the_same_keys(tmp_path):
     assert set(REQUIRED_KEYS) <= set(report) and report["executed"] is False and report["steps"] == []
     assert [s["step"] for s in report["skipped"]] == [1, 2, 3, 4, 5] and "declined" in report["message"]
     assert json.loads((out / "report.json").read_text()) == report
+    # declining is the person's answer, not a failed task: exit code 3 like a question, nothing moved
+    from dreamplan.cli._common import run_exit_code
+    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION
+
+    assert report["declined"] is True and run_exit_code(report) == EXIT_NEEDS_CLARIFICATION
+    assert report["blocks_final"] == report["blocks_initial"] and report["timings"]["prompt_s"] >= 0
+
+
+def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):
+    """The seconds a person takes at "Execute this plan?" are timings.prompt_s."""
+    import time as _time
+
+    from dreamplan.execution.pipeline import run_instruction
+
+    def slow_yes(doc, d):  # noqa: ANN001
+        _time.sleep(0.3)
+        return True
+
+    report, _ = run_instruction("put red on blue", seed=2, out=tmp_path / "r", controller="servo", confirm=slow_yes)
+    assert report["executed"] is True and "declined" not in report
+    assert report["timings"]["prompt_s"] >= 0.3 and report["timings"]["total_s"] >= report["timings"]["prompt_s"]

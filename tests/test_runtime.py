@@ -96,7 +96,7 @@ def test_cli_run_instruction_report(cli, tiny_model, tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (("run", "put red on blue", "--goal", "red:blue"), "not both"),
-    (("run",), "give an instruction"),
+    (("run",), "say what to do: an instruction"),
     (("run", "put red on blue", "--model", "/nonexistent"), "no model at /nonexistent"),
     (("imagine", "", "--model", "/nonexistent"), "no model at"),
 ])

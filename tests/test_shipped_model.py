@@ -81,4 +81,18 @@ def test_python_api_example_runs():
                           "--controller", "servo"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     lines = res.stdout.strip().splitlines()
-    assert lines[0].startswith("1. align red") and lines[-1].startswith("success: True")
+    assert lines[0].startswith("verdict: ok") and lines[1].startswith("1. align red")
+    assert lines[-1].startswith("success: True")
+
+
+@pytest.mark.parametrize("instruction,kind", [("put the red block on the red block", "impossible"),
+                                              ("put the purple block on the blue one", "unsupported")])
+def test_python_api_example_moves_nothing_it_should_not(instruction, kind):
+    """The documented API example asks for the verdict first: an instruction the CLI
+    refuses is refused here too (exit 3), and nothing is executed."""
+    import subprocess
+
+    res = subprocess.run([sys.executable, str(ROOT / "examples" / "plan_and_execute.py"), instruction, "--seed", "0",
+                          "--controller", "servo"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 3, res.stderr
+    assert res.stdout.startswith(f"verdict: {kind}") and "success" not in res.stdout

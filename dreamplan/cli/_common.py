@@ -14,7 +14,7 @@ import typer
 from dreamplan.errors import DreamplanError
 
 __all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote",
-           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code"]
+           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag"]
 
 app = typer.Typer(
     name="dreamplan",
@@ -35,12 +35,19 @@ STEP_TIMEOUT = typer.Option(
     help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).")
 
 
+def flag(*names: str, help: str) -> Any:
+    """An on/off option (default off): in the help without a value placeholder, since
+    it takes none (``--json``, not ``--json <bool>``)."""
+    return typer.Option(False, *names, help=help, metavar="")
+
+
 def run_exit_code(report: dict[str, Any]) -> int:
-    """0 success, 1 task failed, 3 stopped by its verdict (needs clarification), 4 the
-    controller raised, returned garbage or hung."""
+    """0 success, 1 task failed, 3 not executed: stopped by its verdict (needs
+    clarification) or the plan declined at the prompt, 4 the controller raised,
+    returned garbage or hung."""
     from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
 
-    if report.get("needs_clarification"):
+    if report.get("needs_clarification") or report.get("declined"):
         return EXIT_NEEDS_CLARIFICATION
     if report.get("controller_error"):
         return EXIT_CONTROLLER_ERROR

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import typer
 
-from dreamplan.cli._common import app, err, handle_errors, print_json
+from dreamplan.cli._common import app, err, flag, handle_errors, print_json
 
 
 @app.command("controllers")
 @handle_errors
 def controllers_cmd(
-    as_json: bool = typer.Option(False, "--json", help="Print a JSON list on stdout."),
+    as_json: bool = flag("--json", help="Print a JSON list on stdout."),
 ) -> None:
     """List the registered controllers (name, package, description, options).
 

@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_errors, output_file, print_json, stderr_is_terminal, wrote,
+    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, output_file, print_json, stderr_is_terminal, wrote,
 )
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
@@ -33,7 +33,7 @@ def collect_cmd(
     tasks: str = typer.Option("single", "--tasks", help="What episodes ask for: single (one placement, every "
                                                       "block on the table) or sequences (1 to 3 placements, a "
                                                       "third of the scenes starting with a tower; docs/data.md)."),
-    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout, nothing else."),
+    as_json: bool = flag("--json", help="Print a JSON summary on stdout, nothing else."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
@@ -78,7 +78,7 @@ def collect_cmd(
 @handle_errors
 def stats_cmd(
     directory: Path = typer.Argument(..., help="Dataset directory."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    as_json: bool = flag("--json", help="Print JSON on stdout."),
 ) -> None:
     """Episodes, successes, steps, vocabulary, sentence lengths, families and rules, per split; the looks' envelope."""
     from dreamplan.data.shards import Dataset
@@ -130,7 +130,7 @@ def show_cmd(
     directory: Path = typer.Argument(..., help="Dataset directory."),
     episode: int = typer.Option(..., "--episode", help="Episode index."),
     output: Path = typer.Option(..., "-o", "--output", help="PNG to write (- for stdout)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+    force: bool = flag("--force", help="Overwrite an existing file."),
 ) -> None:
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
     from dreamplan.data.shards import OBJECTS, Dataset

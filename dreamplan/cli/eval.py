@@ -7,7 +7,9 @@ from typing import List, Optional
 
 import typer
 
-from dreamplan.cli._common import CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import (
+    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, stderr_is_terminal,
+)
 
 
 @app.command("eval")
@@ -30,10 +32,10 @@ def eval_cmd(
     controller_option: Optional[List[str]] = CONTROLLER_OPTION,
     step_timeout: float = STEP_TIMEOUT,
     out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),
-    as_json: bool = typer.Option(False, "--json", help="Print the aggregates as JSON on stdout."),
-    record: bool = typer.Option(False, "--record", help="Also write the results into the (single) model's "
+    as_json: bool = flag("--json", help="Print the aggregates as JSON on stdout."),
+    record: bool = flag("--record", help="Also write the results into the (single) model's "
                                                         "manifest.json as metrics.execution_held_out."),
-    videos: bool = typer.Option(False, "--videos", help="Also write a video (GIF) of each failed episode under "
+    videos: bool = flag("--videos", help="Also write a video (GIF) of each failed episode under "
                                                         "failures/, linked from results.md."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
@@ -41,7 +43,7 @@ def eval_cmd(
                                                                   "or auto); default: a local Ray with --workers CPUs."),
     fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into every episode: drop, miss, "
                                                                     "moved-target or slip (repeatable)."),
-    recovery: bool = typer.Option(False, "--recovery", help="Re-plan after a failed step (default: open loop, "
+    recovery: bool = flag("--recovery", help="Re-plan after a failed step (default: open loop, "
                                                             "as the published conditions)."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""

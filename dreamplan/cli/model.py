@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from dreamplan.cli._common import app, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import app, flag, handle_errors, print_json, stderr_is_terminal
 
 
 @app.command("train")
@@ -27,7 +27,7 @@ def train_cmd(
     threads: Optional[int] = typer.Option(None, "--threads", min=1, help="CPU threads per training process "
                                                                         "(default 1: a resumed run is bitwise "
                                                                         "identical; above 1 needs --workers 1)."),
-    as_json: bool = typer.Option(False, "--json", help="Quiet; print the final metrics as JSON."),
+    as_json: bool = flag("--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
     from dreamplan._deps import require
@@ -75,8 +75,8 @@ def export_cmd(
     run_dir: Path = typer.Argument(..., help="Run directory made by dreamplan train, or a model directory "
                                    "(any format) to export again from its own dreamcell.pt."),
     out: Path = typer.Option(..., "--out", help="Model directory to write, e.g. models/dreamcell."),
-    force: bool = typer.Option(False, "--force", help="Replace the model files in a non-empty --out."),
-    as_json: bool = typer.Option(False, "--json", help="Print the manifest as JSON."),
+    force: bool = flag("--force", help="Replace the model files in a non-empty --out."),
+    as_json: bool = flag("--json", help="Print the manifest as JSON."),
 ) -> None:
     """Export a trained run to ONNX + manifest.json, checking parity with torch.
 

@@ -10,16 +10,16 @@ import typer
 
 from dreamplan.errors import DreamplanError
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, handle_errors, print_json, run_exit_code, stderr_is_terminal,
+    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, run_exit_code, stderr_is_terminal,
 )
 
 _SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
 _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
 _MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
 _OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
-_FORCE = typer.Option(False, "--force", help="Overwrite an earlier run's files in --out.")
-_VIDEO = typer.Option(False, "--video", help="Also write the episode as an animated GIF (episode.gif).")
-_SETTLE = typer.Option(False, "--settle", help="Let physics settle the scene (1 s, arm still) before checking "
+_FORCE = flag("--force", help="Overwrite an earlier run's files in --out.")
+_VIDEO = flag("--video", help="Also write the episode as an animated GIF (episode.gif).")
+_SETTLE = flag("--settle", help="Let physics settle the scene (1 s, arm still) before checking "
                                                "and using it.")
 
 
@@ -39,16 +39,16 @@ def run_cmd(
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
     settle: bool = _SETTLE,
-    yes: bool = typer.Option(False, "--yes", "-y", help="Execute an ok plan without asking for confirmation "
+    yes: bool = flag("--yes", "-y", help="Execute an ok plan without asking for confirmation "
                                                         "(never a plan whose verdict is not ok)."),
     choose: Optional[int] = typer.Option(None, "--choose", metavar="K", help="Execute alternative K (1-based) of "
                                                                              "the verdict, e.g. of an ambiguous "
                                                                              "instruction."),
-    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout, nothing else."),
+    as_json: bool = flag("--json", help="Print the report as JSON on stdout, nothing else."),
     video: bool = _VIDEO,
     fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into the simulation: drop, "
                                                                     "miss, moved-target or slip (repeatable)."),
-    no_replan: bool = typer.Option(False, "--no-replan", help="Do not re-plan after a failed step (the "
+    no_replan: bool = flag("--no-replan", help="Do not re-plan after a failed step (the "
                                                               "published, open-loop behaviour)."),
     max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
                                                                              "included (default 3)."),
@@ -64,8 +64,8 @@ def run_cmd(
     ambiguous one asks which reading, and --choose K picks one.
 
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input;
-    3: needs clarification (the verdict was not ok; nothing moved; plan.json says
-    why); 4: the controller raised, returned an invalid result or exceeded
+    3: needs clarification (the verdict was not ok, or you declined the plan;
+    nothing moved; plan.json says why); 4: the controller raised, returned an invalid result or exceeded
     --step-timeout (report.json is written).
     """
     from dreamplan.control.registry import parse_options
@@ -75,7 +75,10 @@ def run_cmd(
 
     options = parse_options(controller_option)
 
-    if (instruction is None) == (goal is None):
+    if instruction is None and goal is None:
+        raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
+                             "(the true plan, no model)")
+    if instruction is not None and goal is not None:
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
     if goal is not None and choose is not None:
         raise DreamplanError("--choose picks an alternative reading of an instruction; --goal has none")
@@ -135,6 +138,10 @@ def run_cmd(
         if clarify is None:  # not asked on a terminal: say what the verdict was
             _verdict_view(report["verdict"], out_dir)
         _stopped(report, out_dir)
+    elif report.get("declined"):
+        from rich.console import Console
+
+        Console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {out_dir / 'report.json'})")
     else:
         if instruction is not None and confirm is None and report.get("imagined_plan"):
             _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
@@ -154,8 +161,8 @@ def imagine_cmd(
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
     settle: bool = _SETTLE,
-    as_json: bool = typer.Option(False, "--json", help="Print plan.json on stdout, nothing else."),
-    video: bool = typer.Option(False, "--video", help="Also write the imagined plan as an animated GIF "
+    as_json: bool = flag("--json", help="Print plan.json on stdout, nothing else."),
+    video: bool = flag("--video", help="Also write the imagined plan as an animated GIF "
                                                       "(imagined.gif)."),
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
@@ -215,7 +222,7 @@ def _plan_table(doc: dict, out_dir: Path) -> None:
                   f"verdict: [yellow]{v['kind']}[/yellow]: {escape(v['reason'])}"
                   + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else ""))
     if doc.get("unknown_words"):
-        con.print(f"words the model does not know (read as unknown): {', '.join(doc['unknown_words'])}")
+        con.print(f"words the model never learned (each read as an unknown word): {', '.join(doc['unknown_words'])}")
     con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
     if doc["images"].get("video"):
         con.print(f"imagined plan as a video: {doc['images']['video']}")

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from dreamplan.errors import OutputError
-from dreamplan.cli._common import app, handle_errors, output_file, wrote
+from dreamplan.cli._common import app, flag, handle_errors, output_file, wrote
 
 scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
@@ -19,7 +19,7 @@ app.add_typer(scene_app, name="scene")
 def save(
     seed: int = typer.Option(..., "--seed", help="Scene seed (>= 0)."),
     output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write (- for stdout)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+    force: bool = flag("--force", help="Overwrite an existing file."),
     look: str = typer.Option("default", "--look", help="Appearance: default (as always), random (drawn from the "
                                                        "training envelope; for seeds >= 10000 a held-out look), "
                                                        "held-out:FAMILY or outside:FAMILY (FAMILY: table, light, "
@@ -57,8 +57,8 @@ def show(
                                                                   "or stacked (a tower of two or three blocks)."),
     scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
-    settle: bool = typer.Option(False, "--settle", help="Let physics settle the scene (1 s, arm still) before "
+    force: bool = flag("--force", help="Overwrite an existing file."),
+    settle: bool = flag("--settle", help="Let physics settle the scene (1 s, arm still) before "
                                                         "checking and rendering it."),
 ) -> None:
     """Render a scene from the workspace camera to a PNG."""

@@ -468,8 +468,9 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict,
                                  instruction))
     write_json(out_dir / "plan.json", doc)
-    alt, problem, stop = None, None, None
+    alt, problem, stop, declined = None, None, None, False
     n_alts = len(verdict.alternatives)
+    t_asked = time.perf_counter()  # the time the person takes to answer is kept apart (prompt_s)
     if choose is not None and n_alts and verdict.kind in ("ok", "ambiguous", "unfamiliar"):
         if choose > n_alts:
             raise DreamplanError(f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
@@ -478,6 +479,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     elif verdict.ok:
         alt = best
         if confirm is not None and not confirm(doc, out_dir):
+            declined = True
             problem = "not executed: the plan was declined"
     elif verdict.kind in ("ambiguous", "unfamiliar") and clarify is not None and n_alts:
         k = clarify(doc, out_dir)
@@ -487,6 +489,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
             stop = f"not executed: {verdict.kind}: {verdict.reason} (no alternative was chosen)"
     else:
         stop = f"not executed: {verdict.kind}: {verdict.reason}"
+    prompt_s = time.perf_counter() - t_asked if confirm is not None or clarify is not None else 0.0
     if alt is not None and problem is None and not alt.carried_out:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
@@ -505,10 +508,13 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     if stop is not None or problem is not None:
         if stop is not None:
             extra["needs_clarification"] = True
+        if declined:
+            extra["declined"] = True
         report = not_executed_report(
             plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction, seed=sim.seed,
             scene=sim.source, controller=ctrl.name, blocks=sim.block_positions(), message=stop or problem,
-            timings={"total_s": time.perf_counter() - t0}, controller_options=controller_options, extra=extra)
+            timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s},
+            controller_options=controller_options, extra=extra)
         write_json(out_dir / "report.json", report)
         return report, out_dir
     assert alt is not None and plan is not None
@@ -566,6 +572,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     report = build_report(
         episode=episode, plan=subgoals, mode="instruction", instruction=instruction, seed=sim.seed,
         scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
-        timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s), extra={**extra, "executed": True})
+        timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s, prompt_s=prompt_s),
+        extra={**extra, "executed": True})
     write_json(out_dir / "report.json", report)
     return report, out_dir

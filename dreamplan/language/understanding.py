@@ -770,7 +770,7 @@ def understand_one(text: str) -> Parse:
                                         "goes on which, for example 'put red on blue'", corrections=corrections,
                          unknown_words=tuple(unknown))
         if unknown:
-            return Parse("unknown", f"{_quote(unknown)} means nothing to the planner; say which block goes on "
+            return Parse("unknown", f"{_quote(unknown)} {_means(unknown)} nothing to the planner; say which block goes on "
                                     "which, for example 'put red on blue'", unknown_words=tuple(unknown),
                          corrections=corrections)
         if negated_verbs or neg_words:
@@ -909,7 +909,7 @@ def understand_one(text: str) -> Parse:
                                        "stacked on itself", corrections=corrections, unknown_words=tuple(unknown))
         if unknown:
             return Parse("unknown", f"the instruction does not say where the block should go, and "
-                                    f"{_quote(unknown)} means nothing to the planner", unknown_words=tuple(unknown),
+                                    f"{_quote(unknown)} {_means(unknown)} nothing to the planner", unknown_words=tuple(unknown),
                          corrections=corrections)
         if has_pick_verb or has_stack_verb:
             return Parse("unsupported", "the instruction does not say which block to put it on (picking a block "
@@ -965,7 +965,7 @@ def understand_one(text: str) -> Parse:
     explicit = pick.explicit and place.explicit and not pick.exclude and not place.exclude
     risky = mods or unk_core or (unknown and (verb_slot or not explicit))
     if unknown and risky:
-        return Parse("unknown", f"{_quote(unknown)} means nothing to the planner and could change which block "
+        return Parse("unknown", f"{_quote(unknown)} {_means(unknown)} nothing to the planner and could change which block "
                                 "is meant; say it with the block colours, for example 'put red on blue'",
                      pick=pick, place=place, unknown_words=tuple(unknown), corrections=corrections)
     readable = all(c in COLOURS for c in pick.colour_words + place.colour_words) and not place_excl \
@@ -997,13 +997,24 @@ def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:
     return Reference(unspecified=True, text="(not said)")
 
 
+_PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "don't", "dont", "never"})  #: "in front of", "not put"
+
+
 def _phrase(toks: list[_Tok], t: _Tok) -> str:
+    """The words around ``t`` as the person typed them: ``t`` and the two after it in its
+    clause, with the word before when it belongs to the phrase ("in front of")."""
     k = toks.index(t)
-    return " ".join(x.said for x in toks[max(0, k - 1):k + 3] if x.clause == t.clause)
+    lo = k - 1 if k > 0 and toks[k - 1].word in _PHRASE_LEAD else k
+    return " ".join(x.said for x in toks[lo:k + 3] if x.clause == t.clause)
 
 
 def _quote(words: list[str]) -> str:
     return ", ".join(f"'{w}'" for w in words)
+
+
+def _means(words: list[str]) -> str:
+    """The verb after :func:`_quote` of ``words``: 'means' for one word, 'mean' for several."""
+    return "means" if len(words) == 1 else "mean"
 
 
 # -- sequences ------------------------------------------------------------------------------
@@ -1615,7 +1626,7 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         return None  # "... on the red block": placements said one by one
     said = " ".join(t.said for t in toks)
     if unknown:
-        return Parse("unknown", f"{_quote(unknown)} means nothing to the planner; describe the tower with the "
+        return Parse("unknown", f"{_quote(unknown)} {_means(unknown)} nothing to the planner; describe the tower with the "
                                 "block colours, for example 'build a tower with red at the bottom, then green, then "
                                 "blue'", corrections=corrections, unknown_words=tuple(unknown))
     items: list[tuple[Reference, str]] = []  # (block, tag)
@@ -1654,10 +1665,18 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
                                         f"colour or {order_help}", corrections=corrections)
         named = {r.colour_words[0]: r for r, _ in items}
         items = [(named.get(c, Reference(colour_words=(c,), text=c)), "") for c in order]
-        notes = (f"'all four{said_of}' does not say the order of the rest: read in the conventional order (the "
-                 f"other blocks in the colour order {', '.join(COLOURS)}), {', '.join(order)} from the bottom up",)
+        rest, other = ("the rest", "other ") if said_of else ("the blocks", "")
+        notes = (f"a tower of all four blocks{said_of}; the order of {rest} is not said: read in the conventional "
+                 f"order (the {other}blocks in the colour order {', '.join(COLOURS)}), {', '.join(order)} from the "
+                 "bottom up",)
     elif len(items) < 2:
-        what = "the order of the blocks" if all_of or not items else "which blocks go on it"
+        if all_of:
+            what = "the order of the blocks"
+        elif not items:  # "build a tower": of two, three or all four blocks?
+            what = "which blocks or their order"
+            order_help += " (or 'stack all four blocks' for all four in the colour order red, green, yellow, blue)"
+        else:
+            what = "which blocks go on it"
         return Parse("unsupported", f"'{said}' does not say {what}; {order_help}", corrections=corrections)
     else:
         tags = [t for _, t in items]

@@ -226,7 +226,8 @@ class Planner:
 
     # -- inputs ---------------------------------------------------------------------
     def encode_instruction(self, text: str) -> tuple[np.ndarray, list[str], list[str]]:
-        """(token ids (1, n) int64 for the n words, tokens, unknown words); refuses
+        """(token ids (1, n) int64 for the n words, tokens, unknown words (each once, in
+        the order typed)); refuses
         unusable instructions. The plan graph reads any number of words up to
         ``max_tokens``."""
         toks = tokenize(text or "")
@@ -244,7 +245,8 @@ class Planner:
         T = int(self.manifest["max_tokens"])
         if len(toks) > T:
             raise InstructionError(f"the instruction has {len(toks)} words; the model reads at most {T}")
-        return self.vocab.ids(toks, len(toks))[None], toks, [t for t in toks if t not in self.vocab.index]
+        return self.vocab.ids(toks, len(toks))[None], toks, list(dict.fromkeys(t for t in toks
+                                                                             if t not in self.vocab.index))
 
     def _image(self, obs: Observation) -> np.ndarray:
         """Normalised RGB-D (1, 4, s, s) float32 of ``obs``; refuses another image size."""
