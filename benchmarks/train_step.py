@@ -113,7 +113,7 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
     from dreamplan.training.parallel import Team
 
     model.to(memory_format=torch.channels_last)
-    builds: dict[int, list[float]] = {1: [], args.workers: []}
+    builds: dict[int, list[float]] = {1: [], args.workers: []}  # (--compare-workers needs --workers 2 or more)
     for _ in range(args.rounds):  # the latent cache's build, in turns
         for world in builds:
             torch.set_num_threads(args.threads if world == 1 else 1)
@@ -121,7 +121,8 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
             cache = T.LatentCache(model, frames, norm, workers=world)
             builds[world].append((time.perf_counter() - t) / len(frames) * 1000)
     torch.set_num_threads(1)
-    same = torch.equal(cache.z, T.LatentCache(model, frames, norm).z)  # a team's cache = one one-thread process's
+    alone = T.LatentCache(model, frames, norm)
+    same = torch.equal(cache.z, alone.z) and (cache.z0 is None or torch.equal(cache.z0, alone.z0))  # z and z0
     print(f"latent cache build: 1 process x {args.threads} threads {statistics.median(builds[1]):.3f} ms per frame, "
           f"{args.workers} processes x 1 thread {statistics.median(builds[args.workers]):.3f} ms per frame "
           f"(median of {args.rounds}); the team's cache {'equals' if same else 'DIFFERS from'} one one-thread "

@@ -3,9 +3,10 @@
     python examples/plan_and_execute.py "put the red block on the blue one" --seed 0
 
 As ``dreamplan run`` does, the instruction first gets a verdict
-(:func:`dreamplan.planner.verdict.decide`): only an instruction read one way, that the
-scene allows and the model plans as read, is executed; anything else is reported with
-the reason and exit code 3, and no block moves. Success is judged against the
+(:func:`dreamplan.planner.verdict.decide`, told what looks unfamiliar in the scene):
+only an instruction read one way, in a familiar scene that allows it, and planned by
+the model as read, is executed; anything else is reported with the reason and exit
+code 3, and no block moves. Success is judged against the
 placement that was asked for, not against what the model planned.
 """
 
@@ -16,6 +17,7 @@ import sys
 
 from dreamplan.control.registry import create
 from dreamplan.execution.episode import execute_plan
+from dreamplan.perception.familiarity import scene_problems
 from dreamplan.planner.planner import Planner
 from dreamplan.planner.verdict import decide
 from dreamplan.sim.loader import load_scene
@@ -33,11 +35,17 @@ def main() -> int:
     sim = load_scene(seed=a.seed)  # or load_scene(path="scene.xml")
     obs0 = sim.observe()  # rgb (96, 96, 3), depth (96, 96), joints (8,)
 
-    verdict = decide(planner, obs0, a.instruction)  # parse, ground colours in the image, plan every reading
+    # does the scene look like the ones the model knows? (a different table, light, camera, ...)
+    unfamiliar = scene_problems(obs0, obs0.camera, max_level=2 if planner.ends_plans else 0)
+    # parse, ground colours in the image, plan every reading
+    verdict = decide(planner, obs0, a.instruction, scene_problems=unfamiliar)
     print(f"verdict: {verdict.kind}: {verdict.reason}")
     if not verdict.ok:
-        return 3  # ambiguous, impossible, unsupported or unfamiliar: ask the person, move nothing
+        return 3  # ambiguous, impossible, unsupported, unknown or unfamiliar: ask the person, move nothing
     reading = verdict.best
+    if not reading.carried_out:  # the model's plan is not the reading: refuse, as dreamplan run does
+        print("the imagined plan does not carry out the instruction; nothing was executed")
+        return 3
     if reading.then:
         print("several placements: run them with `dreamplan run`, which re-plans after each one")
         return 3

@@ -133,7 +133,8 @@ def test_a_declined_plan_writes_a_report_with_the_same_keys(tmp_path):
     from dreamplan.errors import EXIT_NEEDS_CLARIFICATION
 
     assert report["declined"] is True and run_exit_code(report) == EXIT_NEEDS_CLARIFICATION
-    assert report["blocks_final"] == report["blocks_initial"] and report["timings"]["prompt_s"] >= 0
+    assert report["blocks_final"] == report["blocks_initial"]
+    assert 0 <= report["timings"]["prompt_s"] <= report["timings"]["total_s"]
 
 
 def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):

@@ -175,10 +175,32 @@ def test_a_team_builds_the_latent_cache_one_process_builds(tiny_dataset):
     try:
         torch.set_num_threads(1)
         alone = LatentCache(model, frames, norm, batch=16)
+        torch.set_num_threads(2)
         team = LatentCache(model, frames, norm, batch=16, workers=2)  # batches 0, 2, .. here; 1, 3, .. forked
-        assert torch.get_num_threads() == 1  # the caller's setting is given back
+        assert torch.get_num_threads() == 2  # the caller's setting is given back
     finally:
         torch.set_num_threads(threads)
     assert len(frames) > 2 * 16 and team.z.is_shared()
     assert torch.equal(team.z, alone.z) and torch.equal(team.z0, alone.z0)
     assert team.z.abs().amax(dim=(1, 2, 3)).min() > 0  # no frame left as allocated
+
+
+def test_a_latent_cache_too_big_for_shared_memory_is_built_in_one_process(tiny_dataset, monkeypatch, capsys):
+    """A small /dev/shm (a container's) does not stop stage 2: the cache is built by one
+    process, and the run says why."""
+    import shutil
+
+    from dreamplan.data.shards import Dataset
+    from dreamplan.language.vocab import Vocabulary
+    from dreamplan.training import train as T
+    from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
+    from dreamplan.training.frames import Normalisation
+
+    frames = Frames(Dataset(tiny_dataset), ("train",), horizon=15, end_of_plan=True)
+    vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
+    norm = Normalisation.fit(frames.rgb, frames.depth, frames.joints)
+    model = DreamCell(DreamCellConfig(vocab_size=len(vocab), image_size=int(frames.rgb.shape[1]), enc_ch=16))
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(64 << 20, 64 << 20, 1 << 20))
+    cache = T.LatentCache(model, frames, norm, batch=16, workers=2)
+    assert not cache.z.is_shared() and cache.z.abs().amax(dim=(1, 2, 3)).min() > 0
+    assert "does not fit in /dev/shm" in capsys.readouterr().err

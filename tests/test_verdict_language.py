@@ -23,6 +23,18 @@ from dreamplan.language.understanding import edit_distance, understand
     ("don't move anything", "unsupported"),
     ("Do not touch the blocks!", "unsupported"),
     ("never put red on blue", "unsupported"),
+    # said as what not to do, without "not": never executed
+    ("no stacking red on blue", "unsupported"),
+    ("no putting the red block on the blue one", "unsupported"),
+    ("avoid putting red on blue", "unsupported"),
+    ("please refrain from putting red on blue", "unsupported"),
+    ("quit stacking red on blue", "unsupported"),
+    ("no red on blue", "unsupported"),  # "no smoking", or "no -- red on blue"? asked, not guessed
+    # taken back at the end
+    ("red on blue? no", "unsupported"),
+    ("put red on blue. wait, no", "unsupported"),
+    ("put red on blue... actually, nevermind", "unsupported"),
+    ("put red on blue, cancel that", "unsupported"),
     ("what colour is the leftmost block?", "unsupported"),
     ("Which block is nearest to you?", "unsupported"),
     ("is the red one on top of the blue one?", "unsupported"),
@@ -47,6 +59,10 @@ from dreamplan.language.understanding import edit_distance, understand
     ("red on blue", "stack"),
     ("put the yellow block on the blue block, not on the green one", "stack"),
     ("don't put red on blue, put it on green", "stack"),
+    ("no, put red on blue", "stack"),  # "no" answering, then the request
+    ("no. put the red block on the blue one", "stack"),
+    ("put red on blue, sorry", "stack"),
+    ("stacking red on blue please", "stack"),
     ("put it on blue", "stack"),
     ("red blue", "ambiguous"),
 ])

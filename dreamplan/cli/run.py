@@ -65,7 +65,7 @@ def run_cmd(
 
     Exit code 0: the block ended on its target; 1: the run failed; 2: bad input;
     3: needs clarification (the verdict was not ok, or you declined the plan;
-    nothing moved; plan.json says why); 4: the controller raised, returned an invalid result or exceeded
+    nothing moved; report.json says why); 4: the controller raised, returned an invalid result or exceeded
     --step-timeout (report.json is written).
     """
     from dreamplan.control.registry import parse_options
@@ -109,7 +109,10 @@ def run_cmd(
     if instruction is not None and not yes and terminal and choose is None:
         def confirm(doc, out_dir):  # noqa: ANN001
             _plan_table(doc, out_dir)
-            return typer.confirm("Execute this plan?", default=True)
+            try:
+                return typer.confirm("Execute this plan?", default=True)
+            except (typer.Abort, EOFError):  # ^D or ^C at the question: not a yes
+                return False
 
     if instruction is not None and terminal and choose is None and not yes:
         def clarify(doc, out_dir):  # noqa: ANN001
@@ -222,7 +225,7 @@ def _plan_table(doc: dict, out_dir: Path) -> None:
                   f"verdict: [yellow]{v['kind']}[/yellow]: {escape(v['reason'])}"
                   + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else ""))
     if doc.get("unknown_words"):
-        con.print(f"words the model never learned (each read as an unknown word): {', '.join(doc['unknown_words'])}")
+        con.print(f"words not understood (read as unknown): {', '.join(doc['unknown_words'])}")
     con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
     if doc["images"].get("video"):
         con.print(f"imagined plan as a video: {doc['images']['video']}")

@@ -333,7 +333,7 @@ def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", image
     if verdict is not None:
         doc["verdict"] = verdict.as_dict()
         if verdict.unknown_words:
-            doc["unknown_words"] = sorted(set(doc["unknown_words"]) | set(verdict.unknown_words))
+            doc["unknown_words"] = list(dict.fromkeys([*doc["unknown_words"], *verdict.unknown_words]))
     return doc
 
 
@@ -431,8 +431,11 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     (after ``confirm``); any other verdict executes nothing, unless ``choose`` (K,
     1-based) names one of its alternatives, or, for ``ambiguous`` and ``unfamiliar``,
     ``clarify(plan_doc, out_dir)`` returns one (None: none). A run stopped by its verdict
-    returns a report with ``needs_clarification`` true (exit code 3 on the command
-    line). ``scene_problems``: further reasons the scene looks unfamiliar (the first
+    returns a report with ``needs_clarification`` true, a plan declined at ``confirm``
+    one with ``declined`` true (both exit code 3 on the command line; a plan that does
+    not carry out its reading is refused before anyone is asked). The seconds spent in
+    ``confirm`` and ``clarify`` are ``timings.prompt_s`` (``total_s`` includes them).
+    ``scene_problems``: further reasons the scene looks unfamiliar (the first
     observation is checked in any case).
 
     Every step is checked from the observation after it (the step monitor); with
@@ -470,7 +473,15 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     write_json(out_dir / "plan.json", doc)
     alt, problem, stop, declined = None, None, None, False
     n_alts = len(verdict.alternatives)
-    t_asked = time.perf_counter()  # the time the person takes to answer is kept apart (prompt_s)
+    prompt_s = 0.0  # the seconds the person takes to answer, kept apart
+
+    def asked(question: Callable[[dict[str, Any], Path], Any]) -> Any:
+        nonlocal prompt_s
+        t = time.perf_counter()
+        try:
+            return question(doc, out_dir)
+        finally:
+            prompt_s += time.perf_counter() - t
     if choose is not None and n_alts and verdict.kind in ("ok", "ambiguous", "unfamiliar"):
         if choose > n_alts:
             raise DreamplanError(f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
@@ -478,18 +489,18 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         alt = verdict.alternatives[choose - 1]
     elif verdict.ok:
         alt = best
-        if confirm is not None and not confirm(doc, out_dir):
+        # a plan that does not carry out its reading is refused below, not offered
+        if confirm is not None and alt is not None and alt.carried_out and not asked(confirm):
             declined = True
             problem = "not executed: the plan was declined"
     elif verdict.kind in ("ambiguous", "unfamiliar") and clarify is not None and n_alts:
-        k = clarify(doc, out_dir)
+        k = asked(clarify)
         if k is not None and 1 <= k <= n_alts:
             alt = verdict.alternatives[k - 1]
         else:
             stop = f"not executed: {verdict.kind}: {verdict.reason} (no alternative was chosen)"
     else:
         stop = f"not executed: {verdict.kind}: {verdict.reason}"
-    prompt_s = time.perf_counter() - t_asked if confirm is not None or clarify is not None else 0.0
     if alt is not None and problem is None and not alt.carried_out:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))

@@ -750,13 +750,8 @@ def understand_one(text: str) -> Parse:
     has_pick_verb = bool(_any(toks, "verb_pick"))
     neg_words = [t for t in toks if t.cls == "neg" and t.word != "but"]
 
-    # a verb under negation ("don't move anything", "never put red on blue")
-    negated_verbs = []
-    for k, t in enumerate(toks):
-        if t.cls in ("verb_stack", "verb_pick", "verb_bad"):
-            back = [toks[j] for j in range(max(0, k - 3), k) if toks[j].clause == t.clause]
-            if any(b.word in ("not", "never", "no") for b in back):
-                negated_verbs.append(t)
+    # a verb under negation ("don't move anything", "never put red on blue", "no stacking red on blue")
+    negated_verbs = [t for k, t in enumerate(toks) if t.cls in _VERB_CLASSES and _verb_negated(toks, k)]
     positive_verbs = [t for t in toks if t.cls in ("verb_stack", "verb_pick") and t not in negated_verbs]
 
     content = ments or verbs_bad or to_person or has_stack_verb or has_pick_verb
@@ -781,6 +776,20 @@ def understand_one(text: str) -> Parse:
                                         "(for example 'put red on blue')", corrections=corrections)
         return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on "
                                     "which, for example 'put red on blue'", corrections=corrections)
+    # taken back at the end ("red on blue? no", "put red on blue... wait, cancel that")
+    last = [t.word for t in toks if t.clause == toks[-1].clause]
+    if toks[-1].clause > toks[0].clause and set(last) <= _TAKE_BACK:
+        said_last = " ".join(t.said for t in toks if t.clause == toks[-1].clause)
+        return Parse("unsupported", f"the instruction takes back what it asks ('{said_last}' at its end); nothing "
+                                    "will move; say what to do, for example 'put red on blue'",
+                     corrections=corrections, unknown_words=tuple(unknown))
+    # "no red on blue": a prohibition ("no smoking") or a correction ("no -- red on blue")?
+    if first == "no" and len(toks) > 1 and toks[1].clause == toks[0].clause and toks[1].cls == "colour" \
+            and not positive_verbs:
+        said_first = " ".join(t.said for t in toks if t.clause == toks[0].clause)
+        return Parse("unsupported", f"'{said_first}' can be read as forbidding that placement or as "
+                                    "asking for it; nothing will move; say 'put ... on ...' to ask for a placement",
+                     corrections=corrections, unknown_words=tuple(unknown))
     asks = first in _QUESTION and not (first in ("will", "can", "could", "would"))
     if asks and first in ("is", "are", "does", "do", "did", "was", "were", "has", "have", "am") and (
             len(words) > 1 and words[1] in ("not",) and words[0] == "do"):
@@ -974,10 +983,26 @@ def understand_one(text: str) -> Parse:
                  model_readable=readable)
 
 
+_VERB_CLASSES = ("verb_stack", "verb_pick", "verb_bad")
+_NOT = frozenset({"not", "never"})  #: negate a verb after them in its clause, in any form
+#: negate a verb after them in its clause when it is said in its -ing form ("no stacking
+#: red on blue", "avoid putting", "refrain from putting"); "no put red on blue" is a correction
+_GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "quit", "cease", "refrain", "forbid", "prevent"})
+
+
+def _verb_negated(toks: list[_Tok], k: int) -> bool:
+    """Verb ``toks[k]`` stands under a negation: one of :data:`_NOT`, or of
+    :data:`_GERUND_NOT` before its -ing form, within the three words before it in its clause."""
+    t = toks[k]
+    back = {toks[j].word for j in range(max(0, k - 3), k) if toks[j].clause == t.clause}
+    return bool(back & _NOT) or (t.said.endswith("ing") and bool(back & _GERUND_NOT))
+
+
 def _clause_positive(toks: list[_Tok], m: _Mention) -> bool:
     """No negated verb in the clause of mention ``m``."""
     c = toks[m.start].clause
-    return not any(t.clause == c and t.word in ("not", "never") for t in toks)
+    return not any(t.clause == c and (t.word in _NOT or (t.cls in _VERB_CLASSES and _verb_negated(toks, k)))
+                   for k, t in enumerate(toks))
 
 
 def _ref(m: _Mention, exclude: list[str]) -> Reference:
@@ -997,14 +1022,25 @@ def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:
     return Reference(unspecified=True, text="(not said)")
 
 
-_PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "don't", "dont", "never"})  #: "in front of", "not put"
+#: the word before a quoted phrase that belongs to it ("in front of", "not put", "avoid putting")
+_PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "don't", "dont", "never", "no", "avoid", "quit",
+                          "from", "without"})
+_ARTICLES = frozenset({"the", "a", "an"})
+#: a last clause of only these words takes the instruction back ("red on blue? no")
+_TAKE_BACK = frozenset({"no", "nope", "not", "wait", "cancel", "nevermind", "never", "mind", "scratch",
+                        "that", "forget", "it", "actually", "stop", "dont", "don't", "do", "oops"})
 
 
 def _phrase(toks: list[_Tok], t: _Tok) -> str:
     """The words around ``t`` as the person typed them: ``t`` and the two after it in its
-    clause, with the word before when it belongs to the phrase ("in front of")."""
+    clause, with the articles before it and a word before those that belongs to the
+    phrase ("in front of", "at the back of")."""
     k = toks.index(t)
-    lo = k - 1 if k > 0 and toks[k - 1].word in _PHRASE_LEAD else k
+    lo = k
+    while lo > 0 and toks[lo - 1].word in _ARTICLES and toks[lo - 1].clause == t.clause:
+        lo -= 1  # "the back of blue"
+    if lo > 0 and toks[lo - 1].word in _PHRASE_LEAD and toks[lo - 1].clause == t.clause:
+        lo -= 1  # "at the back of blue"
     return " ".join(x.said for x in toks[lo:k + 3] if x.clause == t.clause)
 
 
@@ -1666,15 +1702,16 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         named = {r.colour_words[0]: r for r, _ in items}
         items = [(named.get(c, Reference(colour_words=(c,), text=c)), "") for c in order]
         rest, other = ("the rest", "other ") if said_of else ("the blocks", "")
+        unsaid = [c for c in COLOURS if c not in named]
         notes = (f"a tower of all four blocks{said_of}; the order of {rest} is not said: read in the conventional "
-                 f"order (the {other}blocks in the colour order {', '.join(COLOURS)}), {', '.join(order)} from the "
-                 "bottom up",)
+                 f"order (the {other}blocks, {', '.join(unsaid)}, in the colour order {', '.join(COLOURS)}), "
+                 f"{', '.join(order)} from the bottom up",)
     elif len(items) < 2:
         if all_of:
             what = "the order of the blocks"
         elif not items:  # "build a tower": of two, three or all four blocks?
             what = "which blocks or their order"
-            order_help += " (or 'stack all four blocks' for all four in the colour order red, green, yellow, blue)"
+            order_help += f" (or 'stack all four blocks' for all four in the colour order {', '.join(COLOURS)})"
         else:
             what = "which blocks go on it"
         return Parse("unsupported", f"'{said}' does not say {what}; {order_help}", corrections=corrections)

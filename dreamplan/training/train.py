@@ -180,6 +180,25 @@ def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     return loss, parts
 
 
+def _room_in_shared_memory(nbytes: int) -> bool:
+    """Whether ``nbytes`` fit in the shared memory the team would put the latent cache in
+    (torch shares tensors through files in /dev/shm; a container's is often 64 MB). When
+    they do not, says so on stderr: the cache is then built by one process."""
+    import shutil
+    import sys
+
+    try:
+        free = shutil.disk_usage("/dev/shm").free
+    except OSError:
+        free = 0
+    if free >= nbytes * 1.05:
+        return True
+    print(f"dreamplan train: the latent cache ({nbytes / 1e9:.1f} GB) does not fit in /dev/shm ({free / 1e9:.1f} GB "
+          "free); building it in one process (slower; a larger /dev/shm, e.g. docker run --shm-size, lets the "
+          "team share the work)", file=sys.stderr)
+    return False
+
+
 class LatentCache:
     """Stage 2 trains on a frozen encoder: every training frame's latent z (N, C, h, w)
     and each episode's first-observation latent z0 (E, C, h, w), computed once and held
@@ -187,10 +206,10 @@ class LatentCache:
 
     ``workers`` > 1: the encoder passes are shared out, batch by batch, among a
     :class:`~dreamplan.training.parallel.Team` of that many one-thread processes
-    writing into the cache in shared memory (two one-thread processes are faster than
-    one process of two threads on these forward passes; docs/benchmarks.md). Each
-    batch is computed as one one-thread process would compute it, so with one thread
-    per process the cache does not depend on how many processes built it."""
+    writing into the cache in shared memory (/dev/shm; one process builds it when it
+    does not fit there). Each batch is computed as one one-thread process would
+    compute it, so with one thread per process the cache does not depend on how many
+    processes built it (docs/benchmarks.md has the build times)."""
 
     def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256,
                  workers: int = 1) -> None:
@@ -219,6 +238,8 @@ class LatentCache:
                     self.z[lo:lo + len(idx)] = model.encoder(x0, xt,
                                                              torch.from_numpy(norm.joints_(frames.joints[idx])))
 
+        if workers > 1 and not _room_in_shared_memory(self.z.nbytes + (0 if self.z0 is None else self.z0.nbytes)):
+            workers = 1  # (said by _room_in_shared_memory) one process builds it, on the process's threads
         if workers == 1:
             fill(0)
         else:
