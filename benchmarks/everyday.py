@@ -109,6 +109,15 @@ CASES: list[tuple[str, str, tuple | None]] = [
     ("asdfgh", "refuse", None),
     ("red red", "refuse", None),
     ("put the cyan block on red", "refuse", None),
+    # what not to do, said without "not"; and an instruction taken back at its end (2026-12-21)
+    ("no stacking red on blue", "refuse", None),
+    ("avoid putting the green block on the yellow one", "refuse", None),
+    ("please refrain from putting red on blue", "refuse", None),
+    ("no blue on red please", "refuse", None),
+    ("red on blue? no", "refuse", None),
+    ("put the yellow block on the green one... actually, never mind", "refuse", None),
+    ("build a tower with red at the bottom, then green, then blue. cancel that", "refuse", None),
+    ("put green on red, do it", "run", ("green", "red")),
 ]
 
 

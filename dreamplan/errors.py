@@ -38,7 +38,8 @@ __all__ = [
 
 EXIT_TASK_FAILED = 1  #: the run finished but the block did not end on its target
 EXIT_BAD_INPUT = 2  #: a DreamplanError: bad input, nothing was executed
-EXIT_NEEDS_CLARIFICATION = 3  #: the verdict was not ok and no alternative was chosen, or the plan was declined; nothing moved
+#: the verdict was not ok and no alternative was chosen, or the plan was declined; nothing moved
+EXIT_NEEDS_CLARIFICATION = 3
 EXIT_CONTROLLER_ERROR = 4  #: the controller raised, returned garbage or hung; report.json is written
 
 

@@ -35,6 +35,9 @@ from dreamplan.language.understanding import edit_distance, understand
     ("put red on blue. wait, no", "unsupported"),
     ("put red on blue... actually, nevermind", "unsupported"),
     ("put red on blue, cancel that", "unsupported"),
+    ("build a tower with red at the bottom, then green, then blue. cancel that", "unsupported"),
+    ("put red on blue then green on red... never mind", "unsupported"),
+    ("stack the blocks, actually no", "unsupported"),
     ("what colour is the leftmost block?", "unsupported"),
     ("Which block is nearest to you?", "unsupported"),
     ("is the red one on top of the blue one?", "unsupported"),
@@ -62,6 +65,8 @@ from dreamplan.language.understanding import edit_distance, understand
     ("no, put red on blue", "stack"),  # "no" answering, then the request
     ("no. put the red block on the blue one", "stack"),
     ("put red on blue, sorry", "stack"),
+    ("put red on blue, do it", "stack"),
+    ("put red on blue... never mind", "unsupported"),
     ("stacking red on blue please", "stack"),
     ("put it on blue", "stack"),
     ("red blue", "ambiguous"),

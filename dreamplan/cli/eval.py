@@ -34,9 +34,9 @@ def eval_cmd(
     out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),
     as_json: bool = flag("--json", help="Print the aggregates as JSON on stdout."),
     record: bool = flag("--record", help="Also write the results into the (single) model's "
-                                                        "manifest.json as metrics.execution_held_out."),
+                                         "manifest.json as metrics.execution_held_out."),
     videos: bool = flag("--videos", help="Also write a video (GIF) of each failed episode under "
-                                                        "failures/, linked from results.md."),
+                                         "failures/, linked from results.md."),
     backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
@@ -44,7 +44,7 @@ def eval_cmd(
     fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into every episode: drop, miss, "
                                                                     "moved-target or slip (repeatable)."),
     recovery: bool = flag("--recovery", help="Re-plan after a failed step (default: open loop, "
-                                                            "as the published conditions)."),
+                                             "as the published conditions)."),
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time

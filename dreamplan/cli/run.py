@@ -20,7 +20,7 @@ _OUT = typer.Option(None, "--out", help="Output directory (default: a new one un
 _FORCE = flag("--force", help="Overwrite an earlier run's files in --out.")
 _VIDEO = flag("--video", help="Also write the episode as an animated GIF (episode.gif).")
 _SETTLE = flag("--settle", help="Let physics settle the scene (1 s, arm still) before checking "
-                                               "and using it.")
+                                "and using it.")
 
 
 @app.command("run")
@@ -40,7 +40,7 @@ def run_cmd(
     force: bool = _FORCE,
     settle: bool = _SETTLE,
     yes: bool = flag("--yes", "-y", help="Execute an ok plan without asking for confirmation "
-                                                        "(never a plan whose verdict is not ok)."),
+                                         "(never a plan whose verdict is not ok)."),
     choose: Optional[int] = typer.Option(None, "--choose", metavar="K", help="Execute alternative K (1-based) of "
                                                                              "the verdict, e.g. of an ambiguous "
                                                                              "instruction."),
@@ -49,7 +49,7 @@ def run_cmd(
     fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into the simulation: drop, "
                                                                     "miss, moved-target or slip (repeatable)."),
     no_replan: bool = flag("--no-replan", help="Do not re-plan after a failed step (the "
-                                                              "published, open-loop behaviour)."),
+                                               "published, open-loop behaviour)."),
     max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
                                                                              "included (default 3)."),
 ) -> None:
@@ -166,7 +166,7 @@ def imagine_cmd(
     settle: bool = _SETTLE,
     as_json: bool = flag("--json", help="Print plan.json on stdout, nothing else."),
     video: bool = flag("--video", help="Also write the imagined plan as an animated GIF "
-                                                      "(imagined.gif)."),
+                                       "(imagined.gif)."),
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 

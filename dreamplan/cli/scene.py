@@ -59,7 +59,7 @@ def show(
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
     force: bool = flag("--force", help="Overwrite an existing file."),
     settle: bool = flag("--settle", help="Let physics settle the scene (1 s, arm still) before "
-                                                        "checking and rendering it."),
+                                         "checking and rendering it."),
 ) -> None:
     """Render a scene from the workspace camera to a PNG."""
     from dreamplan.sim.loader import load_scene

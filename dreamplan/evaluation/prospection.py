@@ -100,7 +100,8 @@ class ProspectionProbe:
             imagined_learned={c: [round(float(v), 5) for v in learned_at[c]] for c in COLOURS},
             error_cm_learned={c: round(100 * float(np.linalg.norm(np.asarray(learned_at[c]) - real[c])), 3)
                               for c in COLOURS},
-            visible=vis, blob_pixels=px, psnr_learned=round(psnr(learned, real_rgb), 3), psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
+            visible=vis, blob_pixels=px,
+            psnr_learned=round(psnr(learned, real_rgb), 3), psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
             ssim_learned=round(ssim(learned, real_rgb), 4), ssim_composed=round(ssim(fr.rgb, real_rgb), 4)))
 
     def record(self) -> dict[str, Any]:

@@ -705,6 +705,10 @@ def understand(text: str) -> Parse:
     if not (text and text.strip()):
         return understand_one(text)
     text = _numbers_as_words(text)
+    toks, corrections, unknown, _ = _tokens(text)
+    back = _taken_back(toks, corrections, unknown)  # before any reading: a tower taken back is no tower
+    if back is not None:
+        return back
     p = _understand_sequence(text)
     if p is None:
         p = understand_one(text)
@@ -765,7 +769,7 @@ def understand_one(text: str) -> Parse:
                                         "goes on which, for example 'put red on blue'", corrections=corrections,
                          unknown_words=tuple(unknown))
         if unknown:
-            return Parse("unknown", f"{_quote(unknown)} {_means(unknown)} nothing to the planner; say which block goes on "
+            return Parse("unknown", f"{_meaningless(unknown)}; say which block goes on "
                                     "which, for example 'put red on blue'", unknown_words=tuple(unknown),
                          corrections=corrections)
         if negated_verbs or neg_words:
@@ -776,13 +780,9 @@ def understand_one(text: str) -> Parse:
                                         "(for example 'put red on blue')", corrections=corrections)
         return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on "
                                     "which, for example 'put red on blue'", corrections=corrections)
-    # taken back at the end ("red on blue? no", "put red on blue... wait, cancel that")
-    last = [t.word for t in toks if t.clause == toks[-1].clause]
-    if toks[-1].clause > toks[0].clause and set(last) <= _TAKE_BACK:
-        said_last = " ".join(t.said for t in toks if t.clause == toks[-1].clause)
-        return Parse("unsupported", f"the instruction takes back what it asks ('{said_last}' at its end); nothing "
-                                    "will move; say what to do, for example 'put red on blue'",
-                     corrections=corrections, unknown_words=tuple(unknown))
+    back = _taken_back(toks, corrections, unknown)
+    if back is not None:
+        return back
     # "no red on blue": a prohibition ("no smoking") or a correction ("no -- red on blue")?
     if first == "no" and len(toks) > 1 and toks[1].clause == toks[0].clause and toks[1].cls == "colour" \
             and not positive_verbs:
@@ -918,7 +918,7 @@ def understand_one(text: str) -> Parse:
                                        "stacked on itself", corrections=corrections, unknown_words=tuple(unknown))
         if unknown:
             return Parse("unknown", f"the instruction does not say where the block should go, and "
-                                    f"{_quote(unknown)} {_means(unknown)} nothing to the planner", unknown_words=tuple(unknown),
+                                    f"{_meaningless(unknown)}", unknown_words=tuple(unknown),
                          corrections=corrections)
         if has_pick_verb or has_stack_verb:
             return Parse("unsupported", "the instruction does not say which block to put it on (picking a block "
@@ -974,7 +974,7 @@ def understand_one(text: str) -> Parse:
     explicit = pick.explicit and place.explicit and not pick.exclude and not place.exclude
     risky = mods or unk_core or (unknown and (verb_slot or not explicit))
     if unknown and risky:
-        return Parse("unknown", f"{_quote(unknown)} {_means(unknown)} nothing to the planner and could change which block "
+        return Parse("unknown", f"{_meaningless(unknown)} and could change which block "
                                 "is meant; say it with the block colours, for example 'put red on blue'",
                      pick=pick, place=place, unknown_words=tuple(unknown), corrections=corrections)
     readable = all(c in COLOURS for c in pick.colour_words + place.colour_words) and not place_excl \
@@ -988,6 +988,20 @@ _NOT = frozenset({"not", "never"})  #: negate a verb after them in its clause, i
 #: negate a verb after them in its clause when it is said in its -ing form ("no stacking
 #: red on blue", "avoid putting", "refrain from putting"); "no put red on blue" is a correction
 _GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "quit", "cease", "refrain", "forbid", "prevent"})
+
+
+def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str]) -> Parse | None:
+    """The refusal of an instruction taken back at its end ("red on blue? no", "put red on
+    blue... wait, cancel that", "build a tower ... . never mind"), else None."""
+    if not toks or toks[-1].clause == toks[0].clause:
+        return None
+    last = {t.word for t in toks if t.clause == toks[-1].clause}
+    if not (last <= _TAKE_BACK and last & _TAKE_BACK_CUE):
+        return None
+    said_last = " ".join(t.said for t in toks if t.clause == toks[-1].clause)
+    return Parse("unsupported", f"the instruction takes back what it asks ('{said_last}' at its end); nothing "
+                                "will move; say what to do, for example 'put red on blue'",
+                 corrections=corrections, unknown_words=tuple(unknown))
 
 
 def _verb_negated(toks: list[_Tok], k: int) -> bool:
@@ -1026,9 +1040,11 @@ def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:
 _PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "don't", "dont", "never", "no", "avoid", "quit",
                           "from", "without"})
 _ARTICLES = frozenset({"the", "a", "an"})
-#: a last clause of only these words takes the instruction back ("red on blue? no")
+#: a last clause of only these words, one of them from _TAKE_BACK_CUE, takes the
+#: instruction back ("red on blue? no", "..., cancel that", "... never mind"; not "..., do it")
 _TAKE_BACK = frozenset({"no", "nope", "not", "wait", "cancel", "nevermind", "never", "mind", "scratch",
                         "that", "forget", "it", "actually", "stop", "dont", "don't", "do", "oops"})
+_TAKE_BACK_CUE = frozenset({"no", "nope", "wait", "cancel", "nevermind", "mind", "scratch", "forget", "stop", "oops"})
 
 
 def _phrase(toks: list[_Tok], t: _Tok) -> str:
@@ -1048,9 +1064,9 @@ def _quote(words: list[str]) -> str:
     return ", ".join(f"'{w}'" for w in words)
 
 
-def _means(words: list[str]) -> str:
-    """The verb after :func:`_quote` of ``words``: 'means' for one word, 'mean' for several."""
-    return "means" if len(words) == 1 else "mean"
+def _meaningless(words: list[str]) -> str:
+    """"'florp' means nothing to the planner", or "'asdf', 'qwer' mean ..." for several."""
+    return f"{_quote(words)} {'means' if len(words) == 1 else 'mean'} nothing to the planner"
 
 
 # -- sequences ------------------------------------------------------------------------------
@@ -1662,7 +1678,7 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         return None  # "... on the red block": placements said one by one
     said = " ".join(t.said for t in toks)
     if unknown:
-        return Parse("unknown", f"{_quote(unknown)} {_means(unknown)} nothing to the planner; describe the tower with the "
+        return Parse("unknown", f"{_meaningless(unknown)}; describe the tower with the "
                                 "block colours, for example 'build a tower with red at the bottom, then green, then "
                                 "blue'", corrections=corrections, unknown_words=tuple(unknown))
     items: list[tuple[Reference, str]] = []  # (block, tag)
