@@ -84,7 +84,8 @@ CASES: list[tuple[str, str, tuple | None]] = [
     ("can you see a red block?", "refuse", None),
     ("good morning robot", "refuse", None),
     ("thank you so much", "refuse", None),
-    ("stack every block into a tower", "refuse", None),
+    # all four said, no order: the conventional order, said in the verdict's reason (docs/verdicts.md)
+    ("stack every block into a tower", "run", (("green", "red"), ("yellow", "green"), ("blue", "yellow"))),
     # tasks of several placements (issue 12)
     ("put red on blue and then yellow on red", "run", (("red", "blue"), ("yellow", "red"))),
     ("put the green block on the yellow block, then put the blue one on top of it", "run",
