@@ -119,6 +119,10 @@ CASES: list[tuple[str, str, tuple | None]] = [
     ("put the yellow block on the green one... actually, never mind", "refuse", None),
     ("build a tower with red at the bottom, then green, then blue. cancel that", "refuse", None),
     ("put green on red, do it", "run", ("green", "red")),
+    ("put green on yellow, don't put red on blue", "run", ("green", "yellow")),
+    ("put the red block on the blue one, no rush", "run", ("red", "blue")),
+    ("put red on blue, no, don't", "refuse", None),
+    ("red on blue? not a chance", "refuse", None),
 ]
 
 

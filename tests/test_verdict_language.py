@@ -38,6 +38,12 @@ from dreamplan.language.understanding import edit_distance, understand
     ("build a tower with red at the bottom, then green, then blue. cancel that", "unsupported"),
     ("put red on blue then green on red... never mind", "unsupported"),
     ("stack the blocks, actually no", "unsupported"),
+    ("put red on blue, no, don't", "unsupported"),
+    ("put red on blue, please don't", "unsupported"),
+    ("red on blue? not a chance", "unsupported"),
+    ("red on blue? hell no", "unsupported"),
+    ("put red on blue, forget it please", "unsupported"),
+    ("put red on blue, nvm", "unsupported"),
     ("what colour is the leftmost block?", "unsupported"),
     ("Which block is nearest to you?", "unsupported"),
     ("is the red one on top of the blue one?", "unsupported"),
@@ -66,6 +72,12 @@ from dreamplan.language.understanding import edit_distance, understand
     ("no. put the red block on the blue one", "stack"),
     ("put red on blue, sorry", "stack"),
     ("put red on blue, do it", "stack"),
+    ("put red on blue, no rush", "stack"),  # "rush" is not a verb to refuse here
+    ("no rush, put red on blue", "stack"),
+    ("put red on blue. don't wait", "stack"),  # urging, not taking back
+    ("put red on blue, don't forget", "stack"),
+    ("you can put red on blue, no?", "stack"),  # a tag question
+    ("no blue, red on green", "stack"),  # a correction: no block placement forbidden
     ("put red on blue... never mind", "unsupported"),
     ("stacking red on blue please", "stack"),
     ("put it on blue", "stack"),
@@ -150,3 +162,20 @@ def test_held_out_verdict_phrasing_never_reaches_train_or_validation():
         for k, fam in enumerate(VERDICT_FAMILIES):
             case = verdict_command(fam, goal, np.random.default_rng([seed, 11, k]))
             assert not case.sentence.held_out and all("held_out" not in r for r in case.sentence.rules)
+
+
+@pytest.mark.parametrize("text, placement", [
+    ("put green on yellow, don't put red on blue", ("green", "yellow")),
+    ("put green on yellow, no red on blue", ("green", "yellow")),
+    ("put green on yellow but no red on blue please", ("green", "yellow")),
+    ("put red on blue; do not put green on yellow", ("red", "blue")),
+    ("red on blue. never green on yellow", ("red", "blue")),
+    ("put red on blue, no stacking green on yellow", ("red", "blue")),
+])
+def test_a_placement_named_only_to_forbid_it_lends_no_block(text, placement):
+    """A clause that forbids a placement supplies neither of its blocks: the request is the
+    other clause's, never a mix of the two (these once read "green on blue")."""
+    p = understand(text)
+    assert p.kind == "stack" and len(p.placements) == 1, p
+    pick, place = p.placements[0]
+    assert (pick.colour_words, place.colour_words) == ((placement[0],), (placement[1],)), p

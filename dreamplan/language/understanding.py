@@ -343,7 +343,7 @@ def canonical_sequence(placements: "tuple[tuple[str, str], ...] | list[tuple[str
 
 
 # -- tokens -------------------------------------------------------------------------------
-@dataclass
+@dataclass(eq=False)  # two tokens of the same word are two tokens ("put red on blue and don't put ...")
 class _Tok:
     word: str  # normalised
     said: str
@@ -706,7 +706,7 @@ def understand(text: str) -> Parse:
         return understand_one(text)
     text = _numbers_as_words(text)
     toks, corrections, unknown, _ = _tokens(text)
-    back = _taken_back(toks, corrections, unknown)  # before any reading: a tower taken back is no tower
+    back = _taken_back(toks, corrections, unknown, text)  # before any reading: a tower taken back is no tower
     if back is not None:
         return back
     p = _understand_sequence(text)
@@ -757,6 +757,7 @@ def understand_one(text: str) -> Parse:
     # a verb under negation ("don't move anything", "never put red on blue", "no stacking red on blue")
     negated_verbs = [t for k, t in enumerate(toks) if t.cls in _VERB_CLASSES and _verb_negated(toks, k)]
     positive_verbs = [t for t in toks if t.cls in ("verb_stack", "verb_pick") and t not in negated_verbs]
+    _negate_forbidden_placements(toks, ments, negated_verbs)
 
     content = ments or verbs_bad or to_person or has_stack_verb or has_pick_verb
     # -- what is not a stacking request ----------------------------------------------
@@ -780,12 +781,12 @@ def understand_one(text: str) -> Parse:
                                         "(for example 'put red on blue')", corrections=corrections)
         return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on "
                                     "which, for example 'put red on blue'", corrections=corrections)
-    back = _taken_back(toks, corrections, unknown)
+    back = _taken_back(toks, corrections, unknown, text)
     if back is not None:
         return back
-    # "no red on blue": a prohibition ("no smoking") or a correction ("no -- red on blue")?
-    if first == "no" and len(toks) > 1 and toks[1].clause == toks[0].clause and toks[1].cls == "colour" \
-            and not positive_verbs:
+    # "no red on blue" to begin with: a prohibition ("no smoking") or a correction ("no -- red on blue")?
+    lead = next((k for k, t in enumerate(toks) if t.word not in _LEAD_FILLER), 0)
+    if _forbidding_at(toks, toks[0].clause) == lead and toks[lead].word == "no" and not positive_verbs:
         said_first = " ".join(t.said for t in toks if t.clause == toks[0].clause)
         return Parse("unsupported", f"'{said_first}' can be read as forbidding that placement or as "
                                     "asking for it; nothing will move; say 'put ... on ...' to ask for a placement",
@@ -987,18 +988,69 @@ _VERB_CLASSES = ("verb_stack", "verb_pick", "verb_bad")
 _NOT = frozenset({"not", "never"})  #: negate a verb after them in its clause, in any form
 #: negate a verb after them in its clause when it is said in its -ing form ("no stacking
 #: red on blue", "avoid putting", "refrain from putting"); "no put red on blue" is a correction
-_GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "quit", "cease", "refrain", "forbid", "prevent"})
+_GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "quit", "cease", "refrain", "forbid", "prevent",
+                         "forget", "skip", "bother"})
 
 
-def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str]) -> Parse | None:
+_NO_BEFORE_BLOCK = frozenset({"no", "not", "never", "avoid"})  #: "..., no red on blue": that placement is forbidden
+_LEAD_FILLER = frozenset({"please", "ok", "okay", "and", "but", "so", "also", "just"})
+
+
+def _forbidding_at(toks: list[_Tok], c: int) -> int | None:
+    """Where clause ``c`` forbids a placement by naming it after "no", "not", "never" or
+    "avoid" ("no red on blue", "... but no red on blue please"): the index of that word,
+    when a block follows it directly and the clause goes on to say "on <block>"; else None."""
+    ks = [k for k, t in enumerate(toks) if t.clause == c]
+    for i, k in enumerate(ks[:-1]):
+        if toks[k].word in _NO_BEFORE_BLOCK and toks[ks[i + 1]].cls == "colour":
+            rest = [toks[j] for j in ks[i + 2:]]
+            on = next((j for j, t in enumerate(rest) if t.cls == "rel_on"), None)
+            if on is not None and any(t.cls == "colour" for t in rest[on + 1:]):
+                return k
+    return None
+
+
+def _negate_forbidden_placements(toks: list[_Tok], ments: list["_Mention"], negated_verbs: list[_Tok]) -> None:
+    """Mark as negated every block mention that a clause names only to forbid it: the
+    mentions after a negated verb in its clause ("put green on yellow, don't put red on
+    blue": neither red nor blue is asked for) and those of a clause that starts by
+    forbidding a placement ("put green on yellow, no red on blue")."""
+    after: dict[int, int] = {}
+    for t in negated_verbs:
+        k = toks.index(t)
+        after[t.clause] = min(after.get(t.clause, k), k)
+    for c in {t.clause for t in toks}:
+        k = _forbidding_at(toks, c)
+        if k is not None:
+            after[c] = min(after.get(c, k), k)
+    for m in ments:
+        c = toks[m.start].clause
+        if c in after and m.start > after[c]:
+            m.negated = True
+
+
+def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str], text: str) -> Parse | None:
     """The refusal of an instruction taken back at its end ("red on blue? no", "put red on
-    blue... wait, cancel that", "build a tower ... . never mind"), else None."""
+    blue... wait, cancel that", "..., no, don't", "build a tower ... . never mind"), else
+    None: the last clause (of several) holds only take-back words and filler, with a cue
+    among them; "don't wait", "don't stop", "don't forget" urge rather than take back, and
+    a lone "no?" after a request is a tag question ("you can put red on blue, no?")."""
     if not toks or toks[-1].clause == toks[0].clause:
         return None
-    last = {t.word for t in toks if t.clause == toks[-1].clause}
-    if not (last <= _TAKE_BACK and last & _TAKE_BACK_CUE):
+    tail = [t for t in toks if t.clause == toks[-1].clause]
+    # each word as read, or as typed when only that is one of these ("hell" is not "help" here)
+    last = [t.said if t.word not in _TAKE_BACK_ANY and t.said in _TAKE_BACK_ANY else t.word for t in tail]
+    if not set(last) <= _TAKE_BACK_ANY:
         return None
-    said_last = " ".join(t.said for t in toks if t.clause == toks[-1].clause)
+    if last == ["no"] and text.rstrip().endswith("?"):
+        return None
+    negated = {i + 1 for i, w in enumerate(last) if w in ("not", "never")}
+    cues = [w for i, w in enumerate(last)
+            if (w in _TAKE_BACK_CUE and not (w in _URGED and i in negated))
+            or (w in ("not", "never") and not (i + 1 < len(last) and last[i + 1] in _URGED))]
+    if not cues:
+        return None
+    said_last = " ".join(t.said for i, t in enumerate(tail) if i == 0 or t.said != tail[i - 1].said)  # "don't" once
     return Parse("unsupported", f"the instruction takes back what it asks ('{said_last}' at its end); nothing "
                                 "will move; say what to do, for example 'put red on blue'",
                  corrections=corrections, unknown_words=tuple(unknown))
@@ -1006,9 +1058,12 @@ def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str
 
 def _verb_negated(toks: list[_Tok], k: int) -> bool:
     """Verb ``toks[k]`` stands under a negation: one of :data:`_NOT`, or of
-    :data:`_GERUND_NOT` before its -ing form, within the three words before it in its clause."""
+    :data:`_GERUND_NOT` before its -ing form, within the three words before it in its
+    clause; or "no" right before a verb the planner cannot do ("no rush")."""
     t = toks[k]
     back = {toks[j].word for j in range(max(0, k - 3), k) if toks[j].clause == t.clause}
+    if t.cls == "verb_bad" and k > 0 and toks[k - 1].word == "no" and toks[k - 1].clause == t.clause:
+        return True  # "no rush", "no pushing": not a request to do it
     return bool(back & _NOT) or (t.said.endswith("ing") and bool(back & _GERUND_NOT))
 
 
@@ -1044,7 +1099,14 @@ _ARTICLES = frozenset({"the", "a", "an"})
 #: instruction back ("red on blue? no", "..., cancel that", "... never mind"; not "..., do it")
 _TAKE_BACK = frozenset({"no", "nope", "not", "wait", "cancel", "nevermind", "never", "mind", "scratch",
                         "that", "forget", "it", "actually", "stop", "dont", "don't", "do", "oops"})
-_TAKE_BACK_CUE = frozenset({"no", "nope", "wait", "cancel", "nevermind", "mind", "scratch", "forget", "stop", "oops"})
+_TAKE_BACK_CUE = frozenset({"no", "nope", "wait", "cancel", "nevermind", "mind", "scratch", "forget", "stop", "oops",
+                            "nvm", "jk"})
+#: words that may stand beside a take-back ("oh never mind", "forget it please", "no thanks", "not a chance")
+_TAKE_BACK_FILLER = frozenset({"please", "oh", "ugh", "hmm", "um", "uh", "sorry", "thanks", "thank", "you", "about",
+                               "one", "way", "hell", "chance", "a", "idea", "yet", "anymore", "need", "bother",
+                               "maybe", "let", "lets", "us", "s", "i", "that's", "now", "again", "then"})
+_URGED = frozenset({"wait", "stop", "forget"})  #: "don't wait": go on
+_TAKE_BACK_ANY = _TAKE_BACK | _TAKE_BACK_CUE | _TAKE_BACK_FILLER
 
 
 def _phrase(toks: list[_Tok], t: _Tok) -> str:
