@@ -123,6 +123,7 @@ CASES: list[tuple[str, str, tuple | None]] = [
     ("put the red block on the blue one, no rush", "run", ("red", "blue")),
     ("put red on blue, no, don't", "refuse", None),
     ("red on blue? not a chance", "refuse", None),
+    ("i forbid you to put red on blue", "refuse", None),
 ]
 
 

@@ -44,6 +44,8 @@ from dreamplan.language.understanding import edit_distance, understand
     ("red on blue? hell no", "unsupported"),
     ("put red on blue, forget it please", "unsupported"),
     ("put red on blue, nvm", "unsupported"),
+    ("i forbid you to put red on blue", "unsupported"),
+    ("quit trying to put red on blue", "unsupported"),
     ("what colour is the leftmost block?", "unsupported"),
     ("Which block is nearest to you?", "unsupported"),
     ("is the red one on top of the blue one?", "unsupported"),

@@ -986,6 +986,8 @@ def understand_one(text: str) -> Parse:
 
 _VERB_CLASSES = ("verb_stack", "verb_pick", "verb_bad")
 _NOT = frozenset({"not", "never"})  #: negate a verb after them in its clause, in any form
+#: ... and so do these ("i forbid you to put red on blue", "quit trying to put ...")
+_FORBID = frozenset({"forbid", "forbids", "forbidden", "prohibit", "prohibited", "refuse", "quit"})
 #: negate a verb after them in its clause when it is said in its -ing form ("no stacking
 #: red on blue", "avoid putting", "refrain from putting"); "no put red on blue" is a correction
 _GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "quit", "cease", "refrain", "forbid", "prevent",
@@ -1057,14 +1059,14 @@ def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str
 
 
 def _verb_negated(toks: list[_Tok], k: int) -> bool:
-    """Verb ``toks[k]`` stands under a negation: one of :data:`_NOT`, or of
-    :data:`_GERUND_NOT` before its -ing form, within the three words before it in its
+    """Verb ``toks[k]`` stands under a negation: one of :data:`_NOT` or :data:`_FORBID`, or
+    of :data:`_GERUND_NOT` before its -ing form, within the three words before it in its
     clause; or "no" right before a verb the planner cannot do ("no rush")."""
     t = toks[k]
     back = {toks[j].word for j in range(max(0, k - 3), k) if toks[j].clause == t.clause}
     if t.cls == "verb_bad" and k > 0 and toks[k - 1].word == "no" and toks[k - 1].clause == t.clause:
         return True  # "no rush", "no pushing": not a request to do it
-    return bool(back & _NOT) or (t.said.endswith("ing") and bool(back & _GERUND_NOT))
+    return bool(back & (_NOT | _FORBID)) or (t.said.endswith("ing") and bool(back & _GERUND_NOT))
 
 
 def _clause_positive(toks: list[_Tok], m: _Mention) -> bool:
