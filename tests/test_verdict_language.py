@@ -173,6 +173,8 @@ def test_held_out_verdict_phrasing_never_reaches_train_or_validation():
     ("put red on blue; do not put green on yellow", ("red", "blue")),
     ("red on blue. never green on yellow", ("red", "blue")),
     ("put red on blue, no stacking green on yellow", ("red", "blue")),
+    ("put red on blue, then don't put green on red", ("red", "blue")),  # once "red on red", refused oddly
+    ("put red on blue and don't put green on yellow", ("red", "blue")),
 ])
 def test_a_placement_named_only_to_forbid_it_lends_no_block(text, placement):
     """A clause that forbids a placement supplies neither of its blocks: the request is the
