@@ -157,20 +157,27 @@ def test_a_split_without_episodes_is_named(tiny_dataset):
         Frames(Dataset(tiny_dataset), ("nosuch",))
 
 
-def test_a_team_builds_the_latent_cache_one_process_builds(tiny_dataset):
-    """Stage 2's latent cache shared out among two processes: every frame's latent (and
-    every episode's first one) as one one-thread process computes it, none left unset."""
+def _cache_inputs(tiny_dataset):
+    """(a small model, the tiny dataset's training frames, their normalisation)."""
     from dreamplan.data.shards import Dataset
     from dreamplan.language.vocab import Vocabulary
     from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
     from dreamplan.training.frames import Normalisation
-    from dreamplan.training.train import LatentCache
 
     frames = Frames(Dataset(tiny_dataset), ("train",), horizon=15, end_of_plan=True)
     vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
     norm = Normalisation.fit(frames.rgb, frames.depth, frames.joints)
     torch.manual_seed(0)
     model = DreamCell(DreamCellConfig(vocab_size=len(vocab), image_size=int(frames.rgb.shape[1]), enc_ch=16))
+    return model, frames, norm
+
+
+def test_a_team_builds_the_latent_cache_one_process_builds(tiny_dataset):
+    """Stage 2's latent cache shared out among two processes: every frame's latent (and
+    every episode's first one) as one one-thread process computes it, none left unset."""
+    from dreamplan.training.train import LatentCache
+
+    model, frames, norm = _cache_inputs(tiny_dataset)
     threads = torch.get_num_threads()
     try:
         torch.set_num_threads(1)
@@ -190,16 +197,9 @@ def test_a_latent_cache_too_big_for_shared_memory_is_built_in_one_process(tiny_d
     process, and the run says why."""
     import shutil
 
-    from dreamplan.data.shards import Dataset
-    from dreamplan.language.vocab import Vocabulary
     from dreamplan.training import train as T
-    from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
-    from dreamplan.training.frames import Normalisation
 
-    frames = Frames(Dataset(tiny_dataset), ("train",), horizon=15, end_of_plan=True)
-    vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
-    norm = Normalisation.fit(frames.rgb, frames.depth, frames.joints)
-    model = DreamCell(DreamCellConfig(vocab_size=len(vocab), image_size=int(frames.rgb.shape[1]), enc_ch=16))
+    model, frames, norm = _cache_inputs(tiny_dataset)
     monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(64 << 20, 64 << 20, 1 << 20))
     cache = T.LatentCache(model, frames, norm, batch=16, workers=2)
     assert not cache.z.is_shared() and cache.z.abs().amax(dim=(1, 2, 3)).min() > 0
