@@ -34,8 +34,6 @@ from dreamplan.errors import DreamplanError
 from dreamplan.training import train as T
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 
-STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")  #: as ``dreamplan train`` splits them
-
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -62,9 +60,9 @@ def main() -> None:
         ap.error(f"{args.source} has not finished stage 1 (epoch {state['epoch']} of {tc['stage1_epochs']})")
     torch.manual_seed(tc["seed"])  # as train() seeds before building the model: the same initial weights
     model = DreamCell(DreamCellConfig(**{**T._BEFORE_OPTIONS, **info["model"]}))
-    weights = {k: (v if k.startswith(STAGE2_PREFIXES) else state["model"][k]) for k, v in model.state_dict().items()}
+    weights = {k: (v if k.startswith(T.STAGE2_PREFIXES) else state["model"][k]) for k, v in model.state_dict().items()}
     model.load_state_dict(weights)
-    opt2 = torch.optim.Adam([p for n, p in model.named_parameters() if n.startswith(STAGE2_PREFIXES)], lr=tc["lr"])
+    opt2 = torch.optim.Adam([p for n, p in model.named_parameters() if n.startswith(T.STAGE2_PREFIXES)], lr=tc["lr"])
     torch.manual_seed(args.dropout_seed)
     args.out.mkdir(parents=True)
     (args.out / "run.json").write_text(json.dumps({**info, "train_config": tc}, indent=1) + "\n")

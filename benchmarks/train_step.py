@@ -143,7 +143,7 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
 
     def run(world: int, stage: int) -> float:
         for name, p in model.named_parameters():  # stage 2 trains on a frozen stage 1, as in train
-            p.requires_grad_(stage == 1 or name.startswith(("language.", "subgoals.", "plan_context.", "referents.")))
+            p.requires_grad_(stage == 1 or name.startswith(T.STAGE2_PREFIXES))
         t = time.perf_counter()
         torch.set_num_threads(args.threads if world == 1 else 1)
         with Team(world, params) as team:

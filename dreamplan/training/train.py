@@ -32,9 +32,11 @@ from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 from dreamplan.training.parallel import Team
 
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
+#: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
+STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
 
 __all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "test_metrics", "load_run",
-           "run_datasets", "step_batch", "check_team"]
+           "run_datasets", "step_batch", "check_team", "STAGE2_PREFIXES"]
 
 
 @dataclass
@@ -496,7 +498,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
     successful episodes together); returns the final metrics."""
     check_team(tc.workers, tc.threads, tc.batch)
-    solo_threads = tc.threads * tc.workers  # this process alone: loading, latent cache, evaluation
+    solo_threads = tc.threads * tc.workers  # this process alone: loading, evaluation
     torch.set_num_threads(solo_threads)
     phases = _Phases()
     _allocator_for_loading()
@@ -555,9 +557,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     val_frames.commands(vocab)
     torch.manual_seed(tc.seed)
     model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
-    stage2_names = ("language.", "subgoals.", "plan_context.", "referents.")
-    stage1_params = [p for n, p in model.named_parameters() if not n.startswith(stage2_names)]
-    stage2_params = [p for n, p in model.named_parameters() if n.startswith(stage2_names)]
+    stage1_params = [p for n, p in model.named_parameters() if not n.startswith(STAGE2_PREFIXES)]
+    stage2_params = [p for n, p in model.named_parameters() if n.startswith(STAGE2_PREFIXES)]
     opt1 = torch.optim.Adam(stage1_params, lr=tc.lr)
     opt2 = torch.optim.Adam(stage2_params, lr=tc.lr)
     epoch, log = 0, []
