@@ -17,7 +17,7 @@ import sys
 
 from dreamplan.control.registry import create
 from dreamplan.execution.episode import execute_plan
-from dreamplan.perception.familiarity import scene_problems
+from dreamplan.perception.familiarity import scene_problems_for
 from dreamplan.planner.planner import Planner
 from dreamplan.planner.verdict import decide
 from dreamplan.sim.loader import load_scene
@@ -36,7 +36,7 @@ def main() -> int:
     obs0 = sim.observe()  # rgb (96, 96, 3), depth (96, 96), joints (8,)
 
     # does the scene look like the ones the model knows? (a different table, light, camera, ...)
-    unfamiliar = scene_problems(obs0, obs0.camera, max_level=2 if planner.ends_plans else 0)
+    unfamiliar = scene_problems_for(obs0, obs0.camera, planner)
     # parse, ground colours in the image, plan every reading
     verdict = decide(planner, obs0, a.instruction, scene_problems=unfamiliar)
     print(f"verdict: {verdict.kind}: {verdict.reason}")

@@ -364,13 +364,11 @@ def _with_sheets(doc: dict[str, Any]) -> dict[str, Any]:
 def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str, ...],
                     planner: "Planner | None" = None) -> tuple[str, ...]:
     """Why the scene looks unfamiliar: what the caller says, then what the first
-    observation shows (:func:`dreamplan.perception.familiarity.scene_problems`; towers of
-    up to three blocks are familiar to a model trained on stacked starts, one that ends
-    its own plans)."""
-    from dreamplan.perception.familiarity import scene_problems
+    observation shows to ``planner``'s model
+    (:func:`dreamplan.perception.familiarity.scene_problems_for`)."""
+    from dreamplan.perception.familiarity import scene_problems_for
 
-    level = 2 if planner is not None and planner.ends_plans else 0
-    return tuple(dict.fromkeys([*given, *scene_problems(obs0, camera, max_level=level)]))
+    return tuple(dict.fromkeys([*given, *scene_problems_for(obs0, camera, planner)]))
 
 
 @output_session()

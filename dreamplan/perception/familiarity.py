@@ -36,7 +36,7 @@ from dreamplan.sim.look import BLOCK_RGBA, ENVELOPE, camera_angles_of, hsv
 from dreamplan.sim.scene import CAMERA_POS, WORKSPACE_X, WORKSPACE_Y, camera_pose
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["LIMITS", "scene_features", "scene_problems", "problems_from_features"]
+__all__ = ["LIMITS", "scene_features", "scene_problems", "scene_problems_for", "problems_from_features"]
 
 PLANE_BAND_M = 0.004  #: a pixel's point this close to z = 0 lies on the table top [m]
 CLIPPED_VALUE = 0.97  #: block pixels at least this bright are overexposed: their hue is not measured
@@ -115,6 +115,14 @@ def scene_problems(obs: Observation, camera: CameraModel, *, max_level: int = 0)
     block may stand at the start (0: on the table, a model trained on flat starts; 2:
     the top of a three-block tower, a model trained on stacked starts)."""
     return problems_from_features(scene_features(obs, camera), max_level=max_level)
+
+
+def scene_problems_for(obs: Observation, camera: CameraModel, planner: Any) -> list[str]:
+    """:func:`scene_problems` for the starts ``planner``'s model was trained on: towers
+    of up to three blocks for a model that ends its own plans (trained on stacked
+    starts, ``planner.ends_plans``), every block on the table otherwise (or no planner)."""
+    level = 2 if planner is not None and planner.ends_plans else 0
+    return scene_problems(obs, camera, max_level=level)
 
 
 def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str]:
