@@ -23,7 +23,7 @@ import argparse
 from collections import Counter
 from multiprocessing import Pool
 
-from dreamplan.evaluation.image_metrics import VISIBLE_MIN_PIXELS
+from dreamplan.evaluation.image_metrics import enough_pixels
 
 
 def _episode(args: tuple[int, bool, bool]) -> tuple[int, int, bool] | None:
@@ -56,7 +56,7 @@ def main() -> None:
     for core_only in ((True,) if a.shipped_only else (False, True)):
         with Pool(a.workers) as pool:
             rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only, a.plain_centres) for i in range(a.scenes)]) if r]
-        seen = [(r[0] >= VISIBLE_MIN_PIXELS, r[1] >= VISIBLE_MIN_PIXELS) for r in rs]
+        seen = [(enough_pixels(r[0]), enough_pixels(r[1])) for r in rs]
         print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
               f"{sum(c for c, _ in seen)}/{len(rs)} composed final frames ({sum(r for _, r in seen)} real; "
               f"missed in both {sum(not c and not r for c, r in seen)}), moved block in {sum(r[2] for r in rs)}")

@@ -18,7 +18,7 @@ import numpy as np
 from dreamplan.perception.blocks import colour_masks
 
 __all__ = ["VISIBILITY_SIZE", "VISIBLE_MIN_PIXELS", "VISIBLE_RADIUS_PX", "psnr", "ssim", "to_size",
-           "blob_pixels", "visible"]
+           "blob_pixels", "enough_pixels", "visible"]
 
 VISIBILITY_SIZE = 48  #: side of the frames the visibility test reads [px]
 VISIBLE_MIN_PIXELS = 3  #: a block is visible with at least this many pixels of its colour (48 px frame)
@@ -94,6 +94,11 @@ def blob_pixels(rgb: np.ndarray, colour: str, at: tuple[float, float] | np.ndarr
     return int((mask & near).sum())
 
 
+def enough_pixels(n: int) -> bool:
+    """The colour-blob test's verdict on a count of :func:`blob_pixels`: visible or not."""
+    return n >= VISIBLE_MIN_PIXELS
+
+
 def visible(rgb: np.ndarray, colour: str, at: tuple[float, float] | np.ndarray, source_size: int) -> bool:
     """The colour-blob test: is the ``colour`` block seen at ``at`` in ``rgb``? (module doc)"""
-    return blob_pixels(rgb, colour, at, source_size) >= VISIBLE_MIN_PIXELS
+    return enough_pixels(blob_pixels(rgb, colour, at, source_size))

@@ -25,7 +25,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from dreamplan.evaluation.image_metrics import VISIBLE_MIN_PIXELS, blob_pixels, psnr, ssim, to_size
+from dreamplan.evaluation.image_metrics import blob_pixels, enough_pixels, psnr, ssim, to_size
 from dreamplan.tasks import COLOURS, HORIZON
 
 __all__ = ["FINAL_TOLERANCE_M", "ProspectionStep", "ProspectionProbe", "aggregate_prospection",
@@ -39,7 +39,7 @@ class ProspectionStep(TypedDict):
     """One executed step's prospection record. Positions in metres (world frame),
     errors in cm; ``visible`` {source: {colour: bool}} for learned, composed, real, and
     ``blob_pixels`` the counts behind it (the colour-blob test's pixels of each block's
-    colour near its real place, 48 px frame; visible from VISIBLE_MIN_PIXELS)."""
+    colour near its real place, 48 px frame; visible by ``image_metrics.enough_pixels``)."""
 
     verb: str
     moved: str  #: the picked block (the one the plan moves)
@@ -90,7 +90,7 @@ class ProspectionProbe:
         learned_at = st.learned_blocks if st.learned_blocks is not None else st.blocks
         px = {src: {c: blob_pixels(img, c, where[i], size) for i, c in enumerate(COLOURS)}
               for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))}
-        vis = {src: {c: n >= VISIBLE_MIN_PIXELS for c, n in counts.items()} for src, counts in px.items()}
+        vis = {src: {c: enough_pixels(n) for c, n in counts.items()} for src, counts in px.items()}
         self.real_frames.append(np.asarray(real_rgb, np.uint8))
         self.steps.append(ProspectionStep(
             verb=st.subgoal.verb, moved=self.pick,

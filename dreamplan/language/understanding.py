@@ -990,8 +990,8 @@ _NOT = frozenset({"not", "never"})  #: negate a verb after them in its clause, i
 _FORBID = frozenset({"forbid", "forbids", "forbidden", "prohibit", "prohibited", "refuse", "quit"})
 #: negate a verb after them in its clause when it is said in its -ing form ("no stacking
 #: red on blue", "avoid putting", "refrain from putting"); "no put red on blue" is a correction
-_GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "quit", "cease", "refrain", "forbid", "prevent",
-                         "forget", "skip", "bother"})
+_GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "cease", "refrain", "prevent", "forget", "skip",
+                         "bother"})  # ("quit", "forbid": _FORBID, before any form)
 
 
 _NO_BEFORE_BLOCK = frozenset({"no", "not", "never", "avoid"})  #: "..., no red on blue": that placement is forbidden
@@ -1094,13 +1094,12 @@ def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:
 
 
 #: the word before a quoted phrase that belongs to it ("in front of", "not put", "avoid putting")
-_PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "don't", "dont", "never", "no", "avoid", "quit",
-                          "from", "without"})
+_PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "never", "no", "avoid", "quit", "from", "without"})
 _ARTICLES = frozenset({"the", "a", "an"})
 #: a last clause of only these words, one of them from _TAKE_BACK_CUE, takes the
 #: instruction back ("red on blue? no", "..., cancel that", "... never mind"; not "..., do it")
 _TAKE_BACK = frozenset({"no", "nope", "not", "wait", "cancel", "nevermind", "never", "mind", "scratch",
-                        "that", "forget", "it", "actually", "stop", "dont", "don't", "do", "oops"})
+                        "that", "forget", "it", "actually", "stop", "do", "oops"})  # "don't" is read as "do", "not"
 _TAKE_BACK_CUE = frozenset({"no", "nope", "wait", "cancel", "nevermind", "mind", "scratch", "forget", "stop", "oops",
                             "nvm", "jk"})
 #: words that may stand beside a take-back ("oh never mind", "forget it please", "no thanks", "not a chance")
