@@ -121,6 +121,21 @@ def test_help_is_fast_enough_to_import_nothing_heavy(cli):
     assert res.exit_code == 0 and "run" in res.stdout
 
 
+def test_help_wraps_sentences_to_the_terminal_not_to_the_source(monkeypatch):
+    # the docstrings' own line breaks split sentences mid-line on any other terminal width
+    from typer.testing import CliRunner
+
+    from dreamplan.cli import app
+
+    monkeypatch.setenv("COLUMNS", "200")
+    for args, sentence in ((["run", "--help"], "that the step did what it should"),
+                           (["export", "--help"], "it re-exports that model's weights"),
+                           (["controllers", "--help"], "is named on stderr")):
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 0 and sentence in res.stdout, args
+    assert "Exit code 0" in CliRunner().invoke(app, ["run", "--help"]).stdout  # paragraphs stay
+
+
 def test_a_declined_plan_writes_a_report_with_the_same_keys(tmp_path):
     from dreamplan.execution.pipeline import run_instruction
 

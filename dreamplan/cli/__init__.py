@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dreamplan.cli._common import app
+from dreamplan.cli._common import app, reflow_help
 from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers commands)
 from dreamplan.cli import data as _data  # noqa: F401
 from dreamplan.cli import eval as _eval  # noqa: F401
@@ -11,6 +11,8 @@ from dreamplan.cli import run as _run  # noqa: F401
 from dreamplan.cli import scene as _scene  # noqa: F401
 
 __all__ = ["app", "main"]
+
+reflow_help(app)
 
 
 def main() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import inspect
 import json
 import sys
 from collections.abc import Callable
@@ -14,7 +15,7 @@ import typer
 from dreamplan.errors import DreamplanError
 
 __all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote",
-           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag"]
+           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag", "reflowed", "reflow_help"]
 
 app = typer.Typer(
     name="dreamplan",
@@ -39,6 +40,26 @@ def flag(*names: str, help: str) -> Any:
     """An on/off option (default off): in the help without a value placeholder, since
     it takes none (``--json``, not ``--json <bool>``)."""
     return typer.Option(False, *names, help=help, metavar="")
+
+
+def reflowed(doc: str | None) -> str | None:
+    """``doc`` (a command's docstring) with each paragraph on one line: typer's rich help
+    keeps the source's line breaks, which broke sentences mid-line on a terminal of
+    another width; the terminal wraps them now. Paragraphs (blank lines) stay."""
+    if not doc:
+        return doc
+    paragraphs = inspect.cleandoc(doc).split("\n\n")
+    return "\n\n".join(" ".join(line.strip() for line in p.splitlines()) for p in paragraphs)
+
+
+def reflow_help(typer_app: typer.Typer) -> None:
+    """Give every command of ``typer_app`` (and of its sub-apps) its docstring
+    :func:`reflowed` as its help (an explicit ``help=`` is reflowed too)."""
+    for info in typer_app.registered_commands:
+        info.help = reflowed(info.help or (info.callback.__doc__ if info.callback else None))
+    for group in typer_app.registered_groups:
+        if group.typer_instance is not None:
+            reflow_help(group.typer_instance)
 
 
 def run_exit_code(report: dict[str, Any]) -> int:
