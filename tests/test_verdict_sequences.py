@@ -6,6 +6,7 @@ fake planner). No test needs the shipped model to carry out a sequence."""
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,7 +17,7 @@ from dreamplan.language.sequences import (
     HELD_OUT_CONNECTORS, SEQUENCE_HELD_OUT_RULES, conventional_tower, natural_sequence, templated_sequence,
 )
 from dreamplan.language.understanding import (
-    canonical_instruction, canonical_sequence, understand, understand_one,
+    LEXICON, _lemma, canonical_instruction, canonical_sequence, common_words, understand, understand_one,
 )
 from dreamplan.perception.blocks import HUES
 from dreamplan.planner.verdict import Alternative, _Seen, decide, seen_arrangement, sequence_readings
@@ -128,8 +129,8 @@ def test_all_four_without_the_whole_order_is_the_conventional_order_and_says_so(
 
 
 @pytest.mark.parametrize("text, placements", [
-    ("build a 3 block tower: blue, red, green", ((R, B), (G, R))),
-    ("build a 3-block tower: blue, red, green", ((R, B), (G, R))),
+    ("build a 3 block tower from the bottom up: blue, red, green", ((R, B), (G, R))),
+    ("build a 3-block tower: blue, red, green (bottom to top)", ((R, B), (G, R))),
     ("make 2 stacks: red on blue and green on yellow", ((R, B), (G, Y))),
     ("stack all 4 blocks", ((G, R), (Y, G), (B, Y))),
 ])
@@ -215,9 +216,16 @@ def test_single_placement_instructions_parse_exactly_as_before():
     assert n > 3000
 
 
+def _typo_made_a_word(s) -> bool:
+    """The generator's typo in sentence ``s`` turned a word into another common English
+    word the lexicon does not know."""
+    return "noise_typo" in s.rules and any(w in common_words() and w not in LEXICON and _lemma(w) is None
+                                           for w in re.findall(r"[a-z']+", s.text.lower()))
+
+
 def test_every_phrasing_of_the_sequence_generator_is_understood():
     rules: set[str] = set()
-    n = 0
+    n = refused = 0
     for seed in range(500):
         rng = np.random.default_rng([seed, 12])
         seen, facts = _scene_view(seed)
@@ -233,15 +241,22 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
         sentences += [natural_sequence(task, rng, facts, allow_held_out=held, stacked_on=stacked_on)
                       for held in (False, True, True)]
         for s in sentences:
-            got = _read(s.text, seen, below)
-            assert got == [want], (s, got, understand(s.text))
             rules |= set(s.rules)
             n += 1
+            p = understand(s.text)
+            if _typo_made_a_word(s) and p.kind not in ("stack", "ambiguous"):
+                # a typo that made another English word ("pile" -> "pie") is not read as the word meant:
+                # the instruction is refused with that word named, never read as something else
+                assert set(p.unknown_words) & common_words(), (s, p)
+                refused += 1
+                continue
+            got = _read(s.text, seen, below)
+            assert got == [want], (s, got, understand(s.text))
     for rule in ("seq_template_0", "seq_template_5", "seq_tower", "seq_two_stacks", "seq_stack_all", "seq_pronoun",
                  "seq_first", "seq_finally", "seq_tower_bottom_up", "seq_tower_list", "seq_tower_order",
                  "seq_tower_top_down", "ref_leftmost", "noise_typo", *SEQUENCE_HELD_OUT_RULES):
         assert rule in rules, rule
-    assert n == 2000
+    assert n == 2000 and refused <= 10, refused  # measured: 2 of 2000
 
 
 @pytest.mark.parametrize("connector", HELD_OUT_CONNECTORS)

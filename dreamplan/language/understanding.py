@@ -77,8 +77,8 @@ _SIZE_SHAPE = {"biggest", "bigger", "big", "large", "larger", "largest", "huge",
                "fat", "skinny", "cone", "cup", "bowl", "apple", "banana", "bottle", "can's", "pen", "plate",
                "prettiest", "ugliest", "best", "worst", "favourite", "favorite", "lucky", "dirty", "clean"}
 _REL_ON = {"on", "onto", "atop", "upon", "over", "above", "ontop", "overtop"}
-_REL_TO = {"to", "across", "toward", "towards", "at"}  # weak: a destination only when no "on" word says one
-_REL_BAD = {"beside", "besides", "near", "nearby", "by", "alongside", "under", "underneath", "below", "beneath",
+_REL_TO = {"to", "across", "at"}  # weak: a destination only when no "on" word says one
+_REL_BAD = {"toward", "towards", "beside", "besides", "near", "nearby", "by", "alongside", "under", "underneath", "below", "beneath",
             "behind", "between", "inside", "into", "in", "around", "against", "off", "away", "from", "next",
             "within", "among", "amongst", "along", "past", "through", "without", "outside", "around", "round",
             "close", "adjacent", "opposite", "apart", "aside", "together", "beyond", "underside", "bottom",
@@ -203,15 +203,29 @@ def _tiers() -> dict[str, int]:
     return {w: 0 if w in COLOURS else (1 if w in core and w not in _PROTECTED else 2) for w in LEXICON}
 
 
+@lru_cache(maxsize=1)
+def common_words() -> frozenset[str]:
+    """Common English words (``common_words.txt``, written by ``tools/common_words.py``
+    from wordfreq: Zipf frequency >= 4): never read as a typo of another word."""
+    from importlib import resources
+
+    text = resources.files("dreamplan.language").joinpath("common_words.txt").read_text()
+    return frozenset(w for w in text.split("\n") if w and not w.startswith("#"))
+
+
 @lru_cache(maxsize=4096)
 def _correct(word: str) -> str | None:
     """The known word ``word`` is a typo of, or None: the nearest by edit distance (1,
     or 2 for words of 7 letters and more), ties going to colour words, then to the
     words of everyday stacking commands. A word of three letters is corrected only
-    by a transposition or a missing letter ("mve" -> "move", never "bed" -> "red")."""
+    by a transposition or a missing letter ("mve" -> "move", never "bed" -> "red").
+    A common English word (:func:`common_words`) is never read as a word that changes
+    what is done (:func:`_meaningful`): "book" is not "blok", "fellow" not "yellow";
+    it stays unknown."""
     n = len(word)
     if n <= 2 or not word.isalpha():
         return None
+    common = word in common_words()
     limit = 1 if n <= 6 else 2
     tiers = _tiers()
     best, best_key = None, (limit + 1, 9, True, "")
@@ -220,11 +234,24 @@ def _correct(word: str) -> str | None:
             continue
         if n <= 3 and not ((len(cand) == n and sorted(cand) == sorted(word)) or len(cand) == n + 1):
             continue
+        if common and cand in _meaningful():
+            continue
         dist = edit_distance(word, cand)
         key = (dist, tier, len(cand) != n, cand)
         if dist <= limit and key < best_key:
             best, best_key = cand, key
     return best
+
+
+@lru_cache(maxsize=1)
+def _meaningful() -> frozenset[str]:
+    """The words that change what is done (colours, block names, verbs, relations,
+    negations, order and place words, questions): a common English word is never read
+    as a typo of one of them ("book" is not "blok", "fellow" not "yellow", "more" not
+    "move"), only of a filler word ("kid" -> "kind", "tank you" -> "thank you")."""
+    return frozenset(COLOURS) | _NOUNS | _PLURAL_NOUNS | _PRONOUNS | _UNSPECIFIED | _REFLEXIVE | _PROPERTY | \
+        _SIZE_SHAPE | _REL_ON | _REL_TO | _REL_BAD | _LOCATION | _VERB_STACK | _VERB_PICK | _VERB_BAD | _QUESTION | \
+        _NEG | _CORRECTION | _SEQ_WORDS | _TOWER_BOTTOM | _TOWER_TOP | _TAKE_BACK | _TAKE_BACK_CUE | _ALL_WORDS
 
 
 def _lemma(word: str) -> str | None:
@@ -709,6 +736,9 @@ def understand(text: str) -> Parse:
     back = _taken_back(toks, corrections, unknown, text)  # before any reading: a tower taken back is no tower
     if back is not None:
         return back
+    guarded = _guarded(toks, corrections, unknown)  # a condition, a story, "twice", ...: before any reading too
+    if guarded is not None:
+        return guarded
     p = _understand_sequence(text)
     if p is None:
         p = understand_one(text)
@@ -727,6 +757,16 @@ def understand(text: str) -> Parse:
                          + "; ".join(f"'{c}'" for c in clauses) + f") but only {len(p.placements)} could be read "
                          f"as one task in order; {_ORDER_HELP}", corrections=p.corrections,
                          unknown_words=p.unknown_words)
+        # a colour taken back ("red, or rather green") must not be in what is done
+        from dreamplan.language.guards import corrections_said
+
+        used = {c for a, b in p.placements for c in (*a.colour_words, *b.colour_words)}
+        for old, new, said in corrections_said(toks):
+            if old in used:
+                return Parse("unsupported", f"'{said}' corrects itself, and which block is meant is not clear; "
+                                            f"nothing will move; say it again the way it should be done, for "
+                                            f"example 'put {new} on ...'", corrections=p.corrections,
+                             unknown_words=p.unknown_words)
     return p
 
 
@@ -784,6 +824,9 @@ def understand_one(text: str) -> Parse:
     back = _taken_back(toks, corrections, unknown, text)
     if back is not None:
         return back
+    guarded = _guarded(toks, corrections, unknown)
+    if guarded is not None:
+        return guarded
     # "no red on blue" to begin with: a prohibition ("no smoking") or a correction ("no -- red on blue")?
     lead = next((k for k, t in enumerate(toks) if t.word not in _LEAD_FILLER), 0)
     if _forbidding_at(toks, toks[0].clause) == lead and toks[lead].word == "no" and not positive_verbs:
@@ -1058,6 +1101,17 @@ def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str
                  corrections=corrections, unknown_words=tuple(unknown))
 
 
+def _guarded(toks: list[_Tok], corrections: dict[str, str], unknown: list[str]) -> Parse | None:
+    """The refusal of :func:`dreamplan.language.guards.refusal` as a Parse, or None."""
+    from dreamplan.language.guards import refusal
+
+    why = refusal(toks)
+    if why is None:
+        return None
+    kind, reason, named = why
+    return Parse(kind, reason, corrections=corrections, unknown_words=tuple(dict.fromkeys([*named, *unknown])))
+
+
 def _verb_negated(toks: list[_Tok], k: int) -> bool:
     """Verb ``toks[k]`` stands under a negation: one of :data:`_NOT` or :data:`_FORBID`, or
     of :data:`_GERUND_NOT` before its -ing form, within the three words before it in its
@@ -1199,6 +1253,9 @@ _ORDER_UP = (("from", "the", "bottom", "up"), ("from", "the", "ground", "up"), (
 _ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"), ("from", "the", "top"),
                ("from", "top"), ("highest", "to", "lowest"), ("top", "first"))
 _ALL_WORDS = {"all", "every", "four"}
+#: a list of a tower's blocks in the order of building: "red, then green, then blue", "first red, ..."
+_LISTED_IN_ORDER = frozenset({"then", "next", "after", "afterwards", "followed", "first", "finally", "lastly",
+                              "last", "second", "third", "fourth"})
 #: filler words that may say where or which, not allowed around a tower of all four
 _PLACE_FILLER = frozenset({"right", "there", "here", "where", "down", "over", "hand", "gripper", "claw", "fingers",
                            "before", "after", "which", "who", "whose", "what", "whats", "how", "why", "when"})
@@ -1804,6 +1861,10 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         elif "under" in tags or "top" in tags[:-1] or "bottom" in tags[1:]:
             return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
                          corrections=corrections)
+        elif not up and not any(tags) and not (_LISTED_IN_ORDER & set(words)):
+            # "a tower of red and blue": the blocks, but not which goes at the bottom
+            return Parse("unsupported", f"'{said}' names the blocks of the tower but not their order; "
+                                        f"{order_help}", corrections=corrections)
     if len(items) > MAX_PLACEMENTS + 1:
         return Parse("unsupported", f"'{said}' is a tower of {len(items)} blocks; there are four blocks and the planner "
                                     f"does at most {MAX_PLACEMENTS} placements in one instruction (a tower of all "
