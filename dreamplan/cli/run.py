@@ -332,6 +332,8 @@ def _summary(report: dict, out_dir: Path) -> None:
     if report.get("controller_error"):
         con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
     pe = report["placement_error_cm"]
+    if report.get("disturbed"):
+        con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {report['message']}")
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"
     worst = " (the worst placement)" if len(placements) > 1 else ""
     con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z{worst} "

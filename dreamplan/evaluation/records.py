@@ -76,6 +76,8 @@ class EvalRecord(_Required, total=False):
     controller_error: str | None
     held_after_step: list[str | None]  #: the block between the fingers after each step (contacts)
     placement_error_cm: dict[str, float]  #: {"xy": ..., "z": ...}
+    #: blocks other than the pick (and those a fault pushed) that ended > 2 cm from their start {colour: cm}
+    disturbed: dict[str, float]
     failure: str  #: one of dreamplan.evaluation.metrics.FAILURE_CLASSES (failed episodes)
     fault_names: list[str]  #: the faults asked for
     faults: list[dict[str, Any]]  #: the faults applied (dreamplan.sim.faults.FaultEvent.as_dict)

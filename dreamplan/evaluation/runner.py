@@ -310,8 +310,13 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
     # have no true goal: the scene changed since the true plan was computed
+    from dreamplan.execution.report import disturbed_blocks
+
+    pushed = {str(f.get("block")) for f in recovered.faults if f.get("block")}
+    # success is the published criterion; a block the task does not move that moved is recorded beside it
     rec.update(steps=steps, skipped=ep.skipped_dicts(), controller_error=ep.controller_error,
                held_after_step=held, success=bool(ep.success),
+               disturbed=disturbed_blocks(ep.blocks_initial, ep.blocks_final, {goal.pick} | pushed),
                placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
                wall_s=round(time.perf_counter() - t0, 3))
     if not ep.success:

@@ -301,6 +301,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     from dreamplan.tasks import PoseGoal
     from dreamplan.control.base import open_gripper
     from dreamplan.perception.blocks import locate_blocks
+    from dreamplan.perception.grasp import stacked_grasp
     from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepMonitor
 
     if max_attempts < 1:
@@ -324,10 +325,17 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             monitor.look(observe())
         retry = RetryGoals(camera, monitor.last_seen, tuple(failed_grasps)) if number > 1 else None
 
-        def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry) -> "PoseGoal":
+        notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
+
+        def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry,
+                        notes: dict[int, str] = notes) -> "PoseGoal":
             g = goal_for(sg)
             if retry is not None:
                 g = retry.goal(sg, g, observe())
+            if sg.verb == "grasp":  # a block on another is grasped at its own height, never with the one below
+                raised = stacked_grasp(g, sg.to_obj, observe(), camera)
+                if raised is not None:
+                    g, notes[i] = raised
             if faults is not None:
                 faults.before_step(sim, done + i, sg, g)  # run-wide step numbers, as in the report
             return g
@@ -336,7 +344,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             if faults is not None:
                 faults.after_step(sim, done + i, out.subgoal)
             verdict = monitor.check(out.subgoal, observe())
-            checks.append({"step": done + i + 1, **verdict.as_dict()})
+            checks.append({"step": done + i + 1, **verdict.as_dict(), **({"goal_note": notes[i]} if i in notes else {})})
             return (verdict.ok, f"monitor: {verdict.reason}") if recover else None
 
         def after(i: int, out: "StepOutcome", base: int = done) -> None:

@@ -7,17 +7,28 @@ steps not executed because an earlier one failed (``step`` is 1-based);
 ``controller_error`` the message when the controller raised, returned an invalid
 result or exceeded the step time limit (else null); ``controller_options`` the
 settings the controller was built with.
+
+``success`` needs the published placement criterion (``placement_success``: every
+placement within 1.5 cm in x-y and 0.5 cm in z) and no block moved that the task
+does not move: ``disturbed`` {colour: cm} lists each block other than the task's
+picks that ended more than :data:`DISTURBED_M` from where it started (a block a
+fault pushed does not count), e.g. a block below the picked one lifted with it.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from dreamplan import __version__
 from dreamplan.execution.episode import EpisodeResult
 from dreamplan.tasks import Subgoal
 
-__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "build_report", "not_executed_report"]
+__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "DISTURBED_M", "build_report", "not_executed_report",
+           "disturbed_blocks"]
+
+DISTURBED_M = 0.02  #: a block the task does not move that ends farther than this from its start was disturbed [m]
 
 SCHEMA = "dreamplan.report/1"
 REQUIRED_KEYS = (
@@ -61,7 +72,31 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         report["placements"] = list(episode.placements)
         report["placements_in_a_row"] = sum(1 for _ in _leading(p["done_in_order"] for p in episode.placements))
     report.update(extra or {})
+    picks = [p.pick for p in episode.task.placements] if episode.task is not None else [episode.goal.pick]
+    pushed = {str(f.get("block")) for f in report.get("faults") or [] if f.get("block")}
+    moved = disturbed_blocks(episode.blocks_initial, episode.blocks_final, set(picks) | pushed)
+    report["placement_success"] = report["success"]
+    report["disturbed"] = moved
+    if moved:
+        report["success"] = False
+        said = ", ".join(f"{c} moved {cm:.1f} cm" for c, cm in moved.items())
+        report["message"] = (f"{said}, which the task does not move"
+                             + ("; the placement itself is within the limits" if report["placement_success"] else ""))
     return report
+
+
+def disturbed_blocks(initial: dict[str, list[float]], final: dict[str, list[float]], moving: set[str]
+                     ) -> dict[str, float]:
+    """{colour: distance [cm]} of the blocks not in ``moving`` that ended more than
+    :data:`DISTURBED_M` from where they started (positions (3,) [m])."""
+    out = {}
+    for c, p0 in initial.items():
+        if c in moving or c not in final:
+            continue
+        d = float(np.linalg.norm(np.asarray(final[c], float) - np.asarray(p0, float)))
+        if d > DISTURBED_M:
+            out[c] = round(d * 100, 2)
+    return out
 
 
 def _leading(flags):

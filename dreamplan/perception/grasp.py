@@ -27,10 +27,11 @@ from dreamplan.geometry import fold_yaw
 from dreamplan.perception.blocks import MIN_PIXELS, colour_masks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.scene import GRIPPER_MAX_OPENING
-from dreamplan.tasks import COLOURS
+from dreamplan.tasks import BLOCK_SIZE, COLOURS, PoseGoal
 
-__all__ = ["CLOSED_FINGER_OFFSET_M", "FACE_BAND_M", "FINGER_HALF_M", "NARROW_OPENING", "GraspChoice", "top_faces",
-           "face_yaw", "finger_offset", "finger_clearance", "choose_grasp"]
+__all__ = ["CLOSED_FINGER_OFFSET_M", "FACE_BAND_M", "FINGER_HALF_M", "NARROW_OPENING", "STACKED_GRASP_BELOW_M",
+           "GraspChoice", "top_faces", "face_yaw", "finger_offset", "finger_clearance", "choose_grasp",
+           "stacked_grasp"]
 
 CLOSED_FINGER_OFFSET_M = 0.01  #: distance of each finger pad's centre from the grasp point, closed, along site y [m]
 FINGER_HALF_M = (0.012, 0.006)  #: half extents of a finger pad along site x and site y [m]
@@ -39,6 +40,9 @@ _YAW_STEP_DEG = 1.0  #: resolution of the top-face yaw search [deg]
 #: points this close to a block's highest point form the face read for its yaw and grip point [m]
 #: (wider than ``blocks.TOP_BAND_M``: the outline needs the face's edges, which the yaw search was validated with)
 FACE_BAND_M = 0.006
+#: a grasp of a block standing on another closes at most this far below the block's seen centre [m]: the finger
+#: pads reach 1.2 cm below the grasp point (FINGER_HALF_M[0]); closed 1.5 cm low they also held the block below
+STACKED_GRASP_BELOW_M = 0.003
 
 
 @dataclass(frozen=True)
@@ -148,3 +152,24 @@ def choose_grasp(obs: Observation, camera: CameraModel, colour: str, *, yaw_hint
         return None
     return next((o for o in options if o.clearance_m >= min_clearance_m),
                 max(options, key=lambda o: o.clearance_m))
+
+
+def stacked_grasp(goal: PoseGoal, colour: str, obs: Observation, camera: CameraModel) -> tuple[PoseGoal, str] | None:
+    """The grasp ``goal`` of block ``colour`` raised to the block's seen centre when the
+    camera sees that block standing on another one and the goal would close the fingers
+    lower than :data:`STACKED_GRASP_BELOW_M` below that centre (the fingers would hold
+    the block below as well and lift both); with a note saying so. None when the block
+    is on the table, not seen, or the goal high enough. From the RGB-D observation and
+    the camera's calibration only."""
+    from dreamplan.perception.blocks import locate_blocks
+
+    seen = locate_blocks(obs, camera).get(colour)
+    if seen is None or float(seen.position[2]) < BLOCK_SIZE:
+        return None
+    lowest = float(seen.position[2]) - STACKED_GRASP_BELOW_M
+    x, y, z = goal.position
+    if z >= lowest:
+        return None
+    note = (f"grasp goal raised {(lowest - z) * 100:.1f} cm to {colour}'s seen centre: {colour} stands on another "
+            "block, and fingers closed lower would hold that block too")
+    return PoseGoal((x, y, lowest), goal.quaternion, goal.gripper), note
