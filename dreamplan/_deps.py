@@ -10,6 +10,7 @@ from dreamplan.errors import MissingDependencyError
 __all__ = ["require", "mujoco"]
 
 _EXTRA = {"torch": "train", "onnx": "train", "onnxscript": "train", "gymnasium": "gym", "ray": "ray"}
+_PIP = {"PIL": "pillow"}  #: import name -> package name, where they differ
 
 
 def require(name: str) -> ModuleType:
@@ -17,10 +18,13 @@ def require(name: str) -> ModuleType:
     try:
         return importlib.import_module(name)
     except ImportError as exc:
+        if not isinstance(exc, ModuleNotFoundError) or (exc.name or name).split(".")[0] != name.split(".")[0]:
+            # installed, but its import failed (a library it loads, or an import interrupted by ^C earlier
+            # in this process): reinstalling is not the advice
+            raise MissingDependencyError(f"{name} is installed but could not be imported ({exc})") from exc
         extra = _EXTRA.get(name)
-        how = (
-            f"pip install 'dreamplan[{extra}]'" if extra else "pip install -e ."
-        )
+        # an extra's libraries with dreamplan's own pins (in a clone: pip install -e '.[extra]'); a core one as itself
+        how = f"pip install 'dreamplan[{extra}]'" if extra else f"pip install {_PIP.get(name, name)}"
         if name == "torch":
             how = "pip install torch==2.13.0 (the CPU build), then " + how
         raise MissingDependencyError(f"{name} is not installed ({exc}); install it with: {how}") from exc
