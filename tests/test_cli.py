@@ -165,3 +165,12 @@ def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):
     report, _ = run_instruction("put red on blue", seed=2, out=tmp_path / "r", controller="servo", confirm=slow_yes)
     assert report["executed"] is True and "declined" not in report
     assert report["timings"]["prompt_s"] >= 0.3 and report["timings"]["total_s"] >= report["timings"]["prompt_s"]
+
+
+def test_imagine_says_when_its_plan_does_not_carry_out_the_reading(cli, tmp_path):
+    # the shipped model plans "put red on blue, then red on green" as red on blue, then green on red
+    res = cli("imagine", "put red on blue, then red on green", "--seed", "3", "--out", str(tmp_path / "i"))
+    assert res.exit_code == 1, res.stdout
+    assert "NOT CARRIED OUT" in res.stdout and "run would refuse it" in res.stdout
+    doc = json.loads((tmp_path / "i" / "plan.json").read_text())
+    assert doc["verdict"]["kind"] == "ok" and doc["verdict"]["alternatives"][0]["carried_out"] is False

@@ -171,22 +171,36 @@ def imagine_cmd(
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 
     plan.json carries the verdict on the instruction and every alternative reading,
-    each with its own plan and contact sheet. Exit code 0: the verdict is ok; 2: bad
-    input; 3: needs clarification (the verdict is not ok).
+    each with its own plan and contact sheet. Exit code 0: the verdict is ok and its
+    plan carries out the reading; 1: the verdict is ok but the imagined plan does not
+    make the placements read (run would refuse it); 2: bad input; 3: needs
+    clarification (the verdict is not ok).
     """
-    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION
+    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
                                 video=video, settle=settle)
+    verdict = doc["verdict"]
+    best = verdict["alternatives"][0] if verdict["alternatives"] else {}
+    not_carried = verdict["kind"] == "ok" and best.get("carried_out") is False
     if as_json:
         print_json(doc)
-    elif doc["verdict"]["kind"] == "ok":
+    elif verdict["kind"] == "ok":
         _plan_table(doc, out_dir)
+        if not_carried:
+            want = ", then ".join(f"{x['pick']} on {x['place']}" for x in best["placements"])
+            made = ", then ".join(f"{x['pick']} on {x['place']}" for x in doc.get("placements") or []) or "nothing"
+            from rich.console import Console
+
+            Console().print(f"[red]NOT CARRIED OUT[/red]: the imagined plan does not carry out '{want}' "
+                            f"(it would put {made}); run would refuse it (exit code 1)")
     else:
-        _verdict_view(doc["verdict"], out_dir)
-    if doc["verdict"]["kind"] != "ok":
+        _verdict_view(verdict, out_dir)
+    if verdict["kind"] != "ok":
         raise typer.Exit(code=EXIT_NEEDS_CLARIFICATION)
+    if not_carried:
+        raise typer.Exit(code=EXIT_TASK_FAILED)
 
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
