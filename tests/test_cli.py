@@ -174,3 +174,21 @@ def test_imagine_says_when_its_plan_does_not_carry_out_the_reading(cli, tmp_path
     assert "NOT CARRIED OUT" in res.stdout and "run would refuse it" in res.stdout
     doc = json.loads((tmp_path / "i" / "plan.json").read_text())
     assert doc["verdict"]["kind"] == "ok" and doc["verdict"]["alternatives"][0]["carried_out"] is False
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs a pseudo-terminal")
+def test_a_person_at_the_keyboard_is_asked_even_when_stdout_is_piped(tmp_path):
+    # `dreamplan run ... --json | jq` typed at a terminal executed without asking; the question now goes to stderr
+    import os
+    import subprocess
+    import sys
+
+    master, slave = os.openpty()
+    os.write(master, b"n\n")  # the answer, waiting in the terminal's input
+    proc = subprocess.run([sys.executable, "-m", "dreamplan", "run", "put red on blue", "--seed", "2", "--json",
+                           "--out", str(tmp_path / "r")], stdin=slave, capture_output=True, timeout=120)
+    os.close(slave)
+    os.close(master)
+    report = json.loads(proc.stdout)  # stdout still holds the report and nothing else
+    assert proc.returncode == 3 and report["declined"] is True and report["executed"] is False
+    assert b"Execute this plan?" in proc.stderr

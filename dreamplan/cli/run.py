@@ -105,18 +105,20 @@ def run_cmd(
                 progress.update(task, total=progress.tasks[0].completed + len(nxt.subgoals))
 
     confirm = clarify = None
-    terminal = not as_json and sys.stdin.isatty() and sys.stdout.isatty()
+    # a person at the keyboard is asked, also when stdout is piped or --json: then on stderr
+    terminal = sys.stdin.isatty()
+    err = as_json or not sys.stdout.isatty()
     if instruction is not None and not yes and terminal and choose is None:
         def confirm(doc, out_dir):  # noqa: ANN001
-            _plan_table(doc, out_dir)
+            _plan_table(doc, out_dir, err=err)
             try:
-                return typer.confirm("Execute this plan?", default=True)
+                return typer.confirm("Execute this plan?", default=True, err=err)
             except (typer.Abort, EOFError):  # ^D or ^C at the question: not a yes
                 return False
 
     if instruction is not None and terminal and choose is None and not yes:
         def clarify(doc, out_dir):  # noqa: ANN001
-            return _ask(doc, out_dir)
+            return _ask(doc, out_dir, err=err)
 
     def go():
         if goal is not None:
@@ -217,7 +219,7 @@ def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
                   f"({nxt.reason}): " + ", ".join(str(s) for s in nxt.subgoals))
 
 
-def _plan_table(doc: dict, out_dir: Path) -> None:
+def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -229,7 +231,7 @@ def _plan_table(doc: dict, out_dir: Path) -> None:
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
         t.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['probability']:.2f}", pos,
                   "open" if s["goal"]["gripper"] > 0.5 else "closed")
-    con = Console()
+    con = Console(stderr=err)
     con.print(t)
     v = doc.get("verdict")
     if v:
@@ -248,13 +250,13 @@ def _plan_table(doc: dict, out_dir: Path) -> None:
 _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
 
 
-def _verdict_view(verdict: dict, out_dir: Path) -> None:
+def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     """The verdict and its numbered alternatives (reading, probability, contact sheet)."""
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
-    con = Console()
+    con = Console(stderr=err)
     colour = _KIND_COLOUR.get(verdict["kind"], "red")
     con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {escape(verdict['reason'])}")
     alts = verdict.get("alternatives") or []
@@ -269,22 +271,22 @@ def _verdict_view(verdict: dict, out_dir: Path) -> None:
     con.print(f"plan and verdict: {out_dir / 'plan.json'}")
 
 
-def _ask(doc: dict, out_dir: Path) -> int | None:
+def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
     """On a terminal: show the verdict and its alternatives and ask which to execute
-    (0 or an empty answer: none)."""
+    (0 or an empty answer: none); ``err``: on stderr (stdout carries the report)."""
     verdict = doc["verdict"]
-    _verdict_view(verdict, out_dir)
+    _verdict_view(verdict, out_dir, err=err)
     n = len(verdict["alternatives"])
     question = ("Which one should be executed? (1-{n}, 0 for none)" if verdict["kind"] == "ambiguous" else
                 "Execute alternative 1 anyway? (1 to execute, 0 for none)").format(n=n)
     while True:
         try:
-            answer = typer.prompt(question, default="0", show_default=False).strip()
+            answer = typer.prompt(question, default="0", show_default=False, err=err).strip()
         except (EOFError, typer.Abort):
             return None
         if answer.isdigit() and 0 <= int(answer) <= n:
             return int(answer) or None
-        typer.echo(f"answer a number from 0 to {n}")
+        typer.echo(f"answer a number from 0 to {n}", err=err)
 
 
 def _stopped(report: dict, out_dir: Path) -> None:
