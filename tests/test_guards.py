@@ -110,3 +110,11 @@ def test_the_reason_names_what_was_said():
     assert "'yesterday you put green on yellow'" in understand(
         "yesterday you put green on yellow. today put red on blue").reason
     assert "'mat'" in understand("put red on the blue mat").reason
+
+
+@pytest.mark.parametrize("text", ["put red on blue, not on blue", "dont put red on blue, put green on blue",
+                                  "put red on blue? no, green on blue"])
+def test_a_block_named_as_the_place_and_as_no_place_is_said_plainly(text):
+    # these were refused as "impossible: no block in the scene is 'blue'" with blue in plain view
+    p = understand(text)
+    assert p.kind == "unsupported" and "'blue' is named both" in p.reason

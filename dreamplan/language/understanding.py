@@ -972,6 +972,11 @@ def understand_one(text: str) -> Parse:
                                     "for example 'put red on blue'", corrections=corrections)
     place_m = pos_places[-1]
     place_excl = [c for m in neg_places for c in m.colours]
+    both = [c for c in place_m.colours if c in place_excl]
+    if both:  # "put red on blue, not on blue"; "don't put red on blue, put green on blue"
+        return Parse("unsupported", f"'{both[0]}' is named both as the block to put it on and as one not to put a "
+                                    "block on; nothing will move; say only the placement to do, for example 'put "
+                                    f"green on {both[0]}'", corrections=corrections, unknown_words=tuple(unknown))
     if place_m.reflexive:
         pick_ref = _pick_ref(ments, places_all)
         return Parse("impossible", f"'{place_m.text}' is the block being moved: a block cannot be stacked on "
