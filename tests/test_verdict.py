@@ -111,6 +111,10 @@ def test_a_block_the_camera_does_not_see_is_impossible(planner, scene):
     rgb[colour_masks(obs.rgb)["blue"]] = (150, 150, 150)
     v = decide(planner, type(obs)(rgb, obs.depth, obs.joints), "put red on blue", camera=cam, images=False)
     assert v.kind == "impossible" and "no blue block" in v.reason
+    # when the scene also looks unfamiliar (a moved camera may leave a block out of view), the reason says so
+    v = decide(planner, type(obs)(rgb, obs.depth, obs.joints), "put red on blue", camera=cam, images=False,
+               scene_problems=["the camera is 6.3 cm from its usual place"])
+    assert v.kind == "impossible" and "no blue block" in v.reason and "6.3 cm from its usual place" in v.reason
 
 
 def test_scene_problems_make_an_ok_verdict_unfamiliar(planner, scene):

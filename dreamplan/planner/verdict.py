@@ -520,6 +520,8 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
                         distances=bool(props & _DISTANCE_WORDS))
     all_options, why, grounding = sequence_readings(parse, seen)
     if not all_options:
+        if scene_problems:  # "the camera sees no red block" may be the camera's doing: say what looked wrong
+            why += "; the scene also looks unlike the training scenes: " + "; ".join(scene_problems)
         return Verdict("impossible", why, grounding=grounding, latency_s=time.perf_counter() - t0, **base)
     # a reading must be possible from the arrangement the camera sees (a block under another cannot be
     # picked up, a block with another on it cannot take one more; later placements in order)
