@@ -48,5 +48,7 @@ def test_unreadable_and_missing_files(tmp_path):
         load_scene(path=bad)
     with pytest.raises(SceneError, match="does not exist"):
         load_scene(path=tmp_path / "nope.xml")
+    with pytest.raises(SceneError, match="is a directory; give the MJCF file"):
+        load_scene(path=tmp_path)
     with pytest.raises(SceneError, match="non-negative"):
         load_scene(seed=-1)

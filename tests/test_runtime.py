@@ -45,6 +45,11 @@ def test_missing_or_corrupt_model_is_named(tiny_model, tmp_path):
 
     with pytest.raises(ModelError, match="manifest.json is missing"):
         Planner.load(tmp_path)
+    with pytest.raises(ModelError, match="it does not exist"):
+        Planner.load(tmp_path / "nowhere")
+    (tmp_path / "a-file").write_text("x")
+    with pytest.raises(ModelError, match="is a file, not a model directory"):
+        Planner.load(tmp_path / "a-file")
     bad = tmp_path / "bad"
     shutil.copytree(tiny_model, bad)
     (bad / "actor.onnx").write_bytes(b"garbage")

@@ -295,8 +295,10 @@ def _stopped(report: dict, out_dir: Path) -> None:
 
     con = Console()
     v = report["verdict"]
-    hint = (f"; run again with --choose K (1-{len(v['alternatives'])}) to execute one of the alternatives"
-            if v["alternatives"] and v["kind"] in ("ambiguous", "unfamiliar") else "; rephrase the instruction")
+    n = len(v["alternatives"])
+    hint = ((f"; run again with --choose K (1-{n}) to execute one of the alternatives" if n > 1 else
+             "; run again with --choose 1 to execute it")
+            if n and v["kind"] in ("ambiguous", "unfamiliar") else "; rephrase the instruction")
     con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{escape(hint)} "
               f"(exit code 3; {out_dir / 'report.json'})")
 

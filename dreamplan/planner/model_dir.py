@@ -200,6 +200,10 @@ def read_manifest_verified(root: str | Path, *, required_graphs: Collection[str]
     digest); raises :class:`ModelError` naming what is wrong. Files are not read."""
     root = Path(root)
     man_path = root / MANIFEST
+    if not root.exists() or not root.is_dir():
+        what = "does not exist" if not root.exists() else "is a file, not a model directory"
+        raise ModelError(f"no model at {root}: it {what} (give --model DIR, a directory made by dreamplan export "
+                         "holding manifest.json and the .onnx graphs)")
     if not man_path.is_file():
         raise ModelError(f"no model at {root}: {MANIFEST} is missing (give --model DIR with a model "
                          "made by dreamplan export)")

@@ -176,7 +176,8 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            raise SceneError(f"scene file {p} does not exist")
+            raise SceneError(f"scene file {p} " + ("is a directory; give the MJCF file (e.g. written by dreamplan "
+                                                   "scene save)" if p.is_dir() else "does not exist"))
         try:
             model = mj.MjModel.from_xml_path(str(p))
         except Exception as exc:  # MuJoCo raises ValueError with the parser's message
