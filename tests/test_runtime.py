@@ -77,8 +77,9 @@ def test_imagined_plan_contents(tiny_model):
 def test_cli_imagine_json(cli, tiny_model, tmp_path):
     out = tmp_path / "im"
     res = cli("imagine", "put red on blue", "--seed", "1", "--model", str(tiny_model), "--out", str(out), "--json")
-    assert res.exit_code == 0, res.stderr
     doc = json.loads(res.stdout)
+    # the untrained tiny model may plan something else than red on blue: then imagine says so by its exit code
+    assert res.exit_code == (0 if doc["verdict"]["alternatives"][0]["carried_out"] else 1), res.stderr
     assert doc["instruction"] == "put red on blue" and 1 <= len(doc["plan"]) <= 15
     assert json.loads((out / "plan.json").read_text()) == doc
     for f in doc["images"]["steps"] + [doc["images"]["contact_sheet"]]:
