@@ -1,0 +1,49 @@
+"""Generated natural commands the parser refuses: how many, and why.
+
+    python benchmarks/generated_refusals.py                 # 3000 scenes x 4 commands
+    python benchmarks/generated_refusals.py --scenes 500 --show 50
+
+The commands come from the training generator (``generate_commands``: one templated
+and three natural per scene, held-out phrasing allowed, its typos included) for
+random goals and made-up block positions (no simulator, no evaluation seed). Every
+one of them names one placement the parser should read; a refusal is a false one,
+unless the generator's typo turned a word into another English word ("pace" for
+"place"), which the parser does not guess (docs/verdicts.md). Prints the count and
+the refused commands with their verdict.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def main() -> None:
+    from dreamplan.language.generator import SceneFacts, generate_commands
+    from dreamplan.language.understanding import understand
+    from dreamplan.tasks import COLOURS, random_goal
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=3000)
+    ap.add_argument("--show", type=int, default=30, help="refused commands to print")
+    a = ap.parse_args()
+    refused, n = [], 0
+    for s in range(a.scenes):
+        rng = np.random.default_rng([s, 78])
+        goal = random_goal(rng)
+        xs, ds = rng.permutation([0.1, 0.35, 0.6, 0.85]), rng.permutation([0.3, 0.4, 0.5, 0.6])
+        facts = SceneFacts({c: float(xs[i]) for i, c in enumerate(COLOURS)},
+                           {c: float(ds[i]) for i, c in enumerate(COLOURS)})
+        for c in generate_commands(goal, rng, facts, n_templated=1, n_natural=3, allow_held_out=True):
+            n += 1
+            p = understand(c.text)
+            if p.kind not in ("stack", "ambiguous"):
+                refused.append((c.text, p.kind, p.reason))
+    print(f"{n} generated commands, {len(refused)} refused ({100 * len(refused) / n:.2f} %)")
+    for text, kind, reason in refused[:a.show]:
+        print(f"  {kind}: {text!r} -- {reason[:100]}")
+
+
+if __name__ == "__main__":
+    main()
