@@ -255,3 +255,13 @@ def test_a_table_of_a_block_colour_does_not_hide_where_that_block_is():
     seen = seen_colours(painted, cam, distances=False)
     assert abs(seen["blue"].image_x - true_x) < 0.03
     assert abs(seen_colours(painted, None)["blue"].image_x - true_x) > abs(seen["blue"].image_x - true_x)
+
+
+def test_a_near_tie_of_a_position_word_is_asked_about_not_left_to_the_model(planner):
+    # seed 3: yellow and blue are 2.6 mm apart in distance from the robot; the model put yellow at p = 0.993
+    from dreamplan.sim.loader import load_scene
+
+    sim = load_scene(seed=3)
+    v = decide(planner, sim.observe(planner.size), "put the block farthest from the robot on green", images=False)
+    assert v.kind == "ambiguous" and "fits more than one block about equally well" in v.reason
+    assert {a.pick for a in v.alternatives} == {"yellow", "blue"}

@@ -463,12 +463,15 @@ def _infeasible(options: list[tuple[tuple[str, str], ...]], problems: list[list[
 
 # -- the verdict ---------------------------------------------------------------------------
 def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict[str, float]:
-    """Per block, the weight a role's reference gives it: the model's probability,
-    tempered, for a reference by position ("leftmost", "the one closest to you": the
-    camera has narrowed it, with a margin, and the model weighs near-ties); uniform
-    otherwise ("the cool one" with two cool blocks in view is a real choice)."""
-    if set(ref.properties) & POSITION_WORDS and dist:  # warmth or "other" alone leave a true choice: uniform
-        return {c: max(float(dist.get(c, 0.0)), 1e-12) ** (1.0 / temperature) for c in COLOURS}
+    """Per block, the weight a role's reference gives it: uniform over the blocks it
+    may still be. A reference by position ("leftmost", "the one farthest from you")
+    has been narrowed by the camera with a margin (``_SIDE``, ``_NEAR``); the blocks
+    left within it are a near-tie that a person asks about, and that the model never
+    saw (the generator says "farthest" only with 4 cm to spare): the model's
+    distribution (``dist``, tempered) once settled them, and put yellow 2.6 mm nearer
+    than blue at p = 0.993 (seed 3). ``dist`` and ``temperature`` are kept for the
+    calibration record (``benchmarks/fit_verdict.py``), which weighs readings without
+    the camera's narrowing."""
     return dict.fromkeys(COLOURS, 1.0)
 
 
@@ -588,10 +591,18 @@ def _ambiguity(parse: Parse) -> str:
     if parse.both_orders:
         return "two blocks are named without saying which goes on which"
     several = len(parse.placements) > 1
-    open_roles = []
+    open_roles, ties = [], []
     for k, (a, b) in enumerate(parse.placements, 1):
         where = f" in placement {k}" if several else ""
-        open_roles += [name + where for name, r in (("the block to move", a), ("the block to put it on", b))
-                       if not r.explicit and not r.previous]
+        for name, r in (("the block to move", a), ("the block to put it on", b)):
+            if r.explicit or r.previous:
+                continue
+            if set(r.properties) & POSITION_WORDS:  # the camera left a near-tie
+                ties.append(f"'{r.text}'{where}")
+            else:
+                open_roles.append(name + where)
+    if ties:
+        return (" and ".join(ties) + " fits more than one block about equally well (they are within 2 cm of each "
+                "other, or 3 % of the image's width)")
     return "the instruction does not say which block is " + " or ".join(open_roles) if open_roles else \
         "more than one reading fits"
