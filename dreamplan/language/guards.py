@@ -24,7 +24,7 @@ from typing import Protocol
 
 from dreamplan.tasks import COLOURS
 
-__all__ = ["Token", "refusal", "corrections_said", "MAIN_VERBS"]
+__all__ = ["Token", "refusal", "corrections_said"]
 
 
 class Token(Protocol):
@@ -49,7 +49,7 @@ _CONDITION_PHRASES = (("in", "case"), ("as", "long", "as"), ("so", "long", "as")
 _STATE_VERBS = frozenset({"is", "are", "was", "were", "sits", "stands", "lies", "rests", "sitting", "standing",
                           "lying", "resting", "been", "be", "free", "clear", "empty", "there"})
 #: the verb of the request: a condition before it ends there ("if you can put red on blue")
-MAIN_VERBS = frozenset({"put", "place", "stack", "move", "set", "get", "take", "grab", "pick", "lift", "do", "make",
+_MAIN_VERBS = frozenset({"put", "place", "stack", "move", "set", "get", "take", "grab", "pick", "lift", "do", "make",
                         "build", "pile"})
 _BLOCK_WORDS = frozenset({"block", "blocks", "cube", "cubes", "box", "boxes", "one", "ones", "piece", "pieces",
                           "brick", "bricks", "on", "onto", "atop", "top", "put", "place", "stack", "move", "set"})
@@ -102,22 +102,22 @@ _PLURAL_PRONOUNS = frozenset({"them", "they", "those", "these"})
 _THINGS = frozenset({"tray", "shelf", "basket", "bin", "trash", "table", "stand", "mat", "plate", "cup", "bowl",
                      "bottle", "pen", "ball", "cone", "pyramid", "cylinder", "sphere", "book", "paper", "lid", "tape",
                      "sticker", "marker", "pad", "mug", "container", "bucket", "cushion", "rug", "towel", "cloth",
-                     "coaster", "platform", "board", "surface", "floor", "ground", "square", "circle", "line", "bag",
-                     "car", "truck", "sheet", "card", "folder", "binder", "can", "jar", "toy", "pencil", "crayon"})
+                     "coaster", "platform", "board", "surface", "floor", "ground", "circle", "line", "bag",
+                     "car", "truck", "sheet", "card", "folder", "binder", "can", "jar", "pencil", "crayon"})
 #: colour names that are things first: as the head of a block's name they name the thing ("put the lemon on ...")
 _THING_COLOURS = frozenset({"lemon", "tomato", "cherry", "grass", "banana", "strawberry", "raspberry", "blueberry",
                             "apple", "lime", "coffee", "chocolate", "wine", "blood", "sky", "ocean", "sea", "sun",
                             "leaf", "egg", "cream", "butter", "sand", "mud", "rust", "plum", "grape", "peach",
                             "pumpkin", "carrot", "corn", "cucumber", "pea", "avocado", "olive", "mango", "melon",
                             "watermelon", "honey", "mustard", "ketchup", "tangerine", "berry", "rose", "gold",
-                            "silver", "kiwi", "pear", "lavender", "lilac", "forest", "moss", "pine", "fern", "brick",
+                            "silver", "kiwi", "pear", "lavender", "lilac", "forest", "moss", "pine", "fern",
                             "denim", "ice", "snow", "coal", "ash", "slate", "stone", "salmon", "coral", "tea", "mint",
-                            "sage", "grapefruit", "cherry", "flower", "water", "fire", "night", "sunflower"})
+                            "sage", "grapefruit", "flower", "water", "fire", "night", "sunflower"})
 #: words after which a colour word is corrected: "red, or rather green", "the red, no the green one"
 _CUES = frozenset({"rather", "sorry", "oops", "whoops", "actually", "correction", "wait", "nope", "no", "mean",
                    "meant"})
 _CUE_FILL = frozenset({"or", "the", "a", "that", "this", "one", "block", "cube", "i", "make", "on", "onto", "to",
-                       "wait", "no", "sorry", "actually", "oh", "um", "uh", "i", "mean", "meant", "nope", "not",
+                       "wait", "no", "sorry", "actually", "oh", "um", "uh", "mean", "meant", "nope", "not",
                        "rather", "oops", "whoops", "correction", "colour", "color"})
 
 
@@ -159,7 +159,7 @@ def _condition(toks: Sequence[Token], words: Sequence[str]) -> str | None:
         if w not in _CONDITION and phrase is None and w not in ("when", "once"):
             continue
         end = _clause_end(toks, i)
-        verb = next((k for k in range(i + 1, end) if words[k] in MAIN_VERBS), end)
+        verb = next((k for k in range(i + 1, end) if words[k] in _MAIN_VERBS), end)
         if w in ("when", "once") and phrase is None:
             if i > 0 and toks[i - 1].clause == toks[i].clause and words[i - 1] not in ("and", "but", "so", "then"):
                 continue  # "i once had ...": told (below), not a condition
