@@ -291,7 +291,7 @@ def _rest(toks: Sequence[Token], words: Sequence[str]) -> str | None:
 
 def _like_a_name(word: str) -> bool:
     """``word`` is one letter from a block's name ("bick": brick, "blok", "cub"): a typo of it."""
-    from dreamplan.language.understanding import edit_distance
+    from dreamplan.language.words import edit_distance
 
     return any(edit_distance(word.lower(), n) <= 1 for n in _NAMES)
 
@@ -361,7 +361,7 @@ def refusal(toks: Sequence[Token]) -> tuple[str, str, tuple[str, ...]] | None:
     """Why the instruction of ``toks`` is refused by one of this module's rules, as
     (verdict kind, the reason: a sentence for the person, unknown words named), or
     None when none applies."""
-    from dreamplan.language.understanding import common_words
+    from dreamplan.language.words import common_words
 
     # a common word corrected into a filler word is read as typed here ("know", not "now")
     words = [t.said.lower() if t.word != t.said.lower() and t.said.lower() in common_words() else t.word

@@ -33,6 +33,7 @@ import unicodedata
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
+from dreamplan.language.words import common_words, edit_distance
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
 __all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MIN_NAMED_SATURATION",
@@ -175,22 +176,6 @@ def colour_name_rgb(word: str) -> tuple[int, int, int] | None:
     return _xkcd_names().get(key, css)
 
 
-def edit_distance(a: str, b: str) -> int:
-    """Damerau-Levenshtein distance (optimal string alignment): a transposition costs 1."""
-    d = [[0] * (len(b) + 1) for _ in range(len(a) + 1)]
-    for i in range(len(a) + 1):
-        d[i][0] = i
-    for j in range(len(b) + 1):
-        d[0][j] = j
-    for i in range(1, len(a) + 1):
-        for j in range(1, len(b) + 1):
-            cost = 0 if a[i - 1] == b[j - 1] else 1
-            d[i][j] = min(d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + cost)
-            if i > 1 and j > 1 and a[i - 1] == b[j - 2] and a[i - 2] == b[j - 1]:
-                d[i][j] = min(d[i][j], d[i - 2][j - 2] + 1)
-    return d[-1][-1]
-
-
 @lru_cache(maxsize=1)
 def _tiers() -> dict[str, int]:
     """Which known word a typo is most likely of: 0 the colours, 1 the words of
@@ -201,16 +186,6 @@ def _tiers() -> dict[str, int]:
                                                    "drop", "hand", "pick", "move", "place", "put", "stack"})
     # words that name a property are rarely the intended word of a tie ("lft": lift, not left)
     return {w: 0 if w in COLOURS else (1 if w in core and w not in _PROTECTED else 2) for w in LEXICON}
-
-
-@lru_cache(maxsize=1)
-def common_words() -> frozenset[str]:
-    """Common English words (``common_words.txt``, written by ``tools/common_words.py``
-    from wordfreq: Zipf frequency >= 4): never read as a typo of another word."""
-    from importlib import resources
-
-    text = resources.files("dreamplan.language").joinpath("common_words.txt").read_text()
-    return frozenset(w for w in text.split("\n") if w and not w.startswith("#"))
 
 
 @lru_cache(maxsize=4096)
