@@ -248,6 +248,17 @@ def test_plan_rows_put_one_placement_per_row_and_at_most_five_steps():
     assert plan_rows([]) == [[]]
 
 
+def test_a_placement_tried_again_is_captioned_again_not_as_the_next_placement():
+    # executed steps of "put blue on red": the release failed, the re-plan tried the same placement twice more
+    from dreamplan.pictures.images import plan_rows, row_labels
+
+    steps = [sg for _ in range(3) for sg in true_plan(Goal("blue", "red"))]
+    assert row_labels(steps, plan_rows(steps)) == ["placement 1:\nblue on red", "again:\nblue on red",
+                                                   "again:\nblue on red"]
+    task = [sg for g in (Goal("red", "blue"), Goal("green", "red")) for sg in true_plan(g)]
+    assert row_labels(task, plan_rows(task)) == ["placement 1:\nred on blue", "placement 2:\ngreen on red"]
+
+
 @pytest.mark.parametrize("k", [1, 3])
 def test_the_imagined_contact_sheet_has_rows_of_five_steps(tmp_path, k):
     from PIL import Image

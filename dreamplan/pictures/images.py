@@ -9,7 +9,7 @@ import numpy as np
 from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
 
 __all__ = ["save_png", "contact_sheet", "depth_to_rgb", "STEPS_PER_ROW", "BLANK_GREY", "plan_rows", "grid_sheet",
-           "plan_sheet"]
+           "plan_sheet", "row_labels"]
 
 STEPS_PER_ROW = 5  #: steps per row of a plan's contact sheet: one placement (align .. release)
 BLANK_GREY = 238  #: grey level of the empty tiles that pad a row of a contact sheet
@@ -111,19 +111,35 @@ def plan_sheet(lead: np.ndarray, lead_caption: str, tiles: list[np.ndarray], cap
     then one tile per step in rows of :func:`plan_rows` (one placement per row, at most
     ``per_row`` steps), so a plan of 15 steps is three rows of 1 + 5 tiles. A row after
     the first starts with a blank tile captioned with its placement (``placement 2:
-    green on red``). ``tiles``/``captions``/``subgoals``: one per step, in order."""
+    green on red``; ``again: green on red`` for executed steps that try the placement
+    of the row before once more). ``tiles``/``captions``/``subgoals``: one per step,
+    in order."""
     if not len(tiles) == len(captions) == len(subgoals):
         raise ValueError(f"plan_sheet needs one tile, caption and subgoal per step; got {len(tiles)}, "
                          f"{len(captions)} and {len(subgoals)}")
     blank = np.full_like(np.asarray(lead, np.uint8), BLANK_GREY)
     rows: list[list[tuple[np.ndarray, str]]] = []
-    placement, new_placement = 1, True
-    for r, idx in enumerate(plan_rows(subgoals, per_row)):
-        release = next((subgoals[i] for i in idx if subgoals[i].verb == "release"), None)
-        what = f":\n{release.with_obj} on {release.to_obj}" if release is not None and release.with_obj else ""
-        label = f"placement {placement}" + (what if new_placement else " (continued)")
+    layout = plan_rows(subgoals, per_row)
+    for r, (idx, label) in enumerate(zip(layout, row_labels(subgoals, layout))):
         head = (lead, lead_caption) if r == 0 else (blank, label)
         rows.append([head] + [(tiles[i], captions[i]) for i in idx])
-        new_placement = release is not None
-        placement += int(new_placement)
     return grid_sheet(rows, scale=scale, title=title)
+
+
+def row_labels(subgoals: list, rows: list[list[int]]) -> list[str]:
+    """The caption of each row of :func:`plan_rows` ``rows``: "placement N:\\nX on Y"
+    (its release), "placement N (continued)" for a row without one, and "again:\\nX on
+    Y" for a row that tries the placement of the row before once more (executed steps
+    after a failure; a plan never repeats a placement)."""
+    labels, placement, new_placement, last = [], 1, True, None
+    for idx in rows:
+        release = next((subgoals[i] for i in idx if subgoals[i].verb == "release"), None)
+        said = (release.with_obj, release.to_obj) if release is not None and release.with_obj else None
+        what = f":\n{said[0]} on {said[1]}" if said else ""
+        again = said is not None and said == last
+        labels.append(("again" + what) if again else f"placement {placement}" + (what if new_placement else
+                                                                                  " (continued)"))
+        new_placement = release is not None
+        placement += int(new_placement and not again)
+        last = said if said is not None else last
+    return labels
