@@ -69,6 +69,8 @@ def test_what_the_parser_must_not_execute(text):
     ("if you can, put red on blue", [("red", "blue")]),
     ("put red on blue if you can", [("red", "blue")]),
     ("if possible put red on blue", [("red", "blue")]),
+    ("when you're ready, put red on blue", [("red", "blue")]),
+    ("whenever you like, stack the green block on yellow", [("green", "yellow")]),
     ("could you put red on blue if it's not too much trouble", [("red", "blue")]),
     ("put red on blue, and once that's done put green on red", [("red", "blue"), ("green", "red")]),
     ("put red on blue, then when you're done put green on red", [("red", "blue"), ("green", "red")]),

@@ -810,6 +810,9 @@ def understand_one(text: str) -> Parse:
                                     "asking for it; nothing will move; say 'put ... on ...' to ask for a placement",
                      corrections=corrections, unknown_words=tuple(unknown))
     asks = first in _QUESTION and not (first in ("will", "can", "could", "would"))
+    if first == "when" and toks[-1].clause != toks[0].clause and not any(
+            t.colour is not None or t.word in _NOUNS for t in toks if t.clause == toks[0].clause):
+        asks = False  # "when you're ready, put red on blue": about the person, then the request
     if asks and first in ("is", "are", "does", "do", "did", "was", "were", "has", "have", "am") and (
             len(words) > 1 and words[1] in ("not",) and words[0] == "do"):
         asks = False  # "do not ...": a negated imperative, handled below
