@@ -4,10 +4,14 @@ The first observation of seeded scenes is judged by ``scene_problems`` under:
 
 - training-like looks, which must raise no alarm (false-alarm rate): the default look,
   random looks of the training envelope, and held-out looks inside the envelope;
+- training-like stacked starts (``stacked``: towers of two or three, random looks,
+  judged for a model trained on them), which must raise no alarm either;
 - unfamiliar scenes (detection rate): held-out looks just outside the envelope per
   family (not all of them need be detectable: such a scene may also simply work), a
-  block moved out of the camera's view, and the camera turned away by 25 degrees with
-  its calibration updated (``turned``) or not (``stale-calibration``).
+  block moved out of the camera's view, the camera turned away by 25 degrees with
+  its calibration updated (``turned``) or not (``stale-calibration``), one block
+  painted another's colour (``two-of-a-colour``) and one block moved against another
+  (``touching``).
 
 Validation-split seeds only (seed % 10 == 1, below 10000), never evaluation seeds::
 
@@ -25,7 +29,9 @@ import numpy as np
 
 FAMILIAR = ["default", "random", "held-out:table", "held-out:light", "held-out:camera", "held-out:block"]
 UNFAMILIAR = ["outside:table", "outside:light", "outside:camera", "outside:block", "block-out-of-view", "turned",
-              "stale-calibration"]
+              "stale-calibration", "two-of-a-colour", "touching"]
+#: also judged: the stacked starts (towers of two or three) a model that ends its plans is trained on
+FAMILIAR_STACKED = "stacked"
 
 
 def observe(seed: int, condition: str):
@@ -36,9 +42,19 @@ def observe(seed: int, condition: str):
     from dreamplan.tasks import COLOURS
 
     look = condition if condition in FAMILIAR or condition.startswith("outside:") else "default"
-    sim = load_scene(seed=seed, look=look)
+    look = "random" if condition == FAMILIAR_STACKED else look
+    sim = load_scene(seed=seed, look=look, arrangement="stacked" if condition == FAMILIAR_STACKED else "flat")
     camera = CameraModel.from_sim(sim)
-    if condition == "block-out-of-view":
+    if condition == "two-of-a-colour":  # one block painted another's colour: two red things, no green one
+        a, b = COLOURS[(seed // 10) % 4], COLOURS[(seed // 10 + 1) % 4]
+        sim.model.geom_rgba[sim.block_geom[b]] = sim.model.geom_rgba[sim.block_geom[a]]
+    elif condition == "touching":  # one block moved against another (their faces 2 mm apart)
+        a, b = COLOURS[(seed // 10) % 4], COLOURS[(seed // 10 + 1) % 4]
+        pa, pb = sim.data.qpos[sim.block_qpos_adr[a]:][:3], sim.block_qpos_adr[b]
+        sim.data.qpos[pb:pb + 2] = [pa[0], pa[1] + 0.037]
+        sim.model.qpos0[pb:pb + 3] = sim.data.qpos[pb:pb + 3]
+        sim._mj.mj_forward(sim.model, sim.data)
+    elif condition == "block-out-of-view":
         colour = COLOURS[(seed // 10) % 4]
         adr = sim.block_qpos_adr[colour]
         sim.data.qpos[adr:adr + 3] = [1.6, 1.6, -0.73]  # on the floor, far behind the camera
@@ -63,7 +79,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=100, help="scenes per condition")
     ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--conditions", default=",".join(FAMILIAR + UNFAMILIAR))
+    ap.add_argument("--conditions", default=",".join(FAMILIAR + [FAMILIAR_STACKED] + UNFAMILIAR))
     ap.add_argument("--extremes", action="store_true", help="also print the extremes of each measured feature")
     ap.add_argument("--verbose", action="store_true", help="print every problem found")
     ap.add_argument("--json", action="store_true")
@@ -83,7 +99,7 @@ def main() -> None:
             obs, cam = observe(s, cond)
             f = scene_features(obs, cam)
             dump.setdefault(cond, []).append({"seed": s, **f})
-            problems = problems_from_features(f)
+            problems = problems_from_features(f, max_level=2 if cond == FAMILIAR_STACKED else 0)
             flagged += bool(problems)
             for p in problems:
                 reasons[p.split(" (")[0].split(" at (")[0][:60]] += 1
@@ -99,7 +115,7 @@ def main() -> None:
                         "block_top_z_m": max((b["top_z"] for b in f["blocks"].values() if b), default=0.0)}
                 for k, v in vals.items():
                     ext.setdefault(k, []).append(v)
-        kind = "false alarms" if cond in FAMILIAR else "detected"
+        kind = "false alarms" if cond in FAMILIAR or cond == FAMILIAR_STACKED else "detected"
         row = {"condition": cond, "scenes": len(seeds), kind: flagged, "rate": round(flagged / len(seeds), 4),
                "reasons": dict(reasons.most_common())}
         if ext:

@@ -71,3 +71,27 @@ def test_a_strongly_coloured_or_black_table_is_named():
     assert any("strongly coloured" in p for p in scene_problems(obs, cam))
     _, obs, cam = _first(101, replace(Look.default(), table_rgb=(0.01, 0.01, 0.01), table_rgb2=(0.01, 0.01, 0.01)))
     assert any("very dark" in p for p in scene_problems(obs, cam))
+
+
+def test_two_things_of_one_colour_and_blocks_touching_are_named():
+    # found by a helper's scenes: with a second red cube the grasp went between the two reds and moved yellow;
+    # with green and yellow touching red, grasping red shoved them 4-16 cm
+    sim = load_scene(seed=21)
+    cam = CameraModel.from_sim(sim)
+    assert scene_problems(sim.observe(), cam) == []
+    sim.model.geom_rgba[sim.block_geom["green"]] = sim.model.geom_rgba[sim.block_geom["red"]]
+    problems = scene_problems(sim.observe(), cam)
+    assert any("2 separate red things" in p for p in problems), problems
+    sim = load_scene(seed=21)
+    red, green = sim.block_qpos_adr["red"], sim.block_qpos_adr["green"]
+    sim.data.qpos[green:green + 2] = [sim.data.qpos[red], sim.data.qpos[red + 1] + 0.037]
+    sim._mj.mj_forward(sim.model, sim.data)
+    problems = scene_problems(sim.observe(), cam)
+    assert any(p.startswith("the red and green blocks are 3.") and "apart" in p for p in problems), problems
+
+
+@pytest.mark.parametrize("seed", [1, 11, 21, 31])
+def test_a_tower_at_the_start_is_neither_two_things_nor_blocks_too_close(seed):
+    sim = load_scene(seed=seed, arrangement="stacked")
+    problems = scene_problems(sim.observe(), CameraModel.from_sim(sim), max_level=2)
+    assert problems == [], problems

@@ -14,7 +14,14 @@ envelope (docs/scene.md) and says what looks wrong, in words a person can act on
 - the blocks (:func:`~dreamplan.perception.blocks.locate_blocks`): each of the four
   must be seen, whole (not cut by the image border), resting on the table inside the
   workspace training scenes start in, with a hue near its colour's;
-- the gripper must be open (every training episode starts open).
+- the gripper must be open (every training episode starts open);
+- one thing of each block colour: two separate pieces of one colour standing out of
+  the table (a second red cube, a yellow box beside the yellow block) make the
+  planner's block of that colour two places at once: its grasp went between them and
+  moved another block (found by a helper's scenes, 2026-12-21);
+- blocks apart: two blocks on the table whose centres are closer than
+  ``block_gap_m`` (training keeps 8.5 cm): fingers closing on one push the other
+  (blocks touching on both sides were shoved 4-16 cm).
 
 Thresholds (``LIMITS``) were chosen on validation-split seeds (seed % 10 == 1, below
 10000) with training-envelope looks, at the extremes measured there plus a margin, so
@@ -60,6 +67,9 @@ LIMITS: dict[str, float] = {
     "workspace_margin_m": 0.03,  # blocks within this of the training workspace window [m]
     "block_rest_z_m": 0.01,  # a block's top at most this above a block's height: on the table [m]
     "gripper_open_min": 0.8,  # the gripper opening at the start (fraction of the stroke)
+    "block_gap_m": 0.06,  # least distance between the centres of two blocks on the table [m] (training: >= 0.085)
+    "blob_gap_m": 0.03,  # two pieces of one colour this far apart are two things of that colour [m]
+    "blob_min_pixels": 8,  # ... each at least this many pixels (a block covers 40-120 at 96 px)
 }
 
 
@@ -94,7 +104,8 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
         dh = ((h[unclipped] - hsv(BLOCK_RGBA[c])[0] / 360.0 + 0.5) % 1.0 - 0.5) * 360.0
         blocks[c] = {"position": [round(float(x), 4) for x in seen.position], "top_z": round(seen.top_z, 4),
                      "pixels": seen.pixels, "centroid": [round(float(x) / size, 4) for x in seen.pixel],
-                     "hue_deg": round(float(np.median(dh)), 2) if dh.size else None}
+                     "hue_deg": round(float(np.median(dh)), 2) if dh.size else None,
+                     "pieces": _pieces(masks[c], points)}
     return {
         "camera_offset_m": [round(float(x), 4) for x in offset],
         "camera_angles_deg": [round(float(a), 2) for a in angles],
@@ -105,6 +116,44 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
         "blocks": blocks,
         "gripper": round(float(obs.joints[-1]), 3),
     }
+
+
+def _pieces(mask: np.ndarray, points: np.ndarray) -> int:
+    """How many separate things ``mask`` (H, W) bool shows: its 8-connected pieces of at
+    least ``blob_min_pixels`` pixels, merged when their points (``points`` (H, W, 3) [m])
+    come within ``blob_gap_m`` of each other in x-y (one block seen in two parts)."""
+    seen = np.zeros(mask.shape, bool)
+    parts: list[np.ndarray] = []
+    h, w = mask.shape
+    for r0, c0 in zip(*np.nonzero(mask)):
+        if seen[r0, c0]:
+            continue
+        stack, pix = [(r0, c0)], []
+        seen[r0, c0] = True
+        while stack:
+            r, c = stack.pop()
+            pix.append((r, c))
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < h and 0 <= cc < w and mask[rr, cc] and not seen[rr, cc]:
+                        seen[rr, cc] = True
+                        stack.append((rr, cc))
+        if len(pix) >= LIMITS["blob_min_pixels"]:
+            idx = np.array(pix)
+            parts.append(points[idx[:, 0], idx[:, 1], :2])
+    groups: list[np.ndarray] = []
+    for part in parts:  # merge parts closer than blob_gap_m (a block cut in two by an edge or a shadow)
+        near = [g for g in groups if _gap(g, part) < LIMITS["blob_gap_m"]]
+        merged = np.concatenate([part, *near]) if near else part
+        groups = [g for g in groups if not any(g is n for n in near)] + [merged]
+    return len(groups)
+
+
+def _gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Least x-y distance [m] between two point sets (N, 2) and (M, 2), on a subsample."""
+    a, b = a[:: max(1, len(a) // 60)], b[:: max(1, len(b) // 60)]
+    return float(np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)).min())
 
 
 def scene_problems(obs: Observation, camera: CameraModel, *, max_level: int = 0) -> list[str]:
@@ -176,6 +225,19 @@ def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str
                        f"{max_level + 1} blocks")
         if b["hue_deg"] is not None and abs(b["hue_deg"]) > L["block_hue_deg"]:
             out.append(f"the {c} block's colour is {abs(b['hue_deg']):.0f} degrees of hue away from the usual {c}")
+    for c in COLOURS:
+        b = f["blocks"][c]
+        if b is not None and b.get("pieces", 1) > 1:
+            out.append(f"the camera sees {b['pieces']} separate {c} things; every training scene has one {c} block, "
+                       f"so which one is meant, and where the {c} block is, is not clear")
+    on_table = [c for c in COLOURS if f["blocks"][c] is not None and f["blocks"][c]["top_z"] < BLOCK_SIZE
+                + L["block_rest_z_m"]]
+    for i, a in enumerate(on_table):
+        for b in on_table[i + 1:]:
+            d = float(np.hypot(*(np.asarray(f["blocks"][a]["position"][:2]) - f["blocks"][b]["position"][:2])))
+            if d < L["block_gap_m"]:
+                out.append(f"the {a} and {b} blocks are {100 * d:.1f} cm apart (centre to centre; training scenes "
+                           f"keep at least 8.5 cm): fingers closing on one would push the other")
     if f["gripper"] < L["gripper_open_min"]:
         out.append(f"the gripper starts {100 * f['gripper']:.0f} % open (training episodes start fully open)")
     return out
