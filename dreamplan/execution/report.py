@@ -80,8 +80,9 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
     if moved:
         report["success"] = False
         said = ", ".join(f"{c} moved {cm:.1f} cm" for c, cm in moved.items())
-        report["message"] = (f"{said}, which the task does not move"
-                             + ("; the placement itself is within the limits" if report["placement_success"] else ""))
+        said += ", which the task does not move" + (
+            "; the placement itself is within the limits" if report["placement_success"] else "")
+        report["message"] = f"{report['message']}; {said}" if report.get("message") else said
     return report
 
 

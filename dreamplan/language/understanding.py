@@ -79,8 +79,8 @@ _SIZE_SHAPE = {"biggest", "bigger", "big", "large", "larger", "largest", "huge",
                "prettiest", "ugliest", "best", "worst", "favourite", "favorite", "lucky", "dirty", "clean"}
 _REL_ON = {"on", "onto", "atop", "upon", "over", "above", "ontop", "overtop"}
 _REL_TO = {"to", "across", "at"}  # weak: a destination only when no "on" word says one
-_REL_BAD = {"toward", "towards", "beside", "besides", "near", "nearby", "by", "alongside", "under", "underneath", "below", "beneath",
-            "behind", "between", "inside", "into", "in", "around", "against", "off", "away", "from", "next",
+_REL_BAD = {"toward", "towards", "beside", "besides", "near", "nearby", "by", "alongside", "under", "underneath",
+            "below", "beneath", "behind", "between", "inside", "into", "in", "around", "against", "off", "away", "from", "next",
             "within", "among", "amongst", "along", "past", "through", "without", "outside", "around", "round",
             "close", "adjacent", "opposite", "apart", "aside", "together", "beyond", "underside", "bottom",
             "front", "back", "side", "sides"}
