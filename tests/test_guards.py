@@ -19,6 +19,7 @@ NOT_EXECUTED = [
     "if the red block is on the left, put it on blue",
     "put red on blue if red is bigger than blue",
     "put red on blue unless it is wobbly",
+    "as soon as green is on yellow, put red on blue", "put red on blue in case green is on yellow",
     "put red on blue, but only if it won't fall",
     # placements told, not asked for (was: done as well)
     "yesterday you put green on yellow. today put red on blue",
@@ -69,6 +70,8 @@ def test_what_the_parser_must_not_execute(text):
     ("if you can, put red on blue", [("red", "blue")]),
     ("put red on blue if you can", [("red", "blue")]),
     ("if possible put red on blue", [("red", "blue")]),
+    ("put red on blue as soon as possible", [("red", "blue")]),
+    ("put red on blue when you can", [("red", "blue")]),
     ("when you're ready, put red on blue", [("red", "blue")]),
     ("whenever you like, stack the green block on yellow", [("green", "yellow")]),
     ("could you put red on blue if it's not too much trouble", [("red", "blue")]),

@@ -165,8 +165,9 @@ def _condition(toks: Sequence[Token], words: Sequence[str]) -> str | None:
                 continue  # "i once had ...": told (below), not a condition
             if not (_about_blocks(toks, i + 1, verb) and _STATE_VERBS & set(words[i + 1:verb])):
                 continue  # "once that's done", "when you're ready", "when you have put red on blue"
-        elif phrase is None and w != "unless" and not _about_blocks(toks, i + 1, verb):
-            continue  # "if you can", "if you don't mind", "if possible": about the person, not the blocks
+        elif w != "unless" and phrase not in (("only", "if"), ("only", "when")) and \
+                not _about_blocks(toks, i + (len(phrase) if phrase else 1), verb):
+            continue  # "if you can", "if possible", "as soon as possible": about the person, not the blocks
         return (f"'{_said(toks, i, end)}' makes the request depend on a condition, which the planner does not "
                 "check; nothing will move; say only what to do, for example 'put red on blue'")
     return None
