@@ -1,7 +1,7 @@
 """Blocks the task does not move stay where they are, and a run that moves one says so.
 
 Found by a new user: in a scene that starts with blue standing on green, "put blue on
-red" grasped blue 1.2 cm below its centre, the fingers held green too, both were lifted,
+red" grasped blue 1.5 cm below its centre, the fingers held green too, both were lifted,
 green ended 17.7 cm away, and the run said SUCCESS (the placement criterion looks at
 blue only)."""
 

@@ -40,8 +40,8 @@ _YAW_STEP_DEG = 1.0  #: resolution of the top-face yaw search [deg]
 #: points this close to a block's highest point form the face read for its yaw and grip point [m]
 #: (wider than ``blocks.TOP_BAND_M``: the outline needs the face's edges, which the yaw search was validated with)
 FACE_BAND_M = 0.006
-#: a grasp of a block standing on another closes at most this far below the block's seen centre [m]: the finger
-#: pads reach 1.2 cm below the grasp point (FINGER_HALF_M[0]); closed 1.5 cm low they also held the block below
+#: a grasp of a block standing on another closes at most this far below the block's seen centre [m]: closed
+#: 1.5 cm below it, the fingers also held the block below and lifted both (stacked seed 4, "put blue on red")
 STACKED_GRASP_BELOW_M = 0.003
 
 
