@@ -95,3 +95,15 @@ def test_a_tower_at_the_start_is_neither_two_things_nor_blocks_too_close(seed):
     sim = load_scene(seed=seed, arrangement="stacked")
     problems = scene_problems(sim.observe(), CameraModel.from_sim(sim), max_level=2)
     assert problems == [], problems
+
+
+def test_a_thing_of_a_blocks_colour_touching_it_or_on_it_is_named():
+    # a red box touching the red block merged with it into one red piece: the grasp squeezed both and flung red
+    sim = load_scene(seed=21)
+    red = sim.block_qpos_adr["red"]
+    green = sim.block_qpos_adr["green"]
+    sim.model.geom_rgba[sim.block_geom["green"]] = sim.model.geom_rgba[sim.block_geom["red"]]
+    sim.data.qpos[green:green + 3] = [sim.data.qpos[red], sim.data.qpos[red + 1], sim.data.qpos[red + 2] + 0.035]
+    sim._mj.mj_forward(sim.model, sim.data)  # a second red cube standing on the red block
+    problems = scene_problems(sim.observe(), CameraModel.from_sim(sim), max_level=2)
+    assert any("red thing the camera sees is larger than one block" in p for p in problems), problems

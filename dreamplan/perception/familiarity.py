@@ -70,6 +70,8 @@ LIMITS: dict[str, float] = {
     "block_gap_m": 0.06,  # least distance between the centres of two blocks on the table [m] (training: >= 0.085)
     "blob_gap_m": 0.03,  # two pieces of one colour this far apart are two things of that colour [m]
     "blob_min_pixels": 8,  # ... each at least this many pixels (a block covers 40-120 at 96 px)
+    "block_span_m": 0.06,  # widest x-y span of one colour's points (a cube's face diagonal: 4.95 cm) [m]
+    "block_height_m": 0.045,  # tallest z span of one colour's points (a cube: 3.5 cm) [m]
 }
 
 
@@ -105,7 +107,7 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
         blocks[c] = {"position": [round(float(x), 4) for x in seen.position], "top_z": round(seen.top_z, 4),
                      "pixels": seen.pixels, "centroid": [round(float(x) / size, 4) for x in seen.pixel],
                      "hue_deg": round(float(np.median(dh)), 2) if dh.size else None,
-                     "pieces": _pieces(masks[c], points)}
+                     "pieces": _pieces(masks[c], points), **_spans(points[masks[c]])}
     return {
         "camera_offset_m": [round(float(x), 4) for x in offset],
         "camera_angles_deg": [round(float(a), 2) for a in angles],
@@ -148,6 +150,16 @@ def _pieces(mask: np.ndarray, points: np.ndarray) -> int:
         merged = np.concatenate([part, *near]) if near else part
         groups = [g for g in groups if not any(g is n for n in near)] + [merged]
     return len(groups)
+
+
+def _spans(pts: np.ndarray) -> dict[str, float]:
+    """The x-y span (the 98th percentile of pairwise distances) and the z span (2nd to
+    98th percentile) [m] of one colour's points (N, 3): larger than one cube's when
+    another thing of that colour touches the block or stands on it."""
+    sub = pts[:: max(1, len(pts) // 150)]
+    d = np.sqrt(((sub[:, None, :2] - sub[None, :, :2]) ** 2).sum(-1))
+    z = np.percentile(pts[:, 2], [2, 98])
+    return {"span_m": round(float(np.percentile(d, 98)), 4), "height_m": round(float(z[1] - z[0]), 4)}
 
 
 def _gap(a: np.ndarray, b: np.ndarray) -> float:
@@ -230,6 +242,10 @@ def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str
         if b is not None and b.get("pieces", 1) > 1:
             out.append(f"the camera sees {b['pieces']} separate {c} things; every training scene has one {c} block, "
                        f"so which one is meant, and where the {c} block is, is not clear")
+        elif b is not None and (b.get("span_m", 0.0) > L["block_span_m"] or b.get("height_m", 0.0) > L["block_height_m"]):
+            out.append(f"the {c} thing the camera sees is larger than one block ({100 * b['span_m']:.1f} cm across, "
+                       f"{100 * b['height_m']:.1f} cm tall; a block is 3.5 cm): something else of its colour touches "
+                       f"it or stands on it")
     on_table = [c for c in COLOURS if f["blocks"][c] is not None and f["blocks"][c]["top_z"] < BLOCK_SIZE
                 + L["block_rest_z_m"]]
     for i, a in enumerate(on_table):
