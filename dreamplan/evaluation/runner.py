@@ -310,9 +310,9 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
     # have no true goal: the scene changed since the true plan was computed
-    from dreamplan.execution.report import disturbed_blocks
+    from dreamplan.execution.report import disturbed_blocks, pushed_blocks
 
-    pushed = {str(f.get("block")) for f in recovered.faults if f.get("block")}
+    pushed = pushed_blocks(recovered.faults)
     # success is the published criterion; a block the task does not move that moved is recorded beside it
     rec.update(steps=steps, skipped=ep.skipped_dicts(), controller_error=ep.controller_error,
                held_after_step=held, success=bool(ep.success),

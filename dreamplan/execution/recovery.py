@@ -330,10 +330,11 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry,
                         notes: dict[int, str] = notes) -> "PoseGoal":
             g = goal_for(sg)
+            now = observe() if retry is not None or sg.verb == "grasp" else None  # one render for both checks
             if retry is not None:
-                g = retry.goal(sg, g, observe())
+                g = retry.goal(sg, g, now)
             if sg.verb == "grasp":  # a block on another is grasped at its own height, never with the one below
-                raised = stacked_grasp(g, sg.to_obj, observe(), camera)
+                raised = stacked_grasp(g, sg.to_obj, now, camera)
                 if raised is not None:
                     g, notes[i] = raised
             if faults is not None:

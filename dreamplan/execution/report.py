@@ -26,7 +26,7 @@ from dreamplan.execution.episode import EpisodeResult
 from dreamplan.tasks import Subgoal
 
 __all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "DISTURBED_M", "build_report", "not_executed_report",
-           "disturbed_blocks"]
+           "disturbed_blocks", "pushed_blocks"]
 
 DISTURBED_M = 0.02  #: a block the task does not move that ends farther than this from its start was disturbed [m]
 
@@ -73,8 +73,8 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         report["placements_in_a_row"] = sum(1 for _ in _leading(p["done_in_order"] for p in episode.placements))
     report.update(extra or {})
     picks = [p.pick for p in episode.task.placements] if episode.task is not None else [episode.goal.pick]
-    pushed = {str(f.get("block")) for f in report.get("faults") or [] if f.get("block")}
-    moved = disturbed_blocks(episode.blocks_initial, episode.blocks_final, set(picks) | pushed)
+    moved = disturbed_blocks(episode.blocks_initial, episode.blocks_final, set(picks) | pushed_blocks(
+        report.get("faults") or []))
     report["placement_success"] = report["success"]
     report["disturbed"] = moved
     if moved:
@@ -84,6 +84,11 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
             "; the placement itself is within the limits" if report["placement_success"] else "")
         report["message"] = f"{report['message']}; {said}" if report.get("message") else said
     return report
+
+
+def pushed_blocks(faults: list[dict[str, Any]] | tuple[dict[str, Any], ...]) -> set[str]:
+    """The blocks the injected ``faults`` (``FaultEvent.as_dict()`` records) moved: their doing, not the robot's."""
+    return {str(f["block"]) for f in faults if f.get("block")}
 
 
 def disturbed_blocks(initial: dict[str, list[float]], final: dict[str, list[float]], moving: set[str]
