@@ -310,8 +310,7 @@ def _not_a_block(toks: Sequence[Token], words: Sequence[str]) -> str | None:
         t, nxt = toks[i], toks[i + 1]
         if t.colour is None or words[i - 1] not in _DETERMINERS or nxt.clause != t.clause:
             continue
-        if nxt.cls == "unknown" or (nxt.said != nxt.word and nxt.said != t.said and nxt.word not in _NAMES
-                                    and not _like_a_name(nxt.said)) or nxt.word in _THINGS:
+        if nxt.said != t.said and _odd(nxt):  # (not the "is" of the colour's own "blue's")
             return nxt.said  # unknown, a thing, or read as a typo of a word that is not a block's name ("mat")
         if t.word in _THING_COLOURS and nxt.word not in _NAMES | _COLOUR_WORDS and \
                 t.said.split()[-1] in _THING_COLOURS:
