@@ -46,10 +46,8 @@ NOT_EXECUTED = [
     "put red on the blue stand", "put the lemon on the green block", "put the tomato on the blue block",
     "put the second red block on blue", "put the neighbour of red on blue", "put red on blue's neighbour",
     "put red on blue's twin",
-    # corrections that were not read (the block taken back was moved)
-    "put red, or rather green, on blue", "put the red, no the green one on blue", "put red, no green, on blue",
-    "put red on blue, or rather on green", "put red on green or rather blue", "put red on blue no yellow",
-    "put the red one on blue.. no the yellow one",
+    # corrections not marked as such (the block taken back was moved; tests/test_repairs.py reads marked ones)
+    "put red on blue no yellow", "put red on blue, no green", "put green on red, sorry I mixed them up, red on green",
     # towers whose order is not said, blocks not named
     "make a tower of red and blue", "stack red and blue into a tower", "stack red on blue and then stack the rest",
     "put them in a pile with blue at the bottom and yellow on top",
@@ -117,8 +115,7 @@ def test_the_reason_names_what_was_said():
     assert "'mat'" in understand("put red on the blue mat").reason
 
 
-@pytest.mark.parametrize("text", ["put red on blue, not on blue", "dont put red on blue, put green on blue",
-                                  "put red on blue? no, green on blue"])
+@pytest.mark.parametrize("text", ["put red on blue, not on blue", "dont put red on blue, put green on blue"])
 def test_a_block_named_as_the_place_and_as_no_place_is_said_plainly(text):
     # these were refused as "impossible: no block in the scene is 'blue'" with blue in plain view
     p = understand(text)

@@ -315,10 +315,16 @@ def _not_a_block(toks: Sequence[Token], words: Sequence[str]) -> str | None:
         if t.word in _THING_COLOURS and nxt.word not in _NAMES | _COLOUR_WORDS and \
                 t.said.split()[-1] in _THING_COLOURS:
             return t.said  # "the lemon on the green block": the colour name is the thing
-    for i, t in enumerate(toks[:-2]):  # "blue's neighbour": something of the block's, not the block
-        nxt = toks[i + 2]
-        if t.colour is not None and words[i + 1] == "is" and toks[i + 1].said == t.said and \
-                nxt.clause == t.clause and _odd(nxt):
+    for i, t in enumerate(toks[:-2]):  # "blue's neighbour", "the blue block's box": something of the block's
+        if t.colour is None:
+            continue
+        j = i + 1  # the "is" of the possessive: of the colour ("blue's") or of its name ("block's")
+        if words[j] in _NAMES and j + 2 < len(toks) and words[j + 1] == "is" and toks[j + 1].said == toks[j].said:
+            j += 1
+        elif not (words[j] == "is" and toks[j].said == t.said):
+            continue
+        nxt = toks[j + 1] if j + 1 < len(toks) else None
+        if nxt is not None and nxt.clause == t.clause and (_odd(nxt) or nxt.word in _NAMES):
             return nxt.said
     for i in range(len(toks) - 2):  # "the neighbour of red", "the lid of the blue box"
         if words[i + 1] == "of" and _odd(toks[i]) and any(

@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import colorsys
 import json
-
 import re
 import unicodedata
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
@@ -706,7 +706,23 @@ def understand(text: str) -> Parse:
     A count of 1 to 4 blocks counts as its word ("a 3 block tower", "all 4")."""
     if not (text and text.strip()):
         return understand_one(text)
-    text = _numbers_as_words(text)
+    return _repaired(_numbers_as_words(text), _understand_repaired)
+
+
+def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:
+    """``parse`` of ``text`` with its self-repairs applied ("put green, I mean red, on
+    blue": as corrected, :mod:`dreamplan.language.repairs`), saying how they were read."""
+    from dreamplan.language.repairs import self_repaired
+
+    text, repairs = self_repaired(text)
+    p = parse(text)
+    if repairs and p.kind in ("stack", "ambiguous"):  # the model reads the reading's sentence, not these words
+        p = replace(p, notes=(*repairs, *p.notes), model_readable=False)
+    return p
+
+
+def _understand_repaired(text: str) -> Parse:
+    """:func:`understand` of a text its self-repairs have been applied to."""
     toks, corrections, unknown, _ = _tokens(text)
     back = _taken_back(toks, corrections, unknown, text)  # before any reading: a tower taken back is no tower
     if back is not None:
@@ -746,7 +762,15 @@ def understand(text: str) -> Parse:
 
 
 def understand_one(text: str) -> Parse:
-    """Parse an instruction as a request of (at most) one placement; never raises."""
+    """Parse an instruction as a request of (at most) one placement; never raises.
+    Self-repairs are read as corrected, as by :func:`understand`."""
+    if not text or not text.strip():
+        return _understand_one(text)
+    return _repaired(text, _understand_one)
+
+
+def _understand_one(text: str) -> Parse:
+    """:func:`understand_one` of a text its self-repairs have been applied to."""
     if not text or not text.strip():
         return Parse("unsupported", "the instruction is empty; say which block goes on which, for example "
                                     "'put red on blue'")
@@ -1454,9 +1478,12 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
         p = replace(p, corrections={**p.corrections, **extra})
     if p.kind not in ("stack", "ambiguous") or p.pick is None or p.place is None or p.both_orders:
         return p
-    if p.pick.unspecified and p.pick.text in _PRONOUN_WORDS:
-        return p  # "then put it down on blue": a step of one placement, not a new one
     place = place_override or p.place
+    if p.pick.unspecified and p.pick.text in _PRONOUN_WORDS:
+        if prev is not None and prev.explicit and p.pick.text in _PRONOUNS and not place.unspecified:
+            # "put red on blue, then put it on green": the block just placed, moved again
+            return _Placement(p, prev, place, text)
+        return p  # "pick red up, then put it down on blue": a step of one placement, not a new one
     if place.unspecified and not place.previous:
         return p
     return _Placement(p, p.pick, place, text)

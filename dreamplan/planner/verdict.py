@@ -304,6 +304,12 @@ def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
     if not gaps or gaps[0][0] > GROUND_MAX_HUE_DEG:
         return [], f"no block looks {word}; the blocks are {_listing(seen)}"
     close = [c for g, c in gaps if g <= GROUND_MAX_HUE_DEG and g - gaps[0][0] < GROUND_MARGIN_DEG]
+    head = next((c for c in COLOURS if w.endswith(c) and c in seen), None)
+    if head is not None and head not in close and any(c in w[:-len(head)] for c in close):
+        # "yellowy green" looks nearer yellow but names green: which one the person means is not clear
+        close = [c for c in COLOURS if c in (*close, head)]
+        return close, f"{word} names one block's colour and looks like another's: between the " \
+                      f"{' and the '.join(close)} blocks"
     if len(close) > 1:
         return close, f"{word} is between the {' and the '.join(close)} blocks"
     return [gaps[0][1]], f"{word} is nearest the {gaps[0][1]} block the camera sees"
