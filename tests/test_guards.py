@@ -38,6 +38,16 @@ NOT_EXECUTED = [
     "put red on blue tomorrow", "put red on blue later", "put red on blue for 5 seconds",
     "put red on blue upside down", "put red on blue. or not.", "put red on blue, just kidding",
     "put red on blue. ignore that", "put red on blue, not really",
+    # taken back, not now (were executed)
+    "put blue on red um actually no", "put red on blue, nah forget it", "put red on blue nah",
+    "put red on blue never mind", "put red on blue, forget what I said", "put red on blue, I changed my mind",
+    "put red on blue or um i dont know", "later put red on blue", "not now, but later put red on blue",
+    "put red on blue but not now",
+    # a condition said as a question, a fallback (were executed)
+    "should green be on yellow, put red on blue", "if you can't put red on blue, put it on green",
+    "if you cannot put red on green, put it on blue",
+    # which block, said by a place in a row or a stack
+    "put the first block on blue", "put red on the top block", "put the middle one of the stack on yellow",
     # in the air, toward, a place named after a block
     "hold red above blue", "hold red over blue for a second", "put red a bit above blue", "move red towards blue",
     "put red toward blue", "lean red on blue", "put red on blue's spot", "put red on the blue side of the table",

@@ -25,6 +25,8 @@ R, G, Y, B = "red", "green", "yellow", "blue"
     ("put red on yellow, oops I meant blue", [(R, B)]),
     ("put red on green actually blue", [(R, B)]),
     ("put red on green, no, on blue", [(R, B)]),
+    ("put red on yellow no on blue", [(R, B)]),  # was: red on yellow
+    ("put red on yellow no no on blue", [(R, B)]),
     ("put red on blue, or rather on green", [(R, G)]),
     ("put red on blue. Actually make that green.", [(R, G)]),
     ("put red onto green, err make it yellow", [(R, Y)]),
@@ -37,6 +39,10 @@ R, G, Y, B = "red", "green", "yellow", "blue"
     ("red on blue. correction: yellow on blue", [(Y, B)]),
     ("put red on blue? no, green on blue", [(G, B)]),
     ("put red on blue... actually green on blue", [(G, B)]),
+    ("put yellow on green, my bad, yellow on red", [(Y, R)]),  # was: both, in turn
+    ("put red on green, my mistake, red on blue", [(R, B)]),
+    ("red on green. sorry, typo, red on blue", [(R, B)]),
+    ("put the red one on the blue one no the green one on the blue one", [(G, B)]),
     # the rest of a task stays
     ("put red on green, I mean blue, then green on red", [(R, B), (G, R)]),
 ])

@@ -265,3 +265,27 @@ def test_a_near_tie_of_a_position_word_is_asked_about_not_left_to_the_model(plan
     v = decide(planner, sim.observe(planner.size), "put the block farthest from the robot on green", images=False)
     assert v.kind == "ambiguous" and "fits more than one block about equally well" in v.reason
     assert {a.pick for a in v.alternatives} == {"yellow", "blue"}
+
+
+@pytest.mark.parametrize("text", ["put the leftmost block on the leftmost block",
+                                  "put the block closest to the robot on the block closest to the robot"])
+def test_one_description_for_both_blocks_is_refused(planner, scene, text):
+    # was: the place read as the leftmost of the other blocks (green on blue in seed 3)
+    v = _decide(planner, scene, text)
+    assert v.kind == "impossible" and "names both blocks" in v.reason and not v.alternatives
+
+
+def test_a_block_not_said_is_asked_about_even_when_only_one_can_be_moved(planner):
+    # stacked seed 5: green, red, blue in a tower, yellow alone; only blue can be picked up. "put the
+    # block on yellow" and "the middle block of the tower" were ok: blue on yellow (the top one)
+    from dreamplan.sim.loader import load_scene
+
+    sim = load_scene(seed=5, arrangement="stacked")
+    obs = sim.observe(planner.size)
+    v = decide(planner, obs, "put the block on yellow", images=False)
+    assert v.kind == "ambiguous" and "does not say which block is the block to move" in v.reason
+    assert [(a.pick, a.place) for a in v.alternatives] == [("blue", "yellow")]  # offered: --choose 1
+    for text in ("put the middle block of the tower on yellow", "put the second block of the tower on yellow"):
+        v = decide(planner, obs, text, images=False)
+        assert v.kind == "unsupported" and "does not read which block that is" in v.reason
+    assert decide(planner, obs, "put blue on yellow", images=False).kind == "ok"

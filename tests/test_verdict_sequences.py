@@ -225,7 +225,7 @@ def _typo_made_a_word(s) -> bool:
 
 def test_every_phrasing_of_the_sequence_generator_is_understood():
     rules: set[str] = set()
-    n = refused = 0
+    n = refused = alike = 0
     for seed in range(500):
         rng = np.random.default_rng([seed, 12])
         seen, facts = _scene_view(seed)
@@ -250,6 +250,12 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
                 assert set(p.unknown_words) & common_words(), (s, p)
                 refused += 1
                 continue
+            if any(a.properties and a.properties == b.properties and a.text.lower().split() == b.text.lower().split()
+                   for a, b in p.placements):
+                # "the cube farthest from you on top of the cube farthest from you": the generator means the
+                # farthest of the rest; a person is asked (tests/test_verdict.py); 6 of 15,000 single commands
+                alike += 1
+                continue
             got = _read(s.text, seen, below)
             assert got == [want], (s, got, understand(s.text))
     for rule in ("seq_template_0", "seq_template_5", "seq_tower", "seq_two_stacks", "seq_stack_all", "seq_pronoun",
@@ -257,6 +263,7 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
                  "seq_tower_top_down", "ref_leftmost", "noise_typo", *SEQUENCE_HELD_OUT_RULES):
         assert rule in rules, rule
     assert n == 2000 and refused <= 10, refused  # measured: 2 of 2000
+    assert alike <= 5, alike  # measured: 2 of 2000
 
 
 @pytest.mark.parametrize("connector", HELD_OUT_CONNECTORS)

@@ -44,6 +44,8 @@ class Token(Protocol):
 _CONDITION = frozenset({"if", "unless", "whenever", "provided", "providing", "assuming", "supposing", "iff"})
 _CONDITION_PHRASES = (("in", "case"), ("as", "long", "as"), ("so", "long", "as"), ("on", "condition"),
                       ("only", "if"), ("only", "when"), ("as", "soon", "as"))
+#: "if you can't / cannot / are unable to / fail to ...": a fallback the planner would have to choose by
+_FAILING = frozenset({"not", "cannot", "unable", "fail", "fails", "failed", "impossible", "doesn't", "won't"})
 #: "when" / "once" start a condition when their clause says how the blocks stand ("when green is on yellow");
 #: "once that's done" and "when you've put red on blue" are an order, read by the sequence parser
 _STATE_VERBS = frozenset({"is", "are", "was", "were", "sits", "stands", "lies", "rests", "sitting", "standing",
@@ -74,7 +76,11 @@ _REPEAT_PHRASES = (("again", "and", "again"), ("over", "and", "over"), ("upside"
 #: the instruction taken back at its end ("..., just kidding", "... ignore that", "..., not really")
 _UNSAID_PHRASES = (("or", "not"), ("just", "kidding"), ("kidding",), ("joking",), ("jk",), ("ignore", "that"),
                    ("ignore", "this"), ("ignore", "me"), ("ignore", "it"), ("disregard",), ("not", "really"),
-                   ("except", "not"), ("or", "maybe", "not"), ("psych",), ("lol", "no"))
+                   ("except", "not"), ("or", "maybe", "not"), ("psych",), ("lol", "no"), ("never", "mind"),
+                   ("nevermind",), ("actually", "no"), ("nah",), ("forget", "it"), ("forget", "that"),
+                   ("forget", "what", "i", "said"), ("changed", "my", "mind"), ("change", "my", "mind"),
+                   ("not", "now"), ("do", "not", "know"), ("dunno",), ("or", "whatever"), ("whatever",),
+                   ("cancel",), ("cancel", "that"), ("scratch", "that"))
 _COUNTS = frozenset({"two", "three", "four", "five", "several", "many", "few", "couple", "multiple", "some", "ten",
                      "2", "3", "4", "5", "6", "7", "8", "9", "10"})
 _DURATION = frozenset({"second", "seconds", "minute", "minutes", "hour", "hours", "moment", "while", "sec", "secs",
@@ -89,6 +95,9 @@ _ABOVE = frozenset({"above", "over"})
 _PLACE_NOUNS = frozenset({"side", "spot", "place", "position", "location", "area", "half", "part", "end", "corner",
                           "edge", "zone", "region", "territory", "section", "sides", "direction"})
 _ORDINALS = frozenset({"second", "third", "fourth", "fifth", "2nd", "3rd", "4th", "5th"})
+#: a place in a row or a stack said of a block ("the middle block", "the top cube", "the first one")
+_ROW_PLACES = frozenset({"first", "1st", "last", "middle", "top", "bottom", "upper", "lower", "topmost",
+                         "bottommost", "uppermost", "lowest", "highest", "central", "centre", "center"})
 #: words a colour is followed by in a block's name: anything unknown there names something else ("the blue mat")
 _NAMES = frozenset({"block", "blocks", "cube", "cubes", "box", "boxes", "one", "ones", "piece", "pieces", "brick",
                     "bricks", "cuboid", "cuboids", "blok"})
@@ -156,17 +165,23 @@ def _about_blocks(toks: Sequence[Token], i: int, j: int) -> bool:
 def _condition(toks: Sequence[Token], words: Sequence[str]) -> str | None:
     for i, w in enumerate(words):
         phrase = next((ph for ph in _CONDITION_PHRASES if _at(words, i, ph)), None)
-        if w not in _CONDITION and phrase is None and w not in ("when", "once"):
-            continue
         end = _clause_end(toks, i)
-        verb = next((k for k in range(i + 1, end) if words[k] in _MAIN_VERBS), end)
-        if w in ("when", "once") and phrase is None:
+        if w == "should" and (i == 0 or toks[i - 1].clause != toks[i].clause) and "be" in words[i + 1:end] and \
+                _about_blocks(toks, i + 1, end):
+            pass  # "should green be on yellow, put red on blue": "if green is on yellow"
+        elif w in ("if", "unless") and _FAILING & set(words[i + 1:min(i + 5, end)]) and _about_blocks(toks, i + 1, end):
+            pass  # "if you can't put red on blue, put it on green": a fallback, chosen by what happens
+        elif w not in _CONDITION and phrase is None and w not in ("when", "once"):
+            continue
+        elif w in ("when", "once") and phrase is None:
             if i > 0 and toks[i - 1].clause == toks[i].clause and words[i - 1] not in ("and", "but", "so", "then"):
                 continue  # "i once had ...": told (below), not a condition
+            verb = next((k for k in range(i + 1, end) if words[k] in _MAIN_VERBS), end)
             if not (_about_blocks(toks, i + 1, verb) and _STATE_VERBS & set(words[i + 1:verb])):
                 continue  # "once that's done", "when you're ready", "when you have put red on blue"
-        elif w != "unless" and phrase not in (("only", "if"), ("only", "when")) and \
-                not _about_blocks(toks, i + (len(phrase) if phrase else 1), verb):
+        elif w != "unless" and phrase not in (("only", "if"), ("only", "when")) and not _about_blocks(
+                toks, i + (len(phrase) if phrase else 1),
+                next((k for k in range(i + 1, end) if words[k] in _MAIN_VERBS), end)):
             continue  # "if you can", "if possible", "as soon as possible": about the person, not the blocks
         return (f"'{_said(toks, i, end)}' makes the request depend on a condition, which the planner does not "
                 "check; nothing will move; say only what to do, for example 'put red on blue'")
@@ -215,7 +230,8 @@ def _repeat(toks: Sequence[Token], words: Sequence[str]) -> str | None:
         times = w in ("times", "time") and i > 0 and words[i - 1] in _COUNTS
         during = w in _DURATION and i > 0 and (words[i - 1] == "for" or (
             i > 1 and words[i - 2] == "for" and (words[i - 1] in _COUNTS or words[i - 1] in ("a", "an", "one"))))
-        later = w == "later" and (i + 1 == n or toks[i + 1].clause != toks[i].clause)
+        later = w == "later" and (i + 1 == n or toks[i + 1].clause != toks[i].clause or i == 0 or
+                                  words[i - 1] in ("but", "maybe", "perhaps", "only"))
         if w in _REPEAT or phrase is not None or times or during or later:
             j = i + (len(phrase) if phrase else 1)
             k = i - 1 if times else (i - 2 if during and words[i - 2] == "for" else (i - 1 if during else i))
@@ -267,6 +283,12 @@ def _place_of_block(toks: Sequence[Token], words: Sequence[str]) -> str | None:
 
 def _ordinal(toks: Sequence[Token], words: Sequence[str]) -> str | None:
     for i, t in enumerate(toks[:-1]):
+        # "the middle block (of the tower)", "the second one", "the top cube": which block, said by a place in a
+        # row or a stack that the planner does not read
+        if t.word in _ORDINALS | _ROW_PLACES and words[i + 1] in _NAMES and i > 0 and words[i - 1] in _DETERMINERS \
+                and toks[i + 1].clause == t.clause:
+            return (f"'{_said(toks, i - 1, i + 2)}': the planner does not read which block that is; name the block "
+                    "by its colour, for example 'put red on blue'")
         # "the second red block" (not "first red on blue, second green on red": an order)
         if t.word in _ORDINALS and toks[i + 1].colour is not None and i > 0 and words[i - 1] in _DETERMINERS:
             return (f"'{_said(toks, i, i + 2)}': there is one block of each colour; name the block by its colour, for "
@@ -363,6 +385,11 @@ def corrections_said(toks: Sequence[Token]) -> list[tuple[str, str, str]]:
 _RULES = (_unsure, _unsaid, _condition, _told, _repeat, _hover, _place_of_block, _ordinal, _rest)
 
 
+def _expanded(toks: Sequence[Token], k: int) -> bool:
+    """Token ``k`` is one word of a contraction said as one ("dont": "do", "not")."""
+    return (k > 0 and toks[k - 1].said == toks[k].said) or (k + 1 < len(toks) and toks[k + 1].said == toks[k].said)
+
+
 def refusal(toks: Sequence[Token]) -> tuple[str, str, tuple[str, ...]] | None:
     """Why the instruction of ``toks`` is refused by one of this module's rules, as
     (verdict kind, the reason: a sentence for the person, unknown words named), or
@@ -370,8 +397,8 @@ def refusal(toks: Sequence[Token]) -> tuple[str, str, tuple[str, ...]] | None:
     from dreamplan.language.words import common_words
 
     # a common word corrected into a filler word is read as typed here ("know", not "now")
-    words = [t.said.lower() if t.word != t.said.lower() and t.said.lower() in common_words() else t.word
-             for t in toks]
+    words = [t.said.lower() if t.word != t.said.lower() and t.said.lower() in common_words() and not _expanded(toks, k)
+             else t.word for k, t in enumerate(toks)]
     thing = _not_a_block(toks, words)
     if thing is not None:
         return ("unknown", f"'{thing}' names something other than the four blocks; the planner knows only them, by "

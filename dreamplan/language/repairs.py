@@ -10,10 +10,11 @@ how it was read.
 Only repairs that are marked are read, and only with the four block colours:
 
 - a **cue** says a repair: "I mean(t)", "sorry", "(or) rather", "actually", "oops",
-  "whoops", "correction", "make that / it", "scratch that", "wait", "nope"; a bare
-  "no" counts only with punctuation before it and after it, or with "the", or with a
-  comma or dash after the colour it brings ("red, no, green", "the red, no the green
-  one", "red, no green, on blue"; not "on blue, no green", which may forbid green,
+  "whoops", "correction", "make that / it", "scratch that", "wait", "nope", "my bad",
+  "my mistake", "typo"; a bare "no" counts before the place said again ("on yellow no on
+  blue") or "the" ("the red no the green one"), else only with punctuation before it
+  and after it, or with a comma or dash after the colour it brings ("red, no, green",
+  "red, no green, on blue"; not "on blue, no green", which may forbid green,
   nor "put red on blue. No, green.", where green may replace either);
   hesitations ("um", "err", "hmm") may stand beside a cue but are none
   themselves ("put red on blue, er, green" stays a question of two blocks);
@@ -40,7 +41,7 @@ _NOUN = r"(?:\s+(?:block|cube|one|box|brick|piece))?"
 _SEP = r"(?:\s*(?:[,;:()!?]|\.{1,3}|-{1,2}|\u2013|\u2014)\s*)+|\s+"
 _HESITATION = r"(?:hmm+|er+m?|uh+|um+|oh|ah)"
 _STRONG = (r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather|actually|oops|whoops|correction|"
-           r"make\s+(?:that|it)|scratch\s+that|wait|nope)")
+           r"make\s+(?:that|it)|scratch\s+that|wait|nope|my\s+bad|my\s+mistake|typo)")
 _UNIT = rf"(?:{_STRONG}|no|{_HESITATION})"
 _CUE = rf"{_UNIT}(?:(?:{_SEP}){_UNIT})*"
 _REL = r"(?:on\s+top\s+of|onto|on|atop|upon)"
@@ -74,10 +75,13 @@ def _marked(m: "re.Match[str]", after: str) -> bool:
     units = _units(m.group("cue"))
     if any(re.fullmatch(_STRONG, u) for u in units):
         return True
-    if "no" not in units or not _punctuated(m.group("s1")):
+    if "no" not in units:
         return False
-    brings = m.groupdict().get("the") or ""
-    return _punctuated(m.group("s2")) or bool(brings) or bool(re.match(r"\s*(?:[,;)]|-|\u2013|\u2014)", after))
+    if m.groupdict().get("rel") or m.groupdict().get("the") or re.match(r"the\s", after, re.IGNORECASE):
+        return True  # "on yellow no on blue": the place said again; "the red no the green one"
+    if not _punctuated(m.group("s1")):
+        return False
+    return _punctuated(m.group("s2")) or bool(re.match(r"\s*(?:[,;)]|-|\u2013|\u2014)", after))
 
 
 def _placement_repair(text: str) -> tuple[str, str] | None:

@@ -380,6 +380,18 @@ def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str
     return cands, why
 
 
+def _described_alike(pick: Reference, place: Reference) -> str:
+    """Why both roles name the same block, word for word ("the leftmost block on the
+    leftmost block": the same position words, no colour), or "": the place is then not
+    read as the leftmost of the blocks left over. (Said differently, "the farthest cube
+    on the cube farthest from you", the place is: the training commands speak so.)"""
+    if pick.properties and pick.properties == place.properties and not pick.colour_words and \
+            not place.colour_words and not pick.previous and not place.previous and \
+            pick.text.lower().split() == place.text.lower().split():
+        return f"'{pick.text}' names both blocks: a block cannot be stacked on itself"
+    return ""
+
+
 def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
              ) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
     """Every (pick, place) the parse allows in this scene, a reason when there is
@@ -388,6 +400,9 @@ def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
     "other" do; the model's distribution decides the rest)."""
     grounding: dict[str, str] = {}
     assert parse.pick is not None and parse.place is not None
+    same = _described_alike(parse.pick, parse.place)
+    if same:
+        return [], same, grounding
     picks, why = _candidates(parse.pick, seen, grounding, None, positional)
     if not picks:
         return [], why, grounding
@@ -421,6 +436,9 @@ def sequence_readings(parse: Parse, seen: dict[str, _Seen], positional: bool = T
     for k, (pick_ref, place_ref) in enumerate(parse.then, 2):
         nxt: list[tuple[tuple[str, str], ...]] = []
         why = ""
+        same = _described_alike(pick_ref, place_ref)
+        if same:
+            return [], f"placement {k}: {same}", grounding
         for r in out:
             prev = r[-1][0]
             if pick_ref.previous:
@@ -576,7 +594,11 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     if parse.unknown_words:
         notes.append("ignored " + ", ".join(f"'{w}'" for w in parse.unknown_words))
     notes += list(parse.notes)
-    if len(options) == 1 or top >= cal.ok_threshold:
+    open_role = _left_open(parse, all_options, options)
+    if open_role:
+        kind = "ambiguous"
+        reason = open_role + "; readings: " + ", ".join(f"{a.describe()} (p = {a.probability:.2f})" for a in alts)
+    elif len(options) == 1 or top >= cal.ok_threshold:
         kind = "ok"
         reason = f"put {alts[0].describe()}" + (f" (p = {top:.2f})" if len(options) > 1 else "")
     else:
@@ -590,6 +612,22 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         reason = "the scene looks unlike the scenes the planner was trained on: " + "; ".join(scene_problems) + \
             f" (the plan would {reason})"
     return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
+
+
+def _left_open(parse: Parse, all_options: list, options: list) -> str:
+    """Why a reading is asked about although one is left: a block the instruction does
+    not say ("put the block on yellow", "the middle block") that only what can be done
+    from the arrangement seen narrows to one; or ""."""
+    if len(options) != 1 or len(all_options) < 2:
+        return ""
+    for k, (pick, place) in enumerate(parse.placements):
+        for role, ref in (("the block to move", pick), ("the block to put it on", place)):
+            if ref.unspecified and not ref.previous and len({r[k][0 if role == "the block to move" else 1]
+                                                             for r in all_options}) > 1:
+                return (f"the instruction does not say which block is {role}"
+                        + (f" in placement {k + 1}" if parse.then else "")
+                        + "; only one of them can be done from how the blocks stand now")
+    return ""
 
 
 def _ambiguity(parse: Parse) -> str:
