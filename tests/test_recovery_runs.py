@@ -112,3 +112,18 @@ def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
                                 faults=FaultInjector(["slip"], goal, 3), step_timeout_s=None)
     assert len(run.attempts) == 1 and "could not move back to start" in run.stopped
     assert run.controller_error is not None and "joint limit driver crashed" in run.controller_error
+
+
+def test_a_target_pushed_out_of_sight_is_looked_for_again_and_a_held_block_never_left_in_the_air(cli, tmp_path):
+    # seed 14: green is pushed 5.7 cm after lift, hidden by the arm; the monitor kept where it had been, the
+    # retry put yellow down on the empty table there, and with one attempt yellow stayed in the air, 21 cm up
+    res = cli("run", "put yellow on green", "--seed", "14", "--fault", "moved-target", "--max-attempts", "1",
+              "--yes", "--json", "--out", str(tmp_path / "one"))
+    report = json.loads(res.stdout)
+    assert res.exit_code == 1 and "yellow was put back down where it started" in report["stopped"]
+    start, end = report["blocks_initial"]["yellow"], report["blocks_final"]["yellow"]
+    assert sum((a - b) ** 2 for a, b in zip(start, end)) ** 0.5 < 0.01  # on the table, where it was
+    res = cli("run", "put yellow on green", "--seed", "14", "--fault", "moved-target", "--max-attempts", "2",
+              "--yes", "--json", "--out", str(tmp_path / "two"))
+    report = json.loads(res.stdout)
+    assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2

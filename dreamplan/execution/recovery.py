@@ -212,7 +212,8 @@ class RetryGoals:
     - ``move`` and ``release``: above the target where the monitor last saw it whole
       (after ``align`` or ``lift``, see :class:`~dreamplan.perception.monitor.StepMonitor`),
       or where the attempt's first view saw it when that view shows clearly more of it
-      (``TARGET_VIEW_RATIO``), ``HOVER_HEIGHT`` above its top and then just on it.
+      (``TARGET_VIEW_RATIO``) or sees it moved (more than ``MOVED_M`` away),
+      ``HOVER_HEIGHT`` above its top and then just on it.
 
     Every goal falls back on the actor's when the block is not seen.
     """
@@ -262,11 +263,49 @@ class RetryGoals:
         """Where to place on ``colour``: where the monitor last saw it whole, unless the
         attempt's first view shows more of it (a view after ``lift`` may have the arm
         or the held block hide part of a target close by, which shifts its centre)."""
+        from dreamplan.perception.monitor import MOVED_M
+
         later = self.last_seen.get(colour)
         first = (self.first_seen or {}).get(colour)
         if later is None or (first is not None and first.pixels > later.pixels / TARGET_VIEW_RATIO):
             return first if first is not None else later
+        if first is not None and float(np.linalg.norm(np.asarray(first.position[:2]) -
+                                                      np.asarray(later.position[:2]))) > MOVED_M:
+            return first  # moved since the monitor saw it whole: where the attempt's first view sees it
         return later
+
+
+PUT_BACK_CLEAR_M = 0.06  #: the start spot of a block is free when no other block is seen this close [m]
+
+
+def _put_back(sim: "Sim", controller: "Controller", block: str, origin: "BlockSighting | None",
+              obs: "Observation", camera: "CameraModel", step_timeout_s: float | None, trusted: bool) -> str:
+    """Put the held ``block`` down where the camera saw it before the run (``origin``)
+    when that spot is free, and rise; what was done, for the person. ``trusted``: the
+    controller did not misbehave (else it is not used again and the block stays held)."""
+    from dreamplan.execution.episode import execute_goal, retreat
+    from dreamplan.perception.blocks import locate_blocks
+    from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, RELEASE_CLEARANCE, PoseGoal
+
+    still = f"{block} is still held in the gripper"
+    if not trusted:
+        return f"{still} (the controller misbehaved, so it was not used to put it down)"
+    if origin is None:
+        return f"{still} (where it started was not seen, so it was not put down)"
+    x, y = (float(v) for v in origin.position[:2])
+    near = [c for c, s in locate_blocks(obs, camera).items() if c != block and s is not None and
+            float(np.hypot(s.position[0] - x, s.position[1] - y)) < PUT_BACK_CLEAR_M]
+    if near:
+        return f"{still} (where it started is taken by {' and '.join(near)}, so it was not put down)"
+    _, quat = sim.grip_pose()
+    q = tuple(float(v) for v in quat)
+    for g in (PoseGoal((x, y, BLOCK_SIZE / 2 + HOVER_HEIGHT), q, 0.0),
+              PoseGoal((x, y, BLOCK_SIZE / 2 + RELEASE_CLEARANCE), q, 1.0)):
+        ok, msg = execute_goal(sim, controller, g, step_timeout_s)[1::2]
+        if not ok:
+            return f"{still} (putting it back where it started failed: {msg})"
+    retreat(sim, controller, step_timeout_s)
+    return f"{block} was put back down where it started"
 
 
 def _retryable(step: "StepOutcome") -> bool:
@@ -318,11 +357,15 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     stopped: str | None = None
     t_sim0 = sim.time
     empty = True  # the hand is empty (before the first attempt, and after one that left it so)
+    pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
+    origin: "BlockSighting | None" = None  # where the camera saw the block to pick before the run
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
         if number == 1 or empty:  # the arm is at the start pose, out of the camera's way
             monitor.look(observe())
+        if number == 1 and pick is not None:
+            origin = monitor.last_seen.get(pick)
         retry = RetryGoals(camera, monitor.last_seen, tuple(failed_grasps)) if number > 1 else None
 
         notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
@@ -388,7 +431,13 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not move back to start: {msg}"
                     if kind.is_controller_error:
                         controller_error = msg
-            pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
+            elif stopped is None:
+                # a block in the hand: carry it back above the start, out of the camera's way, and look
+                # again (a target pushed while the arm hid it was aimed at where it had been)
+                _, quat_now = sim.grip_pose()
+                lookout = PoseGoal(home.position, tuple(float(v) for v in quat_now), 0.0)
+                if execute_goal(sim, controller, lookout, step_timeout_s)[1]:
+                    monitor.look(observe())
             if stopped is None and empty and pick is not None and locate_blocks(observe(), camera).get(pick) is None:
                 # a block the camera cannot see is not grasped for: the hand would close on whatever is there
                 stopped = (f"step '{bad.subgoal}' failed ({bad.message}); {pick} is not seen by the camera "
@@ -409,10 +458,18 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         if nxt is None:
             break
         current, source, reason = list(nxt.subgoals), nxt.source, nxt.reason
+    last = attempts[-1].episode
+    blocks_final = last.blocks_final
+    if stopped is not None and pick is not None:
+        opening = float(observe().joints[-1])
+        if HELD_OPENING[0] <= opening <= HELD_OPENING[1]:  # never left holding a block in the air
+            stopped += "; " + _put_back(sim, controller, pick, origin, observe(), camera, step_timeout_s,
+                                        trusted=controller_error is None and last.controller_error is None)
+            blocks_final = sim.block_positions()
     steps = [s for a in attempts for s in a.episode.steps]
-    last, first = attempts[-1].episode, attempts[0].episode
+    first = attempts[0].episode
     before_last = len(steps) - len(last.steps)
-    whole = EpisodeResult(goal, steps, first.blocks_initial, last.blocks_final, last.placement_xy_m,
+    whole = EpisodeResult(goal, steps, first.blocks_initial, blocks_final, last.placement_xy_m,
                           last.placement_z_m, last.success, sim.time - t_sim0,
                           sum(a.episode.wall_time_s for a in attempts),
                           [(before_last + i, sg) for i, sg in last.skipped])

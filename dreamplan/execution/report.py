@@ -82,6 +82,9 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         said = ", ".join(f"{c} moved {cm:.1f} cm" for c, cm in moved.items())
         said += ", which the task does not move" + (
             "; the placement itself is within the limits" if report["placement_success"] else "")
+        dropped = [f for f in report.get("faults") or [] if f.get("fault") == "drop"]
+        if dropped:  # a block let fall by an injected fault may knock another one
+            said += " (after the injected drop of step " + ", ".join(str(f.get("step")) for f in dropped) + ")"
         report["message"] = f"{report['message']}; {said}" if report.get("message") else said
     return report
 

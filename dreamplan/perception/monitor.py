@@ -34,7 +34,7 @@ from dreamplan.perception.blocks import BlockSighting, locate_blocks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, Subgoal
 
-__all__ = ["StepCheck", "StepMonitor", "check_step", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
+__all__ = ["StepCheck", "StepMonitor", "check_step", "replaces", "MOVED_M", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
            "STANDS_UP_M", "LIFTED_Z_M", "WHOLE_VIEW_RATIO"]
 
 HELD_OPENING = (0.15, 0.80)  #: gripper opening (fraction of the stroke) that means "closed on a block"
@@ -44,6 +44,7 @@ ON_Z_M = 0.01  #: a placed block's top is at most this far above two blocks' hei
 STANDS_UP_M = 0.005  #: ... and at least this far above one block's height [m]
 LIFTED_Z_M = 0.04  #: a lifted block's centre is at least this high above the table [m]
 WHOLE_VIEW_RATIO = 0.6  #: a later view replaces where a block was seen when it shows this fraction of its pixels
+MOVED_M = 0.03  #: ... or shows it this far from there [m]: it was moved (a part hidden shifts a centre 1-2 cm)
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,16 @@ def _pos(s: BlockSighting | None) -> list[float] | None:
     return None if s is None else [round(float(v), 4) for v in s.position]
 
 
+def replaces(new: BlockSighting, kept: BlockSighting | None, ratio: float = WHOLE_VIEW_RATIO) -> bool:
+    """A later sighting ``new`` of a block is where it is now, rather than ``kept``: it
+    shows at least ``ratio`` of ``kept``'s pixels (not half hidden), or it is more than
+    ``MOVED_M`` from it horizontally (the block was pushed: "a target pushed after lift"
+    was aimed at where it had been, and the block put down on the empty table)."""
+    if kept is None or new.pixels >= ratio * kept.pixels:
+        return True
+    return float(np.linalg.norm(np.asarray(new.position[:2]) - np.asarray(kept.position[:2]))) > MOVED_M
+
+
 class StepMonitor:
     """Checks every step of one episode; remembers where each block was last seen whole.
 
@@ -75,7 +86,9 @@ class StepMonitor:
     after every step with the observation taken then. After ``align`` and ``lift`` a
     block's sighting replaces the one kept only when it shows at least
     ``WHOLE_VIEW_RATIO`` of that one's pixels: with the arm above one block, a block
-    close by may be half hidden, its centre read from the visible part off by 1-2 cm.
+    close by may be half hidden, its centre read from the visible part off by 1-2 cm;
+    or when it is more than ``MOVED_M`` away, which no hidden part explains
+    (:func:`replaces`).
     """
 
     def __init__(self, camera: CameraModel) -> None:
@@ -95,8 +108,7 @@ class StepMonitor:
         verb = subgoal.verb
         if verb in ("align", "lift"):
             for c, s in locate_blocks(obs, self.camera).items():
-                kept = self.last_seen.get(c)
-                if s is not None and (kept is None or s.pixels >= WHOLE_VIEW_RATIO * kept.pixels):
+                if s is not None and replaces(s, self.last_seen.get(c)):
                     self.last_seen[c] = s
         if verb == "align":
             return StepCheck(True, "nothing to check after align", measured)
