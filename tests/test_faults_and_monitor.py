@@ -311,13 +311,13 @@ def test_a_block_the_camera_no_longer_sees_is_not_grasped_for():
 
 def test_a_sighting_far_from_the_one_kept_replaces_it_even_half_hidden():
     from dreamplan.perception.blocks import BlockSighting
-    from dreamplan.perception.monitor import MOVED_M, replaces
+    from dreamplan.perception.monitor import SIGHTING_MOVED_M, replaces
 
     def seen(x: float, pixels: int) -> BlockSighting:
         return BlockSighting(np.array([x, 0.10, 0.0175]), np.array([48.0, 48.0]), pixels, 0.035)
 
     kept = seen(0.40, 40)
     half = seen(0.41, 15)  # the arm hides part of it: its centre read 1 cm off
-    pushed = seen(0.40 - MOVED_M - 0.01, 15)
+    pushed = seen(0.40 - SIGHTING_MOVED_M - 0.01, 15)
     assert not replaces(half, kept) and replaces(pushed, kept)
     assert replaces(half, None) and replaces(seen(0.40, 30), kept)

@@ -99,6 +99,9 @@ def test_what_the_parser_must_not_execute(text):
     ("build a tower with blue at the bottom, then red, then green", [("red", "blue"), ("green", "red")]),
     ("stack the blocks blue, yellow and red, from the bottom up", [("yellow", "blue"), ("red", "yellow")]),
     ("put the red blok on the blue bick", [("red", "blue")]),  # typos of a block's name
+    ("Task: red on blue.", [("red", "blue")]),  # words that change nothing (were unknown: refused)
+    ("red on bleu asap", [("red", "blue")]),
+    ("put the red guy on the blue guy", [("red", "blue")]),
 ])
 def test_what_the_parser_still_reads(text, placements):
     p = understand(text)

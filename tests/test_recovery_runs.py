@@ -127,3 +127,29 @@ def test_a_target_pushed_out_of_sight_is_looked_for_again_and_a_held_block_never
               "--yes", "--json", "--out", str(tmp_path / "two"))
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
+
+
+def test_a_placement_off_by_more_than_the_limit_is_seen_with_the_hand_risen_and_done_again(cli, tmp_path):
+    # seed 24, target pushed after lift: yellow was released 1.68 cm off blue's centre (limit 1.5), every step
+    # passed the monitor (3 cm right after a release) and the run said FAILED with no reason
+    res = cli("run", "put yellow on blue", "--seed", "24", "--fault", "moved-target", "--yes", "--json",
+              "--out", str(tmp_path / "r"))
+    report = json.loads(res.stdout)
+    assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
+    first = report["attempts"][0]
+    assert first["failed"]["subgoal"] == "release blue with yellow"
+    assert "with the hand risen" in first["failed"]["message"] and "limit 1.5 cm" in first["failed"]["message"]
+    assert any(c.get("hand_away") for c in first["checks"])
+
+
+def test_a_run_says_why_it_ended_early_and_which_fault_never_came(cli, tmp_path):
+    res = cli("run", "put red on blue", "--seed", "1", "--fault", "drop", "--yes", "--json",
+              "--out", str(tmp_path / "r"))
+    report = json.loads(res.stdout)  # the dropped red landed on blue: nothing left to do
+    assert res.exit_code == 0 and any("the camera then saw the task done" in n for n in report["notes"])
+    scene = tmp_path / "st4.xml"
+    assert cli("scene", "save", "--seed", "4", "--arrangement", "stacked", "-o", str(scene)).exit_code == 0
+    res = cli("run", "put blue on red", "--scene", str(scene), "--fault", "miss", "--yes", "--json",
+              "--out", str(tmp_path / "s"))  # blue stands on green: "miss" pushes a block on the table only
+    report = json.loads(res.stdout)
+    assert report["faults"] == [] and "fault 'miss' was asked for but never applied in this run" in report["notes"]

@@ -305,6 +305,7 @@ def _stopped(report: dict, out_dir: Path) -> None:
 
 def _summary(report: dict, out_dir: Path) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     con = Console()
@@ -345,6 +346,8 @@ def _summary(report: dict, out_dir: Path) -> None:
         done = "done" if p["done_in_order"] else "not done"
         con.print(f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
                   f"in xy, {p['z_cm']:.2f} cm in z")
+    for note in report.get("notes") or []:
+        con.print(f"note: {escape(note)}")
     if report.get("stopped"):
         con.print(f"stopped: {report['stopped']}")
     if report.get("controller_error"):

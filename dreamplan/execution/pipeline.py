@@ -574,8 +574,13 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
                            max_attempts=max_attempts, faults=injector, on_step=after, on_attempt=attempt_done,
                            step_timeout_s=step_timeout_s)
     episode = run.episode
+    notes = list(run.notes)
+    fired = {f["fault"] for f in run.faults}
+    for name in (injector.names if injector is not None else ()):
+        if name not in fired:  # its moment never came (a block on a tower not missed, a step not reached)
+            notes.append(f"fault '{name}' was asked for but never applied in this run")
     extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
-                  "stopped": run.stopped, "controller_error": run.controller_error})
+                  "stopped": run.stopped, "controller_error": run.controller_error, "notes": notes})
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(

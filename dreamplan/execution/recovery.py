@@ -148,6 +148,7 @@ class RecoveredEpisode:
     episode: "EpisodeResult"
     stopped: str | None
     controller_error: str | None = None  #: the controller raised, misbehaved or hung (in a step or between attempts)
+    notes: tuple[str, ...] = ()  #: what a person should know besides (a run that ended early, and why)
 
     def attempts_dicts(self) -> list[dict]:
         out, k = [], 1
@@ -212,7 +213,7 @@ class RetryGoals:
     - ``move`` and ``release``: above the target where the monitor last saw it whole
       (after ``align`` or ``lift``, see :class:`~dreamplan.perception.monitor.StepMonitor`),
       or where the attempt's first view saw it when that view shows clearly more of it
-      (``TARGET_VIEW_RATIO``) or sees it moved (more than ``MOVED_M`` away),
+      (``TARGET_VIEW_RATIO``) or sees it moved (more than ``SIGHTING_MOVED_M`` away),
       ``HOVER_HEIGHT`` above its top and then just on it.
 
     Every goal falls back on the actor's when the block is not seen.
@@ -263,14 +264,14 @@ class RetryGoals:
         """Where to place on ``colour``: where the monitor last saw it whole, unless the
         attempt's first view shows more of it (a view after ``lift`` may have the arm
         or the held block hide part of a target close by, which shifts its centre)."""
-        from dreamplan.perception.monitor import MOVED_M
+        from dreamplan.perception.monitor import SIGHTING_MOVED_M
 
         later = self.last_seen.get(colour)
         first = (self.first_seen or {}).get(colour)
         if later is None or (first is not None and first.pixels > later.pixels / TARGET_VIEW_RATIO):
             return first if first is not None else later
         if first is not None and float(np.linalg.norm(np.asarray(first.position[:2]) -
-                                                      np.asarray(later.position[:2]))) > MOVED_M:
+                                                      np.asarray(later.position[:2]))) > SIGHTING_MOVED_M:
             return first  # moved since the monitor saw it whole: where the attempt's first view sees it
         return later
 
@@ -336,12 +337,14 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     arm has just released a block (the previous placement of a task): the first
     attempt rises from it first (:func:`~dreamplan.execution.episode.retreat`).
     """
-    from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan
-    from dreamplan.tasks import PoseGoal
-    from dreamplan.control.base import open_gripper
+    from dataclasses import replace
+
+    from dreamplan.control.base import FailureKind, open_gripper
+    from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
     from dreamplan.perception.blocks import locate_blocks
     from dreamplan.perception.grasp import stacked_grasp
-    from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepMonitor
+    from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepCheck, StepMonitor
+    from dreamplan.tasks import PoseGoal
 
     if max_attempts < 1:
         raise ValueError(f"max_attempts must be at least 1, got {max_attempts}")
@@ -359,6 +362,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     empty = True  # the hand is empty (before the first attempt, and after one that left it so)
     pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
     origin: "BlockSighting | None" = None  # where the camera saw the block to pick before the run
+    notes_run: list[str] = []
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
@@ -398,6 +402,22 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after,
                           step_timeout_s=step_timeout_s, check=check, hold_check=not recover,
                           true_goals=true_goals if number == 1 else None, retreat_first=retreat_first and number == 1)
+        last_step = ep.steps[-1] if ep.steps else None
+        if recover and last_step is not None and last_step.ok and last_step.subgoal.verb == "release" and \
+                last_step.subgoal.with_obj:
+            # right after a release the fingers hide the block and the monitor allows 3 cm; with the hand
+            # risen the camera measures the placement well: hold it to the task's own limit
+            retreat(sim, controller, step_timeout_s)
+            away = monitor.check(last_step.subgoal, observe())
+            off = away.measured.get("offset_xy_m")
+            checks.append({"step": done + len(ep.steps), "hand_away": True, **away.as_dict()})
+            if away.ok and off is not None and off > SUCCESS_XY_M:
+                away = StepCheck(False, f"{last_step.subgoal.with_obj} stands {off * 100:.1f} cm from the centre "
+                                        f"of {last_step.subgoal.to_obj} (limit {SUCCESS_XY_M * 100:.1f} cm)",
+                                 away.measured)
+            if not away.ok:
+                ep.steps[-1] = replace(last_step, ok=False, failure=FailureKind.NOT_ACHIEVED,
+                                       message=f"monitor, with the hand risen: {away.reason}")
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)
@@ -415,6 +435,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     done_already = seen.reason
         if done_already is not None:
             bad = None  # nothing left to do
+            notes_run.append(f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the task "
+                             f"done ({done_already}), so the rest of the plan was not run")
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
             # a goal the controller could not plan for at the block left the hand as it was: empty
@@ -474,4 +496,5 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                           sum(a.episode.wall_time_s for a in attempts),
                           [(before_last + i, sg) for i, sg in last.skipped])
     events = tuple(e.as_dict() for e in (faults.events if faults is not None else []))
-    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error or whole.controller_error)
+    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error or whole.controller_error,
+                            tuple(notes_run))

@@ -126,4 +126,5 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     stopped = next((r.stopped for r in runs if r.stopped is not None), None)
     events = tuple(e for r in runs for e in r.faults)
     controller_error = next((r.controller_error for r in runs if r.controller_error), None)
-    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error)
+    notes = tuple(f"placement {j}: {n}" for j, r in enumerate(runs, 1) for n in r.notes)
+    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error, notes)

@@ -57,9 +57,10 @@ also again now gonna wanna try attempt yourself your with hand gripper claw fing
 there here time over there well um uh hmm oh right yeah sir okey mind would've should must shall may might
 after before once when you're you've i'm i'll that's which who whose where what whats how why did does do
 done make sure good nice very really bit little of top by way all set finished lot much bunch
+asap basically k task goal chance possibly advance appreciated appreciate darling dear directly
 """.split())
 _NOUNS = {"block", "cube", "box", "one", "piece", "brick", "cuboid", "thing", "object", "item", "square",
-          "toy", "chunk", "cubie", "blok"}
+          "toy", "chunk", "cubie", "blok", "guy", "thingy"}
 _PLURAL_NOUNS = {"blocks", "cubes", "boxes", "ones", "pieces", "bricks", "cuboids", "things", "objects", "items",
                  "squares", "toys", "them", "they", "both", "all", "everything", "every", "each", "others"}
 _PRONOUNS = {"it", "that", "this"}  # "that" / "this" only when standing alone

@@ -34,8 +34,8 @@ from dreamplan.perception.blocks import BlockSighting, locate_blocks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, Subgoal
 
-__all__ = ["StepCheck", "StepMonitor", "check_step", "replaces", "MOVED_M", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
-           "STANDS_UP_M", "LIFTED_Z_M", "WHOLE_VIEW_RATIO"]
+__all__ = ["StepCheck", "StepMonitor", "check_step", "replaces", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
+           "STANDS_UP_M", "LIFTED_Z_M", "WHOLE_VIEW_RATIO", "SIGHTING_MOVED_M"]
 
 HELD_OPENING = (0.15, 0.80)  #: gripper opening (fraction of the stroke) that means "closed on a block"
 OPEN_OPENING = 0.80  #: at least this opening means "open"
@@ -44,7 +44,7 @@ ON_Z_M = 0.01  #: a placed block's top is at most this far above two blocks' hei
 STANDS_UP_M = 0.005  #: ... and at least this far above one block's height [m]
 LIFTED_Z_M = 0.04  #: a lifted block's centre is at least this high above the table [m]
 WHOLE_VIEW_RATIO = 0.6  #: a later view replaces where a block was seen when it shows this fraction of its pixels
-MOVED_M = 0.03  #: ... or shows it this far from there [m]: it was moved (a part hidden shifts a centre 1-2 cm)
+SIGHTING_MOVED_M = 0.03  #: ... or shows it this far from there [m]: it was moved (a part hidden shifts a centre 1-2 cm)
 
 
 @dataclass(frozen=True)
@@ -71,11 +71,12 @@ def _pos(s: BlockSighting | None) -> list[float] | None:
 def replaces(new: BlockSighting, kept: BlockSighting | None, ratio: float = WHOLE_VIEW_RATIO) -> bool:
     """A later sighting ``new`` of a block is where it is now, rather than ``kept``: it
     shows at least ``ratio`` of ``kept``'s pixels (not half hidden), or it is more than
-    ``MOVED_M`` from it horizontally (the block was pushed: "a target pushed after lift"
-    was aimed at where it had been, and the block put down on the empty table)."""
+    ``SIGHTING_MOVED_M`` from it horizontally (the block was pushed: a target pushed
+    after lift was aimed at where it had been, and the block put down on the empty
+    table)."""
     if kept is None or new.pixels >= ratio * kept.pixels:
         return True
-    return float(np.linalg.norm(np.asarray(new.position[:2]) - np.asarray(kept.position[:2]))) > MOVED_M
+    return float(np.linalg.norm(np.asarray(new.position[:2]) - np.asarray(kept.position[:2]))) > SIGHTING_MOVED_M
 
 
 class StepMonitor:
@@ -87,7 +88,7 @@ class StepMonitor:
     block's sighting replaces the one kept only when it shows at least
     ``WHOLE_VIEW_RATIO`` of that one's pixels: with the arm above one block, a block
     close by may be half hidden, its centre read from the visible part off by 1-2 cm;
-    or when it is more than ``MOVED_M`` away, which no hidden part explains
+    or when it is more than ``SIGHTING_MOVED_M`` away, which no hidden part explains
     (:func:`replaces`).
     """
 
