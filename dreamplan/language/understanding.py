@@ -713,13 +713,36 @@ def understand(text: str) -> Parse:
 def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:
     """``parse`` of ``text`` with its self-repairs applied ("put green, I mean red, on
     blue": as corrected, :mod:`dreamplan.language.repairs`), saying how they were read."""
+    from dreamplan.language.constraints import KEPT_REST, kept_still
     from dreamplan.language.repairs import self_repaired
 
     text, repairs = self_repaired(text)
+    text, kept, said = kept_still(text)  # "..., and leave yellow alone": a block not to touch, not to move
     p = parse(text)
+    if kept and p.kind in ("stack", "ambiguous"):
+        named = [c for c in kept if c != KEPT_REST]
+        used = [c for a, b in p.placements for c in (*a.colour_words, *b.colour_words) if c in named]
+        if used:
+            return Parse("unsupported", f"'{said[0]}' says to leave {used[0]} as it is, but the instruction also "
+                                        f"names {used[0]} to stack; nothing will move; say only what to do, for "
+                                        "example 'put red on blue'", corrections=p.corrections,
+                         unknown_words=p.unknown_words)
+        keep = tuple(named)
+        p = replace(p, pick=_keeping(p.pick, keep), place=_keeping(p.place, keep),
+                    then=tuple((_keeping(a, keep), _keeping(b, keep)) for a, b in p.then),
+                    notes=(*p.notes, "leaving " + (" and ".join(named) if named else "the other blocks")
+                           + (" as it is" if len(named) == 1 else " as they are")),
+                    model_readable=False)
     if repairs and p.kind in ("stack", "ambiguous"):  # the model reads the reading's sentence, not these words
         p = replace(p, notes=(*repairs, *p.notes), model_readable=False)
     return p
+
+
+def _keeping(ref: "Reference | None", kept: tuple[str, ...]) -> "Reference | None":
+    """``ref`` that may not be one of the ``kept`` blocks (a block not named: "a block")."""
+    if ref is None or not kept or ref.colour_words or ref.previous:
+        return ref
+    return replace(ref, exclude=tuple(dict.fromkeys((*ref.exclude, *kept))))
 
 
 def _understand_repaired(text: str) -> Parse:

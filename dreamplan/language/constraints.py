@@ -1,0 +1,65 @@
+"""Blocks to leave as they are: "put green on red and leave yellow alone".
+
+A person often says which blocks must not be touched beside what to do: "leave blue
+where it is", "without moving green", "green and yellow stay put", "keep away from
+the red block", "leave the rest alone", "nothing else". Read as placements, such a
+block was a second block to move (the verdict asked which one). :func:`kept_still`
+takes these phrases out of the text before it is parsed and names the blocks they
+keep; :func:`dreamplan.language.understanding.understand` then refuses a reading that
+would move one of them, or put a block on one, and leaves them out of a block the
+instruction does not name ("put a block on red but leave yellow and blue alone").
+
+Only the four block colours are read here; a phrase about anything else stays in the
+text and the parser reads (or refuses) it as before.
+"""
+
+from __future__ import annotations
+
+import re
+
+__all__ = ["kept_still", "KEPT_REST"]
+
+KEPT_REST = "(the rest)"  #: what a phrase keeping every block not named ("leave the rest alone") keeps
+
+_COL = r"(?:red|green|yellow|blue)"
+_NAME = r"(?:\s+(?:block|cube|one|box|brick|piece)s?)?"
+_LIST = rf"(?:the\s+)?{_COL}{_NAME}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_COL}{_NAME})*"
+_LEAD = r"(?:[,;]?\s*(?:\band\b|\bbut\b|\bplease\b|\bjust\b|\balso\b|\bwhile\b)\s*)*"
+#: where a list of blocks that stay can begin: not inside a placement ("put red on blue, green stays")
+_START = r"(?:^|(?<=[,;.:!?])|(?<=\band\b)|(?<=\bbut\b))\s*"
+_STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+(?:it|they)\s+(?:is|are)|"
+          r"where\s+(?:it|they)\s+(?:is|are))")
+_PHRASES = [
+    rf"{_LEAD}\b(?:leave|keep|leaving|keeping)\s+(?P<c>{_LIST})\s+{_STILL}\b",
+    rf"{_LEAD}\b(?:without|not)\s+(?:moving|touching|disturbing|bumping)\s+(?P<c>{_LIST})",
+    rf"{_START}(?P<c>{_LIST})\s+(?:stays?|remains?|should\s+stay|must\s+stay)\s+{_STILL}\b",
+    rf"{_LEAD}\b(?:stay|keep)\s+(?:well\s+)?(?:away|clear)\s+(?:from|of)\s+(?P<c>{_LIST})",
+]
+_REST = [
+    rf"{_LEAD}\b(?:leave|keep)\s+(?:the\s+rest|everything\s+else|the\s+others|the\s+other\s+(?:blocks|cubes|ones))"
+    rf"(?:\s+{_STILL})?\b",
+    rf"{_LEAD}\b(?:without|not)\s+(?:moving|touching|disturbing)\s+(?:any(?:thing|\s+other\s+(?:blocks?|cubes?))|"
+    r"the\s+(?:rest|others|other\s+(?:blocks|cubes|ones)))\b",
+    rf"{_LEAD}\b(?:and\s+)?(?:don'?t|do\s+not)\s+(?:move|touch)\s+anything\s+else\b",
+    rf"{_LEAD}\bnothing\s+else\b",
+]
+
+
+def kept_still(text: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+    """``text`` without its phrases that keep blocks as they are, the colours they keep
+    (in the order said; :data:`KEPT_REST` for "the rest") and the phrases as said; the
+    text unchanged and ``()``, ``()`` when it has none."""
+    original = text
+    kept: list[str] = []
+    said: list[str] = []
+    for pattern in _PHRASES + _REST:
+        for m in list(re.finditer(pattern, text, re.IGNORECASE)):
+            colours = re.findall(_COL, m.group("c"), re.IGNORECASE) if "c" in m.groupdict() else [KEPT_REST]
+            kept += [c.lower() for c in colours]
+            said.append(re.sub(r"^(?:(?:and|but|please|just|also|while)\s+)+", "", m.group(0).strip(" ,;"),
+                               flags=re.IGNORECASE))
+        text = re.sub(pattern, " ", text, flags=re.IGNORECASE)
+    text = re.sub(r"\s+", " ", text).strip(" ,;")
+    if not said or not re.search(_COL, text, re.IGNORECASE):  # nothing left to do: read as said
+        return original, (), ()
+    return text, tuple(dict.fromkeys(kept)), tuple(said)
