@@ -153,3 +153,12 @@ def test_a_run_says_why_it_ended_early_and_which_fault_never_came(cli, tmp_path)
               "--out", str(tmp_path / "s"))  # blue stands on green: "miss" pushes a block on the table only
     report = json.loads(res.stdout)
     assert report["faults"] == [] and "fault 'miss' was asked for but never applied in this run" in report["notes"]
+
+
+def test_a_failed_run_whose_steps_all_went_through_says_what_is_off(cli, tmp_path):
+    # seed 7, --no-replan: green released 1.8 cm off yellow; the table showed every step "yes", then FAILED
+    res = cli("run", "put green on yellow", "--seed", "7", "--fault", "moved-target", "--no-replan", "--yes",
+              "--json", "--out", str(tmp_path / "r"))
+    report = json.loads(res.stdout)
+    assert res.exit_code == 1 and report["stopped"] is None
+    assert any(n.startswith("no step failed, but the placement ended") for n in report["notes"]), report["notes"]
