@@ -707,7 +707,10 @@ def understand(text: str) -> Parse:
     A count of 1 to 4 blocks counts as its word ("a 3 block tower", "all 4")."""
     if not (text and text.strip()):
         return understand_one(text)
-    return _repaired(_numbers_as_words(text), _understand_repaired)
+    from dreamplan.language.chains import joined
+
+    # "red on blue green on red", "step one ... step two ...": the joints the sequence parser reads
+    return _repaired(joined(_numbers_as_words(text)), _understand_repaired)
 
 
 def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:

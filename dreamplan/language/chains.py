@@ -1,0 +1,57 @@
+"""Placements said one after another the way people dictate them.
+
+"red on blue green on red yellow on green" (speech without punctuation), "step one
+red on blue step two green on red", "1. red on blue 2. green on red", "put red on blue
+also put green on yellow", "start with red on blue, then do green on yellow", "put red
+on blue and after put green on red" (after as "afterwards"): each says its placements
+in the order to do them, but the sequence parser found no joint between them and the
+instruction was refused ("asks for more than one stacking"), or, for "and after
+put", read as the reverse order. :func:`joined` rewrites these joints into the ones
+the parser reads (", then", "and then", "1)"), before the instruction is parsed.
+Nothing else is changed, and a text without such a joint is returned as it is; two
+placements with nothing between them are not joined in a sentence with a negation
+("don't put red on blue green on yellow": neither, or only the first?).
+"""
+
+from __future__ import annotations
+
+import re
+
+__all__ = ["joined"]
+
+_COL = r"(?:red|green|yellow|blue)"
+_NAME = r"(?:\s+(?:block|cube|one|box|brick|piece))?"
+_REL = r"(?:on\s+top\s+of|onto|on|atop|upon)"
+_VERB = r"(?:put|place|stack|set|move|then)"
+#: a whole placement with nothing between its words but words ("the red block on top of the blue one")
+_PAIR = rf"(?:the\s+)?{_COL}{_NAME}\s+{_REL}\s+(?:the\s+)?{_COL}{_NAME}"
+_NUMBERS = r"(?:one|two|three|four|first|second|third|fourth|[1-4])"
+
+_REWRITES: tuple[tuple[str, str], ...] = (
+    # "and after put green on red": after as an adverb ("afterwards") before a verb, not "after <clause>"
+    (rf"\band\s+after\s+(?={_VERB}\b)", "and then "),
+    # "also", "as well as", "and also" between two placements: "and"
+    (rf"(?<=[a-z])\s*,?\s+(?:and\s+also|as\s+well\s+as|also)\s+(?=(?:{_VERB}\s+)?{_PAIR})", " and "),
+    # "1. red on blue 2. green on red": "1) ... 2) ..."
+    (rf"(?:(?<=^)|(?<=\s))([1-4])\.\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", r"\1) "),
+    # "step one red on blue step two green on red": the steps as commas
+    (rf"\bstep\s+{_NUMBERS}\b\s*[:,.-]?\s*", ", "),
+    # "start with red on blue", "do red on blue first": the request itself
+    (rf"^\s*(?:(?:ok|okay|so|please)\W+)*(?:start|begin)\s+(?:with|by)\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", ""),
+    (rf"(?:^\s*|(?<=\bthen\s))do\s+(?=(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", ""),
+)
+_NEGATION = re.compile(r"\b(?:not|never|no|nor|neither|don'?t|dont|without|avoid|nothing)\b", re.IGNORECASE)
+#: two placements with nothing between them: "red on blue green on red"
+_BARE = re.compile(rf"({_PAIR})\s+(?=(?:{_VERB}\s+)?{_PAIR})", re.IGNORECASE)
+
+
+def joined(text: str) -> str:
+    """``text`` with the joints between its placements written as the parser reads them
+    (see the module docstring); unchanged when it has none."""
+    out = text
+    for pattern, repl in _REWRITES:
+        out = re.sub(pattern, repl, out, flags=re.IGNORECASE)
+    if not _NEGATION.search(out):  # "don't put red on blue green on yellow": neither, or only the first?
+        out = _BARE.sub(r"\1, then ", out)
+    out = re.sub(r"^\s*,\s*", "", re.sub(r"\s*,\s*,", ",", out))
+    return out if out.strip() else text
