@@ -19,6 +19,7 @@ R, G, Y, B = "red", "green", "yellow", "blue"
     ("start with red on blue, then do green on yellow", [(R, B), (G, Y)]),
     ("do red on blue first and then green on red", [(R, B), (G, R)]),
     ("put red on blue and after put green on red", [(R, B), (G, R)]),  # was: green on red first
+    ("red on blue and after green on yellow", [(R, B), (G, Y)]),
 ])
 def test_dictated_placements_are_read_in_order(text, placements):
     p = understand(text)
@@ -28,7 +29,12 @@ def test_dictated_placements_are_read_in_order(text, placements):
 
 
 @pytest.mark.parametrize("text", ["don't put red on blue green on yellow", "never put red on blue green on yellow",
-                                  "put the red block on the blue block on the green block"])
+                                  "put the red block on the blue block on the green block",
+                                  # steps numbered against the order said (were done in the order said)
+                                  "step two red on blue step one green on yellow", "2. red on blue 1. green on yellow",
+                                  "do green on yellow last, red on blue first",
+                                  "put green on yellow, but start with red on blue",
+                                  "i put red on blue green on red"])  # told, not asked
 def test_no_joint_is_made_up_where_a_negation_or_a_relation_could_cover_both(text):
     assert understand(text).kind != "stack"
 

@@ -46,6 +46,9 @@ NOT_EXECUTED = [
     # a condition said as a question, a fallback (were executed)
     "should green be on yellow, put red on blue", "if you can't put red on blue, put it on green",
     "if you cannot put red on green, put it on blue",
+    # the person asks about their own doing; how blocks should stay (were executed)
+    "should I put red on blue?", "can I put red on blue?", "put green on red and leave yellow on blue",
+    "I put red on blue",
     # which block, said by a place in a row or a stack
     "put the first block on blue", "put red on the top block", "put the middle one of the stack on yellow",
     # in the air, toward, a place named after a block
@@ -99,6 +102,8 @@ def test_what_the_parser_must_not_execute(text):
     ("build a tower with blue at the bottom, then red, then green", [("red", "blue"), ("green", "red")]),
     ("stack the blocks blue, yellow and red, from the bottom up", [("yellow", "blue"), ("red", "yellow")]),
     ("put the red blok on the blue bick", [("red", "blue")]),  # typos of a block's name
+    ("can I get red on blue?", [("red", "blue")]),  # a request, not a question about the person's doing
+    ("could I ask you to put red on blue", [("red", "blue")]),
     ("Task: red on blue.", [("red", "blue")]),  # words that change nothing (were unknown: refused)
     ("red on bleu asap", [("red", "blue")]),
     ("put the red guy on the blue guy", [("red", "blue")]),

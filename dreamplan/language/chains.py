@@ -28,18 +28,20 @@ _PAIR = rf"(?:the\s+)?{_COL}{_NAME}\s+{_REL}\s+(?:the\s+)?{_COL}{_NAME}"
 _NUMBERS = r"(?:one|two|three|four|first|second|third|fourth|[1-4])"
 
 _REWRITES: tuple[tuple[str, str], ...] = (
-    # "and after put green on red": after as an adverb ("afterwards") before a verb, not "after <clause>"
-    (rf"\band\s+after\s+(?={_VERB}\b)", "and then "),
+    # "and after put green on red", "and after green on red": after as "afterwards", not "after <clause>"
+    (rf"\band\s+after\s+(?={_VERB}\b|(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", "and then "),
     # "also", "as well as", "and also" between two placements: "and"
     (rf"(?<=[a-z])\s*,?\s+(?:and\s+also|as\s+well\s+as|also)\s+(?=(?:{_VERB}\s+)?{_PAIR})", " and "),
-    # "1. red on blue 2. green on red": "1) ... 2) ..."
-    (rf"(?:(?<=^)|(?<=\s))([1-4])\.\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", r"\1) "),
-    # "step one red on blue step two green on red": the steps as commas
-    (rf"\bstep\s+{_NUMBERS}\b\s*[:,.-]?\s*", ", "),
     # "start with red on blue", "do red on blue first": the request itself
     (rf"^\s*(?:(?:ok|okay|so|please)\W+)*(?:start|begin)\s+(?:with|by)\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", ""),
     (rf"(?:^\s*|(?<=\bthen\s))do\s+(?=(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", ""),
 )
+#: numbered steps: "1. red on blue 2. green on red" (as "1) ... 2) ..."), "step one ... step two ..." (as
+#: "..., then ..."); only numbered 1, 2, 3, ... in the order said ("step two ... step one ..." is left as said)
+_NUMBERED = (rf"(?:(?<=^)|(?<=\s))([1-4])\.\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})",
+             rf"\bstep\s+({_NUMBERS})\b\s*[:,.-]?\s*")
+_ORDINAL = {"one": 1, "two": 2, "three": 3, "four": 4, "first": 1, "second": 2, "third": 3, "fourth": 4,
+            "1": 1, "2": 2, "3": 3, "4": 4}
 _NEGATION = re.compile(r"\b(?:not|never|no|nor|neither|don'?t|dont|without|avoid|nothing)\b", re.IGNORECASE)
 #: two placements with nothing between them: "red on blue green on red"
 _BARE = re.compile(rf"({_PAIR})\s+(?=(?:{_VERB}\s+)?{_PAIR})", re.IGNORECASE)
@@ -50,7 +52,15 @@ def joined(text: str) -> str:
     (see the module docstring); unchanged when it has none."""
     out = text
     for pattern, repl in _REWRITES:
+        if pattern.startswith("(?:^\\s*|") and re.search(r"\b(?:last|lastly|finally)\b", out, re.IGNORECASE):
+            continue  # "do green on yellow last, red on blue first": the order is the words', not the text's
         out = re.sub(pattern, repl, out, flags=re.IGNORECASE)
+    for k, pattern in enumerate(_NUMBERED):
+        numbers = [_ORDINAL[n.lower()] for n in re.findall(pattern, out, re.IGNORECASE)]
+        if numbers and numbers == list(range(1, len(numbers) + 1)):
+            seen = iter(range(len(numbers)))
+            out = re.sub(pattern, lambda m: f"{m.group(1)}) " if k == 0 else (", then " if next(seen) else ", "),
+                         out, flags=re.IGNORECASE)
     if not _NEGATION.search(out):  # "don't put red on blue green on yellow": neither, or only the first?
         out = _BARE.sub(r"\1, then ", out)
     out = re.sub(r"^\s*,\s*", "", re.sub(r"\s*,\s*,", ",", out))

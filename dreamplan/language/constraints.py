@@ -27,12 +27,13 @@ _LIST = rf"(?:the\s+)?{_COL}{_NAME}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_C
 _LEAD = r"(?:[,;]?\s*(?:\band\b|\bbut\b|\bplease\b|\bjust\b|\balso\b|\bwhile\b)\s*)*"
 #: where a list of blocks that stay can begin: not inside a placement ("put red on blue, green stays")
 _START = r"(?:^|(?<=[,;.:!?])|(?<=\band\b)|(?<=\bbut\b))\s*"
-_STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+(?:it|they)\s+(?:is|are)|"
+_STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|as\s+(?:it|they)\s+(?:is|are)|"
           r"where\s+(?:it|they)\s+(?:is|are))")
 _PHRASES = [
     rf"{_LEAD}\b(?:leave|keep|leaving|keeping)\s+(?P<c>{_LIST})\s+{_STILL}\b",
     rf"{_LEAD}\b(?:without|not)\s+(?:moving|touching|disturbing|bumping)\s+(?P<c>{_LIST})",
     rf"{_START}(?P<c>{_LIST})\s+(?:stays?|remains?|should\s+stay|must\s+stay)\s+{_STILL}\b",
+    rf"{_START}(?P<c>{_LIST})\s+(?:must|should|shall|may)\s*(?:not|n't)\s+(?:move|be\s+moved|be\s+touched)\b",
     rf"{_LEAD}\b(?:stay|keep)\s+(?:well\s+)?(?:away|clear)\s+(?:from|of)\s+(?P<c>{_LIST})",
 ]
 _REST = [

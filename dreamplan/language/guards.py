@@ -64,6 +64,9 @@ _LIKE = frozenset({"like", "love"})  #: told after a subject ("i like ..."), unl
 _SUBJECTS = frozenset({"i", "we", "you", "they", "he", "she", "really", "also", "kinda", "just", "always"})
 _ASKING = frozenset({"would", "i'd", "we'd", "you'd", "'d", "d", "should"})
 _TIME_AGO = frozenset({"time", "week", "night", "round", "attempt", "try", "month", "year", "session"})
+#: "should I ...", "can I ...": a question about the person's own doing
+_SELF_MODALS = frozenset({"should", "shall", "can", "could", "may", "must", "might", "do", "did", "would"})
+_SELF_VERBS = frozenset({"put", "place", "stack", "move", "set", "pick", "lift", "grab", "take", "build", "pile"})
 #: the person is not sure, or names only what not to use
 _UNSURE = frozenset({"unsure", "uncertain", "undecided", "whether", "dunno", "wondering", "neither"})
 _UNSURE_PHRASES = (("not", "sure"), ("no", "idea"), ("not", "certain"), ("do", "not", "know"), ("not", "know"),
@@ -193,7 +196,9 @@ def _told(toks: Sequence[Token], words: Sequence[str]) -> str | None:
         told = w in _TOLD or (w in _LIKE and i > 0 and words[i - 1] in _SUBJECTS
                               and not (i > 1 and words[i - 2] in _ASKING)) or (
             w == "last" and i + 1 < len(words) and words[i + 1] in _TIME_AGO) or (
-            w == "once" and i > 0 and words[i - 1] in ("i", "you", "we", "they", "he", "she"))
+            w == "once" and i > 0 and words[i - 1] in ("i", "you", "we", "they", "he", "she")) or (
+            w in ("put", "placed", "stacked", "moved", "set") and i > 0 and words[i - 1] in ("i", "we") and
+            (i == 1 or toks[i - 2].clause != toks[i].clause))
         if not told:
             continue
         start = i
@@ -382,7 +387,55 @@ def corrections_said(toks: Sequence[Token]) -> list[tuple[str, str, str]]:
     return out
 
 
-_RULES = (_unsure, _unsaid, _condition, _told, _repeat, _hover, _place_of_block, _ordinal, _rest)
+def _late_first(toks: Sequence[Token], words: Sequence[str]) -> str | None:
+    """A placement said later that is to be done first ("put green on yellow, but start
+    with red on blue", "do green on yellow last, red on blue first"): the order said
+    and the order meant differ ("..., but first put red on blue" the sequence parser
+    reads)."""
+    first_colour = next((t.clause for t in toks if t.colour is not None), None)
+    if first_colour is None:
+        return None
+    for i, w in enumerate(words):
+        late = toks[i].clause > first_colour and any(t.colour is not None for t in toks[:i])
+        if late and w in ("start", "begin") and i + 1 < len(words) and words[i + 1] in ("with", "by"):
+            return (f"'{_said(toks, i, _clause_end(toks, i))}' asks for a placement said later to be done first; "
+                    "nothing will move; say the placements in the order to do them, for example 'put red on blue, "
+                    "then green on yellow'")
+        if w in ("last", "lastly") and any(x in ("first", "firstly") for x in words[i:]):
+            return ("the instruction orders its placements with 'last' and 'first' against the order it says them "
+                    "in; nothing will move; say the placements in the order to do them")
+    return None
+
+
+def _leave_on(toks: Sequence[Token], words: Sequence[str]) -> str | None:
+    """"leave yellow on blue", "keep red on top of green": how the blocks should stay,
+    which in a scene where they do not stand so would be a placement nobody asked for."""
+    for i, w in enumerate(words[:-2]):
+        if w in ("leave", "keep", "leaving", "keeping"):
+            j = next((k for k in range(i + 1, min(i + 4, len(toks))) if toks[k].colour is not None), None)
+            if j is not None and j + 1 < len(words) and words[j + 1] in ("on", "onto", "atop", "upon", "top", "block",
+                                                                         "cube", "one") and \
+                    any(x in ("on", "onto", "atop", "upon") for x in words[j + 1:j + 3]):
+                return (f"'{_said(toks, i, _clause_end(toks, i))}' says how blocks should stay, not which block to "
+                        "put on which; nothing will move; say only what to do, for example 'put red on blue'")
+    return None
+
+
+def _asks_for_self(toks: Sequence[Token], words: Sequence[str]) -> str | None:
+    """"should I put red on blue?", "can I put ...": the person asks about their own
+    doing (advice, permission), not for the robot's ("can I get red on blue?", "can I
+    ask you to ..." ask)."""
+    for i in range(len(words) - 2):
+        if (i == 0 or toks[i - 1].clause != toks[i].clause) and words[i] in _SELF_MODALS and words[i + 1] == "i" \
+                and words[i + 2] in _SELF_VERBS:
+            return (f"'{_said(toks, i, _clause_end(toks, i))}' asks what the person should or may do; the planner "
+                    "does not answer questions; nothing will move; say what the robot should do, for example 'put "
+                    "red on blue'")
+    return None
+
+
+_RULES = (_unsure, _unsaid, _condition, _told, _repeat, _hover, _place_of_block, _ordinal, _rest, _late_first,
+          _leave_on, _asks_for_self)
 
 
 def _expanded(toks: Sequence[Token], k: int) -> bool:

@@ -9,8 +9,8 @@ how it was read.
 
 Only repairs that are marked are read, and only with the four block colours:
 
-- a **cue** says a repair: "I mean(t)", "sorry", "(or) rather", "actually", "oops",
-  "whoops", "correction", "make that / it", "scratch that", "wait", "nope", "my bad",
+- a **cue** says a repair: "I mean(t)", "sorry", "(or) rather" (not "rather than"),
+  "actually", "oops", "whoops", "correction", "hang on", "hold on", "make that / it", "scratch that", "wait", "nope", "my bad",
   "my mistake", "typo"; a bare "no" counts before the place said again ("on yellow no on
   blue") or "the" ("the red no the green one"), else only with punctuation before it
   and after it, or with a comma or dash after the colour it brings ("red, no, green",
@@ -32,15 +32,17 @@ its reading would still use (:func:`dreamplan.language.guards.corrections_said`)
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 
-__all__ = ["self_repaired"]
+__all__ = ["self_repaired", "unread_repair"]
 
 _COLOUR = r"(?:red|green|yellow|blue)"
 _NOUN = r"(?:\s+(?:block|cube|one|box|brick|piece))?"
 #: what separates the parts of a repair: punctuation with spaces around, or spaces
 _SEP = r"(?:\s*(?:[,;:()!?]|\.{1,3}|-{1,2}|\u2013|\u2014)\s*)+|\s+"
 _HESITATION = r"(?:hmm+|er+m?|uh+|um+|oh|ah)"
-_STRONG = (r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather|actually|oops|whoops|correction|"
+_STRONG = (r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather(?!\s+than)|actually|oops|whoops|correction|"
+           r"hang\s+on|hold\s+on|"
            r"make\s+(?:that|it)|scratch\s+that|wait|nope|my\s+bad|my\s+mistake|typo)")
 _UNIT = rf"(?:{_STRONG}|no|{_HESITATION})"
 _CUE = rf"{_UNIT}(?:(?:{_SEP}){_UNIT})*"
@@ -57,8 +59,18 @@ _PLACEMENT_FIRST = re.compile(
     rf"^(?:(?:put|place|stack|set|move|do|make\s+it)\s+)?(?:the\s+)?{_COLOUR}\b[\w\s']*?\b{_REL}\b[\w\s']*?"
     rf"\b{_COLOUR}\b", re.IGNORECASE)
 #: the words before a cue that make what follows the next step, not a repair ("..., then, sorry, ...")
-_SEQUENCE_END = re.compile(r"\b(?:then|and|next|after|afterwards|also|first|second)\W*$", re.IGNORECASE)
+#: what may stand between a placement and the cue that repairs it: punctuation and hesitations only
+#: ("put red on blue, then, sorry, ...", "..., after that, oops, ...": a next step, not a repair)
+_BETWEEN = re.compile(rf"(?:\s+(?:block|cube|one|box|brick|piece)\b)?(?:\s|[,;:()!?.]|-|\u2013|\u2014|"
+                      rf"\b{_HESITATION}\b)*", re.IGNORECASE)
+#: words that add to what was said or order it, rather than replace it ("put green on red too")
+_ADDING = re.compile(r"\b(?:too|also|as\s+well|first|then|again|next|afterwards|later|before|after|another|"
+                     r"additionally|plus)\b", re.IGNORECASE)
+#: after a colour brought by a cue: a clause of its own ("actually green is fine where it is"), not a repair
+_CLAUSE_AFTER = re.compile(r"\s+(?:is|are|was|were|stays?|remains?|should|must|can|could|will|would|looks?|seems?|"
+                           r"'s|isn't|doesn't|goes)\b", re.IGNORECASE)
 _MAX_REPAIRS = 3
+Request = Callable[[str], bool]
 
 
 def _units(cue: str) -> list[str]:
@@ -84,14 +96,21 @@ def _marked(m: "re.Match[str]", after: str) -> bool:
     return _punctuated(m.group("s2")) or bool(re.match(r"\s*(?:[,;)]|-|\u2013|\u2014)", after))
 
 
-def _placement_repair(text: str) -> tuple[str, str] | None:
+def _placement_repair(text: str, is_request: Request) -> tuple[str, str] | None:
     """``text`` with a placement repaired ("put red on blue, I mean green on blue" ->
-    "green on blue"), and the text before; or None."""
+    "green on blue"), and the text before; or None. The words before the cue must be
+    a request of that one placement and nothing else (``is_request``: not "should I
+    put red on blue", "never put red on blue", "I hate red on blue"); the words after
+    it one placement that adds nothing ("..., actually, put green on red too")."""
     for m in _CUE_AT.finditer(text):
         left, right = text[:m.start()], text[m.end():]
-        if not _marked(m, right) or _SEQUENCE_END.search(left):
+        if not _marked(m, right):
             continue
-        if len(_PLACEMENT.findall(left)) == 1 and _PLACEMENT_FIRST.match(right):
+        placed = list(_PLACEMENT.finditer(left))
+        if len(placed) != 1 or not _BETWEEN.fullmatch(left[placed[0].end():]):
+            continue
+        if _PLACEMENT_FIRST.match(right) and not _ADDING.search(re.split(r"[,;.!?]", right, maxsplit=1)[0]) \
+                and is_request(left):
             return right, text
     return None
 
@@ -107,21 +126,27 @@ def _colour_repair(text: str) -> tuple[str, str] | None:
         if not strong and not m.group("rel") and re.fullmatch(rf"{_NOUN}[\s.!?]*", after, re.IGNORECASE) and \
                 _PLACEMENT.search(text[:m.start("s1")]):
             continue  # "put red on blue. No, green.": green instead of red, or of blue?
-        if re.match(rf"{_NOUN}\s+{_REL}\b", after, re.IGNORECASE) and re.search(
-                rf"\b{_REL}\s+(?:the\s+)?$", text[:m.start()], re.IGNORECASE):
+        a_is_place = re.search(rf"\b{_REL}\s+(?:the\s+)?$", text[:m.start()], re.IGNORECASE)
+        if re.match(rf"{_NOUN}\s+{_REL}\b", after, re.IGNORECASE) and a_is_place:
             continue  # "..., then green on red, sorry, yellow on green": a place, then a whole placement
+        if m.group("rel") and not a_is_place:
+            continue  # "put red, sorry, on blue": the place follows the pick, nothing is repaired
+        if _CLAUSE_AFTER.match(after) or _ADDING.search(re.split(r"[,;.!?]", after, maxsplit=1)[0]):
+            continue  # "put red on blue, actually green is fine where it is"; "..., sorry, green as well"
         said = text[m.start():m.end()]
         return text[:m.start()] + (m.group("the") or "") + m.group("b") + after, said
     return None
 
 
-def self_repaired(text: str) -> tuple[str, tuple[str, ...]]:
+def self_repaired(text: str, is_request: Request = lambda _: True) -> tuple[str, tuple[str, ...]]:
     """``text`` with its marked self-repairs applied (see the module docstring), and
     how each repair was read (``"read 'green, I mean red' as 'red'"``); the text unchanged and
-    ``()`` when it has none."""
+    ``()`` when it has none. ``is_request(words)``: the words before a cue are a plain
+    request of one placement (the parser's verdict; a question, a condition, a story
+    or a prohibition before the cue is no placement to repair)."""
     notes: list[str] = []
     for _ in range(_MAX_REPAIRS):
-        got = _placement_repair(text)
+        got = _placement_repair(text, is_request)
         kind = "placement"
         if got is None:
             got, kind = _colour_repair(text), "colour"
@@ -134,3 +159,35 @@ def self_repaired(text: str) -> tuple[str, tuple[str, ...]]:
             notes.append(f"read {said.strip()!r} as {re.findall(_COLOUR, said, re.IGNORECASE)[-1].lower()!r}")
         text = new
     return text, tuple(notes)
+
+
+#: a cue after a whole placement followed by more words: a repair or an addition not read above
+_TAKE_BACK = r"(?:never\s+mind|nevermind|forget\s+(?:it|that)|cancel\s+that|scratch\s+that)"
+_CUE_AFTER_PLACEMENT = re.compile(
+    rf"(?P<pair>{_PLACEMENT.pattern})(?P<sep>{_SEP})(?P<lead>(?:(?:no|nope|then|and|but|next|after\s+that|"
+    rf"step\s+\w+|[1-4][.)])(?:{_SEP}))*)"
+    rf"(?P<cue>(?:{_STRONG}|{_TAKE_BACK})(?:(?:{_SEP}){_UNIT})*)(?P<rest>.*)$", re.IGNORECASE | re.DOTALL)
+#: a cue led or followed by these adds a step rather than replacing one ("..., then sorry, green on red")
+_ADDS_LEAD = re.compile(r"\b(?:then|and|next|after|also|plus|step)\b|[1-4][.)]", re.IGNORECASE)
+_DOES = re.compile(rf"\b(?:{_COLOUR}|put|place|stack|move|set|leave|do|it|there|nothing)\b", re.IGNORECASE)
+
+
+def unread_repair(text: str) -> tuple[str, tuple[str, str], bool] | None:
+    """A correction :func:`self_repaired` did not read, or None: a cue after a whole
+    placement followed by more that names a block or says to do something ("put red on
+    blue, sorry, I forgot, green on red too", "..., no I mean put green there", "...
+    never mind put green on red"). Returns the words from the cue on, the placement
+    before it (pick, place) and whether the words after it add or order ("too",
+    "first"). The parser decides with these: an addition after a cue, or the
+    placement before a cue still in its reading, is refused (what is taken back or
+    added is not clear); "put red on blue, wait, put it on green instead", read as red
+    on green, runs. A cue with nothing after it ("put red on blue, sorry") is
+    politeness, not a correction."""
+    m = _CUE_AFTER_PLACEMENT.search(text)
+    if m is None or not _DOES.search(m.group("rest")):
+        return None
+    colours = [c.lower() for c in re.findall(_COLOUR, m.group("pair"), re.IGNORECASE)]
+    pick, place = colours[0], colours[-1]
+    adds = bool(_ADDING.search(m.group("rest")) or _ADDS_LEAD.search(m.group("lead"))
+                or re.match(r"\W*(?:and|then|next|also|plus)\b", m.group("rest"), re.IGNORECASE))
+    return (m.group("lead") + m.group("cue") + m.group("rest")).strip(), (pick, place), adds

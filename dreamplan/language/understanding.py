@@ -717,11 +717,24 @@ def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:
     """``parse`` of ``text`` with its self-repairs applied ("put green, I mean red, on
     blue": as corrected, :mod:`dreamplan.language.repairs`), saying how they were read."""
     from dreamplan.language.constraints import KEPT_REST, kept_still
-    from dreamplan.language.repairs import self_repaired
+    from dreamplan.language.repairs import self_repaired, unread_repair
 
-    text, repairs = self_repaired(text)
+    # a repair of the placement before a cue only when those words are a plain request of it
+    asked = "?" if text.rstrip().endswith("?") else ""  # "should I put red on blue, or rather ...?"
+    text, repairs = self_repaired(text, lambda words: _understand_one(words + asked).kind == "stack")
+    unread = None if repairs else unread_repair(text)
     text, kept, said = kept_still(text)  # "..., and leave yellow alone": a block not to touch, not to move
     p = parse(text)
+    if unread is not None and p.kind in ("stack", "ambiguous"):
+        cue, before, adds = unread
+        pairs = [(a.colour_words[:1], b.colour_words[:1]) for a, b in p.placements]
+        if adds or ((before[0],), (before[1],)) in pairs:
+            # "put red on blue, sorry, I forgot, green on red too": added or taken back? "..., I mean leave it
+            # alone": red on blue would still be done
+            return Parse("unsupported", f"'{cue}' corrects or adds to '{before[0]} on {before[1]}', and what is "
+                                        "meant is not clear; nothing will move; say it again the way it should be "
+                                        "done, for example 'put red on blue, then green on red'",
+                         corrections=p.corrections, unknown_words=p.unknown_words)
     if kept and p.kind in ("stack", "ambiguous"):
         named = [c for c in kept if c != KEPT_REST]
         used = [c for a, b in p.placements for c in (*a.colour_words, *b.colour_words) if c in named]
@@ -759,7 +772,7 @@ def _understand_repaired(text: str) -> Parse:
         return guarded
     p = _understand_sequence(text)
     if p is None:
-        p = understand_one(text)
+        p = _understand_one(text)
     if p.kind in ("stack", "ambiguous"):
         clauses = _said_clauses(text)
         pairs = _on_pairs(text)
@@ -1481,7 +1494,7 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
     it is not one. ``prev``: the pick of the placement before (None for the first)."""
     text = _said(toks)
     if toks and toks[0].norm in _CORRECTION_START:
-        return understand_one(text)
+        return _understand_one(text)
     place_override = None
     extra: dict[str, str] = {}
     if prev is not None:
@@ -1500,7 +1513,7 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
                      and re.search(rf"\b{re.escape(t.norm)}\b", fixed)}
             place_override = Reference(colour_words=prev.colour_words if prev.explicit else (), text=pron,
                                        previous=True)
-    p = understand_one(text)
+    p = _understand_one(text)
     if extra:
         p = replace(p, corrections={**p.corrections, **extra})
     if p.kind not in ("stack", "ambiguous") or p.pick is None or p.place is None or p.both_orders:
@@ -1661,7 +1674,15 @@ def _understand_sequence(text: str) -> Parse | None:
     pieces: list[list[_SeqTok]] = []
     results: list[_Placement | Parse] = []
     prev: Reference | None = None
-    for piece in ordered:
+    for k, piece in enumerate(ordered):
+        cue = next((t for t in piece if not t.punct), None)
+        if k > 0 and cue is not None and cue.norm in _RETRACT and isinstance(results[-1], _Placement) and isinstance(
+                _placement_part([t for t in piece if t is not cue], prev), _Placement):
+            # "1) red on blue 2) oops green on red", "..., then sorry green on red": the next step, or the one
+            # before taken back? (it was read as the last placement alone)
+            return Parse("unsupported", f"part {k + 1} of the instruction ('{_said(piece)}') starts with "
+                                        f"'{cue.said}': a next placement, or one taken back? nothing will move; "
+                                        f"{_ORDER_HELP}")
         got = _placement_part(piece, prev)
         pieces.append(piece)
         results.append(got)
