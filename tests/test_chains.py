@@ -43,3 +43,15 @@ def test_no_joint_is_made_up_where_a_negation_or_a_relation_could_cover_both(tex
                                   "put red on blue after you put green on yellow", "step back and put red on blue"])
 def test_text_without_such_a_joint_is_unchanged(text):
     assert joined(text) == text
+
+
+def test_long_or_repetitive_input_is_read_and_too_long_input_refused():
+    # nested repeats in the separators took 15-30 s on these 60-100 characters, and one never ended:
+    # this test would hang again if they came back
+    from dreamplan.language.understanding import PARSE_MAX_CHARS
+
+    for text in ("put red on blue" + " and" * 20 + " x", "put red on blue" + " !  " * 11 + "ok",
+                 "put red on blue" + " ?  " * 13 + "x", ("put red on blue " * 40)[:PARSE_MAX_CHARS]):
+        assert understand(text).kind in ("stack", "ambiguous", "unsupported", "unknown", "impossible")
+    p = understand("put red on blue " * 40)
+    assert p.kind == "unsupported" and f"at most {PARSE_MAX_CHARS}" in p.reason

@@ -43,3 +43,14 @@ def test_a_block_not_named_is_not_one_to_leave_alone():
 @pytest.mark.parametrize("text", ["put red on blue", "leave the red block alone", "put red on blue and leave it"])
 def test_text_without_such_a_phrase_or_with_nothing_else_is_read_as_said(text):
     assert kept_still(text) == (text, (), ())
+
+
+@pytest.mark.parametrize("text", ["don't leave red alone, put it on blue", "leave green alone, put it on blue"])
+def test_a_phrase_under_a_negation_or_before_a_pronoun_is_not_taken_out(text):
+    # "it" would have been read with red (green) excluded: some other block moved
+    assert kept_still(text)[1] == () and understand(text).kind != "stack"
+
+
+def test_a_block_followed_by_its_place_is_no_block_to_leave_alone():
+    p = understand("put red on blue without touching yellow and green on red")
+    assert [(a.colour_words[0], b.colour_words[0]) for a, b in p.placements] == [("red", "blue"), ("green", "red")]

@@ -49,6 +49,12 @@ NOT_EXECUTED = [
     # the person asks about their own doing; how blocks should stay (were executed)
     "should I put red on blue?", "can I put red on blue?", "put green on red and leave yellow on blue",
     "I put red on blue",
+    # fallbacks, and words close to filler words (were executed: "failing" was read as "darling")
+    "put red on blue, failing that green on yellow", "put red on blue, or failing that, on green",
+    "put red on blue; failing that, put it on green", "put red on blue, otherwise on green",
+    "put red on blue, if not put green on red", "put red on blue, or rather not",
+    # a negation with a keyboard's other apostrophes
+    "Don\u2019t put red on blue green on yellow", "don`t put red on blue", "don\u00b4t put red on blue",
     # which block, said by a place in a row or a stack
     "put the first block on blue", "put red on the top block", "put the middle one of the stack on yellow",
     # in the air, toward, a place named after a block

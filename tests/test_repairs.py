@@ -21,15 +21,13 @@ R, G, Y, B = "red", "green", "yellow", "blue"
     ("put red -- no, green -- on blue", [(G, B)]),
     ("put red, or rather green, on blue", [(G, B)]),
     ("put red or rather green on blue", [(G, B)]),
-    # a colour repaired, the place
-    ("put red on yellow, oops I meant blue", [(R, B)]),
-    ("put red on green actually blue", [(R, B)]),
+    # a colour repaired, the place (said again with its relation, or followed by more)
+    ("put red on yellow, oops I meant on blue", [(R, B)]),
+    ("put red on yellow, sorry, blue, then green on red", [(R, B), (G, R)]),
     ("put red on green, no, on blue", [(R, B)]),
     ("put red on yellow no on blue", [(R, B)]),  # was: red on yellow
     ("put red on yellow no no on blue", [(R, B)]),
     ("put red on blue, or rather on green", [(R, G)]),
-    ("put red on blue. Actually make that green.", [(R, G)]),
-    ("put red onto green, err make it yellow", [(R, Y)]),
     ("place the red cube on the green, I mean the blue, cube", [(R, B)]),
     # a placement repaired
     ("put red on blue, i mean green on blue", [(G, B)]),
@@ -60,7 +58,9 @@ def test_a_marked_repair_is_read_as_corrected(text, placements):
     "put red on blue no yellow",  # no mark: "not yellow"?
     "put red on blue, no green",  # "no green" may forbid green
     "put red on blue, er, green",  # a hesitation is no repair: red or green?
-    "Put red on blue. No, green.",  # green instead of red, or of blue?
+    "Put red on blue. No, green.",  # green instead of red, or of blue? whatever the cue
+    "Put red on blue. Actually, green.", "put red on blue sorry green", "put red on yellow, oops I meant blue",
+    "put red on blue. Actually make that green.",
     "put the red one on blue.. no the yellow one",
     "put red on top of green... hmm no, blue",
     "put the yellow, errr, the green block onto red",

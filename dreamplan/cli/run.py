@@ -349,7 +349,7 @@ def _summary(report: dict, out_dir: Path) -> None:
     for note in report.get("notes") or []:
         con.print(f"note: {escape(note)}")
     if report.get("stopped"):
-        con.print(f"stopped: {report['stopped']}")
+        con.print(f"stopped: {escape(report['stopped'])}")
     if report.get("controller_error"):
         con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
     pe = report["placement_error_cm"]

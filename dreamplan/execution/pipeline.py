@@ -579,12 +579,17 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     for name in (injector.names if injector is not None else ()):
         if name not in fired:  # its moment never came (a block on a tower not missed, a step not reached)
             notes.append(f"fault '{name}' was asked for but never applied in this run")
-    if not episode.success and run.stopped is None:  # every step went through, and still: say what is off
-        seen = next((c["reason"] for a in run.attempts for c in a.checks if not c.get("ok", True)), None)
+    if not episode.success and run.stopped is None and not any("hand risen" in n for n in notes):
+        # every step went through, and the run failed: say why
+        from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
+
+        last = run.attempts[-1] if run.attempts else None
+        seen = next((c["reason"] for c in (last.checks if last else ()) if not c.get("ok", True)), None)
         notes.append(("the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)"
                                                           if not replan else "")) if seen else
                      f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
-                     f"{episode.placement_z_m * 100:.2f} cm in z (limits 1.5 / 0.5 cm)")
+                     f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / "
+                     f"{SUCCESS_Z_M * 100:g} cm)")
     extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
                   "stopped": run.stopped, "controller_error": run.controller_error, "notes": notes})
     images = pics.finish()

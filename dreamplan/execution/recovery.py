@@ -45,8 +45,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal, PoseGoal
 
-__all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "NextPlan", "Attempt", "RecoveredEpisode", "PlannerLoop",
-           "RetryGoals", "next_plan", "trim_repeats", "execute_with_recovery"]
+__all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode",
+           "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats", "execute_with_recovery"]
 
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
@@ -213,8 +213,9 @@ class RetryGoals:
     - ``move`` and ``release``: above the target where the monitor last saw it whole
       (after ``align`` or ``lift``, see :class:`~dreamplan.perception.monitor.StepMonitor`),
       or where the attempt's first view saw it when that view shows clearly more of it
-      (``TARGET_VIEW_RATIO``) or sees it moved (more than ``SIGHTING_MOVED_M`` away),
-      ``HOVER_HEIGHT`` above its top and then just on it.
+      (``TARGET_VIEW_RATIO``), ``HOVER_HEIGHT`` above its top and then just on it (a
+      target moved since is seen anew: the monitor replaces a sighting that moved,
+      and an attempt with the block in the hand looks again from the start pose first).
 
     Every goal falls back on the actor's when the block is not seen.
     """
@@ -264,49 +265,62 @@ class RetryGoals:
         """Where to place on ``colour``: where the monitor last saw it whole, unless the
         attempt's first view shows more of it (a view after ``lift`` may have the arm
         or the held block hide part of a target close by, which shifts its centre)."""
-        from dreamplan.perception.monitor import SIGHTING_MOVED_M
-
         later = self.last_seen.get(colour)
         first = (self.first_seen or {}).get(colour)
         if later is None or (first is not None and first.pixels > later.pixels / TARGET_VIEW_RATIO):
             return first if first is not None else later
-        if first is not None and float(np.linalg.norm(np.asarray(first.position[:2]) -
-                                                      np.asarray(later.position[:2]))) > SIGHTING_MOVED_M:
-            return first  # moved since the monitor saw it whole: where the attempt's first view sees it
         return later
 
 
 PUT_BACK_CLEAR_M = 0.06  #: the start spot of a block is free when no other block is seen this close [m]
 
 
-def _put_back(sim: "Sim", controller: "Controller", block: str, origin: "BlockSighting | None",
-              obs: "Observation", camera: "CameraModel", step_timeout_s: float | None, trusted: bool) -> str:
-    """Put the held ``block`` down where the camera saw it before the run (``origin``)
-    when that spot is free, and rise; what was done, for the person. ``trusted``: the
-    controller did not misbehave (else it is not used again and the block stays held)."""
+@dataclass(frozen=True)
+class PutBack:
+    """A held ``block`` to put down where the camera saw it before the run (``origin``,
+    None: not seen), with the camera's calibration, the current observation
+    (``observe()``) and the controller's step time limit [s]."""
+
+    block: str
+    origin: "BlockSighting | None"
+    camera: "CameraModel"
+    observe: Callable[[], "Observation"]
+    step_timeout_s: float | None
+
+
+def _put_back(sim: "Sim", controller: "Controller", job: PutBack, trusted: bool) -> str:
+    """Put the held block down where it started when that spot is free, rise, and look
+    whether it stands there; what was done, for the person. ``trusted``: the controller
+    did not misbehave (else it is not used again and the block stays held)."""
     from dreamplan.execution.episode import execute_goal, retreat
     from dreamplan.perception.blocks import locate_blocks
     from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, RELEASE_CLEARANCE, PoseGoal
 
-    still = f"{block} is still held in the gripper"
+    block, still = job.block, f"{job.block} is still held in the gripper"
     if not trusted:
         return f"{still} (the controller misbehaved, so it was not used to put it down)"
-    if origin is None:
+    if job.origin is None:
         return f"{still} (where it started was not seen, so it was not put down)"
-    x, y = (float(v) for v in origin.position[:2])
-    near = [c for c, s in locate_blocks(obs, camera).items() if c != block and s is not None and
-            float(np.hypot(s.position[0] - x, s.position[1] - y)) < PUT_BACK_CLEAR_M]
-    if near:
-        return f"{still} (where it started is taken by {' and '.join(near)}, so it was not put down)"
+    x, y = (float(v) for v in job.origin.position[:2])
+
+    def near(colour: str, s: "BlockSighting | None") -> bool:
+        return s is not None and float(np.hypot(s.position[0] - x, s.position[1] - y)) < PUT_BACK_CLEAR_M
+
+    taken = [c for c, s in locate_blocks(job.observe(), job.camera).items() if c != block and near(c, s)]
+    if taken:
+        return f"{still} (where it started is taken by {' and '.join(taken)}, so it was not put down)"
     _, quat = sim.grip_pose()
     q = tuple(float(v) for v in quat)
     for g in (PoseGoal((x, y, BLOCK_SIZE / 2 + HOVER_HEIGHT), q, 0.0),
               PoseGoal((x, y, BLOCK_SIZE / 2 + RELEASE_CLEARANCE), q, 1.0)):
-        ok, msg = execute_goal(sim, controller, g, step_timeout_s)[1::2]
+        ok, msg = execute_goal(sim, controller, g, job.step_timeout_s)[1::2]
         if not ok:
             return f"{still} (putting it back where it started failed: {msg})"
-    retreat(sim, controller, step_timeout_s)
-    return f"{block} was put back down where it started"
+    retreat(sim, controller, job.step_timeout_s)
+    seen = locate_blocks(job.observe(), job.camera).get(block)
+    if near(block, seen) and seen.position[2] < 1.5 * BLOCK_SIZE:
+        return f"{block} was put back down where it started"
+    return f"{block} was let go above where it started; the camera does not see it standing there"
 
 
 def _retryable(step: "StepOutcome") -> bool:
@@ -322,7 +336,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                           on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
                           step_timeout_s: float | None = None,
                           true_goals: list["PoseGoal"] | None = None,
-                          retreat_first: bool = False) -> RecoveredEpisode:
+                          retreat_first: bool = False, home: "PoseGoal | None" = None) -> RecoveredEpisode:
     """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
 
     goal_for(subgoal): the actor's goal from the current observation (called just
@@ -336,6 +350,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     known (evaluation), recorded beside the first attempt's steps. retreat_first: the
     arm has just released a block (the previous placement of a task): the first
     attempt rises from it first (:func:`~dreamplan.execution.episode.retreat`).
+    home: the pose out of the camera's way that a new attempt starts from (default:
+    the pose at the call; a task passes its own start, not the release before).
     """
     from dataclasses import replace
 
@@ -343,7 +359,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
     from dreamplan.perception.blocks import locate_blocks
     from dreamplan.perception.grasp import stacked_grasp
-    from dreamplan.perception.monitor import HELD_OPENING, OPEN_OPENING, StepCheck, StepMonitor
+    from dreamplan.perception.monitor import HELD_OPENING, LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor
     from dreamplan.tasks import PoseGoal
 
     if max_attempts < 1:
@@ -353,8 +369,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     attempts: list[Attempt] = []
     current, source, reason = list(subgoals), "plan", "the confirmed plan"
     done = 0  # steps executed in earlier attempts
-    pos, quat = sim.grip_pose()
-    home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)  # where the run started
+    if home is None:  # where the run started (a task's later placements pass the task's start)
+        pos, quat = sim.grip_pose()
+        home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
     failed_grasps: list[tuple[float, float]] = []  # (yaw, opening) of new attempts' grasps that could not be planned
     controller_error: str | None = None  # the controller misbehaved between attempts (not in any step)
     stopped: str | None = None
@@ -407,17 +424,20 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 last_step.subgoal.with_obj:
             # right after a release the fingers hide the block and the monitor allows 3 cm; with the hand
             # risen the camera measures the placement well: hold it to the task's own limit
-            retreat(sim, controller, step_timeout_s)
-            away = monitor.check(last_step.subgoal, observe())
-            off = away.measured.get("offset_xy_m")
-            checks.append({"step": done + len(ep.steps), "hand_away": True, **away.as_dict()})
-            if away.ok and off is not None and off > SUCCESS_XY_M:
+            away = monitor.check(last_step.subgoal, observe()) if retreat(sim, controller, step_timeout_s) else None
+            off = away.measured.get("offset_xy_m") if away is not None else None
+            if away is not None and away.ok and off is not None and off > SUCCESS_XY_M:
                 away = StepCheck(False, f"{last_step.subgoal.with_obj} stands {off * 100:.1f} cm from the centre "
                                         f"of {last_step.subgoal.to_obj} (limit {SUCCESS_XY_M * 100:.1f} cm)",
                                  away.measured)
-            if not away.ok:
-                ep.steps[-1] = replace(last_step, ok=False, failure=FailureKind.NOT_ACHIEVED,
-                                       message=f"monitor, with the hand risen: {away.reason}")
+            if away is not None:
+                checks.append({"step": done + len(ep.steps), "hand_away": True, **away.as_dict()})
+            if away is not None and not away.ok:
+                if number < max_attempts:  # placed again in the next attempt
+                    ep.steps[-1] = replace(last_step, ok=False, failure=FailureKind.NOT_ACHIEVED,
+                                           message=f"monitor, with the hand risen: {away.reason}")
+                else:  # no attempt left: the placement stays, and the run says what the camera sees
+                    notes_run.append(f"with the hand risen the camera sees: {away.reason}")
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)
@@ -453,13 +473,18 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not move back to start: {msg}"
                     if kind.is_controller_error:
                         controller_error = msg
-            elif stopped is None:
+            else:
                 # a block in the hand: carry it back above the start, out of the camera's way, and look
                 # again (a target pushed while the arm hid it was aimed at where it had been)
                 _, quat_now = sim.grip_pose()
                 lookout = PoseGoal(home.position, tuple(float(v) for v in quat_now), 0.0)
-                if execute_goal(sim, controller, lookout, step_timeout_s)[1]:
+                _, ok, kind, msg = execute_goal(sim, controller, lookout, step_timeout_s)
+                if ok:
                     monitor.look(observe())
+                else:
+                    stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not carry {pick} back to look: {msg}"
+                    if kind.is_controller_error:
+                        controller_error = msg
             if stopped is None and empty and pick is not None and locate_blocks(observe(), camera).get(pick) is None:
                 # a block the camera cannot see is not grasped for: the hand would close on whatever is there
                 stopped = (f"step '{bad.subgoal}' failed ({bad.message}); {pick} is not seen by the camera "
@@ -483,11 +508,16 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     last = attempts[-1].episode
     blocks_final = last.blocks_final
     if stopped is not None and pick is not None:
-        opening = float(observe().joints[-1])
-        if HELD_OPENING[0] <= opening <= HELD_OPENING[1]:  # never left holding a block in the air
-            stopped += "; " + _put_back(sim, controller, pick, origin, observe(), camera, step_timeout_s,
-                                        trusted=controller_error is None and last.controller_error is None)
-            blocks_final = sim.block_positions()
+        now = observe()
+        if HELD_OPENING[0] <= float(now.joints[-1]) <= HELD_OPENING[1]:  # never left holding a block in the air
+            seen = locate_blocks(now, camera).get(pick)
+            if seen is not None and seen.position[2] >= LIFTED_Z_M:
+                stopped += "; " + _put_back(sim, controller, PutBack(pick, origin, camera, observe, step_timeout_s),
+                                            trusted=controller_error is None and last.controller_error is None)
+                blocks_final = sim.block_positions()
+            else:  # fingers closed on something that is not the pick seen in the hand: nothing is moved
+                stopped += (f"; the gripper is closed, and the camera does not see {pick} in it; the arm was left "
+                            "as it is")
     steps = [s for a in attempts for s in a.episode.steps]
     first = attempts[0].episode
     before_last = len(steps) - len(last.steps)

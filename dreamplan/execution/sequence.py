@@ -89,10 +89,14 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     made = [(p[-1].with_obj, p[-1].to_obj) for p in parts if p[-1].verb == "release"]
     if made != [(g.pick, g.place) for g in task.placements] or len(parts) != len(task):
         raise ValueError(f"the plan's placements {made} are not the task's ({task})")
+    from dreamplan.tasks import PoseGoal
+
     attempts: list[Attempt] = []
     runs: list[RecoveredEpisode] = []
     in_order: list[bool] = []
     done = 0
+    pos, quat = sim.grip_pose()  # out of the camera's way: where every placement's new attempt starts from
+    home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
     for j, (g, part) in enumerate(zip(task.placements, parts)):
         def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
             if on_step is not None:
@@ -104,7 +108,7 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
                                     faults=faults if j == 0 else None, on_step=step_done, on_attempt=on_attempt,
                                     step_timeout_s=step_timeout_s,
                                     true_goals=true_goals[:len(part)] if true_goals is not None and j == 0 else None,
-                                    retreat_first=j > 0)
+                                    retreat_first=j > 0, home=home)
         runs.append(run)
         attempts += run.attempts
         done += len(run.episode.steps)

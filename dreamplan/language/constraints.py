@@ -17,14 +17,19 @@ from __future__ import annotations
 
 import re
 
+from dreamplan.language.patterns import COLOUR_RE, NAME_RE
+
 __all__ = ["kept_still", "KEPT_REST"]
 
 KEPT_REST = "(the rest)"  #: what a phrase keeping every block not named ("leave the rest alone") keeps
 
-_COL = r"(?:red|green|yellow|blue)"
-_NAME = r"(?:\s+(?:block|cube|one|box|brick|piece)s?)?"
-_LIST = rf"(?:the\s+)?{_COL}{_NAME}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_COL}{_NAME})*"
-_LEAD = r"(?:[,;]?\s*(?:\band\b|\bbut\b|\bplease\b|\bjust\b|\balso\b|\bwhile\b)\s*)*"
+_COL = COLOUR_RE
+_NAME = NAME_RE
+_NOT_PLACED = r"(?!\s+(?:on|onto|atop|upon)\b)"  #: "... without touching yellow and green on red": green is a pick
+_LIST = (rf"(?:the\s+)?{_COL}{_NAME}{_NOT_PLACED}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_COL}{_NAME}"
+         rf"{_NOT_PLACED})*")
+#: words that may lead such a phrase (each matched in one way only: no nested repeats, no slow backtracking)
+_LEAD = r"(?:[\s,;]*\b(?:and|but|please|just|also|while)\b)*[\s,;]*"
 #: where a list of blocks that stay can begin: not inside a placement ("put red on blue, green stays")
 _START = r"(?:^|(?<=[,;.:!?])|(?<=\band\b)|(?<=\bbut\b))\s*"
 _STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|as\s+(?:it|they)\s+(?:is|are)|"
@@ -46,6 +51,9 @@ _REST = [
 ]
 
 
+_NEGATED = re.compile(r"\b(?:don't|dont|do\s+not|never|not)\s+(?:\w+\s+){0,1}?(?:leave|keep|let)\b", re.IGNORECASE)
+
+
 def kept_still(text: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
     """``text`` without its phrases that keep blocks as they are, the colours they keep
     (in the order said; :data:`KEPT_REST` for "the rest") and the phrases as said; the
@@ -63,4 +71,7 @@ def kept_still(text: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
     text = re.sub(r"\s+", " ", text).strip(" ,;")
     if not said or not re.search(_COL, text, re.IGNORECASE):  # nothing left to do: read as said
         return original, (), ()
+    pronoun = re.search(r"\b(?:it|them|that\s+one|this\s+one)\b", text, re.IGNORECASE)
+    if _NEGATED.search(original) or (pronoun and not re.search(_COL, text[:pronoun.start()], re.IGNORECASE)):
+        return original, (), ()  # "don't leave red alone, put it on blue"; "leave green alone, put it on blue"
     return text, tuple(dict.fromkeys(kept)), tuple(said)

@@ -44,6 +44,9 @@ class Token(Protocol):
 _CONDITION = frozenset({"if", "unless", "whenever", "provided", "providing", "assuming", "supposing", "iff"})
 _CONDITION_PHRASES = (("in", "case"), ("as", "long", "as"), ("so", "long", "as"), ("on", "condition"),
                       ("only", "if"), ("only", "when"), ("as", "soon", "as"))
+#: a fallback said after the request ("..., failing that, put it on green", "otherwise", "or else", "if not")
+_FALLBACK_PHRASES = (("failing", "that"), ("failing", "this"), ("otherwise",), ("or", "else"), ("if", "not"),
+                     ("if", "that", "fails"), ("else",), ("or", "if", "not"))
 #: "if you can't / cannot / are unable to / fail to ...": a fallback the planner would have to choose by
 _FAILING = frozenset({"not", "cannot", "unable", "fail", "fails", "failed", "impossible", "doesn't", "won't"})
 #: "when" / "once" start a condition when their clause says how the blocks stand ("when green is on yellow");
@@ -83,7 +86,7 @@ _UNSAID_PHRASES = (("or", "not"), ("just", "kidding"), ("kidding",), ("joking",)
                    ("nevermind",), ("actually", "no"), ("nah",), ("forget", "it"), ("forget", "that"),
                    ("forget", "what", "i", "said"), ("changed", "my", "mind"), ("change", "my", "mind"),
                    ("not", "now"), ("do", "not", "know"), ("dunno",), ("or", "whatever"), ("whatever",),
-                   ("cancel",), ("cancel", "that"), ("scratch", "that"))
+                   ("cancel",), ("cancel", "that"), ("scratch", "that"), ("or", "rather", "not"), ("rather", "not"))
 _COUNTS = frozenset({"two", "three", "four", "five", "several", "many", "few", "couple", "multiple", "some", "ten",
                      "2", "3", "4", "5", "6", "7", "8", "9", "10"})
 _DURATION = frozenset({"second", "seconds", "minute", "minutes", "hour", "hours", "moment", "while", "sec", "secs",
@@ -174,6 +177,8 @@ def _condition(toks: Sequence[Token], words: Sequence[str]) -> str | None:
             pass  # "should green be on yellow, put red on blue": "if green is on yellow"
         elif w in ("if", "unless") and _FAILING & set(words[i + 1:min(i + 5, end)]) and _about_blocks(toks, i + 1, end):
             pass  # "if you can't put red on blue, put it on green": a fallback, chosen by what happens
+        elif any(_at(words, i, ph) for ph in _FALLBACK_PHRASES) and i > 0:
+            pass  # "..., failing that, put it on green", "otherwise ...", "or else ...", "if not": a fallback
         elif w not in _CONDITION and phrase is None and w not in ("when", "once"):
             continue
         elif w in ("when", "once") and phrase is None:

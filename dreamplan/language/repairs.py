@@ -14,8 +14,10 @@ Only repairs that are marked are read, and only with the four block colours:
   "my mistake", "typo"; a bare "no" counts before the place said again ("on yellow no on
   blue") or "the" ("the red no the green one"), else only with punctuation before it
   and after it, or with a comma or dash after the colour it brings ("red, no, green",
-  "red, no green, on blue"; not "on blue, no green", which may forbid green,
-  nor "put red on blue. No, green.", where green may replace either);
+  "red, no green, on blue"; not "on blue, no green", which may forbid green);
+  whatever the cue, a colour alone at the end after a whole placement is no repair
+  ("put red on blue. No / Actually / Sorry, green.": green instead of red, or of
+  blue?); "on yellow, I mean on blue" says which;
   hesitations ("um", "err", "hmm") may stand beside a cue but are none
   themselves ("put red on blue, er, green" stays a question of two blocks);
 - a **placement repaired**: the cue stands between two whole placements, the one
@@ -34,19 +36,22 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 
+from dreamplan.language.patterns import COLOUR_RE, NAME_RE, REL_RE
+
 __all__ = ["self_repaired", "unread_repair"]
 
-_COLOUR = r"(?:red|green|yellow|blue)"
-_NOUN = r"(?:\s+(?:block|cube|one|box|brick|piece))?"
+_COLOUR = COLOUR_RE
+_NOUN = NAME_RE
 #: what separates the parts of a repair: punctuation with spaces around, or spaces
-_SEP = r"(?:\s*(?:[,;:()!?]|\.{1,3}|-{1,2}|\u2013|\u2014)\s*)+|\s+"
+_PUNCT = r"[,;:()!?.\-\u2013\u2014]"
+_SEP = rf"\s*{_PUNCT}[\s,;:()!?.\-\u2013\u2014]*|\s+"  # one way to match each: no slow backtracking
 _HESITATION = r"(?:hmm+|er+m?|uh+|um+|oh|ah)"
 _STRONG = (r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather(?!\s+than)|actually|oops|whoops|correction|"
            r"hang\s+on|hold\s+on|"
            r"make\s+(?:that|it)|scratch\s+that|wait|nope|my\s+bad|my\s+mistake|typo)")
 _UNIT = rf"(?:{_STRONG}|no|{_HESITATION})"
 _CUE = rf"{_UNIT}(?:(?:{_SEP}){_UNIT})*"
-_REL = r"(?:on\s+top\s+of|onto|on|atop|upon)"
+_REL = REL_RE
 #: a colour repaired: "<colour> [block] <sep> <cue> <sep> [on] [the] <colour>"
 _COLOUR_REPAIR = re.compile(
     rf"\b(?P<a>{_COLOUR}){_NOUN}(?P<s1>{_SEP})(?P<cue>{_CUE})(?P<s2>{_SEP})(?P<rel>{_REL}\s+)?(?P<the>the\s+)?"
@@ -122,10 +127,9 @@ def _colour_repair(text: str) -> tuple[str, str] | None:
         after = text[m.end():]
         if not _marked(m, after):
             continue
-        strong = any(re.fullmatch(_STRONG, u) for u in _units(m.group("cue")))
-        if not strong and not m.group("rel") and re.fullmatch(rf"{_NOUN}[\s.!?]*", after, re.IGNORECASE) and \
+        if not m.group("rel") and re.fullmatch(rf"{_NOUN}[\s.!?]*", after, re.IGNORECASE) and \
                 _PLACEMENT.search(text[:m.start("s1")]):
-            continue  # "put red on blue. No, green.": green instead of red, or of blue?
+            continue  # "put red on blue. No, green.", "... Actually, green.": green instead of red, or of blue?
         a_is_place = re.search(rf"\b{_REL}\s+(?:the\s+)?$", text[:m.start()], re.IGNORECASE)
         if re.match(rf"{_NOUN}\s+{_REL}\b", after, re.IGNORECASE) and a_is_place:
             continue  # "..., then green on red, sorry, yellow on green": a place, then a whole placement

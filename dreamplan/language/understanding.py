@@ -37,7 +37,7 @@ from dreamplan.language.words import common_words, edit_distance
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
 __all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MIN_NAMED_SATURATION",
-           "MIN_NAMED_VALUE", "understand", "understand_one", "colour_name_rgb", "edit_distance",
+           "MIN_NAMED_VALUE", "PARSE_MAX_CHARS", "understand", "understand_one", "colour_name_rgb", "edit_distance",
            "canonical_instruction", "canonical_sequence", "LEXICON"]
 
 PARSE_KINDS = ("stack", "ambiguous", "impossible", "unsupported", "unknown")
@@ -57,8 +57,13 @@ also again now gonna wanna try attempt yourself your with hand gripper claw fing
 there here time over there well um uh hmm oh right yeah sir okey mind would've should must shall may might
 after before once when you're you've i'm i'll that's which who whose where what whats how why did does do
 done make sure good nice very really bit little of top by way all set finished lot much bunch
-asap basically k task goal chance possibly advance appreciated appreciate darling dear directly
 """.split())
+#: filler words read only as typed, never as the correction of a typo ("failing" is not "darling", "ask" not "task")
+_EXACT_FILLER = frozenset("asap basically k chance possibly advance appreciated appreciate darling dear "
+                          "directly".split())
+#: a header naming what follows ("Task: red on blue"): only at the start, with its colon or dash
+_HEADER = re.compile(r"^\s*(?:task|goal|instruction|command|request|todo|to\s+do)\s*[:\-]\s*", re.IGNORECASE)
+_FILLER |= _EXACT_FILLER
 _NOUNS = {"block", "cube", "box", "one", "piece", "brick", "cuboid", "thing", "object", "item", "square",
           "toy", "chunk", "cubie", "blok", "guy", "thingy"}
 _PLURAL_NOUNS = {"blocks", "cubes", "boxes", "ones", "pieces", "bricks", "cuboids", "things", "objects", "items",
@@ -210,7 +215,7 @@ def _correct(word: str) -> str | None:
             continue
         if n <= 3 and not ((len(cand) == n and sorted(cand) == sorted(word)) or len(cand) == n + 1):
             continue
-        if common and cand in _meaningful():
+        if (common and cand in _meaningful()) or cand in _EXACT_FILLER:
             continue
         dist = edit_distance(word, cand)
         key = (dist, tier, len(cand) != n, cand)
@@ -707,8 +712,11 @@ def understand(text: str) -> Parse:
     A count of 1 to 4 blocks counts as its word ("a 3 block tower", "all 4")."""
     if not (text and text.strip()):
         return understand_one(text)
+    if len(text) > PARSE_MAX_CHARS:
+        return _too_long(text)
     from dreamplan.language.chains import joined
 
+    text = _HEADER.sub("", _apostrophes(text))
     # "red on blue green on red", "step one ... step two ...": the joints the sequence parser reads
     return _repaired(joined(_numbers_as_words(text)), _understand_repaired)
 
@@ -739,7 +747,8 @@ def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:
         named = [c for c in kept if c != KEPT_REST]
         used = [c for a, b in p.placements for c in (*a.colour_words, *b.colour_words) if c in named]
         if used:
-            return Parse("unsupported", f"'{said[0]}' says to leave {used[0]} as it is, but the instruction also "
+            phrase = next((x for x in said if used[0] in x.lower()), said[0])
+            return Parse("unsupported", f"'{phrase}' says to leave {used[0]} as it is, but the instruction also "
                                         f"names {used[0]} to stack; nothing will move; say only what to do, for "
                                         "example 'put red on blue'", corrections=p.corrections,
                          unknown_words=p.unknown_words)
@@ -806,7 +815,22 @@ def understand_one(text: str) -> Parse:
     Self-repairs are read as corrected, as by :func:`understand`."""
     if not text or not text.strip():
         return _understand_one(text)
-    return _repaired(text, _understand_one)
+    if len(text) > PARSE_MAX_CHARS:
+        return _too_long(text)
+    return _repaired(_apostrophes(text), _understand_one)
+
+
+PARSE_MAX_CHARS = 500  #: a longer instruction is refused: no request of up to 3 placements needs more
+
+
+def _too_long(text: str) -> Parse:
+    return Parse("unsupported", f"the instruction is {len(text)} characters long; say it in at most "
+                                f"{PARSE_MAX_CHARS}, for example 'put red on blue, then green on red'")
+
+
+def _apostrophes(text: str) -> str:
+    """``text`` with every apostrophe a keyboard types ("don’t", "don`t", "don´t") as "'"."""
+    return re.sub("[\u2019\u2018`\u00b4\u02bc]", "'", text)
 
 
 def _understand_one(text: str) -> Parse:
@@ -1489,9 +1513,11 @@ def _is_pronoun(m: "re.Match[str]", text: str) -> bool:
                 or nxt == "one")
 
 
-def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement | Parse:
+def _placement_part(toks: list[_SeqTok], prev: Reference | None,
+                    prev_place: Reference | None = None) -> _Placement | Parse:
     """One part read as a placement (a block named and where it goes), or its parse when
-    it is not one. ``prev``: the pick of the placement before (None for the first)."""
+    it is not one. ``prev``, ``prev_place``: the pick and the place of the placement
+    before (None for the first)."""
     text = _said(toks)
     if toks and toks[0].norm in _CORRECTION_START:
         return _understand_one(text)
@@ -1520,8 +1546,11 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None) -> _Placement |
         return p
     place = place_override or p.place
     if p.pick.unspecified and p.pick.text in _PRONOUN_WORDS:
-        if prev is not None and prev.explicit and p.pick.text in _PRONOUNS and not place.unspecified:
-            # "put red on blue, then put it on green": the block just placed, moved again
+        again = prev is not None and prev.explicit and p.pick.text in _PRONOUNS and not place.unspecified
+        if again and not (prev_place is not None and place.colour_words == prev_place.colour_words) and \
+                not any(t.norm in ("instead", "rather") for t in toks):
+            # "put red on blue, then put it on green": the block just placed, moved again (not "move red to
+            # blue, then put it on blue", one placement in two steps; not "..., then put it on green instead")
             return _Placement(p, prev, place, text)
         return p  # "pick red up, then put it down on blue": a step of one placement, not a new one
     if place.unspecified and not place.previous:
@@ -1674,6 +1703,7 @@ def _understand_sequence(text: str) -> Parse | None:
     pieces: list[list[_SeqTok]] = []
     results: list[_Placement | Parse] = []
     prev: Reference | None = None
+    prev_place: Reference | None = None
     for k, piece in enumerate(ordered):
         cue = next((t for t in piece if not t.punct), None)
         if k > 0 and cue is not None and cue.norm in _RETRACT and isinstance(results[-1], _Placement) and isinstance(
@@ -1683,10 +1713,11 @@ def _understand_sequence(text: str) -> Parse | None:
             return Parse("unsupported", f"part {k + 1} of the instruction ('{_said(piece)}') starts with "
                                         f"'{cue.said}': a next placement, or one taken back? nothing will move; "
                                         f"{_ORDER_HELP}")
-        got = _placement_part(piece, prev)
+        got = _placement_part(piece, prev, prev_place)
         pieces.append(piece)
         results.append(got)
         prev = got.pick if isinstance(got, _Placement) else None
+        prev_place = got.place if isinstance(got, _Placement) else None
     placements = [r for r in results if isinstance(r, _Placement)]
     if len(placements) < 2:
         return None
