@@ -44,7 +44,7 @@ _COLOUR = COLOUR_RE
 _NOUN = NAME_RE
 #: what separates the parts of a repair: punctuation with spaces around, or spaces
 _PUNCT = r"[,;:()!?.\-\u2013\u2014]"
-_SEP = rf"\s*{_PUNCT}[\s,;:()!?.\-\u2013\u2014]*|\s+"  # one way to match each: no slow backtracking
+_SEP = rf"\s*{_PUNCT}[\s,;:()!?.\-\u2013\u2014]*|\s+"  # no nested repeats: no slow backtracking on any text
 _HESITATION = r"(?:hmm+|er+m?|uh+|um+|oh|ah)"
 _STRONG = (r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather(?!\s+than)|actually|oops|whoops|correction|"
            r"hang\s+on|hold\s+on|"
@@ -63,11 +63,9 @@ _PLACEMENT = re.compile(rf"\b{_COLOUR}\b[\w\s']*?\b{_REL}\b[\w\s']*?\b{_COLOUR}\
 _PLACEMENT_FIRST = re.compile(
     rf"^(?:(?:put|place|stack|set|move|do|make\s+it)\s+)?(?:the\s+)?{_COLOUR}\b[\w\s']*?\b{_REL}\b[\w\s']*?"
     rf"\b{_COLOUR}\b", re.IGNORECASE)
-#: the words before a cue that make what follows the next step, not a repair ("..., then, sorry, ...")
 #: what may stand between a placement and the cue that repairs it: punctuation and hesitations only
 #: ("put red on blue, then, sorry, ...", "..., after that, oops, ...": a next step, not a repair)
-_BETWEEN = re.compile(rf"(?:\s+(?:block|cube|one|box|brick|piece)\b)?(?:\s|[,;:()!?.]|-|\u2013|\u2014|"
-                      rf"\b{_HESITATION}\b)*", re.IGNORECASE)
+_BETWEEN = re.compile(rf"{_NOUN}(?:\s|{_PUNCT}|\b{_HESITATION}\b)*", re.IGNORECASE)
 #: words that add to what was said or order it, rather than replace it ("put green on red too")
 _ADDING = re.compile(r"\b(?:too|also|as\s+well|first|then|again|next|afterwards|later|before|after|another|"
                      r"additionally|plus)\b", re.IGNORECASE)
