@@ -614,16 +614,16 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
 
 
-def _left_open(parse: Parse, all_options: list, options: list) -> str:
+def _left_open(parse: Parse, all_options: list[tuple[tuple[str, str], ...]],
+               options: list[tuple[tuple[str, str], ...]]) -> str:
     """Why a reading is asked about although one is left: a block the instruction does
     not say ("put the block on yellow", "the middle block") that only what can be done
     from the arrangement seen narrows to one; or ""."""
     if len(options) != 1 or len(all_options) < 2:
         return ""
     for k, (pick, place) in enumerate(parse.placements):
-        for role, ref in (("the block to move", pick), ("the block to put it on", place)):
-            if ref.unspecified and not ref.previous and len({r[k][0 if role == "the block to move" else 1]
-                                                             for r in all_options}) > 1:
+        for side, role, ref in ((0, "the block to move", pick), (1, "the block to put it on", place)):
+            if ref.unspecified and not ref.previous and len({r[k][side] for r in all_options}) > 1:
                 return (f"the instruction does not say which block is {role}"
                         + (f" in placement {k + 1}" if parse.then else "")
                         + "; only one of them can be done from how the blocks stand now")
