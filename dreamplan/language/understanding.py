@@ -722,8 +722,11 @@ def understand(text: str) -> Parse:
 
 
 def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:
-    """``parse`` of ``text`` with its self-repairs applied ("put green, I mean red, on
-    blue": as corrected, :mod:`dreamplan.language.repairs`), saying how they were read."""
+    """``parse`` of ``text`` after the passes that read what a person says around the
+    placements: self-repairs applied ("put green, I mean red, on blue": as corrected,
+    :mod:`dreamplan.language.repairs`), blocks to leave as they are taken out
+    (:mod:`dreamplan.language.constraints`), and a correction that is not read refused
+    (:func:`dreamplan.language.repairs.unread_repair`); the notes say how each was read."""
     from dreamplan.language.constraints import KEPT_REST, kept_still
     from dreamplan.language.repairs import self_repaired, unread_repair
 
@@ -771,7 +774,7 @@ def _keeping(ref: "Reference | None", kept: tuple[str, ...]) -> "Reference | Non
 
 
 def _understand_repaired(text: str) -> Parse:
-    """:func:`understand` of a text its self-repairs have been applied to."""
+    """:func:`understand` of a text the passes of :func:`_repaired` have read."""
     toks, corrections, unknown, _ = _tokens(text)
     back = _taken_back(toks, corrections, unknown, text)  # before any reading: a tower taken back is no tower
     if back is not None:
@@ -817,7 +820,7 @@ def understand_one(text: str) -> Parse:
         return _understand_one(text)
     if len(text) > PARSE_MAX_CHARS:
         return _too_long(text)
-    return _repaired(_apostrophes(text), _understand_one)
+    return _repaired(_HEADER.sub("", _apostrophes(text)), _understand_one)
 
 
 PARSE_MAX_CHARS = 500  #: a longer instruction is refused: no request of up to 3 placements needs more
@@ -834,7 +837,8 @@ def _apostrophes(text: str) -> str:
 
 
 def _understand_one(text: str) -> Parse:
-    """:func:`understand_one` of a text its self-repairs have been applied to."""
+    """:func:`understand_one` of a text the passes of :func:`_repaired` have read (the
+    sequence parser reads each part with it: the passes run once, on the whole text)."""
     if not text or not text.strip():
         return Parse("unsupported", "the instruction is empty; say which block goes on which, for example "
                                     "'put red on blue'")
