@@ -32,8 +32,8 @@ _LIST = (rf"(?:the\s+)?{_COL}{_NAME}{_NOT_PLACED}(?:\s*(?:,|\band\b|&|\bor\b)\s*
 _LEAD = r"(?:[\s,;]*\b(?:and|but|please|just|also|while)\b)*[\s,;]*"
 #: where a list of blocks that stay can begin: not inside a placement ("put red on blue, green stays")
 _START = r"(?:^|(?<=[,;.:!?])|(?<=\band\b)|(?<=\bbut\b))\s*"
-_STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|as\s+(?:it|they)\s+(?:is|are)|"
-          r"where\s+(?:it|they)\s+(?:is|are))")
+_STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|"
+          r"as\s+(?:it|they)\s+(?:is|are)|where\s+(?:it|they)\s+(?:is|are))")
 _PHRASES = [
     rf"{_LEAD}\b(?:leave|keep|leaving|keeping)\s+(?P<c>{_LIST})\s+{_STILL}\b",
     rf"{_LEAD}\b(?:without|not)\s+(?:moving|touching|disturbing|bumping)\s+(?P<c>{_LIST})",
@@ -49,8 +49,7 @@ _REST = [
     rf"{_LEAD}\b(?:and\s+)?(?:don'?t|do\s+not)\s+(?:move|touch)\s+anything\s+else\b",
     rf"{_LEAD}\bnothing\s+else\b",
 ]
-
-
+#: a phrase under a negation is not one that keeps a block ("don't leave red alone")
 _NEGATED = re.compile(r"\b(?:don't|dont|do\s+not|never|not)\s+(?:\w+\s+){0,1}?(?:leave|keep|let)\b", re.IGNORECASE)
 
 
