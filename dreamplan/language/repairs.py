@@ -85,8 +85,10 @@ def _punctuated(sep: str) -> bool:
 
 
 def _marked(m: "re.Match[str]", after: str) -> bool:
-    """The cue of match ``m`` says a repair: a strong cue, or a bare "no" with
-    punctuation before it and after it (or after the colour it brings: ``after``)."""
+    """The cue of match ``m`` says a repair: a strong cue, or a bare "no" before the
+    place said again or "the" ("on yellow no on blue", "the red no the green one"), or
+    with punctuation before it and after it (or after the colour it brings: ``after``,
+    the text after the match)."""
     units = _units(m.group("cue"))
     if any(re.fullmatch(_STRONG, u) for u in units):
         return True
