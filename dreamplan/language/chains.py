@@ -29,15 +29,19 @@ _VERB = r"(?:put|place|stack|set|move|then)"
 _PAIR = rf"(?:the\s+)?{_COL}{_NAME}\s+{_REL}\s+(?:the\s+)?{_COL}{_NAME}"
 _NUMBERS = r"(?:one|two|three|four|first|second|third|fourth|[1-4])"
 
-_REWRITES: tuple[tuple[str, str], ...] = (
+#: (pattern, replacement, kept when the text orders by "last"): each joint rewritten
+_REWRITES: tuple[tuple[str, str, bool], ...] = (
     # "and after put green on red", "and after green on red": after as "afterwards", not "after <clause>"
-    (rf"\band\s+after\s+(?={_VERB}\b|(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", "and then "),
+    (rf"\band\s+after\s+(?={_VERB}\b|(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", "and then ", True),
     # "also", "as well as", "and also" between two placements: "and"
-    (rf"(?<=[a-z])\s*,?\s+(?:and\s+also|as\s+well\s+as|also)\s+(?=(?:{_VERB}\s+)?{_PAIR})", " and "),
-    # "start with red on blue", "do red on blue first": the request itself
-    (rf"^\s*(?:(?:ok|okay|so|please)\W+)*(?:start|begin)\s+(?:with|by)\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", ""),
-    (rf"(?:^\s*|(?<=\bthen\s))do\s+(?=(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", ""),
+    (rf"(?<=[a-z])\s*,?\s+(?:and\s+also|as\s+well\s+as|also)\s+(?=(?:{_VERB}\s+)?{_PAIR})", " and ", True),
+    # "start with red on blue", "do red on blue first": the request itself ("do green on yellow last, red on
+    # blue first" keeps its "do": the order is the words', not the text's, and the guards refuse it)
+    (rf"^\s*(?:(?:ok|okay|so|please)\W+)*(?:start|begin)\s+(?:with|by)\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", "",
+     True),
+    (rf"(?:^\s*|(?<=\bthen\s))do\s+(?=(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", "", False),
 )
+_LAST = re.compile(r"\b(?:last|lastly|finally)\b", re.IGNORECASE)
 #: numbered steps: "1. red on blue 2. green on red" (as "1) ... 2) ..."), "step one ... step two ..." (as
 #: "..., then ..."); only numbered 1, 2, 3, ... in the order said ("step two ... step one ..." is left as said)
 _NUMBERED = (rf"(?:(?<=^)|(?<=\s))([1-4])\.\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})",
@@ -53,10 +57,10 @@ def joined(text: str) -> str:
     """``text`` with the joints between its placements written as the parser reads them
     (see the module docstring); unchanged when it has none."""
     out = text
-    for pattern, repl in _REWRITES:
-        if pattern.startswith("(?:^\\s*|") and re.search(r"\b(?:last|lastly|finally)\b", out, re.IGNORECASE):
-            continue  # "do green on yellow last, red on blue first": the order is the words', not the text's
-        out = re.sub(pattern, repl, out, flags=re.IGNORECASE)
+    ordered_last = bool(_LAST.search(out))
+    for pattern, repl, with_last in _REWRITES:
+        if with_last or not ordered_last:
+            out = re.sub(pattern, repl, out, flags=re.IGNORECASE)
     for k, pattern in enumerate(_NUMBERED):
         numbers = [_ORDINAL[n.lower()] for n in re.findall(pattern, out, re.IGNORECASE)]
         if numbers and numbers == list(range(1, len(numbers) + 1)):
