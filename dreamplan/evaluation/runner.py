@@ -303,7 +303,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
                            list(true_plan) if base == "gt-action" else None)
         recovered = run(list(plan), loop.goal_for, loop.replan if recovery else None)
     ep = recovered.episode
-    for row, chk in zip(monitor_rows, (c for a in recovered.attempts for c in a.checks if not c.get("hand_away"))):
+    for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
     rec.update(faults=list(recovered.faults),
                attempts=len(recovered.attempts), monitor=monitor_rows, stopped=recovered.stopped)

@@ -293,7 +293,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
                              faults=injector, on_step=on_step, step_timeout_s=step_timeout_s,
                              true_goals=[s.goal for s in first_truth])
     ep = recovered.episode
-    for row, chk in zip(monitor_rows, (c for a in recovered.attempts for c in a.checks if not c.get("hand_away"))):
+    for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{f: d[f] for f in keep if f in d} for d in (st.as_dict() for st in ep.steps)]

@@ -42,11 +42,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.perception.blocks import BlockSighting
     from dreamplan.perception.grasp import GraspChoice
+    from dreamplan.perception.monitor import StepCheck
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal, PoseGoal
 
 __all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode",
-           "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats", "execute_with_recovery"]
+           "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats", "execute_with_recovery", "start_pose"]
 
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
@@ -149,6 +150,11 @@ class RecoveredEpisode:
     stopped: str | None
     controller_error: str | None = None  #: the controller raised, misbehaved or hung (in a step or between attempts)
     notes: tuple[str, ...] = ()  #: what a person should know besides (a run that ended early, and why)
+
+    def step_checks(self) -> list[dict]:
+        """The monitor's verdict right after each executed step, in order (one per step
+        of ``episode.steps``; not the second look at a placement with the hand risen)."""
+        return [c for a in self.attempts for c in a.checks if not c.get("hand_away")]
 
     def attempts_dicts(self) -> list[dict]:
         out, k = [], 1
@@ -272,6 +278,27 @@ class RetryGoals:
         return later
 
 
+def start_pose(sim: "Sim") -> "PoseGoal":
+    """The gripper's pose now, open: where a run (or a task) starts, out of the camera's way."""
+    from dreamplan.tasks import PoseGoal
+
+    pos, quat = sim.grip_pose()
+    return PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
+
+
+def _to_task_limit(check: "StepCheck", release: Subgoal) -> "StepCheck":
+    """A release's ``check`` held to the task's own limit (``SUCCESS_XY_M``): failed when
+    the offset it measured is larger (the monitor alone allows ``ON_XY_M`` right after
+    a release, the fingers hiding part of the block)."""
+    from dreamplan.perception.monitor import StepCheck
+
+    off = check.measured.get("offset_xy_m")
+    if check.ok and off is not None and off > SUCCESS_XY_M:
+        return StepCheck(False, f"{release.with_obj} stands {off * 100:.1f} cm from the centre of {release.to_obj} "
+                                f"(limit {SUCCESS_XY_M * 100:.1f} cm)", check.measured)
+    return check
+
+
 PUT_BACK_CLEAR_M = 0.06  #: the start spot of a block is free when no other block is seen this close [m]
 
 
@@ -288,10 +315,12 @@ class PutBack:
     step_timeout_s: float | None
 
 
-def _put_back(sim: "Sim", controller: "Controller", job: PutBack, trusted: bool) -> str:
+def _put_back(sim: "Sim", controller: "Controller", job: PutBack, seen_now: "dict[str, BlockSighting | None]",
+              trusted: bool) -> str:
     """Put the held block down where it started when that spot is free, rise, and look
-    whether it stands there; what was done, for the person. ``trusted``: the controller
-    did not misbehave (else it is not used again and the block stays held)."""
+    whether it stands there; what was done, for the person. ``seen_now``: the blocks
+    located in the current observation; ``trusted``: the controller did not misbehave
+    (else it is not used again and the block stays held)."""
     from dreamplan.execution.episode import execute_goal, retreat
     from dreamplan.perception.blocks import locate_blocks
     from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, RELEASE_CLEARANCE, PoseGoal
@@ -306,11 +335,10 @@ def _put_back(sim: "Sim", controller: "Controller", job: PutBack, trusted: bool)
     def near(colour: str, s: "BlockSighting | None") -> bool:
         return s is not None and float(np.hypot(s.position[0] - x, s.position[1] - y)) < PUT_BACK_CLEAR_M
 
-    taken = [c for c, s in locate_blocks(job.observe(), job.camera).items() if c != block and near(c, s)]
+    taken = [c for c, s in seen_now.items() if c != block and near(c, s)]
     if taken:
         return f"{still} (where it started is taken by {' and '.join(taken)}, so it was not put down)"
-    _, quat = sim.grip_pose()
-    q = tuple(float(v) for v in quat)
+    q = start_pose(sim).quaternion
     for g in (PoseGoal((x, y, BLOCK_SIZE / 2 + HOVER_HEIGHT), q, 0.0),
               PoseGoal((x, y, BLOCK_SIZE / 2 + RELEASE_CLEARANCE), q, 1.0)):
         ok, msg = execute_goal(sim, controller, g, job.step_timeout_s)[1::2]
@@ -359,7 +387,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
     from dreamplan.perception.blocks import locate_blocks
     from dreamplan.perception.grasp import stacked_grasp
-    from dreamplan.perception.monitor import HELD_OPENING, LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor
+    from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepMonitor, holds_block
     from dreamplan.tasks import PoseGoal
 
     if max_attempts < 1:
@@ -370,8 +398,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     current, source, reason = list(subgoals), "plan", "the confirmed plan"
     done = 0  # steps executed in earlier attempts
     if home is None:  # where the run started (a task's later placements pass the task's start)
-        pos, quat = sim.grip_pose()
-        home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
+        home = start_pose(sim)
     failed_grasps: list[tuple[float, float]] = []  # (yaw, opening) of new attempts' grasps that could not be planned
     controller_error: str | None = None  # the controller misbehaved between attempts (not in any step)
     stopped: str | None = None
@@ -420,16 +447,13 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                           step_timeout_s=step_timeout_s, check=check, hold_check=not recover,
                           true_goals=true_goals if number == 1 else None, retreat_first=retreat_first and number == 1)
         last_step = ep.steps[-1] if ep.steps else None
+        away = None  # the placement looked at again with the hand risen
         if recover and last_step is not None and last_step.ok and last_step.subgoal.verb == "release" and \
                 last_step.subgoal.with_obj:
             # right after a release the fingers hide the block and the monitor allows 3 cm; with the hand
             # risen the camera measures the placement well: hold it to the task's own limit
-            away = monitor.check(last_step.subgoal, observe()) if retreat(sim, controller, step_timeout_s) else None
-            off = away.measured.get("offset_xy_m") if away is not None else None
-            if away is not None and away.ok and off is not None and off > SUCCESS_XY_M:
-                away = StepCheck(False, f"{last_step.subgoal.with_obj} stands {off * 100:.1f} cm from the centre "
-                                        f"of {last_step.subgoal.to_obj} (limit {SUCCESS_XY_M * 100:.1f} cm)",
-                                 away.measured)
+            away = _to_task_limit(monitor.check(last_step.subgoal, observe()), last_step.subgoal) \
+                if retreat(sim, controller, step_timeout_s) else None
             if away is not None:
                 checks.append({"step": done + len(ep.steps), "hand_away": True, **away.as_dict()})
             if away is not None and not away.ok:
@@ -444,14 +468,15 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         bad = attempt.failed_step
         nxt: NextPlan | None = None
         done_already = None
-        if bad is not None and recover and _retryable(bad):
-            # the failed step may still have left the task done (a dropped block landing on its target)
+        if bad is not None and recover and _retryable(bad) and (away is None or away.ok):
+            # the failed step may still have left the task done (a dropped block landing on its target; not
+            # the release the hand-risen look just failed, on this very scene)
             final = next((sg for sg in reversed(subgoals) if sg.verb == "release"), None)
             if final is not None:
-                seen = monitor.check(final, observe())
                 # with the hand away from it the camera measures the placement well: hold it to the
                 # task's own limit, not to the monitor's looser one (made for right after a release)
-                if seen.ok and seen.measured.get("offset_xy_m", 1.0) <= SUCCESS_XY_M:
+                seen = _to_task_limit(monitor.check(final, observe()), final)
+                if seen.ok and "offset_xy_m" in seen.measured:
                     done_already = seen.reason
         if done_already is not None:
             bad = None  # nothing left to do
@@ -461,30 +486,24 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             opening = float(observe().joints[-1])
             # a goal the controller could not plan for at the block left the hand as it was: empty
             # (maybe opened only part way for a narrow approach, which reads like a held block)
-            empty = not (HELD_OPENING[0] <= opening <= HELD_OPENING[1]) or (
-                bad.failure.is_planning and bad.subgoal.verb in ("align", "grasp"))
+            empty = not holds_block(opening) or (bad.failure.is_planning and bad.subgoal.verb in ("align", "grasp"))
             if empty:
                 # nothing in the hand: open it and go back to where the run started, so the
                 # new attempt begins, like an episode, with the arm out of the camera's way
                 if opening <= OPEN_OPENING:
                     open_gripper(sim)
-                _, ok, kind, msg = execute_goal(sim, controller, home, step_timeout_s)
-                if not ok:
-                    stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not move back to start: {msg}"
-                    if kind.is_controller_error:
-                        controller_error = msg
+                back, what = home, "move back to start"
             else:
                 # a block in the hand: carry it back above the start, out of the camera's way, and look
                 # again (a target pushed while the arm hid it was aimed at where it had been)
-                _, quat_now = sim.grip_pose()
-                lookout = PoseGoal(home.position, tuple(float(v) for v in quat_now), 0.0)
-                _, ok, kind, msg = execute_goal(sim, controller, lookout, step_timeout_s)
-                if ok:
-                    monitor.look(observe())
-                else:
-                    stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not carry {pick} back to look: {msg}"
-                    if kind.is_controller_error:
-                        controller_error = msg
+                back, what = PoseGoal(home.position, start_pose(sim).quaternion, 0.0), f"carry {pick} back to look"
+            _, ok, kind, msg = execute_goal(sim, controller, back, step_timeout_s)
+            if not ok:
+                stopped = f"step '{bad.subgoal}' failed ({bad.message}); could not {what}: {msg}"
+                if kind.is_controller_error:
+                    controller_error = msg
+            elif not empty:
+                monitor.look(observe())
             if stopped is None and empty and pick is not None and locate_blocks(observe(), camera).get(pick) is None:
                 # a block the camera cannot see is not grasped for: the hand would close on whatever is there
                 stopped = (f"step '{bad.subgoal}' failed ({bad.message}); {pick} is not seen by the camera "
@@ -509,11 +528,13 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     blocks_final = last.blocks_final
     if stopped is not None and pick is not None:
         now = observe()
-        if HELD_OPENING[0] <= float(now.joints[-1]) <= HELD_OPENING[1]:  # never left holding a block in the air
-            seen = locate_blocks(now, camera).get(pick)
+        if holds_block(float(now.joints[-1])):  # never left holding a block in the air
+            seen_now = locate_blocks(now, camera)
+            seen = seen_now.get(pick)
             if seen is not None and seen.position[2] >= LIFTED_Z_M:
                 stopped += "; " + _put_back(sim, controller, PutBack(pick, origin, camera, observe, step_timeout_s),
-                                            trusted=controller_error is None and last.controller_error is None)
+                                            seen_now, trusted=controller_error is None and
+                                            last.controller_error is None)
                 blocks_final = sim.block_positions()
             else:  # fingers closed on something that is not the pick seen in the hand: nothing is moved
                 stopped += (f"; the gripper is closed, and the camera does not see {pick} in it; the arm was left "

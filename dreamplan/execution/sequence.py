@@ -22,7 +22,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, Attempt, NextPlan, RecoveredEpisode, execute_with_recovery
+from dreamplan.execution.recovery import (DEFAULT_ATTEMPTS, Attempt, NextPlan, RecoveredEpisode, execute_with_recovery,
+                                          start_pose)
 from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -89,14 +90,11 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     made = [(p[-1].with_obj, p[-1].to_obj) for p in parts if p[-1].verb == "release"]
     if made != [(g.pick, g.place) for g in task.placements] or len(parts) != len(task):
         raise ValueError(f"the plan's placements {made} are not the task's ({task})")
-    from dreamplan.tasks import PoseGoal
-
     attempts: list[Attempt] = []
     runs: list[RecoveredEpisode] = []
     in_order: list[bool] = []
     done = 0
-    pos, quat = sim.grip_pose()  # out of the camera's way: where every placement's new attempt starts from
-    home = PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
+    home = start_pose(sim)  # out of the camera's way: where every placement's new attempt starts from
     for j, (g, part) in enumerate(zip(task.placements, parts)):
         def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
             if on_step is not None:

@@ -34,7 +34,7 @@ from dreamplan.perception.blocks import BlockSighting, locate_blocks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, Subgoal
 
-__all__ = ["StepCheck", "StepMonitor", "check_step", "replaces", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
+__all__ = ["StepCheck", "StepMonitor", "check_step", "replaces", "holds_block", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
            "STANDS_UP_M", "LIFTED_Z_M", "WHOLE_VIEW_RATIO", "SIGHTING_MOVED_M"]
 
 HELD_OPENING = (0.15, 0.80)  #: gripper opening (fraction of the stroke) that means "closed on a block"
@@ -62,6 +62,11 @@ class StepCheck:
 
 def _held_block(subgoal: Subgoal) -> str:
     return subgoal.to_obj if subgoal.verb == "grasp" else (subgoal.with_obj or subgoal.to_obj)
+
+
+def holds_block(opening: float) -> bool:
+    """The gripper ``opening`` (fraction of the stroke) is that of fingers closed on a block."""
+    return HELD_OPENING[0] <= opening <= HELD_OPENING[1]
 
 
 def _pos(s: BlockSighting | None) -> list[float] | None:
