@@ -24,7 +24,8 @@ __all__ = ["joined"]
 _COL = COLOUR_RE
 _NAME = NAME_RE
 _REL = REL_RE
-_VERB = r"(?:put|place|stack|set|move|then)"
+_STACK_VERB = r"(?:put|place|stack|set|move)"
+_VERB = rf"(?:{_STACK_VERB}|then)"
 #: a whole placement with nothing between its words but words ("the red block on top of the blue one")
 _PAIR = rf"(?:the\s+)?{_COL}{_NAME}\s+{_REL}\s+(?:the\s+)?{_COL}{_NAME}"
 _NUMBERS = r"(?:one|two|three|four|first|second|third|fourth|[1-4])"
@@ -50,7 +51,7 @@ _ORDINAL = {"one": 1, "two": 2, "three": 3, "four": 4, "first": 1, "second": 2, 
             "1": 1, "2": 2, "3": 3, "4": 4}
 _NEGATION = re.compile(r"\b(?:not|never|no|nor|neither|don'?t|dont|without|avoid|nothing)\b", re.IGNORECASE)
 #: two placements with nothing between them: "red on blue green on red"
-_BARE = re.compile(rf"({_PAIR})\s+(?=(?:(?:put|place|stack|set|move)\s+)?{_PAIR})", re.IGNORECASE)
+_BARE = re.compile(rf"({_PAIR})\s+(?=(?:{_STACK_VERB}\s+)?{_PAIR})", re.IGNORECASE)
 
 
 def joined(text: str) -> str:

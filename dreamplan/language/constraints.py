@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import re
 
-from dreamplan.language.patterns import COLOUR_RE, NAME_RE
+from dreamplan.language.patterns import COLOUR_RE, NAME_RE, REL_RE
 
 __all__ = ["kept_still", "KEPT_REST"]
 
@@ -25,11 +25,12 @@ KEPT_REST = "(the rest)"  #: what a phrase keeping every block not named ("leave
 
 _COL = COLOUR_RE
 _NAME = NAME_RE
-_NOT_PLACED = r"(?!\s+(?:on|onto|atop|upon)\b)"  #: "... without touching yellow and green on red": green is a pick
+_NOT_PLACED = rf"(?!\s+{REL_RE}\b)"  #: "... without touching yellow and green on red": green is a pick
 _LIST = (rf"(?:the\s+)?{_COL}{_NAME}{_NOT_PLACED}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_COL}{_NAME}"
          rf"{_NOT_PLACED})*")
 #: words that may lead such a phrase (each matched in one way only: no nested repeats, no slow backtracking)
-_LEAD = r"(?:[\s,;]*\b(?:and|but|please|just|also|while)\b)*[\s,;]*"
+_LEAD_WORDS = r"(?:and|but|please|just|also|while)"
+_LEAD = rf"(?:[\s,;]*\b{_LEAD_WORDS}\b)*[\s,;]*"
 #: where a list of blocks that stay can begin: not inside a placement ("put red on blue, green stays")
 _START = r"(?:^|(?<=[,;.:!?])|(?<=\band\b)|(?<=\bbut\b))\s*"
 _STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|"
@@ -64,8 +65,7 @@ def kept_still(text: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
         for m in list(re.finditer(pattern, text, re.IGNORECASE)):
             colours = re.findall(_COL, m.group("c"), re.IGNORECASE) if "c" in m.groupdict() else [KEPT_REST]
             kept += [c.lower() for c in colours]
-            said.append(re.sub(r"^(?:(?:and|but|please|just|also|while)\s+)+", "", m.group(0).strip(" ,;"),
-                               flags=re.IGNORECASE))
+            said.append(re.sub(rf"^(?:{_LEAD_WORDS}\s+)+", "", m.group(0).strip(" ,;"), flags=re.IGNORECASE))
         text = re.sub(pattern, " ", text, flags=re.IGNORECASE)
     text = re.sub(r"\s+", " ", text).strip(" ,;")
     if not said or not re.search(_COL, text, re.IGNORECASE):  # nothing left to do: read as said

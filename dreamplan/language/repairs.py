@@ -80,6 +80,11 @@ def _units(cue: str) -> list[str]:
     return [u.lower() for u in re.findall(_UNIT, cue, re.IGNORECASE)]
 
 
+def _adds(words: str) -> bool:
+    """The first clause of ``words`` (up to punctuation) adds to what was said or orders it."""
+    return bool(_ADDING.search(re.split(r"[,;.!?]", words, maxsplit=1)[0]))
+
+
 def _punctuated(sep: str) -> bool:
     return bool(sep.strip())
 
@@ -114,8 +119,7 @@ def _placement_repair(text: str, is_request: Request) -> tuple[str, str] | None:
         placed = list(_PLACEMENT.finditer(left))
         if len(placed) != 1 or not _BETWEEN.fullmatch(left[placed[0].end():]):
             continue
-        if _PLACEMENT_FIRST.match(right) and not _ADDING.search(re.split(r"[,;.!?]", right, maxsplit=1)[0]) \
-                and is_request(left):
+        if _PLACEMENT_FIRST.match(right) and not _adds(right) and is_request(left):
             return right, text
     return None
 
@@ -135,7 +139,7 @@ def _colour_repair(text: str) -> tuple[str, str] | None:
             continue  # "..., then green on red, sorry, yellow on green": a place, then a whole placement
         if m.group("rel") and not a_is_place:
             continue  # "put red, sorry, on blue": the place follows the pick, nothing is repaired
-        if _CLAUSE_AFTER.match(after) or _ADDING.search(re.split(r"[,;.!?]", after, maxsplit=1)[0]):
+        if _CLAUSE_AFTER.match(after) or _adds(after):
             continue  # "put red on blue, actually green is fine where it is"; "..., sorry, green as well"
         said = text[m.start():m.end()]
         return text[:m.start()] + (m.group("the") or "") + m.group("b") + after, said

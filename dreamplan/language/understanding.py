@@ -378,7 +378,7 @@ def _symbols(text: str) -> list[str]:
 
 def _tokens(text: str) -> tuple[list[_Tok], dict[str, str], list[str], bool]:
     """(tokens, typo corrections, unknown words, question mark present)."""
-    plain = _strip_accents(text).lower().replace("’", "'")
+    plain = _apostrophes(_strip_accents(text).lower())
     question = "?" in plain
     clauses = re.split(r"[,;:.!?()\[\]\"]+|\s-\s|\s--\s", plain)
     toks: list[_Tok] = []
@@ -716,7 +716,7 @@ def understand(text: str) -> Parse:
         return _too_long(text)
     from dreamplan.language.chains import joined
 
-    text = _HEADER.sub("", _apostrophes(text))
+    text = _normalised(text)
     # "red on blue green on red", "step one ... step two ...": the joints the sequence parser reads
     return _repaired(joined(_numbers_as_words(text)), _understand_repaired)
 
@@ -820,7 +820,7 @@ def understand_one(text: str) -> Parse:
         return _understand_one(text)
     if len(text) > PARSE_MAX_CHARS:
         return _too_long(text)
-    return _repaired(_HEADER.sub("", _apostrophes(text)), _understand_one)
+    return _repaired(_normalised(text), _understand_one)
 
 
 PARSE_MAX_CHARS = 500  #: a longer instruction is refused: no request of up to 3 placements needs more
@@ -829,6 +829,11 @@ PARSE_MAX_CHARS = 500  #: a longer instruction is refused: no request of up to 3
 def _too_long(text: str) -> Parse:
     return Parse("unsupported", f"the instruction is {len(text)} characters long; say it in at most "
                                 f"{PARSE_MAX_CHARS}, for example 'put red on blue, then green on red'")
+
+
+def _normalised(text: str) -> str:
+    """``text`` as every pass reads it: its apostrophes one kind, a leading header ("Task:") gone."""
+    return _HEADER.sub("", _apostrophes(text))
 
 
 def _apostrophes(text: str) -> str:
@@ -1382,7 +1387,7 @@ def _seq_norm(word: str) -> str:
 
 
 def _seq_tokens(text: str) -> list[_SeqTok]:
-    plain = _strip_accents(text).lower().replace("’", "'")
+    plain = _apostrophes(_strip_accents(text).lower())
     plain = re.sub(r"\s--?\s|--", " , ", plain).replace("-", " ")
     out = []
     for m in re.finditer(r"[a-z0-9']+|\.\.\.|[,;:.!?()&]", plain):
