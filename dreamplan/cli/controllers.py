@@ -30,7 +30,7 @@ def controllers_cmd(
     if as_json:
         print_json(rows)
     else:
-        from rich.console import Console
+        from dreamplan.cli.console import console
         from rich.table import Table
 
         table = Table(title="dreamplan controllers")
@@ -43,7 +43,7 @@ def controllers_cmd(
             if e.clashes:
                 table.add_row(e.name, " + ".join([e.package, *(c.split(" (")[0] for c in e.clashes)]),
                               "unusable: registered by more than one package", "")
-        Console().print(table)
+        console().print(table)
     for e in errors:
         err(str(e))
     if errors:

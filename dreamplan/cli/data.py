@@ -88,10 +88,10 @@ def stats_cmd(
     if as_json:
         print_json(st)
         return
-    from rich.console import Console
+    from dreamplan.cli.console import console
     from rich.table import Table
 
-    con = Console()
+    con = console()
     t = Table(title=f"{directory}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
     t.add_column("")
     for s in ("total", *SPLITS):

@@ -41,10 +41,10 @@ def train_cmd(
         if v is not None:
             setattr(tc, name, v)
     if not as_json and stderr_is_terminal():
-        from rich.console import Console
+        from dreamplan.cli.console import console
         from rich.progress import Progress
 
-        con = Console(stderr=True)
+        con = console(stderr=True)
         with Progress(console=con, transient=True) as progress:
             task = progress.add_task("train", total=None)
 

@@ -144,9 +144,9 @@ def run_cmd(
             _verdict_view(report["verdict"], out_dir)
         _stopped(report, out_dir)
     elif report.get("declined"):
-        from rich.console import Console
+        from dreamplan.cli.console import console
 
-        Console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {out_dir / 'report.json'})")
+        console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {out_dir / 'report.json'})")
     else:
         if instruction is not None and confirm is None and report.get("imagined_plan"):
             _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
@@ -193,9 +193,9 @@ def imagine_cmd(
         if not_carried:
             want = ", then ".join(f"{x['pick']} on {x['place']}" for x in best["placements"])
             made = ", then ".join(f"{x['pick']} on {x['place']}" for x in doc.get("placements") or []) or "nothing"
-            from rich.console import Console
+            from dreamplan.cli.console import console
 
-            Console().print(f"[red]NOT CARRIED OUT[/red]: the imagined plan does not carry out '{want}' "
+            console().print(f"[red]NOT CARRIED OUT[/red]: the imagined plan does not carry out '{want}' "
                             f"(it would put {made}); run would refuse it (exit code 1)")
     else:
         _verdict_view(verdict, out_dir)
@@ -207,12 +207,12 @@ def imagine_cmd(
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
     """Say on stderr, as it happens, that a step failed and what runs next."""
-    from rich.console import Console
+    from dreamplan.cli.console import console
 
     bad = attempt.failed_step
     if bad is None:
         return
-    con = progress.console if progress is not None else Console(stderr=True)
+    con = progress.console if progress is not None else console(stderr=True)
     con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {bad.message}")
     if nxt is not None:
         con.print(f"[cyan]{'re-planned' if nxt.source == 're-planned' else 'trying again'}[/cyan] "
@@ -220,7 +220,7 @@ def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
 
 
 def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
-    from rich.console import Console
+    from dreamplan.cli.console import console
     from rich.table import Table
 
     t = Table(title=f"imagined plan: {doc['instruction']!r}")
@@ -231,7 +231,7 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
         t.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['probability']:.2f}", pos,
                   "open" if s["goal"]["gripper"] > 0.5 else "closed")
-    con = Console(stderr=err)
+    con = console(stderr=err)
     con.print(t)
     v = doc.get("verdict")
     if v:
@@ -252,11 +252,11 @@ _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
 
 def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     """The verdict and its numbered alternatives (reading, probability, contact sheet)."""
-    from rich.console import Console
+    from dreamplan.cli.console import console
     from rich.markup import escape
     from rich.table import Table
 
-    con = Console(stderr=err)
+    con = console(stderr=err)
     colour = _KIND_COLOUR.get(verdict["kind"], "red")
     con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {escape(verdict['reason'])}")
     alts = verdict.get("alternatives") or []
@@ -290,10 +290,10 @@ def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
 
 
 def _stopped(report: dict, out_dir: Path) -> None:
-    from rich.console import Console
+    from dreamplan.cli.console import console
     from rich.markup import escape
 
-    con = Console()
+    con = console()
     v = report["verdict"]
     n = len(v["alternatives"])
     hint = ((f"; run again with --choose K (1-{n}) to execute one of the alternatives" if n > 1 else
@@ -304,11 +304,11 @@ def _stopped(report: dict, out_dir: Path) -> None:
 
 
 def _summary(report: dict, out_dir: Path) -> None:
-    from rich.console import Console
+    from dreamplan.cli.console import console
     from rich.markup import escape
     from rich.table import Table
 
-    con = Console()
+    con = console()
     if not report.get("steps"):
         con.print(f"[red]FAILED[/red]: {report.get('message', 'nothing was executed')}")
         return
