@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import secrets
 import stat
 import sys
@@ -37,6 +38,10 @@ __all__ = [
     "open_append",
     "write_stdout_bytes",
     "read_manifest",
+    "read_json",
+    "parse_json",
+    "JSON_MAX_BYTES",
+    "JSON_MAX_DEPTH",
     "watch_directory",
     "unwatch_directory",
     "note_written",
@@ -55,6 +60,10 @@ _KINDS = {
 }
 
 _watched: dict[Path, Callable[[str], None]] = {}
+
+JSON_MAX_BYTES = 64 * 1024 * 1024  #: the largest JSON file dreamplan reads back [bytes]
+JSON_MAX_DEPTH = 64  #: the deepest nesting of arrays and objects it accepts (its own files use < 10)
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
 
 
 def is_stdout(path: str | Path | None) -> bool:
@@ -194,12 +203,72 @@ def write_stdout_bytes(data: bytes, what: str) -> None:
         out.flush()
 
 
-def read_manifest(path: Path, fmt: str, error: type[DreamplanError], hint: str = "") -> dict[str, Any]:
-    """A JSON manifest whose ``format`` is ``fmt``; raises ``error`` naming the file otherwise."""
+def _nesting(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in JSON ``text`` (brackets inside strings not counted)."""
+    depth = deepest = 0
+    for ch in _JSON_STRING.sub("", text):
+        if ch in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+        elif ch in "]}":
+            depth -= 1
+    return deepest
+
+
+def parse_json(text: str, what: str, error: type[DreamplanError], *, max_depth: int = JSON_MAX_DEPTH,
+               hint: str = "") -> Any:
+    """``text`` (the JSON content of ``what``, e.g. a path) parsed, or ``error`` naming
+    ``what`` and the problem: not JSON, nested deeper than ``max_depth``, or holding
+    ``NaN``/``Infinity`` (not JSON, though Python writes them). Never a RecursionError."""
+    if "[" in text or "{" in text:
+        deepest = _nesting(text)
+        if deepest > max_depth:
+            raise error(f"{what} is refused: its JSON is nested {deepest} levels deep, more than the "
+                        f"{max_depth} allowed{hint}")
+
+    def no_constant(name: str) -> Any:
+        raise ValueError(f"{name} is not a JSON number")
+
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as exc:
-        raise error(f"{path} is unreadable ({exc}){hint}") from exc
+        return json.loads(text, parse_constant=no_constant)
+    except (ValueError, RecursionError) as exc:
+        raise error(f"{what} is not valid JSON ({exc}){hint}") from None
+
+
+def read_json(path: str | Path, error: type[DreamplanError], *, max_bytes: int = JSON_MAX_BYTES,
+              max_depth: int = JSON_MAX_DEPTH, hint: str = "") -> Any:
+    """The JSON in regular file ``path``, read with bounds: at most ``max_bytes`` bytes and
+    ``max_depth`` levels of nesting (see :func:`parse_json`); ``error`` names the file
+    and what is wrong (missing, not a regular file, too large, not UTF-8, not JSON)."""
+    path = Path(path)
+    kind = kind_of(path)
+    if kind is None:
+        raise error(f"{path} does not exist{hint}")
+    if kind != "a regular file":
+        raise error(f"{path} is {kind}, not a regular file{hint}")
+    try:
+        # O_NONBLOCK: a fifo swapped in after the check does not wait for a writer
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise error(f"{path} is not a regular file{hint}")
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise error(f"{path} is unreadable ({exc.strerror or exc}){hint}") from None
+    if len(data) > max_bytes:
+        raise error(f"{path} is refused: it is larger than {max_bytes} bytes{hint}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path} is not UTF-8 text ({exc}){hint}") from None
+    return parse_json(text, str(path), error, max_depth=max_depth, hint=hint)
+
+
+def read_manifest(path: Path, fmt: str, error: type[DreamplanError], hint: str = "") -> dict[str, Any]:
+    """A JSON manifest whose ``format`` is ``fmt``, read with :func:`read_json`'s bounds;
+    raises ``error`` naming the file otherwise."""
+    data = read_json(path, error, hint=hint)
     if not isinstance(data, dict) or data.get("format") != fmt:
         got = data.get("format") if isinstance(data, dict) else None
         raise error(f"{path} has format {got!r}, expected {fmt!r}{hint}")

@@ -20,12 +20,20 @@ A command that writes a directory (``run``, ``imagine``, ``eval``, ``collect``,
 
 The ``--out`` path itself must be a directory or nothing: a symbolic link or any
 other kind of file is refused.
+
+The ownership record is **untrusted input** (anyone who can write the directory can
+plant one): it is read with :func:`dreamplan.io.read_json`'s bounds, and every entry
+must be a plain name directly inside the directory (no ``/``, ``.``, ``..``, NUL,
+control characters, leading dot, at most 255 bytes) matching a name the command
+writes (:data:`OWNED_PATTERNS`). Otherwise the whole record is refused with an error
+naming the entry, and nothing is removed.
 """
 
 from __future__ import annotations
 
 import atexit
 import fcntl
+import fnmatch
 import json
 import os
 import shlex
@@ -38,16 +46,28 @@ from pathlib import Path
 from typing import Any
 
 from dreamplan.errors import OutputError
-from dreamplan.io import kind_of, unwatch_directory, watch_directory, write_json
+from dreamplan.io import kind_of, read_json, unwatch_directory, watch_directory, write_json
 
 __all__ = ["LOCK_NAME", "RECORD_NAME", "BOOKKEEPING", "OutputClaim", "claim_out_dir", "prepare_out_dir",
-           "output_session", "user_entries", "current_command_line"]
+           "output_session", "user_entries", "current_command_line", "OWNED_PATTERNS", "record_problem"]
 
 LOCK_NAME = ".dreamplan.lock"  #: locked while a command writes the directory
 RECORD_NAME = ".dreamplan-owned.json"  #: what the last command wrote there, and whether it finished
 BOOKKEEPING = (LOCK_NAME, RECORD_NAME)
 RECORD_FORMAT = "dreamplan.owned/1"
 _GROUPS = {"run": "run", "imagine": "run"}  #: commands that may replace each other's files (plan.json)
+#: every top-level name a command (by group) writes into its output directory, as glob patterns:
+#: the only names an ownership record may list (a command's own ``owned`` patterns count too)
+OWNED_PATTERNS: dict[str, tuple[str, ...]] = {
+    "run": ("report.json", "initial.png", "step*_*.png", "contact_sheet.png", "episode.gif", "plan.json",
+            "imagined_*.png", "learned_*.png", "composed_*.png", "imagined_contact_sheet.png",
+            "alternative_*_contact_sheet.png", "imagined.gif"),
+    "eval": ("episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
+             "reliability.png", "sequences.png", "gallery_*.png", "failures"),
+    "collect": ("manifest.json", "shard-*"),
+    "train": ("run.json", "checkpoint.pt", "log.jsonl", "metrics.json"),
+}
+_NAME_BYTES = 255  #: the longest file name a Linux file system holds
 
 _sessions: list[list["OutputClaim"]] = []
 
@@ -188,34 +208,97 @@ def _holder(fd: int) -> str:
         return "another dreamplan process"
 
 
+def _plain_name_problem(name: object) -> str | None:
+    """Why ``name`` is not a plain file name directly inside a directory, or None."""
+    if not isinstance(name, str):
+        return "is not a string"
+    if name in ("", ".", ".."):
+        return "is not a file name"
+    if "/" in name or "\\" in name:
+        return "is a path, not a plain name inside the directory"
+    if any(not ch.isprintable() or ch in "\u2028\u2029" for ch in name):
+        return "holds control or invisible characters"
+    if name.startswith("."):
+        return "starts with a dot (dreamplan writes no hidden files)"
+    if len(name.encode("utf-8", "surrogatepass")) > _NAME_BYTES:
+        return f"is longer than {_NAME_BYTES} bytes"
+    return None
+
+
+def record_problem(name: object, patterns: Iterable[str]) -> str | None:
+    """Why ``name`` (an entry of an ownership record) may not be removed as a file of a
+    command writing ``patterns`` (glob patterns of plain names), or None if it may."""
+    problem = _plain_name_problem(name)
+    if problem is None and not any(fnmatch.fnmatchcase(str(name), pat) for pat in patterns):
+        problem = "is not a name dreamplan writes there"
+    return problem
+
+
 def _read_record(directory: Path) -> dict[str, Any] | None:
+    """The directory's ownership record, its fields checked (not yet its entries);
+    None if there is none."""
     path = directory / RECORD_NAME
     kind = kind_of(path)
     if kind is None:
         return None
     if kind != "a regular file":
         raise OutputError(f"refusing to use {path}: it is {kind}; remove it")
-    try:
-        rec = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None  # unreadable: nothing in the directory counts as ours
-    if not isinstance(rec, dict) or rec.get("format") != RECORD_FORMAT or not isinstance(rec.get("entries"), list):
-        return None
+    hint = "; nothing was removed; remove that file if the directory holds no dreamplan output you want"
+    rec = read_json(path, OutputError, max_bytes=16 * 1024 * 1024, hint=hint)
+    if not isinstance(rec, dict) or rec.get("format") != RECORD_FORMAT:
+        raise OutputError(f"refusing to use {path}: it is not a dreamplan ownership record (format "
+                          f"{RECORD_FORMAT!r}){hint}")
+    for field, ok, expected in (("command", isinstance(rec.get("command"), str), "a command name"),
+                                ("complete", isinstance(rec.get("complete"), bool), "true or false"),
+                                ("entries", isinstance(rec.get("entries"), list), "a list of file names")):
+        if not ok:
+            raise OutputError(f"refusing to use {path}: its field {field!r} is {_json_short(rec.get(field))}, "
+                              f"expected {expected}{hint}")
     return rec
 
 
+def _check_entries(directory: Path, rec: dict[str, Any], patterns: Iterable[str]) -> None:
+    """Refuse the record if any entry is not a plain name of a file its command writes."""
+    patterns = tuple(dict.fromkeys(patterns))
+    for name in rec["entries"]:
+        problem = record_problem(name, patterns)
+        if problem is not None:
+            raise OutputError(f"refusing to use {directory / RECORD_NAME}: its entry {_json_short(name)} "
+                              f"{problem} (dreamplan {rec['command']} writes only {_listed(patterns)}); nothing "
+                              "was removed; remove that record if it is not dreamplan's")
+
+
+def _listed(patterns: tuple[str, ...]) -> str:
+    return ", ".join(patterns[:4]) + (f" and {len(patterns) - 4} more patterns" if len(patterns) > 4 else "")
+
+
+def _json_short(v: Any) -> str:
+    text = json.dumps(v, ensure_ascii=True)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def _remove(directory: Path, names: Iterable[str], patterns: Iterable[str]) -> None:
-    """Delete our earlier entries and the temporary files our writers leave when killed."""
+    """Delete our earlier entries (plain names, checked by :func:`_check_entries`) and the
+    temporary files ``.NAME.XXXX.tmp`` our writers leave when killed."""
+    names = list(names)
     for name in names:
+        if _plain_name_problem(name) is not None:  # never reached: the record was checked
+            raise OutputError(f"refusing to remove {name!r}: not a plain name inside {directory}")
         p = directory / name
         kind = kind_of(p)
         if kind == "a directory":
-            shutil.rmtree(p)
+            shutil.rmtree(p)  # does not follow symbolic links inside
         elif kind is not None:
-            p.unlink()
-    for pat in {*names, *patterns}:
-        for tmp in directory.glob(f".{pat}.*.tmp"):
-            tmp.unlink()
+            p.unlink()  # a symbolic link is removed, never what it points to
+    patterns = list(patterns)
+    for entry in os.scandir(directory):
+        n = entry.name
+        if not (n.startswith(".") and n.endswith(".tmp")) or entry.is_dir(follow_symlinks=False):
+            continue
+        base, _, token = n[1:-4].rpartition(".")
+        if token.isalnum() and (
+                base in names or any(fnmatch.fnmatchcase(base, pat) for pat in patterns)):
+            os.unlink(directory / n)
 
 
 def _fresh_dir(root: Path, stem: str) -> Path:
@@ -263,6 +346,8 @@ def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force
         rec = _read_record(out)
         if rec is not None and _group(str(rec.get("command"))) != _group(command):
             raise OutputError(f"{out} holds the output of `dreamplan {rec.get('command')}`; choose another --out")
+        if rec is not None:
+            _check_entries(out, rec, (*OWNED_PATTERNS.get(_group(command), ()), *owned))
         clash = sorted({p.name for pat in owned for p in out.glob(pat) if p.name not in BOOKKEEPING})
         ours = set(rec["entries"]) if rec is not None else (set(clash) if adopt else set())
         foreign = [n for n in clash if n not in ours]
