@@ -22,10 +22,11 @@ import numpy as np
 from dreamplan import __version__
 from dreamplan.backends import Backend, open_backend
 from dreamplan.data.shards import (
-    FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
+    FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, read_dataset_manifest, sha256_file, shard_name, split_of,
+    write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
-from dreamplan.io import read_manifest, write_json
+from dreamplan.io import write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, is_success
 
@@ -276,7 +277,7 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
         if not man_path.is_file():
             raise DatasetError(f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
                                "nothing was changed; choose an empty or new --out")
-        man = read_manifest(man_path, FORMAT, DatasetError, "; nothing was changed; choose another --out")
+        man = read_dataset_manifest(man_path, "; nothing was changed; choose another --out")
         old = man.get("config", {})
         defaults = {f.name: f.default_factory() if callable(f.default_factory) else f.default
                     for f in fields(CollectConfig)}  # settings added since: an old dataset has the default

@@ -41,6 +41,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +64,8 @@ __all__ = [
     "encode_shard",
     "decode_shard",
     "sha256_file",
+    "manifest_problem",
+    "read_dataset_manifest",
     "Dataset",
 ]
 
@@ -140,6 +143,82 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+_SHARD_FILE = re.compile(r"shard-[0-9]{5,9}\.npz")
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def _count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+#: the fields of a dataset manifest dreamplan reads: name -> (required, test, what is expected)
+_FIELDS: dict[str, tuple[bool, Any, str]] = {
+    "command": (True, lambda v: isinstance(v, str), "the collect command line (a string)"),
+    "config": (True, lambda v: isinstance(v, dict) and isinstance(v.get("shard_size"), int)
+               and not isinstance(v.get("shard_size"), bool) and v["shard_size"] > 0,
+               "an object of collect settings with a positive integer shard_size"),
+    "seeds": (True, lambda v: isinstance(v, dict) and all(_count(v.get(k)) for k in ("start", "stop"))
+              and v["start"] <= v["stop"], "an object {start, stop} of scene seeds, start <= stop"),
+    "shards": (True, lambda v: isinstance(v, list), "a list of shard objects"),
+    "complete": (False, lambda v: isinstance(v, bool), "true or false"),
+    "counts": (False, lambda v: isinstance(v, dict) and all(_count(x) for x in v.values()),
+               "an object of non-negative counts"),
+    "looks": (False, lambda v: isinstance(v, dict), "an object"),
+}
+#: the fields of one shard object: name -> (test, what is expected)
+_SHARD_FIELDS: dict[str, tuple[Any, str]] = {
+    "index": (_count, "a non-negative integer"),
+    "file": (lambda v: isinstance(v, str) and _SHARD_FILE.fullmatch(v) is not None,
+             "a plain file name inside the dataset directory, shard-NNNNN.npz"),
+    "sha256": (lambda v: isinstance(v, str) and _SHA256.fullmatch(v) is not None, "64 lowercase hex digits"),
+    "episodes": (_count, "a non-negative integer"),
+    "first_episode": (_count, "a non-negative integer"),
+    "successes": (_count, "a non-negative integer"),
+    "frames": (_count, "a non-negative integer"),
+}
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v, ensure_ascii=True)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def manifest_problem(man: Any) -> str | None:
+    """The first field of dataset manifest ``man`` (already known to be a dict of
+    ``FORMAT``) that is missing or wrong, as a message naming it; None if it is valid."""
+    for name, (required, ok, expected) in _FIELDS.items():
+        if name not in man:
+            if required:
+                return f"field {name!r} is missing (expected {expected})"
+            continue
+        if not ok(man[name]):
+            return f"field {name!r} is {_short(man[name])} (expected {expected})"
+    seen: set[str] = set()
+    for k, shard in enumerate(man["shards"]):
+        if not isinstance(shard, dict):
+            return f"field 'shards[{k}]' is {_short(shard)} (expected an object with {', '.join(_SHARD_FIELDS)})"
+        for name, (ok, expected) in _SHARD_FIELDS.items():
+            if name not in shard:
+                return f"field 'shards[{k}].{name}' is missing (expected {expected})"
+            if not ok(shard[name]):
+                return f"field 'shards[{k}].{name}' is {_short(shard[name])} (expected {expected})"
+        if shard["file"] in seen:
+            return f"field 'shards[{k}].file' lists {shard['file']!r} a second time"
+        seen.add(shard["file"])
+    return None
+
+
+def read_dataset_manifest(path: Path, hint: str = "") -> dict[str, Any]:
+    """The dataset manifest at ``path``, read with :func:`dreamplan.io.read_json`'s bounds
+    and checked field by field (:func:`manifest_problem`); raises :class:`DatasetError`
+    naming the file and the first wrong field."""
+    man = read_manifest(path, FORMAT, DatasetError, hint)
+    problem = manifest_problem(man)
+    if problem is not None:
+        raise DatasetError(f"{path} is not a valid dataset manifest: {problem}{hint}")
+    return man
+
+
 def write_shard(path: Path, episodes: list[EpisodeRecord]) -> str:
     """Write a shard atomically; return its sha256."""
     data = encode_shard(episodes)
@@ -161,7 +240,7 @@ class Dataset:
         if not man.is_file():
             raise DatasetError(f"{self.root} is not a dreamplan dataset (no manifest.json); "
                                "make one with: dreamplan collect --episodes N --out DIR")
-        self.manifest = read_manifest(man, FORMAT, DatasetError, "; rerun the collect command to rewrite it")
+        self.manifest = read_dataset_manifest(man, "; rerun the collect command to rewrite it")
         redo = self.manifest.get("command", "the dreamplan collect command that made it")
         for s in self.manifest["shards"]:
             p = self.root / s["file"]

@@ -207,10 +207,9 @@ def read_manifest_verified(root: str | Path, *, required_graphs: Collection[str]
     if not man_path.is_file():
         raise ModelError(f"no model at {root}: {MANIFEST} is missing (give --model DIR with a model "
                          "made by dreamplan export)")
-    try:
-        manifest = json.loads(man_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise ModelError(f"{man_path} is unreadable ({exc}){_HINT}") from exc
+    from dreamplan.io import read_json
+
+    manifest = read_json(man_path, ModelError, hint=_HINT)
     if not isinstance(manifest, dict):
         raise ModelError(f"{man_path} is not a JSON object{_HINT}")
     if manifest.get("format") not in READABLE_FORMATS:
