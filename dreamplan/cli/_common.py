@@ -76,8 +76,11 @@ def run_exit_code(report: dict[str, Any]) -> int:
 
 
 def err(message: str) -> None:
-    """One line on stderr."""
-    typer.echo(f"error: {message}", err=True)
+    """One line on stderr; control and bidirectional characters of outside text in it
+    (a path, a plugin's message) are written visibly (:func:`~dreamplan.cli.console.visible`)."""
+    from dreamplan.cli.console import visible
+
+    typer.echo(f"error: {visible(message)}", err=True)
 
 
 def handle_errors(fn: F) -> F:
@@ -133,5 +136,7 @@ def wrote(path: Path) -> None:
     """Say where the output went: on stdout, unless the output itself went there."""
     from dreamplan.io import is_stdout
 
+    from dreamplan.cli.console import visible
+
     if not is_stdout(path):
-        typer.echo(f"wrote {path}")
+        typer.echo(f"wrote {visible(str(path))}")

@@ -30,18 +30,18 @@ def controllers_cmd(
     if as_json:
         print_json(rows)
     else:
-        from dreamplan.cli.console import console
+        from dreamplan.cli.console import console, shown
         from rich.table import Table
 
         table = Table(title="dreamplan controllers")
         for col in ("name", "package", "description", "options"):
             table.add_column(col)
         for r in rows:
-            table.add_row(r["name"], r["package"], r["description"],
-                          ", ".join(f"{k}={v}" for k, v in r["options"].items()))
+            table.add_row(shown(r["name"]), shown(r["package"]), shown(r["description"]),
+                          shown(", ".join(f"{k}={v}" for k, v in r["options"].items())))
         for e in known.values():
             if e.clashes:
-                table.add_row(e.name, " + ".join([e.package, *(c.split(" (")[0] for c in e.clashes)]),
+                table.add_row(shown(e.name), shown(" + ".join([e.package, *(c.split(" (")[0] for c in e.clashes)])),
                               "unusable: registered by more than one package", "")
         console().print(table)
     for e in errors:

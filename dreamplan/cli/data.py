@@ -7,6 +7,7 @@ from typing import List, Optional
 
 import typer
 
+from dreamplan.cli.console import visible
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, output_file, print_json, stderr_is_terminal, wrote,
 )
@@ -69,7 +70,7 @@ def collect_cmd(
     if as_json:
         print_json(summary)
     else:
-        typer.echo(f"{out}: {c['episodes']} episodes ({c['successes']} successful, "
+        typer.echo(f"{visible(str(out))}: {c['episodes']} episodes ({c['successes']} successful, "
                    f"{100 * summary['success_rate']:.1f} %), {c['frames']} recorded steps, "
                    f"{len(man['shards'])} shards, {summary['wall_s']:.0f} s")
 
@@ -88,11 +89,11 @@ def stats_cmd(
     if as_json:
         print_json(st)
         return
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
     con = console()
-    t = Table(title=f"{directory}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
+    t = Table(title=f"{shown(directory)}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
     t.add_column("")
     for s in ("total", *SPLITS):
         t.add_column(s, justify="right")
@@ -113,7 +114,7 @@ def stats_cmd(
     con.print(t)
     con.print("sentence lengths (words): " + ", ".join(
         f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items()))
-    con.print(f"test words never seen in train/val: {', '.join(st['test_words_unseen_in_train_val']) or 'none'}")
+    con.print(f"test words never seen in train/val: {shown(', '.join(st['test_words_unseen_in_train_val']) or 'none')}")
     lk = st["looks"]
     lt = Table(title=f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
                + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items()))

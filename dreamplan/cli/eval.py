@@ -81,7 +81,7 @@ def eval_cmd(
     if as_json:
         print_json(res)
         return
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown, visible
     from rich.table import Table
 
     t = Table(title=f"dreamplan eval ({time.perf_counter() - t0:.0f} s)")
@@ -101,8 +101,8 @@ def eval_cmd(
                 + f"; in a row {e['sequence']['in_a_row_mean']:.2f}"
         else:
             detail = ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"])
-        t.add_row(key, f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
+        t.add_row(shown(key), f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
                   f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}", detail)
     console().print(t)
     plots = [str(out / p) for p in ("success.png", "accuracy_by_horizon.png", "sequences.png") if (out / p).is_file()]
-    typer.echo(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}")
+    typer.echo(visible(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}"))

@@ -7,6 +7,7 @@ from typing import List, Optional
 
 import typer
 
+from dreamplan.cli.console import visible
 from dreamplan.cli._common import app, flag, handle_errors, print_json, stderr_is_terminal
 
 
@@ -63,7 +64,7 @@ def train_cmd(
         print_json({k: v for k, v in metrics.items() if k != "log"})
     else:
         sg = metrics["subgoal_accuracy"]
-        typer.echo(f"done: {out}; test subgoal accuracy h=1: " + ", ".join(
+        typer.echo(f"done: {visible(str(out))}; test subgoal accuracy h=1: " + ", ".join(
             f"{k} {100 * v['by_horizon'][0]['tuple']:.1f} %" for k, v in sg.items()))
         typer.echo("actor error with true subgoals (cm): " + ", ".join(
             f"{k} {v['mean_cm']:.2f}" for k, v in metrics["actor_error_true_subgoals"].items()))
@@ -96,5 +97,5 @@ def export_cmd(
     if as_json:
         print_json(man)
     else:
-        typer.echo(f"wrote {out}: {', '.join(man['files'])}; parity max abs diff "
+        typer.echo(f"wrote {visible(str(out))}: {', '.join(man['files'])}; parity max abs diff "
                    f"{max(man['parity']['max_abs_diff'].values()):.2e}, greedy plans identical")

@@ -144,9 +144,9 @@ def run_cmd(
             _verdict_view(report["verdict"], out_dir)
         _stopped(report, out_dir)
     elif report.get("declined"):
-        from dreamplan.cli.console import console
+        from dreamplan.cli.console import console, shown
 
-        console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {out_dir / 'report.json'})")
+        console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {shown(out_dir / 'report.json')})")
     else:
         if instruction is not None and confirm is None and report.get("imagined_plan"):
             _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
@@ -207,23 +207,23 @@ def imagine_cmd(
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
     """Say on stderr, as it happens, that a step failed and what runs next."""
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown
 
     bad = attempt.failed_step
     if bad is None:
         return
     con = progress.console if progress is not None else console(stderr=True)
-    con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {bad.message}")
+    con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {shown(bad.message)}")
     if nxt is not None:
         con.print(f"[cyan]{'re-planned' if nxt.source == 're-planned' else 'trying again'}[/cyan] "
-                  f"({nxt.reason}): " + ", ".join(str(s) for s in nxt.subgoals))
+                  f"({shown(nxt.reason)}): " + ", ".join(str(s) for s in nxt.subgoals))
 
 
 def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
-    t = Table(title=f"imagined plan: {doc['instruction']!r}")
+    t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
         t.add_column(col)
     for i, s in enumerate(doc["plan"], 1):
@@ -235,16 +235,14 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
     con.print(t)
     v = doc.get("verdict")
     if v:
-        from rich.markup import escape
-
-        con.print(f"verdict: [green]{v['kind']}[/green]: {escape(v['reason'])}" if v["kind"] == "ok" else
-                  f"verdict: [yellow]{v['kind']}[/yellow]: {escape(v['reason'])}"
+        con.print(f"verdict: [green]{v['kind']}[/green]: {shown(v['reason'])}" if v["kind"] == "ok" else
+                  f"verdict: [yellow]{v['kind']}[/yellow]: {shown(v['reason'])}"
                   + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else ""))
     if doc.get("unknown_words"):
-        con.print(f"words not understood (read as unknown): {', '.join(doc['unknown_words'])}")
-    con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
+        con.print(f"words not understood (read as unknown): {', '.join(shown(w) for w in doc['unknown_words'])}")
+    con.print(f"imagined future: {shown(doc['images']['contact_sheet'])} (plan in {shown(out_dir / 'plan.json')})")
     if doc["images"].get("video"):
-        con.print(f"imagined plan as a video: {doc['images']['video']}")
+        con.print(f"imagined plan as a video: {shown(doc['images']['video'])}")
 
 
 _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
@@ -252,13 +250,12 @@ _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
 
 def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     """The verdict and its numbered alternatives (reading, probability, contact sheet)."""
-    from dreamplan.cli.console import console
-    from rich.markup import escape
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
     con = console(stderr=err)
     colour = _KIND_COLOUR.get(verdict["kind"], "red")
-    con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {escape(verdict['reason'])}")
+    con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {shown(verdict['reason'])}")
     alts = verdict.get("alternatives") or []
     if alts:
         t = Table(title="alternatives")
@@ -266,9 +263,9 @@ def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
             t.add_column(col)
         for k, a in enumerate(alts, 1):
             t.add_row(str(k), f"put {a['pick']} on {a['place']}", f"{a['probability']:.2f}",
-                      a.get("contact_sheet") or "-")
+                      shown(a.get("contact_sheet") or "-"))
         con.print(t)
-    con.print(f"plan and verdict: {out_dir / 'plan.json'}")
+    con.print(f"plan and verdict: {shown(out_dir / 'plan.json')}")
 
 
 def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
@@ -290,8 +287,7 @@ def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
 
 
 def _stopped(report: dict, out_dir: Path) -> None:
-    from dreamplan.cli.console import console
-    from rich.markup import escape
+    from dreamplan.cli.console import console, shown
 
     con = console()
     v = report["verdict"]
@@ -299,23 +295,22 @@ def _stopped(report: dict, out_dir: Path) -> None:
     hint = ((f"; run again with --choose K (1-{n}) to execute one of the alternatives" if n > 1 else
              "; run again with --choose 1 to execute it")
             if n and v["kind"] in ("ambiguous", "unfamiliar") else "; rephrase the instruction")
-    con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{escape(hint)} "
-              f"(exit code 3; {out_dir / 'report.json'})")
+    con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{shown(hint)} "
+              f"(exit code 3; {shown(out_dir / 'report.json')})")
 
 
 def _summary(report: dict, out_dir: Path) -> None:
-    from dreamplan.cli.console import console
-    from rich.markup import escape
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
     con = console()
     if not report.get("steps"):
-        con.print(f"[red]FAILED[/red]: {report.get('message', 'nothing was executed')}")
+        con.print(f"[red]FAILED[/red]: {shown(report.get('message', 'nothing was executed'))}")
         return
     placements = report.get("placements") or []
     what = ", then ".join(f"{p['pick']} on {p['place']}" for p in placements) or \
         f"{report['goal']['pick']} on {report['goal']['place']}"
-    table = Table(title=f"{report['mode']}: {what} ({report['scene']}, {report['controller']})")
+    table = Table(title=f"{report['mode']}: {what} ({shown(report['scene'])}, {shown(report['controller'])})")
     attempts = report.get("attempts") or []
     attempt_of = {k: a["attempt"] for a in attempts for k in a["steps"]}
     retried = any(a.get("source") != "plan" for a in attempts)  # a task's placements each start with "plan"
@@ -326,8 +321,8 @@ def _summary(report: dict, out_dir: Path) -> None:
     for i, s in enumerate(report["steps"], 1):
         held = f" with {s['with_obj']}" if s["with_obj"] else ""
         row = [str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
-               f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
-               + (f" ({s['note']})" if s.get("note") else "")]
+               f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {shown(s['message'])}")
+               + (f" ({shown(s['note'])})" if s.get("note") else "")]
         if retried:
             row.insert(1, str(attempt_of.get(i, "")))
         table.add_row(*row)
@@ -347,18 +342,18 @@ def _summary(report: dict, out_dir: Path) -> None:
         con.print(f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
                   f"in xy, {p['z_cm']:.2f} cm in z")
     for note in report.get("notes") or []:
-        con.print(f"note: {escape(note)}")
+        con.print(f"note: {shown(note)}")
     if report.get("stopped"):
-        con.print(f"stopped: {escape(report['stopped'])}")
+        con.print(f"stopped: {shown(report['stopped'])}")
     if report.get("controller_error"):
-        con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
+        con.print(f"[red]CONTROLLER ERROR[/red]: {shown(report['controller_error'])}")
     pe = report["placement_error_cm"]
     if report.get("disturbed"):
-        con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {report['message']}")
+        con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {shown(report['message'])}")
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"
     worst = " (the worst placement)" if len(placements) > 1 else ""
     con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z{worst} "
               f"(limits 1.5 / 0.5 cm); {report['timings']['total_s']:.2f} s")
-    con.print(f"report and pictures: {out_dir} (contact sheet: {report['images']['contact_sheet']})")
+    con.print(f"report and pictures: {shown(out_dir)} (contact sheet: {shown(report['images']['contact_sheet'])})")
     if report["images"].get("video"):
-        con.print(f"video of the episode: {report['images']['video']}")
+        con.print(f"video of the episode: {shown(report['images']['video'])}")

@@ -176,8 +176,15 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            raise SceneError(f"scene file {p} " + ("is a directory; give the MJCF file (e.g. written by dreamplan "
-                                                   "scene save)" if p.is_dir() else "does not exist"))
+            from dreamplan.io import kind_of
+
+            kind = kind_of(p) if not p.is_symlink() or p.exists() else "a broken symbolic link"
+            if kind == "a symbolic link":  # to something that is not a regular file
+                kind = f"a symbolic link to {kind_of(p.resolve())}"
+            raise SceneError(f"scene file {p} " + ("does not exist" if kind is None else
+                                                   f"is {kind}" + ("" if kind == "a directory" else
+                                                                   ", not a regular file")
+                                                   + "; give the MJCF file (e.g. written by dreamplan scene save)"))
         try:
             model = mj.MjModel.from_xml_path(str(p))
         except Exception as exc:  # MuJoCo raises ValueError with the parser's message
