@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import inspect
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -15,7 +16,9 @@ import typer
 from dreamplan.errors import DreamplanError
 
 __all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote",
-           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag", "reflowed", "reflow_help"]
+           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag", "reflowed", "reflow_help",
+           "MAX_SEED", "MAX_EPISODES", "MAX_WORKERS", "MAX_STEP_TIMEOUT_S", "check_range",
+           "check_step_timeout"]
 
 app = typer.Typer(
     name="dreamplan",
@@ -34,6 +37,46 @@ CONTROLLER_OPTION = typer.Option(
 STEP_TIMEOUT = typer.Option(
     60.0, "--step-timeout", metavar="SECONDS",
     help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).")
+
+
+MAX_SEED = 2**31 - 1  #: the largest scene seed a command takes
+MAX_EPISODES = 100_000  #: the most episodes per condition or collection: every episode's record is held in memory
+MAX_WORKERS = 256  #: the most worker processes a command starts
+MAX_STEP_TIMEOUT_S = 86_400.0  #: the longest --step-timeout [s] (one day)
+
+
+def check_range(option: str, value: Any, low: float | None = None, high: float | None = None,
+                why: str = "") -> Any:
+    """``value`` (of command-line ``option``) if it is a finite number from ``low`` to
+    ``high`` (inclusive; None: unbounded); else a :class:`DreamplanError` naming the
+    option, the valid range (``why``: what bounds it) and the value given. None
+    (an option not given) passes. Commands call it before they claim or start anything."""
+    if value is None:
+        return value
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if number and math.isfinite(value) and (low is None or value >= low) and (high is None or value <= high):
+        return value
+    kind = "an integer" if isinstance(value, int) else "a finite number"
+    if low is not None and high is not None:
+        span = f" from {_num(low)} to {_num(high)}"
+    elif low is not None:
+        span = f" of at least {_num(low)}"
+    else:
+        span = f" of at most {_num(high)}" if high is not None else ""
+    raise DreamplanError(f"{option} must be {kind}{span}{f' ({why})' if why else ''}, got {value!r}")
+
+
+def check_step_timeout(value: float) -> float:
+    """``--step-timeout`` if it is a positive number of seconds, at most a day; else a
+    :class:`DreamplanError` saying so."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= MAX_STEP_TIMEOUT_S):
+        raise DreamplanError(f"--step-timeout must be a positive number of seconds, at most "
+                             f"{_num(MAX_STEP_TIMEOUT_S)} (a day), got {value!r}")
+    return value
+
+
+def _num(v: float) -> str:
+    return str(v) if isinstance(v, int) else f"{v:g}"
 
 
 def flag(*names: str, help: str) -> Any:

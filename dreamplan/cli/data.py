@@ -9,7 +9,8 @@ import typer
 
 from dreamplan.cli.console import visible
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, output_file, print_json, stderr_is_terminal, wrote,
+    CONTROLLER_OPTION, MAX_EPISODES, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
+    handle_errors, output_file, print_json, stderr_is_terminal, wrote,
 )
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
@@ -43,7 +44,15 @@ def collect_cmd(
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.control.registry import parse_options
     from dreamplan.data.collect import CollectConfig, collect
+    from dreamplan.tasks import EVAL_SEED_START
 
+    check_range("--seed", seed, 0, EVAL_SEED_START - 1, f"seeds from {EVAL_SEED_START} are reserved for evaluation")
+    check_range("--episodes", episodes, 1, min(MAX_EPISODES, EVAL_SEED_START - max(seed, 0)),
+                f"episode i uses scene seed {seed} + i; seeds from {EVAL_SEED_START} are reserved for evaluation")
+    check_range("--workers", workers, 1, MAX_WORKERS)
+    check_range("--noise", noise, 0, 10, "sigma = noise x 6 mm per axis")
+    check_range("--shard-size", shard_size, 1, MAX_EPISODES)
+    check_step_timeout(step_timeout)
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
                         controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
                         looks=looks, tasks=tasks)
@@ -138,6 +147,7 @@ def show_cmd(
     from dreamplan.pictures.images import contact_sheet, save_png
     from dreamplan.tasks import VERBS
 
+    check_range("--episode", episode, 0)
     output_file(output, force)
     meta, arr = Dataset(directory, verify=False).episode(episode)
     keys = [i for i in range(len(arr["key"])) if arr["key"][i]]

@@ -8,7 +8,8 @@ from typing import List, Optional
 import typer
 
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, stderr_is_terminal,
+    CONTROLLER_OPTION, MAX_EPISODES, MAX_SEED, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
+    handle_errors, print_json, stderr_is_terminal,
 )
 
 
@@ -54,7 +55,13 @@ def eval_cmd(
     from dreamplan.evaluation.runner import EvalConfig, expand_conditions, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
     from dreamplan.sim.faults import parse_faults
+    from dreamplan.tasks import EVAL_SEED_START
 
+    check_range("--seed-start", seed_start, EVAL_SEED_START, MAX_SEED // 2, "the held-out scene seeds")
+    check_range("--episodes", episodes, 1, MAX_EPISODES, "per condition: every episode's record is kept in memory, "
+                f"and a condition may search up to a few times as many seeds from --seed-start")
+    check_range("--workers", workers, 1, MAX_WORKERS)
+    check_step_timeout(step_timeout)
     conds = expand_conditions(condition)
     models = tuple(str(m) for m in (model or [default_model_dir()]))
     if record and len(models) != 1:

@@ -10,7 +10,8 @@ import typer
 
 from dreamplan.errors import DreamplanError
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, run_exit_code, stderr_is_terminal,
+    CONTROLLER_OPTION, MAX_SEED, STEP_TIMEOUT, app, check_range, check_step_timeout, flag, handle_errors, print_json,
+    run_exit_code, stderr_is_terminal,
 )
 
 _SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
@@ -74,6 +75,10 @@ def run_cmd(
     from dreamplan.tasks import parse_task
 
     options = parse_options(controller_option)
+    check_range("--seed", seed, 0, MAX_SEED)
+    check_step_timeout(step_timeout)
+    check_range("--choose", choose, 1, 100)
+    check_range("--max-attempts", max_attempts, None, 100)  # below 1: the pipeline's own message
 
     if instruction is None and goal is None:
         raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
@@ -181,6 +186,7 @@ def imagine_cmd(
     from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
 
+    check_range("--seed", seed, 0, MAX_SEED)
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
                                 video=video, settle=settle)
     verdict = doc["verdict"]

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from dreamplan.errors import OutputError
-from dreamplan.cli._common import app, flag, handle_errors, output_file, wrote
+from dreamplan.cli._common import MAX_SEED, app, check_range, flag, handle_errors, output_file, wrote
 
 scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
@@ -33,6 +33,7 @@ def save(
 
     from dreamplan.sim.scene import look_from_spec
 
+    check_range("--seed", seed, 0, MAX_SEED)
     look_from_spec(max(seed, 0), look)  # an unknown look or arrangement: refused before anything is written
     from dreamplan.sim.scene import ARRANGEMENTS
 
@@ -66,6 +67,7 @@ def show(
     from dreamplan.sim.camera import render_rgb
     from dreamplan.pictures.images import save_png
 
+    check_range("--seed", seed, 0, MAX_SEED)
     if seed is not None and scene is not None:
         raise OutputError("give either --seed or --scene, not both")
     if look is not None and scene is not None:
