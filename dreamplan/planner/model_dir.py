@@ -15,9 +15,14 @@ checked, in this order:
 4. every listed file's **sha256**;
 5. every graph **loads** in onnxruntime, and the manifest's **dimensions agree with
    the graphs' own inputs and outputs** (image channels and size, decoded size,
-   token window, joint count, subgoal encoding width, number of verbs) and the
-   vocabulary has exactly as many words as the language graph's embedding has rows
-   (probed by running it on the last id and one past it).
+   token window, joint count, subgoal encoding width, number of verbs);
+6. every graph the runtime calls keeps the **runtime's contract**
+   (:data:`RUNTIME_CONTRACT`): exactly the input names the planner feeds it, the
+   output names it reads, each with its element type and shape (number of axes,
+   fixed sizes, and sizes that must agree across graphs, such as the latent's), so a
+   graph swapped for another and re-sealed is refused at load, naming the graph;
+7. the vocabulary has exactly as many words as the language graph's embedding has
+   rows (probed by running it on the last id and one past it).
 
 Whatever ``graphs`` and ``files`` list is checked; which graph names a runtime
 needs is its own business (``required_graphs``). :func:`write_manifest` is the one
@@ -36,8 +41,8 @@ from typing import Any
 
 from dreamplan.errors import DreamplanError
 
-__all__ = ["MODEL_FORMAT", "READABLE_FORMATS", "MANIFEST", "DIGEST_FIELD", "ModelError", "ModelDir", "manifest_digest",
-           "write_manifest", "read_manifest_verified", "load_model_dir"]
+__all__ = ["MODEL_FORMAT", "READABLE_FORMATS", "MANIFEST", "DIGEST_FIELD", "RUNTIME_CONTRACT", "Tensor",
+           "ModelError", "ModelDir", "manifest_digest", "write_manifest", "read_manifest_verified", "load_model_dir"]
 
 MODEL_FORMAT = "dreamplan.model/6"  #: 6: ``plan`` gives the imagined block positions of the states it
 #: computes and its last step only probes the end, ``images`` reads out the state after the last step;
@@ -234,7 +239,7 @@ def read_manifest_verified(root: str | Path, *, required_graphs: Collection[str]
 
 def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (),
                    session_options: Any = None) -> ModelDir:
-    """Verify model directory ``path`` completely (checks 1-5 of the module docstring)
+    """Verify model directory ``path`` completely (checks 1-7 of the module docstring)
     and open an onnxruntime session per graph; raises :class:`ModelError` naming the
     first thing that fails."""
     from dreamplan._deps import require
@@ -261,6 +266,8 @@ def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (),
         except Exception as exc:
             raise ModelError(f"model file {root / fname} cannot be loaded by onnxruntime: {exc}") from exc
     problems = _dimension_problems(manifest, sessions)
+    if not problems:
+        problems = _contract_problems(manifest, sessions)
     if not problems:
         problems = _vocabulary_problems(ort, manifest, sessions)
     if problems:
@@ -346,4 +353,129 @@ def _vocabulary_problems(ort: Any, m: dict[str, Any], sessions: Mapping[str, Any
             elif runs(n):
                 problems.append(f"graph {g!r} accepts token id {n} but the vocabulary has only {n} words: "
                                 "the vocabulary is shorter than the graph's embedding")
+    return problems
+
+
+# -- the runtime's contract --------------------------------------------------------------
+@dataclass(frozen=True)
+class Tensor:
+    """One tensor of the runtime's contract: its ONNX element type and its axes, each an
+    int (that size), ``"*"`` (any size: the batch, the words, the steps) or a symbol
+    whose size comes from the manifest or must agree wherever it appears (see
+    :func:`_symbols`). ``optional``: fed only when the graph declares it (inputs), or
+    read only when the graph gives it (outputs)."""
+
+    dtype: str
+    axes: tuple[int | str, ...]
+    optional: bool = False
+
+
+def _f(*axes: int | str, optional: bool = False) -> Tensor:
+    return Tensor("tensor(float)", axes, optional)
+
+
+def _i64(*axes: int | str) -> Tensor:
+    return Tensor("tensor(int64)", axes)
+
+
+_LATENT = _f("*", "L", "Q", "Q")  #: a latent state: channels L, side Q (the image side / 4)
+_CAMERA = _f("*", "CAM", optional=True)  #: the camera calibration vector, for models that place through it
+_PLAN = {"inputs": {"tokens": _i64("*", "*"), "z": _LATENT, "camera": _CAMERA},
+         "outputs": {"logits": _f("*", "*", 3, "K"), "subgoals": _i64("*", "*", 3), "goals": _f("*", "*", 8),
+                     "states": _f("*", "*", "L", "Q", "Q"), "roles": _f("*", 2, "B", optional=True),
+                     "blocks": _f("*", "*", "B", 3, optional=True), "pixels": _f("*", "*", "B", 2, optional=True)}}
+
+#: What :class:`dreamplan.planner.planner.Planner` feeds each graph and reads from it:
+#: graph -> {"inputs": {name: Tensor}, "outputs": {name: Tensor}, "first": the output the
+#: runtime reads by position}. A graph may declare no input outside its table (the
+#: runtime would not feed it) and must give every output that is not optional.
+#: Symbols: C image channels, S image size, D decoded size, J joint values, K classes per
+#: subgoal head, G = 3 K (the one-hot subgoal), B blocks, CAM camera vector length; L and
+#: Q (latent channels and side) must agree across graphs.
+RUNTIME_CONTRACT: dict[str, dict[str, Any]] = {
+    "encoder": {"inputs": {"obs0": _f("*", "C", "S", "S"), "obst": _f("*", "C", "S", "S"), "joints": _f("*", "J")},
+                "outputs": {"z": _LATENT}, "first": "z"},
+    "plan": _PLAN,
+    "plan_long": _PLAN,
+    "images": {"inputs": {"states": _f("*", "*", "L", "Q", "Q"), "g": _f("*", "G"), "camera": _CAMERA},
+               "outputs": {"image": _f("*", "*", "C", "D", "D"), "last_blocks": _f("*", "B", 3, optional=True),
+                           "last_pixels": _f("*", "B", 2, optional=True),
+                           "blocks": _f("*", "*", "B", 3, optional=True), "pixels": _f("*", "*", "B", 2, optional=True)}},
+    "actor": {"inputs": {"z": _LATENT, "g": _f("*", "G"), "camera": _CAMERA},
+              "outputs": {"goal": _f("*", 8)}, "first": "goal"},
+    "decoder": {"inputs": {"z": _LATENT}, "outputs": {"image": _f("*", "C", "D", "D")}, "first": "image"},
+}
+
+
+def _symbols(m: dict[str, Any]) -> dict[str, int]:
+    """The sizes the manifest fixes; L, Q and (without ``image.decoded_size``) D are
+    bound by the first graph that gives them a size."""
+    from dreamplan.sim.camera import CAMERA_VECTOR_DIM
+    from dreamplan.tasks import COLOURS
+
+    k = len(m["verbs"])
+    out = {"C": len(m["image"]["channels"]), "S": m["image"]["size"], "J": len(m["joints"]["mean"]), "K": k,
+           "G": 3 * k, "B": len(COLOURS), "CAM": CAMERA_VECTOR_DIM}
+    if "decoded_size" in m["image"]:
+        out["D"] = m["image"]["decoded_size"]
+    return out
+
+
+def _described(t: Tensor) -> str:
+    return f"{t.dtype.removeprefix('tensor(').removesuffix(')')} {list(t.axes)}"
+
+
+def _contract_problems(m: dict[str, Any], sessions: Mapping[str, Any]) -> list[str]:
+    """Each way a graph the runtime calls breaks :data:`RUNTIME_CONTRACT`, naming the
+    graph, the tensor and what the runtime needs."""
+    sizes = _symbols(m)
+    bound_by: dict[str, str] = {}
+    problems: list[str] = []
+    camera = {g for g, sess in sessions.items() if g in RUNTIME_CONTRACT and "camera" in [a.name for a in sess.get_inputs()]}
+    for g, sess in sessions.items():
+        spec = RUNTIME_CONTRACT.get(g)
+        if spec is None:
+            continue  # a graph this runtime never calls
+        for kind, args in (("input", sess.get_inputs()), ("output", sess.get_outputs())):
+            want: dict[str, Tensor] = spec[kind + "s"]
+            have = {a.name: a for a in args}
+            extra = [n for n in have if n not in want] if kind == "input" else []
+            lacking = [n for n, t in want.items() if n not in have and not t.optional]
+            if extra or lacking:
+                problems.append(f"graph {g!r} has {kind}s {', '.join(have) or 'none'}; the runtime "
+                                + ("feeds" if kind == "input" else "reads") + " "
+                                + ", ".join(f"{n} ({_described(t)}{', optional' if t.optional else ''})"
+                                            for n, t in want.items())
+                                + (f" (unexpected: {', '.join(extra)})" if extra else "")
+                                + (f" (missing: {', '.join(lacking)})" if lacking else ""))
+                continue
+            for name, arg in have.items():
+                t = want.get(name)
+                if t is None:
+                    continue  # an output the runtime does not read
+                shape = list(arg.shape)
+                if arg.type != t.dtype or len(shape) != len(t.axes):
+                    problems.append(f"graph {g!r} {kind} {name!r} is {arg.type} of shape {shape}; the runtime "
+                                    f"needs {_described(t)}")
+                    continue
+                for axis, (got, need) in enumerate(zip(shape, t.axes)):
+                    if need == "*" or not isinstance(got, int) or got <= 0:
+                        continue  # any size, or a size the graph leaves open
+                    size = need if isinstance(need, int) else sizes.get(need)
+                    if size is None:
+                        sizes[need] = got
+                        bound_by[need] = f"graph {g!r} {kind} {name!r}"
+                    elif got != size:
+                        where = f" (as {bound_by[need]})" if need in bound_by else ""
+                        problems.append(f"graph {g!r} {kind} {name!r} has shape {shape}: axis {axis} is {got}, "
+                                        f"the runtime needs {size}{where}")
+        first = spec.get("first")
+        outs = [a.name for a in sess.get_outputs()]
+        if first and outs and outs[0] != first and first in outs:
+            problems.append(f"graph {g!r} gives {first!r} as output {outs.index(first) + 1}; the runtime reads it "
+                            "as the first output")
+    users = {g for g in sessions if g in RUNTIME_CONTRACT and "camera" in RUNTIME_CONTRACT[g]["inputs"]}
+    if camera and camera != users:
+        problems.append(f"graphs {', '.join(sorted(camera))} read the camera but {', '.join(sorted(users - camera))} "
+                        "do not; the runtime feeds the camera to all of them or to none")
     return problems
