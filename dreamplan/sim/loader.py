@@ -26,7 +26,7 @@ from dreamplan.sim.scene import (
     scene_xml,
 )
 from dreamplan.sim.look import Look
-from dreamplan.sim.scene_checks import TABLE_GEOM, check_sim
+from dreamplan.sim.scene_checks import TABLE_GEOM, KnownObjects, check_sim, foreign_objects
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
@@ -128,6 +128,20 @@ def check_model(model, source: str) -> None:
     if problems:
         raise SceneError(f"scene {source} lacks what dreamplan needs: " + "; ".join(problems)
                          + " (write a complete example with: dreamplan scene save --seed 0 -o scene.xml)")
+    extra = foreign_objects(model, _tabletop_objects())
+    if extra:
+        raise SceneError(f"scene {source} holds {'; '.join(extra)}, which dreamplan's tabletop does not (the arm, "
+                         "the table and the four blocks): the planner was never trained with another object and "
+                         "would not see it as an obstacle; remove it (a complete example: dreamplan scene save "
+                         "--seed 0 -o scene.xml)")
+
+
+@lru_cache(maxsize=1)
+def _tabletop_objects() -> KnownObjects:
+    """The bodies and world geoms of the tabletop dreamplan builds (any seed's)."""
+    model = _mujoco().MjModel.from_xml_string(scene_xml(sample_layout(0, "flat")))
+    return KnownObjects({model.body(b).name: int(model.body_geomnum[b]) for b in range(1, model.nbody)},
+                        frozenset(model.geom(g).name for g in range(model.ngeom) if int(model.geom_bodyid[g]) == 0))
 
 
 def _missing_block_bodies(path: Path) -> list[str]:

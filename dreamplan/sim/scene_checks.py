@@ -10,6 +10,12 @@ A scene can be played only if, before anything moves, every block
 - lies inside the arm's reach: a top-down grasp at its centre and the lift above it
   (``LIFT_HEIGHT``) both have an inverse-kinematics solution.
 
+A scene file may hold nothing but the tabletop dreamplan builds: the arm, the table
+and its surroundings, the four blocks (:func:`foreign_objects`). A fifth object on,
+above or beside a block (a purple cube on the one to pick, a mug by the target) is
+refused at load, named: the planner was never trained with one, does not see it as an
+obstacle, and released blocks onto it.
+
 The rules work on plain geometry (:class:`BlockState`, :class:`TableTop`) so that a
 seeded layout can be checked without building or rendering a scene
 (:func:`layout_state`); :func:`check_sim` applies them to a loaded simulation.
@@ -35,7 +41,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
 
 __all__ = ["REST_TOLERANCE", "MAX_TILT_DEG", "OVERLAP_TOLERANCE", "TABLE_GEOM", "BlockState", "TableTop",
-           "Reach", "layout_state", "scene_problems", "sim_state", "arm_reach", "check_sim"]
+           "Reach", "layout_state", "scene_problems", "sim_state", "arm_reach", "check_sim", "KnownObjects",
+           "foreign_objects"]
 
 REST_TOLERANCE = 0.004  #: a block's bottom may be this far from its supporting surface [m]
 MAX_TILT_DEG = 4.0  #: largest tilt of a resting block's face from horizontal [deg]
@@ -179,6 +186,45 @@ def _support_problem(c: str, b: BlockState, blocks: Mapping[str, BlockState], ta
         return (f"{_name(c)} at ({xy[0]:.2f}, {xy[1]:.2f}) m is not above the table (nothing under it); "
                 f"{_REST_RULE}")
     return None  # only blocks it intersects lie under it: reported as an overlap
+
+
+# -- objects that are not part of the tabletop ---------------------------------------------
+@dataclass(frozen=True)
+class KnownObjects:
+    """What dreamplan's own tabletop holds: the names of its bodies, each with its number
+    of geoms, and the names of the geoms fixed to the world (table, floor, pedestal)."""
+
+    bodies: Mapping[str, int]
+    world_geoms: frozenset[str]
+
+
+def _where(model, body: int) -> str:
+    """Where body ``body`` of MuJoCo ``model`` is, in words, for a message."""
+    parent = int(model.body_parentid[body])
+    if parent == 0:
+        x, y, z = (float(v) for v in model.body_pos[body])
+        return f"at ({x:.2f}, {y:.2f}, {z:.2f}) m"
+    return f"inside body {model.body(parent).name or f'#{parent}'!r}"
+
+
+def foreign_objects(model, known: KnownObjects) -> list[str]:
+    """Every body and world geom of MuJoCo ``model`` that ``known`` (the tabletop
+    dreamplan builds) does not hold, and every geom added to one of its bodies, one
+    phrase each naming it and where it is; empty when there is none."""
+    out: list[str] = []
+    for b in range(1, model.nbody):
+        name = model.body(b).name
+        if name not in known.bodies:
+            out.append(f"body {name or f'#{b} (unnamed)'!r} {_where(model, b)}")
+        elif int(model.body_geomnum[b]) > known.bodies[name]:
+            out.append(f"{int(model.body_geomnum[b]) - known.bodies[name]} geom(s) more than dreamplan's own on "
+                       f"body {name!r}")
+    for g in range(model.ngeom):
+        if int(model.geom_bodyid[g]) == 0 and model.geom(g).name not in known.world_geoms:
+            x, y, z = (float(v) for v in model.geom_pos[g])
+            name = model.geom(g).name
+            out.append(f"geom {name or f'#{g} (unnamed)'!r} at ({x:.2f}, {y:.2f}, {z:.2f}) m")
+    return out
 
 
 # -- sources of states -------------------------------------------------------------------
