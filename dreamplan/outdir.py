@@ -401,5 +401,7 @@ def output_session() -> Iterator[list[OutputClaim]]:
             try:
                 if ok:
                     c.complete()
+            except OutputError:
+                pass  # the record cannot be rewritten (a full disk): it stays incomplete, which is safe
             finally:
                 c.release()

@@ -106,7 +106,8 @@ def reflow_help(typer_app: typer.Typer) -> None:
 
 
 def run_exit_code(report: dict[str, Any]) -> int:
-    """0 success, 1 task failed, 3 not executed: stopped by its verdict (needs
+    """0 success, 1 task failed (or a file of the run could not be written after the arm
+    moved: ``output_error``), 3 not executed: stopped by its verdict (needs
     clarification) or the plan declined at the prompt, 4 the controller raised,
     returned garbage or hung."""
     from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
@@ -115,6 +116,8 @@ def run_exit_code(report: dict[str, Any]) -> int:
         return EXIT_NEEDS_CLARIFICATION
     if report.get("controller_error"):
         return EXIT_CONTROLLER_ERROR
+    if report.get("output_error"):  # the arm moved, but not every file was written
+        return EXIT_TASK_FAILED
     return 0 if report.get("success") else EXIT_TASK_FAILED
 
 

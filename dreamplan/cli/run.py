@@ -353,6 +353,8 @@ def _summary(report: dict, out_dir: Path) -> None:
         con.print(f"stopped: {shown(report['stopped'])}")
     if report.get("controller_error"):
         con.print(f"[red]CONTROLLER ERROR[/red]: {shown(report['controller_error'])}")
+    if report.get("output_error"):
+        con.print(f"[red]OUTPUT ERROR[/red] after the arm moved: {shown(report['output_error'])} (exit code 1)")
     pe = report["placement_error_cm"]
     if report.get("disturbed"):
         con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {shown(report['message'])}")

@@ -21,7 +21,7 @@ import numpy as np
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
 from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, PlannerLoop, execute_with_recovery
 from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, check_step_timeout
-from dreamplan.errors import DreamplanError
+from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.control.expert import expert_plan
 from dreamplan.io import write_json
 from dreamplan.outdir import output_session, prepare_out_dir
@@ -85,6 +85,7 @@ class _Pictures:
         self.subgoals: list = []
         self.files: list[str] = []
         self.seconds = 0.0
+        self.error: str | None = None  #: the first file that could not be written once the arm moved
         save_png(out_dir / "initial.png", self.images[0])
 
     def after(self, i: int, outcome: StepOutcome) -> None:
@@ -94,8 +95,11 @@ class _Pictures:
         t = time.perf_counter()
         img = render_rgb(self.sim, VIEW_SIZE)
         name = f"step{i + 1}_{outcome.subgoal.verb}.png"
-        save_png(self.out_dir / name, img)
-        self.files.append(str(self.out_dir / name))
+        try:  # the arm has moved: a full disk must not stop it midway, nor hide the report
+            save_png(self.out_dir / name, img)
+            self.files.append(str(self.out_dir / name))
+        except OutputError as exc:
+            self.error = self.error or str(exc)
         self.images.append(img)
         self.subgoals.append(outcome.subgoal)
         mark = "ok" if outcome.ok else "FAILED"
@@ -109,9 +113,25 @@ class _Pictures:
         from dreamplan.pictures.images import plan_sheet, save_png
 
         sheet = self.out_dir / "contact_sheet.png"
-        save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
-                                   self.subgoals, scale=1))
-        return {"initial": str(self.out_dir / "initial.png"), "steps": self.files, "contact_sheet": str(sheet)}
+        try:
+            save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
+                                       self.subgoals, scale=1))
+        except OutputError as exc:
+            self.error = self.error or str(exc)
+        return {"initial": str(self.out_dir / "initial.png"), "steps": self.files,
+                "contact_sheet": None if self.error else str(sheet)}
+
+
+def _write_report(out_dir: Path, report: dict[str, Any], pics: _Pictures) -> None:
+    """report.json after the arm moved: a file that could not be written (a full disk)
+    is named under ``output_error`` and the report is still written if it can be; if
+    it cannot, ``output_error`` says so (the command prints the report)."""
+    if pics.error:
+        report["output_error"] = pics.error
+    try:
+        write_json(out_dir / "report.json", report)
+    except OutputError as exc:
+        report["output_error"] = f"{exc} (report.json is not written)"
 
 
 def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float, **extra: float) -> dict[str, float]:
@@ -147,7 +167,10 @@ def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Pa
     if film is None:
         return 0.0
     during = film.seconds
-    images["video"] = str(film.finish(out_dir / EPISODE_VIDEO, episode))
+    try:
+        images["video"] = str(film.finish(out_dir / EPISODE_VIDEO, episode))
+    except OutputError as exc:
+        images["video_error"] = str(exc)
     return during
 
 
@@ -194,7 +217,7 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
         timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
-    write_json(out_dir / "report.json", report)
+    _write_report(out_dir, report, pics)
     return report, out_dir
 
 
@@ -218,7 +241,7 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, t0: float, t_s
         episode=episode, plan=plan, mode="oracle", instruction=None, seed=sim.seed, scene=sim.source,
         controller=ctrl.name, controller_options=controller_options, images=images,
         timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped})
-    write_json(out_dir / "report.json", report)
+    _write_report(out_dir, report, pics)
     return report, out_dir
 
 
@@ -599,5 +622,5 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
         timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s, prompt_s=prompt_s),
         extra={**extra, "executed": True})
-    write_json(out_dir / "report.json", report)
+    _write_report(out_dir, report, pics)
     return report, out_dir
