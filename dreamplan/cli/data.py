@@ -116,21 +116,21 @@ def stats_cmd(
     ]:
         t.add_row(label, *(str(fn(d)) for d in cols))
     for k in sorted({k for d in cols for k in d.get("tasks", {})}):
-        t.add_row(f"tasks: {k}", *(str(d.get("tasks", {}).get(k, 0)) for d in cols))
+        t.add_row(f"tasks: {shown(k)}", *(str(d.get("tasks", {}).get(k, 0)) for d in cols))
     keys = sorted({k for d in cols for k in (*d["families"], *d["rules"])})
     for k in keys:
-        t.add_row(k, *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))
+        t.add_row(shown(k), *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))
     con.print(t)
     con.print("sentence lengths (words): " + ", ".join(
         f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items()))
     con.print(f"test words never seen in train/val: {shown(', '.join(st['test_words_unseen_in_train_val']) or 'none')}")
     lk = st["looks"]
-    lt = Table(title=f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
-               + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items()))
+    lt = Table(title=shown(f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
+               + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items())))
     for col in ("parameter", "min", "max", "training envelope"):
         lt.add_column(col, justify="left" if col == "parameter" else "right")
     for name, d in lk["parameters"].items():
-        lt.add_row(name, f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
+        lt.add_row(shown(name), f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
     con.print(lt)
 
 

@@ -499,8 +499,8 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         for line in log.read_text().splitlines():
             try:
                 rec = json.loads(line)
-            except ValueError:
-                continue  # a line cut by an interruption: that episode runs again
+            except (ValueError, RecursionError):
+                continue  # a line cut by an interruption (or nested past any record's depth): it runs again
             if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (tuple(cfg.faults),
                                                                                         bool(cfg.recovery)):
                 raise DreamplanError(
