@@ -10,6 +10,11 @@ umask 022), as any other program's files. Bytes go to stdout only through
 A directory claimed by :mod:`dreamplan.outdir` registers a hook with
 :func:`watch_directory`; every writer tells that hook the name it is about to
 create *before* creating it, so an interrupted command's files are always known.
+
+JSON read back from disk (model and dataset manifests, ownership records) goes through
+:func:`read_json`: at most :data:`JSON_MAX_BYTES` bytes, nested at most
+:data:`JSON_MAX_DEPTH` levels, no ``NaN``/``Infinity``; anything else is one clear
+error naming the file, never a ``RecursionError``.
 """
 
 from __future__ import annotations

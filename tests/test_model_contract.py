@@ -98,3 +98,12 @@ def test_types_ranks_and_shared_sizes_are_checked():
 
 def test_the_shipped_model_keeps_the_contract():
     assert Planner.load(SHIPPED).sessions
+
+
+def test_a_deeply_nested_or_nan_manifest_is_refused_in_one_line(cli, model, tmp_path):
+    for text, message in (("[" * 100000 + "]" * 100000, "nested 100000 levels deep"),
+                          ('{"format": "dreamplan.model/6", "max_tokens": NaN}', "NaN is not a JSON number")):
+        (model / "manifest.json").write_text(text)
+        res = cli("imagine", "put red on blue", "--model", str(model), "--out", str(tmp_path / "o"))
+        assert res.exit_code == 2 and message in res.stderr, res.output
+        assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.output
