@@ -49,7 +49,8 @@ from dreamplan.errors import OutputError
 from dreamplan.io import kind_of, read_json, unwatch_directory, watch_directory, write_json
 
 __all__ = ["LOCK_NAME", "RECORD_NAME", "BOOKKEEPING", "OutputClaim", "claim_out_dir", "prepare_out_dir",
-           "output_session", "user_entries", "current_command_line", "OWNED_PATTERNS", "record_problem"]
+           "output_session", "user_entries", "current_command_line", "OWNED_PATTERNS", "OWNED_DIRECTORIES",
+           "record_problem"]
 
 LOCK_NAME = ".dreamplan.lock"  #: locked while a command writes the directory
 RECORD_NAME = ".dreamplan-owned.json"  #: what the last command wrote there, and whether it finished
@@ -68,6 +69,7 @@ OWNED_PATTERNS: dict[str, tuple[str, ...]] = {
     "train": ("run.json", "checkpoint.pt", "log.jsonl", "metrics.json"),
 }
 _NAME_BYTES = 255  #: the longest file name a Linux file system holds
+OWNED_DIRECTORIES = frozenset({"failures"})  #: the only entries dreamplan writes as directories (eval's galleries)
 
 _sessions: list[list["OutputClaim"]] = []
 
@@ -262,6 +264,8 @@ def _check_entries(directory: Path, rec: dict[str, Any], patterns: Iterable[str]
     patterns = tuple(dict.fromkeys(patterns))
     for name in rec["entries"]:
         problem = record_problem(name, patterns)
+        if problem is None and name not in OWNED_DIRECTORIES and kind_of(directory / name) == "a directory":
+            problem = "is a directory, where dreamplan writes a file"
         if problem is not None:
             raise OutputError(f"refusing to use {directory / RECORD_NAME}: its entry {_json_short(name)} "
                               f"{problem} (dreamplan {rec['command']} writes only {_listed(patterns)}); nothing "

@@ -66,6 +66,16 @@ def test_a_planted_record_is_refused_and_nothing_is_removed(cli, planted, entrie
     assert _tree(root) == before
 
 
+def test_a_directory_under_a_file_name_is_not_removed(cli, planted):
+    _, out = planted
+    (out / "report.json").mkdir()
+    (out / "report.json" / "mine.txt").write_text("mine")
+    _record(out, ["report.json"], complete=True)
+    res = cli(*ORACLE, "--out", str(out), "--force")
+    assert res.exit_code == 2 and "is a directory, where dreamplan writes a file" in res.stderr, res.output
+    assert (out / "report.json" / "mine.txt").read_text() == "mine"
+
+
 def test_a_deeply_nested_record_is_refused_without_a_traceback(cli, planted):
     _, out = planted
     (out / RECORD_NAME).write_text("[" * 100000 + "]" * 100000)
