@@ -30,10 +30,13 @@ RUN = ("run", "--goal", "red:blue", "--controller", "servo")
     (("run", "put red on blue", "--choose", "0"), "--choose must be an integer from 1 to 100"),
     (("imagine", "put red on blue", "--seed", "-3"), "--seed must be an integer from 0"),
     (("scene", "save", "--seed", str(2**40), "-o", "x.xml"), "--seed must be an integer from 0 to 2147483647"),
+    (("train", "--data", "d", "--stage1-epochs", "-1"), "--stage1-epochs must be an integer from 0 to 10000"),
+    (("train", "--data", "d", "--epoch-samples", "0"), "--epoch-samples must be an integer from 1"),
+    (("train", "--data", "d", "--seed", "-5"), "--seed must be an integer from 0"),
 ])
 def test_an_out_of_range_number_is_refused_before_anything_is_claimed(cli, tmp_path, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
-    needs_out = args[0] in ("eval", "collect", "run", "imagine")
+    needs_out = args[0] in ("eval", "collect", "run", "imagine", "train")
     res = cli(*args, *(("--out", str(tmp_path / "o")) if needs_out else ()))
     assert res.exit_code == 2, res.output
     lines = res.stderr.strip().splitlines()

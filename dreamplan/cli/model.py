@@ -8,7 +8,8 @@ from typing import List, Optional
 import typer
 
 from dreamplan.cli.console import visible
-from dreamplan.cli._common import app, flag, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli._common import MAX_SEED, MAX_WORKERS, app, check_range, flag, handle_errors, print_json, \
+    stderr_is_terminal
 
 
 @app.command("train")
@@ -31,6 +32,10 @@ def train_cmd(
     as_json: bool = flag("--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
+    for name, v, lo, hi in (("--stage1-epochs", stage1_epochs, 0, 10_000), ("--stage2-epochs", stage2_epochs, 0, 10_000),
+                            ("--epoch-samples", epoch_samples, 1, 10**9), ("--seed", seed, 0, MAX_SEED),
+                            ("--workers", workers, 1, MAX_WORKERS), ("--threads", threads, 1, MAX_WORKERS)):
+        check_range(name, v, lo, hi)
     from dreamplan._deps import require
 
     require("torch")
