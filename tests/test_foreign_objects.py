@@ -81,3 +81,38 @@ def test_nothing_moves_and_nothing_is_written(cli, tmp_path, args):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "block_purple" in lines[0] and "Traceback" not in res.output
     assert not out.exists()
+
+
+# -- the camera's view: a coloured thing that is no block makes the scene unfamiliar -------------
+
+def test_a_purple_cube_on_a_block_is_seen_as_not_a_block():
+    from dreamplan.perception.familiarity import scene_problems
+    from dreamplan.sim.camera import CameraModel
+
+    sim = load_scene(seed=21)
+    cam = CameraModel.from_sim(sim)
+    assert scene_problems(sim.observe(), cam) == []
+    red, green = sim.block_qpos_adr["red"], sim.block_qpos_adr["green"]
+    sim.model.geom_rgba[sim.block_geom["green"]] = [0.6, 0.1, 0.8, 1.0]  # green painted purple, put on red
+    sim.data.qpos[green:green + 3] = [sim.data.qpos[red], sim.data.qpos[red + 1], sim.data.qpos[red + 2] + 0.035]
+    sim._mj.mj_forward(sim.model, sim.data)
+    problems = scene_problems(sim.observe(), cam)
+    assert any(p.startswith("the camera sees a coloured thing that is not one of the four blocks at (")
+               and "from the red block" in p for p in problems), problems
+
+
+@pytest.mark.parametrize("at", [(RED[0], RED[1], 0.0525), (BLUE[0], BLUE[1], 0.10)])
+def test_past_the_load_check_the_verdict_is_unfamiliar_and_nothing_moves(cli, tmp_path, monkeypatch, at):
+    import json
+
+    import dreamplan.sim.loader as loader
+
+    monkeypatch.setattr(loader, "foreign_objects", lambda model, known: [])  # as if the object were not in the file
+    path = tmp_path / "scene.xml"
+    path.write_text(_with(_purple(at)))
+    out = tmp_path / "out"
+    res = cli("run", "put red on blue", "--yes", "--scene", str(path), "--controller", "servo", "--out", str(out))
+    assert res.exit_code == 3, res.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["verdict"]["kind"] == "unfamiliar" and not report.get("steps")
+    assert "not one of the four blocks" in report["verdict"]["reason"]

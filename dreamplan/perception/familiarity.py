@@ -19,6 +19,12 @@ envelope (docs/scene.md) and says what looks wrong, in words a person can act on
   the table (a second red cube, a yellow box beside the yellow block) make the
   planner's block of that colour two places at once: its grasp went between them and
   moved another block (found by a helper's scenes, 2026-12-21);
+- nothing else coloured: a saturated thing standing out of the table that is none of
+  the four blocks' colours (a purple cube on the block to pick, on the target or above
+  it) is named with where it is: training scenes hold nothing but the blocks, and the
+  planner released blocks onto such a thing (issue 29). An unsaturated one (a grey
+  mug) is not told from the arm by colour; a scene file holding one is refused at
+  load (:func:`dreamplan.sim.scene_checks.foreign_objects`);
 - blocks apart: two blocks on the table whose centres are closer than
   ``block_gap_m`` (training keeps 8.5 cm): fingers closing on one push the other
   (blocks touching on both sides were shoved 4-16 cm).
@@ -37,7 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from dreamplan.perception.blocks import ABOVE_TABLE_M, colour_masks, hue_saturation_value, locate_blocks
+from dreamplan.perception.blocks import (ABOVE_TABLE_M, MIN_SATURATION_ABOVE, MIN_VALUE, colour_masks,
+                                         hue_saturation_value, locate_blocks)
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.look import BLOCK_RGBA, ENVELOPE, camera_angles_of, hsv
 from dreamplan.sim.scene import CAMERA_POS, WORKSPACE_X, WORKSPACE_Y, camera_pose
@@ -72,6 +79,11 @@ LIMITS: dict[str, float] = {
     "blob_min_pixels": 8,  # ... each at least this many pixels (a block covers 40-120 at 96 px)
     "block_span_m": 0.06,  # widest x-y span of one colour's points (a cube's face diagonal: 4.95 cm) [m]
     "block_height_m": 0.045,  # tallest z span of one colour's points (a cube: 3.5 cm) [m]
+    # another coloured thing: saturated pixels of no block's colour, 2 px or more from every block's pixels,
+    # between these heights (the arm and gripper are grey); validation seeds, every look family and stacked
+    # starts: 0 such pixels in 40 scenes each (issue 29); a purple cube on or above a block: 41-60 pixels
+    "stray_low_m": 0.008,  # lowest point of another thing [m] above the table
+    "stray_high_m": 0.30,  # highest [m]
 }
 
 
@@ -116,14 +128,53 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
         "table_value": round(float(np.median(v[table])), 4) if table.any() else None,
         "table_saturation": round(float(np.median(s[table])), 4) if table.any() else None,
         "blocks": blocks,
+        "stray": _stray_things(obs.rgb, points, masks, (h, s, v)),
         "gripper": round(float(obs.joints[-1]), 3),
     }
+
+
+def _dilated(mask: np.ndarray, px: int) -> np.ndarray:
+    """``mask`` (H, W) bool grown by ``px`` pixels (4-connected steps)."""
+    out = mask.copy()
+    for _ in range(px):
+        grown = out.copy()
+        grown[1:] |= out[:-1]
+        grown[:-1] |= out[1:]
+        grown[:, 1:] |= out[:, :-1]
+        grown[:, :-1] |= out[:, 1:]
+        out = grown
+    return out
+
+
+def _stray_things(rgb: np.ndarray, points: np.ndarray, masks: dict[str, np.ndarray],
+                  hsv_: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[dict[str, Any]]:
+    """Coloured things standing out of the table that are no block: saturated pixels
+    (as block pixels must be) of none of the blocks' colours, 2 px or more from every
+    block pixel, between ``stray_low_m`` and ``stray_high_m``; one entry per thing
+    (pieces as in :func:`_pieces`): its pixels and its centre (x, y, z) [m]."""
+    _, s, v = hsv_
+    z = points[..., 2]
+    blocks = _dilated(np.any(np.stack(list(masks.values())), 0), 2)
+    mask = (z > LIMITS["stray_low_m"]) & (z < LIMITS["stray_high_m"]) & (s > MIN_SATURATION_ABOVE) \
+        & (v > MIN_VALUE) & ~blocks
+    if mask.sum() < LIMITS["blob_min_pixels"]:
+        return []
+    out = []
+    for group in _groups(mask, points):
+        centre = group.mean(0)
+        out.append({"pixels": int(len(group)), "position": [round(float(x), 3) for x in centre]})
+    return out
 
 
 def _pieces(mask: np.ndarray, points: np.ndarray) -> int:
     """How many separate things ``mask`` (H, W) bool shows: its 8-connected pieces of at
     least ``blob_min_pixels`` pixels, merged when their points (``points`` (H, W, 3) [m])
     come within ``blob_gap_m`` of each other in x-y (one block seen in two parts)."""
+    return len(_groups(mask, points))
+
+
+def _groups(mask: np.ndarray, points: np.ndarray) -> list[np.ndarray]:
+    """The things of :func:`_pieces`, each as its points (N, 3) [m]."""
     seen = np.zeros(mask.shape, bool)
     parts: list[np.ndarray] = []
     h, w = mask.shape
@@ -143,13 +194,13 @@ def _pieces(mask: np.ndarray, points: np.ndarray) -> int:
                         stack.append((rr, cc))
         if len(pix) >= LIMITS["blob_min_pixels"]:
             idx = np.array(pix)
-            parts.append(points[idx[:, 0], idx[:, 1], :2])
+            parts.append(points[idx[:, 0], idx[:, 1], :])
     groups: list[np.ndarray] = []
     for part in parts:  # merge parts closer than blob_gap_m (a block cut in two by an edge or a shadow)
-        near = [g for g in groups if _gap(g, part) < LIMITS["blob_gap_m"]]
+        near = [g for g in groups if _gap(g[:, :2], part[:, :2]) < LIMITS["blob_gap_m"]]
         merged = np.concatenate([part, *near]) if near else part
         groups = [g for g in groups if not any(g is n for n in near)] + [merged]
-    return len(groups)
+    return groups
 
 
 def _spans(pts: np.ndarray) -> dict[str, float]:
@@ -254,6 +305,14 @@ def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str
             if d < L["block_gap_m"]:
                 out.append(f"the {a} and {b} blocks are {100 * d:.1f} cm apart (centre to centre; training scenes "
                            f"keep at least 8.5 cm): fingers closing on one would push the other")
+    for thing in f.get("stray") or ():
+        x, y, z = thing["position"]
+        seen = {c: b["position"] for c, b in f["blocks"].items() if b is not None}
+        near = min(seen, key=lambda c: float(np.hypot(seen[c][0] - x, seen[c][1] - y))) if seen else None
+        where = (f", {100 * float(np.hypot(seen[near][0] - x, seen[near][1] - y)):.0f} cm from the {near} block"
+                 if near else "")
+        out.append(f"the camera sees a coloured thing that is not one of the four blocks at ({x:.2f}, {y:.2f}, "
+                   f"{z:.2f}) m{where} ({thing['pixels']} pixels); every training scene holds only the blocks")
     if f["gripper"] < L["gripper_open_min"]:
         out.append(f"the gripper starts {100 * f['gripper']:.0f} % open (training episodes start fully open)")
     return out
