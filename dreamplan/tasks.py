@@ -40,6 +40,7 @@ __all__ = [
     "task_errors",
     "supports",
     "Subgoal",
+    "caption",
     "PoseGoal",
     "BlockPose",
     "parse_goal",
@@ -233,8 +234,31 @@ class Subgoal:
         return {"verb": self.verb, "to_obj": self.to_obj, "with_obj": self.with_obj}
 
     def __str__(self) -> str:
-        held = f" with {self.with_obj}" if self.with_obj else ""
-        return f"{self.verb} {self.to_obj}{held}"
+        """The step in English (:func:`caption`): "carry red over blue"."""
+        return caption(self.verb, self.to_obj, self.with_obj)
+
+
+def caption(verb: str, to_obj: str, with_obj: str | None = None) -> str:
+    """A subgoal ``(verb, to_obj, with_obj)`` as a person reads it, the one wording of
+    every table, picture and message: "align over red", "grasp red", "lift red",
+    "carry red over blue", "release red on blue".
+
+    Whatever a model predicts is said as it is: a held block the verb does not imply
+    is added ("grasp red holding green"), a move or release with an empty hand says so
+    ("move over blue, hand empty"), an unknown verb reads "VERB to_obj". JSON keeps
+    the tuple (:meth:`Subgoal.as_dict`); this is for people only."""
+    holding = f" holding {with_obj}" if with_obj else ""
+    if verb == "align":
+        return f"align over {to_obj}{holding}"
+    if verb == "grasp":
+        return f"grasp {to_obj}{holding}"
+    if verb == "lift":
+        return f"lift {to_obj}" + ("" if with_obj in (None, to_obj) else holding)
+    if verb == "move":
+        return f"carry {with_obj} over {to_obj}" if with_obj else f"move over {to_obj}, hand empty"
+    if verb == "release":
+        return f"release {with_obj} on {to_obj}" if with_obj else f"release over {to_obj}, hand empty"
+    return f"{verb} {to_obj}{holding}"
 
 
 @dataclass(frozen=True)

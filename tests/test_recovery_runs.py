@@ -137,7 +137,7 @@ def test_a_placement_off_by_more_than_the_limit_is_seen_with_the_hand_risen_and_
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
     first = report["attempts"][0]
-    assert first["failed"]["subgoal"] == "release blue with yellow"
+    assert first["failed"]["subgoal"] == "release yellow on blue"
     assert "with the hand risen" in first["failed"]["message"] and "limit 1.5 cm" in first["failed"]["message"]
     assert any(c.get("hand_away") for c in first["checks"])
 

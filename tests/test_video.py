@@ -129,7 +129,7 @@ def test_film_captions_follow_the_executed_steps_and_mark_failures(tmp_path):
     caps = film.captions(ep)
     assert len(caps) == len(film.frames) and caps[0].startswith("start")
     whats = [c.split("\n")[0] for c in caps]
-    assert "step 1/5: align red" in whats and "step 2/5: grasp red (failed)" in whats
+    assert "step 1/5: align over red" in whats and "step 2/5: grasp red (failed)" in whats
     assert whats[-1] == "stopped after step 2/5: settling"
     assert not any(w.startswith("step 3/5") for w in whats)
     path = film.finish(tmp_path / "partial.gif", ep)

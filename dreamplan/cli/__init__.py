@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dreamplan.cli._common import app, reflow_help
+from dreamplan.cli.help_types import readable_help_types
 from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers commands)
 from dreamplan.cli import data as _data  # noqa: F401
 from dreamplan.cli import eval as _eval  # noqa: F401
@@ -13,6 +14,7 @@ from dreamplan.cli import scene as _scene  # noqa: F401
 __all__ = ["app", "main"]
 
 reflow_help(app)
+readable_help_types(app)
 
 
 def main() -> None:

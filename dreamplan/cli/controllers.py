@@ -35,7 +35,7 @@ def controllers_cmd(
 
         table = Table(title="dreamplan controllers")
         for col in ("name", "package", "description", "options"):
-            table.add_column(col)
+            table.add_column(col, overflow="fold")
         for r in rows:
             table.add_row(r["name"], r["package"], r["description"],
                           ", ".join(f"{k}={v}" for k, v in r["options"].items()))

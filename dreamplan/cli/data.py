@@ -93,9 +93,9 @@ def stats_cmd(
 
     con = console()
     t = Table(title=f"{directory}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
-    t.add_column("")
+    t.add_column("", overflow="fold")
     for s in ("total", *SPLITS):
-        t.add_column(s, justify="right")
+        t.add_column(s, justify="right", overflow="fold")
     cols = [st["total"]] + [st["splits"][s] for s in SPLITS]
     for label, fn in [
         ("episodes", lambda d: d["episodes"]), ("successes", lambda d: d["successes"]),
@@ -118,7 +118,7 @@ def stats_cmd(
     lt = Table(title=f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
                + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items()))
     for col in ("parameter", "min", "max", "training envelope"):
-        lt.add_column(col, justify="left" if col == "parameter" else "right")
+        lt.add_column(col, justify="left" if col == "parameter" else "right", overflow="fold")
     for name, d in lk["parameters"].items():
         lt.add_row(name, f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
     con.print(lt)

@@ -86,7 +86,7 @@ def eval_cmd(
 
     t = Table(title=f"dreamplan eval ({time.perf_counter() - t0:.0f} s)")
     for col in ("condition", "success %", "95 % CI", "goal error cm per step (sequences: placements in order)"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")
     for key, e in res.items():
         if e["condition"] == "verdicts":
             v = e["verdicts"]["overall"]

@@ -78,6 +78,8 @@ def run_cmd(
     if instruction is None and goal is None:
         raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
                              "(the true plan, no model)")
+    if instruction is not None:
+        _check_instruction(instruction, "run")
     if instruction is not None and goal is not None:
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
     if goal is not None and choose is not None:
@@ -159,7 +161,7 @@ def run_cmd(
 @app.command("imagine")
 @handle_errors
 def imagine_cmd(
-    instruction: str = typer.Argument(..., help='What to do, e.g. "put red on blue".'),
+    instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
@@ -180,6 +182,10 @@ def imagine_cmd(
     """
     from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
+
+    if instruction is None:
+        raise DreamplanError('say what to imagine: an instruction, e.g. dreamplan imagine "put red on blue"')
+    _check_instruction(instruction, "imagine")
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
                                 video=video, settle=settle)
@@ -205,6 +211,20 @@ def imagine_cmd(
         raise typer.Exit(code=EXIT_TASK_FAILED)
 
 
+def _check_instruction(text: str, command: str) -> None:
+    """Refuse an empty or blank instruction as bad input (exit 2) before anything is
+    loaded or created."""
+    if not text.strip():
+        raise DreamplanError(f'the instruction is empty; say what to do, e.g. dreamplan {command} "put red on blue"')
+
+
+def _caption(step: dict) -> str:
+    """A step of a report or plan (its ``verb``, ``to_obj``, ``with_obj``) in English."""
+    from dreamplan.tasks import caption
+
+    return caption(step["verb"], step["to_obj"], step.get("with_obj"))
+
+
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
     """Say on stderr, as it happens, that a step failed and what runs next."""
     from dreamplan.cli.console import console
@@ -225,11 +245,10 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
 
     t = Table(title=f"imagined plan: {doc['instruction']!r}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")
     for i, s in enumerate(doc["plan"], 1):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
-        t.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['probability']:.2f}", pos,
+        t.add_row(str(i), _caption(s), f"{s['probability']:.2f}", pos,
                   "open" if s["goal"]["gripper"] > 0.5 else "closed")
     con = console(stderr=err)
     con.print(t)
@@ -263,7 +282,7 @@ def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     if alts:
         t = Table(title="alternatives")
         for col in ("#", "reading", "probability", "imagined plan"):
-            t.add_column(col)
+            t.add_column(col, overflow="fold")
         for k, a in enumerate(alts, 1):
             t.add_row(str(k), f"put {a['pick']} on {a['place']}", f"{a['probability']:.2f}",
                       a.get("contact_sheet") or "-")
@@ -322,18 +341,16 @@ def _summary(report: dict, out_dir: Path) -> None:
     cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if retried else (
         "step", "subgoal", "error cm", "time s", "ok")
     for col in cols:
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for i, s in enumerate(report["steps"], 1):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        row = [str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
+        row = [str(i), _caption(s), f"{s['error_cm']:.2f}",
                f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
                + (f" ({s['note']})" if s.get("note") else "")]
         if retried:
             row.insert(1, str(attempt_of.get(i, "")))
         table.add_row(*row)
     for s in report.get("skipped", []):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        row = [str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-", "skipped"]
+        row = [str(s["step"]), _caption(s), "-", "-", "skipped"]
         if retried:
             row.insert(1, "-")
         table.add_row(*row)

@@ -57,8 +57,13 @@ def _placements(alt) -> tuple[tuple[str, str], ...]:
     return tuple(getattr(alt, "placements", ((alt.pick, alt.place),)))
 
 
-def _slug(text: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "plan"
+def _slug(text: str, limit: int = 120) -> str:
+    """``text`` as a directory name: its words, lower case, joined by '-'; past
+    ``limit`` characters (file names end at 255 bytes) cut after a whole word."""
+    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
+    if len(slug) > limit:
+        slug = slug[:limit + 1].rsplit("-", 1)[0] if "-" in slug[:limit + 1] else slug[:limit]
+    return slug or "plan"
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
@@ -245,10 +250,13 @@ def _plan_sheet(plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[st
 def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Path) -> list[str]:
     """One contact sheet per alternative of ``verdict`` (``alternative_K_contact_sheet.png``,
     K from 1: the current observation, then that reading's imagined steps in rows of five,
-    one placement per row), titled with the reading and its probability; returns their paths."""
+    one placement per row), titled with the reading and its probability; returns their paths.
+    No sheet for an ok verdict of one reading: imagined_contact_sheet.png shows it."""
     from dreamplan.pictures.images import save_png
 
-    files = []
+    files: list[str] = []
+    if verdict.kind == "ok" and len(verdict.alternatives) == 1:  # imagined_contact_sheet.png shows it
+        return files
     for k, alt in enumerate(verdict.alternatives, 1):
         if alt.plan is None or not alt.plan.steps or alt.plan.steps[0].rgb is None:
             continue
