@@ -185,3 +185,60 @@ def test_gym_planner_example_runs_the_shipped_planner_through_the_env():
     assert lines[0].startswith("instruction: ")
     assert lines[1].startswith("1. align ")
     assert lines[-1].startswith("reward: 1  terminated: True  truncated: False")
+
+
+# -- the instruction as token ids (dreamplan.envs.TokenInstruction) ----------------------
+
+# Stable-Baselines3's checker recommends, without failing, a 1-D or image-shaped depth and an action Box of
+# [-1, 1] everywhere (the gripper is [0, 1]); docs/gym.md says so. Any other warning fails the test.
+_SB3_ADVICE = ("ignore:Your observation depth has an unconventional shape:UserWarning",
+               "ignore:We recommend you to use a symmetric and normalized Box action space:UserWarning")
+
+
+def test_token_env_passes_gymnasiums_env_checker_and_says_its_words():
+    from gymnasium.utils.env_checker import check_env
+
+    from dreamplan.envs import TokenInstruction, make_token_env
+
+    env = make_token_env(controller="servo")
+    assert isinstance(env, TokenInstruction)
+    space = env.observation_space["instruction"]
+    assert isinstance(space, gym.spaces.Box) and space.shape == (48,) and space.dtype == np.int64
+    assert space.high.max() == len(env.vocabulary) - 1 and env.vocabulary[:2] == ["<pad>", "<unk>"]
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    assert " ".join(env.decode(obs["instruction"])) == info["instruction"]["text"].lower()
+    ids = env.encode("put red on the zorblax")
+    assert env.decode(ids) == ["put", "red", "on", "the", "<unk>"] and ids[5:].tolist() == [0] * 43
+    with pytest.warns(UserWarning, match="different from the unwrapped"):
+        check_env(env)  # every check of the wrapped env (Gymnasium notes that it is wrapped)
+    env.close()
+
+
+def test_token_env_refuses_what_it_cannot_wrap():
+    from dreamplan.envs import TokenInstruction
+
+    with pytest.raises(DreamplanError, match="Dict with an 'instruction'"):
+        TokenInstruction(gym.make("CartPole-v1"))
+    with pytest.raises(DreamplanError, match="max_tokens must be a positive integer"):
+        TokenInstruction(gym.make(ENV_ID, controller="servo"), max_tokens=0)
+    env = TokenInstruction(gym.make(ENV_ID, controller="servo"), max_tokens=3)
+    with pytest.raises(DreamplanError, match="at most 3 are understood"):
+        env.reset(seed=0)
+
+
+@pytest.mark.filterwarnings(*_SB3_ADVICE)
+def test_stable_baselines3_checks_the_token_env_and_learns_from_it():
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env
+
+    from dreamplan.envs import make_token_env
+
+    env = make_token_env(controller="servo")
+    check_env(env)  # failed on the Text instruction before the wrapper
+    model = sb3.PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, n_epochs=1, device="cpu", seed=0)
+    model.learn(total_timesteps=16)
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+    env.close()
