@@ -1,4 +1,5 @@
 import json
+import re
 
 import pytest
 
@@ -192,3 +193,144 @@ def test_a_person_at_the_keyboard_is_asked_even_when_stdout_is_piped(tmp_path):
     report = json.loads(proc.stdout)  # stdout still holds the report and nothing else
     assert proc.returncode == 3 and report["declined"] is True and report["executed"] is False
     assert b"Execute this plan?" in proc.stderr
+
+
+# -- output that survives a pipe, readable help, bad input ----------------------------------
+
+_PATH = re.compile(r"[\w.\-/]*[\w\-]\.(?:png|jsonl|json|md|xml|gif)\b")
+
+
+def _printed_paths(text: str) -> list[str]:
+    return _PATH.findall(text)
+
+
+@pytest.mark.parametrize("args, codes", [
+    (("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo"), (0,)),
+    (("run", "put red on blue", "--seed", "0", "--controller", "servo", "--out", "r"), (0,)),
+    (("imagine", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
+    (("imagine", "put red on blue, then green on red", "--seed", "2"), (0,)),
+    (("scene", "save", "--seed", "4", "-o", "scene.xml"), (0,)),
+    (("scene", "show", "--seed", "4", "-o", "scene.png", "--size", "64"), (0,)),
+    (("controllers",), (0,)),
+    (("eval", "--condition", "template", "--episodes", "1", "--out", "e", "--controller", "servo",
+      "--workers", "1"), (0,)),
+])
+def test_piped_output_prints_every_path_whole(cli, tmp_path, monkeypatch, args, codes):
+    """CliRunner's stdout is not a terminal, as a pipe, a log or CI: every path printed is one that exists
+    (a wrapped or cut path does not), no cell is cut with an ellipsis, output directories keep their names."""
+    monkeypatch.chdir(tmp_path)
+    res = cli(*args)
+    assert res.exit_code in codes, res.stdout + res.stderr
+    text = res.stdout + res.stderr
+    assert "…" not in text and "Traceback" not in text
+    paths = _printed_paths(text)
+    assert paths or args[0] == "controllers", text
+    for p in paths:
+        assert (tmp_path / p).exists(), (p, text)
+    if args[0] == "imagine":  # the default directory is named after the whole instruction
+        slug = "-".join(re.findall(r"[a-z0-9]+", args[1].lower()))
+        assert (tmp_path / "dreamplan-runs" / f"imagine-{slug}-seed{args[3]}").is_dir()
+    if args[0] == "controllers":  # every name, package and setting on one line, whole
+        listed = json.loads(cli("controllers", "--json").stdout)
+        lines = text.splitlines()
+        for c in listed:
+            assert any(c["name"] in line and c["package"] in line and c["description"] in line for line in lines)
+
+
+def test_piped_collect_and_data_print_whole_paths(cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for args in (("collect", "--episodes", "2", "--out", "d", "--workers", "1"), ("data", "stats", "d"),
+                 ("data", "show", "d", "--episode", "0", "-o", "ep.png")):
+        res = cli(*args)
+        assert res.exit_code == 0, res.stdout + res.stderr
+        assert "…" not in res.stdout
+        for p in _printed_paths(res.stdout):
+            assert (tmp_path / p).exists(), (p, res.stdout)
+    assert (tmp_path / "ep.png").stat().st_size > 1000
+
+
+def _cells(table_text: str) -> list[list[str]]:
+    """The rows of a rich table printed with folded cells: each row's cells with the
+    folded pieces joined again."""
+    rows: list[list[str]] = []
+    for line in table_text.splitlines():
+        if not line.startswith("│"):
+            continue
+        cells = [c.strip() for c in line.split("│")[1:-1]]
+        if cells[0] or not rows:
+            rows.append(cells)
+        else:
+            rows[-1] = [a + b for a, b in zip(rows[-1], cells)]
+    return rows
+
+
+def test_on_a_narrow_terminal_table_cells_fold_instead_of_being_cut(tmp_path, monkeypatch):
+    import io
+
+    from rich.console import Console
+
+    from dreamplan.cli import console as console_module
+    from dreamplan.cli.run import _verdict_view
+
+    buf = io.StringIO()
+    monkeypatch.setattr(console_module, "console",
+                        lambda stderr=False: Console(file=buf, width=60, force_terminal=True, color_system=None))
+    sheet = str(tmp_path / "a-directory-named-after-a-long-instruction-seed3" / "alternative_1_contact_sheet.png")
+    verdict = {"kind": "ambiguous", "reason": "two blocks fit",
+               "alternatives": [{"pick": "green", "place": "yellow", "probability": 0.5, "contact_sheet": sheet}]}
+    _verdict_view(verdict, tmp_path)
+    text = buf.getvalue()
+    assert "…" not in text
+    number, reading, p, path = _cells(text)[-1]  # folded across lines, nothing cut
+    assert (number, reading.replace(" ", ""), p, path) == ("1", "putgreenonyellow", "0.50", sheet)
+
+
+def _commands(group, path=()):
+    for name, cmd in group.commands.items():
+        yield (*path, name)
+        if hasattr(cmd, "commands"):  # a group (typer's own click)
+            yield from _commands(cmd, (*path, name))
+
+
+def test_every_help_shows_readable_value_placeholders(cli):
+    import typer.main
+
+    from dreamplan.cli import app
+
+    commands = [(), *_commands(typer.main.get_command(app))]
+    assert ("run",) in commands and ("scene", "save") in commands and len(commands) > 10
+    for path in commands:
+        res = cli(*path, "--help")
+        assert res.exit_code == 0, path
+        for python_type in ("<bool>", "<list[", "<List["):
+            assert python_type not in res.stdout, (path, python_type)
+    run_help = cli("run", "--help").stdout
+    assert re.search(r"--fault\s+<str>, repeatable", run_help) and re.search(r"--json\s+Print the report", run_help)
+
+
+@pytest.mark.parametrize("command", ["run", "imagine"])
+@pytest.mark.parametrize("text", ["", "   ", "\t\n"])
+def test_an_empty_instruction_is_bad_input_and_creates_nothing(cli, tmp_path, monkeypatch, command, text):
+    monkeypatch.chdir(tmp_path)
+    res = cli(command, text, "--seed", "0")
+    assert res.exit_code == 2 and res.stdout == ""
+    assert f'the instruction is empty; say what to do, e.g. dreamplan {command} "put red on blue"' in res.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command, message", [("run", "say what to do"), ("imagine", "say what to imagine")])
+def test_a_missing_instruction_is_bad_input(cli, tmp_path, monkeypatch, command, message):
+    monkeypatch.chdir(tmp_path)
+    res = cli(command, "--seed", "0")
+    assert res.exit_code == 2 and message in res.stderr and "Traceback" not in res.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_tables_and_reports_say_the_steps_in_english(cli, tmp_path):
+    res = cli("run", "put red on blue", "--seed", "0", "--controller", "servo", "--out", str(tmp_path / "r"))
+    assert res.exit_code == 0, res.stdout + res.stderr
+    for said in ("align over red", "grasp red", "lift red", "carry red over blue", "release red on blue"):
+        assert res.stdout.count(said) == 2, said  # the imagined plan and the executed steps
+    assert " with " not in res.stdout
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert [(s["verb"], s["to_obj"], s["with_obj"]) for s in report["steps"]][3] == ("move", "blue", "red")
