@@ -7,6 +7,7 @@ import fcntl
 import json
 import os
 import stat
+from pathlib import Path
 
 import pytest
 
@@ -255,3 +256,43 @@ def test_interrupted_run_is_replaced_without_force(cli, tmp_path):
     names = {p.name for p in out.iterdir()} - {RECORD_NAME}
     assert names == {"report.json", "initial.png", "contact_sheet.png"} | {
         f"step{i}_{s['verb']}.png" for i, s in enumerate(report["steps"], 1)}
+
+
+# -- the files of a run, as docs/outputs.md lists them -----------------------------------
+
+def _documented_files() -> list[dict]:
+    """The rows of docs/outputs.md's file table: name pattern (a regex), commands, when."""
+    import re as _re
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    start = doc.index("<!-- files:")
+    rows = []
+    for line in doc[start:].splitlines()[3:]:
+        if not line.startswith("| `"):
+            break
+        name, by, when = (c.strip() for c in line.strip("|").split("|")[:3])
+        pattern = _re.escape(name.strip("`")).replace("K", r"\d+").replace("VERB", "(align|grasp|lift|move|release)")
+        rows.append({"name": name.strip("`"), "re": _re.compile(pattern + "$"),
+                     "by": {b.strip() for b in by.split(",")}, "when": when})
+    return rows
+
+
+@pytest.mark.parametrize("command", ["imagine", "run"])
+def test_a_run_writes_exactly_the_files_docs_outputs_lists(cli, tmp_path, command):
+    rows = _documented_files()
+    assert {r["name"] for r in rows} >= {"plan.json", "report.json", "imagined_contact_sheet.png"}
+    out = tmp_path / "out"
+    args = ["--controller", "servo"] if command == "run" else []
+    res = cli(command, "put red on blue", "--seed", "0", "--out", str(out), *args)
+    assert res.exit_code == 0, res.stdout + res.stderr
+    written = sorted(p.name for p in out.iterdir() if p.name not in (".dreamplan-owned.json", ".dreamplan.lock"))
+    for name in written:  # every file written is listed, for this command, as written always
+        match = [r for r in rows if r["re"].match(name)]
+        assert len(match) == 1 and command in match[0]["by"] and match[0]["when"] == "always", name
+    for r in rows:  # every file listed as always written for this command is there
+        if command in r["by"] and r["when"] == "always":
+            assert any(r["re"].match(n) for n in written), r["name"]
+    count = {"imagine": 17, "run": 25}[command]  # the figures docs/outputs.md and the README give
+    assert len(written) == count
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    assert "writes 17 files" in doc and "25 in all" in doc
