@@ -97,6 +97,7 @@ def run(faults: list[str], seeds: list[int], model: str | None = None,
     """Every (fault, seed) episode with recovery; per fault success, attempts, failure reasons."""
     import dreamplan.sim.faults as faults_mod
     from dreamplan.evaluation.runner import evaluate_episode
+    from dreamplan.execution.options import RunOptions
     from dreamplan.planner.planner import default_model_dir
 
     model = model or str(default_model_dir())
@@ -113,8 +114,8 @@ def run(faults: list[str], seeds: list[int], model: str | None = None,
             for seed in seeds:
                 store: list[dict[str, Any]] = []
                 faults_mod.FaultInjector = _recording_injector(store)  # type: ignore[misc]
-                rec = evaluate_episode((model, "template", seed), controller,
-                                       faults=() if fault == "none" else (fault,), recovery=True)
+                rec = evaluate_episode((model, "template", seed), RunOptions(
+                    controller=controller, faults=() if fault == "none" else (fault,), replan=True))
                 lie = store[0] if store else None
                 if lie is not None:
                     lies["tilted/leaning" if lie["tilt_deg"] > _TILT_DEG or not lie["on_table"] else

@@ -139,7 +139,10 @@ def test_help_wraps_sentences_to_the_terminal_not_to_the_source(monkeypatch):
 def test_a_declined_plan_writes_a_report_with_the_same_keys(tmp_path):
     from dreamplan.execution.pipeline import run_instruction
 
-    report, out = run_instruction("put red on blue", seed=2, out=tmp_path / "r", confirm=lambda doc, d: False)
+    from dreamplan.execution.options import RunHooks
+
+    report, out = run_instruction("put red on blue", seed=2, out=tmp_path / "r",
+                                  hooks=RunHooks(confirm=lambda doc, d: False))
     assert set(REQUIRED_KEYS) <= set(report) and report["executed"] is False and report["steps"] == []
     assert [s["step"] for s in report["skipped"]] == [1, 2, 3, 4, 5] and "declined" in report["message"]
     assert json.loads((out / "report.json").read_text()) == report
@@ -162,7 +165,10 @@ def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):
         _time.sleep(0.3)
         return True
 
-    report, _ = run_instruction("put red on blue", seed=2, out=tmp_path / "r", controller="servo", confirm=slow_yes)
+    from dreamplan.execution.options import RunHooks, RunOptions
+
+    report, _ = run_instruction("put red on blue", seed=2, out=tmp_path / "r", options=RunOptions(controller="servo"),
+                                hooks=RunHooks(confirm=slow_yes))
     assert report["executed"] is True and "declined" not in report
     assert report["timings"]["prompt_s"] >= 0.3 and report["timings"]["total_s"] >= report["timings"]["prompt_s"]
 

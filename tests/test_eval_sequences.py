@@ -9,6 +9,7 @@ import pytest
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, in_order_rates, placements_in_a_row
 from dreamplan.evaluation.runner import EvalConfig, expand_conditions
+from dreamplan.execution.options import RunOptions
 from dreamplan.evaluation.sequences import (
     SEQUENCE_CONDITIONS, aggregate_sequence, classify_sequence_failure, condition_seeds, model_free,
     parse_sequence_condition, sequence_instruction, sequence_task, stacked_task,
@@ -122,7 +123,7 @@ def test_oracle_sequence_episodes_succeed_with_per_placement_records(k):
     from dreamplan.evaluation.runner import evaluate_episode
 
     for seed in (10000, 10001):
-        rec = evaluate_episode((None, f"sequence:{k}:oracle", seed), controller="servo")
+        rec = evaluate_episode((None, f"sequence:{k}:oracle", seed), RunOptions(controller="servo", replan=False))
         task, _, _ = sequence_task(f"sequence:{k}:oracle", seed)
         assert rec["model"] is None and rec["k"] == k and rec["outcome"] == "executed"
         assert rec["task"] == task.as_dict()["placements"]
@@ -317,7 +318,8 @@ def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
 
     model = str(default_model_dir())
     seed = condition_seeds(condition, 10000, 1)[0]
-    rec = evaluate_episode((model, condition, seed), controller="servo", gallery_dir=str(tmp_path))
+    rec = evaluate_episode((model, condition, seed), RunOptions(controller="servo", replan=False),
+                           gallery_dir=str(tmp_path))
     task, _, _ = sequence_task(condition, seed)
     assert rec["model"] == model and rec["outcome"] in OUTCOMES and rec["instruction"]["text"]
     assert [(p["pick"], p["place"]) for p in rec["placements"]] == [(g.pick, g.place) for g in task.placements]

@@ -291,7 +291,8 @@ def test_a_half_hidden_view_does_not_move_where_the_monitor_saw_a_block():
 
 
 def test_a_block_the_camera_no_longer_sees_is_not_grasped_for():
-    from dreamplan.execution.recovery import execute_with_recovery
+    from dreamplan.execution.options import RunOptions
+    from dreamplan.execution.recovery import ClosedLoop, execute_with_recovery
 
     sim = load_scene(seed=3)
     goal = Goal("red", "blue")
@@ -303,8 +304,9 @@ def test_a_block_the_camera_no_longer_sees_is_not_grasped_for():
             _put(sim, "red", 3.0, 3.0)
         return steps[sg]
 
-    run = execute_with_recovery(sim, goal, plan, create("servo"), goal_for=goal_for, observe=sim.observe,
-                                camera=CameraModel.from_sim(sim), replan=lambda: plan, step_timeout_s=None)
+    run = execute_with_recovery(sim, goal, plan, create("servo"),
+                                loop=ClosedLoop(goal_for, sim.observe, CameraModel.from_sim(sim), lambda: plan),
+                                options=RunOptions(step_timeout_s=None))
     assert len(run.attempts) == 1 and not run.episode.success
     assert "red is not seen by the camera" in run.stopped and "not grasped again" in run.stopped
 

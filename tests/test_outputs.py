@@ -11,6 +11,7 @@ import stat
 import pytest
 
 from dreamplan.errors import OutputError
+from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.io import atomic_write_bytes, open_append, write_json
 from dreamplan.outdir import LOCK_NAME, RECORD_NAME
 
@@ -241,7 +242,8 @@ def test_interrupted_run_is_replaced_without_force(cli, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_oracle(Goal("red", "blue"), seed=1, controller="servo", out=out, on_step=stop)
+        run_oracle(Goal("red", "blue"), seed=1, out=out, options=RunOptions(controller="servo"),
+                   hooks=RunHooks(on_step=stop))
     rec = json.loads((out / RECORD_NAME).read_text())
     assert rec["complete"] is False and "initial.png" in rec["entries"]
     assert (out / "step2_grasp.png").exists() and not (out / "report.json").exists()

@@ -89,7 +89,8 @@ def test_recovery_options_that_would_be_ignored_are_refused(cli, tmp_path, args)
 def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
     from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
-    from dreamplan.execution.recovery import execute_with_recovery
+    from dreamplan.execution.options import RunOptions
+    from dreamplan.execution.recovery import ClosedLoop, execute_with_recovery
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.loader import load_scene
@@ -107,9 +108,10 @@ def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
     goal = Goal("red", "blue")
     steps = {s.subgoal: s.goal for s in expert_plan(goal, sim.block_poses())}
     plan = list(steps)
-    run = execute_with_recovery(sim, goal, plan, BreaksOnTheWayBack(), goal_for=lambda sg: steps[sg],
-                                observe=sim.observe, camera=CameraModel.from_sim(sim), replan=lambda: plan,
-                                faults=FaultInjector(["slip"], goal, 3), step_timeout_s=None)
+    loop = ClosedLoop(lambda sg: steps[sg], sim.observe, CameraModel.from_sim(sim), lambda: plan,
+                      FaultInjector(["slip"], goal, 3))
+    run = execute_with_recovery(sim, goal, plan, BreaksOnTheWayBack(), loop=loop,
+                                options=RunOptions(step_timeout_s=None))
     assert len(run.attempts) == 1 and "could not move back to start" in run.stopped
     assert run.controller_error is not None and "joint limit driver crashed" in run.controller_error
 

@@ -147,16 +147,14 @@ def test_oracle_sequence_runs_placement_by_placement():
     task = Task.of(("red", "blue"), ("green", "red"))
     plan = task_plan(task)
     assert [len(p) for p in segments(plan)] == [5, 5]
-    loop_for = expert_loop(sim)
-    run = execute_task(sim, task, plan, create("servo"), loop_for=loop_for, observe=sim.observe,
-                       camera=CameraModel.from_sim(sim))
+    loop_for = expert_loop(sim, sim.observe, CameraModel.from_sim(sim))
+    run = execute_task(sim, task, plan, create("servo"), loop_for=loop_for)
     ep = run.episode
     assert ep.success and ep.task == task and len(ep.steps) == 10 and run.stopped is None
     assert [p["done_in_order"] for p in ep.placements] == [True, True]
     assert all(p["xy_cm"] < 1.5 and p["z_cm"] < 0.5 for p in ep.placements)
     with pytest.raises(ValueError, match="not the task's"):
-        execute_task(sim, Task.of(("red", "green")), plan, create("servo"), loop_for=loop_for,
-                     observe=sim.observe, camera=CameraModel.from_sim(sim))
+        execute_task(sim, Task.of(("red", "green")), plan, create("servo"), loop_for=loop_for)
 
 
 def test_planner_cuts_the_plan_where_the_model_ends_it(tiny_model):
@@ -208,9 +206,8 @@ def test_the_step_monitor_sees_a_block_placed_on_a_tower():
 
     sim = load_scene(seed=4)
     task = Task.of(("red", "blue"), ("green", "red"), ("yellow", "green"))
-    loop_for = expert_loop(sim)
-    run = execute_task(sim, task, task_plan(task), create("rrt-connect"), loop_for=loop_for, observe=sim.observe,
-                       camera=CameraModel.from_sim(sim))
+    loop_for = expert_loop(sim, sim.observe, CameraModel.from_sim(sim))
+    run = execute_task(sim, task, task_plan(task), create("rrt-connect"), loop_for=loop_for)
     assert run.episode.success
     checks = [c for a in run.attempts for c in a.checks]
     assert len(checks) == 15

@@ -20,6 +20,7 @@ from dreamplan.control.base import ControlResult, FailureKind, Recorder
 from dreamplan.control.expert import expert_plan
 from dreamplan.evaluation import runner
 from dreamplan.execution.episode import execute_plan
+from dreamplan.execution.options import RunOptions
 from dreamplan.sim.loader import load_scene
 from dreamplan.tasks import Goal, PoseGoal
 
@@ -182,7 +183,7 @@ def test_a_sleeping_plugin_that_swallows_exceptions_still_times_out(plugins):
     goal = Goal("yellow", "green")
     steps = expert_plan(goal, sim.block_poses())
     ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], registry.create("sleeper"),
-                      step_timeout_s=1.0)
+                      options=RunOptions(step_timeout_s=1.0))
     assert [s.failure for s in ep.steps] == [FailureKind.NONE, FailureKind.STEP_TIMEOUT]
     assert [i for i, _ in ep.skipped] == [2, 3, 4] and not ep.success
     # the scene is still usable afterwards: dreamplan's own work after the timeout ran
@@ -218,17 +219,17 @@ def test_a_grasp_that_holds_nothing_is_not_ok_although_the_pose_was_reached(plug
     step = report["steps"][GRASP]
     assert step["error_cm"] < 0.5  # the controller did reach the pose
     assert step["message"] == "after grasp the gripper holds nothing, not red"
-    rec = runner.evaluate_episode(("unused", "oracle", 1), controller="butterfingers")
+    rec = runner.evaluate_episode(("unused", "oracle", 1), RunOptions(controller="butterfingers", replan=False))
     assert rec["failure"] == "grasp missed"
 
 
 def test_eval_classifies_a_plugin_failure_by_its_kind_not_its_words(plugins):
-    rec = runner.evaluate_episode(("unused", "oracle", 1), controller="ik-fails")
+    rec = runner.evaluate_episode(("unused", "oracle", 1), RunOptions(controller="ik-fails", replan=False))
     assert rec["success"] is False
     assert rec["steps"][GRASP]["failure"] == "unreachable" and rec["steps"][GRASP]["message"] == "IK failed"
     assert rec["failure"] == "planner failure or time-out"
     assert [s["step"] for s in rec["skipped"]] == [3, 4, 5]
-    crash = runner.evaluate_episode(("unused", "oracle", 1), controller="boom")
+    crash = runner.evaluate_episode(("unused", "oracle", 1), RunOptions(controller="boom", replan=False))
     assert crash["failure"] == "controller error" and "controller 'boom'" in crash["controller_error"]
 
 
@@ -240,7 +241,9 @@ def test_controller_options_reach_the_constructor_in_run_and_eval_workers(plugin
     assert {s["note"] for s in report["steps"]} == {"tag=hello speed=0.4"}
     assert "tagged plugin talking on stdout" in res.stderr  # moved off stdout, which holds the JSON
     # what an eval worker process receives and runs
-    rec = runner._job((("unused", "oracle", 2), "tagged", None, False, {"tag": "w"}, 60.0, (), False))
+    cfg = runner.EvalConfig(models=("unused",), conditions=("oracle",), controller="tagged",
+                            controller_options={"tag": "w"})
+    rec = runner._job((("unused", "oracle", 2), cfg, None, False))
     assert {s["note"] for s in rec["steps"]} == {"tag=w speed=0.3"}
 
 

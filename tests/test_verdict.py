@@ -186,8 +186,11 @@ def test_unfamiliar_scene_stops_the_run_through_the_api(tmp_path):
     from dreamplan.cli._common import run_exit_code
     from dreamplan.execution.pipeline import run_instruction
 
-    rep, _ = run_instruction("put red on blue", seed=SEED, controller="servo", out=tmp_path / "u",
-                             scene_problems=("the light is much dimmer than in training",))
+    from dreamplan.execution.options import RunOptions
+
+    rep, _ = run_instruction("put red on blue", seed=SEED, out=tmp_path / "u",
+                             options=RunOptions(controller="servo",
+                                                scene_problems=("the light is much dimmer than in training",)))
     assert rep["verdict"]["kind"] == "unfamiliar" and not rep["executed"] and run_exit_code(rep) == 3
     json.dumps(rep)
 

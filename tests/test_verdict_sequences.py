@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
+from dreamplan.execution.options import RunOptions
 from dreamplan.language.generator import SceneFacts, generate_commands
 from dreamplan.language.sequences import (
     HELD_OUT_CONNECTORS, SEQUENCE_HELD_OUT_RULES, conventional_tower, natural_sequence, templated_sequence,
@@ -467,7 +468,7 @@ def test_the_verdicts_condition_judges_the_sequence_families_in_a_stacked_scene(
         def imagine(self, obs, text, **kw):
             return _FakePlan(())
 
-    rec = evaluate_verdict_episode("fake", NoPlans(), 3, controller="servo")
+    rec = evaluate_verdict_episode("fake", NoPlans(), 3, RunOptions(controller="servo"))
     assert not any(r["executed"] for r in rec["commands"])
     rows = rec["commands"]
     assert [r["family"] for r in rows] == list(ALL_VERDICT_FAMILIES)

@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 import typer
 
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
 
 __all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote",
            "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag", "reflowed", "reflow_help"]
@@ -32,7 +33,7 @@ CONTROLLER_OPTION = typer.Option(
     help="A setting of the controller's constructor, e.g. time_limit_s=5; repeatable. Values are read as "
          "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.")
 STEP_TIMEOUT = typer.Option(
-    60.0, "--step-timeout", metavar="SECONDS",
+    DEFAULT_STEP_TIMEOUT_S, "--step-timeout", metavar="SECONDS",
     help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).")
 
 

@@ -10,6 +10,7 @@ import typer
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, stderr_is_terminal,
 )
+from dreamplan.execution.options import DEFAULT_CONTROLLER
 
 
 @app.command("eval")
@@ -28,7 +29,7 @@ def eval_cmd(
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
-    controller: str = typer.Option("rrt-connect", "--controller", help="Controller that executes the goals."),
+    controller: str = typer.Option(DEFAULT_CONTROLLER, "--controller", help="Controller that executes the goals."),
     controller_option: Optional[List[str]] = CONTROLLER_OPTION,
     step_timeout: float = STEP_TIMEOUT,
     out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),

@@ -9,6 +9,7 @@ from typing import List, Optional
 import typer
 
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, run_exit_code, stderr_is_terminal,
 )
@@ -33,7 +34,7 @@ def run_cmd(
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
-    controller: str = typer.Option("rrt-connect", "--controller", help="Registered controller (see: dreamplan controllers)."),
+    controller: str = typer.Option(DEFAULT_CONTROLLER, "--controller", help="Registered controller (see: dreamplan controllers)."),
     controller_option: Optional[List[str]] = CONTROLLER_OPTION,
     step_timeout: float = STEP_TIMEOUT,
     out: Optional[Path] = _OUT,
@@ -70,7 +71,6 @@ def run_cmd(
     """
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
-    from dreamplan.execution.recovery import DEFAULT_ATTEMPTS
     from dreamplan.tasks import parse_task
 
     options = parse_options(controller_option)
@@ -122,15 +122,16 @@ def run_cmd(
 
     def go():
         if goal is not None:
-            return run_oracle(parse_task(goal), seed=seed, scene=scene, controller=controller, out=out,
-                              force=force, settle=settle, on_step=on_step, video=video,
-                              controller_options=options, step_timeout_s=step_timeout)
-        return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
-                               force=force, settle=settle, confirm=confirm, on_step=on_step, video=video,
-                               controller_options=options, step_timeout_s=step_timeout, faults=tuple(fault or ()),
-                               replan=not no_replan,
-                               max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts,
-                               on_attempt=on_attempt, choose=choose, clarify=clarify)
+            return run_oracle(parse_task(goal), seed=seed, scene=scene, out=out,
+                              options=RunOptions(controller=controller, controller_options=options,
+                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force),
+                              hooks=RunHooks(on_step=on_step))
+        run = RunOptions(controller=controller, controller_options=options, step_timeout_s=step_timeout,
+                         faults=tuple(fault or ()), replan=not no_replan,
+                         max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts, choose=choose,
+                         video=video, settle=settle, force=force)
+        return run_instruction(instruction, seed=seed, scene=scene, model=model, out=out, options=run,
+                               hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify))
 
     if progress is not None and confirm is None and clarify is None:
         with progress:
@@ -181,8 +182,8 @@ def imagine_cmd(
     from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
 
-    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
-                                video=video, settle=settle)
+    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out,
+                                options=RunOptions(video=video, settle=settle, force=force))
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
     not_carried = verdict["kind"] == "ok" and best.get("carried_out") is False

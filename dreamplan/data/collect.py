@@ -25,6 +25,7 @@ from dreamplan.data.shards import (
     FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
+from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
 from dreamplan.io import read_manifest, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, is_success
@@ -64,7 +65,7 @@ class CollectConfig:
     n_templated: int = 2
     n_natural: int = 3
     controller_options: dict[str, Any] = field(default_factory=dict)
-    step_timeout_s: float = 60.0
+    step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     looks: str = "mixed"
     tasks: str = "single"
 
@@ -88,15 +89,13 @@ class CollectConfig:
             raise DreamplanError(f"--looks must be one of {', '.join(LOOK_MODES)}, got {self.looks!r}")
         if self.tasks not in TASK_MODES:
             raise DreamplanError(f"--tasks must be one of {', '.join(TASK_MODES)}, got {self.tasks!r}")
-        from dreamplan.execution.untrusted import check_step_timeout
-
         check_step_timeout(self.step_timeout_s)
 
     def command(self, out: Path) -> str:
         return (f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
-                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else "")
+                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
                 + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else ""))
 
 
@@ -211,7 +210,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
         ep = execute_plan(sim, g, [(s.subgoal, s.goal) for s in part], controller,
                           true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part], on_step=boundary,
-                          step_timeout_s=cfg.step_timeout_s, retreat_first=n > 0,
+                          options=RunOptions(step_timeout_s=cfg.step_timeout_s), retreat_first=n > 0,
                           release_retry=False)  # a demonstration keeps the goals it records
         steps += part
         episodes.append(ep)

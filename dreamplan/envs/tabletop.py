@@ -38,6 +38,7 @@ from dreamplan.envs.spaces import (
     observation_space,
 )
 from dreamplan.execution.episode import FINAL_SETTLE_S
+from dreamplan.execution.options import DEFAULT_CONTROLLER
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, is_success, parse_goal, placement_error, random_goal
 
@@ -100,7 +101,7 @@ class TabletopEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
-    def __init__(self, *, controller: str = "rrt-connect", language: str = "templated",
+    def __init__(self, *, controller: str = DEFAULT_CONTROLLER, language: str = "templated",
                  goal: str | Goal | None = None, instruction: str | None = None,
                  render_mode: str | None = None, render_size: int = 256) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

@@ -48,6 +48,7 @@ import numpy as np
 
 from dreamplan.backends import Backend, open_backend
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import DEFAULT_CONTROLLER, DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
 from dreamplan.tasks import EVAL_SEED_START, HORIZON
 from dreamplan.io import atomic_write_text, open_append, write_json
 from dreamplan.outdir import claim_out_dir, output_session
@@ -121,18 +122,24 @@ class EvalConfig:
     conditions: tuple[str, ...]
     episodes: int = 100
     seed_start: int = EVAL_SEED_START
-    controller: str = "rrt-connect"
+    controller: str = DEFAULT_CONTROLLER
     controller_options: dict[str, Any] = field(default_factory=dict)
-    step_timeout_s: float = 60.0
+    step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     faults: tuple[str, ...] = ()  #: faults injected into every episode (dreamplan.sim.faults)
     recovery: bool = False  #: re-plan after a failed step (the published conditions run open loop)
 
     def controller_args(self) -> str:
         """The controller's command-line flags, as a user would type them."""
         opts = "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
-        timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else ""
+        timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else ""
         faults = "".join(f" --fault {f}" for f in self.faults) + (" --recovery" if self.recovery else "")
         return f"--controller {self.controller}{opts}{timeout}{faults}"
+
+    def run_options(self) -> RunOptions:
+        """How each episode runs: the controller, its options and time limit, the faults,
+        and re-planning when ``recovery`` is on."""
+        return RunOptions(controller=self.controller, controller_options=dict(self.controller_options),
+                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery)
 
     def jobs(self) -> list[tuple[str, str, int]]:
         out = []
@@ -164,38 +171,40 @@ def _instruction(condition: str, goal, sim, seed: int):
     return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)
 
 
-def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
-                     gallery_dir: str | None = None, videos: bool = False,
-                     controller_options: dict[str, Any] | None = None,
-                     step_timeout_s: float | None = 60.0, faults: tuple[str, ...] = (),
-                     recovery: bool = False) -> EvalRecord:
-    """Run one evaluation episode; returns its JSON-ready record. With ``gallery_dir``
-    a failed episode leaves a strip there; with ``videos`` too, also a video of it
-    (every episode is filmed, only failures are written). ``faults`` are injected
-    (seeded by the scene seed); with ``recovery`` a failed step is re-planned (not for
-    the oracle, whose goals are the true ones of the first scene). After every step
-    the step monitor's verdict and the simulation's truth are recorded (``monitor``)."""
+_OPEN_LOOP = RunOptions(replan=False)  # the published conditions: no re-planning
+
+
+def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP,
+                     gallery_dir: str | None = None, videos: bool = False) -> EvalRecord:
+    """Run one evaluation episode (``job``: model, condition, scene seed); returns its
+    JSON-ready record. ``options``: the controller, its options and time limit, the
+    faults and re-planning (:meth:`EvalConfig.run_options`). With ``gallery_dir`` a
+    failed episode leaves a strip there; with ``videos`` too, also a video of it
+    (every episode is filmed, only failures are written). ``options.faults`` are
+    injected (seeded by the scene seed); with ``options.replan`` a failed step is
+    re-planned (not for the oracle, whose goals are the true ones of the first scene).
+    After every step the step monitor's verdict and the simulation's truth are
+    recorded (``monitor``)."""
     from dreamplan.control.expert import expert_plan
-    from dreamplan.execution.recovery import PlannerLoop, execute_with_recovery
+    from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
+    from dreamplan.execution.options import RunHooks
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.sim.loader import load_scene
-    from dreamplan.control.registry import create
     from dreamplan.tasks import random_goal
 
     model, condition, seed = job
+    faults, recovery = options.faults, options.replan
     if condition == "verdicts":
         from dreamplan.evaluation.verdicts import evaluate_verdict_episode
 
-        return evaluate_verdict_episode(model, _planner(model), seed, controller,  # type: ignore[return-value]
-                                        controller_options, step_timeout_s)
+        return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
     if is_sequence(condition):
         from dreamplan.evaluation.sequences import evaluate_sequence_episode
 
         return evaluate_sequence_episode(  # type: ignore[return-value]
-            model, condition, seed, None if model_free(condition) else _planner(model), controller=controller,
-            gallery_dir=gallery_dir, videos=videos, controller_options=controller_options,
-            step_timeout_s=step_timeout_s, faults=faults, recovery=recovery)
+            model, condition, seed, None if model_free(condition) else _planner(model), options=options,
+            gallery_dir=gallery_dir, videos=videos)
     t0 = time.perf_counter()
     look = None
     if condition.startswith("appearance:"):
@@ -208,7 +217,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
     true_goals = [s.goal for s in truth]
-    ctrl = create(controller, **(controller_options or {}))
+    ctrl = options.create_controller()
     rec: EvalRecord = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,  # type: ignore[typeddict-item]
                        "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan],
                        "fault_names": list(faults), "recovery": bool(recovery)}
@@ -248,9 +257,10 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     planned_from = None
 
     def run(plan: list, goal_for, replan) -> Any:
-        return execute_with_recovery(sim, goal, plan, ctrl, goal_for=goal_for, observe=lambda: sim.observe(),
-                                     camera=camera, replan=replan, faults=injector, on_step=on_step,
-                                     step_timeout_s=step_timeout_s, true_goals=true_goals)
+        return execute_with_recovery(sim, goal, plan, ctrl,
+                                     loop=ClosedLoop(goal_for, lambda: sim.observe(), camera, replan, injector),
+                                     options=options, hooks=RunHooks(on_step=on_step),
+                                     start=PlacementStart(true_goals))
 
     if condition == "oracle":
         filmed(true_plan)
@@ -378,8 +388,9 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
 
 
 def _job(args: tuple) -> dict[str, Any]:
-    job, controller, gallery, videos, options, timeout, faults, recovery = args
-    rec = evaluate_episode(job, controller, gallery, videos, options, timeout, faults, recovery)
+    """One episode on a worker; ``args``: (job, the evaluation's config, gallery directory, videos)."""
+    job, cfg, gallery, videos = args
+    rec = evaluate_episode(job, cfg.run_options(), gallery, videos)
     rec["provenance"] = _provenance(rec)  # what the worker ran
     return rec
 
@@ -390,9 +401,9 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
     relative to the gallery), with the record's paths pointing where the driver puts them."""
     import tempfile
 
-    job, controller, gallery, videos, options, timeout, faults, recovery = args
+    job, cfg, gallery, videos = args
     with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
-        rec = evaluate_episode(job, controller, tmp, videos, options, timeout, faults, recovery)
+        rec = evaluate_episode(job, cfg.run_options(), tmp, videos)
         rec["provenance"] = _provenance(rec)  # what the worker ran
         files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
     for k, v in rec.items():
@@ -465,9 +476,6 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     ``backend`` runs the episodes (see :mod:`dreamplan.backends`); every file is
     written here, by the driver, whichever backend ran them.
     """
-    from dreamplan.control.registry import create
-    from dreamplan.execution.untrusted import check_step_timeout
-
     for c in cfg.conditions:
         if c not in CONDITIONS + EXTRA_CONDITIONS and c not in APPEARANCE_CONDITIONS + SEQUENCE_CONDITIONS:
             from dreamplan.errors import UnknownNameError
@@ -484,7 +492,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
 
     if parse_faults(cfg.faults) != tuple(cfg.faults):
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
-    create(cfg.controller, **cfg.controller_options)  # unknown controller or bad option: fail before any work
+    cfg.run_options().create_controller()  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
     if any(not model_free(c) for c in cfg.conditions):
         for m in cfg.models:
@@ -517,8 +525,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     jobs = [j for j in cfg.jobs() if _job_key(j) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
-    args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s, tuple(cfg.faults),
-             cfg.recovery) for j in jobs]
+    args = [(j, cfg, gallery, videos) for j in jobs]
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import RunOptions
 from dreamplan.evaluation.metrics import (
     FAILURE_CLASSES, classify_failure, in_order_rates, placements_in_a_row, step_truth, wilson_interval,
 )
@@ -172,18 +173,18 @@ def _said(pairs: Any) -> str:
 
 
 def evaluate_sequence_episode(model: str | None, condition: str, seed: int, planner: Any = None, *,
-                              controller: str = "rrt-connect", gallery_dir: str | None = None, videos: bool = False,
-                              controller_options: dict[str, Any] | None = None,
-                              step_timeout_s: float | None = 60.0, faults: tuple[str, ...] = (),
-                              recovery: bool = False) -> dict[str, Any]:
+                              options: RunOptions = RunOptions(replan=False), gallery_dir: str | None = None,
+                              videos: bool = False) -> dict[str, Any]:
     """The record of one episode of a sequence condition on scene ``seed`` (see the module
     docstring); ``planner``: the loaded ``model`` (None for ``sequence:K:oracle``). With
     ``gallery_dir`` a failed episode leaves a strip there (:func:`sequence_strip`), with
-    ``videos`` also a GIF; ``faults`` are injected into the first placement; with
-    ``recovery`` a failed step is re-planned (not for the oracle). Times in seconds,
-    errors in cm, latencies in ms."""
+    ``videos`` also a GIF; ``options.faults`` are injected into the first placement;
+    with ``options.replan`` a failed step is re-planned (not for the oracle); the
+    controller, its options and time limit come from ``options`` too. Times in
+    seconds, errors in cm, latencies in ms."""
     from dreamplan.control.expert import expert_plan
-    from dreamplan.control.registry import create
+    from dreamplan.execution.options import RunHooks
+    from dreamplan.execution.recovery import ClosedLoop
     from dreamplan.execution.sequence import execute_task, expert_loop, segments
     from dreamplan.sim.camera import CameraModel
     from dreamplan.sim.faults import FaultInjector
@@ -191,6 +192,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     from dreamplan.tasks import is_success, placement_error, task_errors, task_plan, true_plan
 
     t0 = time.perf_counter()
+    faults, recovery = options.faults, options.replan
     k, family, arrangement = parse_sequence_condition(condition)
     if family != "oracle" and planner is None:
         raise DreamplanError(f"condition {condition} needs a model")
@@ -198,8 +200,9 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     sim = load_scene(seed=seed, arrangement=arrangement)
     truth = task_plan(task)
     first_truth = expert_plan(task.first, sim.block_poses())
-    ctrl = create(controller, **(controller_options or {}))
+    ctrl = options.create_controller()
     camera = CameraModel.from_sim(sim)
+    injector = FaultInjector(faults, task.first, seed) if faults else None
     rec: dict[str, Any] = {
         "model": None if family == "oracle" else model, "condition": condition, "seed": seed,
         "goal": task.first.as_dict(), "task": task.as_dict()["placements"], "k": len(task), "family": family,
@@ -221,7 +224,8 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
 
     if family == "oracle":
         plan = list(truth)
-        loop_for = expert_loop(sim)  # the expert's goals from the blocks where each placement finds them
+        # the expert's goals from the blocks where each placement finds them
+        loop_for = expert_loop(sim, lambda: sim.observe(), camera, injector)
     else:
         from dreamplan.execution.recovery import PlannerLoop
         from dreamplan.language.understanding import canonical_instruction
@@ -264,11 +268,11 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
             plan = [s.subgoal for s in best.plan.steps]
             planned_from = best.instruction
 
-        def loop_for(g: Goal, j: int):
+        def loop_for(g: Goal, j: int) -> ClosedLoop:
             said = planned_from if len(task) == 1 else canonical_instruction(g.pick, g.place)
             part = PlannerLoop(planner, sim, None if family == "gt-action" else said, obs0,
                                true_plan(g) if family == "gt-action" else None)
-            return part.goal_for, (part.replan if recovery else None)
+            return ClosedLoop(part.goal_for, lambda: sim.observe(), camera, part.replan, injector)
 
     rec["plan"] = [s.as_dict() for s in plan]
     held: list[str | None] = []
@@ -288,10 +292,8 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
             film.subgoals[i:i + 1] = [outcome.subgoal]
             film.step_done(i, outcome)
 
-    injector = FaultInjector(faults, task.first, seed) if faults else None
-    recovered = execute_task(sim, task, plan, ctrl, loop_for=loop_for, observe=lambda: sim.observe(), camera=camera,
-                             faults=injector, on_step=on_step, step_timeout_s=step_timeout_s,
-                             true_goals=[s.goal for s in first_truth])
+    recovered = execute_task(sim, task, plan, ctrl, loop_for=loop_for, options=options,
+                             hooks=RunHooks(on_step=on_step), true_goals=[s.goal for s in first_truth])
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from dreamplan.evaluation.metrics import expected_calibration_error, reliability_bins, wilson_interval
+from dreamplan.execution.options import RunOptions
 
 __all__ = ["MOVED_M", "evaluate_verdict_episode", "aggregate_verdicts", "verdict_markdown", "calibration_points",
            "verdict_fields"]
@@ -73,13 +74,12 @@ def _moved(before: dict[str, list[float]], after: dict[str, list[float]]) -> lis
     return [c for c in before if float(np.linalg.norm(np.asarray(after[c]) - np.asarray(before[c]))) > MOVED_M]
 
 
-def evaluate_verdict_episode(model: str, planner: Any, seed: int, controller: str = "rrt-connect",
-                             controller_options: dict[str, Any] | None = None,
-                             step_timeout_s: float | None = 60.0) -> dict[str, Any]:
+def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOptions = RunOptions()
+                             ) -> dict[str, Any]:
     """The ``verdicts`` record of scene ``seed`` (``planner``: the loaded ``model``): one
-    command per family, its verdict and, for an ``ok`` verdict, what executing it moved."""
-    from dreamplan.control.registry import create
-    from dreamplan.execution.recovery import PlannerLoop, execute_with_recovery
+    command per family, its verdict and, for an ``ok`` verdict, what executing it moved
+    (open loop, with the controller, its options and time limit of ``options``)."""
+    from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
     from dreamplan.language.generator import SceneFacts
     from dreamplan.language.verdict_families import SEQUENCE_FAMILIES, VERDICT_FAMILIES, sequence_command, verdict_command
     from dreamplan.sim.scene import sample_layout
@@ -103,11 +103,10 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, controller: st
             alt = verdict.best
             run_sim = load_scene(seed=seed)
             before = run_sim.block_positions()
-            ctrl = create(controller, **(controller_options or {}))
+            ctrl = options.create_controller()
             loop = PlannerLoop(planner, run_sim, alt.instruction, obs0)
             rec = execute_with_recovery(run_sim, Goal(alt.pick, alt.place), [s.subgoal for s in alt.plan.steps],
-                                        ctrl, goal_for=loop.goal_for, observe=loop.observe, camera=camera,
-                                        replan=None, step_timeout_s=step_timeout_s)
+                                        ctrl, loop=ClosedLoop(loop.goal_for, loop.observe, camera), options=options)
             moved = _moved(before, run_sim.block_positions())
             asked = {case.truth[0]} if case.expected == "ok" and case.truth else set()
             row.update(executed=True, moved=moved, success=bool(rec.episode.success) and (

@@ -25,7 +25,8 @@ import numpy as np
 from dreamplan.control.base import (
     REACH_TOLERANCE_M, REACH_TOLERANCE_RAD, ControlResult, Controller, FailureKind, pose_error, result_problems,
 )
-from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, call_with_time_limit
+from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions
+from dreamplan.execution.untrusted import call_with_time_limit
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, Task, is_success, placement_error, task_errors
 
@@ -231,7 +232,7 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
                  *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
                  pauses: list[float] | None = None,
                  on_step: Callable[[int, StepOutcome], None] | None = None,
-                 step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S,
+                 options: RunOptions = RunOptions(),
                  check: StepCheck | None = None, hold_check: bool = True,
                  final_settle: bool = True, retreat_first: bool = False,
                  release_retry: bool = True) -> EpisodeResult:
@@ -241,8 +242,8 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     ``goal_source(i, subgoal)`` computes just before step i runs (closed loop: a
     learned actor looking at the current observation). ``pauses`` [s]: simulated time
     held still after each step (the expert's timing noise). ``on_step(i, outcome)`` is
-    called after each executed step (progress, pictures). ``step_timeout_s``: wall
-    time one call of ``controller.execute`` may take [s] (None: no limit). The
+    called after each executed step (progress, pictures). ``options.step_timeout_s``:
+    wall time one call of ``controller.execute`` may take [s] (None: no limit). The
     controller's exceptions and invalid results never propagate; they become a failed
     step (:attr:`FailureKind.CONTROLLER_ERROR` / :attr:`FailureKind.STEP_TIMEOUT`).
 
@@ -260,6 +261,7 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
     :func:`retreat`; ``retreat_first``: so does step 0 (the plan continues after one
     that ended with a release).
     """
+    step_timeout_s = options.step_timeout_s
     t_wall = time.perf_counter()
     t_sim = sim.time
     initial = sim.block_positions()

@@ -19,16 +19,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
-from dreamplan.execution.recovery import DEFAULT_ATTEMPTS, PlannerLoop, execute_with_recovery
-from dreamplan.execution.untrusted import DEFAULT_STEP_TIMEOUT_S, check_step_timeout
+from dreamplan.execution.options import RunHooks, RunOptions
+from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
 from dreamplan.io import write_json
 from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.sim.camera import CameraModel
-from dreamplan.sim.faults import FaultInjector, parse_faults
+from dreamplan.sim.faults import FaultInjector
 from dreamplan.sim.loader import load_scene
-from dreamplan.control.registry import create
 from dreamplan.execution.report import build_report, not_executed_report
 from dreamplan.execution.sequence import execute_task, expert_loop
 from dreamplan.tasks import Goal, Task, as_task, sequence_problems, supports, task_plan
@@ -62,14 +61,14 @@ def _slug(text: str) -> str:
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   force: bool, settle: bool = False, command: str = "run") -> tuple["Sim", Path]:
+                   options: RunOptions, command: str = "run") -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
-    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=settle)
+    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
-    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=force, command=command)
+    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
 
 
 class _Pictures:
@@ -152,71 +151,70 @@ def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Pa
 
 
 @output_session()
-def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | None = None,
-               controller: str = "rrt-connect", out: Path | None = None, force: bool = False, settle: bool = False,
-               on_step: Callable[[int, StepOutcome], None] | None = None,
-               video: bool = False, controller_options: dict[str, Any] | None = None,
-               step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S) -> tuple[dict[str, Any], Path]:
+def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | None = None, out: Path | None = None,
+               options: RunOptions = RunOptions(), hooks: RunHooks = RunHooks()) -> tuple[dict[str, Any], Path]:
     """Execute ``goal``'s true plan (a placement, or a :class:`~dreamplan.tasks.Task` of
-    several done in order); write report.json and PNGs to ``out`` (and, with ``video``,
-    the executed episode as ``episode.gif``).
+    several done in order) in scene ``seed`` (default 0) or the MJCF file ``scene``;
+    write report.json and PNGs to ``out`` (and, with ``options.video``, the executed
+    episode as ``episode.gif``).
 
     Returns the report and the output directory. Bad input raises
-    :class:`~dreamplan.errors.DreamplanError` before anything moves.
-    ``controller_options`` go to the controller's constructor; ``step_timeout_s``
-    [s] bounds each controller step (see :func:`~dreamplan.execution.episode.execute_plan`).
+    :class:`~dreamplan.errors.DreamplanError` before anything moves. Of ``options``
+    (:class:`~dreamplan.execution.options.RunOptions`) the oracle uses the controller,
+    its options, the step time limit [s], ``video``, ``settle`` and ``force``;
+    ``hooks.on_step`` is told after each step.
     """
     t0 = time.perf_counter()
-    check_step_timeout(step_timeout_s)
-    ctrl = create(controller, **(controller_options or {}))
+    options = options.validated()
+    ctrl = options.create_controller()
     task = as_task(goal)
     stem = "oracle-" + "-then-".join(f"{g.pick}-on-{g.place}" for g in task.placements)
-    sim, out_dir = _scene_and_out(seed, scene, out, stem, OUTPUT_FILES, force, settle)
+    sim, out_dir = _scene_and_out(seed, scene, out, stem, OUTPUT_FILES, options)
     t_scene = time.perf_counter() - t0
     if len(task) > 1:
-        return _run_oracle_task(task, sim, ctrl, out_dir, t0, t_scene, on_step=on_step, video=video,
-                                controller_options=controller_options, step_timeout_s=step_timeout_s)
+        return _run_oracle_task(task, sim, ctrl, out_dir, (t0, t_scene), options, hooks)
     goal = task.first
     problems = sequence_problems(task, supports({c: np.asarray(p) for c, p in sim.block_positions().items()}))
     if problems:
         raise DreamplanError(f"the goal cannot be done in this scene: {problems[0]}")
     steps = expert_plan(goal, sim.block_poses())
     pics = _Pictures(sim, out_dir)
-    film = _film(sim, [s.subgoal for s in steps]) if video else None
+    film = _film(sim, [s.subgoal for s in steps]) if options.video else None
 
-    after = _after_step(pics, film, on_step)
+    after = _after_step(pics, film, hooks.on_step)
 
     episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
-                           true_goals=[s.true_goal for s in steps], on_step=after, step_timeout_s=step_timeout_s)
+                           true_goals=[s.true_goal for s in steps], on_step=after, options=options)
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
-        seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
-        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
+        seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options),
+        images=images, timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
 
-def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, t0: float, t_scene: float, *,
-                     on_step, video: bool, controller_options, step_timeout_s) -> tuple[dict[str, Any], Path]:
+def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple[float, float],
+                     options: RunOptions, hooks: RunHooks) -> tuple[dict[str, Any], Path]:
     """:func:`run_oracle` for several placements: each placement's true goals computed
-    from the block poses when it starts (:func:`~dreamplan.execution.sequence.execute_task`)."""
+    from the block poses when it starts (:func:`~dreamplan.execution.sequence.execute_task`).
+    ``started``: (the run's ``perf_counter`` at its start, the seconds the scene took)."""
+    t0, t_scene = started
     problems = sequence_problems(task, supports({c: np.asarray(p) for c, p in sim.block_positions().items()}))
     if problems:
         raise DreamplanError(f"the placements cannot be done in order in this scene: {problems[0]}")
     plan = task_plan(task)
     pics = _Pictures(sim, out_dir)
-    film = _film(sim, plan) if video else None
-    run = execute_task(sim, task, plan, ctrl, loop_for=expert_loop(sim), observe=sim.observe,
-                       camera=CameraModel.from_sim(sim), on_step=_after_step(pics, film, on_step),
-                       step_timeout_s=step_timeout_s)
+    film = _film(sim, plan) if options.video else None
+    run = execute_task(sim, task, plan, ctrl, loop_for=expert_loop(sim, sim.observe, CameraModel.from_sim(sim)),
+                       options=options, hooks=RunHooks(on_step=_after_step(pics, film, hooks.on_step)))
     episode = run.episode
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
         episode=episode, plan=plan, mode="oracle", instruction=None, seed=sim.seed, scene=sim.source,
-        controller=ctrl.name, controller_options=controller_options, images=images,
+        controller=ctrl.name, controller_options=dict(options.controller_options), images=images,
         timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped})
     write_json(out_dir / "report.json", report)
     return report, out_dir
@@ -374,30 +372,30 @@ def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str
 @output_session()
 def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
                  model: Path | None = None, out: Path | None = None,
-                 force: bool = False, settle: bool = False, video: bool = False,
-                 scene_problems: tuple[str, ...] = ()) -> tuple[dict[str, Any], Path]:
+                 options: RunOptions = RunOptions()) -> tuple[dict[str, Any], Path]:
     """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures
-    (``settle``: let physics settle the scene first, see :func:`~dreamplan.sim.loader.load_scene`;
-    ``video``: also the imagined plan as ``imagined.gif``). plan.json carries the
+    (``options.settle``: let physics settle the scene first, see
+    :func:`~dreamplan.sim.loader.load_scene`; ``options.video``: also the imagined plan
+    as ``imagined.gif``; ``options.force``: take over ``out``). plan.json carries the
     verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
-    contact sheet; ``scene_problems``: further reasons the scene looks unfamiliar (the
-    first observation is checked in any case, :func:`_scene_problems`)."""
+    contact sheet; ``options.scene_problems``: further reasons the scene looks
+    unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
 
     from dreamplan.planner.verdict import decide
 
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, force, settle,
+    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
                                   command="imagine")
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
-                     scene_problems=_scene_problems(obs0, camera, scene_problems, planner))
+                     scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner))
     view = render_rgb(sim, 192)
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
-    if video and plan is not None:
+    if options.video and plan is not None:
         from dreamplan.execution.filming import save_imagined_video
 
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
@@ -409,61 +407,50 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 
 @output_session()
 def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
-                    model: Path | None = None, controller: str = "rrt-connect", out: Path | None = None,
-                    force: bool = False, settle: bool = False,
-                    confirm: Callable[[dict[str, Any], Path], bool] | None = None,
-                    on_step: Callable[[int, StepOutcome], None] | None = None,
-                    video: bool = False, controller_options: dict[str, Any] | None = None,
-                    step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S, faults: tuple[str, ...] = (),
-                    replan: bool = True, max_attempts: int = DEFAULT_ATTEMPTS,
-                    on_attempt: Callable[["Attempt", "NextPlan | None"], None] | None = None,
-                    choose: int | None = None,
-                    clarify: Callable[[dict[str, Any], Path], int | None] | None = None,
-                    scene_problems: tuple[str, ...] = (),
-                    ) -> tuple[dict[str, Any], Path]:
-    """Imagine, judge, confirm (``confirm(plan_doc, out_dir)``; None: go ahead), execute,
-    report (with ``video``, the executed episode also as ``episode.gif``).
+                    model: Path | None = None, out: Path | None = None, options: RunOptions = RunOptions(),
+                    hooks: RunHooks = RunHooks()) -> tuple[dict[str, Any], Path]:
+    """Imagine, judge, confirm (``hooks.confirm(plan_doc, out_dir)``; None: go ahead),
+    execute, report (with ``options.video``, the executed episode also as ``episode.gif``).
+    The scene is ``seed`` (default 0) or the MJCF file ``scene``; ``model``: the model
+    directory (default: the shipped one); ``options``:
+    :class:`~dreamplan.execution.options.RunOptions`.
 
     The verdict (:func:`dreamplan.planner.verdict.decide`, from the instruction and the
     first observation) decides what may run: an ``ok`` verdict executes its reading
-    (after ``confirm``); any other verdict executes nothing, unless ``choose`` (K,
-    1-based) names one of its alternatives, or, for ``ambiguous`` and ``unfamiliar``,
-    ``clarify(plan_doc, out_dir)`` returns one (None: none). A run stopped by its verdict
+    (after ``confirm``); any other verdict executes nothing, unless ``options.choose``
+    (K, 1-based) names one of its alternatives, or, for ``ambiguous`` and
+    ``unfamiliar``, ``hooks.clarify(plan_doc, out_dir)`` returns one (None: none). A run stopped by its verdict
     returns a report with ``needs_clarification`` true, a plan declined at ``confirm``
     one with ``declined`` true (both exit code 3 on the command line; a plan that does
     not carry out its reading is refused before anyone is asked). The seconds spent in
     ``confirm`` and ``clarify`` are ``timings.prompt_s`` (``total_s`` includes them).
-    ``scene_problems``: further reasons the scene looks unfamiliar (the first
+    ``options.scene_problems``: further reasons the scene looks unfamiliar (the first
     observation is checked in any case).
 
     Every step is checked from the observation after it (the step monitor); with
-    ``replan`` (the default) a failed step makes the planner plan again from the
-    current observation, up to ``max_attempts`` attempts in all
-    (:func:`~dreamplan.execution.recovery.execute_with_recovery`; ``on_attempt`` is
-    told after each). ``faults``: names from :data:`dreamplan.sim.faults.FAULTS` to
-    inject (simulation only; none unless asked for)."""
+    ``options.replan`` (the default) a failed step makes the planner plan again from
+    the current observation, up to ``options.max_attempts`` attempts in all
+    (:func:`~dreamplan.execution.recovery.execute_with_recovery`; ``hooks.on_attempt``
+    is told after each). ``options.faults``: names from
+    :data:`dreamplan.sim.faults.FAULTS` to inject (simulation only; none unless asked
+    for)."""
     from dreamplan.sim.camera import render_rgb
     from dreamplan.planner.planner import Planner
     from dreamplan.language.understanding import canonical_instruction
 
-    t0 = time.perf_counter()
-    check_step_timeout(step_timeout_s)
-    faults = parse_faults(faults)
-    if max_attempts < 1:
-        raise DreamplanError(f"the number of attempts must be at least 1, got {max_attempts}")
-    ctrl = create(controller, **(controller_options or {}))
     from dreamplan.planner.verdict import decide
 
-    if choose is not None and choose < 1:
-        raise DreamplanError(f"--choose takes the number of an alternative, from 1; got {choose}")
+    t0 = time.perf_counter()
+    options = options.validated()
+    ctrl = options.create_controller()
+    choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, force,
-                                  settle)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
-                     scene_problems=_scene_problems(obs0, camera, scene_problems, planner))
+                     scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner))
     imagined = _verdict_images(verdict, render_rgb(sim, 192), out_dir, obs0)
     best = verdict.best
     doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict,
@@ -523,14 +510,14 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
             plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction, seed=sim.seed,
             scene=sim.source, controller=ctrl.name, blocks=sim.block_positions(), message=stop or problem,
             timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s},
-            controller_options=controller_options, extra=extra)
+            controller_options=dict(options.controller_options), extra=extra)
         write_json(out_dir / "report.json", report)
         return report, out_dir
     assert alt is not None and plan is not None
     goal = Goal(pick, place)  # type: ignore[arg-type]
     task = Task.of(*_placements(alt))
     pics = _Pictures(sim, out_dir)
-    film = _film(sim, subgoals) if video else None
+    film = _film(sim, subgoals) if options.video else None
     actor_s = 0.0
 
     loop = PlannerLoop(planner, sim, alt.instruction, obs0)
@@ -547,7 +534,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
 
     goal_for = timed(loop.goal_for)
 
-    after = _after_step(pics, film, on_step)
+    after = _after_step(pics, film, hooks.on_step)
 
     executed: list = []
 
@@ -555,24 +542,22 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         executed.extend(s.subgoal for s in attempt.episode.steps)
         if film is not None and nxt is not None:
             film.subgoals = [*executed, *nxt.subgoals]
-        if on_attempt is not None:
-            on_attempt(attempt, nxt)
+        if hooks.on_attempt is not None:
+            hooks.on_attempt(attempt, nxt)
 
+    faults = options.faults
     injector = FaultInjector(faults, goal, sim.seed if sim.seed is not None else 0) if faults else None
+    run_hooks = RunHooks(on_step=after, on_attempt=attempt_done)
     if len(task) == 1:
-        run = execute_with_recovery(sim, goal, subgoals, ctrl, goal_for=goal_for,
-                                    observe=loop.observe, camera=camera,
-                                    replan=loop.replan if replan else None, max_attempts=max_attempts,
-                                    faults=injector, on_step=after, on_attempt=attempt_done,
-                                    step_timeout_s=step_timeout_s)
+        run = execute_with_recovery(sim, goal, subgoals, ctrl, loop=ClosedLoop(goal_for, loop.observe, camera,
+                                                                               loop.replan, injector),
+                                    options=options, hooks=run_hooks)
     else:
-        def loop_for(g: Goal, j: int):
+        def loop_for(g: Goal, j: int) -> ClosedLoop:
             part = PlannerLoop(planner, sim, canonical_instruction(g.pick, g.place), obs0)
-            return timed(part.goal_for), (part.replan if replan else None)
+            return ClosedLoop(timed(part.goal_for), loop.observe, camera, part.replan, injector)
 
-        run = execute_task(sim, task, subgoals, ctrl, loop_for=loop_for, observe=loop.observe, camera=camera,
-                           max_attempts=max_attempts, faults=injector, on_step=after, on_attempt=attempt_done,
-                           step_timeout_s=step_timeout_s)
+        run = execute_task(sim, task, subgoals, ctrl, loop_for=loop_for, options=options, hooks=run_hooks)
     episode = run.episode
     notes = list(run.notes)
     fired = {f["fault"] for f in run.faults}
@@ -596,7 +581,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
         episode=episode, plan=subgoals, mode="instruction", instruction=instruction, seed=sim.seed,
-        scene=sim.source, controller=ctrl.name, controller_options=controller_options, images=images,
+        scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options), images=images,
         timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s, prompt_s=prompt_s),
         extra={**extra, "executed": True})
     write_json(out_dir / "report.json", report)

@@ -32,6 +32,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.tasks import SUCCESS_XY_M, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -46,10 +48,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal, PoseGoal
 
-__all__ = ["DEFAULT_ATTEMPTS", "TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode",
-           "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats", "execute_with_recovery", "start_pose"]
-
-DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
+__all__ = ["TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode", "ClosedLoop",
+           "PlacementStart", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
+           "execute_with_recovery", "start_pose"]
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
 
 
@@ -356,30 +357,52 @@ def _retryable(step: "StepOutcome") -> bool:
     return not step.failure.is_controller_error
 
 
-def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], controller: "Controller", *,
-                          goal_for: Callable[[Subgoal], "PoseGoal"], observe: Callable[[], "Observation"],
-                          camera: "CameraModel", replan: Callable[[], list[Subgoal]] | None,
-                          max_attempts: int = DEFAULT_ATTEMPTS, faults: "FaultInjector | None" = None,
-                          on_step: Callable[[int, "StepOutcome"], None] | None = None,
-                          on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
-                          step_timeout_s: float | None = None,
-                          true_goals: list["PoseGoal"] | None = None,
-                          retreat_first: bool = False, home: "PoseGoal | None" = None) -> RecoveredEpisode:
-    """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
+@dataclass(frozen=True)
+class ClosedLoop:
+    """How a run sees and acts around its controller.
 
     goal_for(subgoal): the actor's goal from the current observation (called just
-    before each step). observe(): the current observation. replan(): the planner's
-    new plan from the current observation, or None to run without recovery: then
-    the monitor's verdicts are recorded but decide nothing, and a step fails on the
-    simulation's own measurement, as without a monitor. At most ``max_attempts``
-    attempts in all. on_step(k, outcome): after each executed step, k counting
-    across attempts. on_attempt(attempt, next): after each attempt, with what runs
-    next (None when the run ends). true_goals: the confirmed plan's true goals, when
-    known (evaluation), recorded beside the first attempt's steps. retreat_first: the
-    arm has just released a block (the previous placement of a task): the first
-    attempt rises from it first (:func:`~dreamplan.execution.episode.retreat`).
-    home: the pose out of the camera's way that a new attempt starts from (default:
-    the pose at the call; a task passes its own start, not the release before).
+    before each step); observe(): the current observation; camera: its calibration;
+    replan(): the planner's new plan from the current observation, or None to run
+    without recovery; faults: the faults injected before and after steps (None: none).
+    """
+
+    goal_for: Callable[[Subgoal], "PoseGoal"]
+    observe: Callable[[], "Observation"]
+    camera: "CameraModel"
+    replan: Callable[[], list[Subgoal]] | None = None
+    faults: "FaultInjector | None" = None
+
+
+@dataclass(frozen=True)
+class PlacementStart:
+    """Where a placement starts. true_goals: the confirmed plan's true goals, when known
+    (evaluation), recorded beside the first attempt's steps; retreat_first: the arm has
+    just released a block (the previous placement of a task), so the first attempt rises
+    from it first (:func:`~dreamplan.execution.episode.retreat`); home: the pose out of
+    the camera's way that a new attempt starts from (None: the pose when the placement
+    starts; a task passes its own start, not the release before)."""
+
+    true_goals: "list[PoseGoal] | None" = None
+    retreat_first: bool = False
+    home: "PoseGoal | None" = None
+
+
+def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], controller: "Controller", *,
+                          loop: ClosedLoop, options: RunOptions = RunOptions(), hooks: RunHooks = RunHooks(),
+                          start: PlacementStart = PlacementStart()) -> RecoveredEpisode:
+    """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
+
+    ``loop`` (:class:`ClosedLoop`) gives the actor's goals, the observations and the
+    re-planning; with ``loop.replan`` None, or ``options.replan`` off, the run goes
+    without recovery: then the monitor's verdicts are recorded but decide nothing, and
+    a step fails on the simulation's own measurement, as without a monitor. At most
+    ``options.max_attempts`` attempts in all; each controller step within
+    ``options.step_timeout_s``. ``hooks.on_step(k, outcome)``: after each executed
+    step, k counting across attempts; ``hooks.on_attempt(attempt, next)``: after each
+    attempt, with what runs next (None when the run ends). ``start``: see
+    :class:`PlacementStart`. Raises :class:`~dreamplan.errors.DreamplanError` when
+    ``options.max_attempts`` is below 1.
     """
     from dataclasses import replace
 
@@ -390,8 +413,13 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepMonitor, holds_block
     from dreamplan.tasks import PoseGoal
 
+    max_attempts, step_timeout_s = options.max_attempts, options.step_timeout_s
     if max_attempts < 1:
-        raise ValueError(f"max_attempts must be at least 1, got {max_attempts}")
+        raise DreamplanError(f"the number of attempts must be at least 1, got {max_attempts}")
+    goal_for, observe, camera, faults = loop.goal_for, loop.observe, loop.camera, loop.faults
+    replan = loop.replan if options.replan else None
+    on_step, on_attempt = hooks.on_step, hooks.on_attempt
+    true_goals, retreat_first, home = start.true_goals, start.retreat_first, start.home
     monitor = StepMonitor(camera)
     recover = replan is not None
     attempts: list[Attempt] = []
@@ -444,7 +472,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 on_step(base + i, out)
 
         ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after,
-                          step_timeout_s=step_timeout_s, check=check, hold_check=not recover,
+                          options=options, check=check, hold_check=not recover,
                           true_goals=true_goals if number == 1 else None, retreat_first=retreat_first and number == 1)
         last_step = ep.steps[-1] if ep.steps else None
         away = None  # the placement looked at again with the hand risen

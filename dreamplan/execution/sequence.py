@@ -22,7 +22,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from dreamplan.execution.recovery import (DEFAULT_ATTEMPTS, Attempt, NextPlan, RecoveredEpisode, execute_with_recovery,
+from dataclasses import replace
+
+from dreamplan.execution.options import RunHooks, RunOptions
+from dreamplan.execution.recovery import (Attempt, ClosedLoop, PlacementStart, RecoveredEpisode, execute_with_recovery,
                                           start_pose)
 from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
 
@@ -37,19 +40,22 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["segments", "execute_task", "expert_loop", "LoopFor"]
 
 
-#: ``loop_for(goal, j)``: placement j's ``goal_for(subgoal)`` and ``replan()`` (None: no re-planning)
-LoopFor = Callable[[Goal, int], tuple[Callable[[Subgoal], "PoseGoal"], Callable[[], list[Subgoal]] | None]]
+#: ``loop_for(goal, j)``: placement j's (0-based) :class:`~dreamplan.execution.recovery.ClosedLoop`
+LoopFor = Callable[[Goal, int], ClosedLoop]
 
 
-def expert_loop(sim: "Sim") -> LoopFor:
+def expert_loop(sim: "Sim", observe: Callable[[], "Observation"], camera: "CameraModel",
+                faults: "FaultInjector | None" = None) -> LoopFor:
     """The oracle's ``loop_for``: each placement's goals are the expert's, computed from
     where the blocks are when that placement starts (the simulation's truth: for the
-    oracle and tests, never for the learned planner); no re-planning."""
+    oracle and tests, never for the learned planner); no re-planning. ``observe`` and
+    ``camera``: what the step monitor reads; ``faults``: injected (into the first
+    placement, :func:`execute_task`)."""
     from dreamplan.control.expert import expert_plan
 
-    def loop_for(g: Goal, j: int):
+    def loop_for(g: Goal, j: int) -> ClosedLoop:
         goals = {s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())}
-        return goals.__getitem__, None
+        return ClosedLoop(goals.__getitem__, observe, camera, None, faults)
 
     return loop_for
 
@@ -65,23 +71,20 @@ def segments(subgoals: list[Subgoal]) -> list[list[Subgoal]]:
 
 
 def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "Controller", *,
-                 loop_for: LoopFor,
-                 observe: Callable[[], "Observation"], camera: "CameraModel",
-                 max_attempts: int = DEFAULT_ATTEMPTS, faults: "FaultInjector | None" = None,
-                 on_step: Callable[[int, "StepOutcome"], None] | None = None,
-                 on_attempt: Callable[[Attempt, NextPlan | None], None] | None = None,
-                 step_timeout_s: float | None = None,
+                 loop_for: LoopFor, options: RunOptions = RunOptions(), hooks: RunHooks = RunHooks(),
                  true_goals: list["PoseGoal"] | None = None) -> RecoveredEpisode:
     """Execute the plan ``subgoals`` of ``task`` placement by placement (see the module
     docstring); returns every attempt of every placement and the run as one episode
     whose metric is the task's (:func:`~dreamplan.execution.episode.task_metric`).
 
-    ``loop_for(goal, j)``: placement ``j``'s (0-based) ``goal_for(subgoal)`` (the actor's
-    goal from the current observation) and ``replan()`` (its re-planning; None to run
-    without recovery), as :class:`~dreamplan.execution.recovery.PlannerLoop` gives. ``faults`` are injected into the first placement only
-    (the fault conditions measure single placements). ``on_step(k, outcome)`` counts
-    steps across placements and attempts; ``true_goals`` (evaluation) are given to the
-    first placement only (the later true goals depend on where the blocks end up).
+    ``loop_for(goal, j)``: placement ``j``'s (0-based) closed loop (the actor's goals,
+    observations, re-planning: None to run without recovery), as
+    :class:`~dreamplan.execution.recovery.PlannerLoop` gives. Its ``faults`` are
+    injected into the first placement only (the fault conditions measure single
+    placements). ``hooks.on_step(k, outcome)`` counts steps across placements and
+    attempts; ``true_goals`` (evaluation) are given to the first placement only (the
+    later true goals depend on where the blocks end up). ``options``: as for
+    :func:`~dreamplan.execution.recovery.execute_with_recovery`.
     Raises ValueError when the plan's placements are not the task's.
     """
     from dreamplan.execution.episode import EpisodeResult, task_metric
@@ -97,16 +100,15 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     home = start_pose(sim)  # out of the camera's way: where every placement's new attempt starts from
     for j, (g, part) in enumerate(zip(task.placements, parts)):
         def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
-            if on_step is not None:
-                on_step(base + i, out)
+            if hooks.on_step is not None:
+                hooks.on_step(base + i, out)
 
-        goal_for, replan = loop_for(g, j)
-        run = execute_with_recovery(sim, g, list(part), controller, goal_for=goal_for, observe=observe,
-                                    camera=camera, replan=replan, max_attempts=max_attempts,
-                                    faults=faults if j == 0 else None, on_step=step_done, on_attempt=on_attempt,
-                                    step_timeout_s=step_timeout_s,
-                                    true_goals=true_goals[:len(part)] if true_goals is not None and j == 0 else None,
-                                    retreat_first=j > 0, home=home)
+        loop = loop_for(g, j)
+        start = PlacementStart(true_goals[:len(part)] if true_goals is not None and j == 0 else None,
+                               retreat_first=j > 0, home=home)
+        run = execute_with_recovery(sim, g, list(part), controller,
+                                    loop=loop if j == 0 else replace(loop, faults=None), options=options,
+                                    hooks=replace(hooks, on_step=step_done), start=start)
         runs.append(run)
         attempts += run.attempts
         done += len(run.episode.steps)

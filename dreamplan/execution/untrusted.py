@@ -27,9 +27,8 @@ from typing import Any
 
 from dreamplan.errors import DreamplanError
 
-__all__ = ["DEFAULT_STEP_TIMEOUT_S", "StepTimeout", "CallOutcome", "call_with_time_limit", "check_step_timeout"]
+__all__ = ["StepTimeout", "CallOutcome", "call_with_time_limit"]
 
-DEFAULT_STEP_TIMEOUT_S = 60.0  #: wall time one controller step may take by default [s]
 _REFIRE_S = 1.0  #: after the limit, the alarm repeats this often until the call returns [s]
 
 
@@ -52,13 +51,6 @@ class CallOutcome:
     error: BaseException | None
     timed_out: bool
     wall_time_s: float
-
-
-def check_step_timeout(seconds: float | None) -> float | None:
-    """``seconds`` if it is a valid step time limit (None: no limit), else a one-line error."""
-    if seconds is not None and not (isinstance(seconds, (int, float)) and 0 < seconds < float("inf")):
-        raise DreamplanError(f"--step-timeout must be a positive number of seconds, got {seconds!r}")
-    return seconds
 
 
 def _can_alarm() -> bool:
