@@ -1,5 +1,8 @@
 """dreamplan: interpretable plans from language for a tabletop robot.
 
+``dreamplan.run(text, ...)`` and ``dreamplan.imagine(text, ...)`` do what the commands
+do and return their reports (:mod:`dreamplan.api`).
+
 Importing dreamplan loads no heavy library (MuJoCo, OMPL, onnxruntime, torch); it
 only selects MuJoCo's headless EGL renderer when ``MUJOCO_GL`` is unset and no
 display exists, which must happen before MuJoCo is first imported.
@@ -12,4 +15,17 @@ if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
     _os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 __version__ = "0.1.0"
-__all__ = ["__version__"]
+__all__ = ["__version__", "run", "imagine", "RunReport", "PlanReport"]
+
+_LAZY = {"run": "dreamplan.api", "imagine": "dreamplan.api", "RunReport": "dreamplan.reports",
+         "PlanReport": "dreamplan.reports"}
+
+
+def __getattr__(name: str):  # the API is imported on first use (PEP 562), so ``import dreamplan`` stays light
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dreamplan' has no attribute {name!r}")

@@ -66,14 +66,11 @@ def reflow_help(typer_app: typer.Typer) -> None:
 def run_exit_code(report: dict[str, Any]) -> int:
     """0 success, 1 task failed, 3 not executed: stopped by its verdict (needs
     clarification) or the plan declined at the prompt, 4 the controller raised,
-    returned garbage or hung."""
-    from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
+    returned garbage or hung (:func:`dreamplan.reports.run_exit_code`, the rule the
+    Python API's reports use too)."""
+    from dreamplan.reports import run_exit_code as rule
 
-    if report.get("needs_clarification") or report.get("declined"):
-        return EXIT_NEEDS_CLARIFICATION
-    if report.get("controller_error"):
-        return EXIT_CONTROLLER_ERROR
-    return 0 if report.get("success") else EXIT_TASK_FAILED
+    return rule(report)
 
 
 def err(message: str) -> None:

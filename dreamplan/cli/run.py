@@ -8,6 +8,7 @@ from typing import List, Optional
 
 import typer
 
+from dreamplan.api import check_instruction
 from dreamplan.errors import DreamplanError
 from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 from dreamplan.cli._common import (
@@ -79,7 +80,7 @@ def run_cmd(
         raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
                              "(the true plan, no model)")
     if instruction is not None:
-        _check_instruction(instruction, "run")
+        check_instruction(instruction, "run")
     if instruction is not None and goal is not None:
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
     if goal is not None and choose is not None:
@@ -181,18 +182,19 @@ def imagine_cmd(
     make the placements read (run would refuse it); 2: bad input; 3: needs
     clarification (the verdict is not ok).
     """
-    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
+    from dreamplan.reports import plan_exit_code
 
     if instruction is None:
         raise DreamplanError('say what to imagine: an instruction, e.g. dreamplan imagine "put red on blue"')
-    _check_instruction(instruction, "imagine")
+    check_instruction(instruction, "imagine")
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out,
                                 options=RunOptions(video=video, settle=settle, force=force))
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
-    not_carried = verdict["kind"] == "ok" and best.get("carried_out") is False
+    code = plan_exit_code(doc)
+    not_carried = verdict["kind"] == "ok" and code != 0
     if as_json:
         print_json(doc)
     elif verdict["kind"] == "ok":
@@ -206,17 +208,8 @@ def imagine_cmd(
                             f"(it would put {made}); run would refuse it (exit code 1)")
     else:
         _verdict_view(verdict, out_dir)
-    if verdict["kind"] != "ok":
-        raise typer.Exit(code=EXIT_NEEDS_CLARIFICATION)
-    if not_carried:
-        raise typer.Exit(code=EXIT_TASK_FAILED)
-
-
-def _check_instruction(text: str, command: str) -> None:
-    """Refuse an empty or blank instruction as bad input (exit 2) before anything is
-    loaded or created."""
-    if not text.strip():
-        raise DreamplanError(f'the instruction is empty; say what to do, e.g. dreamplan {command} "put red on blue"')
+    if code:
+        raise typer.Exit(code=code)
 
 
 def _caption(step: dict) -> str:
