@@ -7,8 +7,8 @@ The planner sees what a policy may see: the observation's images, joint state an
 instruction. ``info`` (the true plan and goal) is only printed for comparison.
 Exit code 0 when the episode ends with reward 1. The environment's instructions are
 generated for scenes that allow them, so the plan is executed as imagined; a
-person's words get the verdict first (``dreamplan.planner.verdict.decide``, as in
-``examples/plan_and_execute.py``).
+person's words get the verdict first: run them with ``dreamplan.run(text)``, as
+``examples/plan_and_execute.py`` does, which judges them before anything moves.
 """
 
 from __future__ import annotations

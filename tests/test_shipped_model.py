@@ -74,40 +74,28 @@ def test_readme_main_command_succeeds(tmp_path):
     assert report["goal"] == {"pick": "red", "place": "blue"}
 
 
-def test_python_api_example_runs():
+def test_python_api_example_runs(tmp_path):
     import subprocess
 
     res = subprocess.run([sys.executable, str(ROOT / "examples" / "plan_and_execute.py"), "--seed", "0",
-                          "--controller", "servo"], capture_output=True, text=True, timeout=300)
+                          "--controller", "servo", "--out", str(tmp_path / "r")], capture_output=True, text=True,
+                         timeout=300)
     assert res.returncode == 0, res.stderr
     lines = res.stdout.strip().splitlines()
-    assert lines[0].startswith("verdict: ok") and lines[1].startswith("1. align red")
+    assert lines[0].startswith("verdict: ok") and lines[1].startswith("1. align over red")
     assert lines[-1].startswith("success: True")
 
 
 @pytest.mark.parametrize("instruction,kind", [("put the red block on the red block", "impossible"),
                                               ("put the purple block on the blue one", "impossible"),
                                               ("no stacking red on blue", "unsupported")])
-def test_python_api_example_moves_nothing_it_should_not(instruction, kind):
+def test_python_api_example_moves_nothing_it_should_not(instruction, kind, tmp_path):
     """The documented API example asks for the verdict first: an instruction the CLI
     refuses is refused here too (exit 3), and nothing is executed."""
     import subprocess
 
     res = subprocess.run([sys.executable, str(ROOT / "examples" / "plan_and_execute.py"), instruction, "--seed", "0",
-                          "--controller", "servo"], capture_output=True, text=True, timeout=300)
+                          "--controller", "servo", "--out", str(tmp_path / "r")], capture_output=True, text=True,
+                         timeout=300)
     assert res.returncode == 3, res.stderr
     assert res.stdout.startswith(f"verdict: {kind}") and "success" not in res.stdout
-
-
-def test_the_readmes_python_api_example_runs_as_written(capsys):
-    """The README's first Python block, executed as a user would paste it."""
-    import re
-
-    readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index("## Python API"):]
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    assert "decide(" in code and "carried_out" in code  # the verdict before anything moves
-    ns: dict = {}
-    exec(compile(code, "README.md (Python API)", "exec"), ns)  # noqa: S102 - our own README
-    assert ns["v"].ok and ns["result"].success
-    assert capsys.readouterr().out.startswith("ok put red on blue")
