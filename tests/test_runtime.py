@@ -104,7 +104,8 @@ def test_cli_run_instruction_report(cli, tiny_model, tmp_path):
     (("run", "put red on blue", "--goal", "red:blue"), "not both"),
     (("run",), "say what to do: an instruction"),
     (("run", "put red on blue", "--model", "/nonexistent"), "no model at /nonexistent"),
-    (("imagine", "", "--model", "/nonexistent"), "no model at"),
+    (("imagine", "put red on blue", "--model", "/nonexistent"), "no model at"),
+    (("imagine", "", "--model", "/nonexistent"), "the instruction is empty"),
 ])
 def test_cli_run_bad_input(cli, args, message):
     res = cli(*args)
