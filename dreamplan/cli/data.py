@@ -135,7 +135,7 @@ def show_cmd(
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
     from dreamplan.data.shards import OBJECTS, Dataset
     from dreamplan.pictures.images import contact_sheet, save_png
-    from dreamplan.tasks import VERBS
+    from dreamplan.tasks import VERBS, caption
 
     output_file(output, force)
     meta, arr = Dataset(directory, verify=False).episode(episode)
@@ -147,8 +147,8 @@ def show_cmd(
             captions.append("done\n" + ("success" if meta["success"] else "FAILED"))
             continue
         v, to, w = (int(x) for x in arr["next_subgoals"][i][0])
-        held = f" with {OBJECTS[w]}" if OBJECTS[w] != "none" else ""
-        captions.append(f"next: {VERBS[v]} {OBJECTS[to]}{held}\nt={arr['time'][i]:.2f}s")
+        said = caption(VERBS[v], OBJECTS[to], OBJECTS[w] if OBJECTS[w] != "none" else None)
+        captions.append(f"next: {said}\nt={arr['time'][i]:.2f}s")
     sheet = contact_sheet([arr["rgb"][i] for i in keys], captions, scale=2)
     lines = [f"episode {episode}, seed {meta['seed']} ({meta['split']}): put {meta['goal']['pick']} on "
              f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"]
