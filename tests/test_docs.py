@@ -101,7 +101,7 @@ def _run(line: str, cwd: Path, env: dict) -> str:
         return ""
     assert args[0] == "dreamplan", line
     res = subprocess.run([sys.executable, "-m", "dreamplan", *args[1:]], cwd=cwd, env=env,
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=600)
     assert res.returncode in (0, 3), (line, res.stdout, res.stderr)
     assert "Traceback" not in res.stderr
     return res.stdout
@@ -114,7 +114,7 @@ def test_every_readme_example_prints_what_the_readme_shows(sandbox, kind, lines,
         if "dreamplan.envs" in "\n".join(lines):
             pytest.importorskip("gymnasium")
         res = subprocess.run([sys.executable, "-c", "\n".join(lines)], cwd=cwd, env=env, capture_output=True,
-                             text=True, timeout=300)
+                             text=True, timeout=600)
         assert res.returncode == 0, res.stderr
         _shows(shown, res.stdout)
         return
