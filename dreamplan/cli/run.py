@@ -177,7 +177,9 @@ def imagine_cmd(
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 
     plan.json carries the verdict on the instruction and every alternative reading,
-    each with its own plan and contact sheet. Exit code 0: the verdict is ok and its
+    each with its own plan; imagined_contact_sheet.png is the picture to open (and, when
+    the verdict offers several readings or is not ok, one contact sheet per reading).
+    Exit code 0: the verdict is ok and its
     plan carries out the reading; 1: the verdict is ok but the imagined plan does not
     make the placements read (run would refuse it); 2: bad input; 3: needs
     clarification (the verdict is not ok).
