@@ -214,6 +214,7 @@ def _printed_paths(text: str) -> list[str]:
     (("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo"), (0,)),
     (("run", "put red on blue", "--seed", "0", "--controller", "servo", "--out", "r"), (0,)),
     (("imagine", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
+    (("run", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
     (("imagine", "put red on blue, then green on red", "--seed", "2"), (0,)),
     (("scene", "save", "--seed", "4", "-o", "scene.xml"), (0,)),
     (("scene", "show", "--seed", "4", "-o", "scene.png", "--size", "64"), (0,)),
@@ -233,9 +234,9 @@ def test_piped_output_prints_every_path_whole(cli, tmp_path, monkeypatch, args, 
     assert paths or args[0] == "controllers", text
     for p in paths:
         assert (tmp_path / p).exists(), (p, text)
-    if args[0] == "imagine":  # the default directory is named after the whole instruction
+    if args[0] in ("imagine", "run") and "--out" not in args and "--goal" not in args:  # named: whole instruction
         slug = "-".join(re.findall(r"[a-z0-9]+", args[1].lower()))
-        assert (tmp_path / "dreamplan-runs" / f"imagine-{slug}-seed{args[3]}").is_dir()
+        assert (tmp_path / "dreamplan-runs" / f"{args[0]}-{slug}-seed{args[3]}").is_dir()
     if args[0] == "controllers":  # every name, package and setting on one line, whole
         listed = json.loads(cli("controllers", "--json").stdout)
         lines = text.splitlines()
