@@ -9,10 +9,10 @@ import pytest
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, in_order_rates, placements_in_a_row
 from dreamplan.evaluation.runner import EvalConfig, expand_conditions
+from dreamplan.evaluation.conditions import REGISTRY, SEQUENCE_CONDITIONS, condition, model_free, stacked_task
 from dreamplan.execution.options import RunOptions
 from dreamplan.evaluation.sequences import (
-    SEQUENCE_CONDITIONS, aggregate_sequence, classify_sequence_failure, condition_seeds, model_free,
-    parse_sequence_condition, sequence_instruction, sequence_task, stacked_task,
+    aggregate_sequence, classify_sequence_failure, sequence_condition, sequence_instruction, sequence_task,
 )
 from dreamplan.tasks import Goal, Subgoal, Task, true_plan
 
@@ -28,11 +28,12 @@ def test_sequences_expands_to_every_sequence_condition_and_all_stays_the_publish
                                                                                   "natural"))
     assert expand_conditions("all,sequences,stacked")[4:] == SEQUENCE_CONDITIONS  # no repeats
     assert expand_conditions("sequence:7") == ("sequence:7",)  # left for run_eval to refuse
-    assert parse_sequence_condition("sequence:3:natural") == (3, "natural", "flat")
-    assert parse_sequence_condition("stacked") == (1, "template", "stacked")
+    for name, parts in (("sequence:3:natural", (3, "natural", "flat")), ("stacked", (1, "template", "stacked"))):
+        c = sequence_condition(name)
+        assert (c.k, c.source, c.arrangement) == parts and c is condition(name)
     for bad in ("sequence:4:oracle", "sequence:0:template", "sequence:2:spoken", "sequence:2", "template"):
         with pytest.raises(DreamplanError, match="not a sequence condition"):
-            parse_sequence_condition(bad)
+            sequence_condition(bad)
     assert model_free("oracle") and model_free("sequence:2:oracle")
     assert not model_free("sequence:2:template") and not model_free("stacked")
 
@@ -76,7 +77,7 @@ def test_stacked_condition_puts_a_free_block_on_the_top_of_a_tower_of_two():
     from dreamplan.sim.scene import sample_layout
     from dreamplan.tasks import BLOCK_SIZE
 
-    seeds = condition_seeds("stacked", 10000, 12)
+    seeds = condition("stacked").seeds(10000, 12)
     assert len(seeds) == 12 and seeds == sorted(seeds) and seeds[0] >= 10000
     skipped = [s for s in range(10000, seeds[-1]) if s not in seeds]
     assert skipped, "some seeds start with a tower of three"
@@ -317,7 +318,7 @@ def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
     from dreamplan.planner.planner import default_model_dir
 
     model = str(default_model_dir())
-    seed = condition_seeds(condition, 10000, 1)[0]
+    seed = REGISTRY[condition].seeds(10000, 1)[0]
     rec = evaluate_episode((model, condition, seed), RunOptions(controller="servo", replan=False),
                            gallery_dir=str(tmp_path))
     task, _, _ = sequence_task(condition, seed)

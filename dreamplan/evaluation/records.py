@@ -49,7 +49,7 @@ class PlacementRecord(TypedDict):
 
 class _Required(TypedDict):
     model: str | None  #: None for the oracle, which does not depend on a model
-    condition: str  #: one of dreamplan.evaluation.runner.CONDITIONS, APPEARANCE_CONDITIONS or SEQUENCE_CONDITIONS
+    condition: str  #: a name registered in dreamplan.evaluation.conditions.REGISTRY
     seed: int  #: scene seed (>= dreamplan.tasks.EVAL_SEED_START)
     goal: dict[str, str]  #: {"pick": colour, "place": colour} (sequence conditions: the first placement)
     true_plan: list[dict[str, str | None]]

@@ -54,48 +54,13 @@ from dreamplan.io import atomic_write_text, open_append, write_json
 from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval
 from dreamplan.evaluation.records import EvalRecord
-from dreamplan.evaluation.sequences import SEQUENCE_CONDITIONS, condition_seeds, is_sequence, model_free
+from dreamplan.evaluation.conditions import (
+    APPEARANCE_CONDITIONS, CONDITIONS, EXTRA_CONDITIONS, GROUPS, SEQUENCE_CONDITIONS, Appearance, Condition,
+    Prospection, Published, SequenceCondition, Verdicts, condition, expand_conditions, is_condition, model_free,
+)
 
 __all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "SEQUENCE_CONDITIONS", "EVAL_FILES", "EvalConfig",
            "evaluate_episode", "run_eval", "record_in_manifest", "expand_conditions", "PUBLISHED"]
-
-CONDITIONS = ("oracle", "gt-action", "template", "natural")
-#: conditions that measure more than the published ones (not part of ``all``): ``verdicts`` runs every
-#: verdict family (dreamplan.evaluation.verdicts); ``prospection`` runs templated commands and compares
-#: the imagined future with what happens (dreamplan.evaluation.prospection)
-EXTRA_CONDITIONS = ("verdicts", "prospection")
-#: the appearance conditions: appearance:FAMILY:inside|outside:COMMANDS (see the module docstring)
-APPEARANCE_CONDITIONS = tuple(f"appearance:{f}:{w}:{c}" for f in ("table", "light", "camera", "block")
-                              for w in ("inside", "outside") for c in ("template", "natural"))
-
-
-def expand_conditions(text: str) -> tuple[str, ...]:
-    """The conditions named by a ``--condition`` value: ``all`` (the published four),
-    ``appearance`` (every appearance condition), ``appearance:FAMILY`` (its four),
-    ``sequences`` (every sequence condition), ``sequence:K`` (those of K placements), or
-    a comma-separated list of those and single condition names."""
-    out: list[str] = []
-    for part in (p.strip() for p in text.split(",")):
-        if not part:
-            continue
-        if part == "all":
-            out += CONDITIONS
-        elif part == "appearance" or (part.startswith("appearance:") and part.count(":") == 1):
-            fam = part.partition(":")[2]
-            out += [c for c in APPEARANCE_CONDITIONS if not fam or c.split(":")[1] == fam] or [part]
-        elif part == "sequences":
-            out += SEQUENCE_CONDITIONS
-        elif part.startswith("sequence:") and part.count(":") == 1:
-            out += [c for c in SEQUENCE_CONDITIONS if c.startswith(part + ":")] or [part]
-        else:
-            out.append(part)
-    return tuple(dict.fromkeys(out))
-
-
-def _base_condition(condition: str) -> str:
-    """The condition whose plan an appearance condition runs (``template``, ``natural``)."""
-    return condition.rsplit(":", 1)[1] if condition.startswith("appearance:") else condition
-
 
 PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
@@ -141,13 +106,19 @@ class EvalConfig:
         return RunOptions(controller=self.controller, controller_options=dict(self.controller_options),
                           step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery)
 
+    def parsed(self) -> tuple[Condition, ...]:
+        """The conditions (registered objects) named by ``conditions``; raises
+        :class:`~dreamplan.errors.UnknownNameError` for a name that is none."""
+        return tuple(condition(c) for c in self.conditions)
+
     def jobs(self) -> list[tuple[str, str, int]]:
+        """(model, condition name, scene seed) of every episode, in order."""
         out = []
         for m in self.models:
-            for c in self.conditions:
-                if model_free(c) and m != self.models[0]:
+            for c in self.parsed():
+                if c.model_free and m != self.models[0]:
                     continue  # the oracle does not depend on the model
-                out += [(m, c, s) for s in condition_seeds(c, self.seed_start, self.episodes)]
+                out += [(m, c.name, s) for s in c.seeds(self.seed_start, self.episodes)]
         return out
 
 
@@ -162,11 +133,12 @@ def _planner(model: str):
     return _PLANNERS[model]
 
 
-def _instruction(condition: str, goal, sim, seed: int):
+def _instruction(cond: Condition, goal, sim, seed: int):
+    """The command of ``cond`` (templated or natural, :attr:`Condition.source`) for scene ``seed``."""
     from dreamplan.language.generator import SceneFacts, natural, templated
 
     rng = np.random.default_rng([seed, 5])
-    if condition in ("template", "prospection"):
+    if cond.source == "template":
         return templated(goal, rng)
     return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)
 
@@ -193,37 +165,33 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     from dreamplan.sim.loader import load_scene
     from dreamplan.tasks import random_goal
 
-    model, condition, seed = job
+    model, name, seed = job
+    cond = condition(name)
     faults, recovery = options.faults, options.replan
-    if condition == "verdicts":
+    if isinstance(cond, Verdicts):
         from dreamplan.evaluation.verdicts import evaluate_verdict_episode
 
         return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
-    if is_sequence(condition):
+    if isinstance(cond, SequenceCondition):
         from dreamplan.evaluation.sequences import evaluate_sequence_episode
 
         return evaluate_sequence_episode(  # type: ignore[return-value]
-            model, condition, seed, None if model_free(condition) else _planner(model), options=options,
+            model, name, seed, None if cond.model_free else _planner(model), options=options,
             gallery_dir=gallery_dir, videos=videos)
     t0 = time.perf_counter()
-    look = None
-    if condition.startswith("appearance:"):
-        from dreamplan.sim.scene import held_out_look
-
-        _, family, where, _ = condition.split(":")
-        look = held_out_look(seed, family, outside=(where == "outside"))
+    look = cond.look(seed) if isinstance(cond, Appearance) else None
     sim = load_scene(seed=seed, look=look)
     goal = random_goal(np.random.default_rng([seed, 1]))
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
     true_goals = [s.goal for s in truth]
     ctrl = options.create_controller()
-    rec: EvalRecord = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,  # type: ignore[typeddict-item]
+    rec: EvalRecord = {"model": None if cond.model_free else model, "condition": name, "seed": seed,  # type: ignore[typeddict-item]
                        "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan],
                        "fault_names": list(faults), "recovery": bool(recovery)}
     if look is not None:
         rec["look"] = look.as_dict()
-    base = _base_condition(condition)
+    base = cond.source
     held: list[str | None] = []
     views: list[np.ndarray] = []
     imagined: list[np.ndarray] = []
@@ -262,7 +230,7 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
                                      options=options, hooks=RunHooks(on_step=on_step),
                                      start=PlacementStart(true_goals))
 
-    if condition == "oracle":
+    if cond.model_free:
         filmed(true_plan)
         by_subgoal = {s.subgoal: s.goal for s in truth}
         recovered = run(true_plan, lambda sg: by_subgoal[sg], None)
@@ -282,11 +250,11 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
             from dreamplan.evaluation.verdicts import verdict_fields
             from dreamplan.planner.verdict import decide
 
-            sentence = _instruction(base, goal, sim, seed)
+            sentence = _instruction(cond, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
                 verdict = decide(planner, obs0, sentence.text, camera=camera,
-                                 images=gallery_dir is not None or condition == "prospection", plan_all=False)
+                                 images=gallery_dir is not None or isinstance(cond, Prospection), plan_all=False)
             except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
                 rec.update(success=False, refused=str(exc), steps=[], plan=None, failure="wrong subgoal or object",
                            wall_s=round(time.perf_counter() - t0, 3))
@@ -302,7 +270,7 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
             rec["plan_latency_ms"] = round(imag.latency_s * 1000, 3)
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
-            if condition == "prospection":
+            if isinstance(cond, Prospection):
                 from dreamplan.evaluation.prospection import ProspectionProbe
 
                 probe = ProspectionProbe(imag, obs0, goal.pick)
@@ -476,12 +444,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     ``backend`` runs the episodes (see :mod:`dreamplan.backends`); every file is
     written here, by the driver, whichever backend ran them.
     """
-    for c in cfg.conditions:
-        if c not in CONDITIONS + EXTRA_CONDITIONS and c not in APPEARANCE_CONDITIONS + SEQUENCE_CONDITIONS:
-            from dreamplan.errors import UnknownNameError
-
-            raise UnknownNameError("condition", c, (*CONDITIONS, *EXTRA_CONDITIONS, "all", "appearance",
-                                                    *APPEARANCE_CONDITIONS, "sequences", *SEQUENCE_CONDITIONS))
+    conditions = cfg.parsed()  # an unknown name is refused before any work
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
@@ -494,7 +457,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
     cfg.run_options().create_controller()  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
-    if any(not model_free(c) for c in cfg.conditions):
+    if any(not c.model_free for c in conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
     claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
@@ -581,55 +544,56 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
     """Success with 95 % intervals, per-step goal error, accuracy by horizon, failures."""
     out: dict[str, Any] = {}
     for m in cfg.models:
-        for c in cfg.conditions:
-            rs = [r for r in records if r["condition"] == c and (model_free(c) or r["model"] == m)]
+        for cond in cfg.parsed():
+            c = cond.name
+            rs = [r for r in records if r["condition"] == c and (cond.model_free or r["model"] == m)]
             if not rs:
                 continue
-            if is_sequence(c):
+            if isinstance(cond, SequenceCondition):
                 from dreamplan.evaluation.sequences import aggregate_sequence
 
                 entry = aggregate_sequence(rs)
                 entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
                              faults_applied=sum(bool(r.get("faults")) for r in rs), monitor=_monitor_scores(rs))
-                out[c if model_free(c) else f"{Path(m).name}:{c}"] = entry
+                out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
                 continue
-            if c == "verdicts":
+            if isinstance(cond, Verdicts):
                 from dreamplan.evaluation.verdicts import aggregate_verdicts
 
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
                 out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
                                               "verdicts": aggregate_verdicts(rs, others)}
                 continue
-            key = "oracle" if c == "oracle" else f"{Path(m).name}:{c}"
+            key = c if cond.model_free else f"{Path(m).name}:{c}"
             n, ok = len(rs), sum(r["success"] for r in rs)
             lo, hi = wilson_interval(ok, n)
-            field = "error_cm" if c == "oracle" else "goal_error_cm"
+            field = "error_cm" if cond.model_free else "goal_error_cm"
             # per step, over the episodes that executed it (None: no episode got that far)
             done = [[r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i and field in r["steps"][i]]
                     for i in range(HORIZON)]
             err = [float(np.mean(d)) if d else None for d in done]
-            entry: dict[str, Any] = {"condition": c, "model": None if c == "oracle" else m, "episodes": n,
+            entry: dict[str, Any] = {"condition": c, "model": None if cond.model_free else m, "episodes": n,
                                      "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
                                      "step_error_cm": [None if e is None else round(e, 4) for e in err],
                                      "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
                                      "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
-            if _base_condition(c) in ("template", "natural", "prospection"):
+            if cond.from_instruction:
                 entry["subgoal_accuracy"] = _accuracy(rs)
-            if c == "prospection":
+            if isinstance(cond, Prospection):
                 from dreamplan.evaluation.prospection import aggregate_prospection
 
                 entry["prospection"] = aggregate_prospection(rs)
-            if c.startswith("appearance:"):
+            if isinstance(cond, Appearance):
                 flagged = sum(bool(r.get("unfamiliar")) for r in rs)
                 handled = sum(bool(r["success"] or r.get("unfamiliar")) for r in rs)
                 entry["appearance"] = {
-                    "family": c.split(":")[1], "where": c.split(":")[2], "commands": _base_condition(c),
+                    "family": cond.family, "where": cond.where, "commands": cond.source,
                     "unfamiliar": flagged, "success_or_unfamiliar": handled,
                     "success_or_unfamiliar_rate": handled / n, "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
                     "silent_failures": n - handled,
                     "successes_not_flagged": sum(bool(r["success"] and not r.get("unfamiliar")) for r in rs),
                     "reasons": _reasons(rs)}
-            if c == "natural":
+            if isinstance(cond, Published) and cond.source == "natural":
                 ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
                 seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
                 for name, group in (("held_out", ho), ("seen_phrasing", seen)):
@@ -639,7 +603,7 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             entry["attempts_mean"] = round(float(np.mean([r.get("attempts", 1) for r in rs])), 3)
             entry["faults_applied"] = sum(bool(r.get("faults")) for r in rs)
             entry["monitor"] = _monitor_scores(rs)
-            if c in ("template", "natural"):
+            if isinstance(cond, Published) and cond.from_instruction:
                 judged = [r for r in rs if r.get("verdict")]
                 okd = sum(r["verdict"]["kind"] == "ok" for r in judged)
                 entry["verdict_ok"] = {"count": okd, "of": len(judged), "rate": okd / len(judged) if judged else None,
@@ -693,12 +657,12 @@ def _pct(v: float | None) -> str:
 
 
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
-    verdict_res = {k: e for k, e in res.items() if e["condition"] == "verdicts"}
-    seq_res = {k: e for k, e in res.items() if is_sequence(e["condition"])}
-    res = {k: e for k, e in res.items() if e["condition"] != "verdicts" and not is_sequence(e["condition"])}
+    verdict_res = {k: e for k, e in res.items() if is_condition(e["condition"], Verdicts)}
+    seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
     named = list(cfg.conditions)
-    for group, members in (("all", CONDITIONS), ("appearance", APPEARANCE_CONDITIONS),
-                           ("sequences", SEQUENCE_CONDITIONS)):
+    for group in ("all", "appearance", "sequences"):
+        members = GROUPS[group]
         if set(members) <= set(named):
             named = [group if c == members[0] else c for c in named if c == members[0] or c not in members]
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
@@ -811,17 +775,17 @@ def _plots(res: dict[str, Any], out: Path) -> None:
     from dreamplan.pictures.images import save_png
 
     for key, e in res.items():
-        if e["condition"] == "verdicts":
+        if is_condition(e["condition"], Verdicts):
             cal = e["verdicts"]["calibration"]
             title = f"reliability of the verdict's probabilities ({key}" + (
                 f", ECE {cal['ece']:.3f})" if cal["ece"] is not None else ")")
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
-    seq_res = {k: e for k, e in res.items() if is_sequence(e["condition"])}
+    seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     if seq_res:
         from dreamplan.evaluation.sequences import sequence_plot
 
         sequence_plot(seq_res, out)
-    res = {k: e for k, e in res.items() if e["condition"] != "verdicts" and not is_sequence(e["condition"])}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
     if not res:
         return
 
@@ -833,7 +797,7 @@ def _plots(res: dict[str, Any], out: Path) -> None:
         name = Path(m).name if m else "ours"
         vals, errs = [], []
         for c in conds:
-            e = next((e for e in res.values() if e["condition"] == c and (c == "oracle" or e["model"] == m)), None)
+            e = next((e for e in res.values() if e["condition"] == c and (model_free(c) or e["model"] == m)), None)
             vals.append(None if e is None else 100 * e["success_rate"])
             errs.append(None if e is None else (100 * e["ci95"][0], 100 * e["ci95"][1]))
         series[name], errors[name] = vals, errs

@@ -43,95 +43,44 @@ from typing import Any
 import numpy as np
 
 from dreamplan.errors import DreamplanError
-from dreamplan.execution.options import RunOptions
+from dreamplan.evaluation.conditions import (
+    PLAN_SOURCES, REGISTRY, STACKED, TASK_STREAM, SequenceCondition, stacked_task,
+)
 from dreamplan.evaluation.metrics import (
     FAILURE_CLASSES, classify_failure, in_order_rates, placements_in_a_row, step_truth, wilson_interval,
 )
-from dreamplan.tasks import COLOURS, MAX_PLACEMENTS, SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task
+from dreamplan.execution.options import RunOptions
+from dreamplan.tasks import MAX_PLACEMENTS, SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task
 
-__all__ = ["PLAN_SOURCES", "STACKED", "SEQUENCE_CONDITIONS", "TASK_STREAM", "INSTRUCTION_STREAM", "OUTCOMES",
-           "is_sequence", "parse_sequence_condition", "model_free", "stacked_task", "condition_seeds",
-           "sequence_task", "sequence_instruction", "evaluate_sequence_episode", "classify_sequence_failure",
-           "aggregate_sequence", "sequence_markdown", "sequence_plot", "sequence_strip"]
+__all__ = ["INSTRUCTION_STREAM", "OUTCOMES", "sequence_condition", "sequence_task", "sequence_instruction",
+           "evaluate_sequence_episode", "classify_sequence_failure", "aggregate_sequence", "sequence_markdown",
+           "sequence_plot", "sequence_strip"]
 
-PLAN_SOURCES = ("oracle", "gt-action", "template", "natural")
-STACKED = "stacked"
-#: every sequence condition, in the order ``--condition sequences`` runs them
-SEQUENCE_CONDITIONS = tuple(f"sequence:{k}:{f}" for k in range(1, MAX_PLACEMENTS + 1)
-                            for f in PLAN_SOURCES) + (STACKED,)
-TASK_STREAM = 7  #: the task of scene seed s comes from default_rng([s, TASK_STREAM])
-INSTRUCTION_STREAM = 5  #: its instruction from default_rng([s, INSTRUCTION_STREAM])
+INSTRUCTION_STREAM = 5  #: the instruction of a scene seed s comes from default_rng([s, INSTRUCTION_STREAM])
 #: what became of an episode's instruction: executed, or why nothing moved
 OUTCOMES = ("executed", "refused", "wrong reading", "wrong plan")
-_MAX_SEED_SEARCH = 50  #: condition_seeds looks at most this many seeds per episode asked for
 
 
-def is_sequence(condition: str) -> bool:
-    """True for the conditions of this module (``sequence:K:FAMILY`` and ``stacked``)."""
-    return condition == STACKED or condition.startswith("sequence:")
-
-
-def parse_sequence_condition(condition: str) -> tuple[int, str, str]:
-    """(placements K, family, start arrangement) of a sequence condition; ``stacked`` is
-    (1, ``template``, ``stacked``). Raises DreamplanError for any other name."""
-    if condition == STACKED:
-        return 1, "template", "stacked"
-    parts = condition.split(":")
-    if len(parts) == 3 and parts[0] == "sequence" and parts[1].isdigit() and parts[2] in PLAN_SOURCES \
-            and 1 <= int(parts[1]) <= MAX_PLACEMENTS:
-        return int(parts[1]), parts[2], "flat"
-    raise DreamplanError(f"{condition!r} is not a sequence condition: use sequence:K:FAMILY with K from 1 to "
-                         f"{MAX_PLACEMENTS} and FAMILY one of {', '.join(PLAN_SOURCES)}, or {STACKED}")
-
-
-def model_free(condition: str) -> bool:
-    """True for the conditions that run no model (``oracle``, ``sequence:K:oracle``):
-    they run once, whatever models are compared, and their records have no model."""
-    return condition == "oracle" or (condition.startswith("sequence:") and condition.endswith(":oracle"))
-
-
-def stacked_task(seed: int) -> tuple[Task, dict[str, str]] | None:
-    """The ``stacked`` condition's task on scene ``seed`` and the tower it starts with
-    ({block: block under it}): X on Y, Y the top of a tower of two, X drawn from the
-    two free blocks (``default_rng([seed, TASK_STREAM])``); None when the seed's
-    stacked layout holds a tower of three."""
-    from dreamplan.sim.scene import sample_layout
-
-    on = dict(sample_layout(seed, "stacked").stacked_on)
-    if len(on) != 1:
-        return None
-    (top, _), = on.items()
-    free = [c for c in COLOURS if c not in on and c not in on.values()]
-    pick = free[int(np.random.default_rng([seed, TASK_STREAM]).integers(len(free)))]
-    return Task.of((pick, top)), on
-
-
-def condition_seeds(condition: str, start: int, episodes: int) -> list[int]:
-    """The scene seeds of ``episodes`` episodes of ``condition`` from seed ``start``:
-    consecutive seeds, except for ``stacked``: the first ``episodes`` seeds from
-    ``start`` on with a tower of two (:func:`stacked_task`)."""
-    if condition != STACKED:
-        return list(range(start, start + episodes))
-    out: list[int] = []
-    seed = start
-    while len(out) < episodes:
-        if seed - start > _MAX_SEED_SEARCH * episodes:  # pragma: no cover - two seeds in three qualify
-            raise DreamplanError(f"found only {len(out)} scenes with a tower of two among seeds {start}-{seed}")
-        if stacked_task(seed) is not None:
-            out.append(seed)
-        seed += 1
-    return out
+def sequence_condition(name: str) -> SequenceCondition:
+    """The registered sequence condition ``name`` (``sequence:K:SOURCE`` or ``stacked``);
+    raises DreamplanError for any other name."""
+    found = REGISTRY.get(name)
+    if not isinstance(found, SequenceCondition):
+        raise DreamplanError(f"{name!r} is not a sequence condition: use sequence:K:FAMILY with K from 1 to "
+                             f"{MAX_PLACEMENTS} and FAMILY one of {', '.join(PLAN_SOURCES)}, or {STACKED}")
+    return found
 
 
 def sequence_task(condition: str, seed: int) -> tuple[Task, dict[str, str], str]:
     """(task, the tower at the start {block: block under it}, arrangement) of an episode
     of ``condition`` on scene ``seed``."""
-    k, _, arrangement = parse_sequence_condition(condition)
-    if arrangement == "stacked":
+    cond = sequence_condition(condition)
+    k, arrangement = cond.k, cond.arrangement
+    if cond.arrangement == "stacked":
         found = stacked_task(seed)
         if found is None:
             raise DreamplanError(f"scene seed {seed} starts with a tower of three, not two: the {STACKED} "
-                                 "condition runs on the seeds condition_seeds gives")
+                                 "condition runs on the seeds its Condition.seeds gives")
         return found[0], found[1], arrangement
     from dreamplan.tasks import random_task
 
@@ -193,7 +142,8 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
 
     t0 = time.perf_counter()
     faults, recovery = options.faults, options.replan
-    k, family, arrangement = parse_sequence_condition(condition)
+    cond = sequence_condition(condition)
+    k, family, arrangement = cond.k, cond.source, cond.arrangement
     if family != "oracle" and planner is None:
         raise DreamplanError(f"condition {condition} needs a model")
     task, stacked_on, _ = sequence_task(condition, seed)
@@ -375,7 +325,8 @@ def aggregate_sequence(rs: list[dict[str, Any]]) -> dict[str, Any]:
     if not rs:
         raise ValueError("aggregate_sequence needs at least one record")
     c = rs[0]["condition"]
-    k, family, arrangement = parse_sequence_condition(c)
+    cond = sequence_condition(c)
+    k, family = cond.k, cond.source
     n, ok = len(rs), sum(bool(r["success"]) for r in rs)
     lo, hi = wilson_interval(ok, n)
     row = [int(r.get("placements_in_a_row", placements_in_a_row(r.get("placements") or []))) for r in rs]
@@ -389,7 +340,7 @@ def aggregate_sequence(rs: list[dict[str, Any]]) -> dict[str, Any]:
     entry: dict[str, Any] = {
         "condition": c, "model": rs[0]["model"], "episodes": n, "successes": ok, "success_rate": ok / n,
         "ci95": [lo, hi], "seeds": [min(r["seed"] for r in rs), max(r["seed"] for r in rs)],
-        "sequence": {"placements": k, "family": family, "arrangement": arrangement,
+        "sequence": {"placements": k, "family": family, "arrangement": cond.arrangement,
                      "in_order": in_order_rates([r.get("placements") or [] for r in rs], k),
                      "in_a_row_mean": round(float(np.mean(row)), 4),
                      "in_a_row_counts": [sum(x == m for x in row) for m in range(k + 1)],
@@ -401,7 +352,7 @@ def aggregate_sequence(rs: list[dict[str, Any]]) -> dict[str, Any]:
         "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
         "median_wall_s": float(np.median([r["wall_s"] for r in rs])),
     }
-    if arrangement == "stacked":
+    if cond.arrangement == "stacked":
         entry["sequence"]["start_tower_fell"] = sum(r.get("start_tower_kept") is False for r in rs)
     for name in ("plan_latency_ms", "verdict_latency_ms"):
         lat = [r[name] for r in rs if name in r]

@@ -20,7 +20,7 @@ import numpy as np
 
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
 from dreamplan.execution.options import RunHooks, RunOptions
-from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
+from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
 from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
 from dreamplan.io import write_json
@@ -563,20 +563,22 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     fired = {f["fault"] for f in run.faults}
     for name in (injector.names if injector is not None else ()):
         if name not in fired:  # its moment never came (a block on a tower not missed, a step not reached)
-            notes.append(f"fault '{name}' was asked for but never applied in this run")
-    if not episode.success and run.stopped is None and not any("hand risen" in n for n in notes):
+            notes.append(RunNote(NoteKind.FAULT_NOT_APPLIED,
+                                 f"fault '{name}' was asked for but never applied in this run"))
+    if not episode.success and run.stopped is None and not any(n.kind is NoteKind.SEEN_WITH_HAND_RISEN for n in notes):
         # every step went through, and the run failed: say why
         from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
         last = run.attempts[-1] if run.attempts else None
         seen = next((c["reason"] for c in (last.checks if last else ()) if not c.get("ok", True)), None)
-        notes.append(("the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)"
-                                                          if not replan else "")) if seen else
-                     f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
-                     f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / "
-                     f"{SUCCESS_Z_M * 100:g} cm)")
+        notes.append(RunNote(NoteKind.WHY_FAILED, (
+            "the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)" if not replan else ""))
+            if seen else
+            f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
+            f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / {SUCCESS_Z_M * 100:g} cm)"))
     extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
-                  "stopped": run.stopped, "controller_error": run.controller_error, "notes": notes})
+                  "stopped": run.stopped, "controller_error": run.controller_error,
+                  "notes": [n.text for n in notes]})
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import Enum
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -49,7 +50,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.tasks import Goal, PoseGoal
 
 __all__ = ["TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode", "ClosedLoop",
-           "PlacementStart", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
+           "PlacementStart", "NoteKind", "RunNote", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
            "execute_with_recovery", "start_pose"]
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
 
@@ -138,6 +139,31 @@ class Attempt:
                                                     "message": bad.message}}
 
 
+class NoteKind(str, Enum):
+    """What a :class:`RunNote` says, for code that decides from it."""
+
+    #: the last placement, looked at again with the hand risen, is off the task's limit (no attempt was left)
+    SEEN_WITH_HAND_RISEN = "seen_with_hand_risen"
+    #: a step failed, but the camera then saw the task done, so the rest of the plan was not run
+    DONE_EARLY = "done_early"
+    #: a fault that was asked for never found its moment in the run
+    FAULT_NOT_APPLIED = "fault_not_applied"
+    #: why a run whose steps all went through failed
+    WHY_FAILED = "why_failed"
+
+
+@dataclass(frozen=True)
+class RunNote:
+    """Something a person should know about a run besides its steps: its ``kind``
+    (:class:`NoteKind`, what code decides from) and its ``text`` (what the report says)."""
+
+    kind: NoteKind
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
 @dataclass(frozen=True)
 class RecoveredEpisode:
     """Every attempt of one run, the faults that were injected, and the run as one
@@ -150,7 +176,7 @@ class RecoveredEpisode:
     episode: "EpisodeResult"
     stopped: str | None
     controller_error: str | None = None  #: the controller raised, misbehaved or hung (in a step or between attempts)
-    notes: tuple[str, ...] = ()  #: what a person should know besides (a run that ended early, and why)
+    notes: tuple[RunNote, ...] = ()  #: what a person should know besides (a run that ended early, and why)
 
     def step_checks(self) -> list[dict]:
         """The monitor's verdict right after each executed step, in order (one per step
@@ -434,7 +460,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     empty = True  # the hand is empty (before the first attempt, and after one that left it so)
     pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
     origin: "BlockSighting | None" = None  # where the camera saw the block to pick before the run
-    notes_run: list[str] = []
+    notes_run: list[RunNote] = []
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
@@ -489,7 +515,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     ep.steps[-1] = replace(last_step, ok=False, failure=FailureKind.NOT_ACHIEVED,
                                            message=f"monitor, with the hand risen: {away.reason}")
                 else:  # no attempt left: the placement stays, and the run says what the camera sees
-                    notes_run.append(f"with the hand risen the camera sees: {away.reason}")
+                    notes_run.append(RunNote(NoteKind.SEEN_WITH_HAND_RISEN,
+                                             f"with the hand risen the camera sees: {away.reason}"))
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)
@@ -508,8 +535,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     done_already = seen.reason
         if done_already is not None:
             bad = None  # nothing left to do
-            notes_run.append(f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the task "
-                             f"done ({done_already}), so the rest of the plan was not run")
+            notes_run.append(RunNote(NoteKind.DONE_EARLY,
+                                     f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the "
+                                     f"task done ({done_already}), so the rest of the plan was not run"))
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
             # a goal the controller could not plan for at the block left the hand as it was: empty

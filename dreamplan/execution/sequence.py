@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING
 from dataclasses import replace
 
 from dreamplan.execution.options import RunHooks, RunOptions
-from dreamplan.execution.recovery import (Attempt, ClosedLoop, PlacementStart, RecoveredEpisode, execute_with_recovery,
-                                          start_pose)
+from dreamplan.execution.recovery import (Attempt, ClosedLoop, PlacementStart, RecoveredEpisode, RunNote,
+                                          execute_with_recovery, start_pose)
 from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -130,5 +130,5 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     stopped = next((r.stopped for r in runs if r.stopped is not None), None)
     events = tuple(e for r in runs for e in r.faults)
     controller_error = next((r.controller_error for r in runs if r.controller_error), None)
-    notes = tuple(f"placement {j}: {n}" for j, r in enumerate(runs, 1) for n in r.notes)
+    notes = tuple(RunNote(n.kind, f"placement {j}: {n.text}") for j, r in enumerate(runs, 1) for n in r.notes)
     return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error, notes)
