@@ -32,7 +32,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     from dreamplan.backends import open_backend
-    from dreamplan.data.collect import CollectConfig, collect
+    from dreamplan.execution.collect import CollectConfig, collect
 
     backend = open_backend(a.backend, workers=a.workers, address=a.address)
     t_start = time.perf_counter()

@@ -23,7 +23,7 @@ def cli():
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory):
     """12 noise-free episodes (seeds 100-111: test 100, 110; val 101, 111)."""
-    from dreamplan.data.collect import CollectConfig, collect
+    from dreamplan.execution.collect import CollectConfig, collect
 
     out = tmp_path_factory.mktemp("tiny") / "data"
     collect(CollectConfig(episodes=12, seed=100, noise=0.0, shard_size=4), out, workers=1)

@@ -1,15 +1,37 @@
-"""The package's shape: layers without import cycles, one home per constant, no links
-outside the repository."""
+"""The package's shape: layers that import only downwards, no import cycles, one home
+per constant, no links outside the repository, a light command line."""
 
 from __future__ import annotations
 
 import ast
 import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "dreamplan"
+
+#: the layers of docs/architecture.md, bottom first: a module imports only its own layer and those below.
+#: Entries are subpackages or modules of dreamplan; the longest entry that contains a module names its layer.
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    ("foundations", ("errors", "io", "outdir", "geometry", "tasks", "_deps")),
+    ("scale-out", ("backends",)),
+    ("robot descriptions", ("robots",)),
+    ("simulation and camera", ("sim",)),
+    ("perception", ("perception",)),
+    ("control and plugins", ("control", "robots.check")),
+    ("pictures", ("pictures",)),
+    ("language", ("language",)),
+    ("data", ("data",)),
+    ("planner runtime", ("planner",)),
+    ("model training", ("training",)),
+    ("execution", ("execution",)),
+    ("evaluation", ("evaluation",)),
+    ("ecosystem", ("envs",)),
+    ("interfaces", ("cli", "api", "reports", "__main__")),
+]
+HEAVY = ("mujoco", "onnxruntime", "torch", "numpy", "PIL", "ray", "ompl")  #: never loaded by ``dreamplan --help``
 
 
 def _module_name(path: Path) -> str:
@@ -25,13 +47,13 @@ def _is_type_checking(node: ast.If) -> bool:
         isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
 
 
-def _imports(path: Path, modules: set[str]) -> set[str]:
-    """dreamplan modules imported anywhere in ``path`` (also inside functions), except
-    under ``if TYPE_CHECKING:``."""
+def _imports(path: Path, modules: set[str], type_checking: bool = False) -> set[str]:
+    """dreamplan modules imported anywhere in ``path`` (also inside functions); those
+    under ``if TYPE_CHECKING:`` only with ``type_checking``."""
     tree = ast.parse(path.read_text())
     skip: set[int] = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.If) and _is_type_checking(node):
+        if isinstance(node, ast.If) and _is_type_checking(node) and not type_checking:
             skip |= {id(n) for n in ast.walk(node)}
     out: set[str] = set()
     for node in ast.walk(tree):
@@ -50,12 +72,12 @@ def _imports(path: Path, modules: set[str]) -> set[str]:
     return out
 
 
-def _graph() -> dict[str, set[str]]:
+def _graph(type_checking: bool = False) -> dict[str, set[str]]:
     files = {_module_name(p): p for p in PKG.rglob("*.py")}
     modules = set(files)
     graph = {}
     for name, path in files.items():
-        deps = _imports(path, modules)
+        deps = _imports(path, modules, type_checking)
         # importing a.b.c runs a/__init__ and a/b/__init__ too; those are not cycles of ours
         graph[name] = {d for d in deps if d != name and not name.startswith(d + ".")}
     return graph
@@ -119,3 +141,74 @@ def test_nothing_links_outside_the_repository():
         assert not hits, hits
     else:
         assert out.stdout == "", "links outside the repository:\n" + out.stdout
+
+
+def _layer(module: str) -> int | None:
+    """The index in :data:`LAYERS` of ``module`` (``dreamplan.a.b``); None for the package
+    root and for a module no entry names."""
+    rest = module.partition(".")[2]
+    best: tuple[int, int] | None = None
+    for i, (_, entries) in enumerate(LAYERS):
+        for e in entries:
+            if (rest == e or rest.startswith(e + ".")) and (best is None or len(e) > best[1]):
+                best = (i, len(e))
+    return None if best is None else best[0]
+
+
+def _upward(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of a module from a higher layer, as text."""
+    out = []
+    for name in sorted(graph):
+        here = _layer(name)
+        for dep in sorted(graph[name]):
+            there = _layer(dep)
+            if here is not None and there is not None and there > here:
+                out.append(f"{name} ({LAYERS[here][0]}) imports {dep} ({LAYERS[there][0]})")
+    return out
+
+
+def test_every_module_belongs_to_a_layer():
+    lost = [m for m in _graph() if m != "dreamplan" and _layer(m) is None]
+    assert not lost, (f"modules in no layer: {lost}; add them to LAYERS here and to the table of "
+                      "docs/architecture.md")
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    """The rule of docs/architecture.md, for every import: at module top, inside a
+    function, and under ``if TYPE_CHECKING:`` (a type from above couples as much)."""
+    up = _upward(_graph(type_checking=True))
+    assert not up, "imports from a higher layer:\n" + "\n".join(up)
+
+
+def test_the_layer_check_fails_on_a_planted_upward_import(tmp_path):
+    """The checker itself: a simulation module that imports the planner is reported,
+    also when the import hides inside a function."""
+    (tmp_path / "sim_bad.py").write_text("def f():\n    from dreamplan.planner.planner import Planner\n")
+    modules = {"dreamplan.sim.bad", "dreamplan.planner.planner"}
+    graph = {"dreamplan.sim.bad": _imports(tmp_path / "sim_bad.py", modules), "dreamplan.planner.planner": set()}
+    assert _upward(graph) == ["dreamplan.sim.bad (simulation and camera) imports dreamplan.planner.planner "
+                              "(planner runtime)"]
+    graph["dreamplan.sim.bad"] = set()  # and a downward import is not
+    graph["dreamplan.planner.planner"] = {"dreamplan.sim.bad"}
+    assert _upward(graph) == []
+
+
+def test_the_documented_layers_are_the_tested_ones():
+    """docs/architecture.md's table lists the layers of LAYERS, in the same order, with
+    the same packages."""
+    rows = []
+    for line in (ROOT / "docs" / "architecture.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("| ") and len(cells) >= 2 and cells[1].startswith("`"):
+            names = tuple(n.strip("`/ ").replace("/", ".") for n in cells[1].split(",") if n.strip())
+            rows.append((cells[0], names))
+    assert rows == [(name, entries) for name, entries in LAYERS]
+
+
+def test_the_help_loads_no_heavy_library():
+    """``dreamplan --help`` stays instant: none of the heavy libraries is imported."""
+    code = ("import sys\nfrom typer.testing import CliRunner\nfrom dreamplan.cli import app\n"
+            "assert CliRunner().invoke(app, ['--help']).exit_code == 0\n"
+            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

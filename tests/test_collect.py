@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dreamplan.data.collect import CollectConfig, collect, record_episode
+from dreamplan.execution.collect import CollectConfig, collect, record_episode
 from dreamplan.data.shards import OBJECTS, PAD, Dataset, DatasetError
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.tasks import VERBS

@@ -19,7 +19,7 @@ import pytest
 import ray
 
 from dreamplan.backends.ray_cluster import EXIT_ONCE_ENV
-from dreamplan.data.collect import CollectConfig, collect
+from dreamplan.execution.collect import CollectConfig, collect
 from dreamplan.data.shards import Dataset, decode_shard
 
 SMALL = dict(episodes=6, shard_size=2, seed=100)

@@ -91,7 +91,7 @@ def test_stacked_arrangement_is_stable_and_keeps_the_flat_layout():
 def test_sequence_episode_record(tmp_path):
     """A noise-free sequence episode: 5 subgoals per placement, plan windows 15 wide
     that hold the whole remaining plan, a retreat between placements, success."""
-    from dreamplan.data.collect import CollectConfig, episode_task, record_episode
+    from dreamplan.execution.collect import CollectConfig, episode_task, record_episode
 
     cfg = CollectConfig(episodes=1, seed=6003, noise=0.0, tasks="sequences")
     task, arrangement = episode_task(cfg, 6003)
@@ -110,7 +110,7 @@ def test_single_placement_collection_is_unchanged():
     """The default collection (one placement, flat scenes) records 5-wide windows and no
     task fields: datasets collected before sequences existed are reproduced byte for byte
     (tests/test_collect.py checks the checksums)."""
-    from dreamplan.data.collect import CollectConfig, record_episode
+    from dreamplan.execution.collect import CollectConfig, record_episode
 
     rec = record_episode(CollectConfig(episodes=1, seed=5, noise=0.0), 0)
     assert rec.arrays["next_subgoals"].shape[1:] == (5, 3)

@@ -41,7 +41,7 @@ def collect_cmd(
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.control.registry import parse_options
-    from dreamplan.data.collect import CollectConfig, collect
+    from dreamplan.execution.collect import CollectConfig, collect
 
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
                         controller_options=parse_options(controller_option), step_timeout_s=step_timeout,

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dreamplan.errors import DreamplanError, UnknownNameError
+from dreamplan.sim.scene import held_out_look, sample_layout
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS, Task
 
 __all__ = ["PLAN_SOURCES", "LOOK_FAMILIES", "LOOK_WHERE", "STACKED", "TASK_STREAM", "Condition", "Published",
@@ -93,8 +94,6 @@ class Appearance(Condition):
 
     def look(self, seed: int):  # noqa: ANN201 - a dreamplan.sim.look.Look
         """The scene look of scene ``seed`` (:func:`dreamplan.sim.scene.held_out_look`)."""
-        from dreamplan.sim.scene import held_out_look
-
         return held_out_look(seed, self.family, outside=(self.where == "outside"))
 
 
@@ -128,8 +127,6 @@ def stacked_task(seed: int) -> tuple[Task, dict[str, str]] | None:
     ({block: block under it}): X on Y, Y the top of a tower of two, X drawn from the
     two free blocks (``default_rng([seed, TASK_STREAM])``); None when the seed's
     stacked layout holds a tower of three."""
-    from dreamplan.sim.scene import sample_layout
-
     on = dict(sample_layout(seed, "stacked").stacked_on)
     if len(on) != 1:
         return None

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
+from dreamplan.tasks import BLOCK_SIZE, SUCCESS_XY_M, SUCCESS_Z_M
 
 __all__ = ["step_truth", "wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy", "reliability_bins",
            "expected_calibration_error", "placements_in_a_row", "in_order_rates"]
@@ -131,8 +131,6 @@ def step_truth(sim: Any, sg: Any) -> bool:
     step's block centred between the fingers after grasp, lift and move (after move
     also within 3 cm of above its target); the held block standing on its target after
     release."""
-    from dreamplan.tasks import BLOCK_SIZE
-
     pos = {c: np.asarray(p) for c, p in sim.block_positions().items()}
     if sg.verb in ("grasp", "lift", "move"):
         block = sg.to_obj if sg.verb == "grasp" else sg.with_obj

@@ -25,7 +25,11 @@ from typing import Any, TypedDict
 
 import numpy as np
 
+from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.image_metrics import blob_pixels, enough_pixels, psnr, ssim, to_size
+from dreamplan.pictures.images import contact_sheet, save_png
+from dreamplan.pictures.prospection import compose_plan
+from dreamplan.sim.camera import CameraModel
 from dreamplan.tasks import COLOURS, HORIZON
 
 __all__ = ["FINAL_TOLERANCE_M", "ProspectionStep", "ProspectionProbe", "aggregate_prospection",
@@ -62,9 +66,6 @@ class ProspectionProbe:
     the plan picks; call :meth:`after_step` after each executed step."""
 
     def __init__(self, plan: Any, obs0: Any, pick: str) -> None:
-        from dreamplan.errors import DreamplanError
-        from dreamplan.pictures.prospection import compose_plan
-
         if plan.imagined_blocks() is None or any(s.rgb is None for s in plan.steps):
             raise DreamplanError("condition prospection needs a model that imagines block positions and images "
                                  "(model format 4 or later) and a plan imagined with images")
@@ -77,8 +78,6 @@ class ProspectionProbe:
     def after_step(self, sim: Any, real_rgb: np.ndarray) -> None:
         """Record the next step against the scene now (``real_rgb`` (96, 96, 3) uint8:
         the camera's observation after the step). Steps past the plan's are ignored."""
-        from dreamplan.sim.camera import CameraModel
-
         k = len(self.steps)
         if k >= len(self.plan.steps):
             return
@@ -213,8 +212,6 @@ def prospection_strip(probe: ProspectionProbe, title: str, path: Path) -> str:
     """One PNG of an episode's prospection: the first observation, then per step the
     learned imagined frame (top row), the composed frame (middle) and the real frame
     after the step (bottom); returns its path."""
-    from dreamplan.pictures.images import contact_sheet, save_png
-
     size = probe.obs0.rgb.shape[0]
     blank = np.full((size, size, 3), 230, np.uint8)
     n = len(probe.plan.steps)

@@ -47,17 +47,42 @@ from typing import Any
 import numpy as np
 
 from dreamplan.backends import Backend, open_backend
+from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
-from dreamplan.execution.options import DEFAULT_CONTROLLER, DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
-from dreamplan.tasks import EVAL_SEED_START, HORIZON
-from dreamplan.io import atomic_write_text, open_append, write_json
-from dreamplan.outdir import claim_out_dir, output_session
-from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval
-from dreamplan.evaluation.records import EvalRecord
 from dreamplan.evaluation.conditions import (
     APPEARANCE_CONDITIONS, CONDITIONS, EXTRA_CONDITIONS, GROUPS, SEQUENCE_CONDITIONS, Appearance, Condition,
     Prospection, Published, SequenceCondition, Verdicts, condition, expand_conditions, is_condition, model_free,
 )
+from dreamplan.evaluation.metrics import (
+    FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval,
+)
+from dreamplan.evaluation.prospection import (
+    ProspectionProbe, aggregate_prospection, prospection_markdown, prospection_strip,
+)
+from dreamplan.evaluation.records import EvalRecord
+from dreamplan.evaluation.sequences import (
+    aggregate_sequence, evaluate_sequence_episode, sequence_markdown, sequence_plot,
+)
+from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_episode, verdict_fields, verdict_markdown
+from dreamplan.execution.filming import EpisodeFilm
+from dreamplan.execution.options import (
+    DEFAULT_CONTROLLER, DEFAULT_STEP_TIMEOUT_S, RunHooks, RunOptions, check_step_timeout,
+)
+from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
+from dreamplan.execution.report import disturbed_blocks, pushed_blocks
+from dreamplan.io import atomic_write_bytes, atomic_write_text, open_append, write_json
+from dreamplan.language.generator import SceneFacts, natural, templated
+from dreamplan.outdir import claim_out_dir, output_session
+from dreamplan.perception.familiarity import scene_problems
+from dreamplan.pictures.images import contact_sheet, save_png
+from dreamplan.pictures.plots import bar_chart, line_chart, reliability_chart
+from dreamplan.planner.model_dir import read_manifest_verified, write_manifest
+from dreamplan.planner.planner import Planner
+from dreamplan.planner.verdict import decide
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.faults import FaultInjector, parse_faults
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import EVAL_SEED_START, HORIZON, random_goal
 
 __all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "SEQUENCE_CONDITIONS", "EVAL_FILES", "EvalConfig",
            "evaluate_episode", "run_eval", "record_in_manifest", "expand_conditions", "PUBLISHED"]
@@ -126,8 +151,6 @@ _PLANNERS: dict[str, Any] = {}
 
 
 def _planner(model: str):
-    from dreamplan.planner.planner import Planner
-
     if model not in _PLANNERS:  # one thread: workers plan side by side
         _PLANNERS[model] = Planner.load(model, threads=1)
     return _PLANNERS[model]
@@ -135,8 +158,6 @@ def _planner(model: str):
 
 def _instruction(cond: Condition, goal, sim, seed: int):
     """The command of ``cond`` (templated or natural, :attr:`Condition.source`) for scene ``seed``."""
-    from dreamplan.language.generator import SceneFacts, natural, templated
-
     rng = np.random.default_rng([seed, 5])
     if cond.source == "template":
         return templated(goal, rng)
@@ -157,23 +178,13 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     re-planned (not for the oracle, whose goals are the true ones of the first scene).
     After every step the step monitor's verdict and the simulation's truth are
     recorded (``monitor``)."""
-    from dreamplan.control.expert import expert_plan
-    from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
-    from dreamplan.execution.options import RunHooks
-    from dreamplan.sim.camera import CameraModel
-    from dreamplan.sim.faults import FaultInjector
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.tasks import random_goal
-
     model, name, seed = job
     cond = condition(name)
     faults, recovery = options.faults, options.replan
     if isinstance(cond, Verdicts):
-        from dreamplan.evaluation.verdicts import evaluate_verdict_episode
 
         return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
     if isinstance(cond, SequenceCondition):
-        from dreamplan.evaluation.sequences import evaluate_sequence_episode
 
         return evaluate_sequence_episode(  # type: ignore[return-value]
             model, name, seed, None if cond.model_free else _planner(model), options=options,
@@ -201,7 +212,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     def filmed(subgoals: list) -> None:
         nonlocal film
         if videos and gallery_dir is not None:
-            from dreamplan.execution.filming import EpisodeFilm
 
             film = EpisodeFilm(sim, subgoals)
 
@@ -239,7 +249,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         planner = _planner(model)
         obs0 = sim.observe(planner.size)
         if look is not None:
-            from dreamplan.perception.familiarity import scene_problems
 
             rec["unfamiliar"] = scene_problems(obs0, camera)
         if gallery_dir is not None:
@@ -247,8 +256,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         if base == "gt-action":
             plan = true_plan
         else:
-            from dreamplan.evaluation.verdicts import verdict_fields
-            from dreamplan.planner.verdict import decide
 
             sentence = _instruction(cond, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
@@ -271,7 +278,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
             if isinstance(cond, Prospection):
-                from dreamplan.evaluation.prospection import ProspectionProbe
 
                 probe = ProspectionProbe(imag, obs0, goal.pick)
         rec["plan"] = [s.as_dict() for s in plan]
@@ -288,7 +294,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
     # have no true goal: the scene changed since the true plan was computed
-    from dreamplan.execution.report import disturbed_blocks, pushed_blocks
 
     pushed = pushed_blocks(recovered.faults)
     # success is the published criterion; a block the task does not move that moved is recorded beside it
@@ -308,7 +313,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     if probe is not None:
         rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
         if gallery_dir is not None:
-            from dreamplan.evaluation.prospection import prospection_strip
 
             rec["prospection_gallery"] = prospection_strip(
                 probe, f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
@@ -326,8 +330,6 @@ def _failure_stem(rec: dict) -> str:
 def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
     """One PNG: the instruction and what went wrong above; the first observation, then
     the imagined steps (top row); the goal, then what really happened after each step."""
-    from dreamplan.pictures.images import contact_sheet, save_png
-
     root.mkdir(parents=True, exist_ok=True)
     side = views[0].shape[0] if views else 96
     plan = rec.get("plan") or rec["true_plan"]
@@ -382,8 +384,6 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
 
 def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> dict[str, Any]:
     """Write a shipped episode's files under ``gallery`` (on the driver); its record."""
-    from dreamplan.io import atomic_write_bytes
-
     rec, files = result
     for rel, data in files.items():
         path = Path(gallery) / rel
@@ -451,7 +451,6 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
                              f"got a first seed of {cfg.seed_start}")
     check_step_timeout(cfg.step_timeout_s)
-    from dreamplan.sim.faults import parse_faults
 
     if parse_faults(cfg.faults) != tuple(cfg.faults):
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
@@ -525,8 +524,6 @@ def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -
     ``metrics.execution_held_out``, with the command, seeds and controller; returns the
     manifest's path. Only the manifest changes: it is verified first (a manifest edited
     since export is refused, never re-sealed) and written back with a fresh digest."""
-    from dreamplan.planner.model_dir import read_manifest_verified, write_manifest
-
     if len(cfg.models) != 1:
         raise DreamplanError(f"recording results needs exactly one evaluated model, got {len(cfg.models)}")
     root = Path(cfg.models[0])
@@ -550,7 +547,6 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if not rs:
                 continue
             if isinstance(cond, SequenceCondition):
-                from dreamplan.evaluation.sequences import aggregate_sequence
 
                 entry = aggregate_sequence(rs)
                 entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
@@ -558,7 +554,6 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                 out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
                 continue
             if isinstance(cond, Verdicts):
-                from dreamplan.evaluation.verdicts import aggregate_verdicts
 
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
                 out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
@@ -580,7 +575,6 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if cond.from_instruction:
                 entry["subgoal_accuracy"] = _accuracy(rs)
             if isinstance(cond, Prospection):
-                from dreamplan.evaluation.prospection import aggregate_prospection
 
                 entry["prospection"] = aggregate_prospection(rs)
             if isinstance(cond, Appearance):
@@ -723,7 +717,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
     if verdict_res:
-        from dreamplan.evaluation.verdicts import verdict_markdown
 
         for key, e in verdict_res.items():
             refusals = {f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] ==
@@ -731,7 +724,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
             lines += verdict_markdown(e["verdicts"], refusals, cmd)
     for key, e in res.items():
         if e.get("prospection"):
-            from dreamplan.evaluation.prospection import prospection_markdown
 
             lines += prospection_markdown(key, e["prospection"])
     app = [e for e in res.values() if "appearance" in e]
@@ -749,7 +741,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
                   "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
     if seq_res:
-        from dreamplan.evaluation.sequences import sequence_markdown
 
         if not res and not verdict_res:
             lines = lines[:head]
@@ -771,9 +762,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
 
 
 def _plots(res: dict[str, Any], out: Path) -> None:
-    from dreamplan.pictures.plots import bar_chart, line_chart, reliability_chart
-    from dreamplan.pictures.images import save_png
-
     for key, e in res.items():
         if is_condition(e["condition"], Verdicts):
             cal = e["verdicts"]["calibration"]
@@ -782,7 +770,6 @@ def _plots(res: dict[str, Any], out: Path) -> None:
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     if seq_res:
-        from dreamplan.evaluation.sequences import sequence_plot
 
         sequence_plot(seq_res, out)
     res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
@@ -814,7 +801,6 @@ def _plots(res: dict[str, Any], out: Path) -> None:
 def _galleries(records: list[dict], out: Path) -> None:
     from PIL import Image
 
-    from dreamplan.pictures.images import save_png
 
     groups = [(cls.replace(" ", "_"), [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")])
               for cls in FAILURE_CLASSES]

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.conditions import (
     PLAN_SOURCES, REGISTRY, STACKED, TASK_STREAM, SequenceCondition, stacked_task,
@@ -49,8 +50,24 @@ from dreamplan.evaluation.conditions import (
 from dreamplan.evaluation.metrics import (
     FAILURE_CLASSES, classify_failure, in_order_rates, placements_in_a_row, step_truth, wilson_interval,
 )
-from dreamplan.execution.options import RunOptions
-from dreamplan.tasks import MAX_PLACEMENTS, SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task
+from dreamplan.evaluation.verdicts import verdict_fields
+from dreamplan.execution.filming import EpisodeFilm
+from dreamplan.execution.options import RunHooks, RunOptions
+from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
+from dreamplan.execution.sequence import execute_task, expert_loop, segments
+from dreamplan.language.generator import SceneFacts, natural, templated
+from dreamplan.language.sequences import natural_sequence, templated_sequence
+from dreamplan.language.understanding import canonical_instruction
+from dreamplan.pictures.images import BLANK_GREY, grid_sheet, save_png
+from dreamplan.pictures.plots import bar_chart, line_chart
+from dreamplan.planner.verdict import decide
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.faults import FaultInjector
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import (
+    MAX_PLACEMENTS, SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task, is_success, placement_error, random_task, task_errors,
+    task_plan, true_plan,
+)
 
 __all__ = ["INSTRUCTION_STREAM", "OUTCOMES", "sequence_condition", "sequence_task", "sequence_instruction",
            "evaluate_sequence_episode", "classify_sequence_failure", "aggregate_sequence", "sequence_markdown",
@@ -82,7 +99,6 @@ def sequence_task(condition: str, seed: int) -> tuple[Task, dict[str, str], str]
             raise DreamplanError(f"scene seed {seed} starts with a tower of three, not two: the {STACKED} "
                                  "condition runs on the seeds its Condition.seeds gives")
         return found[0], found[1], arrangement
-    from dreamplan.tasks import random_task
 
     return random_task(np.random.default_rng([seed, TASK_STREAM]), k), {}, arrangement
 
@@ -93,9 +109,6 @@ def sequence_instruction(task: Task, family: str, seed: int, facts: Any = None,
     ``family`` (``template`` or ``natural``; natural may use held-out phrasing), drawn
     from ``default_rng([seed, INSTRUCTION_STREAM])``; ``facts``: the scene's
     :class:`~dreamplan.language.generator.SceneFacts` (references by property)."""
-    from dreamplan.language.generator import natural, templated
-    from dreamplan.language.sequences import natural_sequence, templated_sequence
-
     rng = np.random.default_rng([seed, INSTRUCTION_STREAM])
     if family == "template":
         return templated(task.first, rng) if len(task) == 1 else templated_sequence(task, rng, stacked_on or None)
@@ -131,19 +144,10 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     with ``options.replan`` a failed step is re-planned (not for the oracle); the
     controller, its options and time limit come from ``options`` too. Times in
     seconds, errors in cm, latencies in ms."""
-    from dreamplan.control.expert import expert_plan
-    from dreamplan.execution.options import RunHooks
-    from dreamplan.execution.recovery import ClosedLoop
-    from dreamplan.execution.sequence import execute_task, expert_loop, segments
-    from dreamplan.sim.camera import CameraModel
-    from dreamplan.sim.faults import FaultInjector
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.tasks import is_success, placement_error, task_errors, task_plan, true_plan
-
     t0 = time.perf_counter()
     faults, recovery = options.faults, options.replan
     cond = sequence_condition(condition)
-    k, family, arrangement = cond.k, cond.source, cond.arrangement
+    family, arrangement = cond.source, cond.arrangement
     if family != "oracle" and planner is None:
         raise DreamplanError(f"condition {condition} needs a model")
     task, stacked_on, _ = sequence_task(condition, seed)
@@ -177,17 +181,12 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
         # the expert's goals from the blocks where each placement finds them
         loop_for = expert_loop(sim, lambda: sim.observe(), camera, injector)
     else:
-        from dreamplan.execution.recovery import PlannerLoop
-        from dreamplan.language.understanding import canonical_instruction
 
         obs0 = sim.observe(planner.size)
         planned_from = None
         if family == "gt-action":
             plan = list(truth)
         else:
-            from dreamplan.evaluation.verdicts import verdict_fields
-            from dreamplan.language.generator import SceneFacts
-            from dreamplan.planner.verdict import decide
 
             sentence = sequence_instruction(task, family, seed, SceneFacts.from_sim(sim), stacked_on)
             rec["instruction"] = sentence.as_dict()
@@ -229,7 +228,6 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     monitor_rows: list[dict[str, Any]] = []
     film = None
     if videos and gallery:
-        from dreamplan.execution.filming import EpisodeFilm
 
         film = EpisodeFilm(sim, list(plan))
 
@@ -428,9 +426,6 @@ def sequence_plot(res: dict[str, dict[str, Any]], out: Path) -> Path | None:
     (groups K=1..3 and ``stacked``, one series per family and model), above the share
     completing placements 1..n in order (one line per K >= 2, family and model);
     returns its path (None without sequence results)."""
-    from dreamplan.pictures.images import save_png
-    from dreamplan.pictures.plots import bar_chart, line_chart
-
     if not res:
         return None
     models = list(dict.fromkeys(e["model"] for e in res.values() if e["model"]))
@@ -474,8 +469,6 @@ def sequence_strip(rec: dict[str, Any], views: list[np.ndarray], imagined: list[
     gt-action, whose rows are left out) and a row of what really happened after each
     executed step (``views``: the start, then one observation per executed step, in
     order), the start first; rows hold at most five steps."""
-    from dreamplan.pictures.images import BLANK_GREY, grid_sheet, save_png
-
     root.mkdir(parents=True, exist_ok=True)
     side = views[0].shape[0] if views else 96
     blank = np.full((side, side, 3), BLANK_GREY, np.uint8)

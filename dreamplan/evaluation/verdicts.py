@@ -31,6 +31,14 @@ import numpy as np
 
 from dreamplan.evaluation.metrics import expected_calibration_error, reliability_bins, wilson_interval
 from dreamplan.execution.options import RunOptions
+from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
+from dreamplan.language.generator import SceneFacts
+from dreamplan.language.verdict_families import SEQUENCE_FAMILIES, VERDICT_FAMILIES, sequence_command, verdict_command
+from dreamplan.planner.verdict import decide
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.loader import load_scene
+from dreamplan.sim.scene import sample_layout
+from dreamplan.tasks import Goal, random_goal
 
 __all__ = ["MOVED_M", "evaluate_verdict_episode", "aggregate_verdicts", "verdict_markdown", "calibration_points",
            "verdict_fields"]
@@ -79,15 +87,6 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
     """The ``verdicts`` record of scene ``seed`` (``planner``: the loaded ``model``): one
     command per family, its verdict and, for an ``ok`` verdict, what executing it moved
     (open loop, with the controller, its options and time limit of ``options``)."""
-    from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
-    from dreamplan.language.generator import SceneFacts
-    from dreamplan.language.verdict_families import SEQUENCE_FAMILIES, VERDICT_FAMILIES, sequence_command, verdict_command
-    from dreamplan.sim.scene import sample_layout
-    from dreamplan.planner.verdict import decide
-    from dreamplan.sim.camera import CameraModel
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.tasks import Goal, random_goal
-
     t0 = time.perf_counter()
     sim = load_scene(seed=seed)
     goal = random_goal(np.random.default_rng([seed, 1]))

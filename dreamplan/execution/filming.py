@@ -18,6 +18,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dreamplan.pictures.images import depth_to_rgb
+from dreamplan.pictures.video import caption_frame, save_video
+from dreamplan.sim.camera import render_rgb
 from dreamplan.sim.simulator import CONTROL_DT
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -60,8 +63,6 @@ class EpisodeFilm:
         sim.observers.append(self._observe)
 
     def _shoot(self, step: int) -> None:
-        from dreamplan.sim.camera import render_rgb
-
         t = time.perf_counter()
         self.frames.append(render_rgb(self.sim, self.size))
         self.frame_steps.append(step)
@@ -104,8 +105,6 @@ class EpisodeFilm:
     def finish(self, path: str | Path, episode: "EpisodeResult | None" = None) -> Path:
         """Stop filming, add a closing frame with the verdict, write the video to
         ``path`` (``.gif`` or ``.webp``); returns the path."""
-        from dreamplan.pictures.video import caption_frame, save_video
-
         self.detach()
         self._shoot(self.current)
         captions = self.captions(episode)
@@ -126,9 +125,6 @@ class EpisodeFilm:
 def imagined_frames(plan: "ImaginedPlan", current_view: np.ndarray) -> list[np.ndarray]:
     """Captioned frames of an imagined plan: ``current_view`` (S, S, 3) uint8 next to a
     blank, then per step the predicted RGB | depth scaled to S; each (S + bar, 2 S, 3)."""
-    from dreamplan.pictures.images import depth_to_rgb
-    from dreamplan.pictures.video import caption_frame
-
     side = current_view.shape[0]
 
     def up(img: np.ndarray) -> np.ndarray:
@@ -152,6 +148,4 @@ def imagined_frames(plan: "ImaginedPlan", current_view: np.ndarray) -> list[np.n
 
 def save_imagined_video(plan: "ImaginedPlan", current_view: np.ndarray, path: str | Path) -> Path:
     """Write :func:`imagined_frames` as a video, each frame shown ``IMAGINED_FRAME_MS``."""
-    from dreamplan.pictures.video import save_video
-
     return save_video(path, imagined_frames(plan, current_view), IMAGINED_FRAME_MS)

@@ -18,24 +18,30 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dreamplan.control.expert import expert_plan
+from dreamplan.errors import DreamplanError
 from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
+from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
-from dreamplan.errors import DreamplanError
-from dreamplan.control.expert import expert_plan
-from dreamplan.io import write_json
-from dreamplan.outdir import output_session, prepare_out_dir
-from dreamplan.sim.camera import CameraModel
-from dreamplan.sim.faults import FaultInjector
-from dreamplan.sim.loader import load_scene
 from dreamplan.execution.report import build_report, not_executed_report
 from dreamplan.execution.sequence import execute_task, expert_loop
-from dreamplan.tasks import Goal, Task, as_task, sequence_problems, supports, task_plan
+from dreamplan.io import write_json
+from dreamplan.language.understanding import canonical_instruction
+from dreamplan.outdir import output_session, prepare_out_dir
+from dreamplan.perception.familiarity import scene_problems_for
+from dreamplan.pictures.images import depth_to_rgb, plan_sheet, save_png
+from dreamplan.pictures.overlay import prospection_sheet
+from dreamplan.pictures.prospection import compose_frame, cut_scene
+from dreamplan.planner.planner import Planner
+from dreamplan.planner.verdict import decide
+from dreamplan.sim.camera import CameraModel, render_rgb
+from dreamplan.sim.faults import FaultInjector
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task, as_task, sequence_problems, supports, task_plan
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dreamplan.execution.filming import EpisodeFilm
-    from dreamplan.execution.recovery import Attempt, NextPlan
-    from dreamplan.planner.planner import ImaginedPlan, Planner
+    from dreamplan.planner.planner import ImaginedPlan
     from dreamplan.planner.verdict import Verdict
     from dreamplan.sim.simulator import Observation, Sim
 
@@ -75,9 +81,6 @@ class _Pictures:
     """The executed episode as pictures: initial view, one per step, a contact sheet."""
 
     def __init__(self, sim: "Sim", out_dir: Path) -> None:
-        from dreamplan.sim.camera import render_rgb
-        from dreamplan.pictures.images import save_png
-
         self.sim, self.out_dir = sim, out_dir
         self.images = [render_rgb(sim, VIEW_SIZE)]
         self.captions = ["initial"]
@@ -87,9 +90,6 @@ class _Pictures:
         save_png(out_dir / "initial.png", self.images[0])
 
     def after(self, i: int, outcome: StepOutcome) -> None:
-        from dreamplan.sim.camera import render_rgb
-        from dreamplan.pictures.images import save_png
-
         t = time.perf_counter()
         img = render_rgb(self.sim, VIEW_SIZE)
         name = f"step{i + 1}_{outcome.subgoal.verb}.png"
@@ -105,8 +105,6 @@ class _Pictures:
     def finish(self) -> dict[str, Any]:
         """The contact sheet: the initial view, then the executed steps in rows of five
         (one placement per row)."""
-        from dreamplan.pictures.images import plan_sheet, save_png
-
         sheet = self.out_dir / "contact_sheet.png"
         save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
                                    self.subgoals, scale=1))
@@ -123,7 +121,6 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
 def _after_step(pics: "_Pictures", film: "EpisodeFilm | None",
                 on_step: Callable[[int, StepOutcome], None] | None) -> Callable[[int, StepOutcome], None]:
     """After each executed step: its picture, the film's caption, the caller's hook."""
-
     def after(i: int, outcome: StepOutcome) -> None:
         pics.after(i, outcome)
         if film is not None:
@@ -135,8 +132,6 @@ def _after_step(pics: "_Pictures", film: "EpisodeFilm | None",
 
 
 def _film(sim: "Sim", subgoals: list) -> "EpisodeFilm":
-    from dreamplan.execution.filming import EpisodeFilm
-
     return EpisodeFilm(sim, subgoals)
 
 
@@ -234,8 +229,6 @@ def _plan_sheet(plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[st
                 ) -> np.ndarray:
     """The contact sheet of ``_tiles``: the current view first, then the steps in rows of
     five, one placement per row (:func:`dreamplan.pictures.images.plan_sheet`)."""
-    from dreamplan.pictures.images import plan_sheet
-
     return plan_sheet(tiles[0], captions[0], tiles[1:], captions[1:], [st.subgoal for st in plan.steps],
                       scale=1, title=title)
 
@@ -244,8 +237,6 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
     """One contact sheet per alternative of ``verdict`` (``alternative_K_contact_sheet.png``,
     K from 1: the current observation, then that reading's imagined steps in rows of five,
     one placement per row), titled with the reading and its probability; returns their paths."""
-    from dreamplan.pictures.images import save_png
-
     files = []
     for k, alt in enumerate(verdict.alternatives, 1):
         if alt.plan is None or not alt.plan.steps or alt.plan.steps[0].rgb is None:
@@ -270,8 +261,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
     alone as ``composed_K_VERB.png``), the learned decoder's RGB | depth go to
     ``learned_K_VERB.png``, and the contact sheet shows learned | composed frames with
     arrows for the moved blocks. Without them the imagined RGB is the decoder's."""
-    from dreamplan.pictures.images import depth_to_rgb, save_png
-
     side = current_view.shape[0]
 
     def up(img: np.ndarray) -> np.ndarray:  # pixel repetition to the observation's size
@@ -279,7 +268,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
 
     frames = cut = None
     if observation is not None and plan.imagined_blocks() is not None:
-        from dreamplan.pictures.prospection import compose_frame, cut_scene
 
         cut = cut_scene(observation)
         frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
@@ -298,7 +286,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
     if frames is None or cut is None:  # (cut is set exactly when frames are: for the type checker)
         save_png(sheet, _plan_sheet(plan, tiles, captions))
         return {"steps": files, "contact_sheet": str(sheet)}
-    from dreamplan.pictures.overlay import prospection_sheet
 
     composed = []
     for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
@@ -364,8 +351,6 @@ def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str
     """Why the scene looks unfamiliar: what the caller says, then what the first
     observation shows to ``planner``'s model
     (:func:`dreamplan.perception.familiarity.scene_problems_for`)."""
-    from dreamplan.perception.familiarity import scene_problems_for
-
     return tuple(dict.fromkeys([*given, *scene_problems_for(obs0, camera, planner)]))
 
 
@@ -380,11 +365,6 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
     contact sheet; ``options.scene_problems``: further reasons the scene looks
     unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
-    from dreamplan.sim.camera import render_rgb
-    from dreamplan.planner.planner import Planner
-
-    from dreamplan.planner.verdict import decide
-
     planner = Planner.load(model)
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
                                   command="imagine")
@@ -396,7 +376,6 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
     if options.video and plan is not None:
-        from dreamplan.execution.filming import save_imagined_video
 
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
@@ -434,12 +413,6 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     is told after each). ``options.faults``: names from
     :data:`dreamplan.sim.faults.FAULTS` to inject (simulation only; none unless asked
     for)."""
-    from dreamplan.sim.camera import render_rgb
-    from dreamplan.planner.planner import Planner
-    from dreamplan.language.understanding import canonical_instruction
-
-    from dreamplan.planner.verdict import decide
-
     t0 = time.perf_counter()
     options = options.validated()
     ctrl = options.create_controller()
@@ -567,7 +540,6 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
                                  f"fault '{name}' was asked for but never applied in this run"))
     if not episode.success and run.stopped is None and not any(n.kind is NoteKind.SEEN_WITH_HAND_RISEN for n in notes):
         # every step went through, and the run failed: say why
-        from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
         last = run.attempts[-1] if run.attempts else None
         seen = next((c["reason"] for c in (last.checks if last else ()) if not c.get("ok", True)), None)

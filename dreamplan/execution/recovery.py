@@ -33,21 +33,26 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dreamplan.control.base import FailureKind, open_gripper
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
 from dreamplan.execution.options import RunHooks, RunOptions
-from dreamplan.tasks import SUCCESS_XY_M, Subgoal
+from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
+from dreamplan.perception.blocks import locate_blocks
+from dreamplan.perception.grasp import choose_grasp, stacked_grasp
+from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor, holds_block
+from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, SUCCESS_XY_M, PoseGoal, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.control.base import Controller
-    from dreamplan.execution.episode import EpisodeResult, StepOutcome
+    from dreamplan.execution.episode import StepOutcome
     from dreamplan.planner.planner import Planner
     from dreamplan.sim.camera import CameraModel, Observation
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.perception.blocks import BlockSighting
     from dreamplan.perception.grasp import GraspChoice
-    from dreamplan.perception.monitor import StepCheck
     from dreamplan.sim.simulator import Sim
-    from dreamplan.tasks import Goal, PoseGoal
+    from dreamplan.tasks import Goal
 
 __all__ = ["TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode", "ClosedLoop",
            "PlacementStart", "NoteKind", "RunNote", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
@@ -263,11 +268,6 @@ class RetryGoals:
     def goal(self, sg: Subgoal, actor: "PoseGoal", obs: "Observation") -> "PoseGoal":
         """The goal for ``sg`` in a new attempt; ``actor``: the actor's goal, ``obs``: the
         current observation."""
-        from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
-        from dreamplan.perception.blocks import locate_blocks
-        from dreamplan.perception.grasp import choose_grasp
-        from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, PoseGoal
-
         verb = sg.verb
         if self.first_seen is None:
             self.first_seen = locate_blocks(obs, self.camera)
@@ -307,8 +307,6 @@ class RetryGoals:
 
 def start_pose(sim: "Sim") -> "PoseGoal":
     """The gripper's pose now, open: where a run (or a task) starts, out of the camera's way."""
-    from dreamplan.tasks import PoseGoal
-
     pos, quat = sim.grip_pose()
     return PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
 
@@ -317,8 +315,6 @@ def _to_task_limit(check: "StepCheck", release: Subgoal) -> "StepCheck":
     """A release's ``check`` held to the task's own limit (``SUCCESS_XY_M``): failed when
     the offset it measured is larger (the monitor alone allows ``ON_XY_M`` right after
     a release, the fingers hiding part of the block)."""
-    from dreamplan.perception.monitor import StepCheck
-
     off = check.measured.get("offset_xy_m")
     if check.ok and off is not None and off > SUCCESS_XY_M:
         return StepCheck(False, f"{release.with_obj} stands {off * 100:.1f} cm from the centre of {release.to_obj} "
@@ -348,10 +344,6 @@ def _put_back(sim: "Sim", controller: "Controller", job: PutBack, seen_now: "dic
     whether it stands there; what was done, for the person. ``seen_now``: the blocks
     located in the current observation; ``trusted``: the controller did not misbehave
     (else it is not used again and the block stays held)."""
-    from dreamplan.execution.episode import execute_goal, retreat
-    from dreamplan.perception.blocks import locate_blocks
-    from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, RELEASE_CLEARANCE, PoseGoal
-
     block, still = job.block, f"{job.block} is still held in the gripper"
     if not trusted:
         return f"{still} (the controller misbehaved, so it was not used to put it down)"
@@ -432,12 +424,6 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     """
     from dataclasses import replace
 
-    from dreamplan.control.base import FailureKind, open_gripper
-    from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
-    from dreamplan.perception.blocks import locate_blocks
-    from dreamplan.perception.grasp import stacked_grasp
-    from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepMonitor, holds_block
-    from dreamplan.tasks import PoseGoal
 
     max_attempts, step_timeout_s = options.max_attempts, options.step_timeout_s
     if max_attempts < 1:

@@ -24,9 +24,12 @@ from typing import TYPE_CHECKING
 
 from dataclasses import replace
 
+from dreamplan.control.expert import expert_plan
+from dreamplan.execution.episode import EpisodeResult, task_metric
 from dreamplan.execution.options import RunHooks, RunOptions
-from dreamplan.execution.recovery import (Attempt, ClosedLoop, PlacementStart, RecoveredEpisode, RunNote,
-                                          execute_with_recovery, start_pose)
+from dreamplan.execution.recovery import (
+    Attempt, ClosedLoop, PlacementStart, RecoveredEpisode, RunNote, execute_with_recovery, start_pose,
+)
 from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -51,8 +54,6 @@ def expert_loop(sim: "Sim", observe: Callable[[], "Observation"], camera: "Camer
     oracle and tests, never for the learned planner); no re-planning. ``observe`` and
     ``camera``: what the step monitor reads; ``faults``: injected (into the first
     placement, :func:`execute_task`)."""
-    from dreamplan.control.expert import expert_plan
-
     def loop_for(g: Goal, j: int) -> ClosedLoop:
         goals = {s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())}
         return ClosedLoop(goals.__getitem__, observe, camera, None, faults)
@@ -87,8 +88,6 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     :func:`~dreamplan.execution.recovery.execute_with_recovery`.
     Raises ValueError when the plan's placements are not the task's.
     """
-    from dreamplan.execution.episode import EpisodeResult, task_metric
-
     parts = segments(subgoals)
     made = [(p[-1].with_obj, p[-1].to_obj) for p in parts if p[-1].verb == "release"]
     if made != [(g.pick, g.place) for g in task.placements] or len(parts) != len(task):

@@ -11,23 +11,41 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan.errors import DreamplanError
 
-if TYPE_CHECKING:  # pragma: no cover
-    from dreamplan.sim.simulator import Sim
-
-__all__ = ["RenderError", "Observation", "CameraModel", "OBS_SIZE", "DEPTH_MAX_M", "CAMERA_VECTOR_DIM", "observe",
-           "render_rgb", "add_render_noise", "visible_pixels"]
+__all__ = ["RenderError", "Observation", "CameraModel", "Viewed", "OBS_SIZE", "DEPTH_MAX_M", "CAMERA_VECTOR_DIM",
+           "observe", "render_rgb", "add_render_noise", "visible_pixels"]
 
 OBS_SIZE = 96  #: default observation side [px]
 DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
 CAMERA_VECTOR_DIM = 13  #: :meth:`CameraModel.vector`: position (3), rotation (9, row-major), tan(fovy / 2)
 _NOISE_STREAM = 0x4015E  # seeds render noise (with the scene seed and the frame)
+
+class Viewed(Protocol):
+    """What the camera needs of a simulation (:class:`dreamplan.sim.simulator.Sim` has
+    it): the MuJoCo ``model`` and ``data``, the workspace camera's id, the scene seed,
+    the render noise [grey levels], the observations taken since reset, the arm's
+    joint angles [rad] and the gripper opening in [0, 1], and each block's geom id."""
+
+    model: Any
+    data: Any
+    camera: int
+    seed: int | None
+    render_noise: float
+    frames_observed: int
+    block_geom: dict[str, int]
+
+    @property
+    def arm_q(self) -> np.ndarray: ...
+
+    @property
+    def gripper_opening(self) -> float: ...
+
 
 @dataclass(frozen=True)
 class Observation:
@@ -55,7 +73,7 @@ class CameraModel:
     fovy_deg: float
 
     @classmethod
-    def from_sim(cls, sim: "Sim") -> "CameraModel":
+    def from_sim(cls, sim: Viewed) -> "CameraModel":
         """The calibration of ``sim``'s workspace camera (no object poses involved)."""
         c = sim.camera
         return cls(sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
@@ -115,7 +133,7 @@ class RenderError(DreamplanError):
 _RENDERERS: dict[tuple[int, int], object] = {}
 
 
-def _renderer(sim: "Sim", size: int):
+def _renderer(sim: Viewed, size: int):
     """One renderer per (model, size) per process: creating one costs ~0.2-0.4 s."""
     mj = _mujoco()
     key = (id(sim.model), size)
@@ -140,7 +158,7 @@ def _renderer(sim: "Sim", size: int):
     return r
 
 
-def render_rgb(sim: "Sim", size: int) -> np.ndarray:
+def render_rgb(sim: Viewed, size: int) -> np.ndarray:
     """(size, size, 3) uint8 image from the workspace camera."""
     r = _renderer(sim, size)
     r.disable_depth_rendering()
@@ -158,7 +176,7 @@ def add_render_noise(rgb: np.ndarray, std: float, seed: int, frame: int) -> np.n
     return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
 
 
-def observe(sim: "Sim", size: int | None = None) -> Observation:
+def observe(sim: Viewed, size: int | None = None) -> Observation:
     """RGB-D observation plus joint state (see :class:`Observation`). The RGB carries
     the scene's render noise (``sim.render_noise``), seeded by the scene seed (0 for a
     scene file) and the number of observations since reset."""
@@ -176,7 +194,7 @@ def observe(sim: "Sim", size: int | None = None) -> Observation:
     return Observation(rgb, depth, joints, CameraModel.from_sim(sim))
 
 
-def visible_pixels(sim: "Sim", size: int | None = None) -> dict[str, int]:
+def visible_pixels(sim: Viewed, size: int | None = None) -> dict[str, int]:
     """How many pixels of each block the workspace camera sees (segmentation render)."""
     mj = _mujoco()
     r = _renderer(sim, size or OBS_SIZE)

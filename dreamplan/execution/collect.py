@@ -15,23 +15,33 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from dreamplan import __version__
 from dreamplan.backends import Backend, open_backend
+from dreamplan.control.expert import expert_plan
+from dreamplan.control.registry import create
 from dreamplan.data.shards import (
     FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
+from dreamplan.execution.episode import execute_plan
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
 from dreamplan.io import read_manifest, write_json
+from dreamplan.language.generator import SceneFacts, generate_commands
+from dreamplan.language.sequences import sequence_commands
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
-from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, is_success
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dreamplan.tasks import Task
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.loader import load_scene
+from dreamplan.sim.look import LOOK_MODES
+from dreamplan.sim.scene import sample_layout
+from dreamplan.sim.simulator import CONTROL_DT
+from dreamplan.tasks import (
+    COLOURS, EVAL_SEED_START, HORIZON, MAX_HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, Task, is_success, random_goal,
+    random_task, task_errors,
+)
 
 __all__ = ["CollectConfig", "TASK_MODES", "episode_task", "record_episode", "collect"]
 
@@ -83,7 +93,6 @@ class CollectConfig:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
             raise DreamplanError(f"--noise must be >= 0, got {self.noise}")
-        from dreamplan.sim.look import LOOK_MODES
 
         if self.looks not in LOOK_MODES:
             raise DreamplanError(f"--looks must be one of {', '.join(LOOK_MODES)}, got {self.looks!r}")
@@ -119,9 +128,6 @@ def episode_task(cfg: CollectConfig, seed: int) -> tuple["Task", str]:
     """(task, arrangement) of scene ``seed`` in a collection of ``cfg``: one random
     placement on a flat scene (``single``), or 1 to 3 placements that can be done in
     order, a share of the scenes starting with a tower (``sequences``)."""
-    from dreamplan.sim.scene import sample_layout
-    from dreamplan.tasks import Task, random_goal, random_task
-
     if cfg.tasks == "single":
         return Task((random_goal(np.random.default_rng([seed, 2])),)), "flat"
     rng = np.random.default_rng([seed, 5])
@@ -145,17 +151,6 @@ def episode_task(cfg: CollectConfig, seed: int) -> tuple["Task", str]:
 
 def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     """Run and record episode ``index`` of ``cfg`` (pure function of its arguments)."""
-    from dreamplan.execution.episode import execute_plan
-    from dreamplan.control.expert import expert_plan
-    from dreamplan.language.generator import SceneFacts, generate_commands
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.sim.scene import sample_layout
-    from dreamplan.control.registry import create
-    from dreamplan.sim.simulator import CONTROL_DT
-    from dreamplan.tasks import MAX_HORIZON, task_errors
-
-    from dreamplan.sim.camera import CameraModel
-
     seed = cfg.seed + index
     split = split_of(seed)
     task, arrangement = episode_task(cfg, seed)
@@ -167,7 +162,6 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"))
     else:
-        from dreamplan.language.sequences import sequence_commands
 
         commands = sequence_commands(task, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"),
@@ -335,8 +329,6 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
     ``backend`` runs the episodes (see :mod:`dreamplan.backends`: ``local`` processes,
     or ``ray`` with an optional cluster ``address``); the files do not depend on it.
     """
-    from dreamplan.control.registry import create
-
     cfg.validate()
     create(cfg.controller, **cfg.controller_options)  # unknown or broken controller, bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
