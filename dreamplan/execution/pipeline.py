@@ -18,24 +18,30 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
-from dreamplan.execution.options import RunHooks, RunOptions
-from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
-from dreamplan.errors import DreamplanError
 from dreamplan.control.expert import expert_plan
-from dreamplan.io import write_json
-from dreamplan.outdir import output_session, prepare_out_dir
-from dreamplan.sim.camera import CameraModel
-from dreamplan.sim.faults import FaultInjector
-from dreamplan.sim.loader import load_scene
+from dreamplan.errors import DreamplanError
+from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
+from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
+from dreamplan.execution.options import RunHooks, RunOptions
+from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
 from dreamplan.execution.report import build_report, not_executed_report
 from dreamplan.execution.sequence import execute_task, expert_loop
-from dreamplan.tasks import Goal, Task, as_task, sequence_problems, supports, task_plan
+from dreamplan.io import write_json
+from dreamplan.language.understanding import canonical_instruction
+from dreamplan.outdir import output_session, prepare_out_dir
+from dreamplan.perception.familiarity import scene_problems_for
+from dreamplan.pictures.images import depth_to_rgb, plan_sheet, save_png
+from dreamplan.pictures.overlay import prospection_sheet
+from dreamplan.pictures.prospection import compose_frame, cut_scene
+from dreamplan.planner.planner import Planner
+from dreamplan.planner.verdict import decide
+from dreamplan.sim.camera import CameraModel, render_rgb
+from dreamplan.sim.faults import FaultInjector
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task, as_task, sequence_problems, supports, task_plan
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dreamplan.execution.filming import EpisodeFilm
-    from dreamplan.execution.recovery import Attempt, NextPlan
-    from dreamplan.planner.planner import ImaginedPlan, Planner
+    from dreamplan.planner.planner import ImaginedPlan
     from dreamplan.planner.verdict import Verdict
     from dreamplan.sim.simulator import Observation, Sim
 
@@ -80,9 +86,6 @@ class _Pictures:
     """The executed episode as pictures: initial view, one per step, a contact sheet."""
 
     def __init__(self, sim: "Sim", out_dir: Path) -> None:
-        from dreamplan.sim.camera import render_rgb
-        from dreamplan.pictures.images import save_png
-
         self.sim, self.out_dir = sim, out_dir
         self.images = [render_rgb(sim, VIEW_SIZE)]
         self.captions = ["initial"]
@@ -92,9 +95,6 @@ class _Pictures:
         save_png(out_dir / "initial.png", self.images[0])
 
     def after(self, i: int, outcome: StepOutcome) -> None:
-        from dreamplan.sim.camera import render_rgb
-        from dreamplan.pictures.images import save_png
-
         t = time.perf_counter()
         img = render_rgb(self.sim, VIEW_SIZE)
         name = f"step{i + 1}_{outcome.subgoal.verb}.png"
@@ -110,8 +110,6 @@ class _Pictures:
     def finish(self) -> dict[str, Any]:
         """The contact sheet: the initial view, then the executed steps in rows of five
         (one placement per row)."""
-        from dreamplan.pictures.images import plan_sheet, save_png
-
         sheet = self.out_dir / "contact_sheet.png"
         save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
                                    self.subgoals, scale=1))
@@ -128,7 +126,6 @@ def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float,
 def _after_step(pics: "_Pictures", film: "EpisodeFilm | None",
                 on_step: Callable[[int, StepOutcome], None] | None) -> Callable[[int, StepOutcome], None]:
     """After each executed step: its picture, the film's caption, the caller's hook."""
-
     def after(i: int, outcome: StepOutcome) -> None:
         pics.after(i, outcome)
         if film is not None:
@@ -140,8 +137,6 @@ def _after_step(pics: "_Pictures", film: "EpisodeFilm | None",
 
 
 def _film(sim: "Sim", subgoals: list) -> "EpisodeFilm":
-    from dreamplan.execution.filming import EpisodeFilm
-
     return EpisodeFilm(sim, subgoals)
 
 
@@ -239,8 +234,6 @@ def _plan_sheet(plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[st
                 ) -> np.ndarray:
     """The contact sheet of ``_tiles``: the current view first, then the steps in rows of
     five, one placement per row (:func:`dreamplan.pictures.images.plan_sheet`)."""
-    from dreamplan.pictures.images import plan_sheet
-
     return plan_sheet(tiles[0], captions[0], tiles[1:], captions[1:], [st.subgoal for st in plan.steps],
                       scale=1, title=title)
 
@@ -250,8 +243,6 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
     K from 1: the current observation, then that reading's imagined steps in rows of five,
     one placement per row), titled with the reading and its probability; returns their paths.
     No sheet for an ok verdict of one reading: imagined_contact_sheet.png shows it."""
-    from dreamplan.pictures.images import save_png
-
     files: list[str] = []
     if verdict.kind == "ok" and len(verdict.alternatives) == 1:  # imagined_contact_sheet.png shows it
         return files
@@ -278,8 +269,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
     alone as ``composed_K_VERB.png``), the learned decoder's RGB | depth go to
     ``learned_K_VERB.png``, and the contact sheet shows learned | composed frames with
     arrows for the moved blocks. Without them the imagined RGB is the decoder's."""
-    from dreamplan.pictures.images import depth_to_rgb, save_png
-
     side = current_view.shape[0]
 
     def up(img: np.ndarray) -> np.ndarray:  # pixel repetition to the observation's size
@@ -287,7 +276,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
 
     frames = cut = None
     if observation is not None and plan.imagined_blocks() is not None:
-        from dreamplan.pictures.prospection import compose_frame, cut_scene
 
         cut = cut_scene(observation)
         frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
@@ -306,7 +294,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
     if frames is None or cut is None:  # (cut is set exactly when frames are: for the type checker)
         save_png(sheet, _plan_sheet(plan, tiles, captions))
         return {"steps": files, "contact_sheet": str(sheet)}
-    from dreamplan.pictures.overlay import prospection_sheet
 
     composed = []
     for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
@@ -372,8 +359,6 @@ def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str
     """Why the scene looks unfamiliar: what the caller says, then what the first
     observation shows to ``planner``'s model
     (:func:`dreamplan.perception.familiarity.scene_problems_for`)."""
-    from dreamplan.perception.familiarity import scene_problems_for
-
     return tuple(dict.fromkeys([*given, *scene_problems_for(obs0, camera, planner)]))
 
 
@@ -388,11 +373,6 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
     contact sheet; ``options.scene_problems``: further reasons the scene looks
     unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
-    from dreamplan.sim.camera import render_rgb
-    from dreamplan.planner.planner import Planner
-
-    from dreamplan.planner.verdict import decide
-
     planner = Planner.load(model)
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
                                   command="imagine")
@@ -404,7 +384,6 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
     if options.video and plan is not None:
-        from dreamplan.execution.filming import save_imagined_video
 
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
@@ -442,12 +421,6 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     is told after each). ``options.faults``: names from
     :data:`dreamplan.sim.faults.FAULTS` to inject (simulation only; none unless asked
     for)."""
-    from dreamplan.sim.camera import render_rgb
-    from dreamplan.planner.planner import Planner
-    from dreamplan.language.understanding import canonical_instruction
-
-    from dreamplan.planner.verdict import decide
-
     t0 = time.perf_counter()
     options = options.validated()
     ctrl = options.create_controller()
@@ -571,20 +544,21 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     fired = {f["fault"] for f in run.faults}
     for name in (injector.names if injector is not None else ()):
         if name not in fired:  # its moment never came (a block on a tower not missed, a step not reached)
-            notes.append(f"fault '{name}' was asked for but never applied in this run")
-    if not episode.success and run.stopped is None and not any("hand risen" in n for n in notes):
+            notes.append(RunNote(NoteKind.FAULT_NOT_APPLIED,
+                                 f"fault '{name}' was asked for but never applied in this run"))
+    if not episode.success and run.stopped is None and not any(n.kind is NoteKind.SEEN_WITH_HAND_RISEN for n in notes):
         # every step went through, and the run failed: say why
-        from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M
 
         last = run.attempts[-1] if run.attempts else None
         seen = next((c["reason"] for c in (last.checks if last else ()) if not c.get("ok", True)), None)
-        notes.append(("the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)"
-                                                          if not replan else "")) if seen else
-                     f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
-                     f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / "
-                     f"{SUCCESS_Z_M * 100:g} cm)")
+        notes.append(RunNote(NoteKind.WHY_FAILED, (
+            "the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)" if not replan else ""))
+            if seen else
+            f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
+            f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / {SUCCESS_Z_M * 100:g} cm)"))
     extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
-                  "stopped": run.stopped, "controller_error": run.controller_error, "notes": notes})
+                  "stopped": run.stopped, "controller_error": run.controller_error,
+                  "notes": [n.text for n in notes]})
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(

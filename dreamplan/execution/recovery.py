@@ -28,28 +28,34 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import Enum
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dreamplan.control.base import FailureKind, open_gripper
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
 from dreamplan.execution.options import RunHooks, RunOptions
-from dreamplan.tasks import SUCCESS_XY_M, Subgoal
+from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
+from dreamplan.perception.blocks import locate_blocks
+from dreamplan.perception.grasp import choose_grasp, stacked_grasp
+from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor, holds_block
+from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, SUCCESS_XY_M, PoseGoal, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.control.base import Controller
-    from dreamplan.execution.episode import EpisodeResult, StepOutcome
+    from dreamplan.execution.episode import StepOutcome
     from dreamplan.planner.planner import Planner
     from dreamplan.sim.camera import CameraModel, Observation
     from dreamplan.sim.faults import FaultInjector
     from dreamplan.perception.blocks import BlockSighting
     from dreamplan.perception.grasp import GraspChoice
-    from dreamplan.perception.monitor import StepCheck
     from dreamplan.sim.simulator import Sim
-    from dreamplan.tasks import Goal, PoseGoal
+    from dreamplan.tasks import Goal
 
 __all__ = ["TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode", "ClosedLoop",
-           "PlacementStart", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
+           "PlacementStart", "NoteKind", "RunNote", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
            "execute_with_recovery", "start_pose"]
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
 
@@ -138,6 +144,31 @@ class Attempt:
                                                     "message": bad.message}}
 
 
+class NoteKind(str, Enum):
+    """What a :class:`RunNote` says, for code that decides from it."""
+
+    #: the last placement, looked at again with the hand risen, is off the task's limit (no attempt was left)
+    SEEN_WITH_HAND_RISEN = "seen_with_hand_risen"
+    #: a step failed, but the camera then saw the task done, so the rest of the plan was not run
+    DONE_EARLY = "done_early"
+    #: a fault that was asked for never found its moment in the run
+    FAULT_NOT_APPLIED = "fault_not_applied"
+    #: why a run whose steps all went through failed
+    WHY_FAILED = "why_failed"
+
+
+@dataclass(frozen=True)
+class RunNote:
+    """Something a person should know about a run besides its steps: its ``kind``
+    (:class:`NoteKind`, what code decides from) and its ``text`` (what the report says)."""
+
+    kind: NoteKind
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
 @dataclass(frozen=True)
 class RecoveredEpisode:
     """Every attempt of one run, the faults that were injected, and the run as one
@@ -150,7 +181,7 @@ class RecoveredEpisode:
     episode: "EpisodeResult"
     stopped: str | None
     controller_error: str | None = None  #: the controller raised, misbehaved or hung (in a step or between attempts)
-    notes: tuple[str, ...] = ()  #: what a person should know besides (a run that ended early, and why)
+    notes: tuple[RunNote, ...] = ()  #: what a person should know besides (a run that ended early, and why)
 
     def step_checks(self) -> list[dict]:
         """The monitor's verdict right after each executed step, in order (one per step
@@ -237,11 +268,6 @@ class RetryGoals:
     def goal(self, sg: Subgoal, actor: "PoseGoal", obs: "Observation") -> "PoseGoal":
         """The goal for ``sg`` in a new attempt; ``actor``: the actor's goal, ``obs``: the
         current observation."""
-        from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
-        from dreamplan.perception.blocks import locate_blocks
-        from dreamplan.perception.grasp import choose_grasp
-        from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, PoseGoal
-
         verb = sg.verb
         if self.first_seen is None:
             self.first_seen = locate_blocks(obs, self.camera)
@@ -281,8 +307,6 @@ class RetryGoals:
 
 def start_pose(sim: "Sim") -> "PoseGoal":
     """The gripper's pose now, open: where a run (or a task) starts, out of the camera's way."""
-    from dreamplan.tasks import PoseGoal
-
     pos, quat = sim.grip_pose()
     return PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
 
@@ -291,8 +315,6 @@ def _to_task_limit(check: "StepCheck", release: Subgoal) -> "StepCheck":
     """A release's ``check`` held to the task's own limit (``SUCCESS_XY_M``): failed when
     the offset it measured is larger (the monitor alone allows ``ON_XY_M`` right after
     a release, the fingers hiding part of the block)."""
-    from dreamplan.perception.monitor import StepCheck
-
     off = check.measured.get("offset_xy_m")
     if check.ok and off is not None and off > SUCCESS_XY_M:
         return StepCheck(False, f"{release.with_obj} stands {off * 100:.1f} cm from the centre of {release.to_obj} "
@@ -322,10 +344,6 @@ def _put_back(sim: "Sim", controller: "Controller", job: PutBack, seen_now: "dic
     whether it stands there; what was done, for the person. ``seen_now``: the blocks
     located in the current observation; ``trusted``: the controller did not misbehave
     (else it is not used again and the block stays held)."""
-    from dreamplan.execution.episode import execute_goal, retreat
-    from dreamplan.perception.blocks import locate_blocks
-    from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, RELEASE_CLEARANCE, PoseGoal
-
     block, still = job.block, f"{job.block} is still held in the gripper"
     if not trusted:
         return f"{still} (the controller misbehaved, so it was not used to put it down)"
@@ -406,12 +424,6 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     """
     from dataclasses import replace
 
-    from dreamplan.control.base import FailureKind, open_gripper
-    from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
-    from dreamplan.perception.blocks import locate_blocks
-    from dreamplan.perception.grasp import stacked_grasp
-    from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepMonitor, holds_block
-    from dreamplan.tasks import PoseGoal
 
     max_attempts, step_timeout_s = options.max_attempts, options.step_timeout_s
     if max_attempts < 1:
@@ -434,7 +446,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     empty = True  # the hand is empty (before the first attempt, and after one that left it so)
     pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
     origin: "BlockSighting | None" = None  # where the camera saw the block to pick before the run
-    notes_run: list[str] = []
+    notes_run: list[RunNote] = []
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
 
@@ -489,7 +501,8 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     ep.steps[-1] = replace(last_step, ok=False, failure=FailureKind.NOT_ACHIEVED,
                                            message=f"monitor, with the hand risen: {away.reason}")
                 else:  # no attempt left: the placement stays, and the run says what the camera sees
-                    notes_run.append(f"with the hand risen the camera sees: {away.reason}")
+                    notes_run.append(RunNote(NoteKind.SEEN_WITH_HAND_RISEN,
+                                             f"with the hand risen the camera sees: {away.reason}"))
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)
@@ -508,8 +521,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     done_already = seen.reason
         if done_already is not None:
             bad = None  # nothing left to do
-            notes_run.append(f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the task "
-                             f"done ({done_already}), so the rest of the plan was not run")
+            notes_run.append(RunNote(NoteKind.DONE_EARLY,
+                                     f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the "
+                                     f"task done ({done_already}), so the rest of the plan was not run"))
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
             # a goal the controller could not plan for at the block left the hand as it was: empty
