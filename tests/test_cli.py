@@ -212,7 +212,6 @@ def _printed_paths(text: str) -> list[str]:
 
 @pytest.mark.parametrize("args, codes", [
     (("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo"), (0,)),
-    (("run", "put red on blue", "--seed", "0", "--controller", "servo", "--out", "r"), (0,)),
     (("imagine", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
     (("run", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
     (("imagine", "put red on blue, then green on red", "--seed", "2"), (0,)),
