@@ -152,3 +152,23 @@ def test_the_files_the_readme_names_are_the_ones_docs_outputs_lists():
     named = set(re.findall(r"`([\w]+\.(?:png|json|gif))`", section))
     assert named and named <= listed, named - listed
     assert "A run writes 25 files" in section and "25 in all" in outputs
+
+
+def test_every_command_the_readme_names_in_passing_exists_with_its_options(cli):
+    """Inline mentions (`dreamplan scene save --seed N --arrangement stacked ...`) name real commands and
+    options: each is looked up in that command's --help."""
+    spans = [" ".join(s.split()) for s in re.findall(r"`(dreamplan [^`]+)`", README)]
+    assert any("--arrangement stacked" in s for s in spans)
+    for span in spans:
+        words = shlex.split(span)[1:]
+        path = []
+        for w in words:
+            if w.startswith("-") or not re.fullmatch(r"[a-z]+", w):
+                break
+            path.append(w)
+        if path == [] and words[0] == "COMMAND":
+            continue
+        res = cli(*path, "--help")
+        assert res.exit_code == 0, span
+        for option in (w.split("=")[0] for w in words if w.startswith("--")):
+            assert re.search(rf"{re.escape(option)}\b", res.stdout), (span, option)
