@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 import typer
 
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
 
 __all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote",
            "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag", "reflowed", "reflow_help",
@@ -35,7 +36,7 @@ CONTROLLER_OPTION = typer.Option(
     help="A setting of the controller's constructor, e.g. time_limit_s=5; repeatable. Values are read as "
          "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.")
 STEP_TIMEOUT = typer.Option(
-    60.0, "--step-timeout", metavar="SECONDS",
+    DEFAULT_STEP_TIMEOUT_S, "--step-timeout", metavar="SECONDS",
     help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).")
 
 
@@ -109,16 +110,11 @@ def run_exit_code(report: dict[str, Any]) -> int:
     """0 success, 1 task failed (or a file of the run could not be written after the arm
     moved: ``output_error``), 3 not executed: stopped by its verdict (needs
     clarification) or the plan declined at the prompt, 4 the controller raised,
-    returned garbage or hung."""
-    from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
+    returned garbage or hung (:func:`dreamplan.reports.run_exit_code`, the rule the
+    Python API's reports use too)."""
+    from dreamplan.reports import run_exit_code as rule
 
-    if report.get("needs_clarification") or report.get("declined"):
-        return EXIT_NEEDS_CLARIFICATION
-    if report.get("controller_error"):
-        return EXIT_CONTROLLER_ERROR
-    if report.get("output_error"):  # the arm moved, but not every file was written
-        return EXIT_TASK_FAILED
-    return 0 if report.get("success") else EXIT_TASK_FAILED
+    return rule(report)
 
 
 def err(message: str) -> None:

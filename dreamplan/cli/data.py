@@ -43,7 +43,7 @@ def collect_cmd(
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.control.registry import parse_options
-    from dreamplan.data.collect import CollectConfig, collect
+    from dreamplan.execution.collect import CollectConfig, collect
     from dreamplan.tasks import EVAL_SEED_START
 
     check_range("--seed", seed, 0, EVAL_SEED_START - 1, f"seeds from {EVAL_SEED_START} are reserved for evaluation")
@@ -103,9 +103,9 @@ def stats_cmd(
 
     con = console()
     t = Table(title=f"{shown(directory)}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
-    t.add_column("")
+    t.add_column("", overflow="fold")
     for s in ("total", *SPLITS):
-        t.add_column(s, justify="right")
+        t.add_column(s, justify="right", overflow="fold")
     cols = [st["total"]] + [st["splits"][s] for s in SPLITS]
     for label, fn in [
         ("episodes", lambda d: d["episodes"]), ("successes", lambda d: d["successes"]),
@@ -128,7 +128,7 @@ def stats_cmd(
     lt = Table(title=shown(f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
                + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items())))
     for col in ("parameter", "min", "max", "training envelope"):
-        lt.add_column(col, justify="left" if col == "parameter" else "right")
+        lt.add_column(col, justify="left" if col == "parameter" else "right", overflow="fold")
     for name, d in lk["parameters"].items():
         lt.add_row(shown(name), f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
     con.print(lt)
@@ -145,7 +145,7 @@ def show_cmd(
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
     from dreamplan.data.shards import OBJECTS, Dataset
     from dreamplan.pictures.images import contact_sheet, save_png
-    from dreamplan.tasks import VERBS
+    from dreamplan.tasks import VERBS, caption
 
     check_range("--episode", episode, 0)
     output_file(output, force)
@@ -158,8 +158,8 @@ def show_cmd(
             captions.append("done\n" + ("success" if meta["success"] else "FAILED"))
             continue
         v, to, w = (int(x) for x in arr["next_subgoals"][i][0])
-        held = f" with {OBJECTS[w]}" if OBJECTS[w] != "none" else ""
-        captions.append(f"next: {VERBS[v]} {OBJECTS[to]}{held}\nt={arr['time'][i]:.2f}s")
+        said = caption(VERBS[v], OBJECTS[to], OBJECTS[w] if OBJECTS[w] != "none" else None)
+        captions.append(f"next: {said}\nt={arr['time'][i]:.2f}s")
     sheet = contact_sheet([arr["rgb"][i] for i in keys], captions, scale=2)
     lines = [f"episode {episode}, seed {meta['seed']} ({meta['split']}): put {meta['goal']['pick']} on "
              f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"]

@@ -11,6 +11,7 @@ from dreamplan.cli._common import (
     CONTROLLER_OPTION, MAX_EPISODES, MAX_SEED, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
     handle_errors, print_json, stderr_is_terminal,
 )
+from dreamplan.execution.options import DEFAULT_CONTROLLER
 
 
 @app.command("eval")
@@ -29,7 +30,7 @@ def eval_cmd(
     episodes: int = typer.Option(100, "--episodes", help="Episodes per condition."),
     seed_start: int = typer.Option(10000, "--seed-start", help="First held-out scene seed (>= 10000)."),
     workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
-    controller: str = typer.Option("rrt-connect", "--controller", help="Controller that executes the goals."),
+    controller: str = typer.Option(DEFAULT_CONTROLLER, "--controller", help="Controller that executes the goals."),
     controller_option: Optional[List[str]] = CONTROLLER_OPTION,
     step_timeout: float = STEP_TIMEOUT,
     out: Path = typer.Option(Path("eval"), "--out", help="Output directory; rerun to resume."),
@@ -93,7 +94,7 @@ def eval_cmd(
 
     t = Table(title=f"dreamplan eval ({time.perf_counter() - t0:.0f} s)")
     for col in ("condition", "success %", "95 % CI", "goal error cm per step (sequences: placements in order)"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")
     for key, e in res.items():
         if e["condition"] == "verdicts":
             v = e["verdicts"]["overall"]

@@ -8,7 +8,9 @@ from typing import List, Optional
 
 import typer
 
+from dreamplan.api import check_instruction
 from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, MAX_SEED, STEP_TIMEOUT, app, check_range, check_step_timeout, flag, handle_errors, print_json,
     run_exit_code, stderr_is_terminal,
@@ -34,7 +36,7 @@ def run_cmd(
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
-    controller: str = typer.Option("rrt-connect", "--controller", help="Registered controller (see: dreamplan controllers)."),
+    controller: str = typer.Option(DEFAULT_CONTROLLER, "--controller", help="Registered controller (see: dreamplan controllers)."),
     controller_option: Optional[List[str]] = CONTROLLER_OPTION,
     step_timeout: float = STEP_TIMEOUT,
     out: Optional[Path] = _OUT,
@@ -71,7 +73,6 @@ def run_cmd(
     """
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
-    from dreamplan.execution.recovery import DEFAULT_ATTEMPTS
     from dreamplan.tasks import parse_task
 
     options = parse_options(controller_option)
@@ -83,6 +84,8 @@ def run_cmd(
     if instruction is None and goal is None:
         raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
                              "(the true plan, no model)")
+    if instruction is not None:
+        check_instruction(instruction, "run")
     if instruction is not None and goal is not None:
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
     if goal is not None and choose is not None:
@@ -127,15 +130,16 @@ def run_cmd(
 
     def go():
         if goal is not None:
-            return run_oracle(parse_task(goal), seed=seed, scene=scene, controller=controller, out=out,
-                              force=force, settle=settle, on_step=on_step, video=video,
-                              controller_options=options, step_timeout_s=step_timeout)
-        return run_instruction(instruction, seed=seed, scene=scene, model=model, controller=controller, out=out,
-                               force=force, settle=settle, confirm=confirm, on_step=on_step, video=video,
-                               controller_options=options, step_timeout_s=step_timeout, faults=tuple(fault or ()),
-                               replan=not no_replan,
-                               max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts,
-                               on_attempt=on_attempt, choose=choose, clarify=clarify)
+            return run_oracle(parse_task(goal), seed=seed, scene=scene, out=out,
+                              options=RunOptions(controller=controller, controller_options=options,
+                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force),
+                              hooks=RunHooks(on_step=on_step))
+        run = RunOptions(controller=controller, controller_options=options, step_timeout_s=step_timeout,
+                         faults=tuple(fault or ()), replan=not no_replan,
+                         max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts, choose=choose,
+                         video=video, settle=settle, force=force)
+        return run_instruction(instruction, seed=seed, scene=scene, model=model, out=out, options=run,
+                               hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify))
 
     if progress is not None and confirm is None and clarify is None:
         with progress:
@@ -164,7 +168,7 @@ def run_cmd(
 @app.command("imagine")
 @handle_errors
 def imagine_cmd(
-    instruction: str = typer.Argument(..., help='What to do, e.g. "put red on blue".'),
+    instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
@@ -178,20 +182,27 @@ def imagine_cmd(
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 
     plan.json carries the verdict on the instruction and every alternative reading,
-    each with its own plan and contact sheet. Exit code 0: the verdict is ok and its
+    each with its own plan; imagined_contact_sheet.png is the picture to open (and, when
+    the verdict offers several readings or is not ok, one contact sheet per reading).
+    Exit code 0: the verdict is ok and its
     plan carries out the reading; 1: the verdict is ok but the imagined plan does not
     make the placements read (run would refuse it); 2: bad input; 3: needs
     clarification (the verdict is not ok).
     """
-    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
+    from dreamplan.reports import plan_exit_code
 
+    if instruction is None:
+        raise DreamplanError('say what to imagine: an instruction, e.g. dreamplan imagine "put red on blue"')
+    check_instruction(instruction, "imagine")
     check_range("--seed", seed, 0, MAX_SEED)
-    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out, force=force,
-                                video=video, settle=settle)
+
+    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out,
+                                options=RunOptions(video=video, settle=settle, force=force))
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
-    not_carried = verdict["kind"] == "ok" and best.get("carried_out") is False
+    code = plan_exit_code(doc)
+    not_carried = verdict["kind"] == "ok" and code != 0
     if as_json:
         print_json(doc)
     elif verdict["kind"] == "ok":
@@ -205,10 +216,15 @@ def imagine_cmd(
                             f"(it would put {made}); run would refuse it (exit code 1)")
     else:
         _verdict_view(verdict, out_dir)
-    if verdict["kind"] != "ok":
-        raise typer.Exit(code=EXIT_NEEDS_CLARIFICATION)
-    if not_carried:
-        raise typer.Exit(code=EXIT_TASK_FAILED)
+    if code:
+        raise typer.Exit(code=code)
+
+
+def _caption(step: dict) -> str:
+    """A step of a report or plan (its ``verb``, ``to_obj``, ``with_obj``) in English."""
+    from dreamplan.tasks import caption
+
+    return caption(step["verb"], step["to_obj"], step.get("with_obj"))
 
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
@@ -231,11 +247,10 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
 
     t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")
     for i, s in enumerate(doc["plan"], 1):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
-        t.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['probability']:.2f}", pos,
+        t.add_row(str(i), _caption(s), f"{s['probability']:.2f}", pos,
                   "open" if s["goal"]["gripper"] > 0.5 else "closed")
     con = console(stderr=err)
     con.print(t)
@@ -266,7 +281,7 @@ def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     if alts:
         t = Table(title="alternatives")
         for col in ("#", "reading", "probability", "imagined plan"):
-            t.add_column(col)
+            t.add_column(col, overflow="fold")
         for k, a in enumerate(alts, 1):
             t.add_row(str(k), f"put {a['pick']} on {a['place']}", f"{a['probability']:.2f}",
                       shown(a.get("contact_sheet") or "-"))
@@ -323,18 +338,16 @@ def _summary(report: dict, out_dir: Path) -> None:
     cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if retried else (
         "step", "subgoal", "error cm", "time s", "ok")
     for col in cols:
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for i, s in enumerate(report["steps"], 1):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        row = [str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
+        row = [str(i), _caption(s), f"{s['error_cm']:.2f}",
                f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {shown(s['message'])}")
                + (f" ({shown(s['note'])})" if s.get("note") else "")]
         if retried:
             row.insert(1, str(attempt_of.get(i, "")))
         table.add_row(*row)
     for s in report.get("skipped", []):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        row = [str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-", "skipped"]
+        row = [str(s["step"]), _caption(s), "-", "-", "skipped"]
         if retried:
             row.insert(1, "-")
         table.add_row(*row)

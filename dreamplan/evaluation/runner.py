@@ -47,54 +47,45 @@ from typing import Any
 import numpy as np
 
 from dreamplan.backends import Backend, open_backend
+from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
-from dreamplan.tasks import EVAL_SEED_START, HORIZON
-from dreamplan.io import atomic_write_text, open_append, write_json
-from dreamplan.outdir import claim_out_dir, output_session
-from dreamplan.evaluation.metrics import FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval
+from dreamplan.evaluation.conditions import (
+    APPEARANCE_CONDITIONS, CONDITIONS, EXTRA_CONDITIONS, GROUPS, SEQUENCE_CONDITIONS, Appearance, Condition,
+    Prospection, Published, SequenceCondition, Verdicts, condition, expand_conditions, is_condition, model_free,
+)
+from dreamplan.evaluation.metrics import (
+    FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval,
+)
+from dreamplan.evaluation.prospection import (
+    ProspectionProbe, aggregate_prospection, prospection_markdown, prospection_strip,
+)
 from dreamplan.evaluation.records import EvalRecord
-from dreamplan.evaluation.sequences import SEQUENCE_CONDITIONS, condition_seeds, is_sequence, model_free
+from dreamplan.evaluation.sequences import (
+    aggregate_sequence, evaluate_sequence_episode, sequence_markdown, sequence_plot,
+)
+from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_episode, verdict_fields, verdict_markdown
+from dreamplan.execution.filming import EpisodeFilm
+from dreamplan.execution.options import (
+    DEFAULT_CONTROLLER, DEFAULT_STEP_TIMEOUT_S, RunHooks, RunOptions, check_step_timeout,
+)
+from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
+from dreamplan.execution.report import disturbed_blocks, pushed_blocks
+from dreamplan.io import atomic_write_bytes, atomic_write_text, open_append, write_json
+from dreamplan.language.generator import SceneFacts, natural, templated
+from dreamplan.outdir import claim_out_dir, output_session
+from dreamplan.perception.familiarity import scene_problems
+from dreamplan.pictures.images import contact_sheet, save_png
+from dreamplan.pictures.plots import bar_chart, line_chart, reliability_chart
+from dreamplan.planner.model_dir import read_manifest_verified, write_manifest
+from dreamplan.planner.planner import Planner
+from dreamplan.planner.verdict import decide
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.faults import FaultInjector, parse_faults
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import EVAL_SEED_START, HORIZON, random_goal
 
 __all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "SEQUENCE_CONDITIONS", "EVAL_FILES", "EvalConfig",
            "evaluate_episode", "run_eval", "record_in_manifest", "expand_conditions", "PUBLISHED"]
-
-CONDITIONS = ("oracle", "gt-action", "template", "natural")
-#: conditions that measure more than the published ones (not part of ``all``): ``verdicts`` runs every
-#: verdict family (dreamplan.evaluation.verdicts); ``prospection`` runs templated commands and compares
-#: the imagined future with what happens (dreamplan.evaluation.prospection)
-EXTRA_CONDITIONS = ("verdicts", "prospection")
-#: the appearance conditions: appearance:FAMILY:inside|outside:COMMANDS (see the module docstring)
-APPEARANCE_CONDITIONS = tuple(f"appearance:{f}:{w}:{c}" for f in ("table", "light", "camera", "block")
-                              for w in ("inside", "outside") for c in ("template", "natural"))
-
-
-def expand_conditions(text: str) -> tuple[str, ...]:
-    """The conditions named by a ``--condition`` value: ``all`` (the published four),
-    ``appearance`` (every appearance condition), ``appearance:FAMILY`` (its four),
-    ``sequences`` (every sequence condition), ``sequence:K`` (those of K placements), or
-    a comma-separated list of those and single condition names."""
-    out: list[str] = []
-    for part in (p.strip() for p in text.split(",")):
-        if not part:
-            continue
-        if part == "all":
-            out += CONDITIONS
-        elif part == "appearance" or (part.startswith("appearance:") and part.count(":") == 1):
-            fam = part.partition(":")[2]
-            out += [c for c in APPEARANCE_CONDITIONS if not fam or c.split(":")[1] == fam] or [part]
-        elif part == "sequences":
-            out += SEQUENCE_CONDITIONS
-        elif part.startswith("sequence:") and part.count(":") == 1:
-            out += [c for c in SEQUENCE_CONDITIONS if c.startswith(part + ":")] or [part]
-        else:
-            out.append(part)
-    return tuple(dict.fromkeys(out))
-
-
-def _base_condition(condition: str) -> str:
-    """The condition whose plan an appearance condition runs (``template``, ``natural``)."""
-    return condition.rsplit(":", 1)[1] if condition.startswith("appearance:") else condition
-
 
 PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
@@ -121,26 +112,38 @@ class EvalConfig:
     conditions: tuple[str, ...]
     episodes: int = 100
     seed_start: int = EVAL_SEED_START
-    controller: str = "rrt-connect"
+    controller: str = DEFAULT_CONTROLLER
     controller_options: dict[str, Any] = field(default_factory=dict)
-    step_timeout_s: float = 60.0
+    step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     faults: tuple[str, ...] = ()  #: faults injected into every episode (dreamplan.sim.faults)
     recovery: bool = False  #: re-plan after a failed step (the published conditions run open loop)
 
     def controller_args(self) -> str:
         """The controller's command-line flags, as a user would type them."""
         opts = "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
-        timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else ""
+        timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else ""
         faults = "".join(f" --fault {f}" for f in self.faults) + (" --recovery" if self.recovery else "")
         return f"--controller {self.controller}{opts}{timeout}{faults}"
 
+    def run_options(self) -> RunOptions:
+        """How each episode runs: the controller, its options and time limit, the faults,
+        and re-planning when ``recovery`` is on."""
+        return RunOptions(controller=self.controller, controller_options=dict(self.controller_options),
+                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery)
+
+    def parsed(self) -> tuple[Condition, ...]:
+        """The conditions (registered objects) named by ``conditions``; raises
+        :class:`~dreamplan.errors.UnknownNameError` for a name that is none."""
+        return tuple(condition(c) for c in self.conditions)
+
     def jobs(self) -> list[tuple[str, str, int]]:
+        """(model, condition name, scene seed) of every episode, in order."""
         out = []
         for m in self.models:
-            for c in self.conditions:
-                if model_free(c) and m != self.models[0]:
+            for c in self.parsed():
+                if c.model_free and m != self.models[0]:
                     continue  # the oracle does not depend on the model
-                out += [(m, c, s) for s in condition_seeds(c, self.seed_start, self.episodes)]
+                out += [(m, c.name, s) for s in c.seeds(self.seed_start, self.episodes)]
         return out
 
 
@@ -148,73 +151,58 @@ _PLANNERS: dict[str, Any] = {}
 
 
 def _planner(model: str):
-    from dreamplan.planner.planner import Planner
-
     if model not in _PLANNERS:  # one thread: workers plan side by side
         _PLANNERS[model] = Planner.load(model, threads=1)
     return _PLANNERS[model]
 
 
-def _instruction(condition: str, goal, sim, seed: int):
-    from dreamplan.language.generator import SceneFacts, natural, templated
-
+def _instruction(cond: Condition, goal, sim, seed: int):
+    """The command of ``cond`` (templated or natural, :attr:`Condition.source`) for scene ``seed``."""
     rng = np.random.default_rng([seed, 5])
-    if condition in ("template", "prospection"):
+    if cond.source == "template":
         return templated(goal, rng)
     return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)
 
 
-def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
-                     gallery_dir: str | None = None, videos: bool = False,
-                     controller_options: dict[str, Any] | None = None,
-                     step_timeout_s: float | None = 60.0, faults: tuple[str, ...] = (),
-                     recovery: bool = False) -> EvalRecord:
-    """Run one evaluation episode; returns its JSON-ready record. With ``gallery_dir``
-    a failed episode leaves a strip there; with ``videos`` too, also a video of it
-    (every episode is filmed, only failures are written). ``faults`` are injected
-    (seeded by the scene seed); with ``recovery`` a failed step is re-planned (not for
-    the oracle, whose goals are the true ones of the first scene). After every step
-    the step monitor's verdict and the simulation's truth are recorded (``monitor``)."""
-    from dreamplan.control.expert import expert_plan
-    from dreamplan.execution.recovery import PlannerLoop, execute_with_recovery
-    from dreamplan.sim.camera import CameraModel
-    from dreamplan.sim.faults import FaultInjector
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.control.registry import create
-    from dreamplan.tasks import random_goal
+_OPEN_LOOP = RunOptions(replan=False)  # the published conditions: no re-planning
 
-    model, condition, seed = job
-    if condition == "verdicts":
-        from dreamplan.evaluation.verdicts import evaluate_verdict_episode
 
-        return evaluate_verdict_episode(model, _planner(model), seed, controller,  # type: ignore[return-value]
-                                        controller_options, step_timeout_s)
-    if is_sequence(condition):
-        from dreamplan.evaluation.sequences import evaluate_sequence_episode
+def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP,
+                     gallery_dir: str | None = None, videos: bool = False) -> EvalRecord:
+    """Run one evaluation episode (``job``: model, condition, scene seed); returns its
+    JSON-ready record. ``options``: the controller, its options and time limit, the
+    faults and re-planning (:meth:`EvalConfig.run_options`). With ``gallery_dir`` a
+    failed episode leaves a strip there; with ``videos`` too, also a video of it
+    (every episode is filmed, only failures are written). ``options.faults`` are
+    injected (seeded by the scene seed); with ``options.replan`` a failed step is
+    re-planned (not for the oracle, whose goals are the true ones of the first scene).
+    After every step the step monitor's verdict and the simulation's truth are
+    recorded (``monitor``)."""
+    model, name, seed = job
+    cond = condition(name)
+    faults, recovery = options.faults, options.replan
+    if isinstance(cond, Verdicts):
+
+        return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
+    if isinstance(cond, SequenceCondition):
 
         return evaluate_sequence_episode(  # type: ignore[return-value]
-            model, condition, seed, None if model_free(condition) else _planner(model), controller=controller,
-            gallery_dir=gallery_dir, videos=videos, controller_options=controller_options,
-            step_timeout_s=step_timeout_s, faults=faults, recovery=recovery)
+            model, name, seed, None if cond.model_free else _planner(model), options=options,
+            gallery_dir=gallery_dir, videos=videos)
     t0 = time.perf_counter()
-    look = None
-    if condition.startswith("appearance:"):
-        from dreamplan.sim.scene import held_out_look
-
-        _, family, where, _ = condition.split(":")
-        look = held_out_look(seed, family, outside=(where == "outside"))
+    look = cond.look(seed) if isinstance(cond, Appearance) else None
     sim = load_scene(seed=seed, look=look)
     goal = random_goal(np.random.default_rng([seed, 1]))
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
     true_goals = [s.goal for s in truth]
-    ctrl = create(controller, **(controller_options or {}))
-    rec: EvalRecord = {"model": model if condition != "oracle" else None, "condition": condition, "seed": seed,  # type: ignore[typeddict-item]
+    ctrl = options.create_controller()
+    rec: EvalRecord = {"model": None if cond.model_free else model, "condition": name, "seed": seed,  # type: ignore[typeddict-item]
                        "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan],
                        "fault_names": list(faults), "recovery": bool(recovery)}
     if look is not None:
         rec["look"] = look.as_dict()
-    base = _base_condition(condition)
+    base = cond.source
     held: list[str | None] = []
     views: list[np.ndarray] = []
     imagined: list[np.ndarray] = []
@@ -224,7 +212,6 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     def filmed(subgoals: list) -> None:
         nonlocal film
         if videos and gallery_dir is not None:
-            from dreamplan.execution.filming import EpisodeFilm
 
             film = EpisodeFilm(sim, subgoals)
 
@@ -248,11 +235,12 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     planned_from = None
 
     def run(plan: list, goal_for, replan) -> Any:
-        return execute_with_recovery(sim, goal, plan, ctrl, goal_for=goal_for, observe=lambda: sim.observe(),
-                                     camera=camera, replan=replan, faults=injector, on_step=on_step,
-                                     step_timeout_s=step_timeout_s, true_goals=true_goals)
+        return execute_with_recovery(sim, goal, plan, ctrl,
+                                     loop=ClosedLoop(goal_for, lambda: sim.observe(), camera, replan, injector),
+                                     options=options, hooks=RunHooks(on_step=on_step),
+                                     start=PlacementStart(true_goals))
 
-    if condition == "oracle":
+    if cond.model_free:
         filmed(true_plan)
         by_subgoal = {s.subgoal: s.goal for s in truth}
         recovered = run(true_plan, lambda sg: by_subgoal[sg], None)
@@ -261,7 +249,6 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         planner = _planner(model)
         obs0 = sim.observe(planner.size)
         if look is not None:
-            from dreamplan.perception.familiarity import scene_problems
 
             rec["unfamiliar"] = scene_problems(obs0, camera)
         if gallery_dir is not None:
@@ -269,14 +256,12 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
         if base == "gt-action":
             plan = true_plan
         else:
-            from dreamplan.evaluation.verdicts import verdict_fields
-            from dreamplan.planner.verdict import decide
 
-            sentence = _instruction(base, goal, sim, seed)
+            sentence = _instruction(cond, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
                 verdict = decide(planner, obs0, sentence.text, camera=camera,
-                                 images=gallery_dir is not None or condition == "prospection", plan_all=False)
+                                 images=gallery_dir is not None or isinstance(cond, Prospection), plan_all=False)
             except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
                 rec.update(success=False, refused=str(exc), steps=[], plan=None, failure="wrong subgoal or object",
                            wall_s=round(time.perf_counter() - t0, 3))
@@ -292,8 +277,7 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
             rec["plan_latency_ms"] = round(imag.latency_s * 1000, 3)
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
-            if condition == "prospection":
-                from dreamplan.evaluation.prospection import ProspectionProbe
+            if isinstance(cond, Prospection):
 
                 probe = ProspectionProbe(imag, obs0, goal.pick)
         rec["plan"] = [s.as_dict() for s in plan]
@@ -310,7 +294,6 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
     # have no true goal: the scene changed since the true plan was computed
-    from dreamplan.execution.report import disturbed_blocks, pushed_blocks
 
     pushed = pushed_blocks(recovered.faults)
     # success is the published criterion; a block the task does not move that moved is recorded beside it
@@ -330,7 +313,6 @@ def evaluate_episode(job: tuple[str, str, int], controller: str = "rrt-connect",
     if probe is not None:
         rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
         if gallery_dir is not None:
-            from dreamplan.evaluation.prospection import prospection_strip
 
             rec["prospection_gallery"] = prospection_strip(
                 probe, f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
@@ -348,8 +330,6 @@ def _failure_stem(rec: dict) -> str:
 def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
     """One PNG: the instruction and what went wrong above; the first observation, then
     the imagined steps (top row); the goal, then what really happened after each step."""
-    from dreamplan.pictures.images import contact_sheet, save_png
-
     root.mkdir(parents=True, exist_ok=True)
     side = views[0].shape[0] if views else 96
     plan = rec.get("plan") or rec["true_plan"]
@@ -378,8 +358,9 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
 
 
 def _job(args: tuple) -> dict[str, Any]:
-    job, controller, gallery, videos, options, timeout, faults, recovery = args
-    rec = evaluate_episode(job, controller, gallery, videos, options, timeout, faults, recovery)
+    """One episode on a worker; ``args``: (job, the evaluation's config, gallery directory, videos)."""
+    job, cfg, gallery, videos = args
+    rec = evaluate_episode(job, cfg.run_options(), gallery, videos)
     rec["provenance"] = _provenance(rec)  # what the worker ran
     return rec
 
@@ -390,9 +371,9 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
     relative to the gallery), with the record's paths pointing where the driver puts them."""
     import tempfile
 
-    job, controller, gallery, videos, options, timeout, faults, recovery = args
+    job, cfg, gallery, videos = args
     with tempfile.TemporaryDirectory(prefix="dreamplan-eval-") as tmp:
-        rec = evaluate_episode(job, controller, tmp, videos, options, timeout, faults, recovery)
+        rec = evaluate_episode(job, cfg.run_options(), tmp, videos)
         rec["provenance"] = _provenance(rec)  # what the worker ran
         files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
     for k, v in rec.items():
@@ -403,8 +384,6 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
 
 def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> dict[str, Any]:
     """Write a shipped episode's files under ``gallery`` (on the driver); its record."""
-    from dreamplan.io import atomic_write_bytes
-
     rec, files = result
     for rel, data in files.items():
         path = Path(gallery) / rel
@@ -465,28 +444,19 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     ``backend`` runs the episodes (see :mod:`dreamplan.backends`); every file is
     written here, by the driver, whichever backend ran them.
     """
-    from dreamplan.control.registry import create
-    from dreamplan.execution.untrusted import check_step_timeout
-
-    for c in cfg.conditions:
-        if c not in CONDITIONS + EXTRA_CONDITIONS and c not in APPEARANCE_CONDITIONS + SEQUENCE_CONDITIONS:
-            from dreamplan.errors import UnknownNameError
-
-            raise UnknownNameError("condition", c, (*CONDITIONS, *EXTRA_CONDITIONS, "all", "appearance",
-                                                    *APPEARANCE_CONDITIONS, "sequences", *SEQUENCE_CONDITIONS))
+    conditions = cfg.parsed()  # an unknown name is refused before any work
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
         raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
                              f"got a first seed of {cfg.seed_start}")
     check_step_timeout(cfg.step_timeout_s)
-    from dreamplan.sim.faults import parse_faults
 
     if parse_faults(cfg.faults) != tuple(cfg.faults):
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
-    create(cfg.controller, **cfg.controller_options)  # unknown controller or bad option: fail before any work
+    cfg.run_options().create_controller()  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
-    if any(not model_free(c) for c in cfg.conditions):
+    if any(not c.model_free for c in conditions):
         for m in cfg.models:
             _planner(m)  # refuse a missing or corrupt model before any work
     claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
@@ -517,8 +487,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     jobs = [j for j in cfg.jobs() if _job_key(j) not in done]
     gallery = str(out / "failures")
     t0 = time.perf_counter()
-    args = [(j, cfg.controller, gallery, videos, dict(cfg.controller_options), cfg.step_timeout_s, tuple(cfg.faults),
-             cfg.recovery) for j in jobs]
+    args = [(j, cfg, gallery, videos) for j in jobs]
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
@@ -555,8 +524,6 @@ def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -
     ``metrics.execution_held_out``, with the command, seeds and controller; returns the
     manifest's path. Only the manifest changes: it is verified first (a manifest edited
     since export is refused, never re-sealed) and written back with a fresh digest."""
-    from dreamplan.planner.model_dir import read_manifest_verified, write_manifest
-
     if len(cfg.models) != 1:
         raise DreamplanError(f"recording results needs exactly one evaluated model, got {len(cfg.models)}")
     root = Path(cfg.models[0])
@@ -574,55 +541,53 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
     """Success with 95 % intervals, per-step goal error, accuracy by horizon, failures."""
     out: dict[str, Any] = {}
     for m in cfg.models:
-        for c in cfg.conditions:
-            rs = [r for r in records if r["condition"] == c and (model_free(c) or r["model"] == m)]
+        for cond in cfg.parsed():
+            c = cond.name
+            rs = [r for r in records if r["condition"] == c and (cond.model_free or r["model"] == m)]
             if not rs:
                 continue
-            if is_sequence(c):
-                from dreamplan.evaluation.sequences import aggregate_sequence
+            if isinstance(cond, SequenceCondition):
 
                 entry = aggregate_sequence(rs)
                 entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
                              faults_applied=sum(bool(r.get("faults")) for r in rs), monitor=_monitor_scores(rs))
-                out[c if model_free(c) else f"{Path(m).name}:{c}"] = entry
+                out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
                 continue
-            if c == "verdicts":
-                from dreamplan.evaluation.verdicts import aggregate_verdicts
+            if isinstance(cond, Verdicts):
 
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
                 out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
                                               "verdicts": aggregate_verdicts(rs, others)}
                 continue
-            key = "oracle" if c == "oracle" else f"{Path(m).name}:{c}"
+            key = c if cond.model_free else f"{Path(m).name}:{c}"
             n, ok = len(rs), sum(r["success"] for r in rs)
             lo, hi = wilson_interval(ok, n)
-            field = "error_cm" if c == "oracle" else "goal_error_cm"
+            field = "error_cm" if cond.model_free else "goal_error_cm"
             # per step, over the episodes that executed it (None: no episode got that far)
             done = [[r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i and field in r["steps"][i]]
                     for i in range(HORIZON)]
             err = [float(np.mean(d)) if d else None for d in done]
-            entry: dict[str, Any] = {"condition": c, "model": None if c == "oracle" else m, "episodes": n,
+            entry: dict[str, Any] = {"condition": c, "model": None if cond.model_free else m, "episodes": n,
                                      "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
                                      "step_error_cm": [None if e is None else round(e, 4) for e in err],
                                      "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
                                      "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
-            if _base_condition(c) in ("template", "natural", "prospection"):
+            if cond.from_instruction:
                 entry["subgoal_accuracy"] = _accuracy(rs)
-            if c == "prospection":
-                from dreamplan.evaluation.prospection import aggregate_prospection
+            if isinstance(cond, Prospection):
 
                 entry["prospection"] = aggregate_prospection(rs)
-            if c.startswith("appearance:"):
+            if isinstance(cond, Appearance):
                 flagged = sum(bool(r.get("unfamiliar")) for r in rs)
                 handled = sum(bool(r["success"] or r.get("unfamiliar")) for r in rs)
                 entry["appearance"] = {
-                    "family": c.split(":")[1], "where": c.split(":")[2], "commands": _base_condition(c),
+                    "family": cond.family, "where": cond.where, "commands": cond.source,
                     "unfamiliar": flagged, "success_or_unfamiliar": handled,
                     "success_or_unfamiliar_rate": handled / n, "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
                     "silent_failures": n - handled,
                     "successes_not_flagged": sum(bool(r["success"] and not r.get("unfamiliar")) for r in rs),
                     "reasons": _reasons(rs)}
-            if c == "natural":
+            if isinstance(cond, Published) and cond.source == "natural":
                 ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
                 seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
                 for name, group in (("held_out", ho), ("seen_phrasing", seen)):
@@ -632,7 +597,7 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             entry["attempts_mean"] = round(float(np.mean([r.get("attempts", 1) for r in rs])), 3)
             entry["faults_applied"] = sum(bool(r.get("faults")) for r in rs)
             entry["monitor"] = _monitor_scores(rs)
-            if c in ("template", "natural"):
+            if isinstance(cond, Published) and cond.from_instruction:
                 judged = [r for r in rs if r.get("verdict")]
                 okd = sum(r["verdict"]["kind"] == "ok" for r in judged)
                 entry["verdict_ok"] = {"count": okd, "of": len(judged), "rate": okd / len(judged) if judged else None,
@@ -686,12 +651,12 @@ def _pct(v: float | None) -> str:
 
 
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
-    verdict_res = {k: e for k, e in res.items() if e["condition"] == "verdicts"}
-    seq_res = {k: e for k, e in res.items() if is_sequence(e["condition"])}
-    res = {k: e for k, e in res.items() if e["condition"] != "verdicts" and not is_sequence(e["condition"])}
+    verdict_res = {k: e for k, e in res.items() if is_condition(e["condition"], Verdicts)}
+    seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
     named = list(cfg.conditions)
-    for group, members in (("all", CONDITIONS), ("appearance", APPEARANCE_CONDITIONS),
-                           ("sequences", SEQUENCE_CONDITIONS)):
+    for group in ("all", "appearance", "sequences"):
+        members = GROUPS[group]
         if set(members) <= set(named):
             named = [group if c == members[0] else c for c in named if c == members[0] or c not in members]
     cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
@@ -752,7 +717,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
     if verdict_res:
-        from dreamplan.evaluation.verdicts import verdict_markdown
 
         for key, e in verdict_res.items():
             refusals = {f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] ==
@@ -760,7 +724,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
             lines += verdict_markdown(e["verdicts"], refusals, cmd)
     for key, e in res.items():
         if e.get("prospection"):
-            from dreamplan.evaluation.prospection import prospection_markdown
 
             lines += prospection_markdown(key, e["prospection"])
     app = [e for e in res.values() if "appearance" in e]
@@ -778,7 +741,6 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
                   "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
     if seq_res:
-        from dreamplan.evaluation.sequences import sequence_markdown
 
         if not res and not verdict_res:
             lines = lines[:head]
@@ -800,21 +762,17 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
 
 
 def _plots(res: dict[str, Any], out: Path) -> None:
-    from dreamplan.pictures.plots import bar_chart, line_chart, reliability_chart
-    from dreamplan.pictures.images import save_png
-
     for key, e in res.items():
-        if e["condition"] == "verdicts":
+        if is_condition(e["condition"], Verdicts):
             cal = e["verdicts"]["calibration"]
             title = f"reliability of the verdict's probabilities ({key}" + (
                 f", ECE {cal['ece']:.3f})" if cal["ece"] is not None else ")")
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
-    seq_res = {k: e for k, e in res.items() if is_sequence(e["condition"])}
+    seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     if seq_res:
-        from dreamplan.evaluation.sequences import sequence_plot
 
         sequence_plot(seq_res, out)
-    res = {k: e for k, e in res.items() if e["condition"] != "verdicts" and not is_sequence(e["condition"])}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
     if not res:
         return
 
@@ -826,7 +784,7 @@ def _plots(res: dict[str, Any], out: Path) -> None:
         name = Path(m).name if m else "ours"
         vals, errs = [], []
         for c in conds:
-            e = next((e for e in res.values() if e["condition"] == c and (c == "oracle" or e["model"] == m)), None)
+            e = next((e for e in res.values() if e["condition"] == c and (model_free(c) or e["model"] == m)), None)
             vals.append(None if e is None else 100 * e["success_rate"])
             errs.append(None if e is None else (100 * e["ci95"][0], 100 * e["ci95"][1]))
         series[name], errors[name] = vals, errs
@@ -843,7 +801,6 @@ def _plots(res: dict[str, Any], out: Path) -> None:
 def _galleries(records: list[dict], out: Path) -> None:
     from PIL import Image
 
-    from dreamplan.pictures.images import save_png
 
     groups = [(cls.replace(" ", "_"), [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")])
               for cls in FAILURE_CLASSES]

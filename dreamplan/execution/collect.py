@@ -15,23 +15,34 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from dreamplan import __version__
 from dreamplan.backends import Backend, open_backend
+from dreamplan.control.expert import expert_plan
+from dreamplan.control.registry import create
 from dreamplan.data.shards import (
     FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, read_dataset_manifest, sha256_file, shard_name, split_of,
     write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
+from dreamplan.execution.episode import execute_plan
+from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
 from dreamplan.io import write_json
+from dreamplan.language.generator import SceneFacts, generate_commands
+from dreamplan.language.sequences import sequence_commands
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
-from dreamplan.tasks import COLOURS, EVAL_SEED_START, HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, is_success
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dreamplan.tasks import Task
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.loader import load_scene
+from dreamplan.sim.look import LOOK_MODES
+from dreamplan.sim.scene import sample_layout
+from dreamplan.sim.simulator import CONTROL_DT
+from dreamplan.tasks import (
+    COLOURS, EVAL_SEED_START, HORIZON, MAX_HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, Task, is_success, random_goal,
+    random_task, task_errors,
+)
 
 __all__ = ["CollectConfig", "TASK_MODES", "episode_task", "record_episode", "collect"]
 
@@ -65,7 +76,7 @@ class CollectConfig:
     n_templated: int = 2
     n_natural: int = 3
     controller_options: dict[str, Any] = field(default_factory=dict)
-    step_timeout_s: float = 60.0
+    step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     looks: str = "mixed"
     tasks: str = "single"
 
@@ -83,21 +94,18 @@ class CollectConfig:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
             raise DreamplanError(f"--noise must be >= 0, got {self.noise}")
-        from dreamplan.sim.look import LOOK_MODES
 
         if self.looks not in LOOK_MODES:
             raise DreamplanError(f"--looks must be one of {', '.join(LOOK_MODES)}, got {self.looks!r}")
         if self.tasks not in TASK_MODES:
             raise DreamplanError(f"--tasks must be one of {', '.join(TASK_MODES)}, got {self.tasks!r}")
-        from dreamplan.execution.untrusted import check_step_timeout
-
         check_step_timeout(self.step_timeout_s)
 
     def command(self, out: Path) -> str:
         return (f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
-                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != 60.0 else "")
+                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
                 + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else ""))
 
 
@@ -121,9 +129,6 @@ def episode_task(cfg: CollectConfig, seed: int) -> tuple["Task", str]:
     """(task, arrangement) of scene ``seed`` in a collection of ``cfg``: one random
     placement on a flat scene (``single``), or 1 to 3 placements that can be done in
     order, a share of the scenes starting with a tower (``sequences``)."""
-    from dreamplan.sim.scene import sample_layout
-    from dreamplan.tasks import Task, random_goal, random_task
-
     if cfg.tasks == "single":
         return Task((random_goal(np.random.default_rng([seed, 2])),)), "flat"
     rng = np.random.default_rng([seed, 5])
@@ -147,17 +152,6 @@ def episode_task(cfg: CollectConfig, seed: int) -> tuple["Task", str]:
 
 def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     """Run and record episode ``index`` of ``cfg`` (pure function of its arguments)."""
-    from dreamplan.execution.episode import execute_plan
-    from dreamplan.control.expert import expert_plan
-    from dreamplan.language.generator import SceneFacts, generate_commands
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.sim.scene import sample_layout
-    from dreamplan.control.registry import create
-    from dreamplan.sim.simulator import CONTROL_DT
-    from dreamplan.tasks import MAX_HORIZON, task_errors
-
-    from dreamplan.sim.camera import CameraModel
-
     seed = cfg.seed + index
     split = split_of(seed)
     task, arrangement = episode_task(cfg, seed)
@@ -169,7 +163,6 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"))
     else:
-        from dreamplan.language.sequences import sequence_commands
 
         commands = sequence_commands(task, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"),
@@ -212,7 +205,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
         ep = execute_plan(sim, g, [(s.subgoal, s.goal) for s in part], controller,
                           true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part], on_step=boundary,
-                          step_timeout_s=cfg.step_timeout_s, retreat_first=n > 0,
+                          options=RunOptions(step_timeout_s=cfg.step_timeout_s), retreat_first=n > 0,
                           release_retry=False)  # a demonstration keeps the goals it records
         steps += part
         episodes.append(ep)
@@ -337,8 +330,6 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
     ``backend`` runs the episodes (see :mod:`dreamplan.backends`: ``local`` processes,
     or ``ray`` with an optional cluster ``address``); the files do not depend on it.
     """
-    from dreamplan.control.registry import create
-
     cfg.validate()
     create(cfg.controller, **cfg.controller_options)  # unknown or broken controller, bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
