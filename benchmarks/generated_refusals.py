@@ -1,4 +1,4 @@
-"""Generated natural commands the parser refuses: how many, and why.
+"""Generated natural commands the front end refuses (dreamplan.language.meaning.read): how many, and why.
 
     python benchmarks/generated_refusals.py                 # 3000 scenes x 4 commands
     python benchmarks/generated_refusals.py --scenes 500 --show 50
@@ -21,7 +21,7 @@ import numpy as np
 
 def main() -> None:
     from dreamplan.language.generator import SceneFacts, generate_commands
-    from dreamplan.language.understanding import understand
+    from dreamplan.language.meaning import read
     from dreamplan.tasks import COLOURS, random_goal
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -37,8 +37,8 @@ def main() -> None:
                            {c: float(ds[i]) for i, c in enumerate(COLOURS)})
         for c in generate_commands(goal, rng, facts, n_templated=1, n_natural=3, allow_held_out=True):
             n += 1
-            p = understand(c.text)
-            if p.kind not in ("stack", "ambiguous"):
+            p = read(c.text)
+            if p.refused:
                 refused.append((c.text, p.kind, p.reason))
     print(f"{n} generated commands, {len(refused)} refused ({100 * len(refused) / n:.2f} %)")
     for text, kind, reason in refused[:a.show]:

@@ -61,10 +61,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.language.generator import WARM
-from dreamplan.language.understanding import (
-    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, Parse, Reference,
-    canonical_sequence, colour_name_rgb, understand,
+from dreamplan.language.lexicon import (
+    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, colour_name_rgb,
 )
+from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -181,7 +181,7 @@ class Verdict:
     kind: str
     reason: str
     alternatives: tuple[Alternative, ...] = ()
-    parse: Parse | None = None
+    parse: Meaning | None = None
     grounding: dict[str, str] = field(default_factory=dict)
     corrections: dict[str, str] = field(default_factory=dict)
     unknown_words: tuple[str, ...] = ()
@@ -392,7 +392,7 @@ def _described_alike(pick: Reference, place: Reference) -> str:
     return ""
 
 
-def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
+def readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
              ) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
     """Every (pick, place) the parse allows in this scene, a reason when there is
     none, and the colour words grounded {word: colour}. ``positional``: let the
@@ -422,7 +422,7 @@ def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
     return out, "", grounding
 
 
-def sequence_readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
+def sequence_readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
                       ) -> tuple[list[tuple[tuple[str, str], ...]], str, dict[str, str]]:
     """Every reading of the parse's placements in this scene (a tuple of (pick, place)
     per reading, in order; one pair for a single placement, the readings of
@@ -499,7 +499,7 @@ def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict
     return dict.fromkeys(COLOURS, 1.0)
 
 
-def reading_probabilities(parse: Parse, options: list[tuple[str, str]], pick_d: dict[str, float],
+def reading_probabilities(parse: Meaning, options: list[tuple[str, str]], pick_d: dict[str, float],
                           place_d: dict[str, float], temperature: float) -> np.ndarray:
     """Probability (len(options),) of each reading: per role the model's tempered
     distribution where the role is named by a property, uniform otherwise; the
@@ -511,7 +511,7 @@ def reading_probabilities(parse: Parse, options: list[tuple[str, str]], pick_d: 
     return scores / scores.sum()
 
 
-def _substituted(text: str, grounding: dict[str, str], parse: Parse) -> str:
+def _substituted(text: str, grounding: dict[str, str], parse: Meaning) -> str:
     """The instruction with each grounded colour word replaced by its block's colour."""
     out = text
     for word, colour in grounding.items():
@@ -536,10 +536,10 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     t0 = time.perf_counter()
     cal = calibration or _default_calibration()
     first = obs0 if obs0 is not None else obs
-    parse = understand(instruction)
+    parse = read(instruction)  # the meaning: all the verdict knows of the sentence
     base = dict(parse=parse, corrections=dict(parse.corrections), unknown_words=tuple(parse.unknown_words),
                 scene_problems=tuple(scene_problems))
-    if parse.kind in ("unsupported", "unknown", "impossible"):
+    if parse.refused:
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
     props = {w for a, b in parse.placements for w in (*a.properties, *b.properties)}
     # the blocks as seen standing out of the table (with the calibration), distances only when a word needs them
@@ -614,7 +614,7 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
 
 
-def _left_open(parse: Parse, all_options: list[tuple[tuple[str, str], ...]],
+def _left_open(parse: Meaning, all_options: list[tuple[tuple[str, str], ...]],
                options: list[tuple[tuple[str, str], ...]]) -> str:
     """Why a reading is asked about although one is left: a block the instruction does
     not say ("put the block on yellow", "the middle block") that only what can be done
@@ -630,7 +630,7 @@ def _left_open(parse: Parse, all_options: list[tuple[tuple[str, str], ...]],
     return ""
 
 
-def _ambiguity(parse: Parse) -> str:
+def _ambiguity(parse: Meaning) -> str:
     assert parse.pick is not None and parse.place is not None
     if parse.both_orders:
         return "two blocks are named without saying which goes on which"

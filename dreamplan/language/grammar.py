@@ -1,0 +1,196 @@
+"""The grammar (``grammar.lark``) run over the tokens of a sentence: placements in order.
+
+Written for lark's Earley parser: a grammar of natural phrasing is ambiguous by nature,
+and Earley keeps every derivation (``ambiguity="explicit"``), so a sentence whose
+derivations mean different placements is reported as such (a PEG parser such as
+parsimonious takes the first alternative that matches and would hide it). The lexer
+is the tokenizer (:mod:`dreamplan.language.tokens`): each terminal is a lexicon class.
+
+:func:`parse` gives a :class:`Reading`: each placement a (pick, place) pair of
+:class:`Said` (a block named by a colour word, or the block moved just before), the
+blocks to keep where they are, and the tokens each came from."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from dreamplan.language.tokens import Token
+
+__all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
+
+#: lexicon classes the grammar reads (filler is left out before parsing)
+TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
+             "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
+             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing")
+
+
+class GrammarError(ValueError):
+    """The sentence is not a request of this grammar (what is not read: ``detail``)."""
+
+
+@dataclass(frozen=True)
+class Said:
+    """A block as the sentence names it: ``colour`` (the colour word as read, "red",
+    "skyblue"; empty for the block moved just before) and ``text`` (as typed)."""
+
+    colour: str
+    text: str
+
+    @property
+    def previous(self) -> bool:
+        return not self.colour
+
+
+PREVIOUS = Said("", "(the block placed before)")
+
+
+@dataclass(frozen=True)
+class Reading:
+    """The grammar's reading: ``placements`` ((pick, place) Said pairs, in the order to
+    do them), ``kept`` (blocks to leave where they are), ``plain`` (every placement said
+    as "[verb] A on B" or "[verb] A on it": the wording the model was trained on), ``repeated``."""
+
+    placements: tuple[tuple[Said, Said], ...]
+    kept: tuple[Said, ...] = ()
+    plain: bool = False
+    repeated: str = ""  #: a colour named twice in one tower or chain (the tower would loop), or ""
+
+
+@lru_cache(maxsize=1)
+def _parser():
+    from importlib import resources
+
+    from lark import Lark
+    from lark.lexer import Lexer, Token as LarkToken
+
+    class _Classes(Lexer):
+        """The tokens are lexed already: each becomes the terminal of its class, valued by its index."""
+
+        def __init__(self, lexer_conf: Any) -> None:
+            pass
+
+        def lex(self, data: Any):  # type: ignore[override]
+            for k, tok in enumerate(data):
+                yield LarkToken(tok.cls.upper(), str(k))
+
+    text = resources.files("dreamplan.language").joinpath("grammar.lark").read_text(encoding="utf-8")
+    return Lark(text, parser="earley", lexer=_Classes, ambiguity="explicit")
+
+
+def _derivations(tree: Any) -> list[Any]:
+    from lark.visitors import CollapseAmbiguities
+
+    return CollapseAmbiguities().transform(tree)
+
+
+def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
+    """The reading of ``tokens`` (filler left out by the caller); raises :class:`GrammarError`
+    when they are not one request, or when two derivations mean different placements."""
+    from lark.exceptions import LarkError
+
+    toks = list(tokens)
+    if any(t.cls not in TERMINALS for t in toks):
+        raise GrammarError("words outside the grammar: " + ", ".join(t.said for t in toks if t.cls not in TERMINALS))
+    while toks and toks[-1].cls == "sep":
+        toks.pop()
+    while toks and toks[0].cls == "sep":
+        toks.pop(0)
+    if not toks:
+        raise GrammarError("nothing to read")
+    try:
+        tree = _parser().parse(toks)
+    except LarkError as e:
+        raise GrammarError(str(e).splitlines()[0]) from None
+    readings = {_Meaning(toks).reading(t) for t in _derivations(tree)}
+    if len(readings) != 1:
+        raise GrammarError("the sentence can be read in more than one way")
+    return readings.pop()
+
+
+class _Meaning:
+    """Tree -> :class:`Reading` (the tokens the tree's leaves index)."""
+
+    def __init__(self, toks: list[Token]) -> None:
+        self.toks = toks
+
+    def reading(self, tree: Any) -> Reading:
+        steps = [c for c in tree.children[0].children] if tree.children[0].data == "steps" else [tree.children[0]]
+        out: list[tuple[Said, Said]] = []
+        kept: list[Said] = []
+        plain = True
+        repeated = ""
+        for node in steps:
+            if not hasattr(node, "data") or node.data == "join":
+                continue
+            if node.data == "kept":
+                kept += self._refs(node)
+                continue
+            plain = plain and node.data in ("on_step", "top_step")
+            step = self._step(node)
+            if len(step) > 1:  # a tower or chain: each block once
+                named = [step[0][1].colour] + [a.colour for a, _ in step]
+                repeated = repeated or next((c for c in named if named.count(c) > 1), "")
+            out += step
+        return Reading(tuple(out), tuple(kept), plain, repeated)
+
+    def _said(self, ref: Any) -> Said:
+        leaves = [self.toks[int(t.value)] for t in ref.children]
+        colour = next(t for t in leaves if t.cls in ("colour", "thing"))
+        return Said(colour.value, " ".join(t.said for t in leaves))
+
+    def _refs(self, node: Any) -> list[Said]:
+        return [self._said(c) for c in node.children if hasattr(c, "data") and c.data == "ref"]
+
+    def _step(self, node: Any) -> list[tuple[Said, Said]]:
+        r = self._refs(node)
+        kind = node.data
+        if kind in ("on_step", "arrow_step", "go_step", "want_on"):
+            return [(r[0], r[1])]
+        if kind in ("top_step", "go_top"):
+            return [(r[0], PREVIOUS)]
+        if kind in ("want_under", "gets_step", "with_step"):
+            return [(r[1], r[0])]
+        if kind in ("on_chain", "arrow_chain", "tower_from_top"):
+            return _upwards(r[::-1])
+        if kind == "under_chain":
+            return _upwards(r)
+        if kind in ("tower_up", "tower_ends_on_top"):
+            return _upwards(self._listed(node))
+        if kind == "tower_down":
+            return _upwards(self._listed(node)[::-1])
+        if kind == "narrative":
+            return self._narrative(node, r[0])
+        raise GrammarError(f"no meaning for {kind}")  # pragma: no cover - every rule has one
+
+    def _listed(self, node: Any) -> list[Said]:
+        lst = next(c for c in node.children if hasattr(c, "data") and c.data == "listed")
+        return self._refs(lst)
+
+    def _narrative(self, node: Any, held: Said) -> list[tuple[Said, Said]]:
+        """The hand takes ``held``; the destination is the block it is moved to or lowered
+        onto, the same one each time it is said; moved only "to" or "above" a block, the
+        hand must then lower or let go."""
+        places: list[Said] = []
+        lowered_after = False
+        for m in node.children:
+            if not hasattr(m, "data") or m.data == "link":
+                continue
+            refs = self._refs(m)
+            if m.data in ("move_to", "lower") and refs:
+                places += refs
+                lowered_after = m.data == "lower" or any(self.toks[int(t.value)].cls == "on" for t in m.children
+                                                         if not hasattr(t, "data"))
+            elif m.data in ("lower", "release", "set_down"):
+                lowered_after = lowered_after or bool(places)
+        if not places or len({p.colour for p in places}) != 1 or not lowered_after:
+            raise GrammarError("the hand's destination is not one block it is lowered onto")
+        return [(held, places[-1])]
+
+
+def _upwards(bottom_first: list[Said]) -> list[tuple[Said, Said]]:
+    """A tower listed from the bottom: each block on the one below, bottom storey first."""
+    if len(bottom_first) < 2:
+        raise GrammarError("a tower of one block")
+    return [(bottom_first[k + 1], bottom_first[k]) for k in range(len(bottom_first) - 1)]

@@ -1,0 +1,196 @@
+"""What a sentence means: the one contract between the language front end and the verdict.
+
+:func:`read` is the front door. The sentence is tokenized once
+(:func:`dreamplan.language.tokens.tokenize`: lexicon classes, spelling corrected towards
+the lexicon), then, in this order:
+
+1. **speech act**: a word of the lexicon's ``acts`` ("imagine", "wise", "yesterday",
+   "otherwise") makes it a hypothetical, a question whether to, a report of the past or
+   a fallback: refused (:class:`Refusal`), whatever else it says;
+2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
+   request gives the placements in order and the blocks to keep;
+3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
+   of :mod:`dreamplan.language.understanding` (properties such as "the leftmost block",
+   self-repairs, negations, conditions), whose verdict kind and reason are kept;
+4. **consistency**: a tower or chain that names a block twice (it would loop), more
+   placements than the planner does, and a block to keep that a placement moves or
+   uses, are refused.
+
+A :class:`Meaning` is frozen; the verdict (:mod:`dreamplan.planner.verdict`) reads it
+alone. Each refusal is a :class:`Refusal` with one message template, filled with the
+person's own words as typed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+from dreamplan.language.grammar import GrammarError, Reading, parse
+from dreamplan.language.tokens import Tokens, tokenize
+from dreamplan.language.understanding import (
+    Reference, canonical_instruction, canonical_sequence, understand,
+)
+from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
+
+__all__ = ["SpeechAct", "Refusal", "Meaning", "read", "Reference", "canonical_instruction", "canonical_sequence"]
+
+
+class SpeechAct(Enum):
+    """What the sentence does: asks for placements, or something the robot must not act on."""
+
+    REQUEST = "request"
+    HYPOTHETICAL = "hypothetical"
+    QUESTION = "question"
+    REPORT = "report"
+    FALLBACK = "fallback"
+
+
+class Refusal(Enum):
+    """Why a sentence is not acted on: (verdict kind, message template). ``{said}``:
+    the person's words, as typed; ``{colour}``: a block's colour."""
+
+    HYPOTHETICAL = ("unsupported", "'{said}' supposes a placement rather than asking for one; nothing will move; "
+                                   "say what to do, for example 'put red on blue'")
+    QUESTION = ("unsupported", "'{said}' asks whether a placement would be right, not for the placement; nothing "
+                               "will move; if it should be done, say so, for example 'put red on blue'")
+    REPORT = ("unsupported", "'{said}' tells what was done, not what to do; nothing will move; say what to do, "
+                             "for example 'put red on blue'")
+    FALLBACK = ("unsupported", "'{said}' says what to do if something fails; the planner carries out one plan "
+                               "and cannot choose between plans; nothing will move; say one plan")
+    KEPT_MOVED = ("unsupported", "'{said}' keeps the {colour} block where it is, yet a placement moves it or "
+                                 "puts a block on it; nothing will move; say which it should be")
+    TOO_MANY = ("unsupported", "'{said}' asks for {count} placements; the planner does at most {most} in one "
+                               "instruction (a tower of all four blocks); say the first {most} and the rest "
+                               "afterwards")
+    CYCLE = ("impossible", "'{said}' puts the {colour} block under itself: no tower can be built that way")
+    RULES = ("", "{said}")  #: the rule-based reader's own kind and reason
+
+    @property
+    def verdict_kind(self) -> str:
+        return self.value[0]
+
+    def message(self, said: str, colour: str = "", count: int = 0) -> str:
+        return self.value[1].format(said=said, colour=colour, count=count, most=MAX_PLACEMENTS)
+
+
+_ACTS = {"act:hypothetical": (SpeechAct.HYPOTHETICAL, Refusal.HYPOTHETICAL),
+         "act:question": (SpeechAct.QUESTION, Refusal.QUESTION),
+         "act:report": (SpeechAct.REPORT, Refusal.REPORT),
+         "act:fallback": (SpeechAct.FALLBACK, Refusal.FALLBACK)}
+
+
+@dataclass(frozen=True)
+class Meaning:
+    """The sentence understood.
+
+    ``text``: as typed; ``act``: its :class:`SpeechAct`; ``placements``: (pick, place)
+    :class:`Reference` pairs in the order to do them (empty when there are none);
+    ``kept``: colours of blocks to leave where they are; ``refusal`` and ``reason``:
+    why it is not acted on (None and "" for a request; ``reason`` may also say why a
+    request is asked about); ``kind``: the verdict kind of a refusal ("unsupported",
+    "unknown", "impossible"), or "stack" / "ambiguous"; ``both_orders``: two blocks
+    named without saying which goes on which; ``model_readable``: the model can read the
+    sentence as typed (its training wording, the four colours, nothing corrected);
+    ``reader``: "grammar" or "rules"; ``corrections`` {said: read}; ``unknown_words``;
+    ``notes``: how it was read where that is not said word for word."""
+
+    text: str
+    act: SpeechAct = SpeechAct.REQUEST
+    placements: tuple[tuple[Reference, Reference], ...] = ()
+    kept: tuple[str, ...] = ()
+    refusal: Refusal | None = None
+    reason: str = ""
+    kind: str = "stack"
+    both_orders: bool = False
+    model_readable: bool = False
+    reader: str = "grammar"
+    corrections: dict[str, str] = field(default_factory=dict)
+    unknown_words: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @property
+    def pick(self) -> Reference | None:
+        return self.placements[0][0] if self.placements else None
+
+    @property
+    def place(self) -> Reference | None:
+        return self.placements[0][1] if self.placements else None
+
+    @property
+    def then(self) -> tuple[tuple[Reference, Reference], ...]:
+        """The placements after the first."""
+        return self.placements[1:]
+
+    @property
+    def refused(self) -> bool:
+        return self.refusal is not None
+
+    def as_dict(self) -> dict:
+        return {"act": self.act.value, "reader": self.reader, "kind": self.kind,
+                "refusal": None if self.refusal is None else self.refusal.name, "reason": self.reason,
+                "placements_read": [{"pick": a.as_dict(), "place": b.as_dict()} for a, b in self.placements],
+                "kept": list(self.kept), "both_orders": self.both_orders, "corrections": dict(self.corrections),
+                "unknown_words": list(self.unknown_words), "notes": list(self.notes)}
+
+
+_PREVIOUS = Reference(text="(the block placed before)", previous=True)
+
+
+def _refused(text: str, toks: Tokens, refusal: Refusal, said: str, colour: str = "",
+             act: SpeechAct = SpeechAct.REQUEST, count: int = 0, **kw: object) -> Meaning:
+    return Meaning(text, act, refusal=refusal, reason=refusal.message(said, colour, count), kind=refusal.verdict_kind,
+                   corrections=dict(toks.corrections), unknown_words=toks.unknown, **kw)  # type: ignore[arg-type]
+
+
+def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
+    def ref(s) -> Reference:
+        return _PREVIOUS if s.previous else Reference(colour_words=(s.colour,), text=s.text)
+
+    pairs = tuple((ref(a), ref(b)) for a, b in reading.placements)
+    colours = {s.colour for pair in reading.placements for s in pair if not s.previous}
+    readable = reading.plain and not toks.corrections and colours <= set(COLOURS)
+    return Meaning(text, placements=pairs, kept=tuple(k.colour for k in reading.kept), model_readable=readable,
+                   reader="grammar", corrections=dict(toks.corrections), unknown_words=toks.unknown)
+
+
+def _from_rules(text: str, toks: Tokens) -> Meaning:
+    p = understand(text)
+    kept = []
+    for i, t in enumerate(toks.tokens):  # blocks to keep, as the lexicon says them ("don't touch blue")
+        if t.cls == "leave":
+            nxt = next((u for u in toks.tokens[i + 1:] if u.cls not in ("det", "filler")), None)
+            if nxt is not None and nxt.cls == "colour":
+                kept.append(nxt.value)
+    refusal = Refusal.RULES if p.kind in ("unsupported", "unknown", "impossible") else None
+    return Meaning(text, placements=p.placements, kept=tuple(kept), refusal=refusal, reason=p.reason, kind=p.kind,
+                   both_orders=p.both_orders, model_readable=p.model_readable, reader="rules",
+                   corrections=dict(p.corrections), unknown_words=tuple(p.unknown_words), notes=tuple(p.notes))
+
+
+def read(text: str) -> Meaning:
+    """The :class:`Meaning` of ``text`` (see the module's docstring for the order of the steps)."""
+    toks = tokenize(text)
+    for t in toks.tokens:
+        if t.cls in _ACTS:
+            act, refusal = _ACTS[t.cls]
+            return _refused(text, toks, refusal, t.said, act=act)
+    words = [t for t in toks.tokens if t.cls != "filler"]
+    try:
+        reading = parse(words)
+    except GrammarError:
+        meaning = _from_rules(text, toks)
+    else:
+        if reading.repeated:
+            return _refused(text, toks, Refusal.CYCLE, text.strip(), reading.repeated)
+        meaning = _from_grammar(text, toks, reading)
+    if meaning.refused:
+        return meaning
+    used = {r.colour_words[0] for pair in meaning.placements for r in pair if r.explicit}
+    moved = [k for k in meaning.kept if k in used]
+    if moved:
+        return _refused(text, toks, Refusal.KEPT_MOVED, text.strip(), moved[0], placements=meaning.placements,
+                        reader=meaning.reader)
+    if len(meaning.placements) > MAX_PLACEMENTS:
+        return _refused(text, toks, Refusal.TOO_MANY, text.strip(), count=len(meaning.placements),
+                        placements=meaning.placements, reader=meaning.reader)
+    return meaning

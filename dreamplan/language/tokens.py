@@ -1,0 +1,204 @@
+"""The one tokenizer and spelling corrector: text -> the lexicon's classes.
+
+Each word or phrase of the text becomes one :class:`Token` whose class is its lexicon
+class (:mod:`dreamplan.language.lexicon`; phrases are matched longest first), ``colour``
+for a colour word (a block colour, a CSS or xkcd colour name, a shade and its colour:
+"light green", "sky blue"), ``thing`` for a colour name that is also a thing ("lemon"),
+or ``unknown``. A word the lexicon does not know is corrected towards the lexicon only,
+with rapidfuzz's optimal-string-alignment distance (a transposition costs 1): letters
+tripled ("yelllow"), two known words glued ("placeblue"), a shortened colour word (its
+letters kept in order: "ylw", "grn"), or one edit (two for words of 7 letters and more;
+a word of three letters only by a swap or a missing letter). A common English word
+(:func:`dreamplan.language.words.common_words`) is never read as another word."""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from dreamplan.language.lexicon import colour_name_rgb, lexicon
+from dreamplan.language.words import common_words
+from dreamplan.tasks import COLOURS
+
+__all__ = ["Token", "Tokens", "tokenize"]
+
+
+@dataclass(frozen=True)
+class Token:
+    """One word or phrase: ``cls`` (its lexicon class, ``colour``, ``thing`` or
+    ``unknown``), ``value`` (the word as read: the lexicon's entry, or the colour name
+    without spaces, "skyblue") and ``said`` (as typed)."""
+
+    cls: str
+    value: str
+    said: str
+
+
+@dataclass(frozen=True)
+class Tokens:
+    """The tokens of a text, its typo corrections {said: read} and unknown words (as said, in order)."""
+
+    tokens: tuple[Token, ...]
+    corrections: dict[str, str] = field(default_factory=dict)
+    unknown: tuple[str, ...] = ()
+
+    def classes(self) -> list[str]:
+        return [t.cls for t in self.tokens]
+
+
+_PIECES = re.compile(r"-->|->|=>|[→⇒⟶➔➜]|\.\.\.|--|[,;:.!?&]|[a-z0-9']+|\S")
+_SPELLINGS = {"dont": "don't", "doesnt": "doesn't", "cant": "can't", "wont": "won't", "im": "i'm", "id": "i'd",
+              "ill": "i'll", "thats": "that's", "youre": "you're", "whats": "what's", "lets": "let's"}
+
+
+def _normalised(text: str) -> list[str]:
+    """Lower case, accents and apostrophe kinds folded, hyphens between letters as spaces; the pieces."""
+    plain = "".join(ch for ch in unicodedata.normalize("NFKD", text) if not unicodedata.combining(ch)).lower()
+    plain = re.sub(r"[\u2018\u2019\u02bc`\u00b4]", "'", plain)
+    plain = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", plain)
+    return [_SPELLINGS.get(p, p) for p in _PIECES.findall(plain)]
+
+
+@lru_cache(maxsize=1)
+def _single_words() -> tuple[frozenset[str], tuple[str, ...]]:
+    """(every single word of the lexicon, the words a typo may be corrected to: colours first)."""
+    entries = lexicon().entries
+    singles = frozenset(w for w, c in entries.items() if " " not in w and w.isalpha() and not c.startswith("act:"))
+    # a typo is never read as politeness: "mat" is not "mate"
+    rest = sorted(w for w in singles if w not in COLOURS and len(w) >= 3 and entries[w] != "filler")
+    return singles, (*COLOURS, *rest)
+
+
+_INFLECTED = ("ing", "ed", "es", "s")
+
+
+def _stem(word: str) -> str | None:
+    """The lexicon's form of an inflected verb or a plural noun ("placed", "sitting", "cubes"), or None."""
+    entries = lexicon().entries
+    for suf in _INFLECTED:
+        if word.endswith(suf) and len(word) > len(suf) + 2:
+            stem = word[: -len(suf)]
+            for cand in (stem, stem + "e", stem[:-1] if len(stem) > 2 and stem[-1] == stem[-2] else ""):
+                if cand and entries.get(cand) in ("put", "pick", "lower", "noun", "go"):
+                    return cand
+    return None
+
+
+def _colour(words: list[str], i: int) -> tuple[int, str] | None:
+    """(words used, colour name) of the colour word starting at ``words[i]``: a shade and
+    a colour ("light green"), a two-word name ("sky blue"), or one name; or None."""
+    lex = lexicon()
+    w = words[i]
+    if i + 1 < len(words) and words[i + 1].isalpha():
+        pair = w + words[i + 1]
+        if (colour_name_rgb(pair) is not None or (lex.entries.get(w) == "shade" and words[i + 1] in COLOURS)) \
+                and lex.entries.get(words[i + 1]) not in ("noun", "coloured") \
+                and not (w in COLOURS and words[i + 1] in COLOURS):  # "blue green" is two blocks
+            return 2, pair if colour_name_rgb(pair) is not None else words[i + 1]
+    if w in COLOURS:
+        return 1, w
+    if w.isalpha() and lex.entries.get(w) is None and colour_name_rgb(w) is not None:
+        return 1, w
+    return None
+
+
+@lru_cache(maxsize=4096)
+def _corrected(word: str) -> tuple[str, ...] | None:
+    """The lexicon word(s) an unknown word is a typo of, or None."""
+    from rapidfuzz.distance import OSA
+    from rapidfuzz.process import extract
+
+    singles, targets = _single_words()
+    if not word.isalpha() or len(word) < 2:
+        return None
+    abbreviated = [c for c in COLOURS if c[0] == word[0] and len(word) < len(c) and _subsequence(word, c)]
+    if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation and not set(word) & set("aeiou"):
+        return (abbreviated[0],)  # a colour's consonants ("rd", "grn", "ylw"), even where also a word
+    if word in common_words():
+        return None
+    squeezed = re.sub(r"(.)\1\1+", r"\1\1", word)  # "yelllow" -> "yellow"
+    if squeezed != word and squeezed in singles:
+        return (squeezed,)
+    abbreviated = [c for c in COLOURS if c[0] == word[0] and len(word) < len(c) and _subsequence(word, c)]
+    if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation:
+        return (abbreviated[0],)
+    glued = [(word[:k], word[k:]) for k in range(2, len(word) - 1)
+             if word[:k] in singles and word[k:] in singles and lexicon().entries[word[:k]] != "filler"]
+    if len(glued) == 1:
+        return glued[0]
+    if len(word) < 3:
+        return None
+    limit = 1 if len(word) <= 6 else 2
+    found = extract(word, targets, scorer=OSA.distance, score_cutoff=limit, limit=None)
+    if not found:
+        return None
+    best = min(d for _, d, _ in found)
+    near = [w for w, d, _ in found if d == best]
+    if len(word) == 3:  # a three-letter word only by a swap or a missing letter ("rde", "gren"; never "bed")
+        near = [w for w in near if sorted(w) == sorted(word) or len(w) == 4]
+    colours = [w for w in near if w in COLOURS]
+    near = colours or near
+    same_class = len({lexicon().entries[w] for w in near}) == 1 and not colours
+    return (near[0],) if len(near) == 1 or same_class else None
+
+
+def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
+    """(class, words used) of the longest lexicon entry starting at ``words[i]`` that is
+    not a colour word (those are read by :func:`_colour`), or None."""
+    lex = lexicon()
+    for n in range(min(lex.longest, len(words) - i), 0, -1):
+        cls = lex.entries.get(" ".join(words[i:i + n]))
+        if cls is not None and cls != "colour":
+            if n == 1 and cls == "shade" and _colour(words, i) is not None:
+                return None
+            return cls, n
+    return None
+
+
+def _subsequence(short: str, long: str) -> bool:
+    it = iter(long)
+    return all(ch in it for ch in short)
+
+
+def tokenize(text: str) -> Tokens:
+    """The tokens of ``text`` (classes from the lexicon), its corrections and unknown words."""
+    lex = lexicon()
+    words = _normalised(text)
+    out: list[Token] = []
+    corrections: dict[str, str] = {}
+    unknown: list[str] = []
+    i = 0
+    while i < len(words):
+        found = _phrase(words, i)
+        if found is not None:
+            cls, n = found
+            out.append(Token(cls, " ".join(words[i:i + n]), " ".join(words[i:i + n])))
+            i += n
+            continue
+        col = _colour(words, i)
+        if col is not None:
+            k, name = col
+            said = " ".join(words[i:i + k])
+            cls = "thing" if name in lex.things else "colour"
+            out.append(Token(cls, name, said))
+            i += k
+            continue
+        w = words[i]
+        stem = _stem(w)
+        if stem is not None:
+            out.append(Token(lex.entries[stem], stem, w))
+            i += 1
+            continue
+        fix = _corrected(w)
+        if fix is not None:
+            corrections[w] = " ".join(fix)
+            for f in fix:
+                out.append(Token("colour" if f in COLOURS else lex.entries[f], f, w))
+            i += 1
+            continue
+        out.append(Token("unknown", w, w))
+        unknown.append(w)
+        i += 1
+    return Tokens(tuple(out), corrections, tuple(dict.fromkeys(unknown)))
