@@ -332,6 +332,8 @@ def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", image
            "seed": sim.seed, "scene": sim.source, "images": images}
     if verdict is not None:
         doc["verdict"] = verdict.as_dict()
+        if not verdict.ok and "placements" in doc:  # what the offered plan would do: never what runs
+            doc["reading_not_executed"] = doc.pop("placements")
         if verdict.unknown_words:
             doc["unknown_words"] = list(dict.fromkeys([*doc["unknown_words"], *verdict.unknown_words]))
     return doc

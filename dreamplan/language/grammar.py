@@ -1,10 +1,12 @@
 """The grammar (``grammar.lark``) run over the tokens of a sentence: placements in order.
 
-Written for lark's Earley parser: a grammar of natural phrasing is ambiguous by nature,
-and Earley keeps every derivation (``ambiguity="explicit"``), so a sentence whose
-derivations mean different placements is reported as such (a PEG parser such as
-parsimonious takes the first alternative that matches and would hide it). The lexer
-is the tokenizer (:mod:`dreamplan.language.tokens`): each terminal is a lexicon class.
+Parsed with lark's LALR(1) parser in strict mode: lark refuses to build a grammar in
+which one sentence could be derived two ways (a shift/reduce or reduce/reduce
+conflict), so ambiguity is caught when the grammar is written, not left to whichever
+alternative matches first (as a PEG parser such as parsimonious would: its ordered
+choice hides a second reading); and LALR parses in time linear in the sentence (well
+under a millisecond). The lexer is the tokenizer (:mod:`dreamplan.language.tokens`):
+each terminal is a lexicon class; runs of commas, "and" and "then" are one ``join``.
 
 :func:`parse` gives a :class:`Reading`: each placement a (pick, place) pair of
 :class:`Said` (a block named by a colour word, or the block moved just before), the
@@ -24,6 +26,9 @@ __all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
 TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
              "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
              "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing")
+_JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
+_NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
+_MOTIONS = ("lift", "move_to", "set_down", "lower", "release")  #: what the hand does in a narrative
 
 
 class GrammarError(ValueError):
@@ -72,22 +77,32 @@ def _parser():
             pass
 
         def lex(self, data: Any):  # type: ignore[override]
-            for k, tok in enumerate(data):
-                yield LarkToken(tok.cls.upper(), str(k))
+            for k, cls in data:
+                yield LarkToken(cls, str(k))
 
     text = resources.files("dreamplan.language").joinpath("grammar.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="earley", lexer=_Classes, ambiguity="explicit")
+    return Lark(text, parser="lalr", lexer=_Classes, strict=True)
 
 
-def _derivations(tree: Any) -> list[Any]:
-    from lark.visitors import CollapseAmbiguities
-
-    return CollapseAmbiguities().transform(tree)
+def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
+    """(token index, terminal) per terminal: runs of joiners as one JOIN, none where not needed."""
+    out: list[tuple[int, str]] = []
+    for k, t in enumerate(toks):
+        if t.cls in _JOINERS:
+            if not out or out[-1][1] != "JOIN":
+                out.append((k, "JOIN"))
+            continue
+        if t.cls in _NO_JOIN_BEFORE and out and out[-1][1] == "JOIN":
+            out.pop()
+        out.append((k, t.cls.upper()))
+    return [x for i, x in enumerate(out)
+            if not (x[1] == "JOIN" and ((i > 0 and out[i - 1][1] == "TOWER") or
+                                        (i + 1 < len(out) and out[i + 1][1].lower() in _NO_JOIN_BEFORE)))]
 
 
 def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
     """The reading of ``tokens`` (filler left out by the caller); raises :class:`GrammarError`
-    when they are not one request, or when two derivations mean different placements."""
+    when they are not one request."""
     from lark.exceptions import LarkError
 
     toks = list(tokens)
@@ -100,13 +115,10 @@ def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
     if not toks:
         raise GrammarError("nothing to read")
     try:
-        tree = _parser().parse(toks)
+        tree = _parser().parse(_terminals(toks))
     except LarkError as e:
         raise GrammarError(str(e).splitlines()[0]) from None
-    readings = {_Meaning(toks).reading(t) for t in _derivations(tree)}
-    if len(readings) != 1:
-        raise GrammarError("the sentence can be read in more than one way")
-    return readings.pop()
+    return _Meaning(toks).reading(tree)
 
 
 class _Meaning:
@@ -116,13 +128,16 @@ class _Meaning:
         self.toks = toks
 
     def reading(self, tree: Any) -> Reading:
-        steps = [c for c in tree.children[0].children] if tree.children[0].data == "steps" else [tree.children[0]]
+        top = tree.children[0]
+        steps = list(top.children) if top.data == "steps" else [top]
+        if top.data == "narrative":  # the placements and blocks to keep said after the hand's motions
+            steps += [c for c in top.children if hasattr(c, "data") and c.data not in _MOTIONS + ("ref",)]
         out: list[tuple[Said, Said]] = []
         kept: list[Said] = []
         plain = True
         repeated = ""
         for node in steps:
-            if not hasattr(node, "data") or node.data == "join":
+            if not hasattr(node, "data"):
                 continue
             if node.data == "kept":
                 kept += self._refs(node)
@@ -175,7 +190,7 @@ class _Meaning:
         places: list[Said] = []
         lowered_after = False
         for m in node.children:
-            if not hasattr(m, "data") or m.data == "link":
+            if not hasattr(m, "data") or m.data not in _MOTIONS:
                 continue
             refs = self._refs(m)
             if m.data in ("move_to", "lower") and refs:

@@ -137,13 +137,13 @@ _CUE_FILL = frozenset({"or", "the", "a", "that", "this", "one", "block", "cube",
 
 
 def _at(words: Sequence[str], i: int, phrase: tuple[str, ...]) -> bool:
-    return tuple(words[i:i + len(phrase)]) == phrase
+    return i < len(words) and words[i] == phrase[0] and tuple(words[i:i + len(phrase)]) == phrase
 
 
 def _find(words: Sequence[str], phrases: Sequence[tuple[str, ...]]) -> tuple[int, tuple[str, ...]] | None:
-    for i in range(len(words)):
+    for i, w in enumerate(words):
         for ph in phrases:
-            if _at(words, i, ph):
+            if ph[0] == w and _at(words, i, ph):
                 return i, ph
     return None
 

@@ -2,7 +2,7 @@
 
 Made from the instruction and the first observation only (no ground truth):
 :func:`decide` combines the parse of the instruction
-(:func:`dreamplan.language.understanding.understand`), what the camera sees in the
+(:func:`dreamplan.language.meaning.read`: the verdict reads only the meaning), what the camera sees in the
 first observation (:mod:`dreamplan.perception.blocks`: which blocks are there, their
 colours and image positions) and the model's pick / place distributions
 (:meth:`ImaginedPlan.role_probabilities`) into a :class:`Verdict`:
@@ -23,13 +23,17 @@ each other make the word ambiguous, none makes it impossible. Basic colour terms
 other categories ("purple", "orange", "brown", ...) never name one of these blocks.
 
 Tasks of several placements ("put red on blue, then green on red", towers, two
-stacks; :attr:`Parse.then`): every reading is a sequence of placements, each checked
+stacks; :attr:`Meaning.then`): every reading is a sequence of placements, each checked
 against the arrangement the camera sees in the first observation
 (:func:`seen_arrangement`) with :func:`dreamplan.tasks.sequence_problems`; a reading
 that cannot be done in order is dropped, and with none left the verdict is
 ``impossible`` with the problem as its reason. A single placement gets the same check,
 so "put blue on green" while red stands on blue is refused; in a flat scene no block
 is ever seen standing on another (a margin of half a block), so nothing changes there.
+
+The model is a second reader of what the grammar read in the model's own wording:
+where it knew every word and its plan's first placement is not the reading's, the
+verdict is ``ambiguous`` and says so (:func:`_second_reader`), never ``ok``.
 
 Each alternative carries its own plan: the model reads the instruction as said (with
 grounded colour words put in) when it can; when that plan does not carry out the
@@ -197,8 +201,13 @@ class Verdict:
         return self.alternatives[0] if self.alternatives else None
 
     def as_dict(self) -> dict[str, Any]:
+        """The verdict as JSON. For a verdict other than ok, each alternative's placements
+        are ``reading_not_executed``: a reading offered to choose, never what runs."""
+        alts = [a.as_dict() for a in self.alternatives]
+        if not self.ok:
+            alts = [{("reading_not_executed" if k == "placements" else k): v for k, v in a.items()} for a in alts]
         return {"kind": self.kind, "reason": self.reason,
-                "alternatives": [a.as_dict() for a in self.alternatives],
+                "alternatives": alts,
                 "grounding": dict(self.grounding), "corrections": dict(self.corrections),
                 "unknown_words": list(self.unknown_words), "scene_problems": list(self.scene_problems),
                 "parse": None if self.parse is None else self.parse.as_dict(),
@@ -605,6 +614,10 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         kind = "ambiguous"
         reason = (parse.reason or _ambiguity(parse)) + "; readings: " + ", ".join(
             f"{a.describe()} (p = {a.probability:.2f})" for a in alts)
+    second = _second_reader(raw_plan, said, alts[0].placements) if kind == "ok" and parse.reader == "grammar" \
+        else ""
+    if second:
+        kind, reason = "ambiguous", second + f"; readings: {alts[0].describe()} (p = {top:.2f})"
     if notes:
         reason += "; " + "; ".join(notes)
     if kind == "ok" and scene_problems:
@@ -612,6 +625,24 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         reason = "the scene looks unlike the scenes the planner was trained on: " + "; ".join(scene_problems) + \
             f" (the plan would {reason})"
     return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
+
+
+def _second_reader(raw_plan: "ImaginedPlan | None", said: str, reading: tuple[tuple[str, str], ...]) -> str:
+    """Why the model, reading the sentence as typed, disagrees with the meaning, or "":
+    the model is a second reader of what the grammar read in the model's own wording
+    (``Meaning.model_readable``: "[verb] A on B", the four colours, nothing corrected)
+    where it knew every word: its first placement (the first release of its plan)
+    differs from the reading's first placement. A plan that places nothing says nothing
+    of the sentence (the reading is planned from its canonical sentence as before).
+    Sentences read by the rule-based reader are not cross-read: the model misreads
+    wordings it was not trained on ("make a stack: blue at the bottom, ...")."""
+    if raw_plan is None or raw_plan.unknown_words:
+        return ""
+    made = raw_plan.placements()
+    if not made or tuple(made[0]) == tuple(reading[0]):
+        return ""
+    return (f"the model reads '{said}' as putting {made[0][0]} on {made[0][1]} first, the grammar as putting "
+            f"{reading[0][0]} on {reading[0][1]} first; say which is meant")
 
 
 def _left_open(parse: Meaning, all_options: list[tuple[tuple[str, str], ...]],
