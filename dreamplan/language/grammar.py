@@ -25,7 +25,7 @@ __all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
 #: lexicon classes the grammar reads (filler is left out before parsing)
 TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
              "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
-             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing")
+             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle")
 _JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
 _NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
 _MOTIONS = ("lift", "move_to", "set_down", "lower", "release")  #: what the hand does in a narrative
@@ -173,6 +173,9 @@ class _Meaning:
             return _upwards(r)
         if kind in ("tower_up", "tower_ends_on_top"):
             return _upwards(self._listed(node))
+        if kind == "tower_from_bottom":
+            storeys = [c for c in node.children if hasattr(c, "data") and c.data == "storey"]
+            return _upwards(r[:1] + [self._refs(c)[0] for c in storeys])
         if kind == "tower_down":
             return _upwards(self._listed(node)[::-1])
         if kind == "narrative":
