@@ -28,7 +28,7 @@ TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go",
              "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle")
 _JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
 _NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
-_MOTIONS = ("lift", "move_to", "set_down", "lower", "release")  #: what the hand does in a narrative
+_MOTIONS = ("hand_lifts", "hand_moves_to", "hand_sets_down", "hand_lowers", "hand_lets_go")  #: what the hand does in a narrative
 
 
 class GrammarError(ValueError):
@@ -196,11 +196,11 @@ class _Meaning:
             if not hasattr(m, "data") or m.data not in _MOTIONS:
                 continue
             refs = self._refs(m)
-            if m.data in ("move_to", "lower") and refs:
+            if m.data in ("hand_moves_to", "hand_lowers") and refs:
                 places += refs
-                lowered_after = m.data == "lower" or any(self.toks[int(t.value)].cls == "on" for t in m.children
+                lowered_after = m.data == "hand_lowers" or any(self.toks[int(t.value)].cls == "on" for t in m.children
                                                          if not hasattr(t, "data"))
-            elif m.data in ("lower", "release", "set_down"):
+            elif m.data in ("hand_lowers", "hand_lets_go", "hand_sets_down"):
                 lowered_after = lowered_after or bool(places)
         if not places or len({p.colour for p in places}) != 1 or not lowered_after:
             raise GrammarError("the hand's destination is not one block it is lowered onto")

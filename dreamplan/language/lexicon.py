@@ -27,12 +27,21 @@ class Lexicon:
     """``entries``: word or phrase (words separated by one space) -> class (a grammar
     terminal, or ``act:<speech act>``); ``longest``: the most words of any entry;
     ``things``: colour names that are also things (they name a block only before a
-    block's name); ``min_abbreviation``: the fewest letters of a shortened colour word."""
+    block's name); ``min_abbreviation``: the fewest letters of a shortened colour word;
+    ``sets``: named word sets the verdict reads ("other_basic_colours", "position_words",
+    "distance_words")."""
 
     entries: dict[str, str]
     longest: int
     things: frozenset[str]
     min_abbreviation: int
+    sets: dict[str, frozenset[str]]
+
+    @property
+    def classes(self) -> frozenset[str]:
+        """Every token class: the lexicon's, ``colour``, ``thing`` (a colour name that is also a
+        thing) and ``unknown``."""
+        return frozenset(self.entries.values()) | {"colour", "thing", "unknown"}
 
     def words_of(self, cls: str) -> frozenset[str]:
         """The single words (not phrases) of one class."""
@@ -53,8 +62,9 @@ def lexicon() -> Lexicon:
                 entries.setdefault(w, "act:" + act)
     for c in COLOURS:
         entries[c] = "colour"
+    sets = {k: frozenset(v["words"]) for k, v in doc["sets"].items() if k != "about"}
     return Lexicon(entries, max(len(w.split(" ")) for w in entries), frozenset(doc["thing_colours"]["words"]),
-                   int(doc["abbreviations"]["min_letters"]))
+                   int(doc["abbreviations"]["min_letters"]), sets)
 
 
 @lru_cache(maxsize=1)

@@ -66,7 +66,7 @@ import numpy as np
 
 from dreamplan.language.generator import WARM
 from dreamplan.language.lexicon import (
-    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, colour_name_rgb,
+    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, colour_name_rgb, lexicon,
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
@@ -85,11 +85,10 @@ MAX_ALTERNATIVES = 4  #: at most this many readings are offered
 MIN_ALTERNATIVE_P = 0.01  #: readings less probable than this are not offered
 CALIBRATION_FILE = Path(__file__).with_name("verdict_calibration.json")
 #: basic colour terms (Berlin and Kay) other than the blocks' four: they never name one of the blocks
-OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
+OTHER_BASIC = lexicon().sets["other_basic_colours"]
 #: words that pick a block by where it is (the model's distribution weighs what the camera leaves)
-POSITION_WORDS = frozenset({"leftmost", "rightmost", "side_left", "side_right", "nearest", "closest", "closer",
-                            "nearer", "farthest", "furthest", "farther"})
-_DISTANCE_WORDS = frozenset({"nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther"})
+POSITION_WORDS = lexicon().sets["position_words"]
+_DISTANCE_WORDS = lexicon().sets["distance_words"]
 _SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
 _NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
 #: a block counts as standing on another only when its top face is seen at least this much higher than the

@@ -1,0 +1,85 @@
+"""One lexicon: the front end (tokens, grammar, meaning, the verdict) lists no colour,
+block noun or verb of its own; the words are in dreamplan/language/lexicon.json, the
+block colours in dreamplan.tasks.COLOURS, the other colour names in the CSS and xkcd
+tables. Two kinds of module still list words, named here so that no third appears: the
+rule-based reader the grammar hands over to (understanding, guards, repairs,
+constraints, chains, patterns) and the training sentence generator (generator,
+verdict_families), whose words are the training data's."""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+from pathlib import Path
+
+import dreamplan
+from dreamplan.language.lexicon import colour_name_rgb, lexicon
+from dreamplan.tasks import COLOURS
+
+PKG = Path(dreamplan.__file__).parent
+FRONT_END = ["language/lexicon.py", "language/tokens.py", "language/grammar.py", "language/meaning.py",
+             "language/words.py", "language/vocab.py", "planner/verdict.py"]
+STILL_LISTING = {"understanding.py", "guards.py", "repairs.py", "constraints.py", "chains.py", "patterns.py",
+                 "generator.py", "verdict_families.py"}
+
+
+def _words() -> set[str]:
+    lex = lexicon()
+    out = set(COLOURS)
+    for cls in ("noun", "put", "pick", "lower", "release"):
+        out |= lex.words_of(cls)
+    return out
+
+
+def _word_lists(path: Path) -> list[str]:
+    """Where ``path`` lists two or more colours, block nouns or verbs: a set, list or tuple
+    of strings, a "...".split(), or a regular expression's alternatives ("red|green")."""
+    words, classes = _words(), lexicon().classes
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        items: list[str] = []
+        if isinstance(node, (ast.Set, ast.List, ast.Tuple)):
+            items = [e.value for e in node.elts if isinstance(e, ast.Constant) and isinstance(e.value, str)]
+            if items and all(i in classes for i in items):
+                continue  # the lexicon's class names ("put", "pick"), not words
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "split" \
+                and isinstance(node.func.value, ast.Constant) and isinstance(node.func.value.value, str):
+            items = node.func.value.value.split()
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and "|" in node.value:
+            items = [w for alt in re.findall(r"[a-z]+(?:\|[a-z]+)+", node.value) for w in alt.split("|")]
+        hit = sorted({i for i in items if i in words})
+        if len(hit) >= 2:
+            found.append(f"{path.name}:{node.lineno}: {hit[:5]}")
+    return found
+
+
+def test_the_front_end_lists_no_colour_noun_or_verb():
+    found = [f for rel in FRONT_END for f in _word_lists(PKG / rel)]
+    assert not found, found
+
+
+def test_only_the_named_modules_still_list_words():
+    listing = {p.name for p in (PKG / "language").glob("*.py") if _word_lists(p)}
+    assert listing <= STILL_LISTING, listing - STILL_LISTING
+    other = [f for p in PKG.rglob("*.py") if "language" not in p.parts and p.name != "tasks.py"
+             for f in _word_lists(p) if any(c in f for c in COLOURS)]
+    assert not other, other  # no colour list anywhere else in the package (tasks.COLOURS is their home)
+
+
+def test_the_grammar_names_classes_never_words():
+    text = (PKG / "language" / "grammar.lark").read_text(encoding="utf-8")
+    code = "\n".join(line.split("//")[0] for line in text.splitlines())
+    assert '"' not in code and "'" not in code  # no literal terminal: every terminal is a lexicon class
+    declared = {t for line in re.findall(r"%declare ([A-Z ]+)", code) for t in line.split()}
+    classes = {c.upper() for c in lexicon().classes if not c.startswith("act:")} | {"JOIN"}
+    assert declared <= classes, declared - classes
+
+
+def test_the_lexicon_file_takes_the_block_colours_from_tasks_and_the_rest_from_the_tables():
+    doc = json.loads((PKG / "language" / "lexicon.json").read_text(encoding="utf-8"))
+    listed = {w for spec in doc["classes"].values() for w in spec["words"]}
+    assert not listed & set(COLOURS)
+    assert {lexicon().entries[c] for c in COLOURS} == {"colour"}
+    assert all(colour_name_rgb(w) is not None for w in doc["thing_colours"]["words"])
+    assert colour_name_rgb("sky blue") is not None and colour_name_rgb("tomato") is not None

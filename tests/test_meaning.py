@@ -1,0 +1,128 @@
+"""The language front end (dreamplan.language: lexicon, tokens, grammar, meaning): what a
+person relies on -- typos read as meant and reported, forms of saying a placement read
+into the same placements, what must not run refused with the person's own words."""
+
+from __future__ import annotations
+
+import pytest
+
+from dreamplan.language.grammar import GrammarError, parse
+from dreamplan.language.meaning import Refusal, SpeechAct, read
+from dreamplan.language.tokens import tokenize
+
+R, G, Y, B = "red", "green", "yellow", "blue"
+
+
+def _placements(text: str) -> tuple[tuple[str, str], ...]:
+    m = read(text)
+    assert not m.refused, (text, m.reason)
+    return tuple((a.colour_words[0], b.colour_words[0] if b.colour_words else "(previous)") for a, b in m.placements)
+
+
+@pytest.mark.parametrize("said, read_as", [
+    ("ylw", "yellow"), ("grn", "green"), ("blu", "blue"), ("rd", "red"),  # a colour's letters kept, in order
+    ("yelllow", "yellow"), ("greeen", "green"),  # letters tripled / doubled
+    ("placeblue", "place blue"), ("onthe", "on the"),  # two known words glued
+    ("blcok", "block"), ("rde", "red"),  # one edit (a swap)
+])
+def test_typos_are_corrected_towards_the_lexicon_and_reported(said, read_as):
+    toks = tokenize(f"put {said} now")
+    assert toks.corrections == {said: read_as}
+
+
+@pytest.mark.parametrize("word", ["bed", "fellow", "book", "mat", "pace"])
+def test_a_common_english_word_is_never_read_as_another(word):
+    toks = tokenize(f"put red on the {word}")
+    assert word not in toks.corrections and word in toks.unknown
+
+
+@pytest.mark.parametrize("text, placements", [
+    ("green -> red", ((G, R),)),
+    ("red => blue, then green -> red", ((R, B), (G, R))),
+    ("yellow gets green on top", ((G, Y),)),
+    ("I want blue under red", ((R, B),)),
+    ("green with yellow on top", ((Y, G),)),
+    ("a tower of red on green on blue", ((G, B), (R, G))),  # said from the top, built from the bottom
+    ("make a stack: blue, then red, then green on top", ((R, B), (G, R))),
+    ("bottom to top: red, yellow, green", ((Y, R), (G, Y))),
+    ("top to bottom: red, yellow, green", ((Y, G), (R, Y))),
+    ("build a tower with blue at the foot, yellow in the middle, and red at the top", ((Y, B), (R, Y))),
+    ("take the red block in your hand and lift it off the table and move it to the blue block and lower it and "
+     "open your hand", ((R, B),)),
+    ("make a tower with the red block on top of the blue block", ((R, B),)),
+    ("put the sky block on the lemon one", (("sky", "lemon"),)),  # grounded in the image by the verdict
+])
+def test_ways_of_saying_placements_are_read_into_them_in_order(text, placements):
+    assert _placements(text) == placements
+    assert read(text).reader == "grammar"
+
+
+def test_a_placement_after_another_can_name_it_by_it_or_on_top():
+    m = read("put red on blue, then green on top")
+    assert m.placements[1][1].previous and m.placements[1][0].colour_words == (G,)
+
+
+@pytest.mark.parametrize("text, refusal, quoted", [
+    ("would it be wise to put red on blue?", Refusal.QUESTION, "would it be"),
+    ("is red on blue safe?", Refusal.QUESTION, "safe"),
+    ("imagine putting red on blue", Refusal.HYPOTHETICAL, "imagine"),
+    ("I already put red on blue", Refusal.REPORT, "already"),
+    ("put red on blue, otherwise on yellow", Refusal.FALLBACK, "otherwise"),
+    ("put red on blue, or if you can't, on green", Refusal.FALLBACK, "if you can't"),
+])
+def test_what_is_not_a_request_is_refused_quoting_the_words_that_say_so(text, refusal, quoted):
+    m = read(text)
+    assert m.refusal is refusal and m.act is not SpeechAct.REQUEST
+    assert f"'{quoted}'" in m.reason and "nothing will move" in m.reason
+
+
+@pytest.mark.parametrize("text, colour", [("red on blue on green on red", R), ("red -> blue -> red", R),
+                                          ("I want blue under red under blue", B)])
+def test_a_tower_that_names_a_block_twice_is_impossible_and_says_which(text, colour):
+    m = read(text)
+    assert m.refusal is Refusal.CYCLE and m.kind == "impossible" and f"the {colour} block" in m.reason
+
+
+@pytest.mark.parametrize("text", ["put red on blue but don't touch blue", "put red on blue and leave red alone",
+                                  "put red on blue without moving red"])
+def test_a_block_to_keep_that_a_placement_uses_is_refused(text):
+    assert read(text).refusal is Refusal.KEPT_MOVED
+
+
+def test_a_block_to_keep_that_no_placement_uses_is_kept():
+    m = read("put red on blue and leave green alone")
+    assert not m.refused and m.kept == (G,) and _placements("put red on blue and leave green alone") == ((R, B),)
+
+
+def test_more_placements_than_the_planner_does_are_refused_with_the_count():
+    m = read("red on blue, green on red, yellow on green, blue on yellow")
+    assert m.refusal is Refusal.TOO_MANY and "4 placements" in m.reason
+
+
+def test_refusal_messages_quote_the_sentence_as_typed():
+    m = read("RED -> BLUE -> RED")
+    assert "'RED -> BLUE -> RED'" in m.reason  # not the normalised "red -> blue -> red"
+
+
+def test_what_the_grammar_does_not_read_whole_goes_to_the_rule_based_reader():
+    m = read("put the leftmost block on the green one")
+    assert m.reader == "rules" and m.placements and m.placements[0][0].properties == ("leftmost",)
+    with pytest.raises(GrammarError):
+        parse([t for t in tokenize("put the leftmost block on the green one").tokens if t.cls != "filler"])
+
+
+def test_the_grammar_builds_only_when_no_sentence_has_two_derivations():
+    from lark import Lark
+    from lark.exceptions import GrammarError as LarkGrammarError
+
+    from dreamplan.language.grammar import _parser
+
+    assert _parser().options.parser == "lalr" and _parser().options.strict
+    with pytest.raises(LarkGrammarError):  # the same check refuses an ambiguous grammar
+        Lark("start: a | b\na: X Y?\nb: X\n%declare X Y", parser="lalr", lexer=_parser().options.lexer, strict=True)
+
+
+def test_the_meaning_as_json_names_its_reading_as_read_not_executed():
+    d = read("put red on blue").as_dict()
+    assert "placements" not in d and d["placements_read"][0]["pick"]["colour_words"] == [R]
+    assert d["act"] == "request" and d["refusal"] is None
