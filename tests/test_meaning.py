@@ -102,6 +102,8 @@ def test_more_placements_than_the_planner_does_are_refused_with_the_count():
 def test_refusal_messages_quote_the_sentence_as_typed():
     m = read("RED -> BLUE -> RED")
     assert "'RED -> BLUE -> RED'" in m.reason  # not the normalised "red -> blue -> red"
+    m = read("make a 3 block tower: red, green")  # the rule-based reader's reason, its quote as typed
+    assert m.reader == "rules" and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
 
 
 def test_what_the_grammar_does_not_read_whole_goes_to_the_rule_based_reader():

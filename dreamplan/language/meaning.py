@@ -22,6 +22,7 @@ person's own words as typed."""
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -153,6 +154,29 @@ def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
                    reader="grammar", corrections=dict(toks.corrections), unknown_words=toks.unknown)
 
 
+_NUMBERS = {"1": "one", "2": "two", "3": "three", "4": "four"}
+
+
+def _as_typed(reason: str, text: str) -> str:
+    """``reason`` with each quoted fragment of the rule-based reader's normalised text
+    ("'make a three block tower red green'") put back as the person typed it ("'make a 3
+    block tower: red, green'"): the words of the text, compared lower-cased, without
+    punctuation, a count as its word."""
+    spans = [(m.start(), m.end(), _NUMBERS.get(m.group().lower(), m.group().lower()))
+             for m in re.finditer(r"[\w']+", text)]
+
+    def typed(m: "re.Match[str]") -> str:
+        want = re.findall(r"[\w']+", m.group(1).lower())
+        if not want or m.group(1) in text:
+            return m.group(0)
+        for i in range(len(spans) - len(want) + 1):
+            if [w for _, _, w in spans[i:i + len(want)]] == want:
+                return "'" + text[spans[i][0]:spans[i + len(want) - 1][1]] + "'"
+        return m.group(0)
+
+    return re.sub(r"'([^']+)'", typed, reason)
+
+
 def _from_rules(text: str, toks: Tokens) -> Meaning:
     p = understand(text)
     kept = []
@@ -162,8 +186,8 @@ def _from_rules(text: str, toks: Tokens) -> Meaning:
             if nxt is not None and nxt.cls == "colour":
                 kept.append(nxt.value)
     refusal = Refusal.RULES if p.kind in ("unsupported", "unknown", "impossible") else None
-    return Meaning(text, placements=p.placements, kept=tuple(kept), refusal=refusal, reason=p.reason, kind=p.kind,
-                   both_orders=p.both_orders, model_readable=p.model_readable, reader="rules",
+    return Meaning(text, placements=p.placements, kept=tuple(kept), refusal=refusal,
+                   reason=_as_typed(p.reason, text), kind=p.kind, both_orders=p.both_orders, model_readable=p.model_readable, reader="rules",
                    corrections=dict(p.corrections), unknown_words=tuple(p.unknown_words), notes=tuple(p.notes))
 
 
