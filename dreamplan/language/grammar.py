@@ -148,6 +148,8 @@ class _Meaning:
                 named = [step[0][1].colour] + [a.colour for a, _ in step]
                 repeated = repeated or next((c for c in named if named.count(c) > 1), "")
             out += step
+        if out and (out[0][0].previous or out[0][1].previous):  # "green on top" with nothing placed before it
+            raise GrammarError("the first placement refers to a block placed before it")
         return Reading(tuple(out), tuple(kept), plain, repeated)
 
     def _said(self, ref: Any) -> Said:
