@@ -25,8 +25,6 @@ and more; transpositions count 1); accents are ignored ("blüe" reads as "blue")
 
 from __future__ import annotations
 
-import colorsys
-import json
 import re
 import unicodedata
 from collections.abc import Callable
@@ -34,6 +32,9 @@ from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 from dreamplan.language.words import common_words, edit_distance
+from dreamplan.language.lexicon import (  # noqa: F401  (re-exported: the rule-based reader's names)
+    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, _css_names, colour_name_rgb,
+)
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
 __all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MIN_NAMED_SATURATION",
@@ -42,10 +43,6 @@ __all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MA
 
 PARSE_KINDS = ("stack", "ambiguous", "impossible", "unsupported", "unknown")
 # grounding a colour word in the blocks the camera sees (dreamplan.planner.verdict.ground_colour)
-GROUND_MAX_HUE_DEG = 35.0  #: a colour word farther than this in hue from every block names none of them [deg]
-GROUND_MARGIN_DEG = 20.0  #: two blocks this close in hue distance to a colour word: the word is ambiguous [deg]
-MIN_NAMED_SATURATION = 0.35  #: paler colour words (white, grey, beige, azure) name none of the blocks
-MIN_NAMED_VALUE = 0.25  #: darker colour words (black) name none of the blocks
 
 
 # -- the lexicon ------------------------------------------------------------------------
@@ -147,39 +144,6 @@ LEXICON = frozenset(set(COLOURS) | _FILLER | _NOUNS | _PLURAL_NOUNS | _PRONOUNS 
                                    "right"})
 _COLOUR_MODIFIERS = {"light", "dark", "pale", "bright", "deep", "dull", "vivid", "pure", "medium", "brilliant",
                      "strong", "soft", "neon", "hot"}
-
-
-@lru_cache(maxsize=1)
-def _css_names() -> dict[str, tuple[int, int, int]]:
-    """CSS3 colour names (webcolors) -> RGB (0-255)."""
-    import webcolors
-
-    return {n: tuple(webcolors.name_to_rgb(n, spec=webcolors.CSS3)) for n in webcolors.names(webcolors.CSS3)}
-
-
-@lru_cache(maxsize=1)
-def _xkcd_names() -> dict[str, tuple[int, int, int]]:
-    """The xkcd colour survey's 949 names (what people called colours; CC0, file
-    ``xkcd_colours.json``) -> RGB (0-255), names without spaces or hyphens."""
-    from importlib import resources
-
-    doc = json.loads(resources.files("dreamplan.language").joinpath("xkcd_colours.json").read_text())
-    return {n.replace(" ", "").replace("-", "").replace("'", ""): tuple(int(h[i:i + 2], 16) for i in (1, 3, 5))
-            for n, h in doc["colours"].items()}
-
-
-def colour_name_rgb(word: str) -> tuple[int, int, int] | None:
-    """The RGB (0-255) of a colour name ("crimson", "sky blue", "scarlet"), or None: the
-    CSS3 table's colour where it names a vivid one, else the xkcd survey's (where the
-    CSS colour is pale or dark, "azure", or the name is not in CSS, "scarlet", "cobalt"),
-    else the CSS colour."""
-    key = word.replace(" ", "").replace("-", "").replace("'", "").lower()
-    css = _css_names().get(key)
-    if css is not None:
-        h, s, v = colorsys.rgb_to_hsv(*(c / 255.0 for c in css))
-        if s >= MIN_NAMED_SATURATION and v >= MIN_NAMED_VALUE:
-            return css
-    return _xkcd_names().get(key, css)
 
 
 @lru_cache(maxsize=1)

@@ -133,7 +133,7 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     name in sorted order is held out. Names containing a block colour word
     as a block colour ("darkred") are written as two words ("dark red")."""
     from dreamplan.perception.blocks import HUES
-    from dreamplan.language.understanding import (
+    from dreamplan.language.lexicon import (
         GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, _css_names,
     )
 
