@@ -2,6 +2,7 @@
 
     python benchmarks/everyday.py                # scenes of seeds 5 and 6
     python benchmarks/everyday.py --seeds 5,6,7,8 --json
+    python benchmarks/everyday.py --seeds 5,6,7,8 --corpus people.tsv
 
 Each instruction below was written by hand, as a person would type it, and is not
 produced by the generator; with it is what should happen: ``run`` with its (pick,
@@ -55,7 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="5,6")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--corpus", default=CORPUS_FILE.name,
+                    help="a file of tests/language/corpus/ (default everyday.tsv; people.tsv: the sentences as "
+                         "people speak)")
     a = ap.parse_args(argv)
+    cases = _cases(CORPUS_FILE.with_name(a.corpus))
     from dreamplan.planner.planner import Planner
     from dreamplan.planner.verdict import decide
     from dreamplan.sim.camera import CameraModel
@@ -66,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     for seed in (int(s) for s in a.seeds.split(",")):
         sim = load_scene(seed=seed)
         obs, cam = sim.observe(planner.size), CameraModel.from_sim(sim)
-        for text, want, reading in CASES:
+        for text, want, reading in cases:
             v = decide(planner, obs, text, camera=cam, images=False, plan_all=False)
             meant = _placements(reading)
             got = tuple(v.best.placements) if v.ok and v.best is not None else None
@@ -82,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     valid = [r for r in rows if r["want"] == "run"]
     refuse = [r for r in rows if r["want"] == "refuse"]
     tasks = [r for r in valid if r["task"]]
-    summary = {"instructions": len(CASES), "seeds": a.seeds, "commands": len(rows),
+    summary = {"corpus": a.corpus, "instructions": len(cases), "seeds": a.seeds, "commands": len(rows),
                "wrong_executions": sum(r["wrong_execution"] for r in rows),
                "refused_or_questioned": f"{sum(r['right'] for r in refuse)}/{len(refuse)}",
                "valid_executed_correctly": f"{sum(r['right'] for r in valid)}/{len(valid)}",

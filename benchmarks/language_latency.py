@@ -7,8 +7,11 @@ For each sentence of 20 words (written here, as people type them: the grammar's 
 and the rule-based reader's), the time of ``dreamplan.language.meaning.read`` (the
 meaning alone) and of ``dreamplan.planner.verdict.decide`` with no planner on the first
 observation of scene seed 5 (the meaning, what the camera sees, the readings and their
-feasibility; the model's own plan is timed by benchmarks/plan_latency.py). Caches are
-cleared before each call. Prints p50 and p95 in milliseconds; the target is p95 <= 5 ms.
+feasibility; the model's own plan is timed by benchmarks/plan_latency.py). The
+spelling corrector's cache is cleared before each call. Prints p50 and p95 in
+milliseconds, over all sentences and for those the grammar reads and those it leaves
+to the rule-based reader; the target is p95 <= 5 ms. Run it on one core
+(``taskset -c 0``) on an otherwise idle machine: other processes show in the p95.
 """
 
 from __future__ import annotations
@@ -46,17 +49,24 @@ def main(argv: list[str] | None = None) -> int:
     for s in SENTENCES:
         assert len(s.replace(",", " ").replace(":", " ").split()) == 20, (len(s.split()), s)
         decide(None, obs, s)  # load the lexicon, the colour tables and the parser once
-    rows = {}
+    readers = {s: meaning.read(s).reader for s in SENTENCES}
+    rows: dict[str, dict[str, float]] = {}
     for name, call in (("meaning", lambda s: meaning.read(s)), ("verdict", lambda s: decide(None, obs, s))):
-        times = []
+        times: dict[str, list[float]] = {"all": [], "grammar": [], "rules": []}
         for _ in range(a.repeats):
             for s in SENTENCES:
                 tokens._corrected.cache_clear()
                 t0 = time.perf_counter()
                 call(s)
-                times.append(1000 * (time.perf_counter() - t0))
-        rows[name] = {"p50_ms": round(_p(times, 0.5), 3), "p95_ms": round(_p(times, 0.95), 3), "calls": len(times)}
-    print(json.dumps({"sentences": len(SENTENCES), "words": 20, **rows}))
+                ms = 1000 * (time.perf_counter() - t0)
+                times["all"].append(ms)
+                times[readers[s]].append(ms)
+        for part, xs in times.items():
+            if xs:
+                rows[f"{name}_{part}"] = {"p50_ms": round(_p(xs, 0.5), 3), "p95_ms": round(_p(xs, 0.95), 3),
+                                          "calls": len(xs)}
+    print(json.dumps({"sentences": len(SENTENCES), "words": 20,
+                      "read_by": {r: sum(v == r for v in readers.values()) for r in ("grammar", "rules")}, **rows}))
     return 0
 
 
