@@ -380,6 +380,7 @@ class _FakePlan:
     made: tuple[tuple[str, str], ...]
     roles: tuple[dict[str, float], dict[str, float]] = ({}, {})
     steps: list = field(default_factory=list)
+    unknown_words: list = field(default_factory=list)
 
     def placements(self) -> list[tuple[str, str]]:
         return list(self.made)
@@ -440,9 +441,13 @@ def test_single_placement_plans_are_chosen_as_before(flat_scenes):
     v = decide(planner, obs, "red on blue please")
     assert v.kind == "ok" and v.best.instruction == "red on blue please" and v.best.carried_out
     assert v.best.placements == ((R, B),) and v.best.then == ()
-    planner = _FakePlanner(((G, B),))  # the model read it wrong: the canonical sentence is planned
+    planner = _FakePlanner(((G, B),))  # the model, a second reader, read it otherwise: asked, never ok
     v = decide(planner, obs, "red on blue please")
-    assert v.best.instruction == canonical_instruction(R, B) and v.best.carried_out
+    assert v.kind == "ambiguous" and "green on blue" in v.reason and "red on blue" in v.reason
+    assert v.best.instruction == canonical_instruction(R, B) and v.best.carried_out  # the reading's own plan
+    planner = _FakePlanner(((G, B),))  # a sentence not in the model's wording is not cross-read
+    v = decide(planner, obs, "red -> blue")
+    assert v.kind == "ok" and v.best.instruction == canonical_instruction(R, B) and v.best.carried_out
 
 
 def test_every_reading_of_an_open_role_gets_its_own_plan(flat_scenes):
