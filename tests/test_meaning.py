@@ -64,7 +64,13 @@ def test_a_placement_after_another_can_name_it_by_it_or_on_top():
 
 @pytest.mark.parametrize("text, refusal, quoted", [
     ("would it be wise to put red on blue?", Refusal.QUESTION, "would it be"),
-    ("is red on blue safe?", Refusal.QUESTION, "safe"),
+    ("is red on blue safe?", Refusal.QUESTION, "is red"),  # a question: "be" before a block
+    ("should red go on blue?", Refusal.QUESTION, "should red"),
+    ("The red block is on the blue block", Refusal.STATEMENT, "The red block is"),  # "be" after a block: as typed
+    ("red sits on blue", Refusal.STATEMENT, "sits"),
+    ("I think red on blue", Refusal.OPINION, "I think"),
+    ("red on blue when green is on yellow", Refusal.CONDITION, "when"),
+    ("thanks for putting red on blue", Refusal.REPORT, "thanks for"),
     ("imagine putting red on blue", Refusal.HYPOTHETICAL, "imagine"),
     ("I already put red on blue", Refusal.REPORT, "already"),
     ("put red on blue, otherwise on yellow", Refusal.FALLBACK, "otherwise"),

@@ -25,10 +25,12 @@ __all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
 #: lexicon classes the grammar reads (filler is left out before parsing)
 TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
              "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
-             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle")
+             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle",
+             "state")
 _JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
 _NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
-_MOTIONS = ("hand_lifts", "hand_moves_to", "hand_sets_down", "hand_lowers", "hand_lets_go")  #: what the hand does in a narrative
+#: what the hand does in a narrative
+_MOTIONS = ("hand_lifts", "hand_moves_to", "hand_sets_down", "hand_lowers", "hand_lets_go")
 
 
 class GrammarError(ValueError):
@@ -129,6 +131,8 @@ class _Meaning:
 
     def reading(self, tree: Any) -> Reading:
         top = tree.children[0]
+        if top.data == "tower":  # "I want" before the tower says nothing more
+            top = next(c for c in top.children if hasattr(c, "data"))
         steps = list(top.children) if top.data == "steps" else [top]
         if top.data == "narrative":  # the placements and blocks to keep said after the hand's motions
             steps += [c for c in top.children if hasattr(c, "data") and c.data not in _MOTIONS + ("ref",)]

@@ -5,8 +5,10 @@
 the lexicon), then, in this order:
 
 1. **speech act**: a word of the lexicon's ``acts`` ("imagine", "wise", "yesterday",
-   "otherwise") makes it a hypothetical, a question whether to, a report of the past or
-   a fallback: refused (:class:`Refusal`), whatever else it says;
+   "sits", "I think", "if", "otherwise"), an auxiliary before a block ("should red go
+   on blue?") or "be" after one ("red is on blue") makes it a hypothetical, a question,
+   a report of the past, a statement of how blocks stand, an opinion, a condition or a
+   fallback: refused (:class:`Refusal`), whatever else it says;
 2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
    request gives the placements in order and the blocks to keep;
 3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
@@ -43,6 +45,9 @@ class SpeechAct(Enum):
     HYPOTHETICAL = "hypothetical"
     QUESTION = "question"
     REPORT = "report"
+    STATEMENT = "statement"
+    OPINION = "opinion"
+    CONDITION = "condition"
     FALLBACK = "fallback"
 
 
@@ -56,6 +61,12 @@ class Refusal(Enum):
                                "will move; if it should be done, say so, for example 'put red on blue'")
     REPORT = ("unsupported", "'{said}' tells what was done, not what to do; nothing will move; say what to do, "
                              "for example 'put red on blue'")
+    STATEMENT = ("unsupported", "'{said}' tells how the blocks stand, not what to do; nothing will move; say what "
+                                "to do, for example 'put red on blue'")
+    OPINION = ("unsupported", "'{said}' says what someone thinks, not what to do; nothing will move; if it should be "
+                              "done, say so, for example 'put red on blue'")
+    CONDITION = ("unsupported", "'{said}' makes what to do depend on a condition, which the planner does not check; "
+                                "nothing will move; say only what to do, for example 'put red on blue'")
     FALLBACK = ("unsupported", "'{said}' says what to do if something fails; the planner carries out one plan "
                                "and cannot choose between plans; nothing will move; say one plan")
     KEPT_MOVED = ("unsupported", "'{said}' keeps the {colour} block where it is, yet a placement moves it or "
@@ -77,6 +88,9 @@ class Refusal(Enum):
 _ACTS = {"act:hypothetical": (SpeechAct.HYPOTHETICAL, Refusal.HYPOTHETICAL),
          "act:question": (SpeechAct.QUESTION, Refusal.QUESTION),
          "act:report": (SpeechAct.REPORT, Refusal.REPORT),
+         "act:statement": (SpeechAct.STATEMENT, Refusal.STATEMENT),
+         "act:opinion": (SpeechAct.OPINION, Refusal.OPINION),
+         "act:condition": (SpeechAct.CONDITION, Refusal.CONDITION),
          "act:fallback": (SpeechAct.FALLBACK, Refusal.FALLBACK)}
 
 
@@ -92,7 +106,8 @@ class Meaning:
     "unknown", "impossible"), or "stack" / "ambiguous"; ``both_orders``: two blocks
     named without saying which goes on which; ``model_readable``: the model can read the
     sentence as typed (its training wording, the four colours, nothing corrected);
-    ``reader``: "grammar" or "rules"; ``corrections`` {said: read}; ``unknown_words``;
+    ``reader``: "acts" (refused for its speech act), "grammar" or "rules";
+    ``corrections`` {said: read}; ``unknown_words``;
     ``notes``: how it was read where that is not said word for word."""
 
     text: str
@@ -139,7 +154,8 @@ _PREVIOUS = Reference(text="(the block placed before)", previous=True)
 
 def _refused(text: str, toks: Tokens, refusal: Refusal, said: str, colour: str = "",
              act: SpeechAct = SpeechAct.REQUEST, count: int = 0, **kw: object) -> Meaning:
-    return Meaning(text, act, refusal=refusal, reason=refusal.message(said, colour, count), kind=refusal.verdict_kind,
+    return Meaning(text, act, refusal=refusal, reason=_as_typed(refusal.message(said, colour, count), text),
+                   kind=refusal.verdict_kind,
                    corrections=dict(toks.corrections), unknown_words=toks.unknown, **kw)  # type: ignore[arg-type]
 
 
@@ -187,17 +203,41 @@ def _from_rules(text: str, toks: Tokens) -> Meaning:
                 kept.append(nxt.value)
     refusal = Refusal.RULES if p.kind in ("unsupported", "unknown", "impossible") else None
     return Meaning(text, placements=p.placements, kept=tuple(kept), refusal=refusal,
-                   reason=_as_typed(p.reason, text), kind=p.kind, both_orders=p.both_orders, model_readable=p.model_readable, reader="rules",
-                   corrections=dict(p.corrections), unknown_words=tuple(p.unknown_words), notes=tuple(p.notes))
+                   reason=_as_typed(p.reason, text), kind=p.kind, both_orders=p.both_orders,
+                   model_readable=p.model_readable, reader="rules", corrections=dict(p.corrections),
+                   unknown_words=tuple(p.unknown_words), notes=tuple(p.notes))
+
+
+_REF_START = ("det", "colour", "thing")  #: classes a block's name starts with
+_REF_END = ("colour", "thing", "noun")  #: classes a block's name ends with
+
+
+def _act(toks: Tokens) -> tuple[SpeechAct, Refusal, str] | None:
+    """The speech act of a sentence that is not a request, its refusal and the words that
+    say so: a word of the lexicon's acts; an auxiliary or "be" before a block ("should red
+    go on blue?", "is red on blue?": a question); "be" after a block ("red is on blue",
+    "red has been put on blue": how things are)."""
+    words = [t for t in toks.tokens if t.cls != "filler"]
+    for k, t in enumerate(words):
+        if t.cls in _ACTS:
+            return (*_ACTS[t.cls], t.said)
+        nxt = words[k + 1] if k + 1 < len(words) else None
+        if t.cls in ("modal", "be") and nxt is not None and nxt.cls in _REF_START:
+            return SpeechAct.QUESTION, Refusal.QUESTION, f"{t.said} {nxt.said}"
+        if t.cls == "be" and k > 0 and words[k - 1].cls in _REF_END:
+            j = k - 1
+            while j > 0 and words[j - 1].cls in _REF_START + _REF_END + ("coloured",):
+                j -= 1
+            return SpeechAct.STATEMENT, Refusal.STATEMENT, " ".join(w.said for w in words[j:k + 1])
+    return None
 
 
 def read(text: str) -> Meaning:
     """The :class:`Meaning` of ``text`` (see the module's docstring for the order of the steps)."""
     toks = tokenize(text)
-    for t in toks.tokens:
-        if t.cls in _ACTS:
-            act, refusal = _ACTS[t.cls]
-            return _refused(text, toks, refusal, t.said, act=act)
+    act = _act(toks)
+    if act is not None:
+        return _refused(text, toks, act[1], act[2], act=act[0], reader="acts")
     words = [t for t in toks.tokens if t.cls != "filler"]
     try:
         reading = parse(words)

@@ -58,7 +58,13 @@ def _normalised(text: str) -> list[str]:
     plain = "".join(ch for ch in unicodedata.normalize("NFKD", text) if not unicodedata.combining(ch)).lower()
     plain = re.sub(r"[\u2018\u2019\u02bc`\u00b4]", "'", plain)
     plain = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", plain)
-    return [_SPELLINGS.get(p, p) for p in _PIECES.findall(plain)]
+    out: list[str] = []
+    for p in _PIECES.findall(plain):
+        p = _SPELLINGS.get(p, p)
+        stem = p[:-2] if p.endswith("'s") else ""
+        # "red's on blue": the block and "is" (a possessive, "blue's side", is no block's name either)
+        out += [stem, "is"] if stem and (stem in COLOURS or lexicon().entries.get(stem) == "noun") else [p]
+    return out
 
 
 @lru_cache(maxsize=1)
@@ -124,8 +130,8 @@ def _corrected(word: str) -> tuple[str, ...] | None:
     abbreviated = [c for c in COLOURS if c[0] == word[0] and len(word) < len(c) and _subsequence(word, c)]
     if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation:
         return (abbreviated[0],)
-    glued = [(word[:k], word[k:]) for k in range(2, len(word) - 1)
-             if word[:k] in singles and word[k:] in singles and lexicon().entries[word[:k]] != "filler"]
+    glued = [(word[:k], word[k:]) for k in range(2, len(word) - 1)  # politeness glued only whole ("pleaseput")
+             if word[:k] in singles and word[k:] in singles and (lexicon().entries[word[:k]] != "filler" or k >= 4)]
     if len(glued) == 1:
         return glued[0]
     if len(word) < 3:
