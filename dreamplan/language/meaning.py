@@ -5,10 +5,10 @@
 the lexicon), then, in this order:
 
 1. **speech act**: a word of the lexicon's ``acts`` ("imagine", "wise", "yesterday",
-   "sits", "I think", "if", "otherwise"), an auxiliary before a block ("should red go
+   "sits", "I think", "if", "on second thought", "otherwise"), an auxiliary before a block ("should red go
    on blue?") or "be" after one ("red is on blue") makes it a hypothetical, a question,
-   a report of the past, a statement of how blocks stand, an opinion, a condition or a
-   fallback: refused (:class:`Refusal`), whatever else it says;
+   a report of the past, a statement of how blocks stand, an opinion, a condition, a
+   take-back or a fallback: refused (:class:`Refusal`), whatever else it says;
 2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
    request gives the placements in order and the blocks to keep;
 3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
@@ -48,6 +48,7 @@ class SpeechAct(Enum):
     STATEMENT = "statement"
     OPINION = "opinion"
     CONDITION = "condition"
+    TAKE_BACK = "take back"
     FALLBACK = "fallback"
 
 
@@ -65,6 +66,8 @@ class Refusal(Enum):
                                 "to do, for example 'put red on blue'")
     OPINION = ("unsupported", "'{said}' says what someone thinks, not what to do; nothing will move; if it should be "
                               "done, say so, for example 'put red on blue'")
+    TAKEN_BACK = ("unsupported", "'{said}' takes back what was asked; nothing will move; say again only what to do, "
+                                 "for example 'put red on blue'")
     CONDITION = ("unsupported", "'{said}' makes what to do depend on a condition, which the planner does not check; "
                                 "nothing will move; say only what to do, for example 'put red on blue'")
     FALLBACK = ("unsupported", "'{said}' says what to do if something fails; the planner carries out one plan "
@@ -91,6 +94,7 @@ _ACTS = {"act:hypothetical": (SpeechAct.HYPOTHETICAL, Refusal.HYPOTHETICAL),
          "act:statement": (SpeechAct.STATEMENT, Refusal.STATEMENT),
          "act:opinion": (SpeechAct.OPINION, Refusal.OPINION),
          "act:condition": (SpeechAct.CONDITION, Refusal.CONDITION),
+         "act:take_back": (SpeechAct.TAKE_BACK, Refusal.TAKEN_BACK),
          "act:fallback": (SpeechAct.FALLBACK, Refusal.FALLBACK)}
 
 
