@@ -5,10 +5,11 @@
 the lexicon), then, in this order:
 
 1. **speech act**: a word of the lexicon's ``acts`` ("imagine", "wise", "yesterday",
-   "sits", "I think", "if", "on second thought", "otherwise"), an auxiliary before a block ("should red go
-   on blue?") or "be" after one ("red is on blue") makes it a hypothetical, a question,
-   a report of the past, a statement of how blocks stand, an opinion, a condition, a
-   take-back or a fallback: refused (:class:`Refusal`), whatever else it says;
+   "sits", "I think", "if", "on second thought", "otherwise"), an auxiliary before a
+   block ("should red go on blue?") or "be" after one ("red is on blue") makes it a
+   hypothetical, a question, a report of the past, a statement of how blocks stand, an
+   opinion, a condition, a take-back or a fallback: refused (:class:`Refusal`),
+   whatever else it says;
 2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
    request gives the placements in order and the blocks to keep;
 3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
