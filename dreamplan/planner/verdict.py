@@ -2,7 +2,7 @@
 
 Made from the instruction and the first observation only (no ground truth):
 :func:`decide` combines the parse of the instruction
-(:func:`dreamplan.language.understanding.understand`), what the camera sees in the
+(:func:`dreamplan.language.meaning.read`: the verdict reads only the meaning), what the camera sees in the
 first observation (:mod:`dreamplan.perception.blocks`: which blocks are there, their
 colours and image positions) and the model's pick / place distributions
 (:meth:`ImaginedPlan.role_probabilities`) into a :class:`Verdict`:
@@ -23,13 +23,17 @@ each other make the word ambiguous, none makes it impossible. Basic colour terms
 other categories ("purple", "orange", "brown", ...) never name one of these blocks.
 
 Tasks of several placements ("put red on blue, then green on red", towers, two
-stacks; :attr:`Parse.then`): every reading is a sequence of placements, each checked
+stacks; :attr:`Meaning.then`): every reading is a sequence of placements, each checked
 against the arrangement the camera sees in the first observation
 (:func:`seen_arrangement`) with :func:`dreamplan.tasks.sequence_problems`; a reading
 that cannot be done in order is dropped, and with none left the verdict is
 ``impossible`` with the problem as its reason. A single placement gets the same check,
 so "put blue on green" while red stands on blue is refused; in a flat scene no block
 is ever seen standing on another (a margin of half a block), so nothing changes there.
+
+The model is a second reader of what the grammar read in the model's own wording:
+where it knew every word and its plan's first placement is not the reading's, the
+verdict is ``ambiguous`` and says so (:func:`_second_reader`), never ``ok``.
 
 Each alternative carries its own plan: the model reads the instruction as said (with
 grounded colour words put in) when it can; when that plan does not carry out the
@@ -61,10 +65,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.language.generator import WARM
-from dreamplan.language.understanding import (
-    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, Parse, Reference,
-    canonical_sequence, colour_name_rgb, understand,
+from dreamplan.language.lexicon import (
+    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, colour_name_rgb, lexicon,
 )
+from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -81,11 +85,10 @@ MAX_ALTERNATIVES = 4  #: at most this many readings are offered
 MIN_ALTERNATIVE_P = 0.01  #: readings less probable than this are not offered
 CALIBRATION_FILE = Path(__file__).with_name("verdict_calibration.json")
 #: basic colour terms (Berlin and Kay) other than the blocks' four: they never name one of the blocks
-OTHER_BASIC = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray"})
+OTHER_BASIC = lexicon().sets["other_basic_colours"]
 #: words that pick a block by where it is (the model's distribution weighs what the camera leaves)
-POSITION_WORDS = frozenset({"leftmost", "rightmost", "side_left", "side_right", "nearest", "closest", "closer",
-                            "nearer", "farthest", "furthest", "farther"})
-_DISTANCE_WORDS = frozenset({"nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther"})
+POSITION_WORDS = lexicon().sets["position_words"]
+_DISTANCE_WORDS = lexicon().sets["distance_words"]
 _SIDE = 0.03  #: image-width fraction: blocks this close to the extreme all count as "the leftmost"
 _NEAR = 0.02  #: [m]: blocks this close to the nearest distance all count as "the nearest"
 #: a block counts as standing on another only when its top face is seen at least this much higher than the
@@ -181,7 +184,7 @@ class Verdict:
     kind: str
     reason: str
     alternatives: tuple[Alternative, ...] = ()
-    parse: Parse | None = None
+    parse: Meaning | None = None
     grounding: dict[str, str] = field(default_factory=dict)
     corrections: dict[str, str] = field(default_factory=dict)
     unknown_words: tuple[str, ...] = ()
@@ -197,8 +200,13 @@ class Verdict:
         return self.alternatives[0] if self.alternatives else None
 
     def as_dict(self) -> dict[str, Any]:
+        """The verdict as JSON. For a verdict other than ok, each alternative's placements
+        are ``reading_not_executed``: a reading offered to choose, never what runs."""
+        alts = [a.as_dict() for a in self.alternatives]
+        if not self.ok:
+            alts = [{("reading_not_executed" if k == "placements" else k): v for k, v in a.items()} for a in alts]
         return {"kind": self.kind, "reason": self.reason,
-                "alternatives": [a.as_dict() for a in self.alternatives],
+                "alternatives": alts,
                 "grounding": dict(self.grounding), "corrections": dict(self.corrections),
                 "unknown_words": list(self.unknown_words), "scene_problems": list(self.scene_problems),
                 "parse": None if self.parse is None else self.parse.as_dict(),
@@ -392,7 +400,7 @@ def _described_alike(pick: Reference, place: Reference) -> str:
     return ""
 
 
-def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
+def readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
              ) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
     """Every (pick, place) the parse allows in this scene, a reason when there is
     none, and the colour words grounded {word: colour}. ``positional``: let the
@@ -422,7 +430,7 @@ def readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
     return out, "", grounding
 
 
-def sequence_readings(parse: Parse, seen: dict[str, _Seen], positional: bool = True
+def sequence_readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
                       ) -> tuple[list[tuple[tuple[str, str], ...]], str, dict[str, str]]:
     """Every reading of the parse's placements in this scene (a tuple of (pick, place)
     per reading, in order; one pair for a single placement, the readings of
@@ -499,7 +507,7 @@ def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict
     return dict.fromkeys(COLOURS, 1.0)
 
 
-def reading_probabilities(parse: Parse, options: list[tuple[str, str]], pick_d: dict[str, float],
+def reading_probabilities(parse: Meaning, options: list[tuple[str, str]], pick_d: dict[str, float],
                           place_d: dict[str, float], temperature: float) -> np.ndarray:
     """Probability (len(options),) of each reading: per role the model's tempered
     distribution where the role is named by a property, uniform otherwise; the
@@ -511,7 +519,7 @@ def reading_probabilities(parse: Parse, options: list[tuple[str, str]], pick_d: 
     return scores / scores.sum()
 
 
-def _substituted(text: str, grounding: dict[str, str], parse: Parse) -> str:
+def _substituted(text: str, grounding: dict[str, str], parse: Meaning) -> str:
     """The instruction with each grounded colour word replaced by its block's colour."""
     out = text
     for word, colour in grounding.items():
@@ -536,10 +544,10 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     t0 = time.perf_counter()
     cal = calibration or _default_calibration()
     first = obs0 if obs0 is not None else obs
-    parse = understand(instruction)
+    parse = read(instruction)  # the meaning: all the verdict knows of the sentence
     base = dict(parse=parse, corrections=dict(parse.corrections), unknown_words=tuple(parse.unknown_words),
                 scene_problems=tuple(scene_problems))
-    if parse.kind in ("unsupported", "unknown", "impossible"):
+    if parse.refused:
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
     props = {w for a, b in parse.placements for w in (*a.properties, *b.properties)}
     # the blocks as seen standing out of the table (with the calibration), distances only when a word needs them
@@ -605,6 +613,10 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         kind = "ambiguous"
         reason = (parse.reason or _ambiguity(parse)) + "; readings: " + ", ".join(
             f"{a.describe()} (p = {a.probability:.2f})" for a in alts)
+    second = _second_reader(raw_plan, said, alts[0].placements) if kind == "ok" and parse.reader == "grammar" \
+        else ""
+    if second:
+        kind, reason = "ambiguous", second + f"; readings: {alts[0].describe()} (p = {top:.2f})"
     if notes:
         reason += "; " + "; ".join(notes)
     if kind == "ok" and scene_problems:
@@ -614,7 +626,25 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
 
 
-def _left_open(parse: Parse, all_options: list[tuple[tuple[str, str], ...]],
+def _second_reader(raw_plan: "ImaginedPlan | None", said: str, reading: tuple[tuple[str, str], ...]) -> str:
+    """Why the model, reading the sentence as typed, disagrees with the meaning, or "":
+    the model is a second reader of what the grammar read in the model's own wording
+    (``Meaning.model_readable``: "[verb] A on B", the four colours, nothing corrected)
+    where it knew every word: its first placement (the first release of its plan)
+    differs from the reading's first placement. A plan that places nothing says nothing
+    of the sentence (the reading is planned from its canonical sentence as before).
+    Sentences read by the rule-based reader are not cross-read: the model misreads
+    wordings it was not trained on ("make a stack: blue at the bottom, ...")."""
+    if raw_plan is None or raw_plan.unknown_words:
+        return ""
+    made = raw_plan.placements()
+    if not made or tuple(made[0]) == tuple(reading[0]):
+        return ""
+    return (f"the model reads '{said}' as putting {made[0][0]} on {made[0][1]} first, the grammar as putting "
+            f"{reading[0][0]} on {reading[0][1]} first; say which is meant")
+
+
+def _left_open(parse: Meaning, all_options: list[tuple[tuple[str, str], ...]],
                options: list[tuple[tuple[str, str], ...]]) -> str:
     """Why a reading is asked about although one is left: a block the instruction does
     not say ("put the block on yellow", "the middle block") that only what can be done
@@ -630,7 +660,7 @@ def _left_open(parse: Parse, all_options: list[tuple[tuple[str, str], ...]],
     return ""
 
 
-def _ambiguity(parse: Parse) -> str:
+def _ambiguity(parse: Meaning) -> str:
     assert parse.pick is not None and parse.place is not None
     if parse.both_orders:
         return "two blocks are named without saying which goes on which"
