@@ -77,8 +77,8 @@ class ControlResult:
     reached: the final pose is within the reach tolerances.
     position_error_m / rotation_error_rad: final grip-site error [m], [rad].
     planning_time_s: wall time spent planning [s]; execution_time_s: simulated time
-    spent moving [s]. trajectory: (T, 7) measured arm joint angles [rad], one row
-    per control period. message: why a goal was not reached ("" when reached).
+    spent moving [s]. trajectory: (T, n) measured arm joint angles [rad], one row
+    per control period (n: the robot's arm joints, 7 for both built-in robots). message: why a goal was not reached ("" when reached).
     note: what the controller did other than asked, e.g. a goal raised out of
     collision ("" when nothing). failure: why the goal was not reached,
     :attr:`FailureKind.NONE` exactly when ``reached`` is true.
@@ -95,10 +95,11 @@ class ControlResult:
     failure: FailureKind = FailureKind.NONE
 
 
-def result_problems(res: object) -> list[str]:
+def result_problems(res: object, n_joints: int = 7) -> list[str]:
     """What is wrong with ``res`` as a controller's result (empty: nothing).
 
-    A valid result is a :class:`ControlResult` with a finite (T, 7) trajectory,
+    A valid result is a :class:`ControlResult` with a finite (T, ``n_joints``) trajectory
+    (the robot's arm joints; pass ``sim.robot.n_joints``),
     finite non-negative errors and times, string message and note, a
     :class:`FailureKind`, ``failure`` NONE exactly when ``reached``, and a message
     whenever the goal was not reached.
@@ -108,10 +109,10 @@ def result_problems(res: object) -> list[str]:
     p = []
     try:
         traj = np.asarray(res.trajectory, dtype=float)
-        if traj.ndim != 2 or traj.shape[1] != 7 or len(traj) < 1 or not np.isfinite(traj).all():
-            p.append(f"trajectory must be a finite (T, 7) array, got shape {traj.shape}")
+        if traj.ndim != 2 or traj.shape[1] != n_joints or len(traj) < 1 or not np.isfinite(traj).all():
+            p.append(f"trajectory must be a finite (T, {n_joints}) array, got shape {traj.shape}")
     except (TypeError, ValueError):
-        p.append(f"trajectory must be a finite (T, 7) array, got {type(res.trajectory).__name__}")
+        p.append(f"trajectory must be a finite (T, {n_joints}) array, got {type(res.trajectory).__name__}")
     for f in ("position_error_m", "rotation_error_rad", "planning_time_s", "execution_time_s"):
         v = getattr(res, f)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
@@ -139,6 +140,11 @@ class Controller(abc.ABC):
     which ``--controller-option key=value`` reaches) and implement :meth:`execute`. A controller must
     not read object poses from the simulation beyond collision geometry; it must
     leave the simulation stepped forward in time, never reset it.
+
+    A controller works for any robot: it finds what it needs on the simulation it is
+    given (``sim.robot``, the :class:`~dreamplan.robots.description.RobotDescription`:
+    joint names, home posture, gripper; ``sim.kinematics``, ``sim.arm_q``,
+    ``sim.robot_geoms``, ``sim.finger_geoms``), never in constants of one arm.
     """
 
     name: ClassVar[str] = ""
@@ -223,10 +229,9 @@ def open_gripper(sim: "Sim", wait_s: float = 0.35) -> None:
 
 def apply_gripper(rec: Recorder, command: float, wait_s: float = 0.35) -> None:
     """Command the gripper and let the fingers move for ``wait_s`` simulated seconds."""
-    from dreamplan.sim.scene import GRIPPER_MAX_OPENING
     from dreamplan.sim.simulator import CONTROL_DT
 
-    if abs(rec.sim.data.ctrl[rec.sim.gripper_act] / GRIPPER_MAX_OPENING - command) < 1e-6:
+    if abs(rec.sim.gripper_command - command) < 1e-6:
         return
     rec.sim.command_gripper(command)
     rec.step(int(round(wait_s / CONTROL_DT)))

@@ -167,7 +167,7 @@ def execute_goal(sim: Sim, controller: Controller, pg: PoseGoal,
         kind, why = FailureKind.CONTROLLER_ERROR, _one_line(
             f"{who} raised {_describe(call.error)}")
     else:
-        problems = result_problems(call.value)
+        problems = result_problems(call.value, sim.robot.n_joints)
         kind, why = (FailureKind.CONTROLLER_ERROR, _one_line(f"{who} returned an invalid result: "
                                                              + "; ".join(problems))) if problems else (None, "")
     if kind is not None:

@@ -6,19 +6,18 @@ it (:func:`settle_scene`)."""
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
-from dreamplan.errors import SceneError
+from dreamplan.errors import DreamplanError, SceneError
+from dreamplan.robots.registry import resolve_robot
 from dreamplan.geometry import quat_from_yaw_top_down
 from dreamplan.sim.scene import (
-    ARM_JOINTS,
     CAMERA,
-    FINGER_JOINTS,
-    GRIP_SITE,
-    GRIPPER_ACTUATOR,
+    ROBOT_TEXT,
     block_body,
     look_from_spec,
     ARRANGEMENTS,
@@ -30,40 +29,73 @@ from dreamplan.sim.scene_checks import TABLE_GEOM, check_sim
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
+if TYPE_CHECKING:  # pragma: no cover
+    import mujoco
+
+    from dreamplan.robots.description import RobotDescription
+
 __all__ = ["SETTLE_S", "random_scene_xml", "resolve_look", "load_scene", "check_model", "settle_scene",
-           "default_camera_vector"]
+           "default_camera_vector", "compile_robot_scene", "scene_robot"]
 
 SETTLE_S = 1.0  #: simulated time a scene settles for with --settle [s]
 _NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
 
 
-def random_scene_xml(seed: int, look: "Look | str | None" = None, arrangement: str = "flat") -> str:
+def random_scene_xml(seed: int, look: "Look | str | None" = None, arrangement: str = "flat",
+                     robot: "RobotDescription | str | Path | None" = None) -> str:
     """Self-contained MJCF of the seeded scene, its ``start`` keyframe included, as it
     looks in ``look``: a :class:`Look`, or a look name of
     :func:`~dreamplan.sim.scene.look_from_spec` (``default``, ``random``, ``mixed``,
     ``held-out:FAMILY``, ``outside:FAMILY``); None is the default look.
     ``arrangement``: ``flat`` (every block on the table) or ``stacked`` (one tower of
-    two or three blocks), see :data:`~dreamplan.sim.scene.ARRANGEMENTS`."""
+    two or three blocks), see :data:`~dreamplan.sim.scene.ARRANGEMENTS`. ``robot``: a
+    description, a registered robot's name or the path of a robot TOML file
+    (:func:`~dreamplan.robots.registry.resolve_robot`; None: the capsule arm); its start
+    pose puts the grip point where the seed says, pointing down."""
     if seed < 0:
         raise SceneError(f"seed must be a non-negative integer, got {seed}")
     if arrangement not in ARRANGEMENTS:
         raise SceneError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(ARRANGEMENTS)}")
     look = resolve_look(seed, look)
-    mj = _mujoco()
+    robot = resolve_robot(robot)
     layout = sample_layout(seed, arrangement)
-    model = mj.MjModel.from_xml_string(scene_xml(layout))
-    sim = Sim(model, source="<build>", seed=seed)
+    sim = Sim(compile_robot_scene(scene_xml(layout, robot=robot), robot), source="<build>", seed=seed, robot=robot)
+    model = sim.model
     target = np.array(layout.start_grip)
     ik = sim.kinematics.solve(target, quat_from_yaw_top_down(layout.start_yaw), sim.kinematics.q_nominal,
                               rng=np.random.default_rng(seed))
-    if not ik.ok:  # pragma: no cover - the start box is inside the workspace by design
-        raise SceneError(f"seed {seed}: no arm start pose reaches {target.round(3).tolist()}")
+    if not ik.ok:
+        raise SceneError(f"seed {seed}: robot {robot.name!r} has no start pose putting its grip point at "
+                         f"{target.round(3).tolist()} m pointing down (the seeded start box); check its reach "
+                         "with: dreamplan robots check")
     qpos = sim.data.qpos.copy()
     qpos[sim.arm_qpos_adr] = ik.q
-    qpos[sim.finger_qpos_adr] = model.jnt_range[
-        [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in FINGER_JOINTS], 1
-    ]
-    return scene_xml(layout, qpos, look)
+    fj = [_mujoco().mj_name2id(model, _mujoco().mjtObj.mjOBJ_JOINT, n) for n in robot.gripper.finger_joints]
+    qpos[sim.finger_qpos_adr] = model.jnt_range[fj, 1]
+    ctrl = sim.data.ctrl.copy()
+    ctrl[sim.arm_act] = ik.q
+    ctrl[sim.gripper_act] = robot.gripper.open
+    return scene_xml(layout, qpos, look, robot, start_ctrl=ctrl)
+
+
+def compile_robot_scene(xml: str, robot: "RobotDescription") -> "mujoco.MjModel":
+    """The compiled model of a seeded scene's MJCF ``xml`` with ``robot`` in it; a robot
+    whose MJCF MuJoCo refuses, or that lacks what its description names, raises
+    :class:`~dreamplan.robots.description.RobotError` naming the robot's file."""
+    from dreamplan.robots.description import RobotError
+    from dreamplan.robots.mjcf import check_robot_model
+
+    mj = _mujoco()
+    try:
+        model = mj.MjModel.from_xml_string(xml)
+    except Exception as exc:
+        msg = " ".join(str(exc).strip().splitlines())[:400]
+        raise RobotError(f"robot {robot.source or robot.name}: MuJoCo cannot build a scene with its MJCF: {msg}") from exc
+    problems = check_robot_model(model, robot)
+    if problems:
+        raise RobotError(f"robot {robot.source or robot.name}: its MJCF lacks what its description names: "
+                         + "; ".join(problems))
+    return model
 
 
 def resolve_look(seed: int, look: "Look | str | None") -> Look:
@@ -76,32 +108,23 @@ def resolve_look(seed: int, look: "Look | str | None") -> Look:
     return look
 
 
-def check_model(model, source: str) -> None:
-    """Raise :class:`SceneError` naming everything ``model`` lacks that dreamplan needs."""
+def check_model(model, source: str, robot: "RobotDescription | None" = None) -> None:
+    """Raise :class:`SceneError` naming everything ``model`` lacks that dreamplan needs
+    (with ``robot``, default the capsule arm: every joint, actuator and site its
+    description names)."""
+    from dreamplan.robots.mjcf import check_robot_model
+
     mj = _mujoco()
 
     def has(kind, name: str) -> bool:
         return mj.mj_name2id(model, kind, name) >= 0
 
     O = mj.mjtObj
+    robot = resolve_robot(robot)
     problems: list[str] = []
-    missing_joints = [j for j in (*ARM_JOINTS, *FINGER_JOINTS) if not has(O.mjOBJ_JOINT, j)]
-    if missing_joints:
-        problems.append("joints " + ", ".join(missing_joints))
-    for j in ARM_JOINTS:
-        jid = mj.mj_name2id(model, O.mjOBJ_JOINT, j)
-        if jid >= 0 and model.jnt_type[jid] != mj.mjtJoint.mjJNT_HINGE:
-            problems.append(f"joint {j} must be a hinge")
-    for j in FINGER_JOINTS:
-        jid = mj.mj_name2id(model, O.mjOBJ_JOINT, j)
-        if jid >= 0 and model.jnt_type[jid] != mj.mjtJoint.mjJNT_SLIDE:
-            problems.append(f"joint {j} must be a slide")
-    missing_act = [a for a in (*(f"act_{j}" for j in ARM_JOINTS), GRIPPER_ACTUATOR)
-                   if not has(O.mjOBJ_ACTUATOR, a)]
-    if missing_act:
-        problems.append("actuators " + ", ".join(missing_act))
-    if not has(O.mjOBJ_SITE, GRIP_SITE):
-        problems.append(f"site {GRIP_SITE!r} (the gripper's grip point)")
+    robot_problems = check_robot_model(model, robot)
+    if robot_problems:
+        problems.append(f"robot {robot.name!r}'s " + ", ".join(robot_problems))
     if not has(O.mjOBJ_CAMERA, CAMERA):
         problems.append(f"camera {CAMERA!r}")
     tid = mj.mj_name2id(model, O.mjOBJ_GEOM, TABLE_GEOM)
@@ -155,13 +178,28 @@ def settle_scene(sim: Sim, seconds: float = SETTLE_S) -> None:
     sim.reset()
 
 
+def scene_robot(model) -> str | None:
+    """The robot name a scene file records in its custom text ``dreamplan_robot``
+    (:data:`~dreamplan.sim.scene.ROBOT_TEXT`), or None (the capsule arm)."""
+    mj = _mujoco()
+    tid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_TEXT, ROBOT_TEXT)
+    if tid < 0:
+        return None
+    adr, size = int(model.text_adr[tid]), int(model.text_size[tid])
+    return bytes(model.text_data[adr: adr + size]).split(b"\0")[0].decode("utf-8", "replace") or None
+
+
 def load_scene(*, seed: int | None = None, path: str | Path | None = None, settle: bool = False,
-               look: "Look | str | None" = None, arrangement: str = "flat") -> Sim:
+               look: "Look | str | None" = None, arrangement: str = "flat",
+               robot: "RobotDescription | str | Path | None" = None) -> Sim:
     """A ready :class:`Sim` from a seed or from a user's MJCF file (exactly one).
 
     ``look`` (seeded scenes only; a file carries its own look): see
     :func:`random_scene_xml`; None is the default look. ``arrangement`` (seeded
-    scenes only): ``flat`` or ``stacked`` (:func:`random_scene_xml`).
+    scenes only): ``flat`` or ``stacked`` (:func:`random_scene_xml`). ``robot``: the
+    arm in a seeded scene (:func:`random_scene_xml`; None: the capsule arm); for a file,
+    the robot its custom text names (:func:`scene_robot`) unless given here, a file
+    that names none holds the capsule arm.
 
     A file is refused (:class:`SceneError`) if it lacks what dreamplan needs or if a
     block is not where it could physically be (floating, under the table, tilted,
@@ -187,17 +225,26 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
                 raise SceneError(f"scene {p} has no body {', '.join(missing)}; {_NEEDS_BLOCKS} "
                                  f"(MuJoCo: {msg})") from exc
             raise SceneError(f"cannot read scene file {p}: {msg}") from exc
-        check_model(model, str(p))
-        sim = Sim(model, source=str(p), seed=None)
+        if robot is None:
+            named = scene_robot(model)
+            try:
+                robot = resolve_robot(named)
+            except DreamplanError as exc:
+                raise SceneError(f"scene {p} holds the robot {named!r}, which cannot be loaded ({exc}); "
+                                 "give its description with --robot FILE") from exc
+        desc = resolve_robot(robot)
+        check_model(model, str(p), desc)
+        sim = Sim(model, source=str(p), seed=None, robot=desc)
         if settle:
             settle_scene(sim)
         check_sim(sim)
         return sim
     assert seed is not None
     look = resolve_look(int(seed), look)
-    model = mj.MjModel.from_xml_string(random_scene_xml(int(seed), look, arrangement))
+    desc = resolve_robot(robot)
+    model = compile_robot_scene(random_scene_xml(int(seed), look, arrangement, desc), desc)
     source = f"seed:{seed}" + ("" if arrangement == "flat" else f":{arrangement}")
-    sim = Sim(model, source=source, seed=int(seed), look=look)
+    sim = Sim(model, source=source, seed=int(seed), look=look, robot=desc)
     if settle:
         settle_scene(sim)
     return sim

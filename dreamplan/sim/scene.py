@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from dreamplan.sim.look import (  # noqa: F401 (BLOCK_RGBA, CAMERA_FOVY re-expor
 )
 from dreamplan.tasks import EVAL_SEED_START
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.robots.description import RobotDescription
 
 __all__ = [
     "ARM_JOINTS",
@@ -61,16 +65,19 @@ __all__ = [
     "VIEW_MARGIN",
     "LOOK_DRAWS",
     "block_body",
+    "ROBOT_TEXT",
 ]
 
+# The capsule arm's names (dreamplan.robots.capsule_arm); other robots name their own
 ARM_JOINTS: tuple[str, ...] = tuple(f"joint{i}" for i in range(1, 8))
 FINGER_JOINTS: tuple[str, str] = ("finger_left", "finger_right")
 GRIPPER_ACTUATOR = "gripper"
 GRIP_SITE = "grip"
 CAMERA = "workspace"
 RENDER_NOISE_NUMERIC = "dreamplan_render_noise"  #: MJCF custom numeric holding the render noise std
+ROBOT_TEXT = "dreamplan_robot"  #: MJCF custom text naming a scene's robot (absent: the capsule arm)
 
-GRIPPER_MAX_OPENING = 0.04  #: slide of each finger when fully open [m]
+GRIPPER_MAX_OPENING = 0.04  #: slide of each finger when fully open [m] (the capsule arm's; the Panda's is the same)
 WORKSPACE_X = (0.30, 0.58)  #: block centres, x range [m]
 WORKSPACE_Y = (-0.20, 0.20)  #: block centres, y range [m]
 TABLE_BOX_CENTRE = (0.45, 0.0)  #: centre of the box the table centre is drawn from [m]
@@ -78,21 +85,6 @@ TABLE_BOX_SIZE = 0.50  #: side of that box [m]
 TABLE_HALF = (0.65, 0.65, 0.02)  #: table top half sizes [m]
 MIN_BLOCK_SPACING = 0.085  #: minimum centre distance between blocks [m]
 START_BOX = ((0.16, 0.30), (0.26, 0.38), (0.20, 0.30))  #: gripper start x, y, z [m]
-
-# (name, body offset along the parent's z [m], joint axis, range [rad], kp)
-_ARM = [
-    ("joint1", 0.06, "0 0 1", (-2.9, 2.9), 1500),
-    ("joint2", 0.27, "0 1 0", (-1.9, 1.9), 1500),
-    ("joint3", 0.16, "0 0 1", (-2.9, 2.9), 1000),
-    ("joint4", 0.16, "0 1 0", (-0.2, 2.9), 1000),
-    ("joint5", 0.19, "0 0 1", (-2.9, 2.9), 500),
-    ("joint6", 0.19, "0 1 0", (-2.2, 2.2), 500),
-    ("joint7", 0.07, "0 0 1", (-2.9, 2.9), 300),
-]
-_LINK_RADIUS = [0.055, 0.05, 0.045, 0.045, 0.04, 0.035, 0.03]
-# length of the link geom that follows each joint, up to the next joint [m]
-_LINK_LENGTH = [a[1] for a in _ARM[1:]] + [0.0]
-
 
 def block_body(colour: str) -> str:
     """MJCF body (and free joint) name of a block."""
@@ -316,41 +308,23 @@ def look_xml(look: Look) -> dict[str, str]:
     }
 
 
-def _arm_xml() -> str:
-    open_ = []
-    for i, (name, offset, axis, rng_, kp) in enumerate(_ARM):
-        r, length = _LINK_RADIUS[i], _LINK_LENGTH[i]
-        geom = (
-            f'<geom class="arm" type="capsule" fromto="0 0 0 0 0 {length:.4g}" size="{r}"/>'
-            if length > 0
-            else ""
-        )
-        open_.append(
-            f'<body name="link{i + 1}" pos="0 0 {offset}" gravcomp="1">'
-            f'<joint name="{name}" axis="{axis}" range="{rng_[0]} {rng_[1]}"/>'
-            f"{geom}"
-        )
-    hand = f"""
-      <geom class="arm" type="box" pos="0 0 0.02" size="0.025 0.06 0.015"/>
-      <geom class="arm" type="cylinder" pos="0 0 -0.005" size="0.03 0.012"/>
-      <site name="{GRIP_SITE}" pos="0 0 0.08" size="0.006" rgba="1 0 1 0.5" group="3"/>
-      <body name="finger_left_body" pos="0 0.010 0.035" gravcomp="1">
-        <joint name="finger_left" type="slide" axis="0 1 0" range="0 {GRIPPER_MAX_OPENING}"/>
-        <geom class="finger" type="box" pos="0 0 0.0275" size="0.012 0.006 0.0275"/>
-      </body>
-      <body name="finger_right_body" pos="0 -0.010 0.035" gravcomp="1">
-        <joint name="finger_right" type="slide" axis="0 -1 0" range="0 {GRIPPER_MAX_OPENING}"/>
-        <geom class="finger" type="box" pos="0 0 0.0275" size="0.012 0.006 0.0275"/>
-      </body>"""
-    return "\n".join(open_) + hand + "</body>" * len(_ARM)
+def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: Look | None = None,
+              robot: "RobotDescription | None" = None, start_ctrl: np.ndarray | None = None) -> str:
+    """Self-contained MJCF for ``layout`` as it looks in ``look`` (default: :meth:`Look.default`),
+    with ``robot`` (default: the capsule arm) standing at its base placement.
 
-
-def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: Look | None = None) -> str:
-    """Self-contained MJCF for ``layout`` as it looks in ``look`` (default: :meth:`Look.default`).
-
-    ``start_qpos`` (nq,) becomes the keyframe ``start`` (the episode's initial state).
+    ``start_qpos`` (nq,) and ``start_ctrl`` (nu,) become the keyframe ``start`` (the
+    episode's initial state; without ``start_ctrl``, the capsule arm's controls holding
+    ``start_qpos`` with the gripper open). A robot other than the capsule arm is named
+    in the custom text ``dreamplan_robot`` (:data:`ROBOT_TEXT`), so that loading the
+    file finds it again.
     """
+    from dreamplan.robots.capsule_arm import describe as _capsule
+    from dreamplan.robots.mjcf import robot_parts
+
     look = look or Look.default()
+    robot = robot or _capsule()
+    parts = robot_parts(robot)
     blocks = []
     h = BLOCK_SIZE / 2
     for colour in COLOURS:
@@ -363,35 +337,31 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: L
             f'<geom class="block" name="{block_body(colour)}" rgba="{_f(look.block_rgb(colour))} 1"/>'
             "</body>"
         )
-    actuators = "\n".join(
-        f'<position name="act_{name}" joint="{name}" kp="{kp}" kv="{0.04 * kp:.4g}" '
-        f'ctrlrange="{rng_[0]} {rng_[1]}"/>'
-        for name, _, _, rng_, kp in _ARM
-    )
     key = ("<!-- keyframe 'start': the arm's start pose. dreamplan reads only its arm and finger\n"
            "       entries; move a block by editing its <body pos> / quat above. -->\n  ") if start_qpos is not None else ""
-    key += f'<keyframe><key name="start" qpos="{_f(start_qpos)}" ctrl="{_f(_ctrl_for(start_qpos))}"/></keyframe>' if start_qpos is not None else ""
+    if start_qpos is not None:
+        ctrl = _ctrl_for(start_qpos) if start_ctrl is None else start_ctrl
+        key += f'<keyframe><key name="start" qpos="{_f(start_qpos)}" ctrl="{_f(ctrl)}"/></keyframe>'
     tx, ty = layout.table_xy
     lx = look_xml(look)
+    custom = lx["custom"]
+    if robot.name != _capsule().name:
+        custom += f'<custom><text name="{ROBOT_TEXT}" data="{robot.name}"/></custom>\n  '
+    bx, by = robot.base.position[:2]
+    defaults = parts.defaults + "\n    " if parts.defaults else ""
+    equality = f"  <equality>\n    {parts.equality}\n  </equality>\n" if parts.equality else ""
+    extra = parts.extra + "\n  " if parts.extra else ""
     return f"""<mujoco model="dreamplan_tabletop_seed{layout.seed}">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
-  {lx["custom"]}{lx["asset"]}<visual>
+  {custom}{lx["asset"]}<visual>
     <quality offsamples="0" shadowsize="0"/>
     {lx["headlight"]}
     <map znear="0.02" zfar="4"/>
   </visual>
   <default>
     <joint armature="0.05" damping="0.5"/>
-    <default class="arm">
-      <geom contype="4" conaffinity="1" rgba="0.78 0.78 0.80 1" density="600"/>
-    </default>
-    <default class="finger">
-      <joint armature="0.01" damping="2"/>
-      <geom contype="8" conaffinity="1" condim="4" friction="1.5 0.02 0.001" rgba="0.25 0.25 0.28 1"
-            solref="0.004 1" solimp="0.95 0.99 0.001" density="1500"/>
-    </default>
-    <default class="block">
+    {defaults}<default class="block">
       <geom type="box" size="{h} {h} {h}" contype="2" conaffinity="15" condim="4" friction="1 0.01 0.001"
             mass="0.05" solref="0.004 1" solimp="0.95 0.99 0.001"/>
     </default>
@@ -404,29 +374,20 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: L
     <geom name="floor" class="scenery" type="plane" pos="0 0 -0.75" size="3 3 0.1" {lx["floor"]}/>
     <geom name="table" type="box" pos="{tx:.6g} {ty:.6g} {-TABLE_HALF[2]}" size="{_f(TABLE_HALF)}"
           contype="1" conaffinity="0" {lx["table"]} friction="1 0.01 0.001"/>
-    <geom name="pedestal" class="scenery" type="cylinder" pos="0 0 -0.375" size="0.09 0.375" rgba="0.3 0.3 0.32 1"/>
+    <geom name="pedestal" class="scenery" type="cylinder" pos="{bx:.6g} {by:.6g} -0.375" size="0.09 0.375" rgba="0.3 0.3 0.32 1"/>
     {lx["camera"]}
-    <body name="base">
-      <geom class="arm" type="cylinder" pos="0 0 0.03" size="0.07 0.03"/>
-      {_arm_xml()}
-    </body>
+    {parts.body}
     {"".join(blocks)}
   </worldbody>
-  <equality>
-    <joint name="finger_coupling" joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0"
-           solref="0.004 1"/>
-  </equality>
-  <actuator>
-    {actuators}
-    <position name="{GRIPPER_ACTUATOR}" joint="finger_left" kp="1000" kv="20" ctrlrange="0 {GRIPPER_MAX_OPENING}"
-              forcerange="-15 15"/>
+{equality}  <actuator>
+    {parts.actuators}
   </actuator>
-  {key}
+  {extra}{key}
 </mujoco>
 """
 
 
 def _ctrl_for(qpos: np.ndarray) -> np.ndarray:
-    """Actuator controls that hold the arm at ``qpos`` (arm joints first) with the gripper open."""
+    """The capsule arm's actuator controls that hold it at ``qpos`` (arm joints first) with the gripper open."""
     q = np.asarray(qpos, dtype=float)
     return np.concatenate([q[: len(ARM_JOINTS)], [GRIPPER_MAX_OPENING]])

@@ -13,22 +13,14 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan.sim.kinematics import ArmKinematics
-from dreamplan.sim.scene import (
-    ARM_JOINTS,
-    CAMERA,
-    FINGER_JOINTS,
-    GRIP_SITE,
-    GRIPPER_ACTUATOR,
-    GRIPPER_MAX_OPENING,
-    RENDER_NOISE_NUMERIC,
-    block_body,
-)
+from dreamplan.sim.scene import CAMERA, RENDER_NOISE_NUMERIC, block_body
 from dreamplan.sim.camera import Observation, observe
 from dreamplan.tasks import COLOURS, BlockPose
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
+    from dreamplan.robots.description import RobotDescription
     from dreamplan.sim.look import Look
 
 __all__ = ["Sim", "Observation", "CONTROL_DT"]
@@ -43,11 +35,15 @@ class Sim:
     for a scene file). ``render_noise``: std of the gaussian noise added to every
     observation's RGB [grey levels of 255], read from the model's custom numeric
     ``dreamplan_render_noise`` (0 when absent); ``frames_observed``: observations made
-    since the last reset (the noise of frame k is seeded by (seed, k)).
+    since the last reset (the noise of frame k is seeded by (seed, k)). ``robot``: the
+    :class:`~dreamplan.robots.description.RobotDescription` of the arm in the scene
+    (None: the capsule arm); every handle below is found by its names.
     """
 
     def __init__(self, model: "mujoco.MjModel", *, source: str, seed: int | None,
-                 look: "Look | None" = None) -> None:
+                 look: "Look | None" = None, robot: "RobotDescription | None" = None) -> None:
+        from dreamplan.robots.capsule_arm import describe as _capsule
+
         mj = _mujoco()
         self._mj = mj
         self.model = model
@@ -55,28 +51,34 @@ class Sim:
         self.source = source
         self.seed = seed
         self.look = look
+        self.robot = robot = robot or _capsule()
         nid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_NUMERIC, RENDER_NOISE_NUMERIC)
         self.render_noise = float(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else 0.0
         self.frames_observed = 0
-        jid = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in ARM_JOINTS]
+        jid = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in robot.arm_joints]
         self.arm_qpos_adr = model.jnt_qposadr[jid].copy()
         self.arm_dof_adr = model.jnt_dofadr[jid].copy()
-        self.arm_act = np.array(
-            [mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, f"act_{n}") for n in ARM_JOINTS]
-        )
-        self.gripper_act = mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, GRIPPER_ACTUATOR)
-        fj = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in FINGER_JOINTS]
+        self.arm_act = np.array([mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, n) for n in robot.arm_actuators])
+        self.gripper_act = mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, robot.gripper.actuator)
+        fj = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, n) for n in robot.gripper.finger_joints]
         self.finger_qpos_adr = model.jnt_qposadr[fj].copy()
-        self.site = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, GRIP_SITE)
+        self._finger_range = model.jnt_range[fj].copy()  # (k, 2): closed, open
+        self.site = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, robot.site)
         self.camera = mj.mj_name2id(model, mj.mjtObj.mjOBJ_CAMERA, CAMERA)
         self.block_body = {c: mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, block_body(c)) for c in COLOURS}
         self.block_geom = {c: mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, block_body(c)) for c in COLOURS}
         self.block_qpos_adr = {
             c: int(model.jnt_qposadr[model.body_jntadr[b]]) for c, b in self.block_body.items()
         }
-        finger_bodies = {model.jnt_bodyid[j] for j in fj}
+        finger_bodies = {int(model.jnt_bodyid[j]) for j in fj}
         self.finger_geoms = {g for g in range(model.ngeom) if model.geom_bodyid[g] in finger_bodies}
-        self.kinematics = ArmKinematics(model, self.arm_qpos_adr, self.arm_dof_adr, self.site)
+        root = mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, _root_name(robot))
+        #: every body of the robot (its base and all bodies nested in it)
+        self.robot_bodies = {b for b in range(model.nbody) if _descends(model, b, root)}
+        #: every geom of the robot, fingers included
+        self.robot_geoms = {g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in self.robot_bodies}
+        self.kinematics = ArmKinematics(model, self.arm_qpos_adr, self.arm_dof_adr, self.site,
+                                        q_nominal=np.asarray(robot.home, float))
         self.n_substeps = max(1, int(round(CONTROL_DT / model.opt.timestep)))
         self.observers: list[Callable[[Sim], None]] = []
         self.reset()
@@ -95,7 +97,7 @@ class Sim:
             self.data.ctrl[:] = self.model.key_ctrl[key]
         else:
             self.data.ctrl[self.arm_act] = self.arm_q
-            self.data.ctrl[self.gripper_act] = GRIPPER_MAX_OPENING
+            self.data.ctrl[self.gripper_act] = self.robot.gripper.open
         mj.mj_forward(self.model, self.data)
 
     @property
@@ -105,26 +107,35 @@ class Sim:
 
     @property
     def arm_q(self) -> np.ndarray:
-        """Measured arm joint angles (7,) [rad]."""
+        """Measured arm joint angles (n,) [rad], n = the robot's arm joints (7 for both built-ins)."""
         return self.data.qpos[self.arm_qpos_adr].copy()
 
     @property
     def arm_command(self) -> np.ndarray:
-        """Commanded arm joint angles (7,) [rad]."""
+        """Commanded arm joint angles (n,) [rad]."""
         return self.data.ctrl[self.arm_act].copy()
 
     @property
     def gripper_opening(self) -> float:
-        """Measured finger opening in [0, 1] (0 closed, 1 fully open)."""
-        return float(np.clip(self.data.qpos[self.finger_qpos_adr].mean() / GRIPPER_MAX_OPENING, 0, 1))
+        """Measured finger opening in [0, 1] (0 closed, 1 fully open): the mean over the
+        finger joints of where each stands in its range."""
+        lo, hi = self._finger_range[:, 0], self._finger_range[:, 1]
+        return float(np.clip(np.mean((self.data.qpos[self.finger_qpos_adr] - lo) / (hi - lo)), 0, 1))
+
+    @property
+    def gripper_command(self) -> float:
+        """The current gripper command in [0, 1] (0 closed, 1 open)."""
+        g = self.robot.gripper
+        return float((self.data.ctrl[self.gripper_act] - g.closed) / (g.open - g.closed))
 
     def command_arm(self, q: np.ndarray) -> None:
-        """Set the arm's joint position targets (7,) [rad]."""
+        """Set the arm's joint position targets (n,) [rad]."""
         self.data.ctrl[self.arm_act] = q
 
     def command_gripper(self, g: float) -> None:
         """Set the gripper command in [0, 1] (0 closed, 1 open)."""
-        self.data.ctrl[self.gripper_act] = float(np.clip(g, 0.0, 1.0)) * GRIPPER_MAX_OPENING
+        grip = self.robot.gripper
+        self.data.ctrl[self.gripper_act] = grip.closed + float(np.clip(g, 0.0, 1.0)) * (grip.open - grip.closed)
 
     def step(self, periods: int = 1) -> None:
         """Advance ``periods`` control periods of ``CONTROL_DT``; after each, call every
@@ -174,3 +185,18 @@ class Sim:
         """Render the workspace camera. ``size``: image side [px], default the
         observation resolution in :mod:`dreamplan.sim.camera`."""
         return observe(self, size)
+
+
+def _root_name(robot: "RobotDescription") -> str:
+    from dreamplan.robots.mjcf import robot_parts
+
+    return robot_parts(robot).root
+
+
+def _descends(model: "mujoco.MjModel", body: int, root: int) -> bool:
+    """Whether ``body`` is ``root`` or nested in it."""
+    while body > 0:
+        if body == root:
+            return True
+        body = int(model.body_parentid[body])
+    return False

@@ -30,11 +30,13 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 class CollisionChecker:
-    """Is an arm configuration (7,) [rad] free of collisions, with safety margins?
+    """Is an arm configuration (n,) [rad] free of collisions, with safety margins?
 
-    Uses a copy of the model whose arm geoms carry ``arm_margin`` [m] and fingers
-    ``finger_margin`` [m]; only contacts that involve the robot or the held block
-    count. Geom pairs already touching in the start state (a block resting on the
+    Works for any robot: its geoms are those of the robot's bodies
+    (``sim.robot_geoms``). Uses a copy of the model whose arm geoms carry
+    ``arm_margin`` [m] and fingers ``finger_margin`` [m], except the geoms that fewer
+    than three arm joints move (the base and shoulder, which never approach the
+    table); only contacts that involve the robot or the held block count. Geom pairs already touching in the start state (a block resting on the
     table as it is lifted) count only once they get ``2 mm`` deeper than at the start.
     """
 
@@ -44,17 +46,22 @@ class CollisionChecker:
         self.sim = sim
         m = copy.copy(sim.model)
         body_of = m.geom_bodyid
-        names = [mj.mj_id2name(m, mj.mjtObj.mjOBJ_BODY, b) or "" for b in range(m.nbody)]
-        self.robot_geoms = set()
-        for g in range(m.ngeom):
-            bname = names[body_of[g]]
+        arm_joint_bodies = {int(m.jnt_bodyid[j]) for j in range(m.njnt) if int(m.jnt_qposadr[j]) in
+                            set(int(a) for a in sim.arm_qpos_adr)}
+
+        def moved_by(b: int) -> int:  # how many arm joints move body b
+            n = 0
+            while b > 0:
+                n += b in arm_joint_bodies
+                b = int(m.body_parentid[b])
+            return n
+
+        self.robot_geoms = set(sim.robot_geoms)
+        for g in self.robot_geoms:
             if g in sim.finger_geoms:
                 m.geom_margin[g] = finger_margin
-                self.robot_geoms.add(g)
-            elif bname.startswith("link") or bname == "base":
-                if bname not in ("base", "link1", "link2"):  # these never approach the table
-                    m.geom_margin[g] = arm_margin
-                self.robot_geoms.add(g)
+            elif moved_by(int(body_of[g])) >= 3:
+                m.geom_margin[g] = arm_margin
         self.model = m
         self.data = mj.MjData(m)
         self.data.qpos[:] = sim.data.qpos
@@ -112,6 +119,9 @@ class CollisionChecker:
 class RRTConnectController(Controller):
     """Joint-space RRT-connect (OMPL), executed through the joint position actuators.
 
+    Plans in the joint space of whatever robot the simulation holds (its arm joints and
+    their limits), with MuJoCo collision checks of that robot's geoms.
+
     time_limit_s: planning time limit [s]; simplify_s: path simplification budget [s];
     resolution: validity-checking resolution (fraction of the space's extent);
     max_joint_speed: peak joint speed of the executed path [rad/s]; goal_lift_m: when
@@ -164,7 +174,7 @@ class RRTConnectController(Controller):
                 kind = FailureKind.GOAL_IN_COLLISION
             else:
                 return ik.q, "", FailureKind.NONE
-            q_init = np.clip(sim.arm_q + rng.normal(0, 0.4, 7), kin.lower, kin.upper)
+            q_init = np.clip(sim.arm_q + rng.normal(0, 0.4, len(q_init)), kin.lower, kin.upper)
         return None, why, kind
 
     def _plan(self, sim: Sim, q_goal: np.ndarray, valid: CollisionChecker) -> tuple[list[np.ndarray] | None, str]:
