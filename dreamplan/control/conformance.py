@@ -11,12 +11,16 @@ dreamplan's own tests run it over every registered controller.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from dreamplan.control.base import (
     REACH_TOLERANCE_M, ControlResult, Controller, FailureKind, pose_error, result_problems,
 )
 from dreamplan.errors import PluginError
 from dreamplan.control.registry import validate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dreamplan.robots.description import RobotDescription
 
 __all__ = ["ConformanceError", "ConformanceReport", "check_controller"]
 
@@ -36,12 +40,15 @@ class ConformanceReport:
     unreachable_failure: FailureKind
 
 
-def _result_problems(res: object, label: str) -> list[str]:
-    return [f"{label}: {p}" for p in result_problems(res)]
+def _result_problems(res: object, label: str, n_joints: int) -> list[str]:
+    return [f"{label}: {p}" for p in result_problems(res, n_joints)]
 
 
-def check_controller(controller: type[Controller] | Controller, *, seed: int = 0) -> ConformanceReport:
-    """Run the controller on probe goals in a seeded scene; raise on any violation.
+def check_controller(controller: type[Controller] | Controller, *, seed: int = 0,
+                     robot: "RobotDescription | str | None" = None) -> ConformanceReport:
+    """Run the controller on probe goals in a seeded scene with ``robot`` (a description,
+    a registered name or a robot TOML path; None: the capsule arm); raise on any violation.
+    dreamplan's tests run it for every registered controller on every registered robot.
 
     Checks: the class declares ``name`` and a one-line ``description``; it is
     constructible without arguments; on a reachable goal (above a block, gripper
@@ -64,7 +71,7 @@ def check_controller(controller: type[Controller] | Controller, *, seed: int = 0
     except Exception as exc:
         raise ConformanceError(f"controller {cls.name!r} is not constructible without arguments: {exc}") from exc
 
-    sim = load_scene(seed=seed)
+    sim = load_scene(seed=seed, robot=robot)
     align = true_pose_goals(Goal("red", "blue"), sim.block_poses())[0]
     from dreamplan.tasks import PoseGoal
 
@@ -74,7 +81,7 @@ def check_controller(controller: type[Controller] | Controller, *, seed: int = 0
         res = ctrl.execute(sim, goal)
     except Exception as exc:
         raise ConformanceError(f"controller {cls.name!r} raised on a reachable goal: {exc!r}") from exc
-    problems = _result_problems(res, "reachable goal")
+    problems = _result_problems(res, "reachable goal", sim.robot.n_joints)
     if not problems:
         ep, _ = pose_error(sim, goal)
         if abs(ep - res.position_error_m) > 1e-3:
@@ -92,9 +99,10 @@ def check_controller(controller: type[Controller] | Controller, *, seed: int = 0
         raise ConformanceError(
             f"controller {cls.name!r} raised on an unreachable goal instead of reporting it: {exc!r}"
         ) from exc
-    problems += _result_problems(bad, "unreachable goal")
+    problems += _result_problems(bad, "unreachable goal", sim.robot.n_joints)
     if isinstance(bad, ControlResult) and bad.reached:
         problems.append("unreachable goal 3 m away reported as reached")
     if problems:
-        raise ConformanceError(f"controller {cls.name!r} fails conformance: " + "; ".join(problems))
+        on = "" if sim.robot.name == "capsule-arm" else f" with robot {sim.robot.name!r}"
+        raise ConformanceError(f"controller {cls.name!r} fails conformance{on}: " + "; ".join(problems))
     return ConformanceReport(cls.name, res.position_error_m, res.execution_time_s, bad.message, bad.failure)

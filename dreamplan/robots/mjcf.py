@@ -32,7 +32,7 @@ from dreamplan.robots.description import RobotDescription, RobotError
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
-__all__ = ["RobotParts", "robot_parts", "check_robot_model", "SCENE_CLASSES"]
+__all__ = ["RobotParts", "robot_parts", "robot_only_xml", "check_robot_model", "SCENE_CLASSES"]
 
 SCENE_CLASSES = ("block", "scenery")  #: default classes the scene defines itself
 _SECTIONS = ("compiler", "default", "asset", "worldbody", "actuator", "equality", "contact", "tendon", "sensor")
@@ -196,3 +196,13 @@ def check_robot_model(model: "mujoco.MjModel", desc: RobotDescription) -> list[s
     if mj.mj_name2id(model, O.mjOBJ_SITE, desc.site) < 0:
         problems.append(f"site {desc.site!r} (the grip point)")
     return problems
+
+
+def robot_only_xml(desc: RobotDescription) -> str:
+    """An MJCF document holding only ``desc``'s robot, placed as in a scene (no table,
+    blocks or camera): for inverse kinematics on the robot alone."""
+    p = robot_parts(desc)
+    defaults = f"<default>{p.defaults}</default>" if p.defaults else ""
+    equality = f"<equality>{p.equality}</equality>" if p.equality else ""
+    return (f'<mujoco model="{desc.name}-alone"><compiler angle="radian" autolimits="true"/>{defaults}'
+            f"<worldbody>{p.body}</worldbody>{equality}<actuator>{p.actuators}</actuator>{p.extra}</mujoco>")

@@ -87,10 +87,28 @@ class ArmKinematics:
         mj.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
         return np.vstack([self._jacp[:, self.dof_adr], self._jacr[:, self.dof_adr]])
 
+    def facing(self, xy: np.ndarray) -> np.ndarray:
+        """The nominal posture (n,) [rad] with the first arm joint turned so that the grip
+        site faces the point ``xy`` (2,) [m] as it faces its own direction at the nominal
+        posture; unchanged when the first joint's axis is not vertical."""
+        mj = self._mj
+        q = self.q_nominal.copy()
+        self.data.qpos[self.qpos_adr] = q
+        mj.mj_kinematics(self.model, self.data)
+        jid = int(np.where(self.model.jnt_qposadr == self.qpos_adr[0])[0][0])
+        axis, anchor = self.data.xaxis[jid], self.data.xanchor[jid]
+        if abs(float(axis[2])) < 0.99:
+            return q
+        grip = self.data.site_xpos[self.site_id]
+        turn = np.arctan2(xy[1] - anchor[1], xy[0] - anchor[0]) - np.arctan2(grip[1] - anchor[1], grip[0] - anchor[0])
+        q[0] += float(np.sign(axis[2])) * float((turn + np.pi) % (2 * np.pi) - np.pi)
+        return np.clip(q, self.lower, self.upper)
+
     def step_towards(self, q: np.ndarray, pos: np.ndarray, quat: np.ndarray,
                      damping: float = 0.02, max_step: float = 0.2,
-                     null_gain: float = 0.05) -> np.ndarray:
-        """One damped-least-squares step from ``q`` towards the pose; returns new q."""
+                     null_gain: float = 0.05, nominal: np.ndarray | None = None) -> np.ndarray:
+        """One damped-least-squares step from ``q`` towards the pose; returns new q. The
+        null-space drift goes towards ``nominal`` (n,) [rad] (default :attr:`q_nominal`)."""
         cur_p, cur_q = self.forward(q)
         err = np.concatenate([pos - cur_p, orientation_error(quat, cur_q)])
         J = self.jacobian(q)
@@ -98,7 +116,8 @@ class ArmKinematics:
         dq = J.T @ np.linalg.solve(JJt, err)
         # secondary task: drift towards a comfortable posture inside the null space
         Jpinv = J.T @ np.linalg.solve(JJt, np.eye(6))
-        dq += (np.eye(len(q)) - Jpinv @ J) @ (null_gain * (self.q_nominal - q))
+        target = self.q_nominal if nominal is None else nominal
+        dq += (np.eye(len(q)) - Jpinv @ J) @ (null_gain * (target - q))
         n = float(np.max(np.abs(dq)))
         if n > max_step:
             dq *= max_step / n
@@ -106,11 +125,14 @@ class ArmKinematics:
 
     def solve(self, pos: np.ndarray, quat: np.ndarray, q_init: np.ndarray, *,
               iterations: int = 150, tol_pos: float = 5e-4, tol_rot: float = 5e-3,
-              restarts: int = 8, rng: np.random.Generator | None = None) -> IKResult:
+              restarts: int = 8, rng: np.random.Generator | None = None,
+              nominal: np.ndarray | None = None) -> IKResult:
         """Joint angles putting the grip site at ``pos`` (3,) [m] with ``quat`` (4,).
 
-        Starts from ``q_init``, then from random postures if that fails.
+        Starts from ``q_init``, then from random postures around ``nominal`` (n,) [rad]
+        (default :attr:`q_nominal`, also the null-space target) if that fails.
         """
+        centre = self.q_nominal if nominal is None else np.asarray(nominal, float)
         pos, quat = np.asarray(pos, float), np.asarray(quat, float)
         rng = rng or np.random.default_rng(0)
         best: IKResult | None = None
@@ -119,10 +141,9 @@ class ArmKinematics:
                 q = np.clip(np.asarray(q_init, float), self.lower, self.upper)
             else:
                 span = 0.5 + 0.1 * attempt
-                q = np.clip(self.q_nominal + rng.uniform(-span, span, len(self.q_nominal)),
-                            self.lower, self.upper)
+                q = np.clip(centre + rng.uniform(-span, span, len(centre)), self.lower, self.upper)
             for _ in range(iterations):
-                q = self.step_towards(q, pos, quat, damping=0.01, max_step=0.3)
+                q = self.step_towards(q, pos, quat, damping=0.01, max_step=0.3, nominal=nominal)
                 p, r = self.forward(q)
                 ep = float(np.linalg.norm(pos - p))
                 er = float(np.linalg.norm(orientation_error(quat, r)))

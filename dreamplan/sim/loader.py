@@ -13,7 +13,7 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan.errors import DreamplanError, SceneError
-from dreamplan.robots.registry import resolve_robot
+from dreamplan.robots.registry import DEFAULT_ROBOT, resolve_robot
 from dreamplan.geometry import quat_from_yaw_top_down
 from dreamplan.sim.scene import (
     CAMERA,
@@ -62,8 +62,12 @@ def random_scene_xml(seed: int, look: "Look | str | None" = None, arrangement: s
     sim = Sim(compile_robot_scene(scene_xml(layout, robot=robot), robot), source="<build>", seed=seed, robot=robot)
     model = sim.model
     target = np.array(layout.start_grip)
-    ik = sim.kinematics.solve(target, quat_from_yaw_top_down(layout.start_yaw), sim.kinematics.q_nominal,
-                              rng=np.random.default_rng(seed))
+    kin = sim.kinematics
+    # the capsule arm keeps the start poses its training data has; another robot starts from its home posture
+    # turned to face the start point, so that inverse kinematics does not twist the arm to reach it
+    nominal = None if robot.name == DEFAULT_ROBOT else kin.facing(target[:2])
+    ik = kin.solve(target, quat_from_yaw_top_down(layout.start_yaw), kin.q_nominal if nominal is None else nominal,
+                   rng=np.random.default_rng(seed), nominal=nominal)
     if not ik.ok:
         raise SceneError(f"seed {seed}: robot {robot.name!r} has no start pose putting its grip point at "
                          f"{target.round(3).tolist()} m pointing down (the seeded start box); check its reach "
