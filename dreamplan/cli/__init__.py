@@ -7,6 +7,7 @@ from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers 
 from dreamplan.cli import data as _data  # noqa: F401
 from dreamplan.cli import eval as _eval  # noqa: F401
 from dreamplan.cli import model as _model  # noqa: F401
+from dreamplan.cli import robots as _robots  # noqa: F401
 from dreamplan.cli import run as _run  # noqa: F401
 from dreamplan.cli import scene as _scene  # noqa: F401
 

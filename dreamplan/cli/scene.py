@@ -26,6 +26,8 @@ def save(
                                                        "camera, block); docs/scene.md."),
     arrangement: str = typer.Option("flat", "--arrangement", help="How the blocks start: flat (all on the table) "
                                                                   "or stacked (a tower of two or three blocks)."),
+    robot: Optional[str] = typer.Option(None, "--robot", help="The robot: a registered name (dreamplan robots; "
+                                                              "default capsule-arm) or a robot.toml (docs/robots.md)."),
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
     from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
@@ -38,8 +40,11 @@ def save(
 
     if arrangement not in ARRANGEMENTS:
         raise OutputError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(ARRANGEMENTS)}")
+    from dreamplan.robots.registry import resolve_robot
+
+    desc = resolve_robot(robot)  # an unknown robot: refused before anything is written
     target = output_file(output, force)
-    xml = random_scene_xml(seed, look, arrangement)
+    xml = random_scene_xml(seed, look, arrangement, desc)
     if is_stdout(target):
         write_stdout_bytes(xml.encode("utf-8"), "text")
     else:
@@ -60,6 +65,9 @@ def show(
     force: bool = flag("--force", help="Overwrite an existing file."),
     settle: bool = flag("--settle", help="Let physics settle the scene (1 s, arm still) before "
                                          "checking and rendering it."),
+    robot: Optional[str] = typer.Option(None, "--robot", help="The robot: a registered name (dreamplan robots; "
+                                                              "default capsule-arm, or the one a --scene file "
+                                                              "names) or a robot.toml (docs/robots.md)."),
 ) -> None:
     """Render a scene from the workspace camera to a PNG."""
     from dreamplan.sim.loader import load_scene
@@ -74,6 +82,6 @@ def show(
         raise OutputError("a scene file holds its own arrangement; give --arrangement only with --seed")
     target = output_file(output, force)
     sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle, look=look,
-                     **({"arrangement": arrangement} if scene is None else {}))
+                     robot=robot, **({"arrangement": arrangement} if scene is None else {}))
     save_png(target, render_rgb(sim, size))
     wrote(output)
