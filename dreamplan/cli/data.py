@@ -10,6 +10,7 @@ import typer
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, output_file, print_json, stderr_is_terminal, wrote,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -38,6 +39,7 @@ def collect_cmd(
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
                                                                   "or auto); default: a local Ray with --workers CPUs."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.control.registry import parse_options
@@ -45,7 +47,7 @@ def collect_cmd(
 
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
                         controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
-                        looks=looks, tasks=tasks)
+                        looks=looks, tasks=tasks, robot=robot)
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

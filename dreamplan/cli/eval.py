@@ -10,6 +10,7 @@ import typer
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, stderr_is_terminal,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 from dreamplan.execution.options import DEFAULT_CONTROLLER
 
 
@@ -46,6 +47,7 @@ def eval_cmd(
                                                                     "moved-target or slip (repeatable)."),
     recovery: bool = flag("--recovery", help="Re-plan after a failed step (default: open loop, "
                                              "as the published conditions)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
@@ -62,7 +64,7 @@ def eval_cmd(
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
     cfg = EvalConfig(models=models, conditions=conds, episodes=episodes, seed_start=seed_start,
                      controller=controller, controller_options=parse_options(controller_option),
-                     step_timeout_s=step_timeout, faults=parse_faults(fault or ()), recovery=recovery)
+                     step_timeout_s=step_timeout, faults=parse_faults(fault or ()), recovery=recovery, robot=robot)
     t0 = time.perf_counter()
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn

@@ -6,6 +6,13 @@ import typer
 
 from dreamplan.cli._common import app, err, flag, handle_errors, print_json
 
+__all__ = ["ROBOT_OPTION", "robots_app"]
+
+#: ``--robot``, shared by every command that builds a scene
+ROBOT_OPTION = typer.Option(None, "--robot", help="The robot: a registered name (see: dreamplan robots; default "
+                                                  "capsule-arm, or the one a --scene file names) or a robot.toml "
+                                                  "(docs/robots.md).")
+
 robots_app = typer.Typer(help="List the registered robots (no subcommand), or check a described robot.",
                          invoke_without_command=True)
 app.add_typer(robots_app, name="robots")

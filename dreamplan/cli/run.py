@@ -13,6 +13,7 @@ from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, Ru
 from dreamplan.cli._common import (
     CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, run_exit_code, stderr_is_terminal,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 
 _SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
 _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
@@ -53,6 +54,7 @@ def run_cmd(
                                                "published, open-loop behaviour)."),
     max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
                                                                              "included (default 3)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Plan from an INSTRUCTION with the DreamCell and execute it, or the true plan for --goal.
 
@@ -124,12 +126,13 @@ def run_cmd(
         if goal is not None:
             return run_oracle(parse_task(goal), seed=seed, scene=scene, out=out,
                               options=RunOptions(controller=controller, controller_options=options,
-                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force),
+                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force,
+                                                 robot=robot),
                               hooks=RunHooks(on_step=on_step))
         run = RunOptions(controller=controller, controller_options=options, step_timeout_s=step_timeout,
                          faults=tuple(fault or ()), replan=not no_replan,
                          max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts, choose=choose,
-                         video=video, settle=settle, force=force)
+                         video=video, settle=settle, force=force, robot=robot)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, out=out, options=run,
                                hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify))
 
@@ -170,6 +173,7 @@ def imagine_cmd(
     as_json: bool = flag("--json", help="Print plan.json on stdout, nothing else."),
     video: bool = flag("--video", help="Also write the imagined plan as an animated GIF "
                                        "(imagined.gif)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 
@@ -183,7 +187,7 @@ def imagine_cmd(
     from dreamplan.execution.pipeline import imagine_plan
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out,
-                                options=RunOptions(video=video, settle=settle, force=force))
+                                options=RunOptions(video=video, settle=settle, force=force, robot=robot))
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
     not_carried = verdict["kind"] == "ok" and best.get("carried_out") is False

@@ -68,8 +68,13 @@ class CollectConfig:
     step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     looks: str = "mixed"
     tasks: str = "single"
+    robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def validate(self) -> None:
+        if self.robot is not None:
+            from dreamplan.robots.registry import resolve_robot
+
+            resolve_robot(self.robot)  # an unknown robot or a bad description: refused before any work
         if self.episodes <= 0:
             raise DreamplanError(f"--episodes must be a positive number, got {self.episodes}")
         if self.seed < 0:
@@ -96,7 +101,8 @@ class CollectConfig:
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
                 + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
-                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else ""))
+                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else "")
+                + (f" --robot {self.robot}" if self.robot is not None else ""))
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +166,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     split = split_of(seed)
     task, arrangement = episode_task(cfg, seed)
     width = HORIZON if cfg.tasks == "single" else MAX_HORIZON
-    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement)
+    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement, robot=cfg.robot)
     goal = task.first
     facts = SceneFacts.from_sim(sim)
     if len(task) == 1:

@@ -97,13 +97,15 @@ class TabletopEnv(gymnasium.Env):
         ``None`` or ``"rgb_array"`` (``render()`` returns (render_size, render_size, 3) uint8).
     render_size:
         Side of rendered frames [px].
+    robot:
+        The arm: a registered robot's name (``"panda"``) or a robot TOML path; default the capsule arm.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
     def __init__(self, *, controller: str = DEFAULT_CONTROLLER, language: str = "templated",
                  goal: str | Goal | None = None, instruction: str | None = None,
-                 render_mode: str | None = None, render_size: int = 256) -> None:
+                 render_mode: str | None = None, render_size: int = 256, robot: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise UnknownNameError("render mode", str(render_mode), self.metadata["render_modes"])
         if render_size < 16:
@@ -114,6 +116,12 @@ class TabletopEnv(gymnasium.Env):
         if self.fixed_instruction is not None and self.fixed_goal is None:
             raise DreamplanError("a fixed instruction needs the goal it means, e.g. goal='red:blue'")
         self.controller = create(controller)
+        from dreamplan.robots.registry import resolve_robot
+
+        self.robot = resolve_robot(robot)  # robot=: a registered name or a robot TOML path; None: the capsule arm
+        if self.robot.n_joints != 7:
+            raise DreamplanError(f"the environment's observation holds 7 arm joints; robot {self.robot.name!r} "
+                                 f"has {self.robot.n_joints}")
         self.render_mode = render_mode
         self.render_size = int(render_size)
         self.action_space = action_space()
@@ -150,7 +158,7 @@ class TabletopEnv(gymnasium.Env):
         language = _check_language(options.get("language", self.language))
         from dreamplan.sim.loader import load_scene
 
-        sim = load_scene(seed=scene_seed)
+        sim = load_scene(seed=scene_seed, robot=self.robot)
         goal = goal or random_goal(np.random.default_rng([scene_seed, 1]))
         if text is not None:
             sentence = {"text": _check_instruction(text), "family": "given", "rules": [], "held_out": False}

@@ -127,6 +127,7 @@ class EvalConfig:
     step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     faults: tuple[str, ...] = ()  #: faults injected into every episode (dreamplan.sim.faults)
     recovery: bool = False  #: re-plan after a failed step (the published conditions run open loop)
+    robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def controller_args(self) -> str:
         """The controller's command-line flags, as a user would type them."""
@@ -139,7 +140,8 @@ class EvalConfig:
         """How each episode runs: the controller, its options and time limit, the faults,
         and re-planning when ``recovery`` is on."""
         return RunOptions(controller=self.controller, controller_options=dict(self.controller_options),
-                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery)
+                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery,
+                          robot=self.robot)
 
     def jobs(self) -> list[tuple[str, str, int]]:
         out = []
@@ -212,7 +214,7 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
 
         _, family, where, _ = condition.split(":")
         look = held_out_look(seed, family, outside=(where == "outside"))
-    sim = load_scene(seed=seed, look=look)
+    sim = load_scene(seed=seed, look=look, robot=options.robot)
     goal = random_goal(np.random.default_rng([seed, 1]))
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
@@ -494,9 +496,13 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
     cfg.run_options().create_controller()  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
+    from dreamplan.robots.registry import check_model_robot, resolve_robot
+
+    robot = resolve_robot(cfg.robot).name  # an unknown robot or a bad description: refused before any work
     if any(not model_free(c) for c in cfg.conditions):
         for m in cfg.models:
-            _planner(m)  # refuse a missing or corrupt model before any work
+            check_model_robot(_planner(m).root, resolve_robot(cfg.robot))  # refuse a missing or corrupt model,
+            # or one trained for another robot, before any work
     claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
     out = claim.path
     claim.own("failures")  # written by the workers, which record nothing themselves
@@ -521,6 +527,9 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
                     f"now {_provenance(rec)}); resuming would mix the results of two versions: choose "
                     "another output directory")
+            if rec.get("robot", "capsule-arm") != robot:
+                raise DreamplanError(f"{out} holds an evaluation of the robot {rec.get('robot', 'capsule-arm')!r}, "
+                                     f"not {robot!r}; resume it with that robot or choose another output directory")
             done[_key(rec)] = rec
     jobs = [j for j in cfg.jobs() if _job_key(j) not in done]
     gallery = str(out / "failures")
@@ -529,6 +538,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
+            rec["robot"] = robot
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             done[_key(rec)] = rec

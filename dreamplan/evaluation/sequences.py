@@ -197,7 +197,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     if family != "oracle" and planner is None:
         raise DreamplanError(f"condition {condition} needs a model")
     task, stacked_on, _ = sequence_task(condition, seed)
-    sim = load_scene(seed=seed, arrangement=arrangement)
+    sim = load_scene(seed=seed, arrangement=arrangement, robot=options.robot)
     truth = task_plan(task)
     first_truth = expert_plan(task.first, sim.block_poses())
     ctrl = options.create_controller()

@@ -8,7 +8,7 @@ first alternative in a fresh copy of the scene, to see which blocks really moved
 Then one command of every sequence family
 (:data:`~dreamplan.language.verdict_families.SEQUENCE_FAMILIES`, family index counted
 on after the six) in the seed's scene whose blocks start stacked
-(``load_scene(seed=seed, arrangement="stacked")``; the task is drawn from that
+(``load_scene(seed=seed, arrangement="stacked", robot=options.robot)``; the task is drawn from that
 arrangement): its verdict, whether the first alternative is the task meant and
 whether its plan carries the task out. Tasks of several placements are not executed
 here (execution runs one placement); their rows say so (``not_executed``).
@@ -89,7 +89,7 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
     from dreamplan.tasks import Goal, random_goal
 
     t0 = time.perf_counter()
-    sim = load_scene(seed=seed)
+    sim = load_scene(seed=seed, robot=options.robot)
     goal = random_goal(np.random.default_rng([seed, 1]))
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
@@ -101,7 +101,7 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
                                "executed": False, "moved": [], "wrong_execution": False}
         if verdict.ok and verdict.best is not None and verdict.best.carried_out:
             alt = verdict.best
-            run_sim = load_scene(seed=seed)
+            run_sim = load_scene(seed=seed, robot=options.robot)
             before = run_sim.block_positions()
             ctrl = options.create_controller()
             loop = PlannerLoop(planner, run_sim, alt.instruction, obs0)
@@ -115,7 +115,7 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
                 (alt.pick, alt.place) != tuple(case.truth or ()))
         rows.append(row)
     # tasks of several placements, in the seed's scene whose blocks start stacked
-    ssim = load_scene(seed=seed, arrangement="stacked")
+    ssim = load_scene(seed=seed, arrangement="stacked", robot=options.robot)
     sobs0 = ssim.observe(planner.size)
     scamera = CameraModel.from_sim(ssim)
     below = {c: b for c, b in sample_layout(seed, "stacked").stacked_on.items()}

@@ -55,7 +55,8 @@ class RunOptions:
     a GIF; settle: let physics settle the scene before the run; force: take over a
     non-empty output directory dreamplan did not make; scene_problems: reasons the
     caller already knows why the scene looks unfamiliar (the first observation is
-    checked in any case).
+    checked in any case); robot: the robot in a seeded scene (``--robot``: a registered
+    name or a robot TOML path; None: the capsule arm, or the robot a scene file names).
     """
 
     controller: str = DEFAULT_CONTROLLER
@@ -69,6 +70,7 @@ class RunOptions:
     settle: bool = False
     force: bool = False
     scene_problems: tuple[str, ...] = ()
+    robot: str | None = None
 
     def validated(self) -> RunOptions:
         """These options with the fault names checked and put in order; raises

@@ -61,12 +61,16 @@ def _slug(text: str) -> str:
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   options: RunOptions, command: str = "run") -> tuple["Sim", Path]:
+                   options: RunOptions, command: str = "run", model_root: Path | None = None) -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
-    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle)
+    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle, robot=options.robot)
+    if model_root is not None:  # a model knows one robot's images and joints: refused for another one
+        from dreamplan.robots.registry import check_model_robot
+
+        check_model_robot(model_root, sim.robot)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
     return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
 
@@ -387,7 +391,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 
     planner = Planner.load(model)
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
-                                  command="imagine")
+                                  command="imagine", model_root=planner.root)
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
@@ -445,7 +449,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     ctrl = options.create_controller()
     choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options,
+                                  model_root=planner.root)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
