@@ -1,0 +1,162 @@
+"""Robots: a robot described only by files outside the package is checked and runs the
+oracle; the Panda has Franka's kinematics and hand; every controller conforms on every
+registered robot; a model is refused for a robot it was not trained for."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from dreamplan.cli import app
+from dreamplan.robots.description import RobotError, load_robot_file
+from dreamplan.robots.registry import DEFAULT_ROBOT, check_model_robot, entries, model_robot, resolve_robot
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "robots.md"
+runner = CliRunner()
+
+
+def _example(tmp_path: Path) -> Path:
+    """The two files of docs/robots.md's complete example, written into ``tmp_path``."""
+    text = DOC.read_text()
+    example = text[text.index("## A complete example"):]
+    toml = re.search(r"```toml\n(.*?)```", example, re.S).group(1)
+    xml = re.search(r"```xml\n(.*?)```", example, re.S).group(1)
+    (tmp_path / "robot.toml").write_text(toml)
+    (tmp_path / re.search(r'^mjcf = "([^"]+)"', toml, re.M).group(1)).write_text(xml)
+    return tmp_path / "robot.toml"
+
+
+def test_a_robot_of_files_outside_the_package_passes_its_check_then_runs_the_oracle(tmp_path):
+    robot = _example(tmp_path)
+    desc = load_robot_file(robot)
+    assert desc.name not in entries()  # nothing is registered
+    checked = runner.invoke(app, ["robots", "check", str(robot), "--json"])
+    assert checked.exit_code == 0, checked.output
+    report = json.loads(checked.stdout)
+    assert report["passed"] and {c["name"] for c in report["checks"]} == {
+        "builds", "holds still", "gripper", "reaches", "grasps and lifts", "stays in view"}
+    run = runner.invoke(app, ["run", "--goal", "red:blue", "--robot", str(robot), "--out", str(tmp_path / "run"),
+                              "--json"])
+    assert run.exit_code == 0, run.output
+    assert json.loads(run.stdout)["success"]
+    steps = json.loads(run.stdout)["steps"]
+    assert len(steps) == 5 and all(s["ok"] for s in steps)
+
+
+def test_a_robot_that_cannot_reach_its_claimed_workspace_fails_the_check(tmp_path):
+    robot = _example(tmp_path)
+    text = robot.read_text().replace("x = [0.30, 0.58]", "x = [0.30, 1.20]")
+    robot.write_text(text)
+    checked = runner.invoke(app, ["robots", "check", str(robot), "--json"])
+    assert checked.exit_code == 1
+    failed = [c for c in json.loads(checked.stdout)["checks"] if not c["ok"]]
+    assert [c["name"] for c in failed] == ["reaches"] and "1.20" in failed[0]["detail"]
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t, x: ('colour = "red"\n' + t, x), "unknown key(s) colour; valid: arm_actuators"),
+    (lambda t, x: (t.replace('site = "tool"', ""), x), "missing key(s) site"),
+    (lambda t, x: (t.replace('site = "tool"', 'site = "hand"'), x), "site 'hand'"),
+    (lambda t, x: (t, x.replace('<compiler angle="radian" autolimits="true"/>', "")), 'angle="radian"'),
+    (lambda t, x: (t, x.replace('<body name="my_base" childclass', '<body name="my_base" pos="0 0 1" childclass')),
+     "sets pos"),
+    (lambda t, x: (t, x.replace('name="lift" axis', 'name="lifts" axis').replace('joint="lift"', 'joint="lifts"')),
+     "lacks what its description names: joint 'lift'"),
+])
+def test_a_bad_description_is_refused_naming_what_is_wrong(tmp_path, edit, message):
+    robot = _example(tmp_path)
+    xml = tmp_path / "my_arm.xml"
+    t, x = edit(robot.read_text(), xml.read_text())
+    robot.write_text(t)
+    xml.write_text(x)
+    res = runner.invoke(app, ["scene", "show", "--robot", str(robot), "-o", str(tmp_path / "v.png")])
+    assert res.exit_code == 2 and message in res.output, res.output
+    assert "Traceback" not in res.output and not (tmp_path / "v.png").exists()
+
+
+def test_the_panda_has_frankas_kinematics_limits_and_hand():
+    from dreamplan._deps import mujoco as _mujoco
+    from dreamplan.sim.loader import load_scene
+
+    mj = _mujoco()
+    sim = load_scene(seed=0, robot="panda")
+    m, d = sim.model, sim.data
+    jid = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, n) for n in sim.robot.arm_joints]
+    np.testing.assert_allclose(m.jnt_range[jid], [[-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973],
+                                                  [-3.0718, -0.0698], [-2.8973, 2.8973], [-0.0175, 3.7525],
+                                                  [-2.8973, 2.8973]])
+    # at zero angles the arm stands straight up: the grip point 0.333 + 0.316 + 0.384 - 0.107 - 0.1034 m
+    # above the base, 0.088 m forward (the wrist offset a7), and every joint axis alternates z / +-y
+    d.qpos[sim.arm_qpos_adr] = 0.0
+    mj.mj_kinematics(m, d)
+    np.testing.assert_allclose(sim.grip_pose()[0], [0.088, 0.0, 0.333 + 0.316 + 0.384 - 0.107 - 0.1034], atol=1e-6)
+    np.testing.assert_allclose(d.xanchor[jid[3]], [0.0825, 0.0, 0.333 + 0.316], atol=1e-6)  # the elbow, a4
+    np.testing.assert_allclose(np.abs(d.xaxis[jid]), [[0, 0, 1], [0, 1, 0], [0, 0, 1], [0, 1, 0], [0, 0, 1],
+                                                      [0, 1, 0], [0, 0, 1]], atol=1e-9)
+    # the hand's stroke: 0 to 8 cm between the pads
+    pads = sorted(g for g in sim.finger_geoms if m.geom_friction[g][0] > 1)
+    for opening, gap in ((0.0, 0.0), (1.0, 0.08)):
+        d.qpos[sim.finger_qpos_adr] = opening * 0.04
+        mj.mj_kinematics(m, d)
+        y = [(np.linalg.inv(d.site_xmat[sim.site].reshape(3, 3)) @ (d.geom_xpos[g] - d.site_xpos[sim.site]))[1]
+             for g in pads]
+        inner = abs(y[0] - y[1]) - 2 * m.geom_size[pads[0]][1]
+        assert inner == pytest.approx(gap, abs=1e-6)
+
+
+def test_every_registered_robot_is_listed_and_passes_its_check_and_every_controller_conforms_on_it():
+    from dreamplan.control.conformance import check_controller
+    from dreamplan.control.registry import load_all
+    from dreamplan.robots.check import check_robot
+
+    listed = runner.invoke(app, ["robots", "--json"])
+    assert listed.exit_code == 0, listed.output
+    rows = {r["name"]: r for r in json.loads(listed.stdout)}
+    assert {"capsule-arm", "panda"} <= set(rows) and rows[DEFAULT_ROBOT]["default"]
+    controllers, errors = load_all()
+    assert not errors and {"rrt-connect", "servo"} <= set(controllers)
+    for robot in rows:
+        for cls in controllers.values():
+            report = check_controller(cls, robot=robot)
+            assert report.reach_error_m < 0.005
+    panda = check_robot("panda")
+    assert panda.passed, panda.as_dict()
+
+
+def test_a_scene_file_names_its_robot_and_loads_with_it(tmp_path):
+    from dreamplan.sim.loader import load_scene, random_scene_xml
+
+    path = tmp_path / "panda.xml"
+    path.write_text(random_scene_xml(2, robot="panda"))
+    sim = load_scene(path=path)
+    assert sim.robot.name == "panda" and len(sim.arm_q) == 7
+    assert "dreamplan_robot" not in random_scene_xml(2)  # the capsule arm's file is as it always was
+    assert load_scene(path=_write(tmp_path / "capsule.xml", random_scene_xml(2))).robot.name == DEFAULT_ROBOT
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def test_a_model_is_refused_for_a_robot_its_manifest_does_not_name(tmp_path):
+    from dreamplan.planner.planner import default_model_dir
+
+    shipped = default_model_dir()
+    assert model_robot(shipped) == DEFAULT_ROBOT  # its manifest has no robot field: the capsule arm
+    check_model_robot(shipped, resolve_robot(None))
+    with pytest.raises(RobotError, match="trained for the robot 'capsule-arm', but this scene's robot is 'panda'"):
+        check_model_robot(shipped, resolve_robot("panda"))
+    copy = tmp_path / "model"
+    copy.mkdir()
+    manifest = json.loads((shipped / "manifest.json").read_text())
+    (copy / "manifest.json").write_text(json.dumps({**manifest, "robot": "panda"}))
+    check_model_robot(copy, resolve_robot("panda"))
+    res = runner.invoke(app, ["imagine", "put red on blue", "--robot", "panda", "--out", str(tmp_path / "out")])
+    assert res.exit_code == 2 and "trained for the robot 'capsule-arm'" in res.output
+    assert not (tmp_path / "out").exists()  # refused before anything was written
