@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from dreamplan.robots.description import Gripper, RobotDescription, Workspace
 
-__all__ = ["NAME", "describe", "mjcf"]
+__all__ = ["CAPSULE_ARM", "describe", "mjcf"]
 
-NAME = "capsule-arm"
+CAPSULE_ARM = "capsule-arm"
 MAX_FINGER_SLIDE = 0.04  #: slide of each finger when fully open [m]
 
 # (name, body offset along the parent's z [m], joint axis, range [rad], kp)
@@ -32,7 +32,7 @@ _ARM = [
 _LINK_RADIUS = [0.055, 0.05, 0.045, 0.045, 0.04, 0.035, 0.03]
 # length of the link geom that follows each joint, up to the next joint [m]
 _LINK_LENGTH = [a[1] for a in _ARM[1:]] + [0.0]
-HOME = (0.0, 0.5, 0.0, 1.9, 0.0, 0.75, 0.0)  #: the posture inverse kinematics prefers [rad]
+CAPSULE_HOME = (0.0, 0.5, 0.0, 1.9, 0.0, 0.75, 0.0)  #: the posture inverse kinematics prefers [rad]
 
 
 def _arm_xml() -> str:
@@ -71,7 +71,7 @@ def mjcf() -> str:
         f'ctrlrange="{rng_[0]} {rng_[1]}"/>'
         for name, _, _, rng_, kp in _ARM
     )
-    return f"""<mujoco model="{NAME}">
+    return f"""<mujoco model="{CAPSULE_ARM}">
   <compiler angle="radian" autolimits="true"/>
   <default>
     <default class="arm">
@@ -108,7 +108,7 @@ def describe() -> RobotDescription:
 
 
 _DESCRIPTION = RobotDescription(
-    name=NAME,
+    name=CAPSULE_ARM,
     description="dreamplan's 7-joint capsule arm with a two-finger box gripper (the shipped model's robot)",
     mjcf=mjcf(),
     arm_joints=tuple(a[0] for a in _ARM),
@@ -116,7 +116,7 @@ _DESCRIPTION = RobotDescription(
     site="grip",
     gripper=Gripper("gripper", open=MAX_FINGER_SLIDE, closed=0.0, finger_joints=("finger_left", "finger_right"),
                     stroke_m=2 * MAX_FINGER_SLIDE),
-    home=HOME,
+    home=CAPSULE_HOME,
     workspace=Workspace((0.30, 0.58), (-0.20, 0.20), (0.0, 0.30)),
     source="dreamplan.robots.capsule_arm",
 )

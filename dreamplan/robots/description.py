@@ -24,9 +24,9 @@ from typing import Any
 from dreamplan.errors import DreamplanError
 
 __all__ = ["RobotError", "Gripper", "Placement", "Workspace", "RobotDescription", "load_robot_file",
-           "description_from_mapping", "NAME_RE"]
+           "description_from_mapping", "ROBOT_NAME_RE"]
 
-NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")  #: a robot name: lower case, digits, - _ .
+ROBOT_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")  #: a robot name: lower case, digits, - _ .
 
 
 class RobotError(DreamplanError):
@@ -105,7 +105,7 @@ class RobotDescription:
         """What is wrong with this description on its own (empty: nothing); the MJCF is
         checked against it when a scene is built (:func:`dreamplan.robots.mjcf.check_robot_model`)."""
         p = []
-        if not isinstance(self.name, str) or not NAME_RE.match(self.name):
+        if not isinstance(self.name, str) or not ROBOT_NAME_RE.match(self.name):
             p.append(f"name {self.name!r} must be lower case letters, digits, '-', '_' or '.' (at most 64)")
         if not isinstance(self.description, str) or not self.description.strip() or "\n" in self.description.strip():
             p.append("description must be one non-empty line")

@@ -28,9 +28,9 @@ import math
 
 from dreamplan.robots.description import Gripper, RobotDescription, Workspace
 
-__all__ = ["NAME", "describe", "mjcf", "JOINT_LIMITS", "HOME"]
+__all__ = ["PANDA", "describe", "mjcf", "JOINT_LIMITS", "PANDA_HOME"]
 
-NAME = "panda"
+PANDA = "panda"
 #: published joint limits [rad], joints 1-7
 JOINT_LIMITS = ((-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.0698),
                 (-2.8973, 2.8973), (-0.0175, 3.7525), (-2.8973, 2.8973))
@@ -42,7 +42,7 @@ FLANGE_D = 0.107  #: flange offset along joint 7's axis [m]
 FINGER_BASE = 0.0584  #: finger origin from the flange along the hand's axis [m]
 TCP = 0.1034  #: grip point from the flange [m]
 FINGER_SLIDE = 0.04  #: each finger's travel [m]
-HOME = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)  #: posture inverse kinematics prefers [rad] (hand down, elbow up)
+PANDA_HOME = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)  #: posture inverse kinematics prefers [rad] (hand down, elbow up)
 KP = (3000, 3000, 2000, 2000, 800, 800, 500)  #: position gains [N m / rad]
 
 _WHITE = "0.93 0.93 0.92 1"
@@ -111,7 +111,7 @@ def mjcf() -> str:
         f'    <position name="panda_act{i}" joint="panda_joint{i}" kp="{KP[i - 1]}" kv="{0.04 * KP[i - 1]:g}" '
         f'ctrlrange="{JOINT_LIMITS[i - 1][0]} {JOINT_LIMITS[i - 1][1]}" forcerange="{-TORQUE_LIMITS[i - 1]:g} '
         f'{TORQUE_LIMITS[i - 1]:g}"/>' for i in range(1, 8))
-    return f"""<mujoco model="{NAME}">
+    return f"""<mujoco model="{PANDA}">
   <compiler angle="radian" autolimits="true"/>
   <default>
     <default class="panda">
@@ -153,7 +153,7 @@ def describe() -> RobotDescription:
 
 
 _DESCRIPTION = RobotDescription(
-    name=NAME,
+    name=PANDA,
     description="Franka Emika Panda with the Franka Hand: published kinematics and limits, primitive geometry",
     mjcf=mjcf(),
     arm_joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
@@ -161,7 +161,7 @@ _DESCRIPTION = RobotDescription(
     site="panda_grip",
     gripper=Gripper("panda_hand", open=FINGER_SLIDE, closed=0.0,
                     finger_joints=("panda_finger_left", "panda_finger_right"), stroke_m=2 * FINGER_SLIDE),
-    home=HOME,
+    home=PANDA_HOME,
     workspace=Workspace((0.30, 0.58), (-0.20, 0.20), (0.0, 0.30)),
     source="dreamplan.robots.panda",
 )

@@ -22,13 +22,14 @@ from importlib import metadata
 from pathlib import Path
 
 from dreamplan.errors import suggest
+from dreamplan.robots.capsule_arm import CAPSULE_ARM
 from dreamplan.robots.description import RobotDescription, RobotError, load_robot_file
 
-__all__ = ["GROUP", "DEFAULT_ROBOT", "RobotEntry", "entries", "load", "load_all", "resolve_robot", "model_robot",
+__all__ = ["ROBOT_GROUP", "DEFAULT_ROBOT", "RobotEntry", "entries", "load", "load_all", "resolve_robot", "model_robot",
            "check_model_robot"]
 
-GROUP = "dreamplan.robots"
-DEFAULT_ROBOT = "capsule-arm"  #: the robot of a scene that names none, and of a model whose manifest names none
+ROBOT_GROUP = "dreamplan.robots"
+DEFAULT_ROBOT = CAPSULE_ARM  #: the robot of a scene that names none, and of a model whose manifest names none
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ class RobotEntry:
 def entries() -> dict[str, RobotEntry]:
     """Registered robots by name (nothing is imported)."""
     found: dict[str, RobotEntry] = {}
-    for ep in metadata.entry_points(group=GROUP):
+    for ep in metadata.entry_points(group=ROBOT_GROUP):
         dist = getattr(ep, "dist", None)
         package = dist.metadata["Name"] if dist is not None else ep.value.split(":")[0].split(".")[0]
         entry = RobotEntry(ep.name, ep.value, package, ep)
