@@ -65,6 +65,7 @@ class EvalRecord(_Required, total=False):
     provenance: dict[str, str | None]  #: what made the record (stamped by the worker that ran it): {"code":
     #: digest of the dreamplan package, "model": digest of the model's graph and weight checksums or None};
     #: a resumed run refuses other provenance
+    robot: str  #: the robot the episode ran with (stamped by the driver; absent in older records: the capsule arm)
     instruction: dict[str, Any]  #: the generated sentence (text, family, held_out)
     refused: str  #: why the runtime, or the verdict, refused the instruction
     verdict: dict[str, Any]  #: the verdict (dreamplan.evaluation.verdicts.verdict_fields): kind, reason, alternatives

@@ -61,7 +61,7 @@ _LINK_GEOMS = {
         '<geom class="panda" type="capsule" fromto="0 0.03 -0.1 0 0.06 -0.01" size="0.04"/>',
         '<geom class="panda" type="cylinder" fromto="0 0 -0.05 0 0 0.02" size="0.05"/>'],
     6: ['<geom class="panda" type="cylinder" fromto="0 0 -0.04 0 0 0.04" size="0.048"/>',
-        '<geom class="panda" type="capsule" fromto="0 0 0 0.088 0 0" size="0.045"/>'],
+        '<geom class="panda" type="capsule" fromto="0 0 0 0.07 0 0" size="0.044"/>'],
     7: [f'<geom class="panda" type="cylinder" fromto="0 0 -0.03 0 0 0.095" size="0.045" rgba="{_DARK}"/>',
         f'<geom class="panda" type="cylinder" fromto="0 0 0.095 0 0 {FLANGE_D}" size="0.032" rgba="{_DARK}"/>'],
 }
