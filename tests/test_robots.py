@@ -43,7 +43,7 @@ def test_a_robot_of_files_outside_the_package_passes_its_check_then_runs_the_ora
     run = runner.invoke(app, ["run", "--goal", "red:blue", "--robot", str(robot), "--out", str(tmp_path / "run"),
                               "--json"])
     assert run.exit_code == 0, run.output
-    assert json.loads(run.stdout)["success"]
+    assert json.loads(run.stdout)["success"] and json.loads(run.stdout)["robot"] == "my-arm"
     steps = json.loads(run.stdout)["steps"]
     assert len(steps) == 5 and all(s["ok"] for s in steps)
 

@@ -194,7 +194,7 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options),
-        images=images, timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
+        images=images, timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "robot": sim.robot.name})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
@@ -219,7 +219,8 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple
     report = build_report(
         episode=episode, plan=plan, mode="oracle", instruction=None, seed=sim.seed, scene=sim.source,
         controller=ctrl.name, controller_options=dict(options.controller_options), images=images,
-        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped})
+        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped,
+                                                                   "robot": sim.robot.name})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
@@ -499,7 +500,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
     pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
     subgoals = [s.subgoal for s in plan.steps] if plan is not None else []
-    extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"] if plan is None or best is None or plan is
+    extra = {"out_dir": str(out_dir), "robot": sim.robot.name, "imagined_plan": doc["plan"] if plan is None or best is None or plan is
              best.plan else plan.as_dict()["plan"], "imagined_images": imagined,
              "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
              "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
