@@ -6,7 +6,7 @@
     python benchmarks/plan_latency.py --ort-profile plan   # + onnxruntime's per-node profile of a graph
     python benchmarks/plan_latency.py --threads 1     # onnxruntime (and torch) on one intra-op thread
     python benchmarks/plan_latency.py --compare-threads   # the shipped model on one and on two threads, interleaved
-    python benchmarks/plan_latency.py --variant /tmp/old/models/dreamcell   # + a format-2 model, same run
+    python benchmarks/plan_latency.py --variant runs/other/model   # + another model directory (format 3 or later), same run
 
 "verdict + plan" = ``dreamplan.planner.verdict.decide`` (what ``dreamplan run`` and
 ``imagine`` call): the instruction's parse, the blocks seen in the observation and
@@ -117,8 +117,7 @@ def main() -> None:
                     help="intra-op threads of onnxruntime and torch (default: the runtime's default)")
     ap.add_argument("--profile", action="store_true", help="also time every onnxruntime graph call")
     ap.add_argument("--variant", action="append", default=[],
-                    help="another model directory to time in the same run (format 3, or format 2: the "
-                         "seven-graph runtime of benchmarks/format2.py)")
+                    help="another model directory to time in the same run (format 3 or later)")
     ap.add_argument("--no-torch", action="store_true", help="skip torch eager")
     ap.add_argument("--ort-profile", metavar="GRAPH", default=None,
                     help="also print onnxruntime's own per-node profile of GRAPH (e.g. plan) over 50 plans")
@@ -181,12 +180,8 @@ def main() -> None:
     variants: dict[str, object] = {}
     for v in a.variant:
         if json.loads((Path(v) / "manifest.json").read_text())["format"] == "dreamplan.model/2":
-            sys.path.insert(0, str(Path(__file__).resolve().parent))
-            from format2 import Format2Planner
-
-            p2 = variants[v] = Format2Planner(v, planner, a.threads)
-            fns[f"{v} plan"] = lambda p2=p2: p2.imagine(obs, text, images=False)
-            fns[f"{v} plan_with_images"] = lambda p2=p2: p2.imagine(obs, text, images=True)
+            sys.exit(f"{v} is a format-2 model: its seven-graph runtime, benchmarks/format2.py, was removed; "
+                     "time it from a checkout of commit b13c4ce")
         else:
             p3 = variants[v] = Planner.load(v, threads=a.threads)
             fns[f"{v} plan"] = lambda p3=p3: p3.imagine(obs, text, images=False)

@@ -75,3 +75,42 @@ def test_wheel_loads_the_shipped_model_from_site_packages(wheel_venv, tmp_path):
     assert Path(root).is_relative_to(wheel_venv) and Path(pkg).is_relative_to(wheel_venv)
     assert not Path(root).is_relative_to(ROOT)
     assert torch_loaded == "False"
+
+
+def _pyproject() -> dict:
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def test_pyproject_lists_every_package_and_maps_plugins_and_models():
+    """Packaging lives in pyproject.toml alone: every package directory is listed, the
+    built-in controllers come from plugins/ and the shipped models from models/."""
+    cfg = _pyproject()["tool"]["setuptools"]
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "dreamplan").rglob("__init__.py")
+             if "__pycache__" not in p.parts}
+    found |= {".".join(p.parent.relative_to(ROOT / "plugins").parts) for p in (ROOT / "plugins").rglob("__init__.py")}
+    found.add("dreamplan_models")
+    assert set(cfg["packages"]) == found, "add the new packages to [tool.setuptools] packages in pyproject.toml"
+    assert cfg["package-dir"] == {"dreamplan_controllers": "plugins/dreamplan_controllers",
+                                  "dreamplan_models": "models"}
+    assert not (ROOT / "setup.py").exists() and not (ROOT / "setup.cfg").exists()
+
+
+def test_the_version_is_written_once():
+    project = _pyproject()["project"]
+    assert "version" not in project and project["dynamic"] == ["version"]
+    assert _pyproject()["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "dreamplan.__version__"}
+
+
+def test_the_wheel_holds_the_models_the_controllers_and_the_data_files(wheel_venv):
+    site = next(wheel_venv.glob("lib/python*/site-packages"))
+    shipped = {p.relative_to(ROOT / "models").as_posix() for p in (ROOT / "models").rglob("*")
+               if p.is_file() and p.suffix in (".onnx", ".pt", ".json")}
+    assert shipped and all((site / "dreamplan_models" / rel).is_file() for rel in shipped)
+    assert (site / "dreamplan_controllers" / "rrt_connect.py").is_file()
+    for rel in ("py.typed", "planner/verdict_calibration.json", "language/common_words.txt"):
+        assert (site / "dreamplan" / rel).is_file(), rel
+    meta = next(site.glob("dreamplan-*.dist-info"))
+    import dreamplan
+
+    assert meta.name == f"dreamplan-{dreamplan.__version__}.dist-info"

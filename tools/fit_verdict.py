@@ -1,7 +1,7 @@
 """Fit the verdict's calibration on validation-split commands (never on seeds >= 10000).
 
-    python benchmarks/fit_verdict.py                      # 400 validation scenes, writes the JSON
-    python benchmarks/fit_verdict.py --scenes 100 --dry-run
+    python tools/fit_verdict.py                      # 400 validation scenes, writes the JSON
+    python tools/fit_verdict.py --scenes 100 --dry-run
 
 Validation scenes are the seeds below 10000 with seed % 10 == 1 (the training data's
 validation split). For each scene: its natural command (seen phrasing only, as
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     threshold = max((tau for tau in good if table[tau]["ok"] >= (1 - args.max_refused) * most),
                     default=max(THRESHOLDS))
     doc = {"temperature": temperature, "ok_threshold": threshold,
-           "command": "python benchmarks/fit_verdict.py" + (f" --scenes {args.scenes}" if args.scenes != 400 else "")
+           "command": "python tools/fit_verdict.py" + (f" --scenes {args.scenes}" if args.scenes != 400 else "")
            + (f" --max-wrong {args.max_wrong}" if args.max_wrong != 0.002 else ""),
            "seeds": "validation split: seeds < 10000 with seed % 10 == 1, the first " + str(args.scenes),
            "multi_reading_commands": n, "informative_commands": len(informative),
