@@ -29,8 +29,10 @@ def main() -> None:
     from dreamplan.training.train import load_run
 
     torch.set_num_threads(2)
-    model, vocab, norm, _ = load_run(Path(a.run))
-    fr = Frames(Dataset(a.data, verify=False), (a.split,))
+    model, vocab, norm, info = load_run(Path(a.run))
+    # the frames as the run trained on them: its horizon, the end of the plan marked or not, its sequence stride
+    fr = Frames(Dataset(a.data, verify=False), (a.split,), horizon=model.cfg.horizon,
+                end_of_plan=model.cfg.end_of_plan, sequence_stride=info["train_config"].get("sequence_stride", 1))
     fr.commands(vocab)
     idx = fr.keys[:, 0]
     rng = np.random.default_rng(0)
@@ -40,11 +42,16 @@ def main() -> None:
             chunk = idx[s:s + 128]
             b = fr.batch(chunk, norm, rng)
             z = model.encoder(b["obs0"], b["obst"], b["joints"])
+            # as training measures it: the first frame's latent where the decoder reads keypoints, the
+            # camera where the model places blocks through it, the end-of-plan row's missing verb ignored
+            z0 = model.encoder(b["obs0"], b["obs0"], b["joints0"]) if model.cfg.plan_keypoints else None
+            cam = b["cam"] if model.cfg.camera_geometry else None
             target = b["subgoals"].numpy()
             for c in range(fr.cmd_ids.shape[1]):
-                pred = model.decode_plan(z, torch.from_numpy(fr.cmd_ids[fr.episode[chunk], c])).argmax(-1).numpy()
+                tokens = torch.from_numpy(fr.cmd_ids[fr.episode[chunk], c])
+                pred = model.decode_plan(z, tokens, z0=z0, cam=cam).argmax(-1).numpy()
                 for i, e in enumerate(fr.episode[chunk]):
-                    good = bool((pred[i] == target[i]).all())
+                    good = bool(((pred[i] == target[i]) | (target[i] < 0)).all())
                     for r in fr.episodes[e]["commands"][c]["rules"]:
                         tally[r][0] += good
                         tally[r][1] += 1

@@ -1,0 +1,81 @@
+"""Every benchmark a doc cites still runs: a tiny run of each, as its docstring shows it.
+
+The figures a benchmark prints are measurements for docs/, never checked here; what
+is checked is that the script runs to the end (exit 0) and prints its summary. A new
+script in benchmarks/ needs an entry in TINY (and a doc that cites it).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCH = ROOT / "benchmarks"
+
+#: benchmark -> its tiny arguments ({data}, {run}, {model}, {tmp}: the tiny dataset, run and model, a
+#: temporary directory). Validation or development seeds only, as the benchmarks default to.
+TINY: dict[str, list[str]] = {
+    "anchoring.py": ["{tmp}/prospection.jsonl"],  # reads what validation_seeds.py --records wrote
+    "collect.py": ["--episodes", "2", "--workers", "1"],
+    "edited_scenes.py": ["--seeds", "1-1", "--edits", "none"],
+    "everyday.py": ["--seeds", "5"],
+    "familiarity.py": ["--scenes", "1"],
+    "generated_refusals.py": ["--scenes", "5"],
+    "load_frames.py": ["--data", "{data}"],
+    "monitor.py": ["--episodes", "1", "--controller", "servo", "--faults", "none"],
+    "oracle.py": ["--seeds", "1:2", "--controller", "servo"],
+    "outside_looks.py": ["--scenes", "1", "--families", "table"],
+    "perception.py": ["--scenes", "2"],
+    "plan_latency.py": ["--repeats", "2", "--no-torch"],
+    "prospection.py": ["--seeds", "1", "--repeats", "1"],
+    "recovery.py": ["--episodes", "1", "--faults", "drop", "--controller", "servo"],
+    "seen_order.py": ["--scenes", "1"],
+    "stacked_composition.py": ["--scenes", "1", "--workers", "1", "--shipped-only"],
+    "subgoal_rules.py": ["--run", "{run}", "--data", "{data}", "--split", "val"],
+    "test_split.py": ["--data", "{data}", "--model", "{model}", "--threads", "1"],
+    "train_step.py": ["--data", "{data}", "--steps", "1", "--rounds", "1", "--threads", "1", "--max-episodes", "4"],
+    "validation_seeds.py": ["--scenes", "1", "--workers", "1", "--conditions", "prospection",
+                            "--records", "{tmp}/prospection.jsonl"],
+}
+NEEDS_TORCH = {"load_frames.py", "subgoal_rules.py", "test_split.py", "train_step.py"}
+FIRST = ["validation_seeds.py"]  # anchoring.py reads its records
+
+
+def _cited() -> set[str]:
+    text = "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
+    return set(re.findall(r"benchmarks/([A-Za-z0-9_]+\.py)", text))
+
+
+def test_every_benchmark_is_cited_by_a_doc_and_has_a_tiny_run():
+    scripts = {p.name for p in BENCH.glob("*.py")}
+    assert scripts == set(TINY), "give each script in benchmarks/ a tiny run in TINY (and drop gone ones)"
+    assert scripts <= _cited(), f"benchmarks no doc cites: {sorted(scripts - _cited())}"
+
+
+@pytest.fixture(scope="module")
+def shared_tmp(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("bench")
+
+
+@pytest.mark.parametrize("name", FIRST + sorted(set(TINY) - set(FIRST)))
+def test_benchmark_runs_tiny(name, shared_tmp, request):
+    fill = {"tmp": str(shared_tmp)}
+    if name in NEEDS_TORCH:
+        pytest.importorskip("torch")
+        fill["data"] = str(request.getfixturevalue("tiny_dataset"))
+        fill["run"] = str(request.getfixturevalue("tiny_run"))
+        fill["model"] = str(request.getfixturevalue("tiny_model"))
+    args = [a.format(**fill) for a in TINY[name]]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), str(ROOT / "plugins"),
+                                                                      os.environ.get("PYTHONPATH")]))}
+    res = subprocess.run([sys.executable, str(BENCH / name), *args], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0, f"{name} {' '.join(args)}:\n{res.stdout[-2000:]}\n{res.stderr[-3000:]}"
+    assert res.stdout.strip(), f"{name} printed nothing"
+    assert "Traceback" not in res.stderr
