@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from dreamplan.errors import OutputError
+from dreamplan.cli.robots import ROBOT_OPTION
 from dreamplan.cli._common import app, flag, handle_errors, output_file, wrote
 
 scene_app = typer.Typer(help="Write a seeded scene as editable MJCF, or render a scene.", no_args_is_help=True)
@@ -26,8 +27,7 @@ def save(
                                                        "camera, block); docs/scene.md."),
     arrangement: str = typer.Option("flat", "--arrangement", help="How the blocks start: flat (all on the table) "
                                                                   "or stacked (a tower of two or three blocks)."),
-    robot: Optional[str] = typer.Option(None, "--robot", help="The robot: a registered name (dreamplan robots; "
-                                                              "default capsule-arm) or a robot.toml (docs/robots.md)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
     from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
@@ -65,9 +65,7 @@ def show(
     force: bool = flag("--force", help="Overwrite an existing file."),
     settle: bool = flag("--settle", help="Let physics settle the scene (1 s, arm still) before "
                                          "checking and rendering it."),
-    robot: Optional[str] = typer.Option(None, "--robot", help="The robot: a registered name (dreamplan robots; "
-                                                              "default capsule-arm, or the one a --scene file "
-                                                              "names) or a robot.toml (docs/robots.md)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Render a scene from the workspace camera to a PNG."""
     from dreamplan.sim.loader import load_scene
