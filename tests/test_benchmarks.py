@@ -35,6 +35,7 @@ TINY: dict[str, list[str]] = {
     "plan_latency.py": ["--repeats", "2", "--no-torch"],
     "prospection.py": ["--seeds", "1", "--repeats", "1"],
     "recovery.py": ["--episodes", "1", "--faults", "drop", "--controller", "servo"],
+    "robots.py": ["--seeds", "0:1"],
     "seen_order.py": ["--scenes", "1"],
     "stacked_composition.py": ["--scenes", "1", "--workers", "1", "--shipped-only"],
     "subgoal_rules.py": ["--run", "{run}", "--data", "{data}", "--split", "val"],
