@@ -160,3 +160,26 @@ def test_a_model_is_refused_for_a_robot_its_manifest_does_not_name(tmp_path):
     res = runner.invoke(app, ["imagine", "put red on blue", "--robot", "panda", "--out", str(tmp_path / "out")])
     assert res.exit_code == 2 and "trained for the robot 'capsule-arm'" in res.output
     assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+def test_a_trained_model_names_the_robot_of_its_datasets_and_two_robots_are_refused(tmp_path):
+    from dreamplan.robots.registry import datasets_robot
+
+    robot = _example(tmp_path)
+    assert datasets_robot([{"looks": "mixed"}]) == DEFAULT_ROBOT  # datasets collected before robots: the capsule arm
+    assert datasets_robot([{"robot": "panda"}, {"robot": "panda"}]) == "panda"
+    assert datasets_robot([{"robot": str(robot)}]) == "my-arm"  # a file's robot by its name
+    with pytest.raises(RobotError, match="different robots \\(capsule-arm, panda\\)"):
+        datasets_robot([{"robot": None}, {"robot": "panda"}])
+
+
+def test_the_gymnasium_environment_takes_a_robot():
+    gymnasium = pytest.importorskip("gymnasium")
+    import dreamplan.envs  # noqa: F401  (registers dreamplan/Tabletop-v0)
+
+    env = gymnasium.make("dreamplan/Tabletop-v0", robot="panda", goal="red:blue")
+    obs, _ = env.reset(seed=3)
+    assert env.unwrapped.sim.robot.name == "panda" and obs["joints"].shape == (8,)
+    np.testing.assert_allclose(obs["joints"][:7], env.unwrapped.sim.arm_q, atol=1e-5)
+    with pytest.raises(RobotError, match="unknown robot 'pand'.*did you mean 'panda'"):
+        gymnasium.make("dreamplan/Tabletop-v0", robot="pand")

@@ -26,7 +26,7 @@ from dreamplan.robots.capsule_arm import CAPSULE_ARM
 from dreamplan.robots.description import RobotDescription, RobotError, load_robot_file
 
 __all__ = ["ROBOT_GROUP", "DEFAULT_ROBOT", "RobotEntry", "entries", "load", "load_all", "resolve_robot", "model_robot",
-           "check_model_robot"]
+           "check_model_robot", "datasets_robot"]
 
 ROBOT_GROUP = "dreamplan.robots"
 DEFAULT_ROBOT = CAPSULE_ARM  #: the robot of a scene that names none, and of a model whose manifest names none
@@ -145,3 +145,21 @@ def check_model_robot(model_dir: str | Path, robot: RobotDescription) -> None:
             f"{robot.name!r}: its camera images and joint angles would be unlike anything the model has seen. Use "
             f"a model trained for {robot.name!r} (--model DIR; its manifest names its robot), run the true plan "
             f"without a model (dreamplan run --goal red:blue --robot {robot.name}), or use the robot {trained!r}")
+
+
+def datasets_robot(configs: list[dict]) -> str:
+    """The name of the robot that collected every dataset of ``configs`` (their
+    collection configs, whose ``robot`` is a name, a robot TOML path or absent: the
+    capsule arm), for the manifest of a model trained on them; raises
+    :class:`RobotError` when they name different robots or one cannot be read."""
+    names = set()
+    for cfg in configs:
+        given = cfg.get("robot")
+        try:
+            names.add(resolve_robot(given).name)
+        except RobotError as exc:
+            raise RobotError(f"the robot {given!r} a dataset was collected with cannot be read ({exc})") from exc
+    if len(names) > 1:
+        raise RobotError(f"the datasets were collected with different robots ({', '.join(sorted(names))}); "
+                         "a model learns one robot: train on datasets of one robot")
+    return names.pop() if names else DEFAULT_ROBOT

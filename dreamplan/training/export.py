@@ -65,6 +65,7 @@ from dreamplan.errors import DreamplanError
 from dreamplan.io import write_json
 from dreamplan.planner.model_dir import MODEL_FORMAT, load_model_dir, write_manifest
 from dreamplan.planner.planner import GRAPHS
+from dreamplan.robots.registry import datasets_robot
 from dreamplan.tasks import HORIZON, VERBS
 from dreamplan.language.vocab import MAX_TOKENS
 from dreamplan.training.frames import POS_CENTER, POS_SCALE
@@ -594,6 +595,7 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
                   "mean": norm.image_mean, "std": norm.image_std, "decoded_size": model.cfg.image_size // 2},
         "joints": {"layout": "7 arm angles [rad], gripper opening [0, 1]", "mean": norm.joints_mean,
                    "std": norm.joints_std},
+        "robot": datasets_robot([d["config"] for d in run_datasets(info)]),  # the robot the model knows
         "model_config": info["model"],
         "training": {"train_config": tc, "data": info.get("dataset") or info["datasets"],
                      "train_episodes": info["train_episodes"], "train_frames": info["train_frames"],

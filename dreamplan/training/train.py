@@ -25,6 +25,7 @@ from dreamplan.data.shards import Dataset
 from dreamplan.errors import DreamplanError
 from dreamplan.io import atomic_write, atomic_write_text, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
+from dreamplan.robots.registry import datasets_robot
 from dreamplan.tasks import VERBS
 from dreamplan.language.vocab import Vocabulary
 from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation, part_rows
@@ -513,6 +514,7 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                 "config": ds.manifest["config"], "shards_sha256": [s["sha256"] for s in ds.manifest["shards"]]}
                for d, ds in zip(dirs, datasets)]
     _check_seeds(records)
+    datasets_robot([r["config"] for r in records])  # a model learns one robot: datasets of two are refused
     run_dir = Path(run_dir)
     info_path = run_dir / "run.json"
     ck_path = run_dir / "checkpoint.pt"
