@@ -183,3 +183,18 @@ def test_the_gymnasium_environment_takes_a_robot():
     np.testing.assert_allclose(obs["joints"][:7], env.unwrapped.sim.arm_q, atol=1e-5)
     with pytest.raises(RobotError, match="unknown robot 'pand'.*did you mean 'panda'"):
         gymnasium.make("dreamplan/Tabletop-v0", robot="pand")
+
+
+def test_scene_show_overview_pictures_the_whole_robot(tmp_path):
+    from PIL import Image
+
+    paths = {}
+    for view in ("workspace", "overview"):
+        paths[view] = tmp_path / f"{view}.png"
+        res = runner.invoke(app, ["scene", "show", "--robot", "panda", "--view", view, "--size", "64",
+                                  "-o", str(paths[view])])
+        assert res.exit_code == 0, res.output
+    images = {v: np.asarray(Image.open(p)) for v, p in paths.items()}
+    assert images["overview"].shape == (64, 64, 3) and (images["overview"] != images["workspace"]).any()
+    bad = runner.invoke(app, ["scene", "show", "--view", "top", "-o", str(tmp_path / "x.png")])
+    assert bad.exit_code == 2 and "unknown view 'top'" in bad.output and not (tmp_path / "x.png").exists()

@@ -66,8 +66,10 @@ def show(
     settle: bool = flag("--settle", help="Let physics settle the scene (1 s, arm still) before "
                                          "checking and rendering it."),
     robot: Optional[str] = ROBOT_OPTION,
+    view: str = typer.Option("workspace", "--view", help="workspace (the camera the planner sees through) or "
+                                                         "overview (beside the table: the whole robot)."),
 ) -> None:
-    """Render a scene from the workspace camera to a PNG."""
+    """Render a scene from the workspace camera (or the overview camera) to a PNG."""
     from dreamplan.sim.loader import load_scene
     from dreamplan.sim.camera import render_rgb
     from dreamplan.pictures.images import save_png
@@ -78,8 +80,28 @@ def show(
         raise OutputError("a scene file carries its own look; give --look only with --seed")
     if arrangement != "flat" and scene is not None:
         raise OutputError("a scene file holds its own arrangement; give --arrangement only with --seed")
+    if view not in ("workspace", "overview"):
+        raise OutputError(f"unknown view {view!r}; choose workspace or overview")
     target = output_file(output, force)
     sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle, look=look,
                      robot=robot, **({"arrangement": arrangement} if scene is None else {}))
+    if view == "overview":
+        _to_overview(sim)
     save_png(target, render_rgb(sim, size))
     wrote(output)
+
+
+def _to_overview(sim) -> None:  # noqa: ANN001
+    """Move ``sim``'s workspace camera to the overview pose (a picture of the whole robot)."""
+    import numpy as np
+
+    from dreamplan._deps import mujoco as _mujoco
+    from dreamplan.sim.scene import OVERVIEW_FOVY, overview_pose
+
+    mj = _mujoco()
+    pos, rot = overview_pose()
+    quat = np.zeros(4)
+    mj.mju_mat2Quat(quat, rot.reshape(9))
+    c = sim.camera
+    sim.model.cam_pos[c], sim.model.cam_quat[c], sim.model.cam_fovy[c] = pos, quat, OVERVIEW_FOVY
+    mj.mj_forward(sim.model, sim.data)

@@ -66,6 +66,10 @@ __all__ = [
     "LOOK_DRAWS",
     "block_body",
     "ROBOT_TEXT",
+    "OVERVIEW_POS",
+    "OVERVIEW_TARGET",
+    "OVERVIEW_FOVY",
+    "overview_pose",
 ]
 
 # The capsule arm's names (dreamplan.robots.capsule_arm); other robots name their own
@@ -174,6 +178,18 @@ CAMERA_POS = np.array([0.80, 0.0, 0.56])  #: camera position of the default look
 CAMERA_TARGET = np.array([0.44, 0.0, 0.0])  #: the point the default camera looks at [m]
 VIEW_MARGIN = 0.06  #: a drawn look's camera keeps every block centre this far inside the image [of its side]
 LOOK_DRAWS = 50  #: draws of a look before giving up on framing the blocks (then: the default camera)
+
+
+OVERVIEW_POS = np.array([1.15, -1.05, 0.95])  #: a camera beside the table that shows the whole robot [m]
+OVERVIEW_TARGET = np.array([0.25, 0.05, 0.28])  #: the point it looks at [m]
+OVERVIEW_FOVY = 45.0  #: its vertical field of view [deg]
+
+
+def overview_pose() -> tuple[np.ndarray, np.ndarray]:
+    """The overview camera (for pictures of the robot, never an observation): position
+    (3,) [m] and rotation (3, 3) (columns: x right, y up, z backwards), as :func:`camera_pose`."""
+    right, up = _camera_axes(OVERVIEW_POS, OVERVIEW_TARGET)
+    return OVERVIEW_POS.copy(), np.stack([right, up, np.cross(right, up)], 1)
 
 
 def camera_pose(look: Look) -> tuple[np.ndarray, np.ndarray]:
