@@ -35,7 +35,8 @@ def main() -> None:
     rows = [json.loads(line) for line in open(args.records)]
     rows = [r for r in rows if r["success"] and r.get("prospection")]
     if any(r["seed"] >= EVAL_SEED_START for r in rows):
-        raise SystemExit(f"the records hold evaluation seeds (>= {EVAL_SEED_START}); thresholds are never chosen on them")
+        raise SystemExit(f"the records hold evaluation seeds (>= {EVAL_SEED_START}); "
+                         "thresholds are never chosen on them")
     seen = {}
     for r in rows:
         sim = load_scene(seed=r["seed"])
@@ -49,7 +50,8 @@ def main() -> None:
         return step.get("imagined_learned", step["imagined"])
 
     learned = [worst(key(r["prospection"]["steps"][-1]), r["prospection"]["steps"][-1]["real"]) for r in rows]
-    print(f"REST_Z_M {anchoring.REST_Z_M:.3f} m; {len(rows)} successful episodes; decodes alone: {sum(e <= 1.5 for e in learned)}/{len(rows)} "
+    print(f"REST_Z_M {anchoring.REST_Z_M:.3f} m; {len(rows)} successful episodes; "
+          f"decodes alone: {sum(e <= 1.5 for e in learned)}/{len(rows)} "
           f"within 1.5 cm, worst-block p50/90/95 {np.percentile(learned, [50, 90, 95]).round(2)} cm")
     for still, rest in PAIRS:
         anchoring.STILL_M, anchoring.REST_XY_M = still, rest

@@ -58,7 +58,8 @@ def main() -> None:
     else:
         print(f"{a.backend}: {res['episodes']} episodes in {res['wall_s']} s with {a.workers} workers "
               f"(+ {res['startup_s']} s start-up): "
-              f"{res['episodes_per_min']} episodes/min, {res['successful_demos_per_min']} successful demonstrations/min "
+              f"{res['episodes_per_min']} episodes/min, "
+              f"{res['successful_demos_per_min']} successful demonstrations/min "
               f"({res['successes']} successes); {res['frames_per_episode']} frames and {res['mb_per_episode']} MB "
               "per episode")
 

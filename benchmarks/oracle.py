@@ -93,7 +93,8 @@ def main() -> None:
         print(f"  wall per episode (scene build + execution): median {s['wall_s_per_episode']['median']:.2f} s,"
               f" p90 {s['wall_s_per_episode']['p90']:.2f} s")
         print(f"  planning per segment: median {1000 * s['planning_s_per_segment']['median']:.1f} ms,"
-              f" p90 {1000 * s['planning_s_per_segment']['p90']:.1f} ms, max {1000 * s['planning_s_per_segment']['max']:.0f} ms")
+              f" p90 {1000 * s['planning_s_per_segment']['p90']:.1f} ms,"
+              f" max {1000 * s['planning_s_per_segment']['max']:.0f} ms")
         print(f"  simulator real-time factor: {s['real_time_factor']:.1f}x")
         print(f"  mean reached-pose error per step [cm]: {s['step_error_cm_mean']}")
 

@@ -52,7 +52,8 @@ def main() -> None:
                                                                   "max": round(float(e.max()), 3)}}
     print(json.dumps(out) if a.json else
           f"{a.looks}: {len(seeds)} scenes, {missed} of {4 * len(seeds)} blocks not found, {confused} off by > 2 cm; "
-          f"x-y error median {out['xy_error_cm']['median']} cm, p95 {out['xy_error_cm']['p95']}, max {out['xy_error_cm']['max']}")
+          f"x-y error median {out['xy_error_cm']['median']} cm, p95 {out['xy_error_cm']['p95']}, "
+          f"max {out['xy_error_cm']['max']}")
 
 
 if __name__ == "__main__":

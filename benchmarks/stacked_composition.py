@@ -55,7 +55,8 @@ def main() -> None:
     a = ap.parse_args()
     for core_only in ((True,) if a.shipped_only else (False, True)):
         with Pool(a.workers) as pool:
-            rs = [r for r in pool.map(_episode, [(10 * i + 1, core_only, a.plain_centres) for i in range(a.scenes)]) if r]
+            jobs = [(10 * i + 1, core_only, a.plain_centres) for i in range(a.scenes)]
+            rs = [r for r in pool.map(_episode, jobs) if r]
         seen = [(enough_pixels(r[0]), enough_pixels(r[1])) for r in rs]
         print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
               f"{sum(c for c, _ in seen)}/{len(rs)} composed final frames ({sum(r for _, r in seen)} real; "

@@ -138,7 +138,7 @@ def sequence_problems(task: Task, below: dict[str, str | None] | None = None) ->
     ``below`` ({block: the block it stands on, or None on the table}; default: every
     block on the table); empty when they can. A block can be picked up only when
     nothing stands on it and placed only on a block with nothing on it."""
-    on = {c: None for c in COLOURS} if below is None else dict(below)
+    on: dict[str, str | None] = {c: None for c in COLOURS} if below is None else dict(below)
     problems: list[str] = []
     for n, g in enumerate(task.placements, 1):
         step = f"placement {n} ({g.pick} on {g.place})"
@@ -167,7 +167,8 @@ def supports(positions: dict[str, np.ndarray]) -> dict[str, str | None]:
         out[c] = None
         for o, q in positions.items():
             q = np.asarray(q, float)
-            if o != c and abs(p[2] - q[2] - BLOCK_SIZE) < 0.4 * BLOCK_SIZE and np.hypot(*(p[:2] - q[:2])) < 0.5 * BLOCK_SIZE:
+            if o != c and abs(p[2] - q[2] - BLOCK_SIZE) < 0.4 * BLOCK_SIZE and \
+                    np.hypot(*(p[:2] - q[:2])) < 0.5 * BLOCK_SIZE:
                 out[c] = o
     return out
 
@@ -318,7 +319,7 @@ def true_pose_goals(goal: Goal, blocks: dict[str, BlockPose]) -> list[PoseGoal]:
     q_place = tuple(quat_from_yaw_top_down(grasp_yaw(d, dst.yaw)))
     on_top = d[2] + BLOCK_SIZE + RELEASE_CLEARANCE
 
-    def pose(x: float, y: float, z: float, q: tuple, g: float) -> PoseGoal:
+    def pose(x: float, y: float, z: float, q: tuple[float, float, float, float], g: float) -> PoseGoal:
         return PoseGoal((float(x), float(y), float(z)), q, g)
 
     return [

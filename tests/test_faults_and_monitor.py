@@ -262,7 +262,8 @@ def test_a_new_attempt_places_where_the_camera_saw_the_target():
                          sim.observe())
     assert np.linalg.norm(np.array(move.position[:2]) - blue[:2]) < 0.006
     assert abs(move.position[2] - (blue[2] + BLOCK_SIZE + 0.003 + HOVER_HEIGHT)) < 0.002
-    assert release.position[:2] == move.position[:2] and abs(release.position[2] - move.position[2] + HOVER_HEIGHT) < 1e-9
+    assert release.position[:2] == move.position[:2]
+    assert abs(release.position[2] - move.position[2] + HOVER_HEIGHT) < 1e-9
     assert release.quaternion == move.quaternion == actor.quaternion and release.gripper == 1.0
 
 

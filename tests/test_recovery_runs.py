@@ -79,7 +79,8 @@ def test_eval_with_a_fault_and_recovery_scores_the_monitor(cli, tmp_path):
     assert again.exit_code == 2 and "resume it with the same settings" in again.stderr
 
 
-@pytest.mark.parametrize("args", [["--no-replan", "--max-attempts", "2"], ["--goal", "red:blue", "--max-attempts", "2"]])
+@pytest.mark.parametrize("args", [["--no-replan", "--max-attempts", "2"],
+                                  ["--goal", "red:blue", "--max-attempts", "2"]])
 def test_recovery_options_that_would_be_ignored_are_refused(cli, tmp_path, args):
     lead = [] if "--goal" in args else ["put red on blue"]
     res = cli("run", *lead, "--yes", "--out", str(tmp_path / "r"), *args)

@@ -179,9 +179,10 @@ def condition(name: str) -> Condition:
                                                    *APPEARANCE_CONDITIONS, "sequences", *SEQUENCE_CONDITIONS)) from None
 
 
-def is_condition(name: str, kind: type[Condition]) -> bool:
-    """True when ``name`` is a registered condition of type ``kind`` (False for any
-    other name: a record or a table row of something else)."""
+def is_condition(name: str, kind: type[Condition] | tuple[type[Condition], ...]) -> bool:
+    """True when ``name`` is a registered condition of type ``kind`` (or of one of the
+    types ``kind`` holds); False for any other name: a record or a table row of
+    something else."""
     return isinstance(REGISTRY.get(name), kind)
 
 

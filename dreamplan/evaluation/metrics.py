@@ -9,8 +9,8 @@ import numpy as np
 
 from dreamplan.tasks import BLOCK_SIZE, SUCCESS_XY_M, SUCCESS_Z_M
 
-__all__ = ["step_truth", "wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy", "reliability_bins",
-           "expected_calibration_error", "placements_in_a_row", "in_order_rates"]
+__all__ = ["step_truth", "wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy",
+           "reliability_bins", "expected_calibration_error", "placements_in_a_row", "in_order_rates"]
 
 #: "stack disturbed" (tasks of several placements, dreamplan.evaluation.sequences): the block just
 #: placed is where it should be, but an earlier placement (or the tower the scene started with) no

@@ -182,10 +182,8 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     cond = condition(name)
     faults, recovery = options.faults, options.replan
     if isinstance(cond, Verdicts):
-
         return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
     if isinstance(cond, SequenceCondition):
-
         return evaluate_sequence_episode(  # type: ignore[return-value]
             model, name, seed, None if cond.model_free else _planner(model), options=options,
             gallery_dir=gallery_dir, videos=videos)
@@ -212,7 +210,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     def filmed(subgoals: list) -> None:
         nonlocal film
         if videos and gallery_dir is not None:
-
             film = EpisodeFilm(sim, subgoals)
 
     monitor_rows: list[dict] = []
@@ -249,14 +246,12 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         planner = _planner(model)
         obs0 = sim.observe(planner.size)
         if look is not None:
-
             rec["unfamiliar"] = scene_problems(obs0, camera)
         if gallery_dir is not None:
             views.append(obs0.rgb)
         if base == "gt-action":
             plan = true_plan
         else:
-
             sentence = _instruction(cond, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
@@ -278,7 +273,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
             if isinstance(cond, Prospection):
-
                 probe = ProspectionProbe(imag, obs0, goal.pick)
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
@@ -313,7 +307,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     if probe is not None:
         rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
         if gallery_dir is not None:
-
             rec["prospection_gallery"] = prospection_strip(
                 probe, f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
                 Path(gallery_dir) / "prospection" / f"{seed}_{Path(str(model)).name}.png")
@@ -547,14 +540,12 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if not rs:
                 continue
             if isinstance(cond, SequenceCondition):
-
                 entry = aggregate_sequence(rs)
                 entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
                              faults_applied=sum(bool(r.get("faults")) for r in rs), monitor=_monitor_scores(rs))
                 out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
                 continue
             if isinstance(cond, Verdicts):
-
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
                 out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
                                               "verdicts": aggregate_verdicts(rs, others)}
@@ -575,7 +566,6 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if cond.from_instruction:
                 entry["subgoal_accuracy"] = _accuracy(rs)
             if isinstance(cond, Prospection):
-
                 entry["prospection"] = aggregate_prospection(rs)
             if isinstance(cond, Appearance):
                 flagged = sum(bool(r.get("unfamiliar")) for r in rs)
@@ -583,7 +573,8 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                 entry["appearance"] = {
                     "family": cond.family, "where": cond.where, "commands": cond.source,
                     "unfamiliar": flagged, "success_or_unfamiliar": handled,
-                    "success_or_unfamiliar_rate": handled / n, "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
+                    "success_or_unfamiliar_rate": handled / n,
+                    "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
                     "silent_failures": n - handled,
                     "successes_not_flagged": sum(bool(r["success"] and not r.get("unfamiliar")) for r in rs),
                     "reasons": _reasons(rs)}
@@ -653,7 +644,7 @@ def _pct(v: float | None) -> str:
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
     verdict_res = {k: e for k, e in res.items() if is_condition(e["condition"], Verdicts)}
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
-    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], (Verdicts, SequenceCondition))}
     named = list(cfg.conditions)
     for group in ("all", "appearance", "sequences"):
         members = GROUPS[group]
@@ -675,7 +666,8 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
             pub_err, pub_succ = PUBLISHED["execution"][c]
             lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
         lo, hi = e["ci95"]
-        lines.append(f"| {c} | ours ({key}) | " + " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]) +
+        errs = " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"])
+        lines.append(f"| {c} | ours ({key}) | " + errs +
                      f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
     lines += ["", "## Subgoal accuracy by horizon (plan from the first observation), %", "",
               "| source | family | part | h=1 | h=2 | h=3 | h=4 | h=5 |", "|---|---|---|---|---|---|---|---|"]
@@ -697,7 +689,8 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
     nat = [e for e in res.values() if e["condition"] == "natural" and "held_out" in e]
     if nat:
         lines += ["", "## Natural language: held-out vs seen phrasing", ""]
-        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |", "|---|---|---|---|---|"]
+        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |",
+                  "|---|---|---|---|---|"]
         for e in nat:
             for name in ("held_out", "seen_phrasing"):
                 g = e[name]
@@ -717,31 +710,30 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
     if verdict_res:
-
-        for key, e in verdict_res.items():
+        for e in verdict_res.values():
             refusals = {f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] ==
                         e["model"]}
             lines += verdict_markdown(e["verdicts"], refusals, cmd)
     for key, e in res.items():
         if e.get("prospection"):
-
             lines += prospection_markdown(key, e["prospection"])
     app = [e for e in res.values() if "appearance" in e]
     if app:
         lines += ["", "## Appearance: held-out looks per family (inside the training envelope, and just outside)", "",
                   "| model | family | looks | commands | episodes | success % (95 % CI) | called unfamiliar | "
-                  "success or unfamiliar % (95 % CI) | failed without a warning |", "|---|---|---|---|---|---|---|---|---|"]
+                  "success or unfamiliar % (95 % CI) | failed without a warning |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for e in app:
             a = e["appearance"]
             lo, hi = e["ci95"]
             slo, shi = a["ci95_success_or_unfamiliar"]
             lines.append(f"| {Path(str(e['model'])).name} | {a['family']} | {a['where']} | {a['commands']} | "
                          f"{e['episodes']} | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {a['unfamiliar']} | "
-                         f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | {a['silent_failures']} |")
+                         f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | "
+                         f"{a['silent_failures']} |")
         lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
                   "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
     if seq_res:
-
         if not res and not verdict_res:
             lines = lines[:head]
         lines += sequence_markdown(seq_res)
@@ -770,9 +762,8 @@ def _plots(res: dict[str, Any], out: Path) -> None:
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     if seq_res:
-
         sequence_plot(seq_res, out)
-    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], (Verdicts, SequenceCondition))}
     if not res:
         return
 

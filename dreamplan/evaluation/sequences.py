@@ -181,13 +181,11 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
         # the expert's goals from the blocks where each placement finds them
         loop_for = expert_loop(sim, lambda: sim.observe(), camera, injector)
     else:
-
         obs0 = sim.observe(planner.size)
         planned_from = None
         if family == "gt-action":
             plan = list(truth)
         else:
-
             sentence = sequence_instruction(task, family, seed, SceneFacts.from_sim(sim), stacked_on)
             rec["instruction"] = sentence.as_dict()
             try:
@@ -211,7 +209,7 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
                 return not_executed("wrong reading", f"the verdict reads '{_said(reading)}', the task is "
                                                      f"'{_said(_pairs(task))}'")
             if tuple(best.plan.placements()) != _pairs(task) or \
-                    len(segments([st.subgoal for st in best.plan.steps])) != len(task):  # (steps after the last release)
+                    len(segments([st.subgoal for st in best.plan.steps])) != len(task):  # steps after the last release
                 return not_executed("wrong plan", f"the imagined plan puts {_said(best.plan.placements())}, the "
                                                   f"task is '{_said(_pairs(task))}'")
             plan = [s.subgoal for s in best.plan.steps]
@@ -228,7 +226,6 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     monitor_rows: list[dict[str, Any]] = []
     film = None
     if videos and gallery:
-
         film = EpisodeFilm(sim, list(plan))
 
     def on_step(i: int, outcome: Any) -> None:
@@ -302,7 +299,8 @@ def classify_sequence_failure(rec: dict[str, Any]) -> str:
     start = end - counts[j][-1]
     p = placements[j]
     sub = {"success": False, "goal": {"pick": p["pick"], "place": p["place"]},
-           "steps": (rec.get("steps") or [])[start:end], "held_after_step": (rec.get("held_after_step") or [])[start:end],
+           "steps": (rec.get("steps") or [])[start:end],
+           "held_after_step": (rec.get("held_after_step") or [])[start:end],
            "placement_error_cm": {"xy": p.get("xy_cm") or 0.0, "z": p.get("z_cm") or 0.0}}
     cls = classify_failure(sub)
     own_ok = p.get("xy_cm") is not None and p["xy_cm"] <= SUCCESS_XY_M * 100 and p["z_cm"] <= SUCCESS_Z_M * 100
@@ -390,7 +388,7 @@ def sequence_markdown(res: dict[str, dict[str, Any]]) -> list[str]:
              "| condition | model | episodes | task success % (95 % CI) | placement 1 in order % | placement 2 % | "
              "placement 3 % | placements in a row (mean) | refused | wrong reading / plan | plan latency ms |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for key, e in res.items():
+    for e in res.values():
         s = e["sequence"]
         lo, hi = e["ci95"]
         in_order = [f"{_pct(p['rate'])} ({_pct(p['ci95'][0])}-{_pct(p['ci95'][1])})" for p in s["in_order"]]
@@ -403,7 +401,7 @@ def sequence_markdown(res: dict[str, dict[str, Any]]) -> list[str]:
                      f"{o['wrong reading']} / {o['wrong plan']} | {'—' if lat is None else f'{lat:.1f}'} |")
     lines += ["", "| condition | model | " + " | ".join(FAILURE_CLASSES) + " |",
               "|---|---|" + "---|" * len(FAILURE_CLASSES)]
-    for key, e in res.items():
+    for e in res.values():
         lines.append(f"| {e['condition']} | {Path(str(e['model'])).name if e['model'] else '—'} | "
                      + " | ".join(str(e["failures"][f]) for f in FAILURE_CLASSES) + " |")
     nat = [e for e in res.values() if "held_out" in e["sequence"]]

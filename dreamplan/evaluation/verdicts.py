@@ -218,5 +218,6 @@ def verdict_markdown(agg: dict[str, Any], refusals: dict[str, dict[str, Any]], c
                   "|---|---|---|---|"]
         for b in cal["bins"]:
             if b["n"]:
-                lines.append(f"| {b['lo']:.1f}-{b['hi']:.1f} | {b['n']} | {b['confidence']:.3f} | {b['accuracy']:.3f} |")
+                lines.append(f"| {b['lo']:.1f}-{b['hi']:.1f} | {b['n']} | {b['confidence']:.3f} | "
+                             f"{b['accuracy']:.3f} |")
     return lines

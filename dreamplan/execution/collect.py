@@ -88,7 +88,8 @@ class CollectConfig:
         if last >= EVAL_SEED_START:
             raise DreamplanError(
                 f"this collection would use scene seeds {self.seed}..{last}, but seeds {EVAL_SEED_START} and up "
-                f"are reserved for evaluation; use at most {EVAL_SEED_START - self.seed} episodes from seed {self.seed}")
+                f"are reserved for evaluation; use at most {EVAL_SEED_START - self.seed} episodes from seed "
+                f"{self.seed}")
         if self.shard_size <= 0:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
@@ -162,7 +163,6 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"))
     else:
-
         commands = sequence_commands(task, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"),
                                      stacked_on=sample_layout(seed, arrangement).stacked_on)
@@ -297,7 +297,8 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
     return {"format": FORMAT, "dreamplan_version": __version__, "command": cmd, "config": asdict(cfg),
             "seeds": {"start": cfg.seed, "stop": cfg.seed + cfg.episodes},
             "splits": "by scene seed: test if seed % 10 == 0, val if seed % 10 == 1, else train",
-            "held_out": "natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only in test",
+            "held_out": ("natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only "
+                         "in test"),
             "looks": {"mode": cfg.looks, "description": _LOOKS_DESCRIPTION[cfg.looks],
                       "per_episode": "meta look (dreamplan.sim.look.Look.as_dict) and camera (CameraModel.as_dict)"},
             "shards": [], "counts": {}, "complete": False}

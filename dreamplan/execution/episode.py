@@ -310,7 +310,8 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
                          sim.time - t_sim, time.perf_counter() - t_wall, skipped)
 
 
-def task_metric(task: Task, final: dict[str, list[float]], in_order: list[bool]) -> tuple[float, float, bool, list[dict]]:
+def task_metric(task: Task, final: dict[str, list[float]], in_order: list[bool]
+                ) -> tuple[float, float, bool, list[dict]]:
     """(xy, z) [m] of the worst placement of ``task`` at the end (block positions
     ``final``), whether every placement holds, and the per-placement records (see
     :attr:`EpisodeResult.placements`; ``in_order``: each placement's check right after it,

@@ -268,7 +268,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
 
     frames = cut = None
     if observation is not None and plan.imagined_blocks() is not None:
-
         cut = cut_scene(observation)
         frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
     files, learned, tiles, captions = [], [], [current_view], ["current observation"]
@@ -376,7 +375,6 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
     if options.video and plan is not None:
-
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
     doc["out_dir"] = str(out_dir)
@@ -443,7 +441,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     if choose is not None and n_alts and verdict.kind in ("ok", "ambiguous", "unfamiliar"):
         if choose > n_alts:
             raise DreamplanError(f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
-                                 f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} (see {out_dir / 'plan.json'})")
+                                 f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} "
+                                 f"(see {out_dir / 'plan.json'})")
         alt = verdict.alternatives[choose - 1]
     elif verdict.ok:
         alt = best

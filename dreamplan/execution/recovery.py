@@ -459,7 +459,7 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
         notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
 
         def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry,
-                        notes: dict[int, str] = notes) -> "PoseGoal":
+                        notes: dict[int, str] = notes, base: int = done) -> "PoseGoal":
             g = goal_for(sg)
             now = observe() if retry is not None or sg.verb == "grasp" else None  # one render for both checks
             if retry is not None:
@@ -469,14 +469,16 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 if raised is not None:
                     g, notes[i] = raised
             if faults is not None:
-                faults.before_step(sim, done + i, sg, g)  # run-wide step numbers, as in the report
+                faults.before_step(sim, base + i, sg, g)  # run-wide step numbers, as in the report
             return g
 
-        def check(i: int, out: "StepOutcome") -> tuple[bool, str] | None:
+        def check(i: int, out: "StepOutcome", checks: list[dict] = checks, notes: dict[int, str] = notes,
+                  base: int = done) -> tuple[bool, str] | None:
             if faults is not None:
-                faults.after_step(sim, done + i, out.subgoal)
+                faults.after_step(sim, base + i, out.subgoal)
             verdict = monitor.check(out.subgoal, observe())
-            checks.append({"step": done + i + 1, **verdict.as_dict(), **({"goal_note": notes[i]} if i in notes else {})})
+            note = {"goal_note": notes[i]} if i in notes else {}
+            checks.append({"step": base + i + 1, **verdict.as_dict(), **note})
             return (verdict.ok, f"monitor: {verdict.reason}") if recover else None
 
         def after(i: int, out: "StepOutcome", base: int = done) -> None:

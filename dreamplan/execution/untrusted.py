@@ -25,8 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from dreamplan.errors import DreamplanError
-
 __all__ = ["StepTimeout", "CallOutcome", "call_with_time_limit"]
 
 _REFIRE_S = 1.0  #: after the limit, the alarm repeats this often until the call returns [s]
