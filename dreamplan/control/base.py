@@ -78,7 +78,8 @@ class ControlResult:
     position_error_m / rotation_error_rad: final grip-site error [m], [rad].
     planning_time_s: wall time spent planning [s]; execution_time_s: simulated time
     spent moving [s]. trajectory: (T, n) measured arm joint angles [rad], one row
-    per control period (n: the robot's arm joints, 7 for both built-in robots). message: why a goal was not reached ("" when reached).
+    per control period (n: the robot's arm joints, 7 for both built-in robots).
+    message: why a goal was not reached ("" when reached).
     note: what the controller did other than asked, e.g. a goal raised out of
     collision ("" when nothing). failure: why the goal was not reached,
     :attr:`FailureKind.NONE` exactly when ``reached`` is true.

@@ -189,7 +189,8 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options),
-        images=images, timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "robot": sim.robot.name})
+        images=images, timings=_timings(t0, t_scene, episode, render_s),
+        extra={"out_dir": str(out_dir), "robot": sim.robot.name})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
@@ -472,11 +473,12 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
     pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
     subgoals = [s.subgoal for s in plan.steps] if plan is not None else []
-    extra = {"out_dir": str(out_dir), "robot": sim.robot.name, "imagined_plan": doc["plan"] if plan is None or best is None or plan is
+    extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"] if plan is None or best is None or plan is
              best.plan else plan.as_dict()["plan"], "imagined_images": imagined,
              "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
              "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
              1 + list(verdict.alternatives).index(alt)}
+    extra["robot"] = sim.robot.name
     if alt is not None:
         extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
     if stop is not None or problem is not None:

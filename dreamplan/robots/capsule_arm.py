@@ -37,7 +37,7 @@ CAPSULE_HOME = (0.0, 0.5, 0.0, 1.9, 0.0, 0.75, 0.0)  #: the posture inverse kine
 
 def _arm_xml() -> str:
     open_ = []
-    for i, (name, offset, axis, rng_, kp) in enumerate(_ARM):
+    for i, (name, offset, axis, rng_, _kp) in enumerate(_ARM):
         r, length = _LINK_RADIUS[i], _LINK_LENGTH[i]
         geom = (
             f'<geom class="arm" type="capsule" fromto="0 0 0 0 0 {length:.4g}" size="{r}"/>'

@@ -200,7 +200,8 @@ def description_from_mapping(data: Mapping[str, Any], *, mjcf: str, mjcf_dir: Pa
             arm_actuators=_names(data["arm_actuators"], "arm_actuators"),
             site=data["site"],
             gripper=Gripper(g["actuator"], _number(g["open"], "gripper.open"), _number(g["closed"], "gripper.closed"),
-                            _names(g["finger_joints"], "gripper.finger_joints"), _number(g["stroke"], "gripper.stroke")),
+                            _names(g["finger_joints"], "gripper.finger_joints"),
+                            _number(g["stroke"], "gripper.stroke")),
             home=_numbers(data["home"], "home"),
             base=Placement(_numbers(base.get("position", [0, 0, 0]), "base.position", 3),  # type: ignore[arg-type]
                            _number(base.get("yaw", 0.0), "base.yaw")),
@@ -224,7 +225,8 @@ def load_robot_file(path: str | Path) -> RobotDescription:
 
     p = Path(path)
     if not p.is_file():
-        raise RobotError(f"robot file {p} " + ("is a directory; give its robot.toml" if p.is_dir() else "does not exist"))
+        raise RobotError(f"robot file {p} " + ("is a directory; give its robot.toml" if p.is_dir()
+                                               else "does not exist"))
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:

@@ -36,8 +36,8 @@ __all__ = ["RobotParts", "robot_parts", "robot_only_xml", "check_robot_model", "
 
 SCENE_CLASSES = ("block", "scenery")  #: default classes the scene defines itself
 _SECTIONS = ("compiler", "default", "asset", "worldbody", "actuator", "equality", "contact", "tendon", "sensor")
-_TAG = re.compile(r"<!--.*?-->|<\?.*?\?>|<!\[CDATA\[.*?\]\]>|<(/?)([A-Za-z_][\w.:-]*)((?:[^>\"']|\"[^\"]*\"|'[^']*')*?)(/?)>",
-                  re.S)
+_TAG = re.compile(r"<!--.*?-->|<\?.*?\?>|<!\[CDATA\[.*?\]\]>"
+                  r"|<(/?)([A-Za-z_][\w.:-]*)((?:[^>\"']|\"[^\"]*\"|'[^']*')*?)(/?)>", re.S)
 
 
 @dataclass(frozen=True)
@@ -168,11 +168,11 @@ def check_robot_model(model: "mujoco.MjModel", desc: RobotDescription) -> list[s
     from dreamplan._deps import mujoco as _mujoco
 
     mj = _mujoco()
-    O = mj.mjtObj
+    objs = mj.mjtObj
     problems: list[str] = []
     jids = {}
     for j in (*desc.arm_joints, *desc.gripper.finger_joints):
-        jid = mj.mj_name2id(model, O.mjOBJ_JOINT, j)
+        jid = mj.mj_name2id(model, objs.mjOBJ_JOINT, j)
         if jid < 0:
             problems.append(f"joint {j!r}")
         jids[j] = jid
@@ -180,20 +180,21 @@ def check_robot_model(model: "mujoco.MjModel", desc: RobotDescription) -> list[s
         if jids[j] >= 0 and int(model.jnt_type[jids[j]]) != int(mj.mjtJoint.mjJNT_HINGE):
             problems.append(f"joint {j!r} must be a hinge")
     for j in desc.gripper.finger_joints:
-        if jids[j] >= 0 and int(model.jnt_type[jids[j]]) not in (int(mj.mjtJoint.mjJNT_SLIDE), int(mj.mjtJoint.mjJNT_HINGE)):
+        kinds = (int(mj.mjtJoint.mjJNT_SLIDE), int(mj.mjtJoint.mjJNT_HINGE))
+        if jids[j] >= 0 and int(model.jnt_type[jids[j]]) not in kinds:
             problems.append(f"finger joint {j!r} must be a slide or a hinge")
         elif jids[j] >= 0 and not model.jnt_limited[jids[j]]:
             problems.append(f"finger joint {j!r} needs a range (closed to open)")
     for j, a in zip(desc.arm_joints, desc.arm_actuators):
-        aid = mj.mj_name2id(model, O.mjOBJ_ACTUATOR, a)
+        aid = mj.mj_name2id(model, objs.mjOBJ_ACTUATOR, a)
         if aid < 0:
             problems.append(f"actuator {a!r}")
         elif jids.get(j, -1) >= 0 and (int(model.actuator_trntype[aid]) != int(mj.mjtTrn.mjTRN_JOINT)
                                        or model.actuator_trnid[aid][0] != jids[j]):
             problems.append(f"actuator {a!r} must drive joint {j!r} (a <position joint=\"{j}\"> actuator)")
-    if mj.mj_name2id(model, O.mjOBJ_ACTUATOR, desc.gripper.actuator) < 0:
+    if mj.mj_name2id(model, objs.mjOBJ_ACTUATOR, desc.gripper.actuator) < 0:
         problems.append(f"gripper actuator {desc.gripper.actuator!r}")
-    if mj.mj_name2id(model, O.mjOBJ_SITE, desc.site) < 0:
+    if mj.mj_name2id(model, objs.mjOBJ_SITE, desc.site) < 0:
         problems.append(f"site {desc.site!r} (the grip point)")
     return problems
 

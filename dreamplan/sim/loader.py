@@ -94,7 +94,8 @@ def compile_robot_scene(xml: str, robot: "RobotDescription") -> "mujoco.MjModel"
         model = mj.MjModel.from_xml_string(xml)
     except Exception as exc:
         msg = " ".join(str(exc).strip().splitlines())[:400]
-        raise RobotError(f"robot {robot.source or robot.name}: MuJoCo cannot build a scene with its MJCF: {msg}") from exc
+        raise RobotError(f"robot {robot.source or robot.name}: MuJoCo cannot build a scene with its MJCF: "
+                         f"{msg}") from exc
     problems = check_robot_model(model, robot)
     if problems:
         raise RobotError(f"robot {robot.source or robot.name}: its MJCF lacks what its description names: "

@@ -36,8 +36,9 @@ class CollisionChecker:
     (``sim.robot_geoms``). Uses a copy of the model whose arm geoms carry
     ``arm_margin`` [m] and fingers ``finger_margin`` [m], except the geoms that fewer
     than three arm joints move (the base and shoulder, which never approach the
-    table); only contacts that involve the robot or the held block count. Geom pairs already touching in the start state (a block resting on the
-    table as it is lifted) count only once they get ``2 mm`` deeper than at the start.
+    table); only contacts that involve the robot or the held block count. Geom pairs
+    already touching in the start state (a block resting on the table as it is lifted)
+    count only once they get ``2 mm`` deeper than at the start.
     """
 
     def __init__(self, sim: Sim, *, arm_margin: float = 0.01, finger_margin: float = 0.003) -> None:
