@@ -198,3 +198,22 @@ def test_scene_show_overview_pictures_the_whole_robot(tmp_path):
     assert images["overview"].shape == (64, 64, 3) and (images["overview"] != images["workspace"]).any()
     bad = runner.invoke(app, ["scene", "show", "--view", "top", "-o", str(tmp_path / "x.png")])
     assert bad.exit_code == 2 and "unknown view 'top'" in bad.output and not (tmp_path / "x.png").exists()
+
+
+def test_a_robot_stands_where_its_description_places_it_and_a_scene_file_asks_for_its_description(tmp_path):
+    from dreamplan._deps import mujoco as _mujoco
+    from dreamplan.errors import SceneError
+    from dreamplan.sim.loader import load_scene, random_scene_xml
+
+    mj = _mujoco()
+    robot = _example(tmp_path)
+    robot.write_text(robot.read_text().replace("position = [0.0, 0.0, 0.0]", "position = [-0.03, 0.02, 0.0]")
+                     .replace("yaw = 0.0", "yaw = 0.2"))
+    sim = load_scene(seed=1, robot=robot)
+    base = mj.mj_name2id(sim.model, mj.mjtObj.mjOBJ_BODY, "my_base")
+    np.testing.assert_allclose(sim.data.xpos[base], [-0.03, 0.02, 0.0], atol=1e-9)
+    np.testing.assert_allclose(sim.data.xquat[base], [np.cos(0.1), 0, 0, np.sin(0.1)], atol=1e-6)
+    scene = _write(tmp_path / "scene.xml", random_scene_xml(1, robot=robot))
+    with pytest.raises(SceneError, match="holds the robot 'my-arm'.*--robot FILE"):
+        load_scene(path=scene)
+    assert load_scene(path=scene, robot=robot).robot.name == "my-arm"
