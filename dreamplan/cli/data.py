@@ -12,6 +12,7 @@ from dreamplan.cli._common import (
     CONTROLLER_OPTION, MAX_EPISODES, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
     handle_errors, output_file, print_json, stderr_is_terminal, wrote,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -40,6 +41,7 @@ def collect_cmd(
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
                                                                   "or auto); default: a local Ray with --workers CPUs."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.control.registry import parse_options
@@ -55,7 +57,7 @@ def collect_cmd(
     check_step_timeout(step_timeout)
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
                         controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
-                        looks=looks, tasks=tasks)
+                        looks=looks, tasks=tasks, robot=robot)
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

@@ -79,6 +79,7 @@ from dreamplan.pictures.plots import bar_chart, line_chart, reliability_chart
 from dreamplan.planner.model_dir import read_manifest_verified, write_manifest
 from dreamplan.planner.planner import Planner
 from dreamplan.planner.verdict import decide
+from dreamplan.robots.registry import check_model_robot, resolve_robot
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
@@ -117,6 +118,7 @@ class EvalConfig:
     step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     faults: tuple[str, ...] = ()  #: faults injected into every episode (dreamplan.sim.faults)
     recovery: bool = False  #: re-plan after a failed step (the published conditions run open loop)
+    robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def controller_args(self) -> str:
         """The controller's command-line flags, as a user would type them."""
@@ -129,7 +131,8 @@ class EvalConfig:
         """How each episode runs: the controller, its options and time limit, the faults,
         and re-planning when ``recovery`` is on."""
         return RunOptions(controller=self.controller, controller_options=dict(self.controller_options),
-                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery)
+                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery,
+                          robot=self.robot)
 
     def parsed(self) -> tuple[Condition, ...]:
         """The conditions (registered objects) named by ``conditions``; raises
@@ -182,16 +185,14 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     cond = condition(name)
     faults, recovery = options.faults, options.replan
     if isinstance(cond, Verdicts):
-
         return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
     if isinstance(cond, SequenceCondition):
-
         return evaluate_sequence_episode(  # type: ignore[return-value]
             model, name, seed, None if cond.model_free else _planner(model), options=options,
             gallery_dir=gallery_dir, videos=videos)
     t0 = time.perf_counter()
     look = cond.look(seed) if isinstance(cond, Appearance) else None
-    sim = load_scene(seed=seed, look=look)
+    sim = load_scene(seed=seed, look=look, robot=options.robot)
     goal = random_goal(np.random.default_rng([seed, 1]))
     truth = expert_plan(goal, sim.block_poses())
     true_plan = [s.subgoal for s in truth]
@@ -212,7 +213,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     def filmed(subgoals: list) -> None:
         nonlocal film
         if videos and gallery_dir is not None:
-
             film = EpisodeFilm(sim, subgoals)
 
     monitor_rows: list[dict] = []
@@ -249,14 +249,12 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         planner = _planner(model)
         obs0 = sim.observe(planner.size)
         if look is not None:
-
             rec["unfamiliar"] = scene_problems(obs0, camera)
         if gallery_dir is not None:
             views.append(obs0.rgb)
         if base == "gt-action":
             plan = true_plan
         else:
-
             sentence = _instruction(cond, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
@@ -278,7 +276,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
             if isinstance(cond, Prospection):
-
                 probe = ProspectionProbe(imag, obs0, goal.pick)
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
@@ -313,7 +310,6 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     if probe is not None:
         rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
         if gallery_dir is not None:
-
             rec["prospection_gallery"] = prospection_strip(
                 probe, f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
                 Path(gallery_dir) / "prospection" / f"{seed}_{Path(str(model)).name}.png")
@@ -456,9 +452,11 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
         raise DreamplanError(f"faults must be named once each, got {list(cfg.faults)}")
     cfg.run_options().create_controller()  # unknown controller or bad option: fail before any work
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
+    robot = resolve_robot(cfg.robot).name  # an unknown robot or a bad description: refused before any work
     if any(not c.model_free for c in conditions):
         for m in cfg.models:
-            _planner(m)  # refuse a missing or corrupt model before any work
+            check_model_robot(_planner(m).root, resolve_robot(cfg.robot))  # refuse a missing or corrupt model,
+            # or one trained for another robot, before any work
     claim = claim_out_dir(Path(out), command="eval", owned=EVAL_FILES, resumable=True)
     out = claim.path
     claim.own("failures")  # written by the workers, which record nothing themselves
@@ -483,6 +481,9 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                     f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
                     f"now {_provenance(rec)}); resuming would mix the results of two versions: choose "
                     "another output directory")
+            if rec.get("robot", "capsule-arm") != robot:
+                raise DreamplanError(f"{out} holds an evaluation of the robot {rec.get('robot', 'capsule-arm')!r}, "
+                                     f"not {robot!r}; resume it with that robot or choose another output directory")
             done[_key(rec)] = rec
     jobs = [j for j in cfg.jobs() if _job_key(j) not in done]
     gallery = str(out / "failures")
@@ -491,6 +492,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     total = len(cfg.jobs())
     with open_append(log) as fh:
         def take(rec: dict) -> None:
+            rec["robot"] = robot
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             done[_key(rec)] = rec
@@ -547,14 +549,12 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if not rs:
                 continue
             if isinstance(cond, SequenceCondition):
-
                 entry = aggregate_sequence(rs)
                 entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
                              faults_applied=sum(bool(r.get("faults")) for r in rs), monitor=_monitor_scores(rs))
                 out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
                 continue
             if isinstance(cond, Verdicts):
-
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
                 out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
                                               "verdicts": aggregate_verdicts(rs, others)}
@@ -575,7 +575,6 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if cond.from_instruction:
                 entry["subgoal_accuracy"] = _accuracy(rs)
             if isinstance(cond, Prospection):
-
                 entry["prospection"] = aggregate_prospection(rs)
             if isinstance(cond, Appearance):
                 flagged = sum(bool(r.get("unfamiliar")) for r in rs)
@@ -583,7 +582,8 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                 entry["appearance"] = {
                     "family": cond.family, "where": cond.where, "commands": cond.source,
                     "unfamiliar": flagged, "success_or_unfamiliar": handled,
-                    "success_or_unfamiliar_rate": handled / n, "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
+                    "success_or_unfamiliar_rate": handled / n,
+                    "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
                     "silent_failures": n - handled,
                     "successes_not_flagged": sum(bool(r["success"] and not r.get("unfamiliar")) for r in rs),
                     "reasons": _reasons(rs)}
@@ -653,7 +653,7 @@ def _pct(v: float | None) -> str:
 def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
     verdict_res = {k: e for k, e in res.items() if is_condition(e["condition"], Verdicts)}
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
-    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], (Verdicts, SequenceCondition))}
     named = list(cfg.conditions)
     for group in ("all", "appearance", "sequences"):
         members = GROUPS[group]
@@ -675,7 +675,8 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
             pub_err, pub_succ = PUBLISHED["execution"][c]
             lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
         lo, hi = e["ci95"]
-        lines.append(f"| {c} | ours ({key}) | " + " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"]) +
+        errs = " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"])
+        lines.append(f"| {c} | ours ({key}) | " + errs +
                      f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
     lines += ["", "## Subgoal accuracy by horizon (plan from the first observation), %", "",
               "| source | family | part | h=1 | h=2 | h=3 | h=4 | h=5 |", "|---|---|---|---|---|---|---|---|"]
@@ -697,7 +698,8 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
     nat = [e for e in res.values() if e["condition"] == "natural" and "held_out" in e]
     if nat:
         lines += ["", "## Natural language: held-out vs seen phrasing", ""]
-        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |", "|---|---|---|---|---|"]
+        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |",
+                  "|---|---|---|---|---|"]
         for e in nat:
             for name in ("held_out", "seen_phrasing"):
                 g = e[name]
@@ -717,31 +719,30 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
                      f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
                      f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
     if verdict_res:
-
-        for key, e in verdict_res.items():
+        for e in verdict_res.values():
             refusals = {f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] ==
                         e["model"]}
             lines += verdict_markdown(e["verdicts"], refusals, cmd)
     for key, e in res.items():
         if e.get("prospection"):
-
             lines += prospection_markdown(key, e["prospection"])
     app = [e for e in res.values() if "appearance" in e]
     if app:
         lines += ["", "## Appearance: held-out looks per family (inside the training envelope, and just outside)", "",
                   "| model | family | looks | commands | episodes | success % (95 % CI) | called unfamiliar | "
-                  "success or unfamiliar % (95 % CI) | failed without a warning |", "|---|---|---|---|---|---|---|---|---|"]
+                  "success or unfamiliar % (95 % CI) | failed without a warning |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for e in app:
             a = e["appearance"]
             lo, hi = e["ci95"]
             slo, shi = a["ci95_success_or_unfamiliar"]
             lines.append(f"| {Path(str(e['model'])).name} | {a['family']} | {a['where']} | {a['commands']} | "
                          f"{e['episodes']} | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {a['unfamiliar']} | "
-                         f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | {a['silent_failures']} |")
+                         f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | "
+                         f"{a['silent_failures']} |")
         lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
                   "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
     if seq_res:
-
         if not res and not verdict_res:
             lines = lines[:head]
         lines += sequence_markdown(seq_res)
@@ -770,9 +771,8 @@ def _plots(res: dict[str, Any], out: Path) -> None:
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     if seq_res:
-
         sequence_plot(seq_res, out)
-    res = {k: e for k, e in res.items() if not is_condition(e["condition"], Verdicts) and not is_condition(e["condition"], SequenceCondition)}
+    res = {k: e for k, e in res.items() if not is_condition(e["condition"], (Verdicts, SequenceCondition))}
     if not res:
         return
 

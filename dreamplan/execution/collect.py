@@ -79,8 +79,13 @@ class CollectConfig:
     step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     looks: str = "mixed"
     tasks: str = "single"
+    robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def validate(self) -> None:
+        if self.robot is not None:
+            from dreamplan.robots.registry import resolve_robot
+
+            resolve_robot(self.robot)  # an unknown robot or a bad description: refused before any work
         if self.episodes <= 0:
             raise DreamplanError(f"--episodes must be a positive number, got {self.episodes}")
         if self.seed < 0:
@@ -89,7 +94,8 @@ class CollectConfig:
         if last >= EVAL_SEED_START:
             raise DreamplanError(
                 f"this collection would use scene seeds {self.seed}..{last}, but seeds {EVAL_SEED_START} and up "
-                f"are reserved for evaluation; use at most {EVAL_SEED_START - self.seed} episodes from seed {self.seed}")
+                f"are reserved for evaluation; use at most {EVAL_SEED_START - self.seed} episodes from seed "
+                f"{self.seed}")
         if self.shard_size <= 0:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
@@ -106,7 +112,8 @@ class CollectConfig:
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
                 + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
-                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else ""))
+                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else "")
+                + (f" --robot {self.robot}" if self.robot is not None else ""))
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
@@ -156,14 +163,13 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     split = split_of(seed)
     task, arrangement = episode_task(cfg, seed)
     width = HORIZON if cfg.tasks == "single" else MAX_HORIZON
-    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement)
+    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement, robot=cfg.robot)
     goal = task.first
     facts = SceneFacts.from_sim(sim)
     if len(task) == 1:
         commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"))
     else:
-
         commands = sequence_commands(task, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
                                      n_natural=cfg.n_natural, allow_held_out=(split == "test"),
                                      stacked_on=sample_layout(seed, arrangement).stacked_on)
@@ -298,7 +304,8 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
     return {"format": FORMAT, "dreamplan_version": __version__, "command": cmd, "config": asdict(cfg),
             "seeds": {"start": cfg.seed, "stop": cfg.seed + cfg.episodes},
             "splits": "by scene seed: test if seed % 10 == 0, val if seed % 10 == 1, else train",
-            "held_out": "natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only in test",
+            "held_out": ("natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only "
+                         "in test"),
             "looks": {"mode": cfg.looks, "description": _LOOKS_DESCRIPTION[cfg.looks],
                       "per_episode": "meta look (dreamplan.sim.look.Look.as_dict) and camera (CameraModel.as_dict)"},
             "shards": [], "counts": {}, "complete": False}

@@ -72,12 +72,16 @@ def _slug(text: str, limit: int = 120) -> str:
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   options: RunOptions, command: str = "run") -> tuple["Sim", Path]:
+                   options: RunOptions, command: str = "run", model_root: Path | None = None) -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
-    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle)
+    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle, robot=options.robot)
+    if model_root is not None:  # a model knows one robot's images and joints: refused for another one
+        from dreamplan.robots.registry import check_model_robot
+
+        check_model_robot(model_root, sim.robot)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
     return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
 
@@ -213,7 +217,8 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options),
-        images=images, timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
+        images=images, timings=_timings(t0, t_scene, episode, render_s),
+        extra={"out_dir": str(out_dir), "robot": sim.robot.name})
     _write_report(out_dir, report, pics)
     return report, out_dir
 
@@ -238,7 +243,8 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple
     report = build_report(
         episode=episode, plan=plan, mode="oracle", instruction=None, seed=sim.seed, scene=sim.source,
         controller=ctrl.name, controller_options=dict(options.controller_options), images=images,
-        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped})
+        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped,
+                                                                   "robot": sim.robot.name})
     _write_report(out_dir, report, pics)
     return report, out_dir
 
@@ -299,7 +305,6 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
 
     frames = cut = None
     if observation is not None and plan.imagined_blocks() is not None:
-
         cut = cut_scene(observation)
         frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
     files, learned, tiles, captions = [], [], [current_view], ["current observation"]
@@ -400,7 +405,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
     planner = Planner.load(model)
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
-                                  command="imagine")
+                                  command="imagine", model_root=planner.root)
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
@@ -409,7 +414,6 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
     if options.video and plan is not None:
-
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
     doc["out_dir"] = str(out_dir)
@@ -451,7 +455,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     ctrl = options.create_controller()
     choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options,
+                                  model_root=planner.root)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
@@ -476,7 +481,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     if choose is not None and n_alts and verdict.kind in ("ok", "ambiguous", "unfamiliar"):
         if choose > n_alts:
             raise DreamplanError(f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
-                                 f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} (see {out_dir / 'plan.json'})")
+                                 f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} "
+                                 f"(see {out_dir / 'plan.json'})")
         alt = verdict.alternatives[choose - 1]
     elif verdict.ok:
         alt = best
@@ -505,6 +511,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
              "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
              "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
              1 + list(verdict.alternatives).index(alt)}
+    extra["robot"] = sim.robot.name
     if alt is not None:
         extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
     if stop is not None or problem is not None:
