@@ -27,6 +27,7 @@ TINY: dict[str, list[str]] = {
     "everyday.py": ["--seeds", "5"],
     "familiarity.py": ["--scenes", "1"],
     "generated_refusals.py": ["--scenes", "5"],
+    "language_latency.py": ["--repeats", "2"],
     "load_frames.py": ["--data", "{data}"],
     "monitor.py": ["--episodes", "1", "--controller", "servo", "--faults", "none"],
     "oracle.py": ["--seeds", "1:2", "--controller", "servo"],

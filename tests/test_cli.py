@@ -175,8 +175,9 @@ def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):
 
 
 def test_imagine_says_when_its_plan_does_not_carry_out_the_reading(cli, tmp_path):
-    # the shipped model plans "put red on blue, then red on green" as red on blue, then green on red
-    res = cli("imagine", "put red on blue, then red on green", "--seed", "3", "--out", str(tmp_path / "i"))
+    # the shipped model reads the first placement as the grammar does (so the verdict is ok),
+    # but its plan does not move the same block twice
+    res = cli("imagine", "put green on red, then green on yellow", "--seed", "3", "--out", str(tmp_path / "i"))
     assert res.exit_code == 1, res.stdout
     assert "NOT CARRIED OUT" in res.stdout and "run would refuse it" in res.stdout
     doc = json.loads((tmp_path / "i" / "plan.json").read_text())

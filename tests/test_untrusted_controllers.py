@@ -208,7 +208,8 @@ def test_a_failed_grasp_stops_the_plan_and_the_table_shows_skipped_steps(plugins
                 str(tmp_path / "t"))
     assert table.exit_code == 1
     rows = [line for line in table.stdout.splitlines() if "skipped" in line]
-    assert len(rows) == 3 and "lift" in rows[0] and "move" in rows[1] and "release" in rows[2]
+    assert len(rows) == 3 and "lift red" in rows[0] and "carry red over blue" in rows[1] \
+        and "release red on blue" in rows[2]
     assert "no: IK failed" in table.stdout
 
 

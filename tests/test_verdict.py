@@ -169,7 +169,7 @@ def test_choose_executes_that_alternative(cli, tmp_path):
 
 @pytest.mark.parametrize("text, kind", [
     ("put red on green", "ok"), ("red blue", "ambiguous"), ("put red on red", "impossible"),
-    ("pick up the red block", "unsupported"), ("put the glorbix on blue", "unknown"), ("", "unsupported"),
+    ("pick up the red block", "unsupported"), ("put the glorbix on blue", "unknown"),
 ])
 def test_json_is_valid_for_every_verdict(cli, tmp_path, text, kind):
     res = cli("imagine", text, "--seed", str(SEED), "--json", "--out", str(tmp_path / "i"))

@@ -156,7 +156,7 @@ def check_model(model, source: str, robot: "RobotDescription | None" = None) -> 
     if problems:
         raise SceneError(f"scene {source} lacks what dreamplan needs: " + "; ".join(problems)
                          + " (write a complete example with: dreamplan scene save --seed 0 -o scene.xml)")
-    extra = foreign_objects(model, _tabletop_objects())
+    extra = foreign_objects(model, _tabletop_objects(robot))
     if extra:
         raise SceneError(f"scene {source} holds {'; '.join(extra)}, which dreamplan's tabletop does not (the arm, "
                          "the table and the four blocks): the planner was never trained with another object and "
@@ -164,10 +164,11 @@ def check_model(model, source: str, robot: "RobotDescription | None" = None) -> 
                          "--seed 0 -o scene.xml)")
 
 
-@lru_cache(maxsize=1)
-def _tabletop_objects() -> KnownObjects:
-    """The bodies and world geoms of the tabletop dreamplan builds (any seed's)."""
-    model = _mujoco().MjModel.from_xml_string(scene_xml(sample_layout(0, "flat")))
+@lru_cache(maxsize=8)
+def _tabletop_objects(robot: "RobotDescription") -> KnownObjects:
+    """The bodies and world geoms of the tabletop dreamplan builds (any seed's) with
+    ``robot``: its own bodies are part of the scene, anything else is not."""
+    model = _mujoco().MjModel.from_xml_string(scene_xml(sample_layout(0, "flat"), robot=robot))
     return KnownObjects({model.body(b).name: int(model.body_geomnum[b]) for b in range(1, model.nbody)},
                         frozenset(model.geom(g).name for g in range(model.ngeom) if int(model.geom_bodyid[g]) == 0))
 
