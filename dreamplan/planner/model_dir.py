@@ -37,7 +37,7 @@ from typing import Any
 from dreamplan.errors import DreamplanError
 
 __all__ = ["MODEL_FORMAT", "READABLE_FORMATS", "MANIFEST", "DIGEST_FIELD", "ModelError", "ModelDir", "manifest_digest",
-           "write_manifest", "read_manifest_verified", "load_model_dir"]
+           "write_manifest", "read_manifest_verified", "load_model_dir", "verify_files", "check_graphs"]
 
 MODEL_FORMAT = "dreamplan.model/6"  #: 6: ``plan`` gives the imagined block positions of the states it
 #: computes and its last step only probes the end, ``images`` reads out the state after the last step;
@@ -239,18 +239,11 @@ def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (),
     and open an onnxruntime session per graph; raises :class:`ModelError` naming the
     first thing that fails."""
     from dreamplan._deps import require
-    from dreamplan.data.shards import sha256_file
 
     ort = require("onnxruntime")
     root = Path(path)
     manifest = read_manifest_verified(root, required_graphs=required_graphs)
-    for name, digest in manifest["files"].items():
-        p = root / name
-        if not p.is_file():
-            raise ModelError(f"model file {p} is missing")
-        if sha256_file(p) != digest:
-            raise ModelError(f"model file {p} does not match its checksum in {MANIFEST} "
-                             "(corrupt or replaced); re-export or restore the model")
+    verify_files(root, manifest)
     if session_options is None:
         session_options = ort.SessionOptions()
         session_options.log_severity_level = 3
@@ -261,12 +254,33 @@ def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (),
                                                providers=["CPUExecutionProvider"])
         except Exception as exc:
             raise ModelError(f"model file {root / fname} cannot be loaded by onnxruntime: {exc}") from exc
+    check_graphs(root, manifest, sessions)
+    return ModelDir(root, manifest, sessions)
+
+
+def verify_files(root: Path, manifest: dict[str, Any]) -> None:
+    """Check 4: every file the (verified) manifest lists is present with its sha256."""
+    from dreamplan.data.shards import sha256_file
+
+    for name, digest in manifest["files"].items():
+        p = root / name
+        if not p.is_file():
+            raise ModelError(f"model file {p} is missing")
+        if sha256_file(p) != digest:
+            raise ModelError(f"model file {p} does not match its checksum in {MANIFEST} "
+                             "(corrupt or replaced); re-export or restore the model")
+
+
+def check_graphs(root: Path, manifest: dict[str, Any], sessions: Mapping[str, Any]) -> None:
+    """Check 5 on the open ``sessions``: the manifest's dimensions and vocabulary agree
+    with the graphs; raises :class:`ModelError` naming every disagreement."""
+    from dreamplan._deps import require
+
     problems = _dimension_problems(manifest, sessions)
     if not problems:
-        problems = _vocabulary_problems(ort, manifest, sessions)
+        problems = _vocabulary_problems(require("onnxruntime"), manifest, sessions)
     if problems:
         raise ModelError(f"model {root} does not match its graphs: {'; '.join(problems)}{_HINT}")
-    return ModelDir(root, manifest, sessions)
 
 
 # -- dimensions ------------------------------------------------------------------------

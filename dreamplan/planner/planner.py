@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,10 +27,10 @@ from dreamplan.language.generator import OTHER_COLOURS, tokenize
 from dreamplan.sim.simulator import Observation
 from dreamplan.tasks import COLOURS, SUBGOAL_CLASSES as K, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
-from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError, load_model_dir
+from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError
 
 __all__ = ["MODEL_FORMAT", "ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan",
-           "default_model_dir", "default_threads", "FUNCTION_WORDS", "GRAPHS", "session_options"]
+           "default_model_dir", "default_threads", "FUNCTION_WORDS", "GRAPHS", "session_options", "Sessions"]
 
 #: the graphs of a format-3 model directory (inputs and outputs: dreamplan/training/export.py);
 #: the manifest must list them all, and any further graph it lists is verified too
@@ -176,13 +177,16 @@ def default_threads() -> int:
     return max(1, min(2, cores))
 
 
-def session_options(threads: int | None = None) -> Any:
+def session_options(threads: int | None = None, *, optimise: bool = True) -> Any:
     """onnxruntime options for batch-1 planning: all graph optimisations (including the
-    NCHWc convolution layout), sequential execution, memory pattern reuse, ``threads``
-    intra-op threads (default :func:`default_threads`) and no spinning between calls."""
+    NCHWc convolution layout; ``optimise`` False: none, for a graph optimised already,
+    :mod:`dreamplan.planner.graph_cache`), sequential execution, memory pattern reuse,
+    ``threads`` intra-op threads (default :func:`default_threads`) and no spinning
+    between calls."""
     ort = require("onnxruntime")
     opts = ort.SessionOptions()
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    opts.graph_optimization_level = (ort.GraphOptimizationLevel.ORT_ENABLE_ALL if optimise
+                                     else ort.GraphOptimizationLevel.ORT_DISABLE_ALL)
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.enable_mem_pattern = True
     opts.intra_op_num_threads = default_threads() if threads is None else threads
@@ -192,10 +196,67 @@ def session_options(threads: int | None = None) -> Any:
     return opts
 
 
+class Sessions(Mapping[str, Any]):
+    """A model's onnxruntime sessions by graph name, each created on its first use
+    (``imagine`` needs three of the six graphs, ``run`` four): iterating, ``len`` and
+    ``in`` open nothing; :attr:`opened` names the graphs opened so far."""
+
+    def __init__(self, names: Iterable[str], open_graph: Callable[[str], Any],
+                 opened: dict[str, Any] | None = None) -> None:
+        self._names = tuple(names)
+        self._open_graph = open_graph
+        self._sessions: dict[str, Any] = dict(opened or {})
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in self._sessions:
+            if name not in self._names:
+                raise KeyError(name)
+            self._sessions[name] = self._open_graph(name)
+        return self._sessions[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    @property
+    def opened(self) -> tuple[str, ...]:
+        """The graphs whose sessions exist, in the order they were opened."""
+        return tuple(self._sessions)
+
+
+def _source_session(ort: Any, root: Path, rel: str, digest: str, options: Any, scratch: Path | None
+                    ) -> tuple[Any, bytes | None]:
+    """A session of the model's graph file ``rel`` (its bytes checked against ``digest``,
+    the manifest's sha256) and, with ``scratch``, its optimised form (graph_cache.optimise)."""
+    import hashlib
+
+    from dreamplan.planner.graph_cache import optimise
+
+    path = root / rel
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ModelError(f"model file {path} cannot be read: {exc.strerror or exc}") from exc
+    if hashlib.sha256(data).hexdigest() != digest:
+        raise ModelError(f"model file {path} does not match its checksum in manifest.json "
+                         "(corrupt or replaced); re-export or restore the model")
+    try:
+        return optimise(ort, data, options, scratch)
+    except Exception as exc:
+        raise ModelError(f"model file {path} cannot be loaded by onnxruntime: {exc}") from exc
+
+
+def _names(session: Any) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    return tuple(a.name for a in session.get_inputs()), tuple(o.name for o in session.get_outputs())
+
+
 class Planner:
     """A loaded model directory. Use :meth:`load`."""
 
-    def __init__(self, root: Path, manifest: dict[str, Any], sessions: dict[str, Any]) -> None:
+    def __init__(self, root: Path, manifest: dict[str, Any], sessions: Mapping[str, Any],
+                 signatures: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] | None = None) -> None:
         self.root = root
         self.manifest = manifest
         self.sessions = sessions
@@ -208,21 +269,71 @@ class Planner:
         self._jstd = np.array(manifest["joints"]["std"], np.float32)
         self.verbs = manifest["verbs"]
         self.objects = manifest["objects"]
+        if signatures is None:
+            signatures = {g: _names(sess) for g, sess in sessions.items()}
         #: graphs that read the camera (a model that places blocks through it)
-        self._camera_graphs = {g for g, sess in sessions.items() if "camera" in [a.name for a in sess.get_inputs()]}
+        self._camera_graphs = {g for g, (inputs, _) in signatures.items() if "camera" in inputs}
         #: each graph's output names, in order (the runtime reads outputs by name: formats differ)
-        self._output_names = {g: [o.name for o in sess.get_outputs()] for g, sess in sessions.items()}
+        self._output_names = {g: list(outputs) for g, (_, outputs) in signatures.items()}
 
     @classmethod
-    def load(cls, path: str | Path | None = None, *, threads: int | None = None) -> "Planner":
-        """Load a model directory (default: the shipped model), verified completely by
-        :func:`dreamplan.planner.model_dir.load_model_dir` or refused. ``threads``:
-        onnxruntime intra-op threads per graph call (default :func:`default_threads`;
-        give 1 where several planners run side by side)."""
-        require("onnxruntime")  # a missing runtime is named before anything else
+    def load(cls, path: str | Path | None = None, *, threads: int | None = None,
+             cache: Path | None | bool = True) -> "Planner":
+        """Load a model directory (default: the shipped model), verified completely or
+        refused (the checks of :func:`dreamplan.planner.model_dir.load_model_dir`).
+        ``threads``: onnxruntime intra-op threads per graph call (default
+        :func:`default_threads`; give 1 where several planners run side by side).
+
+        ``cache``: where onnxruntime's optimised graphs are kept
+        (:mod:`dreamplan.planner.graph_cache`; True: the user cache directory, False:
+        none). The first load of a model opens and checks every graph and stores their
+        optimised forms; a later load finds them under the manifest's checksum and opens
+        each graph only when it is first used, from the optimised file."""
+        from dreamplan.planner.graph_cache import GraphCache
+        from dreamplan.planner.model_dir import check_graphs, read_manifest_verified, verify_files
+
+        ort = require("onnxruntime")  # a missing runtime is named before anything else
         root = Path(path) if path is not None else default_model_dir()
-        model = load_model_dir(root, required_graphs=GRAPHS, session_options=session_options(threads))
-        return cls(model.root, model.manifest, model.sessions)
+        manifest = read_manifest_verified(root, required_graphs=GRAPHS)
+        verify_files(root, manifest)
+        graphs, files = manifest["graphs"], manifest["files"]
+        store = None if cache is False else GraphCache.for_model(
+            manifest, ort.__version__, "all", None if cache is True else Path(cache))  # type: ignore[arg-type]
+        entries = store.entries(graphs) if store is not None else None
+        if entries is None:  # first load (or no cache): every graph opened and checked, then stored
+            scratch = store.scratch() if store is not None else None
+            sessions, blobs = {}, {}
+            for g, rel in graphs.items():
+                sessions[g], blob = _source_session(ort, root, rel, files[rel], session_options(threads), scratch)
+                if blob is not None:
+                    blobs[g] = blob
+            check_graphs(root, manifest, sessions)
+            signatures = {g: _names(sess) for g, sess in sessions.items()}
+            if store is not None and len(blobs) == len(graphs):
+                store.store(blobs, signatures)
+            return cls(root, manifest, Sessions(graphs, lambda g: sessions[g], sessions), signatures)
+        assert store is not None
+        known = dict(entries)
+
+        def open_graph(g: str) -> Any:
+            data = store.read(known[g])
+            if data is not None:
+                try:
+                    return ort.InferenceSession(data, session_options(threads, optimise=False),
+                                                providers=["CPUExecutionProvider"])
+                except Exception:  # a cached file onnxruntime refuses: built again below
+                    pass
+            rel = graphs[g]
+            session, blob = _source_session(ort, root, rel, files[rel], session_options(threads), store.scratch())
+            if _names(session) != (known[g].inputs, known[g].outputs):
+                raise ModelError(f"model file {root / rel} does not match its cached description; "
+                                 f"remove {store.directory} and load the model again")
+            if blob is not None:
+                known.update(store.replace(known, g, blob))
+            return session
+
+        return cls(root, manifest, Sessions(graphs, open_graph),
+                   {g: (e.inputs, e.outputs) for g, e in entries.items()})
 
     # -- inputs ---------------------------------------------------------------------
     def encode_instruction(self, text: str) -> tuple[np.ndarray, list[str], list[str]]:

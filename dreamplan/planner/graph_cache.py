@@ -1,0 +1,219 @@
+"""onnxruntime's optimised graphs of a verified model, kept in a user cache directory.
+
+Creating an onnxruntime session runs the graph optimiser (constant folding, fusions, the
+NCHWc convolution layout): about 0.7 s for the six graphs of the shipped model on the
+2-core benchmark machine. The optimised graph is a plain ONNX file; loading it without
+optimising again takes a fraction of that. This module keeps those files:
+
+- **where**: ``$DREAMPLAN_CACHE_DIR``, else ``$XDG_CACHE_HOME/dreamplan``, else
+  ``~/.cache/dreamplan`` (:func:`cache_root`), never inside the installed package;
+  one directory per entry under ``graphs/``.
+- **keyed by** the manifest's checksum (``manifest_sha256``, which covers every graph's
+  sha256, the vocabulary and the dimensions), the onnxruntime version, the optimisation
+  level and the CPU (an NCHWc graph fits the vector width it was made for):
+  :meth:`GraphCache.for_model`.
+- **written** only after the model passed every check of
+  :func:`dreamplan.planner.model_dir.load_model_dir` with those very sessions, each file
+  atomically as a regular file (:mod:`dreamplan.io`), the entry's ``entry.json`` last;
+  it lists each optimised file's sha256 and the graph's input and output names.
+- **read** only through :meth:`GraphCache.read`: a regular file (never through a
+  symbolic link), whose bytes match the sha256 in an ``entry.json`` of the right schema
+  and key. Anything else (missing, tampered, truncated, another key, unparsable) is
+  ignored and the graph is built again from the model directory, whose files were
+  verified against the manifest, and the entry rewritten. A cache directory that cannot
+  be written is skipped: the planner then works as without a cache.
+
+Importing this module imports neither onnxruntime nor torch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import stat
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["CACHE_ENV", "SCHEMA", "CachedGraph", "GraphCache", "cache_root", "cpu_signature", "optimise"]
+
+CACHE_ENV = "DREAMPLAN_CACHE_DIR"  #: environment variable naming the cache directory
+SCHEMA = "dreamplan.graph-cache/1"  #: ``entry.json``'s schema
+ENTRY = "entry.json"
+
+
+def cache_root() -> Path:
+    """The user cache directory of dreamplan: ``$DREAMPLAN_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/dreamplan``, else ``~/.cache/dreamplan`` (not created here)."""
+    given = os.environ.get(CACHE_ENV)
+    if given:
+        return Path(given).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg and Path(xdg).is_absolute() else Path.home() / ".cache"
+    return base / "dreamplan"
+
+
+def cpu_signature() -> str:
+    """The CPU an optimised graph is made for: machine, model name and instruction-set
+    flags (Linux ``/proc/cpuinfo``), else what :mod:`platform` says."""
+    parts = [platform.machine(), platform.processor()]
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            seen = set()
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("model name", "flags", "Features", "CPU implementer", "CPU part") and key not in seen:
+                    seen.add(key)
+                    parts.append(f"{key}={' '.join(sorted(value.split()))}")
+                elif not line.strip() and seen:
+                    break  # the first processor describes them all
+    except OSError:
+        pass
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class CachedGraph:
+    """One graph of a cache entry: its optimised ONNX file, that file's sha256 and the
+    graph's input and output names (in order)."""
+
+    name: str
+    path: Path
+    sha256: str
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+
+def _read_regular(path: Path, limit: int = 1 << 31) -> bytes | None:
+    """The bytes of the regular file ``path`` (not followed if a symbolic link), or None."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > limit:
+            return None
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            return fh.read()
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def optimise(ort: Any, source: bytes, options: Any, scratch: Path | None) -> tuple[Any, bytes | None]:
+    """A session of the ONNX graph ``source`` with ``options`` (all optimisations), and the
+    optimised graph as ONNX bytes (None when ``scratch``, a private directory for
+    onnxruntime to write it into, is None or the file could not be written)."""
+    if scratch is None:
+        return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"]), None
+    target = Path(tempfile.mkdtemp(dir=scratch)) / "optimised.onnx"
+    try:
+        options.optimized_model_filepath = str(target)
+        session = ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
+        return session, _read_regular(target)
+    finally:
+        options.optimized_model_filepath = ""
+        shutil.rmtree(target.parent, ignore_errors=True)
+
+
+class GraphCache:
+    """The cache entry of one model (see the module docstring). Use :meth:`for_model`."""
+
+    def __init__(self, directory: Path, key: str) -> None:
+        self.directory = directory
+        self.key = key
+
+    @classmethod
+    def for_model(cls, manifest: dict[str, Any], ort_version: str, level: str,
+                  root: Path | None = None) -> "GraphCache":
+        """The entry for ``manifest`` (verified), onnxruntime ``ort_version`` and the
+        optimisation ``level``, under ``root`` (default :func:`cache_root`)."""
+        ident = {"schema": SCHEMA, "manifest_sha256": manifest["manifest_sha256"], "onnxruntime": ort_version,
+                 "level": level, "cpu": cpu_signature()}
+        key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
+        return cls((root or cache_root()) / "graphs" / key[:40], key)
+
+    # -- reading ------------------------------------------------------------------
+    def entries(self, graphs: dict[str, str]) -> dict[str, CachedGraph] | None:
+        """The cached graphs of an entry that lists exactly ``graphs`` (name -> file of
+        the model) under this key, or None (no entry, or one that does not fit)."""
+        raw = _read_regular(self.directory / ENTRY, limit=1 << 20)
+        if raw is None:
+            return None
+        try:
+            doc = json.loads(raw.decode("utf-8"))
+            if doc.get("schema") != SCHEMA or doc.get("key") != self.key or set(doc["graphs"]) != set(graphs):
+                return None
+            out = {}
+            for name, g in doc["graphs"].items():
+                sha, inputs, outputs = g["sha256"], g["inputs"], g["outputs"]
+                if not (isinstance(sha, str) and len(sha) == 64 and all(isinstance(n, str) for n in inputs + outputs)):
+                    return None
+                out[name] = CachedGraph(name, self.directory / f"{name}.onnx", sha, tuple(inputs), tuple(outputs))
+            return out
+        except (ValueError, KeyError, TypeError, AttributeError):
+            return None
+
+    @staticmethod
+    def read(graph: CachedGraph) -> bytes | None:
+        """The optimised graph's bytes when the file is a regular file matching its
+        sha256, else None (ignored: the caller builds the graph again)."""
+        data = _read_regular(graph.path)
+        if data is None or hashlib.sha256(data).hexdigest() != graph.sha256:
+            return None
+        return data
+
+    # -- writing ------------------------------------------------------------------
+    def scratch(self) -> Path | None:
+        """A directory (mode 0700) for onnxruntime to write optimised graphs into before
+        they are stored, or None when the cache cannot be written."""
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True, mode=0o700)
+            return self.directory if self.directory.is_dir() and not self.directory.is_symlink() else None
+        except OSError:
+            return None
+
+    def store(self, blobs: dict[str, bytes], signatures: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]
+              ) -> dict[str, CachedGraph] | None:
+        """Write every graph's optimised bytes (``blobs``: name -> bytes; ``signatures``:
+        name -> (input names, output names)), then ``entry.json``; returns the entry's
+        graphs, or None when it could not be written (nothing is then trusted)."""
+        from dreamplan.errors import DreamplanError
+        from dreamplan.io import atomic_write_bytes, write_json
+
+        graphs = {}
+        try:
+            for name, data in blobs.items():
+                atomic_write_bytes(self.directory / f"{name}.onnx", data)
+                graphs[name] = {"sha256": hashlib.sha256(data).hexdigest(), "inputs": list(signatures[name][0]),
+                                "outputs": list(signatures[name][1])}
+            write_json(self.directory / ENTRY, {"schema": SCHEMA, "key": self.key, "graphs": graphs})
+        except (OSError, DreamplanError):
+            return None
+        return {n: CachedGraph(n, self.directory / f"{n}.onnx", g["sha256"], tuple(g["inputs"]), tuple(g["outputs"]))
+                for n, g in graphs.items()}
+
+    def replace(self, graphs: dict[str, CachedGraph], name: str, data: bytes) -> dict[str, CachedGraph]:
+        """Rewrite graph ``name``'s file, whose bytes no longer matched, with ``data`` (the
+        optimised graph built again) and ``entry.json`` with its sha256; returns the
+        entry's graphs (unchanged when the cache cannot be written)."""
+        from dreamplan.errors import DreamplanError
+        from dreamplan.io import atomic_write_bytes, write_json
+
+        old = graphs[name]
+        new = dict(graphs)
+        new[name] = CachedGraph(name, old.path, hashlib.sha256(data).hexdigest(), old.inputs, old.outputs)
+        try:
+            atomic_write_bytes(old.path, data)
+            write_json(self.directory / ENTRY, {"schema": SCHEMA, "key": self.key, "graphs": {
+                n: {"sha256": g.sha256, "inputs": list(g.inputs), "outputs": list(g.outputs)} for n, g in new.items()}})
+        except (OSError, DreamplanError):
+            return graphs
+        return new
