@@ -1,15 +1,23 @@
-"""Training data in memory: frames of successful demonstrations, batched as tensors."""
+"""Training data: frames of successful demonstrations, batched as tensors.
+
+The frames' small arrays (joints, labels, block poses) are held in memory; their images
+(RGB and depth, 46 KB a frame at 96 px) too, or, given a ``spill`` directory, in a
+scratch file there that each batch reads its rows from (:mod:`dreamplan.training.spill`):
+the same bytes, so the same batches, without holding every decoded image.
+"""
 
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from dreamplan.data.shards import Dataset
 from dreamplan.errors import DreamplanError
+from dreamplan.training.spill import SpillArray
 from dreamplan.tasks import COLOURS
 from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
 
@@ -34,6 +42,7 @@ class Normalisation:
 
     @classmethod
     def fit(cls, rgb: np.ndarray, depth: np.ndarray, joints: np.ndarray) -> "Normalisation":
+        rgb, depth, joints = np.asarray(rgb), np.asarray(depth), np.asarray(joints)
         x = np.concatenate([rgb.reshape(-1, 3) / 255.0, depth.reshape(-1, 1) / 65535.0], 1)
         return cls(x.mean(0).tolist(), (x.std(0) + 1e-3).tolist(), joints.mean(0).tolist(),
                    (joints.std(0) + 1e-3).tolist())
@@ -108,7 +117,9 @@ class _Gathered:
 
     splits: tuple[str, ...]
     horizon: int
+    spill: Path | None = None  #: where the images go (a scratch file), or None: in memory
     parts: dict[str, list] = field(default_factory=lambda: {k: [] for k in _ARRAYS})
+    spilled: dict[str, SpillArray] = field(default_factory=dict)
     keys: list = field(default_factory=list)
     first: list = field(default_factory=list)
     episode: list = field(default_factory=list)
@@ -117,13 +128,15 @@ class _Gathered:
 
 
 _ARRAYS = ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals", "blocks")
+_IMAGES = ("rgb", "depth")  #: the arrays a spill directory takes
 
 
 def _gather(ds: "Dataset | list[Dataset]", groups: list[tuple[str, ...]], *, max_episodes: int | None,
-            horizon: int, end_of_plan: bool, sequence_stride: int) -> list[_Gathered]:
+            horizon: int, end_of_plan: bool, sequence_stride: int, spill: Path | None = None) -> list[_Gathered]:
     """Read every shard once (the next one decoded in a thread meanwhile) and sort the
-    frames of its successful episodes into the groups of splits they belong to."""
-    out = [_Gathered(g, horizon) for g in groups]
+    frames of its successful episodes into the groups of splits they belong to (their
+    images into scratch files in ``spill``, if given)."""
+    out = [_Gathered(g, horizon, spill) for g in groups]
     with ThreadPoolExecutor(1) as pool:  # decoding (zlib) runs beside the sorting
         for d in (ds if isinstance(ds, list) else [ds]):
             taken = [0] * len(groups)
@@ -159,6 +172,11 @@ def _add_episode(g: _Gathered, meta: dict, arr: dict, e: int, end_of_plan: bool,
             g.parts["next_goals"].append(goals)
         elif name == "next_goals":
             continue
+        if g.spill is not None and name in _IMAGES:
+            if name not in g.spilled:
+                g.spilled[name] = SpillArray(g.spill, v.shape[1:], v.dtype)
+            g.spilled[name].append(v)
+            continue
         g.parts[name].append(v)
     kf = np.where(key)[0][: g.horizon + 1]
     kf = np.concatenate([kf, np.full(g.horizon + 1 - len(kf), kf[-1])])  # padded with the last boundary
@@ -170,29 +188,33 @@ def _add_episode(g: _Gathered, meta: dict, arr: dict, e: int, end_of_plan: bool,
 
 
 class Frames:
-    """All frames of the successful episodes of some splits of one or more datasets, in memory.
+    """All frames of the successful episodes of some splits of one or more datasets.
 
     ``horizon``: width of the plan windows (the model's horizon; 5-wide windows of
     single-placement datasets are padded); ``end_of_plan``: mark the end of each plan
     (:func:`_windows`). ``sequence_stride``: of the frames between step boundaries of
     a multi-placement episode, keep every n-th (they are many and alike; the step
-    boundaries are always kept).
+    boundaries are always kept). ``spill``: a directory for the images' scratch files
+    (``rgb`` and ``depth`` are then :class:`~dreamplan.training.spill.SpillArray`, read
+    per batch); None: every image in memory.
     """
 
     def __init__(self, ds: "Dataset | list[Dataset]", splits: tuple[str, ...], *, max_episodes: int | None = None,
-                 horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1) -> None:
+                 horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1,
+                 spill: Path | None = None) -> None:
         (gathered,) = _gather(ds, [tuple(splits)], max_episodes=max_episodes, horizon=horizon,
-                              end_of_plan=end_of_plan, sequence_stride=sequence_stride)
+                              end_of_plan=end_of_plan, sequence_stride=sequence_stride, spill=spill)
         self._finish(gathered)
 
     @classmethod
     def read(cls, ds: "Dataset | list[Dataset]", groups: list[tuple[str, ...]], *, max_episodes: int | None = None,
-             horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1) -> list["Frames"]:
+             horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1,
+             spill: Path | None = None) -> list["Frames"]:
         """One :class:`Frames` per group of splits (e.g. ``[("train",), ("val",)]``), from
         a single reading of the shards: the same frames as one ``Frames(ds, group)``
         each, for a third of the decoding when three are needed."""
         pending = _gather(ds, [tuple(g) for g in groups], max_episodes=max_episodes, horizon=horizon,
-                          end_of_plan=end_of_plan, sequence_stride=sequence_stride)
+                          end_of_plan=end_of_plan, sequence_stride=sequence_stride, spill=spill)
         out = []
         while pending:
             f = cls.__new__(cls)
@@ -207,7 +229,8 @@ class Frames:
         self.horizon = g.horizon
         self.episodes = g.episodes
         for name in list(g.parts):  # each array's parts freed as soon as it is joined
-            setattr(self, name, np.concatenate(g.parts.pop(name)))
+            parts = g.parts.pop(name)
+            setattr(self, name, g.spilled[name] if name in g.spilled else np.concatenate(parts))
         self.keys = np.stack(g.keys)  # (E, horizon + 1) frame index of each step boundary (the last one repeated)
         self.camera = np.stack([episode_camera(m) for m in self.episodes]).astype(np.float32)  # (E, 13)
         self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]

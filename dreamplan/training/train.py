@@ -30,12 +30,13 @@ from dreamplan.language.vocab import Vocabulary
 from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation, part_rows
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
 from dreamplan.training.parallel import Team
+from dreamplan.training.spill import SpillArray
 
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 #: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
 STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
 
-__all__ = ["TRAIN_FILES", "TrainConfig", "train", "evaluate_actor", "evaluate_subgoals", "test_metrics", "load_run",
+__all__ = ["TRAIN_FILES", "TrainConfig", "train", "claim_out_ready", "evaluate_actor", "evaluate_subgoals", "test_metrics", "load_run",
            "run_datasets", "step_batch", "check_team", "STAGE2_PREFIXES"]
 
 
@@ -211,17 +212,34 @@ class LatentCache:
     writing into the cache in shared memory (/dev/shm; one process builds it when it
     does not fit there). Each batch is computed as one one-thread process would
     compute it, so with one thread per process the cache does not depend on how many
-    processes built it (docs/benchmarks.md has the build times)."""
+    processes built it (docs/benchmarks.md has the build times).
+
+    ``spill``: a directory for the latents' scratch files
+    (:class:`~dreamplan.training.spill.SpillArray`, which the team's processes write
+    into and each batch reads its rows from): the same values, not held in memory."""
 
     def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256,
-                 workers: int = 1) -> None:
+                 workers: int = 1, spill: Path | None = None) -> None:
         model.eval()
         q = model.cfg.image_size // 4
-        # filled in place: one allocation of the final size (a list of parts and a cat would need twice that)
-        self.z = torch.empty((len(frames), model.cfg.z_ch, q, q), dtype=torch.float16)
         firsts = frames.keys[:, 0]
-        self.z0 = torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16) \
-            if model.cfg.plan_keypoints else None
+        self.z: Any
+        self.z0: Any
+        if spill is not None:
+            self.z = SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(frames))
+            self.z0 = SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(firsts)) \
+                if model.cfg.plan_keypoints else None
+        else:
+            # filled in place: one allocation of the final size (a list of parts and a cat would need twice that)
+            self.z = torch.empty((len(frames), model.cfg.z_ch, q, q), dtype=torch.float16)
+            self.z0 = torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16) \
+                if model.cfg.plan_keypoints else None
+
+        def put(target: Any, lo: int, z: torch.Tensor) -> None:
+            if isinstance(target, SpillArray):
+                target.write(lo, z.to(torch.float16).numpy())
+            else:
+                target[lo:lo + len(z)] = z
         # (batch of z or z0, its first row): every process takes every workers-th
         jobs = [(False, lo) for lo in range(0, len(frames), batch)]
         jobs += [(True, lo) for lo in range(0, len(firsts), batch)] if self.z0 is not None else []
@@ -232,22 +250,22 @@ class LatentCache:
                 if first:
                     f = firsts[lo:lo + batch]
                     x0 = torch.from_numpy(norm.image(frames.rgb[f], frames.depth[f]))
-                    self.z0[lo:lo + len(f)] = model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f])))
+                    put(self.z0, lo, model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f]))))
                 else:
                     idx = np.arange(lo, min(lo + batch, len(frames)))
                     x0 = torch.from_numpy(norm.image(frames.rgb[frames.first[idx]], frames.depth[frames.first[idx]]))
                     xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
-                    self.z[lo:lo + len(idx)] = model.encoder(x0, xt,
-                                                             torch.from_numpy(norm.joints_(frames.joints[idx])))
+                    put(self.z, lo, model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx]))))
 
-        if workers > 1 and not _room_in_shared_memory(self.z.nbytes + (0 if self.z0 is None else self.z0.nbytes)):
+        if workers > 1 and spill is None and \
+                not _room_in_shared_memory(self.z.nbytes + (0 if self.z0 is None else self.z0.nbytes)):
             workers = 1  # (said by _room_in_shared_memory) one process builds it, on the process's threads
         if workers == 1:
             fill(0)
         else:
             for t in (self.z, self.z0):
-                if t is not None:
-                    t.share_memory_()  # the forked processes write their rows here
+                if isinstance(t, torch.Tensor):
+                    t.share_memory_()  # the forked processes write their rows here (a spill file: already)
             threads = torch.get_num_threads()
             torch.set_num_threads(1)
             try:
@@ -262,6 +280,11 @@ class LatentCache:
     def add_to(self, b: dict, idx: np.ndarray) -> dict:
         """``b`` (a batch without images) with the cached latents of frames ``idx``."""
         t = torch.from_numpy(np.asarray(idx))
+        if isinstance(self.z, SpillArray):
+            b["z"] = torch.from_numpy(self.z[t.numpy()]).float()
+            if self.z0 is not None:
+                b["z0"] = torch.from_numpy(self.z0[self.episode[t].numpy()]).float()
+            return b
         b["z"] = self.z[t].float()
         if self.z0 is not None:
             b["z0"] = self.z0[self.episode[t]].float()
@@ -488,15 +511,44 @@ def check_team(workers: int, threads: int, batch: int) -> None:
                              f"valid: {', '.join(str(w) for w in range(1, batch + 1) if batch % w == 0)}")
 
 
+def claim_out_ready(run_dir: Path) -> None:
+    """Refuse a ``run_dir`` that holds files but no training run, then lock it for
+    ``train`` (resumable: a run directory of an earlier, interrupted run is adopted)."""
+    run_dir = Path(run_dir)
+    info_path = run_dir / "run.json"
+    if run_dir.is_dir() and user_entries(run_dir) and not info_path.is_file():
+        raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another output "
+                             "directory")
+    claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
+
+
+def _rank0(make_team: Any) -> bool:
+    """Whether this process is rank 0 of the team ``make_team`` makes (its ``rank``)."""
+    return int(getattr(make_team, "rank", 0)) == 0
+
+
 def _save(path: Path, obj: dict) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh))
 
 
 @output_session()
 def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
-          on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
+          on_progress: Callable[[dict], None] | None = None, *, spill_to_disk: bool = True,
+          team: "Callable[[int, list[torch.Tensor]], Any] | None" = None) -> dict[str, Any]:
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
-    successful episodes together); returns the final metrics."""
+    successful episodes together); returns the final metrics. ``spill_to_disk``: the
+    frames' images and stage 2's latents are kept in unlinked scratch files in
+    ``run_dir`` and read per batch (:mod:`dreamplan.training.spill`; the same results
+    as in memory, a fraction of the memory); False: all in memory.
+
+    ``team(world, params)``: how the ``tc.workers`` training processes share each step
+    (default: :class:`~dreamplan.training.parallel.Team`, processes forked here). Given
+    another (:class:`dreamplan.training.ray_train.DistributedTeam`), every process of
+    that team runs this function itself: the one of rank 0 checks and locks the run
+    directory beforehand (:func:`dreamplan.training.ray_train.train_on_ray`'s driver
+    does) and writes every file; the others only compute their shares."""
+    distributed = team is not None
+    make_team = team if team is not None else Team
     check_team(tc.workers, tc.threads, tc.batch)
     solo_threads = tc.threads * tc.workers  # this process alone: loading, evaluation
     torch.set_num_threads(solo_threads)
@@ -516,13 +568,12 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     run_dir = Path(run_dir)
     info_path = run_dir / "run.json"
     ck_path = run_dir / "checkpoint.pt"
-    if run_dir.is_dir() and user_entries(run_dir) and not info_path.is_file():
-        raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another output "
-                             "directory")
-    claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
+    if not distributed:  # (a distributed team's driver checked and claimed the directory)
+        claim_out_ready(run_dir)
     phases.done("check_data")
     mcfg_probe = DreamCellConfig(vocab_size=2, **tc.model)
-    if info_path.is_file():
+    resumed = info_path.is_file()
+    if resumed:
         info = json.loads(info_path.read_text())
         recorded = {**_BEFORE_SETTINGS, **info["train_config"]}
         if recorded != asdict(tc) or [r["command"] for r in run_datasets(info)] != [r["command"] for r in records]:
@@ -534,11 +585,17 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         mcfg_probe = DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]})
     frame_opts = {"max_episodes": tc.max_episodes, "horizon": mcfg_probe.horizon,
                   "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
-    # all three splits from one reading of the shards (the test frames wait for the end)
-    train_frames, val_frames, test_frames = Frames.read(datasets, [("train",), ("val",), ("test",)], **frame_opts)
+    # all three splits from one reading of the shards (the test frames wait for the end); their images
+    # and stage 2's latents in scratch files in the run directory, read per batch (peak memory: docs/benchmarks.md)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    spill = run_dir if spill_to_disk else None
+    train_frames, val_frames, test_frames = Frames.read(datasets, [("train",), ("val",), ("test",)], **frame_opts,
+                                                        spill=spill)
     _allocator_for_steps()
     phases.done("read_frames")
-    if info_path.is_file():
+    if distributed and not resumed and not _rank0(make_team):
+        vocab = norm = None  # rank 0 writes run.json (the vocabulary, the normalisation): read after the barrier
+    elif resumed:
         vocab = Vocabulary(info["vocabulary"])
         norm = Normalisation(**info["normalisation"])
     else:
@@ -553,6 +610,11 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                 "val_episodes": len(val_frames.episodes)}
         run_dir.mkdir(parents=True, exist_ok=True)
         write_json(info_path, info)
+    if distributed:
+        make_team.barrier()  # every process of the team, whether the run is new or resumed
+        if vocab is None or norm is None:
+            info = json.loads(info_path.read_text())
+            vocab, norm = Vocabulary(info["vocabulary"]), Normalisation(**info["normalisation"])
     train_frames.commands(vocab)
     val_frames.commands(vocab)
     torch.manual_seed(tc.seed)
@@ -571,7 +633,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         epoch, log = state["epoch"], state["log"]
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
-        _write_log(run_dir, log)
+        if _rank0(make_team):
+            _write_log(run_dir, log)
     val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
     total = tc.stage1_epochs + tc.stage2_epochs
     steps = max(1, tc.epoch_samples // tc.batch)
@@ -618,18 +681,21 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         stage_end = tc.stage1_epochs if stage == 1 else total
         if stage == 2 and cache is None:
             phases.done("other")
-            cache = LatentCache(model, train_frames, norm, workers=tc.workers)
+            # (each process of a distributed team builds the whole cache, on its one CPU)
+            cache = LatentCache(model, train_frames, norm, workers=1 if distributed else tc.workers, spill=spill)
             phases.done("latent_cache")
             for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
                 p_.requires_grad_(False)
         first = epoch
-        with Team(tc.workers, stage1_params if stage == 1 else stage2_params) as team:
+        with make_team(tc.workers, stage1_params if stage == 1 else stage2_params) as team:
             team.start(lambda rank: [run_epoch(team, e) for e in range(first, stage_end)])
             for epoch in range(first, stage_end):
                 torch.set_num_threads(tc.threads)
                 phases.done("other")
                 entry = run_epoch(team, epoch)
                 phases.done(f"stage{stage}_steps")
+                if team.rank != 0:  # a distributed team's other processes: computing only
+                    continue
                 torch.set_num_threads(solo_threads)
                 if stage == 1:
                     entry["val_actor_cm"] = {v: m["mean_cm"] for v, m in
@@ -647,6 +713,8 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                     on_progress({"epoch_done": entry})
             team.join()
         epoch = stage_end
+    if distributed and not _rank0(make_team):
+        return {}
     metrics_path = run_dir / "metrics.json"
     if metrics_path.is_file():
         return json.loads(metrics_path.read_text())
