@@ -27,11 +27,21 @@ def train_cmd(
     threads: Optional[int] = typer.Option(None, "--threads", min=1, help="CPU threads per training process "
                                                                         "(default 1: a resumed run is bitwise "
                                                                         "identical; above 1 needs --workers 1)."),
+    backend: str = typer.Option("local", "--backend", help="Where the training processes run: local (processes "
+                                                            "forked here) or ray (Ray Train; docs/cluster.md)."),
+    address: Optional[str] = typer.Option(None, "--address", help="With --backend ray: HOST:PORT of a Ray "
+                                                                  "cluster's head (or auto); default: a local Ray."),
     as_json: bool = flag("--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
     from dreamplan._deps import require
+    from dreamplan.backends import BACKENDS
+    from dreamplan.errors import DreamplanError, UnknownNameError
 
+    if backend not in BACKENDS:
+        raise UnknownNameError("backend", backend, BACKENDS)
+    if address is not None and backend != "ray":
+        raise DreamplanError("--address names a Ray cluster; use it with --backend ray")
     require("torch")
     from dreamplan.training.train import TrainConfig, train
 
@@ -40,7 +50,11 @@ def train_cmd(
                     ("epoch_samples", epoch_samples), ("threads", threads), ("workers", workers)):
         if v is not None:
             setattr(tc, name, v)
-    if not as_json and stderr_is_terminal():
+    if backend == "ray":
+        from dreamplan.training.ray_train import train_on_ray
+
+        metrics = train_on_ray(list(data), out, tc, address=address)
+    elif not as_json and stderr_is_terminal():
         from dreamplan.cli.console import console
         from rich.progress import Progress
 
