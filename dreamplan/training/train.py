@@ -46,8 +46,10 @@ class TrainConfig:
     batch: int = 32
     lr: float = 1e-3
     epoch_samples: int = 8192
-    stage1_epochs: int = 24  #: 27.5 min of steps on 2 loaded CPU cores (about 250 ms per batch of 32)
-    stage2_epochs: int = 40  #: on cached latents; plans of up to 15 steps
+    #: the 30-minute recipe (docs/benchmarks.md, "Training in 30 minutes and 8 GB"): 18 stage-1 epochs of about
+    #: 50 s on the idle 2-core machine (about 190 ms per batch of 32), 18 stage-2 epochs of about 15 s
+    stage1_epochs: int = 18
+    stage2_epochs: int = 18  #: on cached latents; plans of up to 15 steps
     word_dropout: float = 0.1
     w_image: float = 1.0
     w_recovery: float = 0.2
