@@ -9,7 +9,9 @@ temporary ``DREAMPLAN_CACHE_DIR``), as a user's first run does once. A wheel ins
 ships its bytecode compiled; ``PYTHONDONTWRITEBYTECODE`` is removed from the children's
 environment so a clone behaves the same (``--no-bytecode`` keeps it, every module is
 then compiled in every process). ``--cold-cache``: each process starts with an empty
-graph cache. Run on an idle machine::
+graph cache. Each line also gives the median CPU time (user + system) of the
+processes, which other work on the machine changes far less than the wall time.
+Run on an idle machine::
 
     python benchmarks/cold_start.py --repeats 5
 """
@@ -32,14 +34,19 @@ COMMANDS = {
 }
 
 
-def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> float:
+def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> tuple[float, float]:
+    """(wall time, CPU time: user + system of the process and its children) [s]."""
+    import resource
+
     cmd = [sys.executable, "-m", "dreamplan", *args, "--out", str(out), *([] if first else ["--force"])]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
     wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if res.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} exited {res.returncode}: {res.stderr.strip()[-400:]}")
-    return wall
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main() -> None:
@@ -67,13 +74,16 @@ def main() -> None:
         for name in names:
             out = tmp / name
             _once(COMMANDS[name], out, env, first=True)  # bytecode and graph cache, not counted
-            walls = []
+            walls, cpus = [], []
             for _ in range(a.repeats):
                 if a.cold_cache:
                     shutil.rmtree(cache, ignore_errors=True)
-                walls.append(_once(COMMANDS[name], out, env, first=False))
+                wall, cpu = _once(COMMANDS[name], out, env, first=False)
+                walls.append(wall)
+                cpus.append(cpu)
             print(f"dreamplan {' '.join(repr(x) if ' ' in x else x for x in COMMANDS[name])}: "
-                  f"median {statistics.median(walls):.3f} s (min {min(walls):.3f}, max {max(walls):.3f})")
+                  f"median {statistics.median(walls):.3f} s wall (min {min(walls):.3f}, max {max(walls):.3f}); "
+                  f"CPU {statistics.median(cpus):.3f} s (user + system, median)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
