@@ -13,12 +13,12 @@ from conftest import TINY_TRAIN  # noqa: E402
 @pytest.mark.filterwarnings("ignore::DeprecationWarning:ray")  # Ray Data's own deprecations, on import
 def test_two_ray_workers_with_one_killed_train_the_local_teams_weights(tiny_dataset, tiny_run, tmp_path,
                                                                           monkeypatch):
-    from dreamplan.training.ray_train import EXIT_ONCE_ENV, train_on_ray
+    from dreamplan.backends.ray_train import TRAIN_EXIT_ONCE_ENV, train_on_ray
     from dreamplan.training.train import TrainConfig
 
     marker = tmp_path / "killed"
     # 4 steps an epoch: the process of rank 1 dies in the second epoch, after the first checkpoint
-    monkeypatch.setenv(EXIT_ONCE_ENV, f"6:{marker}")
+    monkeypatch.setenv(TRAIN_EXIT_ONCE_ENV, f"6:{marker}")
     out = tmp_path / "run"
     metrics = train_on_ray([tiny_dataset], out, TrainConfig(**TINY_TRAIN, workers=2))
     assert marker.exists()  # the kill happened, and the group was started again

@@ -46,9 +46,9 @@ import torch
 from dreamplan._deps import require
 from dreamplan.errors import DreamplanError
 
-__all__ = ["DistributedTeam", "train_on_ray", "EXIT_ONCE_ENV"]
+__all__ = ["DistributedTeam", "train_on_ray", "TRAIN_EXIT_ONCE_ENV"]
 
-EXIT_ONCE_ENV = "DREAMPLAN_TEST_TRAIN_EXIT_ONCE"
+TRAIN_EXIT_ONCE_ENV = "DREAMPLAN_TEST_TRAIN_EXIT_ONCE"
 MAX_FAILURES = 3  #: restarts of the training group after a process died
 
 
@@ -145,12 +145,12 @@ class DistributedTeam:
 
 
 def _exit_once() -> tuple[int, str] | None:
-    spec = os.environ.get(EXIT_ONCE_ENV)
+    spec = os.environ.get(TRAIN_EXIT_ONCE_ENV)
     if not spec:
         return None
     step, _, path = spec.partition(":")
     if not step.isdigit() or not path:
-        raise DreamplanError(f"{EXIT_ONCE_ENV} must be STEP:MARKER_PATH, got {spec!r}")
+        raise DreamplanError(f"{TRAIN_EXIT_ONCE_ENV} must be STEP:MARKER_PATH, got {spec!r}")
     return int(step), path
 
 

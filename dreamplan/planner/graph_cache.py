@@ -39,10 +39,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_ENV", "SCHEMA", "CachedGraph", "GraphCache", "cache_root", "cpu_signature", "optimise"]
+__all__ = ["CACHE_ENV", "CACHE_SCHEMA", "CachedGraph", "GraphCache", "cache_root", "cpu_signature", "optimise"]
 
 CACHE_ENV = "DREAMPLAN_CACHE_DIR"  #: environment variable naming the cache directory
-SCHEMA = "dreamplan.graph-cache/1"  #: ``entry.json``'s schema
+CACHE_SCHEMA = "dreamplan.graph-cache/1"  #: ``entry.json``'s schema
 ENTRY = "entry.json"
 
 
@@ -135,7 +135,7 @@ class GraphCache:
                   root: Path | None = None) -> "GraphCache":
         """The entry for ``manifest`` (verified), onnxruntime ``ort_version`` and the
         optimisation ``level``, under ``root`` (default :func:`cache_root`)."""
-        ident = {"schema": SCHEMA, "manifest_sha256": manifest["manifest_sha256"], "onnxruntime": ort_version,
+        ident = {"schema": CACHE_SCHEMA, "manifest_sha256": manifest["manifest_sha256"], "onnxruntime": ort_version,
                  "level": level, "cpu": cpu_signature()}
         key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
         return cls((root or cache_root()) / "graphs" / key[:40], key)
@@ -149,7 +149,7 @@ class GraphCache:
             return None
         try:
             doc = json.loads(raw.decode("utf-8"))
-            if doc.get("schema") != SCHEMA or doc.get("key") != self.key or set(doc["graphs"]) != set(graphs):
+            if doc.get("schema") != CACHE_SCHEMA or doc.get("key") != self.key or set(doc["graphs"]) != set(graphs):
                 return None
             out = {}
             for name, g in doc["graphs"].items():
@@ -194,7 +194,7 @@ class GraphCache:
                 atomic_write_bytes(self.directory / f"{name}.onnx", data)
                 graphs[name] = {"sha256": hashlib.sha256(data).hexdigest(), "inputs": list(signatures[name][0]),
                                 "outputs": list(signatures[name][1])}
-            write_json(self.directory / ENTRY, {"schema": SCHEMA, "key": self.key, "graphs": graphs})
+            write_json(self.directory / ENTRY, {"schema": CACHE_SCHEMA, "key": self.key, "graphs": graphs})
         except (OSError, DreamplanError):
             return None
         return {n: CachedGraph(n, self.directory / f"{n}.onnx", g["sha256"], tuple(g["inputs"]), tuple(g["outputs"]))
@@ -212,7 +212,7 @@ class GraphCache:
         new[name] = CachedGraph(name, old.path, hashlib.sha256(data).hexdigest(), old.inputs, old.outputs)
         try:
             atomic_write_bytes(old.path, data)
-            write_json(self.directory / ENTRY, {"schema": SCHEMA, "key": self.key, "graphs": {
+            write_json(self.directory / ENTRY, {"schema": CACHE_SCHEMA, "key": self.key, "graphs": {
                 n: {"sha256": g.sha256, "inputs": list(g.inputs), "outputs": list(g.outputs)} for n, g in new.items()}})
         except (OSError, DreamplanError):
             return graphs
