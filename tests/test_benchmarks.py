@@ -22,6 +22,7 @@ BENCH = ROOT / "benchmarks"
 #: temporary directory). Validation or development seeds only, as the benchmarks default to.
 TINY: dict[str, list[str]] = {
     "anchoring.py": ["{tmp}/prospection.jsonl"],  # reads what validation_seeds.py --records wrote
+    "cold_start.py": ["--repeats", "1", "--commands", "imagine"],
     "collect.py": ["--episodes", "2", "--workers", "1"],
     "edited_scenes.py": ["--seeds", "1-1", "--edits", "none"],
     "everyday.py": ["--seeds", "5"],
