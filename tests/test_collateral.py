@@ -57,14 +57,14 @@ def test_a_block_moved_that_the_task_does_not_move_is_named():
 
 def test_the_report_of_a_placement_that_moved_another_block_is_no_success():
     from dreamplan.execution.episode import EpisodeResult
-    from dreamplan.execution.report import build_report
+    from dreamplan.execution.report import ReportSource, build_report
     from dreamplan.tasks import Goal
 
     start = {"red": [0.5, 0.0, 0.0175], "green": [0.4, 0.2, 0.0175], "blue": [0.4, -0.2, 0.0175]}
     end = {"red": [0.4, -0.2, 0.0525], "green": [0.5, 0.05, 0.0175], "blue": [0.4, -0.2, 0.0175]}
     ep = EpisodeResult(Goal("red", "blue"), [], start, end, 0.001, 0.001, True, 1.0, 1.0)
-    args = dict(plan=[], mode="instruction", instruction="put red on blue", seed=0, scene="seed:0",
-                controller="servo", images={}, timings={})
+    args = dict(plan=[], mode="instruction", instruction="put red on blue", source=ReportSource(0, "seed:0", "servo"),
+                images={}, timings={})
     report = build_report(episode=ep, **args)
     assert report["placement_success"] is True and report["success"] is False
     assert report["disturbed"] == {"green": 18.03} and "green moved 18.0 cm" in report["message"]

@@ -52,7 +52,7 @@ def run_cmd(
     no_replan: bool = flag("--no-replan", help="Do not re-plan after a failed step (the "
                                                "published, open-loop behaviour)."),
     max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
-                                                                             "included (default 3)."),
+                                                                             f"included (default {DEFAULT_ATTEMPTS})."),
 ) -> None:
     """Plan from an INSTRUCTION with the DreamCell and execute it, or the true plan for --goal.
 

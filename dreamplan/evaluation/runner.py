@@ -61,7 +61,7 @@ from dreamplan.evaluation.prospection import (
 )
 from dreamplan.evaluation.records import EvalRecord
 from dreamplan.evaluation.sequences import (
-    aggregate_sequence, evaluate_sequence_episode, sequence_markdown, sequence_plot,
+    INSTRUCTION_STREAM, aggregate_sequence, evaluate_sequence_episode, sequence_markdown, sequence_plot,
 )
 from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_episode, verdict_fields, verdict_markdown
 from dreamplan.execution.filming import EpisodeFilm
@@ -158,7 +158,7 @@ def _planner(model: str):
 
 def _instruction(cond: Condition, goal, sim, seed: int):
     """The command of ``cond`` (templated or natural, :attr:`Condition.source`) for scene ``seed``."""
-    rng = np.random.default_rng([seed, 5])
+    rng = np.random.default_rng([seed, INSTRUCTION_STREAM])
     if cond.source == "template":
         return templated(goal, rng)
     return natural(goal, rng, SceneFacts.from_sim(sim), allow_held_out=True)

@@ -27,13 +27,13 @@ from dreamplan.data.shards import (
     FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
-from dreamplan.execution.episode import execute_plan
+from dreamplan.execution.episode import EpisodeSetup, execute_plan
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
 from dreamplan.io import read_manifest, write_json
 from dreamplan.language.generator import SceneFacts, generate_commands
 from dreamplan.language.sequences import sequence_commands
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
-from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.camera import OBS_SIZE, CameraModel
 from dreamplan.sim.loader import load_scene
 from dreamplan.sim.look import LOOK_MODES
 from dreamplan.sim.scene import sample_layout
@@ -70,7 +70,7 @@ class CollectConfig:
     controller: str = "servo"
     noise: float = 1.25  # ~73 % expert success on seeds 2000-2099 (published expert: 47 %)
     shard_size: int = 20
-    obs_size: int = 96
+    obs_size: int = OBS_SIZE
     record_every_s: float = 0.25
     n_templated: int = 2
     n_natural: int = 3
@@ -203,9 +203,10 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         state["base"] = len(steps)
         part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
         ep = execute_plan(sim, g, [(s.subgoal, s.goal) for s in part], controller,
-                          true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part], on_step=boundary,
-                          options=RunOptions(step_timeout_s=cfg.step_timeout_s), retreat_first=n > 0,
-                          release_retry=False)  # a demonstration keeps the goals it records
+                          on_step=boundary, options=RunOptions(step_timeout_s=cfg.step_timeout_s),
+                          setup=EpisodeSetup(true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part],
+                                             retreat_first=n > 0,
+                                             release_retry=False))  # a demonstration keeps the goals it records
         steps += part
         episodes.append(ep)
         placements_ok.append(bool(ep.success))  # the placement criterion right after it

@@ -30,8 +30,9 @@ from dreamplan.execution.untrusted import call_with_time_limit
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, Task, is_success, placement_error, task_errors
 
-__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "execute_plan", "execute_goal", "FINAL_SETTLE_S",
-           "controller_label", "RETREAT_M", "retreat", "task_metric", "RELEASE_RAISE_M", "release_higher"]
+__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "EpisodeSetup", "execute_plan", "execute_goal",
+           "FINAL_SETTLE_S", "controller_label", "RETREAT_M", "retreat", "task_metric", "RELEASE_RAISE_M",
+           "release_higher"]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
 RETREAT_M = 0.06  #: after a release that another step follows, the open gripper first rises this far [m]
@@ -128,6 +129,29 @@ class EpisodeResult:
 GoalSource = Callable[[int, Subgoal], PoseGoal]
 #: ``check(i, outcome)`` after step i: None (nothing to say) or (achieved, reason)
 StepCheck = Callable[[int, "StepOutcome"], "tuple[bool, str] | None"]
+
+
+@dataclass(frozen=True)
+class EpisodeSetup:
+    """How an episode runs besides its plan and controller (each default: a plain run).
+
+    true_goals: the plan's true goals, when known, recorded beside the steps; pauses:
+    simulated time held still after each step [s] (the expert's timing noise); check:
+    the step monitor after each step (:data:`StepCheck`); hold_check: also fail a grasp,
+    lift or move after which the simulation's contacts show the step's block not
+    between the fingers; final_settle: let the scene settle ``FINAL_SETTLE_S`` after the
+    last step; retreat_first: step 0 starts with :func:`retreat` (the plan continues
+    after one that ended with a release); release_retry: a release whose goal is in
+    collision is tried a few mm higher (:func:`release_higher`).
+    """
+
+    true_goals: list[PoseGoal] | None = None
+    pauses: list[float] | None = None
+    check: StepCheck | None = None
+    hold_check: bool = True
+    final_settle: bool = True
+    retreat_first: bool = False
+    release_retry: bool = True
 
 
 def controller_label(controller: Controller) -> str:
@@ -229,39 +253,33 @@ def retreat(sim: Sim, controller: Controller, step_timeout_s: float | None = DEF
 
 
 def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal], controller: Controller,
-                 *, goal_source: GoalSource | None = None, true_goals: list[PoseGoal] | None = None,
-                 pauses: list[float] | None = None,
-                 on_step: Callable[[int, StepOutcome], None] | None = None,
-                 options: RunOptions = RunOptions(),
-                 check: StepCheck | None = None, hold_check: bool = True,
-                 final_settle: bool = True, retreat_first: bool = False,
-                 release_retry: bool = True) -> EpisodeResult:
+                 *, goal_source: GoalSource | None = None, on_step: Callable[[int, StepOutcome], None] | None = None,
+                 options: RunOptions = RunOptions(), setup: EpisodeSetup = EpisodeSetup()) -> EpisodeResult:
     """Execute a plan in order with ``controller``, stopping at the first failed step.
 
     ``plan`` is a list of (subgoal, end-effector goal) pairs, or of subgoals whose goals
     ``goal_source(i, subgoal)`` computes just before step i runs (closed loop: a
-    learned actor looking at the current observation). ``pauses`` [s]: simulated time
-    held still after each step (the expert's timing noise). ``on_step(i, outcome)`` is
+    learned actor looking at the current observation). ``on_step(i, outcome)`` is
     called after each executed step (progress, pictures). ``options.step_timeout_s``:
     wall time one call of ``controller.execute`` may take [s] (None: no limit). The
     controller's exceptions and invalid results never propagate; they become a failed
     step (:attr:`FailureKind.CONTROLLER_ERROR` / :attr:`FailureKind.STEP_TIMEOUT`).
 
-    ``check(i, outcome)`` runs after every executed step, before ``on_step``:
-    the step monitor of closed-loop recovery (or a fault injector's hook). When it
-    returns ``(False, reason)`` the step fails with :attr:`FailureKind.NOT_ACHIEVED`
-    and the plan stops. ``hold_check``: also fail a grasp, lift or move after which the
-    simulation's contacts show the step's block not between the fingers (recovery
-    turns this off: its decisions come from the monitor, which sees only what the
-    robot sees). ``final_settle``: let the scene settle 0.5 s after the last step.
-    A release whose goal the controller finds in collision is retried a few mm higher
-    (:func:`release_higher`; the step's goal and note say so) unless ``release_retry``
-    is off (data collection: a demonstration records the goals it was given). A step that follows a
-    release (the next placement of a sequence) starts with
-    :func:`retreat`; ``retreat_first``: so does step 0 (the plan continues after one
-    that ended with a release).
+    ``setup`` (:class:`EpisodeSetup`) says the rest. ``setup.check(i, outcome)`` runs
+    after every executed step, before ``on_step``: the step monitor of closed-loop
+    recovery (or a fault injector's hook). When it returns ``(False, reason)`` the step
+    fails with :attr:`FailureKind.NOT_ACHIEVED` and the plan stops. With
+    ``setup.hold_check`` off (recovery: its decisions come from the monitor, which sees
+    only what the robot sees) the simulation's contacts decide nothing. A release whose
+    goal the controller finds in collision is retried a few mm higher
+    (:func:`release_higher`; the step's goal and note say so) unless
+    ``setup.release_retry`` is off (data collection: a demonstration records the goals
+    it was given). A step that follows a release (the next placement of a sequence)
+    starts with :func:`retreat`; with ``setup.retreat_first`` so does step 0.
     """
     step_timeout_s = options.step_timeout_s
+    true_goals, pauses, check = setup.true_goals, setup.pauses, setup.check
+    hold_check, retreat_first, release_retry = setup.hold_check, setup.retreat_first, setup.release_retry
     t_wall = time.perf_counter()
     t_sim = sim.time
     initial = sim.block_positions()
@@ -302,7 +320,7 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
         steps.append(out)
         if on_step is not None:
             on_step(i, out)
-    if final_settle:
+    if setup.final_settle:
         sim.step(int(round(FINAL_SETTLE_S / CONTROL_DT)))
     final = sim.block_positions()
     xy, z = placement_error(goal, final)

@@ -20,11 +20,11 @@ import numpy as np
 
 from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
-from dreamplan.execution.episode import EpisodeResult, StepOutcome, execute_plan
+from dreamplan.execution.episode import EpisodeResult, EpisodeSetup, StepOutcome, execute_plan
 from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
-from dreamplan.execution.report import build_report, not_executed_report
+from dreamplan.execution.report import ReportSource, build_report, not_executed_report
 from dreamplan.execution.sequence import execute_task, expert_loop
 from dreamplan.io import write_json
 from dreamplan.language.understanding import canonical_instruction
@@ -111,6 +111,11 @@ class _Pictures:
         return {"initial": str(self.out_dir / "initial.png"), "steps": self.files, "contact_sheet": str(sheet)}
 
 
+def _source(sim: "Sim", controller: str, options: RunOptions) -> ReportSource:
+    """Where the run ran, for its report: the scene and the controller with its settings."""
+    return ReportSource(sim.seed, sim.source, controller, dict(options.controller_options))
+
+
 def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float, **extra: float) -> dict[str, float]:
     wall = episode.wall_time_s - render_s
     return {"scene_s": t_scene, "episode_wall_s": wall, "render_s": render_s, "sim_time_s": episode.sim_time_s,
@@ -179,13 +184,13 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
     after = _after_step(pics, film, hooks.on_step)
 
     episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
-                           true_goals=[s.true_goal for s in steps], on_step=after, options=options)
+                           on_step=after, options=options, setup=EpisodeSetup(true_goals=[s.true_goal for s in steps]))
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
-        seed=sim.seed, scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options),
-        images=images, timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir)})
+        source=_source(sim, ctrl.name, options), images=images, timings=_timings(t0, t_scene, episode, render_s),
+        extra={"out_dir": str(out_dir)})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
@@ -208,9 +213,9 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
-        episode=episode, plan=plan, mode="oracle", instruction=None, seed=sim.seed, scene=sim.source,
-        controller=ctrl.name, controller_options=dict(options.controller_options), images=images,
-        timings=_timings(t0, t_scene, episode, render_s), extra={"out_dir": str(out_dir), "stopped": run.stopped})
+        episode=episode, plan=plan, mode="oracle", instruction=None, source=_source(sim, ctrl.name, options),
+        images=images, timings=_timings(t0, t_scene, episode, render_s),
+        extra={"out_dir": str(out_dir), "stopped": run.stopped})
     write_json(out_dir / "report.json", report)
     return report, out_dir
 
@@ -479,10 +484,9 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         if declined:
             extra["declined"] = True
         report = not_executed_report(
-            plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction, seed=sim.seed,
-            scene=sim.source, controller=ctrl.name, blocks=sim.block_positions(), message=stop or problem,
-            timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s},
-            controller_options=dict(options.controller_options), extra=extra)
+            plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction,
+            source=_source(sim, ctrl.name, options), blocks=sim.block_positions(), message=stop or problem,
+            timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s}, extra=extra)
         write_json(out_dir / "report.json", report)
         return report, out_dir
     assert alt is not None and plan is not None
@@ -553,8 +557,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
-        episode=episode, plan=subgoals, mode="instruction", instruction=instruction, seed=sim.seed,
-        scene=sim.source, controller=ctrl.name, controller_options=dict(options.controller_options), images=images,
+        episode=episode, plan=subgoals, mode="instruction", instruction=instruction,
+        source=_source(sim, ctrl.name, options), images=images,
         timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s, prompt_s=prompt_s),
         extra={**extra, "executed": True})
     write_json(out_dir / "report.json", report)

@@ -35,7 +35,7 @@ import numpy as np
 
 from dreamplan.control.base import FailureKind, open_gripper
 from dreamplan.errors import DreamplanError
-from dreamplan.execution.episode import EpisodeResult, execute_goal, execute_plan, retreat
+from dreamplan.execution.episode import EpisodeResult, EpisodeSetup, execute_goal, execute_plan, retreat
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
 from dreamplan.perception.blocks import locate_blocks
@@ -485,9 +485,10 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             if on_step is not None:
                 on_step(base + i, out)
 
-        ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after,
-                          options=options, check=check, hold_check=not recover,
-                          true_goals=true_goals if number == 1 else None, retreat_first=retreat_first and number == 1)
+        setup = EpisodeSetup(true_goals=true_goals if number == 1 else None, check=check, hold_check=not recover,
+                             retreat_first=retreat_first and number == 1)
+        ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after, options=options,
+                          setup=setup)
         last_step = ep.steps[-1] if ep.steps else None
         away = None  # the placement looked at again with the hand risen
         if recover and last_step is not None and last_step.ok and last_step.subgoal.verb == "release" and \

@@ -17,6 +17,7 @@ fault pushed does not count), e.g. a block below the picked one lifted with it.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -25,8 +26,8 @@ from dreamplan import __version__
 from dreamplan.execution.episode import EpisodeResult
 from dreamplan.tasks import Subgoal
 
-__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "DISTURBED_M", "build_report", "not_executed_report",
-           "disturbed_blocks", "pushed_blocks"]
+__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "DISTURBED_M", "ReportSource", "build_report",
+           "not_executed_report", "disturbed_blocks", "pushed_blocks"]
 
 DISTURBED_M = 0.02  #: a block the task does not move that ends farther than this from its start was disturbed [m]
 
@@ -39,21 +40,33 @@ REQUIRED_KEYS = (
 STEP_KEYS = ("verb", "to_obj", "with_obj", "target", "reached", "error_cm", "time_s", "ok", "failure", "message")
 
 
+@dataclass(frozen=True)
+class ReportSource:
+    """Where a run ran, as its report says: the scene ``seed`` (None for a scene file),
+    the scene's name (``seed:N`` or the file), the controller's name and the settings it
+    was built with."""
+
+    seed: int | None
+    scene: str
+    controller: str
+    controller_options: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"seed": self.seed, "scene": self.scene, "controller": self.controller,
+                "controller_options": dict(self.controller_options)}
+
+
 def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, instruction: str | None,
-                 seed: int | None, scene: str, controller: str, images: dict[str, Any],
-                 timings: dict[str, float], controller_options: dict[str, Any] | None = None,
+                 source: ReportSource, images: dict[str, Any], timings: dict[str, float],
                  extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The report of one episode as a JSON-ready dict."""
+    """The report of one episode as a JSON-ready dict (``timings`` in seconds)."""
     report: dict[str, Any] = {
         "schema": SCHEMA,
         "dreamplan_version": __version__,
         "mode": mode,
         "instruction": instruction,
         "goal": episode.goal.as_dict(),
-        "seed": seed,
-        "scene": scene,
-        "controller": controller,
-        "controller_options": dict(controller_options or {}),
+        **source.as_dict(),
         "plan": [s.as_dict() for s in plan],
         "steps": [s.as_dict() for s in episode.steps],
         "skipped": episode.skipped_dicts(),
@@ -116,10 +129,9 @@ def _leading(flags):
         yield f
 
 
-def not_executed_report(*, plan: list[Subgoal], goal: dict[str, str | None], instruction: str, seed: int | None,
-                        scene: str, controller: str, blocks: dict[str, list[float]], message: str,
-                        timings: dict[str, float], controller_options: dict[str, Any] | None = None,
-                        extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def not_executed_report(*, plan: list[Subgoal], goal: dict[str, str | None], instruction: str,
+                        source: ReportSource, blocks: dict[str, list[float]], message: str,
+                        timings: dict[str, float], extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """The report of a run whose plan was not executed (declined, or not a stack of one
     block on another): the same keys as :func:`build_report`, every step ``skipped``,
     ``executed`` false and ``message`` saying why."""
@@ -129,10 +141,7 @@ def not_executed_report(*, plan: list[Subgoal], goal: dict[str, str | None], ins
         "mode": "instruction",
         "instruction": instruction,
         "goal": dict(goal),
-        "seed": seed,
-        "scene": scene,
-        "controller": controller,
-        "controller_options": dict(controller_options or {}),
+        **source.as_dict(),
         "plan": [s.as_dict() for s in plan],
         "steps": [],
         "skipped": [{"step": k, **s.as_dict()} for k, s in enumerate(plan, 1)],
