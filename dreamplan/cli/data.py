@@ -7,9 +7,12 @@ from typing import List, Optional
 
 import typer
 
+from dreamplan.cli.console import visible
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, output_file, print_json, stderr_is_terminal, wrote,
+    CONTROLLER_OPTION, MAX_EPISODES, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
+    handle_errors, output_file, print_json, stderr_is_terminal, wrote,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
@@ -38,14 +41,23 @@ def collect_cmd(
                                                            "machine) or ray (needs the ray extra, docs/cluster.md)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
                                                                   "or auto); default: a local Ray with --workers CPUs."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.collect import CollectConfig, collect
+    from dreamplan.tasks import EVAL_SEED_START
 
+    check_range("--seed", seed, 0, EVAL_SEED_START - 1, f"seeds from {EVAL_SEED_START} are reserved for evaluation")
+    check_range("--episodes", episodes, 1, min(MAX_EPISODES, EVAL_SEED_START - max(seed, 0)),
+                f"episode i uses scene seed {seed} + i; seeds from {EVAL_SEED_START} are reserved for evaluation")
+    check_range("--workers", workers, 1, MAX_WORKERS)
+    check_range("--noise", noise, 0, 10, "sigma = noise x 6 mm per axis")
+    check_range("--shard-size", shard_size, 1, MAX_EPISODES)
+    check_step_timeout(step_timeout)
     cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
                         controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
-                        looks=looks, tasks=tasks)
+                        looks=looks, tasks=tasks, robot=robot)
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -69,7 +81,7 @@ def collect_cmd(
     if as_json:
         print_json(summary)
     else:
-        typer.echo(f"{out}: {c['episodes']} episodes ({c['successes']} successful, "
+        typer.echo(f"{visible(str(out))}: {c['episodes']} episodes ({c['successes']} successful, "
                    f"{100 * summary['success_rate']:.1f} %), {c['frames']} recorded steps, "
                    f"{len(man['shards'])} shards, {summary['wall_s']:.0f} s")
 
@@ -88,14 +100,14 @@ def stats_cmd(
     if as_json:
         print_json(st)
         return
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
     con = console()
-    t = Table(title=f"{directory}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
-    t.add_column("")
+    t = Table(title=f"{shown(directory)}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
+    t.add_column("", overflow="fold")
     for s in ("total", *SPLITS):
-        t.add_column(s, justify="right")
+        t.add_column(s, justify="right", overflow="fold")
     cols = [st["total"]] + [st["splits"][s] for s in SPLITS]
     for label, fn in [
         ("episodes", lambda d: d["episodes"]), ("successes", lambda d: d["successes"]),
@@ -106,21 +118,21 @@ def stats_cmd(
     ]:
         t.add_row(label, *(str(fn(d)) for d in cols))
     for k in sorted({k for d in cols for k in d.get("tasks", {})}):
-        t.add_row(f"tasks: {k}", *(str(d.get("tasks", {}).get(k, 0)) for d in cols))
+        t.add_row(f"tasks: {shown(k)}", *(str(d.get("tasks", {}).get(k, 0)) for d in cols))
     keys = sorted({k for d in cols for k in (*d["families"], *d["rules"])})
     for k in keys:
-        t.add_row(k, *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))
+        t.add_row(shown(k), *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))
     con.print(t)
     con.print("sentence lengths (words): " + ", ".join(
         f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items()))
-    con.print(f"test words never seen in train/val: {', '.join(st['test_words_unseen_in_train_val']) or 'none'}")
+    con.print(f"test words never seen in train/val: {shown(', '.join(st['test_words_unseen_in_train_val']) or 'none')}")
     lk = st["looks"]
-    lt = Table(title=f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
-               + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items()))
+    lt = Table(title=shown(f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
+               + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items())))
     for col in ("parameter", "min", "max", "training envelope"):
-        lt.add_column(col, justify="left" if col == "parameter" else "right")
+        lt.add_column(col, justify="left" if col == "parameter" else "right", overflow="fold")
     for name, d in lk["parameters"].items():
-        lt.add_row(name, f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
+        lt.add_row(shown(name), f"{d['min']:g}", f"{d['max']:g}", f"{d['envelope'][0]:g} .. {d['envelope'][1]:g}")
     con.print(lt)
 
 
@@ -135,8 +147,9 @@ def show_cmd(
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
     from dreamplan.data.shards import OBJECTS, Dataset
     from dreamplan.pictures.images import contact_sheet, save_png
-    from dreamplan.tasks import VERBS
+    from dreamplan.tasks import VERBS, caption
 
+    check_range("--episode", episode, 0)
     output_file(output, force)
     meta, arr = Dataset(directory, verify=False).episode(episode)
     keys = [i for i in range(len(arr["key"])) if arr["key"][i]]
@@ -147,8 +160,8 @@ def show_cmd(
             captions.append("done\n" + ("success" if meta["success"] else "FAILED"))
             continue
         v, to, w = (int(x) for x in arr["next_subgoals"][i][0])
-        held = f" with {OBJECTS[w]}" if OBJECTS[w] != "none" else ""
-        captions.append(f"next: {VERBS[v]} {OBJECTS[to]}{held}\nt={arr['time'][i]:.2f}s")
+        said = caption(VERBS[v], OBJECTS[to], OBJECTS[w] if OBJECTS[w] != "none" else None)
+        captions.append(f"next: {said}\nt={arr['time'][i]:.2f}s")
     sheet = contact_sheet([arr["rgb"][i] for i in keys], captions, scale=2)
     lines = [f"episode {episode}, seed {meta['seed']} ({meta['split']}): put {meta['goal']['pick']} on "
              f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"]

@@ -8,8 +8,10 @@ from typing import List, Optional
 import typer
 
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, stderr_is_terminal,
+    CONTROLLER_OPTION, MAX_EPISODES, MAX_SEED, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
+    handle_errors, print_json, stderr_is_terminal,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 from dreamplan.execution.options import DEFAULT_CONTROLLER
 
 
@@ -46,6 +48,7 @@ def eval_cmd(
                                                                     "moved-target or slip (repeatable)."),
     recovery: bool = flag("--recovery", help="Re-plan after a failed step (default: open loop, "
                                              "as the published conditions)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Evaluate on held-out seeds; write results.json, results.md, plots and failure galleries."""
     import time
@@ -55,14 +58,20 @@ def eval_cmd(
     from dreamplan.evaluation.runner import EvalConfig, expand_conditions, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
     from dreamplan.sim.faults import parse_faults
+    from dreamplan.tasks import EVAL_SEED_START
 
+    check_range("--seed-start", seed_start, EVAL_SEED_START, MAX_SEED // 2, "the held-out scene seeds")
+    check_range("--episodes", episodes, 1, MAX_EPISODES, "per condition: every episode's record is kept in memory, "
+                f"and a condition may search up to a few times as many seeds from --seed-start")
+    check_range("--workers", workers, 1, MAX_WORKERS)
+    check_step_timeout(step_timeout)
     conds = expand_conditions(condition)
     models = tuple(str(m) for m in (model or [default_model_dir()]))
     if record and len(models) != 1:
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
     cfg = EvalConfig(models=models, conditions=conds, episodes=episodes, seed_start=seed_start,
                      controller=controller, controller_options=parse_options(controller_option),
-                     step_timeout_s=step_timeout, faults=parse_faults(fault or ()), recovery=recovery)
+                     step_timeout_s=step_timeout, faults=parse_faults(fault or ()), recovery=recovery, robot=robot)
     t0 = time.perf_counter()
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -82,12 +91,12 @@ def eval_cmd(
     if as_json:
         print_json(res)
         return
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown, visible
     from rich.table import Table
 
     t = Table(title=f"dreamplan eval ({time.perf_counter() - t0:.0f} s)")
     for col in ("condition", "success %", "95 % CI", "goal error cm per step (sequences: placements in order)"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")
     for key, e in res.items():
         if e["condition"] == "verdicts":
             v = e["verdicts"]["overall"]
@@ -102,8 +111,8 @@ def eval_cmd(
                 + f"; in a row {e['sequence']['in_a_row_mean']:.2f}"
         else:
             detail = ", ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"])
-        t.add_row(key, f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
+        t.add_row(shown(key), f"{100 * e['success_rate']:.1f} ({e['successes']}/{e['episodes']})",
                   f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f}", detail)
     console().print(t)
     plots = [str(out / p) for p in ("success.png", "accuracy_by_horizon.png", "sequences.png") if (out / p).is_file()]
-    typer.echo(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}")
+    typer.echo(visible(f"tables: {out / 'results.md'}; plots: {', '.join(plots) or 'none'}"))

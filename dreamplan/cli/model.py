@@ -7,7 +7,9 @@ from typing import List, Optional
 
 import typer
 
-from dreamplan.cli._common import app, flag, handle_errors, print_json, stderr_is_terminal
+from dreamplan.cli.console import visible
+from dreamplan.cli._common import MAX_SEED, MAX_WORKERS, app, check_range, flag, handle_errors, print_json, \
+    stderr_is_terminal
 
 
 @app.command("train")
@@ -30,6 +32,10 @@ def train_cmd(
     as_json: bool = flag("--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
+    for name, v, lo, hi in (("--stage1-epochs", stage1_epochs, 0, 10_000), ("--stage2-epochs", stage2_epochs, 0, 10_000),
+                            ("--epoch-samples", epoch_samples, 1, 10**9), ("--seed", seed, 0, MAX_SEED),
+                            ("--workers", workers, 1, MAX_WORKERS), ("--threads", threads, 1, MAX_WORKERS)):
+        check_range(name, v, lo, hi)
     from dreamplan._deps import require
 
     require("torch")
@@ -63,7 +69,7 @@ def train_cmd(
         print_json({k: v for k, v in metrics.items() if k != "log"})
     else:
         sg = metrics["subgoal_accuracy"]
-        typer.echo(f"done: {out}; test subgoal accuracy h=1: " + ", ".join(
+        typer.echo(f"done: {visible(str(out))}; test subgoal accuracy h=1: " + ", ".join(
             f"{k} {100 * v['by_horizon'][0]['tuple']:.1f} %" for k, v in sg.items()))
         typer.echo("actor error with true subgoals (cm): " + ", ".join(
             f"{k} {v['mean_cm']:.2f}" for k, v in metrics["actor_error_true_subgoals"].items()))
@@ -96,5 +102,5 @@ def export_cmd(
     if as_json:
         print_json(man)
     else:
-        typer.echo(f"wrote {out}: {', '.join(man['files'])}; parity max abs diff "
+        typer.echo(f"wrote {visible(str(out))}: {', '.join(man['files'])}; parity max abs diff "
                    f"{max(man['parity']['max_abs_diff'].values()):.2e}, greedy plans identical")

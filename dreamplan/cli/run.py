@@ -8,11 +8,14 @@ from typing import List, Optional
 
 import typer
 
+from dreamplan.api import check_instruction
 from dreamplan.errors import DreamplanError
 from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, STEP_TIMEOUT, app, flag, handle_errors, print_json, run_exit_code, stderr_is_terminal,
+    CONTROLLER_OPTION, MAX_SEED, STEP_TIMEOUT, app, check_range, check_step_timeout, flag, handle_errors, print_json,
+    run_exit_code, stderr_is_terminal,
 )
+from dreamplan.cli.robots import ROBOT_OPTION
 
 _SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
 _SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
@@ -53,6 +56,7 @@ def run_cmd(
                                                "published, open-loop behaviour)."),
     max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
                                                                              f"included (default {DEFAULT_ATTEMPTS})."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Plan from an INSTRUCTION with the DreamCell and execute it, or the true plan for --goal.
 
@@ -74,10 +78,16 @@ def run_cmd(
     from dreamplan.tasks import parse_task
 
     options = parse_options(controller_option)
+    check_range("--seed", seed, 0, MAX_SEED)
+    check_step_timeout(step_timeout)
+    check_range("--choose", choose, 1, 100)
+    check_range("--max-attempts", max_attempts, None, 100)  # below 1: the pipeline's own message
 
     if instruction is None and goal is None:
         raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
                              "(the true plan, no model)")
+    if instruction is not None:
+        check_instruction(instruction, "run")
     if instruction is not None and goal is not None:
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
     if goal is not None and choose is not None:
@@ -124,12 +134,13 @@ def run_cmd(
         if goal is not None:
             return run_oracle(parse_task(goal), seed=seed, scene=scene, out=out,
                               options=RunOptions(controller=controller, controller_options=options,
-                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force),
+                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force,
+                                                 robot=robot),
                               hooks=RunHooks(on_step=on_step))
         run = RunOptions(controller=controller, controller_options=options, step_timeout_s=step_timeout,
                          faults=tuple(fault or ()), replan=not no_replan,
                          max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts, choose=choose,
-                         video=video, settle=settle, force=force)
+                         video=video, settle=settle, force=force, robot=robot)
         return run_instruction(instruction, seed=seed, scene=scene, model=model, out=out, options=run,
                                hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify))
 
@@ -145,9 +156,9 @@ def run_cmd(
             _verdict_view(report["verdict"], out_dir)
         _stopped(report, out_dir)
     elif report.get("declined"):
-        from dreamplan.cli.console import console
+        from dreamplan.cli.console import console, shown
 
-        console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {out_dir / 'report.json'})")
+        console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {shown(out_dir / 'report.json')})")
     else:
         if instruction is not None and confirm is None and report.get("imagined_plan"):
             _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
@@ -160,7 +171,7 @@ def run_cmd(
 @app.command("imagine")
 @handle_errors
 def imagine_cmd(
-    instruction: str = typer.Argument(..., help='What to do, e.g. "put red on blue".'),
+    instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
@@ -170,23 +181,32 @@ def imagine_cmd(
     as_json: bool = flag("--json", help="Print plan.json on stdout, nothing else."),
     video: bool = flag("--video", help="Also write the imagined plan as an animated GIF "
                                        "(imagined.gif)."),
+    robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 
     plan.json carries the verdict on the instruction and every alternative reading,
-    each with its own plan and contact sheet. Exit code 0: the verdict is ok and its
+    each with its own plan; imagined_contact_sheet.png is the picture to open (and, when
+    the verdict offers several readings or is not ok, one contact sheet per reading).
+    Exit code 0: the verdict is ok and its
     plan carries out the reading; 1: the verdict is ok but the imagined plan does not
     make the placements read (run would refuse it); 2: bad input; 3: needs
     clarification (the verdict is not ok).
     """
-    from dreamplan.errors import EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
     from dreamplan.execution.pipeline import imagine_plan
+    from dreamplan.reports import plan_exit_code
+
+    if instruction is None:
+        raise DreamplanError('say what to imagine: an instruction, e.g. dreamplan imagine "put red on blue"')
+    check_instruction(instruction, "imagine")
+    check_range("--seed", seed, 0, MAX_SEED)
 
     doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out,
-                                options=RunOptions(video=video, settle=settle, force=force))
+                                options=RunOptions(video=video, settle=settle, force=force, robot=robot))
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
-    not_carried = verdict["kind"] == "ok" and best.get("carried_out") is False
+    code = plan_exit_code(doc)
+    not_carried = verdict["kind"] == "ok" and code != 0
     if as_json:
         print_json(doc)
     elif verdict["kind"] == "ok":
@@ -200,52 +220,54 @@ def imagine_cmd(
                             f"(it would put {made}); run would refuse it (exit code 1)")
     else:
         _verdict_view(verdict, out_dir)
-    if verdict["kind"] != "ok":
-        raise typer.Exit(code=EXIT_NEEDS_CLARIFICATION)
-    if not_carried:
-        raise typer.Exit(code=EXIT_TASK_FAILED)
+    if code:
+        raise typer.Exit(code=code)
+
+
+def _caption(step: dict) -> str:
+    """A step of a report or plan (its ``verb``, ``to_obj``, ``with_obj``) in English."""
+    from dreamplan.tasks import caption
+
+    return caption(step["verb"], step["to_obj"], step.get("with_obj"))
 
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
     """Say on stderr, as it happens, that a step failed and what runs next."""
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown
 
     bad = attempt.failed_step
     if bad is None:
         return
     con = progress.console if progress is not None else console(stderr=True)
-    con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {bad.message}")
+    con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {shown(bad.message)}")
     if nxt is not None:
         con.print(f"[cyan]{'re-planned' if nxt.source == 're-planned' else 'trying again'}[/cyan] "
-                  f"({nxt.reason}): " + ", ".join(str(s) for s in nxt.subgoals))
+                  f"({shown(nxt.reason)}): " + ", ".join(str(s) for s in nxt.subgoals))
 
 
 def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
-    from dreamplan.cli.console import console
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
-    t = Table(title=f"imagined plan: {doc['instruction']!r}")
+    t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")
     for i, s in enumerate(doc["plan"], 1):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
-        t.add_row(str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['probability']:.2f}", pos,
+        t.add_row(str(i), _caption(s), f"{s['probability']:.2f}", pos,
                   "open" if s["goal"]["gripper"] > 0.5 else "closed")
     con = console(stderr=err)
     con.print(t)
     v = doc.get("verdict")
     if v:
-        from rich.markup import escape
-
-        con.print(f"verdict: [green]{v['kind']}[/green]: {escape(v['reason'])}" if v["kind"] == "ok" else
-                  f"verdict: [yellow]{v['kind']}[/yellow]: {escape(v['reason'])}"
+        con.print(f"verdict: [green]{v['kind']}[/green]: {shown(v['reason'])}" if v["kind"] == "ok" else
+                  f"verdict: [yellow]{v['kind']}[/yellow]: {shown(v['reason'])}"
                   + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else ""))
     if doc.get("unknown_words"):
-        con.print(f"words not understood (read as unknown): {', '.join(doc['unknown_words'])}")
-    con.print(f"imagined future: {doc['images']['contact_sheet']} (plan in {out_dir / 'plan.json'})")
+        con.print(f"words not understood (read as unknown): {', '.join(shown(w) for w in doc['unknown_words'])}")
+    con.print(f"imagined future: {shown(doc['images']['contact_sheet'])} (plan in {shown(out_dir / 'plan.json')})")
     if doc["images"].get("video"):
-        con.print(f"imagined plan as a video: {doc['images']['video']}")
+        con.print(f"imagined plan as a video: {shown(doc['images']['video'])}")
 
 
 _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
@@ -253,23 +275,22 @@ _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
 
 def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     """The verdict and its numbered alternatives (reading, probability, contact sheet)."""
-    from dreamplan.cli.console import console
-    from rich.markup import escape
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
     con = console(stderr=err)
     colour = _KIND_COLOUR.get(verdict["kind"], "red")
-    con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {escape(verdict['reason'])}")
+    con.print(f"verdict: [{colour}]{verdict['kind']}[/{colour}]: {shown(verdict['reason'])}")
     alts = verdict.get("alternatives") or []
     if alts:
         t = Table(title="alternatives")
         for col in ("#", "reading", "probability", "imagined plan"):
-            t.add_column(col)
+            t.add_column(col, overflow="fold")
         for k, a in enumerate(alts, 1):
             t.add_row(str(k), f"put {a['pick']} on {a['place']}", f"{a['probability']:.2f}",
-                      a.get("contact_sheet") or "-")
+                      shown(a.get("contact_sheet") or "-"))
         con.print(t)
-    con.print(f"plan and verdict: {out_dir / 'plan.json'}")
+    con.print(f"plan and verdict: {shown(out_dir / 'plan.json')}")
 
 
 def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
@@ -291,8 +312,7 @@ def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
 
 
 def _stopped(report: dict, out_dir: Path) -> None:
-    from dreamplan.cli.console import console
-    from rich.markup import escape
+    from dreamplan.cli.console import console, shown
 
     con = console()
     v = report["verdict"]
@@ -300,41 +320,38 @@ def _stopped(report: dict, out_dir: Path) -> None:
     hint = ((f"; run again with --choose K (1-{n}) to execute one of the alternatives" if n > 1 else
              "; run again with --choose 1 to execute it")
             if n and v["kind"] in ("ambiguous", "unfamiliar") else "; rephrase the instruction")
-    con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{escape(hint)} "
-              f"(exit code 3; {out_dir / 'report.json'})")
+    con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{shown(hint)} "
+              f"(exit code 3; {shown(out_dir / 'report.json')})")
 
 
 def _summary(report: dict, out_dir: Path) -> None:
-    from dreamplan.cli.console import console
-    from rich.markup import escape
+    from dreamplan.cli.console import console, shown
     from rich.table import Table
 
     con = console()
     if not report.get("steps"):
-        con.print(f"[red]FAILED[/red]: {report.get('message', 'nothing was executed')}")
+        con.print(f"[red]FAILED[/red]: {shown(report.get('message', 'nothing was executed'))}")
         return
     placements = report.get("placements") or []
     what = ", then ".join(f"{p['pick']} on {p['place']}" for p in placements) or \
         f"{report['goal']['pick']} on {report['goal']['place']}"
-    table = Table(title=f"{report['mode']}: {what} ({report['scene']}, {report['controller']})")
+    table = Table(title=f"{report['mode']}: {what} ({shown(report['scene'])}, {shown(report['controller'])})")
     attempts = report.get("attempts") or []
     attempt_of = {k: a["attempt"] for a in attempts for k in a["steps"]}
     retried = any(a.get("source") != "plan" for a in attempts)  # a task's placements each start with "plan"
     cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if retried else (
         "step", "subgoal", "error cm", "time s", "ok")
     for col in cols:
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for i, s in enumerate(report["steps"], 1):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        row = [str(i), f"{s['verb']} {s['to_obj']}{held}", f"{s['error_cm']:.2f}",
-               f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {s['message']}")
-               + (f" ({s['note']})" if s.get("note") else "")]
+        row = [str(i), _caption(s), f"{s['error_cm']:.2f}",
+               f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {shown(s['message'])}")
+               + (f" ({shown(s['note'])})" if s.get("note") else "")]
         if retried:
             row.insert(1, str(attempt_of.get(i, "")))
         table.add_row(*row)
     for s in report.get("skipped", []):
-        held = f" with {s['with_obj']}" if s["with_obj"] else ""
-        row = [str(s["step"]), f"{s['verb']} {s['to_obj']}{held}", "-", "-", "skipped"]
+        row = [str(s["step"]), _caption(s), "-", "-", "skipped"]
         if retried:
             row.insert(1, "-")
         table.add_row(*row)
@@ -348,18 +365,20 @@ def _summary(report: dict, out_dir: Path) -> None:
         con.print(f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
                   f"in xy, {p['z_cm']:.2f} cm in z")
     for note in report.get("notes") or []:
-        con.print(f"note: {escape(note)}")
+        con.print(f"note: {shown(note)}")
     if report.get("stopped"):
-        con.print(f"stopped: {escape(report['stopped'])}")
+        con.print(f"stopped: {shown(report['stopped'])}")
     if report.get("controller_error"):
-        con.print(f"[red]CONTROLLER ERROR[/red]: {report['controller_error']}")
+        con.print(f"[red]CONTROLLER ERROR[/red]: {shown(report['controller_error'])}")
+    if report.get("output_error"):
+        con.print(f"[red]OUTPUT ERROR[/red] after the arm moved: {shown(report['output_error'])} (exit code 1)")
     pe = report["placement_error_cm"]
     if report.get("disturbed"):
-        con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {report['message']}")
+        con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {shown(report['message'])}")
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"
     worst = " (the worst placement)" if len(placements) > 1 else ""
     con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z{worst} "
               f"(limits 1.5 / 0.5 cm); {report['timings']['total_s']:.2f} s")
-    con.print(f"report and pictures: {out_dir} (contact sheet: {report['images']['contact_sheet']})")
+    con.print(f"report and pictures: {shown(out_dir)} (contact sheet: {shown(report['images']['contact_sheet'])})")
     if report["images"].get("video"):
-        con.print(f"video of the episode: {report['images']['video']}")
+        con.print(f"video of the episode: {shown(report['images']['video'])}")

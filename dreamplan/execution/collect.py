@@ -24,12 +24,13 @@ from dreamplan.backends import Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.control.registry import create
 from dreamplan.data.shards import (
-    FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, sha256_file, shard_name, split_of, write_shard,
+    FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, read_dataset_manifest, sha256_file, shard_name, split_of,
+    write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.execution.episode import EpisodeSetup, execute_plan
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
-from dreamplan.io import read_manifest, write_json
+from dreamplan.io import write_json
 from dreamplan.language.generator import SceneFacts, generate_commands
 from dreamplan.language.sequences import sequence_commands
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
@@ -78,8 +79,13 @@ class CollectConfig:
     step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
     looks: str = "mixed"
     tasks: str = "single"
+    robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def validate(self) -> None:
+        if self.robot is not None:
+            from dreamplan.robots.registry import resolve_robot
+
+            resolve_robot(self.robot)  # an unknown robot or a bad description: refused before any work
         if self.episodes <= 0:
             raise DreamplanError(f"--episodes must be a positive number, got {self.episodes}")
         if self.seed < 0:
@@ -106,7 +112,8 @@ class CollectConfig:
                 f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
                 + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
                 + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
-                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else ""))
+                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else "")
+                + (f" --robot {self.robot}" if self.robot is not None else ""))
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
@@ -156,7 +163,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     split = split_of(seed)
     task, arrangement = episode_task(cfg, seed)
     width = HORIZON if cfg.tasks == "single" else MAX_HORIZON
-    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement)
+    sim = load_scene(seed=seed, look=cfg.looks, arrangement=arrangement, robot=cfg.robot)
     goal = task.first
     facts = SceneFacts.from_sim(sim)
     if len(task) == 1:
@@ -270,7 +277,7 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
         if not man_path.is_file():
             raise DatasetError(f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
                                "nothing was changed; choose an empty or new --out")
-        man = read_manifest(man_path, FORMAT, DatasetError, "; nothing was changed; choose another --out")
+        man = read_dataset_manifest(man_path, "; nothing was changed; choose another --out")
         old = man.get("config", {})
         defaults = {f.name: f.default_factory() if callable(f.default_factory) else f.default
                     for f in fields(CollectConfig)}  # settings added since: an old dataset has the default

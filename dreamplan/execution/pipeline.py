@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dreamplan.control.expert import expert_plan
-from dreamplan.errors import DreamplanError
+from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.execution.episode import EpisodeResult, EpisodeSetup, StepOutcome, execute_plan
 from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
@@ -62,17 +62,26 @@ def _placements(alt) -> tuple[tuple[str, str], ...]:
     return tuple(getattr(alt, "placements", ((alt.pick, alt.place),)))
 
 
-def _slug(text: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "plan"
+def _slug(text: str, limit: int = 120) -> str:
+    """``text`` as a directory name: its words, lower case, joined by '-'; past
+    ``limit`` characters (file names end at 255 bytes) cut after a whole word."""
+    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
+    if len(slug) > limit:
+        slug = slug[:limit + 1].rsplit("-", 1)[0] if "-" in slug[:limit + 1] else slug[:limit]
+    return slug or "plan"
 
 
 def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   options: RunOptions, command: str = "run") -> tuple["Sim", Path]:
+                   options: RunOptions, command: str = "run", model_root: Path | None = None) -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
         seed = 0
-    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle)
+    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle, robot=options.robot)
+    if model_root is not None:  # a model knows one robot's images and joints: refused for another one
+        from dreamplan.robots.registry import check_model_robot
+
+        check_model_robot(model_root, sim.robot)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
     return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
 
@@ -87,14 +96,18 @@ class _Pictures:
         self.subgoals: list = []
         self.files: list[str] = []
         self.seconds = 0.0
+        self.error: str | None = None  #: the first file that could not be written once the arm moved
         save_png(out_dir / "initial.png", self.images[0])
 
     def after(self, i: int, outcome: StepOutcome) -> None:
         t = time.perf_counter()
         img = render_rgb(self.sim, VIEW_SIZE)
         name = f"step{i + 1}_{outcome.subgoal.verb}.png"
-        save_png(self.out_dir / name, img)
-        self.files.append(str(self.out_dir / name))
+        try:  # the arm has moved: a full disk must not stop it midway, nor hide the report
+            save_png(self.out_dir / name, img)
+            self.files.append(str(self.out_dir / name))
+        except OutputError as exc:
+            self.error = self.error or str(exc)
         self.images.append(img)
         self.subgoals.append(outcome.subgoal)
         mark = "ok" if outcome.ok else "FAILED"
@@ -106,9 +119,25 @@ class _Pictures:
         """The contact sheet: the initial view, then the executed steps in rows of five
         (one placement per row)."""
         sheet = self.out_dir / "contact_sheet.png"
-        save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
-                                   self.subgoals, scale=1))
-        return {"initial": str(self.out_dir / "initial.png"), "steps": self.files, "contact_sheet": str(sheet)}
+        try:
+            save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
+                                       self.subgoals, scale=1))
+        except OutputError as exc:
+            self.error = self.error or str(exc)
+        return {"initial": str(self.out_dir / "initial.png"), "steps": self.files,
+                "contact_sheet": None if self.error else str(sheet)}
+
+
+def _write_report(out_dir: Path, report: dict[str, Any], pics: _Pictures) -> None:
+    """report.json after the arm moved: a file that could not be written (a full disk)
+    is named under ``output_error`` and the report is still written if it can be; if
+    it cannot, ``output_error`` says so (the command prints the report)."""
+    if pics.error:
+        report["output_error"] = pics.error
+    try:
+        write_json(out_dir / "report.json", report)
+    except OutputError as exc:
+        report["output_error"] = f"{exc} (report.json is not written)"
 
 
 def _source(sim: "Sim", controller: str, options: RunOptions) -> ReportSource:
@@ -146,7 +175,10 @@ def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Pa
     if film is None:
         return 0.0
     during = film.seconds
-    images["video"] = str(film.finish(out_dir / EPISODE_VIDEO, episode))
+    try:
+        images["video"] = str(film.finish(out_dir / EPISODE_VIDEO, episode))
+    except OutputError as exc:
+        images["video_error"] = str(exc)
     return during
 
 
@@ -190,8 +222,8 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
     report = build_report(
         episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
         source=_source(sim, ctrl.name, options), images=images, timings=_timings(t0, t_scene, episode, render_s),
-        extra={"out_dir": str(out_dir)})
-    write_json(out_dir / "report.json", report)
+        extra={"out_dir": str(out_dir), "robot": sim.robot.name})
+    _write_report(out_dir, report, pics)
     return report, out_dir
 
 
@@ -215,8 +247,8 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple
     report = build_report(
         episode=episode, plan=plan, mode="oracle", instruction=None, source=_source(sim, ctrl.name, options),
         images=images, timings=_timings(t0, t_scene, episode, render_s),
-        extra={"out_dir": str(out_dir), "stopped": run.stopped})
-    write_json(out_dir / "report.json", report)
+        extra={"out_dir": str(out_dir), "stopped": run.stopped, "robot": sim.robot.name})
+    _write_report(out_dir, report, pics)
     return report, out_dir
 
 
@@ -241,8 +273,11 @@ def _plan_sheet(plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[st
 def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Path) -> list[str]:
     """One contact sheet per alternative of ``verdict`` (``alternative_K_contact_sheet.png``,
     K from 1: the current observation, then that reading's imagined steps in rows of five,
-    one placement per row), titled with the reading and its probability; returns their paths."""
-    files = []
+    one placement per row), titled with the reading and its probability; returns their paths.
+    No sheet for an ok verdict of one reading: imagined_contact_sheet.png shows it."""
+    files: list[str] = []
+    if verdict.kind == "ok" and len(verdict.alternatives) == 1:  # imagined_contact_sheet.png shows it
+        return files
     for k, alt in enumerate(verdict.alternatives, 1):
         if alt.plan is None or not alt.plan.steps or alt.plan.steps[0].rgb is None:
             continue
@@ -321,6 +356,8 @@ def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", image
            "seed": sim.seed, "scene": sim.source, "images": images}
     if verdict is not None:
         doc["verdict"] = verdict.as_dict()
+        if not verdict.ok and "placements" in doc:  # what the offered plan would do: never what runs
+            doc["reading_not_executed"] = doc.pop("placements")
         if verdict.unknown_words:
             doc["unknown_words"] = list(dict.fromkeys([*doc["unknown_words"], *verdict.unknown_words]))
     return doc
@@ -371,7 +408,7 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
     planner = Planner.load(model)
     sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
-                                  command="imagine")
+                                  command="imagine", model_root=planner.root)
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(planner, obs0, instruction, camera=camera,
@@ -421,7 +458,8 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     ctrl = options.create_controller()
     choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
+    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options,
+                                  model_root=planner.root)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
@@ -476,6 +514,7 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
              "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
              "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
              1 + list(verdict.alternatives).index(alt)}
+    extra["robot"] = sim.robot.name
     if alt is not None:
         extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
     if stop is not None or problem is not None:
@@ -561,5 +600,5 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         source=_source(sim, ctrl.name, options), images=images,
         timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s, prompt_s=prompt_s),
         extra={**extra, "executed": True})
-    write_json(out_dir / "report.json", report)
+    _write_report(out_dir, report, pics)
     return report, out_dir

@@ -1,0 +1,220 @@
+"""The grammar (``grammar.lark``) run over the tokens of a sentence: placements in order.
+
+Parsed with lark's LALR(1) parser in strict mode: lark refuses to build a grammar in
+which one sentence could be derived two ways (a shift/reduce or reduce/reduce
+conflict), so ambiguity is caught when the grammar is written, not left to whichever
+alternative matches first (as a PEG parser such as parsimonious would: its ordered
+choice hides a second reading); and LALR parses in time linear in the sentence (well
+under a millisecond). The lexer is the tokenizer (:mod:`dreamplan.language.tokens`):
+each terminal is a lexicon class; runs of commas, "and" and "then" are one ``join``.
+
+:func:`parse` gives a :class:`Reading`: each placement a (pick, place) pair of
+:class:`Said` (a block named by a colour word, or the block moved just before), the
+blocks to keep where they are, and the tokens each came from."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from dreamplan.language.tokens import Token
+
+__all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
+
+#: lexicon classes the grammar reads (filler is left out before parsing)
+TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
+             "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
+             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle",
+             "state")
+_JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
+_NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
+#: what the hand does in a narrative
+_MOTIONS = ("hand_lifts", "hand_moves_to", "hand_sets_down", "hand_lowers", "hand_lets_go")
+
+
+class GrammarError(ValueError):
+    """The sentence is not a request of this grammar (what is not read: ``detail``)."""
+
+
+@dataclass(frozen=True)
+class Said:
+    """A block as the sentence names it: ``colour`` (the colour word as read, "red",
+    "skyblue"; empty for the block moved just before) and ``text`` (as typed)."""
+
+    colour: str
+    text: str
+
+    @property
+    def previous(self) -> bool:
+        return not self.colour
+
+
+PREVIOUS = Said("", "(the block placed before)")
+
+
+@dataclass(frozen=True)
+class Reading:
+    """The grammar's reading: ``placements`` ((pick, place) Said pairs, in the order to
+    do them), ``kept`` (blocks to leave where they are), ``plain`` (every placement said
+    as "[verb] A on B" or "[verb] A on it": the wording the model was trained on), ``repeated``."""
+
+    placements: tuple[tuple[Said, Said], ...]
+    kept: tuple[Said, ...] = ()
+    plain: bool = False
+    repeated: str = ""  #: a colour named twice in one tower or chain (the tower would loop), or ""
+
+
+@lru_cache(maxsize=1)
+def _parser():
+    from importlib import resources
+
+    from lark import Lark
+    from lark.lexer import Lexer, Token as LarkToken
+
+    class _Classes(Lexer):
+        """The tokens are lexed already: each becomes the terminal of its class, valued by its index."""
+
+        def __init__(self, lexer_conf: Any) -> None:
+            pass
+
+        def lex(self, data: Any):  # type: ignore[override]
+            for k, cls in data:
+                yield LarkToken(cls, str(k))
+
+    text = resources.files("dreamplan.language").joinpath("grammar.lark").read_text(encoding="utf-8")
+    return Lark(text, parser="lalr", lexer=_Classes, strict=True)
+
+
+def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
+    """(token index, terminal) per terminal: runs of joiners as one JOIN, none where not needed."""
+    out: list[tuple[int, str]] = []
+    for k, t in enumerate(toks):
+        if t.cls in _JOINERS:
+            if not out or out[-1][1] != "JOIN":
+                out.append((k, "JOIN"))
+            continue
+        if t.cls in _NO_JOIN_BEFORE and out and out[-1][1] == "JOIN":
+            out.pop()
+        out.append((k, t.cls.upper()))
+    return [x for i, x in enumerate(out)
+            if not (x[1] == "JOIN" and ((i > 0 and out[i - 1][1] == "TOWER") or
+                                        (i + 1 < len(out) and out[i + 1][1].lower() in _NO_JOIN_BEFORE)))]
+
+
+def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
+    """The reading of ``tokens`` (filler left out by the caller); raises :class:`GrammarError`
+    when they are not one request."""
+    from lark.exceptions import LarkError
+
+    toks = list(tokens)
+    if any(t.cls not in TERMINALS for t in toks):
+        raise GrammarError("words outside the grammar: " + ", ".join(t.said for t in toks if t.cls not in TERMINALS))
+    while toks and toks[-1].cls == "sep":
+        toks.pop()
+    while toks and toks[0].cls == "sep":
+        toks.pop(0)
+    if not toks:
+        raise GrammarError("nothing to read")
+    try:
+        tree = _parser().parse(_terminals(toks))
+    except LarkError as e:
+        raise GrammarError(str(e).splitlines()[0]) from None
+    return _Meaning(toks).reading(tree)
+
+
+class _Meaning:
+    """Tree -> :class:`Reading` (the tokens the tree's leaves index)."""
+
+    def __init__(self, toks: list[Token]) -> None:
+        self.toks = toks
+
+    def reading(self, tree: Any) -> Reading:
+        top = tree.children[0]
+        if top.data == "tower":  # "I want" before the tower says nothing more
+            top = next(c for c in top.children if hasattr(c, "data"))
+        steps = list(top.children) if top.data == "steps" else [top]
+        if top.data == "narrative":  # the placements and blocks to keep said after the hand's motions
+            steps += [c for c in top.children if hasattr(c, "data") and c.data not in _MOTIONS + ("ref",)]
+        out: list[tuple[Said, Said]] = []
+        kept: list[Said] = []
+        plain = True
+        repeated = ""
+        for node in steps:
+            if not hasattr(node, "data"):
+                continue
+            if node.data == "kept":
+                kept += self._refs(node)
+                continue
+            plain = plain and node.data in ("on_step", "top_step")
+            step = self._step(node)
+            if len(step) > 1:  # a tower or chain: each block once
+                named = [step[0][1].colour] + [a.colour for a, _ in step]
+                repeated = repeated or next((c for c in named if named.count(c) > 1), "")
+            out += step
+        if out and (out[0][0].previous or out[0][1].previous):  # "green on top" with nothing placed before it
+            raise GrammarError("the first placement refers to a block placed before it")
+        return Reading(tuple(out), tuple(kept), plain, repeated)
+
+    def _said(self, ref: Any) -> Said:
+        leaves = [self.toks[int(t.value)] for t in ref.children]
+        colour = next(t for t in leaves if t.cls in ("colour", "thing"))
+        return Said(colour.value, " ".join(t.said for t in leaves))
+
+    def _refs(self, node: Any) -> list[Said]:
+        return [self._said(c) for c in node.children if hasattr(c, "data") and c.data == "ref"]
+
+    def _step(self, node: Any) -> list[tuple[Said, Said]]:
+        r = self._refs(node)
+        kind = node.data
+        if kind in ("on_step", "arrow_step", "go_step", "want_on"):
+            return [(r[0], r[1])]
+        if kind in ("top_step", "go_top"):
+            return [(r[0], PREVIOUS)]
+        if kind in ("want_under", "gets_step", "with_step"):
+            return [(r[1], r[0])]
+        if kind in ("on_chain", "arrow_chain", "tower_from_top"):
+            return _upwards(r[::-1])
+        if kind == "under_chain":
+            return _upwards(r)
+        if kind in ("tower_up", "tower_ends_on_top"):
+            return _upwards(self._listed(node))
+        if kind == "tower_from_bottom":
+            storeys = [c for c in node.children if hasattr(c, "data") and c.data == "storey"]
+            return _upwards(r[:1] + [self._refs(c)[0] for c in storeys])
+        if kind == "tower_down":
+            return _upwards(self._listed(node)[::-1])
+        if kind == "narrative":
+            return self._narrative(node, r[0])
+        raise GrammarError(f"no meaning for {kind}")  # pragma: no cover - every rule has one
+
+    def _listed(self, node: Any) -> list[Said]:
+        lst = next(c for c in node.children if hasattr(c, "data") and c.data == "listed")
+        return self._refs(lst)
+
+    def _narrative(self, node: Any, held: Said) -> list[tuple[Said, Said]]:
+        """The hand takes ``held``; the destination is the block it is moved to or lowered
+        onto, the same one each time it is said; moved only "to" or "above" a block, the
+        hand must then lower or let go."""
+        places: list[Said] = []
+        lowered_after = False
+        for m in node.children:
+            if not hasattr(m, "data") or m.data not in _MOTIONS:
+                continue
+            refs = self._refs(m)
+            if m.data in ("hand_moves_to", "hand_lowers") and refs:
+                places += refs
+                lowered_after = m.data == "hand_lowers" or any(self.toks[int(t.value)].cls == "on" for t in m.children
+                                                         if not hasattr(t, "data"))
+            elif m.data in ("hand_lowers", "hand_lets_go", "hand_sets_down"):
+                lowered_after = lowered_after or bool(places)
+        if not places or len({p.colour for p in places}) != 1 or not lowered_after:
+            raise GrammarError("the hand's destination is not one block it is lowered onto")
+        return [(held, places[-1])]
+
+
+def _upwards(bottom_first: list[Said]) -> list[tuple[Said, Said]]:
+    """A tower listed from the bottom: each block on the one below, bottom storey first."""
+    if len(bottom_first) < 2:
+        raise GrammarError("a tower of one block")
+    return [(bottom_first[k + 1], bottom_first[k]) for k in range(len(bottom_first) - 1)]
