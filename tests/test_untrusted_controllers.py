@@ -208,7 +208,10 @@ def test_a_failed_grasp_stops_the_plan_and_the_table_shows_skipped_steps(plugins
                 str(tmp_path / "t"))
     assert table.exit_code == 1
     rows = [line for line in table.stdout.splitlines() if "skipped" in line]
-    assert len(rows) == 3 and "lift" in rows[0] and "move" in rows[1] and "release" in rows[2]
+    from dreamplan.tasks import caption
+
+    said = [caption("lift", "red"), caption("move", "blue", "red"), caption("release", "blue", "red")]
+    assert len(rows) == 3 and all(words in row for words, row in zip(said, rows)), rows
     assert "no: IK failed" in table.stdout
 
 
