@@ -291,7 +291,9 @@ def test_the_alternatives_sheet_and_the_failure_strip_of_a_long_plan(tmp_path):
     task = Task.of(("red", "blue"), ("green", "red"), ("yellow", "green"))
     plan = _fake_plan(task)
     view = np.full((96, 96, 3), 120, np.uint8)
-    (sheet,) = write_alternatives(Verdict("ok", "", (Alternative("red", "blue", 0.9, "x", plan),)), view, tmp_path)
+    # an ok verdict of one reading has no sheet of its own (imagined_contact_sheet.png shows it); asked, it has
+    (sheet,) = write_alternatives(Verdict("ambiguous", "", (Alternative("red", "blue", 0.9, "x", plan),)), view,
+                                  tmp_path)
     with Image.open(sheet) as im:
         w, h = im.size
     assert w == 6 * 102 + 6 and h > 3 * (96 + 40)  # three rows under the title

@@ -34,6 +34,7 @@ from dreamplan.io import write_json
 from dreamplan.language.generator import SceneFacts, generate_commands
 from dreamplan.language.sequences import sequence_commands
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
+from dreamplan.robots.registry import resolve_robot
 from dreamplan.sim.camera import OBS_SIZE, CameraModel
 from dreamplan.sim.loader import load_scene
 from dreamplan.sim.look import LOOK_MODES
@@ -83,8 +84,6 @@ class CollectConfig:
 
     def validate(self) -> None:
         if self.robot is not None:
-            from dreamplan.robots.registry import resolve_robot
-
             resolve_robot(self.robot)  # an unknown robot or a bad description: refused before any work
         if self.episodes <= 0:
             raise DreamplanError(f"--episodes must be a positive number, got {self.episodes}")

@@ -35,6 +35,7 @@ from dreamplan.pictures.overlay import prospection_sheet
 from dreamplan.pictures.prospection import compose_frame, cut_scene
 from dreamplan.planner.planner import Planner
 from dreamplan.planner.verdict import decide
+from dreamplan.robots.registry import check_model_robot
 from dreamplan.sim.camera import CameraModel, render_rgb
 from dreamplan.sim.faults import FaultInjector
 from dreamplan.sim.loader import load_scene
@@ -79,8 +80,6 @@ def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem:
         seed = 0
     sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle, robot=options.robot)
     if model_root is not None:  # a model knows one robot's images and joints: refused for another one
-        from dreamplan.robots.registry import check_model_robot
-
         check_model_robot(model_root, sim.robot)
     tag = f"seed{seed}" if scene is None else Path(scene).stem
     return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
