@@ -212,3 +212,14 @@ def test_the_help_loads_no_heavy_library():
             f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_test_files_mirror_the_package_with_unique_names():
+    """tests/<subpackage>/ holds the tests of dreamplan/<subpackage>/; pytest imports the
+    test files by their names (no __init__.py, the default import mode), so two of one
+    name in different folders would collide."""
+    tests = ROOT / "tests"
+    names = [p.name for p in tests.rglob("test_*.py")]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+    folders = {p.parent.name for p in tests.rglob("test_*.py") if p.parent != tests}
+    assert folders <= {p.name for p in PKG.iterdir() if (p / "__init__.py").is_file()} | {"language"}, folders

@@ -23,7 +23,7 @@ from dreamplan.execution.collect import CollectConfig, collect
 from dreamplan.data.shards import Dataset, decode_shard
 
 SMALL = dict(episodes=6, shard_size=2, seed=100)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from dreamplan.envs.tabletop import EpisodeError  # noqa: E402
 from dreamplan.errors import DreamplanError, UnknownNameError  # noqa: E402
 from dreamplan.tasks import Goal, PoseGoal, random_goal, true_plan  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_env_passes_gymnasiums_env_checker():

@@ -109,7 +109,7 @@ def test_sequence_episode_record(tmp_path):
 def test_single_placement_collection_is_unchanged():
     """The default collection (one placement, flat scenes) records 5-wide windows and no
     task fields: datasets collected before sequences existed are reproduced byte for byte
-    (tests/test_collect.py checks the checksums)."""
+    (tests/execution/test_collect.py checks the checksums)."""
     from dreamplan.execution.collect import CollectConfig, record_episode
 
     rec = record_episode(CollectConfig(episodes=1, seed=5, noise=0.0), 0)

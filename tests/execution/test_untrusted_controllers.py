@@ -1,6 +1,6 @@
 """Controllers are untrusted code: what a misbehaving plugin does to a run.
 
-The plugins are faked the way tests/test_registry.py fakes entry points; each one
+The plugins are faked the way tests/control/test_registry.py fakes entry points; each one
 behaves like ``servo`` except on the grasp (second) step, where it misbehaves.
 """
 

@@ -16,7 +16,7 @@ from dreamplan.data.shards import sha256_file
 from dreamplan.planner.model_dir import ModelError, _contract_problems, write_manifest
 from dreamplan.planner.planner import Planner
 
-SHIPPED = Path(__file__).resolve().parents[1] / "models" / "dreamcell"
+SHIPPED = Path(__file__).resolve().parents[2] / "models" / "dreamcell"
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ from dreamplan.planner.model_dir import (DIGEST_FIELD, ModelError, load_model_di
                                          read_manifest_verified, write_manifest)
 from dreamplan.planner.planner import GRAPHS, Planner
 
-SHIPPED = Path(__file__).resolve().parents[1] / "models" / "dreamcell"
+SHIPPED = Path(__file__).resolve().parents[2] / "models" / "dreamcell"
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import pytest
 
 from dreamplan.planner.planner import Planner, default_model_dir
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TRUE = {("red", "blue"): [("align", "red", None), ("grasp", "red", None), ("lift", "red", "red"),
                           ("move", "blue", "red"), ("release", "blue", "red")],
         ("yellow", "green"): [("align", "yellow", None), ("grasp", "yellow", None), ("lift", "yellow", "yellow"),

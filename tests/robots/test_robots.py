@@ -16,7 +16,7 @@ from dreamplan.cli import app
 from dreamplan.robots.description import RobotError, load_robot_file
 from dreamplan.robots.registry import DEFAULT_ROBOT, check_model_robot, entries, model_robot, resolve_robot
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "robots.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "robots.md"
 runner = CliRunner()
 
 
