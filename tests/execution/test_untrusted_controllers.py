@@ -1,6 +1,6 @@
 """Controllers are untrusted code: what a misbehaving plugin does to a run.
 
-The plugins are faked the way tests/test_registry.py fakes entry points; each one
+The plugins are faked the way tests/control/test_registry.py fakes entry points; each one
 behaves like ``servo`` except on the grasp (second) step, where it misbehaves.
 """
 
@@ -208,8 +208,10 @@ def test_a_failed_grasp_stops_the_plan_and_the_table_shows_skipped_steps(plugins
                 str(tmp_path / "t"))
     assert table.exit_code == 1
     rows = [line for line in table.stdout.splitlines() if "skipped" in line]
-    assert len(rows) == 3 and "lift red" in rows[0] and "carry red over blue" in rows[1] \
-        and "release red on blue" in rows[2]
+    from dreamplan.tasks import caption
+
+    said = [caption("lift", "red"), caption("move", "blue", "red"), caption("release", "blue", "red")]
+    assert len(rows) == 3 and all(words in row for words, row in zip(said, rows)), rows
     assert "no: IK failed" in table.stdout
 
 
