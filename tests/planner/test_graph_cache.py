@@ -16,7 +16,7 @@ import pytest
 from dreamplan.planner.graph_cache import CACHE_ENV, GraphCache, cache_root
 from dreamplan.planner.planner import Planner
 
-SHIPPED = Path(__file__).resolve().parents[1] / "models" / "dreamcell"
+SHIPPED = Path(__file__).resolve().parents[2] / "models" / "dreamcell"
 
 
 @pytest.fixture(scope="module")

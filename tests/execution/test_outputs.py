@@ -266,7 +266,7 @@ def _documented_files() -> list[dict]:
     """The rows of docs/outputs.md's file table: name pattern (a regex), commands, when."""
     import re as _re
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "outputs.md").read_text()
     start = doc.index("<!-- files:")
     rows = []
     for line in doc[start:].splitlines()[3:]:
@@ -296,5 +296,5 @@ def test_a_run_writes_exactly_the_files_docs_outputs_lists(cli, tmp_path, comman
             assert any(r["re"].match(n) for n in written), r["name"]
     count = {"imagine": 17, "run": 25}[command]  # the figures docs/outputs.md and the README give
     assert len(written) == count
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "outputs.md").read_text()
     assert "writes 17 files" in doc and "25 in all" in doc
