@@ -57,7 +57,7 @@ def train_cmd(
         if v is not None:
             setattr(tc, name, v)
     if backend == "ray":
-        from dreamplan.backends.ray_train import train_on_ray
+        from dreamplan.training.ray_train import train_on_ray
 
         metrics = train_on_ray(list(data), out, tc, address=address)
     elif not as_json and stderr_is_terminal():

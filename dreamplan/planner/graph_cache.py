@@ -188,7 +188,7 @@ class GraphCache:
         from dreamplan.errors import DreamplanError
         from dreamplan.io import atomic_write_bytes, write_json
 
-        graphs = {}
+        graphs: dict[str, dict[str, Any]] = {}
         try:
             for name, data in blobs.items():
                 atomic_write_bytes(self.directory / f"{name}.onnx", data)

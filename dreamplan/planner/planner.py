@@ -298,7 +298,7 @@ class Planner:
         verify_files(root, manifest)
         graphs, files = manifest["graphs"], manifest["files"]
         store = None if cache is False else GraphCache.for_model(
-            manifest, ort.__version__, "all", None if cache is True else Path(cache))  # type: ignore[arg-type]
+            manifest, ort.__version__, "all", None if cache is True else Path(cache))
         entries = store.entries(graphs) if store is not None else None
         if entries is None:  # first load (or no cache): every graph opened and checked, then stored
             scratch = store.scratch() if store is not None else None

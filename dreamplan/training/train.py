@@ -37,8 +37,8 @@ UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 p
 #: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
 STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
 
-__all__ = ["TRAIN_FILES", "TrainConfig", "train", "claim_out_ready", "evaluate_actor", "evaluate_subgoals", "test_metrics", "load_run",
-           "run_datasets", "step_batch", "check_team", "STAGE2_PREFIXES"]
+__all__ = ["TRAIN_FILES", "TrainConfig", "train", "claim_out_ready", "evaluate_actor", "evaluate_subgoals",
+           "test_metrics", "load_run", "run_datasets", "step_batch", "check_team", "STAGE2_PREFIXES"]
 
 
 @dataclass
@@ -546,9 +546,9 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
 
     ``team(world, params)``: how the ``tc.workers`` training processes share each step
     (default: :class:`~dreamplan.training.parallel.Team`, processes forked here). Given
-    another (:class:`dreamplan.backends.ray_train.DistributedTeam`), every process of
+    another (:class:`dreamplan.training.ray_train.DistributedTeam`), every process of
     that team runs this function itself: the one of rank 0 checks and locks the run
-    directory beforehand (:func:`dreamplan.backends.ray_train.train_on_ray`'s driver
+    directory beforehand (:func:`dreamplan.training.ray_train.train_on_ray`'s driver
     does) and writes every file; the others only compute their shares."""
     distributed = team is not None
     make_team = team if team is not None else Team

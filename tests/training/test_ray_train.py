@@ -13,7 +13,7 @@ from conftest import TINY_TRAIN  # noqa: E402
 @pytest.mark.filterwarnings("ignore::DeprecationWarning:ray")  # Ray Data's own deprecations, on import
 def test_two_ray_workers_with_one_killed_train_the_local_teams_weights(tiny_dataset, tiny_run, tmp_path,
                                                                           monkeypatch):
-    from dreamplan.backends.ray_train import TRAIN_EXIT_ONCE_ENV, train_on_ray
+    from dreamplan.training.ray_train import TRAIN_EXIT_ONCE_ENV, train_on_ray
     from dreamplan.training.train import TrainConfig
 
     marker = tmp_path / "killed"
