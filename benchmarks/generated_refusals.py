@@ -9,12 +9,16 @@ random goals and made-up block positions (no simulator, no evaluation seed). Eve
 one of them names one placement the parser should read; a refusal is a false one,
 unless the generator's typo turned a word into another English word ("pace" for
 "place"), which the parser does not guess (docs/verdicts.md). Prints the count and
-the refused commands with their verdict.
+the refused commands with their verdict, and which reader read them (the grammar, or
+the rule-based reader it falls back to; ``--readers``: also for every sentence of the
+committed corpus, tests/language/corpus/*.tsv).
 """
 
 from __future__ import annotations
 
 import argparse
+from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -27,8 +31,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=3000)
     ap.add_argument("--show", type=int, default=30, help="refused commands to print")
+    ap.add_argument("--readers", action="store_true", help="also count the readers of the committed corpus")
     a = ap.parse_args()
     refused, n = [], 0
+    readers: Counter[str] = Counter()
     for s in range(a.scenes):
         rng = np.random.default_rng([s, 78])
         goal = random_goal(rng)
@@ -38,11 +44,19 @@ def main() -> None:
         for c in generate_commands(goal, rng, facts, n_templated=1, n_natural=3, allow_held_out=True):
             n += 1
             p = read(c.text)
+            readers[p.reader] += 1
             if p.refused:
                 refused.append((c.text, p.kind, p.reason))
     print(f"{n} generated commands, {len(refused)} refused ({100 * len(refused) / n:.2f} %)")
     for text, kind, reason in refused[:a.show]:
         print(f"  {kind}: {text!r} -- {reason[:100]}")
+    print("generated commands read by: " + ", ".join(f"{r} {readers[r]}" for r in ("acts", "grammar", "rules")))
+    if a.readers:
+        corpus = Path(__file__).resolve().parent.parent / "tests" / "language" / "corpus"
+        said = [raw.split("\t")[2] for f in sorted(corpus.glob("*.tsv")) if f.name != "not_yet.tsv"
+                for raw in f.read_text(encoding="utf-8").splitlines() if raw.strip() and not raw.startswith("#")]
+        got = Counter(read(t).reader for t in said)
+        print(f"corpus ({len(said)} sentences) read by: " + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules")))
 
 
 if __name__ == "__main__":

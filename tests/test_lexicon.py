@@ -71,7 +71,7 @@ def test_the_grammar_names_classes_never_words():
     text = (PKG / "language" / "grammar.lark").read_text(encoding="utf-8")
     code = "\n".join(line.split("//")[0] for line in text.splitlines())
     assert '"' not in code and "'" not in code  # no literal terminal: every terminal is a lexicon class
-    declared = {t for line in re.findall(r"%declare ([A-Z ]+)", code) for t in line.split()}
+    declared = {t for line in re.findall(r"%declare ([A-Z0-9 ]+)", code) for t in line.split()}
     classes = {c.upper() for c in lexicon().classes if not c.startswith("act:")} | {"JOIN"}
     assert declared <= classes, declared - classes
 

@@ -112,11 +112,45 @@ def test_refusal_messages_quote_the_sentence_as_typed():
     assert m.reader == "rules" and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
 
 
-def test_what_the_grammar_does_not_read_whole_goes_to_the_rule_based_reader():
-    m = read("put the leftmost block on the green one")
-    assert m.reader == "rules" and m.placements and m.placements[0][0].properties == ("leftmost",)
+def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicons_values():
+    m = read("put the warm one on the far left on the block farthest from you")
+    assert m.reader == "grammar"
+    (pick, place), = m.placements
+    assert pick.properties == ("warm", "side_left") and not pick.colour_words and not pick.unspecified
+    assert place.properties == ("farthest",) and not place.explicit
+    # "on the left of" is a place beside a block, not a block's name: not read by the grammar
     with pytest.raises(GrammarError):
-        parse([t for t in tokenize("put the leftmost block on the green one").tokens if t.cls != "filler"])
+        parse([t for t in tokenize("put red on the block on the left of blue").tokens if t.cls != "filler"])
+
+
+def test_what_the_grammar_does_not_read_whole_goes_to_the_rule_based_reader():
+    # a negation that rules out a block it also asks for: is blue to be used or not?
+    m = read("don't put red on blue, put green on blue")
+    assert m.reader == "rules" and m.refused
+    with pytest.raises(GrammarError):
+        parse([t for t in tokenize("don't put red on blue, put green on blue").tokens if t.cls != "filler"])
+
+
+def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_the_grammar():
+    def said(text):
+        m = read(text)
+        assert m.reader == "grammar", text
+        return [(a.colour_words[0], b.colour_words[0]) for a, b in m.placements]
+
+    assert said("put green, I mean red, on blue") == [("red", "blue")]
+    assert said("put red on green, no, on blue") == [("red", "blue")]
+    assert said("put red on blue, I mean green on yellow") == [("green", "yellow")]
+    assert said("1. red on blue 2. green on red") == [("red", "blue"), ("green", "red")]
+    assert said("put green on red after red on blue") == [("red", "blue"), ("green", "red")]
+    assert said("do green on yellow last, red on blue first") == [("red", "blue"), ("green", "yellow")]
+    assert said("before putting green on red, put red on blue") == [("red", "blue"), ("green", "red")]
+    assert said("don't put red on blue, put green on yellow") == [("green", "yellow")]
+    assert said("put yellow on blue, not on green") == [("yellow", "blue")]
+    assert said("put red, not green, on blue") == [("red", "blue")]
+    for unread in ("2. red on blue 1. green on yellow",  # a numbered list out of order
+                   "after putting red on blue, put green on it",  # 'it' depends on the order said
+                   "put red on blue, after that, oops, green on red"):  # a repair after 'then' is not one
+        assert read(unread).reader == "rules", unread
 
 
 def test_the_grammar_builds_only_when_no_sentence_has_two_derivations():

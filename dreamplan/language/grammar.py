@@ -26,7 +26,8 @@ __all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
 TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
              "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
              "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle",
-             "state")
+             "state", "property", "see", "reach", "first", "step1", "step2", "step3", "step4",
+             "last", "before", "after", "earlier", "repair", "neg")
 _JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
 _NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
 #: what the hand does in a narrative
@@ -40,17 +41,22 @@ class GrammarError(ValueError):
 @dataclass(frozen=True)
 class Said:
     """A block as the sentence names it: ``colour`` (the colour word as read, "red",
-    "skyblue"; empty for the block moved just before) and ``text`` (as typed)."""
+    "skyblue"; empty when none is said), ``text`` (as typed), ``properties`` (what picks
+    it by where it is or its warmth, the lexicon's values: "leftmost", "side_left",
+    "warm", "other") and ``previous`` (the block moved just before)."""
 
     colour: str
     text: str
+    properties: tuple[str, ...] = ()
+    previous: bool = False
 
     @property
-    def previous(self) -> bool:
-        return not self.colour
+    def unspecified(self) -> bool:
+        """Neither a colour nor a property says which block ("the block", "a cube")."""
+        return not self.colour and not self.properties and not self.previous
 
 
-PREVIOUS = Said("", "(the block placed before)")
+PREVIOUS = Said("", "(the block placed before)", previous=True)
 
 
 @dataclass(frozen=True)
@@ -87,19 +93,33 @@ def _parser():
 
 
 def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
-    """(token index, terminal) per terminal: runs of joiners as one JOIN, none where not needed."""
+    """(token index, terminal) per terminal: runs of joiners as one JOIN, none where not
+    needed; punctuation next to a self-repair is left out (a "then" there is kept: "put
+    red on blue, after that, oops, green on red" is not one repair)."""
     out: list[tuple[int, str]] = []
+    punct: list[bool] = []  #: per terminal: a JOIN of punctuation only
     for k, t in enumerate(toks):
         if t.cls in _JOINERS:
             if not out or out[-1][1] != "JOIN":
                 out.append((k, "JOIN"))
+                punct.append(True)
+            punct[-1] = punct[-1] and t.cls == "sep"
             continue
         if t.cls in _NO_JOIN_BEFORE and out and out[-1][1] == "JOIN":
             out.pop()
+            punct.pop()
         out.append((k, t.cls.upper()))
-    return [x for i, x in enumerate(out)
-            if not (x[1] == "JOIN" and ((i > 0 and out[i - 1][1] == "TOWER") or
-                                        (i + 1 < len(out) and out[i + 1][1].lower() in _NO_JOIN_BEFORE)))]
+        punct.append(False)
+
+    def left_out(i: int) -> bool:
+        if out[i][1] != "JOIN":
+            return False
+        before = out[i - 1][1] if i > 0 else ""
+        after = out[i + 1][1] if i + 1 < len(out) else ""
+        return before == "TOWER" or after.lower() in _NO_JOIN_BEFORE or \
+            (punct[i] and "REPAIR" in (before, after))
+
+    return [x for i, x in enumerate(out) if not left_out(i)]
 
 
 def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
@@ -130,10 +150,16 @@ class _Meaning:
         self.toks = toks
 
     def reading(self, tree: Any) -> Reading:
-        top = tree.children[0]
+        top = next(c for c in tree.children if hasattr(c, "data"))  # after "first", if said
         if top.data == "tower":  # "I want" before the tower says nothing more
             top = next(c for c in top.children if hasattr(c, "data"))
-        steps = list(top.children) if top.data == "steps" else [top]
+        steps = list(top.children) if top.data in ("steps", "numbered", "said_in_order") else [top]
+        if top.data == "said_reversed":
+            steps = [c for c in top.children if hasattr(c, "data")][::-1]
+        if top.data.startswith("repaired_"):
+            return self._repaired(top)
+        if top.data.startswith("negated_"):
+            return self._negated(top)
         if top.data == "narrative":  # the placements and blocks to keep said after the hand's motions
             steps += [c for c in top.children if hasattr(c, "data") and c.data not in _MOTIONS + ("ref",)]
         out: list[tuple[Said, Said]] = []
@@ -146,20 +172,78 @@ class _Meaning:
             if node.data == "kept":
                 kept += self._refs(node)
                 continue
-            plain = plain and node.data in ("on_step", "top_step")
+            # the model was trained on placements said in the order to do them
+            plain = plain and node.data in ("on_step", "top_step") and top.data != "said_reversed"
             step = self._step(node)
             if len(step) > 1:  # a tower or chain: each block once
-                named = [step[0][1].colour] + [a.colour for a, _ in step]
+                named = [c for c in [step[0][1].colour] + [a.colour for a, _ in step] if c]
                 repeated = repeated or next((c for c in named if named.count(c) > 1), "")
             out += step
+        if top.data in ("said_in_order", "said_reversed") and any(s.previous for pair in out for s in pair):
+            # "after putting red on blue, put green on it": which block "it" is depends on the order said
+            raise GrammarError("a placement said with its order refers to another block")
         if out and (out[0][0].previous or out[0][1].previous):  # "green on top" with nothing placed before it
             raise GrammarError("the first placement refers to a block placed before it")
         return Reading(tuple(out), tuple(kept), plain, repeated)
 
+    def _repaired(self, node: Any) -> Reading:
+        """The one placement a self-repair leaves: the step after REPAIR, or the first step
+        with its place or its block to move replaced (a tower or chain is not repaired)."""
+        parts = [c for c in node.children if hasattr(c, "data")]
+        if node.data == "repaired_pick":
+            refs = [self._said(c) for c in parts]
+            pair = (refs[1], refs[2])
+        else:
+            first = self._step(parts[0])
+            if len(first) != 1:
+                raise GrammarError("a self-repair of a tower or chain")
+            if node.data == "repaired_step":
+                second = self._step(parts[1])
+                if len(second) != 1:
+                    raise GrammarError("a self-repair by a tower or chain")
+                pair = second[0]
+            else:
+                pair = (first[0][0], self._said(parts[1]))
+        if pair[0].previous or pair[1].previous:
+            raise GrammarError("a self-repair that refers to a block placed before")
+        return Reading((pair,), (), False, pair[0].colour if pair[0].colour and pair[0].colour == pair[1].colour else "")
+
+    def _negated(self, node: Any) -> Reading:
+        """The one placement a sentence with a negation asks for. Every block in it must be
+        named by its colour (a negation that narrows a block named otherwise, "put a
+        block on blue, not red", is not read), and no block ruled out may be one asked
+        for ("put red on blue, not on blue", "don't put red on blue, put green on blue"
+        are not read)."""
+        parts = [c for c in node.children if hasattr(c, "data")]
+        if node.data == "negated_pick":
+            refs = [self._said(c) for c in parts]
+            pair, ruled_out = (refs[0], refs[2]), [refs[1]]
+        elif node.data == "negated_place":
+            asked = self._step(parts[0])
+            if len(asked) != 1:
+                raise GrammarError("a negation after a tower or chain")
+            pair, ruled_out = asked[0], [self._said(parts[1])]
+        else:
+            no, yes = (parts[0], parts[1]) if node.data == "negated_first" else (parts[1], parts[0])
+            asked, forbidden = self._step(yes), self._step(no)
+            if len(asked) != 1 or len(forbidden) != 1:
+                raise GrammarError("a negation with a tower or chain")
+            pair, ruled_out = asked[0], list(forbidden[0])
+        said = [*pair, *ruled_out]
+        if any(s.previous or not s.colour or s.properties for s in said):
+            raise GrammarError("a negation about a block not named by its colour")
+        if {s.colour for s in ruled_out} & {pair[0].colour, pair[1].colour}:
+            # "don't put red on blue, put green on blue": is blue to be used or not? not read here
+            raise GrammarError("a block both ruled out and asked for")
+        return Reading((pair,), (), False, pair[0].colour if pair[0].colour == pair[1].colour else "")
+
     def _said(self, ref: Any) -> Said:
+        from dreamplan.language.lexicon import lexicon
+
         leaves = [self.toks[int(t.value)] for t in ref.children]
-        colour = next(t for t in leaves if t.cls in ("colour", "thing"))
-        return Said(colour.value, " ".join(t.said for t in leaves))
+        colour = next((t.value for t in leaves if t.cls in ("colour", "thing")), "")
+        props = tuple(dict.fromkeys(lexicon().values[t.value] for t in leaves if t.cls == "property"))
+        return Said(colour, " ".join(t.said for t in leaves), props)
 
     def _refs(self, node: Any) -> list[Said]:
         return [self._said(c) for c in node.children if hasattr(c, "data") and c.data == "ref"]
@@ -167,8 +251,10 @@ class _Meaning:
     def _step(self, node: Any) -> list[tuple[Said, Said]]:
         r = self._refs(node)
         kind = node.data
-        if kind in ("on_step", "arrow_step", "go_step", "want_on"):
+        if kind in ("on_step", "arrow_step", "go_step", "want_on", "see_step"):
             return [(r[0], r[1])]
+        if kind == "fronted_step":
+            return [(r[1], r[0])]
         if kind in ("top_step", "go_top"):
             return [(r[0], PREVIOUS)]
         if kind in ("want_under", "gets_step", "with_step"):
@@ -208,7 +294,7 @@ class _Meaning:
                                                          if not hasattr(t, "data"))
             elif m.data in ("hand_lowers", "hand_lets_go", "hand_sets_down"):
                 lowered_after = lowered_after or bool(places)
-        if not places or len({p.colour for p in places}) != 1 or not lowered_after:
+        if not places or len({(p.colour, p.properties) for p in places}) != 1 or not lowered_after:
             raise GrammarError("the hand's destination is not one block it is lowered onto")
         return [(held, places[-1])]
 

@@ -29,13 +29,15 @@ class Lexicon:
     ``things``: colour names that are also things (they name a block only before a
     block's name); ``min_abbreviation``: the fewest letters of a shortened colour word;
     ``sets``: named word sets the verdict reads ("other_basic_colours", "position_words",
-    "distance_words")."""
+    "distance_words"); ``values``: what an entry of a class with values means (a property
+    word or phrase -> the property: "on the far left" -> "side_left")."""
 
     entries: dict[str, str]
     longest: int
     things: frozenset[str]
     min_abbreviation: int
     sets: dict[str, frozenset[str]]
+    values: dict[str, str]
 
     @property
     def classes(self) -> frozenset[str]:
@@ -53,9 +55,11 @@ def lexicon() -> Lexicon:
     """The lexicon of ``lexicon.json`` with the block colours (class ``colour``)."""
     doc = json.loads(resources.files("dreamplan.language").joinpath("lexicon.json").read_text(encoding="utf-8"))
     entries: dict[str, str] = {}
+    values: dict[str, str] = {}
     for cls, spec in doc["classes"].items():
         for w in spec["words"]:
             entries.setdefault(w, cls)
+        values.update(spec.get("values", {}))
     for act, words in doc["acts"].items():
         if act != "about":
             for w in words:
@@ -64,7 +68,7 @@ def lexicon() -> Lexicon:
         entries[c] = "colour"
     sets = {k: frozenset(v["words"]) for k, v in doc["sets"].items() if k != "about"}
     return Lexicon(entries, max(len(w.split(" ")) for w in entries), frozenset(doc["thing_colours"]["words"]),
-                   int(doc["abbreviations"]["min_letters"]), sets)
+                   int(doc["abbreviations"]["min_letters"]), sets, values)
 
 
 @lru_cache(maxsize=1)

@@ -166,10 +166,13 @@ def _refused(text: str, toks: Tokens, refusal: Refusal, said: str, colour: str =
 
 def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
     def ref(s) -> Reference:
-        return _PREVIOUS if s.previous else Reference(colour_words=(s.colour,), text=s.text)
+        if s.previous:
+            return _PREVIOUS
+        return Reference(colour_words=(s.colour,) if s.colour else (), properties=s.properties,
+                         unspecified=s.unspecified, text=s.text)
 
     pairs = tuple((ref(a), ref(b)) for a, b in reading.placements)
-    colours = {s.colour for pair in reading.placements for s in pair if not s.previous}
+    colours = {s.colour for pair in reading.placements for s in pair if s.colour}
     readable = reading.plain and not toks.corrections and colours <= set(COLOURS)
     return Meaning(text, placements=pairs, kept=tuple(k.colour for k in reading.kept), model_readable=readable,
                    reader="grammar", corrections=dict(toks.corrections), unknown_words=toks.unknown)

@@ -159,8 +159,17 @@ def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
         if cls is not None and cls != "colour":
             if n == 1 and cls == "shade" and _colour(words, i) is not None:
                 return None
+            if n > 1 and lex.entries.get(words[i + n - 1]) == "det" and _names_block(words, i + n):
+                continue  # "on that" before a block's name ("on that yellow box") is "on" + "that yellow box"
             return cls, n
     return None
+
+
+def _names_block(words: list[str], i: int) -> bool:
+    """``words[i]`` begins a block's name (a colour word, a block noun or a property)."""
+    if i >= len(words):
+        return False
+    return _colour(words, i) is not None or lexicon().entries.get(words[i]) in ("noun", "property", "shade")
 
 
 def _subsequence(short: str, long: str) -> bool:
