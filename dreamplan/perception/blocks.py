@@ -104,10 +104,13 @@ def face_centre(face: np.ndarray, eye: np.ndarray) -> np.ndarray:
     return (face[:, :2] * w[:, None]).sum(0) / w.sum()
 
 
-def locate_blocks(obs: Observation, camera: CameraModel) -> dict[str, BlockSighting | None]:
-    """Every block colour's sighting in ``obs``, or None when the camera does not see it."""
-    points = camera.backproject(obs.depth)
-    masks = colour_masks(obs.rgb, above=points[..., 2] > ABOVE_TABLE_M)
+def locate_blocks(obs: Observation, camera: CameraModel, *, points: np.ndarray | None = None,
+                  masks: dict[str, np.ndarray] | None = None) -> dict[str, BlockSighting | None]:
+    """Every block colour's sighting in ``obs``, or None when the camera does not see it.
+    ``points`` ((H, W, 3) [m], ``camera.backproject(obs.depth)``) and ``masks`` (its
+    :func:`colour_masks` above the table): given where a caller has them already."""
+    points = camera.backproject(obs.depth) if points is None else points
+    masks = colour_masks(obs.rgb, above=points[..., 2] > ABOVE_TABLE_M) if masks is None else masks
     out: dict[str, BlockSighting | None] = {}
     for colour in COLOURS:
         mask = masks[colour]

@@ -225,49 +225,61 @@ class _Seen:
     distance: float | None
 
 
+def _look(obs: "Observation", camera: "CameraModel | None") -> tuple[np.ndarray | None, dict[str, np.ndarray]]:
+    """(the back-projected depth (H, W, 3) [m] or None without a calibration, the colour
+    masks (H, W) bool of the pixels standing out of the table): computed once per verdict
+    for both what the camera sees and how the blocks stand."""
+    from dreamplan.perception.blocks import ABOVE_TABLE_M, colour_masks
+
+    points = camera.backproject(obs.depth) if camera is not None else None
+    return points, colour_masks(obs.rgb, above=None if points is None else points[..., 2] > ABOVE_TABLE_M)
+
+
 def seen_colours(obs: "Observation", camera: "CameraModel | None" = None,
-                 distances: bool = True) -> dict[str, _Seen]:
+                 distances: bool = True, look: tuple | None = None) -> dict[str, _Seen]:
     """The blocks the camera sees in ``obs``, by colour (those it does not see are absent).
 
     With the camera's calibration, only pixels standing out of the table plane count
     (as :func:`dreamplan.perception.blocks.locate_blocks` does): a table of a block's
     colour would otherwise make that block as wide as the table. ``distances``: also
-    each block's distance from the robot (with a calibration)."""
-    from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks
+    each block's distance from the robot (with a calibration); ``look``: :func:`_look` of
+    ``obs`` and ``camera`` where the caller has it."""
+    from dreamplan.perception.blocks import MIN_PIXELS
 
-    points = camera.backproject(obs.depth) if camera is not None else None
-    masks = colour_masks(obs.rgb, above=None if points is None else points[..., 2] > ABOVE_TABLE_M)
+    points, masks = look if look is not None else _look(obs, camera)
     out: dict[str, _Seen] = {}
     w = obs.rgb.shape[1]
     for c in COLOURS:
-        mask = masks[c]
-        if int(mask.sum()) < MIN_PIXELS:
+        rows, cols = np.nonzero(masks[c])  # one pass over the image per colour; the rest on its pixels only
+        if len(rows) < MIN_PIXELS:
             continue
-        rgb = obs.rgb[mask].astype(np.float64).mean(0)
+        rgb = obs.rgb[rows, cols].astype(np.float64).mean(0)
         h, _, _ = colorsys.rgb_to_hsv(*(rgb / 255.0))
-        cols = np.nonzero(mask)[1]
         dist = None
         if points is not None and distances:  # the centre of the block's visible points, as perception.blocks does
-            pts = points[mask]
+            pts = points[rows, cols]
             dist = float(np.hypot(pts[:, 0].mean(), pts[:, 1].mean()))
         out[c] = _Seen(tuple(float(v) for v in rgb), 360.0 * h, float((cols.mean() + 0.5) / w), dist)
     return out
 
 
-def seen_arrangement(obs: "Observation", camera: "CameraModel | None" = None) -> dict[str, str | None]:
+def seen_arrangement(obs: "Observation", camera: "CameraModel | None" = None,
+                     look: tuple | None = None) -> dict[str, str | None]:
     """{block: the block it is seen standing on, or None} for the blocks the camera sees
     in ``obs`` (:func:`dreamplan.perception.blocks.locate_blocks`, then
     :func:`dreamplan.tasks.supports`), with a margin: a block counts as standing on
     another only when its top face is also seen at least ``STACKED_MIN_RISE_M`` above
     the top of a block on the table. ``camera``: the calibration (default: the
     observation's own, ``obs.camera``); without one, every block counts as on the table
-    (empty result)."""
+    (empty result). ``look``: :func:`_look` of ``obs`` with that calibration, where the
+    caller has it."""
     from dreamplan.perception.blocks import locate_blocks
 
     cam = camera if camera is not None else getattr(obs, "camera", None)
     if cam is None:
         return {}
-    sightings = {c: s for c, s in locate_blocks(obs, cam).items() if s is not None}
+    points, masks = look if look is not None and look[0] is not None else (None, None)
+    sightings = {c: s for c, s in locate_blocks(obs, cam, points=points, masks=masks).items() if s is not None}
     below = supports({c: s.position for c, s in sightings.items()})
     out: dict[str, str | None] = {}
     for c, b in below.items():
@@ -551,8 +563,9 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
     props = {w for a, b in parse.placements for w in (*a.properties, *b.properties)}
     # the blocks as seen standing out of the table (with the calibration), distances only when a word needs them
-    seen = seen_colours(first, camera if camera is not None else getattr(first, "camera", None),
-                        distances=bool(props & _DISTANCE_WORDS))
+    cam = camera if camera is not None else getattr(first, "camera", None)
+    look = _look(first, cam)  # the image's block pixels, found once for what is seen and how blocks stand
+    seen = seen_colours(first, cam, distances=bool(props & _DISTANCE_WORDS), look=look)
     all_options, why, grounding = sequence_readings(parse, seen)
     if not all_options:
         if scene_problems:  # "the camera sees no red block" may be the camera's doing: say what looked wrong
@@ -560,7 +573,7 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         return Verdict("impossible", why, grounding=grounding, latency_s=time.perf_counter() - t0, **base)
     # a reading must be possible from the arrangement the camera sees (a block under another cannot be
     # picked up, a block with another on it cannot take one more; later placements in order)
-    below = seen_arrangement(first, camera)
+    below = seen_arrangement(first, camera, look=look if cam is not None else None)
     options, problems = [], []
     for r in all_options:
         pr = sequence_problems(Task.of(*r), below)
