@@ -141,6 +141,7 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     assert said("put red on green, no, on blue") == [("red", "blue")]
     assert said("put red on blue, I mean green on yellow") == [("green", "yellow")]
     assert said("1. red on blue 2. green on red") == [("red", "blue"), ("green", "red")]
+    assert said("red on blue green on red") == [("red", "blue"), ("green", "red")]  # dictated
     assert said("put green on red after red on blue") == [("red", "blue"), ("green", "red")]
     assert said("do green on yellow last, red on blue first") == [("red", "blue"), ("green", "yellow")]
     assert said("before putting green on red, put red on blue") == [("red", "blue"), ("green", "red")]
@@ -149,7 +150,8 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     assert said("put red, not green, on blue") == [("red", "blue")]
     for unread in ("2. red on blue 1. green on yellow",  # a numbered list out of order
                    "after putting red on blue, put green on it",  # 'it' depends on the order said
-                   "put red on blue, after that, oops, green on red"):  # a repair after 'then' is not one
+                   "put red on blue, after that, oops, green on red",  # a repair after 'then' is not one
+                   "don't put red on blue green on yellow"):  # neither, or only the first?
         assert read(unread).reader == "rules", unread
 
 
