@@ -187,8 +187,9 @@ class _Meaning:
         return Reading(tuple(out), tuple(kept), plain, repeated)
 
     def _repaired(self, node: Any) -> Reading:
-        """The one placement a self-repair leaves: the step after REPAIR, or the first step
-        with its place or its block to move replaced (a tower or chain is not repaired)."""
+        """The placements a self-repair leaves: the step after REPAIR (and those said after
+        it), or the first step with its place or its block to move replaced (a tower or
+        chain is not repaired)."""
         parts = [c for c in node.children if hasattr(c, "data")]
         if node.data == "repaired_pick":
             refs = [self._said(c) for c in parts]
@@ -202,6 +203,17 @@ class _Meaning:
                 if len(second) != 1:
                     raise GrammarError("a self-repair by a tower or chain")
                 pair = second[0]
+                if len(parts) > 2:  # placements said after the repaired one, in order
+                    if pair[0].previous or pair[1].previous:
+                        raise GrammarError("a self-repair that refers to a block placed before")
+                    rest, repeated = [], ""
+                    for part in parts[2:]:
+                        step = self._step(part)
+                        named = [c for c in [step[0][1].colour] + [a.colour for a, _ in step] if c]
+                        if len(step) > 1:  # a tower or chain: each block once
+                            repeated = repeated or next((c for c in named if named.count(c) > 1), "")
+                        rest += step
+                    return Reading((pair, *rest), (), False, repeated)
             else:
                 pair = (first[0][0], self._said(parts[1]))
         if pair[0].previous or pair[1].previous:
