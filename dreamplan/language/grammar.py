@@ -9,8 +9,10 @@ under a millisecond). The lexer is the tokenizer (:mod:`dreamplan.language.token
 each terminal is a lexicon class; runs of commas, "and" and "then" are one ``join``.
 
 :func:`parse` gives a :class:`Reading`: each placement a (pick, place) pair of
-:class:`Said` (a block named by a colour word, or the block moved just before), the
-blocks to keep where they are, and the tokens each came from."""
+:class:`Said` (a block named by a colour word and/or properties such as "leftmost" or
+"warm", or the block moved just before), the blocks to keep where they are, and the
+tokens each came from. Self-repairs and negations leave one placement (the words
+repaired or ruled out are checked, not kept); ordering words set the order."""
 
 from __future__ import annotations
 

@@ -13,8 +13,9 @@ the lexicon), then, in this order:
 2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
    request gives the placements in order and the blocks to keep;
 3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
-   of :mod:`dreamplan.language.understanding` (properties such as "the leftmost block",
-   self-repairs, negations, conditions), whose verdict kind and reason are kept;
+   of :mod:`dreamplan.language.understanding` (negations that narrow a block named
+   otherwise than by colour, the conventional tower of all four, conditions, and what it
+   refuses), whose verdict kind and reason are kept;
 4. **consistency**: a tower or chain that names a block twice (it would loop), more
    placements than the planner does, and a block to keep that a placement moves or
    uses, are refused.
