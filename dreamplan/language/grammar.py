@@ -11,7 +11,7 @@ each terminal is a lexicon class; runs of commas, "and" and "then" are one ``joi
 :func:`parse` gives a :class:`Reading`: each placement a (pick, place) pair of
 :class:`Said` (a block named by a colour word and/or properties such as "leftmost" or
 "warm", or the block moved just before), the blocks to keep where they are, and the
-tokens each came from. Self-repairs and negations leave one placement (the words
+tokens each came from. Self-repairs and negations drop what they replace or rule out (the words
 repaired or ruled out are checked, not kept); ordering words set the order."""
 
 from __future__ import annotations
