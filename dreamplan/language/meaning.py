@@ -13,8 +13,9 @@ the lexicon), then, in this order:
 2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
    request gives the placements in order and the blocks to keep;
 3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
-   of :mod:`dreamplan.language.understanding` (properties such as "the leftmost block",
-   self-repairs, negations, conditions), whose verdict kind and reason are kept;
+   of :mod:`dreamplan.language.understanding` (negations that narrow a block named
+   otherwise than by colour, the conventional tower of all four, conditions, and what it
+   refuses), whose verdict kind and reason are kept;
 4. **consistency**: a tower or chain that names a block twice (it would loop), more
    placements than the planner does, and a block to keep that a placement moves or
    uses, are refused.
@@ -166,10 +167,13 @@ def _refused(text: str, toks: Tokens, refusal: Refusal, said: str, colour: str =
 
 def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
     def ref(s) -> Reference:
-        return _PREVIOUS if s.previous else Reference(colour_words=(s.colour,), text=s.text)
+        if s.previous:
+            return _PREVIOUS
+        return Reference(colour_words=(s.colour,) if s.colour else (), properties=s.properties,
+                         unspecified=s.unspecified, text=s.text)
 
     pairs = tuple((ref(a), ref(b)) for a, b in reading.placements)
-    colours = {s.colour for pair in reading.placements for s in pair if not s.previous}
+    colours = {s.colour for pair in reading.placements for s in pair if s.colour}
     readable = reading.plain and not toks.corrections and colours <= set(COLOURS)
     return Meaning(text, placements=pairs, kept=tuple(k.colour for k in reading.kept), model_readable=readable,
                    reader="grammar", corrections=dict(toks.corrections), unknown_words=toks.unknown)
