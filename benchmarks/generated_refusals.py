@@ -56,7 +56,8 @@ def main() -> None:
         said = [raw.split("\t")[2] for f in sorted(corpus.glob("*.tsv")) if f.name != "not_yet.tsv"
                 for raw in f.read_text(encoding="utf-8").splitlines() if raw.strip() and not raw.startswith("#")]
         got = Counter(read(t).reader for t in said)
-        print(f"corpus ({len(said)} sentences) read by: " + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules")))
+        print(f"corpus ({len(said)} sentences) read by: "
+              + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules")))
 
 
 if __name__ == "__main__":

@@ -220,7 +220,8 @@ class _Meaning:
                 pair = (first[0][0], self._said(parts[1]))
         if pair[0].previous or pair[1].previous:
             raise GrammarError("a self-repair that refers to a block placed before")
-        return Reading((pair,), (), False, pair[0].colour if pair[0].colour and pair[0].colour == pair[1].colour else "")
+        same = pair[0].colour if pair[0].colour and pair[0].colour == pair[1].colour else ""
+        return Reading((pair,), (), False, same)
 
     def _negated(self, node: Any) -> Reading:
         """The one placement a sentence with a negation asks for. Every block in it must be

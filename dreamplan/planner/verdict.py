@@ -236,7 +236,7 @@ def _look(obs: "Observation", camera: "CameraModel | None") -> tuple[np.ndarray 
 
 
 def seen_colours(obs: "Observation", camera: "CameraModel | None" = None,
-                 distances: bool = True, look: tuple | None = None) -> dict[str, _Seen]:
+                 distances: bool = True, look: tuple[Any, ...] | None = None) -> dict[str, _Seen]:
     """The blocks the camera sees in ``obs``, by colour (those it does not see are absent).
 
     With the camera's calibration, only pixels standing out of the table plane count
@@ -264,7 +264,7 @@ def seen_colours(obs: "Observation", camera: "CameraModel | None" = None,
 
 
 def seen_arrangement(obs: "Observation", camera: "CameraModel | None" = None,
-                     look: tuple | None = None) -> dict[str, str | None]:
+                     look: tuple[Any, ...] | None = None) -> dict[str, str | None]:
     """{block: the block it is seen standing on, or None} for the blocks the camera sees
     in ``obs`` (:func:`dreamplan.perception.blocks.locate_blocks`, then
     :func:`dreamplan.tasks.supports`), with a margin: a block counts as standing on

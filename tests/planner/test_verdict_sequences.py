@@ -254,7 +254,7 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
             if any(a.properties and a.properties == b.properties and a.text.lower().split() == b.text.lower().split()
                    for a, b in p.placements):
                 # "the cube farthest from you on top of the cube farthest from you": the generator means the
-                # farthest of the rest; a person is asked (tests/test_verdict.py); 6 of 15,000 single commands
+                # farthest of the rest; a person is asked (tests/planner/test_verdict.py); 6 of 15,000 single commands
                 alike += 1
                 continue
             got = _read(s.text, seen, below)

@@ -65,7 +65,7 @@ NOT_EXECUTED = [
     "put red on the blue stand", "put the lemon on the green block", "put the tomato on the blue block",
     "put the second red block on blue", "put the neighbour of red on blue", "put red on blue's neighbour",
     "put red on blue's twin",
-    # corrections not marked as such (the block taken back was moved; tests/test_repairs.py reads marked ones)
+    # corrections not marked as such (the block taken back was moved; tests/language/test_repairs.py reads marked ones)
     "put red on blue no yellow", "put red on blue, no green", "put green on red, sorry I mixed them up, red on green",
     # towers whose order is not said, blocks not named
     "make a tower of red and blue", "stack red and blue into a tower", "stack red on blue and then stack the rest",
