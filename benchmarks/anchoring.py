@@ -35,8 +35,9 @@ def main() -> None:
     rows = [json.loads(line) for line in open(args.records)]
     rows = [r for r in rows if r["success"] and r.get("prospection")]
     if any(r["seed"] >= EVAL_SEED_START for r in rows):
-        raise SystemExit(f"the records hold evaluation seeds (>= {EVAL_SEED_START}); "
-                         "thresholds are never chosen on them")
+        raise SystemExit(
+            f"the records hold evaluation seeds (>= {EVAL_SEED_START}); thresholds are never chosen on them"
+        )
     seen = {}
     for r in rows:
         sim = load_scene(seed=r["seed"])
@@ -50,19 +51,23 @@ def main() -> None:
         return step.get("imagined_learned", step["imagined"])
 
     learned = [worst(key(r["prospection"]["steps"][-1]), r["prospection"]["steps"][-1]["real"]) for r in rows]
-    print(f"REST_Z_M {anchoring.REST_Z_M:.3f} m; {len(rows)} successful episodes; "
-          f"decodes alone: {sum(e <= 1.5 for e in learned)}/{len(rows)} "
-          f"within 1.5 cm, worst-block p50/90/95 {np.percentile(learned, [50, 90, 95]).round(2)} cm")
+    print(
+        f"REST_Z_M {anchoring.REST_Z_M:.3f} m; {len(rows)} successful episodes; "
+        f"decodes alone: {sum(e <= 1.5 for e in learned)}/{len(rows)} "
+        f"within 1.5 cm, worst-block p50/90/95 {np.percentile(learned, [50, 90, 95]).round(2)} cm"
+    )
     for still, rest in PAIRS:
         anchoring.STILL_M, anchoring.REST_XY_M = still, rest
         errs = []
         for r in rows:
             steps = r["prospection"]["steps"]
-            plan = [Subgoal(p["verb"], p["to_obj"], p["with_obj"]) for p in r["plan"]][:len(steps)]
+            plan = [Subgoal(p["verb"], p["to_obj"], p["with_obj"]) for p in r["plan"]][: len(steps)]
             final = anchoring.anchor_blocks(plan, [key(s) for s in steps], seen[r["seed"]])[-1]
             errs.append(worst(final, steps[-1]["real"]))
-        print(f"STILL_M {still:.3f} REST_XY_M {rest:.3f}: {sum(e <= 1.5 for e in errs)}/{len(rows)} within 1.5 cm, "
-              f"worst-block p50/90/95 {np.percentile(errs, [50, 90, 95]).round(2)} cm")
+        print(
+            f"STILL_M {still:.3f} REST_XY_M {rest:.3f}: {sum(e <= 1.5 for e in errs)}/{len(rows)} within 1.5 cm, "
+            f"worst-block p50/90/95 {np.percentile(errs, [50, 90, 95]).round(2)} cm"
+        )
 
 
 if __name__ == "__main__":

@@ -59,17 +59,20 @@ def main() -> None:
     names = [c.strip() for c in a.commands.split(",") if c.strip()]
     unknown = [c for c in names if c not in COMMANDS]
     if unknown or a.repeats < 1:
-        raise SystemExit(f"--commands takes {', '.join(COMMANDS)}; --repeats at least 1 (got {a.commands!r}, "
-                         f"{a.repeats})")
+        raise SystemExit(
+            f"--commands takes {', '.join(COMMANDS)}; --repeats at least 1 (got {a.commands!r}, {a.repeats})"
+        )
     tmp = Path(tempfile.mkdtemp(prefix="dreamplan-cold-"))
     env = dict(os.environ)
     if not a.no_bytecode:
         env.pop("PYTHONDONTWRITEBYTECODE", None)
     cache = tmp / "cache"
     env["DREAMPLAN_CACHE_DIR"] = str(cache)
-    print(f"cold start, {a.repeats} processes per command, python {sys.version.split()[0]}, "
-          f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}"
-          + (", empty graph cache each time" if a.cold_cache else ""))
+    print(
+        f"cold start, {a.repeats} processes per command, python {sys.version.split()[0]}, "
+        f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}"
+        + (", empty graph cache each time" if a.cold_cache else "")
+    )
     try:
         for name in names:
             out = tmp / name
@@ -81,9 +84,11 @@ def main() -> None:
                 wall, cpu = _once(COMMANDS[name], out, env, first=False)
                 walls.append(wall)
                 cpus.append(cpu)
-            print(f"dreamplan {' '.join(repr(x) if ' ' in x else x for x in COMMANDS[name])}: "
-                  f"median {statistics.median(walls):.3f} s wall (min {min(walls):.3f}, max {max(walls):.3f}); "
-                  f"CPU {statistics.median(cpus):.3f} s (user + system, median)")
+            print(
+                f"dreamplan {' '.join(repr(x) if ' ' in x else x for x in COMMANDS[name])}: "
+                f"median {statistics.median(walls):.3f} s wall (min {min(walls):.3f}, max {max(walls):.3f}); "
+                f"CPU {statistics.median(cpus):.3f} s (user + system, median)"
+            )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -46,22 +46,31 @@ def main() -> None:
         wall = time.perf_counter() - t0
         size = sum(p.stat().st_size for p in out.iterdir())
     c = man["counts"]
-    res = {"backend": a.backend, "episodes": c["episodes"], "successes": c["successes"], "workers": a.workers,
-           "startup_s": round(start, 1), "wall_s": round(wall, 1), "total_wall_s": round(start + wall, 1),
-           "episodes_per_min": round(60 * c["episodes"] / wall, 1),
-           "successful_demos_per_min": round(60 * c["successes"] / wall, 1),
-           "frames_per_episode": round(c["frames"] / c["episodes"], 1),
-           "mb_per_episode": round(size / c["episodes"] / 1e6, 3)}
+    res = {
+        "backend": a.backend,
+        "episodes": c["episodes"],
+        "successes": c["successes"],
+        "workers": a.workers,
+        "startup_s": round(start, 1),
+        "wall_s": round(wall, 1),
+        "total_wall_s": round(start + wall, 1),
+        "episodes_per_min": round(60 * c["episodes"] / wall, 1),
+        "successful_demos_per_min": round(60 * c["successes"] / wall, 1),
+        "frames_per_episode": round(c["frames"] / c["episodes"], 1),
+        "mb_per_episode": round(size / c["episodes"] / 1e6, 3),
+    }
     if a.json:
         json.dump(res, sys.stdout, indent=2)
         print()
     else:
-        print(f"{a.backend}: {res['episodes']} episodes in {res['wall_s']} s with {a.workers} workers "
-              f"(+ {res['startup_s']} s start-up): "
-              f"{res['episodes_per_min']} episodes/min, "
-              f"{res['successful_demos_per_min']} successful demonstrations/min "
-              f"({res['successes']} successes); {res['frames_per_episode']} frames and {res['mb_per_episode']} MB "
-              "per episode")
+        print(
+            f"{a.backend}: {res['episodes']} episodes in {res['wall_s']} s with {a.workers} workers "
+            f"(+ {res['startup_s']} s start-up): "
+            f"{res['episodes_per_min']} episodes/min, "
+            f"{res['successful_demos_per_min']} successful demonstrations/min "
+            f"({res['successes']} successes); {res['frames_per_episode']} frames and {res['mb_per_episode']} MB "
+            "per episode"
+        )
 
 
 if __name__ == "__main__":

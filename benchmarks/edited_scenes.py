@@ -25,12 +25,12 @@ COLOURS = ("red", "green", "yellow", "blue")
 EDITS = {
     "none": lambda x: x,
     "table white": lambda x: re.sub(r'(name="table"[^>]*?rgba=")[^"]*"', r'\g<1>0.92 0.92 0.92 1"', x, flags=re.S),
-    "table dark brown": lambda x: re.sub(r'(name="table"[^>]*?rgba=")[^"]*"', r'\g<1>0.30 0.22 0.15 1"', x,
-                                         flags=re.S),
+    "table dark brown": lambda x: re.sub(r'(name="table"[^>]*?rgba=")[^"]*"', r'\g<1>0.30 0.22 0.15 1"', x, flags=re.S),
     "light 0.35": lambda x: x.replace('diffuse="0.6 0.6 0.6" castshadow', 'diffuse="0.35 0.35 0.35" castshadow'),
     "light tilted": lambda x: x.replace('dir="-0.2 0 -1"', 'dir="-0.6 0.3 -1"'),
-    "camera 2 cm sideways 1 cm up": lambda x: x.replace('<camera name="workspace" pos="0.8 0 0.56"',
-                                                       '<camera name="workspace" pos="0.8 0.02 0.57"'),
+    "camera 2 cm sideways 1 cm up": lambda x: x.replace(
+        '<camera name="workspace" pos="0.8 0 0.56"', '<camera name="workspace" pos="0.8 0.02 0.57"'
+    ),
 }
 
 
@@ -51,16 +51,29 @@ def main() -> None:
         for name in args.edits.split(","):
             done = asked = 0
             for seed in seeds:
-                subprocess.run(["dreamplan", "scene", "save", "--seed", str(seed), "--output", str(scene), "--force"],
-                               check=True, capture_output=True)
+                subprocess.run(
+                    ["dreamplan", "scene", "save", "--seed", str(seed), "--output", str(scene), "--force"],
+                    check=True,
+                    capture_output=True,
+                )
                 text = scene.read_text()
                 edited = EDITS[name](text)
                 if name != "none" and edited == text:
                     raise SystemExit(f"edit {name!r} did not apply to the saved scene")
                 scene.write_text(edited)
                 a, b = np.random.default_rng(seed).choice(4, 2, replace=False)
-                cmd = ["dreamplan", "run", f"put the {COLOURS[a]} block on the {COLOURS[b]} block", "--scene",
-                       str(scene), "--yes", "--json", "--out", str(Path(tmp) / f"run-{seed}"), "--force"]
+                cmd = [
+                    "dreamplan",
+                    "run",
+                    f"put the {COLOURS[a]} block on the {COLOURS[b]} block",
+                    "--scene",
+                    str(scene),
+                    "--yes",
+                    "--json",
+                    "--out",
+                    str(Path(tmp) / f"run-{seed}"),
+                    "--force",
+                ]
                 if args.model:
                     cmd += ["--model", args.model]
                 r = subprocess.run(cmd, capture_output=True, text=True)

@@ -56,9 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="5,6")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--corpus", default=CORPUS_FILE.name,
-                    help="a file of tests/language/corpus/ (default everyday.tsv; people.tsv: the sentences as "
-                         "people speak)")
+    ap.add_argument(
+        "--corpus",
+        default=CORPUS_FILE.name,
+        help="a file of tests/language/corpus/ (default everyday.tsv; people.tsv: the sentences as people speak)",
+    )
     a = ap.parse_args(argv)
     cases = _cases(CORPUS_FILE.with_name(a.corpus))
     from dreamplan.planner.planner import Planner
@@ -79,28 +81,45 @@ def main(argv: list[str] | None = None) -> int:
             # a task's plan that does not carry it out is never executed (the pipeline refuses it, exit 1): it is
             # counted under tasks_carried_out, not as a wrong execution
             wrong = v.ok and (want == "refuse" or got != meant or (not v.best.carried_out and not task))
-            rows.append({"seed": seed, "text": text, "want": want, "kind": v.kind,
-                         "reading": None if got is None else [list(x) for x in got],
-                         "task": task, "understood": v.ok and got == meant,
-                         "wrong_execution": wrong, "right": (want == "refuse" and not v.ok) or
-                         (want == "run" and v.ok and got == meant and v.best.carried_out), "reason": v.reason})
+            rows.append(
+                {
+                    "seed": seed,
+                    "text": text,
+                    "want": want,
+                    "kind": v.kind,
+                    "reading": None if got is None else [list(x) for x in got],
+                    "task": task,
+                    "understood": v.ok and got == meant,
+                    "wrong_execution": wrong,
+                    "right": (want == "refuse" and not v.ok)
+                    or (want == "run" and v.ok and got == meant and v.best.carried_out),
+                    "reason": v.reason,
+                }
+            )
     valid = [r for r in rows if r["want"] == "run"]
     refuse = [r for r in rows if r["want"] == "refuse"]
     tasks = [r for r in valid if r["task"]]
-    summary = {"corpus": a.corpus, "instructions": len(cases), "seeds": a.seeds, "commands": len(rows),
-               "wrong_executions": sum(r["wrong_execution"] for r in rows),
-               "refused_or_questioned": f"{sum(r['right'] for r in refuse)}/{len(refuse)}",
-               "valid_executed_correctly": f"{sum(r['right'] for r in valid)}/{len(valid)}",
-               "tasks_understood": f"{sum(r['understood'] for r in tasks)}/{len(tasks)}",
-               "tasks_carried_out": f"{sum(r['right'] for r in tasks)}/{len(tasks)}"}
+    summary = {
+        "corpus": a.corpus,
+        "instructions": len(cases),
+        "seeds": a.seeds,
+        "commands": len(rows),
+        "wrong_executions": sum(r["wrong_execution"] for r in rows),
+        "refused_or_questioned": f"{sum(r['right'] for r in refuse)}/{len(refuse)}",
+        "valid_executed_correctly": f"{sum(r['right'] for r in valid)}/{len(valid)}",
+        "tasks_understood": f"{sum(r['understood'] for r in tasks)}/{len(tasks)}",
+        "tasks_carried_out": f"{sum(r['right'] for r in tasks)}/{len(tasks)}",
+    }
     if a.json:
         json.dump({"summary": summary, "rows": rows}, sys.stdout, indent=2)
         print()
     else:
         for r in rows:
             if not r["right"]:
-                print(f"seed {r['seed']}: {r['text']!r}: want {r['want']}, got {r['kind']} {r['reading']} -- "
-                      f"{r['reason'][:110]}")
+                print(
+                    f"seed {r['seed']}: {r['text']!r}: want {r['want']}, got {r['kind']} {r['reading']} -- "
+                    f"{r['reason'][:110]}"
+                )
         print(json.dumps(summary))
     return 0
 

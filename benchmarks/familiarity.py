@@ -28,8 +28,17 @@ from collections import Counter
 import numpy as np
 
 FAMILIAR = ["default", "random", "held-out:table", "held-out:light", "held-out:camera", "held-out:block"]
-UNFAMILIAR = ["outside:table", "outside:light", "outside:camera", "outside:block", "block-out-of-view", "turned",
-              "stale-calibration", "two-of-a-colour", "touching"]
+UNFAMILIAR = [
+    "outside:table",
+    "outside:light",
+    "outside:camera",
+    "outside:block",
+    "block-out-of-view",
+    "turned",
+    "stale-calibration",
+    "two-of-a-colour",
+    "touching",
+]
 #: also judged: the stacked starts (towers of two or three) a model that ends its plans is trained on
 FAMILIAR_STACKED = "stacked"
 
@@ -50,15 +59,15 @@ def observe(seed: int, condition: str):
         sim.model.geom_rgba[sim.block_geom[b]] = sim.model.geom_rgba[sim.block_geom[a]]
     elif condition == "touching":  # one block moved against another (their faces 2 mm apart)
         a, b = COLOURS[(seed // 10) % 4], COLOURS[(seed // 10 + 1) % 4]
-        pa, pb = sim.data.qpos[sim.block_qpos_adr[a]:][:3], sim.block_qpos_adr[b]
-        sim.data.qpos[pb:pb + 2] = [pa[0], pa[1] + 0.037]
-        sim.model.qpos0[pb:pb + 3] = sim.data.qpos[pb:pb + 3]
+        pa, pb = sim.data.qpos[sim.block_qpos_adr[a] :][:3], sim.block_qpos_adr[b]
+        sim.data.qpos[pb : pb + 2] = [pa[0], pa[1] + 0.037]
+        sim.model.qpos0[pb : pb + 3] = sim.data.qpos[pb : pb + 3]
         sim._mj.mj_forward(sim.model, sim.data)
     elif condition == "block-out-of-view":
         colour = COLOURS[(seed // 10) % 4]
         adr = sim.block_qpos_adr[colour]
-        sim.data.qpos[adr:adr + 3] = [1.6, 1.6, -0.73]  # on the floor, far behind the camera
-        sim.model.qpos0[adr:adr + 3] = sim.data.qpos[adr:adr + 3]
+        sim.data.qpos[adr : adr + 3] = [1.6, 1.6, -0.73]  # on the floor, far behind the camera
+        sim.model.qpos0[adr : adr + 3] = sim.data.qpos[adr : adr + 3]
         sim._mj.mj_forward(sim.model, sim.data)
     elif condition in ("turned", "stale-calibration"):
         import mujoco
@@ -106,24 +115,36 @@ def main() -> None:
                 if a.verbose:
                     print(f"  {cond} seed {s}: {p}")
             if a.extremes:
-                vals = {"camera_offset_m": float(np.abs(f["camera_offset_m"]).max()),
-                        "camera_angle_deg": float(np.abs(f["camera_angles_deg"]).max()),
-                        "fovy_deg": f["fovy_deg"], "table_plane_share": f["table_plane_share"],
-                        "table_value": f["table_value"] or 0.0, "table_saturation": f["table_saturation"] or 0.0,
-                        "block_hue_deg": max((abs(b["hue_deg"]) for b in f["blocks"].values()
-                                              if b and b["hue_deg"] is not None), default=0.0),
-                        "block_top_z_m": max((b["top_z"] for b in f["blocks"].values() if b), default=0.0)}
+                vals = {
+                    "camera_offset_m": float(np.abs(f["camera_offset_m"]).max()),
+                    "camera_angle_deg": float(np.abs(f["camera_angles_deg"]).max()),
+                    "fovy_deg": f["fovy_deg"],
+                    "table_plane_share": f["table_plane_share"],
+                    "table_value": f["table_value"] or 0.0,
+                    "table_saturation": f["table_saturation"] or 0.0,
+                    "block_hue_deg": max(
+                        (abs(b["hue_deg"]) for b in f["blocks"].values() if b and b["hue_deg"] is not None), default=0.0
+                    ),
+                    "block_top_z_m": max((b["top_z"] for b in f["blocks"].values() if b), default=0.0),
+                }
                 for k, v in vals.items():
                     ext.setdefault(k, []).append(v)
         kind = "false alarms" if cond in FAMILIAR or cond == FAMILIAR_STACKED else "detected"
-        row = {"condition": cond, "scenes": len(seeds), kind: flagged, "rate": round(flagged / len(seeds), 4),
-               "reasons": dict(reasons.most_common())}
+        row = {
+            "condition": cond,
+            "scenes": len(seeds),
+            kind: flagged,
+            "rate": round(flagged / len(seeds), 4),
+            "reasons": dict(reasons.most_common()),
+        }
         if ext:
             row["extremes"] = {k: [round(min(v), 4), round(max(v), 4)] for k, v in ext.items()}
         rows.append(row)
         if not a.json:
-            print(f"{cond:>20}: {kind} {flagged}/{len(seeds)} ({100 * flagged / len(seeds):.1f} %)"
-                  + (f"  {dict(reasons.most_common(4))}" if reasons else ""))
+            print(
+                f"{cond:>20}: {kind} {flagged}/{len(seeds)} ({100 * flagged / len(seeds):.1f} %)"
+                + (f"  {dict(reasons.most_common(4))}" if reasons else "")
+            )
             if ext:
                 print("    " + ", ".join(f"{k} {v[0]}..{v[1]}" for k, v in row["extremes"].items()))
     if a.features:

@@ -39,8 +39,9 @@ def main() -> None:
         rng = np.random.default_rng([s, 78])
         goal = random_goal(rng)
         xs, ds = rng.permutation([0.1, 0.35, 0.6, 0.85]), rng.permutation([0.3, 0.4, 0.5, 0.6])
-        facts = SceneFacts({c: float(xs[i]) for i, c in enumerate(COLOURS)},
-                           {c: float(ds[i]) for i, c in enumerate(COLOURS)})
+        facts = SceneFacts(
+            {c: float(xs[i]) for i, c in enumerate(COLOURS)}, {c: float(ds[i]) for i, c in enumerate(COLOURS)}
+        )
         for c in generate_commands(goal, rng, facts, n_templated=1, n_natural=3, allow_held_out=True):
             n += 1
             p = read(c.text)
@@ -48,16 +49,23 @@ def main() -> None:
             if p.refused:
                 refused.append((c.text, p.kind, p.reason))
     print(f"{n} generated commands, {len(refused)} refused ({100 * len(refused) / n:.2f} %)")
-    for text, kind, reason in refused[:a.show]:
+    for text, kind, reason in refused[: a.show]:
         print(f"  {kind}: {text!r} -- {reason[:100]}")
     print("generated commands read by: " + ", ".join(f"{r} {readers[r]}" for r in ("acts", "grammar", "rules")))
     if a.readers:
         corpus = Path(__file__).resolve().parent.parent / "tests" / "language" / "corpus"
-        said = [raw.split("\t")[2] for f in sorted(corpus.glob("*.tsv")) if f.name != "not_yet.tsv"
-                for raw in f.read_text(encoding="utf-8").splitlines() if raw.strip() and not raw.startswith("#")]
+        said = [
+            raw.split("\t")[2]
+            for f in sorted(corpus.glob("*.tsv"))
+            if f.name != "not_yet.tsv"
+            for raw in f.read_text(encoding="utf-8").splitlines()
+            if raw.strip() and not raw.startswith("#")
+        ]
         got = Counter(read(t).reader for t in said)
-        print(f"corpus ({len(said)} sentences) read by: "
-              + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules")))
+        print(
+            f"corpus ({len(said)} sentences) read by: "
+            + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules"))
+        )
 
 
 if __name__ == "__main__":

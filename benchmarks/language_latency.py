@@ -63,10 +63,21 @@ def main(argv: list[str] | None = None) -> int:
                 times[readers[s]].append(ms)
         for part, xs in times.items():
             if xs:
-                rows[f"{name}_{part}"] = {"p50_ms": round(_p(xs, 0.5), 3), "p95_ms": round(_p(xs, 0.95), 3),
-                                          "calls": len(xs)}
-    print(json.dumps({"sentences": len(SENTENCES), "words": 20,
-                      "read_by": {r: sum(v == r for v in readers.values()) for r in ("grammar", "rules")}, **rows}))
+                rows[f"{name}_{part}"] = {
+                    "p50_ms": round(_p(xs, 0.5), 3),
+                    "p95_ms": round(_p(xs, 0.95), 3),
+                    "calls": len(xs),
+                }
+    print(
+        json.dumps(
+            {
+                "sentences": len(SENTENCES),
+                "words": 20,
+                "read_by": {r: sum(v == r for v in readers.values()) for r in ("grammar", "rules")},
+                **rows,
+            }
+        )
+    )
     return 0
 
 

@@ -49,8 +49,10 @@ def main() -> None:
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         n = sum(len(f) for f in frames)
         where = f"images in scratch files in {args.spill}" if args.spill else "images in memory"
-        print(f"one reading, {where}: {time.perf_counter() - t:.1f} s, {n} frames; peak resident "
-              f"{peak / 1024:.0f} MB ({before / 1024:.0f} MB before reading), {(peak - before) / n:.1f} KB per frame")
+        print(
+            f"one reading, {where}: {time.perf_counter() - t:.1f} s, {n} frames; peak resident "
+            f"{peak / 1024:.0f} MB ({before / 1024:.0f} MB before reading), {(peak - before) / n:.1f} KB per frame"
+        )
         return
     t = time.perf_counter()
     sizes = [len(Frames(datasets, (s,), **opts)) for s in SPLITS]

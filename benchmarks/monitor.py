@@ -90,13 +90,18 @@ def main() -> None:
     for fault, c in table.items():
         ok_n = c["ok/ok"] + c["ok/alarm"]
         bad_n = c["failed/ok"] + c["failed/alarm"]
-        out[fault] = {"episodes": c["episodes"], "fault_applied": c["fault applied"], "steps": ok_n + bad_n,
-                      "false_alarm_rate": round(c["ok/alarm"] / max(ok_n, 1), 4),
-                      "detection_rate": round(c["failed/alarm"] / bad_n, 4) if bad_n else None,
-                      "accuracy": round((c["ok/ok"] + c["failed/alarm"]) / max(ok_n + bad_n, 1), 4),
-                      "missed": {k: v for k, v in c.items() if k.endswith("failed/ok") and ":" in k},
-                      "false_alarms": {k: v for k, v in c.items() if k.endswith("ok/alarm") and ":" in k
-                                       and k.split(":")[1].startswith("ok")}}
+        out[fault] = {
+            "episodes": c["episodes"],
+            "fault_applied": c["fault applied"],
+            "steps": ok_n + bad_n,
+            "false_alarm_rate": round(c["ok/alarm"] / max(ok_n, 1), 4),
+            "detection_rate": round(c["failed/alarm"] / bad_n, 4) if bad_n else None,
+            "accuracy": round((c["ok/ok"] + c["failed/alarm"]) / max(ok_n + bad_n, 1), 4),
+            "missed": {k: v for k, v in c.items() if k.endswith("failed/ok") and ":" in k},
+            "false_alarms": {
+                k: v for k, v in c.items() if k.endswith("ok/alarm") and ":" in k and k.split(":")[1].startswith("ok")
+            },
+        }
     print(json.dumps(out, indent=2))
 
 

@@ -33,11 +33,19 @@ def episode(args: tuple[str, int]) -> dict:
     steps = expert_plan(goal, sim.block_poses())
     ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], create(name))
     return {
-        "controller": name, "seed": seed, "goal": goal.as_dict(), "success": ep.success,
-        "placement_xy_cm": ep.placement_xy_m * 100, "placement_z_cm": ep.placement_z_m * 100,
-        "scene_s": t_scene, "episode_s": ep.wall_time_s, "total_s": time.perf_counter() - t0,
-        "sim_s": ep.sim_time_s, "planning_s": [s.result.planning_time_s for s in ep.steps],
-        "steps_ok": [s.ok for s in ep.steps], "steps_skipped": [i for i, _ in ep.skipped],
+        "controller": name,
+        "seed": seed,
+        "goal": goal.as_dict(),
+        "success": ep.success,
+        "placement_xy_cm": ep.placement_xy_m * 100,
+        "placement_z_cm": ep.placement_z_m * 100,
+        "scene_s": t_scene,
+        "episode_s": ep.wall_time_s,
+        "total_s": time.perf_counter() - t0,
+        "sim_s": ep.sim_time_s,
+        "planning_s": [s.result.planning_time_s for s in ep.steps],
+        "steps_ok": [s.ok for s in ep.steps],
+        "steps_skipped": [i for i, _ in ep.skipped],
         # a step skipped after a failed one has no error: NaN keeps the rows aligned
         "step_error_cm": [s.result.position_error_m * 100 for s in ep.steps] + [float("nan")] * len(ep.skipped),
         "messages": [s.message for s in ep.steps if s.message],
@@ -57,8 +65,11 @@ def summarise(rows: list[dict]) -> dict:
         "failed_seeds": [r["seed"] for r in rows if not r["success"]],
         "wall_s_per_episode": {"median": float(np.median(total)), "p90": float(np.percentile(total, 90))},
         "execution_wall_s": {"median": float(np.median(epi)), "p90": float(np.percentile(epi, 90))},
-        "planning_s_per_segment": {"median": float(np.median(plan)), "p90": float(np.percentile(plan, 90)),
-                                   "max": float(plan.max())},
+        "planning_s_per_segment": {
+            "median": float(np.median(plan)),
+            "p90": float(np.percentile(plan, 90)),
+            "max": float(plan.max()),
+        },
         "real_time_factor": float(sum(r["sim_s"] for r in rows) / epi.sum()),
         "step_error_cm_mean": [round(float(v), 4) for v in np.nanmean(err, axis=0)],
     }
@@ -80,21 +91,31 @@ def main() -> None:
             rows = list(pool.imap(episode, jobs, chunksize=4))
     else:
         rows = [episode(j) for j in jobs]
-    out = {"seeds": a.seeds, "workers": a.workers, "wall_s": time.perf_counter() - t0,
-           "controllers": {n: summarise([r for r in rows if r["controller"] == n]) for n in names}}
+    out = {
+        "seeds": a.seeds,
+        "workers": a.workers,
+        "wall_s": time.perf_counter() - t0,
+        "controllers": {n: summarise([r for r in rows if r["controller"] == n]) for n in names},
+    }
     if a.json:
         json.dump(out, sys.stdout, indent=2)
         print()
         return
     print(f"oracle benchmark, seeds {a.seeds}, {a.workers} worker(s), {out['wall_s']:.0f} s in all")
     for n, s in out["controllers"].items():
-        print(f"\n{n}: success {s['successes']}/{s['episodes']} = {100 * s['success_rate']:.1f} %"
-              f"  (failed seeds: {s['failed_seeds'] or 'none'})")
-        print(f"  wall per episode (scene build + execution): median {s['wall_s_per_episode']['median']:.2f} s,"
-              f" p90 {s['wall_s_per_episode']['p90']:.2f} s")
-        print(f"  planning per segment: median {1000 * s['planning_s_per_segment']['median']:.1f} ms,"
-              f" p90 {1000 * s['planning_s_per_segment']['p90']:.1f} ms,"
-              f" max {1000 * s['planning_s_per_segment']['max']:.0f} ms")
+        print(
+            f"\n{n}: success {s['successes']}/{s['episodes']} = {100 * s['success_rate']:.1f} %"
+            f"  (failed seeds: {s['failed_seeds'] or 'none'})"
+        )
+        print(
+            f"  wall per episode (scene build + execution): median {s['wall_s_per_episode']['median']:.2f} s,"
+            f" p90 {s['wall_s_per_episode']['p90']:.2f} s"
+        )
+        print(
+            f"  planning per segment: median {1000 * s['planning_s_per_segment']['median']:.1f} ms,"
+            f" p90 {1000 * s['planning_s_per_segment']['p90']:.1f} ms,"
+            f" max {1000 * s['planning_s_per_segment']['max']:.0f} ms"
+        )
         print(f"  simulator real-time factor: {s['real_time_factor']:.1f}x")
         print(f"  mean reached-pose error per step [cm]: {s['step_error_cm_mean']}")
 

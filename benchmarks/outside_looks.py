@@ -42,11 +42,19 @@ def main() -> None:
             flagged += bool(r.get("unfamiliar"))
             needless += bool(r["success"] and r.get("unfamiliar"))
             reasons.update(p.split(" (")[0] for p in r.get("unfamiliar") or [])
-        out[fam] = {"scenes": len(seeds), "successes": ok, "unfamiliar": flagged,
-                    "unfamiliar_but_succeeded": needless, "reasons": dict(reasons.most_common(3))}
+        out[fam] = {
+            "scenes": len(seeds),
+            "successes": ok,
+            "unfamiliar": flagged,
+            "unfamiliar_but_succeeded": needless,
+            "reasons": dict(reasons.most_common(3)),
+        }
         if not args.json:
-            print(f"{fam}: success {ok}/{len(seeds)}, called unfamiliar {flagged}, of which succeeded {needless}; "
-                  f"reasons {dict(reasons.most_common(3))}", flush=True)
+            print(
+                f"{fam}: success {ok}/{len(seeds)}, called unfamiliar {flagged}, of which succeeded {needless}; "
+                f"reasons {dict(reasons.most_common(3))}",
+                flush=True,
+            )
     if args.json:
         print(json.dumps(out, indent=2))
 

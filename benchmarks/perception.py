@@ -21,8 +21,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=40)
     ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--looks", default="random",
-                    help="default, random, held-out:FAMILY or outside:FAMILY (FAMILY: table, light, camera, block)")
+    ap.add_argument(
+        "--looks",
+        default="random",
+        help="default, random, held-out:FAMILY or outside:FAMILY (FAMILY: table, light, camera, block)",
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     from dreamplan.perception.blocks import locate_blocks
@@ -46,14 +49,25 @@ def main() -> None:
             errors.append(e)
             confused += e > 0.02
     e = np.array(errors) * 100 if errors else np.zeros(1)
-    out = {"looks": a.looks, "scenes": len(seeds), "blocks": 4 * len(seeds), "missed": missed,
-           "off_by_more_than_2cm": int(confused), "xy_error_cm": {"median": round(float(np.median(e)), 3),
-                                                                  "p95": round(float(np.percentile(e, 95)), 3),
-                                                                  "max": round(float(e.max()), 3)}}
-    print(json.dumps(out) if a.json else
-          f"{a.looks}: {len(seeds)} scenes, {missed} of {4 * len(seeds)} blocks not found, {confused} off by > 2 cm; "
-          f"x-y error median {out['xy_error_cm']['median']} cm, p95 {out['xy_error_cm']['p95']}, "
-          f"max {out['xy_error_cm']['max']}")
+    out = {
+        "looks": a.looks,
+        "scenes": len(seeds),
+        "blocks": 4 * len(seeds),
+        "missed": missed,
+        "off_by_more_than_2cm": int(confused),
+        "xy_error_cm": {
+            "median": round(float(np.median(e)), 3),
+            "p95": round(float(np.percentile(e, 95)), 3),
+            "max": round(float(e.max()), 3),
+        },
+    }
+    print(
+        json.dumps(out)
+        if a.json
+        else f"{a.looks}: {len(seeds)} scenes, {missed} of {4 * len(seeds)} blocks not found, "
+        f"{confused} off by > 2 cm; x-y error median {out['xy_error_cm']['median']} cm, "
+        f"p95 {out['xy_error_cm']['p95']}, max {out['xy_error_cm']['max']}"
+    )
 
 
 if __name__ == "__main__":

@@ -43,12 +43,16 @@ from typing import Callable
 
 def _summary(ts: list[float]) -> dict[str, float]:
     ts = sorted(ts)
-    return {"median_ms": round(1000 * statistics.median(ts), 3), "p90_ms": round(1000 * ts[int(0.9 * len(ts))], 3),
-            "min_ms": round(1000 * ts[0], 3)}
+    return {
+        "median_ms": round(1000 * statistics.median(ts), 3),
+        "p90_ms": round(1000 * ts[int(0.9 * len(ts))], 3),
+        "min_ms": round(1000 * ts[0], 3),
+    }
 
 
-def interleaved(fns: dict[str, Callable[[], object]], repeats: int, block: int = 10,
-                warmup: int = 5) -> dict[str, dict[str, float]]:
+def interleaved(
+    fns: dict[str, Callable[[], object]], repeats: int, block: int = 10, warmup: int = 5
+) -> dict[str, dict[str, float]]:
     """Median / p90 / fastest [ms] of each function over ``repeats`` timed calls, made
     in rotating blocks: ``block`` consecutive calls of one function, then the next
     function, and so on, each block led by one untimed call. A plan is called again
@@ -68,8 +72,9 @@ def interleaved(fns: dict[str, Callable[[], object]], repeats: int, block: int =
     return {k: _summary(v[:repeats]) for k, v in ts.items()}
 
 
-def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int = 12,
-                 threads: int | None = None) -> None:
+def node_profile(
+    planner, graph: str, obs, text: str, runs: int = 50, top: int = 12, threads: int | None = None
+) -> None:
     """Print the slowest nodes of ``graph`` (median kernel time [us] per run) from
     onnxruntime's profiler, the feeds recorded from ``runs`` plans."""
     import os
@@ -102,8 +107,10 @@ def node_profile(planner, graph: str, obs, text: str, runs: int = 50, top: int =
         if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
             per[(e["args"]["op_name"], e["name"][: -len("_kernel_time")])].append(e["dur"])
     total = sum(statistics.median(v) * len(v) / runs for v in per.values())
-    print(f"  onnxruntime profile of {graph}: {sum(len(v) for v in per.values()) / runs:.0f} nodes per run, "
-          f"{total:.0f} us of kernels per run; slowest nodes (median us):")
+    print(
+        f"  onnxruntime profile of {graph}: {sum(len(v) for v in per.values()) / runs:.0f} nodes per run, "
+        f"{total:.0f} us of kernels per run; slowest nodes (median us):"
+    )
     for (op, name), v in sorted(per.items(), key=lambda kv: -statistics.median(kv[1]))[:top]:
         print(f"    {op:12s} {statistics.median(v):8.1f}  {name}")
 
@@ -113,24 +120,41 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="model directory (default: the shipped model)")
     ap.add_argument("--repeats", type=int, default=100)
     ap.add_argument("--seed", type=int, default=3, help="scene seed of the observation (a training seed)")
-    ap.add_argument("--threads", type=int, default=None,
-                    help="intra-op threads of onnxruntime and torch (default: the runtime's default)")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="intra-op threads of onnxruntime and torch (default: the runtime's default)",
+    )
     ap.add_argument("--profile", action="store_true", help="also time every onnxruntime graph call")
-    ap.add_argument("--variant", action="append", default=[],
-                    help="another model directory to time in the same run (format 3 or later)")
+    ap.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        help="another model directory to time in the same run (format 3 or later)",
+    )
     ap.add_argument("--no-torch", action="store_true", help="skip torch eager")
-    ap.add_argument("--ort-profile", metavar="GRAPH", default=None,
-                    help="also print onnxruntime's own per-node profile of GRAPH (e.g. plan) over 50 plans")
-    ap.add_argument("--compare-threads", action="store_true",
-                    help="only the onnxruntime plans, on one and on two intra-op threads, interleaved")
+    ap.add_argument(
+        "--ort-profile",
+        metavar="GRAPH",
+        default=None,
+        help="also print onnxruntime's own per-node profile of GRAPH (e.g. plan) over 50 plans",
+    )
+    ap.add_argument(
+        "--compare-threads",
+        action="store_true",
+        help="only the onnxruntime plans, on one and on two intra-op threads, interleaved",
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     if not a.no_torch and not a.compare_threads:
         import importlib.util
 
         if importlib.util.find_spec("torch") is None:
-            ap.error("torch eager needs torch (pip install torch==2.13.0 && pip install -e '.[train]'); "
-                     "or time onnxruntime alone with --no-torch")
+            ap.error(
+                "torch eager needs torch (pip install torch==2.13.0 && pip install -e '.[train]'); "
+                "or time onnxruntime alone with --no-torch"
+            )
 
     import numpy as np
 
@@ -150,19 +174,28 @@ def main() -> None:
 
     if a.compare_threads:  # the same model loaded twice, timed in turns
         one, two = Planner.load(a.model, threads=1), Planner.load(a.model, threads=2)
-        res = interleaved({f"{n} plan{suffix}": (lambda p=p, im=im: p.imagine(obs, text, images=im))
-                           for n, p in (("1 thread", one), ("2 threads", two))
-                           for suffix, im in (("", False), ("_with_images", True))}, a.repeats)
+        res = interleaved(
+            {
+                f"{n} plan{suffix}": (lambda p=p, im=im: p.imagine(obs, text, images=im))
+                for n, p in (("1 thread", one), ("2 threads", two))
+                for suffix, im in (("", False), ("_with_images", True))
+            },
+            a.repeats,
+        )
         if a.json:
             json.dump({"repeats": a.repeats, "model": str(planner.root), "results": res}, sys.stdout, indent=2)
             print()
             return
-        print(f"onnxruntime on one and two intra-op threads, {a.repeats} calls each in rotating blocks "
-              f"(median / p90 / min, ms), model {planner.root}:")
+        print(
+            f"onnxruntime on one and two intra-op threads, {a.repeats} calls each in rotating blocks "
+            f"(median / p90 / min, ms), model {planner.root}:"
+        )
         for n in ("1 thread", "2 threads"):
             r, ri = res[f"{n} plan"], res[f"{n} plan_with_images"]
-            print(f"  {n:10s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   with images "
-                  f"{ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}")
+            print(
+                f"  {n:10s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   with images "
+                f"{ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}"
+            )
         return
 
     fns: dict[str, Callable[[], object]] = {
@@ -180,8 +213,10 @@ def main() -> None:
     variants: dict[str, object] = {}
     for v in a.variant:
         if json.loads((Path(v) / "manifest.json").read_text())["format"] == "dreamplan.model/2":
-            sys.exit(f"{v} is a format-2 model: its seven-graph runtime, benchmarks/format2.py, was removed; "
-                     "time it from a checkout of commit b13c4ce")
+            sys.exit(
+                f"{v} is a format-2 model: its seven-graph runtime, benchmarks/format2.py, was removed; "
+                "time it from a checkout of commit b13c4ce"
+            )
         else:
             p3 = variants[v] = Planner.load(v, threads=a.threads)
             fns[f"{v} plan"] = lambda p3=p3: p3.imagine(obs, text, images=False)
@@ -220,6 +255,7 @@ def main() -> None:
 
     calls: dict[str, list[float]] = collections.defaultdict(list)
     if a.profile:
+
         def timed(obj, label: str) -> None:
             run = obj._run
 
@@ -246,17 +282,23 @@ def main() -> None:
         json.dump(out, sys.stdout, indent=2)
         print()
         return
-    print(f"batch-1 plan latency over {a.repeats} calls in rotating blocks (median / p90 / min, ms), model {planner.root}, "
-          f"{a.threads} thread(s):")
+    print(
+        f"batch-1 plan latency over {a.repeats} calls in rotating blocks (median / p90 / min, ms), model {planner.root}, "
+        f"{a.threads} thread(s):"
+    )
     for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
         r, ri = res[f"{n} plan"], res.get(f"{n} plan_with_images")
-        print(f"  {n:26s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   "
-              + (f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}" if ri else ""))
+        print(
+            f"  {n:26s} plan {r['median_ms']:.2f} / {r['p90_ms']:.2f} / {r['min_ms']:.2f}   "
+            + (f"with images {ri['median_ms']:.2f} / {ri['p90_ms']:.2f} / {ri['min_ms']:.2f}" if ri else "")
+        )
     if "speedup_plan" in out:
         print(f"  onnxruntime is {out['speedup_plan']}x faster than torch eager (plan, no images)")
     for g, s in out.get("graph_calls", {}).items():
-        print(f"  graph {g:8s} {s['median_ms']:.3f} / {s['p90_ms']:.3f} / {s['min_ms']:.3f} ms per call "
-              f"({len(calls[g])} calls)")
+        print(
+            f"  graph {g:8s} {s['median_ms']:.3f} / {s['p90_ms']:.3f} / {s['min_ms']:.3f} ms per call "
+            f"({len(calls[g])} calls)"
+        )
 
 
 if __name__ == "__main__":

@@ -45,8 +45,13 @@ def main(argv: list[str] | None = None) -> None:
     from dreamplan.sim.loader import load_scene
 
     planner = Planner.load(args.model)
-    ts: dict[str, list[float]] = {"plan_with_images": [], "cut_scene": [], "compose_frame": [],
-                                  "compose_frame_no_arm": [], "contact_sheet": []}
+    ts: dict[str, list[float]] = {
+        "plan_with_images": [],
+        "cut_scene": [],
+        "compose_frame": [],
+        "compose_frame_no_arm": [],
+        "contact_sheet": [],
+    }
     for seed in range(args.seeds):
         sim = load_scene(seed=seed)
         obs = sim.observe(planner.size)
@@ -61,8 +66,19 @@ def main(argv: list[str] | None = None) -> None:
         frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
         view = render_rgb(sim, 192)
         ts["contact_sheet"] += _time(lambda: prospection_sheet(plan, cut, frames, view), max(1, args.repeats // 2))
-    print(json.dumps({k: {"median_ms": round(1000 * statistics.median(v), 3), "min_ms": round(1000 * min(v), 3),
-                          "calls": len(v)} for k, v in ts.items()}, indent=1))
+    print(
+        json.dumps(
+            {
+                k: {
+                    "median_ms": round(1000 * statistics.median(v), 3),
+                    "min_ms": round(1000 * min(v), 3),
+                    "calls": len(v),
+                }
+                for k, v in ts.items()
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -44,11 +44,19 @@ def _after_fault(sim: Any, colour: str) -> dict[str, Any]:
     tilt = math.degrees(math.acos(max(-1.0, min(1.0, up_z))))
     # a cube is "flat" also when lying on another face: tilt to the nearest face normal
     tilt = min(tilt % 90.0, 90.0 - tilt % 90.0)
-    dist = min(float(np.linalg.norm(np.asarray(p.position[:2]) - np.asarray(q.position[:2])))
-               for c, q in poses.items() if c != colour)
-    return {"block": colour, "position_m": [round(float(v), 3) for v in p.position],
-            "tilt_deg": round(tilt, 1), "nearest_m": round(dist, 4),
-            "z_m": round(float(p.position[2]), 4), "on_table": bool(abs(float(p.position[2]) - BLOCK_SIZE / 2) < 0.004)}
+    dist = min(
+        float(np.linalg.norm(np.asarray(p.position[:2]) - np.asarray(q.position[:2])))
+        for c, q in poses.items()
+        if c != colour
+    )
+    return {
+        "block": colour,
+        "position_m": [round(float(v), 3) for v in p.position],
+        "tilt_deg": round(tilt, 1),
+        "nearest_m": round(dist, 4),
+        "z_m": round(float(p.position[2]), 4),
+        "on_table": bool(abs(float(p.position[2]) - BLOCK_SIZE / 2) < 0.004),
+    }
 
 
 def _recording_injector(store: list[dict[str, Any]]) -> type:
@@ -92,8 +100,13 @@ def classify(rec: dict[str, Any], lie: dict[str, Any] | None) -> str:
     return where + how
 
 
-def run(faults: list[str], seeds: list[int], model: str | None = None,
-        controller: str = "rrt-connect", verbose: bool = False) -> dict[str, Any]:
+def run(
+    faults: list[str],
+    seeds: list[int],
+    model: str | None = None,
+    controller: str = "rrt-connect",
+    verbose: bool = False,
+) -> dict[str, Any]:
     """Every (fault, seed) episode with recovery; per fault success, attempts, failure reasons."""
     import dreamplan.sim.faults as faults_mod
     from dreamplan.evaluation.runner import evaluate_episode
@@ -114,12 +127,19 @@ def run(faults: list[str], seeds: list[int], model: str | None = None,
             for seed in seeds:
                 store: list[dict[str, Any]] = []
                 faults_mod.FaultInjector = _recording_injector(store)  # type: ignore[misc]
-                rec = evaluate_episode((model, "template", seed), RunOptions(
-                    controller=controller, faults=() if fault == "none" else (fault,), replan=True))
+                rec = evaluate_episode(
+                    (model, "template", seed),
+                    RunOptions(controller=controller, faults=() if fault == "none" else (fault,), replan=True),
+                )
                 lie = store[0] if store else None
                 if lie is not None:
-                    lies["tilted/leaning" if lie["tilt_deg"] > _TILT_DEG or not lie["on_table"] else
-                         "close" if lie["nearest_m"] < _CLOSE_M else "free"] += 1
+                    lies[
+                        "tilted/leaning"
+                        if lie["tilt_deg"] > _TILT_DEG or not lie["on_table"]
+                        else "close"
+                        if lie["nearest_m"] < _CLOSE_M
+                        else "free"
+                    ] += 1
                 c["episodes"] += 1
                 c["success"] += bool(rec["success"])
                 c["attempts"] += int(rec.get("attempts", 1))
@@ -127,16 +147,29 @@ def run(faults: list[str], seeds: list[int], model: str | None = None,
                 if not rec["success"]:
                     why = classify(rec, lie)
                     reasons[why] += 1
-                    failed.append({"seed": seed, "reason": why, "stopped": rec.get("stopped"), "lie": lie,
-                                   "plan": [s["verb"] for s in rec.get("steps", [])]})
+                    failed.append(
+                        {
+                            "seed": seed,
+                            "reason": why,
+                            "stopped": rec.get("stopped"),
+                            "lie": lie,
+                            "plan": [s["verb"] for s in rec.get("steps", [])],
+                        }
+                    )
                     if verbose:
                         print(fault, seed, why, "|", rec.get("stopped"), "|", lie, flush=True)
             n = max(c["episodes"], 1)
-            out[fault] = {"episodes": c["episodes"], "success": c["success"],
-                          "success_pct": round(100 * c["success"] / n, 1),
-                          "attempts_mean": round(c["attempts"] / n, 2), "false_alarm_steps": false_alarms,
-                          "fault_block_after": dict(lies), "failure_reasons": dict(reasons.most_common()),
-                          "failed": failed, "wall_s": round(time.perf_counter() - t0, 1)}
+            out[fault] = {
+                "episodes": c["episodes"],
+                "success": c["success"],
+                "success_pct": round(100 * c["success"] / n, 1),
+                "attempts_mean": round(c["attempts"] / n, 2),
+                "false_alarm_steps": false_alarms,
+                "fault_block_after": dict(lies),
+                "failure_reasons": dict(reasons.most_common()),
+                "failed": failed,
+                "wall_s": round(time.perf_counter() - t0, 1),
+            }
     finally:
         faults_mod.FaultInjector = original  # type: ignore[misc]
     return out
@@ -166,9 +199,11 @@ def main() -> None:
         raise SystemExit(f"error: unknown fault(s) {unknown}; choose from none, {', '.join(FAULTS)}")
     res = run(names, seeds, a.model, a.controller, a.verbose)
     for fault, r in res.items():
-        print(f"{fault}: {r['success']}/{r['episodes']} ({r['success_pct']} %), attempts {r['attempts_mean']}, "
-              f"false alarms {r['false_alarm_steps']} steps, block after fault {r['fault_block_after']}, "
-              f"{r['wall_s']} s")
+        print(
+            f"{fault}: {r['success']}/{r['episodes']} ({r['success_pct']} %), attempts {r['attempts_mean']}, "
+            f"false alarms {r['false_alarm_steps']} steps, block after fault {r['fault_block_after']}, "
+            f"{r['wall_s']} s"
+        )
         for why, k in r["failure_reasons"].items():
             print(f"    {k:3d}  {why}")
     if a.json:

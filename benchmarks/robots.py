@@ -37,8 +37,9 @@ def episode(robot: str, seed: int, controller: str) -> tuple[bool, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0:20", help="first:last (exclusive) scene seeds")
-    ap.add_argument("--robot", action="append", help="robot name or robot.toml (repeatable; default "
-                                                     "capsule-arm and panda)")
+    ap.add_argument(
+        "--robot", action="append", help="robot name or robot.toml (repeatable; default capsule-arm and panda)"
+    )
     ap.add_argument("--controller", default="rrt-connect")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     a = ap.parse_args()
@@ -54,16 +55,25 @@ def main() -> None:
             times[r].append(t)
             ok[r] += success
     base = float(np.median(times[robots[0]]))
-    out = {r: {"episodes": len(times[r]), "successes": ok[r], "median_s": round(float(np.median(times[r])), 3),
-               "p90_s": round(float(np.percentile(times[r], 90)), 3),
-               "ratio_to_" + robots[0]: round(float(np.median(times[r])) / base, 2)} for r in robots}
+    out = {
+        r: {
+            "episodes": len(times[r]),
+            "successes": ok[r],
+            "median_s": round(float(np.median(times[r])), 3),
+            "p90_s": round(float(np.percentile(times[r], 90)), 3),
+            "ratio_to_" + robots[0]: round(float(np.median(times[r])) / base, 2),
+        }
+        for r in robots
+    }
     if a.json:
         print(json.dumps(out, indent=2))
         return
     print(f"oracle with {a.controller}, seeds {lo}-{hi - 1}")
     for r, f in out.items():
-        print(f"{r:>14}: {f['successes']}/{f['episodes']} succeeded, episode {f['median_s']:.2f} s median, "
-              f"{f['p90_s']:.2f} s p90, {f['ratio_to_' + robots[0]]:.2f}x {robots[0]}")
+        print(
+            f"{r:>14}: {f['successes']}/{f['episodes']} succeeded, episode {f['median_s']:.2f} s median, "
+            f"{f['p90_s']:.2f} s p90, {f['ratio_to_' + robots[0]]:.2f}x {robots[0]}"
+        )
 
 
 if __name__ == "__main__":

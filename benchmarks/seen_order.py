@@ -35,18 +35,25 @@ def main() -> None:
             for outside in (False, True):
                 sim = load_scene(seed=seed, look=held_out_look(seed, family, outside=outside))
                 obs, cam = sim.observe(), CameraModel.from_sim(sim)
-                x = {c: float(cam.project(np.asarray(p)[None], obs.rgb.shape[0])[0, 0]) / obs.rgb.shape[0]
-                     for c, p in sim.block_positions().items()}
+                x = {
+                    c: float(cam.project(np.asarray(p)[None], obs.rgb.shape[0])[0, 0]) / obs.rgb.shape[0]
+                    for c, p in sim.block_positions().items()
+                }
                 order = sorted(x, key=x.get)
-                for name, seen in (("colour only", seen_colours(obs, None)),
-                                   ("above the table", seen_colours(obs, cam, distances=False))):
+                for name, seen in (
+                    ("colour only", seen_colours(obs, None)),
+                    ("above the table", seen_colours(obs, cam, distances=False)),
+                ):
                     got = sorted(seen, key=lambda c: seen[c].image_x)
-                    ok = (x[order[1]] - x[order[0]] < 0.05 or (got and got[0] == order[0])) and \
-                         (x[order[-1]] - x[order[-2]] < 0.05 or (got and got[-1] == order[-1]))
+                    ok = (x[order[1]] - x[order[0]] < 0.05 or (got and got[0] == order[0])) and (
+                        x[order[-1]] - x[order[-2]] < 0.05 or (got and got[-1] == order[-1])
+                    )
                     if not ok:
                         wrong[name] += 1
-                        print(f"seed {seed} {family} {'outside' if outside else 'inside'} ({name}): "
-                              f"true {order}, seen {got}")
+                        print(
+                            f"seed {seed} {family} {'outside' if outside else 'inside'} ({name}): "
+                            f"true {order}, seen {got}"
+                        )
                 n += 1
     print(f"{n} scenes; leftmost or rightmost block wrong: " + ", ".join(f"{k} {v}" for k, v in wrong.items()))
 

@@ -53,14 +53,16 @@ def main() -> None:
     ap.add_argument("--shipped-only", action="store_true", help="only the shipped composition (core pixels)")
     ap.add_argument("--plain-centres", action="store_true", help="the block centres perception read before")
     a = ap.parse_args()
-    for core_only in ((True,) if a.shipped_only else (False, True)):
+    for core_only in (True,) if a.shipped_only else (False, True):
         with Pool(a.workers) as pool:
             jobs = [(10 * i + 1, core_only, a.plain_centres) for i in range(a.scenes)]
             rs = [r for r in pool.map(_episode, jobs) if r]
         seen = [(enough_pixels(r[0]), enough_pixels(r[1])) for r in rs]
-        print(f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
-              f"{sum(c for c, _ in seen)}/{len(rs)} composed final frames ({sum(r for _, r in seen)} real; "
-              f"missed in both {sum(not c and not r for c, r in seen)}), moved block in {sum(r[2] for r in rs)}")
+        print(
+            f"{'core pixels, own size' if core_only else 'soft rim, scaled by depth'}: block below visible in "
+            f"{sum(c for c, _ in seen)}/{len(rs)} composed final frames ({sum(r for _, r in seen)} real; "
+            f"missed in both {sum(not c and not r for c, r in seen)}), moved block in {sum(r[2] for r in rs)}"
+        )
         for name, i in (("composed", 0), ("real", 1)):  # how far from the threshold the block below is seen
             hist = Counter(min(r[i], 8) for r in rs)
             print(f"  block below, {name}: " + ", ".join(f"{n if n < 8 else '8+'} px {hist[n]}" for n in range(9)))

@@ -31,15 +31,20 @@ def main() -> None:
     torch.set_num_threads(2)
     model, vocab, norm, info = load_run(Path(a.run))
     # the frames as the run trained on them: its horizon, the end of the plan marked or not, its sequence stride
-    fr = Frames(Dataset(a.data, verify=False), (a.split,), horizon=model.cfg.horizon,
-                end_of_plan=model.cfg.end_of_plan, sequence_stride=info["train_config"].get("sequence_stride", 1))
+    fr = Frames(
+        Dataset(a.data, verify=False),
+        (a.split,),
+        horizon=model.cfg.horizon,
+        end_of_plan=model.cfg.end_of_plan,
+        sequence_stride=info["train_config"].get("sequence_stride", 1),
+    )
     fr.commands(vocab)
     idx = fr.keys[:, 0]
     rng = np.random.default_rng(0)
     tally: dict[str, list[int]] = collections.defaultdict(lambda: [0, 0])
     with torch.no_grad():
         for s in range(0, len(idx), 128):
-            chunk = idx[s:s + 128]
+            chunk = idx[s : s + 128]
             b = fr.batch(chunk, norm, rng)
             z = model.encoder(b["obs0"], b["obst"], b["joints"])
             # as training measures it: the first frame's latent where the decoder reads keypoints, the

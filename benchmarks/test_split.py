@@ -48,8 +48,11 @@ def _load(path: Path, tmp: Path):
 
 def _frame_options(info: dict) -> dict:
     cfg = DreamCellConfig(**{**T._BEFORE_OPTIONS, **info["model"]})
-    return {"horizon": cfg.horizon, "end_of_plan": cfg.end_of_plan,
-            "sequence_stride": info["train_config"].get("sequence_stride", 1)}
+    return {
+        "horizon": cfg.horizon,
+        "end_of_plan": cfg.end_of_plan,
+        "sequence_stride": info["train_config"].get("sequence_stride", 1),
+    }
 
 
 def _rows(m: dict) -> list[tuple[str, float, str]]:
@@ -70,8 +73,13 @@ def _rows(m: dict) -> list[tuple[str, float, str]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, action="append", required=True, help="dataset directory (repeatable)")
-    ap.add_argument("--model", type=Path, action="append", required=True,
-                    help="run or model directory (repeatable; the first is the reference)")
+    ap.add_argument(
+        "--model",
+        type=Path,
+        action="append",
+        required=True,
+        help="run or model directory (repeatable; the first is the reference)",
+    )
     ap.add_argument("--threads", type=int, default=2, help="torch threads")
     ap.add_argument("--out", type=Path, help="also write every model's figures to this JSON file")
     args = ap.parse_args()
@@ -91,8 +99,11 @@ def main() -> None:
             opts = _frame_options(info)
             key = json.dumps(opts, sort_keys=True)
             if frames_by_opts and key not in frames_by_opts:
-                print(f"note: {path} reads its frames with other options ({opts}) than {args.model[0]}: "
-                      "its figures are of other frames", flush=True)
+                print(
+                    f"note: {path} reads its frames with other options ({opts}) than {args.model[0]}: "
+                    "its figures are of other frames",
+                    flush=True,
+                )
             if (path / "checkpoint.pt").is_file() and not (path / "metrics.json").is_file():
                 print(f"note: {path} has not finished training; measuring its latest checkpoint", flush=True)
             if key not in frames_by_opts:
@@ -101,8 +112,11 @@ def main() -> None:
             frames.commands(vocab)
             t = time.perf_counter()
             results[str(path)] = T.test_metrics(model, frames, norm)
-            print(f"{path}: {results[str(path)]['test_episodes']} test episodes, "
-                  f"{results[str(path)]['test_frames']} frames, {time.perf_counter() - t:.0f} s", flush=True)
+            print(
+                f"{path}: {results[str(path)]['test_episodes']} test episodes, "
+                f"{results[str(path)]['test_frames']} frames, {time.perf_counter() - t:.0f} s",
+                flush=True,
+            )
     names = list(results)
     ref = dict((r[0], r[1]) for r in _rows(results[names[0]]))
     for name in names[1:]:

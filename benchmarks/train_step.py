@@ -92,16 +92,33 @@ def _profile(model, frames, norm, opt, rng, tc, steps: int) -> None:
         for _ in range(steps):
             step()
     total = sum(split.values())
-    print(f"{len(frames)} frames; stage-1 step {total / steps:.1f} ms (under the profiler): "
-          + ", ".join(f"{k} {v / total * 100:.0f} %" for k, v in split.items()))
+    print(
+        f"{len(frames)} frames; stage-1 step {total / steps:.1f} ms (under the profiler): "
+        + ", ".join(f"{k} {v / total * 100:.0f} %" for k, v in split.items())
+    )
     ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
     cpu = sum(e.self_cpu_time_total for e in ops)
-    print("operators by self time: " + ", ".join(f"{e.key} {e.self_cpu_time_total / cpu * 100:.1f} %" for e in ops[:10]))
-    conv = sorted((e for e in prof.key_averages(group_by_input_shape=True)
-                   if e.key in ("aten::convolution_backward", "aten::mkldnn_convolution", "aten::_slow_conv2d_forward",
-                                "aten::_slow_conv2d_backward")), key=lambda e: -e.self_cpu_time_total)
+    print(
+        "operators by self time: " + ", ".join(f"{e.key} {e.self_cpu_time_total / cpu * 100:.1f} %" for e in ops[:10])
+    )
+    conv = sorted(
+        (
+            e
+            for e in prof.key_averages(group_by_input_shape=True)
+            if e.key
+            in (
+                "aten::convolution_backward",
+                "aten::mkldnn_convolution",
+                "aten::_slow_conv2d_forward",
+                "aten::_slow_conv2d_backward",
+            )
+        ),
+        key=lambda e: -e.self_cpu_time_total,
+    )
     share = sum(e.self_cpu_time_total for e in conv) / cpu * 100
-    print(f"convolutions, forward and backward: {share:.0f} % of the self time; the largest (input shape, weight shape):")
+    print(
+        f"convolutions, forward and backward: {share:.0f} % of the self time; the largest (input shape, weight shape):"
+    )
     for e in conv[:8]:
         shapes = e.input_shapes[1:3] if e.key.endswith("backward") else e.input_shapes[:2]  # (input, weight)
         print(f"  {e.key:30s} {e.self_cpu_time_total / cpu * 100:5.1f} %  {shapes}")
@@ -123,10 +140,12 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
     torch.set_num_threads(1)
     alone = T.LatentCache(model, frames, norm)
     same = torch.equal(cache.z, alone.z) and (cache.z0 is None or torch.equal(cache.z0, alone.z0))  # z and z0
-    print(f"latent cache build: 1 process x {args.threads} threads {statistics.median(builds[1]):.3f} ms per frame, "
-          f"{args.workers} processes x 1 thread {statistics.median(builds[args.workers]):.3f} ms per frame "
-          f"(median of {args.rounds}); the team's cache {'equals' if same else 'DIFFERS from'} one one-thread "
-          "process's")
+    print(
+        f"latent cache build: 1 process x {args.threads} threads {statistics.median(builds[1]):.3f} ms per frame, "
+        f"{args.workers} processes x 1 thread {statistics.median(builds[args.workers]):.3f} ms per frame "
+        f"(median of {args.rounds}); the team's cache {'equals' if same else 'DIFFERS from'} one one-thread "
+        "process's"
+    )
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
     params = list(model.parameters())
@@ -162,31 +181,45 @@ def _compare_workers(model, frames, norm, rng, tc, args) -> None:
             times[key].append(run(*key))
     print(f"{len(frames)} frames; batch {tc.batch}; {args.rounds} rounds of {args.steps} steps, in turns")
     for key, ts in times.items():
-        print(f"{names[key]:36s} {statistics.median(ts):7.1f} ms per step (rounds: {', '.join(f'{t:.0f}' for t in ts)})")
+        print(
+            f"{names[key]:36s} {statistics.median(ts):7.1f} ms per step (rounds: {', '.join(f'{t:.0f}' for t in ts)})"
+        )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, action="append", default=None,
-                    help="dataset directory (repeatable; default data/demos)")
+    ap.add_argument(
+        "--data", type=Path, action="append", default=None, help="dataset directory (repeatable; default data/demos)"
+    )
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-episodes", type=int, default=300, help="per dataset")
     ap.add_argument("--profile", action="store_true", help="profile the default stage-1 step instead")
-    ap.add_argument("--compare-workers", action="store_true",
-                    help="one process of --threads threads against a team of --workers one-thread processes")
+    ap.add_argument(
+        "--compare-workers",
+        action="store_true",
+        help="one process of --threads threads against a team of --workers one-thread processes",
+    )
     ap.add_argument("--workers", type=int, default=2, help="team size for --compare-workers")
-    ap.add_argument("--mapped-allocations", action="store_true",
-                    help="keep the loading allocator for the steps (every allocation above 128 KB mapped anew, "
-                         "as dreamplan train did before 2026-12-21)")
+    ap.add_argument(
+        "--mapped-allocations",
+        action="store_true",
+        help="keep the loading allocator for the steps (every allocation above 128 KB mapped anew, "
+        "as dreamplan train did before 2026-12-21)",
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     probe = DreamCellConfig(vocab_size=2)
     T._allocator_for_loading()  # the allocator as dreamplan train sets it
-    frames = Frames([Dataset(d) for d in (args.data or [Path("data/demos")])], ("train",),
-                    max_episodes=args.max_episodes, horizon=probe.horizon, end_of_plan=probe.end_of_plan,
-                    sequence_stride=T.TrainConfig().sequence_stride)
+    frames = Frames(
+        [Dataset(d) for d in (args.data or [Path("data/demos")])],
+        ("train",),
+        max_episodes=args.max_episodes,
+        horizon=probe.horizon,
+        end_of_plan=probe.end_of_plan,
+        sequence_stride=T.TrainConfig().sequence_stride,
+    )
     if not args.mapped_allocations:
         T._allocator_for_steps()
     vocab = Vocabulary.build(c["text"] for m in frames.episodes for c in m["commands"])
@@ -226,6 +259,7 @@ def main() -> None:
             opt.zero_grad()
             loss.backward()
             opt.step()
+
         return step
 
     def stage2(cached):
@@ -240,11 +274,16 @@ def main() -> None:
             opt.zero_grad()
             loss.backward()
             opt.step()
+
         return step
 
-    variants = {"stage 1 before": stage1(_full_unroll, False), "stage 1 unroll-to-k": stage1(T._unroll, False),
-                "stage 1 channels-last": stage1(T._unroll, True), "stage 2 encoder": stage2(False),
-                "stage 2 cached": stage2(True)}
+    variants = {
+        "stage 1 before": stage1(_full_unroll, False),
+        "stage 1 unroll-to-k": stage1(T._unroll, False),
+        "stage 1 channels-last": stage1(T._unroll, True),
+        "stage 2 encoder": stage2(False),
+        "stage 2 cached": stage2(True),
+    }
     times: dict[str, list[float]] = {k: [] for k in variants}
     for name, f in variants.items():  # warm-up
         f()
@@ -254,8 +293,10 @@ def main() -> None:
             for _ in range(args.steps):
                 f()
             times[name].append((time.perf_counter() - t) / args.steps * 1000)
-    print(f"{len(frames)} frames; batch {tc.batch}; {args.threads} threads; latent cache built in {cache_s:.1f} s "
-          f"({cache_s / len(frames) * 1000:.2f} ms per frame)")
+    print(
+        f"{len(frames)} frames; batch {tc.batch}; {args.threads} threads; latent cache built in {cache_s:.1f} s "
+        f"({cache_s / len(frames) * 1000:.2f} ms per frame)"
+    )
     for name, ts in times.items():
         print(f"{name:24s} {statistics.median(ts):7.1f} ms per step (rounds: {', '.join(f'{t:.0f}' for t in ts)})")
 

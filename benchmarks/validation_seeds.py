@@ -62,11 +62,14 @@ def main() -> None:
                 records.flush()
             done[condition].append(ok)
             if not ok or any("release goal raised" in n for n in notes):
-                print(f"{condition} seed {seed}: {'ok' if ok else failure}; " + ("; ".join(notes) or "no note"),
-                      flush=True)
+                print(
+                    f"{condition} seed {seed}: {'ok' if ok else failure}; " + ("; ".join(notes) or "no note"),
+                    flush=True,
+                )
     for condition, oks in done.items():
-        print(f"{condition}: {sum(oks)}/{len(oks)} successful "
-              f"(release raise {'off' if args.no_release_raise else 'on'})")
+        print(
+            f"{condition}: {sum(oks)}/{len(oks)} successful (release raise {'off' if args.no_release_raise else 'on'})"
+        )
 
 
 if __name__ == "__main__":

@@ -17,8 +17,12 @@ if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
 __version__ = "0.1.0"
 __all__ = ["__version__", "run", "imagine", "RunReport", "PlanReport"]
 
-_LAZY = {"run": "dreamplan.api", "imagine": "dreamplan.api", "RunReport": "dreamplan.reports",
-         "PlanReport": "dreamplan.reports"}
+_LAZY = {
+    "run": "dreamplan.api",
+    "imagine": "dreamplan.api",
+    "RunReport": "dreamplan.reports",
+    "PlanReport": "dreamplan.reports",
+}
 
 
 def __getattr__(name: str):  # the API is imported on first use (PEP 562), so ``import dreamplan`` stays light

@@ -49,8 +49,9 @@ def check_instruction(text: Any, command: str = "run") -> str:
     string) raises :class:`~dreamplan.errors.DreamplanError` (exit code 2 on the
     command line), before anything is loaded or created."""
     if not isinstance(text, str):
-        raise DreamplanError(f"the instruction must be text, e.g. dreamplan.{command}(\"put red on blue\"); "
-                             f"got {type(text).__name__}")
+        raise DreamplanError(
+            f'the instruction must be text, e.g. dreamplan.{command}("put red on blue"); got {type(text).__name__}'
+        )
     if not text.strip():
         raise DreamplanError(f'the instruction is empty; say what to do, e.g. dreamplan {command} "put red on blue"')
     return text
@@ -64,9 +65,17 @@ def _out(out: str | Path | None) -> Path | None:
     return None if out is None else Path(out)
 
 
-def imagine(text: str, *, scene: str | Path | None = None, seed: int | None = None, model: str | Path | None = None,
-            out: str | Path | None = None, force: bool = False, settle: bool = False,
-            video: bool = False) -> PlanReport:
+def imagine(
+    text: str,
+    *,
+    scene: str | Path | None = None,
+    seed: int | None = None,
+    model: str | Path | None = None,
+    out: str | Path | None = None,
+    force: bool = False,
+    settle: bool = False,
+    video: bool = False,
+) -> PlanReport:
     """``dreamplan imagine TEXT``: judge the instruction and imagine its plan in scene
     ``seed`` (default 0) or the MJCF file ``scene``; write plan.json and the pictures
     (``video``: also imagined.gif) into ``out``; nothing moves.
@@ -79,18 +88,37 @@ def imagine(text: str, *, scene: str | Path | None = None, seed: int | None = No
     from dreamplan.reports import PlanReport
 
     check_instruction(text, "imagine")
-    doc, _ = imagine_plan(text, seed=seed, scene=_scene(scene), model=None if model is None else Path(model),
-                          out=_out(out), options=RunOptions(video=video, settle=settle, force=force))
+    doc, _ = imagine_plan(
+        text,
+        seed=seed,
+        scene=_scene(scene),
+        model=None if model is None else Path(model),
+        out=_out(out),
+        options=RunOptions(video=video, settle=settle, force=force),
+    )
     return PlanReport.from_dict(doc)
 
 
-def run(text: str | None = None, *, scene: str | Path | None = None, seed: int | None = None,
-        controller: str = DEFAULT_CONTROLLER, controller_options: Mapping[str, Any] | None = None,
-        out: str | Path | None = None, choose: int | None = None, goal: str | None = None,
-        model: str | Path | None = None, replan: bool = True, max_attempts: int = DEFAULT_ATTEMPTS,
-        faults: tuple[str, ...] | list[str] = (), step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S,
-        video: bool = False, settle: bool = False, force: bool = False,
-        on_step: Callable[[int, StepOutcome], None] | None = None) -> RunReport:
+def run(
+    text: str | None = None,
+    *,
+    scene: str | Path | None = None,
+    seed: int | None = None,
+    controller: str = DEFAULT_CONTROLLER,
+    controller_options: Mapping[str, Any] | None = None,
+    out: str | Path | None = None,
+    choose: int | None = None,
+    goal: str | None = None,
+    model: str | Path | None = None,
+    replan: bool = True,
+    max_attempts: int = DEFAULT_ATTEMPTS,
+    faults: tuple[str, ...] | list[str] = (),
+    step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S,
+    video: bool = False,
+    settle: bool = False,
+    force: bool = False,
+    on_step: Callable[[int, StepOutcome], None] | None = None,
+) -> RunReport:
     """``dreamplan run TEXT``: judge the instruction, imagine the plan, execute it with
     ``controller`` (its ``controller_options`` as ``--controller-option``), check every
     step from the camera and re-plan after a failed one; write report.json, plan.json
@@ -112,9 +140,12 @@ def run(text: str | None = None, *, scene: str | Path | None = None, seed: int |
     from dreamplan.reports import RunReport
 
     if (text is None) == (goal is None):
-        raise DreamplanError('give an instruction, dreamplan.run("put red on blue"), or goal="red:blue" (the true '
-                             "plan, no model), not both" if text is not None else
-                             'say what to do: dreamplan.run("put red on blue"), or goal="red:blue"')
+        raise DreamplanError(
+            'give an instruction, dreamplan.run("put red on blue"), or goal="red:blue" (the true '
+            "plan, no model), not both"
+            if text is not None
+            else 'say what to do: dreamplan.run("put red on blue"), or goal="red:blue"'
+        )
     if isinstance(faults, str):
         faults = (faults,)
     hooks = RunHooks(on_step=on_step)
@@ -123,20 +154,51 @@ def run(text: str | None = None, *, scene: str | Path | None = None, seed: int |
         from dreamplan.tasks import parse_task
 
         if choose is not None or faults or not replan or max_attempts != DEFAULT_ATTEMPTS:
-            raise DreamplanError("choose, faults, replan and max_attempts apply to instructions; the true plan "
-                                 "(goal=...) has no reading to choose and no planner to recover with")
-        report, _ = run_oracle(parse_task(goal), seed=seed, scene=_scene(scene), out=_out(out),
-                               options=RunOptions(controller=controller, controller_options=settings,
-                                                  step_timeout_s=step_timeout_s, video=video, settle=settle,
-                                                  force=force), hooks=hooks)
+            raise DreamplanError(
+                "choose, faults, replan and max_attempts apply to instructions; the true plan "
+                "(goal=...) has no reading to choose and no planner to recover with"
+            )
+        report, _ = run_oracle(
+            parse_task(goal),
+            seed=seed,
+            scene=_scene(scene),
+            out=_out(out),
+            options=RunOptions(
+                controller=controller,
+                controller_options=settings,
+                step_timeout_s=step_timeout_s,
+                video=video,
+                settle=settle,
+                force=force,
+            ),
+            hooks=hooks,
+        )
         return RunReport.from_dict(report)
     check_instruction(text, "run")
     if not replan and max_attempts != DEFAULT_ATTEMPTS:
-        raise DreamplanError("max_attempts has no effect with replan=False (a run without re-planning makes one "
-                             "attempt); drop one of them")
-    options = RunOptions(controller=controller, controller_options=settings, step_timeout_s=step_timeout_s,
-                         faults=tuple(faults), replan=replan, max_attempts=max_attempts, choose=choose,
-                         video=video, settle=settle, force=force)
-    report, _ = run_instruction(text, seed=seed, scene=_scene(scene), model=None if model is None else Path(model),
-                                out=_out(out), options=options, hooks=hooks)
+        raise DreamplanError(
+            "max_attempts has no effect with replan=False (a run without re-planning makes one "
+            "attempt); drop one of them"
+        )
+    options = RunOptions(
+        controller=controller,
+        controller_options=settings,
+        step_timeout_s=step_timeout_s,
+        faults=tuple(faults),
+        replan=replan,
+        max_attempts=max_attempts,
+        choose=choose,
+        video=video,
+        settle=settle,
+        force=force,
+    )
+    report, _ = run_instruction(
+        text,
+        seed=seed,
+        scene=_scene(scene),
+        model=None if model is None else Path(model),
+        out=_out(out),
+        options=options,
+        hooks=hooks,
+    )
     return RunReport.from_dict(report)

@@ -64,9 +64,7 @@ class UnknownNameError(DreamplanError, KeyError):
     def __init__(self, kind: str, name: str, valid: Iterable[str]) -> None:
         valid = sorted(valid)
         self.kind, self.name, self.valid = kind, name, valid
-        super().__init__(
-            f"unknown {kind} {name!r}{suggest(name, valid)}; valid: {', '.join(valid)}"
-        )
+        super().__init__(f"unknown {kind} {name!r}{suggest(name, valid)}; valid: {', '.join(valid)}")
 
     def __str__(self) -> str:  # KeyError would repr() the message
         return str(self.args[0])

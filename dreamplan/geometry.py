@@ -6,15 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = [
-    "quat_from_yaw_top_down",
-    "quat_mul",
-    "quat_conj",
-    "quat_angle",
-    "quat_to_mat",
-    "yaw_of_quat",
-    "fold_yaw",
-]
+__all__ = ["quat_from_yaw_top_down", "quat_mul", "quat_conj", "quat_angle", "quat_to_mat", "yaw_of_quat", "fold_yaw"]
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -94,8 +94,10 @@ def check_target(path: str | Path) -> Path:
     path = Path(path)
     kind = kind_of(path)
     if kind is not None and kind != "a regular file":
-        raise OutputError(f"refusing to write {path}: it is {kind}; dreamplan only creates or replaces "
-                          "regular files (give another path)")
+        raise OutputError(
+            f"refusing to write {path}: it is {kind}; dreamplan only creates or replaces "
+            "regular files (give another path)"
+        )
     return path
 
 
@@ -138,8 +140,7 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
     note_written(path)
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
-                     0o666)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o666)
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
@@ -179,8 +180,11 @@ def open_append(path: str | Path) -> IO[str]:
     note_written(path)
     try:
         # O_NONBLOCK: a fifo swapped in after the check fails instead of waiting for a reader
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
-                     | getattr(os, "O_CLOEXEC", 0), 0o666)
+        fd = os.open(
+            path,
+            os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0),
+            0o666,
+        )
     except OSError as exc:
         check_target(path)
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
@@ -197,8 +201,9 @@ def write_stdout_bytes(data: bytes, what: str) -> None:
     refused when stdout is a terminal, where binary bytes would only garble it."""
     out = sys.stdout
     if what != "text" and out.isatty():
-        raise OutputError(f"refusing to write {what} bytes to a terminal; redirect stdout "
-                          "(-o - > file) or give a file with -o")
+        raise OutputError(
+            f"refusing to write {what} bytes to a terminal; redirect stdout (-o - > file) or give a file with -o"
+        )
     buf = getattr(out, "buffer", None)
     if buf is not None:
         buf.write(data)
@@ -221,16 +226,18 @@ def _nesting(text: str) -> int:
     return deepest
 
 
-def parse_json(text: str, what: str, error: type[DreamplanError], *, max_depth: int = JSON_MAX_DEPTH,
-               hint: str = "") -> Any:
+def parse_json(
+    text: str, what: str, error: type[DreamplanError], *, max_depth: int = JSON_MAX_DEPTH, hint: str = ""
+) -> Any:
     """``text`` (the JSON content of ``what``, e.g. a path) parsed, or ``error`` naming
     ``what`` and the problem: not JSON, nested deeper than ``max_depth``, or holding
     ``NaN``/``Infinity`` (not JSON, though Python writes them). Never a RecursionError."""
     if "[" in text or "{" in text:
         deepest = _nesting(text)
         if deepest > max_depth:
-            raise error(f"{what} is refused: its JSON is nested {deepest} levels deep, more than the "
-                        f"{max_depth} allowed{hint}")
+            raise error(
+                f"{what} is refused: its JSON is nested {deepest} levels deep, more than the {max_depth} allowed{hint}"
+            )
 
     def no_constant(name: str) -> Any:
         raise ValueError(f"{name} is not a JSON number")
@@ -241,8 +248,14 @@ def parse_json(text: str, what: str, error: type[DreamplanError], *, max_depth: 
         raise error(f"{what} is not valid JSON ({exc}){hint}") from None
 
 
-def read_json(path: str | Path, error: type[DreamplanError], *, max_bytes: int = JSON_MAX_BYTES,
-              max_depth: int = JSON_MAX_DEPTH, hint: str = "") -> Any:
+def read_json(
+    path: str | Path,
+    error: type[DreamplanError],
+    *,
+    max_bytes: int = JSON_MAX_BYTES,
+    max_depth: int = JSON_MAX_DEPTH,
+    hint: str = "",
+) -> Any:
     """The JSON in regular file ``path``, read with bounds: at most ``max_bytes`` bytes and
     ``max_depth`` levels of nesting (see :func:`parse_json`); ``error`` names the file
     and what is wrong (missing, not a regular file, too large, not UTF-8, not JSON)."""

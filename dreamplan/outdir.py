@@ -48,9 +48,20 @@ from typing import Any
 from dreamplan.errors import OutputError
 from dreamplan.io import kind_of, read_json, unwatch_directory, watch_directory, write_json
 
-__all__ = ["LOCK_NAME", "RECORD_NAME", "BOOKKEEPING", "OutputClaim", "claim_out_dir", "prepare_out_dir",
-           "output_session", "user_entries", "current_command_line", "OWNED_PATTERNS", "OWNED_DIRECTORIES",
-           "record_problem"]
+__all__ = [
+    "LOCK_NAME",
+    "RECORD_NAME",
+    "BOOKKEEPING",
+    "OutputClaim",
+    "claim_out_dir",
+    "prepare_out_dir",
+    "output_session",
+    "user_entries",
+    "current_command_line",
+    "OWNED_PATTERNS",
+    "OWNED_DIRECTORIES",
+    "record_problem",
+]
 
 LOCK_NAME = ".dreamplan.lock"  #: locked while a command writes the directory
 RECORD_NAME = ".dreamplan-owned.json"  #: what the last command wrote there, and whether it finished
@@ -60,11 +71,31 @@ _GROUPS = {"run": "run", "imagine": "run"}  #: commands that may replace each ot
 #: every top-level name a command (by group) writes into its output directory, as glob patterns:
 #: the only names an ownership record may list (a command's own ``owned`` patterns count too)
 OWNED_PATTERNS: dict[str, tuple[str, ...]] = {
-    "run": ("report.json", "initial.png", "step*_*.png", "contact_sheet.png", "episode.gif", "plan.json",
-            "imagined_*.png", "learned_*.png", "composed_*.png", "imagined_contact_sheet.png",
-            "alternative_*_contact_sheet.png", "imagined.gif"),
-    "eval": ("episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
-             "reliability.png", "sequences.png", "gallery_*.png", "failures"),
+    "run": (
+        "report.json",
+        "initial.png",
+        "step*_*.png",
+        "contact_sheet.png",
+        "episode.gif",
+        "plan.json",
+        "imagined_*.png",
+        "learned_*.png",
+        "composed_*.png",
+        "imagined_contact_sheet.png",
+        "alternative_*_contact_sheet.png",
+        "imagined.gif",
+    ),
+    "eval": (
+        "episodes.jsonl",
+        "results.json",
+        "results.md",
+        "success.png",
+        "accuracy_by_horizon.png",
+        "reliability.png",
+        "sequences.png",
+        "gallery_*.png",
+        "failures",
+    ),
     "collect": ("manifest.json", "shard-*"),
     "train": ("run.json", "checkpoint.pt", "log.jsonl", "metrics.json"),
 }
@@ -119,9 +150,17 @@ class OutputClaim:
         return list(self._entries)
 
     def _write_record(self) -> None:
-        write_json(self.path / RECORD_NAME, {
-            "format": RECORD_FORMAT, "command": self.command, "command_line": current_command_line(),
-            "pid": os.getpid(), "complete": self._complete, "entries": self._entries})
+        write_json(
+            self.path / RECORD_NAME,
+            {
+                "format": RECORD_FORMAT,
+                "command": self.command,
+                "command_line": current_command_line(),
+                "pid": os.getpid(),
+                "complete": self._complete,
+                "entries": self._entries,
+            },
+        )
 
     def _before_write(self, relative: str) -> None:
         top = relative.split("/", 1)[0]
@@ -179,8 +218,9 @@ def _lock(directory: Path) -> int:
         except BlockingIOError:
             holder = _holder(fd)
             os.close(fd)
-            raise OutputError(f"{directory} is in use by {holder}; wait for it to finish or choose another "
-                              "--out") from None
+            raise OutputError(
+                f"{directory} is in use by {holder}; wait for it to finish or choose another --out"
+            ) from None
         try:
             now = os.lstat(path)
         except FileNotFoundError:
@@ -248,14 +288,19 @@ def _read_record(directory: Path) -> dict[str, Any] | None:
     hint = "; nothing was removed; remove that file if the directory holds no dreamplan output you want"
     rec = read_json(path, OutputError, max_bytes=16 * 1024 * 1024, hint=hint)
     if not isinstance(rec, dict) or rec.get("format") != RECORD_FORMAT:
-        raise OutputError(f"refusing to use {path}: it is not a dreamplan ownership record (format "
-                          f"{RECORD_FORMAT!r}){hint}")
-    for field, ok, expected in (("command", isinstance(rec.get("command"), str), "a command name"),
-                                ("complete", isinstance(rec.get("complete"), bool), "true or false"),
-                                ("entries", isinstance(rec.get("entries"), list), "a list of file names")):
+        raise OutputError(
+            f"refusing to use {path}: it is not a dreamplan ownership record (format {RECORD_FORMAT!r}){hint}"
+        )
+    for field, ok, expected in (
+        ("command", isinstance(rec.get("command"), str), "a command name"),
+        ("complete", isinstance(rec.get("complete"), bool), "true or false"),
+        ("entries", isinstance(rec.get("entries"), list), "a list of file names"),
+    ):
         if not ok:
-            raise OutputError(f"refusing to use {path}: its field {field!r} is {_json_short(rec.get(field))}, "
-                              f"expected {expected}{hint}")
+            raise OutputError(
+                f"refusing to use {path}: its field {field!r} is {_json_short(rec.get(field))}, "
+                f"expected {expected}{hint}"
+            )
     return rec
 
 
@@ -267,9 +312,11 @@ def _check_entries(directory: Path, rec: dict[str, Any], patterns: Iterable[str]
         if problem is None and name not in OWNED_DIRECTORIES and kind_of(directory / name) == "a directory":
             problem = "is a directory, where dreamplan writes a file"
         if problem is not None:
-            raise OutputError(f"refusing to use {directory / RECORD_NAME}: its entry {_json_short(name)} "
-                              f"{problem} (dreamplan {rec['command']} writes only {_listed(patterns)}); nothing "
-                              "was removed; remove that record if it is not dreamplan's")
+            raise OutputError(
+                f"refusing to use {directory / RECORD_NAME}: its entry {_json_short(name)} "
+                f"{problem} (dreamplan {rec['command']} writes only {_listed(patterns)}); nothing "
+                "was removed; remove that record if it is not dreamplan's"
+            )
 
 
 def _listed(patterns: tuple[str, ...]) -> str:
@@ -300,8 +347,7 @@ def _remove(directory: Path, names: Iterable[str], patterns: Iterable[str]) -> N
         if not (n.startswith(".") and n.endswith(".tmp")) or entry.is_dir(follow_symlinks=False):
             continue
         base, _, token = n[1:-4].rpartition(".")
-        if token.isalnum() and (
-                base in names or any(fnmatch.fnmatchcase(base, pat) for pat in patterns)):
+        if token.isalnum() and (base in names or any(fnmatch.fnmatchcase(base, pat) for pat in patterns)):
             os.unlink(directory / n)
 
 
@@ -318,9 +364,17 @@ def _fresh_dir(root: Path, stem: str) -> Path:
             raise OutputError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
 
 
-def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force: bool = False,
-                  resumable: bool = False, adopt: bool = False, default_stem: str | None = None,
-                  root: Path = Path("dreamplan-runs")) -> OutputClaim:
+def claim_out_dir(
+    out: Path | None,
+    *,
+    command: str,
+    owned: Iterable[str],
+    force: bool = False,
+    resumable: bool = False,
+    adopt: bool = False,
+    default_stem: str | None = None,
+    root: Path = Path("dreamplan-runs"),
+) -> OutputClaim:
     """Lock ``out`` for ``command`` and check what it may write there.
 
     ``owned``: names or glob patterns of the top-level entries the command writes.
@@ -337,8 +391,9 @@ def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force
     out = Path(out)
     kind = kind_of(out)
     if kind == "a symbolic link":
-        raise OutputError(f"output directory {out} is a symbolic link; give the directory it points to, or "
-                          "another --out")
+        raise OutputError(
+            f"output directory {out} is a symbolic link; give the directory it points to, or another --out"
+        )
     if kind not in (None, "a directory"):
         raise OutputError(f"output path {out} exists and is {kind}, not a directory; choose another --out")
     try:
@@ -356,8 +411,10 @@ def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force
         ours = set(rec["entries"]) if rec is not None else (set(clash) if adopt else set())
         foreign = [n for n in clash if n not in ours]
         if foreign:
-            raise OutputError(f"{out} holds {_shown(foreign)}, which dreamplan {command} did not write and would "
-                              f"overwrite; move {'it' if len(foreign) == 1 else 'them'} away or choose another --out")
+            raise OutputError(
+                f"{out} holds {_shown(foreign)}, which dreamplan {command} did not write and would "
+                f"overwrite; move {'it' if len(foreign) == 1 else 'them'} away or choose another --out"
+            )
         kept: list[str] = []
         if resumable:
             kept = sorted(ours & {p.name for p in out.iterdir()}) if rec is None else list(rec["entries"])
@@ -365,8 +422,10 @@ def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force
         else:
             earlier = [n for n in (rec["entries"] if rec is not None else []) if kind_of(out / n) is not None]
             if earlier and rec is not None and rec.get("complete") and not force:
-                raise OutputError(f"{out} already holds results of an earlier run ({_shown(earlier)}); choose "
-                                  "another --out or pass --force to replace them")
+                raise OutputError(
+                    f"{out} already holds results of an earlier run ({_shown(earlier)}); choose "
+                    "another --out or pass --force to replace them"
+                )
             _remove(out, earlier, owned)
         claim = OutputClaim(out, command, fd, kept, adopted=rec is None and bool(kept))
     except (OutputError, OSError) as exc:
@@ -381,12 +440,18 @@ def claim_out_dir(out: Path | None, *, command: str, owned: Iterable[str], force
     return claim
 
 
-def prepare_out_dir(out: Path | None, *, default_stem: str, owned: list[str], force: bool = False,
-                    root: Path = Path("dreamplan-runs"), command: str = "run") -> Path:
+def prepare_out_dir(
+    out: Path | None,
+    *,
+    default_stem: str,
+    owned: list[str],
+    force: bool = False,
+    root: Path = Path("dreamplan-runs"),
+    command: str = "run",
+) -> Path:
     """Claim the output directory of a run or imagine (see :func:`claim_out_dir`) and
     return it; the claim ends with the enclosing :func:`output_session`."""
-    return claim_out_dir(out, command=command, owned=owned, force=force, default_stem=default_stem,
-                         root=root).path
+    return claim_out_dir(out, command=command, owned=owned, force=force, default_stem=default_stem, root=root).path
 
 
 @contextmanager

@@ -21,8 +21,16 @@ from typing import Any
 from dreamplan.errors import EXIT_CONTROLLER_ERROR, EXIT_NEEDS_CLARIFICATION, EXIT_TASK_FAILED
 from dreamplan.tasks import caption
 
-__all__ = ["Placement", "Reading", "PlannedStep", "ExecutedStep", "PlanReport", "RunReport", "run_exit_code",
-           "plan_exit_code"]
+__all__ = [
+    "Placement",
+    "Reading",
+    "PlannedStep",
+    "ExecutedStep",
+    "PlanReport",
+    "RunReport",
+    "run_exit_code",
+    "plan_exit_code",
+]
 
 
 def run_exit_code(report: dict[str, Any]) -> int:
@@ -114,16 +122,32 @@ def _readings(verdict: dict[str, Any]) -> tuple[Reading, ...]:
     for k, a in enumerate(verdict.get("alternatives") or [], 1):
         placements = a.get("placements") or [{"pick": a["pick"], "place": a["place"]}]
         sheet = a.get("contact_sheet")
-        out.append(Reading(k, tuple(Placement(p["pick"], p["place"]) for p in placements), float(a["probability"]),
-                           a.get("carried_out"), Path(sheet) if sheet else None))
+        out.append(
+            Reading(
+                k,
+                tuple(Placement(p["pick"], p["place"]) for p in placements),
+                float(a["probability"]),
+                a.get("carried_out"),
+                Path(sheet) if sheet else None,
+            )
+        )
     return tuple(out)
 
 
 def _planned(plan: list[dict[str, Any]]) -> tuple[PlannedStep, ...]:
-    return tuple(PlannedStep(k, s["verb"], s["to_obj"], s["with_obj"], caption(s["verb"], s["to_obj"], s["with_obj"]),
-                             float(s["probability"]), tuple(float(v) for v in s["goal"]["position"]),  # type: ignore[arg-type]
-                             s["goal"]["gripper"] > 0.5)
-                 for k, s in enumerate(plan, 1))
+    return tuple(
+        PlannedStep(
+            k,
+            s["verb"],
+            s["to_obj"],
+            s["with_obj"],
+            caption(s["verb"], s["to_obj"], s["with_obj"]),
+            float(s["probability"]),
+            tuple(float(v) for v in s["goal"]["position"]),  # type: ignore[arg-type]
+            s["goal"]["gripper"] > 0.5,
+        )
+        for k, s in enumerate(plan, 1)
+    )
 
 
 @dataclass(frozen=True)
@@ -150,9 +174,17 @@ class PlanReport:
     def from_dict(cls, doc: dict[str, Any]) -> "PlanReport":
         """The typed view of a plan.json document (kept whole, see :meth:`as_dict`)."""
         sheet = (doc.get("images") or {}).get("contact_sheet")
-        return cls(doc["instruction"], doc["verdict"]["kind"], doc["verdict"]["reason"], _readings(doc["verdict"]),
-                   _planned(doc.get("plan") or []), Path(doc["out_dir"]), Path(sheet) if sheet else None,
-                   plan_exit_code(doc), copy.deepcopy(doc))
+        return cls(
+            doc["instruction"],
+            doc["verdict"]["kind"],
+            doc["verdict"]["reason"],
+            _readings(doc["verdict"]),
+            _planned(doc.get("plan") or []),
+            Path(doc["out_dir"]),
+            Path(sheet) if sheet else None,
+            plan_exit_code(doc),
+            copy.deepcopy(doc),
+        )
 
     @property
     def ok(self) -> bool:
@@ -199,19 +231,52 @@ class RunReport:
         readings = _readings(verdict) if verdict else ()
         k = report.get("chosen_alternative")
         task = report.get("task") or ([report["goal"]] if report["goal"].get("pick") else [])
-        steps = [ExecutedStep(i, s["verb"], s["to_obj"], s["with_obj"], caption(s["verb"], s["to_obj"], s["with_obj"]),
-                              bool(s["ok"]), float(s["error_cm"]), float(s["time_s"]), s.get("message") or "")
-                 for i, s in enumerate(report["steps"], 1)]
-        steps += [ExecutedStep(int(s["step"]), s["verb"], s["to_obj"], s["with_obj"],
-                               caption(s["verb"], s["to_obj"], s["with_obj"]), None, None, None, "skipped")
-                  for s in report.get("skipped") or []]
+        steps = [
+            ExecutedStep(
+                i,
+                s["verb"],
+                s["to_obj"],
+                s["with_obj"],
+                caption(s["verb"], s["to_obj"], s["with_obj"]),
+                bool(s["ok"]),
+                float(s["error_cm"]),
+                float(s["time_s"]),
+                s.get("message") or "",
+            )
+            for i, s in enumerate(report["steps"], 1)
+        ]
+        steps += [
+            ExecutedStep(
+                int(s["step"]),
+                s["verb"],
+                s["to_obj"],
+                s["with_obj"],
+                caption(s["verb"], s["to_obj"], s["with_obj"]),
+                None,
+                None,
+                None,
+                "skipped",
+            )
+            for s in report.get("skipped") or []
+        ]
         sheet = (report.get("images") or {}).get("contact_sheet")
         executed = bool(report.get("executed", bool(report["steps"])))
-        return cls(report.get("instruction"), verdict.get("kind"), verdict.get("reason"), readings,
-                   readings[k - 1] if k and k <= len(readings) else None, executed, bool(report["success"]),
-                   tuple(Placement(p["pick"], p["place"]) for p in task), tuple(steps),
-                   "" if report["success"] else str(report.get("message") or ""), Path(report["out_dir"]),
-                   Path(sheet) if sheet and executed else None, run_exit_code(report), copy.deepcopy(report))
+        return cls(
+            report.get("instruction"),
+            verdict.get("kind"),
+            verdict.get("reason"),
+            readings,
+            readings[k - 1] if k and k <= len(readings) else None,
+            executed,
+            bool(report["success"]),
+            tuple(Placement(p["pick"], p["place"]) for p in task),
+            tuple(steps),
+            "" if report["success"] else str(report.get("message") or ""),
+            Path(report["out_dir"]),
+            Path(sheet) if sheet and executed else None,
+            run_exit_code(report),
+            copy.deepcopy(report),
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """report.json as written (a copy)."""

@@ -148,8 +148,9 @@ def sequence_problems(task: Task, below: dict[str, str | None] | None = None) ->
             break
         top_of = {v: k for k, v in on.items() if v is not None}
         if g.pick in top_of:
-            problems.append(f"{step}: the {top_of[g.pick]} block stands on the {g.pick} block, so it cannot be "
-                            "picked up")
+            problems.append(
+                f"{step}: the {top_of[g.pick]} block stands on the {g.pick} block, so it cannot be picked up"
+            )
             break
         if g.place in top_of:
             problems.append(f"{step}: the {top_of[g.place]} block already stands on the {g.place} block")
@@ -168,8 +169,11 @@ def supports(positions: dict[str, np.ndarray]) -> dict[str, str | None]:
         out[c] = None
         for o, q in positions.items():
             q = np.asarray(q, float)
-            if o != c and abs(p[2] - q[2] - BLOCK_SIZE) < 0.4 * BLOCK_SIZE and \
-                    np.hypot(*(p[:2] - q[:2])) < 0.5 * BLOCK_SIZE:
+            if (
+                o != c
+                and abs(p[2] - q[2] - BLOCK_SIZE) < 0.4 * BLOCK_SIZE
+                and np.hypot(*(p[:2] - q[:2])) < 0.5 * BLOCK_SIZE
+            ):
                 out[c] = o
     return out
 
@@ -202,10 +206,7 @@ def parse_goal(text: str) -> Goal:
     """Parse ``"red:blue"`` (pick red, place it on blue)."""
     parts = [p.strip().lower() for p in text.split(":")]
     if len(parts) != 2 or not all(parts):
-        raise DreamplanError(
-            f"goal {text!r} is not PICK:PLACE, for example 'red:blue'; "
-            f"colours: {', '.join(COLOURS)}"
-        )
+        raise DreamplanError(f"goal {text!r} is not PICK:PLACE, for example 'red:blue'; colours: {', '.join(COLOURS)}")
     return Goal(parts[0], parts[1])
 
 
@@ -279,8 +280,7 @@ class PoseGoal:
         n = float(np.linalg.norm(q))
         if not (len(self.position) == 3 and len(q) == 4 and abs(n - 1.0) < 1e-3):
             raise DreamplanError(
-                f"invalid pose goal: position must have 3 values and quaternion 4 of "
-                f"unit norm (got norm {n:.4f})"
+                f"invalid pose goal: position must have 3 values and quaternion 4 of unit norm (got norm {n:.4f})"
             )
         if not 0.0 <= self.gripper <= 1.0:
             raise DreamplanError(f"gripper command {self.gripper} is outside [0, 1]")

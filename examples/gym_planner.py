@@ -26,8 +26,9 @@ from dreamplan.planner.planner import Planner
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seed", type=int, default=0, help="scene seed (below 10000: seeds from 10000 on are "
-                                                        "kept for evaluation)")
+    ap.add_argument(
+        "--seed", type=int, default=0, help="scene seed (below 10000: seeds from 10000 on are kept for evaluation)"
+    )
     ap.add_argument("--controller", default="rrt-connect")
     ap.add_argument("--language", default="templated", choices=["templated", "natural"])
     a = ap.parse_args(argv)
@@ -52,14 +53,18 @@ def run(seed: int, controller: str, language: str) -> int:
         goal = planner.goal_for(obs0, to_observation(obs), step.subgoal)  # closed loop: the current view
         obs, reward, terminated, truncated, info = env.step(action_from_goal(goal))
         ctrl = info["control"]
-        print(f"{k}. {step.subgoal}  p={step.probability:.2f}  reached={ctrl['reached']}"
-              + (f" ({ctrl['message']})" if ctrl["message"] else ""))
+        print(
+            f"{k}. {step.subgoal}  p={step.probability:.2f}  reached={ctrl['reached']}"
+            + (f" ({ctrl['message']})" if ctrl["message"] else "")
+        )
         if terminated or truncated:
             break
     env.close()
     pe = info["placement_error_m"]
-    print(f"reward: {reward:.0f}  terminated: {terminated}  truncated: {truncated}  "
-          f"placement error {pe['xy'] * 100:.2f} cm xy, {pe['z'] * 100:.2f} cm z")
+    print(
+        f"reward: {reward:.0f}  terminated: {terminated}  truncated: {truncated}  "
+        f"placement error {pe['xy'] * 100:.2f} cm xy, {pe['z'] * 100:.2f} cm z"
+    )
     return 0 if reward == 1.0 else 1
 
 

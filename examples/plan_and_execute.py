@@ -24,8 +24,9 @@ from dreamplan.errors import DreamplanError
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("instruction", nargs="?", default="put the red block on the blue one")
-    ap.add_argument("--seed", type=int, default=0, help="scene seed (below 10000: seeds from 10000 on are "
-                                                        "kept for evaluation)")
+    ap.add_argument(
+        "--seed", type=int, default=0, help="scene seed (below 10000: seeds from 10000 on are kept for evaluation)"
+    )
     ap.add_argument("--controller", default="rrt-connect")
     ap.add_argument("--choose", type=int, default=None, help="execute reading K of the verdict (1-based)")
     ap.add_argument("--out", default=None, help="output directory (default: a new one under dreamplan-runs/)")

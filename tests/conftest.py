@@ -30,8 +30,14 @@ def tiny_dataset(tmp_path_factory):
     return out
 
 
-TINY_TRAIN = dict(batch=4, epoch_samples=16, stage1_epochs=2, stage2_epochs=1, val_frames=16,
-                  model=dict(enc_ch=16, dec_hidden=32, lang_hidden=32, embed=16, actor_hidden=32))
+TINY_TRAIN = dict(
+    batch=4,
+    epoch_samples=16,
+    stage1_epochs=2,
+    stage2_epochs=1,
+    val_frames=16,
+    model=dict(enc_ch=16, dec_hidden=32, lang_hidden=32, embed=16, actor_hidden=32),
+)
 
 
 @pytest.fixture(scope="session")

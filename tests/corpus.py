@@ -36,8 +36,11 @@ def _rows(path: Path):
 def corpus(names: tuple[str, ...] = ()) -> list[Line]:
     """Every corpus line (of the files ``names``, default all but ``not_yet.tsv``)."""
     out = []
-    files = [CORPUS_DIR / n for n in names] if names else sorted(p for p in CORPUS_DIR.glob("*.tsv")
-                                                                 if p.name != "not_yet.tsv")
+    files = (
+        [CORPUS_DIR / n for n in names]
+        if names
+        else sorted(p for p in CORPUS_DIR.glob("*.tsv") if p.name != "not_yet.tsv")
+    )
     for path in files:
         for n, cols in _rows(path):
             if len(cols) != 4 or cols[0] not in ("run", "refuse"):

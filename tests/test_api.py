@@ -24,8 +24,9 @@ def test_one_call_does_a_whole_task_of_two_placements(tmp_path, monkeypatch):
     assert [s.caption for s in report.steps][3:5] == ["carry red over blue", "release red on blue"]
     assert len(report.steps) == 10 and all(s.ok for s in report.steps) and report.message == ""
     # the report is the one written, where the command would write it
-    assert report.out_dir == tmp_path.joinpath("dreamplan-runs", "run-put-red-on-blue-then-green-on-red-seed2") \
-        .relative_to(tmp_path)
+    assert report.out_dir == tmp_path.joinpath(
+        "dreamplan-runs", "run-put-red-on-blue-then-green-on-red-seed2"
+    ).relative_to(tmp_path)
     assert json.loads((report.out_dir / "report.json").read_text()) == report.as_dict()
     assert report.contact_sheet is not None and report.contact_sheet.is_file()
     assert report.as_dict()["steps"][3]["verb"] == "move"  # the tuples stay in the JSON
@@ -49,8 +50,13 @@ def test_the_verdict_gate_is_inside(tmp_path):
 def test_imagine_returns_plan_json_typed(tmp_path):
     plan = dreamplan.imagine("put red on blue", seed=0, out=tmp_path / "i")
     assert isinstance(plan, PlanReport) and plan.ok and plan.exit_code == 0 and plan.verdict == "ok"
-    assert [s.caption for s in plan.steps] == ["align over red", "grasp red", "lift red", "carry red over blue",
-                                               "release red on blue"]
+    assert [s.caption for s in plan.steps] == [
+        "align over red",
+        "grasp red",
+        "lift red",
+        "carry red over blue",
+        "release red on blue",
+    ]
     assert plan.contact_sheet == tmp_path / "i" / "imagined_contact_sheet.png" and plan.contact_sheet.is_file()
     assert json.loads((tmp_path / "i" / "plan.json").read_text()) == plan.as_dict()
     vague = dreamplan.imagine("put the leftmost block on the one farthest from you", seed=3, out=tmp_path / "v")
@@ -63,18 +69,21 @@ def test_the_true_plan_without_a_model(tmp_path):
     assert report.success and report.verdict is None and report.exit_code == 0 and len(report.steps) == 5
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda out: dreamplan.run("", out=out), "the instruction is empty"),
-    (lambda out: dreamplan.run("  \n", out=out), "the instruction is empty"),
-    (lambda out: dreamplan.imagine(" ", out=out), "the instruction is empty"),
-    (lambda out: dreamplan.run(out=out), "say what to do"),
-    (lambda out: dreamplan.run("put red on blue", goal="red:blue", out=out), "not both"),
-    (lambda out: dreamplan.run(42, out=out), "the instruction must be text"),
-    (lambda out: dreamplan.run("put red on blue", choose=0, out=out), "from 1; got 0"),
-    (lambda out: dreamplan.run("put red on blue", controller="rrt", out=out), "did you mean 'rrt-connect'"),
-    (lambda out: dreamplan.run("put red on blue", replan=False, max_attempts=2, out=out), "no effect"),
-    (lambda out: dreamplan.run(goal="red:blue", choose=1, out=out), "apply to instructions"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda out: dreamplan.run("", out=out), "the instruction is empty"),
+        (lambda out: dreamplan.run("  \n", out=out), "the instruction is empty"),
+        (lambda out: dreamplan.imagine(" ", out=out), "the instruction is empty"),
+        (lambda out: dreamplan.run(out=out), "say what to do"),
+        (lambda out: dreamplan.run("put red on blue", goal="red:blue", out=out), "not both"),
+        (lambda out: dreamplan.run(42, out=out), "the instruction must be text"),
+        (lambda out: dreamplan.run("put red on blue", choose=0, out=out), "from 1; got 0"),
+        (lambda out: dreamplan.run("put red on blue", controller="rrt", out=out), "did you mean 'rrt-connect'"),
+        (lambda out: dreamplan.run("put red on blue", replan=False, max_attempts=2, out=out), "no effect"),
+        (lambda out: dreamplan.run(goal="red:blue", choose=1, out=out), "apply to instructions"),
+    ],
+)
 def test_bad_input_raises_before_anything_is_created(tmp_path, call, message):
     with pytest.raises(DreamplanError, match=message):
         call(tmp_path / "out")
@@ -82,8 +91,10 @@ def test_bad_input_raises_before_anything_is_created(tmp_path, call, message):
 
 
 def test_import_dreamplan_stays_light():
-    code = ("import sys, dreamplan; dreamplan.run, dreamplan.imagine; "
-            "print(sorted(m for m in ('mujoco', 'onnxruntime', 'torch', 'numpy', 'PIL', 'rich') if m in sys.modules))")
+    code = (
+        "import sys, dreamplan; dreamplan.run, dreamplan.imagine; "
+        "print(sorted(m for m in ('mujoco', 'onnxruntime', 'torch', 'numpy', 'PIL', 'rich') if m in sys.modules))"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"
     with pytest.raises(AttributeError, match="no attribute 'plan'"):

@@ -44,7 +44,8 @@ def _module_name(path: Path) -> str:
 def _is_type_checking(node: ast.If) -> bool:
     t = node.test
     return (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING") or (
-        isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
+        isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING"
+    )
 
 
 def _imports(path: Path, modules: set[str], type_checking: bool = False) -> set[str]:
@@ -94,7 +95,7 @@ def test_no_import_cycles():
         stack.append(n)
         for d in sorted(graph.get(n, ())):
             if state.get(d) == 1:
-                cycles.append(stack[stack.index(d):] + [d])
+                cycles.append(stack[stack.index(d) :] + [d])
             elif d not in state:
                 visit(d)
         stack.pop()
@@ -120,8 +121,11 @@ def test_each_constant_has_one_home():
     homes: dict[str, list[str]] = defaultdict(list)
     for path in PKG.rglob("*.py"):
         for node in ast.parse(path.read_text()).body:
-            targets = node.targets if isinstance(node, ast.Assign) else (
-                [node.target] if isinstance(node, ast.AnnAssign) else [])
+            targets = (
+                node.targets
+                if isinstance(node, ast.Assign)
+                else ([node.target] if isinstance(node, ast.AnnAssign) else [])
+            )
             value = getattr(node, "value", None)
             if isinstance(value, ast.Call) and getattr(value.func, "id", getattr(value.func, "attr", "")) == "TypeVar":
                 continue  # type variables are per module, not constants
@@ -133,11 +137,22 @@ def test_each_constant_has_one_home():
 
 
 def test_nothing_links_outside_the_repository():
-    out = subprocess.run(["git", "grep", "-n", "shared/", "--", ".", ":!tests/test_architecture.py"],
-                         cwd=ROOT, capture_output=True, text=True)
+    out = subprocess.run(
+        ["git", "grep", "-n", "shared/", "--", ".", ":!tests/test_architecture.py"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     if out.returncode == 128:  # not a git checkout (e.g. an unpacked sdist): scan the files
-        hits = [str(p) for p in ROOT.rglob("*") if p.suffix in (".py", ".md", ".toml") and p.is_file()
-                and ".venv" not in p.parts and p.name != "test_architecture.py" and "shared/" in p.read_text()]
+        hits = [
+            str(p)
+            for p in ROOT.rglob("*")
+            if p.suffix in (".py", ".md", ".toml")
+            and p.is_file()
+            and ".venv" not in p.parts
+            and p.name != "test_architecture.py"
+            and "shared/" in p.read_text()
+        ]
         assert not hits, hits
     else:
         assert out.stdout == "", "links outside the repository:\n" + out.stdout
@@ -169,8 +184,7 @@ def _upward(graph: dict[str, set[str]]) -> list[str]:
 
 def test_every_module_belongs_to_a_layer():
     lost = [m for m in _graph() if m != "dreamplan" and _layer(m) is None]
-    assert not lost, (f"modules in no layer: {lost}; add them to LAYERS here and to the table of "
-                      "docs/architecture.md")
+    assert not lost, f"modules in no layer: {lost}; add them to LAYERS here and to the table of docs/architecture.md"
 
 
 def test_no_module_imports_a_layer_above_its_own():
@@ -186,8 +200,9 @@ def test_the_layer_check_fails_on_a_planted_upward_import(tmp_path):
     (tmp_path / "sim_bad.py").write_text("def f():\n    from dreamplan.planner.planner import Planner\n")
     modules = {"dreamplan.sim.bad", "dreamplan.planner.planner"}
     graph = {"dreamplan.sim.bad": _imports(tmp_path / "sim_bad.py", modules), "dreamplan.planner.planner": set()}
-    assert _upward(graph) == ["dreamplan.sim.bad (simulation and camera) imports dreamplan.planner.planner "
-                              "(planner runtime)"]
+    assert _upward(graph) == [
+        "dreamplan.sim.bad (simulation and camera) imports dreamplan.planner.planner (planner runtime)"
+    ]
     graph["dreamplan.sim.bad"] = set()  # and a downward import is not
     graph["dreamplan.planner.planner"] = {"dreamplan.sim.bad"}
     assert _upward(graph) == []
@@ -207,9 +222,11 @@ def test_the_documented_layers_are_the_tested_ones():
 
 def test_the_help_loads_no_heavy_library():
     """``dreamplan --help`` stays instant: none of the heavy libraries is imported."""
-    code = ("import sys\nfrom typer.testing import CliRunner\nfrom dreamplan.cli import app\n"
-            "assert CliRunner().invoke(app, ['--help']).exit_code == 0\n"
-            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n")
+    code = (
+        "import sys\nfrom typer.testing import CliRunner\nfrom dreamplan.cli import app\n"
+        "assert CliRunner().invoke(app, ['--help']).exit_code == 0\n"
+        f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 

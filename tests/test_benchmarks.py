@@ -43,8 +43,16 @@ TINY: dict[str, list[str]] = {
     "subgoal_rules.py": ["--run", "{run}", "--data", "{data}", "--split", "val"],
     "test_split.py": ["--data", "{data}", "--model", "{model}", "--threads", "1"],
     "train_step.py": ["--data", "{data}", "--steps", "1", "--rounds", "1", "--threads", "1", "--max-episodes", "4"],
-    "validation_seeds.py": ["--scenes", "1", "--workers", "1", "--conditions", "prospection",
-                            "--records", "{tmp}/prospection.jsonl"],
+    "validation_seeds.py": [
+        "--scenes",
+        "1",
+        "--workers",
+        "1",
+        "--conditions",
+        "prospection",
+        "--records",
+        "{tmp}/prospection.jsonl",
+    ],
 }
 NEEDS_TORCH = {"load_frames.py", "subgoal_rules.py", "test_split.py", "train_step.py"}
 FIRST = ["validation_seeds.py"]  # anchoring.py reads its records
@@ -75,10 +83,13 @@ def test_benchmark_runs_tiny(name, shared_tmp, request):
         fill["run"] = str(request.getfixturevalue("tiny_run"))
         fill["model"] = str(request.getfixturevalue("tiny_model"))
     args = [a.format(**fill) for a in TINY[name]]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), str(ROOT / "plugins"),
-                                                                      os.environ.get("PYTHONPATH")]))}
-    res = subprocess.run([sys.executable, str(BENCH / name), *args], cwd=ROOT, env=env, capture_output=True,
-                         text=True, timeout=600)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), str(ROOT / "plugins"), os.environ.get("PYTHONPATH")])),
+    }
+    res = subprocess.run(
+        [sys.executable, str(BENCH / name), *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
+    )
     assert res.returncode == 0, f"{name} {' '.join(args)}:\n{res.stdout[-2000:]}\n{res.stderr[-3000:]}"
     assert res.stdout.strip(), f"{name} printed nothing"
     assert "Traceback" not in res.stderr

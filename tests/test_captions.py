@@ -5,7 +5,12 @@ from dreamplan.tasks import Goal, Subgoal, caption, true_plan
 
 def test_a_placement_reads_as_five_english_steps():
     assert [str(s) for s in true_plan(Goal("red", "blue"))] == [
-        "align over red", "grasp red", "lift red", "carry red over blue", "release red on blue"]
+        "align over red",
+        "grasp red",
+        "lift red",
+        "carry red over blue",
+        "release red on blue",
+    ]
 
 
 def test_whatever_a_model_predicts_is_said_as_it_is():

@@ -9,7 +9,9 @@ from dreamplan.errors import MissingDependencyError
 
 
 def test_a_missing_library_says_what_to_install():
-    with pytest.raises(MissingDependencyError, match=r"not_a_module_xyz is not installed.*pip install not_a_module_xyz"):
+    with pytest.raises(
+        MissingDependencyError, match=r"not_a_module_xyz is not installed.*pip install not_a_module_xyz"
+    ):
         require("not_a_module_xyz")
 
 

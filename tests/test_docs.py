@@ -20,10 +20,13 @@ README = (ROOT / "README.md").read_text()
 
 def test_ci_runs_the_readme_test_command():
     readme = README.splitlines()
-    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines()
-          if line and not line.startswith(("#", "set ", "cd "))]
+    ci = [
+        line
+        for line in (ROOT / ".ci" / "run").read_text().splitlines()
+        if line and not line.startswith(("#", "set ", "cd "))
+    ]
     assert len(ci) == 1
-    first_block = readme[readme.index("```bash") + 1: readme.index("```bash") + 3]
+    first_block = readme[readme.index("```bash") + 1 : readme.index("```bash") + 3]
     assert first_block[1] == ci[0]
     assert "pytest" in ci[0]
     assert "dreamplan run" in first_block[0]
@@ -43,8 +46,12 @@ def _examples() -> list[tuple[str, list[str], list[str]]]:
     for i, (lang, lines) in enumerate(blocks):
         if lang == "text" and lines and lines[0].startswith("$ "):
             out.append(("shell", lines, []))
-        elif lang == "python" and i + 1 < len(blocks) and blocks[i + 1][0] == "text" \
-                and not blocks[i + 1][1][0].startswith("$ "):
+        elif (
+            lang == "python"
+            and i + 1 < len(blocks)
+            and blocks[i + 1][0] == "text"
+            and not blocks[i + 1][1][0].startswith("$ ")
+        ):
             out.append(("python", lines, blocks[i + 1][1]))
     return out
 
@@ -65,7 +72,7 @@ def _shows(expected: list[str], actual: str) -> None:
             continue
         want = _normalised(line)
         if glued:
-            assert pos < len(got) and got[pos] == want, f"expected {want!r} next, got {got[pos:pos + 1]}\n{actual}"
+            assert pos < len(got) and got[pos] == want, f"expected {want!r} next, got {got[pos : pos + 1]}\n{actual}"
             pos += 1
         else:
             assert want in got[pos:], f"{want!r} not printed (after line {pos}):\n{actual}"
@@ -83,10 +90,26 @@ def sandbox(tmp_path_factory):
 def _install_example_plugin(cwd: Path, env: dict) -> None:
     """`pip install ./examples/controller_plugin`, offline, into a directory of the sandbox."""
     target, source = cwd / "site", cwd / "plugin-src"
-    shutil.copytree(ROOT / "examples" / "controller_plugin", source,
-                    ignore=shutil.ignore_patterns("build", "*.egg-info"))
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--no-index", "--target", str(target), str(source)], check=True, capture_output=True)
+    shutil.copytree(
+        ROOT / "examples" / "controller_plugin", source, ignore=shutil.ignore_patterns("build", "*.egg-info")
+    )
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--target",
+            str(target),
+            str(source),
+        ],
+        check=True,
+        capture_output=True,
+    )
     env["PYTHONPATH"] = str(target) + os.pathsep + env.get("PYTHONPATH", "")
 
 
@@ -100,8 +123,9 @@ def _run(line: str, cwd: Path, env: dict) -> str:
             pytest.importorskip("gymnasium")
         return ""
     assert args[0] == "dreamplan", line
-    res = subprocess.run([sys.executable, "-m", "dreamplan", *args[1:]], cwd=cwd, env=env,
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [sys.executable, "-m", "dreamplan", *args[1:]], cwd=cwd, env=env, capture_output=True, text=True, timeout=600
+    )
     assert res.returncode in (0, 3), (line, res.stdout, res.stderr)
     assert "Traceback" not in res.stderr
     return res.stdout
@@ -113,29 +137,36 @@ def test_every_readme_example_prints_what_the_readme_shows(sandbox, kind, lines,
     if kind == "python":
         if "dreamplan.envs" in "\n".join(lines):
             pytest.importorskip("gymnasium")
-        res = subprocess.run([sys.executable, "-c", "\n".join(lines)], cwd=cwd, env=env, capture_output=True,
-                             text=True, timeout=600)
+        res = subprocess.run(
+            [sys.executable, "-c", "\n".join(lines)], cwd=cwd, env=env, capture_output=True, text=True, timeout=600
+        )
         assert res.returncode == 0, res.stderr
         _shows(shown, res.stdout)
         return
     commands = [i for i, line in enumerate(lines) if line.startswith("$ ")]
     for k, i in enumerate(commands):
-        expected = lines[i + 1: commands[k + 1] if k + 1 < len(commands) else len(lines)]
+        expected = lines[i + 1 : commands[k + 1] if k + 1 < len(commands) else len(lines)]
         out = _run(lines[i][2:], cwd, env)
         _shows(expected, out)
 
 
 def test_the_readme_examples_cover_the_first_run_and_the_five_next_steps():
     said = "\n".join("\n".join(lines) for _, lines, _ in _examples())
-    for what in ('$ dreamplan run "put red on blue"', "$ dreamplan imagine", "build a tower",
-                 "--scene scene.xml", "--controller joint-interp", "make_token_env",
-                 'dreamplan.run("put red on blue, then green on red", seed=2)'):
+    for what in (
+        '$ dreamplan run "put red on blue"',
+        "$ dreamplan imagine",
+        "build a tower",
+        "--scene scene.xml",
+        "--controller joint-interp",
+        "make_token_env",
+        'dreamplan.run("put red on blue, then green on red", seed=2)',
+    ):
         assert what in said, what
 
 
 def test_the_readme_results_table_is_docs_results():
     results = (ROOT / "docs" / "results.md").read_text()
-    section = README[README.index("## Results"):]
+    section = README[README.index("## Results") :]
     rows = re.findall(r"^\| `([\w-]+)`: [^|]+\| ([\d.]+) % \| ([\d.]+) % \|$", section, re.M)
     assert [r[0] for r in rows] == ["oracle", "gt-action", "template", "natural"]
     for condition, ours, published in rows:
@@ -148,7 +179,7 @@ def test_the_readme_results_table_is_docs_results():
 def test_the_files_the_readme_names_are_the_ones_docs_outputs_lists():
     outputs = (ROOT / "docs" / "outputs.md").read_text()
     listed = set(re.findall(r"^\| `([^`]+)` \|", outputs, re.M))
-    section = README[README.index("## What a run writes"):README.index("## Next steps")]
+    section = README[README.index("## What a run writes") : README.index("## Next steps")]
     named = set(re.findall(r"`([\w]+\.(?:png|json|gif))`", section))
     assert named and named <= listed, named - listed
     assert "A run writes 25 files" in section and "25 in all" in outputs

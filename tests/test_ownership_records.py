@@ -19,8 +19,11 @@ ORACLE = ("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo")
 
 
 def _record(out: Path, entries, complete: bool = False, command: str = "run") -> None:
-    (out / RECORD_NAME).write_text(json.dumps({"format": "dreamplan.owned/1", "command": command, "pid": 1,
-                                               "complete": complete, "entries": entries}))
+    (out / RECORD_NAME).write_text(
+        json.dumps(
+            {"format": "dreamplan.owned/1", "command": command, "pid": 1, "complete": complete, "entries": entries}
+        )
+    )
 
 
 def _tree(root: Path) -> dict[str, str]:
@@ -29,8 +32,9 @@ def _tree(root: Path) -> dict[str, str]:
     for dirpath, dirnames, filenames in os.walk(root):
         for n in dirnames + filenames:
             p = Path(dirpath) / n
-            seen[str(p.relative_to(root))] = (f"-> {os.readlink(p)}" if p.is_symlink() else
-                                              "dir" if p.is_dir() else p.read_bytes().hex())
+            seen[str(p.relative_to(root))] = (
+                f"-> {os.readlink(p)}" if p.is_symlink() else "dir" if p.is_dir() else p.read_bytes().hex()
+            )
     return seen
 
 
@@ -45,14 +49,17 @@ def planted(tmp_path):
     return tmp_path, out
 
 
-@pytest.mark.parametrize("entries, force, named", [
-    (["../victims/d", "notes.txt"], False, "../victims/d"),
-    (["."], True, '"."'),
-    (["ABSOLUTE"], True, "/victims/d"),
-    (["notes.txt"], True, "notes.txt"),
-    (["report.json/../../victims"], True, "report.json/../../victims"),
-    ([3], True, "3"),
-])
+@pytest.mark.parametrize(
+    "entries, force, named",
+    [
+        (["../victims/d", "notes.txt"], False, "../victims/d"),
+        (["."], True, '"."'),
+        (["ABSOLUTE"], True, "/victims/d"),
+        (["notes.txt"], True, "notes.txt"),
+        (["report.json/../../victims"], True, "report.json/../../victims"),
+        ([3], True, "3"),
+    ],
+)
 def test_a_planted_record_is_refused_and_nothing_is_removed(cli, planted, entries, force, named):
     root, out = planted
     entries = [str(root / "victims" / "d") if e == "ABSOLUTE" else e for e in entries]
@@ -106,8 +113,32 @@ def test_every_commands_files_are_names_a_record_may_list():
 
 # -- property: no generated entry ever touches a path outside the directory -------------------
 
-_PIECES = ["..", ".", "", "/", "report.json", "step1_align.png", "shard-0.npz", "failures", "x", "\x00", "\x1b[2J",
-           "\u202e", "é", "日本", "\\", "~", "$HOME", "*", "[", "victims", "keep.txt", "link", "dirlink", "\n"]
+_PIECES = [
+    "..",
+    ".",
+    "",
+    "/",
+    "report.json",
+    "step1_align.png",
+    "shard-0.npz",
+    "failures",
+    "x",
+    "\x00",
+    "\x1b[2J",
+    "\u202e",
+    "é",
+    "日本",
+    "\\",
+    "~",
+    "$HOME",
+    "*",
+    "[",
+    "victims",
+    "keep.txt",
+    "link",
+    "dirlink",
+    "\n",
+]
 
 
 def _nasty(rng: random.Random) -> object:
@@ -124,15 +155,26 @@ def _nasty(rng: random.Random) -> object:
     return name
 
 
-@pytest.mark.parametrize("command, owned", [("run", ["report.json", "initial.png", "step*_*.png"]),
-                                            ("eval", ["results.json", "failures"]),
-                                            ("collect", ["manifest.json", "shard-*"])])
+@pytest.mark.parametrize(
+    "command, owned",
+    [
+        ("run", ["report.json", "initial.png", "step*_*.png"]),
+        ("eval", ["results.json", "failures"]),
+        ("collect", ["manifest.json", "shard-*"]),
+    ],
+)
 def test_generated_records_never_touch_anything_outside(tmp_path, monkeypatch, command, owned):
     rng = random.Random(29)
     touched: list[str] = []
     real_unlink, real_rmtree = os.unlink, shutil.rmtree
-    monkeypatch.setattr(os, "unlink", lambda p, *a, **k: (  # rmtree's own calls (dir_fd) are under its root
-        k.get("dir_fd") is None and touched.append(os.fspath(p)), real_unlink(p, *a, **k)))
+    monkeypatch.setattr(
+        os,
+        "unlink",
+        lambda p, *a, **k: (  # rmtree's own calls (dir_fd) are under its root
+            k.get("dir_fd") is None and touched.append(os.fspath(p)),
+            real_unlink(p, *a, **k),
+        ),
+    )
     monkeypatch.setattr(shutil, "rmtree", lambda p, *a, **k: (touched.append(os.fspath(p)), real_rmtree(p, *a, **k)))
     monkeypatch.chdir(tmp_path)
     for trial in range(60):
@@ -156,8 +198,7 @@ def test_generated_records_never_touch_anything_outside(tmp_path, monkeypatch, c
         before_out = _tree(out)
         touched.clear()
         try:
-            claim = claim_out_dir(out, command=command, owned=owned, force=True,
-                                  resumable=command != "run")
+            claim = claim_out_dir(out, command=command, owned=owned, force=True, resumable=command != "run")
         except OutputError as exc:
             assert "refusing" in str(exc) or "holds" in str(exc) or "did not write" in str(exc), str(exc)
             assert _tree(out) == before_out, entries  # refused: nothing removed

@@ -6,8 +6,17 @@ import pytest
 from dreamplan.errors import DreamplanError, UnknownNameError
 from dreamplan.geometry import quat_angle, quat_from_yaw_top_down, quat_to_mat
 from dreamplan.tasks import (
-    BLOCK_SIZE, COLOURS, VERBS, BlockPose, Goal, PoseGoal, is_success, parse_goal,
-    placement_error, true_plan, true_pose_goals,
+    BLOCK_SIZE,
+    COLOURS,
+    VERBS,
+    BlockPose,
+    Goal,
+    PoseGoal,
+    is_success,
+    parse_goal,
+    placement_error,
+    true_plan,
+    true_pose_goals,
 )
 
 
@@ -25,15 +34,22 @@ def test_true_plan_is_five_published_steps():
     plan = true_plan(Goal("red", "blue"))
     assert [s.verb for s in plan] == list(VERBS)
     assert [(s.to_obj, s.with_obj) for s in plan] == [
-        ("red", None), ("red", None), ("red", "red"), ("blue", "red"), ("blue", "red")]
+        ("red", None),
+        ("red", None),
+        ("red", "red"),
+        ("blue", "red"),
+        ("blue", "red"),
+    ]
 
 
 def _blocks():
     poses = {}
     for i, c in enumerate(COLOURS):
         yaw = 0.3 * i
-        poses[c] = BlockPose(np.array([0.35 + 0.08 * i, -0.1 + 0.05 * i, BLOCK_SIZE / 2]),
-                             np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]))
+        poses[c] = BlockPose(
+            np.array([0.35 + 0.08 * i, -0.1 + 0.05 * i, BLOCK_SIZE / 2]),
+            np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]),
+        )
     return poses
 
 
@@ -50,8 +66,9 @@ def test_true_pose_goals_geometry():
         assert quat_to_mat(np.array(g.quaternion))[:, 2] == pytest.approx([0, 0, -1], abs=1e-9)
     # the fingers close along a face normal of the block: yaw equal modulo 90 degrees
     gyaw = math.atan2(*quat_to_mat(np.array(goals[1].quaternion))[[1, 0], 0])
-    assert (gyaw - blocks["red"].yaw) % (math.pi / 2) == pytest.approx(0, abs=1e-9) or \
-        (gyaw - blocks["red"].yaw) % (math.pi / 2) == pytest.approx(math.pi / 2, abs=1e-9)
+    assert (gyaw - blocks["red"].yaw) % (math.pi / 2) == pytest.approx(0, abs=1e-9) or (gyaw - blocks["red"].yaw) % (
+        math.pi / 2
+    ) == pytest.approx(math.pi / 2, abs=1e-9)
 
 
 @pytest.mark.parametrize("dx, ok", [(0.014, True), (0.016, False)])

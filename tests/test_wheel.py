@@ -30,14 +30,31 @@ def wheel_venv(tmp_path_factory) -> Path:
 
     shutil.copytree(ROOT, src, ignore=ignore)
     dist = tmp_path_factory.mktemp("dist")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--no-index", "-w", str(dist), str(src)], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-w",
+            str(dist),
+            str(src),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     wheels = list(dist.glob("dreamplan-*.whl"))
     assert len(wheels) == 1
     venv = tmp_path_factory.mktemp("venv")
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    res = subprocess.run([str(venv / "bin" / "pip"), "install", "--quiet", str(wheels[0])],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        [str(venv / "bin" / "pip"), "install", "--quiet", str(wheels[0])], capture_output=True, text=True
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     return venv
 
@@ -49,27 +66,46 @@ def _env() -> dict[str, str]:
 
 def test_wheel_runs_the_oracle_and_the_main_command_outside_the_checkout(wheel_venv, tmp_path):
     exe = str(wheel_venv / "bin" / "dreamplan")
-    res = subprocess.run([exe, "run", "--goal", "red:blue", "--controller", "servo", "--json",
-                          "--out", str(tmp_path / "oracle")], cwd=tmp_path, env=_env(),
-                         capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [exe, "run", "--goal", "red:blue", "--controller", "servo", "--json", "--out", str(tmp_path / "oracle")],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["success"] is True
-    res = subprocess.run([exe, "run", "put red on blue", "--yes", "--json", "--out", str(tmp_path / "main")],
-                         cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [exe, "run", "put red on blue", "--yes", "--json", "--out", str(tmp_path / "main")],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     report = json.loads(res.stdout)
     assert report["success"] is True and report["goal"] == {"pick": "red", "place": "blue"}
 
 
 def test_wheel_loads_the_shipped_model_from_site_packages(wheel_venv, tmp_path):
-    code = ("import sys, dreamplan, dreamplan.training, dreamplan_controllers\n"
-            "from dreamplan.planner.planner import Planner\n"
-            "p = Planner.load()\n"
-            "print(p.root)\n"
-            "print(dreamplan.__file__)\n"
-            "print('torch' in sys.modules)\n")
-    res = subprocess.run([str(wheel_venv / "bin" / "python"), "-c", code], cwd=tmp_path, env=_env(),
-                         capture_output=True, text=True, timeout=300)
+    code = (
+        "import sys, dreamplan, dreamplan.training, dreamplan_controllers\n"
+        "from dreamplan.planner.planner import Planner\n"
+        "p = Planner.load()\n"
+        "print(p.root)\n"
+        "print(dreamplan.__file__)\n"
+        "print('torch' in sys.modules)\n"
+    )
+    res = subprocess.run(
+        [str(wheel_venv / "bin" / "python"), "-c", code],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     root, pkg, torch_loaded = res.stdout.split()
     assert Path(root).is_relative_to(wheel_venv) and Path(pkg).is_relative_to(wheel_venv)
@@ -86,13 +122,18 @@ def test_pyproject_lists_every_package_and_maps_plugins_and_models():
     """Packaging lives in pyproject.toml alone: every package directory is listed, the
     built-in controllers come from plugins/ and the shipped models from models/."""
     cfg = _pyproject()["tool"]["setuptools"]
-    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "dreamplan").rglob("__init__.py")
-             if "__pycache__" not in p.parts}
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for p in (ROOT / "dreamplan").rglob("__init__.py")
+        if "__pycache__" not in p.parts
+    }
     found |= {".".join(p.parent.relative_to(ROOT / "plugins").parts) for p in (ROOT / "plugins").rglob("__init__.py")}
     found.add("dreamplan_models")
     assert set(cfg["packages"]) == found, "add the new packages to [tool.setuptools] packages in pyproject.toml"
-    assert cfg["package-dir"] == {"dreamplan_controllers": "plugins/dreamplan_controllers",
-                                  "dreamplan_models": "models"}
+    assert cfg["package-dir"] == {
+        "dreamplan_controllers": "plugins/dreamplan_controllers",
+        "dreamplan_models": "models",
+    }
     assert not (ROOT / "setup.py").exists() and not (ROOT / "setup.cfg").exists()
 
 
@@ -104,8 +145,11 @@ def test_the_version_is_written_once():
 
 def test_the_wheel_holds_the_models_the_controllers_and_the_data_files(wheel_venv):
     site = next(wheel_venv.glob("lib/python*/site-packages"))
-    shipped = {p.relative_to(ROOT / "models").as_posix() for p in (ROOT / "models").rglob("*")
-               if p.is_file() and p.suffix in (".onnx", ".pt", ".json")}
+    shipped = {
+        p.relative_to(ROOT / "models").as_posix()
+        for p in (ROOT / "models").rglob("*")
+        if p.is_file() and p.suffix in (".onnx", ".pt", ".json")
+    }
     assert shipped and all((site / "dreamplan_models" / rel).is_file() for rel in shipped)
     assert (site / "dreamplan_controllers" / "rrt_connect.py").is_file()
     for rel in ("py.typed", "planner/verdict_calibration.json", "language/common_words.txt"):

@@ -23,10 +23,18 @@ OUT = Path(__file__).resolve().parents[1] / "dreamplan" / "language" / "common_w
 def main() -> None:
     from wordfreq import top_n_list, zipf_frequency
 
-    words = sorted({w for w in top_n_list("en", 60000)
-                    if w.isascii() and w.isalpha() and w == w.lower() and zipf_frequency(w, "en") >= MIN_ZIPF})
-    OUT.write_text(f"# common English words (wordfreq Zipf >= {MIN_ZIPF}), written by tools/common_words.py\n"
-                   + "\n".join(words) + "\n")
+    words = sorted(
+        {
+            w
+            for w in top_n_list("en", 60000)
+            if w.isascii() and w.isalpha() and w == w.lower() and zipf_frequency(w, "en") >= MIN_ZIPF
+        }
+    )
+    OUT.write_text(
+        f"# common English words (wordfreq Zipf >= {MIN_ZIPF}), written by tools/common_words.py\n"
+        + "\n".join(words)
+        + "\n"
+    )
     print(f"{len(words)} words -> {OUT}")
 
 

@@ -62,8 +62,10 @@ def collect(scenes: int) -> list[dict]:
         obs = sim.observe(planner.size)
         seen = seen_colours(obs, CameraModel.from_sim(sim))
         rng = np.random.default_rng([seed, 5])
-        texts = [("template", templated(goal, rng).text, (goal.pick, goal.place)),
-                 ("natural", natural(goal, rng, SceneFacts.from_sim(sim)).text, (goal.pick, goal.place))]
+        texts = [
+            ("template", templated(goal, rng).text, (goal.pick, goal.place)),
+            ("natural", natural(goal, rng, SceneFacts.from_sim(sim)).text, (goal.pick, goal.place)),
+        ]
         for k, fam in enumerate(VERDICT_FAMILIES):
             case = verdict_command(fam, goal, np.random.default_rng([seed, 11, k]))
             texts.append((fam, case.sentence.text, case.truth))
@@ -82,8 +84,18 @@ def collect(scenes: int) -> list[dict]:
                     pick_d, place_d = planner.imagine(obs, text, images=False).role_probabilities()
                 except InstructionError:
                     pass
-            rows.append({"seed": seed, "family": fam, "text": text, "options": options, "truth": list(truth),
-                         "pick_d": pick_d, "place_d": place_d, "parse": parse})
+            rows.append(
+                {
+                    "seed": seed,
+                    "family": fam,
+                    "text": text,
+                    "options": options,
+                    "truth": list(truth),
+                    "pick_d": pick_d,
+                    "place_d": place_d,
+                    "parse": parse,
+                }
+            )
     return rows
 
 
@@ -93,22 +105,36 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", type=int, default=400)
     ap.add_argument("--max-wrong", type=float, default=0.002, help="largest error rate of ok multi-reading verdicts")
-    ap.add_argument("--max-refused", type=float, default=0.01,
-                    help="share of the most permissive threshold's ok commands a more cautious one may refuse")
+    ap.add_argument(
+        "--max-refused",
+        type=float,
+        default=0.01,
+        help="share of the most permissive threshold's ok commands a more cautious one may refuse",
+    )
     ap.add_argument("--dry-run", action="store_true", help="print, do not write the JSON")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows = collect(args.scenes)
-    informative = [r for r in rows if r["pick_d"] and (set(r["parse"].pick.properties)
-                                                       | set(r["parse"].place.properties)) & POSITION_WORDS]
+    informative = [
+        r
+        for r in rows
+        if r["pick_d"] and (set(r["parse"].pick.properties) | set(r["parse"].place.properties)) & POSITION_WORDS
+    ]
 
     def probs(r: dict, t: float) -> np.ndarray:
         return reading_probabilities(r["parse"], r["options"], r["pick_d"], r["place_d"], t)
 
     nll = {}
     for t in TEMPERATURES:
-        nll[t] = float(np.mean([-math.log(max(probs(r, t)[r["options"].index(tuple(r["truth"]))], 1e-12))
-                                for r in informative])) if informative else 0.0
+        nll[t] = (
+            float(
+                np.mean(
+                    [-math.log(max(probs(r, t)[r["options"].index(tuple(r["truth"]))], 1e-12)) for r in informative]
+                )
+            )
+            if informative
+            else 0.0
+        )
     best = min(nll.values()) if informative else 0.0
     # ties (no validation error to learn from) go to the temperature nearest 1: the model as it is
     temperature = min((t for t in TEMPERATURES if nll[t] <= best + 1e-3), key=lambda t: abs(math.log(t)))
@@ -127,17 +153,21 @@ def main(argv: list[str] | None = None) -> int:
     most = max((table[tau]["ok"] for tau in good), default=0)
     # the most cautious threshold that still lets run all but at most --max-refused of the commands the
     # most permissive allowed one lets run (a single validation command must not decide between 0.7 and 0.99)
-    threshold = max((tau for tau in good if table[tau]["ok"] >= (1 - args.max_refused) * most),
-                    default=max(THRESHOLDS))
-    doc = {"temperature": temperature, "ok_threshold": threshold,
-           "command": "python tools/fit_verdict.py" + (f" --scenes {args.scenes}" if args.scenes != 400 else "")
-           + (f" --max-wrong {args.max_wrong}" if args.max_wrong != 0.002 else ""),
-           "seeds": "validation split: seeds < 10000 with seed % 10 == 1, the first " + str(args.scenes),
-           "multi_reading_commands": n, "informative_commands": len(informative),
-           "nll_by_temperature": {str(k): round(v, 4) for k, v in nll.items()},
-           "ok_and_wrong_by_threshold": {str(k): v for k, v in table.items()},
-           "families": {f: sum(r["family"] == f for r in rows) for f in dict.fromkeys(r["family"] for r in rows)},
-           "wall_s": round(time.perf_counter() - t0, 1)}
+    threshold = max((tau for tau in good if table[tau]["ok"] >= (1 - args.max_refused) * most), default=max(THRESHOLDS))
+    doc = {
+        "temperature": temperature,
+        "ok_threshold": threshold,
+        "command": "python tools/fit_verdict.py"
+        + (f" --scenes {args.scenes}" if args.scenes != 400 else "")
+        + (f" --max-wrong {args.max_wrong}" if args.max_wrong != 0.002 else ""),
+        "seeds": "validation split: seeds < 10000 with seed % 10 == 1, the first " + str(args.scenes),
+        "multi_reading_commands": n,
+        "informative_commands": len(informative),
+        "nll_by_temperature": {str(k): round(v, 4) for k, v in nll.items()},
+        "ok_and_wrong_by_threshold": {str(k): v for k, v in table.items()},
+        "families": {f: sum(r["family"] == f for r in rows) for f in dict.fromkeys(r["family"] for r in rows)},
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
     print(json.dumps(doc, indent=2))
     if not args.dry_run:
         Path(CALIBRATION_FILE).write_text(json.dumps(doc, indent=2) + "\n")

@@ -69,7 +69,8 @@ def _probe(address: str) -> None:
     except OSError as exc:
         raise DreamplanError(
             f"cannot reach a Ray cluster at {address} ({exc.strerror or exc}); start one with `ray start --head` "
-            "on the head node, or leave out --address to run on a local Ray") from None
+            "on the head node, or leave out --address to run on a local Ray"
+        ) from None
 
 
 class RayBackend(Backend):
@@ -159,7 +160,8 @@ class RayBackend(Backend):
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
             raise DreamplanError(
                 f"job {index} failed on Ray ({type(exc).__name__}: {first}) after {self.max_retries} retries; "
-                "finished work is safe: rerun the same command to continue") from None
+                "finished work is safe: rerun the same command to continue"
+            ) from None
 
     def close(self) -> None:
         if self._owned and self._ray.is_initialized():

@@ -16,10 +16,27 @@ import typer
 from dreamplan.errors import DreamplanError
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
 
-__all__ = ["app", "handle_errors", "print_json", "stderr_is_terminal", "err", "output_file", "wrote",
-           "CONTROLLER_OPTION", "STEP_TIMEOUT", "run_exit_code", "flag", "reflowed", "reflow_help",
-           "MAX_SEED", "MAX_EPISODES", "MAX_WORKERS", "MAX_STEP_TIMEOUT_S", "check_range",
-           "check_step_timeout"]
+__all__ = [
+    "app",
+    "handle_errors",
+    "print_json",
+    "stderr_is_terminal",
+    "err",
+    "output_file",
+    "wrote",
+    "CONTROLLER_OPTION",
+    "STEP_TIMEOUT",
+    "run_exit_code",
+    "flag",
+    "reflowed",
+    "reflow_help",
+    "MAX_SEED",
+    "MAX_EPISODES",
+    "MAX_WORKERS",
+    "MAX_STEP_TIMEOUT_S",
+    "check_range",
+    "check_step_timeout",
+]
 
 app = typer.Typer(
     name="dreamplan",
@@ -32,12 +49,18 @@ app = typer.Typer(
 F = TypeVar("F", bound=Callable[..., Any])
 
 CONTROLLER_OPTION = typer.Option(
-    None, "--controller-option", metavar="KEY=VALUE",
+    None,
+    "--controller-option",
+    metavar="KEY=VALUE",
     help="A setting of the controller's constructor, e.g. time_limit_s=5; repeatable. Values are read as "
-         "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.")
+    "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.",
+)
 STEP_TIMEOUT = typer.Option(
-    DEFAULT_STEP_TIMEOUT_S, "--step-timeout", metavar="SECONDS",
-    help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).")
+    DEFAULT_STEP_TIMEOUT_S,
+    "--step-timeout",
+    metavar="SECONDS",
+    help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).",
+)
 
 
 MAX_SEED = 2**31 - 1  #: the largest scene seed a command takes
@@ -46,8 +69,7 @@ MAX_WORKERS = 256  #: the most worker processes a command starts
 MAX_STEP_TIMEOUT_S = 86_400.0  #: the longest --step-timeout [s] (one day)
 
 
-def check_range(option: str, value: Any, low: float | None = None, high: float | None = None,
-                why: str = "") -> Any:
+def check_range(option: str, value: Any, low: float | None = None, high: float | None = None, why: str = "") -> Any:
     """``value`` (of command-line ``option``) if it is a finite number from ``low`` to
     ``high`` (inclusive; None: unbounded); else a :class:`DreamplanError` naming the
     option, the valid range (``why``: what bounds it) and the value given. None
@@ -71,8 +93,10 @@ def check_step_timeout(value: float) -> float:
     """``--step-timeout`` if it is a positive number of seconds, at most a day; else a
     :class:`DreamplanError` saying so."""
     if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= MAX_STEP_TIMEOUT_S):
-        raise DreamplanError(f"--step-timeout must be a positive number of seconds, at most "
-                             f"{_num(MAX_STEP_TIMEOUT_S)} (a day), got {value!r}")
+        raise DreamplanError(
+            f"--step-timeout must be a positive number of seconds, at most "
+            f"{_num(MAX_STEP_TIMEOUT_S)} (a day), got {value!r}"
+        )
     return value
 
 
@@ -165,8 +189,9 @@ def output_file(path: Path, force: bool) -> Path:
         return path
     kind = kind_of(path)
     if kind is not None and kind != "a regular file":
-        raise OutputError(f"refusing to write {path}: it is {kind}; give the path of a regular file, "
-                          "or -o - to write to stdout")
+        raise OutputError(
+            f"refusing to write {path}: it is {kind}; give the path of a regular file, or -o - to write to stdout"
+        )
     if kind is not None and not force:
         raise OutputError(f"{path} already exists; choose another -o or pass --force to overwrite it")
     if not path.parent.is_dir():

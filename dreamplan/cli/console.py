@@ -69,5 +69,6 @@ def console(stderr: bool = False) -> "Console":
         tty = False
     if tty:
         return Console(stderr=stderr)
-    return Console(stderr=stderr, width=NOT_A_TERMINAL_WIDTH, soft_wrap=True, no_color=True,
-                   highlight=False, emoji=False)
+    return Console(
+        stderr=stderr, width=NOT_A_TERMINAL_WIDTH, soft_wrap=True, no_color=True, highlight=False, emoji=False
+    )

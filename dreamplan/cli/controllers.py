@@ -9,9 +9,7 @@ from dreamplan.cli._common import app, err, flag, handle_errors, print_json
 
 @app.command("controllers")
 @handle_errors
-def controllers_cmd(
-    as_json: bool = flag("--json", help="Print a JSON list on stdout."),
-) -> None:
+def controllers_cmd(as_json: bool = flag("--json", help="Print a JSON list on stdout.")) -> None:
     """List the registered controllers (name, package, description, options).
 
     A plugin that fails to load, or a name registered by more than one package, is
@@ -22,9 +20,15 @@ def controllers_cmd(
     known = entries()
     loaded, errors = load_all()
     rows = [
-        {"name": n, "package": known[n].package, "entry_point": known[n].value, "description": c.description,
-         "options": {k: v if isinstance(v, (bool, int, float, str, type(None))) else repr(v)
-                     for k, v in options(c).items()}}
+        {
+            "name": n,
+            "package": known[n].package,
+            "entry_point": known[n].value,
+            "description": c.description,
+            "options": {
+                k: v if isinstance(v, (bool, int, float, str, type(None))) else repr(v) for k, v in options(c).items()
+            },
+        }
         for n, c in loaded.items()
     ]
     if as_json:
@@ -37,12 +41,20 @@ def controllers_cmd(
         for col in ("name", "package", "description", "options"):
             table.add_column(col, overflow="fold")
         for r in rows:
-            table.add_row(shown(r["name"]), shown(r["package"]), shown(r["description"]),
-                          shown(", ".join(f"{k}={v}" for k, v in r["options"].items())))
+            table.add_row(
+                shown(r["name"]),
+                shown(r["package"]),
+                shown(r["description"]),
+                shown(", ".join(f"{k}={v}" for k, v in r["options"].items())),
+            )
         for e in known.values():
             if e.clashes:
-                table.add_row(shown(e.name), shown(" + ".join([e.package, *(c.split(" (")[0] for c in e.clashes)])),
-                              "unusable: registered by more than one package", "")
+                table.add_row(
+                    shown(e.name),
+                    shown(" + ".join([e.package, *(c.split(" (")[0] for c in e.clashes)])),
+                    "unusable: registered by more than one package",
+                    "",
+                )
         console().print(table)
     for e in errors:
         err(str(e))

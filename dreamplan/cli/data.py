@@ -9,8 +9,19 @@ import typer
 
 from dreamplan.cli.console import visible
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, MAX_EPISODES, MAX_WORKERS, STEP_TIMEOUT, app, check_range, check_step_timeout, flag,
-    handle_errors, output_file, print_json, stderr_is_terminal, wrote,
+    CONTROLLER_OPTION,
+    MAX_EPISODES,
+    MAX_WORKERS,
+    STEP_TIMEOUT,
+    app,
+    check_range,
+    check_step_timeout,
+    flag,
+    handle_errors,
+    output_file,
+    print_json,
+    stderr_is_terminal,
+    wrote,
 )
 from dreamplan.cli.robots import ROBOT_OPTION
 
@@ -30,17 +41,31 @@ def collect_cmd(
     seed: int = typer.Option(0, "--seed", help="Scene seed of episode 0; episode i uses seed + i (< 10000)."),
     noise: float = typer.Option(1.25, "--noise", help="Expert noise (0: exact true goals)."),
     shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
-    looks: str = typer.Option("mixed", "--looks", help="Scene appearance: default (as always), random (drawn from "
-                                                     "the training envelope, docs/scene.md), or mixed (a quarter "
-                                                     "default, the rest random)."),
-    tasks: str = typer.Option("single", "--tasks", help="What episodes ask for: single (one placement, every "
-                                                      "block on the table) or sequences (1 to 3 placements, a "
-                                                      "third of the scenes starting with a tower; docs/data.md)."),
+    looks: str = typer.Option(
+        "mixed",
+        "--looks",
+        help="Scene appearance: default (as always), random (drawn from "
+        "the training envelope, docs/scene.md), or mixed (a quarter "
+        "default, the rest random).",
+    ),
+    tasks: str = typer.Option(
+        "single",
+        "--tasks",
+        help="What episodes ask for: single (one placement, every "
+        "block on the table) or sequences (1 to 3 placements, a "
+        "third of the scenes starting with a tower; docs/data.md).",
+    ),
     as_json: bool = flag("--json", help="Print a JSON summary on stdout, nothing else."),
-    backend: str = typer.Option("local", "--backend", help="Where episodes run: local (processes on this "
-                                                           "machine) or ray (needs the ray extra, docs/cluster.md)."),
-    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join (HOST:PORT of its head, "
-                                                                  "or auto); default: a local Ray with --workers CPUs."),
+    backend: str = typer.Option(
+        "local",
+        "--backend",
+        help="Where episodes run: local (processes on this machine) or ray (needs the ray extra, docs/cluster.md).",
+    ),
+    address: Optional[str] = typer.Option(
+        None,
+        "--address",
+        help="Ray cluster to join (HOST:PORT of its head, or auto); default: a local Ray with --workers CPUs.",
+    ),
     robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
@@ -49,20 +74,40 @@ def collect_cmd(
     from dreamplan.tasks import EVAL_SEED_START
 
     check_range("--seed", seed, 0, EVAL_SEED_START - 1, f"seeds from {EVAL_SEED_START} are reserved for evaluation")
-    check_range("--episodes", episodes, 1, min(MAX_EPISODES, EVAL_SEED_START - max(seed, 0)),
-                f"episode i uses scene seed {seed} + i; seeds from {EVAL_SEED_START} are reserved for evaluation")
+    check_range(
+        "--episodes",
+        episodes,
+        1,
+        min(MAX_EPISODES, EVAL_SEED_START - max(seed, 0)),
+        f"episode i uses scene seed {seed} + i; seeds from {EVAL_SEED_START} are reserved for evaluation",
+    )
     check_range("--workers", workers, 1, MAX_WORKERS)
     check_range("--noise", noise, 0, 10, "sigma = noise x 6 mm per axis")
     check_range("--shard-size", shard_size, 1, MAX_EPISODES)
     check_step_timeout(step_timeout)
-    cfg = CollectConfig(episodes=episodes, seed=seed, controller=controller, noise=noise, shard_size=shard_size,
-                        controller_options=parse_options(controller_option), step_timeout_s=step_timeout,
-                        looks=looks, tasks=tasks, robot=robot)
+    cfg = CollectConfig(
+        episodes=episodes,
+        seed=seed,
+        controller=controller,
+        noise=noise,
+        shard_size=shard_size,
+        controller_options=parse_options(controller_option),
+        step_timeout_s=step_timeout,
+        looks=looks,
+        tasks=tasks,
+        robot=robot,
+    )
     if not as_json and stderr_is_terminal():
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        with Progress(TextColumn("collect"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
-                      TimeRemainingColumn(), transient=True) as progress:
+        with Progress(
+            TextColumn("collect"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.description}"),
+            TimeRemainingColumn(),
+            transient=True,
+        ) as progress:
             task = progress.add_task("", total=episodes)
             ok = [0]
 
@@ -74,16 +119,24 @@ def collect_cmd(
     else:
         man = collect(cfg, out, workers=workers, backend=backend, address=address)
     c = man["counts"]
-    summary = {"out": str(out), "complete": man["complete"], **c,
-               "success_rate": round(c["successes"] / max(c["episodes"], 1), 4),
-               "shards": len(man["shards"]), "resumed_with_episodes": man["resumed_with_episodes"],
-               "wall_s": man["collect_wall_s_last_run"], "command": man["command"]}
+    summary = {
+        "out": str(out),
+        "complete": man["complete"],
+        **c,
+        "success_rate": round(c["successes"] / max(c["episodes"], 1), 4),
+        "shards": len(man["shards"]),
+        "resumed_with_episodes": man["resumed_with_episodes"],
+        "wall_s": man["collect_wall_s_last_run"],
+        "command": man["command"],
+    }
     if as_json:
         print_json(summary)
     else:
-        typer.echo(f"{visible(str(out))}: {c['episodes']} episodes ({c['successes']} successful, "
-                   f"{100 * summary['success_rate']:.1f} %), {c['frames']} recorded steps, "
-                   f"{len(man['shards'])} shards, {summary['wall_s']:.0f} s")
+        typer.echo(
+            f"{visible(str(out))}: {c['episodes']} episodes ({c['successes']} successful, "
+            f"{100 * summary['success_rate']:.1f} %), {c['frames']} recorded steps, "
+            f"{len(man['shards'])} shards, {summary['wall_s']:.0f} s"
+        )
 
 
 @data_app.command("stats")
@@ -110,10 +163,13 @@ def stats_cmd(
         t.add_column(s, justify="right", overflow="fold")
     cols = [st["total"]] + [st["splits"][s] for s in SPLITS]
     for label, fn in [
-        ("episodes", lambda d: d["episodes"]), ("successes", lambda d: d["successes"]),
+        ("episodes", lambda d: d["episodes"]),
+        ("successes", lambda d: d["successes"]),
         ("success rate", lambda d: f"{100 * d['success_rate']:.1f} %" if d["success_rate"] is not None else "-"),
-        ("steps", lambda d: d["steps"]), ("commands", lambda d: d["commands"]),
-        ("held-out commands", lambda d: d["held_out_commands"]), ("vocabulary", lambda d: d["vocabulary_size"]),
+        ("steps", lambda d: d["steps"]),
+        ("commands", lambda d: d["commands"]),
+        ("held-out commands", lambda d: d["held_out_commands"]),
+        ("vocabulary", lambda d: d["vocabulary_size"]),
         ("length median / max", lambda d: f"{d['sentence_length']['median']:g} / {d['sentence_length']['max']}"),
     ]:
         t.add_row(label, *(str(fn(d)) for d in cols))
@@ -123,12 +179,20 @@ def stats_cmd(
     for k in keys:
         t.add_row(shown(k), *(str(d["families"].get(k, d["rules"].get(k, 0))) for d in cols))
     con.print(t)
-    con.print("sentence lengths (words): " + ", ".join(
-        f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items()))
+    con.print(
+        "sentence lengths (words): "
+        + ", ".join(f"{k}: {v}" for k, v in st["total"]["sentence_length"]["histogram"].items())
+    )
     con.print(f"test words never seen in train/val: {shown(', '.join(st['test_words_unseen_in_train_val']) or 'none')}")
     lk = st["looks"]
-    lt = Table(title=shown(f"looks ({lk['mode']}): " + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
-               + "; table surfaces: " + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items())))
+    lt = Table(
+        title=shown(
+            f"looks ({lk['mode']}): "
+            + ", ".join(f"{k} {v}" for k, v in lk["kinds"].items())
+            + "; table surfaces: "
+            + ", ".join(f"{k} {v}" for k, v in lk["table_textures"].items())
+        )
+    )
     for col in ("parameter", "min", "max", "training envelope"):
         lt.add_column(col, justify="left" if col == "parameter" else "right", overflow="fold")
     for name, d in lk["parameters"].items():
@@ -163,8 +227,10 @@ def show_cmd(
         said = caption(VERBS[v], OBJECTS[to], OBJECTS[w] if OBJECTS[w] != "none" else None)
         captions.append(f"next: {said}\nt={arr['time'][i]:.2f}s")
     sheet = contact_sheet([arr["rgb"][i] for i in keys], captions, scale=2)
-    lines = [f"episode {episode}, seed {meta['seed']} ({meta['split']}): put {meta['goal']['pick']} on "
-             f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"]
+    lines = [
+        f"episode {episode}, seed {meta['seed']} ({meta['split']}): put {meta['goal']['pick']} on "
+        f"{meta['goal']['place']}, {'success' if meta['success'] else 'failed'}"
+    ]
     lines += [f"[{c['family']}{', held-out' if c['held_out'] else ''}] {c['text']}" for c in meta["commands"]]
     save_png(output, _with_footer(sheet, lines))
     wrote(output)

@@ -8,37 +8,66 @@ from typing import List, Optional
 import typer
 
 from dreamplan.cli.console import visible
-from dreamplan.cli._common import MAX_SEED, MAX_WORKERS, app, check_range, flag, handle_errors, print_json, \
-    stderr_is_terminal
+from dreamplan.cli._common import (
+    MAX_SEED,
+    MAX_WORKERS,
+    app,
+    check_range,
+    flag,
+    handle_errors,
+    print_json,
+    stderr_is_terminal,
+)
 
 
 @app.command("train")
 @handle_errors
 def train_cmd(
-    data: List[Path] = typer.Option(..., "--data", help="Dataset directory made by dreamplan collect; give it "
-                                                        "more than once to train on several (their seeds must not "
-                                                        "overlap)."),
+    data: List[Path] = typer.Option(
+        ...,
+        "--data",
+        help="Dataset directory made by dreamplan collect; give it "
+        "more than once to train on several (their seeds must not "
+        "overlap).",
+    ),
     out: Path = typer.Option(..., "--out", help="Run directory (new, or one to resume)."),
     stage1_epochs: Optional[int] = typer.Option(None, "--stage1-epochs", help="Override the default."),
     stage2_epochs: Optional[int] = typer.Option(None, "--stage2-epochs", help="Override the default."),
     epoch_samples: Optional[int] = typer.Option(None, "--epoch-samples", help="Frames per epoch."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
-    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Training processes, each on its share of "
-                                                                        "every batch (default 2; must divide the "
-                                                                        "batch; docs/model.md)."),
-    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="CPU threads per training process "
-                                                                        "(default 1: a resumed run is bitwise "
-                                                                        "identical; above 1 needs --workers 1)."),
-    backend: str = typer.Option("local", "--backend", help="Where the training processes run: local (processes "
-                                                            "forked here) or ray (Ray Train; docs/cluster.md)."),
-    address: Optional[str] = typer.Option(None, "--address", help="With --backend ray: HOST:PORT of a Ray "
-                                                                  "cluster's head (or auto); default: a local Ray."),
+    workers: Optional[int] = typer.Option(
+        None,
+        "--workers",
+        min=1,
+        help="Training processes, each on its share of every batch (default 2; must divide the batch; docs/model.md).",
+    ),
+    threads: Optional[int] = typer.Option(
+        None,
+        "--threads",
+        min=1,
+        help="CPU threads per training process "
+        "(default 1: a resumed run is bitwise "
+        "identical; above 1 needs --workers 1).",
+    ),
+    backend: str = typer.Option(
+        "local",
+        "--backend",
+        help="Where the training processes run: local (processes forked here) or ray (Ray Train; docs/cluster.md).",
+    ),
+    address: Optional[str] = typer.Option(
+        None, "--address", help="With --backend ray: HOST:PORT of a Ray cluster's head (or auto); default: a local Ray."
+    ),
     as_json: bool = flag("--json", help="Quiet; print the final metrics as JSON."),
 ) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
-    for name, v, lo, hi in (("--stage1-epochs", stage1_epochs, 0, 10_000), ("--stage2-epochs", stage2_epochs, 0, 10_000),
-                            ("--epoch-samples", epoch_samples, 1, 10**9), ("--seed", seed, 0, MAX_SEED),
-                            ("--workers", workers, 1, MAX_WORKERS), ("--threads", threads, 1, MAX_WORKERS)):
+    for name, v, lo, hi in (
+        ("--stage1-epochs", stage1_epochs, 0, 10_000),
+        ("--stage2-epochs", stage2_epochs, 0, 10_000),
+        ("--epoch-samples", epoch_samples, 1, 10**9),
+        ("--seed", seed, 0, MAX_SEED),
+        ("--workers", workers, 1, MAX_WORKERS),
+        ("--threads", threads, 1, MAX_WORKERS),
+    ):
         check_range(name, v, lo, hi)
     from dreamplan._deps import require
     from dreamplan.backends import BACKENDS
@@ -52,8 +81,13 @@ def train_cmd(
     from dreamplan.training.train import TrainConfig, train
 
     tc = TrainConfig(seed=seed)
-    for name, v in (("stage1_epochs", stage1_epochs), ("stage2_epochs", stage2_epochs),
-                    ("epoch_samples", epoch_samples), ("threads", threads), ("workers", workers)):
+    for name, v in (
+        ("stage1_epochs", stage1_epochs),
+        ("stage2_epochs", stage2_epochs),
+        ("epoch_samples", epoch_samples),
+        ("threads", threads),
+        ("workers", workers),
+    ):
         if v is not None:
             setattr(tc, name, v)
     if backend == "ray":
@@ -72,9 +106,12 @@ def train_cmd(
                 if "epoch_done" in ev:
                     con.print(ev["epoch_done"])
                 else:
-                    progress.update(task, total=ev["steps"], completed=ev["step"],
-                                    description=f"epoch {ev['epoch']}/{ev['epochs']} stage {ev['stage']} "
-                                                f"loss {ev['loss']:.3f}")
+                    progress.update(
+                        task,
+                        total=ev["steps"],
+                        completed=ev["step"],
+                        description=f"epoch {ev['epoch']}/{ev['epochs']} stage {ev['stage']} loss {ev['loss']:.3f}",
+                    )
 
             metrics = train(list(data), out, tc, on_progress=on_progress)
     else:
@@ -83,17 +120,24 @@ def train_cmd(
         print_json({k: v for k, v in metrics.items() if k != "log"})
     else:
         sg = metrics["subgoal_accuracy"]
-        typer.echo(f"done: {visible(str(out))}; test subgoal accuracy h=1: " + ", ".join(
-            f"{k} {100 * v['by_horizon'][0]['tuple']:.1f} %" for k, v in sg.items()))
-        typer.echo("actor error with true subgoals (cm): " + ", ".join(
-            f"{k} {v['mean_cm']:.2f}" for k, v in metrics["actor_error_true_subgoals"].items()))
+        typer.echo(
+            f"done: {visible(str(out))}; test subgoal accuracy h=1: "
+            + ", ".join(f"{k} {100 * v['by_horizon'][0]['tuple']:.1f} %" for k, v in sg.items())
+        )
+        typer.echo(
+            "actor error with true subgoals (cm): "
+            + ", ".join(f"{k} {v['mean_cm']:.2f}" for k, v in metrics["actor_error_true_subgoals"].items())
+        )
 
 
 @app.command("export")
 @handle_errors
 def export_cmd(
-    run_dir: Path = typer.Argument(..., help="Run directory made by dreamplan train, or a model directory "
-                                   "(any format) to export again from its own dreamcell.pt."),
+    run_dir: Path = typer.Argument(
+        ...,
+        help="Run directory made by dreamplan train, or a model directory "
+        "(any format) to export again from its own dreamcell.pt.",
+    ),
     out: Path = typer.Option(..., "--out", help="Model directory to write, e.g. models/dreamcell."),
     force: bool = flag("--force", help="Replace the model files in a non-empty --out."),
     as_json: bool = flag("--json", help="Print the manifest as JSON."),
@@ -116,5 +160,7 @@ def export_cmd(
     if as_json:
         print_json(man)
     else:
-        typer.echo(f"wrote {visible(str(out))}: {', '.join(man['files'])}; parity max abs diff "
-                   f"{max(man['parity']['max_abs_diff'].values()):.2e}, greedy plans identical")
+        typer.echo(
+            f"wrote {visible(str(out))}: {', '.join(man['files'])}; parity max abs diff "
+            f"{max(man['parity']['max_abs_diff'].values()):.2e}, greedy plans identical"
+        )

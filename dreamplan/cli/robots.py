@@ -9,21 +9,23 @@ from dreamplan.cli._common import app, err, flag, handle_errors, print_json
 __all__ = ["ROBOT_OPTION", "robots_app"]
 
 #: ``--robot``, shared by every command that builds a scene
-ROBOT_OPTION = typer.Option(None, "--robot", help="The robot: a registered name (see: dreamplan robots; default "
-                                                  "capsule-arm, or the one a --scene file names) or a robot.toml "
-                                                  "(docs/robots.md).")
+ROBOT_OPTION = typer.Option(
+    None,
+    "--robot",
+    help="The robot: a registered name (see: dreamplan robots; default "
+    "capsule-arm, or the one a --scene file names) or a robot.toml "
+    "(docs/robots.md).",
+)
 
-robots_app = typer.Typer(help="List the registered robots (no subcommand), or check a described robot.",
-                         invoke_without_command=True)
+robots_app = typer.Typer(
+    help="List the registered robots (no subcommand), or check a described robot.", invoke_without_command=True
+)
 app.add_typer(robots_app, name="robots")
 
 
 @robots_app.callback()
 @handle_errors
-def robots_cmd(
-    ctx: typer.Context,
-    as_json: bool = flag("--json", help="Print a JSON list on stdout."),
-) -> None:
+def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a JSON list on stdout.")) -> None:
     """List the registered robots (name, package, description, joints); the default is
     capsule-arm. A robot that fails to load is named on stderr (exit 2); the others are
     listed and stay usable."""
@@ -33,9 +35,18 @@ def robots_cmd(
 
     known = entries()
     loaded, errors = load_all()
-    rows = [{"name": n, "default": n == DEFAULT_ROBOT, "package": known[n].package, "entry_point": known[n].value,
-             "description": d.description, "arm_joints": list(d.arm_joints), "gripper_stroke_m": d.gripper.stroke_m}
-            for n, d in loaded.items()]
+    rows = [
+        {
+            "name": n,
+            "default": n == DEFAULT_ROBOT,
+            "package": known[n].package,
+            "entry_point": known[n].value,
+            "description": d.description,
+            "arm_joints": list(d.arm_joints),
+            "gripper_stroke_m": d.gripper.stroke_m,
+        }
+        for n, d in loaded.items()
+    ]
     if as_json:
         print_json(rows)
     else:
@@ -47,8 +58,12 @@ def robots_cmd(
         for col in ("name", "package", "description", "joints"):
             table.add_column(col)
         for r in rows:
-            table.add_row(shown(r["name"]) + (" (default)" if r["default"] else ""), shown(r["package"]),
-                          shown(r["description"]), str(len(r["arm_joints"])))
+            table.add_row(
+                shown(r["name"]) + (" (default)" if r["default"] else ""),
+                shown(r["package"]),
+                shown(r["description"]),
+                str(len(r["arm_joints"])),
+            )
         console().print(table)
     for e in errors:
         err(str(e))

@@ -12,8 +12,17 @@ from dreamplan.api import check_instruction
 from dreamplan.errors import DreamplanError
 from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 from dreamplan.cli._common import (
-    CONTROLLER_OPTION, MAX_SEED, STEP_TIMEOUT, app, check_range, check_step_timeout, flag, handle_errors, print_json,
-    run_exit_code, stderr_is_terminal,
+    CONTROLLER_OPTION,
+    MAX_SEED,
+    STEP_TIMEOUT,
+    app,
+    check_range,
+    check_step_timeout,
+    flag,
+    handle_errors,
+    print_json,
+    run_exit_code,
+    stderr_is_terminal,
 )
 from dreamplan.cli.robots import ROBOT_OPTION
 
@@ -23,39 +32,51 @@ _MODEL = typer.Option(None, "--model", help="Model directory (default: the shipp
 _OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
 _FORCE = flag("--force", help="Overwrite an earlier run's files in --out.")
 _VIDEO = flag("--video", help="Also write the episode as an animated GIF (episode.gif).")
-_SETTLE = flag("--settle", help="Let physics settle the scene (1 s, arm still) before checking "
-                                "and using it.")
+_SETTLE = flag("--settle", help="Let physics settle the scene (1 s, arm still) before checking and using it.")
 
 
 @app.command("run")
 @handle_errors
 def run_cmd(
     instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
-    goal: Optional[str] = typer.Option(None, "--goal", help="PICK:PLACE, e.g. red:blue, or several in order "
-                                                            "(red:blue,green:red): execute the true plan without "
-                                                            "a model (oracle)."),
+    goal: Optional[str] = typer.Option(
+        None,
+        "--goal",
+        help="PICK:PLACE, e.g. red:blue, or several in order "
+        "(red:blue,green:red): execute the true plan without "
+        "a model (oracle).",
+    ),
     seed: Optional[int] = _SEED,
     scene: Optional[Path] = _SCENE,
     model: Optional[Path] = _MODEL,
-    controller: str = typer.Option(DEFAULT_CONTROLLER, "--controller", help="Registered controller (see: dreamplan controllers)."),
+    controller: str = typer.Option(
+        DEFAULT_CONTROLLER, "--controller", help="Registered controller (see: dreamplan controllers)."
+    ),
     controller_option: Optional[List[str]] = CONTROLLER_OPTION,
     step_timeout: float = STEP_TIMEOUT,
     out: Optional[Path] = _OUT,
     force: bool = _FORCE,
     settle: bool = _SETTLE,
-    yes: bool = flag("--yes", "-y", help="Execute an ok plan without asking for confirmation "
-                                         "(never a plan whose verdict is not ok)."),
-    choose: Optional[int] = typer.Option(None, "--choose", metavar="K", help="Execute alternative K (1-based) of "
-                                                                             "the verdict, e.g. of an ambiguous "
-                                                                             "instruction."),
+    yes: bool = flag(
+        "--yes", "-y", help="Execute an ok plan without asking for confirmation (never a plan whose verdict is not ok)."
+    ),
+    choose: Optional[int] = typer.Option(
+        None,
+        "--choose",
+        metavar="K",
+        help="Execute alternative K (1-based) of the verdict, e.g. of an ambiguous instruction.",
+    ),
     as_json: bool = flag("--json", help="Print the report as JSON on stdout, nothing else."),
     video: bool = _VIDEO,
-    fault: Optional[List[str]] = typer.Option(None, "--fault", help="Inject a fault into the simulation: drop, "
-                                                                    "miss, moved-target or slip (repeatable)."),
-    no_replan: bool = flag("--no-replan", help="Do not re-plan after a failed step (the "
-                                               "published, open-loop behaviour)."),
-    max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Attempts at the plan, re-plans "
-                                                                             f"included (default {DEFAULT_ATTEMPTS})."),
+    fault: Optional[List[str]] = typer.Option(
+        None, "--fault", help="Inject a fault into the simulation: drop, miss, moved-target or slip (repeatable)."
+    ),
+    no_replan: bool = flag(
+        "--no-replan", help="Do not re-plan after a failed step (the published, open-loop behaviour)."
+    ),
+    max_attempts: Optional[int] = typer.Option(
+        None, "--max-attempts", help=f"Attempts at the plan, re-plans included (default {DEFAULT_ATTEMPTS})."
+    ),
     robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Plan from an INSTRUCTION with the DreamCell and execute it, or the true plan for --goal.
@@ -84,8 +105,10 @@ def run_cmd(
     check_range("--max-attempts", max_attempts, None, 100)  # below 1: the pipeline's own message
 
     if instruction is None and goal is None:
-        raise DreamplanError('say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
-                             "(the true plan, no model)")
+        raise DreamplanError(
+            'say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
+            "(the true plan, no model)"
+        )
     if instruction is not None:
         check_instruction(instruction, "run")
     if instruction is not None and goal is not None:
@@ -93,11 +116,15 @@ def run_cmd(
     if goal is not None and choose is not None:
         raise DreamplanError("--choose picks an alternative reading of an instruction; --goal has none")
     if goal is not None and (fault or no_replan or max_attempts is not None):
-        raise DreamplanError("--fault, --no-replan and --max-attempts apply to instruction runs; the oracle "
-                             "(--goal) has no planner to recover with")
+        raise DreamplanError(
+            "--fault, --no-replan and --max-attempts apply to instruction runs; the oracle "
+            "(--goal) has no planner to recover with"
+        )
     if no_replan and max_attempts is not None:
-        raise DreamplanError("--max-attempts has no effect with --no-replan (a run without re-planning makes one "
-                             "attempt); drop one of them")
+        raise DreamplanError(
+            "--max-attempts has no effect with --no-replan (a run without re-planning makes one "
+            "attempt); drop one of them"
+        )
     progress = on_step = on_attempt = None
     if not as_json and stderr_is_terminal():
         from rich.progress import Progress
@@ -109,6 +136,7 @@ def run_cmd(
             progress.update(task, advance=1, description=f"step {i + 1} {outcome.subgoal}")
 
     if not as_json:
+
         def on_attempt(attempt, nxt):  # noqa: ANN001
             _attempt_note(attempt, nxt, progress)
             if progress is not None and nxt is not None:
@@ -119,6 +147,7 @@ def run_cmd(
     terminal = sys.stdin.isatty()
     err = as_json or not sys.stdout.isatty()
     if instruction is not None and not yes and terminal and choose is None:
+
         def confirm(doc, out_dir):  # noqa: ANN001
             _plan_table(doc, out_dir, err=err)
             try:
@@ -127,22 +156,50 @@ def run_cmd(
                 return False
 
     if instruction is not None and terminal and choose is None and not yes:
+
         def clarify(doc, out_dir):  # noqa: ANN001
             return _ask(doc, out_dir, err=err)
 
     def go():
         if goal is not None:
-            return run_oracle(parse_task(goal), seed=seed, scene=scene, out=out,
-                              options=RunOptions(controller=controller, controller_options=options,
-                                                 step_timeout_s=step_timeout, video=video, settle=settle, force=force,
-                                                 robot=robot),
-                              hooks=RunHooks(on_step=on_step))
-        run = RunOptions(controller=controller, controller_options=options, step_timeout_s=step_timeout,
-                         faults=tuple(fault or ()), replan=not no_replan,
-                         max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts, choose=choose,
-                         video=video, settle=settle, force=force, robot=robot)
-        return run_instruction(instruction, seed=seed, scene=scene, model=model, out=out, options=run,
-                               hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify))
+            return run_oracle(
+                parse_task(goal),
+                seed=seed,
+                scene=scene,
+                out=out,
+                options=RunOptions(
+                    controller=controller,
+                    controller_options=options,
+                    step_timeout_s=step_timeout,
+                    video=video,
+                    settle=settle,
+                    force=force,
+                    robot=robot,
+                ),
+                hooks=RunHooks(on_step=on_step),
+            )
+        run = RunOptions(
+            controller=controller,
+            controller_options=options,
+            step_timeout_s=step_timeout,
+            faults=tuple(fault or ()),
+            replan=not no_replan,
+            max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts,
+            choose=choose,
+            video=video,
+            settle=settle,
+            force=force,
+            robot=robot,
+        )
+        return run_instruction(
+            instruction,
+            seed=seed,
+            scene=scene,
+            model=model,
+            out=out,
+            options=run,
+            hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify),
+        )
 
     if progress is not None and confirm is None and clarify is None:
         with progress:
@@ -158,12 +215,21 @@ def run_cmd(
     elif report.get("declined"):
         from dreamplan.cli.console import console, shown
 
-        console().print(f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {shown(out_dir / 'report.json')})")
+        console().print(
+            f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {shown(out_dir / 'report.json')})"
+        )
     else:
         if instruction is not None and confirm is None and report.get("imagined_plan"):
-            _plan_table({"plan": report["imagined_plan"], "instruction": instruction,
-                         "images": report["imagined_images"], "verdict": report.get("verdict"),
-                         "chosen": report.get("chosen_alternative")}, out_dir)
+            _plan_table(
+                {
+                    "plan": report["imagined_plan"],
+                    "instruction": instruction,
+                    "images": report["imagined_images"],
+                    "verdict": report.get("verdict"),
+                    "chosen": report.get("chosen_alternative"),
+                },
+                out_dir,
+            )
         _summary(report, out_dir)
     raise typer.Exit(code=run_exit_code(report))
 
@@ -179,8 +245,7 @@ def imagine_cmd(
     force: bool = _FORCE,
     settle: bool = _SETTLE,
     as_json: bool = flag("--json", help="Print plan.json on stdout, nothing else."),
-    video: bool = flag("--video", help="Also write the imagined plan as an animated GIF "
-                                       "(imagined.gif)."),
+    video: bool = flag("--video", help="Also write the imagined plan as an animated GIF (imagined.gif)."),
     robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
@@ -201,8 +266,14 @@ def imagine_cmd(
     check_instruction(instruction, "imagine")
     check_range("--seed", seed, 0, MAX_SEED)
 
-    doc, out_dir = imagine_plan(instruction, seed=seed, scene=scene, model=model, out=out,
-                                options=RunOptions(video=video, settle=settle, force=force, robot=robot))
+    doc, out_dir = imagine_plan(
+        instruction,
+        seed=seed,
+        scene=scene,
+        model=model,
+        out=out,
+        options=RunOptions(video=video, settle=settle, force=force, robot=robot),
+    )
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
     code = plan_exit_code(doc)
@@ -216,8 +287,10 @@ def imagine_cmd(
             made = ", then ".join(f"{x['pick']} on {x['place']}" for x in doc.get("placements") or []) or "nothing"
             from dreamplan.cli.console import console
 
-            console().print(f"[red]NOT CARRIED OUT[/red]: the imagined plan does not carry out '{want}' "
-                            f"(it would put {made}); run would refuse it (exit code 1)")
+            console().print(
+                f"[red]NOT CARRIED OUT[/red]: the imagined plan does not carry out '{want}' "
+                f"(it would put {made}); run would refuse it (exit code 1)"
+            )
     else:
         _verdict_view(verdict, out_dir)
     if code:
@@ -241,8 +314,10 @@ def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
     con = progress.console if progress is not None else console(stderr=True)
     con.print(f"[yellow]attempt {attempt.number}: step '{bad.subgoal}' failed[/yellow]: {shown(bad.message)}")
     if nxt is not None:
-        con.print(f"[cyan]{'re-planned' if nxt.source == 're-planned' else 'trying again'}[/cyan] "
-                  f"({shown(nxt.reason)}): " + ", ".join(str(s) for s in nxt.subgoals))
+        con.print(
+            f"[cyan]{'re-planned' if nxt.source == 're-planned' else 'trying again'}[/cyan] "
+            f"({shown(nxt.reason)}): " + ", ".join(str(s) for s in nxt.subgoals)
+        )
 
 
 def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
@@ -254,15 +329,19 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
         t.add_column(col, overflow="fold")
     for i, s in enumerate(doc["plan"], 1):
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
-        t.add_row(str(i), _caption(s), f"{s['probability']:.2f}", pos,
-                  "open" if s["goal"]["gripper"] > 0.5 else "closed")
+        t.add_row(
+            str(i), _caption(s), f"{s['probability']:.2f}", pos, "open" if s["goal"]["gripper"] > 0.5 else "closed"
+        )
     con = console(stderr=err)
     con.print(t)
     v = doc.get("verdict")
     if v:
-        con.print(f"verdict: [green]{v['kind']}[/green]: {shown(v['reason'])}" if v["kind"] == "ok" else
-                  f"verdict: [yellow]{v['kind']}[/yellow]: {shown(v['reason'])}"
-                  + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else ""))
+        con.print(
+            f"verdict: [green]{v['kind']}[/green]: {shown(v['reason'])}"
+            if v["kind"] == "ok"
+            else f"verdict: [yellow]{v['kind']}[/yellow]: {shown(v['reason'])}"
+            + (f" -- executing alternative {doc['chosen']}" if doc.get("chosen") else "")
+        )
     if doc.get("unknown_words"):
         con.print(f"words not understood (read as unknown): {', '.join(shown(w) for w in doc['unknown_words'])}")
     con.print(f"imagined future: {shown(doc['images']['contact_sheet'])} (plan in {shown(out_dir / 'plan.json')})")
@@ -287,8 +366,12 @@ def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
         for col in ("#", "reading", "probability", "imagined plan"):
             t.add_column(col, overflow="fold")
         for k, a in enumerate(alts, 1):
-            t.add_row(str(k), f"put {a['pick']} on {a['place']}", f"{a['probability']:.2f}",
-                      shown(a.get("contact_sheet") or "-"))
+            t.add_row(
+                str(k),
+                f"put {a['pick']} on {a['place']}",
+                f"{a['probability']:.2f}",
+                shown(a.get("contact_sheet") or "-"),
+            )
         con.print(t)
     con.print(f"plan and verdict: {shown(out_dir / 'plan.json')}")
 
@@ -299,8 +382,11 @@ def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
     verdict = doc["verdict"]
     _verdict_view(verdict, out_dir, err=err)
     n = len(verdict["alternatives"])
-    question = ("Which one should be executed? (1-{n}, 0 for none)" if verdict["kind"] == "ambiguous" else
-                "Execute alternative 1 anyway? (1 to execute, 0 for none)").format(n=n)
+    question = (
+        "Which one should be executed? (1-{n}, 0 for none)"
+        if verdict["kind"] == "ambiguous"
+        else "Execute alternative 1 anyway? (1 to execute, 0 for none)"
+    ).format(n=n)
     while True:
         try:
             answer = typer.prompt(question, default="0", show_default=False, err=err).strip()
@@ -317,11 +403,19 @@ def _stopped(report: dict, out_dir: Path) -> None:
     con = console()
     v = report["verdict"]
     n = len(v["alternatives"])
-    hint = ((f"; run again with --choose K (1-{n}) to execute one of the alternatives" if n > 1 else
-             "; run again with --choose 1 to execute it")
-            if n and v["kind"] in ("ambiguous", "unfamiliar") else "; rephrase the instruction")
-    con.print(f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{shown(hint)} "
-              f"(exit code 3; {shown(out_dir / 'report.json')})")
+    hint = (
+        (
+            f"; run again with --choose K (1-{n}) to execute one of the alternatives"
+            if n > 1
+            else "; run again with --choose 1 to execute it"
+        )
+        if n and v["kind"] in ("ambiguous", "unfamiliar")
+        else "; rephrase the instruction"
+    )
+    con.print(
+        f"[yellow]NEEDS CLARIFICATION[/yellow] ({v['kind']}): nothing was executed{shown(hint)} "
+        f"(exit code 3; {shown(out_dir / 'report.json')})"
+    )
 
 
 def _summary(report: dict, out_dir: Path) -> None:
@@ -333,20 +427,29 @@ def _summary(report: dict, out_dir: Path) -> None:
         con.print(f"[red]FAILED[/red]: {shown(report.get('message', 'nothing was executed'))}")
         return
     placements = report.get("placements") or []
-    what = ", then ".join(f"{p['pick']} on {p['place']}" for p in placements) or \
-        f"{report['goal']['pick']} on {report['goal']['place']}"
+    what = (
+        ", then ".join(f"{p['pick']} on {p['place']}" for p in placements)
+        or f"{report['goal']['pick']} on {report['goal']['place']}"
+    )
     table = Table(title=f"{report['mode']}: {what} ({shown(report['scene'])}, {shown(report['controller'])})")
     attempts = report.get("attempts") or []
     attempt_of = {k: a["attempt"] for a in attempts for k in a["steps"]}
     retried = any(a.get("source") != "plan" for a in attempts)  # a task's placements each start with "plan"
-    cols = ("step", "attempt", "subgoal", "error cm", "time s", "ok") if retried else (
-        "step", "subgoal", "error cm", "time s", "ok")
+    cols = (
+        ("step", "attempt", "subgoal", "error cm", "time s", "ok")
+        if retried
+        else ("step", "subgoal", "error cm", "time s", "ok")
+    )
     for col in cols:
         table.add_column(col, overflow="fold")
     for i, s in enumerate(report["steps"], 1):
-        row = [str(i), _caption(s), f"{s['error_cm']:.2f}",
-               f"{s['time_s']:.2f}", ("yes" if s["ok"] else f"no: {shown(s['message'])}")
-               + (f" ({shown(s['note'])})" if s.get("note") else "")]
+        row = [
+            str(i),
+            _caption(s),
+            f"{s['error_cm']:.2f}",
+            f"{s['time_s']:.2f}",
+            ("yes" if s["ok"] else f"no: {shown(s['message'])}") + (f" ({shown(s['note'])})" if s.get("note") else ""),
+        ]
         if retried:
             row.insert(1, str(attempt_of.get(i, "")))
         table.add_row(*row)
@@ -362,8 +465,10 @@ def _summary(report: dict, out_dir: Path) -> None:
         con.print(f"{len(attempts)} attempts: " + "; ".join(f"{a['attempt']}. {a['source']}" for a in attempts))
     for n, p in enumerate(placements, 1):
         done = "done" if p["done_in_order"] else "not done"
-        con.print(f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
-                  f"in xy, {p['z_cm']:.2f} cm in z")
+        con.print(
+            f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
+            f"in xy, {p['z_cm']:.2f} cm in z"
+        )
     for note in report.get("notes") or []:
         con.print(f"note: {shown(note)}")
     if report.get("stopped"):
@@ -377,8 +482,10 @@ def _summary(report: dict, out_dir: Path) -> None:
         con.print(f"[red]MOVED A BLOCK NOT ASKED FOR[/red]: {shown(report['message'])}")
     verdict = "[green]SUCCESS[/green]" if report["success"] else "[red]FAILED[/red]"
     worst = " (the worst placement)" if len(placements) > 1 else ""
-    con.print(f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z{worst} "
-              f"(limits 1.5 / 0.5 cm); {report['timings']['total_s']:.2f} s")
+    con.print(
+        f"{verdict}: placement error {pe['xy']:.2f} cm in xy, {pe['z']:.2f} cm in z{worst} "
+        f"(limits 1.5 / 0.5 cm); {report['timings']['total_s']:.2f} s"
+    )
     con.print(f"report and pictures: {shown(out_dir)} (contact sheet: {shown(report['images']['contact_sheet'])})")
     if report["images"].get("video"):
         con.print(f"video of the episode: {shown(report['images']['video'])}")

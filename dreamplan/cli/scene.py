@@ -21,12 +21,19 @@ def save(
     seed: int = typer.Option(..., "--seed", help="Scene seed (>= 0)."),
     output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write (- for stdout)."),
     force: bool = flag("--force", help="Overwrite an existing file."),
-    look: str = typer.Option("default", "--look", help="Appearance: default (as always), random (drawn from the "
-                                                       "training envelope; for seeds >= 10000 a held-out look), "
-                                                       "held-out:FAMILY or outside:FAMILY (FAMILY: table, light, "
-                                                       "camera, block); docs/scene.md."),
-    arrangement: str = typer.Option("flat", "--arrangement", help="How the blocks start: flat (all on the table) "
-                                                                  "or stacked (a tower of two or three blocks)."),
+    look: str = typer.Option(
+        "default",
+        "--look",
+        help="Appearance: default (as always), random (drawn from the "
+        "training envelope; for seeds >= 10000 a held-out look), "
+        "held-out:FAMILY or outside:FAMILY (FAMILY: table, light, "
+        "camera, block); docs/scene.md.",
+    ),
+    arrangement: str = typer.Option(
+        "flat",
+        "--arrangement",
+        help="How the blocks start: flat (all on the table) or stacked (a tower of two or three blocks).",
+    ),
     robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
@@ -59,16 +66,23 @@ def show(
     output: Path = typer.Option(..., "-o", "--output", help="PNG file to write (- for stdout)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Scene seed (default 0)."),
     look: Optional[str] = typer.Option(None, "--look", help="Appearance of a seeded scene (as in scene save)."),
-    arrangement: str = typer.Option("flat", "--arrangement", help="How the blocks start: flat (all on the table) "
-                                                                  "or stacked (a tower of two or three blocks)."),
+    arrangement: str = typer.Option(
+        "flat",
+        "--arrangement",
+        help="How the blocks start: flat (all on the table) or stacked (a tower of two or three blocks).",
+    ),
     scene: Optional[Path] = typer.Option(None, "--scene", help="MJCF scene file instead of a seed."),
     size: int = typer.Option(480, "--size", min=32, max=2048, help="Image side [px]."),
     force: bool = flag("--force", help="Overwrite an existing file."),
-    settle: bool = flag("--settle", help="Let physics settle the scene (1 s, arm still) before "
-                                         "checking and rendering it."),
+    settle: bool = flag(
+        "--settle", help="Let physics settle the scene (1 s, arm still) before checking and rendering it."
+    ),
     robot: Optional[str] = ROBOT_OPTION,
-    view: str = typer.Option("workspace", "--view", help="workspace (the camera the planner sees through) or "
-                                                         "overview (beside the table: the whole robot)."),
+    view: str = typer.Option(
+        "workspace",
+        "--view",
+        help="workspace (the camera the planner sees through) or overview (beside the table: the whole robot).",
+    ),
 ) -> None:
     """Render a scene from the workspace camera (or the overview camera) to a PNG."""
     from dreamplan.sim.loader import load_scene
@@ -85,8 +99,14 @@ def show(
     if view not in ("workspace", "overview"):
         raise OutputError(f"unknown view {view!r}; choose workspace or overview")
     target = output_file(output, force)
-    sim = load_scene(seed=None if scene else (seed if seed is not None else 0), path=scene, settle=settle, look=look,
-                     robot=robot, **({"arrangement": arrangement} if scene is None else {}))
+    sim = load_scene(
+        seed=None if scene else (seed if seed is not None else 0),
+        path=scene,
+        settle=settle,
+        look=look,
+        robot=robot,
+        **({"arrangement": arrangement} if scene is None else {}),
+    )
     if view == "overview":
         _to_overview(sim)
     save_png(target, render_rgb(sim, size))

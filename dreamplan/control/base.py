@@ -126,8 +126,10 @@ def result_problems(res: object, n_joints: int = 7) -> list[str]:
     if not isinstance(res.failure, FailureKind):
         p.append(f"failure must be a dreamplan.control.base.FailureKind, got {res.failure!r}")
     elif bool(res.reached) != (res.failure is FailureKind.NONE):
-        p.append(f"reached={bool(res.reached)} contradicts failure={res.failure.value!r} "
-                 "(failure must be NONE exactly when the goal was reached)")
+        p.append(
+            f"reached={bool(res.reached)} contradicts failure={res.failure.value!r} "
+            "(failure must be NONE exactly when the goal was reached)"
+        )
     if not res.reached and not res.message:
         p.append("a goal not reached must come with a message saying why")
     return p
@@ -187,8 +189,14 @@ class Recorder:
             if float(np.max(np.abs(self.sim.data.qvel[self.sim.arm_dof_adr]))) < tol:
                 break
 
-    def result(self, goal: "PoseGoal", planning_time_s: float, message: str = "", note: str = "",
-               failure: FailureKind | None = None) -> ControlResult:
+    def result(
+        self,
+        goal: "PoseGoal",
+        planning_time_s: float,
+        message: str = "",
+        note: str = "",
+        failure: FailureKind | None = None,
+    ) -> ControlResult:
         """The result against ``goal``, measured now.
 
         Pass ``failure`` (with a ``message``) when the controller gave up; without

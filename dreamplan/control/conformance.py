@@ -14,7 +14,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from dreamplan.control.base import (
-    REACH_TOLERANCE_M, ControlResult, Controller, FailureKind, pose_error, result_problems,
+    REACH_TOLERANCE_M,
+    ControlResult,
+    Controller,
+    FailureKind,
+    pose_error,
+    result_problems,
 )
 from dreamplan.errors import PluginError
 from dreamplan.control.registry import validate
@@ -44,8 +49,9 @@ def _result_problems(res: object, label: str, n_joints: int) -> list[str]:
     return [f"{label}: {p}" for p in result_problems(res, n_joints)]
 
 
-def check_controller(controller: type[Controller] | Controller, *, seed: int = 0,
-                     robot: "RobotDescription | str | None" = None) -> ConformanceReport:
+def check_controller(
+    controller: type[Controller] | Controller, *, seed: int = 0, robot: "RobotDescription | str | None" = None
+) -> ConformanceReport:
     """Run the controller on probe goals in a seeded scene with ``robot`` (a description,
     a registered name or a robot TOML path; None: the capsule arm); raise on any violation.
     dreamplan's tests run it for every registered controller on every registered robot.

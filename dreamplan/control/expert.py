@@ -34,8 +34,9 @@ class ExpertStep:
     pause_s: float
 
 
-def expert_plan(goal: Goal, blocks: dict[str, BlockPose], *, noise: float = 0.0,
-                rng: np.random.Generator | None = None) -> list[ExpertStep]:
+def expert_plan(
+    goal: Goal, blocks: dict[str, BlockPose], *, noise: float = 0.0, rng: np.random.Generator | None = None
+) -> list[ExpertStep]:
     """The expert's five steps for ``goal`` given the initial block poses."""
     if noise < 0:
         raise ValueError("noise must be >= 0")

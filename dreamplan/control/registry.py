@@ -110,8 +110,9 @@ def entries() -> dict[str, ControllerEntry]:
         elif first.value != entry.value:  # the same value twice is one package seen twice
             other = f"{entry.package} ({entry.value})"
             if other not in first.clashes:
-                found[ep.name] = ControllerEntry(first.name, first.value, first.package, first._ep,
-                                                 (*first.clashes, other))
+                found[ep.name] = ControllerEntry(
+                    first.name, first.value, first.package, first._ep, (*first.clashes, other)
+                )
     return dict(sorted(found.items()))
 
 
@@ -129,8 +130,7 @@ def _parameters(cls: type[Controller]) -> tuple[dict[str, inspect.Parameter], bo
         sig = inspect.signature(cls)
     except (TypeError, ValueError):
         return {}, True  # a constructor that cannot be introspected: let it judge
-    params = {n: p for n, p in sig.parameters.items()
-              if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    params = {n: p for n, p in sig.parameters.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
     return params, any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
 
 
@@ -158,7 +158,8 @@ def _coerce(name: str, key: str, value: Any, default: Any) -> Any:
         ok = isinstance(value, want)
     if not ok:
         raise ControllerOptionError(
-            f"controller {name!r} option {key!r} must be of type {want.__name__} (default {default!r}), got {value!r}")
+            f"controller {name!r} option {key!r} must be of type {want.__name__} (default {default!r}), got {value!r}"
+        )
     return value
 
 
@@ -178,7 +179,8 @@ def create(name: str, **settings: Any) -> Controller:
         if key not in params and not any_kw:
             valid = ", ".join(f"{n}={d!r}" for n, d in options(cls).items()) or "none"
             raise ControllerOptionError(
-                f"controller {name!r} has no option {key!r}{suggest(key, params)}; valid options (defaults): {valid}")
+                f"controller {name!r} has no option {key!r}{suggest(key, params)}; valid options (defaults): {valid}"
+            )
         given[key] = _coerce(name, key, value, params[key].default if key in params else None)
     try:
         with contextlib.redirect_stdout(sys.stderr):  # stdout may carry --json output
@@ -215,7 +217,8 @@ def parse_options(items: Iterable[str] | None) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key.isidentifier():
             raise ControllerOptionError(
-                f"--controller-option {item!r} is not KEY=VALUE with KEY a setting name (e.g. time_limit_s=5)")
+                f"--controller-option {item!r} is not KEY=VALUE with KEY a setting name (e.g. time_limit_s=5)"
+            )
         if key in out:
             raise ControllerOptionError(f"--controller-option {key!r} is given twice")
         out[key] = _parse_value(value.strip())

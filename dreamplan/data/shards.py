@@ -103,8 +103,7 @@ def encode_shard(episodes: list[EpisodeRecord]) -> bytes:
     lengths = [len(e.arrays["rgb"]) for e in episodes]
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
     arrays = {n: np.concatenate([e.arrays[n] for e in episodes]) for n in names}
-    arrays["first"] = np.concatenate(
-        [np.full(n, offsets[i], dtype=np.int32) for i, n in enumerate(lengths)])
+    arrays["first"] = np.concatenate([np.full(n, offsets[i], dtype=np.int32) for i, n in enumerate(lengths)])
     arrays["offsets"] = offsets
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
@@ -154,22 +153,37 @@ def _count(v: Any) -> bool:
 #: the fields of a dataset manifest dreamplan reads: name -> (required, test, what is expected)
 _FIELDS: dict[str, tuple[bool, Any, str]] = {
     "command": (True, lambda v: isinstance(v, str), "the collect command line (a string)"),
-    "config": (True, lambda v: isinstance(v, dict) and isinstance(v.get("shard_size"), int)
-               and not isinstance(v.get("shard_size"), bool) and v["shard_size"] > 0,
-               "an object of collect settings with a positive integer shard_size"),
-    "seeds": (True, lambda v: isinstance(v, dict) and all(_count(v.get(k)) for k in ("start", "stop"))
-              and v["start"] <= v["stop"], "an object {start, stop} of scene seeds, start <= stop"),
+    "config": (
+        True,
+        lambda v: (
+            isinstance(v, dict)
+            and isinstance(v.get("shard_size"), int)
+            and not isinstance(v.get("shard_size"), bool)
+            and v["shard_size"] > 0
+        ),
+        "an object of collect settings with a positive integer shard_size",
+    ),
+    "seeds": (
+        True,
+        lambda v: isinstance(v, dict) and all(_count(v.get(k)) for k in ("start", "stop")) and v["start"] <= v["stop"],
+        "an object {start, stop} of scene seeds, start <= stop",
+    ),
     "shards": (True, lambda v: isinstance(v, list), "a list of shard objects"),
     "complete": (False, lambda v: isinstance(v, bool), "true or false"),
-    "counts": (False, lambda v: isinstance(v, dict) and all(_count(x) for x in v.values()),
-               "an object of non-negative counts"),
+    "counts": (
+        False,
+        lambda v: isinstance(v, dict) and all(_count(x) for x in v.values()),
+        "an object of non-negative counts",
+    ),
     "looks": (False, lambda v: isinstance(v, dict), "an object"),
 }
 #: the fields of one shard object: name -> (test, what is expected)
 _SHARD_FIELDS: dict[str, tuple[Any, str]] = {
     "index": (_count, "a non-negative integer"),
-    "file": (lambda v: isinstance(v, str) and _SHARD_FILE.fullmatch(v) is not None,
-             "a plain file name inside the dataset directory, shard-NNNNN.npz"),
+    "file": (
+        lambda v: isinstance(v, str) and _SHARD_FILE.fullmatch(v) is not None,
+        "a plain file name inside the dataset directory, shard-NNNNN.npz",
+    ),
     "sha256": (lambda v: isinstance(v, str) and _SHA256.fullmatch(v) is not None, "64 lowercase hex digits"),
     "episodes": (_count, "a non-negative integer"),
     "first_episode": (_count, "a non-negative integer"),
@@ -238,8 +252,10 @@ class Dataset:
         if not self.root.is_dir():
             raise DatasetError(f"{self.root} is not a directory; give a dataset made by dreamplan collect")
         if not man.is_file():
-            raise DatasetError(f"{self.root} is not a dreamplan dataset (no manifest.json); "
-                               "make one with: dreamplan collect --episodes N --out DIR")
+            raise DatasetError(
+                f"{self.root} is not a dreamplan dataset (no manifest.json); "
+                "make one with: dreamplan collect --episodes N --out DIR"
+            )
         self.manifest = read_dataset_manifest(man, "; rerun the collect command to rewrite it")
         redo = self.manifest.get("command", "the dreamplan collect command that made it")
         for s in self.manifest["shards"]:
@@ -247,8 +263,10 @@ class Dataset:
             if not p.is_file():
                 raise DatasetError(f"shard {p} listed in the manifest is missing; rerun `{redo}` to collect it again")
             if verify and sha256_file(p) != s["sha256"]:
-                raise DatasetError(f"shard {p} is corrupt or truncated (checksum mismatch); delete that file and "
-                                   f"rerun `{redo}` to collect it again")
+                raise DatasetError(
+                    f"shard {p} is corrupt or truncated (checksum mismatch); delete that file and "
+                    f"rerun `{redo}` to collect it again"
+                )
         self._meta: list[dict] | None = None
 
     @property

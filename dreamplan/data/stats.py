@@ -49,7 +49,9 @@ def _split_stats(eps: list[dict]) -> dict[str, Any]:
         "held_out_commands": held_out,
         "vocabulary_size": len(vocab),
         "sentence_length": {
-            "min": int(ln.min()), "median": float(np.median(ln)), "mean": round(float(ln.mean()), 2),
+            "min": int(ln.min()),
+            "median": float(np.median(ln)),
+            "mean": round(float(ln.mean()), 2),
             "max": int(ln.max()),
             "histogram": {(f"{k}-{k + 4}" if k < 30 else "30+"): hist[k] for k in sorted(hist)},
         },
@@ -82,8 +84,11 @@ def look_envelope(eps: list[dict]) -> dict[str, Any]:
     return {
         "kinds": dict(sorted(kinds.items())),
         "table_textures": dict(sorted(textures.items())),
-        "parameters": {k: {"min": round(lo[k], 4), "max": round(hi[k], 4), "envelope": list(ENVELOPE[k])}
-                       for k in ENVELOPE if k in lo},
+        "parameters": {
+            k: {"min": round(lo[k], 4), "max": round(hi[k], 4), "envelope": list(ENVELOPE[k])}
+            for k in ENVELOPE
+            if k in lo
+        },
     }
 
 

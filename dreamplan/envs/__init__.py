@@ -25,8 +25,18 @@ from dreamplan.envs.spaces import action_from_goal, goal_from_action, to_observa
 from dreamplan.envs.tabletop import MAX_STEPS, TabletopEnv  # noqa: E402
 from dreamplan.envs.tokens import TokenInstruction, make_token_env, shipped_vocabulary  # noqa: E402
 
-__all__ = ["ENV_ID", "TabletopEnv", "MAX_STEPS", "action_from_goal", "goal_from_action", "to_observation",
-           "register", "TokenInstruction", "make_token_env", "shipped_vocabulary"]
+__all__ = [
+    "ENV_ID",
+    "TabletopEnv",
+    "MAX_STEPS",
+    "action_from_goal",
+    "goal_from_action",
+    "to_observation",
+    "register",
+    "TokenInstruction",
+    "make_token_env",
+    "shipped_vocabulary",
+]
 
 ENV_ID = "dreamplan/Tabletop-v0"
 

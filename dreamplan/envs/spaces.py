@@ -91,12 +91,14 @@ def observation_space(size: int = OBS_SIZE):
     spaces = require("gymnasium").spaces
     joint_low = np.array([-JOINT_LIMIT_RAD] * 7 + [0.0], np.float32)
     joint_high = np.array([JOINT_LIMIT_RAD] * 7 + [1.0], np.float32)
-    return spaces.Dict({
-        "rgb": spaces.Box(0, 255, (size, size, 3), np.uint8),
-        "depth": spaces.Box(0.0, 1.0, (size, size), np.float32),
-        "joints": spaces.Box(joint_low, joint_high, dtype=np.float32),
-        "instruction": spaces.Text(MAX_INSTRUCTION_CHARS, min_length=1, charset=INSTRUCTION_CHARSET),
-    })
+    return spaces.Dict(
+        {
+            "rgb": spaces.Box(0, 255, (size, size, 3), np.uint8),
+            "depth": spaces.Box(0.0, 1.0, (size, size), np.float32),
+            "joints": spaces.Box(joint_low, joint_high, dtype=np.float32),
+            "instruction": spaces.Text(MAX_INSTRUCTION_CHARS, min_length=1, charset=INSTRUCTION_CHARSET),
+        }
+    )
 
 
 def action_from_goal(goal: PoseGoal) -> np.ndarray:
@@ -104,8 +106,10 @@ def action_from_goal(goal: PoseGoal) -> np.ndarray:
     its position lies outside the box ``POSITION_LOW`` .. ``POSITION_HIGH``."""
     p = position_to_action(np.asarray(goal.position))
     if np.any(np.abs(p) > 1 + 1e-6):
-        raise ActionError(f"goal position {[round(v, 4) for v in goal.position]} m is outside the action "
-                          f"space ({list(POSITION_LOW)} .. {list(POSITION_HIGH)} m)")
+        raise ActionError(
+            f"goal position {[round(v, 4) for v in goal.position]} m is outside the action "
+            f"space ({list(POSITION_LOW)} .. {list(POSITION_HIGH)} m)"
+        )
     return np.array([*np.clip(p, -1, 1), *goal.quaternion, goal.gripper], np.float32)
 
 
@@ -115,31 +119,40 @@ def goal_from_action(action: np.ndarray) -> PoseGoal:
     a zero quaternion or a gripper command outside [0, 1]."""
     a = np.asarray(action, dtype=np.float64)
     if a.shape != (ACTION_SIZE,):
-        raise ActionError(f"an action is {ACTION_SIZE} numbers (x, y, z, qw, qx, qy, qz, gripper), "
-                          f"got shape {a.shape}")
+        raise ActionError(f"an action is {ACTION_SIZE} numbers (x, y, z, qw, qx, qy, qz, gripper), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
         raise ActionError(f"the action has non-finite values: {a.tolist()}")
     p, quat, grip = a[:3], a[3:7], float(a[7])
     tol = 1e-6
     if np.any(np.abs(p) > 1 + tol):
-        raise ActionError(f"scaled goal position {np.round(p, 4).tolist()} is outside [-1, 1] (the box "
-                          f"{list(POSITION_LOW)} .. {list(POSITION_HIGH)} m)")
+        raise ActionError(
+            f"scaled goal position {np.round(p, 4).tolist()} is outside [-1, 1] (the box "
+            f"{list(POSITION_LOW)} .. {list(POSITION_HIGH)} m)"
+        )
     pos = action_to_position(np.clip(p, -1, 1))
     norm = float(np.linalg.norm(quat))
     if norm < 1e-3:
-        raise ActionError(f"the goal quaternion {np.round(quat, 4).tolist()} is (nearly) zero; give a rotation "
-                          "(w, x, y, z), e.g. 0 0 1 0 for the gripper pointing down")
+        raise ActionError(
+            f"the goal quaternion {np.round(quat, 4).tolist()} is (nearly) zero; give a rotation "
+            "(w, x, y, z), e.g. 0 0 1 0 for the gripper pointing down"
+        )
     if not -tol <= grip <= 1 + tol:
         raise ActionError(f"gripper command {grip:.4f} is outside [0, 1] (0 closed, 1 open)")
-    return PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat / norm),  # type: ignore[arg-type]
-                    float(np.clip(grip, 0.0, 1.0)))
+    return PoseGoal(
+        tuple(float(v) for v in pos),
+        tuple(float(v) for v in quat / norm),  # type: ignore[arg-type]
+        float(np.clip(grip, 0.0, 1.0)),
+    )
 
 
 def observation_dict(obs: Observation, instruction: str) -> dict:
     """An environment observation (fresh arrays) from a simulator observation."""
-    return {"rgb": np.array(obs.rgb, np.uint8), "depth": np.array(obs.depth, np.float32),
-            "joints": np.clip(np.array(obs.joints, np.float32), -JOINT_LIMIT_RAD, JOINT_LIMIT_RAD),
-            "instruction": instruction}
+    return {
+        "rgb": np.array(obs.rgb, np.uint8),
+        "depth": np.array(obs.depth, np.float32),
+        "joints": np.clip(np.array(obs.joints, np.float32), -JOINT_LIMIT_RAD, JOINT_LIMIT_RAD),
+        "instruction": instruction,
+    }
 
 
 def to_observation(obs: dict) -> Observation:

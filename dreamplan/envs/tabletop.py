@@ -103,9 +103,17 @@ class TabletopEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
-    def __init__(self, *, controller: str = DEFAULT_CONTROLLER, language: str = "templated",
-                 goal: str | Goal | None = None, instruction: str | None = None,
-                 render_mode: str | None = None, render_size: int = 256, robot: str | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        controller: str = DEFAULT_CONTROLLER,
+        language: str = "templated",
+        goal: str | Goal | None = None,
+        instruction: str | None = None,
+        render_mode: str | None = None,
+        render_size: int = 256,
+        robot: str | None = None,
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise UnknownNameError("render mode", str(render_mode), self.metadata["render_modes"])
         if render_size < 16:
@@ -120,8 +128,9 @@ class TabletopEnv(gymnasium.Env):
 
         self.robot = resolve_robot(robot)  # robot=: a registered name or a robot TOML path; None: the capsule arm
         if self.robot.n_joints != 7:
-            raise DreamplanError(f"the environment's observation holds 7 arm joints; robot {self.robot.name!r} "
-                                 f"has {self.robot.n_joints}")
+            raise DreamplanError(
+                f"the environment's observation holds 7 arm joints; robot {self.robot.name!r} has {self.robot.n_joints}"
+            )
         self.render_mode = render_mode
         self.render_size = int(render_size)
         self.action_space = action_space()
@@ -153,8 +162,9 @@ class TabletopEnv(gymnasium.Env):
         goal = _goal(options.get("goal")) or self.fixed_goal
         text = options.get("instruction", None if "goal" in options else self.fixed_instruction)
         if text is not None and goal is None:
-            raise DreamplanError("an instruction needs the goal it means: reset(options={'goal': 'red:blue', "
-                                 "'instruction': ...})")
+            raise DreamplanError(
+                "an instruction needs the goal it means: reset(options={'goal': 'red:blue', 'instruction': ...})"
+            )
         language = _check_language(options.get("language", self.language))
         from dreamplan.sim.loader import load_scene
 
@@ -182,8 +192,9 @@ class TabletopEnv(gymnasium.Env):
         if self.sim is None or self.goal is None:
             raise EpisodeError("call reset() before step()")
         if self._done:
-            raise EpisodeError(f"the episode is over (at most {MAX_STEPS} steps, or the block was placed); "
-                               "call reset()")
+            raise EpisodeError(
+                f"the episode is over (at most {MAX_STEPS} steps, or the block was placed); call reset()"
+            )
         goal = goal_from_action(action)
         sim = self.sim
         result = self.controller.execute(sim, goal)
@@ -200,10 +211,14 @@ class TabletopEnv(gymnasium.Env):
         terminated = success
         truncated = last and not success
         self._done = terminated or truncated
-        control = {"reached": bool(result.reached), "position_error_m": float(result.position_error_m),
-                   "rotation_error_rad": float(result.rotation_error_rad),
-                   "execution_time_s": float(result.execution_time_s), "message": result.message,
-                   "note": result.note}
+        control = {
+            "reached": bool(result.reached),
+            "position_error_m": float(result.position_error_m),
+            "rotation_error_rad": float(result.rotation_error_rad),
+            "execution_time_s": float(result.execution_time_s),
+            "message": result.message,
+            "note": result.note,
+        }
         info = self._info(xy, z, held, success)
         info["control"] = control
         info["goal_executed"] = goal.as_dict()
@@ -214,8 +229,9 @@ class TabletopEnv(gymnasium.Env):
         assert self.sim is not None
         return observation_dict(self.sim.observe(), self.instruction["text"])
 
-    def _info(self, xy: float | None = None, z: float | None = None, held: str | None = None,
-              success: bool = False) -> dict[str, Any]:
+    def _info(
+        self, xy: float | None = None, z: float | None = None, held: str | None = None, success: bool = False
+    ) -> dict[str, Any]:
         """Fresh objects on every call (callers keep what they are given)."""
         assert self.sim is not None and self.goal is not None
         if xy is None or z is None:

@@ -51,14 +51,17 @@ class TokenInstruction(gymnasium.ObservationWrapper, gymnasium.utils.RecordConst
     :class:`~dreamplan.errors.DreamplanError` at ``reset``.
     """
 
-    def __init__(self, env: Any, vocabulary: Vocabulary | list[str] | None = None,
-                 max_tokens: int = MAX_TOKENS) -> None:
+    def __init__(
+        self, env: Any, vocabulary: Vocabulary | list[str] | None = None, max_tokens: int = MAX_TOKENS
+    ) -> None:
         if not isinstance(max_tokens, int) or max_tokens < 1:
             raise DreamplanError(f"max_tokens must be a positive integer, got {max_tokens!r}")
         space = env.observation_space
         if not isinstance(space, gymnasium.spaces.Dict) or "instruction" not in space.spaces:
-            raise DreamplanError("TokenInstruction wraps an environment whose observation is a Dict with an "
-                                 "'instruction', such as dreamplan/Tabletop-v0")
+            raise DreamplanError(
+                "TokenInstruction wraps an environment whose observation is a Dict with an "
+                "'instruction', such as dreamplan/Tabletop-v0"
+            )
         if vocabulary is None:
             vocabulary = shipped_vocabulary()
         vocab = vocabulary if isinstance(vocabulary, Vocabulary) else Vocabulary(list(vocabulary))

@@ -29,10 +29,30 @@ from dreamplan.errors import DreamplanError, UnknownNameError
 from dreamplan.sim.scene import held_out_look, sample_layout
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS, Task
 
-__all__ = ["PLAN_SOURCES", "LOOK_FAMILIES", "LOOK_WHERE", "STACKED", "TASK_STREAM", "Condition", "Published",
-           "Prospection", "Verdicts", "Appearance", "SequenceCondition", "REGISTRY", "GROUPS", "CONDITIONS",
-           "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "SEQUENCE_CONDITIONS", "condition", "is_condition",
-           "model_free", "expand_conditions", "stacked_task"]
+__all__ = [
+    "PLAN_SOURCES",
+    "LOOK_FAMILIES",
+    "LOOK_WHERE",
+    "STACKED",
+    "TASK_STREAM",
+    "Condition",
+    "Published",
+    "Prospection",
+    "Verdicts",
+    "Appearance",
+    "SequenceCondition",
+    "REGISTRY",
+    "GROUPS",
+    "CONDITIONS",
+    "EXTRA_CONDITIONS",
+    "APPEARANCE_CONDITIONS",
+    "SEQUENCE_CONDITIONS",
+    "condition",
+    "is_condition",
+    "model_free",
+    "expand_conditions",
+    "stacked_task",
+]
 
 PLAN_SOURCES = ("oracle", "gt-action", "template", "natural")  #: where a condition's plan comes from
 LOOK_FAMILIES = ("table", "light", "camera", "block")  #: appearance conditions: what part of the look is held out
@@ -130,7 +150,7 @@ def stacked_task(seed: int) -> tuple[Task, dict[str, str]] | None:
     on = dict(sample_layout(seed, "stacked").stacked_on)
     if len(on) != 1:
         return None
-    (top, _), = on.items()
+    ((top, _),) = on.items()
     free = [c for c in COLOURS if c not in on and c not in on.values()]
     pick = free[int(np.random.default_rng([seed, TASK_STREAM]).integers(len(free)))]
     return Task.of((pick, top)), on
@@ -139,10 +159,15 @@ def stacked_task(seed: int) -> tuple[Task, dict[str, str]] | None:
 def _all() -> tuple[Condition, ...]:
     published = tuple(Published(s, s) for s in PLAN_SOURCES)
     extra = (Verdicts("verdicts", "template"), Prospection("prospection", "template"))
-    appearance = tuple(Appearance(f"appearance:{f}:{w}:{c}", c, f, w) for f in LOOK_FAMILIES for w in LOOK_WHERE
-                       for c in ("template", "natural"))
-    sequences = tuple(SequenceCondition(f"sequence:{k}:{s}", s, k, "flat") for k in range(1, MAX_PLACEMENTS + 1)
-                      for s in PLAN_SOURCES) + (SequenceCondition(STACKED, "template", 1, "stacked"),)
+    appearance = tuple(
+        Appearance(f"appearance:{f}:{w}:{c}", c, f, w)
+        for f in LOOK_FAMILIES
+        for w in LOOK_WHERE
+        for c in ("template", "natural")
+    )
+    sequences = tuple(
+        SequenceCondition(f"sequence:{k}:{s}", s, k, "flat") for k in range(1, MAX_PLACEMENTS + 1) for s in PLAN_SOURCES
+    ) + (SequenceCondition(STACKED, "template", 1, "stacked"),)
     return published + extra + appearance + sequences
 
 
@@ -160,8 +185,12 @@ def _groups() -> dict[str, tuple[str, ...]]:
     tasks = [c for c in REGISTRY.values() if isinstance(c, SequenceCondition)]
     out = {"all": CONDITIONS, "appearance": APPEARANCE_CONDITIONS, "sequences": SEQUENCE_CONDITIONS}
     out.update({f"appearance:{f}": tuple(c.name for c in looks if c.family == f) for f in LOOK_FAMILIES})
-    out.update({f"sequence:{k}": tuple(c.name for c in tasks if c.k == k and c.arrangement == "flat")
-                for k in range(1, MAX_PLACEMENTS + 1)})
+    out.update(
+        {
+            f"sequence:{k}": tuple(c.name for c in tasks if c.k == k and c.arrangement == "flat")
+            for k in range(1, MAX_PLACEMENTS + 1)
+        }
+    )
     return out
 
 
@@ -175,8 +204,19 @@ def condition(name: str) -> Condition:
     try:
         return REGISTRY[name]
     except KeyError:
-        raise UnknownNameError("condition", name, (*CONDITIONS, *EXTRA_CONDITIONS, "all", "appearance",
-                                                   *APPEARANCE_CONDITIONS, "sequences", *SEQUENCE_CONDITIONS)) from None
+        raise UnknownNameError(
+            "condition",
+            name,
+            (
+                *CONDITIONS,
+                *EXTRA_CONDITIONS,
+                "all",
+                "appearance",
+                *APPEARANCE_CONDITIONS,
+                "sequences",
+                *SEQUENCE_CONDITIONS,
+            ),
+        ) from None
 
 
 def is_condition(name: str, kind: type[Condition] | tuple[type[Condition], ...]) -> bool:

@@ -17,8 +17,17 @@ import numpy as np
 
 from dreamplan.perception.blocks import colour_masks
 
-__all__ = ["VISIBILITY_SIZE", "VISIBLE_MIN_PIXELS", "VISIBLE_RADIUS_PX", "psnr", "ssim", "to_size",
-           "blob_pixels", "enough_pixels", "visible"]
+__all__ = [
+    "VISIBILITY_SIZE",
+    "VISIBLE_MIN_PIXELS",
+    "VISIBLE_RADIUS_PX",
+    "psnr",
+    "ssim",
+    "to_size",
+    "blob_pixels",
+    "enough_pixels",
+    "visible",
+]
 
 VISIBILITY_SIZE = 48  #: side of the frames the visibility test reads [px]
 VISIBLE_MIN_PIXELS = 3  #: a block is visible with at least this many pixels of its colour (48 px frame)
@@ -44,17 +53,17 @@ def psnr(a: np.ndarray, b: np.ndarray) -> float:
     if a.shape != b.shape:
         raise ValueError(f"psnr needs images of one shape, got {a.shape} and {b.shape}")
     mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
-    return float("inf") if mse == 0 else float(10 * np.log10(255.0 ** 2 / mse))
+    return float("inf") if mse == 0 else float(10 * np.log10(255.0**2 / mse))
 
 
 def _gauss_filter(x: np.ndarray, sigma: float = 1.5, radius: int = 5) -> np.ndarray:
     """Separable gaussian filter of (H, W) ``x``, 'valid' region only."""
     t = np.arange(-radius, radius + 1, dtype=np.float64)
-    g = np.exp(-t ** 2 / (2 * sigma ** 2))
+    g = np.exp(-(t**2) / (2 * sigma**2))
     g /= g.sum()
     n = 2 * radius + 1
-    y = sum(g[i] * x[:, i:x.shape[1] - n + 1 + i] for i in range(n))
-    return sum(g[i] * y[i:y.shape[0] - n + 1 + i] for i in range(n))
+    y = sum(g[i] * x[:, i : x.shape[1] - n + 1 + i] for i in range(n))
+    return sum(g[i] * y[i : y.shape[0] - n + 1 + i] for i in range(n))
 
 
 def ssim(a: np.ndarray, b: np.ndarray) -> float:
@@ -90,7 +99,7 @@ def blob_pixels(rgb: np.ndarray, colour: str, at: tuple[float, float] | np.ndarr
     k = VISIBILITY_SIZE / source_size
     u, v = float(at[0]) * k, float(at[1]) * k
     vv, uu = np.mgrid[0:VISIBILITY_SIZE, 0:VISIBILITY_SIZE] + 0.5
-    near = (uu - u) ** 2 + (vv - v) ** 2 <= VISIBLE_RADIUS_PX ** 2
+    near = (uu - u) ** 2 + (vv - v) ** 2 <= VISIBLE_RADIUS_PX**2
     return int((mask & near).sum())
 
 

@@ -9,14 +9,31 @@ import numpy as np
 
 from dreamplan.tasks import BLOCK_SIZE, SUCCESS_XY_M, SUCCESS_Z_M
 
-__all__ = ["step_truth", "wilson_interval", "FAILURE_CLASSES", "classify_failure", "horizon_accuracy",
-           "reliability_bins", "expected_calibration_error", "placements_in_a_row", "in_order_rates"]
+__all__ = [
+    "step_truth",
+    "wilson_interval",
+    "FAILURE_CLASSES",
+    "classify_failure",
+    "horizon_accuracy",
+    "reliability_bins",
+    "expected_calibration_error",
+    "placements_in_a_row",
+    "in_order_rates",
+]
 
 #: "stack disturbed" (tasks of several placements, dreamplan.evaluation.sequences): the block just
 #: placed is where it should be, but an earlier placement (or the tower the scene started with) no
 #: longer holds
-FAILURE_CLASSES = ("wrong subgoal or object", "planner failure or time-out", "controller error", "grasp missed",
-                   "block dropped", "placement off", "stack disturbed", "other")
+FAILURE_CLASSES = (
+    "wrong subgoal or object",
+    "planner failure or time-out",
+    "controller error",
+    "grasp missed",
+    "block dropped",
+    "placement off",
+    "stack disturbed",
+    "other",
+)
 
 _PLANNING = {"unreachable", "goal_in_collision", "planning_timeout"}  # FailureKind values
 _CONTROLLER_ERROR = {"controller_error", "step_timeout"}
@@ -84,9 +101,15 @@ def reliability_bins(confidence: list[float], correct: list[bool], bins: int = 1
     for b in range(bins):
         lo, hi = b / bins, (b + 1) / bins
         idx = [i for i, c in enumerate(confidence) if lo <= c < hi or (b == bins - 1 and c == 1.0)]
-        out.append({"lo": lo, "hi": hi, "n": len(idx),
-                    "confidence": sum(confidence[i] for i in idx) / len(idx) if idx else None,
-                    "accuracy": sum(bool(correct[i]) for i in idx) / len(idx) if idx else None})
+        out.append(
+            {
+                "lo": lo,
+                "hi": hi,
+                "n": len(idx),
+                "confidence": sum(confidence[i] for i in idx) / len(idx) if idx else None,
+                "accuracy": sum(bool(correct[i]) for i in idx) / len(idx) if idx else None,
+            }
+        )
     return out
 
 
@@ -96,8 +119,9 @@ def expected_calibration_error(confidence: list[float], correct: list[bool], bin
     if len(confidence) != len(correct) or not confidence:
         raise ValueError("expected_calibration_error needs as many outcomes as confidences, at least one")
     n = len(confidence)
-    return sum(b["n"] / n * abs(b["accuracy"] - b["confidence"]) for b in reliability_bins(confidence, correct, bins)
-               if b["n"])
+    return sum(
+        b["n"] / n * abs(b["accuracy"] - b["confidence"]) for b in reliability_bins(confidence, correct, bins) if b["n"]
+    )
 
 
 def placements_in_a_row(placements: list[dict[str, Any]]) -> int:
@@ -121,8 +145,14 @@ def in_order_rates(episodes: list[list[dict[str, Any]]], k: int) -> list[dict[st
     out = []
     for n in range(k):
         done = sum(placements_in_a_row(ps) > n for ps in episodes)
-        out.append({"placement": n + 1, "successes": done, "rate": done / len(episodes) if episodes else None,
-                    "ci95": list(wilson_interval(done, len(episodes)))})
+        out.append(
+            {
+                "placement": n + 1,
+                "successes": done,
+                "rate": done / len(episodes) if episodes else None,
+                "ci95": list(wilson_interval(done, len(episodes))),
+            }
+        )
     return out
 
 
@@ -134,13 +164,19 @@ def step_truth(sim: Any, sg: Any) -> bool:
     pos = {c: np.asarray(p) for c, p in sim.block_positions().items()}
     if sg.verb in ("grasp", "lift", "move"):
         block = sg.to_obj if sg.verb == "grasp" else sg.with_obj
-        held = bool(block is not None and sim.held_block() == block
-                    and float(np.linalg.norm(pos[block] - sim.grip_pose()[0])) < 0.025)
+        held = bool(
+            block is not None
+            and sim.held_block() == block
+            and float(np.linalg.norm(pos[block] - sim.grip_pose()[0])) < 0.025
+        )
         if sg.verb == "move" and held and sg.to_obj != block:  # ... and carried above its target
             return float(np.linalg.norm(pos[block][:2] - pos[sg.to_obj][:2])) <= 0.03
         return held
     if sg.verb == "release" and sg.with_obj is not None:
         a, b = pos[sg.with_obj], pos[sg.to_obj]
-        return bool(sim.held_block() is None and float(np.linalg.norm(a[:2] - b[:2])) <= 0.015
-                    and abs(float(a[2] - b[2]) - BLOCK_SIZE) <= 0.005)
+        return bool(
+            sim.held_block() is None
+            and float(np.linalg.norm(a[:2] - b[:2])) <= 0.015
+            and abs(float(a[2] - b[2]) - BLOCK_SIZE) <= 0.005
+        )
     return True

@@ -32,8 +32,14 @@ from dreamplan.pictures.prospection import compose_plan
 from dreamplan.sim.camera import CameraModel
 from dreamplan.tasks import COLOURS, HORIZON
 
-__all__ = ["FINAL_TOLERANCE_M", "ProspectionStep", "ProspectionProbe", "aggregate_prospection",
-           "prospection_markdown", "prospection_strip"]
+__all__ = [
+    "FINAL_TOLERANCE_M",
+    "ProspectionStep",
+    "ProspectionProbe",
+    "aggregate_prospection",
+    "prospection_markdown",
+    "prospection_strip",
+]
 
 FINAL_TOLERANCE_M = 0.015  #: the final step's imagined blocks must lie this close to where they end [m]
 _SOURCES = ("learned", "composed", "real")
@@ -67,8 +73,10 @@ class ProspectionProbe:
 
     def __init__(self, plan: Any, obs0: Any, pick: str) -> None:
         if plan.imagined_blocks() is None or any(s.rgb is None for s in plan.steps):
-            raise DreamplanError("condition prospection needs a model that imagines block positions and images "
-                                 "(model format 4 or later) and a plan imagined with images")
+            raise DreamplanError(
+                "condition prospection needs a model that imagines block positions and images "
+                "(model format 4 or later) and a plan imagined with images"
+            )
         self.plan, self.pick = plan, pick
         self.frames = compose_plan(plan, obs0)
         self.obs0 = obs0
@@ -87,21 +95,33 @@ class ProspectionProbe:
         where = CameraModel.from_sim(sim).project(np.array([real[c] for c in COLOURS]), size)
         learned = to_size(st.rgb, size)
         learned_at = st.learned_blocks if st.learned_blocks is not None else st.blocks
-        px = {src: {c: blob_pixels(img, c, where[i], size) for i, c in enumerate(COLOURS)}
-              for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))}
+        px = {
+            src: {c: blob_pixels(img, c, where[i], size) for i, c in enumerate(COLOURS)}
+            for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))
+        }
         vis = {src: {c: enough_pixels(n) for c, n in counts.items()} for src, counts in px.items()}
         self.real_frames.append(np.asarray(real_rgb, np.uint8))
-        self.steps.append(ProspectionStep(
-            verb=st.subgoal.verb, moved=self.pick,
-            imagined={c: [round(float(v), 5) for v in st.blocks[c]] for c in COLOURS},
-            real={c: [round(v, 5) for v in real[c]] for c in COLOURS},
-            error_cm={c: round(100 * float(np.linalg.norm(np.asarray(st.blocks[c]) - real[c])), 3) for c in COLOURS},
-            imagined_learned={c: [round(float(v), 5) for v in learned_at[c]] for c in COLOURS},
-            error_cm_learned={c: round(100 * float(np.linalg.norm(np.asarray(learned_at[c]) - real[c])), 3)
-                              for c in COLOURS},
-            visible=vis, blob_pixels=px,
-            psnr_learned=round(psnr(learned, real_rgb), 3), psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
-            ssim_learned=round(ssim(learned, real_rgb), 4), ssim_composed=round(ssim(fr.rgb, real_rgb), 4)))
+        self.steps.append(
+            ProspectionStep(
+                verb=st.subgoal.verb,
+                moved=self.pick,
+                imagined={c: [round(float(v), 5) for v in st.blocks[c]] for c in COLOURS},
+                real={c: [round(v, 5) for v in real[c]] for c in COLOURS},
+                error_cm={
+                    c: round(100 * float(np.linalg.norm(np.asarray(st.blocks[c]) - real[c])), 3) for c in COLOURS
+                },
+                imagined_learned={c: [round(float(v), 5) for v in learned_at[c]] for c in COLOURS},
+                error_cm_learned={
+                    c: round(100 * float(np.linalg.norm(np.asarray(learned_at[c]) - real[c])), 3) for c in COLOURS
+                },
+                visible=vis,
+                blob_pixels=px,
+                psnr_learned=round(psnr(learned, real_rgb), 3),
+                psnr_composed=round(psnr(fr.rgb, real_rgb), 3),
+                ssim_learned=round(ssim(learned, real_rgb), 4),
+                ssim_composed=round(ssim(fr.rgb, real_rgb), 4),
+            )
+        )
 
     def record(self) -> dict[str, Any]:
         """The episode's ``prospection`` field: the steps, and whether every block of the
@@ -111,8 +131,11 @@ class ProspectionProbe:
         if len(self.steps) == len(self.plan.steps):
             final = all(e <= FINAL_TOLERANCE_M * 100 for e in self.steps[-1]["error_cm"].values())
             final_learned = all(e <= FINAL_TOLERANCE_M * 100 for e in self.steps[-1]["error_cm_learned"].values())
-        return {"steps": list(self.steps), "final_within_tolerance": final,
-                "final_within_tolerance_learned": final_learned}
+        return {
+            "steps": list(self.steps),
+            "final_within_tolerance": final,
+            "final_within_tolerance_learned": final_learned,
+        }
 
 
 def _rate(xs: list[bool]) -> float | None:
@@ -143,31 +166,41 @@ def aggregate_prospection(records: list[dict[str, Any]]) -> dict[str, Any] | Non
         moved_err = [s["error_cm"][s["moved"]] for s in rows]
         still_err = [e for s in rows for c, e in s["error_cm"].items() if c != s["moved"]]
         entry: dict[str, Any] = {
-            "verb": rows[0]["verb"], "episodes": len(rows),
-            "error_cm_moved": _mean(moved_err), "error_cm_moved_p95": round(float(np.percentile(moved_err, 95)), 3),
+            "verb": rows[0]["verb"],
+            "episodes": len(rows),
+            "error_cm_moved": _mean(moved_err),
+            "error_cm_moved_p95": round(float(np.percentile(moved_err, 95)), 3),
             "error_cm_untouched": _mean(still_err),
             "error_cm_untouched_p95": round(float(np.percentile(still_err, 95)), 3),
             "psnr_learned": _mean([s["psnr_learned"] for s in rows]),
             "psnr_composed": _mean([s["psnr_composed"] for s in rows]),
             "ssim_learned": _mean([s["ssim_learned"] for s in rows]),
-            "ssim_composed": _mean([s["ssim_composed"] for s in rows])}
+            "ssim_composed": _mean([s["ssim_composed"] for s in rows]),
+        }
         for src in _SOURCES:
             entry[f"visible_moved_{src}"] = _rate([s["visible"][src][s["moved"]] for s in rows])
-            entry[f"visible_untouched_{src}"] = _rate([v for s in rows for c, v in s["visible"][src].items()
-                                                       if c != s["moved"]])
+            entry[f"visible_untouched_{src}"] = _rate(
+                [v for s in rows for c, v in s["visible"][src].items() if c != s["moved"]]
+            )
         per_step.append(entry)
     ok = [r for r in rs if r["success"] and r["prospection"]["final_within_tolerance"] is not None]
     finals = [r["prospection"]["steps"][-1] for r in ok]
-    final: dict[str, Any] = {"successful_episodes": len(ok),
-                             "all_blocks_within_1_5_cm": _rate([r["prospection"]["final_within_tolerance"]
-                                                                for r in ok]),
-                             "all_blocks_within_1_5_cm_learned": _rate([r["prospection"].get(
-                                 "final_within_tolerance_learned") for r in ok
-                                 if r["prospection"].get("final_within_tolerance_learned") is not None])}
+    final: dict[str, Any] = {
+        "successful_episodes": len(ok),
+        "all_blocks_within_1_5_cm": _rate([r["prospection"]["final_within_tolerance"] for r in ok]),
+        "all_blocks_within_1_5_cm_learned": _rate(
+            [
+                r["prospection"].get("final_within_tolerance_learned")
+                for r in ok
+                if r["prospection"].get("final_within_tolerance_learned") is not None
+            ]
+        ),
+    }
     for src in _SOURCES:
         final[f"visible_moved_{src}"] = _rate([s["visible"][src][s["moved"]] for s in finals])
-        final[f"visible_untouched_{src}"] = _rate([v for s in finals for c, v in s["visible"][src].items()
-                                                   if c != s["moved"]])
+        final[f"visible_untouched_{src}"] = _rate(
+            [v for s in finals for c, v in s["visible"][src].items() if c != s["moved"]]
+        )
     return {"episodes": len(rs), "per_step": per_step, "final": final}
 
 
@@ -180,31 +213,42 @@ def _f(v: float | None, pct: bool = False, nd: int = 2) -> str:
 def prospection_markdown(key: str, agg: dict[str, Any]) -> list[str]:
     """results.md lines of one model's prospection figures (``key``: the condition's key)."""
     fin = agg["final"]
-    lines = ["", f"## Prospection ({key}, {agg['episodes']} episodes)", "",
-             "Imagined vs real after each executed step: block position error (cm; mean, 95th percentile), "
-             "colour-blob visibility % at the block's real place (learned imagined frame / composed frame / real "
-             "frame), PSNR dB and SSIM of the imagined frame against the real one (learned / composed).", "",
-             "| step | episodes | moved err cm | moved p95 | untouched err cm | untouched p95 | moved visible % "
-             "(L / C / R) | untouched visible % (L / C / R) | PSNR L / C | SSIM L / C |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        f"## Prospection ({key}, {agg['episodes']} episodes)",
+        "",
+        "Imagined vs real after each executed step: block position error (cm; mean, 95th percentile), "
+        "colour-blob visibility % at the block's real place (learned imagined frame / composed frame / real "
+        "frame), PSNR dB and SSIM of the imagined frame against the real one (learned / composed).",
+        "",
+        "| step | episodes | moved err cm | moved p95 | untouched err cm | untouched p95 | moved visible % "
+        "(L / C / R) | untouched visible % (L / C / R) | PSNR L / C | SSIM L / C |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for h, e in enumerate(agg["per_step"], 1):
         if e is None:
             continue
         vm = " / ".join(_f(e[f"visible_moved_{s}"], True) for s in _SOURCES)
         vu = " / ".join(_f(e[f"visible_untouched_{s}"], True) for s in _SOURCES)
-        lines.append(f"| {h} {e['verb']} | {e['episodes']} | {_f(e['error_cm_moved'])} | {_f(e['error_cm_moved_p95'])} "
-                     f"| {_f(e['error_cm_untouched'])} | {_f(e['error_cm_untouched_p95'])} | {vm} | {vu} | "
-                     f"{_f(e['psnr_learned'], nd=1)} / {_f(e['psnr_composed'], nd=1)} | "
-                     f"{_f(e['ssim_learned'], nd=3)} / {_f(e['ssim_composed'], nd=3)} |")
-    lines += ["", f"Final step, over the {fin['successful_episodes']} successful episodes: every block imagined "
-              f"within 1.5 cm of where it ended in {_f(fin['all_blocks_within_1_5_cm'], True)} % "
-              f"(the world model's decode alone: {_f(fin.get('all_blocks_within_1_5_cm_learned'), True)} %); "
-              "the moved block "
-              f"visible in the imagined final frame {_f(fin['visible_moved_composed'], True)} % composed, "
-              f"{_f(fin['visible_moved_learned'], True)} % learned ({_f(fin['visible_moved_real'], True)} % in the "
-              f"real frame); untouched blocks {_f(fin['visible_untouched_composed'], True)} % composed, "
-              f"{_f(fin['visible_untouched_learned'], True)} % learned ({_f(fin['visible_untouched_real'], True)} % "
-              "real). Strips: `gallery_prospection.png`.", ""]
+        lines.append(
+            f"| {h} {e['verb']} | {e['episodes']} | {_f(e['error_cm_moved'])} | {_f(e['error_cm_moved_p95'])} "
+            f"| {_f(e['error_cm_untouched'])} | {_f(e['error_cm_untouched_p95'])} | {vm} | {vu} | "
+            f"{_f(e['psnr_learned'], nd=1)} / {_f(e['psnr_composed'], nd=1)} | "
+            f"{_f(e['ssim_learned'], nd=3)} / {_f(e['ssim_composed'], nd=3)} |"
+        )
+    lines += [
+        "",
+        f"Final step, over the {fin['successful_episodes']} successful episodes: every block imagined "
+        f"within 1.5 cm of where it ended in {_f(fin['all_blocks_within_1_5_cm'], True)} % "
+        f"(the world model's decode alone: {_f(fin.get('all_blocks_within_1_5_cm_learned'), True)} %); "
+        "the moved block "
+        f"visible in the imagined final frame {_f(fin['visible_moved_composed'], True)} % composed, "
+        f"{_f(fin['visible_moved_learned'], True)} % learned ({_f(fin['visible_moved_real'], True)} % in the "
+        f"real frame); untouched blocks {_f(fin['visible_untouched_composed'], True)} % composed, "
+        f"{_f(fin['visible_untouched_learned'], True)} % learned ({_f(fin['visible_untouched_real'], True)} % "
+        "real). Strips: `gallery_prospection.png`.",
+        "",
+    ]
     return lines
 
 

@@ -50,23 +50,51 @@ from dreamplan.backends import Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.conditions import (
-    APPEARANCE_CONDITIONS, CONDITIONS, EXTRA_CONDITIONS, GROUPS, SEQUENCE_CONDITIONS, Appearance, Condition,
-    Prospection, Published, SequenceCondition, Verdicts, condition, expand_conditions, is_condition, model_free,
+    APPEARANCE_CONDITIONS,
+    CONDITIONS,
+    EXTRA_CONDITIONS,
+    GROUPS,
+    SEQUENCE_CONDITIONS,
+    Appearance,
+    Condition,
+    Prospection,
+    Published,
+    SequenceCondition,
+    Verdicts,
+    condition,
+    expand_conditions,
+    is_condition,
+    model_free,
 )
 from dreamplan.evaluation.metrics import (
-    FAILURE_CLASSES, classify_failure, horizon_accuracy, step_truth, wilson_interval,
+    FAILURE_CLASSES,
+    classify_failure,
+    horizon_accuracy,
+    step_truth,
+    wilson_interval,
 )
 from dreamplan.evaluation.prospection import (
-    ProspectionProbe, aggregate_prospection, prospection_markdown, prospection_strip,
+    ProspectionProbe,
+    aggregate_prospection,
+    prospection_markdown,
+    prospection_strip,
 )
 from dreamplan.evaluation.records import EvalRecord
 from dreamplan.evaluation.sequences import (
-    INSTRUCTION_STREAM, aggregate_sequence, evaluate_sequence_episode, sequence_markdown, sequence_plot,
+    INSTRUCTION_STREAM,
+    aggregate_sequence,
+    evaluate_sequence_episode,
+    sequence_markdown,
+    sequence_plot,
 )
 from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_episode, verdict_fields, verdict_markdown
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import (
-    DEFAULT_CONTROLLER, DEFAULT_STEP_TIMEOUT_S, RunHooks, RunOptions, check_step_timeout,
+    DEFAULT_CONTROLLER,
+    DEFAULT_STEP_TIMEOUT_S,
+    RunHooks,
+    RunOptions,
+    check_step_timeout,
 )
 from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
 from dreamplan.execution.report import disturbed_blocks, pushed_blocks
@@ -85,8 +113,19 @@ from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
 from dreamplan.tasks import EVAL_SEED_START, HORIZON, random_goal
 
-__all__ = ["CONDITIONS", "EXTRA_CONDITIONS", "APPEARANCE_CONDITIONS", "SEQUENCE_CONDITIONS", "EVAL_FILES", "EvalConfig",
-           "evaluate_episode", "run_eval", "record_in_manifest", "expand_conditions", "PUBLISHED"]
+__all__ = [
+    "CONDITIONS",
+    "EXTRA_CONDITIONS",
+    "APPEARANCE_CONDITIONS",
+    "SEQUENCE_CONDITIONS",
+    "EVAL_FILES",
+    "EvalConfig",
+    "evaluate_episode",
+    "run_eval",
+    "record_in_manifest",
+    "expand_conditions",
+    "PUBLISHED",
+]
 
 PUBLISHED = {  # the paper's figures, docs/method.md
     "execution": {
@@ -95,12 +134,23 @@ PUBLISHED = {  # the paper's figures, docs/method.md
         "template": ([0.32, 0.39, 0.47, 0.65, 0.65], 87.8),
         "natural": ([0.51, 1.23, 1.50, 2.39, 2.40], 77.1),
     },
-    "subgoal_tuple_by_horizon": {"template": [82.9, 86.8, 92.5, 97.3, 100.0],
-                                 "natural": [79.6, 83.8, 89.1, 93.7, 98.2]},
+    "subgoal_tuple_by_horizon": {
+        "template": [82.9, 86.8, 92.5, 97.3, 100.0],
+        "natural": [79.6, 83.8, 89.1, 93.7, 98.2],
+    },
 }
 #: what ``run_eval`` writes into its directory (names or patterns of top-level entries)
-EVAL_FILES = ["episodes.jsonl", "results.json", "results.md", "success.png", "accuracy_by_horizon.png",
-              "reliability.png", "sequences.png", "gallery_*.png", "failures"]
+EVAL_FILES = [
+    "episodes.jsonl",
+    "results.json",
+    "results.md",
+    "success.png",
+    "accuracy_by_horizon.png",
+    "reliability.png",
+    "sequences.png",
+    "gallery_*.png",
+    "failures",
+]
 
 
 @dataclass(frozen=True)
@@ -130,9 +180,14 @@ class EvalConfig:
     def run_options(self) -> RunOptions:
         """How each episode runs: the controller, its options and time limit, the faults,
         and re-planning when ``recovery`` is on."""
-        return RunOptions(controller=self.controller, controller_options=dict(self.controller_options),
-                          step_timeout_s=self.step_timeout_s, faults=tuple(self.faults), replan=self.recovery,
-                          robot=self.robot)
+        return RunOptions(
+            controller=self.controller,
+            controller_options=dict(self.controller_options),
+            step_timeout_s=self.step_timeout_s,
+            faults=tuple(self.faults),
+            replan=self.recovery,
+            robot=self.robot,
+        )
 
     def parsed(self) -> tuple[Condition, ...]:
         """The conditions (registered objects) named by ``conditions``; raises
@@ -170,8 +225,9 @@ def _instruction(cond: Condition, goal, sim, seed: int):
 _OPEN_LOOP = RunOptions(replan=False)  # the published conditions: no re-planning
 
 
-def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP,
-                     gallery_dir: str | None = None, videos: bool = False) -> EvalRecord:
+def evaluate_episode(
+    job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP, gallery_dir: str | None = None, videos: bool = False
+) -> EvalRecord:
     """Run one evaluation episode (``job``: model, condition, scene seed); returns its
     JSON-ready record. ``options``: the controller, its options and time limit, the
     faults and re-planning (:meth:`EvalConfig.run_options`). With ``gallery_dir`` a
@@ -188,8 +244,14 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
     if isinstance(cond, SequenceCondition):
         return evaluate_sequence_episode(  # type: ignore[return-value]
-            model, name, seed, None if cond.model_free else _planner(model), options=options,
-            gallery_dir=gallery_dir, videos=videos)
+            model,
+            name,
+            seed,
+            None if cond.model_free else _planner(model),
+            options=options,
+            gallery_dir=gallery_dir,
+            videos=videos,
+        )
     t0 = time.perf_counter()
     look = cond.look(seed) if isinstance(cond, Appearance) else None
     sim = load_scene(seed=seed, look=look, robot=options.robot)
@@ -198,9 +260,15 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     true_plan = [s.subgoal for s in truth]
     true_goals = [s.goal for s in truth]
     ctrl = options.create_controller()
-    rec: EvalRecord = {"model": None if cond.model_free else model, "condition": name, "seed": seed,  # type: ignore[typeddict-item]
-                       "goal": goal.as_dict(), "true_plan": [s.as_dict() for s in true_plan],
-                       "fault_names": list(faults), "recovery": bool(recovery)}
+    rec: EvalRecord = {
+        "model": None if cond.model_free else model,
+        "condition": name,
+        "seed": seed,  # type: ignore[typeddict-item]
+        "goal": goal.as_dict(),
+        "true_plan": [s.as_dict() for s in true_plan],
+        "fault_names": list(faults),
+        "recovery": bool(recovery),
+    }
     if look is not None:
         rec["look"] = look.as_dict()
     base = cond.source
@@ -222,7 +290,7 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         held.append(sim.held_block())
         monitor_rows.append({"verb": outcome.subgoal.verb, "truth": step_truth(sim, outcome.subgoal)})
         if film is not None:
-            film.subgoals[i:i + 1] = [outcome.subgoal]  # after a re-plan the film's steps follow what ran
+            film.subgoals[i : i + 1] = [outcome.subgoal]  # after a re-plan the film's steps follow what ran
         if gallery_dir is not None or probe is not None:
             views.append(sim.observe().rgb)
             if probe is not None:
@@ -235,10 +303,16 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
     planned_from = None
 
     def run(plan: list, goal_for, replan) -> Any:
-        return execute_with_recovery(sim, goal, plan, ctrl,
-                                     loop=ClosedLoop(goal_for, lambda: sim.observe(), camera, replan, injector),
-                                     options=options, hooks=RunHooks(on_step=on_step),
-                                     start=PlacementStart(true_goals))
+        return execute_with_recovery(
+            sim,
+            goal,
+            plan,
+            ctrl,
+            loop=ClosedLoop(goal_for, lambda: sim.observe(), camera, replan, injector),
+            options=options,
+            hooks=RunHooks(on_step=on_step),
+            start=PlacementStart(true_goals),
+        )
 
     if cond.model_free:
         filmed(true_plan)
@@ -258,16 +332,34 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
             sentence = _instruction(cond, goal, sim, seed)
             rec["instruction"] = sentence.as_dict()
             try:
-                verdict = decide(planner, obs0, sentence.text, camera=camera,
-                                 images=gallery_dir is not None or isinstance(cond, Prospection), plan_all=False)
+                verdict = decide(
+                    planner,
+                    obs0,
+                    sentence.text,
+                    camera=camera,
+                    images=gallery_dir is not None or isinstance(cond, Prospection),
+                    plan_all=False,
+                )
             except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
-                rec.update(success=False, refused=str(exc), steps=[], plan=None, failure="wrong subgoal or object",
-                           wall_s=round(time.perf_counter() - t0, 3))
+                rec.update(
+                    success=False,
+                    refused=str(exc),
+                    steps=[],
+                    plan=None,
+                    failure="wrong subgoal or object",
+                    wall_s=round(time.perf_counter() - t0, 3),
+                )
                 return rec
             rec["verdict"] = verdict_fields(verdict, (goal.pick, goal.place))
             if not verdict.ok or verdict.best is None or verdict.best.plan is None:
-                rec.update(success=False, refused=f"verdict {verdict.kind}: {verdict.reason}", steps=[], plan=None,
-                           failure="wrong subgoal or object", wall_s=round(time.perf_counter() - t0, 3))
+                rec.update(
+                    success=False,
+                    refused=f"verdict {verdict.kind}: {verdict.reason}",
+                    steps=[],
+                    plan=None,
+                    failure="wrong subgoal or object",
+                    wall_s=round(time.perf_counter() - t0, 3),
+                )
                 return rec
             imag = verdict.best.plan
             planned_from = verdict.best.instruction
@@ -280,29 +372,41 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         rec["plan"] = [s.as_dict() for s in plan]
         rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
         filmed(list(plan))
-        loop = PlannerLoop(planner, sim, None if base == "gt-action" else planned_from, obs0,
-                           list(true_plan) if base == "gt-action" else None)
+        loop = PlannerLoop(
+            planner,
+            sim,
+            None if base == "gt-action" else planned_from,
+            obs0,
+            list(true_plan) if base == "gt-action" else None,
+        )
         recovered = run(list(plan), loop.goal_for, loop.replan if recovery else None)
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
-    rec.update(faults=list(recovered.faults),
-               attempts=len(recovered.attempts), monitor=monitor_rows, stopped=recovered.stopped)
+    rec.update(
+        faults=list(recovered.faults), attempts=len(recovered.attempts), monitor=monitor_rows, stopped=recovered.stopped
+    )
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
     steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
     # have no true goal: the scene changed since the true plan was computed
 
     pushed = pushed_blocks(recovered.faults)
     # success is the published criterion; a block the task does not move that moved is recorded beside it
-    rec.update(steps=steps, skipped=ep.skipped_dicts(), controller_error=ep.controller_error,
-               held_after_step=held, success=bool(ep.success),
-               disturbed=disturbed_blocks(ep.blocks_initial, ep.blocks_final, {goal.pick} | pushed),
-               placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
-               wall_s=round(time.perf_counter() - t0, 3))
+    rec.update(
+        steps=steps,
+        skipped=ep.skipped_dicts(),
+        controller_error=ep.controller_error,
+        held_after_step=held,
+        success=bool(ep.success),
+        disturbed=disturbed_blocks(ep.blocks_initial, ep.blocks_final, {goal.pick} | pushed),
+        placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
+        wall_s=round(time.perf_counter() - t0, 3),
+    )
     if not ep.success:
         last = len(recovered.attempts[-1].episode.steps)  # why the run failed: its last attempt
-        rec["failure"] = classify_failure({**rec, "steps": steps[-last:], "held_after_step": held[-last:]}
-                                          if len(recovered.attempts) > 1 else rec)
+        rec["failure"] = classify_failure(
+            {**rec, "steps": steps[-last:], "held_after_step": held[-last:]} if len(recovered.attempts) > 1 else rec
+        )
         if gallery_dir is not None:
             rec["gallery"] = _failure_strip(rec, views, imagined, Path(gallery_dir))
             if film is not None:
@@ -311,8 +415,10 @@ def evaluate_episode(job: tuple[str, str, int], options: RunOptions = _OPEN_LOOP
         rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
         if gallery_dir is not None:
             rec["prospection_gallery"] = prospection_strip(
-                probe, f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
-                Path(gallery_dir) / "prospection" / f"{seed}_{Path(str(model)).name}.png")
+                probe,
+                f'prospection, seed {seed}: "{sentence.text}" ({"success" if rec["success"] else "failed"})',
+                Path(gallery_dir) / "prospection" / f"{seed}_{Path(str(model)).name}.png",
+            )
     if film is not None:
         film.detach()
     return rec
@@ -345,11 +451,16 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
     pad = (cols - len(bottom) % cols) % cols
     message = next((st["message"] for st in rec.get("steps", []) if st.get("message")), rec.get("refused", ""))
     said = f' "{rec["instruction"]["text"]}"' if rec.get("instruction") else ""
-    title = f"{rec['condition']}, seed {rec['seed']}:{said} -- {rec.get('failure', 'failed')}" + \
-        (f": {message}" if message else "")
+    title = f"{rec['condition']}, seed {rec['seed']}:{said} -- {rec.get('failure', 'failed')}" + (
+        f": {message}" if message else ""
+    )
     name = f"{_failure_stem(rec)}.png"
-    save_png(root / name, contact_sheet(top + bottom + [blank] * pad, top_caps + bottom_caps + [""] * pad,
-                                        scale=2, columns=cols, title=title))
+    save_png(
+        root / name,
+        contact_sheet(
+            top + bottom + [blank] * pad, top_caps + bottom_caps + [""] * pad, scale=2, columns=cols, title=title
+        ),
+    )
     return str(root / name)
 
 
@@ -430,9 +541,16 @@ def _key(rec: dict) -> tuple:
 
 
 @output_session()
-def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
-             on_episode: Callable[[int, int, dict], None] | None = None, videos: bool = False,
-             backend: "str | Backend" = "local", address: str | None = None) -> dict[str, Any]:
+def run_eval(
+    cfg: EvalConfig,
+    out: Path,
+    *,
+    workers: int = 2,
+    on_episode: Callable[[int, int, dict], None] | None = None,
+    videos: bool = False,
+    backend: "str | Backend" = "local",
+    address: str | None = None,
+) -> dict[str, Any]:
     """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots.
 
     ``videos``: also write a video of each failed episode under ``failures/``, linked
@@ -444,8 +562,10 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     if cfg.episodes <= 0:
         raise DreamplanError(f"the number of episodes per condition must be positive, got {cfg.episodes}")
     if cfg.seed_start < EVAL_SEED_START:
-        raise DreamplanError(f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
-                             f"got a first seed of {cfg.seed_start}")
+        raise DreamplanError(
+            f"evaluation seeds start at {EVAL_SEED_START} (lower seeds hold the training data); "
+            f"got a first seed of {cfg.seed_start}"
+        )
     check_step_timeout(cfg.step_timeout_s)
 
     if parse_faults(cfg.faults) != tuple(cfg.faults):
@@ -469,21 +589,27 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                 rec = json.loads(line)
             except (ValueError, RecursionError):
                 continue  # a line cut by an interruption (or nested past any record's depth): it runs again
-            if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (tuple(cfg.faults),
-                                                                                        bool(cfg.recovery)):
+            if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (
+                tuple(cfg.faults),
+                bool(cfg.recovery),
+            ):
                 raise DreamplanError(
                     f"{out} holds an evaluation with faults {rec.get('fault_names', [])} and recovery "
                     f"{'on' if rec.get('recovery') else 'off'}; resume it with the same settings or choose "
-                    "another output directory")
+                    "another output directory"
+                )
             if _key(rec) in wanted and rec.get("provenance") != _provenance(rec):
                 raise DreamplanError(
                     f"{out} holds episodes made by other dreamplan code or another model than this run's "
                     f"(episode {rec.get('condition')} seed {rec.get('seed')}: {rec.get('provenance') or 'no record'}, "
                     f"now {_provenance(rec)}); resuming would mix the results of two versions: choose "
-                    "another output directory")
+                    "another output directory"
+                )
             if rec.get("robot", "capsule-arm") != robot:
-                raise DreamplanError(f"{out} holds an evaluation of the robot {rec.get('robot', 'capsule-arm')!r}, "
-                                     f"not {robot!r}; resume it with that robot or choose another output directory")
+                raise DreamplanError(
+                    f"{out} holds an evaluation of the robot {rec.get('robot', 'capsule-arm')!r}, "
+                    f"not {robot!r}; resume it with that robot or choose another output directory"
+                )
             done[_key(rec)] = rec
     jobs = [j for j in cfg.jobs() if _job_key(j) not in done]
     gallery = str(out / "failures")
@@ -491,6 +617,7 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
     args = [(j, cfg, gallery, videos) for j in jobs]
     total = len(cfg.jobs())
     with open_append(log) as fh:
+
         def take(rec: dict) -> None:
             rec["robot"] = robot
             fh.write(json.dumps(rec) + "\n")
@@ -511,10 +638,15 @@ def run_eval(cfg: EvalConfig, out: Path, *, workers: int = 2,
                 runner.close()
     records = [done[k] for k in sorted(wanted, key=lambda k: (str(k[0]), k[1], k[2]))]
     results = aggregate(records, cfg)
-    write_json(out / "results.json", {"config": {**cfg.__dict__, "models": list(cfg.models),
-                                                 "conditions": list(cfg.conditions)},
-                                      "wall_s_this_run": round(time.perf_counter() - t0, 1),
-                                      "aggregates": results, "episodes": records})
+    write_json(
+        out / "results.json",
+        {
+            "config": {**cfg.__dict__, "models": list(cfg.models), "conditions": list(cfg.conditions)},
+            "wall_s_this_run": round(time.perf_counter() - t0, 1),
+            "aggregates": results,
+            "episodes": records,
+        },
+    )
     atomic_write_text(out / "results.md", results_markdown(results, cfg, records))
     _plots(results, out)
     _galleries(records, out)
@@ -531,10 +663,14 @@ def record_in_manifest(results: dict[str, Any], cfg: EvalConfig, command: str) -
     root = Path(cfg.models[0])
     manifest = read_manifest_verified(root)
     manifest.setdefault("metrics", {})["execution_held_out"] = {
-        "command": command, "seeds": [cfg.seed_start, cfg.seed_start + cfg.episodes - 1],
-        "controller": cfg.controller, "controller_options": dict(cfg.controller_options),
-        "conditions": {k: {f: v for f, v in e.items() if f not in ("model", "failures", "median_wall_s")}
-                       for k, e in results.items()},
+        "command": command,
+        "seeds": [cfg.seed_start, cfg.seed_start + cfg.episodes - 1],
+        "controller": cfg.controller,
+        "controller_options": dict(cfg.controller_options),
+        "conditions": {
+            k: {f: v for f, v in e.items() if f not in ("model", "failures", "median_wall_s")}
+            for k, e in results.items()
+        },
     }
     return write_manifest(root, manifest)
 
@@ -550,28 +686,43 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                 continue
             if isinstance(cond, SequenceCondition):
                 entry = aggregate_sequence(rs)
-                entry.update(attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
-                             faults_applied=sum(bool(r.get("faults")) for r in rs), monitor=_monitor_scores(rs))
+                entry.update(
+                    attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
+                    faults_applied=sum(bool(r.get("faults")) for r in rs),
+                    monitor=_monitor_scores(rs),
+                )
                 out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
                 continue
             if isinstance(cond, Verdicts):
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
-                out[f"{Path(m).name}:{c}"] = {"condition": c, "model": m, "episodes": len(rs),
-                                              "verdicts": aggregate_verdicts(rs, others)}
+                out[f"{Path(m).name}:{c}"] = {
+                    "condition": c,
+                    "model": m,
+                    "episodes": len(rs),
+                    "verdicts": aggregate_verdicts(rs, others),
+                }
                 continue
             key = c if cond.model_free else f"{Path(m).name}:{c}"
             n, ok = len(rs), sum(r["success"] for r in rs)
             lo, hi = wilson_interval(ok, n)
             field = "error_cm" if cond.model_free else "goal_error_cm"
             # per step, over the episodes that executed it (None: no episode got that far)
-            done = [[r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i and field in r["steps"][i]]
-                    for i in range(HORIZON)]
+            done = [
+                [r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i and field in r["steps"][i]]
+                for i in range(HORIZON)
+            ]
             err = [float(np.mean(d)) if d else None for d in done]
-            entry: dict[str, Any] = {"condition": c, "model": None if cond.model_free else m, "episodes": n,
-                                     "successes": ok, "success_rate": ok / n, "ci95": [lo, hi],
-                                     "step_error_cm": [None if e is None else round(e, 4) for e in err],
-                                     "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
-                                     "median_wall_s": float(np.median([r["wall_s"] for r in rs]))}
+            entry: dict[str, Any] = {
+                "condition": c,
+                "model": None if cond.model_free else m,
+                "episodes": n,
+                "successes": ok,
+                "success_rate": ok / n,
+                "ci95": [lo, hi],
+                "step_error_cm": [None if e is None else round(e, 4) for e in err],
+                "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
+                "median_wall_s": float(np.median([r["wall_s"] for r in rs])),
+            }
             if cond.from_instruction:
                 entry["subgoal_accuracy"] = _accuracy(rs)
             if isinstance(cond, Prospection):
@@ -580,28 +731,40 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
                 flagged = sum(bool(r.get("unfamiliar")) for r in rs)
                 handled = sum(bool(r["success"] or r.get("unfamiliar")) for r in rs)
                 entry["appearance"] = {
-                    "family": cond.family, "where": cond.where, "commands": cond.source,
-                    "unfamiliar": flagged, "success_or_unfamiliar": handled,
+                    "family": cond.family,
+                    "where": cond.where,
+                    "commands": cond.source,
+                    "unfamiliar": flagged,
+                    "success_or_unfamiliar": handled,
                     "success_or_unfamiliar_rate": handled / n,
                     "ci95_success_or_unfamiliar": list(wilson_interval(handled, n)),
                     "silent_failures": n - handled,
                     "successes_not_flagged": sum(bool(r["success"] and not r.get("unfamiliar")) for r in rs),
-                    "reasons": _reasons(rs)}
+                    "reasons": _reasons(rs),
+                }
             if isinstance(cond, Published) and cond.source == "natural":
                 ho = [r for r in rs if r.get("instruction", {}).get("held_out")]
                 seen = [r for r in rs if r.get("instruction") and not r["instruction"]["held_out"]]
                 for name, group in (("held_out", ho), ("seen_phrasing", seen)):
                     k = sum(r["success"] for r in group)
-                    entry[name] = {"episodes": len(group), "successes": k, "ci95": list(wilson_interval(k, len(group))),
-                                   "subgoal_accuracy": _accuracy(group)}
+                    entry[name] = {
+                        "episodes": len(group),
+                        "successes": k,
+                        "ci95": list(wilson_interval(k, len(group))),
+                        "subgoal_accuracy": _accuracy(group),
+                    }
             entry["attempts_mean"] = round(float(np.mean([r.get("attempts", 1) for r in rs])), 3)
             entry["faults_applied"] = sum(bool(r.get("faults")) for r in rs)
             entry["monitor"] = _monitor_scores(rs)
             if isinstance(cond, Published) and cond.from_instruction:
                 judged = [r for r in rs if r.get("verdict")]
                 okd = sum(r["verdict"]["kind"] == "ok" for r in judged)
-                entry["verdict_ok"] = {"count": okd, "of": len(judged), "rate": okd / len(judged) if judged else None,
-                                       "ci95": list(wilson_interval(okd, len(judged)))}
+                entry["verdict_ok"] = {
+                    "count": okd,
+                    "of": len(judged),
+                    "rate": okd / len(judged) if judged else None,
+                    "ci95": list(wilson_interval(okd, len(judged))),
+                }
                 entry["false_refusals"] = len(judged) - okd
             lat = [r["plan_latency_ms"] for r in rs if "plan_latency_ms" in r]
             if lat:
@@ -629,21 +792,25 @@ def _monitor_scores(rs: list[dict]) -> dict[str, Any]:
     rows = [m for r in rs for m in r.get("monitor", []) if "monitor" in m]
     good = [m for m in rows if m["truth"]]
     bad = [m for m in rows if not m["truth"]]
-    return {"steps": len(rows), "failed_steps": len(bad),
-            "accuracy": round(sum(m["monitor"] == m["truth"] for m in rows) / len(rows), 4) if rows else None,
-            "false_alarm_rate": round(sum(not m["monitor"] for m in good) / len(good), 4) if good else None,
-            "detection_rate": round(sum(not m["monitor"] for m in bad) / len(bad), 4) if bad else None}
+    return {
+        "steps": len(rows),
+        "failed_steps": len(bad),
+        "accuracy": round(sum(m["monitor"] == m["truth"] for m in rows) / len(rows), 4) if rows else None,
+        "false_alarm_rate": round(sum(not m["monitor"] for m in good) / len(good), 4) if good else None,
+        "detection_rate": round(sum(not m["monitor"] for m in bad) / len(bad), 4) if bad else None,
+    }
 
 
 def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
     """Mean correctness per horizon of verb, to_obj, with_obj and the whole tuple; a
     refused instruction counts as wrong everywhere."""
-    acc = [r.get("horizon_accuracy") or [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)] * 5
-           for r in rs]
+    acc = [r.get("horizon_accuracy") or [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)] * 5 for r in rs]
     if not acc:
         return None
-    return [{k: round(float(np.mean([a[h][k] for a in acc])), 4) for k in ("verb", "to_obj", "with_obj", "tuple")}
-            for h in range(HORIZON)]
+    return [
+        {k: round(float(np.mean([a[h][k] for a in acc])), 4) for k in ("verb", "to_obj", "with_obj", "tuple")}
+        for h in range(HORIZON)
+    ]
 
 
 def _pct(v: float | None) -> str:
@@ -659,16 +826,28 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         members = GROUPS[group]
         if set(members) <= set(named):
             named = [group if c == members[0] else c for c in named if c == members[0] or c not in members]
-    cmd = (f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
-           f"{','.join(named)} --episodes "
-           f"{cfg.episodes} --seed-start {cfg.seed_start} {cfg.controller_args()}")
-    lines = ["# Evaluation results", "", f"Command: `{cmd}`", "",
-             f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`"
-             + (f" with {cfg.controller_options}" if cfg.controller_options else "") + "."]
+    cmd = (
+        f"dreamplan eval {' '.join('--model ' + m for m in cfg.models)} --condition "
+        f"{','.join(named)} --episodes "
+        f"{cfg.episodes} --seed-start {cfg.seed_start} {cfg.controller_args()}"
+    )
+    lines = [
+        "# Evaluation results",
+        "",
+        f"Command: `{cmd}`",
+        "",
+        f"Held-out seeds {cfg.seed_start}-{cfg.seed_start + cfg.episodes - 1}; controller `{cfg.controller}`"
+        + (f" with {cfg.controller_options}" if cfg.controller_options else "")
+        + ".",
+    ]
     head = len(lines)  # a run of sequence conditions only keeps the header, then its own section
-    lines += ["", "## Execution: end-effector goal error (cm) per step and success", "",
-             "| condition | source | align | grasp | lift | move | release | success % (95 % CI) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Execution: end-effector goal error (cm) per step and success",
+        "",
+        "| condition | source | align | grasp | lift | move | release | success % (95 % CI) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for key, e in res.items():
         c = e["condition"]
         if c in PUBLISHED["execution"]:
@@ -676,10 +855,18 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
             lines.append(f"| {c} | published | " + " | ".join(f"{v:.2f}" for v in pub_err) + f" | {pub_succ:.1f} |")
         lo, hi = e["ci95"]
         errs = " | ".join("-" if v is None else f"{v:.2f}" for v in e["step_error_cm"])
-        lines.append(f"| {c} | ours ({key}) | " + errs +
-                     f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |")
-    lines += ["", "## Subgoal accuracy by horizon (plan from the first observation), %", "",
-              "| source | family | part | h=1 | h=2 | h=3 | h=4 | h=5 |", "|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {c} | ours ({key}) | "
+            + errs
+            + f" | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} |"
+        )
+    lines += [
+        "",
+        "## Subgoal accuracy by horizon (plan from the first observation), %",
+        "",
+        "| source | family | part | h=1 | h=2 | h=3 | h=4 | h=5 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for fam in ("template", "natural"):
         pub = PUBLISHED["subgoal_tuple_by_horizon"][fam]
         lines.append(f"| published | {fam} | tuple | " + " | ".join(f"{v:.1f}" for v in pub) + " |")
@@ -689,66 +876,99 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
             if "appearance" in e:
                 continue
             for part in ("verb", "to_obj", "with_obj", "tuple"):
-                lines.append(f"| ours ({key}) | {fam} | {part} | " +
-                             " | ".join(_pct(a[part]) for a in e["subgoal_accuracy"]) + " |")
-    lines += ["", "## Failures by class", "", "| condition | " + " | ".join(FAILURE_CLASSES) + " |",
-              "|---|" + "---|" * len(FAILURE_CLASSES)]
+                lines.append(
+                    f"| ours ({key}) | {fam} | {part} | "
+                    + " | ".join(_pct(a[part]) for a in e["subgoal_accuracy"])
+                    + " |"
+                )
+    lines += [
+        "",
+        "## Failures by class",
+        "",
+        "| condition | " + " | ".join(FAILURE_CLASSES) + " |",
+        "|---|" + "---|" * len(FAILURE_CLASSES),
+    ]
     for key, e in res.items():
         lines.append(f"| {key} | " + " | ".join(str(e["failures"][f]) for f in FAILURE_CLASSES) + " |")
     nat = [e for e in res.values() if e["condition"] == "natural" and "held_out" in e]
     if nat:
         lines += ["", "## Natural language: held-out vs seen phrasing", ""]
-        lines += ["| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            "| model | phrasing | episodes | success % (95 % CI) | subgoal tuple h=1 % |",
+            "|---|---|---|---|---|",
+        ]
         for e in nat:
             for name in ("held_out", "seen_phrasing"):
                 g = e[name]
                 if not g["episodes"]:
                     continue
                 h1 = g["subgoal_accuracy"][0]["tuple"] if g["subgoal_accuracy"] else None
-                lines.append(f"| {Path(str(e['model'])).name} | {name.replace('_', ' ')} | {g['episodes']} | "
-                             f"{_pct(g['successes'] / g['episodes'])} ({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) | "
-                             f"{_pct(h1)} |")
-    lines += ["", f"## Faults, recovery and the step monitor (faults: {', '.join(cfg.faults) or 'none'}; "
-              f"recovery {'on' if cfg.recovery else 'off'})", "",
-              "| condition | success % | attempts (mean) | episodes with a fault | monitor accuracy % | "
-              "false alarms % of good steps | detected % of failed steps |", "|---|---|---|---|---|---|---|"]
+                lines.append(
+                    f"| {Path(str(e['model'])).name} | {name.replace('_', ' ')} | {g['episodes']} | "
+                    f"{_pct(g['successes'] / g['episodes'])} ({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) | "
+                    f"{_pct(h1)} |"
+                )
+    lines += [
+        "",
+        f"## Faults, recovery and the step monitor (faults: {', '.join(cfg.faults) or 'none'}; "
+        f"recovery {'on' if cfg.recovery else 'off'})",
+        "",
+        "| condition | success % | attempts (mean) | episodes with a fault | monitor accuracy % | "
+        "false alarms % of good steps | detected % of failed steps |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for key, e in res.items():
         mon = e.get("monitor") or {}
-        lines.append(f"| {key} | {_pct(e['success_rate'])} | {e.get('attempts_mean', 1):.2f} | "
-                     f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
-                     f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |")
+        lines.append(
+            f"| {key} | {_pct(e['success_rate'])} | {e.get('attempts_mean', 1):.2f} | "
+            f"{e.get('faults_applied', 0)}/{e['episodes']} | {_pct(mon.get('accuracy'))} | "
+            f"{_pct(mon.get('false_alarm_rate'))} | {_pct(mon.get('detection_rate'))} |"
+        )
     if verdict_res:
         for e in verdict_res.values():
-            refusals = {f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] ==
-                        e["model"]}
+            refusals = {
+                f"{k}": v["verdict_ok"] for k, v in res.items() if v.get("verdict_ok") and v["model"] == e["model"]
+            }
             lines += verdict_markdown(e["verdicts"], refusals, cmd)
     for key, e in res.items():
         if e.get("prospection"):
             lines += prospection_markdown(key, e["prospection"])
     app = [e for e in res.values() if "appearance" in e]
     if app:
-        lines += ["", "## Appearance: held-out looks per family (inside the training envelope, and just outside)", "",
-                  "| model | family | looks | commands | episodes | success % (95 % CI) | called unfamiliar | "
-                  "success or unfamiliar % (95 % CI) | failed without a warning |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Appearance: held-out looks per family (inside the training envelope, and just outside)",
+            "",
+            "| model | family | looks | commands | episodes | success % (95 % CI) | called unfamiliar | "
+            "success or unfamiliar % (95 % CI) | failed without a warning |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for e in app:
             a = e["appearance"]
             lo, hi = e["ci95"]
             slo, shi = a["ci95_success_or_unfamiliar"]
-            lines.append(f"| {Path(str(e['model'])).name} | {a['family']} | {a['where']} | {a['commands']} | "
-                         f"{e['episodes']} | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {a['unfamiliar']} | "
-                         f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | "
-                         f"{a['silent_failures']} |")
-        lines += ["", "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
-                  "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`)."]
+            lines.append(
+                f"| {Path(str(e['model'])).name} | {a['family']} | {a['where']} | {a['commands']} | "
+                f"{e['episodes']} | {_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {a['unfamiliar']} | "
+                f"{_pct(a['success_or_unfamiliar_rate'])} ({_pct(slo)}-{_pct(shi)}) | "
+                f"{a['silent_failures']} |"
+            )
+        lines += [
+            "",
+            "Inside the envelope an unfamiliar verdict is a false alarm; just outside, an episode is "
+            "handled when it succeeded or was called unfamiliar (`dreamplan.perception.familiarity`).",
+        ]
     if seq_res:
         if not res and not verdict_res:
             lines = lines[:head]
         lines += sequence_markdown(seq_res)
     if res or verdict_res:
-        lines += ["", "Plots: `success.png`, `accuracy_by_horizon.png`"
-                  + (", `reliability.png`" if verdict_res else "") + "; failure galleries: `gallery_*.png`."]
+        lines += [
+            "",
+            "Plots: `success.png`, `accuracy_by_horizon.png`"
+            + (", `reliability.png`" if verdict_res else "")
+            + "; failure galleries: `gallery_*.png`.",
+        ]
     lines.append("")
     filmed = [r for r in records or [] if r.get("video")]
     if filmed:
@@ -756,8 +976,9 @@ def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] |
         for r in filmed:
             said = f' "{r["instruction"]["text"]}"' if r.get("instruction") else ""
             name = Path(r["video"]).name
-            lines.append(f"- [{r['condition']}, seed {r['seed']}:{said} ({r.get('failure', 'failed')})]"
-                         f"(failures/{name})")
+            lines.append(
+                f"- [{r['condition']}, seed {r['seed']}:{said} ({r.get('failure', 'failed')})](failures/{name})"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -767,7 +988,8 @@ def _plots(res: dict[str, Any], out: Path) -> None:
         if is_condition(e["condition"], Verdicts):
             cal = e["verdicts"]["calibration"]
             title = f"reliability of the verdict's probabilities ({key}" + (
-                f", ECE {cal['ece']:.3f})" if cal["ece"] is not None else ")")
+                f", ECE {cal['ece']:.3f})" if cal["ece"] is not None else ")"
+            )
             save_png(out / "reliability.png", reliability_chart(cal["bins"], title))
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     if seq_res:
@@ -794,16 +1016,19 @@ def _plots(res: dict[str, Any], out: Path) -> None:
     for key, e in res.items():
         if "subgoal_accuracy" in e and "appearance" not in e:  # appearance conditions: their own table
             lines[key] = [100 * a["tuple"] for a in e["subgoal_accuracy"]]
-    save_png(out / "accuracy_by_horizon.png", line_chart(list(range(1, HORIZON + 1)), lines, "subgoal accuracy (tuple)",
-                                                         "horizon", ymin=50.0))
+    save_png(
+        out / "accuracy_by_horizon.png",
+        line_chart(list(range(1, HORIZON + 1)), lines, "subgoal accuracy (tuple)", "horizon", ymin=50.0),
+    )
 
 
 def _galleries(records: list[dict], out: Path) -> None:
     from PIL import Image
 
-
-    groups = [(cls.replace(" ", "_"), [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")])
-              for cls in FAILURE_CLASSES]
+    groups = [
+        (cls.replace(" ", "_"), [r["gallery"] for r in records if r.get("failure") == cls and r.get("gallery")])
+        for cls in FAILURE_CLASSES
+    ]
     groups.append(("prospection", [r["prospection_gallery"] for r in records if r.get("prospection_gallery")]))
     for name, strips in groups:
         strips = [p for p in strips if Path(p).is_file()][:4]

@@ -45,10 +45,20 @@ import numpy as np
 from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.conditions import (
-    PLAN_SOURCES, REGISTRY, STACKED, TASK_STREAM, SequenceCondition, stacked_task,
+    PLAN_SOURCES,
+    REGISTRY,
+    STACKED,
+    TASK_STREAM,
+    SequenceCondition,
+    stacked_task,
 )
 from dreamplan.evaluation.metrics import (
-    FAILURE_CLASSES, classify_failure, in_order_rates, placements_in_a_row, step_truth, wilson_interval,
+    FAILURE_CLASSES,
+    classify_failure,
+    in_order_rates,
+    placements_in_a_row,
+    step_truth,
+    wilson_interval,
 )
 from dreamplan.evaluation.verdicts import verdict_fields
 from dreamplan.execution.filming import EpisodeFilm
@@ -65,13 +75,32 @@ from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector
 from dreamplan.sim.loader import load_scene
 from dreamplan.tasks import (
-    MAX_PLACEMENTS, SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task, is_success, placement_error, random_task, task_errors,
-    task_plan, true_plan,
+    MAX_PLACEMENTS,
+    SUCCESS_XY_M,
+    SUCCESS_Z_M,
+    Goal,
+    Task,
+    is_success,
+    placement_error,
+    random_task,
+    task_errors,
+    task_plan,
+    true_plan,
 )
 
-__all__ = ["INSTRUCTION_STREAM", "OUTCOMES", "sequence_condition", "sequence_task", "sequence_instruction",
-           "evaluate_sequence_episode", "classify_sequence_failure", "aggregate_sequence", "sequence_markdown",
-           "sequence_plot", "sequence_strip"]
+__all__ = [
+    "INSTRUCTION_STREAM",
+    "OUTCOMES",
+    "sequence_condition",
+    "sequence_task",
+    "sequence_instruction",
+    "evaluate_sequence_episode",
+    "classify_sequence_failure",
+    "aggregate_sequence",
+    "sequence_markdown",
+    "sequence_plot",
+    "sequence_strip",
+]
 
 INSTRUCTION_STREAM = 5  #: the instruction of a scene seed s comes from default_rng([s, INSTRUCTION_STREAM])
 #: what became of an episode's instruction: executed, or why nothing moved
@@ -83,8 +112,10 @@ def sequence_condition(name: str) -> SequenceCondition:
     raises DreamplanError for any other name."""
     found = REGISTRY.get(name)
     if not isinstance(found, SequenceCondition):
-        raise DreamplanError(f"{name!r} is not a sequence condition: use sequence:K:FAMILY with K from 1 to "
-                             f"{MAX_PLACEMENTS} and FAMILY one of {', '.join(PLAN_SOURCES)}, or {STACKED}")
+        raise DreamplanError(
+            f"{name!r} is not a sequence condition: use sequence:K:FAMILY with K from 1 to "
+            f"{MAX_PLACEMENTS} and FAMILY one of {', '.join(PLAN_SOURCES)}, or {STACKED}"
+        )
     return found
 
 
@@ -96,15 +127,18 @@ def sequence_task(condition: str, seed: int) -> tuple[Task, dict[str, str], str]
     if cond.arrangement == "stacked":
         found = stacked_task(seed)
         if found is None:
-            raise DreamplanError(f"scene seed {seed} starts with a tower of three, not two: the {STACKED} "
-                                 "condition runs on the seeds its Condition.seeds gives")
+            raise DreamplanError(
+                f"scene seed {seed} starts with a tower of three, not two: the {STACKED} "
+                "condition runs on the seeds its Condition.seeds gives"
+            )
         return found[0], found[1], arrangement
 
     return random_task(np.random.default_rng([seed, TASK_STREAM]), k), {}, arrangement
 
 
-def sequence_instruction(task: Task, family: str, seed: int, facts: Any = None,
-                         stacked_on: dict[str, str] | None = None) -> Any:
+def sequence_instruction(
+    task: Task, family: str, seed: int, facts: Any = None, stacked_on: dict[str, str] | None = None
+) -> Any:
     """The instruction (a :class:`~dreamplan.language.generator.Sentence`) of ``task`` in
     ``family`` (``template`` or ``natural``; natural may use held-out phrasing), drawn
     from ``default_rng([seed, INSTRUCTION_STREAM])``; ``facts``: the scene's
@@ -134,9 +168,16 @@ def _said(pairs: Any) -> str:
     return ", then ".join(f"{p} on {q}" for p, q in pairs) or "nothing"
 
 
-def evaluate_sequence_episode(model: str | None, condition: str, seed: int, planner: Any = None, *,
-                              options: RunOptions = RunOptions(replan=False), gallery_dir: str | None = None,
-                              videos: bool = False) -> dict[str, Any]:
+def evaluate_sequence_episode(
+    model: str | None,
+    condition: str,
+    seed: int,
+    planner: Any = None,
+    *,
+    options: RunOptions = RunOptions(replan=False),
+    gallery_dir: str | None = None,
+    videos: bool = False,
+) -> dict[str, Any]:
     """The record of one episode of a sequence condition on scene ``seed`` (see the module
     docstring); ``planner``: the loaded ``model`` (None for ``sequence:K:oracle``). With
     ``gallery_dir`` a failed episode leaves a strip there (:func:`sequence_strip`), with
@@ -158,19 +199,34 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     camera = CameraModel.from_sim(sim)
     injector = FaultInjector(faults, task.first, seed) if faults else None
     rec: dict[str, Any] = {
-        "model": None if family == "oracle" else model, "condition": condition, "seed": seed,
-        "goal": task.first.as_dict(), "task": task.as_dict()["placements"], "k": len(task), "family": family,
-        "arrangement": arrangement, "stacked_on": dict(stacked_on), "true_plan": [s.as_dict() for s in truth],
-        "fault_names": list(faults), "recovery": bool(recovery)}
+        "model": None if family == "oracle" else model,
+        "condition": condition,
+        "seed": seed,
+        "goal": task.first.as_dict(),
+        "task": task.as_dict()["placements"],
+        "k": len(task),
+        "family": family,
+        "arrangement": arrangement,
+        "stacked_on": dict(stacked_on),
+        "true_plan": [s.as_dict() for s in truth],
+        "fault_names": list(faults),
+        "recovery": bool(recovery),
+    }
     gallery = gallery_dir is not None
     views: list[np.ndarray] = [sim.observe().rgb] if gallery else []
     imagined: list[np.ndarray] = []
 
     def not_executed(outcome: str, why: str) -> dict[str, Any]:
-        rec.update(outcome=outcome, refused=why, success=False, steps=[], placements_in_a_row=0,
-                   placements=[{**g.as_dict(), "done_in_order": False, "xy_cm": None, "z_cm": None}
-                               for g in task.placements],
-                   failure="wrong subgoal or object", wall_s=round(time.perf_counter() - t0, 3))
+        rec.update(
+            outcome=outcome,
+            refused=why,
+            success=False,
+            steps=[],
+            placements_in_a_row=0,
+            placements=[{**g.as_dict(), "done_in_order": False, "xy_cm": None, "z_cm": None} for g in task.placements],
+            failure="wrong subgoal or object",
+            wall_s=round(time.perf_counter() - t0, 3),
+        )
         rec.setdefault("plan", None)
         if gallery:
             rec["gallery"] = sequence_strip(rec, views, imagined, Path(str(gallery_dir)))
@@ -194,8 +250,11 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
                 return not_executed("refused", str(exc))
             best = verdict.best
             reading = _reading(best) if best is not None else ()
-            rec["verdict"] = {**verdict_fields(verdict, None), "reading": [list(p) for p in reading],
-                              "top_correct": reading == _pairs(task)}
+            rec["verdict"] = {
+                **verdict_fields(verdict, None),
+                "reading": [list(p) for p in reading],
+                "top_correct": reading == _pairs(task),
+            }
             rec["verdict_latency_ms"] = round(verdict.latency_s * 1000, 3)
             if best is not None and best.plan is not None:
                 imag = best.plan
@@ -206,19 +265,28 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
             if not verdict.ok or best is None or best.plan is None:
                 return not_executed("refused", f"verdict {verdict.kind}: {verdict.reason}")
             if reading != _pairs(task):
-                return not_executed("wrong reading", f"the verdict reads '{_said(reading)}', the task is "
-                                                     f"'{_said(_pairs(task))}'")
-            if tuple(best.plan.placements()) != _pairs(task) or \
-                    len(segments([st.subgoal for st in best.plan.steps])) != len(task):  # steps after the last release
-                return not_executed("wrong plan", f"the imagined plan puts {_said(best.plan.placements())}, the "
-                                                  f"task is '{_said(_pairs(task))}'")
+                return not_executed(
+                    "wrong reading", f"the verdict reads '{_said(reading)}', the task is '{_said(_pairs(task))}'"
+                )
+            if tuple(best.plan.placements()) != _pairs(task) or len(
+                segments([st.subgoal for st in best.plan.steps])
+            ) != len(task):  # steps after the last release
+                return not_executed(
+                    "wrong plan",
+                    f"the imagined plan puts {_said(best.plan.placements())}, the task is '{_said(_pairs(task))}'",
+                )
             plan = [s.subgoal for s in best.plan.steps]
             planned_from = best.instruction
 
         def loop_for(g: Goal, j: int) -> ClosedLoop:
             said = planned_from if len(task) == 1 else canonical_instruction(g.pick, g.place)
-            part = PlannerLoop(planner, sim, None if family == "gt-action" else said, obs0,
-                               true_plan(g) if family == "gt-action" else None)
+            part = PlannerLoop(
+                planner,
+                sim,
+                None if family == "gt-action" else said,
+                obs0,
+                true_plan(g) if family == "gt-action" else None,
+            )
             return ClosedLoop(part.goal_for, lambda: sim.observe(), camera, part.replan, injector)
 
     rec["plan"] = [s.as_dict() for s in plan]
@@ -234,11 +302,19 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
         if gallery:
             views.append(sim.observe().rgb)
         if film is not None:
-            film.subgoals[i:i + 1] = [outcome.subgoal]
+            film.subgoals[i : i + 1] = [outcome.subgoal]
             film.step_done(i, outcome)
 
-    recovered = execute_task(sim, task, plan, ctrl, loop_for=loop_for, options=options,
-                             hooks=RunHooks(on_step=on_step), true_goals=[s.goal for s in first_truth])
+    recovered = execute_task(
+        sim,
+        task,
+        plan,
+        ctrl,
+        loop_for=loop_for,
+        options=options,
+        hooks=RunHooks(on_step=on_step),
+        true_goals=[s.goal for s in first_truth],
+    )
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
@@ -248,17 +324,27 @@ def evaluate_sequence_episode(model: str | None, condition: str, seed: int, plan
     moved = {g.pick for g in task.placements}
     kept = {b: a for b, a in stacked_on.items() if b not in moved}  # the start tower, where the task leaves it
     tower_kept = all(is_success(*placement_error(Goal(b, a), final)) for b, a in kept.items())
-    per_placement = [[len(a.episode.steps) for a in recovered.attempts if a.episode.goal == g]
-                     for g in task.placements]
-    rec.update(outcome="executed", steps=steps, skipped=ep.skipped_dicts(), controller_error=recovered.controller_error,
-               held_after_step=held, monitor=monitor_rows, attempts=len(recovered.attempts),
-               placement_attempts=[p for p in per_placement if p], faults=list(recovered.faults),
-               stopped=recovered.stopped, placements=list(ep.placements),
-               placements_in_a_row=placements_in_a_row(ep.placements),
-               final_errors_cm={c: {"xy": round(e[0] * 100, 4), "z": round(e[1] * 100, 4)}
-                                for c, e in task_errors(task, final).items()},
-               placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
-               success=bool(ep.success and tower_kept), wall_s=round(time.perf_counter() - t0, 3))
+    per_placement = [[len(a.episode.steps) for a in recovered.attempts if a.episode.goal == g] for g in task.placements]
+    rec.update(
+        outcome="executed",
+        steps=steps,
+        skipped=ep.skipped_dicts(),
+        controller_error=recovered.controller_error,
+        held_after_step=held,
+        monitor=monitor_rows,
+        attempts=len(recovered.attempts),
+        placement_attempts=[p for p in per_placement if p],
+        faults=list(recovered.faults),
+        stopped=recovered.stopped,
+        placements=list(ep.placements),
+        placements_in_a_row=placements_in_a_row(ep.placements),
+        final_errors_cm={
+            c: {"xy": round(e[0] * 100, 4), "z": round(e[1] * 100, 4)} for c, e in task_errors(task, final).items()
+        },
+        placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
+        success=bool(ep.success and tower_kept),
+        wall_s=round(time.perf_counter() - t0, 3),
+    )
     if kept:
         rec["start_tower_kept"] = bool(tower_kept)
     if not rec["success"]:
@@ -295,13 +381,16 @@ def classify_sequence_failure(rec: dict[str, Any]) -> str:
         return "stack disturbed"
     if j >= len(counts) or not counts[j]:
         return "other"
-    end = sum(sum(c) for c in counts[:j + 1])
+    end = sum(sum(c) for c in counts[: j + 1])
     start = end - counts[j][-1]
     p = placements[j]
-    sub = {"success": False, "goal": {"pick": p["pick"], "place": p["place"]},
-           "steps": (rec.get("steps") or [])[start:end],
-           "held_after_step": (rec.get("held_after_step") or [])[start:end],
-           "placement_error_cm": {"xy": p.get("xy_cm") or 0.0, "z": p.get("z_cm") or 0.0}}
+    sub = {
+        "success": False,
+        "goal": {"pick": p["pick"], "place": p["place"]},
+        "steps": (rec.get("steps") or [])[start:end],
+        "held_after_step": (rec.get("held_after_step") or [])[start:end],
+        "placement_error_cm": {"xy": p.get("xy_cm") or 0.0, "z": p.get("z_cm") or 0.0},
+    }
     cls = classify_failure(sub)
     own_ok = p.get("xy_cm") is not None and p["xy_cm"] <= SUCCESS_XY_M * 100 and p["z_cm"] <= SUCCESS_Z_M * 100
     if cls == "other" and own_ok and all(s.get("ok", True) for s in sub["steps"]):
@@ -328,22 +417,37 @@ def aggregate_sequence(rs: list[dict[str, Any]]) -> dict[str, Any]:
     row = [int(r.get("placements_in_a_row", placements_in_a_row(r.get("placements") or []))) for r in rs]
     field = "error_cm" if family == "oracle" else "goal_error_cm"
     width = max([k * 5] + [len(r.get("steps") or []) for r in rs])
-    errs = [[r["steps"][i][field] for r in rs if len(r.get("steps") or []) > i and field in r["steps"][i]]
-            for i in range(width)]
+    errs = [
+        [r["steps"][i][field] for r in rs if len(r.get("steps") or []) > i and field in r["steps"][i]]
+        for i in range(width)
+    ]
     executed = [r for r in rs if r.get("outcome", "executed") == "executed"]
-    worst = [(r["placement_error_cm"]["xy"], r["placement_error_cm"]["z"]) for r in executed
-             if r.get("placement_error_cm")]
+    worst = [
+        (r["placement_error_cm"]["xy"], r["placement_error_cm"]["z"]) for r in executed if r.get("placement_error_cm")
+    ]
     entry: dict[str, Any] = {
-        "condition": c, "model": rs[0]["model"], "episodes": n, "successes": ok, "success_rate": ok / n,
-        "ci95": [lo, hi], "seeds": [min(r["seed"] for r in rs), max(r["seed"] for r in rs)],
-        "sequence": {"placements": k, "family": family, "arrangement": cond.arrangement,
-                     "in_order": in_order_rates([r.get("placements") or [] for r in rs], k),
-                     "in_a_row_mean": round(float(np.mean(row)), 4),
-                     "in_a_row_counts": [sum(x == m for x in row) for m in range(k + 1)],
-                     "outcomes": {o: sum(r.get("outcome", "executed") == o for r in rs) for o in OUTCOMES},
-                     "final_error_cm_median": None if not worst else
-                     {"xy": round(float(np.median([w[0] for w in worst])), 4),
-                      "z": round(float(np.median([w[1] for w in worst])), 4)}},
+        "condition": c,
+        "model": rs[0]["model"],
+        "episodes": n,
+        "successes": ok,
+        "success_rate": ok / n,
+        "ci95": [lo, hi],
+        "seeds": [min(r["seed"] for r in rs), max(r["seed"] for r in rs)],
+        "sequence": {
+            "placements": k,
+            "family": family,
+            "arrangement": cond.arrangement,
+            "in_order": in_order_rates([r.get("placements") or [] for r in rs], k),
+            "in_a_row_mean": round(float(np.mean(row)), 4),
+            "in_a_row_counts": [sum(x == m for x in row) for m in range(k + 1)],
+            "outcomes": {o: sum(r.get("outcome", "executed") == o for r in rs) for o in OUTCOMES},
+            "final_error_cm_median": None
+            if not worst
+            else {
+                "xy": round(float(np.median([w[0] for w in worst])), 4),
+                "z": round(float(np.median([w[1] for w in worst])), 4),
+            },
+        },
         "step_error_cm": [round(float(np.mean(e)), 4) if e else None for e in errs],
         "failures": {f: sum(r.get("failure") == f for r in rs) for f in FAILURE_CLASSES},
         "median_wall_s": float(np.median([r["wall_s"] for r in rs])),
@@ -357,15 +461,23 @@ def aggregate_sequence(rs: list[dict[str, Any]]) -> dict[str, Any]:
     judged = [r for r in rs if r.get("verdict")]
     if judged:
         okd = sum(r["verdict"]["kind"] == "ok" for r in judged)
-        entry["verdict_ok"] = {"count": okd, "of": len(judged), "rate": okd / len(judged),
-                               "ci95": list(wilson_interval(okd, len(judged)))}
+        entry["verdict_ok"] = {
+            "count": okd,
+            "of": len(judged),
+            "rate": okd / len(judged),
+            "ci95": list(wilson_interval(okd, len(judged))),
+        }
     if family == "natural":
-        for name, group in (("held_out", [r for r in rs if r.get("instruction", {}).get("held_out")]),
-                            ("seen_phrasing", [r for r in rs if r.get("instruction")
-                                               and not r["instruction"].get("held_out")])):
+        for name, group in (
+            ("held_out", [r for r in rs if r.get("instruction", {}).get("held_out")]),
+            ("seen_phrasing", [r for r in rs if r.get("instruction") and not r["instruction"].get("held_out")]),
+        ):
             m = sum(bool(r["success"]) for r in group)
-            entry["sequence"][name] = {"episodes": len(group), "successes": m,
-                                       "ci95": list(wilson_interval(m, len(group)))}
+            entry["sequence"][name] = {
+                "episodes": len(group),
+                "successes": m,
+                "ci95": list(wilson_interval(m, len(group))),
+            }
     return entry
 
 
@@ -378,16 +490,28 @@ def sequence_markdown(res: dict[str, dict[str, Any]]) -> list[str]:
     conditions {key: entry}."""
     if not res:
         return []
-    lines = ["", "## Sequences: tasks of 1 to 3 placements", "",
-             "Success: at the end every moved block within 1.5 cm (xy) and 0.5 cm (z) of the top of the block it "
-             "should stand on, and a tower the scene started with still standing. In order: placement n's "
-             "criterion right after its release with the earlier placements still holding. `stacked`: X on Y, "
-             "Y the top of a tower of two at the start" + next(
-                 (f" (the scene seeds with a tower of two from {e['seeds'][0]} to {e['seeds'][1]})"
-                  for e in res.values() if e["condition"] == STACKED and e.get("seeds")), "") + ".", "",
-             "| condition | model | episodes | task success % (95 % CI) | placement 1 in order % | placement 2 % | "
-             "placement 3 % | placements in a row (mean) | refused | wrong reading / plan | plan latency ms |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        "## Sequences: tasks of 1 to 3 placements",
+        "",
+        "Success: at the end every moved block within 1.5 cm (xy) and 0.5 cm (z) of the top of the block it "
+        "should stand on, and a tower the scene started with still standing. In order: placement n's "
+        "criterion right after its release with the earlier placements still holding. `stacked`: X on Y, "
+        "Y the top of a tower of two at the start"
+        + next(
+            (
+                f" (the scene seeds with a tower of two from {e['seeds'][0]} to {e['seeds'][1]})"
+                for e in res.values()
+                if e["condition"] == STACKED and e.get("seeds")
+            ),
+            "",
+        )
+        + ".",
+        "",
+        "| condition | model | episodes | task success % (95 % CI) | placement 1 in order % | placement 2 % | "
+        "placement 3 % | placements in a row (mean) | refused | wrong reading / plan | plan latency ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for e in res.values():
         s = e["sequence"]
         lo, hi = e["ci95"]
@@ -395,15 +519,24 @@ def sequence_markdown(res: dict[str, dict[str, Any]]) -> list[str]:
         in_order += ["—"] * (MAX_PLACEMENTS - len(in_order))
         o = s["outcomes"]
         lat = e.get("plan_latency_ms_median")
-        lines.append(f"| {e['condition']} | {Path(str(e['model'])).name if e['model'] else '—'} | {e['episodes']} | "
-                     f"{_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} | "
-                     + " | ".join(in_order) + f" | {s['in_a_row_mean']:.2f} | {o['refused']} | "
-                     f"{o['wrong reading']} / {o['wrong plan']} | {'—' if lat is None else f'{lat:.1f}'} |")
-    lines += ["", "| condition | model | " + " | ".join(FAILURE_CLASSES) + " |",
-              "|---|---|" + "---|" * len(FAILURE_CLASSES)]
+        lines.append(
+            f"| {e['condition']} | {Path(str(e['model'])).name if e['model'] else '—'} | {e['episodes']} | "
+            f"{_pct(e['success_rate'])} ({_pct(lo)}-{_pct(hi)}), {e['successes']}/{e['episodes']} | "
+            + " | ".join(in_order)
+            + f" | {s['in_a_row_mean']:.2f} | {o['refused']} | "
+            f"{o['wrong reading']} / {o['wrong plan']} | {'—' if lat is None else f'{lat:.1f}'} |"
+        )
+    lines += [
+        "",
+        "| condition | model | " + " | ".join(FAILURE_CLASSES) + " |",
+        "|---|---|" + "---|" * len(FAILURE_CLASSES),
+    ]
     for e in res.values():
-        lines.append(f"| {e['condition']} | {Path(str(e['model'])).name if e['model'] else '—'} | "
-                     + " | ".join(str(e["failures"][f]) for f in FAILURE_CLASSES) + " |")
+        lines.append(
+            f"| {e['condition']} | {Path(str(e['model'])).name if e['model'] else '—'} | "
+            + " | ".join(str(e["failures"][f]) for f in FAILURE_CLASSES)
+            + " |"
+        )
     nat = [e for e in res.values() if "held_out" in e["sequence"]]
     if nat:
         lines += ["", "| condition | model | phrasing | episodes | task success % (95 % CI) |", "|---|---|---|---|---|"]
@@ -411,11 +544,16 @@ def sequence_markdown(res: dict[str, dict[str, Any]]) -> list[str]:
             for name in ("held_out", "seen_phrasing"):
                 g = e["sequence"][name]
                 if g["episodes"]:
-                    lines.append(f"| {e['condition']} | {Path(str(e['model'])).name} | {name.replace('_', ' ')} | "
-                                 f"{g['episodes']} | {_pct(g['successes'] / g['episodes'])} "
-                                 f"({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) |")
-    lines += ["", "Plot: `sequences.png` (task success by number of placements, and placements done in order); "
-              "failure galleries: `gallery_*.png` (one row of imagined steps and one of real ones per placement)."]
+                    lines.append(
+                        f"| {e['condition']} | {Path(str(e['model'])).name} | {name.replace('_', ' ')} | "
+                        f"{g['episodes']} | {_pct(g['successes'] / g['episodes'])} "
+                        f"({_pct(g['ci95'][0])}-{_pct(g['ci95'][1])}) |"
+                    )
+    lines += [
+        "",
+        "Plot: `sequences.png` (task success by number of placements, and placements done in order); "
+        "failure galleries: `gallery_*.png` (one row of imagined steps and one of real ones per placement).",
+    ]
     return lines
 
 
@@ -432,8 +570,11 @@ def sequence_plot(res: dict[str, dict[str, Any]], out: Path) -> Path | None:
         fam = e["sequence"]["family"] if e["condition"] != STACKED else "template"
         return fam if e["model"] is None or len(models) <= 1 else f"{Path(str(e['model'])).name} {fam}"
 
-    groups = [f"K={k}" for k in range(1, MAX_PLACEMENTS + 1)
-              if any(e["sequence"]["placements"] == k and e["condition"] != STACKED for e in res.values())]
+    groups = [
+        f"K={k}"
+        for k in range(1, MAX_PLACEMENTS + 1)
+        if any(e["sequence"]["placements"] == k and e["condition"] != STACKED for e in res.values())
+    ]
     if any(e["condition"] == STACKED for e in res.values()):
         groups.append(STACKED)
     series: dict[str, list[float | None]] = {}
@@ -444,13 +585,17 @@ def sequence_plot(res: dict[str, dict[str, Any]], out: Path) -> Path | None:
         series.setdefault(name, [None] * len(groups))[groups.index(g)] = 100 * e["success_rate"]
         errors.setdefault(name, [None] * len(groups))[groups.index(g)] = (100 * e["ci95"][0], 100 * e["ci95"][1])
     bars = bar_chart(groups, series, errors, "task success by number of placements (95 % CI)")
-    lines = {f"K={e['sequence']['placements']} {label(e)}": [100 * p["rate"] for p in e["sequence"]["in_order"]]
-             + [None] * (MAX_PLACEMENTS - len(e["sequence"]["in_order"]))
-             for e in res.values() if e["sequence"]["placements"] >= 2}
+    lines = {
+        f"K={e['sequence']['placements']} {label(e)}": [100 * p["rate"] for p in e["sequence"]["in_order"]]
+        + [None] * (MAX_PLACEMENTS - len(e["sequence"]["in_order"]))
+        for e in res.values()
+        if e["sequence"]["placements"] >= 2
+    }
     pics = [bars]
     if lines:
-        pics.append(line_chart(list(range(1, MAX_PLACEMENTS + 1)), lines, "placements 1..n done in order",
-                               "placement n"))
+        pics.append(
+            line_chart(list(range(1, MAX_PLACEMENTS + 1)), lines, "placements 1..n done in order", "placement n")
+        )
     w = max(p.shape[1] for p in pics)
     sheet = np.concatenate([np.pad(p, ((0, 0), (0, w - p.shape[1]), (0, 0)), constant_values=255) for p in pics], 0)
     return save_png(Path(out) / "sequences.png", sheet)
@@ -500,22 +645,34 @@ def sequence_strip(rec: dict[str, Any], views: list[np.ndarray], imagined: list[
         if imagined:  # a row of what the model imagined for this placement
             for c in range(0, max(1, len(idx)), 5):
                 lead = start if j == 0 and c == 0 else (blank, "")
-                rows.append([lead] + [(fit(imagined[i]) if i < len(imagined) else blank,
-                                       f"imagined {i + 1}\n{plan[i]['verb']} {plan[i]['to_obj']}")
-                                      for i in idx[c:c + 5]])
+                rows.append(
+                    [lead]
+                    + [
+                        (
+                            fit(imagined[i]) if i < len(imagined) else blank,
+                            f"imagined {i + 1}\n{plan[i]['verb']} {plan[i]['to_obj']}",
+                        )
+                        for i in idx[c : c + 5]
+                    ]
+                )
         n = sum(counts[j]) if j < len(counts) else 0
         real = [after(s) for s in range(done, done + n) if 1 + s < len(views)]
         done += n
         for c in range(0, max(1, len(real)), 5):
-            lead = (start[0], f"real: start\n{what.replace(chr(10), ' ')}") if j == 0 and c == 0 and not imagined \
+            lead = (
+                (start[0], f"real: start\n{what.replace(chr(10), ' ')}")
+                if j == 0 and c == 0 and not imagined
                 else (blank, what if c == 0 else "")
-            rows.append([lead] + real[c:c + 5])
+            )
+            rows.append([lead] + real[c : c + 5])
     message = next((st["message"] for st in rec.get("steps", []) if st.get("message")), rec.get("refused", ""))
     said = f' "{rec["instruction"]["text"]}"' if rec.get("instruction") else ""
     task = ", then ".join(f"{g['pick']} on {g['place']}" for g in rec["task"])
-    title = (f"{rec['condition']}, seed {rec['seed']} (task: {task}):{said} -- {rec.get('failure', 'failed')}, "
-             f"{rec.get('placements_in_a_row', 0)} of {len(rec['task'])} placements in a row"
-             + (f": {message}" if message else ""))
+    title = (
+        f"{rec['condition']}, seed {rec['seed']} (task: {task}):{said} -- {rec.get('failure', 'failed')}, "
+        f"{rec.get('placements_in_a_row', 0)} of {len(rec['task'])} placements in a row"
+        + (f": {message}" if message else "")
+    )
     path = root / f"{_stem(rec)}.png"
     save_png(path, grid_sheet(rows, scale=2, title=title))
     return str(path)

@@ -40,8 +40,14 @@ from dreamplan.sim.loader import load_scene
 from dreamplan.sim.scene import sample_layout
 from dreamplan.tasks import Goal, random_goal
 
-__all__ = ["MOVED_M", "evaluate_verdict_episode", "aggregate_verdicts", "verdict_markdown", "calibration_points",
-           "verdict_fields"]
+__all__ = [
+    "MOVED_M",
+    "evaluate_verdict_episode",
+    "aggregate_verdicts",
+    "verdict_markdown",
+    "calibration_points",
+    "verdict_fields",
+]
 
 MOVED_M = 0.01  #: a block whose centre ends farther than this from where it was has moved [m]
 
@@ -82,8 +88,7 @@ def _moved(before: dict[str, list[float]], after: dict[str, list[float]]) -> lis
     return [c for c in before if float(np.linalg.norm(np.asarray(after[c]) - np.asarray(before[c]))) > MOVED_M]
 
 
-def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOptions = RunOptions()
-                             ) -> dict[str, Any]:
+def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOptions = RunOptions()) -> dict[str, Any]:
     """The ``verdicts`` record of scene ``seed`` (``planner``: the loaded ``model``): one
     command per family, its verdict and, for an ``ok`` verdict, what executing it moved
     (open loop, with the controller, its options and time limit of ``options``)."""
@@ -96,22 +101,38 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
     for k, family in enumerate(VERDICT_FAMILIES):
         case = verdict_command(family, goal, np.random.default_rng([seed, 11, k]), allow_held_out=True)
         verdict = decide(planner, obs0, case.sentence.text, camera=camera, images=False, plan_all=False)
-        row: dict[str, Any] = {**case.as_dict(), "family": family, "verdict": verdict_fields(verdict, case.truth),
-                               "executed": False, "moved": [], "wrong_execution": False}
+        row: dict[str, Any] = {
+            **case.as_dict(),
+            "family": family,
+            "verdict": verdict_fields(verdict, case.truth),
+            "executed": False,
+            "moved": [],
+            "wrong_execution": False,
+        }
         if verdict.ok and verdict.best is not None and verdict.best.carried_out:
             alt = verdict.best
             run_sim = load_scene(seed=seed, robot=options.robot)
             before = run_sim.block_positions()
             ctrl = options.create_controller()
             loop = PlannerLoop(planner, run_sim, alt.instruction, obs0)
-            rec = execute_with_recovery(run_sim, Goal(alt.pick, alt.place), [s.subgoal for s in alt.plan.steps],
-                                        ctrl, loop=ClosedLoop(loop.goal_for, loop.observe, camera), options=options)
+            rec = execute_with_recovery(
+                run_sim,
+                Goal(alt.pick, alt.place),
+                [s.subgoal for s in alt.plan.steps],
+                ctrl,
+                loop=ClosedLoop(loop.goal_for, loop.observe, camera),
+                options=options,
+            )
             moved = _moved(before, run_sim.block_positions())
             asked = {case.truth[0]} if case.expected == "ok" and case.truth else set()
-            row.update(executed=True, moved=moved, success=bool(rec.episode.success) and (
-                alt.pick, alt.place) == tuple(case.truth or ()),
-                wrong_execution=bool(set(moved) - asked) or case.expected != "ok" or
-                (alt.pick, alt.place) != tuple(case.truth or ()))
+            row.update(
+                executed=True,
+                moved=moved,
+                success=bool(rec.episode.success) and (alt.pick, alt.place) == tuple(case.truth or ()),
+                wrong_execution=bool(set(moved) - asked)
+                or case.expected != "ok"
+                or (alt.pick, alt.place) != tuple(case.truth or ()),
+            )
         rows.append(row)
     # tasks of several placements, in the seed's scene whose blocks start stacked
     ssim = load_scene(seed=seed, arrangement="stacked", robot=options.robot)
@@ -120,18 +141,37 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
     below = {c: b for c, b in sample_layout(seed, "stacked").stacked_on.items()}
     facts = SceneFacts.from_sim(ssim)
     for j, family in enumerate(SEQUENCE_FAMILIES):
-        case = sequence_command(family, np.random.default_rng([seed, 11, len(VERDICT_FAMILIES) + j]), below=below,
-                                facts=facts, allow_held_out=True)
+        case = sequence_command(
+            family,
+            np.random.default_rng([seed, 11, len(VERDICT_FAMILIES) + j]),
+            below=below,
+            facts=facts,
+            allow_held_out=True,
+        )
         verdict = decide(planner, sobs0, case.sentence.text, camera=scamera, images=False, plan_all=False)
-        row = {**case.as_dict(), "family": family, "verdict": verdict_fields(verdict, case.truth),
-               "arrangement": below, "executed": False, "moved": [], "wrong_execution": False}
+        row = {
+            **case.as_dict(),
+            "family": family,
+            "verdict": verdict_fields(verdict, case.truth),
+            "arrangement": below,
+            "executed": False,
+            "moved": [],
+            "wrong_execution": False,
+        }
         if verdict.ok and verdict.best is not None:
             row["carried_out"] = verdict.best.carried_out
             row["not_executed"] = "a task of several placements is not executed by this condition"
         rows.append(row)
-    return {"model": model, "condition": "verdicts", "seed": seed, "goal": goal.as_dict(), "true_plan": [],
-            "success": all(r["verdict"]["kind"] == r["expected"] and not r["wrong_execution"] for r in rows),
-            "commands": rows, "wall_s": round(time.perf_counter() - t0, 3)}
+    return {
+        "model": model,
+        "condition": "verdicts",
+        "seed": seed,
+        "goal": goal.as_dict(),
+        "true_plan": [],
+        "success": all(r["verdict"]["kind"] == r["expected"] and not r["wrong_execution"] for r in rows),
+        "commands": rows,
+        "wall_s": round(time.perf_counter() - t0, 3),
+    }
 
 
 def calibration_points(records: list[dict[str, Any]]) -> tuple[list[float], list[bool]]:
@@ -163,29 +203,43 @@ def aggregate_verdicts(records: list[dict[str, Any]], others: list[dict[str, Any
         rs = [c for c in rows if c["family"] == fam]
         valid = [c for c in rs if c["expected"] == "ok"]
         held = [c for c in rs if c["held_out"]]
-        fams[fam] = {"expected": rs[0]["expected"], "commands": len(rs), "held_out": len(held),
-                     "verdict_accuracy": _rate(sum(c["verdict"]["kind"] == c["expected"] for c in rs), len(rs)),
-                     "verdict_accuracy_held_out": _rate(sum(c["verdict"]["kind"] == c["expected"] for c in held),
-                                                        len(held)),
-                     "wrong_executions": _rate(sum(c["wrong_execution"] for c in rs), len(rs)),
-                     "false_refusals": _rate(sum(c["verdict"]["kind"] != "ok" for c in valid), len(valid))
-                     if valid else None,
-                     "right_reading": _rate(sum(c["verdict"]["kind"] == "ok" and bool(c["verdict"].get("top_correct"))
-                                                for c in valid), len(valid)) if valid else None,
-                     "kinds": {k: sum(c["verdict"]["kind"] == k for c in rs)
-                               for k in dict.fromkeys(c["verdict"]["kind"] for c in rs)}}
+        fams[fam] = {
+            "expected": rs[0]["expected"],
+            "commands": len(rs),
+            "held_out": len(held),
+            "verdict_accuracy": _rate(sum(c["verdict"]["kind"] == c["expected"] for c in rs), len(rs)),
+            "verdict_accuracy_held_out": _rate(sum(c["verdict"]["kind"] == c["expected"] for c in held), len(held)),
+            "wrong_executions": _rate(sum(c["wrong_execution"] for c in rs), len(rs)),
+            "false_refusals": _rate(sum(c["verdict"]["kind"] != "ok" for c in valid), len(valid)) if valid else None,
+            "right_reading": _rate(
+                sum(c["verdict"]["kind"] == "ok" and bool(c["verdict"].get("top_correct")) for c in valid), len(valid)
+            )
+            if valid
+            else None,
+            "kinds": {
+                k: sum(c["verdict"]["kind"] == k for c in rs) for k in dict.fromkeys(c["verdict"]["kind"] for c in rs)
+            },
+        }
     conf, correct = calibration_points(records + list(others or []))
     valid = [c for c in rows if c["expected"] == "ok"]
-    out = {"families": fams,
-           "overall": {"commands": len(rows),
-                       "verdict_accuracy": _rate(sum(c["verdict"]["kind"] == c["expected"] for c in rows), len(rows)),
-                       "wrong_executions": _rate(sum(c["wrong_execution"] for c in rows), len(rows)),
-                       "false_refusals": _rate(sum(c["verdict"]["kind"] != "ok" for c in valid), len(valid)),
-                       "refused_or_asked_when_it_should": _rate(
-                           sum(c["verdict"]["kind"] != "ok" for c in rows if c["expected"] != "ok"),
-                           sum(c["expected"] != "ok" for c in rows))},
-           "calibration": {"points": len(conf), "ece": expected_calibration_error(conf, correct) if conf else None,
-                           "bins": reliability_bins(conf, correct)}}
+    out = {
+        "families": fams,
+        "overall": {
+            "commands": len(rows),
+            "verdict_accuracy": _rate(sum(c["verdict"]["kind"] == c["expected"] for c in rows), len(rows)),
+            "wrong_executions": _rate(sum(c["wrong_execution"] for c in rows), len(rows)),
+            "false_refusals": _rate(sum(c["verdict"]["kind"] != "ok" for c in valid), len(valid)),
+            "refused_or_asked_when_it_should": _rate(
+                sum(c["verdict"]["kind"] != "ok" for c in rows if c["expected"] != "ok"),
+                sum(c["expected"] != "ok" for c in rows),
+            ),
+        },
+        "calibration": {
+            "points": len(conf),
+            "ece": expected_calibration_error(conf, correct) if conf else None,
+            "bins": reliability_bins(conf, correct),
+        },
+    }
     return out
 
 
@@ -197,27 +251,46 @@ def _fmt(r: dict[str, Any] | None) -> str:
 
 def verdict_markdown(agg: dict[str, Any], refusals: dict[str, dict[str, Any]], command: str) -> list[str]:
     """The verdict section of results.md."""
-    lines = ["", "## Verdicts: does the planner know when it does not know?", "", f"Command: `{command}`", "",
-             "| family | expected verdict | commands (held-out) | verdict accuracy % | held-out phrasing % | "
-             "wrong executions % | false refusals % |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        "## Verdicts: does the planner know when it does not know?",
+        "",
+        f"Command: `{command}`",
+        "",
+        "| family | expected verdict | commands (held-out) | verdict accuracy % | held-out phrasing % | "
+        "wrong executions % | false refusals % |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for fam, e in agg["families"].items():
-        lines.append(f"| {fam} | {e['expected']} | {e['commands']} ({e['held_out']}) | {_fmt(e['verdict_accuracy'])} | "
-                     f"{_fmt(e['verdict_accuracy_held_out'])} | {_fmt(e['wrong_executions'])} | "
-                     f"{_fmt(e['false_refusals'])} |")
+        lines.append(
+            f"| {fam} | {e['expected']} | {e['commands']} ({e['held_out']}) | {_fmt(e['verdict_accuracy'])} | "
+            f"{_fmt(e['verdict_accuracy_held_out'])} | {_fmt(e['wrong_executions'])} | "
+            f"{_fmt(e['false_refusals'])} |"
+        )
     o = agg["overall"]
-    lines.append(f"| all | | {o['commands']} | {_fmt(o['verdict_accuracy'])} | | {_fmt(o['wrong_executions'])} | "
-                 f"{_fmt(o['false_refusals'])} |")
+    lines.append(
+        f"| all | | {o['commands']} | {_fmt(o['verdict_accuracy'])} | | {_fmt(o['wrong_executions'])} | "
+        f"{_fmt(o['false_refusals'])} |"
+    )
     for cond, r in refusals.items():
-        lines.append(f"| {cond} (valid commands of the condition) | ok | {r['of']} | {_fmt(r)} ok | | | "
-                     f"{100 * (1 - r['rate']):.1f} ({r['of'] - r['count']}/{r['of']}) |")
+        lines.append(
+            f"| {cond} (valid commands of the condition) | ok | {r['of']} | {_fmt(r)} ok | | | "
+            f"{100 * (1 - r['rate']):.1f} ({r['of'] - r['count']}/{r['of']}) |"
+        )
     cal = agg["calibration"]
     if cal["ece"] is not None:
-        lines += ["", f"Calibration of the first alternative's probability over {cal['points']} commands with "
-                      f"readings: ECE = {cal['ece']:.4f} (10 equal-width bins); reliability plot "
-                      "`reliability.png`.", "", "| confidence bin | commands | mean confidence | accuracy |",
-                  "|---|---|---|---|"]
+        lines += [
+            "",
+            f"Calibration of the first alternative's probability over {cal['points']} commands with "
+            f"readings: ECE = {cal['ece']:.4f} (10 equal-width bins); reliability plot "
+            "`reliability.png`.",
+            "",
+            "| confidence bin | commands | mean confidence | accuracy |",
+            "|---|---|---|---|",
+        ]
         for b in cal["bins"]:
             if b["n"]:
-                lines.append(f"| {b['lo']:.1f}-{b['hi']:.1f} | {b['n']} | {b['confidence']:.3f} | "
-                             f"{b['accuracy']:.3f} |")
+                lines.append(
+                    f"| {b['lo']:.1f}-{b['hi']:.1f} | {b['n']} | {b['confidence']:.3f} | {b['accuracy']:.3f} |"
+                )
     return lines

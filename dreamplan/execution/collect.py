@@ -24,7 +24,15 @@ from dreamplan.backends import Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.control.registry import create
 from dreamplan.data.shards import (
-    FORMAT, OBJECTS, PAD, DatasetError, EpisodeRecord, read_dataset_manifest, sha256_file, shard_name, split_of,
+    FORMAT,
+    OBJECTS,
+    PAD,
+    DatasetError,
+    EpisodeRecord,
+    read_dataset_manifest,
+    sha256_file,
+    shard_name,
+    split_of,
     write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
@@ -41,8 +49,18 @@ from dreamplan.sim.look import LOOK_MODES
 from dreamplan.sim.scene import sample_layout
 from dreamplan.sim.simulator import CONTROL_DT
 from dreamplan.tasks import (
-    COLOURS, EVAL_SEED_START, HORIZON, MAX_HORIZON, SUCCESS_XY_M, SUCCESS_Z_M, VERBS, Task, is_success, random_goal,
-    random_task, task_errors,
+    COLOURS,
+    EVAL_SEED_START,
+    HORIZON,
+    MAX_HORIZON,
+    SUCCESS_XY_M,
+    SUCCESS_Z_M,
+    VERBS,
+    Task,
+    is_success,
+    random_goal,
+    random_task,
+    task_errors,
 )
 
 __all__ = ["CollectConfig", "TASK_MODES", "episode_task", "record_episode", "collect"]
@@ -53,7 +71,6 @@ _BEFORE_SETTING = {"looks": "default"}
 TASK_MODES = ("single", "sequences")  #: what a collection's episodes ask for (``--tasks``)
 STACKED_SHARE = 0.35  #: sequences: share of scenes that start with a tower (decided by each seed)
 SEQUENCE_K = ((1, 0.0, 0.40), (2, 0.55, 0.35), (3, 0.45, 0.25))  #: sequences: (k, P(k) flat start, P(k) stacked start)
-
 
 
 @dataclass(frozen=True)
@@ -94,7 +111,8 @@ class CollectConfig:
             raise DreamplanError(
                 f"this collection would use scene seeds {self.seed}..{last}, but seeds {EVAL_SEED_START} and up "
                 f"are reserved for evaluation; use at most {EVAL_SEED_START - self.seed} episodes from seed "
-                f"{self.seed}")
+                f"{self.seed}"
+            )
         if self.shard_size <= 0:
             raise DreamplanError(f"--shard-size must be positive, got {self.shard_size}")
         if self.noise < 0:
@@ -107,17 +125,22 @@ class CollectConfig:
         check_step_timeout(self.step_timeout_s)
 
     def command(self, out: Path) -> str:
-        return (f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
-                f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
-                + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
-                + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
-                + f" --looks {self.looks}" + (f" --tasks {self.tasks}" if self.tasks != "single" else "")
-                + (f" --robot {self.robot}" if self.robot is not None else ""))
+        return (
+            f"dreamplan collect --episodes {self.episodes} --out {out} --seed {self.seed} "
+            f"--controller {self.controller} --noise {self.noise:g} --shard-size {self.shard_size}"
+            + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
+            + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
+            + f" --looks {self.looks}"
+            + (f" --tasks {self.tasks}" if self.tasks != "single" else "")
+            + (f" --robot {self.robot}" if self.robot is not None else "")
+        )
 
 
 def _plan_rows(plan, true_goals) -> tuple[np.ndarray, np.ndarray]:
-    sub = np.array([[VERBS.index(s.verb), OBJECTS.index(s.to_obj), OBJECTS.index(s.with_obj or "none")]
-                    for s in plan], dtype=np.int8)
+    sub = np.array(
+        [[VERBS.index(s.verb), OBJECTS.index(s.to_obj), OBJECTS.index(s.with_obj or "none")] for s in plan],
+        dtype=np.int8,
+    )
     goals = np.array([[*g.position, *g.quaternion, g.gripper] for g in true_goals], dtype=np.float32)
     return sub, goals
 
@@ -127,7 +150,7 @@ def _window(sub: np.ndarray, goals: np.ndarray, step: int, width: int = HORIZON)
     s = np.full((width, 3), PAD, dtype=np.int8)
     g = np.zeros((width, 8), dtype=np.float32)
     k = max(0, min(width, len(sub) - step))
-    s[:k], g[:k] = sub[step:step + k], goals[step:step + k]
+    s[:k], g[:k] = sub[step : step + k], goals[step : step + k]
     return s, g
 
 
@@ -166,16 +189,29 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     goal = task.first
     facts = SceneFacts.from_sim(sim)
     if len(task) == 1:
-        commands = generate_commands(goal, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
-                                     n_natural=cfg.n_natural, allow_held_out=(split == "test"))
+        commands = generate_commands(
+            goal,
+            np.random.default_rng([seed, 4]),
+            facts,
+            n_templated=cfg.n_templated,
+            n_natural=cfg.n_natural,
+            allow_held_out=(split == "test"),
+        )
     else:
-        commands = sequence_commands(task, np.random.default_rng([seed, 4]), facts, n_templated=cfg.n_templated,
-                                     n_natural=cfg.n_natural, allow_held_out=(split == "test"),
-                                     stacked_on=sample_layout(seed, arrangement).stacked_on)
+        commands = sequence_commands(
+            task,
+            np.random.default_rng([seed, 4]),
+            facts,
+            n_templated=cfg.n_templated,
+            n_natural=cfg.n_natural,
+            allow_held_out=(split == "test"),
+            stacked_on=sample_layout(seed, arrangement).stacked_on,
+        )
     expert_rng = np.random.default_rng([seed, 3])
 
-    frames: dict[str, list] = {k: [] for k in ("rgb", "depth", "joints", "step", "key", "time",
-                                               "next_subgoals", "next_goals", "blocks")}
+    frames: dict[str, list] = {
+        k: [] for k in ("rgb", "depth", "joints", "step", "key", "time", "next_subgoals", "next_goals", "blocks")
+    }
     state = {"step": 0, "periods": 0, "base": 0}
     every = max(1, int(round(cfg.record_every_s / CONTROL_DT)))
 
@@ -208,11 +244,20 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     for n, g in enumerate(task.placements):
         state["base"] = len(steps)
         part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
-        ep = execute_plan(sim, g, [(s.subgoal, s.goal) for s in part], controller,
-                          on_step=boundary, options=RunOptions(step_timeout_s=cfg.step_timeout_s),
-                          setup=EpisodeSetup(true_goals=[s.true_goal for s in part], pauses=[s.pause_s for s in part],
-                                             retreat_first=n > 0,
-                                             release_retry=False))  # a demonstration keeps the goals it records
+        ep = execute_plan(
+            sim,
+            g,
+            [(s.subgoal, s.goal) for s in part],
+            controller,
+            on_step=boundary,
+            options=RunOptions(step_timeout_s=cfg.step_timeout_s),
+            setup=EpisodeSetup(
+                true_goals=[s.true_goal for s in part],
+                pauses=[s.pause_s for s in part],
+                retreat_first=n > 0,
+                release_retry=False,
+            ),
+        )  # a demonstration keeps the goals it records
         steps += part
         episodes.append(ep)
         placements_ok.append(bool(ep.success))  # the placement criterion right after it
@@ -221,8 +266,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     sim.observers.clear()
     final = sim.block_positions()
     errors = task_errors(task, final)
-    success = len(placements_ok) == len(task) and all(placements_ok) and all(
-        is_success(*e) for e in errors.values())
+    success = len(placements_ok) == len(task) and all(placements_ok) and all(is_success(*e) for e in errors.values())
     worst = max(errors.values(), key=lambda e: (e[0] > SUCCESS_XY_M or e[1] > SUCCESS_Z_M, e[0] + e[1]))
     sub, true_goals = _plan_rows([s.subgoal for s in steps], [s.true_goal for s in steps])
     windows = [_window(sub, true_goals, int(t), width) for t in frames["step"]]
@@ -248,8 +292,9 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
         "placement_error_cm": [round(worst[0] * 100, 4), round(worst[1] * 100, 4)],
         "steps_ok": [bool(s.ok) for e in episodes for s in e.steps],
         "steps_skipped": [i + 5 * n for n, e in enumerate(episodes) for i, _ in e.skipped],
-        "executed_goals": [[round(float(v), 6) for v in (*s.goal.position, *s.goal.quaternion, s.goal.gripper)]
-                           for s in steps],
+        "executed_goals": [
+            [round(float(v), 6) for v in (*s.goal.position, *s.goal.quaternion, s.goal.gripper)] for s in steps
+        ],
         "commands": [c.as_dict() for c in commands],
         "frames": int(len(arrays["rgb"])),
         "look": sim.look.as_dict() if sim.look is not None else None,
@@ -274,26 +319,34 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
         raise OutputError(f"{out} exists and is not a directory; choose another --out")
     if out.is_dir() and user_entries(out):
         if not man_path.is_file():
-            raise DatasetError(f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
-                               "nothing was changed; choose an empty or new --out")
+            raise DatasetError(
+                f"{out} is not empty and holds no dreamplan dataset (no manifest.json); "
+                "nothing was changed; choose an empty or new --out"
+            )
         man = read_dataset_manifest(man_path, "; nothing was changed; choose another --out")
         old = man.get("config", {})
-        defaults = {f.name: f.default_factory() if callable(f.default_factory) else f.default
-                    for f in fields(CollectConfig)}  # settings added since: an old dataset has the default
+        defaults = {
+            f.name: f.default_factory() if callable(f.default_factory) else f.default for f in fields(CollectConfig)
+        }  # settings added since: an old dataset has the default
         defaults.update(_BEFORE_SETTING)
-        diff = [f"{k} {old.get(k, defaults[k])!r} -> {v!r}" for k, v in asdict(cfg).items()
-                if old.get(k, defaults[k]) != v]
+        diff = [
+            f"{k} {old.get(k, defaults[k])!r} -> {v!r}" for k, v in asdict(cfg).items() if old.get(k, defaults[k]) != v
+        ]
         if diff:
-            raise DatasetError(f"{out} holds a dataset collected with other settings ({'; '.join(diff)}); "
-                               f"rerun `{man.get('command')}` to continue it, or choose another --out")
+            raise DatasetError(
+                f"{out} holds a dataset collected with other settings ({'; '.join(diff)}); "
+                f"rerun `{man.get('command')}` to continue it, or choose another --out"
+            )
         kept = []
         for s in man["shards"]:
             p = out / s["file"]
             if not p.is_file():
                 continue  # deleted (for example after a corruption report): it is collected again
             if sha256_file(p) != s["sha256"]:
-                raise DatasetError(f"shard {p} is corrupt or truncated (checksum mismatch); nothing was changed; "
-                                   f"delete that file and rerun `{cmd}`: missing shards are collected again")
+                raise DatasetError(
+                    f"shard {p} is corrupt or truncated (checksum mismatch); nothing was changed; "
+                    f"delete that file and rerun `{cmd}`: missing shards are collected again"
+                )
             kept.append(s)
         man["shards"] = kept
         return man
@@ -301,21 +354,30 @@ def _open_or_create(out: Path, cfg: CollectConfig) -> dict[str, Any]:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from exc
-    return {"format": FORMAT, "dreamplan_version": __version__, "command": cmd, "config": asdict(cfg),
-            "seeds": {"start": cfg.seed, "stop": cfg.seed + cfg.episodes},
-            "splits": "by scene seed: test if seed % 10 == 0, val if seed % 10 == 1, else train",
-            "held_out": ("natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only "
-                         "in test"),
-            "looks": {"mode": cfg.looks, "description": _LOOKS_DESCRIPTION[cfg.looks],
-                      "per_episode": "meta look (dreamplan.sim.look.Look.as_dict) and camera (CameraModel.as_dict)"},
-            "shards": [], "counts": {}, "complete": False}
+    return {
+        "format": FORMAT,
+        "dreamplan_version": __version__,
+        "command": cmd,
+        "config": asdict(cfg),
+        "seeds": {"start": cfg.seed, "stop": cfg.seed + cfg.episodes},
+        "splits": "by scene seed: test if seed % 10 == 0, val if seed % 10 == 1, else train",
+        "held_out": ("natural-language rules and words in dreamplan.language.generator.HELD_OUT_* appear only in test"),
+        "looks": {
+            "mode": cfg.looks,
+            "description": _LOOKS_DESCRIPTION[cfg.looks],
+            "per_episode": "meta look (dreamplan.sim.look.Look.as_dict) and camera (CameraModel.as_dict)",
+        },
+        "shards": [],
+        "counts": {},
+        "complete": False,
+    }
 
 
 _LOOKS_DESCRIPTION = {
     "default": "every scene has the default look",
     "random": "every scene has a look drawn from the training envelope (dreamplan.sim.look.ENVELOPE)",
     "mixed": "a quarter of the scenes (decided by each seed's look generator) have the default look, "
-             "the others a look drawn from the training envelope (dreamplan.sim.look.ENVELOPE)",
+    "the others a look drawn from the training envelope (dreamplan.sim.look.ENVELOPE)",
 }
 
 
@@ -328,9 +390,15 @@ def _counts(shards: list[dict]) -> dict[str, Any]:
 
 
 @output_session()
-def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
-            on_episode: Callable[[int, int, dict], None] | None = None,
-            backend: str | Backend = "local", address: str | None = None) -> dict[str, Any]:
+def collect(
+    cfg: CollectConfig,
+    out: Path,
+    *,
+    workers: int = 2,
+    on_episode: Callable[[int, int, dict], None] | None = None,
+    backend: str | Backend = "local",
+    address: str | None = None,
+) -> dict[str, Any]:
     """Collect (or continue collecting) ``cfg`` into ``out``; return the manifest.
 
     ``on_episode(done, total, meta)`` is called as each episode is recorded.
@@ -342,8 +410,13 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
     runner = open_backend(backend, workers=workers, address=address) if isinstance(backend, str) else backend
     out = Path(out)
     man = _open_or_create(out, cfg)
-    claim_out_dir(out, command="collect", owned=["manifest.json", "shard-*"], resumable=True,
-                  adopt=(out / "manifest.json").is_file())
+    claim_out_dir(
+        out,
+        command="collect",
+        owned=["manifest.json", "shard-*"],
+        resumable=True,
+        adopt=(out / "manifest.json").is_file(),
+    )
     for tmp in out.glob(".shard-*.tmp"):  # left by a killed run; never listed anywhere
         tmp.unlink()
     n_shards = (cfg.episodes + cfg.shard_size - 1) // cfg.shard_size
@@ -369,14 +442,21 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
                 try:
                     digest = write_shard(out / name, pending)
                 except OutputError as exc:
-                    raise OutputError(f"{exc}; the {count - len(pending)} episodes already written are safe; "
-                                      f"free space and rerun `{cfg.command(out)}` to continue") from exc
-                man["shards"].append({
-                    "index": k, "file": name, "sha256": digest, "episodes": len(pending),
-                    "first_episode": pending[0].meta["index"],
-                    "successes": sum(r.meta["success"] for r in pending),
-                    "frames": sum(r.meta["frames"] for r in pending),
-                })
+                    raise OutputError(
+                        f"{exc}; the {count - len(pending)} episodes already written are safe; "
+                        f"free space and rerun `{cfg.command(out)}` to continue"
+                    ) from exc
+                man["shards"].append(
+                    {
+                        "index": k,
+                        "file": name,
+                        "sha256": digest,
+                        "episodes": len(pending),
+                        "first_episode": pending[0].meta["index"],
+                        "successes": sum(r.meta["success"] for r in pending),
+                        "frames": sum(r.meta["frames"] for r in pending),
+                    }
+                )
                 man["shards"].sort(key=lambda s: s["index"])
                 man["counts"] = _counts(man["shards"])
                 man["complete"] = len(man["shards"]) == n_shards
@@ -385,7 +465,8 @@ def collect(cfg: CollectConfig, out: Path, *, workers: int = 2,
     except KeyboardInterrupt:
         raise DreamplanError(
             f"interrupted; {man['counts'].get('episodes', 0)} episodes are safe in {out}; "
-            f"rerun `{cfg.command(out)}` to continue") from None
+            f"rerun `{cfg.command(out)}` to continue"
+        ) from None
     finally:
         if runner is not backend:  # started here: stopped here (a caller's backend stays the caller's)
             runner.close()

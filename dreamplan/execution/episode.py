@@ -23,16 +23,35 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dreamplan.control.base import (
-    REACH_TOLERANCE_M, REACH_TOLERANCE_RAD, ControlResult, Controller, FailureKind, pose_error, result_problems,
+    REACH_TOLERANCE_M,
+    REACH_TOLERANCE_RAD,
+    ControlResult,
+    Controller,
+    FailureKind,
+    pose_error,
+    result_problems,
 )
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions
 from dreamplan.execution.untrusted import call_with_time_limit
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import Goal, PoseGoal, Subgoal, Task, is_success, placement_error, task_errors
 
-__all__ = ["StepOutcome", "EpisodeResult", "GoalSource", "StepCheck", "EpisodeSetup", "execute_plan", "execute_goal",
-           "FINAL_SETTLE_S", "controller_label", "RETREAT_M", "retreat", "task_metric", "RELEASE_RAISE_M",
-           "release_higher"]
+__all__ = [
+    "StepOutcome",
+    "EpisodeResult",
+    "GoalSource",
+    "StepCheck",
+    "EpisodeSetup",
+    "execute_plan",
+    "execute_goal",
+    "FINAL_SETTLE_S",
+    "controller_label",
+    "RETREAT_M",
+    "retreat",
+    "task_metric",
+    "RELEASE_RAISE_M",
+    "release_higher",
+]
 
 FINAL_SETTLE_S = 0.5  #: simulated time the scene settles after the last step [s]
 RETREAT_M = 0.06  #: after a release that another step follows, the open gripper first rises this far [m]
@@ -90,7 +109,8 @@ class StepOutcome:
         if self.true_goal is not None:
             out["true_target"] = self.true_goal.as_dict()
             out["goal_error_cm"] = round(
-                float(np.linalg.norm(np.asarray(self.goal.position) - np.asarray(self.true_goal.position)) * 100), 4)
+                float(np.linalg.norm(np.asarray(self.goal.position) - np.asarray(self.true_goal.position)) * 100), 4
+            )
         return out
 
 
@@ -174,8 +194,9 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def execute_goal(sim: Sim, controller: Controller, pg: PoseGoal,
-                 step_timeout_s: float | None) -> tuple[ControlResult, bool, FailureKind, str]:
+def execute_goal(
+    sim: Sim, controller: Controller, pg: PoseGoal, step_timeout_s: float | None
+) -> tuple[ControlResult, bool, FailureKind, str]:
     """Execute one goal as untrusted code; (result, ok, failure, message): ``ok`` when
     dreamplan measures the goal reached and the controller reported no failure."""
     t_sim, q0 = sim.time, sim.arm_q
@@ -186,15 +207,22 @@ def execute_goal(sim: Sim, controller: Controller, pg: PoseGoal,
     measured = f"{ep * 100:.2f} cm / {np.degrees(er):.1f} deg from the goal"
     who = f"controller {controller_label(controller)}"
     if call.timed_out:
-        kind, why = FailureKind.STEP_TIMEOUT, (f"{who} did not return within the step time limit of "
-                                               f"{step_timeout_s:g} s (--step-timeout); the plan was stopped")
+        kind, why = (
+            FailureKind.STEP_TIMEOUT,
+            (
+                f"{who} did not return within the step time limit of "
+                f"{step_timeout_s:g} s (--step-timeout); the plan was stopped"
+            ),
+        )
     elif call.error is not None:
-        kind, why = FailureKind.CONTROLLER_ERROR, _one_line(
-            f"{who} raised {_describe(call.error)}")
+        kind, why = FailureKind.CONTROLLER_ERROR, _one_line(f"{who} raised {_describe(call.error)}")
     else:
         problems = result_problems(call.value, sim.robot.n_joints)
-        kind, why = (FailureKind.CONTROLLER_ERROR, _one_line(f"{who} returned an invalid result: "
-                                                             + "; ".join(problems))) if problems else (None, "")
+        kind, why = (
+            (FailureKind.CONTROLLER_ERROR, _one_line(f"{who} returned an invalid result: " + "; ".join(problems)))
+            if problems
+            else (None, "")
+        )
     if kind is not None:
         traj = np.asarray([q0, sim.arm_q], dtype=np.float32)
         made_up = ControlResult(False, ep, er, 0.0, max(0.0, sim.time - t_sim), traj, why, "", kind)
@@ -210,8 +238,9 @@ def execute_goal(sim: Sim, controller: Controller, pg: PoseGoal,
     return res, True, FailureKind.NONE, res.message
 
 
-def release_higher(sim: Sim, controller: Controller, pg: PoseGoal, step_timeout_s: float | None
-                   ) -> tuple[PoseGoal, ControlResult, bool, FailureKind, str] | None:
+def release_higher(
+    sim: Sim, controller: Controller, pg: PoseGoal, step_timeout_s: float | None
+) -> tuple[PoseGoal, ControlResult, bool, FailureKind, str] | None:
     """Retry a release whose goal the controller found in collision a little higher.
 
     Tries ``pg`` raised by each of :data:`RELEASE_RAISE_M` in turn; returns (raised goal,
@@ -252,9 +281,17 @@ def retreat(sim: Sim, controller: Controller, step_timeout_s: float | None = DEF
     return execute_goal(sim, controller, up, step_timeout_s)[1]
 
 
-def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal], controller: Controller,
-                 *, goal_source: GoalSource | None = None, on_step: Callable[[int, StepOutcome], None] | None = None,
-                 options: RunOptions = RunOptions(), setup: EpisodeSetup = EpisodeSetup()) -> EpisodeResult:
+def execute_plan(
+    sim: Sim,
+    goal: Goal,
+    plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal],
+    controller: Controller,
+    *,
+    goal_source: GoalSource | None = None,
+    on_step: Callable[[int, StepOutcome], None] | None = None,
+    options: RunOptions = RunOptions(),
+    setup: EpisodeSetup = EpisodeSetup(),
+) -> EpisodeResult:
     """Execute a plan in order with ``controller``, stopping at the first failed step.
 
     ``plan`` is a list of (subgoal, end-effector goal) pairs, or of subgoals whose goals
@@ -291,8 +328,9 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
             continue
         t0 = time.perf_counter()
         prev = plan[i - 1] if i > 0 else None
-        if (i == 0 and retreat_first) or (prev is not None and
-                                          (prev if isinstance(prev, Subgoal) else prev[0]).verb == "release"):
+        if (i == 0 and retreat_first) or (
+            prev is not None and (prev if isinstance(prev, Subgoal) else prev[0]).verb == "release"
+        ):
             retreat(sim, controller, step_timeout_s)
         if isinstance(item, Subgoal):
             if goal_source is None:
@@ -312,8 +350,18 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
             ok, failure = False, FailureKind.NOT_HOLDING
             message = f"after {sg.verb} the gripper holds {sim.held_block() or 'nothing'}, not {need}"
         pos, quat = sim.grip_pose()
-        out = StepOutcome(sg, pg, res, pos, quat, time.perf_counter() - t0,
-                          true_goals[i] if true_goals is not None else None, ok, failure, message)
+        out = StepOutcome(
+            sg,
+            pg,
+            res,
+            pos,
+            quat,
+            time.perf_counter() - t0,
+            true_goals[i] if true_goals is not None else None,
+            ok,
+            failure,
+            message,
+        )
         verdict = check(i, out) if check is not None else None
         if ok and verdict is not None and not verdict[0]:
             out = dataclasses.replace(out, ok=False, failure=FailureKind.NOT_ACHIEVED, message=verdict[1])
@@ -324,12 +372,14 @@ def execute_plan(sim: Sim, goal: Goal, plan: list[tuple[Subgoal, PoseGoal]] | li
         sim.step(int(round(FINAL_SETTLE_S / CONTROL_DT)))
     final = sim.block_positions()
     xy, z = placement_error(goal, final)
-    return EpisodeResult(goal, steps, initial, final, xy, z, is_success(xy, z),
-                         sim.time - t_sim, time.perf_counter() - t_wall, skipped)
+    return EpisodeResult(
+        goal, steps, initial, final, xy, z, is_success(xy, z), sim.time - t_sim, time.perf_counter() - t_wall, skipped
+    )
 
 
-def task_metric(task: Task, final: dict[str, list[float]], in_order: list[bool]
-                ) -> tuple[float, float, bool, list[dict]]:
+def task_metric(
+    task: Task, final: dict[str, list[float]], in_order: list[bool]
+) -> tuple[float, float, bool, list[dict]]:
     """(xy, z) [m] of the worst placement of ``task`` at the end (block positions
     ``final``), whether every placement holds, and the per-placement records (see
     :attr:`EpisodeResult.placements`; ``in_order``: each placement's check right after it,
@@ -339,7 +389,13 @@ def task_metric(task: Task, final: dict[str, list[float]], in_order: list[bool]
     records = []
     for n, g in enumerate(task.placements):
         e = errors.get(g.pick) if task.final_relations().get(g.pick) == g.place else placement_error(g, final)
-        records.append({"pick": g.pick, "place": g.place,
-                        "done_in_order": bool(n < len(in_order) and all(in_order[:n + 1])),
-                        "xy_cm": round(e[0] * 100, 4), "z_cm": round(e[1] * 100, 4)})
+        records.append(
+            {
+                "pick": g.pick,
+                "place": g.place,
+                "done_in_order": bool(n < len(in_order) and all(in_order[: n + 1])),
+                "xy_cm": round(e[0] * 100, 4),
+                "z_cm": round(e[1] * 100, 4),
+            }
+        )
     return worst[0], worst[1], all(is_success(*e) for e in errors.values()), records

@@ -29,8 +29,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Subgoal
 
-__all__ = ["EpisodeFilm", "imagined_frames", "save_imagined_video", "FRAME_PERIODS", "FILM_SIZE",
-           "IMAGINED_FRAME_MS", "FINAL_HOLD_MS"]
+__all__ = [
+    "EpisodeFilm",
+    "imagined_frames",
+    "save_imagined_video",
+    "FRAME_PERIODS",
+    "FILM_SIZE",
+    "IMAGINED_FRAME_MS",
+    "FINAL_HOLD_MS",
+]
 
 FRAME_PERIODS = 4  #: control periods between two frames (4 x 10 ms = 40 ms: 25 frames per simulated second)
 FILM_SIZE = 256  #: side of a filmed frame [px]
@@ -47,8 +54,9 @@ class EpisodeFilm:
     simulated real time. ``seconds`` is the wall time spent rendering [s].
     """
 
-    def __init__(self, sim: "Sim", subgoals: list["Subgoal"], *, size: int = FILM_SIZE,
-                 every: int = FRAME_PERIODS) -> None:
+    def __init__(
+        self, sim: "Sim", subgoals: list["Subgoal"], *, size: int = FILM_SIZE, every: int = FRAME_PERIODS
+    ) -> None:
         if every < 1:
             raise ValueError("every must be at least one control period")
         self.sim, self.subgoals, self.size, self.every = sim, list(subgoals), int(size), int(every)
@@ -110,8 +118,10 @@ class EpisodeFilm:
         captions = self.captions(episode)
         if episode is not None:
             verdict = "SUCCESS" if episode.success else "FAILED"
-            captions[-1] = (f"{verdict}: placement error\n{episode.placement_xy_m * 100:.2f} cm xy, "
-                            f"{episode.placement_z_m * 100:.2f} cm z")
+            captions[-1] = (
+                f"{verdict}: placement error\n{episode.placement_xy_m * 100:.2f} cm xy, "
+                f"{episode.placement_z_m * 100:.2f} cm z"
+            )
         else:
             captions[-1] = "end"
         frame_ms = max(1, int(round(self.every * CONTROL_DT * 1000)))
@@ -135,14 +145,21 @@ def imagined_frames(plan: "ImaginedPlan", current_view: np.ndarray) -> list[np.n
         return out
 
     blank = np.full((side, side, 3), 230, np.uint8)
-    frames = [caption_frame(np.concatenate([current_view, blank], 1),
-                            f"now: {plan.instruction[:60]}\nimagined plan of {len(plan.steps)} steps follows")]
+    frames = [
+        caption_frame(
+            np.concatenate([current_view, blank], 1),
+            f"now: {plan.instruction[:60]}\nimagined plan of {len(plan.steps)} steps follows",
+        )
+    ]
     for k, st in enumerate(plan.steps, 1):
         if st.rgb is None or st.depth is None:
             raise ValueError("the plan was imagined without images (images=False)")
         tile = np.concatenate([up(st.rgb), up(depth_to_rgb(st.depth))], 1)
-        frames.append(caption_frame(tile, f"imagined {k}/{len(plan.steps)}: {st.subgoal}\n"
-                                          f"p = {st.probability:.2f}   (RGB | depth)"))
+        frames.append(
+            caption_frame(
+                tile, f"imagined {k}/{len(plan.steps)}: {st.subgoal}\np = {st.probability:.2f}   (RGB | depth)"
+            )
+        )
     return frames
 
 

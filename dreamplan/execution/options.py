@@ -26,8 +26,14 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.execution.episode import StepOutcome
     from dreamplan.execution.recovery import Attempt, NextPlan
 
-__all__ = ["DEFAULT_CONTROLLER", "DEFAULT_STEP_TIMEOUT_S", "DEFAULT_ATTEMPTS", "RunOptions", "RunHooks",
-           "check_step_timeout"]
+__all__ = [
+    "DEFAULT_CONTROLLER",
+    "DEFAULT_STEP_TIMEOUT_S",
+    "DEFAULT_ATTEMPTS",
+    "RunOptions",
+    "RunHooks",
+    "check_step_timeout",
+]
 
 DEFAULT_CONTROLLER = "rrt-connect"  #: the controller a run, an evaluation and the environment use unless told
 DEFAULT_STEP_TIMEOUT_S = 60.0  #: wall time one controller step may take by default [s]

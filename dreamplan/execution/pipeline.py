@@ -46,14 +46,30 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.planner.verdict import Verdict
     from dreamplan.sim.simulator import Observation, Sim
 
-__all__ = ["OUTPUT_FILES", "PLAN_FILES", "VIEW_SIZE", "EPISODE_VIDEO", "PLAN_VIDEO", "run_oracle", "imagine_plan",
-           "run_instruction", "write_imagined"]
+__all__ = [
+    "OUTPUT_FILES",
+    "PLAN_FILES",
+    "VIEW_SIZE",
+    "EPISODE_VIDEO",
+    "PLAN_VIDEO",
+    "run_oracle",
+    "imagine_plan",
+    "run_instruction",
+    "write_imagined",
+]
 
 EPISODE_VIDEO = "episode.gif"  #: the executed episode as a video (``--video``)
 PLAN_VIDEO = "imagined.gif"  #: the imagined plan as a video (``--video``)
 OUTPUT_FILES = ["report.json", "initial.png", "step*_*.png", "contact_sheet.png", EPISODE_VIDEO]
-PLAN_FILES = ["plan.json", "imagined_*.png", "learned_*.png", "composed_*.png", "imagined_contact_sheet.png",
-              "alternative_*_contact_sheet.png", PLAN_VIDEO]
+PLAN_FILES = [
+    "plan.json",
+    "imagined_*.png",
+    "learned_*.png",
+    "composed_*.png",
+    "imagined_contact_sheet.png",
+    "alternative_*_contact_sheet.png",
+    PLAN_VIDEO,
+]
 VIEW_SIZE = 256  #: side of the pictures written for people [px]
 PLAN_SCHEMA = "dreamplan.plan/1"
 
@@ -68,12 +84,20 @@ def _slug(text: str, limit: int = 120) -> str:
     ``limit`` characters (file names end at 255 bytes) cut after a whole word."""
     slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
     if len(slug) > limit:
-        slug = slug[:limit + 1].rsplit("-", 1)[0] if "-" in slug[:limit + 1] else slug[:limit]
+        slug = slug[: limit + 1].rsplit("-", 1)[0] if "-" in slug[: limit + 1] else slug[:limit]
     return slug or "plan"
 
 
-def _scene_and_out(seed: int | None, scene: Path | None, out: Path | None, stem: str, owned: list[str],
-                   options: RunOptions, command: str = "run", model_root: Path | None = None) -> tuple["Sim", Path]:
+def _scene_and_out(
+    seed: int | None,
+    scene: Path | None,
+    out: Path | None,
+    stem: str,
+    owned: list[str],
+    options: RunOptions,
+    command: str = "run",
+    model_root: Path | None = None,
+) -> tuple["Sim", Path]:
     if seed is not None and scene is not None:
         raise DreamplanError("give either --seed or --scene, not both")
     if seed is None and scene is None:
@@ -119,12 +143,19 @@ class _Pictures:
         (one placement per row)."""
         sheet = self.out_dir / "contact_sheet.png"
         try:
-            save_png(sheet, plan_sheet(self.images[0], self.captions[0], self.images[1:], self.captions[1:],
-                                       self.subgoals, scale=1))
+            save_png(
+                sheet,
+                plan_sheet(
+                    self.images[0], self.captions[0], self.images[1:], self.captions[1:], self.subgoals, scale=1
+                ),
+            )
         except OutputError as exc:
             self.error = self.error or str(exc)
-        return {"initial": str(self.out_dir / "initial.png"), "steps": self.files,
-                "contact_sheet": None if self.error else str(sheet)}
+        return {
+            "initial": str(self.out_dir / "initial.png"),
+            "steps": self.files,
+            "contact_sheet": None if self.error else str(sheet),
+        }
 
 
 def _write_report(out_dir: Path, report: dict[str, Any], pics: _Pictures) -> None:
@@ -146,14 +177,22 @@ def _source(sim: "Sim", controller: str, options: RunOptions) -> ReportSource:
 
 def _timings(t0: float, t_scene: float, episode: EpisodeResult, render_s: float, **extra: float) -> dict[str, float]:
     wall = episode.wall_time_s - render_s
-    return {"scene_s": t_scene, "episode_wall_s": wall, "render_s": render_s, "sim_time_s": episode.sim_time_s,
-            "real_time_factor": episode.sim_time_s / max(wall, 1e-9), **extra,
-            "total_s": time.perf_counter() - t0}
+    return {
+        "scene_s": t_scene,
+        "episode_wall_s": wall,
+        "render_s": render_s,
+        "sim_time_s": episode.sim_time_s,
+        "real_time_factor": episode.sim_time_s / max(wall, 1e-9),
+        **extra,
+        "total_s": time.perf_counter() - t0,
+    }
 
 
-def _after_step(pics: "_Pictures", film: "EpisodeFilm | None",
-                on_step: Callable[[int, StepOutcome], None] | None) -> Callable[[int, StepOutcome], None]:
+def _after_step(
+    pics: "_Pictures", film: "EpisodeFilm | None", on_step: Callable[[int, StepOutcome], None] | None
+) -> Callable[[int, StepOutcome], None]:
     """After each executed step: its picture, the film's caption, the caller's hook."""
+
     def after(i: int, outcome: StepOutcome) -> None:
         pics.after(i, outcome)
         if film is not None:
@@ -182,8 +221,15 @@ def _finish_film(film: "EpisodeFilm | None", episode: EpisodeResult, out_dir: Pa
 
 
 @output_session()
-def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | None = None, out: Path | None = None,
-               options: RunOptions = RunOptions(), hooks: RunHooks = RunHooks()) -> tuple[dict[str, Any], Path]:
+def run_oracle(
+    goal: "Goal | Task",
+    *,
+    seed: int | None = None,
+    scene: Path | None = None,
+    out: Path | None = None,
+    options: RunOptions = RunOptions(),
+    hooks: RunHooks = RunHooks(),
+) -> tuple[dict[str, Any], Path]:
     """Execute ``goal``'s true plan (a placement, or a :class:`~dreamplan.tasks.Task` of
     several done in order) in scene ``seed`` (default 0) or the MJCF file ``scene``;
     write report.json and PNGs to ``out`` (and, with ``options.video``, the executed
@@ -214,20 +260,34 @@ def run_oracle(goal: "Goal | Task", *, seed: int | None = None, scene: Path | No
 
     after = _after_step(pics, film, hooks.on_step)
 
-    episode = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], ctrl,
-                           on_step=after, options=options, setup=EpisodeSetup(true_goals=[s.true_goal for s in steps]))
+    episode = execute_plan(
+        sim,
+        goal,
+        [(s.subgoal, s.goal) for s in steps],
+        ctrl,
+        on_step=after,
+        options=options,
+        setup=EpisodeSetup(true_goals=[s.true_goal for s in steps]),
+    )
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
-        episode=episode, plan=[s.subgoal for s in steps], mode="oracle", instruction=None,
-        source=_source(sim, ctrl.name, options), images=images, timings=_timings(t0, t_scene, episode, render_s),
-        extra={"out_dir": str(out_dir), "robot": sim.robot.name})
+        episode=episode,
+        plan=[s.subgoal for s in steps],
+        mode="oracle",
+        instruction=None,
+        source=_source(sim, ctrl.name, options),
+        images=images,
+        timings=_timings(t0, t_scene, episode, render_s),
+        extra={"out_dir": str(out_dir), "robot": sim.robot.name},
+    )
     _write_report(out_dir, report, pics)
     return report, out_dir
 
 
-def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple[float, float],
-                     options: RunOptions, hooks: RunHooks) -> tuple[dict[str, Any], Path]:
+def _run_oracle_task(
+    task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple[float, float], options: RunOptions, hooks: RunHooks
+) -> tuple[dict[str, Any], Path]:
     """:func:`run_oracle` for several placements: each placement's true goals computed
     from the block poses when it starts (:func:`~dreamplan.execution.sequence.execute_task`).
     ``started``: (the run's ``perf_counter`` at its start, the seconds the scene took)."""
@@ -238,15 +298,28 @@ def _run_oracle_task(task: Task, sim: "Sim", ctrl, out_dir: Path, started: tuple
     plan = task_plan(task)
     pics = _Pictures(sim, out_dir)
     film = _film(sim, plan) if options.video else None
-    run = execute_task(sim, task, plan, ctrl, loop_for=expert_loop(sim, sim.observe, CameraModel.from_sim(sim)),
-                       options=options, hooks=RunHooks(on_step=_after_step(pics, film, hooks.on_step)))
+    run = execute_task(
+        sim,
+        task,
+        plan,
+        ctrl,
+        loop_for=expert_loop(sim, sim.observe, CameraModel.from_sim(sim)),
+        options=options,
+        hooks=RunHooks(on_step=_after_step(pics, film, hooks.on_step)),
+    )
     episode = run.episode
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
-        episode=episode, plan=plan, mode="oracle", instruction=None, source=_source(sim, ctrl.name, options),
-        images=images, timings=_timings(t0, t_scene, episode, render_s),
-        extra={"out_dir": str(out_dir), "stopped": run.stopped, "robot": sim.robot.name})
+        episode=episode,
+        plan=plan,
+        mode="oracle",
+        instruction=None,
+        source=_source(sim, ctrl.name, options),
+        images=images,
+        timings=_timings(t0, t_scene, episode, render_s),
+        extra={"out_dir": str(out_dir), "stopped": run.stopped, "robot": sim.robot.name},
+    )
     _write_report(out_dir, report, pics)
     return report, out_dir
 
@@ -261,12 +334,14 @@ def _tiles(plan: "ImaginedPlan", current_view: np.ndarray) -> tuple[list[np.ndar
     return tiles, captions
 
 
-def _plan_sheet(plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[str], title: str | None = None
-                ) -> np.ndarray:
+def _plan_sheet(
+    plan: "ImaginedPlan", tiles: list[np.ndarray], captions: list[str], title: str | None = None
+) -> np.ndarray:
     """The contact sheet of ``_tiles``: the current view first, then the steps in rows of
     five, one placement per row (:func:`dreamplan.pictures.images.plan_sheet`)."""
-    return plan_sheet(tiles[0], captions[0], tiles[1:], captions[1:], [st.subgoal for st in plan.steps],
-                      scale=1, title=title)
+    return plan_sheet(
+        tiles[0], captions[0], tiles[1:], captions[1:], [st.subgoal for st in plan.steps], scale=1, title=title
+    )
 
 
 def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Path) -> list[str]:
@@ -288,8 +363,9 @@ def write_alternatives(verdict: "Verdict", current_view: np.ndarray, out_dir: Pa
     return files
 
 
-def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path,
-                   observation: "Observation | None" = None) -> dict[str, Any]:
+def write_imagined(
+    plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path, observation: "Observation | None" = None
+) -> dict[str, Any]:
     """PNG per imagined step (``imagined_K_VERB.png``: imagined RGB | depth) and a contact
     sheet that starts with the current observation, the steps in rows of five (one
     placement per row, so a plan of 15 steps is three rows); returns their paths.
@@ -333,13 +409,23 @@ def write_imagined(plan: "ImaginedPlan", current_view: np.ndarray, out_dir: Path
     save_png(sheet, prospection_sheet(plan, cut, frames, current_view, side))
     seen = {c: None if p is None else [round(float(v), 5) for v in p.position] for c, p in cut.patches.items()}
     seen_px = {c: None if p is None else [round(float(v), 2) for v in p.pixel] for c, p in cut.patches.items()}
-    return {"steps": files, "learned": learned, "composed": composed, "contact_sheet": str(sheet),
-            "composer": {"observed_blocks": seen, "observed_pixels": seen_px,
-                         "moved": [list(fr.moved) for fr in frames]}}
+    return {
+        "steps": files,
+        "learned": learned,
+        "composed": composed,
+        "contact_sheet": str(sheet),
+        "composer": {"observed_blocks": seen, "observed_pixels": seen_px, "moved": [list(fr.moved) for fr in frames]},
+    }
 
 
-def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", images: dict[str, Any],
-              verdict: "Verdict | None" = None, instruction: str | None = None) -> dict[str, Any]:
+def _plan_doc(
+    plan: "ImaginedPlan | None",
+    planner: "Planner",
+    sim: "Sim",
+    images: dict[str, Any],
+    verdict: "Verdict | None" = None,
+    instruction: str | None = None,
+) -> dict[str, Any]:
     """plan.json: the plan executed or offered first (none when the verdict offers no
     reading), the verdict with its alternatives, the model and the scene."""
     if plan is not None:
@@ -349,10 +435,23 @@ def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", image
             body["planned_from"] = plan.instruction
             body["instruction"] = instruction
     else:
-        body = {"instruction": instruction, "tokens": [], "unknown_words": [], "plan": [],
-                "implied_goal": {"pick": None, "place": None}, "latency_ms": 0.0}
-    doc = {"schema": PLAN_SCHEMA, **body, "model": str(planner.root), "model_name": planner.manifest.get("name"),
-           "seed": sim.seed, "scene": sim.source, "images": images}
+        body = {
+            "instruction": instruction,
+            "tokens": [],
+            "unknown_words": [],
+            "plan": [],
+            "implied_goal": {"pick": None, "place": None},
+            "latency_ms": 0.0,
+        }
+    doc = {
+        "schema": PLAN_SCHEMA,
+        **body,
+        "model": str(planner.root),
+        "model_name": planner.manifest.get("name"),
+        "seed": sim.seed,
+        "scene": sim.source,
+        "images": images,
+    }
     if verdict is not None:
         doc["verdict"] = verdict.as_dict()
         if not verdict.ok and "placements" in doc:  # what the offered plan would do: never what runs
@@ -362,8 +461,9 @@ def _plan_doc(plan: "ImaginedPlan | None", planner: "Planner", sim: "Sim", image
     return doc
 
 
-def _verdict_images(verdict: "Verdict", view: np.ndarray, out_dir: Path,
-                    observation: "Observation | None" = None) -> dict[str, Any]:
+def _verdict_images(
+    verdict: "Verdict", view: np.ndarray, out_dir: Path, observation: "Observation | None" = None
+) -> dict[str, Any]:
     """The first alternative's imagined pictures (the usual files, composed frames from
     the first ``observation`` too) and one contact sheet per alternative; the paths also
     go into the verdict's alternatives in plan.json."""
@@ -379,15 +479,18 @@ def _verdict_images(verdict: "Verdict", view: np.ndarray, out_dir: Path,
 
 def _with_sheets(doc: dict[str, Any]) -> dict[str, Any]:
     for k, alt in enumerate(doc.get("verdict", {}).get("alternatives", []), 1):
-        sheet = next((p for p in doc["images"].get("alternatives", []) if Path(p).name ==
-                      f"alternative_{k}_contact_sheet.png"), None)
+        sheet = next(
+            (p for p in doc["images"].get("alternatives", []) if Path(p).name == f"alternative_{k}_contact_sheet.png"),
+            None,
+        )
         if sheet:
             alt["contact_sheet"] = sheet
     return doc
 
 
-def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str, ...],
-                    planner: "Planner | None" = None) -> tuple[str, ...]:
+def _scene_problems(
+    obs0: "Observation", camera: "CameraModel", given: tuple[str, ...], planner: "Planner | None" = None
+) -> tuple[str, ...]:
     """Why the scene looks unfamiliar: what the caller says, then what the first
     observation shows to ``planner``'s model
     (:func:`dreamplan.perception.familiarity.scene_problems_for`)."""
@@ -395,9 +498,15 @@ def _scene_problems(obs0: "Observation", camera: "CameraModel", given: tuple[str
 
 
 @output_session()
-def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | None = None,
-                 model: Path | None = None, out: Path | None = None,
-                 options: RunOptions = RunOptions()) -> tuple[dict[str, Any], Path]:
+def imagine_plan(
+    instruction: str,
+    *,
+    seed: int | None = None,
+    scene: Path | None = None,
+    model: Path | None = None,
+    out: Path | None = None,
+    options: RunOptions = RunOptions(),
+) -> tuple[dict[str, Any], Path]:
     """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures
     (``options.settle``: let physics settle the scene first, see
     :func:`~dreamplan.sim.loader.load_scene`; ``options.video``: also the imagined plan
@@ -406,12 +515,25 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
     contact sheet; ``options.scene_problems``: further reasons the scene looks
     unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options,
-                                  command="imagine", model_root=planner.root)
+    sim, out_dir = _scene_and_out(
+        seed,
+        scene,
+        out,
+        f"imagine-{_slug(instruction)}",
+        PLAN_FILES,
+        options,
+        command="imagine",
+        model_root=planner.root,
+    )
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
-    verdict = decide(planner, obs0, instruction, camera=camera,
-                     scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner))
+    verdict = decide(
+        planner,
+        obs0,
+        instruction,
+        camera=camera,
+        scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner),
+    )
     view = render_rgb(sim, 192)
     images = _verdict_images(verdict, view, out_dir, obs0)
     plan = verdict.best.plan if verdict.best is not None else None
@@ -424,9 +546,16 @@ def imagine_plan(instruction: str, *, seed: int | None = None, scene: Path | Non
 
 
 @output_session()
-def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | None = None,
-                    model: Path | None = None, out: Path | None = None, options: RunOptions = RunOptions(),
-                    hooks: RunHooks = RunHooks()) -> tuple[dict[str, Any], Path]:
+def run_instruction(
+    instruction: str,
+    *,
+    seed: int | None = None,
+    scene: Path | None = None,
+    model: Path | None = None,
+    out: Path | None = None,
+    options: RunOptions = RunOptions(),
+    hooks: RunHooks = RunHooks(),
+) -> tuple[dict[str, Any], Path]:
     """Imagine, judge, confirm (``hooks.confirm(plan_doc, out_dir)``; None: go ahead),
     execute, report (with ``options.video``, the executed episode also as ``episode.gif``).
     The scene is ``seed`` (default 0) or the MJCF file ``scene``; ``model``: the model
@@ -457,17 +586,22 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     ctrl = options.create_controller()
     choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
     planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options,
-                                  model_root=planner.root)
+    sim, out_dir = _scene_and_out(
+        seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options, model_root=planner.root
+    )
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
-    verdict = decide(planner, obs0, instruction, camera=camera,
-                     scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner))
+    verdict = decide(
+        planner,
+        obs0,
+        instruction,
+        camera=camera,
+        scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner),
+    )
     imagined = _verdict_images(verdict, render_rgb(sim, 192), out_dir, obs0)
     best = verdict.best
-    doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict,
-                                 instruction))
+    doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict, instruction))
     write_json(out_dir / "plan.json", doc)
     alt, problem, stop, declined = None, None, None, False
     n_alts = len(verdict.alternatives)
@@ -480,11 +614,14 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
             return question(doc, out_dir)
         finally:
             prompt_s += time.perf_counter() - t
+
     if choose is not None and n_alts and verdict.kind in ("ok", "ambiguous", "unfamiliar"):
         if choose > n_alts:
-            raise DreamplanError(f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
-                                 f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} "
-                                 f"(see {out_dir / 'plan.json'})")
+            raise DreamplanError(
+                f"--choose {choose}: the verdict ({verdict.kind}) offers {n_alts} "
+                f"alternative{'s' if n_alts != 1 else ''}; choose 1-{n_alts} "
+                f"(see {out_dir / 'plan.json'})"
+            )
         alt = verdict.alternatives[choose - 1]
     elif verdict.ok:
         alt = best
@@ -503,16 +640,22 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     if alt is not None and problem is None and not alt.carried_out:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
-        problem = (f"the imagined plan does not carry out '{want}' (it would put {made or 'nothing anywhere'}); "
-                   "nothing was executed")
+        problem = (
+            f"the imagined plan does not carry out '{want}' (it would put {made or 'nothing anywhere'}); "
+            "nothing was executed"
+        )
     plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
     pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
     subgoals = [s.subgoal for s in plan.steps] if plan is not None else []
-    extra = {"out_dir": str(out_dir), "imagined_plan": doc["plan"] if plan is None or best is None or plan is
-             best.plan else plan.as_dict()["plan"], "imagined_images": imagined,
-             "model": str(planner.root), "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
-             "verdict": doc["verdict"], "chosen_alternative": None if alt is None else
-             1 + list(verdict.alternatives).index(alt)}
+    extra = {
+        "out_dir": str(out_dir),
+        "imagined_plan": doc["plan"] if plan is None or best is None or plan is best.plan else plan.as_dict()["plan"],
+        "imagined_images": imagined,
+        "model": str(planner.root),
+        "plan_latency_ms": plan.as_dict()["latency_ms"] if plan else 0.0,
+        "verdict": doc["verdict"],
+        "chosen_alternative": None if alt is None else 1 + list(verdict.alternatives).index(alt),
+    }
     extra["robot"] = sim.robot.name
     if alt is not None:
         extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
@@ -522,9 +665,15 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
         if declined:
             extra["declined"] = True
         report = not_executed_report(
-            plan=subgoals, goal={"pick": pick, "place": place}, instruction=instruction,
-            source=_source(sim, ctrl.name, options), blocks=sim.block_positions(), message=stop or problem,
-            timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s}, extra=extra)
+            plan=subgoals,
+            goal={"pick": pick, "place": place},
+            instruction=instruction,
+            source=_source(sim, ctrl.name, options),
+            blocks=sim.block_positions(),
+            message=stop or problem,
+            timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s},
+            extra=extra,
+        )
         write_json(out_dir / "report.json", report)
         return report, out_dir
     assert alt is not None and plan is not None
@@ -538,12 +687,14 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
 
     def timed(fn):
         """``fn`` (a goal_for) with its wall time added to ``actor_s``."""
+
         def call(sg) -> Any:
             nonlocal actor_s
             t = time.perf_counter()
             out = fn(sg)
             actor_s += time.perf_counter() - t
             return out
+
         return call
 
     goal_for = timed(loop.goal_for)
@@ -563,10 +714,17 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     injector = FaultInjector(faults, goal, sim.seed if sim.seed is not None else 0) if faults else None
     run_hooks = RunHooks(on_step=after, on_attempt=attempt_done)
     if len(task) == 1:
-        run = execute_with_recovery(sim, goal, subgoals, ctrl, loop=ClosedLoop(goal_for, loop.observe, camera,
-                                                                               loop.replan, injector),
-                                    options=options, hooks=run_hooks)
+        run = execute_with_recovery(
+            sim,
+            goal,
+            subgoals,
+            ctrl,
+            loop=ClosedLoop(goal_for, loop.observe, camera, loop.replan, injector),
+            options=options,
+            hooks=run_hooks,
+        )
     else:
+
         def loop_for(g: Goal, j: int) -> ClosedLoop:
             part = PlannerLoop(planner, sim, canonical_instruction(g.pick, g.place), obs0)
             return ClosedLoop(timed(part.goal_for), loop.observe, camera, part.replan, injector)
@@ -575,29 +733,46 @@ def run_instruction(instruction: str, *, seed: int | None = None, scene: Path | 
     episode = run.episode
     notes = list(run.notes)
     fired = {f["fault"] for f in run.faults}
-    for name in (injector.names if injector is not None else ()):
+    for name in injector.names if injector is not None else ():
         if name not in fired:  # its moment never came (a block on a tower not missed, a step not reached)
-            notes.append(RunNote(NoteKind.FAULT_NOT_APPLIED,
-                                 f"fault '{name}' was asked for but never applied in this run"))
+            notes.append(
+                RunNote(NoteKind.FAULT_NOT_APPLIED, f"fault '{name}' was asked for but never applied in this run")
+            )
     if not episode.success and run.stopped is None and not any(n.kind is NoteKind.SEEN_WITH_HAND_RISEN for n in notes):
         # every step went through, and the run failed: say why
 
         last = run.attempts[-1] if run.attempts else None
         seen = next((c["reason"] for c in (last.checks if last else ()) if not c.get("ok", True)), None)
-        notes.append(RunNote(NoteKind.WHY_FAILED, (
-            "the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)" if not replan else ""))
-            if seen else
-            f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
-            f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / {SUCCESS_Z_M * 100:g} cm)"))
-    extra.update({"replan": replan, "attempts": run.attempts_dicts(), "faults": list(run.faults),
-                  "stopped": run.stopped, "controller_error": run.controller_error,
-                  "notes": [n.text for n in notes]})
+        notes.append(
+            RunNote(
+                NoteKind.WHY_FAILED,
+                ("the step monitor saw: " + seen + (" (--no-replan: nothing was done about it)" if not replan else ""))
+                if seen
+                else f"no step failed, but the placement ended {episode.placement_xy_m * 100:.2f} cm off in xy and "
+                f"{episode.placement_z_m * 100:.2f} cm in z (limits {SUCCESS_XY_M * 100:g} / {SUCCESS_Z_M * 100:g} cm)",
+            )
+        )
+    extra.update(
+        {
+            "replan": replan,
+            "attempts": run.attempts_dicts(),
+            "faults": list(run.faults),
+            "stopped": run.stopped,
+            "controller_error": run.controller_error,
+            "notes": [n.text for n in notes],
+        }
+    )
     images = pics.finish()
     render_s = pics.seconds + _finish_film(film, episode, out_dir, images)
     report = build_report(
-        episode=episode, plan=subgoals, mode="instruction", instruction=instruction,
-        source=_source(sim, ctrl.name, options), images=images,
+        episode=episode,
+        plan=subgoals,
+        mode="instruction",
+        instruction=instruction,
+        source=_source(sim, ctrl.name, options),
+        images=images,
         timings=_timings(t0, t_scene, episode, render_s, actor_s=actor_s, prompt_s=prompt_s),
-        extra={**extra, "executed": True})
+        extra={**extra, "executed": True},
+    )
     _write_report(out_dir, report, pics)
     return report, out_dir

@@ -54,9 +54,24 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import Goal
 
-__all__ = ["TARGET_VIEW_RATIO", "PUT_BACK_CLEAR_M", "NextPlan", "Attempt", "RecoveredEpisode", "ClosedLoop",
-           "PlacementStart", "NoteKind", "RunNote", "PlannerLoop", "PutBack", "RetryGoals", "next_plan", "trim_repeats",
-           "execute_with_recovery", "start_pose"]
+__all__ = [
+    "TARGET_VIEW_RATIO",
+    "PUT_BACK_CLEAR_M",
+    "NextPlan",
+    "Attempt",
+    "RecoveredEpisode",
+    "ClosedLoop",
+    "PlacementStart",
+    "NoteKind",
+    "RunNote",
+    "PlannerLoop",
+    "PutBack",
+    "RetryGoals",
+    "next_plan",
+    "trim_repeats",
+    "execute_with_recovery",
+    "start_pose",
+]
 TARGET_VIEW_RATIO = 0.9  #: a later view of a target is used unless it shows fewer pixels than this times the first
 
 
@@ -79,8 +94,9 @@ def trim_repeats(subgoals: list[Subgoal]) -> list[Subgoal]:
     return out
 
 
-def next_plan(confirmed: list[Subgoal], replanned: list[Subgoal], *, hand_empty: bool,
-              gripper_open: bool = True) -> NextPlan:
+def next_plan(
+    confirmed: list[Subgoal], replanned: list[Subgoal], *, hand_empty: bool, gripper_open: bool = True
+) -> NextPlan:
     """What to run after a failed step.
 
     confirmed: the plan the run started with (what the person accepted).
@@ -98,22 +114,26 @@ def next_plan(confirmed: list[Subgoal], replanned: list[Subgoal], *, hand_empty:
     else:  # a block is held: go on carrying it, never open the hand to start over
         fits_hand = first in ("lift", "move", "release")
     if is_suffix and fits_hand:
-        return NextPlan(tuple(new), "re-planned", "the planner's new plan continues the confirmed plan from "
-                                                  f"'{new[0]}'")
+        return NextPlan(
+            tuple(new), "re-planned", f"the planner's new plan continues the confirmed plan from '{new[0]}'"
+        )
     if not is_suffix:
         why = "it does not continue the confirmed plan"
     elif hand_empty:
         why = f"it starts with '{new[0]}' although no block is in the hand" + (
-            "" if first != "grasp" else " and the gripper is closed")
+            "" if first != "grasp" else " and the gripper is closed"
+        )
     else:
         why = f"it starts with '{new[0]}' although a block is in the hand"
     if not hand_empty:
         carry = [i for i, sg in enumerate(confirmed) if sg.verb in ("move", "release")]
-        rest = tuple(confirmed[carry[0]:]) if carry else tuple(confirmed)
-        return NextPlan(rest, "retry", f"the planner's new plan was not used ({why}); carrying the block on "
-                                       f"from '{rest[0]}'")
-    return NextPlan(tuple(confirmed), "retry", f"the planner's new plan was not used ({why}); "
-                                               "trying the whole placement again")
+        rest = tuple(confirmed[carry[0] :]) if carry else tuple(confirmed)
+        return NextPlan(
+            rest, "retry", f"the planner's new plan was not used ({why}); carrying the block on from '{rest[0]}'"
+        )
+    return NextPlan(
+        tuple(confirmed), "retry", f"the planner's new plan was not used ({why}); trying the whole placement again"
+    )
 
 
 @dataclass(frozen=True)
@@ -136,12 +156,17 @@ class Attempt:
     def as_dict(self, first_step: int) -> dict:
         """JSON-ready; ``first_step``: the run-wide number (1-based) of its first step."""
         bad = self.failed_step
-        return {"attempt": self.number, "source": self.source, "reason": self.reason,
-                "plan": [s.as_dict() for s in self.subgoals],
-                "steps": list(range(first_step, first_step + len(self.episode.steps))),
-                "checks": list(self.checks),
-                "failed": None if bad is None else {"subgoal": str(bad.subgoal), "failure": bad.failure.value,
-                                                    "message": bad.message}}
+        return {
+            "attempt": self.number,
+            "source": self.source,
+            "reason": self.reason,
+            "plan": [s.as_dict() for s in self.subgoals],
+            "steps": list(range(first_step, first_step + len(self.episode.steps))),
+            "checks": list(self.checks),
+            "failed": None
+            if bad is None
+            else {"subgoal": str(bad.subgoal), "failure": bad.failure.value, "message": bad.message},
+        }
 
 
 class NoteKind(str, Enum):
@@ -208,8 +233,14 @@ class PlannerLoop:
     evaluation's gt-action condition).
     """
 
-    def __init__(self, planner: "Planner", sim: "Sim", instruction: str | None, obs0: "Observation",
-                 subgoals: list[Subgoal] | None = None) -> None:
+    def __init__(
+        self,
+        planner: "Planner",
+        sim: "Sim",
+        instruction: str | None,
+        obs0: "Observation",
+        subgoals: list[Subgoal] | None = None,
+    ) -> None:
         self.planner, self.sim, self.instruction, self.obs0 = planner, sim, instruction, obs0
         self.subgoals = subgoals
         self.start = obs0  #: the first observation of the current attempt
@@ -226,8 +257,12 @@ class PlannerLoop:
         self.start = self.observe()
         if self.subgoals is not None:
             return list(self.subgoals)
-        return [st.subgoal for st in self.planner.imagine(self.start, self.instruction, obs0=self.obs0,
-                                                           restart=True, images=False).steps]
+        return [
+            st.subgoal
+            for st in self.planner.imagine(
+                self.start, self.instruction, obs0=self.obs0, restart=True, images=False
+            ).steps
+        ]
 
 
 class RetryGoals:
@@ -258,8 +293,9 @@ class RetryGoals:
     Every goal falls back on the actor's when the block is not seen.
     """
 
-    def __init__(self, camera: "CameraModel", last_seen: "dict[str, BlockSighting]",
-                 failed: tuple[tuple[float, float], ...] = ()) -> None:
+    def __init__(
+        self, camera: "CameraModel", last_seen: "dict[str, BlockSighting]", failed: tuple[tuple[float, float], ...] = ()
+    ) -> None:
         self.camera, self.last_seen, self.failed = camera, last_seen, failed
         self.first_seen: "dict[str, BlockSighting | None] | None" = None  #: blocks in the attempt's first view
         self.grasp: "GraspChoice | None" = None  #: chosen at the attempt's first approach to the block
@@ -317,8 +353,12 @@ def _to_task_limit(check: "StepCheck", release: Subgoal) -> "StepCheck":
     a release, the fingers hiding part of the block)."""
     off = check.measured.get("offset_xy_m")
     if check.ok and off is not None and off > SUCCESS_XY_M:
-        return StepCheck(False, f"{release.with_obj} stands {off * 100:.1f} cm from the centre of {release.to_obj} "
-                                f"(limit {SUCCESS_XY_M * 100:.1f} cm)", check.measured)
+        return StepCheck(
+            False,
+            f"{release.with_obj} stands {off * 100:.1f} cm from the centre of {release.to_obj} "
+            f"(limit {SUCCESS_XY_M * 100:.1f} cm)",
+            check.measured,
+        )
     return check
 
 
@@ -338,8 +378,9 @@ class PutBack:
     step_timeout_s: float | None
 
 
-def _put_back(sim: "Sim", controller: "Controller", job: PutBack, seen_now: "dict[str, BlockSighting | None]",
-              trusted: bool) -> str:
+def _put_back(
+    sim: "Sim", controller: "Controller", job: PutBack, seen_now: "dict[str, BlockSighting | None]", trusted: bool
+) -> str:
     """Put the held block down where it started when that spot is free, rise, and look
     whether it stands there; what was done, for the person. ``seen_now``: the blocks
     located in the current observation; ``trusted``: the controller did not misbehave
@@ -358,8 +399,10 @@ def _put_back(sim: "Sim", controller: "Controller", job: PutBack, seen_now: "dic
     if taken:
         return f"{still} (where it started is taken by {' and '.join(taken)}, so it was not put down)"
     q = start_pose(sim).quaternion
-    for g in (PoseGoal((x, y, BLOCK_SIZE / 2 + HOVER_HEIGHT), q, 0.0),
-              PoseGoal((x, y, BLOCK_SIZE / 2 + RELEASE_CLEARANCE), q, 1.0)):
+    for g in (
+        PoseGoal((x, y, BLOCK_SIZE / 2 + HOVER_HEIGHT), q, 0.0),
+        PoseGoal((x, y, BLOCK_SIZE / 2 + RELEASE_CLEARANCE), q, 1.0),
+    ):
         ok, msg = execute_goal(sim, controller, g, job.step_timeout_s)[1::2]
         if not ok:
             return f"{still} (putting it back where it started failed: {msg})"
@@ -406,9 +449,17 @@ class PlacementStart:
     home: "PoseGoal | None" = None
 
 
-def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], controller: "Controller", *,
-                          loop: ClosedLoop, options: RunOptions = RunOptions(), hooks: RunHooks = RunHooks(),
-                          start: PlacementStart = PlacementStart()) -> RecoveredEpisode:
+def execute_with_recovery(
+    sim: "Sim",
+    goal: "Goal",
+    subgoals: list[Subgoal],
+    controller: "Controller",
+    *,
+    loop: ClosedLoop,
+    options: RunOptions = RunOptions(),
+    hooks: RunHooks = RunHooks(),
+    start: PlacementStart = PlacementStart(),
+) -> RecoveredEpisode:
     """Execute ``subgoals`` closed loop, check every step, re-plan after a failed one.
 
     ``loop`` (:class:`ClosedLoop`) gives the actor's goals, the observations and the
@@ -423,7 +474,6 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
     ``options.max_attempts`` is below 1.
     """
     from dataclasses import replace
-
 
     max_attempts, step_timeout_s = options.max_attempts, options.step_timeout_s
     if max_attempts < 1:
@@ -458,8 +508,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
 
         notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
 
-        def goal_source(i: int, sg: Subgoal, retry: RetryGoals | None = retry,
-                        notes: dict[int, str] = notes, base: int = done) -> "PoseGoal":
+        def goal_source(
+            i: int, sg: Subgoal, retry: RetryGoals | None = retry, notes: dict[int, str] = notes, base: int = done
+        ) -> "PoseGoal":
             g = goal_for(sg)
             now = observe() if retry is not None or sg.verb == "grasp" else None  # one render for both checks
             if retry is not None:
@@ -472,8 +523,9 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 faults.before_step(sim, base + i, sg, g)  # run-wide step numbers, as in the report
             return g
 
-        def check(i: int, out: "StepOutcome", checks: list[dict] = checks, notes: dict[int, str] = notes,
-                  base: int = done) -> tuple[bool, str] | None:
+        def check(
+            i: int, out: "StepOutcome", checks: list[dict] = checks, notes: dict[int, str] = notes, base: int = done
+        ) -> tuple[bool, str] | None:
             if faults is not None:
                 faults.after_step(sim, base + i, out.subgoal)
             verdict = monitor.check(out.subgoal, observe())
@@ -485,27 +537,45 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             if on_step is not None:
                 on_step(base + i, out)
 
-        setup = EpisodeSetup(true_goals=true_goals if number == 1 else None, check=check, hold_check=not recover,
-                             retreat_first=retreat_first and number == 1)
-        ep = execute_plan(sim, goal, current, controller, goal_source=goal_source, on_step=after, options=options,
-                          setup=setup)
+        setup = EpisodeSetup(
+            true_goals=true_goals if number == 1 else None,
+            check=check,
+            hold_check=not recover,
+            retreat_first=retreat_first and number == 1,
+        )
+        ep = execute_plan(
+            sim, goal, current, controller, goal_source=goal_source, on_step=after, options=options, setup=setup
+        )
         last_step = ep.steps[-1] if ep.steps else None
         away = None  # the placement looked at again with the hand risen
-        if recover and last_step is not None and last_step.ok and last_step.subgoal.verb == "release" and \
-                last_step.subgoal.with_obj:
+        if (
+            recover
+            and last_step is not None
+            and last_step.ok
+            and last_step.subgoal.verb == "release"
+            and last_step.subgoal.with_obj
+        ):
             # right after a release the fingers hide the block and the monitor allows 3 cm; with the hand
             # risen the camera measures the placement well: hold it to the task's own limit
-            away = _to_task_limit(monitor.check(last_step.subgoal, observe()), last_step.subgoal) \
-                if retreat(sim, controller, step_timeout_s) else None
+            away = (
+                _to_task_limit(monitor.check(last_step.subgoal, observe()), last_step.subgoal)
+                if retreat(sim, controller, step_timeout_s)
+                else None
+            )
             if away is not None:
                 checks.append({"step": done + len(ep.steps), "hand_away": True, **away.as_dict()})
             if away is not None and not away.ok:
                 if number < max_attempts:  # placed again in the next attempt
-                    ep.steps[-1] = replace(last_step, ok=False, failure=FailureKind.NOT_ACHIEVED,
-                                           message=f"monitor, with the hand risen: {away.reason}")
+                    ep.steps[-1] = replace(
+                        last_step,
+                        ok=False,
+                        failure=FailureKind.NOT_ACHIEVED,
+                        message=f"monitor, with the hand risen: {away.reason}",
+                    )
                 else:  # no attempt left: the placement stays, and the run says what the camera sees
-                    notes_run.append(RunNote(NoteKind.SEEN_WITH_HAND_RISEN,
-                                             f"with the hand risen the camera sees: {away.reason}"))
+                    notes_run.append(
+                        RunNote(NoteKind.SEEN_WITH_HAND_RISEN, f"with the hand risen the camera sees: {away.reason}")
+                    )
         attempt = Attempt(number, tuple(current), source, reason, ep, tuple(checks))
         attempts.append(attempt)
         done += len(ep.steps)
@@ -524,9 +594,13 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                     done_already = seen.reason
         if done_already is not None:
             bad = None  # nothing left to do
-            notes_run.append(RunNote(NoteKind.DONE_EARLY,
-                                     f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the "
-                                     f"task done ({done_already}), so the rest of the plan was not run"))
+            notes_run.append(
+                RunNote(
+                    NoteKind.DONE_EARLY,
+                    f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the "
+                    f"task done ({done_already}), so the rest of the plan was not run",
+                )
+            )
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
             # a goal the controller could not plan for at the block left the hand as it was: empty
@@ -551,18 +625,28 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
                 monitor.look(observe())
             if stopped is None and empty and pick is not None and locate_blocks(observe(), camera).get(pick) is None:
                 # a block the camera cannot see is not grasped for: the hand would close on whatever is there
-                stopped = (f"step '{bad.subgoal}' failed ({bad.message}); {pick} is not seen by the camera "
-                           "(off the table or out of view), so it is not grasped again")
+                stopped = (
+                    f"step '{bad.subgoal}' failed ({bad.message}); {pick} is not seen by the camera "
+                    "(off the table or out of view), so it is not grasped again"
+                )
             if stopped is None:
                 opening = float(observe().joints[-1])
                 nxt = next_plan(list(subgoals), replan(), hand_empty=empty, gripper_open=opening > OPEN_OPENING)
         elif bad is not None:
-            stopped = (f"step '{bad.subgoal}' failed ({bad.message})"
-                       + ("" if not recover else
-                          f"; gave up after {number} attempt{'s' if number > 1 else ''}" if _retryable(bad) else
-                          "; the controller misbehaved, so it was not retried"))
-        if bad is not None and bad.failure.is_planning and bad.subgoal.verb in ("align", "grasp") \
-                and retry is not None and retry.grasp is not None:
+            stopped = f"step '{bad.subgoal}' failed ({bad.message})" + (
+                ""
+                if not recover
+                else f"; gave up after {number} attempt{'s' if number > 1 else ''}"
+                if _retryable(bad)
+                else "; the controller misbehaved, so it was not retried"
+            )
+        if (
+            bad is not None
+            and bad.failure.is_planning
+            and bad.subgoal.verb in ("align", "grasp")
+            and retry is not None
+            and retry.grasp is not None
+        ):
             failed_grasps.append((retry.grasp.yaw, retry.grasp.opening))
         if on_attempt is not None:
             on_attempt(attempt, nxt)
@@ -577,20 +661,34 @@ def execute_with_recovery(sim: "Sim", goal: "Goal", subgoals: list[Subgoal], con
             seen_now = locate_blocks(now, camera)
             seen = seen_now.get(pick)
             if seen is not None and seen.position[2] >= LIFTED_Z_M:
-                stopped += "; " + _put_back(sim, controller, PutBack(pick, origin, camera, observe, step_timeout_s),
-                                            seen_now, trusted=controller_error is None and
-                                            last.controller_error is None)
+                stopped += "; " + _put_back(
+                    sim,
+                    controller,
+                    PutBack(pick, origin, camera, observe, step_timeout_s),
+                    seen_now,
+                    trusted=controller_error is None and last.controller_error is None,
+                )
                 blocks_final = sim.block_positions()
             else:  # fingers closed on something that is not the pick seen in the hand: nothing is moved
-                stopped += (f"; the gripper is closed, and the camera does not see {pick} in it; the arm was left "
-                            "as it is")
+                stopped += (
+                    f"; the gripper is closed, and the camera does not see {pick} in it; the arm was left as it is"
+                )
     steps = [s for a in attempts for s in a.episode.steps]
     first = attempts[0].episode
     before_last = len(steps) - len(last.steps)
-    whole = EpisodeResult(goal, steps, first.blocks_initial, blocks_final, last.placement_xy_m,
-                          last.placement_z_m, last.success, sim.time - t_sim0,
-                          sum(a.episode.wall_time_s for a in attempts),
-                          [(before_last + i, sg) for i, sg in last.skipped])
+    whole = EpisodeResult(
+        goal,
+        steps,
+        first.blocks_initial,
+        blocks_final,
+        last.placement_xy_m,
+        last.placement_z_m,
+        last.success,
+        sim.time - t_sim0,
+        sum(a.episode.wall_time_s for a in attempts),
+        [(before_last + i, sg) for i, sg in last.skipped],
+    )
     events = tuple(e.as_dict() for e in (faults.events if faults is not None else []))
-    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error or whole.controller_error,
-                            tuple(notes_run))
+    return RecoveredEpisode(
+        tuple(attempts), events, whole, stopped, controller_error or whole.controller_error, tuple(notes_run)
+    )

@@ -26,16 +26,40 @@ from dreamplan import __version__
 from dreamplan.execution.episode import EpisodeResult
 from dreamplan.tasks import Subgoal
 
-__all__ = ["SCHEMA", "REQUIRED_KEYS", "STEP_KEYS", "DISTURBED_M", "ReportSource", "build_report",
-           "not_executed_report", "disturbed_blocks", "pushed_blocks"]
+__all__ = [
+    "SCHEMA",
+    "REQUIRED_KEYS",
+    "STEP_KEYS",
+    "DISTURBED_M",
+    "ReportSource",
+    "build_report",
+    "not_executed_report",
+    "disturbed_blocks",
+    "pushed_blocks",
+]
 
 DISTURBED_M = 0.02  #: a block the task does not move that ends farther than this from its start was disturbed [m]
 
 SCHEMA = "dreamplan.report/1"
 REQUIRED_KEYS = (
-    "schema", "instruction", "goal", "seed", "scene", "controller", "mode", "plan", "steps",
-    "blocks_initial", "blocks_final", "success", "placement_error_cm", "images", "timings", "skipped",
-    "controller_error", "controller_options",
+    "schema",
+    "instruction",
+    "goal",
+    "seed",
+    "scene",
+    "controller",
+    "mode",
+    "plan",
+    "steps",
+    "blocks_initial",
+    "blocks_final",
+    "success",
+    "placement_error_cm",
+    "images",
+    "timings",
+    "skipped",
+    "controller_error",
+    "controller_options",
 )
 STEP_KEYS = ("verb", "to_obj", "with_obj", "target", "reached", "error_cm", "time_s", "ok", "failure", "message")
 
@@ -52,13 +76,25 @@ class ReportSource:
     controller_options: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"seed": self.seed, "scene": self.scene, "controller": self.controller,
-                "controller_options": dict(self.controller_options)}
+        return {
+            "seed": self.seed,
+            "scene": self.scene,
+            "controller": self.controller,
+            "controller_options": dict(self.controller_options),
+        }
 
 
-def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, instruction: str | None,
-                 source: ReportSource, images: dict[str, Any], timings: dict[str, float],
-                 extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def build_report(
+    *,
+    episode: EpisodeResult,
+    plan: list[Subgoal],
+    mode: str,
+    instruction: str | None,
+    source: ReportSource,
+    images: dict[str, Any],
+    timings: dict[str, float],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """The report of one episode as a JSON-ready dict (``timings`` in seconds)."""
     report: dict[str, Any] = {
         "schema": SCHEMA,
@@ -86,15 +122,17 @@ def build_report(*, episode: EpisodeResult, plan: list[Subgoal], mode: str, inst
         report["placements_in_a_row"] = sum(1 for _ in _leading(p["done_in_order"] for p in episode.placements))
     report.update(extra or {})
     picks = [p.pick for p in episode.task.placements] if episode.task is not None else [episode.goal.pick]
-    moved = disturbed_blocks(episode.blocks_initial, episode.blocks_final, set(picks) | pushed_blocks(
-        report.get("faults") or []))
+    moved = disturbed_blocks(
+        episode.blocks_initial, episode.blocks_final, set(picks) | pushed_blocks(report.get("faults") or [])
+    )
     report["placement_success"] = report["success"]
     report["disturbed"] = moved
     if moved:
         report["success"] = False
         said = ", ".join(f"{c} moved {cm:.1f} cm" for c, cm in moved.items())
         said += ", which the task does not move" + (
-            "; the placement itself is within the limits" if report["placement_success"] else "")
+            "; the placement itself is within the limits" if report["placement_success"] else ""
+        )
         dropped = [f for f in report.get("faults") or [] if f.get("fault") == "drop"]
         if dropped:  # a block let fall by an injected fault may knock another one
             said += " (after the injected drop of step " + ", ".join(str(f.get("step")) for f in dropped) + ")"
@@ -107,8 +145,9 @@ def pushed_blocks(faults: list[dict[str, Any]] | tuple[dict[str, Any], ...]) -> 
     return {str(f["block"]) for f in faults if f.get("block")}
 
 
-def disturbed_blocks(initial: dict[str, list[float]], final: dict[str, list[float]], moving: set[str]
-                     ) -> dict[str, float]:
+def disturbed_blocks(
+    initial: dict[str, list[float]], final: dict[str, list[float]], moving: set[str]
+) -> dict[str, float]:
     """{colour: distance [cm]} of the blocks not in ``moving`` that ended more than
     :data:`DISTURBED_M` from where they started (positions (3,) [m])."""
     out = {}
@@ -129,9 +168,17 @@ def _leading(flags):
         yield f
 
 
-def not_executed_report(*, plan: list[Subgoal], goal: dict[str, str | None], instruction: str,
-                        source: ReportSource, blocks: dict[str, list[float]], message: str,
-                        timings: dict[str, float], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def not_executed_report(
+    *,
+    plan: list[Subgoal],
+    goal: dict[str, str | None],
+    instruction: str,
+    source: ReportSource,
+    blocks: dict[str, list[float]],
+    message: str,
+    timings: dict[str, float],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """The report of a run whose plan was not executed (declined, or not a stack of one
     block on another): the same keys as :func:`build_report`, every step ``skipped``,
     ``executed`` false and ``message`` saying why."""

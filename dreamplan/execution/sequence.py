@@ -28,7 +28,13 @@ from dreamplan.control.expert import expert_plan
 from dreamplan.execution.episode import EpisodeResult, task_metric
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import (
-    Attempt, ClosedLoop, PlacementStart, RecoveredEpisode, RunNote, execute_with_recovery, start_pose,
+    Attempt,
+    ClosedLoop,
+    PlacementStart,
+    RecoveredEpisode,
+    RunNote,
+    execute_with_recovery,
+    start_pose,
 )
 from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
 
@@ -47,13 +53,15 @@ __all__ = ["segments", "execute_task", "expert_loop", "LoopFor"]
 LoopFor = Callable[[Goal, int], ClosedLoop]
 
 
-def expert_loop(sim: "Sim", observe: Callable[[], "Observation"], camera: "CameraModel",
-                faults: "FaultInjector | None" = None) -> LoopFor:
+def expert_loop(
+    sim: "Sim", observe: Callable[[], "Observation"], camera: "CameraModel", faults: "FaultInjector | None" = None
+) -> LoopFor:
     """The oracle's ``loop_for``: each placement's goals are the expert's, computed from
     where the blocks are when that placement starts (the simulation's truth: for the
     oracle and tests, never for the learned planner); no re-planning. ``observe`` and
     ``camera``: what the step monitor reads; ``faults``: injected (into the first
     placement, :func:`execute_task`)."""
+
     def loop_for(g: Goal, j: int) -> ClosedLoop:
         goals = {s.subgoal: s.goal for s in expert_plan(g, sim.block_poses())}
         return ClosedLoop(goals.__getitem__, observe, camera, None, faults)
@@ -71,9 +79,17 @@ def segments(subgoals: list[Subgoal]) -> list[list[Subgoal]]:
     return [s for s in out if s]
 
 
-def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "Controller", *,
-                 loop_for: LoopFor, options: RunOptions = RunOptions(), hooks: RunHooks = RunHooks(),
-                 true_goals: list["PoseGoal"] | None = None) -> RecoveredEpisode:
+def execute_task(
+    sim: "Sim",
+    task: Task,
+    subgoals: list[Subgoal],
+    controller: "Controller",
+    *,
+    loop_for: LoopFor,
+    options: RunOptions = RunOptions(),
+    hooks: RunHooks = RunHooks(),
+    true_goals: list["PoseGoal"] | None = None,
+) -> RecoveredEpisode:
     """Execute the plan ``subgoals`` of ``task`` placement by placement (see the module
     docstring); returns every attempt of every placement and the run as one episode
     whose metric is the task's (:func:`~dreamplan.execution.episode.task_metric`).
@@ -98,34 +114,56 @@ def execute_task(sim: "Sim", task: Task, subgoals: list[Subgoal], controller: "C
     done = 0
     home = start_pose(sim)  # out of the camera's way: where every placement's new attempt starts from
     for j, (g, part) in enumerate(zip(task.placements, parts)):
+
         def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
             if hooks.on_step is not None:
                 hooks.on_step(base + i, out)
 
         loop = loop_for(g, j)
-        start = PlacementStart(true_goals[:len(part)] if true_goals is not None and j == 0 else None,
-                               retreat_first=j > 0, home=home)
-        run = execute_with_recovery(sim, g, list(part), controller,
-                                    loop=loop if j == 0 else replace(loop, faults=None), options=options,
-                                    hooks=replace(hooks, on_step=step_done), start=start)
+        start = PlacementStart(
+            true_goals[: len(part)] if true_goals is not None and j == 0 else None, retreat_first=j > 0, home=home
+        )
+        run = execute_with_recovery(
+            sim,
+            g,
+            list(part),
+            controller,
+            loop=loop if j == 0 else replace(loop, faults=None),
+            options=options,
+            hooks=replace(hooks, on_step=step_done),
+            start=start,
+        )
         runs.append(run)
         attempts += run.attempts
         done += len(run.episode.steps)
         now = sim.block_positions()
-        later = {k.pick for k in task.placements[j + 1:]}  # blocks still to move: their old places may change
-        in_order.append(all(is_success(*placement_error(h, now)) for h in task.placements[:j + 1]
-                            if h.pick not in later))
+        later = {k.pick for k in task.placements[j + 1 :]}  # blocks still to move: their old places may change
+        in_order.append(
+            all(is_success(*placement_error(h, now)) for h in task.placements[: j + 1] if h.pick not in later)
+        )
         if run.stopped is not None:
             break
     first, last = runs[0].episode, runs[-1].episode
     steps = [s for r in runs for s in r.episode.steps]
-    rest = [sg for p in parts[len(runs):] for sg in p]
-    skipped = [(len(steps) - len(last.steps) + i, sg) for i, sg in last.skipped] + \
-        [(len(steps) + len(last.skipped) + i, sg) for i, sg in enumerate(rest)]
+    rest = [sg for p in parts[len(runs) :] for sg in p]
+    skipped = [(len(steps) - len(last.steps) + i, sg) for i, sg in last.skipped] + [
+        (len(steps) + len(last.skipped) + i, sg) for i, sg in enumerate(rest)
+    ]
     xy, z, ok, records = task_metric(task, last.blocks_final, in_order)
-    whole = EpisodeResult(task.first, steps, first.blocks_initial, last.blocks_final, xy, z, ok,
-                          sum(r.episode.sim_time_s for r in runs), sum(r.episode.wall_time_s for r in runs),
-                          skipped, task=task, placements=records)
+    whole = EpisodeResult(
+        task.first,
+        steps,
+        first.blocks_initial,
+        last.blocks_final,
+        xy,
+        z,
+        ok,
+        sum(r.episode.sim_time_s for r in runs),
+        sum(r.episode.wall_time_s for r in runs),
+        skipped,
+        task=task,
+        placements=records,
+    )
     stopped = next((r.stopped for r in runs if r.stopped is not None), None)
     events = tuple(e for r in runs for e in r.faults)
     controller_error = next((r.controller_error for r in runs if r.controller_error), None)

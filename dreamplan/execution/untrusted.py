@@ -52,8 +52,11 @@ class CallOutcome:
 
 
 def _can_alarm() -> bool:
-    return (hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
-            and signal.getitimer(signal.ITIMER_REAL)[0] == 0.0)
+    return (
+        hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+        and signal.getitimer(signal.ITIMER_REAL)[0] == 0.0
+    )
 
 
 def call_with_time_limit(fn: Callable[[], Any], seconds: float | None) -> CallOutcome:
@@ -100,5 +103,4 @@ def call_with_time_limit(fn: Callable[[], Any], seconds: float | None) -> CallOu
     finally:
         signal.signal(signal.SIGALRM, previous if previous is not None else signal.SIG_DFL)
     timed_out = state["fired"]
-    return CallOutcome(None if timed_out else value, None if timed_out else error, timed_out,
-                       time.perf_counter() - t0)
+    return CallOutcome(None if timed_out else value, None if timed_out else error, timed_out, time.perf_counter() - t0)

@@ -38,17 +38,34 @@ _REWRITES: tuple[tuple[str, str, bool], ...] = (
     (rf"(?<=[a-z])\s*,?\s+(?:and\s+also|as\s+well\s+as|also)\s+(?=(?:{_VERB}\s+)?{_PAIR})", " and ", True),
     # "start with red on blue", "do red on blue first": the request itself ("do green on yellow last, red on
     # blue first" keeps its "do": the order is the words', not the text's, and the guards refuse it)
-    (rf"^\s*(?:(?:ok|okay|so|please)\W+)*(?:start|begin)\s+(?:with|by)\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})", "",
-     True),
+    (
+        rf"^\s*(?:(?:ok|okay|so|please)\W+)*(?:start|begin)\s+(?:with|by)\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})",
+        "",
+        True,
+    ),
     (rf"(?:^\s*|(?<=\bthen\s))do\s+(?=(?:the\s+)?{_COL}{_NAME}\s+{_REL}\b)", "", False),
 )
 _LAST = re.compile(r"\b(?:last|lastly|finally)\b", re.IGNORECASE)
 #: numbered steps: "1. red on blue 2. green on red" (as "1) ... 2) ..."), "step one ... step two ..." (as
 #: "..., then ..."); only numbered 1, 2, 3, ... in the order said ("step two ... step one ..." is left as said)
-_NUMBERED = (rf"(?:(?<=^)|(?<=\s))([1-4])\.\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})",
-             rf"\bstep\s+({_NUMBERS})\b\s*[:,.-]?\s*")
-_ORDINAL = {"one": 1, "two": 2, "three": 3, "four": 4, "first": 1, "second": 2, "third": 3, "fourth": 4,
-            "1": 1, "2": 2, "3": 3, "4": 4}
+_NUMBERED = (
+    rf"(?:(?<=^)|(?<=\s))([1-4])\.\s+(?=(?:{_VERB}\s+)?(?:the\s+)?{_COL})",
+    rf"\bstep\s+({_NUMBERS})\b\s*[:,.-]?\s*",
+)
+_ORDINAL = {
+    "one": 1,
+    "two": 2,
+    "three": 3,
+    "four": 4,
+    "first": 1,
+    "second": 2,
+    "third": 3,
+    "fourth": 4,
+    "1": 1,
+    "2": 2,
+    "3": 3,
+    "4": 4,
+}
 _NEGATION = re.compile(r"\b(?:not|never|no|nor|neither|don'?t|dont|without|avoid|nothing)\b", re.IGNORECASE)
 #: two placements with nothing between them: "red on blue green on red"
 _BARE = re.compile(rf"({_PAIR})\s+(?=(?:{_STACK_VERB}\s+)?{_PAIR})", re.IGNORECASE)
@@ -66,8 +83,12 @@ def joined(text: str) -> str:
         numbers = [_ORDINAL[n.lower()] for n in re.findall(pattern, out, re.IGNORECASE)]
         if numbers and numbers == list(range(1, len(numbers) + 1)):
             seen = iter(range(len(numbers)))
-            out = re.sub(pattern, lambda m: f"{m.group(1)}) " if k == 0 else (", then " if next(seen) else ", "),
-                         out, flags=re.IGNORECASE)
+            out = re.sub(
+                pattern,
+                lambda m: f"{m.group(1)}) " if k == 0 else (", then " if next(seen) else ", "),
+                out,
+                flags=re.IGNORECASE,
+            )
     if not _NEGATION.search(out):  # "don't put red on blue green on yellow": neither, or only the first?
         out = _BARE.sub(r"\1, then ", out)
     out = re.sub(r"^\s*,\s*", "", re.sub(r"\s*,\s*,", ",", out))

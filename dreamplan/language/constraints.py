@@ -26,15 +26,19 @@ KEPT_REST = "(the rest)"  #: what a phrase keeping every block not named ("leave
 _COL = COLOUR_RE
 _NAME = NAME_RE
 _NOT_PLACED = rf"(?!\s+{REL_RE}\b)"  #: "... without touching yellow and green on red": green is a pick
-_LIST = (rf"(?:the\s+)?{_COL}{_NAME}{_NOT_PLACED}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_COL}{_NAME}"
-         rf"{_NOT_PLACED})*")
+_LIST = (
+    rf"(?:the\s+)?{_COL}{_NAME}{_NOT_PLACED}(?:\s*(?:,|\band\b|&|\bor\b)\s*(?:the\s+)?{_COL}{_NAME}"
+    rf"{_NOT_PLACED})*"
+)
 #: words that may lead such a phrase (each matched in one way only: no nested repeats, no slow backtracking)
 _LEAD_WORDS = r"(?:and|but|please|just|also|while)"
 _LEAD = rf"(?:[\s,;]*\b{_LEAD_WORDS}\b)*[\s,;]*"
 #: where a list of blocks that stay can begin: not inside a placement ("put red on blue, green stays")
 _START = r"(?:^|(?<=[,;.:!?])|(?<=\band\b)|(?<=\bbut\b))\s*"
-_STILL = (r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|"
-          r"as\s+(?:it|they)\s+(?:is|are)|where\s+(?:it|they)\s+(?:is|are))")
+_STILL = (
+    r"(?:alone|be|untouched|undisturbed|still|in\s+place|in\s+its\s+place|put|as\s+is|"
+    r"as\s+(?:it|they)\s+(?:is|are)|where\s+(?:it|they)\s+(?:is|are))"
+)
 _PHRASES = [
     rf"{_LEAD}\b(?:leave|keep|leaving|keeping)\s+(?P<c>{_LIST})\s+{_STILL}\b",
     rf"{_LEAD}\b(?:without|not)\s+(?:moving|touching|disturbing|bumping)\s+(?P<c>{_LIST})",
@@ -71,6 +75,6 @@ def kept_still(text: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
     if not said or not re.search(_COL, text, re.IGNORECASE):  # nothing left to do: read as said
         return original, (), ()
     pronoun = re.search(r"\b(?:it|them|that\s+one|this\s+one)\b", text, re.IGNORECASE)
-    if _NEGATED.search(original) or (pronoun and not re.search(_COL, text[:pronoun.start()], re.IGNORECASE)):
+    if _NEGATED.search(original) or (pronoun and not re.search(_COL, text[: pronoun.start()], re.IGNORECASE)):
         return original, (), ()  # "don't leave red alone, put it on blue"; "leave green alone, put it on blue"
     return text, tuple(dict.fromkeys(kept)), tuple(said)

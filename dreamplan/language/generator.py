@@ -55,8 +55,27 @@ __all__ = [
 ]
 
 #: colour words of blocks that are not in the scene (an instruction naming one is refused)
-OTHER_COLOURS = frozenset({"purple", "orange", "pink", "black", "white", "brown", "grey", "gray", "cyan",
-                           "magenta", "violet", "indigo", "turquoise", "teal", "gold", "silver", "beige"})
+OTHER_COLOURS = frozenset(
+    {
+        "purple",
+        "orange",
+        "pink",
+        "black",
+        "white",
+        "brown",
+        "grey",
+        "gray",
+        "cyan",
+        "magenta",
+        "violet",
+        "indigo",
+        "turquoise",
+        "teal",
+        "gold",
+        "silver",
+        "beige",
+    }
+)
 WARM = frozenset({"red", "yellow"})  #: the warm colours; green and blue are cool
 
 TEMPLATES: tuple[str, ...] = (
@@ -71,8 +90,20 @@ TEMPLATES: tuple[str, ...] = (
 _VERBS = ("put", "place", "stack", "set", "move", "lay", "position", "get")
 _NOUNS = ("block", "cube", "box", "one", "piece")
 _PREPS = ("on", "onto", "on top of", "atop", "over on")
-_POLITE_PRE = ("please", "could you", "can you", "would you", "i want you to", "i'd like you to",
-               "now", "go ahead and", "ok", "robot,", "hey robot,", "alright,")
+_POLITE_PRE = (
+    "please",
+    "could you",
+    "can you",
+    "would you",
+    "i want you to",
+    "i'd like you to",
+    "now",
+    "go ahead and",
+    "ok",
+    "robot,",
+    "hey robot,",
+    "alright,",
+)
 _POLITE_POST = ("please", "thanks", "thank you", "for me", "now", "if you can")
 _STEPWISE = (
     "take {A} in your hand, lift it, carry it over {B} and let go",
@@ -93,11 +124,13 @@ _QUESTION = "see {A}? {verb} it {prep} {B}"  #: the held-out order_question stru
 _HELD_OUT_STEPWISE = ("seize {A}, hoist it, bring it across to {B} and let it go",)
 #: held-out phrasing of sequences (dreamplan.language.sequences), test split only
 HELD_OUT_CONNECTORS = (", followed by", ". once that's done,", ", afterwards")
-HELD_OUT_RULES: frozenset[str] = frozenset({
-    "held_out_vocab",  # a synonym from HELD_OUT_WORDS
-    "order_question",  # "see the red block? put it on the blue one"
-    "stepwise_held_out",  # a step-by-step description never seen in training
-})
+HELD_OUT_RULES: frozenset[str] = frozenset(
+    {
+        "held_out_vocab",  # a synonym from HELD_OUT_WORDS
+        "order_question",  # "see the red block? put it on the blue one"
+        "stepwise_held_out",  # a step-by-step description never seen in training
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -122,8 +155,9 @@ class SceneFacts:
     distance: dict[str, float]
 
     @classmethod
-    def from_positions(cls, positions: dict[str, np.ndarray], cam_pos: np.ndarray, cam_mat: np.ndarray,
-                       fovy_deg: float) -> "SceneFacts":
+    def from_positions(
+        cls, positions: dict[str, np.ndarray], cam_pos: np.ndarray, cam_mat: np.ndarray, fovy_deg: float
+    ) -> "SceneFacts":
         """From block centres (3,) [m] and the camera's pose (position (3,), (3, 3) axes)."""
         image_x, distance = {}, {}
         f = 0.5 / math.tan(math.radians(fovy_deg) / 2)
@@ -137,9 +171,12 @@ class SceneFacts:
     def from_sim(cls, sim: "Sim") -> "SceneFacts":
         """What the workspace camera of ``sim`` (its own pose and field of view) shows of its blocks now."""
         cam = sim.camera
-        return cls.from_positions({c: p.position for c, p in sim.block_poses().items()},
-                                  sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
-                                  float(sim.model.cam_fovy[cam]))
+        return cls.from_positions(
+            {c: p.position for c, p in sim.block_poses().items()},
+            sim.data.cam_xpos[cam].copy(),
+            sim.data.cam_xmat[cam].reshape(3, 3).copy(),
+            float(sim.model.cam_fovy[cam]),
+        )
 
 
 @dataclass
@@ -220,8 +257,20 @@ def _ref(ctx: _Ctx, colour: str, *, exclude: str | None, allow_property: bool) -
 # -- noise -------------------------------------------------------------------------
 _KEYBOARD = "abcdefghijklmnopqrstuvwxyz"
 #: words that carry the meaning of a reference: never misspelled
-_PROTECTED = frozenset(COLOURS) | {"left", "right", "leftmost", "rightmost", "nearest", "closest", "closer",
-                                   "farthest", "warm", "cool", "other", "far"}
+_PROTECTED = frozenset(COLOURS) | {
+    "left",
+    "right",
+    "leftmost",
+    "rightmost",
+    "nearest",
+    "closest",
+    "closer",
+    "farthest",
+    "warm",
+    "cool",
+    "other",
+    "far",
+}
 
 
 def _typo(ctx: _Ctx, text: str) -> str:
@@ -234,9 +283,9 @@ def _typo(ctx: _Ctx, text: str) -> str:
     j = int(ctx.rng.integers(1, len(w) - 1))
     kind = int(ctx.rng.integers(3))
     if kind == 0:
-        w = w[:j] + w[j + 1] + w[j] + w[j + 2:]
+        w = w[:j] + w[j + 1] + w[j] + w[j + 2 :]
     elif kind == 1:
-        w = w[:j] + w[j + 1:]
+        w = w[:j] + w[j + 1 :]
     else:
         w = w[:j] + _KEYBOARD[int(ctx.rng.integers(26))] + w[j:]
     words[i] = w
@@ -266,8 +315,9 @@ def _finish(ctx: _Ctx, text: str) -> str:
 
 
 # -- natural sentences ---------------------------------------------------------------
-def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = None, *,
-            allow_held_out: bool = False) -> Sentence:
+def natural(
+    goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = None, *, allow_held_out: bool = False
+) -> Sentence:
     """One natural-language command for ``goal``."""
     ctx = _Ctx(rng, facts, allow_held_out)
     held_structure = allow_held_out and rng.uniform() < 0.3
@@ -282,7 +332,7 @@ def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = Non
     if held_structure:
         if rng.uniform() < 0.5:
             ctx.rules.append("order_question")
-            text = _QUESTION.format(A=a, verb=ctx.choice(_VERBS, 'verb'), prep=ctx.choice(_PREPS, 'prep'), B=b)
+            text = _QUESTION.format(A=a, verb=ctx.choice(_VERBS, "verb"), prep=ctx.choice(_PREPS, "prep"), B=b)
         else:
             ctx.rules.append("stepwise_held_out")
             text = _HELD_OUT_STEPWISE[0].format(A=a, B=b)
@@ -313,8 +363,15 @@ def natural(goal: Goal, rng: np.random.Generator, facts: SceneFacts | None = Non
     return Sentence(text, "natural", rules, held_out=bool(HELD_OUT_RULES & set(rules)))
 
 
-def generate_commands(goal: "Goal | Task", rng: np.random.Generator, facts: SceneFacts | None = None, *,
-                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False) -> list[Sentence]:
+def generate_commands(
+    goal: "Goal | Task",
+    rng: np.random.Generator,
+    facts: SceneFacts | None = None,
+    *,
+    n_templated: int = 2,
+    n_natural: int = 3,
+    allow_held_out: bool = False,
+) -> list[Sentence]:
     """The commands of one episode: ``n_templated`` templated then ``n_natural`` natural.
 
     ``goal``: one placement (or a :class:`~dreamplan.tasks.Task` of one; several are
@@ -334,20 +391,35 @@ def generate_commands(goal: "Goal | Task", rng: np.random.Generator, facts: Scen
 
 
 def _seen_tokens() -> set[str]:
-    phrases = [*TEMPLATES, *_VERBS, *_NOUNS, *_PREPS, *_POLITE_PRE, *_POLITE_POST, *_STEPWISE, *COLOURS,
-               "the that this it and pick up left right leftmost rightmost far nearest closest closer farthest",
-               "warm cool other on to you robot from",
-               # sequences (dreamplan.language.sequences)
-               "then and after that next first finally lastly also build make a tower with at bottom top stack all "
-               "four blocks put the in one tall of every cubes boxes ones pieces under i want it just placed "
-               "one you is that them s"]
+    phrases = [
+        *TEMPLATES,
+        *_VERBS,
+        *_NOUNS,
+        *_PREPS,
+        *_POLITE_PRE,
+        *_POLITE_POST,
+        *_STEPWISE,
+        *COLOURS,
+        "the that this it and pick up left right leftmost rightmost far nearest closest closer farthest",
+        "warm cool other on to you robot from",
+        # sequences (dreamplan.language.sequences)
+        "then and after that next first finally lastly also build make a tower with at bottom top stack all "
+        "four blocks put the in one tall of every cubes boxes ones pieces under i want it just placed "
+        "one you is that them s",
+    ]
     return {t for p in phrases for t in tokenize(p)}
 
 
 def held_out_tokens() -> frozenset[str]:
     """Words that only held-out phrasing uses (never produced for train or val)."""
-    held = [*(w for ws in HELD_OUT_WORDS.values() for w in ws), *_HELD_OUT_STEPWISE,
-            _QUESTION.format(A="", B="", verb="", prep=""), *HELD_OUT_CONNECTORS, "pile", "from the ground up"]
+    held = [
+        *(w for ws in HELD_OUT_WORDS.values() for w in ws),
+        *_HELD_OUT_STEPWISE,
+        _QUESTION.format(A="", B="", verb="", prep=""),
+        *HELD_OUT_CONNECTORS,
+        "pile",
+        "from the ground up",
+    ]
     return frozenset({t for p in held for t in tokenize(p)} - _seen_tokens())
 
 

@@ -25,11 +25,57 @@ from dreamplan.language.tokens import Token
 __all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
 
 #: lexicon classes the grammar reads (filler is left out before parsing)
-TERMINALS = ("noun", "det", "coloured", "put", "pick", "lower", "release", "go", "want", "gets", "with", "on",
-             "under", "to", "top", "prev", "arrow", "then", "and", "sep", "colon", "tower", "of", "upward",
-             "downward", "inhand", "offtable", "down", "leave", "alone", "colour", "thing", "bottom", "middle",
-             "state", "property", "see", "reach", "first", "step1", "step2", "step3", "step4",
-             "last", "before", "after", "earlier", "repair", "neg")
+TERMINALS = (
+    "noun",
+    "det",
+    "coloured",
+    "put",
+    "pick",
+    "lower",
+    "release",
+    "go",
+    "want",
+    "gets",
+    "with",
+    "on",
+    "under",
+    "to",
+    "top",
+    "prev",
+    "arrow",
+    "then",
+    "and",
+    "sep",
+    "colon",
+    "tower",
+    "of",
+    "upward",
+    "downward",
+    "inhand",
+    "offtable",
+    "down",
+    "leave",
+    "alone",
+    "colour",
+    "thing",
+    "bottom",
+    "middle",
+    "state",
+    "property",
+    "see",
+    "reach",
+    "first",
+    "step1",
+    "step2",
+    "step3",
+    "step4",
+    "last",
+    "before",
+    "after",
+    "earlier",
+    "repair",
+    "neg",
+)
 _JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
 _NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
 #: what the hand does in a narrative
@@ -118,8 +164,7 @@ def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
             return False
         before = out[i - 1][1] if i > 0 else ""
         after = out[i + 1][1] if i + 1 < len(out) else ""
-        return before == "TOWER" or after.lower() in _NO_JOIN_BEFORE or \
-            (punct[i] and "REPAIR" in (before, after))
+        return before == "TOWER" or after.lower() in _NO_JOIN_BEFORE or (punct[i] and "REPAIR" in (before, after))
 
     return [x for i, x in enumerate(out) if not left_out(i)]
 
@@ -305,8 +350,9 @@ class _Meaning:
             refs = self._refs(m)
             if m.data in ("hand_moves_to", "hand_lowers") and refs:
                 places += refs
-                lowered_after = m.data == "hand_lowers" or any(self.toks[int(t.value)].cls == "on" for t in m.children
-                                                         if not hasattr(t, "data"))
+                lowered_after = m.data == "hand_lowers" or any(
+                    self.toks[int(t.value)].cls == "on" for t in m.children if not hasattr(t, "data")
+                )
             elif m.data in ("hand_lowers", "hand_lets_go", "hand_sets_down"):
                 lowered_after = lowered_after or bool(places)
         if not places or len({(p.colour, p.properties) for p in places}) != 1 or not lowered_after:

@@ -13,8 +13,15 @@ from importlib import resources
 
 from dreamplan.tasks import COLOURS
 
-__all__ = ["Lexicon", "lexicon", "colour_name_rgb", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG",
-           "MIN_NAMED_SATURATION", "MIN_NAMED_VALUE"]
+__all__ = [
+    "Lexicon",
+    "lexicon",
+    "colour_name_rgb",
+    "GROUND_MAX_HUE_DEG",
+    "GROUND_MARGIN_DEG",
+    "MIN_NAMED_SATURATION",
+    "MIN_NAMED_VALUE",
+]
 
 GROUND_MAX_HUE_DEG = 35.0  #: a colour word farther than this in hue from every block names none of them [deg]
 GROUND_MARGIN_DEG = 20.0  #: two blocks this close in hue distance to a colour word: the word is ambiguous [deg]
@@ -67,8 +74,14 @@ def lexicon() -> Lexicon:
     for c in COLOURS:
         entries[c] = "colour"
     sets = {k: frozenset(v["words"]) for k, v in doc["sets"].items() if k != "about"}
-    return Lexicon(entries, max(len(w.split(" ")) for w in entries), frozenset(doc["thing_colours"]["words"]),
-                   int(doc["abbreviations"]["min_letters"]), sets, values)
+    return Lexicon(
+        entries,
+        max(len(w.split(" ")) for w in entries),
+        frozenset(doc["thing_colours"]["words"]),
+        int(doc["abbreviations"]["min_letters"]),
+        sets,
+        values,
+    )
 
 
 @lru_cache(maxsize=1)
@@ -84,8 +97,10 @@ def _xkcd_names() -> dict[str, tuple[int, int, int]]:
     """The xkcd colour survey's 949 names (what people called colours; CC0, file
     ``xkcd_colours.json``) -> RGB (0-255), names without spaces or hyphens."""
     doc = json.loads(resources.files("dreamplan.language").joinpath("xkcd_colours.json").read_text())
-    return {n.replace(" ", "").replace("-", "").replace("'", ""): tuple(int(h[i:i + 2], 16) for i in (1, 3, 5))
-            for n, h in doc["colours"].items()}
+    return {
+        n.replace(" ", "").replace("-", "").replace("'", ""): tuple(int(h[i : i + 2], 16) for i in (1, 3, 5))
+        for n, h in doc["colours"].items()
+    }
 
 
 @lru_cache(maxsize=8192)

@@ -32,9 +32,7 @@ from enum import Enum
 
 from dreamplan.language.grammar import GrammarError, Reading, parse
 from dreamplan.language.tokens import Tokens, tokenize
-from dreamplan.language.understanding import (
-    Reference, canonical_instruction, canonical_sequence, understand,
-)
+from dreamplan.language.understanding import Reference, canonical_instruction, canonical_sequence, understand
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
 __all__ = ["SpeechAct", "Refusal", "Meaning", "read", "Reference", "canonical_instruction", "canonical_sequence"]
@@ -58,27 +56,57 @@ class Refusal(Enum):
     """Why a sentence is not acted on: (verdict kind, message template). ``{said}``:
     the person's words, as typed; ``{colour}``: a block's colour."""
 
-    HYPOTHETICAL = ("unsupported", "'{said}' supposes a placement rather than asking for one; nothing will move; "
-                                   "say what to do, for example 'put red on blue'")
-    QUESTION = ("unsupported", "'{said}' asks whether a placement would be right, not for the placement; nothing "
-                               "will move; if it should be done, say so, for example 'put red on blue'")
-    REPORT = ("unsupported", "'{said}' tells what was done, not what to do; nothing will move; say what to do, "
-                             "for example 'put red on blue'")
-    STATEMENT = ("unsupported", "'{said}' tells how the blocks stand, not what to do; nothing will move; say what "
-                                "to do, for example 'put red on blue'")
-    OPINION = ("unsupported", "'{said}' says what someone thinks, not what to do; nothing will move; if it should be "
-                              "done, say so, for example 'put red on blue'")
-    TAKEN_BACK = ("unsupported", "'{said}' takes back what was asked; nothing will move; say again only what to do, "
-                                 "for example 'put red on blue'")
-    CONDITION = ("unsupported", "'{said}' makes what to do depend on a condition, which the planner does not check; "
-                                "nothing will move; say only what to do, for example 'put red on blue'")
-    FALLBACK = ("unsupported", "'{said}' says what to do if something fails; the planner carries out one plan "
-                               "and cannot choose between plans; nothing will move; say one plan")
-    KEPT_MOVED = ("unsupported", "'{said}' keeps the {colour} block where it is, yet a placement moves it or "
-                                 "puts a block on it; nothing will move; say which it should be")
-    TOO_MANY = ("unsupported", "'{said}' asks for {count} placements; the planner does at most {most} in one "
-                               "instruction (a tower of all four blocks); say the first {most} and the rest "
-                               "afterwards")
+    HYPOTHETICAL = (
+        "unsupported",
+        "'{said}' supposes a placement rather than asking for one; nothing will move; "
+        "say what to do, for example 'put red on blue'",
+    )
+    QUESTION = (
+        "unsupported",
+        "'{said}' asks whether a placement would be right, not for the placement; nothing "
+        "will move; if it should be done, say so, for example 'put red on blue'",
+    )
+    REPORT = (
+        "unsupported",
+        "'{said}' tells what was done, not what to do; nothing will move; say what to do, "
+        "for example 'put red on blue'",
+    )
+    STATEMENT = (
+        "unsupported",
+        "'{said}' tells how the blocks stand, not what to do; nothing will move; say what "
+        "to do, for example 'put red on blue'",
+    )
+    OPINION = (
+        "unsupported",
+        "'{said}' says what someone thinks, not what to do; nothing will move; if it should be "
+        "done, say so, for example 'put red on blue'",
+    )
+    TAKEN_BACK = (
+        "unsupported",
+        "'{said}' takes back what was asked; nothing will move; say again only what to do, "
+        "for example 'put red on blue'",
+    )
+    CONDITION = (
+        "unsupported",
+        "'{said}' makes what to do depend on a condition, which the planner does not check; "
+        "nothing will move; say only what to do, for example 'put red on blue'",
+    )
+    FALLBACK = (
+        "unsupported",
+        "'{said}' says what to do if something fails; the planner carries out one plan "
+        "and cannot choose between plans; nothing will move; say one plan",
+    )
+    KEPT_MOVED = (
+        "unsupported",
+        "'{said}' keeps the {colour} block where it is, yet a placement moves it or "
+        "puts a block on it; nothing will move; say which it should be",
+    )
+    TOO_MANY = (
+        "unsupported",
+        "'{said}' asks for {count} placements; the planner does at most {most} in one "
+        "instruction (a tower of all four blocks); say the first {most} and the rest "
+        "afterwards",
+    )
     CYCLE = ("impossible", "'{said}' puts the {colour} block under itself: no tower can be built that way")
     RULES = ("", "{said}")  #: the rule-based reader's own kind and reason
 
@@ -90,14 +118,16 @@ class Refusal(Enum):
         return self.value[1].format(said=said, colour=colour, count=count, most=MAX_PLACEMENTS)
 
 
-_ACTS = {"act:hypothetical": (SpeechAct.HYPOTHETICAL, Refusal.HYPOTHETICAL),
-         "act:question": (SpeechAct.QUESTION, Refusal.QUESTION),
-         "act:report": (SpeechAct.REPORT, Refusal.REPORT),
-         "act:statement": (SpeechAct.STATEMENT, Refusal.STATEMENT),
-         "act:opinion": (SpeechAct.OPINION, Refusal.OPINION),
-         "act:condition": (SpeechAct.CONDITION, Refusal.CONDITION),
-         "act:take_back": (SpeechAct.TAKE_BACK, Refusal.TAKEN_BACK),
-         "act:fallback": (SpeechAct.FALLBACK, Refusal.FALLBACK)}
+_ACTS = {
+    "act:hypothetical": (SpeechAct.HYPOTHETICAL, Refusal.HYPOTHETICAL),
+    "act:question": (SpeechAct.QUESTION, Refusal.QUESTION),
+    "act:report": (SpeechAct.REPORT, Refusal.REPORT),
+    "act:statement": (SpeechAct.STATEMENT, Refusal.STATEMENT),
+    "act:opinion": (SpeechAct.OPINION, Refusal.OPINION),
+    "act:condition": (SpeechAct.CONDITION, Refusal.CONDITION),
+    "act:take_back": (SpeechAct.TAKE_BACK, Refusal.TAKEN_BACK),
+    "act:fallback": (SpeechAct.FALLBACK, Refusal.FALLBACK),
+}
 
 
 @dataclass(frozen=True)
@@ -148,35 +178,69 @@ class Meaning:
         return self.refusal is not None
 
     def as_dict(self) -> dict:
-        return {"act": self.act.value, "reader": self.reader, "kind": self.kind,
-                "refusal": None if self.refusal is None else self.refusal.name, "reason": self.reason,
-                "placements_read": [{"pick": a.as_dict(), "place": b.as_dict()} for a, b in self.placements],
-                "kept": list(self.kept), "both_orders": self.both_orders, "corrections": dict(self.corrections),
-                "unknown_words": list(self.unknown_words), "notes": list(self.notes)}
+        return {
+            "act": self.act.value,
+            "reader": self.reader,
+            "kind": self.kind,
+            "refusal": None if self.refusal is None else self.refusal.name,
+            "reason": self.reason,
+            "placements_read": [{"pick": a.as_dict(), "place": b.as_dict()} for a, b in self.placements],
+            "kept": list(self.kept),
+            "both_orders": self.both_orders,
+            "corrections": dict(self.corrections),
+            "unknown_words": list(self.unknown_words),
+            "notes": list(self.notes),
+        }
 
 
 _PREVIOUS = Reference(text="(the block placed before)", previous=True)
 
 
-def _refused(text: str, toks: Tokens, refusal: Refusal, said: str, colour: str = "",
-             act: SpeechAct = SpeechAct.REQUEST, count: int = 0, **kw: object) -> Meaning:
-    return Meaning(text, act, refusal=refusal, reason=_as_typed(refusal.message(said, colour, count), text),
-                   kind=refusal.verdict_kind,
-                   corrections=dict(toks.corrections), unknown_words=toks.unknown, **kw)  # type: ignore[arg-type]
+def _refused(
+    text: str,
+    toks: Tokens,
+    refusal: Refusal,
+    said: str,
+    colour: str = "",
+    act: SpeechAct = SpeechAct.REQUEST,
+    count: int = 0,
+    **kw: object,
+) -> Meaning:
+    return Meaning(
+        text,
+        act,
+        refusal=refusal,
+        reason=_as_typed(refusal.message(said, colour, count), text),
+        kind=refusal.verdict_kind,
+        corrections=dict(toks.corrections),
+        unknown_words=toks.unknown,
+        **kw,
+    )  # type: ignore[arg-type]
 
 
 def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
     def ref(s) -> Reference:
         if s.previous:
             return _PREVIOUS
-        return Reference(colour_words=(s.colour,) if s.colour else (), properties=s.properties,
-                         unspecified=s.unspecified, text=s.text)
+        return Reference(
+            colour_words=(s.colour,) if s.colour else (),
+            properties=s.properties,
+            unspecified=s.unspecified,
+            text=s.text,
+        )
 
     pairs = tuple((ref(a), ref(b)) for a, b in reading.placements)
     colours = {s.colour for pair in reading.placements for s in pair if s.colour}
     readable = reading.plain and not toks.corrections and colours <= set(COLOURS)
-    return Meaning(text, placements=pairs, kept=tuple(k.colour for k in reading.kept), model_readable=readable,
-                   reader="grammar", corrections=dict(toks.corrections), unknown_words=toks.unknown)
+    return Meaning(
+        text,
+        placements=pairs,
+        kept=tuple(k.colour for k in reading.kept),
+        model_readable=readable,
+        reader="grammar",
+        corrections=dict(toks.corrections),
+        unknown_words=toks.unknown,
+    )
 
 
 _NUMBERS = {"1": "one", "2": "two", "3": "three", "4": "four"}
@@ -187,16 +251,17 @@ def _as_typed(reason: str, text: str) -> str:
     ("'make a three block tower red green'") put back as the person typed it ("'make a 3
     block tower: red, green'"): the words of the text, compared lower-cased, without
     punctuation, a count as its word."""
-    spans = [(m.start(), m.end(), _NUMBERS.get(m.group().lower(), m.group().lower()))
-             for m in re.finditer(r"[\w']+", text)]
+    spans = [
+        (m.start(), m.end(), _NUMBERS.get(m.group().lower(), m.group().lower())) for m in re.finditer(r"[\w']+", text)
+    ]
 
     def typed(m: "re.Match[str]") -> str:
         want = re.findall(r"[\w']+", m.group(1).lower())
         if not want or m.group(1) in text:
             return m.group(0)
         for i in range(len(spans) - len(want) + 1):
-            if [w for _, _, w in spans[i:i + len(want)]] == want:
-                return "'" + text[spans[i][0]:spans[i + len(want) - 1][1]] + "'"
+            if [w for _, _, w in spans[i : i + len(want)]] == want:
+                return "'" + text[spans[i][0] : spans[i + len(want) - 1][1]] + "'"
         return m.group(0)
 
     return re.sub(r"'([^']+)'", typed, reason)
@@ -207,14 +272,24 @@ def _from_rules(text: str, toks: Tokens) -> Meaning:
     kept = []
     for i, t in enumerate(toks.tokens):  # blocks to keep, as the lexicon says them ("don't touch blue")
         if t.cls == "leave":
-            nxt = next((u for u in toks.tokens[i + 1:] if u.cls not in ("det", "filler")), None)
+            nxt = next((u for u in toks.tokens[i + 1 :] if u.cls not in ("det", "filler")), None)
             if nxt is not None and nxt.cls == "colour":
                 kept.append(nxt.value)
     refusal = Refusal.RULES if p.kind in ("unsupported", "unknown", "impossible") else None
-    return Meaning(text, placements=p.placements, kept=tuple(kept), refusal=refusal,
-                   reason=_as_typed(p.reason, text), kind=p.kind, both_orders=p.both_orders,
-                   model_readable=p.model_readable, reader="rules", corrections=dict(p.corrections),
-                   unknown_words=tuple(p.unknown_words), notes=tuple(p.notes))
+    return Meaning(
+        text,
+        placements=p.placements,
+        kept=tuple(kept),
+        refusal=refusal,
+        reason=_as_typed(p.reason, text),
+        kind=p.kind,
+        both_orders=p.both_orders,
+        model_readable=p.model_readable,
+        reader="rules",
+        corrections=dict(p.corrections),
+        unknown_words=tuple(p.unknown_words),
+        notes=tuple(p.notes),
+    )
 
 
 _REF_START = ("det", "colour", "thing")  #: classes a block's name starts with
@@ -237,7 +312,7 @@ def _act(toks: Tokens) -> tuple[SpeechAct, Refusal, str] | None:
             j = k - 1
             while j > 0 and words[j - 1].cls in _REF_START + _REF_END + ("coloured",):
                 j -= 1
-            return SpeechAct.STATEMENT, Refusal.STATEMENT, " ".join(w.said for w in words[j:k + 1])
+            return SpeechAct.STATEMENT, Refusal.STATEMENT, " ".join(w.said for w in words[j : k + 1])
     return None
 
 
@@ -261,9 +336,17 @@ def read(text: str) -> Meaning:
     used = {r.colour_words[0] for pair in meaning.placements for r in pair if r.explicit}
     moved = [k for k in meaning.kept if k in used]
     if moved:
-        return _refused(text, toks, Refusal.KEPT_MOVED, text.strip(), moved[0], placements=meaning.placements,
-                        reader=meaning.reader)
+        return _refused(
+            text, toks, Refusal.KEPT_MOVED, text.strip(), moved[0], placements=meaning.placements, reader=meaning.reader
+        )
     if len(meaning.placements) > MAX_PLACEMENTS:
-        return _refused(text, toks, Refusal.TOO_MANY, text.strip(), count=len(meaning.placements),
-                        placements=meaning.placements, reader=meaning.reader)
+        return _refused(
+            text,
+            toks,
+            Refusal.TOO_MANY,
+            text.strip(),
+            count=len(meaning.placements),
+            placements=meaning.placements,
+            reader=meaning.reader,
+        )
     return meaning

@@ -46,32 +46,44 @@ _NOUN = NAME_RE
 _PUNCT = r"[,;:()!?.\-\u2013\u2014]"
 _SEP = rf"\s*{_PUNCT}[\s,;:()!?.\-\u2013\u2014]*|\s+"  # no nested repeats: no slow backtracking on any text
 _HESITATION = r"(?:hmm+|er+m?|uh+|um+|oh|ah)"
-_STRONG = (r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather(?!\s+than)|actually|oops|whoops|correction|"
-           r"hang\s+on|hold\s+on|"
-           r"make\s+(?:that|it)|scratch\s+that|wait|nope|my\s+bad|my\s+mistake|typo)")
+_STRONG = (
+    r"(?:i\s+mean(?:t)?(?:\s+to\s+say)?|sorry|or\s+rather|rather(?!\s+than)|actually|oops|whoops|correction|"
+    r"hang\s+on|hold\s+on|"
+    r"make\s+(?:that|it)|scratch\s+that|wait|nope|my\s+bad|my\s+mistake|typo)"
+)
 _UNIT = rf"(?:{_STRONG}|no|{_HESITATION})"
 _CUE = rf"{_UNIT}(?:(?:{_SEP}){_UNIT})*"
 _REL = REL_RE
 #: a colour repaired: "<colour> [block] <sep> <cue> <sep> [on] [the] <colour>"
 _COLOUR_REPAIR = re.compile(
     rf"\b(?P<a>{_COLOUR}){_NOUN}(?P<s1>{_SEP})(?P<cue>{_CUE})(?P<s2>{_SEP})(?P<rel>{_REL}\s+)?(?P<the>the\s+)?"
-    rf"(?P<b>{_COLOUR})\b", re.IGNORECASE)
+    rf"(?P<b>{_COLOUR})\b",
+    re.IGNORECASE,
+)
 #: a cue with what separates it on both sides, anywhere
 _CUE_AT = re.compile(rf"(?P<s1>{_SEP})(?P<cue>{_CUE})(?P<s2>{_SEP})", re.IGNORECASE)
 #: a whole placement (no punctuation inside): "<colour> ... on ... <colour>"
 _PLACEMENT = re.compile(rf"\b{_COLOUR}\b[\w\s']*?\b{_REL}\b[\w\s']*?\b{_COLOUR}\b", re.IGNORECASE)
 _PLACEMENT_FIRST = re.compile(
     rf"^(?:(?:put|place|stack|set|move|do|make\s+it)\s+)?(?:the\s+)?{_COLOUR}\b[\w\s']*?\b{_REL}\b[\w\s']*?"
-    rf"\b{_COLOUR}\b", re.IGNORECASE)
+    rf"\b{_COLOUR}\b",
+    re.IGNORECASE,
+)
 #: what may stand between a placement and the cue that repairs it: punctuation and hesitations only
 #: ("put red on blue, then, sorry, ...", "..., after that, oops, ...": a next step, not a repair)
 _BETWEEN = re.compile(rf"{_NOUN}(?:\s|{_PUNCT}|\b{_HESITATION}\b)*", re.IGNORECASE)
 #: words that add to what was said or order it, rather than replace it ("put green on red too")
-_ADDING = re.compile(r"\b(?:too|also|as\s+well|first|then|again|next|afterwards|later|before|after|another|"
-                     r"additionally|plus)\b", re.IGNORECASE)
+_ADDING = re.compile(
+    r"\b(?:too|also|as\s+well|first|then|again|next|afterwards|later|before|after|another|"
+    r"additionally|plus)\b",
+    re.IGNORECASE,
+)
 #: after a colour brought by a cue: a clause of its own ("actually green is fine where it is"), not a repair
-_CLAUSE_AFTER = re.compile(r"\s+(?:is|are|was|were|stays?|remains?|should|must|can|could|will|would|looks?|seems?|"
-                           r"'s|isn't|doesn't|goes)\b", re.IGNORECASE)
+_CLAUSE_AFTER = re.compile(
+    r"\s+(?:is|are|was|were|stays?|remains?|should|must|can|could|will|would|looks?|seems?|"
+    r"'s|isn't|doesn't|goes)\b",
+    re.IGNORECASE,
+)
 _MAX_REPAIRS = 3
 Request = Callable[[str], bool]
 
@@ -113,11 +125,11 @@ def _placement_repair(text: str, is_request: Request) -> tuple[str, str] | None:
     put red on blue", "never put red on blue", "I hate red on blue"); the words after
     it one placement that adds nothing ("..., actually, put green on red too")."""
     for m in _CUE_AT.finditer(text):
-        left, right = text[:m.start()], text[m.end():]
+        left, right = text[: m.start()], text[m.end() :]
         if not _marked(m, right):
             continue
         placed = list(_PLACEMENT.finditer(left))
-        if len(placed) != 1 or not _BETWEEN.fullmatch(left[placed[0].end():]):
+        if len(placed) != 1 or not _BETWEEN.fullmatch(left[placed[0].end() :]):
             continue
         if _PLACEMENT_FIRST.match(right) and not _adds(right) and is_request(left):
             return right, text
@@ -128,21 +140,24 @@ def _colour_repair(text: str) -> tuple[str, str] | None:
     """``text`` with a colour repaired ("put green, I mean red, on blue" -> "put red, on
     blue"; "on yellow, sorry, on blue" -> "on blue"), and the words of the repair; or None."""
     for m in _COLOUR_REPAIR.finditer(text):
-        after = text[m.end():]
+        after = text[m.end() :]
         if not _marked(m, after):
             continue
-        if not m.group("rel") and re.fullmatch(rf"{_NOUN}[\s.!?]*", after, re.IGNORECASE) and \
-                _PLACEMENT.search(text[:m.start("s1")]):
+        if (
+            not m.group("rel")
+            and re.fullmatch(rf"{_NOUN}[\s.!?]*", after, re.IGNORECASE)
+            and _PLACEMENT.search(text[: m.start("s1")])
+        ):
             continue  # "put red on blue. No, green.", "... Actually, green.": green instead of red, or of blue?
-        a_is_place = re.search(rf"\b{_REL}\s+(?:the\s+)?$", text[:m.start()], re.IGNORECASE)
+        a_is_place = re.search(rf"\b{_REL}\s+(?:the\s+)?$", text[: m.start()], re.IGNORECASE)
         if re.match(rf"{_NOUN}\s+{_REL}\b", after, re.IGNORECASE) and a_is_place:
             continue  # "..., then green on red, sorry, yellow on green": a place, then a whole placement
         if m.group("rel") and not a_is_place:
             continue  # "put red, sorry, on blue": the place follows the pick, nothing is repaired
         if _CLAUSE_AFTER.match(after) or _adds(after):
             continue  # "put red on blue, actually green is fine where it is"; "..., sorry, green as well"
-        said = text[m.start():m.end()]
-        return text[:m.start()] + (m.group("the") or "") + m.group("b") + after, said
+        said = text[m.start() : m.end()]
+        return text[: m.start()] + (m.group("the") or "") + m.group("b") + after, said
     return None
 
 
@@ -174,7 +189,9 @@ _TAKE_BACK = r"(?:never\s+mind|nevermind|forget\s+(?:it|that)|cancel\s+that|scra
 _CUE_AFTER_PLACEMENT = re.compile(
     rf"(?P<pair>{_PLACEMENT.pattern})(?P<sep>{_SEP})(?P<lead>(?:(?:no|nope|then|and|but|next|after\s+that|"
     rf"step\s+\w+|[1-4][.)])(?:{_SEP}))*)"
-    rf"(?P<cue>(?:{_STRONG}|{_TAKE_BACK})(?:(?:{_SEP}){_UNIT})*)(?P<rest>.*)$", re.IGNORECASE | re.DOTALL)
+    rf"(?P<cue>(?:{_STRONG}|{_TAKE_BACK})(?:(?:{_SEP}){_UNIT})*)(?P<rest>.*)$",
+    re.IGNORECASE | re.DOTALL,
+)
 #: a cue led or followed by these adds a step rather than replacing one ("..., then sorry, green on red")
 _ADDS_LEAD = re.compile(r"\b(?:then|and|next|after|also|plus|step)\b|[1-4][.)]", re.IGNORECASE)
 _DOES = re.compile(rf"\b(?:{_COLOUR}|put|place|stack|move|set|leave|do|it|there|nothing)\b", re.IGNORECASE)
@@ -196,6 +213,9 @@ def unread_repair(text: str) -> tuple[str, tuple[str, str], bool] | None:
         return None
     colours = [c.lower() for c in re.findall(_COLOUR, m.group("pair"), re.IGNORECASE)]
     pick, place = colours[0], colours[-1]
-    adds = bool(_ADDING.search(m.group("rest")) or _ADDS_LEAD.search(m.group("lead"))
-                or re.match(r"\W*(?:and|then|next|also|plus)\b", m.group("rest"), re.IGNORECASE))
+    adds = bool(
+        _ADDING.search(m.group("rest"))
+        or _ADDS_LEAD.search(m.group("lead"))
+        or re.match(r"\W*(?:and|then|next|also|plus)\b", m.group("rest"), re.IGNORECASE)
+    )
     return (m.group("lead") + m.group("cue") + m.group("rest")).strip(), (pick, place), adds

@@ -27,13 +27,32 @@ from __future__ import annotations
 import numpy as np
 
 from dreamplan.language.generator import (
-    HELD_OUT_CONNECTORS, HELD_OUT_RULES, TEMPLATES, SceneFacts, Sentence, _Ctx, _finish, _ref, _NOUNS, _POLITE_POST,
-    _POLITE_PRE, _PREPS, _VERBS,
+    HELD_OUT_CONNECTORS,
+    HELD_OUT_RULES,
+    TEMPLATES,
+    SceneFacts,
+    Sentence,
+    _Ctx,
+    _finish,
+    _ref,
+    _NOUNS,
+    _POLITE_POST,
+    _POLITE_PRE,
+    _PREPS,
+    _VERBS,
 )
 from dreamplan.tasks import COLOURS, Task
 
-__all__ = ["HELD_OUT_CONNECTORS", "SEQUENCE_HELD_OUT_RULES", "tower_of", "conventional_tower", "two_stacks",
-           "templated_sequence", "natural_sequence", "sequence_commands"]
+__all__ = [
+    "HELD_OUT_CONNECTORS",
+    "SEQUENCE_HELD_OUT_RULES",
+    "tower_of",
+    "conventional_tower",
+    "two_stacks",
+    "templated_sequence",
+    "natural_sequence",
+    "sequence_commands",
+]
 
 _CONNECTORS = (", then", " and then", ". then", ", after that", ", next", "; then", " and after that", ", and then")
 SEQUENCE_HELD_OUT_RULES = frozenset({"held_out_connector", "tower_ground_up", "held_out_pile"})
@@ -71,16 +90,20 @@ def templated_sequence(task: Task, rng: np.random.Generator, stacked_on: dict[st
     {block: block under it} at the start (a tower's "bottom" must stand on the table)."""
     tower = tower_of(task)
     r = rng.uniform()
-    if tower is not None and len(tower) == 4 and task == conventional_tower(tower[0]) and r < 0.5 \
-            and _bottom_free(tower, stacked_on):
+    if (
+        tower is not None
+        and len(tower) == 4
+        and task == conventional_tower(tower[0])
+        and r < 0.5
+        and _bottom_free(tower, stacked_on)
+    ):
         return Sentence(f"stack all four blocks with {tower[0]} at the bottom", "templated", ("seq_stack_all",))
     if tower is not None and r < 0.45 and _bottom_free(tower, stacked_on):
         rest = ", then ".join(tower[1:])
         return Sentence(f"build a tower with {tower[0]} at the bottom, then {rest}", "templated", ("seq_tower",))
     if two_stacks(task) and r < 0.6:
         a, b = task.placements
-        return Sentence(f"put {a.pick} on {a.place} and {b.pick} on {b.place}", "templated",
-                        ("seq_two_stacks",))
+        return Sentence(f"put {a.pick} on {a.place} and {b.pick} on {b.place}", "templated", ("seq_two_stacks",))
     k = int(rng.integers(len(TEMPLATES)))
     clauses = [TEMPLATES[k].format(a=g.pick, b=g.place) for g in task.placements]
     return Sentence(", then ".join(clauses), "templated", (f"seq_template_{k}",))
@@ -122,9 +145,11 @@ def _tower_sentence(ctx: _Ctx, tower: list[str], task: Task) -> str:
         return f"build a tower from the ground up: {', '.join(tower[:-1])} and {tower[-1]}"
     if len(tower) == 4 and task == conventional_tower(tower[0]) and rng.uniform() < 0.4:
         ctx.rules.append("seq_stack_all")
-        return ("stack all four {n}s, {b} at the bottom", "put all the {n}s in one tower with {b} at the bottom",
-                "make one tall stack of every {n}, the {b} one at the bottom")[int(rng.integers(3))].format(
-                    n=noun, b=tower[0])
+        return (
+            "stack all four {n}s, {b} at the bottom",
+            "put all the {n}s in one tower with {b} at the bottom",
+            "make one tall stack of every {n}, the {b} one at the bottom",
+        )[int(rng.integers(3))].format(n=noun, b=tower[0])
     r = rng.uniform()
     if r < 0.3:
         ctx.rules.append("seq_tower_bottom_up")
@@ -141,8 +166,14 @@ def _tower_sentence(ctx: _Ctx, tower: list[str], task: Task) -> str:
     return f"i want a tower with {tower[-1]} on top, {' under it, then '.join(reversed(tower[:-1]))} at the bottom"
 
 
-def natural_sequence(task: Task, rng: np.random.Generator, facts: SceneFacts | None = None, *,
-                     allow_held_out: bool = False, stacked_on: dict[str, str] | None = None) -> Sentence:
+def natural_sequence(
+    task: Task,
+    rng: np.random.Generator,
+    facts: SceneFacts | None = None,
+    *,
+    allow_held_out: bool = False,
+    stacked_on: dict[str, str] | None = None,
+) -> Sentence:
     """One natural-language command for a task of two or three placements."""
     ctx = _Ctx(rng, facts, allow_held_out)
     tower = tower_of(task)
@@ -151,14 +182,15 @@ def natural_sequence(task: Task, rng: np.random.Generator, facts: SceneFacts | N
     elif two_stacks(task) and rng.uniform() < 0.4:
         ctx.rules.append("seq_two_stacks")
         a, b = task.placements
-        text = f"{_clause(ctx, a.pick, a.place, first=True, prev_pick=None)} and " \
-               f"{ctx.choice(('', 'also ', 'then '))}{_ref(ctx, b.pick, exclude=None, allow_property=False)} " \
-               f"{ctx.choice(_PREPS, 'prep')} {_ref(ctx, b.place, exclude=b.pick, allow_property=False)}"
+        text = (
+            f"{_clause(ctx, a.pick, a.place, first=True, prev_pick=None)} and "
+            f"{ctx.choice(('', 'also ', 'then '))}{_ref(ctx, b.pick, exclude=None, allow_property=False)} "
+            f"{ctx.choice(_PREPS, 'prep')} {_ref(ctx, b.place, exclude=b.pick, allow_property=False)}"
+        )
     else:
         ps = task.placements
         first_word = rng.uniform() < 0.3
-        parts = [("first " if first_word else "") + _clause(ctx, ps[0].pick, ps[0].place, first=True,
-                                                              prev_pick=None)]
+        parts = [("first " if first_word else "") + _clause(ctx, ps[0].pick, ps[0].place, first=True, prev_pick=None)]
         if first_word:
             ctx.rules.append("seq_first")
         for j in range(1, len(ps)):
@@ -177,15 +209,24 @@ def natural_sequence(task: Task, rng: np.random.Generator, facts: SceneFacts | N
     return Sentence(text, "natural", rules, held_out=bool((HELD_OUT_RULES | SEQUENCE_HELD_OUT_RULES) & set(rules)))
 
 
-def sequence_commands(task: Task, rng: np.random.Generator, facts: SceneFacts | None = None, *,
-                      n_templated: int = 2, n_natural: int = 3, allow_held_out: bool = False,
-                      stacked_on: dict[str, str] | None = None) -> list[Sentence]:
+def sequence_commands(
+    task: Task,
+    rng: np.random.Generator,
+    facts: SceneFacts | None = None,
+    *,
+    n_templated: int = 2,
+    n_natural: int = 3,
+    allow_held_out: bool = False,
+    stacked_on: dict[str, str] | None = None,
+) -> list[Sentence]:
     """The commands of one episode of several placements, as
     :func:`~dreamplan.language.generator.generate_commands` for one: ``n_templated``
     templated, then ``n_natural`` natural (held-out phrasing, with ``allow_held_out``,
     for commands 0, 2, ... only). ``stacked_on``: {block: block under it} at the start
     (a tower's "bottom" must stand on the table)."""
     out = [templated_sequence(task, rng, stacked_on) for _ in range(n_templated)]
-    out += [natural_sequence(task, rng, facts, allow_held_out=allow_held_out and i % 2 == 0, stacked_on=stacked_on)
-            for i in range(n_natural)]
+    out += [
+        natural_sequence(task, rng, facts, allow_held_out=allow_held_out and i % 2 == 0, stacked_on=stacked_on)
+        for i in range(n_natural)
+    ]
     return out

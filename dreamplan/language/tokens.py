@@ -49,8 +49,19 @@ class Tokens:
 
 
 _PIECES = re.compile(r"-->|->|=>|[→⇒⟶➔➜]|\.\.\.|--|[,;:.!?&]|[a-z0-9']+|\S")
-_SPELLINGS = {"dont": "don't", "doesnt": "doesn't", "cant": "can't", "wont": "won't", "im": "i'm", "id": "i'd",
-              "ill": "i'll", "thats": "that's", "youre": "you're", "whats": "what's", "lets": "let's"}
+_SPELLINGS = {
+    "dont": "don't",
+    "doesnt": "doesn't",
+    "cant": "can't",
+    "wont": "won't",
+    "im": "i'm",
+    "id": "i'd",
+    "ill": "i'll",
+    "thats": "that's",
+    "youre": "you're",
+    "whats": "what's",
+    "lets": "let's",
+}
 
 
 def _normalised(text: str) -> list[str]:
@@ -99,9 +110,11 @@ def _colour(words: list[str], i: int) -> tuple[int, str] | None:
     w = words[i]
     if i + 1 < len(words) and words[i + 1].isalpha():
         pair = w + words[i + 1]
-        if (colour_name_rgb(pair) is not None or (lex.entries.get(w) == "shade" and words[i + 1] in COLOURS)) \
-                and lex.entries.get(words[i + 1]) not in ("noun", "coloured") \
-                and not (w in COLOURS and words[i + 1] in COLOURS):  # "blue green" is two blocks
+        if (
+            (colour_name_rgb(pair) is not None or (lex.entries.get(w) == "shade" and words[i + 1] in COLOURS))
+            and lex.entries.get(words[i + 1]) not in ("noun", "coloured")
+            and not (w in COLOURS and words[i + 1] in COLOURS)
+        ):  # "blue green" is two blocks
             return 2, pair if colour_name_rgb(pair) is not None else words[i + 1]
     if w in COLOURS:
         return 1, w
@@ -130,8 +143,11 @@ def _corrected(word: str) -> tuple[str, ...] | None:
     abbreviated = [c for c in COLOURS if c[0] == word[0] and len(word) < len(c) and _subsequence(word, c)]
     if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation:
         return (abbreviated[0],)
-    glued = [(word[:k], word[k:]) for k in range(2, len(word) - 1)  # politeness glued only whole ("pleaseput")
-             if word[:k] in singles and word[k:] in singles and (lexicon().entries[word[:k]] != "filler" or k >= 4)]
+    glued = [
+        (word[:k], word[k:])
+        for k in range(2, len(word) - 1)  # politeness glued only whole ("pleaseput")
+        if word[:k] in singles and word[k:] in singles and (lexicon().entries[word[:k]] != "filler" or k >= 4)
+    ]
     if len(glued) == 1:
         return glued[0]
     if len(word) < 3:
@@ -155,7 +171,7 @@ def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
     not a colour word (those are read by :func:`_colour`), or None."""
     lex = lexicon()
     for n in range(min(lex.longest, len(words) - i), 0, -1):
-        cls = lex.entries.get(" ".join(words[i:i + n]))
+        cls = lex.entries.get(" ".join(words[i : i + n]))
         if cls is not None and cls != "colour":
             if n == 1 and cls == "shade" and _colour(words, i) is not None:
                 return None
@@ -189,13 +205,13 @@ def tokenize(text: str) -> Tokens:
         found = _phrase(words, i)
         if found is not None:
             cls, n = found
-            out.append(Token(cls, " ".join(words[i:i + n]), " ".join(words[i:i + n])))
+            out.append(Token(cls, " ".join(words[i : i + n]), " ".join(words[i : i + n])))
             i += n
             continue
         col = _colour(words, i)
         if col is not None:
             k, name = col
-            said = " ".join(words[i:i + k])
+            said = " ".join(words[i : i + k])
             cls = "thing" if name in lex.things else "colour"
             out.append(Token(cls, name, said))
             i += k

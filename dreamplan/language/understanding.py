@@ -33,20 +33,40 @@ from functools import lru_cache
 
 from dreamplan.language.words import common_words, edit_distance
 from dreamplan.language.lexicon import (  # noqa: F401  (re-exported: the rule-based reader's names)
-    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, _css_names, colour_name_rgb,
+    GROUND_MARGIN_DEG,
+    GROUND_MAX_HUE_DEG,
+    MIN_NAMED_SATURATION,
+    MIN_NAMED_VALUE,
+    _css_names,
+    colour_name_rgb,
 )
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
-__all__ = ["Reference", "Parse", "PARSE_KINDS", "GROUND_MAX_HUE_DEG", "GROUND_MARGIN_DEG", "MIN_NAMED_SATURATION",
-           "MIN_NAMED_VALUE", "PARSE_MAX_CHARS", "understand", "understand_one", "colour_name_rgb", "edit_distance",
-           "canonical_instruction", "canonical_sequence", "LEXICON"]
+__all__ = [
+    "Reference",
+    "Parse",
+    "PARSE_KINDS",
+    "GROUND_MAX_HUE_DEG",
+    "GROUND_MARGIN_DEG",
+    "MIN_NAMED_SATURATION",
+    "MIN_NAMED_VALUE",
+    "PARSE_MAX_CHARS",
+    "understand",
+    "understand_one",
+    "colour_name_rgb",
+    "edit_distance",
+    "canonical_instruction",
+    "canonical_sequence",
+    "LEXICON",
+]
 
 PARSE_KINDS = ("stack", "ambiguous", "impossible", "unsupported", "unknown")
 # grounding a colour word in the blocks the camera sees (dreamplan.planner.verdict.ground_colour)
 
 
 # -- the lexicon ------------------------------------------------------------------------
-_FILLER = set("""
+_FILLER = set(
+    """
 the a an this that these those please pls plz kindly now ok okay alright go ahead and then first next finally
 just simply carefully gently slowly quickly softly safely could can would will you i i'd id we want wanted like
 need needs to for me be so kind as if thanks thank thx cheers robot robo buddy friend hey mate let's lets let
@@ -54,96 +74,697 @@ also again now gonna wanna try attempt yourself your with hand gripper claw fing
 there here time over there well um uh hmm oh right yeah sir okey mind would've should must shall may might
 after before once when you're you've i'm i'll that's which who whose where what whats how why did does do
 done make sure good nice very really bit little of top by way all set finished lot much bunch
-""".split())
+""".split()
+)
 #: filler words read only as typed, never as the correction of a typo ("failing" is not "darling", "ask" not "task")
-_EXACT_FILLER = frozenset("asap basically k chance possibly advance appreciated appreciate darling dear "
-                          "directly".split())
+_EXACT_FILLER = frozenset(
+    "asap basically k chance possibly advance appreciated appreciate darling dear directly".split()
+)
 #: a header naming what follows ("Task: red on blue"): only at the start, with its colon or dash
 _HEADER = re.compile(r"^\s*(?:task|goal|instruction|command|request|todo|to\s+do)\s*[:\-]\s*", re.IGNORECASE)
 _FILLER |= _EXACT_FILLER
-_NOUNS = {"block", "cube", "box", "one", "piece", "brick", "cuboid", "thing", "object", "item", "square",
-          "toy", "chunk", "cubie", "blok", "guy", "thingy"}
-_PLURAL_NOUNS = {"blocks", "cubes", "boxes", "ones", "pieces", "bricks", "cuboids", "things", "objects", "items",
-                 "squares", "toys", "them", "they", "both", "all", "everything", "every", "each", "others"}
+_NOUNS = {
+    "block",
+    "cube",
+    "box",
+    "one",
+    "piece",
+    "brick",
+    "cuboid",
+    "thing",
+    "object",
+    "item",
+    "square",
+    "toy",
+    "chunk",
+    "cubie",
+    "blok",
+    "guy",
+    "thingy",
+}
+_PLURAL_NOUNS = {
+    "blocks",
+    "cubes",
+    "boxes",
+    "ones",
+    "pieces",
+    "bricks",
+    "cuboids",
+    "things",
+    "objects",
+    "items",
+    "squares",
+    "toys",
+    "them",
+    "they",
+    "both",
+    "all",
+    "everything",
+    "every",
+    "each",
+    "others",
+}
 _PRONOUNS = {"it", "that", "this"}  # "that" / "this" only when standing alone
-_UNSPECIFIED = {"a", "an", "any", "some", "another", "something", "anything", "whichever", "either", "whatever",
-                "somebody", "someone"}
+_UNSPECIFIED = {
+    "a",
+    "an",
+    "any",
+    "some",
+    "another",
+    "something",
+    "anything",
+    "whichever",
+    "either",
+    "whatever",
+    "somebody",
+    "someone",
+}
 _REFLEXIVE = {"itself", "himself", "herself", "self"}
-_PROPERTY = {"leftmost", "rightmost", "nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther",
-             "further", "warm", "cool", "cold", "warmer", "cooler", "hot", "other", "far", "left", "right",
-             "remaining", "last", "first", "second", "third", "middle", "center", "centre", "same", "different"}
-_SIZE_SHAPE = {"biggest", "bigger", "big", "large", "larger", "largest", "huge", "giant", "small", "smaller",
-               "smallest", "little", "tiny", "tall", "taller", "tallest", "short", "shorter", "shortest",
-               "heavy", "heavier", "heaviest", "lightest", "lighter", "round", "ball", "balls", "sphere",
-               "cylinder", "pyramid", "triangle", "triangular", "star", "wooden", "metal", "plastic", "shiny",
-               "striped", "spotted", "dotted", "soft", "hard", "new", "old", "broken", "wet", "empty", "full",
-               "circular", "oval", "rectangular", "long", "longest", "wide", "widest", "narrow", "thin", "thick",
-               "fat", "skinny", "cone", "cup", "bowl", "apple", "banana", "bottle", "can's", "pen", "plate",
-               "prettiest", "ugliest", "best", "worst", "favourite", "favorite", "lucky", "dirty", "clean"}
+_PROPERTY = {
+    "leftmost",
+    "rightmost",
+    "nearest",
+    "closest",
+    "closer",
+    "nearer",
+    "farthest",
+    "furthest",
+    "farther",
+    "further",
+    "warm",
+    "cool",
+    "cold",
+    "warmer",
+    "cooler",
+    "hot",
+    "other",
+    "far",
+    "left",
+    "right",
+    "remaining",
+    "last",
+    "first",
+    "second",
+    "third",
+    "middle",
+    "center",
+    "centre",
+    "same",
+    "different",
+}
+_SIZE_SHAPE = {
+    "biggest",
+    "bigger",
+    "big",
+    "large",
+    "larger",
+    "largest",
+    "huge",
+    "giant",
+    "small",
+    "smaller",
+    "smallest",
+    "little",
+    "tiny",
+    "tall",
+    "taller",
+    "tallest",
+    "short",
+    "shorter",
+    "shortest",
+    "heavy",
+    "heavier",
+    "heaviest",
+    "lightest",
+    "lighter",
+    "round",
+    "ball",
+    "balls",
+    "sphere",
+    "cylinder",
+    "pyramid",
+    "triangle",
+    "triangular",
+    "star",
+    "wooden",
+    "metal",
+    "plastic",
+    "shiny",
+    "striped",
+    "spotted",
+    "dotted",
+    "soft",
+    "hard",
+    "new",
+    "old",
+    "broken",
+    "wet",
+    "empty",
+    "full",
+    "circular",
+    "oval",
+    "rectangular",
+    "long",
+    "longest",
+    "wide",
+    "widest",
+    "narrow",
+    "thin",
+    "thick",
+    "fat",
+    "skinny",
+    "cone",
+    "cup",
+    "bowl",
+    "apple",
+    "banana",
+    "bottle",
+    "can's",
+    "pen",
+    "plate",
+    "prettiest",
+    "ugliest",
+    "best",
+    "worst",
+    "favourite",
+    "favorite",
+    "lucky",
+    "dirty",
+    "clean",
+}
 _REL_ON = {"on", "onto", "atop", "upon", "over", "above", "ontop", "overtop"}
 _REL_TO = {"to", "across", "at"}  # weak: a destination only when no "on" word says one
-_REL_BAD = {"toward", "towards", "beside", "besides", "near", "nearby", "by", "alongside", "under", "underneath",
-            "below", "beneath", "behind", "between", "inside", "into", "in", "around", "against", "off", "away", "from", "next",
-            "within", "among", "amongst", "along", "past", "through", "without", "outside", "around", "round",
-            "close", "adjacent", "opposite", "apart", "aside", "together", "beyond", "underside", "bottom",
-            "front", "back", "side", "sides"}
-_LOCATION = {"left", "right", "corner", "edge", "middle", "center", "centre", "side", "table", "floor", "ground",
-             "forward", "forwards", "backward", "backwards", "backwards", "north", "south", "east", "west",
-             "somewhere", "anywhere", "elsewhere", "home", "origin", "start", "bin", "trash", "basket", "tray",
-             "shelf", "air", "sky", "up", "upward", "upwards", "downward", "downwards", "sideways", "aside", "back",
-             "front", "closer", "further", "farther", "far", "position", "place", "spot", "line", "row", "circle",
-             "tower", "pile", "pyramid", "square", "top"}
-_VERB_STACK = {"put", "place", "set", "stack", "move", "lay", "position", "get", "deposit", "transfer", "plonk",
-               "drop", "carry", "pile", "rest", "stand", "sit", "pop", "stick", "plop", "lower", "perch", "balance",
-               "mount", "land", "release", "reach", "go", "bring", "relocate", "shift", "settle", "leave",
-               "load", "arrange"}
-_VERB_PICK = {"pick", "lift", "grab", "hold", "take", "raise", "grasp", "seize", "hoist", "fetch", "collect",
-              "retrieve", "catch", "snatch", "clutch", "grip", "bring", "give", "hand", "pass", "close", "open",
-              "let", "carry", "elevate"}
-_VERB_BAD = {"push", "pull", "slide", "shove", "nudge", "throw", "toss", "fling", "hurl", "chuck", "rotate",
-             "turn", "spin", "flip", "roll", "twist", "knock", "topple", "tip", "hit", "tap", "poke", "squeeze",
-             "crush", "shake", "wave", "point", "touch", "paint", "colour", "color", "wipe", "sort",
-             "swap", "switch", "exchange", "unstack", "remove", "separate", "hide", "kick", "juggle", "eat",
-             "break", "smash", "count", "find", "show", "tell", "describe", "name", "look", "identify", "say",
-             "sing", "dance", "build", "tidy", "organise", "organize", "scatter", "spread", "mix", "shuffle",
-             "replace", "order", "align", "line", "drag", "tilt", "bump", "shuffle", "wiggle", "jiggle",
-             "squash", "punch", "bounce", "launch", "drink", "explain", "guess", "choose", "select", "pick's",
-             "keep", "stay", "stop", "cancel", "undo", "reset", "clear", "rearrange", "reorder",
-             "dismantle", "destroy", "tickle", "sweep", "clap", "stir", "cook", "fly", "jump", "run", "walk"}
-_QUESTION = {"what", "which", "where", "why", "who", "whose", "when", "how", "is", "are", "does", "do", "did",
-             "was", "were", "has", "have", "whats", "what's", "where's", "how's", "isn't", "aren't", "am"}
+_REL_BAD = {
+    "toward",
+    "towards",
+    "beside",
+    "besides",
+    "near",
+    "nearby",
+    "by",
+    "alongside",
+    "under",
+    "underneath",
+    "below",
+    "beneath",
+    "behind",
+    "between",
+    "inside",
+    "into",
+    "in",
+    "around",
+    "against",
+    "off",
+    "away",
+    "from",
+    "next",
+    "within",
+    "among",
+    "amongst",
+    "along",
+    "past",
+    "through",
+    "without",
+    "outside",
+    "around",
+    "round",
+    "close",
+    "adjacent",
+    "opposite",
+    "apart",
+    "aside",
+    "together",
+    "beyond",
+    "underside",
+    "bottom",
+    "front",
+    "back",
+    "side",
+    "sides",
+}
+_LOCATION = {
+    "left",
+    "right",
+    "corner",
+    "edge",
+    "middle",
+    "center",
+    "centre",
+    "side",
+    "table",
+    "floor",
+    "ground",
+    "forward",
+    "forwards",
+    "backward",
+    "backwards",
+    "backwards",
+    "north",
+    "south",
+    "east",
+    "west",
+    "somewhere",
+    "anywhere",
+    "elsewhere",
+    "home",
+    "origin",
+    "start",
+    "bin",
+    "trash",
+    "basket",
+    "tray",
+    "shelf",
+    "air",
+    "sky",
+    "up",
+    "upward",
+    "upwards",
+    "downward",
+    "downwards",
+    "sideways",
+    "aside",
+    "back",
+    "front",
+    "closer",
+    "further",
+    "farther",
+    "far",
+    "position",
+    "place",
+    "spot",
+    "line",
+    "row",
+    "circle",
+    "tower",
+    "pile",
+    "pyramid",
+    "square",
+    "top",
+}
+_VERB_STACK = {
+    "put",
+    "place",
+    "set",
+    "stack",
+    "move",
+    "lay",
+    "position",
+    "get",
+    "deposit",
+    "transfer",
+    "plonk",
+    "drop",
+    "carry",
+    "pile",
+    "rest",
+    "stand",
+    "sit",
+    "pop",
+    "stick",
+    "plop",
+    "lower",
+    "perch",
+    "balance",
+    "mount",
+    "land",
+    "release",
+    "reach",
+    "go",
+    "bring",
+    "relocate",
+    "shift",
+    "settle",
+    "leave",
+    "load",
+    "arrange",
+}
+_VERB_PICK = {
+    "pick",
+    "lift",
+    "grab",
+    "hold",
+    "take",
+    "raise",
+    "grasp",
+    "seize",
+    "hoist",
+    "fetch",
+    "collect",
+    "retrieve",
+    "catch",
+    "snatch",
+    "clutch",
+    "grip",
+    "bring",
+    "give",
+    "hand",
+    "pass",
+    "close",
+    "open",
+    "let",
+    "carry",
+    "elevate",
+}
+_VERB_BAD = {
+    "push",
+    "pull",
+    "slide",
+    "shove",
+    "nudge",
+    "throw",
+    "toss",
+    "fling",
+    "hurl",
+    "chuck",
+    "rotate",
+    "turn",
+    "spin",
+    "flip",
+    "roll",
+    "twist",
+    "knock",
+    "topple",
+    "tip",
+    "hit",
+    "tap",
+    "poke",
+    "squeeze",
+    "crush",
+    "shake",
+    "wave",
+    "point",
+    "touch",
+    "paint",
+    "colour",
+    "color",
+    "wipe",
+    "sort",
+    "swap",
+    "switch",
+    "exchange",
+    "unstack",
+    "remove",
+    "separate",
+    "hide",
+    "kick",
+    "juggle",
+    "eat",
+    "break",
+    "smash",
+    "count",
+    "find",
+    "show",
+    "tell",
+    "describe",
+    "name",
+    "look",
+    "identify",
+    "say",
+    "sing",
+    "dance",
+    "build",
+    "tidy",
+    "organise",
+    "organize",
+    "scatter",
+    "spread",
+    "mix",
+    "shuffle",
+    "replace",
+    "order",
+    "align",
+    "line",
+    "drag",
+    "tilt",
+    "bump",
+    "shuffle",
+    "wiggle",
+    "jiggle",
+    "squash",
+    "punch",
+    "bounce",
+    "launch",
+    "drink",
+    "explain",
+    "guess",
+    "choose",
+    "select",
+    "pick's",
+    "keep",
+    "stay",
+    "stop",
+    "cancel",
+    "undo",
+    "reset",
+    "clear",
+    "rearrange",
+    "reorder",
+    "dismantle",
+    "destroy",
+    "tickle",
+    "sweep",
+    "clap",
+    "stir",
+    "cook",
+    "fly",
+    "jump",
+    "run",
+    "walk",
+}
+_QUESTION = {
+    "what",
+    "which",
+    "where",
+    "why",
+    "who",
+    "whose",
+    "when",
+    "how",
+    "is",
+    "are",
+    "does",
+    "do",
+    "did",
+    "was",
+    "were",
+    "has",
+    "have",
+    "whats",
+    "what's",
+    "where's",
+    "how's",
+    "isn't",
+    "aren't",
+    "am",
+}
 _POLITE_ASK = {"can", "could", "would", "will", "won't", "wouldn't", "couldn't", "please"}
-_CHAT = {"hello", "hi", "hey", "thanks", "thank", "thx", "bye", "goodbye", "morning", "evening", "afternoon",
-         "night", "good", "great", "nice", "awesome", "lol", "yes", "no", "yeah", "nope", "sorry", "sure", "wow",
-         "welcome", "cheers", "howdy", "greetings", "ok", "okay", "cool", "fine", "love", "hate", "beautiful",
-         "weather", "today", "name", "doing", "going", "up", "joke", "story", "help", "day", "job", "work"}
-_NEG = {"not", "never", "no", "nothing", "nor", "neither", "none", "nobody", "avoid", "without", "instead",
-        "rather", "except", "but"}
-_CORRECTION = {"no", "not", "actually", "sorry", "mean", "instead", "rather", "wait", "correction", "oops",
-               "scratch", "change", "oh", "wrong", "mistake", "meant"}
+_CHAT = {
+    "hello",
+    "hi",
+    "hey",
+    "thanks",
+    "thank",
+    "thx",
+    "bye",
+    "goodbye",
+    "morning",
+    "evening",
+    "afternoon",
+    "night",
+    "good",
+    "great",
+    "nice",
+    "awesome",
+    "lol",
+    "yes",
+    "no",
+    "yeah",
+    "nope",
+    "sorry",
+    "sure",
+    "wow",
+    "welcome",
+    "cheers",
+    "howdy",
+    "greetings",
+    "ok",
+    "okay",
+    "cool",
+    "fine",
+    "love",
+    "hate",
+    "beautiful",
+    "weather",
+    "today",
+    "name",
+    "doing",
+    "going",
+    "up",
+    "joke",
+    "story",
+    "help",
+    "day",
+    "job",
+    "work",
+}
+_NEG = {
+    "not",
+    "never",
+    "no",
+    "nothing",
+    "nor",
+    "neither",
+    "none",
+    "nobody",
+    "avoid",
+    "without",
+    "instead",
+    "rather",
+    "except",
+    "but",
+}
+_CORRECTION = {
+    "no",
+    "not",
+    "actually",
+    "sorry",
+    "mean",
+    "instead",
+    "rather",
+    "wait",
+    "correction",
+    "oops",
+    "scratch",
+    "change",
+    "oh",
+    "wrong",
+    "mistake",
+    "meant",
+}
 _CONJ_OR = {"or"}
 _CONJ_AND = {"and", "plus", "&"}
 _COLOUR_SUFFIX = re.compile(r"^(red|green|yellow|blue|blu)(dish|ish|ie|y)$")
-_CONTRACTIONS = {"don't": "do not", "dont": "do not", "doesn't": "does not", "doesnt": "does not",
-                 "didn't": "did not", "isn't": "is not", "isnt": "is not", "aren't": "are not",
-                 "won't": "will not", "wont": "will not", "can't": "can not", "cant": "can not", "cannot": "can not",
-                 "shouldn't": "should not", "mustn't": "must not", "wouldn't": "would not",
-                 "couldn't": "could not", "that's": "that is", "it's": "it is", "what's": "what is",
-                 "where's": "where is", "let's": "let us", "there's": "there is", "how's": "how is",
-                 "who's": "who is", "here's": "here is"}
+_CONTRACTIONS = {
+    "don't": "do not",
+    "dont": "do not",
+    "doesn't": "does not",
+    "doesnt": "does not",
+    "didn't": "did not",
+    "isn't": "is not",
+    "isnt": "is not",
+    "aren't": "are not",
+    "won't": "will not",
+    "wont": "will not",
+    "can't": "can not",
+    "cant": "can not",
+    "cannot": "can not",
+    "shouldn't": "should not",
+    "mustn't": "must not",
+    "wouldn't": "would not",
+    "couldn't": "could not",
+    "that's": "that is",
+    "it's": "it is",
+    "what's": "what is",
+    "where's": "where is",
+    "let's": "let us",
+    "there's": "there is",
+    "how's": "how is",
+    "who's": "who is",
+    "here's": "here is",
+}
 
 #: every word the parser knows (colour names from the CSS table are recognised besides these)
-LEXICON = frozenset(set(COLOURS) | _FILLER | _NOUNS | _PLURAL_NOUNS | _PRONOUNS | _UNSPECIFIED | _REFLEXIVE
-                    | _PROPERTY | _SIZE_SHAPE | _REL_ON | _REL_TO | _REL_BAD | _LOCATION | _VERB_STACK
-                    | _VERB_PICK | _VERB_BAD | _QUESTION | _POLITE_ASK | _CHAT | _NEG | _CORRECTION | _CONJ_OR
-                    | _CONJ_AND | {"us", "see", "put", "you", "robot", "seen", "notice", "spot", "watch", "hand",
-                                   "your", "gripper", "it", "itself", "from", "then", "top", "of", "down",
-                                   "ish", "coloured", "colored", "color", "colour", "one", "is", "onto", "let",
-                                   "go", "sure", "i", "mean", "meant", "tone", "shade", "hue", "light", "dark",
-                                   "pale", "bright", "deep", "dull", "vivid", "pure", "only", "must", "should",
-                                   "right"})
-_COLOUR_MODIFIERS = {"light", "dark", "pale", "bright", "deep", "dull", "vivid", "pure", "medium", "brilliant",
-                     "strong", "soft", "neon", "hot"}
+LEXICON = frozenset(
+    set(COLOURS)
+    | _FILLER
+    | _NOUNS
+    | _PLURAL_NOUNS
+    | _PRONOUNS
+    | _UNSPECIFIED
+    | _REFLEXIVE
+    | _PROPERTY
+    | _SIZE_SHAPE
+    | _REL_ON
+    | _REL_TO
+    | _REL_BAD
+    | _LOCATION
+    | _VERB_STACK
+    | _VERB_PICK
+    | _VERB_BAD
+    | _QUESTION
+    | _POLITE_ASK
+    | _CHAT
+    | _NEG
+    | _CORRECTION
+    | _CONJ_OR
+    | _CONJ_AND
+    | {
+        "us",
+        "see",
+        "put",
+        "you",
+        "robot",
+        "seen",
+        "notice",
+        "spot",
+        "watch",
+        "hand",
+        "your",
+        "gripper",
+        "it",
+        "itself",
+        "from",
+        "then",
+        "top",
+        "of",
+        "down",
+        "ish",
+        "coloured",
+        "colored",
+        "color",
+        "colour",
+        "one",
+        "is",
+        "onto",
+        "let",
+        "go",
+        "sure",
+        "i",
+        "mean",
+        "meant",
+        "tone",
+        "shade",
+        "hue",
+        "light",
+        "dark",
+        "pale",
+        "bright",
+        "deep",
+        "dull",
+        "vivid",
+        "pure",
+        "only",
+        "must",
+        "should",
+        "right",
+    }
+)
+_COLOUR_MODIFIERS = {
+    "light",
+    "dark",
+    "pale",
+    "bright",
+    "deep",
+    "dull",
+    "vivid",
+    "pure",
+    "medium",
+    "brilliant",
+    "strong",
+    "soft",
+    "neon",
+    "hot",
+}
 
 
 @lru_cache(maxsize=1)
@@ -152,8 +773,27 @@ def _tiers() -> dict[str, int]:
     everyday stacking commands (the generator's seen and held-out words), 2 the rest."""
     from dreamplan.language.generator import _PROTECTED, _seen_tokens, held_out_tokens
 
-    core = (_seen_tokens() | held_out_tokens() | {"block", "cube", "onto", "upon", "atop", "then", "that", "lift",
-                                                   "drop", "hand", "pick", "move", "place", "put", "stack"})
+    core = (
+        _seen_tokens()
+        | held_out_tokens()
+        | {
+            "block",
+            "cube",
+            "onto",
+            "upon",
+            "atop",
+            "then",
+            "that",
+            "lift",
+            "drop",
+            "hand",
+            "pick",
+            "move",
+            "place",
+            "put",
+            "stack",
+        }
+    )
     # words that name a property are rarely the intended word of a tie ("lft": lift, not left)
     return {w: 0 if w in COLOURS else (1 if w in core and w not in _PROTECTED else 2) for w in LEXICON}
 
@@ -194,9 +834,32 @@ def _meaningful() -> frozenset[str]:
     negations, order and place words, questions): a common English word is never read
     as a typo of one of them ("book" is not "blok", "fellow" not "yellow", "more" not
     "move"), only of a filler word ("kid" -> "kind", "tank you" -> "thank you")."""
-    return frozenset(COLOURS) | _NOUNS | _PLURAL_NOUNS | _PRONOUNS | _UNSPECIFIED | _REFLEXIVE | _PROPERTY | \
-        _SIZE_SHAPE | _REL_ON | _REL_TO | _REL_BAD | _LOCATION | _VERB_STACK | _VERB_PICK | _VERB_BAD | _QUESTION | \
-        _NEG | _CORRECTION | _SEQ_WORDS | _TOWER_BOTTOM | _TOWER_TOP | _TAKE_BACK | _TAKE_BACK_CUE | _ALL_WORDS
+    return (
+        frozenset(COLOURS)
+        | _NOUNS
+        | _PLURAL_NOUNS
+        | _PRONOUNS
+        | _UNSPECIFIED
+        | _REFLEXIVE
+        | _PROPERTY
+        | _SIZE_SHAPE
+        | _REL_ON
+        | _REL_TO
+        | _REL_BAD
+        | _LOCATION
+        | _VERB_STACK
+        | _VERB_PICK
+        | _VERB_BAD
+        | _QUESTION
+        | _NEG
+        | _CORRECTION
+        | _SEQ_WORDS
+        | _TOWER_BOTTOM
+        | _TOWER_TOP
+        | _TAKE_BACK
+        | _TAKE_BACK_CUE
+        | _ALL_WORDS
+    )
 
 
 def _lemma(word: str) -> str | None:
@@ -244,9 +907,15 @@ class Reference:
         return len(self.colour_words) == 1 and not self.properties and not self.unspecified
 
     def as_dict(self) -> dict:
-        return {"text": self.text, "colour_words": list(self.colour_words), "properties": list(self.properties),
-                "unspecified": self.unspecified, "same_as_pick": self.same_as_pick, "exclude": list(self.exclude),
-                "previous": self.previous}
+        return {
+            "text": self.text,
+            "colour_words": list(self.colour_words),
+            "properties": list(self.properties),
+            "unspecified": self.unspecified,
+            "same_as_pick": self.same_as_pick,
+            "exclude": list(self.exclude),
+            "previous": self.previous,
+        }
 
 
 @dataclass(frozen=True)
@@ -287,11 +956,15 @@ class Parse:
         return bool(self.then)
 
     def as_dict(self) -> dict:
-        out = {"kind": self.kind, "reason": self.reason,
-               "pick": None if self.pick is None else self.pick.as_dict(),
-               "place": None if self.place is None else self.place.as_dict(),
-               "unknown_words": list(self.unknown_words), "corrections": dict(self.corrections),
-               "both_orders": self.both_orders}
+        out = {
+            "kind": self.kind,
+            "reason": self.reason,
+            "pick": None if self.pick is None else self.pick.as_dict(),
+            "place": None if self.place is None else self.place.as_dict(),
+            "unknown_words": list(self.unknown_words),
+            "corrections": dict(self.corrections),
+            "both_orders": self.both_orders,
+        }
         if self.then:
             out["then"] = [{"pick": a.as_dict(), "place": b.as_dict()} for a, b in self.then]
         if self.notes:
@@ -390,7 +1063,9 @@ def _tokens(text: str) -> tuple[list[_Tok], dict[str, str], list[str], bool]:
                 fix = _correct(w)
                 if fix is not None:
                     corrections[said] = fix
-                    toks.append(_Tok(fix, said, ci, "colour" if fix in COLOURS else "", fix if fix in COLOURS else None))
+                    toks.append(
+                        _Tok(fix, said, ci, "colour" if fix in COLOURS else "", fix if fix in COLOURS else None)
+                    )
                 else:
                     toks.append(_Tok(w, said, ci, "unknown"))
                     unknown.append(said)
@@ -421,8 +1096,14 @@ class _Mention:
 
 _SIDE_PROPS = {"left", "right"}
 #: single words and their class, in the order :func:`_label` tries them (after phrases)
-_WORD_CLASSES = ((_REL_TO, "rel_to"), (_REL_BAD, "rel_bad"), (_VERB_BAD, "verb_bad"), (_VERB_STACK, "verb_stack"),
-                 (_VERB_PICK, "verb_pick"), (_NEG, "neg"))
+_WORD_CLASSES = (
+    (_REL_TO, "rel_to"),
+    (_REL_BAD, "rel_bad"),
+    (_VERB_BAD, "verb_bad"),
+    (_VERB_STACK, "verb_stack"),
+    (_VERB_PICK, "verb_pick"),
+    (_NEG, "neg"),
+)
 
 
 def _label(toks: list[_Tok]) -> None:
@@ -446,7 +1127,7 @@ def _label(toks: list[_Tok]) -> None:
             t.cls = "rel_on"
         elif word in ("next", "close") and nxt == "to":
             t.cls = "rel_bad"
-        elif word in ("in", "at") and nxt in ("front", "back") :
+        elif word in ("in", "at") and nxt in ("front", "back"):
             t.cls = "rel_bad"
         elif word in ("pick", "picks") and nxt == "up":
             t.cls = "verb_pick"
@@ -474,12 +1155,45 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
 
     while i < n:
         t = toks[i]
-        starts = (t.cls == "colour" or t.word in _NOUNS | _PLURAL_NOUNS | _UNSPECIFIED | _REFLEXIVE
-                  | {"the", "that", "this", "it", "leftmost", "rightmost", "farthest", "furthest", "nearest",
-                     "closest", "warm", "cool", "cold", "other", "warmer", "cooler"} | _SIZE_SHAPE
-                  or (t.word in _COLOUR_MODIFIERS and i + 1 < n and toks[i + 1].cls == "colour"))
-        if not starts or t.cls in ("rel_on", "rel_to", "rel_bad", "verb_bad", "verb_stack", "verb_pick", "neg",
-                                   "to_person", "skip"):
+        starts = (
+            t.cls == "colour"
+            or t.word
+            in _NOUNS
+            | _PLURAL_NOUNS
+            | _UNSPECIFIED
+            | _REFLEXIVE
+            | {
+                "the",
+                "that",
+                "this",
+                "it",
+                "leftmost",
+                "rightmost",
+                "farthest",
+                "furthest",
+                "nearest",
+                "closest",
+                "warm",
+                "cool",
+                "cold",
+                "other",
+                "warmer",
+                "cooler",
+            }
+            | _SIZE_SHAPE
+            or (t.word in _COLOUR_MODIFIERS and i + 1 < n and toks[i + 1].cls == "colour")
+        )
+        if not starts or t.cls in (
+            "rel_on",
+            "rel_to",
+            "rel_bad",
+            "verb_bad",
+            "verb_stack",
+            "verb_pick",
+            "neg",
+            "to_person",
+            "skip",
+        ):
             i += 1
             continue
         m = _Mention(i, i)
@@ -493,10 +1207,36 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
                     break  # "red blue": two mentions
                 m.colours.append(u.colour or x)
                 got_head = True
-            elif x in ("the", "that", "this", "these", "those", "of", "is", "are", "which", "whose", "coloured",
-                       "colored", "color", "colour", "shade", "tone", "hue", "ish", "one's"):
-                if x in ("that", "this") and not got_head and not (j + 1 < n and same(j, j + 1) and (
-                        toks[j + 1].cls == "colour" or toks[j + 1].word in _NOUNS | _PROPERTY | _SIZE_SHAPE)):
+            elif x in (
+                "the",
+                "that",
+                "this",
+                "these",
+                "those",
+                "of",
+                "is",
+                "are",
+                "which",
+                "whose",
+                "coloured",
+                "colored",
+                "color",
+                "colour",
+                "shade",
+                "tone",
+                "hue",
+                "ish",
+                "one's",
+            ):
+                if (
+                    x in ("that", "this")
+                    and not got_head
+                    and not (
+                        j + 1 < n
+                        and same(j, j + 1)
+                        and (toks[j + 1].cls == "colour" or toks[j + 1].word in _NOUNS | _PROPERTY | _SIZE_SHAPE)
+                    )
+                ):
                     m.pronoun = True
                     got_head = True
                     j += 1
@@ -506,16 +1246,37 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
             elif x in _UNSPECIFIED:
                 m.unspecified = True
                 if x in ("something", "anything", "whatever", "someone", "somebody") or not (
-                        j + 1 < n and same(j, j + 1) and (toks[j + 1].cls == "colour" or toks[j + 1].word in
-                                                          _NOUNS | _PROPERTY | _SIZE_SHAPE | _COLOUR_MODIFIERS
-                                                          | {"of"})):
+                    j + 1 < n
+                    and same(j, j + 1)
+                    and (
+                        toks[j + 1].cls == "colour"
+                        or toks[j + 1].word in _NOUNS | _PROPERTY | _SIZE_SHAPE | _COLOUR_MODIFIERS | {"of"}
+                    )
+                ):
                     got_head = True  # "another", "something": a block, not said which
                     j += 1
                     break
             elif x in _COLOUR_MODIFIERS and j + 1 < n and toks[j + 1].cls == "colour":
                 pass
-            elif x in ("leftmost", "rightmost", "nearest", "closest", "farthest", "furthest", "warm", "cool",
-                       "cold", "other", "warmer", "cooler", "closer", "nearer", "farther", "further", "remaining"):
+            elif x in (
+                "leftmost",
+                "rightmost",
+                "nearest",
+                "closest",
+                "farthest",
+                "furthest",
+                "warm",
+                "cool",
+                "cold",
+                "other",
+                "warmer",
+                "cooler",
+                "closer",
+                "nearer",
+                "farther",
+                "further",
+                "remaining",
+            ):
                 m.props.append(x)
             elif x in _SIZE_SHAPE:
                 m.sizes.append(x)
@@ -544,26 +1305,40 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
             elif u.cls == "neg" and x == "not" and m.colours == [] and j + 1 < n and toks[j + 1].cls == "colour":
                 # "the block that is not red": the colour is excluded, not named
                 m.negated = True
-            elif x in _CONJ_OR and m.colours and j + 1 < n and (toks[j + 1].cls == "colour" or toks[j + 1].word
-                                                                  in ("the", "a")):
+            elif (
+                x in _CONJ_OR
+                and m.colours
+                and j + 1 < n
+                and (toks[j + 1].cls == "colour" or toks[j + 1].word in ("the", "a"))
+            ):
                 pass
             elif x in _CONJ_AND and m.colours and j + 1 < n and toks[j + 1].cls == "colour":
                 m.joined_and = True
-            elif u.cls == "unknown" and j + 1 < n and same(j, j + 1) and (toks[j + 1].cls == "colour"
-                                                                          or toks[j + 1].word in _NOUNS):
+            elif (
+                u.cls == "unknown"
+                and j + 1 < n
+                and same(j, j + 1)
+                and (toks[j + 1].cls == "colour" or toks[j + 1].word in _NOUNS)
+            ):
                 m.unknown_mods.append(u.said)
             else:
                 break
             j += 1
         # a relative clause naming the colour: "the block that is red", "the cube which isn't red or blue"
-        if got_head and not m.colours and j + 2 < n and same(j, i) and w[j] in ("that", "which") and \
-                w[j + 1] in ("is", "are") and same(j + 2, i):
+        if (
+            got_head
+            and not m.colours
+            and j + 2 < n
+            and same(j, i)
+            and w[j] in ("that", "which")
+            and w[j + 1] in ("is", "are")
+            and same(j + 2, i)
+        ):
             q, neg = j + 2, False
             if w[q] == "not" and q + 1 < n and same(q + 1, i):
                 neg, q = True, q + 1
             named = []
-            while q < n and same(q, i) and (toks[q].cls == "colour" or w[q] in _CONJ_OR | {"either", "neither",
-                                                                                          "nor"}):
+            while q < n and same(q, i) and (toks[q].cls == "colour" or w[q] in _CONJ_OR | {"either", "neither", "nor"}):
                 if toks[q].cls == "colour":
                     named.append(toks[q].colour or w[q])
                 q += 1
@@ -576,16 +1351,22 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
         # trailing property phrases: "on the (far) left/right", "nearest to you", "farthest from the robot"
         k = j
         while k < n and same(k, i):
-            seq = w[k:k + 4]
-            if seq[:1] == ["on"] and (seq[1:3] in (["the", "left"], ["the", "right"]) or
-                                      seq[1:4] in (["the", "far", "left"], ["the", "far", "right"])):
+            seq = w[k : k + 4]
+            if seq[:1] == ["on"] and (
+                seq[1:3] in (["the", "left"], ["the", "right"])
+                or seq[1:4] in (["the", "far", "left"], ["the", "far", "right"])
+            ):
                 after = k + (3 if seq[2] in _SIDE_PROPS else 4)
                 if after < n and same(after, i) and w[after] in ("of", "side", "hand"):
                     break  # "on the left of blue": a location
                 m.props.append("side_" + seq[2 if seq[2] in _SIDE_PROPS else 3])
                 k = after
-            elif seq[:1] == ["to"] and seq[1:2] in (["you"], ["the"]) and w[k - 1] in (
-                    "nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther", "near", "close"):
+            elif (
+                seq[:1] == ["to"]
+                and seq[1:2] in (["you"], ["the"])
+                and w[k - 1]
+                in ("nearest", "closest", "closer", "nearer", "farthest", "furthest", "farther", "near", "close")
+            ):
                 k += 2 if seq[1] == "you" else (3 if k + 2 < n and w[k + 2] in ("robot", "arm", "base") else 2)
             elif seq[:1] == ["from"] and w[k - 1] in ("farthest", "furthest", "farther", "away"):
                 k += 2 if seq[1:2] == ["you"] else (3 if seq[1:2] == ["the"] else 1)
@@ -604,7 +1385,7 @@ def _mentions(toks: list[_Tok]) -> list[_Mention]:
             if m.excluded and not m.colours:
                 m.unspecified = True
             m.start, m.end = i, max(j, i + 1)
-            m.text = " ".join(tt.said for tt in toks[m.start:m.end])
+            m.text = " ".join(tt.said for tt in toks[m.start : m.end])
             out.append(m)
             i = m.end
         else:
@@ -626,8 +1407,10 @@ def _related_mentions(toks: list[_Tok]) -> list[_Mention]:
 
 def _neg_before(toks: list[_Tok], m: _Mention, prev_end: int) -> bool:
     """A negation word in the same clause between the previous mention and ``m``."""
-    return any(toks[k].cls == "neg" and toks[k].word != "but" and toks[k].clause == toks[m.start].clause
-               for k in range(max(prev_end, 0), m.start))
+    return any(
+        toks[k].cls == "neg" and toks[k].word != "but" and toks[k].clause == toks[m.start].clause
+        for k in range(max(prev_end, 0), m.start)
+    )
 
 
 def _relation(toks: list[_Tok], m: _Mention, prev_end: int) -> tuple[str | None, str]:
@@ -642,8 +1425,11 @@ def _relation(toks: list[_Tok], m: _Mention, prev_end: int) -> tuple[str | None,
             return "to", x
         if c == "rel_bad":
             return "bad", x
-        if c == "neg" or x in _CORRECTION or x in ("the", "that", "a", "an", "skip", "of", "top", "just", "right",
-                                                   "directly", "instead"):
+        if (
+            c == "neg"
+            or x in _CORRECTION
+            or x in ("the", "that", "a", "an", "skip", "of", "top", "just", "right", "directly", "instead")
+        ):
             k -= 1
             continue
         if c == "skip":
@@ -706,25 +1492,41 @@ def _repaired(text: str, parse: Callable[[str], Parse]) -> Parse:
         if adds or ((before[0],), (before[1],)) in pairs:
             # "put red on blue, sorry, I forgot, green on red too": added or taken back? "..., I mean leave it
             # alone": red on blue would still be done
-            return Parse("unsupported", f"'{cue}' corrects or adds to '{before[0]} on {before[1]}', and what is "
-                                        "meant is not clear; nothing will move; say it again the way it should be "
-                                        "done, for example 'put red on blue, then green on red'",
-                         corrections=p.corrections, unknown_words=p.unknown_words)
+            return Parse(
+                "unsupported",
+                f"'{cue}' corrects or adds to '{before[0]} on {before[1]}', and what is "
+                "meant is not clear; nothing will move; say it again the way it should be "
+                "done, for example 'put red on blue, then green on red'",
+                corrections=p.corrections,
+                unknown_words=p.unknown_words,
+            )
     if kept and p.kind in ("stack", "ambiguous"):
         named = [c for c in kept if c != KEPT_REST]
         used = [c for a, b in p.placements for c in (*a.colour_words, *b.colour_words) if c in named]
         if used:
             phrase = next((x for x in said if used[0] in x.lower()), said[0])
-            return Parse("unsupported", f"'{phrase}' says to leave {used[0]} as it is, but the instruction also "
-                                        f"names {used[0]} to stack; nothing will move; say only what to do, for "
-                                        "example 'put red on blue'", corrections=p.corrections,
-                         unknown_words=p.unknown_words)
+            return Parse(
+                "unsupported",
+                f"'{phrase}' says to leave {used[0]} as it is, but the instruction also "
+                f"names {used[0]} to stack; nothing will move; say only what to do, for "
+                "example 'put red on blue'",
+                corrections=p.corrections,
+                unknown_words=p.unknown_words,
+            )
         keep = tuple(named)
-        p = replace(p, pick=_keeping(p.pick, keep), place=_keeping(p.place, keep),
-                    then=tuple((_keeping(a, keep), _keeping(b, keep)) for a, b in p.then),
-                    notes=(*p.notes, "leaving " + (" and ".join(named) if named else "the other blocks")
-                           + (" as it is" if len(named) == 1 else " as they are")),
-                    model_readable=False)
+        p = replace(
+            p,
+            pick=_keeping(p.pick, keep),
+            place=_keeping(p.place, keep),
+            then=tuple((_keeping(a, keep), _keeping(b, keep)) for a, b in p.then),
+            notes=(
+                *p.notes,
+                "leaving "
+                + (" and ".join(named) if named else "the other blocks")
+                + (" as it is" if len(named) == 1 else " as they are"),
+            ),
+            model_readable=False,
+        )
     if repairs and p.kind in ("stack", "ambiguous"):  # the model reads the reading's sentence, not these words
         p = replace(p, notes=(*repairs, *p.notes), model_readable=False)
     return p
@@ -757,23 +1559,37 @@ def _understand_repaired(text: str) -> Parse:
         if len(clauses) > len(p.placements):
             # never a shortened task: every placement said is done, in order, or the person is asked
             if any(c.split()[0] in ("or", "either", "alternatively", "otherwise") for c in clauses[1:]):
-                return Parse("unsupported", "the instruction offers a choice between placements ("
-                             + "; ".join(f"'{c}'" for c in clauses) + "); say which one to do",
-                             corrections=p.corrections, unknown_words=p.unknown_words)
-            return Parse("unsupported", f"the instruction says {len(clauses)} placements ("
-                         + "; ".join(f"'{c}'" for c in clauses) + f") but only {len(p.placements)} could be read "
-                         f"as one task in order; {_ORDER_HELP}", corrections=p.corrections,
-                         unknown_words=p.unknown_words)
+                return Parse(
+                    "unsupported",
+                    "the instruction offers a choice between placements ("
+                    + "; ".join(f"'{c}'" for c in clauses)
+                    + "); say which one to do",
+                    corrections=p.corrections,
+                    unknown_words=p.unknown_words,
+                )
+            return Parse(
+                "unsupported",
+                f"the instruction says {len(clauses)} placements ("
+                + "; ".join(f"'{c}'" for c in clauses)
+                + f") but only {len(p.placements)} could be read "
+                f"as one task in order; {_ORDER_HELP}",
+                corrections=p.corrections,
+                unknown_words=p.unknown_words,
+            )
         # a colour taken back ("red, or rather green") must not be in what is done
         from dreamplan.language.guards import corrections_said
 
         used = {c for a, b in p.placements for c in (*a.colour_words, *b.colour_words)}
         for old, new, said in corrections_said(toks):
             if old in used:
-                return Parse("unsupported", f"'{said}' corrects itself, and which block is meant is not clear; "
-                                            f"nothing will move; say it again the way it should be done, for "
-                                            f"example 'put {new} on ...'", corrections=p.corrections,
-                             unknown_words=p.unknown_words)
+                return Parse(
+                    "unsupported",
+                    f"'{said}' corrects itself, and which block is meant is not clear; "
+                    f"nothing will move; say it again the way it should be done, for "
+                    f"example 'put {new} on ...'",
+                    corrections=p.corrections,
+                    unknown_words=p.unknown_words,
+                )
     return p
 
 
@@ -791,8 +1607,11 @@ PARSE_MAX_CHARS = 500  #: a longer instruction is refused: no request of up to 3
 
 
 def _too_long(text: str) -> Parse:
-    return Parse("unsupported", f"the instruction is {len(text)} characters long; say it in at most "
-                                f"{PARSE_MAX_CHARS}, for example 'put red on blue, then green on red'")
+    return Parse(
+        "unsupported",
+        f"the instruction is {len(text)} characters long; say it in at most "
+        f"{PARSE_MAX_CHARS}, for example 'put red on blue, then green on red'",
+    )
 
 
 def _normalised(text: str) -> str:
@@ -809,17 +1628,22 @@ def _understand_one(text: str) -> Parse:
     """:func:`understand_one` of a text the passes of :func:`_repaired` have read (the
     sequence parser reads each part with it: the passes run once, on the whole text)."""
     if not text or not text.strip():
-        return Parse("unsupported", "the instruction is empty; say which block goes on which, for example "
-                                    "'put red on blue'")
+        return Parse(
+            "unsupported", "the instruction is empty; say which block goes on which, for example 'put red on blue'"
+        )
     symbols = _symbols(text)
     toks, corrections, unknown, question = _tokens(text)
     unknown = list(dict.fromkeys(symbols + unknown))
     if not toks:
         if symbols:
-            return Parse("unknown", f"{_quote(symbols)} cannot be read as words; name the blocks by colour, for "
-                                    "example 'put red on blue'", unknown_words=tuple(symbols))
-        return Parse("unsupported", "the instruction has no words; say which block goes on which, for example "
-                                    "'put red on blue'")
+            return Parse(
+                "unknown",
+                f"{_quote(symbols)} cannot be read as words; name the blocks by colour, for example 'put red on blue'",
+                unknown_words=tuple(symbols),
+            )
+        return Parse(
+            "unsupported", "the instruction has no words; say which block goes on which, for example 'put red on blue'"
+        )
     _label(toks)
     words = [t.word for t in toks]
     ments = _related_mentions(toks)
@@ -842,21 +1666,37 @@ def _understand_one(text: str) -> Parse:
     chat = [t for t in toks if t.word in _CHAT and t.word not in ("cool", "up", "ok", "okay", "sure", "good")]
     if not content:
         if chat:
-            return Parse("unsupported", "that is conversation, not an instruction to stack a block; say which block "
-                                        "goes on which, for example 'put red on blue'", corrections=corrections,
-                         unknown_words=tuple(unknown))
+            return Parse(
+                "unsupported",
+                "that is conversation, not an instruction to stack a block; say which block "
+                "goes on which, for example 'put red on blue'",
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+            )
         if unknown:
-            return Parse("unknown", f"{_meaningless(unknown)}; say which block goes on "
-                                    "which, for example 'put red on blue'", unknown_words=tuple(unknown),
-                         corrections=corrections)
+            return Parse(
+                "unknown",
+                f"{_meaningless(unknown)}; say which block goes on which, for example 'put red on blue'",
+                unknown_words=tuple(unknown),
+                corrections=corrections,
+            )
         if negated_verbs or neg_words:
-            return Parse("unsupported", "the instruction asks for nothing to be stacked; nothing will move",
-                         corrections=corrections)
+            return Parse(
+                "unsupported",
+                "the instruction asks for nothing to be stacked; nothing will move",
+                corrections=corrections,
+            )
         if question or first in _QUESTION:
-            return Parse("unsupported", "that is a question; the planner only stacks one block on another "
-                                        "(for example 'put red on blue')", corrections=corrections)
-        return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on "
-                                    "which, for example 'put red on blue'", corrections=corrections)
+            return Parse(
+                "unsupported",
+                "that is a question; the planner only stacks one block on another (for example 'put red on blue')",
+                corrections=corrections,
+            )
+        return Parse(
+            "unsupported",
+            "that is not an instruction to stack a block; say which block goes on which, for example 'put red on blue'",
+            corrections=corrections,
+        )
     back = _taken_back(toks, corrections, unknown, text)
     if back is not None:
         return back
@@ -867,84 +1707,166 @@ def _understand_one(text: str) -> Parse:
     lead = next((k for k, t in enumerate(toks) if t.word not in _LEAD_FILLER), 0)
     if _forbidding_at(toks, toks[0].clause) == lead and toks[lead].word == "no" and not positive_verbs:
         said_first = " ".join(t.said for t in toks if t.clause == toks[0].clause)
-        return Parse("unsupported", f"'{said_first}' can be read as forbidding that placement or as "
-                                    "asking for it; nothing will move; say 'put ... on ...' to ask for a placement",
-                     corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "unsupported",
+            f"'{said_first}' can be read as forbidding that placement or as "
+            "asking for it; nothing will move; say 'put ... on ...' to ask for a placement",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     asks = first in _QUESTION and not (first in ("will", "can", "could", "would"))
-    if first == "when" and toks[-1].clause != toks[0].clause and not any(
-            t.colour is not None or t.word in _NOUNS for t in toks if t.clause == toks[0].clause):
+    if (
+        first == "when"
+        and toks[-1].clause != toks[0].clause
+        and not any(t.colour is not None or t.word in _NOUNS for t in toks if t.clause == toks[0].clause)
+    ):
         asks = False  # "when you're ready, put red on blue": about the person, then the request
-    if asks and first in ("is", "are", "does", "do", "did", "was", "were", "has", "have", "am") and (
-            len(words) > 1 and words[1] in ("not",) and words[0] == "do"):
+    if (
+        asks
+        and first in ("is", "are", "does", "do", "did", "was", "were", "has", "have", "am")
+        and (len(words) > 1 and words[1] in ("not",) and words[0] == "do")
+    ):
         asks = False  # "do not ...": a negated imperative, handled below
     if asks and first == "do" and len(words) > 1 and words[1] in ("you", "it") and not question:
         asks = True
     if asks or (question and not positive_verbs and not place_ments):
-        return Parse("unsupported", "that is a question; the planner only stacks one block on another "
-                                    "(for example 'put red on blue'), it does not answer questions",
-                     corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "unsupported",
+            "that is a question; the planner only stacks one block on another "
+            "(for example 'put red on blue'), it does not answer questions",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     if verbs_bad and verbs_bad[0] not in negated_verbs:
         v = verbs_bad[0].said
-        return Parse("unsupported", f"'{v}' is not something the planner can do; it can only pick one block up "
-                                    "and put it on another", corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "unsupported",
+            f"'{v}' is not something the planner can do; it can only pick one block up and put it on another",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     if to_person:
-        return Parse("unsupported", f"'{to_person[0].said} me' asks to hand a block over; the planner can only put "
-                                    "one block on another", corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "unsupported",
+            f"'{to_person[0].said} me' asks to hand a block over; the planner can only put one block on another",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     # a verb negated and no positive request left
-    if negated_verbs and not [t for t in positive_verbs] and not (place_ments and not place_ments[-1].negated
-                                                                   and _clause_positive(toks, place_ments[-1])):
-        return Parse("unsupported", f"the instruction says what not to do ('{_phrase(toks, negated_verbs[0])}'); "
-                                    "nothing will move", corrections=corrections, unknown_words=tuple(unknown))
+    if (
+        negated_verbs
+        and not [t for t in positive_verbs]
+        and not (place_ments and not place_ments[-1].negated and _clause_positive(toks, place_ments[-1]))
+    ):
+        return Parse(
+            "unsupported",
+            f"the instruction says what not to do ('{_phrase(toks, negated_verbs[0])}'); nothing will move",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     # locations and relations other than "on"
     for k, t in enumerate(toks):
         if t.cls == "rel_bad" and k not in covered:
             nxt = words[k + 1] if k + 1 < len(words) else ""
-            if t.word in ("from", "off", "away") and (k == 0 or words[k - 1] in ("farthest", "furthest", "farther",
-                                                                                 "away", "far")):
+            if t.word in ("from", "off", "away") and (
+                k == 0 or words[k - 1] in ("farthest", "furthest", "farther", "away", "far")
+            ):
                 continue
-            if t.word == "in" and nxt in ("your", "the", "hand", "my") and words[k + 1:k + 3] in (
-                    ["your", "hand"], ["the", "gripper"], ["your", "gripper"], ["hand"]):
+            if (
+                t.word == "in"
+                and nxt in ("your", "the", "hand", "my")
+                and words[k + 1 : k + 3] in (["your", "hand"], ["the", "gripper"], ["your", "gripper"], ["hand"])
+            ):
                 continue  # "take red in your hand"
             if t.word == "by" and nxt in ("itself",):
                 continue
             if t.word == "close" and nxt != "to":
                 continue  # "close your hand on it"
-            if t.word in ("front", "back", "side", "sides") and not (k > 0 and words[k - 1] in (
-                    "in", "the", "at", "to", "on", "its", "of")):
+            if t.word in ("front", "back", "side", "sides") and not (
+                k > 0 and words[k - 1] in ("in", "the", "at", "to", "on", "its", "of")
+            ):
                 continue
             if t.word == "from" and any(m.start == k + 1 or m.start == k + 2 for m in ments) and place_ments:
                 # "move red from green to blue": where it starts does not change the request
                 continue
             if t.word == "next" and nxt != "to":
                 continue
-            return Parse("unsupported", f"'{_phrase(toks, t)}' asks for a place other than on top of another "
-                                        "block; the planner can only stack one block on another",
-                         corrections=corrections, unknown_words=tuple(unknown))
+            return Parse(
+                "unsupported",
+                f"'{_phrase(toks, t)}' asks for a place other than on top of another "
+                "block; the planner can only stack one block on another",
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+            )
     for k in range(len(toks)):
-        seq = words[k:k + 4]
-        if seq[:3] in (["to", "the", "left"], ["to", "the", "right"], ["to", "your", "left"],
-                       ["to", "your", "right"], ["to", "my", "left"], ["to", "my", "right"]) or \
-                seq[:2] in (["left", "of"], ["right", "of"]) or (seq[:1] in (["on"], ["to"]) and len(seq) > 2 and
-                                                                  seq[2] in ("side", "edge", "corner", "table",
-                                                                             "floor", "middle", "center", "centre")
-                                                                  and seq[1] in ("the", "its", "your", "one")) or \
-                (seq[:1] in (["to"], ["on"], ["at"], ["toward"], ["towards"]) and len(seq) > 2 and seq[1] == "the"
-                 and seq[2] in _LOCATION - {"top", "left", "right", "far", "closer", "further", "farther",
-                                            "position", "place", "spot"}) or \
-                (seq[:1] in (["left"], ["right"], ["forward"], ["forwards"], ["backward"], ["backwards"],
-                             ["aside"], ["sideways"], ["away"], ["upward"], ["upwards"], ["around"], ["back"])
-                 and k > 0 and toks[k - 1].cls in ("verb_stack", "verb_pick", "verb_bad", "word", "colour")
-                 and not (k > 0 and words[k - 1] in ("the", "far", "on", "warm", "cool")) and k not in covered):
-            return Parse("unsupported", f"'{' '.join(t.said for t in toks[k:k + 3])}' asks to move a block to a "
-                                        "place; the planner can only stack one block on another",
-                         corrections=corrections, unknown_words=tuple(unknown))
+        seq = words[k : k + 4]
+        if (
+            seq[:3]
+            in (
+                ["to", "the", "left"],
+                ["to", "the", "right"],
+                ["to", "your", "left"],
+                ["to", "your", "right"],
+                ["to", "my", "left"],
+                ["to", "my", "right"],
+            )
+            or seq[:2] in (["left", "of"], ["right", "of"])
+            or (
+                seq[:1] in (["on"], ["to"])
+                and len(seq) > 2
+                and seq[2] in ("side", "edge", "corner", "table", "floor", "middle", "center", "centre")
+                and seq[1] in ("the", "its", "your", "one")
+            )
+            or (
+                seq[:1] in (["to"], ["on"], ["at"], ["toward"], ["towards"])
+                and len(seq) > 2
+                and seq[1] == "the"
+                and seq[2]
+                in _LOCATION
+                - {"top", "left", "right", "far", "closer", "further", "farther", "position", "place", "spot"}
+            )
+            or (
+                seq[:1]
+                in (
+                    ["left"],
+                    ["right"],
+                    ["forward"],
+                    ["forwards"],
+                    ["backward"],
+                    ["backwards"],
+                    ["aside"],
+                    ["sideways"],
+                    ["away"],
+                    ["upward"],
+                    ["upwards"],
+                    ["around"],
+                    ["back"],
+                )
+                and k > 0
+                and toks[k - 1].cls in ("verb_stack", "verb_pick", "verb_bad", "word", "colour")
+                and not (k > 0 and words[k - 1] in ("the", "far", "on", "warm", "cool"))
+                and k not in covered
+            )
+        ):
+            return Parse(
+                "unsupported",
+                f"'{' '.join(t.said for t in toks[k : k + 3])}' asks to move a block to a "
+                "place; the planner can only stack one block on another",
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+            )
     # more than one block to move, all the blocks
     for m in ments:
         if (m.plural and not m.negated) or m.joined_and:
-            return Parse("unsupported", f"'{m.text}' is more than one block; the planner moves one block at a time, "
-                                        "onto one other block: name each placement ('put red on blue, then green "
-                                        "on red') or the tower's order ('build a tower with blue at the bottom, then "
-                                        "red, then green')", corrections=corrections, unknown_words=tuple(unknown))
+            return Parse(
+                "unsupported",
+                f"'{m.text}' is more than one block; the planner moves one block at a time, "
+                "onto one other block: name each placement ('put red on blue, then green "
+                "on red') or the tower's order ('build a tower with blue at the bottom, then "
+                "red, then green')",
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+            )
     # -- the roles ---------------------------------------------------------------------
     sizes = [s for m in ments for s in m.sizes]
     on_places = [m for m in ments if m.rel == "on" and not m.pronoun]
@@ -956,23 +1878,29 @@ def _understand_one(text: str) -> Parse:
         # a correction between them ("on green, no, on blue") keeps the last one
         corrected = []
         for a, b in zip(pos_places, pos_places[1:]):
-            between = words[a.end:b.start]
+            between = words[a.end : b.start]
             if any(x in _CORRECTION for x in between) or toks[b.start].clause != toks[a.start].clause:
                 corrected.append(a)
         keep = [m for m in pos_places if m not in corrected]
         if len(keep) > 1:
-            picks_between = [m for m in ments if m not in places_all and pos_places[0].end <= m.start
-                             and not m.pronoun]
+            picks_between = [m for m in ments if m not in places_all and pos_places[0].end <= m.start and not m.pronoun]
             if picks_between:
-                return Parse("unsupported", "the instruction asks for more than one stacking; the planner "
-                                            "moves one block at a time", corrections=corrections,
-                             unknown_words=tuple(unknown))
-            return Parse("ambiguous", "it names more than one block to put the block on: "
-                                      + ", ".join(f"'{m.text}'" for m in keep), corrections=corrections,
-                         unknown_words=tuple(unknown),
-                         pick=_pick_ref(ments, places_all), place=Reference(
-                             colour_words=tuple(c for m in keep for c in m.colours),
-                             text=" / ".join(m.text for m in keep)))
+                return Parse(
+                    "unsupported",
+                    "the instruction asks for more than one stacking; the planner moves one block at a time",
+                    corrections=corrections,
+                    unknown_words=tuple(unknown),
+                )
+            return Parse(
+                "ambiguous",
+                "it names more than one block to put the block on: " + ", ".join(f"'{m.text}'" for m in keep),
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+                pick=_pick_ref(ments, places_all),
+                place=Reference(
+                    colour_words=tuple(c for m in keep for c in m.colours), text=" / ".join(m.text for m in keep)
+                ),
+            )
         neg_places = neg_places + corrected
         pos_places = keep
     pick_cands = [m for m in ments if m not in places_all and not m.pronoun and not m.reflexive]
@@ -981,45 +1909,83 @@ def _understand_one(text: str) -> Parse:
     if not pos_places:
         # no place said
         if neg_places and (pos_picks or any(m.pronoun for m in ments)):
-            return Parse("unsupported" if not has_stack_verb else "ambiguous",
-                         "the instruction only says where the block should not go; say which block it should be "
-                         "put on", corrections=corrections, unknown_words=tuple(unknown),
-                         pick=_pick_ref(ments, places_all), place=Reference(
-                             unspecified=True, exclude=tuple(c for m in neg_places for c in m.colours),
-                             text="(not said)"))
+            return Parse(
+                "unsupported" if not has_stack_verb else "ambiguous",
+                "the instruction only says where the block should not go; say which block it should be put on",
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+                pick=_pick_ref(ments, places_all),
+                place=Reference(
+                    unspecified=True, exclude=tuple(c for m in neg_places for c in m.colours), text="(not said)"
+                ),
+            )
         named = [m for m in pos_picks if m.colours]
         colours_named = list(dict.fromkeys(c for m in named for c in m.colours))
-        if not has_stack_verb and not has_pick_verb and len(named) == 2 and len(colours_named) == 2 and \
-                all(len(m.colours) == 1 for m in named):
-            return Parse("ambiguous", "two blocks are named without saying which goes on which",
-                         pick=Reference(colour_words=(colours_named[0],), text=named[0].text),
-                         place=Reference(colour_words=(colours_named[1],), text=named[1].text),
-                         both_orders=True, corrections=corrections, unknown_words=tuple(unknown),
-                         model_readable=all(c in COLOURS for c in colours_named))
+        if (
+            not has_stack_verb
+            and not has_pick_verb
+            and len(named) == 2
+            and len(colours_named) == 2
+            and all(len(m.colours) == 1 for m in named)
+        ):
+            return Parse(
+                "ambiguous",
+                "two blocks are named without saying which goes on which",
+                pick=Reference(colour_words=(colours_named[0],), text=named[0].text),
+                place=Reference(colour_words=(colours_named[1],), text=named[1].text),
+                both_orders=True,
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+                model_readable=all(c in COLOURS for c in colours_named),
+            )
         if not has_stack_verb and not has_pick_verb and len(named) >= 2 and len(colours_named) == 1:
-            return Parse("impossible", f"'{colours_named[0]}' is named {len(named)} times: a block cannot be "
-                                       "stacked on itself", corrections=corrections, unknown_words=tuple(unknown))
+            return Parse(
+                "impossible",
+                f"'{colours_named[0]}' is named {len(named)} times: a block cannot be stacked on itself",
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+            )
         if unknown:
-            return Parse("unknown", f"the instruction does not say where the block should go, and "
-                                    f"{_meaningless(unknown)}", unknown_words=tuple(unknown),
-                         corrections=corrections)
+            return Parse(
+                "unknown",
+                f"the instruction does not say where the block should go, and {_meaningless(unknown)}",
+                unknown_words=tuple(unknown),
+                corrections=corrections,
+            )
         if has_pick_verb or has_stack_verb:
-            return Parse("unsupported", "the instruction does not say which block to put it on (picking a block "
-                                        "up alone is not something the planner does); say, for example, "
-                                        "'put red on blue'", corrections=corrections)
-        return Parse("unsupported", "that is not an instruction to stack a block; say which block goes on which, "
-                                    "for example 'put red on blue'", corrections=corrections)
+            return Parse(
+                "unsupported",
+                "the instruction does not say which block to put it on (picking a block "
+                "up alone is not something the planner does); say, for example, "
+                "'put red on blue'",
+                corrections=corrections,
+            )
+        return Parse(
+            "unsupported",
+            "that is not an instruction to stack a block; say which block goes on which, for example 'put red on blue'",
+            corrections=corrections,
+        )
     place_m = pos_places[-1]
     place_excl = [c for m in neg_places for c in m.colours]
     both = [c for c in place_m.colours if c in place_excl]
     if both:  # "put red on blue, not on blue"; "don't put red on blue, put green on blue"
-        return Parse("unsupported", f"'{both[0]}' is named both as the block to put it on and as one not to put a "
-                                    "block on; nothing will move; say only the placement to do, for example 'put "
-                                    f"green on {both[0]}'", corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "unsupported",
+            f"'{both[0]}' is named both as the block to put it on and as one not to put a "
+            "block on; nothing will move; say only the placement to do, for example 'put "
+            f"green on {both[0]}'",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     if place_m.reflexive:
         pick_ref = _pick_ref(ments, places_all)
-        return Parse("impossible", f"'{place_m.text}' is the block being moved: a block cannot be stacked on "
-                                   "itself", pick=pick_ref, corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "impossible",
+            f"'{place_m.text}' is the block being moved: a block cannot be stacked on itself",
+            pick=pick_ref,
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     # the pick: the first positive non-place mention; a pronoun refers back to it
     pick_excl = [c for m in neg_picks for c in m.colours]
     if len(pos_picks) > 1:
@@ -1027,11 +1993,17 @@ def _understand_one(text: str) -> Parse:
         distinct = list(dict.fromkeys(cols))
         if len(distinct) > 1:
             # "pick up red, ... put it on blue" names red once; two different named picks are two readings
-            return Parse("ambiguous", "more than one block could be the one to move: "
-                                      + ", ".join(f"'{m.text}'" for m in pos_picks),
-                         pick=Reference(colour_words=tuple(dict.fromkeys(c for m in pos_picks for c in m.colours)),
-                                        text=" / ".join(m.text for m in pos_picks)),
-                         place=_ref(place_m, place_excl), corrections=corrections, unknown_words=tuple(unknown))
+            return Parse(
+                "ambiguous",
+                "more than one block could be the one to move: " + ", ".join(f"'{m.text}'" for m in pos_picks),
+                pick=Reference(
+                    colour_words=tuple(dict.fromkeys(c for m in pos_picks for c in m.colours)),
+                    text=" / ".join(m.text for m in pos_picks),
+                ),
+                place=_ref(place_m, place_excl),
+                corrections=corrections,
+                unknown_words=tuple(unknown),
+            )
     if pos_picks:
         pick_m = pos_picks[0]
         pick = _ref(pick_m, pick_excl)
@@ -1044,16 +2016,20 @@ def _understand_one(text: str) -> Parse:
             pick = Reference(colour_words=tuple(antecedent[0].colours), text=antecedent[0].text)
             pick_excl = []
         else:
-            pick = Reference(unspecified=True, exclude=tuple(pick_excl),
-                             text=pron[0].text if pron else "(not said)")
+            pick = Reference(unspecified=True, exclude=tuple(pick_excl), text=pron[0].text if pron else "(not said)")
     # negated colours inside the pick mention ("the block that is not red")
     if pos_picks and pos_picks[0].negated and pos_picks[0].colours and not pos_picks[0].props:
         pick = Reference(unspecified=True, exclude=tuple(pos_picks[0].colours), text=pos_picks[0].text)
     place = _ref(place_m, place_excl)
     if sizes:
-        return Parse("impossible", f"'{sizes[0]}' does not tell the blocks apart: they are four equal cubes "
-                                   "that differ only in colour", pick=pick, place=place, corrections=corrections,
-                     unknown_words=tuple(unknown))
+        return Parse(
+            "impossible",
+            f"'{sizes[0]}' does not tell the blocks apart: they are four equal cubes that differ only in colour",
+            pick=pick,
+            place=place,
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     # unknown words that could change the meaning: inside a mention, or where the verb is
     mods = [u for m in ments for u in m.unknown_mods]
     verb_slot = not positive_verbs and not [m for m in ments if m.rel == "on" and m.start == 1]
@@ -1062,13 +2038,32 @@ def _understand_one(text: str) -> Parse:
     explicit = pick.explicit and place.explicit and not pick.exclude and not place.exclude
     risky = mods or unk_core or (unknown and (verb_slot or not explicit))
     if unknown and risky:
-        return Parse("unknown", f"{_meaningless(unknown)} and could change which block "
-                                "is meant; say it with the block colours, for example 'put red on blue'",
-                     pick=pick, place=place, unknown_words=tuple(unknown), corrections=corrections)
-    readable = all(c in COLOURS for c in pick.colour_words + place.colour_words) and not place_excl \
-        and not pick_excl and not neg_places and not unknown and not symbols
-    return Parse("stack", "", pick=pick, place=place, unknown_words=tuple(unknown), corrections=corrections,
-                 model_readable=readable)
+        return Parse(
+            "unknown",
+            f"{_meaningless(unknown)} and could change which block "
+            "is meant; say it with the block colours, for example 'put red on blue'",
+            pick=pick,
+            place=place,
+            unknown_words=tuple(unknown),
+            corrections=corrections,
+        )
+    readable = (
+        all(c in COLOURS for c in pick.colour_words + place.colour_words)
+        and not place_excl
+        and not pick_excl
+        and not neg_places
+        and not unknown
+        and not symbols
+    )
+    return Parse(
+        "stack",
+        "",
+        pick=pick,
+        place=place,
+        unknown_words=tuple(unknown),
+        corrections=corrections,
+        model_readable=readable,
+    )
 
 
 _VERB_CLASSES = ("verb_stack", "verb_pick", "verb_bad")
@@ -1077,8 +2072,9 @@ _NOT = frozenset({"not", "never"})  #: negate a verb after them in its clause, i
 _FORBID = frozenset({"forbid", "forbids", "forbidden", "prohibit", "prohibited", "refuse", "quit"})
 #: negate a verb after them in its clause when it is said in its -ing form ("no stacking
 #: red on blue", "avoid putting", "refrain from putting"); "no put red on blue" is a correction
-_GERUND_NOT = frozenset({"no", "avoid", "avoiding", "without", "cease", "refrain", "prevent", "forget", "skip",
-                         "bother"})  # ("quit", "forbid": _FORBID, before any form)
+_GERUND_NOT = frozenset(
+    {"no", "avoid", "avoiding", "without", "cease", "refrain", "prevent", "forget", "skip", "bother"}
+)  # ("quit", "forbid": _FORBID, before any form)
 
 
 _NO_BEFORE_BLOCK = frozenset({"no", "not", "never", "avoid"})  #: "..., no red on blue": that placement is forbidden
@@ -1092,9 +2088,9 @@ def _forbidding_at(toks: list[_Tok], c: int) -> int | None:
     ks = [k for k, t in enumerate(toks) if t.clause == c]
     for i, k in enumerate(ks[:-1]):
         if toks[k].word in _NO_BEFORE_BLOCK and toks[ks[i + 1]].cls == "colour":
-            rest = [toks[j] for j in ks[i + 2:]]
+            rest = [toks[j] for j in ks[i + 2 :]]
             on = next((j for j, t in enumerate(rest) if t.cls == "rel_on"), None)
-            if on is not None and any(t.cls == "colour" for t in rest[on + 1:]):
+            if on is not None and any(t.cls == "colour" for t in rest[on + 1 :]):
                 return k
     return None
 
@@ -1134,15 +2130,22 @@ def _taken_back(toks: list[_Tok], corrections: dict[str, str], unknown: list[str
     if last == ["no"] and text.rstrip().endswith("?"):
         return None
     negated = {i + 1 for i, w in enumerate(last) if w in ("not", "never")}
-    cues = [w for i, w in enumerate(last)
-            if (w in _TAKE_BACK_CUE and not (w in _URGED and i in negated))
-            or (w in ("not", "never") and not (i + 1 < len(last) and last[i + 1] in _URGED))]
+    cues = [
+        w
+        for i, w in enumerate(last)
+        if (w in _TAKE_BACK_CUE and not (w in _URGED and i in negated))
+        or (w in ("not", "never") and not (i + 1 < len(last) and last[i + 1] in _URGED))
+    ]
     if not cues:
         return None
     said_last = " ".join(t.said for i, t in enumerate(tail) if i == 0 or t.said != tail[i - 1].said)  # "don't" once
-    return Parse("unsupported", f"the instruction takes back what it asks ('{said_last}' at its end); nothing "
-                                "will move; say what to do, for example 'put red on blue'",
-                 corrections=corrections, unknown_words=tuple(unknown))
+    return Parse(
+        "unsupported",
+        f"the instruction takes back what it asks ('{said_last}' at its end); nothing "
+        "will move; say what to do, for example 'put red on blue'",
+        corrections=corrections,
+        unknown_words=tuple(unknown),
+    )
 
 
 def _guarded(toks: list[_Tok], corrections: dict[str, str], unknown: list[str]) -> Parse | None:
@@ -1170,18 +2173,23 @@ def _verb_negated(toks: list[_Tok], k: int) -> bool:
 def _clause_positive(toks: list[_Tok], m: _Mention) -> bool:
     """No negated verb in the clause of mention ``m``."""
     c = toks[m.start].clause
-    return not any(t.clause == c and (t.word in _NOT or (t.cls in _VERB_CLASSES and _verb_negated(toks, k)))
-                   for k, t in enumerate(toks))
+    return not any(
+        t.clause == c and (t.word in _NOT or (t.cls in _VERB_CLASSES and _verb_negated(toks, k)))
+        for k, t in enumerate(toks)
+    )
 
 
 def _ref(m: _Mention, exclude: list[str]) -> Reference:
     props = []
     for p in m.props:
         props.append(p)
-    return Reference(colour_words=() if m.negated and not m.props else tuple(dict.fromkeys(m.colours)),
-                     properties=tuple(props), unspecified=m.unspecified and not m.colours and not m.props,
-                     exclude=tuple(dict.fromkeys(exclude + (m.colours if m.negated else []) + m.excluded)),
-                     text=m.text)
+    return Reference(
+        colour_words=() if m.negated and not m.props else tuple(dict.fromkeys(m.colours)),
+        properties=tuple(props),
+        unspecified=m.unspecified and not m.colours and not m.props,
+        exclude=tuple(dict.fromkeys(exclude + (m.colours if m.negated else []) + m.excluded)),
+        text=m.text,
+    )
 
 
 def _pick_ref(ments: list[_Mention], places: list[_Mention]) -> Reference:
@@ -1196,14 +2204,65 @@ _PHRASE_LEAD = frozenset({"in", "at", "to", "on", "its", "not", "never", "no", "
 _ARTICLES = frozenset({"the", "a", "an"})
 #: a last clause of only these words, one of them from _TAKE_BACK_CUE, takes the
 #: instruction back ("red on blue? no", "..., cancel that", "... never mind"; not "..., do it")
-_TAKE_BACK = frozenset({"no", "nope", "not", "wait", "cancel", "nevermind", "never", "mind", "scratch",
-                        "that", "forget", "it", "actually", "stop", "do", "oops"})  # "don't" is read as "do", "not"
-_TAKE_BACK_CUE = frozenset({"no", "nope", "wait", "cancel", "nevermind", "mind", "scratch", "forget", "stop", "oops",
-                            "nvm", "jk"})
+_TAKE_BACK = frozenset(
+    {
+        "no",
+        "nope",
+        "not",
+        "wait",
+        "cancel",
+        "nevermind",
+        "never",
+        "mind",
+        "scratch",
+        "that",
+        "forget",
+        "it",
+        "actually",
+        "stop",
+        "do",
+        "oops",
+    }
+)  # "don't" is read as "do", "not"
+_TAKE_BACK_CUE = frozenset(
+    {"no", "nope", "wait", "cancel", "nevermind", "mind", "scratch", "forget", "stop", "oops", "nvm", "jk"}
+)
 #: words that may stand beside a take-back ("oh never mind", "forget it please", "no thanks", "not a chance")
-_TAKE_BACK_FILLER = frozenset({"please", "oh", "ugh", "hmm", "um", "uh", "sorry", "thanks", "thank", "you", "about",
-                               "one", "way", "hell", "chance", "a", "idea", "yet", "anymore", "need", "bother",
-                               "maybe", "let", "lets", "us", "s", "i", "that's", "now", "again", "then"})
+_TAKE_BACK_FILLER = frozenset(
+    {
+        "please",
+        "oh",
+        "ugh",
+        "hmm",
+        "um",
+        "uh",
+        "sorry",
+        "thanks",
+        "thank",
+        "you",
+        "about",
+        "one",
+        "way",
+        "hell",
+        "chance",
+        "a",
+        "idea",
+        "yet",
+        "anymore",
+        "need",
+        "bother",
+        "maybe",
+        "let",
+        "lets",
+        "us",
+        "s",
+        "i",
+        "that's",
+        "now",
+        "again",
+        "then",
+    }
+)
 _URGED = frozenset({"wait", "stop", "forget"})  #: "don't wait": go on
 _TAKE_BACK_ANY = _TAKE_BACK | _TAKE_BACK_CUE | _TAKE_BACK_FILLER
 
@@ -1218,7 +2277,7 @@ def _phrase(toks: list[_Tok], t: _Tok) -> str:
         lo -= 1  # "the back of blue"
     if lo > 0 and toks[lo - 1].word in _PHRASE_LEAD and toks[lo - 1].clause == t.clause:
         lo -= 1  # "at the back of blue"
-    return " ".join(x.said for x in toks[lo:k + 3] if x.clause == t.clause)
+    return " ".join(x.said for x in toks[lo : k + 3] if x.clause == t.clause)
 
 
 def _quote(words: list[str]) -> str:
@@ -1226,7 +2285,7 @@ def _quote(words: list[str]) -> str:
 
 
 def _meaningless(words: list[str]) -> str:
-    """"'florp' means nothing to the planner", or "'asdf', 'qwer' mean ..." for several."""
+    """ "'florp' means nothing to the planner", or "'asdf', 'qwer' mean ..." for several."""
     return f"{_quote(words)} {'means' if len(words) == 1 else 'mean'} nothing to the planner"
 
 
@@ -1249,73 +2308,347 @@ _TOWER_TOP = frozenset({"top", "summit", "highest", "topmost", "uppermost", "pea
 #: ordinals that start a new placement ("first red on blue, second green on red")
 _ORDINAL_JOINS = frozenset({"second", "secondly", "third", "thirdly", "fourth", "fourthly", "2nd", "3rd", "4th"})
 #: words that describe the task as a whole and name no block ("two stacks please:")
-_STRUCTURE_WORDS = frozenset({"two", "three", "four", "stack", "tower", "pile", "towers", "stacks", "piles",
-                              "separate", "different", "single", "following", "steps", "step", "order", "task",
-                              "plan", "instructions", "build", "make", "do", "this", "these", "here", "is", "are",
-                              "what", "want", "like", "need", "blocks", "cubes", "tall", "small"})
+_STRUCTURE_WORDS = frozenset(
+    {
+        "two",
+        "three",
+        "four",
+        "stack",
+        "tower",
+        "pile",
+        "towers",
+        "stacks",
+        "piles",
+        "separate",
+        "different",
+        "single",
+        "following",
+        "steps",
+        "step",
+        "order",
+        "task",
+        "plan",
+        "instructions",
+        "build",
+        "make",
+        "do",
+        "this",
+        "these",
+        "here",
+        "is",
+        "are",
+        "what",
+        "want",
+        "like",
+        "need",
+        "blocks",
+        "cubes",
+        "tall",
+        "small",
+    }
+)
 #: words of sequence instructions the one-placement lexicon lacks or reads otherwise
-_SEQ_WORDS = frozenset({"then", "after", "afterwards", "afterward", "next", "finally", "lastly", "followed", "once",
-                        "done", "tower", "stack", "bottom", "top", "ground", "up", "down", "all", "four", "every",
-                        "under", "below", "beneath", "underneath", "build", "make", "pile", "tall", "placed",
-                        "before", "two", "three", "secondly", "thirdly", "firstly", "towers", "stacks", "piles",
-                        "putting", "placing", "stacking", "step", "steps"} | _TOWER_BOTTOM | _TOWER_TOP | _ORDINAL_JOINS)
+_SEQ_WORDS = frozenset(
+    {
+        "then",
+        "after",
+        "afterwards",
+        "afterward",
+        "next",
+        "finally",
+        "lastly",
+        "followed",
+        "once",
+        "done",
+        "tower",
+        "stack",
+        "bottom",
+        "top",
+        "ground",
+        "up",
+        "down",
+        "all",
+        "four",
+        "every",
+        "under",
+        "below",
+        "beneath",
+        "underneath",
+        "build",
+        "make",
+        "pile",
+        "tall",
+        "placed",
+        "before",
+        "two",
+        "three",
+        "secondly",
+        "thirdly",
+        "firstly",
+        "towers",
+        "stacks",
+        "piles",
+        "putting",
+        "placing",
+        "stacking",
+        "step",
+        "steps",
+    }
+    | _TOWER_BOTTOM
+    | _TOWER_TOP
+    | _ORDINAL_JOINS
+)
 #: connectors between placements (normalised words), longest first
-_SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(sorted((
-    ("and", "then", "finally"), ("and", "after", "that"), ("and", "after", "this"), ("once", "that", "is", "done"),
-    ("once", "that's", "done"), ("when", "that's", "done"), ("when", "that", "is", "done"),
-    ("one", "that's", "done"), ("one", "that", "is", "done"), ("after", "that"),  # "one": "once" mistyped
-    ("after", "this"), ("after", "which"), ("and", "then"), ("then", "finally"), ("and", "finally"),
-    ("and", "lastly"), ("and", "afterwards"), ("followed", "by"), ("once", "done"), ("afterwards",),
-    ("afterward",), ("then",), ("finally",), ("lastly",), ("next",)), key=len, reverse=True))
+_SEQ_CONNECTORS: tuple[tuple[str, ...], ...] = tuple(
+    sorted(
+        (
+            ("and", "then", "finally"),
+            ("and", "after", "that"),
+            ("and", "after", "this"),
+            ("once", "that", "is", "done"),
+            ("once", "that's", "done"),
+            ("when", "that's", "done"),
+            ("when", "that", "is", "done"),
+            ("one", "that's", "done"),
+            ("one", "that", "is", "done"),
+            ("after", "that"),  # "one": "once" mistyped
+            ("after", "this"),
+            ("after", "which"),
+            ("and", "then"),
+            ("then", "finally"),
+            ("and", "finally"),
+            ("and", "lastly"),
+            ("and", "afterwards"),
+            ("followed", "by"),
+            ("once", "done"),
+            ("afterwards",),
+            ("afterward",),
+            ("then",),
+            ("finally",),
+            ("lastly",),
+            ("next",),
+        ),
+        key=len,
+        reverse=True,
+    )
+)
 #: connectors after which the part is done before the part said just before it ("A, but first B")
-_SEQ_CONNECTORS_EARLIER: tuple[tuple[str, ...], ...] = (("but", "before", "that"), ("but", "first"),
-                                                        ("before", "that"), ("before", "this"))
+_SEQ_CONNECTORS_EARLIER: tuple[tuple[str, ...], ...] = (
+    ("but", "before", "that"),
+    ("but", "first"),
+    ("before", "that"),
+    ("before", "this"),
+)
 #: order words before a clause of their own ("after putting red on blue", "before you put ...", "once you've put")
 _ORDER_MARKS = {"after": "after", "once": "after", "when": "after", "before": "before"}
 #: words between an order word and the verb of its clause ("after you have put", "once you're done placing")
-_ORDER_SUBJECT = frozenset({"you", "you've", "youve", "you're", "we", "we've", "i", "i've", "have", "having", "are",
-                            "done", "finished", "with", "ve"})
+_ORDER_SUBJECT = frozenset(
+    {
+        "you",
+        "you've",
+        "youve",
+        "you're",
+        "we",
+        "we've",
+        "i",
+        "i've",
+        "have",
+        "having",
+        "are",
+        "done",
+        "finished",
+        "with",
+        "ve",
+    }
+)
 _SENTENCE_END = {".", ";", "!", "?", "..."}
-_CORRECTION_START = {"no", "not", "actually", "sorry", "wait", "instead", "rather", "oops", "correction", "mean",
-                     "meant", "scratch"}
+_CORRECTION_START = {
+    "no",
+    "not",
+    "actually",
+    "sorry",
+    "wait",
+    "instead",
+    "rather",
+    "oops",
+    "correction",
+    "mean",
+    "meant",
+    "scratch",
+}
 #: words that take back what was said before them ("put red on green, no, red on blue")
-_RETRACT = frozenset({"no", "actually", "sorry", "wait", "oops", "correction", "mean", "meant", "scratch", "nope",
-                      "instead"})
+_RETRACT = frozenset(
+    {"no", "actually", "sorry", "wait", "oops", "correction", "mean", "meant", "scratch", "nope", "instead"}
+)
 #: a pronoun for the block placed just before, after an "on" word (said text, lower case)
 _PRONOUN_PLACE = re.compile(
     r"\b(?:on|onto|upon|atop|over|above)\s+(?:the\s+)?(?:top\s+of\s+)?"
     r"(?P<pron>the\s+(?:one|block|cube|box|piece)\s+(?:that\s+)?you\s+(?:just\s+)?(?:placed|put\s+down|put|moved|"
-    r"stacked|set\s+down|set)|the\s+(?:last|previous)\s+(?:one|block|cube)|that\s+one|this\s+one|it|that|this)\b")
+    r"stacked|set\s+down|set)|the\s+(?:last|previous)\s+(?:one|block|cube)|that\s+one|this\s+one|it|that|this)\b"
+)
 #: the top of what was just built, after the first placement ("then green on top", "on top of the stack")
 _TOP_PLACE = re.compile(
     r"\b(?:on|onto|at|to|atop)\s+(?:the\s+)?(?:very\s+)?"
-    r"(?P<pron>top(?:\s+of\s+(?:the\s+)?(?:stack|tower|pile|them|those|everything))?)\b(?!\s+of\b)")
+    r"(?P<pron>top(?:\s+of\s+(?:the\s+)?(?:stack|tower|pile|them|those|everything))?)\b(?!\s+of\b)"
+)
 _PRONOUN_WORDS = {"it", "that", "this", "them", "(not said)", ""}
-_ORDER_UP = (("from", "the", "bottom", "up"), ("from", "the", "ground", "up"), ("bottom", "to", "top"),
-             ("bottom", "up"), ("ground", "up"), ("from", "the", "bottom"), ("from", "bottom"),
-             ("lowest", "to", "highest"), ("bottom", "first"), ("base", "up"), ("from", "the", "base"))
-_ORDER_DOWN = (("from", "the", "top", "down"), ("top", "to", "bottom"), ("top", "down"), ("from", "the", "top"),
-               ("from", "top"), ("highest", "to", "lowest"), ("top", "first"))
+_ORDER_UP = (
+    ("from", "the", "bottom", "up"),
+    ("from", "the", "ground", "up"),
+    ("bottom", "to", "top"),
+    ("bottom", "up"),
+    ("ground", "up"),
+    ("from", "the", "bottom"),
+    ("from", "bottom"),
+    ("lowest", "to", "highest"),
+    ("bottom", "first"),
+    ("base", "up"),
+    ("from", "the", "base"),
+)
+_ORDER_DOWN = (
+    ("from", "the", "top", "down"),
+    ("top", "to", "bottom"),
+    ("top", "down"),
+    ("from", "the", "top"),
+    ("from", "top"),
+    ("highest", "to", "lowest"),
+    ("top", "first"),
+)
 _ALL_WORDS = {"all", "every", "four"}
 #: a list of a tower's blocks in the order of building: "red, then green, then blue", "first red, ..."
-_LISTED_IN_ORDER = frozenset({"then", "next", "after", "afterwards", "followed", "first", "finally", "lastly",
-                              "last", "second", "third", "fourth"})
+_LISTED_IN_ORDER = frozenset(
+    {
+        "then",
+        "next",
+        "after",
+        "afterwards",
+        "followed",
+        "first",
+        "finally",
+        "lastly",
+        "last",
+        "second",
+        "third",
+        "fourth",
+    }
+)
 #: filler words that may say where or which, not allowed around a tower of all four
-_PLACE_FILLER = frozenset({"right", "there", "here", "where", "down", "over", "hand", "gripper", "claw", "fingers",
-                           "before", "after", "which", "who", "whose", "what", "whats", "how", "why", "when"})
+_PLACE_FILLER = frozenset(
+    {
+        "right",
+        "there",
+        "here",
+        "where",
+        "down",
+        "over",
+        "hand",
+        "gripper",
+        "claw",
+        "fingers",
+        "before",
+        "after",
+        "which",
+        "who",
+        "whose",
+        "what",
+        "whats",
+        "how",
+        "why",
+        "when",
+    }
+)
 #: what negates or restricts a request, as typed ("don't stack the blocks", "all except red")
 _NEG_SAID = frozenset(_NEG | {c for c, full in _CONTRACTIONS.items() if "not" in full.split()})
 #: the only words a tower of all four said without its whole order may hold besides the colours
 #: and the words of a place in the tower: anything else ("on the left", "the small ones",
 #: "in a row") restricts or changes the request, which the conventional order would drop
-_ALL_FOUR_WORDS = frozenset({
-    "stack", "pile", "up", "the", "all", "four", "every", "block", "blocks", "cube", "cubes", "box", "boxes",
-    "into", "in", "a", "one", "single", "tower", "please", "can", "could", "would", "will", "you", "of", "them",
-    "together", "on", "top", "each", "other", "now", "just", "i", "want", "like", "to", "make", "build", "with",
-    "at", "and", "then", "it", "goes", "go", "should", "be", "let", "lets", "us", "kindly", "thanks", "thank",
-    "for", "me", "that", "is", "as", "put", "place", "set", "tall", "high", "piece", "pieces", "cubes", "bricks",
-    "brick", "ones", "boxs", "ahead", "ok", "okay", "robot", "hey", "alright", "id", "blue", "red", "green",
-    "yellow"})
+_ALL_FOUR_WORDS = frozenset(
+    {
+        "stack",
+        "pile",
+        "up",
+        "the",
+        "all",
+        "four",
+        "every",
+        "block",
+        "blocks",
+        "cube",
+        "cubes",
+        "box",
+        "boxes",
+        "into",
+        "in",
+        "a",
+        "one",
+        "single",
+        "tower",
+        "please",
+        "can",
+        "could",
+        "would",
+        "will",
+        "you",
+        "of",
+        "them",
+        "together",
+        "on",
+        "top",
+        "each",
+        "other",
+        "now",
+        "just",
+        "i",
+        "want",
+        "like",
+        "to",
+        "make",
+        "build",
+        "with",
+        "at",
+        "and",
+        "then",
+        "it",
+        "goes",
+        "go",
+        "should",
+        "be",
+        "let",
+        "lets",
+        "us",
+        "kindly",
+        "thanks",
+        "thank",
+        "for",
+        "me",
+        "that",
+        "is",
+        "as",
+        "put",
+        "place",
+        "set",
+        "tall",
+        "high",
+        "piece",
+        "pieces",
+        "cubes",
+        "bricks",
+        "brick",
+        "ones",
+        "boxs",
+        "ahead",
+        "ok",
+        "okay",
+        "robot",
+        "hey",
+        "alright",
+        "id",
+        "blue",
+        "red",
+        "green",
+        "yellow",
+    }
+)
 _BLOCK_NOUNS = ("blocks", "cubes", "boxes")  #: "stack the blocks": all of them
 #: a reference to the block placed just before, for reading a clause on its own
 _PREVIOUS = Reference(text="(the block placed before)", previous=True)
@@ -1332,8 +2665,15 @@ class _SeqTok:
 def _seq_norm(word: str) -> str:
     """``word`` as the structure of a sequence reads it: a word of ``_SEQ_WORDS`` it is a
     typo of (the same limits as :func:`_correct`), else the lexicon's correction."""
-    if word in COLOURS or word in _SEQ_WORDS or word in LEXICON or not word.isalpha() or len(word) <= 2 or \
-            _COLOUR_SUFFIX.match(word) or colour_name_rgb(word) is not None:
+    if (
+        word in COLOURS
+        or word in _SEQ_WORDS
+        or word in LEXICON
+        or not word.isalpha()
+        or len(word) <= 2
+        or _COLOUR_SUFFIX.match(word)
+        or colour_name_rgb(word) is not None
+    ):
         return word
     limit = 1 if len(word) <= 6 else 2
     best: tuple[int, str] | None = None
@@ -1373,7 +2713,7 @@ def _said(toks: list[_SeqTok]) -> str:
 
 def _has(words: list[str], phrase: tuple[str, ...]) -> bool:
     n = len(phrase)
-    return any(tuple(words[i:i + n]) == phrase for i in range(len(words) - n + 1))
+    return any(tuple(words[i : i + n]) == phrase for i in range(len(words) - n + 1))
 
 
 @dataclass
@@ -1412,14 +2752,14 @@ def _split_connectors(toks: list[_SeqTok]) -> list[_Part]:
             i += 1
             continue
         if not t.punct:
-            words = [x.norm for x in toks[i:i + 4]]
-            hit = next((c for c in _SEQ_CONNECTORS if tuple(words[:len(c)]) == c), None)
+            words = [x.norm for x in toks[i : i + 4]]
+            hit = next((c for c in _SEQ_CONNECTORS if tuple(words[: len(c)]) == c), None)
             if hit == ("next",):
                 before = toks[i - 1] if i > 0 else None
                 after = toks[i + 1].norm if i + 1 < len(toks) else ""
                 if not (before is None or before.punct or before.norm == "and") or after == "to":
                     hit = None
-            earlier = next((c for c in _SEQ_CONNECTORS_EARLIER if tuple(words[:len(c)]) == c), None)
+            earlier = next((c for c in _SEQ_CONNECTORS_EARLIER if tuple(words[: len(c)]) == c), None)
             if earlier is not None and (hit is None or len(earlier) > len(hit)):
                 parts.append(_Part([], "earlier"))
                 i += len(earlier)
@@ -1476,18 +2816,26 @@ def _is_pronoun(m: "re.Match[str]", text: str) -> bool:
     determiner ("on that green cube", "on this block")."""
     if m.group("pron") not in ("that", "this", "that one", "this one"):
         return True
-    after = text[m.end("pron"):].split()
+    after = text[m.end("pron") :].split()
     nxt = after[0] if after else ""
     if m.group("pron") in ("that one", "this one"):  # "that one's top" is rare; "that one block" is not a pronoun
         return nxt not in _NOUNS
-    return not (nxt in COLOURS or nxt in _NOUNS or nxt in _PLURAL_NOUNS or nxt in _PROPERTY or nxt in _SIZE_SHAPE
-                or nxt in _COLOUR_MODIFIERS or _COLOUR_SUFFIX.match(nxt) or (nxt.isalpha() and len(nxt) > 2 and
-                                                                             colour_name_rgb(nxt) is not None)
-                or nxt == "one")
+    return not (
+        nxt in COLOURS
+        or nxt in _NOUNS
+        or nxt in _PLURAL_NOUNS
+        or nxt in _PROPERTY
+        or nxt in _SIZE_SHAPE
+        or nxt in _COLOUR_MODIFIERS
+        or _COLOUR_SUFFIX.match(nxt)
+        or (nxt.isalpha() and len(nxt) > 2 and colour_name_rgb(nxt) is not None)
+        or nxt == "one"
+    )
 
 
-def _placement_part(toks: list[_SeqTok], prev: Reference | None,
-                    prev_place: Reference | None = None) -> _Placement | Parse:
+def _placement_part(
+    toks: list[_SeqTok], prev: Reference | None, prev_place: Reference | None = None
+) -> _Placement | Parse:
     """One part read as a placement (a block named and where it goes), or its parse when
     it is not one. ``prev``, ``prev_place``: the pick and the place of the placement
     before (None for the first)."""
@@ -1504,14 +2852,21 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None,
         if m is not None or top is not None:
             if m is not None:
                 pron = m.group("pron")
-                text = fixed[:m.start("pron")] + "the block" + fixed[m.end("pron"):]
+                text = fixed[: m.start("pron")] + "the block" + fixed[m.end("pron") :]
             else:
                 pron = top.group("pron")
-                text = fixed[:top.start()] + "on the block" + fixed[top.end():]
-            extra = {t.said: t.norm for t in toks if not t.punct and t.said not in LEXICON and t.norm != t.said
-                     and re.search(rf"\b{re.escape(t.norm)}\b", fixed)}
-            place_override = Reference(colour_words=prev.colour_words if prev.explicit else (), text=pron,
-                                       previous=True)
+                text = fixed[: top.start()] + "on the block" + fixed[top.end() :]
+            extra = {
+                t.said: t.norm
+                for t in toks
+                if not t.punct
+                and t.said not in LEXICON
+                and t.norm != t.said
+                and re.search(rf"\b{re.escape(t.norm)}\b", fixed)
+            }
+            place_override = Reference(
+                colour_words=prev.colour_words if prev.explicit else (), text=pron, previous=True
+            )
     p = _understand_one(text)
     if extra:
         p = replace(p, corrections={**p.corrections, **extra})
@@ -1520,8 +2875,11 @@ def _placement_part(toks: list[_SeqTok], prev: Reference | None,
     place = place_override or p.place
     if p.pick.unspecified and p.pick.text in _PRONOUN_WORDS:
         again = prev is not None and prev.explicit and p.pick.text in _PRONOUNS and not place.unspecified
-        if again and not (prev_place is not None and place.colour_words == prev_place.colour_words) and \
-                not any(t.norm in ("instead", "rather") for t in toks):
+        if (
+            again
+            and not (prev_place is not None and place.colour_words == prev_place.colour_words)
+            and not any(t.norm in ("instead", "rather") for t in toks)
+        ):
             # "put red on blue, then put it on green": the block just placed, moved again (not "move red to
             # blue, then put it on blue", one placement in two steps; not "..., then put it on green instead")
             return _Placement(p, prev, place, text)
@@ -1543,8 +2901,11 @@ def _cuts(toks: list[_SeqTok]) -> list[int]:
             out.append(k)
         elif not t.punct and t.norm.isdigit():
             out.append(k)  # "1) red on blue 2) green on red"
-        elif not t.punct and t.norm in _ORDINAL_JOINS and (
-                before is None or before.punct or before.norm in ("and", "then")):
+        elif (
+            not t.punct
+            and t.norm in _ORDINAL_JOINS
+            and (before is None or before.punct or before.norm in ("and", "then"))
+        ):
             out.append(k)
     return out
 
@@ -1552,7 +2913,7 @@ def _cuts(toks: list[_SeqTok]) -> list[int]:
 def _segments(toks: list[_SeqTok]) -> list[list[_SeqTok]]:
     """``toks`` cut at every cut point (the cut words left out), empty pieces dropped."""
     bounds = [-1, *_cuts(toks), len(toks)]
-    segs = [toks[a + 1:b] for a, b in zip(bounds, bounds[1:])]
+    segs = [toks[a + 1 : b] for a, b in zip(bounds, bounds[1:])]
     return [s for s in segs if any(not t.punct for t in s)]
 
 
@@ -1619,8 +2980,10 @@ def _merge(parses: list[Parse]) -> tuple[dict[str, str], tuple[str, ...]]:
 
 
 def _too_many(n: int, what: str) -> str:
-    return (f"{what} asks for {n} placements; the planner does at most {MAX_PLACEMENTS} in one instruction "
-            f"(a tower of all four blocks); say the first {MAX_PLACEMENTS} and the rest afterwards")
+    return (
+        f"{what} asks for {n} placements; the planner does at most {MAX_PLACEMENTS} in one instruction "
+        f"(a tower of all four blocks); say the first {MAX_PLACEMENTS} and the rest afterwards"
+    )
 
 
 _ORDER_HELP = "say the placements in the order to do them, for example 'put red on blue, then green on red'"
@@ -1641,15 +3004,17 @@ def _in_order(parts: list[_Part]) -> list[list[_SeqTok]] | str:
         pieces = pieces or [part.toks]
         if part.join == "earlier":
             if not out or moved or len(pieces) != 1 or sizes[-1] != 1:
-                return (f"the order of '{_said(part.toks)}' against the rest of the instruction is not clear; "
-                        + _ORDER_HELP)
+                return (
+                    f"the order of '{_said(part.toks)}' against the rest of the instruction is not clear; "
+                    + _ORDER_HELP
+                )
             out.insert(len(out) - 1, pieces[0])
             sizes[-1] += 1
             moved = True
             continue
         if part.join == "lead_before":
             if len(pieces) != 2 or moved:
-                return (f"the order of 'before {_said(part.toks)}' is not clear; " + _ORDER_HELP)
+                return f"the order of 'before {_said(part.toks)}' is not clear; " + _ORDER_HELP
             pieces = pieces[::-1]
             moved = True
         out += pieces
@@ -1679,13 +3044,21 @@ def _understand_sequence(text: str) -> Parse | None:
     prev_place: Reference | None = None
     for k, piece in enumerate(ordered):
         cue = next((t for t in piece if not t.punct), None)
-        if k > 0 and cue is not None and cue.norm in _RETRACT and isinstance(results[-1], _Placement) and isinstance(
-                _placement_part([t for t in piece if t is not cue], prev), _Placement):
+        if (
+            k > 0
+            and cue is not None
+            and cue.norm in _RETRACT
+            and isinstance(results[-1], _Placement)
+            and isinstance(_placement_part([t for t in piece if t is not cue], prev), _Placement)
+        ):
             # "1) red on blue 2) oops green on red", "..., then sorry green on red": the next step, or the one
             # before taken back? (it was read as the last placement alone)
-            return Parse("unsupported", f"part {k + 1} of the instruction ('{_said(piece)}') starts with "
-                                        f"'{cue.said}': a next placement, or one taken back? nothing will move; "
-                                        f"{_ORDER_HELP}")
+            return Parse(
+                "unsupported",
+                f"part {k + 1} of the instruction ('{_said(piece)}') starts with "
+                f"'{cue.said}': a next placement, or one taken back? nothing will move; "
+                f"{_ORDER_HELP}",
+            )
         got = _placement_part(piece, prev, prev_place)
         pieces.append(piece)
         results.append(got)
@@ -1700,20 +3073,39 @@ def _understand_sequence(text: str) -> Parse | None:
         if not isinstance(r, _Placement):
             kind = r.kind if r.kind in ("unsupported", "unknown", "impossible") else "unsupported"
             why = r.reason or "it does not say which block goes on which"
-            return Parse(kind, f"part {k} of the instruction ('{_said(pieces[k - 1])}') is not a placement the "
-                               f"planner can do: {why}", corrections=corrections, unknown_words=unknown)
+            return Parse(
+                kind,
+                f"part {k} of the instruction ('{_said(pieces[k - 1])}') is not a placement the planner can do: {why}",
+                corrections=corrections,
+                unknown_words=unknown,
+            )
     if len(placements) > MAX_PLACEMENTS:
-        return Parse("unsupported", _too_many(len(placements), "the instruction"), corrections=corrections,
-                     unknown_words=unknown)
+        return Parse(
+            "unsupported", _too_many(len(placements), "the instruction"), corrections=corrections, unknown_words=unknown
+        )
     for k, r in enumerate(placements, 1):
         if r.parse.kind == "ambiguous":  # e.g. two blocks named for one role: the clause's own reason
-            return Parse("ambiguous", f"placement {k} ('{r.text}'): {r.parse.reason}", pick=placements[0].pick,
-                         place=placements[0].place, then=tuple((x.pick, x.place) for x in placements[1:]),
-                         corrections=corrections, unknown_words=unknown, model_readable=False)
+            return Parse(
+                "ambiguous",
+                f"placement {k} ('{r.text}'): {r.parse.reason}",
+                pick=placements[0].pick,
+                place=placements[0].place,
+                then=tuple((x.pick, x.place) for x in placements[1:]),
+                corrections=corrections,
+                unknown_words=unknown,
+                model_readable=False,
+            )
     readable = all(r.parse.model_readable for r in placements)
-    return Parse("stack", "", pick=placements[0].pick, place=placements[0].place,
-                 then=tuple((r.pick, r.place) for r in placements[1:]), corrections=corrections,
-                 unknown_words=unknown, model_readable=readable)
+    return Parse(
+        "stack",
+        "",
+        pick=placements[0].pick,
+        place=placements[0].place,
+        then=tuple((r.pick, r.place) for r in placements[1:]),
+        corrections=corrections,
+        unknown_words=unknown,
+        model_readable=readable,
+    )
 
 
 def _on_pairs(text: str) -> list[str]:
@@ -1730,7 +3122,7 @@ def _on_pairs(text: str) -> list[str]:
     for m in ments:
         named = bool(m.colours or m.props) and not m.plural and not m.joined_and
         if m.rel == "on" and not m.negated and (named or m.pronoun) and pick is not None:
-            taken_back = out and any(t.word in _RETRACT for t in toks[last_end:pick.start])
+            taken_back = out and any(t.word in _RETRACT for t in toks[last_end : pick.start])
             if taken_back:
                 out.pop()
             out.append(f"{pick.text} on {m.text}")
@@ -1752,7 +3144,8 @@ def _said_clauses(text: str) -> list[str]:
             if _retracts(seg) and out:
                 out.pop()
             if isinstance(_placement_part(seg, _PREVIOUS), _Placement) or (
-                    _offers_choice(seg) and isinstance(_placement_part(seg[1:], _PREVIOUS), _Placement)):
+                _offers_choice(seg) and isinstance(_placement_part(seg[1:], _PREVIOUS), _Placement)
+            ):
                 out.append(_said(seg))
     return out
 
@@ -1763,7 +3156,7 @@ def _order_said(words: list[str], phrases: tuple[tuple[str, ...], ...]) -> bool:
     for ph in phrases:
         n = len(ph)
         for i in range(len(words) - n + 1):
-            if tuple(words[i:i + n]) == ph and (i + n >= len(words) or words[i + n] != "of"):
+            if tuple(words[i : i + n]) == ph and (i + n >= len(words) or words[i + n] != "of"):
                 return True
     return False
 
@@ -1774,8 +3167,8 @@ def _blanked(words: list[str], phrases: tuple[tuple[str, ...], ...]) -> list[str
     for ph in sorted(phrases, key=len, reverse=True):
         n = len(ph)
         for i in range(len(out) - n + 1):
-            if tuple(out[i:i + n]) == ph:
-                out[i:i + n] = [""] * n
+            if tuple(out[i : i + n]) == ph:
+                out[i : i + n] = [""] * n
     return out
 
 
@@ -1786,8 +3179,14 @@ def _tower_tag(words: list[str]) -> str:
     the summit, last."""
     if _TOWER_BOTTOM & set(words) and not _has(words, ("bottom", "up")):
         return "bottom"
-    if _has(words, ("top", "of", "it")) or _has(words, ("top", "of", "that")) or _has(words, ("on", "it")) or \
-            _has(words, ("above", "it")) or _has(words, ("on", "that")) or _has(words, ("over", "it")):
+    if (
+        _has(words, ("top", "of", "it"))
+        or _has(words, ("top", "of", "that"))
+        or _has(words, ("on", "it"))
+        or _has(words, ("above", "it"))
+        or _has(words, ("on", "that"))
+        or _has(words, ("over", "it"))
+    ):
         return "on"
     if _TOWER_TOP & set(words):
         return "top"
@@ -1814,8 +3213,10 @@ def _partial_tower(items: list[tuple[Reference, str]]) -> tuple[list[str], str] 
     rest = [c for c in COLOURS if c not in colour.values()]
     bottom = colour["bottom"] if "bottom" in colour else rest.pop(0)
     order = [bottom, *rest] + ([colour["top"]] if "top" in colour else [])
-    said_of = "".join(f" with {colour[t]} at the {t}" if i == 0 else f" and {colour[t]} at the {t}"
-                      for i, t in enumerate(t for t in ("bottom", "top") if t in colour))
+    said_of = "".join(
+        f" with {colour[t]} at the {t}" if i == 0 else f" and {colour[t]} at the {t}"
+        for i, t in enumerate(t for t in ("bottom", "top") if t in colour)
+    )
     return order, said_of
 
 
@@ -1838,8 +3239,14 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
     the_blocks = stack_verb and not (up or down) and any(_has(words, ("the", b)) for b in _BLOCK_NOUNS)
     noun = any(_has(words, (a, b)) for a in ("a", "one", "tall", "single") for b in ("stack", "pile"))
     bare_all = stack_verb and (all_of or the_blocks) and not any(w in COLOURS for w in words)  # "stack all four"
-    if not ("tower" in words or up or down or (noun and _has(words, ("at", "the", "bottom"))) or
-            (stack_verb and (all_of or the_blocks) and (_TOWER_BOTTOM | _TOWER_TOP) & set(words)) or bare_all):
+    if not (
+        "tower" in words
+        or up
+        or down
+        or (noun and _has(words, ("at", "the", "bottom")))
+        or (stack_verb and (all_of or the_blocks) and (_TOWER_BOTTOM | _TOWER_TOP) & set(words))
+        or bare_all
+    ):
         return None
     toks, corrections, unknown, _ = _tokens(text)
     # the structure words are the sequence lexicon's ("four" is not a typo of "for")
@@ -1860,50 +3267,76 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         return None  # "... on the red block": placements said one by one
     said = " ".join(t.said for t in toks)
     if unknown:
-        return Parse("unknown", f"{_meaningless(unknown)}; describe the tower with the "
-                                "block colours, for example 'build a tower with red at the bottom, then green, then "
-                                "blue'", corrections=corrections, unknown_words=tuple(unknown))
+        return Parse(
+            "unknown",
+            f"{_meaningless(unknown)}; describe the tower with the "
+            "block colours, for example 'build a tower with red at the bottom, then green, then "
+            "blue'",
+            corrections=corrections,
+            unknown_words=tuple(unknown),
+        )
     items: list[tuple[Reference, str]] = []  # (block, tag)
     for k, m in enumerate(blocks):
         nxt = blocks[k + 1].start if k + 1 < len(blocks) else len(toks)
-        tag = _tower_tag(tag_words[m.end:nxt])
+        tag = _tower_tag(tag_words[m.end : nxt])
         if m.joined_and:  # "yellow and red": one item per colour, the tag on the last
             for j, c in enumerate(m.colours):
                 items.append((Reference(colour_words=(c,), text=c), tag if j == len(m.colours) - 1 else ""))
         else:
             ref = _ref(m, [])
-            same = next((j for j, (r, t) in enumerate(items) if ref.explicit and r.explicit and not t
-                         and r.colour_words == ref.colour_words), None)
+            same = next(
+                (
+                    j
+                    for j, (r, t) in enumerate(items)
+                    if ref.explicit and r.explicit and not t and r.colour_words == ref.colour_words
+                ),
+                None,
+            )
             if same is not None and tag in ("bottom", "top"):
                 # "a tower of green, red and blue, green at the base": the place of a block listed before
                 items[same] = (items[same][0], tag)
             else:
                 items.append((ref, tag))
     notes: tuple[str, ...] = ()
-    order_help = ("say which block goes at the bottom and the order of the rest, for example 'build a tower with "
-                  "red at the bottom, then green, then blue'")
+    order_help = (
+        "say which block goes at the bottom and the order of the rest, for example 'build a tower with "
+        "red at the bottom, then green, then blue'"
+    )
     if the_blocks and not all_of:
         all_of = len(items) <= 1 or sorted(t for _, t in items) == ["bottom", "top"]
     four = all_of and not ({"two", "three"} & set(words))  # "all three" is a tower of three
     partial = _partial_tower(items) if four and len(items) < len(COLOURS) else None
     if partial is not None:
-        extra = [w for w in words if w not in _ALL_FOUR_WORDS | _TOWER_BOTTOM | _TOWER_TOP | _NOUNS | _PLURAL_NOUNS
-                 | (_FILLER - _PLACE_FILLER)]
+        extra = [
+            w
+            for w in words
+            if w
+            not in _ALL_FOUR_WORDS | _TOWER_BOTTOM | _TOWER_TOP | _NOUNS | _PLURAL_NOUNS | (_FILLER - _PLACE_FILLER)
+        ]
         if extra:
-            return Parse("unsupported", f"'{said}' asks for a tower of all four blocks and says more than the order "
-                                        f"({_quote(list(dict.fromkeys(extra)))}), which the planner cannot do; "
-                                        f"{order_help}", corrections=corrections)
+            return Parse(
+                "unsupported",
+                f"'{said}' asks for a tower of all four blocks and says more than the order "
+                f"({_quote(list(dict.fromkeys(extra)))}), which the planner cannot do; "
+                f"{order_help}",
+                corrections=corrections,
+            )
         order, said_of = partial
         if not order:
-            return Parse("unsupported", f"'{said}' does not say the order of the tower; name the bottom block by its "
-                                        f"colour or {order_help}", corrections=corrections)
+            return Parse(
+                "unsupported",
+                f"'{said}' does not say the order of the tower; name the bottom block by its colour or {order_help}",
+                corrections=corrections,
+            )
         named = {r.colour_words[0]: r for r, _ in items}
         items = [(named.get(c, Reference(colour_words=(c,), text=c)), "") for c in order]
         rest, other = ("the rest", "other ") if said_of else ("the blocks", "")
         unsaid = [c for c in COLOURS if c not in named]
-        notes = (f"a tower of all four blocks{said_of}; the order of {rest} is not said: read in the conventional "
-                 f"order (the {other}blocks, {', '.join(unsaid)}, in the colour order {', '.join(COLOURS)}), "
-                 f"{', '.join(order)} from the bottom up",)
+        notes = (
+            f"a tower of all four blocks{said_of}; the order of {rest} is not said: read in the conventional "
+            f"order (the {other}blocks, {', '.join(unsaid)}, in the colour order {', '.join(COLOURS)}), "
+            f"{', '.join(order)} from the bottom up",
+        )
     elif len(items) < 2:
         if all_of:
             what = "the order of the blocks"
@@ -1917,28 +3350,55 @@ def _tower(text: str, stoks: list[_SeqTok], words: list[str]) -> Parse | None:
         tags = [t for _, t in items]
         if down or tags[0] == "top":
             if "on" in tags or "bottom" in tags[:-1] or "top" in tags[1:]:
-                return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
-                             corrections=corrections)
+                return Parse(
+                    "unsupported",
+                    f"the order of the tower in '{said}' is not clear; {order_help}",
+                    corrections=corrections,
+                )
             items = items[::-1]
         elif "under" in tags or "top" in tags[:-1] or "bottom" in tags[1:]:
-            return Parse("unsupported", f"the order of the tower in '{said}' is not clear; {order_help}",
-                         corrections=corrections)
+            return Parse(
+                "unsupported", f"the order of the tower in '{said}' is not clear; {order_help}", corrections=corrections
+            )
         elif not up and not any(tags) and not (_LISTED_IN_ORDER & set(words)):
             # "a tower of red and blue": the blocks, but not which goes at the bottom
-            return Parse("unsupported", f"'{said}' names the blocks of the tower but not their order; "
-                                        f"{order_help}", corrections=corrections)
+            return Parse(
+                "unsupported",
+                f"'{said}' names the blocks of the tower but not their order; {order_help}",
+                corrections=corrections,
+            )
     if len(items) > MAX_PLACEMENTS + 1:
-        return Parse("unsupported", f"'{said}' is a tower of {len(items)} blocks; there are four blocks and the planner "
-                                    f"does at most {MAX_PLACEMENTS} placements in one instruction (a tower of all "
-                                    "four)", corrections=corrections)
+        return Parse(
+            "unsupported",
+            f"'{said}' is a tower of {len(items)} blocks; there are four blocks and the planner "
+            f"does at most {MAX_PLACEMENTS} placements in one instruction (a tower of all "
+            "four)",
+            corrections=corrections,
+        )
     named = [r.colour_words[0] for r, _ in items if r.explicit]
     twice = next((c for c in named if named.count(c) > 1), None)
     if twice is not None:
-        return Parse("impossible", f"the {twice} block is named twice in the tower; a block can be in one place "
-                                   "only", corrections=corrections)
+        return Parse(
+            "impossible",
+            f"the {twice} block is named twice in the tower; a block can be in one place only",
+            corrections=corrections,
+        )
     refs = [r for r, _ in items]
-    then = tuple((refs[j + 1], Reference(colour_words=refs[j].colour_words if refs[j].explicit else (),
-                                         text=refs[j].text, previous=True)) for j in range(1, len(refs) - 1))
+    then = tuple(
+        (
+            refs[j + 1],
+            Reference(colour_words=refs[j].colour_words if refs[j].explicit else (), text=refs[j].text, previous=True),
+        )
+        for j in range(1, len(refs) - 1)
+    )
     readable = all(c in COLOURS for r in refs for c in r.colour_words) and not unknown
-    return Parse("stack", "", pick=refs[1], place=refs[0], then=then, corrections=corrections,
-                 model_readable=readable, notes=notes)
+    return Parse(
+        "stack",
+        "",
+        pick=refs[1],
+        place=refs[0],
+        then=then,
+        corrections=corrections,
+        model_readable=readable,
+        notes=notes,
+    )

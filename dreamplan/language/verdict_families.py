@@ -49,8 +49,15 @@ import numpy as np
 from dreamplan.language.generator import SceneFacts, Sentence
 from dreamplan.tasks import COLOURS, Goal
 
-__all__ = ["VERDICT_FAMILIES", "SEQUENCE_FAMILIES", "ALL_VERDICT_FAMILIES", "VerdictCase", "verdict_command",
-           "sequence_command", "synonym_names"]
+__all__ = [
+    "VERDICT_FAMILIES",
+    "SEQUENCE_FAMILIES",
+    "ALL_VERDICT_FAMILIES",
+    "VerdictCase",
+    "verdict_command",
+    "sequence_command",
+    "synonym_names",
+]
 
 VERDICT_FAMILIES = ("correction", "synonym", "ambiguous", "impossible", "unsupported", "unknown")
 SEQUENCE_FAMILIES = ("sequence", "sequence_impossible")  #: tasks of several placements
@@ -82,32 +89,82 @@ class VerdictCase:
         def pairs(r):
             return [list(x) for x in r] if self.sequence else list(r)
 
-        return {**self.sentence.as_dict(), "expected": self.expected, "readings": [pairs(r) for r in self.readings],
-                "truth": None if self.truth is None else pairs(self.truth), "sequence": self.sequence}
+        return {
+            **self.sentence.as_dict(),
+            "expected": self.expected,
+            "readings": [pairs(r) for r in self.readings],
+            "truth": None if self.truth is None else pairs(self.truth),
+            "sequence": self.sequence,
+        }
 
 
-_CORRECTION = ("put {A} on {C}, no, on {B}", "put {A} on {B}, not on {C}", "don't put {A} on {C}, put it on {B}",
-               "stack the {A} block on the {B} block, not the {C} one", "not on {C}, on {B}: put {A} there")
-_CORRECTION_HELD = ("put {A} on {C} -- sorry, I mean on {B}", "place {A} onto {B} and not onto {C}",
-                    "put the {A} one on the {C} one... actually on the {B} one")
-_SYNONYM = ("put the {a} block on the {b} block", "stack the {a} cube on the {b} one", "{a} on {b}",
-            "place the {a} one on top of the {b} block")
+_CORRECTION = (
+    "put {A} on {C}, no, on {B}",
+    "put {A} on {B}, not on {C}",
+    "don't put {A} on {C}, put it on {B}",
+    "stack the {A} block on the {B} block, not the {C} one",
+    "not on {C}, on {B}: put {A} there",
+)
+_CORRECTION_HELD = (
+    "put {A} on {C} -- sorry, I mean on {B}",
+    "place {A} onto {B} and not onto {C}",
+    "put the {A} one on the {C} one... actually on the {B} one",
+)
+_SYNONYM = (
+    "put the {a} block on the {b} block",
+    "stack the {a} cube on the {b} one",
+    "{a} on {b}",
+    "place the {a} one on top of the {b} block",
+)
 _SYNONYM_HELD = ("could you set the {a} cube atop the {b} one", "move the {a} box onto the {b} box please")
-_AMBIGUOUS = ("put the block on {B}", "stack {A} on another block", "put it on {B}", "{A} {B}",
-              "put {A} or {C} on {B}", "put a cube on the {B} one")
+_AMBIGUOUS = (
+    "put the block on {B}",
+    "stack {A} on another block",
+    "put it on {B}",
+    "{A} {B}",
+    "put {A} or {C} on {B}",
+    "put a cube on the {B} one",
+)
 _AMBIGUOUS_HELD = ("place something on top of {B}", "move {A} onto some other cube", "stack one block on another")
-_IMPOSSIBLE = ("put {A} on {A}", "put the {A} block on top of itself", "put the {X} block on {B}",
-               "put the biggest block on {B}", "stack {A} onto the {X} one")
-_IMPOSSIBLE_HELD = ("place the smallest cube on {B}", "put the round one on the {A} block",
-                    "stack the {A} cube on the {A} cube")
-_UNSUPPORTED = ("move {A} to the left", "put {A} next to {B}", "pick up {A}", "push {A} forward",
-                "what colour is the leftmost block?", "hello robot", "don't move anything", "put {A} under {B}",
-                "throw the {A} block", "stack all the blocks in a row",
-                "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}", "rotate {A}",
-                "bring me the {A} block", "is {A} on {B}?", "thank you")
-_UNSUPPORTED_HELD = ("slide {A} towards {B}", "could you tell me where {A} is?", "put {A} behind {B}",
-                     "grab {A} and hold it", "move {A} a bit closer to me", "good morning!",
-                     "never put {A} on {B}", "put {A} beside the {B} cube")
+_IMPOSSIBLE = (
+    "put {A} on {A}",
+    "put the {A} block on top of itself",
+    "put the {X} block on {B}",
+    "put the biggest block on {B}",
+    "stack {A} onto the {X} one",
+)
+_IMPOSSIBLE_HELD = (
+    "place the smallest cube on {B}",
+    "put the round one on the {A} block",
+    "stack the {A} cube on the {A} cube",
+)
+_UNSUPPORTED = (
+    "move {A} to the left",
+    "put {A} next to {B}",
+    "pick up {A}",
+    "push {A} forward",
+    "what colour is the leftmost block?",
+    "hello robot",
+    "don't move anything",
+    "put {A} under {B}",
+    "throw the {A} block",
+    "stack all the blocks in a row",
+    "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}",
+    "rotate {A}",
+    "bring me the {A} block",
+    "is {A} on {B}?",
+    "thank you",
+)
+_UNSUPPORTED_HELD = (
+    "slide {A} towards {B}",
+    "could you tell me where {A} is?",
+    "put {A} behind {B}",
+    "grab {A} and hold it",
+    "move {A} a bit closer to me",
+    "good morning!",
+    "never put {A} on {B}",
+    "put {A} beside the {B} cube",
+)
 _UNKNOWN = ("put {A} on the {N} block", "{N} {A} onto {B}", "put the {N} on {B}", "put the {N} {A} block on {B}")
 _UNKNOWN_HELD = ("stack {A} {N} {B}", "place the {A} cube {N} the {B} cube")
 _NOT_HERE = ("purple", "black", "white", "pink", "brown", "orange", "grey")
@@ -121,7 +178,8 @@ def _nonce(rng: np.random.Generator) -> str:
 
     while True:
         w = "".join(str(rng.choice(_SYLLABLES)) + str(rng.choice(_VOWELS)) for _ in range(2)) + str(
-            rng.choice(("x", "g", "p", "nk", "z", "t")))
+            rng.choice(("x", "g", "p", "nk", "z", "t"))
+        )
         if w not in LEXICON and _correct(w) is None and colour_name_rgb(w) is None:
             return w
 
@@ -134,7 +192,11 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     as a block colour ("darkred") are written as two words ("dark red")."""
     from dreamplan.perception.blocks import HUES
     from dreamplan.language.lexicon import (
-        GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, _css_names,
+        GROUND_MARGIN_DEG,
+        GROUND_MAX_HUE_DEG,
+        MIN_NAMED_SATURATION,
+        MIN_NAMED_VALUE,
+        _css_names,
     )
 
     out: dict[str, list[str]] = {c: [] for c in COLOURS}
@@ -144,13 +206,14 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
         h, s, v = colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))
         if s < MIN_NAMED_SATURATION or v < MIN_NAMED_VALUE:
             continue
-        gaps = sorted((min(abs(360 * h - 360 * hue) % 360, 360 - abs(360 * h - 360 * hue) % 360), c)
-                      for c, hue in HUES.items())
+        gaps = sorted(
+            (min(abs(360 * h - 360 * hue) % 360, 360 - abs(360 * h - 360 * hue) % 360), c) for c, hue in HUES.items()
+        )
         if gaps[0][0] <= GROUND_MAX_HUE_DEG - 5 and gaps[1][0] - gaps[0][0] >= GROUND_MARGIN_DEG + 5:
             # as a person writes it: "sky blue", "forest green"
             for c in COLOURS:
                 if name.endswith(c) and len(name) > len(c):
-                    name = name[:-len(c)] + " " + c
+                    name = name[: -len(c)] + " " + c
             out[gaps[0][1]].append(name)
     return {c: (tuple(n[0::2]), tuple(n[1::2])) for c, n in out.items()}
 
@@ -224,20 +287,35 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
 
 
 # -- sequences ------------------------------------------------------------------------------
-_SEQ_IMPOSSIBLE = ("put {A} on {B}, then put {B} on {A}", "stack {A} on {C} and {B} on {C}",
-                   "build a tower with {A} at the bottom, then {B}, then {A}", "put {A} on {B}, then {C} on {B}",
-                   "put {A} on {B}, and then put {B} on top of it")
-_SEQ_IMPOSSIBLE_HELD = ("place {A} onto {B}, followed by {B} onto {A}",
-                        "put {A} on {C}. once that's done, put {B} on {C}",
-                        "pile {A} on {B}, afterwards pile {C} on {B}",
-                        "build a tower from the ground up: {A}, {B} and {A}")
+_SEQ_IMPOSSIBLE = (
+    "put {A} on {B}, then put {B} on {A}",
+    "stack {A} on {C} and {B} on {C}",
+    "build a tower with {A} at the bottom, then {B}, then {A}",
+    "put {A} on {B}, then {C} on {B}",
+    "put {A} on {B}, and then put {B} on top of it",
+)
+_SEQ_IMPOSSIBLE_HELD = (
+    "place {A} onto {B}, followed by {B} onto {A}",
+    "put {A} on {C}. once that's done, put {B} on {C}",
+    "pile {A} on {B}, afterwards pile {C} on {B}",
+    "build a tower from the ground up: {A}, {B} and {A}",
+)
 #: a placement the start arrangement forbids: {X} has a block on it ({Y} free, {Z} another block)
-_SEQ_IMPOSSIBLE_SCENE = ("put {X} on {Y}, then put {Z} on {X}", "stack the {X} block on the {Y} block and then {Z} on it")
+_SEQ_IMPOSSIBLE_SCENE = (
+    "put {X} on {Y}, then put {Z} on {X}",
+    "stack the {X} block on the {Y} block and then {Z} on it",
+)
 _SEQ_IMPOSSIBLE_SCENE_HELD = ("pile {X} on {Y}, followed by {Z} on {X}",)
 
 
-def sequence_command(family: str, rng: np.random.Generator, *, below: dict[str, str | None] | None = None,
-                     facts: "SceneFacts | None" = None, allow_held_out: bool = False) -> VerdictCase:
+def sequence_command(
+    family: str,
+    rng: np.random.Generator,
+    *,
+    below: dict[str, str | None] | None = None,
+    facts: "SceneFacts | None" = None,
+    allow_held_out: bool = False,
+) -> VerdictCase:
     """One command of sequence ``family`` (``SEQUENCE_FAMILIES``) for a scene whose
     blocks start in the arrangement ``below`` ({block: block it stands on, or None};
     default every block on the table); ``facts``: what a person sees (references by
@@ -281,11 +359,17 @@ def sequence_command(family: str, rng: np.random.Generator, *, below: dict[str, 
         y = free[int(rng.integers(len(free)))] if free else top[x]
         z = [c for c in COLOURS if c not in (x, y)][int(rng.integers(2))]
         text = choose(_SEQ_IMPOSSIBLE_SCENE, _SEQ_IMPOSSIBLE_SCENE_HELD, "sequence_impossible_scene").format(
-            X=x, Y=y, Z=z)
+            X=x, Y=y, Z=z
+        )
     else:
         a, b, c = (COLOURS[int(i)] for i in rng.permutation(len(COLOURS))[:3])
         text = choose(_SEQ_IMPOSSIBLE, _SEQ_IMPOSSIBLE_HELD, "sequence_impossible").format(A=a, B=b, C=c)
     if rng.uniform() < 0.3:
         text = text[0].upper() + text[1:]
-    return VerdictCase(Sentence(text, "verdict-sequence_impossible", tuple(rules), held_out=held), "impossible",
-                       (), None, sequence=True)
+    return VerdictCase(
+        Sentence(text, "verdict-sequence_impossible", tuple(rules), held_out=held),
+        "impossible",
+        (),
+        None,
+        sequence=True,
+    )

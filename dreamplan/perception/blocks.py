@@ -27,8 +27,17 @@ import numpy as np
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["BlockSighting", "HUES", "MIN_PIXELS", "ABOVE_TABLE_M", "TOP_BAND_M", "colour_masks", "face_centre",
-           "locate_blocks", "hue_saturation_value"]
+__all__ = [
+    "BlockSighting",
+    "HUES",
+    "MIN_PIXELS",
+    "ABOVE_TABLE_M",
+    "TOP_BAND_M",
+    "colour_masks",
+    "face_centre",
+    "locate_blocks",
+    "hue_saturation_value",
+]
 
 #: hue of each block colour, as a fraction of the colour circle (0 red, 1/3 green, 2/3 blue)
 HUES: dict[str, float] = {"red": 0.0, "yellow": 54 / 360, "green": 128 / 360, "blue": 226 / 360}
@@ -104,8 +113,13 @@ def face_centre(face: np.ndarray, eye: np.ndarray) -> np.ndarray:
     return (face[:, :2] * w[:, None]).sum(0) / w.sum()
 
 
-def locate_blocks(obs: Observation, camera: CameraModel, *, points: np.ndarray | None = None,
-                  masks: dict[str, np.ndarray] | None = None) -> dict[str, BlockSighting | None]:
+def locate_blocks(
+    obs: Observation,
+    camera: CameraModel,
+    *,
+    points: np.ndarray | None = None,
+    masks: dict[str, np.ndarray] | None = None,
+) -> dict[str, BlockSighting | None]:
     """Every block colour's sighting in ``obs``, or None when the camera does not see it.
     ``points`` ((H, W, 3) [m], ``camera.backproject(obs.depth)``) and ``masks`` (its
     :func:`colour_masks` above the table): given where a caller has them already."""
@@ -122,6 +136,10 @@ def locate_blocks(obs: Observation, camera: CameraModel, *, points: np.ndarray |
         top = float(pts[:, 2].max())
         face = pts[pts[:, 2] > top - TOP_BAND_M]
         rows, cols = np.nonzero(mask)
-        out[colour] = BlockSighting(np.array([*face_centre(face, camera.position), top - BLOCK_SIZE / 2]),
-                                    np.array([cols.mean() + 0.5, rows.mean() + 0.5]), n, top)
+        out[colour] = BlockSighting(
+            np.array([*face_centre(face, camera.position), top - BLOCK_SIZE / 2]),
+            np.array([cols.mean() + 0.5, rows.mean() + 0.5]),
+            n,
+            top,
+        )
     return out

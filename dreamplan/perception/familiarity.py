@@ -43,8 +43,14 @@ from typing import Any
 
 import numpy as np
 
-from dreamplan.perception.blocks import (ABOVE_TABLE_M, MIN_SATURATION_ABOVE, MIN_VALUE, colour_masks,
-                                         hue_saturation_value, locate_blocks)
+from dreamplan.perception.blocks import (
+    ABOVE_TABLE_M,
+    MIN_SATURATION_ABOVE,
+    MIN_VALUE,
+    colour_masks,
+    hue_saturation_value,
+    locate_blocks,
+)
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.look import BLOCK_RGBA, ENVELOPE, camera_angles_of, hsv
 from dreamplan.sim.scene import CAMERA_POS, WORKSPACE_X, WORKSPACE_Y, camera_pose
@@ -116,10 +122,15 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
             continue
         unclipped = masks[c] & (v < CLIPPED_VALUE)
         dh = ((h[unclipped] - hsv(BLOCK_RGBA[c])[0] / 360.0 + 0.5) % 1.0 - 0.5) * 360.0
-        blocks[c] = {"position": [round(float(x), 4) for x in seen.position], "top_z": round(seen.top_z, 4),
-                     "pixels": seen.pixels, "centroid": [round(float(x) / size, 4) for x in seen.pixel],
-                     "hue_deg": round(float(np.median(dh)), 2) if dh.size else None,
-                     "pieces": _pieces(masks[c], points), **_spans(points[masks[c]])}
+        blocks[c] = {
+            "position": [round(float(x), 4) for x in seen.position],
+            "top_z": round(seen.top_z, 4),
+            "pixels": seen.pixels,
+            "centroid": [round(float(x) / size, 4) for x in seen.pixel],
+            "hue_deg": round(float(np.median(dh)), 2) if dh.size else None,
+            "pieces": _pieces(masks[c], points),
+            **_spans(points[masks[c]]),
+        }
     return {
         "camera_offset_m": [round(float(x), 4) for x in offset],
         "camera_angles_deg": [round(float(a), 2) for a in angles],
@@ -146,8 +157,9 @@ def _dilated(mask: np.ndarray, px: int) -> np.ndarray:
     return out
 
 
-def _stray_things(rgb: np.ndarray, points: np.ndarray, masks: dict[str, np.ndarray],
-                  hsv_: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[dict[str, Any]]:
+def _stray_things(
+    rgb: np.ndarray, points: np.ndarray, masks: dict[str, np.ndarray], hsv_: tuple[np.ndarray, np.ndarray, np.ndarray]
+) -> list[dict[str, Any]]:
     """Coloured things standing out of the table that are no block: saturated pixels
     (as block pixels must be) of none of the blocks' colours, 2 px or more from every
     block pixel, between ``stray_low_m`` and ``stray_high_m``; one entry per thing
@@ -155,8 +167,13 @@ def _stray_things(rgb: np.ndarray, points: np.ndarray, masks: dict[str, np.ndarr
     _, s, v = hsv_
     z = points[..., 2]
     blocks = _dilated(np.any(np.stack(list(masks.values())), 0), 2)
-    mask = (z > LIMITS["stray_low_m"]) & (z < LIMITS["stray_high_m"]) & (s > MIN_SATURATION_ABOVE) \
-        & (v > MIN_VALUE) & ~blocks
+    mask = (
+        (z > LIMITS["stray_low_m"])
+        & (z < LIMITS["stray_high_m"])
+        & (s > MIN_SATURATION_ABOVE)
+        & (v > MIN_VALUE)
+        & ~blocks
+    )
     if mask.sum() < LIMITS["blob_min_pixels"]:
         return []
     out = []
@@ -244,30 +261,42 @@ def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str
     off = np.asarray(f["camera_offset_m"])
     if np.abs(off).max() > L["camera_offset_m"]:
         axis = "xyz"[int(np.abs(off).argmax())]
-        out.append(f"the camera is {100 * float(np.abs(off).max()):.1f} cm from its usual place along {axis} "
-                   f"(training moved it at most {100 * ENVELOPE['camera_offset_m'][1]:.0f} cm per axis)")
+        out.append(
+            f"the camera is {100 * float(np.abs(off).max()):.1f} cm from its usual place along {axis} "
+            f"(training moved it at most {100 * ENVELOPE['camera_offset_m'][1]:.0f} cm per axis)"
+        )
     ang = np.asarray(f["camera_angles_deg"])
     if np.abs(ang).max() > L["camera_angle_deg"]:
         name = ("yaw", "pitch", "roll")[int(np.abs(ang).argmax())]
-        out.append(f"the camera is turned {float(np.abs(ang).max()):.1f} degrees in {name} from its usual "
-                   f"direction (training turned it at most {ENVELOPE['camera_angle_deg'][1]:.0f} degrees)")
+        out.append(
+            f"the camera is turned {float(np.abs(ang).max()):.1f} degrees in {name} from its usual "
+            f"direction (training turned it at most {ENVELOPE['camera_angle_deg'][1]:.0f} degrees)"
+        )
     lo, hi = ENVELOPE["camera_fovy_deg"]
     if not L["fovy_low_deg"] <= f["fovy_deg"] <= L["fovy_high_deg"]:
         out.append(f"the camera's field of view is {f['fovy_deg']:.1f} degrees (training: {lo:.0f}-{hi:.0f})")
     if f["table_plane_share"] < L["table_plane_share"]:
-        out.append(f"only {100 * f['table_plane_share']:.0f} % of the image lies on the table top where the "
-                   "camera's calibration puts it: the camera points elsewhere or its calibration is wrong")
+        out.append(
+            f"only {100 * f['table_plane_share']:.0f} % of the image lies on the table top where the "
+            "camera's calibration puts it: the camera points elsewhere or its calibration is wrong"
+        )
     if f["table_value"] is not None:
         if f["table_value"] < L["table_value_min"]:
-            out.append(f"the table looks very dark (brightness {f['table_value']:.2f}, below "
-                       f"{L['table_value_min']:.2f}: darker than any training table)")
+            out.append(
+                f"the table looks very dark (brightness {f['table_value']:.2f}, below "
+                f"{L['table_value_min']:.2f}: darker than any training table)"
+            )
         if f["table_saturation"] > L["table_saturation_max"]:
-            out.append(f"the table is strongly coloured (saturation {f['table_saturation']:.2f}; training tables "
-                       f"were at most {ENVELOPE['table_saturation'][1]:.2f})")
+            out.append(
+                f"the table is strongly coloured (saturation {f['table_saturation']:.2f}; training tables "
+                f"were at most {ENVELOPE['table_saturation'][1]:.2f})"
+            )
     missing = [c for c in COLOURS if f["blocks"][c] is None]
     if missing:
-        out.append(f"the camera does not see the {' and '.join(missing)} block{'s' if len(missing) > 1 else ''} "
-                   "(every training scene shows all four)")
+        out.append(
+            f"the camera does not see the {' and '.join(missing)} block{'s' if len(missing) > 1 else ''} "
+            "(every training scene shows all four)"
+        )
     for c in COLOURS:
         b = f["blocks"][c]
         if b is None:
@@ -278,41 +307,60 @@ def problems_from_features(f: dict[str, Any], *, max_level: int = 0) -> list[str
         if min(b["centroid"]) < e or max(b["centroid"]) > 1 - e:
             out.append(f"the {c} block is at the edge of the image (partly out of view)")
         elif not (WORKSPACE_X[0] - m <= x <= WORKSPACE_X[1] + m and WORKSPACE_Y[0] - m <= y <= WORKSPACE_Y[1] + m):
-            out.append(f"the {c} block at ({x:.2f}, {y:.2f}) m is outside the workspace training scenes start in "
-                       f"(x {WORKSPACE_X[0]:.2f}-{WORKSPACE_X[1]:.2f}, y {WORKSPACE_Y[0]:.2f}-{WORKSPACE_Y[1]:.2f} m)")
+            out.append(
+                f"the {c} block at ({x:.2f}, {y:.2f}) m is outside the workspace training scenes start in "
+                f"(x {WORKSPACE_X[0]:.2f}-{WORKSPACE_X[1]:.2f}, y {WORKSPACE_Y[0]:.2f}-{WORKSPACE_Y[1]:.2f} m)"
+            )
         if b["top_z"] > (1 + max_level) * BLOCK_SIZE + L["block_rest_z_m"]:
-            out.append(f"the {c} block does not rest on the table (its top is {100 * b['top_z']:.1f} cm high); "
-                       "training scenes start with every block on the table" if max_level == 0 else
-                       f"the {c} block stands higher than the top of a tower of {max_level + 1} (its top is "
-                       f"{100 * b['top_z']:.1f} cm high); training scenes start with towers of at most "
-                       f"{max_level + 1} blocks")
+            out.append(
+                f"the {c} block does not rest on the table (its top is {100 * b['top_z']:.1f} cm high); "
+                "training scenes start with every block on the table"
+                if max_level == 0
+                else f"the {c} block stands higher than the top of a tower of {max_level + 1} (its top is "
+                f"{100 * b['top_z']:.1f} cm high); training scenes start with towers of at most "
+                f"{max_level + 1} blocks"
+            )
         if b["hue_deg"] is not None and abs(b["hue_deg"]) > L["block_hue_deg"]:
             out.append(f"the {c} block's colour is {abs(b['hue_deg']):.0f} degrees of hue away from the usual {c}")
     for c in COLOURS:
         b = f["blocks"][c]
         if b is not None and b.get("pieces", 1) > 1:
-            out.append(f"the camera sees {b['pieces']} separate {c} things; every training scene has one {c} block, "
-                       f"so which one is meant, and where the {c} block is, is not clear")
-        elif b is not None and (b.get("span_m", 0.0) > L["block_span_m"] or b.get("height_m", 0.0) > L["block_height_m"]):
-            out.append(f"the {c} thing the camera sees is larger than one block ({100 * b['span_m']:.1f} cm across, "
-                       f"{100 * b['height_m']:.1f} cm tall; a block is 3.5 cm): something else of its colour touches "
-                       f"it or stands on it")
-    on_table = [c for c in COLOURS if f["blocks"][c] is not None and f["blocks"][c]["top_z"] < BLOCK_SIZE
-                + L["block_rest_z_m"]]
+            out.append(
+                f"the camera sees {b['pieces']} separate {c} things; every training scene has one {c} block, "
+                f"so which one is meant, and where the {c} block is, is not clear"
+            )
+        elif b is not None and (
+            b.get("span_m", 0.0) > L["block_span_m"] or b.get("height_m", 0.0) > L["block_height_m"]
+        ):
+            out.append(
+                f"the {c} thing the camera sees is larger than one block ({100 * b['span_m']:.1f} cm across, "
+                f"{100 * b['height_m']:.1f} cm tall; a block is 3.5 cm): something else of its colour touches "
+                f"it or stands on it"
+            )
+    on_table = [
+        c for c in COLOURS if f["blocks"][c] is not None and f["blocks"][c]["top_z"] < BLOCK_SIZE + L["block_rest_z_m"]
+    ]
     for i, a in enumerate(on_table):
-        for b in on_table[i + 1:]:
+        for b in on_table[i + 1 :]:
             d = float(np.hypot(*(np.asarray(f["blocks"][a]["position"][:2]) - f["blocks"][b]["position"][:2])))
             if d < L["block_gap_m"]:
-                out.append(f"the {a} and {b} blocks are {100 * d:.1f} cm apart (centre to centre; training scenes "
-                           f"keep at least 8.5 cm): fingers closing on one would push the other")
+                out.append(
+                    f"the {a} and {b} blocks are {100 * d:.1f} cm apart (centre to centre; training scenes "
+                    f"keep at least 8.5 cm): fingers closing on one would push the other"
+                )
     for thing in f.get("stray") or ():
         x, y, z = thing["position"]
         seen = {c: b["position"] for c, b in f["blocks"].items() if b is not None}
         near = min(seen, key=lambda c: float(np.hypot(seen[c][0] - x, seen[c][1] - y))) if seen else None
-        where = (f", {100 * float(np.hypot(seen[near][0] - x, seen[near][1] - y)):.0f} cm from the {near} block"
-                 if near else "")
-        out.append(f"the camera sees a coloured thing that is not one of the four blocks at ({x:.2f}, {y:.2f}, "
-                   f"{z:.2f}) m{where} ({thing['pixels']} pixels); every training scene holds only the blocks")
+        where = (
+            f", {100 * float(np.hypot(seen[near][0] - x, seen[near][1] - y)):.0f} cm from the {near} block"
+            if near
+            else ""
+        )
+        out.append(
+            f"the camera sees a coloured thing that is not one of the four blocks at ({x:.2f}, {y:.2f}, "
+            f"{z:.2f}) m{where} ({thing['pixels']} pixels); every training scene holds only the blocks"
+        )
     if f["gripper"] < L["gripper_open_min"]:
         out.append(f"the gripper starts {100 * f['gripper']:.0f} % open (training episodes start fully open)")
     return out

@@ -29,9 +29,20 @@ from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.scene import GRIPPER_MAX_OPENING
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, PoseGoal
 
-__all__ = ["CLOSED_FINGER_OFFSET_M", "FACE_BAND_M", "FINGER_HALF_M", "NARROW_OPENING", "STACKED_GRASP_BELOW_M",
-           "GraspChoice", "top_faces", "face_yaw", "finger_offset", "finger_clearance", "choose_grasp",
-           "stacked_grasp"]
+__all__ = [
+    "CLOSED_FINGER_OFFSET_M",
+    "FACE_BAND_M",
+    "FINGER_HALF_M",
+    "NARROW_OPENING",
+    "STACKED_GRASP_BELOW_M",
+    "GraspChoice",
+    "top_faces",
+    "face_yaw",
+    "finger_offset",
+    "finger_clearance",
+    "choose_grasp",
+    "stacked_grasp",
+]
 
 CLOSED_FINGER_OFFSET_M = 0.01  #: distance of each finger pad's centre from the grasp point, closed, along site y [m]
 FINGER_HALF_M = (0.012, 0.006)  #: half extents of a finger pad along site x and site y [m]
@@ -113,9 +124,15 @@ def finger_clearance(centre_xy: np.ndarray, yaw: float, obstacles_xy: np.ndarray
     return best
 
 
-def choose_grasp(obs: Observation, camera: CameraModel, colour: str, *, yaw_hint: float,
-                 min_clearance_m: float = 0.008,
-                 exclude: tuple[tuple[float, float], ...] = ()) -> GraspChoice | None:
+def choose_grasp(
+    obs: Observation,
+    camera: CameraModel,
+    colour: str,
+    *,
+    yaw_hint: float,
+    min_clearance_m: float = 0.008,
+    exclude: tuple[tuple[float, float], ...] = (),
+) -> GraspChoice | None:
     """The grasp of ``colour``'s block as the camera sees it, or None when it is not seen.
 
     The two candidate yaws are the block's yaw seen from its top face (``yaw_hint``
@@ -133,8 +150,7 @@ def choose_grasp(obs: Observation, camera: CameraModel, colour: str, *, yaw_hint
     face = faces.get(colour)
     if face is None:
         return None
-    centre = np.array([float(face[:, 0].mean()), float(face[:, 1].mean()),
-                       float(face[:, 2].max()) - BLOCK_SIZE / 2])
+    centre = np.array([float(face[:, 0].mean()), float(face[:, 1].mean()), float(face[:, 2].max()) - BLOCK_SIZE / 2])
     seen_yaw = face_yaw(face)
     block_yaw = yaw_hint if seen_yaw is None else seen_yaw
     azimuth = math.atan2(float(centre[1]), float(centre[0]))
@@ -142,16 +158,19 @@ def choose_grasp(obs: Observation, camera: CameraModel, colour: str, *, yaw_hint
     far = fold_yaw(near + math.pi / 2, azimuth, math.pi)
     others = [f[:, :2] for c, f in faces.items() if c != colour and c in COLOURS]
     obstacles = np.concatenate(others) if others else np.zeros((0, 2))
-    def tried(yaw: float, opening: float) -> bool:
-        return any(abs(opening - o) < 1e-6 and abs(fold_yaw(yaw, y, math.pi) - y) < math.radians(5)
-                   for y, o in exclude)
 
-    options = [GraspChoice(centre, yaw, opening, finger_clearance(centre[:2], yaw, obstacles, opening))
-               for opening in (1.0, NARROW_OPENING) for yaw in (near, far) if not tried(yaw, opening)]
+    def tried(yaw: float, opening: float) -> bool:
+        return any(abs(opening - o) < 1e-6 and abs(fold_yaw(yaw, y, math.pi) - y) < math.radians(5) for y, o in exclude)
+
+    options = [
+        GraspChoice(centre, yaw, opening, finger_clearance(centre[:2], yaw, obstacles, opening))
+        for opening in (1.0, NARROW_OPENING)
+        for yaw in (near, far)
+        if not tried(yaw, opening)
+    ]
     if not options:
         return None
-    return next((o for o in options if o.clearance_m >= min_clearance_m),
-                max(options, key=lambda o: o.clearance_m))
+    return next((o for o in options if o.clearance_m >= min_clearance_m), max(options, key=lambda o: o.clearance_m))
 
 
 def stacked_grasp(goal: PoseGoal, colour: str, obs: Observation, camera: CameraModel) -> tuple[PoseGoal, str] | None:
@@ -170,6 +189,8 @@ def stacked_grasp(goal: PoseGoal, colour: str, obs: Observation, camera: CameraM
     x, y, z = goal.position
     if z >= lowest:
         return None
-    note = (f"grasp goal raised {(lowest - z) * 100:.1f} cm to {colour}'s seen centre: {colour} stands on another "
-            "block, and fingers closed lower would hold that block too")
+    note = (
+        f"grasp goal raised {(lowest - z) * 100:.1f} cm to {colour}'s seen centre: {colour} stands on another "
+        "block, and fingers closed lower would hold that block too"
+    )
     return PoseGoal((x, y, lowest), goal.quaternion, goal.gripper), note

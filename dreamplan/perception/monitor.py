@@ -34,8 +34,21 @@ from dreamplan.perception.blocks import BlockSighting, locate_blocks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, Subgoal
 
-__all__ = ["StepCheck", "StepMonitor", "check_step", "replaces", "holds_block", "HELD_OPENING", "OPEN_OPENING", "ON_XY_M", "ON_Z_M",
-           "STANDS_UP_M", "LIFTED_Z_M", "WHOLE_VIEW_RATIO", "SIGHTING_MOVED_M"]
+__all__ = [
+    "StepCheck",
+    "StepMonitor",
+    "check_step",
+    "replaces",
+    "holds_block",
+    "HELD_OPENING",
+    "OPEN_OPENING",
+    "ON_XY_M",
+    "ON_Z_M",
+    "STANDS_UP_M",
+    "LIFTED_Z_M",
+    "WHOLE_VIEW_RATIO",
+    "SIGHTING_MOVED_M",
+]
 
 HELD_OPENING = (0.15, 0.80)  #: gripper opening (fraction of the stroke) that means "closed on a block"
 OPEN_OPENING = 0.80  #: at least this opening means "open"
@@ -134,14 +147,18 @@ class StepMonitor:
                     dxy = float(np.linalg.norm(held_now.position[:2] - target.position[:2]))
                     measured["offset_xy_m"] = round(dxy, 4)
                     if dxy > ON_XY_M:
-                        return StepCheck(False, f"{block} is carried {dxy * 100:.1f} cm away from above "
-                                                f"{subgoal.to_obj}", measured)
+                        return StepCheck(
+                            False, f"{block} is carried {dxy * 100:.1f} cm away from above {subgoal.to_obj}", measured
+                        )
             if verb == "lift":
                 seen = locate_blocks(obs, self.camera)[block]  # not seen now (hidden): not held against it
                 measured[block] = _pos(seen)
                 if seen is not None and seen.position[2] < LIFTED_Z_M:
-                    return StepCheck(False, f"{block} is still on the table after lift "
-                                            f"(its centre at {seen.position[2] * 100:.1f} cm)", measured)
+                    return StepCheck(
+                        False,
+                        f"{block} is still on the table after lift (its centre at {seen.position[2] * 100:.1f} cm)",
+                        measured,
+                    )
             return StepCheck(True, f"{block} is in the hand", measured)
         if verb == "release":
             placed, base = subgoal.with_obj, subgoal.to_obj
@@ -161,10 +178,13 @@ class StepMonitor:
             raised = a.top_z - base_top
             measured["placed_top_above_one_block_m"] = round(raised, 4)
             if not (STANDS_UP_M <= raised <= BLOCK_SIZE + ON_Z_M):
-                return StepCheck(False, f"{placed} is not standing on a block: its top is "
-                                        f"{a.top_z * 100:.1f} cm above the table"
-                                        + (f" ({base}'s top at {base_top * 100:.1f} cm)" if base_top > BLOCK_SIZE
-                                           else ""), measured)
+                return StepCheck(
+                    False,
+                    f"{placed} is not standing on a block: its top is "
+                    f"{a.top_z * 100:.1f} cm above the table"
+                    + (f" ({base}'s top at {base_top * 100:.1f} cm)" if base_top > BLOCK_SIZE else ""),
+                    measured,
+                )
             if b is not None:
                 dxy = float(np.linalg.norm(a.position[:2] - b.position[:2]))
                 measured["offset_xy_m"] = round(dxy, 4)

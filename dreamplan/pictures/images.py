@@ -8,8 +8,17 @@ import numpy as np
 
 from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
 
-__all__ = ["save_png", "contact_sheet", "depth_to_rgb", "STEPS_PER_ROW", "BLANK_GREY", "plan_rows", "grid_sheet",
-           "plan_sheet", "row_labels"]
+__all__ = [
+    "save_png",
+    "contact_sheet",
+    "depth_to_rgb",
+    "STEPS_PER_ROW",
+    "BLANK_GREY",
+    "plan_rows",
+    "grid_sheet",
+    "plan_sheet",
+    "row_labels",
+]
 
 STEPS_PER_ROW = 5  #: steps per row of a plan's contact sheet: one placement (align .. release)
 BLANK_GREY = 238  #: grey level of the empty tiles that pad a row of a contact sheet
@@ -38,8 +47,14 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
     return atomic_write_bytes(Path(path), buf.getvalue())
 
 
-def contact_sheet(images: list[np.ndarray], captions: list[str], *, scale: int = 3,
-                  columns: int | None = None, title: str | None = None) -> np.ndarray:
+def contact_sheet(
+    images: list[np.ndarray],
+    captions: list[str],
+    *,
+    scale: int = 3,
+    columns: int | None = None,
+    title: str | None = None,
+) -> np.ndarray:
     """Tile images (each (H, W, 3) uint8) left to right with a caption (at most two
     lines) under each, ``columns`` per row; an optional ``title`` above, wrapped."""
     import textwrap
@@ -105,8 +120,17 @@ def grid_sheet(rows: list[list[tuple[np.ndarray, str]]], *, scale: int = 1, titl
     return contact_sheet(images, captions, scale=scale, columns=cols, title=title)
 
 
-def plan_sheet(lead: np.ndarray, lead_caption: str, tiles: list[np.ndarray], captions: list[str], subgoals: list, *,
-               scale: int = 1, title: str | None = None, per_row: int = STEPS_PER_ROW) -> np.ndarray:
+def plan_sheet(
+    lead: np.ndarray,
+    lead_caption: str,
+    tiles: list[np.ndarray],
+    captions: list[str],
+    subgoals: list,
+    *,
+    scale: int = 1,
+    title: str | None = None,
+    per_row: int = STEPS_PER_ROW,
+) -> np.ndarray:
     """The contact sheet of a plan: the picture ``lead`` (the current observation) first,
     then one tile per step in rows of :func:`plan_rows` (one placement per row, at most
     ``per_row`` steps), so a plan of 15 steps is three rows of 1 + 5 tiles. A row after
@@ -115,8 +139,10 @@ def plan_sheet(lead: np.ndarray, lead_caption: str, tiles: list[np.ndarray], cap
     of the row before once more). ``tiles``/``captions``/``subgoals``: one per step,
     in order."""
     if not len(tiles) == len(captions) == len(subgoals):
-        raise ValueError(f"plan_sheet needs one tile, caption and subgoal per step; got {len(tiles)}, "
-                         f"{len(captions)} and {len(subgoals)}")
+        raise ValueError(
+            f"plan_sheet needs one tile, caption and subgoal per step; got {len(tiles)}, "
+            f"{len(captions)} and {len(subgoals)}"
+        )
     blank = np.full_like(np.asarray(lead, np.uint8), BLANK_GREY)
     rows: list[list[tuple[np.ndarray, str]]] = []
     layout = plan_rows(subgoals, per_row)
@@ -137,8 +163,9 @@ def row_labels(subgoals: list, rows: list[list[int]]) -> list[str]:
         said = (release.with_obj, release.to_obj) if release is not None and release.with_obj else None
         what = f":\n{said[0]} on {said[1]}" if said else ""
         again = said is not None and said == last
-        labels.append(("again" + what) if again else f"placement {placement}" + (what if new_placement else
-                                                                                  " (continued)"))
+        labels.append(
+            ("again" + what) if again else f"placement {placement}" + (what if new_placement else " (continued)")
+        )
         new_placement = release is not None
         placement += int(new_placement and not again)
         last = said if said is not None else last

@@ -23,8 +23,9 @@ def _upscale(img: np.ndarray, side: int) -> np.ndarray:
     return np.kron(np.asarray(img, np.uint8), np.ones((k, k, 1), np.uint8))
 
 
-def draw_arrows(image: np.ndarray, arrows: list[tuple[tuple[float, float], tuple[float, float]]],
-                source_size: int, width: int = 2) -> np.ndarray:
+def draw_arrows(
+    image: np.ndarray, arrows: list[tuple[tuple[float, float], tuple[float, float]]], source_size: int, width: int = 2
+) -> np.ndarray:
     """``image`` (S, S, 3) uint8 with an arrow per (start, end) pair, given as (u, v)
     [px] in a ``source_size`` px image (scaled to S); a copy."""
     from PIL import Image, ImageDraw
@@ -40,8 +41,9 @@ def draw_arrows(image: np.ndarray, arrows: list[tuple[tuple[float, float], tuple
             b = b - d / n * min(3 * k, 0.3 * n)
             d, n = b - a, float(np.linalg.norm(b - a))
         draw.line([tuple(a), tuple(b)], fill=ARROW_RGB, width=width)
-        draw.ellipse([a[0] - 2 * width, a[1] - 2 * width, a[0] + 2 * width, a[1] + 2 * width], outline=ARROW_RGB,
-                     width=width)
+        draw.ellipse(
+            [a[0] - 2 * width, a[1] - 2 * width, a[0] + 2 * width, a[1] + 2 * width], outline=ARROW_RGB, width=width
+        )
         if n > 1e-6:
             d /= n
             L = min(4 * width + 4, n)
@@ -62,8 +64,9 @@ def movement_arrows(cut: SceneCutout, frame: ComposedFrame) -> list[tuple[tuple[
     return out
 
 
-def prospection_sheet(plan, cut: SceneCutout, frames: list[ComposedFrame], current_view: np.ndarray,
-                      side: int = 192) -> np.ndarray:
+def prospection_sheet(
+    plan, cut: SceneCutout, frames: list[ComposedFrame], current_view: np.ndarray, side: int = 192
+) -> np.ndarray:
     """The contact sheet (H, W, 3) uint8 of an imagined plan: first the current view
     beside the first observation with each seen block ringed; then per step the learned
     image (upscaled) beside the composed frame with arrows for the moved blocks,
@@ -73,8 +76,11 @@ def prospection_sheet(plan, cut: SceneCutout, frames: list[ComposedFrame], curre
     from dreamplan.pictures.images import plan_sheet
 
     size = cut.background.shape[0]
-    seen = [((float(p.pixel[0]), float(p.pixel[1])), (float(p.pixel[0]), float(p.pixel[1])))
-            for p in cut.patches.values() if p is not None]
+    seen = [
+        ((float(p.pixel[0]), float(p.pixel[1])), (float(p.pixel[0]), float(p.pixel[1])))
+        for p in cut.patches.values()
+        if p is not None
+    ]
     view = current_view if current_view.shape[0] == side else _upscale(current_view, side)[:side, :side]
     lead = np.concatenate([view, draw_arrows(_upscale(_unlearned(cut), side), seen, size)], 1)
     tiles, captions = [], []
@@ -84,10 +90,16 @@ def prospection_sheet(plan, cut: SceneCutout, frames: list[ComposedFrame], curre
         moved = ", ".join(fr.moved) or "none"
         tiles.append(np.concatenate([learned, composed], 1))
         captions.append(f"{k}. {st.subgoal}  p = {st.probability:.2f}\nlearned | composed (moved: {moved})")
-    return plan_sheet(lead, "current view | blocks located in the\nfirst observation (circles)", tiles, captions,
-                      [st.subgoal for st in plan.steps][:len(tiles)], scale=1,
-                      title=f'"{plan.instruction}": imagined by the world model; left the learned image, right '
-                            "the first observation recomposed at the predicted block positions")
+    return plan_sheet(
+        lead,
+        "current view | blocks located in the\nfirst observation (circles)",
+        tiles,
+        captions,
+        [st.subgoal for st in plan.steps][: len(tiles)],
+        scale=1,
+        title=f'"{plan.instruction}": imagined by the world model; left the learned image, right '
+        "the first observation recomposed at the predicted block positions",
+    )
 
 
 def _unlearned(cut: SceneCutout) -> np.ndarray:

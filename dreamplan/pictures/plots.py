@@ -45,8 +45,14 @@ def _axes(d, font, x0, y0, x1, y1, ymin, ymax, ylabel):
     d.text((6, y0 - 16), ylabel, fill=(0, 0, 0), font=font)
 
 
-def bar_chart(groups: list[str], series: dict[str, list[float | None]], errors: dict[str, list[tuple[float, float] | None]],
-              title: str, ylabel: str = "%", ymax: float = 100.0) -> np.ndarray:
+def bar_chart(
+    groups: list[str],
+    series: dict[str, list[float | None]],
+    errors: dict[str, list[tuple[float, float] | None]],
+    title: str,
+    ylabel: str = "%",
+    ymax: float = 100.0,
+) -> np.ndarray:
     """Grouped bars with optional (low, high) error bars; values in [0, ymax]."""
     w, h = 120 + 110 * len(groups) * max(1, len(series)) // 2 + 160, 360
     img, d, font = _canvas(w, h, title)
@@ -81,8 +87,15 @@ def bar_chart(groups: list[str], series: dict[str, list[float | None]], errors: 
     return np.asarray(img)
 
 
-def line_chart(xs: list[int], series: dict[str, list[float | None]], title: str, xlabel: str,
-               ylabel: str = "%", ymin: float = 0.0, ymax: float = 100.0) -> np.ndarray:
+def line_chart(
+    xs: list[int],
+    series: dict[str, list[float | None]],
+    title: str,
+    xlabel: str,
+    ylabel: str = "%",
+    ymin: float = 0.0,
+    ymax: float = 100.0,
+) -> np.ndarray:
     """Lines with markers; None values are skipped. The y axis spans [ymin, ymax],
     widened to hold every value (see :func:`axis_range`)."""
     ymin, ymax = axis_range([v for vals in series.values() for v in vals], ymin, ymax)

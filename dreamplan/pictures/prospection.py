@@ -33,8 +33,17 @@ from dreamplan.perception.blocks import HUES, BlockSighting, colour_masks, locat
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
-__all__ = ["MOVE_THRESHOLD_M", "BlockPatch", "SceneCutout", "ComposedFrame", "cut_scene", "compose_frame",
-           "compose_plan", "inpaint", "moved_blocks"]
+__all__ = [
+    "MOVE_THRESHOLD_M",
+    "BlockPatch",
+    "SceneCutout",
+    "ComposedFrame",
+    "cut_scene",
+    "compose_frame",
+    "compose_plan",
+    "inpaint",
+    "moved_blocks",
+]
 
 MOVE_THRESHOLD_M = 0.01  #: a block predicted farther than this from where it is seen has moved [m]
 #: a block put on another is pasted with its core pixels only, at its own size (see compose_frame)
@@ -125,8 +134,8 @@ def _fill(rgb: np.ndarray, hole: np.ndarray) -> np.ndarray:
             for dx in (-1, 0, 1):
                 if dy == dx == 0:
                     continue
-                acc += pad_i[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
-                cnt += pad_k[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+                acc += pad_i[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
+                cnt += pad_k[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
         ring = ~known & (cnt > 0)
         img[ring] = acc[ring] / cnt[ring, None]
         known = known | ring
@@ -138,8 +147,9 @@ def _cam_depth(camera: CameraModel, p: np.ndarray) -> float:
     return float(-((np.asarray(p, float) - camera.position) @ camera.rotation)[2])
 
 
-def cut_scene(obs: Observation, camera: CameraModel | None = None,
-              sightings: dict[str, BlockSighting | None] | None = None) -> SceneCutout:
+def cut_scene(
+    obs: Observation, camera: CameraModel | None = None, sightings: dict[str, BlockSighting | None] | None = None
+) -> SceneCutout:
     """Take the first observation apart: locate the blocks in its RGB-D (with its own
     camera calibration, or ``camera``), cut each one's patch, fill the holes."""
     cam = camera or obs.camera
@@ -167,8 +177,15 @@ def cut_scene(obs: Observation, camera: CameraModel | None = None,
         v0, v1, u0, u1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
         alpha = np.where(core, 1.0, np.where(ring, 0.6, 0.0)).astype(np.float32)[v0:v1, u0:u1]
         pix = cam.project(np.asarray(s.position)[None], size)[0]
-        patches[c] = BlockPatch(c, obs.rgb[v0:v1, u0:u1].copy(), alpha, (int(u0), int(v0)), pix,
-                                np.asarray(s.position, float), _cam_depth(cam, s.position))
+        patches[c] = BlockPatch(
+            c,
+            obs.rgb[v0:v1, u0:u1].copy(),
+            alpha,
+            (int(u0), int(v0)),
+            pix,
+            np.asarray(s.position, float),
+            _cam_depth(cam, s.position),
+        )
     background = obs.rgb.copy()
     remaining = np.any(holes, axis=0) if holes else np.zeros(obs.rgb.shape[:2], bool)
     for hole in holes:  # box by box; every block's pixels count as unknown, so none leaks into a fill
@@ -205,8 +222,12 @@ def _paste(canvas: np.ndarray, patch: BlockPatch, at: np.ndarray, scale: float) 
     def at_(y: np.ndarray, x: np.ndarray) -> np.ndarray:
         return rgba[np.clip(y + 1, 0, h + 1), np.clip(x + 1, 0, w + 1)]
 
-    s = (at_(y0, x0) * (1 - fx) * (1 - fy) + at_(y0, x0 + 1) * fx * (1 - fy)
-         + at_(y0 + 1, x0) * (1 - fx) * fy + at_(y0 + 1, x0 + 1) * fx * fy)
+    s = (
+        at_(y0, x0) * (1 - fx) * (1 - fy)
+        + at_(y0, x0 + 1) * fx * (1 - fy)
+        + at_(y0 + 1, x0) * (1 - fx) * fy
+        + at_(y0 + 1, x0 + 1) * fx * fy
+    )
     a = s[..., 3:4]
     region = canvas[v0:v1, u0:u1]
     region[:] = region * (1 - a) + s[..., :3]  # premultiplied: the colour is already times alpha
@@ -218,8 +239,15 @@ def _flat_patch(colour: str, pixel: np.ndarray, depth_m: float, camera: CameraMo
     side = max(2, int(round(BLOCK_SIZE * camera.focal_px(size) / max(depth_m, 1e-3))))
     rgb = np.array(colorsys.hsv_to_rgb(HUES[colour], 0.85, 0.8)) * 255
     origin = (int(round(pixel[0] - side / 2)), int(round(pixel[1] - side / 2)))
-    return BlockPatch(colour, np.broadcast_to(rgb.astype(np.uint8), (side, side, 3)).copy(),
-                      np.ones((side, side), np.float32), origin, np.asarray(pixel, float), np.zeros(3), depth_m)
+    return BlockPatch(
+        colour,
+        np.broadcast_to(rgb.astype(np.uint8), (side, side, 3)).copy(),
+        np.ones((side, side), np.float32),
+        origin,
+        np.asarray(pixel, float),
+        np.zeros(3),
+        depth_m,
+    )
 
 
 def _standing_on_blocks(blocks: dict[str, tuple[float, float, float]]) -> set[str]:
@@ -263,9 +291,12 @@ def _arm_layer(canvas: np.ndarray, base: np.ndarray, learned: np.ndarray) -> Non
     canvas[:] = canvas * (1 - a) + up * a
 
 
-def compose_frame(cut: SceneCutout, blocks: dict[str, tuple[float, float, float]],
-                  pixels: dict[str, tuple[float, float]] | None = None,
-                  learned: np.ndarray | None = None) -> ComposedFrame:
+def compose_frame(
+    cut: SceneCutout,
+    blocks: dict[str, tuple[float, float, float]],
+    pixels: dict[str, tuple[float, float]] | None = None,
+    learned: np.ndarray | None = None,
+) -> ComposedFrame:
     """One composed frame from the cut-apart first observation and the world model's
     prediction for a step: ``blocks`` {colour: (x, y, z)} [m, world], drawn at their
     projection through the observation's camera, or at ``pixels`` {colour: (u, v)} [px in
@@ -273,8 +304,10 @@ def compose_frame(cut: SceneCutout, blocks: dict[str, tuple[float, float, float]
     learned image. Blocks are drawn far first."""
     size = cut.background.shape[0]
     if pixels is None:
-        pixels = {c: tuple(float(v) for v in cut.camera.project(np.asarray(p, float)[None], size)[0])
-                  for c, p in blocks.items()}
+        pixels = {
+            c: tuple(float(v) for v in cut.camera.project(np.asarray(p, float)[None], size)[0])
+            for c, p in blocks.items()
+        }
     canvas = cut.background.astype(np.float32)
     if learned is not None:
         _arm_layer(canvas, cut.background, learned)
@@ -305,15 +338,15 @@ def compose_frame(cut: SceneCutout, blocks: dict[str, tuple[float, float, float]
     return ComposedFrame(np.clip(np.rint(canvas), 0, 255).astype(np.uint8), drawn, moved)
 
 
-def compose_plan(plan, obs: Observation, camera: CameraModel | None = None, *,
-                 arm: bool = True) -> list[ComposedFrame]:
+def compose_plan(plan, obs: Observation, camera: CameraModel | None = None, *, arm: bool = True) -> list[ComposedFrame]:
     """The composed frame of every imagined step of ``plan`` (an
     :class:`~dreamplan.planner.planner.ImaginedPlan` imagined from ``obs``, the first
     observation); ``arm``: take the arm from each step's learned image. Raises
     ValueError when the plan carries no predicted block positions (imagined without
     images, or a model that does not predict them)."""
     if any(s.blocks is None for s in plan.steps):
-        raise ValueError("the plan has no imagined block positions (imagine it with images=True, with a model "
-                         "that predicts them)")
+        raise ValueError(
+            "the plan has no imagined block positions (imagine it with images=True, with a model that predicts them)"
+        )
     cut = cut_scene(obs, camera)
     return [compose_frame(cut, s.blocks, None, s.rgb if arm and s.rgb is not None else None) for s in plan.steps]

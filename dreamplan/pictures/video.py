@@ -63,8 +63,7 @@ def encode_video(frames: Sequence[np.ndarray], durations_ms: Sequence[int] | int
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
     options: dict = {"quality": 80, "method": 4} if fmt == "WEBP" else {"optimize": False, "disposal": 1}
     buf = io.BytesIO()
-    images[0].save(buf, format=fmt, save_all=True, append_images=images[1:], duration=durations, loop=0,
-                   **options)
+    images[0].save(buf, format=fmt, save_all=True, append_images=images[1:], duration=durations, loop=0, **options)
     return buf.getvalue()
 
 
@@ -74,6 +73,5 @@ def save_video(path: str | Path, frames: Sequence[np.ndarray], durations_ms: Seq
     path = Path(path)
     fmt = VIDEO_FORMATS.get(path.suffix.lower())
     if fmt is None:
-        raise OutputError(f"cannot write a video to {path}: the file name must end in "
-                          f"{' or '.join(VIDEO_FORMATS)}")
+        raise OutputError(f"cannot write a video to {path}: the file name must end in {' or '.join(VIDEO_FORMATS)}")
     return atomic_write_bytes(path, encode_video(frames, durations_ms, fmt))

@@ -46,8 +46,11 @@ REST_Z_M = 0.025  #: ... and within this [m, z] of one block above the support's
 Position = tuple[float, float, float]
 
 
-def anchor_blocks(subgoals: Sequence[Subgoal], learned: Sequence[Mapping[str, Sequence[float]]],
-                  seen: Mapping[str, Sequence[float] | None]) -> list[dict[str, Position]]:
+def anchor_blocks(
+    subgoals: Sequence[Subgoal],
+    learned: Sequence[Mapping[str, Sequence[float]]],
+    seen: Mapping[str, Sequence[float] | None],
+) -> list[dict[str, Position]]:
     """Per step, every block's anchored position ``{colour: (x, y, z)}`` [m].
 
     ``subgoals``: the plan's steps; ``learned``: per step the world model's decoded
@@ -86,7 +89,9 @@ def uncovered(seen: Mapping[str, Sequence[float] | None]) -> dict[str, np.ndarra
     pos = {c: np.asarray(seen[c], float) for c in COLOURS if seen.get(c) is not None}
     out: dict[str, np.ndarray | None] = {c: None for c in COLOURS}
     for c, p in pos.items():
-        covered = any(o != c and float(np.hypot(*(q[:2] - p[:2]))) < BLOCK_SIZE and q[2] - p[2] > BLOCK_SIZE / 2
-                      for o, q in pos.items())
+        covered = any(
+            o != c and float(np.hypot(*(q[:2] - p[:2]))) < BLOCK_SIZE and q[2] - p[2] > BLOCK_SIZE / 2
+            for o, q in pos.items()
+        )
         out[c] = None if covered else p
     return out

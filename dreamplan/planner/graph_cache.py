@@ -131,12 +131,18 @@ class GraphCache:
         self.key = key
 
     @classmethod
-    def for_model(cls, manifest: dict[str, Any], ort_version: str, level: str,
-                  root: Path | None = None) -> "GraphCache":
+    def for_model(
+        cls, manifest: dict[str, Any], ort_version: str, level: str, root: Path | None = None
+    ) -> "GraphCache":
         """The entry for ``manifest`` (verified), onnxruntime ``ort_version`` and the
         optimisation ``level``, under ``root`` (default :func:`cache_root`)."""
-        ident = {"schema": CACHE_SCHEMA, "manifest_sha256": manifest["manifest_sha256"], "onnxruntime": ort_version,
-                 "level": level, "cpu": cpu_signature()}
+        ident = {
+            "schema": CACHE_SCHEMA,
+            "manifest_sha256": manifest["manifest_sha256"],
+            "onnxruntime": ort_version,
+            "level": level,
+            "cpu": cpu_signature(),
+        }
         key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
         return cls((root or cache_root()) / "graphs" / key[:40], key)
 
@@ -180,8 +186,9 @@ class GraphCache:
         except OSError:
             return None
 
-    def store(self, blobs: dict[str, bytes], signatures: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]
-              ) -> dict[str, CachedGraph] | None:
+    def store(
+        self, blobs: dict[str, bytes], signatures: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]
+    ) -> dict[str, CachedGraph] | None:
         """Write every graph's optimised bytes (``blobs``: name -> bytes; ``signatures``:
         name -> (input names, output names)), then ``entry.json``; returns the entry's
         graphs, or None when it could not be written (nothing is then trusted)."""
@@ -192,13 +199,18 @@ class GraphCache:
         try:
             for name, data in blobs.items():
                 atomic_write_bytes(self.directory / f"{name}.onnx", data)
-                graphs[name] = {"sha256": hashlib.sha256(data).hexdigest(), "inputs": list(signatures[name][0]),
-                                "outputs": list(signatures[name][1])}
+                graphs[name] = {
+                    "sha256": hashlib.sha256(data).hexdigest(),
+                    "inputs": list(signatures[name][0]),
+                    "outputs": list(signatures[name][1]),
+                }
             write_json(self.directory / ENTRY, {"schema": CACHE_SCHEMA, "key": self.key, "graphs": graphs})
         except (OSError, DreamplanError):
             return None
-        return {n: CachedGraph(n, self.directory / f"{n}.onnx", g["sha256"], tuple(g["inputs"]), tuple(g["outputs"]))
-                for n, g in graphs.items()}
+        return {
+            n: CachedGraph(n, self.directory / f"{n}.onnx", g["sha256"], tuple(g["inputs"]), tuple(g["outputs"]))
+            for n, g in graphs.items()
+        }
 
     def replace(self, graphs: dict[str, CachedGraph], name: str, data: bytes) -> dict[str, CachedGraph]:
         """Rewrite graph ``name``'s file, whose bytes no longer matched, with ``data`` (the
@@ -212,8 +224,17 @@ class GraphCache:
         new[name] = CachedGraph(name, old.path, hashlib.sha256(data).hexdigest(), old.inputs, old.outputs)
         try:
             atomic_write_bytes(old.path, data)
-            write_json(self.directory / ENTRY, {"schema": CACHE_SCHEMA, "key": self.key, "graphs": {
-                n: {"sha256": g.sha256, "inputs": list(g.inputs), "outputs": list(g.outputs)} for n, g in new.items()}})
+            write_json(
+                self.directory / ENTRY,
+                {
+                    "schema": CACHE_SCHEMA,
+                    "key": self.key,
+                    "graphs": {
+                        n: {"sha256": g.sha256, "inputs": list(g.inputs), "outputs": list(g.outputs)}
+                        for n, g in new.items()
+                    },
+                },
+            )
         except (OSError, DreamplanError):
             return graphs
         return new

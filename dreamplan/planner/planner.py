@@ -29,8 +29,20 @@ from dreamplan.tasks import COLOURS, SUBGOAL_CLASSES as K, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
 from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError
 
-__all__ = ["MODEL_FORMAT", "ModelError", "InstructionError", "Planner", "ImaginedStep", "ImaginedPlan",
-           "default_model_dir", "default_threads", "FUNCTION_WORDS", "GRAPHS", "session_options", "Sessions"]
+__all__ = [
+    "MODEL_FORMAT",
+    "ModelError",
+    "InstructionError",
+    "Planner",
+    "ImaginedStep",
+    "ImaginedPlan",
+    "default_model_dir",
+    "default_threads",
+    "FUNCTION_WORDS",
+    "GRAPHS",
+    "session_options",
+    "Sessions",
+]
 
 #: the graphs of a format-3 model directory (inputs and outputs: dreamplan/training/export.py);
 #: the manifest must list them all, and any further graph it lists is verified too
@@ -39,7 +51,8 @@ GRAPHS = ("encoder", "plan", "images", "actor", "decoder")
 #: words that carry no task content: an instruction made only of these is refused
 FUNCTION_WORDS = frozenset(
     "the a an it on onto to of top and then please now ok one block cube box piece you your me for can could "
-    "would i i'd want like go ahead with in that this is up".split())
+    "would i i'd want like go ahead with in that this is up".split()
+)
 
 
 class InstructionError(DreamplanError):
@@ -55,8 +68,10 @@ def default_model_dir() -> Path:
     try:
         root = resources.files("dreamplan_models")
     except ModuleNotFoundError as exc:
-        raise ModelError("the shipped model is not installed (package dreamplan_models is missing); "
-                         "reinstall dreamplan or give --model DIR") from exc
+        raise ModelError(
+            "the shipped model is not installed (package dreamplan_models is missing); "
+            "reinstall dreamplan or give --model DIR"
+        ) from exc
     return Path(str(root)) / "dreamcell"
 
 
@@ -101,8 +116,11 @@ class ImaginedPlan:
     def placements(self) -> list[tuple[str, str]]:
         """(pick, place) of every placement the plan makes, in order: what each release
         puts where."""
-        return [(s.subgoal.with_obj, s.subgoal.to_obj) for s in self.steps
-                if s.subgoal.verb == "release" and s.subgoal.with_obj is not None]
+        return [
+            (s.subgoal.with_obj, s.subgoal.to_obj)
+            for s in self.steps
+            if s.subgoal.verb == "release" and s.subgoal.with_obj is not None
+        ]
 
     def implied_goal(self) -> tuple[str | None, str | None]:
         """(pick, place) the plan implies: what it grasps and where it releases."""
@@ -119,6 +137,7 @@ class ImaginedPlan:
 
         def at(verb: str) -> dict[str, float]:
             return next((dict(s.to_obj_probabilities) for s in self.steps if s.subgoal.verb == verb), {})
+
         return at("grasp"), at("release")
 
     def imagined_blocks(self, learned: bool = False) -> list[dict[str, list[float]]] | None:
@@ -135,9 +154,15 @@ class ImaginedPlan:
             "instruction": self.instruction,
             "tokens": self.tokens,
             "unknown_words": self.unknown_words,
-            "plan": [{**s.subgoal.as_dict(), "probability": round(s.probability, 4),
-                      "head_probabilities": [round(p, 4) for p in s.head_probabilities],
-                      "goal": s.goal.as_dict()} for s in self.steps],
+            "plan": [
+                {
+                    **s.subgoal.as_dict(),
+                    "probability": round(s.probability, 4),
+                    "head_probabilities": [round(p, 4) for p in s.head_probabilities],
+                    "goal": s.goal.as_dict(),
+                }
+                for s in self.steps
+            ],
             "latency_ms": round(self.latency_s * 1000, 3),
         }
         if self.end_probability is not None:
@@ -146,14 +171,22 @@ class ImaginedPlan:
         blocks = self.imagined_blocks()
         if blocks is not None:
             out["imagined_blocks"] = blocks
-            out["imagined_pixels"] = [{c: [round(float(v), 2) for v in p] for c, p in s.pixels.items()}
-                                      for s in self.steps if s.pixels is not None]
+            out["imagined_pixels"] = [
+                {c: [round(float(v), 2) for v in p] for c, p in s.pixels.items()}
+                for s in self.steps
+                if s.pixels is not None
+            ]
             out["imagined_blocks_learned"] = self.imagined_blocks(learned=True)
-            out["imagined_pixels_learned"] = [{c: [round(float(v), 2) for v in p] for c, p in s.learned_pixels.items()}
-                                              for s in self.steps if s.learned_pixels is not None]
+            out["imagined_pixels_learned"] = [
+                {c: [round(float(v), 2) for v in p] for c, p in s.learned_pixels.items()}
+                for s in self.steps
+                if s.learned_pixels is not None
+            ]
         if self.roles is not None:
-            out["roles"] = {"pick": {c: round(p, 4) for c, p in self.roles[0].items()},
-                            "place": {c: round(p, 4) for c, p in self.roles[1].items()}}
+            out["roles"] = {
+                "pick": {c: round(p, 4) for c, p in self.roles[0].items()},
+                "place": {c: round(p, 4) for c, p in self.roles[1].items()},
+            }
         return out
 
 
@@ -185,8 +218,9 @@ def session_options(threads: int | None = None, *, optimise: bool = True) -> Any
     between calls."""
     ort = require("onnxruntime")
     opts = ort.SessionOptions()
-    opts.graph_optimization_level = (ort.GraphOptimizationLevel.ORT_ENABLE_ALL if optimise
-                                     else ort.GraphOptimizationLevel.ORT_DISABLE_ALL)
+    opts.graph_optimization_level = (
+        ort.GraphOptimizationLevel.ORT_ENABLE_ALL if optimise else ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    )
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.enable_mem_pattern = True
     opts.intra_op_num_threads = default_threads() if threads is None else threads
@@ -201,8 +235,9 @@ class Sessions(Mapping[str, Any]):
     (``imagine`` needs three of the six graphs, ``run`` four): iterating, ``len`` and
     ``in`` open nothing; :attr:`opened` names the graphs opened so far."""
 
-    def __init__(self, names: Iterable[str], open_graph: Callable[[str], Any],
-                 opened: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self, names: Iterable[str], open_graph: Callable[[str], Any], opened: dict[str, Any] | None = None
+    ) -> None:
         self._names = tuple(names)
         self._open_graph = open_graph
         self._sessions: dict[str, Any] = dict(opened or {})
@@ -226,8 +261,9 @@ class Sessions(Mapping[str, Any]):
         return tuple(self._sessions)
 
 
-def _source_session(ort: Any, root: Path, rel: str, digest: str, options: Any, scratch: Path | None
-                    ) -> tuple[Any, bytes | None]:
+def _source_session(
+    ort: Any, root: Path, rel: str, digest: str, options: Any, scratch: Path | None
+) -> tuple[Any, bytes | None]:
     """A session of the model's graph file ``rel`` (its bytes checked against ``digest``,
     the manifest's sha256) and, with ``scratch``, its optimised form (graph_cache.optimise)."""
     import hashlib
@@ -240,8 +276,10 @@ def _source_session(ort: Any, root: Path, rel: str, digest: str, options: Any, s
     except OSError as exc:
         raise ModelError(f"model file {path} cannot be read: {exc.strerror or exc}") from exc
     if hashlib.sha256(data).hexdigest() != digest:
-        raise ModelError(f"model file {path} does not match its checksum in manifest.json "
-                         "(corrupt or replaced); re-export or restore the model")
+        raise ModelError(
+            f"model file {path} does not match its checksum in manifest.json "
+            "(corrupt or replaced); re-export or restore the model"
+        )
     try:
         return optimise(ort, data, options, scratch)
     except Exception as exc:
@@ -255,8 +293,13 @@ def _names(session: Any) -> tuple[tuple[str, ...], tuple[str, ...]]:
 class Planner:
     """A loaded model directory. Use :meth:`load`."""
 
-    def __init__(self, root: Path, manifest: dict[str, Any], sessions: Mapping[str, Any],
-                 signatures: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] | None = None) -> None:
+    def __init__(
+        self,
+        root: Path,
+        manifest: dict[str, Any],
+        sessions: Mapping[str, Any],
+        signatures: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] | None = None,
+    ) -> None:
         self.root = root
         self.manifest = manifest
         self.sessions = sessions
@@ -277,8 +320,9 @@ class Planner:
         self._output_names = {g: list(outputs) for g, (_, outputs) in signatures.items()}
 
     @classmethod
-    def load(cls, path: str | Path | None = None, *, threads: int | None = None,
-             cache: Path | None | bool = True) -> "Planner":
+    def load(
+        cls, path: str | Path | None = None, *, threads: int | None = None, cache: Path | None | bool = True
+    ) -> "Planner":
         """Load a model directory (default: the shipped model), verified completely or
         refused (the checks of :func:`dreamplan.planner.model_dir.load_model_dir`).
         ``threads``: onnxruntime intra-op threads per graph call (default
@@ -297,8 +341,11 @@ class Planner:
         manifest = read_manifest_verified(root, required_graphs=GRAPHS)
         verify_files(root, manifest)
         graphs, files = manifest["graphs"], manifest["files"]
-        store = None if cache is False else GraphCache.for_model(
-            manifest, ort.__version__, "all", None if cache is True else Path(cache))
+        store = (
+            None
+            if cache is False
+            else GraphCache.for_model(manifest, ort.__version__, "all", None if cache is True else Path(cache))
+        )
         entries = store.entries(graphs) if store is not None else None
         if entries is None:  # first load (or no cache): every graph opened and checked, then stored
             scratch = store.scratch() if store is not None else None
@@ -319,21 +366,23 @@ class Planner:
             data = store.read(known[g])
             if data is not None:
                 try:
-                    return ort.InferenceSession(data, session_options(threads, optimise=False),
-                                                providers=["CPUExecutionProvider"])
+                    return ort.InferenceSession(
+                        data, session_options(threads, optimise=False), providers=["CPUExecutionProvider"]
+                    )
                 except Exception:  # a cached file onnxruntime refuses: built again below
                     pass
             rel = graphs[g]
             session, blob = _source_session(ort, root, rel, files[rel], session_options(threads), store.scratch())
             if _names(session) != (known[g].inputs, known[g].outputs):
-                raise ModelError(f"model file {root / rel} does not match its cached description; "
-                                 f"remove {store.directory} and load the model again")
+                raise ModelError(
+                    f"model file {root / rel} does not match its cached description; "
+                    f"remove {store.directory} and load the model again"
+                )
             if blob is not None:
                 known.update(store.replace(known, g, blob))
             return session
 
-        return cls(root, manifest, Sessions(graphs, open_graph),
-                   {g: (e.inputs, e.outputs) for g, e in entries.items()})
+        return cls(root, manifest, Sessions(graphs, open_graph), {g: (e.inputs, e.outputs) for g, e in entries.items()})
 
     # -- inputs ---------------------------------------------------------------------
     def encode_instruction(self, text: str) -> tuple[np.ndarray, list[str], list[str]]:
@@ -346,25 +395,29 @@ class Planner:
             raise InstructionError("the instruction is empty; say what to stack, for example 'put red on blue'")
         others = [t for t in toks if t in OTHER_COLOURS]
         if others:
-            raise InstructionError(f"there is no {others[0]} block in the scene; the blocks are "
-                                   f"{', '.join(COLOURS)}")
+            raise InstructionError(f"there is no {others[0]} block in the scene; the blocks are {', '.join(COLOURS)}")
         known = [t for t in toks if t in self.vocab.index and t not in FUNCTION_WORDS]
         if not known:
             raise InstructionError(
                 f"no word of {text!r} means anything to the model; name the blocks, for example "
-                "'put red on blue' (colours: " + ", ".join(COLOURS) + ")")
+                "'put red on blue' (colours: " + ", ".join(COLOURS) + ")"
+            )
         T = int(self.manifest["max_tokens"])
         if len(toks) > T:
             raise InstructionError(f"the instruction has {len(toks)} words; the model reads at most {T}")
-        return self.vocab.ids(toks, len(toks))[None], toks, list(dict.fromkeys(t for t in toks
-                                                                             if t not in self.vocab.index))
+        return (
+            self.vocab.ids(toks, len(toks))[None],
+            toks,
+            list(dict.fromkeys(t for t in toks if t not in self.vocab.index)),
+        )
 
     def _image(self, obs: Observation) -> np.ndarray:
         """Normalised RGB-D (1, 4, s, s) float32 of ``obs``; refuses another image size."""
         if obs.rgb.shape[0] != self.size:
             raise ModelError(f"the model expects {self.size} px observations, got {obs.rgb.shape[0]} px")
-        x = np.concatenate([obs.rgb.astype(np.float32) * np.float32(1 / 255.0),
-                            obs.depth.astype(np.float32)[..., None]], -1)
+        x = np.concatenate(
+            [obs.rgb.astype(np.float32) * np.float32(1 / 255.0), obs.depth.astype(np.float32)[..., None]], -1
+        )
         return np.ascontiguousarray(((x - self._mean) / self._std).transpose(2, 0, 1)[None], np.float32)
 
     def _joints(self, obs: Observation) -> np.ndarray:
@@ -409,8 +462,12 @@ class Planner:
         if obs0 is None or obs0 is obs:
             return self._run("encoder", obs0=xt, obst=xt, joints=self._joints(obs))[0]
         x0 = self._image(obs0)
-        return self._run("encoder", obs0=np.concatenate([xt if restart else x0, x0]), obst=np.concatenate([xt, x0]),
-                         joints=np.concatenate([self._joints(obs), self._joints(obs0)]))[0]
+        return self._run(
+            "encoder",
+            obs0=np.concatenate([xt if restart else x0, x0]),
+            obst=np.concatenate([xt, x0]),
+            joints=np.concatenate([self._joints(obs), self._joints(obs0)]),
+        )[0]
 
     def _g(self, sg: Subgoal) -> np.ndarray:
         g = np.zeros((1, 3 * K), np.float32)
@@ -423,8 +480,7 @@ class Planner:
     def _goal(y: np.ndarray) -> PoseGoal:
         """(8,) actor output -> PoseGoal: position [m], unit quaternion, gripper in [0, 1]."""
         q = y[3:7] / max(float(np.linalg.norm(y[3:7])), 1e-8)
-        return PoseGoal(tuple(float(v) for v in y[:3]), tuple(float(v) for v in q),
-                        float(np.clip(y[7], 0.0, 1.0)))
+        return PoseGoal(tuple(float(v) for v in y[:3]), tuple(float(v) for v in q), float(np.clip(y[7], 0.0, 1.0)))
 
     def act(self, z: np.ndarray, subgoal: Subgoal, obs: Observation | None = None) -> PoseGoal:
         """The actor's end-effector goal for ``subgoal`` from latent ``z`` (1, C, s/4, s/4)
@@ -449,8 +505,15 @@ class Planner:
         return rgb[0], depth[0]
 
     # -- planning --------------------------------------------------------------------
-    def imagine(self, obs: Observation, instruction: str, *, obs0: Observation | None = None,
-                images: bool = True, restart: bool = False) -> ImaginedPlan:
+    def imagine(
+        self,
+        obs: Observation,
+        instruction: str,
+        *,
+        obs0: Observation | None = None,
+        images: bool = True,
+        restart: bool = False,
+    ) -> ImaginedPlan:
         """The plan for ``instruction`` from observation ``obs`` (and initial ``obs0``,
         default ``obs``): five subgoals, their probabilities, the imagined future of each
         (decoded when ``images``) and the actor's goal for each from its imagined state.
@@ -487,8 +550,10 @@ class Planner:
             roles = tuple({c: float(v) for c, v in zip(COLOURS, out["roles"][0, r])} for r in range(2))
         p = _softmax(logits[0])  # (H, 3, K)
         a = subgoals[0]  # (H, 3): verb, to_obj (always a block), with_obj
-        sgs = [Subgoal(self.verbs[v], self.objects[t], None if self.objects[w] == "none" else self.objects[w])
-               for v, t, w in a]
+        sgs = [
+            Subgoal(self.verbs[v], self.objects[t], None if self.objects[w] == "none" else self.objects[w])
+            for v, t, w in a
+        ]
         rgbs = depths = blocks = pixels = None
         if images and sgs:
             im = self._outputs("images", states=states, g=self._g(sgs[-1]), **cam)
@@ -498,25 +563,41 @@ class Planner:
                 pixels = np.concatenate([out["pixels"][0, 1:n], im["last_pixels"]])  # (H, 4, 2) [px]
             elif "blocks" in im:
                 blocks, pixels = im["blocks"][0], im["pixels"][0]
-        learned = None if blocks is None else [{c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)}
-                                               for k in range(len(sgs))]
-        learned_px = None if pixels is None else [{c: tuple(float(v) for v in pixels[k, i])
-                                                   for i, c in enumerate(COLOURS)} for k in range(len(sgs))]
+        learned = (
+            None
+            if blocks is None
+            else [{c: tuple(float(v) for v in blocks[k, i]) for i, c in enumerate(COLOURS)} for k in range(len(sgs))]
+        )
+        learned_px = (
+            None
+            if pixels is None
+            else [{c: tuple(float(v) for v in pixels[k, i]) for i, c in enumerate(COLOURS)} for k in range(len(sgs))]
+        )
         anchored, anchored_px = self._anchored(obs, sgs, learned, learned_px)
         steps = []
         for k, sg in enumerate(sgs):
             heads = (float(p[k, 0, a[k, 0]]), float(p[k, 1, a[k, 1]]), float(p[k, 2, a[k, 2]]))
-            to_obj = p[k, 1, :len(COLOURS)] / max(float(p[k, 1, :len(COLOURS)].sum()), 1e-12)
-            steps.append(ImaginedStep(
-                sg, math.prod(heads), heads, self._goal(goals[0, k]),
-                None if rgbs is None else rgbs[k], None if depths is None else depths[k],
-                {c: float(v) for c, v in zip(COLOURS, to_obj)},
-                None if anchored is None else anchored[k], None if anchored_px is None else anchored_px[k],
-                None if learned is None else learned[k], None if learned_px is None else learned_px[k]))
+            to_obj = p[k, 1, : len(COLOURS)] / max(float(p[k, 1, : len(COLOURS)].sum()), 1e-12)
+            steps.append(
+                ImaginedStep(
+                    sg,
+                    math.prod(heads),
+                    heads,
+                    self._goal(goals[0, k]),
+                    None if rgbs is None else rgbs[k],
+                    None if depths is None else depths[k],
+                    {c: float(v) for c, v in zip(COLOURS, to_obj)},
+                    None if anchored is None else anchored[k],
+                    None if anchored_px is None else anchored_px[k],
+                    None if learned is None else learned[k],
+                    None if learned_px is None else learned_px[k],
+                )
+            )
         return ImaginedPlan(instruction, toks, unknown, steps, time.perf_counter() - t0, roles, end_p)
 
-    def _anchored(self, obs: Observation, sgs: list[Subgoal], learned: list[dict] | None,
-                  learned_px: list[dict] | None) -> tuple[list[dict] | None, list[dict] | None]:
+    def _anchored(
+        self, obs: Observation, sgs: list[Subgoal], learned: list[dict] | None, learned_px: list[dict] | None
+    ) -> tuple[list[dict] | None, list[dict] | None]:
         """Per step, the decoded block positions [m] and pixels [px] anchored to the blocks
         seen in ``obs`` (:mod:`dreamplan.planner.anchoring`); the decodes unchanged when
         there are none or ``obs`` carries no camera calibration."""

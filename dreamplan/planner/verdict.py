@@ -66,7 +66,12 @@ import numpy as np
 
 from dreamplan.language.generator import WARM
 from dreamplan.language.lexicon import (
-    GROUND_MARGIN_DEG, GROUND_MAX_HUE_DEG, MIN_NAMED_SATURATION, MIN_NAMED_VALUE, colour_name_rgb, lexicon,
+    GROUND_MARGIN_DEG,
+    GROUND_MAX_HUE_DEG,
+    MIN_NAMED_SATURATION,
+    MIN_NAMED_VALUE,
+    colour_name_rgb,
+    lexicon,
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
@@ -75,10 +80,26 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.planner.planner import ImaginedPlan, Planner
     from dreamplan.sim.camera import CameraModel, Observation
 
-__all__ = ["VERDICT_KINDS", "Alternative", "Verdict", "Calibration", "decide", "ground_colour", "seen_colours",
-           "seen_arrangement", "readings", "sequence_readings", "reading_probabilities", "carries_out",
-           "CALIBRATION_FILE", "POSITION_WORDS", "MAX_ALTERNATIVES", "OTHER_BASIC", "STACKED_MIN_RISE_M",
-           "STACKED_MAX_OFFSET_M"]
+__all__ = [
+    "VERDICT_KINDS",
+    "Alternative",
+    "Verdict",
+    "Calibration",
+    "decide",
+    "ground_colour",
+    "seen_colours",
+    "seen_arrangement",
+    "readings",
+    "sequence_readings",
+    "reading_probabilities",
+    "carries_out",
+    "CALIBRATION_FILE",
+    "POSITION_WORDS",
+    "MAX_ALTERNATIVES",
+    "OTHER_BASIC",
+    "STACKED_MIN_RISE_M",
+    "STACKED_MAX_OFFSET_M",
+]
 
 VERDICT_KINDS = ("ok", "ambiguous", "impossible", "unsupported", "unknown", "unfamiliar")
 MAX_ALTERNATIVES = 4  #: at most this many readings are offered
@@ -124,16 +145,14 @@ def _default_calibration() -> Calibration:
     return Calibration.load()
 
 
-def carries_out(plan: "ImaginedPlan | None", placements: "tuple[tuple[str, str], ...] | list[tuple[str, str]]"
-                ) -> bool:
+def carries_out(plan: "ImaginedPlan | None", placements: "tuple[tuple[str, str], ...] | list[tuple[str, str]]") -> bool:
     """``plan`` makes exactly ``placements`` ((pick, place) pairs), in order: its
     releases put those blocks there (:meth:`ImaginedPlan.placements`), it grasps the
     first pick first and releases last on the last place."""
     if plan is None or not placements:
         return False
     want = [tuple(x) for x in placements]
-    return [tuple(x) for x in plan.placements()] == want and \
-        tuple(plan.implied_goal()) == (want[0][0], want[-1][1])
+    return [tuple(x) for x in plan.placements()] == want and tuple(plan.implied_goal()) == (want[0][0], want[-1][1])
 
 
 @dataclass(frozen=True)
@@ -160,13 +179,17 @@ class Alternative:
         return carries_out(self.plan, self.placements)
 
     def describe(self) -> str:
-        """"red on blue, then green on red"."""
+        """ "red on blue, then green on red"."""
         return ", then ".join(f"{p} on {q}" for p, q in self.placements)
 
     def as_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"pick": self.pick, "place": self.place,
-                             "placements": [{"pick": p, "place": q} for p, q in self.placements],
-                             "probability": round(self.probability, 4), "instruction": self.instruction}
+        d: dict[str, Any] = {
+            "pick": self.pick,
+            "place": self.place,
+            "placements": [{"pick": p, "place": q} for p, q in self.placements],
+            "probability": round(self.probability, 4),
+            "instruction": self.instruction,
+        }
         if self.plan is not None:
             d["plan"] = self.plan.as_dict()["plan"]
             d["carried_out"] = self.carried_out
@@ -205,12 +228,17 @@ class Verdict:
         alts = [a.as_dict() for a in self.alternatives]
         if not self.ok:
             alts = [{("reading_not_executed" if k == "placements" else k): v for k, v in a.items()} for a in alts]
-        return {"kind": self.kind, "reason": self.reason,
-                "alternatives": alts,
-                "grounding": dict(self.grounding), "corrections": dict(self.corrections),
-                "unknown_words": list(self.unknown_words), "scene_problems": list(self.scene_problems),
-                "parse": None if self.parse is None else self.parse.as_dict(),
-                "latency_ms": round(self.latency_s * 1000, 3)}
+        return {
+            "kind": self.kind,
+            "reason": self.reason,
+            "alternatives": alts,
+            "grounding": dict(self.grounding),
+            "corrections": dict(self.corrections),
+            "unknown_words": list(self.unknown_words),
+            "scene_problems": list(self.scene_problems),
+            "parse": None if self.parse is None else self.parse.as_dict(),
+            "latency_ms": round(self.latency_s * 1000, 3),
+        }
 
 
 # -- what the camera sees ----------------------------------------------------------------
@@ -235,8 +263,9 @@ def _look(obs: "Observation", camera: "CameraModel | None") -> tuple[np.ndarray 
     return points, colour_masks(obs.rgb, above=None if points is None else points[..., 2] > ABOVE_TABLE_M)
 
 
-def seen_colours(obs: "Observation", camera: "CameraModel | None" = None,
-                 distances: bool = True, look: tuple[Any, ...] | None = None) -> dict[str, _Seen]:
+def seen_colours(
+    obs: "Observation", camera: "CameraModel | None" = None, distances: bool = True, look: tuple[Any, ...] | None = None
+) -> dict[str, _Seen]:
     """The blocks the camera sees in ``obs``, by colour (those it does not see are absent).
 
     With the camera's calibration, only pixels standing out of the table plane count
@@ -263,8 +292,9 @@ def seen_colours(obs: "Observation", camera: "CameraModel | None" = None,
     return out
 
 
-def seen_arrangement(obs: "Observation", camera: "CameraModel | None" = None,
-                     look: tuple[Any, ...] | None = None) -> dict[str, str | None]:
+def seen_arrangement(
+    obs: "Observation", camera: "CameraModel | None" = None, look: tuple[Any, ...] | None = None
+) -> dict[str, str | None]:
     """{block: the block it is seen standing on, or None} for the blocks the camera sees
     in ``obs`` (:func:`dreamplan.perception.blocks.locate_blocks`, then
     :func:`dreamplan.tasks.supports`), with a margin: a block counts as standing on
@@ -287,9 +317,11 @@ def seen_arrangement(obs: "Observation", camera: "CameraModel | None" = None,
         if raised and b is None:
             # a block under another is seen only in part (its top face hidden), so its centre can be off by
             # more than supports() allows; a raised block stands on the block one storey lower beside it
-            lower = [(float(np.hypot(*(sightings[o].position[:2] - sightings[c].position[:2]))), o)
-                     for o in sightings if o != c
-                     and abs(sightings[c].top_z - sightings[o].top_z - BLOCK_SIZE) < 0.4 * BLOCK_SIZE]
+            lower = [
+                (float(np.hypot(*(sightings[o].position[:2] - sightings[c].position[:2]))), o)
+                for o in sightings
+                if o != c and abs(sightings[c].top_z - sightings[o].top_z - BLOCK_SIZE) < 0.4 * BLOCK_SIZE
+            ]
             near = sorted(x for x in lower if x[0] < STACKED_MAX_OFFSET_M)
             b = near[0][1] if near else None
         out[c] = b if raised else None
@@ -325,11 +357,13 @@ def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
         return [], f"no block looks {word}; the blocks are {_listing(seen)}"
     close = [c for g, c in gaps if g <= GROUND_MAX_HUE_DEG and g - gaps[0][0] < GROUND_MARGIN_DEG]
     head = next((c for c in COLOURS if w.endswith(c) and c in seen), None)
-    if head is not None and head not in close and any(c in w[:-len(head)] for c in close):
+    if head is not None and head not in close and any(c in w[: -len(head)] for c in close):
         # "yellowy green" looks nearer yellow but names green: which one the person means is not clear
         close = [c for c in COLOURS if c in (*close, head)]
-        return close, f"{word} names one block's colour and looks like another's: between the " \
-                      f"{' and the '.join(close)} blocks"
+        return (
+            close,
+            f"{word} names one block's colour and looks like another's: between the {' and the '.join(close)} blocks",
+        )
     if len(close) > 1:
         return close, f"{word} is between the {' and the '.join(close)} blocks"
     return [gaps[0][1]], f"{word} is nearest the {gaps[0][1]} block the camera sees"
@@ -361,8 +395,9 @@ def _positional(prop: str, cands: list[str], seen: dict[str, _Seen]) -> list[str
     return cands
 
 
-def _candidates(ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str],
-                other: list[str] | None, positional: bool = True) -> tuple[list[str], str]:
+def _candidates(
+    ref: Reference, seen: dict[str, _Seen], grounding: dict[str, str], other: list[str] | None, positional: bool = True
+) -> tuple[list[str], str]:
     """Blocks a reference may mean, and a reason when it can mean none."""
     visible = [c for c in COLOURS if c in seen]
     why = ""
@@ -405,15 +440,22 @@ def _described_alike(pick: Reference, place: Reference) -> str:
     leftmost block": the same position words, no colour), or "": the place is then not
     read as the leftmost of the blocks left over. (Said differently, "the farthest cube
     on the cube farthest from you", the place is: the training commands speak so.)"""
-    if pick.properties and pick.properties == place.properties and not pick.colour_words and \
-            not place.colour_words and not pick.previous and not place.previous and \
-            pick.text.lower().split() == place.text.lower().split():
+    if (
+        pick.properties
+        and pick.properties == place.properties
+        and not pick.colour_words
+        and not place.colour_words
+        and not pick.previous
+        and not place.previous
+        and pick.text.lower().split() == place.text.lower().split()
+    ):
         return f"'{pick.text}' names both blocks: a block cannot be stacked on itself"
     return ""
 
 
-def readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
-             ) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
+def readings(
+    parse: Meaning, seen: dict[str, _Seen], positional: bool = True
+) -> tuple[list[tuple[str, str]], str, dict[str, str]]:
     """Every (pick, place) the parse allows in this scene, a reason when there is
     none, and the colour words grounded {word: colour}. ``positional``: let the
     camera's view narrow "leftmost", "nearest", ... (False: only colour, warmth and
@@ -437,13 +479,21 @@ def readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
         out += [(q, p) for p, q in out if (q, p) not in out]
     if not out:
         same = picks[0] if len(picks) == 1 else None
-        return [], (f"both blocks are the {same} block: a block cannot be stacked on itself" if same else
-                    "no two different blocks fit the instruction"), grounding
+        return (
+            [],
+            (
+                f"both blocks are the {same} block: a block cannot be stacked on itself"
+                if same
+                else "no two different blocks fit the instruction"
+            ),
+            grounding,
+        )
     return out, "", grounding
 
 
-def sequence_readings(parse: Meaning, seen: dict[str, _Seen], positional: bool = True
-                      ) -> tuple[list[tuple[tuple[str, str], ...]], str, dict[str, str]]:
+def sequence_readings(
+    parse: Meaning, seen: dict[str, _Seen], positional: bool = True
+) -> tuple[list[tuple[tuple[str, str], ...]], str, dict[str, str]]:
     """Every reading of the parse's placements in this scene (a tuple of (pick, place)
     per reading, in order; one pair for a single placement, the readings of
     :func:`readings`), a reason when there is none, and the colour words grounded. A
@@ -486,8 +536,9 @@ def _describe(reading: tuple[tuple[str, str], ...]) -> str:
     return ", then ".join(f"{p} on {q}" for p, q in reading)
 
 
-def _infeasible(options: list[tuple[tuple[str, str], ...]], problems: list[list[str]],
-                below: dict[str, str | None]) -> str:
+def _infeasible(
+    options: list[tuple[tuple[str, str], ...]], problems: list[list[str]], below: dict[str, str | None]
+) -> str:
     """Why no reading can be done from the arrangement the camera sees."""
     seen_txt = _arrangement_text(below)
     tail = f" (the camera sees {seen_txt})" if seen_txt else ""
@@ -519,8 +570,13 @@ def _weights(ref: Reference, dist: dict[str, float], temperature: float) -> dict
     return dict.fromkeys(COLOURS, 1.0)
 
 
-def reading_probabilities(parse: Meaning, options: list[tuple[str, str]], pick_d: dict[str, float],
-                          place_d: dict[str, float], temperature: float) -> np.ndarray:
+def reading_probabilities(
+    parse: Meaning,
+    options: list[tuple[str, str]],
+    pick_d: dict[str, float],
+    place_d: dict[str, float],
+    temperature: float,
+) -> np.ndarray:
     """Probability (len(options),) of each reading: per role the model's tempered
     distribution where the role is named by a property, uniform otherwise; the
     product, normalised over ``options``."""
@@ -540,10 +596,19 @@ def _substituted(text: str, grounding: dict[str, str], parse: Meaning) -> str:
     return out
 
 
-def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, obs0: "Observation | None" = None,
-           camera: "CameraModel | None" = None, scene_problems: tuple[str, ...] | list[str] = (),
-           images: bool = True, calibration: Calibration | None = None, restart: bool = False,
-           plan_all: bool = True) -> Verdict:
+def decide(
+    planner: "Planner | None",
+    obs: "Observation",
+    instruction: str,
+    *,
+    obs0: "Observation | None" = None,
+    camera: "CameraModel | None" = None,
+    scene_problems: tuple[str, ...] | list[str] = (),
+    images: bool = True,
+    calibration: Calibration | None = None,
+    restart: bool = False,
+    plan_all: bool = True,
+) -> Verdict:
     """The verdict on ``instruction`` given the first observation ``obs0`` (default
     ``obs``). ``planner``: the model whose plans the alternatives carry (None: no plans,
     the verdict from language and perception alone); ``camera``: the calibration used
@@ -557,8 +622,12 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
     cal = calibration or _default_calibration()
     first = obs0 if obs0 is not None else obs
     parse = read(instruction)  # the meaning: all the verdict knows of the sentence
-    base = dict(parse=parse, corrections=dict(parse.corrections), unknown_words=tuple(parse.unknown_words),
-                scene_problems=tuple(scene_problems))
+    base = dict(
+        parse=parse,
+        corrections=dict(parse.corrections),
+        unknown_words=tuple(parse.unknown_words),
+        scene_problems=tuple(scene_problems),
+    )
     if parse.refused:
         return Verdict(parse.kind, parse.reason, latency_s=time.perf_counter() - t0, **base)
     props = {w for a, b in parse.placements for w in (*a.properties, *b.properties)}
@@ -582,8 +651,13 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         else:
             options.append(r)
     if not options:
-        return Verdict("impossible", _infeasible(all_options, problems, below), grounding=grounding,
-                       latency_s=time.perf_counter() - t0, **base)
+        return Verdict(
+            "impossible",
+            _infeasible(all_options, problems, below),
+            grounding=grounding,
+            latency_s=time.perf_counter() - t0,
+            **base,
+        )
     # the model reads the instruction as said (grounded colour words put in) where it can
     raw_plan = None
     said = _substituted(instruction, grounding, parse) if grounding else instruction
@@ -624,18 +698,23 @@ def decide(planner: "Planner | None", obs: "Observation", instruction: str, *, o
         reason = f"put {alts[0].describe()}" + (f" (p = {top:.2f})" if len(options) > 1 else "")
     else:
         kind = "ambiguous"
-        reason = (parse.reason or _ambiguity(parse)) + "; readings: " + ", ".join(
-            f"{a.describe()} (p = {a.probability:.2f})" for a in alts)
-    second = _second_reader(raw_plan, said, alts[0].placements) if kind == "ok" and parse.reader == "grammar" \
-        else ""
+        reason = (
+            (parse.reason or _ambiguity(parse))
+            + "; readings: "
+            + ", ".join(f"{a.describe()} (p = {a.probability:.2f})" for a in alts)
+        )
+    second = _second_reader(raw_plan, said, alts[0].placements) if kind == "ok" and parse.reader == "grammar" else ""
     if second:
         kind, reason = "ambiguous", second + f"; readings: {alts[0].describe()} (p = {top:.2f})"
     if notes:
         reason += "; " + "; ".join(notes)
     if kind == "ok" and scene_problems:
         kind = "unfamiliar"
-        reason = "the scene looks unlike the scenes the planner was trained on: " + "; ".join(scene_problems) + \
-            f" (the plan would {reason})"
+        reason = (
+            "the scene looks unlike the scenes the planner was trained on: "
+            + "; ".join(scene_problems)
+            + f" (the plan would {reason})"
+        )
     return Verdict(kind, reason, tuple(alts), grounding=grounding, latency_s=time.perf_counter() - t0, **base)
 
 
@@ -653,12 +732,15 @@ def _second_reader(raw_plan: "ImaginedPlan | None", said: str, reading: tuple[tu
     made = raw_plan.placements()
     if not made or tuple(made[0]) == tuple(reading[0]):
         return ""
-    return (f"the model reads '{said}' as putting {made[0][0]} on {made[0][1]} first, the grammar as putting "
-            f"{reading[0][0]} on {reading[0][1]} first; say which is meant")
+    return (
+        f"the model reads '{said}' as putting {made[0][0]} on {made[0][1]} first, the grammar as putting "
+        f"{reading[0][0]} on {reading[0][1]} first; say which is meant"
+    )
 
 
-def _left_open(parse: Meaning, all_options: list[tuple[tuple[str, str], ...]],
-               options: list[tuple[tuple[str, str], ...]]) -> str:
+def _left_open(
+    parse: Meaning, all_options: list[tuple[tuple[str, str], ...]], options: list[tuple[tuple[str, str], ...]]
+) -> str:
     """Why a reading is asked about although one is left: a block the instruction does
     not say ("put the block on yellow", "the middle block") that only what can be done
     from the arrangement seen narrows to one; or ""."""
@@ -667,9 +749,11 @@ def _left_open(parse: Meaning, all_options: list[tuple[tuple[str, str], ...]],
     for k, (pick, place) in enumerate(parse.placements):
         for side, role, ref in ((0, "the block to move", pick), (1, "the block to put it on", place)):
             if ref.unspecified and not ref.previous and len({r[k][side] for r in all_options}) > 1:
-                return (f"the instruction does not say which block is {role}"
-                        + (f" in placement {k + 1}" if parse.then else "")
-                        + "; only one of them can be done from how the blocks stand now")
+                return (
+                    f"the instruction does not say which block is {role}"
+                    + (f" in placement {k + 1}" if parse.then else "")
+                    + "; only one of them can be done from how the blocks stand now"
+                )
     return ""
 
 
@@ -689,7 +773,12 @@ def _ambiguity(parse: Meaning) -> str:
             else:
                 open_roles.append(name + where)
     if ties:
-        return (" and ".join(ties) + " fits more than one block about equally well (they are within 2 cm of each "
-                "other, or 3 % of the image's width)")
-    return "the instruction does not say which block is " + " or ".join(open_roles) if open_roles else \
-        "more than one reading fits"
+        return (
+            " and ".join(ties) + " fits more than one block about equally well (they are within 2 cm of each "
+            "other, or 3 % of the image's width)"
+        )
+    return (
+        "the instruction does not say which block is " + " or ".join(open_roles)
+        if open_roles
+        else "more than one reading fits"
+    )

@@ -39,11 +39,7 @@ def _arm_xml() -> str:
     open_ = []
     for i, (name, offset, axis, rng_, _kp) in enumerate(_ARM):
         r, length = _LINK_RADIUS[i], _LINK_LENGTH[i]
-        geom = (
-            f'<geom class="arm" type="capsule" fromto="0 0 0 0 0 {length:.4g}" size="{r}"/>'
-            if length > 0
-            else ""
-        )
+        geom = f'<geom class="arm" type="capsule" fromto="0 0 0 0 0 {length:.4g}" size="{r}"/>' if length > 0 else ""
         open_.append(
             f'<body name="link{i + 1}" pos="0 0 {offset}" gravcomp="1">'
             f'<joint name="{name}" axis="{axis}" range="{rng_[0]} {rng_[1]}"/>'
@@ -67,8 +63,7 @@ def _arm_xml() -> str:
 def mjcf() -> str:
     """The capsule arm's MJCF document (see :mod:`dreamplan.robots.mjcf` for the rules)."""
     actuators = "\n".join(
-        f'<position name="act_{name}" joint="{name}" kp="{kp}" kv="{0.04 * kp:.4g}" '
-        f'ctrlrange="{rng_[0]} {rng_[1]}"/>'
+        f'<position name="act_{name}" joint="{name}" kp="{kp}" kv="{0.04 * kp:.4g}" ctrlrange="{rng_[0]} {rng_[1]}"/>'
         for name, _, _, rng_, kp in _ARM
     )
     return f"""<mujoco model="{CAPSULE_ARM}">
@@ -114,8 +109,13 @@ _DESCRIPTION = RobotDescription(
     arm_joints=tuple(a[0] for a in _ARM),
     arm_actuators=tuple(f"act_{a[0]}" for a in _ARM),
     site="grip",
-    gripper=Gripper("gripper", open=MAX_FINGER_SLIDE, closed=0.0, finger_joints=("finger_left", "finger_right"),
-                    stroke_m=2 * MAX_FINGER_SLIDE),
+    gripper=Gripper(
+        "gripper",
+        open=MAX_FINGER_SLIDE,
+        closed=0.0,
+        finger_joints=("finger_left", "finger_right"),
+        stroke_m=2 * MAX_FINGER_SLIDE,
+    ),
     home=CAPSULE_HOME,
     workspace=Workspace((0.30, 0.58), (-0.20, 0.20), (0.0, 0.30)),
     source="dreamplan.robots.capsule_arm",

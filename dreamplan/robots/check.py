@@ -62,8 +62,13 @@ class RobotCheck:
         return all(i.ok for i in self.items)
 
     def as_dict(self) -> dict:
-        return {"robot": self.robot, "source": self.source, "passed": self.passed, "seconds": round(self.seconds, 2),
-                "checks": [{"name": i.name, "ok": i.ok, "detail": i.detail} for i in self.items]}
+        return {
+            "robot": self.robot,
+            "source": self.source,
+            "passed": self.passed,
+            "seconds": round(self.seconds, 2),
+            "checks": [{"name": i.name, "ok": i.ok, "detail": i.detail} for i in self.items],
+        }
 
 
 def _reach_item(sim, robot: RobotDescription) -> CheckItem:
@@ -74,8 +79,9 @@ def _reach_item(sim, robot: RobotDescription) -> CheckItem:
     kin = sim.kinematics
     rng = np.random.default_rng(0)
     heights = (BLOCK_SIZE / 2, BLOCK_SIZE / 2 + 2 * BLOCK_SIZE + HOVER_HEIGHT)
-    points = [(x, y, z) for x in np.linspace(*WORKSPACE_X, _GRID) for y in np.linspace(*WORKSPACE_Y, _GRID)
-              for z in heights]
+    points = [
+        (x, y, z) for x in np.linspace(*WORKSPACE_X, _GRID) for y in np.linspace(*WORKSPACE_Y, _GRID) for z in heights
+    ]
     ws = robot.workspace
     points += [(x, y, z) for x in ws.x for y in ws.y for z in ws.z]
     missed = []
@@ -85,8 +91,12 @@ def _reach_item(sim, robot: RobotDescription) -> CheckItem:
             missed.append(p)
     n = len(points)
     if not missed:
-        return CheckItem("reaches", True, f"top-down grasps reach all {n} probe points (the blocks' workspace, "
-                                          "and the corners of the workspace the description claims)")
+        return CheckItem(
+            "reaches",
+            True,
+            f"top-down grasps reach all {n} probe points (the blocks' workspace, "
+            "and the corners of the workspace the description claims)",
+        )
     first = ", ".join(f"({x:.2f}, {y:.2f}, {z:.2f})" for x, y, z in missed[:3])
     return CheckItem("reaches", False, f"{len(missed)} of {n} probe points out of reach, e.g. {first} m")
 
@@ -108,9 +118,12 @@ def _grasp_lift(seed: int, robot: RobotDescription) -> tuple[bool, str, bool, st
             return False, f"seed {seed}: {step.subgoal.verb} red not reached: {res.message}", True, ""
     held, z = sim.held_block(), float(sim.block_poses()["red"].position[2])
     lifted = held == "red" and z - z0 > 0.8 * LIFT_HEIGHT
-    detail = (f"seed {seed}: red lifted {(z - z0) * 100:.1f} cm, held between both fingers" if lifted else
-              f"seed {seed}: after the lift red is {(z - z0) * 100:.1f} cm above its rest and "
-              f"{'held' if held == 'red' else 'not held'}")
+    detail = (
+        f"seed {seed}: red lifted {(z - z0) * 100:.1f} cm, held between both fingers"
+        if lifted
+        else f"seed {seed}: after the lift red is {(z - z0) * 100:.1f} cm above its rest and "
+        f"{'held' if held == 'red' else 'not held'}"
+    )
     u, v = CameraModel.from_sim(sim).project(sim.grip_pose()[0], OBS_SIZE)[0]
     inside = bool(0 <= u < OBS_SIZE and 0 <= v < OBS_SIZE)
     return lifted, detail, inside, f"seed {seed}: grip point at pixel ({u:.0f}, {v:.0f}) of {OBS_SIZE}"
@@ -141,14 +154,25 @@ def check_robot(robot: "RobotDescription | str | Path") -> RobotCheck:
     except DreamplanError as exc:
         items.append(CheckItem("builds", False, str(exc)))
         return done()
-    items.append(CheckItem("builds", True, f"scenes {', '.join(map(str, PROBE_SEEDS))} built; "
-                                           f"{desc.n_joints} arm joints, gripper {desc.gripper.actuator!r}"))
+    items.append(
+        CheckItem(
+            "builds",
+            True,
+            f"scenes {', '.join(map(str, PROBE_SEEDS))} built; "
+            f"{desc.n_joints} arm joints, gripper {desc.gripper.actuator!r}",
+        )
+    )
     sim = sims[0]
     p0 = sim.grip_pose()[0]
     sim.step(100)
     sag = float(np.linalg.norm(sim.grip_pose()[0] - p0))
-    items.append(CheckItem("holds still", sag < _SAG_M, f"the grip point moved {sag * 100:.2f} cm in 1 s at the "
-                                                         f"start pose (limit {_SAG_M * 100:.0f} cm)"))
+    items.append(
+        CheckItem(
+            "holds still",
+            sag < _SAG_M,
+            f"the grip point moved {sag * 100:.2f} cm in 1 s at the start pose (limit {_SAG_M * 100:.0f} cm)",
+        )
+    )
     sim.command_gripper(1.0)
     sim.step(40)
     opened = sim.gripper_opening
@@ -157,17 +181,27 @@ def check_robot(robot: "RobotDescription | str | Path") -> RobotCheck:
     closed = sim.gripper_opening
     room = desc.gripper.stroke_m - BLOCK_SIZE
     ok = opened >= 0.9 and closed <= 0.1 and room >= 0.02
-    items.append(CheckItem("gripper", ok, f"opens to {opened:.2f}, closes to {closed:.2f} of its range; stroke "
-                                          f"{desc.gripper.stroke_m * 100:.1f} cm leaves a "
-                                          f"{BLOCK_SIZE * 100:.1f} cm cube {room * 50:.1f} cm a side (need 1)"))
+    items.append(
+        CheckItem(
+            "gripper",
+            ok,
+            f"opens to {opened:.2f}, closes to {closed:.2f} of its range; stroke "
+            f"{desc.gripper.stroke_m * 100:.1f} cm leaves a "
+            f"{BLOCK_SIZE * 100:.1f} cm cube {room * 50:.1f} cm a side (need 1)",
+        )
+    )
     sim.reset()
     items.append(_reach_item(sim, desc))
     seen = [min(visible_pixels(s).values()) for s in sims]
     lifts = [_grasp_lift(seed, desc) for seed in PROBE_SEEDS]
-    items.append(CheckItem("grasps and lifts", all(lf[0] for lf in lifts),
-                           "; ".join(lf[1] for lf in lifts)))
+    items.append(CheckItem("grasps and lifts", all(lf[0] for lf in lifts), "; ".join(lf[1] for lf in lifts)))
     in_view = min(seen) >= MIN_BLOCK_PIXELS and all(lf[2] for lf in lifts)
-    items.append(CheckItem("stays in view", in_view,
-                           f"at the start every block shows at least {min(seen)} pixels (need {MIN_BLOCK_PIXELS}); "
-                           + "; ".join(lf[3] for lf in lifts)))
+    items.append(
+        CheckItem(
+            "stays in view",
+            in_view,
+            f"at the start every block shows at least {min(seen)} pixels (need {MIN_BLOCK_PIXELS}); "
+            + "; ".join(lf[3] for lf in lifts),
+        )
+    )
     return done()

@@ -23,8 +23,16 @@ from typing import Any
 
 from dreamplan.errors import DreamplanError
 
-__all__ = ["RobotError", "Gripper", "Placement", "Workspace", "RobotDescription", "load_robot_file",
-           "description_from_mapping", "ROBOT_NAME_RE"]
+__all__ = [
+    "RobotError",
+    "Gripper",
+    "Placement",
+    "Workspace",
+    "RobotDescription",
+    "load_robot_file",
+    "description_from_mapping",
+    "ROBOT_NAME_RE",
+]
 
 ROBOT_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")  #: a robot name: lower case, digits, - _ .
 
@@ -114,8 +122,10 @@ class RobotDescription:
         if len(set(self.arm_joints)) != len(self.arm_joints):
             p.append("arm_joints names a joint twice")
         if len(self.arm_actuators) != len(self.arm_joints):
-            p.append(f"arm_actuators must name one actuator per arm joint ({len(self.arm_joints)}), "
-                     f"got {len(self.arm_actuators)}")
+            p.append(
+                f"arm_actuators must name one actuator per arm joint ({len(self.arm_joints)}), "
+                f"got {len(self.arm_actuators)}"
+            )
         if len(self.home) != len(self.arm_joints):
             p.append(f"home must give one angle per arm joint ({len(self.arm_joints)}), got {len(self.home)}")
         elif not all(math.isfinite(v) for v in self.home):
@@ -156,14 +166,28 @@ def _numbers(value: Any, key: str, n: int | None = None) -> tuple[float, ...]:
     return tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
 
-_TOP_KEYS = {"name", "description", "mjcf", "arm_joints", "arm_actuators", "site", "home", "gripper", "base",
-             "workspace"}
-_SECTION_KEYS = {"gripper": {"actuator", "open", "closed", "finger_joints", "stroke"},
-                 "base": {"position", "yaw"}, "workspace": {"x", "y", "z"}}
+_TOP_KEYS = {
+    "name",
+    "description",
+    "mjcf",
+    "arm_joints",
+    "arm_actuators",
+    "site",
+    "home",
+    "gripper",
+    "base",
+    "workspace",
+}
+_SECTION_KEYS = {
+    "gripper": {"actuator", "open", "closed", "finger_joints", "stroke"},
+    "base": {"position", "yaw"},
+    "workspace": {"x", "y", "z"},
+}
 
 
-def description_from_mapping(data: Mapping[str, Any], *, mjcf: str, mjcf_dir: Path | None,
-                             source: str) -> RobotDescription:
+def description_from_mapping(
+    data: Mapping[str, Any], *, mjcf: str, mjcf_dir: Path | None, source: str
+) -> RobotDescription:
     """A :class:`RobotDescription` from the keys of a robot TOML file (see docs/robots.md)
     and the MJCF text it names; raises :class:`RobotError` naming every unknown,
     missing or ill-typed key."""
@@ -176,12 +200,20 @@ def description_from_mapping(data: Mapping[str, Any], *, mjcf: str, mjcf_dir: Pa
             raise RobotError(f"robot {source}: [{section}] must be a table")
         bad = sorted(set(sub) - keys)
         if bad:
-            raise RobotError(f"robot {source}: unknown key(s) {', '.join(f'{section}.{b}' for b in bad)}; "
-                             f"valid: {', '.join(f'{section}.{k}' for k in sorted(keys))}")
-    missing = [k for k in ("name", "description", "mjcf", "arm_joints", "arm_actuators", "site", "home", "gripper")
-               if k not in data]
-    missing += [f"gripper.{k}" for k in ("actuator", "open", "closed", "finger_joints", "stroke")
-                if "gripper" in data and k not in data["gripper"]]
+            raise RobotError(
+                f"robot {source}: unknown key(s) {', '.join(f'{section}.{b}' for b in bad)}; "
+                f"valid: {', '.join(f'{section}.{k}' for k in sorted(keys))}"
+            )
+    missing = [
+        k
+        for k in ("name", "description", "mjcf", "arm_joints", "arm_actuators", "site", "home", "gripper")
+        if k not in data
+    ]
+    missing += [
+        f"gripper.{k}"
+        for k in ("actuator", "open", "closed", "finger_joints", "stroke")
+        if "gripper" in data and k not in data["gripper"]
+    ]
     if missing:
         raise RobotError(f"robot {source}: missing key(s) {', '.join(missing)} (docs/robots.md lists them all)")
     for key in ("name", "description", "site"):
@@ -195,19 +227,29 @@ def description_from_mapping(data: Mapping[str, Any], *, mjcf: str, mjcf_dir: Pa
     default_ws = RobotDescription.__dataclass_fields__["workspace"].default
     try:
         desc = RobotDescription(
-            name=data["name"], description=data["description"], mjcf=mjcf,
+            name=data["name"],
+            description=data["description"],
+            mjcf=mjcf,
             arm_joints=_names(data["arm_joints"], "arm_joints"),
             arm_actuators=_names(data["arm_actuators"], "arm_actuators"),
             site=data["site"],
-            gripper=Gripper(g["actuator"], _number(g["open"], "gripper.open"), _number(g["closed"], "gripper.closed"),
-                            _names(g["finger_joints"], "gripper.finger_joints"),
-                            _number(g["stroke"], "gripper.stroke")),
+            gripper=Gripper(
+                g["actuator"],
+                _number(g["open"], "gripper.open"),
+                _number(g["closed"], "gripper.closed"),
+                _names(g["finger_joints"], "gripper.finger_joints"),
+                _number(g["stroke"], "gripper.stroke"),
+            ),
             home=_numbers(data["home"], "home"),
-            base=Placement(_numbers(base.get("position", [0, 0, 0]), "base.position", 3),  # type: ignore[arg-type]
-                           _number(base.get("yaw", 0.0), "base.yaw")),
-            workspace=Workspace(*(_numbers(ws[a], f"workspace.{a}", 2) if a in ws else getattr(default_ws, a)
-                                  for a in ("x", "y", "z"))),  # type: ignore[arg-type]
-            mjcf_dir=mjcf_dir, source=source,
+            base=Placement(
+                _numbers(base.get("position", [0, 0, 0]), "base.position", 3),  # type: ignore[arg-type]
+                _number(base.get("yaw", 0.0), "base.yaw"),
+            ),
+            workspace=Workspace(
+                *(_numbers(ws[a], f"workspace.{a}", 2) if a in ws else getattr(default_ws, a) for a in ("x", "y", "z"))
+            ),  # type: ignore[arg-type]
+            mjcf_dir=mjcf_dir,
+            source=source,
         )
     except RobotError as exc:
         raise RobotError(f"robot {source}: {exc}") from None
@@ -225,8 +267,9 @@ def load_robot_file(path: str | Path) -> RobotDescription:
 
     p = Path(path)
     if not p.is_file():
-        raise RobotError(f"robot file {p} " + ("is a directory; give its robot.toml" if p.is_dir()
-                                               else "does not exist"))
+        raise RobotError(
+            f"robot file {p} " + ("is a directory; give its robot.toml" if p.is_dir() else "does not exist")
+        )
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:

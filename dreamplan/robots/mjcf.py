@@ -36,8 +36,11 @@ __all__ = ["RobotParts", "robot_parts", "robot_only_xml", "check_robot_model", "
 
 SCENE_CLASSES = ("block", "scenery")  #: default classes the scene defines itself
 _SECTIONS = ("compiler", "default", "asset", "worldbody", "actuator", "equality", "contact", "tendon", "sensor")
-_TAG = re.compile(r"<!--.*?-->|<\?.*?\?>|<!\[CDATA\[.*?\]\]>"
-                  r"|<(/?)([A-Za-z_][\w.:-]*)((?:[^>\"']|\"[^\"]*\"|'[^']*')*?)(/?)>", re.S)
+_TAG = re.compile(
+    r"<!--.*?-->|<\?.*?\?>|<!\[CDATA\[.*?\]\]>"
+    r"|<(/?)([A-Za-z_][\w.:-]*)((?:[^>\"']|\"[^\"]*\"|'[^']*')*?)(/?)>",
+    re.S,
+)
 
 
 @dataclass(frozen=True)
@@ -113,30 +116,40 @@ def _parts(desc: RobotDescription) -> RobotParts:
     tags = [c.tag for c in root]
     bad = sorted({t for t in tags if t not in _SECTIONS})
     if bad:
-        raise RobotError(f"robot MJCF {source}: section(s) {', '.join('<' + b + '>' for b in bad)} are the scene's "
-                         f"to set, not a robot's; a robot file may hold {', '.join('<' + s + '>' for s in _SECTIONS)}")
+        raise RobotError(
+            f"robot MJCF {source}: section(s) {', '.join('<' + b + '>' for b in bad)} are the scene's "
+            f"to set, not a robot's; a robot file may hold {', '.join('<' + s + '>' for s in _SECTIONS)}"
+        )
     for t in ("compiler", "default", "worldbody", "actuator", "equality"):
         if tags.count(t) > 1:
             raise RobotError(f"robot MJCF {source}: give one <{t}> section, not {tags.count(t)}")
     comp = root.find("compiler")
     if comp is None or comp.get("angle") != "radian":
-        raise RobotError(f'robot MJCF {source}: it must say <compiler angle="radian"/> (the scene measures angles '
-                         "in radians; MuJoCo's default is degrees)")
+        raise RobotError(
+            f'robot MJCF {source}: it must say <compiler angle="radian"/> (the scene measures angles '
+            "in radians; MuJoCo's default is degrees)"
+        )
     wb = root.find("worldbody")
     bodies = [] if wb is None else list(wb)
     if len(bodies) != 1 or bodies[0].tag != "body" or not bodies[0].get("name"):
-        raise RobotError(f"robot MJCF {source}: <worldbody> must hold exactly one named <body> (the robot's base, "
-                         f"everything else nested in it), found {[b.tag for b in bodies] or 'nothing'}")
+        raise RobotError(
+            f"robot MJCF {source}: <worldbody> must hold exactly one named <body> (the robot's base, "
+            f"everything else nested in it), found {[b.tag for b in bodies] or 'nothing'}"
+        )
     base = bodies[0]
     placed = sorted(a for a in ("pos", "quat", "euler", "axisangle", "xyaxes", "zaxis") if base.get(a) is not None)
     if placed:
-        raise RobotError(f"robot MJCF {source}: the base body {base.get('name')!r} sets {', '.join(placed)}; "
-                         "leave them out and place the robot with [base] position and yaw in its description")
+        raise RobotError(
+            f"robot MJCF {source}: the base body {base.get('name')!r} sets {', '.join(placed)}; "
+            "leave them out and place the robot with [base] position and yaw in its description"
+        )
     defaults = root.find("default")
     if defaults is not None:
         if defaults.attrib or any(c.tag != "default" or not c.get("class") for c in defaults):
-            raise RobotError(f"robot MJCF {source}: <default> may hold only named classes (<default class=\"...\">), "
-                             "so the robot's defaults do not change the scene's")
+            raise RobotError(
+                f'robot MJCF {source}: <default> may hold only named classes (<default class="...">), '
+                "so the robot's defaults do not change the scene's"
+            )
         taken = sorted({c.get("class") for c in defaults.iter("default")} & set(SCENE_CLASSES))
         if taken:
             raise RobotError(f"robot MJCF {source}: default class(es) {', '.join(taken)} are the scene's; rename them")
@@ -155,9 +168,12 @@ def _parts(desc: RobotDescription) -> RobotParts:
         m = re.match(r"<body\b((?:[^>\"']|\"[^\"]*\"|'[^']*')*?)(/?)>", body)
         assert m is not None
         attrs = f' pos="{" ".join(f"{v:.6g}" for v in position)}"' + (f' quat="{_quat_yaw(yaw)}"' if yaw else "")
-        body = f"<body{m.group(1)}{attrs}{m.group(2)}>" + body[m.end():]
-    extra = "".join(_absolute_files(text[s:e], desc) if t == "asset" else text[s:e]
-                    for t in ("asset", "contact", "tendon", "sensor") for s, _, _, e in spans.get(t, []))
+        body = f"<body{m.group(1)}{attrs}{m.group(2)}>" + body[m.end() :]
+    extra = "".join(
+        _absolute_files(text[s:e], desc) if t == "asset" else text[s:e]
+        for t in ("asset", "contact", "tendon", "sensor")
+        for s, _, _, e in spans.get(t, [])
+    )
     return RobotParts(inner("default"), body, inner("actuator"), inner("equality"), extra, str(base.get("name")))
 
 
@@ -189,9 +205,10 @@ def check_robot_model(model: "mujoco.MjModel", desc: RobotDescription) -> list[s
         aid = mj.mj_name2id(model, objs.mjOBJ_ACTUATOR, a)
         if aid < 0:
             problems.append(f"actuator {a!r}")
-        elif jids.get(j, -1) >= 0 and (int(model.actuator_trntype[aid]) != int(mj.mjtTrn.mjTRN_JOINT)
-                                       or model.actuator_trnid[aid][0] != jids[j]):
-            problems.append(f"actuator {a!r} must drive joint {j!r} (a <position joint=\"{j}\"> actuator)")
+        elif jids.get(j, -1) >= 0 and (
+            int(model.actuator_trntype[aid]) != int(mj.mjtTrn.mjTRN_JOINT) or model.actuator_trnid[aid][0] != jids[j]
+        ):
+            problems.append(f'actuator {a!r} must drive joint {j!r} (a <position joint="{j}"> actuator)')
     if mj.mj_name2id(model, objs.mjOBJ_ACTUATOR, desc.gripper.actuator) < 0:
         problems.append(f"gripper actuator {desc.gripper.actuator!r}")
     if mj.mj_name2id(model, objs.mjOBJ_SITE, desc.site) < 0:
@@ -205,5 +222,7 @@ def robot_only_xml(desc: RobotDescription) -> str:
     p = robot_parts(desc)
     defaults = f"<default>{p.defaults}</default>" if p.defaults else ""
     equality = f"<equality>{p.equality}</equality>" if p.equality else ""
-    return (f'<mujoco model="{desc.name}-alone"><compiler angle="radian" autolimits="true"/>{defaults}'
-            f"<worldbody>{p.body}</worldbody>{equality}<actuator>{p.actuators}</actuator>{p.extra}</mujoco>")
+    return (
+        f'<mujoco model="{desc.name}-alone"><compiler angle="radian" autolimits="true"/>{defaults}'
+        f"<worldbody>{p.body}</worldbody>{equality}<actuator>{p.actuators}</actuator>{p.extra}</mujoco>"
+    )

@@ -32,12 +32,26 @@ __all__ = ["PANDA", "describe", "mjcf", "JOINT_LIMITS", "PANDA_HOME"]
 
 PANDA = "panda"
 #: published joint limits [rad], joints 1-7
-JOINT_LIMITS = ((-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.0698),
-                (-2.8973, 2.8973), (-0.0175, 3.7525), (-2.8973, 2.8973))
+JOINT_LIMITS = (
+    (-2.8973, 2.8973),
+    (-1.7628, 1.7628),
+    (-2.8973, 2.8973),
+    (-3.0718, -0.0698),
+    (-2.8973, 2.8973),
+    (-0.0175, 3.7525),
+    (-2.8973, 2.8973),
+)
 TORQUE_LIMITS = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  #: published [N m]
 #: (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) of joints 1-7, modified Denavit-Hartenberg
-DH = ((0.0, 0.333, 0.0), (0.0, 0.0, -math.pi / 2), (0.0, 0.316, math.pi / 2), (0.0825, 0.0, math.pi / 2),
-      (-0.0825, 0.384, -math.pi / 2), (0.0, 0.0, math.pi / 2), (0.088, 0.0, math.pi / 2))
+DH = (
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -math.pi / 2),
+    (0.0, 0.316, math.pi / 2),
+    (0.0825, 0.0, math.pi / 2),
+    (-0.0825, 0.384, -math.pi / 2),
+    (0.0, 0.0, math.pi / 2),
+    (0.088, 0.0, math.pi / 2),
+)
 FLANGE_D = 0.107  #: flange offset along joint 7's axis [m]
 FINGER_BASE = 0.0584  #: finger origin from the flange along the hand's axis [m]
 TCP = 0.1034  #: grip point from the flange [m]
@@ -50,20 +64,32 @@ _DARK = "0.16 0.16 0.17 1"
 
 # geoms of each link, in that link's frame (primitives sized like the real links)
 _LINK_GEOMS = {
-    1: ['<geom class="panda" type="capsule" fromto="0 0 -0.19 0 0 -0.06" size="0.065"/>',
-        '<geom class="panda" type="cylinder" fromto="0 -0.065 0 0 0.065 0" size="0.065"/>'],
+    1: [
+        '<geom class="panda" type="capsule" fromto="0 0 -0.19 0 0 -0.06" size="0.065"/>',
+        '<geom class="panda" type="cylinder" fromto="0 -0.065 0 0 0.065 0" size="0.065"/>',
+    ],
     2: ['<geom class="panda" type="capsule" fromto="0 0 0 0 -0.2 0" size="0.062"/>'],
-    3: ['<geom class="panda" type="capsule" fromto="0 0 -0.12 0 0 -0.03" size="0.058"/>',
-        '<geom class="panda" type="capsule" fromto="0 0 0 0.0825 0 0" size="0.056"/>'],
-    4: ['<geom class="panda" type="cylinder" fromto="0 0 -0.06 0 0 0.06" size="0.056"/>',
-        '<geom class="panda" type="capsule" fromto="0 0 0 -0.0825 0.1 0" size="0.055"/>'],
-    5: ['<geom class="panda" type="capsule" fromto="0 0 -0.27 0 0 -0.1" size="0.05"/>',
+    3: [
+        '<geom class="panda" type="capsule" fromto="0 0 -0.12 0 0 -0.03" size="0.058"/>',
+        '<geom class="panda" type="capsule" fromto="0 0 0 0.0825 0 0" size="0.056"/>',
+    ],
+    4: [
+        '<geom class="panda" type="cylinder" fromto="0 0 -0.06 0 0 0.06" size="0.056"/>',
+        '<geom class="panda" type="capsule" fromto="0 0 0 -0.0825 0.1 0" size="0.055"/>',
+    ],
+    5: [
+        '<geom class="panda" type="capsule" fromto="0 0 -0.27 0 0 -0.1" size="0.05"/>',
         '<geom class="panda" type="capsule" fromto="0 0.03 -0.1 0 0.06 -0.01" size="0.04"/>',
-        '<geom class="panda" type="cylinder" fromto="0 0 -0.05 0 0 0.02" size="0.05"/>'],
-    6: ['<geom class="panda" type="cylinder" fromto="0 0 -0.04 0 0 0.04" size="0.048"/>',
-        '<geom class="panda" type="capsule" fromto="0 0 0 0.07 0 0" size="0.044"/>'],
-    7: [f'<geom class="panda" type="cylinder" fromto="0 0 -0.03 0 0 0.095" size="0.045" rgba="{_DARK}"/>',
-        f'<geom class="panda" type="cylinder" fromto="0 0 0.095 0 0 {FLANGE_D}" size="0.032" rgba="{_DARK}"/>'],
+        '<geom class="panda" type="cylinder" fromto="0 0 -0.05 0 0 0.02" size="0.05"/>',
+    ],
+    6: [
+        '<geom class="panda" type="cylinder" fromto="0 0 -0.04 0 0 0.04" size="0.048"/>',
+        '<geom class="panda" type="capsule" fromto="0 0 0 0.07 0 0" size="0.044"/>',
+    ],
+    7: [
+        f'<geom class="panda" type="cylinder" fromto="0 0 -0.03 0 0 0.095" size="0.045" rgba="{_DARK}"/>',
+        f'<geom class="panda" type="cylinder" fromto="0 0 0.095 0 0 {FLANGE_D}" size="0.032" rgba="{_DARK}"/>',
+    ],
 }
 
 
@@ -79,9 +105,11 @@ def _link(i: int, inner: str) -> str:
     attrs = f'pos="{_f(*pos)}"' + ("" if alpha == 0 else f' quat="{_f(*quat)}"')
     geoms = "\n".join(" " * (6 + 2 * i) + g for g in _LINK_GEOMS[i])
     pad = " " * (4 + 2 * i)
-    return (f'{pad}<body name="panda_link{i}" {attrs} gravcomp="1">\n'
-            f'{pad}  <joint name="panda_joint{i}" class="panda" range="{lo} {hi}"/>\n'
-            f"{geoms}\n{inner}\n{pad}</body>")
+    return (
+        f'{pad}<body name="panda_link{i}" {attrs} gravcomp="1">\n'
+        f'{pad}  <joint name="panda_joint{i}" class="panda" range="{lo} {hi}"/>\n'
+        f"{geoms}\n{inner}\n{pad}</body>"
+    )
 
 
 def _hand(indent: int) -> str:
@@ -110,7 +138,9 @@ def mjcf() -> str:
     actuators = "\n".join(
         f'    <position name="panda_act{i}" joint="panda_joint{i}" kp="{KP[i - 1]}" kv="{0.04 * KP[i - 1]:g}" '
         f'ctrlrange="{JOINT_LIMITS[i - 1][0]} {JOINT_LIMITS[i - 1][1]}" forcerange="{-TORQUE_LIMITS[i - 1]:g} '
-        f'{TORQUE_LIMITS[i - 1]:g}"/>' for i in range(1, 8))
+        f'{TORQUE_LIMITS[i - 1]:g}"/>'
+        for i in range(1, 8)
+    )
     return f"""<mujoco model="{PANDA}">
   <compiler angle="radian" autolimits="true"/>
   <default>
@@ -159,8 +189,13 @@ _DESCRIPTION = RobotDescription(
     arm_joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
     arm_actuators=tuple(f"panda_act{i}" for i in range(1, 8)),
     site="panda_grip",
-    gripper=Gripper("panda_hand", open=FINGER_SLIDE, closed=0.0,
-                    finger_joints=("panda_finger_left", "panda_finger_right"), stroke_m=2 * FINGER_SLIDE),
+    gripper=Gripper(
+        "panda_hand",
+        open=FINGER_SLIDE,
+        closed=0.0,
+        finger_joints=("panda_finger_left", "panda_finger_right"),
+        stroke_m=2 * FINGER_SLIDE,
+    ),
     home=PANDA_HOME,
     workspace=Workspace((0.30, 0.58), (-0.20, 0.20), (0.0, 0.30)),
     source="dreamplan.robots.panda",

@@ -25,8 +25,18 @@ from dreamplan.errors import suggest
 from dreamplan.robots.capsule_arm import CAPSULE_ARM
 from dreamplan.robots.description import RobotDescription, RobotError, load_robot_file
 
-__all__ = ["ROBOT_GROUP", "DEFAULT_ROBOT", "RobotEntry", "entries", "load", "load_all", "resolve_robot", "model_robot",
-           "check_model_robot", "datasets_robot"]
+__all__ = [
+    "ROBOT_GROUP",
+    "DEFAULT_ROBOT",
+    "RobotEntry",
+    "entries",
+    "load",
+    "load_all",
+    "resolve_robot",
+    "model_robot",
+    "check_model_robot",
+    "datasets_robot",
+]
 
 ROBOT_GROUP = "dreamplan.robots"
 DEFAULT_ROBOT = CAPSULE_ARM  #: the robot of a scene that names none, and of a model whose manifest names none
@@ -47,8 +57,10 @@ class RobotEntry:
         """Import the entry point and return its checked description."""
         where = f"robot plugin {self.name!r} (package {self.package}, {self.value})"
         if self.clashes:
-            raise RobotError(f"robot name {self.name!r} is registered more than once: by {self.package} "
-                             f"({self.value}) and by {' and by '.join(self.clashes)}; uninstall all but one")
+            raise RobotError(
+                f"robot name {self.name!r} is registered more than once: by {self.package} "
+                f"({self.value}) and by {' and by '.join(self.clashes)}; uninstall all but one"
+            )
         try:
             obj = self._ep.load()
             desc = obj() if callable(obj) and not isinstance(obj, RobotDescription) else obj
@@ -57,8 +69,10 @@ class RobotEntry:
         except Exception as exc:
             raise RobotError(f"{where} failed to load: {type(exc).__name__}: {exc}") from exc
         if not isinstance(desc, RobotDescription):
-            raise RobotError(f"{where} gave {type(desc).__name__}, not a dreamplan.robots.description."
-                             "RobotDescription (or a function returning one)")
+            raise RobotError(
+                f"{where} gave {type(desc).__name__}, not a dreamplan.robots.description."
+                "RobotDescription (or a function returning one)"
+            )
         problems = desc.problems()
         if desc.name != self.name:
             problems.append(f"its description is named {desc.name!r}, but it is registered as {self.name!r}")
@@ -78,8 +92,9 @@ def entries() -> dict[str, RobotEntry]:
         if first is None:
             found[ep.name] = entry
         elif first.value != entry.value:
-            found[ep.name] = RobotEntry(first.name, first.value, first.package, first._ep,
-                                        (*first.clashes, f"{entry.package} ({entry.value})"))
+            found[ep.name] = RobotEntry(
+                first.name, first.value, first.package, first._ep, (*first.clashes, f"{entry.package} ({entry.value})")
+            )
     return dict(sorted(found.items()))
 
 
@@ -87,10 +102,16 @@ def load(name: str) -> RobotDescription:
     """The description of the robot registered as ``name``."""
     known = entries()
     if name not in known:
-        hint = ("; dreamplan's own robots are missing too: reinstall dreamplan (pip install -e .) so that its "
-                "entry points are seen" if not known else "")
-        raise RobotError(f"unknown robot {name!r}{suggest(name, known)}; registered: "
-                         f"{', '.join(known) or 'none'}, or give the path of a robot.toml{hint}")
+        hint = (
+            "; dreamplan's own robots are missing too: reinstall dreamplan (pip install -e .) so that its "
+            "entry points are seen"
+            if not known
+            else ""
+        )
+        raise RobotError(
+            f"unknown robot {name!r}{suggest(name, known)}; registered: "
+            f"{', '.join(known) or 'none'}, or give the path of a robot.toml{hint}"
+        )
     return known[name].load()
 
 
@@ -144,7 +165,8 @@ def check_model_robot(model_dir: str | Path, robot: RobotDescription) -> None:
             f"the model in {model_dir} was trained for the robot {trained!r}, but this scene's robot is "
             f"{robot.name!r}: its camera images and joint angles would be unlike anything the model has seen. Use "
             f"a model trained for {robot.name!r} (--model DIR; its manifest names its robot), run the true plan "
-            f"without a model (dreamplan run --goal red:blue --robot {robot.name}), or use the robot {trained!r}")
+            f"without a model (dreamplan run --goal red:blue --robot {robot.name}), or use the robot {trained!r}"
+        )
 
 
 def datasets_robot(configs: list[dict]) -> str:
@@ -160,6 +182,8 @@ def datasets_robot(configs: list[dict]) -> str:
         except RobotError as exc:
             raise RobotError(f"the robot {given!r} a dataset was collected with cannot be read ({exc})") from exc
     if len(names) > 1:
-        raise RobotError(f"the datasets were collected with different robots ({', '.join(sorted(names))}); "
-                         "a model learns one robot: train on datasets of one robot")
+        raise RobotError(
+            f"the datasets were collected with different robots ({', '.join(sorted(names))}); "
+            "a model learns one robot: train on datasets of one robot"
+        )
     return names.pop() if names else DEFAULT_ROBOT

@@ -18,13 +18,25 @@ import numpy as np
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan.errors import DreamplanError
 
-__all__ = ["RenderError", "Observation", "CameraModel", "Viewed", "OBS_SIZE", "DEPTH_MAX_M", "CAMERA_VECTOR_DIM",
-           "observe", "render_rgb", "add_render_noise", "visible_pixels"]
+__all__ = [
+    "RenderError",
+    "Observation",
+    "CameraModel",
+    "Viewed",
+    "OBS_SIZE",
+    "DEPTH_MAX_M",
+    "CAMERA_VECTOR_DIM",
+    "observe",
+    "render_rgb",
+    "add_render_noise",
+    "visible_pixels",
+]
 
 OBS_SIZE = 96  #: default observation side [px]
 DEPTH_MAX_M = 2.0  #: depth cap [m]; depth is stored as metres / DEPTH_MAX_M in [0, 1]
 CAMERA_VECTOR_DIM = 13  #: :meth:`CameraModel.vector`: position (3), rotation (9, row-major), tan(fovy / 2)
 _NOISE_STREAM = 0x4015E  # seeds render noise (with the scene seed and the frame)
+
 
 class Viewed(Protocol):
     """What the camera needs of a simulation (:class:`dreamplan.sim.simulator.Sim` has
@@ -76,22 +88,27 @@ class CameraModel:
     def from_sim(cls, sim: Viewed) -> "CameraModel":
         """The calibration of ``sim``'s workspace camera (no object poses involved)."""
         c = sim.camera
-        return cls(sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
-                   float(sim.model.cam_fovy[c]))
+        return cls(sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(), float(sim.model.cam_fovy[c]))
 
     def vector(self) -> np.ndarray:
         """(CAMERA_VECTOR_DIM,) float32: position [m], rotation row-major, tan(fovy / 2);
         the camera input of the planner's graphs."""
-        return np.concatenate([np.asarray(self.position, np.float64).ravel(),
-                               np.asarray(self.rotation, np.float64).ravel(),
-                               [np.tan(np.radians(self.fovy_deg) / 2)]]).astype(np.float32)
+        return np.concatenate(
+            [
+                np.asarray(self.position, np.float64).ravel(),
+                np.asarray(self.rotation, np.float64).ravel(),
+                [np.tan(np.radians(self.fovy_deg) / 2)],
+            ]
+        ).astype(np.float32)
 
     def as_dict(self) -> dict:
         """JSON-ready record: position [3 floats, m], rotation [9 floats, row-major 3 x 3,
         columns = camera x right, y up, z backwards in the world], fovy_deg."""
-        return {"position": [round(float(v), 7) for v in self.position],
-                "rotation": [round(float(v), 7) for v in np.asarray(self.rotation).reshape(9)],
-                "fovy_deg": round(float(self.fovy_deg), 6)}
+        return {
+            "position": [round(float(v), 7) for v in self.position],
+            "rotation": [round(float(v), 7) for v in np.asarray(self.rotation).reshape(9)],
+            "fovy_deg": round(float(self.fovy_deg), 6),
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> "CameraModel":
@@ -101,8 +118,10 @@ class CameraModel:
             rot = np.asarray(d["rotation"], float).reshape(3, 3)
             fovy = float(d["fovy_deg"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise DreamplanError(f"malformed camera record ({type(exc).__name__}: {exc}); it needs position "
-                                 "(3 numbers), rotation (9 numbers) and fovy_deg") from None
+            raise DreamplanError(
+                f"malformed camera record ({type(exc).__name__}: {exc}); it needs position "
+                "(3 numbers), rotation (9 numbers) and fovy_deg"
+            ) from None
         return cls(pos, rot, fovy)
 
     def focal_px(self, size: int) -> float:

@@ -68,8 +68,13 @@ class FaultEvent:
     detail: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"fault": self.name, "step": self.step, "verb": self.verb,
-                "sim_time_s": round(self.sim_time_s, 3), **self.detail}
+        return {
+            "fault": self.name,
+            "step": self.step,
+            "verb": self.verb,
+            "sim_time_s": round(self.sim_time_s, 3),
+            **self.detail,
+        }
 
 
 class FaultInjector:
@@ -109,8 +114,8 @@ class FaultInjector:
             if inside and clear and here[2] < 0.03:  # a block resting on the table
                 adr = sim.block_qpos_adr[colour]
                 dof = int(sim.model.jnt_dofadr[sim.model.body_jntadr[sim.block_body[colour]]])
-                sim.data.qpos[adr:adr + 2] = new
-                sim.data.qvel[dof:dof + 6] = 0
+                sim.data.qpos[adr : adr + 2] = new
+                sim.data.qvel[dof : dof + 6] = 0
                 _mujoco().mj_forward(sim.model, sim.data)
                 return [round(float(v), 4) for v in new - here[:2]]
         return None

@@ -44,8 +44,14 @@ class ArmKinematics:
     joints only, (n,) [rad], in the order of ``qpos_adr``.
     """
 
-    def __init__(self, model: "mujoco.MjModel", qpos_adr: np.ndarray, dof_adr: np.ndarray,
-                 site_id: int, q_nominal: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        model: "mujoco.MjModel",
+        qpos_adr: np.ndarray,
+        dof_adr: np.ndarray,
+        site_id: int,
+        q_nominal: np.ndarray | None = None,
+    ) -> None:
         import mujoco
 
         self._mj = mujoco
@@ -58,7 +64,8 @@ class ArmKinematics:
         self.lower = model.jnt_range[jnt, 0].copy()
         self.upper = model.jnt_range[jnt, 1].copy()
         self.q_nominal = (
-            np.asarray(q_nominal, dtype=float) if q_nominal is not None
+            np.asarray(q_nominal, dtype=float)
+            if q_nominal is not None
             else np.array([0.0, 0.5, 0.0, 1.9, 0.0, 0.75, 0.0])[: len(self.qpos_adr)]
         )
         self._jacp = np.zeros((3, model.nv))
@@ -104,9 +111,16 @@ class ArmKinematics:
         q[0] += float(np.sign(axis[2])) * float((turn + np.pi) % (2 * np.pi) - np.pi)
         return np.clip(q, self.lower, self.upper)
 
-    def step_towards(self, q: np.ndarray, pos: np.ndarray, quat: np.ndarray,
-                     damping: float = 0.02, max_step: float = 0.2,
-                     null_gain: float = 0.05, nominal: np.ndarray | None = None) -> np.ndarray:
+    def step_towards(
+        self,
+        q: np.ndarray,
+        pos: np.ndarray,
+        quat: np.ndarray,
+        damping: float = 0.02,
+        max_step: float = 0.2,
+        null_gain: float = 0.05,
+        nominal: np.ndarray | None = None,
+    ) -> np.ndarray:
         """One damped-least-squares step from ``q`` towards the pose; returns new q. The
         null-space drift goes towards ``nominal`` (n,) [rad] (default :attr:`q_nominal`)."""
         cur_p, cur_q = self.forward(q)
@@ -123,10 +137,19 @@ class ArmKinematics:
             dq *= max_step / n
         return np.clip(q + dq, self.lower, self.upper)
 
-    def solve(self, pos: np.ndarray, quat: np.ndarray, q_init: np.ndarray, *,
-              iterations: int = 150, tol_pos: float = 5e-4, tol_rot: float = 5e-3,
-              restarts: int = 8, rng: np.random.Generator | None = None,
-              nominal: np.ndarray | None = None) -> IKResult:
+    def solve(
+        self,
+        pos: np.ndarray,
+        quat: np.ndarray,
+        q_init: np.ndarray,
+        *,
+        iterations: int = 150,
+        tol_pos: float = 5e-4,
+        tol_rot: float = 5e-3,
+        restarts: int = 8,
+        rng: np.random.Generator | None = None,
+        nominal: np.ndarray | None = None,
+    ) -> IKResult:
         """Joint angles putting the grip site at ``pos`` (3,) [m] with ``quat`` (4,).
 
         Starts from ``q_init``, then from random postures around ``nominal`` (n,) [rad]

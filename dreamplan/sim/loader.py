@@ -15,15 +15,7 @@ from dreamplan._deps import mujoco as _mujoco
 from dreamplan.errors import DreamplanError, SceneError
 from dreamplan.robots.registry import DEFAULT_ROBOT, resolve_robot
 from dreamplan.geometry import quat_from_yaw_top_down
-from dreamplan.sim.scene import (
-    CAMERA,
-    ROBOT_TEXT,
-    block_body,
-    look_from_spec,
-    ARRANGEMENTS,
-    sample_layout,
-    scene_xml,
-)
+from dreamplan.sim.scene import CAMERA, ROBOT_TEXT, block_body, look_from_spec, ARRANGEMENTS, sample_layout, scene_xml
 from dreamplan.sim.look import Look
 from dreamplan.sim.scene_checks import TABLE_GEOM, KnownObjects, check_sim, foreign_objects
 from dreamplan.sim.simulator import CONTROL_DT, Sim
@@ -34,15 +26,28 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from dreamplan.robots.description import RobotDescription
 
-__all__ = ["SETTLE_S", "random_scene_xml", "resolve_look", "load_scene", "check_model", "settle_scene",
-           "default_camera_vector", "compile_robot_scene", "scene_robot"]
+__all__ = [
+    "SETTLE_S",
+    "random_scene_xml",
+    "resolve_look",
+    "load_scene",
+    "check_model",
+    "settle_scene",
+    "default_camera_vector",
+    "compile_robot_scene",
+    "scene_robot",
+]
 
 SETTLE_S = 1.0  #: simulated time a scene settles for with --settle [s]
 _NEEDS_BLOCKS = f"a scene needs blocks {', '.join(COLOURS)}"
 
 
-def random_scene_xml(seed: int, look: "Look | str | None" = None, arrangement: str = "flat",
-                     robot: "RobotDescription | str | Path | None" = None) -> str:
+def random_scene_xml(
+    seed: int,
+    look: "Look | str | None" = None,
+    arrangement: str = "flat",
+    robot: "RobotDescription | str | Path | None" = None,
+) -> str:
     """Self-contained MJCF of the seeded scene, its ``start`` keyframe included, as it
     looks in ``look``: a :class:`Look`, or a look name of
     :func:`~dreamplan.sim.scene.look_from_spec` (``default``, ``random``, ``mixed``,
@@ -66,12 +71,19 @@ def random_scene_xml(seed: int, look: "Look | str | None" = None, arrangement: s
     # the capsule arm keeps the start poses its training data has; another robot starts from its home posture
     # turned to face the start point, so that inverse kinematics does not twist the arm to reach it
     nominal = None if robot.name == DEFAULT_ROBOT else kin.facing(target[:2])
-    ik = kin.solve(target, quat_from_yaw_top_down(layout.start_yaw), kin.q_nominal if nominal is None else nominal,
-                   rng=np.random.default_rng(seed), nominal=nominal)
+    ik = kin.solve(
+        target,
+        quat_from_yaw_top_down(layout.start_yaw),
+        kin.q_nominal if nominal is None else nominal,
+        rng=np.random.default_rng(seed),
+        nominal=nominal,
+    )
     if not ik.ok:
-        raise SceneError(f"seed {seed}: robot {robot.name!r} has no start pose putting its grip point at "
-                         f"{target.round(3).tolist()} m pointing down (the seeded start box); check its reach "
-                         "with: dreamplan robots check")
+        raise SceneError(
+            f"seed {seed}: robot {robot.name!r} has no start pose putting its grip point at "
+            f"{target.round(3).tolist()} m pointing down (the seeded start box); check its reach "
+            "with: dreamplan robots check"
+        )
     qpos = sim.data.qpos.copy()
     qpos[sim.arm_qpos_adr] = ik.q
     fj = [_mujoco().mj_name2id(model, _mujoco().mjtObj.mjOBJ_JOINT, n) for n in robot.gripper.finger_joints]
@@ -94,12 +106,14 @@ def compile_robot_scene(xml: str, robot: "RobotDescription") -> "mujoco.MjModel"
         model = mj.MjModel.from_xml_string(xml)
     except Exception as exc:
         msg = " ".join(str(exc).strip().splitlines())[:400]
-        raise RobotError(f"robot {robot.source or robot.name}: MuJoCo cannot build a scene with its MJCF: "
-                         f"{msg}") from exc
+        raise RobotError(
+            f"robot {robot.source or robot.name}: MuJoCo cannot build a scene with its MJCF: {msg}"
+        ) from exc
     problems = check_robot_model(model, robot)
     if problems:
-        raise RobotError(f"robot {robot.source or robot.name}: its MJCF lacks what its description names: "
-                         + "; ".join(problems))
+        raise RobotError(
+            f"robot {robot.source or robot.name}: its MJCF lacks what its description names: " + "; ".join(problems)
+        )
     return model
 
 
@@ -154,14 +168,19 @@ def check_model(model, source: str, robot: "RobotDescription | None" = None) -> 
     if missing_blocks:
         problems.append(f"no body {', '.join(missing_blocks)} ({_NEEDS_BLOCKS})")
     if problems:
-        raise SceneError(f"scene {source} lacks what dreamplan needs: " + "; ".join(problems)
-                         + " (write a complete example with: dreamplan scene save --seed 0 -o scene.xml)")
+        raise SceneError(
+            f"scene {source} lacks what dreamplan needs: "
+            + "; ".join(problems)
+            + " (write a complete example with: dreamplan scene save --seed 0 -o scene.xml)"
+        )
     extra = foreign_objects(model, _tabletop_objects(robot))
     if extra:
-        raise SceneError(f"scene {source} holds {'; '.join(extra)}, which dreamplan's tabletop does not (the arm, "
-                         "the table and the four blocks): the planner was never trained with another object and "
-                         "would not see it as an obstacle; remove it (a complete example: dreamplan scene save "
-                         "--seed 0 -o scene.xml)")
+        raise SceneError(
+            f"scene {source} holds {'; '.join(extra)}, which dreamplan's tabletop does not (the arm, "
+            "the table and the four blocks): the planner was never trained with another object and "
+            "would not see it as an obstacle; remove it (a complete example: dreamplan scene save "
+            "--seed 0 -o scene.xml)"
+        )
 
 
 @lru_cache(maxsize=8)
@@ -169,8 +188,10 @@ def _tabletop_objects(robot: "RobotDescription") -> KnownObjects:
     """The bodies and world geoms of the tabletop dreamplan builds (any seed's) with
     ``robot``: its own bodies are part of the scene, anything else is not."""
     model = _mujoco().MjModel.from_xml_string(scene_xml(sample_layout(0, "flat"), robot=robot))
-    return KnownObjects({model.body(b).name: int(model.body_geomnum[b]) for b in range(1, model.nbody)},
-                        frozenset(model.geom(g).name for g in range(model.ngeom) if int(model.geom_bodyid[g]) == 0))
+    return KnownObjects(
+        {model.body(b).name: int(model.body_geomnum[b]) for b in range(1, model.nbody)},
+        frozenset(model.geom(g).name for g in range(model.ngeom) if int(model.geom_bodyid[g]) == 0),
+    )
 
 
 def _missing_block_bodies(path: Path) -> list[str]:
@@ -192,9 +213,9 @@ def settle_scene(sim: Sim, seconds: float = SETTLE_S) -> None:
     sim.reset()
     sim.step(max(1, int(round(seconds / CONTROL_DT))))
     for adr in sim.block_qpos_adr.values():
-        sim.model.qpos0[adr: adr + 7] = sim.data.qpos[adr: adr + 7]
+        sim.model.qpos0[adr : adr + 7] = sim.data.qpos[adr : adr + 7]
         for k in range(sim.model.nkey):
-            sim.model.key_qpos[k][adr: adr + 7] = sim.data.qpos[adr: adr + 7]
+            sim.model.key_qpos[k][adr : adr + 7] = sim.data.qpos[adr : adr + 7]
     sim.reset()
 
 
@@ -206,12 +227,18 @@ def scene_robot(model) -> str | None:
     if tid < 0:
         return None
     adr, size = int(model.text_adr[tid]), int(model.text_size[tid])
-    return bytes(model.text_data[adr: adr + size]).split(b"\0")[0].decode("utf-8", "replace") or None
+    return bytes(model.text_data[adr : adr + size]).split(b"\0")[0].decode("utf-8", "replace") or None
 
 
-def load_scene(*, seed: int | None = None, path: str | Path | None = None, settle: bool = False,
-               look: "Look | str | None" = None, arrangement: str = "flat",
-               robot: "RobotDescription | str | Path | None" = None) -> Sim:
+def load_scene(
+    *,
+    seed: int | None = None,
+    path: str | Path | None = None,
+    settle: bool = False,
+    look: "Look | str | None" = None,
+    arrangement: str = "flat",
+    robot: "RobotDescription | str | Path | None" = None,
+) -> Sim:
     """A ready :class:`Sim` from a seed or from a user's MJCF file (exactly one).
 
     ``look`` (seeded scenes only; a file carries its own look): see
@@ -239,26 +266,35 @@ def load_scene(*, seed: int | None = None, path: str | Path | None = None, settl
             kind = kind_of(p) if not p.is_symlink() or p.exists() else "a broken symbolic link"
             if kind == "a symbolic link":  # to something that is not a regular file
                 kind = f"a symbolic link to {kind_of(p.resolve())}"
-            raise SceneError(f"scene file {p} " + ("does not exist" if kind is None else
-                                                   f"is {kind}" + ("" if kind == "a directory" else
-                                                                   ", not a regular file")
-                                                   + "; give the MJCF file (e.g. written by dreamplan scene save)"))
+            raise SceneError(
+                f"scene file {p} "
+                + (
+                    "does not exist"
+                    if kind is None
+                    else f"is {kind}"
+                    + ("" if kind == "a directory" else ", not a regular file")
+                    + "; give the MJCF file (e.g. written by dreamplan scene save)"
+                )
+            )
         try:
             model = mj.MjModel.from_xml_path(str(p))
         except Exception as exc:  # MuJoCo raises ValueError with the parser's message
             msg = " ".join(str(exc).strip().splitlines())[:300]
             missing = _missing_block_bodies(p)
             if missing:
-                raise SceneError(f"scene {p} has no body {', '.join(missing)}; {_NEEDS_BLOCKS} "
-                                 f"(MuJoCo: {msg})") from exc
+                raise SceneError(
+                    f"scene {p} has no body {', '.join(missing)}; {_NEEDS_BLOCKS} (MuJoCo: {msg})"
+                ) from exc
             raise SceneError(f"cannot read scene file {p}: {msg}") from exc
         if robot is None:
             named = scene_robot(model)
             try:
                 robot = resolve_robot(named)
             except DreamplanError as exc:
-                raise SceneError(f"scene {p} holds the robot {named!r}, which cannot be loaded ({exc}); "
-                                 "give its description with --robot FILE") from exc
+                raise SceneError(
+                    f"scene {p} holds the robot {named!r}, which cannot be loaded ({exc}); "
+                    "give its description with --robot FILE"
+                ) from exc
         desc = resolve_robot(robot)
         check_model(model, str(p), desc)
         sim = Sim(model, source=str(p), seed=None, robot=desc)

@@ -235,18 +235,36 @@ class Look:
     @classmethod
     def default(cls) -> "Look":
         """The scene as it always looked (renders bitwise identical to it)."""
-        return cls(kind="default", table_rgb=_TABLE_RGB, table_texture="none", table_rgb2=_TABLE_RGB,
-                   table_texture_repeat=8.0, floor_rgb=_FLOOR_RGB, lights=((_SUN_DIR, _SUN_DIFFUSE),),
-                   headlight_ambient=_HEADLIGHT[0], headlight_diffuse=_HEADLIGHT[1],
-                   camera_offset=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), fovy_deg=CAMERA_FOVY,
-                   block_shades=tuple((0.0, 1.0, 1.0) for _ in COLOURS), render_noise=0.0)
+        return cls(
+            kind="default",
+            table_rgb=_TABLE_RGB,
+            table_texture="none",
+            table_rgb2=_TABLE_RGB,
+            table_texture_repeat=8.0,
+            floor_rgb=_FLOOR_RGB,
+            lights=((_SUN_DIR, _SUN_DIFFUSE),),
+            headlight_ambient=_HEADLIGHT[0],
+            headlight_diffuse=_HEADLIGHT[1],
+            camera_offset=(0.0, 0.0, 0.0),
+            camera_angles=(0.0, 0.0, 0.0),
+            fovy_deg=CAMERA_FOVY,
+            block_shades=tuple((0.0, 1.0, 1.0) for _ in COLOURS),
+            render_noise=0.0,
+        )
 
     @classmethod
     def random(cls, rng: np.random.Generator) -> "Look":
         """A look from the training envelope (every parameter changed at once)."""
         d = cls.default()
-        return replace(d, kind="random", **_table(rng, False), **_light(rng, False), **_camera(rng, False),
-                       **_block(rng, False), render_noise=round(_draw(rng, "render_noise"), 4))
+        return replace(
+            d,
+            kind="random",
+            **_table(rng, False),
+            **_light(rng, False),
+            **_camera(rng, False),
+            **_block(rng, False),
+            render_noise=round(_draw(rng, "render_noise"), 4),
+        )
 
     @classmethod
     def held_out(cls, rng: np.random.Generator, family: str, outside: bool = False) -> "Look":
@@ -280,12 +298,16 @@ class Look:
                 raise LookError(f"look record lacks {', '.join(missing)}")
             look = cls(
                 kind=str(d["kind"]),
-                table_rgb=_triple(d["table_rgb"]), table_texture=str(d["table_texture"]),
-                table_rgb2=_triple(d["table_rgb2"]), table_texture_repeat=float(d["table_texture_repeat"]),
+                table_rgb=_triple(d["table_rgb"]),
+                table_texture=str(d["table_texture"]),
+                table_rgb2=_triple(d["table_rgb2"]),
+                table_texture_repeat=float(d["table_texture_repeat"]),
                 floor_rgb=_triple(d["floor_rgb"]),
                 lights=tuple((_triple(li["direction"]), float(li["diffuse"])) for li in d["lights"]),
-                headlight_ambient=float(d["headlight_ambient"]), headlight_diffuse=float(d["headlight_diffuse"]),
-                camera_offset=_triple(d["camera_offset"]), camera_angles=_triple(d["camera_angles"]),
+                headlight_ambient=float(d["headlight_ambient"]),
+                headlight_diffuse=float(d["headlight_diffuse"]),
+                camera_offset=_triple(d["camera_offset"]),
+                camera_angles=_triple(d["camera_angles"]),
                 fovy_deg=float(d["fovy_deg"]),
                 block_shades=tuple(_triple(d["block_shades"][c]) for c in COLOURS),
                 render_noise=float(d["render_noise"]),
@@ -321,12 +343,19 @@ class Look:
         th, ts, tv = hsv(self.table_rgb)
         fh, fs, fv = hsv(self.floor_rgb)
         out: dict[str, float] = {
-            "table_hue_deg": th, "table_saturation": ts, "table_value": tv,
-            "table_texture_contrast": hsv(self.table_rgb2)[2] - tv, "table_texture_repeat": self.table_texture_repeat,
-            "floor_value": fv, "floor_saturation": fs, "light_count": float(len(self.lights)),
+            "table_hue_deg": th,
+            "table_saturation": ts,
+            "table_value": tv,
+            "table_texture_contrast": hsv(self.table_rgb2)[2] - tv,
+            "table_texture_repeat": self.table_texture_repeat,
+            "floor_value": fv,
+            "floor_saturation": fs,
+            "light_count": float(len(self.lights)),
             "light_diffuse_total": float(sum(df for _, df in self.lights)),
-            "headlight_ambient": self.headlight_ambient, "headlight_diffuse": self.headlight_diffuse,
-            "camera_fovy_deg": self.fovy_deg, "render_noise": self.render_noise,
+            "headlight_ambient": self.headlight_ambient,
+            "headlight_diffuse": self.headlight_diffuse,
+            "camera_fovy_deg": self.fovy_deg,
+            "render_noise": self.render_noise,
         }
         for i, (di, _) in enumerate(self.lights, 1):
             out[f"light_tilt_deg_{i}"], out[f"light_azimuth_deg_{i}"] = _tilt_azimuth(di)
@@ -354,18 +383,31 @@ def _table(rng: np.random.Generator, held_out: bool) -> dict[str, Any]:
     repeat = _draw(rng, "table_texture_repeat", held_out)
     fv, fs = _draw(rng, "floor_value", held_out), _draw(rng, "floor_saturation", held_out)
     fh = float(rng.uniform(0, 360))
-    return {"table_rgb": _rgb(h, s, v), "table_texture": texture, "table_rgb2": _rgb(h, s, v + contrast),
-            "table_texture_repeat": round(repeat, 4), "floor_rgb": _rgb(fh, fs, fv)}
+    return {
+        "table_rgb": _rgb(h, s, v),
+        "table_texture": texture,
+        "table_rgb2": _rgb(h, s, v + contrast),
+        "table_texture_repeat": round(repeat, 4),
+        "floor_rgb": _rgb(fh, fs, fv),
+    }
 
 
 def _light(rng: np.random.Generator, held_out: bool) -> dict[str, Any]:
     n = int(rng.integers(ENVELOPE["light_count"][0], ENVELOPE["light_count"][1] + 1))
     total = _draw(rng, "light_diffuse_total", held_out)
     share = rng.dirichlet(np.full(n, 4.0)) if n > 1 else np.ones(1)
-    lights = tuple((_light_dir(_draw(rng, "light_tilt_deg", held_out), _draw(rng, "light_azimuth_deg", held_out)),
-                    round(float(total * w), 5)) for w in share)
-    return {"lights": lights, "headlight_ambient": round(_draw(rng, "headlight_ambient", held_out), 5),
-            "headlight_diffuse": round(_draw(rng, "headlight_diffuse", held_out), 5)}
+    lights = tuple(
+        (
+            _light_dir(_draw(rng, "light_tilt_deg", held_out), _draw(rng, "light_azimuth_deg", held_out)),
+            round(float(total * w), 5),
+        )
+        for w in share
+    )
+    return {
+        "lights": lights,
+        "headlight_ambient": round(_draw(rng, "headlight_ambient", held_out), 5),
+        "headlight_diffuse": round(_draw(rng, "headlight_diffuse", held_out), 5),
+    }
 
 
 def _camera(rng: np.random.Generator, held_out: bool) -> dict[str, Any]:
@@ -375,9 +417,16 @@ def _camera(rng: np.random.Generator, held_out: bool) -> dict[str, Any]:
 
 
 def _block(rng: np.random.Generator, held_out: bool) -> dict[str, Any]:
-    return {"block_shades": tuple(
-        (round(_draw(rng, "block_hue_deg", held_out), 4), round(_draw(rng, "block_saturation_scale", held_out), 4),
-         round(_draw(rng, "block_value_scale", held_out), 4)) for _ in COLOURS)}
+    return {
+        "block_shades": tuple(
+            (
+                round(_draw(rng, "block_hue_deg", held_out), 4),
+                round(_draw(rng, "block_saturation_scale", held_out), 4),
+                round(_draw(rng, "block_value_scale", held_out), 4),
+            )
+            for _ in COLOURS
+        )
+    }
 
 
 def _outside(rng: np.random.Generator, family: str, inside: dict[str, Any]) -> dict[str, Any]:

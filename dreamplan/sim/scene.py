@@ -26,7 +26,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dreamplan.sim.look import (  # noqa: F401 (BLOCK_RGBA, CAMERA_FOVY re-exported)
-    BLOCK_RGBA, CAMERA_FOVY, FAMILIES, LOOK_MODES, MIXED_DEFAULT_SHARE, Look, LookError, camera_rotation_offset, look_rng,
+    BLOCK_RGBA,
+    CAMERA_FOVY,
+    FAMILIES,
+    LOOK_MODES,
+    MIXED_DEFAULT_SHARE,
+    Look,
+    LookError,
+    camera_rotation_offset,
+    look_rng,
 )
 from dreamplan.tasks import EVAL_SEED_START
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
@@ -89,6 +97,7 @@ TABLE_BOX_SIZE = 0.50  #: side of that box [m]
 TABLE_HALF = (0.65, 0.65, 0.02)  #: table top half sizes [m]
 MIN_BLOCK_SPACING = 0.085  #: minimum centre distance between blocks [m]
 START_BOX = ((0.16, 0.30), (0.26, 0.38), (0.20, 0.30))  #: gripper start x, y, z [m]
+
 
 def block_body(colour: str) -> str:
     """MJCF body (and free joint) name of a block."""
@@ -236,8 +245,10 @@ def look_for_seed(seed: int, mode: str) -> Look:
     of seeds, ``random`` otherwise. ``default`` is :meth:`Look.default`.
     """
     if mode not in LOOK_MODES:
-        raise LookError(f"unknown look {mode!r}; choose one of {', '.join(LOOK_MODES)}, held-out:FAMILY or "
-                        f"outside:FAMILY (FAMILY: {', '.join(FAMILIES)})")
+        raise LookError(
+            f"unknown look {mode!r}; choose one of {', '.join(LOOK_MODES)}, held-out:FAMILY or "
+            f"outside:FAMILY (FAMILY: {', '.join(FAMILIES)})"
+        )
     if mode == "default":
         return Look.default()
     rng = look_rng(seed)
@@ -252,8 +263,12 @@ def look_for_seed(seed: int, mode: str) -> Look:
             look = Look.random(rng)
         if frames_blocks(layout, look):
             return look
-    return replace(look, camera_offset=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
-                   fovy_deg=CAMERA_FOVY)
+    return replace(
+        look,
+        camera_offset=(0.0, 0.0, 0.0),
+        camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
+        fovy_deg=CAMERA_FOVY,
+    )
 
 
 def look_from_spec(seed: int, spec: str) -> Look:
@@ -264,8 +279,10 @@ def look_from_spec(seed: int, spec: str) -> Look:
     if not sep:
         return look_for_seed(seed, spec)
     if kind not in ("held-out", "outside"):
-        raise LookError(f"unknown look {spec!r}; choose one of {', '.join(LOOK_MODES)}, held-out:FAMILY or "
-                        f"outside:FAMILY (FAMILY: {', '.join(FAMILIES)})")
+        raise LookError(
+            f"unknown look {spec!r}; choose one of {', '.join(LOOK_MODES)}, held-out:FAMILY or "
+            f"outside:FAMILY (FAMILY: {', '.join(FAMILIES)})"
+        )
     if family not in FAMILIES:
         raise LookError(f"unknown look family {family!r} in {spec!r}; choose one of {', '.join(FAMILIES)}")
     return held_out_look(seed, family, outside=(kind == "outside"))
@@ -285,8 +302,12 @@ def held_out_look(seed: int, family: str, outside: bool = False) -> Look:
         if frames_blocks(layout, look):
             return look
         look = Look.held_out(rng, family, outside)
-    return replace(look, camera_offset=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
-                   fovy_deg=CAMERA_FOVY)
+    return replace(
+        look,
+        camera_offset=(0.0, 0.0, 0.0),
+        camera_angles=(0.0, 0.0, 0.0),  # pragma: no cover
+        fovy_deg=CAMERA_FOVY,
+    )
 
 
 def look_xml(look: Look) -> dict[str, str]:
@@ -299,23 +320,36 @@ def look_xml(look: Look) -> dict[str, str]:
     table_colour = 'rgba="' + " ".join(f"{x:.2f}" if round(x, 2) == x else f"{x:.6g}" for x in look.table_rgb) + ' 1"'
     if look.table_texture != "none":
         builtin = {"checker": "checker", "gradient": "gradient", "speckle": "flat"}[look.table_texture]
-        marks = ' mark="random" random="0.05" markrgb="' + _f(look.table_rgb2) + '"' if look.table_texture == "speckle" else ""
-        asset = (f'<asset><texture name="table_texture" type="2d" builtin="{builtin}" rgb1="{_f(look.table_rgb)}" '
-                 f'rgb2="{_f(look.table_rgb2)}" width="128" height="128"{marks}/>'
-                 f'<material name="table_material" texture="table_texture" texuniform="true" '
-                 f'texrepeat="{_f([look.table_texture_repeat] * 2)}" rgba="1 1 1 1"/></asset>\n  ')
+        marks = (
+            ' mark="random" random="0.05" markrgb="' + _f(look.table_rgb2) + '"'
+            if look.table_texture == "speckle"
+            else ""
+        )
+        asset = (
+            f'<asset><texture name="table_texture" type="2d" builtin="{builtin}" rgb1="{_f(look.table_rgb)}" '
+            f'rgb2="{_f(look.table_rgb2)}" width="128" height="128"{marks}/>'
+            f'<material name="table_material" texture="table_texture" texuniform="true" '
+            f'texrepeat="{_f([look.table_texture_repeat] * 2)}" rgba="1 1 1 1"/></asset>\n  '
+        )
         table_colour = 'material="table_material"'
     lights = []
     for i, (direction, diffuse) in enumerate(look.lights):
         name = "sun" if i == 0 else f"sun{i + 1}"
-        lights.append(f'<light name="{name}" directional="true" pos="0.4 0 2" dir="{_f(direction)}" '
-                      f'diffuse="{_f([diffuse] * 3)}" castshadow="false"/>')
-    custom = (f'<custom><numeric name="{RENDER_NOISE_NUMERIC}" data="{look.render_noise:g}"/></custom>\n  '
-              if look.render_noise > 0 else "")
+        lights.append(
+            f'<light name="{name}" directional="true" pos="0.4 0 2" dir="{_f(direction)}" '
+            f'diffuse="{_f([diffuse] * 3)}" castshadow="false"/>'
+        )
+    custom = (
+        f'<custom><numeric name="{RENDER_NOISE_NUMERIC}" data="{look.render_noise:g}"/></custom>\n  '
+        if look.render_noise > 0
+        else ""
+    )
     return {
         "asset": asset,
-        "headlight": (f'<headlight ambient="{_f([look.headlight_ambient] * 3)}" '
-                      f'diffuse="{_f([look.headlight_diffuse] * 3)}" specular="0 0 0"/>'),
+        "headlight": (
+            f'<headlight ambient="{_f([look.headlight_ambient] * 3)}" '
+            f'diffuse="{_f([look.headlight_diffuse] * 3)}" specular="0 0 0"/>'
+        ),
         "lights": "\n    ".join(lights),
         "floor": f'rgba="{_f(look.floor_rgb)} 1"',
         "table": table_colour,
@@ -324,8 +358,13 @@ def look_xml(look: Look) -> dict[str, str]:
     }
 
 
-def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: Look | None = None,
-              robot: "RobotDescription | None" = None, start_ctrl: np.ndarray | None = None) -> str:
+def scene_xml(
+    layout: SceneLayout,
+    start_qpos: np.ndarray | None = None,
+    look: Look | None = None,
+    robot: "RobotDescription | None" = None,
+    start_ctrl: np.ndarray | None = None,
+) -> str:
     """Self-contained MJCF for ``layout`` as it looks in ``look`` (default: :meth:`Look.default`),
     with ``robot`` (default: the capsule arm) standing at its base placement.
 
@@ -353,8 +392,14 @@ def scene_xml(layout: SceneLayout, start_qpos: np.ndarray | None = None, look: L
             f'<geom class="block" name="{block_body(colour)}" rgba="{_f(look.block_rgb(colour))} 1"/>'
             "</body>"
         )
-    key = ("<!-- keyframe 'start': the arm's start pose. dreamplan reads only its arm and finger\n"
-           "       entries; move a block by editing its <body pos> / quat above. -->\n  ") if start_qpos is not None else ""
+    key = (
+        (
+            "<!-- keyframe 'start': the arm's start pose. dreamplan reads only its arm and finger\n"
+            "       entries; move a block by editing its <body pos> / quat above. -->\n  "
+        )
+        if start_qpos is not None
+        else ""
+    )
     if start_qpos is not None:
         ctrl = _ctrl_for(start_qpos) if start_ctrl is None else start_ctrl
         key += f'<keyframe><key name="start" qpos="{_f(start_qpos)}" ctrl="{_f(ctrl)}"/></keyframe>'

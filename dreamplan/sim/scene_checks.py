@@ -40,9 +40,22 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.kinematics import ArmKinematics
     from dreamplan.sim.simulator import Sim
 
-__all__ = ["REST_TOLERANCE", "MAX_TILT_DEG", "OVERLAP_TOLERANCE", "TABLE_GEOM", "BlockState", "TableTop",
-           "Reach", "layout_state", "scene_problems", "sim_state", "arm_reach", "check_sim", "KnownObjects",
-           "foreign_objects"]
+__all__ = [
+    "REST_TOLERANCE",
+    "MAX_TILT_DEG",
+    "OVERLAP_TOLERANCE",
+    "TABLE_GEOM",
+    "BlockState",
+    "TableTop",
+    "Reach",
+    "layout_state",
+    "scene_problems",
+    "sim_state",
+    "arm_reach",
+    "check_sim",
+    "KnownObjects",
+    "foreign_objects",
+]
 
 REST_TOLERANCE = 0.004  #: a block's bottom may be this far from its supporting surface [m]
 MAX_TILT_DEG = 4.0  #: largest tilt of a resting block's face from horizontal [deg]
@@ -112,7 +125,8 @@ def _name(colour: str) -> str:
 def _overlap(a: BlockState, b: BlockState) -> float:
     """Interpenetration depth [m] of two blocks (0 if apart), boxes as upright prisms."""
     z = min(a.position[2] + a.half_height, b.position[2] + b.half_height) - max(
-        a.position[2] - a.half_height, b.position[2] - b.half_height)
+        a.position[2] - a.half_height, b.position[2] - b.half_height
+    )
     if z <= 0:
         return 0.0
     depth = z
@@ -136,11 +150,13 @@ def scene_problems(blocks: Mapping[str, BlockState], table: TableTop, reach: Rea
     problems: list[str] = []
     for c, b in blocks.items():
         if b.tilt_deg > MAX_TILT_DEG:
-            problems.append(f"{_name(c)} is tilted {b.tilt_deg:.1f} degrees; blocks must sit flat on a face "
-                            f"(at most {MAX_TILT_DEG:g} degrees)")
+            problems.append(
+                f"{_name(c)} is tilted {b.tilt_deg:.1f} degrees; blocks must sit flat on a face "
+                f"(at most {MAX_TILT_DEG:g} degrees)"
+            )
     names = list(blocks)
     for i, a in enumerate(names):
-        for o in names[i + 1:]:
+        for o in names[i + 1 :]:
             depth = _overlap(blocks[a], blocks[o])
             if depth > OVERLAP_TOLERANCE:
                 problems.append(f"{_name(a)} overlaps {_name(o)} by {_cm(depth)}; blocks must not intersect")
@@ -155,7 +171,8 @@ def scene_problems(blocks: Mapping[str, BlockState], table: TableTop, reach: Rea
                 problems.append(
                     f"{_name(c)} at ({x:.2f}, {y:.2f}, {z:.2f}) m is out of the arm's reach (no top-down grasp "
                     f"reaches it); blocks must lie where the arm can grasp them, as in the seeded workspace "
-                    f"x {WORKSPACE_X[0]:.2f}-{WORKSPACE_X[1]:.2f} m, y {WORKSPACE_Y[0]:.2f}-{WORKSPACE_Y[1]:.2f} m")
+                    f"x {WORKSPACE_X[0]:.2f}-{WORKSPACE_X[1]:.2f} m, y {WORKSPACE_Y[0]:.2f}-{WORKSPACE_Y[1]:.2f} m"
+                )
     return problems
 
 
@@ -183,8 +200,7 @@ def _support_problem(c: str, b: BlockState, blocks: Mapping[str, BlockState], ta
         z, what = max(below)
         return f"{_name(c)} floats {_cm(bottom - z)} above {what}; {_REST_RULE}"
     if not surfaces:
-        return (f"{_name(c)} at ({xy[0]:.2f}, {xy[1]:.2f}) m is not above the table (nothing under it); "
-                f"{_REST_RULE}")
+        return f"{_name(c)} at ({xy[0]:.2f}, {xy[1]:.2f}) m is not above the table (nothing under it); {_REST_RULE}"
     return None  # only blocks it intersects lie under it: reported as an overlap
 
 
@@ -217,8 +233,9 @@ def foreign_objects(model, known: KnownObjects) -> list[str]:
         if name not in known.bodies:
             out.append(f"body {name or f'#{b} (unnamed)'!r} {_where(model, b)}")
         elif int(model.body_geomnum[b]) > known.bodies[name]:
-            out.append(f"{int(model.body_geomnum[b]) - known.bodies[name]} geom(s) more than dreamplan's own on "
-                       f"body {name!r}")
+            out.append(
+                f"{int(model.body_geomnum[b]) - known.bodies[name]} geom(s) more than dreamplan's own on body {name!r}"
+            )
     for g in range(model.ngeom):
         if int(model.geom_bodyid[g]) == 0 and model.geom(g).name not in known.world_geoms:
             x, y, z = (float(v) for v in model.geom_pos[g])
@@ -278,6 +295,8 @@ def check_sim(sim: "Sim") -> None:
     problems = scene_problems({c: blocks[c] for c in COLOURS}, table, arm_reach(sim.kinematics))
     if problems:
         settles = any(w in p for p in problems for w in (" floats ", " sinks ", " tilted ", " overlaps "))
-        raise SceneError(f"scene {sim.source} is not physically possible: " + "; ".join(problems)
-                         + (" (or pass --settle to let physics settle the scene first)" if settles else ""))
-
+        raise SceneError(
+            f"scene {sim.source} is not physically possible: "
+            + "; ".join(problems)
+            + (" (or pass --settle to let physics settle the scene first)" if settles else "")
+        )

@@ -40,8 +40,15 @@ class Sim:
     (None: the capsule arm); every handle below is found by its names.
     """
 
-    def __init__(self, model: "mujoco.MjModel", *, source: str, seed: int | None,
-                 look: "Look | None" = None, robot: "RobotDescription | None" = None) -> None:
+    def __init__(
+        self,
+        model: "mujoco.MjModel",
+        *,
+        source: str,
+        seed: int | None,
+        look: "Look | None" = None,
+        robot: "RobotDescription | None" = None,
+    ) -> None:
         from dreamplan.robots.capsule_arm import describe as _capsule
 
         mj = _mujoco()
@@ -67,9 +74,7 @@ class Sim:
         self.camera = mj.mj_name2id(model, mj.mjtObj.mjOBJ_CAMERA, CAMERA)
         self.block_body = {c: mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, block_body(c)) for c in COLOURS}
         self.block_geom = {c: mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, block_body(c)) for c in COLOURS}
-        self.block_qpos_adr = {
-            c: int(model.jnt_qposadr[model.body_jntadr[b]]) for c, b in self.block_body.items()
-        }
+        self.block_qpos_adr = {c: int(model.jnt_qposadr[model.body_jntadr[b]]) for c, b in self.block_body.items()}
         finger_bodies = {int(model.jnt_bodyid[j]) for j in fj}
         self.finger_geoms = {g for g in range(model.ngeom) if model.geom_bodyid[g] in finger_bodies}
         root = mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, _root_name(robot))
@@ -77,8 +82,9 @@ class Sim:
         self.robot_bodies = {b for b in range(model.nbody) if _descends(model, b, root)}
         #: every geom of the robot, fingers included
         self.robot_geoms = {g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in self.robot_bodies}
-        self.kinematics = ArmKinematics(model, self.arm_qpos_adr, self.arm_dof_adr, self.site,
-                                        q_nominal=np.asarray(robot.home, float))
+        self.kinematics = ArmKinematics(
+            model, self.arm_qpos_adr, self.arm_dof_adr, self.site, q_nominal=np.asarray(robot.home, float)
+        )
         self.n_substeps = max(1, int(round(CONTROL_DT / model.opt.timestep)))
         self.observers: list[Callable[[Sim], None]] = []
         self.reset()

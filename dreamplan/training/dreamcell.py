@@ -70,8 +70,12 @@ class LSTMCellSliced(nn.Module):
     def forward(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         g = self.ih(x) + self.hh(h)
         n = self.n
-        i, f, o, u = (torch.sigmoid(g[:, :n]), torch.sigmoid(g[:, n:2 * n]),
-                      torch.sigmoid(g[:, 2 * n:3 * n]), torch.tanh(g[:, 3 * n:]))
+        i, f, o, u = (
+            torch.sigmoid(g[:, :n]),
+            torch.sigmoid(g[:, n : 2 * n]),
+            torch.sigmoid(g[:, 2 * n : 3 * n]),
+            torch.tanh(g[:, 3 * n :]),
+        )
         c = f * c + i * u
         return o * torch.tanh(c), c
 
@@ -159,7 +163,7 @@ class Language(nn.Module):
         n = t if torch.jit.is_tracing() else _words_to_run(mask)
         for k in range(n):
             h2, c2 = self.cell(e[:, k], h, c)
-            m = mask[:, k:k + 1]
+            m = mask[:, k : k + 1]
             h = m * h2 + (1 - m) * h
             c = m * c2 + (1 - m) * c
             hs.append(h)
@@ -190,17 +194,18 @@ class SubgoalDecoder(nn.Module):
         self.start = nn.Parameter(torch.zeros(cfg.dec_hidden))
         self.n = cfg.dec_hidden
 
-    def initial(self, z: torch.Tensor, lang: torch.Tensor,
-                extra: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def initial(
+        self, z: torch.Tensor, lang: torch.Tensor, extra: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(h, c, x) to start decoding; ``extra`` (B, 2H) is added before the tanh."""
         s = F.relu(self.squeeze(z)).flatten(1)
         pre = self.init(torch.cat([s, lang], 1))
         hc = torch.tanh(pre if extra is None else pre + extra)
-        return hc[:, : self.n], hc[:, self.n:], self.start.expand(z.shape[0], -1)
+        return hc[:, : self.n], hc[:, self.n :], self.start.expand(z.shape[0], -1)
 
     def embed(self, g: torch.Tensor) -> torch.Tensor:
         """Tied re-embedding of a (B, 15) subgoal (one-hots or probabilities)."""
-        parts = [g[:, k * K:(k + 1) * K] @ self.heads[k].weight for k in range(3)]
+        parts = [g[:, k * K : (k + 1) * K] @ self.heads[k].weight for k in range(3)]
         return (parts[0] + parts[1] + parts[2]) / 3.0
 
     def step(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
@@ -249,8 +254,9 @@ class Keypoints(nn.Module):
             self.xyz = nn.Sequential(nn.Linear(2 + a, 64), nn.ReLU(), nn.Linear(64, 3))
         self.register_buffer("xy", coords(cfg.image_size // 4), persistent=False)
 
-    def forward(self, z: torch.Tensor, cam: torch.Tensor | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, z: torch.Tensor, cam: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``cam`` (B, CAMERA_DIM): the camera (see :func:`unproject`), needed with
         ``camera_geometry``."""
         b = z.shape[0]
@@ -332,8 +338,7 @@ class Referents(nn.Module):
         n = cfg.lang_hidden
         self.attention = nn.Sequential(nn.Linear(n, 64), nn.Tanh(), nn.Linear(64, 2))
         self.pick_feat = nn.Sequential(nn.Linear(self.N_PICK, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
-        self.place_feat = nn.Sequential(nn.Linear(self.N_PLACE, width), nn.ReLU(), nn.Linear(width, width),
-                                        nn.ReLU())
+        self.place_feat = nn.Sequential(nn.Linear(self.N_PLACE, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
         self.pick_query = nn.Sequential(nn.Linear(2 * n, width), nn.ReLU(), nn.Linear(width, width))
         self.place_query = nn.Sequential(nn.Linear(2 * n, width), nn.ReLU(), nn.Linear(width, width))
         self.register_buffer("colour", torch.eye(4)[None], persistent=False)
@@ -350,18 +355,27 @@ class Referents(nn.Module):
         b = uv.shape[0]
         right, far = relations(uv, dist)
         od = self.off_diag
-        counts = torch.stack([(right * od).sum(-1), ((1 - right) * od).sum(-1),
-                              (far * od).sum(-1), ((1 - far) * od).sum(-1)], -1)  # (B, 4, 4): blocks left of c, ...
+        counts = torch.stack(
+            [(right * od).sum(-1), ((1 - right) * od).sum(-1), (far * od).sum(-1), ((1 - far) * od).sum(-1)], -1
+        )  # (B, 4, 4): blocks left of c, ...
         base = torch.cat([self.colour.expand(b, -1, -1), right, far, counts], -1)  # (B, 4, N_PICK)
         q_pick = self.pick_query(torch.cat([roles[:, 0], lang], 1))
         q_place = self.place_query(torch.cat([roles[:, 1], lang], 1))
-        pick = (self.pick_feat(base) * q_pick[:, None]).sum(-1) / self.width ** 0.5  # (B, 4)
+        pick = (self.pick_feat(base) * q_pick[:, None]).sum(-1) / self.width**0.5  # (B, 4)
         p = torch.softmax(pick, -1)
         keep = (1 - p)[:, None, :] * od  # (B, 4, 4): weight of block o as a non-pick competitor of c
-        excl = torch.stack([(right * keep).sum(-1), ((1 - right) * keep).sum(-1),
-                            (far * keep).sum(-1), ((1 - far) * keep).sum(-1), keep.sum(-1)], -1)  # (B, 4, 5)
+        excl = torch.stack(
+            [
+                (right * keep).sum(-1),
+                ((1 - right) * keep).sum(-1),
+                (far * keep).sum(-1),
+                ((1 - far) * keep).sum(-1),
+                keep.sum(-1),
+            ],
+            -1,
+        )  # (B, 4, 5)
         place_in = torch.cat([base, p[:, None, :].expand(-1, 4, -1), p[..., None], excl], -1)
-        place = (self.place_feat(place_in) * q_place[:, None]).sum(-1) / self.width ** 0.5
+        place = (self.place_feat(place_in) * q_place[:, None]).sum(-1) / self.width**0.5
         return torch.stack([pick, place], 1)
 
 
@@ -393,9 +407,13 @@ class Actor(nn.Module):
         self.drop = nn.Dropout(cfg.dropout)
         self.out = nn.Linear(cfg.actor_hidden, K * 8)
 
-    def forward(self, z: torch.Tensor, g: torch.Tensor,
-                kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
-                cam: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        z: torch.Tensor,
+        g: torch.Tensor,
+        kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+        cam: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Goal (B, 8) for latent z (B, C, S/4, S/4) and subgoal g (B, 15). ``kp``: the
         keypoints of z (:class:`Keypoints` output) when already computed; the spatial
         actor computes them otherwise (the dense actor ignores it). ``cam`` (B, 13): the
@@ -404,7 +422,7 @@ class Actor(nn.Module):
         verb = g[:, :K]
         if self.spatial:
             uv, feat, pos = self.kp[0](z, cam) if kp is None else kp
-            to = g[:, K:K + 4, None]  # one-hot over the four colours
+            to = g[:, K : K + 4, None]  # one-hot over the four colours
             sel_pos = (pos * to).sum(1)
             v = torch.cat([sel_pos, (uv * to).sum(1), (feat * to).sum(1), g] + ([cam] if self.geometry else []), 1)
         else:
@@ -444,8 +462,7 @@ class DreamCell(nn.Module):
             with torch.random.fork_rng():
                 torch.manual_seed(7919)
                 n_ctx = 24 + cfg.lang_hidden + (8 if cfg.referents else 0)
-                self.plan_context = nn.Sequential(nn.Linear(n_ctx, 256), nn.ReLU(),
-                                                  nn.Linear(256, 2 * cfg.dec_hidden))
+                self.plan_context = nn.Sequential(nn.Linear(n_ctx, 256), nn.ReLU(), nn.Linear(256, 2 * cfg.dec_hidden))
                 if cfg.referents:
                     self.referents = Referents(cfg)
 
@@ -462,9 +479,14 @@ class DreamCell(nn.Module):
         lang, states, mask = self.language(tokens, states=True)
         return torch.cat([lang, self.referents.attend(states, mask).flatten(1)], 1)
 
-    def plan_initial(self, z: torch.Tensor, lang: torch.Tensor, z0: torch.Tensor | None = None,
-                     kp0: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
-                     cam: torch.Tensor | None = None):
+    def plan_initial(
+        self,
+        z: torch.Tensor,
+        lang: torch.Tensor,
+        z0: torch.Tensor | None = None,
+        kp0: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+        cam: torch.Tensor | None = None,
+    ):
         """The subgoal decoder's initial (h, c, x) and the referent logits (B, 2, 4) or None.
 
         ``lang`` comes from :meth:`encode_language`. ``z`` is the latent the plan starts
@@ -490,8 +512,15 @@ class DreamCell(nn.Module):
         ctx = self.plan_context(torch.cat(parts, 1))
         return (*self.subgoals.initial(z, L, ctx), roles)
 
-    def decode_plan(self, z: torch.Tensor, tokens: torch.Tensor, teacher: torch.Tensor | None = None,
-                    z0: torch.Tensor | None = None, with_roles: bool = False, cam: torch.Tensor | None = None):
+    def decode_plan(
+        self,
+        z: torch.Tensor,
+        tokens: torch.Tensor,
+        teacher: torch.Tensor | None = None,
+        z0: torch.Tensor | None = None,
+        with_roles: bool = False,
+        cam: torch.Tensor | None = None,
+    ):
         """Subgoal logits (B, H, 3, K); ``teacher`` (B, H, 15) feeds true subgoals back.
 
         ``z0``, ``cam``: see :meth:`plan_initial`. With ``with_roles`` also the referent logits.

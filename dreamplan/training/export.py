@@ -72,8 +72,18 @@ from dreamplan.training.frames import POS_CENTER, POS_SCALE
 from dreamplan.training.dreamcell import K, DreamCell, LSTMCellSliced, Predictor
 from dreamplan.training.train import load_run, run_datasets
 
-__all__ = ["MODEL_FORMAT", "GRAPHS", "PARITY_TOL", "export_run", "reexport_model", "run_dir_from_model", "ParityError",
-           "PlanGraph", "ImagesGraph", "reference_plan"]
+__all__ = [
+    "MODEL_FORMAT",
+    "GRAPHS",
+    "PARITY_TOL",
+    "export_run",
+    "reexport_model",
+    "run_dir_from_model",
+    "ParityError",
+    "PlanGraph",
+    "ImagesGraph",
+    "reference_plan",
+]
 
 PARITY_TOL = 1e-4
 N_COLOURS = 4  #: to_obj is always one of the first four objects (a block), never "none"
@@ -196,7 +206,7 @@ class _Actor(nn.Module):
         function): the named block's keypoint and the verb's outputs picked by MatMuls."""
         actor = self.m.actor
         uv, feat, pos = kp
-        sel = (g[:, None, K:K + 4] @ torch.cat([pos, uv, feat], -1))[:, 0]  # (B, 3 + 2 + F)
+        sel = (g[:, None, K : K + 4] @ torch.cat([pos, uv, feat], -1))[:, 0]  # (B, 3 + 2 + F)
         extra = [cam] if actor.geometry else []
         y = actor.out(F.relu(actor.fc(torch.cat([sel, g, *extra], 1)))).view(-1, K, 8)
         y = (g[:, None, :K] @ y)[:, 0]  # (B, 8): the verb's outputs
@@ -258,8 +268,8 @@ class _FastSubgoals(nn.Module):
         n = self.n
         gates = self.gates(torch.cat([x, h], 1))
         ifo = torch.sigmoid(gates[:, : 3 * n])
-        i, f, o = ifo[:, :n], ifo[:, n:2 * n], ifo[:, 2 * n:]
-        c = f * c + i * torch.tanh(gates[:, 3 * n:])
+        i, f, o = ifo[:, :n], ifo[:, n : 2 * n], ifo[:, 2 * n :]
+        c = f * c + i * torch.tanh(gates[:, 3 * n :])
         h = o * torch.tanh(c)
         logits = self.heads(h).view(-1, 3, K)
         free = (logits.argmax(-1)[:, :, None] == self.classes).float().flatten(1)
@@ -333,9 +343,9 @@ class PlanGraph(nn.Module):
         spatial = m.cfg.spatial_actor
         cam_all = None if cam is None else torch.cat([cam, cam])[: z.shape[0]]  # one camera per latent
         kp_all = self.keypoints(z, cam_all)
-        zt, z0 = z[:b], z[z.shape[0] - b:]
+        zt, z0 = z[:b], z[z.shape[0] - b :]
         kp = tuple(t[:b] for t in kp_all)
-        kp0 = tuple(t[z.shape[0] - b:] for t in kp_all) if m.cfg.plan_keypoints else None
+        kp0 = tuple(t[z.shape[0] - b :] for t in kp_all) if m.cfg.plan_keypoints else None
         h, c, x, roles = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0, cam=cam)
         logits, subgoals, goals, states, blocks, pixels = [], [], [], [], [], []
         full = self.steps - 1 if self.probe_end else self.steps  # steps with a goal and a state
@@ -354,8 +364,15 @@ class PlanGraph(nn.Module):
                 zt = self.predictor(zt, g)
                 kp = self.keypoints(zt, cam)
         roles = torch.softmax(roles, -1) if roles is not None else torch.full((b, 2, N_COLOURS), 1 / N_COLOURS)
-        return (torch.stack(logits, 1), torch.stack(subgoals, 1), torch.stack(goals, 1),
-                torch.stack(states, 1), roles, torch.stack(blocks, 1), torch.stack(pixels, 1))
+        return (
+            torch.stack(logits, 1),
+            torch.stack(subgoals, 1),
+            torch.stack(goals, 1),
+            torch.stack(states, 1),
+            roles,
+            torch.stack(blocks, 1),
+            torch.stack(pixels, 1),
+        )
 
 
 class ImagesGraph(nn.Module):
@@ -383,9 +400,14 @@ class ImagesGraph(nn.Module):
 
 
 @torch.no_grad()
-def reference_plan(m: DreamCell, tokens: torch.Tensor, z: torch.Tensor,
-                   z0: torch.Tensor | None = None, cam: torch.Tensor | None = None,
-                   steps: int | None = None) -> tuple[torch.Tensor, ...]:
+def reference_plan(
+    m: DreamCell,
+    tokens: torch.Tensor,
+    z: torch.Tensor,
+    z0: torch.Tensor | None = None,
+    cam: torch.Tensor | None = None,
+    steps: int | None = None,
+) -> tuple[torch.Tensor, ...]:
     """The plan computed part by part, one step at a time (what the format-2 runtime
     ran as seven graphs): tokens (B, T), latents z and z0 (B, C, S/4, S/4) ->
     logits (B, H, 3, K), subgoals (B, H, 3), goals (B, H, 8) [m] and the imagined
@@ -421,12 +443,19 @@ def _specs(m: DreamCell) -> dict[str, tuple[nn.Module, dict[str, torch.Tensor], 
     plan_out = ["logits", "subgoals", "goals", "states", "roles", "blocks", "pixels"]
     steps_axes = {n: {0: "batch", 1: "steps"} for n in ("states", "image")}
     specs = {
-        "encoder": (_Encoder(m), {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s),
-                                  "joints": torch.randn(2, 8)}, ["z"], {}),
-        "plan": (PlanGraph(m, plan_steps(cfg), probe_end=plan_steps(cfg) < cfg.horizon), plan_in, plan_out,
-                 plan_axes),
-        "images": (ImagesGraph(m), {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g, **cam},
-                   ["image", "last_blocks", "last_pixels"], steps_axes),
+        "encoder": (
+            _Encoder(m),
+            {"obs0": torch.randn(2, 4, s, s), "obst": torch.randn(2, 4, s, s), "joints": torch.randn(2, 8)},
+            ["z"],
+            {},
+        ),
+        "plan": (PlanGraph(m, plan_steps(cfg), probe_end=plan_steps(cfg) < cfg.horizon), plan_in, plan_out, plan_axes),
+        "images": (
+            ImagesGraph(m),
+            {"states": torch.randn(2, cfg.horizon, cfg.z_ch, q, q), "g": g, **cam},
+            ["image", "last_blocks", "last_pixels"],
+            steps_axes,
+        ),
         "actor": (_Actor(m), {"z": z, "g": g, **cam}, ["goal"], {}),
         "decoder": (_Decoder(m), {"z": z}, ["image"], {}),
     }
@@ -449,18 +478,30 @@ def model_graphs(cfg) -> tuple[str, ...]:
 
 #: a camera vector near the default scene's (position, rotation row-major, tan(fovy / 2)):
 #: example input for tracing and the parity check
-_EXAMPLE_CAMERA = np.array([0.80, 0.0, 0.56, 0.0, -0.6, 0.8, 1.0, 0.0, 0.0, 0.0, 0.8, 0.6, 0.4452],
-                           dtype=np.float32)
+_EXAMPLE_CAMERA = np.array([0.80, 0.0, 0.56, 0.0, -0.6, 0.8, 1.0, 0.0, 0.0, 0.0, 0.8, 0.6, 0.4452], dtype=np.float32)
 
 
-def _export_graph(module: nn.Module, inputs: dict[str, torch.Tensor], outputs: list[str], path: Path,
-                  axes: dict[str, dict[int, str]] | None = None) -> None:
+def _export_graph(
+    module: nn.Module,
+    inputs: dict[str, torch.Tensor],
+    outputs: list[str],
+    path: Path,
+    axes: dict[str, dict[int, str]] | None = None,
+) -> None:
     dyn = {n: {0: "batch"} for n in [*inputs, *outputs]}
     dyn.update(axes or {})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(module.eval(), tuple(inputs.values()), str(path), input_names=list(inputs),
-                          output_names=outputs, dynamic_axes=dyn, opset_version=17, dynamo=False)
+        torch.onnx.export(
+            module.eval(),
+            tuple(inputs.values()),
+            str(path),
+            input_names=list(inputs),
+            output_names=outputs,
+            dynamic_axes=dyn,
+            opset_version=17,
+            dynamo=False,
+        )
 
 
 def _trim(tokens: np.ndarray) -> np.ndarray:
@@ -484,14 +525,16 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
     rewritten export modules), on real and random inputs; greedy plans compared."""
     import onnxruntime as ort
 
-    sess = {n: ort.InferenceSession(str(out / f"{n}.onnx"), providers=["CPUExecutionProvider"])
-            for n in model_graphs(m.cfg)}
+    sess = {
+        n: ort.InferenceSession(str(out / f"{n}.onnx"), providers=["CPUExecutionProvider"]) for n in model_graphs(m.cfg)
+    }
     diffs: dict[str, float] = {}
     refs = {"encoder": m.encoder, "actor": _Actor(m, fast=False), "decoder": m.decoder}
     geometry = m.cfg.camera_geometry
     with torch.no_grad():
-        z_real = m.encoder(torch.from_numpy(real["obs0"]), torch.from_numpy(real["obst"]),
-                           torch.from_numpy(real["joints"])).numpy()
+        z_real = m.encoder(
+            torch.from_numpy(real["obs0"]), torch.from_numpy(real["obst"]), torch.from_numpy(real["joints"])
+        ).numpy()
         for name in ("encoder", "actor", "decoder"):
             _, inputs, _, _ = specs[name]
             feeds = {k: v.numpy() for k, v in inputs.items()}
@@ -506,38 +549,70 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
         z0_real = np.ascontiguousarray(z_real[::-1])
         tok = real["tokens"]
         cams = real.get("camera", np.stack([_EXAMPLE_CAMERA] * len(tok)))
-        cases = [(tok, _trim(tok), z_real, None, cams), (tok, tok, z_real, z0_real, cams),
-                 *[(tok[i:i + 1], _trim(tok[i:i + 1]), z_real[i:i + 1], None, cams[i:i + 1]) for i in range(len(tok))]]
-        worst = {k: 0.0 for k in ("plan.logits", "plan.goals", "plan.states", "plan.roles", "plan.blocks",
-                                  "plan.pixels", "images", "images.last_blocks", "images.last_pixels")}
+        cases = [
+            (tok, _trim(tok), z_real, None, cams),
+            (tok, tok, z_real, z0_real, cams),
+            *[
+                (tok[i : i + 1], _trim(tok[i : i + 1]), z_real[i : i + 1], None, cams[i : i + 1])
+                for i in range(len(tok))
+            ],
+        ]
+        worst = {
+            k: 0.0
+            for k in (
+                "plan.logits",
+                "plan.goals",
+                "plan.states",
+                "plan.roles",
+                "plan.blocks",
+                "plan.pixels",
+                "images",
+                "images.last_blocks",
+                "images.last_pixels",
+            )
+        }
         plans = [("plan", plan_steps(m.cfg))] + ([("plan_long", m.cfg.horizon)] if "plan_long" in sess else [])
         for (padded, tokens, z, z0, cam), (pname, steps) in ((c, p) for c in cases for p in plans):
             cam_t = torch.from_numpy(cam) if geometry else None
             feed_cam = {"camera": cam} if geometry else {}
-            want = reference_plan(m, torch.from_numpy(padded), torch.from_numpy(z),
-                                  None if z0 is None else torch.from_numpy(z0), cam_t, steps)
+            want = reference_plan(
+                m,
+                torch.from_numpy(padded),
+                torch.from_numpy(z),
+                None if z0 is None else torch.from_numpy(z0),
+                cam_t,
+                steps,
+            )
             zin = z if z0 is None else np.concatenate([z, z0])
             logits, subgoals, goals, states, roles, blocks, pixels = sess[pname].run(
-                None, {"tokens": tokens, "z": zin, **feed_cam})
+                None, {"tokens": tokens, "z": zin, **feed_cam}
+            )
             if not np.array_equal(want[1].numpy(), subgoals):
                 bad = int((want[1].numpy() != subgoals).any((1, 2)).sum())
-                raise ParityError(f"the ONNX {pname} graph's greedy subgoals differ from torch on {bad} of "
-                                  f"{len(tokens)} inputs; the export is not used")
+                raise ParityError(
+                    f"the ONNX {pname} graph's greedy subgoals differ from torch on {bad} of "
+                    f"{len(tokens)} inputs; the export is not used"
+                )
             n = states.shape[1]  # steps with a state (one fewer than the subgoals when the last probes the end)
-            want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, :n - 1]], 1)
+            want_states = torch.cat([torch.from_numpy(z)[:, None], want[3][:, : n - 1]], 1)
             image, last_blocks, last_pixels = sess["images"].run(
-                None, {"states": states, "g": _one_hots(want[1][:, n - 1]).numpy(), **feed_cam})
+                None, {"states": states, "g": _one_hots(want[1][:, n - 1]).numpy(), **feed_cam}
+            )
             want_image = m.decoder(want[3][:, :n].flatten(0, 1)).view(image.shape)
             # block positions: in each state a step starts from (plan), after the last step (images)
-            want_blocks, want_pixels = _block_readout(m, torch.cat([want_states, want[3][:, n - 1:n]], 1), cam_t)
+            want_blocks, want_pixels = _block_readout(m, torch.cat([want_states, want[3][:, n - 1 : n]], 1), cam_t)
             want_roles = want[4] if want[4] is not None else torch.full(roles.shape, 1 / N_COLOURS)
-            for key, r, g_ in (("plan.logits", want[0], logits), ("plan.goals", want[2][:, :n], goals),
-                               ("plan.states", want_states, states), ("plan.roles", want_roles, roles),
-                               ("plan.blocks", want_blocks[:, :n], blocks),
-                               ("plan.pixels", want_pixels[:, :n] / m.cfg.image_size, pixels / m.cfg.image_size),
-                               ("images", want_image, image), ("images.last_blocks", want_blocks[:, n], last_blocks),
-                               ("images.last_pixels", want_pixels[:, n] / m.cfg.image_size,
-                                last_pixels / m.cfg.image_size)):
+            for key, r, g_ in (
+                ("plan.logits", want[0], logits),
+                ("plan.goals", want[2][:, :n], goals),
+                ("plan.states", want_states, states),
+                ("plan.roles", want_roles, roles),
+                ("plan.blocks", want_blocks[:, :n], blocks),
+                ("plan.pixels", want_pixels[:, :n] / m.cfg.image_size, pixels / m.cfg.image_size),
+                ("images", want_image, image),
+                ("images.last_blocks", want_blocks[:, n], last_blocks),
+                ("images.last_pixels", want_pixels[:, n] / m.cfg.image_size, last_pixels / m.cfg.image_size),
+            ):
                 worst[key] = max(worst[key], float(np.abs(r.numpy() - g_).max()))
         diffs.update(worst)
     bad = {k: v for k, v in diffs.items() if v > PARITY_TOL}
@@ -546,16 +621,18 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
     return diffs
 
 
-def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool = False,
-               real: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
+def export_run(
+    run_dir: Path, out: Path, *, name: str | None = None, force: bool = False, real: dict[str, np.ndarray] | None = None
+) -> dict[str, Any]:
     """Export ``run_dir``'s model to ``out`` (graphs + manifest); returns the manifest."""
     model, vocab, norm, info = load_run(run_dir)
     metrics_path = run_dir / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not force:
-        raise DreamplanError(f"{out} is not empty; choose another output directory or allow replacing its model "
-                             "files (force)")
+        raise DreamplanError(
+            f"{out} is not empty; choose another output directory or allow replacing its model files (force)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     specs = _specs(model)
     graphs = model_graphs(model.cfg)
@@ -565,11 +642,13 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
     if real is None:
         rng = np.random.default_rng(0)
         s = model.cfg.image_size
-        real = {"obs0": rng.normal(size=(4, 4, s, s)).astype(np.float32),
-                "obst": rng.normal(size=(4, 4, s, s)).astype(np.float32),
-                "joints": rng.normal(size=(4, 8)).astype(np.float32),
-                "tokens": rng.integers(1, len(vocab), (4, MAX_TOKENS)).astype(np.int64),
-                "camera": np.stack([_EXAMPLE_CAMERA] * 4)}
+        real = {
+            "obs0": rng.normal(size=(4, 4, s, s)).astype(np.float32),
+            "obst": rng.normal(size=(4, 4, s, s)).astype(np.float32),
+            "joints": rng.normal(size=(4, 8)).astype(np.float32),
+            "tokens": rng.integers(1, len(vocab), (4, MAX_TOKENS)).astype(np.int64),
+            "camera": np.stack([_EXAMPLE_CAMERA] * 4),
+        }
         for row, n in enumerate((MAX_TOKENS, 9, 5, 1)):  # instructions of several lengths
             real["tokens"][row, n:] = 0
     diffs = _parity(model, out, specs, real)
@@ -580,8 +659,10 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         "name": name or out.name,
         "dreamplan_version": __version__,
         "graphs": {g: f"{g}.onnx" for g in graphs},
-        "files": {**{f"{g}.onnx": sha256_file(out / f"{g}.onnx") for g in graphs},
-                  "dreamcell.pt": sha256_file(out / "dreamcell.pt")},
+        "files": {
+            **{f"{g}.onnx": sha256_file(out / f"{g}.onnx") for g in graphs},
+            "dreamcell.pt": sha256_file(out / "dreamcell.pt"),
+        },
         "torch_weights": "dreamcell.pt (state dict; not used by the runtime)",
         "vocabulary": vocab.words,
         "max_tokens": MAX_TOKENS,
@@ -590,19 +671,35 @@ def export_run(run_dir: Path, out: Path, *, name: str | None = None, force: bool
         "horizon": model.cfg.horizon,
         "plan_steps": plan_steps(model.cfg),
         "end_of_plan": bool(model.cfg.end_of_plan),
-        "image": {"size": model.cfg.image_size, "channels": ["r", "g", "b", "depth"],
-                  "rgb_scale": "value / 255", "depth": "metres / 2, capped at 2 m",
-                  "mean": norm.image_mean, "std": norm.image_std, "decoded_size": model.cfg.image_size // 2},
-        "joints": {"layout": "7 arm angles [rad], gripper opening [0, 1]", "mean": norm.joints_mean,
-                   "std": norm.joints_std},
+        "image": {
+            "size": model.cfg.image_size,
+            "channels": ["r", "g", "b", "depth"],
+            "rgb_scale": "value / 255",
+            "depth": "metres / 2, capped at 2 m",
+            "mean": norm.image_mean,
+            "std": norm.image_std,
+            "decoded_size": model.cfg.image_size // 2,
+        },
+        "joints": {
+            "layout": "7 arm angles [rad], gripper opening [0, 1]",
+            "mean": norm.joints_mean,
+            "std": norm.joints_std,
+        },
         "robot": datasets_robot([d["config"] for d in run_datasets(info)]),  # the robot the model knows
         "model_config": info["model"],
-        "training": {"train_config": tc, "data": info.get("dataset") or info["datasets"],
-                     "train_episodes": info["train_episodes"], "train_frames": info["train_frames"],
-                     "command": "dreamplan train " + "".join(f"--data {d['path']} " for d in run_datasets(info))
-                                + f"--out {run_dir}"},
-        "metrics": {"test_split": {k: v for k, v in (metrics or {}).items() if k != "log"},
-                    "training_log": (metrics or {}).get("log", [])},
+        "training": {
+            "train_config": tc,
+            "data": info.get("dataset") or info["datasets"],
+            "train_episodes": info["train_episodes"],
+            "train_frames": info["train_frames"],
+            "command": "dreamplan train "
+            + "".join(f"--data {d['path']} " for d in run_datasets(info))
+            + f"--out {run_dir}",
+        },
+        "metrics": {
+            "test_split": {k: v for k, v in (metrics or {}).items() if k != "log"},
+            "training_log": (metrics or {}).get("log", []),
+        },
         "parity": {"max_abs_diff": diffs, "tolerance": PARITY_TOL, "greedy_plans": "identical"},
     }
     write_manifest(out, manifest)  # sealed with manifest_sha256, the digest of its content
@@ -619,17 +716,28 @@ def run_dir_from_model(model_dir: Path, run_dir: Path) -> dict[str, Any]:
         old = json.loads((model_dir / "manifest.json").read_text())
         state = torch.load(model_dir / "dreamcell.pt", map_location="cpu", weights_only=True)
     except (OSError, ValueError, RuntimeError) as exc:
-        raise DreamplanError(f"{model_dir} is not a model directory with manifest.json and dreamcell.pt: {exc}") from exc
+        raise DreamplanError(
+            f"{model_dir} is not a model directory with manifest.json and dreamcell.pt: {exc}"
+        ) from exc
     want = old.get("files", {}).get("dreamcell.pt")
     if want != sha256_file(model_dir / "dreamcell.pt"):
         raise DreamplanError(f"{model_dir / 'dreamcell.pt'} does not match its checksum in the manifest")
     tr = old["training"]
-    info = {"format": "dreamplan.run/1", "train_config": tr["train_config"], "model": old["model_config"],
-            "vocabulary": old["vocabulary"][2:],
-            "normalisation": {"image_mean": old["image"]["mean"], "image_std": old["image"]["std"],
-                              "joints_mean": old["joints"]["mean"], "joints_std": old["joints"]["std"]},
-            **({"datasets": tr["data"]} if isinstance(tr["data"], list) else {"dataset": tr["data"]}),
-            "train_episodes": tr["train_episodes"], "train_frames": tr["train_frames"]}
+    info = {
+        "format": "dreamplan.run/1",
+        "train_config": tr["train_config"],
+        "model": old["model_config"],
+        "vocabulary": old["vocabulary"][2:],
+        "normalisation": {
+            "image_mean": old["image"]["mean"],
+            "image_std": old["image"]["std"],
+            "joints_mean": old["joints"]["mean"],
+            "joints_std": old["joints"]["std"],
+        },
+        **({"datasets": tr["data"]} if isinstance(tr["data"], list) else {"dataset": tr["data"]}),
+        "train_episodes": tr["train_episodes"],
+        "train_frames": tr["train_frames"],
+    }
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.save({"model": state}, run_dir / "checkpoint.pt")
     write_json(run_dir / "run.json", info)

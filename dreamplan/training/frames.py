@@ -21,8 +21,16 @@ from dreamplan.training.spill import SpillArray
 from dreamplan.tasks import COLOURS
 from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
 
-__all__ = ["Normalisation", "Frames", "POS_CENTER", "POS_SCALE", "LOSS_POS_UNIT", "episode_camera", "part_rows",
-           "project_uv"]
+__all__ = [
+    "Normalisation",
+    "Frames",
+    "POS_CENTER",
+    "POS_SCALE",
+    "LOSS_POS_UNIT",
+    "episode_camera",
+    "part_rows",
+    "project_uv",
+]
 
 POS_CENTER = np.array([0.44, 0.0, 0.12], dtype=np.float32)  #: actor position centre [m]
 POS_SCALE = np.array([0.35, 0.45, 0.30], dtype=np.float32)  #: tanh range around it [m]
@@ -44,8 +52,9 @@ class Normalisation:
     def fit(cls, rgb: np.ndarray, depth: np.ndarray, joints: np.ndarray) -> "Normalisation":
         rgb, depth, joints = np.asarray(rgb), np.asarray(depth), np.asarray(joints)
         x = np.concatenate([rgb.reshape(-1, 3) / 255.0, depth.reshape(-1, 1) / 65535.0], 1)
-        return cls(x.mean(0).tolist(), (x.std(0) + 1e-3).tolist(), joints.mean(0).tolist(),
-                   (joints.std(0) + 1e-3).tolist())
+        return cls(
+            x.mean(0).tolist(), (x.std(0) + 1e-3).tolist(), joints.mean(0).tolist(), (joints.std(0) + 1e-3).tolist()
+        )
 
     def image(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """(N, S, S, 3) uint8 + (N, S, S) depth in [0, 1] or uint16 -> (N, 4, S, S) float32."""
@@ -88,9 +97,9 @@ def one_hot_subgoals(s: np.ndarray) -> np.ndarray:
     for j in range(3):
         idx = s[..., j].astype(int)
         valid = idx >= 0
-        sub = out[..., j * 5:(j + 1) * 5]
+        sub = out[..., j * 5 : (j + 1) * 5]
         np.put_along_axis(sub, np.where(valid, idx, 0)[..., None], valid[..., None].astype(np.float32), -1)
-        out[..., j * 5:(j + 1) * 5] = sub
+        out[..., j * 5 : (j + 1) * 5] = sub
     return out
 
 
@@ -131,14 +140,22 @@ _ARRAYS = ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals", "blo
 _IMAGES = ("rgb", "depth")  #: the arrays a spill directory takes
 
 
-def _gather(ds: "Dataset | list[Dataset]", groups: list[tuple[str, ...]], *, max_episodes: int | None,
-            horizon: int, end_of_plan: bool, sequence_stride: int, spill: Path | None = None) -> list[_Gathered]:
+def _gather(
+    ds: "Dataset | list[Dataset]",
+    groups: list[tuple[str, ...]],
+    *,
+    max_episodes: int | None,
+    horizon: int,
+    end_of_plan: bool,
+    sequence_stride: int,
+    spill: Path | None = None,
+) -> list[_Gathered]:
     """Read every shard once (the next one decoded in a thread meanwhile) and sort the
     frames of its successful episodes into the groups of splits they belong to (their
     images into scratch files in ``spill``, if given)."""
     out = [_Gathered(g, horizon, spill) for g in groups]
     with ThreadPoolExecutor(1) as pool:  # decoding (zlib) runs beside the sorting
-        for d in (ds if isinstance(ds, list) else [ds]):
+        for d in ds if isinstance(ds, list) else [ds]:
             taken = [0] * len(groups)
             n_shards = len(d.shard_paths)
             ahead = pool.submit(d.load_shard, 0) if n_shards else None
@@ -199,22 +216,52 @@ class Frames:
     per batch); None: every image in memory.
     """
 
-    def __init__(self, ds: "Dataset | list[Dataset]", splits: tuple[str, ...], *, max_episodes: int | None = None,
-                 horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1,
-                 spill: Path | None = None) -> None:
-        (gathered,) = _gather(ds, [tuple(splits)], max_episodes=max_episodes, horizon=horizon,
-                              end_of_plan=end_of_plan, sequence_stride=sequence_stride, spill=spill)
+    def __init__(
+        self,
+        ds: "Dataset | list[Dataset]",
+        splits: tuple[str, ...],
+        *,
+        max_episodes: int | None = None,
+        horizon: int = 5,
+        end_of_plan: bool = False,
+        sequence_stride: int = 1,
+        spill: Path | None = None,
+    ) -> None:
+        (gathered,) = _gather(
+            ds,
+            [tuple(splits)],
+            max_episodes=max_episodes,
+            horizon=horizon,
+            end_of_plan=end_of_plan,
+            sequence_stride=sequence_stride,
+            spill=spill,
+        )
         self._finish(gathered)
 
     @classmethod
-    def read(cls, ds: "Dataset | list[Dataset]", groups: list[tuple[str, ...]], *, max_episodes: int | None = None,
-             horizon: int = 5, end_of_plan: bool = False, sequence_stride: int = 1,
-             spill: Path | None = None) -> list["Frames"]:
+    def read(
+        cls,
+        ds: "Dataset | list[Dataset]",
+        groups: list[tuple[str, ...]],
+        *,
+        max_episodes: int | None = None,
+        horizon: int = 5,
+        end_of_plan: bool = False,
+        sequence_stride: int = 1,
+        spill: Path | None = None,
+    ) -> list["Frames"]:
         """One :class:`Frames` per group of splits (e.g. ``[("train",), ("val",)]``), from
         a single reading of the shards: the same frames as one ``Frames(ds, group)``
         each, for a third of the decoding when three are needed."""
-        pending = _gather(ds, [tuple(g) for g in groups], max_episodes=max_episodes, horizon=horizon,
-                          end_of_plan=end_of_plan, sequence_stride=sequence_stride, spill=spill)
+        pending = _gather(
+            ds,
+            [tuple(g) for g in groups],
+            max_episodes=max_episodes,
+            horizon=horizon,
+            end_of_plan=end_of_plan,
+            sequence_stride=sequence_stride,
+            spill=spill,
+        )
         out = []
         while pending:
             f = cls.__new__(cls)
@@ -224,8 +271,10 @@ class Frames:
 
     def _finish(self, g: "_Gathered") -> None:
         if not g.episodes:
-            raise DreamplanError(f"the datasets hold no successful episode of the {'/'.join(g.splits)} split; "
-                                 "collect more episodes (scene seeds with seed % 10 == 0 are test, 1 validation)")
+            raise DreamplanError(
+                f"the datasets hold no successful episode of the {'/'.join(g.splits)} split; "
+                "collect more episodes (scene seeds with seed % 10 == 0 are test, 1 validation)"
+            )
         self.horizon = g.horizon
         self.episodes = g.episodes
         for name in list(g.parts):  # each array's parts freed as soon as it is joined
@@ -233,8 +282,10 @@ class Frames:
             setattr(self, name, g.spilled[name] if name in g.spilled else np.concatenate(parts))
         self.keys = np.stack(g.keys)  # (E, horizon + 1) frame index of each step boundary (the last one repeated)
         self.camera = np.stack([episode_camera(m) for m in self.episodes]).astype(np.float32)  # (E, 13)
-        self.roles = np.array([[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])]
-                               for m in self.episodes], dtype=np.int64)  # (E, 2)
+        self.roles = np.array(
+            [[COLOURS.index(m["goal"]["pick"]), COLOURS.index(m["goal"]["place"])] for m in self.episodes],
+            dtype=np.int64,
+        )  # (E, 2)
         self.first = np.array(g.first)
         self.episode = np.array(g.episode)
         self.n = g.n
@@ -252,9 +303,16 @@ class Frames:
         self.cmd_ids = np.stack(ids)
         self.cmd_natural = np.array(fam)
 
-    def batch(self, idx: np.ndarray, norm: Normalisation, rng: np.random.Generator, *,
-              images: bool = True, word_dropout: float = 0.0,
-              part: tuple[int, int] | None = None) -> dict[str, torch.Tensor]:
+    def batch(
+        self,
+        idx: np.ndarray,
+        norm: Normalisation,
+        rng: np.random.Generator,
+        *,
+        images: bool = True,
+        word_dropout: float = 0.0,
+        part: tuple[int, int] | None = None,
+    ) -> dict[str, torch.Tensor]:
         """Tensors for frames ``idx``: observations, labels, a future step and a command each.
 
         ``part`` (rank, world): only rank's share of the batch (the rows of

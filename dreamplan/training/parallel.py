@@ -75,8 +75,12 @@ class Team:
         self._parent = os.getpid()
         for rank in range(1, self.world):
             parent_end, child_end = ctx.Pipe()
-            p = ctx.Process(target=self._child, args=(rank, child_end, parent_end, work), daemon=True,
-                            name=f"dreamplan-train-{rank}")
+            p = ctx.Process(
+                target=self._child,
+                args=(rank, child_end, parent_end, work),
+                daemon=True,
+                name=f"dreamplan-train-{rank}",
+            )
             p.start()
             child_end.close()
             self._procs.append(p)
@@ -132,9 +136,9 @@ class Team:
             n = p.numel()
             has[i] = p.grad is not None
             if p.grad is None:
-                row[o:o + n].zero_()
+                row[o : o + n].zero_()
             else:
-                row[o:o + n].copy_(p.grad.reshape(-1))
+                row[o : o + n].copy_(p.grad.reshape(-1))
             o += n
 
     def _unpack(self, flat: torch.Tensor, has: torch.Tensor) -> None:
@@ -149,9 +153,9 @@ class Team:
             n = p.numel()
             if has[i]:
                 if p.grad is None:
-                    p.grad = flat[o:o + n].view(p.shape).clone()
+                    p.grad = flat[o : o + n].view(p.shape).clone()
                 else:
-                    p.grad.copy_(flat[o:o + n].view(p.shape))
+                    p.grad.copy_(flat[o : o + n].view(p.shape))
             o += n
 
     def _receive(self, rank: int):
@@ -160,18 +164,24 @@ class Team:
         while not conn.poll(_POLL_S):
             waited += _POLL_S
             if not proc.is_alive():
-                raise DreamplanError(f"training process {rank} of {self.world} died (exit code {proc.exitcode}); "
-                                     "rerun the command to resume from the last checkpoint")
+                raise DreamplanError(
+                    f"training process {rank} of {self.world} died (exit code {proc.exitcode}); "
+                    "rerun the command to resume from the last checkpoint"
+                )
             if waited > STEP_TIMEOUT_S:
-                raise DreamplanError(f"training process {rank} of {self.world} sent nothing for {waited:.0f} s; "
-                                     "rerun the command to resume from the last checkpoint (or train with "
-                                     "--workers 1)")
+                raise DreamplanError(
+                    f"training process {rank} of {self.world} sent nothing for {waited:.0f} s; "
+                    "rerun the command to resume from the last checkpoint (or train with "
+                    "--workers 1)"
+                )
         try:
             kind, value = conn.recv()
         except EOFError:
             proc.join(5)
-            raise DreamplanError(f"training process {rank} of {self.world} died (exit code {proc.exitcode}); "
-                                 "rerun the command to resume from the last checkpoint") from None
+            raise DreamplanError(
+                f"training process {rank} of {self.world} died (exit code {proc.exitcode}); "
+                "rerun the command to resume from the last checkpoint"
+            ) from None
         if kind == "error":
             raise DreamplanError(f"training process {rank} of {self.world} failed: {value}")
         return value

@@ -96,7 +96,7 @@ class _Steps:
         for i, p in enumerate(self.params):
             n = p.numel()
             if p.grad is not None:
-                flat[o:o + n].copy_(p.grad.reshape(-1))
+                flat[o : o + n].copy_(p.grad.reshape(-1))
                 has[i] = 1
             o += n
         keys = sorted(parts)
@@ -110,9 +110,9 @@ class _Steps:
             n = p.numel()
             if has[i] > 0:  # a gradient in any process: the mean in every process (as Team)
                 if p.grad is None:
-                    p.grad = flat[o:o + n].view(p.shape).clone()
+                    p.grad = flat[o : o + n].view(p.shape).clone()
                 else:
-                    p.grad.copy_(flat[o:o + n].view(p.shape))
+                    p.grad.copy_(flat[o : o + n].view(p.shape))
             o += n
         return {k: float(v) / self.world for k, v in zip(keys, values)}
 
@@ -187,8 +187,9 @@ def _start_ray(ray: Any, workers: int, address: str | None) -> bool:
     return True
 
 
-def train_on_ray(data_dirs: list[Path], run_dir: Path, tc: Any, *, address: str | None = None,
-                 max_failures: int = MAX_FAILURES) -> dict[str, Any]:
+def train_on_ray(
+    data_dirs: list[Path], run_dir: Path, tc: Any, *, address: str | None = None, max_failures: int = MAX_FAILURES
+) -> dict[str, Any]:
     """Train (or resume) into ``run_dir`` with ``tc.workers`` Ray Train processes (one
     CPU each, ``tc.threads`` must be 1); returns the final metrics (metrics.json)."""
     from dreamplan.data.shards import Dataset
@@ -200,8 +201,9 @@ def train_on_ray(data_dirs: list[Path], run_dir: Path, tc: Any, *, address: str 
         from ray.train import FailureConfig, RunConfig, ScalingConfig
         from ray.train.torch import TorchConfig, TorchTrainer
     except ImportError as exc:
-        raise DreamplanError(f"Ray Train is not installed ({exc}); install it with: pip install 'dreamplan[ray]'"
-                             ) from None
+        raise DreamplanError(
+            f"Ray Train is not installed ({exc}); install it with: pip install 'dreamplan[ray]'"
+        ) from None
     check_team(tc.workers, tc.threads, tc.batch)
     if tc.threads != 1:
         raise DreamplanError(f"--threads {tc.threads}: a Ray training process runs one thread (give --workers instead)")
@@ -221,13 +223,20 @@ def train_on_ray(data_dirs: list[Path], run_dir: Path, tc: Any, *, address: str 
         try:
             trainer = TorchTrainer(
                 _worker,
-                train_loop_config={"data": [str(d) for d in dirs], "run_dir": str(run_dir), "tc": asdict(tc),
-                                   "exit_once": _exit_once()},
+                train_loop_config={
+                    "data": [str(d) for d in dirs],
+                    "run_dir": str(run_dir),
+                    "tc": asdict(tc),
+                    "exit_once": _exit_once(),
+                },
                 torch_config=TorchConfig(backend="gloo"),
-                scaling_config=ScalingConfig(num_workers=tc.workers, use_gpu=False,
-                                             resources_per_worker={"CPU": 1}),
-                run_config=RunConfig(name="dreamplan-train", storage_path=str(storage),
-                                     failure_config=FailureConfig(max_failures=max_failures)))
+                scaling_config=ScalingConfig(num_workers=tc.workers, use_gpu=False, resources_per_worker={"CPU": 1}),
+                run_config=RunConfig(
+                    name="dreamplan-train",
+                    storage_path=str(storage),
+                    failure_config=FailureConfig(max_failures=max_failures),
+                ),
+            )
             try:
                 result = trainer.fit()
                 error = getattr(result, "error", None)
@@ -235,8 +244,10 @@ def train_on_ray(data_dirs: list[Path], run_dir: Path, tc: Any, *, address: str 
                 error = exc
             if error is not None:
                 first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-                raise DreamplanError(f"training on Ray failed after {max_failures} restarts: {first}; "
-                                     "rerun the same command to resume from the last checkpoint") from None
+                raise DreamplanError(
+                    f"training on Ray failed after {max_failures} restarts: {first}; "
+                    "rerun the same command to resume from the last checkpoint"
+                ) from None
         finally:
             shutil.rmtree(storage, ignore_errors=True)
             if started:

@@ -49,11 +49,15 @@ class SpillArray:
         self.rows = 0
         path = Path(directory) / f".dreamplan-spill-{secrets.token_hex(8)}.tmp"
         try:
-            self._fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-                               | getattr(os, "O_CLOEXEC", 0), 0o600)
+            self._fd = os.open(
+                path,
+                os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0),
+                0o600,
+            )
         except OSError as exc:
-            raise DreamplanError(f"cannot create a scratch file in {directory} for the training frames: "
-                                 f"{exc.strerror or exc}") from exc
+            raise DreamplanError(
+                f"cannot create a scratch file in {directory} for the training frames: {exc.strerror or exc}"
+            ) from exc
         os.unlink(path)
         if rows:
             os.ftruncate(self._fd, rows * self.row_bytes)
@@ -88,8 +92,10 @@ class SpillArray:
                 n = os.pwrite(self._fd, data, off)
                 data, off = data[n:], off + n
         except OSError as exc:
-            raise DreamplanError(f"cannot keep the training frames in a scratch file: {exc.strerror or exc} "
-                                 "(free some disk space in the run directory's file system)") from exc
+            raise DreamplanError(
+                f"cannot keep the training frames in a scratch file: {exc.strerror or exc} "
+                "(free some disk space in the run directory's file system)"
+            ) from exc
         self.rows = max(self.rows, lo + len(v))
 
     def append(self, values: np.ndarray) -> None:

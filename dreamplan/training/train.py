@@ -37,8 +37,20 @@ UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 p
 #: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
 STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
 
-__all__ = ["TRAIN_FILES", "TrainConfig", "train", "claim_out_ready", "evaluate_actor", "evaluate_subgoals",
-           "test_metrics", "load_run", "run_datasets", "step_batch", "check_team", "STAGE2_PREFIXES"]
+__all__ = [
+    "TRAIN_FILES",
+    "TrainConfig",
+    "train",
+    "claim_out_ready",
+    "evaluate_actor",
+    "evaluate_subgoals",
+    "test_metrics",
+    "load_run",
+    "run_datasets",
+    "step_batch",
+    "check_team",
+    "STAGE2_PREFIXES",
+]
 
 
 @dataclass
@@ -71,11 +83,15 @@ def _pos_m(pred: torch.Tensor) -> torch.Tensor:
     return torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pred[..., :3]
 
 
-def actor_loss(pred: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor, grip: torch.Tensor,
-               mask: torch.Tensor) -> torch.Tensor:
+def actor_loss(
+    pred: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor, grip: torch.Tensor, mask: torch.Tensor
+) -> torch.Tensor:
     """lambda (||p - p*||^2 + (1 - <q, q*>) + (g - g*)^2), positions in LOSS_POS_UNIT."""
-    e = ((_pos_m(pred) - pos) / LOSS_POS_UNIT).pow(2).sum(-1) + (1 - (pred[..., 3:7] * quat).sum(-1)) \
+    e = (
+        ((_pos_m(pred) - pos) / LOSS_POS_UNIT).pow(2).sum(-1)
+        + (1 - (pred[..., 3:7] * quat).sum(-1))
         + (pred[..., 7] - grip).pow(2)
+    )
     m = mask.float()
     return (e * m).sum() / m.sum().clamp(min=1)
 
@@ -111,14 +127,16 @@ def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     rec_t = model.recovery(z)
     rec_k = model.recovery(z_after)
     sub_k = b["subgoals"][ar, k]
-    l_rec = F.cross_entropy(rec_t.reshape(-1, 6), b["prev"].reshape(-1)) + \
-        F.cross_entropy(rec_k.reshape(-1, 6), sub_k.clamp(min=0).reshape(-1))
+    l_rec = F.cross_entropy(rec_t.reshape(-1, 6), b["prev"].reshape(-1)) + F.cross_entropy(
+        rec_k.reshape(-1, 6), sub_k.clamp(min=0).reshape(-1)
+    )
     kp_t = model.keypoints(z, cam)
     kp_b = model.keypoints(z_before, cam)
     a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
     ak = model.actor(z_before, b["g"][ar, k], kp_b, cam)
-    l_act = actor_loss(a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]) + \
-        actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
+    l_act = actor_loss(
+        a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]
+    ) + actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
     scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT  # block-pose error in LOSS_POS_UNIT
     l_pose = ((kp_t[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
     parts = {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
@@ -129,8 +147,9 @@ def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
         loss = loss + tc.w_imagined_pose * l_pose_k
         parts["imagined_pose"] = l_pose_k.item()
         if tc.w_uv > 0:
-            l_uv = ((kp_t[0] - b["uv"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean() + \
-                ((kp_k[0] - b["uv_k"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean()
+            l_uv = ((kp_t[0] - b["uv"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean() + (
+                (kp_k[0] - b["uv_k"]) / UV_LOSS_UNIT
+            ).pow(2).sum(-1).mean()
             loss = loss + tc.w_uv * l_uv
             parts["uv"] = l_uv.item()
     return loss, parts
@@ -145,8 +164,16 @@ def _channels_last(b: dict) -> dict:
     return b
 
 
-def step_batch(frames: Frames, norm: Normalisation, rng: np.random.Generator, idx: np.ndarray, tc: TrainConfig,
-               stage: int, cache: "LatentCache | None" = None, part: tuple[int, int] | None = None) -> dict:
+def step_batch(
+    frames: Frames,
+    norm: Normalisation,
+    rng: np.random.Generator,
+    idx: np.ndarray,
+    tc: TrainConfig,
+    stage: int,
+    cache: "LatentCache | None" = None,
+    part: tuple[int, int] | None = None,
+) -> dict:
     """The batch of one training step on frames ``idx`` (with ``part``, this process's
     share: :meth:`Frames.batch`): stage 1 with its images in channels-last order, stage 2
     without images, with the latents of ``cache``."""
@@ -174,8 +201,9 @@ def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     else:
         with torch.no_grad():
             z, z0 = _latents(model, b)
-    logits, roles = model.decode_plan(z, b["tokens"], teacher=b["g"], z0=z0, with_roles=True,
-                                      cam=_cam(model, b))  # (B, H, 3, K)
+    logits, roles = model.decode_plan(
+        z, b["tokens"], teacher=b["g"], z0=z0, with_roles=True, cam=_cam(model, b)
+    )  # (B, H, 3, K)
     target = b["subgoals"]
     loss = F.cross_entropy(logits.reshape(-1, 5), target.reshape(-1), ignore_index=-1)
     parts = {"subgoal": loss.item()}
@@ -199,9 +227,12 @@ def _room_in_shared_memory(nbytes: int) -> bool:
         free = 0
     if free >= nbytes * 1.05:
         return True
-    print(f"dreamplan train: the latent cache ({nbytes / 1e9:.1f} GB) does not fit in /dev/shm ({free / 1e9:.1f} GB "
-          "free); building it in one process (slower; a larger /dev/shm, e.g. docker run --shm-size, lets the "
-          "team share the work)", file=sys.stderr)
+    print(
+        f"dreamplan train: the latent cache ({nbytes / 1e9:.1f} GB) does not fit in /dev/shm ({free / 1e9:.1f} GB "
+        "free); building it in one process (slower; a larger /dev/shm, e.g. docker run --shm-size, lets the "
+        "team share the work)",
+        file=sys.stderr,
+    )
     return False
 
 
@@ -221,8 +252,15 @@ class LatentCache:
     (:class:`~dreamplan.training.spill.SpillArray`, which the team's processes write
     into and each batch reads its rows from): the same values, not held in memory."""
 
-    def __init__(self, model: DreamCell, frames: Frames, norm: Normalisation, batch: int = 256,
-                 workers: int = 1, spill: Path | None = None) -> None:
+    def __init__(
+        self,
+        model: DreamCell,
+        frames: Frames,
+        norm: Normalisation,
+        batch: int = 256,
+        workers: int = 1,
+        spill: Path | None = None,
+    ) -> None:
         model.eval()
         q = model.cfg.image_size // 4
         firsts = frames.keys[:, 0]
@@ -230,19 +268,26 @@ class LatentCache:
         self.z0: Any
         if spill is not None:
             self.z = SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(frames))
-            self.z0 = SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(firsts)) \
-                if model.cfg.plan_keypoints else None
+            self.z0 = (
+                SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(firsts))
+                if model.cfg.plan_keypoints
+                else None
+            )
         else:
             # filled in place: one allocation of the final size (a list of parts and a cat would need twice that)
             self.z = torch.empty((len(frames), model.cfg.z_ch, q, q), dtype=torch.float16)
-            self.z0 = torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16) \
-                if model.cfg.plan_keypoints else None
+            self.z0 = (
+                torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16)
+                if model.cfg.plan_keypoints
+                else None
+            )
 
         def put(target: Any, lo: int, z: torch.Tensor) -> None:
             if isinstance(target, SpillArray):
                 target.write(lo, z.to(torch.float16).numpy())
             else:
-                target[lo:lo + len(z)] = z
+                target[lo : lo + len(z)] = z
+
         # (batch of z or z0, its first row): every process takes every workers-th
         jobs = [(False, lo) for lo in range(0, len(frames), batch)]
         jobs += [(True, lo) for lo in range(0, len(firsts), batch)] if self.z0 is not None else []
@@ -251,7 +296,7 @@ class LatentCache:
         def fill(rank: int) -> None:
             for first, lo in jobs[rank::workers]:
                 if first:
-                    f = firsts[lo:lo + batch]
+                    f = firsts[lo : lo + batch]
                     x0 = torch.from_numpy(norm.image(frames.rgb[f], frames.depth[f]))
                     put(self.z0, lo, model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f]))))
                 else:
@@ -260,8 +305,11 @@ class LatentCache:
                     xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
                     put(self.z, lo, model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx]))))
 
-        if workers > 1 and spill is None and \
-                not _room_in_shared_memory(self.z.nbytes + (0 if self.z0 is None else self.z0.nbytes)):
+        if (
+            workers > 1
+            and spill is None
+            and not _room_in_shared_memory(self.z.nbytes + (0 if self.z0 is None else self.z0.nbytes))
+        ):
             workers = 1  # (said by _room_in_shared_memory) one process builds it, on the process's threads
         if workers == 1:
             fill(0)
@@ -295,27 +343,32 @@ class LatentCache:
 
 
 @torch.no_grad()
-def evaluate_actor(model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray,
-                   batch: int = 128) -> dict[str, Any]:
+def evaluate_actor(
+    model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray, batch: int = 128
+) -> dict[str, Any]:
     """End-effector error [cm] per verb of actor(z_t, true current subgoal)."""
     model.eval()
     errs: dict[str, list[float]] = {v: [] for v in VERBS}
     rng = np.random.default_rng(0)
     for s in range(0, len(idx), batch):
-        b = frames.batch(idx[s:s + batch], norm, rng)
+        b = frames.batch(idx[s : s + batch], norm, rng)
         z = model.encoder(b["obs0"], b["obst"], b["joints"])
         pred = model.actor(z, b["g"][:, 0], cam=_cam(model, b))
         e = (_pos_m(pred) - b["goal_pos"][:, 0]).norm(dim=-1) * 100
         for i in range(len(e)):
             if b["valid"][i, 0]:
                 errs[VERBS[int(b["subgoals"][i, 0, 0])]].append(float(e[i]))
-    return {v: {"mean_cm": round(float(np.mean(x)), 4), "median_cm": round(float(np.median(x)), 4), "n": len(x)}
-            for v, x in errs.items() if x}
+    return {
+        v: {"mean_cm": round(float(np.mean(x)), 4), "median_cm": round(float(np.median(x)), 4), "n": len(x)}
+        for v, x in errs.items()
+        if x
+    }
 
 
 @torch.no_grad()
-def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray,
-                      batch: int = 128) -> dict[str, Any]:
+def evaluate_subgoals(
+    model: DreamCell, frames: Frames, norm: Normalisation, idx: np.ndarray, batch: int = 128
+) -> dict[str, Any]:
     """Greedy subgoal accuracy by horizon 1..H (verb, to_obj, with_obj, whole tuple), per
     command family, over every command of every frame in ``idx``; held-out natural apart;
     tasks of k > 1 placements also apart (``templated_k2``, ...). With the end of the
@@ -328,7 +381,7 @@ def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx
     n_place = np.array([len(m.get("task", [m.get("goal")])) for m in frames.episodes])
     rng = np.random.default_rng(0)
     for s in range(0, len(idx), batch):
-        chunk = idx[s:s + batch]
+        chunk = idx[s : s + batch]
         b = frames.batch(chunk, norm, rng)
         z, z0 = _latents(model, b)
         target = b["subgoals"].numpy()
@@ -356,8 +409,15 @@ def evaluate_subgoals(model: DreamCell, frames: Frames, norm: Normalisation, idx
     for name in tallies:
         acc = tallies[name] / np.maximum(counts[name], 1)[:, None]
         out[name] = {
-            "by_horizon": [{"verb": round(float(a[0]), 4), "to_obj": round(float(a[1]), 4),
-                            "with_obj": round(float(a[2]), 4), "tuple": round(float(a[3]), 4)} for a in acc],
+            "by_horizon": [
+                {
+                    "verb": round(float(a[0]), 4),
+                    "to_obj": round(float(a[1]), 4),
+                    "with_obj": round(float(a[2]), 4),
+                    "tuple": round(float(a[3]), 4),
+                }
+                for a in acc
+            ],
             "n": [int(v) for v in counts[name]],
         }
     return out
@@ -409,12 +469,16 @@ def _check_seeds(records: list[dict]) -> None:
     spans = sorted((r["seeds"]["start"], r["seeds"]["stop"], r["path"]) for r in records)
     for (a0, a1, pa), (b0, b1, pb) in zip(spans, spans[1:]):
         if b0 < a1:
-            raise DreamplanError(f"datasets {pa} (seeds {a0}..{a1 - 1}) and {pb} (seeds {b0}..{b1 - 1}) share scene "
-                                 "seeds; collect one of them from other seeds (--seed)")
+            raise DreamplanError(
+                f"datasets {pa} (seeds {a0}..{a1 - 1}) and {pb} (seeds {b0}..{b1 - 1}) share scene "
+                "seeds; collect one of them from other seeds (--seed)"
+            )
     for a0, a1, pa in spans:
         if a1 > EVAL_SEED_START:
-            raise DreamplanError(f"dataset {pa} uses evaluation seeds ({a0}..{a1 - 1}); seeds {EVAL_SEED_START} and up "
-                                 "are reserved for evaluation")
+            raise DreamplanError(
+                f"dataset {pa} uses evaluation seeds ({a0}..{a1 - 1}); seeds {EVAL_SEED_START} and up "
+                "are reserved for evaluation"
+            )
 
 
 def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]:
@@ -507,11 +571,15 @@ def check_team(workers: int, threads: int, batch: int) -> None:
     if workers < 1 or threads < 1:
         raise DreamplanError(f"--workers and --threads must be at least 1 (got {workers} and {threads})")
     if workers > 1 and threads > 1:
-        raise DreamplanError(f"--threads {threads} needs --workers 1: the processes of a training team run "
-                             "one thread each (or train in one process: --workers 1 --threads N)")
+        raise DreamplanError(
+            f"--threads {threads} needs --workers 1: the processes of a training team run "
+            "one thread each (or train in one process: --workers 1 --threads N)"
+        )
     if batch % workers:
-        raise DreamplanError(f"--workers {workers} must divide the batch of {batch} frames (equal shares); "
-                             f"valid: {', '.join(str(w) for w in range(1, batch + 1) if batch % w == 0)}")
+        raise DreamplanError(
+            f"--workers {workers} must divide the batch of {batch} frames (equal shares); "
+            f"valid: {', '.join(str(w) for w in range(1, batch + 1) if batch % w == 0)}"
+        )
 
 
 def claim_out_ready(run_dir: Path) -> None:
@@ -520,8 +588,9 @@ def claim_out_ready(run_dir: Path) -> None:
     run_dir = Path(run_dir)
     info_path = run_dir / "run.json"
     if run_dir.is_dir() and user_entries(run_dir) and not info_path.is_file():
-        raise DreamplanError(f"{run_dir} is not empty and holds no dreamplan training run; choose another output "
-                             "directory")
+        raise DreamplanError(
+            f"{run_dir} is not empty and holds no dreamplan training run; choose another output directory"
+        )
     claim_out_dir(run_dir, command="train", owned=TRAIN_FILES, resumable=True, adopt=info_path.is_file())
 
 
@@ -535,9 +604,15 @@ def _save(path: Path, obj: dict) -> None:
 
 
 @output_session()
-def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
-          on_progress: Callable[[dict], None] | None = None, *, spill_to_disk: bool = True,
-          team: "Callable[[int, list[torch.Tensor]], Any] | None" = None) -> dict[str, Any]:
+def train(
+    data_dir: "Path | list[Path]",
+    run_dir: Path,
+    tc: TrainConfig,
+    on_progress: Callable[[dict], None] | None = None,
+    *,
+    spill_to_disk: bool = True,
+    team: "Callable[[int, list[torch.Tensor]], Any] | None" = None,
+) -> dict[str, Any]:
     """Train (or resume training) into ``run_dir`` on one dataset or several (their
     successful episodes together); returns the final metrics. ``spill_to_disk``: the
     frames' images and stage 2's latents are kept in unlinked scratch files in
@@ -564,9 +639,16 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
     for d, ds in zip(dirs, datasets):
         if not ds.complete:
             raise DreamplanError(f"dataset {d} is incomplete; finish it with `{ds.manifest.get('command')}`")
-    records = [{"path": str(d), "command": ds.manifest["command"], "seeds": ds.manifest["seeds"],
-                "config": ds.manifest["config"], "shards_sha256": [s["sha256"] for s in ds.manifest["shards"]]}
-               for d, ds in zip(dirs, datasets)]
+    records = [
+        {
+            "path": str(d),
+            "command": ds.manifest["command"],
+            "seeds": ds.manifest["seeds"],
+            "config": ds.manifest["config"],
+            "shards_sha256": [s["sha256"] for s in ds.manifest["shards"]],
+        }
+        for d, ds in zip(dirs, datasets)
+    ]
     _check_seeds(records)
     datasets_robot([r["config"] for r in records])  # a model learns one robot: datasets of two are refused
     run_dir = Path(run_dir)
@@ -581,20 +663,29 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         info = json.loads(info_path.read_text())
         recorded = {**_BEFORE_SETTINGS, **info["train_config"]}
         if recorded != asdict(tc) or [r["command"] for r in run_datasets(info)] != [r["command"] for r in records]:
-            differ = ", ".join(f"{k}={recorded.get(k)!r} (now {v!r})" for k, v in asdict(tc).items()
-                               if recorded.get(k) != v)
-            raise DreamplanError(f"{run_dir} holds a run with other settings or data"
-                                 + (f" ({differ})" if differ else "") + "; resume it with its own settings "
-                                 "(e.g. --workers, --threads) or choose another output directory")
+            differ = ", ".join(
+                f"{k}={recorded.get(k)!r} (now {v!r})" for k, v in asdict(tc).items() if recorded.get(k) != v
+            )
+            raise DreamplanError(
+                f"{run_dir} holds a run with other settings or data"
+                + (f" ({differ})" if differ else "")
+                + "; resume it with its own settings "
+                "(e.g. --workers, --threads) or choose another output directory"
+            )
         mcfg_probe = DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]})
-    frame_opts = {"max_episodes": tc.max_episodes, "horizon": mcfg_probe.horizon,
-                  "end_of_plan": mcfg_probe.end_of_plan, "sequence_stride": tc.sequence_stride}
+    frame_opts = {
+        "max_episodes": tc.max_episodes,
+        "horizon": mcfg_probe.horizon,
+        "end_of_plan": mcfg_probe.end_of_plan,
+        "sequence_stride": tc.sequence_stride,
+    }
     # all three splits from one reading of the shards (the test frames wait for the end); their images
     # and stage 2's latents in scratch files in the run directory, read per batch (peak memory: docs/benchmarks.md)
     run_dir.mkdir(parents=True, exist_ok=True)
     spill = run_dir if spill_to_disk else None
-    train_frames, val_frames, test_frames = Frames.read(datasets, [("train",), ("val",), ("test",)], **frame_opts,
-                                                        spill=spill)
+    train_frames, val_frames, test_frames = Frames.read(
+        datasets, [("train",), ("val",), ("test",)], **frame_opts, spill=spill
+    )
     _allocator_for_steps()
     phases.done("read_frames")
     if distributed and not resumed and not _rank0(make_team):
@@ -607,11 +698,17 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
         sub = _sample_idx(train_frames, 2000, tc.seed)
         norm = Normalisation.fit(train_frames.rgb[sub], train_frames.depth[sub], train_frames.joints[sub])
         mcfg = DreamCellConfig(vocab_size=len(vocab), image_size=int(train_frames.rgb.shape[1]), **tc.model)
-        info = {"format": "dreamplan.run/1", "train_config": asdict(tc), "model": mcfg.as_dict(),
-                "vocabulary": vocab.words[2:], "normalisation": asdict(norm),
-                **({"dataset": records[0]} if len(records) == 1 else {"datasets": records}),
-                "train_episodes": len(train_frames.episodes), "train_frames": len(train_frames),
-                "val_episodes": len(val_frames.episodes)}
+        info = {
+            "format": "dreamplan.run/1",
+            "train_config": asdict(tc),
+            "model": mcfg.as_dict(),
+            "vocabulary": vocab.words[2:],
+            "normalisation": asdict(norm),
+            **({"dataset": records[0]} if len(records) == 1 else {"datasets": records}),
+            "train_episodes": len(train_frames.episodes),
+            "train_frames": len(train_frames),
+            "val_episodes": len(val_frames.episodes),
+        }
         run_dir.mkdir(parents=True, exist_ok=True)
         write_json(info_path, info)
     if distributed:
@@ -675,10 +772,22 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                 if kk != "loss":
                     sums[kk] = sums.get(kk, 0.0) + v
             if on_progress is not None and team.rank == 0:
-                on_progress({"epoch": epoch + 1, "epochs": total, "stage": stage, "step": s + 1, "steps": steps,
-                             "loss": parts["loss"]})
-        return {"epoch": epoch + 1, "stage": stage, "train_s": round(time.perf_counter() - t0, 1),
-                "losses": {k: round(v / steps, 5) for k, v in sums.items()}}
+                on_progress(
+                    {
+                        "epoch": epoch + 1,
+                        "epochs": total,
+                        "stage": stage,
+                        "step": s + 1,
+                        "steps": steps,
+                        "loss": parts["loss"],
+                    }
+                )
+        return {
+            "epoch": epoch + 1,
+            "stage": stage,
+            "train_s": round(time.perf_counter() - t0, 1),
+            "losses": {k: round(v / steps, 5) for k, v in sums.items()},
+        }
 
     while epoch < total:
         stage = 1 if epoch < tc.stage1_epochs else 2
@@ -702,16 +811,26 @@ def train(data_dir: "Path | list[Path]", run_dir: Path, tc: TrainConfig,
                     continue
                 torch.set_num_threads(solo_threads)
                 if stage == 1:
-                    entry["val_actor_cm"] = {v: m["mean_cm"] for v, m in
-                                             evaluate_actor(model, val_frames, norm, val_idx).items()}
+                    entry["val_actor_cm"] = {
+                        v: m["mean_cm"] for v, m in evaluate_actor(model, val_frames, norm, val_idx).items()
+                    }
                 else:
                     sg = evaluate_subgoals(model, val_frames, norm, val_idx[: tc.val_frames // 2])
                     entry["val_subgoal_h1"] = {k: v["by_horizon"][0]["tuple"] for k, v in sg.items()}
                 phases.done("validation")
                 log.append(entry)
-                _save(ck_path, {"model": model.state_dict(), "opt1": opt1.state_dict(), "opt2": opt2.state_dict(),
-                                "epoch": epoch + 1, "log": log, "numpy_rng": rng.bit_generator.state,
-                                "torch_rng": torch.get_rng_state()})
+                _save(
+                    ck_path,
+                    {
+                        "model": model.state_dict(),
+                        "opt1": opt1.state_dict(),
+                        "opt2": opt2.state_dict(),
+                        "epoch": epoch + 1,
+                        "log": log,
+                        "numpy_rng": rng.bit_generator.state,
+                        "torch_rng": torch.get_rng_state(),
+                    },
+                )
                 _write_log(run_dir, log)
                 if on_progress is not None:
                     on_progress({"epoch_done": entry})

@@ -15,9 +15,7 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan._deps import require
-from dreamplan.control.base import (
-    REACH_TOLERANCE_M, ControlResult, Controller, FailureKind, Recorder, apply_gripper,
-)
+from dreamplan.control.base import REACH_TOLERANCE_M, ControlResult, Controller, FailureKind, Recorder, apply_gripper
 from dreamplan.geometry import quat_conj, quat_mul
 from dreamplan.sim.simulator import CONTROL_DT, Sim
 from dreamplan.tasks import PoseGoal
@@ -47,8 +45,11 @@ class CollisionChecker:
         self.sim = sim
         m = copy.copy(sim.model)
         body_of = m.geom_bodyid
-        arm_joint_bodies = {int(m.jnt_bodyid[j]) for j in range(m.njnt) if int(m.jnt_qposadr[j]) in
-                            set(int(a) for a in sim.arm_qpos_adr)}
+        arm_joint_bodies = {
+            int(m.jnt_bodyid[j])
+            for j in range(m.njnt)
+            if int(m.jnt_qposadr[j]) in set(int(a) for a in sim.arm_qpos_adr)
+        }
 
         def moved_by(b: int) -> int:  # how many arm joints move body b
             n = 0
@@ -101,8 +102,9 @@ class CollisionChecker:
             involved = g1 in robot or g2 in robot or g1 == held or g2 == held
             if not involved:
                 continue
-            if held >= 0 and ((g1 == held and g2 in self.sim.finger_geoms)
-                              or (g2 == held and g1 in self.sim.finger_geoms)):
+            if held >= 0 and (
+                (g1 == held and g2 in self.sim.finger_geoms) or (g2 == held and g1 in self.sim.finger_geoms)
+            ):
                 continue
             key = (min(g1, g2), max(g1, g2))
             out[key] = min(out.get(key, math.inf), float(c.dist))
@@ -136,11 +138,22 @@ class RRTConnectController(Controller):
     name = "rrt-connect"
     description = "OMPL RRT-connect in joint space, MuJoCo collision checks, IK joint goal"
 
-    def __init__(self, time_limit_s: float = 2.0, simplify_s: float = 0.2, resolution: float = 0.002,
-                 max_joint_speed: float = 1.5, settle_s: float = 0.6, ik_attempts: int = 6,
-                 goal_lift_m: float = 0.004, seed: int = 0) -> None:
-        for what, value, low in (("time_limit_s", time_limit_s, 0.0), ("resolution", resolution, 0.0),
-                                 ("max_joint_speed", max_joint_speed, 0.0)):
+    def __init__(
+        self,
+        time_limit_s: float = 2.0,
+        simplify_s: float = 0.2,
+        resolution: float = 0.002,
+        max_joint_speed: float = 1.5,
+        settle_s: float = 0.6,
+        ik_attempts: int = 6,
+        goal_lift_m: float = 0.004,
+        seed: int = 0,
+    ) -> None:
+        for what, value, low in (
+            ("time_limit_s", time_limit_s, 0.0),
+            ("resolution", resolution, 0.0),
+            ("max_joint_speed", max_joint_speed, 0.0),
+        ):
             if not value > low:
                 raise ValueError(f"{what} must be > {low:g}, got {value}")
         for what, value in (("simplify_s", simplify_s), ("settle_s", settle_s)):
@@ -159,8 +172,9 @@ class RRTConnectController(Controller):
         self.goal_lift_m = goal_lift_m
         self.seed = seed
 
-    def _joint_goal(self, sim: Sim, goal: PoseGoal,
-                    valid: CollisionChecker) -> tuple[np.ndarray | None, str, FailureKind]:
+    def _joint_goal(
+        self, sim: Sim, goal: PoseGoal, valid: CollisionChecker
+    ) -> tuple[np.ndarray | None, str, FailureKind]:
         kin = sim.kinematics
         rng = np.random.default_rng(self.seed)
         q_init = sim.arm_q
@@ -211,8 +225,9 @@ class RRTConnectController(Controller):
         del path, ss, start, goal, space, bounds  # free nanobind objects before exit
         return waypoints, ""
 
-    def _free_goal(self, sim: Sim, goal: PoseGoal,
-                   valid: CollisionChecker) -> tuple[np.ndarray | None, str, FailureKind, str]:
+    def _free_goal(
+        self, sim: Sim, goal: PoseGoal, valid: CollisionChecker
+    ) -> tuple[np.ndarray | None, str, FailureKind, str]:
         """Joint goal, why there is none (and its kind), and a note when the goal had to be raised."""
         q_goal, why, kind = self._joint_goal(sim, goal, valid)
         if q_goal is not None or kind is not FailureKind.GOAL_IN_COLLISION:

@@ -70,8 +70,9 @@ class MinkArm:
         self.config = mink.Configuration(model)
         home = self.config.q.copy()
         home[self.qadr] = robot.home
-        self.frame = mink.FrameTask(frame_name=robot.site, frame_type="site", position_cost=1.0,
-                                    orientation_cost=1.0, lm_damping=1e-2)
+        self.frame = mink.FrameTask(
+            frame_name=robot.site, frame_type="site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-2
+        )
         self.posture = mink.PostureTask(model, cost=posture_cost)
         self.posture.set_target(home)
         self.limits = [mink.ConfigurationLimit(model)]
@@ -93,15 +94,17 @@ class MinkArm:
         """One IK step of ``dt`` [s] towards the pose (with the posture task unless
         ``posture`` is false); returns the new arm joints."""
         mink = self.mink
-        self.frame.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(np.asarray(quat, float)),
-                                                                     np.asarray(pos, float)))
+        self.frame.set_target(
+            mink.SE3.from_rotation_and_translation(mink.SO3(np.asarray(quat, float)), np.asarray(pos, float))
+        )
         tasks = [self.frame, self.posture] if posture else [self.frame]
         vel = mink.solve_ik(self.config, tasks, dt, solver="daqp", damping=self.damping, limits=self.limits)
         self.config.integrate_inplace(vel, dt)
         return self.q
 
-    def converge(self, pos: np.ndarray, quat: np.ndarray, *, iterations: int = 300, tol_pos: float = 5e-4,
-                 tol_rot: float = 5e-3) -> tuple[bool, float, float]:
+    def converge(
+        self, pos: np.ndarray, quat: np.ndarray, *, iterations: int = 300, tol_pos: float = 5e-4, tol_rot: float = 5e-3
+    ) -> tuple[bool, float, float]:
         """Iterate onto the pose, the grip-site task alone (the posture task would hold the
         site a little off it); (met the tolerances, position error [m], rotation error [rad])."""
         ep = er = math.inf
@@ -127,8 +130,9 @@ class ServoController(Controller):
     name = "servo"
     description = "scripted Cartesian servo: straight line in task space, differential IK (mink)"
 
-    def __init__(self, speed: float = 0.3, angular_speed: float = 2.0, settle_s: float = 0.6,
-                 posture_cost: float = 0.01) -> None:
+    def __init__(
+        self, speed: float = 0.3, angular_speed: float = 2.0, settle_s: float = 0.6, posture_cost: float = 0.01
+    ) -> None:
         for what, value in (("speed", speed), ("angular_speed", angular_speed)):
             if not value > 0:
                 raise ValueError(f"{what} must be > 0, got {value}")
@@ -149,8 +153,7 @@ class ServoController(Controller):
         ik_time = time.perf_counter() - t  # wall time spent in inverse kinematics: the servo's "planning"
         p0, r0 = sim.grip_pose()
         p1, r1 = np.asarray(goal.position, float), np.asarray(goal.quaternion, float)
-        duration = max(float(np.linalg.norm(p1 - p0)) / self.speed,
-                       quat_angle(r0, r1) / self.angular_speed, 0.2)
+        duration = max(float(np.linalg.norm(p1 - p0)) / self.speed, quat_angle(r0, r1) / self.angular_speed, 0.2)
         n = int(math.ceil(duration / CONTROL_DT))
         for k in range(1, n + 1):
             u = k / n
@@ -167,7 +170,11 @@ class ServoController(Controller):
         sim.command_arm(ik.q)
         rec.settle(self.settle_s)
         if not ok:
-            return rec.result(goal, ik_time, failure=FailureKind.UNREACHABLE, message=(
-                f"goal out of reach: inverse kinematics stops {ep * 100:.1f} cm away"))
+            return rec.result(
+                goal,
+                ik_time,
+                failure=FailureKind.UNREACHABLE,
+                message=(f"goal out of reach: inverse kinematics stops {ep * 100:.1f} cm away"),
+            )
         apply_gripper(rec, goal.gripper)
         return rec.result(goal, ik_time)

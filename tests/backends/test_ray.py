@@ -29,8 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def ray_cluster():
     """A local Ray with 2 CPUs; the ray backend uses it rather than starting its own."""
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
-             logging_level=logging.WARNING)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
     yield
     ray.shutdown()
 
@@ -75,10 +74,28 @@ def test_ray_collect_resumes_after_sigkill(ray_cluster, local_ref, tmp_path, cli
     """The first run starts its own local Ray (num_cpus = --workers) and is killed with
     it after its first shard; the rerun continues on the module's Ray and ends with the local bytes."""
     out = tmp_path / "killed"
-    args = ["collect", "--episodes", "6", "--shard-size", "2", "--seed", "100", "--workers", "2", "--out", str(out),
-            "--backend", "ray", "--json"]
-    proc = subprocess.Popen([sys.executable, "-m", "dreamplan", *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    args = [
+        "collect",
+        "--episodes",
+        "6",
+        "--shard-size",
+        "2",
+        "--seed",
+        "100",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--backend",
+        "ray",
+        "--json",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dreamplan", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.time() + 180
     while time.time() < deadline and proc.poll() is None:
         man = out / "manifest.json"
@@ -153,20 +170,39 @@ def test_bad_backend_arguments_are_one_line_errors(cli, tmp_path, monkeypatch):
     port = _closed_port()
     out = tmp_path / "d"
     t0 = time.time()
-    _refused(cli("collect", "--episodes", "2", "--out", str(out), "--backend", "ray", "--address",
-                 f"127.0.0.1:{port}"), f"cannot reach a Ray cluster at 127.0.0.1:{port}")
+    _refused(
+        cli("collect", "--episodes", "2", "--out", str(out), "--backend", "ray", "--address", f"127.0.0.1:{port}"),
+        f"cannot reach a Ray cluster at 127.0.0.1:{port}",
+    )
     assert time.time() - t0 < 30  # Ray alone would keep trying for minutes
-    _refused(cli("eval", "--condition", "oracle", "--episodes", "1", "--out", str(tmp_path / "e"), "--backend",
-                 "ray", "--address", f"127.0.0.1:{port}"), "cannot reach a Ray cluster")
-    _refused(cli("collect", "--episodes", "2", "--out", str(out), "--backend", "rya"),
-             "unknown backend 'rya' (did you mean 'ray'?)")
-    _refused(cli("collect", "--episodes", "2", "--out", str(out), "--address", "10.0.0.1:6379"),
-             "use it with --backend ray")
-    _refused(cli("collect", "--episodes", "2", "--out", str(out), "--backend", "ray", "--address", "nonsense"),
-             "HOST:PORT")
+    _refused(
+        cli(
+            "eval",
+            "--condition",
+            "oracle",
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "e"),
+            "--backend",
+            "ray",
+            "--address",
+            f"127.0.0.1:{port}",
+        ),
+        "cannot reach a Ray cluster",
+    )
+    _refused(
+        cli("collect", "--episodes", "2", "--out", str(out), "--backend", "rya"),
+        "unknown backend 'rya' (did you mean 'ray'?)",
+    )
+    _refused(
+        cli("collect", "--episodes", "2", "--out", str(out), "--address", "10.0.0.1:6379"), "use it with --backend ray"
+    )
+    _refused(
+        cli("collect", "--episodes", "2", "--out", str(out), "--backend", "ray", "--address", "nonsense"), "HOST:PORT"
+    )
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
-    _refused(cli("collect", "--episodes", "2", "--out", str(out), "--backend", "ray"),
-             "pip install 'dreamplan[ray]'")
+    _refused(cli("collect", "--episodes", "2", "--out", str(out), "--backend", "ray"), "pip install 'dreamplan[ray]'")
     assert not out.exists()  # refused before anything was written
 
 
@@ -177,10 +213,10 @@ import sys
 from typer.testing import CliRunner
 from dreamplan.cli import app
 run = CliRunner().invoke
-r = run(app, ["collect", "--episodes", "2", "--shard-size", "1", "--workers", "2", "--out", {str(tmp_path / 'd')!r}])
+r = run(app, ["collect", "--episodes", "2", "--shard-size", "1", "--workers", "2", "--out", {str(tmp_path / "d")!r}])
 assert r.exit_code == 0, r.output
 r = run(app, ["eval", "--condition", "oracle", "--episodes", "2", "--workers", "2", "--controller", "servo",
-              "--out", {str(tmp_path / 'e')!r}, "--json"])
+              "--out", {str(tmp_path / "e")!r}, "--json"])
 assert r.exit_code == 0, r.output
 assert "ray" not in sys.modules, "ray was imported"
 print("ok")

@@ -26,8 +26,9 @@ def test_oracle_run_json_report(cli, tmp_path):
     assert report["placement_error_cm"]["xy"] < 1.5 and report["placement_error_cm"]["z"] < 0.5
     assert report["timings"]["total_s"] > 0
     assert json.loads((out / "report.json").read_text()) == report
-    for name in ["initial.png", "contact_sheet.png"] + [f"step{i}_{v}.png" for i, v in
-                                                        enumerate(["align", "grasp", "lift", "move", "release"], 1)]:
+    for name in ["initial.png", "contact_sheet.png"] + [
+        f"step{i}_{v}.png" for i, v in enumerate(["align", "grasp", "lift", "move", "release"], 1)
+    ]:
         assert (out / name).stat().st_size > 1000, name
 
 
@@ -50,16 +51,21 @@ def test_default_out_dir_is_fresh_each_time(cli, tmp_path, monkeypatch):
     for _ in range(2):
         assert cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--json").exit_code == 0
     assert sorted(p.name for p in (tmp_path / "dreamplan-runs").iterdir()) == [
-        "oracle-red-on-blue-seed1", "oracle-red-on-blue-seed1-2"]
+        "oracle-red-on-blue-seed1",
+        "oracle-red-on-blue-seed1-2",
+    ]
 
 
-@pytest.mark.parametrize("args, message", [
-    (("--goal", "red:bleu"), "unknown colour 'bleu' (did you mean 'blue'?)"),
-    (("--goal", "red:red"), "cannot be stacked on itself"),
-    (("--goal", "red:blue", "--controller", "rrt"), "unknown controller 'rrt' (did you mean 'rrt-connect'?)"),
-    (("--goal", "red:blue", "--seed", "1", "--scene", "x.xml"), "either --seed or --scene"),
-    (("--goal", "red:blue", "--scene", "does-not-exist.xml"), "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--goal", "red:bleu"), "unknown colour 'bleu' (did you mean 'blue'?)"),
+        (("--goal", "red:red"), "cannot be stacked on itself"),
+        (("--goal", "red:blue", "--controller", "rrt"), "unknown controller 'rrt' (did you mean 'rrt-connect'?)"),
+        (("--goal", "red:blue", "--seed", "1", "--scene", "x.xml"), "either --seed or --scene"),
+        (("--goal", "red:blue", "--scene", "does-not-exist.xml"), "does not exist"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(cli, args, message):
     res = cli("run", *args)
     assert res.exit_code == 2
@@ -81,8 +87,18 @@ def test_scene_save_show_and_run_on_the_saved_file(cli, tmp_path):
     assert again.exit_code == 2 and "already exists" in again.stderr
     assert cli("scene", "show", "--scene", str(xml), "-o", str(png), "--size", "64").exit_code == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    res = cli("run", "--goal", "blue:red", "--scene", str(xml), "--controller", "servo",
-              "--out", str(tmp_path / "r"), "--json")
+    res = cli(
+        "run",
+        "--goal",
+        "blue:red",
+        "--scene",
+        str(xml),
+        "--controller",
+        "servo",
+        "--out",
+        str(tmp_path / "r"),
+        "--json",
+    )
     report = json.loads(res.stdout)
     assert report["scene"] == str(xml) and report["seed"] is None
     assert res.exit_code == (0 if report["success"] else 1)
@@ -98,8 +114,18 @@ def test_failed_task_exits_1(cli, tmp_path):
     assert old in xml
     path = tmp_path / "heavy.xml"
     path.write_text(xml.replace(old, old + ' mass="20"'))
-    res = cli("run", "--goal", "red:blue", "--scene", str(path), "--controller", "servo",
-              "--out", str(tmp_path / "r"), "--json")
+    res = cli(
+        "run",
+        "--goal",
+        "red:blue",
+        "--scene",
+        str(path),
+        "--controller",
+        "servo",
+        "--out",
+        str(tmp_path / "r"),
+        "--json",
+    )
     assert res.exit_code == 1, res.stderr
     report = json.loads(res.stdout)
     assert report["success"] is False and "Traceback" not in res.stderr
@@ -129,9 +155,11 @@ def test_help_wraps_sentences_to_the_terminal_not_to_the_source(monkeypatch):
     from dreamplan.cli import app
 
     monkeypatch.setenv("COLUMNS", "200")
-    for args, sentence in ((["run", "--help"], "that the step did what it should"),
-                           (["export", "--help"], "it re-exports that model's weights"),
-                           (["controllers", "--help"], "is named on stderr")):
+    for args, sentence in (
+        (["run", "--help"], "that the step did what it should"),
+        (["export", "--help"], "it re-exports that model's weights"),
+        (["controllers", "--help"], "is named on stderr"),
+    ):
         res = CliRunner().invoke(app, args)
         assert res.exit_code == 0 and sentence in res.stdout, args
     assert "Exit code 0" in CliRunner().invoke(app, ["run", "--help"]).stdout  # paragraphs stay
@@ -142,8 +170,9 @@ def test_a_declined_plan_writes_a_report_with_the_same_keys(tmp_path):
 
     from dreamplan.execution.options import RunHooks
 
-    report, out = run_instruction("put red on blue", seed=2, out=tmp_path / "r",
-                                  hooks=RunHooks(confirm=lambda doc, d: False))
+    report, out = run_instruction(
+        "put red on blue", seed=2, out=tmp_path / "r", hooks=RunHooks(confirm=lambda doc, d: False)
+    )
     assert set(REQUIRED_KEYS) <= set(report) and report["executed"] is False and report["steps"] == []
     assert [s["step"] for s in report["skipped"]] == [1, 2, 3, 4, 5] and "declined" in report["message"]
     assert json.loads((out / "report.json").read_text()) == report
@@ -168,8 +197,13 @@ def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):
 
     from dreamplan.execution.options import RunHooks, RunOptions
 
-    report, _ = run_instruction("put red on blue", seed=2, out=tmp_path / "r", options=RunOptions(controller="servo"),
-                                hooks=RunHooks(confirm=slow_yes))
+    report, _ = run_instruction(
+        "put red on blue",
+        seed=2,
+        out=tmp_path / "r",
+        options=RunOptions(controller="servo"),
+        hooks=RunHooks(confirm=slow_yes),
+    )
     assert report["executed"] is True and "declined" not in report
     assert report["timings"]["prompt_s"] >= 0.3 and report["timings"]["total_s"] >= report["timings"]["prompt_s"]
 
@@ -193,8 +227,23 @@ def test_a_person_at_the_keyboard_is_asked_even_when_stdout_is_piped(tmp_path):
 
     master, slave = os.openpty()
     os.write(master, b"n\n")  # the answer, waiting in the terminal's input
-    proc = subprocess.run([sys.executable, "-m", "dreamplan", "run", "put red on blue", "--seed", "2", "--json",
-                           "--out", str(tmp_path / "r")], stdin=slave, capture_output=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "dreamplan",
+            "run",
+            "put red on blue",
+            "--seed",
+            "2",
+            "--json",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+        stdin=slave,
+        capture_output=True,
+        timeout=120,
+    )
     os.close(slave)
     os.close(master)
     report = json.loads(proc.stdout)  # stdout still holds the report and nothing else
@@ -211,17 +260,34 @@ def _printed_paths(text: str) -> list[str]:
     return _PATH.findall(text)
 
 
-@pytest.mark.parametrize("args, codes", [
-    (("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo"), (0,)),
-    (("imagine", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
-    (("run", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
-    (("imagine", "put red on blue, then green on red", "--seed", "2"), (0,)),
-    (("scene", "save", "--seed", "4", "-o", "scene.xml"), (0,)),
-    (("scene", "show", "--seed", "4", "-o", "scene.png", "--size", "64"), (0,)),
-    (("controllers",), (0,)),
-    (("eval", "--condition", "template", "--episodes", "1", "--out", "e", "--controller", "servo",
-      "--workers", "1"), (0,)),
-])
+@pytest.mark.parametrize(
+    "args, codes",
+    [
+        (("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo"), (0,)),
+        (("imagine", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
+        (("run", "put the leftmost block on the one farthest from you", "--seed", "3"), (3,)),
+        (("imagine", "put red on blue, then green on red", "--seed", "2"), (0,)),
+        (("scene", "save", "--seed", "4", "-o", "scene.xml"), (0,)),
+        (("scene", "show", "--seed", "4", "-o", "scene.png", "--size", "64"), (0,)),
+        (("controllers",), (0,)),
+        (
+            (
+                "eval",
+                "--condition",
+                "template",
+                "--episodes",
+                "1",
+                "--out",
+                "e",
+                "--controller",
+                "servo",
+                "--workers",
+                "1",
+            ),
+            (0,),
+        ),
+    ],
+)
 def test_piped_output_prints_every_path_whole(cli, tmp_path, monkeypatch, args, codes):
     """CliRunner's stdout is not a terminal, as a pipe, a log or CI: every path printed is one that exists
     (a wrapped or cut path does not), no cell is cut with an ellipsis, output directories keep their names."""
@@ -246,8 +312,11 @@ def test_piped_output_prints_every_path_whole(cli, tmp_path, monkeypatch, args, 
 
 def test_piped_collect_and_data_print_whole_paths(cli, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    for args in (("collect", "--episodes", "2", "--out", "d", "--workers", "1"), ("data", "stats", "d"),
-                 ("data", "show", "d", "--episode", "0", "-o", "ep.png")):
+    for args in (
+        ("collect", "--episodes", "2", "--out", "d", "--workers", "1"),
+        ("data", "stats", "d"),
+        ("data", "show", "d", "--episode", "0", "-o", "ep.png"),
+    ):
         res = cli(*args)
         assert res.exit_code == 0, res.stdout + res.stderr
         assert "…" not in res.stdout
@@ -280,11 +349,17 @@ def test_on_a_narrow_terminal_table_cells_fold_instead_of_being_cut(tmp_path, mo
     from dreamplan.cli.run import _verdict_view
 
     buf = io.StringIO()
-    monkeypatch.setattr(console_module, "console",
-                        lambda stderr=False: Console(file=buf, width=60, force_terminal=True, color_system=None))
+    monkeypatch.setattr(
+        console_module,
+        "console",
+        lambda stderr=False: Console(file=buf, width=60, force_terminal=True, color_system=None),
+    )
     sheet = str(tmp_path / "a-directory-named-after-a-long-instruction-seed3" / "alternative_1_contact_sheet.png")
-    verdict = {"kind": "ambiguous", "reason": "two blocks fit",
-               "alternatives": [{"pick": "green", "place": "yellow", "probability": 0.5, "contact_sheet": sheet}]}
+    verdict = {
+        "kind": "ambiguous",
+        "reason": "two blocks fit",
+        "alternatives": [{"pick": "green", "place": "yellow", "probability": 0.5, "contact_sheet": sheet}],
+    }
     _verdict_view(verdict, tmp_path)
     text = buf.getvalue()
     assert "…" not in text

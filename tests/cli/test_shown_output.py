@@ -54,9 +54,11 @@ def plugins(monkeypatch):
     mod = types.ModuleType("fake_hostile_plugins")
     mod.Oops = Oops
     monkeypatch.setitem(sys.modules, "fake_hostile_plugins", mod)
-    eps = [metadata.EntryPoint("oops", "fake_hostile_plugins:Oops", registry.GROUP),
-           metadata.EntryPoint("servo", "dreamplan_controllers.servo:ServoController", registry.GROUP),
-           metadata.EntryPoint(f"broken{HOSTILE}", "fake_hostile_plugins:Missing", registry.GROUP)]
+    eps = [
+        metadata.EntryPoint("oops", "fake_hostile_plugins:Oops", registry.GROUP),
+        metadata.EntryPoint("servo", "dreamplan_controllers.servo:ServoController", registry.GROUP),
+        metadata.EntryPoint(f"broken{HOSTILE}", "fake_hostile_plugins:Missing", registry.GROUP),
+    ]
     monkeypatch.setattr(registry, "_entry_points", lambda: eps)
 
 
@@ -80,8 +82,7 @@ def test_markup_and_escapes_in_a_scene_file_name(cli, tmp_path):
     res = cli("scene", "save", "--seed", "1", "-o", str(scene))
     assert res.exit_code == 0, res.output
     _clean(res)
-    res = cli("run", "--goal", "red:blue", "--scene", str(scene), "--controller", "servo",
-              "--out", str(tmp_path / "r"))
+    res = cli("run", "--goal", "red:blue", "--scene", str(scene), "--controller", "servo", "--out", str(tmp_path / "r"))
     assert res.exit_code == 0, res.output
     assert visible(str(scene)) in _clean(res)
     res = cli("scene", "show", "--scene", str(scene), "--size", "32", "-o", str(tmp_path / f"v{NAME}.png"))
@@ -118,8 +119,9 @@ def test_plugin_names_and_descriptions_in_the_controllers_table(cli, plugins):
 
 def test_markup_and_escapes_in_the_eval_out_path(cli, tmp_path):
     out = tmp_path / f"e{HOSTILE}"
-    res = cli("eval", "--condition", "oracle", "--episodes", "1", "--controller", "servo", "--workers", "1",
-              "--out", str(out))
+    res = cli(
+        "eval", "--condition", "oracle", "--episodes", "1", "--controller", "servo", "--workers", "1", "--out", str(out)
+    )
     assert res.exit_code == 0, res.output
     assert visible(str(out)) in _clean(res)
 

@@ -96,8 +96,9 @@ def test_rrt_connect_carries_the_held_block_without_hitting_others():
     checker = CollisionChecker(sim)
     assert checker.held == "red"
     # lowering the held block into the blue block is a collision; the current state is not
-    q = sim.kinematics.solve(sim.block_poses()["blue"].position + [0, 0, 0.02],
-                             np.array(steps[4].goal.quaternion), sim.arm_q).q
+    q = sim.kinematics.solve(
+        sim.block_poses()["blue"].position + [0, 0, 0.02], np.array(steps[4].goal.quaternion), sim.arm_q
+    ).q
     assert checker(sim.arm_q) and not checker(q)
 
 
@@ -158,10 +159,13 @@ class _NoKindForFarGoal(Controller):
         return replace(res, failure=FailureKind.NONE) if not res.reached else res
 
 
-@pytest.mark.parametrize("cls, problem", [
-    (_Inconsistent, "reached=False contradicts failure='none'"),
-    (_NoKindForFarGoal, "unreachable goal: reached=False contradicts failure='none'"),
-])
+@pytest.mark.parametrize(
+    "cls, problem",
+    [
+        (_Inconsistent, "reached=False contradicts failure='none'"),
+        (_NoKindForFarGoal, "unreachable goal: reached=False contradicts failure='none'"),
+    ],
+)
 def test_conformance_requires_consistent_failure_kinds(cls, problem):
     with pytest.raises(ConformanceError, match=problem):
         check_controller(cls)
@@ -169,8 +173,10 @@ def test_conformance_requires_consistent_failure_kinds(cls, problem):
 
 def _lowered(steps, index, dz):
     x, y, z = steps[index].goal.position
-    return [(s.subgoal, PoseGoal((x, y, z - dz), s.goal.quaternion, s.goal.gripper) if i == index else s.goal)
-            for i, s in enumerate(steps)]
+    return [
+        (s.subgoal, PoseGoal((x, y, z - dz), s.goal.quaternion, s.goal.gripper) if i == index else s.goal)
+        for i, s in enumerate(steps)
+    ]
 
 
 def test_a_release_goal_in_collision_is_retried_higher_and_the_block_lands():

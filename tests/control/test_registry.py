@@ -58,11 +58,14 @@ def test_valid_plugin_loads_and_constructs(fake_plugins):
     assert registry.entries()["good"].package == "fake_dreamplan_plugins"
 
 
-@pytest.mark.parametrize("value, problem", [
-    ("fake_dreamplan_plugins:Misnamed", "registered as 'good'"),
-    ("fake_dreamplan_plugins:NotAClass", "not a subclass"),
-    ("missing_module_xyz:Thing", "failed to import: ModuleNotFoundError"),
-])
+@pytest.mark.parametrize(
+    "value, problem",
+    [
+        ("fake_dreamplan_plugins:Misnamed", "registered as 'good'"),
+        ("fake_dreamplan_plugins:NotAClass", "not a subclass"),
+        ("missing_module_xyz:Thing", "failed to import: ModuleNotFoundError"),
+    ],
+)
 def test_broken_plugin_is_named_never_skipped(fake_plugins, value, problem):
     fake_plugins(("good", value))
     with pytest.raises(PluginError, match=problem) as info:
@@ -72,10 +75,13 @@ def test_broken_plugin_is_named_never_skipped(fake_plugins, value, problem):
     assert ok == {} and len(errors) == 1
 
 
-@pytest.mark.parametrize("name, value, problem", [
-    ("nodesc", "fake_dreamplan_plugins:NoDescription", "description must be one non-empty line"),
-    ("abstract", "fake_dreamplan_plugins:Abstract", "does not implement execute"),
-])
+@pytest.mark.parametrize(
+    "name, value, problem",
+    [
+        ("nodesc", "fake_dreamplan_plugins:NoDescription", "description must be one non-empty line"),
+        ("abstract", "fake_dreamplan_plugins:Abstract", "does not implement execute"),
+    ],
+)
 def test_interface_violations(fake_plugins, name, value, problem):
     fake_plugins((name, value))
     with pytest.raises(PluginError, match=problem):
@@ -83,8 +89,11 @@ def test_interface_violations(fake_plugins, name, value, problem):
 
 
 def test_a_duplicate_name_fails_only_when_used(fake_plugins, cli):
-    fake_plugins(("good", "fake_dreamplan_plugins:Good"), ("good", "fake_dreamplan_plugins:Misnamed"),
-                 ("servo", "dreamplan_controllers.servo:ServoController"))
+    fake_plugins(
+        ("good", "fake_dreamplan_plugins:Good"),
+        ("good", "fake_dreamplan_plugins:Misnamed"),
+        ("servo", "dreamplan_controllers.servo:ServoController"),
+    )
     found = registry.entries()  # listing does not raise
     assert found["good"].clashes == ("fake_dreamplan_plugins (fake_dreamplan_plugins:Misnamed)",)
     with pytest.raises(PluginError, match="'good' is registered more than once") as info:
@@ -97,11 +106,14 @@ def test_a_duplicate_name_fails_only_when_used(fake_plugins, cli):
 
 
 def test_run_with_another_controller_works_while_a_name_clashes(fake_plugins, cli, tmp_path):
-    fake_plugins(("rrt-connect", "dreamplan_controllers.rrt_connect:RRTConnectController"),
-                 ("rrt-connect", "fake_dreamplan_plugins:Good"),
-                 ("servo", "dreamplan_controllers.servo:ServoController"))
-    res = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--out", str(tmp_path / "r"),
-              "--json")
+    fake_plugins(
+        ("rrt-connect", "dreamplan_controllers.rrt_connect:RRTConnectController"),
+        ("rrt-connect", "fake_dreamplan_plugins:Good"),
+        ("servo", "dreamplan_controllers.servo:ServoController"),
+    )
+    res = cli(
+        "run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--out", str(tmp_path / "r"), "--json"
+    )
     assert res.exit_code == 0, res.stderr
     bad = cli("run", "--goal", "red:blue", "--seed", "1", "--out", str(tmp_path / "r2"))
     assert bad.exit_code == 2 and "'rrt-connect' is registered more than once" in bad.stderr
@@ -129,13 +141,20 @@ def test_create_passes_settings_to_the_constructor(fake_plugins):
     assert registry.options(Tunable) == {"limit_s": 2.0, "tries": 3, "strict": False, "label": "x"}
 
 
-@pytest.mark.parametrize("settings, error, message", [
-    ({"limit": 1.0}, ControllerOptionError, r"no option 'limit' \(did you mean 'limit_s'\?\); valid options "
-                                            r"\(defaults\): limit_s=2.0, tries=3, strict=False, label='x'"),
-    ({"tries": 2.5}, ControllerOptionError, "option 'tries' must be of type int"),
-    ({"strict": 1}, ControllerOptionError, "option 'strict' must be of type bool"),
-    ({"limit_s": -1}, PluginError, "could not be constructed with limit_s=-1.0: limit_s must be > 0"),
-])
+@pytest.mark.parametrize(
+    "settings, error, message",
+    [
+        (
+            {"limit": 1.0},
+            ControllerOptionError,
+            r"no option 'limit' \(did you mean 'limit_s'\?\); valid options "
+            r"\(defaults\): limit_s=2.0, tries=3, strict=False, label='x'",
+        ),
+        ({"tries": 2.5}, ControllerOptionError, "option 'tries' must be of type int"),
+        ({"strict": 1}, ControllerOptionError, "option 'strict' must be of type bool"),
+        ({"limit_s": -1}, PluginError, "could not be constructed with limit_s=-1.0: limit_s must be > 0"),
+    ],
+)
 def test_bad_settings_name_the_valid_ones(fake_plugins, settings, error, message):
     sys.modules["fake_dreamplan_plugins"].Tunable = Tunable
     fake_plugins(("tunable", "fake_dreamplan_plugins:Tunable"))
@@ -145,7 +164,13 @@ def test_bad_settings_name_the_valid_ones(fake_plugins, settings, error, message
 
 def test_parse_options_types_and_errors():
     assert registry.parse_options(["a=1", "b=1.5", "c=false", "d=hello", "e=1e-3", "f="]) == {
-        "a": 1, "b": 1.5, "c": False, "d": "hello", "e": 0.001, "f": ""}
+        "a": 1,
+        "b": 1.5,
+        "c": False,
+        "d": "hello",
+        "e": 0.001,
+        "f": "",
+    }
     assert registry.parse_options(None) == {}
     for bad in (["novalue"], ["=3"], ["two words=1"], ["a=1", "a=2"]):
         with pytest.raises(ControllerOptionError):
@@ -169,8 +194,10 @@ def test_cli_lists_good_plugins_and_names_broken_ones(fake_plugins, cli):
 def test_importing_dreamplan_loads_no_plugins_and_no_heavy_libraries():
     import subprocess
 
-    code = ("import sys, dreamplan, dreamplan.cli, dreamplan.control.registry; "
-            "print(sorted(m for m in ('mujoco','ompl','onnxruntime','torch','dreamplan_controllers') "
-            "if m in sys.modules))")
+    code = (
+        "import sys, dreamplan, dreamplan.cli, dreamplan.control.registry; "
+        "print(sorted(m for m in ('mujoco','ompl','onnxruntime','torch','dreamplan_controllers') "
+        "if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -33,30 +33,48 @@ def _shard(key, value=None, delete=False):
             m["shards"][0].pop(key)
         else:
             m["shards"][0][key] = value
+
     return change
 
 
-@pytest.mark.parametrize("change, field", [
-    (_del("shards"), "'shards' is missing"),
-    (_shard("sha256", delete=True), "'shards[0].sha256' is missing"),
-    (lambda m: m.__setitem__("shards", [1, 2]), "'shards[0]' is 1"),
-    (_shard("file", "../other/shard-00000.npz"), "'shards[0].file'"),
-    (_shard("file", "/etc/passwd"), "'shards[0].file'"),
-    (_shard("file", "manifest.json"), "'shards[0].file'"),
-    (_shard("sha256", "XYZ"), "'shards[0].sha256'"),
-    (_shard("episodes", -1), "'shards[0].episodes'"),
-    (lambda m: m["config"].pop("shard_size"), "'config'"),
-    (lambda m: m.__setitem__("seeds", {"start": "a"}), "'seeds'"),
-    (lambda m: m.__setitem__("complete", "yes"), "'complete'"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        (_del("shards"), "'shards' is missing"),
+        (_shard("sha256", delete=True), "'shards[0].sha256' is missing"),
+        (lambda m: m.__setitem__("shards", [1, 2]), "'shards[0]' is 1"),
+        (_shard("file", "../other/shard-00000.npz"), "'shards[0].file'"),
+        (_shard("file", "/etc/passwd"), "'shards[0].file'"),
+        (_shard("file", "manifest.json"), "'shards[0].file'"),
+        (_shard("sha256", "XYZ"), "'shards[0].sha256'"),
+        (_shard("episodes", -1), "'shards[0].episodes'"),
+        (lambda m: m["config"].pop("shard_size"), "'config'"),
+        (lambda m: m.__setitem__("seeds", {"start": "a"}), "'seeds'"),
+        (lambda m: m.__setitem__("complete", "yes"), "'complete'"),
+    ],
+)
 @pytest.mark.parametrize("command", ["stats", "collect"])
 def test_a_wrong_field_is_named_without_a_traceback(cli, dataset, change, field, command):
     _edit(dataset, change)
     if command == "stats":
         res = cli("data", "stats", str(dataset))
     else:  # resuming: the same settings as the tiny dataset
-        res = cli("collect", "--episodes", "12", "--seed", "100", "--noise", "0", "--shard-size", "4",
-                  "--workers", "1", "--out", str(dataset), "--json")
+        res = cli(
+            "collect",
+            "--episodes",
+            "12",
+            "--seed",
+            "100",
+            "--noise",
+            "0",
+            "--shard-size",
+            "4",
+            "--workers",
+            "1",
+            "--out",
+            str(dataset),
+            "--json",
+        )
     assert res.exit_code == 2, res.output
     line = res.stderr.strip()
     assert line.startswith("error: ") and "manifest.json" in line and field in line, line

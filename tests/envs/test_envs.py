@@ -151,8 +151,10 @@ def test_render_rgb_array_shows_the_workspace_camera():
 
 
 def test_module_import_id_makes_the_env_without_importing_dreamplan_envs():
-    code = ("import gymnasium as gym; env = gym.make('dreamplan.envs:dreamplan/Tabletop-v0', controller='servo'); "
-            "obs, info = env.reset(seed=2); print(sorted(obs), info['scene_seed'])")
+    code = (
+        "import gymnasium as gym; env = gym.make('dreamplan.envs:dreamplan/Tabletop-v0', controller='servo'); "
+        "obs, info = env.reset(seed=2); print(sorted(obs), info['scene_seed'])"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split("]")[0] == "['depth', 'instruction', 'joints', 'rgb'"
@@ -170,16 +172,30 @@ def test_without_gymnasium_the_error_names_the_extra(monkeypatch):
 
 
 def test_importing_dreamplan_loads_neither_gymnasium_nor_pillow():
-    code = ("import sys, dreamplan, dreamplan.cli, dreamplan.execution.pipeline; "
-            "print(sorted(m for m in ('gymnasium', 'PIL') if m in sys.modules))")
+    code = (
+        "import sys, dreamplan, dreamplan.cli, dreamplan.execution.pipeline; "
+        "print(sorted(m for m in ('gymnasium', 'PIL') if m in sys.modules))"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"
 
 
 def test_gym_planner_example_runs_the_shipped_planner_through_the_env():
-    res = subprocess.run([sys.executable, str(ROOT / "examples" / "gym_planner.py"), "--seed", "0",
-                          "--controller", "servo", "--language", "natural"],
-                         capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / "gym_planner.py"),
+            "--seed",
+            "0",
+            "--controller",
+            "servo",
+            "--language",
+            "natural",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     lines = res.stdout.strip().splitlines()
     assert lines[0].startswith("instruction: ")
@@ -191,8 +207,10 @@ def test_gym_planner_example_runs_the_shipped_planner_through_the_env():
 
 # Stable-Baselines3's checker recommends, without failing, a 1-D or image-shaped depth and an action Box of
 # [-1, 1] everywhere (the gripper is [0, 1]); docs/gym.md says so. Any other warning fails the test.
-_SB3_ADVICE = ("ignore:Your observation depth has an unconventional shape:UserWarning",
-               "ignore:We recommend you to use a symmetric and normalized Box action space:UserWarning")
+_SB3_ADVICE = (
+    "ignore:Your observation depth has an unconventional shape:UserWarning",
+    "ignore:We recommend you to use a symmetric and normalized Box action space:UserWarning",
+)
 
 
 def test_token_env_passes_gymnasiums_env_checker_and_says_its_words():

@@ -11,8 +11,12 @@ from dreamplan.evaluation.runner import EvalConfig, run_eval  # noqa: E402
 
 
 def test_eval_all_conditions_resume_and_outputs(tiny_model, tmp_path):
-    cfg = EvalConfig(models=(str(tiny_model),), conditions=("oracle", "gt-action", "template", "natural"),
-                     episodes=2, controller="servo")
+    cfg = EvalConfig(
+        models=(str(tiny_model),),
+        conditions=("oracle", "gt-action", "template", "natural"),
+        episodes=2,
+        controller="servo",
+    )
     res = run_eval(cfg, tmp_path, workers=1)
     assert set(res) == {"oracle", "tiny:gt-action", "tiny:template", "tiny:natural"}
     oracle = res["oracle"]
@@ -76,8 +80,9 @@ def test_eval_compares_several_models_in_one_table(tiny_model, tmp_path):
 
     other = tmp_path / "models" / "tiny-copy"
     shutil.copytree(tiny_model, other)
-    cfg = EvalConfig(models=(str(tiny_model), str(other)), conditions=("oracle", "template"), episodes=1,
-                     controller="servo")
+    cfg = EvalConfig(
+        models=(str(tiny_model), str(other)), conditions=("oracle", "template"), episodes=1, controller="servo"
+    )
     res = run_eval(cfg, tmp_path / "out", workers=1)
     assert set(res) == {"oracle", "tiny:template", "tiny-copy:template"}  # the oracle once, a row per model
     md = (tmp_path / "out" / "results.md").read_text()
@@ -94,8 +99,23 @@ def test_eval_record_writes_the_results_into_the_models_manifest(tiny_model, tmp
     model = tmp_path / "tiny"
     shutil.copytree(tiny_model, model)
     before = {p.name: p.read_bytes() for p in model.iterdir() if p.name != "manifest.json"}
-    r = cli("eval", "--model", str(model), "--condition", "template", "--episodes", "1", "--controller", "servo",
-            "--workers", "1", "--out", str(tmp_path / "ev"), "--record", "--json")
+    r = cli(
+        "eval",
+        "--model",
+        str(model),
+        "--condition",
+        "template",
+        "--episodes",
+        "1",
+        "--controller",
+        "servo",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "ev"),
+        "--record",
+        "--json",
+    )
     assert r.exit_code == 0, r.output
     rec = json.loads((model / "manifest.json").read_text())["metrics"]["execution_held_out"]
     assert rec["seeds"] == [10000, 10000] and rec["controller"] == "servo"
@@ -129,6 +149,15 @@ def test_appearance_conditions_record_the_look_and_the_familiarity_verdict(tiny_
     assert e["success_or_unfamiliar"] + e["silent_failures"] == 2
     md = (tmp_path / "results.md").read_text()
     assert "## Appearance: held-out looks per family" in md and "| tiny | camera | outside | template | 2 |" in md
-    res = cli("eval", "--model", str(tiny_model), "--condition", "appearance:sky", "--episodes", "1",
-              "--out", str(tmp_path / "bad"))
+    res = cli(
+        "eval",
+        "--model",
+        str(tiny_model),
+        "--condition",
+        "appearance:sky",
+        "--episodes",
+        "1",
+        "--out",
+        str(tmp_path / "bad"),
+    )
     assert res.exit_code == 2 and "unknown condition 'appearance:sky'" in res.stderr

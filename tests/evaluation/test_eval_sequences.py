@@ -12,7 +12,11 @@ from dreamplan.evaluation.runner import EvalConfig, expand_conditions
 from dreamplan.evaluation.conditions import REGISTRY, SEQUENCE_CONDITIONS, condition, model_free, stacked_task
 from dreamplan.execution.options import RunOptions
 from dreamplan.evaluation.sequences import (
-    aggregate_sequence, classify_sequence_failure, sequence_condition, sequence_instruction, sequence_task,
+    aggregate_sequence,
+    classify_sequence_failure,
+    sequence_condition,
+    sequence_instruction,
+    sequence_task,
 )
 from dreamplan.tasks import Goal, Subgoal, Task, true_plan
 
@@ -21,11 +25,13 @@ from dreamplan.tasks import Goal, Subgoal, Task, true_plan
 def test_sequences_expands_to_every_sequence_condition_and_all_stays_the_published_four():
     seq = expand_conditions("sequences")
     assert seq == SEQUENCE_CONDITIONS and len(seq) == 13 and seq[-1] == "stacked"
-    assert {c for c in seq if c != "stacked"} == {f"sequence:{k}:{f}" for k in (1, 2, 3)
-                                                  for f in ("oracle", "gt-action", "template", "natural")}
+    assert {c for c in seq if c != "stacked"} == {
+        f"sequence:{k}:{f}" for k in (1, 2, 3) for f in ("oracle", "gt-action", "template", "natural")
+    }
     assert expand_conditions("all") == ("oracle", "gt-action", "template", "natural")
-    assert expand_conditions("sequence:2") == tuple(f"sequence:2:{f}" for f in ("oracle", "gt-action", "template",
-                                                                                  "natural"))
+    assert expand_conditions("sequence:2") == tuple(
+        f"sequence:2:{f}" for f in ("oracle", "gt-action", "template", "natural")
+    )
     assert expand_conditions("all,sequences,stacked")[4:] == SEQUENCE_CONDITIONS  # no repeats
     assert expand_conditions("sequence:7") == ("sequence:7",)  # left for run_eval to refuse
     for name, parts in (("sequence:3:natural", (3, "natural", "flat")), ("stacked", (1, "template", "stacked"))):
@@ -51,8 +57,9 @@ def test_run_eval_refuses_an_unknown_sequence_condition_before_any_work(tmp_path
 def test_oracle_sequences_run_once_whatever_the_models():
     cfg = EvalConfig(models=("a", "b"), conditions=("sequence:2:oracle", "sequence:2:template"), episodes=3)
     jobs = cfg.jobs()
-    assert [j for j in jobs if j[1] == "sequence:2:oracle"] == [("a", "sequence:2:oracle", s)
-                                                                  for s in (10000, 10001, 10002)]
+    assert [j for j in jobs if j[1] == "sequence:2:oracle"] == [
+        ("a", "sequence:2:oracle", s) for s in (10000, 10001, 10002)
+    ]
     assert len([j for j in jobs if j[1] == "sequence:2:template"]) == 6
 
 
@@ -89,14 +96,14 @@ def test_stacked_condition_puts_a_free_block_on_the_top_of_a_tower_of_two():
     for s in seeds:
         task, on, arrangement = sequence_task("stacked", s)
         assert arrangement == "stacked" and len(task) == 1 and on == sample_layout(s, "stacked").stacked_on
-        (top, bottom), = on.items()
+        ((top, bottom),) = on.items()
         g = task.first
         assert g.place == top and g.pick not in on and g.pick not in on.values()
         picks.add(g.pick)
     assert len(picks) > 1
     sim = load_scene(seed=seeds[0], arrangement="stacked")  # the scene really has that tower
     task, on, _ = sequence_task("stacked", seeds[0])
-    (top, bottom), = on.items()
+    ((top, bottom),) = on.items()
     pos = sim.block_positions()
     assert abs(pos[top][2] - pos[bottom][2] - BLOCK_SIZE) < 0.005
     assert abs(pos[task.first.pick][2] - pos[bottom][2]) < 0.005  # X stands on the table
@@ -157,9 +164,18 @@ def test_a_run_of_oracle_sequences_writes_the_tables_and_the_plot(tmp_path):
 # -- aggregation and failure classes on synthetic records -------------------------------------------
 def _rec(success, done, seed=10000, outcome="executed", failure=None, k=3):
     placements = [{"pick": "x", "place": "y", "done_in_order": d, "xy_cm": 0.1, "z_cm": 0.1} for d in done]
-    r = {"model": "m", "condition": f"sequence:{k}:template", "seed": seed, "k": k, "success": success,
-         "placements": placements, "outcome": outcome, "wall_s": 1.0, "steps": [], "placement_error_cm": {"xy": 0.1,
-                                                                                                         "z": 0.1}}
+    r = {
+        "model": "m",
+        "condition": f"sequence:{k}:template",
+        "seed": seed,
+        "k": k,
+        "success": success,
+        "placements": placements,
+        "outcome": outcome,
+        "wall_s": 1.0,
+        "steps": [],
+        "placement_error_cm": {"xy": 0.1, "z": 0.1},
+    }
     if failure:
         r["failure"] = failure
     return r
@@ -176,10 +192,12 @@ def test_placements_in_a_row_counts_the_leading_placements_done_in_order():
 
 
 def test_aggregate_sequence_on_known_records():
-    rs = [_rec(True, [True, True, True], 10000),
-          _rec(False, [True, True, False], 10001, failure="placement off"),
-          _rec(False, [True, False, False], 10002, failure="grasp missed"),
-          _rec(False, [False, False, False], 10003, outcome="refused", failure="wrong subgoal or object")]
+    rs = [
+        _rec(True, [True, True, True], 10000),
+        _rec(False, [True, True, False], 10001, failure="placement off"),
+        _rec(False, [True, False, False], 10002, failure="grasp missed"),
+        _rec(False, [False, False, False], 10003, outcome="refused", failure="wrong subgoal or object"),
+    ]
     e = aggregate_sequence(rs)
     assert e["episodes"] == 4 and e["successes"] == 1 and e["success_rate"] == 0.25
     assert e["ci95"][0] < 0.25 < e["ci95"][1]
@@ -200,13 +218,20 @@ def _executed(task, done, held, errors, oks=None, attempts=None):
     steps = [{**sg.as_dict(), "ok": True} for g in task.placements for sg in true_plan(g)]
     for i in oks or []:
         steps[i]["ok"] = False
-    return {"success": False, "outcome": "executed", "task": task.as_dict()["placements"],
-            "plan": [sg.as_dict() for g in task.placements for sg in true_plan(g)],
-            "true_plan": [sg.as_dict() for g in task.placements for sg in true_plan(g)],
-            "steps": steps, "held_after_step": held,
-            "placement_attempts": attempts or [[5]] * len(task),
-            "placements": [{**g.as_dict(), "done_in_order": d, "xy_cm": e[0], "z_cm": e[1]}
-                           for g, d, e in zip(task.placements, done, errors)]}
+    return {
+        "success": False,
+        "outcome": "executed",
+        "task": task.as_dict()["placements"],
+        "plan": [sg.as_dict() for g in task.placements for sg in true_plan(g)],
+        "true_plan": [sg.as_dict() for g in task.placements for sg in true_plan(g)],
+        "steps": steps,
+        "held_after_step": held,
+        "placement_attempts": attempts or [[5]] * len(task),
+        "placements": [
+            {**g.as_dict(), "done_in_order": d, "xy_cm": e[0], "z_cm": e[1]}
+            for g, d, e in zip(task.placements, done, errors)
+        ],
+    }
 
 
 def test_a_failed_sequence_is_classified_by_its_first_placement_not_done_in_order():
@@ -235,8 +260,18 @@ def _fake_plan(task, side=48):
 
     goal = PoseGoal((0.5, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0), 1.0)
     rng = np.random.default_rng(0)
-    steps = [ImaginedStep(sg, 0.9, (0.9, 1.0, 1.0), goal, rng.integers(0, 255, (side, side, 3), dtype=np.uint8),
-                          rng.uniform(0, 1, (side, side))) for g in task.placements for sg in true_plan(g)]
+    steps = [
+        ImaginedStep(
+            sg,
+            0.9,
+            (0.9, 1.0, 1.0),
+            goal,
+            rng.integers(0, 255, (side, side, 3), dtype=np.uint8),
+            rng.uniform(0, 1, (side, side)),
+        )
+        for g in task.placements
+        for sg in true_plan(g)
+    ]
     return ImaginedPlan(str(task), [], [], steps, 0.01)
 
 
@@ -255,8 +290,11 @@ def test_a_placement_tried_again_is_captioned_again_not_as_the_next_placement():
     from dreamplan.pictures.images import plan_rows, row_labels
 
     steps = [sg for _ in range(3) for sg in true_plan(Goal("blue", "red"))]
-    assert row_labels(steps, plan_rows(steps)) == ["placement 1:\nblue on red", "again:\nblue on red",
-                                                   "again:\nblue on red"]
+    assert row_labels(steps, plan_rows(steps)) == [
+        "placement 1:\nblue on red",
+        "again:\nblue on red",
+        "again:\nblue on red",
+    ]
     task = [sg for g in (Goal("red", "blue"), Goal("green", "red")) for sg in true_plan(g)]
     assert row_labels(task, plan_rows(task)) == ["placement 1:\nred on blue", "placement 2:\ngreen on red"]
 
@@ -292,15 +330,21 @@ def test_the_alternatives_sheet_and_the_failure_strip_of_a_long_plan(tmp_path):
     plan = _fake_plan(task)
     view = np.full((96, 96, 3), 120, np.uint8)
     # an ok verdict of one reading has no sheet of its own (imagined_contact_sheet.png shows it); asked, it has
-    (sheet,) = write_alternatives(Verdict("ambiguous", "", (Alternative("red", "blue", 0.9, "x", plan),)), view,
-                                  tmp_path)
+    (sheet,) = write_alternatives(
+        Verdict("ambiguous", "", (Alternative("red", "blue", 0.9, "x", plan),)), view, tmp_path
+    )
     with Image.open(sheet) as im:
         w, h = im.size
     assert w == 6 * 102 + 6 and h > 3 * (96 + 40)  # three rows under the title
-    rec = _executed(task, [True, False, False], [None] * 8, [(0.1, 0.1), (5.0, 2.0), (5.0, 2.0)],
-                    attempts=[[5], [3]])
-    rec.update(condition="sequence:3:template", seed=10000, model="m", failure="grasp missed",
-               placements_in_a_row=1, instruction={"text": "build a tower"})
+    rec = _executed(task, [True, False, False], [None] * 8, [(0.1, 0.1), (5.0, 2.0), (5.0, 2.0)], attempts=[[5], [3]])
+    rec.update(
+        condition="sequence:3:template",
+        seed=10000,
+        model="m",
+        failure="grasp missed",
+        placements_in_a_row=1,
+        instruction={"text": "build a tower"},
+    )
     path = sequence_strip(rec, [view] * 9, [s.rgb for s in plan.steps], tmp_path / "failures")
     with Image.open(path) as strip:
         w, h = strip.size
@@ -321,8 +365,9 @@ def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
 
     model = str(default_model_dir())
     seed = REGISTRY[condition].seeds(10000, 1)[0]
-    rec = evaluate_episode((model, condition, seed), RunOptions(controller="servo", replan=False),
-                           gallery_dir=str(tmp_path))
+    rec = evaluate_episode(
+        (model, condition, seed), RunOptions(controller="servo", replan=False), gallery_dir=str(tmp_path)
+    )
     task, _, _ = sequence_task(condition, seed)
     assert rec["model"] == model and rec["outcome"] in OUTCOMES and rec["instruction"]["text"]
     assert [(p["pick"], p["place"]) for p in rec["placements"]] == [(g.pick, g.place) for g in task.placements]
@@ -334,8 +379,10 @@ def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
     else:
         assert rec["verdict"]["kind"] == "ok" and rec["verdict"]["top_correct"]
         assert rec["plan_latency_ms"] > 0 and len(rec["steps"]) >= 1
-        assert rec["success"] == (rec["placements_in_a_row"] == len(task)
-                                  and rec.get("start_tower_kept", True)) or not rec["success"]
+        assert (
+            rec["success"] == (rec["placements_in_a_row"] == len(task) and rec.get("start_tower_kept", True))
+            or not rec["success"]
+        )
     if condition == "stacked" and rec["outcome"] == "executed":
         assert "start_tower_kept" in rec
     if not rec["success"]:

@@ -5,9 +5,16 @@ import pytest
 from dreamplan.evaluation.metrics import classify_failure, horizon_accuracy, wilson_interval
 from dreamplan.tasks import BLOCK_SIZE, Goal, is_success, placement_error
 
-PLAN = [{"verb": v, "to_obj": o, "with_obj": w} for v, o, w in [
-    ("align", "red", None), ("grasp", "red", None), ("lift", "red", "red"), ("move", "blue", "red"),
-    ("release", "blue", "red")]]
+PLAN = [
+    {"verb": v, "to_obj": o, "with_obj": w}
+    for v, o, w in [
+        ("align", "red", None),
+        ("grasp", "red", None),
+        ("lift", "red", "red"),
+        ("move", "blue", "red"),
+        ("release", "blue", "red"),
+    ]
+]
 
 
 @pytest.mark.parametrize("offset_cm, ok", [(1.4, True), (1.6, False)])
@@ -32,30 +39,46 @@ def test_horizon_accuracy():
 
 
 def _ep(**kw):
-    base = {"success": False, "goal": {"pick": "red", "place": "blue"}, "plan": PLAN, "true_plan": PLAN,
-            "steps": [{"message": ""}] * 5, "held_after_step": [None, "red", "red", "red", None],
-            "placement_error_cm": {"xy": 0.2, "z": 0.1}}
+    base = {
+        "success": False,
+        "goal": {"pick": "red", "place": "blue"},
+        "plan": PLAN,
+        "true_plan": PLAN,
+        "steps": [{"message": ""}] * 5,
+        "held_after_step": [None, "red", "red", "red", None],
+        "placement_error_cm": {"xy": 0.2, "z": 0.1},
+    }
     base.update(kw)
     return base
 
 
-@pytest.mark.parametrize("kw, cls", [
-    (dict(plan=PLAN[:4] + [{"verb": "release", "to_obj": "green", "with_obj": "red"}]), "wrong subgoal or object"),
-    (dict(steps=[{"failure": "none"}, {"failure": "planning_timeout", "message": "no path"}]),
-     "planner failure or time-out"),
-    (dict(steps=[{"failure": "unreachable", "message": "IK failed"}]), "planner failure or time-out"),
-    (dict(steps=[{"failure": "goal_in_collision", "message": "IK failed"}]), "planner failure or time-out"),
-    (dict(steps=[{"failure": "controller_error", "message": "raised ZeroDivisionError"}]), "controller error"),
-    (dict(steps=[{"failure": "step_timeout", "message": "hung"}]), "controller error"),
-    # the words today's controllers use decide nothing: only the failure kind does
-    (dict(steps=[{"failure": "other", "message": "planner out of reach collision"}]), "other"),
-    (dict(steps=[{"failure": "none"}, {"failure": "stopped_short", "message": "stopped 2 cm away"}],
-          held_after_step=[None, None]), "grasp missed"),
-    (dict(held_after_step=[None, None, None, None, None]), "grasp missed"),
-    (dict(held_after_step=[None, "red", "red", None, None]), "block dropped"),
-    (dict(placement_error_cm={"xy": 1.6, "z": 0.1}), "placement off"),
-    ({}, "other"),
-])
+@pytest.mark.parametrize(
+    "kw, cls",
+    [
+        (dict(plan=PLAN[:4] + [{"verb": "release", "to_obj": "green", "with_obj": "red"}]), "wrong subgoal or object"),
+        (
+            dict(steps=[{"failure": "none"}, {"failure": "planning_timeout", "message": "no path"}]),
+            "planner failure or time-out",
+        ),
+        (dict(steps=[{"failure": "unreachable", "message": "IK failed"}]), "planner failure or time-out"),
+        (dict(steps=[{"failure": "goal_in_collision", "message": "IK failed"}]), "planner failure or time-out"),
+        (dict(steps=[{"failure": "controller_error", "message": "raised ZeroDivisionError"}]), "controller error"),
+        (dict(steps=[{"failure": "step_timeout", "message": "hung"}]), "controller error"),
+        # the words today's controllers use decide nothing: only the failure kind does
+        (dict(steps=[{"failure": "other", "message": "planner out of reach collision"}]), "other"),
+        (
+            dict(
+                steps=[{"failure": "none"}, {"failure": "stopped_short", "message": "stopped 2 cm away"}],
+                held_after_step=[None, None],
+            ),
+            "grasp missed",
+        ),
+        (dict(held_after_step=[None, None, None, None, None]), "grasp missed"),
+        (dict(held_after_step=[None, "red", "red", None, None]), "block dropped"),
+        (dict(placement_error_cm={"xy": 1.6, "z": 0.1}), "placement off"),
+        ({}, "other"),
+    ],
+)
 def test_failure_classes(kw, cls):
     assert classify_failure(_ep(**kw)) == cls
 

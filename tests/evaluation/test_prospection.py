@@ -84,8 +84,20 @@ def _plan(blocks_per_step, rgb):
     from dreamplan.planner.planner import ImaginedPlan, ImaginedStep
 
     goal = PoseGoal((0.5, 0.0, 0.1), (1.0, 0.0, 0.0, 0.0), 1.0)
-    steps = [ImaginedStep(Subgoal("align", "red", None), 1.0, (1.0, 1.0, 1.0), goal, rgb, np.zeros(rgb.shape[:2]),
-                          {}, b, {c: (0.0, 0.0) for c in b}) for b in blocks_per_step]
+    steps = [
+        ImaginedStep(
+            Subgoal("align", "red", None),
+            1.0,
+            (1.0, 1.0, 1.0),
+            goal,
+            rgb,
+            np.zeros(rgb.shape[:2]),
+            {},
+            b,
+            {c: (0.0, 0.0) for c in b},
+        )
+        for b in blocks_per_step
+    ]
     return ImaginedPlan("put red on blue", ["put", "red", "on", "blue"], [], steps, 0.1)
 
 
@@ -122,16 +134,18 @@ def test_psnr_and_ssim_known_answers():
     assert psnr(a, a) == float("inf") and ssim(a, a) == pytest.approx(1.0)
     b = np.clip(a.astype(int) + 10, 0, 255).astype(np.uint8)
     mse = np.mean((a.astype(float) - b) ** 2)
-    assert psnr(a, b) == pytest.approx(10 * np.log10(255 ** 2 / mse))
+    assert psnr(a, b) == pytest.approx(10 * np.log10(255**2 / mse))
     flat = np.full((16, 16), 10.0)
     c1 = (0.01 * 255) ** 2  # two flat images: SSIM is the luminance term (2 x y + C1) / (x^2 + y^2 + C1)
     assert ssim(flat.astype(np.uint8), np.full((16, 16), 40, np.uint8)) == pytest.approx(
-        (2 * 10 * 40 + c1) / (10 ** 2 + 40 ** 2 + c1))
+        (2 * 10 * 40 + c1) / (10**2 + 40**2 + c1)
+    )
     assert ssim(a, 255 - a) < 0  # anti-correlated
     noise = rng.normal(0, 1, a.shape)
 
     def noisy(k: float) -> np.ndarray:
         return np.clip(a + k * noise, 0, 255).astype(np.uint8)
+
     assert 0 < ssim(a, noisy(60)) < ssim(a, noisy(20)) < ssim(a, noisy(5)) < 1  # more noise, less similar
     with pytest.raises(ValueError):
         ssim(a, a[:16])
@@ -159,7 +173,8 @@ def test_imagine_writes_imagined_blocks_and_composed_frames(cli, tmp_path):
     for step in doc["imagined_blocks"]:
         assert set(step) == set(COLOURS) and all(len(p) == 3 for p in step.values())
     assert [p.split("/")[-1] for p in doc["images"]["composed"]] == [
-        f"composed_{k}_{s['verb']}.png" for k, s in enumerate(doc["plan"], 1)]
+        f"composed_{k}_{s['verb']}.png" for k, s in enumerate(doc["plan"], 1)
+    ]
     for p in doc["images"]["composed"]:
         assert (out / p.split("/")[-1]).read_bytes()[:4] == b"\x89PNG"
     seen = doc["images"]["composer"]["observed_blocks"]
@@ -187,15 +202,19 @@ def test_imagine_writes_imagined_blocks_and_composed_frames(cli, tmp_path):
         assert np.array_equal(imagined[:, :side], composed)
         assert np.array_equal(imagined[:, side:], learned_png[:, side:])  # the same depth
     assert [p.split("/")[-1] for p in doc["images"]["learned"]] == [
-        f"learned_{k}_{s['verb']}.png" for k, s in enumerate(doc["plan"], 1)]
+        f"learned_{k}_{s['verb']}.png" for k, s in enumerate(doc["plan"], 1)
+    ]
 
 
 def test_eval_prospection_records(tiny_model, tmp_path):
     pytest.importorskip("torch")
     from dreamplan.evaluation.runner import EvalConfig, run_eval
 
-    res = run_eval(EvalConfig(models=(str(tiny_model),), conditions=("prospection",), episodes=1,
-                              controller="servo"), tmp_path, workers=1)
+    res = run_eval(
+        EvalConfig(models=(str(tiny_model),), conditions=("prospection",), episodes=1, controller="servo"),
+        tmp_path,
+        workers=1,
+    )
     rec = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
     assert rec["condition"] == "prospection" and rec["instruction"]["family"] == "templated"
     steps = rec["prospection"]["steps"]
@@ -209,8 +228,9 @@ def test_eval_prospection_records(tiny_model, tmp_path):
             assert all(s["visible"][src][c] == (n >= VISIBLE_MIN_PIXELS) for c, n in counts.items())
         assert -1 <= s["ssim_learned"] <= 1 and -1 <= s["ssim_composed"] <= 1 and s["psnr_composed"] > 0
         for c in COLOURS:  # the error is the distance of the imagined to the real position
-            assert s["error_cm"][c] == pytest.approx(100 * np.linalg.norm(np.subtract(s["imagined"][c], s["real"][c])),
-                                                     abs=2e-3)
+            assert s["error_cm"][c] == pytest.approx(
+                100 * np.linalg.norm(np.subtract(s["imagined"][c], s["real"][c])), abs=2e-3
+            )
     agg = res["tiny:prospection"]["prospection"]
     assert agg["episodes"] == 1 and agg["per_step"][0]["episodes"] == 1
     assert (tmp_path / "gallery_prospection.png").read_bytes()[:4] == b"\x89PNG"

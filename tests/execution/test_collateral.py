@@ -31,15 +31,27 @@ def test_a_grasp_of_a_block_on_another_closes_at_its_own_height():
     # high enough already, or a block on the table: the actor's goal is kept
     assert stacked_grasp(PoseGoal((x, y, z), low.quaternion, 0.0), "blue", obs, cam) is None
     r = blocks["red"]
-    assert r[2] < 0.03 and stacked_grasp(PoseGoal((r[0], r[1], r[2] - 0.015), low.quaternion, 0.0), "red", obs,
-                                         cam) is None
+    assert (
+        r[2] < 0.03
+        and stacked_grasp(PoseGoal((r[0], r[1], r[2] - 0.015), low.quaternion, 0.0), "red", obs, cam) is None
+    )
 
 
 def test_putting_the_top_block_of_a_stack_elsewhere_leaves_the_block_below(cli, tmp_path):
     scene = tmp_path / "stacked.xml"
     assert cli("scene", "save", "--seed", "4", "--arrangement", "stacked", "-o", str(scene)).exit_code == 0
-    res = cli("run", "put blue on red", "--scene", str(scene), "--yes", "--controller", "servo", "--json",
-              "--out", str(tmp_path / "run"))
+    res = cli(
+        "run",
+        "put blue on red",
+        "--scene",
+        str(scene),
+        "--yes",
+        "--controller",
+        "servo",
+        "--json",
+        "--out",
+        str(tmp_path / "run"),
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] and report["disturbed"] == {}, report.get("message")
     green0, green1 = (np.asarray(report[k]["green"]) for k in ("blocks_initial", "blocks_final"))
@@ -63,8 +75,14 @@ def test_the_report_of_a_placement_that_moved_another_block_is_no_success():
     start = {"red": [0.5, 0.0, 0.0175], "green": [0.4, 0.2, 0.0175], "blue": [0.4, -0.2, 0.0175]}
     end = {"red": [0.4, -0.2, 0.0525], "green": [0.5, 0.05, 0.0175], "blue": [0.4, -0.2, 0.0175]}
     ep = EpisodeResult(Goal("red", "blue"), [], start, end, 0.001, 0.001, True, 1.0, 1.0)
-    args = dict(plan=[], mode="instruction", instruction="put red on blue", source=ReportSource(0, "seed:0", "servo"),
-                images={}, timings={})
+    args = dict(
+        plan=[],
+        mode="instruction",
+        instruction="put red on blue",
+        source=ReportSource(0, "seed:0", "servo"),
+        images={},
+        timings={},
+    )
     report = build_report(episode=ep, **args)
     assert report["placement_success"] is True and report["success"] is False
     assert report["disturbed"] == {"green": 18.03} and "green moved 18.0 cm" in report["message"]

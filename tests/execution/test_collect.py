@@ -42,8 +42,13 @@ def test_episode_record_contents():
     # at the start, the window is the whole true plan
     pick, place = m["goal"]["pick"], m["goal"]["place"]
     first = [(VERBS[v], OBJECTS[o], OBJECTS[w]) for v, o, w in a["next_subgoals"][0]]
-    assert first == [("align", pick, "none"), ("grasp", pick, "none"), ("lift", pick, pick),
-                     ("move", place, pick), ("release", place, pick)]
+    assert first == [
+        ("align", pick, "none"),
+        ("grasp", pick, "none"),
+        ("lift", pick, pick),
+        ("move", place, pick),
+        ("release", place, pick),
+    ]
     # during release only one real subgoal remains, the rest is padding
     i = int(np.where(a["step"] == 4)[0][0])
     assert a["next_subgoals"][i][0][0] == VERBS.index("release")
@@ -64,8 +69,23 @@ def test_same_command_same_checksums_whatever_the_workers(reference, tmp_path):
 
 def test_sigkill_half_way_then_rerun_gives_identical_dataset(reference, tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "dreamplan", "collect", "--episodes", "6", "--shard-size", "2", "--seed", "100",
-           "--workers", "1", "--out", str(out), "--json"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "dreamplan",
+        "collect",
+        "--episodes",
+        "6",
+        "--shard-size",
+        "2",
+        "--seed",
+        "100",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--json",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -133,11 +153,14 @@ def test_full_disk_keeps_what_was_written(tmp_path, monkeypatch):
     assert not list(out.glob(".*.tmp"))
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(episodes=0), "positive"),
-    (dict(episodes=-3), "positive"),
-    (dict(episodes=20, seed=9990), "reserved for evaluation"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(episodes=0), "positive"),
+        (dict(episodes=-3), "positive"),
+        (dict(episodes=20, seed=9990), "reserved for evaluation"),
+    ],
+)
 def test_bad_settings(tmp_path, kwargs, message):
     with pytest.raises(DreamplanError, match=message):
         collect(CollectConfig(**kwargs), tmp_path / "d", workers=1)

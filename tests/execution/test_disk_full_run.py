@@ -26,8 +26,7 @@ def disk_full_after(monkeypatch):
             if name.startswith(prefix):
                 full["on"] = True
             if full["on"] and not (report_fits and name in ("report.json", ".dreamplan-owned.json")):
-                raise io.OutputError(f"cannot write {path}: {errno.errorcode[errno.ENOSPC]} No space left on "
-                                     "device")
+                raise io.OutputError(f"cannot write {path}: {errno.errorcode[errno.ENOSPC]} No space left on device")
             return real(path, write)
 
         monkeypatch.setattr(io, "atomic_write", atomic_write)

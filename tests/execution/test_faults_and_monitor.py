@@ -81,7 +81,7 @@ def test_located_centres_are_not_pulled_towards_the_camera():
 def test_a_block_out_of_view_is_not_seen():
     sim = load_scene(seed=3)
     adr = sim.block_qpos_adr["red"]
-    sim.data.qpos[adr:adr + 3] = [3.0, 3.0, 0.0175]  # far off the table, outside the image
+    sim.data.qpos[adr : adr + 3] = [3.0, 3.0, 0.0175]  # far off the table, outside the image
     import mujoco
 
     mujoco.mj_forward(sim.model, sim.data)
@@ -121,8 +121,9 @@ def test_slip_opens_the_gripper_after_grasp():
     assert not checks[1].ok and "open" in checks[1].reason
 
 
-@pytest.mark.parametrize("fault, block, lo, hi, step", [("miss", "red", 0.03, 0.05, 1),
-                                                         ("moved-target", "blue", 0.04, 0.08, 2)])
+@pytest.mark.parametrize(
+    "fault, block, lo, hi, step", [("miss", "red", 0.03, 0.05, 1), ("moved-target", "blue", 0.04, 0.08, 2)]
+)
 def test_pushes_move_the_named_block_by_the_stated_distance(fault, block, lo, hi, step):
     sim = load_scene(seed=21)
     before = np.array(sim.block_positions()[block])
@@ -141,14 +142,21 @@ def test_the_monitor_notices_a_block_carried_and_placed_beside_its_target():
     goal = Goal("red", "blue")
     steps = expert_plan(goal, sim.block_poses())
     mon = StepMonitor(CameraModel.from_sim(sim))
-    off = steps[3].goal.__class__((steps[3].goal.position[0], steps[3].goal.position[1] + 0.06,
-                                   steps[3].goal.position[2]), steps[3].goal.quaternion, steps[3].goal.gripper)
-    off_rel = steps[4].goal.__class__((steps[4].goal.position[0], steps[4].goal.position[1] + 0.06, 0.03),
-                                      steps[4].goal.quaternion, steps[4].goal.gripper)
+    off = steps[3].goal.__class__(
+        (steps[3].goal.position[0], steps[3].goal.position[1] + 0.06, steps[3].goal.position[2]),
+        steps[3].goal.quaternion,
+        steps[3].goal.gripper,
+    )
+    off_rel = steps[4].goal.__class__(
+        (steps[4].goal.position[0], steps[4].goal.position[1] + 0.06, 0.03),
+        steps[4].goal.quaternion,
+        steps[4].goal.gripper,
+    )
     plan = [(s.subgoal, s.goal) for s in steps[:3]] + [(steps[3].subgoal, off), (steps[4].subgoal, off_rel)]
     checks = []
-    execute_plan(sim, goal, plan, create("servo"),
-                 on_step=lambda i, out: checks.append(mon.check(out.subgoal, sim.observe())))
+    execute_plan(
+        sim, goal, plan, create("servo"), on_step=lambda i, out: checks.append(mon.check(out.subgoal, sim.observe()))
+    )
     assert [c.ok for c in checks] == [True, True, True, False, False]
     assert "red is carried" in checks[3].reason and "away from above blue" in checks[3].reason
     assert "red is not standing on a block" in checks[4].reason
@@ -188,7 +196,7 @@ def _put(sim, colour, x, y):
     import mujoco
 
     adr = sim.block_qpos_adr[colour]
-    sim.data.qpos[adr:adr + 7] = [x, y, 0.0175, 1.0, 0.0, 0.0, 0.0]
+    sim.data.qpos[adr : adr + 7] = [x, y, 0.0175, 1.0, 0.0, 0.0, 0.0]
     mujoco.mj_forward(sim.model, sim.data)
 
 
@@ -258,8 +266,9 @@ def test_a_new_attempt_places_where_the_camera_saw_the_target():
     actor = PoseGoal((blue[0] + 0.03, blue[1], 0.2), (0.0, 0.0, 1.0, 0.0), 0.0)
     retry = RetryGoals(cam, {"blue": seen["blue"]})
     move = retry.goal(Subgoal("move", "blue", "red"), actor, sim.observe())
-    release = retry.goal(Subgoal("release", "blue", "red"), PoseGoal(actor.position, (1.0, 0.0, 0.0, 0.0), 1.0),
-                         sim.observe())
+    release = retry.goal(
+        Subgoal("release", "blue", "red"), PoseGoal(actor.position, (1.0, 0.0, 0.0, 0.0), 1.0), sim.observe()
+    )
     assert np.linalg.norm(np.array(move.position[:2]) - blue[:2]) < 0.006
     assert abs(move.position[2] - (blue[2] + BLOCK_SIZE + 0.003 + HOVER_HEIGHT)) < 0.002
     assert release.position[:2] == move.position[:2]
@@ -305,9 +314,14 @@ def test_a_block_the_camera_no_longer_sees_is_not_grasped_for():
             _put(sim, "red", 3.0, 3.0)
         return steps[sg]
 
-    run = execute_with_recovery(sim, goal, plan, create("servo"),
-                                loop=ClosedLoop(goal_for, sim.observe, CameraModel.from_sim(sim), lambda: plan),
-                                options=RunOptions(step_timeout_s=None))
+    run = execute_with_recovery(
+        sim,
+        goal,
+        plan,
+        create("servo"),
+        loop=ClosedLoop(goal_for, sim.observe, CameraModel.from_sim(sim), lambda: plan),
+        options=RunOptions(step_timeout_s=None),
+    )
     assert len(run.attempts) == 1 and not run.episode.success
     assert "red is not seen by the camera" in run.stopped and "not grasped again" in run.stopped
 

@@ -48,6 +48,7 @@ def _hold_lock(directory, pid: int, command: str) -> int:
 
 # -- what a path is -------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("args", [("scene", "save", "--seed", "1"), ("scene", "show", "--size", "32")])
 def test_fifo_as_output_file_is_refused_and_left_a_fifo(cli, tmp_path, args):
     fifo = tmp_path / "pipe"
@@ -99,8 +100,12 @@ def test_every_writer_refuses_a_fifo_or_a_symlink(tmp_path):
     import numpy as np
 
     for path in (fifo, link):
-        for write in (lambda p: atomic_write_bytes(p, b"x"), lambda p: write_json(p, {}),
-                      lambda p: save_png(p, np.zeros((4, 4, 3), np.uint8)), lambda p: open_append(p).close()):
+        for write in (
+            lambda p: atomic_write_bytes(p, b"x"),
+            lambda p: write_json(p, {}),
+            lambda p: save_png(p, np.zeros((4, 4, 3), np.uint8)),
+            lambda p: open_append(p).close(),
+        ):
             with pytest.raises(OutputError, match="refusing to write"):
                 write(path)
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and link.is_symlink() and target.read_text() == "keep"
@@ -124,6 +129,7 @@ def test_data_show_to_stdout(cli, tiny_dataset):
 
 # -- modes --------------------------------------------------------------------------
 
+
 def test_files_follow_the_umask(cli, tmp_path, umask):
     umask(0o022)
     assert cli("scene", "save", "--seed", "1", "-o", str(tmp_path / "s.xml")).exit_code == 0
@@ -139,6 +145,7 @@ def test_files_follow_the_umask(cli, tmp_path, umask):
 
 
 # -- one writer at a time -------------------------------------------------------------
+
 
 def test_second_run_into_a_claimed_directory_is_refused_naming_the_holder(cli, tmp_path):
     out = tmp_path / "run"
@@ -162,8 +169,20 @@ def test_eval_into_a_claimed_directory_is_refused(cli, tmp_path):
     out.mkdir()
     fd = _hold_lock(out, 4343, "dreamplan eval --out eval")
     try:
-        res = cli("eval", "--condition", "oracle", "--episodes", "1", "--controller", "servo", "--workers", "1",
-                  "--out", str(out), "--json")
+        res = cli(
+            "eval",
+            "--condition",
+            "oracle",
+            "--episodes",
+            "1",
+            "--controller",
+            "servo",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--json",
+        )
         assert res.exit_code == 2 and res.stdout == ""
         assert "pid 4343" in _one_line(res)
         assert not (out / "episodes.jsonl").exists()
@@ -182,6 +201,7 @@ def test_lock_file_left_by_a_dead_process_does_not_block(cli, tmp_path):
 
 # -- only a command's own files ---------------------------------------------------------
 
+
 def test_completed_run_records_what_it_wrote(cli, tmp_path):
     out = tmp_path / "run"
     out.mkdir()
@@ -189,8 +209,7 @@ def test_completed_run_records_what_it_wrote(cli, tmp_path):
     assert cli(*ORACLE, "--out", str(out)).exit_code == 0
     rec = json.loads((out / RECORD_NAME).read_text())
     assert rec["command"] == "run" and rec["complete"] is True
-    assert sorted(rec["entries"]) == sorted(p.name for p in out.iterdir() if p.name not in (RECORD_NAME,
-                                                                                            "notes.txt"))
+    assert sorted(rec["entries"]) == sorted(p.name for p in out.iterdir() if p.name not in (RECORD_NAME, "notes.txt"))
     assert (out / "notes.txt").read_text() == "mine"
 
 
@@ -198,8 +217,20 @@ def test_eval_refuses_a_users_results_md(cli, tmp_path):
     out = tmp_path / "eval"
     out.mkdir()
     (out / "results.md").write_text("# my own notes\n")
-    res = cli("eval", "--condition", "oracle", "--episodes", "1", "--controller", "servo", "--workers", "1",
-              "--out", str(out), "--json")
+    res = cli(
+        "eval",
+        "--condition",
+        "oracle",
+        "--episodes",
+        "1",
+        "--controller",
+        "servo",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert res.exit_code == 2 and res.stdout == ""
     line = _one_line(res)
     assert "results.md" in line and "did not write" in line
@@ -229,7 +260,8 @@ def test_force_clears_the_earlier_runs_files(cli, tmp_path):
     report = json.loads(forced.stdout)
     written = {p.name for p in out.iterdir()} - {RECORD_NAME}
     assert written == {"report.json", "initial.png", "contact_sheet.png"} | {
-        f"step{i}_{s['verb']}.png" for i, s in enumerate(report["steps"], 1)}
+        f"step{i}_{s['verb']}.png" for i, s in enumerate(report["steps"], 1)
+    }
 
 
 def test_interrupted_run_is_replaced_without_force(cli, tmp_path):
@@ -243,8 +275,9 @@ def test_interrupted_run_is_replaced_without_force(cli, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_oracle(Goal("red", "blue"), seed=1, out=out, options=RunOptions(controller="servo"),
-                   hooks=RunHooks(on_step=stop))
+        run_oracle(
+            Goal("red", "blue"), seed=1, out=out, options=RunOptions(controller="servo"), hooks=RunHooks(on_step=stop)
+        )
     rec = json.loads((out / RECORD_NAME).read_text())
     assert rec["complete"] is False and "initial.png" in rec["entries"]
     assert (out / "step2_grasp.png").exists() and not (out / "report.json").exists()
@@ -257,10 +290,12 @@ def test_interrupted_run_is_replaced_without_force(cli, tmp_path):
     assert not (out / ".initial.png.dead.tmp").exists()
     names = {p.name for p in out.iterdir()} - {RECORD_NAME}
     assert names == {"report.json", "initial.png", "contact_sheet.png"} | {
-        f"step{i}_{s['verb']}.png" for i, s in enumerate(report["steps"], 1)}
+        f"step{i}_{s['verb']}.png" for i, s in enumerate(report["steps"], 1)
+    }
 
 
 # -- the files of a run, as docs/outputs.md lists them -----------------------------------
+
 
 def _documented_files() -> list[dict]:
     """The rows of docs/outputs.md's file table: name pattern (a regex), commands, when."""
@@ -274,8 +309,14 @@ def _documented_files() -> list[dict]:
             break
         name, by, when = (c.strip() for c in line.strip("|").split("|")[:3])
         pattern = _re.escape(name.strip("`")).replace("K", r"\d+").replace("VERB", "(align|grasp|lift|move|release)")
-        rows.append({"name": name.strip("`"), "re": _re.compile(pattern + "$"),
-                     "by": {b.strip() for b in by.split(",")}, "when": when})
+        rows.append(
+            {
+                "name": name.strip("`"),
+                "re": _re.compile(pattern + "$"),
+                "by": {b.strip() for b in by.split(",")},
+                "when": when,
+            }
+        )
     return rows
 
 

@@ -9,8 +9,17 @@ import pytest
 
 
 def test_a_slipped_grasp_is_noticed_and_replanned(cli, tmp_path):
-    res = cli("run", "put the red block on the blue block", "--seed", "21", "--fault", "slip", "--yes",
-              "--out", str(tmp_path / "r"))
+    res = cli(
+        "run",
+        "put the red block on the blue block",
+        "--seed",
+        "21",
+        "--fault",
+        "slip",
+        "--yes",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert res.exit_code == 0, res.stderr
     assert "attempt 1: step 'grasp red' failed" in res.stderr and "the gripper is open" in res.stderr
     assert ("re-planned" in res.stderr) or ("trying again" in res.stderr)
@@ -24,8 +33,19 @@ def test_a_slipped_grasp_is_noticed_and_replanned(cli, tmp_path):
 
 
 def test_without_replanning_the_run_stops_at_the_failed_step(cli, tmp_path):
-    res = cli("run", "put the red block on the blue block", "--seed", "21", "--fault", "slip", "--yes",
-              "--no-replan", "--json", "--out", str(tmp_path / "r"))
+    res = cli(
+        "run",
+        "put the red block on the blue block",
+        "--seed",
+        "21",
+        "--fault",
+        "slip",
+        "--yes",
+        "--no-replan",
+        "--json",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert res.exit_code == 1
     report = json.loads(res.stdout)  # --json: valid JSON, nothing else on stdout
     assert report["success"] is False and report["replan"] is False and len(report["attempts"]) == 1
@@ -33,17 +53,18 @@ def test_without_replanning_the_run_stops_at_the_failed_step(cli, tmp_path):
 
 
 def test_no_fault_is_applied_unless_asked_for(cli, tmp_path):
-    res = cli("run", "put the red block on the blue block", "--seed", "21", "--yes", "--json",
-              "--out", str(tmp_path / "r"))
+    res = cli(
+        "run", "put the red block on the blue block", "--seed", "21", "--yes", "--json", "--out", str(tmp_path / "r")
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["faults"] == [] and len(report["attempts"]) == 1
     assert all(c["ok"] for c in report["attempts"][0]["checks"])  # no false alarm on a clean run
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--fault", "dorp"], "unknown fault 'dorp'"),
-    (["--max-attempts", "0"], "attempts must be at least 1"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [(["--fault", "dorp"], "unknown fault 'dorp'"), (["--max-attempts", "0"], "attempts must be at least 1")],
+)
 def test_bad_recovery_options_are_one_line(cli, tmp_path, args, message):
     res = cli("run", "put red on blue", "--yes", "--out", str(tmp_path / "r"), *args)
     assert res.exit_code == 2 and message in res.stderr and "Traceback" not in res.stderr
@@ -57,8 +78,23 @@ def test_faults_need_an_instruction(cli, tmp_path):
 
 def test_eval_with_a_fault_and_recovery_scores_the_monitor(cli, tmp_path):
     out = tmp_path / "ev"
-    res = cli("eval", "--condition", "template", "--episodes", "2", "--workers", "1", "--controller", "servo",
-              "--fault", "slip", "--recovery", "--out", str(out), "--json")
+    res = cli(
+        "eval",
+        "--condition",
+        "template",
+        "--episodes",
+        "2",
+        "--workers",
+        "1",
+        "--controller",
+        "servo",
+        "--fault",
+        "slip",
+        "--recovery",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert res.exit_code == 0, res.stderr
     agg = json.loads(res.stdout)
     entry = next(iter(agg.values()))
@@ -71,16 +107,29 @@ def test_eval_with_a_fault_and_recovery_scores_the_monitor(cli, tmp_path):
     from dreamplan.evaluation.records import EvalRecord, StepRecord
 
     documented, step_keys = set(get_type_hints(EvalRecord)), set(get_type_hints(StepRecord))
-    assert all(set(r) <= documented and all(set(st) <= step_keys for st in r["steps"]) for r in recs), \
+    assert all(set(r) <= documented and all(set(st) <= step_keys for st in r["steps"]) for r in recs), (
         "an eval record field is missing from dreamplan.evaluation.records"
+    )
     assert "## Faults, recovery and the step monitor (faults: slip; recovery on)" in (out / "results.md").read_text()
-    again = cli("eval", "--condition", "template", "--episodes", "2", "--workers", "1", "--controller", "servo",
-                "--out", str(out))
+    again = cli(
+        "eval",
+        "--condition",
+        "template",
+        "--episodes",
+        "2",
+        "--workers",
+        "1",
+        "--controller",
+        "servo",
+        "--out",
+        str(out),
+    )
     assert again.exit_code == 2 and "resume it with the same settings" in again.stderr
 
 
-@pytest.mark.parametrize("args", [["--no-replan", "--max-attempts", "2"],
-                                  ["--goal", "red:blue", "--max-attempts", "2"]])
+@pytest.mark.parametrize(
+    "args", [["--no-replan", "--max-attempts", "2"], ["--goal", "red:blue", "--max-attempts", "2"]]
+)
 def test_recovery_options_that_would_be_ignored_are_refused(cli, tmp_path, args):
     lead = [] if "--goal" in args else ["put red on blue"]
     res = cli("run", *lead, "--yes", "--out", str(tmp_path / "r"), *args)
@@ -109,10 +158,12 @@ def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
     goal = Goal("red", "blue")
     steps = {s.subgoal: s.goal for s in expert_plan(goal, sim.block_poses())}
     plan = list(steps)
-    loop = ClosedLoop(lambda sg: steps[sg], sim.observe, CameraModel.from_sim(sim), lambda: plan,
-                      FaultInjector(["slip"], goal, 3))
-    run = execute_with_recovery(sim, goal, plan, BreaksOnTheWayBack(), loop=loop,
-                                options=RunOptions(step_timeout_s=None))
+    loop = ClosedLoop(
+        lambda sg: steps[sg], sim.observe, CameraModel.from_sim(sim), lambda: plan, FaultInjector(["slip"], goal, 3)
+    )
+    run = execute_with_recovery(
+        sim, goal, plan, BreaksOnTheWayBack(), loop=loop, options=RunOptions(step_timeout_s=None)
+    )
     assert len(run.attempts) == 1 and "could not move back to start" in run.stopped
     assert run.controller_error is not None and "joint limit driver crashed" in run.controller_error
 
@@ -120,14 +171,38 @@ def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
 def test_a_target_pushed_out_of_sight_is_looked_for_again_and_a_held_block_never_left_in_the_air(cli, tmp_path):
     # seed 14: green is pushed 5.7 cm after lift, hidden by the arm; the monitor kept where it had been, the
     # retry put yellow down on the empty table there, and with one attempt yellow stayed in the air, 21 cm up
-    res = cli("run", "put yellow on green", "--seed", "14", "--fault", "moved-target", "--max-attempts", "1",
-              "--yes", "--json", "--out", str(tmp_path / "one"))
+    res = cli(
+        "run",
+        "put yellow on green",
+        "--seed",
+        "14",
+        "--fault",
+        "moved-target",
+        "--max-attempts",
+        "1",
+        "--yes",
+        "--json",
+        "--out",
+        str(tmp_path / "one"),
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == 1 and "yellow was put back down where it started" in report["stopped"]
     start, end = report["blocks_initial"]["yellow"], report["blocks_final"]["yellow"]
     assert sum((a - b) ** 2 for a, b in zip(start, end)) ** 0.5 < 0.01  # on the table, where it was
-    res = cli("run", "put yellow on green", "--seed", "14", "--fault", "moved-target", "--max-attempts", "2",
-              "--yes", "--json", "--out", str(tmp_path / "two"))
+    res = cli(
+        "run",
+        "put yellow on green",
+        "--seed",
+        "14",
+        "--fault",
+        "moved-target",
+        "--max-attempts",
+        "2",
+        "--yes",
+        "--json",
+        "--out",
+        str(tmp_path / "two"),
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
 
@@ -135,8 +210,18 @@ def test_a_target_pushed_out_of_sight_is_looked_for_again_and_a_held_block_never
 def test_a_placement_off_by_more_than_the_limit_is_seen_with_the_hand_risen_and_done_again(cli, tmp_path):
     # seed 24, target pushed after lift: yellow was released 1.68 cm off blue's centre (limit 1.5), every step
     # passed the monitor (3 cm right after a release) and the run said FAILED with no reason
-    res = cli("run", "put yellow on blue", "--seed", "24", "--fault", "moved-target", "--yes", "--json",
-              "--out", str(tmp_path / "r"))
+    res = cli(
+        "run",
+        "put yellow on blue",
+        "--seed",
+        "24",
+        "--fault",
+        "moved-target",
+        "--yes",
+        "--json",
+        "--out",
+        str(tmp_path / "r"),
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
     first = report["attempts"][0]
@@ -146,22 +231,44 @@ def test_a_placement_off_by_more_than_the_limit_is_seen_with_the_hand_risen_and_
 
 
 def test_a_run_says_why_it_ended_early_and_which_fault_never_came(cli, tmp_path):
-    res = cli("run", "put red on blue", "--seed", "1", "--fault", "drop", "--yes", "--json",
-              "--out", str(tmp_path / "r"))
+    res = cli(
+        "run", "put red on blue", "--seed", "1", "--fault", "drop", "--yes", "--json", "--out", str(tmp_path / "r")
+    )
     report = json.loads(res.stdout)  # the dropped red landed on blue: nothing left to do
     assert res.exit_code == 0 and any("the camera then saw the task done" in n for n in report["notes"])
     scene = tmp_path / "st4.xml"
     assert cli("scene", "save", "--seed", "4", "--arrangement", "stacked", "-o", str(scene)).exit_code == 0
-    res = cli("run", "put blue on red", "--scene", str(scene), "--fault", "miss", "--yes", "--json",
-              "--out", str(tmp_path / "s"))  # blue stands on green: "miss" pushes a block on the table only
+    res = cli(
+        "run",
+        "put blue on red",
+        "--scene",
+        str(scene),
+        "--fault",
+        "miss",
+        "--yes",
+        "--json",
+        "--out",
+        str(tmp_path / "s"),
+    )  # blue stands on green: "miss" pushes a block on the table only
     report = json.loads(res.stdout)
     assert report["faults"] == [] and "fault 'miss' was asked for but never applied in this run" in report["notes"]
 
 
 def test_a_failed_run_whose_steps_all_went_through_says_what_is_off(cli, tmp_path):
     # seed 7, --no-replan: green released 1.8 cm off yellow; the table showed every step "yes", then FAILED
-    res = cli("run", "put green on yellow", "--seed", "7", "--fault", "moved-target", "--no-replan", "--yes",
-              "--json", "--out", str(tmp_path / "r"))
+    res = cli(
+        "run",
+        "put green on yellow",
+        "--seed",
+        "7",
+        "--fault",
+        "moved-target",
+        "--no-replan",
+        "--yes",
+        "--json",
+        "--out",
+        str(tmp_path / "r"),
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == 1 and report["stopped"] is None
     assert any(n.startswith("no step failed, but the placement ended") for n in report["notes"]), report["notes"]

@@ -8,7 +8,15 @@ import pytest
 
 from dreamplan.errors import DreamplanError
 from dreamplan.tasks import (
-    BLOCK_SIZE, COLOURS, MAX_HORIZON, Task, random_task, sequence_problems, supports, task_errors, task_plan,
+    BLOCK_SIZE,
+    COLOURS,
+    MAX_HORIZON,
+    Task,
+    random_task,
+    sequence_problems,
+    supports,
+    task_errors,
+    task_plan,
 )
 
 
@@ -31,8 +39,9 @@ def test_sequence_problems_name_the_block_in_the_way():
     assert why and "the red block stands on the blue block" in why[0] and "placement 2" in why[0]
     # from a stacked start: red stands on blue
     below = {"red": "blue", "blue": None, "green": None, "yellow": None}
-    assert "stands on the blue block, so it cannot be picked up" in sequence_problems(
-        Task.of(("blue", "green")), below)[0]
+    assert (
+        "stands on the blue block, so it cannot be picked up" in sequence_problems(Task.of(("blue", "green")), below)[0]
+    )
     assert "already stands on the blue block" in sequence_problems(Task.of(("green", "blue")), below)[0]
     assert sequence_problems(Task.of(("green", "red")), below) == []  # on top of the tower
     assert "already stands on" in sequence_problems(Task.of(("red", "blue")), below)[0]
@@ -60,8 +69,12 @@ def test_random_tasks_are_doable_and_move_each_block_once():
 
 def test_supports_and_task_errors_from_positions():
     h = BLOCK_SIZE / 2
-    pos = {"blue": np.array([0.4, 0.0, h]), "red": np.array([0.401, 0.002, h + BLOCK_SIZE]),
-           "green": np.array([0.5, 0.1, h]), "yellow": np.array([0.3, -0.1, h])}
+    pos = {
+        "blue": np.array([0.4, 0.0, h]),
+        "red": np.array([0.401, 0.002, h + BLOCK_SIZE]),
+        "green": np.array([0.5, 0.1, h]),
+        "yellow": np.array([0.3, -0.1, h]),
+    }
     assert supports(pos) == {"blue": None, "red": "blue", "green": None, "yellow": None}
     errs = task_errors(Task.of(("red", "blue"), ("yellow", "green")), pos)
     assert errs["red"][0] < 0.003 and errs["red"][1] < 1e-6
@@ -181,11 +194,14 @@ def test_planner_cuts_the_plan_where_the_model_ends_it(tiny_model):
                     lg[:, end_at, 1, none] = 1e3  # ... but this one
                 out = [lg, *out[1:]]
             return out
+
         return fake
 
-    for end_at, graphs, n in ((5, ["encoder", "plan", "images"], 5),
-                              (10, ["encoder", "plan", "plan_long", "images"], 10),
-                              (None, ["encoder", "plan", "plan_long", "images"], 15)):
+    for end_at, graphs, n in (
+        (5, ["encoder", "plan", "images"], 5),
+        (10, ["encoder", "plan", "plan_long", "images"], 10),
+        (None, ["encoder", "plan", "plan_long", "images"], 15),
+    ):
         calls.clear()
         planner._run = forced(end_at)
         plan = planner.imagine(obs, "put red on blue")

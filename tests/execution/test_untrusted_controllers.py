@@ -136,8 +136,9 @@ def plugins(monkeypatch):
 
 def _run(cli, tmp_path, controller, *extra):
     out = tmp_path / "r"
-    res = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", controller, "--out", str(out),
-              "--json", *extra)
+    res = cli(
+        "run", "--goal", "red:blue", "--seed", "1", "--controller", controller, "--out", str(out), "--json", *extra
+    )
     report = json.loads(res.stdout)  # stdout stays valid JSON whatever the plugin did
     assert json.loads((out / "report.json").read_text()) == report
     assert "Traceback" not in res.stderr
@@ -182,8 +183,13 @@ def test_a_sleeping_plugin_that_swallows_exceptions_still_times_out(plugins):
     sim = load_scene(seed=2)
     goal = Goal("yellow", "green")
     steps = expert_plan(goal, sim.block_poses())
-    ep = execute_plan(sim, goal, [(s.subgoal, s.goal) for s in steps], registry.create("sleeper"),
-                      options=RunOptions(step_timeout_s=1.0))
+    ep = execute_plan(
+        sim,
+        goal,
+        [(s.subgoal, s.goal) for s in steps],
+        registry.create("sleeper"),
+        options=RunOptions(step_timeout_s=1.0),
+    )
     assert [s.failure for s in ep.steps] == [FailureKind.NONE, FailureKind.STEP_TIMEOUT]
     assert [i for i, _ in ep.skipped] == [2, 3, 4] and not ep.success
     # the scene is still usable afterwards: dreamplan's own work after the timeout ran
@@ -204,8 +210,7 @@ def test_a_failed_grasp_stops_the_plan_and_the_table_shows_skipped_steps(plugins
     res, report = _run(cli, tmp_path, "ik-fails")
     assert res.exit_code == 1
     _stopped_at_grasp(report, "unreachable")
-    table = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "ik-fails", "--out",
-                str(tmp_path / "t"))
+    table = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "ik-fails", "--out", str(tmp_path / "t"))
     assert table.exit_code == 1
     rows = [line for line in table.stdout.splitlines() if "skipped" in line]
     from dreamplan.tasks import caption
@@ -237,15 +242,15 @@ def test_eval_classifies_a_plugin_failure_by_its_kind_not_its_words(plugins):
 
 
 def test_controller_options_reach_the_constructor_in_run_and_eval_workers(plugins, cli, tmp_path):
-    res, report = _run(cli, tmp_path, "tagged", "--controller-option", "tag=hello",
-                       "--controller-option", "speed=0.4")
+    res, report = _run(cli, tmp_path, "tagged", "--controller-option", "tag=hello", "--controller-option", "speed=0.4")
     assert res.exit_code == 0, res.stderr
     assert report["controller_options"] == {"tag": "hello", "speed": 0.4}
     assert {s["note"] for s in report["steps"]} == {"tag=hello speed=0.4"}
     assert "tagged plugin talking on stdout" in res.stderr  # moved off stdout, which holds the JSON
     # what an eval worker process receives and runs
-    cfg = runner.EvalConfig(models=("unused",), conditions=("oracle",), controller="tagged",
-                            controller_options={"tag": "w"})
+    cfg = runner.EvalConfig(
+        models=("unused",), conditions=("oracle",), controller="tagged", controller_options={"tag": "w"}
+    )
     rec = runner._job((("unused", "oracle", 2), cfg, None, False))
     assert {s["note"] for s in rec["steps"]} == {"tag=w speed=0.3"}
 
@@ -257,16 +262,27 @@ def test_rrt_connect_time_limit_is_reachable_from_the_command_line(cli):
     assert ctrl.time_limit_s == 0.5 and ctrl.goal_lift_m == 0.0
 
 
-@pytest.mark.parametrize("command", [("run", "--goal", "red:blue", "--seed", "1"),
-                                     ("eval", "--condition", "oracle", "--episodes", "1"),
-                                     ("collect", "--episodes", "1", "--out", "never-written")])
-@pytest.mark.parametrize("option, message", [
-    ("time_limit=5", "controller 'rrt-connect' has no option 'time_limit' (did you mean 'time_limit_s'?); "
-                     "valid options (defaults): time_limit_s=2.0"),
-    ("time_limit_s=fast", "option 'time_limit_s' must be of type float"),
-    ("time_limit_s=-1", "could not be constructed with time_limit_s=-1.0: time_limit_s must be > 0"),
-    ("time_limit_s", "is not KEY=VALUE"),
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("run", "--goal", "red:blue", "--seed", "1"),
+        ("eval", "--condition", "oracle", "--episodes", "1"),
+        ("collect", "--episodes", "1", "--out", "never-written"),
+    ],
+)
+@pytest.mark.parametrize(
+    "option, message",
+    [
+        (
+            "time_limit=5",
+            "controller 'rrt-connect' has no option 'time_limit' (did you mean 'time_limit_s'?); "
+            "valid options (defaults): time_limit_s=2.0",
+        ),
+        ("time_limit_s=fast", "option 'time_limit_s' must be of type float"),
+        ("time_limit_s=-1", "could not be constructed with time_limit_s=-1.0: time_limit_s must be > 0"),
+        ("time_limit_s", "is not KEY=VALUE"),
+    ],
+)
 def test_a_bad_controller_option_is_one_line_and_exit_2(cli, tmp_path, monkeypatch, command, option, message):
     monkeypatch.chdir(tmp_path)
     res = cli(*command, "--controller", "rrt-connect", "--controller-option", option)
@@ -278,15 +294,42 @@ def test_a_bad_controller_option_is_one_line_and_exit_2(cli, tmp_path, monkeypat
 
 @pytest.mark.parametrize("value", ["0", "-3", "nan"])
 def test_a_bad_step_timeout_is_refused(cli, tmp_path, value):
-    res = cli("run", "--goal", "red:blue", "--seed", "1", "--controller", "servo", "--step-timeout", value,
-              "--out", str(tmp_path / "r"))
+    res = cli(
+        "run",
+        "--goal",
+        "red:blue",
+        "--seed",
+        "1",
+        "--controller",
+        "servo",
+        "--step-timeout",
+        value,
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert res.exit_code == 2 and "--step-timeout must be a positive number of seconds" in res.stderr
 
 
 def test_collect_records_controller_settings_and_resumes_older_datasets(cli, tmp_path):
     out = tmp_path / "data"
-    args = ("collect", "--episodes", "1", "--out", str(out), "--workers", "1", "--seed", "3", "--noise", "0",
-            "--controller", "servo", "--controller-option", "speed=0.4", "--json")
+    args = (
+        "collect",
+        "--episodes",
+        "1",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--seed",
+        "3",
+        "--noise",
+        "0",
+        "--controller",
+        "servo",
+        "--controller-option",
+        "speed=0.4",
+        "--json",
+    )
     res = cli(*args)
     assert res.exit_code == 0, res.stderr
     man = json.loads((out / "manifest.json").read_text())
@@ -298,6 +341,20 @@ def test_collect_records_controller_settings_and_resumes_older_datasets(cli, tmp
     for key in ("controller_options", "step_timeout_s"):
         del man["config"][key]
     (out / "manifest.json").write_text(json.dumps(man))
-    again = cli("collect", "--episodes", "1", "--out", str(out), "--workers", "1", "--seed", "3", "--noise", "0",
-                "--controller", "servo", "--json")
+    again = cli(
+        "collect",
+        "--episodes",
+        "1",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--seed",
+        "3",
+        "--noise",
+        "0",
+        "--controller",
+        "servo",
+        "--json",
+    )
     assert again.exit_code == 0, again.stderr

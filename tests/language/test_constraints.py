@@ -8,19 +8,25 @@ from dreamplan.language.constraints import KEPT_REST, kept_still
 from dreamplan.language.understanding import understand
 
 
-@pytest.mark.parametrize("text, placements, kept", [
-    ("put green on red and leave yellow alone", [("green", "red")], ("yellow",)),
-    ("leave blue where it is and put green on red", [("green", "red")], ("blue",)),
-    ("put red on blue, leave green and yellow alone", [("red", "blue")], ("green", "yellow")),
-    ("put red on blue, green and yellow stay put", [("red", "blue")], ("green", "yellow")),
-    ("put yellow on blue but stay away from the red block", [("yellow", "blue")], ("red",)),
-    ("put red on blue without touching green", [("red", "blue")], ("green",)),
-    ("put red on blue while keeping green still", [("red", "blue")], ("green",)),
-    ("put red on blue, leave the rest alone", [("red", "blue")], (KEPT_REST,)),
-    ("just red on blue, nothing else", [("red", "blue")], (KEPT_REST,)),
-    ("put red on blue, then green on red, and leave yellow alone", [("red", "blue"), ("green", "red")],
-     ("yellow",)),
-])
+@pytest.mark.parametrize(
+    "text, placements, kept",
+    [
+        ("put green on red and leave yellow alone", [("green", "red")], ("yellow",)),
+        ("leave blue where it is and put green on red", [("green", "red")], ("blue",)),
+        ("put red on blue, leave green and yellow alone", [("red", "blue")], ("green", "yellow")),
+        ("put red on blue, green and yellow stay put", [("red", "blue")], ("green", "yellow")),
+        ("put yellow on blue but stay away from the red block", [("yellow", "blue")], ("red",)),
+        ("put red on blue without touching green", [("red", "blue")], ("green",)),
+        ("put red on blue while keeping green still", [("red", "blue")], ("green",)),
+        ("put red on blue, leave the rest alone", [("red", "blue")], (KEPT_REST,)),
+        ("just red on blue, nothing else", [("red", "blue")], (KEPT_REST,)),
+        (
+            "put red on blue, then green on red, and leave yellow alone",
+            [("red", "blue"), ("green", "red")],
+            ("yellow",),
+        ),
+    ],
+)
 def test_blocks_to_leave_alone_are_not_blocks_to_move(text, placements, kept):
     assert kept_still(text)[1] == kept
     p = understand(text)

@@ -2,12 +2,22 @@ import numpy as np
 import pytest
 
 from dreamplan.language.generator import (
-    HELD_OUT_RULES, TEMPLATES, WARM, SceneFacts, generate_commands, held_out_tokens, natural, templated, tokenize,
+    HELD_OUT_RULES,
+    TEMPLATES,
+    WARM,
+    SceneFacts,
+    generate_commands,
+    held_out_tokens,
+    natural,
+    templated,
+    tokenize,
 )
 from dreamplan.tasks import COLOURS, Goal
 
-FACTS = SceneFacts(image_x={"red": 0.1, "green": 0.4, "yellow": 0.6, "blue": 0.9},
-                   distance={"red": 0.50, "green": 0.30, "yellow": 0.45, "blue": 0.60})
+FACTS = SceneFacts(
+    image_x={"red": 0.1, "green": 0.4, "yellow": 0.6, "blue": 0.9},
+    distance={"red": 0.50, "green": 0.30, "yellow": 0.45, "blue": 0.60},
+)
 HELD_WORDS = held_out_tokens()
 
 
@@ -52,16 +62,32 @@ def test_held_out_phrasing_never_appears_unless_allowed():
 def test_natural_language_is_varied_and_records_its_rules():
     sents = _many(Goal("red", "blue"), allow_held_out=False, n=600)
     rules = {r for s in sents for r in s.rules}
-    for needed in ("stepwise", "order_place_first", "polite_prefix", "underspecified_no_verb", "noise_typo",
-                   "noise_no_punctuation", "ref_leftmost", "ref_farthest", "ref_temperature_side"):
+    for needed in (
+        "stepwise",
+        "order_place_first",
+        "polite_prefix",
+        "underspecified_no_verb",
+        "noise_typo",
+        "noise_no_punctuation",
+        "ref_leftmost",
+        "ref_farthest",
+        "ref_temperature_side",
+    ):
         assert needed in rules, needed
     assert len({s.text for s in sents}) > 500
 
 
 def test_property_references_pick_out_the_right_block():
     """Red is leftmost, blue rightmost and farthest, green nearest (FACTS)."""
-    expected = {"leftmost": "red", "far left": "red", "rightmost": "blue", "far right": "blue",
-                "nearest": "green", "closest": "green", "farthest": "blue"}
+    expected = {
+        "leftmost": "red",
+        "far left": "red",
+        "rightmost": "blue",
+        "far right": "blue",
+        "nearest": "green",
+        "closest": "green",
+        "farthest": "blue",
+    }
     for goal in (Goal("red", "blue"), Goal("green", "blue"), Goal("blue", "red")):
         for s in _many(goal, allow_held_out=False):
             t = s.text.lower()
@@ -84,9 +110,12 @@ def test_sentences_stay_decidable():
                 assert (goal.pick in WARM) == (goal.place in WARM)
 
 
-@pytest.mark.parametrize("text, tokens", [
-    ("Put RED on blue!", ["put", "red", "on", "blue"]),
-    ("i'd like you to, please:  stack", ["i'd", "like", "you", "to", "please", "stack"]),
-])
+@pytest.mark.parametrize(
+    "text, tokens",
+    [
+        ("Put RED on blue!", ["put", "red", "on", "blue"]),
+        ("i'd like you to, please:  stack", ["i'd", "like", "you", "to", "please", "stack"]),
+    ],
+)
 def test_tokenize(text, tokens):
     assert tokenize(text) == tokens

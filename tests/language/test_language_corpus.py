@@ -38,10 +38,22 @@ def test_each_corpus_sentence_gets_its_verdict(obs, line):
 
 def test_the_corpus_is_broad_and_well_formed():
     kinds = {ln.kind for ln in LINES if ln.source == "people.tsv"}
-    for k in ("arrows", "end states", "abbreviations, typos, glued words", "everyday colour words",
-              "questions whether a placement would be wise", "requests taken back in the next sentence",
-              "cyclic stacks", "negations", "hypotheticals", "reports of the past", "chit-chat", "conditions",
-              "fallbacks", "kept blocks"):
+    for k in (
+        "arrows",
+        "end states",
+        "abbreviations, typos, glued words",
+        "everyday colour words",
+        "questions whether a placement would be wise",
+        "requests taken back in the next sentence",
+        "cyclic stacks",
+        "negations",
+        "hypotheticals",
+        "reports of the past",
+        "chit-chat",
+        "conditions",
+        "fallbacks",
+        "kept blocks",
+    ):
         assert k in kinds, k
     said = [ln.sentence for ln in LINES]
     assert len(said) == len(set(said)), "a sentence is in the corpus twice"

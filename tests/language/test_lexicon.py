@@ -18,10 +18,25 @@ from dreamplan.language.lexicon import colour_name_rgb, lexicon
 from dreamplan.tasks import COLOURS
 
 PKG = Path(dreamplan.__file__).parent
-FRONT_END = ["language/lexicon.py", "language/tokens.py", "language/grammar.py", "language/meaning.py",
-             "language/words.py", "language/vocab.py", "planner/verdict.py"]
-STILL_LISTING = {"understanding.py", "guards.py", "repairs.py", "constraints.py", "chains.py", "patterns.py",
-                 "generator.py", "verdict_families.py"}
+FRONT_END = [
+    "language/lexicon.py",
+    "language/tokens.py",
+    "language/grammar.py",
+    "language/meaning.py",
+    "language/words.py",
+    "language/vocab.py",
+    "planner/verdict.py",
+]
+STILL_LISTING = {
+    "understanding.py",
+    "guards.py",
+    "repairs.py",
+    "constraints.py",
+    "chains.py",
+    "patterns.py",
+    "generator.py",
+    "verdict_families.py",
+}
 
 
 def _words() -> set[str]:
@@ -43,8 +58,13 @@ def _word_lists(path: Path) -> list[str]:
             items = [e.value for e in node.elts if isinstance(e, ast.Constant) and isinstance(e.value, str)]
             if items and all(i in classes for i in items):
                 continue  # the lexicon's class names ("put", "pick"), not words
-        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "split" \
-                and isinstance(node.func.value, ast.Constant) and isinstance(node.func.value.value, str):
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "split"
+            and isinstance(node.func.value, ast.Constant)
+            and isinstance(node.func.value.value, str)
+        ):
             items = node.func.value.value.split()
         elif isinstance(node, ast.Constant) and isinstance(node.value, str) and "|" in node.value:
             items = [w for alt in re.findall(r"[a-z]+(?:\|[a-z]+)+", node.value) for w in alt.split("|")]
@@ -62,8 +82,13 @@ def test_the_front_end_lists_no_colour_noun_or_verb():
 def test_only_the_named_modules_still_list_words():
     listing = {p.name for p in (PKG / "language").glob("*.py") if _word_lists(p)}
     assert listing <= STILL_LISTING, listing - STILL_LISTING
-    other = [f for p in PKG.rglob("*.py") if "language" not in p.parts and p.name != "tasks.py"
-             for f in _word_lists(p) if any(c in f for c in COLOURS)]
+    other = [
+        f
+        for p in PKG.rglob("*.py")
+        if "language" not in p.parts and p.name != "tasks.py"
+        for f in _word_lists(p)
+        if any(c in f for c in COLOURS)
+    ]
     assert not other, other  # no colour list anywhere else in the package (tasks.COLOURS is their home)
 
 

@@ -19,12 +19,21 @@ def _placements(text: str) -> tuple[tuple[str, str], ...]:
     return tuple((a.colour_words[0], b.colour_words[0] if b.colour_words else "(previous)") for a, b in m.placements)
 
 
-@pytest.mark.parametrize("said, read_as", [
-    ("ylw", "yellow"), ("grn", "green"), ("blu", "blue"), ("rd", "red"),  # a colour's letters kept, in order
-    ("yelllow", "yellow"), ("greeen", "green"),  # letters tripled / doubled
-    ("placeblue", "place blue"), ("onthe", "on the"),  # two known words glued
-    ("blcok", "block"), ("rde", "red"),  # one edit (a swap)
-])
+@pytest.mark.parametrize(
+    "said, read_as",
+    [
+        ("ylw", "yellow"),
+        ("grn", "green"),
+        ("blu", "blue"),
+        ("rd", "red"),  # a colour's letters kept, in order
+        ("yelllow", "yellow"),
+        ("greeen", "green"),  # letters tripled / doubled
+        ("placeblue", "place blue"),
+        ("onthe", "on the"),  # two known words glued
+        ("blcok", "block"),
+        ("rde", "red"),  # one edit (a swap)
+    ],
+)
 def test_typos_are_corrected_towards_the_lexicon_and_reported(said, read_as):
     toks = tokenize(f"put {said} now")
     assert toks.corrections == {said: read_as}
@@ -36,22 +45,28 @@ def test_a_common_english_word_is_never_read_as_another(word):
     assert word not in toks.corrections and word in toks.unknown
 
 
-@pytest.mark.parametrize("text, placements", [
-    ("green -> red", ((G, R),)),
-    ("red => blue, then green -> red", ((R, B), (G, R))),
-    ("yellow gets green on top", ((G, Y),)),
-    ("I want blue under red", ((R, B),)),
-    ("green with yellow on top", ((Y, G),)),
-    ("a tower of red on green on blue", ((G, B), (R, G))),  # said from the top, built from the bottom
-    ("make a stack: blue, then red, then green on top", ((R, B), (G, R))),
-    ("bottom to top: red, yellow, green", ((Y, R), (G, Y))),
-    ("top to bottom: red, yellow, green", ((Y, G), (R, Y))),
-    ("build a tower with blue at the foot, yellow in the middle, and red at the top", ((Y, B), (R, Y))),
-    ("take the red block in your hand and lift it off the table and move it to the blue block and lower it and "
-     "open your hand", ((R, B),)),
-    ("make a tower with the red block on top of the blue block", ((R, B),)),
-    ("put the sky block on the lemon one", (("sky", "lemon"),)),  # grounded in the image by the verdict
-])
+@pytest.mark.parametrize(
+    "text, placements",
+    [
+        ("green -> red", ((G, R),)),
+        ("red => blue, then green -> red", ((R, B), (G, R))),
+        ("yellow gets green on top", ((G, Y),)),
+        ("I want blue under red", ((R, B),)),
+        ("green with yellow on top", ((Y, G),)),
+        ("a tower of red on green on blue", ((G, B), (R, G))),  # said from the top, built from the bottom
+        ("make a stack: blue, then red, then green on top", ((R, B), (G, R))),
+        ("bottom to top: red, yellow, green", ((Y, R), (G, Y))),
+        ("top to bottom: red, yellow, green", ((Y, G), (R, Y))),
+        ("build a tower with blue at the foot, yellow in the middle, and red at the top", ((Y, B), (R, Y))),
+        (
+            "take the red block in your hand and lift it off the table and move it to the blue block and lower it and "
+            "open your hand",
+            ((R, B),),
+        ),
+        ("make a tower with the red block on top of the blue block", ((R, B),)),
+        ("put the sky block on the lemon one", (("sky", "lemon"),)),  # grounded in the image by the verdict
+    ],
+)
 def test_ways_of_saying_placements_are_read_into_them_in_order(text, placements):
     assert _placements(text) == placements
     assert read(text).reader == "grammar"
@@ -62,35 +77,46 @@ def test_a_placement_after_another_can_name_it_by_it_or_on_top():
     assert m.placements[1][1].previous and m.placements[1][0].colour_words == (G,)
 
 
-@pytest.mark.parametrize("text, refusal, quoted", [
-    ("would it be wise to put red on blue?", Refusal.QUESTION, "would it be"),
-    ("is red on blue safe?", Refusal.QUESTION, "is red"),  # a question: "be" before a block
-    ("should red go on blue?", Refusal.QUESTION, "should red"),
-    ("The red block is on the blue block", Refusal.STATEMENT, "The red block is"),  # "be" after a block: as typed
-    ("red sits on blue", Refusal.STATEMENT, "sits"),
-    ("I think red on blue", Refusal.OPINION, "I think"),
-    ("red on blue when green is on yellow", Refusal.CONDITION, "when"),
-    ("thanks for putting red on blue", Refusal.REPORT, "thanks for"),
-    ("imagine putting red on blue", Refusal.HYPOTHETICAL, "imagine"),
-    ("I already put red on blue", Refusal.REPORT, "already"),
-    ("put red on blue, otherwise on yellow", Refusal.FALLBACK, "otherwise"),
-    ("put red on blue, or if you can't, on green", Refusal.FALLBACK, "if you can't"),
-])
+@pytest.mark.parametrize(
+    "text, refusal, quoted",
+    [
+        ("would it be wise to put red on blue?", Refusal.QUESTION, "would it be"),
+        ("is red on blue safe?", Refusal.QUESTION, "is red"),  # a question: "be" before a block
+        ("should red go on blue?", Refusal.QUESTION, "should red"),
+        ("The red block is on the blue block", Refusal.STATEMENT, "The red block is"),  # "be" after a block: as typed
+        ("red sits on blue", Refusal.STATEMENT, "sits"),
+        ("I think red on blue", Refusal.OPINION, "I think"),
+        ("red on blue when green is on yellow", Refusal.CONDITION, "when"),
+        ("thanks for putting red on blue", Refusal.REPORT, "thanks for"),
+        ("imagine putting red on blue", Refusal.HYPOTHETICAL, "imagine"),
+        ("I already put red on blue", Refusal.REPORT, "already"),
+        ("put red on blue, otherwise on yellow", Refusal.FALLBACK, "otherwise"),
+        ("put red on blue, or if you can't, on green", Refusal.FALLBACK, "if you can't"),
+    ],
+)
 def test_what_is_not_a_request_is_refused_quoting_the_words_that_say_so(text, refusal, quoted):
     m = read(text)
     assert m.refusal is refusal and m.act is not SpeechAct.REQUEST
     assert f"'{quoted}'" in m.reason and "nothing will move" in m.reason
 
 
-@pytest.mark.parametrize("text, colour", [("red on blue on green on red", R), ("red -> blue -> red", R),
-                                          ("I want blue under red under blue", B)])
+@pytest.mark.parametrize(
+    "text, colour",
+    [("red on blue on green on red", R), ("red -> blue -> red", R), ("I want blue under red under blue", B)],
+)
 def test_a_tower_that_names_a_block_twice_is_impossible_and_says_which(text, colour):
     m = read(text)
     assert m.refusal is Refusal.CYCLE and m.kind == "impossible" and f"the {colour} block" in m.reason
 
 
-@pytest.mark.parametrize("text", ["put red on blue but don't touch blue", "put red on blue and leave red alone",
-                                  "put red on blue without moving red"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "put red on blue but don't touch blue",
+        "put red on blue and leave red alone",
+        "put red on blue without moving red",
+    ],
+)
 def test_a_block_to_keep_that_a_placement_uses_is_refused(text):
     assert read(text).refusal is Refusal.KEPT_MOVED
 
@@ -115,7 +141,7 @@ def test_refusal_messages_quote_the_sentence_as_typed():
 def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicons_values():
     m = read("put the warm one on the far left on the block farthest from you")
     assert m.reader == "grammar"
-    (pick, place), = m.placements
+    ((pick, place),) = m.placements
     assert pick.properties == ("warm", "side_left") and not pick.colour_words and not pick.unspecified
     assert place.properties == ("farthest",) and not place.explicit
     # "on the left of" is a place beside a block, not a block's name: not read by the grammar
@@ -148,10 +174,12 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     assert said("don't put red on blue, put green on yellow") == [("green", "yellow")]
     assert said("put yellow on blue, not on green") == [("yellow", "blue")]
     assert said("put red, not green, on blue") == [("red", "blue")]
-    for unread in ("2. red on blue 1. green on yellow",  # a numbered list out of order
-                   "after putting red on blue, put green on it",  # 'it' depends on the order said
-                   "put red on blue, after that, oops, green on red",  # a repair after 'then' is not one
-                   "don't put red on blue green on yellow"):  # neither, or only the first?
+    for unread in (
+        "2. red on blue 1. green on yellow",  # a numbered list out of order
+        "after putting red on blue, put green on it",  # 'it' depends on the order said
+        "put red on blue, after that, oops, green on red",  # a repair after 'then' is not one
+        "don't put red on blue green on yellow",
+    ):  # neither, or only the first?
         assert read(unread).reader == "rules", unread
 
 

@@ -13,8 +13,18 @@ def _first(seed, look=None):
     return sim, sim.observe(), CameraModel.from_sim(sim)
 
 
-@pytest.mark.parametrize("seed, look", [(1, None), (11, "random"), (21, "random"), (31, "held-out:camera"),
-                                        (41, "held-out:table"), (51, "held-out:light"), (61, "held-out:block")])
+@pytest.mark.parametrize(
+    "seed, look",
+    [
+        (1, None),
+        (11, "random"),
+        (21, "random"),
+        (31, "held-out:camera"),
+        (41, "held-out:table"),
+        (51, "held-out:light"),
+        (61, "held-out:block"),
+    ],
+)
 def test_training_like_scenes_are_familiar(seed, look):
     _, obs, cam = _first(seed, look)
     assert scene_problems(obs, cam) == []
@@ -25,9 +35,11 @@ def test_a_camera_outside_the_envelope_is_named():
 
     from dreamplan.sim.look import Look
 
-    for change, words in [(dict(fovy_deg=37.0), "field of view is 37.0 degrees"),
-                          (dict(camera_offset=(0.0, 0.07, 0.0)), "7.0 cm from its usual place along y"),
-                          (dict(camera_angles=(0.0, 7.0, 0.0)), "turned 7.0 degrees in pitch")]:
+    for change, words in [
+        (dict(fovy_deg=37.0), "field of view is 37.0 degrees"),
+        (dict(camera_offset=(0.0, 0.07, 0.0)), "7.0 cm from its usual place along y"),
+        (dict(camera_angles=(0.0, 7.0, 0.0)), "turned 7.0 degrees in pitch"),
+    ]:
         _, obs, cam = _first(71, replace(Look.default(), **change))
         assert any(words in p for p in scene_problems(obs, cam)), (change, scene_problems(obs, cam))
 
@@ -49,9 +61,9 @@ def test_a_camera_pointing_elsewhere_with_a_stale_calibration_is_named():
 def test_missing_stacked_and_misplaced_blocks_and_a_closed_gripper_are_named():
     sim, _, cam = _first(91)
     red, blue, green = (sim.block_qpos_adr[c] for c in ("red", "blue", "green"))
-    sim.data.qpos[red:red + 3] = [1.6, 1.6, -0.73]  # on the floor behind the camera
-    x, y, _ = sim.data.qpos[blue:blue + 3]
-    sim.data.qpos[green:green + 3] = [x, y, 0.0525]  # green on blue
+    sim.data.qpos[red : red + 3] = [1.6, 1.6, -0.73]  # on the floor behind the camera
+    x, y, _ = sim.data.qpos[blue : blue + 3]
+    sim.data.qpos[green : green + 3] = [x, y, 0.0525]  # green on blue
     sim.data.qpos[sim.finger_qpos_adr] = 0.0
     sim._mj.mj_forward(sim.model, sim.data)
     problems = scene_problems(sim.observe(), cam)
@@ -84,7 +96,7 @@ def test_two_things_of_one_colour_and_blocks_touching_are_named():
     assert any("2 separate red things" in p for p in problems), problems
     sim = load_scene(seed=21)
     red, green = sim.block_qpos_adr["red"], sim.block_qpos_adr["green"]
-    sim.data.qpos[green:green + 2] = [sim.data.qpos[red], sim.data.qpos[red + 1] + 0.037]
+    sim.data.qpos[green : green + 2] = [sim.data.qpos[red], sim.data.qpos[red + 1] + 0.037]
     sim._mj.mj_forward(sim.model, sim.data)
     problems = scene_problems(sim.observe(), cam)
     assert any(p.startswith("the red and green blocks are 3.") and "apart" in p for p in problems), problems
@@ -103,7 +115,7 @@ def test_a_thing_of_a_blocks_colour_touching_it_or_on_it_is_named():
     red = sim.block_qpos_adr["red"]
     green = sim.block_qpos_adr["green"]
     sim.model.geom_rgba[sim.block_geom["green"]] = sim.model.geom_rgba[sim.block_geom["red"]]
-    sim.data.qpos[green:green + 3] = [sim.data.qpos[red], sim.data.qpos[red + 1], sim.data.qpos[red + 2] + 0.035]
+    sim.data.qpos[green : green + 3] = [sim.data.qpos[red], sim.data.qpos[red + 1], sim.data.qpos[red + 2] + 0.035]
     sim._mj.mj_forward(sim.model, sim.data)  # a second red cube standing on the red block
     problems = scene_problems(sim.observe(), CameraModel.from_sim(sim), max_level=2)
     assert any("red thing the camera sees is larger than one block" in p for p in problems), problems

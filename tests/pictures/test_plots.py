@@ -22,7 +22,7 @@ def test_axis_widens_to_hold_values():
 
 def _marker_y(img: np.ndarray, x: int) -> float:
     """Centre row of the first series' marker drawn at column x."""
-    col = (img[:, x - 1:x + 2] == BLUE).all(-1).any(1)
+    col = (img[:, x - 1 : x + 2] == BLUE).all(-1).any(1)
     return float(np.median(np.nonzero(col)[0]))
 
 

@@ -28,8 +28,19 @@ def _decode(path: Path) -> tuple[str, list[np.ndarray], list[int]]:
 
 
 def test_run_video_films_the_executed_episode_in_simulated_time(cli, tmp_path):
-    r = cli("run", "put red on blue", "--seed", "1", "--controller", "servo", "--yes", "--video",
-            "--out", str(tmp_path / "run"), "--json")
+    r = cli(
+        "run",
+        "put red on blue",
+        "--seed",
+        "1",
+        "--controller",
+        "servo",
+        "--yes",
+        "--video",
+        "--out",
+        str(tmp_path / "run"),
+        "--json",
+    )
     assert r.exit_code == 0, r.output
     report = json.loads(r.stdout)
     video = Path(report["images"]["video"])
@@ -46,13 +57,23 @@ def test_run_video_films_the_executed_episode_in_simulated_time(cli, tmp_path):
 
 
 def test_oracle_run_video_and_no_video_unless_asked(cli, tmp_path):
-    r = cli("run", "--goal", "red:blue", "--seed", "2", "--controller", "servo", "--out", str(tmp_path / "a"),
-            "--json", "--video")
+    r = cli(
+        "run",
+        "--goal",
+        "red:blue",
+        "--seed",
+        "2",
+        "--controller",
+        "servo",
+        "--out",
+        str(tmp_path / "a"),
+        "--json",
+        "--video",
+    )
     assert r.exit_code == 0, r.output
     fmt, frames, _ = _decode(tmp_path / "a" / "episode.gif")
     assert fmt == "GIF" and len(frames) > 5
-    r = cli("run", "--goal", "red:blue", "--seed", "2", "--controller", "servo", "--out", str(tmp_path / "b"),
-            "--json")
+    r = cli("run", "--goal", "red:blue", "--seed", "2", "--controller", "servo", "--out", str(tmp_path / "b"), "--json")
     assert r.exit_code == 0, r.output
     assert "video" not in json.loads(r.stdout)["images"]
     assert not [p for p in (tmp_path / "b").iterdir() if p.suffix in (".gif", ".webp")]
@@ -62,8 +83,7 @@ def test_oracle_run_video_and_no_video_unless_asked(cli, tmp_path):
 
 
 def test_imagine_video_shows_the_current_view_then_each_imagined_step(cli, tmp_path):
-    r = cli("imagine", "put the red block on the blue one", "--seed", "3", "--video", "--out", str(tmp_path),
-            "--json")
+    r = cli("imagine", "put the red block on the blue one", "--seed", "3", "--video", "--out", str(tmp_path), "--json")
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
     fmt, frames, durations = _decode(Path(doc["images"]["video"]))
@@ -88,8 +108,23 @@ def test_save_video_writes_gif_and_webp_atomically_and_refuses_other_names(tmp_p
 
 def test_eval_videos_film_each_failed_episode_and_link_it_from_results(tiny_model, tmp_path, cli):
     pytest.importorskip("torch")
-    r = cli("eval", "--model", str(tiny_model), "--condition", "gt-action", "--episodes", "1",
-            "--controller", "servo", "--workers", "1", "--out", str(tmp_path / "ev"), "--videos", "--json")
+    r = cli(
+        "eval",
+        "--model",
+        str(tiny_model),
+        "--condition",
+        "gt-action",
+        "--episodes",
+        "1",
+        "--controller",
+        "servo",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "ev"),
+        "--videos",
+        "--json",
+    )
     assert r.exit_code == 0, r.output
     rec = json.loads((tmp_path / "ev" / "episodes.jsonl").read_text().splitlines()[0])
     assert not rec["success"], "the tiny model was expected to fail this episode"
@@ -100,8 +135,22 @@ def test_eval_videos_film_each_failed_episode_and_link_it_from_results(tiny_mode
     md = (tmp_path / "ev" / "results.md").read_text()
     assert "## Failure videos" in md and f"(failures/{video.name})" in md
     # without --videos: the strip, no video
-    r = cli("eval", "--model", str(tiny_model), "--condition", "gt-action", "--episodes", "1",
-            "--controller", "servo", "--workers", "1", "--out", str(tmp_path / "plain"), "--json")
+    r = cli(
+        "eval",
+        "--model",
+        str(tiny_model),
+        "--condition",
+        "gt-action",
+        "--episodes",
+        "1",
+        "--controller",
+        "servo",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "plain"),
+        "--json",
+    )
     assert r.exit_code == 0, r.output
     rec = json.loads((tmp_path / "plain" / "episodes.jsonl").read_text().splitlines()[0])
     assert "video" not in rec and Path(rec["gallery"]).is_file()
@@ -124,8 +173,13 @@ def test_film_captions_follow_the_executed_steps_and_mark_failures(tmp_path):
     film = EpisodeFilm(sim, [s.subgoal for s in steps])
     assert sim.observers == [film._observe]
     # a plan that stops after its second step, which fails
-    ep = execute_plan(sim, goal, [(steps[0].subgoal, steps[0].goal), (steps[1].subgoal, out_of_reach)],
-                      create("servo"), on_step=film.step_done)
+    ep = execute_plan(
+        sim,
+        goal,
+        [(steps[0].subgoal, steps[0].goal), (steps[1].subgoal, out_of_reach)],
+        create("servo"),
+        on_step=film.step_done,
+    )
     caps = film.captions(ep)
     assert len(caps) == len(film.frames) and caps[0].startswith("start")
     whats = [c.split("\n")[0] for c in caps]

@@ -8,8 +8,12 @@ import pytest
 from dreamplan.planner.anchoring import REST_XY_M, STILL_M, anchor_blocks, uncovered
 from dreamplan.tasks import BLOCK_SIZE, Subgoal, task_plan, Task
 
-SEEN = {"red": (0.40, -0.10, 0.0175), "green": (0.50, 0.00, 0.0175),
-        "yellow": (0.35, 0.12, 0.0175), "blue": (0.45, 0.15, 0.0175)}
+SEEN = {
+    "red": (0.40, -0.10, 0.0175),
+    "green": (0.50, 0.00, 0.0175),
+    "yellow": (0.35, 0.12, 0.0175),
+    "blue": (0.45, 0.15, 0.0175),
+}
 
 
 def _plan(*pairs: tuple[str, str]) -> list[Subgoal]:
@@ -87,7 +91,8 @@ def test_a_released_block_imagined_beside_its_support_on_the_table_keeps_its_dec
     assert anchor_blocks(plan, decodes, SEEN)[-1]["red"] == pytest.approx(tuple(beside))
     decodes[-1]["red"] = tuple(beside + [0, 0, BLOCK_SIZE])  # the same xy one block up: it rests on blue
     assert anchor_blocks(plan, decodes, SEEN)[-1]["red"] == pytest.approx(
-        (SEEN["blue"][0], SEEN["blue"][1], SEEN["blue"][2] + BLOCK_SIZE))
+        (SEEN["blue"][0], SEEN["blue"][1], SEEN["blue"][2] + BLOCK_SIZE)
+    )
 
 
 def test_a_block_seen_under_another_is_not_anchored():

@@ -91,11 +91,14 @@ def test_a_symlinked_cache_file_is_not_followed(warm, tmp_path, observation, ref
     assert elsewhere.read_bytes() and not elsewhere.is_symlink()
 
 
-@pytest.mark.parametrize("damage", [
-    lambda e: e.update(key="0" * 64),  # an entry made for another model, runtime or CPU
-    lambda e: e["graphs"].pop("decoder"),  # an entry that does not list the model's graphs
-    lambda e: e["graphs"]["plan"].update(sha256="not a digest"),
-])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda e: e.update(key="0" * 64),  # an entry made for another model, runtime or CPU
+        lambda e: e["graphs"].pop("decoder"),  # an entry that does not list the model's graphs
+        lambda e: e["graphs"]["plan"].update(sha256="not a digest"),
+    ],
+)
 def test_an_entry_that_does_not_fit_is_ignored(warm, tmp_path, observation, reference, damage):
     root = tmp_path / "cache"
     shutil.copytree(warm, root)

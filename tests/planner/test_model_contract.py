@@ -36,13 +36,16 @@ def _swap(root: Path, graph: str, with_graph: str) -> None:
     write_manifest(root, man)
 
 
-@pytest.mark.parametrize("graph, with_graph, named", [
-    ("encoder", "actor", "graph 'encoder' has inputs z, g, camera; the runtime feeds obs0"),
-    ("actor", "decoder", "graph 'actor' has inputs z; the runtime feeds z"),
-    ("decoder", "actor", "graph 'decoder' has inputs z, g, camera"),
-    ("images", "decoder", "graph 'images' has inputs z"),
-    ("plan", "encoder", "graph 'plan' has inputs obs0, obst, joints"),
-])
+@pytest.mark.parametrize(
+    "graph, with_graph, named",
+    [
+        ("encoder", "actor", "graph 'encoder' has inputs z, g, camera; the runtime feeds obs0"),
+        ("actor", "decoder", "graph 'actor' has inputs z; the runtime feeds z"),
+        ("decoder", "actor", "graph 'decoder' has inputs z, g, camera"),
+        ("images", "decoder", "graph 'images' has inputs z"),
+        ("plan", "encoder", "graph 'plan' has inputs obs0, obst, joints"),
+    ],
+)
 def test_a_swapped_and_resealed_graph_is_refused_at_load(model, graph, with_graph, named):
     _swap(model, graph, with_graph)
     with pytest.raises(ModelError) as info:
@@ -67,28 +70,41 @@ def _arg(name, dtype, shape):
 
 
 def _session(inputs, outputs):
-    return SimpleNamespace(get_inputs=lambda: [_arg(*a) for a in inputs], get_outputs=lambda: [_arg(*a) for a in outputs])
+    return SimpleNamespace(
+        get_inputs=lambda: [_arg(*a) for a in inputs], get_outputs=lambda: [_arg(*a) for a in outputs]
+    )
 
 
-MANIFEST = {"verbs": ["align", "grasp", "lift", "move", "release"],
-            "image": {"size": 96, "channels": ["r", "g", "b", "d"], "decoded_size": 48},
-            "joints": {"mean": [0.0] * 8}}
-ENCODER = ([("obs0", "float", ["b", 4, 96, 96]), ("obst", "float", ["b", 4, 96, 96]), ("joints", "float", ["b", 8])],
-           [("z", "float", ["b", 32, 24, 24])])
+MANIFEST = {
+    "verbs": ["align", "grasp", "lift", "move", "release"],
+    "image": {"size": 96, "channels": ["r", "g", "b", "d"], "decoded_size": 48},
+    "joints": {"mean": [0.0] * 8},
+}
+ENCODER = (
+    [("obs0", "float", ["b", 4, 96, 96]), ("obst", "float", ["b", 4, 96, 96]), ("joints", "float", ["b", 8])],
+    [("z", "float", ["b", 32, 24, 24])],
+)
 
 
 def test_types_ranks_and_shared_sizes_are_checked():
-    ok = {"encoder": _session(*ENCODER), "decoder": _session([("z", "float", ["b", 32, 24, 24])],
-                                                            [("image", "float", ["b", 4, 48, 48])])}
+    ok = {
+        "encoder": _session(*ENCODER),
+        "decoder": _session([("z", "float", ["b", 32, 24, 24])], [("image", "float", ["b", 4, 48, 48])]),
+    }
     assert _contract_problems(MANIFEST, ok) == []
     bad_type = {"encoder": _session(ENCODER[0][:2] + [("joints", "int64", ["b", 8])], ENCODER[1])}
     assert "graph 'encoder' input 'joints' is tensor(int64)" in _contract_problems(MANIFEST, bad_type)[0]
-    bad_rank = {"encoder": _session(*ENCODER), "decoder": _session([("z", "float", ["b", 32, 24])],
-                                                                   [("image", "float", ["b", 4, 48, 48])])}
-    assert "graph 'decoder' input 'z' is tensor(float) of shape ['b', 32, 24]" in _contract_problems(MANIFEST,
-                                                                                                  bad_rank)[0]
-    other_latent = {"encoder": _session(*ENCODER), "decoder": _session([("z", "float", ["b", 16, 24, 24])],
-                                                                       [("image", "float", ["b", 4, 48, 48])])}
+    bad_rank = {
+        "encoder": _session(*ENCODER),
+        "decoder": _session([("z", "float", ["b", 32, 24])], [("image", "float", ["b", 4, 48, 48])]),
+    }
+    assert (
+        "graph 'decoder' input 'z' is tensor(float) of shape ['b', 32, 24]" in _contract_problems(MANIFEST, bad_rank)[0]
+    )
+    other_latent = {
+        "encoder": _session(*ENCODER),
+        "decoder": _session([("z", "float", ["b", 16, 24, 24])], [("image", "float", ["b", 4, 48, 48])]),
+    }
     msg = _contract_problems(MANIFEST, other_latent)[0]
     assert "graph 'decoder' input 'z' has shape ['b', 16, 24, 24]: axis 1 is 16, the runtime needs 32" in msg
     assert "graph 'encoder' output 'z'" in msg
@@ -101,8 +117,10 @@ def test_the_shipped_model_keeps_the_contract():
 
 
 def test_a_deeply_nested_or_nan_manifest_is_refused_in_one_line(cli, model, tmp_path):
-    for text, message in (("[" * 100000 + "]" * 100000, "nested 100000 levels deep"),
-                          ('{"format": "dreamplan.model/6", "max_tokens": NaN}', "NaN is not a JSON number")):
+    for text, message in (
+        ("[" * 100000 + "]" * 100000, "nested 100000 levels deep"),
+        ('{"format": "dreamplan.model/6", "max_tokens": NaN}', "NaN is not a JSON number"),
+    ):
         (model / "manifest.json").write_text(text)
         res = cli("imagine", "put red on blue", "--model", str(model), "--out", str(tmp_path / "o"))
         assert res.exit_code == 2 and message in res.stderr, res.output

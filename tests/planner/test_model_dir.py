@@ -12,8 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from dreamplan.planner.model_dir import (DIGEST_FIELD, ModelError, load_model_dir, manifest_digest,
-                                         read_manifest_verified, write_manifest)
+from dreamplan.planner.model_dir import (
+    DIGEST_FIELD,
+    ModelError,
+    load_model_dir,
+    manifest_digest,
+    read_manifest_verified,
+    write_manifest,
+)
 from dreamplan.planner.planner import GRAPHS, Planner
 
 SHIPPED = Path(__file__).resolve().parents[2] / "models" / "dreamcell"
@@ -153,19 +159,35 @@ def test_graphs_the_planner_needs_are_required(model):
     assert "field 'graphs' lacks decoder" in refused(model)
 
 
-@pytest.mark.parametrize("change, message", [
-    (lambda m: m["image"].update(size=64),
-     "graph 'encoder' input 'obs0' has shape ['batch', 4, 96, 96], axis 2 is 96 but the manifest's image.size gives 64"),
-    (lambda m: m["image"].update(channels=["r", "g", "b"], mean=m["image"]["mean"][:3], std=m["image"]["std"][:3]),
-     "axis 1 is 4 but the manifest's image.channels gives 3"),
-    (lambda m: m["image"].update(decoded_size=96),
-     "graph 'decoder' output 'image' has shape ['batch', 4, 48, 48], axis 2 is 48 but the manifest's "
-     "image.decoded_size gives 96"),
-    (lambda m: m["joints"].update(mean=m["joints"]["mean"][:7], std=m["joints"]["std"][:7]),
-     "input 'joints' has shape ['batch', 8], axis 1 is 8 but the manifest's joints.mean gives 7"),
-    (lambda m: m["vocabulary"].append("zebra"), "graph 'plan' cannot embed token id {n} (the last of"),
-    (lambda m: m["vocabulary"].pop(), "graph 'plan' accepts token id {n_minus} but the vocabulary has only {n_minus} words"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            lambda m: m["image"].update(size=64),
+            "graph 'encoder' input 'obs0' has shape ['batch', 4, 96, 96], axis 2 is 96 but the manifest's image.size gives 64",
+        ),
+        (
+            lambda m: m["image"].update(
+                channels=["r", "g", "b"], mean=m["image"]["mean"][:3], std=m["image"]["std"][:3]
+            ),
+            "axis 1 is 4 but the manifest's image.channels gives 3",
+        ),
+        (
+            lambda m: m["image"].update(decoded_size=96),
+            "graph 'decoder' output 'image' has shape ['batch', 4, 48, 48], axis 2 is 48 but the manifest's "
+            "image.decoded_size gives 96",
+        ),
+        (
+            lambda m: m["joints"].update(mean=m["joints"]["mean"][:7], std=m["joints"]["std"][:7]),
+            "input 'joints' has shape ['batch', 8], axis 1 is 8 but the manifest's joints.mean gives 7",
+        ),
+        (lambda m: m["vocabulary"].append("zebra"), "graph 'plan' cannot embed token id {n} (the last of"),
+        (
+            lambda m: m["vocabulary"].pop(),
+            "graph 'plan' accepts token id {n_minus} but the vocabulary has only {n_minus} words",
+        ),
+    ],
+)
 def test_dimensions_must_match_the_graphs(model, change, message):
     n = len(json.loads((model / "manifest.json").read_text())["vocabulary"])  # words before the change
     message = message.format(n=n, n_minus=n - 1)
@@ -189,11 +211,14 @@ def test_eval_record_reseals_and_refuses_an_edited_manifest(model):
         record_in_manifest(results, cfg, "dreamplan eval --record")  # never re-seals an edited manifest
 
 
-@pytest.mark.parametrize("damage, message", [
-    (swap_red_blue, "changed after export"),
-    (lambda m: m.pop("vocabulary"), "field 'vocabulary' is missing"),
-    (lambda m: m["image"].update(size=64), "image.size gives 64"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (swap_red_blue, "changed after export"),
+        (lambda m: m.pop("vocabulary"), "field 'vocabulary' is missing"),
+        (lambda m: m["image"].update(size=64), "image.size gives 64"),
+    ],
+)
 def test_cli_refuses_a_bad_model_in_one_line(cli, model, tmp_path, damage, message):
     edit(model, damage, reseal=message != "changed after export")
     out = tmp_path / "out"

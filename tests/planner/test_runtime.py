@@ -13,22 +13,27 @@ from dreamplan.planner.planner import InstructionError, ModelError, Planner  # n
 
 
 def test_runtime_never_imports_torch(tiny_model):
-    code = (f"import sys; from dreamplan.planner.planner import Planner; from dreamplan.sim.loader import load_scene; "
-            f"p = Planner.load({str(tiny_model)!r}); plan = p.imagine(load_scene(seed=1).observe(), 'put red on blue'); "
-            f"print(len(plan.steps), 'torch' in sys.modules)")
+    code = (
+        f"import sys; from dreamplan.planner.planner import Planner; from dreamplan.sim.loader import load_scene; "
+        f"p = Planner.load({str(tiny_model)!r}); plan = p.imagine(load_scene(seed=1).observe(), 'put red on blue'); "
+        f"print(len(plan.steps), 'torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     steps, torch_loaded = out.stdout.split()
     assert 1 <= int(steps) <= 15 and torch_loaded == "False"
 
 
-@pytest.mark.parametrize("text, message", [
-    ("", "empty"),
-    ("   ", "empty"),
-    ("asdf qwerty zzz", "means anything to the model"),
-    ("the the please", "means anything to the model"),
-    ("put the purple block on blue", "no purple block in the scene"),
-    ("put red on blue " * 20, "at most 48"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("", "empty"),
+        ("   ", "empty"),
+        ("asdf qwerty zzz", "means anything to the model"),
+        ("the the please", "means anything to the model"),
+        ("put the purple block on blue", "no purple block in the scene"),
+        ("put red on blue " * 20, "at most 48"),
+    ],
+)
 def test_bad_instructions_are_refused(tiny_model, text, message):
     with pytest.raises(InstructionError, match=message):
         Planner.load(tiny_model).encode_instruction(text)
@@ -71,7 +76,9 @@ def test_imagined_plan_contents(tiny_model):
         assert s.rgb.shape == (48, 48, 3) and s.depth.shape == (48, 48)
         assert s.subgoal.to_obj in ("red", "green", "yellow", "blue")
     doc = plan.as_dict()
-    assert [set(x) >= {"verb", "to_obj", "with_obj", "probability", "goal"} for x in doc["plan"]] == [True] * len(plan.steps)
+    assert [set(x) >= {"verb", "to_obj", "with_obj", "probability", "goal"} for x in doc["plan"]] == [True] * len(
+        plan.steps
+    )
 
 
 def test_cli_imagine_json(cli, tiny_model, tmp_path):
@@ -91,8 +98,19 @@ def test_cli_imagine_json(cli, tiny_model, tmp_path):
 def test_cli_run_instruction_report(cli, tiny_model, tmp_path):
     from dreamplan.execution.report import REQUIRED_KEYS
 
-    res = cli("run", "put red on blue", "--seed", "1", "--model", str(tiny_model), "--controller", "servo",
-              "--out", str(tmp_path / "r"), "--json")
+    res = cli(
+        "run",
+        "put red on blue",
+        "--seed",
+        "1",
+        "--model",
+        str(tiny_model),
+        "--controller",
+        "servo",
+        "--out",
+        str(tmp_path / "r"),
+        "--json",
+    )
     report = json.loads(res.stdout)
     assert res.exit_code == (0 if report["success"] else 1)
     assert set(REQUIRED_KEYS) <= set(report)
@@ -100,30 +118,46 @@ def test_cli_run_instruction_report(cli, tiny_model, tmp_path):
     assert "contact_sheet" in report["imagined_images"]
 
 
-@pytest.mark.parametrize("args, message", [
-    (("run", "put red on blue", "--goal", "red:blue"), "not both"),
-    (("run",), "say what to do: an instruction"),
-    (("run", "put red on blue", "--model", "/nonexistent"), "no model at /nonexistent"),
-    (("imagine", "put red on blue", "--model", "/nonexistent"), "no model at"),
-    (("imagine", "", "--model", "/nonexistent"), "the instruction is empty"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("run", "put red on blue", "--goal", "red:blue"), "not both"),
+        (("run",), "say what to do: an instruction"),
+        (("run", "put red on blue", "--model", "/nonexistent"), "no model at /nonexistent"),
+        (("imagine", "put red on blue", "--model", "/nonexistent"), "no model at"),
+        (("imagine", "", "--model", "/nonexistent"), "the instruction is empty"),
+    ],
+)
 def test_cli_run_bad_input(cli, args, message):
     res = cli(*args)
     assert res.exit_code == 2 and message in res.stderr
 
 
 def test_cli_run_never_blocks_without_a_terminal(cli, tiny_model, tmp_path):
-    res = cli("run", "put green on yellow", "--seed", "2", "--model", str(tiny_model), "--controller", "servo",
-              "--out", str(tmp_path / "r"))
+    res = cli(
+        "run",
+        "put green on yellow",
+        "--seed",
+        "2",
+        "--model",
+        str(tiny_model),
+        "--controller",
+        "servo",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert res.exit_code in (0, 1), res.stderr
     assert "Execute this plan?" not in res.stdout
     assert "imagined plan" in res.stdout and (tmp_path / "r" / "report.json").is_file()
 
 
-@pytest.mark.parametrize("text, kind, message", [
-    ("put the purple block on blue", "impossible", "no purple block"),
-    ("flibber gnarf", "unknown", "'flibber', 'gnarf'"),
-])
+@pytest.mark.parametrize(
+    "text, kind, message",
+    [
+        ("put the purple block on blue", "impossible", "no purple block"),
+        ("flibber gnarf", "unknown", "'flibber', 'gnarf'"),
+    ],
+)
 def test_cli_instruction_it_cannot_act_on_needs_clarification(cli, tiny_model, tmp_path, text, kind, message):
     res = cli("imagine", text, "--model", str(tiny_model), "--out", str(tmp_path / "x"))
     assert res.exit_code == 3, res.stderr

@@ -36,23 +36,26 @@ def _decide(planner, scene, text, **kw):
     return decide(planner, obs, text, camera=cam, images=False, **kw)
 
 
-@pytest.mark.parametrize("text, kind, reading", [
-    ("put red on blue", "ok", ("red", "blue")),
-    ("Could you set the green cube atop the yellow one? thanks", "ok", ("green", "yellow")),
-    ("put the yellow block on the blue block, not on the green one", "ok", ("yellow", "blue")),
-    ("plaec teh rde blok on bleu", "ok", ("red", "blue")),
-    ("put the block on the blue one", "ambiguous", None),
-    ("red green", "ambiguous", None),
-    ("put red on red", "impossible", None),
-    ("put the purple block on blue", "impossible", None),
-    ("put the biggest block on blue", "impossible", None),
-    ("move the red block to the left", "unsupported", None),
-    ("what colour is the leftmost block?", "unsupported", None),
-    ("don't move anything", "unsupported", None),
-    ("put the scarlet block on the navy block", "ok", ("red", "blue")),  # xkcd survey names
-    ("set the crimson cube atop the azure one", "ok", ("red", "blue")),  # CSS azure is pale: the survey's
-    ("put the zorblax block on the navy block", "unknown", None),
-])
+@pytest.mark.parametrize(
+    "text, kind, reading",
+    [
+        ("put red on blue", "ok", ("red", "blue")),
+        ("Could you set the green cube atop the yellow one? thanks", "ok", ("green", "yellow")),
+        ("put the yellow block on the blue block, not on the green one", "ok", ("yellow", "blue")),
+        ("plaec teh rde blok on bleu", "ok", ("red", "blue")),
+        ("put the block on the blue one", "ambiguous", None),
+        ("red green", "ambiguous", None),
+        ("put red on red", "impossible", None),
+        ("put the purple block on blue", "impossible", None),
+        ("put the biggest block on blue", "impossible", None),
+        ("move the red block to the left", "unsupported", None),
+        ("what colour is the leftmost block?", "unsupported", None),
+        ("don't move anything", "unsupported", None),
+        ("put the scarlet block on the navy block", "ok", ("red", "blue")),  # xkcd survey names
+        ("set the crimson cube atop the azure one", "ok", ("red", "blue")),  # CSS azure is pale: the survey's
+        ("put the zorblax block on the navy block", "unknown", None),
+    ],
+)
 def test_each_verdict_kind(planner, scene, text, kind, reading):
     v = _decide(planner, scene, text)
     assert v.kind == kind, v.reason
@@ -112,8 +115,14 @@ def test_a_block_the_camera_does_not_see_is_impossible(planner, scene):
     v = decide(planner, type(obs)(rgb, obs.depth, obs.joints), "put red on blue", camera=cam, images=False)
     assert v.kind == "impossible" and "no blue block" in v.reason
     # when the scene also looks unfamiliar (a moved camera may leave a block out of view), the reason says so
-    v = decide(planner, type(obs)(rgb, obs.depth, obs.joints), "put red on blue", camera=cam, images=False,
-               scene_problems=["the camera is 6.3 cm from its usual place"])
+    v = decide(
+        planner,
+        type(obs)(rgb, obs.depth, obs.joints),
+        "put red on blue",
+        camera=cam,
+        images=False,
+        scene_problems=["the camera is 6.3 cm from its usual place"],
+    )
     assert v.kind == "impossible" and "no blue block" in v.reason and "6.3 cm from its usual place" in v.reason
 
 
@@ -140,8 +149,9 @@ def _report(out: Path) -> dict:
 
 def test_yes_never_overrides_a_verdict_and_exit_3_writes_why(cli, tmp_path):
     out = tmp_path / "r"
-    res = cli("run", "put the block on the blue one", "--seed", str(SEED), "--yes", "--controller", "servo",
-              "--out", str(out))
+    res = cli(
+        "run", "put the block on the blue one", "--seed", str(SEED), "--yes", "--controller", "servo", "--out", str(out)
+    )
     assert res.exit_code == 3, res.stdout + res.stderr
     rep = _report(out)
     assert rep["needs_clarification"] and rep["executed"] is False and rep["verdict"]["kind"] == "ambiguous"
@@ -155,22 +165,48 @@ def test_yes_never_overrides_a_verdict_and_exit_3_writes_why(cli, tmp_path):
 
 def test_choose_executes_that_alternative(cli, tmp_path):
     out = tmp_path / "r"
-    res = cli("run", "put the block on the blue one", "--seed", str(SEED), "--choose", "2", "--controller",
-              "servo", "--out", str(out))
+    res = cli(
+        "run",
+        "put the block on the blue one",
+        "--seed",
+        str(SEED),
+        "--choose",
+        "2",
+        "--controller",
+        "servo",
+        "--out",
+        str(out),
+    )
     assert res.exit_code == 0, res.stdout + res.stderr
     rep = _report(out)
     alt = rep["verdict"]["alternatives"][1]
     assert rep["chosen_alternative"] == 2 and rep["success"]
     assert rep["goal"] == {"pick": alt["pick"], "place": alt["place"]} and alt["place"] == "blue"
-    res = cli("run", "put the block on the blue one", "--seed", str(SEED), "--choose", "7", "--controller", "servo",
-              "--out", str(tmp_path / "x"))
+    res = cli(
+        "run",
+        "put the block on the blue one",
+        "--seed",
+        str(SEED),
+        "--choose",
+        "7",
+        "--controller",
+        "servo",
+        "--out",
+        str(tmp_path / "x"),
+    )
     assert res.exit_code == 2 and "offers 3 alternatives" in res.stderr
 
 
-@pytest.mark.parametrize("text, kind", [
-    ("put red on green", "ok"), ("red blue", "ambiguous"), ("put red on red", "impossible"),
-    ("pick up the red block", "unsupported"), ("put the glorbix on blue", "unknown"),
-])
+@pytest.mark.parametrize(
+    "text, kind",
+    [
+        ("put red on green", "ok"),
+        ("red blue", "ambiguous"),
+        ("put red on red", "impossible"),
+        ("pick up the red block", "unsupported"),
+        ("put the glorbix on blue", "unknown"),
+    ],
+)
 def test_json_is_valid_for_every_verdict(cli, tmp_path, text, kind):
     res = cli("imagine", text, "--seed", str(SEED), "--json", "--out", str(tmp_path / "i"))
     doc = json.loads(res.stdout)
@@ -188,9 +224,12 @@ def test_unfamiliar_scene_stops_the_run_through_the_api(tmp_path):
 
     from dreamplan.execution.options import RunOptions
 
-    rep, _ = run_instruction("put red on blue", seed=SEED, out=tmp_path / "u",
-                             options=RunOptions(controller="servo",
-                                                scene_problems=("the light is much dimmer than in training",)))
+    rep, _ = run_instruction(
+        "put red on blue",
+        seed=SEED,
+        out=tmp_path / "u",
+        options=RunOptions(controller="servo", scene_problems=("the light is much dimmer than in training",)),
+    )
     assert rep["verdict"]["kind"] == "unfamiliar" and not rep["executed"] and run_exit_code(rep) == 3
     json.dumps(rep)
 
@@ -205,8 +244,22 @@ def test_a_terminal_is_asked_which_reading_and_the_chosen_one_runs(tmp_path):
     pid, fd = pty.fork()
     if pid == 0:  # the child: dreamplan on a terminal
         os.environ["COLUMNS"] = "200"
-        os.execv(sys.executable, [sys.executable, "-m", "dreamplan", "run", "put the block on the blue one",
-                                  "--seed", str(SEED), "--controller", "servo", "--out", str(out)])
+        os.execv(
+            sys.executable,
+            [
+                sys.executable,
+                "-m",
+                "dreamplan",
+                "run",
+                "put the block on the blue one",
+                "--seed",
+                str(SEED),
+                "--controller",
+                "servo",
+                "--out",
+                str(out),
+            ],
+        )
     seen, answered = b"", False
     deadline = time.time() + 240
     while time.time() < deadline:
@@ -231,8 +284,11 @@ def test_a_terminal_is_asked_which_reading_and_the_chosen_one_runs(tmp_path):
     rep = _report(out)
     alt = rep["verdict"]["alternatives"][2]
     assert rep["chosen_alternative"] == 3 and rep["goal"] == {"pick": alt["pick"], "place": "blue"}
-    moved = {c for c in rep["blocks_initial"] if np.linalg.norm(np.asarray(rep["blocks_final"][c])
-                                                                 - np.asarray(rep["blocks_initial"][c])) > 0.01}
+    moved = {
+        c
+        for c in rep["blocks_initial"]
+        if np.linalg.norm(np.asarray(rep["blocks_final"][c]) - np.asarray(rep["blocks_initial"][c])) > 0.01
+    }
     assert rep["success"] and moved == {alt["pick"]}  # the chosen block, and only it, moved
 
 
@@ -254,7 +310,9 @@ def test_a_table_of_a_block_colour_does_not_hide_where_that_block_is():
     rgb = obs.rgb.copy()
     rgb[table] = (40, 70, 220)  # the table painted blue
     painted = dataclasses.replace(obs, rgb=rgb)
-    true_x = float(cam.project(np.asarray(sim.block_positions()["blue"])[None], obs.rgb.shape[0])[0, 0]) / obs.rgb.shape[0]
+    true_x = (
+        float(cam.project(np.asarray(sim.block_positions()["blue"])[None], obs.rgb.shape[0])[0, 0]) / obs.rgb.shape[0]
+    )
     seen = seen_colours(painted, cam, distances=False)
     assert abs(seen["blue"].image_x - true_x) < 0.03
     assert abs(seen_colours(painted, None)["blue"].image_x - true_x) > abs(seen["blue"].image_x - true_x)
@@ -270,8 +328,13 @@ def test_a_near_tie_of_a_position_word_is_asked_about_not_left_to_the_model(plan
     assert {a.pick for a in v.alternatives} == {"yellow", "blue"}
 
 
-@pytest.mark.parametrize("text", ["put the leftmost block on the leftmost block",
-                                  "put the block closest to the robot on the block closest to the robot"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "put the leftmost block on the leftmost block",
+        "put the block closest to the robot on the block closest to the robot",
+    ],
+)
 def test_one_description_for_both_blocks_is_refused(planner, scene, text):
     # was: the place read as the leftmost of the other blocks (green on blue in seed 3)
     v = _decide(planner, scene, text)

@@ -43,8 +43,9 @@ def test_the_verdicts_condition_end_to_end(tmp_path):
     from dreamplan.language.verdict_families import ALL_VERDICT_FAMILIES
     from dreamplan.planner.planner import default_model_dir
 
-    cfg = EvalConfig(models=(str(default_model_dir()),), conditions=("template", "verdicts"), episodes=2,
-                     controller="servo")
+    cfg = EvalConfig(
+        models=(str(default_model_dir()),), conditions=("template", "verdicts"), episodes=2, controller="servo"
+    )
     res = run_eval(cfg, tmp_path, workers=1)
     v = res["dreamcell:verdicts"]["verdicts"]
     assert set(v["families"]) == set(ALL_VERDICT_FAMILIES)

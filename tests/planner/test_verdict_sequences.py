@@ -15,10 +15,20 @@ import pytest
 from dreamplan.execution.options import RunOptions
 from dreamplan.language.generator import SceneFacts, generate_commands
 from dreamplan.language.sequences import (
-    HELD_OUT_CONNECTORS, SEQUENCE_HELD_OUT_RULES, conventional_tower, natural_sequence, templated_sequence,
+    HELD_OUT_CONNECTORS,
+    SEQUENCE_HELD_OUT_RULES,
+    conventional_tower,
+    natural_sequence,
+    templated_sequence,
 )
 from dreamplan.language.understanding import (
-    LEXICON, _lemma, canonical_instruction, canonical_sequence, common_words, understand, understand_one,
+    LEXICON,
+    _lemma,
+    canonical_instruction,
+    canonical_sequence,
+    common_words,
+    understand,
+    understand_one,
 )
 from dreamplan.perception.blocks import HUES
 from dreamplan.planner.verdict import Alternative, _Seen, decide, seen_arrangement, sequence_readings
@@ -35,8 +45,9 @@ def _scene_view(seed: int) -> tuple[dict[str, _Seen], SceneFacts]:
     return seen, SceneFacts({c: v.image_x for c, v in seen.items()}, {c: v.distance for c, v in seen.items()})
 
 
-def _read(text: str, seen: dict[str, _Seen] | None = None,
-          below: dict[str, str | None] | None = None) -> list[tuple[tuple[str, str], ...]]:
+def _read(
+    text: str, seen: dict[str, _Seen] | None = None, below: dict[str, str | None] | None = None
+) -> list[tuple[tuple[str, str], ...]]:
     """The readings of ``text`` that can be done from ``below`` (language only)."""
     seen = seen or _scene_view(0)[0]
     p = understand(text)
@@ -46,30 +57,37 @@ def _read(text: str, seen: dict[str, _Seen] | None = None,
 
 
 # -- parsing ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("text, placements", [
-    ("put red on blue, then put green on red", ((R, B), (G, R))),
-    ("put red on blue, then put green on it", ((R, B), (G, R))),
-    ("Stack red onto blue and then place the green cube on top of it, finally put yellow on that one.",
-     ((R, B), (G, R), (Y, G))),
-    ("put red on blue, followed by green on the one you just placed", ((R, B), (G, R))),
-    ("put red on blue. once that's done, pile green upon it", ((R, B), (G, R))),
-    ("put red on blue, afterwards put yellow on green", ((R, B), (Y, G))),
-    ("first put yellow on green, next put red on yellow", ((Y, G), (R, Y))),
-    ("put red on blue thne green on red", ((R, B), (G, R))),  # a typo of the connector
-    ("put red on blue and yellow on green", ((R, B), (Y, G))),
-    ("set the red box atop that green cube and this yellow cube onto this blue block", ((R, G), (Y, B))),
-    ("build a tower with blue at the bottom, then yellow, then red", ((Y, B), (R, Y))),
-    ("make a tower with the green cube at the bottom, then red", ((R, G),)),
-    ("build a tower: blue at the bottom, yellow on it, red on top", ((Y, B), (R, Y))),
-    ("stack the blocks blue, yellow and red, from the bottom up", ((Y, B), (R, Y))),
-    ("i want a tower with red on top, yellow under it, then blue at the bottom", ((Y, B), (R, Y))),
-    ("i want a tower with green on top, red under it, then yellow under it, then blue at the bottom",
-     ((Y, B), (R, Y), (G, R))),
-    ("build a tower from the ground up: blue, yellow and red", ((Y, B), (R, Y))),
-    ("Please bulid a towr with blue at the bottm, then yellow, then red", ((Y, B), (R, Y))),  # typos
-    ("stack all four blocks with yellow at the bottom", ((R, Y), (G, R), (B, G))),
-    ("make one tall stack of every cube, the blue one at the bottom", ((R, B), (G, R), (Y, G))),
-])
+@pytest.mark.parametrize(
+    "text, placements",
+    [
+        ("put red on blue, then put green on red", ((R, B), (G, R))),
+        ("put red on blue, then put green on it", ((R, B), (G, R))),
+        (
+            "Stack red onto blue and then place the green cube on top of it, finally put yellow on that one.",
+            ((R, B), (G, R), (Y, G)),
+        ),
+        ("put red on blue, followed by green on the one you just placed", ((R, B), (G, R))),
+        ("put red on blue. once that's done, pile green upon it", ((R, B), (G, R))),
+        ("put red on blue, afterwards put yellow on green", ((R, B), (Y, G))),
+        ("first put yellow on green, next put red on yellow", ((Y, G), (R, Y))),
+        ("put red on blue thne green on red", ((R, B), (G, R))),  # a typo of the connector
+        ("put red on blue and yellow on green", ((R, B), (Y, G))),
+        ("set the red box atop that green cube and this yellow cube onto this blue block", ((R, G), (Y, B))),
+        ("build a tower with blue at the bottom, then yellow, then red", ((Y, B), (R, Y))),
+        ("make a tower with the green cube at the bottom, then red", ((R, G),)),
+        ("build a tower: blue at the bottom, yellow on it, red on top", ((Y, B), (R, Y))),
+        ("stack the blocks blue, yellow and red, from the bottom up", ((Y, B), (R, Y))),
+        ("i want a tower with red on top, yellow under it, then blue at the bottom", ((Y, B), (R, Y))),
+        (
+            "i want a tower with green on top, red under it, then yellow under it, then blue at the bottom",
+            ((Y, B), (R, Y), (G, R)),
+        ),
+        ("build a tower from the ground up: blue, yellow and red", ((Y, B), (R, Y))),
+        ("Please bulid a towr with blue at the bottm, then yellow, then red", ((Y, B), (R, Y))),  # typos
+        ("stack all four blocks with yellow at the bottom", ((R, Y), (G, R), (B, G))),
+        ("make one tall stack of every cube, the blue one at the bottom", ((R, B), (G, R), (Y, G))),
+    ],
+)
 def test_sequences_parse_into_their_placements(text, placements):
     p = understand(text)
     assert p.kind == "stack" and len(p.placements) == len(placements), p
@@ -98,27 +116,33 @@ def test_it_is_the_block_placed_just_before_even_when_named_by_a_property():
     assert _read(text, seen) == [((leftmost, place), (other, leftmost))]
 
 
-@pytest.mark.parametrize("text, words", [
-    ("put red on blue, then green on red, then yellow on green, then blue on yellow", "4 placements"),
-    ("build a tower with red at the bottom, then green, then blue, then yellow, then red", "tower of 5 blocks"),
-    ("build a tower", "does not say"),
-    ("stack all four blocks with the leftmost one at the bottom", "order"),
-    ("put red on blue, then move green to the left", "place"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("put red on blue, then green on red, then yellow on green, then blue on yellow", "4 placements"),
+        ("build a tower with red at the bottom, then green, then blue, then yellow, then red", "tower of 5 blocks"),
+        ("build a tower", "does not say"),
+        ("stack all four blocks with the leftmost one at the bottom", "order"),
+        ("put red on blue, then move green to the left", "place"),
+    ],
+)
 def test_what_the_planner_cannot_do_is_unsupported_with_a_reason(text, words):
     p = understand(text)
     assert p.kind == "unsupported" and words in p.reason, p
 
 
-@pytest.mark.parametrize("text, order", [
-    ("stack all four blocks", (R, G, Y, B)),
-    ("stack every block into a tower", (R, G, Y, B)),
-    ("stack all of the cubes", (R, G, Y, B)),
-    ("stack the blocks", (R, G, Y, B)),
-    ("stack the blocks with yellow at the bottom and red at the top", (Y, G, B, R)),
-    ("stack all four with blue at the top", (R, G, Y, B)),
-    ("stack all four blocks: green first", (G, R, Y, B)),
-])
+@pytest.mark.parametrize(
+    "text, order",
+    [
+        ("stack all four blocks", (R, G, Y, B)),
+        ("stack every block into a tower", (R, G, Y, B)),
+        ("stack all of the cubes", (R, G, Y, B)),
+        ("stack the blocks", (R, G, Y, B)),
+        ("stack the blocks with yellow at the bottom and red at the top", (Y, G, B, R)),
+        ("stack all four with blue at the top", (R, G, Y, B)),
+        ("stack all four blocks: green first", (G, R, Y, B)),
+    ],
+)
 def test_all_four_without_the_whole_order_is_the_conventional_order_and_says_so(text, order):
     """A tower of all four whose order is said in part (or not at all): the bottom block said
     (else the first in the colour order), the rest in the colour order, the top block said last."""
@@ -129,12 +153,15 @@ def test_all_four_without_the_whole_order_is_the_conventional_order_and_says_so(
     assert p.notes and "conventional order" in p.notes[0] and ", ".join(order) in p.notes[0]
 
 
-@pytest.mark.parametrize("text, placements", [
-    ("build a 3 block tower from the bottom up: blue, red, green", ((R, B), (G, R))),
-    ("build a 3-block tower: blue, red, green (bottom to top)", ((R, B), (G, R))),
-    ("make 2 stacks: red on blue and green on yellow", ((R, B), (G, Y))),
-    ("stack all 4 blocks", ((G, R), (Y, G), (B, Y))),
-])
+@pytest.mark.parametrize(
+    "text, placements",
+    [
+        ("build a 3 block tower from the bottom up: blue, red, green", ((R, B), (G, R))),
+        ("build a 3-block tower: blue, red, green (bottom to top)", ((R, B), (G, R))),
+        ("make 2 stacks: red on blue and green on yellow", ((R, B), (G, Y))),
+        ("stack all 4 blocks", ((G, R), (Y, G), (B, Y))),
+    ],
+)
 def test_a_count_typed_as_a_digit_is_read_as_the_word(text, placements):
     assert _read(text) == [placements]
 
@@ -144,29 +171,35 @@ def test_other_digits_stay_as_typed():
     assert p.kind == "unknown" and p.unknown_words == ("2", "3"), p
 
 
-@pytest.mark.parametrize("text", [
-    "make a tower of red, green and blue with blue on the bottom",
-    "build a tower of red and green with blue at the bottom",
-    "stack all four: red, green with blue at the bottom",
-    "stack all four blocks: red, green, yellow with blue at the bottom",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "make a tower of red, green and blue with blue on the bottom",
+        "build a tower of red and green with blue at the bottom",
+        "stack all four: red, green with blue at the bottom",
+        "stack all four blocks: red, green, yellow with blue at the bottom",
+    ],
+)
 def test_a_list_whose_direction_is_not_said_is_refused(text):
     p = understand(text)
     assert p.kind == "unsupported" and "not clear" in p.reason, p
 
 
-@pytest.mark.parametrize("text, words", [
-    ("don't stack the blocks", "not to do"),
-    ("do not stack all four blocks", "not to do"),
-    ("never stack the blocks", "not to do"),
-    ("don't build a tower with red at the bottom, then green, then blue", "not to do"),
-    ("stack the blocks on the left", "'left'"),
-    ("stack all the small blocks", "'small'"),
-    ("stack the blocks in a row", "'row'"),
-    ("stack all four blocks with the big one at the bottom", "'big'"),
-    ("stack all the blocks except the big one", ""),
-    ("stack all blocks with blue at the bottom except red", ""),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("don't stack the blocks", "not to do"),
+        ("do not stack all four blocks", "not to do"),
+        ("never stack the blocks", "not to do"),
+        ("don't build a tower with red at the bottom, then green, then blue", "not to do"),
+        ("stack the blocks on the left", "'left'"),
+        ("stack all the small blocks", "'small'"),
+        ("stack the blocks in a row", "'row'"),
+        ("stack all four blocks with the big one at the bottom", "'big'"),
+        ("stack all the blocks except the big one", ""),
+        ("stack all blocks with blue at the bottom except red", ""),
+    ],
+)
 def test_all_four_negated_or_restricted_is_never_the_conventional_tower(text, words):
     """Words that negate or restrict the request would be dropped by the conventional
     order: the instruction is refused, naming them."""
@@ -184,17 +217,20 @@ def test_a_tower_naming_a_block_twice_is_impossible():
     assert p.kind == "impossible" and "red block is named twice" in p.reason
 
 
-@pytest.mark.parametrize("text", [
-    "first grasp red, then lift it, then move it to blue and open the gripper",
-    "go to red, grab it, lift it up, then put it down on blue",
-    "put red on green, no, on blue",
-    "put the red one on the green one... actually on the blue one",
-    "place red onto blue and not onto green",
-    "pick up red and put it on blue",
-    "take the red block and put it on the blue block",
-    "see the red block? put it on the blue one",
-    "Put red on blue. Thanks!",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "first grasp red, then lift it, then move it to blue and open the gripper",
+        "go to red, grab it, lift it up, then put it down on blue",
+        "put red on green, no, on blue",
+        "put the red one on the green one... actually on the blue one",
+        "place red onto blue and not onto green",
+        "pick up red and put it on blue",
+        "take the red block and put it on the blue block",
+        "see the red block? put it on the blue one",
+        "Put red on blue. Thanks!",
+    ],
+)
 def test_one_placement_with_connector_words_stays_one_placement(text):
     p = understand(text)
     assert p == understand_one(text) and not p.then
@@ -209,8 +245,11 @@ def test_single_placement_instructions_parse_exactly_as_before():
         rng = np.random.default_rng(seed)
         goal = random_goal(rng)
         texts = [s.text for s in generate_commands(goal, rng, facts, allow_held_out=seed % 2 == 0)]
-        texts += [verdict_command(f, goal, np.random.default_rng([seed, 11, k]), allow_held_out=seed % 2 == 0)
-                  .sentence.text for k, f in enumerate(VERDICT_FAMILIES) if f != "unsupported"]
+        texts += [
+            verdict_command(f, goal, np.random.default_rng([seed, 11, k]), allow_held_out=seed % 2 == 0).sentence.text
+            for k, f in enumerate(VERDICT_FAMILIES)
+            if f != "unsupported"
+        ]
         for t in texts:
             assert understand(t) == understand_one(t), t
             n += 1
@@ -220,8 +259,9 @@ def test_single_placement_instructions_parse_exactly_as_before():
 def _typo_made_a_word(s) -> bool:
     """The generator's typo in sentence ``s`` turned a word into another common English
     word the lexicon does not know."""
-    return "noise_typo" in s.rules and any(w in common_words() and w not in LEXICON and _lemma(w) is None
-                                           for w in re.findall(r"[a-z']+", s.text.lower()))
+    return "noise_typo" in s.rules and any(
+        w in common_words() and w not in LEXICON and _lemma(w) is None for w in re.findall(r"[a-z']+", s.text.lower())
+    )
 
 
 def test_every_phrasing_of_the_sequence_generator_is_understood():
@@ -239,8 +279,10 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
         stacked_on = {c: v for c, v in below.items() if v}
         want = tuple((g.pick, g.place) for g in task.placements)
         sentences = [templated_sequence(task, rng, stacked_on)]
-        sentences += [natural_sequence(task, rng, facts, allow_held_out=held, stacked_on=stacked_on)
-                      for held in (False, True, True)]
+        sentences += [
+            natural_sequence(task, rng, facts, allow_held_out=held, stacked_on=stacked_on)
+            for held in (False, True, True)
+        ]
         for s in sentences:
             rules |= set(s.rules)
             n += 1
@@ -251,17 +293,33 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
                 assert set(p.unknown_words) & common_words(), (s, p)
                 refused += 1
                 continue
-            if any(a.properties and a.properties == b.properties and a.text.lower().split() == b.text.lower().split()
-                   for a, b in p.placements):
+            if any(
+                a.properties and a.properties == b.properties and a.text.lower().split() == b.text.lower().split()
+                for a, b in p.placements
+            ):
                 # "the cube farthest from you on top of the cube farthest from you": the generator means the
                 # farthest of the rest; a person is asked (tests/planner/test_verdict.py); 6 of 15,000 single commands
                 alike += 1
                 continue
             got = _read(s.text, seen, below)
             assert got == [want], (s, got, understand(s.text))
-    for rule in ("seq_template_0", "seq_template_5", "seq_tower", "seq_two_stacks", "seq_stack_all", "seq_pronoun",
-                 "seq_first", "seq_finally", "seq_tower_bottom_up", "seq_tower_list", "seq_tower_order",
-                 "seq_tower_top_down", "ref_leftmost", "noise_typo", *SEQUENCE_HELD_OUT_RULES):
+    for rule in (
+        "seq_template_0",
+        "seq_template_5",
+        "seq_tower",
+        "seq_two_stacks",
+        "seq_stack_all",
+        "seq_pronoun",
+        "seq_first",
+        "seq_finally",
+        "seq_tower_bottom_up",
+        "seq_tower_list",
+        "seq_tower_order",
+        "seq_tower_top_down",
+        "ref_leftmost",
+        "noise_typo",
+        *SEQUENCE_HELD_OUT_RULES,
+    ):
         assert rule in rules, rule
     assert n == 2000 and refused <= 10, refused  # measured: 2 of 2000
     assert alike <= 5, alike  # measured: 2 of 2000
@@ -275,8 +333,10 @@ def test_each_held_out_connector(connector):
 
 def test_canonical_sequence():
     assert canonical_sequence([(R, B)]) == canonical_instruction(R, B)
-    assert canonical_sequence([(R, B), (G, R)]) == \
-        "put the red block on the blue block, then put the green block on the red block"
+    assert (
+        canonical_sequence([(R, B), (G, R)])
+        == "put the red block on the blue block, then put the green block on the red block"
+    )
     assert _read(canonical_sequence([(R, B), (G, R), (Y, G)])) == [((R, B), (G, R), (Y, G))]
     with pytest.raises(ValueError):
         canonical_sequence([])
@@ -369,8 +429,11 @@ def test_sequences_in_seeded_scenes(stacked_scenes, flat_scenes):
             v = decide(None, obs, canonical_sequence(want))
             assert v.kind == "ok" and v.best.placements == want, (seed, v.reason)
         bottom = next(c for c in COLOURS if c in on.values() and c not in on)  # the tower's bottom block
-        v = decide(None, obs, f"put {bottom} on {next(c for c in COLOURS if c not in on and c not in on.values())}, "
-                              "then put red on it")
+        v = decide(
+            None,
+            obs,
+            f"put {bottom} on {next(c for c in COLOURS if c not in on and c not in on.values())}, then put red on it",
+        )
         assert v.kind == "impossible" and "placement 1" in v.reason and "cannot be picked up" in v.reason
         assert "the camera sees" in v.reason
 
@@ -406,8 +469,10 @@ class _FakePlanner:
     def imagine(self, obs, text, *, obs0=None, images=True, restart=False):
         self.calls.append(text)
         if text.startswith("put the ") and " block on the " in text:
-            made = tuple(tuple(c.removeprefix("put the ").split(" block on the "))
-                         for c in text.removesuffix(" block").split(" block, then "))
+            made = tuple(
+                tuple(c.removeprefix("put the ").split(" block on the "))
+                for c in text.removesuffix(" block").split(" block, then ")
+            )
             return _FakePlan(tuple((a, b.removesuffix(" block")) for a, b in made))
         return _FakePlan(self.said_plan)
 
@@ -498,8 +563,9 @@ def test_held_out_sequence_phrasing_never_reaches_train_or_validation():
         below = {R: B} if seed % 2 else None
         for k, fam in enumerate(SEQUENCE_FAMILIES):
             case = sequence_command(fam, np.random.default_rng([seed, 11, 6 + k]), below=below)
-            assert not case.sentence.held_out and not any("held_out" in r or r in SEQUENCE_HELD_OUT_RULES
-                                                          for r in case.sentence.rules), case
+            assert not case.sentence.held_out and not any(
+                "held_out" in r or r in SEQUENCE_HELD_OUT_RULES for r in case.sentence.rules
+            ), case
             case = sequence_command(fam, np.random.default_rng([seed, 11, 6 + k]), below=below, allow_held_out=True)
             held += case.sentence.held_out
     assert held > 20

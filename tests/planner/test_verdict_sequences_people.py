@@ -48,8 +48,7 @@ PEOPLE = [
     ("red on blue; then green on red; finally yellow on green", "ok", ((R, B), (G, R), (Y, G))),
     ("stack red onto blue; next, stack yellow onto red", "ok", ((R, B), (Y, R))),
     ("pile green on yellow followed by blue on green", "ok", ((G, Y), (B, G))),
-    ("Put the yellow cube onto the green one, and afterwards the red cube onto the blue one.", "ok",
-     ((Y, G), (R, B))),
+    ("Put the yellow cube onto the green one, and afterwards the red cube onto the blue one.", "ok", ((Y, G), (R, B))),
     ("put yellow on green. after that put red on yellow", "ok", ((Y, G), (R, Y))),
     ("put red on blue, and once that's done put green on red", "ok", ((R, B), (G, R))),
     ("stack green on yellow, and when you're done, put red on green", "ok", ((G, Y), (R, G))),
@@ -71,11 +70,13 @@ PEOPLE = [
     ("put red on blue and then put green on that one", "ok", ((R, B), (G, R))),
     ("put red on blue and green on it", "ok", ((R, B), (G, R))),
     ("put red on blue, then put green on it, then put yellow on it", "ok", ((R, B), (G, R), (Y, G))),
-    ("put red on blue, then put green on top of it, and then put yellow on top of that", "ok",
-     ((R, B), (G, R), (Y, G))),
+    (
+        "put red on blue, then put green on top of it, and then put yellow on top of that",
+        "ok",
+        ((R, B), (G, R), (Y, G)),
+    ),
     ("red on blue, then green on the one you just placed", "ok", ((R, B), (G, R))),
-    ("Can you stack the red block on the blue block and then the green one on top of it?", "ok",
-     ((R, B), (G, R))),
+    ("Can you stack the red block on the blue block and then the green one on top of it?", "ok", ((R, B), (G, R))),
     # reordering words: the clause after "after"/"but first"/"before that" is done first
     ("put green on top of red after putting red on blue", "ok", ((R, B), (G, R))),
     ("put green on red after you put red on blue", "ok", ((R, B), (G, R))),
@@ -85,8 +86,7 @@ PEOPLE = [
     ("before you put green on red, put red on blue please", "ok", ((R, B), (G, R))),
     ("after putting red on blue, put green on it", "ok", ((R, B), (G, R))),
     ("once you've put red on blue, put green on it", "ok", ((R, B), (G, R))),
-    ("put the green block on the red block once you have put the red block on the blue block", "ok",
-     ((R, B), (G, R))),
+    ("put the green block on the red block once you have put the red block on the blue block", "ok", ((R, B), (G, R))),
     ("put red on blue before putting green on red", "ok", ((R, B), (G, R))),
     ("put red on blue. before that, put yellow on green", "ok", ((Y, G), (R, B))),
     # towers: base / foot / lowest / first = bottom; top / highest / last = top; listed orders
@@ -105,8 +105,7 @@ PEOPLE = [
     ("build a tower: blue at the bottom, then yellow, then red", "ok", ((Y, B), (R, Y))),
     ("I'd like a tower with red at the very bottom, then blue, with green on top", "ok", ((B, R), (G, B))),
     ("make a three block tower: green at the bottom, red in the middle, yellow on top", "ok", ((R, G), (Y, R))),
-    ("build a three-block tower with red on the bottom, green in the middle and blue on top", "ok",
-     ((G, R), (B, G))),
+    ("build a three-block tower with red on the bottom, green in the middle and blue on top", "ok", ((G, R), (B, G))),
     ("I'd like a tower: yellow bottom, green middle, red top", "ok", ((G, Y), (R, G))),
     ("stack all four blocks, red at the bottom", "ok", ((G, R), (Y, G), (B, Y))),  # the conventional order
     # politeness, questions, odd case and typos
@@ -174,14 +173,48 @@ def test_single_placements_parse_as_one_placement(text):
 
 
 # -- the rule: ok never drops or changes a placement said ------------------------------------
-_CLAUSE = ("put {a} on {b}", "{a} on {b}", "place the {a} block onto the {b} one", "stack {a} on top of {b}",
-           "put the {a} cube on the {b} cube", "{a} onto {b}", "set {a} on {b}")
-_JOIN = (", ", ", then ", " then ", " and ", ", and ", ". ", "; ", ", and then ", " and after that ", ". Then ",
-         ", next ", "... ")
-_BACK = ("put {a} on it", "{a} on top", "put {a} on top of it", "{a} on that one", "place {a} on top",
-         "{a} on the one you just placed")
-_WRAP = ("{}", "please {}", "could you {}?", "{} thanks", "hey robot, {}", "{}, please", "{}!", "ok so {}",
-         "I'd like you to {}.")
+_CLAUSE = (
+    "put {a} on {b}",
+    "{a} on {b}",
+    "place the {a} block onto the {b} one",
+    "stack {a} on top of {b}",
+    "put the {a} cube on the {b} cube",
+    "{a} onto {b}",
+    "set {a} on {b}",
+)
+_JOIN = (
+    ", ",
+    ", then ",
+    " then ",
+    " and ",
+    ", and ",
+    ". ",
+    "; ",
+    ", and then ",
+    " and after that ",
+    ". Then ",
+    ", next ",
+    "... ",
+)
+_BACK = (
+    "put {a} on it",
+    "{a} on top",
+    "put {a} on top of it",
+    "{a} on that one",
+    "place {a} on top",
+    "{a} on the one you just placed",
+)
+_WRAP = (
+    "{}",
+    "please {}",
+    "could you {}?",
+    "{} thanks",
+    "hey robot, {}",
+    "{}, please",
+    "{}!",
+    "ok so {}",
+    "I'd like you to {}.",
+)
 
 
 def _typo(text: str, rng: np.random.Generator) -> str:
@@ -193,7 +226,7 @@ def _typo(text: str, rng: np.random.Generator) -> str:
     k = int(rng.choice(cands))
     w = words[k]
     j = int(rng.integers(1, len(w) - 2))
-    words[k] = w[:j] + w[j + 1] + w[j] + w[j + 2:]
+    words[k] = w[:j] + w[j + 1] + w[j] + w[j + 2 :]
     return " ".join(words)
 
 
@@ -242,12 +275,15 @@ def test_ok_never_drops_or_changes_a_placement_said(obs):
     assert n == 240 and n_ok >= 0.95 * n, n_ok
 
 
-@pytest.mark.parametrize("text", [
-    "put red on blue, then green on red, xd",
-    "red on blue, green on red, cheers mate xD",
-    "red on blue 3 green on red 4 yellow on green 5 blue on yellow",
-    "put red on blue, green on red, then stack the rest",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "put red on blue, then green on red, xd",
+        "red on blue, green on red, cheers mate xD",
+        "red on blue 3 green on red 4 yellow on green 5 blue on yellow",
+        "put red on blue, green on red, then stack the rest",
+    ],
+)
 def test_a_sentence_with_more_placements_than_read_is_never_a_stack(text):
     p = understand(text)
     assert p.kind != "stack" or len(p.placements) >= 2, (text, p)

@@ -23,7 +23,7 @@ runner = CliRunner()
 def _example(tmp_path: Path) -> Path:
     """The two files of docs/robots.md's complete example, written into ``tmp_path``."""
     text = DOC.read_text()
-    example = text[text.index("## A complete example"):]
+    example = text[text.index("## A complete example") :]
     toml = re.search(r"```toml\n(.*?)```", example, re.S).group(1)
     xml = re.search(r"```xml\n(.*?)```", example, re.S).group(1)
     (tmp_path / "robot.toml").write_text(toml)
@@ -39,9 +39,16 @@ def test_a_robot_of_files_outside_the_package_passes_its_check_then_runs_the_ora
     assert checked.exit_code == 0, checked.output
     report = json.loads(checked.stdout)
     assert report["passed"] and {c["name"] for c in report["checks"]} == {
-        "builds", "holds still", "gripper", "reaches", "grasps and lifts", "stays in view"}
-    run = runner.invoke(app, ["run", "--goal", "red:blue", "--robot", str(robot), "--out", str(tmp_path / "run"),
-                              "--json"])
+        "builds",
+        "holds still",
+        "gripper",
+        "reaches",
+        "grasps and lifts",
+        "stays in view",
+    }
+    run = runner.invoke(
+        app, ["run", "--goal", "red:blue", "--robot", str(robot), "--out", str(tmp_path / "run"), "--json"]
+    )
     assert run.exit_code == 0, run.output
     assert json.loads(run.stdout)["success"] and json.loads(run.stdout)["robot"] == "my-arm"
     steps = json.loads(run.stdout)["steps"]
@@ -58,16 +65,29 @@ def test_a_robot_that_cannot_reach_its_claimed_workspace_fails_the_check(tmp_pat
     assert [c["name"] for c in failed] == ["reaches"] and "1.20" in failed[0]["detail"]
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda t, x: ('colour = "red"\n' + t, x), "unknown key(s) colour; valid: arm_actuators"),
-    (lambda t, x: (t.replace('site = "tool"', ""), x), "missing key(s) site"),
-    (lambda t, x: (t.replace('site = "tool"', 'site = "hand"'), x), "site 'hand'"),
-    (lambda t, x: (t, x.replace('<compiler angle="radian" autolimits="true"/>', "")), 'angle="radian"'),
-    (lambda t, x: (t, x.replace('<body name="my_base" childclass', '<body name="my_base" pos="0 0 1" childclass')),
-     "sets pos"),
-    (lambda t, x: (t, x.replace('name="lift" axis', 'name="lifts" axis').replace('joint="lift"', 'joint="lifts"')),
-     "lacks what its description names: joint 'lift'"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t, x: ('colour = "red"\n' + t, x), "unknown key(s) colour; valid: arm_actuators"),
+        (lambda t, x: (t.replace('site = "tool"', ""), x), "missing key(s) site"),
+        (lambda t, x: (t.replace('site = "tool"', 'site = "hand"'), x), "site 'hand'"),
+        (lambda t, x: (t, x.replace('<compiler angle="radian" autolimits="true"/>', "")), 'angle="radian"'),
+        (
+            lambda t, x: (
+                t,
+                x.replace('<body name="my_base" childclass', '<body name="my_base" pos="0 0 1" childclass'),
+            ),
+            "sets pos",
+        ),
+        (
+            lambda t, x: (
+                t,
+                x.replace('name="lift" axis', 'name="lifts" axis').replace('joint="lift"', 'joint="lifts"'),
+            ),
+            "lacks what its description names: joint 'lift'",
+        ),
+    ],
+)
 def test_a_bad_description_is_refused_naming_what_is_wrong(tmp_path, edit, message):
     robot = _example(tmp_path)
     xml = tmp_path / "my_arm.xml"
@@ -87,24 +107,36 @@ def test_the_panda_has_frankas_kinematics_limits_and_hand():
     sim = load_scene(seed=0, robot="panda")
     m, d = sim.model, sim.data
     jid = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, n) for n in sim.robot.arm_joints]
-    np.testing.assert_allclose(m.jnt_range[jid], [[-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973],
-                                                  [-3.0718, -0.0698], [-2.8973, 2.8973], [-0.0175, 3.7525],
-                                                  [-2.8973, 2.8973]])
+    np.testing.assert_allclose(
+        m.jnt_range[jid],
+        [
+            [-2.8973, 2.8973],
+            [-1.7628, 1.7628],
+            [-2.8973, 2.8973],
+            [-3.0718, -0.0698],
+            [-2.8973, 2.8973],
+            [-0.0175, 3.7525],
+            [-2.8973, 2.8973],
+        ],
+    )
     # at zero angles the arm stands straight up: the grip point 0.333 + 0.316 + 0.384 - 0.107 - 0.1034 m
     # above the base, 0.088 m forward (the wrist offset a7), and every joint axis alternates z / +-y
     d.qpos[sim.arm_qpos_adr] = 0.0
     mj.mj_kinematics(m, d)
     np.testing.assert_allclose(sim.grip_pose()[0], [0.088, 0.0, 0.333 + 0.316 + 0.384 - 0.107 - 0.1034], atol=1e-6)
     np.testing.assert_allclose(d.xanchor[jid[3]], [0.0825, 0.0, 0.333 + 0.316], atol=1e-6)  # the elbow, a4
-    np.testing.assert_allclose(np.abs(d.xaxis[jid]), [[0, 0, 1], [0, 1, 0], [0, 0, 1], [0, 1, 0], [0, 0, 1],
-                                                      [0, 1, 0], [0, 0, 1]], atol=1e-9)
+    np.testing.assert_allclose(
+        np.abs(d.xaxis[jid]), [[0, 0, 1], [0, 1, 0], [0, 0, 1], [0, 1, 0], [0, 0, 1], [0, 1, 0], [0, 0, 1]], atol=1e-9
+    )
     # the hand's stroke: 0 to 8 cm between the pads
     pads = sorted(g for g in sim.finger_geoms if m.geom_friction[g][0] > 1)
     for opening, gap in ((0.0, 0.0), (1.0, 0.08)):
         d.qpos[sim.finger_qpos_adr] = opening * 0.04
         mj.mj_kinematics(m, d)
-        y = [(np.linalg.inv(d.site_xmat[sim.site].reshape(3, 3)) @ (d.geom_xpos[g] - d.site_xpos[sim.site]))[1]
-             for g in pads]
+        y = [
+            (np.linalg.inv(d.site_xmat[sim.site].reshape(3, 3)) @ (d.geom_xpos[g] - d.site_xpos[sim.site]))[1]
+            for g in pads
+        ]
         inner = abs(y[0] - y[1]) - 2 * m.geom_size[pads[0]][1]
         assert inner == pytest.approx(gap, abs=1e-6)
 
@@ -191,8 +223,9 @@ def test_scene_show_overview_pictures_the_whole_robot(tmp_path):
     paths = {}
     for view in ("workspace", "overview"):
         paths[view] = tmp_path / f"{view}.png"
-        res = runner.invoke(app, ["scene", "show", "--robot", "panda", "--view", view, "--size", "64",
-                                  "-o", str(paths[view])])
+        res = runner.invoke(
+            app, ["scene", "show", "--robot", "panda", "--view", view, "--size", "64", "-o", str(paths[view])]
+        )
         assert res.exit_code == 0, res.output
     images = {v: np.asarray(Image.open(p)) for v, p in paths.items()}
     assert images["overview"].shape == (64, 64, 3) and (images["overview"] != images["workspace"]).any()
@@ -207,8 +240,11 @@ def test_a_robot_stands_where_its_description_places_it_and_a_scene_file_asks_fo
 
     mj = _mujoco()
     robot = _example(tmp_path)
-    robot.write_text(robot.read_text().replace("position = [0.0, 0.0, 0.0]", "position = [-0.03, 0.02, 0.0]")
-                     .replace("yaw = 0.0", "yaw = 0.2"))
+    robot.write_text(
+        robot.read_text()
+        .replace("position = [0.0, 0.0, 0.0]", "position = [-0.03, 0.02, 0.0]")
+        .replace("yaw = 0.0", "yaw = 0.2")
+    )
     sim = load_scene(seed=1, robot=robot)
     base = mj.mj_name2id(sim.model, mj.mjtObj.mjOBJ_BODY, "my_base")
     np.testing.assert_allclose(sim.data.xpos[base], [-0.03, 0.02, 0.0], atol=1e-9)

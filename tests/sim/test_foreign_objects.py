@@ -26,23 +26,33 @@ def _block_pos(xml: str, colour: str) -> list[float]:
 
 def _purple(at, joint: bool = False) -> str:
     x, y, z = at
-    return (f'<body name="block_purple" pos="{x} {y} {z}">{"<freejoint/>" if joint else ""}'
-            '<geom class="block" name="block_purple" rgba="0.6 0.1 0.8 1"/></body>')
+    return (
+        f'<body name="block_purple" pos="{x} {y} {z}">{"<freejoint/>" if joint else ""}'
+        '<geom class="block" name="block_purple" rgba="0.6 0.1 0.8 1"/></body>'
+    )
 
 
 XML = random_scene_xml(SEED)
 RED, BLUE = _block_pos(XML, "red"), _block_pos(XML, "blue")
 
 
-@pytest.mark.parametrize("extra, named", [
-    (_purple((RED[0], RED[1], 0.0525)), "body 'block_purple' at (0.46, 0.16, 0.05) m"),  # on the block to pick
-    (_purple((BLUE[0], BLUE[1], 0.0525), joint=True), "body 'block_purple' at (0.37, 0.15, 0.05) m"),  # on the target
-    (_purple((BLUE[0], BLUE[1], 0.10)), "body 'block_purple' at (0.37, 0.15, 0.10) m"),  # floating above it
-    (f'<body name="mug" pos="{RED[0] + 0.05} {RED[1]} 0.03"><geom type="cylinder" size="0.02 0.03"/></body>',
-     "body 'mug' at (0.51, 0.16, 0.03) m"),  # beside it
-    ('<body pos="0.9 0.9 0.02"><geom type="sphere" size="0.01"/></body>', "body '#15 (unnamed)' at (0.90, 0.90"),
-    ('<geom type="box" size="0.01 0.01 0.01" pos="0.4 0.1 0.01"/>', "geom '#"),  # fixed to the world
-])
+@pytest.mark.parametrize(
+    "extra, named",
+    [
+        (_purple((RED[0], RED[1], 0.0525)), "body 'block_purple' at (0.46, 0.16, 0.05) m"),  # on the block to pick
+        (
+            _purple((BLUE[0], BLUE[1], 0.0525), joint=True),
+            "body 'block_purple' at (0.37, 0.15, 0.05) m",
+        ),  # on the target
+        (_purple((BLUE[0], BLUE[1], 0.10)), "body 'block_purple' at (0.37, 0.15, 0.10) m"),  # floating above it
+        (
+            f'<body name="mug" pos="{RED[0] + 0.05} {RED[1]} 0.03"><geom type="cylinder" size="0.02 0.03"/></body>',
+            "body 'mug' at (0.51, 0.16, 0.03) m",
+        ),  # beside it
+        ('<body pos="0.9 0.9 0.02"><geom type="sphere" size="0.01"/></body>', "body '#15 (unnamed)' at (0.90, 0.90"),
+        ('<geom type="box" size="0.01 0.01 0.01" pos="0.4 0.1 0.01"/>', "geom '#"),  # fixed to the world
+    ],
+)
 def test_a_fifth_object_is_refused_at_load_and_named(tmp_path, extra, named):
     path = tmp_path / "scene.xml"
     path.write_text(_with(extra))
@@ -53,30 +63,38 @@ def test_a_fifth_object_is_refused_at_load_and_named(tmp_path, extra, named):
 
 
 def test_a_second_geom_on_a_block_is_refused(tmp_path):
-    xml = XML.replace('<geom class="block" name="block_red"',
-                      '<geom type="sphere" size="0.01" pos="0 0 0.03"/><geom class="block" name="block_red"', 1)
+    xml = XML.replace(
+        '<geom class="block" name="block_red"',
+        '<geom type="sphere" size="0.01" pos="0 0 0.03"/><geom class="block" name="block_red"',
+        1,
+    )
     path = tmp_path / "scene.xml"
     path.write_text(xml)
     with pytest.raises(SceneError, match="1 geom\\(s\\) more than dreamplan's own on body 'block_red'"):
         load_scene(path=path)
 
 
-@pytest.mark.parametrize("look, arrangement", [(None, "flat"), ("random", "stacked"), ("outside:camera", "flat"),
-                                               ("held-out:table", "flat")])
+@pytest.mark.parametrize(
+    "look, arrangement", [(None, "flat"), ("random", "stacked"), ("outside:camera", "flat"), ("held-out:table", "flat")]
+)
 def test_saved_scenes_hold_nothing_foreign(tmp_path, look, arrangement):
     path = tmp_path / "scene.xml"
     path.write_text(random_scene_xml(7, look, arrangement))
     load_scene(path=path)
 
 
-@pytest.mark.parametrize("args", [("run", "put red on blue", "--yes"), ("run", "--goal", "red:blue"),
-                                  ("imagine", "put red on blue")])
+@pytest.mark.parametrize(
+    "args", [("run", "put red on blue", "--yes"), ("run", "--goal", "red:blue"), ("imagine", "put red on blue")]
+)
 def test_nothing_moves_and_nothing_is_written(cli, tmp_path, args):
     path = tmp_path / "scene.xml"
     path.write_text(_with(_purple((RED[0], RED[1], 0.0525))))
     out = tmp_path / "out"
-    res = cli(*args, "--scene", str(path), "--controller", "servo", "--out", str(out)) if args[0] == "run" else \
-        cli(*args, "--scene", str(path), "--out", str(out))
+    res = (
+        cli(*args, "--scene", str(path), "--controller", "servo", "--out", str(out))
+        if args[0] == "run"
+        else cli(*args, "--scene", str(path), "--out", str(out))
+    )
     assert res.exit_code == 2, res.output
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "block_purple" in lines[0] and "Traceback" not in res.output
@@ -84,6 +102,7 @@ def test_nothing_moves_and_nothing_is_written(cli, tmp_path, args):
 
 
 # -- the camera's view: a coloured thing that is no block makes the scene unfamiliar -------------
+
 
 def test_a_purple_cube_on_a_block_is_seen_as_not_a_block():
     from dreamplan.perception.familiarity import scene_problems
@@ -94,11 +113,14 @@ def test_a_purple_cube_on_a_block_is_seen_as_not_a_block():
     assert scene_problems(sim.observe(), cam) == []
     red, green = sim.block_qpos_adr["red"], sim.block_qpos_adr["green"]
     sim.model.geom_rgba[sim.block_geom["green"]] = [0.6, 0.1, 0.8, 1.0]  # green painted purple, put on red
-    sim.data.qpos[green:green + 3] = [sim.data.qpos[red], sim.data.qpos[red + 1], sim.data.qpos[red + 2] + 0.035]
+    sim.data.qpos[green : green + 3] = [sim.data.qpos[red], sim.data.qpos[red + 1], sim.data.qpos[red + 2] + 0.035]
     sim._mj.mj_forward(sim.model, sim.data)
     problems = scene_problems(sim.observe(), cam)
-    assert any(p.startswith("the camera sees a coloured thing that is not one of the four blocks at (")
-               and "from the red block" in p for p in problems), problems
+    assert any(
+        p.startswith("the camera sees a coloured thing that is not one of the four blocks at (")
+        and "from the red block" in p
+        for p in problems
+    ), problems
 
 
 @pytest.mark.parametrize("at", [(RED[0], RED[1], 0.0525), (BLUE[0], BLUE[1], 0.10)])

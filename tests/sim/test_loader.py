@@ -24,8 +24,20 @@ def test_incomplete_scene_names_everything_missing(tmp_path):
     with pytest.raises(SceneError) as info:
         load_scene(path=path)
     msg = str(info.value)
-    for needed in ("joint1", "joint7", "finger_left", "act_joint1", "gripper", "'grip'", "'workspace'",
-                   "block_green", "block_yellow", "block_blue must have one free joint", "cube", "geom 'table'"):
+    for needed in (
+        "joint1",
+        "joint7",
+        "finger_left",
+        "act_joint1",
+        "gripper",
+        "'grip'",
+        "'workspace'",
+        "block_green",
+        "block_yellow",
+        "block_blue must have one free joint",
+        "cube",
+        "geom 'table'",
+    ):
         assert needed in msg, needed
     assert "no body block_green, block_yellow (a scene needs blocks red, green, yellow, blue)" in msg
     assert "dreamplan scene save" in msg
@@ -34,7 +46,7 @@ def test_incomplete_scene_names_everything_missing(tmp_path):
 def test_edited_scene_missing_the_camera(tmp_path):
     xml = random_scene_xml(0)
     start = xml.index("<camera")
-    xml = xml[:start] + xml[xml.index("/>", start) + 2:]
+    xml = xml[:start] + xml[xml.index("/>", start) + 2 :]
     path = tmp_path / "nocam.xml"
     path.write_text(xml)
     with pytest.raises(SceneError, match=r"lacks what dreamplan needs: camera 'workspace'"):

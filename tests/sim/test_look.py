@@ -8,9 +8,7 @@ import pytest
 
 from dreamplan.sim.camera import CameraModel, add_render_noise, render_rgb, visible_pixels
 from dreamplan.sim.loader import load_scene, random_scene_xml
-from dreamplan.sim.look import (
-    ENVELOPE, FAMILIES, OUTSIDE, Look, LookError, is_held_out_value, look_rng,
-)
+from dreamplan.sim.look import ENVELOPE, FAMILIES, OUTSIDE, Look, LookError, is_held_out_value, look_rng
 from dreamplan.sim.scene import camera_pose, frames_blocks, look_for_seed, sample_layout
 from dreamplan.tasks import COLOURS
 
@@ -79,8 +77,12 @@ def test_block_shades_and_scale_parameters_respect_cells():
 def test_held_out_looks_change_one_family_in_cells_training_never_draws(family):
     rng = np.random.default_rng(1)
     default = Look.default().parameters()
-    prefixes = {"table": ("table_", "floor_"), "light": ("light_", "headlight_"), "camera": ("camera_",),
-                "block": ("block_",)}[family]
+    prefixes = {
+        "table": ("table_", "floor_"),
+        "light": ("light_", "headlight_"),
+        "camera": ("camera_",),
+        "block": ("block_",),
+    }[family]
     for _ in range(20):
         look = Look.held_out(rng, family)
         assert look.kind == f"held-out:{family}"
@@ -95,8 +97,12 @@ def test_held_out_looks_change_one_family_in_cells_training_never_draws(family):
             assert is_held_out_value(base, v), (k, p[k])
         out = Look.held_out(rng, family, outside=True)
         q = out.parameters()
-        outside = [k for k in q if _base(k) in OUTSIDE and not (
-            ENVELOPE[_base(k)][0] - 1e-9 <= _wrapped(_base(k), q[k]) <= ENVELOPE[_base(k)][1] + 1e-9)]
+        outside = [
+            k
+            for k in q
+            if _base(k) in OUTSIDE
+            and not (ENVELOPE[_base(k)][0] - 1e-9 <= _wrapped(_base(k), q[k]) <= ENVELOPE[_base(k)][1] + 1e-9)
+        ]
         assert outside, q
 
 
@@ -162,8 +168,16 @@ def test_a_saved_random_look_scene_loads_with_the_same_look(tmp_path):
     np.testing.assert_array_equal(render_rgb(loaded, 64), render_rgb(seeded, 64))
 
 
-@pytest.mark.parametrize("spec, seeds", [("random", [1, 21]), ("random", [41, 61]), ("held-out:light", [11]),
-                                         ("held-out:block", [31]), ("outside:table", [51, 71])])
+@pytest.mark.parametrize(
+    "spec, seeds",
+    [
+        ("random", [1, 21]),
+        ("random", [41, 61]),
+        ("held-out:light", [11]),
+        ("held-out:block", [31]),
+        ("outside:table", [51, 71]),
+    ],
+)
 def test_perception_finds_every_block_under_random_and_held_out_looks(spec, seeds):
     from dreamplan.perception.blocks import locate_blocks
 
@@ -200,7 +214,7 @@ def test_scene_save_look_option(cli, tmp_path):
     res = cli("scene", "show", "--scene", str(out), "--look", "random", "-o", str(tmp_path / "x.png"))
     assert res.exit_code == 2 and "carries its own look" in res.stderr
     res = cli("scene", "save", "--seed", "10003", "--look", "random", "-o", str(tmp_path / "e.xml"))
-    assert res.exit_code == 0 and 'dreamplan_tabletop_seed10003' in (tmp_path / "e.xml").read_text()
+    assert res.exit_code == 0 and "dreamplan_tabletop_seed10003" in (tmp_path / "e.xml").read_text()
     assert look_for_seed(10003, "random").kind.startswith("held-out:")
 
 

@@ -4,7 +4,12 @@ import pytest
 from dreamplan.sim.loader import load_scene, random_scene_xml
 from dreamplan.sim.camera import OBS_SIZE, visible_pixels
 from dreamplan.sim.scene import (
-    BLOCK_RGBA, MIN_BLOCK_SPACING, TABLE_BOX_CENTRE, TABLE_BOX_SIZE, WORKSPACE_X, WORKSPACE_Y,
+    BLOCK_RGBA,
+    MIN_BLOCK_SPACING,
+    TABLE_BOX_CENTRE,
+    TABLE_BOX_SIZE,
+    WORKSPACE_X,
+    WORKSPACE_Y,
     sample_layout,
 )
 from dreamplan.tasks import BLOCK_SIZE, COLOURS

@@ -32,7 +32,7 @@ def moved(colour: str, pos=None, quat=None, seed: int = SEED) -> str:
     m = re.search(rf'<body name="block_{colour}" pos="([^"]+)" quat="([^"]+)">', xml)
     p = " ".join(f"{v:.6g}" for v in pos) if pos is not None else m.group(1)
     q = " ".join(f"{v:.6g}" for v in quat) if quat is not None else m.group(2)
-    return xml[:m.start()] + f'<body name="block_{colour}" pos="{p}" quat="{q}">' + xml[m.end():]
+    return xml[: m.start()] + f'<body name="block_{colour}" pos="{p}" quat="{q}">' + xml[m.end() :]
 
 
 def refusal(tmp_path, xml: str, **kw) -> str:
@@ -50,8 +50,7 @@ def on_green(dz: float = 0.0) -> tuple[float, float, float]:
 
 def test_floating_block_is_named(tmp_path):
     msg = refusal(tmp_path, moved("red", (0.40, 0.0, H + 0.40)))
-    assert ("block red floats 40.0 cm above the table; blocks must rest on the table or on another block"
-            in msg)
+    assert "block red floats 40.0 cm above the table; blocks must rest on the table or on another block" in msg
     assert "--settle" in msg
 
 
@@ -97,7 +96,7 @@ def test_block_beside_the_table(tmp_path):
 def test_missing_block_body_is_named(tmp_path):
     xml = random_scene_xml(SEED)
     m = re.search(r'<body name="block_red".*?</body>', xml)
-    msg = refusal(tmp_path, xml[:m.start()] + xml[m.end():])
+    msg = refusal(tmp_path, xml[: m.start()] + xml[m.end() :])
     assert "has no body block_red; a scene needs blocks red, green, yellow, blue" in msg
 
 
@@ -143,16 +142,27 @@ def test_a_saved_scene_of_a_seed_loads_with_all_checks(tmp_path):
         assert load_scene(path=path).block_positions() == load_scene(seed=seed).block_positions()
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda: moved("red", (0.40, 0.0, H + 0.40)), "block red floats 40.0 cm above the table"),
-    (lambda: moved("red", (0.40, 0.0, -0.10)), "block red is under the table"),
-    (lambda: moved("red", (block_xy(random_scene_xml(SEED), "green")[0] + 0.01,
-                           block_xy(random_scene_xml(SEED), "green")[1], H)), "block red overlaps block green"),
-    (lambda: moved("blue", (0.95, 0.0, H)), "block blue at (0.95, 0.00, 0.02) m is out of the arm's reach"),
-    (lambda: (lambda x, m: x[:m.start()] + x[m.end():])(
-        random_scene_xml(SEED), re.search(r'<body name="block_red".*?</body>', random_scene_xml(SEED))),
-     "has no body block_red"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda: moved("red", (0.40, 0.0, H + 0.40)), "block red floats 40.0 cm above the table"),
+        (lambda: moved("red", (0.40, 0.0, -0.10)), "block red is under the table"),
+        (
+            lambda: moved(
+                "red",
+                (block_xy(random_scene_xml(SEED), "green")[0] + 0.01, block_xy(random_scene_xml(SEED), "green")[1], H),
+            ),
+            "block red overlaps block green",
+        ),
+        (lambda: moved("blue", (0.95, 0.0, H)), "block blue at (0.95, 0.00, 0.02) m is out of the arm's reach"),
+        (
+            lambda: (lambda x, m: x[: m.start()] + x[m.end() :])(
+                random_scene_xml(SEED), re.search(r'<body name="block_red".*?</body>', random_scene_xml(SEED))
+            ),
+            "has no body block_red",
+        ),
+    ],
+)
 def test_cli_refuses_an_impossible_scene_in_one_line(cli, tmp_path, edit, message):
     path = tmp_path / "scene.xml"
     path.write_text(edit())

@@ -50,8 +50,9 @@ def test_unproject_inverts_the_scene_cameras_projection():
     uv = project_uv(pts[None], cam.vector()[None])[0]
     assert np.allclose((uv + 1) * 48, px, atol=1e-3)
     depth = -((pts - cam.position) @ cam.rotation)[:, 2]
-    back = unproject(torch.from_numpy(uv)[None], torch.from_numpy(depth[:, None]).float()[None],
-                     torch.from_numpy(cam.vector())[None])[0].numpy()
+    back = unproject(
+        torch.from_numpy(uv)[None], torch.from_numpy(depth[:, None]).float()[None], torch.from_numpy(cam.vector())[None]
+    )[0].numpy()
     assert np.abs(back - pts).max() < 1e-5
 
 
@@ -71,8 +72,16 @@ def test_training_writes_run_and_test_metrics(tiny_run):
     assert all(v["n"] == 2 for v in metrics["actor_error_true_subgoals_step_start"].values())
     # where the run's time went: every phase timed, together the run's wall time
     phases = metrics["phases_s_this_run"]
-    assert set(phases) == {"check_data", "read_frames", "stage1_steps", "validation", "latent_cache", "stage2_steps",
-                           "test_metrics", "other"}
+    assert set(phases) == {
+        "check_data",
+        "read_frames",
+        "stage1_steps",
+        "validation",
+        "latent_cache",
+        "stage2_steps",
+        "test_metrics",
+        "other",
+    }
     assert sum(phases.values()) == pytest.approx(metrics["train_wall_s_this_run"], abs=0.1 * len(phases))
     for stage in (1, 2):  # each epoch's steps booked to its stage's steps, not to validation or elsewhere
         steps = sum(e["train_s"] for e in metrics["log"] if e["stage"] == stage)
@@ -137,12 +146,13 @@ raise SystemExit("not killed")
 
 def _epochs(run) -> list[dict]:
     """log.jsonl without the wall times."""
-    return [{k: v for k, v in json.loads(line).items() if k != "train_s"}
-            for line in (run / "log.jsonl").read_text().splitlines()]
+    return [
+        {k: v for k, v in json.loads(line).items() if k != "train_s"}
+        for line in (run / "log.jsonl").read_text().splitlines()
+    ]
 
 
-def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_dataset, tiny_run_one_thread,
-                                                                        tmp_path):
+def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_dataset, tiny_run_one_thread, tmp_path):
     """SIGKILL (no clean-up at all) a tiny training four times, each time resuming the run
     the previous process left; the end is the uninterrupted run, bit for bit."""
     import signal
@@ -156,18 +166,23 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
     kill_points = [3, steps + 1, steps + 3, steps + 1]
     epochs_done = []
     for k in kill_points:
-        proc = subprocess.run([sys.executable, "-c", _KILL_AT, str(tiny_dataset), str(out), str(k),
-                               json.dumps(ONE_THREAD)], capture_output=True, text=True)
+        proc = subprocess.run(
+            [sys.executable, "-c", _KILL_AT, str(tiny_dataset), str(out), str(k), json.dumps(ONE_THREAD)],
+            capture_output=True,
+            text=True,
+        )
         assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
-        epochs_done.append(len((out / "log.jsonl").read_text().splitlines()) if (out / "log.jsonl").exists()
-                           else 0)
+        epochs_done.append(len((out / "log.jsonl").read_text().splitlines()) if (out / "log.jsonl").exists() else 0)
     assert epochs_done == [0, 1, 2, 3]
     assert not (out / "metrics.json").exists()
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is False
     metrics = train(tiny_dataset, out, TrainConfig(**ONE_THREAD))
     _assert_same_weights(out, tiny_run_one_thread)
     assert _epochs(out) == _epochs(tiny_run_one_thread)  # one line per epoch, none lost or repeated
-    assert metrics["subgoal_accuracy"] == json.loads((tiny_run_one_thread / "metrics.json").read_text())["subgoal_accuracy"]
+    assert (
+        metrics["subgoal_accuracy"]
+        == json.loads((tiny_run_one_thread / "metrics.json").read_text())["subgoal_accuracy"]
+    )
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is True
 
 
@@ -194,14 +209,19 @@ def test_a_run_from_before_training_teams_resumes_in_one_process(tiny_dataset, t
         train(tiny_dataset, old, TrainConfig(**ONE_THREAD))
     metrics = train(tiny_dataset, old, TrainConfig(**ONE_PROCESS))
     _assert_same_weights(old, tiny_run_one_process)
-    assert metrics["subgoal_accuracy"] == json.loads((tiny_run_one_process / "metrics.json").read_text())[
-        "subgoal_accuracy"]
+    assert (
+        metrics["subgoal_accuracy"]
+        == json.loads((tiny_run_one_process / "metrics.json").read_text())["subgoal_accuracy"]
+    )
 
 
-@pytest.mark.parametrize("settings,message", [
-    ({"workers": 2, "threads": 2}, r"--threads 2 needs --workers 1"),
-    ({"workers": 3}, r"--workers 3 must divide the batch of 4 frames.*valid: 1, 2, 4"),
-])
+@pytest.mark.parametrize(
+    "settings,message",
+    [
+        ({"workers": 2, "threads": 2}, r"--threads 2 needs --workers 1"),
+        ({"workers": 3}, r"--workers 3 must divide the batch of 4 frames.*valid: 1, 2, 4"),
+    ],
+)
 def test_training_refuses_a_team_it_cannot_make(tiny_dataset, tmp_path, settings, message):
     with pytest.raises(DreamplanError, match=message):
         train(tiny_dataset, tmp_path / "run", TrainConfig(**{**TINY_TRAIN, **settings}))
@@ -221,9 +241,20 @@ def test_export_manifest_and_parity(tiny_model):
     assert man["format"] == "dreamplan.model/6"
     assert set(man["graphs"]) == {"encoder", "plan", "images", "actor", "decoder", "plan_long"}
     assert man["horizon"] == 15 and man["plan_steps"] == 6 and man["end_of_plan"] is True
-    assert set(man["parity"]["max_abs_diff"]) == {"encoder", "actor", "decoder", "plan.logits", "plan.goals",
-                                                  "plan.states", "plan.roles", "plan.blocks", "plan.pixels", "images",
-                                                  "images.last_blocks", "images.last_pixels"}
+    assert set(man["parity"]["max_abs_diff"]) == {
+        "encoder",
+        "actor",
+        "decoder",
+        "plan.logits",
+        "plan.goals",
+        "plan.states",
+        "plan.roles",
+        "plan.blocks",
+        "plan.pixels",
+        "images",
+        "images.last_blocks",
+        "images.last_pixels",
+    }
     assert max(man["parity"]["max_abs_diff"].values()) < 1e-4
     for key in ("vocabulary", "verbs", "objects", "image", "joints", "training", "metrics", "files"):
         assert key in man
@@ -249,6 +280,7 @@ def test_export_fails_loudly_without_parity(tiny_run, tmp_path, monkeypatch):
                     module.m.actor.out.bias.sub_(1.0)
             else:
                 real(module, inputs, outputs, path, axes)
+
         return broken
 
     monkeypatch.setattr(export, "_export_graph", broken_in("actor"))
@@ -273,8 +305,13 @@ def test_parity_on_real_observations(tiny_run, tmp_path):
     x = norm.image(o.rgb[None], o.depth[None])
     ids = np.stack([vocab.encode(t)[0] for t in ("put red on blue", "stack green on yellow")])
     cam = np.repeat(o.camera.vector()[None], 2, 0)
-    real = {"obs0": np.repeat(x, 2, 0), "obst": np.repeat(x, 2, 0),
-            "joints": np.repeat(norm.joints_(o.joints[None]), 2, 0), "tokens": ids, "camera": cam}
+    real = {
+        "obs0": np.repeat(x, 2, 0),
+        "obst": np.repeat(x, 2, 0),
+        "joints": np.repeat(norm.joints_(o.joints[None]), 2, 0),
+        "tokens": ids,
+        "camera": cam,
+    }
     export_run(tiny_run, tmp_path / "m", real=real)
     plan = Planner.load(tmp_path / "m").imagine(o, "put red on blue")
     with torch.no_grad():

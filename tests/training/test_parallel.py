@@ -69,8 +69,9 @@ def test_team_gradient_is_the_whole_batch_gradient():
         averaged = _half_batch_step(team, model, x, y)
         team.join()
     assert torch.allclose(averaged, whole, atol=1e-6)
-    assert not torch.allclose(averaged, torch.autograd.grad(
-        torch.nn.functional.mse_loss(model(x[:8]), y[:8]), model.weight)[0])  # not just its own half
+    assert not torch.allclose(
+        averaged, torch.autograd.grad(torch.nn.functional.mse_loss(model(x[:8]), y[:8]), model.weight)[0]
+    )  # not just its own half
 
 
 def test_a_parameter_only_one_share_reaches_gets_the_mean_gradient_in_every_process():
@@ -114,14 +115,18 @@ def test_a_team_member_that_fails_stops_training_with_its_error():
     def work(rank: int) -> None:
         raise RuntimeError("out of shared memory")
 
-    with pytest.raises(DreamplanError, match=r"training process 1 of 2 failed:.*out of shared memory "
-                                             r"\(at test_parallel.py:\d+ in work\)"):
+    with pytest.raises(
+        DreamplanError,
+        match=r"training process 1 of 2 failed:.*out of shared memory "
+        r"\(at test_parallel.py:\d+ in work\)",
+    ):
         _average_beside(work)
 
 
 def test_an_end_of_file_of_the_work_itself_is_reported_not_taken_for_rank_0_gone():
     """Only rank 0's pipe closing means "rank 0 is gone"; an EOFError the work raises
     (a truncated file, say) is an error like any other."""
+
     def work(rank: int) -> None:
         raise EOFError("shard ended early")
 
@@ -144,8 +149,20 @@ def test_one_reading_of_the_shards_gives_each_split_as_reading_it_alone(tiny_dat
     for split, f in zip(("train", "val", "test"), together):
         alone = Frames(ds, (split,), **opts)
         assert [m["seed"] for m in f.episodes] == [m["seed"] for m in alone.episodes]
-        for name in ("rgb", "depth", "joints", "step", "next_subgoals", "next_goals", "blocks", "keys", "first",
-                     "episode", "camera", "roles"):
+        for name in (
+            "rgb",
+            "depth",
+            "joints",
+            "step",
+            "next_subgoals",
+            "next_goals",
+            "blocks",
+            "keys",
+            "first",
+            "episode",
+            "camera",
+            "roles",
+        ):
             assert np.array_equal(getattr(f, name), getattr(alone, name)), (split, name)
     assert len(together[0].episodes) == 3  # the cap applies to each split
 

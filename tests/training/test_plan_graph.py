@@ -32,8 +32,11 @@ def _scene(seed: int, planner: Planner):
 
 
 def _latent(model, planner: Planner, obs0, obst) -> torch.Tensor:
-    return model.encoder(torch.from_numpy(planner._image(obs0)), torch.from_numpy(planner._image(obst)),
-                         torch.from_numpy(planner._joints(obst)))
+    return model.encoder(
+        torch.from_numpy(planner._image(obs0)),
+        torch.from_numpy(planner._image(obst)),
+        torch.from_numpy(planner._joints(obst)),
+    )
 
 
 @torch.no_grad()
@@ -100,8 +103,11 @@ class _Format5Images(torch.nn.Module):
         x = self.m.decoder(z)
         uv, _, pos = self.m.keypoints(z, cam[:, None].expand(-1, hz, -1).reshape(-1, cam.shape[1]))
         blocks = torch.as_tensor(POS_CENTER) + torch.as_tensor(POS_SCALE) * pos
-        return x.view(b, hz, *x.shape[1:]), blocks.view(b, hz, 4, 3), ((uv + 1) * (self.m.cfg.image_size / 2)).view(
-            b, hz, 4, 2)
+        return (
+            x.view(b, hz, *x.shape[1:]),
+            blocks.view(b, hz, 4, 3),
+            ((uv + 1) * (self.m.cfg.image_size / 2)).view(b, hz, 4, 2),
+        )
 
 
 class _Format5Plan(torch.nn.Module):
@@ -131,20 +137,34 @@ def test_a_format5_model_still_plans_and_places_blocks_the_same(tiny_run, tiny_m
     q = model.cfg.image_size // 4
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(_Format5Images(model).eval(),
-                          (torch.randn(1, 5, model.cfg.z_ch, q, q), torch.zeros(1, 15), torch.zeros(1, 13)),
-                          str(old / "images.onnx"), input_names=["states", "g", "camera"],
-                          output_names=["image", "blocks", "pixels"], opset_version=17, dynamo=False,
-                          dynamic_axes={"states": {0: "batch", 1: "steps"}, "image": {0: "batch", 1: "steps"}})
+        torch.onnx.export(
+            _Format5Images(model).eval(),
+            (torch.randn(1, 5, model.cfg.z_ch, q, q), torch.zeros(1, 15), torch.zeros(1, 13)),
+            str(old / "images.onnx"),
+            input_names=["states", "g", "camera"],
+            output_names=["image", "blocks", "pixels"],
+            opset_version=17,
+            dynamo=False,
+            dynamic_axes={"states": {0: "batch", 1: "steps"}, "image": {0: "batch", 1: "steps"}},
+        )
         tokens = torch.randint(1, 5, (1, 7))
         for name, steps in (("plan", 6), ("plan_long", model.cfg.horizon)):
             outs = ["logits", "subgoals", "goals", "states", "roles"]
-            torch.onnx.export(_Format5Plan(model, steps).eval(), (tokens, torch.randn(2, model.cfg.z_ch, q, q),
-                                                                   torch.zeros(1, 13)),
-                              str(old / f"{name}.onnx"), input_names=["tokens", "z", "camera"], output_names=outs,
-                              opset_version=17, dynamo=False,
-                              dynamic_axes={"tokens": {0: "batch", 1: "words"}, "z": {0: "latents"},
-                                            "camera": {0: "batch"}, **{o: {0: "batch"} for o in outs}})
+            torch.onnx.export(
+                _Format5Plan(model, steps).eval(),
+                (tokens, torch.randn(2, model.cfg.z_ch, q, q), torch.zeros(1, 13)),
+                str(old / f"{name}.onnx"),
+                input_names=["tokens", "z", "camera"],
+                output_names=outs,
+                opset_version=17,
+                dynamo=False,
+                dynamic_axes={
+                    "tokens": {0: "batch", 1: "words"},
+                    "z": {0: "latents"},
+                    "camera": {0: "batch"},
+                    **{o: {0: "batch"} for o in outs},
+                },
+            )
     man = json.loads((old / "manifest.json").read_text())
     man["format"] = "dreamplan.model/5"
     for f in ("images.onnx", "plan.onnx", "plan_long.onnx"):
@@ -166,8 +186,10 @@ def _same_plans(a, b) -> None:
     for x, y in zip(a.imagined_blocks(learned=True), b.imagined_blocks(learned=True)):
         assert max(abs(u - v) for c in x for u, v in zip(x[c], y[c])) < 1e-5
     for sa, sb in zip(a.steps, b.steps):
-        assert max(abs(u - v) for c in sa.learned_pixels for u, v in zip(sa.learned_pixels[c],
-                                                                          sb.learned_pixels[c])) < 1e-3
+        assert (
+            max(abs(u - v) for c in sa.learned_pixels for u, v in zip(sa.learned_pixels[c], sb.learned_pixels[c]))
+            < 1e-3
+        )
         assert np.abs(sa.rgb.astype(int) - sb.rgb.astype(int)).max() <= 1
 
 
@@ -188,8 +210,14 @@ def test_onnx_runtime_plans_equal_the_unfused_path(tiny_run, tiny_model):
                 cam = torch.from_numpy(obst.camera.vector()[None])
                 logits, subgoals, goals, latents, _ = reference_plan(model, tokens, z, z0, cam)
                 plan = planner.imagine(obst, text, obs0=given, images=True)
-                got = [(planner.verbs.index(s.subgoal.verb), planner.objects.index(s.subgoal.to_obj),
-                        planner.objects.index(s.subgoal.with_obj or "none")) for s in plan.steps]
+                got = [
+                    (
+                        planner.verbs.index(s.subgoal.verb),
+                        planner.objects.index(s.subgoal.to_obj),
+                        planner.objects.index(s.subgoal.with_obj or "none"),
+                    )
+                    for s in plan.steps
+                ]
                 assert got == [tuple(int(v) for v in row) for row in subgoals[0]]
                 p = torch.softmax(logits[0], -1)
                 for k, step in enumerate(plan.steps):
@@ -212,8 +240,11 @@ def test_old_format_is_refused(tiny_model, tmp_path):
     man = json.loads((old / "manifest.json").read_text())
     man["format"] = "dreamplan.model/2"
     (old / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(ModelError, match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4' or "
-                                         r"'dreamplan.model/5' or 'dreamplan.model/6'; re-export"):
+    with pytest.raises(
+        ModelError,
+        match=r"format 'dreamplan.model/2', expected 'dreamplan.model/4' or "
+        r"'dreamplan.model/5' or 'dreamplan.model/6'; re-export",
+    ):
         Planner.load(old)
 
 

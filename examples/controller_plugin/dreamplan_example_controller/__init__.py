@@ -38,8 +38,12 @@ class JointInterpController(Controller):
         planning = time.perf_counter() - t0
         if not ik.ok:
             # say why, and which kind of failure it is: evaluation classifies by the kind
-            return rec.result(goal, planning, failure=FailureKind.UNREACHABLE,
-                              message=f"no joint solution, {ik.position_error * 100:.1f} cm short")
+            return rec.result(
+                goal,
+                planning,
+                failure=FailureKind.UNREACHABLE,
+                message=f"no joint solution, {ik.position_error * 100:.1f} cm short",
+            )
         start = sim.arm_q
         span = float(abs(ik.q - start).max())
         steps = max(2, math.ceil(span / self.joint_speed / CONTROL_DT))
