@@ -22,7 +22,17 @@ from typing import Any
 
 from dreamplan.language.tokens import Token
 
-__all__ = ["Said", "Reading", "GrammarError", "parse", "TERMINALS"]
+__all__ = [
+    "Said",
+    "Reading",
+    "GrammarError",
+    "parse",
+    "TERMINALS",
+    "TABLES",
+    "build_parser",
+    "tables_document",
+    "load_tables",
+]
 
 #: lexicon classes the grammar reads (filler is left out before parsing)
 TERMINALS = (
@@ -119,11 +129,14 @@ class Reading:
     repeated: str = ""  #: a colour named twice in one tower or chain (the tower would loop), or ""
 
 
-@lru_cache(maxsize=1)
-def _parser():
-    from importlib import resources
+TABLES = "grammar_tables.json"
+"""The LALR tables lark builds from ``grammar.lark``, shipped beside it (building them
+takes about 0.6 s, loading them 20 ms): written by ``python tools/build_grammar_tables.py``,
+plain JSON (never a pickle), and used only when they were built from this very grammar
+text with this lark version; otherwise the tables are built again."""
 
-    from lark import Lark
+
+def _lexer_class() -> type:
     from lark.lexer import Lexer, Token as LarkToken
 
     class _Classes(Lexer):
@@ -136,8 +149,77 @@ def _parser():
             for k, cls in data:
                 yield LarkToken(cls, str(k))
 
-    text = resources.files("dreamplan.language").joinpath("grammar.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="lalr", lexer=_Classes, strict=True)
+    return _Classes
+
+
+def _grammar_text() -> str:
+    from importlib import resources
+
+    return resources.files("dreamplan.language").joinpath("grammar.lark").read_text(encoding="utf-8")
+
+
+def _stamp(text: str) -> dict[str, str]:
+    """What a tables file must have been built from: the grammar's sha256 and lark's version."""
+    import hashlib
+
+    import lark
+
+    return {"grammar_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(), "lark": lark.__version__}
+
+
+def build_parser(text: str | None = None) -> Any:
+    """Build the strict LALR(1) parser from ``grammar.lark`` (or ``text``): slow, exact."""
+    from lark import Lark
+
+    return Lark(_grammar_text() if text is None else text, parser="lalr", lexer=_lexer_class(), strict=True)
+
+
+def tables_document(parser: Any, text: str) -> dict[str, Any]:
+    """``parser``'s tables as a JSON-able document stamped with :func:`_stamp` of ``text``
+    (the lexer class, which is code, is left out and put back when loading)."""
+    from lark.grammar import Rule
+    from lark.lexer import TerminalDef
+
+    data, memo = parser.memo_serialize([TerminalDef, Rule])
+    data["parser"]["lexer_conf"]["lexer_type"] = None
+    data["options"]["lexer"] = None
+    return {"stamp": _stamp(text), "data": data, "memo": memo}
+
+
+def _int_keys(pairs: list[tuple[str, Any]]) -> dict[Any, Any]:
+    """JSON writes lark's integer keys (states, memo ids) as strings: read them back as ints."""
+    return {(int(k) if k.isdigit() else k): v for k, v in pairs}
+
+
+def load_tables(raw: str, text: str) -> Any:
+    """The parser from a tables document ``raw`` (JSON text), or None when it was not
+    built from ``text`` with this lark version or cannot be read."""
+    import json
+
+    from lark import Lark
+
+    try:
+        doc = json.loads(raw, object_pairs_hook=_int_keys)
+        if not isinstance(doc, dict) or doc.get("stamp") != _stamp(text):
+            return None
+        lexer = _lexer_class()
+        doc["data"]["parser"]["lexer_conf"]["lexer_type"] = lexer
+        doc["data"]["options"]["lexer"] = lexer
+        return Lark._load_from_dict(doc["data"], doc["memo"])
+    except Exception:  # noqa: BLE001 - a stale or damaged file: build the tables instead
+        return None
+
+
+@lru_cache(maxsize=1)
+def _parser() -> Any:
+    from importlib import resources
+
+    text = _grammar_text()
+    try:
+        raw = resources.files("dreamplan.language").joinpath(TABLES).read_text(encoding="utf-8")
+    except OSError:
+        raw = ""
+    return (load_tables(raw, text) if raw else None) or build_parser(text)
 
 
 def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
