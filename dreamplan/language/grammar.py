@@ -175,15 +175,21 @@ def build_parser(text: str | None = None) -> Any:
 
 
 def tables_document(parser: Any, text: str) -> dict[str, Any]:
-    """``parser``'s tables as a JSON-able document stamped with :func:`_stamp` of ``text``
-    (the lexer class, which is code, is left out and put back when loading)."""
+    """``parser``'s tables as a JSON-able document: ``tables`` (the tables as JSON text;
+    the lexer class, which is code, is left out and put back when loading) and
+    ``stamp`` (:func:`_stamp` of ``text`` and the sha256 of ``tables``)."""
+    import hashlib
+    import json
+
     from lark.grammar import Rule
     from lark.lexer import TerminalDef
 
     data, memo = parser.memo_serialize([TerminalDef, Rule])
     data["parser"]["lexer_conf"]["lexer_type"] = None
     data["options"]["lexer"] = None
-    return {"stamp": _stamp(text), "data": data, "memo": memo}
+    tables = json.dumps({"data": data, "memo": memo}, sort_keys=True, separators=(",", ":"))
+    stamp = {**_stamp(text), "tables_sha256": hashlib.sha256(tables.encode("utf-8")).hexdigest()}
+    return {"stamp": stamp, "tables": tables}
 
 
 def _int_keys(pairs: list[tuple[str, Any]]) -> dict[Any, Any]:
@@ -193,19 +199,25 @@ def _int_keys(pairs: list[tuple[str, Any]]) -> dict[Any, Any]:
 
 def load_tables(raw: str, text: str) -> Any:
     """The parser from a tables document ``raw`` (JSON text), or None when it was not
-    built from ``text`` with this lark version or cannot be read."""
+    built from ``text`` with this lark version, its tables do not match their sha256, or
+    it cannot be read."""
+    import hashlib
     import json
 
     from lark import Lark
 
     try:
-        doc = json.loads(raw, object_pairs_hook=_int_keys)
-        if not isinstance(doc, dict) or doc.get("stamp") != _stamp(text):
+        doc = json.loads(raw)
+        stamp, tables = doc["stamp"], doc["tables"]
+        if not isinstance(tables, str) or not isinstance(stamp, dict):
             return None
+        if stamp != {**_stamp(text), "tables_sha256": hashlib.sha256(tables.encode("utf-8")).hexdigest()}:
+            return None
+        both = json.loads(tables, object_pairs_hook=_int_keys)
         lexer = _lexer_class()
-        doc["data"]["parser"]["lexer_conf"]["lexer_type"] = lexer
-        doc["data"]["options"]["lexer"] = lexer
-        return Lark._load_from_dict(doc["data"], doc["memo"])
+        both["data"]["parser"]["lexer_conf"]["lexer_type"] = lexer
+        both["data"]["options"]["lexer"] = lexer
+        return Lark._load_from_dict(both["data"], both["memo"])
     except Exception:  # noqa: BLE001 - a stale or damaged file: build the tables instead
         return None
 

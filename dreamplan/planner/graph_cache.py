@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import platform
 import shutil
 import stat
@@ -39,11 +40,40 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_ENV", "CACHE_SCHEMA", "CachedGraph", "GraphCache", "cache_root", "cpu_signature", "optimise"]
+__all__ = [
+    "CACHE_ENV",
+    "CACHE_SCHEMA",
+    "CHECKS_VERSION",
+    "CachedGraph",
+    "GraphCache",
+    "cache_root",
+    "cpu_signature",
+    "optimise",
+]
 
 CACHE_ENV = "DREAMPLAN_CACHE_DIR"  #: environment variable naming the cache directory
+CHECKS_VERSION = 2  #: raised whenever the checks a model passes before its graphs are cached change
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_]{1,64}")  #: graph names the cache stores (file names inside its entry)
 CACHE_SCHEMA = "dreamplan.graph-cache/1"  #: ``entry.json``'s schema
 ENTRY = "entry.json"
+
+
+def _plain_names(names: Any) -> bool:
+    """True when every graph name is a plain name (letters, digits, ``_``): the cache
+    names its files after them, so any other name (``../x``, ``/abs``) is never cached."""
+    return all(isinstance(n, str) and _PLAIN_NAME.fullmatch(n) for n in names)
+
+
+def _private(directory: Path) -> bool:
+    """True when ``directory`` is a real directory owned by this user that nobody else
+    may write (what another user could write is never trusted)."""
+    try:
+        st = directory.lstat()
+    except OSError:
+        return False
+    import stat
+
+    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
 
 
 def cache_root() -> Path:
@@ -136,8 +166,12 @@ class GraphCache:
     ) -> "GraphCache":
         """The entry for ``manifest`` (verified), onnxruntime ``ort_version`` and the
         optimisation ``level``, under ``root`` (default :func:`cache_root`)."""
+        from dreamplan import __version__
+
         ident = {
             "schema": CACHE_SCHEMA,
+            "dreamplan": __version__,
+            "checks": CHECKS_VERSION,
             "manifest_sha256": manifest["manifest_sha256"],
             "onnxruntime": ort_version,
             "level": level,
@@ -150,6 +184,8 @@ class GraphCache:
     def entries(self, graphs: dict[str, str]) -> dict[str, CachedGraph] | None:
         """The cached graphs of an entry that lists exactly ``graphs`` (name -> file of
         the model) under this key, or None (no entry, or one that does not fit)."""
+        if not _plain_names(graphs) or not _private(self.directory):
+            return None
         raw = _read_regular(self.directory / ENTRY, limit=1 << 20)
         if raw is None:
             return None
@@ -158,6 +194,8 @@ class GraphCache:
             if doc.get("schema") != CACHE_SCHEMA or doc.get("key") != self.key or set(doc["graphs"]) != set(graphs):
                 return None
             out = {}
+            if not _plain_names(doc["graphs"]):
+                return None
             for name, g in doc["graphs"].items():
                 sha, inputs, outputs = g["sha256"], g["inputs"], g["outputs"]
                 if not (isinstance(sha, str) and len(sha) == 64 and all(isinstance(n, str) for n in inputs + outputs)):
@@ -182,7 +220,7 @@ class GraphCache:
         they are stored, or None when the cache cannot be written."""
         try:
             self.directory.mkdir(parents=True, exist_ok=True, mode=0o700)
-            return self.directory if self.directory.is_dir() and not self.directory.is_symlink() else None
+            return self.directory if _private(self.directory) else None
         except OSError:
             return None
 
@@ -196,6 +234,8 @@ class GraphCache:
         from dreamplan.io import atomic_write_bytes, write_json
 
         graphs: dict[str, dict[str, Any]] = {}
+        if not _plain_names(blobs) or not _private(self.directory):
+            return None
         try:
             for name, data in blobs.items():
                 atomic_write_bytes(self.directory / f"{name}.onnx", data)

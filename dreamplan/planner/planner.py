@@ -366,17 +366,20 @@ class Planner:
             data = store.read(known[g])
             if data is not None:
                 try:
-                    return ort.InferenceSession(
+                    cached = ort.InferenceSession(
                         data, session_options(threads, optimise=False), providers=["CPUExecutionProvider"]
                     )
+                    if _names(cached) == (known[g].inputs, known[g].outputs):
+                        return cached  # else its entry does not describe it: built again below
                 except Exception:  # a cached file onnxruntime refuses: built again below
                     pass
             rel = graphs[g]
             session, blob = _source_session(ort, root, rel, files[rel], session_options(threads), store.scratch())
             if _names(session) != (known[g].inputs, known[g].outputs):
                 raise ModelError(
-                    f"model file {root / rel} does not match its cached description; "
-                    f"remove {store.directory} and load the model again"
+                    f"the graph cache entry {store.directory} does not describe graph {g!r} of {root} (its "
+                    "input or output names differ from the model's): nothing was run; remove that directory "
+                    "and load the model again"
                 )
             if blob is not None:
                 known.update(store.replace(known, g, blob))

@@ -51,4 +51,9 @@ def test_tables_of_another_grammar_or_a_damaged_file_are_not_used():
     doc = json.loads(raw)
     doc["stamp"]["lark"] = "0.0.0"
     assert grammar.load_tables(json.dumps(doc), text) is None
+    # the tables changed (two rule names swapped, say) but the stamp left as it was
+    doc = json.loads(raw)
+    doc["tables"] = doc["tables"].replace('"origin"', '"0rigin"', 1)
+    assert doc["tables"] != json.loads(raw)["tables"]
+    assert grammar.load_tables(json.dumps(doc), text) is None
     assert grammar.load_tables("[" * 100 + "]" * 100, text) is None

@@ -134,3 +134,49 @@ def test_the_cache_lives_in_the_user_cache_directory(monkeypatch, tmp_path):
     assert entry.directory.parent == tmp_path / "mine" / "graphs"
     assert GraphCache.for_model({**man, "manifest_sha256": "f" * 64}, "1.0", "all").key != entry.key
     assert GraphCache.for_model(man, "1.1", "all").key != entry.key
+
+
+def test_an_entry_whose_output_names_were_reordered_is_refused_not_run(warm, tmp_path, observation, reference):
+    # the files still match their sha256, but the entry no longer describes the graph it names:
+    # its outputs would be read under each other's names, so the planner refuses, naming the entry
+    root = tmp_path / "cache"
+    shutil.copytree(warm, root)
+    path = entry_dir(root) / "entry.json"
+    entry = json.loads(path.read_text())
+    outputs = entry["graphs"]["plan"]["outputs"]
+    assert len(outputs) > 1
+    entry["graphs"]["plan"]["outputs"] = outputs[1:] + outputs[:1]
+    path.write_text(json.dumps(entry))
+    from dreamplan.planner.model_dir import ModelError
+
+    with pytest.raises(ModelError, match="does not describe graph 'plan'.*remove that directory"):
+        Planner.load(SHIPPED, cache=root).imagine(observation, "put red on blue")
+
+
+def test_a_cache_others_may_write_is_not_trusted(warm, tmp_path, observation, reference):
+    root = tmp_path / "cache"
+    shutil.copytree(warm, root)
+    entry_dir(root).chmod(0o777)
+    p = Planner.load(SHIPPED, cache=root)
+    assert set(p.sessions.opened) == set(p.manifest["graphs"])  # checked and built from the model
+    same_plan(p.imagine(observation, "put red on blue"), reference)
+
+
+def test_a_graph_name_that_is_no_plain_name_is_never_written(tmp_path):
+    import dreamplan
+
+    store = GraphCache(tmp_path / "cache" / "entry", "k")
+    assert store.scratch() is not None
+    for name in ("../evil", "/abs/evil", "a/b", "", "x" * 65):
+        assert store.store({name: b"graph"}, {name: ((), ())}) is None
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["cache", "entry"]
+    # and an entry made by another dreamplan (other checks) is another entry
+    man = {"manifest_sha256": "0" * 64}
+    a = GraphCache.for_model(man, "1.0", "all", tmp_path)
+    version = dreamplan.__version__
+    try:
+        dreamplan.__version__ = version + ".dev1"
+        b = GraphCache.for_model(man, "1.0", "all", tmp_path)
+    finally:
+        dreamplan.__version__ = version
+    assert a.directory != b.directory
