@@ -37,7 +37,9 @@ class Lexicon:
     block's name); ``min_abbreviation``: the fewest letters of a shortened colour word;
     ``sets``: named word sets the verdict reads ("other_basic_colours", "position_words",
     "distance_words"); ``values``: what an entry of a class with values means (a property
-    word or phrase -> the property: "on the far left" -> "side_left")."""
+    word or phrase -> the property: "on the far left" -> "side_left"); ``spellings``: a
+    word typed without its apostrophe -> the word ("dont" -> "don't"); ``numbers``: a
+    digit -> its number word ("3" -> "three")."""
 
     entries: dict[str, str]
     longest: int
@@ -45,6 +47,8 @@ class Lexicon:
     min_abbreviation: int
     sets: dict[str, frozenset[str]]
     values: dict[str, str]
+    spellings: dict[str, str]
+    numbers: dict[str, str]
 
     @property
     def classes(self) -> frozenset[str]:
@@ -81,6 +85,8 @@ def lexicon() -> Lexicon:
         int(doc["abbreviations"]["min_letters"]),
         sets,
         values,
+        dict(doc["spellings"]["words"]),
+        dict(doc["numbers"]["words"]),
     )
 
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from dreamplan.language.grammar import GrammarError, Reading, parse
+from dreamplan.language.lexicon import lexicon
 from dreamplan.language.tokens import Tokens, tokenize
 from dreamplan.language.understanding import Reference, canonical_instruction, canonical_sequence, understand
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
@@ -243,16 +244,14 @@ def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
     )
 
 
-_NUMBERS = {"1": "one", "2": "two", "3": "three", "4": "four"}
-
-
 def _as_typed(reason: str, text: str) -> str:
     """``reason`` with each quoted fragment of the rule-based reader's normalised text
     ("'make a three block tower red green'") put back as the person typed it ("'make a 3
     block tower: red, green'"): the words of the text, compared lower-cased, without
     punctuation, a count as its word."""
     spans = [
-        (m.start(), m.end(), _NUMBERS.get(m.group().lower(), m.group().lower())) for m in re.finditer(r"[\w']+", text)
+        (m.start(), m.end(), lexicon().numbers.get(m.group().lower(), m.group().lower()))
+        for m in re.finditer(r"[\w']+", text)
     ]
 
     def typed(m: "re.Match[str]") -> str:

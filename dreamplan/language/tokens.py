@@ -49,19 +49,6 @@ class Tokens:
 
 
 _PIECES = re.compile(r"-->|->|=>|[→⇒⟶➔➜]|\.\.\.|--|[,;:.!?&]|[a-z0-9']+|\S")
-_SPELLINGS = {
-    "dont": "don't",
-    "doesnt": "doesn't",
-    "cant": "can't",
-    "wont": "won't",
-    "im": "i'm",
-    "id": "i'd",
-    "ill": "i'll",
-    "thats": "that's",
-    "youre": "you're",
-    "whats": "what's",
-    "lets": "let's",
-}
 
 
 def _normalised(text: str) -> list[str]:
@@ -71,7 +58,7 @@ def _normalised(text: str) -> list[str]:
     plain = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", plain)
     out: list[str] = []
     for p in _PIECES.findall(plain):
-        p = _SPELLINGS.get(p, p)
+        p = lexicon().spellings.get(p, p)
         stem = p[:-2] if p.endswith("'s") else ""
         # "red's on blue": the block and "is" (a possessive, "blue's side", is no block's name either)
         out += [stem, "is"] if stem and (stem in COLOURS or lexicon().entries.get(stem) == "noun") else [p]
