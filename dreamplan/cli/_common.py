@@ -17,6 +17,8 @@ from dreamplan.errors import DreamplanError
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
 
 __all__ = [
+    "BACKEND_OPTION",
+    "ADDRESS_OPTION",
     "app",
     "handle_errors",
     "print_json",
@@ -54,6 +56,16 @@ CONTROLLER_OPTION = typer.Option(
     metavar="KEY=VALUE",
     help="A setting of the controller's constructor, e.g. time_limit_s=5; repeatable. Values are read as "
     "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.",
+)
+BACKEND_OPTION = typer.Option(
+    "local",
+    "--backend",
+    help="Where episodes run: local (processes on this machine) or ray (needs the ray extra, docs/cluster.md).",
+)
+ADDRESS_OPTION = typer.Option(
+    None,
+    "--address",
+    help="Ray cluster to join (HOST:PORT of its head, or auto); default: a local Ray with --workers CPUs.",
 )
 STEP_TIMEOUT = typer.Option(
     DEFAULT_STEP_TIMEOUT_S,

@@ -9,6 +9,8 @@ import typer
 
 from dreamplan.cli.console import visible
 from dreamplan.cli._common import (
+    ADDRESS_OPTION,
+    BACKEND_OPTION,
     CONTROLLER_OPTION,
     MAX_EPISODES,
     MAX_WORKERS,
@@ -56,16 +58,8 @@ def collect_cmd(
         "third of the scenes starting with a tower; docs/data.md).",
     ),
     as_json: bool = flag("--json", help="Print a JSON summary on stdout, nothing else."),
-    backend: str = typer.Option(
-        "local",
-        "--backend",
-        help="Where episodes run: local (processes on this machine) or ray (needs the ray extra, docs/cluster.md).",
-    ),
-    address: Optional[str] = typer.Option(
-        None,
-        "--address",
-        help="Ray cluster to join (HOST:PORT of its head, or auto); default: a local Ray with --workers CPUs.",
-    ),
+    backend: str = BACKEND_OPTION,
+    address: Optional[str] = ADDRESS_OPTION,
     robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""

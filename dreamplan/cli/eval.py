@@ -8,6 +8,8 @@ from typing import List, Optional
 import typer
 
 from dreamplan.cli._common import (
+    ADDRESS_OPTION,
+    BACKEND_OPTION,
     CONTROLLER_OPTION,
     MAX_EPISODES,
     MAX_SEED,
@@ -57,16 +59,8 @@ def eval_cmd(
     videos: bool = flag(
         "--videos", help="Also write a video (GIF) of each failed episode under failures/, linked from results.md."
     ),
-    backend: str = typer.Option(
-        "local",
-        "--backend",
-        help="Where episodes run: local (processes on this machine) or ray (needs the ray extra, docs/cluster.md).",
-    ),
-    address: Optional[str] = typer.Option(
-        None,
-        "--address",
-        help="Ray cluster to join (HOST:PORT of its head, or auto); default: a local Ray with --workers CPUs.",
-    ),
+    backend: str = BACKEND_OPTION,
+    address: Optional[str] = ADDRESS_OPTION,
     fault: Optional[List[str]] = typer.Option(
         None, "--fault", help="Inject a fault into every episode: drop, miss, moved-target or slip (repeatable)."
     ),
