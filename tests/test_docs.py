@@ -7,12 +7,12 @@ from __future__ import annotations
 import os
 import re
 import shlex
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from example_plugin import install_example_plugin
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -89,27 +89,8 @@ def sandbox(tmp_path_factory):
 
 def _install_example_plugin(cwd: Path, env: dict) -> None:
     """`pip install ./examples/controller_plugin`, offline, into a directory of the sandbox."""
-    target, source = cwd / "site", cwd / "plugin-src"
-    shutil.copytree(
-        ROOT / "examples" / "controller_plugin", source, ignore=shutil.ignore_patterns("build", "*.egg-info")
-    )
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--no-deps",
-            "--no-build-isolation",
-            "--no-index",
-            "--target",
-            str(target),
-            str(source),
-        ],
-        check=True,
-        capture_output=True,
-    )
+    (cwd / "plugin-src").mkdir()
+    target = install_example_plugin(cwd / "site", cwd / "plugin-src")
     env["PYTHONPATH"] = str(target) + os.pathsep + env.get("PYTHONPATH", "")
 
 

@@ -4,40 +4,14 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from example_plugin import install_example_plugin
 
 
 @pytest.fixture(scope="module")
 def plugin_env(tmp_path_factory):
-    import shutil
-
-    target = tmp_path_factory.mktemp("site")
-    source = tmp_path_factory.mktemp("src") / "controller_plugin"  # build outside the checkout
-    shutil.copytree(
-        ROOT / "examples" / "controller_plugin", source, ignore=shutil.ignore_patterns("build", "*.egg-info")
-    )
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--no-deps",
-            "--no-build-isolation",
-            "--no-index",
-            "--target",
-            str(target),
-            str(source),
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    target = install_example_plugin(tmp_path_factory.mktemp("site"), tmp_path_factory.mktemp("src"))
     env = dict(os.environ)
     env["PYTHONPATH"] = str(target) + os.pathsep + env.get("PYTHONPATH", "")
     return env
