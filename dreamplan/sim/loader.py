@@ -71,13 +71,18 @@ def random_scene_xml(
     # the capsule arm keeps the start poses its training data has; another robot starts from its home posture
     # turned to face the start point, so that inverse kinematics does not twist the arm to reach it
     nominal = None if robot.name == DEFAULT_ROBOT else kin.facing(target[:2])
-    ik = kin.solve(
-        target,
-        quat_from_yaw_top_down(layout.start_yaw),
-        kin.q_nominal if nominal is None else nominal,
-        rng=np.random.default_rng(seed),
-        nominal=nominal,
-    )
+    # a parallel gripper turned half a turn grips the same: when the wrist's limits keep it from the seeded
+    # yaw, the start pose takes the yaw half a turn away (the capsule arm never needs it)
+    for yaw in (layout.start_yaw, layout.start_yaw + np.pi):
+        ik = kin.solve(
+            target,
+            quat_from_yaw_top_down(yaw),
+            kin.q_nominal if nominal is None else nominal,
+            rng=np.random.default_rng(seed),
+            nominal=nominal,
+        )
+        if ik.ok:
+            break
     if not ik.ok:
         raise SceneError(
             f"seed {seed}: robot {robot.name!r} has no start pose putting its grip point at "

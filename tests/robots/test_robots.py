@@ -253,3 +253,18 @@ def test_a_robot_stands_where_its_description_places_it_and_a_scene_file_asks_fo
     with pytest.raises(SceneError, match="holds the robot 'my-arm'.*--robot FILE"):
         load_scene(path=scene)
     assert load_scene(path=scene, robot=robot).robot.name == "my-arm"
+
+
+def test_a_start_pose_past_the_wrist_limit_takes_the_grip_half_a_turn_away():
+    # scene seed 117 asks for a start yaw that Franka's 7th joint (+-2.90 rad) cannot turn to; a parallel
+    # gripper grips the same half a turn away, so the scene builds with its grip point where the seed says
+    from dreamplan.geometry import quat_from_yaw_top_down
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.sim.scene import sample_layout
+
+    sim = load_scene(seed=117, robot="panda")
+    layout = sample_layout(117, "flat")
+    pos, quat = sim.kinematics.forward(sim.data.qpos[sim.arm_qpos_adr])
+    assert np.linalg.norm(pos - np.array(layout.start_grip)) < 1e-3
+    down_half_turn = quat_from_yaw_top_down(layout.start_yaw + np.pi)
+    assert min(np.linalg.norm(quat - down_half_turn), np.linalg.norm(quat + down_half_turn)) < 1e-2
