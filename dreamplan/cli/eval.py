@@ -76,6 +76,7 @@ def eval_cmd(
     from dreamplan.errors import DreamplanError
     from dreamplan.evaluation.runner import EvalConfig, expand_conditions, record_in_manifest, run_eval
     from dreamplan.planner.planner import default_model_dir
+    from dreamplan.robots.registry import resolve_robot
     from dreamplan.sim.faults import parse_faults
     from dreamplan.tasks import EVAL_SEED_START
 
@@ -91,7 +92,8 @@ def eval_cmd(
     check_range("--workers", workers, 1, MAX_WORKERS)
     check_step_timeout(step_timeout)
     conds = expand_conditions(condition)
-    models = tuple(str(m) for m in (model or [default_model_dir()]))
+    # the shipped model of the robot asked for (a robot TOML's own name)
+    models = tuple(str(m) for m in (model or [default_model_dir(resolve_robot(robot).name if robot else None)]))
     if record and len(models) != 1:
         raise DreamplanError(f"--record writes into one model's manifest; got {len(models)} models")
     cfg = EvalConfig(

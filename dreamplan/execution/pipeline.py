@@ -33,7 +33,7 @@ from dreamplan.perception.familiarity import scene_problems_for
 from dreamplan.pictures.images import depth_to_rgb, plan_sheet, save_png
 from dreamplan.pictures.overlay import prospection_sheet
 from dreamplan.pictures.prospection import compose_frame, cut_scene
-from dreamplan.planner.planner import Planner
+from dreamplan.planner.planner import Planner, default_model_dir
 from dreamplan.planner.verdict import decide
 from dreamplan.robots.registry import check_model_robot
 from dreamplan.sim.camera import CameraModel, render_rgb
@@ -88,7 +88,24 @@ def _slug(text: str, limit: int = 120) -> str:
     return slug or "plan"
 
 
-def _scene_and_out(
+def _scene(seed: int | None, scene: Path | None, options: RunOptions) -> "Sim":
+    """The scene of ``seed`` (default 0) or of the MJCF file ``scene``, with ``options.robot``."""
+    if seed is not None and scene is not None:
+        raise DreamplanError("give either --seed or --scene, not both")
+    return load_scene(
+        seed=0 if seed is None and scene is None else seed, path=scene, settle=options.settle, robot=options.robot
+    )
+
+
+def _planner_for(model: Path | None, sim: "Sim") -> Planner:
+    """The model ``model`` (default: the shipped model trained for the scene's robot);
+    a model knows one robot's images and joints, so one trained for another is refused."""
+    planner = Planner.load(model if model is not None else default_model_dir(sim.robot.name))
+    check_model_robot(planner.root, sim.robot)
+    return planner
+
+
+def _out(
     seed: int | None,
     scene: Path | None,
     out: Path | None,
@@ -96,17 +113,10 @@ def _scene_and_out(
     owned: list[str],
     options: RunOptions,
     command: str = "run",
-    model_root: Path | None = None,
-) -> tuple["Sim", Path]:
-    if seed is not None and scene is not None:
-        raise DreamplanError("give either --seed or --scene, not both")
-    if seed is None and scene is None:
-        seed = 0
-    sim = load_scene(seed=seed if scene is None else None, path=scene, settle=options.settle, robot=options.robot)
-    if model_root is not None:  # a model knows one robot's images and joints: refused for another one
-        check_model_robot(model_root, sim.robot)
-    tag = f"seed{seed}" if scene is None else Path(scene).stem
-    return sim, prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
+) -> Path:
+    """The output directory ``out`` (default ``STEM-seedN`` or ``STEM-SCENEFILE``), claimed for ``owned``."""
+    tag = f"seed{0 if seed is None else seed}" if scene is None else Path(scene).stem
+    return prepare_out_dir(out, default_stem=f"{stem}-{tag}", owned=owned, force=options.force, command=command)
 
 
 class _Pictures:
@@ -246,7 +256,8 @@ def run_oracle(
     ctrl = options.create_controller()
     task = as_task(goal)
     stem = "oracle-" + "-then-".join(f"{g.pick}-on-{g.place}" for g in task.placements)
-    sim, out_dir = _scene_and_out(seed, scene, out, stem, OUTPUT_FILES, options)
+    sim = _scene(seed, scene, options)
+    out_dir = _out(seed, scene, out, stem, OUTPUT_FILES, options)
     t_scene = time.perf_counter() - t0
     if len(task) > 1:
         return _run_oracle_task(task, sim, ctrl, out_dir, (t0, t_scene), options, hooks)
@@ -514,17 +525,9 @@ def imagine_plan(
     verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
     contact sheet; ``options.scene_problems``: further reasons the scene looks
     unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
-    planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(
-        seed,
-        scene,
-        out,
-        f"imagine-{_slug(instruction)}",
-        PLAN_FILES,
-        options,
-        command="imagine",
-        model_root=planner.root,
-    )
+    sim = _scene(seed, scene, options)
+    planner = _planner_for(model, sim)
+    out_dir = _out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options, command="imagine")
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(
@@ -585,10 +588,9 @@ def run_instruction(
     options = options.validated()
     ctrl = options.create_controller()
     choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
-    planner = Planner.load(model)
-    sim, out_dir = _scene_and_out(
-        seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options, model_root=planner.root
-    )
+    sim = _scene(seed, scene, options)
+    planner = _planner_for(model, sim)
+    out_dir = _out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
     t_scene = time.perf_counter() - t0
     obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)

@@ -28,6 +28,7 @@ from dreamplan.sim.simulator import Observation
 from dreamplan.tasks import COLOURS, SUBGOAL_CLASSES as K, PoseGoal, Subgoal
 from dreamplan.language.vocab import Vocabulary
 from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError
+from dreamplan.robots.registry import DEFAULT_ROBOT, model_robot
 
 __all__ = [
     "MODEL_FORMAT",
@@ -37,6 +38,7 @@ __all__ = [
     "ImaginedStep",
     "ImaginedPlan",
     "default_model_dir",
+    "shipped_models",
     "default_threads",
     "FUNCTION_WORDS",
     "GRAPHS",
@@ -59,20 +61,42 @@ class InstructionError(DreamplanError):
     """An instruction the planner cannot act on."""
 
 
-def default_model_dir() -> Path:
-    """The shipped model: ``models/dreamcell`` of the repository, installed with the
-    package as the data package ``dreamplan_models`` (wheel, ``pip install .`` and
-    editable installs alike)."""
+def shipped_models() -> dict[str, Path]:
+    """The shipped models by the robot each was trained for (its manifest's ``robot``,
+    :func:`~dreamplan.robots.registry.model_robot`): the model directories of
+    ``models/`` in the repository, installed with the package as the data package
+    ``dreamplan_models`` (wheel, ``pip install .`` and editable installs alike). Where
+    two name one robot, the first by directory name is that robot's."""
     from importlib import resources
 
     try:
-        root = resources.files("dreamplan_models")
+        root = Path(str(resources.files("dreamplan_models")))
     except ModuleNotFoundError as exc:
         raise ModelError(
-            "the shipped model is not installed (package dreamplan_models is missing); "
+            "the shipped models are not installed (package dreamplan_models is missing); "
             "reinstall dreamplan or give --model DIR"
         ) from exc
-    return Path(str(root)) / "dreamcell"
+    found: dict[str, Path] = {}
+    for d in sorted(root.iterdir()) if root.is_dir() else ():
+        if d.is_dir() and not d.is_symlink() and (d / "manifest.json").is_file():
+            found.setdefault(model_robot(d), d)
+    return found
+
+
+def default_model_dir(robot: str | None = None) -> Path:
+    """The shipped model trained for the robot named ``robot`` (default:
+    :data:`~dreamplan.robots.registry.DEFAULT_ROBOT`); :class:`ModelError` naming the
+    robots that have one when none was trained for it."""
+    name = robot or DEFAULT_ROBOT
+    models = shipped_models()
+    if name not in models:
+        have = ", ".join(f"{r} ({d.name})" for r, d in models.items()) or "none"
+        raise ModelError(
+            f"no shipped model was trained for the robot {name!r} (shipped models: {have}); give --model DIR "
+            f"with a model trained for it (docs/model.md), or run the true plan without a model: "
+            f"dreamplan run --goal red:blue --robot {name}"
+        )
+    return models[name]
 
 
 @dataclass(frozen=True)

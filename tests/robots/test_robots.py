@@ -189,9 +189,27 @@ def test_a_model_is_refused_for_a_robot_its_manifest_does_not_name(tmp_path):
     manifest = json.loads((shipped / "manifest.json").read_text())
     (copy / "manifest.json").write_text(json.dumps({**manifest, "robot": "panda"}))
     check_model_robot(copy, resolve_robot("panda"))
-    res = runner.invoke(app, ["imagine", "put red on blue", "--robot", "panda", "--out", str(tmp_path / "out")])
+    res = runner.invoke(
+        app, ["imagine", "put red on blue", "--robot", "panda", "--model", str(shipped), "--out", str(tmp_path / "out")]
+    )
     assert res.exit_code == 2 and "trained for the robot 'capsule-arm'" in res.output
     assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+def test_without_a_model_each_robot_gets_the_shipped_model_trained_for_it_or_a_clear_error(tmp_path):
+    from dreamplan.planner.planner import default_model_dir, shipped_models
+
+    shipped = shipped_models()
+    assert default_model_dir() == shipped[DEFAULT_ROBOT]
+    for robot, model in shipped.items():
+        assert model_robot(model) == robot and default_model_dir(robot) == model
+    robot = _example(tmp_path)  # a robot of files outside the package: no model was ever trained for it
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["imagine", "put red on blue", "--robot", str(robot), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert "no shipped model was trained for the robot" in res.output and DEFAULT_ROBOT in res.output
+    assert "--model DIR" in res.output and "Traceback" not in res.output
+    assert not out.exists()  # refused before anything was written
 
 
 def test_a_trained_model_names_the_robot_of_its_datasets_and_two_robots_are_refused(tmp_path):
