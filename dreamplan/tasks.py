@@ -17,6 +17,7 @@ import numpy as np
 
 from dreamplan.errors import DreamplanError, UnknownNameError
 from dreamplan.geometry import fold_yaw, quat_from_yaw_top_down, quat_to_mat
+from dreamplan.seeds import EVAL_SEED_START  # its home, light enough for --help; exported here too
 
 __all__ = [
     "COLOURS",
@@ -65,7 +66,6 @@ SUCCESS_Z_M = 0.005  #: published success threshold in z [m]
 HORIZON = len(VERBS)  #: subgoals in one placement's plan
 MAX_PLACEMENTS = 3  #: placements in one task at most (a four-block tower)
 MAX_HORIZON = MAX_PLACEMENTS * HORIZON  #: subgoals in a task's plan at most
-EVAL_SEED_START = 10000  #: scene seeds from here on are reserved for evaluation
 SUBGOAL_CLASSES = len(VERBS)  #: classes per subgoal head: the verbs; the blocks and "none"
 
 

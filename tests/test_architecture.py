@@ -15,7 +15,7 @@ PKG = ROOT / "dreamplan"
 #: the layers of docs/architecture.md, bottom first: a module imports only its own layer and those below.
 #: Entries are subpackages or modules of dreamplan; the longest entry that contains a module names its layer.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("foundations", ("errors", "io", "outdir", "geometry", "tasks", "_deps")),
+    ("foundations", ("errors", "io", "outdir", "geometry", "seeds", "tasks", "_deps")),
     ("scale-out", ("backends",)),
     ("robot descriptions", ("robots",)),
     ("simulation and camera", ("sim",)),

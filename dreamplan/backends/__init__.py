@@ -26,9 +26,11 @@ from typing import TypeVar
 
 from dreamplan.errors import DreamplanError, UnknownNameError
 
-__all__ = ["BACKENDS", "Backend", "open_backend"]
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "DEFAULT_WORKERS", "Backend", "open_backend"]
 
 BACKENDS: tuple[str, ...] = ("local", "ray")
+DEFAULT_BACKEND = "local"  #: where episodes run unless told
+DEFAULT_WORKERS = 2  #: worker processes (or Ray CPUs) of a collection or an evaluation unless told
 
 A = TypeVar("A")
 R = TypeVar("R")
@@ -60,7 +62,7 @@ class Backend(abc.ABC):
         self.close()
 
 
-def open_backend(name: str = "local", *, workers: int = 2, address: str | None = None) -> Backend:
+def open_backend(name: str = DEFAULT_BACKEND, *, workers: int = DEFAULT_WORKERS, address: str | None = None) -> Backend:
     """The backend called ``name`` for ``workers`` parallel jobs.
 
     ``address`` (``ray`` only) names an existing Ray cluster (``host:port`` of its

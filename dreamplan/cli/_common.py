@@ -1,7 +1,27 @@
-"""Shared CLI plumbing: the app, error handling, output helpers."""
+"""Shared CLI plumbing: the app, error handling, output helpers, and how a command's
+options are declared.
+
+A command declares its options once, as data: a frozen dataclass whose fields are the
+command's parameters in ``--help`` order, each field's typer declaration given by
+:func:`cli_field` (the declarations several commands share are constants here:
+:data:`SEED`, :data:`SCENE`, :data:`OUT`, ...). :func:`parsed_as` builds the signature
+typer reads from that dataclass, so the command function takes the parsed command line
+as one object::
+
+    @dataclass(frozen=True)
+    class ImagineArgs:
+        instruction: Optional[str] = cli_field(INSTRUCTION)
+        seed: Optional[int] = cli_field(SEED)
+
+    @app.command("imagine")
+    @handle_errors
+    @parsed_as(ImagineArgs)
+    def imagine_cmd(args: ImagineArgs) -> None: ...
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import inspect
 import json
@@ -9,12 +29,15 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_type_hints
 
 import typer
 
-from dreamplan.errors import DreamplanError
+from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS
+from dreamplan.cli.console import visible
+from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
+from dreamplan.io import is_stdout, kind_of
 
 __all__ = [
     "BACKEND_OPTION",
@@ -38,6 +61,16 @@ __all__ = [
     "MAX_STEP_TIMEOUT_S",
     "check_range",
     "check_step_timeout",
+    "cli_field",
+    "parsed_as",
+    "INSTRUCTION",
+    "SEED",
+    "SCENE",
+    "MODEL",
+    "OUT",
+    "FORCE",
+    "SETTLE",
+    "WORKERS",
 ]
 
 app = typer.Typer(
@@ -58,7 +91,7 @@ CONTROLLER_OPTION = typer.Option(
     "int, float, bool (true/false) or text; `dreamplan controllers` lists each controller's options.",
 )
 BACKEND_OPTION = typer.Option(
-    "local",
+    DEFAULT_BACKEND,
     "--backend",
     help="Where episodes run: local (processes on this machine) or ray (needs the ray extra, docs/cluster.md).",
 )
@@ -73,6 +106,13 @@ STEP_TIMEOUT = typer.Option(
     metavar="SECONDS",
     help="Wall time one controller step may take; a step over it fails and stops the plan (exit 4).",
 )
+#: the declarations ``run`` and ``imagine`` share (``scene show`` and ``collect`` have their own wording)
+INSTRUCTION = typer.Argument(None, help='What to do, e.g. "put red on blue".')
+SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
+SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
+MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
+OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
+WORKERS = typer.Option(DEFAULT_WORKERS, "--workers", min=1, help="Worker processes.")  #: ``eval`` and ``collect``
 
 
 MAX_SEED = 2**31 - 1  #: the largest scene seed a command takes
@@ -116,10 +156,53 @@ def _num(v: float) -> str:
     return str(v) if isinstance(v, int) else f"{v:g}"
 
 
+A = TypeVar("A")
+R = TypeVar("R")
+
+_DECLARED = "dreamplan.cli"  #: the key of a field's typer declaration in its metadata
+
+
+def cli_field(declaration: Any) -> Any:
+    """A field of a command's options dataclass (see the module's docstring):
+    ``declaration`` is typer's, ``typer.Option(...)`` or ``typer.Argument(...)``, with
+    the default, the flag's names, its help and its checks."""
+    return dataclasses.field(metadata={_DECLARED: declaration})
+
+
+def parsed_as(options: type[A]) -> Callable[[Callable[[A], R]], Callable[..., R]]:
+    """Make ``command(args: options)`` a typer command: the function typer registers
+    has one keyword parameter per field of the dataclass ``options`` (its annotation
+    and its :func:`cli_field` declaration), in field order, which is the order of
+    ``--help``; the values typer parses are passed on as one ``options`` object."""
+    hints = get_type_hints(options)
+    params = [
+        inspect.Parameter(
+            f.name, inspect.Parameter.KEYWORD_ONLY, default=f.metadata[_DECLARED], annotation=hints[f.name]
+        )
+        for f in dataclasses.fields(options)  # type: ignore[arg-type]
+    ]
+
+    def decorate(command: Callable[[A], R]) -> Callable[..., R]:
+        def parsed(**values: Any) -> R:
+            return command(options(**values))
+
+        functools.update_wrapper(parsed, command, assigned=("__module__", "__name__", "__qualname__", "__doc__"))
+        del parsed.__wrapped__  # typer reads the signature below, not the command's (args: options)
+        parsed.__signature__ = inspect.Signature(params, return_annotation=None)  # type: ignore[attr-defined]
+        parsed.__annotations__ = {p.name: p.annotation for p in params}
+        return parsed
+
+    return decorate
+
+
 def flag(*names: str, help: str) -> Any:
     """An on/off option (default off): in the help without a value placeholder, since
     it takes none (``--json``, not ``--json <bool>``)."""
     return typer.Option(False, *names, help=help, metavar="")
+
+
+FORCE = flag("--force", help="Overwrite an earlier run's files in --out.")  #: ``run`` and ``imagine``
+SETTLE = flag("--settle", help="Let physics settle the scene (1 s, arm still) before checking and using it.")
 
 
 def reflowed(doc: str | None) -> str | None:
@@ -148,7 +231,7 @@ def run_exit_code(report: dict[str, Any]) -> int:
     clarification) or the plan declined at the prompt, 4 the controller raised,
     returned garbage or hung (:func:`dreamplan.reports.run_exit_code`, the rule the
     Python API's reports use too)."""
-    from dreamplan.reports import run_exit_code as rule
+    from dreamplan.reports import run_exit_code as rule  # lazy: reports reads tasks, which loads numpy
 
     return rule(report)
 
@@ -156,8 +239,6 @@ def run_exit_code(report: dict[str, Any]) -> int:
 def err(message: str) -> None:
     """One line on stderr; control and bidirectional characters of outside text in it
     (a path, a plugin's message) are written visibly (:func:`~dreamplan.cli.console.visible`)."""
-    from dreamplan.cli.console import visible
-
     typer.echo(f"error: {visible(message)}", err=True)
 
 
@@ -194,9 +275,6 @@ def output_file(path: Path, force: bool) -> Path:
     A symbolic link, fifo, socket, device or directory is refused, naming what it is,
     with or without ``force``.
     """
-    from dreamplan.errors import OutputError
-    from dreamplan.io import is_stdout, kind_of
-
     if is_stdout(path):
         return path
     kind = kind_of(path)
@@ -213,9 +291,5 @@ def output_file(path: Path, force: bool) -> Path:
 
 def wrote(path: Path) -> None:
     """Say where the output went: on stdout, unless the output itself went there."""
-    from dreamplan.io import is_stdout
-
-    from dreamplan.cli.console import visible
-
     if not is_stdout(path):
         typer.echo(f"wrote {visible(str(path))}")

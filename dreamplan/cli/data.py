@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
-from dreamplan.cli.console import visible
 from dreamplan.cli._common import (
     ADDRESS_OPTION,
     BACKEND_OPTION,
@@ -15,83 +15,112 @@ from dreamplan.cli._common import (
     MAX_EPISODES,
     MAX_WORKERS,
     STEP_TIMEOUT,
+    WORKERS,
     app,
     check_range,
     check_step_timeout,
+    cli_field,
     flag,
     handle_errors,
     output_file,
+    parsed_as,
     print_json,
     stderr_is_terminal,
     wrote,
 )
+from dreamplan.cli.console import console, shown, visible
 from dreamplan.cli.robots import ROBOT_OPTION
+from dreamplan.execution.options import (
+    DEFAULT_EXPERT_CONTROLLER,
+    DEFAULT_EXPERT_NOISE,
+    DEFAULT_LOOKS,
+    DEFAULT_SHARD_SIZE,
+    DEFAULT_TASKS,
+)
+from dreamplan.seeds import EVAL_SEED_START
+
+__all__ = ["CollectArgs", "collect_cmd", "data_app", "stats_cmd", "show_cmd"]
 
 data_app = typer.Typer(help="Inspect a collected dataset.", no_args_is_help=True)
 app.add_typer(data_app, name="data")
 
 
+@dataclass(frozen=True)
+class CollectArgs:
+    """``dreamplan collect``'s command line, parsed: one field per parameter, in ``--help`` order."""
+
+    episodes: int = cli_field(typer.Option(..., "--episodes", help="Number of episodes (expert trials)."))
+    out: Path = cli_field(typer.Option(..., "--out", help="Dataset directory (new, empty, or one to continue)."))
+    workers: int = cli_field(WORKERS)
+    controller: str = cli_field(
+        typer.Option(DEFAULT_EXPERT_CONTROLLER, "--controller", help="Controller the expert uses.")
+    )
+    controller_option: Optional[List[str]] = cli_field(CONTROLLER_OPTION)
+    step_timeout: float = cli_field(STEP_TIMEOUT)
+    seed: int = cli_field(
+        typer.Option(0, "--seed", help=f"Scene seed of episode 0; episode i uses seed + i (< {EVAL_SEED_START}).")
+    )
+    noise: float = cli_field(typer.Option(DEFAULT_EXPERT_NOISE, "--noise", help="Expert noise (0: exact true goals)."))
+    shard_size: int = cli_field(typer.Option(DEFAULT_SHARD_SIZE, "--shard-size", help="Episodes per shard file."))
+    looks: str = cli_field(
+        typer.Option(
+            DEFAULT_LOOKS,
+            "--looks",
+            help="Scene appearance: default (as always), random (drawn from "
+            "the training envelope, docs/scene.md), or mixed (a quarter "
+            "default, the rest random).",
+        )
+    )
+    tasks: str = cli_field(
+        typer.Option(
+            DEFAULT_TASKS,
+            "--tasks",
+            help="What episodes ask for: single (one placement, every "
+            "block on the table) or sequences (1 to 3 placements, a "
+            "third of the scenes starting with a tower; docs/data.md).",
+        )
+    )
+    as_json: bool = cli_field(flag("--json", help="Print a JSON summary on stdout, nothing else."))
+    backend: str = cli_field(BACKEND_OPTION)
+    address: Optional[str] = cli_field(ADDRESS_OPTION)
+    robot: Optional[str] = cli_field(ROBOT_OPTION)
+
+
 @app.command("collect")
 @handle_errors
-def collect_cmd(
-    episodes: int = typer.Option(..., "--episodes", help="Number of episodes (expert trials)."),
-    out: Path = typer.Option(..., "--out", help="Dataset directory (new, empty, or one to continue)."),
-    workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
-    controller: str = typer.Option("servo", "--controller", help="Controller the expert uses."),
-    controller_option: Optional[List[str]] = CONTROLLER_OPTION,
-    step_timeout: float = STEP_TIMEOUT,
-    seed: int = typer.Option(0, "--seed", help="Scene seed of episode 0; episode i uses seed + i (< 10000)."),
-    noise: float = typer.Option(1.25, "--noise", help="Expert noise (0: exact true goals)."),
-    shard_size: int = typer.Option(20, "--shard-size", help="Episodes per shard file."),
-    looks: str = typer.Option(
-        "mixed",
-        "--looks",
-        help="Scene appearance: default (as always), random (drawn from "
-        "the training envelope, docs/scene.md), or mixed (a quarter "
-        "default, the rest random).",
-    ),
-    tasks: str = typer.Option(
-        "single",
-        "--tasks",
-        help="What episodes ask for: single (one placement, every "
-        "block on the table) or sequences (1 to 3 placements, a "
-        "third of the scenes starting with a tower; docs/data.md).",
-    ),
-    as_json: bool = flag("--json", help="Print a JSON summary on stdout, nothing else."),
-    backend: str = BACKEND_OPTION,
-    address: Optional[str] = ADDRESS_OPTION,
-    robot: Optional[str] = ROBOT_OPTION,
-) -> None:
+@parsed_as(CollectArgs)
+def collect_cmd(a: CollectArgs) -> None:
     """Record demonstrations of the noisy expert. Rerun the same command to continue after an interruption."""
+    # lazy: the registry and the collection load numpy and the simulation, which --help must not
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.collect import CollectConfig, collect
-    from dreamplan.tasks import EVAL_SEED_START
 
-    check_range("--seed", seed, 0, EVAL_SEED_START - 1, f"seeds from {EVAL_SEED_START} are reserved for evaluation")
+    check_range("--seed", a.seed, 0, EVAL_SEED_START - 1, f"seeds from {EVAL_SEED_START} are reserved for evaluation")
     check_range(
         "--episodes",
-        episodes,
+        a.episodes,
         1,
-        min(MAX_EPISODES, EVAL_SEED_START - max(seed, 0)),
-        f"episode i uses scene seed {seed} + i; seeds from {EVAL_SEED_START} are reserved for evaluation",
+        min(MAX_EPISODES, EVAL_SEED_START - max(a.seed, 0)),
+        f"episode i uses scene seed {a.seed} + i; seeds from {EVAL_SEED_START} are reserved for evaluation",
     )
-    check_range("--workers", workers, 1, MAX_WORKERS)
-    check_range("--noise", noise, 0, 10, "sigma = noise x 6 mm per axis")
-    check_range("--shard-size", shard_size, 1, MAX_EPISODES)
-    check_step_timeout(step_timeout)
+    check_range("--workers", a.workers, 1, MAX_WORKERS)
+    check_range("--noise", a.noise, 0, 10, "sigma = noise x 6 mm per axis")
+    check_range("--shard-size", a.shard_size, 1, MAX_EPISODES)
+    check_step_timeout(a.step_timeout)
     cfg = CollectConfig(
-        episodes=episodes,
-        seed=seed,
-        controller=controller,
-        noise=noise,
-        shard_size=shard_size,
-        controller_options=parse_options(controller_option),
-        step_timeout_s=step_timeout,
-        looks=looks,
-        tasks=tasks,
-        robot=robot,
+        episodes=a.episodes,
+        seed=a.seed,
+        controller=a.controller,
+        noise=a.noise,
+        shard_size=a.shard_size,
+        controller_options=parse_options(a.controller_option),
+        step_timeout_s=a.step_timeout,
+        looks=a.looks,
+        tasks=a.tasks,
+        robot=a.robot,
     )
-    if not as_json and stderr_is_terminal():
+    if not a.as_json and stderr_is_terminal():
+        # lazy: rich's progress bars only for a run on a terminal
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         with Progress(
@@ -102,19 +131,19 @@ def collect_cmd(
             TimeRemainingColumn(),
             transient=True,
         ) as progress:
-            task = progress.add_task("", total=episodes)
+            task = progress.add_task("", total=a.episodes)
             ok = [0]
 
             def on_episode(done: int, total: int, meta: dict) -> None:
                 ok[0] += meta["success"]
                 progress.update(task, completed=done, description=f"{ok[0]} successes this run")
 
-            man = collect(cfg, out, workers=workers, on_episode=on_episode, backend=backend, address=address)
+            man = collect(cfg, a.out, workers=a.workers, on_episode=on_episode, backend=a.backend, address=a.address)
     else:
-        man = collect(cfg, out, workers=workers, backend=backend, address=address)
+        man = collect(cfg, a.out, workers=a.workers, backend=a.backend, address=a.address)
     c = man["counts"]
     summary = {
-        "out": str(out),
+        "out": str(a.out),
         "complete": man["complete"],
         **c,
         "success_rate": round(c["successes"] / max(c["episodes"], 1), 4),
@@ -123,11 +152,11 @@ def collect_cmd(
         "wall_s": man["collect_wall_s_last_run"],
         "command": man["command"],
     }
-    if as_json:
+    if a.as_json:
         print_json(summary)
     else:
         typer.echo(
-            f"{visible(str(out))}: {c['episodes']} episodes ({c['successes']} successful, "
+            f"{visible(str(a.out))}: {c['episodes']} episodes ({c['successes']} successful, "
             f"{100 * summary['success_rate']:.1f} %), {c['frames']} recorded steps, "
             f"{len(man['shards'])} shards, {summary['wall_s']:.0f} s"
         )
@@ -140,6 +169,7 @@ def stats_cmd(
     as_json: bool = flag("--json", help="Print JSON on stdout."),
 ) -> None:
     """Episodes, successes, steps, vocabulary, sentence lengths, families and rules, per split; the looks' envelope."""
+    # lazy: the dataset's modules load numpy, which --help must not
     from dreamplan.data.shards import Dataset
     from dreamplan.data.stats import SPLITS, dataset_stats
 
@@ -147,8 +177,7 @@ def stats_cmd(
     if as_json:
         print_json(st)
         return
-    from dreamplan.cli.console import console, shown
-    from rich.table import Table
+    from rich.table import Table  # lazy: rich's tables only when one is printed
 
     con = console()
     t = Table(title=f"{shown(directory)}{'' if st['complete'] else ' (incomplete: rerun the collect command)'}")
@@ -203,6 +232,7 @@ def show_cmd(
     force: bool = flag("--force", help="Overwrite an existing file."),
 ) -> None:
     """The episode's key frames as a strip, captioned with its subgoals and commands."""
+    # lazy: the dataset, the pictures and tasks load numpy and PIL, which --help must not
     from dreamplan.data.shards import OBJECTS, Dataset
     from dreamplan.pictures.images import contact_sheet, save_png
     from dreamplan.tasks import VERBS, caption

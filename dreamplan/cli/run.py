@@ -3,82 +3,128 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import List, Optional
+from typing import Any, List, Optional
 
 import typer
 
 from dreamplan.api import check_instruction
-from dreamplan.errors import DreamplanError
-from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 from dreamplan.cli._common import (
     CONTROLLER_OPTION,
+    FORCE,
+    INSTRUCTION,
     MAX_SEED,
+    MODEL,
+    OUT,
+    SCENE,
+    SEED,
+    SETTLE,
     STEP_TIMEOUT,
     app,
     check_range,
     check_step_timeout,
+    cli_field,
     flag,
     handle_errors,
+    parsed_as,
     print_json,
     run_exit_code,
     stderr_is_terminal,
 )
+from dreamplan.cli.console import console, shown
 from dreamplan.cli.robots import ROBOT_OPTION
+from dreamplan.errors import DreamplanError
+from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, RunHooks, RunOptions
 
-_SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
-_SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
-_MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
-_OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
-_FORCE = flag("--force", help="Overwrite an earlier run's files in --out.")
-_VIDEO = flag("--video", help="Also write the episode as an animated GIF (episode.gif).")
-_SETTLE = flag("--settle", help="Let physics settle the scene (1 s, arm still) before checking and using it.")
+__all__ = ["RunArgs", "ImagineArgs", "run_cmd", "imagine_cmd"]
+
+
+@dataclass(frozen=True)
+class RunArgs:
+    """``dreamplan run``'s command line, parsed: one field per parameter, in ``--help`` order."""
+
+    instruction: Optional[str] = cli_field(INSTRUCTION)
+    goal: Optional[str] = cli_field(
+        typer.Option(
+            None,
+            "--goal",
+            help="PICK:PLACE, e.g. red:blue, or several in order "
+            "(red:blue,green:red): execute the true plan without "
+            "a model (oracle).",
+        )
+    )
+    seed: Optional[int] = cli_field(SEED)
+    scene: Optional[Path] = cli_field(SCENE)
+    model: Optional[Path] = cli_field(MODEL)
+    controller: str = cli_field(
+        typer.Option(DEFAULT_CONTROLLER, "--controller", help="Registered controller (see: dreamplan controllers).")
+    )
+    controller_option: Optional[List[str]] = cli_field(CONTROLLER_OPTION)
+    step_timeout: float = cli_field(STEP_TIMEOUT)
+    out: Optional[Path] = cli_field(OUT)
+    force: bool = cli_field(FORCE)
+    settle: bool = cli_field(SETTLE)
+    yes: bool = cli_field(
+        flag(
+            "--yes",
+            "-y",
+            help="Execute an ok plan without asking for confirmation (never a plan whose verdict is not ok).",
+        )
+    )
+    choose: Optional[int] = cli_field(
+        typer.Option(
+            None,
+            "--choose",
+            metavar="K",
+            help="Execute alternative K (1-based) of the verdict, e.g. of an ambiguous instruction.",
+        )
+    )
+    as_json: bool = cli_field(flag("--json", help="Print the report as JSON on stdout, nothing else."))
+    video: bool = cli_field(flag("--video", help="Also write the episode as an animated GIF (episode.gif)."))
+    fault: Optional[List[str]] = cli_field(
+        typer.Option(
+            None, "--fault", help="Inject a fault into the simulation: drop, miss, moved-target or slip (repeatable)."
+        )
+    )
+    no_replan: bool = cli_field(
+        flag("--no-replan", help="Do not re-plan after a failed step (the published, open-loop behaviour).")
+    )
+    max_attempts: Optional[int] = cli_field(
+        typer.Option(
+            None, "--max-attempts", help=f"Attempts at the plan, re-plans included (default {DEFAULT_ATTEMPTS})."
+        )
+    )
+    robot: Optional[str] = cli_field(ROBOT_OPTION)
+
+    def run_options(self, settings: Mapping[str, Any]) -> RunOptions:
+        """The run's options (``settings``: the parsed ``--controller-option`` values);
+        the oracle (``--goal``) takes only those it has: no faults, re-planning or choice."""
+        shared = RunOptions(
+            controller=self.controller,
+            controller_options=settings,
+            step_timeout_s=self.step_timeout,
+            video=self.video,
+            settle=self.settle,
+            force=self.force,
+            robot=self.robot,
+        )
+        if self.goal is not None:
+            return shared
+        return replace(
+            shared,
+            faults=tuple(self.fault or ()),
+            replan=not self.no_replan,
+            max_attempts=DEFAULT_ATTEMPTS if self.max_attempts is None else self.max_attempts,
+            choose=self.choose,
+        )
 
 
 @app.command("run")
 @handle_errors
-def run_cmd(
-    instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
-    goal: Optional[str] = typer.Option(
-        None,
-        "--goal",
-        help="PICK:PLACE, e.g. red:blue, or several in order "
-        "(red:blue,green:red): execute the true plan without "
-        "a model (oracle).",
-    ),
-    seed: Optional[int] = _SEED,
-    scene: Optional[Path] = _SCENE,
-    model: Optional[Path] = _MODEL,
-    controller: str = typer.Option(
-        DEFAULT_CONTROLLER, "--controller", help="Registered controller (see: dreamplan controllers)."
-    ),
-    controller_option: Optional[List[str]] = CONTROLLER_OPTION,
-    step_timeout: float = STEP_TIMEOUT,
-    out: Optional[Path] = _OUT,
-    force: bool = _FORCE,
-    settle: bool = _SETTLE,
-    yes: bool = flag(
-        "--yes", "-y", help="Execute an ok plan without asking for confirmation (never a plan whose verdict is not ok)."
-    ),
-    choose: Optional[int] = typer.Option(
-        None,
-        "--choose",
-        metavar="K",
-        help="Execute alternative K (1-based) of the verdict, e.g. of an ambiguous instruction.",
-    ),
-    as_json: bool = flag("--json", help="Print the report as JSON on stdout, nothing else."),
-    video: bool = _VIDEO,
-    fault: Optional[List[str]] = typer.Option(
-        None, "--fault", help="Inject a fault into the simulation: drop, miss, moved-target or slip (repeatable)."
-    ),
-    no_replan: bool = flag(
-        "--no-replan", help="Do not re-plan after a failed step (the published, open-loop behaviour)."
-    ),
-    max_attempts: Optional[int] = typer.Option(
-        None, "--max-attempts", help=f"Attempts at the plan, re-plans included (default {DEFAULT_ATTEMPTS})."
-    ),
-    robot: Optional[str] = ROBOT_OPTION,
-) -> None:
+@parsed_as(RunArgs)
+def run_cmd(a: RunArgs) -> None:
     """Plan from an INSTRUCTION with the DreamCell and execute it, or the true plan for --goal.
 
     After every step the planner checks, from the camera and the joint state, that the
@@ -94,40 +140,41 @@ def run_cmd(
     nothing moved; report.json says why); 4: the controller raised, returned an invalid result or exceeded
     --step-timeout (report.json is written).
     """
+    # lazy: the registry, the pipeline and tasks load numpy (and more), which --help must not
     from dreamplan.control.registry import parse_options
     from dreamplan.execution.pipeline import run_instruction, run_oracle
     from dreamplan.tasks import parse_task
 
-    options = parse_options(controller_option)
-    check_range("--seed", seed, 0, MAX_SEED)
-    check_step_timeout(step_timeout)
-    check_range("--choose", choose, 1, 100)
-    check_range("--max-attempts", max_attempts, None, 100)  # below 1: the pipeline's own message
+    settings = parse_options(a.controller_option)
+    check_range("--seed", a.seed, 0, MAX_SEED)
+    check_step_timeout(a.step_timeout)
+    check_range("--choose", a.choose, 1, 100)
+    check_range("--max-attempts", a.max_attempts, None, 100)  # below 1: the pipeline's own message
 
-    if instruction is None and goal is None:
+    if a.instruction is None and a.goal is None:
         raise DreamplanError(
             'say what to do: an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE '
             "(the true plan, no model)"
         )
-    if instruction is not None:
-        check_instruction(instruction, "run")
-    if instruction is not None and goal is not None:
+    if a.instruction is not None:
+        check_instruction(a.instruction, "run")
+    if a.instruction is not None and a.goal is not None:
         raise DreamplanError('give an instruction (dreamplan run "put red on blue") or --goal PICK:PLACE, not both')
-    if goal is not None and choose is not None:
+    if a.goal is not None and a.choose is not None:
         raise DreamplanError("--choose picks an alternative reading of an instruction; --goal has none")
-    if goal is not None and (fault or no_replan or max_attempts is not None):
+    if a.goal is not None and (a.fault or a.no_replan or a.max_attempts is not None):
         raise DreamplanError(
             "--fault, --no-replan and --max-attempts apply to instruction runs; the oracle "
             "(--goal) has no planner to recover with"
         )
-    if no_replan and max_attempts is not None:
+    if a.no_replan and a.max_attempts is not None:
         raise DreamplanError(
             "--max-attempts has no effect with --no-replan (a run without re-planning makes one "
             "attempt); drop one of them"
         )
     progress = on_step = on_attempt = None
-    if not as_json and stderr_is_terminal():
-        from rich.progress import Progress
+    if not a.as_json and stderr_is_terminal():
+        from rich.progress import Progress  # lazy: rich's progress bars only for a run on a terminal
 
         progress = Progress(transient=True)
         task = progress.add_task("executing", total=5)
@@ -135,7 +182,7 @@ def run_cmd(
         def on_step(i, outcome):  # noqa: ANN001
             progress.update(task, advance=1, description=f"step {i + 1} {outcome.subgoal}")
 
-    if not as_json:
+    if not a.as_json:
 
         def on_attempt(attempt, nxt):  # noqa: ANN001
             _attempt_note(attempt, nxt, progress)
@@ -145,8 +192,8 @@ def run_cmd(
     confirm = clarify = None
     # a person at the keyboard is asked, also when stdout is piped or --json: then on stderr
     terminal = sys.stdin.isatty()
-    err = as_json or not sys.stdout.isatty()
-    if instruction is not None and not yes and terminal and choose is None:
+    err = a.as_json or not sys.stdout.isatty()
+    if a.instruction is not None and not a.yes and terminal and a.choose is None:
 
         def confirm(doc, out_dir):  # noqa: ANN001
             _plan_table(doc, out_dir, err=err)
@@ -155,49 +202,30 @@ def run_cmd(
             except (typer.Abort, EOFError):  # ^D or ^C at the question: not a yes
                 return False
 
-    if instruction is not None and terminal and choose is None and not yes:
+    if a.instruction is not None and terminal and a.choose is None and not a.yes:
 
         def clarify(doc, out_dir):  # noqa: ANN001
             return _ask(doc, out_dir, err=err)
 
+    options = a.run_options(settings)
+
     def go():
-        if goal is not None:
+        if a.goal is not None:
             return run_oracle(
-                parse_task(goal),
-                seed=seed,
-                scene=scene,
-                out=out,
-                options=RunOptions(
-                    controller=controller,
-                    controller_options=options,
-                    step_timeout_s=step_timeout,
-                    video=video,
-                    settle=settle,
-                    force=force,
-                    robot=robot,
-                ),
+                parse_task(a.goal),
+                seed=a.seed,
+                scene=a.scene,
+                out=a.out,
+                options=options,
                 hooks=RunHooks(on_step=on_step),
             )
-        run = RunOptions(
-            controller=controller,
-            controller_options=options,
-            step_timeout_s=step_timeout,
-            faults=tuple(fault or ()),
-            replan=not no_replan,
-            max_attempts=DEFAULT_ATTEMPTS if max_attempts is None else max_attempts,
-            choose=choose,
-            video=video,
-            settle=settle,
-            force=force,
-            robot=robot,
-        )
         return run_instruction(
-            instruction,
-            seed=seed,
-            scene=scene,
-            model=model,
-            out=out,
-            options=run,
+            a.instruction,
+            seed=a.seed,
+            scene=a.scene,
+            model=a.model,
+            out=a.out,
+            options=options,
             hooks=RunHooks(on_step=on_step, on_attempt=on_attempt, confirm=confirm, clarify=clarify),
         )
 
@@ -206,24 +234,22 @@ def run_cmd(
             report, out_dir = go()
     else:
         report, out_dir = go()
-    if as_json:
+    if a.as_json:
         print_json(report)
     elif report.get("needs_clarification"):
         if clarify is None:  # not asked on a terminal: say what the verdict was
             _verdict_view(report["verdict"], out_dir)
         _stopped(report, out_dir)
     elif report.get("declined"):
-        from dreamplan.cli.console import console, shown
-
         console().print(
             f"[yellow]DECLINED[/yellow]: nothing was executed (exit code 3; {shown(out_dir / 'report.json')})"
         )
     else:
-        if instruction is not None and confirm is None and report.get("imagined_plan"):
+        if a.instruction is not None and confirm is None and report.get("imagined_plan"):
             _plan_table(
                 {
                     "plan": report["imagined_plan"],
-                    "instruction": instruction,
+                    "instruction": a.instruction,
                     "images": report["imagined_images"],
                     "verdict": report.get("verdict"),
                     "chosen": report.get("chosen_alternative"),
@@ -234,20 +260,26 @@ def run_cmd(
     raise typer.Exit(code=run_exit_code(report))
 
 
+@dataclass(frozen=True)
+class ImagineArgs:
+    """``dreamplan imagine``'s command line, parsed: one field per parameter, in ``--help`` order."""
+
+    instruction: Optional[str] = cli_field(INSTRUCTION)
+    seed: Optional[int] = cli_field(SEED)
+    scene: Optional[Path] = cli_field(SCENE)
+    model: Optional[Path] = cli_field(MODEL)
+    out: Optional[Path] = cli_field(OUT)
+    force: bool = cli_field(FORCE)
+    settle: bool = cli_field(SETTLE)
+    as_json: bool = cli_field(flag("--json", help="Print plan.json on stdout, nothing else."))
+    video: bool = cli_field(flag("--video", help="Also write the imagined plan as an animated GIF (imagined.gif)."))
+    robot: Optional[str] = cli_field(ROBOT_OPTION)
+
+
 @app.command("imagine")
 @handle_errors
-def imagine_cmd(
-    instruction: Optional[str] = typer.Argument(None, help='What to do, e.g. "put red on blue".'),
-    seed: Optional[int] = _SEED,
-    scene: Optional[Path] = _SCENE,
-    model: Optional[Path] = _MODEL,
-    out: Optional[Path] = _OUT,
-    force: bool = _FORCE,
-    settle: bool = _SETTLE,
-    as_json: bool = flag("--json", help="Print plan.json on stdout, nothing else."),
-    video: bool = flag("--video", help="Also write the imagined plan as an animated GIF (imagined.gif)."),
-    robot: Optional[str] = ROBOT_OPTION,
-) -> None:
+@parsed_as(ImagineArgs)
+def imagine_cmd(a: ImagineArgs) -> None:
     """Imagine the plan for INSTRUCTION and save it (subgoals, predicted images, goals); nothing moves.
 
     plan.json carries the verdict on the instruction and every alternative reading,
@@ -258,35 +290,34 @@ def imagine_cmd(
     make the placements read (run would refuse it); 2: bad input; 3: needs
     clarification (the verdict is not ok).
     """
+    # lazy: the pipeline and the reports load numpy (and more), which --help must not
     from dreamplan.execution.pipeline import imagine_plan
     from dreamplan.reports import plan_exit_code
 
-    if instruction is None:
+    if a.instruction is None:
         raise DreamplanError('say what to imagine: an instruction, e.g. dreamplan imagine "put red on blue"')
-    check_instruction(instruction, "imagine")
-    check_range("--seed", seed, 0, MAX_SEED)
+    check_instruction(a.instruction, "imagine")
+    check_range("--seed", a.seed, 0, MAX_SEED)
 
     doc, out_dir = imagine_plan(
-        instruction,
-        seed=seed,
-        scene=scene,
-        model=model,
-        out=out,
-        options=RunOptions(video=video, settle=settle, force=force, robot=robot),
+        a.instruction,
+        seed=a.seed,
+        scene=a.scene,
+        model=a.model,
+        out=a.out,
+        options=RunOptions(video=a.video, settle=a.settle, force=a.force, robot=a.robot),
     )
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
     code = plan_exit_code(doc)
     not_carried = verdict["kind"] == "ok" and code != 0
-    if as_json:
+    if a.as_json:
         print_json(doc)
     elif verdict["kind"] == "ok":
         _plan_table(doc, out_dir)
         if not_carried:
             want = ", then ".join(f"{x['pick']} on {x['place']}" for x in best["placements"])
             made = ", then ".join(f"{x['pick']} on {x['place']}" for x in doc.get("placements") or []) or "nothing"
-            from dreamplan.cli.console import console
-
             console().print(
                 f"[red]NOT CARRIED OUT[/red]: the imagined plan does not carry out '{want}' "
                 f"(it would put {made}); run would refuse it (exit code 1)"
@@ -299,15 +330,13 @@ def imagine_cmd(
 
 def _caption(step: dict) -> str:
     """A step of a report or plan (its ``verb``, ``to_obj``, ``with_obj``) in English."""
-    from dreamplan.tasks import caption
+    from dreamplan.tasks import caption  # lazy: tasks loads numpy
 
     return caption(step["verb"], step["to_obj"], step.get("with_obj"))
 
 
 def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
     """Say on stderr, as it happens, that a step failed and what runs next."""
-    from dreamplan.cli.console import console, shown
-
     bad = attempt.failed_step
     if bad is None:
         return
@@ -321,8 +350,7 @@ def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
 
 
 def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
-    from dreamplan.cli.console import console, shown
-    from rich.table import Table
+    from rich.table import Table  # lazy: rich's tables only when one is printed
 
     t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
@@ -354,8 +382,7 @@ _KIND_COLOUR = {"ok": "green", "ambiguous": "yellow", "unfamiliar": "yellow"}
 
 def _verdict_view(verdict: dict, out_dir: Path, err: bool = False) -> None:
     """The verdict and its numbered alternatives (reading, probability, contact sheet)."""
-    from dreamplan.cli.console import console, shown
-    from rich.table import Table
+    from rich.table import Table  # lazy: rich's tables only when one is printed
 
     con = console(stderr=err)
     colour = _KIND_COLOUR.get(verdict["kind"], "red")
@@ -398,8 +425,6 @@ def _ask(doc: dict, out_dir: Path, err: bool = False) -> int | None:
 
 
 def _stopped(report: dict, out_dir: Path) -> None:
-    from dreamplan.cli.console import console, shown
-
     con = console()
     v = report["verdict"]
     n = len(v["alternatives"])
@@ -419,8 +444,7 @@ def _stopped(report: dict, out_dir: Path) -> None:
 
 
 def _summary(report: dict, out_dir: Path) -> None:
-    from dreamplan.cli.console import console, shown
-    from rich.table import Table
+    from rich.table import Table  # lazy: rich's tables only when one is printed
 
     con = console()
     if not report.get("steps"):

@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from dreamplan.backends import Backend, open_backend
+from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS, Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.conditions import (
@@ -91,6 +91,7 @@ from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_e
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import (
     DEFAULT_CONTROLLER,
+    DEFAULT_EVAL_EPISODES,
     DEFAULT_STEP_TIMEOUT_S,
     RunHooks,
     RunOptions,
@@ -161,7 +162,7 @@ class EvalConfig:
 
     models: tuple[str, ...]
     conditions: tuple[str, ...]
-    episodes: int = 100
+    episodes: int = DEFAULT_EVAL_EPISODES
     seed_start: int = EVAL_SEED_START
     controller: str = DEFAULT_CONTROLLER
     controller_options: dict[str, Any] = field(default_factory=dict)
@@ -545,10 +546,10 @@ def run_eval(
     cfg: EvalConfig,
     out: Path,
     *,
-    workers: int = 2,
+    workers: int = DEFAULT_WORKERS,
     on_episode: Callable[[int, int, dict], None] | None = None,
     videos: bool = False,
-    backend: "str | Backend" = "local",
+    backend: "str | Backend" = DEFAULT_BACKEND,
     address: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots.

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from dreamplan import __version__
-from dreamplan.backends import Backend, open_backend
+from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS, Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.control.registry import create
 from dreamplan.data.shards import (
@@ -37,7 +37,16 @@ from dreamplan.data.shards import (
 )
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.execution.episode import EpisodeSetup, execute_plan
-from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S, RunOptions, check_step_timeout
+from dreamplan.execution.options import (
+    DEFAULT_EXPERT_CONTROLLER,
+    DEFAULT_EXPERT_NOISE,
+    DEFAULT_LOOKS,
+    DEFAULT_SHARD_SIZE,
+    DEFAULT_STEP_TIMEOUT_S,
+    DEFAULT_TASKS,
+    RunOptions,
+    check_step_timeout,
+)
 from dreamplan.io import write_json
 from dreamplan.language.generator import SceneFacts, generate_commands
 from dreamplan.language.sequences import sequence_commands
@@ -86,17 +95,17 @@ class CollectConfig:
 
     episodes: int
     seed: int = 0
-    controller: str = "servo"
-    noise: float = 1.25  # ~73 % expert success on seeds 2000-2099 (published expert: 47 %)
-    shard_size: int = 20
+    controller: str = DEFAULT_EXPERT_CONTROLLER
+    noise: float = DEFAULT_EXPERT_NOISE
+    shard_size: int = DEFAULT_SHARD_SIZE
     obs_size: int = OBS_SIZE
     record_every_s: float = 0.25
     n_templated: int = 2
     n_natural: int = 3
     controller_options: dict[str, Any] = field(default_factory=dict)
     step_timeout_s: float = DEFAULT_STEP_TIMEOUT_S
-    looks: str = "mixed"
-    tasks: str = "single"
+    looks: str = DEFAULT_LOOKS
+    tasks: str = DEFAULT_TASKS
     robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def validate(self) -> None:
@@ -131,7 +140,7 @@ class CollectConfig:
             + "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
             + (f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else "")
             + f" --looks {self.looks}"
-            + (f" --tasks {self.tasks}" if self.tasks != "single" else "")
+            + (f" --tasks {self.tasks}" if self.tasks != DEFAULT_TASKS else "")
             + (f" --robot {self.robot}" if self.robot is not None else "")
         )
 
@@ -394,9 +403,9 @@ def collect(
     cfg: CollectConfig,
     out: Path,
     *,
-    workers: int = 2,
+    workers: int = DEFAULT_WORKERS,
     on_episode: Callable[[int, int, dict], None] | None = None,
-    backend: str | Backend = "local",
+    backend: str | Backend = DEFAULT_BACKEND,
     address: str | None = None,
 ) -> dict[str, Any]:
     """Collect (or continue collecting) ``cfg`` into ``out``; return the manifest.

@@ -30,6 +30,12 @@ __all__ = [
     "DEFAULT_CONTROLLER",
     "DEFAULT_STEP_TIMEOUT_S",
     "DEFAULT_ATTEMPTS",
+    "DEFAULT_EVAL_EPISODES",
+    "DEFAULT_EXPERT_CONTROLLER",
+    "DEFAULT_EXPERT_NOISE",
+    "DEFAULT_SHARD_SIZE",
+    "DEFAULT_LOOKS",
+    "DEFAULT_TASKS",
     "RunOptions",
     "RunHooks",
     "check_step_timeout",
@@ -38,6 +44,13 @@ __all__ = [
 DEFAULT_CONTROLLER = "rrt-connect"  #: the controller a run, an evaluation and the environment use unless told
 DEFAULT_STEP_TIMEOUT_S = 60.0  #: wall time one controller step may take by default [s]
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
+DEFAULT_EVAL_EPISODES = 100  #: episodes per evaluation condition (as the published tables)
+# the collection of demonstrations (``dreamplan collect``, :class:`dreamplan.execution.collect.CollectConfig`)
+DEFAULT_EXPERT_CONTROLLER = "servo"  #: the controller the expert drives
+DEFAULT_EXPERT_NOISE = 1.25  #: the expert's noise: ~73 % expert success on seeds 2000-2099 (published expert: 47 %)
+DEFAULT_SHARD_SIZE = 20  #: episodes per shard file
+DEFAULT_LOOKS = "mixed"  #: a quarter of the scenes in the default look, the rest drawn from the training envelope
+DEFAULT_TASKS = "single"  #: one placement per episode, every block on the table
 
 
 def check_step_timeout(seconds: float | None) -> float | None:

@@ -345,12 +345,12 @@ def test_on_a_narrow_terminal_table_cells_fold_instead_of_being_cut(tmp_path, mo
 
     from rich.console import Console
 
-    from dreamplan.cli import console as console_module
+    from dreamplan.cli import run as run_module
     from dreamplan.cli.run import _verdict_view
 
     buf = io.StringIO()
-    monkeypatch.setattr(
-        console_module,
+    monkeypatch.setattr(  # the console the command module prints to, on a 60-column terminal
+        run_module,
         "console",
         lambda stderr=False: Console(file=buf, width=60, force_terminal=True, color_system=None),
     )
