@@ -22,7 +22,8 @@ moved (``exit_code`` 3). There is no prompt: an ``ok`` plan runs as with ``--yes
 Bad input raises :class:`~dreamplan.errors.DreamplanError` naming what was wrong,
 before anything is created. Towers and several placements, re-planning after a failed
 step (``replan``, ``max_attempts``), faults, videos and controller settings are the
-command line's options (:class:`~dreamplan.execution.options.RunOptions`).
+command line's options (:class:`~dreamplan.execution.options.RunOptions`): keywords of
+``run``, or one ``options=RunOptions(...)``.
 
 Nothing heavy is imported until a function is called, so ``import dreamplan`` stays
 light.
@@ -31,17 +32,48 @@ light.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 from dreamplan.errors import DreamplanError
-from dreamplan.execution.options import DEFAULT_ATTEMPTS, DEFAULT_CONTROLLER, DEFAULT_STEP_TIMEOUT_S
+from dreamplan.execution.options import DEFAULT_ATTEMPTS, RunHooks, RunOptions
 
 if TYPE_CHECKING:  # pragma: no cover
+    from typing_extensions import Unpack
+
     from dreamplan.execution.episode import StepOutcome
     from dreamplan.reports import PlanReport, RunReport
 
-__all__ = ["imagine", "run", "check_instruction"]
+__all__ = ["imagine", "run", "check_instruction", "RunArguments"]
+
+
+class RunArguments(TypedDict, total=False):
+    """The keyword arguments of :func:`run` besides ``options`` and ``on_step``: where
+    and what (``scene``, ``seed``, ``goal``, ``model``, ``out``) and each field of
+    :class:`~dreamplan.execution.options.RunOptions` but ``scene_problems``, which
+    replaces that field of ``options``."""
+
+    scene: str | Path | None
+    seed: int | None
+    goal: str | None
+    model: str | Path | None
+    out: str | Path | None
+    controller: str
+    controller_options: Mapping[str, Any] | None
+    step_timeout_s: float | None
+    faults: tuple[str, ...] | list[str] | str
+    replan: bool
+    max_attempts: int
+    choose: int | None
+    video: bool
+    settle: bool
+    force: bool
+    robot: str | None
+
+
+_WHERE = ("scene", "seed", "goal", "model", "out")  #: run's arguments that are not RunOptions fields
+_OPTIONS = tuple(f.name for f in fields(RunOptions) if f.name != "scene_problems")  #: those that are
 
 
 def check_instruction(text: Any, command: str = "run") -> str:
@@ -57,12 +89,8 @@ def check_instruction(text: Any, command: str = "run") -> str:
     return text
 
 
-def _scene(scene: str | Path | None) -> Path | None:
-    return None if scene is None else Path(scene)
-
-
-def _out(out: str | Path | None) -> Path | None:
-    return None if out is None else Path(out)
+def _path(path: str | Path | None) -> Path | None:
+    return None if path is None else Path(path)
 
 
 def imagine(
@@ -83,17 +111,16 @@ def imagine(
     ``model``: a model directory (default: the shipped one); ``settle``: let physics
     settle the scene first; ``force``: replace an earlier run's files in ``out``.
     Returns the :class:`~dreamplan.reports.PlanReport` (plan.json, typed)."""
-    from dreamplan.execution.options import RunOptions
-    from dreamplan.execution.pipeline import imagine_plan
-    from dreamplan.reports import PlanReport
+    from dreamplan.execution.pipeline import imagine_plan  # lazy: numpy, the simulation, the planner
+    from dreamplan.reports import PlanReport  # lazy: reports reads tasks, which loads numpy
 
     check_instruction(text, "imagine")
     doc, _ = imagine_plan(
         text,
         seed=seed,
-        scene=_scene(scene),
-        model=None if model is None else Path(model),
-        out=_out(out),
+        scene=_path(scene),
+        model=_path(model),
+        out=_path(out),
         options=RunOptions(video=video, settle=settle, force=force),
     )
     return PlanReport.from_dict(doc)
@@ -102,22 +129,9 @@ def imagine(
 def run(
     text: str | None = None,
     *,
-    scene: str | Path | None = None,
-    seed: int | None = None,
-    controller: str = DEFAULT_CONTROLLER,
-    controller_options: Mapping[str, Any] | None = None,
-    out: str | Path | None = None,
-    choose: int | None = None,
-    goal: str | None = None,
-    model: str | Path | None = None,
-    replan: bool = True,
-    max_attempts: int = DEFAULT_ATTEMPTS,
-    faults: tuple[str, ...] | list[str] = (),
-    step_timeout_s: float | None = DEFAULT_STEP_TIMEOUT_S,
-    video: bool = False,
-    settle: bool = False,
-    force: bool = False,
+    options: RunOptions | None = None,
     on_step: Callable[[int, StepOutcome], None] | None = None,
+    **arguments: Unpack[RunArguments],
 ) -> RunReport:
     """``dreamplan run TEXT``: judge the instruction, imagine the plan, execute it with
     ``controller`` (its ``controller_options`` as ``--controller-option``), check every
@@ -131,14 +145,37 @@ def run(
     step (``--no-replan``); ``max_attempts``: attempts in all (``--max-attempts``);
     ``faults``: inject ``drop``, ``miss``, ``moved-target`` or ``slip``;
     ``step_timeout_s``: wall time one controller step may take [s]; ``video``: also
-    episode.gif; ``on_step(k, outcome)``: told after each executed step.
+    episode.gif; ``robot``: the robot of a seeded scene (``--robot``); ``on_step(k,
+    outcome)``: told after each executed step.
+
+    The settings of the run (every keyword but ``scene``, ``seed``, ``goal``, ``model``,
+    ``out`` and ``on_step``) are the fields of
+    :class:`~dreamplan.execution.options.RunOptions`; ``options`` gives them as one
+    object, and a keyword given besides replaces that field. An unknown keyword raises
+    ``TypeError`` naming the valid ones.
 
     Returns the :class:`~dreamplan.reports.RunReport` (report.json, typed); its
     ``exit_code`` is the command's."""
-    from dreamplan.execution.options import RunHooks, RunOptions
-    from dreamplan.execution.pipeline import run_instruction, run_oracle
-    from dreamplan.reports import RunReport
+    from dreamplan.execution.pipeline import run_instruction, run_oracle  # lazy: numpy, the simulation, the planner
+    from dreamplan.reports import RunReport  # lazy: reports reads tasks, which loads numpy
+    from dreamplan.tasks import parse_task  # lazy: numpy
 
+    unknown = sorted(set(arguments) - set(_WHERE) - set(_OPTIONS))
+    if unknown:
+        raise TypeError(
+            f"dreamplan.run() got an unexpected keyword argument {unknown[0]!r}; valid: "
+            + ", ".join(("options", "on_step", *_WHERE, *_OPTIONS))
+        )
+    given: dict[str, Any] = dict(arguments)
+    where = {k: given.pop(k, None) for k in _WHERE}
+    if isinstance(given.get("faults"), str):
+        given["faults"] = (given["faults"],)
+    if "faults" in given:
+        given["faults"] = tuple(given["faults"])
+    if "controller_options" in given:
+        given["controller_options"] = dict(given["controller_options"] or {})
+    opts = replace(options or RunOptions(), **given)
+    goal = where["goal"]
     if (text is None) == (goal is None):
         raise DreamplanError(
             'give an instruction, dreamplan.run("put red on blue"), or goal="red:blue" (the true '
@@ -146,59 +183,23 @@ def run(
             if text is not None
             else 'say what to do: dreamplan.run("put red on blue"), or goal="red:blue"'
         )
-    if isinstance(faults, str):
-        faults = (faults,)
     hooks = RunHooks(on_step=on_step)
-    settings = dict(controller_options or {})
+    scene, out = _path(where["scene"]), _path(where["out"])
     if goal is not None:
-        from dreamplan.tasks import parse_task
-
-        if choose is not None or faults or not replan or max_attempts != DEFAULT_ATTEMPTS:
+        if opts.choose is not None or opts.faults or not opts.replan or opts.max_attempts != DEFAULT_ATTEMPTS:
             raise DreamplanError(
                 "choose, faults, replan and max_attempts apply to instructions; the true plan "
                 "(goal=...) has no reading to choose and no planner to recover with"
             )
-        report, _ = run_oracle(
-            parse_task(goal),
-            seed=seed,
-            scene=_scene(scene),
-            out=_out(out),
-            options=RunOptions(
-                controller=controller,
-                controller_options=settings,
-                step_timeout_s=step_timeout_s,
-                video=video,
-                settle=settle,
-                force=force,
-            ),
-            hooks=hooks,
-        )
+        report, _ = run_oracle(parse_task(goal), seed=where["seed"], scene=scene, out=out, options=opts, hooks=hooks)
         return RunReport.from_dict(report)
     check_instruction(text, "run")
-    if not replan and max_attempts != DEFAULT_ATTEMPTS:
+    if not opts.replan and opts.max_attempts != DEFAULT_ATTEMPTS:
         raise DreamplanError(
             "max_attempts has no effect with replan=False (a run without re-planning makes one "
             "attempt); drop one of them"
         )
-    options = RunOptions(
-        controller=controller,
-        controller_options=settings,
-        step_timeout_s=step_timeout_s,
-        faults=tuple(faults),
-        replan=replan,
-        max_attempts=max_attempts,
-        choose=choose,
-        video=video,
-        settle=settle,
-        force=force,
-    )
     report, _ = run_instruction(
-        text,
-        seed=seed,
-        scene=_scene(scene),
-        model=None if model is None else Path(model),
-        out=_out(out),
-        options=options,
-        hooks=hooks,
+        text, seed=where["seed"], scene=scene, model=_path(where["model"]), out=out, options=opts, hooks=hooks
     )
     return RunReport.from_dict(report)

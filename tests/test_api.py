@@ -90,6 +90,28 @@ def test_bad_input_raises_before_anything_is_created(tmp_path, call, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_run_s_settings_are_its_options_fields_given_whole_or_one_by_one(tmp_path):
+    """run's keywords besides where and what are the fields of RunOptions: given as one
+    ``options`` object, or one by one (which replace that field); any other keyword is a
+    TypeError naming the valid ones, before anything is created."""
+    from dataclasses import fields
+
+    from dreamplan.api import RunArguments
+    from dreamplan.execution.options import RunOptions
+
+    assert set(RunArguments.__annotations__) == {"scene", "seed", "goal", "model", "out"} | {
+        f.name for f in fields(RunOptions) if f.name != "scene_problems"
+    }
+    with pytest.raises(TypeError, match="unexpected keyword argument 'sede'; valid: options, on_step, scene, seed"):
+        dreamplan.run("put red on blue", sede=2, out=tmp_path / "out")
+    whole = RunOptions(controller="servo", faults=("drop",))
+    with pytest.raises(DreamplanError, match="apply to instructions"):  # the faults came in the object
+        dreamplan.run(goal="red:blue", options=whole, out=tmp_path / "out")
+    report = dreamplan.run(goal="red:blue", seed=1, options=whole, faults=(), out=tmp_path / "o")
+    assert report.success and report.as_dict()["controller"] == "servo"  # the object's controller, faults replaced
+    assert not (tmp_path / "out").exists()
+
+
 def test_import_dreamplan_stays_light():
     code = (
         "import sys, dreamplan; dreamplan.run, dreamplan.imagine; "

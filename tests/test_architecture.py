@@ -240,3 +240,48 @@ def test_test_files_mirror_the_package_with_unique_names():
     assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
     folders = {p.parent.name for p in tests.rglob("test_*.py") if p.parent != tests}
     assert folders <= {p.name for p in PKG.iterdir() if (p / "__init__.py").is_file()} | {"language"}, folders
+
+
+MAX_PARAMETERS = 8  #: the widest door a function of the package may have (docs/architecture.md)
+#: functions still wider, each fixed by its module's owner (issue 31: plots; issue 28: the verdict); remove a
+#: line once its function takes at most MAX_PARAMETERS (a line whose function is narrow already is ignored)
+WIDE_STILL: dict[str, int] = {"dreamplan/pictures/plots.py:_axes": 9, "dreamplan/planner/verdict.py:decide": 10}
+
+
+def _parameter_count(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    """Parameters of ``fn`` but ``self`` and ``cls``; ``*args`` and ``**kwargs`` count one each."""
+    a = fn.args
+    named = [p.arg for p in a.posonlyargs + a.args + a.kwonlyargs if p.arg not in ("self", "cls")]
+    return len(named) + (a.vararg is not None) + (a.kwarg is not None)
+
+
+def _wide_functions(root: Path, limit: int = MAX_PARAMETERS) -> dict[str, int]:
+    """``path:name`` -> parameter count of every function under ``root`` taking more than ``limit``."""
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _parameter_count(node) > limit:
+                out[f"{path.relative_to(root.parent).as_posix()}:{node.name}"] = _parameter_count(node)
+    return out
+
+
+def test_no_function_takes_more_than_eight_parameters():
+    """Options travel whole (RunOptions, EvalConfig, a command's parsed arguments), not as
+    one parameter each; only the functions listed in WIDE_STILL may be wider, and no wider
+    than they are."""
+    wide = {k: n for k, n in _wide_functions(PKG).items() if n > WIDE_STILL.get(k, MAX_PARAMETERS)}
+    assert not wide, f"functions with more than {MAX_PARAMETERS} parameters (pass an options object): {wide}"
+
+
+def test_the_parameter_check_counts_what_a_caller_must_give(tmp_path):
+    """The checker itself: self and cls are not counted, *args and **kwargs one each, and
+    a method or a nested function is found as well as a module's function."""
+    pkg = tmp_path / "dreamplan"
+    pkg.mkdir()
+    (pkg / "m.py").write_text(
+        "def narrow(a, b, c, d, e, f, g, h): pass\n"
+        "def wide(a, b, c, d, e, f, g, *, h, i): pass\n"
+        "class C:\n    def method(self, a, b, c, d, e, f, g, *args, **kwargs): pass\n"
+        "def outer():\n    def inner(a, /, b, c, d, e, f, g, h, i=1): pass\n"
+    )
+    assert _wide_functions(pkg) == {"dreamplan/m.py:wide": 9, "dreamplan/m.py:method": 9, "dreamplan/m.py:inner": 9}

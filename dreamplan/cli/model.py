@@ -2,101 +2,123 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
-from dreamplan.cli.console import visible
+from dreamplan._deps import require
+from dreamplan.backends import BACKENDS, DEFAULT_BACKEND
 from dreamplan.cli._common import (
     MAX_SEED,
     MAX_WORKERS,
     app,
     check_range,
+    cli_field,
     flag,
     handle_errors,
+    parsed_as,
     print_json,
     stderr_is_terminal,
 )
+from dreamplan.cli.console import console, visible
+from dreamplan.errors import DreamplanError, UnknownNameError
+
+__all__ = ["TrainArgs", "train_cmd", "export_cmd"]
+
+
+@dataclass(frozen=True)
+class TrainArgs:
+    """``dreamplan train``'s command line, parsed: one field per parameter, in ``--help`` order."""
+
+    data: List[Path] = cli_field(
+        typer.Option(
+            ...,
+            "--data",
+            help="Dataset directory made by dreamplan collect; give it "
+            "more than once to train on several (their seeds must not "
+            "overlap).",
+        )
+    )
+    out: Path = cli_field(typer.Option(..., "--out", help="Run directory (new, or one to resume)."))
+    stage1_epochs: Optional[int] = cli_field(typer.Option(None, "--stage1-epochs", help="Override the default."))
+    stage2_epochs: Optional[int] = cli_field(typer.Option(None, "--stage2-epochs", help="Override the default."))
+    epoch_samples: Optional[int] = cli_field(typer.Option(None, "--epoch-samples", help="Frames per epoch."))
+    seed: int = cli_field(typer.Option(0, "--seed", help="Random seed."))
+    workers: Optional[int] = cli_field(
+        typer.Option(
+            None,
+            "--workers",
+            min=1,
+            help="Training processes, each on its share of every batch (default 2; must divide the batch; "
+            "docs/model.md).",
+        )
+    )
+    threads: Optional[int] = cli_field(
+        typer.Option(
+            None,
+            "--threads",
+            min=1,
+            help="CPU threads per training process "
+            "(default 1: a resumed run is bitwise "
+            "identical; above 1 needs --workers 1).",
+        )
+    )
+    backend: str = cli_field(
+        typer.Option(
+            DEFAULT_BACKEND,
+            "--backend",
+            help="Where the training processes run: local (processes forked here) or ray (Ray Train; docs/cluster.md).",
+        )
+    )
+    address: Optional[str] = cli_field(
+        typer.Option(
+            None,
+            "--address",
+            help="With --backend ray: HOST:PORT of a Ray cluster's head (or auto); default: a local Ray.",
+        )
+    )
+    as_json: bool = cli_field(flag("--json", help="Quiet; print the final metrics as JSON."))
 
 
 @app.command("train")
 @handle_errors
-def train_cmd(
-    data: List[Path] = typer.Option(
-        ...,
-        "--data",
-        help="Dataset directory made by dreamplan collect; give it "
-        "more than once to train on several (their seeds must not "
-        "overlap).",
-    ),
-    out: Path = typer.Option(..., "--out", help="Run directory (new, or one to resume)."),
-    stage1_epochs: Optional[int] = typer.Option(None, "--stage1-epochs", help="Override the default."),
-    stage2_epochs: Optional[int] = typer.Option(None, "--stage2-epochs", help="Override the default."),
-    epoch_samples: Optional[int] = typer.Option(None, "--epoch-samples", help="Frames per epoch."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
-    workers: Optional[int] = typer.Option(
-        None,
-        "--workers",
-        min=1,
-        help="Training processes, each on its share of every batch (default 2; must divide the batch; docs/model.md).",
-    ),
-    threads: Optional[int] = typer.Option(
-        None,
-        "--threads",
-        min=1,
-        help="CPU threads per training process "
-        "(default 1: a resumed run is bitwise "
-        "identical; above 1 needs --workers 1).",
-    ),
-    backend: str = typer.Option(
-        "local",
-        "--backend",
-        help="Where the training processes run: local (processes forked here) or ray (Ray Train; docs/cluster.md).",
-    ),
-    address: Optional[str] = typer.Option(
-        None, "--address", help="With --backend ray: HOST:PORT of a Ray cluster's head (or auto); default: a local Ray."
-    ),
-    as_json: bool = flag("--json", help="Quiet; print the final metrics as JSON."),
-) -> None:
+@parsed_as(TrainArgs)
+def train_cmd(a: TrainArgs) -> None:
     """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
     for name, v, lo, hi in (
-        ("--stage1-epochs", stage1_epochs, 0, 10_000),
-        ("--stage2-epochs", stage2_epochs, 0, 10_000),
-        ("--epoch-samples", epoch_samples, 1, 10**9),
-        ("--seed", seed, 0, MAX_SEED),
-        ("--workers", workers, 1, MAX_WORKERS),
-        ("--threads", threads, 1, MAX_WORKERS),
+        ("--stage1-epochs", a.stage1_epochs, 0, 10_000),
+        ("--stage2-epochs", a.stage2_epochs, 0, 10_000),
+        ("--epoch-samples", a.epoch_samples, 1, 10**9),
+        ("--seed", a.seed, 0, MAX_SEED),
+        ("--workers", a.workers, 1, MAX_WORKERS),
+        ("--threads", a.threads, 1, MAX_WORKERS),
     ):
         check_range(name, v, lo, hi)
-    from dreamplan._deps import require
-    from dreamplan.backends import BACKENDS
-    from dreamplan.errors import DreamplanError, UnknownNameError
-
-    if backend not in BACKENDS:
-        raise UnknownNameError("backend", backend, BACKENDS)
-    if address is not None and backend != "ray":
+    if a.backend not in BACKENDS:
+        raise UnknownNameError("backend", a.backend, BACKENDS)
+    if a.address is not None and a.backend != "ray":
         raise DreamplanError("--address names a Ray cluster; use it with --backend ray")
     require("torch")
-    from dreamplan.training.train import TrainConfig, train
+    from dreamplan.training.train import TrainConfig, train  # lazy: torch, only when training
 
-    tc = TrainConfig(seed=seed)
+    tc = TrainConfig(seed=a.seed)
     for name, v in (
-        ("stage1_epochs", stage1_epochs),
-        ("stage2_epochs", stage2_epochs),
-        ("epoch_samples", epoch_samples),
-        ("threads", threads),
-        ("workers", workers),
+        ("stage1_epochs", a.stage1_epochs),
+        ("stage2_epochs", a.stage2_epochs),
+        ("epoch_samples", a.epoch_samples),
+        ("threads", a.threads),
+        ("workers", a.workers),
     ):
         if v is not None:
             setattr(tc, name, v)
-    if backend == "ray":
-        from dreamplan.training.ray_train import train_on_ray
+    if a.backend == "ray":
+        from dreamplan.training.ray_train import train_on_ray  # lazy: Ray and torch, only on a Ray cluster
 
-        metrics = train_on_ray(list(data), out, tc, address=address)
-    elif not as_json and stderr_is_terminal():
-        from dreamplan.cli.console import console
-        from rich.progress import Progress
+        metrics = train_on_ray(list(a.data), a.out, tc, address=a.address)
+    elif not a.as_json and stderr_is_terminal():
+        from rich.progress import Progress  # lazy: rich's progress bars only for a run on a terminal
 
         con = console(stderr=True)
         with Progress(console=con, transient=True) as progress:
@@ -113,15 +135,15 @@ def train_cmd(
                         description=f"epoch {ev['epoch']}/{ev['epochs']} stage {ev['stage']} loss {ev['loss']:.3f}",
                     )
 
-            metrics = train(list(data), out, tc, on_progress=on_progress)
+            metrics = train(list(a.data), a.out, tc, on_progress=on_progress)
     else:
-        metrics = train(list(data), out, tc)
-    if as_json:
+        metrics = train(list(a.data), a.out, tc)
+    if a.as_json:
         print_json({k: v for k, v in metrics.items() if k != "log"})
     else:
         sg = metrics["subgoal_accuracy"]
         typer.echo(
-            f"done: {visible(str(out))}; test subgoal accuracy h=1: "
+            f"done: {visible(str(a.out))}; test subgoal accuracy h=1: "
             + ", ".join(f"{k} {100 * v['by_horizon'][0]['tuple']:.1f} %" for k, v in sg.items())
         )
         typer.echo(
@@ -147,11 +169,9 @@ def export_cmd(
     Given a model directory instead (manifest.json + dreamcell.pt, no checkpoint.pt), it
     re-exports that model's weights in the current format, keeping its training record
     and metrics."""
-    from dreamplan._deps import require
-
     require("torch")
     require("onnx")
-    from dreamplan.training.export import export_run, reexport_model
+    from dreamplan.training.export import export_run, reexport_model  # lazy: torch and onnx, only when exporting
 
     if (run_dir / "manifest.json").is_file() and not (run_dir / "checkpoint.pt").is_file():
         man = reexport_model(run_dir, out, force=force)

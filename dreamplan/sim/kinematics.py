@@ -12,7 +12,7 @@ from dreamplan.geometry import quat_conj, quat_mul
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
-__all__ = ["IKResult", "ArmKinematics", "orientation_error"]
+__all__ = ["IKResult", "IKTolerance", "ArmKinematics", "orientation_error"]
 
 
 def orientation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
@@ -35,6 +35,15 @@ class IKResult:
     ok: bool
     position_error: float
     rotation_error: float
+
+
+@dataclass(frozen=True)
+class IKTolerance:
+    """When an inverse-kinematics solution is good enough: the grip site within
+    ``position_m`` [m] of the target position and ``rotation_rad`` [rad] of its orientation."""
+
+    position_m: float = 5e-4
+    rotation_rad: float = 5e-3
 
 
 class ArmKinematics:
@@ -144,8 +153,7 @@ class ArmKinematics:
         q_init: np.ndarray,
         *,
         iterations: int = 150,
-        tol_pos: float = 5e-4,
-        tol_rot: float = 5e-3,
+        tolerance: IKTolerance = IKTolerance(),
         restarts: int = 8,
         rng: np.random.Generator | None = None,
         nominal: np.ndarray | None = None,
@@ -153,7 +161,8 @@ class ArmKinematics:
         """Joint angles putting the grip site at ``pos`` (3,) [m] with ``quat`` (4,).
 
         Starts from ``q_init``, then from random postures around ``nominal`` (n,) [rad]
-        (default :attr:`q_nominal`, also the null-space target) if that fails.
+        (default :attr:`q_nominal`, also the null-space target) if that fails:
+        ``restarts`` of them, ``iterations`` steps from each, until within ``tolerance``.
         """
         centre = self.q_nominal if nominal is None else np.asarray(nominal, float)
         pos, quat = np.asarray(pos, float), np.asarray(quat, float)
@@ -170,7 +179,7 @@ class ArmKinematics:
                 p, r = self.forward(q)
                 ep = float(np.linalg.norm(pos - p))
                 er = float(np.linalg.norm(orientation_error(quat, r)))
-                if ep < tol_pos and er < tol_rot:
+                if ep < tolerance.position_m and er < tolerance.rotation_rad:
                     return IKResult(q, True, ep, er)
             res = IKResult(q, False, ep, er)
             if best is None or ep + 0.1 * er < best.position_error + 0.1 * best.rotation_error:
