@@ -31,7 +31,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("ecosystem", ("envs",)),
     ("interfaces", ("cli", "api", "reports", "__main__")),
 ]
-HEAVY = ("mujoco", "onnxruntime", "torch", "numpy", "PIL", "ray", "ompl")  #: never loaded by ``dreamplan --help``
+#: never loaded by ``dreamplan --help`` (nor by a command that does not need them)
+HEAVY = ("mujoco", "onnxruntime", "torch", "numpy", "PIL", "ray", "ompl", "mink", "matplotlib", "lark", "gymnasium")
 
 
 def _module_name(path: Path) -> str:
@@ -285,3 +286,96 @@ def test_the_parameter_check_counts_what_a_caller_must_give(tmp_path):
         "def outer():\n    def inner(a, /, b, c, d, e, f, g, h, i=1): pass\n"
     )
     assert _wide_functions(pkg) == {"dreamplan/m.py:wide": 9, "dreamplan/m.py:method": 9, "dreamplan/m.py:inner": 9}
+
+
+#: function-level imports of dreamplan modules without a comment saying why, per file, in files whose owners
+#: did not move them yet (issue 33 moved them in the others): language/ (issue 28), planner/, pictures/, sim/ and
+#: perception/ (issue 31). A file may hold at most its count; remove a line once its file is done.
+UNEXPLAINED_LAZY_IMPORTS_STILL: dict[str, int] = {
+    "dreamplan/language/grammar.py": 1,
+    "dreamplan/language/guards.py": 2,
+    "dreamplan/language/understanding.py": 6,
+    "dreamplan/language/verdict_families.py": 7,
+    "dreamplan/perception/familiarity.py": 1,
+    "dreamplan/perception/grasp.py": 2,
+    "dreamplan/pictures/overlay.py": 2,
+    "dreamplan/pictures/prospection.py": 1,
+    "dreamplan/planner/graph_cache.py": 5,
+    "dreamplan/planner/model_dir.py": 9,
+    "dreamplan/planner/planner.py": 6,
+    "dreamplan/planner/verdict.py": 4,
+    "dreamplan/sim/loader.py": 5,
+    "dreamplan/sim/scene.py": 2,
+    "dreamplan/sim/scene_checks.py": 1,
+    "dreamplan/sim/simulator.py": 2,
+}
+_PRAGMA = ("noqa", "type:", "pragma")
+
+
+def _says_why(line: str) -> bool:
+    """Whether ``line`` carries a comment that is more than a pragma (``# noqa: F401``)."""
+    comment = line.partition("#")[2].strip()
+    return bool(comment) and not (comment.startswith(_PRAGMA) and "(" not in comment and ";" not in comment)
+
+
+def _unexplained_lazy_imports(path: Path) -> list[int]:
+    """Lines of the imports of dreamplan modules inside a function of ``path`` that no
+    comment explains: none on the import's own line, none on the line just above the run
+    of imports it belongs to (one comment may explain a group)."""
+    lines = path.read_text().splitlines()
+    tree = ast.parse("\n".join(lines))
+    out = []
+    for fn in ast.walk(tree):
+        if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        imports = [n for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))]
+        covered = {k for n in imports for k in range(n.lineno, (n.end_lineno or n.lineno) + 1)}
+        for n in imports:
+            names = [a.name for a in n.names] if isinstance(n, ast.Import) else [n.module or ""]
+            own = any(x == "dreamplan" or x.startswith("dreamplan.") for x in names) or (
+                isinstance(n, ast.ImportFrom) and n.level > 0
+            )
+            if not own or _says_why(lines[n.lineno - 1]):
+                continue
+            above = n.lineno - 1
+            while above in covered:
+                above -= 1
+            if not (above >= 1 and lines[above - 1].strip().startswith("#") and _says_why(lines[above - 1])):
+                out.append(n.lineno)
+    return sorted(set(out))
+
+
+def test_own_modules_are_imported_at_the_top_or_a_comment_says_why():
+    """The package's own modules are imported at module top, where a reader sees the
+    graph; one imported inside a function carries a comment saying why (it would load a
+    heavy library into ``dreamplan --help``, or it imports the module that imports it)."""
+    over = {}
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        lines = _unexplained_lazy_imports(path)
+        if len(lines) > UNEXPLAINED_LAZY_IMPORTS_STILL.get(rel, 0):
+            over[rel] = lines
+    assert not over, f"imports of dreamplan modules inside functions, no comment saying why (file: lines): {over}"
+
+
+def test_the_lazy_import_check_wants_a_reason(tmp_path):
+    """The checker itself: a bare or pragma-only function-level import is reported; one
+    with its own comment, or under a comment heading its group, is not; third-party and
+    module-top imports are not looked at."""
+    (tmp_path / "m.py").write_text(
+        "from dreamplan.errors import DreamplanError\n"
+        "def f():\n"
+        "    import numpy\n"
+        "    from dreamplan.tasks import Goal\n"  # 4: bare
+        "    from dreamplan.io import write_json  # noqa: F401\n"  # 5: a pragma only
+        "    from dreamplan.sim import loader  # lazy: loads numpy\n"
+        "    # lazy: these load MuJoCo\n"
+        "    from dreamplan.sim.simulator import (\n"
+        "        Sim,\n"
+        "    )\n"
+        "    from dreamplan.sim.camera import render_rgb\n"
+        "def g():\n"
+        "    x = 1  # a comment that is not about the import below\n"
+        "    from dreamplan.tasks import Goal\n"  # 14: its line above is code
+    )
+    assert _unexplained_lazy_imports(tmp_path / "m.py") == [4, 5, 14]

@@ -77,9 +77,9 @@ def open_backend(name: str = DEFAULT_BACKEND, *, workers: int = DEFAULT_WORKERS,
     if name == "local":
         if address is not None:
             raise DreamplanError("--address names a Ray cluster; use it with --backend ray")
-        from dreamplan.backends.local import LocalBackend
+        from dreamplan.backends.local import LocalBackend  # lazy: it imports Backend from this package
 
         return LocalBackend(workers)
-    from dreamplan.backends.ray_cluster import RayBackend
+    from dreamplan.backends.ray_cluster import RayBackend  # lazy: it imports Backend from this package
 
     return RayBackend(workers, address=address)

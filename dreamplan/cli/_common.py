@@ -37,7 +37,6 @@ from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS
 from dreamplan.cli.console import visible
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
-from dreamplan.io import is_stdout, kind_of
 
 __all__ = [
     "BACKEND_OPTION",
@@ -174,12 +173,17 @@ def parsed_as(options: type[A]) -> Callable[[Callable[[A], R]], Callable[..., R]
     has one keyword parameter per field of the dataclass ``options`` (its annotation
     and its :func:`cli_field` declaration), in field order, which is the order of
     ``--help``; the values typer parses are passed on as one ``options`` object."""
-    hints = get_type_hints(options)
+    fields = dataclasses.fields(options)  # type: ignore[arg-type]
+    # the command modules do without ``from __future__ import annotations``: their fields' types are the types
+    # themselves, and --help need not evaluate strings (get_type_hints: ~4 ms for the six commands)
+    hints = (
+        get_type_hints(options) if any(isinstance(f.type, str) for f in fields) else {f.name: f.type for f in fields}
+    )
     params = [
         inspect.Parameter(
             f.name, inspect.Parameter.KEYWORD_ONLY, default=f.metadata[_DECLARED], annotation=hints[f.name]
         )
-        for f in dataclasses.fields(options)  # type: ignore[arg-type]
+        for f in fields
     ]
 
     def decorate(command: Callable[[A], R]) -> Callable[..., R]:
@@ -275,6 +279,8 @@ def output_file(path: Path, force: bool) -> Path:
     A symbolic link, fifo, socket, device or directory is refused, naming what it is,
     with or without ``force``.
     """
+    from dreamplan.io import is_stdout, kind_of  # lazy: io's secrets and tempfile cost --help ~10 ms
+
     if is_stdout(path):
         return path
     kind = kind_of(path)
@@ -291,5 +297,7 @@ def output_file(path: Path, force: bool) -> Path:
 
 def wrote(path: Path) -> None:
     """Say where the output went: on stdout, unless the output itself went there."""
+    from dreamplan.io import is_stdout  # lazy: io's secrets and tempfile cost --help ~10 ms
+
     if not is_stdout(path):
         typer.echo(f"wrote {visible(str(path))}")

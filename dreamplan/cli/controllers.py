@@ -5,6 +5,9 @@ from __future__ import annotations
 import typer
 
 from dreamplan.cli._common import app, err, flag, handle_errors, print_json
+from dreamplan.cli.console import console, shown
+
+__all__ = ["controllers_cmd"]
 
 
 @app.command("controllers")
@@ -15,7 +18,7 @@ def controllers_cmd(as_json: bool = flag("--json", help="Print a JSON list on st
     A plugin that fails to load, or a name registered by more than one package, is
     named on stderr (exit 2); the other controllers are listed and stay usable.
     """
-    from dreamplan.control.registry import entries, load_all, options
+    from dreamplan.control.registry import entries, load_all, options  # lazy: loads numpy, which --help must not
 
     known = entries()
     loaded, errors = load_all()
@@ -34,8 +37,7 @@ def controllers_cmd(as_json: bool = flag("--json", help="Print a JSON list on st
     if as_json:
         print_json(rows)
     else:
-        from dreamplan.cli.console import console, shown
-        from rich.table import Table
+        from rich.table import Table  # lazy: rich's tables only when one is printed
 
         table = Table(title="dreamplan controllers")
         for col in ("name", "package", "description", "options"):

@@ -1,7 +1,5 @@
 """``dreamplan collect`` and ``dreamplan data stats|show``."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional

@@ -1,7 +1,5 @@
 """``dreamplan eval``: the published tables, reproduced side by side."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional

@@ -1,7 +1,5 @@
 """``dreamplan train`` and ``dreamplan export`` (need the train extra: torch)."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional

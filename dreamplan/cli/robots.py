@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from dreamplan.cli._common import app, err, flag, handle_errors, print_json
+from dreamplan.cli.console import console, shown
 
 __all__ = ["ROBOT_OPTION", "robots_app"]
 
@@ -31,7 +32,7 @@ def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a 
     listed and stay usable."""
     if ctx.invoked_subcommand is not None:
         return
-    from dreamplan.robots.registry import DEFAULT_ROBOT, entries, load_all
+    from dreamplan.robots.registry import DEFAULT_ROBOT, entries, load_all  # lazy: its entry points cost --help ~40 ms
 
     known = entries()
     loaded, errors = load_all()
@@ -50,9 +51,7 @@ def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a 
     if as_json:
         print_json(rows)
     else:
-        from rich.table import Table
-
-        from dreamplan.cli.console import console, shown
+        from rich.table import Table  # lazy: rich's tables only when one is printed
 
         table = Table(title="dreamplan robots")
         for col in ("name", "package", "description", "joints"):
@@ -81,15 +80,13 @@ def check_cmd(
     reaches the workspace, grasps and lifts a cube, and stays in the camera's view
     (docs/robots.md). Exit 0 when every check passes, 1 when one fails, 2 when the
     description cannot be read."""
-    from dreamplan.robots.check import check_robot
+    from dreamplan.robots.check import check_robot  # lazy: the check loads numpy, MuJoCo and the controllers
 
     report = check_robot(robot)
     if as_json:
         print_json(report.as_dict())
     else:
-        from rich.table import Table
-
-        from dreamplan.cli.console import console, shown
+        from rich.table import Table  # lazy: rich's tables only when one is printed
 
         table = Table(title=f"dreamplan robots check: {shown(report.robot)}")
         for col in ("check", "ok", "measured"):

@@ -1,7 +1,5 @@
 """``dreamplan run`` and ``dreamplan imagine``."""
 
-from __future__ import annotations
-
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, replace

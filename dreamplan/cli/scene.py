@@ -1,7 +1,5 @@
 """``dreamplan scene save|show``: write or render a scene."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -22,8 +20,6 @@ from dreamplan.cli._common import (
 )
 from dreamplan.cli.robots import ROBOT_OPTION
 from dreamplan.errors import OutputError
-from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
-from dreamplan.robots.registry import resolve_robot
 
 __all__ = ["scene_app", "save", "ShowArgs", "show"]
 
@@ -58,7 +54,10 @@ def save(
     robot: Optional[str] = ROBOT_OPTION,
 ) -> None:
     """Write the seeded scene as a self-contained MJCF file you can edit and load with --scene."""
-    # lazy: the simulation's modules load numpy (and MuJoCo to build a scene), which --help must not
+    # lazy: the simulation's modules load numpy (and MuJoCo to build a scene), which --help must not; io and the
+    # robots' registry (its entry points) cost --help ~50 ms
+    from dreamplan.io import atomic_write_text, is_stdout, write_stdout_bytes
+    from dreamplan.robots.registry import resolve_robot
     from dreamplan.sim.loader import random_scene_xml
     from dreamplan.sim.scene import ARRANGEMENTS, look_from_spec
 

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from dreamplan.sim.kinematics import orientation_error
+from dreamplan.sim.simulator import CONTROL_DT
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
@@ -182,8 +183,6 @@ class Recorder:
 
     def settle(self, max_time: float = 1.0, tol: float = 0.02) -> None:
         """Step until the arm is still (joint speed < ``tol`` rad/s) or ``max_time`` [s]."""
-        from dreamplan.sim.simulator import CONTROL_DT
-
         for _ in range(int(round(max_time / CONTROL_DT))):
             self.step(1)
             if float(np.max(np.abs(self.sim.data.qvel[self.sim.arm_dof_adr]))) < tol:
@@ -230,16 +229,12 @@ class Recorder:
 def open_gripper(sim: "Sim", wait_s: float = 0.35) -> None:
     """Open the gripper with the arm held still, and wait ``wait_s`` simulated seconds
     (what recovery does before going back to a block the hand lost)."""
-    from dreamplan.sim.simulator import CONTROL_DT
-
     sim.command_gripper(1.0)
     sim.step(int(round(wait_s / CONTROL_DT)))
 
 
 def apply_gripper(rec: Recorder, command: float, wait_s: float = 0.35) -> None:
     """Command the gripper and let the fingers move for ``wait_s`` simulated seconds."""
-    from dreamplan.sim.simulator import CONTROL_DT
-
     if abs(rec.sim.gripper_command - command) < 1e-6:
         return
     rec.sim.command_gripper(command)

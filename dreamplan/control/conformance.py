@@ -23,6 +23,8 @@ from dreamplan.control.base import (
 )
 from dreamplan.errors import PluginError
 from dreamplan.control.registry import validate
+from dreamplan.sim.loader import load_scene
+from dreamplan.tasks import HOVER_HEIGHT, Goal, PoseGoal, true_pose_goals
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.robots.description import RobotDescription
@@ -65,9 +67,6 @@ def check_controller(
     other than NONE instead of raising. Every result must be consistent: ``reached``
     exactly when ``failure`` is NONE.
     """
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.tasks import HOVER_HEIGHT, Goal, true_pose_goals
-
     cls = controller if isinstance(controller, type) else type(controller)
     problems = validate(cls, getattr(cls, "name", ""))
     if problems:
@@ -79,8 +78,6 @@ def check_controller(
 
     sim = load_scene(seed=seed, robot=robot)
     align = true_pose_goals(Goal("red", "blue"), sim.block_poses())[0]
-    from dreamplan.tasks import PoseGoal
-
     goal = PoseGoal(align.position, align.quaternion, 0.5)
     t0 = sim.time
     try:

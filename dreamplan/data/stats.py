@@ -9,6 +9,7 @@ import numpy as np
 
 from dreamplan.data.shards import Dataset
 from dreamplan.language.generator import tokenize
+from dreamplan.sim.look import ENVELOPE, Look
 
 __all__ = ["dataset_stats", "look_envelope"]
 
@@ -67,8 +68,6 @@ def look_envelope(eps: list[dict]) -> dict[str, Any]:
     per look parameter (names and units of :data:`dreamplan.sim.look.ENVELOPE`; the
     per-light and per-block values pooled) the [min, max] drawn next to the training
     envelope. Episodes recorded before looks existed count as ``default``."""
-    from dreamplan.sim.look import ENVELOPE, Look
-
     kinds: Counter[str] = Counter()
     textures: Counter[str] = Counter()
     lo: dict[str, float] = {}

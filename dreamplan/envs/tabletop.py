@@ -39,7 +39,12 @@ from dreamplan.envs.spaces import (
 )
 from dreamplan.execution.episode import FINAL_SETTLE_S
 from dreamplan.execution.options import DEFAULT_CONTROLLER
+from dreamplan.language.generator import SceneFacts, natural, templated
+from dreamplan.robots.registry import resolve_robot
+from dreamplan.sim.camera import render_rgb
+from dreamplan.sim.loader import load_scene
 from dreamplan.sim.simulator import CONTROL_DT, Sim
+from dreamplan.seeds import EVAL_SEED_START
 from dreamplan.tasks import Goal, is_success, parse_goal, placement_error, random_goal
 
 gymnasium = require("gymnasium")
@@ -48,7 +53,7 @@ __all__ = ["TabletopEnv", "EpisodeError", "MAX_STEPS", "LANGUAGES", "SCENE_SEEDS
 
 MAX_STEPS = 5  #: steps (end-effector goals) per episode, as many as the planner's plan
 LANGUAGES = ("templated", "natural")  #: instruction families the environment generates
-SCENE_SEEDS = 10000  #: ``reset()`` without a seed draws the scene seed from [0, SCENE_SEEDS)
+SCENE_SEEDS = EVAL_SEED_START  #: ``reset()`` without a seed draws the scene seed from [0, SCENE_SEEDS)
 RESET_OPTIONS = ("goal", "instruction", "language")  #: keys ``reset(options=...)`` accepts
 
 
@@ -124,8 +129,6 @@ class TabletopEnv(gymnasium.Env):
         if self.fixed_instruction is not None and self.fixed_goal is None:
             raise DreamplanError("a fixed instruction needs the goal it means, e.g. goal='red:blue'")
         self.controller = create(controller)
-        from dreamplan.robots.registry import resolve_robot
-
         self.robot = resolve_robot(robot)  # robot=: a registered name or a robot TOML path; None: the capsule arm
         if self.robot.n_joints != 7:
             raise DreamplanError(
@@ -166,8 +169,6 @@ class TabletopEnv(gymnasium.Env):
                 "an instruction needs the goal it means: reset(options={'goal': 'red:blue', 'instruction': ...})"
             )
         language = _check_language(options.get("language", self.language))
-        from dreamplan.sim.loader import load_scene
-
         sim = load_scene(seed=scene_seed, robot=self.robot)
         goal = goal or random_goal(np.random.default_rng([scene_seed, 1]))
         if text is not None:
@@ -181,8 +182,6 @@ class TabletopEnv(gymnasium.Env):
 
     @staticmethod
     def _generate(goal: Goal, sim: Sim, scene_seed: int, language: str) -> dict[str, Any]:
-        from dreamplan.language.generator import SceneFacts, natural, templated
-
         rng = np.random.default_rng([scene_seed, 5])
         s = templated(goal, rng) if language == "templated" else natural(goal, rng, SceneFacts.from_sim(sim))
         return s.as_dict()
@@ -256,8 +255,6 @@ class TabletopEnv(gymnasium.Env):
             return None
         if self.sim is None:
             raise EpisodeError("call reset() before render()")
-        from dreamplan.sim.camera import render_rgb
-
         return render_rgb(self.sim, self.render_size)
 
     def close(self) -> None:

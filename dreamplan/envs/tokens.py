@@ -27,6 +27,8 @@ import numpy as np
 from dreamplan._deps import require
 from dreamplan.errors import DreamplanError
 from dreamplan.language.vocab import MAX_TOKENS, PAD_ID, Vocabulary
+from dreamplan.planner.model_dir import read_manifest_verified
+from dreamplan.planner.planner import default_model_dir
 
 gymnasium = require("gymnasium")
 
@@ -35,9 +37,6 @@ __all__ = ["TokenInstruction", "shipped_vocabulary", "make_token_env"]
 
 def shipped_vocabulary() -> Vocabulary:
     """The shipped model's vocabulary (its manifest, verified; no onnxruntime needed)."""
-    from dreamplan.planner.model_dir import read_manifest_verified
-    from dreamplan.planner.planner import default_model_dir
-
     return Vocabulary(read_manifest_verified(default_model_dir())["vocabulary"])
 
 
@@ -94,6 +93,6 @@ def make_token_env(**kwargs: Any) -> TokenInstruction:
     """``gym.make("dreamplan/Tabletop-v0", **kwargs)`` wrapped in :class:`TokenInstruction`
     (keyword ``vocabulary`` and ``max_tokens`` go to the wrapper)."""
     wrapper = {k: kwargs.pop(k) for k in ("vocabulary", "max_tokens") if k in kwargs}
-    import dreamplan.envs  # noqa: F401  (registers the id)
+    import dreamplan.envs  # noqa: F401  (registers the id; lazy: dreamplan.envs imports this module)
 
     return TokenInstruction(gymnasium.make("dreamplan/Tabletop-v0", **kwargs), **wrapper)

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+import dreamplan
 from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS, Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
@@ -507,8 +508,6 @@ def code_digest() -> str:
     relative path and content. Changes with any change of the package, in a clone and
     in a wheel alike; computed once per process."""
     import hashlib
-
-    import dreamplan
 
     root = Path(dreamplan.__file__).resolve().parent
     h = hashlib.sha256()

@@ -96,7 +96,7 @@ class RunOptions:
         :class:`~dreamplan.errors.DreamplanError` naming the first bad value."""
         from dataclasses import replace
 
-        from dreamplan.sim.faults import parse_faults
+        from dreamplan.sim.faults import parse_faults  # lazy: this module stays light for --help (module docstring)
 
         check_step_timeout(self.step_timeout_s)
         if self.max_attempts < 1:
@@ -107,7 +107,7 @@ class RunOptions:
 
     def create_controller(self) -> Controller:
         """A new instance of the controller, built with ``controller_options``."""
-        from dreamplan.control.registry import create
+        from dreamplan.control.registry import create  # lazy: this module stays light for --help (module docstring)
 
         return create(self.controller, **dict(self.controller_options))
 

@@ -29,7 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
+from dreamplan.control.expert import expert_plan
+from dreamplan.control.registry import create
+from dreamplan.errors import DreamplanError
+from dreamplan.geometry import quat_from_yaw_top_down
 from dreamplan.robots.description import RobotDescription
+from dreamplan.robots.registry import resolve_robot
+from dreamplan.sim.camera import OBS_SIZE, CameraModel, visible_pixels
+from dreamplan.sim.loader import load_scene
+from dreamplan.sim.scene import WORKSPACE_X, WORKSPACE_Y
+from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, Goal
 
 __all__ = ["CheckItem", "RobotCheck", "check_robot", "PROBE_SEEDS", "MIN_BLOCK_PIXELS"]
 
@@ -72,10 +81,6 @@ class RobotCheck:
 
 
 def _reach_item(sim, robot: RobotDescription) -> CheckItem:
-    from dreamplan.geometry import quat_from_yaw_top_down
-    from dreamplan.sim.scene import WORKSPACE_X, WORKSPACE_Y
-    from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT
-
     kin = sim.kinematics
     rng = np.random.default_rng(0)
     heights = (BLOCK_SIZE / 2, BLOCK_SIZE / 2 + 2 * BLOCK_SIZE + HOVER_HEIGHT)
@@ -103,12 +108,6 @@ def _reach_item(sim, robot: RobotDescription) -> CheckItem:
 
 def _grasp_lift(seed: int, robot: RobotDescription) -> tuple[bool, str, bool, str]:
     """Grasp and lift red in scene ``seed``: (lifted, detail, in view, detail)."""
-    from dreamplan.control.expert import expert_plan
-    from dreamplan.control.registry import create
-    from dreamplan.sim.camera import CameraModel, OBS_SIZE
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.tasks import LIFT_HEIGHT, Goal
-
     sim = load_scene(seed=seed, robot=robot)
     ctrl = create("rrt-connect")
     z0 = float(sim.block_poses()["red"].position[2])
@@ -134,12 +133,6 @@ def check_robot(robot: "RobotDescription | str | Path") -> RobotCheck:
     robot TOML file); a description that cannot be read raises
     :class:`~dreamplan.robots.description.RobotError`, a robot that fails a check is
     reported, not raised."""
-    from dreamplan.errors import DreamplanError
-    from dreamplan.robots.registry import resolve_robot
-    from dreamplan.sim.camera import visible_pixels
-    from dreamplan.sim.loader import load_scene
-    from dreamplan.tasks import BLOCK_SIZE
-
     t0 = time.perf_counter()
     desc = resolve_robot(robot)
     items: list[CheckItem] = []

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
+from dreamplan._deps import mujoco as _mujoco
 from dreamplan.robots.description import RobotDescription, RobotError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -181,8 +182,6 @@ def check_robot_model(model: "mujoco.MjModel", desc: RobotDescription) -> list[s
     """What ``model`` (a compiled scene) lacks that ``desc`` promises: its joints
     (arm joints hinges, finger joints slides or hinges), joint ``position`` actuators on
     the arm joints in order, the gripper actuator and the site. Empty: nothing."""
-    from dreamplan._deps import mujoco as _mujoco
-
     mj = _mujoco()
     objs = mj.mjtObj
     problems: list[str] = []

@@ -22,7 +22,7 @@ from importlib import metadata
 from pathlib import Path
 
 from dreamplan.errors import suggest
-from dreamplan.robots.capsule_arm import CAPSULE_ARM
+from dreamplan.robots.capsule_arm import CAPSULE_ARM, describe
 from dreamplan.robots.description import RobotDescription, RobotError, load_robot_file
 
 __all__ = [
@@ -132,8 +132,6 @@ def resolve_robot(robot: "RobotDescription | str | Path | None") -> RobotDescrip
     a path (a name ending in ``.toml``, or holding a path separator) of a robot TOML
     file; otherwise a registered robot's name."""
     if robot is None:
-        from dreamplan.robots.capsule_arm import describe
-
         return describe()
     if isinstance(robot, RobotDescription):
         return robot

@@ -17,6 +17,7 @@ import torch.nn.functional as F
 
 from dreamplan.sim.camera import CAMERA_VECTOR_DIM as CAMERA_DIM
 from dreamplan.tasks import SUBGOAL_CLASSES as K  # classes per subgoal head
+from dreamplan.training.frames import POS_CENTER, POS_SCALE
 from torch import nn
 
 __all__ = ["DreamCellConfig", "DreamCell", "LSTMCellSliced", "Referents", "coords", "relations", "unproject"]
@@ -245,8 +246,6 @@ class Keypoints(nn.Module):
         self.heat = nn.Conv2d(a, 4, 1)
         self.geometry = cfg.camera_geometry
         if self.geometry:
-            from dreamplan.training.frames import POS_CENTER, POS_SCALE
-
             self.depth = nn.Sequential(nn.Linear(2 + a + CAMERA_DIM, 64), nn.ReLU(), nn.Linear(64, 1))
             self.register_buffer("pos_center", torch.as_tensor(POS_CENTER), persistent=False)
             self.register_buffer("pos_scale", torch.as_tensor(POS_SCALE), persistent=False)
@@ -452,8 +451,6 @@ class DreamCell(nn.Module):
         self.recovery = Recovery(cfg)
         self.keypoints = Keypoints(cfg)
         self.actor = Actor(cfg, self.keypoints)
-        from dreamplan.training.frames import POS_CENTER, POS_SCALE
-
         self.register_buffer("pos_center", torch.as_tensor(POS_CENTER), persistent=False)
         self.register_buffer("pos_scale", torch.as_tensor(POS_SCALE), persistent=False)
         if cfg.plan_keypoints:

@@ -17,6 +17,8 @@ import torch
 
 from dreamplan.data.shards import Dataset
 from dreamplan.errors import DreamplanError
+from dreamplan.sim.camera import CameraModel
+from dreamplan.sim.loader import default_camera_vector
 from dreamplan.training.spill import SpillArray
 from dreamplan.tasks import COLOURS
 from dreamplan.language.vocab import MAX_TOKENS, UNK_ID, Vocabulary
@@ -72,13 +74,9 @@ class Normalisation:
 def episode_camera(meta: dict) -> np.ndarray:
     """The camera vector (13,) of an episode (``meta["camera"]``, recorded by
     collection); datasets from before it was recorded used the default scene's camera."""
-    from dreamplan.sim.camera import CameraModel
-
     cam = meta.get("camera")
     if cam is not None:
         return CameraModel.from_dict(cam).vector()
-    from dreamplan.sim.loader import default_camera_vector
-
     return default_camera_vector()
 
 

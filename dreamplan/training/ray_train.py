@@ -44,7 +44,11 @@ from typing import Any
 import torch
 
 from dreamplan._deps import require
+from dreamplan.backends.ray_cluster import _probe
+from dreamplan.data.shards import Dataset
 from dreamplan.errors import DreamplanError
+from dreamplan.outdir import output_session
+from dreamplan.training.train import TrainConfig, check_team, claim_out_ready, train
 
 __all__ = ["DistributedTeam", "train_on_ray", "TRAIN_EXIT_ONCE_ENV"]
 
@@ -156,8 +160,6 @@ def _exit_once() -> tuple[int, str] | None:
 
 def _worker(config: dict[str, Any]) -> None:
     """What every Ray Train process runs: the local trainer with a distributed team."""
-    from dreamplan.training.train import TrainConfig, train
-
     torch.set_num_threads(1)
     hook = config.get("exit_once")
     team = DistributedTeam(tuple(hook) if hook else None)  # type: ignore[arg-type]
@@ -167,8 +169,6 @@ def _worker(config: dict[str, Any]) -> None:
 def _start_ray(ray: Any, workers: int, address: str | None) -> bool:
     """Initialise Ray (a local one with ``workers`` CPUs, or join ``address``); returns
     whether this call started it."""
-    from dreamplan.backends.ray_cluster import _probe
-
     if ray.is_initialized():
         return False
     quiet: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
@@ -192,10 +192,6 @@ def train_on_ray(
 ) -> dict[str, Any]:
     """Train (or resume) into ``run_dir`` with ``tc.workers`` Ray Train processes (one
     CPU each, ``tc.threads`` must be 1); returns the final metrics (metrics.json)."""
-    from dreamplan.data.shards import Dataset
-    from dreamplan.outdir import output_session
-    from dreamplan.training.train import check_team, claim_out_ready
-
     ray = require("ray")
     try:
         from ray.train import FailureConfig, RunConfig, ScalingConfig

@@ -26,7 +26,7 @@ from dreamplan.errors import DreamplanError
 from dreamplan.io import atomic_write, atomic_write_text, write_json
 from dreamplan.outdir import claim_out_dir, output_session, user_entries
 from dreamplan.robots.registry import datasets_robot
-from dreamplan.tasks import VERBS
+from dreamplan.tasks import EVAL_SEED_START, VERBS
 from dreamplan.language.vocab import Vocabulary
 from dreamplan.training.frames import LOSS_POS_UNIT, POS_CENTER, POS_SCALE, Frames, Normalisation, part_rows
 from dreamplan.training.dreamcell import DreamCell, DreamCellConfig
@@ -464,8 +464,6 @@ def run_datasets(info: dict) -> list[dict]:
 def _check_seeds(records: list[dict]) -> None:
     """Refuse datasets whose scene seeds overlap (the same scene would sit in two splits'
     worth of data twice) or reach the evaluation seeds."""
-    from dreamplan.tasks import EVAL_SEED_START
-
     spans = sorted((r["seeds"]["start"], r["seeds"]["stop"], r["path"]) for r in records)
     for (a0, a1, pa), (b0, b1, pb) in zip(spans, spans[1:]):
         if b0 < a1:
