@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from typing import TypeVar
 
-from dreamplan.backends import Backend
+from dreamplan.backends import DEFAULT_WORKERS, Backend
 
 __all__ = ["LocalBackend"]
 
@@ -20,7 +20,7 @@ class LocalBackend(Backend):
     name = "local"
     remote = False
 
-    def __init__(self, workers: int = 2) -> None:
+    def __init__(self, workers: int = DEFAULT_WORKERS) -> None:
         self.workers = workers
 
     def map(self, fn: Callable[[A], R], args: Sequence[A], *, ordered: bool = True) -> Iterator[R]:

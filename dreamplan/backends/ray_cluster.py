@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from dreamplan._deps import require
-from dreamplan.backends import Backend
+from dreamplan.backends import DEFAULT_WORKERS, Backend
 from dreamplan.errors import DreamplanError
 
 __all__ = ["RayBackend", "EXIT_ONCE_ENV"]
@@ -81,7 +81,7 @@ class RayBackend(Backend):
     name = "ray"
     remote = True
 
-    def __init__(self, workers: int = 2, *, address: str | None = None, max_retries: int = 3) -> None:
+    def __init__(self, workers: int = DEFAULT_WORKERS, *, address: str | None = None, max_retries: int = 3) -> None:
         self._ray = require("ray")
         self.workers = workers
         self.address = address

@@ -20,6 +20,7 @@ from dreamplan.cli._common import (
 )
 from dreamplan.cli.robots import ROBOT_OPTION
 from dreamplan.errors import OutputError
+from dreamplan.seeds import EVAL_SEED_START
 
 __all__ = ["scene_app", "save", "ShowArgs", "show"]
 
@@ -46,7 +47,7 @@ def save(
         "default",
         "--look",
         help="Appearance: default (as always), random (drawn from the "
-        "training envelope; for seeds >= 10000 a held-out look), "
+        f"training envelope; for seeds >= {EVAL_SEED_START} a held-out look), "
         "held-out:FAMILY or outside:FAMILY (FAMILY: table, light, "
         "camera, block); docs/scene.md.",
     ),

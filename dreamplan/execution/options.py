@@ -5,7 +5,7 @@ limit of one controller step, faults to inject, re-planning and its attempts, wh
 alternative to run, what to write besides the report); :class:`RunHooks` holds the
 caller's callbacks (progress, confirmation, clarification). Both are frozen: a run
 reads them, never changes them. Every default lives here once
-(:data:`DEFAULT_CONTROLLER`, :data:`DEFAULT_STEP_TIMEOUT_S`, :data:`DEFAULT_ATTEMPTS`);
+(:data:`DEFAULT_CONTROLLER`, from :mod:`dreamplan.control`, :data:`DEFAULT_STEP_TIMEOUT_S`, :data:`DEFAULT_ATTEMPTS`);
 the command line, evaluation and data collection take theirs from these names.
 
 Importing this module loads no heavy library (the command line's ``--help`` reads the
@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from dreamplan.control import DEFAULT_CONTROLLER  # its home; exported here with a run's other defaults
 from dreamplan.errors import DreamplanError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -41,7 +42,6 @@ __all__ = [
     "check_step_timeout",
 ]
 
-DEFAULT_CONTROLLER = "rrt-connect"  #: the controller a run, an evaluation and the environment use unless told
 DEFAULT_STEP_TIMEOUT_S = 60.0  #: wall time one controller step may take by default [s]
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
 DEFAULT_EVAL_EPISODES = 100  #: episodes per evaluation condition (as the published tables)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dreamplan.control import DEFAULT_CONTROLLER
 from dreamplan.control.expert import expert_plan
 from dreamplan.control.registry import create
 from dreamplan.errors import DreamplanError
@@ -109,7 +110,7 @@ def _reach_item(sim, robot: RobotDescription) -> CheckItem:
 def _grasp_lift(seed: int, robot: RobotDescription) -> tuple[bool, str, bool, str]:
     """Grasp and lift red in scene ``seed``: (lifted, detail, in view, detail)."""
     sim = load_scene(seed=seed, robot=robot)
-    ctrl = create("rrt-connect")
+    ctrl = create(DEFAULT_CONTROLLER)
     z0 = float(sim.block_poses()["red"].position[2])
     for step in expert_plan(Goal("red", "blue"), sim.block_poses())[:3]:
         res = ctrl.execute(sim, step.goal)
