@@ -34,7 +34,11 @@ def _canvas(w: int, h: int, title: str):
     return img, d, font
 
 
-def _axes(d, font, x0, y0, x1, y1, ymin, ymax, ylabel):
+def _axes(d, font, box: tuple[float, float, float, float], yrange: tuple[float, float], ylabel: str) -> None:
+    """The y axis with six ticks and grid lines over ``yrange`` (ymin, ymax) and the x
+    axis, in the plot area ``box`` (x0, y0, x1, y1) [px] (top left, bottom right)."""
+    x0, y0, x1, y1 = box
+    ymin, ymax = yrange
     d.line([(x0, y0), (x0, y1), (x1, y1)], fill=(0, 0, 0))
     for k in range(6):
         v = ymin + (ymax - ymin) * k / 5
@@ -58,7 +62,7 @@ def bar_chart(
     img, d, font = _canvas(w, h, title)
     x0, y0, x1, y1 = 60, 40, w - 150, h - 50
     ymin, ymax = axis_range([v for vals in series.values() for v in vals], 0.0, ymax)
-    _axes(d, font, x0, y0, x1, y1, ymin, ymax, ylabel)
+    _axes(d, font, (x0, y0, x1, y1), (ymin, ymax), ylabel)
     gw = (x1 - x0) / len(groups)
     bw = gw * 0.8 / max(1, len(series))
 
@@ -102,7 +106,7 @@ def line_chart(
     w, h = 560, 360
     img, d, font = _canvas(w, h, title)
     x0, y0, x1, y1 = 60, 40, w - 170, h - 50
-    _axes(d, font, x0, y0, x1, y1, ymin, ymax, ylabel)
+    _axes(d, font, (x0, y0, x1, y1), (ymin, ymax), ylabel)
 
     def X(x: float) -> float:
         return x0 + (x1 - x0) * (x - xs[0] + 0.5) / (xs[-1] - xs[0] + 1)
@@ -132,7 +136,7 @@ def reliability_chart(bins: list[dict], title: str) -> np.ndarray:
     w, h = 560, 360
     img, d, font = _canvas(w, h, title)
     x0, y0, x1, y1 = 60, 40, w - 40, h - 50
-    _axes(d, font, x0, y0, x1, y1, 0.0, 100.0, "accuracy %")
+    _axes(d, font, (x0, y0, x1, y1), (0.0, 100.0), "accuracy %")
 
     def X(v: float) -> float:
         return x0 + (x1 - x0) * v
