@@ -24,6 +24,7 @@ __all__ = [
     "CameraModel",
     "Viewed",
     "OBS_SIZE",
+    "MIN_SCENE_GEOMS",
     "DEPTH_MAX_M",
     "CAMERA_VECTOR_DIM",
     "observe",
@@ -150,10 +151,22 @@ class RenderError(DreamplanError):
 
 
 _RENDERERS: dict[tuple[int, int], object] = {}
+#: room a renderer's scene makes for geoms at least (mujoco.Renderer's default is 10000:
+#: allocating that costs about 25 ms of CPU per renderer; the tabletop draws about 20)
+MIN_SCENE_GEOMS = 1000
 
 
-def _renderer(sim: Viewed, size: int):
-    """One renderer per (model, size) per process: creating one costs ~0.2-0.4 s."""
+def _scene_geoms(model: Any) -> int:
+    """Geoms a renderer's scene makes room for: twice what ``model`` can draw (geoms,
+    sites, tendon segments, bodies' frames, flex elements, skins), at least
+    :data:`MIN_SCENE_GEOMS`; a fuller scene gets a larger one (:func:`_updated`)."""
+    drawable = model.ngeom + model.nsite + model.ntendon + model.nwrap + model.nbody + model.nflexelem + model.nskin
+    return max(MIN_SCENE_GEOMS, 2 * int(drawable))
+
+
+def _renderer(sim: Viewed, size: int, max_geom: int | None = None):
+    """One renderer per (model, size) per process (the first one in a process also makes
+    the OpenGL context: about 30 ms of CPU, each further one about 10 ms)."""
     mj = _mujoco()
     key = (id(sim.model), size)
     r = _RENDERERS.get(key)
@@ -164,7 +177,7 @@ def _renderer(sim: Viewed, size: int):
         sim.model.vis.global_.offwidth = max(sim.model.vis.global_.offwidth, size)
         sim.model.vis.global_.offheight = max(sim.model.vis.global_.offheight, size)
         try:
-            r = mj.Renderer(sim.model, height=size, width=size)
+            r = mj.Renderer(sim.model, height=size, width=size, max_geom=max_geom or _scene_geoms(sim.model))
         except Exception as exc:  # mujoco.FatalError when no GL context can be made
             raise RenderError(
                 f"cannot create an OpenGL context to render ({exc}); on a machine without a "
@@ -177,11 +190,23 @@ def _renderer(sim: Viewed, size: int):
     return r
 
 
+def _updated(sim: Viewed, size: int):
+    """The renderer of ``size`` with the scene of ``sim`` from its camera; a scene that
+    filled its renderer's room is drawn again by one with ten times the room (no geom
+    is ever left out)."""
+    r = _renderer(sim, size)
+    r.update_scene(sim.data, camera=sim.camera)
+    while r.scene.ngeom >= r.scene.maxgeom:
+        _RENDERERS.pop((id(sim.model), size)).close()  # type: ignore[attr-defined]
+        r = _renderer(sim, size, max_geom=10 * r.scene.maxgeom)
+        r.update_scene(sim.data, camera=sim.camera)
+    return r
+
+
 def render_rgb(sim: Viewed, size: int) -> np.ndarray:
     """(size, size, 3) uint8 image from the workspace camera."""
-    r = _renderer(sim, size)
+    r = _updated(sim, size)
     r.disable_depth_rendering()
-    r.update_scene(sim.data, camera=sim.camera)
     return r.render().copy()
 
 
@@ -204,9 +229,8 @@ def observe(sim: Viewed, size: int | None = None) -> Observation:
     frame = sim.frames_observed
     sim.frames_observed += 1
     rgb = add_render_noise(rgb, sim.render_noise, sim.seed or 0, frame)
-    r = _renderer(sim, size)
+    r = _updated(sim, size)
     r.enable_depth_rendering()
-    r.update_scene(sim.data, camera=sim.camera)
     depth = np.clip(r.render() / DEPTH_MAX_M, 0.0, 1.0).astype(np.float32)
     r.disable_depth_rendering()
     joints = np.concatenate([sim.arm_q, [sim.gripper_opening]]).astype(np.float32)
@@ -216,9 +240,8 @@ def observe(sim: Viewed, size: int | None = None) -> Observation:
 def visible_pixels(sim: Viewed, size: int | None = None) -> dict[str, int]:
     """How many pixels of each block the workspace camera sees (segmentation render)."""
     mj = _mujoco()
-    r = _renderer(sim, size or OBS_SIZE)
+    r = _updated(sim, size or OBS_SIZE)
     r.enable_segmentation_rendering()
-    r.update_scene(sim.data, camera=sim.camera)
     seg = r.render()
     r.disable_segmentation_rendering()
     is_geom = seg[..., 1] == int(mj.mjtObj.mjOBJ_GEOM)
