@@ -93,6 +93,32 @@ LIMITS: dict[str, float] = {
 }
 
 
+def _median(values: np.ndarray) -> float:
+    """``np.median`` of a non-empty array without NaNs, the same value: ``np.median``
+    imports numpy's masked arrays (about 18 ms of a command's CPU) to check for NaNs."""
+    a = np.asarray(values).ravel()
+    k = a.size // 2
+    if a.size % 2:
+        return float(np.partition(a, k)[k])
+    return float(np.mean(np.partition(a, (k - 1, k))[k - 1 : k + 1]))
+
+
+def _percentile(values: np.ndarray, q: tuple[float, ...]) -> np.ndarray:
+    """``np.percentile(values, q)`` (its default, linear interpolation) of a non-empty
+    float array without NaNs, the same values, (len(q),) float64; ``np.percentile``
+    imports numpy's masked arrays too."""
+    a = np.asarray(values, np.float64).ravel()
+    virtual = (a.size - 1) * (np.asarray(q, np.float64) / 100)
+    below = np.floor(virtual)
+    gamma = virtual - below
+    lo = below.astype(np.intp)
+    hi = np.minimum(lo + 1, a.size - 1)
+    part = np.partition(a, sorted({*lo.tolist(), *hi.tolist()}))
+    x0, x1 = part[lo], part[hi]
+    diff = x1 - x0
+    return np.where(gamma >= 0.5, x1 - diff * (1 - gamma), x0 + diff * gamma)  # numpy's _lerp
+
+
 def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
     """What :func:`scene_problems` judges, measured from ``obs`` and ``camera``: the
     camera's offset from the default placement (``camera_offset_m`` (3,), ``camera_angles_deg``
@@ -127,7 +153,7 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
             "top_z": round(seen.top_z, 4),
             "pixels": seen.pixels,
             "centroid": [round(float(x) / size, 4) for x in seen.pixel],
-            "hue_deg": round(float(np.median(dh)), 2) if dh.size else None,
+            "hue_deg": round(_median(dh), 2) if dh.size else None,
             "pieces": _pieces(masks[c], points),
             **_spans(points[masks[c]]),
         }
@@ -136,8 +162,8 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
         "camera_angles_deg": [round(float(a), 2) for a in angles],
         "fovy_deg": round(float(camera.fovy_deg), 3),
         "table_plane_share": round(float(plane.mean()), 4),
-        "table_value": round(float(np.median(v[table])), 4) if table.any() else None,
-        "table_saturation": round(float(np.median(s[table])), 4) if table.any() else None,
+        "table_value": round(_median(v[table]), 4) if table.any() else None,
+        "table_saturation": round(_median(s[table]), 4) if table.any() else None,
         "blocks": blocks,
         "stray": _stray_things(obs.rgb, points, masks, (h, s, v)),
         "gripper": round(float(obs.joints[-1]), 3),
@@ -226,8 +252,8 @@ def _spans(pts: np.ndarray) -> dict[str, float]:
     another thing of that colour touches the block or stands on it."""
     sub = pts[:: max(1, len(pts) // 150)]
     d = np.sqrt(((sub[:, None, :2] - sub[None, :, :2]) ** 2).sum(-1))
-    z = np.percentile(pts[:, 2], [2, 98])
-    return {"span_m": round(float(np.percentile(d, 98)), 4), "height_m": round(float(z[1] - z[0]), 4)}
+    z = _percentile(pts[:, 2], (2, 98))
+    return {"span_m": round(float(_percentile(d, (98,))[0]), 4), "height_m": round(float(z[1] - z[0]), 4)}
 
 
 def _gap(a: np.ndarray, b: np.ndarray) -> float:

@@ -119,3 +119,25 @@ def test_a_thing_of_a_blocks_colour_touching_it_or_on_it_is_named():
     sim._mj.mj_forward(sim.model, sim.data)  # a second red cube standing on the red block
     problems = scene_problems(sim.observe(), CameraModel.from_sim(sim), max_level=2)
     assert any("red thing the camera sees is larger than one block" in p for p in problems), problems
+
+
+def test_the_median_is_numpys_to_the_bit():
+    from dreamplan.perception.familiarity import _median
+
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 4, 7, 10, 101, 1000):
+        for dtype in (np.float32, np.float64):
+            a = (rng.normal(size=n) * 40).astype(dtype)
+            assert _median(a) == float(np.median(a))
+            assert _median(np.round(a)) == float(np.median(np.round(a)))  # ties
+
+
+def test_the_percentiles_are_numpys_to_the_bit():
+    from dreamplan.perception.familiarity import _percentile
+
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 3, 5, 150, 2000):
+        a = rng.normal(size=n) * 0.05
+        for q in ((2, 98), (98,), (0, 100), (50,)):
+            np.testing.assert_array_equal(_percentile(a, q), np.percentile(a, q))
+            np.testing.assert_array_equal(_percentile(np.round(a, 2), q), np.percentile(np.round(a, 2), q))
