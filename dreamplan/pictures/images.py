@@ -10,6 +10,8 @@ from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
 
 __all__ = [
     "save_png",
+    "encode_png",
+    "PNG_LEVEL",
     "contact_sheet",
     "depth_to_rgb",
     "STEPS_PER_ROW",
@@ -32,19 +34,54 @@ def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
     return np.repeat((v * 255).astype(np.uint8)[..., None], 3, axis=2)
 
 
+#: zlib level of the PNGs written: 3 takes a third of the CPU of PIL's default (6), the
+#: files about 30 % larger (lossless either way: the same pixels)
+PNG_LEVEL = 3
+_PNG_COLOUR_TYPES = {1: 0, 3: 2, 4: 6}  #: channels -> PNG colour type (grey, RGB, RGBA)
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """The PNG file of an (H, W, 3) uint8 image ((H, W) grey and (H, W, 4) RGBA too):
+    every row filtered with PNG's "Up" filter (the difference to the row above; the
+    pictures' pixel-repeated rows then compress to almost nothing), deflated at
+    :data:`PNG_LEVEL`. Plain numpy and zlib, no imaging library."""
+    import struct
+    import zlib
+
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        a = a.astype(np.uint8)
+    if a.ndim == 2:
+        a = a[..., None]
+    if a.ndim != 3 or a.shape[2] not in _PNG_COLOUR_TYPES or 0 in a.shape:
+        raise ValueError(f"a PNG is written from an (H, W), (H, W, 3) or (H, W, 4) image, got shape {a.shape}")
+    h, w, c = a.shape
+    rows = np.ascontiguousarray(a).reshape(h, w * c)
+    up = np.empty((h, w * c + 1), np.uint8)
+    up[:, 0] = 2  # filter type "Up"
+    up[:, 1:] = rows
+    up[1:, 1:] -= rows[:-1]  # modulo 256
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    header = struct.pack(">IIBBBBB", w, h, 8, _PNG_COLOUR_TYPES[c], 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(up.tobytes(), PNG_LEVEL))
+        + chunk(b"IEND", b"")
+    )
+
+
 def save_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 image as PNG, atomically (``-``: to stdout, which must not
-    be a terminal)."""
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    """Write an (H, W, 3) uint8 image as PNG (:func:`encode_png`), atomically (``-``: to
+    stdout, which must not be a terminal)."""
+    data = encode_png(image)
     if is_stdout(path):
-        write_stdout_bytes(buf.getvalue(), "PNG")
+        write_stdout_bytes(data, "PNG")
         return Path(path)
-    return atomic_write_bytes(Path(path), buf.getvalue())
+    return atomic_write_bytes(Path(path), data)
 
 
 def contact_sheet(
