@@ -30,7 +30,7 @@ from dreamplan.io import write_json
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.perception.familiarity import scene_problems_for
-from dreamplan.pictures.images import depth_to_rgb, plan_sheet, save_png
+from dreamplan.pictures.images import depth_to_rgb, plan_sheet, repeat_pixels, save_png
 from dreamplan.pictures.overlay import prospection_sheet
 from dreamplan.pictures.prospection import compose_frame, cut_scene
 from dreamplan.planner.planner import Planner
@@ -329,7 +329,7 @@ def _tiles(plan: "ImaginedPlan", current_view: np.ndarray) -> tuple[list[np.ndar
     side = current_view.shape[0]
     tiles, captions = [current_view], ["current observation"]
     for k, st in enumerate(plan.steps, 1):
-        tiles.append(np.kron(st.rgb, np.ones((side // st.rgb.shape[0], side // st.rgb.shape[1], 1), np.uint8)))
+        tiles.append(repeat_pixels(st.rgb, side // st.rgb.shape[0], side // st.rgb.shape[1]))
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     return tiles, captions
 
@@ -379,7 +379,7 @@ def write_imagined(
     side = current_view.shape[0]
 
     def up(img: np.ndarray) -> np.ndarray:  # pixel repetition to the observation's size
-        return np.kron(img, np.ones((side // img.shape[0], side // img.shape[1], 1), np.uint8))
+        return repeat_pixels(img, side // img.shape[0], side // img.shape[1])
 
     frames = cut = None
     if observation is not None and plan.imagined_blocks() is not None:

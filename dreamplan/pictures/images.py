@@ -11,6 +11,7 @@ from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
 __all__ = [
     "save_png",
     "encode_png",
+    "repeat_pixels",
     "PNG_LEVEL",
     "contact_sheet",
     "depth_to_rgb",
@@ -24,6 +25,14 @@ __all__ = [
 
 STEPS_PER_ROW = 5  #: steps per row of a plan's contact sheet: one placement (align .. release)
 BLANK_GREY = 238  #: grey level of the empty tiles that pad a row of a contact sheet
+
+
+def repeat_pixels(image: np.ndarray, ky: int, kx: int | None = None) -> np.ndarray:
+    """``image`` (H, W) or (H, W, C) with every pixel repeated ``ky`` times down and
+    ``kx`` (default ``ky``) times across: (H ky, W kx[, C]), of its dtype. What
+    ``np.kron`` with a block of ones gives, at a quarter of its cost."""
+    a = np.asarray(image)
+    return np.repeat(np.repeat(a, ky, axis=0), ky if kx is None else kx, axis=1)
 
 
 def depth_to_rgb(depth: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dreamplan.pictures.images import repeat_pixels
 from dreamplan.pictures.prospection import ComposedFrame, SceneCutout
 
 __all__ = ["ARROW_RGB", "draw_arrows", "movement_arrows", "prospection_sheet"]
@@ -20,7 +21,7 @@ ARROW_RGB = (255, 0, 255)  #: colour of the movement arrows (magenta: no block h
 
 def _upscale(img: np.ndarray, side: int) -> np.ndarray:
     k = max(1, side // img.shape[0])
-    return np.kron(np.asarray(img, np.uint8), np.ones((k, k, 1), np.uint8))
+    return repeat_pixels(np.asarray(img, np.uint8), k)
 
 
 def draw_arrows(

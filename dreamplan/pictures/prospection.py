@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dreamplan.perception.blocks import HUES, BlockSighting, colour_masks, locate_blocks
+from dreamplan.pictures.images import repeat_pixels
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
@@ -286,8 +287,8 @@ def _arm_layer(canvas: np.ndarray, base: np.ndarray, learned: np.ndarray) -> Non
     a_small = np.clip((diff - _ARM_DIFF) / _ARM_DIFF, 0, 1) * ~_dilate(vivid, 1)
     if not a_small.any():
         return
-    a = np.kron(a_small, np.ones((k, k), np.float32))[..., None]
-    up = np.kron(small, np.ones((k, k, 1), np.float32))
+    a = repeat_pixels(a_small, k)[..., None]
+    up = repeat_pixels(small, k)
     canvas[:] = canvas * (1 - a) + up * a
 
 
