@@ -105,8 +105,8 @@ def _absolute(path: Path) -> Path:
     return Path(os.path.abspath(path))
 
 
-def watch_directory(directory: Path, hook: Callable[[str], None]) -> None:
-    """Call ``hook(relative_name)`` before any writer here creates a file under
+def watch_directory(directory: Path, hook: Callable[..., None]) -> None:
+    """Call ``hook(*relative_names)`` before any writer here creates files under
     ``directory`` (used by :mod:`dreamplan.outdir` to record what a command owns)."""
     _watched[_absolute(directory)] = hook
 
@@ -116,17 +116,21 @@ def unwatch_directory(directory: Path) -> None:
     _watched.pop(_absolute(directory), None)
 
 
-def note_written(path: str | Path) -> None:
-    """Tell the hook of a watched directory about ``path`` (also for files written by
-    another process, e.g. a worker, that this process learns about)."""
+def note_written(*paths: str | Path) -> None:
+    """Tell the hook of a watched directory about ``paths`` (also for files written by
+    another process, e.g. a worker, that this process learns about): one call of each
+    hook for all of its paths, so a batch of files about to be written is recorded once."""
     if not _watched:
         return
-    p = _absolute(Path(path))
-    for d in (p.parent, *p.parent.parents):
-        hook = _watched.get(d)
-        if hook is not None:
-            hook(p.relative_to(d).as_posix())
-            return
+    names: dict[Path, list[str]] = {}
+    for path in paths:
+        p = _absolute(Path(path))
+        for d in (p.parent, *p.parent.parents):
+            if d in _watched:
+                names.setdefault(d, []).append(p.relative_to(d).as_posix())
+                break
+    for d, rel in names.items():
+        _watched[d](*rel)
 
 
 def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:

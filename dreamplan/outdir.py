@@ -162,10 +162,11 @@ class OutputClaim:
             },
         )
 
-    def _before_write(self, relative: str) -> None:
-        top = relative.split("/", 1)[0]
-        if top not in BOOKKEEPING and top not in self._entries:
-            self._entries.append(top)
+    def _before_write(self, *relatives: str) -> None:
+        new = [top for top in dict.fromkeys(r.split("/", 1)[0] for r in relatives) if top not in BOOKKEEPING]
+        new = [top for top in new if top not in self._entries]
+        if new:
+            self._entries.extend(new)
             self._write_record()
 
     def own(self, name: str) -> Path:

@@ -30,7 +30,7 @@ from dreamplan.io import write_json
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.perception.familiarity import scene_problems_for
-from dreamplan.pictures.images import depth_to_rgb, plan_sheet, repeat_pixels, save_png
+from dreamplan.pictures.images import depth_to_rgb, plan_sheet, repeat_pixels, save_png, save_pngs
 from dreamplan.pictures.overlay import prospection_sheet
 from dreamplan.pictures.prospection import compose_frame, cut_scene
 from dreamplan.planner.planner import Planner
@@ -386,27 +386,28 @@ def write_imagined(
         cut = cut_scene(observation)
         frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
     files, learned, tiles, captions = [], [], [current_view], ["current observation"]
+    pngs: list[tuple[Path, np.ndarray]] = []  # written together at the end (save_pngs)
     for k, st in enumerate(plan.steps, 1):
         rgb, depth = up(st.rgb), up(depth_to_rgb(st.depth))
         name = f"imagined_{k}_{st.subgoal.verb}.png"
-        save_png(out_dir / name, np.concatenate([up(frames[k - 1].rgb) if frames else rgb, depth], 1))
+        pngs.append((out_dir / name, np.concatenate([up(frames[k - 1].rgb) if frames else rgb, depth], 1)))
         files.append(str(out_dir / name))
         if frames:
-            save_png(out_dir / f"learned_{k}_{st.subgoal.verb}.png", np.concatenate([rgb, depth], 1))
+            pngs.append((out_dir / f"learned_{k}_{st.subgoal.verb}.png", np.concatenate([rgb, depth], 1)))
             learned.append(str(out_dir / f"learned_{k}_{st.subgoal.verb}.png"))
         tiles.append(rgb)
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     sheet = out_dir / "imagined_contact_sheet.png"
     if frames is None or cut is None:  # (cut is set exactly when frames are: for the type checker)
-        save_png(sheet, _plan_sheet(plan, tiles, captions))
+        save_pngs([*pngs, (sheet, _plan_sheet(plan, tiles, captions))])
         return {"steps": files, "contact_sheet": str(sheet)}
 
     composed = []
     for k, (st, fr) in enumerate(zip(plan.steps, frames), 1):
         name = f"composed_{k}_{st.subgoal.verb}.png"
-        save_png(out_dir / name, up(fr.rgb))
+        pngs.append((out_dir / name, up(fr.rgb)))
         composed.append(str(out_dir / name))
-    save_png(sheet, prospection_sheet(plan, cut, frames, current_view, side))
+    save_pngs([*pngs, (sheet, prospection_sheet(plan, cut, frames, current_view, side))])
     seen = {c: None if p is None else [round(float(v), 5) for v in p.position] for c, p in cut.patches.items()}
     seen_px = {c: None if p is None else [round(float(v), 2) for v in p.pixel] for c, p in cut.patches.items()}
     return {

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from dreamplan.io import atomic_write_bytes, is_stdout, write_stdout_bytes
+from dreamplan.io import atomic_write_bytes, is_stdout, note_written, write_stdout_bytes
 
 __all__ = [
     "save_png",
+    "save_pngs",
+    "PNG_WRITERS",
     "encode_png",
     "repeat_pixels",
     "PNG_LEVEL",
@@ -91,6 +94,29 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
         write_stdout_bytes(data, "PNG")
         return Path(path)
     return atomic_write_bytes(Path(path), data)
+
+
+#: threads that encode and write a batch of PNGs (:func:`save_pngs`): zlib and the disk's
+#: flushes run outside Python's lock, so the files of a batch are written side by side
+PNG_WRITERS = 4
+
+
+def save_pngs(pictures: Sequence[tuple[str | Path, np.ndarray]]) -> list[Path]:
+    """Write every (path, (H, W, 3) uint8 image) of ``pictures`` as :func:`save_png`
+    does, atomically, the batch recorded in its claimed output directory once before
+    any is created (:func:`dreamplan.io.note_written`), encoded and written by
+    :data:`PNG_WRITERS` threads; returns the paths in order. The first picture that
+    cannot be written raises (:class:`~dreamplan.errors.OutputError`), after the others
+    have been tried."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    paths = [Path(p) for p, _ in pictures]
+    if len(paths) < 2 or any(is_stdout(p) for p in paths):
+        return [save_png(p, image) for p, image in pictures]
+    note_written(*paths)
+    with ThreadPoolExecutor(min(PNG_WRITERS, len(paths)), thread_name_prefix="png") as pool:
+        done = [pool.submit(save_png, p, image) for p, image in pictures]
+    return [d.result() for d in done]
 
 
 def contact_sheet(

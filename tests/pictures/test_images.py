@@ -29,3 +29,34 @@ def test_save_png_writes_a_file_anyone_can_open(tmp_path):
 def test_an_image_png_cannot_hold_is_refused_by_name():
     with pytest.raises(ValueError, match=r"\(H, W, 3\).*got shape \(3, 3, 2\)"):
         encode_png(np.zeros((3, 3, 2), np.uint8))
+
+
+def test_a_batch_of_pngs_is_recorded_once_and_written_whole(tmp_path, monkeypatch):
+    from dreamplan import outdir
+    from dreamplan.pictures.images import save_pngs
+
+    records = []
+    real = outdir.OutputClaim._write_record
+    monkeypatch.setattr(outdir.OutputClaim, "_write_record", lambda self: records.append(1) or real(self))
+    rng = np.random.default_rng(2)
+    pictures = [
+        (tmp_path / "out" / f"imagined_{k}_align.png", rng.integers(0, 256, (16, 24, 3), np.uint8)) for k in range(6)
+    ]
+    with outdir.claim_out_dir(tmp_path / "out", command="imagine", owned=["imagined_*.png"]) as claim:
+        before = len(records)
+        assert save_pngs(pictures) == [p for p, _ in pictures]
+        assert len(records) - before == 1  # one record for the six files, written before any of them
+        assert claim.entries == [p.name for p, _ in pictures]
+    for path, image in pictures:
+        np.testing.assert_array_equal(np.asarray(Image.open(path)), image)
+
+
+def test_a_png_of_a_batch_that_cannot_be_written_is_named_and_the_rest_are_written(tmp_path):
+    from dreamplan.errors import OutputError
+    from dreamplan.pictures.images import save_pngs
+
+    (tmp_path / "b.png").mkdir()  # not a regular file: refused
+    image = np.zeros((4, 4, 3), np.uint8)
+    with pytest.raises(OutputError, match="b.png"):
+        save_pngs([(tmp_path / "a.png", image), (tmp_path / "b.png", image), (tmp_path / "c.png", image)])
+    assert (tmp_path / "a.png").is_file() and (tmp_path / "c.png").is_file()
