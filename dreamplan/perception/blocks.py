@@ -113,6 +113,27 @@ def face_centre(face: np.ndarray, eye: np.ndarray) -> np.ndarray:
     return (face[:, :2] * w[:, None]).sum(0) / w.sum()
 
 
+#: the sightings of the last few observations, by their pixels and camera (:func:`locate_blocks`)
+_SEEN: dict[bytes, dict[str, BlockSighting | None]] = {}
+_SEEN_KEPT = 8
+
+
+def _fingerprint(obs: Observation, camera: CameraModel) -> bytes:
+    """A digest of everything :func:`locate_blocks` reads: the RGB and depth pixels
+    (their shapes and types too) and the camera's calibration."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=20)
+    calibration = np.concatenate(
+        [np.asarray(camera.position, np.float64).ravel(), np.asarray(camera.rotation, np.float64).ravel()]
+        + [np.asarray([camera.fovy_deg], np.float64)]
+    )
+    for a in (np.asarray(obs.rgb), np.asarray(obs.depth), calibration):
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.digest()
+
+
 def locate_blocks(
     obs: Observation,
     camera: CameraModel,
@@ -122,7 +143,15 @@ def locate_blocks(
 ) -> dict[str, BlockSighting | None]:
     """Every block colour's sighting in ``obs``, or None when the camera does not see it.
     ``points`` ((H, W, 3) [m], ``camera.backproject(obs.depth)``) and ``masks`` (its
-    :func:`colour_masks` above the table): given where a caller has them already."""
+    :func:`colour_masks` above the table): given where a caller has them already.
+
+    The sightings of an observation are found once (about 1.3 ms of CPU) and kept for
+    the last few observations, looked up by a digest of the pixels and the camera
+    (a plan, its verdict, the scene check and the composed frames all look at the first
+    observation); their arrays are read-only."""
+    key = _fingerprint(obs, camera) if points is None and masks is None else None
+    if key is not None and key in _SEEN:
+        return dict(_SEEN[key])
     points = camera.backproject(obs.depth) if points is None else points
     masks = colour_masks(obs.rgb, above=points[..., 2] > ABOVE_TABLE_M) if masks is None else masks
     out: dict[str, BlockSighting | None] = {}
@@ -136,10 +165,14 @@ def locate_blocks(
         top = float(pts[:, 2].max())
         face = pts[pts[:, 2] > top - TOP_BAND_M]
         rows, cols = np.nonzero(mask)
-        out[colour] = BlockSighting(
-            np.array([*face_centre(face, camera.position), top - BLOCK_SIZE / 2]),
-            np.array([cols.mean() + 0.5, rows.mean() + 0.5]),
-            n,
-            top,
-        )
+        position = np.array([*face_centre(face, camera.position), top - BLOCK_SIZE / 2])
+        pixel = np.array([cols.mean() + 0.5, rows.mean() + 0.5])
+        position.setflags(write=False)
+        pixel.setflags(write=False)
+        out[colour] = BlockSighting(position, pixel, n, top)
+    if key is not None:
+        if len(_SEEN) >= _SEEN_KEPT:
+            _SEEN.pop(next(iter(_SEEN)))
+        _SEEN[key] = out
+        return dict(out)
     return out
