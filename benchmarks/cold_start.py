@@ -14,6 +14,13 @@ processes, which other work on the machine changes far less than the wall time.
 Run on an idle machine::
 
     python benchmarks/cold_start.py --repeats 5
+
+``--phases`` prints instead where a process's CPU time goes: the median over
+``--repeats`` processes of the CPU time (``time.process_time``) spent inside each
+function of :data:`PHASES` (nested calls counted once), e.g. to compare two trees
+(``PYTHONPATH=OTHER_TREE python benchmarks/cold_start.py --phases``)::
+
+    python benchmarks/cold_start.py --phases --repeats 5
 """
 
 from __future__ import annotations
@@ -32,6 +39,81 @@ COMMANDS = {
     "imagine": ["imagine", "put red on blue", "--seed", "3", "--json"],
     "run": ["run", "put red on blue", "--seed", "3", "--yes", "--json"],
 }
+
+
+#: the functions ``--phases`` times in a whole process (module:qualified name)
+PHASES = (
+    "dreamplan.planner.planner:Planner.load",
+    "dreamplan.planner.model_dir:verify_files",
+    "dreamplan.sim.loader:load_scene",
+    "dreamplan.sim.simulator:Sim.observe",
+    "dreamplan.sim.camera:render_rgb",
+    "dreamplan.planner.verdict:decide",
+    "dreamplan.language.meaning:read",
+    "dreamplan.perception.familiarity:scene_problems_for",
+    "dreamplan.planner.planner:Planner.imagine",
+    "dreamplan.perception.blocks:locate_blocks",
+    "dreamplan.execution.pipeline:write_imagined",
+    "dreamplan.pictures.images:save_png",
+    "dreamplan.pictures.overlay:prospection_sheet",
+    "dreamplan.execution.episode:execute_plan",
+)
+
+#: run in the child of ``--phases``: wraps every function of PHASES, runs the command, prints JSON on stderr
+_PHASES_CHILD = r"""
+import atexit, importlib, json, runpy, sys, time
+names = sys.argv[1].split(","); sys.argv = ["dreamplan", *sys.argv[2:]]
+t0 = time.process_time(); spent = dict.fromkeys(names, 0.0); depth = dict.fromkeys(names, 0)
+def wrap(name, f):
+    def timed(*a, **k):
+        depth[name] += 1; t = time.process_time()
+        try:
+            return f(*a, **k)
+        finally:
+            depth[name] -= 1
+            if not depth[name]:
+                spent[name] += time.process_time() - t
+    return timed
+atexit.register(lambda: print("PHASES" + json.dumps({"process": time.process_time() - t0, **spent}), file=sys.stderr))
+import dreamplan.cli
+spent["import dreamplan.cli"] = time.process_time() - t0
+for name in names:
+    mod, qual = name.split(":"); obj = importlib.import_module(mod); *owner, attr = qual.split(".")
+    for o in owner: obj = getattr(obj, o)
+    raw = obj.__dict__[attr]; f = raw.__func__ if isinstance(raw, (classmethod, staticmethod)) else raw
+    w = wrap(name, f); setattr(obj, attr, type(raw)(w) if isinstance(raw, (classmethod, staticmethod)) else w)
+    if not owner:  # names imported elsewhere with from-imports
+        for m in list(sys.modules.values()):
+            if getattr(m, attr, None) is f: setattr(m, attr, w)
+try:
+    runpy.run_module("dreamplan", run_name="__main__")
+except SystemExit:
+    pass
+"""
+
+
+def _phases(args: list[str], out: Path, env: dict[str, str], repeats: int) -> None:
+    """Print the median CPU time [ms] of each of :data:`PHASES` over ``repeats`` processes."""
+    import json
+
+    runs = []
+    for k in range(repeats + 1):  # the first writes bytecode and the graph cache: not counted
+        cmd = [sys.executable, "-c", _PHASES_CHILD, ",".join(PHASES), *args, "--out", str(out)]
+        res = subprocess.run(
+            [*cmd, *([] if k == 0 else ["--force"])],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            env=env,
+            text=True,
+        )
+        line = next((x for x in res.stderr.splitlines() if x.startswith("PHASES")), None)
+        if line is None:
+            raise SystemExit(f"{' '.join(cmd)} printed no phases: {res.stderr.strip()[-400:]}")
+        if k:
+            runs.append(json.loads(line[len("PHASES") :]))
+    print(f"dreamplan {' '.join(repr(x) if ' ' in x else x for x in args)}: CPU ms, median of {repeats} processes")
+    for name in runs[0]:
+        print(f"  {name:55s} {1000 * statistics.median(r[name] for r in runs):8.1f}")
 
 
 def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> tuple[float, float]:
@@ -55,6 +137,7 @@ def main() -> None:
     ap.add_argument("--commands", default="imagine,run", help="comma-separated: imagine, run")
     ap.add_argument("--cold-cache", action="store_true", help="empty the graph cache before every process")
     ap.add_argument("--no-bytecode", action="store_true", help="keep PYTHONDONTWRITEBYTECODE if it is set")
+    ap.add_argument("--phases", action="store_true", help="print the CPU time of each phase of PHASES instead")
     a = ap.parse_args()
     names = [c.strip() for c in a.commands.split(",") if c.strip()]
     unknown = [c for c in names if c not in COMMANDS]
@@ -76,6 +159,9 @@ def main() -> None:
     try:
         for name in names:
             out = tmp / name
+            if a.phases:
+                _phases(COMMANDS[name], out, env, a.repeats)
+                continue
             _once(COMMANDS[name], out, env, first=True)  # bytecode and graph cache, not counted
             walls, cpus = [], []
             for _ in range(a.repeats):
