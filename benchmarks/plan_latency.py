@@ -7,6 +7,7 @@
     python benchmarks/plan_latency.py --threads 1     # onnxruntime (and torch) on one intra-op thread
     python benchmarks/plan_latency.py --compare-threads   # the shipped model on one and on two threads, interleaved
     python benchmarks/plan_latency.py --variant runs/other/model   # + another model directory (format 3 or later), same run
+    python benchmarks/plan_latency.py --cpu --profile --no-torch  # CPU time per plan and per graph call (a loaded machine)
 
 "verdict + plan" = ``dreamplan.planner.verdict.decide`` (what ``dreamplan run`` and
 ``imagine`` call): the instruction's parse, the blocks seen in the observation and
@@ -51,13 +52,18 @@ def _summary(ts: list[float]) -> dict[str, float]:
 
 
 def interleaved(
-    fns: dict[str, Callable[[], object]], repeats: int, block: int = 10, warmup: int = 5
+    fns: dict[str, Callable[[], object]],
+    repeats: int,
+    block: int = 10,
+    warmup: int = 5,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> dict[str, dict[str, float]]:
     """Median / p90 / fastest [ms] of each function over ``repeats`` timed calls, made
     in rotating blocks: ``block`` consecutive calls of one function, then the next
     function, and so on, each block led by one untimed call. A plan is called again
     and again with its weights warm in the caches, as in a control loop, while slow
-    drifts of the machine's load hit every function alike."""
+    drifts of the machine's load hit every function alike. ``clock``: ``time.process_time``
+    times the CPU of the process (every thread) instead of the wall."""
     for _ in range(warmup):
         for fn in fns.values():
             fn()
@@ -66,9 +72,9 @@ def interleaved(
         for k, fn in fns.items():
             fn()
             for _ in range(block):
-                t = time.perf_counter()
+                t = clock()
                 fn()
-                ts[k].append(time.perf_counter() - t)
+                ts[k].append(clock() - t)
     return {k: _summary(v[:repeats]) for k, v in ts.items()}
 
 
@@ -146,6 +152,12 @@ def main() -> None:
         help="only the onnxruntime plans, on one and on two intra-op threads, interleaved",
     )
     ap.add_argument("--json", action="store_true")
+    ap.add_argument(
+        "--cpu",
+        action="store_true",
+        help="time the CPU of the process (user + system, every thread) instead of the wall: on a loaded "
+        "machine; with --profile the Python around the graph calls is the plan's time less theirs",
+    )
     a = ap.parse_args()
     if not a.no_torch and not a.compare_threads:
         import importlib.util
@@ -254,15 +266,16 @@ def main() -> None:
         fns["torch_eager plan_with_images"] = lambda: torch_plan(True)
 
     calls: dict[str, list[float]] = collections.defaultdict(list)
+    clock = time.process_time if a.cpu else time.perf_counter
     if a.profile:
 
         def timed(obj, label: str) -> None:
             run = obj._run
 
             def timed_run(graph: str, **feeds: np.ndarray) -> list[np.ndarray]:
-                t = time.perf_counter()
+                t = clock()
                 out = run(graph, **feeds)
-                calls[f"{label}{graph}"].append(time.perf_counter() - t)
+                calls[f"{label}{graph}"].append(clock() - t)
                 return out
 
             obj._run = timed_run
@@ -270,7 +283,7 @@ def main() -> None:
         timed(planner, "")
         for v, obj in variants.items():
             timed(obj, f"{v}: ")
-    res = interleaved(fns, a.repeats)
+    res = interleaved(fns, a.repeats, clock=clock)
     if a.ort_profile:
         node_profile(planner, a.ort_profile, obs, text, threads=a.threads)
     out = {"repeats": a.repeats, "threads": a.threads, "model": str(planner.root), "results": res}
@@ -283,8 +296,8 @@ def main() -> None:
         print()
         return
     print(
-        f"batch-1 plan latency over {a.repeats} calls in rotating blocks (median / p90 / min, ms), model {planner.root}, "
-        f"{a.threads} thread(s):"
+        f"batch-1 plan {'CPU time' if a.cpu else 'latency'} over {a.repeats} calls in rotating blocks "
+        f"(median / p90 / min, ms), model {planner.root}, {a.threads} thread(s):"
     )
     for n in dict.fromkeys(k.rsplit(" ", 1)[0] for k in res):
         r, ri = res[f"{n} plan"], res.get(f"{n} plan_with_images")
