@@ -17,8 +17,9 @@ Run on an idle machine::
 
 ``--phases`` prints instead where a process's CPU time goes: the median over
 ``--repeats`` processes of the CPU time (``time.process_time``) spent inside each
-function of :data:`PHASES` (nested calls counted once), e.g. to compare two trees
-(``PYTHONPATH=OTHER_TREE python benchmarks/cold_start.py --phases``)::
+function of :data:`PHASES` (nested calls counted once). To time another tree, run from
+a directory outside both (the children put their working directory first on the path):
+``cd /tmp && PYTHONPATH=OTHER_TREE python TREE/benchmarks/cold_start.py --phases``::
 
     python benchmarks/cold_start.py --phases --repeats 5
 """
