@@ -55,17 +55,25 @@ def main() -> None:
     if a.readers:
         corpus = Path(__file__).resolve().parent.parent / "tests" / "language" / "corpus"
         said = [
-            raw.split("\t")[2]
+            (f.name, raw.split("\t")[0], raw.split("\t")[2])
             for f in sorted(corpus.glob("*.tsv"))
             if f.name != "not_yet.tsv"
             for raw in f.read_text(encoding="utf-8").splitlines()
             if raw.strip() and not raw.startswith("#")
         ]
-        got = Counter(read(t).reader for t in said)
+        got: Counter[str] = Counter()
+        rules: Counter[tuple[str, str]] = Counter()
+        for name, expect, text in said:
+            reader = read(text).reader
+            got[reader] += 1
+            if reader == "rules":
+                rules[(name, expect)] += 1
         print(
             f"corpus ({len(said)} sentences) read by: "
             + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules"))
         )
+        for (name, expect), k in sorted(rules.items()):
+            print(f"  read by the rules: {name} {expect} {k}")
 
 
 if __name__ == "__main__":
