@@ -315,18 +315,37 @@ def _act(toks: Tokens) -> tuple[SpeechAct, Refusal, str] | None:
     return None
 
 
+def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | None:
+    """The grammar's reading of ``toks``, or None. Where a typo is near two words ("piee":
+    piece or pile), each way to read it is tried: read when every way the grammar reads gives
+    the same placements (and none is a speech act)."""
+    try:
+        return toks, parse([t for t in toks.tokens if t.cls != "filler"])
+    except GrammarError:
+        pass
+    found: list[tuple[Tokens, Reading]] = []
+    for alt in toks.readings:
+        if _act(alt) is not None:
+            return None
+        try:
+            found.append((alt, parse([t for t in alt.tokens if t.cls != "filler"])))
+        except GrammarError:
+            continue
+    said = {(r.placements, r.kept, r.repeated) for _, r in found}
+    return found[0] if len(said) == 1 else None
+
+
 def read(text: str) -> Meaning:
     """The :class:`Meaning` of ``text`` (see the module's docstring for the order of the steps)."""
     toks = tokenize(text)
     act = _act(toks)
     if act is not None:
         return _refused(text, toks, act[1], act[2], act=act[0], reader="acts")
-    words = [t for t in toks.tokens if t.cls != "filler"]
-    try:
-        reading = parse(words)
-    except GrammarError:
+    parsed = _parsed(toks)
+    if parsed is None:
         meaning = _from_rules(text, toks)
     else:
+        toks, reading = parsed
         if reading.repeated:
             return _refused(text, toks, Refusal.CYCLE, text.strip(), reading.repeated)
         meaning = _from_grammar(text, toks, reading)

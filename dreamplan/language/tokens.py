@@ -38,11 +38,15 @@ class Token:
 
 @dataclass(frozen=True)
 class Tokens:
-    """The tokens of a text, its typo corrections {said: read} and unknown words (as said, in order)."""
+    """The tokens of a text, its typo corrections {said: read} and unknown words (as said, in
+    order); ``readings``: when a word is a typo of two lexicon words ("piee": piece or pile),
+    the tokens with each (at most :data:`MAX_READINGS`), the word itself left unknown in
+    ``tokens``: the grammar decides which reads (:func:`dreamplan.language.meaning.read`)."""
 
     tokens: tuple[Token, ...]
     corrections: dict[str, str] = field(default_factory=dict)
     unknown: tuple[str, ...] = ()
+    readings: tuple["Tokens", ...] = ()  #: where a typo is near two words: the tokens for each way to read it
 
     def classes(self) -> list[str]:
         return [t.cls for t in self.tokens]
@@ -67,12 +71,19 @@ def _normalised(text: str) -> list[str]:
 
 @lru_cache(maxsize=1)
 def _single_words() -> tuple[frozenset[str], tuple[str, ...]]:
-    """(every single word of the lexicon, the words a typo may be corrected to: colours first)."""
+    """(every word of the lexicon, its phrases' words too; the words a typo may be corrected
+    to: colours first)."""
     entries = lexicon().entries
     singles = frozenset(w for w, c in entries.items() if " " not in w and w.isalpha() and not c.startswith("act:"))
-    # a typo is never read as politeness: "mat" is not "mate"
-    rest = sorted(w for w in singles if w not in COLOURS and len(w) >= 3 and entries[w] != "filler")
-    return singles, (*COLOURS, *rest)
+    inside = frozenset(w for e in entries if " " in e for w in e.split(" ") if w.isalpha())
+    rest = sorted(w for w in singles | inside if w not in COLOURS and len(w) >= 3)
+    return singles | inside, (*COLOURS, *rest)
+
+
+def _politeness(word: str) -> bool:
+    """``word`` is politeness only (a typo of it is read as it only when five letters or more: "plese",
+    never "mat" for "mate")."""
+    return lexicon().entries.get(word) == "filler"
 
 
 _INFLECTED = ("ing", "ed", "es", "s")
@@ -91,10 +102,15 @@ def _stem(word: str) -> str | None:
 
 
 def _colour(words: list[str], i: int) -> tuple[int, str] | None:
-    """(words used, colour name) of the colour word starting at ``words[i]``: a shade and
-    a colour ("light green"), a two-word name ("sky blue"), or one name; or None."""
+    """(words used, colour name) of the colour word starting at ``words[i]``: a three-word
+    name ("fire engine red"), a shade and a colour ("light green"), a two-word name ("sky
+    blue"), or one name; or None."""
     lex = lexicon()
     w = words[i]
+    three = words[i : i + 3]
+    if len(three) == 3 and all(x.isalpha() and x not in COLOURS for x in three[:2]):
+        if colour_name_rgb("".join(three)) is not None:  # "fire engine red"
+            return 3, "".join(three)
     if i + 1 < len(words) and words[i + 1].isalpha():
         pair = w + words[i + 1]
         if (
@@ -111,46 +127,49 @@ def _colour(words: list[str], i: int) -> tuple[int, str] | None:
 
 
 @lru_cache(maxsize=4096)
-def _corrected(word: str) -> tuple[str, ...] | None:
-    """The lexicon word(s) an unknown word is a typo of, or None."""
+def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
+    """The ways an unknown word is a typo of lexicon words (each a tuple of one word, or two
+    for glued words), nearest first; empty when it is none."""
     from rapidfuzz.distance import OSA
     from rapidfuzz.process import extract
 
-    singles, targets = _single_words()
+    known, targets = _single_words()
     if not word.isalpha() or len(word) < 2:
-        return None
+        return ()
     abbreviated = [c for c in COLOURS if c[0] == word[0] and len(word) < len(c) and _subsequence(word, c)]
     if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation and not set(word) & set("aeiou"):
-        return (abbreviated[0],)  # a colour's consonants ("rd", "grn", "ylw"), even where also a word
+        return ((abbreviated[0],),)  # a colour's consonants ("rd", "grn", "ylw"), even where also a word
     if word in common_words():
-        return None
+        return ()
     squeezed = re.sub(r"(.)\1\1+", r"\1\1", word)  # "yelllow" -> "yellow"
-    if squeezed != word and squeezed in singles:
-        return (squeezed,)
-    abbreviated = [c for c in COLOURS if c[0] == word[0] and len(word) < len(c) and _subsequence(word, c)]
+    if squeezed != word and squeezed in known:
+        return ((squeezed,),)
     if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation:
-        return (abbreviated[0],)
+        return ((abbreviated[0],),)
     glued = [
         (word[:k], word[k:])
         for k in range(2, len(word) - 1)  # politeness glued only whole ("pleaseput")
-        if word[:k] in singles and word[k:] in singles and (lexicon().entries[word[:k]] != "filler" or k >= 4)
+        if word[:k] in known and word[k:] in known and (not _politeness(word[:k]) or k >= 4)
     ]
     if len(glued) == 1:
-        return glued[0]
+        return (glued[0],)
     if len(word) < 3:
-        return None
+        return ()
     limit = 1 if len(word) <= 6 else 2
     found = extract(word, targets, scorer=OSA.distance, score_cutoff=limit, limit=None)
+    if len(word) < 5:  # a short typo is never read as politeness: "mat" is not "mate"
+        found = [f for f in found if not _politeness(f[0])]
     if not found:
-        return None
+        return ()
     best = min(d for _, d, _ in found)
     near = [w for w, d, _ in found if d == best]
     if len(word) == 3:  # a three-letter word only by a swap or a missing letter ("rde", "gren"; never "bed")
         near = [w for w in near if sorted(w) == sorted(word) or len(w) == 4]
-    colours = [w for w in near if w in COLOURS]
-    near = colours or near
-    same_class = len({lexicon().entries[w] for w in near}) == 1 and not colours
-    return (near[0],) if len(near) == 1 or same_class else None
+    near = [w for w in near if w in COLOURS] or near
+    classes = {lexicon().entries.get(w) for w in near}
+    if len(classes) == 1 and None not in classes:  # words of one class mean the same to the grammar
+        near = near[:1]
+    return tuple((w,) for w in near)
 
 
 def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
@@ -180,43 +199,74 @@ def _subsequence(short: str, long: str) -> bool:
     return all(ch in it for ch in short)
 
 
+MAX_READINGS = 8  #: the most ways of reading a sentence's typos that are tried
+
+
+def _spelled(words: list[str]) -> tuple[list[tuple[tuple[str, ...], ...]], dict[str, str]]:
+    """Per word, the ways to read it (one: as typed or corrected; several: a typo near two
+    lexicon words); and the corrections made {said: read}. A word is kept as typed when the
+    lexicon knows it (alone or inside a phrase) or it is a colour name or an inflected form;
+    a common English word only as a colour's consonants (:func:`_corrected`)."""
+    known, _ = _single_words()
+    lex = lexicon()
+    out: list[tuple[tuple[str, ...], ...]] = []
+    corrections: dict[str, str] = {}
+    for w in words:
+        if not w.isalpha() or w in known or w in lex.entries or colour_name_rgb(w) is not None or _stem(w) is not None:
+            fixes: tuple[tuple[str, ...], ...] = ()
+        else:
+            fixes = _corrected(w)
+        if len(fixes) == 1:
+            corrections[w] = " ".join(fixes[0])
+        out.append(fixes or ((w,),))
+    return out, corrections
+
+
 def tokenize(text: str) -> Tokens:
     """The tokens of ``text`` (classes from the lexicon), its corrections and unknown words."""
+    import itertools
+
+    choices, corrections = _spelled(_normalised(text))
+    typed = _normalised(text)
+    ambiguous = [k for k, c in enumerate(choices) if len(c) > 1]
+    first = _tokens([c[0] if len(c) == 1 else (typed[k],) for k, c in enumerate(choices)], typed, corrections)
+    if not ambiguous:
+        return first
+    readings = []
+    for combo in itertools.islice(itertools.product(*(choices[k] for k in ambiguous)), MAX_READINGS):
+        pick = dict(zip(ambiguous, combo))
+        fixed = {**corrections, **{typed[k]: " ".join(w) for k, w in pick.items()}}
+        readings.append(_tokens([pick.get(k, c[0]) for k, c in enumerate(choices)], typed, fixed))
+    return Tokens(first.tokens, first.corrections, first.unknown, tuple(readings))
+
+
+def _tokens(spelled: list[tuple[str, ...]], typed: list[str], corrections: dict[str, str]) -> Tokens:
+    """The tokens of the words ``spelled`` (per word typed, the word(s) it is read as)."""
     lex = lexicon()
-    words = _normalised(text)
+    words = [w for ws in spelled for w in ws]
+    said = [t for t, ws in zip(typed, spelled) for _ in ws]
     out: list[Token] = []
-    corrections: dict[str, str] = {}
+    used: dict[str, str] = {}
     unknown: list[str] = []
     i = 0
     while i < len(words):
+        n = 1
         found = _phrase(words, i)
+        col = _colour(words, i) if found is None else None
         if found is not None:
             cls, n = found
-            out.append(Token(cls, " ".join(words[i : i + n]), " ".join(words[i : i + n])))
-            i += n
-            continue
-        col = _colour(words, i)
-        if col is not None:
-            k, name = col
-            said = " ".join(words[i : i + k])
-            cls = "thing" if name in lex.things else "colour"
-            out.append(Token(cls, name, said))
-            i += k
-            continue
-        w = words[i]
-        stem = _stem(w)
-        if stem is not None:
-            out.append(Token(lex.entries[stem], stem, w))
-            i += 1
-            continue
-        fix = _corrected(w)
-        if fix is not None:
-            corrections[w] = " ".join(fix)
-            for f in fix:
-                out.append(Token("colour" if f in COLOURS else lex.entries[f], f, w))
-            i += 1
-            continue
-        out.append(Token("unknown", w, w))
-        unknown.append(w)
-        i += 1
-    return Tokens(tuple(out), corrections, tuple(dict.fromkeys(unknown)))
+            out.append(Token(cls, " ".join(words[i : i + n]), " ".join(dict.fromkeys(said[i : i + n]))))
+        elif col is not None:
+            n, name = col
+            out.append(Token("thing" if name in lex.things else "colour", name, " ".join(said[i : i + n])))
+        elif _stem(words[i]) is not None:
+            stem = _stem(words[i])
+            out.append(Token(lex.entries[str(stem)], str(stem), said[i]))
+        else:
+            out.append(Token("unknown", words[i], said[i]))
+            unknown.append(said[i])
+        for s_ in said[i : i + n]:
+            if s_ in corrections:
+                used[s_] = corrections[s_]
+        i += n
+    return Tokens(tuple(out), used, tuple(dict.fromkeys(unknown)))
