@@ -318,7 +318,8 @@ def _act(toks: Tokens) -> tuple[SpeechAct, Refusal, str] | None:
 def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | None:
     """The grammar's reading of ``toks``, or None. Where a typo is near two words ("piee":
     piece or pile), each way to read it is tried: read when every way the grammar reads gives
-    the same placements (and none is a speech act)."""
+    the same placements, or else the ways that suppose the likeliest slips do ("palce":
+    place, by two letters swapped, rather than pale, by one left out); and none is a speech act."""
     try:
         return toks, parse([t for t in toks.tokens if t.cls != "filler"])
     except GrammarError:
@@ -332,6 +333,10 @@ def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | None:
         except GrammarError:
             continue
     said = {(r.placements, r.kept, r.repeated) for _, r in found}
+    if len(said) > 1:  # read as the likeliest slip, when one is likelier than every other
+        fewest = min(t.slips for t, _ in found)
+        found = [(t, r) for t, r in found if t.slips == fewest]
+        said = {(r.placements, r.kept, r.repeated) for _, r in found}
     return found[0] if len(said) == 1 else None
 
 

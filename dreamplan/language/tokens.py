@@ -47,6 +47,7 @@ class Tokens:
     corrections: dict[str, str] = field(default_factory=dict)
     unknown: tuple[str, ...] = ()
     readings: tuple["Tokens", ...] = ()  #: where a typo is near two words: the tokens for each way to read it
+    slips: int = 0  #: how unlikely the slips this reading supposes are (:func:`_edit_kind`, summed)
 
     def classes(self) -> list[str]:
         return [t.cls for t in self.tokens]
@@ -80,10 +81,18 @@ def _single_words() -> tuple[frozenset[str], tuple[str, ...]]:
     return singles | inside, (*COLOURS, *rest)
 
 
+@lru_cache(maxsize=1)
+def _in_phrases() -> frozenset[str]:
+    """The words of the lexicon's phrases other than politeness ("robot" of "closest to the robot")."""
+    return frozenset(
+        w for e, c in lexicon().entries.items() if " " in e and c != "filler" for w in e.split(" ") if w.isalpha()
+    )
+
+
 def _politeness(word: str) -> bool:
     """``word`` is politeness only (a typo of it is read as it only when five letters or more: "plese",
     never "mat" for "mate")."""
-    return lexicon().entries.get(word) == "filler"
+    return lexicon().entries.get(word) == "filler" and word not in _in_phrases()
 
 
 _INFLECTED = ("ing", "ed", "es", "s")
@@ -140,16 +149,17 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
     if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation and not set(word) & set("aeiou"):
         return ((abbreviated[0],),)  # a colour's consonants ("rd", "grn", "ylw"), even where also a word
     if word in common_words():
-        return ()
+        return _common_corrected(word)
     squeezed = re.sub(r"(.)\1\1+", r"\1\1", word)  # "yelllow" -> "yellow"
     if squeezed != word and squeezed in known:
         return ((squeezed,),)
     if len(abbreviated) == 1 and len(word) >= lexicon().min_abbreviation:
         return ((abbreviated[0],),)
+    entries = lexicon().entries
     glued = [
         (word[:k], word[k:])
-        for k in range(2, len(word) - 1)  # politeness glued only whole ("pleaseput")
-        if word[:k] in known and word[k:] in known and (not _politeness(word[:k]) or k >= 4)
+        for k in range(2, len(word) - 1)  # two words of the lexicon; politeness glued only whole ("pleaseput")
+        if word[:k] in entries and word[k:] in entries and (not _politeness(word[:k]) or k >= 4)
     ]
     if len(glued) == 1:
         return (glued[0],)
@@ -163,6 +173,7 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
         return ()
     best = min(d for _, d, _ in found)
     near = [w for w, d, _ in found if d == best]
+    near = sorted(near, key=lambda w: _edit_kind(word, w))  # the likeliest slip first
     if len(word) == 3:  # a three-letter word only by a swap or a missing letter ("rde", "gren"; never "bed")
         near = [w for w in near if sorted(w) == sorted(word) or len(w) == 4]
     near = [w for w in near if w in COLOURS] or near
@@ -170,6 +181,44 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
     if len(classes) == 1 and None not in classes:  # words of one class mean the same to the grammar
         near = near[:1]
     return tuple((w,) for w in near)
+
+
+def _edit_kind(typed: str, word: str) -> int:
+    """How likely a slip of one edit turned ``word`` into ``typed``, most likely first: two
+    letters swapped (0), a letter left out (1), one too many (2), one wrong (3)."""
+    if len(typed) == len(word):
+        return 0 if sorted(typed) == sorted(word) else 3
+    return 1 if len(typed) < len(word) else 2
+
+
+@lru_cache(maxsize=4096)
+def _common_corrected(word: str) -> tuple[tuple[str, ...], ...]:
+    """The words a common English word may be a typo of: only words that change nothing of
+    what is done (politeness, five letters or more: "tanks" -> "thanks") or a word of one of
+    the lexicon's phrases ("farthest form you", "be so kid as to"), which :func:`_tokens`
+    keeps only where the phrase is then read whole."""
+    from rapidfuzz.distance import OSA
+    from rapidfuzz.process import extract
+
+    if len(word) < 3:
+        return ()
+    entries = lexicon().entries
+    targets = sorted(
+        _phrase_words() | {w for w, c in entries.items() if c == "filler" and len(word) >= 5 and w.isalpha()}
+    )
+    found = [f for f in extract(word, targets, scorer=OSA.distance, score_cutoff=1, limit=None) if f[0] != word]
+    if len(word) == 3:
+        found = [f for f in found if sorted(f[0]) == sorted(word) or len(f[0]) == 4]
+    kinds = {w: _edit_kind(word, w) for w, _, _ in found}
+    near = [w for w in kinds if kinds[w] == min(kinds.values())]
+    return ((near[0],),) if len(near) == 1 else ()
+
+
+@lru_cache(maxsize=1)
+def _phrase_words() -> frozenset[str]:
+    """The words of the lexicon's phrases ("kind" of "be so kind as to", "from" of "farthest from you")."""
+    entries = lexicon().entries
+    return frozenset(w for e in entries if " " in e for w in e.split(" ") if w.isalpha())
 
 
 def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
@@ -212,14 +261,25 @@ def _spelled(words: list[str]) -> tuple[list[tuple[tuple[str, ...], ...]], dict[
     out: list[tuple[tuple[str, ...], ...]] = []
     corrections: dict[str, str] = {}
     for w in words:
-        if not w.isalpha() or w in known or w in lex.entries or colour_name_rgb(w) is not None or _stem(w) is not None:
-            fixes: tuple[tuple[str, ...], ...] = ()
-        else:
-            fixes = _corrected(w)
+        fixes: tuple[tuple[str, ...], ...] = ()
+        if w in _phrase_words() and w not in lex.entries:  # "form" (of "form a tower") in "farthest form you"
+            fixes = _common_corrected(w)
+        elif not (w in known or w in lex.entries or colour_name_rgb(w) is not None or _stem(w) is not None):
+            fixes = _corrected(w) if w.isalpha() else ()
         if len(fixes) == 1:
             corrections[w] = " ".join(fixes[0])
         out.append(fixes or ((w,),))
     return out, corrections
+
+
+def _weak(typed: list[str], spelled: list[tuple[str, ...]]) -> set[int]:
+    """Indices of the words corrected only where a phrase then has them: common English words
+    and the words of a phrase ("form" of "form a tower")."""
+    return {
+        k
+        for k, (t, ws) in enumerate(zip(typed, spelled))
+        if ws != (t,) and (t in common_words() or t in _phrase_words()) and not set(ws) & set(COLOURS)
+    }
 
 
 def tokenize(text: str) -> Tokens:
@@ -236,15 +296,41 @@ def tokenize(text: str) -> Tokens:
     for combo in itertools.islice(itertools.product(*(choices[k] for k in ambiguous)), MAX_READINGS):
         pick = dict(zip(ambiguous, combo))
         fixed = {**corrections, **{typed[k]: " ".join(w) for k, w in pick.items()}}
-        readings.append(_tokens([pick.get(k, c[0]) for k, c in enumerate(choices)], typed, fixed))
+        alt = _tokens([pick.get(k, c[0]) for k, c in enumerate(choices)], typed, fixed)
+        slips = sum(_edit_kind(typed[k], "".join(w)) for k, w in pick.items())
+        readings.append(Tokens(alt.tokens, alt.corrections, alt.unknown, (), slips))
     return Tokens(first.tokens, first.corrections, first.unknown, tuple(readings))
 
 
 def _tokens(spelled: list[tuple[str, ...]], typed: list[str], corrections: dict[str, str]) -> Tokens:
-    """The tokens of the words ``spelled`` (per word typed, the word(s) it is read as)."""
+    """The tokens of the words ``spelled`` (per word typed, the word(s) it is read as). A
+    common English word read as a phrase's word stays as typed unless the phrase is read whole."""
+    weak = _weak(typed, spelled)
+    if not weak:
+        return _tokens_of(spelled, typed, corrections)[0]
+
+    def inside(toks: Tokens, spans: list[tuple[int, ...]]) -> set[int]:
+        return {k for tok, span in zip(toks.tokens, spans) if len(span) > 1 or tok.cls == "filler" for k in span}
+
+    as_typed = [(typed[k],) if k in weak else ws for k, ws in enumerate(spelled)]
+    fixed = weak - inside(*_tokens_of(as_typed, typed, corrections))  # read as typed where a phrase has it
+    tried = [ws if k in fixed else as_typed[k] for k, ws in enumerate(spelled)]
+    fixed &= inside(*_tokens_of(tried, typed, corrections))
+    spelled = [ws if k in fixed or k not in weak else (typed[k],) for k, ws in enumerate(spelled)]
+    corrections = {t: c for t, c in corrections.items() if t not in {typed[k] for k in weak - fixed}}
+    return _tokens_of(spelled, typed, corrections)[0]
+
+
+def _tokens_of(
+    spelled: list[tuple[str, ...]], typed: list[str], corrections: dict[str, str]
+) -> tuple[Tokens, list[tuple[int, ...]]]:
+    """The tokens of the words ``spelled``, matched against the lexicon, and per token the
+    indices of the typed words it is made of."""
     lex = lexicon()
     words = [w for ws in spelled for w in ws]
     said = [t for t, ws in zip(typed, spelled) for _ in ws]
+    origin = [k for k, ws in enumerate(spelled) for _ in ws]
+    spans: list[tuple[int, ...]] = []
     out: list[Token] = []
     used: dict[str, str] = {}
     unknown: list[str] = []
@@ -268,5 +354,6 @@ def _tokens(spelled: list[tuple[str, ...]], typed: list[str], corrections: dict[
         for s_ in said[i : i + n]:
             if s_ in corrections:
                 used[s_] = corrections[s_]
+        spans.append(tuple(dict.fromkeys(origin[i : i + n])))
         i += n
-    return Tokens(tuple(out), used, tuple(dict.fromkeys(unknown)))
+    return Tokens(tuple(out), used, tuple(dict.fromkeys(unknown))), spans
