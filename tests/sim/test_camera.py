@@ -7,7 +7,8 @@ from dreamplan.sim.camera import MIN_SCENE_GEOMS, render_rgb, visible_pixels
 from dreamplan.sim.loader import load_scene
 
 
-def test_a_scene_fuller_than_its_renderer_is_drawn_whole(monkeypatch):
+def test_a_scene_fuller_than_its_renderer_is_drawn_whole(monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs the full scene to MUJOCO_LOG.TXT in the working directory
     sim = load_scene(seed=3)
     obs, view, seen = sim.observe(), render_rgb(sim, 192), visible_pixels(sim)
     assert camera._scene_geoms(sim.model) == MIN_SCENE_GEOMS  # the tabletop draws far fewer geoms
