@@ -193,7 +193,7 @@ def run(
             )
         report, _ = run_oracle(parse_task(goal), seed=where["seed"], scene=scene, out=out, options=opts, hooks=hooks)
         return RunReport.from_dict(report)
-    check_instruction(text, "run")
+    text = check_instruction(text, "run")
     if not opts.replan and opts.max_attempts != DEFAULT_ATTEMPTS:
         raise DreamplanError(
             "max_attempts has no effect with replan=False (a run without re-planning makes one "

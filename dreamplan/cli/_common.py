@@ -191,7 +191,7 @@ def parsed_as(options: type[A]) -> Callable[[Callable[[A], R]], Callable[..., R]
             return command(options(**values))
 
         functools.update_wrapper(parsed, command, assigned=("__module__", "__name__", "__qualname__", "__doc__"))
-        del parsed.__wrapped__  # typer reads the signature below, not the command's (args: options)
+        del parsed.__wrapped__  # type: ignore[attr-defined]  # typer reads the signature below, not the command's (args: options)
         parsed.__signature__ = inspect.Signature(params, return_annotation=None)  # type: ignore[attr-defined]
         parsed.__annotations__ = {p.name: p.annotation for p in params}
         return parsed

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import typer
 
 from dreamplan.cli._common import app, err, flag, handle_errors, print_json
@@ -22,7 +24,7 @@ def controllers_cmd(as_json: bool = flag("--json", help="Print a JSON list on st
 
     known = entries()
     loaded, errors = load_all()
-    rows = [
+    rows: list[dict[str, Any]] = [
         {
             "name": n,
             "package": known[n].package,
@@ -58,7 +60,7 @@ def controllers_cmd(as_json: bool = flag("--json", help="Print a JSON list on st
                     "",
                 )
         console().print(table)
-    for e in errors:
-        err(str(e))
+    for problem in errors:
+        err(str(problem))
     if errors:
         raise typer.Exit(code=2)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import typer
 
 from dreamplan.cli._common import app, err, flag, handle_errors, print_json
@@ -36,7 +38,7 @@ def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a 
 
     known = entries()
     loaded, errors = load_all()
-    rows = [
+    rows: list[dict[str, Any]] = [
         {
             "name": n,
             "default": n == DEFAULT_ROBOT,

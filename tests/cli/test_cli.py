@@ -350,9 +350,7 @@ def test_on_a_narrow_terminal_table_cells_fold_instead_of_being_cut(tmp_path, mo
 
     buf = io.StringIO()
     monkeypatch.setattr(  # the console the command module prints to, on a 60-column terminal
-        run_module,
-        "console",
-        lambda stderr=False: Console(file=buf, width=60, force_terminal=True, color_system=None),
+        run_module, "console", lambda stderr=False: Console(file=buf, width=60, force_terminal=True, color_system=None)
     )
     sheet = str(tmp_path / "a-directory-named-after-a-long-instruction-seed3" / "alternative_1_contact_sheet.png")
     verdict = {
