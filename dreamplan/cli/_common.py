@@ -109,7 +109,9 @@ STEP_TIMEOUT = typer.Option(
 INSTRUCTION = typer.Argument(None, help='What to do, e.g. "put red on blue".')
 SEED = typer.Option(None, "--seed", help="Scene seed (default 0).")
 SCENE = typer.Option(None, "--scene", help="MJCF scene file instead of a seed.")
-MODEL = typer.Option(None, "--model", help="Model directory (default: the shipped models/dreamcell).")
+MODEL = typer.Option(
+    None, "--model", help="Model directory (default: the shipped model trained for the robot, see: dreamplan robots)."
+)
 OUT = typer.Option(None, "--out", help="Output directory (default: a new one under dreamplan-runs/).")
 WORKERS = typer.Option(DEFAULT_WORKERS, "--workers", min=1, help="Worker processes.")  #: ``eval`` and ``collect``
 

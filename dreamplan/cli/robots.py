@@ -29,14 +29,17 @@ app.add_typer(robots_app, name="robots")
 @robots_app.callback()
 @handle_errors
 def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a JSON list on stdout.")) -> None:
-    """List the registered robots (name, package, description, joints); the default is
+    """List the registered robots (name, package, description, joints, the shipped model
+    trained for it, which run and imagine use without --model); the default is
     capsule-arm. A robot that fails to load is named on stderr (exit 2); the others are
     listed and stay usable."""
     if ctx.invoked_subcommand is not None:
         return
+    from dreamplan.planner.planner import shipped_models  # lazy: numpy and the planner's module, not for --help
     from dreamplan.robots.registry import DEFAULT_ROBOT, entries, load_all  # lazy: its entry points cost --help ~40 ms
 
     known = entries()
+    models = shipped_models()
     loaded, errors = load_all()
     rows: list[dict[str, Any]] = [
         {
@@ -47,6 +50,7 @@ def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a 
             "description": d.description,
             "arm_joints": list(d.arm_joints),
             "gripper_stroke_m": d.gripper.stroke_m,
+            "shipped_model": str(models[n]) if n in models else None,  # what run and imagine use without --model
         }
         for n, d in loaded.items()
     ]
@@ -56,7 +60,7 @@ def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a 
         from rich.table import Table  # lazy: rich's tables only when one is printed
 
         table = Table(title="dreamplan robots")
-        for col in ("name", "package", "description", "joints"):
+        for col in ("name", "package", "description", "joints", "shipped model"):
             table.add_column(col)
         for r in rows:
             table.add_row(
@@ -64,6 +68,7 @@ def robots_cmd(ctx: typer.Context, as_json: bool = flag("--json", help="Print a 
                 shown(r["package"]),
                 shown(r["description"]),
                 str(len(r["arm_joints"])),
+                shown(r["shipped_model"].rsplit("/", 1)[-1]) if r["shipped_model"] else "none (give --model)",
             )
         console().print(table)
     for e in errors:
