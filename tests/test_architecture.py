@@ -246,7 +246,7 @@ def test_test_files_mirror_the_package_with_unique_names():
 MAX_PARAMETERS = 8  #: the widest door a function of the package may have (docs/architecture.md)
 #: functions still wider, each fixed by its module's owner (issue 31: plots; issue 28: the verdict); remove a
 #: line once its function takes at most MAX_PARAMETERS (a line whose function is narrow already is ignored)
-WIDE_STILL: dict[str, int] = {"dreamplan/pictures/plots.py:_axes": 9, "dreamplan/planner/verdict.py:decide": 10}
+WIDE_STILL: dict[str, int] = {"dreamplan/planner/verdict.py:decide": 10}
 
 
 def _parameter_count(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
