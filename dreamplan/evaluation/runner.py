@@ -173,11 +173,12 @@ class EvalConfig:
     robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def controller_args(self) -> str:
-        """The controller's command-line flags, as a user would type them."""
+        """The controller's and the robot's command-line flags, as a user would type them."""
         opts = "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
         timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else ""
         faults = "".join(f" --fault {f}" for f in self.faults) + (" --recovery" if self.recovery else "")
-        return f"--controller {self.controller}{opts}{timeout}{faults}"
+        robot = f" --robot {self.robot}" if self.robot else ""  # a rerun must build the same robot's scenes
+        return f"--controller {self.controller}{opts}{timeout}{faults}{robot}"
 
     def run_options(self) -> RunOptions:
         """How each episode runs: the controller, its options and time limit, the faults,

@@ -161,3 +161,13 @@ def test_appearance_conditions_record_the_look_and_the_familiarity_verdict(tiny_
         str(tmp_path / "bad"),
     )
     assert res.exit_code == 2 and "unknown condition 'appearance:sky'" in res.stderr
+
+
+def test_the_command_an_evaluation_writes_down_builds_the_same_robot_again():
+    # results.md and --record name the command that reproduces the figures: without the robot, a rerun of a
+    # Panda evaluation would build the capsule arm's scenes (and refuse the Panda's model)
+    from dreamplan.evaluation.runner import EvalConfig
+
+    args = EvalConfig(models=("models/dreamcell-panda",), conditions=("template",), robot="panda", recovery=True)
+    assert args.controller_args().endswith("--recovery --robot panda")
+    assert "--robot" not in EvalConfig(models=("m",), conditions=("template",)).controller_args()
