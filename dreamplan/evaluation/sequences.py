@@ -22,8 +22,13 @@ Conditions (``--condition sequences`` runs them all; none is part of ``all``):
 A model condition executes only what the verdict says and only when it says the task:
 a verdict that is not ``ok`` is a refusal (``outcome`` ``refused``), an ``ok`` verdict
 whose reading is not the task's placements in order is ``wrong reading``, a plan whose
-placements are not the task's is ``wrong plan``; each is a failure of class "wrong
-subgoal or object" and nothing moves. Otherwise the plan runs placement by placement
+placements are not the task's is ``wrong plan`` when nothing of it can start (one
+placement, or not even the first placement planned right on its own); each is a
+failure of class "wrong subgoal or object" and nothing moves. A task of several
+placements whose plan carries out only its first placements runs them and plans each
+later one when it starts, as ``dreamplan run`` does
+(:func:`dreamplan.execution.sequence.plan_to_start`); ``planned_when_they_start``
+counts those placements in the episode's record. Otherwise the plan runs placement by placement
 (:func:`dreamplan.execution.sequence.execute_task`, open loop unless ``--recovery``).
 
 Success (whole task): at the end every block the task moved stands within 1.5 cm (xy)
@@ -64,7 +69,7 @@ from dreamplan.evaluation.verdicts import verdict_fields
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
-from dreamplan.execution.sequence import execute_task, expert_loop, segments
+from dreamplan.execution.sequence import execute_task, expert_loop, plan_to_start, segments
 from dreamplan.language.generator import SceneFacts, natural, templated
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.understanding import canonical_instruction
@@ -232,6 +237,7 @@ def evaluate_sequence_episode(
             rec["gallery"] = sequence_strip(rec, views, imagined, Path(str(gallery_dir)))
         return rec
 
+    plan_missing = False  # later placements planned when they start (execute_task)
     if family == "oracle":
         plan = list(truth)
         # the expert's goals from the blocks where each placement finds them
@@ -268,14 +274,27 @@ def evaluate_sequence_episode(
                 return not_executed(
                     "wrong reading", f"the verdict reads '{_said(reading)}', the task is '{_said(_pairs(task))}'"
                 )
-            if tuple(best.plan.placements()) != _pairs(task) or len(
-                segments([st.subgoal for st in best.plan.steps])
-            ) != len(task):  # steps after the last release
-                return not_executed(
-                    "wrong plan",
-                    f"the imagined plan puts {_said(best.plan.placements())}, the task is '{_said(_pairs(task))}'",
-                )
             plan = [s.subgoal for s in best.plan.steps]
+            if tuple(best.plan.placements()) != _pairs(task) or len(segments(plan)) != len(task):
+                # steps after the last release, or placements not the task's: a task of several
+                # placements starts with what it can and plans the rest when each starts, as run does
+                first = canonical_instruction(task.first.pick, task.first.place)
+                part = (
+                    plan_to_start(
+                        task,
+                        plan,
+                        lambda: [s.subgoal for s in planner.imagine(obs0, first, obs0=obs0, images=False).steps],
+                    )
+                    if len(task) > 1
+                    else None
+                )
+                if part is None:
+                    return not_executed(
+                        "wrong plan",
+                        f"the imagined plan puts {_said(best.plan.placements())}, the task is '{_said(_pairs(task))}'",
+                    )
+                plan, plan_missing = part, True
+                rec["planned_when_they_start"] = len(task) - sum(sg.verb == "release" for sg in part)
             planned_from = best.instruction
 
         def loop_for(g: Goal, j: int) -> ClosedLoop:
@@ -287,7 +306,7 @@ def evaluate_sequence_episode(
                 obs0,
                 true_plan(g) if family == "gt-action" else None,
             )
-            return ClosedLoop(part.goal_for, lambda: sim.observe(), camera, part.replan, injector)
+            return ClosedLoop(part.goal_for, lambda: sim.observe(), camera, part.replan, injector, plan=part.replan)
 
     rec["plan"] = [s.as_dict() for s in plan]
     held: list[str | None] = []
@@ -314,6 +333,7 @@ def evaluate_sequence_episode(
         options=options,
         hooks=RunHooks(on_step=on_step),
         true_goals=[s.goal for s in first_truth],
+        plan_missing=plan_missing,
     )
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):

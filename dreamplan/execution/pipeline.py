@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 import time
+from dataclasses import dataclass
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,7 +26,7 @@ from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
 from dreamplan.execution.report import ReportSource, build_report, not_executed_report
-from dreamplan.execution.sequence import execute_task, expert_loop
+from dreamplan.execution.sequence import execute_task, expert_loop, plan_to_start
 from dreamplan.io import write_json
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
@@ -39,11 +40,21 @@ from dreamplan.robots.registry import check_model_robot
 from dreamplan.sim.camera import CameraModel, render_rgb
 from dreamplan.sim.faults import FaultInjector
 from dreamplan.sim.loader import load_scene
-from dreamplan.tasks import SUCCESS_XY_M, SUCCESS_Z_M, Goal, Task, as_task, sequence_problems, supports, task_plan
+from dreamplan.tasks import (
+    SUCCESS_XY_M,
+    SUCCESS_Z_M,
+    Goal,
+    Subgoal,
+    Task,
+    as_task,
+    sequence_problems,
+    supports,
+    task_plan,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.planner.planner import ImaginedPlan
-    from dreamplan.planner.verdict import Verdict
+    from dreamplan.planner.verdict import Alternative, Verdict
     from dreamplan.sim.simulator import Observation, Sim
 
 __all__ = [
@@ -509,6 +520,47 @@ def _scene_problems(
     return tuple(dict.fromkeys([*given, *scene_problems_for(obs0, camera, planner)]))
 
 
+@dataclass(frozen=True)
+class _Start:
+    """What an alternative runs: ``subgoals`` (its plan, or the part of a task's plan
+    that can start, :func:`~dreamplan.execution.sequence.plan_to_start`) and the
+    placements planned only when they start (``later``; empty when the plan carries
+    out the whole reading)."""
+
+    subgoals: list[Subgoal]
+    later: tuple[tuple[str, str], ...] = ()
+
+
+def _start(alt: "Alternative | None", planner: Planner, obs0: "Observation") -> _Start | None:
+    """How ``alt`` runs (:class:`_Start`), or None when it cannot: no plan, or a plan
+    that does not carry out its reading where no part of it can start (one placement,
+    or a task whose first placement the planner does not plan right even on its own)."""
+    if alt is None or alt.plan is None:
+        return None
+    subgoals = [s.subgoal for s in alt.plan.steps]
+    if alt.carried_out:
+        return _Start(subgoals)
+    placements = _placements(alt)
+    if len(placements) < 2:
+        return None
+    task = Task.of(*placements)
+    first = canonical_instruction(task.first.pick, task.first.place)
+    part = plan_to_start(
+        task, subgoals, lambda: [s.subgoal for s in planner.imagine(obs0, first, obs0=obs0, images=False).steps]
+    )
+    if part is None:
+        return None
+    n = sum(sg.verb == "release" for sg in part)
+    return _Start(part, tuple(placements[n:]))
+
+
+def _later_doc(start: _Start | None) -> dict[str, Any]:
+    """plan.json's and report.json's word on placements planned when they start."""
+    if start is None or not start.later:
+        return {}
+    return {"planned_when_they_start": [{"pick": p, "place": q} for p, q in start.later]}
+
+
 @output_session()
 def imagine_plan(
     instruction: str,
@@ -544,6 +596,8 @@ def imagine_plan(
     if options.video and plan is not None:
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
+    if verdict.ok:
+        doc.update(_later_doc(_start(verdict.best, planner, obs0)))
     doc["out_dir"] = str(out_dir)
     write_json(out_dir / "plan.json", doc)
     return doc, out_dir
@@ -573,7 +627,10 @@ def run_instruction(
     ``unfamiliar``, ``hooks.clarify(plan_doc, out_dir)`` returns one (None: none). A run stopped by its verdict
     returns a report with ``needs_clarification`` true, a plan declined at ``confirm``
     one with ``declined`` true (both exit code 3 on the command line; a plan that does
-    not carry out its reading is refused before anyone is asked). The seconds spent in
+    not carry out its reading is refused before anyone is asked, unless it is a task
+    of several placements that can start: then the placements it does not carry out
+    are planned when they start, :func:`~dreamplan.execution.sequence.execute_task`,
+    and plan.json and the report name them as ``planned_when_they_start``). The seconds spent in
     ``confirm`` and ``clarify`` are ``timings.prompt_s`` (``total_s`` includes them).
     ``options.scene_problems``: further reasons the scene looks unfamiliar (the first
     observation is checked in any case).
@@ -607,6 +664,7 @@ def run_instruction(
     doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict, instruction))
     write_json(out_dir / "plan.json", doc)
     alt, problem, stop, declined = None, None, None, False
+    start: _Start | None = None
     n_alts = len(verdict.alternatives)
     prompt_s = 0.0  # the seconds the person takes to answer, kept apart
 
@@ -628,8 +686,10 @@ def run_instruction(
         alt = verdict.alternatives[choose - 1]
     elif verdict.ok:
         alt = best
-        # a plan that does not carry out its reading is refused below, not offered
-        if confirm is not None and alt is not None and alt.carried_out and not asked(confirm):
+        start = _start(alt, planner, obs0)
+        doc.update(_later_doc(start))
+        # a plan of which nothing can start is refused below, not offered
+        if confirm is not None and start is not None and not asked(confirm):
             declined = True
             problem = "not executed: the plan was declined"
     elif verdict.kind in ("ambiguous", "unfamiliar") and clarify is not None and n_alts:
@@ -640,7 +700,9 @@ def run_instruction(
             stop = f"not executed: {verdict.kind}: {verdict.reason} (no alternative was chosen)"
     else:
         stop = f"not executed: {verdict.kind}: {verdict.reason}"
-    if alt is not None and problem is None and not alt.carried_out:
+    if alt is not None and start is None:  # chosen, or asked which (an ok verdict's is known already)
+        start = _start(alt, planner, obs0)
+    if alt is not None and problem is None and start is None:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
         problem = (
@@ -649,7 +711,7 @@ def run_instruction(
         )
     plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
     pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
-    subgoals = [s.subgoal for s in plan.steps] if plan is not None else []
+    subgoals = start.subgoals if start is not None else [s.subgoal for s in plan.steps] if plan is not None else []
     extra = {
         "out_dir": str(out_dir),
         "imagined_plan": doc["plan"] if plan is None or best is None or plan is best.plan else plan.as_dict()["plan"],
@@ -662,6 +724,7 @@ def run_instruction(
     extra["robot"] = sim.robot.name
     if alt is not None:
         extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
+        extra.update(_later_doc(start))
     if stop is not None or problem is not None:
         if stop is not None:
             extra["needs_clarification"] = True
@@ -730,9 +793,18 @@ def run_instruction(
 
         def loop_for(g: Goal, j: int) -> ClosedLoop:
             part = PlannerLoop(planner, sim, canonical_instruction(g.pick, g.place), obs0)
-            return ClosedLoop(timed(part.goal_for), loop.observe, camera, part.replan, injector)
+            return ClosedLoop(timed(part.goal_for), loop.observe, camera, part.replan, injector, plan=part.replan)
 
-        run = execute_task(sim, task, subgoals, ctrl, loop_for=loop_for, options=options, hooks=run_hooks)
+        run = execute_task(
+            sim,
+            task,
+            subgoals,
+            ctrl,
+            loop_for=loop_for,
+            options=options,
+            hooks=run_hooks,
+            plan_missing=bool(start is not None and start.later),
+        )
     episode = run.episode
     notes = list(run.notes)
     fired = {f["fault"] for f in run.faults}

@@ -180,6 +180,8 @@ class NoteKind(str, Enum):
     FAULT_NOT_APPLIED = "fault_not_applied"
     #: why a run whose steps all went through failed
     WHY_FAILED = "why_failed"
+    #: a task's later placements were planned when they started (the imagined plan did not carry them out)
+    PLANNED_AT_START = "planned_at_start"
 
 
 @dataclass(frozen=True)
@@ -425,7 +427,10 @@ class ClosedLoop:
     goal_for(subgoal): the actor's goal from the current observation (called just
     before each step); observe(): the current observation; camera: its calibration;
     replan(): the planner's new plan from the current observation, or None to run
-    without recovery; faults: the faults injected before and after steps (None: none).
+    without recovery; faults: the faults injected before and after steps (None: none);
+    plan(): the placement's plan from the current observation, for a placement of a
+    task that is planned when it starts (:func:`~dreamplan.execution.sequence.execute_task`;
+    None: the run cannot plan, as the oracle's).
     """
 
     goal_for: Callable[[Subgoal], "PoseGoal"]
@@ -433,6 +438,7 @@ class ClosedLoop:
     camera: "CameraModel"
     replan: Callable[[], list[Subgoal]] | None = None
     faults: "FaultInjector | None" = None
+    plan: Callable[[], list[Subgoal]] | None = None
 
 
 @dataclass(frozen=True)

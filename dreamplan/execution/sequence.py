@@ -11,6 +11,16 @@ again. The actor's goals keep reading the run's first observation and the curren
 as in the demonstrations. A segment that stops (its attempts used up, a block out of
 view, a controller error) stops the task: the later placements are skipped.
 
+A plan whose later placements are not the task's (the model imagined a tower's
+storeys in another order) is not thrown away whole: its segments that carry out the
+task's placements from the first on run as planned (:func:`plan_to_start`), and each
+placement after them is planned when it starts, from what the camera sees then, with
+the arm back out of the camera's way, asked with that placement's own canonical
+sentence (:attr:`~dreamplan.execution.recovery.ClosedLoop.plan`). A placement so
+planned runs only when its plan is exactly that placement's five subgoals; otherwise
+the task stops there, with the blocks placed so far left where they are and nothing
+else moved. A note says which placements were planned late.
+
 Whether each placement holds right after its release is measured on the simulation
 (the placement criterion, earlier placements still holding) for the report and the
 evaluation only; what the run does next is decided by the step monitor, as for a
@@ -25,18 +35,19 @@ from typing import TYPE_CHECKING
 from dataclasses import replace
 
 from dreamplan.control.expert import expert_plan
-from dreamplan.execution.episode import EpisodeResult, task_metric
+from dreamplan.execution.episode import EpisodeResult, execute_goal, retreat, task_metric
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import (
     Attempt,
     ClosedLoop,
+    NoteKind,
     PlacementStart,
     RecoveredEpisode,
     RunNote,
     execute_with_recovery,
     start_pose,
 )
-from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error
+from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error, true_plan
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.control.base import Controller
@@ -46,7 +57,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import PoseGoal
 
-__all__ = ["segments", "execute_task", "expert_loop", "LoopFor"]
+__all__ = ["segments", "carried_segments", "plan_to_start", "execute_task", "expert_loop", "LoopFor"]
 
 
 #: ``loop_for(goal, j)``: placement j's (0-based) :class:`~dreamplan.execution.recovery.ClosedLoop`
@@ -79,6 +90,52 @@ def segments(subgoals: list[Subgoal]) -> list[list[Subgoal]]:
     return [s for s in out if s]
 
 
+def carried_segments(task: Task, subgoals: list[Subgoal]) -> list[list[Subgoal]]:
+    """The segments of the plan ``subgoals`` that carry out ``task``'s placements from
+    the first on, in order: segment j is kept while it is exactly placement j's five
+    subgoals (:func:`~dreamplan.tasks.true_plan`); the first that is not ends the list."""
+    kept: list[list[Subgoal]] = []
+    for g, part in zip(task.placements, segments(subgoals)):
+        if part != true_plan(g):
+            break
+        kept.append(part)
+    return kept
+
+
+def plan_to_start(task: Task, subgoals: list[Subgoal], plan_first: Callable[[], list[Subgoal]]) -> list[Subgoal] | None:
+    """The part of ``task``'s plan ``subgoals`` that can start (the later placements are
+    planned when they start, :func:`execute_task`): the plan's :func:`carried_segments`;
+    when not even the first placement is carried out, the first placement planned on its
+    own (``plan_first()``: the planner asked with its canonical sentence), its first
+    segment when that is exactly the placement's five subgoals; None when it is not
+    either (nothing can start: the plan is refused)."""
+    kept = carried_segments(task, subgoals)
+    if kept:
+        return [sg for part in kept for sg in part]
+    own = segments(plan_first())
+    return list(own[0]) if own and own[0] == true_plan(task.first) else None
+
+
+def _planned_at_start(
+    sim: "Sim", controller: "Controller", loop: ClosedLoop, g: Goal, home: "PoseGoal", options: RunOptions
+) -> tuple[list[Subgoal] | None, str]:
+    """A placement planned when it starts: the arm rises from the block it released and
+    goes back to ``home`` (out of the camera's way, where the task started), then
+    ``loop.plan()`` plans from what the camera sees. Returns (the placement's five
+    subgoals, "") or (None, why it cannot run)."""
+    if loop.plan is None:
+        return None, "the run has no planner to plan it with"
+    retreat(sim, controller, options.step_timeout_s)  # straight up first: never drag the block just placed
+    _, ok, _, msg = execute_goal(sim, controller, home, options.step_timeout_s)
+    if not ok:
+        return None, f"the arm could not go back out of the camera's way to plan it ({msg})"
+    planned = segments(loop.plan())
+    if not planned or planned[0] != true_plan(g):
+        made = ", then ".join(f"{p[-1].with_obj} on {p[-1].to_obj}" for p in planned if p[-1].verb == "release")
+        return None, f"its plan does not carry out '{g.pick} on {g.place}' (it would put {made or 'nothing anywhere'})"
+    return list(planned[0]), ""
+
+
 def execute_task(
     sim: "Sim",
     task: Task,
@@ -89,6 +146,7 @@ def execute_task(
     options: RunOptions = RunOptions(),
     hooks: RunHooks = RunHooks(),
     true_goals: list["PoseGoal"] | None = None,
+    plan_missing: bool = False,
 ) -> RecoveredEpisode:
     """Execute the plan ``subgoals`` of ``task`` placement by placement (see the module
     docstring); returns every attempt of every placement and the run as one episode
@@ -102,26 +160,49 @@ def execute_task(
     attempts; ``true_goals`` (evaluation) are given to the first placement only (the
     later true goals depend on where the blocks end up). ``options``: as for
     :func:`~dreamplan.execution.recovery.execute_with_recovery`.
-    Raises ValueError when the plan's placements are not the task's.
+
+    ``plan_missing``: only the plan's :func:`carried_segments` run as planned (at
+    least the first placement must be among them); each later placement is planned when it
+    starts (``loop_for``'s :attr:`~dreamplan.execution.recovery.ClosedLoop.plan`, see
+    the module docstring). Raises ValueError when the plan's placements are not the
+    task's (without ``plan_missing``) or not even its first placement (with it).
     """
     parts = segments(subgoals)
     made = [(p[-1].with_obj, p[-1].to_obj) for p in parts if p[-1].verb == "release"]
-    if made != [(g.pick, g.place) for g in task.placements] or len(parts) != len(task):
+    if plan_missing:
+        kept = carried_segments(task, subgoals)
+        if not kept:
+            raise ValueError(f"the plan {made} does not start the task ({task}) with its first placement")
+        parts = kept  # the rest is planned when each placement starts
+    elif made != [(g.pick, g.place) for g in task.placements] or len(parts) != len(task):
         raise ValueError(f"the plan's placements {made} are not the task's ({task})")
     attempts: list[Attempt] = []
     runs: list[RecoveredEpisode] = []
     in_order: list[bool] = []
     done = 0
     home = start_pose(sim)  # out of the camera's way: where every placement's new attempt starts from
-    for j, (g, part) in enumerate(zip(task.placements, parts)):
+    late: list[int] = []  # placements planned when they started
+    stopped_late: str | None = None
+    for j, g in enumerate(task.placements):
 
         def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
             if hooks.on_step is not None:
                 hooks.on_step(base + i, out)
 
         loop = loop_for(g, j)
+        if j < len(parts):
+            part, retreat_first = parts[j], j > 0
+        else:
+            planned, why = _planned_at_start(sim, controller, loop, g, home, options)
+            if planned is None:
+                stopped_late = f"placement {j + 1} ({g.pick} on {g.place}) was to be planned when it started: {why}"
+                break
+            part, retreat_first = planned, False  # the arm is already back out of the way
+            late.append(j + 1)
         start = PlacementStart(
-            true_goals[: len(part)] if true_goals is not None and j == 0 else None, retreat_first=j > 0, home=home
+            true_goals[: len(part)] if true_goals is not None and j == 0 else None,
+            retreat_first=retreat_first,
+            home=home,
         )
         run = execute_with_recovery(
             sim,
@@ -145,7 +226,12 @@ def execute_task(
             break
     first, last = runs[0].episode, runs[-1].episode
     steps = [s for r in runs for s in r.episode.steps]
-    rest = [sg for p in parts[len(runs) :] for sg in p]
+    rest = [  # the placements not run: their planned subgoals, or the five they would have had
+        sg
+        for j, g in enumerate(task.placements)
+        if j >= len(runs)
+        for sg in (parts[j] if j < len(parts) else true_plan(g))
+    ]
     skipped = [(len(steps) - len(last.steps) + i, sg) for i, sg in last.skipped] + [
         (len(steps) + len(last.skipped) + i, sg) for i, sg in enumerate(rest)
     ]
@@ -164,8 +250,17 @@ def execute_task(
         task=task,
         placements=records,
     )
-    stopped = next((r.stopped for r in runs if r.stopped is not None), None)
+    stopped = next((r.stopped for r in runs if r.stopped is not None), stopped_late)
     events = tuple(e for r in runs for e in r.faults)
     controller_error = next((r.controller_error for r in runs if r.controller_error), None)
-    notes = tuple(RunNote(n.kind, f"placement {j}: {n.text}") for j, r in enumerate(runs, 1) for n in r.notes)
-    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error, notes)
+    notes = [RunNote(n.kind, f"placement {j}: {n.text}") for j, r in enumerate(runs, 1) for n in r.notes]
+    if late:
+        notes.append(
+            RunNote(
+                NoteKind.PLANNED_AT_START,
+                f"placement{'s' if len(late) > 1 else ''} {', '.join(map(str, late))} planned when "
+                f"{'they' if len(late) > 1 else 'it'} started, from what the camera saw then (the imagined "
+                "plan did not carry out the task's placements in order from there)",
+            )
+        )
+    return RecoveredEpisode(tuple(attempts), events, whole, stopped, controller_error, tuple(notes))
