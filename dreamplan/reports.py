@@ -49,13 +49,14 @@ def run_exit_code(report: dict[str, Any]) -> int:
 
 def plan_exit_code(doc: dict[str, Any]) -> int:
     """The exit code of ``dreamplan imagine`` for ``doc`` (plan.json): 0 an ``ok``
-    verdict whose plan carries out its reading, 1 an ``ok`` verdict whose imagined plan
-    does not (run would refuse it), 3 any other verdict."""
+    verdict whose plan carries out its reading (or can start a task of several
+    placements: ``planned_when_they_start``, run plans the rest when each starts), 1 an
+    ``ok`` verdict whose imagined plan does not (run would refuse it), 3 any other verdict."""
     verdict = doc["verdict"]
     if verdict["kind"] != "ok":
         return EXIT_NEEDS_CLARIFICATION
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
-    return EXIT_TASK_FAILED if best.get("carried_out") is False else 0
+    return EXIT_TASK_FAILED if best.get("carried_out") is False and not doc.get("planned_when_they_start") else 0
 
 
 @dataclass(frozen=True)

@@ -251,6 +251,7 @@ def run_cmd(a: RunArgs) -> None:
                     "images": report["imagined_images"],
                     "verdict": report.get("verdict"),
                     "chosen": report.get("chosen_alternative"),
+                    **{k: report[k] for k in ("planned_when_they_start", "steps_planned_now") if k in report},
                 },
                 out_dir,
             )
@@ -284,7 +285,8 @@ def imagine_cmd(a: ImagineArgs) -> None:
     each with its own plan; imagined_contact_sheet.png is the picture to open (and, when
     the verdict offers several readings or is not ok, one contact sheet per reading).
     Exit code 0: the verdict is ok and its
-    plan carries out the reading; 1: the verdict is ok but the imagined plan does not
+    plan carries out the reading (or, for several placements, its first ones: run plans
+    the rest when each starts); 1: the verdict is ok but the imagined plan does not
     make the placements read (run would refuse it); 2: bad input; 3: needs
     clarification (the verdict is not ok).
     """
@@ -353,13 +355,20 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
     t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
         t.add_column(col, overflow="fold")
-    for i, s in enumerate(doc["plan"], 1):
+    later = doc.get("planned_when_they_start") or []
+    steps = doc["plan"][: doc["steps_planned_now"]] if later else doc["plan"]
+    for i, s in enumerate(steps, 1):
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
         t.add_row(
             str(i), _caption(s), f"{s['probability']:.2f}", pos, "open" if s["goal"]["gripper"] > 0.5 else "closed"
         )
     con = console(stderr=err)
     con.print(t)
+    if later:
+        con.print(
+            "then planned when each starts, from what the camera sees then (the imagined plan put them "
+            "in another order): " + ", then ".join(f"{x['pick']} on {x['place']}" for x in later)
+        )
     v = doc.get("verdict")
     if v:
         con.print(

@@ -85,12 +85,14 @@ def classify_failure(ep: dict[str, Any]) -> str:
 
 
 def horizon_accuracy(pred: list[dict], true: list[dict]) -> list[dict[str, bool]]:
-    """Per horizon k = 1..HORIZON: is the k-th predicted subgoal's verb, to_obj, with_obj, tuple right?"""
+    """Per horizon k = 1..len(true): is the k-th predicted subgoal's verb, to_obj, with_obj,
+    tuple right? A plan that ends before the true one is wrong at every step it lacks."""
     out = []
     for p, t in zip(pred, true):
         r = {k: p[k] == t[k] for k in ("verb", "to_obj", "with_obj")}
         r["tuple"] = all(r.values())
         out.append(r)
+    out += [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False) for _ in true[len(pred) :]]
     return out
 
 

@@ -804,8 +804,10 @@ def _monitor_scores(rs: list[dict]) -> dict[str, Any]:
 
 def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
     """Mean correctness per horizon of verb, to_obj, with_obj and the whole tuple; a
-    refused instruction counts as wrong everywhere."""
-    acc = [r.get("horizon_accuracy") or [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)] * 5 for r in rs]
+    refused instruction counts as wrong everywhere, and so does every step a plan that
+    ended early lacks (records written before :func:`horizon_accuracy` said so too)."""
+    wrong = dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)
+    acc = [[*(r.get("horizon_accuracy") or []), *[wrong] * HORIZON][:HORIZON] for r in rs]
     if not acc:
         return None
     return [

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +26,7 @@ from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
 from dreamplan.execution.report import ReportSource, build_report, not_executed_report
-from dreamplan.execution.sequence import execute_task, expert_loop, plan_to_start
+from dreamplan.execution.sequence import carried_segments, execute_task, expert_loop, plan_to_start
 from dreamplan.io import write_json
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
@@ -529,6 +529,7 @@ class _Start:
 
     subgoals: list[Subgoal]
     later: tuple[tuple[str, str], ...] = ()
+    imagined_steps: int = 0  #: how many of the imagined plan's steps run as imagined (with ``later``)
 
 
 def _start(alt: "Alternative | None", planner: Planner, obs0: "Observation") -> _Start | None:
@@ -550,15 +551,18 @@ def _start(alt: "Alternative | None", planner: Planner, obs0: "Observation") -> 
     )
     if part is None:
         return None
-    n = sum(sg.verb == "release" for sg in part)
-    return _Start(part, tuple(placements[n:]))
+    kept = carried_segments(task, subgoals)  # none: the first placement was planned on its own
+    return _Start(part, tuple(placements[len(kept) :]), sum(len(p) for p in kept))
 
 
 def _later_doc(start: _Start | None) -> dict[str, Any]:
     """plan.json's and report.json's word on placements planned when they start."""
     if start is None or not start.later:
         return {}
-    return {"planned_when_they_start": [{"pick": p, "place": q} for p, q in start.later]}
+    return {
+        "planned_when_they_start": [{"pick": p, "place": q} for p, q in start.later],
+        "steps_planned_now": start.imagined_steps,
+    }
 
 
 @output_session()
@@ -687,7 +691,9 @@ def run_instruction(
     elif verdict.ok:
         alt = best
         start = _start(alt, planner, obs0)
-        doc.update(_later_doc(start))
+        if _later_doc(start):  # plan.json says what runs as imagined and what is planned later
+            doc.update(_later_doc(start))
+            write_json(out_dir / "plan.json", doc)
         # a plan of which nothing can start is refused below, not offered
         if confirm is not None and start is not None and not asked(confirm):
             declined = True

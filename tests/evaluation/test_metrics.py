@@ -86,3 +86,20 @@ def test_failure_classes(kw, cls):
 def test_classify_refuses_a_success():
     with pytest.raises(ValueError):
         classify_failure(_ep(success=True))
+
+
+def test_a_plan_that_ends_early_is_wrong_at_the_steps_it_lacks():
+    """A model that ends its plan after four steps (seen on held-out looks): the fifth
+    step counts as wrong, and the evaluation's summary of such records still adds up."""
+    from dreamplan.evaluation.runner import _accuracy
+
+    acc = horizon_accuracy(PLAN[:4], PLAN)
+    assert len(acc) == len(PLAN) and acc[3]["tuple"] and not any(acc[4].values())
+    short = {"horizon_accuracy": acc[:4]}  # a record written before: four entries
+    full = {"horizon_accuracy": horizon_accuracy(PLAN, PLAN)}
+    summary = _accuracy([short, full, {"refused": "x"}])
+    assert (
+        len(summary) == 5
+        and summary[0]["tuple"] == pytest.approx(2 / 3, abs=1e-4)
+        and summary[4]["tuple"] == pytest.approx(1 / 3, abs=1e-4)
+    )

@@ -135,7 +135,8 @@ def test_run_starts_what_it_can_and_names_the_placements_planned_later():
     start = _start(alt, _Planner([]), obs0=None)
     assert start is not None and start.subgoals == true_plan(Goal("red", "blue")) and start.later == rest
     assert _later_doc(start) == {
-        "planned_when_they_start": [{"pick": "green", "place": "red"}, {"pick": "yellow", "place": "green"}]
+        "planned_when_they_start": [{"pick": "green", "place": "red"}, {"pick": "yellow", "place": "green"}],
+        "steps_planned_now": 5,
     }
     whole = Alternative("red", "blue", 1.0, "t", _Plan(task_plan(TOWER)), then=rest)
     assert _start(whole, _Planner([]), obs0=None).later == ()
@@ -144,9 +145,20 @@ def test_run_starts_what_it_can_and_names_the_placements_planned_later():
         "red", "blue", 1.0, "t", _Plan(task_plan(Task.of(("green", "blue"), ("red", "green")))), then=rest
     )
     planner = _Planner(true_plan(Goal("red", "blue")))
-    assert _start(wrong, planner, obs0=None).later == rest
+    own = _start(wrong, planner, obs0=None)
+    assert own.subgoals == true_plan(Goal("red", "blue")) and own.imagined_steps == 0
+    assert own.later == (("red", "blue"), *rest)  # none of the imagined steps runs: shown as planned later
     assert planner.asked == ["put the red block on the blue block"]
     assert _start(wrong, _Planner(true_plan(Goal("green", "blue"))), obs0=None) is None
     # one placement: a plan that does not carry it out is never started
     single = Alternative("red", "blue", 1.0, "t", _Plan(true_plan(Goal("red", "green"))))
     assert _start(single, _Planner(true_plan(Goal("red", "blue"))), obs0=None) is None
+
+
+def test_imagine_says_a_task_that_can_start_is_not_refused():
+    from dreamplan.reports import plan_exit_code
+
+    doc = {"verdict": {"kind": "ok", "alternatives": [{"carried_out": False}]}}
+    assert plan_exit_code(doc) == 1  # run would refuse it
+    later = {**doc, "planned_when_they_start": [{"pick": "green", "place": "red"}], "steps_planned_now": 5}
+    assert plan_exit_code(later) == 0
