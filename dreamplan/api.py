@@ -16,7 +16,8 @@ command prints with ``--json``, typed (:class:`~dreamplan.reports.RunReport`,
 :class:`~dreamplan.reports.PlanReport`; ``as_dict()`` is the JSON).
 
 The verdict gate is inside: ``run`` executes an instruction only when its verdict is
-``ok`` and the model's plan carries out the reading, or the reading ``choose`` names
+``ok`` and the model's plan carries out the reading (a task of several placements:
+can start it, the rest planned as each starts), or the reading ``choose`` names
 (as ``--choose K``); anything else returns a report that says why, with nothing
 moved (``exit_code`` 3). There is no prompt: an ``ok`` plan runs as with ``--yes``.
 Bad input raises :class:`~dreamplan.errors.DreamplanError` naming what was wrong,

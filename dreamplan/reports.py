@@ -50,13 +50,13 @@ def run_exit_code(report: dict[str, Any]) -> int:
 def plan_exit_code(doc: dict[str, Any]) -> int:
     """The exit code of ``dreamplan imagine`` for ``doc`` (plan.json): 0 an ``ok``
     verdict whose plan carries out its reading (or can start a task of several
-    placements: ``planned_when_they_start``, run plans the rest when each starts), 1 an
+    placements: ``runs_first``, and run plans the rest when each starts), 1 an
     ``ok`` verdict whose imagined plan does not (run would refuse it), 3 any other verdict."""
     verdict = doc["verdict"]
     if verdict["kind"] != "ok":
         return EXIT_NEEDS_CLARIFICATION
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
-    return EXIT_TASK_FAILED if best.get("carried_out") is False and not doc.get("planned_when_they_start") else 0
+    return EXIT_TASK_FAILED if best.get("carried_out") is False and "runs_first" not in doc else 0
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,8 @@ class PlanReport:
 
     @property
     def ok(self) -> bool:
-        """The verdict is ``ok`` and the plan carries out its reading (exit code 0)."""
+        """The verdict is ``ok`` and the plan carries out its reading, or, for a task of
+        several placements, can start it (``runs_first``; exit code 0)."""
         return self.exit_code == 0
 
     def as_dict(self) -> dict[str, Any]:

@@ -251,7 +251,11 @@ def run_cmd(a: RunArgs) -> None:
                     "images": report["imagined_images"],
                     "verdict": report.get("verdict"),
                     "chosen": report.get("chosen_alternative"),
-                    **{k: report[k] for k in ("planned_when_they_start", "steps_planned_now") if k in report},
+                    **{
+                        k: report[k]
+                        for k in ("runs_first", "planned_when_they_start", "steps_planned_now")
+                        if k in report
+                    },
                 },
                 out_dir,
             )
@@ -355,19 +359,24 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
     t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
     for col in ("step", "subgoal", "probability", "end-effector goal (m)", "gripper"):
         t.add_column(col, overflow="fold")
-    later = doc.get("planned_when_they_start") or []
-    steps = doc["plan"][: doc["steps_planned_now"]] if later else doc["plan"]
-    for i, s in enumerate(steps, 1):
+    first = doc.get("runs_first")  # a task's plan that does not run just as imagined
+    n = doc.get("steps_planned_now", 0) if first is not None else len(doc["plan"])
+    for i, s in enumerate(doc["plan"][:n], 1):
         pos = ", ".join(f"{v:.3f}" for v in s["goal"]["position"])
         t.add_row(
             str(i), _caption(s), f"{s['probability']:.2f}", pos, "open" if s["goal"]["gripper"] > 0.5 else "closed"
         )
+    for i, s in enumerate((first or [])[n:], n + 1):  # planned again on its own: goals come as it runs
+        t.add_row(str(i), _caption(s), "-", "(from the camera as it runs)", "-")
     con = console(stderr=err)
     con.print(t)
-    if later:
+    if first is not None:
+        if n == 0:
+            con.print("the imagined plan got the first placement wrong: it was planned again on its own (above)")
+        later = doc.get("planned_when_they_start") or []
         con.print(
-            "then planned when each starts, from what the camera sees then (the imagined plan put them "
-            "in another order): " + ", then ".join(f"{x['pick']} on {x['place']}" for x in later)
+            "then planned when each starts, from what the camera sees then (the imagined plan did not carry "
+            "them out in order): " + (", then ".join(f"{x['pick']} on {x['place']}" for x in later) or "nothing")
         )
     v = doc.get("verdict")
     if v:

@@ -28,7 +28,8 @@ failure of class "wrong subgoal or object" and nothing moves. A task of several
 placements whose plan carries out only its first placements runs them and plans each
 later one when it starts, as ``dreamplan run`` does
 (:func:`dreamplan.execution.sequence.plan_to_start`); ``planned_when_they_start``
-counts those placements in the episode's record. Otherwise the plan runs placement by placement
+counts those placements in the episode's record, ``plan`` is the plan that ran (each
+placement's first attempt) and ``imagined_plan`` the one imagined. Otherwise the plan runs placement by placement
 (:func:`dreamplan.execution.sequence.execute_task`, open loop unless ``--recovery``).
 
 Success (whole task): at the end every block the task moved stands within 1.5 cm (xy)
@@ -294,6 +295,7 @@ def evaluate_sequence_episode(
                         f"the imagined plan puts {_said(best.plan.placements())}, the task is '{_said(_pairs(task))}'",
                     )
                 plan, plan_missing = part, True
+                rec["imagined_plan"] = [s.subgoal.as_dict() for s in best.plan.steps]
                 rec["planned_when_they_start"] = len(task) - sum(sg.verb == "release" for sg in part)
             planned_from = best.instruction
 
@@ -336,6 +338,8 @@ def evaluate_sequence_episode(
         plan_missing=plan_missing,
     )
     ep = recovered.episode
+    if plan_missing:  # the plan that ran: each placement's first attempt (late ones planned as they started)
+        rec["plan"] = [sg.as_dict() for a in recovered.attempts if a.number == 1 for sg in a.subgoals]
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
     keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")

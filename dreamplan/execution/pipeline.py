@@ -217,6 +217,8 @@ def _after_step(
     def after(i: int, outcome: StepOutcome) -> None:
         pics.after(i, outcome)
         if film is not None:
+            if i >= len(film.subgoals):  # a placement planned when it started: not in the plan filmed
+                film.subgoals[len(film.subgoals) :] = [outcome.subgoal]
             film.step_done(i, outcome)
         if on_step is not None:
             on_step(i, outcome)
@@ -523,45 +525,52 @@ def _scene_problems(
 @dataclass(frozen=True)
 class _Start:
     """What an alternative runs: ``subgoals`` (its plan, or the part of a task's plan
-    that can start, :func:`~dreamplan.execution.sequence.plan_to_start`) and the
-    placements planned only when they start (``later``; empty when the plan carries
-    out the whole reading)."""
+    that can start, :func:`~dreamplan.execution.sequence.plan_to_start`), the
+    placements planned only when they start (``later``), how many of the imagined
+    plan's steps run as imagined (``imagined_steps``; 0 when the first placement was
+    planned again on its own) and whether the plan runs just as imagined."""
 
     subgoals: list[Subgoal]
     later: tuple[tuple[str, str], ...] = ()
-    imagined_steps: int = 0  #: how many of the imagined plan's steps run as imagined (with ``later``)
+    imagined_steps: int = 0
+    as_imagined: bool = True
 
 
 def _start(alt: "Alternative | None", planner: Planner, obs0: "Observation") -> _Start | None:
     """How ``alt`` runs (:class:`_Start`), or None when it cannot: no plan, or a plan
     that does not carry out its reading where no part of it can start (one placement,
-    or a task whose first placement the planner does not plan right even on its own)."""
+    or a task whose first placement the planner does not plan right even on its own).
+    A task's plan runs as imagined only when it is exactly its placements (nothing
+    after the last release)."""
     if alt is None or alt.plan is None:
         return None
     subgoals = [s.subgoal for s in alt.plan.steps]
-    if alt.carried_out:
-        return _Start(subgoals)
     placements = _placements(alt)
     if len(placements) < 2:
-        return None
+        return _Start(subgoals) if alt.carried_out else None
     task = Task.of(*placements)
+    kept = carried_segments(task, subgoals)
+    if len(kept) == len(task) and sum(map(len, kept)) == len(subgoals):
+        return _Start(subgoals)
     first = canonical_instruction(task.first.pick, task.first.place)
     part = plan_to_start(
         task, subgoals, lambda: [s.subgoal for s in planner.imagine(obs0, first, obs0=obs0, images=False).steps]
     )
     if part is None:
         return None
-    kept = carried_segments(task, subgoals)  # none: the first placement was planned on its own
-    return _Start(part, tuple(placements[len(kept) :]), sum(len(p) for p in kept))
+    n = sum(sg.verb == "release" for sg in part)  # placements that run first: those kept, or the first alone
+    return _Start(part, tuple(placements[n:]), sum(len(p) for p in kept), as_imagined=False)
 
 
 def _later_doc(start: _Start | None) -> dict[str, Any]:
-    """plan.json's and report.json's word on placements planned when they start."""
-    if start is None or not start.later:
+    """plan.json's and report.json's word on a task's plan that does not run just as
+    imagined: what runs first, and the placements planned when they start."""
+    if start is None or start.as_imagined:
         return {}
     return {
-        "planned_when_they_start": [{"pick": p, "place": q} for p, q in start.later],
+        "runs_first": [sg.as_dict() for sg in start.subgoals],
         "steps_planned_now": start.imagined_steps,
+        "planned_when_they_start": [{"pick": p, "place": q} for p, q in start.later],
     }
 
 
@@ -669,6 +678,7 @@ def run_instruction(
     write_json(out_dir / "plan.json", doc)
     alt, problem, stop, declined = None, None, None, False
     start: _Start | None = None
+    start_known = False  # start is what alt runs (computed before the question)
     n_alts = len(verdict.alternatives)
     prompt_s = 0.0  # the seconds the person takes to answer, kept apart
 
@@ -689,7 +699,7 @@ def run_instruction(
             )
         alt = verdict.alternatives[choose - 1]
     elif verdict.ok:
-        alt = best
+        alt, start_known = best, True
         start = _start(alt, planner, obs0)
         if _later_doc(start):  # plan.json says what runs as imagined and what is planned later
             doc.update(_later_doc(start))
@@ -706,8 +716,11 @@ def run_instruction(
             stop = f"not executed: {verdict.kind}: {verdict.reason} (no alternative was chosen)"
     else:
         stop = f"not executed: {verdict.kind}: {verdict.reason}"
-    if alt is not None and start is None:  # chosen, or asked which (an ok verdict's is known already)
+    if alt is not None and not start_known:  # chosen, or asked which
         start = _start(alt, planner, obs0)
+        if _later_doc(start):
+            doc.update(_later_doc(start))
+            write_json(out_dir / "plan.json", doc)
     if alt is not None and problem is None and start is None:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
@@ -809,7 +822,7 @@ def run_instruction(
             loop_for=loop_for,
             options=options,
             hooks=run_hooks,
-            plan_missing=bool(start is not None and start.later),
+            plan_missing=start is not None and not start.as_imagined,
         )
     episode = run.episode
     notes = list(run.notes)

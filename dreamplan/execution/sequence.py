@@ -118,22 +118,25 @@ def plan_to_start(task: Task, subgoals: list[Subgoal], plan_first: Callable[[], 
 
 def _planned_at_start(
     sim: "Sim", controller: "Controller", loop: ClosedLoop, g: Goal, home: "PoseGoal", options: RunOptions
-) -> tuple[list[Subgoal] | None, str]:
+) -> tuple[list[Subgoal] | None, str, str | None]:
     """A placement planned when it starts: the arm rises from the block it released and
     goes back to ``home`` (out of the camera's way, where the task started), then
     ``loop.plan()`` plans from what the camera sees. Returns (the placement's five
-    subgoals, "") or (None, why it cannot run)."""
+    subgoals, "", None) or (None, why it cannot run, the controller's error if it
+    misbehaved on the way)."""
     if loop.plan is None:
-        return None, "the run has no planner to plan it with"
-    retreat(sim, controller, options.step_timeout_s)  # straight up first: never drag the block just placed
-    _, ok, _, msg = execute_goal(sim, controller, home, options.step_timeout_s)
+        return None, "the run has no planner to plan it with", None
+    retreat(sim, controller, options.step_timeout_s)  # straight up first (if it can): never drag the block just placed
+    _, ok, kind, msg = execute_goal(sim, controller, home, options.step_timeout_s)
     if not ok:
-        return None, f"the arm could not go back out of the camera's way to plan it ({msg})"
+        why = f"the arm could not go back out of the camera's way to plan it ({msg})"
+        return None, why, msg if kind.is_controller_error else None
     planned = segments(loop.plan())
     if not planned or planned[0] != true_plan(g):
         made = ", then ".join(f"{p[-1].with_obj} on {p[-1].to_obj}" for p in planned if p[-1].verb == "release")
-        return None, f"its plan does not carry out '{g.pick} on {g.place}' (it would put {made or 'nothing anywhere'})"
-    return list(planned[0]), ""
+        why = f"its plan does not carry out '{g.pick} on {g.place}' (it would put {made or 'nothing anywhere'})"
+        return None, why, None
+    return list(planned[0]), "", None
 
 
 def execute_task(
@@ -183,6 +186,7 @@ def execute_task(
     home = start_pose(sim)  # out of the camera's way: where every placement's new attempt starts from
     late: list[int] = []  # placements planned when they started
     stopped_late: str | None = None
+    error_late: str | None = None  # the controller misbehaved on the way to plan one
     for j, g in enumerate(task.placements):
 
         def step_done(i: int, out: "StepOutcome", base: int = done) -> None:
@@ -193,7 +197,7 @@ def execute_task(
         if j < len(parts):
             part, retreat_first = parts[j], j > 0
         else:
-            planned, why = _planned_at_start(sim, controller, loop, g, home, options)
+            planned, why, error_late = _planned_at_start(sim, controller, loop, g, home, options)
             if planned is None:
                 stopped_late = f"placement {j + 1} ({g.pick} on {g.place}) was to be planned when it started: {why}"
                 break
@@ -235,12 +239,14 @@ def execute_task(
     skipped = [(len(steps) - len(last.steps) + i, sg) for i, sg in last.skipped] + [
         (len(steps) + len(last.skipped) + i, sg) for i, sg in enumerate(rest)
     ]
-    xy, z, ok, records = task_metric(task, last.blocks_final, in_order)
+    # after a late placement that could not run, the arm has moved since the last step: look again
+    final = sim.block_positions() if stopped_late is not None else last.blocks_final
+    xy, z, ok, records = task_metric(task, final, in_order)
     whole = EpisodeResult(
         task.first,
         steps,
         first.blocks_initial,
-        last.blocks_final,
+        final,
         xy,
         z,
         ok,
@@ -252,7 +258,7 @@ def execute_task(
     )
     stopped = next((r.stopped for r in runs if r.stopped is not None), stopped_late)
     events = tuple(e for r in runs for e in r.faults)
-    controller_error = next((r.controller_error for r in runs if r.controller_error), None)
+    controller_error = next((r.controller_error for r in runs if r.controller_error), error_late)
     notes = [RunNote(n.kind, f"placement {j}: {n.text}") for j, r in enumerate(runs, 1) for n in r.notes]
     if late:
         notes.append(

@@ -93,6 +93,7 @@ def test_a_later_placement_whose_own_plan_is_wrong_is_not_run():
     for colour in ("green", "yellow"):  # neither the block asked for nor the one the plan named moved
         assert np.linalg.norm(np.asarray(now[colour]) - before[colour]) < 0.005, colour
     assert [s for _, s in ep.skipped] == true_plan(Goal("green", "red"))
+    assert all(np.allclose(ep.blocks_final[c], now[c]) for c in now)  # after the arm went home, not before
 
 
 @dataclass
@@ -135,11 +136,12 @@ def test_run_starts_what_it_can_and_names_the_placements_planned_later():
     start = _start(alt, _Planner([]), obs0=None)
     assert start is not None and start.subgoals == true_plan(Goal("red", "blue")) and start.later == rest
     assert _later_doc(start) == {
-        "planned_when_they_start": [{"pick": "green", "place": "red"}, {"pick": "yellow", "place": "green"}],
+        "runs_first": [sg.as_dict() for sg in true_plan(Goal("red", "blue"))],
         "steps_planned_now": 5,
+        "planned_when_they_start": [{"pick": "green", "place": "red"}, {"pick": "yellow", "place": "green"}],
     }
     whole = Alternative("red", "blue", 1.0, "t", _Plan(task_plan(TOWER)), then=rest)
-    assert _start(whole, _Planner([]), obs0=None).later == ()
+    assert _start(whole, _Planner([]), obs0=None).as_imagined
     # nothing right from the first placement on: the first is asked for on its own, with its own sentence
     wrong = Alternative(
         "red", "blue", 1.0, "t", _Plan(task_plan(Task.of(("green", "blue"), ("red", "green")))), then=rest
@@ -147,7 +149,7 @@ def test_run_starts_what_it_can_and_names_the_placements_planned_later():
     planner = _Planner(true_plan(Goal("red", "blue")))
     own = _start(wrong, planner, obs0=None)
     assert own.subgoals == true_plan(Goal("red", "blue")) and own.imagined_steps == 0
-    assert own.later == (("red", "blue"), *rest)  # none of the imagined steps runs: shown as planned later
+    assert own.later == rest  # none of the imagined steps runs: the first is planned again, from its own sentence
     assert planner.asked == ["put the red block on the blue block"]
     assert _start(wrong, _Planner(true_plan(Goal("green", "blue"))), obs0=None) is None
     # one placement: a plan that does not carry it out is never started
@@ -160,5 +162,43 @@ def test_imagine_says_a_task_that_can_start_is_not_refused():
 
     doc = {"verdict": {"kind": "ok", "alternatives": [{"carried_out": False}]}}
     assert plan_exit_code(doc) == 1  # run would refuse it
-    later = {**doc, "planned_when_they_start": [{"pick": "green", "place": "red"}], "steps_planned_now": 5}
+    later = {**doc, "runs_first": [], "planned_when_they_start": [{"pick": "green", "place": "red"}]}
     assert plan_exit_code(later) == 0
+
+
+def test_a_plan_with_steps_after_its_last_release_runs_only_its_placements():
+    from dreamplan.execution.pipeline import _later_doc, _start
+    from dreamplan.planner.verdict import Alternative
+
+    rest = (("green", "red"), ("yellow", "green"))
+    trailing = task_plan(TOWER) + [Subgoal("align", "blue", None)]
+    alt = Alternative("red", "blue", 1.0, "t", _Plan(trailing), then=rest)
+    start = _start(alt, _Planner([]), obs0=None)
+    assert start.subgoals == task_plan(TOWER) and start.later == () and not start.as_imagined
+    doc = _later_doc(start)
+    assert doc["planned_when_they_start"] == [] and doc["steps_planned_now"] == 15 and len(doc["runs_first"]) == 15
+
+
+def test_the_film_of_a_run_grows_with_the_placements_planned_later():
+    from dreamplan.execution.pipeline import _after_step
+
+    class Film:
+        def __init__(self) -> None:
+            self.subgoals, self.done = list(true_plan(Goal("red", "blue"))), []
+
+        def step_done(self, i, outcome):  # noqa: ANN001
+            self.done.append((i, self.subgoals[i]))
+
+    class Pics:
+        def after(self, i, outcome):  # noqa: ANN001
+            pass
+
+    @dataclass
+    class Outcome:
+        subgoal: Subgoal
+
+    film = Film()
+    after = _after_step(Pics(), film, None)
+    for i, sg in enumerate(task_plan(Task.of(("red", "blue"), ("green", "red")))):
+        after(i, Outcome(sg))
+    assert [sg for _, sg in film.done] == task_plan(Task.of(("red", "blue"), ("green", "red")))
