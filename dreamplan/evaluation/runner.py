@@ -100,6 +100,7 @@ from dreamplan.execution.options import (
 )
 from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
 from dreamplan.execution.report import disturbed_blocks, pushed_blocks
+from dreamplan.execution.sequence import runs_as_imagined
 from dreamplan.io import atomic_write_bytes, atomic_write_text, open_append, write_json
 from dreamplan.language.generator import SceneFacts, natural, templated
 from dreamplan.outdir import claim_out_dir, output_session
@@ -113,7 +114,7 @@ from dreamplan.robots.registry import check_model_robot, resolve_robot
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
-from dreamplan.tasks import EVAL_SEED_START, HORIZON, random_goal
+from dreamplan.tasks import EVAL_SEED_START, HORIZON, Task, random_goal
 
 __all__ = [
     "CONDITIONS",
@@ -368,6 +369,18 @@ def evaluate_episode(
             planned_from = verdict.best.instruction
             plan = [s.subgoal for s in imag.steps]
             rec["plan_latency_ms"] = round(imag.latency_s * 1000, 3)
+            if not runs_as_imagined(Task.of((verdict.best.pick, verdict.best.place)), plan):
+                # dreamplan run refuses a plan that is not the reading's five steps: so does the evaluation
+                rec.update(
+                    success=False,
+                    refused=f"the imagined plan ({', '.join(map(str, plan))}) is not the five steps of "
+                    f"'{verdict.best.pick} on {verdict.best.place}'",
+                    steps=[],
+                    plan=[s.as_dict() for s in plan],
+                    failure="wrong subgoal or object",
+                    wall_s=round(time.perf_counter() - t0, 3),
+                )
+                return rec
             if gallery_dir is not None:
                 imagined = [s.rgb for s in imag.steps]
             if isinstance(cond, Prospection):

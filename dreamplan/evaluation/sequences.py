@@ -70,7 +70,7 @@ from dreamplan.evaluation.verdicts import verdict_fields
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
-from dreamplan.execution.sequence import execute_task, expert_loop, plan_to_start, segments
+from dreamplan.execution.sequence import execute_task, expert_loop, plan_to_start, runs_as_imagined
 from dreamplan.language.generator import SceneFacts, natural, templated
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.understanding import canonical_instruction
@@ -276,7 +276,7 @@ def evaluate_sequence_episode(
                     "wrong reading", f"the verdict reads '{_said(reading)}', the task is '{_said(_pairs(task))}'"
                 )
             plan = [s.subgoal for s in best.plan.steps]
-            if tuple(best.plan.placements()) != _pairs(task) or len(segments(plan)) != len(task):
+            if not runs_as_imagined(task, plan):
                 # steps after the last release, or placements not the task's: a task of several
                 # placements starts with what it can and plans the rest when each starts, as run does
                 first = canonical_instruction(task.first.pick, task.first.place)

@@ -26,7 +26,7 @@ from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
 from dreamplan.execution.report import ReportSource, build_report, not_executed_report
-from dreamplan.execution.sequence import carried_segments, execute_task, expert_loop, plan_to_start
+from dreamplan.execution.sequence import carried_segments, execute_task, expert_loop, plan_to_start, runs_as_imagined
 from dreamplan.io import write_json
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
@@ -546,12 +546,12 @@ def _start(alt: "Alternative | None", planner: Planner, obs0: "Observation") -> 
         return None
     subgoals = [s.subgoal for s in alt.plan.steps]
     placements = _placements(alt)
-    if len(placements) < 2:
-        return _Start(subgoals) if alt.carried_out else None
     task = Task.of(*placements)
-    kept = carried_segments(task, subgoals)
-    if len(kept) == len(task) and sum(map(len, kept)) == len(subgoals):
+    if runs_as_imagined(task, subgoals):
         return _Start(subgoals)
+    if len(task) < 2:  # its own sentence is the one already planned from
+        return None
+    kept = carried_segments(task, subgoals)
     first = canonical_instruction(task.first.pick, task.first.place)
     part = plan_to_start(
         task, subgoals, lambda: [s.subgoal for s in planner.imagine(obs0, first, obs0=obs0, images=False).steps]
@@ -724,10 +724,17 @@ def run_instruction(
     if alt is not None and problem is None and start is None:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
-        problem = (
-            f"the imagined plan does not carry out '{want}' (it would put {made or 'nothing anywhere'}); "
-            "nothing was executed"
-        )
+        if made == want and alt.plan is not None:  # the right placements, but not their steps
+            steps = ", ".join(str(s.subgoal) for s in alt.plan.steps)
+            problem = (
+                f"the imagined plan for '{want}' is not its steps (align, grasp, lift, move, release for "
+                f"each placement): it plans {steps}; nothing was executed"
+            )
+        else:
+            problem = (
+                f"the imagined plan does not carry out '{want}' (it would put {made or 'nothing anywhere'}); "
+                "nothing was executed"
+            )
     plan = alt.plan if alt is not None and alt.plan is not None else (best.plan if best is not None else None)
     pick, place = (alt.pick, alt.place) if alt is not None else (None, None)
     subgoals = start.subgoals if start is not None else [s.subgoal for s in plan.steps] if plan is not None else []

@@ -57,7 +57,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.sim.simulator import Sim
     from dreamplan.tasks import PoseGoal
 
-__all__ = ["segments", "carried_segments", "plan_to_start", "execute_task", "expert_loop", "LoopFor"]
+__all__ = [
+    "segments",
+    "carried_segments",
+    "runs_as_imagined",
+    "plan_to_start",
+    "execute_task",
+    "expert_loop",
+    "LoopFor",
+]
 
 
 #: ``loop_for(goal, j)``: placement j's (0-based) :class:`~dreamplan.execution.recovery.ClosedLoop`
@@ -100,6 +108,14 @@ def carried_segments(task: Task, subgoals: list[Subgoal]) -> list[list[Subgoal]]
             break
         kept.append(part)
     return kept
+
+
+def runs_as_imagined(task: Task, subgoals: list[Subgoal]) -> bool:
+    """The plan ``subgoals`` is exactly ``task``'s placements: every segment its
+    placement's five subgoals, in order, and nothing after the last release (a plan
+    that skips a step, grasping without aligning first, or adds one, is not)."""
+    kept = carried_segments(task, subgoals)
+    return len(kept) == len(task) and sum(map(len, kept)) == len(subgoals)
 
 
 def plan_to_start(task: Task, subgoals: list[Subgoal], plan_first: Callable[[], list[Subgoal]]) -> list[Subgoal] | None:

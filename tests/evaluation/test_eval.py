@@ -35,8 +35,12 @@ def test_eval_all_conditions_resume_and_outputs(tiny_model, tmp_path):
     failed = [json.loads(x) for x in lines if not json.loads(x)["success"]]
     for f in failed:
         assert f["failure"]
-        assert Path(f["gallery"]).read_bytes()[:4] == b"\x89PNG"  # imagined vs real, captioned
-    if failed:
+        if not f.get("refused"):  # a plan refused (the tiny model's are no real plans) moved nothing: no strip
+            assert Path(f["gallery"]).read_bytes()[:4] == b"\x89PNG"  # imagined vs real, captioned
+    for rec in map(json.loads, lines):  # what runs is exactly the reading's five steps, as in dreamplan run
+        if rec["condition"] in ("template", "natural") and not rec.get("refused"):
+            assert rec["plan"] == rec["true_plan"] or rec["verdict"]["top_correct"] is False
+    if any(not f.get("refused") for f in failed):
         assert list(tmp_path.glob("gallery_*.png"))
     # a second run resumes: nothing is run again
     again = run_eval(cfg, tmp_path, workers=1)

@@ -206,9 +206,14 @@ def test_imagine_writes_imagined_blocks_and_composed_frames(cli, tmp_path):
     ]
 
 
-def test_eval_prospection_records(tiny_model, tmp_path):
+def test_eval_prospection_records(tiny_model, tmp_path, monkeypatch):
     pytest.importorskip("torch")
+    from dreamplan.evaluation import runner
     from dreamplan.evaluation.runner import EvalConfig, run_eval
+
+    # the tiny model's plans are no real plans, which the evaluation (as run) refuses; the
+    # records of prospection are what this test reads, so its plan is run as it is
+    monkeypatch.setattr(runner, "runs_as_imagined", lambda task, subgoals: True)
 
     res = run_eval(
         EvalConfig(models=(str(tiny_model),), conditions=("prospection",), episodes=1, controller="servo"),

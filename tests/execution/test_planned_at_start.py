@@ -202,3 +202,18 @@ def test_the_film_of_a_run_grows_with_the_placements_planned_later():
     for i, sg in enumerate(task_plan(Task.of(("red", "blue"), ("green", "red")))):
         after(i, Outcome(sg))
     assert [sg for _, sg in film.done] == task_plan(Task.of(("red", "blue"), ("green", "red")))
+
+
+def test_a_plan_that_skips_a_step_is_not_run_as_imagined():
+    """The Panda's model, on a table of a colour it never saw, planned 'grasp, lift, move,
+    release' without 'align' (held-out looks): the placements are right, the steps not."""
+    from dreamplan.execution.pipeline import _start
+    from dreamplan.execution.sequence import runs_as_imagined
+    from dreamplan.planner.verdict import Alternative
+
+    one = Task.of(("yellow", "red"))
+    skipped = true_plan(Goal("yellow", "red"))[1:]
+    assert runs_as_imagined(one, true_plan(Goal("yellow", "red"))) and not runs_as_imagined(one, skipped)
+    assert not runs_as_imagined(TOWER, task_plan(TOWER)[:-1])
+    alt = Alternative("yellow", "red", 1.0, "t", _Plan(skipped))
+    assert _start(alt, _Planner(true_plan(Goal("yellow", "red"))), obs0=None) is None  # refused, not re-planned
