@@ -3,14 +3,14 @@
     python benchmarks/language_latency.py            # 200 repeats of each sentence
     python benchmarks/language_latency.py --repeats 50
 
-For each sentence of 20 words (written here, as people type them: the grammar's forms
-and the rule-based reader's), the time of ``dreamplan.language.meaning.read`` (the
-meaning alone) and of ``dreamplan.planner.verdict.decide`` with no planner on the first
-observation of scene seed 5 (the meaning, what the camera sees, the readings and their
-feasibility; the model's own plan is timed by benchmarks/plan_latency.py). The
-spelling corrector's cache is cleared before each call. Prints p50 and p95 in
-milliseconds, over all sentences and for those the grammar reads and those it leaves
-to the rule-based reader; the target is p95 <= 5 ms. Run it on one core
+For each sentence of 20 words (written here, as people type them: the grammar's
+forms), the time of ``dreamplan.language.meaning.read`` (the meaning alone) and of
+``dreamplan.planner.verdict.decide`` with no planner on the first observation of scene
+seed 5 (the meaning, what the camera sees, the readings and their feasibility; the
+model's own plan is timed by benchmarks/plan_latency.py). The spelling corrector's
+cache is cleared before each call. Prints p50 and p95 in milliseconds, over all
+sentences and for those the grammar reads and those refused for their speech act;
+the target is p95 <= 5 ms. Run it on one core
 (``taskset -c 0``) on an otherwise idle machine: other processes show in the p95.
 """
 
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     readers = {s: meaning.read(s).reader for s in SENTENCES}
     rows: dict[str, dict[str, float]] = {}
     for name, call in (("meaning", lambda s: meaning.read(s)), ("verdict", lambda s: decide(None, obs, s))):
-        times: dict[str, list[float]] = {"all": [], "grammar": [], "rules": []}
+        times: dict[str, list[float]] = {"all": [], "grammar": [], "acts": []}
         for _ in range(a.repeats):
             for s in SENTENCES:
                 tokens._corrected.cache_clear()
@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             {
                 "sentences": len(SENTENCES),
                 "words": 20,
-                "read_by": {r: sum(v == r for v in readers.values()) for r in ("grammar", "rules")},
+                "read_by": {r: sum(v == r for v in readers.values()) for r in ("grammar", "acts")},
                 **rows,
             }
         )

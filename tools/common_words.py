@@ -5,7 +5,7 @@
 A word a person typed that is itself a common English word is not a typo of a word
 the parser knows: "book" is not "blok" (block), "fellow" is not "yellow", "read" is
 not "red", "know" is not "now". The parser's typo correction
-(:func:`dreamplan.language.understanding._correct`) leaves these words as they are
+(:func:`dreamplan.language.tokens.tokenize`) leaves these words as they are
 (unknown, unless the lexicon knows them). The list: every lower-case ASCII word of
 ``wordfreq``'s English list with a Zipf frequency of at least :data:`MIN_ZIPF`
 (about once in 10,000 words of text or more often). Development only: dreamplan

@@ -44,7 +44,7 @@ THRESHOLDS = (0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.93, 0.95, 0.97, 0.98, 0.99)
 
 def collect(scenes: int) -> list[dict]:
     from dreamplan.language.generator import SceneFacts, natural, templated
-    from dreamplan.language.understanding import understand
+    from dreamplan.language.meaning import read
     from dreamplan.language.verdict_families import VERDICT_FAMILIES, verdict_command
     from dreamplan.planner.planner import InstructionError, Planner
     from dreamplan.planner.verdict import readings, seen_colours
@@ -70,8 +70,8 @@ def collect(scenes: int) -> list[dict]:
             case = verdict_command(fam, goal, np.random.default_rng([seed, 11, k]))
             texts.append((fam, case.sentence.text, case.truth))
         for fam, text, truth in texts:
-            parse = understand(text)
-            if parse.kind not in ("stack", "ambiguous"):
+            parse = read(text)
+            if parse.refused or not parse.placements:
                 continue
             # without the camera's narrowing of "leftmost", "nearest", ...: the model's
             # distribution alone weighs those readings, which is what is calibrated

@@ -67,7 +67,7 @@ from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
 from dreamplan.execution.sequence import execute_task, expert_loop, segments
 from dreamplan.language.generator import SceneFacts, natural, templated
 from dreamplan.language.sequences import natural_sequence, templated_sequence
-from dreamplan.language.understanding import canonical_instruction
+from dreamplan.language.reference import canonical_instruction
 from dreamplan.pictures.images import BLANK_GREY, grid_sheet, save_png
 from dreamplan.pictures.plots import bar_chart, line_chart
 from dreamplan.planner.verdict import decide

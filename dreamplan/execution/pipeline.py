@@ -27,7 +27,7 @@ from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunN
 from dreamplan.execution.report import ReportSource, build_report, not_executed_report
 from dreamplan.execution.sequence import execute_task, expert_loop
 from dreamplan.io import write_json
-from dreamplan.language.understanding import canonical_instruction
+from dreamplan.language.reference import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.perception.familiarity import scene_problems_for
 from dreamplan.pictures.images import depth_to_rgb, plan_sheet, save_png

@@ -85,6 +85,11 @@ TERMINALS = (
     "earlier",
     "repair",
     "neg",
+    "also",
+    "all",
+    "stacks",
+    "rest",
+    "no",
 )
 _JOINERS = ("then", "and", "sep")  #: classes read as one JOIN
 _NO_JOIN_BEFORE = ("leave", "upward", "downward")  #: a JOIN next to these (or after "tower") is left out
@@ -127,6 +132,7 @@ class Reading:
     kept: tuple[Said, ...] = ()
     plain: bool = False
     repeated: str = ""  #: a colour named twice in one tower or chain (the tower would loop), or ""
+    notes: tuple[str, ...] = ()  #: how it was read where that is not said word for word
 
 
 TABLES = "grammar_tables.json"
@@ -258,7 +264,11 @@ def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
             return False
         before = out[i - 1][1] if i > 0 else ""
         after = out[i + 1][1] if i + 1 < len(out) else ""
-        return before == "TOWER" or after.lower() in _NO_JOIN_BEFORE or (punct[i] and "REPAIR" in (before, after))
+        return (
+            before == "TOWER"
+            or after.lower() in _NO_JOIN_BEFORE
+            or (punct[i] and bool({"REPAIR", "NO"} & {before, after}))
+        )
 
     return [x for i, x in enumerate(out) if not left_out(i)]
 
@@ -275,6 +285,10 @@ def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
         toks.pop()
     while toks and toks[0].cls == "sep":
         toks.pop(0)
+    if toks and toks[0].cls == "repair":  # "no, put red on blue", "sorry. put ...": it corrects nothing said
+        cut = 1 if toks[0].value[-1] in ",.!" else 2 if len(toks) > 1 and toks[1].cls == "sep" else 0
+        if cut and len(toks) > cut and toks[cut].cls in ("put", "pick"):
+            toks = toks[cut:]
     if not toks:
         raise GrammarError("nothing to read")
     try:
@@ -289,6 +303,7 @@ class _Meaning:
 
     def __init__(self, toks: list[Token]) -> None:
         self.toks = toks
+        self.notes: list[str] = []
 
     def reading(self, tree: Any) -> Reading:
         top = next(c for c in tree.children if hasattr(c, "data"))  # after "first", if said
@@ -320,12 +335,12 @@ class _Meaning:
                 named = [c for c in [step[0][1].colour] + [a.colour for a, _ in step] if c]
                 repeated = repeated or next((c for c in named if named.count(c) > 1), "")
             out += step
-        if top.data in ("said_in_order", "said_reversed") and any(s.previous for pair in out for s in pair):
-            # "after putting red on blue, put green on it": which block "it" is depends on the order said
+        if top.data == "said_reversed" and any(s.previous for pair in out for s in pair):
+            # "put green on it after red on blue": which block "it" is depends on the order said
             raise GrammarError("a placement said with its order refers to another block")
         if out and (out[0][0].previous or out[0][1].previous):  # "green on top" with nothing placed before it
             raise GrammarError("the first placement refers to a block placed before it")
-        return Reading(tuple(out), tuple(kept), plain, repeated)
+        return Reading(tuple(out), tuple(kept), plain, repeated, tuple(self.notes))
 
     def _repaired(self, node: Any) -> Reading:
         """The placements a self-repair leaves: the step after REPAIR (and those said after
@@ -357,6 +372,13 @@ class _Meaning:
                     return Reading((pair, *rest), (), False, repeated)
             else:
                 pair = (first[0][0], self._said(parts[1]))
+                if len(parts) > 2:  # placements said after the repaired one, in order
+                    if pair[0].previous or pair[1].previous:
+                        raise GrammarError("a self-repair that refers to a block placed before")
+                    rest: list[tuple[Said, Said]] = []
+                    for part in parts[2:]:
+                        rest += self._step(part)
+                    return Reading((pair, *rest), (), False, _looping([pair, *rest]))
         if pair[0].previous or pair[1].previous:
             raise GrammarError("a self-repair that refers to a block placed before")
         same = pair[0].colour if pair[0].colour and pair[0].colour == pair[1].colour else ""
@@ -372,6 +394,13 @@ class _Meaning:
         if node.data == "negated_pick":
             refs = [self._said(c) for c in parts]
             pair, ruled_out = (refs[0], refs[2]), [refs[1]]
+        elif node.data == "negated_block":  # a block ruled out, in either role
+            asked = self._step(parts[0])
+            if len(asked) != 1:
+                raise GrammarError("a negation after a tower or chain")
+            pair, ruled_out = asked[0], [self._said(parts[1])]
+            if ruled_out[0].colour in (pair[0].colour, pair[1].colour):
+                raise GrammarError("a block both ruled out and asked for")
         elif node.data == "negated_place":
             asked = self._step(parts[0])
             if len(asked) != 1:
@@ -383,12 +412,17 @@ class _Meaning:
             if len(asked) != 1 or len(forbidden) != 1:
                 raise GrammarError("a negation with a tower or chain")
             pair, ruled_out = asked[0], list(forbidden[0])
+            if node.data == "negated_first" and pair[0].previous:  # "don't put red on blue, put it on green"
+                pair, ruled_out = (ruled_out[0], pair[1]), ruled_out[1:]
         said = [*pair, *ruled_out]
         if any(s.previous or not s.colour or s.properties for s in said):
             raise GrammarError("a negation about a block not named by its colour")
-        if {s.colour for s in ruled_out} & {pair[0].colour, pair[1].colour}:
-            # "don't put red on blue, put green on blue": is blue to be used or not? not read here
-            raise GrammarError("a block both ruled out and asked for")
+        role = {"negated_pick": 0, "negated_place": 1}.get(node.data)
+        same = [s.colour for s in ruled_out[-1:]] if role is None else [s.colour for s in ruled_out]
+        if pair[1 if role is None else role].colour in same:
+            # "don't put red on blue, put green on blue": is blue to be used or not? not read here (the
+            # block ruled out somewhere else is: "never put yellow on green, put yellow on red")
+            raise GrammarError("a block both ruled out and asked for in the same role")
         return Reading((pair,), (), False, pair[0].colour if pair[0].colour == pair[1].colour else "")
 
     def _said(self, ref: Any) -> Said:
@@ -405,8 +439,14 @@ class _Meaning:
     def _step(self, node: Any) -> list[tuple[Said, Said]]:
         r = self._refs(node)
         kind = node.data
-        if kind in ("on_step", "arrow_step", "go_step", "want_on", "see_step"):
+        if kind in ("on_step", "arrow_step", "go_step", "want_on"):
             return [(r[0], r[1])]
+        if kind == "see_step":  # the block seen, on the place the step after it says
+            return [
+                (r[0], self._step(next(c for c in node.children if hasattr(c, "data") and c.data == "it_step"))[0][1])
+            ]
+        if kind == "it_step":
+            return [(PREVIOUS, r[0])]
         if kind == "fronted_step":
             return [(r[1], r[0])]
         if kind in ("top_step", "go_top"):
@@ -417,16 +457,83 @@ class _Meaning:
             return _upwards(r[::-1])
         if kind == "under_chain":
             return _upwards(r)
-        if kind in ("tower_up", "tower_ends_on_top"):
+        if kind == "tower_up":
             return _upwards(self._listed(node))
-        if kind == "tower_from_bottom":
-            storeys = [c for c in node.children if hasattr(c, "data") and c.data == "storey"]
-            return _upwards(r[:1] + [self._refs(c)[0] for c in storeys])
+        if kind == "tower_marked":
+            return self._storeys(node)
+        if kind == "tower_all":
+            return self._all_four(node)
         if kind == "tower_down":
             return _upwards(self._listed(node)[::-1])
         if kind == "narrative":
             return self._narrative(node, r[0])
         raise GrammarError(f"no meaning for {kind}")  # pragma: no cover - every rule has one
+
+    def _storeys(self, node: Any) -> list[tuple[Said, Said]]:
+        """A tower of storeys, each with where it stands or none: the direction the list is
+        said in (after it, else the first storey's mark, else "on top" / "last" on the last
+        storey: bottom first), and every mark where the direction puts it."""
+        lst = next(c for c in node.children if hasattr(c, "data") and c.data == "storeys")
+        said = [
+            (self._said(next(c for c in st.children if hasattr(c, "data"))), self._marks(st))
+            for st in lst.children
+            if hasattr(st, "data") and st.data == "storey"
+        ]
+        ends = [self.toks[int(t.value)].cls for t in node.children if not hasattr(t, "data")]
+        first, last = said[0][1], said[-1][1]
+        if "upward" in ends or (not ends[-1:] == ["downward"] and first in ("bottom", "first")):
+            up = True
+        elif "downward" in ends or first == "top":
+            up = False
+        elif not first and last in ("top", "last"):
+            up = True
+        else:
+            raise GrammarError("a tower whose storeys do not say which end is the bottom")
+        refs = [r for r, _ in said] if up else [r for r, _ in said][::-1]
+        marks = [m for _, m in said] if up else [m for _, m in said][::-1]
+        n = len(refs)
+        for i, m in enumerate(marks):
+            fits = {
+                "bottom": i == 0,
+                "first": i == 0,
+                "top": i == n - 1,
+                "last": i == n - 1,
+                "middle": 0 < i < n - 1,
+                "under": not up,
+                "on_previous": up and i > 0,
+                "": True,
+            }[m]
+            if not fits:
+                raise GrammarError("a storey said where the tower's order cannot put it")
+        return _upwards(refs)
+
+    def _all_four(self, node: Any) -> list[tuple[Said, Said]]:
+        """The tower of all four blocks: each block said where it stands (bottom or first,
+        top or last, by its colour), the others in the colour order (``tasks.COLOURS``)."""
+        from dreamplan.tasks import COLOURS
+
+        at: dict[int, str] = {}
+        for pl in (c for c in node.children if hasattr(c, "data") and c.data == "placed"):
+            ref = self._said(next(c for c in pl.children if hasattr(c, "data")))
+            end = 0 if self._marks(pl) in ("bottom", "first") else len(COLOURS) - 1
+            if ref.colour not in COLOURS or ref.properties or end in at or ref.colour in at.values():
+                raise GrammarError("a tower of all four with a block not said by its colour, or twice")
+            at[end] = ref.colour
+        rest = iter(c for c in COLOURS if c not in at.values())
+        order = [at[k] if k in at else next(rest) for k in range(len(COLOURS))]
+        self.notes.append(
+            "a tower of all four blocks; the blocks whose place is not said are read in the conventional order "
+            f"(the colour order {', '.join(COLOURS)}): {', '.join(order)} from the bottom up"
+        )
+        return _upwards([Said(c, c) for c in order])
+
+    def _marks(self, storey: Any) -> str:
+        """Where a storey stands, as said: "bottom", "middle", "top", "first", "last", "under",
+        "on_previous" or ""."""
+        toks = [self.toks[int(t.value)] for t in storey.children if not hasattr(t, "data")]
+        if toks and toks[0].cls == "top" and " " in toks[0].value and toks[0].value.split(" ")[-1] != "top":
+            return "on_previous"  # "green on it", "red on top of that": on the storey said before
+        return toks[0].cls if toks else ""
 
     def _listed(self, node: Any) -> list[Said]:
         lst = next(c for c in node.children if hasattr(c, "data") and c.data == "listed")
@@ -452,6 +559,19 @@ class _Meaning:
         if not places or len({(p.colour, p.properties) for p in places}) != 1 or not lowered_after:
             raise GrammarError("the hand's destination is not one block it is lowered onto")
         return [(held, places[-1])]
+
+
+def _looping(pairs: list[tuple[Said, Said]]) -> str:
+    """A colour that a chain of placements, each on the block moved before, names twice
+    (the tower would loop), or ""."""
+    for k in range(1, len(pairs)):
+        if pairs[k][1].previous or pairs[k][1].colour == pairs[k - 1][0].colour:
+            named = [pairs[0][1].colour] + [a.colour for a, _ in pairs[: k + 1]]
+            named = [c for c in named if c]
+            twice = next((c for c in named if named.count(c) > 1), "")
+            if twice:
+                return twice
+    return ""
 
 
 def _upwards(bottom_first: list[Said]) -> list[tuple[Said, Said]]:

@@ -12,10 +12,10 @@ the lexicon), then, in this order:
    whatever else it says;
 2. **grammar** (:mod:`dreamplan.language.grammar`): the whole sentence read as one
    request gives the placements in order and the blocks to keep;
-3. **rules**: a sentence the grammar does not read whole goes to the rule-based reader
-   of :mod:`dreamplan.language.understanding` (negations that narrow a block named
-   otherwise than by colour, the conventional tower of all four, conditions, and what it
-   refuses), whose verdict kind and reason are kept;
+3. **not read**: a sentence the grammar does not read whole is refused, with the reason
+   its words give (a word the lexicon does not know, a place beside a block, a negation
+   or a self-repair the grammar could not place, no block named, or else words the
+   grammar does not put together: :func:`_unread`);
 4. **consistency**: a tower or chain that names a block twice (it would loop), more
    placements than the planner does, and a block to keep that a placement moves or
    uses, are refused.
@@ -33,7 +33,7 @@ from enum import Enum
 from dreamplan.language.grammar import GrammarError, Reading, parse
 from dreamplan.language.lexicon import lexicon
 from dreamplan.language.tokens import Tokens, tokenize
-from dreamplan.language.understanding import Reference, canonical_instruction, canonical_sequence, understand
+from dreamplan.language.reference import Reference, canonical_instruction, canonical_sequence
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
 __all__ = ["SpeechAct", "Refusal", "Meaning", "read", "Reference", "canonical_instruction", "canonical_sequence"]
@@ -51,6 +51,7 @@ class SpeechAct(Enum):
     CONDITION = "condition"
     TAKE_BACK = "take back"
     FALLBACK = "fallback"
+    CHIT_CHAT = "chit-chat"
 
 
 class Refusal(Enum):
@@ -109,15 +110,71 @@ class Refusal(Enum):
         "afterwards",
     )
     CYCLE = ("impossible", "'{said}' puts the {colour} block under itself: no tower can be built that way")
-    RULES = ("", "{said}")  #: the rule-based reader's own kind and reason
+    TOO_LONG = (
+        "unsupported",
+        "the instruction is {count} characters long; say it in at most {most_chars}, for example "
+        "'put red on blue, then green on red'",
+    )
+    UNKNOWN = (
+        "unknown",
+        "'{said}' means nothing to the planner and could change what is meant; nothing will move; say it "
+        "with the block colours, for example 'put red on blue'",
+    )
+    PLACE = (
+        "unsupported",
+        "'{said}' asks for a place other than on top of another block; the planner only stacks one block "
+        "on another; nothing will move",
+    )
+    NEGATED = (
+        "unsupported",
+        "'{said}' says what not to do, and what to do instead is not clear; nothing will move; say only "
+        "what to do, for example 'put red on blue'",
+    )
+    REPAIRED = (
+        "unsupported",
+        "'{said}' corrects what was said, but what it replaces is not clear; nothing will move; say the "
+        "placements again, for example 'put red on blue'",
+    )
+    OTHER_ACTION = (
+        "unsupported",
+        "'{said}' asks for something other than putting one block on another, which is all the planner "
+        "does; nothing will move",
+    )
+    ITSELF = ("impossible", "'{said}': a block cannot be stacked on itself; nothing will move")
+    SIZE = (
+        "impossible",
+        "'{said}' picks a block by its size or weight, but the blocks are all alike in that; nothing will "
+        "move; name the block by its colour",
+    )
+    CHOICE = (
+        "unsupported",
+        "'{said}' offers a choice; the planner carries out one plan and cannot choose; nothing will move; "
+        "say one, for example 'put red on blue'",
+    )
+    CHIT_CHAT = (
+        "unsupported",
+        "'{said}' is not an instruction; nothing will move; say what to do, for example 'put red on blue'",
+    )
+    NO_PLACEMENT = (
+        "unsupported",
+        "'{said}' does not ask to put one block on another; nothing will move; say which block goes on "
+        "which, for example 'put red on blue'",
+    )
+    NOT_READ = (
+        "unsupported",
+        "'{said}' is not read as placements the planner can do; nothing will move; say which block goes "
+        "on which, for example 'put red on blue, then green on red'",
+    )
 
     @property
     def verdict_kind(self) -> str:
         return self.value[0]
 
     def message(self, said: str, colour: str = "", count: int = 0) -> str:
-        return self.value[1].format(said=said, colour=colour, count=count, most=MAX_PLACEMENTS)
+        return self.value[1].format(said=said, colour=colour, count=count, most=MAX_PLACEMENTS, most_chars=MAX_CHARS)
 
+
+MAX_CHARS = 500  #: a longer instruction is refused: no request of up to three placements needs more
 
 _ACTS = {
     "act:hypothetical": (SpeechAct.HYPOTHETICAL, Refusal.HYPOTHETICAL),
@@ -128,6 +185,7 @@ _ACTS = {
     "act:condition": (SpeechAct.CONDITION, Refusal.CONDITION),
     "act:take_back": (SpeechAct.TAKE_BACK, Refusal.TAKEN_BACK),
     "act:fallback": (SpeechAct.FALLBACK, Refusal.FALLBACK),
+    "act:chit_chat": (SpeechAct.CHIT_CHAT, Refusal.CHIT_CHAT),
 }
 
 
@@ -143,7 +201,7 @@ class Meaning:
     "unknown", "impossible"), or "stack" / "ambiguous"; ``both_orders``: two blocks
     named without saying which goes on which; ``model_readable``: the model can read the
     sentence as typed (its training wording, the four colours, nothing corrected);
-    ``reader``: "acts" (refused for its speech act), "grammar" or "rules";
+    ``reader``: "acts" (refused for its speech act) or "grammar";
     ``corrections`` {said: read}; ``unknown_words``;
     ``notes``: how it was read where that is not said word for word."""
 
@@ -241,11 +299,12 @@ def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
         reader="grammar",
         corrections=dict(toks.corrections),
         unknown_words=toks.unknown,
+        notes=reading.notes,
     )
 
 
 def _as_typed(reason: str, text: str) -> str:
-    """``reason`` with each quoted fragment of the rule-based reader's normalised text
+    """``reason`` with each quoted fragment of the normalised text (the tokens' words)
     ("'make a three block tower red green'") put back as the person typed it ("'make a 3
     block tower: red, green'"): the words of the text, compared lower-cased, without
     punctuation, a count as its word."""
@@ -266,29 +325,38 @@ def _as_typed(reason: str, text: str) -> str:
     return re.sub(r"'([^']+)'", typed, reason)
 
 
-def _from_rules(text: str, toks: Tokens) -> Meaning:
-    p = understand(text)
-    kept = []
-    for i, t in enumerate(toks.tokens):  # blocks to keep, as the lexicon says them ("don't touch blue")
-        if t.cls == "leave":
-            nxt = next((u for u in toks.tokens[i + 1 :] if u.cls not in ("det", "filler")), None)
-            if nxt is not None and nxt.cls == "colour":
-                kept.append(nxt.value)
-    refusal = Refusal.RULES if p.kind in ("unsupported", "unknown", "impossible") else None
-    return Meaning(
-        text,
-        placements=p.placements,
-        kept=tuple(kept),
-        refusal=refusal,
-        reason=_as_typed(p.reason, text),
-        kind=p.kind,
-        both_orders=p.both_orders,
-        model_readable=p.model_readable,
-        reader="rules",
-        corrections=dict(p.corrections),
-        unknown_words=tuple(p.unknown_words),
-        notes=tuple(p.notes),
+def _unread(text: str, toks: Tokens) -> Meaning:
+    """Why a sentence the grammar does not read is not acted on, from what its words are:
+    a word the lexicon does not know; a place beside a block or on the table; a negation
+    or a self-repair the grammar could not place; no block named at all; or else words
+    the grammar does not put together."""
+    words = [t for t in toks.tokens if t.cls != "filler"]
+    classes = [t.cls for t in words]
+    for cls, refusal in (
+        ("action", Refusal.OTHER_ACTION),
+        ("itself", Refusal.ITSELF),
+        ("size", Refusal.SIZE),
+        ("or", Refusal.CHOICE),
+    ):
+        if cls in classes:
+            said = text.strip() if refusal is Refusal.CHOICE else words[classes.index(cls)].said
+            return _refused(text, toks, refusal, said, reader="grammar")
+    if toks.unknown:
+        return _refused(text, toks, Refusal.UNKNOWN, "', '".join(toks.unknown), reader="grammar")
+    if "location" in classes:
+        return _refused(text, toks, Refusal.PLACE, words[classes.index("location")].said, reader="grammar")
+    if "neg" in classes:
+        return _refused(text, toks, Refusal.NEGATED, text.strip(), reader="grammar")
+    if "repair" in classes:
+        return _refused(text, toks, Refusal.REPAIRED, text.strip(), reader="grammar")
+    named = sum(  # blocks named: a colour, "it", or a block's name not after its colour
+        c in ("colour", "thing", "prev")
+        or (c in ("noun", "property") and (k == 0 or classes[k - 1] in ("det", "on", "put")))
+        for k, c in enumerate(classes)
     )
+    if named < 2:
+        return _refused(text, toks, Refusal.NO_PLACEMENT, text.strip(), reader="grammar")
+    return _refused(text, toks, Refusal.NOT_READ, text.strip(), reader="grammar")
 
 
 _REF_START = ("det", "colour", "thing")  #: classes a block's name starts with
@@ -342,13 +410,21 @@ def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | None:
 
 def read(text: str) -> Meaning:
     """The :class:`Meaning` of ``text`` (see the module's docstring for the order of the steps)."""
+    if len(text) > MAX_CHARS:
+        return Meaning(
+            text,
+            refusal=Refusal.TOO_LONG,
+            reason=Refusal.TOO_LONG.message("", count=len(text)),
+            kind=Refusal.TOO_LONG.verdict_kind,
+            reader="grammar",
+        )
     toks = tokenize(text)
     act = _act(toks)
     if act is not None:
         return _refused(text, toks, act[1], act[2], act=act[0], reader="acts")
     parsed = _parsed(toks)
     if parsed is None:
-        meaning = _from_rules(text, toks)
+        return _unread(text, toks)
     else:
         toks, reading = parsed
         if reading.repeated:

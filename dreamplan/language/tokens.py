@@ -60,7 +60,7 @@ def _normalised(text: str) -> list[str]:
     """Lower case, accents and apostrophe kinds folded, hyphens between letters as spaces; the pieces."""
     plain = "".join(ch for ch in unicodedata.normalize("NFKD", text) if not unicodedata.combining(ch)).lower()
     plain = re.sub(r"[\u2018\u2019\u02bc`\u00b4]", "'", plain)
-    plain = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", plain)
+    plain = re.sub(r"(?<=[a-z0-9])-(?=[a-z])", " ", plain)  # "sky-blue", "3-block"
     out: list[str] = []
     for p in _PIECES.findall(plain):
         p = lexicon().spellings.get(p, p)
@@ -161,16 +161,15 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
         for k in range(2, len(word) - 1)  # two words of the lexicon; politeness glued only whole ("pleaseput")
         if word[:k] in entries and word[k:] in entries and (not _politeness(word[:k]) or k >= 4)
     ]
-    if len(glued) == 1:
-        return (glued[0],)
+    glue: tuple[tuple[str, ...], ...] = (glued[0],) if len(glued) == 1 else ()
     if len(word) < 3:
-        return ()
+        return glue
     limit = 1 if len(word) <= 6 else 2
     found = extract(word, targets, scorer=OSA.distance, score_cutoff=limit, limit=None)
     if len(word) < 5:  # a short typo is never read as politeness: "mat" is not "mate"
         found = [f for f in found if not _politeness(f[0])]
     if not found:
-        return ()
+        return glue
     best = min(d for _, d, _ in found)
     near = [w for w, d, _ in found if d == best]
     near = sorted(near, key=lambda w: _edit_kind(word, w))  # the likeliest slip first
@@ -180,12 +179,30 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
     classes = {lexicon().entries.get(w) for w in near}
     if len(classes) == 1 and None not in classes:  # words of one class mean the same to the grammar
         near = near[:1]
-    return tuple((w,) for w in near)
+    if not glue:
+        return tuple((w,) for w in near)
+    # glued words ("onthe") or a one-letter slip ("upno": upon, "amtop": atop): the grammar decides,
+    # a swap of two letters first, then the words glued
+    swaps = [(w,) for w in near if _edit_kind(word, w) == 0]
+    return (*swaps, *glue, *((w,) for w in near if (w,) not in swaps))
+
+
+def _swap(typed: str, word: str) -> bool:
+    """``typed`` is ``word`` with two neighbouring letters swapped."""
+    diff = [k for k in range(len(word)) if typed[k] != word[k]]
+    return (
+        len(diff) == 2
+        and diff[1] == diff[0] + 1
+        and typed[diff[0]] == word[diff[1]]
+        and typed[diff[1]] == word[diff[0]]
+    )
 
 
 def _edit_kind(typed: str, word: str) -> int:
     """How likely a slip of one edit turned ``word`` into ``typed``, most likely first: two
-    letters swapped (0), a letter left out (1), one too many (2), one wrong (3)."""
+    letters swapped (0), a letter or a space left out (1), one too many (2), one wrong (3)."""
+    if typed == word:
+        return 1  # two words glued: a space left out
     if len(typed) == len(word):
         return 0 if sorted(typed) == sorted(word) else 3
     return 1 if len(typed) < len(word) else 2
@@ -230,7 +247,12 @@ def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
         if cls is not None and cls != "colour":
             if n == 1 and cls == "shade" and _colour(words, i) is not None:
                 return None
-            if n > 1 and lex.entries.get(words[i + n - 1]) == "det" and _names_block(words, i + n):
+            if (
+                n > 1
+                and cls in ("top", "prev")
+                and lex.entries.get(words[i + n - 1]) == "det"
+                and _names_block(words, i + n)
+            ):
                 continue  # "on that" before a block's name ("on that yellow box") is "on" + "that yellow box"
             return cls, n
     return None

@@ -174,13 +174,14 @@ _VOWELS = ("a", "e", "i", "o", "u", "ee", "oo")
 
 def _nonce(rng: np.random.Generator) -> str:
     """A made-up word (not in the lexicon, not a typo of a known word)."""
-    from dreamplan.language.understanding import LEXICON, _correct, colour_name_rgb
+    from dreamplan.language.lexicon import colour_name_rgb
+    from dreamplan.language.tokens import tokenize
 
     while True:
         w = "".join(str(rng.choice(_SYLLABLES)) + str(rng.choice(_VOWELS)) for _ in range(2)) + str(
             rng.choice(("x", "g", "p", "nk", "z", "t"))
         )
-        if w not in LEXICON and _correct(w) is None and colour_name_rgb(w) is None:
+        if tokenize(w).unknown == (w,) and not tokenize(w).readings and colour_name_rgb(w) is None:
             return w
 
 

@@ -85,6 +85,7 @@ __all__ = [
     "Alternative",
     "Verdict",
     "Calibration",
+    "Context",
     "decide",
     "ground_colour",
     "seen_colours",
@@ -596,30 +597,43 @@ def _substituted(text: str, grounding: dict[str, str], parse: Meaning) -> str:
     return out
 
 
+@dataclass(frozen=True)
+class Context:
+    """What else :func:`decide` may be told: ``obs0``, the first observation of the episode
+    when deciding mid-episode (None: the observation decided on is the first); ``restart``:
+    the model plans again from the current observation (:meth:`Planner.imagine`);
+    ``calibration``: the verdict's thresholds (None: ``verdict_calibration.json``)."""
+
+    obs0: "Observation | None" = None
+    restart: bool = False
+    calibration: Calibration | None = None
+
+
 def decide(
     planner: "Planner | None",
     obs: "Observation",
     instruction: str,
     *,
-    obs0: "Observation | None" = None,
     camera: "CameraModel | None" = None,
     scene_problems: tuple[str, ...] | list[str] = (),
     images: bool = True,
-    calibration: Calibration | None = None,
-    restart: bool = False,
     plan_all: bool = True,
+    context: Context | None = None,
 ) -> Verdict:
-    """The verdict on ``instruction`` given the first observation ``obs0`` (default
-    ``obs``). ``planner``: the model whose plans the alternatives carry (None: no plans,
-    the verdict from language and perception alone); ``camera``: the calibration used
+    """The verdict on ``instruction`` given the observation ``obs`` (and, mid-episode, the
+    first observation and the calibration in ``context``: :class:`Context`). ``planner``:
+    the model whose plans the alternatives carry (None: no plans, the verdict from
+    language and perception alone); ``camera``: the calibration used
     for "nearest"/"farthest" (optional); ``scene_problems``: reasons the scene looks
     unfamiliar (non-empty: kind ``unfamiliar`` unless a stronger verdict applies);
     ``images``: decode imagined images in the plans; ``plan_all``: plan every
     alternative (False: only the first). The arrangement the blocks start in is read
-    from ``obs0`` with ``camera`` (default: the observation's own calibration,
+    from the first observation with ``camera`` (default: the observation's own calibration,
     ``obs.camera``; none: every block on the table)."""
     t0 = time.perf_counter()
-    cal = calibration or _default_calibration()
+    ctx = context or Context()
+    obs0, restart = ctx.obs0, ctx.restart
+    cal = ctx.calibration or _default_calibration()
     first = obs0 if obs0 is not None else obs
     parse = read(instruction)  # the meaning: all the verdict knows of the sentence
     base = dict(

@@ -1,10 +1,9 @@
 """One lexicon: the front end (tokens, grammar, meaning, the verdict) lists no colour,
 block noun or verb of its own; the words are in dreamplan/language/lexicon.json, the
 block colours in dreamplan.tasks.COLOURS, the other colour names in the CSS and xkcd
-tables. Two kinds of module still list words, named here so that no third appears: the
-rule-based reader the grammar hands over to (understanding, guards, repairs,
-constraints, chains, patterns) and the training sentence generator (generator,
-verdict_families), whose words are the training data's."""
+tables. One kind of module still lists words, named here so that no other appears: the
+training sentence generator (generator, verdict_families), whose words are the training
+data's."""
 
 from __future__ import annotations
 
@@ -23,20 +22,12 @@ FRONT_END = [
     "language/tokens.py",
     "language/grammar.py",
     "language/meaning.py",
+    "language/reference.py",
     "language/words.py",
     "language/vocab.py",
     "planner/verdict.py",
 ]
-STILL_LISTING = {
-    "understanding.py",
-    "guards.py",
-    "repairs.py",
-    "constraints.py",
-    "chains.py",
-    "patterns.py",
-    "generator.py",
-    "verdict_families.py",
-}
+STILL_LISTING = {"generator.py", "verdict_families.py"}
 
 
 def _words() -> set[str]:

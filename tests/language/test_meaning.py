@@ -134,8 +134,10 @@ def test_more_placements_than_the_planner_does_are_refused_with_the_count():
 def test_refusal_messages_quote_the_sentence_as_typed():
     m = read("RED -> BLUE -> RED")
     assert "'RED -> BLUE -> RED'" in m.reason  # not the normalised "red -> blue -> red"
-    m = read("make a 3 block tower: red, green")  # the rule-based reader's reason, its quote as typed
-    assert m.reader == "rules" and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
+    m = read("make a 3 block tower: red, green")  # a list without a direction: its quote as typed
+    assert m.refusal is Refusal.NOT_READ and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
+    m = read("put the red block on the blue plate")
+    assert m.refusal is Refusal.UNKNOWN and m.kind == "unknown" and "'plate'" in m.reason
 
 
 def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicons_values():
@@ -149,10 +151,24 @@ def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicon
         parse([t for t in tokenize("put red on the block on the left of blue").tokens if t.cls != "filler"])
 
 
-def test_what_the_grammar_does_not_read_whole_goes_to_the_rule_based_reader():
-    # a negation that rules out a block it also asks for: is blue to be used or not?
-    m = read("don't put red on blue, put green on blue")
-    assert m.reader == "rules" and m.refused
+@pytest.mark.parametrize(
+    "text, refusal",
+    [
+        ("don't put red on blue, put green on blue", Refusal.NEGATED),  # is blue to be used or not?
+        ("put red in the corner", Refusal.UNKNOWN),
+        ("put red on the left of blue", Refusal.PLACE),
+        ("Put red on blue. No, green.", Refusal.REPAIRED),
+        ("hello, how are you", Refusal.UNKNOWN),
+        ("the red one", Refusal.NO_PLACEMENT),
+        ("red then blue", Refusal.NOT_READ),
+    ],
+)
+def test_what_the_grammar_does_not_read_whole_is_refused_with_the_reason_its_words_give(text, refusal):
+    m = read(text)
+    assert m.refusal is refusal and m.kind == refusal.verdict_kind and not m.placements, (text, m.reason)
+
+
+def test_a_negation_that_rules_out_a_block_it_also_asks_for_is_not_parsed():
     with pytest.raises(GrammarError):
         parse([t for t in tokenize("don't put red on blue, put green on blue").tokens if t.cls != "filler"])
 
@@ -174,13 +190,13 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     assert said("don't put red on blue, put green on yellow") == [("green", "yellow")]
     assert said("put yellow on blue, not on green") == [("yellow", "blue")]
     assert said("put red, not green, on blue") == [("red", "blue")]
+    assert said("after putting red on blue, put green on it") == [("red", "blue"), ("green", "red")]
     for unread in (
         "2. red on blue 1. green on yellow",  # a numbered list out of order
-        "after putting red on blue, put green on it",  # 'it' depends on the order said
         "put red on blue, after that, oops, green on red",  # a repair after 'then' is not one
         "don't put red on blue green on yellow",
     ):  # neither, or only the first?
-        assert read(unread).reader == "rules", unread
+        assert read(unread).refused, unread
 
 
 def test_the_grammar_builds_only_when_no_sentence_has_two_derivations():

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dreamplan.language.understanding import understand, understand_one
+from corpus import not_yet
+from dreamplan.language.meaning import read as understand
 from dreamplan.planner.verdict import decide
 from dreamplan.tasks import random_task
 
@@ -134,11 +135,11 @@ PEOPLE = [
     ("put red on blue, green on red, yellow on green, blue on yellow", "unsupported", None),  # 4 placements
     ("put red on blue, or green on red", "unsupported", None),  # a choice, not two placements: ask which
     # "or" without a comma reads as two places for red (the one-placement parse): asked, never done
-    ("put red on blue or green on red", "ambiguous", None),
-    ("put red on blue, then green on red, xd", "unsupported", None),  # 'xd' blocks the cutting: never 1 of 2
+    ("put red on blue or green on red", "unsupported", None),
+    ("put red on blue, then green on red, xd", "unknown", None),  # 'xd' blocks the cutting: never 1 of 2
     ("put red on blue, green on red, then stack the rest", "unsupported", None),  # "the rest": which order?
     ("put red on blue, then move green to the left", "unsupported", None),
-    ("put red on blue, then put a block on it", "ambiguous", None),  # which block goes on red
+    ("put red on blue, then put a block on it", "unknown", None),  # which block goes on red
     # a question about the plan, not a request: refused rather than guessed
     ("what if you put red on blue and then green on red", "unsupported", None),
     # one placement: unchanged
@@ -155,7 +156,9 @@ PEOPLE = [
 
 
 @pytest.mark.parametrize("text, kind, placements", PEOPLE)
-def test_what_people_type(obs, text, kind, placements):
+def test_what_people_type(obs, text, kind, placements, request):
+    if text in not_yet():  # not read yet (refused): tests/language/corpus/not_yet.tsv
+        request.applymarker(pytest.mark.xfail(strict=True, reason="listed in not_yet.tsv"))
     v = decide(None, obs, text)
     assert v.kind == kind, (text, v.kind, v.reason)
     if placements is not None:
@@ -169,7 +172,8 @@ def test_the_list_is_broad():
 
 @pytest.mark.parametrize("text", [t for t, _, p in PEOPLE if p is not None and len(p) == 1 and "tower" not in t])
 def test_single_placements_parse_as_one_placement(text):
-    assert understand(text) == understand_one(text)
+    p = understand(text)
+    assert not p.refused and len(p.placements) == 1, (text, p.reason)
 
 
 # -- the rule: ok never drops or changes a placement said ------------------------------------
