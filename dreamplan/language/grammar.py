@@ -52,6 +52,7 @@ TERMINALS = (
     "to",
     "top",
     "prev",
+    "there",
     "arrow",
     "then",
     "and",
@@ -273,6 +274,26 @@ def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
     return [x for i, x in enumerate(out) if not left_out(i)]
 
 
+_APOLOGIES = ("sorry", "sorry ,", "oops", "oops ,", "my mistake", "my bad")
+"""Words of the lexicon's ``repair`` class that apologise without saying what is replaced."""
+
+
+def _one_repair(toks: list[Token]) -> list[Token]:
+    """``toks`` with a run of self-repair words ("sorry, I mean", "oops -- no wait") kept as
+    its first: one repair, said with more words (the punctuation between them left out)."""
+    out: list[Token] = []
+    for t in toks:
+        if t.cls == "repair":
+            j = len(out)
+            while j > 0 and out[j - 1].cls == "sep":
+                j -= 1
+            if j > 0 and out[j - 1].cls == "repair":
+                del out[j:]
+                continue
+        out.append(t)
+    return out
+
+
 def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
     """The reading of ``tokens`` (filler left out by the caller); raises :class:`GrammarError`
     when they are not one request."""
@@ -289,6 +310,11 @@ def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
         cut = 1 if toks[0].value[-1] in ",.!" else 2 if len(toks) > 1 and toks[1].cls == "sep" else 0
         if cut and len(toks) > cut and toks[cut].cls in ("put", "pick"):
             toks = toks[cut:]
+    if len(toks) > 1 and toks[-1].cls == "repair" and toks[-1].value in _APOLOGIES:
+        toks.pop()  # "put red on blue, sorry": an apology after the request corrects nothing
+        while toks and toks[-1].cls == "sep":
+            toks.pop()
+    toks = _one_repair(toks)
     if not toks:
         raise GrammarError("nothing to read")
     try:
@@ -324,6 +350,13 @@ class _Meaning:
         repeated = ""
         for node in steps:
             if not hasattr(node, "data"):
+                continue
+            if node.data == "it_step":  # "put it on blue" first: no block said before it, the block is open
+                if kept:  # "leave blue alone and put it on green": is "it" blue?
+                    raise GrammarError("'it' after a block to keep")
+                it = next(self.toks[int(t.value)] for t in node.children if not hasattr(t, "data") and t.type == "PREV")
+                out.append((Said("", it.said), self._refs(node)[0]))
+                plain = False
                 continue
             if node.data == "kept":
                 kept += self._refs(node)
@@ -401,6 +434,9 @@ class _Meaning:
             pair, ruled_out = asked[0], [self._said(parts[1])]
             if ruled_out[0].colour in (pair[0].colour, pair[1].colour):
                 raise GrammarError("a block both ruled out and asked for")
+        elif node.data == "negated_fronted":  # the place ruled out, then the step with its place put first
+            asked = self._step(parts[1])
+            pair, ruled_out = asked[0], [self._said(parts[0])]
         elif node.data == "negated_place":
             asked = self._step(parts[0])
             if len(asked) != 1:
@@ -417,7 +453,7 @@ class _Meaning:
         said = [*pair, *ruled_out]
         if any(s.previous or not s.colour or s.properties for s in said):
             raise GrammarError("a negation about a block not named by its colour")
-        role = {"negated_pick": 0, "negated_place": 1}.get(node.data)
+        role = {"negated_pick": 0, "negated_place": 1, "negated_fronted": 1}.get(node.data)
         same = [s.colour for s in ruled_out[-1:]] if role is None else [s.colour for s in ruled_out]
         if pair[1 if role is None else role].colour in same:
             # "don't put red on blue, put green on blue": is blue to be used or not? not read here (the
@@ -479,6 +515,13 @@ class _Meaning:
             for st in lst.children
             if hasattr(st, "data") and st.data == "storey"
         ]
+        if len(said) > 2 and said[-1][1] and not any(m for _, m in said[:-1]):
+            # "green, red and blue, green at the base": the last names an end of the list again, with its mark
+            again, mark = said[-1]
+            ends_named = [i for i in (0, len(said) - 2) if again.colour and said[i][0] == again]
+            if ends_named and not again.properties:
+                said = said[:-1]
+                said[ends_named[0]] = (said[ends_named[0]][0], mark)
         ends = [self.toks[int(t.value)].cls for t in node.children if not hasattr(t, "data")]
         first, last = said[0][1], said[-1][1]
         if "upward" in ends or (not ends[-1:] == ["downward"] and first in ("bottom", "first")):
@@ -487,6 +530,8 @@ class _Meaning:
             up = False
         elif not first and last in ("top", "last"):
             up = True
+        elif not first and last == "bottom":  # "red, green and blue at the bottom"
+            up = False
         else:
             raise GrammarError("a tower whose storeys do not say which end is the bottom")
         refs = [r for r, _ in said] if up else [r for r, _ in said][::-1]

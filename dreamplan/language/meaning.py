@@ -143,8 +143,13 @@ class Refusal(Enum):
     ITSELF = ("impossible", "'{said}': a block cannot be stacked on itself; nothing will move")
     SIZE = (
         "impossible",
-        "'{said}' picks a block by its size or weight, but the blocks are all alike in that; nothing will "
+        "'{said}' picks a block by its size, weight or shape, but the blocks are all alike in that; nothing will "
         "move; name the block by its colour",
+    )
+    IN_STACK = (
+        "unsupported",
+        "'{said}' names a block by where it stands in a stack, and the planner does not read which block that "
+        "is; nothing will move; name the block by its colour, for example 'put red on blue'",
     )
     CHOICE = (
         "unsupported",
@@ -325,6 +330,26 @@ def _as_typed(reason: str, text: str) -> str:
     return re.sub(r"'([^']+)'", typed, reason)
 
 
+def _two_named(text: str, toks: Tokens) -> Meaning | None:
+    """Two blocks named by their colours and nothing else ("red green", "red, blue"): one
+    goes on the other, but which on which is not said: both orders are readings (the
+    verdict asks which), or None for any other sentence."""
+    words = [t for t in toks.tokens if t.cls not in ("filler", "sep")]
+    if len(words) != 2 or any(t.cls != "colour" for t in words) or words[0].value == words[1].value:
+        return None
+    a, b = (Reference(colour_words=(t.value,), text=t.said) for t in words)
+    return Meaning(
+        text,
+        placements=((a, b),),
+        kind="ambiguous",
+        reason="two blocks are named without saying which goes on which",
+        both_orders=True,
+        model_readable=not toks.corrections and {a.colour_words[0], b.colour_words[0]} <= set(COLOURS),
+        corrections=dict(toks.corrections),
+        unknown_words=toks.unknown,
+    )
+
+
 def _unread(text: str, toks: Tokens) -> Meaning:
     """Why a sentence the grammar does not read is not acted on, from what its words are:
     a word the lexicon does not know; a place beside a block or on the table; a negation
@@ -341,6 +366,14 @@ def _unread(text: str, toks: Tokens) -> Meaning:
         if cls in classes:
             said = text.strip() if refusal is Refusal.CHOICE else words[classes.index(cls)].said
             return _refused(text, toks, refusal, said, reader="grammar")
+    for k in range(1, len(classes) - 1):  # "the middle block of the tower", "the second cube of the stack"
+        if classes[k - 1 : k + 1] == ["noun", "of"] and "tower" in classes[k + 1 : k + 3]:
+            j = k - 1
+            while j > 0 and classes[j - 1] not in ("put", "pick", "on", "det", "sep"):
+                j -= 1
+            end = k + 1 + classes[k + 1 : k + 3].index("tower")
+            said = " ".join(w.said for w in words[j : end + 1])
+            return _refused(text, toks, Refusal.IN_STACK, said, reader="grammar")
     if toks.unknown:
         return _refused(text, toks, Refusal.UNKNOWN, "', '".join(toks.unknown), reader="grammar")
     if "location" in classes:
@@ -424,7 +457,7 @@ def read(text: str) -> Meaning:
         return _refused(text, toks, act[1], act[2], act=act[0], reader="acts")
     parsed = _parsed(toks)
     if parsed is None:
-        return _unread(text, toks)
+        return _two_named(text, toks) or _unread(text, toks)
     else:
         toks, reading = parsed
         if reading.repeated:

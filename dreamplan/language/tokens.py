@@ -368,8 +368,15 @@ def _tokens_of(
             n, name = col
             out.append(Token("thing" if name in lex.things else "colour", name, " ".join(said[i : i + n])))
         elif _stem(words[i]) is not None:
-            stem = _stem(words[i])
-            out.append(Token(lex.entries[str(stem)], str(stem), said[i]))
+            stem = str(_stem(words[i]))
+            if lex.entries[stem] == "noun" and out and out[-1].cls == "det" and out[-1].value == "the":
+                # "the boxs", "the cubez": a block's name in the plural after "the" names all the blocks
+                det = out.pop()
+                out.append(Token("all", f"the {words[i]}", f"{det.said} {said[i]}"))
+                spans.append(spans.pop() + (origin[i],))
+                i += 1
+                continue
+            out.append(Token(lex.entries[stem], stem, said[i]))
         else:
             out.append(Token("unknown", words[i], said[i]))
             unknown.append(said[i])

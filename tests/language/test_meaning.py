@@ -155,10 +155,10 @@ def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicon
     "text, refusal",
     [
         ("don't put red on blue, put green on blue", Refusal.NEGATED),  # is blue to be used or not?
-        ("put red in the corner", Refusal.UNKNOWN),
+        ("put red in the corner", Refusal.PLACE),
         ("put red on the left of blue", Refusal.PLACE),
         ("Put red on blue. No, green.", Refusal.REPAIRED),
-        ("hello, how are you", Refusal.UNKNOWN),
+        ("hello, how are you", Refusal.CHIT_CHAT),
         ("the red one", Refusal.NO_PLACEMENT),
         ("red then blue", Refusal.NOT_READ),
     ],
@@ -177,7 +177,10 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     def said(text):
         m = read(text)
         assert m.reader == "grammar", text
-        return [(a.colour_words[0], b.colour_words[0]) for a, b in m.placements]
+        out: list[tuple[str, str]] = []
+        for a, b in m.placements:  # "it" as the place: the block moved just before
+            out.append((a.colour_words[0], b.colour_words[0] if not b.previous else out[-1][0]))
+        return out
 
     assert said("put green, I mean red, on blue") == [("red", "blue")]
     assert said("put red on green, no, on blue") == [("red", "blue")]

@@ -74,7 +74,7 @@ from dreamplan.language.meaning import read as understand
         ("don't put red on blue, put it on green", "stack"),
         ("no, put red on blue", "stack"),  # "no" answering, then the request
         ("no. put the red block on the blue one", "stack"),
-        ("put red on blue, sorry", "unsupported"),
+        ("put red on blue, sorry", "stack"),  # an apology after the request corrects nothing
         ("put red on blue, do it", "stack"),
         ("put red on blue, no rush", "stack"),  # "rush" is not a verb to refuse here
         ("no rush, put red on blue", "stack"),
@@ -84,8 +84,8 @@ from dreamplan.language.meaning import read as understand
         ("no blue, red on green", "unsupported"),  # a correction: no block placement forbidden
         ("put red on blue... never mind", "unsupported"),
         ("stacking red on blue please", "stack"),
-        ("put it on blue", "unsupported"),
-        ("red blue", "unsupported"),
+        ("put it on blue", "stack"),  # nothing said before 'it': the block to move is open (asked)
+        ("red blue", "ambiguous"),  # which goes on which is asked
     ],
 )
 def test_everyday_instructions_get_their_kind(text, kind):

@@ -139,7 +139,7 @@ PEOPLE = [
     ("put red on blue, then green on red, xd", "unknown", None),  # 'xd' blocks the cutting: never 1 of 2
     ("put red on blue, green on red, then stack the rest", "unsupported", None),  # "the rest": which order?
     ("put red on blue, then move green to the left", "unsupported", None),
-    ("put red on blue, then put a block on it", "unknown", None),  # which block goes on red
+    ("put red on blue, then put a block on it", "ambiguous", None),  # which block goes on red
     # a question about the plan, not a request: refused rather than guessed
     ("what if you put red on blue and then green on red", "unsupported", None),
     # one placement: unchanged
