@@ -241,6 +241,23 @@ def _typo_made_a_word(s) -> bool:
     )
 
 
+def _typo_near_another_word(s, p) -> bool:
+    """The generator's typo in sentence ``s`` made a word that is one slip from more than one
+    common English word ("twhen": "then", or "when", which would make it a condition): ``p`` is
+    refused naming it, since which was meant is not clear."""
+    from rapidfuzz.distance import OSA
+
+    return (
+        "noise_typo" in s.rules
+        and p.kind == "unknown"
+        and bool(p.unknown_words)
+        and all(
+            sum(OSA.distance(w, c) == 1 for c in common_words()) > 1  # "twhen": then, when
+            for w in p.unknown_words
+        )
+    )
+
+
 def test_every_phrasing_of_the_sequence_generator_is_understood():
     rules: set[str] = set()
     n = refused = alike = 0
@@ -264,6 +281,9 @@ def test_every_phrasing_of_the_sequence_generator_is_understood():
             rules |= set(s.rules)
             n += 1
             p = understand(s.text)
+            if _typo_near_another_word(s, p):
+                refused += 1
+                continue
             if _typo_made_a_word(s) and p.kind not in ("stack", "ambiguous"):
                 # a typo that made another English word ("pile" -> "pie") is not read as the word meant:
                 # the instruction is refused with that word named, never read as something else
