@@ -371,9 +371,13 @@ def _tokens_of(
             stem = str(_stem(words[i]))
             if lex.entries[stem] == "noun" and out and out[-1].cls == "det" and out[-1].value == "the":
                 # "the boxs", "the cubez": a block's name in the plural after "the" names all the blocks
-                det = out.pop()
+                det, span = out.pop(), spans.pop()
+                if out and out[-1].cls == "unknown" and out[-1].value == "all":  # "all the ones"
+                    unknown.remove(out[-1].said)
+                    det = Token("det", "the", f"{out.pop().said} {det.said}")
+                    span = spans.pop() + span
                 out.append(Token("all", f"the {words[i]}", f"{det.said} {said[i]}"))
-                spans.append(spans.pop() + (origin[i],))
+                spans.append(span + (origin[i],))
                 i += 1
                 continue
             out.append(Token(lex.entries[stem], stem, said[i]))
