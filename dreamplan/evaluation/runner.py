@@ -46,7 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from dreamplan.backends import Backend, open_backend
+import dreamplan
+from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS, Backend, open_backend
 from dreamplan.control.expert import expert_plan
 from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.conditions import (
@@ -91,6 +92,7 @@ from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_e
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import (
     DEFAULT_CONTROLLER,
+    DEFAULT_EVAL_EPISODES,
     DEFAULT_STEP_TIMEOUT_S,
     RunHooks,
     RunOptions,
@@ -161,7 +163,7 @@ class EvalConfig:
 
     models: tuple[str, ...]
     conditions: tuple[str, ...]
-    episodes: int = 100
+    episodes: int = DEFAULT_EVAL_EPISODES
     seed_start: int = EVAL_SEED_START
     controller: str = DEFAULT_CONTROLLER
     controller_options: dict[str, Any] = field(default_factory=dict)
@@ -171,11 +173,12 @@ class EvalConfig:
     robot: str | None = None  #: the robot (a registered name or a robot TOML path; None: the capsule arm)
 
     def controller_args(self) -> str:
-        """The controller's command-line flags, as a user would type them."""
+        """The controller's and the robot's command-line flags, as a user would type them."""
         opts = "".join(f" --controller-option {k}={v}" for k, v in self.controller_options.items())
         timeout = f" --step-timeout {self.step_timeout_s:g}" if self.step_timeout_s != DEFAULT_STEP_TIMEOUT_S else ""
         faults = "".join(f" --fault {f}" for f in self.faults) + (" --recovery" if self.recovery else "")
-        return f"--controller {self.controller}{opts}{timeout}{faults}"
+        robot = f" --robot {self.robot}" if self.robot else ""  # a rerun must build the same robot's scenes
+        return f"--controller {self.controller}{opts}{timeout}{faults}{robot}"
 
     def run_options(self) -> RunOptions:
         """How each episode runs: the controller, its options and time limit, the faults,
@@ -507,8 +510,6 @@ def code_digest() -> str:
     in a wheel alike; computed once per process."""
     import hashlib
 
-    import dreamplan
-
     root = Path(dreamplan.__file__).resolve().parent
     h = hashlib.sha256()
     for f in sorted(root.rglob("*")):
@@ -545,10 +546,10 @@ def run_eval(
     cfg: EvalConfig,
     out: Path,
     *,
-    workers: int = 2,
+    workers: int = DEFAULT_WORKERS,
     on_episode: Callable[[int, int, dict], None] | None = None,
     videos: bool = False,
-    backend: "str | Backend" = "local",
+    backend: "str | Backend" = DEFAULT_BACKEND,
     address: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate into ``out`` (resuming ``episodes.jsonl``); write results and plots.

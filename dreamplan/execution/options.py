@@ -5,7 +5,7 @@ limit of one controller step, faults to inject, re-planning and its attempts, wh
 alternative to run, what to write besides the report); :class:`RunHooks` holds the
 caller's callbacks (progress, confirmation, clarification). Both are frozen: a run
 reads them, never changes them. Every default lives here once
-(:data:`DEFAULT_CONTROLLER`, :data:`DEFAULT_STEP_TIMEOUT_S`, :data:`DEFAULT_ATTEMPTS`);
+(:data:`DEFAULT_CONTROLLER`, from :mod:`dreamplan.control`, :data:`DEFAULT_STEP_TIMEOUT_S`, :data:`DEFAULT_ATTEMPTS`);
 the command line, evaluation and data collection take theirs from these names.
 
 Importing this module loads no heavy library (the command line's ``--help`` reads the
@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from dreamplan.control import DEFAULT_CONTROLLER  # its home; exported here with a run's other defaults
 from dreamplan.errors import DreamplanError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -30,14 +31,26 @@ __all__ = [
     "DEFAULT_CONTROLLER",
     "DEFAULT_STEP_TIMEOUT_S",
     "DEFAULT_ATTEMPTS",
+    "DEFAULT_EVAL_EPISODES",
+    "DEFAULT_EXPERT_CONTROLLER",
+    "DEFAULT_EXPERT_NOISE",
+    "DEFAULT_SHARD_SIZE",
+    "DEFAULT_LOOKS",
+    "DEFAULT_TASKS",
     "RunOptions",
     "RunHooks",
     "check_step_timeout",
 ]
 
-DEFAULT_CONTROLLER = "rrt-connect"  #: the controller a run, an evaluation and the environment use unless told
 DEFAULT_STEP_TIMEOUT_S = 60.0  #: wall time one controller step may take by default [s]
 DEFAULT_ATTEMPTS = 3  #: attempts at a plan before a run gives up (the first one included)
+DEFAULT_EVAL_EPISODES = 100  #: episodes per evaluation condition (as the published tables)
+# the collection of demonstrations (``dreamplan collect``, :class:`dreamplan.execution.collect.CollectConfig`)
+DEFAULT_EXPERT_CONTROLLER = "servo"  #: the controller the expert drives
+DEFAULT_EXPERT_NOISE = 1.25  #: the expert's noise: ~73 % expert success on seeds 2000-2099 (published expert: 47 %)
+DEFAULT_SHARD_SIZE = 20  #: episodes per shard file
+DEFAULT_LOOKS = "mixed"  #: a quarter of the scenes in the default look, the rest drawn from the training envelope
+DEFAULT_TASKS = "single"  #: one placement per episode, every block on the table
 
 
 def check_step_timeout(seconds: float | None) -> float | None:
@@ -83,7 +96,7 @@ class RunOptions:
         :class:`~dreamplan.errors.DreamplanError` naming the first bad value."""
         from dataclasses import replace
 
-        from dreamplan.sim.faults import parse_faults
+        from dreamplan.sim.faults import parse_faults  # lazy: this module stays light for --help (module docstring)
 
         check_step_timeout(self.step_timeout_s)
         if self.max_attempts < 1:
@@ -94,7 +107,7 @@ class RunOptions:
 
     def create_controller(self) -> Controller:
         """A new instance of the controller, built with ``controller_options``."""
-        from dreamplan.control.registry import create
+        from dreamplan.control.registry import create  # lazy: this module stays light for --help (module docstring)
 
         return create(self.controller, **dict(self.controller_options))
 

@@ -189,9 +189,27 @@ def test_a_model_is_refused_for_a_robot_its_manifest_does_not_name(tmp_path):
     manifest = json.loads((shipped / "manifest.json").read_text())
     (copy / "manifest.json").write_text(json.dumps({**manifest, "robot": "panda"}))
     check_model_robot(copy, resolve_robot("panda"))
-    res = runner.invoke(app, ["imagine", "put red on blue", "--robot", "panda", "--out", str(tmp_path / "out")])
+    res = runner.invoke(
+        app, ["imagine", "put red on blue", "--robot", "panda", "--model", str(shipped), "--out", str(tmp_path / "out")]
+    )
     assert res.exit_code == 2 and "trained for the robot 'capsule-arm'" in res.output
     assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+def test_without_a_model_each_robot_gets_the_shipped_model_trained_for_it_or_a_clear_error(tmp_path):
+    from dreamplan.planner.planner import default_model_dir, shipped_models
+
+    shipped = shipped_models()
+    assert default_model_dir() == shipped[DEFAULT_ROBOT]
+    for robot, model in shipped.items():
+        assert model_robot(model) == robot and default_model_dir(robot) == model
+    robot = _example(tmp_path)  # a robot of files outside the package: no model was ever trained for it
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["imagine", "put red on blue", "--robot", str(robot), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert "no shipped model was trained for the robot" in res.output and DEFAULT_ROBOT in res.output
+    assert "--model DIR" in res.output and "Traceback" not in res.output
+    assert not out.exists()  # refused before anything was written
 
 
 def test_a_trained_model_names_the_robot_of_its_datasets_and_two_robots_are_refused(tmp_path):
@@ -253,3 +271,18 @@ def test_a_robot_stands_where_its_description_places_it_and_a_scene_file_asks_fo
     with pytest.raises(SceneError, match="holds the robot 'my-arm'.*--robot FILE"):
         load_scene(path=scene)
     assert load_scene(path=scene, robot=robot).robot.name == "my-arm"
+
+
+def test_a_start_pose_past_the_wrist_limit_takes_the_grip_half_a_turn_away():
+    # scene seed 117 asks for a start yaw that Franka's 7th joint (+-2.90 rad) cannot turn to; a parallel
+    # gripper grips the same half a turn away, so the scene builds with its grip point where the seed says
+    from dreamplan.geometry import quat_from_yaw_top_down
+    from dreamplan.sim.loader import load_scene
+    from dreamplan.sim.scene import sample_layout
+
+    sim = load_scene(seed=117, robot="panda")
+    layout = sample_layout(117, "flat")
+    pos, quat = sim.kinematics.forward(sim.data.qpos[sim.arm_qpos_adr])
+    assert np.linalg.norm(pos - np.array(layout.start_grip)) < 1e-3
+    down_half_turn = quat_from_yaw_top_down(layout.start_yaw + np.pi)
+    assert min(np.linalg.norm(quat - down_half_turn), np.linalg.norm(quat + down_half_turn)) < 1e-2
