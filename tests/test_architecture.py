@@ -246,7 +246,7 @@ def test_test_files_mirror_the_package_with_unique_names():
 MAX_PARAMETERS = 8  #: the widest door a function of the package may have (docs/architecture.md)
 #: functions still wider, each fixed by its module's owner (issue 31: plots; issue 28: the verdict); remove a
 #: line once its function takes at most MAX_PARAMETERS (a line whose function is narrow already is ignored)
-WIDE_STILL: dict[str, int] = {"dreamplan/planner/verdict.py:decide": 10}
+WIDE_STILL: dict[str, int] = {}
 
 
 def _parameter_count(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
@@ -292,10 +292,6 @@ def test_the_parameter_check_counts_what_a_caller_must_give(tmp_path):
 #: did not move them yet (issue 33 moved them in the others): language/ (issue 28), planner/, pictures/, sim/ and
 #: perception/ (issue 31). A file may hold at most its count; remove a line once its file is done.
 UNEXPLAINED_LAZY_IMPORTS_STILL: dict[str, int] = {
-    "dreamplan/language/grammar.py": 1,
-    "dreamplan/language/guards.py": 2,
-    "dreamplan/language/understanding.py": 6,
-    "dreamplan/language/verdict_families.py": 7,
     "dreamplan/perception/familiarity.py": 1,
     "dreamplan/perception/grasp.py": 2,
     "dreamplan/pictures/overlay.py": 2,
@@ -303,7 +299,6 @@ UNEXPLAINED_LAZY_IMPORTS_STILL: dict[str, int] = {
     "dreamplan/planner/graph_cache.py": 5,
     "dreamplan/planner/model_dir.py": 9,
     "dreamplan/planner/planner.py": 6,
-    "dreamplan/planner/verdict.py": 4,
     "dreamplan/sim/loader.py": 5,
     "dreamplan/sim/scene.py": 2,
     "dreamplan/sim/scene_checks.py": 1,

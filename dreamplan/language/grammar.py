@@ -20,7 +20,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+from dreamplan.language.lexicon import lexicon
 from dreamplan.language.tokens import Token
+from dreamplan.tasks import COLOURS
 
 __all__ = [
     "Said",
@@ -462,8 +464,6 @@ class _Meaning:
         return Reading((pair,), (), False, pair[0].colour if pair[0].colour == pair[1].colour else "")
 
     def _said(self, ref: Any) -> Said:
-        from dreamplan.language.lexicon import lexicon
-
         leaves = [self.toks[int(t.value)] for t in ref.children]
         colour = next((t.value for t in leaves if t.cls in ("colour", "thing")), "")
         props = tuple(dict.fromkeys(lexicon().values[t.value] for t in leaves if t.cls == "property"))
@@ -555,8 +555,6 @@ class _Meaning:
     def _all_four(self, node: Any) -> list[tuple[Said, Said]]:
         """The tower of all four blocks: each block said where it stands (bottom or first,
         top or last, by its colour), the others in the colour order (``tasks.COLOURS``)."""
-        from dreamplan.tasks import COLOURS
-
         at: dict[int, str] = {}
         for pl in (c for c in node.children if hasattr(c, "data") and c.data == "placed"):
             ref = self._said(next(c for c in pl.children if hasattr(c, "data")))

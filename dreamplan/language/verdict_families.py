@@ -46,8 +46,20 @@ from functools import lru_cache
 
 import numpy as np
 
+from dreamplan.errors import UnknownNameError
 from dreamplan.language.generator import SceneFacts, Sentence
-from dreamplan.tasks import COLOURS, Goal
+from dreamplan.language.lexicon import (
+    GROUND_MARGIN_DEG,
+    GROUND_MAX_HUE_DEG,
+    MIN_NAMED_SATURATION,
+    MIN_NAMED_VALUE,
+    _css_names,
+    colour_name_rgb,
+)
+from dreamplan.language.sequences import natural_sequence, templated_sequence
+from dreamplan.language.tokens import tokenize
+from dreamplan.perception.blocks import HUES
+from dreamplan.tasks import COLOURS, Goal, random_task
 
 __all__ = [
     "VERDICT_FAMILIES",
@@ -174,9 +186,6 @@ _VOWELS = ("a", "e", "i", "o", "u", "ee", "oo")
 
 def _nonce(rng: np.random.Generator) -> str:
     """A made-up word (not in the lexicon, not a typo of a known word)."""
-    from dreamplan.language.lexicon import colour_name_rgb
-    from dreamplan.language.tokens import tokenize
-
     while True:
         w = "".join(str(rng.choice(_SYLLABLES)) + str(rng.choice(_VOWELS)) for _ in range(2)) + str(
             rng.choice(("x", "g", "p", "nk", "z", "t"))
@@ -191,15 +200,6 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     nominal hues (perception's ``HUES``), split into (seen, held-out): every second
     name in sorted order is held out. Names containing a block colour word
     as a block colour ("darkred") are written as two words ("dark red")."""
-    from dreamplan.perception.blocks import HUES
-    from dreamplan.language.lexicon import (
-        GROUND_MARGIN_DEG,
-        GROUND_MAX_HUE_DEG,
-        MIN_NAMED_SATURATION,
-        MIN_NAMED_VALUE,
-        _css_names,
-    )
-
     out: dict[str, list[str]] = {c: [] for c in COLOURS}
     for name, rgb in sorted(_css_names().items()):
         if name in COLOURS or any(name.endswith(x) for x in _NOT_HERE):
@@ -227,8 +227,6 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
     """One command of ``family`` for a scene whose intended goal is ``goal``. With
     ``allow_held_out`` (test split only) about half of them use held-out phrasing."""
     if family not in VERDICT_FAMILIES:
-        from dreamplan.errors import UnknownNameError
-
         raise UnknownNameError("verdict family", family, VERDICT_FAMILIES)
     held = allow_held_out and rng.uniform() < 0.5
     a, b = goal.pick, goal.place
@@ -325,12 +323,7 @@ def sequence_command(
     generator of :mod:`dreamplan.language.sequences` (templated or natural);
     ``sequence_impossible`` says one that cannot be done. With ``allow_held_out``
     (test split only) about half of them may use held-out phrasing."""
-    from dreamplan.language.sequences import natural_sequence, templated_sequence
-    from dreamplan.tasks import random_task
-
     if family not in SEQUENCE_FAMILIES:
-        from dreamplan.errors import UnknownNameError
-
         raise UnknownNameError("sequence verdict family", family, SEQUENCE_FAMILIES)
     on = {c: None for c in COLOURS} if below is None else {c: below.get(c) for c in COLOURS}
     stacked_on = {c: b for c, b in on.items() if b is not None}

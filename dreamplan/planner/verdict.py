@@ -74,6 +74,8 @@ from dreamplan.language.lexicon import (
     lexicon,
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
+from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks, locate_blocks
+from dreamplan.planner.planner import InstructionError
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -258,8 +260,6 @@ def _look(obs: "Observation", camera: "CameraModel | None") -> tuple[np.ndarray 
     """(the back-projected depth (H, W, 3) [m] or None without a calibration, the colour
     masks (H, W) bool of the pixels standing out of the table): computed once per verdict
     for both what the camera sees and how the blocks stand."""
-    from dreamplan.perception.blocks import ABOVE_TABLE_M, colour_masks
-
     points = camera.backproject(obs.depth) if camera is not None else None
     return points, colour_masks(obs.rgb, above=None if points is None else points[..., 2] > ABOVE_TABLE_M)
 
@@ -274,8 +274,6 @@ def seen_colours(
     colour would otherwise make that block as wide as the table. ``distances``: also
     each block's distance from the robot (with a calibration); ``look``: :func:`_look` of
     ``obs`` and ``camera`` where the caller has it."""
-    from dreamplan.perception.blocks import MIN_PIXELS
-
     points, masks = look if look is not None else _look(obs, camera)
     out: dict[str, _Seen] = {}
     w = obs.rgb.shape[1]
@@ -304,8 +302,6 @@ def seen_arrangement(
     observation's own, ``obs.camera``); without one, every block counts as on the table
     (empty result). ``look``: :func:`_look` of ``obs`` with that calibration, where the
     caller has it."""
-    from dreamplan.perception.blocks import locate_blocks
-
     cam = camera if camera is not None else getattr(obs, "camera", None)
     if cam is None:
         return {}
@@ -676,8 +672,6 @@ def decide(
     raw_plan = None
     said = _substituted(instruction, grounding, parse) if grounding else instruction
     if planner is not None and (parse.model_readable or grounding) and not parse.both_orders:
-        from dreamplan.planner.planner import InstructionError
-
         try:
             raw_plan = planner.imagine(obs, said, obs0=obs0, images=images, restart=restart)
         except InstructionError:
