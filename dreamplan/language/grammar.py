@@ -306,7 +306,7 @@ def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
         raise GrammarError("words outside the grammar: " + ", ".join(t.said for t in toks if t.cls not in TERMINALS))
     while toks and toks[-1].cls == "sep":
         toks.pop()
-    while toks and toks[0].cls == "sep":
+    while toks and toks[0].cls in ("sep", "and"):  # "and" first joins nothing ("step back and put ...")
         toks.pop(0)
     if toks and toks[0].cls == "repair":  # "no, put red on blue", "sorry. put ...": it corrects nothing said
         cut = 1 if toks[0].value[-1] in ",.!" else 2 if len(toks) > 1 and toks[1].cls == "sep" else 0
@@ -426,14 +426,20 @@ class _Meaning:
         for ("put red on blue, not on blue", "don't put red on blue, put green on blue"
         are not read)."""
         parts = [c for c in node.children if hasattr(c, "data")]
+        rest: list[tuple[Said, Said]] = []  # placements said after the one the negation is about, in order
+        if node.data in ("negated_first", "negated_block_first"):
+            for part in parts[2:]:
+                rest += self._step(part)
+            parts = parts[:2]
         if node.data == "negated_pick":
             refs = [self._said(c) for c in parts]
             pair, ruled_out = (refs[0], refs[2]), [refs[1]]
-        elif node.data == "negated_block":  # a block ruled out, in either role
-            asked = self._step(parts[0])
+        elif node.data in ("negated_block", "negated_block_first"):  # a block ruled out, in either role
+            said_first = node.data == "negated_block_first"  # "no blue, red on green"
+            asked = self._step(parts[1 if said_first else 0])
             if len(asked) != 1:
                 raise GrammarError("a negation after a tower or chain")
-            pair, ruled_out = asked[0], [self._said(parts[1])]
+            pair, ruled_out = asked[0], [self._said(parts[0 if said_first else 1])]
             if ruled_out[0].colour in (pair[0].colour, pair[1].colour):
                 raise GrammarError("a block both ruled out and asked for")
         elif node.data == "negated_fronted":  # the place ruled out, then the step with its place put first
@@ -452,7 +458,7 @@ class _Meaning:
             pair, ruled_out = asked[0], list(forbidden[0])
             if node.data == "negated_first" and pair[0].previous:  # "don't put red on blue, put it on green"
                 pair, ruled_out = (ruled_out[0], pair[1]), ruled_out[1:]
-        said = [*pair, *ruled_out]
+        said = [*pair, *ruled_out, *(s for placement in rest for s in placement if not s.previous)]
         if any(s.previous or not s.colour or s.properties for s in said):
             raise GrammarError("a negation about a block not named by its colour")
         role = {"negated_pick": 0, "negated_place": 1, "negated_fronted": 1}.get(node.data)
@@ -461,6 +467,10 @@ class _Meaning:
             # "don't put red on blue, put green on blue": is blue to be used or not? not read here (the
             # block ruled out somewhere else is: "never put yellow on green, put yellow on red")
             raise GrammarError("a block both ruled out and asked for in the same role")
+        if rest and any(s.colour in {r.colour for r in ruled_out} for placement in rest for s in placement):
+            raise GrammarError("a block ruled out and then asked for")  # "no blue, red on green, blue on red"
+        if rest:
+            return Reading((pair, *rest), (), False, _looping([pair, *rest]))
         return Reading((pair,), (), False, pair[0].colour if pair[0].colour == pair[1].colour else "")
 
     def _said(self, ref: Any) -> Said:

@@ -160,6 +160,11 @@ class Refusal(Enum):
         "unsupported",
         "'{said}' is not an instruction; nothing will move; say what to do, for example 'put red on blue'",
     )
+    ONE_STOREY = (
+        "unsupported",
+        "'{said}' says where one block stands in a tower, but not which blocks stand on or under it; nothing "
+        "will move; say the tower's blocks, for example 'build a tower with red at the bottom, then blue'",
+    )
     NO_PLACEMENT = (
         "unsupported",
         "'{said}' does not ask to put one block on another; nothing will move; say which block goes on "
@@ -283,6 +288,8 @@ def _refused(
 
 
 def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
+    kept = tuple(k.colour for k in reading.kept if k.colour)
+
     def ref(s) -> Reference:
         if s.previous:
             return _PREVIOUS
@@ -290,6 +297,7 @@ def _from_grammar(text: str, toks: Tokens, reading: Reading) -> Meaning:
             colour_words=(s.colour,) if s.colour else (),
             properties=s.properties,
             unspecified=s.unspecified,
+            exclude=() if s.colour else kept,  # "put a block on red but leave yellow alone": not yellow
             text=s.text,
         )
 
@@ -387,6 +395,8 @@ def _unread(text: str, toks: Tokens) -> Meaning:
         or (c in ("noun", "property") and (k == 0 or classes[k - 1] in ("det", "on", "put")))
         for k, c in enumerate(classes)
     )
+    if named < 2 and {"bottom", "middle"} & set(classes):  # "red at the base": a storey of no tower
+        return _refused(text, toks, Refusal.ONE_STOREY, text.strip(), reader="grammar")
     if named < 2:
         return _refused(text, toks, Refusal.NO_PLACEMENT, text.strip(), reader="grammar")
     return _refused(text, toks, Refusal.NOT_READ, text.strip(), reader="grammar")

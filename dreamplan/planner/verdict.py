@@ -416,9 +416,9 @@ def _candidates(
         # a block named by a property for the place role is one of the blocks other than
         # the one being moved ("the cube on the far right" of the others)
         cands = [c for c in cands if c != other[0]]
-    if props & {"warm", "warmer", "hot"}:
+    if "warm" in props:  # the lexicon's value of "warm", "warmer"
         cands = [c for c in cands if c in WARM]
-    if props & {"cool", "cold", "cooler"}:
+    if "cool" in props:  # the lexicon's value of "cool", "cooler", "cold"
         cands = [c for c in cands if c not in WARM]
     for p in sorted(props) if positional else ():
         cands = _positional(p, cands, seen)
