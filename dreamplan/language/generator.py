@@ -29,10 +29,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dreamplan.language.lexicon import lexicon
+from dreamplan.perception.blocks import HUES
 from dreamplan.tasks import COLOURS, Goal, Task
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -54,29 +57,12 @@ __all__ = [
     "held_out_tokens",
 ]
 
-#: colour words of blocks that are not in the scene (an instruction naming one is refused)
-OTHER_COLOURS = frozenset(
-    {
-        "purple",
-        "orange",
-        "pink",
-        "black",
-        "white",
-        "brown",
-        "grey",
-        "gray",
-        "cyan",
-        "magenta",
-        "violet",
-        "indigo",
-        "turquoise",
-        "teal",
-        "gold",
-        "silver",
-        "beige",
-    }
-)
-WARM = frozenset({"red", "yellow"})  #: the warm colours; green and blue are cool
+#: colour words of blocks that are not in the scene (an instruction naming one is refused): the lexicon's
+#: basic colour terms other than the blocks' and its other colour names of no block
+OTHER_COLOURS = lexicon().sets["other_basic_colours"] | lexicon().sets["other_colours"]
+WARM_MAX_HUE_DEG = 90.0  #: a block whose nominal hue (perception's HUES) is this close to red's is warm [deg]
+#: the warm colours (red, yellow); green and blue are cool
+WARM = frozenset(c for c in COLOURS if min(360 * HUES[c], 360 - 360 * HUES[c]) < WARM_MAX_HUE_DEG)
 
 TEMPLATES: tuple[str, ...] = (
     "put {a} on {b}",
@@ -256,26 +242,18 @@ def _ref(ctx: _Ctx, colour: str, *, exclude: str | None, allow_property: bool) -
 
 # -- noise -------------------------------------------------------------------------
 _KEYBOARD = "abcdefghijklmnopqrstuvwxyz"
-#: words that carry the meaning of a reference: never misspelled
-_PROTECTED = frozenset(COLOURS) | {
-    "left",
-    "right",
-    "leftmost",
-    "rightmost",
-    "nearest",
-    "closest",
-    "closer",
-    "farthest",
-    "warm",
-    "cool",
-    "other",
-    "far",
-}
+
+
+@lru_cache(maxsize=1)
+def _protected() -> frozenset[str]:
+    """Words that carry the meaning of a reference, never misspelled: the block colours and
+    the lexicon's words that pick a block by where it is or its warmth."""
+    return frozenset(COLOURS) | lexicon().property_words()
 
 
 def _typo(ctx: _Ctx, text: str) -> str:
     words = text.split(" ")
-    ok = [i for i, w in enumerate(words) if len(w) > 3 and w.isalpha() and w not in _PROTECTED]
+    ok = [i for i, w in enumerate(words) if len(w) > 3 and w.isalpha() and w not in _protected()]
     if not ok:
         return text
     i = ok[int(ctx.rng.integers(len(ok)))]

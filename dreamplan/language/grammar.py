@@ -276,10 +276,6 @@ def _terminals(toks: list[Token]) -> list[tuple[int, str]]:
     return [x for i, x in enumerate(out) if not left_out(i)]
 
 
-_APOLOGIES = ("sorry", "sorry ,", "oops", "oops ,", "my mistake", "my bad")
-"""Words of the lexicon's ``repair`` class that apologise without saying what is replaced."""
-
-
 def _one_repair(toks: list[Token]) -> list[Token]:
     """``toks`` with a run of self-repair words ("sorry, I mean", "oops -- no wait") kept as
     its first: one repair, said with more words (the punctuation between them left out)."""
@@ -312,7 +308,7 @@ def parse(tokens: tuple[Token, ...] | list[Token]) -> Reading:
         cut = 1 if toks[0].value[-1] in ",.!" else 2 if len(toks) > 1 and toks[1].cls == "sep" else 0
         if cut and len(toks) > cut and toks[cut].cls in ("put", "pick"):
             toks = toks[cut:]
-    if len(toks) > 1 and toks[-1].cls == "repair" and toks[-1].value in _APOLOGIES:
+    if len(toks) > 1 and toks[-1].cls == "repair" and lexicon().values.get(toks[-1].value) == "apology":
         toks.pop()  # "put red on blue, sorry": an apology after the request corrects nothing
         while toks and toks[-1].cls == "sep":
             toks.pop()

@@ -60,6 +60,14 @@ class Lexicon:
         """The single words (not phrases) of one class."""
         return frozenset(w for w, c in self.entries.items() if c == cls and " " not in w)
 
+    def property_words(self) -> frozenset[str]:
+        """The words that pick a block by where it is or its warmth: the single words of the
+        ``property`` class ("leftmost", "warm") and the words of its phrases that no other
+        entry has ("left" and "far" of "on the far left"; not "on" or "the")."""
+        others = {w for w, c in self.entries.items() if c != "property" and " " not in w}
+        inside = {x for w, c in self.entries.items() if c == "property" and " " in w for x in w.split(" ")}
+        return self.words_of("property") | frozenset(x for x in inside if x.isalpha() and x not in others)
+
 
 @lru_cache(maxsize=1)
 def lexicon() -> Lexicon:

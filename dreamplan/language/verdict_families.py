@@ -55,6 +55,7 @@ from dreamplan.language.lexicon import (
     MIN_NAMED_VALUE,
     _css_names,
     colour_name_rgb,
+    lexicon,
 )
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.tokens import tokenize
@@ -179,7 +180,7 @@ _UNSUPPORTED_HELD = (
 )
 _UNKNOWN = ("put {A} on the {N} block", "{N} {A} onto {B}", "put the {N} on {B}", "put the {N} {A} block on {B}")
 _UNKNOWN_HELD = ("stack {A} {N} {B}", "place the {A} cube {N} the {B} cube")
-_NOT_HERE = ("purple", "black", "white", "pink", "brown", "orange", "grey")
+_NOT_HERE = tuple(sorted(lexicon().sets["other_basic_colours"]))  #: basic colour terms of no block
 _SYLLABLES = ("bl", "dr", "gl", "kw", "sn", "tr", "zib", "fem", "dax", "wug", "lorp", "mib", "tov", "pim")
 _VOWELS = ("a", "e", "i", "o", "u", "ee", "oo")
 

@@ -99,3 +99,31 @@ def test_the_lexicon_file_takes_the_block_colours_from_tasks_and_the_rest_from_t
     assert {lexicon().entries[c] for c in COLOURS} == {"colour"}
     assert all(colour_name_rgb(w) is not None for w in doc["thing_colours"]["words"])
     assert colour_name_rgb("sky blue") is not None and colour_name_rgb("tomato") is not None
+
+
+def test_the_colours_of_no_block_are_names_of_the_colour_tables_written_once():
+    """The colour words an instruction may name that are no block (it is refused: no such block in the
+    scene) are the lexicon's, each a name of the CSS or xkcd table, and each written in one set only."""
+    from dreamplan.language.generator import OTHER_COLOURS
+
+    basic, other = lexicon().sets["other_basic_colours"], lexicon().sets["other_colours"]
+    assert OTHER_COLOURS == basic | other and not basic & other
+    assert not OTHER_COLOURS & set(COLOURS)
+    assert all(colour_name_rgb(w) is not None for w in OTHER_COLOURS), [w for w in OTHER_COLOURS if not colour_name_rgb(w)]
+
+
+def test_warmth_comes_from_the_blocks_hues_and_the_lexicon_values():
+    """Red and yellow are the warm blocks by their hues (no colour list); "warmer" and "cold" mean
+    what "warm" and "cool" do, so the verdict reads two values only."""
+    from dreamplan.language.generator import WARM
+
+    assert WARM == {"red", "yellow"}
+    values = lexicon().values
+    assert {values[w] for w in ("warm", "warmer")} == {"warm"}
+    assert {values[w] for w in ("cool", "cooler", "cold")} == {"cool"}
+
+
+def test_the_words_the_generator_never_misspells_are_the_lexicons_property_words():
+    words = lexicon().property_words()
+    assert {"leftmost", "nearest", "warm", "other", "left", "right", "far"} <= words
+    assert not words & {"on", "the", "from", "you", "robot"}  # words of property phrases that other classes have
