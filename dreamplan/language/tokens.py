@@ -77,8 +77,10 @@ def _single_words() -> tuple[frozenset[str], tuple[str, ...]]:
     entries = lexicon().entries
     singles = frozenset(w for w, c in entries.items() if " " not in w and w.isalpha() and not c.startswith("act:"))
     inside = frozenset(w for e in entries if " " in e for w in e.split(" ") if w.isalpha())
-    rest = sorted(w for w in singles | inside if w not in COLOURS and len(w) >= 3)
-    return singles | inside, (*COLOURS, *rest)
+    # the plural of a block's name ("cbues" is a typo of "cubes"); read back by _stem
+    plurals = frozenset(n + ("es" if n.endswith(("s", "x")) else "s") for n in singles if entries[n] == "noun")
+    rest = sorted(w for w in singles | inside | plurals if w not in COLOURS and len(w) >= 3)
+    return singles | inside | plurals, (*COLOURS, *rest)
 
 
 @lru_cache(maxsize=1)
@@ -258,6 +260,12 @@ def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
     return None
 
 
+def _ends_in_noun(phrase: str) -> bool:
+    """The last word of ``phrase`` is a block's name ("every one"), alone or inflected ("the blocks")."""
+    last = phrase.split(" ")[-1]
+    return lexicon().entries.get(last) == "noun" or _stem(last) is not None
+
+
 def _names_block(words: list[str], i: int) -> bool:
     """``words[i]`` begins a block's name (a colour word, a block noun or a property)."""
     if i >= len(words):
@@ -372,10 +380,6 @@ def _tokens_of(
             if lex.entries[stem] == "noun" and out and out[-1].cls == "det" and out[-1].value == "the":
                 # "the boxs", "the cubez": a block's name in the plural after "the" names all the blocks
                 det, span = out.pop(), spans.pop()
-                if out and out[-1].cls == "unknown" and out[-1].value == "all":  # "all the ones"
-                    unknown.remove(out[-1].said)
-                    det = Token("det", "the", f"{out.pop().said} {det.said}")
-                    span = spans.pop() + span
                 out.append(Token("all", f"the {words[i]}", f"{det.said} {said[i]}"))
                 spans.append(span + (origin[i],))
                 i += 1
@@ -389,4 +393,9 @@ def _tokens_of(
                 used[s_] = corrections[s_]
         spans.append(tuple(dict.fromkeys(origin[i : i + n])))
         i += n
+        if len(out) > 1 and out[-1].cls == "noun" and out[-2].cls == "all" and not _ends_in_noun(out[-2].value):
+            # a quantifier and a block's name ("all four boxes", "every cuboid", "all the ones"): all the blocks
+            noun, quantifier = out.pop(), out.pop()
+            spans[-2:] = [spans[-2] + spans[-1]]
+            out.append(Token("all", f"{quantifier.value} {noun.value}", f"{quantifier.said} {noun.said}"))
     return Tokens(tuple(out), used, tuple(dict.fromkeys(unknown))), spans

@@ -135,7 +135,6 @@ _AMBIGUOUS = (
     "stack {A} on another block",
     "put it on {B}",
     "{A} {B}",
-    "put {A} or {C} on {B}",
     "put a cube on the {B} one",
 )
 _AMBIGUOUS_HELD = ("place something on top of {B}", "move {A} onto some other cube", "stack one block on another")
@@ -167,6 +166,7 @@ _UNSUPPORTED = (
     "bring me the {A} block",
     "is {A} on {B}?",
     "thank you",
+    "put {A} or {C} on {B}",  # a choice: the planner carries out one plan and does not choose (Refusal.CHOICE)
 )
 _UNSUPPORTED_HELD = (
     "slide {A} towards {B}",
@@ -262,8 +262,6 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
         text = tpl.format(A=a, B=b, C=c)
         if "{A} {B}" == tpl:
             readings = ((a, b), (b, a))
-        elif "{C}" in tpl:
-            readings = ((a, b), (c, b))
         elif "{A}" in tpl:
             readings = tuple((a, x) for x in COLOURS if x != a)
         elif "{B}" in tpl:
