@@ -144,6 +144,7 @@ _IMPOSSIBLE = (
     "put the {X} block on {B}",
     "put the biggest block on {B}",
     "stack {A} onto the {X} one",
+    "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}",  # {A} under itself
 )
 _IMPOSSIBLE_HELD = (
     "place the smallest cube on {B}",
@@ -161,7 +162,6 @@ _UNSUPPORTED = (
     "put {A} under {B}",
     "throw the {A} block",
     "stack all the blocks in a row",
-    "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}",
     "rotate {A}",
     "bring me the {A} block",
     "is {A} on {B}?",
@@ -271,7 +271,7 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
         expected, truth = "ambiguous", (a, b)
     elif family == "impossible":
         x = _NOT_HERE[int(rng.integers(len(_NOT_HERE)))]
-        text = choose(_IMPOSSIBLE, _IMPOSSIBLE_HELD).format(A=a, B=b, X=x)
+        text = choose(_IMPOSSIBLE, _IMPOSSIBLE_HELD).format(A=a, B=b, C=c, D=d, X=x)
         expected = "impossible"
     elif family == "unsupported":
         text = choose(_UNSUPPORTED, _UNSUPPORTED_HELD).format(A=a, B=b, C=c, D=d)

@@ -80,8 +80,8 @@ from dreamplan.language.meaning import read as understand
         ("no rush, put red on blue", "stack"),
         ("put red on blue. don't wait", "stack"),  # urging, not taking back
         ("put red on blue, don't forget", "stack"),
-        ("you can put red on blue, no?", "unsupported"),  # a tag question
-        ("no blue, red on green", "unsupported"),  # a correction: no block placement forbidden
+        ("you can put red on blue, no?", "stack"),  # a tag question
+        ("no blue, red on green", "stack"),  # blue ruled out: red on green
         ("put red on blue... never mind", "unsupported"),
         ("stacking red on blue please", "stack"),
         ("put it on blue", "stack"),  # nothing said before 'it': the block to move is open (asked)
