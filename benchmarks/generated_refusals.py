@@ -9,9 +9,9 @@ random goals and made-up block positions (no simulator, no evaluation seed). Eve
 one of them names one placement the parser should read; a refusal is a false one,
 unless the generator's typo turned a word into another English word ("pace" for
 "place"), which the parser does not guess (docs/verdicts.md). Prints the count and
-the refused commands with their verdict, and which reader read them (the grammar, or
-the rule-based reader it falls back to; ``--readers``: also for every sentence of the
-committed corpus, tests/language/corpus/*.tsv).
+the refused commands with their verdict, and which step read them (``acts``: refused for
+their speech act; ``grammar``: read, or refused, by the grammar; ``--readers``: also for
+every sentence of the committed corpus, tests/language/corpus/*.tsv).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def main() -> None:
     print(f"{n} generated commands, {len(refused)} refused ({100 * len(refused) / n:.2f} %)")
     for text, kind, reason in refused[: a.show]:
         print(f"  {kind}: {text!r} -- {reason[:100]}")
-    print("generated commands read by: " + ", ".join(f"{r} {readers[r]}" for r in ("acts", "grammar", "rules")))
+    print("generated commands read by: " + ", ".join(f"{r} {readers[r]}" for r in ("acts", "grammar")))
     if a.readers:
         corpus = Path(__file__).resolve().parent.parent / "tests" / "language" / "corpus"
         said = [
@@ -61,19 +61,13 @@ def main() -> None:
             for raw in f.read_text(encoding="utf-8").splitlines()
             if raw.strip() and not raw.startswith("#")
         ]
-        got: Counter[str] = Counter()
-        rules: Counter[tuple[str, str]] = Counter()
+        got: Counter[tuple[str, str, str]] = Counter()
         for name, expect, text in said:
-            reader = read(text).reader
-            got[reader] += 1
-            if reader == "rules":
-                rules[(name, expect)] += 1
-        print(
-            f"corpus ({len(said)} sentences) read by: "
-            + ", ".join(f"{r} {got[r]}" for r in ("acts", "grammar", "rules"))
-        )
-        for (name, expect), k in sorted(rules.items()):
-            print(f"  read by the rules: {name} {expect} {k}")
+            got[(read(text).reader, name, expect)] += 1
+        total = Counter(r for r, _, _ in got.elements())
+        print(f"corpus ({len(said)} sentences) read by: " + ", ".join(f"{r} {total[r]}" for r in ("acts", "grammar")))
+        for (reader, name, expect), k in sorted(got.items()):
+            print(f"  {reader}: {name} {expect} {k}")
 
 
 if __name__ == "__main__":

@@ -217,3 +217,18 @@ def test_the_meaning_as_json_names_its_reading_as_read_not_executed():
     d = read("put red on blue").as_dict()
     assert "placements" not in d and d["placements_read"][0]["pick"]["colour_words"] == [R]
     assert d["act"] == "request" and d["refusal"] is None
+
+
+def test_each_refusal_of_the_language_doc_is_what_its_example_gets():
+    """docs/language.md lists every Refusal with an example: each example gets that refusal, with that kind."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "language.md").read_text(encoding="utf-8")
+    rows = re.findall(r'^\| ([A-Z_]+) \| (\w+) \| (.*) \|$', doc, re.M)
+    assert {name for name, _, _ in rows} == {r.name for r in Refusal}
+    for name, kind, example in rows:
+        assert Refusal[name].verdict_kind == kind, name
+        for sentence in re.findall(r'"([^"]+)"', example)[:1]:
+            m = read(sentence)
+            assert m.refusal is Refusal[name] and m.kind == kind, (sentence, m.refusal, m.kind)
