@@ -109,7 +109,7 @@ def test_the_colours_of_no_block_are_names_of_the_colour_tables_written_once():
     basic, other = lexicon().sets["other_basic_colours"], lexicon().sets["other_colours"]
     assert OTHER_COLOURS == basic | other and not basic & other
     assert not OTHER_COLOURS & set(COLOURS)
-    assert all(colour_name_rgb(w) is not None for w in OTHER_COLOURS), [w for w in OTHER_COLOURS if not colour_name_rgb(w)]
+    assert all(colour_name_rgb(w) is not None for w in OTHER_COLOURS), sorted(OTHER_COLOURS)
 
 
 def test_warmth_comes_from_the_blocks_hues_and_the_lexicon_values():

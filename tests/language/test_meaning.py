@@ -225,7 +225,7 @@ def test_each_refusal_of_the_language_doc_is_what_its_example_gets():
     from pathlib import Path
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "language.md").read_text(encoding="utf-8")
-    rows = re.findall(r'^\| ([A-Z_]+) \| (\w+) \| (.*) \|$', doc, re.M)
+    rows = re.findall(r"^\| ([A-Z_]+) \| (\w+) \| (.*) \|$", doc, re.M)
     assert {name for name, _, _ in rows} == {r.name for r in Refusal}
     for name, kind, example in rows:
         assert Refusal[name].verdict_kind == kind, name
