@@ -28,7 +28,7 @@ from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunN
 from dreamplan.execution.report import ReportSource, build_report, not_executed_report
 from dreamplan.execution.sequence import carried_segments, execute_task, expert_loop, plan_to_start, runs_as_imagined
 from dreamplan.io import write_json
-from dreamplan.language.understanding import canonical_instruction
+from dreamplan.language.reference import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
 from dreamplan.perception.familiarity import scene_problems_for
 from dreamplan.pictures.images import depth_to_rgb, plan_sheet, repeat_pixels, save_png, save_pngs

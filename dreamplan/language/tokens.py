@@ -60,7 +60,7 @@ def _normalised(text: str) -> list[str]:
     """Lower case, accents and apostrophe kinds folded, hyphens between letters as spaces; the pieces."""
     plain = "".join(ch for ch in unicodedata.normalize("NFKD", text) if not unicodedata.combining(ch)).lower()
     plain = re.sub(r"[\u2018\u2019\u02bc`\u00b4]", "'", plain)
-    plain = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", plain)
+    plain = re.sub(r"(?<=[a-z0-9])-(?=[a-z])", " ", plain)  # "sky-blue", "3-block"
     out: list[str] = []
     for p in _PIECES.findall(plain):
         p = lexicon().spellings.get(p, p)
@@ -77,8 +77,10 @@ def _single_words() -> tuple[frozenset[str], tuple[str, ...]]:
     entries = lexicon().entries
     singles = frozenset(w for w, c in entries.items() if " " not in w and w.isalpha() and not c.startswith("act:"))
     inside = frozenset(w for e in entries if " " in e for w in e.split(" ") if w.isalpha())
-    rest = sorted(w for w in singles | inside if w not in COLOURS and len(w) >= 3)
-    return singles | inside, (*COLOURS, *rest)
+    # the plural of a block's name ("cbues" is a typo of "cubes"); read back by _stem
+    plurals = frozenset(n + ("es" if n.endswith(("s", "x")) else "s") for n in singles if entries[n] == "noun")
+    rest = sorted(w for w in singles | inside | plurals if w not in COLOURS and len(w) >= 3)
+    return singles | inside | plurals, (*COLOURS, *rest)
 
 
 @lru_cache(maxsize=1)
@@ -161,16 +163,15 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
         for k in range(2, len(word) - 1)  # two words of the lexicon; politeness glued only whole ("pleaseput")
         if word[:k] in entries and word[k:] in entries and (not _politeness(word[:k]) or k >= 4)
     ]
-    if len(glued) == 1:
-        return (glued[0],)
+    glue: tuple[tuple[str, ...], ...] = (glued[0],) if len(glued) == 1 else ()
     if len(word) < 3:
-        return ()
+        return glue
     limit = 1 if len(word) <= 6 else 2
     found = extract(word, targets, scorer=OSA.distance, score_cutoff=limit, limit=None)
     if len(word) < 5:  # a short typo is never read as politeness: "mat" is not "mate"
         found = [f for f in found if not _politeness(f[0])]
     if not found:
-        return ()
+        return glue
     best = min(d for _, d, _ in found)
     near = [w for w, d, _ in found if d == best]
     near = sorted(near, key=lambda w: _edit_kind(word, w))  # the likeliest slip first
@@ -180,12 +181,30 @@ def _corrected(word: str) -> tuple[tuple[str, ...], ...]:
     classes = {lexicon().entries.get(w) for w in near}
     if len(classes) == 1 and None not in classes:  # words of one class mean the same to the grammar
         near = near[:1]
-    return tuple((w,) for w in near)
+    if not glue:
+        return tuple((w,) for w in near)
+    # glued words ("onthe") or a one-letter slip ("upno": upon, "amtop": atop): the grammar decides,
+    # a swap of two letters first, then the words glued
+    swaps = [(w,) for w in near if _edit_kind(word, w) == 0]
+    return (*swaps, *glue, *((w,) for w in near if (w,) not in swaps))
+
+
+def _swap(typed: str, word: str) -> bool:
+    """``typed`` is ``word`` with two neighbouring letters swapped."""
+    diff = [k for k in range(len(word)) if typed[k] != word[k]]
+    return (
+        len(diff) == 2
+        and diff[1] == diff[0] + 1
+        and typed[diff[0]] == word[diff[1]]
+        and typed[diff[1]] == word[diff[0]]
+    )
 
 
 def _edit_kind(typed: str, word: str) -> int:
     """How likely a slip of one edit turned ``word`` into ``typed``, most likely first: two
-    letters swapped (0), a letter left out (1), one too many (2), one wrong (3)."""
+    letters swapped (0), a letter or a space left out (1), one too many (2), one wrong (3)."""
+    if typed == word:
+        return 1  # two words glued: a space left out
     if len(typed) == len(word):
         return 0 if sorted(typed) == sorted(word) else 3
     return 1 if len(typed) < len(word) else 2
@@ -230,10 +249,21 @@ def _phrase(words: list[str], i: int) -> tuple[str, int] | None:
         if cls is not None and cls != "colour":
             if n == 1 and cls == "shade" and _colour(words, i) is not None:
                 return None
-            if n > 1 and lex.entries.get(words[i + n - 1]) == "det" and _names_block(words, i + n):
+            if (
+                n > 1
+                and cls in ("top", "prev")
+                and lex.entries.get(words[i + n - 1]) == "det"
+                and _names_block(words, i + n)
+            ):
                 continue  # "on that" before a block's name ("on that yellow box") is "on" + "that yellow box"
             return cls, n
     return None
+
+
+def _ends_in_noun(phrase: str) -> bool:
+    """The last word of ``phrase`` is a block's name ("every one"), alone or inflected ("the blocks")."""
+    last = phrase.split(" ")[-1]
+    return lexicon().entries.get(last) == "noun" or _stem(last) is not None
 
 
 def _names_block(words: list[str], i: int) -> bool:
@@ -346,8 +376,15 @@ def _tokens_of(
             n, name = col
             out.append(Token("thing" if name in lex.things else "colour", name, " ".join(said[i : i + n])))
         elif _stem(words[i]) is not None:
-            stem = _stem(words[i])
-            out.append(Token(lex.entries[str(stem)], str(stem), said[i]))
+            stem = str(_stem(words[i]))
+            if lex.entries[stem] == "noun" and out and out[-1].cls == "det" and out[-1].value == "the":
+                # "the boxs", "the cubez": a block's name in the plural after "the" names all the blocks
+                det, span = out.pop(), spans.pop()
+                out.append(Token("all", f"the {words[i]}", f"{det.said} {said[i]}"))
+                spans.append(span + (origin[i],))
+                i += 1
+                continue
+            out.append(Token(lex.entries[stem], stem, said[i]))
         else:
             out.append(Token("unknown", words[i], said[i]))
             unknown.append(said[i])
@@ -356,4 +393,9 @@ def _tokens_of(
                 used[s_] = corrections[s_]
         spans.append(tuple(dict.fromkeys(origin[i : i + n])))
         i += n
+        if len(out) > 1 and out[-1].cls == "noun" and out[-2].cls == "all" and not _ends_in_noun(out[-2].value):
+            # a quantifier and a block's name ("all four boxes", "every cuboid", "all the ones"): all the blocks
+            noun, quantifier = out.pop(), out.pop()
+            spans[-2:] = [spans[-2] + spans[-1]]
+            out.append(Token("all", f"{quantifier.value} {noun.value}", f"{quantifier.said} {noun.said}"))
     return Tokens(tuple(out), used, tuple(dict.fromkeys(unknown))), spans

@@ -46,8 +46,21 @@ from functools import lru_cache
 
 import numpy as np
 
+from dreamplan.errors import UnknownNameError
 from dreamplan.language.generator import SceneFacts, Sentence
-from dreamplan.tasks import COLOURS, Goal
+from dreamplan.language.lexicon import (
+    GROUND_MARGIN_DEG,
+    GROUND_MAX_HUE_DEG,
+    MIN_NAMED_SATURATION,
+    MIN_NAMED_VALUE,
+    _css_names,
+    colour_name_rgb,
+    lexicon,
+)
+from dreamplan.language.sequences import natural_sequence, templated_sequence
+from dreamplan.language.tokens import tokenize
+from dreamplan.perception.blocks import HUES
+from dreamplan.tasks import COLOURS, Goal, random_task
 
 __all__ = [
     "VERDICT_FAMILIES",
@@ -122,7 +135,6 @@ _AMBIGUOUS = (
     "stack {A} on another block",
     "put it on {B}",
     "{A} {B}",
-    "put {A} or {C} on {B}",
     "put a cube on the {B} one",
 )
 _AMBIGUOUS_HELD = ("place something on top of {B}", "move {A} onto some other cube", "stack one block on another")
@@ -132,6 +144,7 @@ _IMPOSSIBLE = (
     "put the {X} block on {B}",
     "put the biggest block on {B}",
     "stack {A} onto the {X} one",
+    "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}",  # {A} under itself
 )
 _IMPOSSIBLE_HELD = (
     "place the smallest cube on {B}",
@@ -149,11 +162,11 @@ _UNSUPPORTED = (
     "put {A} under {B}",
     "throw the {A} block",
     "stack all the blocks in a row",
-    "build a tower with {A} at the bottom, then {B}, then {C}, then {D}, then {A}",
     "rotate {A}",
     "bring me the {A} block",
     "is {A} on {B}?",
     "thank you",
+    "put {A} or {C} on {B}",  # a choice: the planner carries out one plan and does not choose (Refusal.CHOICE)
 )
 _UNSUPPORTED_HELD = (
     "slide {A} towards {B}",
@@ -167,20 +180,18 @@ _UNSUPPORTED_HELD = (
 )
 _UNKNOWN = ("put {A} on the {N} block", "{N} {A} onto {B}", "put the {N} on {B}", "put the {N} {A} block on {B}")
 _UNKNOWN_HELD = ("stack {A} {N} {B}", "place the {A} cube {N} the {B} cube")
-_NOT_HERE = ("purple", "black", "white", "pink", "brown", "orange", "grey")
+_NOT_HERE = tuple(sorted(lexicon().sets["other_basic_colours"]))  #: basic colour terms of no block
 _SYLLABLES = ("bl", "dr", "gl", "kw", "sn", "tr", "zib", "fem", "dax", "wug", "lorp", "mib", "tov", "pim")
 _VOWELS = ("a", "e", "i", "o", "u", "ee", "oo")
 
 
 def _nonce(rng: np.random.Generator) -> str:
     """A made-up word (not in the lexicon, not a typo of a known word)."""
-    from dreamplan.language.understanding import LEXICON, _correct, colour_name_rgb
-
     while True:
         w = "".join(str(rng.choice(_SYLLABLES)) + str(rng.choice(_VOWELS)) for _ in range(2)) + str(
             rng.choice(("x", "g", "p", "nk", "z", "t"))
         )
-        if w not in LEXICON and _correct(w) is None and colour_name_rgb(w) is None:
+        if tokenize(w).unknown == (w,) and not tokenize(w).readings and colour_name_rgb(w) is None:
             return w
 
 
@@ -190,15 +201,6 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     nominal hues (perception's ``HUES``), split into (seen, held-out): every second
     name in sorted order is held out. Names containing a block colour word
     as a block colour ("darkred") are written as two words ("dark red")."""
-    from dreamplan.perception.blocks import HUES
-    from dreamplan.language.lexicon import (
-        GROUND_MARGIN_DEG,
-        GROUND_MAX_HUE_DEG,
-        MIN_NAMED_SATURATION,
-        MIN_NAMED_VALUE,
-        _css_names,
-    )
-
     out: dict[str, list[str]] = {c: [] for c in COLOURS}
     for name, rgb in sorted(_css_names().items()):
         if name in COLOURS or any(name.endswith(x) for x in _NOT_HERE):
@@ -226,8 +228,6 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
     """One command of ``family`` for a scene whose intended goal is ``goal``. With
     ``allow_held_out`` (test split only) about half of them use held-out phrasing."""
     if family not in VERDICT_FAMILIES:
-        from dreamplan.errors import UnknownNameError
-
         raise UnknownNameError("verdict family", family, VERDICT_FAMILIES)
     held = allow_held_out and rng.uniform() < 0.5
     a, b = goal.pick, goal.place
@@ -262,8 +262,6 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
         text = tpl.format(A=a, B=b, C=c)
         if "{A} {B}" == tpl:
             readings = ((a, b), (b, a))
-        elif "{C}" in tpl:
-            readings = ((a, b), (c, b))
         elif "{A}" in tpl:
             readings = tuple((a, x) for x in COLOURS if x != a)
         elif "{B}" in tpl:
@@ -273,7 +271,7 @@ def verdict_command(family: str, goal: Goal, rng: np.random.Generator, *, allow_
         expected, truth = "ambiguous", (a, b)
     elif family == "impossible":
         x = _NOT_HERE[int(rng.integers(len(_NOT_HERE)))]
-        text = choose(_IMPOSSIBLE, _IMPOSSIBLE_HELD).format(A=a, B=b, X=x)
+        text = choose(_IMPOSSIBLE, _IMPOSSIBLE_HELD).format(A=a, B=b, C=c, D=d, X=x)
         expected = "impossible"
     elif family == "unsupported":
         text = choose(_UNSUPPORTED, _UNSUPPORTED_HELD).format(A=a, B=b, C=c, D=d)
@@ -324,12 +322,7 @@ def sequence_command(
     generator of :mod:`dreamplan.language.sequences` (templated or natural);
     ``sequence_impossible`` says one that cannot be done. With ``allow_held_out``
     (test split only) about half of them may use held-out phrasing."""
-    from dreamplan.language.sequences import natural_sequence, templated_sequence
-    from dreamplan.tasks import random_task
-
     if family not in SEQUENCE_FAMILIES:
-        from dreamplan.errors import UnknownNameError
-
         raise UnknownNameError("sequence verdict family", family, SEQUENCE_FAMILIES)
     on = {c: None for c in COLOURS} if below is None else {c: below.get(c) for c in COLOURS}
     stacked_on = {c: b for c, b in on.items() if b is not None}

@@ -74,6 +74,8 @@ from dreamplan.language.lexicon import (
     lexicon,
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
+from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks, locate_blocks
+from dreamplan.planner.planner import InstructionError
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -85,6 +87,7 @@ __all__ = [
     "Alternative",
     "Verdict",
     "Calibration",
+    "Context",
     "decide",
     "ground_colour",
     "seen_colours",
@@ -257,8 +260,6 @@ def _look(obs: "Observation", camera: "CameraModel | None") -> tuple[np.ndarray 
     """(the back-projected depth (H, W, 3) [m] or None without a calibration, the colour
     masks (H, W) bool of the pixels standing out of the table): computed once per verdict
     for both what the camera sees and how the blocks stand."""
-    from dreamplan.perception.blocks import ABOVE_TABLE_M, colour_masks
-
     points = camera.backproject(obs.depth) if camera is not None else None
     return points, colour_masks(obs.rgb, above=None if points is None else points[..., 2] > ABOVE_TABLE_M)
 
@@ -273,8 +274,6 @@ def seen_colours(
     colour would otherwise make that block as wide as the table. ``distances``: also
     each block's distance from the robot (with a calibration); ``look``: :func:`_look` of
     ``obs`` and ``camera`` where the caller has it."""
-    from dreamplan.perception.blocks import MIN_PIXELS
-
     points, masks = look if look is not None else _look(obs, camera)
     out: dict[str, _Seen] = {}
     w = obs.rgb.shape[1]
@@ -303,8 +302,6 @@ def seen_arrangement(
     observation's own, ``obs.camera``); without one, every block counts as on the table
     (empty result). ``look``: :func:`_look` of ``obs`` with that calibration, where the
     caller has it."""
-    from dreamplan.perception.blocks import locate_blocks
-
     cam = camera if camera is not None else getattr(obs, "camera", None)
     if cam is None:
         return {}
@@ -419,9 +416,9 @@ def _candidates(
         # a block named by a property for the place role is one of the blocks other than
         # the one being moved ("the cube on the far right" of the others)
         cands = [c for c in cands if c != other[0]]
-    if props & {"warm", "warmer", "hot"}:
+    if "warm" in props:  # the lexicon's value of "warm", "warmer"
         cands = [c for c in cands if c in WARM]
-    if props & {"cool", "cold", "cooler"}:
+    if "cool" in props:  # the lexicon's value of "cool", "cooler", "cold"
         cands = [c for c in cands if c not in WARM]
     for p in sorted(props) if positional else ():
         cands = _positional(p, cands, seen)
@@ -596,30 +593,43 @@ def _substituted(text: str, grounding: dict[str, str], parse: Meaning) -> str:
     return out
 
 
+@dataclass(frozen=True)
+class Context:
+    """What else :func:`decide` may be told: ``obs0``, the first observation of the episode
+    when deciding mid-episode (None: the observation decided on is the first); ``restart``:
+    the model plans again from the current observation (:meth:`Planner.imagine`);
+    ``calibration``: the verdict's thresholds (None: ``verdict_calibration.json``)."""
+
+    obs0: "Observation | None" = None
+    restart: bool = False
+    calibration: Calibration | None = None
+
+
 def decide(
     planner: "Planner | None",
     obs: "Observation",
     instruction: str,
     *,
-    obs0: "Observation | None" = None,
     camera: "CameraModel | None" = None,
     scene_problems: tuple[str, ...] | list[str] = (),
     images: bool = True,
-    calibration: Calibration | None = None,
-    restart: bool = False,
     plan_all: bool = True,
+    context: Context | None = None,
 ) -> Verdict:
-    """The verdict on ``instruction`` given the first observation ``obs0`` (default
-    ``obs``). ``planner``: the model whose plans the alternatives carry (None: no plans,
-    the verdict from language and perception alone); ``camera``: the calibration used
+    """The verdict on ``instruction`` given the observation ``obs`` (and, mid-episode, the
+    first observation and the calibration in ``context``: :class:`Context`). ``planner``:
+    the model whose plans the alternatives carry (None: no plans, the verdict from
+    language and perception alone); ``camera``: the calibration used
     for "nearest"/"farthest" (optional); ``scene_problems``: reasons the scene looks
     unfamiliar (non-empty: kind ``unfamiliar`` unless a stronger verdict applies);
     ``images``: decode imagined images in the plans; ``plan_all``: plan every
     alternative (False: only the first). The arrangement the blocks start in is read
-    from ``obs0`` with ``camera`` (default: the observation's own calibration,
+    from the first observation with ``camera`` (default: the observation's own calibration,
     ``obs.camera``; none: every block on the table)."""
     t0 = time.perf_counter()
-    cal = calibration or _default_calibration()
+    ctx = context or Context()
+    obs0, restart = ctx.obs0, ctx.restart
+    cal = ctx.calibration or _default_calibration()
     first = obs0 if obs0 is not None else obs
     parse = read(instruction)  # the meaning: all the verdict knows of the sentence
     base = dict(
@@ -662,8 +672,6 @@ def decide(
     raw_plan = None
     said = _substituted(instruction, grounding, parse) if grounding else instruction
     if planner is not None and (parse.model_readable or grounding) and not parse.both_orders:
-        from dreamplan.planner.planner import InstructionError
-
         try:
             raw_plan = planner.imagine(obs, said, obs0=obs0, images=images, restart=restart)
         except InstructionError:

@@ -134,8 +134,10 @@ def test_more_placements_than_the_planner_does_are_refused_with_the_count():
 def test_refusal_messages_quote_the_sentence_as_typed():
     m = read("RED -> BLUE -> RED")
     assert "'RED -> BLUE -> RED'" in m.reason  # not the normalised "red -> blue -> red"
-    m = read("make a 3 block tower: red, green")  # the rule-based reader's reason, its quote as typed
-    assert m.reader == "rules" and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
+    m = read("make a 3 block tower: red, green")  # a list without a direction: its quote as typed
+    assert m.refusal is Refusal.NOT_READ and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
+    m = read("put the red block on the blue plate")
+    assert m.refusal is Refusal.UNKNOWN and m.kind == "unknown" and "'plate'" in m.reason
 
 
 def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicons_values():
@@ -149,10 +151,24 @@ def test_blocks_named_by_where_they_are_are_read_by_the_grammar_with_the_lexicon
         parse([t for t in tokenize("put red on the block on the left of blue").tokens if t.cls != "filler"])
 
 
-def test_what_the_grammar_does_not_read_whole_goes_to_the_rule_based_reader():
-    # a negation that rules out a block it also asks for: is blue to be used or not?
-    m = read("don't put red on blue, put green on blue")
-    assert m.reader == "rules" and m.refused
+@pytest.mark.parametrize(
+    "text, refusal",
+    [
+        ("don't put red on blue, put green on blue", Refusal.NEGATED),  # is blue to be used or not?
+        ("put red in the corner", Refusal.PLACE),
+        ("put red on the left of blue", Refusal.PLACE),
+        ("Put red on blue. No, green.", Refusal.REPAIRED),
+        ("hello, how are you", Refusal.CHIT_CHAT),
+        ("the red one", Refusal.NO_PLACEMENT),
+        ("red then blue", Refusal.NOT_READ),
+    ],
+)
+def test_what_the_grammar_does_not_read_whole_is_refused_with_the_reason_its_words_give(text, refusal):
+    m = read(text)
+    assert m.refusal is refusal and m.kind == refusal.verdict_kind and not m.placements, (text, m.reason)
+
+
+def test_a_negation_that_rules_out_a_block_it_also_asks_for_is_not_parsed():
     with pytest.raises(GrammarError):
         parse([t for t in tokenize("don't put red on blue, put green on blue").tokens if t.cls != "filler"])
 
@@ -161,7 +177,10 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     def said(text):
         m = read(text)
         assert m.reader == "grammar", text
-        return [(a.colour_words[0], b.colour_words[0]) for a, b in m.placements]
+        out: list[tuple[str, str]] = []
+        for a, b in m.placements:  # "it" as the place: the block moved just before
+            out.append((a.colour_words[0], b.colour_words[0] if not b.previous else out[-1][0]))
+        return out
 
     assert said("put green, I mean red, on blue") == [("red", "blue")]
     assert said("put red on green, no, on blue") == [("red", "blue")]
@@ -174,13 +193,13 @@ def test_self_repairs_negations_numbered_steps_and_ordering_words_are_read_by_th
     assert said("don't put red on blue, put green on yellow") == [("green", "yellow")]
     assert said("put yellow on blue, not on green") == [("yellow", "blue")]
     assert said("put red, not green, on blue") == [("red", "blue")]
+    assert said("after putting red on blue, put green on it") == [("red", "blue"), ("green", "red")]
     for unread in (
         "2. red on blue 1. green on yellow",  # a numbered list out of order
-        "after putting red on blue, put green on it",  # 'it' depends on the order said
         "put red on blue, after that, oops, green on red",  # a repair after 'then' is not one
         "don't put red on blue green on yellow",
     ):  # neither, or only the first?
-        assert read(unread).reader == "rules", unread
+        assert read(unread).refused, unread
 
 
 def test_the_grammar_builds_only_when_no_sentence_has_two_derivations():
@@ -198,3 +217,18 @@ def test_the_meaning_as_json_names_its_reading_as_read_not_executed():
     d = read("put red on blue").as_dict()
     assert "placements" not in d and d["placements_read"][0]["pick"]["colour_words"] == [R]
     assert d["act"] == "request" and d["refusal"] is None
+
+
+def test_each_refusal_of_the_language_doc_is_what_its_example_gets():
+    """docs/language.md lists every Refusal with an example: each example gets that refusal, with that kind."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "language.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| ([A-Z_]+) \| (\w+) \| (.*) \|$", doc, re.M)
+    assert {name for name, _, _ in rows} == {r.name for r in Refusal}
+    for name, kind, example in rows:
+        assert Refusal[name].verdict_kind == kind, name
+        for sentence in re.findall(r'"([^"]+)"', example)[:1]:
+            m = read(sentence)
+            assert m.refusal is Refusal[name] and m.kind == kind, (sentence, m.refusal, m.kind)
