@@ -70,7 +70,7 @@ from dreamplan.evaluation.verdicts import verdict_fields
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
-from dreamplan.execution.sequence import execute_task, expert_loop, plan_to_start, runs_as_imagined
+from dreamplan.execution.sequence import TaskStart, execute_task, expert_loop, plan_to_start, runs_as_imagined
 from dreamplan.language.generator import SceneFacts, natural, templated
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.reference import canonical_instruction
@@ -334,8 +334,7 @@ def evaluate_sequence_episode(
         loop_for=loop_for,
         options=options,
         hooks=RunHooks(on_step=on_step),
-        true_goals=[s.goal for s in first_truth],
-        plan_missing=plan_missing,
+        start=TaskStart([s.goal for s in first_truth], plan_missing),
     )
     ep = recovered.episode
     if plan_missing:  # the plan that ran: each placement's first attempt (late ones planned as they started)

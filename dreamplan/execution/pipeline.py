@@ -26,7 +26,14 @@ from dreamplan.execution.filming import EpisodeFilm, save_imagined_video
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, NoteKind, PlannerLoop, RunNote, execute_with_recovery
 from dreamplan.execution.report import ReportSource, build_report, not_executed_report
-from dreamplan.execution.sequence import carried_segments, execute_task, expert_loop, plan_to_start, runs_as_imagined
+from dreamplan.execution.sequence import (
+    TaskStart,
+    carried_segments,
+    execute_task,
+    expert_loop,
+    plan_to_start,
+    runs_as_imagined,
+)
 from dreamplan.io import write_json
 from dreamplan.language.reference import canonical_instruction
 from dreamplan.outdir import output_session, prepare_out_dir
@@ -829,7 +836,7 @@ def run_instruction(
             loop_for=loop_for,
             options=options,
             hooks=run_hooks,
-            plan_missing=start is not None and not start.as_imagined,
+            start=TaskStart(plan_missing=start is not None and not start.as_imagined),
         )
     episode = run.episode
     notes = list(run.notes)

@@ -32,7 +32,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from dreamplan.control.expert import expert_plan
 from dreamplan.execution.episode import EpisodeResult, execute_goal, retreat, task_metric
@@ -63,6 +63,7 @@ __all__ = [
     "runs_as_imagined",
     "plan_to_start",
     "execute_task",
+    "TaskStart",
     "expert_loop",
     "LoopFor",
 ]
@@ -155,6 +156,18 @@ def _planned_at_start(
     return list(planned[0]), "", None
 
 
+@dataclass(frozen=True)
+class TaskStart:
+    """How a task's run starts. ``true_goals``: the first placement's true goals
+    (evaluation; the later ones depend on where the blocks end up), recorded beside
+    its steps; ``plan_missing``: only the plan's :func:`carried_segments` run as
+    planned (at least the first placement must be among them), each later placement
+    is planned when it starts (see the module docstring)."""
+
+    true_goals: "list[PoseGoal] | None" = None
+    plan_missing: bool = False
+
+
 def execute_task(
     sim: "Sim",
     task: Task,
@@ -164,8 +177,7 @@ def execute_task(
     loop_for: LoopFor,
     options: RunOptions = RunOptions(),
     hooks: RunHooks = RunHooks(),
-    true_goals: list["PoseGoal"] | None = None,
-    plan_missing: bool = False,
+    start: TaskStart = TaskStart(),
 ) -> RecoveredEpisode:
     """Execute the plan ``subgoals`` of ``task`` placement by placement (see the module
     docstring); returns every attempt of every placement and the run as one episode
@@ -176,16 +188,15 @@ def execute_task(
     :class:`~dreamplan.execution.recovery.PlannerLoop` gives. Its ``faults`` are
     injected into the first placement only (the fault conditions measure single
     placements). ``hooks.on_step(k, outcome)`` counts steps across placements and
-    attempts; ``true_goals`` (evaluation) are given to the first placement only (the
-    later true goals depend on where the blocks end up). ``options``: as for
-    :func:`~dreamplan.execution.recovery.execute_with_recovery`.
-
-    ``plan_missing``: only the plan's :func:`carried_segments` run as planned (at
-    least the first placement must be among them); each later placement is planned when it
-    starts (``loop_for``'s :attr:`~dreamplan.execution.recovery.ClosedLoop.plan`, see
-    the module docstring). Raises ValueError when the plan's placements are not the
-    task's (without ``plan_missing``) or not even its first placement (with it).
+    attempts. ``options``: as for
+    :func:`~dreamplan.execution.recovery.execute_with_recovery`. ``start``
+    (:class:`TaskStart`): the first placement's true goals, and whether later
+    placements are planned when they start (``loop_for``'s
+    :attr:`~dreamplan.execution.recovery.ClosedLoop.plan`). Raises ValueError when the
+    plan's placements are not the task's (without ``start.plan_missing``) or not even
+    its first placement (with it).
     """
+    true_goals, plan_missing = start.true_goals, start.plan_missing
     parts = segments(subgoals)
     made = [(p[-1].with_obj, p[-1].to_obj) for p in parts if p[-1].verb == "release"]
     if plan_missing:
@@ -219,7 +230,7 @@ def execute_task(
                 break
             part, retreat_first = planned, False  # the arm is already back out of the way
             late.append(j + 1)
-        start = PlacementStart(
+        begin = PlacementStart(
             true_goals[: len(part)] if true_goals is not None and j == 0 else None,
             retreat_first=retreat_first,
             home=home,
@@ -232,7 +243,7 @@ def execute_task(
             loop=loop if j == 0 else replace(loop, faults=None),
             options=options,
             hooks=replace(hooks, on_step=step_done),
-            start=start,
+            start=begin,
         )
         runs.append(run)
         attempts += run.attempts

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dreamplan.execution.recovery import NoteKind
-from dreamplan.execution.sequence import carried_segments, execute_task, expert_loop, plan_to_start
+from dreamplan.execution.sequence import TaskStart, carried_segments, execute_task, expert_loop, plan_to_start
 from dreamplan.tasks import Goal, Subgoal, Task, task_plan, true_plan
 
 TOWER = Task.of(("red", "blue"), ("green", "red"), ("yellow", "green"))
@@ -68,7 +68,7 @@ def _tower_run(seed: int, plan_of_later):
     before = {c: np.asarray(p).copy() for c, p in sim.block_positions().items()}
     with pytest.raises(ValueError, match="not the task's"):  # without plan_missing the plan is refused whole
         execute_task(sim, task, plan, create("servo"), loop_for=loop_for)
-    run = execute_task(sim, task, plan, create("servo"), loop_for=loop_for, plan_missing=True)
+    run = execute_task(sim, task, plan, create("servo"), loop_for=loop_for, start=TaskStart(plan_missing=True))
     return run, before, heights, sim
 
 
