@@ -79,8 +79,7 @@ def test_unknown_words_are_named(planner, scene):
 
 def test_colour_words_are_grounded_in_the_image_not_a_list(planner, scene):
     # none of these names appears in dreamplan's code: the CSS table gives RGB, the image the block
-    # (the lexicon names things that share a colour's name, "the tomato", to refuse them as no block)
-    source = "".join(p.read_text() for p in Path("dreamplan").rglob("*.py") if p.name != "guards.py")
+    source = "".join(p.read_text() for p in Path("dreamplan").rglob("*.py"))
     for word in ("tomato", "dodgerblue", "seagreen", "goldenrod"):
         assert word not in source
     v = _decide(planner, scene, "put the tomato cube on the dodger blue one")
