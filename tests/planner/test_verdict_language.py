@@ -137,7 +137,7 @@ def test_the_verdict_families_get_their_verdicts_from_language_and_perception():
 
     seen = {c: _Seen((0.0, 0.0, 0.0), 360 * h, 0.2 + 0.2 * i, None) for i, (c, h) in enumerate(HUES.items())}
     held = 0
-    for seed in range(10000, 10060):
+    for seed in range(9000, 9060):  # below the evaluation seeds (10000 and up): never tuned on them
         goal = random_goal(np.random.default_rng([seed, 1]))
         for k, fam in enumerate(VERDICT_FAMILIES):
             case = verdict_command(fam, goal, np.random.default_rng([seed, 11, k]), allow_held_out=True)
