@@ -62,8 +62,14 @@ def _gauss_filter(x: np.ndarray, sigma: float = 1.5, radius: int = 5) -> np.ndar
     g = np.exp(-(t**2) / (2 * sigma**2))
     g /= g.sum()
     n = 2 * radius + 1
-    y = sum(g[i] * x[:, i : x.shape[1] - n + 1 + i] for i in range(n))
-    return sum(g[i] * y[i : y.shape[0] - n + 1 + i] for i in range(n))
+    w, h = x.shape[1] - n + 1, x.shape[0] - n + 1
+    y = g[0] * x[:, :w]
+    for i in range(1, n):  # summed in order, as the taps lie
+        y = y + g[i] * x[:, i : w + i]
+    z = g[0] * y[:h]
+    for i in range(1, n):
+        z = z + g[i] * y[i : h + i]
+    return z
 
 
 def ssim(a: np.ndarray, b: np.ndarray) -> float:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -50,7 +51,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def classify_failure(ep: dict[str, Any]) -> str:
+def classify_failure(ep: Mapping[str, Any]) -> str:
     """Why a failed episode failed, from its record.
 
     Checked in order: a plan that differs from the true plan; a step whose failure
@@ -84,7 +85,7 @@ def classify_failure(ep: dict[str, Any]) -> str:
     return "other"
 
 
-def horizon_accuracy(pred: list[dict], true: list[dict]) -> list[dict[str, bool]]:
+def horizon_accuracy(pred: Sequence[Mapping[str, Any]], true: Sequence[Mapping[str, Any]]) -> list[dict[str, bool]]:
     """Per horizon k = 1..HORIZON: is the k-th predicted subgoal's verb, to_obj, with_obj, tuple right?"""
     out = []
     for p, t in zip(pred, true):

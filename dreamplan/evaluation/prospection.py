@@ -20,6 +20,7 @@ issue's acceptance figures; :func:`prospection_markdown` into results.md's secti
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypedDict
 
@@ -147,7 +148,7 @@ def _mean(xs: list[float]) -> float | None:
     return round(float(np.mean(xs)), 4) if xs else None
 
 
-def aggregate_prospection(records: list[dict[str, Any]]) -> dict[str, Any] | None:
+def aggregate_prospection(records: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
     """Per step (1..HORIZON): mean and 95th-percentile error [cm] of the moved and of the
     untouched blocks, visibility rates (learned, composed, real; moved and untouched),
     mean PSNR [dB] and SSIM; and the acceptance figures over the successful episodes
@@ -157,7 +158,7 @@ def aggregate_prospection(records: list[dict[str, Any]]) -> dict[str, Any] | Non
     rs = [r for r in records if r.get("prospection")]
     if not rs:
         return None
-    per_step = []
+    per_step: list[dict[str, Any] | None] = []
     for h in range(HORIZON):
         rows = [r["prospection"]["steps"][h] for r in rs if len(r["prospection"]["steps"]) > h]
         if not rows:

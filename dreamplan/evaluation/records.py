@@ -7,9 +7,10 @@ in seconds.
 
 from __future__ import annotations
 
-from typing import Any, TypedDict
+from collections.abc import Mapping
+from typing import Any, TypedDict, cast
 
-__all__ = ["StepRecord", "MonitorRecord", "PlacementRecord", "EvalRecord"]
+__all__ = ["StepRecord", "MonitorRecord", "PlacementRecord", "EvalRecord", "step_record", "placement_record"]
 
 
 class StepRecord(TypedDict, total=False):
@@ -105,3 +106,25 @@ class EvalRecord(_Required, total=False):
     final_errors_cm: dict[str, dict[str, float]]  #: per moved block {"xy", "z"} [cm] at the end
     start_tower_kept: bool  #: stacked scenes: the starting tower still stands at the end
     verdict_latency_ms: float
+
+
+_STEP_KEYS = tuple(StepRecord.__annotations__)  # in the order a record lists them
+
+
+def step_record(step: Mapping[str, Any]) -> StepRecord:
+    """The fields of :class:`StepRecord` that ``step`` (an executed step as
+    :meth:`dreamplan.execution.episode.StepOutcome.as_dict` gives it) holds, in the
+    record's order; the rest (the poses reached, timings) are left out."""
+    return cast(StepRecord, {k: step[k] for k in _STEP_KEYS if k in step})
+
+
+def placement_record(placement: Mapping[str, Any]) -> PlacementRecord:
+    """A placement's record from the episode's (``EpisodeResult.placements``): the
+    blocks, whether it held in order, its errors [cm]. A missing field is a KeyError."""
+    return {
+        "pick": str(placement["pick"]),
+        "place": str(placement["place"]),
+        "done_in_order": bool(placement["done_in_order"]),
+        "xy_cm": None if placement["xy_cm"] is None else float(placement["xy_cm"]),
+        "z_cm": None if placement["z_cm"] is None else float(placement["z_cm"]),
+    }

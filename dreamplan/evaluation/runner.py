@@ -39,10 +39,10 @@ from __future__ import annotations
 import functools
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 
@@ -80,7 +80,7 @@ from dreamplan.evaluation.prospection import (
     prospection_markdown,
     prospection_strip,
 )
-from dreamplan.evaluation.records import EvalRecord
+from dreamplan.evaluation.records import EvalRecord, MonitorRecord, step_record
 from dreamplan.evaluation.sequences import (
     INSTRUCTION_STREAM,
     aggregate_sequence,
@@ -89,6 +89,7 @@ from dreamplan.evaluation.sequences import (
     sequence_plot,
 )
 from dreamplan.evaluation.verdicts import aggregate_verdicts, evaluate_verdict_episode, verdict_fields, verdict_markdown
+from dreamplan.execution.episode import StepOutcome
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import (
     DEFAULT_CONTROLLER,
@@ -98,10 +99,16 @@ from dreamplan.execution.options import (
     RunOptions,
     check_step_timeout,
 )
-from dreamplan.execution.recovery import ClosedLoop, PlacementStart, PlannerLoop, execute_with_recovery
+from dreamplan.execution.recovery import (
+    ClosedLoop,
+    PlacementStart,
+    PlannerLoop,
+    RecoveredEpisode,
+    execute_with_recovery,
+)
 from dreamplan.execution.report import disturbed_blocks, pushed_blocks
 from dreamplan.io import atomic_write_bytes, atomic_write_text, open_append, write_json
-from dreamplan.language.generator import SceneFacts, natural, templated
+from dreamplan.language.generator import SceneFacts, Sentence, natural, templated
 from dreamplan.outdir import claim_out_dir, output_session
 from dreamplan.perception.familiarity import scene_problems
 from dreamplan.pictures.images import contact_sheet, save_png
@@ -113,7 +120,8 @@ from dreamplan.robots.registry import check_model_robot, resolve_robot
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector, parse_faults
 from dreamplan.sim.loader import load_scene
-from dreamplan.tasks import EVAL_SEED_START, HORIZON, random_goal
+from dreamplan.sim.simulator import Sim
+from dreamplan.tasks import EVAL_SEED_START, HORIZON, Goal, PoseGoal, Subgoal, random_goal
 
 __all__ = [
     "CONDITIONS",
@@ -129,7 +137,13 @@ __all__ = [
     "PUBLISHED",
 ]
 
-PUBLISHED = {  # the paper's figures, docs/method.md
+
+class _Published(TypedDict):
+    execution: dict[str, tuple[list[float], float]]  #: per condition: goal error per step [cm], success [%]
+    subgoal_tuple_by_horizon: dict[str, list[float]]  #: per instruction source: tuple accuracy per horizon [%]
+
+
+PUBLISHED: _Published = {  # the paper's figures, docs/method.md
     "execution": {
         "oracle": ([0.04, 0.03, 0.04, 0.04, 0.04], 98.4),
         "gt-action": ([0.32, 0.31, 0.48, 0.63, 0.63], 90.4),
@@ -208,16 +222,16 @@ class EvalConfig:
         return out
 
 
-_PLANNERS: dict[str, Any] = {}
+_PLANNERS: dict[str, Planner] = {}
 
 
-def _planner(model: str):
+def _planner(model: str) -> Planner:
     if model not in _PLANNERS:  # one thread: workers plan side by side
         _PLANNERS[model] = Planner.load(model, threads=1)
     return _PLANNERS[model]
 
 
-def _instruction(cond: Condition, goal, sim, seed: int):
+def _instruction(cond: Condition, goal: Goal, sim: Sim, seed: int) -> Sentence:
     """The command of ``cond`` (templated or natural, :attr:`Condition.source`) for scene ``seed``."""
     rng = np.random.default_rng([seed, INSTRUCTION_STREAM])
     if cond.source == "template":
@@ -244,9 +258,9 @@ def evaluate_episode(
     cond = condition(name)
     faults, recovery = options.faults, options.replan
     if isinstance(cond, Verdicts):
-        return evaluate_verdict_episode(model, _planner(model), seed, options)  # type: ignore[return-value]
+        return evaluate_verdict_episode(model, _planner(model), seed, options)
     if isinstance(cond, SequenceCondition):
-        return evaluate_sequence_episode(  # type: ignore[return-value]
+        return evaluate_sequence_episode(
             model,
             name,
             seed,
@@ -266,9 +280,11 @@ def evaluate_episode(
     rec: EvalRecord = {
         "model": None if cond.model_free else model,
         "condition": name,
-        "seed": seed,  # type: ignore[typeddict-item]
+        "seed": seed,
         "goal": goal.as_dict(),
         "true_plan": [s.as_dict() for s in true_plan],
+        "success": False,  # until the episode ends well
+        "wall_s": 0.0,  # set when it ends
         "fault_names": list(faults),
         "recovery": bool(recovery),
     }
@@ -277,19 +293,19 @@ def evaluate_episode(
     base = cond.source
     held: list[str | None] = []
     views: list[np.ndarray] = []
-    imagined: list[np.ndarray] = []
+    imagined: list[np.ndarray | None] = []
 
     film = None
 
-    def filmed(subgoals: list) -> None:
+    def filmed(subgoals: list[Subgoal]) -> None:
         nonlocal film
         if videos and gallery_dir is not None:
             film = EpisodeFilm(sim, subgoals)
 
-    monitor_rows: list[dict] = []
+    monitor_rows: list[MonitorRecord] = []
     probe = None  # the prospection measurement (condition prospection)
 
-    def on_step(i, outcome) -> None:
+    def on_step(i: int, outcome: StepOutcome) -> None:
         held.append(sim.held_block())
         monitor_rows.append({"verb": outcome.subgoal.verb, "truth": step_truth(sim, outcome.subgoal)})
         if film is not None:
@@ -305,7 +321,9 @@ def evaluate_episode(
     camera = CameraModel.from_sim(sim)
     planned_from = None
 
-    def run(plan: list, goal_for, replan) -> Any:
+    def run(
+        plan: list[Subgoal], goal_for: Callable[[Subgoal], PoseGoal], replan: Callable[[], list[Subgoal]] | None
+    ) -> RecoveredEpisode:
         return execute_with_recovery(
             sim,
             goal,
@@ -345,23 +363,27 @@ def evaluate_episode(
                 )
             except DreamplanError as exc:  # an instruction the runtime refuses counts as a failure
                 rec.update(
-                    success=False,
-                    refused=str(exc),
-                    steps=[],
-                    plan=None,
-                    failure="wrong subgoal or object",
-                    wall_s=round(time.perf_counter() - t0, 3),
+                    {
+                        "success": False,
+                        "refused": str(exc),
+                        "steps": [],
+                        "plan": None,
+                        "failure": "wrong subgoal or object",
+                        "wall_s": round(time.perf_counter() - t0, 3),
+                    }
                 )
                 return rec
             rec["verdict"] = verdict_fields(verdict, (goal.pick, goal.place))
             if not verdict.ok or verdict.best is None or verdict.best.plan is None:
                 rec.update(
-                    success=False,
-                    refused=f"verdict {verdict.kind}: {verdict.reason}",
-                    steps=[],
-                    plan=None,
-                    failure="wrong subgoal or object",
-                    wall_s=round(time.perf_counter() - t0, 3),
+                    {
+                        "success": False,
+                        "refused": f"verdict {verdict.kind}: {verdict.reason}",
+                        "steps": [],
+                        "plan": None,
+                        "failure": "wrong subgoal or object",
+                        "wall_s": round(time.perf_counter() - t0, 3),
+                    }
                 )
                 return rec
             imag = verdict.best.plan
@@ -372,8 +394,9 @@ def evaluate_episode(
                 imagined = [s.rgb for s in imag.steps]
             if isinstance(cond, Prospection):
                 probe = ProspectionProbe(imag, obs0, goal.pick)
-        rec["plan"] = [s.as_dict() for s in plan]
-        rec["horizon_accuracy"] = horizon_accuracy(rec["plan"], rec["true_plan"])
+        planned = [s.as_dict() for s in plan]
+        rec["plan"] = planned
+        rec["horizon_accuracy"] = horizon_accuracy(planned, rec["true_plan"])
         filmed(list(plan))
         loop = PlannerLoop(
             planner,
@@ -387,23 +410,29 @@ def evaluate_episode(
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
     rec.update(
-        faults=list(recovered.faults), attempts=len(recovered.attempts), monitor=monitor_rows, stopped=recovered.stopped
+        {
+            "faults": list(recovered.faults),
+            "attempts": len(recovered.attempts),
+            "monitor": monitor_rows,
+            "stopped": recovered.stopped,
+        }
     )
-    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
-    steps = [{k: d[k] for k in keep if k in d} for d in (st.as_dict() for st in ep.steps)]  # re-planned steps
-    # have no true goal: the scene changed since the true plan was computed
+    steps = [step_record(st.as_dict()) for st in ep.steps]  # re-planned steps have no true goal: the scene
+    # changed since the true plan was computed
 
     pushed = pushed_blocks(recovered.faults)
     # success is the published criterion; a block the task does not move that moved is recorded beside it
     rec.update(
-        steps=steps,
-        skipped=ep.skipped_dicts(),
-        controller_error=ep.controller_error,
-        held_after_step=held,
-        success=bool(ep.success),
-        disturbed=disturbed_blocks(ep.blocks_initial, ep.blocks_final, {goal.pick} | pushed),
-        placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
-        wall_s=round(time.perf_counter() - t0, 3),
+        {
+            "steps": steps,
+            "skipped": ep.skipped_dicts(),
+            "controller_error": ep.controller_error,
+            "held_after_step": held,
+            "success": bool(ep.success),
+            "disturbed": disturbed_blocks(ep.blocks_initial, ep.blocks_final, {goal.pick} | pushed),
+            "placement_error_cm": {"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
+            "wall_s": round(time.perf_counter() - t0, 3),
+        }
     )
     if not ep.success:
         last = len(recovered.attempts[-1].episode.steps)  # why the run failed: its last attempt
@@ -415,7 +444,7 @@ def evaluate_episode(
             if film is not None:
                 rec["video"] = str(film.finish(Path(gallery_dir) / f"{_failure_stem(rec)}.gif", ep))
     if probe is not None:
-        rec["prospection"] = probe.record()  # type: ignore[typeddict-item]
+        rec["prospection"] = probe.record()
         if gallery_dir is not None:
             rec["prospection_gallery"] = prospection_strip(
                 probe,
@@ -427,22 +456,24 @@ def evaluate_episode(
     return rec
 
 
-def _failure_stem(rec: dict) -> str:
+def _failure_stem(rec: Mapping[str, Any]) -> str:
     """File name (without suffix) of a failed episode's strip and video."""
     return f"{rec['condition']}_{rec['seed']}_{Path(str(rec['model'])).name}"
 
 
-def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
+def _failure_strip(
+    rec: Mapping[str, Any], views: list[np.ndarray], imagined: Sequence[np.ndarray | None], root: Path
+) -> str:
     """One PNG: the instruction and what went wrong above; the first observation, then
     the imagined steps (top row); the goal, then what really happened after each step."""
     root.mkdir(parents=True, exist_ok=True)
     side = views[0].shape[0] if views else 96
     plan = rec.get("plan") or rec["true_plan"]
     blank = np.full((side, side, 3), 230, np.uint8)
-    imagined = imagined or [blank] * len(plan)
     top, top_caps = [views[0] if views else blank], ["real: start"]
     for k, s in enumerate(plan):
-        im = imagined[k]
+        im = imagined[k] if k < len(imagined) else None  # none imagined (gt-action, oracle): blank
+        im = blank if im is None else im
         top.append(np.kron(im, np.ones((side // im.shape[0], side // im.shape[1], 1), np.uint8)))
         top_caps.append(f"imagined {k + 1}\n{s['verb']} {s['to_obj']}")
     goal = rec["goal"]
@@ -467,7 +498,11 @@ def _failure_strip(rec: dict, views: list[np.ndarray], imagined: list[np.ndarray
     return str(root / name)
 
 
-def _job(args: tuple) -> dict[str, Any]:
+#: one episode's work for a worker: (job, the evaluation's config, gallery directory, videos)
+_JobArgs = tuple[tuple[str, str, int], "EvalConfig", str, bool]
+
+
+def _job(args: _JobArgs) -> EvalRecord:
     """One episode on a worker; ``args``: (job, the evaluation's config, gallery directory, videos)."""
     job, cfg, gallery, videos = args
     rec = evaluate_episode(job, cfg.run_options(), gallery, videos)
@@ -475,7 +510,7 @@ def _job(args: tuple) -> dict[str, Any]:
     return rec
 
 
-def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
+def _job_shipped(args: _JobArgs) -> tuple[EvalRecord, dict[str, bytes]]:
     """:func:`_job` for a worker that may not share the driver's disk: the episode's
     gallery files are written to a private directory and returned as bytes (by path
     relative to the gallery), with the record's paths pointing where the driver puts them."""
@@ -486,13 +521,20 @@ def _job_shipped(args: tuple) -> tuple[dict[str, Any], dict[str, bytes]]:
         rec = evaluate_episode(job, cfg.run_options(), tmp, videos)
         rec["provenance"] = _provenance(rec)  # what the worker ran
         files = {p.relative_to(tmp).as_posix(): p.read_bytes() for p in sorted(Path(tmp).rglob("*")) if p.is_file()}
-    for k, v in rec.items():
-        if isinstance(v, str) and v.startswith(tmp):
-            rec[k] = str(Path(gallery) / Path(v).relative_to(tmp))
+
+    def moved(path: str) -> str:
+        return str(Path(gallery) / Path(path).relative_to(tmp)) if path.startswith(tmp) else path
+
+    if "gallery" in rec:  # the record's paths (records.EvalRecord): all under the gallery
+        rec["gallery"] = moved(rec["gallery"])
+    if "video" in rec:
+        rec["video"] = moved(rec["video"])
+    if "prospection_gallery" in rec:
+        rec["prospection_gallery"] = moved(rec["prospection_gallery"])
     return rec, files
 
 
-def _unship(result: tuple[dict[str, Any], dict[str, bytes]], gallery: str) -> dict[str, Any]:
+def _unship(result: tuple[EvalRecord, dict[str, bytes]], gallery: str) -> EvalRecord:
     """Write a shipped episode's files under ``gallery`` (on the driver); its record."""
     rec, files = result
     for rel, data in files.items():
@@ -518,7 +560,7 @@ def code_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _provenance(rec: dict) -> dict[str, Any]:
+def _provenance(rec: Mapping[str, Any]) -> dict[str, str | None]:
     """What made an episode record: the dreamplan code and, for a model condition, the
     model this process loaded for it (:func:`_planner`): sha256 (first 16 hex digits)
     of its manifest's ``files``, the checksums of its graphs and weights (not the
@@ -532,12 +574,15 @@ def _provenance(rec: dict) -> dict[str, Any]:
     return {"code": code_digest(), "model": hashlib.sha256(files).hexdigest()[:16]}
 
 
-def _job_key(job: tuple[str, str, int]) -> tuple:
+_Key = tuple[str | None, str, int]  # (model, None for a model-free condition; condition name; scene seed)
+
+
+def _job_key(job: tuple[str, str, int]) -> _Key:
     """:func:`_key` of a job (model, condition, seed)."""
     return (None if model_free(job[1]) else job[0], job[1], job[2])
 
 
-def _key(rec: dict) -> tuple:
+def _key(rec: Mapping[str, Any]) -> _Key:
     return (None if model_free(rec["condition"]) else rec["model"], rec["condition"], rec["seed"])
 
 
@@ -547,7 +592,7 @@ def run_eval(
     out: Path,
     *,
     workers: int = DEFAULT_WORKERS,
-    on_episode: Callable[[int, int, dict], None] | None = None,
+    on_episode: Callable[[int, int, EvalRecord], None] | None = None,
     videos: bool = False,
     backend: "str | Backend" = DEFAULT_BACKEND,
     address: str | None = None,
@@ -582,12 +627,12 @@ def run_eval(
     out = claim.path
     claim.own("failures")  # written by the workers, which record nothing themselves
     log = out / "episodes.jsonl"
-    done: dict[tuple, dict] = {}
+    done: dict[_Key, EvalRecord] = {}
     wanted = {_job_key(j) for j in cfg.jobs()}
     if log.is_file():
         for line in log.read_text().splitlines():
             try:
-                rec = json.loads(line)
+                rec: EvalRecord = json.loads(line)
             except (ValueError, RecursionError):
                 continue  # a line cut by an interruption (or nested past any record's depth): it runs again
             if (tuple(rec.get("fault_names", ())), bool(rec.get("recovery", False))) != (
@@ -619,7 +664,7 @@ def run_eval(
     total = len(cfg.jobs())
     with open_append(log) as fh:
 
-        def take(rec: dict) -> None:
+        def take(rec: EvalRecord) -> None:
             rec["robot"] = robot
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
@@ -686,13 +731,13 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             if not rs:
                 continue
             if isinstance(cond, SequenceCondition):
-                entry = aggregate_sequence(rs)
-                entry.update(
+                seq = aggregate_sequence(rs)
+                seq.update(
                     attempts_mean=round(float(np.mean([r.get("attempts", 1) for r in rs])), 3),
                     faults_applied=sum(bool(r.get("faults")) for r in rs),
                     monitor=_monitor_scores(rs),
                 )
-                out[c if cond.model_free else f"{Path(m).name}:{c}"] = entry
+                out[c if cond.model_free else f"{Path(m).name}:{c}"] = seq
                 continue
             if isinstance(cond, Verdicts):
                 others = [r for r in records if r["condition"] in ("template", "natural") and r["model"] == m]
@@ -706,7 +751,7 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
             key = c if cond.model_free else f"{Path(m).name}:{c}"
             n, ok = len(rs), sum(r["success"] for r in rs)
             lo, hi = wilson_interval(ok, n)
-            field = "error_cm" if cond.model_free else "goal_error_cm"
+            field: Literal["error_cm", "goal_error_cm"] = "error_cm" if cond.model_free else "goal_error_cm"
             # per step, over the episodes that executed it (None: no episode got that far)
             done = [
                 [r["steps"][i][field] for r in rs if len(r.get("steps", [])) > i and field in r["steps"][i]]
@@ -774,7 +819,7 @@ def aggregate(records: list[EvalRecord], cfg: EvalConfig) -> dict[str, Any]:
     return out
 
 
-def _reasons(rs: list[dict]) -> dict[str, int]:
+def _reasons(rs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
     """How often each kind of unfamiliarity was said (the reason's words before any number)."""
     import re
     from collections import Counter
@@ -786,7 +831,7 @@ def _reasons(rs: list[dict]) -> dict[str, int]:
     return dict(c.most_common())
 
 
-def _monitor_scores(rs: list[dict]) -> dict[str, Any]:
+def _monitor_scores(rs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The step monitor against the simulation's truth, over every executed step:
     accuracy, false alarms (a step that went well called failed) per good step,
     detections per failed step."""
@@ -802,7 +847,7 @@ def _monitor_scores(rs: list[dict]) -> dict[str, Any]:
     }
 
 
-def _accuracy(rs: list[dict]) -> list[dict[str, float]] | None:
+def _accuracy(rs: Sequence[Mapping[str, Any]]) -> list[dict[str, float]] | None:
     """Mean correctness per horizon of verb, to_obj, with_obj and the whole tuple; a
     refused instruction counts as wrong everywhere."""
     acc = [r.get("horizon_accuracy") or [dict.fromkeys(("verb", "to_obj", "with_obj", "tuple"), False)] * 5 for r in rs]
@@ -818,7 +863,7 @@ def _pct(v: float | None) -> str:
     return "—" if v is None else f"{100 * v:.1f}"
 
 
-def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: list[dict] | None = None) -> str:
+def results_markdown(res: dict[str, Any], cfg: EvalConfig, records: Sequence[Mapping[str, Any]] | None = None) -> str:
     verdict_res = {k: e for k, e in res.items() if is_condition(e["condition"], Verdicts)}
     seq_res = {k: e for k, e in res.items() if is_condition(e["condition"], SequenceCondition)}
     res = {k: e for k, e in res.items() if not is_condition(e["condition"], (Verdicts, SequenceCondition))}
@@ -1001,11 +1046,12 @@ def _plots(res: dict[str, Any], out: Path) -> None:
 
     conds = [c for c in CONDITIONS if any(e["condition"] == c for e in res.values())]
     models = sorted({e["model"] for e in res.values() if e["model"]})
-    series = {"published": [PUBLISHED["execution"][c][1] for c in conds]}
-    errors: dict[str, list] = {"published": [None] * len(conds)}
+    series: dict[str, list[float | None]] = {"published": [PUBLISHED["execution"][c][1] for c in conds]}
+    errors: dict[str, list[tuple[float, float] | None]] = {"published": [None] * len(conds)}
     for m in models or [None]:
         name = Path(m).name if m else "ours"
-        vals, errs = [], []
+        vals: list[float | None] = []
+        errs: list[tuple[float, float] | None] = []
         for c in conds:
             e = next((e for e in res.values() if e["condition"] == c and (model_free(c) or e["model"] == m)), None)
             vals.append(None if e is None else 100 * e["success_rate"])
@@ -1013,7 +1059,9 @@ def _plots(res: dict[str, Any], out: Path) -> None:
         series[name], errors[name] = vals, errs
     if conds:  # (a run of measurements only has no published success to compare with)
         save_png(out / "success.png", bar_chart(conds, series, errors, "success rate by condition (95 % CI)"))
-    lines = {f"published {f}": PUBLISHED["subgoal_tuple_by_horizon"][f] for f in ("template", "natural")}
+    lines: dict[str, list[float | None]] = {
+        f"published {f}": list(PUBLISHED["subgoal_tuple_by_horizon"][f]) for f in ("template", "natural")
+    }
     for key, e in res.items():
         if "subgoal_accuracy" in e and "appearance" not in e:  # appearance conditions: their own table
             lines[key] = [100 * a["tuple"] for a in e["subgoal_accuracy"]]
@@ -1023,7 +1071,7 @@ def _plots(res: dict[str, Any], out: Path) -> None:
     )
 
 
-def _galleries(records: list[dict], out: Path) -> None:
+def _galleries(records: Sequence[Mapping[str, Any]], out: Path) -> None:
     from PIL import Image
 
     groups = [

@@ -37,6 +37,7 @@ still holding; ``placements_in_a_row`` counts them from the first (CALVIN-style)
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,7 @@ from dreamplan.evaluation.metrics import (
     step_truth,
     wilson_interval,
 )
+from dreamplan.evaluation.records import EvalRecord, MonitorRecord, placement_record, step_record
 from dreamplan.evaluation.verdicts import verdict_fields
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import RunHooks, RunOptions
@@ -70,7 +72,8 @@ from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.pictures.images import BLANK_GREY, grid_sheet, save_png
 from dreamplan.pictures.plots import bar_chart, line_chart
-from dreamplan.planner.verdict import decide
+from dreamplan.planner.planner import Planner
+from dreamplan.planner.verdict import Alternative, decide
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.faults import FaultInjector
 from dreamplan.sim.loader import load_scene
@@ -157,11 +160,9 @@ def _pairs(task: Task) -> tuple[tuple[str, str], ...]:
     return tuple((g.pick, g.place) for g in task.placements)
 
 
-def _reading(alt: Any) -> tuple[tuple[str, str], ...]:
-    """The placements (pick, place) a verdict's alternative reads, in order: its
-    ``placements`` (pairs or goals) where the verdict gives them, else its one pick and place."""
-    got = getattr(alt, "placements", None) or ((alt.pick, alt.place),)
-    return tuple((p.pick, p.place) if hasattr(p, "pick") else (str(p[0]), str(p[1])) for p in got)
+def _reading(alt: Alternative) -> tuple[tuple[str, str], ...]:
+    """The placements (pick, place) a verdict's alternative reads, in order."""
+    return tuple((str(p), str(q)) for p, q in alt.placements)
 
 
 def _said(pairs: Any) -> str:
@@ -172,12 +173,12 @@ def evaluate_sequence_episode(
     model: str | None,
     condition: str,
     seed: int,
-    planner: Any = None,
+    planner: Planner | None = None,
     *,
     options: RunOptions = RunOptions(replan=False),
     gallery_dir: str | None = None,
     videos: bool = False,
-) -> dict[str, Any]:
+) -> EvalRecord:
     """The record of one episode of a sequence condition on scene ``seed`` (see the module
     docstring); ``planner``: the loaded ``model`` (None for ``sequence:K:oracle``). With
     ``gallery_dir`` a failed episode leaves a strip there (:func:`sequence_strip`), with
@@ -189,8 +190,6 @@ def evaluate_sequence_episode(
     faults, recovery = options.faults, options.replan
     cond = sequence_condition(condition)
     family, arrangement = cond.source, cond.arrangement
-    if family != "oracle" and planner is None:
-        raise DreamplanError(f"condition {condition} needs a model")
     task, stacked_on, _ = sequence_task(condition, seed)
     sim = load_scene(seed=seed, arrangement=arrangement, robot=options.robot)
     truth = task_plan(task)
@@ -198,7 +197,7 @@ def evaluate_sequence_episode(
     ctrl = options.create_controller()
     camera = CameraModel.from_sim(sim)
     injector = FaultInjector(faults, task.first, seed) if faults else None
-    rec: dict[str, Any] = {
+    rec: EvalRecord = {
         "model": None if family == "oracle" else model,
         "condition": condition,
         "seed": seed,
@@ -209,23 +208,30 @@ def evaluate_sequence_episode(
         "arrangement": arrangement,
         "stacked_on": dict(stacked_on),
         "true_plan": [s.as_dict() for s in truth],
+        "success": False,  # until the episode ends well
+        "wall_s": 0.0,  # set when it ends
         "fault_names": list(faults),
         "recovery": bool(recovery),
     }
     gallery = gallery_dir is not None
     views: list[np.ndarray] = [sim.observe().rgb] if gallery else []
-    imagined: list[np.ndarray] = []
+    imagined: list[np.ndarray | None] = []
 
-    def not_executed(outcome: str, why: str) -> dict[str, Any]:
+    def not_executed(outcome: str, why: str) -> EvalRecord:
         rec.update(
-            outcome=outcome,
-            refused=why,
-            success=False,
-            steps=[],
-            placements_in_a_row=0,
-            placements=[{**g.as_dict(), "done_in_order": False, "xy_cm": None, "z_cm": None} for g in task.placements],
-            failure="wrong subgoal or object",
-            wall_s=round(time.perf_counter() - t0, 3),
+            {
+                "outcome": outcome,
+                "refused": why,
+                "success": False,
+                "steps": [],
+                "placements_in_a_row": 0,
+                "placements": [
+                    {"pick": g.pick, "place": g.place, "done_in_order": False, "xy_cm": None, "z_cm": None}
+                    for g in task.placements
+                ],
+                "failure": "wrong subgoal or object",
+                "wall_s": round(time.perf_counter() - t0, 3),
+            }
         )
         rec.setdefault("plan", None)
         if gallery:
@@ -237,6 +243,8 @@ def evaluate_sequence_episode(
         # the expert's goals from the blocks where each placement finds them
         loop_for = expert_loop(sim, lambda: sim.observe(), camera, injector)
     else:
+        if planner is None:
+            raise DreamplanError(f"condition {condition} needs a model")
         obs0 = sim.observe(planner.size)
         planned_from = None
         if family == "gt-action":
@@ -291,7 +299,7 @@ def evaluate_sequence_episode(
 
     rec["plan"] = [s.as_dict() for s in plan]
     held: list[str | None] = []
-    monitor_rows: list[dict[str, Any]] = []
+    monitor_rows: list[MonitorRecord] = []
     film = None
     if videos and gallery:
         film = EpisodeFilm(sim, list(plan))
@@ -318,32 +326,33 @@ def evaluate_sequence_episode(
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
-    keep = ("verb", "to_obj", "with_obj", "error_cm", "goal_error_cm", "ok", "failure", "message", "note")
-    steps = [{f: d[f] for f in keep if f in d} for d in (st.as_dict() for st in ep.steps)]
+    steps = [step_record(st.as_dict()) for st in ep.steps]
     final = {c: np.asarray(p) for c, p in ep.blocks_final.items()}
     moved = {g.pick for g in task.placements}
     kept = {b: a for b, a in stacked_on.items() if b not in moved}  # the start tower, where the task leaves it
     tower_kept = all(is_success(*placement_error(Goal(b, a), final)) for b, a in kept.items())
     per_placement = [[len(a.episode.steps) for a in recovered.attempts if a.episode.goal == g] for g in task.placements]
     rec.update(
-        outcome="executed",
-        steps=steps,
-        skipped=ep.skipped_dicts(),
-        controller_error=recovered.controller_error,
-        held_after_step=held,
-        monitor=monitor_rows,
-        attempts=len(recovered.attempts),
-        placement_attempts=[p for p in per_placement if p],
-        faults=list(recovered.faults),
-        stopped=recovered.stopped,
-        placements=list(ep.placements),
-        placements_in_a_row=placements_in_a_row(ep.placements),
-        final_errors_cm={
-            c: {"xy": round(e[0] * 100, 4), "z": round(e[1] * 100, 4)} for c, e in task_errors(task, final).items()
-        },
-        placement_error_cm={"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
-        success=bool(ep.success and tower_kept),
-        wall_s=round(time.perf_counter() - t0, 3),
+        {
+            "outcome": "executed",
+            "steps": steps,
+            "skipped": ep.skipped_dicts(),
+            "controller_error": recovered.controller_error,
+            "held_after_step": held,
+            "monitor": monitor_rows,
+            "attempts": len(recovered.attempts),
+            "placement_attempts": [p for p in per_placement if p],
+            "faults": list(recovered.faults),
+            "stopped": recovered.stopped,
+            "placements": [placement_record(p) for p in ep.placements],
+            "placements_in_a_row": placements_in_a_row(ep.placements),
+            "final_errors_cm": {
+                c: {"xy": round(e[0] * 100, 4), "z": round(e[1] * 100, 4)} for c, e in task_errors(task, final).items()
+            },
+            "placement_error_cm": {"xy": round(ep.placement_xy_m * 100, 4), "z": round(ep.placement_z_m * 100, 4)},
+            "success": bool(ep.success and tower_kept),
+            "wall_s": round(time.perf_counter() - t0, 3),
+        }
     )
     if kept:
         rec["start_tower_kept"] = bool(tower_kept)
@@ -358,7 +367,7 @@ def evaluate_sequence_episode(
     return rec
 
 
-def classify_sequence_failure(rec: dict[str, Any]) -> str:
+def classify_sequence_failure(rec: Mapping[str, Any]) -> str:
     """Why a failed sequence episode failed (one of FAILURE_CLASSES), from its record.
 
     An instruction that was not executed (refused, wrong reading, wrong plan) or a plan
@@ -384,7 +393,7 @@ def classify_sequence_failure(rec: dict[str, Any]) -> str:
     end = sum(sum(c) for c in counts[: j + 1])
     start = end - counts[j][-1]
     p = placements[j]
-    sub = {
+    sub: dict[str, Any] = {
         "success": False,
         "goal": {"pick": p["pick"], "place": p["place"]},
         "steps": (rec.get("steps") or [])[start:end],
@@ -398,7 +407,7 @@ def classify_sequence_failure(rec: dict[str, Any]) -> str:
     return cls
 
 
-def aggregate_sequence(rs: list[dict[str, Any]]) -> dict[str, Any]:
+def aggregate_sequence(rs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The figures of one sequence condition (one model) over its records ``rs``:
     whole-task success with its 95 % Wilson interval, per placement n the share that
     completed placements 1..n in order (with intervals), the mean number of placements
@@ -601,11 +610,13 @@ def sequence_plot(res: dict[str, dict[str, Any]], out: Path) -> Path | None:
     return save_png(Path(out) / "sequences.png", sheet)
 
 
-def _stem(rec: dict[str, Any]) -> str:
+def _stem(rec: Mapping[str, Any]) -> str:
     return f"{rec['condition'].replace(':', '-')}_{rec['seed']}_{Path(str(rec['model'])).name}"
 
 
-def sequence_strip(rec: dict[str, Any], views: list[np.ndarray], imagined: list[np.ndarray], root: Path) -> str:
+def sequence_strip(
+    rec: Mapping[str, Any], views: list[np.ndarray], imagined: Sequence[np.ndarray | None], root: Path
+) -> str:
     """A failed sequence episode as one PNG under ``root``; returns its path. Titled with
     the instruction and what went wrong; per placement a row of the steps the model
     imagined for it (``imagined``: one image per plan step; none for the oracle and
@@ -619,6 +630,10 @@ def sequence_strip(rec: dict[str, Any], views: list[np.ndarray], imagined: list[
     def fit(im: np.ndarray) -> np.ndarray:
         f = max(1, side // im.shape[0])
         return np.kron(np.asarray(im, np.uint8), np.ones((f, f, 1), np.uint8))[:side, :side]
+
+    def imagined_at(i: int) -> np.ndarray:
+        im = imagined[i] if i < len(imagined) else None
+        return blank if im is None else fit(im)
 
     plan = rec.get("plan") or rec["true_plan"]
     segs: list[list[int]] = [[]]  # the plan's step indices per placement (cut after each release)
@@ -648,10 +663,7 @@ def sequence_strip(rec: dict[str, Any], views: list[np.ndarray], imagined: list[
                 rows.append(
                     [lead]
                     + [
-                        (
-                            fit(imagined[i]) if i < len(imagined) else blank,
-                            f"imagined {i + 1}\n{plan[i]['verb']} {plan[i]['to_obj']}",
-                        )
+                        (imagined_at(i), f"imagined {i + 1}\n{plan[i]['verb']} {plan[i]['to_obj']}")
                         for i in idx[c : c + 5]
                     ]
                 )

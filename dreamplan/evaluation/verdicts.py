@@ -25,15 +25,18 @@ readings, ``template`` and ``natural`` episodes included) and a reliability plot
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from dreamplan.evaluation.metrics import expected_calibration_error, reliability_bins, wilson_interval
+from dreamplan.evaluation.records import EvalRecord
 from dreamplan.execution.options import RunOptions
 from dreamplan.execution.recovery import ClosedLoop, PlannerLoop, execute_with_recovery
 from dreamplan.language.generator import SceneFacts
 from dreamplan.language.verdict_families import SEQUENCE_FAMILIES, VERDICT_FAMILIES, sequence_command, verdict_command
+from dreamplan.planner.planner import Planner
 from dreamplan.planner.verdict import decide
 from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.loader import load_scene
@@ -88,7 +91,7 @@ def _moved(before: dict[str, list[float]], after: dict[str, list[float]]) -> lis
     return [c for c in before if float(np.linalg.norm(np.asarray(after[c]) - np.asarray(before[c]))) > MOVED_M]
 
 
-def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOptions = RunOptions()) -> dict[str, Any]:
+def evaluate_verdict_episode(model: str, planner: Planner, seed: int, options: RunOptions = RunOptions()) -> EvalRecord:
     """The ``verdicts`` record of scene ``seed`` (``planner``: the loaded ``model``): one
     command per family, its verdict and, for an ``ok`` verdict, what executing it moved
     (open loop, with the controller, its options and time limit of ``options``)."""
@@ -109,8 +112,8 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
             "moved": [],
             "wrong_execution": False,
         }
-        if verdict.ok and verdict.best is not None and verdict.best.carried_out:
-            alt = verdict.best
+        alt = verdict.best
+        if verdict.ok and alt is not None and alt.plan is not None and alt.carried_out:
             run_sim = load_scene(seed=seed, robot=options.robot)
             before = run_sim.block_positions()
             ctrl = options.create_controller()
@@ -138,7 +141,7 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
     ssim = load_scene(seed=seed, arrangement="stacked", robot=options.robot)
     sobs0 = ssim.observe(planner.size)
     scamera = CameraModel.from_sim(ssim)
-    below = {c: b for c, b in sample_layout(seed, "stacked").stacked_on.items()}
+    below: dict[str, str | None] = dict(sample_layout(seed, "stacked").stacked_on)
     facts = SceneFacts.from_sim(ssim)
     for j, family in enumerate(SEQUENCE_FAMILIES):
         case = sequence_command(
@@ -174,7 +177,7 @@ def evaluate_verdict_episode(model: str, planner: Any, seed: int, options: RunOp
     }
 
 
-def calibration_points(records: list[dict[str, Any]]) -> tuple[list[float], list[bool]]:
+def calibration_points(records: Iterable[Mapping[str, Any]]) -> tuple[list[float], list[bool]]:
     """(top alternative's probability, is it the reading meant) of every command with
     readings: the verdict families' and the template / natural episodes'."""
     conf, correct = [], []
@@ -193,7 +196,9 @@ def _rate(k: int, n: int) -> dict[str, Any]:
     return {"count": k, "of": n, "rate": (k / n) if n else None, "ci95": [lo, hi]}
 
 
-def aggregate_verdicts(records: list[dict[str, Any]], others: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+def aggregate_verdicts(
+    records: Sequence[Mapping[str, Any]], others: Sequence[Mapping[str, Any]] | None = None
+) -> dict[str, Any]:
     """Per family and overall: verdict accuracy, wrong executions, false refusals;
     calibration (ECE, reliability bins) over ``records`` and ``others`` (template /
     natural episodes that carry a verdict)."""
@@ -220,7 +225,7 @@ def aggregate_verdicts(records: list[dict[str, Any]], others: list[dict[str, Any
                 k: sum(c["verdict"]["kind"] == k for c in rs) for k in dict.fromkeys(c["verdict"]["kind"] for c in rs)
             },
         }
-    conf, correct = calibration_points(records + list(others or []))
+    conf, correct = calibration_points([*records, *(others or [])])
     valid = [c for c in rows if c["expected"] == "ok"]
     out = {
         "families": fams,
