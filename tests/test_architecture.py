@@ -289,25 +289,14 @@ def test_the_parameter_check_counts_what_a_caller_must_give(tmp_path):
 
 
 #: function-level imports of dreamplan modules without a comment saying why, per file, in files whose owners
-#: did not move them yet (issue 33 moved them in the others): language/ (issue 28), planner/, pictures/, sim/ and
-#: perception/ (issue 31). A file may hold at most its count; remove a line once its file is done.
+#: did not move them yet (issue 33 moved them in the others): language/ and planner/verdict.py (issue 28). A file
+#: may hold at most its count; remove a line once its file is done.
 UNEXPLAINED_LAZY_IMPORTS_STILL: dict[str, int] = {
     "dreamplan/language/grammar.py": 1,
     "dreamplan/language/guards.py": 2,
     "dreamplan/language/understanding.py": 6,
     "dreamplan/language/verdict_families.py": 7,
-    "dreamplan/perception/familiarity.py": 1,
-    "dreamplan/perception/grasp.py": 2,
-    "dreamplan/pictures/overlay.py": 2,
-    "dreamplan/pictures/prospection.py": 1,
-    "dreamplan/planner/graph_cache.py": 5,
-    "dreamplan/planner/model_dir.py": 9,
-    "dreamplan/planner/planner.py": 6,
     "dreamplan/planner/verdict.py": 4,
-    "dreamplan/sim/loader.py": 5,
-    "dreamplan/sim/scene.py": 2,
-    "dreamplan/sim/scene_checks.py": 1,
-    "dreamplan/sim/simulator.py": 2,
 }
 _PRAGMA = ("noqa", "type:", "pragma")
 

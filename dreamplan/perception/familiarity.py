@@ -52,7 +52,7 @@ from dreamplan.perception.blocks import (
     locate_blocks,
 )
 from dreamplan.sim.camera import CameraModel, Observation
-from dreamplan.sim.look import BLOCK_RGBA, ENVELOPE, camera_angles_of, hsv
+from dreamplan.sim.look import BLOCK_RGBA, ENVELOPE, Look, camera_angles_of, hsv
 from dreamplan.sim.scene import CAMERA_POS, WORKSPACE_X, WORKSPACE_Y, camera_pose
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
@@ -128,7 +128,6 @@ def scene_features(obs: Observation, camera: CameraModel) -> dict[str, Any]:
     of the image side, ``hue_deg``: median signed hue distance [deg] of its pixels that
     are not overexposed from its colour's hue, None if all are) or None, and ``gripper``
     (opening in [0, 1])."""
-    from dreamplan.sim.look import Look
 
     _, rot0 = camera_pose(Look.default())
     offset = np.asarray(camera.position, float) - CAMERA_POS

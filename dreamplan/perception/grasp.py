@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dreamplan.geometry import fold_yaw
-from dreamplan.perception.blocks import MIN_PIXELS, colour_masks
+from dreamplan.perception.blocks import MIN_PIXELS, colour_masks, locate_blocks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.scene import GRIPPER_MAX_OPENING
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, PoseGoal
@@ -144,7 +144,6 @@ def choose_grasp(
     by ``min_clearance_m`` [m] is taken, or else the one with the most clearance. The grip point is the block's centre: the
     mean of its top face in x-y, half a block below it.
     """
-    from dreamplan.tasks import BLOCK_SIZE
 
     faces = top_faces(obs, camera)
     face = faces.get(colour)
@@ -180,7 +179,6 @@ def stacked_grasp(goal: PoseGoal, colour: str, obs: Observation, camera: CameraM
     the block below as well and lift both); with a note saying so. None when the block
     is on the table, not seen, or the goal high enough. From the RGB-D observation and
     the camera's calibration only."""
-    from dreamplan.perception.blocks import locate_blocks
 
     seen = locate_blocks(obs, camera).get(colour)
     if seen is None or float(seen.position[2]) < BLOCK_SIZE:

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dreamplan.pictures.images import repeat_pixels
-from dreamplan.pictures.prospection import ComposedFrame, SceneCutout
+from dreamplan.pictures.images import plan_sheet, repeat_pixels
+from dreamplan.pictures.prospection import ComposedFrame, SceneCutout, compose_frame
 
 __all__ = ["ARROW_RGB", "draw_arrows", "movement_arrows", "prospection_sheet"]
 
@@ -74,7 +74,6 @@ def prospection_sheet(
     captioned with the step's subgoal and probability; ``side`` [px] per picture. The
     steps are laid out in rows of five, one placement per row
     (:func:`dreamplan.pictures.images.plan_sheet`), so a plan of 15 steps is three rows."""
-    from dreamplan.pictures.images import plan_sheet
 
     size = cut.background.shape[0]
     seen = [
@@ -105,7 +104,6 @@ def prospection_sheet(
 
 def _unlearned(cut: SceneCutout) -> np.ndarray:
     """The first observation as the composer saw it: background with every block put back."""
-    from dreamplan.pictures.prospection import compose_frame
 
     blocks = {c: tuple(p.position) for c, p in cut.patches.items() if p is not None}
     pixels = {c: (float(p.pixel[0]), float(p.pixel[1])) for c, p in cut.patches.items() if p is not None}

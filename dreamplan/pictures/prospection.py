@@ -32,7 +32,7 @@ import numpy as np
 from dreamplan.perception.blocks import HUES, BlockSighting, colour_masks, locate_blocks
 from dreamplan.pictures.images import repeat_pixels
 from dreamplan.sim.camera import CameraModel, Observation
-from dreamplan.tasks import BLOCK_SIZE, COLOURS
+from dreamplan.tasks import BLOCK_SIZE, COLOURS, supports
 
 __all__ = [
     "MOVE_THRESHOLD_M",
@@ -253,7 +253,6 @@ def _flat_patch(colour: str, pixel: np.ndarray, depth_m: float, camera: CameraMo
 
 def _standing_on_blocks(blocks: dict[str, tuple[float, float, float]]) -> set[str]:
     """The blocks of ``blocks`` {colour: (x, y, z)} [m] standing on another of them."""
-    from dreamplan.tasks import supports
 
     return {c for c, b in supports({c: np.asarray(p, float) for c, p in blocks.items()}).items() if b is not None}
 

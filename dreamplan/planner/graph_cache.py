@@ -40,6 +40,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dreamplan import __version__
+from dreamplan.errors import DreamplanError
+from dreamplan.io import atomic_write_bytes, write_json
+
 __all__ = [
     "CACHE_ENV",
     "CACHE_SCHEMA",
@@ -166,7 +170,6 @@ class GraphCache:
     ) -> "GraphCache":
         """The entry for ``manifest`` (verified), onnxruntime ``ort_version`` and the
         optimisation ``level``, under ``root`` (default :func:`cache_root`)."""
-        from dreamplan import __version__
 
         ident = {
             "schema": CACHE_SCHEMA,
@@ -230,8 +233,6 @@ class GraphCache:
         """Write every graph's optimised bytes (``blobs``: name -> bytes; ``signatures``:
         name -> (input names, output names)), then ``entry.json``; returns the entry's
         graphs, or None when it could not be written (nothing is then trusted)."""
-        from dreamplan.errors import DreamplanError
-        from dreamplan.io import atomic_write_bytes, write_json
 
         graphs: dict[str, dict[str, Any]] = {}
         if not _plain_names(blobs) or not _private(self.directory):
@@ -256,8 +257,6 @@ class GraphCache:
         """Rewrite graph ``name``'s file, whose bytes no longer matched, with ``data`` (the
         optimised graph built again) and ``entry.json`` with its sha256; returns the
         entry's graphs (unchanged when the cache cannot be written)."""
-        from dreamplan.errors import DreamplanError
-        from dreamplan.io import atomic_write_bytes, write_json
 
         old = graphs[name]
         new = dict(graphs)

@@ -39,7 +39,12 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
+from dreamplan._deps import require
+from dreamplan.data.shards import OBJECTS, sha256_file
 from dreamplan.errors import DreamplanError
+from dreamplan.io import read_json, write_json
+from dreamplan.sim.camera import CAMERA_VECTOR_DIM
+from dreamplan.tasks import COLOURS, VERBS
 
 __all__ = [
     "MODEL_FORMAT",
@@ -96,7 +101,6 @@ def manifest_digest(manifest: Mapping[str, Any]) -> str:
 def write_manifest(root: Path, manifest: Mapping[str, Any]) -> Path:
     """Seal ``manifest`` with its digest and write ``root/manifest.json`` atomically;
     returns the path. The only writer of model manifests."""
-    from dreamplan.io import write_json
 
     sealed = {k: v for k, v in manifest.items() if k != DIGEST_FIELD}
     sealed[DIGEST_FIELD] = manifest_digest(sealed)
@@ -123,8 +127,6 @@ def _is_sha256(v: Any) -> bool:
 
 def _schema_problems(m: dict[str, Any], required_graphs: Collection[str]) -> list[str]:
     """One message per missing or wrong field: which field, what was expected."""
-    from dreamplan.data.shards import OBJECTS
-    from dreamplan.tasks import VERBS
 
     problems: list[str] = []
 
@@ -273,7 +275,6 @@ def read_manifest_verified(root: str | Path, *, required_graphs: Collection[str]
         raise ModelError(
             f"no model at {root}: {MANIFEST} is missing (give --model DIR with a model made by dreamplan export)"
         )
-    from dreamplan.io import read_json
 
     manifest = read_json(man_path, ModelError, hint=_HINT)
     if not isinstance(manifest, dict):
@@ -309,7 +310,6 @@ def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (), s
     """Verify model directory ``path`` completely (checks 1-7 of the module docstring)
     and open an onnxruntime session per graph; raises :class:`ModelError` naming the
     first thing that fails."""
-    from dreamplan._deps import require
 
     ort = require("onnxruntime")
     root = Path(path)
@@ -330,7 +330,6 @@ def load_model_dir(path: str | Path, *, required_graphs: Collection[str] = (), s
 
 def verify_files(root: Path, manifest: dict[str, Any]) -> None:
     """Check 4: every file the (verified) manifest lists is present with its sha256."""
-    from dreamplan.data.shards import sha256_file
 
     for name, digest in manifest["files"].items():
         p = root / name
@@ -346,7 +345,6 @@ def verify_files(root: Path, manifest: dict[str, Any]) -> None:
 def check_graphs(root: Path, manifest: dict[str, Any], sessions: Mapping[str, Any]) -> None:
     """Check 5 on the open ``sessions``: the manifest's dimensions and vocabulary agree
     with the graphs; raises :class:`ModelError` naming every disagreement."""
-    from dreamplan._deps import require
 
     problems = _dimension_problems(manifest, sessions)
     if not problems:
@@ -532,8 +530,6 @@ RUNTIME_CONTRACT: dict[str, dict[str, Any]] = {
 def _symbols(m: dict[str, Any]) -> dict[str, int]:
     """The sizes the manifest fixes; L, Q and (without ``image.decoded_size``) D are
     bound by the first graph that gives them a size."""
-    from dreamplan.sim.camera import CAMERA_VECTOR_DIM
-    from dreamplan.tasks import COLOURS
 
     k = len(m["verbs"])
     out = {

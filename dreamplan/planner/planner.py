@@ -24,11 +24,15 @@ import numpy as np
 from dreamplan._deps import require
 from dreamplan.errors import DreamplanError
 from dreamplan.language.generator import OTHER_COLOURS, tokenize
+from dreamplan.language.vocab import Vocabulary
+from dreamplan.perception.blocks import locate_blocks
+from dreamplan.planner.anchoring import anchor_blocks
+from dreamplan.planner.graph_cache import GraphCache, optimise
+from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError, check_graphs, read_manifest_verified, verify_files
+from dreamplan.robots.registry import DEFAULT_ROBOT, model_robot
+from dreamplan.sim.loader import default_camera_vector
 from dreamplan.sim.simulator import Observation
 from dreamplan.tasks import COLOURS, SUBGOAL_CLASSES as K, PoseGoal, Subgoal
-from dreamplan.language.vocab import Vocabulary
-from dreamplan.planner.model_dir import MODEL_FORMAT, ModelError
-from dreamplan.robots.registry import DEFAULT_ROBOT, model_robot
 
 __all__ = [
     "MODEL_FORMAT",
@@ -292,8 +296,6 @@ def _source_session(
     the manifest's sha256) and, with ``scratch``, its optimised form (graph_cache.optimise)."""
     import hashlib
 
-    from dreamplan.planner.graph_cache import optimise
-
     path = root / rel
     try:
         data = path.read_bytes()
@@ -357,8 +359,6 @@ class Planner:
         none). The first load of a model opens and checks every graph and stores their
         optimised forms; a later load finds them under the manifest's checksum and opens
         each graph only when it is first used, from the optimised file."""
-        from dreamplan.planner.graph_cache import GraphCache
-        from dreamplan.planner.model_dir import check_graphs, read_manifest_verified, verify_files
 
         ort = require("onnxruntime")  # a missing runtime is named before anything else
         root = Path(path) if path is not None else default_model_dir()
@@ -470,7 +470,6 @@ class Planner:
             return {}
         if obs is not None and obs.camera is not None:
             return {"camera": obs.camera.vector()[None]}
-        from dreamplan.sim.loader import default_camera_vector
 
         return {"camera": default_camera_vector()[None]}
 
@@ -631,8 +630,6 @@ class Planner:
         camera = getattr(obs, "camera", None)
         if learned is None or camera is None:
             return learned, learned_px
-        from dreamplan.perception.blocks import locate_blocks
-        from dreamplan.planner.anchoring import anchor_blocks
 
         seen = {c: None if s is None else s.position for c, s in locate_blocks(obs, camera).items()}
         anchored = anchor_blocks(sgs, learned, seen)

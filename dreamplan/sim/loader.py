@@ -13,8 +13,12 @@ import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
 from dreamplan.errors import DreamplanError, SceneError
-from dreamplan.robots.registry import DEFAULT_ROBOT, resolve_robot
 from dreamplan.geometry import quat_from_yaw_top_down
+from dreamplan.io import kind_of
+from dreamplan.robots.description import RobotDescription, RobotError
+from dreamplan.robots.mjcf import check_robot_model
+from dreamplan.robots.registry import DEFAULT_ROBOT, resolve_robot
+from dreamplan.sim.camera import CameraModel
 from dreamplan.sim.scene import CAMERA, ROBOT_TEXT, block_body, look_from_spec, ARRANGEMENTS, sample_layout, scene_xml
 from dreamplan.sim.look import Look
 from dreamplan.sim.scene_checks import TABLE_GEOM, KnownObjects, check_sim, foreign_objects
@@ -23,8 +27,6 @@ from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
-
-    from dreamplan.robots.description import RobotDescription
 
 __all__ = [
     "SETTLE_S",
@@ -103,8 +105,6 @@ def compile_robot_scene(xml: str, robot: "RobotDescription") -> "mujoco.MjModel"
     """The compiled model of a seeded scene's MJCF ``xml`` with ``robot`` in it; a robot
     whose MJCF MuJoCo refuses, or that lacks what its description names, raises
     :class:`~dreamplan.robots.description.RobotError` naming the robot's file."""
-    from dreamplan.robots.description import RobotError
-    from dreamplan.robots.mjcf import check_robot_model
 
     mj = _mujoco()
     try:
@@ -136,7 +136,6 @@ def check_model(model, source: str, robot: "RobotDescription | None" = None) -> 
     """Raise :class:`SceneError` naming everything ``model`` lacks that dreamplan needs
     (with ``robot``, default the capsule arm: every joint, actuator and site its
     description names)."""
-    from dreamplan.robots.mjcf import check_robot_model
 
     mj = _mujoco()
 
@@ -266,8 +265,6 @@ def load_scene(
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            from dreamplan.io import kind_of
-
             kind = kind_of(p) if not p.is_symlink() or p.exists() else "a broken symbolic link"
             if kind == "a symbolic link":  # to something that is not a regular file
                 kind = f"a symbolic link to {kind_of(p.resolve())}"
@@ -323,7 +320,6 @@ def default_camera_vector() -> np.ndarray:
     """The default look's camera as the planner's camera vector (13,) float32
     (:meth:`~dreamplan.sim.camera.CameraModel.vector`), read from a seeded scene once:
     for observations and datasets that carry no calibration of their own."""
-    from dreamplan.sim.camera import CameraModel
 
     v = CameraModel.from_sim(load_scene(seed=0)).vector()
     v.setflags(write=False)  # shared by every caller

@@ -36,6 +36,8 @@ from dreamplan.sim.look import (  # noqa: F401 (BLOCK_RGBA, CAMERA_FOVY re-expor
     camera_rotation_offset,
     look_rng,
 )
+from dreamplan.robots.capsule_arm import describe as _capsule
+from dreamplan.robots.mjcf import robot_parts
 from dreamplan.tasks import EVAL_SEED_START
 from dreamplan.tasks import BLOCK_SIZE, COLOURS
 
@@ -374,8 +376,6 @@ def scene_xml(
     in the custom text ``dreamplan_robot`` (:data:`ROBOT_TEXT`), so that loading the
     file finds it again.
     """
-    from dreamplan.robots.capsule_arm import describe as _capsule
-    from dreamplan.robots.mjcf import robot_parts
 
     look = look or Look.default()
     robot = robot or _capsule()

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dreamplan._deps import mujoco as _mujoco
 from dreamplan.errors import SceneError
 from dreamplan.geometry import quat_from_yaw_top_down
 from dreamplan.sim.scene import TABLE_HALF, WORKSPACE_X, WORKSPACE_Y, SceneLayout
@@ -260,7 +261,6 @@ def layout_state(layout: SceneLayout) -> tuple[dict[str, BlockState], TableTop]:
 def sim_state(sim: "Sim") -> tuple[dict[str, BlockState], TableTop]:
     """The blocks and table top of a simulation's current state (positions after
     ``mj_forward``). The table is the box geom ``table``."""
-    from dreamplan._deps import mujoco as _mujoco
 
     mujoco = _mujoco()
     m, d = sim.model, sim.data

@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dreamplan._deps import mujoco as _mujoco
+from dreamplan.robots.capsule_arm import describe as _capsule
+from dreamplan.robots.mjcf import robot_parts
 from dreamplan.sim.kinematics import ArmKinematics
 from dreamplan.sim.scene import CAMERA, RENDER_NOISE_NUMERIC, block_body
 from dreamplan.sim.camera import Observation, observe
@@ -49,7 +51,6 @@ class Sim:
         look: "Look | None" = None,
         robot: "RobotDescription | None" = None,
     ) -> None:
-        from dreamplan.robots.capsule_arm import describe as _capsule
 
         mj = _mujoco()
         self._mj = mj
@@ -194,7 +195,6 @@ class Sim:
 
 
 def _root_name(robot: "RobotDescription") -> str:
-    from dreamplan.robots.mjcf import robot_parts
 
     return robot_parts(robot).root
 
