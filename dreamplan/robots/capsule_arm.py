@@ -12,7 +12,8 @@ scene file stays byte for byte what it was before robots were a seam.
 
 from __future__ import annotations
 
-from dreamplan.robots.description import Gripper, RobotDescription, Workspace
+from dreamplan.robots.description import RobotDescription
+from dreamplan.robots.two_finger import TwoFingerArm, finger_class
 
 __all__ = ["CAPSULE_ARM", "describe", "mjcf"]
 
@@ -60,41 +61,41 @@ def _arm_xml() -> str:
     return "\n".join(open_) + hand + "</body>" * len(_ARM)
 
 
-def mjcf() -> str:
-    """The capsule arm's MJCF document (see :mod:`dreamplan.robots.mjcf` for the rules)."""
+def _arm() -> TwoFingerArm:
     actuators = "\n".join(
         f'<position name="act_{name}" joint="{name}" kp="{kp}" kv="{0.04 * kp:.4g}" ctrlrange="{rng_[0]} {rng_[1]}"/>'
         for name, _, _, rng_, kp in _ARM
     )
-    return f"""<mujoco model="{CAPSULE_ARM}">
-  <compiler angle="radian" autolimits="true"/>
-  <default>
-    <default class="arm">
+    return TwoFingerArm(
+        name=CAPSULE_ARM,
+        summary="dreamplan's 7-joint capsule arm with a two-finger box gripper (the shipped model's robot)",
+        defaults="""    <default class="arm">
       <geom contype="4" conaffinity="1" rgba="0.78 0.78 0.80 1" density="600"/>
     </default>
-    <default class="finger">
-      <joint armature="0.01" damping="2"/>
-      <geom contype="8" conaffinity="1" condim="4" friction="1.5 0.02 0.001" rgba="0.25 0.25 0.28 1"
-            solref="0.004 1" solimp="0.95 0.99 0.001" density="1500"/>
-    </default>
-  </default>
-  <worldbody>
-    <body name="base">
-      <geom class="arm" type="cylinder" pos="0 0 0.03" size="0.07 0.03"/>
-      {_arm_xml()}
-    </body>
-  </worldbody>
-  <equality>
-    <joint name="finger_coupling" joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0"
-           solref="0.004 1"/>
-  </equality>
-  <actuator>
-    {actuators}
-    <position name="gripper" joint="finger_left" kp="1000" kv="20" ctrlrange="0 {MAX_FINGER_SLIDE}"
-              forcerange="-15 15"/>
-  </actuator>
-</mujoco>
 """
+        + finger_class("finger", "0.25 0.25 0.28 1"),
+        base="base",
+        body=f"""      <geom class="arm" type="cylinder" pos="0 0 0.03" size="0.07 0.03"/>
+      {_arm_xml()}""",
+        coupling="""    <joint name="finger_coupling" joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0"
+           solref="0.004 1"/>""",
+        actuators=f"""    {actuators}
+    <position name="gripper" joint="finger_left" kp="1000" kv="20" ctrlrange="0 {MAX_FINGER_SLIDE}"
+              forcerange="-15 15"/>""",
+        arm_joints=tuple(a[0] for a in _ARM),
+        arm_actuators=tuple(f"act_{a[0]}" for a in _ARM),
+        site="grip",
+        gripper_actuator="gripper",
+        finger_joints=("finger_left", "finger_right"),
+        finger_slide_m=MAX_FINGER_SLIDE,
+        home=CAPSULE_HOME,
+        source="dreamplan.robots.capsule_arm",
+    )
+
+
+def mjcf() -> str:
+    """The capsule arm's MJCF document (see :mod:`dreamplan.robots.mjcf` for the rules)."""
+    return _DESCRIPTION.mjcf
 
 
 def describe() -> RobotDescription:
@@ -102,21 +103,4 @@ def describe() -> RobotDescription:
     return _DESCRIPTION
 
 
-_DESCRIPTION = RobotDescription(
-    name=CAPSULE_ARM,
-    description="dreamplan's 7-joint capsule arm with a two-finger box gripper (the shipped model's robot)",
-    mjcf=mjcf(),
-    arm_joints=tuple(a[0] for a in _ARM),
-    arm_actuators=tuple(f"act_{a[0]}" for a in _ARM),
-    site="grip",
-    gripper=Gripper(
-        "gripper",
-        open=MAX_FINGER_SLIDE,
-        closed=0.0,
-        finger_joints=("finger_left", "finger_right"),
-        stroke_m=2 * MAX_FINGER_SLIDE,
-    ),
-    home=CAPSULE_HOME,
-    workspace=Workspace((0.30, 0.58), (-0.20, 0.20), (0.0, 0.30)),
-    source="dreamplan.robots.capsule_arm",
-)
+_DESCRIPTION = _arm().description()

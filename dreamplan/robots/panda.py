@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import math
 
-from dreamplan.robots.description import Gripper, RobotDescription, Workspace
+from dreamplan.robots.description import RobotDescription
+from dreamplan.robots.two_finger import TwoFingerArm, finger_class
 
 __all__ = ["PANDA", "describe", "mjcf", "JOINT_LIMITS", "PANDA_HOME"]
 
@@ -130,51 +131,50 @@ def _hand(indent: int) -> str:
 {p}</body>"""
 
 
-def mjcf() -> str:
-    """The Panda's MJCF document (see :mod:`dreamplan.robots.mjcf` for the rules)."""
-    inner = _hand(4 + 2 * 7 + 2)
-    for i in range(7, 0, -1):
-        inner = _link(i, inner)
+def _arm() -> TwoFingerArm:
     actuators = "\n".join(
         f'    <position name="panda_act{i}" joint="panda_joint{i}" kp="{KP[i - 1]}" kv="{0.04 * KP[i - 1]:g}" '
         f'ctrlrange="{JOINT_LIMITS[i - 1][0]} {JOINT_LIMITS[i - 1][1]}" forcerange="{-TORQUE_LIMITS[i - 1]:g} '
         f'{TORQUE_LIMITS[i - 1]:g}"/>'
         for i in range(1, 8)
     )
-    return f"""<mujoco model="{PANDA}">
-  <compiler angle="radian" autolimits="true"/>
-  <default>
-    <default class="panda">
+    inner = _hand(4 + 2 * 7 + 2)
+    for i in range(7, 0, -1):
+        inner = _link(i, inner)
+    return TwoFingerArm(
+        name=PANDA,
+        summary="Franka Emika Panda with the Franka Hand: published kinematics and limits, primitive geometry",
+        defaults=f"""    <default class="panda">
       <joint axis="0 0 1" armature="0.1" damping="1"/>
       <geom contype="4" conaffinity="1" rgba="{_WHITE}" density="900"/>
     </default>
-    <default class="panda_finger">
-      <joint armature="0.01" damping="2"/>
-      <geom contype="8" conaffinity="1" condim="4" friction="1.5 0.02 0.001" rgba="{_DARK}"
-            solref="0.004 1" solimp="0.95 0.99 0.001" density="1500"/>
-    </default>
+{finger_class("panda_finger", _DARK)}
     <default class="panda_finger_body">
       <geom contype="8" conaffinity="1" rgba="{_DARK}" density="1500"/>
-    </default>
-  </default>
-  <worldbody>
-    <body name="panda_link0">
-      <geom class="panda" type="box" pos="-0.045 0 0.025" size="0.11 0.09 0.025"/>
+    </default>""",
+        base="panda_link0",
+        body=f"""      <geom class="panda" type="box" pos="-0.045 0 0.025" size="0.11 0.09 0.025"/>
       <geom class="panda" type="cylinder" fromto="0 0 0 0 0 0.15" size="0.075"/>
-{inner}
-    </body>
-  </worldbody>
-  <equality>
-    <joint name="panda_finger_coupling" joint1="panda_finger_right" joint2="panda_finger_left"
-           polycoef="0 1 0 0 0" solref="0.004 1"/>
-  </equality>
-  <actuator>
-{actuators}
+{inner}""",
+        coupling="""    <joint name="panda_finger_coupling" joint1="panda_finger_right" joint2="panda_finger_left"
+           polycoef="0 1 0 0 0" solref="0.004 1"/>""",
+        actuators=f"""{actuators}
     <position name="panda_hand" joint="panda_finger_left" kp="1000" kv="20" ctrlrange="0 {FINGER_SLIDE}"
-              forcerange="-20 20"/>
-  </actuator>
-</mujoco>
-"""
+              forcerange="-20 20"/>""",
+        arm_joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
+        arm_actuators=tuple(f"panda_act{i}" for i in range(1, 8)),
+        site="panda_grip",
+        gripper_actuator="panda_hand",
+        finger_joints=("panda_finger_left", "panda_finger_right"),
+        finger_slide_m=FINGER_SLIDE,
+        home=PANDA_HOME,
+        source="dreamplan.robots.panda",
+    )
+
+
+def mjcf() -> str:
+    """The Panda's MJCF document (see :mod:`dreamplan.robots.mjcf` for the rules)."""
+    return _DESCRIPTION.mjcf
 
 
 def describe() -> RobotDescription:
@@ -182,21 +182,4 @@ def describe() -> RobotDescription:
     return _DESCRIPTION
 
 
-_DESCRIPTION = RobotDescription(
-    name=PANDA,
-    description="Franka Emika Panda with the Franka Hand: published kinematics and limits, primitive geometry",
-    mjcf=mjcf(),
-    arm_joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
-    arm_actuators=tuple(f"panda_act{i}" for i in range(1, 8)),
-    site="panda_grip",
-    gripper=Gripper(
-        "panda_hand",
-        open=FINGER_SLIDE,
-        closed=0.0,
-        finger_joints=("panda_finger_left", "panda_finger_right"),
-        stroke_m=2 * FINGER_SLIDE,
-    ),
-    home=PANDA_HOME,
-    workspace=Workspace((0.30, 0.58), (-0.20, 0.20), (0.0, 0.30)),
-    source="dreamplan.robots.panda",
-)
+_DESCRIPTION = _arm().description()

@@ -389,12 +389,10 @@ def test_model_sequence_episodes_give_consistent_records(condition, tmp_path):
         assert rec["failure"] in FAILURE_CLASSES and (tmp_path / rec["gallery"].rsplit("/", 1)[1]).is_file()
 
 
-def test_the_reading_of_an_alternative_with_and_without_placements():
-    from types import SimpleNamespace
-
+def test_the_reading_of_an_alternative_of_one_and_of_several_placements():
     from dreamplan.evaluation.sequences import _reading
+    from dreamplan.planner.verdict import Alternative
 
-    assert _reading(SimpleNamespace(pick="red", place="blue")) == (("red", "blue"),)
+    assert _reading(Alternative("red", "blue", 0.9)) == (("red", "blue"),)
     two = (("red", "blue"), ("green", "red"))
-    assert _reading(SimpleNamespace(pick="red", place="blue", placements=two)) == two
-    assert _reading(SimpleNamespace(pick="red", place="blue", placements=[Goal(*p) for p in two])) == two
+    assert _reading(Alternative("red", "blue", 0.9, then=(("green", "red"),))) == two

@@ -286,3 +286,20 @@ def test_a_start_pose_past_the_wrist_limit_takes_the_grip_half_a_turn_away():
     assert np.linalg.norm(pos - np.array(layout.start_grip)) < 1e-3
     down_half_turn = quat_from_yaw_top_down(layout.start_yaw + np.pi)
     assert min(np.linalg.norm(quat - down_half_turn), np.linalg.norm(quat + down_half_turn)) < 1e-2
+
+
+#: sha256 of each shipped robot's MJCF as its shipped model was trained with it (panda: commit d7013b4);
+#: the scenes embed it, so a change here changes every scene the model sees
+TRAINED_MJCF_SHA256 = {
+    "capsule-arm": "d05aa84217d2a5271aa83baba677c0b7db8f26ba9318fbdf27bf088043301222",
+    "panda": "fa85732fcf14b07976e6c8b2adebea56f9b0bb0ee6210559b2f8323078b7206c",
+}
+
+
+@pytest.mark.parametrize("name", sorted(TRAINED_MJCF_SHA256))
+def test_each_shipped_robot_is_built_byte_for_byte_as_its_model_was_trained(name):
+    import hashlib
+
+    robot = resolve_robot(name)
+    assert hashlib.sha256(robot.mjcf.encode()).hexdigest() == TRAINED_MJCF_SHA256[name]
+    assert robot.gripper.stroke_m == 2 * robot.gripper.open and robot.gripper.closed == 0.0
