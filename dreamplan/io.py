@@ -25,6 +25,7 @@ import re
 import secrets
 import stat
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
@@ -47,6 +48,7 @@ __all__ = [
     "parse_json",
     "JSON_MAX_BYTES",
     "JSON_MAX_DEPTH",
+    "SHARED_SETTLED_NS",
     "watch_directory",
     "unwatch_directory",
     "note_written",
@@ -68,6 +70,9 @@ _watched: dict[Path, Callable[[str], None]] = {}
 
 JSON_MAX_BYTES = 64 * 1024 * 1024  #: the largest JSON file dreamplan reads back [bytes]
 JSON_MAX_DEPTH = 64  #: the deepest nesting of arrays and objects it accepts (its own files use < 10)
+SHARED_SETTLED_NS = 2_000_000_000  #: read_json(shared=True) keeps a file changed at least this long ago [ns]
+#: read_json(shared=True): (path, bounds) -> (the file's identity and times when read, its value)
+_SHARED_JSON: dict[tuple[str, int, int], tuple[tuple[int, ...], Any]] = {}
 _JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
 
 
@@ -259,10 +264,18 @@ def read_json(
     max_bytes: int = JSON_MAX_BYTES,
     max_depth: int = JSON_MAX_DEPTH,
     hint: str = "",
+    shared: bool = False,
 ) -> Any:
     """The JSON in regular file ``path``, read with bounds: at most ``max_bytes`` bytes and
     ``max_depth`` levels of nesting (see :func:`parse_json`); ``error`` names the file
-    and what is wrong (missing, not a regular file, too large, not UTF-8, not JSON)."""
+    and what is wrong (missing, not a regular file, too large, not UTF-8, not JSON).
+
+    ``shared``: the value is kept for this process and given again, without reading the
+    file, while the file is the same one unchanged (its device, inode, size, modification
+    and change times [ns] as the open file reports them); the caller must not modify it
+    (copy it first). A file changed less than :data:`SHARED_SETTLED_NS` before it is read
+    is not kept: file times tick coarsely, so a second change within one tick, to the
+    same size, would not show."""
     path = Path(path)
     kind = kind_of(path)
     if kind is None:
@@ -273,8 +286,15 @@ def read_json(
         # O_NONBLOCK: a fifo swapped in after the check does not wait for a writer
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
         with os.fdopen(fd, "rb") as fh:
-            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            st = os.fstat(fh.fileno())
+            if not stat.S_ISREG(st.st_mode):
                 raise error(f"{path} is not a regular file{hint}")
+            key = (os.path.abspath(path), max_bytes, max_depth)
+            version = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+            settled = time.time_ns() - max(st.st_mtime_ns, st.st_ctime_ns) > SHARED_SETTLED_NS
+            kept = _SHARED_JSON.get(key) if shared else None
+            if kept is not None and kept[0] == version:
+                return kept[1]
             data = fh.read(max_bytes + 1)
     except OSError as exc:
         raise error(f"{path} is unreadable ({exc.strerror or exc}){hint}") from None
@@ -284,7 +304,10 @@ def read_json(
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(f"{path} is not UTF-8 text ({exc}){hint}") from None
-    return parse_json(text, str(path), error, max_depth=max_depth, hint=hint)
+    value = parse_json(text, str(path), error, max_depth=max_depth, hint=hint)
+    if shared and settled:
+        _SHARED_JSON[key] = (version, value)
+    return value
 
 
 def read_manifest(path: Path, fmt: str, error: type[DreamplanError], hint: str = "") -> dict[str, Any]:

@@ -32,6 +32,7 @@ place that seals a manifest (used by ``dreamplan export`` and
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 from collections.abc import Collection, Mapping
@@ -276,7 +277,9 @@ def read_manifest_verified(root: str | Path, *, required_graphs: Collection[str]
             f"no model at {root}: {MANIFEST} is missing (give --model DIR with a model made by dreamplan export)"
         )
 
-    manifest = read_json(man_path, ModelError, hint=_HINT)
+    # read once per command: the file is read again only when it changed (read_json's ``shared``), and every
+    # check below runs on a copy of what it holds, each time
+    manifest = copy.deepcopy(read_json(man_path, ModelError, hint=_HINT, shared=True))
     if not isinstance(manifest, dict):
         raise ModelError(f"{man_path} is not a JSON object{_HINT}")
     if manifest.get("format") not in READABLE_FORMATS:

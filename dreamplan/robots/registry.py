@@ -16,12 +16,12 @@ absent: the capsule arm, which every model made before robots were a seam knows)
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-from dreamplan.errors import suggest
+from dreamplan.errors import DreamplanError, suggest
+from dreamplan.io import read_json
 from dreamplan.robots.capsule_arm import CAPSULE_ARM, describe
 from dreamplan.robots.description import RobotDescription, RobotError, load_robot_file
 
@@ -144,10 +144,12 @@ def resolve_robot(robot: "RobotDescription | str | Path | None") -> RobotDescrip
 def model_robot(model_dir: str | Path) -> str:
     """The robot the model in ``model_dir`` was trained for: its manifest's ``robot``
     field, or :data:`DEFAULT_ROBOT` when the manifest has none (every model made before
-    robots were a seam); an unreadable manifest is left to the model loader to report."""
+    robots were a seam); an unreadable manifest is left to the model loader to report.
+    The manifest is read as the loader reads it and kept for it (``read_json(shared=True)``):
+    a command that picks a model by its robot, loads it and checks it reads the file once."""
     try:
-        manifest = json.loads((Path(model_dir) / "manifest.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        manifest = read_json(Path(model_dir) / "manifest.json", RobotError, shared=True)
+    except DreamplanError:
         return DEFAULT_ROBOT
     robot = manifest.get("robot", DEFAULT_ROBOT) if isinstance(manifest, dict) else DEFAULT_ROBOT
     return robot if isinstance(robot, str) and robot else DEFAULT_ROBOT
