@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dreamplan import __version__
+import dreamplan
 from dreamplan.errors import DreamplanError
 from dreamplan.io import atomic_write_bytes, write_json
 
@@ -173,7 +173,7 @@ class GraphCache:
 
         ident = {
             "schema": CACHE_SCHEMA,
-            "dreamplan": __version__,
+            "dreamplan": dreamplan.__version__,
             "checks": CHECKS_VERSION,
             "manifest_sha256": manifest["manifest_sha256"],
             "onnxruntime": ort_version,
