@@ -2,7 +2,21 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import pytest
+
+#: the shipped capsule-arm model of this checkout: read it, never change it (copy it: shipped_model_copy)
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "dreamcell"
+
+
+@pytest.fixture
+def shipped_model_copy(tmp_path) -> Path:
+    """A fresh copy of the shipped capsule-arm model (``tmp_path/model``), to edit or tamper with."""
+    dst = tmp_path / "model"
+    shutil.copytree(SHIPPED_MODEL, dst)
+    return dst
 
 
 @pytest.fixture

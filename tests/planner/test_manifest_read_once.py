@@ -3,7 +3,6 @@ of its robot, to load it, to check its robot), and a manifest changed since is r
 again and checked again: the digest check runs on every load."""
 
 import json
-import shutil
 from collections import Counter
 from pathlib import Path
 
@@ -46,11 +45,9 @@ def test_what_a_caller_changes_in_a_manifest_is_not_what_the_next_load_reads(par
     assert read_manifest_verified(root)["files"]
 
 
-def test_a_manifest_changed_after_it_was_read_is_read_again_and_refused(parsed, tmp_path):
-    src = default_model_dir()
-    model = tmp_path / "model"
-    shutil.copytree(src, model)
-    assert read_manifest_verified(model)["name"] == read_manifest_verified(src)["name"]
+def test_a_manifest_changed_after_it_was_read_is_read_again_and_refused(parsed, shipped_model_copy):
+    model = shipped_model_copy
+    assert read_manifest_verified(model)["name"] == read_manifest_verified(default_model_dir())["name"]
     man = model / "manifest.json"
     doc = json.loads(man.read_text())
     doc["horizon"] = int(doc["horizon"]) + 1  # an edit after export: the digest no longer matches

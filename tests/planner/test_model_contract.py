@@ -20,10 +20,8 @@ SHIPPED = Path(__file__).resolve().parents[2] / "models" / "dreamcell"
 
 
 @pytest.fixture
-def model(tmp_path):
-    dst = tmp_path / "model"
-    shutil.copytree(SHIPPED, dst)
-    return dst
+def model(shipped_model_copy):
+    return shipped_model_copy
 
 
 def _swap(root: Path, graph: str, with_graph: str) -> None:

@@ -26,11 +26,8 @@ SHIPPED = Path(__file__).resolve().parents[2] / "models" / "dreamcell"
 
 
 @pytest.fixture
-def model(tmp_path):
-    """A fresh copy of the shipped model."""
-    dst = tmp_path / "model"
-    shutil.copytree(SHIPPED, dst)
-    return dst
+def model(shipped_model_copy):
+    return shipped_model_copy
 
 
 def edit(root: Path, change, *, reseal: bool) -> None:
