@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dreamplan.tasks import BLOCK_SIZE, SUCCESS_XY_M, SUCCESS_Z_M
+from dreamplan.tasks import BLOCK_SIZE, SUCCESS_XY_M, SUCCESS_Z_M, Subgoal
+
+if TYPE_CHECKING:  # the metrics themselves need no simulation
+    from dreamplan.sim.simulator import Sim
 
 __all__ = [
     "step_truth",
@@ -157,7 +160,7 @@ def in_order_rates(episodes: list[list[dict[str, Any]]], k: int) -> list[dict[st
     return out
 
 
-def step_truth(sim: Any, sg: Any) -> bool:
+def step_truth(sim: Sim, sg: Subgoal) -> bool:
     """What really happened at a step, from the simulation (to score the monitor): the
     step's block centred between the fingers after grasp, lift and move (after move
     also within 3 cm of above its target); the held block standing on its target after
@@ -170,7 +173,7 @@ def step_truth(sim: Any, sg: Any) -> bool:
             and sim.held_block() == block
             and float(np.linalg.norm(pos[block] - sim.grip_pose()[0])) < 0.025
         )
-        if sg.verb == "move" and held and sg.to_obj != block:  # ... and carried above its target
+        if sg.verb == "move" and held and block is not None and sg.to_obj != block:  # ... carried above its target
             return float(np.linalg.norm(pos[block][:2] - pos[sg.to_obj][:2])) <= 0.03
         return held
     if sg.verb == "release" and sg.with_obj is not None:

@@ -30,7 +30,9 @@ from dreamplan.errors import DreamplanError
 from dreamplan.evaluation.image_metrics import blob_pixels, enough_pixels, psnr, ssim, to_size
 from dreamplan.pictures.images import contact_sheet, save_png
 from dreamplan.pictures.prospection import compose_plan
-from dreamplan.sim.camera import CameraModel
+from dreamplan.planner.planner import ImaginedPlan
+from dreamplan.sim.camera import CameraModel, Observation
+from dreamplan.sim.simulator import Sim
 from dreamplan.tasks import COLOURS, HORIZON
 
 __all__ = [
@@ -72,30 +74,35 @@ class ProspectionProbe:
     (imagined with images), the first observation it was imagined from and the block
     the plan picks; call :meth:`after_step` after each executed step."""
 
-    def __init__(self, plan: Any, obs0: Any, pick: str) -> None:
-        if plan.imagined_blocks() is None or any(s.rgb is None for s in plan.steps):
-            raise DreamplanError(
-                "condition prospection needs a model that imagines block positions and images "
-                "(model format 4 or later) and a plan imagined with images"
-            )
+    def __init__(self, plan: ImaginedPlan, obs0: Observation, pick: str) -> None:
+        self.rgbs: list[np.ndarray] = []  #: per step, the image the model imagined (s, s, 3) uint8
+        self.blocks: list[dict[str, tuple[float, float, float]]] = []  #: per step, where it imagined the blocks [m]
+        for s in plan.steps:
+            if s.rgb is None or s.blocks is None:
+                raise DreamplanError(
+                    "condition prospection needs a model that imagines block positions and images "
+                    "(model format 4 or later) and a plan imagined with images"
+                )
+            self.rgbs.append(s.rgb)
+            self.blocks.append(s.blocks)
         self.plan, self.pick = plan, pick
         self.frames = compose_plan(plan, obs0)
         self.obs0 = obs0
         self.real_frames: list[np.ndarray] = []
         self.steps: list[ProspectionStep] = []
 
-    def after_step(self, sim: Any, real_rgb: np.ndarray) -> None:
+    def after_step(self, sim: Sim, real_rgb: np.ndarray) -> None:
         """Record the next step against the scene now (``real_rgb`` (96, 96, 3) uint8:
         the camera's observation after the step). Steps past the plan's are ignored."""
         k = len(self.steps)
         if k >= len(self.plan.steps):
             return
-        st, fr = self.plan.steps[k], self.frames[k]
+        st, fr, imagined = self.plan.steps[k], self.frames[k], self.blocks[k]
         size = real_rgb.shape[0]
         real = {c: [float(v) for v in p] for c, p in sim.block_positions().items()}
         where = CameraModel.from_sim(sim).project(np.array([real[c] for c in COLOURS]), size)
-        learned = to_size(st.rgb, size)
-        learned_at = st.learned_blocks if st.learned_blocks is not None else st.blocks
+        learned = to_size(self.rgbs[k], size)
+        learned_at = st.learned_blocks if st.learned_blocks is not None else imagined
         px = {
             src: {c: blob_pixels(img, c, where[i], size) for i, c in enumerate(COLOURS)}
             for src, img in (("learned", learned), ("composed", fr.rgb), ("real", real_rgb))
@@ -106,11 +113,9 @@ class ProspectionProbe:
             ProspectionStep(
                 verb=st.subgoal.verb,
                 moved=self.pick,
-                imagined={c: [round(float(v), 5) for v in st.blocks[c]] for c in COLOURS},
+                imagined={c: [round(float(v), 5) for v in imagined[c]] for c in COLOURS},
                 real={c: [round(v, 5) for v in real[c]] for c in COLOURS},
-                error_cm={
-                    c: round(100 * float(np.linalg.norm(np.asarray(st.blocks[c]) - real[c])), 3) for c in COLOURS
-                },
+                error_cm={c: round(100 * float(np.linalg.norm(np.asarray(imagined[c]) - real[c])), 3) for c in COLOURS},
                 imagined_learned={c: [round(float(v), 5) for v in learned_at[c]] for c in COLOURS},
                 error_cm_learned={
                     c: round(100 * float(np.linalg.norm(np.asarray(learned_at[c]) - real[c])), 3) for c in COLOURS
@@ -262,7 +267,7 @@ def prospection_strip(probe: ProspectionProbe, title: str, path: Path) -> str:
     n = len(probe.plan.steps)
     rows: list[np.ndarray] = [probe.obs0.rgb]
     caps = ["first observation"]
-    rows += [to_size(s.rgb, size) for s in probe.plan.steps]
+    rows += [to_size(rgb, size) for rgb in probe.rgbs]
     caps += [f"learned {k}\n{s.subgoal.verb} {s.subgoal.to_obj}" for k, s in enumerate(probe.plan.steps, 1)]
     rows += [blank] + [f.rgb for f in probe.frames]
     caps += [""] + [f"composed {k}" for k in range(1, n + 1)]

@@ -37,7 +37,7 @@ still holding; ``placements_in_a_row`` counts them from the first (CALVIN-style)
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -63,11 +63,12 @@ from dreamplan.evaluation.metrics import (
 )
 from dreamplan.evaluation.records import EvalRecord, MonitorRecord, placement_record, step_record
 from dreamplan.evaluation.verdicts import verdict_fields
+from dreamplan.execution.episode import StepOutcome
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
 from dreamplan.execution.sequence import execute_task, expert_loop, segments
-from dreamplan.language.generator import SceneFacts, natural, templated
+from dreamplan.language.generator import SceneFacts, Sentence, natural, templated
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.understanding import canonical_instruction
 from dreamplan.pictures.images import BLANK_GREY, grid_sheet, save_png
@@ -140,8 +141,8 @@ def sequence_task(condition: str, seed: int) -> tuple[Task, dict[str, str], str]
 
 
 def sequence_instruction(
-    task: Task, family: str, seed: int, facts: Any = None, stacked_on: dict[str, str] | None = None
-) -> Any:
+    task: Task, family: str, seed: int, facts: SceneFacts | None = None, stacked_on: dict[str, str] | None = None
+) -> Sentence:
     """The instruction (a :class:`~dreamplan.language.generator.Sentence`) of ``task`` in
     ``family`` (``template`` or ``natural``; natural may use held-out phrasing), drawn
     from ``default_rng([seed, INSTRUCTION_STREAM])``; ``facts``: the scene's
@@ -165,7 +166,7 @@ def _reading(alt: Alternative) -> tuple[tuple[str, str], ...]:
     return tuple((str(p), str(q)) for p, q in alt.placements)
 
 
-def _said(pairs: Any) -> str:
+def _said(pairs: Iterable[tuple[str, str]]) -> str:
     return ", then ".join(f"{p} on {q}" for p, q in pairs) or "nothing"
 
 
@@ -304,7 +305,7 @@ def evaluate_sequence_episode(
     if videos and gallery:
         film = EpisodeFilm(sim, list(plan))
 
-    def on_step(i: int, outcome: Any) -> None:
+    def on_step(i: int, outcome: StepOutcome) -> None:
         held.append(sim.held_block())
         monitor_rows.append({"verb": outcome.subgoal.verb, "truth": step_truth(sim, outcome.subgoal)})
         if gallery:
