@@ -11,9 +11,11 @@ most ``MAX_HORIZON`` subgoals.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dreamplan.errors import DreamplanError, UnknownNameError
 from dreamplan.geometry import fold_yaw, quat_from_yaw_top_down, quat_to_mat
@@ -355,7 +357,7 @@ def true_pose_goals(goal: Goal, blocks: dict[str, BlockPose]) -> list[PoseGoal]:
     ]
 
 
-def placement_error(goal: Goal, final: dict[str, np.ndarray]) -> tuple[float, float]:
+def placement_error(goal: Goal, final: Mapping[str, ArrayLike]) -> tuple[float, float]:
     """(xy, z) distance [m] of the picked block from its intended place.
 
     The intended place is on top of the place block where that block is at the end:
@@ -368,7 +370,7 @@ def placement_error(goal: Goal, final: dict[str, np.ndarray]) -> tuple[float, fl
     return xy, z
 
 
-def task_errors(task: "Task | Goal", final: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+def task_errors(task: "Task | Goal", final: Mapping[str, ArrayLike]) -> dict[str, tuple[float, float]]:
     """{moved block: (xy, z) distance [m] from the top of the block it should stand on
     at the end} (:meth:`Task.final_relations`), for block positions ``final``."""
     return {p: placement_error(Goal(p, q), final) for p, q in as_task(task).final_relations().items()}

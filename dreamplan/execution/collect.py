@@ -21,7 +21,7 @@ import numpy as np
 
 from dreamplan import __version__
 from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS, Backend, open_backend
-from dreamplan.control.expert import expert_plan
+from dreamplan.control.expert import ExpertStep, expert_plan
 from dreamplan.control.registry import create
 from dreamplan.data.shards import (
     FORMAT,
@@ -36,7 +36,7 @@ from dreamplan.data.shards import (
     write_shard,
 )
 from dreamplan.errors import DreamplanError, OutputError
-from dreamplan.execution.episode import EpisodeSetup, execute_plan
+from dreamplan.execution.episode import EpisodeResult, EpisodeSetup, execute_plan
 from dreamplan.execution.options import (
     DEFAULT_EXPERT_CONTROLLER,
     DEFAULT_EXPERT_NOISE,
@@ -171,7 +171,7 @@ def episode_task(cfg: CollectConfig, seed: int) -> tuple["Task", str]:
         return Task((random_goal(np.random.default_rng([seed, 2])),)), "flat"
     rng = np.random.default_rng([seed, 5])
     arrangement = "stacked" if rng.uniform() < STACKED_SHARE else "flat"
-    below = {c: None for c in COLOURS}
+    below: dict[str, str | None] = {c: None for c in COLOURS}
     below.update(sample_layout(seed, arrangement).stacked_on)
     p = np.array([row[2 if arrangement == "stacked" else 1] for row in SEQUENCE_K])
     k = int(rng.choice([row[0] for row in SEQUENCE_K], p=p / p.sum()))
@@ -249,7 +249,9 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     sim.observers.append(periodic)
     controller = create(cfg.controller, **cfg.controller_options)
     # placement by placement: the expert's goals come from the blocks where they are when it starts
-    steps, episodes, placements_ok = [], [], []
+    steps: list[ExpertStep] = []
+    episodes: list[EpisodeResult] = []
+    placements_ok: list[bool] = []
     for n, g in enumerate(task.placements):
         state["base"] = len(steps)
         part = expert_plan(g, sim.block_poses(), noise=cfg.noise, rng=expert_rng)
@@ -281,7 +283,7 @@ def record_episode(cfg: CollectConfig, index: int) -> EpisodeRecord:
     windows = [_window(sub, true_goals, int(t), width) for t in frames["step"]]
     frames["next_subgoals"] = [w[0] for w in windows]
     frames["next_goals"] = [w[1] for w in windows]
-    arrays = {
+    arrays: dict[str, np.ndarray] = {
         "rgb": np.stack(frames["rgb"]).astype(np.uint8),
         "depth": np.stack(frames["depth"]).astype(np.uint16),
         "joints": np.stack(frames["joints"]).astype(np.float32),

@@ -17,10 +17,11 @@ import contextlib
 import dataclasses
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dreamplan.control.base import (
     REACH_TOLERANCE_M,
@@ -49,6 +50,8 @@ __all__ = [
     "RETREAT_M",
     "retreat",
     "task_metric",
+    "as_position",
+    "as_quaternion",
     "RELEASE_RAISE_M",
     "release_higher",
 ]
@@ -174,6 +177,18 @@ class EpisodeSetup:
     release_retry: bool = True
 
 
+def as_position(v: ArrayLike) -> tuple[float, float, float]:
+    """``v`` (3 numbers) as a :class:`PoseGoal` position."""
+    x, y, z = (float(c) for c in np.asarray(v, dtype=float))
+    return x, y, z
+
+
+def as_quaternion(v: ArrayLike) -> tuple[float, float, float, float]:
+    """``v`` (4 numbers, w x y z) as a :class:`PoseGoal` quaternion."""
+    w, x, y, z = (float(c) for c in np.asarray(v, dtype=float))
+    return w, x, y, z
+
+
 def controller_label(controller: Controller) -> str:
     """``'name' (module.Class)``: how messages name a controller plugin."""
     cls = type(controller)
@@ -206,6 +221,7 @@ def execute_goal(
     within = ep <= REACH_TOLERANCE_M and er <= REACH_TOLERANCE_RAD
     measured = f"{ep * 100:.2f} cm / {np.degrees(er):.1f} deg from the goal"
     who = f"controller {controller_label(controller)}"
+    kind: FailureKind | None  # None: the call returned a valid result
     if call.timed_out:
         kind, why = (
             FailureKind.STEP_TIMEOUT,
@@ -277,14 +293,14 @@ def retreat(sim: Sim, controller: Controller, step_timeout_s: float | None = DEF
     just placed off its tower). Part of the step that follows it; True when reached."""
     pos, quat = sim.grip_pose()
     q = np.asarray(quat, float) / float(np.linalg.norm(quat))
-    up = PoseGoal((float(pos[0]), float(pos[1]), float(pos[2] + RETREAT_M)), tuple(float(v) for v in q), 1.0)
+    up = PoseGoal((float(pos[0]), float(pos[1]), float(pos[2] + RETREAT_M)), as_quaternion(q), 1.0)
     return execute_goal(sim, controller, up, step_timeout_s)[1]
 
 
 def execute_plan(
     sim: Sim,
     goal: Goal,
-    plan: list[tuple[Subgoal, PoseGoal]] | list[Subgoal],
+    plan: Sequence[tuple[Subgoal, PoseGoal] | Subgoal],
     controller: Controller,
     *,
     goal_source: GoalSource | None = None,
@@ -378,7 +394,7 @@ def execute_plan(
 
 
 def task_metric(
-    task: Task, final: dict[str, list[float]], in_order: list[bool]
+    task: Task, final: Mapping[str, list[float]], in_order: list[bool]
 ) -> tuple[float, float, bool, list[dict]]:
     """(xy, z) [m] of the worst placement of ``task`` at the end (block positions
     ``final``), whether every placement holds, and the per-placement records (see
@@ -388,7 +404,8 @@ def task_metric(
     worst = max(errors.values(), key=lambda e: (not is_success(*e), e[0] + e[1]))
     records = []
     for n, g in enumerate(task.placements):
-        e = errors.get(g.pick) if task.final_relations().get(g.pick) == g.place else placement_error(g, final)
+        # a placement that is one of the task's final relations has its error in ``errors``
+        e = errors[g.pick] if task.final_relations().get(g.pick) == g.place else placement_error(g, final)
         records.append(
             {
                 "pick": g.pick,

@@ -360,6 +360,7 @@ def _tiles(plan: "ImaginedPlan", current_view: np.ndarray) -> tuple[list[np.ndar
     side = current_view.shape[0]
     tiles, captions = [current_view], ["current observation"]
     for k, st in enumerate(plan.steps, 1):
+        assert st.rgb is not None  # only a plan whose images were decoded gets a sheet (write_alternatives)
         tiles.append(repeat_pixels(st.rgb, side // st.rgb.shape[0], side // st.rgb.shape[1]))
         captions.append(f"{k}. {st.subgoal}\np = {st.probability:.2f}")
     return tiles, captions
@@ -415,10 +416,12 @@ def write_imagined(
     frames = cut = None
     if observation is not None and plan.imagined_blocks() is not None:
         cut = cut_scene(observation)
-        frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps]
+        # imagined_blocks() is not None: every step carries its blocks, none is left out
+        frames = [compose_frame(cut, st.blocks, None, st.rgb) for st in plan.steps if st.blocks is not None]
     files, learned, tiles, captions = [], [], [current_view], ["current observation"]
     pngs: list[tuple[Path, np.ndarray]] = []  # written together at the end (save_pngs)
     for k, st in enumerate(plan.steps, 1):
+        assert st.rgb is not None and st.depth is not None  # a plan whose images were decoded (_verdict_images)
         rgb, depth = up(st.rgb), up(depth_to_rgb(st.depth))
         name = f"imagined_{k}_{st.subgoal.verb}.png"
         pngs.append((out_dir / name, np.concatenate([up(frames[k - 1].rgb) if frames else rgb, depth], 1)))
@@ -758,7 +761,8 @@ def run_instruction(
     if alt is not None:
         extra["task"] = [{"pick": p, "place": q} for p, q in _placements(alt)]
         extra.update(_later_doc(start))
-    if stop is not None or problem is not None:
+    message = stop or problem  # neither is ever empty: None exactly when both are
+    if message is not None:
         if stop is not None:
             extra["needs_clarification"] = True
         if declined:
@@ -769,7 +773,7 @@ def run_instruction(
             instruction=instruction,
             source=_source(sim, ctrl.name, options),
             blocks=sim.block_positions(),
-            message=stop or problem,
+            message=message,
             timings={"total_s": time.perf_counter() - t0, "prompt_s": prompt_s},
             extra=extra,
         )

@@ -35,7 +35,15 @@ import numpy as np
 
 from dreamplan.control.base import FailureKind, open_gripper
 from dreamplan.errors import DreamplanError
-from dreamplan.execution.episode import EpisodeResult, EpisodeSetup, execute_goal, execute_plan, retreat
+from dreamplan.execution.episode import (
+    EpisodeResult,
+    EpisodeSetup,
+    as_position,
+    as_quaternion,
+    execute_goal,
+    execute_plan,
+    retreat,
+)
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
 from dreamplan.perception.blocks import locate_blocks
@@ -259,6 +267,7 @@ class PlannerLoop:
         self.start = self.observe()
         if self.subgoals is not None:
             return list(self.subgoals)
+        assert self.instruction is not None, "a PlannerLoop without subgoals plans from its instruction"
         return [
             st.subgoal
             for st in self.planner.imagine(
@@ -301,7 +310,8 @@ class RetryGoals:
         self.camera, self.last_seen, self.failed = camera, last_seen, failed
         self.first_seen: "dict[str, BlockSighting | None] | None" = None  #: blocks in the attempt's first view
         self.grasp: "GraspChoice | None" = None  #: chosen at the attempt's first approach to the block
-        self.carry_quat: tuple[float, ...] | None = None  #: the orientation of the move, kept for release
+        #: the orientation of the move, kept for release
+        self.carry_quat: tuple[float, float, float, float] | None = None
 
     def goal(self, sg: Subgoal, actor: "PoseGoal", obs: "Observation") -> "PoseGoal":
         """The goal for ``sg`` in a new attempt; ``actor``: the actor's goal, ``obs``: the
@@ -317,7 +327,7 @@ class RetryGoals:
                 return actor
             x, y, z = (float(v) for v in self.grasp.position)
             z += {"align": HOVER_HEIGHT, "grasp": 0.0, "lift": LIFT_HEIGHT}[verb]
-            quat = tuple(float(v) for v in quat_from_yaw_top_down(self.grasp.yaw))
+            quat = as_quaternion(quat_from_yaw_top_down(self.grasp.yaw))
             # approach with the fingers opened as far as the neighbours leave room for
             gripper = min(actor.gripper, self.grasp.opening) if verb == "align" else actor.gripper
             return PoseGoal((x, y, z), quat, gripper)
@@ -326,7 +336,7 @@ class RetryGoals:
             if target is None:
                 return actor
             if verb == "move" or self.carry_quat is None:
-                self.carry_quat = tuple(float(v) for v in actor.quaternion)
+                self.carry_quat = as_quaternion(actor.quaternion)
             x, y, z = (float(v) for v in target.position)
             z += BLOCK_SIZE + RELEASE_CLEARANCE + (HOVER_HEIGHT if verb == "move" else 0.0)
             return PoseGoal((x, y, z), self.carry_quat, actor.gripper)
@@ -346,7 +356,7 @@ class RetryGoals:
 def start_pose(sim: "Sim") -> "PoseGoal":
     """The gripper's pose now, open: where a run (or a task) starts, out of the camera's way."""
     pos, quat = sim.grip_pose()
-    return PoseGoal(tuple(float(v) for v in pos), tuple(float(v) for v in quat), 1.0)
+    return PoseGoal(as_position(pos), as_quaternion(quat), 1.0)
 
 
 def _to_task_limit(check: "StepCheck", release: Subgoal) -> "StepCheck":
@@ -410,7 +420,7 @@ def _put_back(
             return f"{still} (putting it back where it started failed: {msg})"
     retreat(sim, controller, job.step_timeout_s)
     seen = locate_blocks(job.observe(), job.camera).get(block)
-    if near(block, seen) and seen.position[2] < 1.5 * BLOCK_SIZE:
+    if seen is not None and near(block, seen) and seen.position[2] < 1.5 * BLOCK_SIZE:
         return f"{block} was put back down where it started"
     return f"{block} was let go above where it started; the camera does not see it standing there"
 
@@ -520,8 +530,10 @@ def execute_with_recovery(
             g = goal_for(sg)
             now = observe() if retry is not None or sg.verb == "grasp" else None  # one render for both checks
             if retry is not None:
+                assert now is not None  # observed above whenever there is a retry
                 g = retry.goal(sg, g, now)
             if sg.verb == "grasp":  # a block on another is grasped at its own height, never with the one below
+                assert now is not None  # observed above for every grasp
                 raised = stacked_grasp(g, sg.to_obj, now, camera)
                 if raised is not None:
                     g, notes[i] = raised
@@ -599,14 +611,15 @@ def execute_with_recovery(
                 if seen.ok and "offset_xy_m" in seen.measured:
                     done_already = seen.reason
         if done_already is not None:
-            bad = None  # nothing left to do
+            assert bad is not None  # done_already is only looked for after a failed step
             notes_run.append(
                 RunNote(
                     NoteKind.DONE_EARLY,
-                    f"step '{attempt.failed_step.subgoal}' failed, but the camera then saw the "
+                    f"step '{bad.subgoal}' failed, but the camera then saw the "
                     f"task done ({done_already}), so the rest of the plan was not run",
                 )
             )
+            bad = None  # nothing left to do
         if bad is not None and recover and _retryable(bad) and number < max_attempts:
             opening = float(observe().joints[-1])
             # a goal the controller could not plan for at the block left the hand as it was: empty
@@ -636,6 +649,7 @@ def execute_with_recovery(
                     "(off the table or out of view), so it is not grasped again"
                 )
             if stopped is None:
+                assert replan is not None  # recover is set exactly when there is a replan
                 opening = float(observe().joints[-1])
                 nxt = next_plan(list(subgoals), replan(), hand_empty=empty, gripper_open=opening > OPEN_OPENING)
         elif bad is not None:
@@ -665,8 +679,8 @@ def execute_with_recovery(
         now = observe()
         if holds_block(float(now.joints[-1])):  # never left holding a block in the air
             seen_now = locate_blocks(now, camera)
-            seen = seen_now.get(pick)
-            if seen is not None and seen.position[2] >= LIFTED_Z_M:
+            in_hand = seen_now.get(pick)
+            if in_hand is not None and in_hand.position[2] >= LIFTED_Z_M:
                 stopped += "; " + _put_back(
                     sim,
                     controller,
