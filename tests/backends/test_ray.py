@@ -134,18 +134,22 @@ def test_ray_eval_records_equal_local(ray_cluster, tiny_model, tmp_path):
     pytest.importorskip("torch")  # the tiny model is trained in the test session
     from dreamplan.evaluation.runner import EvalConfig, run_eval
 
-    cfg = EvalConfig(models=(str(tiny_model),), conditions=("oracle", "template"), episodes=2, controller="servo")
+    # gt-action: the tiny model's actor runs the true subgoals and fails (its plans of template commands are
+    # refused, as run refuses them): failure strips to compare
+    cfg = EvalConfig(
+        models=(str(tiny_model),), conditions=("oracle", "gt-action", "template"), episodes=2, controller="servo"
+    )
     local = run_eval(cfg, tmp_path / "local", workers=1)
     remote = run_eval(cfg, tmp_path / "ray", workers=2, backend="ray")
     a, b = _records(tmp_path / "local"), _records(tmp_path / "ray")
-    assert len(a) == 4 and a == b
+    assert len(a) == 6 and a == b
     for key in local:  # aggregates too, apart from timing
         for k in ("median_wall_s", "plan_latency_ms_median"):
             local[key].pop(k, None)
             remote[key].pop(k, None)
     assert local == remote
     # failure strips drawn on a worker are written by the driver, where the record says
-    assert any("gallery" in r for r in b.values())  # the tiny model fails some
+    assert any("gallery" in r for r in b.values())  # the tiny model's actor fails some
     for r in b.values():
         if "gallery" in r:
             assert (tmp_path / "ray" / r["gallery"]).read_bytes() == (tmp_path / "local" / r["gallery"]).read_bytes()

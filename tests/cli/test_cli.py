@@ -208,14 +208,25 @@ def test_an_accepted_plan_keeps_the_answer_time_apart(tmp_path):
     assert report["timings"]["prompt_s"] >= 0.3 and report["timings"]["total_s"] >= report["timings"]["prompt_s"]
 
 
-def test_imagine_says_when_its_plan_does_not_carry_out_the_reading(cli, tmp_path):
+def test_imagine_says_which_placements_run_will_plan_when_they_start(cli, tmp_path):
     # the shipped model reads the first placement as the grammar does (so the verdict is ok),
-    # but its plan does not move the same block twice
+    # but its plan does not move the same block twice: run does the first placement as imagined
+    # and plans the second when it starts (imagine says so, and exits 0: run would not refuse it)
     res = cli("imagine", "put green on red, then green on yellow", "--seed", "3", "--out", str(tmp_path / "i"))
-    assert res.exit_code == 1, res.stdout
-    assert "NOT CARRIED OUT" in res.stdout and "run would refuse it" in res.stdout
+    assert res.exit_code == 0, res.stdout
+    assert "NOT CARRIED OUT" not in res.stdout
+    assert "then planned when each starts" in res.stdout and "green on yellow" in res.stdout
     doc = json.loads((tmp_path / "i" / "plan.json").read_text())
     assert doc["verdict"]["kind"] == "ok" and doc["verdict"]["alternatives"][0]["carried_out"] is False
+    assert doc["planned_when_they_start"] == [{"pick": "green", "place": "yellow"}]
+    assert doc["steps_planned_now"] == 5 and [s["verb"] for s in doc["runs_first"]] == [
+        "align",
+        "grasp",
+        "lift",
+        "move",
+        "release",
+    ]
+    assert all(s["to_obj"] in ("green", "red") for s in doc["runs_first"])  # the first placement only
 
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs a pseudo-terminal")
