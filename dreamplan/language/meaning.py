@@ -395,13 +395,14 @@ def _unread(text: str, toks: Tokens) -> Meaning:
         or (c in ("noun", "property") and (k == 0 or classes[k - 1] in ("det", "on", "put")))
         for k, c in enumerate(classes)
     )
-    if named < 2 and {"bottom", "middle"} & set(classes):  # "red at the base": a storey of no tower
+    if named < 2 and any(c in _STOREY_MARKS for c in classes):  # "red at the base": a storey of no tower
         return _refused(text, toks, Refusal.ONE_STOREY, text.strip(), reader="grammar")
     if named < 2:
         return _refused(text, toks, Refusal.NO_PLACEMENT, text.strip(), reader="grammar")
     return _refused(text, toks, Refusal.NOT_READ, text.strip(), reader="grammar")
 
 
+_STOREY_MARKS = ("bottom", "middle")  #: lexicon classes that say where a storey of a tower stands
 _REF_START = ("det", "colour", "thing")  #: classes a block's name starts with
 _REF_END = ("colour", "thing", "noun")  #: classes a block's name ends with
 
