@@ -225,7 +225,7 @@ def _after_step(
         pics.after(i, outcome)
         if film is not None:
             if i >= len(film.subgoals):  # a placement planned when it started: not in the plan filmed
-                film.subgoals[len(film.subgoals) :] = [outcome.subgoal]
+                film.subgoals.append(outcome.subgoal)
             film.step_done(i, outcome)
         if on_step is not None:
             on_step(i, outcome)
@@ -687,10 +687,18 @@ def run_instruction(
     doc = _with_sheets(_plan_doc(best.plan if best is not None else None, planner, sim, imagined, verdict, instruction))
     write_json(out_dir / "plan.json", doc)
     alt, problem, stop, declined = None, None, None, False
-    start: _Start | None = None
-    start_known = False  # start is what alt runs (computed before the question)
+    start: _Start | None = None  # what alt runs
     n_alts = len(verdict.alternatives)
     prompt_s = 0.0  # the seconds the person takes to answer, kept apart
+
+    def runs(a: "Alternative") -> _Start | None:
+        """What ``a`` runs (:func:`_start`); plan.json says so when it is not just the imagined plan."""
+        s = _start(a, planner, obs0)
+        later = _later_doc(s)
+        if later:
+            doc.update(later)
+            write_json(out_dir / "plan.json", doc)
+        return s
 
     def asked(question: Callable[[dict[str, Any], Path], Any]) -> Any:
         nonlocal prompt_s
@@ -708,12 +716,10 @@ def run_instruction(
                 f"(see {out_dir / 'plan.json'})"
             )
         alt = verdict.alternatives[choose - 1]
+        start = runs(alt)
     elif verdict.ok:
-        alt, start_known = best, True
-        start = _start(alt, planner, obs0)
-        if _later_doc(start):  # plan.json says what runs as imagined and what is planned later
-            doc.update(_later_doc(start))
-            write_json(out_dir / "plan.json", doc)
+        alt = best
+        start = runs(alt) if alt is not None else None
         # a plan of which nothing can start is refused below, not offered
         if confirm is not None and start is not None and not asked(confirm):
             declined = True
@@ -722,15 +728,11 @@ def run_instruction(
         k = asked(clarify)
         if k is not None and 1 <= k <= n_alts:
             alt = verdict.alternatives[k - 1]
+            start = runs(alt)
         else:
             stop = f"not executed: {verdict.kind}: {verdict.reason} (no alternative was chosen)"
     else:
         stop = f"not executed: {verdict.kind}: {verdict.reason}"
-    if alt is not None and not start_known:  # chosen, or asked which
-        start = _start(alt, planner, obs0)
-        if _later_doc(start):
-            doc.update(_later_doc(start))
-            write_json(out_dir / "plan.json", doc)
     if alt is not None and problem is None and start is None:
         made = ", then ".join(f"{p} on {q}" for p, q in alt.plan.placements()) if alt.plan is not None else ""
         want = ", then ".join(f"{p} on {q}" for p, q in _placements(alt))
