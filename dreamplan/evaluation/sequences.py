@@ -73,7 +73,7 @@ from dreamplan.execution.episode import StepOutcome
 from dreamplan.execution.filming import EpisodeFilm
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.execution.recovery import ClosedLoop, PlannerLoop
-from dreamplan.execution.sequence import TaskStart, execute_task, expert_loop, plan_to_start, runs_as_imagined
+from dreamplan.execution.sequence import TaskStart, execute_task, expert_loop, own_plan, plan_to_start, runs_as_imagined
 from dreamplan.language.generator import SceneFacts, Sentence, natural, templated
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.reference import canonical_instruction
@@ -288,16 +288,7 @@ def evaluate_sequence_episode(
             if not runs_as_imagined(task, plan):
                 # steps after the last release, or placements not the task's: a task of several
                 # placements starts with what it can and plans the rest when each starts, as run does
-                first = canonical_instruction(task.first.pick, task.first.place)
-                part = (
-                    plan_to_start(
-                        task,
-                        plan,
-                        lambda: [s.subgoal for s in planner.imagine(obs0, first, obs0=obs0, images=False).steps],
-                    )
-                    if len(task) > 1
-                    else None
-                )
+                part = plan_to_start(task, plan, lambda: own_plan(planner, obs0, task.first)) if len(task) > 1 else None
                 if part is None:
                     return not_executed(
                         "wrong plan",

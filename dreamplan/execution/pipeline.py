@@ -31,6 +31,7 @@ from dreamplan.execution.sequence import (
     carried_segments,
     execute_task,
     expert_loop,
+    own_plan,
     plan_to_start,
     runs_as_imagined,
 )
@@ -562,10 +563,7 @@ def _start(alt: "Alternative | None", planner: Planner, obs0: "Observation") -> 
     if len(task) < 2:  # its own sentence is the one already planned from
         return None
     kept = carried_segments(task, subgoals)
-    first = canonical_instruction(task.first.pick, task.first.place)
-    part = plan_to_start(
-        task, subgoals, lambda: [s.subgoal for s in planner.imagine(obs0, first, obs0=obs0, images=False).steps]
-    )
+    part = plan_to_start(task, subgoals, lambda: own_plan(planner, obs0, task.first))
     if part is None:
         return None
     n = sum(sg.verb == "release" for sg in part)  # placements that run first: those kept, or the first alone

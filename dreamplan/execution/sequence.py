@@ -47,10 +47,12 @@ from dreamplan.execution.recovery import (
     execute_with_recovery,
     start_pose,
 )
+from dreamplan.language.reference import canonical_instruction
 from dreamplan.tasks import Goal, Subgoal, Task, is_success, placement_error, true_plan
 
 if TYPE_CHECKING:  # pragma: no cover
     from dreamplan.control.base import Controller
+    from dreamplan.planner.planner import Planner
     from dreamplan.execution.episode import StepOutcome
     from dreamplan.sim.camera import CameraModel, Observation
     from dreamplan.sim.faults import FaultInjector
@@ -62,6 +64,7 @@ __all__ = [
     "carried_segments",
     "runs_as_imagined",
     "plan_to_start",
+    "own_plan",
     "execute_task",
     "TaskStart",
     "expert_loop",
@@ -117,6 +120,13 @@ def runs_as_imagined(task: Task, subgoals: list[Subgoal]) -> bool:
     that skips a step, grasping without aligning first, or adds one, is not)."""
     kept = carried_segments(task, subgoals)
     return len(kept) == len(task) and sum(map(len, kept)) == len(subgoals)
+
+
+def own_plan(planner: "Planner", obs0: "Observation", g: Goal) -> list[Subgoal]:
+    """The planner's plan of the placement ``g`` alone, from the first observation
+    ``obs0``, asked with its canonical sentence ("put the red block on the blue block")."""
+    said = canonical_instruction(g.pick, g.place)
+    return [s.subgoal for s in planner.imagine(obs0, said, obs0=obs0, images=False).steps]
 
 
 def plan_to_start(task: Task, subgoals: list[Subgoal], plan_first: Callable[[], list[Subgoal]]) -> list[Subgoal] | None:
