@@ -42,6 +42,7 @@ TINY: dict[str, list[str]] = {
     "stacked_composition.py": ["--scenes", "1", "--workers", "1", "--shipped-only"],
     "subgoal_rules.py": ["--run", "{run}", "--data", "{data}", "--split", "val"],
     "test_split.py": ["--data", "{data}", "--model", "{model}", "--threads", "1"],
+    "towers.py": ["--condition", "sequence:2:template", "--episodes", "1", "--workers", "1", "--controller", "servo"],
     "train_step.py": ["--data", "{data}", "--steps", "1", "--rounds", "1", "--threads", "1", "--max-episodes", "4"],
     "validation_seeds.py": [
         "--scenes",

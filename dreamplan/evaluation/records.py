@@ -34,6 +34,7 @@ class MonitorRecord(TypedDict, total=False):
     verb: str
     monitor: bool
     truth: bool
+    goal_note: str  #: how the camera changed the step's goal, when it did
 
 
 class PlacementRecord(TypedDict):

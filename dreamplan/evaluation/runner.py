@@ -424,6 +424,8 @@ def evaluate_episode(
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
+        if "goal_note" in chk:  # the goal the camera changed (a grasp or a release raised)
+            row["goal_note"] = chk["goal_note"]
     rec.update(
         {
             "faults": list(recovered.faults),

@@ -341,6 +341,8 @@ def evaluate_sequence_episode(
         rec["plan"] = [sg.as_dict() for a in recovered.attempts if a.number == 1 for sg in a.subgoals]
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
+        if "goal_note" in chk:  # the goal the camera changed (a grasp or a release raised)
+            row["goal_note"] = chk["goal_note"]
     steps = [step_record(st.as_dict()) for st in ep.steps]
     final = {c: np.asarray(p) for c, p in ep.blocks_final.items()}
     moved = {g.pick for g in task.placements}

@@ -48,7 +48,8 @@ from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
 from dreamplan.perception.blocks import locate_blocks
 from dreamplan.perception.grasp import choose_grasp, stacked_grasp
-from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor, holds_block
+from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor, holds_block, replaces
+from dreamplan.perception.placing import checked_placement
 from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, SUCCESS_XY_M, PoseGoal, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -528,7 +529,8 @@ def execute_with_recovery(
             i: int, sg: Subgoal, retry: RetryGoals | None = retry, notes: dict[int, str] = notes, base: int = done
         ) -> "PoseGoal":
             g = goal_for(sg)
-            now = observe() if retry is not None or sg.verb == "grasp" else None  # one render for both checks
+            placing = sg.verb in ("move", "release") and sg.with_obj is not None and sg.to_obj is not None
+            now = observe() if retry is not None or sg.verb == "grasp" or placing else None  # one render for all checks
             if retry is not None:
                 assert now is not None  # observed above whenever there is a retry
                 g = retry.goal(sg, g, now)
@@ -537,6 +539,14 @@ def execute_with_recovery(
                 raised = stacked_grasp(g, sg.to_obj, now, camera)
                 if raised is not None:
                     g, notes[i] = raised
+            if placing:  # over the block below as the camera sees it, never pressed into it
+                assert now is not None and sg.to_obj is not None  # observed above for every placing step
+                kept, fresh = monitor.last_seen.get(sg.to_obj), locate_blocks(now, camera).get(sg.to_obj)
+                # the hand above the target hides part of it now: where it was seen whole, unless it moved since
+                target = fresh if fresh is not None and replaces(fresh, kept) else kept
+                placed = checked_placement(g, sg.verb, sg.to_obj, target)
+                if placed is not None:
+                    g, notes[i] = placed
             if faults is not None:
                 faults.before_step(sim, base + i, sg, g)  # run-wide step numbers, as in the report
             return g
