@@ -49,7 +49,7 @@ from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
 from dreamplan.perception.blocks import locate_blocks
 from dreamplan.perception.grasp import choose_grasp, stacked_grasp
 from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor, holds_block, replaces
-from dreamplan.perception.placing import checked_placement
+from dreamplan.perception.placing import checked_placement, held_offset
 from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, SUCCESS_XY_M, PoseGoal, Subgoal
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -513,6 +513,7 @@ def execute_with_recovery(
     empty = True  # the hand is empty (before the first attempt, and after one that left it so)
     pick = next((sg.to_obj for sg in subgoals if sg.verb == "grasp" and sg.to_obj), None)
     origin: "BlockSighting | None" = None  # where the camera saw the block to pick before the run
+    held: list[float] = [0.0]  # the block in the hand: its centre along the gripper's x axis [m] (placing.held_offset)
     notes_run: list[RunNote] = []
     for number in range(1, max_attempts + 1):
         checks: list[dict] = []
@@ -521,6 +522,8 @@ def execute_with_recovery(
             monitor.look(observe())
         if number == 1 and pick is not None:
             origin = monitor.last_seen.get(pick)
+        # where each block was seen as the attempt starts, the arm out of the way: a grasp's offset is read against it
+        seen_at_start = dict(monitor.last_seen)
         retry = RetryGoals(camera, monitor.last_seen, tuple(failed_grasps)) if number > 1 else None
 
         notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
@@ -544,7 +547,7 @@ def execute_with_recovery(
                 kept, fresh = monitor.last_seen.get(sg.to_obj), locate_blocks(now, camera).get(sg.to_obj)
                 # the hand above the target hides part of it now: where it was seen whole, unless it moved since
                 target = fresh if fresh is not None and replaces(fresh, kept) else kept
-                placed = checked_placement(g, sg.verb, sg.to_obj, target)
+                placed = checked_placement(g, sg.verb, sg.to_obj, target, held[0])
                 if placed is not None:
                     g, notes[i] = placed
             if faults is not None:
@@ -552,8 +555,22 @@ def execute_with_recovery(
             return g
 
         def check(
-            i: int, out: "StepOutcome", checks: list[dict] = checks, notes: dict[int, str] = notes, base: int = done
+            i: int,
+            out: "StepOutcome",
+            checks: list[dict] = checks,
+            notes: dict[int, str] = notes,
+            base: int = done,
+            seen_at_start: "dict[str, BlockSighting]" = seen_at_start,
         ) -> tuple[bool, str] | None:
+            if out.subgoal.verb == "grasp" and out.subgoal.to_obj is not None:  # the block's place in the hand
+                # against the fullest view of the block before the grasp: as the attempt started, or after align
+                # (the hand above the tower the last placement built may hide it at the start)
+                views = [
+                    v for v in (seen_at_start.get(out.subgoal.to_obj), monitor.last_seen.get(out.subgoal.to_obj)) if v
+                ]
+                before = max(views, key=lambda v: v.pixels) if views else None
+                off = held_offset(before, out.reached_position, out.reached_quaternion)
+                held[0] = 0.0 if off is None else off
             if faults is not None:
                 faults.after_step(sim, base + i, out.subgoal)
             verdict = monitor.check(out.subgoal, observe())

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from dreamplan.perception.blocks import BlockSighting, locate_blocks
-from dreamplan.perception.placing import PLACE_XY_LIMIT_M, checked_placement
+from dreamplan.geometry import quat_from_yaw_top_down, quat_to_mat
+from dreamplan.perception.placing import PLACE_XY_LIMIT_M, checked_placement, held_offset
 from dreamplan.tasks import BLOCK_SIZE, RELEASE_CLEARANCE, PoseGoal
 
 QUAT = (0.0, 1.0, 0.0, 0.0)
@@ -23,7 +24,7 @@ def test_a_goal_off_the_target_is_moved_over_it_and_a_low_release_raised_out_of_
     placed, note = checked_placement(low, "release", "blue", base)
     assert np.allclose(placed.position, (0.50, -0.18, 0.105 + BLOCK_SIZE / 2 + RELEASE_CLEARANCE))
     assert placed.quaternion == QUAT and placed.gripper == 1.0
-    assert "moved 1.2 cm to over blue's seen centre" in note and "raised" in note
+    assert "moved 1.2 cm to put the block over blue's seen centre" in note and "raised" in note
     # a move keeps its height (it hovers above), only x and y come over the target
     hover = PoseGoal((0.512, -0.18, 0.20), QUAT, 0.0)
     moved, note = checked_placement(hover, "move", "blue", base)
@@ -40,6 +41,23 @@ def test_a_goal_close_enough_and_high_enough_keeps_the_actors_position():
     # just past the limit is moved
     far = PoseGoal((0.50 + 1.1 * PLACE_XY_LIMIT_M, -0.18, 0.2), QUAT, 0.0)
     assert checked_placement(far, "move", "blue", base) is not None
+
+
+def test_a_block_held_off_the_grippers_centre_is_put_over_the_target_not_the_gripper():
+    yaw = 0.3
+    quat = tuple(float(v) for v in quat_from_yaw_top_down(yaw))
+    x_axis = quat_to_mat(np.asarray(quat))[:2, 0]  # the gripper's x axis: the fingers' width direction
+    grip = np.array([0.40, 0.05, 0.016])
+    seen_before = _seen(*(grip[:2] + 0.009 * x_axis + 0.004 * np.array([-x_axis[1], x_axis[0]])), 0.035)
+    held = held_offset(seen_before, grip, quat)  # along the closing axis the fingers centre the block
+    assert abs(held - 0.009) < 1e-6
+    assert held_offset(None, grip, quat) is None and held_offset(_seen(0.5, 0.05, 0.035), grip, quat) is None
+    base = _seen(0.50, -0.18, 0.07)
+    over = PoseGoal((0.50, -0.18, 0.09), quat, 1.0)  # the gripper over the centre: the block lands 0.9 cm off
+    assert checked_placement(over, "release", "blue", base) is None
+    placed, note = checked_placement(over, "release", "blue", base, held=0.018)  # 1.8 cm off: beyond the limit
+    assert np.allclose(np.asarray(placed.position[:2]) + 0.018 * x_axis, (0.50, -0.18))
+    assert "held 1.8 cm off the gripper's centre" in note
 
 
 def test_the_check_reads_the_target_from_the_camera():
@@ -86,5 +104,5 @@ def test_a_release_the_actor_puts_off_the_target_lands_on_it(tmp_path):
     xy, z = placement_error(goal, {c: np.asarray(p) for c, p in run.episode.blocks_final.items()})
     assert run.episode.success and xy < 0.005 and z < 0.003
     notes = [c["goal_note"] for a in run.attempts for c in a.checks if "goal_note" in c]
-    assert any(n.startswith("move goal moved 1.") for n in notes)  # 1.4 cm, as perception sees it
+    assert any(n.startswith("move goal moved 1.") for n in notes)  # 1.4 cm, as the camera sees it
     assert any(n.startswith("release goal moved") and "raised" in n for n in notes)
