@@ -38,9 +38,8 @@ simulator's poses.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dreamplan.geometry import quat_to_mat
 from dreamplan.perception.blocks import BlockSighting
@@ -51,14 +50,12 @@ __all__ = ["PLACE_XY_LIMIT_M", "checked_placement", "held_offset"]
 PLACE_XY_LIMIT_M = BLOCK_SIZE / 4  #: a move or release goal this far from the target's seen centre keeps its x, y [m]
 
 
-def _x_axis(quaternion: Sequence[float]) -> np.ndarray:
+def _x_axis(quaternion: ArrayLike) -> np.ndarray:
     """The gripper's x axis (the fingers' width direction) in the table plane (2,)."""
     return quat_to_mat(np.asarray(quaternion, dtype=float))[:2, 0]
 
 
-def held_offset(
-    before: BlockSighting | None, grip_position: Sequence[float], grip_quaternion: Sequence[float]
-) -> float | None:
+def held_offset(before: BlockSighting | None, grip_position: ArrayLike, grip_quaternion: ArrayLike) -> float | None:
     """Where a just-grasped block's centre sits along the gripper's x axis, from the
     gripper site [m] (+: along the axis): the block's centre as the camera saw it before
     the grasp (``before``) against the grip site's position and orientation (w, x, y, z)
@@ -66,7 +63,7 @@ def held_offset(
     when the offset is half a block or more (not a grasp this measures)."""
     if before is None:
         return None
-    d = np.asarray(before.position[:2], float) - np.asarray(grip_position[:2], float)
+    d = np.asarray(before.position[:2], float) - np.asarray(grip_position, float)[:2]
     off = float(d @ _x_axis(grip_quaternion))
     return off if abs(off) < BLOCK_SIZE / 2 else None
 
