@@ -10,7 +10,7 @@ far each placement ended from its target::
     python benchmarks/towers.py --robot panda --episodes 100
     python benchmarks/towers.py --robot panda --condition sequence:2:natural --no-recovery --json out.json
 
-The goals the camera changed (a grasp or a release raised) are counted too.
+The goals the camera changed (a grasp raised, a block put over its target) are counted too.
 """
 
 from __future__ import annotations

@@ -424,7 +424,7 @@ def evaluate_episode(
     ep = recovered.episode
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
-        if "goal_note" in chk:  # the goal the camera changed (a grasp or a release raised)
+        if "goal_note" in chk:  # how the camera changed the goal (a grasp raised, a block put over its target)
             row["goal_note"] = chk["goal_note"]
     rec.update(
         {

@@ -341,7 +341,7 @@ def evaluate_sequence_episode(
         rec["plan"] = [sg.as_dict() for a in recovered.attempts if a.number == 1 for sg in a.subgoals]
     for row, chk in zip(monitor_rows, recovered.step_checks()):
         row["monitor"] = chk["ok"]
-        if "goal_note" in chk:  # the goal the camera changed (a grasp or a release raised)
+        if "goal_note" in chk:  # how the camera changed the goal (a grasp raised, a block put over its target)
             row["goal_note"] = chk["goal_note"]
     steps = [step_record(st.as_dict()) for st in ep.steps]
     final = {c: np.asarray(p) for c, p in ep.blocks_final.items()}

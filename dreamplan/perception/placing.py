@@ -47,7 +47,8 @@ from dreamplan.tasks import BLOCK_SIZE, RELEASE_CLEARANCE, PoseGoal
 
 __all__ = ["PLACE_XY_LIMIT_M", "checked_placement", "held_offset"]
 
-PLACE_XY_LIMIT_M = BLOCK_SIZE / 4  #: a move or release goal this far from the target's seen centre keeps its x, y [m]
+#: a carried block put down within this of the target's seen centre keeps the goal's x and y [m]
+PLACE_XY_LIMIT_M = BLOCK_SIZE / 4
 
 
 def _x_axis(quaternion: ArrayLike) -> np.ndarray:
