@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
 import typer
+from typer.core import TyperGroup
 
 from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS
 from dreamplan.cli.console import visible
@@ -43,6 +44,8 @@ __all__ = [
     "ADDRESS_OPTION",
     "app",
     "handle_errors",
+    "ERROR_SCHEMA",
+    "error_document",
     "print_json",
     "stderr_is_terminal",
     "err",
@@ -72,7 +75,74 @@ __all__ = [
     "WORKERS",
 ]
 
+ERROR_SCHEMA = "dreamplan.error/1"  #: the ``schema`` of the JSON a command prints on stdout when it fails
+
+
+def error_document(kind: str, message: str, exit_code: int) -> dict[str, Any]:
+    """What a command given ``--json`` prints on stdout when it stops on bad input or a
+    usage error, in one shape for every command: ``{"schema": ERROR_SCHEMA, "ok": false,
+    "error": {"kind", "message"}, "exit_code"}``; ``kind`` names the error (``usage``,
+    ``bad_input``, ``unknown_name``, ``scene``, ``model``, ...: :func:`error_kind`),
+    ``message`` is the line printed on stderr and ``exit_code`` the command's."""
+    return {"schema": ERROR_SCHEMA, "ok": False, "error": {"kind": kind, "message": message}, "exit_code": exit_code}
+
+
+def error_kind(exc: BaseException) -> str:
+    """The ``kind`` of an error in :func:`error_document`: the error's class name in snake
+    case without "Error" (``UnknownNameError`` -> ``unknown_name``, ``ModelError`` ->
+    ``model``); ``bad_input`` for a plain :class:`DreamplanError`."""
+    if type(exc) is DreamplanError:
+        return "bad_input"
+    name = type(exc).__name__.removesuffix("Error") or "bad_input"
+    return "".join(f"_{c.lower()}" if c.isupper() and k else c.lower() for k, c in enumerate(name))
+
+
+def _usage_failed(exc: Any, as_json: bool) -> None:
+    """A usage error (an unknown option or command, a missing argument, a value out of
+    range) as one or two plain lines on stderr, what was wrong and where the valid options
+    are, instead of typer's boxed panel; with ``--json`` also :func:`error_document` on
+    stdout."""
+    message = exc.format_message()
+    ctx: typer.Context | None = getattr(exc, "ctx", None)
+    typer.echo(f"error: {visible(message)}", err=True)
+    if ctx is not None:
+        typer.echo(f"see the valid options and arguments: {visible(ctx.command_path)} --help", err=True)
+    if as_json:
+        print_json(error_document("usage", message, exc.exit_code))
+
+
+class _Commands(TyperGroup):
+    """dreamplan's command group: as typer's, but a usage error is reported by
+    :func:`_usage_failed` (plain lines, the JSON object with ``--json``), with the same
+    exit code (2)."""
+
+    def main(  # type: ignore[override]
+        self,
+        args: list[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
+        argv = list(sys.argv[1:] if args is None else args)
+        if not standalone_mode:
+            return super().main(argv, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            rv = super().main(argv, prog_name, complete_var, standalone_mode=False, **extra)
+        except typer.TyperException as exc:  # typer's own click: its usage errors derive from this public base
+            if type(exc).__name__ == "NoArgsIsHelpError":  # the help is printed already (typer tells it by name too)
+                sys.exit(exc.exit_code)  # type: ignore[attr-defined]
+            options = argv[: argv.index("--")] if "--" in argv else argv  # after "--": arguments, not options
+            _usage_failed(exc, "--json" in options)
+            sys.exit(exc.exit_code)  # type: ignore[attr-defined]
+        except typer.Abort:
+            typer.echo("aborted", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
 app = typer.Typer(
+    cls=_Commands,
     name="dreamplan",
     help="Interpretable plans from language for a tabletop robot.",
     no_args_is_help=True,
@@ -249,17 +319,24 @@ def err(message: str) -> None:
 
 
 def handle_errors(fn: F) -> F:
-    """Turn a :class:`DreamplanError` into one stderr line and its exit code."""
+    """Turn a :class:`DreamplanError` into one stderr line and its exit code; when the
+    command was given ``--json`` (its ``as_json`` parameter), also :func:`error_document`
+    on stdout, so a script reading stdout always gets one JSON object."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        as_json = bool(kwargs.get("as_json"))
         try:
             return fn(*args, **kwargs)
         except DreamplanError as exc:
             err(str(exc))
+            if as_json:
+                print_json(error_document(error_kind(exc), str(exc), exc.exit_code))
             raise typer.Exit(code=exc.exit_code) from None
         except KeyboardInterrupt:
             err("interrupted")
+            if as_json:
+                print_json(error_document("interrupted", "interrupted", 130))
             raise typer.Exit(code=130) from None
 
     return wrapper  # type: ignore[return-value]

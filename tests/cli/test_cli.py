@@ -40,7 +40,8 @@ def test_run_never_overwrites_unless_forced(cli, tmp_path):
     assert cli(*args).exit_code == 0
     first = (out / "report.json").read_text()
     again = cli(*args)
-    assert again.exit_code == 2 and "--force" in again.stderr and again.stdout == ""
+    refused = json.loads(again.stdout)["error"]["message"]  # --json: the error as one JSON object on stdout
+    assert again.exit_code == 2 and "--force" in refused and refused in again.stderr
     assert (out / "report.json").read_text() == first
     assert cli(*args, "--force").exit_code == 0
     assert (out / "notes.txt").read_text() == "mine"

@@ -78,7 +78,8 @@ def test_a_wrong_field_is_named_without_a_traceback(cli, dataset, change, field,
     assert res.exit_code == 2, res.output
     line = res.stderr.strip()
     assert line.startswith("error: ") and "manifest.json" in line and field in line, line
-    assert "Traceback" not in res.output and res.stdout == ""
+    assert "Traceback" not in res.stderr
+    assert (json.loads(res.stdout)["error"]["message"] in line) if command == "collect" else res.stdout == ""
 
 
 def test_a_deeply_nested_manifest_is_refused(cli, dataset):

@@ -84,7 +84,7 @@ def test_out_that_is_a_fifo_symlink_or_file_is_refused_with_json_stdout_empty(cl
         assert res.exit_code == 2, path
         line = _one_line(res)
         assert str(path) in line and kind in line, line
-        assert res.stdout == ""  # --json: nothing but JSON on stdout, so nothing at all here
+        assert json.loads(res.stdout)["error"]["message"] in line  # --json: the error as JSON on stdout, nothing else
     assert link.is_symlink() and list(real.iterdir()) == []
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and plain.read_text() == "notes"
 
@@ -153,7 +153,7 @@ def test_second_run_into_a_claimed_directory_is_refused_naming_the_holder(cli, t
     fd = _hold_lock(out, 4242, "dreamplan run --goal green:blue --out run")
     try:
         res = cli(*ORACLE, "--out", str(out), "--json")
-        assert res.exit_code == 2 and res.stdout == ""
+        assert res.exit_code == 2 and json.loads(res.stdout)["exit_code"] == 2
         line = _one_line(res)
         assert "pid 4242" in line and "dreamplan run --goal green:blue --out run" in line and str(out) in line
         assert not (out / "report.json").exists() and not (out / RECORD_NAME).exists()
@@ -183,7 +183,7 @@ def test_eval_into_a_claimed_directory_is_refused(cli, tmp_path):
             str(out),
             "--json",
         )
-        assert res.exit_code == 2 and res.stdout == ""
+        assert res.exit_code == 2 and json.loads(res.stdout)["exit_code"] == 2
         assert "pid 4343" in _one_line(res)
         assert not (out / "episodes.jsonl").exists()
     finally:

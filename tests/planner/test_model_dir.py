@@ -223,5 +223,6 @@ def test_cli_refuses_a_bad_model_in_one_line(cli, model, tmp_path, damage, messa
         res = cli(*args, "--model", str(model), "--out", str(out))
         assert res.exit_code == 2, res.output
         assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
-        assert "Traceback" not in res.stderr and res.stdout == ""
+        assert "Traceback" not in res.stderr
+        assert (json.loads(res.stdout)["error"]["message"] in res.stderr) if "--json" in args else res.stdout == ""
     assert not out.exists()

@@ -171,7 +171,8 @@ def test_cli_refuses_an_impossible_scene_in_one_line(cli, tmp_path, edit, messag
         res = cli(*args, *((str(target),) if args[0] == "scene" else ("--out", str(target))), "--scene", str(path))
         assert res.exit_code == 2, res.output
         assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
-        assert "Traceback" not in res.stderr and res.stdout == ""
+        assert "Traceback" not in res.stderr
+        assert (json.loads(res.stdout)["error"]["message"] in res.stderr) if "--json" in args else res.stdout == ""
         assert not target.exists()
 
 
