@@ -101,7 +101,16 @@ _MOTIONS = ("hand_lifts", "hand_moves_to", "hand_sets_down", "hand_lowers", "han
 
 
 class GrammarError(ValueError):
-    """The sentence is not a request of this grammar (what is not read: ``detail``)."""
+    """The sentence is not a request of this grammar (what is not read: the message).
+    ``why``: where the words parse but say something the grammar does not read, what it
+    is ("storey_misplaced": a storey's mark where the tower's order cannot put it;
+    "no_direction": storeys that do not say which end of the list is the bottom;
+    "nothing_before": the first placement refers to a block placed before it), else "";
+    ``said``: the words that say it, as typed ("green on top"), or ""."""
+
+    def __init__(self, message: str, why: str = "", said: str = "") -> None:
+        super().__init__(message)
+        self.why, self.said = why, said
 
 
 @dataclass(frozen=True)
@@ -370,7 +379,7 @@ class _Meaning:
             # "put green on it after red on blue": which block "it" is depends on the order said
             raise GrammarError("a placement said with its order refers to another block")
         if out and (out[0][0].previous or out[0][1].previous):  # "green on top" with nothing placed before it
-            raise GrammarError("the first placement refers to a block placed before it")
+            raise GrammarError("the first placement refers to a block placed before it", why="nothing_before")
         return Reading(tuple(out), tuple(kept), plain, repeated, tuple(self.notes))
 
     def _repaired(self, node: Any) -> Reading:
@@ -381,6 +390,11 @@ class _Meaning:
         if node.data == "repaired_pick":
             refs = [self._said(c) for c in parts]
             pair = (refs[1], refs[2])
+        elif node.data == "repaired_it":  # "it" is the block the repaired placement moves, put on the new place
+            first = self._step(parts[0])
+            if len(first) != 1:
+                raise GrammarError("a self-repair of a tower or chain")
+            pair = (first[0][0], self._step(parts[1])[0][1])
         else:
             first = self._step(parts[0])
             if len(first) != 1:
@@ -469,6 +483,12 @@ class _Meaning:
             return Reading((pair, *rest), (), False, _looping([pair, *rest]))
         return Reading((pair,), (), False, pair[0].colour if pair[0].colour == pair[1].colour else "")
 
+    def _leaves(self, node: Any) -> list[Token]:
+        """The tokens under ``node``, in the order said."""
+        if not hasattr(node, "data"):
+            return [self.toks[int(node.value)]]
+        return [t for c in node.children for t in self._leaves(c)]
+
     def _said(self, ref: Any) -> Said:
         leaves = [self.toks[int(t.value)] for t in ref.children]
         colour = next((t.value for t in leaves if t.cls in ("colour", "thing")), "")
@@ -539,9 +559,16 @@ class _Meaning:
         elif not first and last == "bottom":  # "red, green and blue at the bottom"
             up = False
         else:
-            raise GrammarError("a tower whose storeys do not say which end is the bottom")
+            storeys = [st for st in lst.children if hasattr(st, "data") and st.data == "storey"][: len(said)]
+            inner = next((k for k in range(1, len(said) - 1) if said[k][1] not in ("", "middle")), None)
+            if inner is not None:  # "blue, then red, then green on top, then yellow": green is not the top
+                words = " ".join(t.said for t in self._leaves(storeys[inner]))
+                raise GrammarError("a storey marked as an end, in the middle of the list", "storey_misplaced", words)
+            raise GrammarError("a tower whose storeys do not say which end is the bottom", "no_direction")
         refs = [r for r, _ in said] if up else [r for r, _ in said][::-1]
         marks = [m for _, m in said] if up else [m for _, m in said][::-1]
+        storeys = [st for st in lst.children if hasattr(st, "data") and st.data == "storey"][: len(said)]
+        storeys = storeys if up else storeys[::-1]
         n = len(refs)
         for i, m in enumerate(marks):
             fits = {
@@ -554,8 +581,9 @@ class _Meaning:
                 "on_previous": up and i > 0,
                 "": True,
             }[m]
-            if not fits:
-                raise GrammarError("a storey said where the tower's order cannot put it")
+            if not fits:  # "blue, then red, then green on top, then yellow": which block is on top?
+                words = " ".join(t.said for t in self._leaves(storeys[i]))
+                raise GrammarError("a storey said where the tower's order cannot put it", "storey_misplaced", words)
         return _upwards(refs)
 
     def _all_four(self, node: Any) -> list[tuple[Said, Said]]:

@@ -32,7 +32,7 @@ from enum import Enum
 
 from dreamplan.language.grammar import GrammarError, Reading, parse
 from dreamplan.language.lexicon import lexicon
-from dreamplan.language.tokens import Tokens, tokenize
+from dreamplan.language.tokens import Token, Tokens, tokenize
 from dreamplan.language.reference import Reference, canonical_instruction, canonical_sequence
 from dreamplan.tasks import COLOURS, MAX_PLACEMENTS
 
@@ -65,8 +65,8 @@ class Refusal(Enum):
     )
     QUESTION = (
         "unsupported",
-        "'{said}' asks whether a placement would be right, not for the placement; nothing "
-        "will move; if it should be done, say so, for example 'put red on blue'",
+        "'{said}' makes it a question, not a request: the planner answers no questions and does not act on "
+        "one; nothing will move; if a placement should be done, say so, for example 'put red on blue'",
     )
     REPORT = (
         "unsupported",
@@ -117,13 +117,34 @@ class Refusal(Enum):
     )
     UNKNOWN = (
         "unknown",
-        "'{said}' means nothing to the planner and could change what is meant; nothing will move; say it "
-        "with the block colours, for example 'put red on blue'",
+        "'{said}' {means} nothing to the planner and could change what is meant; nothing will move; say it "
+        "with the block colours (red, green, yellow, blue), for example 'put red on blue'",
     )
     PLACE = (
         "unsupported",
         "'{said}' asks for a place other than on top of another block; the planner only stacks one block "
-        "on another; nothing will move",
+        "on another; nothing will move; say which block goes on which, for example 'put red on blue'",
+    )
+    UNDER = (
+        "unsupported",
+        "'{said}' asks to put a block under another; the planner only puts the block it moves on top of "
+        "another; nothing will move; {instead}",
+    )
+    STOREY_MISPLACED = (
+        "unsupported",
+        "'{said}' says where a storey of the tower stands, but the list of storeys puts it elsewhere, so "
+        "which block goes where is not clear; nothing will move; list the storeys from the bottom with the "
+        "top one last, for example 'build a tower: blue at the bottom, then red, then green on top'",
+    )
+    TOWER_ORDER = (
+        "unsupported",
+        "'{said}' lists a tower's blocks without saying which end is the bottom; nothing will move; say "
+        "it, for example 'build a tower with blue at the bottom, then red, then green'",
+    )
+    NOTHING_BEFORE = (
+        "unsupported",
+        "'{said}' puts a block on the block placed before ('on top', 'on it'), but no block is placed "
+        "before it; nothing will move; name the block it goes on, for example 'put green on red'",
     )
     NEGATED = (
         "unsupported",
@@ -180,8 +201,19 @@ class Refusal(Enum):
     def verdict_kind(self) -> str:
         return self.value[0]
 
-    def message(self, said: str, colour: str = "", count: int = 0) -> str:
-        return self.value[1].format(said=said, colour=colour, count=count, most=MAX_PLACEMENTS, most_chars=MAX_CHARS)
+    def message(self, said: str, colour: str = "", count: int = 0, instead: str = "") -> str:
+        """The template filled: ``said`` (the person's words; for UNKNOWN the words joined
+        "a', 'b' and 'c", ``count`` of them), ``colour``, ``count``, ``instead`` (UNDER:
+        what to say instead)."""
+        return self.value[1].format(
+            said=said,
+            colour=colour,
+            count=count,
+            most=MAX_PLACEMENTS,
+            most_chars=MAX_CHARS,
+            means="means" if count <= 1 else "mean",
+            instead=instead,
+        )
 
 
 MAX_CHARS = 500  #: a longer instruction is refused: no request of up to three placements needs more
@@ -273,13 +305,14 @@ def _refused(
     colour: str = "",
     act: SpeechAct = SpeechAct.REQUEST,
     count: int = 0,
+    instead: str = "",
     **kw: object,
 ) -> Meaning:
     return Meaning(
         text,
         act,
         refusal=refusal,
-        reason=_as_typed(refusal.message(said, colour, count), text),
+        reason=_as_typed(refusal.message(said, colour, count, instead), text),
         kind=refusal.verdict_kind,
         corrections=dict(toks.corrections),
         unknown_words=toks.unknown,
@@ -358,11 +391,13 @@ def _two_named(text: str, toks: Tokens) -> Meaning | None:
     )
 
 
-def _unread(text: str, toks: Tokens) -> Meaning:
+def _unread(text: str, toks: Tokens, failed: GrammarError | None = None) -> Meaning:
     """Why a sentence the grammar does not read is not acted on, from what its words are:
-    a word the lexicon does not know; a place beside a block or on the table; a negation
-    or a self-repair the grammar could not place; no block named at all; or else words
-    the grammar does not put together."""
+    a word the lexicon does not know; a place beside a block or on the table; what the
+    grammar found the words say (``failed.why``: a storey out of its place, "on top" with
+    nothing placed before); a block put under another; a negation or a self-repair the
+    grammar could not place; no block named at all; or else words the grammar does not put
+    together."""
     words = [t for t in toks.tokens if t.cls != "filler"]
     classes = [t.cls for t in words]
     for cls, refusal in (
@@ -383,9 +418,17 @@ def _unread(text: str, toks: Tokens) -> Meaning:
             said = " ".join(w.said for w in words[j : end + 1])
             return _refused(text, toks, Refusal.IN_STACK, said, reader="grammar")
     if toks.unknown:
-        return _refused(text, toks, Refusal.UNKNOWN, "', '".join(toks.unknown), reader="grammar")
+        unknown = list(toks.unknown)
+        said = unknown[0] if len(unknown) == 1 else "', '".join(unknown[:-1]) + "' and '" + unknown[-1]
+        return _refused(text, toks, Refusal.UNKNOWN, said, count=len(unknown), reader="grammar")
     if "location" in classes:
         return _refused(text, toks, Refusal.PLACE, words[classes.index("location")].said, reader="grammar")
+    why = _WHY.get(failed.why) if failed is not None else None
+    if why is not None and failed is not None:
+        return _refused(text, toks, why, failed.said or text.strip(), reader="grammar")
+    under = _under(words)
+    if under is not None:
+        return _refused(text, toks, Refusal.UNDER, under[0], instead=under[1], reader="grammar")
     if "neg" in classes:
         return _refused(text, toks, Refusal.NEGATED, text.strip(), reader="grammar")
     if "repair" in classes:
@@ -400,6 +443,36 @@ def _unread(text: str, toks: Tokens) -> Meaning:
     if named < 2:
         return _refused(text, toks, Refusal.NO_PLACEMENT, text.strip(), reader="grammar")
     return _refused(text, toks, Refusal.NOT_READ, text.strip(), reader="grammar")
+
+
+#: what the grammar found the words say (GrammarError.why), as the refusal that says so
+_WHY = {
+    "storey_misplaced": Refusal.STOREY_MISPLACED,
+    "no_direction": Refusal.TOWER_ORDER,
+    "nothing_before": Refusal.NOTHING_BEFORE,
+}
+
+
+def _under(words: list[Token]) -> tuple[str, str] | None:
+    """A block put under another ("put blue under red", "set the green cube beneath the
+    yellow one"): the words that say it and what to say instead (the block said second
+    put on the one said first, when both are named by their colours: that moves the
+    other block), or None when no block is named right after an UNDER word."""
+    for k, t in enumerate(words):
+        if t.cls != "under" or k + 1 >= len(words) or words[k + 1].cls not in _REF_START + ("noun",):
+            continue
+        below = next((w for w in reversed(words[:k]) if w.cls in ("colour", "thing")), None)
+        above = next((w for w in words[k + 1 :] if w.cls in ("colour", "thing")), None)
+        said = " ".join(w.said for w in words)
+        if below is not None and above is not None and below.value != above.value:
+            instead = (
+                f"to have {above.said} stand on {below.said}, say 'put {above.said} on {below.said}' "
+                f"(that moves {above.said}, not {below.said})"
+            )
+        else:
+            instead = "say which block goes on which, for example 'put red on blue'"
+        return said, instead
+    return None
 
 
 _STOREY_MARKS = ("bottom", "middle")  #: lexicon classes that say where a storey of a tower stands
@@ -427,19 +500,19 @@ def _act(toks: Tokens) -> tuple[SpeechAct, Refusal, str] | None:
     return None
 
 
-def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | None:
-    """The grammar's reading of ``toks``, or None. Where a typo is near two words ("piee":
+def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | GrammarError:
+    """The grammar's reading of ``toks``, or the error of reading it as typed. Where a typo is near two words ("piee":
     piece or pile), each way to read it is tried: read when every way the grammar reads gives
     the same placements, or else the ways that suppose the likeliest slips do ("palce":
     place, by two letters swapped, rather than pale, by one left out); and none is a speech act."""
     try:
         return toks, parse([t for t in toks.tokens if t.cls != "filler"])
-    except GrammarError:
-        pass
+    except GrammarError as e:
+        failed = e
     found: list[tuple[Tokens, Reading]] = []
     for alt in toks.readings:
         if _act(alt) is not None:
-            return None
+            return failed
         try:
             found.append((alt, parse([t for t in alt.tokens if t.cls != "filler"])))
         except GrammarError:
@@ -449,7 +522,7 @@ def _parsed(toks: Tokens) -> tuple[Tokens, Reading] | None:
         fewest = min(t.slips for t, _ in found)
         found = [(t, r) for t, r in found if t.slips == fewest]
         said = {(r.placements, r.kept, r.repeated) for _, r in found}
-    return found[0] if len(said) == 1 else None
+    return found[0] if len(said) == 1 else failed
 
 
 def read(text: str) -> Meaning:
@@ -467,8 +540,8 @@ def read(text: str) -> Meaning:
     if act is not None:
         return _refused(text, toks, act[1], act[2], act=act[0], reader="acts")
     parsed = _parsed(toks)
-    if parsed is None:
-        return _two_named(text, toks) or _unread(text, toks)
+    if isinstance(parsed, GrammarError):
+        return _two_named(text, toks) or _unread(text, toks, parsed)
     else:
         toks, reading = parsed
         if reading.repeated:

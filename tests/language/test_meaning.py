@@ -135,7 +135,7 @@ def test_refusal_messages_quote_the_sentence_as_typed():
     m = read("RED -> BLUE -> RED")
     assert "'RED -> BLUE -> RED'" in m.reason  # not the normalised "red -> blue -> red"
     m = read("make a 3 block tower: red, green")  # a list without a direction: its quote as typed
-    assert m.refusal is Refusal.NOT_READ and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
+    assert m.refusal is Refusal.TOWER_ORDER and m.reason.startswith("'make a 3 block tower: red, green'"), m.reason
     m = read("put the red block on the blue plate")
     assert m.refusal is Refusal.UNKNOWN and m.kind == "unknown" and "'plate'" in m.reason
 
@@ -232,3 +232,60 @@ def test_each_refusal_of_the_language_doc_is_what_its_example_gets():
         for sentence in re.findall(r'"([^"]+)"', example)[:1]:
             m = read(sentence)
             assert m.refusal is Refusal[name] and m.kind == kind, (sentence, m.refusal, m.kind)
+
+
+@pytest.mark.parametrize(
+    "text, refusal, said, instead",
+    [
+        # a relation other than "on": what would make the end state, with the block it moves instead
+        ("put blue under red", Refusal.UNDER, "'put blue under red'", "'put red on blue' (that moves red, not blue)"),
+        ("put red under blue", Refusal.UNDER, "'put red under blue'", "say 'put blue on red'"),
+        ("put red next to blue", Refusal.PLACE, "'next to'", "say which block goes on which"),
+        # "on top" said of a storey that is not the last: which block is on top?
+        (
+            "build a tower: blue, then red, then green on top, then yellow",
+            Refusal.STOREY_MISPLACED,
+            "'green on top'",
+            "list the storeys from the bottom with the top one last",
+        ),
+        ("build a tower: red, green, blue", Refusal.TOWER_ORDER, "'build a tower: red, green, blue'", "at the bottom"),
+        ("green on top", Refusal.NOTHING_BEFORE, "'green on top'", "name the block it goes on"),
+        ("is red on blue?", Refusal.QUESTION, "'is red'", "makes it a question"),
+    ],
+)
+def test_each_refusal_says_what_was_not_understood_and_what_to_type_instead(text, refusal, said, instead):
+    m = read(text)
+    assert m.refusal is refusal and not m.placements, (text, m.refusal, m.reason)
+    assert m.reason.startswith(said) and instead in m.reason and "nothing will move" in m.reason, m.reason
+    assert "is not read as placements" not in m.reason  # the generic message, which says no why
+
+
+def test_unknown_words_are_named_with_the_verb_agreeing():
+    assert read("put the red ball on blue").reason.startswith("'ball' means nothing to the planner")
+    assert read("put red on the ball and the mug").reason.startswith("'ball' and 'mug' mean nothing")
+    assert read("put the ball on the mug with the cup").reason.startswith("'ball', 'mug' and 'cup' mean nothing")
+
+
+@pytest.mark.parametrize(
+    "text, placements",
+    [
+        ("put red on blue, actually put it on green", ((R, G),)),
+        ("put red on blue, no, put it on green", ((R, G),)),
+        ("place the yellow block on red, no wait, put it on blue", ((Y, B),)),
+    ],
+)
+def test_a_self_repair_with_it_moves_the_block_of_the_placement_it_repairs(text, placements):
+    assert _placements(text) == placements
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "put red on blue, actually put it on red",  # red on itself
+        "put red on blue, actually put green on it",  # on red or on blue?
+        "put red on blue, actually put it down",
+        "put red on blue, i mean green",
+    ],
+)
+def test_a_self_repair_that_does_not_say_one_placement_is_still_refused(text):
+    assert read(text).refused, text
