@@ -27,6 +27,25 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return quat_mul(quat_mul(q, np.concatenate([[0.0], v])), quat_conj(q))[1:]
 
 
+def _mul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """:func:`~dreamplan.geometry.quat_mul` on Python floats: the same operations in the
+    same order, so bitwise the same result, without numpy's per-scalar overhead (the
+    collision check runs it about ten thousand times per placement)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _rotated(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, ...]:
+    """:func:`_rotate` on Python floats, bitwise the same."""
+    return _mul(_mul(q, (0.0, *v)), (q[0], -q[1], -q[2], -q[3]))[1:]
+
+
 class CollisionChecker:
     """Is an arm configuration (n,) [rad] free of collisions, with safety margins?
 
@@ -76,6 +95,9 @@ class CollisionChecker:
             bp = sim.block_poses()[self.held]
             self._rel_p = _rotate(quat_conj(quat), bp.position - pos)
             self._rel_q = quat_mul(quat_conj(quat), bp.quaternion)
+            self._rel = (tuple(self._rel_p.tolist()), tuple(self._rel_q.tolist()))
+        self._robot_or_held = frozenset(self.robot_geoms | ({self.held_geom} if self.held else set()))
+        self._fingers = frozenset(sim.finger_geoms)
         self.allowed: dict[tuple[int, int], float] = {}
         self.allowed = {k: d - 0.002 for k, d in self.contacts(sim.arm_q).items()}
         self.checks = 0
@@ -86,28 +108,29 @@ class CollisionChecker:
         d.qpos[self.sim.arm_qpos_adr] = q
         mj.mj_kinematics(m, d)
         if self.held:
-            sp = d.site_xpos[self.sim.site]
             sq = np.zeros(4)
             mj.mju_mat2Quat(sq, d.site_xmat[self.sim.site])
+            q4 = tuple(sq.tolist())
+            sp = d.site_xpos[self.sim.site].tolist()
+            rel_p, rel_q = self._rel
+            r = _rotated(q4, rel_p)
             a = self._held_adr
-            d.qpos[a : a + 3] = sp + _rotate(sq, self._rel_p)
-            d.qpos[a + 3 : a + 7] = quat_mul(sq, self._rel_q)
+            d.qpos[a : a + 7] = (sp[0] + r[0], sp[1] + r[1], sp[2] + r[2], *_mul(q4, rel_q))
             mj.mj_kinematics(m, d)
         mj.mj_collision(m, d)
         out: dict[tuple[int, int], float] = {}
-        robot, held = self.robot_geoms, self.held_geom
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            involved = g1 in robot or g2 in robot or g1 == held or g2 == held
-            if not involved:
+        if not d.ncon:
+            return out
+        # the contacts' geoms and distances read as two arrays, not one struct per contact
+        pairs, dists = d.contact.geom.tolist(), d.contact.dist.tolist()
+        involved, held, fingers = self._robot_or_held, self.held_geom, self._fingers
+        for (g1, g2), dist in zip(pairs, dists):
+            if g1 not in involved and g2 not in involved:
                 continue
-            if held >= 0 and (
-                (g1 == held and g2 in self.sim.finger_geoms) or (g2 == held and g1 in self.sim.finger_geoms)
-            ):
+            if held >= 0 and ((g1 == held and g2 in fingers) or (g2 == held and g1 in fingers)):
                 continue
-            key = (min(g1, g2), max(g1, g2))
-            out[key] = min(out.get(key, math.inf), float(c.dist))
+            key = (g1, g2) if g1 <= g2 else (g2, g1)
+            out[key] = min(out.get(key, math.inf), dist)
         return out
 
     def __call__(self, q) -> bool:
