@@ -303,6 +303,13 @@ def imagine_cmd(a: ImagineArgs) -> None:
     check_instruction(a.instruction, "imagine")
     check_range("--seed", a.seed, 0, MAX_SEED)
 
+    shown_first: list[bool] = []  # the plan table was shown before the pictures were written
+
+    def show_plan(early: dict, out_dir: Path) -> None:
+        if early["verdict"]["kind"] == "ok":
+            _plan_table(early, out_dir, files=False)
+            shown_first.append(True)
+
     doc, out_dir = imagine_plan(
         a.instruction,
         seed=a.seed,
@@ -310,6 +317,7 @@ def imagine_cmd(a: ImagineArgs) -> None:
         model=a.model,
         out=a.out,
         options=RunOptions(video=a.video, settle=a.settle, force=a.force, robot=a.robot),
+        on_plan=None if a.as_json else show_plan,
     )
     verdict = doc["verdict"]
     best = verdict["alternatives"][0] if verdict["alternatives"] else {}
@@ -318,7 +326,10 @@ def imagine_cmd(a: ImagineArgs) -> None:
     if a.as_json:
         print_json(doc)
     elif verdict["kind"] == "ok":
-        _plan_table(doc, out_dir)
+        if shown_first:
+            _plan_files(doc, out_dir)
+        else:
+            _plan_table(doc, out_dir)
         if not_carried:
             want = ", then ".join(f"{x['pick']} on {x['place']}" for x in best["placements"])
             made = ", then ".join(f"{x['pick']} on {x['place']}" for x in doc.get("placements") or []) or "nothing"
@@ -353,7 +364,9 @@ def _attempt_note(attempt, nxt, progress) -> None:  # noqa: ANN001
         )
 
 
-def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
+def _plan_table(doc: dict, out_dir: Path, err: bool = False, files: bool = True) -> None:
+    """The plan's table, the verdict and the words not understood; then, with
+    ``files``, where its pictures are (:func:`_plan_files`)."""
     from rich.table import Table  # lazy: rich's tables only when one is printed
 
     t = Table(title=f"imagined plan: {shown(repr(doc['instruction']))}")
@@ -388,6 +401,13 @@ def _plan_table(doc: dict, out_dir: Path, err: bool = False) -> None:
         )
     if doc.get("unknown_words"):
         con.print(f"words not understood (read as unknown): {', '.join(shown(w) for w in doc['unknown_words'])}")
+    if files:
+        _plan_files(doc, out_dir, err)
+
+
+def _plan_files(doc: dict, out_dir: Path, err: bool = False) -> None:
+    """Where the imagined plan's contact sheet, plan.json and video are."""
+    con = console(stderr=err)
     con.print(f"imagined future: {shown(doc['images']['contact_sheet'])} (plan in {shown(out_dir / 'plan.json')})")
     if doc["images"].get("video"):
         con.print(f"imagined plan as a video: {shown(doc['images']['video'])}")

@@ -591,6 +591,7 @@ def imagine_plan(
     model: Path | None = None,
     out: Path | None = None,
     options: RunOptions = RunOptions(),
+    on_plan: Callable[[dict[str, Any], Path], None] | None = None,
 ) -> tuple[dict[str, Any], Path]:
     """Imagine the plan for ``instruction`` in a scene and write plan.json + pictures
     (``options.settle``: let physics settle the scene first, see
@@ -598,7 +599,12 @@ def imagine_plan(
     as ``imagined.gif``; ``options.force``: take over ``out``). plan.json carries the
     verdict (:func:`dreamplan.planner.verdict.decide`) with every alternative and its
     contact sheet; ``options.scene_problems``: further reasons the scene looks
-    unfamiliar (the first observation is checked in any case, :func:`_scene_problems`)."""
+    unfamiliar (the first observation is checked in any case, :func:`_scene_problems`).
+
+    ``on_plan(doc, out_dir)`` is called once the plan and its verdict are known and
+    before any picture is written (about a tenth of a second before the end), with
+    plan.json as it will be except ``images``, which is empty then: the command line
+    shows the plan first. plan.json itself is written, and returned, only complete."""
     sim = _scene(seed, scene, options)
     planner = _planner_for(model, sim)
     out_dir = _out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options, command="imagine")
@@ -611,14 +617,16 @@ def imagine_plan(
         camera=camera,
         scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner),
     )
+    plan = verdict.best.plan if verdict.best is not None else None
+    later = _later_doc(_start(verdict.best, planner, obs0)) if verdict.ok else {}
+    if on_plan is not None:
+        on_plan({**_plan_doc(plan, planner, sim, {}, verdict, instruction), **later, "out_dir": str(out_dir)}, out_dir)
     view = render_rgb(sim, 192)
     images = _verdict_images(verdict, view, out_dir, obs0)
-    plan = verdict.best.plan if verdict.best is not None else None
     if options.video and plan is not None:
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
     doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
-    if verdict.ok:
-        doc.update(_later_doc(_start(verdict.best, planner, obs0)))
+    doc.update(later)
     doc["out_dir"] = str(out_dir)
     write_json(out_dir / "plan.json", doc)
     return doc, out_dir
