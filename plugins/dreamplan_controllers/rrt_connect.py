@@ -30,7 +30,7 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 def _mul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
     """:func:`~dreamplan.geometry.quat_mul` on Python floats: the same operations in the
     same order, so bitwise the same result, without numpy's per-scalar overhead (the
-    collision check runs it about ten thousand times per placement)."""
+    collision check runs it about a thousand times per step)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return (
