@@ -32,10 +32,10 @@ from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
 import typer
-from typer.core import TyperGroup
 
 from dreamplan.backends import DEFAULT_BACKEND, DEFAULT_WORKERS
 from dreamplan.cli.console import visible
+from dreamplan.cli.help_types import ReadableGroup
 from dreamplan.errors import DreamplanError, OutputError
 from dreamplan.execution.options import DEFAULT_STEP_TIMEOUT_S
 
@@ -111,8 +111,9 @@ def _usage_failed(exc: Any, as_json: bool) -> None:
         print_json(error_document("usage", message, exc.exit_code))
 
 
-class _Commands(TyperGroup):
-    """dreamplan's command group: as typer's, but a usage error is reported by
+class _Commands(ReadableGroup):
+    """dreamplan's command group: readable placeholders in ``--help``
+    (:class:`~dreamplan.cli.help_types.ReadableGroup`), and a usage error reported by
     :func:`_usage_failed` (plain lines, the JSON object with ``--json``), with the same
     exit code (2)."""
 

@@ -231,7 +231,7 @@ def test_eval_refuses_a_users_results_md(cli, tmp_path):
         str(out),
         "--json",
     )
-    assert res.exit_code == 2 and res.stdout == ""
+    assert res.exit_code == 2 and json.loads(res.stdout)["error"]["kind"] == "output"  # --json: the error object
     line = _one_line(res)
     assert "results.md" in line and "did not write" in line
     assert (out / "results.md").read_text() == "# my own notes\n"
@@ -253,7 +253,7 @@ def test_force_clears_the_earlier_runs_files(cli, tmp_path):
     assert res.exit_code == 0, res.stderr
     assert list(out.glob("imagined_*.png"))
     again = cli(*ORACLE, "--out", str(out), "--json")
-    assert again.exit_code == 2 and "--force" in _one_line(again) and again.stdout == ""
+    assert again.exit_code == 2 and "--force" in _one_line(again) and json.loads(again.stdout)["ok"] is False
     forced = cli(*ORACLE, "--out", str(out), "--force", "--json")
     assert forced.exit_code == 0, forced.stderr
     assert not list(out.glob("imagined_*")) and not (out / "plan.json").exists()

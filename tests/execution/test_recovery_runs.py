@@ -168,64 +168,95 @@ def test_a_controller_that_raises_on_the_way_back_is_a_controller_error():
     assert run.controller_error is not None and "joint limit driver crashed" in run.controller_error
 
 
-def test_a_target_pushed_out_of_sight_is_looked_for_again_and_a_held_block_never_left_in_the_air(cli, tmp_path):
-    # seed 14: green is pushed 5.7 cm after lift, hidden by the arm; the monitor kept where it had been, the
-    # retry put yellow down on the empty table there, and with one attempt yellow stayed in the air, 21 cm up
-    res = cli(
-        "run",
-        "put yellow on green",
-        "--seed",
-        "14",
-        "--fault",
-        "moved-target",
-        "--max-attempts",
-        "1",
-        "--yes",
-        "--json",
-        "--out",
-        str(tmp_path / "one"),
-    )
+class _OnceOff:
+    """servo, except for its first release of a held block: ``off-once`` first lets the
+    block slip along the finger pads (the gripper's x axis) so that it is put down
+    ``OFF_M`` from the centre of the block below (read from the simulation: a test's
+    stand-in for a hand that let the block slip after its grasp was measured);
+    ``fails-once`` does not execute that release at all, the block left in the hand
+    above its target. The placement checks correct the actor's goals, not a block that
+    slipped in the hand afterwards, so the monitor's later checks still have work."""
+
+    OFF_M = 0.0165  # beyond the task's 1.5 cm, within half a block: the block stays on its target
+    fail = False
+
+    def __init__(self) -> None:
+        super().__init__()  # type: ignore[call-arg]
+        self.done = False
+
+    def execute(self, sim, goal):
+        import mujoco
+        import numpy as np
+
+        from dreamplan.control.base import FailureKind, Recorder
+        from dreamplan.geometry import quat_to_mat
+
+        held = sim.held_block()
+        if held is None or self.done or goal.gripper < 0.5:
+            return super().execute(sim, goal)  # type: ignore[misc]
+        self.done = True
+        if self.fail:
+            return Recorder(sim).result(goal, 0.0, message="no path (test)", failure=FailureKind.PLANNING_TIMEOUT)
+        pos = {c: np.asarray(p) for c, p in sim.block_positions().items()}
+        aim = np.asarray(goal.position[:2])
+        base = min((c for c in pos if c != held), key=lambda c: float(np.linalg.norm(pos[c][:2] - aim)))
+        x_axis = quat_to_mat(np.asarray(sim.grip_pose()[1]))[:2, 0]
+        landing = aim + pos[held][:2] - sim.grip_pose()[0][:2]  # where the block would be put down
+        slip = float((pos[base][:2] + self.OFF_M * x_axis - landing) @ x_axis)  # along the pads only
+        adr = sim.block_qpos_adr[held]
+        sim.data.qpos[adr : adr + 2] += slip * x_axis
+        mujoco.mj_forward(sim.model, sim.data)
+        return super().execute(sim, goal)  # type: ignore[misc]
+
+
+@pytest.fixture
+def once_off(monkeypatch):
+    """Controllers ``off-once`` and ``fails-once`` (see :class:`_OnceOff`) registered as plugins."""
+    import sys
+    import types
+    from importlib import metadata
+
+    from dreamplan_controllers.servo import ServoController
+
+    from dreamplan.control import registry
+
+    off = type("OffOnce", (_OnceOff, ServoController), {"name": "off-once"})
+    fails = type("FailsOnce", (_OnceOff, ServoController), {"name": "fails-once", "fail": True})
+    mod = types.ModuleType("fake_once_off_plugins")
+    mod.OffOnce, mod.FailsOnce = off, fails
+    monkeypatch.setitem(sys.modules, "fake_once_off_plugins", mod)
+    eps = [
+        metadata.EntryPoint("off-once", "fake_once_off_plugins:OffOnce", registry.GROUP),
+        metadata.EntryPoint("fails-once", "fake_once_off_plugins:FailsOnce", registry.GROUP),
+        metadata.EntryPoint("servo", "dreamplan_controllers.servo:ServoController", registry.GROUP),
+    ]
+    monkeypatch.setattr(registry, "_entry_points", lambda: eps)
+
+
+def test_a_held_block_is_never_left_in_the_air_when_the_attempts_run_out(cli, tmp_path, once_off):
+    # found on seed 14 with a target pushed out of sight: with one attempt, yellow stayed in the air, 21 cm up
+    run = ("run", "put yellow on green", "--seed", "14", "--controller", "fails-once", "--yes", "--json")
+    res = cli(*run, "--max-attempts", "1", "--out", str(tmp_path / "one"))
     report = json.loads(res.stdout)
     assert res.exit_code == 1 and "yellow was put back down where it started" in report["stopped"]
     start, end = report["blocks_initial"]["yellow"], report["blocks_final"]["yellow"]
     assert sum((a - b) ** 2 for a, b in zip(start, end)) ** 0.5 < 0.01  # on the table, where it was
-    res = cli(
-        "run",
-        "put yellow on green",
-        "--seed",
-        "14",
-        "--fault",
-        "moved-target",
-        "--max-attempts",
-        "2",
-        "--yes",
-        "--json",
-        "--out",
-        str(tmp_path / "two"),
-    )
+    res = cli(*run, "--max-attempts", "2", "--out", str(tmp_path / "two"))
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
 
 
-def test_a_placement_off_by_more_than_the_limit_is_seen_with_the_hand_risen_and_done_again(cli, tmp_path):
-    # seed 24, target pushed after lift: yellow was released 1.68 cm off blue's centre (limit 1.5), every step
-    # passed the monitor (3 cm right after a release) and the run said FAILED with no reason
+def test_a_placement_off_by_more_than_the_limit_is_seen_with_the_hand_risen_and_done_again(cli, tmp_path, once_off):
+    # found on seed 24, target pushed after lift: yellow was released 1.68 cm off blue's centre (limit 1.5), every
+    # step passed the monitor (3 cm right after a release) and the run said FAILED with no reason
     res = cli(
-        "run",
-        "put yellow on blue",
-        "--seed",
-        "24",
-        "--fault",
-        "moved-target",
-        "--yes",
-        "--json",
-        "--out",
-        str(tmp_path / "r"),
-    )
+        "run", "put green on yellow", "--seed", "7", "--controller", "off-once", "--yes", "--json",
+        "--out", str(tmp_path / "r"),
+    )  # fmt: skip
     report = json.loads(res.stdout)
     assert res.exit_code == 0 and report["success"] is True and len(report["attempts"]) == 2
     first = report["attempts"][0]
-    assert first["failed"]["subgoal"] == "release yellow on blue"
+    assert first["failed"]["subgoal"] == "release green on yellow"
     assert "with the hand risen" in first["failed"]["message"] and "limit 1.5 cm" in first["failed"]["message"]
     assert any(c.get("hand_away") for c in first["checks"])
 
@@ -254,21 +285,12 @@ def test_a_run_says_why_it_ended_early_and_which_fault_never_came(cli, tmp_path)
     assert report["faults"] == [] and "fault 'miss' was asked for but never applied in this run" in report["notes"]
 
 
-def test_a_failed_run_whose_steps_all_went_through_says_what_is_off(cli, tmp_path):
-    # seed 7, --no-replan: green released 1.8 cm off yellow; the table showed every step "yes", then FAILED
+def test_a_failed_run_whose_steps_all_went_through_says_what_is_off(cli, tmp_path, once_off):
+    # found on seed 7 with --no-replan: green released 1.8 cm off yellow; the table showed every step "yes", then FAILED
     res = cli(
-        "run",
-        "put green on yellow",
-        "--seed",
-        "7",
-        "--fault",
-        "moved-target",
-        "--no-replan",
-        "--yes",
-        "--json",
-        "--out",
-        str(tmp_path / "r"),
-    )
+        "run", "put green on yellow", "--seed", "7", "--controller", "off-once", "--no-replan", "--yes", "--json",
+        "--out", str(tmp_path / "r"),
+    )  # fmt: skip
     report = json.loads(res.stdout)
     assert res.exit_code == 1 and report["stopped"] is None
     assert any(n.startswith("no step failed, but the placement ended") for n in report["notes"]), report["notes"]

@@ -155,7 +155,7 @@ def test_cli_run_never_blocks_without_a_terminal(cli, tiny_model, tmp_path):
     "text, kind, message",
     [
         ("put the purple block on blue", "impossible", "no purple block"),
-        ("flibber gnarf", "unknown", "'flibber', 'gnarf'"),
+        ("flibber gnarf", "unknown", "'flibber' and 'gnarf'"),
     ],
 )
 def test_cli_instruction_it_cannot_act_on_needs_clarification(cli, tiny_model, tmp_path, text, kind, message):
