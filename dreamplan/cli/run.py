@@ -529,6 +529,10 @@ def _summary(report: dict, out_dir: Path) -> None:
             f"placement {n}, {p['pick']} on {p['place']}: {done} in order; at the end {p['xy_cm']:.2f} cm "
             f"in xy, {p['z_cm']:.2f} cm in z"
         )
+    for a in attempts:  # goals the camera changed: a grasp raised, a block put over the one below
+        for c in a.get("checks") or []:
+            if c.get("goal_note"):
+                con.print(f"camera check, step {c['step']}: {shown(c['goal_note'])}")
     for note in report.get("notes") or []:
         con.print(f"note: {shown(note)}")
     if report.get("stopped"):

@@ -4,6 +4,8 @@ falls (found on the Panda's model, validation seed 141)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from dreamplan.perception.blocks import BlockSighting, locate_blocks
@@ -106,3 +108,19 @@ def test_a_release_the_actor_puts_off_the_target_lands_on_it(tmp_path):
     notes = [c["goal_note"] for a in run.attempts for c in a.checks if "goal_note" in c]
     assert any(n.startswith("move goal moved 1.") for n in notes)  # 1.4 cm, as the camera sees it
     assert any(n.startswith("release goal moved") and "raised" in n for n in notes)
+
+
+def test_a_run_says_which_goals_the_camera_changed(cli, tmp_path):
+    """The terminal names every goal the checks changed (report.json has them too), so a
+    person comparing the plan's goals with the steps run sees why they differ."""
+    scene = tmp_path / "stacked.xml"
+    assert cli("scene", "save", "--seed", "4", "--arrangement", "stacked", "-o", str(scene)).exit_code == 0
+    out = tmp_path / "run"
+    res = cli("run", "put red on blue", "--scene", str(scene), "--yes", "--controller", "servo", "--out", str(out))
+    assert res.exit_code == 0, res.stderr
+    report = json.loads((out / "report.json").read_text())
+    notes = [(c["step"], c["goal_note"]) for a in report["attempts"] for c in a["checks"] if "goal_note" in c]
+    assert notes  # red goes on blue, which stands on green: the release is checked against blue's seen top
+    shown = res.stdout + res.stderr
+    for step, note in notes:
+        assert f"camera check, step {step}: {note[:40]}" in shown
