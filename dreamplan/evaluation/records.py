@@ -7,10 +7,18 @@ in seconds.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, TypedDict, cast
 
-__all__ = ["StepRecord", "MonitorRecord", "PlacementRecord", "EvalRecord", "step_record", "placement_record"]
+__all__ = [
+    "StepRecord",
+    "MonitorRecord",
+    "PlacementRecord",
+    "EvalRecord",
+    "step_record",
+    "placement_record",
+    "add_monitor_checks",
+]
 
 
 class StepRecord(TypedDict, total=False):
@@ -120,6 +128,18 @@ def step_record(step: Mapping[str, Any]) -> StepRecord:
     :meth:`dreamplan.execution.episode.StepOutcome.as_dict` gives it) holds, in the
     record's order; the rest (the poses reached, timings) are left out."""
     return cast(StepRecord, {k: step[k] for k in _STEP_KEYS if k in step})
+
+
+def add_monitor_checks(rows: list[MonitorRecord], checks: Sequence[Mapping[str, Any]]) -> None:
+    """Each executed step's row of ``rows`` given the monitor's verdict right after the
+    step and, when the camera changed the step's goal (a grasp raised, a block put over
+    its target), how: ``checks`` as
+    :meth:`dreamplan.execution.recovery.RecoveredEpisode.step_checks` gives them, one per
+    row, in order."""
+    for row, chk in zip(rows, checks):
+        row["monitor"] = chk["ok"]
+        if "goal_note" in chk:
+            row["goal_note"] = chk["goal_note"]
 
 
 def placement_record(placement: Mapping[str, Any]) -> PlacementRecord:

@@ -80,7 +80,7 @@ from dreamplan.evaluation.prospection import (
     prospection_markdown,
     prospection_strip,
 )
-from dreamplan.evaluation.records import EvalRecord, MonitorRecord, step_record
+from dreamplan.evaluation.records import EvalRecord, MonitorRecord, add_monitor_checks, step_record
 from dreamplan.evaluation.sequences import (
     INSTRUCTION_STREAM,
     aggregate_sequence,
@@ -422,10 +422,7 @@ def evaluate_episode(
         )
         recovered = run(list(plan), loop.goal_for, loop.replan if recovery else None)
     ep = recovered.episode
-    for row, chk in zip(monitor_rows, recovered.step_checks()):
-        row["monitor"] = chk["ok"]
-        if "goal_note" in chk:  # how the camera changed the goal (a grasp raised, a block put over its target)
-            row["goal_note"] = chk["goal_note"]
+    add_monitor_checks(monitor_rows, recovered.step_checks())
     rec.update(
         {
             "faults": list(recovered.faults),

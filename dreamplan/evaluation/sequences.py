@@ -67,7 +67,7 @@ from dreamplan.evaluation.metrics import (
     step_truth,
     wilson_interval,
 )
-from dreamplan.evaluation.records import EvalRecord, MonitorRecord, placement_record, step_record
+from dreamplan.evaluation.records import EvalRecord, MonitorRecord, add_monitor_checks, placement_record, step_record
 from dreamplan.evaluation.verdicts import verdict_fields
 from dreamplan.execution.episode import StepOutcome
 from dreamplan.execution.filming import EpisodeFilm
@@ -339,10 +339,7 @@ def evaluate_sequence_episode(
     ep = recovered.episode
     if plan_missing:  # the plan that ran: each placement's first attempt (late ones planned as they started)
         rec["plan"] = [sg.as_dict() for a in recovered.attempts if a.number == 1 for sg in a.subgoals]
-    for row, chk in zip(monitor_rows, recovered.step_checks()):
-        row["monitor"] = chk["ok"]
-        if "goal_note" in chk:  # how the camera changed the goal (a grasp raised, a block put over its target)
-            row["goal_note"] = chk["goal_note"]
+    add_monitor_checks(monitor_rows, recovered.step_checks())
     steps = [step_record(st.as_dict()) for st in ep.steps]
     final = {c: np.asarray(p) for c, p in ep.blocks_final.items()}
     moved = {g.pick for g in task.placements}
