@@ -60,10 +60,10 @@ class TrainConfig:
     batch: int = 32
     lr: float = 1e-3
     epoch_samples: int = 8192
-    #: the 30-minute recipe (docs/benchmarks.md, "Training in 30 minutes and 8 GB"): 18 stage-1 epochs of about
-    #: 50 s on the idle 2-core machine (about 190 ms per batch of 32), 18 stage-2 epochs of about 15 s
-    stage1_epochs: int = 18
-    stage2_epochs: int = 18  #: on cached latents; plans of up to 15 steps
+    #: the 30-minute recipe (docs/benchmarks.md, "Training in 30 minutes and 8 GB"): 9 stage-1 epochs of about
+    #: 95 s on the idle 2-core machine (about 0.37 s per batch of 32), 10 stage-2 epochs of about 25 s
+    stage1_epochs: int = 9
+    stage2_epochs: int = 10  #: on cached latents; plans of up to 15 steps
     word_dropout: float = 0.1
     w_image: float = 1.0
     w_recovery: float = 0.2
