@@ -3,7 +3,6 @@
     python benchmarks/validation_seeds.py --scenes 100 --workers 2
     python benchmarks/validation_seeds.py --scenes 100 --no-release-raise
     python benchmarks/validation_seeds.py --scenes 200 --conditions prospection --records val-prospection.jsonl
-    python benchmarks/validation_seeds.py --scenes 200 --robot panda --no-grasp-check
 
 Runs the published templated and natural conditions (one episode as ``dreamplan eval``
 runs it: the shipped model, rrt-connect, open loop) on seeds 1, 11, 21, ... (seed % 10
@@ -12,10 +11,7 @@ the evaluation seeds 10000 and up, which are never used to choose anything).
 ``--conditions`` takes any single-placement condition of ``dreamplan eval`` (e.g.
 ``prospection``); ``--records FILE`` writes every episode's record as JSON lines.
 ``--no-release-raise`` turns off the retry of a release goal found in collision
-(``dreamplan.execution.episode.RELEASE_RAISE_M``) and ``--no-grasp-check`` the check of
-the ``align`` and ``grasp`` goals against the block's seen centre
-(``dreamplan.perception.grasp.checked_grasp``), to measure what each buys. ``--robot``
-builds that robot's scenes (and takes its shipped model). Prints each
+(``dreamplan.execution.episode.RELEASE_RAISE_M``) to measure what it buys. Prints each
 failed episode and each episode whose steps carry a note, then successes per command
 family.
 """
@@ -28,19 +24,14 @@ import sys
 from multiprocessing import Pool
 
 
-def _episode(args: tuple[str, str, int, bool, bool, str | None]) -> dict:
-    model, condition, seed, release_raise, grasp_check, robot = args
-    from dataclasses import replace
-
+def _episode(args: tuple[str, str, int, bool]) -> dict:
+    model, condition, seed, release_raise = args
     import dreamplan.execution.episode as episode
-    import dreamplan.execution.recovery as recovery
-    from dreamplan.evaluation.runner import _OPEN_LOOP, evaluate_episode
+    from dreamplan.evaluation.runner import evaluate_episode
 
     if not release_raise:
         episode.RELEASE_RAISE_M = ()
-    if not grasp_check:
-        recovery.checked_grasp = lambda *a: None  # every align and grasp goal passes as the actor gave it
-    return dict(evaluate_episode((model, condition, seed), replace(_OPEN_LOOP, robot=robot)))
+    return dict(evaluate_episode((model, condition, seed)))
 
 
 def main() -> None:
@@ -51,19 +42,15 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--model", default=None, help="model directory (default: the shipped model)")
     ap.add_argument("--no-release-raise", action="store_true", help="do not retry a release in collision higher")
-    ap.add_argument("--no-grasp-check", action="store_true", help="align and grasp goals as the actor gives them")
-    ap.add_argument("--robot", default=None, help="robot name or TOML (default: the default robot)")
     ap.add_argument("--conditions", default="template,natural", help="comma-separated single-placement conditions")
     ap.add_argument("--records", default=None, help="write every episode's record to this JSON-lines file")
     args = ap.parse_args()
-    model = args.model or str(default_model_dir(args.robot))
+    model = args.model or str(default_model_dir())
     seeds = [10 * i + 1 for i in range(args.scenes)]
     if seeds[-1] >= 6000:
         sys.exit("--scenes must be at most 600 (seeds below 6000 hold the single-placement data)")
     conditions = args.conditions.split(",")
-    jobs = [
-        (model, c, s, not args.no_release_raise, not args.no_grasp_check, args.robot) for c in conditions for s in seeds
-    ]
+    jobs = [(model, c, s, not args.no_release_raise) for c in conditions for s in seeds]
     done: dict[str, list[bool]] = {c: [] for c in conditions}
     records = open(args.records, "x") if args.records else None  # never overwrites a file
     with Pool(args.workers) as pool:
@@ -81,8 +68,7 @@ def main() -> None:
                 )
     for condition, oks in done.items():
         print(
-            f"{condition}: {sum(oks)}/{len(oks)} successful (release raise {'off' if args.no_release_raise else 'on'}, "
-            f"grasp check {'off' if args.no_grasp_check else 'on'})"
+            f"{condition}: {sum(oks)}/{len(oks)} successful (release raise {'off' if args.no_release_raise else 'on'})"
         )
 
 

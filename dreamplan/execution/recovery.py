@@ -47,7 +47,7 @@ from dreamplan.execution.episode import (
 from dreamplan.execution.options import RunHooks, RunOptions
 from dreamplan.geometry import quat_from_yaw_top_down, yaw_of_quat
 from dreamplan.perception.blocks import locate_blocks
-from dreamplan.perception.grasp import checked_grasp, choose_grasp, stacked_grasp
+from dreamplan.perception.grasp import choose_grasp, stacked_grasp
 from dreamplan.perception.monitor import LIFTED_Z_M, OPEN_OPENING, StepCheck, StepMonitor, holds_block, replaces
 from dreamplan.perception.placing import checked_placement, held_offset
 from dreamplan.tasks import BLOCK_SIZE, HOVER_HEIGHT, LIFT_HEIGHT, RELEASE_CLEARANCE, SUCCESS_XY_M, PoseGoal, Subgoal
@@ -529,12 +529,7 @@ def execute_with_recovery(
         notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
 
         def goal_source(
-            i: int,
-            sg: Subgoal,
-            retry: RetryGoals | None = retry,
-            notes: dict[int, str] = notes,
-            base: int = done,
-            seen_at_start: "dict[str, BlockSighting]" = seen_at_start,
+            i: int, sg: Subgoal, retry: RetryGoals | None = retry, notes: dict[int, str] = notes, base: int = done
         ) -> "PoseGoal":
             g = goal_for(sg)
             placing = sg.verb in ("move", "release") and sg.with_obj is not None and sg.to_obj is not None
@@ -542,23 +537,11 @@ def execute_with_recovery(
             if retry is not None:
                 assert now is not None  # observed above whenever there is a retry
                 g = retry.goal(sg, g, now)
-            elif sg.verb in ("align", "grasp") and sg.to_obj is not None:  # around the block's centre as seen
-                # the fullest view of it with the hand away (as the attempt started, or after align), unless the
-                # view now, the hand above it, shows it has moved since
-                views = [v for v in (seen_at_start.get(sg.to_obj), monitor.last_seen.get(sg.to_obj)) if v]
-                seen = max(views, key=lambda v: v.pixels) if views else None
-                fresh = locate_blocks(now, camera).get(sg.to_obj) if now is not None else None
-                if fresh is not None and replaces(fresh, seen):
-                    seen = fresh
-                aimed = checked_grasp(g, sg.verb, sg.to_obj, seen)
-                if aimed is not None:
-                    g, notes[i] = aimed
             if sg.verb == "grasp":  # a block on another is grasped at its own height, never with the one below
                 assert now is not None  # observed above for every grasp
                 raised = stacked_grasp(g, sg.to_obj, now, camera)
                 if raised is not None:
-                    g, note = raised
-                    notes[i] = f"{notes[i]}; {note}" if i in notes else note
+                    g, notes[i] = raised
             if placing:  # over the block below as the camera sees it, never pressed into it
                 assert now is not None and sg.to_obj is not None  # observed above for every placing step
                 kept, fresh = monitor.last_seen.get(sg.to_obj), locate_blocks(now, camera).get(sg.to_obj)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dreamplan.geometry import fold_yaw
-from dreamplan.perception.blocks import MIN_PIXELS, BlockSighting, colour_masks, locate_blocks
+from dreamplan.perception.blocks import MIN_PIXELS, colour_masks, locate_blocks
 from dreamplan.sim.camera import CameraModel, Observation
 from dreamplan.sim.scene import GRIPPER_MAX_OPENING
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, PoseGoal
@@ -35,7 +35,6 @@ __all__ = [
     "FINGER_HALF_M",
     "NARROW_OPENING",
     "STACKED_GRASP_BELOW_M",
-    "GRASP_XY_LIMIT_M",
     "GraspChoice",
     "top_faces",
     "face_yaw",
@@ -43,7 +42,6 @@ __all__ = [
     "finger_clearance",
     "choose_grasp",
     "stacked_grasp",
-    "checked_grasp",
 ]
 
 CLOSED_FINGER_OFFSET_M = 0.01  #: distance of each finger pad's centre from the grasp point, closed, along site y [m]
@@ -56,10 +54,6 @@ FACE_BAND_M = 0.006
 #: a grasp of a block standing on another closes at most this far below the block's seen centre [m]: closed
 #: 1.5 cm below it, the fingers also held the block below and lifted both (stacked seed 4, "put blue on red")
 STACKED_GRASP_BELOW_M = 0.003
-#: an ``align`` or ``grasp`` goal within this of its block's seen centre horizontally keeps its x and y [m]
-#: (a quarter block: about the room between a finger and the cube with the fingers opened part way,
-#: ``NARROW_OPENING``, and the offset at which a placement is checked, ``placing.PLACE_XY_LIMIT_M``)
-GRASP_XY_LIMIT_M = BLOCK_SIZE / 4
 
 
 @dataclass(frozen=True)
@@ -198,40 +192,3 @@ def stacked_grasp(goal: PoseGoal, colour: str, obs: Observation, camera: CameraM
         "block, and fingers closed lower would hold that block too"
     )
     return PoseGoal((x, y, lowest), goal.quaternion, goal.gripper), note
-
-
-def checked_grasp(goal: PoseGoal, verb: str, colour: str, seen: BlockSighting | None) -> tuple[PoseGoal, str] | None:
-    """The ``align`` or ``grasp`` ``goal`` of block ``colour`` checked against where the
-    camera saw that block (``seen``, taken with the hand away from it), with a note
-    saying what changed and why; None when the goal passes, the block is not seen, or
-    ``verb`` is neither. Metres.
-
-    - **over it**: a goal more than :data:`GRASP_XY_LIMIT_M` from the block's seen
-      centre horizontally moves its x and y onto that centre (found on the Franka
-      Panda: goals 1.3-2.9 cm off made fingers meet the cube, which no motion plan
-      allows, or close beside it);
-    - **not below it** (``grasp`` only): a goal that would close the fingers more than
-      :data:`STACKED_GRASP_BELOW_M` below the seen centre is raised to that height (the
-      true goals close at the centre; lower only brings the fingertips into the table,
-      or around the block below).
-
-    Orientation and gripper command are kept; the yaw stays the actor's.
-    """
-    if seen is None or verb not in ("align", "grasp"):
-        return None
-    x, y, z = (float(v) for v in goal.position)
-    cx, cy, cz = (float(v) for v in seen.position)
-    changed: list[str] = []
-    off = math.hypot(x - cx, y - cy)
-    if off > GRASP_XY_LIMIT_M:
-        x, y = cx, cy
-        changed.append(f"moved {off * 100:.1f} cm over {colour}'s seen centre")
-    lowest = cz - STACKED_GRASP_BELOW_M
-    if verb == "grasp" and z < lowest:
-        changed.append(f"raised {(lowest - z) * 100:.1f} cm to {colour}'s seen centre")
-        z = lowest
-    if not changed:
-        return None
-    limit = f"{GRASP_XY_LIMIT_M * 100:.2f}"
-    note = f"{verb} goal {' and '.join(changed)} (the fingers close around the block's centre, within {limit} cm)"
-    return PoseGoal((x, y, z), goal.quaternion, goal.gripper), note
