@@ -35,6 +35,7 @@ TINY: dict[str, list[str]] = {
     "outside_looks.py": ["--scenes", "1", "--families", "table"],
     "perception.py": ["--scenes", "2"],
     "plan_latency.py": ["--repeats", "2", "--no-torch"],
+    "plan_sizes.py": ["smaller", "--repeats", "2"],
     "prospection.py": ["--seeds", "1", "--repeats", "1"],
     "recovery.py": ["--episodes", "1", "--faults", "drop", "--controller", "servo"],
     "robots.py": ["--seeds", "0:1"],
@@ -55,7 +56,7 @@ TINY: dict[str, list[str]] = {
         "{tmp}/prospection.jsonl",
     ],
 }
-NEEDS_TORCH = {"load_frames.py", "subgoal_rules.py", "test_split.py", "train_step.py"}
+NEEDS_TORCH = {"load_frames.py", "plan_sizes.py", "subgoal_rules.py", "test_split.py", "train_step.py"}
 FIRST = ["validation_seeds.py"]  # anchoring.py reads its records
 
 
