@@ -59,8 +59,9 @@ class TrainConfig:
     batch: int = 32
     lr: float = 1e-3
     epoch_samples: int = 8192
-    #: the 30-minute recipe (docs/benchmarks.md, "Training in 30 minutes and 8 GB"): 18 stage-1 epochs of about
-    #: 50 s on the idle 2-core machine (about 190 ms per batch of 32), 18 stage-2 epochs of about 15 s
+    #: the Panda's recipe (docs/model.md): 18 stage-1 epochs of about 100 s on the idle 2-core machine (about
+    #: 0.4 s per batch of 32) and 18 stage-2 epochs of about 30 s, 67.7 min in all; half as many train in 30 min
+    #: to a model whose grasps miss (docs/benchmarks.md, "Training in 30 minutes and 8 GB")
     stage1_epochs: int = 18
     stage2_epochs: int = 18  #: on cached latents; plans of up to 15 steps
     word_dropout: float = 0.1
