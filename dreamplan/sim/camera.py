@@ -151,9 +151,15 @@ class RenderError(DreamplanError):
 
 
 _RENDERERS: dict[tuple[int, int], object] = {}
+#: per model, the renderer whose OpenGL context and MuJoCo render context every other
+#: size of that model draws with (one context per model: a second one costs about 20 ms of CPU)
+_CONTEXTS: dict[int, object] = {}
 #: room a renderer's scene makes for geoms at least (mujoco.Renderer's default is 10000:
 #: allocating that costs about 25 ms of CPU per renderer; the tabletop draws about 20)
 MIN_SCENE_GEOMS = 1000
+#: what :func:`_shared_view` borrows of a ``mujoco.Renderer`` (the attributes its
+#: ``render`` reads); a MuJoCo whose renderer lacks one gets a renderer of its own instead
+_RENDERER_STATE = ("_gl_context", "_mjr_context", "_width", "_height", "_model", "_scene", "_scene_option", "_rect")
 
 
 def _scene_geoms(model: Any) -> int:
@@ -164,26 +170,84 @@ def _scene_geoms(model: Any) -> int:
     return max(MIN_SCENE_GEOMS, 2 * int(drawable))
 
 
+_VIEW_CLASSES: dict[Any, type] = {}
+
+
+def _view_class(renderer: Any) -> type:
+    """``renderer`` (``mujoco.Renderer``) whose ``close`` only forgets the contexts it
+    borrowed (they are its owner's to free); made once per renderer class."""
+    cls = _VIEW_CLASSES.get(renderer)
+    if cls is None:
+
+        def close(self: Any) -> None:
+            self._mjr_context = None
+            self._gl_context = None
+
+        cls = _VIEW_CLASSES[renderer] = type("_SharedView", (renderer,), {"close": close})
+    return cls
+
+
+def _shared_view(owner: Any, size: int, max_geom: int) -> Any:
+    """A ``size`` x ``size`` renderer that draws with ``owner``'s OpenGL and MuJoCo render
+    contexts (its own scene, option and viewport): the same pixels as a renderer of its
+    own, without a second context. None when ``owner`` cannot lend them (another MuJoCo
+    renderer layout, or its offscreen buffer is smaller than ``size``)."""
+    mj = _mujoco()
+    ctx = getattr(owner, "_mjr_context", None)
+    if ctx is None or not all(hasattr(owner, a) for a in _RENDERER_STATE):
+        return None
+    if size > min(int(ctx.offWidth), int(ctx.offHeight)):
+        return None
+
+    cls: Any = _view_class(type(owner))
+    view = object.__new__(cls)
+    view.__dict__.update({a: getattr(owner, a) for a in _RENDERER_STATE[:2]})
+    view._width = view._height = size
+    view._model = owner._model
+    view._scene = mj.MjvScene(model=owner._model, maxgeom=max_geom)
+    view._scene_option = mj.MjvOption()
+    view._rect = mj.MjrRect(0, 0, size, size)
+    view._depth_rendering = False
+    view._segmentation_rendering = False
+    return view
+
+
+def _forget(key: tuple[int, int]) -> None:
+    """Drop the renderer of ``key``; it is closed unless it holds its model's contexts."""
+    r = _RENDERERS.pop(key)
+    if _CONTEXTS.get(key[0]) is not r:
+        r.close()  # type: ignore[attr-defined]
+
+
 def _renderer(sim: Viewed, size: int, max_geom: int | None = None):
-    """One renderer per (model, size) per process (the first one in a process also makes
-    the OpenGL context: about 30 ms of CPU, each further one about 10 ms)."""
+    """One renderer per (model, size) per process, all sizes of a model drawing with one
+    OpenGL context (the first one in a process costs about 30 ms of CPU, each further
+    renderer about 5 ms: its scene)."""
     mj = _mujoco()
     key = (id(sim.model), size)
     r = _RENDERERS.get(key)
     if r is None:
         for k in [k for k in _RENDERERS if k[0] != id(sim.model)]:
-            _RENDERERS.pop(k).close()  # type: ignore[attr-defined]
+            _forget(k)
+        for m in [m for m in _CONTEXTS if m != id(sim.model)]:
+            _CONTEXTS.pop(m).close()  # type: ignore[attr-defined]
         sim.model.vis.quality.offsamples = 0
         sim.model.vis.global_.offwidth = max(sim.model.vis.global_.offwidth, size)
         sim.model.vis.global_.offheight = max(sim.model.vis.global_.offheight, size)
-        try:
-            r = mj.Renderer(sim.model, height=size, width=size, max_geom=max_geom or _scene_geoms(sim.model))
-        except Exception as exc:  # mujoco.FatalError when no GL context can be made
-            raise RenderError(
-                f"cannot create an OpenGL context to render ({exc}); on a machine without a "
-                f"display set MUJOCO_GL=egl before MuJoCo is imported (now: MUJOCO_GL="
-                f"{os.environ.get('MUJOCO_GL', 'unset')})"
-            ) from exc
+        geoms = max_geom or _scene_geoms(sim.model)
+        owner = _CONTEXTS.get(id(sim.model))
+        r = _shared_view(owner, size, geoms) if owner is not None else None
+        if r is None:
+            try:
+                r = mj.Renderer(sim.model, height=size, width=size, max_geom=geoms)
+            except Exception as exc:  # mujoco.FatalError when no GL context can be made
+                raise RenderError(
+                    f"cannot create an OpenGL context to render ({exc}); on a machine without a "
+                    f"display set MUJOCO_GL=egl before MuJoCo is imported (now: MUJOCO_GL="
+                    f"{os.environ.get('MUJOCO_GL', 'unset')})"
+                ) from exc
+            if owner is None:
+                _CONTEXTS[id(sim.model)] = r
         r.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = False
         r.scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = False
         _RENDERERS[key] = r
@@ -197,7 +261,7 @@ def _updated(sim: Viewed, size: int):
     r = _renderer(sim, size)
     r.update_scene(sim.data, camera=sim.camera)
     while r.scene.ngeom >= r.scene.maxgeom:
-        _RENDERERS.pop((id(sim.model), size)).close()  # type: ignore[attr-defined]
+        _forget((id(sim.model), size))
         r = _renderer(sim, size, max_geom=10 * r.scene.maxgeom)
         r.update_scene(sim.data, camera=sim.camera)
     return r

@@ -22,3 +22,38 @@ def test_a_scene_fuller_than_its_renderer_is_drawn_whole(monkeypatch, tmp_path):
     assert visible_pixels(again) == seen
     for r in camera._RENDERERS.values():
         assert r.scene.maxgeom > r.scene.ngeom == again.model.ngeom  # type: ignore[attr-defined]
+
+
+def _renders(sim):
+    obs = sim.observe()
+    return obs.rgb, obs.depth, render_rgb(sim, 192), visible_pixels(sim), sim.observe().rgb
+
+
+def test_every_size_draws_with_one_context_and_the_same_pixels(monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    for seed in (3, 7):
+        camera._RENDERERS.clear()
+        camera._CONTEXTS.clear()
+        monkeypatch.setattr(camera, "_shared_view", lambda owner, size, max_geom: None)
+        own = _renders(load_scene(seed=seed))  # every size with a context of its own
+        monkeypatch.undo()
+        monkeypatch.chdir(tmp_path)
+        sim = load_scene(seed=seed)
+        shared = _renders(sim)
+        small, large = camera._RENDERERS[(id(sim.model), 96)], camera._RENDERERS[(id(sim.model), 192)]
+        assert large._mjr_context is small._mjr_context  # type: ignore[attr-defined]
+        for a, b in zip(own[:3], shared[:3]):
+            np.testing.assert_array_equal(a, b)
+        assert own[3] == shared[3]
+        np.testing.assert_array_equal(own[4], shared[4])
+
+
+def test_a_new_scene_frees_the_old_scenes_context(monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    first = load_scene(seed=3)
+    render_rgb(first, 192)
+    view = render_rgb(first, 96)
+    second = load_scene(seed=3)
+    np.testing.assert_array_equal(render_rgb(second, 96), view)
+    assert set(camera._CONTEXTS) == {id(second.model)}
+    assert {k[0] for k in camera._RENDERERS} == {id(second.model)}
