@@ -274,6 +274,36 @@ def render_rgb(sim: Viewed, size: int) -> np.ndarray:
     return r.render().copy()
 
 
+def _rgb_and_depth(r: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """The colour image (H, W, 3) uint8 and the depth (H, W) float32 [m] of one render of
+    ``r``'s scene (``mujoco.Renderer.render`` draws the scene once for each): the same
+    pixels and the same depth, converted from the depth buffer as MuJoCo's renderer
+    does. None when ``r`` lacks the contexts and viewport read here."""
+    mj = _mujoco()
+    ctx, rect = getattr(r, "_mjr_context", None), getattr(r, "_rect", None)
+    if ctx is None or rect is None or not hasattr(r, "_gl_context"):
+        return None
+    if r._gl_context:
+        r._gl_context.make_current()
+    rgb = np.empty((rect.height, rect.width, 3), np.uint8)
+    z = np.empty((rect.height, rect.width), np.float32)
+    mj.mjr_render(rect, r.scene, ctx)
+    mj.mjr_readPixels(rgb, z, rect, ctx)
+    extent = r.model.stat.extent
+    znear, zfar = np.float32(r.model.vis.map.znear * extent), np.float32(r.model.vis.map.zfar * extent)
+    z64 = z.astype(np.float64)
+    if r.scene.camera[0].orthographic:
+        z64 = zfar - z64 * (zfar - znear)
+    else:
+        c = np.float32(-0.5) * (-(zfar + znear) / (zfar - znear)) - np.float32(0.5)
+        d = np.float32(-0.5) * (-(np.float32(2) * zfar * znear) / (zfar - znear))
+        z64 = d / (z64 + c)
+    depth = z64.astype(np.float32)
+    if r._gl_context:
+        rgb, depth = np.flipud(rgb).copy(), np.flipud(depth).copy()
+    return rgb, depth
+
+
 def add_render_noise(rgb: np.ndarray, std: float, seed: int, frame: int) -> np.ndarray:
     """``rgb`` (H, W, 3) uint8 plus gaussian noise of ``std`` grey levels per pixel and
     channel, rounded and clipped; the noise is a pure function of (``seed``, ``frame``)."""
@@ -289,14 +319,20 @@ def observe(sim: Viewed, size: int | None = None) -> Observation:
     the scene's render noise (``sim.render_noise``), seeded by the scene seed (0 for a
     scene file) and the number of observations since reset."""
     size = size or OBS_SIZE
-    rgb = render_rgb(sim, size)
+    r = _updated(sim, size)
+    both = _rgb_and_depth(r)
+    if both is None:  # a MuJoCo renderer without the parts read here: one render each
+        r.disable_depth_rendering()
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth_m = r.render()
+        r.disable_depth_rendering()
+    else:
+        rgb, depth_m = both
     frame = sim.frames_observed
     sim.frames_observed += 1
     rgb = add_render_noise(rgb, sim.render_noise, sim.seed or 0, frame)
-    r = _updated(sim, size)
-    r.enable_depth_rendering()
-    depth = np.clip(r.render() / DEPTH_MAX_M, 0.0, 1.0).astype(np.float32)
-    r.disable_depth_rendering()
+    depth = np.clip(depth_m / DEPTH_MAX_M, 0.0, 1.0).astype(np.float32)
     joints = np.concatenate([sim.arm_q, [sim.gripper_opening]]).astype(np.float32)
     return Observation(rgb, depth, joints, CameraModel.from_sim(sim))
 

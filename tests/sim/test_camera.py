@@ -57,3 +57,22 @@ def test_a_new_scene_frees_the_old_scenes_context(monkeypatch, tmp_path):
     np.testing.assert_array_equal(render_rgb(second, 96), view)
     assert set(camera._CONTEXTS) == {id(second.model)}
     assert {k[0] for k in camera._RENDERERS} == {id(second.model)}
+
+
+def test_an_observation_drawn_once_has_the_pixels_and_depth_of_two_renders(monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    rng = np.random.default_rng(0)
+    for seed, look in ((3, None), (8, None), (3, "random"), (5, "random")):
+        sims = [load_scene(seed=seed, look=look) for _ in range(2)]
+        for k in range(3):
+            q = rng.uniform(-0.6, 0.6, 7)
+            for s in sims:
+                s.data.qpos[:7] = s.data.qpos[:7] + q if k else s.data.qpos[:7]
+                camera._mujoco().mj_forward(s.model, s.data)
+            once = sims[0].observe()
+            with monkeypatch.context() as m:
+                m.setattr(camera, "_rgb_and_depth", lambda r: None)  # one render for the colours, one for depth
+                twice = sims[1].observe()
+            np.testing.assert_array_equal(once.rgb, twice.rgb)
+            np.testing.assert_array_equal(once.depth, twice.depth)
+            assert once.depth.dtype == twice.depth.dtype == np.float32
