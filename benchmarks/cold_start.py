@@ -22,6 +22,12 @@ a directory outside both (the children put their working directory first on the 
 ``cd /tmp && PYTHONPATH=OTHER_TREE python TREE/benchmarks/cold_start.py --phases``::
 
     python benchmarks/cold_start.py --phases --repeats 5
+
+``--renders`` prints the CPU time of the renders a ``run`` process makes, each
+measured in a fresh process (the first observation, which makes the OpenGL context,
+the 192 and 256 px views, 15 further observations)::
+
+    python benchmarks/cold_start.py --renders --repeats 5
 """
 
 from __future__ import annotations
@@ -93,6 +99,41 @@ except SystemExit:
 """
 
 
+#: run in the child of ``--renders``: the renders of a ``run`` process in a fresh process, CPU s as JSON on stdout
+_RENDERS_CHILD = r"""
+import json, time
+t0 = time.process_time()
+from dreamplan.sim.loader import load_scene
+from dreamplan.sim.camera import render_rgb
+sim = load_scene(seed=3); t = [time.process_time()]
+sim.observe(); t.append(time.process_time())
+render_rgb(sim, 192); render_rgb(sim, 256); t.append(time.process_time())
+for _ in range(15): sim.observe()
+t.append(time.process_time())
+print(json.dumps({"first observation": t[1] - t[0], "views of 192 and 256 px": t[2] - t[1],
+                  "15 further observations": t[3] - t[2], "all renders": t[3] - t[0]}))
+"""
+
+
+def _renders(env: dict[str, str], repeats: int) -> None:
+    """Print the median CPU time [ms] of the renders a ``run`` process makes (its first
+    observation, the 192-px view and the 256-px film frame, 15 further observations:
+    what ``run "put red on blue" --seed 3`` renders) over ``repeats`` fresh processes."""
+    import json
+
+    runs = [
+        json.loads(
+            subprocess.run(
+                [sys.executable, "-c", _RENDERS_CHILD], capture_output=True, env=env, text=True, check=True
+            ).stdout
+        )
+        for _ in range(repeats + 1)
+    ][1:]  # the first writes bytecode: not counted
+    print(f"renders of seed 3 in a fresh process: CPU ms, median of {repeats} processes")
+    for name in runs[0]:
+        print(f"  {name:55s} {1000 * statistics.median(r[name] for r in runs):8.1f}")
+
+
 def _phases(args: list[str], out: Path, env: dict[str, str], repeats: int) -> None:
     """Print the median CPU time [ms] of each of :data:`PHASES` over ``repeats`` processes."""
     import json
@@ -139,6 +180,7 @@ def main() -> None:
     ap.add_argument("--cold-cache", action="store_true", help="empty the graph cache before every process")
     ap.add_argument("--no-bytecode", action="store_true", help="keep PYTHONDONTWRITEBYTECODE if it is set")
     ap.add_argument("--phases", action="store_true", help="print the CPU time of each phase of PHASES instead")
+    ap.add_argument("--renders", action="store_true", help="print the CPU time of a run's renders instead")
     a = ap.parse_args()
     names = [c.strip() for c in a.commands.split(",") if c.strip()]
     unknown = [c for c in names if c not in COMMANDS]
@@ -158,6 +200,9 @@ def main() -> None:
         + (", empty graph cache each time" if a.cold_cache else "")
     )
     try:
+        if a.renders:
+            _renders(env, a.repeats)
+            return
         for name in names:
             out = tmp / name
             if a.phases:
