@@ -18,6 +18,8 @@ from typing import Any, get_args, get_origin
 import typer
 from typer.core import TyperCommand, TyperGroup, TyperOption
 
+from dreamplan.cli.coercion import quick_values
+
 __all__ = ["placeholder", "ReadableCommand", "ReadableGroup", "readable_help_types"]
 
 _NAMES = {str: "str", int: "int", float: "float", bool: "bool", Path: "path"}
@@ -50,17 +52,18 @@ def _readable(params: list[Any]) -> list[Any]:
 
 
 class ReadableCommand(TyperCommand):
-    """A command whose options' placeholders are :func:`placeholder` (help option too)."""
+    """A command whose options' placeholders are :func:`placeholder` (help option too),
+    its values converted by :func:`~dreamplan.cli.coercion.quick_values`."""
 
     def get_params(self, ctx: Any) -> list[Any]:
-        return _readable(super().get_params(ctx))
+        return quick_values(_readable(super().get_params(ctx)))
 
 
 class ReadableGroup(TyperGroup):
     """A command group whose options' placeholders are :func:`placeholder`."""
 
     def get_params(self, ctx: Any) -> list[Any]:
-        return _readable(super().get_params(ctx))
+        return quick_values(_readable(super().get_params(ctx)))
 
 
 def readable_help_types(app: typer.Typer) -> None:
