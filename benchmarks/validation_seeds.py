@@ -13,7 +13,7 @@ the evaluation seeds 10000 and up, which are never used to choose anything).
 ``prospection``); ``--records FILE`` writes every episode's record as JSON lines.
 ``--no-release-raise`` turns off the retry of a release goal found in collision
 (``dreamplan.execution.episode.RELEASE_RAISE_M``) and ``--no-grasp-check`` the check of
-the ``align`` and ``grasp`` goals against the block's seen centre
+the ``grasp`` goal against the block's seen centre
 (``dreamplan.perception.grasp.checked_grasp``), to measure what each buys. ``--robot``
 builds that robot's scenes (and takes its shipped model). Prints each
 failed episode and each episode whose steps carry a note, then successes per command
@@ -51,12 +51,17 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--model", default=None, help="model directory (default: the shipped model)")
     ap.add_argument("--no-release-raise", action="store_true", help="do not retry a release in collision higher")
-    ap.add_argument("--no-grasp-check", action="store_true", help="align and grasp goals as the actor gives them")
+    ap.add_argument("--no-grasp-check", action="store_true", help="grasp goals as the actor gives them")
     ap.add_argument("--robot", default=None, help="robot name or TOML (default: the default robot)")
     ap.add_argument("--conditions", default="template,natural", help="comma-separated single-placement conditions")
     ap.add_argument("--records", default=None, help="write every episode's record to this JSON-lines file")
     args = ap.parse_args()
-    model = args.model or str(default_model_dir(args.robot))
+    from dreamplan.errors import DreamplanError
+
+    try:
+        model = args.model or str(default_model_dir(args.robot))
+    except DreamplanError as exc:  # a robot with no shipped model (a TOML of one's own): say which --model
+        ap.error(f"{exc}; give its model with --model DIR")
     seeds = [10 * i + 1 for i in range(args.scenes)]
     if seeds[-1] >= 6000:
         sys.exit("--scenes must be at most 600 (seeds below 6000 hold the single-placement data)")

@@ -529,12 +529,7 @@ def execute_with_recovery(
         notes: dict[int, str] = {}  # step (in this attempt) -> how its goal was changed
 
         def goal_source(
-            i: int,
-            sg: Subgoal,
-            retry: RetryGoals | None = retry,
-            notes: dict[int, str] = notes,
-            base: int = done,
-            seen_at_start: "dict[str, BlockSighting]" = seen_at_start,
+            i: int, sg: Subgoal, retry: RetryGoals | None = retry, notes: dict[int, str] = notes, base: int = done
         ) -> "PoseGoal":
             g = goal_for(sg)
             placing = sg.verb in ("move", "release") and sg.with_obj is not None and sg.to_obj is not None
@@ -542,15 +537,10 @@ def execute_with_recovery(
             if retry is not None:
                 assert now is not None  # observed above whenever there is a retry
                 g = retry.goal(sg, g, now)
-            elif sg.verb in ("align", "grasp") and sg.to_obj is not None:  # around the block's centre as seen
-                # the fullest view of it with the hand away (as the attempt started, or after align), unless the
-                # view now, the hand above it, shows it has moved since
-                views = [v for v in (seen_at_start.get(sg.to_obj), monitor.last_seen.get(sg.to_obj)) if v]
-                seen = max(views, key=lambda v: v.pixels) if views else None
-                fresh = locate_blocks(now, camera).get(sg.to_obj) if now is not None else None
-                if fresh is not None and replaces(fresh, seen):
-                    seen = fresh
-                aimed = checked_grasp(g, sg.verb, sg.to_obj, seen)
+            elif sg.verb == "grasp" and sg.to_obj is not None:  # around the block's centre as seen now
+                assert now is not None  # observed above for every grasp
+                seen = locate_blocks(now, camera).get(sg.to_obj) or monitor.last_seen.get(sg.to_obj)
+                aimed = checked_grasp(g, sg.to_obj, seen)
                 if aimed is not None:
                     g, notes[i] = aimed
             if sg.verb == "grasp":  # a block on another is grasped at its own height, never with the one below

@@ -10,6 +10,10 @@ either side of the cube's 3.5 cm), so yaw and opening are chosen from the camera
 view: the block's own yaw from the outline of its top face, and the other blocks' top
 faces as the obstacles the fingers must keep clear of.
 
+Two checks hold the actor's ``grasp`` goal to the block as the camera sees it: a block
+standing on another is grasped at its own height (:func:`stacked_grasp`), and any grasp
+comes over the block's seen centre and not below it (:func:`checked_grasp`).
+
 Only the RGB-D observation and the camera's calibration are used (as in
 :mod:`dreamplan.perception.blocks`), never the simulator's poses. On seeded scenes
 (seeds 0-39, 96 px images) the yaw read from the top face is off by 0.6 degrees
@@ -200,24 +204,25 @@ def stacked_grasp(goal: PoseGoal, colour: str, obs: Observation, camera: CameraM
     return PoseGoal((x, y, lowest), goal.quaternion, goal.gripper), note
 
 
-def checked_grasp(goal: PoseGoal, verb: str, colour: str, seen: BlockSighting | None) -> tuple[PoseGoal, str] | None:
-    """The ``align`` or ``grasp`` ``goal`` of block ``colour`` checked against where the
-    camera saw that block (``seen``, taken with the hand away from it), with a note
-    saying what changed and why; None when the goal passes, the block is not seen, or
-    ``verb`` is neither. Metres.
+def checked_grasp(goal: PoseGoal, colour: str, seen: BlockSighting | None) -> tuple[PoseGoal, str] | None:
+    """The ``grasp`` ``goal`` of block ``colour`` checked against where the camera sees
+    that block (``seen``: the view after ``align``, the hand hovering above it), with a
+    note saying what changed and why; None when the goal passes or the block is not
+    seen. Metres.
 
     - **over it**: a goal more than :data:`GRASP_XY_LIMIT_M` from the block's seen
-      centre horizontally moves its x and y onto that centre (found on the Franka
-      Panda: goals 1.3-2.9 cm off made fingers meet the cube, which no motion plan
-      allows, or close beside it);
-    - **not below it** (``grasp`` only): a goal that would close the fingers more than
+      centre horizontally moves its x and y onto that centre (fingers closing that far
+      off meet the cube, which no motion plan allows, or close beside it);
+    - **not below it** (a block on the table; one standing on another is
+      :func:`stacked_grasp`'s): a goal that would close the fingers more than
       :data:`STACKED_GRASP_BELOW_M` below the seen centre is raised to that height (the
-      true goals close at the centre; lower only brings the fingertips into the table,
-      or around the block below).
+      true goals close at the centre; lower only brings the fingertips into the table).
 
-    Orientation and gripper command are kept; the yaw stays the actor's.
+    The yaw, the rest of the orientation and the gripper command stay the actor's.
+    ``align`` is not checked: in a task's later placements the view before it may have
+    the hand over the last tower and show the block only in part.
     """
-    if seen is None or verb not in ("align", "grasp"):
+    if seen is None:
         return None
     x, y, z = (float(v) for v in goal.position)
     cx, cy, cz = (float(v) for v in seen.position)
@@ -225,13 +230,13 @@ def checked_grasp(goal: PoseGoal, verb: str, colour: str, seen: BlockSighting | 
     off = math.hypot(x - cx, y - cy)
     if off > GRASP_XY_LIMIT_M:
         x, y = cx, cy
-        changed.append(f"moved {off * 100:.1f} cm over {colour}'s seen centre")
+        changed.append(f"moved {off * 100:.1f} cm over {colour}'s seen centre (limit {GRASP_XY_LIMIT_M * 100:.3g} cm)")
     lowest = cz - STACKED_GRASP_BELOW_M
-    if verb == "grasp" and z < lowest:
-        changed.append(f"raised {(lowest - z) * 100:.1f} cm to {colour}'s seen centre")
+    if cz < BLOCK_SIZE and z < lowest:
+        changed.append(
+            f"raised {(lowest - z) * 100:.1f} cm to {STACKED_GRASP_BELOW_M * 1000:.0f} mm below {colour}'s seen centre"
+        )
         z = lowest
     if not changed:
         return None
-    limit = f"{GRASP_XY_LIMIT_M * 100:.2f}"
-    note = f"{verb} goal {' and '.join(changed)} (the fingers close around the block's centre, within {limit} cm)"
-    return PoseGoal((x, y, z), goal.quaternion, goal.gripper), note
+    return PoseGoal((x, y, z), goal.quaternion, goal.gripper), f"grasp goal {' and '.join(changed)}"

@@ -1,6 +1,6 @@
-"""The align and grasp goals close the fingers around the block as the camera sees it:
-goals 1.3-2.9 cm off made fingers meet the cube (no motion plan) or close beside it
-(found on a Panda model trained for half as long)."""
+"""A grasp closes the fingers around the block as the camera sees it: goals a
+centimetre or more off make fingers meet the cube (no motion plan) or close beside it
+(a Panda model trained for half as long, docs/benchmarks.md)."""
 
 from __future__ import annotations
 
@@ -20,25 +20,31 @@ def _seen(x: float, y: float, centre_z: float) -> BlockSighting:
 def test_a_grasp_off_the_block_comes_over_its_centre_and_up_to_it():
     red = _seen(0.45, 0.10, BLOCK_SIZE / 2)
     off = PoseGoal((0.45 + 0.012, 0.10 - 0.009, BLOCK_SIZE / 2 - 0.008), QUAT, 0.0)  # 1.5 cm off, 8 mm low
-    aimed, note = checked_grasp(off, "grasp", "red", red)
+    aimed, note = checked_grasp(off, "red", red)
     assert np.allclose(aimed.position, (0.45, 0.10, BLOCK_SIZE / 2 - STACKED_GRASP_BELOW_M))
     assert aimed.quaternion == QUAT and aimed.gripper == 0.0  # the actor's yaw and gripper command stay
-    assert note.startswith("grasp goal moved 1.5 cm over red's seen centre and raised 0.5 cm")
-    # align hovers: only x and y come over the block, its height stays the actor's
-    hover = PoseGoal((0.45 + 0.012, 0.10 - 0.009, 0.12), QUAT, 1.0)
-    aligned, note = checked_grasp(hover, "align", "red", red)
-    assert np.allclose(aligned.position, (0.45, 0.10, 0.12)) and "raised" not in note
+    assert note == (
+        "grasp goal moved 1.5 cm over red's seen centre (limit 0.875 cm) "
+        "and raised 0.5 cm to 3 mm below red's seen centre"
+    )
 
 
 def test_a_goal_close_to_the_centre_and_not_low_keeps_the_actors_position():
     red = _seen(0.45, 0.10, BLOCK_SIZE / 2)
-    near = PoseGoal((0.45 + 0.9 * GRASP_XY_LIMIT_M, 0.10, BLOCK_SIZE / 2 + 0.004), QUAT, 0.0)
-    assert checked_grasp(near, "grasp", "red", red) is None
-    assert checked_grasp(near, "grasp", "red", None) is None  # not seen: the actor's goal
-    far = PoseGoal((0.45 + 3 * GRASP_XY_LIMIT_M, 0.10, 0.03), QUAT, 1.0)
-    assert checked_grasp(far, "lift", "red", red) is None  # only align and grasp are checked
-    just_past = PoseGoal((0.45, 0.10 + 1.1 * GRASP_XY_LIMIT_M, 0.12), QUAT, 1.0)
-    assert checked_grasp(just_past, "align", "red", red) is not None
+    near = PoseGoal((0.45 + 0.9 * GRASP_XY_LIMIT_M, 0.10, BLOCK_SIZE / 2 - 0.002), QUAT, 0.0)  # 2 mm low: kept
+    assert checked_grasp(near, "red", red) is None
+    assert checked_grasp(near, "red", None) is None  # not seen: the actor's goal
+    low = PoseGoal((0.45, 0.10, BLOCK_SIZE / 2 - 0.004), QUAT, 0.0)  # 4 mm low: raised
+    assert checked_grasp(low, "red", red) is not None
+    just_past = PoseGoal((0.45, 0.10 + 1.1 * GRASP_XY_LIMIT_M, BLOCK_SIZE / 2), QUAT, 0.0)
+    assert checked_grasp(just_past, "red", red) is not None
+
+
+def test_a_block_on_another_is_left_to_the_stacked_check_for_its_height():
+    on_green = _seen(0.45, 0.10, 1.5 * BLOCK_SIZE)
+    low = PoseGoal((0.45 + 0.012, 0.10, 1.5 * BLOCK_SIZE - 0.012), QUAT, 0.0)
+    aimed, note = checked_grasp(low, "red", on_green)
+    assert np.allclose(aimed.position, (0.45, 0.10, 1.5 * BLOCK_SIZE - 0.012)) and "raised" not in note
 
 
 def test_the_check_reads_the_block_from_the_camera():
@@ -49,7 +55,7 @@ def test_the_check_reads_the_block_from_the_camera():
     green = np.asarray(sim.block_positions()["green"])
     seen = locate_blocks(sim.observe(), CameraModel.from_sim(sim))["green"]
     off = PoseGoal((green[0] - 0.02, green[1] + 0.01, green[2] - 0.01), QUAT, 0.0)
-    aimed, _ = checked_grasp(off, "grasp", "green", seen)
+    aimed, _ = checked_grasp(off, "green", seen)
     assert np.hypot(*(np.asarray(aimed.position[:2]) - green[:2])) < 0.003  # perception's error, not the actor's
     assert abs(aimed.position[2] - green[2]) < 0.005
 
@@ -57,7 +63,8 @@ def test_the_check_reads_the_block_from_the_camera():
 def test_a_grasp_the_actor_puts_off_the_block_still_picks_and_places_it():
     """The whole closed loop: an actor whose align and grasp goals are 1.6 cm off and
     whose grasp is 12 mm low still grasps the block and places it (without the check
-    the fingers close beside it); the run's checks say why."""
+    the fingers close beside it); the run's checks say why. Only the grasp is checked:
+    the align hovers where the actor put it."""
     from dreamplan.control.expert import expert_plan
     from dreamplan.control.registry import create
     from dreamplan.execution.options import RunOptions
@@ -83,5 +90,4 @@ def test_a_grasp_the_actor_puts_off_the_block_still_picks_and_places_it():
     )
     assert run.episode.success
     notes = [c["goal_note"] for a in run.attempts for c in a.checks if "goal_note" in c]
-    assert any(n.startswith("align goal moved 1.") for n in notes)
     assert any(n.startswith("grasp goal moved 1.") and "raised" in n for n in notes)
