@@ -489,6 +489,10 @@ class _Meaning:
             return [self.toks[int(node.value)]]
         return [t for c in node.children for t in self._leaves(c)]
 
+    def _words(self, node: Any) -> str:
+        """The words under ``node`` as typed, in the order said ("green on top")."""
+        return " ".join(t.said for t in self._leaves(node))
+
     def _said(self, ref: Any) -> Said:
         leaves = [self.toks[int(t.value)] for t in ref.children]
         colour = next((t.value for t in leaves if t.cls in ("colour", "thing")), "")
@@ -536,11 +540,8 @@ class _Meaning:
         said in (after it, else the first storey's mark, else "on top" / "last" on the last
         storey: bottom first), and every mark where the direction puts it."""
         lst = next(c for c in node.children if hasattr(c, "data") and c.data == "storeys")
-        said = [
-            (self._said(next(c for c in st.children if hasattr(c, "data"))), self._marks(st))
-            for st in lst.children
-            if hasattr(st, "data") and st.data == "storey"
-        ]
+        storeys = [st for st in lst.children if hasattr(st, "data") and st.data == "storey"]
+        said = [(self._said(next(c for c in st.children if hasattr(c, "data"))), self._marks(st)) for st in storeys]
         if len(said) > 2 and said[-1][1] and not any(m for _, m in said[:-1]):
             # "green, red and blue, green at the base": the last names an end of the list again, with its mark
             again, mark = said[-1]
@@ -559,16 +560,14 @@ class _Meaning:
         elif not first and last == "bottom":  # "red, green and blue at the bottom"
             up = False
         else:
-            storeys = [st for st in lst.children if hasattr(st, "data") and st.data == "storey"][: len(said)]
             inner = next((k for k in range(1, len(said) - 1) if said[k][1] not in ("", "middle")), None)
             if inner is not None:  # "blue, then red, then green on top, then yellow": green is not the top
-                words = " ".join(t.said for t in self._leaves(storeys[inner]))
+                words = self._words(storeys[inner])
                 raise GrammarError("a storey marked as an end, in the middle of the list", "storey_misplaced", words)
             raise GrammarError("a tower whose storeys do not say which end is the bottom", "no_direction")
         refs = [r for r, _ in said] if up else [r for r, _ in said][::-1]
         marks = [m for _, m in said] if up else [m for _, m in said][::-1]
-        storeys = [st for st in lst.children if hasattr(st, "data") and st.data == "storey"][: len(said)]
-        storeys = storeys if up else storeys[::-1]
+        placed = storeys[: len(said)] if up else storeys[: len(said)][::-1]  # each storey's node, bottom first
         n = len(refs)
         for i, m in enumerate(marks):
             fits = {
@@ -582,7 +581,7 @@ class _Meaning:
                 "": True,
             }[m]
             if not fits:  # "blue, then red, then green on top, then yellow": which block is on top?
-                words = " ".join(t.said for t in self._leaves(storeys[i]))
+                words = self._words(placed[i])
                 raise GrammarError("a storey said where the tower's order cannot put it", "storey_misplaced", words)
         return _upwards(refs)
 
