@@ -603,8 +603,9 @@ def imagine_plan(
 
     ``on_plan(doc, out_dir)`` is called once the plan and its verdict are known and
     before any picture is written (about a tenth of a second before the end), with
-    plan.json as it will be except ``images``, which is empty then: the command line
-    shows the plan first. plan.json itself is written, and returned, only complete."""
+    plan.json as it will be except ``images``, which is empty then (the same dict, its
+    pictures filled in after the call returns): the command line shows the plan first.
+    plan.json itself is written, and returned, only complete."""
     sim = _scene(seed, scene, options)
     planner = _planner_for(model, sim)
     out_dir = _out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options, command="imagine")
@@ -618,17 +619,18 @@ def imagine_plan(
         scene_problems=_scene_problems(obs0, camera, options.scene_problems, planner),
     )
     plan = verdict.best.plan if verdict.best is not None else None
-    later = _later_doc(_start(verdict.best, planner, obs0)) if verdict.ok else {}
+    doc = _plan_doc(plan, planner, sim, {}, verdict, instruction)  # its pictures come below
+    if verdict.ok:
+        doc.update(_later_doc(_start(verdict.best, planner, obs0)))
+    doc["out_dir"] = str(out_dir)
     if on_plan is not None:
-        on_plan({**_plan_doc(plan, planner, sim, {}, verdict, instruction), **later, "out_dir": str(out_dir)}, out_dir)
+        on_plan(doc, out_dir)
     view = render_rgb(sim, 192)
     images = _verdict_images(verdict, view, out_dir, obs0)
     if options.video and plan is not None:
         images["video"] = str(save_imagined_video(plan, view, out_dir / PLAN_VIDEO))
-    doc = _with_sheets(_plan_doc(plan, planner, sim, images, verdict, instruction))
-    doc.update(later)
-    doc["out_dir"] = str(out_dir)
-    write_json(out_dir / "plan.json", doc)
+    doc["images"] = images
+    write_json(out_dir / "plan.json", _with_sheets(doc))
     return doc, out_dir
 
 
