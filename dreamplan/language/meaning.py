@@ -27,7 +27,7 @@ person's own words as typed."""
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from dreamplan.language.grammar import GrammarError, Reading, parse
@@ -305,14 +305,13 @@ def _refused(
     colour: str = "",
     act: SpeechAct = SpeechAct.REQUEST,
     count: int = 0,
-    instead: str = "",
     **kw: object,
 ) -> Meaning:
     return Meaning(
         text,
         act,
         refusal=refusal,
-        reason=_as_typed(refusal.message(said, colour, count, instead), text),
+        reason=_as_typed(refusal.message(said, colour, count), text),
         kind=refusal.verdict_kind,
         corrections=dict(toks.corrections),
         unknown_words=toks.unknown,
@@ -428,7 +427,8 @@ def _unread(text: str, toks: Tokens, failed: GrammarError | None = None) -> Mean
         return _refused(text, toks, why, failed.said or text.strip(), reader="grammar")
     under = _under(words)
     if under is not None:
-        return _refused(text, toks, Refusal.UNDER, under[0], instead=under[1], reader="grammar")
+        refused = _refused(text, toks, Refusal.UNDER, under[0], reader="grammar")
+        return replace(refused, reason=_as_typed(Refusal.UNDER.message(under[0], instead=under[1]), text))
     if "neg" in classes:
         return _refused(text, toks, Refusal.NEGATED, text.strip(), reader="grammar")
     if "repair" in classes:
