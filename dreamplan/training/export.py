@@ -347,31 +347,41 @@ class PlanGraph(nn.Module):
         kp = tuple(t[:b] for t in kp_all)
         kp0 = tuple(t[z.shape[0] - b :] for t in kp_all) if m.cfg.plan_keypoints else None
         h, c, x, roles = m.plan_initial(zt, self.encode_language(tokens), z0, kp0=kp0, cam=cam)
-        logits, subgoals, goals, states, blocks, pixels = [], [], [], [], [], []
         full = self.steps - 1 if self.probe_end else self.steps  # steps with a goal and a state
+        # the subgoal decoder reads none of the imagined states: every step's subgoal first
+        logits, subgoals, gs = [], [], []
         for k in range(self.steps):
             lg, sub, g, x, h, c = self.subgoals(x, h, c)
             logits.append(lg)
             subgoals.append(sub)
-            if k >= full:  # the end probe: only its subgoal head is read
-                continue
-            goals.append(self.actor(zt, g, cam, kp if spatial else None))
-            states.append(zt)
-            at, px = self.readout(kp)
-            blocks.append(at)
-            pixels.append(px)
-            if k + 1 < full:
-                zt = self.predictor(zt, g)
-                kp = self.keypoints(zt, cam)
+            if k < full:  # the end probe: only its subgoal head is read
+                gs.append(g)
+        states = [zt]
+        for k in range(full - 1):
+            states.append(self.predictor(states[-1], gs[k]))
+        # then the keypoints, goals and block readouts of all the states in one batch each
+        # (step-major rows: step k of every plan, then step k + 1)
+        cams = None if cam is None else cam.repeat(full, 1)
+        if full > 1:
+            rest = self.keypoints(torch.cat(states[1:]), None if cam is None else cam.repeat(full - 1, 1))
+            kp = tuple(torch.cat([a, r]) for a, r in zip(kp, rest))
+        goals = self.actor(torch.cat(states), torch.cat(gs), cams, kp if spatial else None)
+        at, px = self.readout(kp)
+
+        def by_plan(t: torch.Tensor) -> torch.Tensor:
+            """(full * B, ...) step-major rows -> (B, full, ...)."""
+            return t.reshape(full, b, *t.shape[1:]).transpose(0, 1)
+
+        goals, blocks, pixels = by_plan(goals), by_plan(at), by_plan(px)
         roles = torch.softmax(roles, -1) if roles is not None else torch.full((b, 2, N_COLOURS), 1 / N_COLOURS)
         return (
             torch.stack(logits, 1),
             torch.stack(subgoals, 1),
-            torch.stack(goals, 1),
+            goals,
             torch.stack(states, 1),
             roles,
-            torch.stack(blocks, 1),
-            torch.stack(pixels, 1),
+            blocks,
+            pixels,
         )
 
 
