@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from dreamplan.cli._common import app, reflow_help
 from dreamplan.cli.help_types import readable_help_types
 from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers commands)
@@ -19,7 +21,12 @@ readable_help_types(app)
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point. Unless set already, numpy's OpenBLAS gets one thread
+    (``OPENBLAS_NUM_THREADS=1``, before any command imports numpy; evaluation and
+    collection workers inherit it): dreamplan's matrices are small enough that a
+    second thread buys nothing, and its start-up costs about 0.1 s of CPU per command
+    (docs/benchmarks.md, "Cold start")."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     app()
 
 

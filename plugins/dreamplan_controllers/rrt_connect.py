@@ -46,6 +46,39 @@ def _rotated(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, ...]:
     return _mul(_mul(q, (0.0, *v)), (q[0], -q[1], -q[2], -q[3]))[1:]
 
 
+_MASK_BITS = 15  #: contact bitmasks below 2**15 can be widened by 16 bits inside an int32
+
+
+def _read_pairs_only(m, involved: frozenset[int]) -> None:
+    """Make the model copy ``m`` compute only the contacts the check reads: those that
+    involve a geom of ``involved`` (the robot's and the held block's). Those pairs keep
+    exactly their contacts; a pair of two other geoms (a block resting on the table)
+    gets none, where MuJoCo would compute it at every check only for the check to skip it.
+
+    Done with the contact bitmasks. A pair collides when (contype_a & conaffinity_b) or
+    (contype_b & conaffinity_a). An involved geom's masks each get the other mask's
+    bits shifted up by 16; another geom's conaffinity gets its contype's bits shifted
+    up, and its contype becomes 0. Then a pair with an involved geom passes the test
+    exactly when it passed before, and a pair of two other geoms never does. A model
+    whose masks use bit 15 or above is left as it is (nothing is skipped, the checks
+    are the same). The bodies' masks (the OR of their geoms', which the broad phase
+    tests first) are made again from the geoms'."""
+    t, a = m.geom_contype, m.geom_conaffinity
+    if m.ngeom == 0 or int(max(t.max(), a.max())) >= 1 << _MASK_BITS or int(min(t.min(), a.min())) < 0:
+        return
+    t0, a0 = t.copy(), a.copy()
+    for g in range(m.ngeom):
+        t[g] = (t0[g] | (a0[g] << 16)) if g in involved else 0
+        a[g] = a0[g] | (t0[g] << 16)
+    # the broad phase first tests bodies, by the OR of their geoms' masks
+    m.body_contype[:] = 0
+    m.body_conaffinity[:] = 0
+    for g in range(m.ngeom):
+        b = int(m.geom_bodyid[g])
+        m.body_contype[b] |= t[g]
+        m.body_conaffinity[b] |= a[g]
+
+
 class CollisionChecker:
     """Is an arm configuration (n,) [rad] free of collisions, with safety margins?
 
@@ -97,6 +130,13 @@ class CollisionChecker:
             self._rel_q = quat_mul(quat_conj(quat), bp.quaternion)
             self._rel = (tuple(self._rel_p.tolist()), tuple(self._rel_q.tolist()))
         self._robot_or_held = frozenset(self.robot_geoms | ({self.held_geom} if self.held else set()))
+        _read_pairs_only(m, self._robot_or_held)
+        adr = [int(a) for a in sim.arm_qpos_adr]
+        #: where the arm's joints sit in qpos: a slice when they are consecutive (one numpy
+        #: copy instead of an index gather, the same values)
+        self._arm_adr: slice | np.ndarray = (
+            slice(adr[0], adr[-1] + 1) if adr == list(range(adr[0], adr[0] + len(adr))) else sim.arm_qpos_adr
+        )
         self._fingers = frozenset(sim.finger_geoms)
         self.allowed: dict[tuple[int, int], float] = {}
         self.allowed = {k: d - 0.002 for k, d in self.contacts(sim.arm_q).items()}
@@ -105,7 +145,7 @@ class CollisionChecker:
     def contacts(self, q: np.ndarray) -> dict[tuple[int, int], float]:
         """Relevant geom pairs within margin at ``q`` and their signed distance [m]."""
         mj, m, d = self._mj, self.model, self.data
-        d.qpos[self.sim.arm_qpos_adr] = q
+        d.qpos[self._arm_adr] = q
         mj.mj_kinematics(m, d)
         if self.held:
             sq = np.zeros(4)
