@@ -27,7 +27,7 @@ person's own words as typed."""
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import Enum
 
 from dreamplan.language.grammar import GrammarError, Reading, parse
@@ -297,21 +297,29 @@ class Meaning:
 _PREVIOUS = Reference(text="(the block placed before)", previous=True)
 
 
+@dataclass(frozen=True)
+class _Fill:
+    """What a refusal's message says besides the person's words (:meth:`Refusal.message`)."""
+
+    colour: str = ""
+    count: int = 0
+    instead: str = ""
+
+
 def _refused(
     text: str,
     toks: Tokens,
     refusal: Refusal,
     said: str,
-    colour: str = "",
+    fill: _Fill = _Fill(),
     act: SpeechAct = SpeechAct.REQUEST,
-    count: int = 0,
     **kw: object,
 ) -> Meaning:
     return Meaning(
         text,
         act,
         refusal=refusal,
-        reason=_as_typed(refusal.message(said, colour, count), text),
+        reason=_as_typed(refusal.message(said, fill.colour, fill.count, fill.instead), text),
         kind=refusal.verdict_kind,
         corrections=dict(toks.corrections),
         unknown_words=toks.unknown,
@@ -419,7 +427,7 @@ def _unread(text: str, toks: Tokens, failed: GrammarError | None = None) -> Mean
     if toks.unknown:
         unknown = list(toks.unknown)
         said = unknown[0] if len(unknown) == 1 else "', '".join(unknown[:-1]) + "' and '" + unknown[-1]
-        return _refused(text, toks, Refusal.UNKNOWN, said, count=len(unknown), reader="grammar")
+        return _refused(text, toks, Refusal.UNKNOWN, said, _Fill(count=len(unknown)), reader="grammar")
     if "location" in classes:
         return _refused(text, toks, Refusal.PLACE, words[classes.index("location")].said, reader="grammar")
     why = _WHY.get(failed.why) if failed is not None else None
@@ -427,8 +435,7 @@ def _unread(text: str, toks: Tokens, failed: GrammarError | None = None) -> Mean
         return _refused(text, toks, why, failed.said or text.strip(), reader="grammar")
     under = _under(words)
     if under is not None:
-        refused = _refused(text, toks, Refusal.UNDER, under[0], reader="grammar")
-        return replace(refused, reason=_as_typed(Refusal.UNDER.message(under[0], instead=under[1]), text))
+        return _refused(text, toks, Refusal.UNDER, under[0], _Fill(instead=under[1]), reader="grammar")
     if "neg" in classes:
         return _refused(text, toks, Refusal.NEGATED, text.strip(), reader="grammar")
     if "repair" in classes:
@@ -545,7 +552,7 @@ def read(text: str) -> Meaning:
     else:
         toks, reading = parsed
         if reading.repeated:
-            return _refused(text, toks, Refusal.CYCLE, text.strip(), reading.repeated)
+            return _refused(text, toks, Refusal.CYCLE, text.strip(), _Fill(colour=reading.repeated))
         meaning = _from_grammar(text, toks, reading)
     if meaning.refused:
         return meaning
@@ -553,7 +560,13 @@ def read(text: str) -> Meaning:
     moved = [k for k in meaning.kept if k in used]
     if moved:
         return _refused(
-            text, toks, Refusal.KEPT_MOVED, text.strip(), moved[0], placements=meaning.placements, reader=meaning.reader
+            text,
+            toks,
+            Refusal.KEPT_MOVED,
+            text.strip(),
+            _Fill(colour=moved[0]),
+            placements=meaning.placements,
+            reader=meaning.reader,
         )
     if len(meaning.placements) > MAX_PLACEMENTS:
         return _refused(
@@ -561,7 +574,7 @@ def read(text: str) -> Meaning:
             toks,
             Refusal.TOO_MANY,
             text.strip(),
-            count=len(meaning.placements),
+            _Fill(count=len(meaning.placements)),
             placements=meaning.placements,
             reader=meaning.reader,
         )
