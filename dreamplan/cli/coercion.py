@@ -12,7 +12,9 @@ typer's adapter returns for the values whose conversion has one obvious result:
   minus, no leading zero, at most 18 digits), read by ``int``;
 - ``float``: a ``float`` value, unchanged;
 - ``Path``: a non-empty string, checked by typer's own path rules (exists, file or
-  directory, ...) as a ``Path``;
+  directory, ...) as a ``Path``; an empty (or blank) one is refused, as typer would
+  read it as the current directory (the one rule here typer does not have; where
+  typer's internals differ and this module is not used, typer's reading stands);
 
 when the parameter has no parser, range or file mode. Anything else (a malformed
 number, a list, a choice, an option with constraints) goes to typer's own converter,
@@ -54,6 +56,11 @@ class QuickValue:
                 return True, int(value)
         if kind is float and info.min is None and info.max is None and not info.clamp and type(value) is float:
             return True, value
+        if kind is Path and type(value) is str and not value.strip():
+            import typer
+
+            # Path("") is the current directory: an unset shell variable would write or read there
+            raise typer.BadParameter("is empty; give a path (an unset shell variable?)", ctx=ctx, param=param)
         if kind is Path and type(value) is str and value and "\0" not in value and info.path_type is None:
             from typer._param_types import coerce_cli_path
 

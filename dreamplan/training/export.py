@@ -77,6 +77,7 @@ __all__ = [
     "GRAPHS",
     "PARITY_TOL",
     "export_run",
+    "claim_model_dir",
     "reexport_model",
     "run_dir_from_model",
     "ParityError",
@@ -624,18 +625,26 @@ def _parity(m: DreamCell, out: Path, specs, real: dict[str, np.ndarray]) -> dict
 def export_run(
     run_dir: Path, out: Path, *, name: str | None = None, force: bool = False, real: dict[str, np.ndarray] | None = None
 ) -> dict[str, Any]:
-    """Export ``run_dir``'s model to ``out`` (graphs + manifest); returns the manifest."""
+    """Export ``run_dir``'s model to ``out`` (graphs + manifest); returns the manifest.
+    ``out`` is checked by :func:`claim_model_dir` (``force``: replace the model there)."""
+    if not str(out).strip():  # Path("") would be the current directory
+        raise DreamplanError("the model directory to write is empty; give its name")
+    try:
+        return _export_run(run_dir, Path(out), name=name, force=force, real=real)
+    except OSError as exc:  # a full disk, a directory made read-only meanwhile
+        raise DreamplanError(f"cannot write the model to {out}: {exc.strerror or exc}") from exc
+
+
+def _export_run(
+    run_dir: Path, out: Path, *, name: str | None, force: bool, real: dict[str, np.ndarray] | None
+) -> dict[str, Any]:
     model, vocab, norm, info = load_run(run_dir)
     metrics_path = run_dir / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not force:
-        raise DreamplanError(
-            f"{out} is not empty; choose another output directory or allow replacing its model files (force)"
-        )
-    out.mkdir(parents=True, exist_ok=True)
-    specs = _specs(model)
     graphs = model_graphs(model.cfg)
+    replaced = claim_model_dir(out, force=force)
+    specs = _specs(model)
     for g in graphs:
         mod, inputs, outputs, axes = specs[g]
         _export_graph(mod, inputs, outputs, out / f"{g}.onnx", axes)
@@ -703,7 +712,67 @@ def export_run(
         "parity": {"max_abs_diff": diffs, "tolerance": PARITY_TOL, "greedy_plans": "identical"},
     }
     write_manifest(out, manifest)  # sealed with manifest_sha256, the digest of its content
+    for name in sorted(set(replaced) - set(manifest["files"])):  # the replaced model's files this one lacks
+        (out / name).unlink(missing_ok=True)
     return load_model_dir(out).manifest  # what the runtime will accept, verified as it will verify it
+
+
+#: the names a model directory holds: its manifest, its torch weights and its graphs
+_MODEL_NAMES = ("manifest.json", "dreamcell.pt")
+
+
+def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
+    """Check that ``out`` may receive an exported model, creating it if needed, and
+    return the files of the model it replaces (empty: none).
+
+    ``out`` must be a directory or nothing (a symbolic link or another kind of file is
+    refused). A directory that holds anything is refused without ``force``; with it,
+    only a dreamplan model directory is replaced: its ``manifest.json`` must be a
+    dreamplan model manifest (format ``dreamplan.model/N``) and every entry must be a
+    file that manifest lists. Anything else (a dataset, a run, a user's files) is
+    refused, naming what would be lost, and nothing is written."""
+    from dreamplan.io import kind_of, read_json
+
+    kind = kind_of(out)
+    if kind == "a symbolic link":
+        raise DreamplanError(f"{out} is a symbolic link; give the directory it points to, or another --out")
+    if kind not in (None, "a directory"):
+        raise DreamplanError(f"{out} exists and is {kind}, not a directory; choose another --out")
+    entries = sorted(p.name for p in out.iterdir()) if kind is not None else []
+    listed: list[str] = []
+    if entries:
+        if not force:
+            raise DreamplanError(
+                f"{out} is not empty; choose another --out, or pass --force to replace the model in it"
+            )
+        try:
+            man = read_json(out / "manifest.json", DreamplanError)
+        except Exception:  # noqa: BLE001 - missing, unreadable or not JSON: not a model directory
+            man = None
+        fmt = man.get("format") if isinstance(man, dict) else None
+        files = man.get("files") if isinstance(man, dict) else None
+        if not (isinstance(fmt, str) and fmt.startswith("dreamplan.model/") and isinstance(files, dict)):
+            raise DreamplanError(
+                f"{out} is not a dreamplan model directory (no model manifest.json), so --force does not "
+                f"replace what it holds ({_names_shown(entries)}); choose another --out"
+            )
+        listed = [n for n in files if isinstance(n, str) and "/" not in n]
+        foreign = [n for n in entries if n not in (*listed, *_MODEL_NAMES)]
+        if foreign:
+            raise DreamplanError(
+                f"{out} holds {_names_shown(foreign)}, which are not files of its model and would be "
+                "left beside or lost with a new one; move them away or choose another --out"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DreamplanError(f"cannot create the model directory {out}: {exc.strerror or exc}") from exc
+    return listed
+
+
+def _names_shown(names: list[str], most: int = 4) -> str:
+    shown = ", ".join(repr(n) for n in names[:most])
+    return shown + (f" and {len(names) - most} more" if len(names) > most else "")
 
 
 def run_dir_from_model(model_dir: Path, run_dir: Path) -> dict[str, Any]:

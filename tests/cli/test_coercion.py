@@ -13,7 +13,6 @@ CASES = [
     ("imagine", ["put red on blue", "--seed", "3x"]),
     ("imagine", ["put red on blue", "--seed", ""]),
     ("imagine", ["put red on blue", "--seed", "99999999999999999999999"]),
-    ("imagine", ["put red on blue", "--out", ""]),
     ("imagine", ["put red on blue", "--scene", "no/such/scene.xml", "--robot", "panda"]),
     ("run", ["put red on blue", "--seed", "3", "--yes", "--json"]),
     ("run", ["put red on blue", "--step-timeout", "2.5", "--fault", "drop", "--fault", "slip", "--choose", "2"]),
@@ -39,6 +38,14 @@ def test_values_and_errors_are_typers(monkeypatch, name, args):
     quick = _parse(name, args)
     monkeypatch.setattr(help_types, "quick_values", lambda params: params)  # typer's own conversion
     assert _parse(name, args) == quick
+
+
+@pytest.mark.parametrize("option", ["--out", "--scene", "--model"])
+@pytest.mark.parametrize("blank", ["", "  "])
+def test_an_empty_path_is_refused_not_read_as_the_current_directory(option, blank):
+    """typer reads "" as Path("."): `--out "$UNSET"` would write into the current directory."""
+    status, message = _parse("imagine", ["put red on blue", option, blank])
+    assert status == "BadParameter" and option in message and "empty" in message
 
 
 def test_a_plain_command_line_needs_no_pydantic_adapter(monkeypatch):
