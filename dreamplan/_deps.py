@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from dreamplan.errors import MissingDependencyError
+from dreamplan.errors import DreamplanError, MissingDependencyError
 
 __all__ = ["require", "mujoco"]
 
@@ -18,6 +18,8 @@ def require(name: str) -> ModuleType:
     try:
         return importlib.import_module(name)
     except ImportError as exc:
+        if _interrupted(exc):  # ^C while a compiled module initialised: its binding reports an ImportError
+            raise KeyboardInterrupt from exc
         if not isinstance(exc, ModuleNotFoundError) or (exc.name or name).split(".")[0] != name.split(".")[0]:
             # installed, but its import failed (a library it loads, or an import interrupted by ^C earlier
             # in this process): reinstalling is not the advice
@@ -30,6 +32,26 @@ def require(name: str) -> ModuleType:
         raise MissingDependencyError(f"{name} is not installed ({exc}); install it with: {how}") from exc
 
 
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is among the causes of ``exc``."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
+
+
 def mujoco() -> ModuleType:
-    """Import MuJoCo (``import dreamplan`` has already chosen EGL when headless)."""
-    return require("mujoco")
+    """Import MuJoCo (``import dreamplan`` has already chosen EGL when headless). A
+    ``MUJOCO_GL`` that MuJoCo does not know is named, with the values that work."""
+    try:
+        return require("mujoco")
+    except RuntimeError as exc:
+        if "MUJOCO_GL" not in str(exc):
+            raise
+        raise DreamplanError(
+            f"{exc}; set MUJOCO_GL to egl (headless rendering), glfw (a display) or osmesa, or leave it unset"
+        ) from None

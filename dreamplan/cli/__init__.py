@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 from dreamplan.cli._common import app, reflow_help
 from dreamplan.cli.help_types import readable_help_types
@@ -25,8 +26,13 @@ def main() -> None:
     (``OPENBLAS_NUM_THREADS=1``, before any command imports numpy; evaluation and
     collection workers inherit it): dreamplan's matrices are small enough that a
     second thread buys nothing, and its start-up costs about 0.1 s of CPU per command
-    (docs/benchmarks.md, "Cold start")."""
+    (docs/benchmarks.md, "Cold start"). Standard output and error show a character
+    their encoding lacks (``PYTHONIOENCODING=ascii`` and an emoji in the instruction)
+    as an escape instead of failing; ``--json`` is ASCII anyway."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    for stream in (sys.stdout, sys.stderr):  # a terminal or pipe that cannot show a character the user typed
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     app()
 
 
