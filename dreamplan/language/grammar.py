@@ -461,6 +461,8 @@ class _Meaning:
                 raise GrammarError("a negation after a tower or chain")
             pair, ruled_out = asked[0], [self._said(parts[1])]
         else:
+            if node.data == "negated_second":
+                self._no_between(node)
             no, yes = (parts[0], parts[1]) if node.data == "negated_first" else (parts[1], parts[0])
             asked, forbidden = self._step(yes), self._step(no)
             if len(asked) != 1 or len(forbidden) != 1:
@@ -482,6 +484,19 @@ class _Meaning:
         if rest:
             return Reading((pair, *rest), (), False, _looping([pair, *rest]))
         return Reading((pair,), (), False, pair[0].colour if pair[0].colour == pair[1].colour else "")
+
+    def _no_between(self, node: Any) -> None:
+        """A bare "no" between two placements ("put green on blue, no blue on green"): it
+        may take the first back (a self-repair said without its comma) or rule the second
+        out, and people say both; raises unless "and" or "but" comes just before it ("put
+        green on yellow but no red on blue" rules red on blue out)."""
+        leaf = next((t for t in node.children if not hasattr(t, "data") and t.type == "NO"), None)
+        if leaf is None:
+            return
+        k = int(leaf.value)
+        if k > 0 and self.toks[k - 1].cls == "and":
+            return
+        raise GrammarError("a bare 'no' between two placements", "no_between", self._words(node))
 
     def _leaves(self, node: Any) -> list[Token]:
         """The tokens under ``node``, in the order said."""

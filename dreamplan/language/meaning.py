@@ -141,6 +141,13 @@ class Refusal(Enum):
         "'{said}' lists a tower's blocks without saying which end is the bottom; nothing will move; say "
         "it, for example 'build a tower with blue at the bottom, then red, then green'",
     )
+    NO_BETWEEN = (
+        "unsupported",
+        "'{said}': a 'no' between two placements can take back the first or rule out the second, and "
+        "it is not clear which; nothing will move; to correct it say 'no,' with a comma ('put green on "
+        "blue, no, blue on green'), to rule a placement out say 'but not' ('put green on blue but not "
+        "blue on green')",
+    )
     NOTHING_BEFORE = (
         "unsupported",
         "'{said}' puts a block on the block placed before ('on top', 'on it'), but no block is placed "
@@ -457,6 +464,7 @@ _WHY = {
     "storey_misplaced": Refusal.STOREY_MISPLACED,
     "no_direction": Refusal.TOWER_ORDER,
     "nothing_before": Refusal.NOTHING_BEFORE,
+    "no_between": Refusal.NO_BETWEEN,
 }
 
 

@@ -168,7 +168,7 @@ def test_held_out_verdict_phrasing_never_reaches_train_or_validation():
     "text, placement",
     [
         ("put green on yellow, don't put red on blue", ("green", "yellow")),
-        ("put green on yellow, no red on blue", ("green", "yellow")),
+        ("put green on yellow and no red on blue", ("green", "yellow")),  # a bare ", no" is asked back
         ("put green on yellow but no red on blue please", ("green", "yellow")),
         ("put red on blue; do not put green on yellow", ("red", "blue")),
         ("red on blue. never green on yellow", ("red", "blue")),
