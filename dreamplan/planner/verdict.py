@@ -20,7 +20,10 @@ Colour words beyond the four are grounded in the image: the word's RGB from the 
 colour table (webcolors), against the hue of each block the camera sees; the nearest
 block within ``GROUND_MAX_HUE_DEG`` wins, two blocks within ``GROUND_MARGIN_DEG`` of
 each other make the word ambiguous, none makes it impossible. Basic colour terms of
-other categories ("purple", "orange", "brown", ...) never name one of these blocks.
+other categories ("purple", "orange", "brown", ...) never name one of these blocks; a
+colour said with a block colour last ("olive green") is a shade of that block's
+colour; between two blocks whose HSV hues are farther apart than they look (yellow
+and green), a word is placed by perceptual hue (:func:`ground_colour`).
 
 Tasks of several placements ("put red on blue, then green on red", towers, two
 stacks; :attr:`Meaning.then`): every reading is a sequence of placements, each checked
@@ -75,6 +78,7 @@ from dreamplan.language.lexicon import (
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
 from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks, locate_blocks
+from dreamplan.perception.hues import oklch
 from dreamplan.planner.planner import InstructionError
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
@@ -335,9 +339,17 @@ def _hue_gap(a: float, b: float) -> float:
     return min(d, 360.0 - d)
 
 
+#: a colour word whose perceptual hue is this close to the middle between two blocks' (as a
+#: fraction of their distance) names both: the middle third between them is asked back
+BETWEEN_MARGIN = 1 / 3
+
+
 def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
     """The blocks a colour word can name in this scene, and why (empty list: none).
-    One of the four block colours names itself when the camera sees it."""
+    One of the four block colours names itself when the camera sees it; a colour said
+    with one of them last ("olive green", "sky blue", "dark green") is a shade of that
+    one, whatever its hue, and names two blocks when its first part says another block's
+    colour ("yellowish green", "blue green"); any other colour word goes by its hue."""
     w = word.lower().replace(" ", "")
     if w in COLOURS:
         return ([w], "") if w in seen else ([], f"the camera sees no {w} block")
@@ -346,24 +358,62 @@ def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
     rgb = colour_name_rgb(w)
     if rgb is None:
         return [], f"'{word}' is not a colour the planner knows"
+    head = next((c for c in COLOURS if w.endswith(c) and len(w) > len(c)), None)
+    if head is not None:
+        named = [c for c in COLOURS if c == head or _says(w[: -len(head)], c)]
+        visible = [c for c in named if c in seen]
+        if not visible:
+            return [], f"the camera sees no {' or '.join(named)} block"
+        if len(visible) > 1:
+            return visible, f"{word} names the colours of two blocks: between the {' and the '.join(visible)} blocks"
+        return visible, f"{word} is a shade of {visible[0]}"
     h, s, v = colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))
     if s < MIN_NAMED_SATURATION or v < MIN_NAMED_VALUE:
         return [], f"{word} (RGB {tuple(rgb)}) is not the colour of any block; the blocks are {_listing(seen)}"
-    gaps = sorted((_hue_gap(360.0 * h, b.hue_deg), c) for c, b in seen.items())
+    hue = 360.0 * h
+    between = _perceived(word, rgb, hue, seen)
+    if between is not None:
+        return between
+    gaps = sorted((_hue_gap(hue, b.hue_deg), c) for c, b in seen.items())
     if not gaps or gaps[0][0] > GROUND_MAX_HUE_DEG:
         return [], f"no block looks {word}; the blocks are {_listing(seen)}"
     close = [c for g, c in gaps if g <= GROUND_MAX_HUE_DEG and g - gaps[0][0] < GROUND_MARGIN_DEG]
-    head = next((c for c in COLOURS if w.endswith(c) and c in seen), None)
-    if head is not None and head not in close and any(c in w[: -len(head)] for c in close):
-        # "yellowy green" looks nearer yellow but names green: which one the person means is not clear
-        close = [c for c in COLOURS if c in (*close, head)]
-        return (
-            close,
-            f"{word} names one block's colour and looks like another's: between the {' and the '.join(close)} blocks",
-        )
     if len(close) > 1:
         return close, f"{word} is between the {' and the '.join(close)} blocks"
     return [gaps[0][1]], f"{word} is nearest the {gaps[0][1]} block the camera sees"
+
+
+def _says(part: str, colour: str) -> bool:
+    """Whether ``part`` of a colour word says ``colour`` ("yellowish", "greeny", "bluish":
+    a final e dropped before -ish)."""
+    return colour in part or (colour.endswith("e") and colour[:-1] + "i" in part)
+
+
+def _perceived(
+    word: str, rgb: tuple[int, int, int], hue: float, seen: dict[str, _Seen]
+) -> tuple[list[str], str] | None:
+    """A colour word whose HSV hue lies between two seen blocks' that HSV draws farther
+    apart than they look (a smaller OKLCh hue distance than HSV's, :mod:`dreamplan.perception.hues`:
+    the yellow and the green block, between which HSV stretches the yellow-greens and
+    puts moss and leaf nearer yellow), placed between them by its OKLCh hue: the nearer
+    block, or both within :data:`BETWEEN_MARGIN` of the middle. None for any other word."""
+    order = sorted(seen, key=lambda c: seen[c].hue_deg)
+    pairs = list(zip(order, order[1:]))
+    for a, b in pairs:
+        lo, hi = seen[a].hue_deg, seen[b].hue_deg
+        if not lo <= hue <= hi:
+            continue
+        ha, hb, h = oklch(seen[a].rgb)[2], oklch(seen[b].rgb)[2], oklch(rgb)[2]
+        apart = _hue_gap(ha, hb)
+        if apart >= hi - lo:
+            return None
+        to_a, to_b = _hue_gap(h, ha), _hue_gap(h, hb)
+        if abs(to_a - to_b) < BETWEEN_MARGIN * apart:
+            both = [c for c in COLOURS if c in (a, b)]
+            return both, f"{word} is between the {' and the '.join(both)} blocks"
+        nearer = a if to_a < to_b else b
+        return [nearer], f"{word} is nearest the {nearer} block the camera sees"
+    return None
 
 
 def _listing(seen: dict[str, Any]) -> str:

@@ -62,7 +62,7 @@ from torch import nn
 from dreamplan import __version__
 from dreamplan.data.shards import OBJECTS, sha256_file
 from dreamplan.errors import DreamplanError
-from dreamplan.io import write_json
+from dreamplan.io import kind_of, read_json, write_json
 from dreamplan.planner.model_dir import MODEL_FORMAT, load_model_dir, write_manifest
 from dreamplan.planner.planner import GRAPHS
 from dreamplan.robots.registry import datasets_robot
@@ -731,8 +731,6 @@ def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
     dreamplan model manifest (format ``dreamplan.model/N``) and every entry must be a
     file that manifest lists. Anything else (a dataset, a run, a user's files) is
     refused, naming what would be lost, and nothing is written."""
-    from dreamplan.io import kind_of, read_json
-
     kind = kind_of(out)
     if kind == "a symbolic link":
         raise DreamplanError(f"{out} is a symbolic link; give the directory it points to, or another --out")

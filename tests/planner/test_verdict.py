@@ -105,6 +105,35 @@ def test_grounding_follows_what_the_camera_sees(scene):
     assert "red" not in hidden and ground_colour("crimson", hidden)[0] == []
 
 
+@pytest.mark.parametrize("word", ["olive green", "army green", "moss green", "khaki green", "pea green", "dark green"])
+def test_a_shade_said_with_a_block_colour_last_is_that_block(scene, word):
+    """ "olive green" is a green, though its hue is nearer the yellow block's (a trial moved yellow)."""
+    sim, obs, cam = scene
+    assert ground_colour(word, seen_colours(obs, cam))[0] == ["green"]
+
+
+def test_a_shade_said_with_two_block_colours_names_both(scene):
+    sim, obs, cam = scene
+    seen = seen_colours(obs, cam)
+    assert ground_colour("yellowish green", seen)[0] == ["green", "yellow"]
+    assert ground_colour("bluish green", seen)[0] == ["green", "blue"]
+    assert ground_colour("sky blue", seen)[0] == ["blue"] and ground_colour("pale blue", seen)[0] == ["blue"]
+
+
+@pytest.mark.parametrize("word", ["moss", "leaf", "pistachio", "avocado", "camo", "kiwi", "chartreuse", "lemon lime"])
+def test_a_shade_people_call_green_is_never_read_as_the_yellow_block(scene, word):
+    """HSV hue puts these nearer yellow; by perceptual hue they are green or between (asked)."""
+    sim, obs, cam = scene
+    got = ground_colour(word, seen_colours(obs, cam))[0]
+    assert got and got != ["yellow"] and "green" in got, got
+
+
+@pytest.mark.parametrize("word", ["lemon", "canary", "mustard", "gold", "banana", "butter"])
+def test_yellows_stay_yellow(scene, word):
+    sim, obs, cam = scene
+    assert ground_colour(word, seen_colours(obs, cam))[0] == ["yellow"]
+
+
 def test_a_block_the_camera_does_not_see_is_impossible(planner, scene):
     from dreamplan.perception.blocks import colour_masks
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import colorsys
+
 import numpy as np
 import pytest
 
@@ -135,7 +137,10 @@ def test_the_verdict_families_get_their_verdicts_from_language_and_perception():
     from dreamplan.planner.verdict import _Seen, readings
     from dreamplan.tasks import random_goal
 
-    seen = {c: _Seen((0.0, 0.0, 0.0), 360 * h, 0.2 + 0.2 * i, None) for i, (c, h) in enumerate(HUES.items())}
+    def rgb(h: float) -> tuple[float, float, float]:  # a block's mean colour, as vivid as its hue
+        return tuple(255.0 * v for v in colorsys.hsv_to_rgb(h, 1.0, 0.8))
+
+    seen = {c: _Seen(rgb(h), 360 * h, 0.2 + 0.2 * i, None) for i, (c, h) in enumerate(HUES.items())}
     held = 0
     for seed in range(9000, 9060):  # below the evaluation seeds (10000 and up): never tuned on them
         goal = random_goal(np.random.default_rng([seed, 1]))
