@@ -60,6 +60,8 @@ from dreamplan.language.lexicon import (
 from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.tokens import tokenize
 from dreamplan.perception.blocks import HUES
+from dreamplan.perception.hues import between_blocks
+from dreamplan.sim.look import BLOCK_RGBA
 from dreamplan.tasks import COLOURS, Goal, random_task
 
 __all__ = [
@@ -199,8 +201,9 @@ def _nonce(rng: np.random.Generator) -> str:
 def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     """Per block colour, the CSS colour names that ground to it against the blocks'
     nominal hues (perception's ``HUES``), split into (seen, held-out): every second
-    name in sorted order is held out. Names containing a block colour word
-    as a block colour ("darkred") are written as two words ("dark red")."""
+    name in sorted order is held out, then a name the verdict would ask back is left out
+    (:func:`dreamplan.perception.hues.between_blocks`: "olive"). Names containing a block
+    colour word as a block colour ("darkred") are written as two words ("dark red")."""
     out: dict[str, list[str]] = {c: [] for c in COLOURS}
     for name, rgb in sorted(_css_names().items()):
         if name in COLOURS or any(name.endswith(x) for x in _NOT_HERE):
@@ -217,7 +220,18 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
                 if name.endswith(c) and len(name) > len(c):
                     name = name[: -len(c)] + " " + c
             out[gaps[0][1]].append(name)
-    return {c: (tuple(n[0::2]), tuple(n[1::2])) for c, n in out.items()}
+    # a name the verdict asks back (perceptually between yellow and green, "olive") is no synonym; left
+    # out after the split, so that every other name keeps its split
+    nominal = {c: (360 * HUES[c], tuple(255 * v for v in BLOCK_RGBA[c][:3])) for c in COLOURS}
+
+    def clear(name: str, c: str) -> bool:
+        rgb = _css_names()[name.replace(" ", "")]
+        h = 360 * colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))[0]
+        return between_blocks(rgb, h, nominal) in (None, (c,))
+
+    return {
+        c: (tuple(x for x in n[0::2] if clear(x, c)), tuple(x for x in n[1::2] if clear(x, c))) for c, n in out.items()
+    }
 
 
 def _pick(rng: np.random.Generator, pool: tuple[str, ...]) -> str:

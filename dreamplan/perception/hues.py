@@ -10,8 +10,9 @@ space built so that equal distances look about equally different; the angle of i
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
-__all__ = ["oklch"]
+__all__ = ["oklch", "between_blocks", "BETWEEN_MARGIN"]
 
 _M1 = (
     (0.4122214708, 0.5363325363, 0.0514459929),
@@ -36,3 +37,49 @@ def oklch(rgb: tuple[float, float, float]) -> tuple[float, float, float]:
     lms = [math.copysign(abs(v) ** (1 / 3), v) for v in (sum(m * x for m, x in zip(row, lin)) for row in _M1)]
     light, a, b = (sum(m * x for m, x in zip(row, lms)) for row in _M2)
     return light, math.hypot(a, b), math.degrees(math.atan2(b, a)) % 360.0
+
+
+#: a colour whose perceptual hue is this close to the middle between two blocks' (as a
+#: fraction of their distance) could be either: the middle third between them
+BETWEEN_MARGIN = 1 / 3
+
+
+def _gap(a: float, b: float) -> float:
+    d = abs(a - b) % 360.0
+    return min(d, 360.0 - d)
+
+
+def between_blocks(
+    rgb: tuple[float, float, float], hue_deg: float, blocks: Mapping[str, tuple[float, tuple[float, float, float]]]
+) -> tuple[str, ...] | None:
+    """Where a colour lies between two blocks that HSV hue draws farther apart than they
+    look, judged perceptually; None when it lies between no such pair.
+
+    ``rgb`` (0-255) and ``hue_deg`` (its HSV hue [deg]) are the colour's; ``blocks``:
+    each block's HSV hue [deg] and RGB (0-255). A pair of blocks adjacent in HSV hue
+    counts when their OKLCh hue distance is smaller than their HSV one (of the four
+    blocks, yellow and green: HSV stretches the yellow-greens and puts moss and leaf
+    nearer yellow). Returns the nearer block by OKLCh hue (one name), or both (in the
+    order of ``blocks``) when the colour is within :data:`BETWEEN_MARGIN` of the middle,
+    or nearer the lighter block by hue but clearly nearer the darker one by lightness
+    (by the same margin of their lightness difference: olive, a dark yellow, looks green
+    to people)."""
+    order = sorted(blocks, key=lambda c: blocks[c][0])
+    for a, b in zip(order, order[1:]):
+        lo, hi = blocks[a][0], blocks[b][0]
+        if not lo <= hue_deg <= hi:
+            continue
+        (la, _, ha), (lb, _, hb), (light, _, h) = oklch(blocks[a][1]), oklch(blocks[b][1]), oklch(rgb)
+        apart = _gap(ha, hb)
+        if apart >= hi - lo:
+            return None
+        to_a, to_b = _gap(h, ha), _gap(h, hb)
+        nearer, other = (a, b) if to_a < to_b else (b, a)
+        lightness = {a: la, b: lb}
+        # nearer the darker block's lightness than the lighter one's, by the same margin as the hues
+        far, close = abs(light - lightness[nearer]), abs(light - lightness[other])
+        darker_look = lightness[other] < lightness[nearer] and far - close >= BETWEEN_MARGIN * abs(la - lb)
+        if abs(to_a - to_b) < BETWEEN_MARGIN * apart or darker_look:
+            return tuple(c for c in blocks if c in (a, b))
+        return (nearer,)
+    return None

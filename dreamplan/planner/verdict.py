@@ -78,7 +78,7 @@ from dreamplan.language.lexicon import (
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
 from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks, locate_blocks
-from dreamplan.perception.hues import oklch
+from dreamplan.perception.hues import between_blocks
 from dreamplan.planner.planner import InstructionError
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
@@ -339,11 +339,6 @@ def _hue_gap(a: float, b: float) -> float:
     return min(d, 360.0 - d)
 
 
-#: a colour word whose perceptual hue is this close to the middle between two blocks' (as a
-#: fraction of their distance) names both: the middle third between them is asked back
-BETWEEN_MARGIN = 1 / 3
-
-
 def ground_colour(word: str, seen: dict[str, _Seen]) -> tuple[list[str], str]:
     """The blocks a colour word can name in this scene, and why (empty list: none).
     One of the four block colours names itself when the camera sees it; a colour said
@@ -392,28 +387,15 @@ def _says(part: str, colour: str) -> bool:
 def _perceived(
     word: str, rgb: tuple[int, int, int], hue: float, seen: dict[str, _Seen]
 ) -> tuple[list[str], str] | None:
-    """A colour word whose HSV hue lies between two seen blocks' that HSV draws farther
-    apart than they look (a smaller OKLCh hue distance than HSV's, :mod:`dreamplan.perception.hues`:
-    the yellow and the green block, between which HSV stretches the yellow-greens and
-    puts moss and leaf nearer yellow), placed between them by its OKLCh hue: the nearer
-    block, or both within :data:`BETWEEN_MARGIN` of the middle. None for any other word."""
-    order = sorted(seen, key=lambda c: seen[c].hue_deg)
-    pairs = list(zip(order, order[1:]))
-    for a, b in pairs:
-        lo, hi = seen[a].hue_deg, seen[b].hue_deg
-        if not lo <= hue <= hi:
-            continue
-        ha, hb, h = oklch(seen[a].rgb)[2], oklch(seen[b].rgb)[2], oklch(rgb)[2]
-        apart = _hue_gap(ha, hb)
-        if apart >= hi - lo:
-            return None
-        to_a, to_b = _hue_gap(h, ha), _hue_gap(h, hb)
-        if abs(to_a - to_b) < BETWEEN_MARGIN * apart:
-            both = [c for c in COLOURS if c in (a, b)]
-            return both, f"{word} is between the {' and the '.join(both)} blocks"
-        nearer = a if to_a < to_b else b
-        return [nearer], f"{word} is nearest the {nearer} block the camera sees"
-    return None
+    """Between two seen blocks that HSV hue draws farther apart than they look (yellow and
+    green), the word placed by perceptual hue (:func:`dreamplan.perception.hues.between_blocks`);
+    None elsewhere."""
+    got = between_blocks(rgb, hue, {c: (seen[c].hue_deg, seen[c].rgb) for c in COLOURS if c in seen})
+    if got is None:
+        return None
+    if len(got) > 1:
+        return list(got), f"{word} is between the {' and the '.join(got)} blocks"
+    return [got[0]], f"{word} is nearest the {got[0]} block the camera sees"
 
 
 def _listing(seen: dict[str, Any]) -> str:

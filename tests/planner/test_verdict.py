@@ -120,7 +120,9 @@ def test_a_shade_said_with_two_block_colours_names_both(scene):
     assert ground_colour("sky blue", seen)[0] == ["blue"] and ground_colour("pale blue", seen)[0] == ["blue"]
 
 
-@pytest.mark.parametrize("word", ["moss", "leaf", "pistachio", "avocado", "camo", "kiwi", "chartreuse", "lemon lime"])
+@pytest.mark.parametrize(
+    "word", ["moss", "leaf", "pistachio", "avocado", "camo", "kiwi", "chartreuse", "lemon lime", "olive"]
+)
 def test_a_shade_people_call_green_is_never_read_as_the_yellow_block(scene, word):
     """HSV hue puts these nearer yellow; by perceptual hue they are green or between (asked)."""
     sim, obs, cam = scene
