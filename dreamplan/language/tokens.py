@@ -63,6 +63,8 @@ def _normalised(text: str) -> list[str]:
     plain = re.sub(r"(?<=[a-z0-9])-(?=[a-z])", " ", plain)  # "sky-blue", "3-block"
     out: list[str] = []
     for p in _PIECES.findall(plain):
+        if len(p) > 2 and p[0] == "'" and p[-1] == "'":  # a word in single quotes: 'blue'
+            p = p[1:-1]
         p = lexicon().spellings.get(p, p)
         stem = p[:-2] if p.endswith("'s") else ""
         # "red's on blue": the block and "is" (a possessive, "blue's side", is no block's name either)
