@@ -6,6 +6,7 @@ import os
 import sys
 
 from dreamplan.cli._common import app, reflow_help
+from dreamplan.cli.console import survive_closed_pipes
 from dreamplan.cli.help_types import readable_help_types
 from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers commands)
 from dreamplan.cli import data as _data  # noqa: F401
@@ -28,11 +29,13 @@ def main() -> None:
     second thread buys nothing, and its start-up costs about 0.1 s of CPU per command
     (docs/benchmarks.md, "Cold start"). Standard output and error show a character
     their encoding lacks (``PYTHONIOENCODING=ascii`` and an emoji in the instruction)
-    as an escape instead of failing; ``--json`` is ASCII anyway."""
+    as an escape instead of failing; ``--json`` is ASCII anyway. A reader that stops
+    reading (``| head``) stops no command (:func:`~dreamplan.cli.console.survive_closed_pipes`)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     for stream in (sys.stdout, sys.stderr):  # a terminal or pipe that cannot show a character the user typed
         if hasattr(stream, "reconfigure"):
             stream.reconfigure(errors="backslashreplace")
+    survive_closed_pipes()
     app()
 
 

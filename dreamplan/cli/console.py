@@ -5,6 +5,10 @@ Two rules live here and nowhere else:
 - **Output survives a pipe.** On a terminal, rich wraps to the terminal's width; when
   stdout (or stderr) is not a terminal (a log, ``| tee``, CI), nothing is wrapped or cut:
   a path is printed whole on one line, whatever its length.
+- **A reader that stops early stops nothing.** When the reader of stdout or stderr goes
+  away (``dreamplan run ... | head -1``), what is written after is discarded
+  (:func:`survive_closed_pipes`): the command still runs to its end, writes its files and
+  exits with its own code, where it used to stop at its next line of output with exit 1.
 - **Text from outside is shown, never obeyed.** Instructions, file names, plugin messages
   and scene names go through :func:`shown` before they reach a rich string: markup
   (``[/red]``) is escaped, and control and bidirectional characters (``ESC``, U+202E)
@@ -13,6 +17,7 @@ Two rules live here and nowhere else:
 
 from __future__ import annotations
 
+import os
 import sys
 import unicodedata
 from typing import TYPE_CHECKING, Any
@@ -20,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # rich is imported when a console is made, not at import time
     from rich.console import Console
 
-__all__ = ["console", "shown", "visible", "NOT_A_TERMINAL_WIDTH"]
+__all__ = ["console", "shown", "visible", "survive_closed_pipes", "NOT_A_TERMINAL_WIDTH"]
 
 NOT_A_TERMINAL_WIDTH = 100_000
 """Columns given to a console that does not print to a terminal: wide enough that no
@@ -72,3 +77,49 @@ def console(stderr: bool = False) -> "Console":
     return Console(
         stderr=stderr, width=NOT_A_TERMINAL_WIDTH, soft_wrap=True, no_color=True, highlight=False, emoji=False
     )
+
+
+class _PipeSafe:
+    """A text stream whose writes, once its reader has gone (EPIPE), go to the null device:
+    its file descriptor is pointed there, so what it still buffers is flushed without error."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def _gone(self) -> None:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self._stream.fileno())
+        except (OSError, ValueError):  # no file descriptor: nothing more can be done
+            pass
+        finally:
+            os.close(null)
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._gone()
+            return len(text)
+
+    def writelines(self, lines: Any) -> None:
+        for line in lines:
+            self.write(line)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._gone()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def survive_closed_pipes() -> None:
+    """Make stdout and stderr discard what is written once their reader has gone (see the
+    module's first rule); the command line calls it before a command runs."""
+    for name in ("stdout", "stderr"):
+        stream = getattr(sys, name)
+        if stream is not None and not isinstance(stream, _PipeSafe):
+            setattr(sys, name, _PipeSafe(stream))
