@@ -18,8 +18,9 @@ def require(name: str) -> ModuleType:
     try:
         return importlib.import_module(name)
     except ImportError as exc:
-        if _interrupted(exc):  # ^C while a compiled module initialised: its binding reports an ImportError
-            raise KeyboardInterrupt from exc
+        stop = _interrupt_in(exc)
+        if stop is not None:  # ^C (or SIGTERM) while a compiled module initialised: its binding reports an ImportError
+            raise stop from exc
         if not isinstance(exc, ModuleNotFoundError) or (exc.name or name).split(".")[0] != name.split(".")[0]:
             # installed, but its import failed (a library it loads, or an import interrupted by ^C earlier
             # in this process): reinstalling is not the advice
@@ -32,16 +33,16 @@ def require(name: str) -> ModuleType:
         raise MissingDependencyError(f"{name} is not installed ({exc}); install it with: {how}") from exc
 
 
-def _interrupted(exc: BaseException) -> bool:
-    """Whether a KeyboardInterrupt is among the causes of ``exc``."""
+def _interrupt_in(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (or subclass: a termination) among the causes of ``exc``, or None."""
     seen: set[int] = set()
     cur: BaseException | None = exc
     while cur is not None and id(cur) not in seen:
         if isinstance(cur, KeyboardInterrupt):
-            return True
+            return cur
         seen.add(id(cur))
         cur = cur.__cause__ or cur.__context__
-    return False
+    return None
 
 
 def mujoco() -> ModuleType:

@@ -67,3 +67,19 @@ def test_an_ascii_terminal_shows_a_character_it_lacks_as_an_escape(tmp_path):
     r = _dreamplan(["imagine", "put \U0001f534 on blue", "--out", str(tmp_path / "o")], PYTHONIOENCODING="ascii")
     assert "Traceback" not in r.stderr and "UnicodeEncodeError" not in r.stderr
     assert r.returncode == 3 and "\\U0001f534" in r.stdout + r.stderr  # refused, and says which word
+
+
+def test_a_termination_while_a_compiled_module_initialises_keeps_its_signal(tmp_path, monkeypatch):
+    from dreamplan.cli._common import Terminated
+
+    pkg = tmp_path / "terminated_lib_xyz"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(
+        "from dreamplan.cli._common import Terminated\n"
+        "try:\n    raise Terminated(15)\nexcept KeyboardInterrupt as e:\n"
+        "    raise ImportError('initialization failed') from e\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(Terminated) as info:
+        require("terminated_lib_xyz")
+    assert info.value.signum == 15

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from dreamplan.cli._common import app, reflow_help
+from dreamplan.cli._common import app, reflow_help, stop_on_termination
 from dreamplan.cli.console import survive_closed_pipes
 from dreamplan.cli.help_types import readable_help_types
 from dreamplan.cli import controllers as _controllers  # noqa: F401  (registers commands)
@@ -30,12 +30,14 @@ def main() -> None:
     (docs/benchmarks.md, "Cold start"). Standard output and error show a character
     their encoding lacks (``PYTHONIOENCODING=ascii`` and an emoji in the instruction)
     as an escape instead of failing; ``--json`` is ASCII anyway. A reader that stops
-    reading (``| head``) stops no command (:func:`~dreamplan.cli.console.survive_closed_pipes`)."""
+    reading (``| head``) stops no command (:func:`~dreamplan.cli.console.survive_closed_pipes`);
+    SIGTERM and SIGHUP end a command as Ctrl-C does (:func:`~dreamplan.cli._common.stop_on_termination`)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     for stream in (sys.stdout, sys.stderr):  # a terminal or pipe that cannot show a character the user typed
         if hasattr(stream, "reconfigure"):
             stream.reconfigure(errors="backslashreplace")
     survive_closed_pipes()
+    stop_on_termination()
     app()
 
 

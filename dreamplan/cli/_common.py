@@ -26,6 +26,7 @@ import functools
 import inspect
 import json
 import math
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -44,6 +45,8 @@ __all__ = [
     "ADDRESS_OPTION",
     "app",
     "handle_errors",
+    "Terminated",
+    "stop_on_termination",
     "ERROR_SCHEMA",
     "error_document",
     "print_json",
@@ -319,6 +322,33 @@ def err(message: str) -> None:
     typer.echo(f"error: {visible(message)}", err=True)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP (``kill PID``, a closed terminal), raised where the process is as
+    Ctrl-C would be, so a command ends the way an interrupted one does: its claims on its
+    output directories released, a run's report marked unfinished, one line on stderr and,
+    with ``--json``, an error document; exit code 128 + the signal's number."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+        self.what = f"terminated ({signal.Signals(signum).name})"
+
+
+def stop_on_termination() -> None:
+    """Have SIGTERM and SIGHUP raise :class:`Terminated` (the command line calls it once,
+    before a command runs; where a signal cannot be handled, it is left as it is)."""
+
+    def raise_terminated(signum: int, frame: Any) -> None:
+        raise Terminated(signum)
+
+    for sig in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            try:
+                signal.signal(sig, raise_terminated)
+            except (ValueError, OSError):  # not the main thread, or not allowed here
+                pass
+
+
 def handle_errors(fn: F) -> F:
     """Turn a :class:`DreamplanError` into one stderr line and its exit code; when the
     command was given ``--json`` (its ``as_json`` parameter), also :func:`error_document`
@@ -334,11 +364,14 @@ def handle_errors(fn: F) -> F:
             if as_json:
                 print_json(error_document(error_kind(exc), str(exc), exc.exit_code))
             raise typer.Exit(code=exc.exit_code) from None
-        except KeyboardInterrupt:
-            err("interrupted")
+        except KeyboardInterrupt as exc:
+            # Ctrl-C (exit 130), or SIGTERM / SIGHUP turned into an interrupt (128 + the signal)
+            what = getattr(exc, "what", "interrupted")
+            code = 128 + getattr(exc, "signum", signal.SIGINT)
+            err(what)
             if as_json:
-                print_json(error_document("interrupted", "interrupted", 130))
-            raise typer.Exit(code=130) from None
+                print_json(error_document("interrupted", what, code))
+            raise typer.Exit(code=code) from None
 
     return wrapper  # type: ignore[return-value]
 
