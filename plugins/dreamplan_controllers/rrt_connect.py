@@ -182,6 +182,9 @@ class CollisionChecker:
         return True
 
 
+MAX_SECONDS = 3600.0  #: the longest planning, simplification or settling time taken [s]
+
+
 class RRTConnectController(Controller):
     """Joint-space RRT-connect (OMPL), executed through the joint position actuators.
 
@@ -212,18 +215,20 @@ class RRTConnectController(Controller):
         goal_lift_m: float = 0.004,
         seed: int = 0,
     ) -> None:
-        for what, value, low in (
-            ("time_limit_s", time_limit_s, 0.0),
-            ("resolution", resolution, 0.0),
-            ("max_joint_speed", max_joint_speed, 0.0),
+        for what, value, low, high in (
+            ("time_limit_s", time_limit_s, 0.0, MAX_SECONDS),
+            ("resolution", resolution, 0.0, 1.0),
+            ("max_joint_speed", max_joint_speed, 0.0, 100.0),
         ):
-            if not value > low:
-                raise ValueError(f"{what} must be > {low:g}, got {value}")
+            if not low < value <= high:
+                raise ValueError(f"{what} must be > {low:g} and <= {high:g}, got {value}")
         for what, value in (("simplify_s", simplify_s), ("settle_s", settle_s)):
-            if not value >= 0:
-                raise ValueError(f"{what} must be >= 0, got {value}")
-        if ik_attempts < 1:
-            raise ValueError(f"ik_attempts must be >= 1, got {ik_attempts}")
+            if not 0 <= value <= MAX_SECONDS:
+                raise ValueError(f"{what} must be >= 0 and <= {MAX_SECONDS:g}, got {value}")
+        if not 1 <= ik_attempts <= 1000:
+            raise ValueError(f"ik_attempts must be >= 1 and <= 1000, got {ik_attempts}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31 - 1:
+            raise ValueError(f"seed must be a whole number >= 0 and < {2**31 - 1}, got {seed}")
         self.time_limit_s = time_limit_s
         self.simplify_s = simplify_s
         self.resolution = resolution

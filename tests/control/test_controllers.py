@@ -84,6 +84,28 @@ def test_rrt_connect_raises_a_goal_a_few_millimetres_in_collision():
         RRTConnectController(goal_lift_m=0.01)
 
 
+@pytest.mark.parametrize(
+    "option",
+    [
+        {"seed": -1},
+        {"seed": 2**40},
+        {"time_limit_s": 1e308},
+        {"time_limit_s": 0.0},
+        {"simplify_s": float("inf")},
+        {"resolution": 2.0},
+        {"ik_attempts": 10**9},
+    ],
+)
+def test_rrt_connect_refuses_an_option_it_cannot_honour_before_anything_runs(option):
+    """A value the planner would fail on later (a negative seed at the first step, 1e308 s
+    that OMPL turns into an immediate time-out) is refused when the controller is made."""
+    from dreamplan_controllers.rrt_connect import RRTConnectController
+
+    (name,) = option
+    with pytest.raises(ValueError, match=name):
+        RRTConnectController(**option)
+
+
 def test_rrt_connect_carries_the_held_block_without_hitting_others():
     from dreamplan_controllers.rrt_connect import CollisionChecker
 
