@@ -608,8 +608,8 @@ def imagine_plan(
     plan.json itself is written, and returned, only complete."""
     sim = _scene(seed, scene, options)
     planner = _planner_for(model, sim)
+    obs0 = sim.observe(planner.size)  # the first render: where none can be made, no directory is claimed yet
     out_dir = _out(seed, scene, out, f"imagine-{_slug(instruction)}", PLAN_FILES, options, command="imagine")
-    obs0 = sim.observe(planner.size)
     camera = CameraModel.from_sim(sim)
     verdict = decide(
         planner,
@@ -679,9 +679,9 @@ def run_instruction(
     choose, replan, confirm, clarify = options.choose, options.replan, hooks.confirm, hooks.clarify
     sim = _scene(seed, scene, options)
     planner = _planner_for(model, sim)
-    out_dir = _out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
     t_scene = time.perf_counter() - t0
-    obs0 = sim.observe(planner.size)
+    obs0 = sim.observe(planner.size)  # the first render: where none can be made, no directory is claimed yet
+    out_dir = _out(seed, scene, out, f"run-{_slug(instruction)}", OUTPUT_FILES + PLAN_FILES, options)
     camera = CameraModel.from_sim(sim)
     verdict = decide(
         planner,

@@ -86,3 +86,23 @@ def test_error_kinds_are_named_after_the_error():
     assert error_kind(DreamplanError("x")) == "bad_input"
     assert error_kind(UnknownNameError("colour", "purple", ["red"])) == "unknown_name"
     assert error_kind(SceneError("x")) == "scene"
+
+
+def test_a_machine_that_cannot_render_gets_exit_2_and_no_output_directory(tmp_path):
+    """The first render comes before the output directory is claimed: exit 2 writes nothing."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    for command in (["imagine", "put red on blue"], ["run", "put red on blue", "--yes"]):
+        out = tmp_path / command[0]
+        r = subprocess.run(
+            [sys.executable, "-m", "dreamplan", *command, "--out", str(out)],
+            capture_output=True,
+            text=True,
+            env={**env, "MUJOCO_GL": "glfw"},
+            timeout=120,
+        )
+        assert r.returncode == 2 and "OpenGL" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert not out.exists()
