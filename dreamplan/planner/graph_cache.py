@@ -16,6 +16,10 @@ optimising again takes a fraction of that. This module keeps those files:
   :func:`dreamplan.planner.model_dir.load_model_dir` with those very sessions, each file
   atomically as a regular file (:mod:`dreamplan.io`), the entry's ``entry.json`` last;
   it lists each optimised file's sha256 and the graph's input and output names.
+- **bounded**: after an entry is stored, only the :data:`MAX_ENTRIES` entries used most
+  recently are kept (an entry's use touches its ``entry.json``); older ones are removed,
+  file by file, and only files an entry holds (``entry.json``, ``*.onnx``): a directory
+  holding anything else is left as it is (:func:`prune`).
 - **read** only through :meth:`GraphCache.read`: a regular file (never through a
   symbolic link), whose bytes match the sha256 in an ``entry.json`` of the right schema
   and key. Anything else (missing, tampered, truncated, another key, unparsable) is
@@ -53,10 +57,14 @@ __all__ = [
     "cache_root",
     "cpu_signature",
     "optimise",
+    "prune",
+    "MAX_ENTRIES",
 ]
 
 CACHE_ENV = "DREAMPLAN_CACHE_DIR"  #: environment variable naming the cache directory
 CHECKS_VERSION = 2  #: raised whenever the checks a model passes before its graphs are cached change
+MAX_ENTRIES = 8  #: cache entries kept (about 3.5 MB a graph, 20 MB a model)
+_ENTRY_DIR = re.compile(r"[0-9a-f]{40}")  #: an entry directory's name: its key's first 40 hex digits
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_]{1,64}")  #: graph names the cache stores (file names inside its entry)
 CACHE_SCHEMA = "dreamplan.graph-cache/1"  #: ``entry.json``'s schema
 ENTRY = "entry.json"
@@ -204,9 +212,13 @@ class GraphCache:
                 if not (isinstance(sha, str) and len(sha) == 64 and all(isinstance(n, str) for n in inputs + outputs)):
                     return None
                 out[name] = CachedGraph(name, self.directory / f"{name}.onnx", sha, tuple(inputs), tuple(outputs))
-            return out
         except (ValueError, KeyError, TypeError, AttributeError):
             return None
+        try:
+            os.utime(self.directory / ENTRY)  # used now: the last entry :func:`prune` would remove
+        except OSError:
+            pass
+        return out
 
     @staticmethod
     def read(graph: CachedGraph) -> bytes | None:
@@ -248,6 +260,7 @@ class GraphCache:
             write_json(self.directory / ENTRY, {"schema": CACHE_SCHEMA, "key": self.key, "graphs": graphs})
         except (OSError, DreamplanError):
             return None
+        prune(self.directory.parent, keep=self.directory)
         return {
             n: CachedGraph(n, self.directory / f"{n}.onnx", g["sha256"], tuple(g["inputs"]), tuple(g["outputs"]))
             for n, g in graphs.items()
@@ -277,3 +290,35 @@ class GraphCache:
         except (OSError, DreamplanError):
             return graphs
         return new
+
+
+def prune(graphs_dir: Path, keep: Path | None = None, most: int = MAX_ENTRIES) -> list[Path]:
+    """Remove all but the ``most`` most recently used entries under ``graphs_dir`` (by
+    their ``entry.json``'s time), never ``keep``; returns the entries removed. Only
+    directories named as entries are touched, never through a symbolic link, and only the
+    files an entry holds (``entry.json``, ``*.onnx``) are removed: a directory left
+    holding anything else stays. Errors are ignored (a cache is never worth failing for)."""
+    try:
+        dirs = [d for d in graphs_dir.iterdir() if _ENTRY_DIR.fullmatch(d.name) and _private(d)]
+    except OSError:
+        return []
+
+    def used(d: Path) -> float:
+        try:
+            return os.lstat(d / ENTRY).st_mtime
+        except OSError:
+            return 0.0
+
+    removed = []
+    for d in sorted(dirs, key=used, reverse=True)[most:]:
+        if keep is not None and d == keep:
+            continue
+        try:
+            for f in d.iterdir():
+                if stat.S_ISREG(os.lstat(f).st_mode) and (f.name == ENTRY or f.suffix == ".onnx"):
+                    f.unlink()
+            d.rmdir()
+            removed.append(d)
+        except OSError:
+            continue
+    return removed

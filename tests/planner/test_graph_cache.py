@@ -180,3 +180,31 @@ def test_a_graph_name_that_is_no_plain_name_is_never_written(tmp_path):
     finally:
         dreamplan.__version__ = version
     assert a.directory != b.directory
+
+
+def test_the_cache_keeps_only_the_entries_used_most_recently(tmp_path):
+    """Each model a user loads adds an entry (about 20 MB): a trial left 199 of them, 660 MB.
+    Only the most recently used MAX_ENTRIES stay; what is not an entry's is never removed."""
+    import os
+
+    from dreamplan.planner.graph_cache import ENTRY, MAX_ENTRIES, prune
+
+    graphs = tmp_path / "graphs"
+    graphs.mkdir()
+    made = []
+    for k in range(MAX_ENTRIES + 4):
+        d = graphs / f"{k:040x}"
+        d.mkdir(mode=0o700)
+        (d / ENTRY).write_text("{}")
+        (d / "plan.onnx").write_bytes(b"x")
+        os.utime(d / ENTRY, (1000 + k, 1000 + k))
+        made.append(d)
+    (made[0] / "notes.txt").write_text("mine")  # the oldest holds a file that is no entry's
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / ENTRY).write_text("{}")
+    (graphs / f"{99:040x}").symlink_to(elsewhere)  # never followed
+    removed = prune(graphs)
+    kept = sorted(d for d in graphs.iterdir() if not d.is_symlink())
+    assert made[-MAX_ENTRIES:] == kept[-MAX_ENTRIES:] and set(removed) == set(made[1:4])
+    assert (made[0] / "notes.txt").read_text() == "mine" and (elsewhere / ENTRY).is_file()
