@@ -107,11 +107,27 @@ def _usage_failed(exc: Any, as_json: bool) -> None:
     stdout."""
     message = exc.format_message()
     ctx: typer.Context | None = getattr(exc, "ctx", None)
+    hint = _instruction_hint(message, ctx)
+    if hint:
+        message = f"{message}; {hint}"
     typer.echo(f"error: {visible(message)}", err=True)
     if ctx is not None:
         typer.echo(f"see the valid options and arguments: {visible(ctx.command_path)} --help", err=True)
     if as_json:
         print_json(error_document("usage", message, exc.exit_code))
+
+
+def _instruction_hint(message: str, ctx: Any) -> str:
+    """What a usage error of a command that takes an instruction most likely means: the
+    instruction typed without quotes (words left over), or one that begins with '-'."""
+    name = getattr(getattr(ctx, "command", None), "name", "")
+    if name not in ("run", "imagine"):
+        return ""
+    if "unexpected extra argument" in message:
+        return f'the instruction is one argument: put it in quotes, for example dreamplan {name} "put red on blue"'
+    if message.startswith("No such option") and not message.split(":")[-1].strip().startswith("--"):
+        return f'an instruction that begins with "-" goes after "--", for example dreamplan {name} -- "-red on blue"'
+    return ""
 
 
 class _Commands(ReadableGroup):

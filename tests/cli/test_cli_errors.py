@@ -40,6 +40,20 @@ def test_a_usage_error_is_two_plain_lines_and_exit_2(cli, args, said, help_of):
     assert res.stdout == ""
 
 
+@pytest.mark.parametrize(
+    "args, hint",
+    [
+        (("run", "put", "red", "on", "blue"), 'put it in quotes, for example dreamplan run "put red on blue"'),
+        (("imagine", "-put red on blue"), 'goes after "--"'),
+    ],
+)
+def test_an_instruction_typed_wrongly_gets_told_how_to_type_it(cli, args, hint):
+    res = cli(*args)
+    assert res.exit_code == 2 and hint in res.stderr.splitlines()[0], res.stderr
+    other = cli("imagine", "put red on blue", "--bogus").stderr  # a mistyped option gets no such hint
+    assert "quotes" not in other and 'goes after "--"' not in other
+
+
 def test_a_usage_error_with_json_is_also_one_json_object(cli):
     res = cli("run", "--json", "put red on blue", "--workers", "2")
     assert "--workers" in _error(res, "usage")
