@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import re
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -286,4 +287,8 @@ def load_robot_file(path: str | Path) -> RobotDescription:
         text = mjcf_path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise RobotError(f"cannot read robot MJCF {mjcf_path}: {exc}") from exc
+    try:
+        ET.fromstring(text)
+    except ET.ParseError as exc:  # name the MJCF file itself, not only the TOML that points to it
+        raise RobotError(f"robot {p}: its MJCF file {mjcf_path} is not well-formed XML: {exc}") from exc
     return description_from_mapping(data, mjcf=text, mjcf_dir=mjcf_path.parent, source=str(p))

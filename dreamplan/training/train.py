@@ -483,6 +483,8 @@ def _check_seeds(records: list[dict]) -> None:
 def load_run(run_dir: Path) -> tuple[DreamCell, Vocabulary, Normalisation, dict]:
     """The trained model of a run directory (latest checkpoint)."""
     ck = run_dir / "checkpoint.pt"
+    if not run_dir.is_dir():
+        raise DreamplanError(f"{run_dir} is not a directory; give a run directory made by dreamplan train")
     if not ck.is_file():
         raise DreamplanError(f"{run_dir} has no checkpoint.pt; train a model into it first")
     state = torch.load(ck, map_location="cpu", weights_only=True)  # checkpoints are untrusted input

@@ -303,3 +303,10 @@ def test_each_shipped_robot_is_built_byte_for_byte_as_its_model_was_trained(name
     robot = resolve_robot(name)
     assert hashlib.sha256(robot.mjcf.encode()).hexdigest() == TRAINED_MJCF_SHA256[name]
     assert robot.gripper.stroke_m == 2 * robot.gripper.open and robot.gripper.closed == 0.0
+
+
+def test_a_robot_file_whose_mjcf_is_not_xml_names_the_mjcf_file(tmp_path):
+    (tmp_path / "arm.xml").write_text("root:x:0:0:root:/root:/bin/bash\n")
+    (tmp_path / "robot.toml").write_text('name = "x"\nmjcf = "arm.xml"\n')
+    with pytest.raises(RobotError, match=r"its MJCF file .*arm\.xml is not well-formed XML"):
+        load_robot_file(tmp_path / "robot.toml")
