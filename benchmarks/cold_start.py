@@ -23,6 +23,12 @@ a directory outside both (the children put their working directory first on the 
 
     python benchmarks/cold_start.py --phases --repeats 5
 
+``--floor`` prints the time of processes that only import the libraries a command
+needs (numpy, MuJoCo, onnxruntime, typer, lark, PIL): what no change to dreamplan can
+take away::
+
+    python benchmarks/cold_start.py --floor --repeats 10
+
 ``--renders`` prints the CPU time of the renders a ``run`` process makes, each
 measured in a fresh process (the first observation, which makes the OpenGL context,
 the 192 and 256 px views, 15 further observations)::
@@ -34,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -173,6 +180,31 @@ def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> tuple
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+#: the third-party libraries a run or imagine process imports, whatever dreamplan does
+FLOOR_IMPORTS = "numpy, mujoco, onnxruntime, typer, lark, PIL.Image"
+
+
+def _floor(env: dict[str, str], repeats: int) -> None:
+    """Median wall and CPU time of ``repeats`` processes that only import
+    :data:`FLOOR_IMPORTS` (with OpenBLAS on one thread, as the command line sets it): the
+    part of a cold start no change to dreamplan can take away."""
+    env = {**env, "OPENBLAS_NUM_THREADS": env.get("OPENBLAS_NUM_THREADS", "1")}
+    cmd = [sys.executable, "-c", f"import {FLOOR_IMPORTS}"]
+    subprocess.run(cmd, env=env, check=True)  # bytecode, not counted
+    walls, cpus = [], []
+    for _ in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True)
+        walls.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    print(
+        f"import {FLOOR_IMPORTS}: median {statistics.median(walls):.3f} s wall (min {min(walls):.3f}); "
+        f"CPU {statistics.median(cpus):.3f} s (median)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="processes per command (default 5)")
@@ -181,6 +213,9 @@ def main() -> None:
     ap.add_argument("--no-bytecode", action="store_true", help="keep PYTHONDONTWRITEBYTECODE if it is set")
     ap.add_argument("--phases", action="store_true", help="print the CPU time of each phase of PHASES instead")
     ap.add_argument("--renders", action="store_true", help="print the CPU time of a run's renders instead")
+    ap.add_argument(
+        "--floor", action="store_true", help="print the wall and CPU time of importing the libraries alone instead"
+    )
     a = ap.parse_args()
     names = [c.strip() for c in a.commands.split(",") if c.strip()]
     unknown = [c for c in names if c not in COMMANDS]
@@ -202,6 +237,9 @@ def main() -> None:
     try:
         if a.renders:
             _renders(env, a.repeats)
+            return
+        if a.floor:
+            _floor(env, a.repeats)
             return
         for name in names:
             out = tmp / name
