@@ -352,17 +352,19 @@ class Terminated(KeyboardInterrupt):
 
 def stop_on_termination() -> None:
     """Have SIGTERM and SIGHUP raise :class:`Terminated` (the command line calls it once,
-    before a command runs; where a signal cannot be handled, it is left as it is)."""
+    before a command runs). A signal the process does not take by default is left as it
+    is: ``nohup dreamplan train ...`` still ignores the terminal's hangup."""
 
     def raise_terminated(signum: int, frame: Any) -> None:
         raise Terminated(signum)
 
     for sig in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            try:
-                signal.signal(sig, raise_terminated)
-            except (ValueError, OSError):  # not the main thread, or not allowed here
-                pass
+        if sig is None or signal.getsignal(sig) is not signal.SIG_DFL:
+            continue  # a signal the process was told to ignore stays ignored (nohup: SIGHUP)
+        try:
+            signal.signal(sig, raise_terminated)
+        except (ValueError, OSError):  # not the main thread, or not allowed here
+            pass
 
 
 def handle_errors(fn: F) -> F:

@@ -227,7 +227,7 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     def clear(name: str, c: str) -> bool:
         rgb = _css_names()[name.replace(" ", "")]
         h = 360 * colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))[0]
-        return between_blocks(rgb, h, nominal) in (None, (c,))
+        return between_blocks(rgb, h, nominal, sorted(HUES, key=HUES.__getitem__)) in (None, (c,))
 
     return {
         c: (tuple(x for x in n[0::2] if clear(x, c)), tuple(x for x in n[1::2] if clear(x, c))) for c, n in out.items()

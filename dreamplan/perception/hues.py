@@ -10,7 +10,7 @@ space built so that equal distances look about equally different; the angle of i
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 __all__ = ["oklch", "between_blocks", "BETWEEN_MARGIN"]
 
@@ -50,14 +50,20 @@ def _gap(a: float, b: float) -> float:
 
 
 def between_blocks(
-    rgb: tuple[float, float, float], hue_deg: float, blocks: Mapping[str, tuple[float, tuple[float, float, float]]]
+    rgb: tuple[float, float, float],
+    hue_deg: float,
+    blocks: Mapping[str, tuple[float, tuple[float, float, float]]],
+    neighbours: Sequence[str],
 ) -> tuple[str, ...] | None:
     """Where a colour lies between two blocks that HSV hue draws farther apart than they
     look, judged perceptually; None when it lies between no such pair.
 
     ``rgb`` (0-255) and ``hue_deg`` (its HSV hue [deg]) are the colour's; ``blocks``:
-    each block's HSV hue [deg] and RGB (0-255). A pair of blocks adjacent in HSV hue
-    counts when their OKLCh hue distance is smaller than their HSV one (of the four
+    each seen block's HSV hue [deg] and RGB (0-255); ``neighbours``: every block's name
+    in the order of their hues, seen or not. A pair of blocks next to each other there
+    (never two that a block out of view stands between: with the green block hidden,
+    "emerald" is no yellow) counts when their OKLCh hue distance is smaller than their
+    HSV one (of the four
     blocks, yellow and green: HSV stretches the yellow-greens and puts moss and leaf
     nearer yellow). Returns the nearer block by OKLCh hue (one name), or both (in the
     order of ``blocks``) when the colour is within :data:`BETWEEN_MARGIN` of the middle,
@@ -65,7 +71,10 @@ def between_blocks(
     (by the same margin of their lightness difference: olive, a dark yellow, looks green
     to people)."""
     order = sorted(blocks, key=lambda c: blocks[c][0])
+    adjacent = set(zip(neighbours, neighbours[1:]))
     for a, b in zip(order, order[1:]):
+        if (a, b) not in adjacent and (b, a) not in adjacent:
+            continue  # a block between them is out of view: not a pair of neighbours
         lo, hi = blocks[a][0], blocks[b][0]
         if not lo <= hue_deg <= hi:
             continue

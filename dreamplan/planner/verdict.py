@@ -77,8 +77,9 @@ from dreamplan.language.lexicon import (
     lexicon,
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
-from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks, locate_blocks
+from dreamplan.perception.blocks import ABOVE_TABLE_M, HUES, MIN_PIXELS, colour_masks, locate_blocks
 from dreamplan.perception.hues import between_blocks
+from dreamplan.sim.look import BLOCK_RGBA
 from dreamplan.planner.planner import InstructionError
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
@@ -387,12 +388,21 @@ def _says(part: str, colour: str) -> bool:
 def _perceived(
     word: str, rgb: tuple[int, int, int], hue: float, seen: dict[str, _Seen]
 ) -> tuple[list[str], str] | None:
-    """Between two seen blocks that HSV hue draws farther apart than they look (yellow and
+    """Between two blocks that HSV hue draws farther apart than they look (yellow and
     green), the word placed by perceptual hue (:func:`dreamplan.perception.hues.between_blocks`);
-    None elsewhere."""
-    got = between_blocks(rgb, hue, {c: (seen[c].hue_deg, seen[c].rgb) for c in COLOURS if c in seen})
+    None elsewhere. A block out of view takes part with its nominal colour, so a word
+    that looks like it ("moss" with the green block hidden) names no block rather than
+    the one beside it."""
+    blocks = {
+        c: (seen[c].hue_deg, seen[c].rgb) if c in seen else (360 * HUES[c], tuple(255 * v for v in BLOCK_RGBA[c][:3]))
+        for c in COLOURS
+    }
+    got = between_blocks(rgb, hue, blocks, sorted(HUES, key=HUES.__getitem__))
     if got is None:
         return None
+    hidden = [c for c in got if c not in seen]
+    if hidden:
+        return [], f"{word} looks like the {' or the '.join(got)} block, and the camera sees no {hidden[0]} block"
     if len(got) > 1:
         return list(got), f"{word} is between the {' and the '.join(got)} blocks"
     return [got[0]], f"{word} is nearest the {got[0]} block the camera sees"

@@ -750,16 +750,28 @@ def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
         fmt = man.get("format") if isinstance(man, dict) else None
         files = man.get("files") if isinstance(man, dict) else None
         if not (isinstance(fmt, str) and fmt.startswith("dreamplan.model/") and isinstance(files, dict)):
+            only_graphs = all(n.endswith((".onnx", ".pt", ".tmp")) for n in entries)
             raise DreamplanError(
                 f"{out} is not a dreamplan model directory (no model manifest.json), so --force does not "
                 f"replace what it holds ({_names_shown(entries)}); choose another --out"
+                + (
+                    "; if an export into it was interrupted, remove the directory and export again"
+                    if only_graphs
+                    else ""
+                )
             )
-        listed = [n for n in files if isinstance(n, str) and "/" not in n]
+        listed = [n for n in files if isinstance(n, str) and "/" not in n and n not in (".", "..")]
         foreign = [n for n in entries if n not in (*listed, *_MODEL_NAMES)]
         if foreign:
             raise DreamplanError(
                 f"{out} holds {_names_shown(foreign)}, which are not files of its model and would be "
                 "left beside or lost with a new one; move them away or choose another --out"
+            )
+        odd = [n for n in entries if kind_of(out / n) != "a regular file"]
+        if odd:  # a symbolic link would be followed by the writers: the file it points to overwritten
+            raise DreamplanError(
+                f"{out} holds {_names_shown(odd)}, which {'is' if len(odd) == 1 else 'are'} not a regular "
+                "file; dreamplan only replaces regular files: choose another --out"
             )
     try:
         out.mkdir(parents=True, exist_ok=True)

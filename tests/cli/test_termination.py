@@ -23,6 +23,7 @@ def handlers():
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_a_termination_signal_ends_a_command_with_an_error_document(handlers, capsys, sig, code):
+    signal.signal(sig, signal.SIG_DFL)  # as a command started from a terminal (pytest may run under nohup)
     stop_on_termination()
 
     @handle_errors
@@ -37,3 +38,12 @@ def test_a_termination_signal_ends_a_command_with_an_error_document(handlers, ca
     doc = json.loads(out)
     assert doc["exit_code"] == code and doc["error"]["kind"] == "interrupted"
     assert signal.Signals(sig).name in doc["error"]["message"] and signal.Signals(sig).name in err
+
+
+def test_a_signal_the_process_ignores_stays_ignored(handlers):
+    """Under nohup SIGHUP is ignored: the command line must not make it stop a command."""
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    stop_on_termination()
+    assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    assert signal.getsignal(signal.SIGTERM) not in (signal.SIG_IGN, signal.SIG_DFL)

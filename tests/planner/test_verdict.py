@@ -130,6 +130,27 @@ def test_a_shade_people_call_green_is_never_read_as_the_yellow_block(scene, word
     assert got and got != ["yellow"] and "green" in got, got
 
 
+@pytest.mark.parametrize(
+    ("hidden", "words"),
+    [
+        ("green", ["emerald", "mint", "lime", "fern", "moss", "olive", "chartreuse"]),
+        ("yellow", ["lemon", "canary", "pear"]),
+    ],
+)
+def test_a_shade_of_a_block_out_of_view_names_no_other_block(scene, hidden, words):
+    """With the green block out of view, "mint" is no yellow (nor "lemon" green with the
+    yellow one hidden): a review found the blocks beside the hidden one taken for it."""
+    from dreamplan.perception.blocks import colour_masks
+
+    sim, obs, cam = scene
+    rgb = obs.rgb.copy()
+    rgb[colour_masks(obs.rgb)[hidden]] = (150, 150, 150)
+    seen = seen_colours(type(obs)(rgb, obs.depth, obs.joints), cam)
+    assert hidden not in seen
+    for word in words:
+        assert ground_colour(word, seen)[0] == [], word
+
+
 @pytest.mark.parametrize("word", ["lemon", "canary", "mustard", "gold", "banana", "butter"])
 def test_yellows_stay_yellow(scene, word):
     sim, obs, cam = scene

@@ -82,3 +82,23 @@ def test_an_out_that_is_not_a_directory_is_refused(tmp_path, what):
         os.mkfifo(out)
     with pytest.raises(DreamplanError, match="symbolic link|not a directory"):
         claim_model_dir(out, force=True)
+
+
+def test_a_model_file_that_is_a_symbolic_link_is_refused_and_its_target_kept(tmp_path):
+    """A review found torch.save following a planted dreamcell.pt link and overwriting its target."""
+    model = _model_copy(tmp_path)
+    precious = tmp_path / "precious.pt"
+    precious.write_bytes(b"mine")
+    (model / "dreamcell.pt").unlink()
+    (model / "dreamcell.pt").symlink_to(precious)
+    with pytest.raises(DreamplanError, match="not a regular"):
+        claim_model_dir(model, force=True)
+    assert precious.read_bytes() == b"mine"
+
+
+def test_an_interrupted_export_is_named_as_one(tmp_path):
+    half = tmp_path / "half"
+    half.mkdir()
+    (half / "encoder.onnx").write_bytes(b"graph")
+    with pytest.raises(DreamplanError, match="interrupted, remove the directory"):
+        claim_model_dir(half, force=True)
