@@ -61,7 +61,6 @@ from dreamplan.language.sequences import natural_sequence, templated_sequence
 from dreamplan.language.tokens import tokenize
 from dreamplan.perception.blocks import HUES
 from dreamplan.perception.hues import between_blocks
-from dreamplan.sim.look import BLOCK_RGBA
 from dreamplan.tasks import COLOURS, Goal, random_task
 
 __all__ = [
@@ -204,7 +203,7 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     name in sorted order is held out, then a name the verdict would ask back is left out
     (:func:`dreamplan.perception.hues.between_blocks`: "olive"). Names containing a block
     colour word as a block colour ("darkred") are written as two words ("dark red")."""
-    out: dict[str, list[str]] = {c: [] for c in COLOURS}
+    out: dict[str, list[tuple[str, tuple[int, int, int], float]]] = {c: [] for c in COLOURS}
     for name, rgb in sorted(_css_names().items()):
         if name in COLOURS or any(name.endswith(x) for x in _NOT_HERE):
             continue
@@ -219,19 +218,14 @@ def synonym_names() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
             for c in COLOURS:
                 if name.endswith(c) and len(name) > len(c):
                     name = name[: -len(c)] + " " + c
-            out[gaps[0][1]].append(name)
+            out[gaps[0][1]].append((name, rgb, 360 * h))
+
     # a name the verdict asks back (perceptually between yellow and green, "olive") is no synonym; left
     # out after the split, so that every other name keeps its split
-    nominal = {c: (360 * HUES[c], tuple(255 * v for v in BLOCK_RGBA[c][:3])) for c in COLOURS}
+    def clear(names: list[tuple[str, tuple[int, int, int], float]], c: str) -> tuple[str, ...]:
+        return tuple(n for n, rgb, hue in names if between_blocks(rgb, hue, {}) in (None, (c,)))
 
-    def clear(name: str, c: str) -> bool:
-        rgb = _css_names()[name.replace(" ", "")]
-        h = 360 * colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))[0]
-        return between_blocks(rgb, h, nominal, sorted(HUES, key=HUES.__getitem__)) in (None, (c,))
-
-    return {
-        c: (tuple(x for x in n[0::2] if clear(x, c)), tuple(x for x in n[1::2] if clear(x, c))) for c, n in out.items()
-    }
+    return {c: (clear(n[0::2], c), clear(n[1::2], c)) for c, n in out.items()}
 
 
 def _pick(rng: np.random.Generator, pool: tuple[str, ...]) -> str:

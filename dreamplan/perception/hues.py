@@ -10,9 +10,13 @@ space built so that equal distances look about equally different; the angle of i
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
-__all__ = ["oklch", "between_blocks", "BETWEEN_MARGIN"]
+from dreamplan.perception.blocks import HUES
+from dreamplan.sim.look import BLOCK_RGBA
+from dreamplan.tasks import COLOURS
+
+__all__ = ["oklch", "between_blocks", "BETWEEN_MARGIN", "BY_HUE", "nominal"]
 
 _M1 = (
     (0.4122214708, 0.5363325363, 0.0514459929),
@@ -44,37 +48,43 @@ def oklch(rgb: tuple[float, float, float]) -> tuple[float, float, float]:
 BETWEEN_MARGIN = 1 / 3
 
 
+#: the block colours in the order of their nominal hues (perception's ``HUES``)
+BY_HUE = tuple(sorted(HUES, key=HUES.__getitem__))
+
+
+def nominal(colour: str) -> tuple[float, tuple[float, float, float]]:
+    """A block colour's nominal HSV hue [deg] and RGB (0-255), as the scene paints it."""
+    return 360 * HUES[colour], tuple(255 * v for v in BLOCK_RGBA[colour][:3])  # type: ignore[return-value]
+
+
 def _gap(a: float, b: float) -> float:
     d = abs(a - b) % 360.0
     return min(d, 360.0 - d)
 
 
 def between_blocks(
-    rgb: tuple[float, float, float],
-    hue_deg: float,
-    blocks: Mapping[str, tuple[float, tuple[float, float, float]]],
-    neighbours: Sequence[str],
+    rgb: tuple[float, float, float], hue_deg: float, seen: Mapping[str, tuple[float, tuple[float, float, float]]]
 ) -> tuple[str, ...] | None:
     """Where a colour lies between two blocks that HSV hue draws farther apart than they
     look, judged perceptually; None when it lies between no such pair.
 
-    ``rgb`` (0-255) and ``hue_deg`` (its HSV hue [deg]) are the colour's; ``blocks``:
-    each seen block's HSV hue [deg] and RGB (0-255); ``neighbours``: every block's name
-    in the order of their hues, seen or not. A pair of blocks next to each other there
-    (never two that a block out of view stands between: with the green block hidden,
-    "emerald" is no yellow) counts when their OKLCh hue distance is smaller than their
-    HSV one (of the four
+    ``rgb`` (0-255) and ``hue_deg`` (its HSV hue [deg]) are the colour's; ``seen``: each
+    seen block's HSV hue [deg] and RGB (0-255); a block not in it takes part with its
+    :func:`nominal` colour. A pair of blocks next to each other in :data:`BY_HUE` (never
+    two that a block out of view stands between: with the green block hidden, "emerald"
+    is no yellow) counts when their OKLCh hue distance is smaller than their HSV one (of the four
     blocks, yellow and green: HSV stretches the yellow-greens and puts moss and leaf
     nearer yellow). Returns the nearer block by OKLCh hue (one name), or both (in the
-    order of ``blocks``) when the colour is within :data:`BETWEEN_MARGIN` of the middle,
+    order of ``COLOURS``) when the colour is within :data:`BETWEEN_MARGIN` of the middle,
     or nearer the lighter block by hue but clearly nearer the darker one by lightness
     (by the same margin of their lightness difference: olive, a dark yellow, looks green
     to people)."""
+    blocks = {c: seen[c] if c in seen else nominal(c) for c in BY_HUE}
     order = sorted(blocks, key=lambda c: blocks[c][0])
-    adjacent = set(zip(neighbours, neighbours[1:]))
+    adjacent = set(zip(BY_HUE, BY_HUE[1:]))
     for a, b in zip(order, order[1:]):
         if (a, b) not in adjacent and (b, a) not in adjacent:
-            continue  # a block between them is out of view: not a pair of neighbours
+            continue  # a block's seen hue moved it past a neighbour's: not a pair of neighbours
         lo, hi = blocks[a][0], blocks[b][0]
         if not lo <= hue_deg <= hi:
             continue
@@ -89,6 +99,6 @@ def between_blocks(
         far, close = abs(light - lightness[nearer]), abs(light - lightness[other])
         darker_look = lightness[other] < lightness[nearer] and far - close >= BETWEEN_MARGIN * abs(la - lb)
         if abs(to_a - to_b) < BETWEEN_MARGIN * apart or darker_look:
-            return tuple(c for c in blocks if c in (a, b))
+            return tuple(c for c in COLOURS if c in (a, b))
         return (nearer,)
     return None

@@ -77,9 +77,8 @@ from dreamplan.language.lexicon import (
     lexicon,
 )
 from dreamplan.language.meaning import Meaning, Reference, canonical_sequence, read
-from dreamplan.perception.blocks import ABOVE_TABLE_M, HUES, MIN_PIXELS, colour_masks, locate_blocks
+from dreamplan.perception.blocks import ABOVE_TABLE_M, MIN_PIXELS, colour_masks, locate_blocks
 from dreamplan.perception.hues import between_blocks
-from dreamplan.sim.look import BLOCK_RGBA
 from dreamplan.planner.planner import InstructionError
 from dreamplan.tasks import BLOCK_SIZE, COLOURS, Task, sequence_problems, supports
 
@@ -393,11 +392,7 @@ def _perceived(
     None elsewhere. A block out of view takes part with its nominal colour, so a word
     that looks like it ("moss" with the green block hidden) names no block rather than
     the one beside it."""
-    blocks = {
-        c: (seen[c].hue_deg, seen[c].rgb) if c in seen else (360 * HUES[c], tuple(255 * v for v in BLOCK_RGBA[c][:3]))
-        for c in COLOURS
-    }
-    got = between_blocks(rgb, hue, blocks, sorted(HUES, key=HUES.__getitem__))
+    got = between_blocks(rgb, hue, {c: (b.hue_deg, b.rgb) for c, b in seen.items()})
     if got is None:
         return None
     hidden = [c for c in got if c not in seen]
