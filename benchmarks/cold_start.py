@@ -165,11 +165,9 @@ def _phases(args: list[str], out: Path, env: dict[str, str], repeats: int) -> No
         print(f"  {name:55s} {1000 * statistics.median(r[name] for r in runs):8.1f}")
 
 
-def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> tuple[float, float]:
-    """(wall time, CPU time: user + system of the process and its children) [s]."""
-    import resource
-
-    cmd = [sys.executable, "-m", "dreamplan", *args, "--out", str(out), *([] if first else ["--force"])]
+def _timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """(wall time, CPU time: user + system of the process and its children) [s] of one
+    process running ``cmd``; a process that fails stops the benchmark, naming it."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
@@ -178,6 +176,11 @@ def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> tuple
     if res.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} exited {res.returncode}: {res.stderr.strip()[-400:]}")
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _once(args: list[str], out: Path, env: dict[str, str], first: bool) -> tuple[float, float]:
+    """:func:`_timed` of one ``dreamplan`` process (``--force`` after the first)."""
+    return _timed([sys.executable, "-m", "dreamplan", *args, "--out", str(out), *([] if first else ["--force"])], env)
 
 
 #: the third-party libraries a run or imagine process imports, whatever dreamplan does
@@ -190,15 +193,8 @@ def _floor(env: dict[str, str], repeats: int) -> None:
     part of a cold start no change to dreamplan can take away."""
     env = {**env, "OPENBLAS_NUM_THREADS": env.get("OPENBLAS_NUM_THREADS", "1")}
     cmd = [sys.executable, "-c", f"import {FLOOR_IMPORTS}"]
-    subprocess.run(cmd, env=env, check=True)  # bytecode, not counted
-    walls, cpus = [], []
-    for _ in range(repeats):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True)
-        walls.append(time.perf_counter() - t0)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    _timed(cmd, env)  # bytecode, not counted
+    walls, cpus = zip(*(_timed(cmd, env) for _ in range(repeats)))
     print(
         f"import {FLOOR_IMPORTS}: median {statistics.median(walls):.3f} s wall (min {min(walls):.3f}); "
         f"CPU {statistics.median(cpus):.3f} s (median)"
