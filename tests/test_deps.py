@@ -8,6 +8,20 @@ from dreamplan._deps import require
 from dreamplan.errors import MissingDependencyError
 
 
+#: a compiled module's init interrupted: its binding (pybind11, nanobind) reports an ImportError
+_INTERRUPTED_INIT = (
+    "try:\n    raise {stop}\nexcept KeyboardInterrupt as e:\n    raise ImportError('initialization failed') from e\n"
+)
+
+
+def _library(tmp_path, monkeypatch, name: str, init: str) -> None:
+    """An importable package ``name`` whose ``__init__`` is ``init``."""
+    pkg = tmp_path / name
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(init)
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+
 def test_a_missing_library_says_what_to_install():
     with pytest.raises(
         MissingDependencyError, match=r"not_a_module_xyz is not installed.*pip install not_a_module_xyz"
@@ -17,10 +31,7 @@ def test_a_missing_library_says_what_to_install():
 
 def test_an_installed_library_whose_import_fails_is_not_called_missing(tmp_path, monkeypatch):
     # e.g. onnxruntime after an import interrupted by ^C: "initialization failed"
-    pkg = tmp_path / "broken_lib_xyz"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("raise ImportError('initialization failed')\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
+    _library(tmp_path, monkeypatch, "broken_lib_xyz", "raise ImportError('initialization failed')\n")
     with pytest.raises(MissingDependencyError) as info:
         require("broken_lib_xyz")
     assert "is installed but could not be imported (initialization failed)" in str(info.value)
@@ -29,13 +40,7 @@ def test_an_installed_library_whose_import_fails_is_not_called_missing(tmp_path,
 
 def test_ctrl_c_while_a_compiled_module_initialises_is_an_interrupt_not_a_broken_install(tmp_path, monkeypatch):
     # a binding (pybind11, nanobind) turns the pending KeyboardInterrupt of its init into an ImportError
-    pkg = tmp_path / "interrupted_lib_xyz"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text(
-        "try:\n    raise KeyboardInterrupt\nexcept KeyboardInterrupt as e:\n"
-        "    raise ImportError('initialization failed') from e\n"
-    )
-    monkeypatch.syspath_prepend(str(tmp_path))
+    _library(tmp_path, monkeypatch, "interrupted_lib_xyz", _INTERRUPTED_INIT.format(stop="KeyboardInterrupt"))
     with pytest.raises(KeyboardInterrupt):
         require("interrupted_lib_xyz")
 
@@ -72,14 +77,12 @@ def test_an_ascii_terminal_shows_a_character_it_lacks_as_an_escape(tmp_path):
 def test_a_termination_while_a_compiled_module_initialises_keeps_its_signal(tmp_path, monkeypatch):
     from dreamplan.cli._common import Terminated
 
-    pkg = tmp_path / "terminated_lib_xyz"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text(
-        "from dreamplan.cli._common import Terminated\n"
-        "try:\n    raise Terminated(15)\nexcept KeyboardInterrupt as e:\n"
-        "    raise ImportError('initialization failed') from e\n"
+    _library(
+        tmp_path,
+        monkeypatch,
+        "terminated_lib_xyz",
+        "from dreamplan.cli._common import Terminated\n" + _INTERRUPTED_INIT.format(stop="Terminated(15)"),
     )
-    monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(Terminated) as info:
         require("terminated_lib_xyz")
     assert info.value.signum == 15
