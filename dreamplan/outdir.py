@@ -54,6 +54,8 @@ __all__ = [
     "BOOKKEEPING",
     "OutputClaim",
     "claim_out_dir",
+    "directory_or_nothing",
+    "shown_names",
     "prepare_out_dir",
     "output_session",
     "user_entries",
@@ -122,7 +124,8 @@ def _group(command: str) -> str:
     return _GROUPS.get(command, command)
 
 
-def _shown(names: Iterable[str]) -> str:
+def shown_names(names: Iterable[str]) -> str:
+    """Names for a message, sorted: the first four, then how many more."""
     names = sorted(names)
     return ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
 
@@ -365,6 +368,19 @@ def _fresh_dir(root: Path, stem: str) -> Path:
             raise OutputError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
 
 
+def directory_or_nothing(out: Path) -> bool:
+    """Whether a directory is at ``out`` (False: nothing is); a symbolic link or any other
+    kind of file there is refused with an :class:`OutputError` naming it."""
+    kind = kind_of(out)
+    if kind == "a symbolic link":
+        raise OutputError(
+            f"output directory {out} is a symbolic link; give the directory it points to, or another --out"
+        )
+    if kind not in (None, "a directory"):
+        raise OutputError(f"output path {out} exists and is {kind}, not a directory; choose another --out")
+    return kind is not None
+
+
 def claim_out_dir(
     out: Path | None,
     *,
@@ -390,13 +406,7 @@ def claim_out_dir(
     if out is None:
         out = _fresh_dir(root, default_stem or command)
     out = Path(out)
-    kind = kind_of(out)
-    if kind == "a symbolic link":
-        raise OutputError(
-            f"output directory {out} is a symbolic link; give the directory it points to, or another --out"
-        )
-    if kind not in (None, "a directory"):
-        raise OutputError(f"output path {out} exists and is {kind}, not a directory; choose another --out")
+    directory_or_nothing(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -413,7 +423,7 @@ def claim_out_dir(
         foreign = [n for n in clash if n not in ours]
         if foreign:
             raise OutputError(
-                f"{out} holds {_shown(foreign)}, which dreamplan {command} did not write and would "
+                f"{out} holds {shown_names(foreign)}, which dreamplan {command} did not write and would "
                 f"overwrite; move {'it' if len(foreign) == 1 else 'them'} away or choose another --out"
             )
         kept: list[str] = []
@@ -424,7 +434,7 @@ def claim_out_dir(
             earlier = [n for n in (rec["entries"] if rec is not None else []) if kind_of(out / n) is not None]
             if earlier and rec is not None and rec.get("complete") and not force:
                 raise OutputError(
-                    f"{out} already holds results of an earlier run ({_shown(earlier)}); choose "
+                    f"{out} already holds results of an earlier run ({shown_names(earlier)}); choose "
                     "another --out or pass --force to replace them"
                 )
             _remove(out, earlier, owned)

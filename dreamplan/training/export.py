@@ -63,6 +63,7 @@ from dreamplan import __version__
 from dreamplan.data.shards import OBJECTS, sha256_file
 from dreamplan.errors import DreamplanError
 from dreamplan.io import kind_of, read_json, write_json
+from dreamplan.outdir import directory_or_nothing, shown_names
 from dreamplan.planner.model_dir import MODEL_FORMAT, load_model_dir, write_manifest
 from dreamplan.planner.planner import GRAPHS
 from dreamplan.robots.registry import datasets_robot
@@ -717,7 +718,7 @@ def _export_run(
     return load_model_dir(out).manifest  # what the runtime will accept, verified as it will verify it
 
 
-#: the names a model directory holds: its manifest, its torch weights and its graphs
+#: the names a model directory holds beside the graphs its manifest lists: the manifest and the torch weights
 _MODEL_NAMES = ("manifest.json", "dreamcell.pt")
 
 
@@ -731,12 +732,7 @@ def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
     dreamplan model manifest (format ``dreamplan.model/N``) and every entry must be a
     file that manifest lists. Anything else (a dataset, a run, a user's files) is
     refused, naming what would be lost, and nothing is written."""
-    kind = kind_of(out)
-    if kind == "a symbolic link":
-        raise DreamplanError(f"{out} is a symbolic link; give the directory it points to, or another --out")
-    if kind not in (None, "a directory"):
-        raise DreamplanError(f"{out} exists and is {kind}, not a directory; choose another --out")
-    entries = sorted(p.name for p in out.iterdir()) if kind is not None else []
+    entries = sorted(p.name for p in out.iterdir()) if directory_or_nothing(out) else []
     listed: list[str] = []
     if entries:
         if not force:
@@ -753,7 +749,7 @@ def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
             only_graphs = all(n.endswith((".onnx", ".pt", ".tmp")) for n in entries)
             raise DreamplanError(
                 f"{out} is not a dreamplan model directory (no model manifest.json), so --force does not "
-                f"replace what it holds ({_names_shown(entries)}); choose another --out"
+                f"replace what it holds ({shown_names(map(repr, entries))}); choose another --out"
                 + (
                     "; if an export into it was interrupted, remove the directory and export again"
                     if only_graphs
@@ -764,13 +760,13 @@ def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
         foreign = [n for n in entries if n not in (*listed, *_MODEL_NAMES)]
         if foreign:
             raise DreamplanError(
-                f"{out} holds {_names_shown(foreign)}, which are not files of its model and would be "
+                f"{out} holds {shown_names(map(repr, foreign))}, which are not files of its model and would be "
                 "left beside or lost with a new one; move them away or choose another --out"
             )
         odd = [n for n in entries if kind_of(out / n) != "a regular file"]
         if odd:  # a symbolic link would be followed by the writers: the file it points to overwritten
             raise DreamplanError(
-                f"{out} holds {_names_shown(odd)}, which {'is' if len(odd) == 1 else 'are'} not a regular "
+                f"{out} holds {shown_names(map(repr, odd))}, which {'is' if len(odd) == 1 else 'are'} not a regular "
                 "file; dreamplan only replaces regular files: choose another --out"
             )
     try:
@@ -778,11 +774,6 @@ def claim_model_dir(out: Path, *, force: bool = False) -> list[str]:
     except OSError as exc:
         raise DreamplanError(f"cannot create the model directory {out}: {exc.strerror or exc}") from exc
     return listed
-
-
-def _names_shown(names: list[str], most: int = 4) -> str:
-    shown = ", ".join(repr(n) for n in names[:most])
-    return shown + (f" and {len(names) - most} more" if len(names) > most else "")
 
 
 def run_dir_from_model(model_dir: Path, run_dir: Path) -> dict[str, Any]:
