@@ -94,8 +94,9 @@ class Team:
         self.rank, self._conn = rank, conn
         self._conns, self._procs = [], []
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C reaches the whole group: rank 0 handles it, stops us
-        for sig in (signal.SIGTERM, signal.SIGHUP):  # as the process was started, not the command line's handler
-            signal.signal(sig, signal.SIG_DFL)
+        for sig in (signal.SIGTERM, signal.SIGHUP):  # not the command line's handler; an ignored one (nohup) stays so
+            if signal.getsignal(sig) is not signal.SIG_IGN:
+                signal.signal(sig, signal.SIG_DFL)
         torch.set_num_threads(1)
         code = 0
         try:
