@@ -26,7 +26,7 @@ def main() -> None:
     """Console-script entry point. Unless set already, numpy's OpenBLAS gets one thread
     (``OPENBLAS_NUM_THREADS=1``, before any command imports numpy; evaluation and
     collection workers inherit it): dreamplan's matrices are small enough that a
-    second thread buys nothing, and its start-up costs about 0.1 s of CPU per command
+    second thread buys nothing, and its start-up costs about 0.2 s of CPU per command
     (docs/benchmarks.md, "Cold start"). Standard output and error show a character
     their encoding lacks (``PYTHONIOENCODING=ascii`` and an emoji in the instruction)
     as an escape instead of failing; ``--json`` is ASCII anyway. A reader that stops
