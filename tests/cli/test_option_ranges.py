@@ -33,6 +33,7 @@ RUN = ("run", "--goal", "red:blue", "--controller", "servo")
         (("imagine", "put red on blue", "--seed", "-3"), "--seed must be an integer from 0"),
         (("scene", "save", "--seed", str(2**40), "-o", "x.xml"), "--seed must be an integer from 0 to 2147483647"),
         (("train", "--data", "d", "--stage1-epochs", "-1"), "--stage1-epochs must be an integer from 0 to 10000"),
+        (("train", "--data", "d", "--stage3-epochs", "10001"), "--stage3-epochs must be an integer from 0 to 10000"),
         (("train", "--data", "d", "--epoch-samples", "0"), "--epoch-samples must be an integer from 1"),
         (("train", "--data", "d", "--seed", "-5"), "--seed must be an integer from 0"),
     ],
