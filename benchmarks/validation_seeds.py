@@ -13,7 +13,8 @@ the evaluation seeds 10000 and up, which are never used to choose anything).
 ``--no-release-raise`` turns off the retry of a release goal found in collision
 (``dreamplan.execution.episode.RELEASE_RAISE_M``) to measure what it buys. Prints each
 failed episode and each episode whose steps carry a note, then successes per command
-family.
+family (and for ``prospection``, in how many successful episodes every block was
+imagined within 1.5 cm of where it ended).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def main() -> None:
     conditions = args.conditions.split(",")
     jobs = [(model, c, s, not args.no_release_raise) for c in conditions for s in seeds]
     done: dict[str, list[bool]] = {c: [] for c in conditions}
+    imagined: dict[str, list[bool]] = {c: [] for c in conditions}  # prospection: every block within 1.5 cm at the end
     records = open(args.records, "x") if args.records else None  # never overwrites a file
     with Pool(args.workers) as pool:
         for rec in pool.imap(_episode, jobs):
@@ -61,6 +63,9 @@ def main() -> None:
                 records.write(json.dumps(rec) + "\n")
                 records.flush()
             done[condition].append(ok)
+            final = (rec.get("prospection") or {}).get("final_within_tolerance")
+            if ok and final is not None:
+                imagined[condition].append(bool(final))
             if not ok or any("release goal raised" in n for n in notes):
                 print(
                     f"{condition} seed {seed}: {'ok' if ok else failure}; " + ("; ".join(notes) or "no note"),
@@ -70,6 +75,9 @@ def main() -> None:
         print(
             f"{condition}: {sum(oks)}/{len(oks)} successful (release raise {'off' if args.no_release_raise else 'on'})"
         )
+        if imagined[condition]:
+            near = imagined[condition]
+            print(f"{condition}: every block imagined within 1.5 cm of where it ended in {sum(near)}/{len(near)}")
 
 
 if __name__ == "__main__":

@@ -3,12 +3,12 @@
 Stage 1 trains encoder, image decoder, world predictor, subgoal recovery, block-pose
 head and actor jointly (Adam). Stage 2 freezes the encoder and trains the language
 encoder and subgoal decoder on its latent space. Stage 3 (``stage3_epochs``, none by
-default) refines the two heads that read positions off that latent space, the
-block-pose head (keypoints) and the actor, with stage 1's losses for them, on stage 2's
-cached latents: some of the precision a short stage 1 leaves out, at about a fifth of a
-stage-1 step's cost (docs/model.md). An "epoch" is ``epoch_samples`` randomly drawn
-training frames; a checkpoint is written after every epoch, and a rerun of the same
-command resumes from the last one.
+default) refines what reads positions off that latent space, the block-pose head
+(keypoints) and the actor, and the predictor whose imagined latents they read, with
+stage 1's losses but the images', on stage 2's cached latents: some of the precision a
+short stage 1 leaves out, at a fraction of a stage-1 step's cost (docs/model.md).
+An "epoch" is ``epoch_samples`` randomly drawn training frames; a checkpoint is written
+after every epoch, and a rerun of the same command resumes from the last one.
 """
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ from dreamplan.training.spill import SpillArray
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 #: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
 STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
-#: the parameters stage 3 trains: the block-pose head and the actor (both read positions off z)
-STAGE3_PREFIXES = ("keypoints.", "actor.")
+#: the parameters stage 3 trains: the block-pose head and the actor (both read positions off z) and the
+#: predictor (whose imagined latents they read)
+STAGE3_PREFIXES = ("keypoints.", "actor.", "predictor.")
 
 __all__ = [
     "TRAIN_FILES",
@@ -72,8 +73,8 @@ class TrainConfig:
     #: to a model whose grasps miss (docs/benchmarks.md, "Training in 30 minutes and 8 GB")
     stage1_epochs: int = 18
     stage2_epochs: int = 18  #: on cached latents; plans of up to 15 steps
-    #: the block-pose head and the actor alone, on stage 2's cached latents, about as long an epoch as stage 2's
-    #: (0: none, the default; what it buys after a short stage 1: docs/benchmarks.md)
+    #: the block-pose head, the actor and the predictor alone, on stage 2's cached latents; an epoch costs more
+    #: than a stage-2 epoch, far less than a stage-1 one (0: none, the default; what it buys: docs/benchmarks.md)
     stage3_epochs: int = 0
     word_dropout: float = 0.1
     w_image: float = 1.0
@@ -227,15 +228,15 @@ def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
 
 
 def _stage3_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
-    """Stage 1's losses of the block-pose head and the actor (current and imagined
-    latents alike), on cached latents: the encoder and the predictor are frozen (the
-    imagined latents are computed without gradients), so only those two heads learn."""
+    """Stage 1's losses of the actor, the block-pose head and the image coordinates, on
+    the current and the imagined latents, from cached latents: the predictor learns
+    where its imagined latents put the blocks (no image is decoded, so not what they
+    look like); the encoder, the decoder and the language parts stay as they were."""
     z = b["z"]
     cam = _cam(model, b)
     ar = torch.arange(z.shape[0])
     k = b["k"]
-    with torch.no_grad():
-        z_before, z_after = _unroll(model, z, b["g"], k)
+    z_before, z_after = _unroll(model, z, b["g"], k)
     kp_t = model.keypoints(z, cam)
     kp_b = model.keypoints(z_before, cam)
     a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
@@ -824,10 +825,10 @@ def train(
         model.train()
         if stage == 2:
             model.encoder.eval()
-        elif stage == 3:  # only the two heads train (dropout on); the frozen predictor imagines as at run time
+        elif stage == 3:  # only the parts stage 3 trains in training mode (dropout on)
             model.eval()
-            model.keypoints.train()
-            model.actor.train()
+            for part_ in (model.keypoints, model.actor, model.predictor):
+                part_.train()
         t0 = time.perf_counter()
         sums: dict[str, float] = {}
         for s in range(steps):

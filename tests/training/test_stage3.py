@@ -1,5 +1,5 @@
-"""Stage 3 (``--stage3-epochs``): the block-pose head and the actor refined on stage 2's
-cached latents, everything else left as stages 1 and 2 trained it."""
+"""Stage 3 (``--stage3-epochs``): the block-pose head, the actor and the predictor refined
+on stage 2's cached latents, everything else left as stages 1 and 2 trained it."""
 
 from __future__ import annotations
 
@@ -23,9 +23,10 @@ def test_stage_three_draws_are_fixed_by_the_seed():
     assert stage3_frames(TrainConfig(), 1000).shape[0] == 0  # none by default
 
 
-def test_stage_three_trains_the_block_pose_head_and_the_actor_and_nothing_else(tiny_dataset, tmp_path):
-    """The same run with and without stage 3: every other weight bitwise the same, the
-    two heads changed; stage 3's epoch logged with the actor's validation error."""
+def test_stage_three_trains_the_block_pose_head_the_actor_and_the_predictor_alone(tiny_dataset, tmp_path):
+    """The same run with and without stage 3: every other weight (encoder, decoder,
+    language, subgoal decoder) bitwise the same, those three changed; stage 3's epoch
+    logged with the actor's validation error."""
     from dreamplan.training.train import STAGE3_PREFIXES, TrainConfig, load_run, train
 
     weights = {}
@@ -35,7 +36,7 @@ def test_stage_three_trains_the_block_pose_head_and_the_actor_and_nothing_else(t
         weights[n] = load_run(out)[0].state_dict()
     changed = {name for name, p in weights[0].items() if not torch.equal(p, weights[1][name])}
     assert changed and all(name.startswith(STAGE3_PREFIXES) for name in changed)
-    assert any(name.startswith("keypoints.") for name in changed) and any(name.startswith("actor.") for name in changed)
+    assert {name.split(".")[0] for name in changed} == {"keypoints", "actor", "predictor"}
     last = json.loads((tmp_path / "stage3-1" / "log.jsonl").read_text().splitlines()[-1])
     assert last["stage"] == 3 and last["val_actor_cm"] and {"actor", "pose"} <= set(last["losses"])
 
