@@ -48,6 +48,7 @@ __all__ = [
     "load_run",
     "run_datasets",
     "step_batch",
+    "stage2_frames",
     "check_team",
     "STAGE2_PREFIXES",
 ]
@@ -73,6 +74,8 @@ class TrainConfig:
     w_imagined_pose: float = 2.0  #: block-pose loss on the imagined latent after subgoal k (prospection)
     w_uv: float = 0.5  #: keypoint image-coordinate loss (current and imagined), in UV_LOSS_UNIT
     val_frames: int = 384
+    #: test-split frames the "every frame" figures of metrics.json are measured on (a fixed sample; None: all)
+    test_frames: int | None = 6000
     max_episodes: int | None = None  #: cap on training episodes (tests use tiny runs)
     threads: int = 1  #: intra-op threads of each training process
     workers: int = 2  #: data-parallel training processes (parallel.Team); each trains on its share of a batch
@@ -238,9 +241,10 @@ def _room_in_shared_memory(nbytes: int) -> bool:
 
 
 class LatentCache:
-    """Stage 2 trains on a frozen encoder: every training frame's latent z (N, C, h, w)
-    and each episode's first-observation latent z0 (E, C, h, w), computed once and held
-    as float16 (about 37 KB per frame), instead of two encoder passes per sample.
+    """Stage 2 trains on a frozen encoder: the latent z (N, C, h, w) of every training
+    frame it will draw (``only``; default every frame) and each episode's
+    first-observation latent z0 (E, C, h, w), computed once and held as float16 (about
+    37 KB per frame), instead of two encoder passes per sample.
 
     ``workers`` > 1: the encoder passes are shared out, batch by batch, among a
     :class:`~dreamplan.training.parallel.Team` of that many one-thread processes
@@ -261,14 +265,21 @@ class LatentCache:
         batch: int = 256,
         workers: int = 1,
         spill: Path | None = None,
+        only: np.ndarray | None = None,
     ) -> None:
         model.eval()
         q = model.cfg.image_size // 4
         firsts = frames.keys[:, 0]
+        #: the frames whose latents are held, in order: ``only`` (the frames stage 2 will draw), else all
+        self.frames = np.arange(len(frames)) if only is None else np.unique(np.asarray(only, dtype=np.int64))
+        #: each frame's row in ``z`` (-1: not held)
+        self.row = np.full(len(frames), -1, dtype=np.int64)
+        self.row[self.frames] = np.arange(len(self.frames))
+        held = self.frames
         self.z: Any
         self.z0: Any
         if spill is not None:
-            self.z = SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(frames))
+            self.z = SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(held))
             self.z0 = (
                 SpillArray(spill, (model.cfg.z_ch, q, q), np.float16, rows=len(firsts))
                 if model.cfg.plan_keypoints
@@ -276,7 +287,7 @@ class LatentCache:
             )
         else:
             # filled in place: one allocation of the final size (a list of parts and a cat would need twice that)
-            self.z = torch.empty((len(frames), model.cfg.z_ch, q, q), dtype=torch.float16)
+            self.z = torch.empty((len(held), model.cfg.z_ch, q, q), dtype=torch.float16)
             self.z0 = (
                 torch.empty((len(firsts), model.cfg.z_ch, q, q), dtype=torch.float16)
                 if model.cfg.plan_keypoints
@@ -290,7 +301,7 @@ class LatentCache:
                 target[lo : lo + len(z)] = z
 
         # (batch of z or z0, its first row): every process takes every workers-th
-        jobs = [(False, lo) for lo in range(0, len(frames), batch)]
+        jobs = [(False, lo) for lo in range(0, len(held), batch)]
         jobs += [(True, lo) for lo in range(0, len(firsts), batch)] if self.z0 is not None else []
 
         @torch.no_grad()
@@ -301,7 +312,7 @@ class LatentCache:
                     x0 = torch.from_numpy(norm.image(frames.rgb[f], frames.depth[f]))
                     put(self.z0, lo, model.encoder(x0, x0, torch.from_numpy(norm.joints_(frames.joints[f]))))
                 else:
-                    idx = np.arange(lo, min(lo + batch, len(frames)))
+                    idx = held[lo : lo + batch]
                     x0 = torch.from_numpy(norm.image(frames.rgb[frames.first[idx]], frames.depth[frames.first[idx]]))
                     xt = torch.from_numpy(norm.image(frames.rgb[idx], frames.depth[idx]))
                     put(self.z, lo, model.encoder(x0, xt, torch.from_numpy(norm.joints_(frames.joints[idx]))))
@@ -330,14 +341,19 @@ class LatentCache:
         self.episode = torch.from_numpy(frames.episode)
 
     def add_to(self, b: dict, idx: np.ndarray) -> dict:
-        """``b`` (a batch without images) with the cached latents of frames ``idx``."""
-        t = torch.from_numpy(np.asarray(idx))
+        """``b`` (a batch without images) with the cached latents of frames ``idx``;
+        ValueError for a frame whose latent is not held (``only``)."""
+        idx = np.asarray(idx)
+        rows = self.row[idx]
+        if (rows < 0).any():
+            raise ValueError(f"frames {idx[rows < 0][:5].tolist()} have no cached latent (not among the frames drawn)")
+        t = torch.from_numpy(idx)
         if isinstance(self.z, SpillArray):
-            b["z"] = torch.from_numpy(self.z[t.numpy()]).float()
+            b["z"] = torch.from_numpy(self.z[rows]).float()
             if self.z0 is not None:
                 b["z0"] = torch.from_numpy(self.z0[self.episode[t].numpy()]).float()
             return b
-        b["z"] = self.z[t].float()
+        b["z"] = self.z[torch.from_numpy(rows)].float()
         if self.z0 is not None:
             b["z0"] = self.z0[self.episode[t]].float()
         return b
@@ -424,22 +440,35 @@ def evaluate_subgoals(
     return out
 
 
+def stage2_frames(tc: TrainConfig, n_frames: int) -> np.ndarray:
+    """The training frames every stage-2 step draws (``tc.stage2_epochs``, steps per
+    epoch, ``tc.batch``), uniformly with replacement from ``n_frames``, from a generator
+    of their own (seeded by ``tc.seed``): drawn before stage 2 starts, so that its
+    latent cache holds only the frames drawn (about 40 % of them with 8 epochs of 8192
+    samples from 168,000 frames), and the same after a resume."""
+    steps = max(1, tc.epoch_samples // tc.batch)
+    return np.random.default_rng([tc.seed, 2]).integers(0, n_frames, (tc.stage2_epochs, steps, tc.batch))
+
+
 def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
 
 
-def test_metrics(model: DreamCell, frames: Frames, norm: Normalisation) -> dict[str, Any]:
+def test_metrics(model: DreamCell, frames: Frames, norm: Normalisation, at_most: int | None = None) -> dict[str, Any]:
     """The figures ``train`` reports for its test split (``frames``, commands encoded by
     the model's vocabulary): actor error [cm] per verb over every frame and at the step
     starts (where the actor is queried at run time), subgoal accuracy by horizon over
-    every frame and from each episode's first frame."""
-    all_idx = np.arange(len(frames))
+    every frame and from each episode's first frame. ``at_most``: "every frame" is a
+    fixed sample of that many frames (seeded, the same for every model on the same
+    split); the step starts and first frames are always all of them."""
+    all_idx = np.arange(len(frames)) if at_most is None else _sample_idx(frames, at_most, 3)
     step_start = np.unique(frames.keys[:, :-1].ravel())
     return {
         "split": "test",
         "test_episodes": len(frames.episodes),
         "test_frames": len(frames),
+        "test_frames_every_frame": len(all_idx),
         "actor_error_true_subgoals": evaluate_actor(model, frames, norm, all_idx),
         "actor_error_true_subgoals_step_start": evaluate_actor(model, frames, norm, step_start),
         "subgoal_accuracy": evaluate_subgoals(model, frames, norm, all_idx),
@@ -451,7 +480,7 @@ def test_metrics(model: DreamCell, frames: Frames, norm: Normalisation) -> dict[
 TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
 
 #: training settings that runs made before they existed did not have (one process)
-_BEFORE_SETTINGS = {"workers": 1}
+_BEFORE_SETTINGS: dict[str, Any] = {"workers": 1, "test_frames": None}
 
 #: model options that runs made before they existed did not have
 _BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False, "camera_geometry": False, "end_of_plan": False}
@@ -740,6 +769,7 @@ def train(
     val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
     total = tc.stage1_epochs + tc.stage2_epochs
     steps = max(1, tc.epoch_samples // tc.batch)
+    stage2_draws = stage2_frames(tc, len(train_frames))  # (epochs, steps, batch): known before the cache is built
     cache: LatentCache | None = None
     model.to(memory_format=torch.channels_last)  # 1.6x faster convolutions on this CPU (docs/benchmarks.md)
 
@@ -762,7 +792,7 @@ def train(
             frac = (e_in_stage + s / steps) / n_stage
             for grp in opt.param_groups:
                 grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
-            idx = rng.integers(0, len(train_frames), tc.batch)
+            idx = rng.integers(0, len(train_frames), tc.batch) if stage == 1 else stage2_draws[e_in_stage, s]
             b = step_batch(train_frames, norm, rng, idx, tc, stage, cache, part)
             loss, parts = (_stage1_loss if stage == 1 else _stage2_loss)(model, b, tc)
             opt.zero_grad()
@@ -796,7 +826,9 @@ def train(
         if stage == 2 and cache is None:
             phases.done("other")
             # (each process of a distributed team builds the whole cache, on its one CPU)
-            cache = LatentCache(model, train_frames, norm, workers=1 if distributed else tc.workers, spill=spill)
+            cache = LatentCache(
+                model, train_frames, norm, workers=1 if distributed else tc.workers, spill=spill, only=stage2_draws
+            )
             phases.done("latent_cache")
             for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
                 p_.requires_grad_(False)
@@ -844,7 +876,7 @@ def train(
         return json.loads(metrics_path.read_text())
     test_frames.commands(vocab)
     phases.done("other")
-    metrics = test_metrics(model, test_frames, norm)
+    metrics = test_metrics(model, test_frames, norm, at_most=tc.test_frames)
     phases.done("test_metrics")
     metrics.update({"train_wall_s_this_run": round(phases.total, 1), "phases_s_this_run": phases.s, "log": log})
     write_json(metrics_path, metrics)
