@@ -49,6 +49,7 @@ TINY_TRAIN = dict(
     epoch_samples=16,
     stage1_epochs=2,
     stage2_epochs=1,
+    stage3_epochs=1,
     val_frames=16,
     model=dict(enc_ch=16, dec_hidden=32, lang_hidden=32, embed=16, actor_hidden=32),
 )

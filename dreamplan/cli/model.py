@@ -42,6 +42,9 @@ class TrainArgs:
     out: Path = cli_field(typer.Option(..., "--out", help="Run directory (new, or one to resume)."))
     stage1_epochs: Optional[int] = cli_field(typer.Option(None, "--stage1-epochs", help="Override the default."))
     stage2_epochs: Optional[int] = cli_field(typer.Option(None, "--stage2-epochs", help="Override the default."))
+    stage3_epochs: Optional[int] = cli_field(
+        typer.Option(None, "--stage3-epochs", help="Override the default (0: no stage 3; docs/model.md).")
+    )
     epoch_samples: Optional[int] = cli_field(typer.Option(None, "--epoch-samples", help="Frames per epoch."))
     seed: int = cli_field(typer.Option(0, "--seed", help="Random seed."))
     workers: Optional[int] = cli_field(
@@ -84,10 +87,11 @@ class TrainArgs:
 @handle_errors
 @parsed_as(TrainArgs)
 def train_cmd(a: TrainArgs) -> None:
-    """Train a DreamCell on the CPU (two stages). Rerun the same command to resume."""
+    """Train a DreamCell on the CPU (three stages). Rerun the same command to resume."""
     for name, v, lo, hi in (
         ("--stage1-epochs", a.stage1_epochs, 0, 10_000),
         ("--stage2-epochs", a.stage2_epochs, 0, 10_000),
+        ("--stage3-epochs", a.stage3_epochs, 0, 10_000),
         ("--epoch-samples", a.epoch_samples, 1, 10**9),
         ("--seed", a.seed, 0, MAX_SEED),
         ("--workers", a.workers, 1, MAX_WORKERS),
@@ -105,6 +109,7 @@ def train_cmd(a: TrainArgs) -> None:
     for name, v in (
         ("stage1_epochs", a.stage1_epochs),
         ("stage2_epochs", a.stage2_epochs),
+        ("stage3_epochs", a.stage3_epochs),
         ("epoch_samples", a.epoch_samples),
         ("threads", a.threads),
         ("workers", a.workers),

@@ -2,7 +2,11 @@
 
 Stage 1 trains encoder, image decoder, world predictor, subgoal recovery, block-pose
 head and actor jointly (Adam). Stage 2 freezes the encoder and trains the language
-encoder and subgoal decoder on its latent space. An "epoch" is ``epoch_samples``
+encoder and subgoal decoder on its latent space. Stage 3 (``refine_epochs``) refines the
+two heads that read positions off that latent space, the block-pose head (keypoints) and
+the actor, with stage 1's losses for them, on stage 2's cached latents: the precision a
+shorter stage 1 leaves out, at a small part of a stage-1 step's cost (docs/model.md).
+An "epoch" is ``epoch_samples``
 randomly drawn training frames; a checkpoint is written after every epoch, and a
 rerun of the same command resumes from the last one.
 """
@@ -36,6 +40,8 @@ from dreamplan.training.spill import SpillArray
 UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 px image, in [-1, 1] units
 #: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
 STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
+#: the parameters stage 3 trains: the block-pose head and the actor (both read positions off z)
+STAGE3_PREFIXES = ("keypoints.", "actor.")
 
 __all__ = [
     "TRAIN_FILES",
@@ -49,8 +55,10 @@ __all__ = [
     "run_datasets",
     "step_batch",
     "stage2_frames",
+    "stage3_frames",
     "check_team",
     "STAGE2_PREFIXES",
+    "STAGE3_PREFIXES",
 ]
 
 
@@ -60,11 +68,12 @@ class TrainConfig:
     batch: int = 32
     lr: float = 1e-3
     epoch_samples: int = 8192
-    #: the Panda's recipe (docs/model.md): 18 stage-1 epochs of about 100 s on the idle 2-core machine (about
-    #: 0.4 s per batch of 32) and 18 stage-2 epochs of about 30 s, 67.7 min in all; half as many train in 30 min
-    #: to a model whose grasps miss (docs/benchmarks.md, "Training in 30 minutes and 8 GB")
-    stage1_epochs: int = 18
+    #: the 30-minute recipe (docs/benchmarks.md, "Training in 30 minutes and 8 GB"): 9 stage-1 epochs of about
+    #: 90 s on the idle 2-core machine (about 0.35 s per batch of 32), 18 stage-2 epochs of about 20 s and 6
+    #: stage-3 epochs of about 20 s
+    stage1_epochs: int = 9
     stage2_epochs: int = 18  #: on cached latents; plans of up to 15 steps
+    stage3_epochs: int = 6  #: the block-pose head and the actor alone, on stage 2's cached latents
     word_dropout: float = 0.1
     w_image: float = 1.0
     w_recovery: float = 0.2
@@ -179,8 +188,8 @@ def step_batch(
     part: tuple[int, int] | None = None,
 ) -> dict:
     """The batch of one training step on frames ``idx`` (with ``part``, this process's
-    share: :meth:`Frames.batch`): stage 1 with its images in channels-last order, stage 2
-    without images, with the latents of ``cache``."""
+    share: :meth:`Frames.batch`): stage 1 with its images in channels-last order, stages 2
+    and 3 without images, with the latents of ``cache``."""
     if stage == 1:
         return _channels_last(frames.batch(idx, norm, rng, word_dropout=tc.word_dropout, part=part))
     mine = idx if part is None else idx[part_rows(len(idx), *part)]
@@ -216,6 +225,45 @@ def _stage2_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
         loss = loss + tc.w_referents * l_ref
         parts["referents"] = l_ref.item()
     return loss, parts
+
+
+def _stage3_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
+    """Stage 1's losses of the block-pose head and the actor (current and imagined
+    latents alike), on cached latents: the encoder and the predictor are frozen (the
+    imagined latents are computed without gradients), so only those two heads learn."""
+    z = b["z"]
+    cam = _cam(model, b)
+    ar = torch.arange(z.shape[0])
+    k = b["k"]
+    with torch.no_grad():
+        z_before, z_after = _unroll(model, z, b["g"], k)
+    kp_t = model.keypoints(z, cam)
+    kp_b = model.keypoints(z_before, cam)
+    a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
+    ak = model.actor(z_before, b["g"][ar, k], kp_b, cam)
+    l_act = actor_loss(
+        a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]
+    ) + actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
+    scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT
+    l_pose = ((kp_t[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
+    parts = {"actor": l_act.item(), "pose": l_pose.item()}
+    loss = tc.w_actor * l_act + tc.w_pose * l_pose
+    if tc.w_imagined_pose > 0:  # the imagined latent's block positions stay read as well (prospection)
+        kp_k = model.keypoints(z_after, cam)
+        l_pose_k = ((kp_k[2] - b["blocks_k"]) * scale).pow(2).sum(-1).mean()
+        loss = loss + tc.w_imagined_pose * l_pose_k
+        parts["imagined_pose"] = l_pose_k.item()
+        if tc.w_uv > 0:
+            l_uv = ((kp_t[0] - b["uv"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean() + (
+                (kp_k[0] - b["uv_k"]) / UV_LOSS_UNIT
+            ).pow(2).sum(-1).mean()
+            loss = loss + tc.w_uv * l_uv
+            parts["uv"] = l_uv.item()
+    return loss, parts
+
+
+#: each stage's loss
+_LOSSES = {1: _stage1_loss, 2: _stage2_loss, 3: _stage3_loss}
 
 
 def _room_in_shared_memory(nbytes: int) -> bool:
@@ -450,6 +498,17 @@ def stage2_frames(tc: TrainConfig, n_frames: int) -> np.ndarray:
     return np.random.default_rng([tc.seed, 2]).integers(0, n_frames, (tc.stage2_epochs, steps, tc.batch))
 
 
+def stage3_frames(tc: TrainConfig, n_frames: int) -> np.ndarray:
+    """The training frames every stage-3 step draws (``tc.stage3_epochs``, steps per
+    epoch, ``tc.batch``): uniformly with replacement from the frames stage 2 draws
+    (:func:`stage2_frames`; all ``n_frames`` when stage 2 has no epochs), from a
+    generator of their own, so that stage 3 needs no latent the cache does not already
+    hold, and the same after a resume."""
+    steps = max(1, tc.epoch_samples // tc.batch)
+    pool = np.unique(stage2_frames(tc, n_frames)) if tc.stage2_epochs > 0 else np.arange(n_frames)
+    return pool[np.random.default_rng([tc.seed, 3]).integers(0, len(pool), (tc.stage3_epochs, steps, tc.batch))]
+
+
 def _sample_idx(frames: Frames, n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
@@ -480,7 +539,7 @@ def test_metrics(model: DreamCell, frames: Frames, norm: Normalisation, at_most:
 TRAIN_FILES = ["run.json", "checkpoint.pt", "log.jsonl", "metrics.json"]
 
 #: training settings that runs made before they existed did not have (one process)
-_BEFORE_SETTINGS: dict[str, Any] = {"workers": 1, "test_frames": None}
+_BEFORE_SETTINGS: dict[str, Any] = {"workers": 1, "test_frames": None, "stage3_epochs": 0}
 
 #: model options that runs made before they existed did not have
 _BEFORE_OPTIONS = {"plan_keypoints": False, "referents": False, "camera_geometry": False, "end_of_plan": False}
@@ -752,49 +811,62 @@ def train(
     model = DreamCell(DreamCellConfig(**{**_BEFORE_OPTIONS, **info["model"]}))
     stage1_params = [p for n, p in model.named_parameters() if not n.startswith(STAGE2_PREFIXES)]
     stage2_params = [p for n, p in model.named_parameters() if n.startswith(STAGE2_PREFIXES)]
-    opt1 = torch.optim.Adam(stage1_params, lr=tc.lr)
-    opt2 = torch.optim.Adam(stage2_params, lr=tc.lr)
+    stage3_params = [p for n, p in model.named_parameters() if n.startswith(STAGE3_PREFIXES)]
+    params = {1: stage1_params, 2: stage2_params, 3: stage3_params}
+    opts = {stage: torch.optim.Adam(ps, lr=tc.lr) for stage, ps in params.items()}
     epoch, log = 0, []
     rng = np.random.default_rng(tc.seed)
     if ck_path.is_file():
         state = torch.load(ck_path, map_location="cpu", weights_only=True)  # no pickle: tensors and plain values
         model.load_state_dict(state["model"])
-        opt1.load_state_dict(state["opt1"])
-        opt2.load_state_dict(state["opt2"])
+        for stage, opt_ in opts.items():
+            if f"opt{stage}" in state:  # (checkpoints made before stage 3 existed have two)
+                opt_.load_state_dict(state[f"opt{stage}"])
         epoch, log = state["epoch"], state["log"]
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
         if _rank0(make_team):
             _write_log(run_dir, log)
     val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
-    total = tc.stage1_epochs + tc.stage2_epochs
+    ends = np.cumsum([tc.stage1_epochs, tc.stage2_epochs, tc.stage3_epochs])  # the epoch each stage ends before
+    total = int(ends[-1])
     steps = max(1, tc.epoch_samples // tc.batch)
-    stage2_draws = stage2_frames(tc, len(train_frames))  # (epochs, steps, batch): known before the cache is built
+    # (epochs, steps, batch) of stages 2 and 3: known before the cache is built, which holds only these frames
+    draws = {2: stage2_frames(tc, len(train_frames)), 3: stage3_frames(tc, len(train_frames))}
     cache: LatentCache | None = None
+
+    def _stage(epoch: int) -> int:
+        """The stage (1, 2 or 3) epoch ``epoch`` (0-based) belongs to."""
+        return 1 + int(np.searchsorted(ends, epoch, side="right"))
+
     model.to(memory_format=torch.channels_last)  # 1.6x faster convolutions on this CPU (docs/benchmarks.md)
 
     def run_epoch(team: Team, epoch: int) -> dict[str, Any]:
         """One epoch of training steps, this process's share of each batch (every team
         member runs it); the epoch's log entry without the validation figures."""
-        stage = 1 if epoch < tc.stage1_epochs else 2
-        e_in_stage = epoch if stage == 1 else epoch - tc.stage1_epochs
-        n_stage = tc.stage1_epochs if stage == 1 else tc.stage2_epochs
-        opt = opt1 if stage == 1 else opt2
+        stage = _stage(epoch)
+        e_in_stage = epoch - (int(ends[stage - 2]) if stage > 1 else 0)
+        n_stage = int(ends[stage - 1]) - (int(ends[stage - 2]) if stage > 1 else 0)
+        opt = opts[stage]
         part = None if team.world == 1 else (team.rank, team.world)
         if part is not None:  # each process its own dropout draws, the same after a resume
             torch.manual_seed(tc.seed * 1_000_003 + epoch * 1009 + team.rank)
         model.train()
         if stage == 2:
             model.encoder.eval()
+        elif stage == 3:  # only the two heads train (dropout on); the frozen predictor imagines as at run time
+            model.eval()
+            model.keypoints.train()
+            model.actor.train()
         t0 = time.perf_counter()
         sums: dict[str, float] = {}
         for s in range(steps):
             frac = (e_in_stage + s / steps) / n_stage
             for grp in opt.param_groups:
                 grp["lr"] = tc.lr * 0.5 * (1 + math.cos(math.pi * frac))
-            idx = rng.integers(0, len(train_frames), tc.batch) if stage == 1 else stage2_draws[e_in_stage, s]
+            idx = rng.integers(0, len(train_frames), tc.batch) if stage == 1 else draws[stage][e_in_stage, s]
             b = step_batch(train_frames, norm, rng, idx, tc, stage, cache, part)
-            loss, parts = (_stage1_loss if stage == 1 else _stage2_loss)(model, b, tc)
+            loss, parts = _LOSSES[stage](model, b, tc)
             opt.zero_grad()
             loss.backward()
             parts = team.average({**parts, "loss": loss.item()})
@@ -821,19 +893,21 @@ def train(
         }
 
     while epoch < total:
-        stage = 1 if epoch < tc.stage1_epochs else 2
-        stage_end = tc.stage1_epochs if stage == 1 else total
-        if stage == 2 and cache is None:
+        stage = _stage(epoch)
+        stage_end = int(ends[stage - 1])
+        if stage > 1 and cache is None:
             phases.done("other")
             # (each process of a distributed team builds the whole cache, on its one CPU)
+            held = np.concatenate([d.ravel() for d in draws.values()])
             cache = LatentCache(
-                model, train_frames, norm, workers=1 if distributed else tc.workers, spill=spill, only=stage2_draws
+                model, train_frames, norm, workers=1 if distributed else tc.workers, spill=spill, only=held
             )
             phases.done("latent_cache")
-            for p_ in stage1_params:  # frozen in stage 2: no gradients to compute
-                p_.requires_grad_(False)
+        trained = {id(p_) for p_ in params[stage]}
+        for p_ in model.parameters():  # no gradients to compute for the parts this stage does not train
+            p_.requires_grad_(id(p_) in trained)
         first = epoch
-        with make_team(tc.workers, stage1_params if stage == 1 else stage2_params) as team:
+        with make_team(tc.workers, params[stage]) as team:
             team.start(lambda rank: [run_epoch(team, e) for e in range(first, stage_end)])
             for epoch in range(first, stage_end):
                 torch.set_num_threads(tc.threads)
@@ -843,7 +917,7 @@ def train(
                 if team.rank != 0:  # a distributed team's other processes: computing only
                     continue
                 torch.set_num_threads(solo_threads)
-                if stage == 1:
+                if stage in (1, 3):
                     entry["val_actor_cm"] = {
                         v: m["mean_cm"] for v, m in evaluate_actor(model, val_frames, norm, val_idx).items()
                     }
@@ -856,8 +930,7 @@ def train(
                     ck_path,
                     {
                         "model": model.state_dict(),
-                        "opt1": opt1.state_dict(),
-                        "opt2": opt2.state_dict(),
+                        **{f"opt{stage_}": opt_.state_dict() for stage_, opt_ in opts.items()},
                         "epoch": epoch + 1,
                         "log": log,
                         "numpy_rng": rng.bit_generator.state,

@@ -65,7 +65,7 @@ def test_training_writes_run_and_test_metrics(tiny_run):
     for key in ("subgoal_accuracy", "subgoal_accuracy_episode_start"):
         assert set(metrics[key]) >= {"templated", "natural"}
     assert metrics["subgoal_accuracy_episode_start"]["templated"]["n"][0] == 2 * 2  # 2 episodes x 2 commands
-    assert [e["stage"] for e in metrics["log"]] == [1, 1, 2]
+    assert [e["stage"] for e in metrics["log"]] == [1, 1, 2, 3]
     for key in ("actor_error_true_subgoals", "actor_error_true_subgoals_step_start"):
         assert set(metrics[key]) == {"align", "grasp", "lift", "move", "release"}
     # step-start frames: one per step and test episode
@@ -79,11 +79,12 @@ def test_training_writes_run_and_test_metrics(tiny_run):
         "validation",
         "latent_cache",
         "stage2_steps",
+        "stage3_steps",
         "test_metrics",
         "other",
     }
     assert sum(phases.values()) == pytest.approx(metrics["train_wall_s_this_run"], abs=0.1 * len(phases))
-    for stage in (1, 2):  # each epoch's steps booked to its stage's steps, not to validation or elsewhere
+    for stage in (1, 2, 3):  # each epoch's steps booked to its stage's steps, not to validation or elsewhere
         steps = sum(e["train_s"] for e in metrics["log"] if e["stage"] == stage)
         assert steps - 0.2 <= phases[f"stage{stage}_steps"] <= steps + 0.5
 
@@ -153,7 +154,7 @@ def _epochs(run) -> list[dict]:
 
 
 def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_dataset, tiny_run_one_thread, tmp_path):
-    """SIGKILL (no clean-up at all) a tiny training four times, each time resuming the run
+    """SIGKILL (no clean-up at all) a tiny training five times, each time resuming the run
     the previous process left; the end is the uninterrupted run, bit for bit."""
     import signal
     import subprocess
@@ -162,8 +163,9 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
     out = tmp_path / "killed"
     steps = TINY_TRAIN["epoch_samples"] // TINY_TRAIN["batch"]  # progress events: steps, then "epoch_done"
     # mid-epoch 1 (no checkpoint yet); at epoch 1's end (checkpoint written); mid-stage 2
-    # (resumed from epoch 2); after the last epoch, before the test metrics
-    kill_points = [3, steps + 1, steps + 3, steps + 1]
+    # (resumed from epoch 2); mid-stage 3 (resumed from stage 2's only epoch); after the
+    # last epoch, before the test metrics
+    kill_points = [3, steps + 1, steps + 3, steps + 3, steps + 1]
     epochs_done = []
     for k in kill_points:
         proc = subprocess.run(
@@ -173,7 +175,7 @@ def test_training_killed_at_several_points_resumes_to_the_same_weights(tiny_data
         )
         assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
         epochs_done.append(len((out / "log.jsonl").read_text().splitlines()) if (out / "log.jsonl").exists() else 0)
-    assert epochs_done == [0, 1, 2, 3]
+    assert epochs_done == [0, 1, 2, 3, 4]
     assert not (out / "metrics.json").exists()
     assert json.loads((out / ".dreamplan-owned.json").read_text())["complete"] is False
     metrics = train(tiny_dataset, out, TrainConfig(**ONE_THREAD))

@@ -29,7 +29,7 @@ def test_two_ray_workers_with_one_killed_train_the_local_teams_weights(tiny_data
     ]
     ours = torch.load(out / "checkpoint.pt", weights_only=True)
     local = torch.load(tiny_run / "checkpoint.pt", weights_only=True)  # the local trainer's 2 forked processes
-    assert ours["epoch"] == local["epoch"] == 3
+    assert ours["epoch"] == local["epoch"] == 4
     assert all(torch.equal(ours["model"][k], local["model"][k]) for k in local["model"])
     assert metrics["test_frames"] > 0 and metrics["log"] == ours["log"]
 

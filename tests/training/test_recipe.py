@@ -71,3 +71,35 @@ def test_the_every_frame_figures_of_the_test_split_come_from_a_fixed_sample(tiny
     assert count(part) < count(whole)
     # the step starts are all of them either way
     assert part["actor_error_true_subgoals_step_start"] == whole["actor_error_true_subgoals_step_start"]
+
+
+def test_stage_three_draws_only_frames_whose_latents_stage_two_holds():
+    from dreamplan.training.train import TrainConfig, stage2_frames, stage3_frames
+
+    tc = TrainConfig(stage2_epochs=2, stage3_epochs=3, epoch_samples=64, batch=8)
+    three = stage3_frames(tc, 1000)
+    assert three.shape == (3, 8, 8) and np.array_equal(three, stage3_frames(tc, 1000))
+    assert np.isin(three, stage2_frames(tc, 1000)).all()
+    alone = stage3_frames(TrainConfig(stage2_epochs=0, stage3_epochs=3, epoch_samples=64, batch=8), 1000)
+    assert alone.shape == (3, 8, 8) and alone.max() < 1000 and len(np.unique(alone)) > 100  # every frame then
+
+
+def test_stage_three_trains_the_block_pose_head_and_the_actor_and_nothing_else(tiny_dataset, tmp_path):
+    """The same run with and without stage 3: every other weight bitwise the same, the
+    two heads changed; stage 3's epoch logged with the actor's validation error."""
+    import json
+
+    from dreamplan.training.train import STAGE3_PREFIXES, TrainConfig, load_run, train
+
+    from conftest import TINY_TRAIN
+
+    runs = {}
+    for n in (0, 1):
+        out = tmp_path / f"stage3-{n}"
+        train(tiny_dataset, out, TrainConfig(**{**TINY_TRAIN, "threads": 1, "workers": 1, "stage3_epochs": n}))
+        runs[n] = load_run(out)[0].state_dict()
+    changed = {name for name, p in runs[0].items() if not torch.equal(p, runs[1][name])}
+    assert changed and all(name.startswith(STAGE3_PREFIXES) for name in changed)
+    assert any(name.startswith("keypoints.") for name in changed) and any(name.startswith("actor.") for name in changed)
+    last = json.loads((tmp_path / "stage3-1" / "log.jsonl").read_text().splitlines()[-1])
+    assert last["stage"] == 3 and set(last["val_actor_cm"]) and {"actor", "pose"} <= set(last["losses"])
