@@ -39,6 +39,20 @@ TINY: dict[str, list[str]] = {
     "prospection.py": ["--seeds", "1", "--repeats", "1"],
     "recovery.py": ["--episodes", "1", "--faults", "drop", "--controller", "servo"],
     "robots.py": ["--seeds", "0:1"],
+    "same_model.py": [
+        "--reference",
+        "{model}",
+        "--candidate",
+        "{model}",
+        "--episodes",
+        "1",
+        "--workers",
+        "1",
+        "--groups",
+        "fault-slip",
+        "--out",
+        "{tmp}/same",
+    ],
     "seen_order.py": ["--scenes", "1"],
     "stacked_composition.py": ["--scenes", "1", "--workers", "1", "--shipped-only"],
     "subgoal_rules.py": ["--run", "{run}", "--data", "{data}", "--split", "val"],
@@ -56,7 +70,7 @@ TINY: dict[str, list[str]] = {
         "{tmp}/prospection.jsonl",
     ],
 }
-NEEDS_TORCH = {"load_frames.py", "plan_sizes.py", "subgoal_rules.py", "test_split.py", "train_step.py"}
+NEEDS_TORCH = {"load_frames.py", "plan_sizes.py", "same_model.py", "subgoal_rules.py", "test_split.py", "train_step.py"}
 FIRST = ["validation_seeds.py"]  # anchoring.py reads its records
 
 
