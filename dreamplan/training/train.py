@@ -41,7 +41,7 @@ UV_LOSS_UNIT = 10 / 48  #: keypoint image-coordinate error unit: 10 px of a 96 p
 #: the parameters stage 2 trains (by name prefix); stage 1 trains all the others
 STAGE2_PREFIXES = ("language.", "subgoals.", "plan_context.", "referents.")
 #: the parameters stage 3 trains: the block-pose head and the actor (both read positions off z)
-STAGE3_PREFIXES = ("keypoints.", "actor.")
+STAGE3_PREFIXES = ("keypoints.", "actor.", "predictor.")
 
 __all__ = [
     "TRAIN_FILES",
@@ -235,8 +235,7 @@ def _stage3_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     cam = _cam(model, b)
     ar = torch.arange(z.shape[0])
     k = b["k"]
-    with torch.no_grad():
-        z_before, z_after = _unroll(model, z, b["g"], k)
+    z_before, z_after = _unroll(model, z, b["g"], k)
     kp_t = model.keypoints(z, cam)
     kp_b = model.keypoints(z_before, cam)
     a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
@@ -858,6 +857,7 @@ def train(
             model.eval()
             model.keypoints.train()
             model.actor.train()
+            model.predictor.train()
         t0 = time.perf_counter()
         sums: dict[str, float] = {}
         for s in range(steps):
