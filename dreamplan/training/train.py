@@ -5,8 +5,9 @@ head and actor jointly (Adam). Stage 2 freezes the encoder and trains the langua
 encoder and subgoal decoder on its latent space. Stage 3 (``stage3_epochs``, none by
 default) refines what reads positions off that latent space, the block-pose head
 (keypoints) and the actor, and the predictor whose imagined latents they read, with
-stage 1's losses but the images', on stage 2's cached latents: some of the precision a
-short stage 1 leaves out, at a fraction of a stage-1 step's cost (docs/model.md).
+stage 1's losses other than the image loss, on stage 2's cached latents: some of the
+precision a short stage 1 leaves out, at a fraction of a stage-1 step's cost
+(docs/model.md).
 An "epoch" is ``epoch_samples`` randomly drawn training frames; a checkpoint is written
 after every epoch, and a rerun of the same command resumes from the last one.
 """
