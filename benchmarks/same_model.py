@@ -6,7 +6,8 @@ published conditions, the verdicts, prospection, tasks of two and three placemen
 (re-planning, as ``run`` does), held-out looks inside the training envelope and
 re-planning after each fault. Each group of figures is one ``dreamplan eval`` command
 per model (printed as it starts, so any figure can be rerun by hand), written under
-``--out``; a group whose ``results.json`` is already complete is read, not run again::
+``--out`` (``OUT/candidate/GROUP``, ``OUT/reference/GROUP``); a group whose
+``results.json`` already holds every episode for the same model is read, not run again::
 
     python benchmarks/same_model.py --reference models/dreamcell --candidate models-new/dreamcell-s3 --out eval/same
     python benchmarks/same_model.py --reference models/dreamcell --candidate M --groups published,faults
@@ -103,13 +104,15 @@ def compare(ref: dict[str, tuple[int, int, bool]], cand: dict[str, tuple[int, in
     return rows
 
 
-def _complete(path: Path, args: list[str], episodes: int) -> dict[str, Any] | None:
-    """``path``'s results.json when it holds every episode of this command, else None."""
+def _complete(path: Path, model: str, args: list[str], episodes: int) -> dict[str, Any] | None:
+    """``path``'s results.json when it holds every episode of this command for ``model``, else None."""
     f = path / "results.json"
     if not f.is_file():
         return None
     r = json.loads(f.read_text())
     cfg = r["config"]
+    if [str(Path(m).resolve()) for m in cfg.get("models") or []] != [str(Path(model).resolve())]:
+        return None  # another model's results (the directory is rerun into: eval refuses what it did not write)
     faults = [args[i + 1] for i, x in enumerate(args) if x == "--fault"]
     if cfg.get("recovery") != ("--recovery" in args) or sorted(cfg.get("faults") or []) != sorted(faults):
         return None
@@ -118,11 +121,12 @@ def _complete(path: Path, args: list[str], episodes: int) -> dict[str, Any] | No
     return r
 
 
-def _evaluate(model: str, group: str, episodes: int, out: Path, workers: int) -> dict[str, Any]:
+def _evaluate(model: str, role: str, group: str, episodes: int, out: Path, workers: int) -> dict[str, Any]:
+    """The results of ``group`` for ``model`` (``role``: reference or candidate, its directory under ``out``)."""
     args, share = GROUPS[group]
     n = max(1, round(episodes * share))
-    path = out / Path(model).name / group
-    done = _complete(path, args, n)
+    path = out / role / group
+    done = _complete(path, model, args, n)
     if done is not None:
         print(f"# {group} of {model}: read {path / 'results.json'}", flush=True)
         return done
@@ -161,8 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"unknown group {unknown[0]!r}; valid: {', '.join([*GROUPS, *_ALIASES])}")
     rows: list[dict[str, Any]] = []
     for group in groups:
-        cand = figures(_evaluate(a.candidate, group, a.episodes, a.out, a.workers), group)  # first: a miss shows early
-        ref = figures(_evaluate(a.reference, group, a.episodes, a.out, a.workers), group)
+        # the candidate first: a miss shows early
+        cand = figures(_evaluate(a.candidate, "candidate", group, a.episodes, a.out, a.workers), group)
+        ref = figures(_evaluate(a.reference, "reference", group, a.episodes, a.out, a.workers), group)
         rows += [{"group": group, **r} for r in compare(ref, cand)]
     print("\n| figure | reference | 95 % interval | candidate | same |\n|---|---|---|---|---|")
     for r in rows:

@@ -109,3 +109,28 @@ def test_benchmark_runs_tiny(name, shared_tmp, request):
     assert res.returncode == 0, f"{name} {' '.join(args)}:\n{res.stdout[-2000:]}\n{res.stderr[-3000:]}"
     assert res.stdout.strip(), f"{name} printed nothing"
     assert "Traceback" not in res.stderr
+
+
+def test_same_model_reads_back_only_results_of_the_same_model_and_command(tmp_path):
+    """A finished group is read back, not rerun, only when it holds the same model's
+    episodes of the same command: two model directories of one name never share results."""
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("same_model", BENCH / "same_model.py")
+    assert spec is not None and spec.loader is not None
+    same_model = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(same_model)
+    args = same_model.GROUPS["fault-slip"][0]
+    results = {
+        "config": {"models": [str(tmp_path / "a" / "dreamcell")], "recovery": True, "faults": ["slip"]},
+        "aggregates": {"m:template": {"condition": "template", "episodes": 200, "successes": 200}},
+    }
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "results.json").write_text(json.dumps(results))
+    read = same_model._complete
+    assert read(tmp_path / "out", str(tmp_path / "a" / "dreamcell"), args, 200) is not None
+    assert read(tmp_path / "out", str(tmp_path / "b" / "dreamcell"), args, 200) is None  # another model, one name
+    assert read(tmp_path / "out", str(tmp_path / "a" / "dreamcell"), args, 201) is None  # too few episodes
+    drop = same_model.GROUPS["fault-drop"][0]
+    assert read(tmp_path / "out", str(tmp_path / "a" / "dreamcell"), drop, 200) is None  # another fault
