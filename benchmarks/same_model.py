@@ -1,8 +1,9 @@
 """Is a retrained model "the same" as the shipped one? Issue 31's rule, measured.
 
 A candidate counts as the same when each headline held-out figure lies within the 95 %
-(Wilson) interval of the reference model's, or beyond it on the better side: the four
-published conditions, the verdicts, prospection, tasks of two and three placements
+(Wilson) interval of the reference model's, or beyond it on the better side: the
+published conditions with a model in them (GT action, templated, natural; the oracle
+has none), the verdicts, prospection, tasks of two and three placements
 (re-planning, as ``run`` does), held-out looks inside the training envelope and
 re-planning after each fault. Each group of figures is one ``dreamplan eval`` command
 per model (printed as it starts, so any figure can be rerun by hand), written under
