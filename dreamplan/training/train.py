@@ -132,9 +132,7 @@ def _unroll(model: DreamCell, z: torch.Tensor, g: torch.Tensor, k: torch.Tensor)
 
 def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
     z = model.encoder(b["obs0"], b["obst"], b["joints"])
-    cam = _cam(model, b)
-    n = z.shape[0]
-    ar = torch.arange(n)
+    ar = torch.arange(z.shape[0])
     k = b["k"]
     z_before, z_after = _unroll(model, z, b["g"], k)
     l_img = F.mse_loss(model.decoder(z), b["img_t"]) + F.mse_loss(model.decoder(z_after), b["img_k"])
@@ -144,6 +142,27 @@ def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     l_rec = F.cross_entropy(rec_t.reshape(-1, 6), b["prev"].reshape(-1)) + F.cross_entropy(
         rec_k.reshape(-1, 6), sub_k.clamp(min=0).reshape(-1)
     )
+    parts = {"image": l_img.item(), "recovery": l_rec.item()}
+    return _position_losses(model, b, tc, z, z_before, z_after, tc.w_image * l_img + tc.w_recovery * l_rec, parts)
+
+
+def _position_losses(
+    model: DreamCell,
+    b: dict,
+    tc: TrainConfig,
+    z: torch.Tensor,
+    z_before: torch.Tensor,
+    z_after: torch.Tensor,
+    loss: torch.Tensor | None,
+    parts: dict[str, float],
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """``loss`` (None: nothing yet) plus the losses of what reads positions off the
+    latents (stages 1 and 3): the actor on z (B, C, h, w) and on z_before, subgoal k's
+    (B, C, h, w); the block-pose head on z; with ``w_imagined_pose`` on z_after too,
+    and the image coordinates of both. ``parts`` gets each term's value."""
+    cam = _cam(model, b)
+    ar = torch.arange(z.shape[0])
+    k = b["k"]
     kp_t = model.keypoints(z, cam)
     kp_b = model.keypoints(z_before, cam)
     a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
@@ -153,8 +172,10 @@ def _stage1_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     ) + actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
     scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT  # block-pose error in LOSS_POS_UNIT
     l_pose = ((kp_t[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
-    parts = {"image": l_img.item(), "recovery": l_rec.item(), "actor": l_act.item(), "pose": l_pose.item()}
-    loss = tc.w_image * l_img + tc.w_recovery * l_rec + tc.w_actor * l_act + tc.w_pose * l_pose
+    parts.update(actor=l_act.item(), pose=l_pose.item())
+    # (summed in this order, so that stage 1's loss is the sum it always was, bit for bit)
+    loss = tc.w_actor * l_act if loss is None else loss + tc.w_actor * l_act
+    loss = loss + tc.w_pose * l_pose
     if tc.w_imagined_pose > 0:  # where the imagined latent puts every block after subgoal k
         kp_k = model.keypoints(z_after, cam)
         l_pose_k = ((kp_k[2] - b["blocks_k"]) * scale).pow(2).sum(-1).mean()
@@ -233,34 +254,8 @@ def _stage3_loss(model: DreamCell, b: dict, tc: TrainConfig) -> tuple[torch.Tens
     the current and the imagined latents, from cached latents: the predictor learns
     where its imagined latents put the blocks (no image is decoded, so not what they
     look like); the encoder, the decoder and the language parts stay as they were."""
-    z = b["z"]
-    cam = _cam(model, b)
-    ar = torch.arange(z.shape[0])
-    k = b["k"]
-    z_before, z_after = _unroll(model, z, b["g"], k)
-    kp_t = model.keypoints(z, cam)
-    kp_b = model.keypoints(z_before, cam)
-    a0 = model.actor(z, b["g"][:, 0], kp_t, cam)
-    ak = model.actor(z_before, b["g"][ar, k], kp_b, cam)
-    l_act = actor_loss(
-        a0, b["goal_pos"][:, 0], b["goal_quat"][:, 0], b["goal_grip"][:, 0], b["valid"][:, 0]
-    ) + actor_loss(ak, b["goal_pos"][ar, k], b["goal_quat"][ar, k], b["goal_grip"][ar, k], b["valid"][ar, k])
-    scale = torch.as_tensor(POS_SCALE) / LOSS_POS_UNIT
-    l_pose = ((kp_t[2] - b["blocks"]) * scale).pow(2).sum(-1).mean()
-    parts = {"actor": l_act.item(), "pose": l_pose.item()}
-    loss = tc.w_actor * l_act + tc.w_pose * l_pose
-    if tc.w_imagined_pose > 0:  # the imagined latent's block positions stay read as well (prospection)
-        kp_k = model.keypoints(z_after, cam)
-        l_pose_k = ((kp_k[2] - b["blocks_k"]) * scale).pow(2).sum(-1).mean()
-        loss = loss + tc.w_imagined_pose * l_pose_k
-        parts["imagined_pose"] = l_pose_k.item()
-        if tc.w_uv > 0:
-            l_uv = ((kp_t[0] - b["uv"]) / UV_LOSS_UNIT).pow(2).sum(-1).mean() + (
-                (kp_k[0] - b["uv_k"]) / UV_LOSS_UNIT
-            ).pow(2).sum(-1).mean()
-            loss = loss + tc.w_uv * l_uv
-            parts["uv"] = l_uv.item()
-    return loss, parts
+    z_before, z_after = _unroll(model, b["z"], b["g"], b["k"])
+    return _position_losses(model, b, tc, b["z"], z_before, z_after, None, {})
 
 
 #: each stage's loss
