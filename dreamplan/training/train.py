@@ -796,15 +796,16 @@ def train(
         if _rank0(make_team):
             _write_log(run_dir, log)
     val_idx = _sample_idx(val_frames, tc.val_frames, tc.seed + 1)
-    ends = np.cumsum([tc.stage1_epochs, tc.stage2_epochs, tc.stage3_epochs])  # the epoch each stage ends before
-    total = int(ends[-1])
+    # stage s trains epochs bounds[s - 1] .. bounds[s] - 1 (0-based)
+    bounds = [0, *np.cumsum([tc.stage1_epochs, tc.stage2_epochs, tc.stage3_epochs]).tolist()]
+    total = bounds[-1]
     steps = max(1, tc.epoch_samples // tc.batch)
     stage3_draws = stage3_frames(tc, len(train_frames))  # (epochs, steps, batch)
     cache: LatentCache | None = None
 
     def _stage(epoch: int) -> int:
         """The stage (1, 2 or 3) epoch ``epoch`` (0-based) belongs to."""
-        return 1 + int(np.searchsorted(ends, epoch, side="right"))
+        return 1 + int(np.searchsorted(bounds[1:], epoch, side="right"))
 
     model.to(memory_format=torch.channels_last)  # 1.6x faster convolutions on this CPU (docs/benchmarks.md)
 
@@ -812,8 +813,8 @@ def train(
         """One epoch of training steps, this process's share of each batch (every team
         member runs it); the epoch's log entry without the validation figures."""
         stage = _stage(epoch)
-        e_in_stage = epoch - (int(ends[stage - 2]) if stage > 1 else 0)
-        n_stage = int(ends[stage - 1]) - (int(ends[stage - 2]) if stage > 1 else 0)
+        e_in_stage = epoch - bounds[stage - 1]
+        n_stage = bounds[stage] - bounds[stage - 1]
         opt = opts[stage]
         part = None if team.world == 1 else (team.rank, team.world)
         if part is not None:  # each process its own dropout draws, the same after a resume
@@ -861,7 +862,7 @@ def train(
 
     while epoch < total:
         stage = _stage(epoch)
-        stage_end = int(ends[stage - 1])
+        stage_end = bounds[stage]
         if stage > 1 and cache is None:
             phases.done("other")
             # (each process of a distributed team builds the whole cache, on its one CPU)
